@@ -1,0 +1,7 @@
+#include "cli/commands.h"
+
+namespace cage::cli {
+
+void RegisterEvalCommands(CommandGroups& groups) {}
+
+}  // namespace cage::cli

@@ -1,0 +1,7 @@
+#include "cli/commands.h"
+
+namespace cage::cli {
+
+void RegisterTrainCommands(CommandGroups& groups) {}
+
+}  // namespace cage::cli

@@ -1,0 +1,40 @@
+// The `cage` command line: one CLI11 app with git-style subcommands. Each module's commands are
+// registered by its own file (cli_<area>.cc). A command that fails throws
+// CLI::RuntimeError(exit_code) after printing its message; main() turns it into the exit code.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+namespace cage::cli {
+
+// Exit codes shared by every command (documented in `cage --help`).
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitError = 1;        // a local error (bad input, missing file)
+inline constexpr int kExitUsage = 2;        // bad command line (CLI11 parse error)
+inline constexpr int kExitRejected = 3;     // the context was rejected (no suitable grasp)
+inline constexpr int kExitErrorReply = 4;   // the server answered with an error
+inline constexpr int kExitNoServer = 5;     // no server found / server lost
+inline constexpr int kExitTimeout = 6;      // no reply within the timeout
+
+struct CommandGroups {
+  CLI::App* root = nullptr;
+  CLI::App* bench = nullptr;  // `cage bench <what>`
+};
+
+void RegisterGraphCommands(CommandGroups& groups);     // cli_graph.cc:    graph ..., bench graph
+void RegisterTrainCommands(CommandGroups& groups);     // cli_train.cc:    train, bench train
+void RegisterEvalCommands(CommandGroups& groups);      // cli_eval.cc:     eval
+void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo, bench rank
+void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive, bench perceive
+
+// `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
+int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
+                        const std::string& config_xml, bool json);
+
+// Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
+inline void ExitWith(int code) {
+  if (code != 0) throw CLI::RuntimeError(code);
+}
+
+}  // namespace cage::cli

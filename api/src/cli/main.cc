@@ -1,0 +1,32 @@
+// `cage` — the Context-Aware Grasping Engine command line.
+#include <CLI/CLI.hpp>
+
+#include "cli/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "CAGE — Context-Aware Grasping Engine.\n"
+      "Ranks a robot's grasp candidates by p(suitable | grasp, context) with a Wide&Deep model\n"
+      "over a knowledge graph of objects, parts, affordances, materials, tasks and states,\n"
+      "and explains the ranking.\n\n"
+      "Exit codes: 0 ok, 1 error, 2 usage, 3 context rejected, 4 error reply from the server,\n"
+      "5 no server / server lost, 6 timeout.",
+      "cage"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "cage 0.1.0");
+  cage::cli::CommandGroups groups;
+  groups.root = &app;
+  groups.bench = app.add_subcommand("bench", "Benchmarks that print figures and ratios against a baseline");
+  groups.bench->require_subcommand(1);
+  cage::cli::RegisterGraphCommands(groups);
+  cage::cli::RegisterTrainCommands(groups);
+  cage::cli::RegisterEvalCommands(groups);
+  cage::cli::RegisterServiceCommands(groups);
+  cage::cli::RegisterPerceiveCommands(groups);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  return 0;
+}

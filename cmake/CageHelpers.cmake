@@ -1,0 +1,25 @@
+# cage_add_library(NAME <target> SOURCES ... PUBLIC_DEPS ... PRIVATE_DEPS ...)
+# One library per module; public headers in <module>/include/cage/<module>/.
+function(cage_add_library)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(${ARG_NAME} STATIC ${ARG_SOURCES})
+  target_include_directories(${ARG_NAME} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                         PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(${ARG_NAME} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  target_compile_options(${ARG_NAME} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endfunction()
+
+# cage_add_test(NAME <target> SOURCES ... LIBS ... [LABELS ...])
+# A GoogleTest binary; every TEST becomes its own ctest entry. Tests run from the build dir
+# and get CAGE_SOURCE_DIR / CAGE_SHARED_DIR as environment variables.
+function(cage_add_test)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
+  target_compile_definitions(${ARG_NAME} PRIVATE
+    CAGE_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CAGE_SHARED_DIR="${CAGE_SHARED_DIR}"
+    CAGE_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_MODE PRE_TEST
+    PROPERTIES LABELS "${ARG_LABELS}" ENVIRONMENT "CAGE_SHARED_DIR=${CAGE_SHARED_DIR}")
+endfunction()

@@ -1,0 +1,51 @@
+// cage::embeddings::Ranker — ranks grasp candidates for a context and explains the ranking.
+//
+// The one entry point the service (api/) and `cage rank --offline` use. It resolves the
+// request against the knowledge graph (object by id, or inline description), extracts features
+// with the graph walk, scores every grasp with the Wide&Deep model, sorts by p(suitable),
+// applies the reject threshold and, when asked, builds explanation traces.
+//
+//   auto ranker = Ranker::FromModelFile(store, "model.cage");
+//   auto reply = (*ranker)->Rank(request);
+//
+// Thread safety: Rank and Explain are const and may be called concurrently, as long as the
+// store is not modified meanwhile. The store must outlive the ranker.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::embeddings {
+
+class WideDeepModel;  // model.h
+
+class Ranker {
+ public:
+  static StatusOr<std::unique_ptr<Ranker>> FromModelFile(const kg::TripleStore& store,
+                                                         const std::string& model_path);
+  static StatusOr<std::unique_ptr<Ranker>> FromModel(const kg::TripleStore& store,
+                                                     std::shared_ptr<const WideDeepModel> model);
+  ~Ranker();
+
+  // Validates the request (ValidateRankRequest plus vocabulary and object resolution) and
+  // ranks its grasps. Unknown task/state/affordance/material/object/part -> kNotFound.
+  StatusOr<RankReply> Rank(const RankRequest& request) const;
+
+  // The full trace for one grasp of the request's candidates (kNotFound if no such id).
+  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
+
+  const WideDeepModel& model() const;
+
+  class Impl;
+
+ private:
+  explicit Ranker(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cage::embeddings

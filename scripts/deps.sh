@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Installs (apt) every Debian package CAGE needs to build, test and run, skipping what is there.
+# Safe to run repeatedly; needs root (or sudo) only when something is missing.
+set -euo pipefail
+PACKAGES=(
+  build-essential cmake pkg-config git
+  libeigen3-dev libceres-dev libpcl-dev libopencv-dev
+  cyclonedds-dev cyclonedds-tools
+  libsqlite3-dev libserd-dev serdi libsord-dev
+  libcli11-dev nlohmann-json3-dev libspdlog-dev
+  libgtest-dev libgmock-dev
+  graphviz python3 python3-rdflib
+)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+echo "cage: installing missing Debian packages: ${missing[*]}" >&2
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
