@@ -1,0 +1,40 @@
+// SG14000-R import: the recoverable real part of the SG14000 semantic grasping dataset
+// (../shared/datasets/sg14000, see its README) loaded into the CAGE knowledge graph.
+//
+// Loads objects, classes, parts (from the object descriptions; class defaults via
+// cage:typicalPart for objects that list none), materials, tasks, states, the 448 contexts, the
+// 640 grasp candidates with their visual descriptors and the 8,960 labels, as ONE batch:
+// malformed rows are reported by file and line and nothing is half-imported. Importing twice
+// changes nothing (idempotent).
+#pragma once
+
+#include <string>
+
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::datasets {
+
+struct Sg14000ImportOptions {
+  // Folder with objects.csv, grasps.csv, labels.csv.
+  std::string dir;
+  // Also infer which part each grasp lies on from geometry only (never labels), stored as
+  // cage:onPart facts marked inferred (see grasp_parts.h).
+  bool assign_grasp_parts = false;
+};
+
+struct Sg14000ImportSummary {
+  size_t objects = 0, contexts = 0, grasps = 0, labels = 0;
+  size_t labels_not_suitable = 0, labels_neutral = 0, labels_suitable = 0;
+  size_t triples_added = 0, triples_unchanged = 0;
+  std::string ToString() const;
+};
+
+StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg14000ImportOptions& options);
+
+// Node naming used by the importer (all in the cage: namespace).
+std::string Sg14000ObjectNode(int object_id);                  // sg14000_obj_<id>
+std::string Sg14000GraspNode(int object_id, int grasp_idx);    // sg14000_obj_<id>_grasp_<idx>
+std::string Sg14000ContextNode(const std::string& task, int object_id, const std::string& state);
+
+}  // namespace cage::datasets
