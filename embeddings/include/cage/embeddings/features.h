@@ -1,0 +1,126 @@
+// Graph-walk features for the Wide&Deep grasp scorer.
+//
+// For a (context, grasp) pair the walk reads from the knowledge graph: the context's task,
+// state and object; the object's class; the object's parts with their affordance and material
+// (cage:hasPart, or class defaults via cage:typicalPart, see kg::ObjectParts); the part the grasp
+// lies on (cage:onPart, see kg::GraspPart) when known; and the dense visual descriptors
+// (cage:descriptor on grasp and object, cage:esf on the object) selected by FeatureOptions.
+// Every triple the walk used is recorded (asserted or inferred): it is the start of the
+// explanation trace.
+//
+// ExtractExamples walks the whole graph ONCE and returns every labelled (context, grasp) pair
+// as an ExampleSet. Training and evaluation then only select rows of it (a std::span of row
+// indices), so a protocol with many splits pays for the walk once:
+//
+//   auto set = ExtractExamples(store, {});
+//   std::vector<size_t> train = ...;          // rows of set->examples
+//   auto model = WideDeepModel::Train(*set, train, ModelOptions{});
+//
+// Categorical features are kept as strings (local names such as "pour", "handle", "ceramic";
+// "" = absent/unknown); the model builds its vocabulary from the rows it is trained on, so a
+// value missing from those rows is genuinely out-of-vocabulary for it.
+//
+// Dense vectors are stored once per object and once per grasp (ObjectFeatures::dense,
+// GraspFeatures::dense); examples point to them by index. A missing descriptor is an empty
+// vector; non-finite values are kept as they are (the model treats them as missing).
+//
+// Guarantees: deterministic order (examples sorted by context node, then grasp node); no crash
+// on malformed graphs (a label without context/grasp/value, a context without task or object is
+// reported as an error naming the node).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/status.h"
+#include "cage/kg/term.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::embeddings {
+
+// Which dense descriptors the walk collects (and hence the model uses).
+struct FeatureOptions {
+  bool grasp_descriptor = true;    // cage:descriptor on the grasp (SG14000-R: 98 base features)
+  bool object_descriptor = true;   // cage:descriptor on the object (SG14000-R: 6 shape features)
+  bool object_esf = false;         // cage:esf on the object (640-bin ESF); off by default (size)
+};
+
+// One part of an object as the model sees it.
+struct PartFeature {
+  std::string part;        // part node (compact, "cage:...") or the request's part id
+  std::string affordance;  // local name, "" = unknown
+  std::string material;    // local name, "" = unknown (own material, else the object's)
+  bool inferred = false;   // from class defaults (rule:typicalPart)
+};
+
+// Everything per object (shared by all the object's examples).
+struct ObjectFeatures {
+  std::string object;        // object node (compact) or "inline"
+  std::string object_class;  // local name, "" = unknown
+  std::string material;      // object-level material, "" = unknown
+  std::vector<PartFeature> parts;
+  // Concatenation of the selected object descriptors (descriptor, then esf). Empty = missing.
+  std::vector<float> dense;
+};
+
+// Everything per grasp candidate.
+struct GraspFeatures {
+  std::string grasp;             // grasp node (compact) or the request's candidate id
+  std::string part;              // the part it lies on ("" = unknown)
+  std::string affordance;        // that part's affordance ("" = unknown)
+  std::string material;          // that part's material ("" = unknown)
+  std::vector<float> dense;      // grasp descriptor, empty = missing
+};
+
+// One (context, grasp) pair.
+struct Example {
+  std::string context;  // context node (compact); "" for examples built from a request
+  int label = 0;        // kg::vocab::kNotSuitable (-1), kNeutral (0), kSuitable (1)
+  std::string task;     // local name
+  std::string state;    // local name, "" = no state
+  int object = -1;      // index into ExampleSet::objects
+  int grasp = -1;       // index into ExampleSet::grasps
+  std::vector<uint32_t> facts;  // indices into ExampleSet::facts, in walk order
+};
+
+// The examples of one context (for ranking and per-context metrics).
+struct ContextGroup {
+  std::string context;
+  std::string task, state;
+  int object = -1;
+  std::vector<size_t> rows;  // indices into ExampleSet::examples, grasp order
+};
+
+struct ExampleSet {
+  FeatureOptions options;
+  std::vector<Example> examples;
+  std::vector<ObjectFeatures> objects;
+  std::vector<GraspFeatures> grasps;
+  std::vector<ContextGroup> contexts;
+  // The graph facts used by the walk, de-duplicated (dense-vector literals included once).
+  std::vector<kg::Statement> facts;
+
+  size_t size() const { return examples.size(); }
+  // Convenience accessors (@pre row < size()).
+  const ObjectFeatures& object_of(size_t row) const { return objects[examples[row].object]; }
+  const GraspFeatures& grasp_of(size_t row) const { return grasps[examples[row].grasp]; }
+};
+
+// Walks the graph once and returns every labelled (context, grasp) pair (cage:Label nodes with
+// cage:context, cage:grasp, cage:label). An empty graph gives an empty set (not an error).
+StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options = {});
+
+// The features of the request's grasp candidates, one example per candidate in request order
+// (label 0). The object is resolved from the store (request.object.id) or taken inline; a grasp
+// candidate whose id names a grasp node of the store inherits its onPart and descriptor when the
+// request gives none. Unknown object / part id -> kNotFound; a descriptor in the request is
+// used as is (size checks are the model's). Call ValidateRankRequest first.
+StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
+                                         const FeatureOptions& options = {});
+
+// "pour" for "cage:pour", the full cage IRI or "pour"; other IRIs unchanged.
+std::string VocabularyName(std::string_view term);
+
+}  // namespace cage::embeddings

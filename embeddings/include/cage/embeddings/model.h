@@ -1,0 +1,184 @@
+// cage::embeddings::WideDeepModel — the semantic grasp network of CAGE.
+//
+// Scores a (context, grasp) example with softmax(wide + deep) over the three labels
+// {not suitable, neutral, suitable}:
+//   wide: a linear model over one-hot task, object class, state, grasp affordance, grasp
+//         material and the configured crosses (task x grasp affordance, ...);
+//   deep: learned embeddings of task, state, class, grasp affordance and grasp material; each
+//         part of the object encoded as relu(W [affordance emb; material emb] + b) and pooled
+//         (mean or max, order-invariant, any number of parts) into an object embedding; the
+//         standardised dense descriptors; all concatenated into an MLP (relu, dropout).
+// Trained with softmax cross-entropy and Adam (lr 1e-3, betas 0.9/0.999, eps 1e-8) on
+// mini-batches, 150 epochs by default, fully seeded: the same data, rows and options give
+// bitwise-identical weights and scores.
+//
+// The vocabulary and the standardisation statistics come from the training rows only. Each
+// categorical feature has an out-of-vocabulary entry (index 0) with its own embedding and wide
+// weight, trained by replacing features with it at rate `oov_rate`; the breakdown of a score
+// lists every OOV feature so a trace can flag it.
+//
+//   auto set = ExtractExamples(store);
+//   auto model = WideDeepModel::Train(*set, train_rows, ModelOptions{}, &summary);
+//   auto p = (*model)->Predict(*set, test_rows);      // rows x 3, columns as Label
+//   (*model)->Save("model.cage");
+//
+// Thread safety: a trained / loaded model is immutable; Predict and Explain are const and may
+// run concurrently.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "cage/embeddings/features.h"
+#include "cage/kg/status.h"
+
+namespace cage::embeddings {
+
+// Column order of every probability matrix.
+enum LabelColumn : int { kColNotSuitable = 0, kColNeutral = 1, kColSuitable = 2 };
+
+enum class Pooling { kMean, kMax };
+
+// Wide crosses (pairs of categorical features).
+enum class Cross {
+  kTaskXGraspAffordance,
+  kStateXGraspAffordance,
+  kTaskXClass,
+  kTaskXState,
+  kTaskXGraspMaterial,
+  kClassXGraspAffordance,
+};
+const char* CrossName(Cross cross);  // "task_x_grasp_affordance", ...
+
+struct ModelOptions {
+  // Features the walk collects (recorded in the model so ranking walks the same way).
+  FeatureOptions features;
+
+  // ---- Architecture ----
+  int embedding_dim = 8;          // per categorical feature
+  int part_dim = 16;              // part encoder output = pooled object embedding size
+  std::vector<int> hidden = {32, 16};  // MLP hidden layer widths (relu)
+  double dropout = 0.1;           // after every hidden layer, training only
+  Pooling pooling = Pooling::kMean;
+  std::vector<Cross> crosses = {Cross::kTaskXGraspAffordance, Cross::kStateXGraspAffordance,
+                                Cross::kTaskXClass, Cross::kTaskXState};
+
+  // ---- Ablations ----
+  bool wide_only = false;         // no deep part
+  bool deep_only = false;         // no wide part
+  bool no_state = false;          // state unused (wide, crosses and deep)
+  bool no_task = false;           // task unused (wide, crosses and deep)
+  bool no_part_pooling = false;   // no pooled part embedding in the deep input
+  bool no_dense = false;          // no dense descriptors in the deep input
+
+  // ---- Training ----
+  int epochs = 150;
+  double learning_rate = 1e-3;
+  double beta1 = 0.9, beta2 = 0.999, epsilon = 1e-8;  // Adam
+  int batch_size = 64;
+  double weight_decay = 0.0;      // L2 on weights (not biases), added to the gradient
+  double oov_rate = 0.02;         // chance a categorical feature is replaced by OOV in training
+  uint64_t seed = 1;
+
+  // Ok, or kInvalidArgument naming the bad field.
+  Status Validate() const;
+  // One line: "emb 8, parts 16 mean, hidden 32-16, dropout 0.1, crosses ..., ablation none".
+  std::string Summary() const;
+};
+
+// Sets the option named by `ablation`: "none", "wide_only", "deep_only", "no_state", "no_task",
+// "no_part_pooling", "no_dense" (also with dashes). kInvalidArgument for other names.
+Status ApplyAblation(std::string_view ablation, ModelOptions* options);
+
+struct TrainSummary {
+  size_t examples = 0;            // training rows
+  size_t parameters = 0;
+  int epochs = 0;
+  std::vector<double> epoch_loss; // mean training cross-entropy per epoch
+  double seconds = 0.0;
+  std::string ToString() const;   // multi-line report
+};
+
+// Called after every epoch (1-based) with the epoch's mean loss.
+using EpochCallback = std::function<void(int epoch, double loss)>;
+
+// One wide term: a feature (or cross) active for the example and its contribution to
+// logit(suitable) minus the mean of the other two logits.
+struct WideTerm {
+  std::string feature;  // "task=pour", "task×grasp_affordance=pour×handle"
+  double weight = 0.0;
+  bool oov = false;     // the feature's value is out of vocabulary (OOV weight used)
+};
+
+// Effect of leaving one part out of the pooling.
+struct PartEffect {
+  std::string part, affordance, material;
+  double p_suitable_without = 0.0;
+  double delta = 0.0;   // p(suitable) with all parts minus without this part
+};
+
+struct ScoreBreakdown {
+  Eigen::Vector3d probabilities = Eigen::Vector3d::Zero();  // LabelColumn order
+  Eigen::Vector3d wide_logits = Eigen::Vector3d::Zero();
+  Eigen::Vector3d deep_logits = Eigen::Vector3d::Zero();
+  std::vector<WideTerm> wide_terms;  // largest |weight| first
+  std::vector<PartEffect> parts;     // largest delta first (empty with no_part_pooling / wide_only)
+  std::vector<std::string> oov;      // "task=unscrew", ... features not in the vocabulary
+  std::vector<std::string> missing;  // "grasp descriptor", ... dense inputs replaced by the mean
+};
+
+class WideDeepModel {
+ public:
+  // Trains on `rows` of `set` (indices into set.examples; duplicates allowed). The feature
+  // options of the set are recorded in the model (options.features is overwritten by
+  // set.options). Errors: invalid options, no rows, a row out of range, inconsistent dense
+  // sizes -> kInvalidArgument.
+  static StatusOr<std::unique_ptr<WideDeepModel>> Train(const ExampleSet& set,
+                                                        std::span<const size_t> rows,
+                                                        const ModelOptions& options,
+                                                        TrainSummary* summary = nullptr,
+                                                        const EpochCallback& on_epoch = {});
+  // Trains on every example of the set.
+  static StatusOr<std::unique_ptr<WideDeepModel>> Train(const ExampleSet& set,
+                                                        const ModelOptions& options,
+                                                        TrainSummary* summary = nullptr,
+                                                        const EpochCallback& on_epoch = {});
+
+  // rows x 3 probabilities (LabelColumn order). Dense descriptors of the wrong size ->
+  // kInvalidArgument; missing or non-finite ones are replaced by the training mean.
+  StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows) const;
+  StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set) const;  // all rows
+
+  // The score of one row taken apart (wide terms, deep logits, leave-one-part-out, OOV).
+  StatusOr<ScoreBreakdown> Explain(const ExampleSet& set, size_t row, size_t max_wide_terms = 8) const;
+
+  // Versioned binary model file (magic, version, options, vocabulary, standardisation, weights,
+  // FNV-1a checksum). Load fails with kDataLoss (truncated / corrupt / checksum), kParseError
+  // (not a model file) or kFailedPrecondition (other format version), naming the file.
+  Status Save(const std::string& path) const;
+  static StatusOr<std::unique_ptr<WideDeepModel>> Load(const std::string& path);
+  std::string Serialize() const;
+  static StatusOr<std::unique_ptr<WideDeepModel>> Deserialize(std::string_view bytes);
+
+  const ModelOptions& options() const;
+  const FeatureOptions& features() const { return options().features; }
+  // True when the model's vocabulary for `field` ("task", "state", "class", "affordance",
+  // "material") contains `value` (a local name).
+  bool InVocabulary(std::string_view field, std::string_view value) const;
+  size_t parameter_count() const;
+
+  ~WideDeepModel();
+  class Impl;
+
+ private:
+  explicit WideDeepModel(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cage::embeddings
