@@ -1,13 +1,32 @@
-// In-memory part of the TripleStore: dictionary plus three ordered indexes (SPO, POS, OSP).
+// TripleStore internals.
 //
-// This first implementation keeps the indexes in std::set; persistence (SQLite) and schema
-// validation plug in at Apply(). See docs/knowledge-graph.md.
+// Memory layout (why): the store must hold ~10^6 triples in less memory than Sord and answer
+// any bound pattern with a binary search, so the three indexes are plain sorted vectors of
+// packed uint32 triples (SPO carries the provenance id, 16 bytes; POS and OSP 12 bytes each).
+// A batch is sorted and merged into each vector from the back, in place. The dictionary is a
+// vector of Terms plus an open-addressing table of ids (4 bytes a slot). Every node also
+// carries a 64-bit mask of the schema classes it belongs to, kept up to date on every write,
+// so validation needs no scan.
+//
+// Persistence: SQLite (WAL). Apply = validate in memory, then ONE SQLite transaction with the
+// new terms, provenances, inserted and deleted triples, then (only after COMMIT succeeded) the
+// in-memory merge. Dictionary ids are dense and append-only, so a rolled back batch leaves
+// nothing behind.
 #include "cage/kg/triple_store.h"
 
+#include <sqlite3.h>
+
 #include <algorithm>
+#include <bit>
+#include <cstring>
+#include <filesystem>
 #include <map>
 #include <set>
 #include <unordered_map>
+#include <unordered_set>
+
+#include "cage/kg/schema.h"
+#include "cage/kg/vocabulary.h"
 
 namespace cage::kg {
 
@@ -27,52 +46,516 @@ void Batch::Remove(Term s, Term p, Term o, SourceLocation where) {
   ops_.push_back({Op::Kind::kRemove, std::move(s), std::move(p), std::move(o), {}, std::move(where)});
 }
 
-class TripleStore::Impl {
- public:
-  using Key = std::array<TermId, 3>;
+namespace {
 
-  std::vector<Term> terms;
-  std::unordered_map<std::string, TermId> ids;
-  std::map<Key, uint32_t> spo;  // value: provenance index
-  std::set<Key> pos, osp;
-  std::vector<Provenance> provenances;
-  std::map<std::pair<uint8_t, std::string>, uint32_t> provenance_ids;
-  StoreOptions options;
+constexpr uint32_t kEmptySlot = UINT32_MAX;
+constexpr int kFormatVersion = 1;
 
-  TermId Intern(const Term& t) {
-    auto key = t.Key();
-    auto it = ids.find(key);
-    if (it != ids.end()) return it->second;
-    TermId id = static_cast<TermId>(terms.size());
-    terms.push_back(t);
-    ids.emplace(std::move(key), id);
-    return id;
+uint64_t Mix(uint64_t h) {
+  h ^= h >> 33;
+  h *= 0xff51afd7ed558ccdULL;
+  h ^= h >> 33;
+  return h;
+}
+
+uint64_t HashTerm(const Term& t) {
+  uint64_t h = static_cast<uint64_t>(t.kind()) * 0x9e3779b97f4a7c15ULL;
+  switch (t.kind()) {
+    case TermKind::kIri:
+    case TermKind::kString: return h ^ std::hash<std::string_view>()(t.text());
+    case TermKind::kInteger: return Mix(h ^ static_cast<uint64_t>(t.integer()));
+    case TermKind::kDouble: return Mix(h ^ std::bit_cast<uint64_t>(t.real()));
+    case TermKind::kFloatVector: {
+      std::string_view bytes(reinterpret_cast<const char*>(t.vector().data()), t.vector().size() * sizeof(float));
+      return h ^ std::hash<std::string_view>()(bytes);
+    }
   }
+  return h;
+}
 
-  uint32_t InternProvenance(const Provenance& p) {
-    auto key = std::make_pair(static_cast<uint8_t>(p.origin), p.source);
-    auto it = provenance_ids.find(key);
-    if (it != provenance_ids.end()) return it->second;
-    uint32_t id = static_cast<uint32_t>(provenances.size());
-    provenances.push_back(p);
-    provenance_ids.emplace(std::move(key), id);
-    return id;
+bool SameTerm(const Term& a, const Term& b) {
+  if (a.kind() != b.kind()) return false;
+  switch (a.kind()) {
+    case TermKind::kIri:
+    case TermKind::kString: return a.text() == b.text();
+    case TermKind::kInteger: return a.integer() == b.integer();
+    case TermKind::kDouble: return std::bit_cast<uint64_t>(a.real()) == std::bit_cast<uint64_t>(b.real());
+    case TermKind::kFloatVector:
+      return a.vector().size() == b.vector().size() &&
+             std::memcmp(a.vector().data(), b.vector().data(), a.vector().size() * sizeof(float)) == 0;
   }
+  return false;
+}
 
-  std::optional<TermId> Find(const Term& t) const {
-    auto it = ids.find(t.Key());
-    if (it == ids.end()) return std::nullopt;
-    return it->second;
+struct Row3 {
+  uint32_t a, b, c;
+  friend bool operator<(const Row3& x, const Row3& y) {
+    if (x.a != y.a) return x.a < y.a;
+    if (x.b != y.b) return x.b < y.b;
+    return x.c < y.c;
+  }
+  friend bool operator==(const Row3&, const Row3&) = default;
+};
+
+struct Row4 {
+  uint32_t a, b, c, prov;
+  friend bool operator<(const Row4& x, const Row4& y) {
+    if (x.a != y.a) return x.a < y.a;
+    if (x.b != y.b) return x.b < y.b;
+    return x.c < y.c;
   }
 };
+
+// Half-open range of rows whose first one (b unset) or two components equal the prefix.
+template <typename Row>
+std::pair<typename std::vector<Row>::const_iterator, typename std::vector<Row>::const_iterator> PrefixRange(
+    const std::vector<Row>& rows, uint32_t a, std::optional<uint32_t> b) {
+  auto lo = std::lower_bound(rows.begin(), rows.end(), a, [&](const Row& r, uint32_t) {
+    return r.a < a || (b && r.a == a && r.b < *b);
+  });
+  auto hi = std::upper_bound(lo, rows.end(), a, [&](uint32_t, const Row& r) {
+    return a < r.a || (b && r.a == a && *b < r.b);
+  });
+  return {lo, hi};
+}
+
+// Merges sorted `add` into sorted `rows` in place, from the back (no second copy of `rows`).
+template <typename Row>
+void MergeInto(std::vector<Row>& rows, const std::vector<Row>& add) {
+  if (add.empty()) return;
+  size_t n = rows.size();
+  rows.resize(n + add.size());
+  size_t i = n, j = add.size(), k = rows.size();
+  while (j > 0) {
+    if (i > 0 && add[j - 1] < rows[i - 1]) rows[--k] = rows[--i];
+    else rows[--k] = add[--j];
+  }
+}
+
+template <typename Row, typename Key>
+void EraseSorted(std::vector<Row>& rows, std::vector<Key> remove) {
+  if (remove.empty()) return;
+  std::sort(remove.begin(), remove.end());
+  size_t r = 0;
+  auto out = rows.begin();
+  for (auto it = rows.begin(); it != rows.end(); ++it) {
+    Key k{it->a, it->b, it->c};
+    while (r < remove.size() && remove[r] < k) ++r;
+    if (r < remove.size() && remove[r] == k) continue;
+    *out++ = *it;
+  }
+  rows.erase(out, rows.end());
+}
+
+// RAII for sqlite3_stmt.
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
+  ~Stmt() { sqlite3_finalize(stmt_); }
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  bool ok() const { return rc_ == SQLITE_OK; }
+  int rc() const { return rc_; }
+  sqlite3_stmt* get() const { return stmt_; }
+
+ private:
+  sqlite3_stmt* stmt_ = nullptr;
+  int rc_ = SQLITE_OK;
+};
+
+Status SqliteError(sqlite3* db, int rc, const std::string& path, const std::string& what) {
+  std::string msg = path + ": " + what + ": " + (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
+  if (rc == SQLITE_NOTADB || rc == SQLITE_CORRUPT)
+    return DataLossError(path + " is not a readable CAGE store (" + sqlite3_errstr(rc) +
+                         "): the file is corrupt or not a SQLite database");
+  return IoError(msg);
+}
+
+std::string Compact(const Term& t) { return t.ToCompact(); }
+
+}  // namespace
+
+class TripleStore::Impl {
+ public:
+  StoreOptions options;
+  const Schema* schema = &Schema::Builtin();  // always used for class masks
+  sqlite3* db = nullptr;
+
+  std::vector<Term> terms;
+  std::vector<uint64_t> masks;  // per term: schema classes it belongs to
+  std::vector<uint32_t> slots;  // open addressing: term ids (kEmptySlot = free)
+  std::vector<Row4> spo;        // (s, p, o, provenance id)
+  std::vector<Row3> pos, osp;   // (p, o, s), (o, s, p)
+  std::vector<Provenance> provenances;
+  std::map<std::pair<uint8_t, std::string>, uint32_t> provenance_ids;
+
+  // Per predicate id: the classes its domain / range imply (cached).
+  struct PredicateMasks { uint64_t domain = 0, range = 0; bool is_type = false; };
+  mutable std::unordered_map<TermId, PredicateMasks> predicate_masks;
+
+  ~Impl() {
+    if (db) sqlite3_close(db);
+  }
+
+  // ---- Dictionary -------------------------------------------------------------------------
+  std::optional<TermId> Find(const Term& t) const {
+    if (slots.empty()) return std::nullopt;
+    size_t mask = slots.size() - 1;
+    for (size_t i = HashTerm(t) & mask;; i = (i + 1) & mask) {
+      uint32_t id = slots[i];
+      if (id == kEmptySlot) return std::nullopt;
+      if (SameTerm(terms[id], t)) return id;
+    }
+  }
+
+  void InsertSlot(TermId id) {
+    size_t mask = slots.size() - 1;
+    size_t i = HashTerm(terms[id]) & mask;
+    while (slots[i] != kEmptySlot) i = (i + 1) & mask;
+    slots[i] = id;
+  }
+
+  void Rehash(size_t want_terms) {
+    size_t cap = 16;
+    while (cap < want_terms * 2) cap <<= 1;
+    if (cap <= slots.size()) return;
+    slots.assign(cap, kEmptySlot);
+    for (TermId id = 0; id < terms.size(); ++id) InsertSlot(id);
+  }
+
+  // Appends a term known to be absent.
+  TermId Append(Term t) {
+    TermId id = static_cast<TermId>(terms.size());
+    terms.push_back(std::move(t));
+    masks.push_back(0);
+    if (slots.size() < terms.size() * 2) Rehash(terms.size() * 2);
+    else InsertSlot(id);
+    return id;
+  }
+
+  std::optional<uint32_t> FindProvenance(const Provenance& p) const {
+    auto it = provenance_ids.find({static_cast<uint8_t>(p.origin), p.source});
+    if (it == provenance_ids.end()) return std::nullopt;
+    return it->second;
+  }
+
+  // ---- Indexes ----------------------------------------------------------------------------
+  const Row4* FindSpo(TermId s, TermId p, TermId o) const {
+    Row4 key{s, p, o, 0};
+    auto it = std::lower_bound(spo.begin(), spo.end(), key);
+    if (it == spo.end() || it->a != s || it->b != p || it->c != o) return nullptr;
+    return &*it;
+  }
+
+  size_t Count(std::optional<TermId> s, std::optional<TermId> p, std::optional<TermId> o) const {
+    if (s && p && o) return FindSpo(*s, *p, *o) ? 1 : 0;
+    if (s && o) { auto [lo, hi] = PrefixRange(osp, *o, *s); return hi - lo; }
+    if (s) { auto [lo, hi] = PrefixRange(spo, *s, p); return hi - lo; }
+    if (p) { auto [lo, hi] = PrefixRange(pos, *p, o); return hi - lo; }
+    if (o) { auto [lo, hi] = PrefixRange(osp, *o, std::nullopt); return hi - lo; }
+    return spo.size();
+  }
+
+  // ---- Class masks ------------------------------------------------------------------------
+  const PredicateMasks& MasksOf(TermId p) const {
+    auto it = predicate_masks.find(p);
+    if (it != predicate_masks.end()) return it->second;
+    PredicateMasks m;
+    const Term& t = terms[p];
+    if (t.is_iri()) {
+      if (t.text() == vocab::kRdfType) m.is_type = true;
+      else if (const auto* rule = schema->predicate(t.text())) {
+        if (rule->domain) m.domain = schema->ClassMask(*rule->domain);
+        if (rule->range_kind == Schema::PredicateRule::Range::kClass) m.range = schema->ClassMask(rule->range);
+      }
+    }
+    return predicate_masks.emplace(p, m).first->second;
+  }
+
+  uint64_t TypeMask(const Term& cls) const { return cls.is_iri() ? schema->ClassMask(cls.text()) : 0; }
+
+  void AddMasks(TermId s, TermId p, TermId o) {
+    const PredicateMasks& m = MasksOf(p);
+    masks[s] |= m.domain;
+    masks[o] |= m.range;
+    if (m.is_type) masks[s] |= TypeMask(terms[o]);
+  }
+
+  void RecomputeMask(TermId id) {
+    uint64_t mask = 0;
+    auto [lo, hi] = PrefixRange(spo, id, std::nullopt);
+    for (auto it = lo; it != hi; ++it) {
+      const PredicateMasks& m = MasksOf(it->b);
+      mask |= m.domain;
+      if (m.is_type) mask |= TypeMask(terms[it->c]);
+    }
+    auto [lo2, hi2] = PrefixRange(osp, id, std::nullopt);
+    for (auto it = lo2; it != hi2; ++it) mask |= MasksOf(it->c).range;
+    masks[id] = mask;
+  }
+
+  void RebuildDerived() {
+    pos.clear();
+    osp.clear();
+    pos.reserve(spo.size());
+    osp.reserve(spo.size());
+    for (const Row4& r : spo) {
+      pos.push_back({r.b, r.c, r.a});
+      osp.push_back({r.c, r.a, r.b});
+    }
+    std::sort(pos.begin(), pos.end());
+    std::sort(osp.begin(), osp.end());
+    std::fill(masks.begin(), masks.end(), 0);
+    // POS is grouped by predicate: one mask lookup per predicate run.
+    for (size_t i = 0; i < pos.size();) {
+      const PredicateMasks m = MasksOf(pos[i].a);
+      size_t j = i;
+      for (; j < pos.size() && pos[j].a == pos[i].a; ++j) {
+        masks[pos[j].c] |= m.domain;
+        masks[pos[j].b] |= m.range;
+        if (m.is_type) masks[pos[j].c] |= TypeMask(terms[pos[j].b]);
+      }
+      i = j;
+    }
+  }
+
+  // ---- SQLite -----------------------------------------------------------------------------
+  Status Exec(const char* sql, const std::string& what) {
+    char* err = nullptr;
+    int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err);
+    if (err) sqlite3_free(err);
+    if (rc != SQLITE_OK) return SqliteError(db, rc, options.path, what);
+    return Status::Ok();
+  }
+
+  Status OpenDatabase();
+  Status LoadAll();
+  Status Persist(const std::vector<Term>& new_terms, const std::vector<Provenance>& new_provs,
+                 const std::vector<Row4>& added, const std::vector<Row3>& removed);
+};
+
+Status TripleStore::Impl::OpenDatabase() {
+  const std::string& path = options.path;
+  std::error_code ec;
+  const bool exists = std::filesystem::exists(path, ec);
+  if (options.read_only && !exists)
+    return NotFoundError("store file " + path + " does not exist (create it with `cage graph import --store " + path + " ...`)");
+  if (exists && std::filesystem::is_directory(path, ec)) return IoError(path + " is a directory, not a store file");
+  int flags = options.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+  int rc = sqlite3_open_v2(path.c_str(), &db, flags | SQLITE_OPEN_NOMUTEX, nullptr);
+  if (rc != SQLITE_OK) return SqliteError(db, rc, path, "cannot open");
+  sqlite3_busy_timeout(db, 5000);
+
+  // The first read tells a SQLite file from anything else.
+  int tables = 0, cage_meta = 0;
+  {
+    Stmt q(db, "SELECT name FROM sqlite_master WHERE type='table'");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read the schema");
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      ++tables;
+      if (std::string_view(reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0))) == "cage_meta") cage_meta = 1;
+    }
+    if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read the schema");
+  }
+  if (tables > 0 && !cage_meta)
+    return DataLossError(path + " is a SQLite database but not a CAGE store (no cage_meta table)");
+  if (!cage_meta) {
+    if (options.read_only) return DataLossError(path + " is empty, not a CAGE store");
+    CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
+    CAGE_RETURN_IF_ERROR(Exec(
+        "BEGIN IMMEDIATE;"
+        "CREATE TABLE cage_meta(key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;"
+        "INSERT INTO cage_meta VALUES('format', 'cage-kg'), ('version', '1');"
+        "CREATE TABLE terms(id INTEGER PRIMARY KEY, kind INTEGER NOT NULL, value);"
+        "CREATE TABLE provenances(id INTEGER PRIMARY KEY, origin INTEGER NOT NULL, source TEXT NOT NULL);"
+        "CREATE TABLE triples(s INTEGER NOT NULL, p INTEGER NOT NULL, o INTEGER NOT NULL,"
+        " prov INTEGER NOT NULL, PRIMARY KEY(s, p, o)) WITHOUT ROWID;"
+        "COMMIT;",
+        "cannot create the store tables"));
+  } else {
+    Stmt q(db, "SELECT value FROM cage_meta WHERE key='version'");
+    if (!q.ok() || sqlite3_step(q.get()) != SQLITE_ROW)
+      return DataLossError(path + ": cage_meta has no version: not a CAGE store");
+    int version = sqlite3_column_int(q.get(), 0);
+    if (version != kFormatVersion)
+      return FailedPreconditionError(path + ": store format version " + std::to_string(version) +
+                                     ", this build reads version " + std::to_string(kFormatVersion));
+    if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
+  }
+  // NORMAL in WAL mode: a committed transaction survives a process crash (kill -9); only an
+  // OS crash / power loss may lose the last commits (never corrupt the file).
+  if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA synchronous=NORMAL", "cannot set synchronous"));
+  return LoadAll();
+}
+
+Status TripleStore::Impl::LoadAll() {
+  const std::string& path = options.path;
+  int rc;
+  size_t n_terms = 0, n_triples = 0;
+  {
+    Stmt q(db, "SELECT (SELECT count(*) FROM terms), (SELECT count(*) FROM triples)");
+    if (!q.ok() || (rc = sqlite3_step(q.get())) != SQLITE_ROW) return SqliteError(db, q.rc(), path, "cannot count rows");
+    n_terms = static_cast<size_t>(sqlite3_column_int64(q.get(), 0));
+    n_triples = static_cast<size_t>(sqlite3_column_int64(q.get(), 1));
+  }
+  terms.reserve(n_terms);
+  masks.reserve(n_terms);
+  {
+    Stmt q(db, "SELECT id, kind, value FROM terms ORDER BY id");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read terms");
+    sqlite3_stmt* st = q.get();
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+      const int64_t id = sqlite3_column_int64(st, 0);
+      if (id != static_cast<int64_t>(terms.size()))
+        return DataLossError(path + ": term ids are not dense (missing id " + std::to_string(terms.size()) + ")");
+      const int kind = sqlite3_column_int(st, 1);
+      auto text = [&] {
+        const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(st, 2));
+        return std::string(p ? p : "", static_cast<size_t>(sqlite3_column_bytes(st, 2)));
+      };
+      switch (static_cast<TermKind>(kind)) {
+        case TermKind::kIri: terms.push_back(Term::Iri(text())); break;
+        case TermKind::kString: terms.push_back(Term::String(text())); break;
+        case TermKind::kInteger: terms.push_back(Term::Integer(sqlite3_column_int64(st, 2))); break;
+        case TermKind::kDouble: terms.push_back(Term::Double(sqlite3_column_double(st, 2))); break;
+        case TermKind::kFloatVector: {
+          const void* blob = sqlite3_column_blob(st, 2);
+          const size_t bytes = static_cast<size_t>(sqlite3_column_bytes(st, 2));
+          if (bytes % sizeof(float)) return DataLossError(path + ": float vector term " + std::to_string(id) + " is truncated");
+          std::vector<float> v(bytes / sizeof(float));
+          if (bytes) std::memcpy(v.data(), blob, bytes);
+          terms.push_back(Term::FloatVector(std::move(v)));
+          break;
+        }
+        default: return DataLossError(path + ": term " + std::to_string(id) + " has unknown kind " + std::to_string(kind));
+      }
+    }
+    if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read terms");
+  }
+  masks.assign(terms.size(), 0);
+  Rehash(terms.size() + 1);
+  {
+    Stmt q(db, "SELECT id, origin, source FROM provenances ORDER BY id");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read provenances");
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      if (sqlite3_column_int64(q.get(), 0) != static_cast<int64_t>(provenances.size()))
+        return DataLossError(path + ": provenance ids are not dense");
+      const auto* src = reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 2));
+      Provenance p{sqlite3_column_int(q.get(), 1) ? Origin::kInferred : Origin::kAsserted, src ? src : ""};
+      provenance_ids[{static_cast<uint8_t>(p.origin), p.source}] = static_cast<uint32_t>(provenances.size());
+      provenances.push_back(std::move(p));
+    }
+    if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read provenances");
+  }
+  spo.reserve(n_triples);
+  {
+    // WITHOUT ROWID: rows come in primary-key (s, p, o) order, i.e. already SPO-sorted.
+    Stmt q(db, "SELECT s, p, o, prov FROM triples");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read triples");
+    sqlite3_stmt* st = q.get();
+    const int64_t nt = static_cast<int64_t>(terms.size()), np = static_cast<int64_t>(provenances.size());
+    bool sorted = true;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
+      int64_t s = sqlite3_column_int64(st, 0), p = sqlite3_column_int64(st, 1), o = sqlite3_column_int64(st, 2),
+              pr = sqlite3_column_int64(st, 3);
+      if (s < 0 || p < 0 || o < 0 || s >= nt || p >= nt || o >= nt || pr < 0 || pr >= np)
+        return DataLossError(path + ": a triple refers to a missing term or provenance");
+      Row4 r{static_cast<uint32_t>(s), static_cast<uint32_t>(p), static_cast<uint32_t>(o), static_cast<uint32_t>(pr)};
+      if (!spo.empty() && !(spo.back() < r)) sorted = false;
+      spo.push_back(r);
+    }
+    if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read triples");
+    if (!sorted) std::sort(spo.begin(), spo.end());
+  }
+  RebuildDerived();
+  return Status::Ok();
+}
+
+Status TripleStore::Impl::Persist(const std::vector<Term>& new_terms, const std::vector<Provenance>& new_provs,
+                                  const std::vector<Row4>& added, const std::vector<Row3>& removed) {
+  const std::string& path = options.path;
+  CAGE_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE", "cannot begin a transaction"));
+  auto fail = [&](int rc, const char* what) {
+    Status s = SqliteError(db, rc, path, what);
+    sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+    return s;
+  };
+  {
+    Stmt ins(db, "INSERT INTO terms(id, kind, value) VALUES(?, ?, ?)");
+    if (!ins.ok()) return fail(ins.rc(), "cannot prepare");
+    TermId id = static_cast<TermId>(terms.size());
+    for (const Term& t : new_terms) {
+      sqlite3_stmt* st = ins.get();
+      sqlite3_bind_int64(st, 1, id++);
+      sqlite3_bind_int(st, 2, static_cast<int>(t.kind()));
+      switch (t.kind()) {
+        case TermKind::kIri:
+        case TermKind::kString: sqlite3_bind_text(st, 3, t.text().data(), static_cast<int>(t.text().size()), SQLITE_STATIC); break;
+        case TermKind::kInteger: sqlite3_bind_int64(st, 3, t.integer()); break;
+        case TermKind::kDouble: sqlite3_bind_double(st, 3, t.real()); break;
+        case TermKind::kFloatVector:
+          sqlite3_bind_blob(st, 3, t.vector().data(), static_cast<int>(t.vector().size() * sizeof(float)), SQLITE_STATIC);
+          break;
+      }
+      int rc = sqlite3_step(st);
+      if (rc != SQLITE_DONE) return fail(rc, "cannot write a term");
+      sqlite3_reset(st);
+    }
+  }
+  {
+    Stmt ins(db, "INSERT INTO provenances(id, origin, source) VALUES(?, ?, ?)");
+    if (!ins.ok()) return fail(ins.rc(), "cannot prepare");
+    uint32_t id = static_cast<uint32_t>(provenances.size());
+    for (const Provenance& p : new_provs) {
+      sqlite3_bind_int64(ins.get(), 1, id++);
+      sqlite3_bind_int(ins.get(), 2, static_cast<int>(p.origin));
+      sqlite3_bind_text(ins.get(), 3, p.source.data(), static_cast<int>(p.source.size()), SQLITE_STATIC);
+      int rc = sqlite3_step(ins.get());
+      if (rc != SQLITE_DONE) return fail(rc, "cannot write a provenance");
+      sqlite3_reset(ins.get());
+    }
+  }
+  {
+    Stmt ins(db, "INSERT INTO triples(s, p, o, prov) VALUES(?, ?, ?, ?)");
+    if (!ins.ok()) return fail(ins.rc(), "cannot prepare");
+    for (const Row4& r : added) {
+      sqlite3_bind_int64(ins.get(), 1, r.a);
+      sqlite3_bind_int64(ins.get(), 2, r.b);
+      sqlite3_bind_int64(ins.get(), 3, r.c);
+      sqlite3_bind_int64(ins.get(), 4, r.prov);
+      int rc = sqlite3_step(ins.get());
+      if (rc != SQLITE_DONE) return fail(rc, "cannot write a triple");
+      sqlite3_reset(ins.get());
+    }
+  }
+  if (!removed.empty()) {
+    Stmt del(db, "DELETE FROM triples WHERE s = ? AND p = ? AND o = ?");
+    if (!del.ok()) return fail(del.rc(), "cannot prepare");
+    for (const Row3& r : removed) {
+      sqlite3_bind_int64(del.get(), 1, r.a);
+      sqlite3_bind_int64(del.get(), 2, r.b);
+      sqlite3_bind_int64(del.get(), 3, r.c);
+      int rc = sqlite3_step(del.get());
+      if (rc != SQLITE_DONE) return fail(rc, "cannot delete a triple");
+      sqlite3_reset(del.get());
+    }
+  }
+  int rc = sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) return fail(rc, "cannot commit");
+  return Status::Ok();
+}
 
 TripleStore::TripleStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 TripleStore::~TripleStore() = default;
 
 StatusOr<std::unique_ptr<TripleStore>> TripleStore::Open(const StoreOptions& options) {
-  if (!options.path.empty()) return FailedPreconditionError("SQLite persistence is not built yet");
   auto impl = std::make_unique<Impl>();
   impl->options = options;
+  if (!options.path.empty()) {
+    CAGE_RETURN_IF_ERROR(impl->OpenDatabase());
+  } else if (options.read_only) {
+    return InvalidArgumentError("a read-only store needs a path");
+  }
   return std::unique_ptr<TripleStore>(new TripleStore(std::move(impl)));
 }
 
@@ -82,30 +565,342 @@ std::unique_ptr<TripleStore> TripleStore::InMemory(bool validate) {
   return std::move(Open(options)).value();
 }
 
+// ---- Apply: resolve, net effect, validate, persist, merge ----------------------------------
+
+namespace {
+
+struct TermPtrHash {
+  size_t operator()(const Term* t) const { return HashTerm(*t); }
+};
+struct TermPtrEq {
+  bool operator()(const Term* a, const Term* b) const { return SameTerm(*a, *b); }
+};
+
+struct TripleKey {
+  uint32_t s, p, o;
+  friend bool operator==(const TripleKey&, const TripleKey&) = default;
+};
+struct TripleKeyHash {
+  size_t operator()(const TripleKey& k) const {
+    return Mix((uint64_t{k.s} << 32 | k.p) ^ Mix(k.o + 0x9e3779b97f4a7c15ULL));
+  }
+};
+
+struct Delta {
+  bool added = false;  // else removed
+  size_t op = 0;       // the op that caused it
+};
+
+}  // namespace
+
 Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
+  Impl& m = *impl_;
+  if (m.options.read_only) return FailedPreconditionError("store " + m.options.path + " is open read-only");
+  const auto& ops = batch.ops();
+  const bool validate = m.options.validate;
+  const Schema& schema = *m.schema;
+
+  // 1. Resolve terms: existing ids, or provisional ids after the current dictionary.
+  std::unordered_map<const Term*, TermId, TermPtrHash, TermPtrEq> fresh;
+  std::vector<const Term*> fresh_order;
+  const TermId base = static_cast<TermId>(m.terms.size());
+  auto resolve = [&](const Term& t) -> TermId {
+    if (auto id = m.Find(t)) return *id;
+    auto [it, inserted] = fresh.emplace(&t, base + static_cast<TermId>(fresh_order.size()));
+    if (inserted) fresh_order.push_back(&t);
+    return it->second;
+  };
+  auto term_of = [&](TermId id) -> const Term& { return id < base ? m.terms[id] : *fresh_order[id - base]; };
+  std::vector<TripleKey> enc(ops.size());
+  for (size_t i = 0; i < ops.size(); ++i) {
+    const auto& op = ops[i];
+    if (op.kind == Batch::Op::Kind::kRemove) {  // removals never create terms
+      auto s = m.Find(op.s), p = m.Find(op.p), o = m.Find(op.o);
+      enc[i] = (s && p && o) ? TripleKey{*s, *p, *o} : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
+      continue;
+    }
+    enc[i] = {resolve(op.s), resolve(op.p), resolve(op.o)};
+  }
+  auto in_store = [&](const TripleKey& k) { return k.s < base && k.p < base && k.o < base && m.FindSpo(k.s, k.p, k.o); };
+
+  // 2. Net effect, in op order.
   ApplySummary local;
-  for (const auto& op : batch.ops()) {
-    if (op.kind == Batch::Op::Kind::kAdd) {
-      Impl::Key k{impl_->Intern(op.s), impl_->Intern(op.p), impl_->Intern(op.o)};
-      auto [it, inserted] = impl_->spo.emplace(k, 0);
-      if (!inserted) { ++local.unchanged; continue; }
-      it->second = impl_->InternProvenance(op.provenance);
-      impl_->pos.insert({k[1], k[2], k[0]});
-      impl_->osp.insert({k[2], k[0], k[1]});
-      ++local.added;
+  std::unordered_map<TripleKey, Delta, TripleKeyHash> delta;
+  std::vector<TripleKey> delta_order;
+  for (size_t i = 0; i < ops.size(); ++i) {
+    const TripleKey& k = enc[i];
+    auto it = delta.find(k);
+    if (ops[i].kind == Batch::Op::Kind::kAdd) {
+      if (it != delta.end()) {
+        if (!it->second.added) delta.erase(it);  // removed then re-added: net unchanged
+        ++local.unchanged;
+      } else if (in_store(k)) {
+        ++local.unchanged;
+      } else {
+        delta.emplace(k, Delta{true, i});
+        delta_order.push_back(k);
+      }
     } else {
-      auto s = impl_->Find(op.s), p = impl_->Find(op.p), o = impl_->Find(op.o);
-      if (!s || !p || !o) continue;
-      if (impl_->spo.erase({*s, *p, *o})) {
-        impl_->pos.erase({*p, *o, *s});
-        impl_->osp.erase({*o, *s, *p});
-        ++local.removed;
+      if (k.s == UINT32_MAX) continue;
+      if (it != delta.end()) {
+        if (it->second.added) delta.erase(it);
+      } else if (in_store(k)) {
+        delta.emplace(k, Delta{false, i});
+        delta_order.push_back(k);
       }
     }
   }
+
+  // 3. Validation.
+  if (validate) {
+    auto fail = [&](size_t i, const std::string& reason) {
+      return SchemaViolationError(ops[i].where.ToString() + ": " + reason);
+    };
+    auto class_list = [&](uint64_t mask) {
+      std::string out;
+      for (const auto& c : schema.ClassesIn(mask)) out += (out.empty() ? "" : ", ") + Term::Iri(c).ToCompact();
+      return out;
+    };
+    auto suggestion = [&](const std::string& iri) {
+      auto s = schema.Suggest(iri);
+      return s ? " (did you mean " + Term::Iri(*s).ToCompact() + "?)" : std::string();
+    };
+    // Static rules of each added statement.
+    for (size_t i = 0; i < ops.size(); ++i) {
+      const auto& op = ops[i];
+      if (op.kind != Batch::Op::Kind::kAdd) continue;
+      if (!op.s.is_iri()) return fail(i, "subject must be an IRI, got the literal " + Compact(op.s));
+      if (op.s.text().empty() || !op.p.is_iri() || op.p.text().empty())
+        return fail(i, "subject and predicate must be non-empty IRIs");
+      const std::string& p = op.p.text();
+      if (p == vocab::kRdfType) {
+        if (!op.o.is_iri()) return fail(i, "rdf:type needs a class IRI, got the literal " + Compact(op.o));
+        if (op.o.text().rfind(vocab::kNamespace, 0) == 0 && !schema.class_rule(op.o.text()))
+          return fail(i, "unknown class " + Compact(op.o) + suggestion(op.o.text()));
+        continue;
+      }
+      if (p.rfind(vocab::kNamespace, 0) != 0) continue;  // other vocabularies: open world
+      const auto* rule = schema.predicate(p);
+      if (!rule) {
+        if (schema.IsAnnotation(p)) return fail(i, Compact(op.p) + " is a schema annotation, not a data predicate");
+        return fail(i, "unknown predicate " + Compact(op.p) + suggestion(p));
+      }
+      using Range = Schema::PredicateRule::Range;
+      if (rule->range_kind == Range::kClass && !op.o.is_iri())
+        return fail(i, Compact(op.p) + " needs an IRI object (a " + Term::Iri(rule->range).ToCompact() +
+                           "), got the literal " + Compact(op.o));
+      if (rule->range_kind == Range::kLiteral) {
+        if (op.o.kind() != rule->literal_kind)
+          return fail(i, Compact(op.p) + " needs a " + Term::Iri(rule->range).ToCompact() + " literal, got " +
+                             (op.o.is_iri() ? "the IRI " : std::string("the ") + TermKindName(op.o.kind()) + " ") +
+                             Compact(op.o));
+        if ((op.o.kind() == TermKind::kInteger || op.o.kind() == TermKind::kDouble) &&
+            ((rule->min_value && op.o.real() < *rule->min_value) || (rule->max_value && op.o.real() > *rule->max_value))) {
+          std::string range = "[" + (rule->min_value ? Term::Double(*rule->min_value).Lexical() : "-inf") + ", " +
+                              (rule->max_value ? Term::Double(*rule->max_value).Lexical() : "inf") + "]";
+          return fail(i, Compact(op.p) + " value " + op.o.Lexical() + " is outside " + range);
+        }
+        if (op.o.kind() == TermKind::kFloatVector && rule->vector_length && op.o.vector().size() != *rule->vector_length)
+          return fail(i, Compact(op.p) + " needs " + std::to_string(*rule->vector_length) + " elements, got " +
+                             std::to_string(op.o.vector().size()));
+      }
+    }
+
+    // Class membership: exclusive classes, in op order so the message names the culprit.
+    const uint64_t exclusive = schema.exclusive_mask();
+    std::unordered_map<TermId, uint64_t> node_mask;
+    std::unordered_map<TermId, size_t> first_op;  // node -> first op touching it
+    auto mask_of = [&](TermId id) -> uint64_t& {
+      auto it = node_mask.find(id);
+      if (it != node_mask.end()) return it->second;
+      return node_mask.emplace(id, id < base ? m.masks[id] : 0).first->second;
+    };
+    auto pred_masks = [&](TermId p) -> Impl::PredicateMasks {
+      if (p < base) return m.MasksOf(p);
+      Impl::PredicateMasks pm;
+      const Term& t = term_of(p);
+      if (t.text() == vocab::kRdfType) pm.is_type = true;
+      else if (const auto* rule = schema.predicate(t.text())) {
+        if (rule->domain) pm.domain = schema.ClassMask(*rule->domain);
+        if (rule->range_kind == Schema::PredicateRule::Range::kClass) pm.range = schema.ClassMask(rule->range);
+      }
+      return pm;
+    };
+    auto add_class = [&](size_t i, TermId node, uint64_t add, const std::string& because) -> Status {
+      uint64_t& mask = mask_of(node);
+      uint64_t next = mask | add;
+      if (std::popcount(next & exclusive) > 1) {
+        return fail(i, Compact(term_of(node)) + " would be a " + class_list(add & exclusive) + " (" + because +
+                           ") but it is already a " + class_list(mask & exclusive) +
+                           "; these classes are exclusive (cage:exclusive)");
+      }
+      mask = next;
+      return Status::Ok();
+    };
+    for (const TripleKey& k : delta_order) {
+      auto d = delta.find(k);
+      if (d == delta.end()) continue;
+      size_t i = d->second.op;
+      first_op.emplace(k.s, i);
+      if (!d->second.added) continue;
+      first_op.emplace(k.o, i);
+      const auto pm = pred_masks(k.p);
+      const std::string pc = Compact(term_of(k.p));
+      if (pm.domain) CAGE_RETURN_IF_ERROR(add_class(i, k.s, pm.domain, "subject of " + pc + ", rdfs:domain"));
+      if (pm.range) CAGE_RETURN_IF_ERROR(add_class(i, k.o, pm.range, "object of " + pc + ", rdfs:range"));
+      if (pm.is_type && term_of(k.o).is_iri())
+        CAGE_RETURN_IF_ERROR(add_class(i, k.s, schema.ClassMask(term_of(k.o).text()), "rdf:type"));
+    }
+
+    // Cardinalities over the final state.
+    std::map<std::pair<TermId, TermId>, long> change;  // (s, p) -> +added -removed
+    for (const TripleKey& k : delta_order) {
+      auto d = delta.find(k);
+      if (d != delta.end()) change[{k.s, k.p}] += d->second.added ? 1 : -1;
+    }
+    auto final_count = [&](TermId s, TermId p) -> long {
+      long n = (s < base && p < base) ? static_cast<long>(m.Count(s, p, std::nullopt)) : 0;
+      auto it = change.find({s, p});
+      return n + (it == change.end() ? 0 : it->second);
+    };
+    for (const auto& [sp, delta_n] : change) {
+      if (delta_n <= 0) continue;
+      const Term& p = term_of(sp.second);
+      const auto* rule = p.is_iri() ? schema.predicate(p.text()) : nullptr;
+      if (!rule || !rule->max_cardinality) continue;
+      long n = final_count(sp.first, sp.second);
+      if (n > *rule->max_cardinality) {
+        // Name the values: the stored ones and the batch's.
+        std::vector<std::string> values;
+        if (sp.first < base && sp.second < base)
+          for (auto [lo, hi] = PrefixRange(m.spo, sp.first, sp.second); lo != hi && values.size() < 4; ++lo)
+            values.push_back(Compact(m.terms[lo->c]));
+        size_t culprit = 0;
+        for (const TripleKey& k : delta_order) {
+          auto d = delta.find(k);
+          if (d == delta.end() || !d->second.added || k.s != sp.first || k.p != sp.second) continue;
+          if (values.size() < 4) values.push_back(Compact(term_of(k.o)));
+          culprit = std::max(culprit, d->second.op);
+        }
+        std::string list;
+        for (const auto& v : values) list += (list.empty() ? "" : ", ") + v;
+        return fail(culprit, Compact(term_of(sp.first)) + " would have " + std::to_string(n) + " values of " +
+                                 Compact(p) + " (" + list + "); at most " + std::to_string(*rule->max_cardinality) +
+                                 " allowed (cage:maxCardinality)");
+      }
+    }
+    // Minimum cardinalities for every touched node whose classes require them.
+    std::vector<const Schema::PredicateRule*> min_rules;
+    for (const auto& rule : schema.predicates())
+      if (rule.min_cardinality && *rule.min_cardinality > 0) min_rules.push_back(&rule);
+    if (!min_rules.empty()) {
+      std::vector<std::pair<size_t, TermId>> touched;
+      for (const auto& [node, i] : first_op) touched.push_back({i, node});
+      std::sort(touched.begin(), touched.end());
+      for (const auto& [i, node] : touched) {
+        const uint64_t mask = mask_of(node);
+        for (const auto* rule : min_rules) {
+          if (!(mask & schema.ClassMask(*rule->domain))) continue;
+          const Term pt = Term::Iri(rule->iri);
+          TermId pid;
+          if (auto id = m.Find(pt)) pid = *id;
+          else if (auto f = fresh.find(&pt); f != fresh.end()) pid = f->second;
+          else pid = UINT32_MAX;
+          long n = pid == UINT32_MAX ? 0 : final_count(node, pid);
+          if (n < *rule->min_cardinality)
+            return fail(i, Compact(term_of(node)) + " is a " + Term::Iri(*rule->domain).ToCompact() + " but has " +
+                               std::to_string(n) + " values of " + pt.ToCompact() + "; at least " +
+                               std::to_string(*rule->min_cardinality) + " required (cage:minCardinality)");
+        }
+      }
+    }
+  }
+
+  // 4. Persist, then 5. merge into memory.
+  std::vector<Provenance> new_provs;
+  std::map<std::pair<uint8_t, std::string>, uint32_t> new_prov_ids;
+  std::vector<Row4> added;
+  std::vector<Row3> removed;
+  for (const TripleKey& k : delta_order) {
+    auto d = delta.find(k);
+    if (d == delta.end()) continue;
+    if (!d->second.added) {
+      removed.push_back({k.s, k.p, k.o});
+      continue;
+    }
+    const Provenance& p = ops[d->second.op].provenance;
+    uint32_t prov;
+    if (auto id = m.FindProvenance(p)) {
+      prov = *id;
+    } else {
+      auto key = std::make_pair(static_cast<uint8_t>(p.origin), p.source);
+      auto it = new_prov_ids.find(key);
+      if (it == new_prov_ids.end()) {
+        it = new_prov_ids.emplace(key, static_cast<uint32_t>(m.provenances.size() + new_provs.size())).first;
+        new_provs.push_back(p);
+      }
+      prov = it->second;
+    }
+    added.push_back({k.s, k.p, k.o, prov});
+  }
+  // Only terms used by a surviving addition are kept (ids stay dense: renumber the fresh ones).
+  std::vector<TermId> renumber(fresh_order.size(), UINT32_MAX);
+  std::vector<Term> new_terms;
+  auto keep = [&](uint32_t& id) {
+    if (id < base) return;
+    uint32_t& r = renumber[id - base];
+    if (r == UINT32_MAX) {
+      r = base + static_cast<TermId>(new_terms.size());
+      new_terms.push_back(*fresh_order[id - base]);
+    }
+    id = r;
+  };
+  for (Row4& r : added) { keep(r.a); keep(r.b); keep(r.c); }
+
+  if (m.db && (!added.empty() || !removed.empty()))
+    CAGE_RETURN_IF_ERROR(m.Persist(new_terms, new_provs, added, removed));
+
+  for (Term& t : new_terms) m.Append(std::move(t));
+  for (Provenance& p : new_provs) {
+    m.provenance_ids[{static_cast<uint8_t>(p.origin), p.source}] = static_cast<uint32_t>(m.provenances.size());
+    m.provenances.push_back(std::move(p));
+  }
+  if (!removed.empty()) {
+    std::vector<Row3> rpos, rosp;
+    for (const Row3& r : removed) {
+      rpos.push_back({r.b, r.c, r.a});
+      rosp.push_back({r.c, r.a, r.b});
+    }
+    EraseSorted(m.spo, removed);
+    EraseSorted(m.pos, rpos);
+    EraseSorted(m.osp, rosp);
+    std::set<TermId> affected;
+    for (const Row3& r : removed) { affected.insert(r.a); affected.insert(r.c); }
+    for (TermId id : affected) m.RecomputeMask(id);
+  }
+  if (!added.empty()) {
+    std::vector<Row3> apos, aosp;
+    apos.reserve(added.size());
+    aosp.reserve(added.size());
+    for (const Row4& r : added) {
+      apos.push_back({r.b, r.c, r.a});
+      aosp.push_back({r.c, r.a, r.b});
+      m.AddMasks(r.a, r.b, r.c);
+    }
+    std::sort(added.begin(), added.end());
+    std::sort(apos.begin(), apos.end());
+    std::sort(aosp.begin(), aosp.end());
+    MergeInto(m.spo, added);
+    MergeInto(m.pos, apos);
+    MergeInto(m.osp, aosp);
+  }
+  local.added = added.size();
+  local.removed = removed.size();
   if (summary) *summary = local;
   return Status::Ok();
 }
+
+// ---- Reads ----------------------------------------------------------------------------------
 
 std::optional<TermId> TripleStore::Lookup(const Term& term) const { return impl_->Find(term); }
 const Term& TripleStore::term(TermId id) const { return impl_->terms.at(id); }
@@ -114,55 +909,48 @@ size_t TripleStore::size() const { return impl_->spo.size(); }
 
 bool TripleStore::Contains(const Term& s, const Term& p, const Term& o) const {
   auto si = Lookup(s), pi = Lookup(p), oi = Lookup(o);
-  return si && pi && oi && impl_->spo.count({*si, *pi, *oi});
+  return si && pi && oi && impl_->FindSpo(*si, *pi, *oi);
 }
 
-namespace {
-// Visits keys of `index` with prefix (a) or (a, b).
-template <typename Index, typename F>
-bool ScanPrefix(const Index& index, TermId a, std::optional<TermId> b, F&& f) {
-  std::array<TermId, 3> lo{a, b ? *b : 0, 0};
-  for (auto it = index.lower_bound(lo); it != index.end(); ++it) {
-    const auto& k = [&]() -> const std::array<TermId, 3>& {
-      if constexpr (requires { it->first; }) return it->first; else return *it;
-    }();
-    if (k[0] != a || (b && k[1] != *b)) break;
-    if (!f(k)) return false;
-  }
-  return true;
+size_t TripleStore::Count(std::optional<TermId> s, std::optional<TermId> p, std::optional<TermId> o) const {
+  return impl_->Count(s, p, o);
 }
-}  // namespace
 
 void TripleStore::Match(std::optional<TermId> s, std::optional<TermId> p, std::optional<TermId> o,
                         const std::function<bool(const EncodedTriple&)>& visit) const {
   const Impl& m = *impl_;
   if (s && p && o) {
-    if (m.spo.count({*s, *p, *o})) visit({*s, *p, *o});
+    if (m.FindSpo(*s, *p, *o)) visit({*s, *p, *o});
+    return;
+  }
+  if (s && o) {  // (s ? o) via OSP prefix (o, s)
+    for (auto [lo, hi] = PrefixRange(m.osp, *o, *s); lo != hi; ++lo)
+      if (!visit({lo->b, lo->c, lo->a})) return;
     return;
   }
   if (s) {
-    if (o && !p) {  // (s ? o) via OSP prefix (o, s)
-      ScanPrefix(m.osp, *o, s, [&](const auto& k) { return visit({k[1], k[2], k[0]}); });
-      return;
-    }
-    ScanPrefix(m.spo, *s, p, [&](const auto& k) { return visit({k[0], k[1], k[2]}); });
+    for (auto [lo, hi] = PrefixRange(m.spo, *s, p); lo != hi; ++lo)
+      if (!visit({lo->a, lo->b, lo->c})) return;
     return;
   }
   if (p) {
-    ScanPrefix(m.pos, *p, o, [&](const auto& k) { return visit({k[2], k[0], k[1]}); });
+    for (auto [lo, hi] = PrefixRange(m.pos, *p, o); lo != hi; ++lo)
+      if (!visit({lo->c, lo->a, lo->b})) return;
     return;
   }
   if (o) {
-    ScanPrefix(m.osp, *o, std::nullopt, [&](const auto& k) { return visit({k[1], k[2], k[0]}); });
+    for (auto [lo, hi] = PrefixRange(m.osp, *o, std::nullopt); lo != hi; ++lo)
+      if (!visit({lo->b, lo->c, lo->a})) return;
     return;
   }
-  for (const auto& [k, prov] : m.spo)
-    if (!visit({k[0], k[1], k[2]})) return;
+  for (const Row4& r : m.spo)
+    if (!visit({r.a, r.b, r.c})) return;
 }
 
 std::vector<EncodedTriple> TripleStore::Match(std::optional<TermId> s, std::optional<TermId> p,
                                               std::optional<TermId> o) const {
   std::vector<EncodedTriple> out;
+  out.reserve(Count(s, p, o));
   Match(s, p, o, [&](const EncodedTriple& t) { out.push_back(t); return true; });
   return out;
 }
@@ -199,17 +987,55 @@ std::vector<Statement> TripleStore::StatementsAbout(const Term& s) const {
   return out;
 }
 
+std::vector<Statement> TripleStore::StatementsMentioning(const Term& o) const {
+  std::vector<Statement> out;
+  auto oi = Lookup(o);
+  if (!oi) return out;
+  Match(std::nullopt, std::nullopt, oi, [&](const EncodedTriple& t) { out.push_back(Decode(t)); return true; });
+  return out;
+}
+
+std::vector<std::string> TripleStore::ClassesOf(const Term& node) const {
+  auto id = Lookup(node);
+  if (!id) return {};
+  return impl_->schema->ClassesIn(impl_->masks[*id]);
+}
+
+std::vector<std::pair<std::string, size_t>> TripleStore::ClassCounts() const {
+  const auto& classes = impl_->schema->classes();
+  std::vector<size_t> counts(classes.size(), 0);
+  for (uint64_t mask : impl_->masks)
+    for (; mask; mask &= mask - 1) ++counts[static_cast<size_t>(std::countr_zero(mask))];
+  std::vector<std::pair<std::string, size_t>> out;
+  for (const auto& c : classes) out.push_back({c.iri, counts[static_cast<size_t>(c.bit)]});
+  return out;
+}
+
+std::vector<std::pair<Term, size_t>> TripleStore::PredicateCounts() const {
+  std::vector<std::pair<Term, size_t>> out;
+  const auto& pos = impl_->pos;
+  for (size_t i = 0; i < pos.size();) {
+    size_t j = i;
+    while (j < pos.size() && pos[j].a == pos[i].a) ++j;
+    out.push_back({impl_->terms[pos[i].a], j - i});
+    i = j;
+  }
+  std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
+  return out;
+}
+
 Provenance TripleStore::provenance(const EncodedTriple& t) const {
-  auto it = impl_->spo.find({t.s, t.p, t.o});
-  if (it == impl_->spo.end()) return {};
-  return impl_->provenances[it->second];
+  const Row4* r = impl_->FindSpo(t.s, t.p, t.o);
+  if (!r) return {};
+  return impl_->provenances[r->prov];
 }
 
 Statement TripleStore::Decode(const EncodedTriple& t) const {
   return {term(t.s), term(t.p), term(t.o), provenance(t)};
 }
 
-const Schema* TripleStore::schema() const { return nullptr; }
+const Schema* TripleStore::schema() const { return impl_->options.validate ? impl_->schema : nullptr; }
 const std::string& TripleStore::path() const { return impl_->options.path; }
+bool TripleStore::read_only() const { return impl_->options.read_only; }
 
 }  // namespace cage::kg

@@ -25,6 +25,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cage/kg/status.h"
@@ -107,6 +108,8 @@ struct ApplySummary {
 class TripleStore {
  public:
   // Opens (creating if needed) the store described by `options` and loads it into memory.
+  // Errors: kNotFound (read-only and no such file), kDataLoss (not a SQLite file, corrupt, or a
+  // SQLite file that is not a CAGE store), kIoError (the OS / SQLite failed).
   static StatusOr<std::unique_ptr<TripleStore>> Open(const StoreOptions& options);
   // An empty in-memory store.
   static std::unique_ptr<TripleStore> InMemory(bool validate = true);
@@ -143,6 +146,18 @@ class TripleStore {
   std::vector<Term> Subjects(const Term& p, const Term& o) const;
   std::optional<Term> Object(const Term& s, const Term& p) const;  // first match, if any
   std::vector<Statement> StatementsAbout(const Term& s) const;      // all (s, ?, ?)
+  std::vector<Statement> StatementsMentioning(const Term& o) const; // all (?, ?, o)
+
+  // Number of triples matching the pattern, from the index range sizes (O(log n), no scan).
+  size_t Count(std::optional<TermId> s, std::optional<TermId> p, std::optional<TermId> o) const;
+
+  // ---- Classes (see schema.h: explicit rdf:type plus what domains/ranges imply) ----------
+  // The schema classes `node` belongs to, e.g. {cage:Object, cage:MaterialBearer, ...}.
+  std::vector<std::string> ClassesOf(const Term& node) const;
+  // (class IRI, number of member nodes) for every schema class, in schema order.
+  std::vector<std::pair<std::string, size_t>> ClassCounts() const;
+  // (predicate, number of triples) for every predicate in use, most frequent first.
+  std::vector<std::pair<Term, size_t>> PredicateCounts() const;
 
   Provenance provenance(const EncodedTriple& t) const;
   Statement Decode(const EncodedTriple& t) const;
@@ -151,6 +166,7 @@ class TripleStore {
   const Schema* schema() const;
   // The SQLite path, empty for in-memory stores.
   const std::string& path() const;
+  bool read_only() const;
 
   class Impl;
 

@@ -1,0 +1,31 @@
+// Internal: serd-based parsing of N-Triples / Turtle into raw statements with line numbers.
+// Used by the schema loader (cage.ttl) and by ImportRdf*. Not part of the public API.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "cage/kg/rdf_io.h"
+#include "cage/kg/status.h"
+
+namespace cage::kg::internal {
+
+// One node as read: an absolute IRI, or a literal with its (absolute) datatype IRI ("" for a
+// plain or language-tagged string).
+struct RawNode {
+  bool is_literal = false;
+  std::string text;      // IRI or lexical form
+  std::string datatype;  // literals only
+};
+
+struct RawStatement {
+  RawNode s, p, o;
+  int line = 0;  // 1-based line where the statement ended
+};
+
+// Parses `text`; errors are ParseError("source:line:col: reason"). Blank nodes are rejected.
+Status ParseRdfText(std::string_view text, RdfFormat format, const std::string& source_name,
+                    std::vector<RawStatement>* out);
+
+}  // namespace cage::kg::internal
