@@ -26,6 +26,8 @@ struct Sg14000ImportOptions {
 struct Sg14000ImportSummary {
   size_t objects = 0, contexts = 0, grasps = 0, labels = 0;
   size_t labels_not_suitable = 0, labels_neutral = 0, labels_suitable = 0;
+  size_t nan_values_imputed = 0;    // NaN grasp features replaced (see docs/datasets.md)
+  size_t grasp_parts_assigned = 0;  // onPart facts from the geometric rule (assign_grasp_parts)
   size_t triples_added = 0, triples_unchanged = 0;
   std::string ToString() const;
 };
@@ -36,5 +38,8 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
 std::string Sg14000ObjectNode(int object_id);                  // sg14000_obj_<id>
 std::string Sg14000GraspNode(int object_id, int grasp_idx);    // sg14000_obj_<id>_grasp_<idx>
 std::string Sg14000ContextNode(const std::string& task, int object_id, const std::string& state);
+std::string Sg14000PartNode(int object_id, int part_idx);                        // sg14000_obj_<id>_part_<k>
+std::string Sg14000TypicalPartNode(const std::string& object_class, int part_idx);  // sg14000_<class>_typical_part_<k>
+std::string Sg14000LabelNode(const std::string& task, int object_id, const std::string& state, int grasp_idx);
 
 }  // namespace cage::datasets
