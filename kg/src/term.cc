@@ -181,6 +181,8 @@ std::string Term::ToCompact() const {
         return std::string(vocab::kPrefix) + ":" + text_.substr(vocab::kNamespace.size());
       if (text_ == vocab::kRdfType) return "rdf:type";
       if (text_.rfind("http://www.w3.org/2000/01/rdf-schema#", 0) == 0) return "rdfs:" + text_.substr(37);
+      if (text_.rfind("http://www.w3.org/1999/02/22-rdf-syntax-ns#", 0) == 0) return "rdf:" + text_.substr(43);
+      if (text_.rfind(vocab::kXsd, 0) == 0) return "xsd:" + text_.substr(vocab::kXsd.size());
       return "<" + text_ + ">";
     }
     case TermKind::kString: return "\"" + EscapeNTriplesString(text_) + "\"";

@@ -360,7 +360,9 @@ Status TripleStore::Impl::OpenDatabase() {
   if (tables > 0 && !cage_meta)
     return DataLossError(path + " is a SQLite database but not a CAGE store (no cage_meta table)");
   if (!cage_meta) {
-    if (options.read_only) return DataLossError(path + " is empty, not a CAGE store");
+    // An empty SQLite file is what a creation interrupted before its first commit leaves: an
+    // empty store (read-only: nothing to load).
+    if (options.read_only) return Status::Ok();
     CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
     CAGE_RETURN_IF_ERROR(Exec(
         "BEGIN IMMEDIATE;"
