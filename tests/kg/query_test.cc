@@ -1,0 +1,135 @@
+#include "cage/kg/query.h"
+
+#include <gtest/gtest.h>
+
+#include "cage/kg/vocabulary.h"
+
+namespace cage::kg {
+namespace {
+
+using vocab::Node;
+
+std::unique_ptr<TripleStore> Kitchen() {
+  auto store = TripleStore::InMemory();
+  Batch b;
+  for (int i = 0; i < 5; ++i) {
+    std::string obj = "mug_" + std::to_string(i);
+    b.Add(Node(obj), Node("instanceOf"), Node("mug"));
+    b.Add(Node(obj), Node("hasPart"), Node(obj + "_handle"));
+    b.Add(Node(obj + "_handle"), Node("affordance"), Node("handle"));
+    b.Add(Node(obj), Node("hasPart"), Node(obj + "_body"));
+    b.Add(Node(obj + "_body"), Node("affordance"), Node("contain"));
+    b.Add(Node(obj + "_body"), Node("material"), Node(i % 2 ? "ceramic" : "glass"));
+    b.Add(Node(obj), Node("name"), Term::String("mug number " + std::to_string(i)));
+  }
+  b.Add(Node("bowl_0"), Node("instanceOf"), Node("bowl"));
+  b.Add(Node("bowl_0"), Node("hasPart"), Node("bowl_0_body"));
+  b.Add(Node("bowl_0_body"), Node("affordance"), Node("contain"));
+  EXPECT_TRUE(store->Apply(b).ok());
+  return store;
+}
+
+TEST(QueryParser, ParsesTermsVariablesAndLimit) {
+  auto q = ParseQuery(" ?o cage:hasPart ?p . ?p a cage:Part . ?p <https://w3id.org/cage/ns#affordance> cage:handle LIMIT 3");
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  ASSERT_EQ(q->patterns.size(), 3u);
+  EXPECT_EQ(q->limit, 3u);
+  EXPECT_EQ(q->variables, (std::vector<std::string>{"o", "p"}));
+  EXPECT_EQ(q->patterns[1].p.term, vocab::Type());
+  EXPECT_EQ(q->patterns[2].p.term, Node("affordance"));
+  auto lit = ParseQuery("?l cage:label -1 . ?x cage:name \"a \\\"b\\\"\" . ?g cage:graspIndex 3.");
+  ASSERT_TRUE(lit.ok()) << lit.status().ToString();
+  EXPECT_EQ(lit->patterns[0].o.term, Term::Integer(-1));
+  EXPECT_EQ(lit->patterns[1].o.term, Term::String("a \"b\""));
+  EXPECT_EQ(lit->patterns[2].o.term, Term::Integer(3));
+}
+
+TEST(QueryParser, ErrorsNameTheColumn) {
+  struct Case { const char* text; const char* expected; };
+  const Case cases[] = {
+      {"", "column 1: empty query"},
+      {"?o cage:hasPart", "column 16: expected a object, got the end of the query"},
+      {"?o cage:hasPart ?p ?q", "column 20: expected '.' or LIMIT"},
+      {"?o foo:bar ?p", "column 4: unknown prefix 'foo:'"},
+      {"?o cage:hasPart . ?p", "column 17: expected a object term, got '.'"},
+      {"?o cage:hasPart <oops", "column 17: unterminated IRI"},
+      {"?o cage:name \"open", "column 14: unterminated string"},
+      {"?o cage:hasPart ?p LIMIT x", "column 26: LIMIT needs a positive integer"},
+      {"?o cage:hasPart ?p LIMIT 0", "column 26: LIMIT must be at least 1"},
+      {"?o cage:hasPart ?p LIMIT 2 ?x", "column 28: unexpected"},
+      {"? cage:hasPart ?p", "column 1: '?' must be followed by a variable name"},
+      {"?o 12 ?p", "column 4: a predicate must be an IRI"},
+      {"?o cage: ?p", "column 4: missing local name"},
+  };
+  for (const Case& c : cases) {
+    auto q = ParseQuery(c.text);
+    ASSERT_FALSE(q.ok()) << "parsed: " << c.text;
+    EXPECT_EQ(q.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(q.status().message().rfind(c.expected, 0), 0u) << c.text << " -> " << q.status().message();
+  }
+}
+
+TEST(Query, JoinsPatternsOnSharedVariables) {
+  auto store = Kitchen();
+  auto r = RunQuery(*store, "?o cage:hasPart ?p . ?p cage:affordance cage:handle");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->variables, (std::vector<std::string>{"o", "p"}));
+  ASSERT_EQ(r->rows.size(), 5u);
+  for (const auto& row : r->rows) EXPECT_EQ(row[1].text(), row[0].text() + "_handle");
+
+  auto three = RunQuery(*store, "?o cage:instanceOf cage:mug . ?o cage:hasPart ?p . ?p cage:material cage:ceramic");
+  ASSERT_TRUE(three.ok());
+  EXPECT_EQ(three->rows.size(), 2u);  // mug_1, mug_3
+
+  auto contain = RunQuery(*store, "?p cage:affordance cage:contain . ?o cage:hasPart ?p . ?o cage:instanceOf ?c");
+  ASSERT_TRUE(contain.ok());
+  EXPECT_EQ(contain->rows.size(), 6u);
+
+  // A variable predicate, and a variable used twice in one pattern.
+  auto preds = RunQuery(*store, "cage:mug_0 ?p ?x");
+  ASSERT_TRUE(preds.ok());
+  EXPECT_EQ(preds->rows.size(), 4u);
+  auto self = RunQuery(*store, "?x ?p ?x");
+  ASSERT_TRUE(self.ok());
+  EXPECT_TRUE(self->rows.empty());
+
+  // Literals as constants.
+  auto byname = RunQuery(*store, "?o cage:name \"mug number 3\"");
+  ASSERT_TRUE(byname.ok());
+  ASSERT_EQ(byname->rows.size(), 1u);
+  EXPECT_EQ(byname->rows[0][0], Node("mug_3"));
+
+  // An unknown constant matches nothing (not an error).
+  auto none = RunQuery(*store, "?o cage:hasPart cage:no_such_part");
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->rows.empty());
+}
+
+TEST(Query, LimitCapsRowsAndMarksTruncation) {
+  auto store = Kitchen();
+  auto r = RunQuery(*store, "?o cage:hasPart ?p LIMIT 4");
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->rows.size(), 4u);
+  EXPECT_TRUE(r->truncated);
+  auto cap = RunQuery(*store, "?o cage:hasPart ?p LIMIT 4", 2);
+  ASSERT_TRUE(cap.ok());
+  EXPECT_EQ(cap->rows.size(), 2u);
+  auto all = RunQuery(*store, "?o cage:hasPart ?p LIMIT 11");
+  ASSERT_TRUE(all.ok());
+  EXPECT_EQ(all->rows.size(), 11u);
+  EXPECT_FALSE(all->truncated);
+}
+
+TEST(Query, TableAndJsonOutput) {
+  auto store = Kitchen();
+  auto r = RunQuery(*store, "?o cage:name ?n . ?o cage:hasPart cage:mug_2_body");
+  ASSERT_TRUE(r.ok());
+  std::string table = r->ToTable();
+  EXPECT_NE(table.find("?o"), std::string::npos);
+  EXPECT_NE(table.find("cage:mug_2"), std::string::npos);
+  EXPECT_NE(table.find("1 row"), std::string::npos);
+  EXPECT_EQ(r->ToJson(), "{\"variables\": [\"o\", \"n\"], \"rows\": [{\"o\": \"cage:mug_2\", \"n\": \"mug number 2\"}], \"truncated\": false}");
+}
+
+}  // namespace
+}  // namespace cage::kg
