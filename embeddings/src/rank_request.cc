@@ -1,1 +1,364 @@
-namespace cage::embeddings {}
+// Validation and JSON forms of the rank request/reply (see rank_request.h).
+//
+// JSON is read with nlohmann-json in non-throwing mode; every field is checked for its type so
+// that a malformed file produces a Status naming the field path, never an exception.
+#include "cage/embeddings/rank_request.h"
+
+#include <cmath>
+#include <set>
+
+#include <nlohmann/json.hpp>
+
+namespace cage::embeddings {
+namespace {
+
+using nlohmann::json;
+
+std::string Path(const std::string& base, const std::string& field) {
+  return base.empty() ? field : base + "." + field;
+}
+std::string Index(const std::string& base, size_t i) { return base + "[" + std::to_string(i) + "]"; }
+
+Status CheckString(const std::string& value, const std::string& path, bool required) {
+  if (required && value.empty()) return InvalidArgumentError(path + ": must not be empty");
+  if (value.size() > RequestLimits::kMaxString) {
+    return OutOfRangeError(path + ": " + std::to_string(value.size()) + " bytes, at most " +
+                           std::to_string(RequestLimits::kMaxString) + " allowed");
+  }
+  return Status::Ok();
+}
+
+Status CheckDescriptor(const std::vector<float>& d, const std::string& path) {
+  if (d.size() > RequestLimits::kMaxDescriptor) {
+    return OutOfRangeError(path + ": " + std::to_string(d.size()) + " values, at most " +
+                           std::to_string(RequestLimits::kMaxDescriptor) + " allowed");
+  }
+  for (size_t i = 0; i < d.size(); ++i) {
+    if (!std::isfinite(d[i])) return InvalidArgumentError(Index(path, i) + ": not a finite number");
+  }
+  return Status::Ok();
+}
+
+// ---- JSON reading helpers: each returns a Status naming the path ---------------------------
+
+Status ReadString(const json& obj, const char* key, const std::string& base, bool required,
+                  std::string* out) {
+  auto it = obj.find(key);
+  if (it == obj.end() || it->is_null()) {
+    if (required) return InvalidArgumentError(Path(base, key) + ": missing");
+    return Status::Ok();
+  }
+  if (!it->is_string()) return InvalidArgumentError(Path(base, key) + ": expected a string");
+  *out = it->get<std::string>();
+  return Status::Ok();
+}
+
+Status ReadNumber(const json& v, const std::string& path, double* out) {
+  if (!v.is_number()) return InvalidArgumentError(path + ": expected a number");
+  *out = v.get<double>();
+  return Status::Ok();
+}
+
+Status ReadFloats(const json& obj, const char* key, const std::string& base, std::vector<float>* out) {
+  auto it = obj.find(key);
+  if (it == obj.end() || it->is_null()) return Status::Ok();
+  const std::string path = Path(base, key);
+  if (!it->is_array()) return InvalidArgumentError(path + ": expected an array of numbers");
+  out->clear();
+  out->reserve(it->size());
+  for (size_t i = 0; i < it->size(); ++i) {
+    double x = 0;
+    CAGE_RETURN_IF_ERROR(ReadNumber((*it)[i], Index(path, i), &x));
+    out->push_back(static_cast<float>(x));
+  }
+  return Status::Ok();
+}
+
+template <size_t N>
+Status ReadFixed(const json& obj, const char* key, const std::string& base, bool required,
+                 std::array<double, N>* out) {
+  auto it = obj.find(key);
+  const std::string path = Path(base, key);
+  if (it == obj.end() || it->is_null()) {
+    if (required) return InvalidArgumentError(path + ": missing");
+    return Status::Ok();
+  }
+  if (!it->is_array() || it->size() != N) {
+    return InvalidArgumentError(path + ": expected an array of " + std::to_string(N) + " numbers");
+  }
+  for (size_t i = 0; i < N; ++i) CAGE_RETURN_IF_ERROR(ReadNumber((*it)[i], Index(path, i), &(*out)[i]));
+  return Status::Ok();
+}
+
+Status RequireObject(const json& v, const std::string& path) {
+  if (!v.is_object()) return InvalidArgumentError((path.empty() ? "request" : path) + ": expected a JSON object");
+  return Status::Ok();
+}
+
+Status ParsePart(const json& v, const std::string& path, PartSpec* part) {
+  CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &part->id));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "affordance", path, true, &part->affordance));
+  return ReadString(v, "material", path, false, &part->material);
+}
+
+Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
+  CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, false, &object->id));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "class", path, false, &object->object_class));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "material", path, false, &object->material));
+  CAGE_RETURN_IF_ERROR(ReadFloats(v, "descriptor", path, &object->descriptor));
+  if (object->id.empty() && object->object_class.empty()) {
+    return InvalidArgumentError(path + ": give either \"id\" (an object in the store) or \"class\" and \"parts\"");
+  }
+  auto parts = v.find("parts");
+  if (parts != v.end() && !parts->is_null()) {
+    const std::string ppath = Path(path, "parts");
+    if (!parts->is_array()) return InvalidArgumentError(ppath + ": expected an array");
+    for (size_t i = 0; i < parts->size(); ++i) {
+      PartSpec part;
+      CAGE_RETURN_IF_ERROR(ParsePart((*parts)[i], Index(ppath, i), &part));
+      object->parts.push_back(std::move(part));
+    }
+  }
+  return Status::Ok();
+}
+
+Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp) {
+  CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &grasp->id));
+  CAGE_RETURN_IF_ERROR(ReadFixed<3>(v, "position", path, false, &grasp->position));
+  CAGE_RETURN_IF_ERROR(ReadFixed<4>(v, "orientation", path, false, &grasp->orientation));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "part", path, false, &grasp->part_id));
+  return ReadFloats(v, "descriptor", path, &grasp->descriptor);
+}
+
+StatusOr<json> ParseDocument(std::string_view text) {
+  json doc = json::parse(text.begin(), text.end(), nullptr, /*allow_exceptions=*/false);
+  if (doc.is_discarded()) {
+    // Re-parse with exceptions only to learn where it failed (the message has the byte offset).
+    try {
+      json again = json::parse(text.begin(), text.end());
+      (void)again;
+    } catch (const json::exception& e) {
+      return ParseError(std::string("not valid JSON: ") + e.what());
+    }
+    return ParseError("not valid JSON");
+  }
+  return doc;
+}
+
+json StepToJson(const TraceStep& s) {
+  return json{{"kind", s.kind},     {"subject", s.subject}, {"predicate", s.predicate},
+              {"object", s.object}, {"weight", s.weight},   {"text", s.text}};
+}
+
+}  // namespace
+
+Status ValidateRankRequest(const RankRequest& r) {
+  CAGE_RETURN_IF_ERROR(CheckString(r.task, "task", true));
+  CAGE_RETURN_IF_ERROR(CheckString(r.state, "state", false));
+  const ObjectSpec& o = r.object;
+  CAGE_RETURN_IF_ERROR(CheckString(o.id, "object.id", false));
+  CAGE_RETURN_IF_ERROR(CheckString(o.object_class, "object.class", false));
+  CAGE_RETURN_IF_ERROR(CheckString(o.material, "object.material", false));
+  if (o.id.empty() && o.object_class.empty()) {
+    return InvalidArgumentError("object: give either an id in the store or an inline class");
+  }
+  if (o.parts.size() > RequestLimits::kMaxParts) {
+    return OutOfRangeError("object.parts: " + std::to_string(o.parts.size()) + " parts, at most " +
+                           std::to_string(RequestLimits::kMaxParts) + " allowed");
+  }
+  CAGE_RETURN_IF_ERROR(CheckDescriptor(o.descriptor, "object.descriptor"));
+  std::set<std::string> part_ids;
+  for (size_t i = 0; i < o.parts.size(); ++i) {
+    const std::string path = Index("object.parts", i);
+    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].id, path + ".id", true));
+    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].affordance, path + ".affordance", true));
+    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].material, path + ".material", false));
+    if (!part_ids.insert(o.parts[i].id).second) {
+      return InvalidArgumentError(path + ".id: duplicate part id '" + o.parts[i].id + "'");
+    }
+  }
+  if (r.grasps.empty()) return InvalidArgumentError("grasps: the request has no grasp candidates");
+  if (r.grasps.size() > RequestLimits::kMaxGrasps) {
+    return OutOfRangeError("grasps: " + std::to_string(r.grasps.size()) + " candidates, at most " +
+                           std::to_string(RequestLimits::kMaxGrasps) + " allowed");
+  }
+  std::set<std::string> grasp_ids;
+  for (size_t i = 0; i < r.grasps.size(); ++i) {
+    const GraspCandidate& g = r.grasps[i];
+    const std::string path = Index("grasps", i);
+    CAGE_RETURN_IF_ERROR(CheckString(g.id, path + ".id", true));
+    CAGE_RETURN_IF_ERROR(CheckString(g.part_id, path + ".part", false));
+    if (!grasp_ids.insert(g.id).second) {
+      return InvalidArgumentError(path + ".id: duplicate grasp id '" + g.id + "'");
+    }
+    for (double x : g.position) {
+      if (!std::isfinite(x)) return InvalidArgumentError(path + ".position: not a finite number");
+    }
+    double norm2 = 0;
+    for (double x : g.orientation) {
+      if (!std::isfinite(x)) return InvalidArgumentError(path + ".orientation: not a finite number");
+      norm2 += x * x;
+    }
+    if (std::abs(std::sqrt(norm2) - 1.0) > 1e-3) {
+      return InvalidArgumentError(path + ".orientation: not a unit quaternion (|q| = " +
+                                  std::to_string(std::sqrt(norm2)) + ")");
+    }
+    // An inline object names its parts here, so an unknown part can be caught now; for an
+    // object in the store the ranker resolves the part against the graph.
+    if (!g.part_id.empty() && o.id.empty() && !part_ids.count(g.part_id)) {
+      return NotFoundError(path + ".part: the object has no part '" + g.part_id + "'");
+    }
+    CAGE_RETURN_IF_ERROR(CheckDescriptor(g.descriptor, path + ".descriptor"));
+  }
+  if (r.top_k < 0) return InvalidArgumentError("top_k: must be >= 0 (0 = all)");
+  if (!std::isfinite(r.reject_threshold) || r.reject_threshold < 0.0 || r.reject_threshold > 1.0) {
+    return InvalidArgumentError("reject_threshold: must be a probability in [0, 1]");
+  }
+  return Status::Ok();
+}
+
+StatusOr<RankRequest> ParseRankRequestJson(std::string_view text) {
+  CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
+  CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));
+  RankRequest r;
+  CAGE_RETURN_IF_ERROR(ReadString(doc, "task", "", true, &r.task));
+  CAGE_RETURN_IF_ERROR(ReadString(doc, "state", "", false, &r.state));
+  auto object = doc.find("object");
+  if (object == doc.end()) return InvalidArgumentError("object: missing");
+  CAGE_RETURN_IF_ERROR(ParseObject(*object, "object", &r.object));
+  auto grasps = doc.find("grasps");
+  if (grasps == doc.end()) return InvalidArgumentError("grasps: missing");
+  if (!grasps->is_array()) return InvalidArgumentError("grasps: expected an array");
+  for (size_t i = 0; i < grasps->size(); ++i) {
+    GraspCandidate g;
+    CAGE_RETURN_IF_ERROR(ParseGrasp((*grasps)[i], Index("grasps", i), &g));
+    r.grasps.push_back(std::move(g));
+  }
+  if (auto it = doc.find("top_k"); it != doc.end() && !it->is_null()) {
+    if (!it->is_number_integer()) return InvalidArgumentError("top_k: expected an integer");
+    const int64_t k = it->get<int64_t>();
+    if (k < 0 || k > static_cast<int64_t>(RequestLimits::kMaxGrasps)) {
+      return OutOfRangeError("top_k: must be in [0, " + std::to_string(RequestLimits::kMaxGrasps) + "]");
+    }
+    r.top_k = static_cast<int>(k);
+  }
+  if (auto it = doc.find("explain"); it != doc.end() && !it->is_null()) {
+    if (!it->is_boolean()) return InvalidArgumentError("explain: expected true or false");
+    r.explain = it->get<bool>();
+  }
+  if (auto it = doc.find("reject_threshold"); it != doc.end() && !it->is_null()) {
+    CAGE_RETURN_IF_ERROR(ReadNumber(*it, "reject_threshold", &r.reject_threshold));
+  }
+  return r;
+}
+
+std::string RankRequestToJson(const RankRequest& r) {
+  json doc;
+  doc["task"] = r.task;
+  if (!r.state.empty()) doc["state"] = r.state;
+  json object = json::object();
+  if (!r.object.id.empty()) object["id"] = r.object.id;
+  if (!r.object.object_class.empty()) object["class"] = r.object.object_class;
+  if (!r.object.material.empty()) object["material"] = r.object.material;
+  if (!r.object.parts.empty()) {
+    json parts = json::array();
+    for (const PartSpec& p : r.object.parts) {
+      json part{{"id", p.id}, {"affordance", p.affordance}};
+      if (!p.material.empty()) part["material"] = p.material;
+      parts.push_back(std::move(part));
+    }
+    object["parts"] = std::move(parts);
+  }
+  if (!r.object.descriptor.empty()) object["descriptor"] = r.object.descriptor;
+  doc["object"] = std::move(object);
+  json grasps = json::array();
+  for (const GraspCandidate& g : r.grasps) {
+    json grasp{{"id", g.id}, {"position", g.position}, {"orientation", g.orientation}};
+    if (!g.part_id.empty()) grasp["part"] = g.part_id;
+    if (!g.descriptor.empty()) grasp["descriptor"] = g.descriptor;
+    grasps.push_back(std::move(grasp));
+  }
+  doc["grasps"] = std::move(grasps);
+  doc["top_k"] = r.top_k;
+  doc["explain"] = r.explain;
+  doc["reject_threshold"] = r.reject_threshold;
+  return doc.dump(2);
+}
+
+std::string RankReplyToJson(const RankReply& reply) {
+  json grasps = json::array();
+  for (const RankedGrasp& g : reply.grasps) {
+    json item{{"id", g.id},
+              {"rank", g.rank},
+              {"p_suitable", g.p_suitable},
+              {"p_neutral", g.p_neutral},
+              {"p_not_suitable", g.p_not_suitable}};
+    if (!g.trace.steps.empty() || !g.trace.summary.empty()) {
+      json steps = json::array();
+      for (const TraceStep& s : g.trace.steps) steps.push_back(StepToJson(s));
+      item["trace"] = json{{"summary", g.trace.summary}, {"steps", std::move(steps)}};
+    }
+    grasps.push_back(std::move(item));
+  }
+  json doc{{"rejected", reply.rejected}, {"grasps", std::move(grasps)}};
+  return doc.dump(2);
+}
+
+StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
+  CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
+  CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));
+  RankReply reply;
+  if (auto it = doc.find("rejected"); it != doc.end()) {
+    if (!it->is_boolean()) return InvalidArgumentError("rejected: expected true or false");
+    reply.rejected = it->get<bool>();
+  }
+  auto grasps = doc.find("grasps");
+  if (grasps == doc.end() || !grasps->is_array()) return InvalidArgumentError("grasps: expected an array");
+  for (size_t i = 0; i < grasps->size(); ++i) {
+    const json& v = (*grasps)[i];
+    const std::string path = Index("grasps", i);
+    CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+    RankedGrasp g;
+    CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &g.id));
+    auto rank = v.find("rank");
+    if (rank == v.end() || !rank->is_number_integer()) return InvalidArgumentError(path + ".rank: expected an integer");
+    g.rank = rank->get<int>();
+    const std::pair<const char*, double*> probs[] = {
+        {"p_suitable", &g.p_suitable}, {"p_neutral", &g.p_neutral}, {"p_not_suitable", &g.p_not_suitable}};
+    for (const auto& [key, out] : probs) {
+      auto it = v.find(key);
+      if (it == v.end()) return InvalidArgumentError(Path(path, key) + ": missing");
+      CAGE_RETURN_IF_ERROR(ReadNumber(*it, Path(path, key), out));
+    }
+    if (auto trace = v.find("trace"); trace != v.end() && !trace->is_null()) {
+      const std::string tpath = Path(path, "trace");
+      CAGE_RETURN_IF_ERROR(RequireObject(*trace, tpath));
+      CAGE_RETURN_IF_ERROR(ReadString(*trace, "summary", tpath, false, &g.trace.summary));
+      if (auto steps = trace->find("steps"); steps != trace->end()) {
+        if (!steps->is_array()) return InvalidArgumentError(tpath + ".steps: expected an array");
+        for (size_t j = 0; j < steps->size(); ++j) {
+          const json& s = (*steps)[j];
+          const std::string spath = Index(tpath + ".steps", j);
+          CAGE_RETURN_IF_ERROR(RequireObject(s, spath));
+          TraceStep step;
+          CAGE_RETURN_IF_ERROR(ReadString(s, "kind", spath, true, &step.kind));
+          CAGE_RETURN_IF_ERROR(ReadString(s, "subject", spath, false, &step.subject));
+          CAGE_RETURN_IF_ERROR(ReadString(s, "predicate", spath, false, &step.predicate));
+          CAGE_RETURN_IF_ERROR(ReadString(s, "object", spath, false, &step.object));
+          CAGE_RETURN_IF_ERROR(ReadString(s, "text", spath, false, &step.text));
+          if (auto w = s.find("weight"); w != s.end()) {
+            CAGE_RETURN_IF_ERROR(ReadNumber(*w, Path(spath, "weight"), &step.weight));
+          }
+          g.trace.steps.push_back(std::move(step));
+        }
+      }
+    }
+    reply.grasps.push_back(std::move(g));
+  }
+  return reply;
+}
+
+}  // namespace cage::embeddings

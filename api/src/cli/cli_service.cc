@@ -1,11 +1,311 @@
+// Service commands: `cage serve`, `cage rank`, `cage explain`, the client side of
+// `cage graph query --remote`, and the registration of `cage demo` and `cage bench rank`.
+#include <pthread.h>
+#include <signal.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "cage/api/client.h"
+#include "cage/api/config.h"
+#include "cage/api/service.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/rdf_io.h"
 #include "cli/commands.h"
+#include "cli/service_common.h"
 
 namespace cage::cli {
 
-void RegisterServiceCommands(CommandGroups& groups) {}
+// ---- Shared helpers -------------------------------------------------------------------------
 
-}  // namespace cage::cli
+StatusOr<std::string> ReadTextFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError(path + ": cannot open the file");
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 
-namespace cage::cli {
-int RunRemoteGraphQuery(const std::string&, size_t, int, int, const std::string&, bool) { return kExitError; }
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
+  auto format = kg::RdfFormatFromPath(path);
+  if (format.ok()) {
+    auto store = kg::TripleStore::InMemory();
+    auto summary = kg::ImportRdfFile(*store, path, *format);
+    if (!summary.ok()) return summary.status();
+    return store;
+  }
+  return kg::TripleStore::Open({.path = path, .validate = true, .read_only = true});
+}
+
+namespace {
+
+std::string Fixed(double x, int decimals = 3) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, x);
+  return buf;
+}
+
+std::string Pad(std::string s, size_t width) {
+  if (s.size() < width) s.append(width - s.size(), ' ');
+  return s;
+}
+
+}  // namespace
+
+std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent) {
+  std::string out;
+  if (!grasp.trace.summary.empty()) out += indent + grasp.trace.summary + "\n";
+  for (const embeddings::TraceStep& s : grasp.trace.steps) {
+    std::string text = s.text;
+    if (text.empty()) text = s.subject + " " + s.predicate + " " + s.object;
+    char weight[32] = "";
+    if (s.kind != "fact" && s.kind != "oov" && s.weight != 0.0) std::snprintf(weight, sizeof weight, " (%+.2f)", s.weight);
+    out += indent + "  - " + Pad(s.kind, 9) + " " + text + weight + "\n";
+  }
+  return out;
+}
+
+std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply) {
+  std::map<std::string, std::string> part_of;
+  size_t id_width = 5;
+  for (const auto& g : request.grasps) {
+    part_of[g.id] = g.part_id;
+    id_width = std::max(id_width, g.id.size());
+  }
+  std::string out = "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", 10) +
+                    "  p(suitable)  p(neutral)  p(not suitable)\n";
+  for (const auto& g : reply.grasps) {
+    char rank[16];
+    std::snprintf(rank, sizeof rank, "%6d", g.rank);
+    std::string part = part_of.count(g.id) && !part_of[g.id].empty() ? part_of[g.id] : "-";
+    out += std::string(rank) + "  " + Pad(g.id, id_width) + "  " + Pad(part, 10) + "  " +
+           Pad("   " + Fixed(g.p_suitable), 11) + "  " + Pad("  " + Fixed(g.p_neutral), 10) + "  " +
+           "   " + Fixed(g.p_not_suitable) + "\n";
+    if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTrace(g, "        ");
+  }
+  if (reply.rejected) {
+    out += "  REJECTED: no candidate reaches p(suitable) >= " + Fixed(request.reject_threshold, 2) +
+           " in this context; do not grasp.\n";
+  }
+  return out;
+}
+
+int ExitCodeForCall(const Status& status) {
+  switch (status.code()) {
+    case StatusCode::kOk: return kExitOk;
+    case StatusCode::kUnavailable: return kExitNoServer;
+    case StatusCode::kDeadlineExceeded: return kExitTimeout;
+    default: return kExitErrorReply;
+  }
+}
+
+namespace {
+
+struct DdsArgs {
+  int domain = api::kDefaultDomain;
+  std::string config = "loopback";
+  int timeout_ms = 2000;
+};
+
+void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout) {
+  cmd->add_option("--domain", args->domain, "DDS domain id (0-232)")->capture_default_str();
+  cmd->add_option("--config", args->config,
+                  "Cyclone DDS configuration: loopback (built-in, lo only), default (CYCLONEDDS_URI), "
+                  "or an XML file")
+      ->capture_default_str();
+  if (with_timeout) cmd->add_option("--timeout-ms", args->timeout_ms, "Reply timeout")->capture_default_str();
+}
+
+StatusOr<api::DdsOptions> ToDds(const DdsArgs& args) {
+  CAGE_RETURN_IF_ERROR(api::CheckDomainId(args.domain));
+  CAGE_ASSIGN_OR_RETURN(std::string xml, api::ResolveConfigXml(args.config));
+  return api::DdsOptions{.domain = args.domain, .config_xml = std::move(xml)};
+}
+
+int Fail(const Status& status, int code) {
+  std::fprintf(stderr, "error: %s\n", status.ToString().c_str());
+  return code;
+}
+
+// A store and a ranker loaded from files (for serve and --offline).
+struct Engine {
+  std::unique_ptr<kg::TripleStore> store;
+  std::unique_ptr<embeddings::Ranker> ranker;
+};
+
+StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path) {
+  Engine e;
+  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path));
+  CAGE_ASSIGN_OR_RETURN(e.ranker, embeddings::Ranker::FromModelFile(*e.store, model_path));
+  return e;
+}
+
+// ---- serve ------------------------------------------------------------------------------------
+
+struct ServeArgs {
+  std::string store, model, log_level = "info";
+  DdsArgs dds;
+};
+
+int RunServe(const ServeArgs& args) {
+  auto level = spdlog::level::from_str(args.log_level);
+  spdlog::set_level(level);
+  auto dds = ToDds(args.dds);
+  if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+  // Block the stop signals before any thread exists (DDS threads inherit the mask); the main
+  // thread then waits for them with sigwait.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGINT);
+  sigaddset(&stop_signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+
+  const auto t0 = std::chrono::steady_clock::now();
+  auto engine = LoadEngine(args.store, args.model);
+  if (!engine.ok()) return Fail(engine.status(), kExitError);
+  spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", engine->store->size(), args.store,
+               args.model, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  auto backend = api::MakeRankerBackend(*engine->store, *engine->ranker);
+  auto server = api::Server::Start(*backend, {.dds = *dds, .name = "cage serve"});
+  if (!server.ok()) return Fail(server.status(), kExitError);
+  spdlog::info("ready; stop with Ctrl-C (SIGINT) or SIGTERM");
+  int sig = 0;
+  sigwait(&stop_signals, &sig);
+  spdlog::info("received {}, shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
+  const api::ServerStats stats = (*server)->stats();
+  (*server)->Stop();
+  std::printf("cage serve: %s\n", stats.ToString().c_str());
+  return kExitOk;
+}
+
+// ---- rank / explain -----------------------------------------------------------------------------
+
+struct RankArgs {
+  std::string request, store, model, grasp;
+  bool offline = false, explain = false, json = false;
+  DdsArgs dds;
+};
+
+void AddRankOptions(CLI::App* cmd, RankArgs* args) {
+  cmd->add_option("--request", args->request, "Request file (JSON, see docs/service.md)")->required();
+  cmd->add_flag("--offline", args->offline, "Rank in this process (no DDS); needs --store and --model");
+  cmd->add_option("--store", args->store, "Graph for --offline (.ttl, .nt or a SQLite store)");
+  cmd->add_option("--model", args->model, "Model file for --offline");
+  cmd->add_flag("--json", args->json, "Print the reply as JSON");
+  AddDdsOptions(cmd, &args->dds, true);
+}
+
+int RunRank(const RankArgs& args) {
+  auto text = ReadTextFile(args.request);
+  if (!text.ok()) return Fail(text.status(), kExitError);
+  auto request = embeddings::ParseRankRequestJson(*text);
+  if (!request.ok()) return Fail(request.status().WithContext(args.request), kExitError);
+  if (args.explain) request->explain = true;
+  StatusOr<embeddings::RankReply> reply = InternalError("unset");
+  if (args.offline) {
+    if (args.store.empty() || args.model.empty()) {
+      return Fail(InvalidArgumentError("--offline needs --store and --model"), kExitUsage);
+    }
+    auto engine = LoadEngine(args.store, args.model);
+    if (!engine.ok()) return Fail(engine.status(), kExitError);
+    reply = engine->ranker->Rank(*request);
+    if (!reply.ok()) return Fail(reply.status(), kExitError);
+  } else {
+    auto dds = ToDds(args.dds);
+    if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+    auto client = api::Client::Connect({.dds = *dds});
+    if (!client.ok()) return Fail(client.status(), kExitNoServer);
+    reply = (*client)->Rank(*request, std::chrono::milliseconds(args.dds.timeout_ms));
+    if (!reply.ok()) return Fail(reply.status(), ExitCodeForCall(reply.status()));
+  }
+  if (args.json) std::printf("%s\n", embeddings::RankReplyToJson(*reply).c_str());
+  else std::printf("%s", FormatRankReply(*request, *reply).c_str());
+  return reply->rejected ? kExitRejected : kExitOk;
+}
+
+int RunExplain(const RankArgs& args) {
+  auto text = ReadTextFile(args.request);
+  if (!text.ok()) return Fail(text.status(), kExitError);
+  auto request = embeddings::ParseRankRequestJson(*text);
+  if (!request.ok()) return Fail(request.status().WithContext(args.request), kExitError);
+  StatusOr<embeddings::RankedGrasp> grasp = InternalError("unset");
+  if (args.offline) {
+    if (args.store.empty() || args.model.empty()) {
+      return Fail(InvalidArgumentError("--offline needs --store and --model"), kExitUsage);
+    }
+    auto engine = LoadEngine(args.store, args.model);
+    if (!engine.ok()) return Fail(engine.status(), kExitError);
+    grasp = engine->ranker->Explain(*request, args.grasp);
+    if (!grasp.ok()) return Fail(grasp.status(), kExitError);
+  } else {
+    auto dds = ToDds(args.dds);
+    if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+    auto client = api::Client::Connect({.dds = *dds});
+    if (!client.ok()) return Fail(client.status(), kExitNoServer);
+    grasp = (*client)->Explain(*request, args.grasp, std::chrono::milliseconds(args.dds.timeout_ms));
+    if (!grasp.ok()) return Fail(grasp.status(), ExitCodeForCall(grasp.status()));
+  }
+  embeddings::RankReply one;
+  one.grasps.push_back(*grasp);
+  if (args.json) {
+    std::printf("%s\n", embeddings::RankReplyToJson(one).c_str());
+  } else {
+    std::printf("grasp %s: p(suitable) %.3f, p(neutral) %.3f, p(not suitable) %.3f\n%s", grasp->id.c_str(),
+                grasp->p_suitable, grasp->p_neutral, grasp->p_not_suitable, FormatTrace(*grasp, "  ").c_str());
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
+                        const std::string& config_xml, bool json) {
+  DdsArgs args{.domain = domain, .config = config_xml.empty() ? "loopback" : config_xml, .timeout_ms = timeout_ms};
+  auto dds = ToDds(args);
+  if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+  auto client = api::Client::Connect({.dds = *dds});
+  if (!client.ok()) return Fail(client.status(), kExitNoServer);
+  auto result = (*client)->Query(text, limit, std::chrono::milliseconds(timeout_ms));
+  if (!result.ok()) return Fail(result.status(), ExitCodeForCall(result.status()));
+  if (json) std::printf("%s\n", result->ToJson().c_str());
+  else std::printf("%s", result->ToTable().c_str());
+  return kExitOk;
+}
+
+void RegisterServiceCommands(CommandGroups& groups) {
+  {
+    auto args = std::make_shared<ServeArgs>();
+    CLI::App* cmd = groups.root->add_subcommand(
+        "serve", "Serve rank / explain / graph-query requests over Cyclone DDS until SIGINT or SIGTERM");
+    cmd->add_option("--store", args->store, "Knowledge graph (.ttl, .nt or a SQLite store)")->required();
+    cmd->add_option("--model", args->model, "Trained model file (cage train)")->required();
+    cmd->add_option("--log-level", args->log_level, "trace, debug (one line per request), info, warn, error")
+        ->capture_default_str();
+    AddDdsOptions(cmd, &args->dds, false);
+    cmd->callback([args] { ExitWith(RunServe(*args)); });
+  }
+  {
+    auto args = std::make_shared<RankArgs>();
+    CLI::App* cmd = groups.root->add_subcommand(
+        "rank", "Rank the grasp candidates of a request (via the DDS service, or --offline in-process)");
+    AddRankOptions(cmd, args.get());
+    cmd->add_flag("--explain", args->explain, "Ask for explanation traces (overrides the request's flag)");
+    cmd->callback([args] { ExitWith(RunRank(*args)); });
+  }
+  {
+    auto args = std::make_shared<RankArgs>();
+    CLI::App* cmd = groups.root->add_subcommand("explain", "The full explanation trace of one grasp of a request");
+    AddRankOptions(cmd, args.get());
+    cmd->add_option("--grasp", args->grasp, "Grasp candidate id")->required();
+    cmd->callback([args] { ExitWith(RunExplain(*args)); });
+  }
+  RegisterDemoCommand(groups);
+  RegisterRankBench(groups);
+}
+
 }  // namespace cage::cli

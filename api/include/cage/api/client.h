@@ -1,0 +1,80 @@
+// cage::api::Client — the library a robot program links to ask a CAGE server (cage serve)
+// to rank, explain or query, synchronously and with a timeout.
+//
+//   auto client = cage::api::Client::Connect({.dds = {.domain = 7}});
+//   if (!client.ok()) ...;
+//   if (!(*client)->WaitForServer(std::chrono::seconds(2)).ok()) ...;   // optional
+//   auto reply = (*client)->Rank(request, std::chrono::milliseconds(500));
+//   if (!reply.ok()) {
+//     switch (reply.status().code()) {
+//       case cage::StatusCode::kUnavailable:      // no server, or the server was lost
+//       case cage::StatusCode::kDeadlineExceeded: // no reply in time
+//       default:                                  // the server's error reply (or the same
+//     }                                           //   check done locally before sending)
+//   }
+//
+// Guarantees: a call returns within its timeout (plus a few ms); a reply is only ever the one
+// for this client's current request (other clients' replies are filtered out by DDS, stale
+// replies of earlier timed-out calls are dropped); when the server dies the call returns
+// kUnavailable within about a second (liveliness lease 500 ms) instead of waiting out its
+// timeout. Requests that break RequestLimits are refused locally with the status the server
+// would send (the IDL bounds cannot carry them).
+//
+// Thread safety: calls are serialised by an internal mutex; use one Client per thread for
+// parallel requests.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string_view>
+
+#include "cage/api/config.h"
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/query.h"
+#include "cage/kg/status.h"
+
+namespace cage::api {
+
+struct ClientOptions {
+  DdsOptions dds;
+};
+
+struct ClientStats {
+  size_t calls = 0;
+  size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
+};
+
+class Client {
+ public:
+  // Creates a participant and the request writers / reply readers. kUnavailable if DDS fails.
+  static StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
+  ~Client();
+  Client(const Client&) = delete;
+  Client& operator=(const Client&) = delete;
+
+  // Ok once a server is matched on every service; kUnavailable after `timeout` otherwise.
+  Status WaitForServer(std::chrono::milliseconds timeout);
+  // True when a live server is matched right now (non-blocking).
+  bool ServerAvailable() const;
+
+  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request,
+                                       std::chrono::milliseconds timeout);
+  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
+                                            std::string_view grasp_id,
+                                            std::chrono::milliseconds timeout);
+  // `limit` 0 = the server's cap (RequestLimits::kMaxQueryRows).
+  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                  std::chrono::milliseconds timeout);
+
+  uint64_t id() const;  // this client's identity on the wire
+  ClientStats stats() const;
+
+  class Impl;
+
+ private:
+  explicit Client(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cage::api

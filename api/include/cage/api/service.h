@@ -1,0 +1,91 @@
+// cage::api::Server — the CAGE service on Cyclone DDS: rank, explain and graph query over
+// request/reply topics (wire contract: api/idl/cage.idl, design: docs/service.md).
+//
+// The server owns a DDS participant and one thread that takes requests, validates them
+// (ValidateRankRequest, query size), calls the ServiceBackend and writes one reply per request.
+// Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
+// backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
+// stop the server.
+//
+//   auto ranker = cage::embeddings::Ranker::FromModelFile(*store, "model.cage");
+//   auto backend = cage::api::MakeRankerBackend(*store, **ranker);
+//   auto server = cage::api::Server::Start(*backend, {.dds = {.domain = 7}});
+//   ...                     // serve until told to stop
+//   (*server)->Stop();      // or destroy it; prints nothing, see stats()
+//
+// Thread safety: the backend is called from the server thread only, one request at a time.
+// The backend must outlive the server.
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "cage/api/config.h"
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/query.h"
+#include "cage/kg/status.h"
+
+namespace cage::embeddings {
+class Ranker;
+}
+namespace cage::kg {
+class TripleStore;
+}
+
+namespace cage::api {
+
+// What the service answers with. The server validates requests before calling it.
+class ServiceBackend {
+ public:
+  virtual ~ServiceBackend() = default;
+  virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
+  virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
+                                                    std::string_view grasp_id) const = 0;
+  // `limit` is already capped at RequestLimits::kMaxQueryRows.
+  virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit) const = 0;
+};
+
+// The production backend: embeddings::Ranker for rank/explain, kg::RunQuery for queries.
+// Both references must outlive the backend.
+std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store,
+                                                  const embeddings::Ranker& ranker);
+
+struct ServerOptions {
+  DdsOptions dds;
+  // Name logged with every request line and the summary.
+  std::string name = "cage";
+};
+
+struct ServerStats {
+  size_t rank_requests = 0, explain_requests = 0, query_requests = 0;
+  size_t error_replies = 0;    // replies with a non-ok status
+  size_t rejected = 0;         // rank replies with rejected = true
+  size_t clients_seen = 0;     // distinct client ids
+  double busy_seconds = 0;     // time spent handling requests (backend + wire)
+  std::string ToString() const;  // one line for the log
+};
+
+class Server {
+ public:
+  // Creates the DDS entities and starts the serving thread. kUnavailable if DDS fails.
+  static StatusOr<std::unique_ptr<Server>> Start(const ServiceBackend& backend,
+                                                 const ServerOptions& options);
+  ~Server();  // Stop()
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  // Stops the thread and deletes the DDS entities (clients see the server leave at once).
+  // Idempotent.
+  void Stop();
+  ServerStats stats() const;
+
+  class Impl;
+
+ private:
+  explicit Server(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cage::api

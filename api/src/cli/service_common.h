@@ -1,0 +1,37 @@
+// Helpers shared by the service commands (cli_service.cc) and `cage demo` (demo.cc):
+// loading a store, printing rank replies, mapping client statuses to exit codes.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::cli {
+
+// A store from a file: .ttl / .nt are imported into a validating in-memory store; anything
+// else is opened as a SQLite store, read-only.
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path);
+
+// The readable form of a reply: one row per ranked grasp (rank, id, part, the three
+// probabilities) and, when the grasps carry traces, each grasp's explanation under it.
+std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply);
+// One grasp's explanation: summary line, then one line per trace step.
+std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent);
+
+// Exit code for a failed client call: no server / lost -> kExitNoServer, timeout ->
+// kExitTimeout, anything else (the server's error reply) -> kExitErrorReply.
+int ExitCodeForCall(const Status& status);
+
+// Reads a whole file (NotFound naming it).
+StatusOr<std::string> ReadTextFile(const std::string& path);
+
+}  // namespace cage::cli
+
+namespace cage::cli {
+struct CommandGroups;
+void RegisterDemoCommand(CommandGroups& groups);  // demo.cc
+void RegisterRankBench(CommandGroups& groups);    // bench_rank.cc
+}  // namespace cage::cli

@@ -1,0 +1,287 @@
+// The CAGE client: per service a request writer and a reply reader whose topic filter passes
+// only this client's replies; a call writes one request and waits on a waitset (reply data,
+// or the reply reader's liveliness / matched status) until its deadline.
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <mutex>
+#include <random>
+
+#include "cage/api/client.h"
+#include "dds_util.h"
+#include "wire.h"
+
+namespace cage::api {
+
+using internal::DdsError;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+template <typename Reply>
+bool OwnReply(const void* sample, void* arg) {
+  return static_cast<const Reply*>(sample)->client == *static_cast<const uint64_t*>(arg);
+}
+
+// A client id unique across processes and clients: pid, a process-wide counter and a random
+// draw seeded from the clock (identity only; nothing computed depends on it).
+uint64_t NewClientId() {
+  static std::atomic<uint32_t> counter{0};
+  std::mt19937_64 rng(static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^
+                      (static_cast<uint64_t>(getpid()) << 20));
+  const uint64_t id = (static_cast<uint64_t>(getpid()) << 40) ^ (static_cast<uint64_t>(++counter) << 28) ^
+                      (rng() & 0x0fffffffULL);
+  return id == 0 ? 1 : id;
+}
+
+int64_t RemainingNs(Clock::time_point deadline) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - Clock::now()).count();
+}
+
+}  // namespace
+
+class Client::Impl {
+ public:
+  explicit Impl(ClientOptions options) : options_(std::move(options)), id_(NewClientId()) {}
+
+  struct Service {
+    const char* name = "";
+    dds_entity_t writer = 0, reader = 0, waitset = 0;
+  };
+
+  Status Init();
+  Status WaitMatched(const Service& svc, Clock::time_point deadline) const;
+  bool Matched(const Service& svc) const;
+  // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
+  template <typename Reply, typename Take>
+  Status Call(const Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
+              Take take);
+
+  ClientOptions options_;
+  uint64_t id_;
+  internal::Participant participant_;
+  Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
+  std::mutex call_mu_;
+  uint64_t next_request_ = 0;
+  ClientStats stats_;
+
+ private:
+  template <typename Reply>
+  StatusOr<Service> MakeService(const char* name, const dds_topic_descriptor_t* rq_desc, const char* rq_name,
+                                const dds_topic_descriptor_t* rr_desc, const char* rr_name);
+};
+
+template <typename Reply>
+StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, const dds_topic_descriptor_t* rq_desc,
+                                                          const char* rq_name, const dds_topic_descriptor_t* rr_desc,
+                                                          const char* rr_name) {
+  const dds_entity_t p = participant_.get();
+  Service svc;
+  svc.name = name;
+  const dds_entity_t rq_topic = dds_create_topic(p, rq_desc, rq_name, nullptr, nullptr);
+  if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
+  const dds_entity_t rr_topic = dds_create_topic(p, rr_desc, rr_name, nullptr, nullptr);
+  if (rr_topic < 0) return DdsError(std::string("dds_create_topic ") + rr_name, rr_topic);
+  // Before the reader exists: only samples whose key is this client reach its cache.
+  dds_set_topic_filter_and_arg(rr_topic, &OwnReply<Reply>, &id_);
+  auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
+  svc.writer = dds_create_writer(p, rq_topic, rq_qos.get(), nullptr);
+  if (svc.writer < 0) return DdsError(std::string("dds_create_writer ") + rq_name, svc.writer);
+  auto rr_qos = internal::ServiceQos(internal::kReplyDepth);
+  svc.reader = dds_create_reader(p, rr_topic, rr_qos.get(), nullptr);
+  if (svc.reader < 0) return DdsError(std::string("dds_create_reader ") + rr_name, svc.reader);
+  dds_return_t rc = dds_set_status_mask(svc.reader, DDS_LIVELINESS_CHANGED_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS);
+  if (rc < 0) return DdsError("dds_set_status_mask", rc);
+  rc = dds_set_status_mask(svc.writer, DDS_PUBLICATION_MATCHED_STATUS);
+  if (rc < 0) return DdsError("dds_set_status_mask", rc);
+  svc.waitset = dds_create_waitset(p);
+  if (svc.waitset < 0) return DdsError("dds_create_waitset", svc.waitset);
+  const dds_entity_t cond = dds_create_readcondition(svc.reader, DDS_ANY_STATE);
+  if (cond < 0) return DdsError("dds_create_readcondition", cond);
+  for (dds_entity_t e : {cond, svc.reader, svc.writer}) {
+    rc = dds_waitset_attach(svc.waitset, e, static_cast<dds_attach_t>(e));
+    if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  }
+  return svc;
+}
+
+Status Client::Impl::Init() {
+  CAGE_ASSIGN_OR_RETURN(participant_, internal::Participant::Create(options_.dds));
+  CAGE_ASSIGN_OR_RETURN(rank_, MakeService<cage_idl_RankReply>("rank", &cage_idl_RankRequest_desc,
+                                                               internal::kRankRequestTopic, &cage_idl_RankReply_desc,
+                                                               internal::kRankReplyTopic));
+  CAGE_ASSIGN_OR_RETURN(explain_, MakeService<cage_idl_ExplainReply>(
+                                      "explain", &cage_idl_ExplainRequest_desc, internal::kExplainRequestTopic,
+                                      &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic));
+  CAGE_ASSIGN_OR_RETURN(query_, MakeService<cage_idl_GraphQueryReply>(
+                                    "graph query", &cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
+                                    &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
+  return Status::Ok();
+}
+
+bool Client::Impl::Matched(const Service& svc) const {
+  dds_publication_matched_status_t pm{};
+  dds_subscription_matched_status_t sm{};
+  dds_liveliness_changed_status_t lc{};
+  if (dds_get_publication_matched_status(svc.writer, &pm) < 0) return false;
+  if (dds_get_subscription_matched_status(svc.reader, &sm) < 0) return false;
+  if (dds_get_liveliness_changed_status(svc.reader, &lc) < 0) return false;
+  return pm.current_count > 0 && sm.current_count > 0 && lc.alive_count > 0;
+}
+
+Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) const {
+  while (!Matched(svc)) {
+    const int64_t left = RemainingNs(deadline);
+    if (left <= 0) {
+      return UnavailableError("no CAGE server answers " + std::string(svc.name) + " requests on DDS domain " +
+                              std::to_string(options_.dds.domain) + " (is `cage serve` running there?)");
+    }
+    // Wakes on any matched/liveliness change; the timeout bounds the wait.
+    (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::min<int64_t>(left, DDS_MSECS(50)));
+  }
+  return Status::Ok();
+}
+
+template <typename Reply, typename Take>
+Status Client::Impl::Call(const Service& svc, const void* request, uint64_t request_id,
+                          std::chrono::milliseconds timeout, Take take) {
+  const Clock::time_point deadline = Clock::now() + timeout;
+  CAGE_RETURN_IF_ERROR(WaitMatched(svc, deadline));
+  ++stats_.calls;
+  const dds_return_t rc = dds_write(svc.writer, request);
+  if (rc < 0) return DdsError(std::string("sending the ") + svc.name + " request", rc);
+  while (true) {
+    // Data first: a reply delivered just before the server left must not read as "lost".
+    constexpr int kBatch = 8;
+    void* samples[kBatch] = {nullptr};
+    dds_sample_info_t infos[kBatch];
+    const dds_return_t n = dds_take(svc.reader, samples, infos, kBatch, kBatch);
+    bool got = false;
+    Status status;
+    for (int i = 0; i < n; ++i) {
+      if (!infos[i].valid_data) continue;
+      const auto& reply = *static_cast<const Reply*>(samples[i]);
+      if (reply.client != id_) continue;  // the topic filter already ensures this
+      if (reply.request_id != request_id || got) {
+        ++stats_.stale_replies_dropped;
+        continue;
+      }
+      got = true;
+      status = take(reply);
+    }
+    if (n > 0) dds_return_loan(svc.reader, samples, n);
+    if (got) return status;
+    if (n == kBatch) continue;
+
+    dds_subscription_matched_status_t sm{};
+    dds_liveliness_changed_status_t lc{};
+    dds_publication_matched_status_t pm{};
+    dds_get_subscription_matched_status(svc.reader, &sm);
+    dds_get_liveliness_changed_status(svc.reader, &lc);
+    dds_get_publication_matched_status(svc.writer, &pm);
+    if (sm.current_count == 0 || pm.current_count == 0 || lc.alive_count == 0) {
+      return UnavailableError(std::string("the CAGE server was lost while waiting for the ") + svc.name + " reply");
+    }
+    const int64_t left = RemainingNs(deadline);
+    if (left <= 0) {
+      return DeadlineExceededError("no " + std::string(svc.name) + " reply within " +
+                                   std::to_string(timeout.count()) + " ms");
+    }
+    (void)dds_waitset_wait(svc.waitset, nullptr, 0, left);
+  }
+}
+
+StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
+  auto impl = std::make_unique<Impl>(options);
+  CAGE_RETURN_IF_ERROR(impl->Init());
+  return std::unique_ptr<Client>(new Client(std::move(impl)));
+}
+
+Client::Client(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Client::~Client() = default;
+
+Status Client::WaitForServer(std::chrono::milliseconds timeout) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  const Clock::time_point deadline = Clock::now() + timeout;
+  for (const Impl::Service* svc : {&impl_->rank_, &impl_->explain_, &impl_->query_}) {
+    CAGE_RETURN_IF_ERROR(impl_->WaitMatched(*svc, deadline));
+  }
+  return Status::Ok();
+}
+
+bool Client::ServerAvailable() const {
+  return impl_->Matched(impl_->rank_) && impl_->Matched(impl_->explain_) && impl_->Matched(impl_->query_);
+}
+
+StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& request, std::chrono::milliseconds timeout) {
+  // Anything the IDL bounds cannot carry is refused here with the server's own check.
+  CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(request));
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  cage_idl_RankRequest sample{};
+  sample.client = impl_->id_;
+  sample.request_id = ++impl_->next_request_;
+  internal::RankBodyWire body(request);
+  sample.body = body.body();
+  embeddings::RankReply out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
+                                                       [&](const cage_idl_RankReply& reply) {
+                                                         Status s = internal::FromWire(reply.status);
+                                                         if (s.ok()) out = internal::FromWire(reply);
+                                                         return s;
+                                                       }));
+  return out;
+}
+
+StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
+                                                  std::chrono::milliseconds timeout) {
+  CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(request));
+  if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
+  if (grasp_id.size() > embeddings::RequestLimits::kMaxString) return OutOfRangeError("grasp id: too long");
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  cage_idl_ExplainRequest sample{};
+  sample.client = impl_->id_;
+  sample.request_id = ++impl_->next_request_;
+  internal::RankBodyWire body(request);
+  sample.body = body.body();
+  internal::CopyBounded(std::string(grasp_id), sample.grasp_id);
+  embeddings::RankedGrasp out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_ExplainReply>(impl_->explain_, &sample, sample.request_id, timeout,
+                                                          [&](const cage_idl_ExplainReply& reply) {
+                                                            Status s = internal::FromWire(reply.status);
+                                                            if (s.ok()) out = internal::FromWire(reply.grasp);
+                                                            return s;
+                                                          }));
+  return out;
+}
+
+StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, std::chrono::milliseconds timeout) {
+  if (pattern.size() > embeddings::RequestLimits::kMaxQueryText) {
+    return OutOfRangeError("pattern: " + std::to_string(pattern.size()) + " bytes, at most " +
+                           std::to_string(embeddings::RequestLimits::kMaxQueryText) + " allowed");
+  }
+  if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  cage_idl_GraphQueryRequest sample{};
+  sample.client = impl_->id_;
+  sample.request_id = ++impl_->next_request_;
+  internal::CopyBounded(std::string(pattern), sample.pattern);
+  sample.limit = static_cast<uint32_t>(limit);
+  kg::QueryResult out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_GraphQueryReply>(impl_->query_, &sample, sample.request_id, timeout,
+                                                             [&](const cage_idl_GraphQueryReply& reply) {
+                                                               Status s = internal::FromWire(reply.status);
+                                                               if (!s.ok()) return s;
+                                                               auto r = internal::FromWire(reply);
+                                                               if (!r.ok()) return r.status();
+                                                               out = std::move(*r);
+                                                               return Status::Ok();
+                                                             }));
+  return out;
+}
+
+uint64_t Client::id() const { return impl_->id_; }
+ClientStats Client::stats() const { return impl_->stats_; }
+
+}  // namespace cage::api

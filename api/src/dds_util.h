@@ -1,0 +1,81 @@
+// Small RAII helpers over the Cyclone DDS C API (internal to cage_api).
+#pragma once
+
+#include <dds/dds.h>
+
+#include <memory>
+#include <string>
+
+#include "cage/api/config.h"
+#include "cage/kg/status.h"
+
+namespace cage::api::internal {
+
+// Owns one DDS entity handle; dds_delete on destruction (which deletes its children too).
+class Entity {
+ public:
+  Entity() = default;
+  explicit Entity(dds_entity_t handle) : handle_(handle) {}
+  ~Entity() { Reset(); }
+  Entity(Entity&& other) noexcept : handle_(other.handle_) { other.handle_ = 0; }
+  Entity& operator=(Entity&& other) noexcept {
+    if (this != &other) {
+      Reset();
+      handle_ = other.handle_;
+      other.handle_ = 0;
+    }
+    return *this;
+  }
+  Entity(const Entity&) = delete;
+  Entity& operator=(const Entity&) = delete;
+
+  dds_entity_t get() const { return handle_; }
+  void Reset() {
+    if (handle_ > 0) dds_delete(handle_);
+    handle_ = 0;
+  }
+
+ private:
+  dds_entity_t handle_ = 0;
+};
+
+// Owns a dds_qos_t.
+struct QosDeleter {
+  void operator()(dds_qos_t* q) const { dds_delete_qos(q); }
+};
+using Qos = std::unique_ptr<dds_qos_t, QosDeleter>;
+
+// "what: <dds_strretcode>" as kUnavailable (DDS failures mean the service cannot be reached).
+Status DdsError(const std::string& what, dds_return_t rc);
+
+// A DDS domain configured with explicit XML, shared by every participant of this process in
+// that domain and deleted with the last one.
+class DomainRef;
+
+// A participant in `options.domain` (with its domain configuration, if any).
+class Participant {
+ public:
+  Participant() = default;  // none (deletes nothing)
+  static StatusOr<Participant> Create(const DdsOptions& options);
+  dds_entity_t get() const { return participant_.get(); }
+
+ private:
+  std::shared_ptr<DomainRef> domain_;  // declared first: destroyed after the participant
+  Entity participant_;
+};
+
+// QoS of every CAGE reader and writer: RELIABLE (max blocking 1 s), VOLATILE, KEEP_LAST
+// `depth`, liveliness AUTOMATIC with a 500 ms lease.
+Qos ServiceQos(int depth);
+inline constexpr int kRequestDepth = 64;  // per client instance, at the server
+inline constexpr int kReplyDepth = 8;     // per client, at the client
+
+// Topic names (rq/ = requests, rr/ = replies, as in ROS 2 services).
+inline constexpr const char* kRankRequestTopic = "cage_rq_rank";
+inline constexpr const char* kRankReplyTopic = "cage_rr_rank";
+inline constexpr const char* kExplainRequestTopic = "cage_rq_explain";
+inline constexpr const char* kExplainReplyTopic = "cage_rr_explain";
+inline constexpr const char* kQueryRequestTopic = "cage_rq_graph_query";
+inline constexpr const char* kQueryReplyTopic = "cage_rr_graph_query";
+
+}  // namespace cage::api::internal

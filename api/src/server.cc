@@ -1,0 +1,291 @@
+// The CAGE server: one thread waits on the three request readers and a stop guard, takes
+// requests with loans, and writes exactly one reply per request (an error reply on failure).
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <chrono>
+#include <cinttypes>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "cage/api/service.h"
+#include "dds_util.h"
+#include "wire.h"
+
+namespace cage::api {
+
+using internal::DdsError;
+using internal::Entity;
+
+std::string ServerStats::ToString() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "%zu rank, %zu explain, %zu graph-query requests from %zu clients; %zu error replies, "
+                "%zu rejected contexts; %.3f s busy",
+                rank_requests, explain_requests, query_requests, clients_seen, error_replies, rejected,
+                busy_seconds);
+  return buf;
+}
+
+class Server::Impl {
+ public:
+  Impl(const ServiceBackend& backend, ServerOptions options) : backend_(backend), options_(std::move(options)) {}
+  ~Impl() { Stop(); }
+
+  Status Init();
+  void Stop();
+  ServerStats stats() const {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    ServerStats s = stats_;
+    s.clients_seen = clients_.size();
+    return s;
+  }
+
+ private:
+  struct Endpoint {
+    dds_entity_t reader = 0, writer = 0;
+  };
+  StatusOr<Endpoint> MakeEndpoint(const dds_topic_descriptor_t* rq_desc, const char* rq_name,
+                                  const dds_topic_descriptor_t* rr_desc, const char* rr_name);
+  void Run();
+  // Takes everything available on `ep.reader` and handles it with `handle(sample)`.
+  template <typename Request, typename Reply, typename Handler>
+  void Drain(const Endpoint& ep, Handler handle);
+  void HandleRank(const cage_idl_RankRequest& rq);
+  void HandleExplain(const cage_idl_ExplainRequest& rq);
+  void HandleQuery(const cage_idl_GraphQueryRequest& rq);
+  void Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client);
+  void Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
+             std::chrono::steady_clock::time_point start, const std::string& detail);
+
+  const ServiceBackend& backend_;
+  ServerOptions options_;
+  internal::Participant participant_;
+  Endpoint rank_, explain_, query_;
+  dds_entity_t waitset_ = 0, guard_ = 0;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  bool running_ = false;
+
+  mutable std::mutex stats_mu_;
+  ServerStats stats_;
+  std::set<uint64_t> clients_;
+};
+
+StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_descriptor_t* rq_desc,
+                                                            const char* rq_name,
+                                                            const dds_topic_descriptor_t* rr_desc,
+                                                            const char* rr_name) {
+  const dds_entity_t p = participant_.get();
+  const dds_entity_t rq_topic = dds_create_topic(p, rq_desc, rq_name, nullptr, nullptr);
+  if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
+  const dds_entity_t rr_topic = dds_create_topic(p, rr_desc, rr_name, nullptr, nullptr);
+  if (rr_topic < 0) return DdsError(std::string("dds_create_topic ") + rr_name, rr_topic);
+  Endpoint ep;
+  auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
+  ep.reader = dds_create_reader(p, rq_topic, rq_qos.get(), nullptr);
+  if (ep.reader < 0) return DdsError(std::string("dds_create_reader ") + rq_name, ep.reader);
+  auto rr_qos = internal::ServiceQos(internal::kReplyDepth);
+  ep.writer = dds_create_writer(p, rr_topic, rr_qos.get(), nullptr);
+  if (ep.writer < 0) return DdsError(std::string("dds_create_writer ") + rr_name, ep.writer);
+  const dds_entity_t cond = dds_create_readcondition(ep.reader, DDS_ANY_STATE);
+  if (cond < 0) return DdsError("dds_create_readcondition", cond);
+  const dds_return_t rc = dds_waitset_attach(waitset_, cond, static_cast<dds_attach_t>(ep.reader));
+  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  return ep;
+}
+
+Status Server::Impl::Init() {
+  CAGE_ASSIGN_OR_RETURN(participant_, internal::Participant::Create(options_.dds));
+  waitset_ = dds_create_waitset(participant_.get());
+  if (waitset_ < 0) return DdsError("dds_create_waitset", waitset_);
+  guard_ = dds_create_guardcondition(participant_.get());
+  if (guard_ < 0) return DdsError("dds_create_guardcondition", guard_);
+  dds_return_t rc = dds_waitset_attach(waitset_, guard_, 0);
+  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  CAGE_ASSIGN_OR_RETURN(rank_, MakeEndpoint(&cage_idl_RankRequest_desc, internal::kRankRequestTopic,
+                                            &cage_idl_RankReply_desc, internal::kRankReplyTopic));
+  CAGE_ASSIGN_OR_RETURN(explain_, MakeEndpoint(&cage_idl_ExplainRequest_desc, internal::kExplainRequestTopic,
+                                               &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic));
+  CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
+                                             &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
+  running_ = true;
+  thread_ = std::thread([this] { Run(); });
+  spdlog::info("{}: serving on DDS domain {} ({})", options_.name, options_.dds.domain,
+               options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration");
+  return Status::Ok();
+}
+
+void Server::Impl::Stop() {
+  if (running_) {
+    stop_ = true;
+    dds_set_guardcondition(guard_, true);
+    thread_.join();
+    running_ = false;
+    spdlog::info("{}: stopped; {}", options_.name, stats().ToString());
+  }
+  participant_ = internal::Participant();  // deletes every reader, writer and condition
+}
+
+void Server::Impl::Run() {
+  dds_attach_t triggered[8];
+  while (!stop_) {
+    const dds_return_t n = dds_waitset_wait(waitset_, triggered, 8, DDS_INFINITY);
+    if (n < 0) {
+      spdlog::error("{}: dds_waitset_wait: {}", options_.name, dds_strretcode(n));
+      break;
+    }
+    if (stop_) break;
+    // Every request is handled inside a try block: nothing a request does escapes the loop.
+    Drain<cage_idl_RankRequest, cage_idl_RankReply>(rank_, [this](const cage_idl_RankRequest& rq) { HandleRank(rq); });
+    Drain<cage_idl_ExplainRequest, cage_idl_ExplainReply>(explain_, [this](const cage_idl_ExplainRequest& rq) { HandleExplain(rq); });
+    Drain<cage_idl_GraphQueryRequest, cage_idl_GraphQueryReply>(query_, [this](const cage_idl_GraphQueryRequest& rq) { HandleQuery(rq); });
+  }
+}
+
+template <typename Request, typename Reply, typename Handler>
+void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
+  constexpr int kBatch = 16;
+  while (true) {
+    void* samples[kBatch] = {nullptr};
+    dds_sample_info_t infos[kBatch];
+    const dds_return_t n = dds_take(ep.reader, samples, infos, kBatch, kBatch);
+    if (n <= 0) {
+      if (n < 0) spdlog::error("{}: dds_take: {}", options_.name, dds_strretcode(n));
+      return;
+    }
+    for (int i = 0; i < n; ++i) {
+      const auto& rq = *static_cast<const Request*>(samples[i]);
+      if (!infos[i].valid_data) {
+        // The client left (its writer is gone): forget its reply instance so the writer's
+        // memory does not grow with every client ever seen.
+        // (An invalid sample carries the key, i.e. the client id.)
+        if (infos[i].instance_state != DDS_IST_ALIVE) {
+          Reply key{};
+          key.client = rq.client;
+          key.status.message = const_cast<char*>("");
+          dds_unregister_instance(ep.writer, &key);
+        }
+        continue;
+      }
+      {
+        std::lock_guard<std::mutex> lock(stats_mu_);
+        clients_.insert(rq.client);
+      }
+      try {
+        handle(rq);
+      } catch (const std::exception& e) {
+        spdlog::error("{}: request from client {:016x} failed: {}", options_.name, rq.client, e.what());
+      } catch (...) {
+        spdlog::error("{}: request from client {:016x} failed with an unknown exception", options_.name, rq.client);
+      }
+    }
+    dds_return_loan(ep.reader, samples, n);
+    if (n < kBatch) return;
+  }
+}
+
+void Server::Impl::Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client) {
+  const dds_return_t rc = dds_write(writer, sample);
+  if (rc < 0) spdlog::error("{}: writing the {} reply to client {:016x}: {}", options_.name, what, client, dds_strretcode(rc));
+}
+
+void Server::Impl::Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
+                         std::chrono::steady_clock::time_point start, const std::string& detail) {
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    if (what[0] == 'r') ++stats_.rank_requests;
+    else if (what[0] == 'e') ++stats_.explain_requests;
+    else ++stats_.query_requests;
+    if (!status.ok()) ++stats_.error_replies;
+    stats_.busy_seconds += seconds;
+  }
+  spdlog::debug("{}: {} client={:016x} request={} {} -> {} ({:.3f} ms)", options_.name, what, client, request_id,
+                detail, status.ok() ? std::string("ok") : status.ToString(), seconds * 1e3);
+}
+
+namespace {
+template <typename T>
+StatusOr<T> Guarded(const std::function<StatusOr<T>()>& f) {
+  try {
+    return f();
+  } catch (const std::exception& e) {
+    return InternalError(std::string("the backend threw: ") + e.what());
+  }
+}
+}  // namespace
+
+void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
+  const auto start = std::chrono::steady_clock::now();
+  const embeddings::RankRequest request = internal::FromWire(rq.body);
+  Status status = embeddings::ValidateRankRequest(request);
+  StatusOr<embeddings::RankReply> reply = status;
+  if (status.ok()) {
+    reply = Guarded<embeddings::RankReply>([&] { return backend_.Rank(request); });
+    status = reply.ok() ? Status::Ok() : reply.status();
+  }
+  internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
+  Write(rank_.writer, &wire.sample(), "rank", rq.client);
+  if (reply.ok() && reply->rejected) {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    ++stats_.rejected;
+  }
+  Count("rank", rq.client, rq.request_id, status, start,
+        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) +
+            (reply.ok() && reply->rejected ? " rejected" : ""));
+}
+
+void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
+  const auto start = std::chrono::steady_clock::now();
+  const embeddings::RankRequest request = internal::FromWire(rq.body);
+  const std::string grasp_id = rq.grasp_id;
+  Status status = embeddings::ValidateRankRequest(request);
+  StatusOr<embeddings::RankedGrasp> grasp = status;
+  if (status.ok()) {
+    grasp = Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });
+    status = grasp.ok() ? Status::Ok() : grasp.status();
+  }
+  const std::string message = status.message();
+  cage_idl_ExplainReply sample{};
+  sample.client = rq.client;
+  sample.request_id = rq.request_id;
+  internal::ToWire(status, message, &sample.status);
+  const embeddings::RankedGrasp empty;
+  internal::RankedGraspWire g(grasp.ok() ? *grasp : empty);
+  sample.grasp = g.sample();
+  Write(explain_.writer, &sample, "explain", rq.client);
+  Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
+}
+
+void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::string pattern = rq.pattern;
+  size_t limit = rq.limit == 0 ? embeddings::RequestLimits::kMaxQueryRows : rq.limit;
+  if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
+  StatusOr<kg::QueryResult> result = InvalidArgumentError("pattern: empty");
+  if (!pattern.empty()) {
+    result = Guarded<kg::QueryResult>([&] { return backend_.Query(pattern, limit); });
+  }
+  const Status status = result.ok() ? Status::Ok() : result.status();
+  internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);
+  Write(query_.writer, &wire.sample(), "graph query", rq.client);
+  Count("query", rq.client, rq.request_id, status, start,
+        "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
+}
+
+StatusOr<std::unique_ptr<Server>> Server::Start(const ServiceBackend& backend, const ServerOptions& options) {
+  auto impl = std::make_unique<Impl>(backend, options);
+  CAGE_RETURN_IF_ERROR(impl->Init());
+  return std::unique_ptr<Server>(new Server(std::move(impl)));
+}
+
+Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Server::~Server() = default;
+void Server::Stop() { impl_->Stop(); }
+ServerStats Server::stats() const { return impl_->stats(); }
+
+}  // namespace cage::api

@@ -1,0 +1,94 @@
+// Conversions between the C structs idlc generates from api/idl/cage.idl and the C++ request
+// and reply types of cage::embeddings (internal to cage_api).
+//
+// Writing: the *Wire holders build a C sample whose sequences point into vectors the holder
+// owns and whose unbounded strings point into the C++ source object (which must outlive the
+// write); `_release` is false everywhere, so such a sample is never freed by DDS.
+// Bounded strings are copied (truncated at the bound: callers validate first).
+// Reading: From*() copy a (loaned) sample into C++ values.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "cage.h"
+#include "cage/embeddings/rank_request.h"
+#include "cage/kg/query.h"
+#include "cage/kg/status.h"
+
+namespace cage::api::internal {
+
+class RankBodyWire {
+ public:
+  explicit RankBodyWire(const embeddings::RankRequest& request);
+  const cage_idl_RankBody& body() const { return body_; }
+
+ private:
+  cage_idl_RankBody body_{};
+  std::vector<cage_idl_Part> parts_;
+  std::vector<cage_idl_Grasp> grasps_;
+};
+embeddings::RankRequest FromWire(const cage_idl_RankBody& body);
+
+// One ranked grasp with its trace steps.
+class RankedGraspWire {
+ public:
+  explicit RankedGraspWire(const embeddings::RankedGrasp& grasp);
+  RankedGraspWire(RankedGraspWire&&) = default;
+  const cage_idl_RankedGrasp& sample() const { return sample_; }
+
+ private:
+  cage_idl_RankedGrasp sample_{};
+  std::vector<cage_idl_TraceStep> steps_;
+};
+embeddings::RankedGrasp FromWire(const cage_idl_RankedGrasp& grasp);
+
+class RankReplyWire {
+ public:
+  // `status` not ok: an error reply (the reply's other fields are empty).
+  RankReplyWire(uint64_t client, uint64_t request_id, const Status& status,
+                const embeddings::RankReply* reply);
+  const cage_idl_RankReply& sample() const { return sample_; }
+
+ private:
+  std::string message_;
+  cage_idl_RankReply sample_{};
+  std::vector<RankedGraspWire> holders_;
+  std::vector<cage_idl_RankedGrasp> grasps_;
+};
+embeddings::RankReply FromWire(const cage_idl_RankReply& reply);
+
+class QueryReplyWire {
+ public:
+  QueryReplyWire(uint64_t client, uint64_t request_id, const Status& status,
+                 const kg::QueryResult* result);
+  const cage_idl_GraphQueryReply& sample() const { return sample_; }
+
+ private:
+  std::string message_;
+  cage_idl_GraphQueryReply sample_{};
+  // cage_idl_Name is a char array, which a vector cannot hold: same layout in a struct.
+  struct NameBuf {
+    cage_idl_Name text;
+  };
+  std::vector<NameBuf> variables_;
+  std::vector<cage_idl_Row> rows_;
+  std::vector<std::vector<cage_idl_Cell>> cells_;
+  std::vector<std::vector<std::string>> lexical_;
+};
+// Rebuilds the terms (kParseError if a literal does not parse).
+StatusOr<kg::QueryResult> FromWire(const cage_idl_GraphQueryReply& reply);
+
+// Status on the wire: code + message (message points into `message`).
+void ToWire(const Status& status, const std::string& message, cage_idl_Status* out);
+Status FromWire(const cage_idl_Status& status);
+
+// Copies at most the bound into a fixed char array (always NUL-terminated).
+template <size_t N>
+void CopyBounded(const std::string& from, char (&to)[N]) {
+  const size_t n = from.size() < N - 1 ? from.size() : N - 1;
+  from.copy(to, n);
+  to[n] = '\0';
+}
+
+}  // namespace cage::api::internal
