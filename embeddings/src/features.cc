@@ -1,16 +1,374 @@
 #include "cage/embeddings/features.h"
 
+#include <algorithm>
+#include <map>
+#include <optional>
+#include <unordered_map>
+
+#include "cage/kg/reasoning.h"
+#include "cage/kg/vocabulary.h"
+
 namespace cage::embeddings {
+namespace {
+
+namespace vocab = kg::vocab;
+
+// Collects de-duplicated statements. Dense-vector literals are keyed by subject and predicate
+// only, so a 640-float vector is never turned into a key string.
+class FactPool {
+ public:
+  explicit FactPool(std::vector<kg::Statement>* facts) : facts_(facts) {}
+
+  uint32_t Add(const kg::Statement& st) {
+    std::string key = st.subject.Key();
+    key += '\x1f';
+    key += st.predicate.Key();
+    key += '\x1f';
+    key += st.object.kind() == kg::TermKind::kFloatVector ? std::string("vec") : st.object.Key();
+    auto [it, inserted] = index_.try_emplace(std::move(key), static_cast<uint32_t>(facts_->size()));
+    if (inserted) facts_->push_back(st);
+    return it->second;
+  }
+
+ private:
+  std::vector<kg::Statement>* facts_;
+  std::unordered_map<std::string, uint32_t> index_;
+};
+
+// The first stored statement (s, p, ?) with its provenance.
+std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const kg::Term& s,
+                                            const kg::Term& p) {
+  auto si = store.Lookup(s), pi = store.Lookup(p);
+  if (!si || !pi) return std::nullopt;
+  std::optional<kg::Statement> out;
+  store.Match(si, pi, std::nullopt, [&](const kg::EncodedTriple& t) {
+    out = store.Decode(t);
+    return false;
+  });
+  return out;
+}
+
+std::string LocalOf(const kg::Term& t) { return VocabularyName(t.text()); }
+
+// A float vector literal (s, p, vec) or nullopt; the statement is added to `facts`.
+std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const kg::Term& s,
+                                           std::string_view predicate, FactPool& pool,
+                                           std::vector<uint32_t>* facts) {
+  auto st = FirstStatement(store, s, vocab::Node(predicate));
+  if (!st || st->object.kind() != kg::TermKind::kFloatVector) return std::nullopt;
+  facts->push_back(pool.Add(*st));
+  return st->object.vector();
+}
+
+PartFeature ToPartFeature(const kg::PartFact& fact) {
+  PartFeature p;
+  p.part = fact.part.ToCompact();
+  p.affordance = LocalOf(fact.affordance);
+  if (fact.material) p.material = LocalOf(*fact.material);
+  p.inferred = fact.provenance.origin == kg::Origin::kInferred;
+  return p;
+}
+
+struct ObjectEntry {
+  int index = -1;
+  std::vector<uint32_t> facts;
+};
+struct GraspEntry {
+  int index = -1;
+  int grasp_index = -1;
+  std::vector<uint32_t> facts;
+};
+
+// Walks one object (class, parts, dense descriptors) into `set`.
+StatusOr<ObjectEntry> WalkObject(const kg::TripleStore& store, const kg::Term& object,
+                                 const FeatureOptions& options, FactPool& pool, ExampleSet& set) {
+  ObjectEntry entry;
+  ObjectFeatures of;
+  of.object = object.ToCompact();
+  if (auto st = FirstStatement(store, object, vocab::Node(vocab::kInstanceOf))) {
+    of.object_class = LocalOf(st->object);
+    entry.facts.push_back(pool.Add(*st));
+  }
+  if (auto st = FirstStatement(store, object, vocab::Node(vocab::kMaterialP))) {
+    of.material = LocalOf(st->object);
+    entry.facts.push_back(pool.Add(*st));
+  }
+  auto parts = kg::ObjectParts(store, object);
+  if (!parts.ok()) return parts.status();
+  for (const kg::PartFact& fact : *parts) {
+    of.parts.push_back(ToPartFeature(fact));
+    for (const kg::Statement& st : fact.evidence) entry.facts.push_back(pool.Add(st));
+  }
+  std::vector<float> dense;
+  bool complete = true;
+  if (options.object_descriptor) {
+    auto v = VectorOf(store, object, vocab::kDescriptor, pool, &entry.facts);
+    if (v) dense.insert(dense.end(), v->begin(), v->end());
+    else complete = false;
+  }
+  if (options.object_esf) {
+    auto v = VectorOf(store, object, vocab::kEsf, pool, &entry.facts);
+    if (v) dense.insert(dense.end(), v->begin(), v->end());
+    else complete = false;
+  }
+  if (complete) of.dense = std::move(dense);
+  entry.index = static_cast<int>(set.objects.size());
+  set.objects.push_back(std::move(of));
+  return entry;
+}
+
+StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& grasp,
+                               const FeatureOptions& options, FactPool& pool, ExampleSet& set) {
+  GraspEntry entry;
+  GraspFeatures gf;
+  gf.grasp = grasp.ToCompact();
+  if (auto idx = store.Object(grasp, vocab::Node(vocab::kGraspIndex)))
+    if (idx->kind() == kg::TermKind::kInteger) entry.grasp_index = static_cast<int>(idx->integer());
+  auto part = kg::GraspPart(store, grasp);
+  if (!part.ok()) return part.status();
+  if (part->has_value()) {
+    const kg::PartFact& fact = **part;
+    gf.part = fact.part.ToCompact();
+    gf.affordance = LocalOf(fact.affordance);
+    if (fact.material) gf.material = LocalOf(*fact.material);
+    for (const kg::Statement& st : fact.evidence) entry.facts.push_back(pool.Add(st));
+  }
+  if (options.grasp_descriptor) {
+    if (auto v = VectorOf(store, grasp, vocab::kDescriptor, pool, &entry.facts)) gf.dense = std::move(*v);
+  }
+  entry.index = static_cast<int>(set.grasps.size());
+  set.grasps.push_back(std::move(gf));
+  return entry;
+}
+
+}  // namespace
+
+std::string VocabularyName(std::string_view term) {
+  const std::string_view ns = vocab::kNamespace;
+  if (term.substr(0, 5) == "cage:") return std::string(term.substr(5));
+  if (term.substr(0, ns.size()) == ns) return std::string(term.substr(ns.size()));
+  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
+    return std::string(term.substr(1 + ns.size(), term.size() - ns.size() - 2));
+  return std::string(term);
+}
 
 StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options) {
-  return InternalError("ExtractExamples: not implemented yet");
+  ExampleSet set;
+  set.options = options;
+  FactPool pool(&set.facts);
+  const auto label_p = store.Lookup(vocab::Node(vocab::kLabelValue));
+  if (!label_p) return set;
+
+  // Every label node with its value, in node order (deterministic).
+  std::vector<std::pair<kg::Term, int>> labels;
+  Status bad;
+  store.Match(std::nullopt, *label_p, std::nullopt, [&](const kg::EncodedTriple& t) {
+    const kg::Term& value = store.term(t.o);
+    if (value.kind() != kg::TermKind::kInteger || value.integer() < -1 || value.integer() > 1) {
+      bad = InvalidArgumentError("label " + store.term(t.s).ToCompact() + ": value " + value.ToCompact() +
+                                 " is not -1, 0 or 1");
+      return false;
+    }
+    labels.emplace_back(store.term(t.s), static_cast<int>(value.integer()));
+    return true;
+  });
+  CAGE_RETURN_IF_ERROR(bad);
+
+  struct ContextEntry {
+    std::string task, state;
+    kg::Term object;
+    ObjectEntry object_entry;
+    std::vector<uint32_t> facts;
+  };
+  std::map<std::string, ContextEntry> contexts;  // by IRI
+  std::map<std::string, ObjectEntry> objects;
+  std::map<std::string, GraspEntry> grasps;
+  struct Pending {
+    std::string context;
+    std::string grasp;
+    int label;
+  };
+  std::vector<Pending> pending;
+
+  const kg::Term context_p = vocab::Node(vocab::kContextP), grasp_p = vocab::Node(vocab::kGraspP);
+  for (const auto& [label_node, value] : labels) {
+    auto ctx = store.Object(label_node, context_p);
+    auto grasp = store.Object(label_node, grasp_p);
+    if (!ctx || !grasp)
+      return InvalidArgumentError("label " + label_node.ToCompact() + " lacks cage:context or cage:grasp");
+    auto cit = contexts.find(ctx->text());
+    if (cit == contexts.end()) {
+      ContextEntry ce;
+      auto task = FirstStatement(store, *ctx, vocab::Node(vocab::kTaskP));
+      auto object = FirstStatement(store, *ctx, vocab::Node(vocab::kObjectP));
+      if (!task || !object)
+        return InvalidArgumentError("context " + ctx->ToCompact() + " lacks cage:task or cage:object");
+      ce.task = LocalOf(task->object);
+      ce.object = object->object;
+      ce.facts.push_back(pool.Add(*task));
+      if (auto state = FirstStatement(store, *ctx, vocab::Node(vocab::kStateP))) {
+        ce.state = LocalOf(state->object);
+        ce.facts.push_back(pool.Add(*state));
+      }
+      ce.facts.push_back(pool.Add(*object));
+      auto oit = objects.find(ce.object.text());
+      if (oit == objects.end()) {
+        CAGE_ASSIGN_OR_RETURN(ObjectEntry oe, WalkObject(store, ce.object, options, pool, set));
+        oit = objects.emplace(ce.object.text(), std::move(oe)).first;
+      }
+      ce.object_entry = oit->second;
+      cit = contexts.emplace(ctx->text(), std::move(ce)).first;
+    }
+    if (!grasps.count(grasp->text())) {
+      CAGE_ASSIGN_OR_RETURN(GraspEntry ge, WalkGrasp(store, *grasp, options, pool, set));
+      grasps.emplace(grasp->text(), std::move(ge));
+    }
+    pending.push_back({ctx->text(), grasp->text(), value});
+  }
+
+  // Sort: context IRI, then grasp index (if any), then grasp IRI; one example per pair.
+  std::sort(pending.begin(), pending.end(), [&](const Pending& a, const Pending& b) {
+    if (a.context != b.context) return a.context < b.context;
+    const int ia = grasps.at(a.grasp).grasp_index, ib = grasps.at(b.grasp).grasp_index;
+    if (ia != ib) return ia < ib;
+    return a.grasp < b.grasp;
+  });
+  pending.erase(std::unique(pending.begin(), pending.end(),
+                            [](const Pending& a, const Pending& b) {
+                              return a.context == b.context && a.grasp == b.grasp;
+                            }),
+                pending.end());
+
+  for (const Pending& p : pending) {
+    const ContextEntry& ce = contexts.at(p.context);
+    const GraspEntry& ge = grasps.at(p.grasp);
+    Example e;
+    e.context = kg::Term::Iri(p.context).ToCompact();
+    e.label = p.label;
+    e.task = ce.task;
+    e.state = ce.state;
+    e.object = ce.object_entry.index;
+    e.grasp = ge.index;
+    e.facts = ce.facts;
+    e.facts.insert(e.facts.end(), ce.object_entry.facts.begin(), ce.object_entry.facts.end());
+    e.facts.insert(e.facts.end(), ge.facts.begin(), ge.facts.end());
+    if (set.contexts.empty() || set.contexts.back().context != e.context) {
+      ContextGroup g;
+      g.context = e.context;
+      g.task = e.task;
+      g.state = e.state;
+      g.object = e.object;
+      set.contexts.push_back(std::move(g));
+    }
+    set.contexts.back().rows.push_back(set.examples.size());
+    set.examples.push_back(std::move(e));
+  }
+  return set;
 }
 
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
                                          const FeatureOptions& options) {
-  return InternalError("ExamplesFromRequest: not implemented yet");
-}
+  ExampleSet set;
+  set.options = options;
+  FactPool pool(&set.facts);
+  const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
+  const kg::Term request_node = kg::Term::Iri("request");
+  std::vector<uint32_t> context_facts;
+  const std::string task = VocabularyName(request.task);
+  const std::string state = VocabularyName(request.state);
+  context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kTaskP), vocab::Node(task), from_request}));
+  if (!state.empty())
+    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kStateP), vocab::Node(state), from_request}));
 
-std::string VocabularyName(std::string_view term) { return std::string(term); }
+  // The object: from the graph or inline.
+  std::optional<kg::Term> object_node;
+  if (!request.object.id.empty()) {
+    const std::string id = request.object.id;
+    kg::Term node = kg::Term::Iri(id.find(':') != std::string::npos ? vocab::Expand(id) : vocab::Iri(id));
+    if (!store.Lookup(node)) return NotFoundError("object " + id + " is not in the graph");
+    object_node = node;
+    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
+    CAGE_ASSIGN_OR_RETURN(ObjectEntry oe, WalkObject(store, node, options, pool, set));
+    context_facts.insert(context_facts.end(), oe.facts.begin(), oe.facts.end());
+  } else {
+    ObjectFeatures of;
+    of.object = "inline";
+    of.object_class = VocabularyName(request.object.object_class);
+    of.material = VocabularyName(request.object.material);
+    const kg::Term inline_node = kg::Term::Iri("inline");
+    if (!of.object_class.empty())
+      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kInstanceOf), vocab::Node(of.object_class), from_request}));
+    for (const PartSpec& ps : request.object.parts) {
+      PartFeature pf;
+      pf.part = ps.id;
+      pf.affordance = VocabularyName(ps.affordance);
+      pf.material = ps.material.empty() ? of.material : VocabularyName(ps.material);
+      const kg::Term part_node = kg::Term::Iri(ps.id);
+      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
+      context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kAffordanceP), vocab::Node(pf.affordance), from_request}));
+      if (!pf.material.empty()) {
+        kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
+        context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kMaterialP), vocab::Node(pf.material), prov}));
+      }
+      of.parts.push_back(std::move(pf));
+    }
+    of.dense = request.object.descriptor;
+    set.objects.push_back(std::move(of));
+  }
+  const ObjectFeatures& object = set.objects.front();
+
+  ContextGroup group;
+  group.task = task;
+  group.state = state;
+  group.object = 0;
+  for (const GraspCandidate& gc : request.grasps) {
+    GraspFeatures gf;
+    gf.grasp = gc.id;
+    std::vector<uint32_t> grasp_facts;
+    const kg::Term grasp_node = kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
+    const bool stored_grasp = object_node && store.Lookup(grasp_node) &&
+                              store.Contains(grasp_node, vocab::Node(vocab::kGraspOf), *object_node);
+    if (!gc.part_id.empty()) {
+      const PartFeature* found = nullptr;
+      for (const PartFeature& pf : object.parts) {
+        if (pf.part == gc.part_id || VocabularyName(pf.part) == VocabularyName(gc.part_id)) {
+          found = &pf;
+          break;
+        }
+      }
+      if (!found) return NotFoundError("grasps[" + gc.id + "].part: object has no part " + gc.part_id);
+      gf.part = found->part;
+      gf.affordance = found->affordance;
+      gf.material = found->material;
+      grasp_facts.push_back(pool.Add({kg::Term::Iri(gc.id), vocab::Node(vocab::kOnPart), kg::Term::Iri(found->part), from_request}));
+    } else if (stored_grasp) {
+      auto part = kg::GraspPart(store, grasp_node);
+      if (part.ok() && part->has_value()) {
+        const kg::PartFact& fact = **part;
+        gf.part = fact.part.ToCompact();
+        gf.affordance = LocalOf(fact.affordance);
+        if (fact.material) gf.material = LocalOf(*fact.material);
+        for (const kg::Statement& st : fact.evidence) grasp_facts.push_back(pool.Add(st));
+      }
+    }
+    if (!gc.descriptor.empty()) {
+      gf.dense = gc.descriptor;
+    } else if (stored_grasp && options.grasp_descriptor) {
+      if (auto v = VectorOf(store, grasp_node, vocab::kDescriptor, pool, &grasp_facts)) gf.dense = std::move(*v);
+    }
+    Example e;
+    e.task = task;
+    e.state = state;
+    e.object = 0;
+    e.grasp = static_cast<int>(set.grasps.size());
+    e.facts = context_facts;
+    e.facts.insert(e.facts.end(), grasp_facts.begin(), grasp_facts.end());
+    set.grasps.push_back(std::move(gf));
+    group.rows.push_back(set.examples.size());
+    set.examples.push_back(std::move(e));
+  }
+  set.contexts.push_back(std::move(group));
+  return set;
+}
 
 }  // namespace cage::embeddings

@@ -1,55 +1,921 @@
 #include "cage/embeddings/model.h"
 
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <numeric>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+
+#include "network_internal.h"
+
 namespace cage::embeddings {
+namespace {
+
+using internal::EncodedBatch;
+using internal::ForwardCache;
+using internal::IntMat;
+using internal::Mat;
+using internal::NetShape;
+using internal::Network;
+using internal::kFieldCount;
+
+constexpr const char* kFieldNames[kFieldCount] = {"task", "state", "class", "grasp_affordance", "grasp_material"};
+
+// Which fields a cross combines.
+std::pair<int, int> CrossFields(Cross c) {
+  switch (c) {
+    case Cross::kTaskXGraspAffordance: return {internal::kTask, internal::kGraspAffordance};
+    case Cross::kStateXGraspAffordance: return {internal::kState, internal::kGraspAffordance};
+    case Cross::kTaskXClass: return {internal::kTask, internal::kClass};
+    case Cross::kTaskXState: return {internal::kTask, internal::kState};
+    case Cross::kTaskXGraspMaterial: return {internal::kTask, internal::kGraspMaterial};
+    case Cross::kClassXGraspAffordance: return {internal::kClass, internal::kGraspAffordance};
+  }
+  return {0, 0};
+}
+constexpr Cross kAllCrosses[] = {Cross::kTaskXGraspAffordance, Cross::kStateXGraspAffordance, Cross::kTaskXClass,
+                                 Cross::kTaskXState, Cross::kTaskXGraspMaterial, Cross::kClassXGraspAffordance};
+
+// A vocabulary: id 0 is the out-of-vocabulary entry, known values from 1.
+struct Vocab {
+  std::vector<std::string> values{"<oov>"};
+  std::unordered_map<std::string, int> index;
+  int Id(const std::string& v) const {
+    auto it = index.find(v);
+    return it == index.end() ? 0 : it->second;
+  }
+  void Add(const std::string& v) {
+    if (index.emplace(v, static_cast<int>(values.size())).second) values.push_back(v);
+  }
+  int size() const { return static_cast<int>(values.size()); }
+};
+
+// Which vocabulary each field uses (affordance and material are shared with the parts).
+enum VocabIndex : int { kVTask = 0, kVState, kVClass, kVAffordance, kVMaterial, kVocabCount };
+constexpr int kFieldVocab[kFieldCount] = {kVTask, kVState, kVClass, kVAffordance, kVMaterial};
+
+// One wide group: a field's one-hot or a cross's one-hot, at rows [offset, offset + size).
+struct WideGroup {
+  int field = -1;     // >= 0: a field
+  int cross = -1;     // >= 0: index into active crosses
+  int offset = 0, size = 0;
+};
+
+uint64_t PairKey(int a, int b) { return (static_cast<uint64_t>(static_cast<uint32_t>(a)) << 32) | static_cast<uint32_t>(b); }
+
+// Standardisation of one dense block.
+struct Standardizer {
+  std::vector<float> mean, inv_std;
+  int dim() const { return static_cast<int>(mean.size()); }
+  // Standardised copy into `out` (dim floats); missing / non-finite values -> 0 (the mean).
+  void Apply(const std::vector<float>& x, float* out) const {
+    if (static_cast<int>(x.size()) != dim()) {
+      std::fill(out, out + dim(), 0.0f);
+      return;
+    }
+    for (int j = 0; j < dim(); ++j) out[j] = std::isfinite(x[j]) ? (x[j] - mean[j]) * inv_std[j] : 0.0f;
+  }
+};
+
+// FNV-1a 64-bit.
+uint64_t Fnv1a(std::string_view bytes) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : bytes) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+class Writer {
+ public:
+  template <typename T>
+  void Pod(const T& v) {
+    out_.append(reinterpret_cast<const char*>(&v), sizeof(T));
+  }
+  void Str(const std::string& s) {
+    Pod<uint32_t>(static_cast<uint32_t>(s.size()));
+    out_ += s;
+  }
+  void Floats(const float* p, size_t n) {
+    Pod<uint64_t>(n);
+    out_.append(reinterpret_cast<const char*>(p), n * sizeof(float));
+  }
+  std::string& str() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  explicit Reader(std::string_view in) : in_(in) {}
+  template <typename T>
+  bool Pod(T* v) {
+    if (in_.size() - pos_ < sizeof(T)) return false;
+    std::memcpy(v, in_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return true;
+  }
+  bool Str(std::string* s) {
+    uint32_t n;
+    if (!Pod(&n) || in_.size() - pos_ < n) return false;
+    s->assign(in_.data() + pos_, n);
+    pos_ += n;
+    return true;
+  }
+  bool Floats(std::vector<float>* v) {
+    uint64_t n;
+    if (!Pod(&n) || (in_.size() - pos_) / sizeof(float) < n) return false;
+    v->resize(n);
+    std::memcpy(v->data(), in_.data() + pos_, n * sizeof(float));
+    pos_ += n * sizeof(float);
+    return true;
+  }
+  bool done() const { return pos_ == in_.size(); }
+
+ private:
+  std::string_view in_;
+  size_t pos_ = 0;
+};
+
+constexpr char kMagic[8] = {'C', 'A', 'G', 'E', 'W', 'D', 'M', '\n'};
+constexpr uint32_t kFormatVersion = 1;
+
+}  // namespace
+
+const char* CrossName(Cross cross) {
+  switch (cross) {
+    case Cross::kTaskXGraspAffordance: return "task_x_grasp_affordance";
+    case Cross::kStateXGraspAffordance: return "state_x_grasp_affordance";
+    case Cross::kTaskXClass: return "task_x_class";
+    case Cross::kTaskXState: return "task_x_state";
+    case Cross::kTaskXGraspMaterial: return "task_x_grasp_material";
+    case Cross::kClassXGraspAffordance: return "class_x_grasp_affordance";
+  }
+  return "unknown";
+}
+
+Status ModelOptions::Validate() const {
+  if (embedding_dim < 1 || embedding_dim > 1024) return InvalidArgumentError("embedding_dim must be in [1, 1024]");
+  if (part_dim < 1 || part_dim > 1024) return InvalidArgumentError("part_dim must be in [1, 1024]");
+  for (int h : hidden)
+    if (h < 1 || h > 4096) return InvalidArgumentError("hidden layer widths must be in [1, 4096]");
+  if (!(dropout >= 0.0 && dropout < 1.0)) return InvalidArgumentError("dropout must be in [0, 1)");
+  if (wide_only && deep_only) return InvalidArgumentError("wide_only and deep_only exclude each other");
+  if (epochs < 0 || epochs > 100000) return InvalidArgumentError("epochs must be in [0, 100000]");
+  if (!(learning_rate > 0.0 && std::isfinite(learning_rate))) return InvalidArgumentError("learning_rate must be > 0");
+  if (!(beta1 >= 0.0 && beta1 < 1.0) || !(beta2 >= 0.0 && beta2 < 1.0)) return InvalidArgumentError("Adam betas must be in [0, 1)");
+  if (!(epsilon > 0.0)) return InvalidArgumentError("epsilon must be > 0");
+  if (batch_size < 1) return InvalidArgumentError("batch_size must be >= 1");
+  if (!(weight_decay >= 0.0)) return InvalidArgumentError("weight_decay must be >= 0");
+  if (!(oov_rate >= 0.0 && oov_rate < 1.0)) return InvalidArgumentError("oov_rate must be in [0, 1)");
+  return Status::Ok();
+}
+
+std::string ModelOptions::Summary() const {
+  std::ostringstream s;
+  s << "emb " << embedding_dim << ", parts " << part_dim << (pooling == Pooling::kMax ? " max" : " mean") << ", hidden ";
+  for (size_t i = 0; i < hidden.size(); ++i) s << (i ? "-" : "") << hidden[i];
+  if (hidden.empty()) s << "none";
+  s << ", dropout " << dropout << ", crosses ";
+  for (size_t i = 0; i < crosses.size(); ++i) s << (i ? "," : "") << CrossName(crosses[i]);
+  if (crosses.empty()) s << "none";
+  std::string ab;
+  auto add = [&](bool on, const char* name) {
+    if (on) ab += (ab.empty() ? "" : ",") + std::string(name);
+  };
+  add(wide_only, "wide_only");
+  add(deep_only, "deep_only");
+  add(no_state, "no_state");
+  add(no_task, "no_task");
+  add(no_part_pooling, "no_part_pooling");
+  add(no_dense, "no_dense");
+  s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
+    << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "") << ", epochs " << epochs
+    << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
+  return s.str();
+}
+
+Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
+  std::string a(ablation);
+  std::replace(a.begin(), a.end(), '-', '_');
+  if (a == "none" || a.empty()) return Status::Ok();
+  if (a == "wide_only" || a == "no_deep") options->wide_only = true;
+  else if (a == "deep_only" || a == "no_wide") options->deep_only = true;
+  else if (a == "no_state") options->no_state = true;
+  else if (a == "no_task") options->no_task = true;
+  else if (a == "no_part_pooling") options->no_part_pooling = true;
+  else if (a == "no_dense") options->no_dense = true;
+  else
+    return InvalidArgumentError("unknown ablation '" + a +
+                                "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense)");
+  return Status::Ok();
+}
+
+std::string TrainSummary::ToString() const {
+  std::ostringstream s;
+  s << "trained on " << examples << " examples, " << parameters << " parameters, " << epochs << " epochs in "
+    << seconds << " s\n";
+  if (!epoch_loss.empty())
+    s << "loss: first epoch " << epoch_loss.front() << ", last epoch " << epoch_loss.back() << "\n";
+  return s.str();
+}
+
+// ---------------------------------------------------------------------------------------------
 
 class WideDeepModel::Impl {
  public:
   ModelOptions options;
+  Vocab vocabs[kVocabCount];
+  std::vector<Cross> crosses;                               // active crosses
+  std::vector<std::unordered_map<uint64_t, int>> cross_ids;  // per active cross: pair -> 1..
+  std::vector<std::vector<uint64_t>> cross_pairs;            // per active cross, id-1 -> pair
+  std::vector<WideGroup> groups;
+  Standardizer grasp_std, object_std;
+  Network<float> net;
+
+  bool FieldUsed(int f) const {
+    if (f == internal::kTask) return !options.no_task;
+    if (f == internal::kState) return !options.no_state;
+    return true;
+  }
+
+  // Builds vocabulary, crosses, wide groups and standardisation from the training rows.
+  Status Build(const ExampleSet& set, std::span<const size_t> rows) {
+    for (size_t r : rows) {
+      const Example& e = set.examples[r];
+      vocabs[kVTask].Add(e.task);
+      vocabs[kVState].Add(e.state);
+      const ObjectFeatures& o = set.objects[e.object];
+      const GraspFeatures& g = set.grasps[e.grasp];
+      vocabs[kVClass].Add(o.object_class);
+      vocabs[kVAffordance].Add(g.affordance);
+      vocabs[kVMaterial].Add(g.material);
+      for (const PartFeature& p : o.parts) {
+        vocabs[kVAffordance].Add(p.affordance);
+        vocabs[kVMaterial].Add(p.material);
+      }
+    }
+    for (Cross c : options.crosses) {
+      auto [a, b] = CrossFields(c);
+      if (!FieldUsed(a) || !FieldUsed(b)) continue;
+      if (std::find(crosses.begin(), crosses.end(), c) != crosses.end()) continue;
+      crosses.push_back(c);
+    }
+    cross_ids.assign(crosses.size(), {});
+    cross_pairs.assign(crosses.size(), {});
+    for (size_t r : rows) {
+      int cat[kFieldCount];
+      Categorical(set, r, cat, nullptr);
+      for (size_t c = 0; c < crosses.size(); ++c) {
+        auto [a, b] = CrossFields(crosses[c]);
+        const uint64_t key = PairKey(cat[a], cat[b]);
+        if (cross_ids[c].emplace(key, static_cast<int>(cross_pairs[c].size()) + 1).second) cross_pairs[c].push_back(key);
+      }
+    }
+    BuildGroups();
+
+    // Dense dimensions and statistics (training rows only).
+    auto stats = [&](bool grasp, Standardizer* st) -> Status {
+      int dim = -1;
+      for (size_t r : rows) {
+        const std::vector<float>& v = grasp ? set.grasp_of(r).dense : set.object_of(r).dense;
+        if (v.empty()) continue;
+        if (dim < 0) dim = static_cast<int>(v.size());
+        if (static_cast<int>(v.size()) != dim)
+          return InvalidArgumentError(std::string(grasp ? "grasp" : "object") + " descriptors of different sizes (" +
+                                      std::to_string(dim) + " and " + std::to_string(v.size()) + ")");
+      }
+      if (dim <= 0 || options.no_dense || options.wide_only) return Status::Ok();
+      std::vector<double> sum(dim, 0.0), sq(dim, 0.0), count(dim, 0.0);
+      for (size_t r : rows) {
+        const std::vector<float>& v = grasp ? set.grasp_of(r).dense : set.object_of(r).dense;
+        if (v.empty()) continue;
+        for (int j = 0; j < dim; ++j)
+          if (std::isfinite(v[j])) {
+            sum[j] += v[j];
+            sq[j] += double(v[j]) * v[j];
+            count[j] += 1;
+          }
+      }
+      st->mean.assign(dim, 0.0f);
+      st->inv_std.assign(dim, 1.0f);
+      for (int j = 0; j < dim; ++j) {
+        if (count[j] == 0) continue;
+        const double m = sum[j] / count[j];
+        const double var = std::max(0.0, sq[j] / count[j] - m * m);
+        st->mean[j] = static_cast<float>(m);
+        st->inv_std[j] = var > 1e-12 ? static_cast<float>(1.0 / std::sqrt(var)) : 1.0f;
+      }
+      return Status::Ok();
+    };
+    CAGE_RETURN_IF_ERROR(stats(true, &grasp_std));
+    CAGE_RETURN_IF_ERROR(stats(false, &object_std));
+    return Status::Ok();
+  }
+
+  void BuildGroups() {
+    groups.clear();
+    int offset = 0;
+    static constexpr int kWideFields[] = {internal::kTask, internal::kClass, internal::kState,
+                                          internal::kGraspAffordance, internal::kGraspMaterial};
+    for (int f : kWideFields) {
+      if (!FieldUsed(f)) continue;
+      WideGroup g;
+      g.field = f;
+      g.offset = offset;
+      g.size = vocabs[kFieldVocab[f]].size();
+      offset += g.size;
+      groups.push_back(g);
+    }
+    for (size_t c = 0; c < crosses.size(); ++c) {
+      WideGroup g;
+      g.cross = static_cast<int>(c);
+      g.offset = offset;
+      g.size = static_cast<int>(cross_pairs[c].size()) + 1;
+      offset += g.size;
+      groups.push_back(g);
+    }
+  }
+
+  NetShape Shape() const {
+    NetShape s;
+    for (int f = 0; f < kFieldCount; ++f) {
+      s.vocab[f] = vocabs[kFieldVocab[f]].size();
+      s.use_field[f] = FieldUsed(f);
+    }
+    s.wide_slots = groups.empty() ? 0 : groups.back().offset + groups.back().size;
+    s.wide_terms = static_cast<int>(groups.size());
+    s.embedding_dim = options.embedding_dim;
+    s.part_dim = options.part_dim;
+    s.grasp_dense = grasp_std.dim();
+    s.object_dense = object_std.dim();
+    s.hidden = options.hidden;
+    s.use_wide = !options.deep_only;
+    s.use_deep = !options.wide_only;
+    s.use_parts = !options.no_part_pooling;
+    s.max_pool = options.pooling == Pooling::kMax;
+    s.dropout = options.dropout;
+    return s;
+  }
+
+  // Vocabulary ids of a row's categorical fields; OOV features are named into `oov`.
+  void Categorical(const ExampleSet& set, size_t r, int* cat, std::vector<std::string>* oov) const {
+    const Example& e = set.examples[r];
+    const ObjectFeatures& o = set.objects[e.object];
+    const GraspFeatures& g = set.grasps[e.grasp];
+    const std::string* values[kFieldCount] = {&e.task, &e.state, &o.object_class, &g.affordance, &g.material};
+    for (int f = 0; f < kFieldCount; ++f) {
+      cat[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
+      if (cat[f] == 0 && oov && FieldUsed(f)) oov->push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+    }
+  }
+
+  void WideIds(const int* cat, int* out) const {
+    for (size_t k = 0; k < groups.size(); ++k) {
+      const WideGroup& g = groups[k];
+      if (g.field >= 0) {
+        out[k] = g.offset + cat[g.field];
+      } else {
+        auto [a, b] = CrossFields(crosses[g.cross]);
+        int id = 0;
+        if (cat[a] != 0 && cat[b] != 0) {
+          auto it = cross_ids[g.cross].find(PairKey(cat[a], cat[b]));
+          if (it != cross_ids[g.cross].end()) id = it->second;
+        }
+        out[k] = g.offset + id;
+      }
+    }
+  }
+
+  std::string WideFeatureName(const WideGroup& g, int slot_in_group) const {
+    if (g.field >= 0) {
+      const Vocab& v = vocabs[kFieldVocab[g.field]];
+      return std::string(kFieldNames[g.field]) + "=" + (slot_in_group == 0 ? "<oov>" : v.values[slot_in_group]);
+    }
+    auto [a, b] = CrossFields(crosses[g.cross]);
+    std::string name = std::string(kFieldNames[a]) + "×" + kFieldNames[b] + "=";
+    if (slot_in_group == 0) return name + "<unseen pair>";
+    const uint64_t key = cross_pairs[g.cross][slot_in_group - 1];
+    auto label = [](const std::string& s) { return s.empty() ? std::string("none") : s; };
+    return name + label(vocabs[kFieldVocab[a]].values[key >> 32]) + "×" +
+           label(vocabs[kFieldVocab[b]].values[key & 0xffffffffu]);
+  }
+
+  // Encodes `rows` into a batch (no randomness). An object's part list can be overridden
+  // (leave-one-part-out) via `drop_part` (index into the row's object parts; -1 = none).
+  Status Encode(const ExampleSet& set, std::span<const size_t> rows, EncodedBatch<float>* b, int drop_part = -1) const {
+    const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
+    const int K = static_cast<int>(groups.size());
+    b->cat.resize(n, kFieldCount);
+    b->wide.resize(n, K);
+    b->object.assign(n, 0);
+    b->labels.assign(n, 0);
+    b->part_offsets.assign(1, 0);
+    b->grasp_dense.resize(n, grasp_std.dim());
+    std::vector<int> local(set.objects.size(), -1), order;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const size_t r = rows[i];
+      if (r >= set.examples.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
+      const Example& e = set.examples[r];
+      if (e.object < 0 || e.object >= static_cast<int>(set.objects.size()) || e.grasp < 0 ||
+          e.grasp >= static_cast<int>(set.grasps.size()))
+        return InvalidArgumentError("row " + std::to_string(r) + ": object or grasp index out of range");
+      Categorical(set, r, b->cat.row(i).data(), nullptr);
+      WideIds(b->cat.row(i).data(), b->wide.row(i).data());
+      b->labels[i] = std::clamp(e.label, -1, 1) + 1;
+      if (local[e.object] < 0) {
+        local[e.object] = static_cast<int>(order.size());
+        order.push_back(e.object);
+      }
+      b->object[i] = local[e.object];
+      if (grasp_std.dim() > 0) {
+        const std::vector<float>& v = set.grasps[e.grasp].dense;
+        if (!v.empty() && static_cast<int>(v.size()) != grasp_std.dim())
+          return InvalidArgumentError("grasp " + set.grasps[e.grasp].grasp + ": descriptor has " + std::to_string(v.size()) +
+                                      " values, the model expects " + std::to_string(grasp_std.dim()));
+        grasp_std.Apply(v, b->grasp_dense.row(i).data());
+      }
+    }
+    const Eigen::Index U = static_cast<Eigen::Index>(order.size());
+    b->object_dense.resize(U, object_std.dim());
+    std::vector<std::pair<int, int>> parts;
+    for (Eigen::Index u = 0; u < U; ++u) {
+      const ObjectFeatures& o = set.objects[order[u]];
+      for (size_t j = 0; j < o.parts.size(); ++j) {
+        if (static_cast<int>(j) == drop_part) continue;
+        parts.emplace_back(vocabs[kVAffordance].Id(o.parts[j].affordance), vocabs[kVMaterial].Id(o.parts[j].material));
+      }
+      b->part_offsets.push_back(static_cast<int>(parts.size()));
+      if (object_std.dim() > 0) {
+        if (!o.dense.empty() && static_cast<int>(o.dense.size()) != object_std.dim())
+          return InvalidArgumentError("object " + o.object + ": descriptor has " + std::to_string(o.dense.size()) +
+                                      " values, the model expects " + std::to_string(object_std.dim()));
+        object_std.Apply(o.dense, b->object_dense.row(u).data());
+      }
+    }
+    b->parts.resize(static_cast<Eigen::Index>(parts.size()), 2);
+    for (size_t p = 0; p < parts.size(); ++p) {
+      b->parts(p, 0) = parts[p].first;
+      b->parts(p, 1) = parts[p].second;
+    }
+    return Status::Ok();
+  }
+
+  StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows) const {
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), 3);
+    constexpr size_t kChunk = 4096;
+    EncodedBatch<float> batch;
+    ForwardCache<float> cache;
+    for (size_t start = 0; start < rows.size(); start += kChunk) {
+      const size_t len = std::min(kChunk, rows.size() - start);
+      CAGE_RETURN_IF_ERROR(Encode(set, rows.subspan(start, len), &batch));
+      net.Forward(batch, nullptr, &cache);
+      out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = cache.probs.cast<double>();
+    }
+    return out;
+  }
+
+  Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
+  void Serialize(Writer& w) const;
+  Status Deserialize(Reader& r);
 };
 
-const char* CrossName(Cross cross) { return "cross"; }
-Status ModelOptions::Validate() const { return Status::Ok(); }
-std::string ModelOptions::Summary() const { return ""; }
-Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
-  return InternalError("ApplyAblation: not implemented yet");
+Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary,
+                                const EpochCallback& on_epoch) {
+  const auto start = std::chrono::steady_clock::now();
+  std::mt19937_64 rng(options.seed);
+  net.Init(Shape(), rng);
+  const size_t N = rows.size();
+
+  // Encode every training row once; batches gather from these.
+  EncodedBatch<float> all;
+  CAGE_RETURN_IF_ERROR(Encode(set, rows, &all));
+  // Per training row: its object's row in `all`'s unique-object arrays.
+  const Eigen::Index U_all = all.objects();
+  const int K = static_cast<int>(groups.size());
+
+  std::vector<Mat<float>> grads(net.params.size()), m(net.params.size()), v(net.params.size());
+  for (size_t i = 0; i < net.params.size(); ++i) {
+    grads[i].setZero(net.params[i].rows(), net.params[i].cols());
+    m[i] = grads[i];
+    v[i] = grads[i];
+  }
+  std::vector<size_t> order(N);
+  std::iota(order.begin(), order.end(), size_t{0});
+  const int B = options.batch_size;
+  EncodedBatch<float> batch;
+  ForwardCache<float> cache;
+  Mat<float> dlogits;
+  std::vector<int> local(static_cast<size_t>(U_all), -1);
+  std::vector<int> used_objects;
+  const uint32_t oov_threshold = static_cast<uint32_t>(options.oov_rate * 65536.0);
+  const bool oov = oov_threshold > 0;
+  double b1t = 1.0, b2t = 1.0;
+  if (summary) {
+    summary->examples = N;
+    summary->parameters = net.ParameterCount();
+    summary->epoch_loss.clear();
+  }
+  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+    std::shuffle(order.begin(), order.end(), rng);
+    double epoch_loss = 0.0;
+    for (size_t s = 0; s < N; s += B) {
+      const Eigen::Index n = static_cast<Eigen::Index>(std::min<size_t>(B, N - s));
+      // Gather the batch.
+      batch.cat.resize(n, kFieldCount);
+      batch.wide.resize(n, K);
+      batch.object.resize(n);
+      batch.labels.resize(n);
+      batch.grasp_dense.resize(n, all.grasp_dense.cols());
+      used_objects.clear();
+      for (Eigen::Index i = 0; i < n; ++i) {
+        const Eigen::Index r = static_cast<Eigen::Index>(order[s + i]);
+        batch.cat.row(i) = all.cat.row(r);
+        batch.wide.row(i) = all.wide.row(r);
+        batch.labels[i] = all.labels[r];
+        if (all.grasp_dense.cols() > 0) batch.grasp_dense.row(i) = all.grasp_dense.row(r);
+        const int o = all.object[r];
+        if (local[o] < 0) {
+          local[o] = static_cast<int>(used_objects.size());
+          used_objects.push_back(o);
+        }
+        batch.object[i] = local[o];
+        if (oov) {
+          // Feature-level dropout to OOV trains the OOV embeddings and wide weights.
+          uint64_t bits = rng();
+          bool changed = false;
+          for (int f = 0; f < kFieldCount; ++f, bits >>= 12)
+            if ((bits & 0xfff) < (oov_threshold >> 4)) {
+              batch.cat(i, f) = 0;
+              changed = true;
+            }
+          if (changed) WideIds(batch.cat.row(i).data(), batch.wide.row(i).data());
+        }
+      }
+      const Eigen::Index U = static_cast<Eigen::Index>(used_objects.size());
+      batch.part_offsets.assign(1, 0);
+      batch.object_dense.resize(U, all.object_dense.cols());
+      int P = 0;
+      for (int o : used_objects) P += all.part_offsets[o + 1] - all.part_offsets[o];
+      batch.parts.resize(P, 2);
+      int p = 0;
+      for (Eigen::Index u = 0; u < U; ++u) {
+        const int o = used_objects[u];
+        for (int q = all.part_offsets[o]; q < all.part_offsets[o + 1]; ++q, ++p) batch.parts.row(p) = all.parts.row(q);
+        batch.part_offsets.push_back(p);
+        if (all.object_dense.cols() > 0) batch.object_dense.row(u) = all.object_dense.row(o);
+        local[o] = -1;
+      }
+
+      net.Forward(batch, &rng, &cache);
+      const float loss = internal::CrossEntropy(cache.probs, batch.labels, &dlogits);
+      epoch_loss += double(loss) * n;
+      for (Mat<float>& g : grads) g.setZero();
+      net.Backward(batch, cache, dlogits, &grads);
+
+      // Adam (bias-corrected, as in Kingma & Ba / PyTorch).
+      b1t *= options.beta1;
+      b2t *= options.beta2;
+      const float lr = static_cast<float>(options.learning_rate / (1.0 - b1t));
+      const float c2 = static_cast<float>(1.0 / std::sqrt(1.0 - b2t));
+      const float beta1 = static_cast<float>(options.beta1), beta2 = static_cast<float>(options.beta2);
+      const float eps = static_cast<float>(options.epsilon), wd = static_cast<float>(options.weight_decay);
+      for (size_t i = 0; i < net.params.size(); ++i) {
+        if (net.params[i].size() == 0) continue;
+        auto g = grads[i].array();
+        if (wd > 0 && !internal::IsBias(static_cast<int>(i))) g += wd * net.params[i].array();
+        m[i].array() = beta1 * m[i].array() + (1 - beta1) * g;
+        v[i].array() = beta2 * v[i].array() + (1 - beta2) * g.square();
+        net.params[i].array() -= lr * m[i].array() / (v[i].array().sqrt() * c2 + eps);
+      }
+    }
+    epoch_loss /= std::max<size_t>(1, N);
+    if (summary) summary->epoch_loss.push_back(epoch_loss);
+    if (on_epoch) on_epoch(epoch, epoch_loss);
+  }
+  if (summary) {
+    summary->epochs = options.epochs;
+    summary->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+  return Status::Ok();
 }
-std::string TrainSummary::ToString() const { return ""; }
+
+// ---- Model file -----------------------------------------------------------------------------
+
+void WideDeepModel::Impl::Serialize(Writer& w) const {
+  const ModelOptions& o = options;
+  w.Pod<uint8_t>(o.features.grasp_descriptor);
+  w.Pod<uint8_t>(o.features.object_descriptor);
+  w.Pod<uint8_t>(o.features.object_esf);
+  w.Pod<int32_t>(o.embedding_dim);
+  w.Pod<int32_t>(o.part_dim);
+  w.Pod<uint32_t>(static_cast<uint32_t>(o.hidden.size()));
+  for (int h : o.hidden) w.Pod<int32_t>(h);
+  w.Pod<double>(o.dropout);
+  w.Pod<uint8_t>(o.pooling == Pooling::kMax);
+  w.Pod<uint32_t>(static_cast<uint32_t>(o.crosses.size()));
+  for (Cross c : o.crosses) w.Pod<int32_t>(static_cast<int32_t>(c));
+  for (bool b : {o.wide_only, o.deep_only, o.no_state, o.no_task, o.no_part_pooling, o.no_dense}) w.Pod<uint8_t>(b);
+  w.Pod<int32_t>(o.epochs);
+  for (double d : {o.learning_rate, o.beta1, o.beta2, o.epsilon, o.weight_decay, o.oov_rate}) w.Pod<double>(d);
+  w.Pod<int32_t>(o.batch_size);
+  w.Pod<uint64_t>(o.seed);
+  for (const Vocab& v : vocabs) {
+    w.Pod<uint32_t>(static_cast<uint32_t>(v.values.size() - 1));
+    for (size_t i = 1; i < v.values.size(); ++i) w.Str(v.values[i]);
+  }
+  for (const auto& pairs : cross_pairs) {
+    w.Pod<uint64_t>(pairs.size());
+    for (uint64_t k : pairs) w.Pod<uint64_t>(k);
+  }
+  for (const Standardizer* s : {&grasp_std, &object_std}) {
+    w.Floats(s->mean.data(), s->mean.size());
+    w.Floats(s->inv_std.data(), s->inv_std.size());
+  }
+  w.Pod<uint32_t>(static_cast<uint32_t>(net.params.size()));
+  for (const Mat<float>& p : net.params) {
+    w.Pod<int64_t>(p.rows());
+    w.Pod<int64_t>(p.cols());
+    w.Floats(p.data(), static_cast<size_t>(p.size()));
+  }
+}
+
+Status WideDeepModel::Impl::Deserialize(Reader& r) {
+  const Status truncated = DataLossError("model data truncated");
+  ModelOptions& o = options;
+  uint8_t b8;
+  int32_t i32;
+  uint32_t u32;
+  auto flag = [&](bool* out) {
+    if (!r.Pod(&b8)) return false;
+    *out = b8 != 0;
+    return true;
+  };
+  if (!flag(&o.features.grasp_descriptor) || !flag(&o.features.object_descriptor) || !flag(&o.features.object_esf))
+    return truncated;
+  if (!r.Pod(&o.embedding_dim) || !r.Pod(&o.part_dim) || !r.Pod(&u32) || u32 > 64) return truncated;
+  o.hidden.assign(u32, 0);
+  for (int& h : o.hidden)
+    if (!r.Pod(&h)) return truncated;
+  bool max_pool;
+  if (!r.Pod(&o.dropout) || !flag(&max_pool) || !r.Pod(&u32) || u32 > 64) return truncated;
+  o.pooling = max_pool ? Pooling::kMax : Pooling::kMean;
+  o.crosses.clear();
+  for (uint32_t i = 0; i < u32; ++i) {
+    if (!r.Pod(&i32)) return truncated;
+    if (i32 < 0 || i32 > static_cast<int32_t>(Cross::kClassXGraspAffordance)) return DataLossError("unknown cross id");
+    o.crosses.push_back(static_cast<Cross>(i32));
+  }
+  for (bool* b : {&o.wide_only, &o.deep_only, &o.no_state, &o.no_task, &o.no_part_pooling, &o.no_dense})
+    if (!flag(b)) return truncated;
+  if (!r.Pod(&o.epochs)) return truncated;
+  for (double* d : {&o.learning_rate, &o.beta1, &o.beta2, &o.epsilon, &o.weight_decay, &o.oov_rate})
+    if (!r.Pod(d)) return truncated;
+  if (!r.Pod(&o.batch_size) || !r.Pod(&o.seed)) return truncated;
+  Status valid = o.Validate();
+  if (!valid.ok()) return DataLossError("model options invalid: " + valid.message());
+  for (Vocab& v : vocabs) {
+    if (!r.Pod(&u32)) return truncated;
+    for (uint32_t i = 0; i < u32; ++i) {
+      std::string s;
+      if (!r.Str(&s)) return truncated;
+      v.Add(s);
+    }
+    if (v.size() != static_cast<int>(u32) + 1) return DataLossError("duplicate vocabulary entry");
+  }
+  // Active crosses are re-derived from the options, as at training.
+  for (Cross c : o.crosses) {
+    auto [a, b] = CrossFields(c);
+    if (!FieldUsed(a) || !FieldUsed(b) || std::find(crosses.begin(), crosses.end(), c) != crosses.end()) continue;
+    crosses.push_back(c);
+  }
+  cross_ids.assign(crosses.size(), {});
+  cross_pairs.assign(crosses.size(), {});
+  for (size_t c = 0; c < crosses.size(); ++c) {
+    uint64_t n;
+    if (!r.Pod(&n) || n > (1u << 24)) return truncated;
+    for (uint64_t i = 0; i < n; ++i) {
+      uint64_t k;
+      if (!r.Pod(&k)) return truncated;
+      cross_pairs[c].push_back(k);
+      cross_ids[c].emplace(k, static_cast<int>(i) + 1);
+    }
+  }
+  BuildGroups();
+  for (Standardizer* s : {&grasp_std, &object_std}) {
+    if (!r.Floats(&s->mean) || !r.Floats(&s->inv_std)) return truncated;
+    if (s->mean.size() != s->inv_std.size()) return DataLossError("standardisation sizes differ");
+  }
+  std::mt19937_64 rng(0);
+  net.Init(Shape(), rng);  // allocates the expected shapes; weights are overwritten below
+  if (!r.Pod(&u32)) return truncated;
+  if (u32 != net.params.size())
+    return DataLossError("model holds " + std::to_string(u32) + " parameter blocks, its options imply " +
+                         std::to_string(net.params.size()));
+  for (size_t i = 0; i < net.params.size(); ++i) {
+    int64_t rows, cols;
+    std::vector<float> data;
+    if (!r.Pod(&rows) || !r.Pod(&cols) || !r.Floats(&data)) return truncated;
+    if (rows != net.params[i].rows() || cols != net.params[i].cols() || static_cast<int64_t>(data.size()) != rows * cols)
+      return DataLossError("parameter block " + std::to_string(i) + " has shape " + std::to_string(rows) + "x" +
+                           std::to_string(cols) + ", expected " + std::to_string(net.params[i].rows()) + "x" +
+                           std::to_string(net.params[i].cols()));
+    std::memcpy(net.params[i].data(), data.data(), data.size() * sizeof(float));
+  }
+  if (!r.done()) return DataLossError("trailing bytes after the weights");
+  return Status::Ok();
+}
+
+// ---- Public API ----------------------------------------------------------------------------
 
 WideDeepModel::WideDeepModel(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 WideDeepModel::~WideDeepModel() = default;
 
-StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set,
-                                                              std::span<const size_t> rows,
-                                                              const ModelOptions& options,
-                                                              TrainSummary* summary,
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set, std::span<const size_t> rows,
+                                                              const ModelOptions& options, TrainSummary* summary,
                                                               const EpochCallback& on_epoch) {
-  return InternalError("WideDeepModel::Train: not implemented yet");
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  if (rows.empty()) return InvalidArgumentError("no training rows");
+  for (size_t r : rows)
+    if (r >= set.examples.size())
+      return InvalidArgumentError("training row " + std::to_string(r) + " out of range (" +
+                                  std::to_string(set.examples.size()) + " examples)");
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  impl->options.features = set.options;
+  CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
+  CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
+  return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }
-StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set,
-                                                              const ModelOptions& options,
-                                                              TrainSummary* summary,
-                                                              const EpochCallback& on_epoch) {
-  return InternalError("WideDeepModel::Train: not implemented yet");
+
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set, const ModelOptions& options,
+                                                              TrainSummary* summary, const EpochCallback& on_epoch) {
+  std::vector<size_t> rows(set.size());
+  std::iota(rows.begin(), rows.end(), size_t{0});
+  return Train(set, rows, options, summary, on_epoch);
 }
+
 StatusOr<Eigen::MatrixXd> WideDeepModel::Predict(const ExampleSet& set, std::span<const size_t> rows) const {
-  return InternalError("WideDeepModel::Predict: not implemented yet");
+  return impl_->Predict(set, rows);
 }
+
 StatusOr<Eigen::MatrixXd> WideDeepModel::Predict(const ExampleSet& set) const {
-  return InternalError("WideDeepModel::Predict: not implemented yet");
+  std::vector<size_t> rows(set.size());
+  std::iota(rows.begin(), rows.end(), size_t{0});
+  return impl_->Predict(set, rows);
 }
+
 StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t row, size_t max_wide_terms) const {
-  return InternalError("WideDeepModel::Explain: not implemented yet");
+  if (row >= set.size()) return InvalidArgumentError("row " + std::to_string(row) + " out of range");
+  const Impl& m = *impl_;
+  const size_t rows[1] = {row};
+  EncodedBatch<float> batch;
+  CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &batch));
+  ForwardCache<float> cache;
+  m.net.Forward(batch, nullptr, &cache);
+  ScoreBreakdown out;
+  out.probabilities = cache.probs.row(0).transpose().cast<double>();
+  out.wide_logits = cache.wide_logits.row(0).transpose().cast<double>();
+  out.deep_logits = cache.deep_logits.row(0).transpose().cast<double>();
+
+  int cat[kFieldCount];
+  m.Categorical(set, row, cat, &out.oov);
+  const ObjectFeatures& object = set.object_of(row);
+  if (!m.options.wide_only) {
+    for (const PartFeature& p : object.parts) {
+      if (m.vocabs[kVAffordance].Id(p.affordance) == 0) out.oov.push_back("part affordance=" + p.affordance);
+      if (m.vocabs[kVMaterial].Id(p.material) == 0) out.oov.push_back("part material=" + p.material);
+    }
+  }
+  if (!m.options.deep_only) {
+    for (size_t k = 0; k < m.groups.size(); ++k) {
+      const WideGroup& g = m.groups[k];
+      const int slot = batch.wide(0, static_cast<Eigen::Index>(k));
+      const auto w = m.net.params[internal::kWideW].row(slot);
+      WideTerm t;
+      t.feature = m.WideFeatureName(g, slot - g.offset);
+      t.weight = double(w(2)) - 0.5 * (double(w(0)) + double(w(1)));
+      t.oov = slot == g.offset;
+      if (t.oov && g.cross >= 0 && (cat[CrossFields(m.crosses[g.cross]).first] != 0 && cat[CrossFields(m.crosses[g.cross]).second] != 0))
+        out.oov.push_back(t.feature);
+      out.wide_terms.push_back(std::move(t));
+    }
+    std::stable_sort(out.wide_terms.begin(), out.wide_terms.end(),
+                     [](const WideTerm& a, const WideTerm& b) { return std::abs(a.weight) > std::abs(b.weight); });
+    if (out.wide_terms.size() > max_wide_terms) out.wide_terms.resize(max_wide_terms);
+  }
+  if (m.grasp_std.dim() > 0) {
+    const std::vector<float>& v = set.grasp_of(row).dense;
+    const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+    if (v.empty()) out.missing.push_back("grasp descriptor");
+    else if (bad) out.missing.push_back("grasp descriptor (" + std::to_string(bad) + " non-finite values)");
+  }
+  if (m.object_std.dim() > 0) {
+    const std::vector<float>& v = object.dense;
+    const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+    if (v.empty()) out.missing.push_back("object descriptor");
+    else if (bad) out.missing.push_back("object descriptor (" + std::to_string(bad) + " non-finite values)");
+  }
+  if (!m.options.wide_only && !m.options.no_part_pooling) {
+    for (size_t j = 0; j < object.parts.size(); ++j) {
+      EncodedBatch<float> without;
+      CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &without, static_cast<int>(j)));
+      ForwardCache<float> c2;
+      m.net.Forward(without, nullptr, &c2);
+      PartEffect e;
+      e.part = object.parts[j].part;
+      e.affordance = object.parts[j].affordance;
+      e.material = object.parts[j].material;
+      e.p_suitable_without = double(c2.probs(0, kColSuitable));
+      e.delta = out.probabilities(kColSuitable) - e.p_suitable_without;
+      out.parts.push_back(std::move(e));
+    }
+    std::stable_sort(out.parts.begin(), out.parts.end(),
+                     [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
+  }
+  return out;
 }
-Status WideDeepModel::Save(const std::string& path) const { return InternalError("not implemented yet"); }
-StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Load(const std::string& path) {
-  return InternalError("WideDeepModel::Load: not implemented yet");
+
+std::string WideDeepModel::Serialize() const {
+  Writer payload;
+  impl_->Serialize(payload);
+  Writer file;
+  file.str().append(kMagic, sizeof(kMagic));
+  file.Pod<uint32_t>(kFormatVersion);
+  file.Pod<uint64_t>(payload.str().size());
+  file.str() += payload.str();
+  file.Pod<uint64_t>(Fnv1a(payload.str()));
+  return std::move(file.str());
 }
-std::string WideDeepModel::Serialize() const { return ""; }
+
 StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_view bytes) {
-  return InternalError("WideDeepModel::Deserialize: not implemented yet");
+  if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
+    return ParseError("not a CAGE model file (bad magic)");
+  Reader header(bytes.substr(sizeof(kMagic)));
+  uint32_t version;
+  uint64_t size;
+  if (!header.Pod(&version)) return DataLossError("model file truncated in its header");
+  if (version != kFormatVersion)
+    return FailedPreconditionError("model format version " + std::to_string(version) + ", this build reads version " +
+                                   std::to_string(kFormatVersion));
+  if (!header.Pod(&size)) return DataLossError("model file truncated in its header");
+  const size_t head = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
+  if (bytes.size() < head + size + sizeof(uint64_t))
+    return DataLossError("model file truncated: " + std::to_string(bytes.size()) + " bytes, expected " +
+                         std::to_string(head + size + sizeof(uint64_t)));
+  if (bytes.size() > head + size + sizeof(uint64_t)) return DataLossError("model file has trailing bytes");
+  const std::string_view payload = bytes.substr(head, size);
+  uint64_t checksum;
+  std::memcpy(&checksum, bytes.data() + head + size, sizeof(checksum));
+  if (checksum != Fnv1a(payload)) return DataLossError("model file corrupt: checksum mismatch");
+  auto impl = std::make_unique<Impl>();
+  Reader r(payload);
+  CAGE_RETURN_IF_ERROR(impl->Deserialize(r));
+  return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }
+
+Status WideDeepModel::Save(const std::string& path) const {
+  const std::string bytes = Serialize();
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return IoError("cannot write " + tmp);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    if (!out) return IoError("write failed: " + tmp);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) return IoError("cannot rename " + tmp + " to " + path);
+  return Status::Ok();
+}
+
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Load(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError("cannot open model file " + path);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  auto model = Deserialize(ss.str());
+  if (!model.ok()) return model.status().WithContext(path);
+  return model;
+}
+
 const ModelOptions& WideDeepModel::options() const { return impl_->options; }
-bool WideDeepModel::InVocabulary(std::string_view field, std::string_view value) const { return false; }
-size_t WideDeepModel::parameter_count() const { return 0; }
+
+bool WideDeepModel::InVocabulary(std::string_view field, std::string_view value) const {
+  int v = -1;
+  if (field == "task") v = kVTask;
+  else if (field == "state") v = kVState;
+  else if (field == "class") v = kVClass;
+  else if (field == "affordance") v = kVAffordance;
+  else if (field == "material") v = kVMaterial;
+  if (v < 0) return false;
+  return impl_->vocabs[v].Id(std::string(value)) != 0;
+}
+
+size_t WideDeepModel::parameter_count() const { return impl_->net.ParameterCount(); }
 
 }  // namespace cage::embeddings

@@ -1,0 +1,446 @@
+// Internal: the Wide&Deep network's layers and its batched forward/backward pass, templated on
+// the scalar so training runs in float and the gradient checks (tests/embeddings) in double.
+//
+// Layout: a batch of n examples is a row per example. Every layer works on whole matrices
+// (matrix-matrix products), never per sample. A dense layer is Z = X W + 1 b with W (in x out).
+//
+// The first deep layer is split into three blocks that are computed where they vary:
+//   per example:  [task emb; state emb; class emb; grasp affordance emb; grasp material emb]
+//   per object:   [pooled part embedding; standardised object descriptor]   (unique objects)
+//   per example:  standardised grasp descriptor
+// so an object's parts are encoded and pooled once per batch, not once per example.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+namespace cage::embeddings::internal {
+
+template <typename T>
+using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+template <typename T>
+using RowVec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
+using IntMat = Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// Categorical fields of an example (column order of EncodedBatch::cat).
+enum Field : int { kTask = 0, kState = 1, kClass = 2, kGraspAffordance = 3, kGraspMaterial = 4, kFieldCount = 5 };
+
+// ---- Layers -----------------------------------------------------------------------------
+
+// Z = X W + b.
+template <typename T>
+void DenseForward(const Mat<T>& X, const Mat<T>& W, const Mat<T>& b, Mat<T>* Z) {
+  Z->resize(X.rows(), W.cols());
+  Z->noalias() = X * W;
+  Z->rowwise() += b.row(0);
+}
+
+// Gradients of a dense layer given dZ; dX may be null (inputs that need no gradient).
+// dW and db are accumulated (+=).
+template <typename T>
+void DenseBackward(const Mat<T>& X, const Mat<T>& W, const Mat<T>& dZ, Mat<T>* dW, Mat<T>* db, Mat<T>* dX) {
+  dW->noalias() += X.transpose() * dZ;
+  if (db) db->row(0) += dZ.colwise().sum();
+  if (dX) {
+    dX->resize(dZ.rows(), W.rows());
+    dX->noalias() = dZ * W.transpose();
+  }
+}
+
+template <typename T>
+void ReluForward(Mat<T>* Z) {
+  *Z = Z->cwiseMax(T(0));
+}
+// dA -> dZ in place, using the activation A = relu(Z).
+template <typename T>
+void ReluBackward(const Mat<T>& A, Mat<T>* d) {
+  *d = (A.array() > T(0)).select(d->array(), T(0));
+}
+
+// Inverted dropout: mask entries are 0 or 1/(1-rate).
+template <typename T>
+void DropoutMask(Eigen::Index rows, Eigen::Index cols, double rate, std::mt19937_64& rng, Mat<T>* mask) {
+  mask->resize(rows, cols);
+  const T keep = T(1.0 / (1.0 - rate));
+  const uint32_t threshold = static_cast<uint32_t>(rate * 65536.0);
+  T* m = mask->data();
+  const Eigen::Index n = rows * cols;
+  for (Eigen::Index i = 0; i < n; i += 4) {
+    uint64_t bits = rng();
+    for (Eigen::Index j = i; j < std::min(n, i + 4); ++j, bits >>= 16)
+      m[j] = (bits & 0xffff) < threshold ? T(0) : keep;
+  }
+}
+
+// Rows of `table` gathered by `ids` into columns [col, col + d) of `out`.
+template <typename T>
+void EmbeddingForward(const Mat<T>& table, const int* ids, Eigen::Index stride, Eigen::Index n, Eigen::Index col,
+                      Mat<T>* out) {
+  const Eigen::Index d = table.cols();
+  for (Eigen::Index i = 0; i < n; ++i) out->row(i).segment(col, d) = table.row(ids[i * stride]);
+}
+template <typename T>
+void EmbeddingBackward(const Mat<T>& dout, const int* ids, Eigen::Index stride, Eigen::Index n, Eigen::Index col,
+                       Mat<T>* dtable) {
+  const Eigen::Index d = dtable->cols();
+  for (Eigen::Index i = 0; i < n; ++i) dtable->row(ids[i * stride]) += dout.row(i).segment(col, d);
+}
+
+// Segment pooling: rows offsets[u] .. offsets[u+1] of H pooled into row u. An empty segment
+// pools to zeros. Max records the arg-max row per (segment, column).
+template <typename T>
+void PoolForward(const Mat<T>& H, const std::vector<int>& offsets, bool max, Mat<T>* pooled, IntMat* argmax) {
+  const Eigen::Index U = static_cast<Eigen::Index>(offsets.size()) - 1, k = H.cols();
+  pooled->setZero(U, k);
+  if (max) argmax->setConstant(U, k, -1);
+  for (Eigen::Index u = 0; u < U; ++u) {
+    const int a = offsets[u], b = offsets[u + 1];
+    if (a == b) continue;
+    if (!max) {
+      pooled->row(u) = H.middleRows(a, b - a).colwise().sum() / T(b - a);
+      continue;
+    }
+    for (Eigen::Index c = 0; c < k; ++c) {
+      int best = a;
+      for (int r = a + 1; r < b; ++r)
+        if (H(r, c) > H(best, c)) best = r;
+      (*pooled)(u, c) = H(best, c);
+      (*argmax)(u, c) = best;
+    }
+  }
+}
+template <typename T>
+void PoolBackward(const Mat<T>& dpooled, const std::vector<int>& offsets, bool max, const IntMat& argmax,
+                  Eigen::Index rows, Mat<T>* dH) {
+  const Eigen::Index U = static_cast<Eigen::Index>(offsets.size()) - 1, k = dpooled.cols();
+  dH->setZero(rows, k);
+  for (Eigen::Index u = 0; u < U; ++u) {
+    const int a = offsets[u], b = offsets[u + 1];
+    if (a == b) continue;
+    if (!max) {
+      const RowVec<T> g = dpooled.row(u) / T(b - a);
+      for (int r = a; r < b; ++r) dH->row(r) = g;
+      continue;
+    }
+    for (Eigen::Index c = 0; c < k; ++c) (*dH)(argmax(u, c), c) += dpooled(u, c);
+  }
+}
+
+// Sparse linear (wide) layer: logits(i) = b + sum_k W.row(ids(i, k)).
+template <typename T>
+void WideForward(const Mat<T>& W, const Mat<T>& b, const IntMat& ids, Mat<T>* logits) {
+  logits->resize(ids.rows(), W.cols());
+  for (Eigen::Index i = 0; i < ids.rows(); ++i) {
+    logits->row(i) = b.row(0);
+    for (Eigen::Index k = 0; k < ids.cols(); ++k) logits->row(i) += W.row(ids(i, k));
+  }
+}
+template <typename T>
+void WideBackward(const Mat<T>& dlogits, const IntMat& ids, Mat<T>* dW, Mat<T>* db) {
+  db->row(0) += dlogits.colwise().sum();
+  for (Eigen::Index i = 0; i < ids.rows(); ++i)
+    for (Eigen::Index k = 0; k < ids.cols(); ++k) dW->row(ids(i, k)) += dlogits.row(i);
+}
+
+// Row-wise softmax (numerically stable).
+template <typename T>
+void Softmax(const Mat<T>& logits, Mat<T>* probs) {
+  probs->resize(logits.rows(), logits.cols());
+  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
+    const T m = logits.row(i).maxCoeff();
+    T sum(0);
+    for (Eigen::Index c = 0; c < logits.cols(); ++c) {
+      using std::exp;
+      (*probs)(i, c) = exp(logits(i, c) - m);
+      sum += (*probs)(i, c);
+    }
+    probs->row(i) /= sum;
+  }
+}
+
+// Mean cross-entropy over rows; dlogits = (P - Y) / n.
+template <typename T>
+T CrossEntropy(const Mat<T>& probs, const std::vector<int>& labels, Mat<T>* dlogits) {
+  const Eigen::Index n = probs.rows();
+  T loss(0);
+  if (dlogits) *dlogits = probs / T(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    using std::log;
+    loss -= log(std::max(probs(i, labels[i]), T(1e-30)));
+    if (dlogits) (*dlogits)(i, labels[i]) -= T(1) / T(n);
+  }
+  return loss / T(n);
+}
+
+// ---- The network ------------------------------------------------------------------------
+
+// Shapes and switches fixed at construction.
+struct NetShape {
+  int vocab[kFieldCount] = {0, 0, 0, 0, 0};  // table rows per field (affordance and material
+                                            // tables are shared by grasp and parts)
+  int wide_slots = 0;        // rows of the wide weight matrix
+  int wide_terms = 0;        // active wide slots per example
+  int embedding_dim = 8;
+  int part_dim = 16;
+  int grasp_dense = 0;       // standardised grasp descriptor size (0 = unused)
+  int object_dense = 0;      // standardised object descriptor size (0 = unused)
+  std::vector<int> hidden;   // MLP hidden widths
+  bool use_wide = true, use_deep = true;
+  bool use_field[kFieldCount] = {true, true, true, true, true};
+  bool use_parts = true;
+  bool max_pool = false;
+  double dropout = 0.0;
+
+  int EmbeddingInputs() const {
+    int n = 0;
+    for (int f = 0; f < kFieldCount; ++f) n += use_field[f] ? embedding_dim : 0;
+    return n;
+  }
+  int ObjectInputs() const { return (use_parts ? part_dim : 0) + object_dense; }
+  int FirstWidth() const { return hidden.empty() ? 3 : hidden[0]; }
+};
+
+// Parameter indices (every parameter is a matrix; biases are 1-row matrices).
+enum ParamIndex : int {
+  kWideW = 0, kWideB, kTableTask, kTableState, kTableClass, kTableAffordance, kTableMaterial,
+  kPartW, kPartB, kFirstEmb, kFirstObj, kFirstGrasp, kFirstB, kLayersBegin  // then (W, b) pairs
+};
+inline int TableOf(int field) {
+  switch (field) {
+    case kTask: return kTableTask;
+    case kState: return kTableState;
+    case kClass: return kTableClass;
+    case kGraspAffordance: return kTableAffordance;
+    default: return kTableMaterial;
+  }
+}
+inline bool IsBias(int index) {
+  return index == kWideB || index == kPartB || index == kFirstB || (index >= kLayersBegin && (index - kLayersBegin) % 2 == 1);
+}
+inline bool IsTable(int index) { return index >= kTableTask && index <= kTableMaterial; }
+
+// One encoded batch.
+template <typename T>
+struct EncodedBatch {
+  IntMat cat;                 // n x kFieldCount vocabulary ids (0 = OOV)
+  IntMat wide;                // n x wide_terms wide slot ids
+  std::vector<int> object;    // n: row of the unique-object arrays
+  std::vector<int> part_offsets{0};  // U + 1
+  IntMat parts;               // P x 2: (affordance id, material id)
+  Mat<T> object_dense;        // U x object_dense
+  Mat<T> grasp_dense;         // n x grasp_dense
+  std::vector<int> labels;    // n label columns (0 not suitable, 1 neutral, 2 suitable)
+  Eigen::Index size() const { return cat.rows(); }
+  Eigen::Index objects() const { return static_cast<Eigen::Index>(part_offsets.size()) - 1; }
+};
+
+template <typename T>
+struct ForwardCache {
+  Mat<T> wide_logits, deep_logits, logits, probs;
+  Mat<T> emb_in;                   // n x EmbeddingInputs
+  Mat<T> part_in, part_act;        // P x 2d, P x part_dim
+  Mat<T> pooled;                   // U x part_dim
+  IntMat argmax;
+  Mat<T> object_in;                // U x ObjectInputs
+  Mat<T> object_z;                 // U x FirstWidth
+  std::vector<Mat<T>> acts;        // acts[0] = first layer output (after relu/dropout), ...
+  std::vector<Mat<T>> masks;       // dropout masks per hidden layer (training only)
+};
+
+template <typename T>
+class Network {
+ public:
+  NetShape shape;
+  std::vector<Mat<T>> params;
+
+  // Allocates parameters; initialisation: embeddings N(0, 0.1), weights Glorot-uniform,
+  // biases and wide weights zero.
+  void Init(const NetShape& s, std::mt19937_64& rng) {
+    shape = s;
+    params.assign(kLayersBegin + 2 * shape.hidden.size(), Mat<T>());
+    const int d = shape.embedding_dim;
+    auto glorot = [&](int in, int out) {
+      Mat<T> w(in, out);
+      const double a = std::sqrt(6.0 / std::max(1, in + out));
+      std::uniform_real_distribution<double> u(-a, a);
+      for (Eigen::Index i = 0; i < w.size(); ++i) w.data()[i] = T(u(rng));
+      return w;
+    };
+    auto normal = [&](int rows, int cols) {
+      Mat<T> w(rows, cols);
+      std::normal_distribution<double> g(0.0, 0.1);
+      for (Eigen::Index i = 0; i < w.size(); ++i) w.data()[i] = T(g(rng));
+      return w;
+    };
+    params[kWideW] = Mat<T>::Zero(shape.use_wide ? shape.wide_slots : 0, 3);
+    params[kWideB] = Mat<T>::Zero(1, 3);
+    const bool deep = shape.use_deep;
+    for (int f = 0; f < kFieldCount; ++f) {
+      // The affordance / material tables also serve the parts.
+      const bool needed = deep && (shape.use_field[f] || (shape.use_parts && (f == kGraspAffordance || f == kGraspMaterial)));
+      params[TableOf(f)] = needed ? normal(shape.vocab[f], d) : Mat<T>(0, d);
+    }
+    const int h1 = shape.FirstWidth();
+    params[kPartW] = deep && shape.use_parts ? glorot(2 * d, shape.part_dim) : Mat<T>(0, shape.part_dim);
+    params[kPartB] = Mat<T>::Zero(1, deep && shape.use_parts ? shape.part_dim : 0);
+    const int fan_in = shape.EmbeddingInputs() + shape.ObjectInputs() + shape.grasp_dense;
+    // One Glorot draw for the whole first layer, split into its blocks.
+    Mat<T> first = deep ? glorot(fan_in, h1) : Mat<T>(0, h1);
+    const int e = deep ? shape.EmbeddingInputs() : 0, o = deep ? shape.ObjectInputs() : 0, g = deep ? shape.grasp_dense : 0;
+    params[kFirstEmb] = first.topRows(e);
+    params[kFirstObj] = first.middleRows(e, o);
+    params[kFirstGrasp] = first.middleRows(e + o, g);
+    params[kFirstB] = Mat<T>::Zero(1, deep ? h1 : 0);
+    for (size_t l = 0; l < shape.hidden.size(); ++l) {
+      const int in = shape.hidden[l];
+      const int out = l + 1 < shape.hidden.size() ? shape.hidden[l + 1] : 3;
+      params[kLayersBegin + 2 * l] = deep ? glorot(in, out) : Mat<T>(0, out);
+      params[kLayersBegin + 2 * l + 1] = Mat<T>::Zero(1, deep ? out : 0);
+    }
+  }
+
+  size_t ParameterCount() const {
+    size_t n = 0;
+    for (const Mat<T>& p : params) n += static_cast<size_t>(p.size());
+    return n;
+  }
+
+  // Forward pass; `rng` non-null = training (dropout on).
+  void Forward(const EncodedBatch<T>& batch, std::mt19937_64* rng, ForwardCache<T>* c) const {
+    const Eigen::Index n = batch.size();
+    if (shape.use_wide) {
+      WideForward(params[kWideW], params[kWideB], batch.wide, &c->wide_logits);
+    } else {
+      c->wide_logits.setZero(n, 3);
+    }
+    if (shape.use_deep) {
+      DeepForward(batch, rng, c);
+      c->logits = c->wide_logits + c->deep_logits;
+    } else {
+      c->deep_logits.setZero(n, 3);
+      c->logits = c->wide_logits;
+    }
+    Softmax(c->logits, &c->probs);
+  }
+
+  // Backward pass from dlogits; gradients accumulated into `grads` (same shapes as params).
+  void Backward(const EncodedBatch<T>& batch, const ForwardCache<T>& c, const Mat<T>& dlogits,
+                std::vector<Mat<T>>* grads) const {
+    std::vector<Mat<T>>& g = *grads;
+    if (shape.use_wide) WideBackward(dlogits, batch.wide, &g[kWideW], &g[kWideB]);
+    if (!shape.use_deep) return;
+    const size_t L = shape.hidden.size();
+    // Back through the MLP: d is the gradient w.r.t. the output of layer l.
+    Mat<T> d = dlogits, dprev;
+    for (size_t l = L; l-- > 0;) {
+      DenseBackward(c.acts[l], params[kLayersBegin + 2 * l], d, &g[kLayersBegin + 2 * l],
+                    &g[kLayersBegin + 2 * l + 1], &dprev);
+      // acts[l] = dropout(relu(z)): gradient through the mask then the relu.
+      if (!c.masks.empty()) dprev.array() *= c.masks[l].array();
+      ReluBackward(c.acts[l], &dprev);
+      d.swap(dprev);
+    }
+    // d: gradient w.r.t. the first layer's pre-activation (n x h1).
+    g[kFirstB].row(0) += d.colwise().sum();
+    const Eigen::Index n = batch.size();
+    if (shape.EmbeddingInputs() > 0) {
+      Mat<T> demb;
+      DenseBackward(c.emb_in, params[kFirstEmb], d, &g[kFirstEmb], static_cast<Mat<T>*>(nullptr), &demb);
+      Eigen::Index col = 0;
+      for (int f = 0; f < kFieldCount; ++f) {
+        if (!shape.use_field[f]) continue;
+        EmbeddingBackward(demb, batch.cat.data() + f, kFieldCount, n, col, &g[TableOf(f)]);
+        col += shape.embedding_dim;
+      }
+    }
+    if (shape.grasp_dense > 0)
+      DenseBackward(batch.grasp_dense, params[kFirstGrasp], d, &g[kFirstGrasp], static_cast<Mat<T>*>(nullptr),
+                    static_cast<Mat<T>*>(nullptr));
+    if (shape.ObjectInputs() > 0) {
+      const Eigen::Index U = batch.objects();
+      Mat<T> dobj_z = Mat<T>::Zero(U, d.cols());
+      for (Eigen::Index i = 0; i < n; ++i) dobj_z.row(batch.object[i]) += d.row(i);
+      Mat<T> dobj_in;
+      DenseBackward(c.object_in, params[kFirstObj], dobj_z, &g[kFirstObj], static_cast<Mat<T>*>(nullptr),
+                    shape.use_parts ? &dobj_in : nullptr);
+      if (shape.use_parts && batch.parts.rows() > 0) {
+        Mat<T> dpooled = dobj_in.leftCols(shape.part_dim), dact;
+        PoolBackward(dpooled, batch.part_offsets, shape.max_pool, c.argmax, batch.parts.rows(), &dact);
+        ReluBackward(c.part_act, &dact);
+        Mat<T> dpart_in;
+        DenseBackward(c.part_in, params[kPartW], dact, &g[kPartW], &g[kPartB], &dpart_in);
+        const Eigen::Index P = batch.parts.rows(), dd = shape.embedding_dim;
+        for (Eigen::Index r = 0; r < P; ++r) {
+          g[kTableAffordance].row(batch.parts(r, 0)) += dpart_in.row(r).head(dd);
+          g[kTableMaterial].row(batch.parts(r, 1)) += dpart_in.row(r).tail(dd);
+        }
+      }
+    }
+  }
+
+ private:
+  void DeepForward(const EncodedBatch<T>& batch, std::mt19937_64* rng, ForwardCache<T>* c) const {
+    const Eigen::Index n = batch.size();
+    const int h1 = shape.FirstWidth();
+    Mat<T> z = Mat<T>::Zero(n, h1);
+    z.rowwise() += params[kFirstB].row(0);
+    if (shape.EmbeddingInputs() > 0) {
+      c->emb_in.resize(n, shape.EmbeddingInputs());
+      Eigen::Index col = 0;
+      for (int f = 0; f < kFieldCount; ++f) {
+        if (!shape.use_field[f]) continue;
+        EmbeddingForward(params[TableOf(f)], batch.cat.data() + f, kFieldCount, n, col, &c->emb_in);
+        col += shape.embedding_dim;
+      }
+      z.noalias() += c->emb_in * params[kFirstEmb];
+    }
+    if (shape.grasp_dense > 0) z.noalias() += batch.grasp_dense * params[kFirstGrasp];
+    if (shape.ObjectInputs() > 0) {
+      const Eigen::Index U = batch.objects();
+      c->object_in.resize(U, shape.ObjectInputs());
+      if (shape.use_parts) {
+        const Eigen::Index P = batch.parts.rows(), dd = shape.embedding_dim;
+        c->part_in.resize(P, 2 * dd);
+        for (Eigen::Index r = 0; r < P; ++r) {
+          c->part_in.row(r).head(dd) = params[kTableAffordance].row(batch.parts(r, 0));
+          c->part_in.row(r).tail(dd) = params[kTableMaterial].row(batch.parts(r, 1));
+        }
+        DenseForward(c->part_in, params[kPartW], params[kPartB], &c->part_act);
+        ReluForward(&c->part_act);
+        PoolForward(c->part_act, batch.part_offsets, shape.max_pool, &c->pooled, &c->argmax);
+        c->object_in.leftCols(shape.part_dim) = c->pooled;
+      }
+      if (shape.object_dense > 0) c->object_in.rightCols(shape.object_dense) = batch.object_dense;
+      c->object_z.resize(U, h1);
+      c->object_z.noalias() = c->object_in * params[kFirstObj];
+      for (Eigen::Index i = 0; i < n; ++i) z.row(i) += c->object_z.row(batch.object[i]);
+    }
+    const size_t L = shape.hidden.size();
+    c->acts.resize(L);
+    c->masks.clear();
+    if (rng && shape.dropout > 0) c->masks.resize(L);
+    Mat<T>* cur = &z;
+    for (size_t l = 0; l < L; ++l) {
+      ReluForward(cur);
+      if (rng && shape.dropout > 0) {
+        DropoutMask(cur->rows(), cur->cols(), shape.dropout, *rng, &c->masks[l]);
+        cur->array() *= c->masks[l].array();
+      }
+      c->acts[l] = std::move(*cur);
+      Mat<T> next;
+      DenseForward(c->acts[l], params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], &next);
+      if (l + 1 < L) {
+        z = std::move(next);
+        cur = &z;
+      } else {
+        c->deep_logits = std::move(next);
+      }
+    }
+    if (L == 0) c->deep_logits = std::move(z);
+  }
+};
+
+}  // namespace cage::embeddings::internal
