@@ -1,0 +1,66 @@
+// Grasp candidates for a perceived object: read given ones (grasps.csv of the real captures)
+// or sample antipodal grasps on the cloud, then assign each grasp to the part of the object
+// point nearest its centre (a PCL kd-tree), as the CAGE paper does.
+//
+//   auto grasps = LoadGraspsCsv(dir + "/grasps.csv");          // 4x4 world poses
+//   auto sampled = SampleAntipodalGrasps(object, {.count = 50});
+//   CAGE_RETURN_IF_ERROR(AssignGraspsToParts(object, parts, &*grasps));
+//   (*grasps)[0].part;            // index into parts.parts, -1 if none
+//   (*grasps)[0].part_distance;   // metres from the grasp centre to that point
+//
+// Gripper convention (also of the sampler): the pose's x axis is the closing direction (the
+// line between the fingers), z the approach direction, the translation the grasp centre.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "cage/kg/status.h"
+#include "cage/perception/parts.h"
+#include "cage/perception/types.h"
+
+namespace cage::perception {
+
+struct Grasp {
+  int index = 0;                                       // cage:graspIndex
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  // gripper -> world
+  double width = 0.0;                                  // finger opening (sampled grasps), 0 = unknown
+  std::string source;                                  // provenance: "perception:grasps-csv", ...
+  int part = -1;                                       // index into PartSegmentation::parts
+  double part_distance = -1.0;                         // metres to the nearest labelled point
+  std::vector<float> descriptor;                       // SG14000 layout (descriptors.h), may be empty
+
+  Eigen::Vector3d centre() const { return pose.translation(); }
+  // x y z qw qx qy qz (the cage:pose floatVector layout).
+  std::vector<float> PoseVector() const;
+};
+
+// A CSV with header `grasp_id,m00,...,m33` (4x4 gripper pose, row-major). Rotations are
+// re-orthonormalised; a non-rigid or non-finite matrix is a kParseError naming the line.
+StatusOr<std::vector<Grasp>> LoadGraspsCsv(const std::string& path);
+
+struct AntipodalOptions {
+  int count = 50;                   // grasps wanted
+  double max_width = 0.085;         // gripper opening (metres)
+  double min_width = 0.004;
+  double friction_cone_deg = 20.0;  // max angle between a normal and the closing line
+  double min_separation = 0.01;     // between accepted grasp centres (metres)
+  int max_trials = 20000;
+  uint64_t seed = 7;
+};
+
+// Antipodal pairs: a random point p, a partner q along -n(p) within max_width whose normal
+// opposes; both normals inside the friction cone of the line p-q. Approach = the component of
+// the camera-facing / up direction orthogonal to the closing line. Deterministic for a seed.
+// kFailedPrecondition if the cloud has no normals or no pair was found.
+StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const AntipodalOptions& options,
+                                                   const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
+
+// Sets grasp.part / part_distance from the nearest *labelled* object point. Grasps further
+// than max_distance from every labelled point keep part = -1. kFailedPrecondition if no
+// point is labelled.
+Status AssignGraspsToParts(const Cloud& object, const PartSegmentation& parts, std::vector<Grasp>* grasps,
+                           double max_distance = 0.1);
+
+}  // namespace cage::perception

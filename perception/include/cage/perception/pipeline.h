@@ -1,0 +1,109 @@
+// The perception pipeline end to end: RGB-D frame or cloud file -> object cloud -> parts and
+// affordances -> materials -> grasps with their parts -> VF descriptors, timed per stage.
+// ToGraphBatch() turns the result into knowledge-graph facts (one kg::Batch); DrawPerception()
+// draws it for a human to check.
+//
+//   PerceptionInput in;
+//   CAGE_ASSIGN_OR_RETURN(in.frame, LoadRgbdFolder(dir));
+//   PerceptionOptions opt;
+//   opt.object_class = "mug";
+//   opt.grasps_csv = dir + "/grasps.csv";
+//   auto obj = Perceive(in, opt);                      // Status names the failing stage
+//   auto batch = ToGraphBatch(*obj, {.id = "real_mug_1"});
+//   CAGE_RETURN_IF_ERROR(store->Apply(*batch));
+//
+// Guarantees: deterministic for a given input and options (all sampling is seeded); every
+// failure is a Status whose message starts with the stage ("table removal: ...").
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+#include "cage/perception/descriptors.h"
+#include "cage/perception/grasps.h"
+#include "cage/perception/materials.h"
+#include "cage/perception/parts.h"
+#include "cage/perception/scene.h"
+#include "cage/perception/types.h"
+
+namespace cage::perception {
+
+struct PerceptionInput {
+  std::optional<RgbdFrame> frame;   // a capture (depth + camera, colour optional), or
+  std::optional<Cloud> cloud;       // a cloud in a z-up world frame (scene or cut-out object)
+  std::optional<Image> mask;        // affordance label image (needs frame's camera)
+};
+
+struct PerceptionOptions {
+  std::string object_class;          // "mug", "pan", "spatula", ... (needed by the geometric segmenter)
+  SceneOptions scene;
+  GeometricPartSource::Options geometric;
+  MaskPartSource::Options mask;
+  MaterialLabels materials;          // given labels
+  const MaterialClassifier* material_classifier = nullptr;  // with spectral_readings
+  std::map<std::string, SpectralReading> spectral_readings;
+  std::string grasps_csv;            // given grasps; empty = sample
+  AntipodalOptions sampler;          // used when grasps_csv is empty and sample_grasps
+  bool sample_grasps = true;
+  DescriptorOptions descriptors;
+  bool compute_descriptors = true;
+};
+
+struct StageTiming {
+  std::string stage;
+  double milliseconds = 0.0;
+};
+
+struct PerceivedObject {
+  std::string object_class;
+  std::string input_source;         // folder / file the data came from
+  bool from_cut_out = false;        // the cloud had no table: used as the object directly
+  size_t scene_points = 0;
+  std::optional<SceneSegmentation> scene;  // without its object copy (see `object`)
+  Plane table;
+  Cloud object;                     // world frame, with normals
+  PartSegmentation parts;
+  std::vector<Grasp> grasps;
+  std::array<float, kEsfSize> esf{};  // PCL's raw ESF
+  std::vector<float> object_descriptor;  // 646 floats (empty if not computed)
+  ObjectFrame frame;
+  std::vector<StageTiming> timings;
+  std::vector<std::string> notes;
+  std::optional<CameraModel> camera;
+};
+
+StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const PerceptionOptions& options);
+
+// Readable summary: points, parts with sizes, grasps per part, notes.
+std::string PerceptionReport(const PerceivedObject& object);
+
+struct GraphOptions {
+  // Node id (local name in cage:); parts are <id>_part_<name>, grasps <id>_grasp_<index>.
+  std::string id = "perceived_object";
+  // Also write the 640-float ESF (cage:esf) and the descriptors (cage:descriptor).
+  bool write_descriptors = true;
+};
+
+// All facts of one perceived object in one batch, each with its provenance:
+//   object: rdf:type cage:Object, instanceOf <class> (class typed cage:ObjectClass), name, source,
+//           esf, descriptor, hasPart                               asserted, "perception:<input>"
+//   part:   rdf:type cage:Part, name, affordance (typed cage:Affordance)     inferred, parts.source
+//           material (typed cage:Material)                        part.material_source
+//   grasp:  rdf:type cage:Grasp, graspOf, graspIndex, pose, descriptor       grasp.source
+//           onPart                                                 inferred, "perception:nearest-point"
+// kInvalidArgument for an empty id or a class/affordance/material that is not a valid local name.
+StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& object, const GraphOptions& options);
+
+// Draws the colour image (or, for cloud input, a top-down rendering of the cloud) with the
+// object's points coloured by part and each grasp marked (circle + closing line) in its part's
+// colour; a legend lists parts with sizes and grasp counts.
+StatusOr<Image> DrawPerception(const PerceivedObject& object, const PerceptionInput& input);
+
+// The fixed colour (BGR) of part k in drawings.
+std::array<uint8_t, 3> PartColor(int k);
+
+}  // namespace cage::perception

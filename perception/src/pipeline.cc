@@ -1,0 +1,280 @@
+// The pipeline driver: runs the stages in order, times them, and prefixes each stage's errors
+// with its name. Also the report and the graph facts.
+#include "cage/perception/pipeline.h"
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <sstream>
+
+#include "cage/kg/vocabulary.h"
+
+namespace cage::perception {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+class StageTimer {
+ public:
+  StageTimer(std::vector<StageTiming>* out, std::string stage) : out_(out), stage_(std::move(stage)), start_(Clock::now()) {}
+  ~StageTimer() {
+    out_->push_back({stage_, std::chrono::duration<double, std::milli>(Clock::now() - start_).count()});
+  }
+
+ private:
+  std::vector<StageTiming>* out_;
+  std::string stage_;
+  Clock::time_point start_;
+};
+
+std::string Num(double v, int precision = 3) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", precision, v);
+  return buf;
+}
+
+bool ValidLocalName(const std::string& s) {
+  if (s.empty() || s.size() > 200) return false;
+  for (char c : s) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const PerceptionOptions& options) {
+  PerceivedObject out;
+  out.object_class = options.object_class;
+  if (input.frame.has_value() == input.cloud.has_value()) {
+    return InvalidArgumentError("perceive: give exactly one of an RGB-D frame or a cloud");
+  }
+  // ---- 1. Scene -> object ------------------------------------------------------------------
+  Eigen::Vector3d viewpoint;
+  if (input.frame) {
+    out.input_source = input.frame->source;
+    out.camera = input.frame->camera;
+    viewpoint = input.frame->camera.Centre();
+    Cloud scene;
+    {
+      StageTimer t(&out.timings, "unproject");
+      auto s = UnprojectDepth(*input.frame, options.scene);
+      if (!s.ok()) return s.status().WithContext("unproject");
+      scene = std::move(s).value();
+    }
+    out.scene_points = scene.size();
+    StageTimer t(&out.timings, "table+clusters");
+    auto seg = SegmentScene(scene, viewpoint, options.scene);
+    if (!seg.ok()) return seg.status().WithContext("table removal");
+    out.table = seg->table;
+    out.object = std::move(seg->object);
+    seg->object = Cloud{};
+    out.scene = std::move(seg).value();
+  } else {
+    const Cloud& cloud = *input.cloud;
+    out.scene_points = cloud.size();
+    if (cloud.empty()) return InvalidArgumentError("table removal: the cloud is empty");
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const auto& p : cloud.points) c += p.cast<double>();
+    c /= static_cast<double>(cloud.size());
+    viewpoint = c + Eigen::Vector3d(0, 0, 1.0);  // clouds are z-up: look from above
+    StageTimer t(&out.timings, "table+clusters");
+    auto seg = SegmentScene(cloud, viewpoint, options.scene);
+    if (seg.ok()) {
+      out.table = seg->table;
+      out.object = std::move(seg->object);
+      seg->object = Cloud{};
+      out.scene = std::move(seg).value();
+    } else if (seg.status().code() == StatusCode::kFailedPrecondition &&
+               seg.status().message().find("no table plane") != std::string::npos) {
+      // A cut-out object: no table in the cloud. Assume the z-up world frame of the captures
+      // with the table at z = 0, unless the object floats well away from it.
+      out.from_cut_out = true;
+      std::vector<float> zs;
+      for (const auto& p : cloud.points) zs.push_back(p.z());
+      std::nth_element(zs.begin(), zs.begin() + zs.size() / 100, zs.end());
+      const double z_low = zs[zs.size() / 100];
+      out.table.normal = Eigen::Vector3d::UnitZ();
+      out.table.d = (z_low > -0.02 && z_low < 0.05) ? 0.0 : -z_low;
+      out.notes.push_back("no table plane in the cloud (" + seg.status().message() +
+                          "): treated as a cut-out object on the plane z = " + Num(-out.table.d));
+      size_t removed = 0;
+      auto clean = CleanObjectCloud(cloud, viewpoint, options.scene, &removed);
+      if (!clean.ok()) return clean.status().WithContext("object cloud");
+      out.object = std::move(clean).value();
+    } else {
+      return seg.status().WithContext("table removal");
+    }
+  }
+  // ---- 2. Parts and affordances ------------------------------------------------------------
+  {
+    StageTimer t(&out.timings, "parts");
+    SegmentationInput si;
+    si.object = &out.object;
+    si.table = out.table;
+    si.object_class = options.object_class;
+    si.camera = out.camera ? &*out.camera : nullptr;
+    std::unique_ptr<PartSource> source;
+    if (input.mask) {
+      source = std::make_unique<MaskPartSource>(*input.mask, options.mask);
+    } else {
+      source = std::make_unique<GeometricPartSource>(options.geometric);
+    }
+    auto parts = source->Segment(si);
+    if (!parts.ok()) return parts.status().WithContext("parts");
+    out.parts = std::move(parts).value();
+    if (out.parts.parts.empty()) return FailedPreconditionError("parts: the segmenter produced no part");
+  }
+  // ---- 3. Materials ------------------------------------------------------------------------
+  {
+    StageTimer t(&out.timings, "materials");
+    Status s = AssignGivenMaterials(options.materials, &out.parts);
+    if (!s.ok()) return s.WithContext("materials");
+    if (options.material_classifier != nullptr && !options.spectral_readings.empty()) {
+      s = AssignSpectralMaterials(*options.material_classifier, options.spectral_readings, &out.parts);
+      if (!s.ok()) return s.WithContext("materials");
+    }
+  }
+  // ---- 4. Grasps ---------------------------------------------------------------------------
+  {
+    StageTimer t(&out.timings, "grasps");
+    if (!options.grasps_csv.empty()) {
+      auto g = LoadGraspsCsv(options.grasps_csv);
+      if (!g.ok()) return g.status().WithContext("grasps");
+      out.grasps = std::move(g).value();
+    } else if (options.sample_grasps) {
+      auto g = SampleAntipodalGrasps(out.object, options.sampler, out.table.normal);
+      if (!g.ok()) return g.status().WithContext("grasps");
+      out.grasps = std::move(g).value();
+    }
+    Status s = AssignGraspsToParts(out.object, out.parts, &out.grasps);
+    if (!s.ok()) return s.WithContext("grasps");
+  }
+  // ---- 5. Descriptors ----------------------------------------------------------------------
+  out.frame = ComputeObjectFrame(out.object, out.table.normal);
+  if (options.compute_descriptors) {
+    {
+      StageTimer t(&out.timings, "esf");
+      auto esf = ComputeEsf(out.object);
+      if (!esf.ok()) return esf.status().WithContext("descriptors");
+      out.esf = *esf;
+    }
+    StageTimer t(&out.timings, "descriptors");
+    out.object_descriptor = ObjectDescriptor(out.object, out.frame, out.parts, out.esf, options.descriptors);
+    const bool opening = out.object_descriptor[5] > 0.5f;
+    const Image* color = input.frame && !input.frame->color.empty() ? &input.frame->color : nullptr;
+    for (Grasp& g : out.grasps) {
+      g.descriptor = GraspDescriptor(g, out.object, out.frame, opening, color, out.camera ? &*out.camera : nullptr,
+                                     options.descriptors);
+    }
+  }
+  return out;
+}
+
+std::string PerceptionReport(const PerceivedObject& o) {
+  std::ostringstream s;
+  s << "input: " << o.input_source << (o.from_cut_out ? " (cut-out cloud)" : "") << "\n";
+  s << "scene points: " << o.scene_points;
+  if (o.scene) {
+    s << ", table plane inliers: " << o.scene->plane_inliers << ", clusters: " << o.scene->cluster_sizes.size()
+      << " (largest " << (o.scene->cluster_sizes.empty() ? 0 : o.scene->cluster_sizes[0]) << "), outliers removed: "
+      << o.scene->outliers_removed;
+  }
+  s << "\n";
+  const double tilt = std::acos(std::clamp(o.table.normal.z(), -1.0, 1.0)) * 180 / 3.14159265358979;
+  s << "table: normal " << Num(o.table.normal.x()) << " " << Num(o.table.normal.y()) << " " << Num(o.table.normal.z())
+    << " (" << Num(tilt, 2) << " deg from world z), offset " << Num(-o.table.d * 1000, 1) << " mm\n";
+  s << "object: " << o.object.size() << " points, class " << (o.object_class.empty() ? "?" : o.object_class) << "\n";
+  std::vector<int> per_part(o.parts.parts.size(), 0);
+  int none = 0;
+  for (const Grasp& g : o.grasps) {
+    if (g.part >= 0) ++per_part[g.part];
+    else ++none;
+  }
+  s << "parts (" << o.parts.source << "):\n";
+  for (size_t k = 0; k < o.parts.parts.size(); ++k) {
+    const Part& p = o.parts.parts[k];
+    s << "  " << p.name << "  affordance " << p.affordance << ", " << p.indices.size() << " points, material "
+      << (p.material.empty() ? "?" : p.material) << ", grasps " << per_part[k] << "\n";
+  }
+  s << "grasps: " << o.grasps.size();
+  if (none) s << " (" << none << " on no part)";
+  double dmax = 0, dsum = 0;
+  int n = 0;
+  for (const Grasp& g : o.grasps) {
+    if (g.part < 0) continue;
+    dmax = std::max(dmax, g.part_distance);
+    dsum += g.part_distance;
+    ++n;
+  }
+  if (n) s << ", centre-to-part distance mean " << Num(dsum / n * 1000, 1) << " mm, max " << Num(dmax * 1000, 1) << " mm";
+  s << "\n";
+  for (const auto& note : o.parts.notes) s << "note: " << note << "\n";
+  for (const auto& note : o.notes) s << "note: " << note << "\n";
+  s << "timing:";
+  for (const auto& t : o.timings) s << " " << t.stage << " " << Num(t.milliseconds, 1) << " ms;";
+  s << "\n";
+  return s.str();
+}
+
+StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& options) {
+  namespace v = kg::vocab;
+  if (!ValidLocalName(options.id)) {
+    return InvalidArgumentError("graph: object id '" + options.id + "' must be a non-empty name of letters, digits, _ - .");
+  }
+  if (!ValidLocalName(o.object_class)) {
+    return InvalidArgumentError("graph: object class '" + o.object_class + "' is not a valid name (pass --object-class)");
+  }
+  kg::Batch b;
+  const kg::Provenance object_prov{kg::Origin::kAsserted, o.from_cut_out || !o.camera ? "perception:cloud" : "perception:rgbd"};
+  const kg::Term obj = v::Node(options.id);
+  const kg::Term type = v::Type();
+  b.Add(obj, type, v::Node(v::kObject), object_prov);
+  b.Add(v::Node(o.object_class), type, v::Node(v::kObjectClass), object_prov);
+  b.Add(obj, v::Node(v::kInstanceOf), v::Node(o.object_class), object_prov);
+  b.Add(obj, v::Node(v::kName), kg::Term::String(options.id), object_prov);
+  if (!o.input_source.empty()) b.Add(obj, v::Node(v::kSource), kg::Term::String(o.input_source), object_prov);
+  const kg::Provenance derived{kg::Origin::kInferred, "perception:descriptors"};
+  if (options.write_descriptors && o.object_descriptor.size() == kObjectDescriptorSize) {
+    b.Add(obj, v::Node(v::kEsf), kg::Term::FloatVector(std::vector<float>(o.object_descriptor.begin() + 6, o.object_descriptor.end())), derived);
+    b.Add(obj, v::Node(v::kDescriptor), kg::Term::FloatVector(o.object_descriptor), derived);
+  }
+  const kg::Provenance part_prov{kg::Origin::kInferred, o.parts.source};
+  std::vector<kg::Term> part_nodes;
+  for (const Part& p : o.parts.parts) {
+    if (!ValidLocalName(p.name) || !ValidLocalName(p.affordance)) {
+      return InvalidArgumentError("graph: part '" + p.name + "' / affordance '" + p.affordance + "' is not a valid name");
+    }
+    const kg::Term pn = v::Node(options.id + "_part_" + p.name);
+    part_nodes.push_back(pn);
+    b.Add(obj, v::Node(v::kHasPart), pn, part_prov);
+    b.Add(pn, type, v::Node(v::kPart), part_prov);
+    b.Add(pn, v::Node(v::kName), kg::Term::String(p.name), part_prov);
+    b.Add(v::Node(p.affordance), type, v::Node(v::kAffordance), part_prov);
+    b.Add(pn, v::Node(v::kAffordanceP), v::Node(p.affordance), part_prov);
+    if (!p.material.empty()) {
+      if (!ValidLocalName(p.material)) return InvalidArgumentError("graph: material '" + p.material + "' is not a valid name");
+      const bool inferred = p.material_source.rfind("perception:spectral", 0) == 0;
+      const kg::Provenance mp{inferred ? kg::Origin::kInferred : kg::Origin::kAsserted, p.material_source};
+      b.Add(v::Node(p.material), type, v::Node(v::kMaterial), mp);
+      b.Add(pn, v::Node(v::kMaterialP), v::Node(p.material), mp);
+    }
+  }
+  const kg::Provenance on_part{kg::Origin::kInferred, "perception:nearest-point"};
+  for (const Grasp& g : o.grasps) {
+    const kg::Term gn = v::Node(options.id + "_grasp_" + std::to_string(g.index));
+    const bool sampled = g.source == "perception:antipodal-sampler";
+    const kg::Provenance gp{sampled ? kg::Origin::kInferred : kg::Origin::kAsserted, g.source};
+    b.Add(gn, type, v::Node(v::kGrasp), gp);
+    b.Add(gn, v::Node(v::kGraspOf), obj, gp);
+    b.Add(gn, v::Node(v::kGraspIndex), kg::Term::Integer(g.index), gp);
+    b.Add(gn, v::Node(v::kPose), kg::Term::FloatVector(g.PoseVector()), gp);
+    if (options.write_descriptors && g.descriptor.size() == kGraspDescriptorSize) {
+      b.Add(gn, v::Node(v::kDescriptor), kg::Term::FloatVector(g.descriptor), derived);
+    }
+    if (g.part >= 0 && g.part < static_cast<int>(part_nodes.size())) b.Add(gn, v::Node(v::kOnPart), part_nodes[g.part], on_part);
+  }
+  return b;
+}
+
+}  // namespace cage::perception
