@@ -1,7 +1,154 @@
+// `cage eval`: the paper's evaluation protocols on real labels (datasets/evaluation.h).
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "cage/datasets/evaluation.h"
+#include "cage/datasets/sg14000.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/kg/triple_store.h"
 #include "cli/commands.h"
+#include "cli/progress.h"
 
 namespace cage::cli {
+namespace {
 
-void RegisterEvalCommands(CommandGroups& groups) {}
+struct EvalArgs {
+  std::string store, data, protocol = "all", methods, json, plot;
+  int splits = 10, jobs = 2, epochs = 0;
+  uint64_t seed = 2020;
+};
+
+std::vector<std::string> SplitList(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream in(text);
+  for (std::string item; std::getline(in, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+bool WriteFile(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  return static_cast<bool>(out);
+}
+
+int RunEval(const EvalArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  datasets::EvalOptions options;
+  auto protocols = datasets::ParseProtocols(args.protocol);
+  if (!protocols.ok()) {
+    std::cerr << "cage eval: " << protocols.status().message() << "\n";
+    return kExitUsage;
+  }
+  options.protocols = *protocols;
+  if (!args.methods.empty()) options.methods = SplitList(args.methods);
+  for (const auto& m : options.methods)
+    if (auto s = datasets::CheckMethodName(m); !s.ok()) {
+      std::cerr << "cage eval: " << s.message() << "\n";
+      return kExitUsage;
+    }
+  options.split.splits = args.splits;
+  options.split.seed = args.seed;
+  options.jobs = args.jobs;
+  if (args.epochs > 0) options.model.epochs = args.epochs;
+
+  std::unique_ptr<kg::TripleStore> store;
+  if (!args.store.empty()) {
+    auto opened = kg::TripleStore::Open({.path = args.store, .validate = true, .read_only = true});
+    if (!opened.ok()) {
+      std::cerr << "cage eval: " << opened.status().ToString() << "\n";
+      return kExitError;
+    }
+    store = std::move(*opened);
+  } else {
+    store = kg::TripleStore::InMemory();
+    const std::string dir = args.data.empty() ? "../shared/datasets/sg14000" : args.data;
+    auto imported = datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true});
+    if (!imported.ok()) {
+      std::cerr << "cage eval: importing " << dir << ": " << imported.status().ToString() << "\n";
+      return kExitError;
+    }
+    std::cerr << "imported " << dir << ": " << imported->ToString() << "\n";
+  }
+  auto model_set = embeddings::ExtractExamples(*store, options.model.features);
+  if (!model_set.ok()) {
+    std::cerr << "cage eval: " << model_set.status().ToString() << "\n";
+    return kExitError;
+  }
+  embeddings::FeatureOptions vf_features;
+  vf_features.object_esf = true;  // VF sees every visual feature of the release
+  auto baseline_set = embeddings::ExtractExamples(*store, vf_features);
+  if (!baseline_set.ok()) {
+    std::cerr << "cage eval: " << baseline_set.status().ToString() << "\n";
+    return kExitError;
+  }
+  if (model_set->size() == 0) {
+    std::cerr << "cage eval: the store has no labelled grasps (cage:Label)\n";
+    return kExitError;
+  }
+
+  auto report = [&] {
+    std::unique_ptr<ProgressBar> real;
+    return datasets::RunEvaluation(*model_set, *baseline_set, options,
+                                   [&](size_t done, size_t total, const std::string& note) {
+                                     if (!real) real = std::make_unique<ProgressBar>("eval", total);
+                                     real->Update(done, note);
+                                   });
+  }();
+  if (!report.ok()) {
+    std::cerr << "cage eval: " << report.status().ToString() << "\n";
+    return kExitError;
+  }
+  std::cout << datasets::FormatReportTable(*report);
+  if (!args.json.empty()) {
+    if (!WriteFile(args.json, datasets::ReportToJson(*report))) {
+      std::cerr << "cage eval: cannot write " << args.json << "\n";
+      return kExitError;
+    }
+    std::cout << "wrote " << args.json << "\n";
+  }
+  if (!args.plot.empty()) {
+    if (!WriteFile(args.plot, datasets::ReportToSvg(*report))) {
+      std::cerr << "cage eval: cannot write " << args.plot << "\n";
+      return kExitError;
+    }
+    std::cout << "wrote " << args.plot << "\n";
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("wall time %.1f s (evaluation %.1f s, %d jobs)\n", wall, report->seconds, options.jobs);
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterEvalCommands(CommandGroups& groups) {
+  auto args = std::make_shared<EvalArgs>();
+  CLI::App* cmd = groups.root->add_subcommand(
+      "eval",
+      "Evaluate Wide&Deep, its ablations and the paper's baselines (FT, VF, CA) on labelled contexts:\n"
+      "context-aware, object-instance and object-class protocols, MAP ± std over seeded splits,\n"
+      "paired t-test vs the best baseline (see docs/results.md)");
+  auto* store = cmd->add_option("--store", args->store, "Graph store (SQLite) holding labelled contexts");
+  cmd->add_option("--data", args->data, "SG14000-R folder to import in memory instead of --store")
+      ->excludes(store);
+  cmd->add_option("--protocol", args->protocol, "context | instance | class | all (comma list allowed)")
+      ->capture_default_str();
+  cmd->add_option("--splits", args->splits, "Seeded splits per protocol (class: one per class)")
+      ->capture_default_str()->check(CLI::Range(1, 1000));
+  cmd->add_option("--methods", args->methods,
+                  "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,ft,vf,ca (default: all)");
+  cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
+  cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = model default)")
+      ->check(CLI::Range(0, 100000));
+  cmd->add_option("--json", args->json, "Write every number as JSON");
+  cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
+  cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));
+  cmd->callback([args] { ExitWith(RunEval(*args)); });
+}
 
 }  // namespace cage::cli

@@ -1,0 +1,129 @@
+// Evaluation of grasp rankers on labelled contexts, reproducing the protocols of the CAGE paper
+// (Liu, Daruna, Chernova, ICRA 2020) on an embeddings::ExampleSet (e.g. SG14000-R).
+//
+// Protocols (a context is (task, object, state); its grasps are ranked by p(suitable)):
+//  - kContext ("context"): the (task, object) instances are split 70/30 at random; N seeded
+//    splits. Both states of a (task, object) fall on the same side.
+//  - kInstance ("instance"): for every (task, object class) cell, 30% of the class's objects
+//    (rounded, at least one) are test instances for that task; N seeded splits.
+//  - kClass ("class"): for every task, each object class is held out in turn; split k tests
+//    class k (sorted by name) on all tasks and trains on the other classes. The number of
+//    splits is the number of classes (the protocol fixes it).
+// Split k of a protocol uses std::mt19937_64(SplitSeed(seed, protocol, k)); the same seed is
+// passed to the method (model initialisation, random baseline).
+//
+// Metrics per context: AP of suitable grasps ranked by p(suitable) (metrics.h; ties are one
+// threshold), AP of unsuitable grasps ranked by p(not suitable) (negative AP), hit@1. Contexts
+// without any suitable grasp: ContextRule::kSkip (the release's code: left out, the HEADLINE
+// number) or ContextRule::kNeutralAsRelevant (the paper's text: neutral grasps count as the
+// relevant ones, i.e. should rank above unsuitable ones; still skipped when there is none).
+// Aggregation per split, as the release does: context protocol — mean over the split's test
+// contexts; instance and class protocols — mean AP of the test contexts in each (task, class)
+// cell, then mean over cells. Over splits: mean and sample std; paired two-sided t-test of
+// every method against the best baseline (highest mean headline MAP among ca, ft, vf).
+//
+//   EvalOptions options;  options.methods = {"wd", "ft", "vf", "ca"};
+//   auto report = RunEvaluation(model_set, baseline_set, options);
+//   std::cout << FormatReportTable(*report);
+//
+// Deterministic: the report depends only on the data and the options (not on jobs).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "cage/datasets/metrics.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/kg/status.h"
+
+namespace cage::datasets {
+
+enum class Protocol { kContext = 0, kInstance = 1, kClass = 2 };
+const char* ProtocolName(Protocol protocol);  // "context", "instance", "class"
+StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text);  // "context", ..., "all"
+
+enum class ContextRule { kSkip, kNeutralAsRelevant };
+
+struct Split {
+  std::vector<size_t> train_rows, test_rows;  // indices into ExampleSet::examples
+  std::vector<size_t> test_contexts;          // indices into ExampleSet::contexts
+  uint64_t seed = 0;
+};
+
+struct SplitOptions {
+  int splits = 10;           // ignored by kClass (one split per class)
+  uint64_t seed = 2020;
+  double test_fraction = 0.3;
+};
+uint64_t SplitSeed(uint64_t seed, Protocol protocol, int split);
+StatusOr<std::vector<Split>> MakeSplits(const embeddings::ExampleSet& set, Protocol protocol,
+                                        const SplitOptions& options);
+
+// Method names: "wd" (full Wide&Deep), "wide" (wide only), "deep" (deep only), "no_state",
+// "no_task", "no_pooling" (no part pooling), "no_dense" (no dense descriptors); baselines "ft",
+// "vf", "ca".
+bool IsBaseline(std::string_view method);
+Status CheckMethodName(std::string_view method);
+std::vector<std::string> AllMethods();
+
+// Per-context metric values of one method on one split, aggregated as described above.
+struct SplitScore {
+  double map = 0;              // headline: positive MAP, ContextRule::kSkip
+  double map_neutral = 0;      // positive MAP, ContextRule::kNeutralAsRelevant
+  double negative_map = 0;     // unsuitable ranked by p(not suitable)
+  double hit_at_1 = 0;         // over contexts with a suitable grasp
+  size_t contexts = 0;         // test contexts with a headline AP
+};
+
+// Scores one split: `probabilities` has one row per split.test_rows entry (LabelColumn order).
+SplitScore ScoreSplit(const embeddings::ExampleSet& set, const Split& split, Protocol protocol,
+                      const Eigen::MatrixXd& probabilities);
+
+struct MethodResult {
+  std::string method;
+  Protocol protocol = Protocol::kContext;
+  std::vector<SplitScore> splits;
+  MeanStd map, map_neutral, negative_map, hit_at_1;
+  TTestResult vs_best_baseline;  // on headline MAP; n = 0 for the best baseline itself
+  double train_seconds = 0;      // summed over splits
+};
+
+struct EvalOptions {
+  std::vector<Protocol> protocols = {Protocol::kContext, Protocol::kInstance, Protocol::kClass};
+  std::vector<std::string> methods = AllMethods();
+  SplitOptions split;
+  int jobs = 2;                           // threads over (protocol, split) work items
+  embeddings::ModelOptions model;         // Wide&Deep options; ablations are set per method
+};
+
+struct EvalReport {
+  std::vector<MethodResult> results;  // protocols x methods, in option order
+  std::vector<std::pair<Protocol, std::string>> best_baseline;
+  std::vector<std::pair<Protocol, std::vector<uint64_t>>> split_seeds;
+  size_t examples = 0, contexts = 0;
+  double seconds = 0;
+  EvalOptions options;
+  const MethodResult* Find(Protocol protocol, std::string_view method) const;
+};
+
+// Called from worker threads (serialised by the runner) after each finished work item.
+using EvalProgress = std::function<void(size_t done, size_t total, const std::string& note)>;
+
+// `model_set` feeds the Wide&Deep variants and FT; `baseline_set` (same rows, may carry more dense
+// features, e.g. the ESF) feeds VF. Both must come from the same graph (checked: same contexts
+// and labels in the same order).
+StatusOr<EvalReport> RunEvaluation(const embeddings::ExampleSet& model_set, const embeddings::ExampleSet& baseline_set,
+                                   const EvalOptions& options, const EvalProgress& progress = {});
+
+// Paper-like table: rows = methods, columns = protocols, "MAP ± std (p)"; then the secondary
+// metrics. Plain text, fixed column widths.
+std::string FormatReportTable(const EvalReport& report);
+// Every number of the report (per split too) as JSON.
+std::string ReportToJson(const EvalReport& report);
+// Grouped bar chart: MAP per method per protocol with ± std error bars, standalone SVG.
+std::string ReportToSvg(const EvalReport& report);
+
+}  // namespace cage::datasets

@@ -1,0 +1,213 @@
+// Text table, JSON and SVG renderings of an EvalReport.
+#include <cmath>
+#include <cstdio>
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "cage/datasets/evaluation.h"
+
+namespace cage::datasets {
+namespace {
+
+const char* ProtocolTitle(Protocol p) {
+  switch (p) {
+    case Protocol::kContext: return "context-aware";
+    case Protocol::kInstance: return "object instance";
+    case Protocol::kClass: return "object class";
+  }
+  return "?";
+}
+
+std::string Fixed(double v, int digits = 4) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
+std::string PValue(const TTestResult& t) {
+  if (t.n == 0) return "best base";
+  char buf[64];
+  if (t.p_value < 1e-4) std::snprintf(buf, sizeof buf, "p=%.1e", t.p_value);
+  else std::snprintf(buf, sizeof buf, "p=%.4f", t.p_value);
+  return buf;
+}
+
+std::string Pad(const std::string& s, size_t width) { return s.size() >= width ? s : s + std::string(width - s.size(), ' '); }
+
+std::string MethodTitle(const std::string& m) {
+  if (m == "wd") return "Wide&Deep (CAGE)";
+  if (m == "wide") return "  wide only";
+  if (m == "deep") return "  deep only";
+  if (m == "no_state") return "  without state";
+  if (m == "no_task") return "  without task";
+  if (m == "no_pooling") return "  without part pooling";
+  if (m == "no_dense") return "  without dense descr.";
+  if (m == "ft") return "FT (frequency table)";
+  if (m == "vf") return "VF (visual k-NN)";
+  if (m == "ca") return "CA (random)";
+  return m;
+}
+
+std::string Escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    if (c == '&') out += "&amp;";
+    else if (c == '<') out += "&lt;";
+    else if (c == '>') out += "&gt;";
+    else out.push_back(c);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string FormatReportTable(const EvalReport& report) {
+  const auto& o = report.options;
+  std::ostringstream s;
+  s << "Evaluation: " << report.contexts << " contexts, " << report.examples << " labelled grasps; splits:";
+  for (const auto& [p, seeds] : report.split_seeds) s << " " << ProtocolName(p) << " " << seeds.size();
+  s << "; seed " << o.split.seed << "\n";
+  s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
+       "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
+  const size_t w0 = 24, w = 30;
+  s << Pad("method", w0);
+  for (Protocol p : o.protocols) s << " | " << Pad(ProtocolTitle(p), w);
+  s << "\n" << std::string(w0, '-');
+  for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
+  s << "\n";
+  for (const auto& m : o.methods) {
+    s << Pad(MethodTitle(m), w0);
+    for (Protocol p : o.protocols) {
+      const MethodResult* r = report.Find(p, m);
+      std::string cell = r ? Fixed(r->map.mean) + " ± " + Fixed(r->map.std) + " (" + PValue(r->vs_best_baseline) + ")" : "-";
+      s << " | " << Pad(cell, w);
+    }
+    s << "\n";
+  }
+  s << "\nSecondary metrics (mean over splits): MAPn = positive MAP with the paper's rule (neutral grasps\n"
+       "are the relevant ones in contexts without a suitable grasp), negMAP = unsuitable grasps ranked by\n"
+       "p(not suitable), hit@1 = top grasp suitable:\n\n";
+  s << Pad("method", w0);
+  for (Protocol p : o.protocols) s << " | " << Pad(std::string(ProtocolTitle(p)) + " MAPn/negMAP/hit@1", w);
+  s << "\n" << std::string(w0, '-');
+  for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
+  s << "\n";
+  for (const auto& m : o.methods) {
+    s << Pad(MethodTitle(m), w0);
+    for (Protocol p : o.protocols) {
+      const MethodResult* r = report.Find(p, m);
+      std::string cell = r ? Fixed(r->map_neutral.mean, 3) + " / " + Fixed(r->negative_map.mean, 3) + " / " +
+                                 Fixed(r->hit_at_1.mean, 3)
+                           : "-";
+      s << " | " << Pad(cell, w);
+    }
+    s << "\n";
+  }
+  s << "\nBest baseline:";
+  for (const auto& [p, m] : report.best_baseline) s << " " << ProtocolName(p) << " " << m << ";";
+  s << "\n";
+  return s.str();
+}
+
+std::string ReportToJson(const EvalReport& report) {
+  using nlohmann::json;
+  json j;
+  j["examples"] = report.examples;
+  j["contexts"] = report.contexts;
+  j["seed"] = report.options.split.seed;
+  j["test_fraction"] = report.options.split.test_fraction;
+  j["model_options"] = report.options.model.Summary();
+  j["headline_rule"] = "contexts without a suitable grasp are left out of positive MAP (release's code)";
+  json seeds = json::object();
+  for (const auto& [p, s] : report.split_seeds) seeds[ProtocolName(p)] = s;
+  j["split_seeds"] = seeds;
+  json best = json::object();
+  for (const auto& [p, m] : report.best_baseline) best[ProtocolName(p)] = m;
+  j["best_baseline"] = best;
+  json results = json::array();
+  for (const auto& r : report.results) {
+    auto ms = [](const MeanStd& v) { return json{{"mean", v.mean}, {"std", v.std}, {"n", v.n}}; };
+    json splits = json::array();
+    for (const auto& s : r.splits)
+      splits.push_back({{"map", s.map}, {"map_neutral", s.map_neutral}, {"negative_map", s.negative_map},
+                        {"hit_at_1", s.hit_at_1}, {"contexts", s.contexts}});
+    json t = nullptr;
+    if (r.vs_best_baseline.n > 0)
+      t = {{"t", std::isfinite(r.vs_best_baseline.t) ? json(r.vs_best_baseline.t) : json(r.vs_best_baseline.t > 0 ? "inf" : "-inf")},
+           {"dof", r.vs_best_baseline.dof},
+           {"p_value", r.vs_best_baseline.p_value},
+           {"mean_difference", r.vs_best_baseline.mean_difference}};
+    results.push_back({{"method", r.method},
+                       {"protocol", ProtocolName(r.protocol)},
+                       {"map", ms(r.map)},
+                       {"map_neutral", ms(r.map_neutral)},
+                       {"negative_map", ms(r.negative_map)},
+                       {"hit_at_1", ms(r.hit_at_1)},
+                       {"vs_best_baseline", t},
+                       {"splits", splits}});
+  }
+  j["results"] = results;
+  return j.dump(2) + "\n";
+}
+
+std::string ReportToSvg(const EvalReport& report) {
+  const auto& methods = report.options.methods;
+  const auto& protocols = report.options.protocols;
+  static const char* kColors[] = {"#1b5e20", "#43a047", "#81c784", "#0277bd", "#4fc3f7", "#7e57c2", "#b39ddb",
+                                  "#ef6c00", "#c62828", "#757575", "#8d6e63", "#26a69a"};
+  const double width = 960, height = 480, left = 70, right = 200, top = 50, bottom = 60;
+  const double plot_w = width - left - right, plot_h = height - top - bottom;
+  const double group_w = plot_w / std::max<size_t>(1, protocols.size());
+  const double bar_w = group_w * 0.8 / std::max<size_t>(1, methods.size());
+  auto y = [&](double v) { return top + plot_h * (1.0 - std::clamp(v, 0.0, 1.0)); };
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1);
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height << "\" viewBox=\"0 0 "
+    << width << " " << height << "\" font-family=\"DejaVu Sans, Arial, sans-serif\">\n";
+  s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+  s << "<text x=\"" << left + plot_w / 2 << "\" y=\"28\" font-size=\"17\" text-anchor=\"middle\">SG14000-R: positive MAP "
+       "per method and protocol (mean ± std over splits)</text>\n";
+  for (int i = 0; i <= 10; ++i) {
+    double v = i / 10.0;
+    s << "<line x1=\"" << left << "\" x2=\"" << left + plot_w << "\" y1=\"" << y(v) << "\" y2=\"" << y(v)
+      << "\" stroke=\"" << (i == 0 ? "#000" : "#ddd") << "\" stroke-width=\"1\"/>\n";
+    s << "<text x=\"" << left - 8 << "\" y=\"" << y(v) + 4 << "\" font-size=\"12\" text-anchor=\"end\">"
+      << std::setprecision(1) << v << "</text>\n";
+  }
+  s << "<text x=\"18\" y=\"" << top + plot_h / 2 << "\" font-size=\"13\" text-anchor=\"middle\" transform=\"rotate(-90 18 "
+    << top + plot_h / 2 << ")\">MAP</text>\n";
+  for (size_t pi = 0; pi < protocols.size(); ++pi) {
+    double gx = left + group_w * pi + group_w * 0.1;
+    for (size_t mi = 0; mi < methods.size(); ++mi) {
+      const MethodResult* r = report.Find(protocols[pi], methods[mi]);
+      if (!r) continue;
+      double x = gx + bar_w * mi, v = r->map.mean, sd = r->map.std;
+      s << std::setprecision(1) << "<rect x=\"" << x + 1 << "\" y=\"" << y(v) << "\" width=\"" << bar_w - 2
+        << "\" height=\"" << y(0) - y(v) << "\" fill=\"" << kColors[mi % 12] << "\"/>\n";
+      double cx = x + bar_w / 2;
+      s << "<line x1=\"" << cx << "\" x2=\"" << cx << "\" y1=\"" << y(v - sd) << "\" y2=\"" << y(v + sd)
+        << "\" stroke=\"#000\" stroke-width=\"1.2\"/>\n";
+      for (double e : {v - sd, v + sd})
+        s << "<line x1=\"" << cx - 3 << "\" x2=\"" << cx + 3 << "\" y1=\"" << y(e) << "\" y2=\"" << y(e)
+          << "\" stroke=\"#000\" stroke-width=\"1.2\"/>\n";
+      s << "<text x=\"" << cx << "\" y=\"" << y(v + sd) - 4 << "\" font-size=\"9\" text-anchor=\"middle\">"
+        << std::setprecision(2) << v << "</text>\n";
+    }
+    s << std::setprecision(1) << "<text x=\"" << left + group_w * (pi + 0.5) << "\" y=\"" << top + plot_h + 22
+      << "\" font-size=\"14\" text-anchor=\"middle\">" << ProtocolTitle(protocols[pi]) << "</text>\n";
+  }
+  for (size_t mi = 0; mi < methods.size(); ++mi) {
+    double lx = left + plot_w + 20, ly = top + 10 + 22 * mi;
+    s << "<rect x=\"" << lx << "\" y=\"" << ly << "\" width=\"14\" height=\"14\" fill=\"" << kColors[mi % 12] << "\"/>\n";
+    std::string title = MethodTitle(methods[mi]);
+    while (!title.empty() && title.front() == ' ') title.erase(title.begin());
+    s << "<text x=\"" << lx + 20 << "\" y=\"" << ly + 12 << "\" font-size=\"12\">" << Escape(title) << "</text>\n";
+  }
+  s << "<text x=\"" << left << "\" y=\"" << height - 12 << "\" font-size=\"11\" fill=\"#555\">Contexts without a suitable "
+       "grasp left out (release's rule). Error bars: sample std over splits.</text>\n";
+  s << "</svg>\n";
+  return s.str();
+}
+
+}  // namespace cage::datasets
