@@ -52,6 +52,15 @@ class Client::Impl {
   };
 
   Status Init();
+  // The server's own validation, or (validate_before_sending = false) only what the IDL
+  // bounds cannot carry: an oversized request could not even be written.
+  Status CheckBeforeSending(const embeddings::RankRequest& request) const {
+    if (options_.validate_before_sending) {
+      Status s = embeddings::ValidateRankRequest(request);
+      if (!s.ok()) return s;
+    }
+    return internal::CheckWireBounds(request);
+  }
   Status WaitMatched(const Service& svc, Clock::time_point deadline) const;
   bool Matched(const Service& svc) const;
   // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
@@ -216,8 +225,7 @@ bool Client::ServerAvailable() const {
 }
 
 StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& request, std::chrono::milliseconds timeout) {
-  // Anything the IDL bounds cannot carry is refused here with the server's own check.
-  CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(request));
+  CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_RankRequest sample{};
   sample.client = impl_->id_;
@@ -236,7 +244,7 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
 
 StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
-  CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(request));
+  CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
   if (grasp_id.size() > embeddings::RequestLimits::kMaxString) return OutOfRangeError("grasp id: too long");
   std::lock_guard<std::mutex> lock(impl_->call_mu_);

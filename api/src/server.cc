@@ -229,14 +229,15 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
     status = reply.ok() ? Status::Ok() : reply.status();
   }
   internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
-  Write(rank_.writer, &wire.sample(), "rank", rq.client);
-  if (reply.ok() && reply->rejected) {
+  // Counted before the reply leaves, so a client that reads stats() after its reply sees it.
+  const bool rejected = reply.ok() && reply->rejected;
+  if (rejected) {
     std::lock_guard<std::mutex> lock(stats_mu_);
     ++stats_.rejected;
   }
   Count("rank", rq.client, rq.request_id, status, start,
-        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) +
-            (reply.ok() && reply->rejected ? " rejected" : ""));
+        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
+  Write(rank_.writer, &wire.sample(), "rank", rq.client);
 }
 
 void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
@@ -257,8 +258,8 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const embeddings::RankedGrasp empty;
   internal::RankedGraspWire g(grasp.ok() ? *grasp : empty);
   sample.grasp = g.sample();
-  Write(explain_.writer, &sample, "explain", rq.client);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
+  Write(explain_.writer, &sample, "explain", rq.client);
 }
 
 void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
@@ -272,9 +273,9 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   }
   const Status status = result.ok() ? Status::Ok() : result.status();
   internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);
-  Write(query_.writer, &wire.sample(), "graph query", rq.client);
   Count("query", rq.client, rq.request_id, status, start,
         "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
+  Write(query_.writer, &wire.sample(), "graph query", rq.client);
 }
 
 StatusOr<std::unique_ptr<Server>> Server::Start(const ServiceBackend& backend, const ServerOptions& options) {

@@ -1,5 +1,6 @@
 #include "wire.h"
 
+#include <algorithm>
 #include <cstring>
 
 namespace cage::api::internal {
@@ -40,6 +41,32 @@ void PointSeq(Seq* seq, std::vector<T>& v) {
 }
 
 }  // namespace
+
+Status CheckWireBounds(const embeddings::RankRequest& r) {
+  auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
+  auto error = [](const std::string& field, size_t n, size_t max) {
+    return OutOfRangeError(field + ": " + std::to_string(n) + " exceeds the bound " + std::to_string(max));
+  };
+  for (const auto* s : {&r.task, &r.state, &r.object.id, &r.object.object_class, &r.object.material}) {
+    if (too_long(*s)) return error("context string", s->size(), RequestLimits::kMaxString);
+  }
+  if (r.object.parts.size() > RequestLimits::kMaxParts) return error("object.parts", r.object.parts.size(), RequestLimits::kMaxParts);
+  for (const auto& p : r.object.parts) {
+    if (too_long(p.id) || too_long(p.affordance) || too_long(p.material)) {
+      return error("object.parts string", std::max({p.id.size(), p.affordance.size(), p.material.size()}),
+                   RequestLimits::kMaxString);
+    }
+  }
+  if (r.object.descriptor.size() > RequestLimits::kMaxDescriptor) {
+    return error("object.descriptor", r.object.descriptor.size(), RequestLimits::kMaxDescriptor);
+  }
+  if (r.grasps.size() > RequestLimits::kMaxGrasps) return error("grasps", r.grasps.size(), RequestLimits::kMaxGrasps);
+  for (const auto& g : r.grasps) {
+    if (too_long(g.id) || too_long(g.part_id)) return error("grasp id", std::max(g.id.size(), g.part_id.size()), RequestLimits::kMaxString);
+    if (g.descriptor.size() > RequestLimits::kMaxDescriptor) return error("grasp descriptor", g.descriptor.size(), RequestLimits::kMaxDescriptor);
+  }
+  return Status::Ok();
+}
 
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out) {
   out->code = static_cast<int32_t>(status.code());

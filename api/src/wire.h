@@ -83,6 +83,9 @@ StatusOr<kg::QueryResult> FromWire(const cage_idl_GraphQueryReply& reply);
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out);
 Status FromWire(const cage_idl_Status& status);
 
+// What the IDL bounds cannot carry (sizes and string lengths only): kOutOfRange naming the field.
+Status CheckWireBounds(const embeddings::RankRequest& request);
+
 // Copies at most the bound into a fixed char array (always NUL-terminated).
 template <size_t N>
 void CopyBounded(const std::string& from, char (&to)[N]) {

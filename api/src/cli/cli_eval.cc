@@ -18,7 +18,7 @@ namespace cage::cli {
 namespace {
 
 struct EvalArgs {
-  std::string store, data, protocol = "all", methods, json, plot;
+  std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
   int splits = 10, jobs = 2, epochs = 0;
   uint64_t seed = 2020;
 };
@@ -80,8 +80,9 @@ int RunEval(const EvalArgs& args) {
     std::cerr << "cage eval: " << model_set.status().ToString() << "\n";
     return kExitError;
   }
-  embeddings::FeatureOptions vf_features;
-  vf_features.object_esf = true;  // VF sees every visual feature of the release
+  embeddings::FeatureOptions vf_features;  // what VF's k-NN sees
+  vf_features.object_descriptor = args.vf_features != "grasp";
+  vf_features.object_esf = args.vf_features == "all";
   auto baseline_set = embeddings::ExtractExamples(*store, vf_features);
   if (!baseline_set.ok()) {
     std::cerr << "cage eval: " << baseline_set.status().ToString() << "\n";
@@ -145,6 +146,9 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
   cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = model default)")
       ->check(CLI::Range(0, 100000));
+  cmd->add_option("--vf-features", args->vf_features,
+                  "Dense features of the VF baseline: grasp | grasp+object | all (grasp, object scalars, ESF)")
+      ->capture_default_str()->check(CLI::IsMember({"grasp", "grasp+object", "all"}));
   cmd->add_option("--json", args->json, "Write every number as JSON");
   cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
   cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));

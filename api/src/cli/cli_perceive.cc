@@ -1,7 +1,254 @@
+// `cage perceive` (RGB-D capture or cloud -> graph facts) and `cage bench perceive`.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include "cage/kg/triple_store.h"
+#include "cage/perception/io.h"
+#include "cage/perception/pipeline.h"
 #include "cli/commands.h"
 
 namespace cage::cli {
+namespace {
 
-void RegisterPerceiveCommands(CommandGroups& groups) {}
+namespace fs = std::filesystem;
+using namespace cage::perception;
+
+struct PerceiveArgs {
+  std::string rgbd, cloud, mask, mask_labels, materials, spectra, spectral_library, grasps, store, draw;
+  std::string object_class, id;
+  int sample = 50;
+  uint64_t seed = 7;
+  bool no_descriptors = false;
+};
+
+// "mug_1" -> "mug", "pan_1" -> "pan", "spat_1" -> "spatula": the real captures' folder names.
+std::string GuessClass(const std::string& path) {
+  std::string stem = fs::path(path).filename().string();
+  if (stem.empty() || stem == "." ) stem = fs::path(path).parent_path().filename().string();
+  if (stem == "object_cloud.pcd" || fs::path(path).extension() == ".pcd" || fs::path(path).extension() == ".ply") {
+    stem = fs::path(path).parent_path().filename().string();
+  }
+  for (const char* c : {"mug", "cup", "pan", "pot", "spatula", "whisk", "turner"}) {
+    if (stem.rfind(c, 0) == 0) return c;
+  }
+  if (stem.rfind("spat", 0) == 0) return "spatula";
+  return "";
+}
+
+std::string DefaultId(const std::string& path) {
+  fs::path p(path);
+  std::string stem = fs::is_directory(p) ? p.filename().string() : p.parent_path().filename().string() + "_" + p.stem().string();
+  if (stem.empty()) stem = p.parent_path().filename().string();
+  std::string id = "perceived_";
+  for (char c : stem) id += std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+  return id;
+}
+
+StatusOr<std::map<int, std::string>> ParseMaskLabels(const std::string& text) {
+  std::map<int, std::string> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    const size_t eq = item.find('=');
+    if (eq == std::string::npos) return InvalidArgumentError("--mask-labels: expected id=affordance, got '" + item + "'");
+    try {
+      out[std::stoi(item.substr(0, eq))] = item.substr(eq + 1);
+    } catch (const std::exception&) {
+      return InvalidArgumentError("--mask-labels: not a label id: '" + item.substr(0, eq) + "'");
+    }
+  }
+  return out;
+}
+
+// Loads the inputs and options from the command line.
+Status Prepare(const PerceiveArgs& a, PerceptionInput* in, PerceptionOptions* opt, std::unique_ptr<NearestSpectrumClassifier>* clf) {
+  if (!a.rgbd.empty()) {
+    CAGE_ASSIGN_OR_RETURN(in->frame, LoadRgbdFolder(a.rgbd));
+  } else {
+    CAGE_ASSIGN_OR_RETURN(in->cloud, LoadCloudFile(a.cloud));
+  }
+  if (!a.mask.empty()) {
+    if (a.rgbd.empty()) return InvalidArgumentError("--mask needs --rgbd (the mask is mapped through the capture's camera)");
+    CAGE_ASSIGN_OR_RETURN(in->mask, LoadLabelImage(a.mask));
+    if (!a.mask_labels.empty()) {
+      CAGE_ASSIGN_OR_RETURN(opt->mask.labels, ParseMaskLabels(a.mask_labels));
+    }
+  }
+  opt->object_class = a.object_class.empty() ? GuessClass(a.rgbd.empty() ? a.cloud : a.rgbd) : a.object_class;
+  if (opt->object_class.empty()) return InvalidArgumentError("cannot tell the object class from the path: pass --object-class");
+  if (!a.materials.empty()) {
+    CAGE_ASSIGN_OR_RETURN(opt->materials, ParseMaterialLabels(a.materials));
+  }
+  if (!a.spectra.empty() || !a.spectral_library.empty()) {
+    if (a.spectra.empty() || a.spectral_library.empty()) return InvalidArgumentError("--spectra and --spectral-library go together");
+    CAGE_ASSIGN_OR_RETURN(SpectralLibrary lib, LoadSpectralLibrary(a.spectral_library));
+    CAGE_ASSIGN_OR_RETURN(opt->spectral_readings, LoadSpectralReadings(a.spectra));
+    *clf = std::make_unique<NearestSpectrumClassifier>(std::move(lib));
+    opt->material_classifier = clf->get();
+  }
+  opt->grasps_csv = a.grasps;
+  opt->sampler.count = a.sample;
+  opt->sampler.seed = a.seed;
+  opt->scene.seed = a.seed;
+  opt->compute_descriptors = !a.no_descriptors;
+  return Status::Ok();
+}
+
+int RunPerceive(const PerceiveArgs& a) {
+  PerceptionInput in;
+  PerceptionOptions opt;
+  std::unique_ptr<NearestSpectrumClassifier> clf;
+  if (Status s = Prepare(a, &in, &opt, &clf); !s.ok()) {
+    std::cerr << "cage perceive: " << s.ToString() << "\n";
+    return kExitError;
+  }
+  auto obj = Perceive(in, opt);
+  if (!obj.ok()) {
+    std::cerr << "cage perceive: " << obj.status().ToString() << "\n";
+    return kExitError;
+  }
+  std::cout << PerceptionReport(*obj);
+  const std::string id = a.id.empty() ? DefaultId(a.rgbd.empty() ? a.cloud : a.rgbd) : a.id;
+  auto batch = ToGraphBatch(*obj, {.id = id});
+  if (!batch.ok()) {
+    std::cerr << "cage perceive: " << batch.status().ToString() << "\n";
+    return kExitError;
+  }
+  auto store = kg::TripleStore::Open({.path = a.store});
+  if (!store.ok()) {
+    std::cerr << "cage perceive: cannot open store " << a.store << ": " << store.status().ToString() << "\n";
+    return kExitError;
+  }
+  kg::ApplySummary summary;
+  if (Status s = (*store)->Apply(ReplacingBatch(**store, id, *batch), &summary); !s.ok()) {
+    std::cerr << "cage perceive: the graph rejected the facts: " << s.ToString() << "\n";
+    return kExitError;
+  }
+  std::cout << "graph: object cage:" << id << " written to " << a.store << " (" << batch->size() << " facts; "
+            << summary.added << " added, " << summary.unchanged << " unchanged, " << summary.removed << " removed)\n";
+  if (!a.draw.empty()) {
+    auto img = DrawPerception(*obj, in);
+    Status s = img.ok() ? SaveImage(*img, a.draw) : img.status();
+    if (!s.ok()) {
+      std::cerr << "cage perceive: drawing failed: " << s.ToString() << "\n";
+      return kExitError;
+    }
+    std::cout << "drawing: " << a.draw << "\n";
+  }
+  return kExitOk;
+}
+
+struct BenchArgs {
+  std::string data = "../shared/datasets/real_rgbd";
+  int repeat = 3;
+};
+
+int RunBench(const BenchArgs& a) {
+  const std::vector<std::pair<std::string, std::string>> captures = {
+      {"mug_1", "mug"}, {"mug_2", "mug"}, {"pan_1", "pan"}, {"spat_1", "spatula"}};
+  std::printf("cage bench perceive: %s, best of %d runs per capture, milliseconds\n", a.data.c_str(), a.repeat);
+  std::printf("%-8s %7s %7s | %9s %14s %7s %9s %7s %7s %11s | %8s | %16s %8s\n", "capture", "points", "object",
+              "unproject", "table+clusters", "parts", "materials", "grasps", "esf", "descriptors", "total",
+              "table no-voxel", "speedup");
+  for (const auto& [name, cls] : captures) {
+    const std::string dir = (fs::path(a.data) / name).string();
+    auto frame = LoadRgbdFolder(dir);
+    if (!frame.ok()) {
+      std::cerr << "cage bench perceive: " << frame.status().ToString() << " (pass --data DIR)\n";
+      return kExitError;
+    }
+    PerceptionInput in;
+    in.frame = *frame;
+    PerceptionOptions opt;
+    opt.object_class = cls;
+    opt.grasps_csv = dir + "/grasps.csv";
+    std::map<std::string, double> best;
+    double best_total = 1e300;
+    size_t points = 0, object_points = 0;
+    for (int r = 0; r < std::max(1, a.repeat); ++r) {
+      auto obj = Perceive(in, opt);
+      if (!obj.ok()) {
+        std::cerr << "cage bench perceive: " << name << ": " << obj.status().ToString() << "\n";
+        return kExitError;
+      }
+      double total = 0;
+      for (const auto& t : obj->timings) {
+        total += t.milliseconds;
+        auto it = best.find(t.stage);
+        if (it == best.end() || t.milliseconds < it->second) best[t.stage] = t.milliseconds;
+      }
+      best_total = std::min(best_total, total);
+      points = obj->scene_points;
+      object_points = obj->object.size();
+    }
+    // Baseline in the same run: the table stage with RANSAC on every point (no voxel grid).
+    auto scene = UnprojectDepth(*frame);
+    SceneOptions full;
+    full.plane_voxel = 0;
+    double baseline = 1e300;
+    for (int r = 0; r < std::max(1, a.repeat); ++r) {
+      const auto t0 = std::chrono::steady_clock::now();
+      auto seg = SegmentScene(*scene, frame->camera.Centre(), full);
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      if (!seg.ok()) {
+        std::cerr << "cage bench perceive: baseline " << name << ": " << seg.status().ToString() << "\n";
+        return kExitError;
+      }
+      baseline = std::min(baseline, ms);
+    }
+    std::printf("%-8s %7zu %7zu | %9.1f %14.1f %7.1f %9.2f %7.1f %7.1f %11.1f | %8.1f | %16.1f %7.2fx\n", name.c_str(),
+                points, object_points, best["unproject"], best["table+clusters"], best["parts"], best["materials"],
+                best["grasps"], best["esf"], best["descriptors"], best_total, baseline,
+                baseline / std::max(1e-9, best["table+clusters"]));
+  }
+  std::printf("speedup = table stage with RANSAC on all points / with the %.0f mm voxel grid (same run)\n",
+              SceneOptions{}.plane_voxel * 1000);
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterPerceiveCommands(CommandGroups& groups) {
+  auto args = std::make_shared<PerceiveArgs>();
+  CLI::App* cmd = groups.root->add_subcommand(
+      "perceive",
+      "Perceive an object from an RGB-D capture or a point cloud and write it to the graph:\n"
+      "table removal, object cluster, parts + affordances (affordance mask or geometric\n"
+      "segmenter), materials, grasps (given or sampled) with their parts, VF descriptors.");
+  auto* in_rgbd = cmd->add_option("--rgbd", args->rgbd, "Capture folder: depth.png, color.png, camera_intrinsics.txt, camera_pose.txt");
+  auto* in_cloud = cmd->add_option("--cloud", args->cloud, "Point cloud file (.pcd / .ply), z-up world frame");
+  in_rgbd->excludes(in_cloud);
+  cmd->add_option("--mask", args->mask, "Affordance label image (8-bit PNG, AffordanceNet ids) registered to the capture");
+  cmd->add_option("--mask-labels", args->mask_labels, "Label ids of the mask, e.g. 1=contain,5=grasp (default AffordanceNet's)");
+  cmd->add_option("--materials", args->materials, "Material labels: 'ceramic' for all parts and/or part=material items, comma separated");
+  cmd->add_option("--spectra", args->spectra, "Spectral readings CSV (part,<nm>...) classified against --spectral-library");
+  cmd->add_option("--spectral-library", args->spectral_library, "Reference spectra CSV (material,<nm>...)");
+  auto* g_csv = cmd->add_option("--grasps", args->grasps, "Grasp candidates CSV (grasp_id,m00..m33)");
+  auto* g_sample = cmd->add_option("--sample", args->sample, "Sample this many antipodal grasps (default 50, when --grasps is absent)");
+  g_csv->excludes(g_sample);
+  cmd->add_option("--store", args->store, "Graph store (SQLite file) to write the facts to")->required();
+  cmd->add_option("--draw", args->draw, "Write a picture of parts and grasps (PNG)");
+  cmd->add_option("--object-class", args->object_class, "Object class: mug, cup, pan, spatula, whisk, ... (default: from the folder name)");
+  cmd->add_option("--id", args->id, "Object node name in cage: (default perceived_<folder>)");
+  cmd->add_option("--seed", args->seed, "Seed of the grasp sampler");
+  cmd->add_flag("--no-descriptors", args->no_descriptors, "Skip ESF and the VF descriptors");
+  cmd->callback([args, in_rgbd, in_cloud]() {
+    if (in_rgbd->count() + in_cloud->count() != 1) {
+      std::cerr << "cage perceive: give --rgbd DIR or --cloud FILE\n";
+      ExitWith(kExitUsage);
+    }
+    ExitWith(RunPerceive(*args));
+  });
+
+  auto bench = std::make_shared<BenchArgs>();
+  CLI::App* b = groups.bench->add_subcommand("perceive", "Time each perception stage on the four real RGB-D captures");
+  b->add_option("--data", bench->data, "Folder with mug_1, mug_2, pan_1, spat_1 (default ../shared/datasets/real_rgbd)");
+  b->add_option("--repeat", bench->repeat, "Runs per capture (best is reported)");
+  b->callback([bench]() { ExitWith(RunBench(*bench)); });
+}
 
 }  // namespace cage::cli

@@ -38,6 +38,10 @@ namespace cage::api {
 
 struct ClientOptions {
   DdsOptions dds;
+  // Run ValidateRankRequest before sending (saves a round trip). When false only the wire
+  // bounds are checked locally and everything else is left to the server (tests use this to
+  // exercise the server's error replies).
+  bool validate_before_sending = true;
 };
 
 struct ClientStats {

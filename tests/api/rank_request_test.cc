@@ -1,0 +1,166 @@
+// JSON parsing and validation of rank requests (embeddings/src/rank_request.cc).
+#include "cage/embeddings/rank_request.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+namespace cage::embeddings {
+namespace {
+
+constexpr const char* kGood = R"({
+  "task": "cage:pour", "state": "hot",
+  "object": {"class": "mug", "material": "ceramic",
+             "parts": [{"id": "body", "affordance": "contain", "material": "ceramic"},
+                       {"id": "handle", "affordance": "handle"}]},
+  "grasps": [{"id": "g0", "position": [0.1, 0, 0.05], "orientation": [1, 0, 0, 0], "part": "handle"},
+             {"id": "g1", "position": [0, 0.1, 0.05], "orientation": [0, 0, 0, 1], "descriptor": [0.5, 1.5]}],
+  "top_k": 1, "explain": true, "reject_threshold": 0.2
+})";
+
+RankRequest Good() {
+  auto r = ParseRankRequestJson(kGood);
+  EXPECT_TRUE(r.ok()) << r.status().ToString();
+  return *r;
+}
+
+TEST(RankRequestJson, ParsesEveryField) {
+  RankRequest r = Good();
+  EXPECT_EQ(r.task, "cage:pour");
+  EXPECT_EQ(r.state, "hot");
+  EXPECT_EQ(r.object.object_class, "mug");
+  ASSERT_EQ(r.object.parts.size(), 2u);
+  EXPECT_EQ(r.object.parts[1].affordance, "handle");
+  EXPECT_EQ(r.object.parts[1].material, "");
+  ASSERT_EQ(r.grasps.size(), 2u);
+  EXPECT_EQ(r.grasps[0].part_id, "handle");
+  EXPECT_DOUBLE_EQ(r.grasps[0].position[0], 0.1);
+  EXPECT_EQ(r.grasps[1].descriptor, (std::vector<float>{0.5f, 1.5f}));
+  EXPECT_EQ(r.top_k, 1);
+  EXPECT_TRUE(r.explain);
+  EXPECT_DOUBLE_EQ(r.reject_threshold, 0.2);
+  EXPECT_TRUE(ValidateRankRequest(r).ok()) << ValidateRankRequest(r).ToString();
+}
+
+TEST(RankRequestJson, RoundTripsThroughJson) {
+  RankRequest r = Good();
+  auto again = ParseRankRequestJson(RankRequestToJson(r));
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(RankRequestToJson(*again), RankRequestToJson(r));
+}
+
+TEST(RankRequestJson, SyntaxErrorIsParseError) {
+  auto r = ParseRankRequestJson("{\"task\": ");
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kParseError);
+}
+
+TEST(RankRequestJson, WrongTypesNameTheField) {
+  struct Case {
+    const char* json;
+    const char* field;
+  } cases[] = {
+      {R"({"object": {"class": "mug"}, "grasps": []})", "task"},
+      {R"({"task": 3, "object": {"class": "mug"}, "grasps": []})", "task"},
+      {R"({"task": "pour", "grasps": []})", "object"},
+      {R"({"task": "pour", "object": {}, "grasps": []})", "object"},
+      {R"({"task": "pour", "object": {"class": "mug"}})", "grasps"},
+      {R"({"task": "pour", "object": {"class": "mug"}, "grasps": [{"position": [0,0,0]}]})", "grasps[0].id"},
+      {R"({"task": "pour", "object": {"class": "mug"}, "grasps": [{"id": "a", "position": [0,0]}]})",
+       "grasps[0].position"},
+      {R"({"task": "pour", "object": {"class": "mug"}, "grasps": [{"id": "a", "orientation": [1,0,"x",0]}]})",
+       "grasps[0].orientation[2]"},
+      {R"({"task": "pour", "object": {"class": "mug", "parts": [{"id": "p"}]}, "grasps": []})",
+       "object.parts[0].affordance"},
+      {R"({"task": "pour", "object": {"class": "mug"}, "grasps": [], "top_k": "all"})", "top_k"},
+      {R"({"task": "pour", "object": {"class": "mug"}, "grasps": [], "explain": 1})", "explain"},
+      {R"([1, 2])", "request"},
+  };
+  for (const Case& c : cases) {
+    auto r = ParseRankRequestJson(c.json);
+    ASSERT_FALSE(r.ok()) << c.json;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.json;
+    EXPECT_NE(r.status().message().find(c.field), std::string::npos) << r.status().message();
+  }
+}
+
+TEST(ValidateRankRequest, RejectsEmptyAndOversizedGraspLists) {
+  RankRequest r = Good();
+  r.grasps.clear();
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kInvalidArgument);
+  r = Good();
+  r.grasps.resize(RequestLimits::kMaxGrasps + 1, r.grasps[0]);
+  for (size_t i = 0; i < r.grasps.size(); ++i) r.grasps[i].id = "g" + std::to_string(i);
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kOutOfRange);
+  r.grasps.resize(RequestLimits::kMaxGrasps);
+  EXPECT_TRUE(ValidateRankRequest(r).ok());
+}
+
+TEST(ValidateRankRequest, RejectsNanAndNonUnitQuaternions) {
+  RankRequest r = Good();
+  r.grasps[1].orientation = {std::numeric_limits<double>::quiet_NaN(), 0, 0, 1};
+  Status s = ValidateRankRequest(r);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("grasps[1].orientation"), std::string::npos) << s.message();
+  r = Good();
+  r.grasps[0].orientation = {1, 1, 0, 0};
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kInvalidArgument);
+  r = Good();
+  r.grasps[0].position[2] = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kInvalidArgument);
+  r = Good();
+  r.grasps[0].orientation = {0.9999, 0, 0, 0};  // within 1e-3 of unit
+  EXPECT_TRUE(ValidateRankRequest(r).ok());
+}
+
+TEST(ValidateRankRequest, RejectsUnknownPartOfInlineObject) {
+  RankRequest r = Good();
+  r.grasps[0].part_id = "spout";
+  Status s = ValidateRankRequest(r);
+  EXPECT_EQ(s.code(), StatusCode::kNotFound);
+  EXPECT_NE(s.message().find("spout"), std::string::npos);
+}
+
+TEST(ValidateRankRequest, RejectsOversizedStringsPartsAndDescriptors) {
+  RankRequest r = Good();
+  r.task = std::string(RequestLimits::kMaxString + 1, 'x');
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kOutOfRange);
+  r = Good();
+  r.object.parts.resize(RequestLimits::kMaxParts + 1);
+  for (size_t i = 0; i < r.object.parts.size(); ++i) r.object.parts[i] = {"p" + std::to_string(i), "handle", ""};
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kOutOfRange);
+  r = Good();
+  r.grasps[0].descriptor.assign(RequestLimits::kMaxDescriptor + 1, 0.f);
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kOutOfRange);
+  r = Good();
+  r.grasps[1].id = "g0";
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kInvalidArgument);
+  r = Good();
+  r.reject_threshold = 1.5;
+  EXPECT_EQ(ValidateRankRequest(r).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(RankReplyJson, RoundTripsTraces) {
+  RankReply reply;
+  reply.rejected = true;
+  RankedGrasp g;
+  g.id = "g1";
+  g.rank = 1;
+  g.p_suitable = 0.125;
+  g.p_neutral = 0.25;
+  g.p_not_suitable = 0.625;
+  g.trace.summary = "because";
+  g.trace.steps.push_back({"fact", "cage:a", "cage:b", "cage:c", 0.0, "a b c"});
+  g.trace.steps.push_back({"wide", "", "", "", -1.5, "task=pour"});
+  reply.grasps.push_back(g);
+  auto back = ParseRankReplyJson(RankReplyToJson(reply));
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(RankReplyToJson(*back), RankReplyToJson(reply));
+  EXPECT_TRUE(back->rejected);
+  ASSERT_EQ(back->grasps[0].trace.steps.size(), 2u);
+  EXPECT_DOUBLE_EQ(back->grasps[0].trace.steps[1].weight, -1.5);
+}
+
+}  // namespace
+}  // namespace cage::embeddings
