@@ -1,5 +1,293 @@
+// `cage bench rank` — round-trip latency and throughput of the DDS rank service, measured
+// against `ddsperf` ping/pong (cyclonedds-tools) in the same run and on the same loopback
+// configuration. The server runs in a forked child process (forked before this process
+// touches DDS), so every request really crosses the loopback interface, as ddsperf's do.
+#include <signal.h>
+#include <spdlog/spdlog.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <regex>
+#include <thread>
+
+#include "cage/api/client.h"
+#include "cage/api/config.h"
+#include "cage/api/service.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/rdf_io.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
+
 namespace cage::cli {
-void RegisterRankBench(CommandGroups& groups) {}
+
+extern const std::string_view kStarterTtl;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct BenchArgs {
+  std::string backend = "ranker";
+  int domain = 228;
+  int iterations = 2000;
+  double seconds = 2.0;
+  int ddsperf_seconds = 3;
+  bool ddsperf = true;
+};
+
+// Transport-only backend: echoes the candidates in order with fixed probabilities and a
+// five-step trace when asked (so the reply size is like the real one's).
+class EchoBackend : public api::ServiceBackend {
+ public:
+  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+    embeddings::RankReply reply;
+    int rank = 0;
+    for (const auto& g : r.grasps) {
+      embeddings::RankedGrasp out{g.id, ++rank, 0.6, 0.3, 0.1, {}};
+      if (r.explain) {
+        for (int i = 0; i < 5; ++i) {
+          out.trace.steps.push_back({"wide", "", "", "", 0.25 * i, "task=" + r.task + " x affordance=handle"});
+        }
+        out.trace.summary = "suitable: " + g.id;
+      }
+      reply.grasps.push_back(std::move(out));
+    }
+    return reply;
+  }
+  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+    return NotFoundError("echo backend");
+  }
+  StatusOr<kg::QueryResult> Query(std::string_view, size_t) const override { return kg::QueryResult{}; }
+};
+
+embeddings::RankRequest BenchRequest(size_t n, bool explain) {
+  embeddings::RankRequest r;
+  r.task = "pour";
+  r.state = "filled";
+  r.object.object_class = "mug";
+  r.object.material = "ceramic";
+  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
+  const char* parts[] = {"handle", "body", "base"};
+  for (size_t i = 0; i < n; ++i) {
+    embeddings::GraspCandidate g;
+    g.id = "g" + std::to_string(i);
+    g.part_id = parts[i % 3];
+    g.position = {0.001 * static_cast<double>(i), 0.0, 0.05};
+    r.grasps.push_back(std::move(g));
+  }
+  r.explain = explain;
+  return r;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  return v[i];
+}
+
+// Median of ddsperf's printed latency (half the round trip) for `size` bytes, in µs; <0 if it failed.
+double DdsperfHalfRoundTripUs(int domain, const std::string& config_file, int seconds, int size) {
+  const std::string env = "CYCLONEDDS_URI=file://" + config_file + " ";
+  const std::string d = std::to_string(seconds);
+  const std::string cmd = "(" + env + "timeout " + std::to_string(seconds + 5) + " ddsperf -i " + std::to_string(domain) +
+                          " -D " + std::to_string(seconds + 1) + " pong waitset >/dev/null 2>&1 &) ; sleep 0.3; " + env +
+                          "timeout " + std::to_string(seconds + 5) + " ddsperf -i " + std::to_string(domain) + " -D " + d +
+                          " ping size " + std::to_string(size) + " waitset 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (pipe == nullptr) return -1;
+  char line[1024];
+  std::vector<double> medians;
+  const std::regex re(R"( 50% ([0-9.]+)us)");
+  while (std::fgets(line, sizeof line, pipe)) {
+    std::cmatch m;
+    if (std::regex_search(line, m, re)) medians.push_back(std::stod(m[1].str()));
+  }
+  pclose(pipe);
+  if (medians.empty()) return -1;
+  return medians.back();  // the last report covers the steady state
+}
+
+int RunBench(const BenchArgs& args) {
+  spdlog::set_level(spdlog::level::warn);
+  // The backend, built before any DDS entity exists (the fork below must not copy DDS state).
+  auto store = kg::TripleStore::InMemory();
+  std::unique_ptr<embeddings::Ranker> ranker;
+  std::unique_ptr<api::ServiceBackend> backend;
+  if (args.backend == "ranker") {
+    auto imported = kg::ImportRdfString(*store, kStarterTtl, kg::RdfFormat::kTurtle, "starter.ttl");
+    if (!imported.ok()) return (std::fprintf(stderr, "error: %s\n", imported.status().ToString().c_str()), kExitError);
+    auto set = embeddings::ExtractExamples(*store, {.grasp_descriptor = false, .object_descriptor = false});
+    if (!set.ok()) return (std::fprintf(stderr, "error: %s\n", set.status().ToString().c_str()), kExitError);
+    auto model = embeddings::WideDeepModel::Train(*set, embeddings::ModelOptions{});
+    if (!model.ok()) return (std::fprintf(stderr, "error: %s\n", model.status().ToString().c_str()), kExitError);
+    auto r = embeddings::Ranker::FromModel(*store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(*model)));
+    if (!r.ok()) return (std::fprintf(stderr, "error: %s\n", r.status().ToString().c_str()), kExitError);
+    ranker = std::move(*r);
+    backend = api::MakeRankerBackend(*store, *ranker);
+  } else if (args.backend == "fake") {
+    backend = std::make_unique<EchoBackend>();
+  } else {
+    std::fprintf(stderr, "error: --backend must be ranker or fake\n");
+    return kExitUsage;
+  }
+  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml()};
+
+  int stop_pipe[2];
+  if (pipe(stop_pipe) != 0) return kExitError;
+  const pid_t child = fork();
+  if (child < 0) return kExitError;
+  if (child == 0) {
+    close(stop_pipe[1]);
+    auto server = api::Server::Start(*backend, {.dds = dds, .name = "bench server"});
+    if (!server.ok()) _exit(2);
+    char byte;
+    while (read(stop_pipe[0], &byte, 1) > 0) {
+    }
+    (*server)->Stop();
+    _exit(0);
+  }
+  close(stop_pipe[0]);
+  auto stop_server = [&] {
+    close(stop_pipe[1]);
+    int status = 0;
+    waitpid(child, &status, 0);
+  };
+
+  std::printf("cage bench rank: backend %s, server in child process %d, DDS domain %d (loopback)\n",
+              args.backend.c_str(), static_cast<int>(child), args.domain);
+  auto client = api::Client::Connect({.dds = dds});
+  if (!client.ok() || !(*client)->WaitForServer(std::chrono::seconds(10)).ok()) {
+    std::fprintf(stderr, "error: the bench server did not come up\n");
+    stop_server();
+    return kExitNoServer;
+  }
+
+  struct Row {
+    size_t grasps;
+    bool explain;
+    double median_us, p99_us, score_us;
+  };
+  std::vector<Row> rows;
+  std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
+  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)\n");
+  for (size_t n : {1u, 20u, 50u, 200u}) {
+    for (bool explain : {false, true}) {
+      const auto request = BenchRequest(n, explain);
+      const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
+      std::vector<double> rtt, score;
+      for (int i = 0; i < 50 + iterations; ++i) {
+        const auto t0 = Clock::now();
+        auto reply = (*client)->Rank(request, std::chrono::seconds(5));
+        const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+        if (!reply.ok()) {
+          std::fprintf(stderr, "error: %s\n", reply.status().ToString().c_str());
+          stop_server();
+          return ExitCodeForCall(reply.status());
+        }
+        if (i >= 50) rtt.push_back(us);
+      }
+      for (int i = 0; i < std::min(iterations, 500); ++i) {
+        const auto t0 = Clock::now();
+        auto reply = backend->Rank(request);
+        score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      }
+      rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5)});
+      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f\n", n, explain ? "yes" : "no", rows.back().median_us,
+                  rows.back().p99_us, rows.back().score_us);
+    }
+  }
+
+  std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting (each client its own participant)\n",
+              args.seconds);
+  std::vector<std::pair<int, double>> throughput;
+  for (int clients : {1, 2, 4}) {
+    std::atomic<size_t> done{0}, failed{0};
+    std::vector<std::unique_ptr<api::Client>> pool;
+    for (int c = 0; c < clients; ++c) {
+      auto cl = api::Client::Connect({.dds = dds});
+      if (!cl.ok() || !(*cl)->WaitForServer(std::chrono::seconds(10)).ok()) {
+        std::fprintf(stderr, "error: bench client %d did not find the server\n", c);
+        stop_server();
+        return kExitNoServer;
+      }
+      pool.push_back(std::move(*cl));
+    }
+    const auto request = BenchRequest(1, false);
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(args.seconds));
+    const auto t0 = Clock::now();
+    std::vector<std::thread> threads;
+    for (int c = 0; c < clients; ++c) {
+      threads.emplace_back([&, c] {
+        while (Clock::now() < end) {
+          (pool[c]->Rank(request, std::chrono::seconds(5)).ok() ? done : failed)++;
+        }
+      });
+    }
+    for (auto& t : threads) t.join();
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    throughput.emplace_back(clients, static_cast<double>(done) / elapsed);
+    std::printf("  %d client%s  %9.0f requests/s  (%zu failed)\n", clients, clients == 1 ? " " : "s",
+                throughput.back().second, failed.load());
+  }
+  client->reset();  // disconnect before the server leaves
+  stop_server();
+
+  if (!args.ddsperf) return kExitOk;
+  const std::string config_file = "/tmp/cage-bench-loopback-" + std::to_string(getpid()) + ".xml";
+  {
+    std::ofstream(config_file) << api::LoopbackConfigXml();
+  }
+  // Sizes: a minimal sample, and about the size of a 50-grasp request with its traced reply.
+  const size_t traced_50_bytes = 3072;
+  const double tiny_half = DdsperfHalfRoundTripUs(args.domain + 1, config_file, args.ddsperf_seconds, 0);
+  const double big_half = DdsperfHalfRoundTripUs(args.domain + 1, config_file, args.ddsperf_seconds, traced_50_bytes);
+  std::remove(config_file.c_str());
+  if (tiny_half < 0 || big_half < 0) {
+    std::printf("\nddsperf: not available or no result (install cyclonedds-tools); ratios skipped\n");
+    return kExitOk;
+  }
+  const double tiny_rtt = 2 * tiny_half, big_rtt = 2 * big_half;
+  std::printf("\nfloor: ddsperf ping/pong, waitset, same loopback config, %d s each (ddsperf prints half the\n"
+              "round trip; doubled here): %.1f µs round trip for a minimal sample, %.1f µs for %zu bytes\n",
+              args.ddsperf_seconds, tiny_rtt, big_rtt, traced_50_bytes);
+  std::printf("\n  grasps  traces   ours/ddsperf   ours/(ddsperf + scoring)\n");
+  for (const Row& r : rows) {
+    const double floor = r.grasps >= 20 ? big_rtt : tiny_rtt;
+    std::printf("  %6zu  %6s  %12.2fx  %12.2fx\n", r.grasps, r.explain ? "yes" : "no", r.median_us / floor,
+                r.median_us / (floor + r.score_us));
+  }
+  for (const Row& r : rows) {
+    if (r.grasps == 50 && r.explain) {
+      const double ratio = r.median_us / (big_rtt + r.score_us);
+      std::printf("\ntarget 1: 50 grasps with traces within 1.5x (ddsperf round trip + scoring): %.2fx — %s\n", ratio,
+                  ratio <= 1.5 ? "met" : "NOT met");
+    }
+  }
+  const double four = throughput.back().second;
+  std::printf("target 2: 10,000 requests/s with 4 clients: %.0f requests/s — %s\n", four, four >= 10000 ? "met" : "NOT met");
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterRankBench(CommandGroups& groups) {
+  auto args = std::make_shared<BenchArgs>();
+  CLI::App* cmd = groups.bench->add_subcommand("rank", "Rank service round trip and throughput vs ddsperf ping/pong");
+  cmd->add_option("--backend", args->backend, "ranker (starter model) or fake (transport only)")->capture_default_str();
+  cmd->add_option("--domain", args->domain, "DDS domain (this and the next one are used)")->capture_default_str();
+  cmd->add_option("--iterations", args->iterations, "Round trips per latency setting")->capture_default_str();
+  cmd->add_option("--seconds", args->seconds, "Duration of each throughput setting")->capture_default_str();
+  cmd->add_option("--ddsperf-seconds", args->ddsperf_seconds, "Duration of each ddsperf run")->capture_default_str();
+  cmd->add_flag("!--no-ddsperf", args->ddsperf, "Skip the ddsperf baseline");
+  cmd->callback([args] { ExitWith(RunBench(*args)); });
+}
+
 }  // namespace cage::cli

@@ -20,6 +20,7 @@ namespace {
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
   int splits = 10, jobs = 2, epochs = 0;
+  bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
 };
 
@@ -55,6 +56,7 @@ int RunEval(const EvalArgs& args) {
   options.split.splits = args.splits;
   options.split.seed = args.seed;
   options.jobs = args.jobs;
+  options.vf.standardize_one_hot = args.vf_standardize_one_hot;
   if (args.epochs > 0) options.model.epochs = args.epochs;
 
   std::unique_ptr<kg::TripleStore> store;
@@ -149,6 +151,8 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--vf-features", args->vf_features,
                   "Dense features of the VF baseline: grasp | grasp+object | all (grasp, object scalars, ESF)")
       ->capture_default_str()->check(CLI::IsMember({"grasp", "grasp+object", "all"}));
+  cmd->add_flag("--vf-standardize-one-hot", args->vf_standardize_one_hot,
+               "VF: standardise the one-hot task/state columns too (instead of 0/1)");
   cmd->add_option("--json", args->json, "Write every number as JSON");
   cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
   cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));

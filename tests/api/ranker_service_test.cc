@@ -1,0 +1,112 @@
+// The real Ranker (trained on the starter knowledge base) behind the DDS service: the reply
+// over DDS equals the in-process (`cage rank --offline`) result exactly.
+#include <gtest/gtest.h>
+
+#include "cage/api/client.h"
+#include "cage/api/service.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/rdf_io.h"
+#include "test_util.h"
+
+namespace cage::api {
+namespace {
+
+using namespace std::chrono_literals;
+
+struct Engine {
+  std::unique_ptr<kg::TripleStore> store = kg::TripleStore::InMemory();
+  std::unique_ptr<embeddings::Ranker> ranker;
+};
+
+Engine TrainStarter() {
+  Engine e;
+  auto imported = kg::ImportRdfFile(*e.store, std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl");
+  EXPECT_TRUE(imported.ok()) << imported.status().ToString();
+  auto set = embeddings::ExtractExamples(*e.store, {.grasp_descriptor = false, .object_descriptor = false});
+  EXPECT_TRUE(set.ok()) << set.status().ToString();
+  if (!set.ok()) return e;
+  EXPECT_EQ(set->size(), 126u) << "labels in starter.ttl";
+  embeddings::ModelOptions options;
+  options.epochs = 40;
+  auto model = embeddings::WideDeepModel::Train(*set, options);
+  EXPECT_TRUE(model.ok()) << model.status().ToString();
+  if (!model.ok()) return e;
+  auto ranker = embeddings::Ranker::FromModel(*e.store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(*model)));
+  EXPECT_TRUE(ranker.ok()) << ranker.status().ToString();
+  if (ranker.ok()) e.ranker = std::move(*ranker);
+  return e;
+}
+
+embeddings::RankRequest HotMugHandover() {
+  embeddings::RankRequest r;
+  r.task = "handover";
+  r.state = "hot";
+  r.object.object_class = "mug";
+  r.object.material = "ceramic";
+  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
+  for (auto [id, part] : {std::pair{"h", "handle"}, {"b", "body"}, {"s", "base"}}) {
+    embeddings::GraspCandidate g;
+    g.id = id;
+    g.part_id = part;
+    r.grasps.push_back(g);
+  }
+  r.explain = true;
+  return r;
+}
+
+TEST(RankerService, DdsReplyEqualsInProcessRanking) {
+  Engine e = TrainStarter();
+  ASSERT_TRUE(e.ranker);
+  auto backend = MakeRankerBackend(*e.store, *e.ranker);
+  auto server = Server::Start(*backend, {.dds = testing::Loopback(111)});
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  auto client = Client::Connect({.dds = testing::Loopback(111)});
+  ASSERT_TRUE(client.ok());
+  ASSERT_TRUE((*client)->WaitForServer(5s).ok());
+
+  embeddings::RankRequest stored;  // an object of the store, grasps by node name
+  stored.task = "pour";
+  stored.state = "lid_off";
+  stored.object.id = "cage:starter_bottle_1";
+  for (int i = 0; i < 4; ++i) {
+    embeddings::GraspCandidate g;
+    g.id = "cage:starter_bottle_1_grasp_" + std::to_string(i);
+    stored.grasps.push_back(g);
+  }
+  for (const auto& request : {HotMugHandover(), stored}) {
+    auto local = e.ranker->Rank(request);
+    ASSERT_TRUE(local.ok()) << local.status().ToString();
+    auto remote = (*client)->Rank(request, 5s);
+    ASSERT_TRUE(remote.ok()) << remote.status().ToString();
+    EXPECT_EQ(embeddings::RankReplyToJson(*remote), embeddings::RankReplyToJson(*local));
+    ASSERT_FALSE(remote->grasps.empty());
+    EXPECT_FALSE(remote->grasps.front().trace.steps.empty()) << "explain = true gives traces";
+
+    auto explained_local = e.ranker->Explain(request, request.grasps[1].id);
+    ASSERT_TRUE(explained_local.ok()) << explained_local.status().ToString();
+    auto explained = (*client)->Explain(request, request.grasps[1].id, 5s);
+    ASSERT_TRUE(explained.ok()) << explained.status().ToString();
+    embeddings::RankReply a, b;
+    a.grasps = {*explained};
+    b.grasps = {*explained_local};
+    EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
+  }
+  // Vocabulary the model and the graph do not know is a typed error reply from the real ranker.
+  auto unknown = HotMugHandover();
+  unknown.task = "juggle";
+  auto reply = (*client)->Rank(unknown, 5s);
+  ASSERT_FALSE(reply.ok());
+  EXPECT_EQ(reply.status().code(), StatusCode::kNotFound) << reply.status().ToString();
+  auto bad_object = HotMugHandover();
+  bad_object.object = {};
+  bad_object.object.id = "cage:no_such_object";
+  reply = (*client)->Rank(bad_object, 5s);
+  ASSERT_FALSE(reply.ok());
+  EXPECT_EQ(reply.status().code(), StatusCode::kNotFound) << reply.status().ToString();
+  EXPECT_TRUE((*client)->Rank(HotMugHandover(), 5s).ok()) << "still serving";
+}
+
+}  // namespace
+}  // namespace cage::api
