@@ -667,6 +667,14 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       auto s = schema.Suggest(iri);
       return s ? " (did you mean " + Term::Iri(*s).ToCompact() + "?)" : std::string();
     };
+    // Predicate rules by id (the schema lookup compares long IRIs; do it once per predicate).
+    std::unordered_map<TermId, const Schema::PredicateRule*> rules;
+    auto rule_of = [&](TermId p) -> const Schema::PredicateRule* {
+      auto it = rules.find(p);
+      if (it != rules.end()) return it->second;
+      const Term& t = term_of(p);
+      return rules.emplace(p, t.is_iri() ? schema.predicate(t.text()) : nullptr).first->second;
+    };
     // Static rules of each added statement.
     for (size_t i = 0; i < ops.size(); ++i) {
       const auto& op = ops[i];
@@ -682,7 +690,7 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
         continue;
       }
       if (p.rfind(vocab::kNamespace, 0) != 0) continue;  // other vocabularies: open world
-      const auto* rule = schema.predicate(p);
+      const auto* rule = rule_of(enc[i].p);
       if (!rule) {
         if (schema.IsAnnotation(p)) return fail(i, Compact(op.p) + " is a schema annotation, not a data predicate");
         return fail(i, "unknown predicate " + Compact(op.p) + suggestion(p));
@@ -728,10 +736,14 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       }
       return pm;
     };
-    auto add_class = [&](size_t i, TermId node, uint64_t add, const std::string& because) -> Status {
+    // `why`: 0 subject (domain), 1 object (range), 2 rdf:type. The message is built only on failure.
+    auto add_class = [&](size_t i, TermId node, uint64_t add, int why, TermId p) -> Status {
       uint64_t& mask = mask_of(node);
       uint64_t next = mask | add;
       if (std::popcount(next & exclusive) > 1) {
+        const std::string pc = Compact(term_of(p));
+        const std::string because = why == 0 ? "subject of " + pc + ", rdfs:domain"
+                                  : why == 1 ? "object of " + pc + ", rdfs:range" : std::string("rdf:type");
         return fail(i, Compact(term_of(node)) + " would be a " + class_list(add & exclusive) + " (" + because +
                            ") but it is already a " + class_list(mask & exclusive) +
                            "; these classes are exclusive (cage:exclusive)");
@@ -747,15 +759,17 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       if (!d->second.added) continue;
       first_op.emplace(k.o, i);
       const auto pm = pred_masks(k.p);
-      const std::string pc = Compact(term_of(k.p));
-      if (pm.domain) CAGE_RETURN_IF_ERROR(add_class(i, k.s, pm.domain, "subject of " + pc + ", rdfs:domain"));
-      if (pm.range) CAGE_RETURN_IF_ERROR(add_class(i, k.o, pm.range, "object of " + pc + ", rdfs:range"));
+      if (pm.domain) CAGE_RETURN_IF_ERROR(add_class(i, k.s, pm.domain, 0, k.p));
+      if (pm.range) CAGE_RETURN_IF_ERROR(add_class(i, k.o, pm.range, 1, k.p));
       if (pm.is_type && term_of(k.o).is_iri())
-        CAGE_RETURN_IF_ERROR(add_class(i, k.s, schema.ClassMask(term_of(k.o).text()), "rdf:type"));
+        CAGE_RETURN_IF_ERROR(add_class(i, k.s, schema.ClassMask(term_of(k.o).text()), 2, k.p));
     }
 
     // Cardinalities over the final state.
-    std::map<std::pair<TermId, TermId>, long> change;  // (s, p) -> +added -removed
+    struct PairHash {
+      size_t operator()(const std::pair<TermId, TermId>& k) const { return Mix(uint64_t{k.first} << 32 | k.second); }
+    };
+    std::unordered_map<std::pair<TermId, TermId>, long, PairHash> change;  // (s, p) -> +added -removed
     for (const TripleKey& k : delta_order) {
       auto d = delta.find(k);
       if (d != delta.end()) change[{k.s, k.p}] += d->second.added ? 1 : -1;
@@ -768,7 +782,7 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
     for (const auto& [sp, delta_n] : change) {
       if (delta_n <= 0) continue;
       const Term& p = term_of(sp.second);
-      const auto* rule = p.is_iri() ? schema.predicate(p.text()) : nullptr;
+      const auto* rule = rule_of(sp.second);
       if (!rule || !rule->max_cardinality) continue;
       long n = final_count(sp.first, sp.second);
       if (n > *rule->max_cardinality) {
@@ -792,27 +806,29 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       }
     }
     // Minimum cardinalities for every touched node whose classes require them.
-    std::vector<const Schema::PredicateRule*> min_rules;
-    for (const auto& rule : schema.predicates())
-      if (rule.min_cardinality && *rule.min_cardinality > 0) min_rules.push_back(&rule);
+    struct MinRule { const Schema::PredicateRule* rule; uint64_t domain_mask; TermId pid; };
+    std::vector<MinRule> min_rules;
+    for (const auto& rule : schema.predicates()) {
+      if (!rule.min_cardinality || *rule.min_cardinality <= 0) continue;
+      const Term pt = Term::Iri(rule.iri);
+      TermId pid = UINT32_MAX;
+      if (auto id = m.Find(pt)) pid = *id;
+      else if (auto f = fresh.find(&pt); f != fresh.end()) pid = f->second;
+      min_rules.push_back({&rule, schema.ClassMask(*rule.domain), pid});
+    }
     if (!min_rules.empty()) {
       std::vector<std::pair<size_t, TermId>> touched;
       for (const auto& [node, i] : first_op) touched.push_back({i, node});
       std::sort(touched.begin(), touched.end());
       for (const auto& [i, node] : touched) {
         const uint64_t mask = mask_of(node);
-        for (const auto* rule : min_rules) {
-          if (!(mask & schema.ClassMask(*rule->domain))) continue;
-          const Term pt = Term::Iri(rule->iri);
-          TermId pid;
-          if (auto id = m.Find(pt)) pid = *id;
-          else if (auto f = fresh.find(&pt); f != fresh.end()) pid = f->second;
-          else pid = UINT32_MAX;
-          long n = pid == UINT32_MAX ? 0 : final_count(node, pid);
-          if (n < *rule->min_cardinality)
-            return fail(i, Compact(term_of(node)) + " is a " + Term::Iri(*rule->domain).ToCompact() + " but has " +
-                               std::to_string(n) + " values of " + pt.ToCompact() + "; at least " +
-                               std::to_string(*rule->min_cardinality) + " required (cage:minCardinality)");
+        for (const MinRule& mr : min_rules) {
+          if (!(mask & mr.domain_mask)) continue;
+          long n = mr.pid == UINT32_MAX ? 0 : final_count(node, mr.pid);
+          if (n < *mr.rule->min_cardinality)
+            return fail(i, Compact(term_of(node)) + " is a " + Term::Iri(*mr.rule->domain).ToCompact() + " but has " +
+                               std::to_string(n) + " values of " + Term::Iri(mr.rule->iri).ToCompact() + "; at least " +
+                               std::to_string(*mr.rule->min_cardinality) + " required (cage:minCardinality)");
         }
       }
     }
