@@ -57,7 +57,7 @@ void ReluForward(Mat<T>* Z) {
 // dA -> dZ in place, using the activation A = relu(Z).
 template <typename T>
 void ReluBackward(const Mat<T>& A, Mat<T>* d) {
-  *d = (A.array() > T(0)).select(d->array(), T(0));
+  d->array() *= (A.array() > T(0)).template cast<T>();
 }
 
 // Inverted dropout: mask entries are 0 or 1/(1-rate).

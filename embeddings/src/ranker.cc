@@ -1,30 +1,274 @@
 #include "cage/embeddings/ranker.h"
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <mutex>
+#include <numeric>
+
+#include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/kg/vocabulary.h"
 
 namespace cage::embeddings {
+namespace {
+
+constexpr size_t kMaxFacts = 24;
+constexpr size_t kMaxWideSteps = 6;
+constexpr size_t kPrecedents = 10;
+constexpr size_t kPrecedentSteps = 5;
+
+std::string Fixed(double v, int digits = 2, bool sign = false) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), sign ? "%+.*f" : "%.*f", digits, v);
+  return buf;
+}
+
+std::string LabelName(int label) {
+  return label > 0 ? "suitable" : (label < 0 ? "not suitable" : "neutral");
+}
+
+// A vocabulary value is acceptable when the graph has the node or the model knows the value.
+Status CheckKnown(const kg::TripleStore& store, const WideDeepModel& model, std::string_view field,
+                  const std::string& what, const std::string& value) {
+  if (value.empty()) return Status::Ok();
+  if (store.Lookup(kg::vocab::Node(value)) || model.InVocabulary(field, value)) return Status::Ok();
+  return NotFoundError(what + ": unknown " + std::string(field) + " '" + value +
+                       "' (neither in the graph nor in the model's vocabulary)");
+}
+
+}  // namespace
 
 class Ranker::Impl {
  public:
+  const kg::TripleStore* store = nullptr;
   std::shared_ptr<const WideDeepModel> model;
+
+  // The labelled examples of the store, walked once on first use (precedents).
+  const ExampleSet& Precedents() const {
+    std::call_once(once_, [&] {
+      auto set = ExtractExamples(*store, model->features());
+      if (set.ok()) precedents_ = std::move(set).value();
+    });
+    return precedents_;
+  }
+
+  Status CheckVocabulary(const RankRequest& r) const {
+    const WideDeepModel& m = *model;
+    CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "task", "task", VocabularyName(r.task)));
+    CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "state", "state", VocabularyName(r.state)));
+    if (r.object.id.empty()) {
+      CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "class", "object.class", VocabularyName(r.object.object_class)));
+      CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "material", "object.material", VocabularyName(r.object.material)));
+      for (size_t i = 0; i < r.object.parts.size(); ++i) {
+        const std::string path = "object.parts[" + std::to_string(i) + "]";
+        CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "affordance", path + ".affordance", VocabularyName(r.object.parts[i].affordance)));
+        CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "material", path + ".material", VocabularyName(r.object.parts[i].material)));
+      }
+    }
+    return Status::Ok();
+  }
+
+  struct Scored {
+    ExampleSet set;
+    Eigen::MatrixXd probs;
+    std::vector<size_t> order;  // rows, best first
+    bool rejected = false;
+  };
+
+  StatusOr<Scored> Score(const RankRequest& request) const {
+    CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
+    CAGE_RETURN_IF_ERROR(CheckVocabulary(request));
+    Scored s;
+    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, request, model->features()));
+    CAGE_ASSIGN_OR_RETURN(s.probs, model->Predict(s.set));
+    s.order.resize(s.set.size());
+    std::iota(s.order.begin(), s.order.end(), size_t{0});
+    std::stable_sort(s.order.begin(), s.order.end(), [&](size_t a, size_t b) {
+      return s.probs(static_cast<Eigen::Index>(a), kColSuitable) > s.probs(static_cast<Eigen::Index>(b), kColSuitable);
+    });
+    s.rejected = !s.order.empty();
+    for (size_t r = 0; r < s.set.size(); ++r)
+      if (s.probs(static_cast<Eigen::Index>(r), kColSuitable) >= request.reject_threshold) s.rejected = false;
+    return s;
+  }
+
+  RankedGrasp Ranked(const Scored& s, size_t position) const {
+    const size_t row = s.order[position];
+    RankedGrasp g;
+    g.id = s.set.grasp_of(row).grasp;
+    g.rank = static_cast<int>(position) + 1;
+    g.p_not_suitable = s.probs(static_cast<Eigen::Index>(row), kColNotSuitable);
+    g.p_neutral = s.probs(static_cast<Eigen::Index>(row), kColNeutral);
+    g.p_suitable = s.probs(static_cast<Eigen::Index>(row), kColSuitable);
+    return g;
+  }
+
+  // The most similar labelled grasps of the graph: same task and grasp affordance first, then
+  // class and state; ties broken by descriptor distance.
+  std::vector<size_t> FindPrecedents(const ExampleSet& query, size_t row) const {
+    const ExampleSet& p = Precedents();
+    const Example& q = query.examples[row];
+    const GraspFeatures& qg = query.grasp_of(row);
+    const ObjectFeatures& qo = query.object_of(row);
+    struct Candidate {
+      int score;
+      double distance;
+      size_t row;
+    };
+    std::vector<Candidate> c;
+    c.reserve(p.size());
+    int best = 0;
+    for (size_t r = 0; r < p.size(); ++r) {
+      const Example& e = p.examples[r];
+      const GraspFeatures& g = p.grasp_of(r);
+      int score = 0;
+      if (e.task == q.task) score += 8;
+      if (!g.affordance.empty() && g.affordance == qg.affordance) score += 4;
+      if (p.object_of(r).object_class == qo.object_class) score += 2;
+      if (e.state == q.state) score += 1;
+      double d = 0;
+      if (g.dense.size() == qg.dense.size() && !g.dense.empty()) {
+        for (size_t k = 0; k < g.dense.size(); ++k) {
+          const double x = double(g.dense[k]) - qg.dense[k];
+          if (std::isfinite(x)) d += x * x;
+        }
+      } else {
+        d = 1e300;
+      }
+      best = std::max(best, score);
+      c.push_back({score, d, r});
+    }
+    std::vector<Candidate> top;
+    for (const Candidate& x : c)
+      if (x.score == best) top.push_back(x);
+    const size_t k = std::min(kPrecedents, top.size());
+    std::partial_sort(top.begin(), top.begin() + k, top.end(), [](const Candidate& a, const Candidate& b) {
+      return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
+    });
+    std::vector<size_t> out;
+    for (size_t i = 0; i < k; ++i) out.push_back(top[i].row);
+    return out;
+  }
+
+  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request) const {
+    CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, kMaxWideSteps));
+    ExplanationTrace t;
+    auto add = [&](TraceStep step) {
+      if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(std::move(step));
+    };
+    const Example& e = s.set.examples[row];
+    const GraspFeatures& g = s.set.grasp_of(row);
+    const ObjectFeatures& o = s.set.object_of(row);
+
+    for (const std::string& f : b.oov)
+      add({"oov", "model", "vocabulary", f, 0.0,
+           f + " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"});
+    for (const std::string& f : b.missing)
+      add({"oov", g.grasp, "descriptor", f, 0.0, f + " missing: replaced by the training mean"});
+    size_t facts = 0;
+    for (uint32_t fi : e.facts) {
+      if (facts++ >= kMaxFacts) break;
+      const kg::Statement& st = s.set.facts[fi];
+      add({"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
+           std::string(kg::OriginName(st.provenance.origin)) +
+               (st.provenance.source.empty() ? "" : " (" + st.provenance.source + ")")});
+    }
+    for (const WideTerm& w : b.wide_terms)
+      add({"wide", w.feature, "suitable vs others", "", w.weight,
+           Fixed(w.weight, 2, true) + " to logit(suitable) - mean(other logits)" + (w.oov ? " [OOV]" : "")});
+    const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
+    const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
+    if (!model->options().wide_only)
+      add({"deep", "deep", "suitable vs others", "", deep_margin,
+           "deep part " + Fixed(deep_margin, 2, true) + ", wide part " + Fixed(wide_margin, 2, true) +
+               " (logit(suitable) - mean(other logits))"});
+    for (const PartEffect& p : b.parts)
+      add({"part", p.part, p.affordance, p.material, p.delta,
+           "without this part p(suitable) = " + Fixed(p.p_suitable_without, 3) + " (" + Fixed(-p.delta, 3, true) + ")"});
+    const std::vector<size_t> precedents = FindPrecedents(s.set, row);
+    const ExampleSet& ps = Precedents();
+    int suitable = 0;
+    for (size_t i = 0; i < precedents.size(); ++i) {
+      const size_t r = precedents[i];
+      const Example& pe = ps.examples[r];
+      suitable += pe.label == 1;
+      if (i < kPrecedentSteps)
+        add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label),
+             "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") +
+                 " on a " + ps.object_of(r).object_class +
+                 (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance)});
+    }
+    if (s.rejected)
+      add({"reject", "context", "reject_threshold", Fixed(request.reject_threshold, 3), request.reject_threshold,
+           "every grasp has p(suitable) below " + Fixed(request.reject_threshold, 3) + ": the context is rejected"});
+
+    // The summary line.
+    std::string part = g.affordance.empty() ? "grasp " + g.grasp : g.affordance;
+    const std::string material = g.material.empty() ? "" : " (" + g.material + ")";
+    std::string line = part + material + " on a " + (e.state.empty() ? "" : e.state + " ") +
+                       (o.object_class.empty() ? "object" : o.object_class) + " for " + e.task + ": p(suitable) " +
+                       Fixed(b.probabilities(kColSuitable), 2);
+    if (!b.wide_terms.empty()) line += "; " + Fixed(b.wide_terms.front().weight, 1, true) + " " + b.wide_terms.front().feature;
+    if (!b.parts.empty()) line += "; top part " + b.parts.front().part + " " + Fixed(b.parts.front().delta, 2, true);
+    if (!precedents.empty())
+      line += "; " + std::to_string(suitable) + " of " + std::to_string(precedents.size()) + " precedents suitable";
+    if (!b.oov.empty()) line += "; " + std::to_string(b.oov.size()) + " OOV";
+    if (s.rejected) line += "; rejected";
+    t.summary = std::move(line);
+    return t;
+  }
+
+ private:
+  mutable std::once_flag once_;
+  mutable ExampleSet precedents_;
 };
 
-StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store,
-                                                        const std::string& model_path) {
-  return InternalError("Ranker::FromModelFile: not implemented yet");
+StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
+  auto model = WideDeepModel::Load(model_path);
+  if (!model.ok()) return model.status();
+  return FromModel(store, std::shared_ptr<const WideDeepModel>(std::move(model).value()));
 }
+
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store,
                                                     std::shared_ptr<const WideDeepModel> model) {
-  return InternalError("Ranker::FromModel: not implemented yet");
+  if (!model) return InvalidArgumentError("Ranker::FromModel: no model");
+  auto impl = std::make_unique<Impl>();
+  impl->store = &store;
+  impl->model = std::move(model);
+  return std::unique_ptr<Ranker>(new Ranker(std::move(impl)));
 }
+
 Ranker::Ranker(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Ranker::~Ranker() = default;
+
 StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
-  return InternalError("Ranker::Rank: not implemented yet");
+  CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
+  RankReply reply;
+  reply.rejected = s.rejected;
+  size_t n = s.order.size();
+  if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
+  for (size_t i = 0; i < n; ++i) {
+    RankedGrasp g = impl_->Ranked(s, i);
+    if (request.explain) {
+      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request));
+    }
+    reply.grasps.push_back(std::move(g));
+  }
+  return reply;
 }
+
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
-  return InternalError("Ranker::Explain: not implemented yet");
+  CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
+  for (size_t i = 0; i < s.order.size(); ++i) {
+    if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
+    RankedGrasp g = impl_->Ranked(s, i);
+    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request));
+    return g;
+  }
+  return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");
 }
+
 const WideDeepModel& Ranker::model() const { return *impl_->model; }
 
 }  // namespace cage::embeddings

@@ -1,0 +1,206 @@
+#include "cage/embeddings/ranker.h"
+
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "cage/embeddings/model.h"
+#include "toy_graph.h"
+
+namespace cage::embeddings {
+namespace {
+
+using testing::BuildToyGraph;
+
+struct Fixture {
+  std::unique_ptr<kg::TripleStore> store = kg::TripleStore::InMemory();
+  std::shared_ptr<const WideDeepModel> model;
+  std::unique_ptr<Ranker> ranker;
+  Fixture() {
+    BuildToyGraph(*store, 3);
+    auto set = ExtractExamples(*store);
+    EXPECT_TRUE(set.ok());
+    ModelOptions o;
+    o.epochs = 100;
+    o.batch_size = 16;
+    o.learning_rate = 3e-3;
+    auto m = WideDeepModel::Train(*set, o);
+    EXPECT_TRUE(m.ok()) << m.status().ToString();
+    model = std::shared_ptr<const WideDeepModel>(std::move(m).value());
+    auto r = Ranker::FromModel(*store, model);
+    EXPECT_TRUE(r.ok());
+    ranker = std::move(r).value();
+  }
+};
+
+Fixture& Shared() {
+  static Fixture f;
+  return f;
+}
+
+RankRequest MugPourRequest() {
+  RankRequest r;
+  r.task = "pour";
+  r.state = "hot";
+  r.object.object_class = "mug";
+  r.object.material = "ceramic";
+  r.object.parts = {{"body", "contain", ""}, {"handle", "handle", ""}};
+  r.grasps = {{.id = "on_body", .part_id = "body", .descriptor = {0, 0, 0}},
+              {.id = "on_handle", .part_id = "handle", .descriptor = {1, 0, 0}},
+              {.id = "unknown_part", .descriptor = {0.5f, 0, 0}}};
+  return r;
+}
+
+TEST(Ranker, RanksTheSuitableGraspFirst) {
+  RankRequest r = MugPourRequest();
+  auto reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  ASSERT_EQ(reply->grasps.size(), 3u);
+  EXPECT_EQ(reply->grasps[0].id, "on_handle");
+  EXPECT_FALSE(reply->rejected);
+  for (size_t i = 0; i < reply->grasps.size(); ++i) {
+    const RankedGrasp& g = reply->grasps[i];
+    EXPECT_EQ(g.rank, static_cast<int>(i) + 1);
+    EXPECT_NEAR(g.p_suitable + g.p_neutral + g.p_not_suitable, 1.0, 1e-5);
+    if (i) EXPECT_GE(reply->grasps[i - 1].p_suitable, g.p_suitable);
+    EXPECT_TRUE(g.trace.steps.empty());  // explain not asked
+  }
+  r.top_k = 1;
+  reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  EXPECT_EQ(reply->grasps.size(), 1u);
+}
+
+TEST(Ranker, RejectsWhenEveryGraspIsBelowTheThreshold) {
+  RankRequest r = MugPourRequest();
+  r.task = "cut";  // nothing on a mug suits cutting
+  r.state = "empty";
+  r.grasps.pop_back();
+  r.reject_threshold = 0.999;
+  r.explain = true;
+  auto reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  EXPECT_TRUE(reply->rejected);
+  bool reject_step = false;
+  for (const TraceStep& s : reply->grasps[0].trace.steps) reject_step |= s.kind == "reject";
+  EXPECT_TRUE(reject_step);
+  r.reject_threshold = 0.0;
+  reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  EXPECT_FALSE(reply->rejected);
+}
+
+TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
+  RankRequest r = MugPourRequest();
+  r.explain = true;
+  auto reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  for (const RankedGrasp& g : reply->grasps) {
+    std::set<std::string> kinds;
+    for (const TraceStep& s : g.trace.steps) kinds.insert(s.kind);
+    for (const char* k : {"fact", "wide", "deep", "part", "precedent"}) EXPECT_TRUE(kinds.count(k)) << g.id << ": " << k;
+    EXPECT_LE(g.trace.steps.size(), RequestLimits::kMaxTraceSteps);
+    EXPECT_FALSE(g.trace.summary.empty());
+    EXPECT_NE(g.trace.summary.find("for pour"), std::string::npos) << g.trace.summary;
+    EXPECT_NE(g.trace.summary.find("precedents suitable"), std::string::npos) << g.trace.summary;
+    // A part step's reported effect is what removing the part from the request really does
+    // (checked for the grasp that references no part, so either part can be removed).
+    if (g.id != "unknown_part") continue;
+    int checked = 0;
+    for (const TraceStep& s : g.trace.steps) {
+      if (s.kind != "part") continue;
+      RankRequest without = r;
+      without.explain = false;
+      without.grasps = {r.grasps[2]};
+      auto& parts = without.object.parts;
+      parts.erase(std::remove_if(parts.begin(), parts.end(), [&](const PartSpec& p) { return p.id == s.subject; }),
+                  parts.end());
+      ASSERT_EQ(parts.size(), 1u);
+      auto w = Shared().ranker->Rank(without);
+      ASSERT_TRUE(w.ok()) << w.status().ToString();
+      EXPECT_NEAR(g.p_suitable - w->grasps[0].p_suitable, s.weight, 1e-6) << s.subject;
+      ++checked;
+    }
+    EXPECT_EQ(checked, 2);
+  }
+  const std::string& top = reply->grasps[0].trace.summary;
+  EXPECT_EQ(top.rfind("handle", 0), 0u) << top;  // starts with the grasp's part
+}
+
+TEST(Ranker, ExplainOneGraspMatchesRank) {
+  RankRequest r = MugPourRequest();
+  r.explain = true;
+  auto reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  auto one = Shared().ranker->Explain(r, "on_body");
+  ASSERT_TRUE(one.ok()) << one.status().ToString();
+  for (const RankedGrasp& g : reply->grasps) {
+    if (g.id != "on_body") continue;
+    EXPECT_EQ(one->rank, g.rank);
+    EXPECT_EQ(one->p_suitable, g.p_suitable);
+    EXPECT_EQ(one->trace.summary, g.trace.summary);
+  }
+  EXPECT_EQ(Shared().ranker->Explain(r, "nope").status().code(), StatusCode::kNotFound);
+}
+
+TEST(Ranker, StoredObjectAndStoredGrasps) {
+  RankRequest r;
+  r.task = "cut";
+  r.object.id = "cage:knife_1";
+  r.grasps = {{.id = "knife_1_grasp_0"}, {.id = "knife_1_grasp_3"}};  // blade, handle
+  r.explain = true;
+  auto reply = Shared().ranker->Rank(r);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  EXPECT_EQ(reply->grasps[0].id, "knife_1_grasp_3");
+  bool on_part = false;
+  for (const TraceStep& s : reply->grasps[0].trace.steps) on_part |= s.kind == "fact" && s.predicate == "cage:onPart";
+  EXPECT_TRUE(on_part);
+}
+
+TEST(Ranker, UnknownVocabularyIsNotFoundButGraphTermsOutsideTheModelAreOov) {
+  RankRequest r = MugPourRequest();
+  r.task = "juggle";
+  EXPECT_EQ(Shared().ranker->Rank(r).status().code(), StatusCode::kNotFound);
+  r = MugPourRequest();
+  r.object.parts[0].affordance = "levitate";
+  EXPECT_EQ(Shared().ranker->Rank(r).status().code(), StatusCode::kNotFound);
+  r = MugPourRequest();
+  r.object.id = "cage:no_such_mug";
+  EXPECT_EQ(Shared().ranker->Rank(r).status().code(), StatusCode::kNotFound);
+  r = MugPourRequest();
+  r.grasps[0].descriptor = {1, 2};  // wrong size
+  EXPECT_EQ(Shared().ranker->Rank(r).status().code(), StatusCode::kInvalidArgument);
+  r = MugPourRequest();
+  r.grasps.clear();
+  EXPECT_EQ(Shared().ranker->Rank(r).status().code(), StatusCode::kInvalidArgument);
+
+  // A state the graph knows (a node) but the model was not trained on: OOV, flagged.
+  kg::Batch b;
+  b.Add(kg::vocab::Node("ctx_new"), kg::vocab::Node("state"), kg::vocab::Node("frozen"));
+  b.Add(kg::vocab::Node("ctx_new"), kg::vocab::Node("task"), kg::vocab::Node("pour"));
+  b.Add(kg::vocab::Node("ctx_new"), kg::vocab::Node("object"), kg::vocab::Node("mug_1"));
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 1);
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto ranker = Ranker::FromModel(*store, Shared().model);
+  ASSERT_TRUE(ranker.ok());
+  r = MugPourRequest();
+  r.state = "frozen";
+  r.explain = true;
+  auto reply = (*ranker)->Rank(r);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  bool flagged = false;
+  for (const TraceStep& s : reply->grasps[0].trace.steps) flagged |= s.kind == "oov" && s.object == "state=frozen";
+  EXPECT_TRUE(flagged);
+  EXPECT_NE(reply->grasps[0].trace.summary.find("OOV"), std::string::npos);
+}
+
+TEST(Ranker, FromModelFileReportsBadFiles) {
+  auto store = kg::TripleStore::InMemory();
+  auto r = Ranker::FromModelFile(*store, "/nonexistent/model.cage");
+  EXPECT_EQ(r.status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(Ranker::FromModel(*store, nullptr).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace cage::embeddings

@@ -1,0 +1,119 @@
+// The Wide&Deep model on the real SG14000-R data (../shared/datasets/sg14000). Skips with a
+// message when the data is absent. Prints (never asserts) timings.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <numeric>
+#include <random>
+#include <set>
+
+#include "cage/datasets/sg14000.h"
+#include "cage/embeddings/model.h"
+
+namespace cage::embeddings {
+namespace {
+
+std::string DataDir() { return std::string(CAGE_SHARED_DIR) + "/datasets/sg14000"; }
+
+// The store and the walk, shared by the tests of this binary.
+const ExampleSet* Sg14000Set(bool assign_grasp_parts) {
+  static std::map<bool, std::unique_ptr<ExampleSet>> cache;
+  auto& slot = cache[assign_grasp_parts];
+  if (slot) return slot.get();
+  if (!std::filesystem::exists(DataDir() + "/labels.csv")) return nullptr;
+  auto store = kg::TripleStore::InMemory();
+  auto imported = datasets::ImportSg14000(*store, {.dir = DataDir(), .assign_grasp_parts = assign_grasp_parts});
+  EXPECT_TRUE(imported.ok()) << imported.status().ToString();
+  if (!imported.ok()) return nullptr;
+  auto set = ExtractExamples(*store);
+  EXPECT_TRUE(set.ok()) << set.status().ToString();
+  if (!set.ok()) return nullptr;
+  slot = std::make_unique<ExampleSet>(std::move(set).value());
+  return slot.get();
+}
+
+// 70/30 split of (task, object) instances, seeded.
+std::pair<std::vector<size_t>, std::vector<size_t>> ContextAwareSplit(const ExampleSet& set, uint64_t seed) {
+  std::set<std::pair<std::string, int>> instances;
+  for (const ContextGroup& g : set.contexts) instances.insert({g.task, g.object});
+  std::vector<std::pair<std::string, int>> list(instances.begin(), instances.end());
+  std::mt19937_64 rng(seed);
+  std::shuffle(list.begin(), list.end(), rng);
+  const std::set<std::pair<std::string, int>> train_set(list.begin(), list.begin() + list.size() * 7 / 10);
+  std::vector<size_t> train, test;
+  for (const ContextGroup& g : set.contexts)
+    for (size_t r : g.rows) (train_set.count({g.task, g.object}) ? train : test).push_back(r);
+  return {train, test};
+}
+
+// Mean average precision of p(suitable) over test contexts that have a suitable grasp.
+double SuitableMap(const ExampleSet& set, const std::vector<size_t>& test, const Eigen::MatrixXd& p) {
+  std::map<std::string, std::vector<std::pair<double, int>>> by_context;
+  for (size_t i = 0; i < test.size(); ++i)
+    by_context[set.examples[test[i]].context].push_back({p(static_cast<Eigen::Index>(i), kColSuitable),
+                                                        set.examples[test[i]].label});
+  double sum = 0;
+  int n = 0;
+  for (auto& [ctx, v] : by_context) {
+    std::stable_sort(v.begin(), v.end(), [](auto& a, auto& b) { return a.first > b.first; });
+    int hits = 0;
+    double ap = 0;
+    for (size_t k = 0; k < v.size(); ++k)
+      if (v[k].second == 1) ap += double(++hits) / (k + 1);
+    if (hits == 0) continue;
+    sum += ap / hits;
+    ++n;
+  }
+  return n ? sum / n : 0.0;
+}
+
+TEST(Sg14000Model, TrainingConvergesAndIsDeterministic) {
+  const ExampleSet* set = Sg14000Set(false);
+  if (!set) GTEST_SKIP() << "SG14000-R not found at " << DataDir() << " (needs ../shared)";
+  EXPECT_EQ(set->size(), 8960u);
+  EXPECT_EQ(set->contexts.size(), 448u);
+  auto [train, test] = ContextAwareSplit(*set, 1);
+  ModelOptions o;
+  TrainSummary summary;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto model = WideDeepModel::Train(*set, train, o, &summary);
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  EXPECT_LT(summary.epoch_loss.back(), 0.7 * summary.epoch_loss.front());
+  auto p = (*model)->Predict(*set, test);
+  ASSERT_TRUE(p.ok());
+  const double map = SuitableMap(*set, test, *p);
+  std::printf("SG14000-R context-aware split: %zu train rows, %d epochs in %.3f s; loss %.4f -> %.4f; MAP(suitable) %.4f\n",
+              train.size(), o.epochs, secs, summary.epoch_loss.front(), summary.epoch_loss.back(), map);
+  EXPECT_GT(map, 0.5);
+  // Same seed, bitwise-identical scores.
+  auto again = WideDeepModel::Train(*set, train, o);
+  ASSERT_TRUE(again.ok());
+  auto p2 = (*again)->Predict(*set, test);
+  ASSERT_TRUE(p2.ok());
+  EXPECT_TRUE((p->array() == p2->array()).all());
+}
+
+TEST(Sg14000Model, HeldOutClassIsOutOfVocabulary) {
+  const ExampleSet* set = Sg14000Set(false);
+  if (!set) GTEST_SKIP() << "SG14000-R not found at " << DataDir() << " (needs ../shared)";
+  std::vector<size_t> train, test;
+  for (size_t r = 0; r < set->size(); ++r) (set->object_of(r).object_class == "pan" ? test : train).push_back(r);
+  ModelOptions o;
+  o.epochs = 5;
+  auto model = WideDeepModel::Train(*set, train, o);
+  ASSERT_TRUE(model.ok());
+  EXPECT_FALSE((*model)->InVocabulary("class", "pan"));
+  auto p = (*model)->Predict(*set, test);
+  ASSERT_TRUE(p.ok());
+  EXPECT_TRUE(p->allFinite());
+  auto why = (*model)->Explain(*set, test.front());
+  ASSERT_TRUE(why.ok());
+  EXPECT_NE(std::find(why->oov.begin(), why->oov.end(), "class=pan"), why->oov.end());
+}
+
+}  // namespace
+}  // namespace cage::embeddings
