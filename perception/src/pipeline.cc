@@ -278,3 +278,24 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
 }
 
 }  // namespace cage::perception
+
+namespace cage::perception {
+
+kg::Batch ReplacingBatch(const kg::TripleStore& store, const std::string& object_id, const kg::Batch& batch) {
+  namespace v = kg::vocab;
+  const kg::Term obj = v::Node(object_id);
+  std::vector<kg::Term> subjects = {obj};
+  for (const kg::Term& p : store.Objects(obj, v::Node(v::kHasPart))) subjects.push_back(p);
+  for (const kg::Term& g : store.Subjects(v::Node(v::kGraspOf), obj)) subjects.push_back(g);
+  kg::Batch out;
+  for (const kg::Term& s : subjects) {
+    for (const kg::Statement& st : store.StatementsAbout(s)) out.Remove(st.subject, st.predicate, st.object);
+  }
+  for (const auto& op : batch.ops()) {
+    if (op.kind == kg::Batch::Op::Kind::kAdd) out.Add(op.s, op.p, op.o, op.provenance, op.where);
+    else out.Remove(op.s, op.p, op.o, op.where);
+  }
+  return out;
+}
+
+}  // namespace cage::perception

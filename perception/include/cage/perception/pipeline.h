@@ -107,3 +107,13 @@ StatusOr<Image> DrawPerception(const PerceivedObject& object, const PerceptionIn
 std::array<uint8_t, 3> PartColor(int k);
 
 }  // namespace cage::perception
+
+namespace cage::perception {
+
+// `batch` preceded by removals of every fact currently in `store` about the object node it
+// writes, that object's parts (hasPart) and grasps (graspOf): re-perceiving an object replaces
+// its facts instead of piling up a second descriptor or stale grasps. Shared nodes (classes,
+// affordances, materials) are left alone.
+kg::Batch ReplacingBatch(const kg::TripleStore& store, const std::string& object_id, const kg::Batch& batch);
+
+}  // namespace cage::perception
