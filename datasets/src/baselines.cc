@@ -121,6 +121,25 @@ StatusOr<Eigen::MatrixXd> VisualKnnBaseline(const ExampleSet& set, std::span<con
   d2.rowwise() += norms.transpose();
   for (size_t g = 0; g < grasps; ++g) d2(g, g) = 0;
 
+  // One-hot task and state: a differing pair of one-hot columns adds 1 + 1 (unit) or, when the
+  // columns are standardised too, 1 / var(a) + 1 / var(b) with var = p (1 - p) over training rows.
+  std::map<std::string, double> task_weight, state_weight;
+  {
+    std::map<std::string, double> task_n, state_n;
+    for (size_t r : train) task_n[set.examples[r].task] += 1, state_n[set.examples[r].state] += 1;
+    auto weights = [&](const std::map<std::string, double>& n, std::map<std::string, double>& w) {
+      for (const auto& [v, c] : n) {
+        double p = c / static_cast<double>(train.size());
+        w[v] = options.standardize_one_hot && p < 1 ? 1.0 / (p * (1 - p)) : 1.0;
+      }
+    };
+    weights(task_n, task_weight);
+    weights(state_n, state_weight);
+  }
+  auto weight_of = [](const std::map<std::string, double>& w, const std::string& v, bool standardized) {
+    auto it = w.find(v);
+    return it != w.end() ? it->second : (standardized ? 0.0 : 1.0);  // unseen value: its column is constant 0
+  };
   const int k = std::min<int>(options.k, static_cast<int>(train.size()));
   Eigen::MatrixXd p(test.size(), 3);
   std::vector<std::pair<double, size_t>> cand(train.size());
@@ -128,7 +147,12 @@ StatusOr<Eigen::MatrixXd> VisualKnnBaseline(const ExampleSet& set, std::span<con
     const auto& e = set.examples[test[i]];
     for (size_t t = 0; t < train.size(); ++t) {
       const auto& f = set.examples[train[t]];
-      double d = std::max(0.0, d2(e.grasp, f.grasp)) + (e.task != f.task ? 2.0 : 0.0) + (e.state != f.state ? 2.0 : 0.0);
+      double d = std::max(0.0, d2(e.grasp, f.grasp));
+      if (e.task != f.task)
+        d += weight_of(task_weight, e.task, options.standardize_one_hot) + weight_of(task_weight, f.task, options.standardize_one_hot);
+      if (e.state != f.state)
+        d += weight_of(state_weight, e.state, options.standardize_one_hot) +
+             weight_of(state_weight, f.state, options.standardize_one_hot);
       cand[t] = {d, t};
     }
     std::partial_sort(cand.begin(), cand.begin() + k, cand.end());

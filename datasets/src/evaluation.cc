@@ -276,7 +276,7 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
         } else if (method == "ft") {
           p = FrequencyTableBaseline(model_set, split.train_rows, split.test_rows);
         } else if (method == "vf") {
-          p = VisualKnnBaseline(baseline_set, split.train_rows, split.test_rows);
+          p = VisualKnnBaseline(baseline_set, split.train_rows, split.test_rows, options.vf);
         } else {
           embeddings::ModelOptions mo = options.model;
           Status s = embeddings::ApplyAblation(AblationOf(method), &mo);

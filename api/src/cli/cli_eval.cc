@@ -19,7 +19,9 @@ namespace {
 
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
-  int splits = 10, jobs = 2, epochs = 0;
+  int splits = 10, jobs = 2, epochs = 0, batch_size = 0;
+  double learning_rate = 0, dropout = -1, weight_decay = -1;
+  std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
 };
@@ -58,6 +60,21 @@ int RunEval(const EvalArgs& args) {
   options.jobs = args.jobs;
   options.vf.standardize_one_hot = args.vf_standardize_one_hot;
   if (args.epochs > 0) options.model.epochs = args.epochs;
+  if (args.batch_size > 0) options.model.batch_size = args.batch_size;
+  if (args.learning_rate > 0) options.model.learning_rate = args.learning_rate;
+  if (args.dropout >= 0) options.model.dropout = args.dropout;
+  if (args.weight_decay >= 0) options.model.weight_decay = args.weight_decay;
+  if (!args.hidden.empty()) {
+    options.model.hidden.clear();
+    for (const auto& w : SplitList(args.hidden)) {
+      try {
+        options.model.hidden.push_back(std::stoi(w));
+      } catch (const std::exception&) {
+        std::cerr << "cage eval: --hidden: not a width list: " << args.hidden << "\n";
+        return kExitUsage;
+      }
+    }
+  }
 
   std::unique_ptr<kg::TripleStore> store;
   if (!args.store.empty()) {
@@ -153,6 +170,13 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->capture_default_str()->check(CLI::IsMember({"grasp", "grasp+object", "all"}));
   cmd->add_flag("--vf-standardize-one-hot", args->vf_standardize_one_hot,
                "VF: standardise the one-hot task/state columns too (instead of 0/1)");
+  cmd->add_option("--batch-size", args->batch_size, "Override Wide&Deep mini-batch size (0 = default)")
+      ->check(CLI::Range(0, 1000000));
+  cmd->add_option("--learning-rate", args->learning_rate, "Override Wide&Deep Adam learning rate (0 = default)")
+      ->check(CLI::Range(0.0, 10.0));
+  cmd->add_option("--hidden", args->hidden, "Override Wide&Deep hidden widths, e.g. 64,32");
+  cmd->add_option("--dropout", args->dropout, "Override Wide&Deep dropout")->check(CLI::Range(0.0, 0.99));
+  cmd->add_option("--weight-decay", args->weight_decay, "Override Wide&Deep L2 weight decay")->check(CLI::Range(0.0, 10.0));
   cmd->add_option("--json", args->json, "Write every number as JSON");
   cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
   cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));

@@ -37,6 +37,9 @@ StatusOr<Eigen::MatrixXd> FrequencyTableBaseline(const embeddings::ExampleSet& s
 
 struct VisualKnnOptions {
   int k = 5;
+  // Standardise the one-hot task and state columns like the visual ones (StandardScaler over
+  // the whole feature vector) instead of leaving them 0/1.
+  bool standardize_one_hot = false;
 };
 // The dense features of a row as VF sees them (grasp dense, then object dense), unstandardised.
 std::vector<float> VisualFeatures(const embeddings::ExampleSet& set, size_t row);

@@ -34,6 +34,7 @@
 #include <string>
 #include <vector>
 
+#include "cage/datasets/baselines.h"
 #include "cage/datasets/metrics.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -97,6 +98,7 @@ struct EvalOptions {
   SplitOptions split;
   int jobs = 2;                           // threads over (protocol, split) work items
   embeddings::ModelOptions model;         // Wide&Deep options; ablations are set per method
+  VisualKnnOptions vf;                    // VF baseline
 };
 
 struct EvalReport {

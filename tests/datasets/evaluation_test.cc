@@ -1,0 +1,224 @@
+#include "cage/datasets/evaluation.h"
+
+#include <algorithm>
+#include <map>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "cage/datasets/baselines.h"
+
+namespace cage::datasets {
+namespace {
+
+using embeddings::ExampleSet;
+
+// 4 classes x 4 objects, tasks pour/lift, states filled/empty, 4 grasps per object. Grasp g
+// of every object lies on part "handle" (g < 2) or "body"; for pour the handle grasps are
+// suitable, for lift the body grasps; every other label is -1, except that contexts of
+// object 0 in state empty have no suitable grasp (neutral instead).
+ExampleSet Synthetic() {
+  ExampleSet set;
+  const char* classes[] = {"bowl", "bottle", "pan", "spatula"};
+  for (int c = 0; c < 4; ++c)
+    for (int i = 0; i < 4; ++i) {
+      embeddings::ObjectFeatures o;
+      o.object = "cage:obj_" + std::to_string(c * 4 + i);
+      o.object_class = classes[c];
+      o.dense = {static_cast<float>(c), static_cast<float>(i)};
+      set.objects.push_back(o);
+      for (int g = 0; g < 4; ++g) {
+        embeddings::GraspFeatures gf;
+        gf.grasp = o.object + "_grasp_" + std::to_string(g);
+        gf.affordance = g < 2 ? "handle" : "body";
+        gf.dense = {static_cast<float>(g < 2 ? 0 : 5), static_cast<float>(g)};
+        set.grasps.push_back(gf);
+      }
+    }
+  for (const char* task : {"lift", "pour"})
+    for (int o = 0; o < 16; ++o)
+      for (const char* state : {"empty", "filled"}) {
+        embeddings::ContextGroup ctx;
+        ctx.context = std::string("ctx_") + task + "_" + std::to_string(o) + "_" + state;
+        ctx.task = task, ctx.state = state, ctx.object = o;
+        for (int g = 0; g < 4; ++g) {
+          embeddings::Example e;
+          e.context = ctx.context, e.task = task, e.state = state, e.object = o, e.grasp = o * 4 + g;
+          bool handle = g < 2;
+          bool good = std::string(task) == "pour" ? handle : !handle;
+          e.label = good ? 1 : -1;
+          if (o == 0 && std::string(state) == "empty") e.label = good ? 0 : -1;
+          ctx.rows.push_back(set.examples.size());
+          set.examples.push_back(e);
+        }
+        set.contexts.push_back(ctx);
+      }
+  return set;
+}
+
+std::set<std::pair<std::string, int>> Units(const ExampleSet& set, const std::vector<size_t>& rows) {
+  std::set<std::pair<std::string, int>> out;
+  for (size_t r : rows) out.insert({set.examples[r].task, set.examples[r].object});
+  return out;
+}
+
+TEST(Splits, ContextProtocolKeepsTaskObjectInstancesApart) {
+  ExampleSet set = Synthetic();
+  auto splits = MakeSplits(set, Protocol::kContext, {.splits = 10, .seed = 5});
+  ASSERT_TRUE(splits.ok());
+  ASSERT_EQ(splits->size(), 10u);
+  std::set<std::vector<size_t>> distinct;
+  for (const Split& s : *splits) {
+    EXPECT_EQ(s.train_rows.size() + s.test_rows.size(), set.size());
+    auto train = Units(set, s.train_rows), test = Units(set, s.test_rows);
+    for (const auto& u : test) EXPECT_FALSE(train.count(u)) << "leak " << u.first << " " << u.second;
+    EXPECT_EQ(test.size(), 10u);  // round(0.3 * 32)
+    distinct.insert(s.test_contexts);
+  }
+  EXPECT_GT(distinct.size(), 5u);  // different seeds, different splits
+  // Same options, same splits.
+  auto again = MakeSplits(set, Protocol::kContext, {.splits = 10, .seed = 5});
+  for (size_t k = 0; k < splits->size(); ++k) EXPECT_EQ((*splits)[k].test_rows, (*again)[k].test_rows);
+}
+
+TEST(Splits, InstanceProtocolHoldsOutObjectsPerTaskAndClass) {
+  ExampleSet set = Synthetic();
+  auto splits = MakeSplits(set, Protocol::kInstance, {.splits = 3, .seed = 1});
+  ASSERT_TRUE(splits.ok());
+  for (const Split& s : *splits) {
+    auto train = Units(set, s.train_rows), test = Units(set, s.test_rows);
+    for (const auto& u : test) EXPECT_FALSE(train.count(u));
+    // Per (task, class): round(0.3 * 4) = 1 test object.
+    std::map<std::pair<std::string, std::string>, int> per_cell;
+    for (const auto& [task, o] : test) ++per_cell[{task, set.objects[o].object_class}];
+    EXPECT_EQ(per_cell.size(), 8u);
+    for (const auto& [cell, n] : per_cell) EXPECT_EQ(n, 1) << cell.first << " " << cell.second;
+  }
+}
+
+TEST(Splits, ClassProtocolHoldsOutEachClassInTurn) {
+  ExampleSet set = Synthetic();
+  auto splits = MakeSplits(set, Protocol::kClass, {.splits = 10, .seed = 1});
+  ASSERT_TRUE(splits.ok());
+  ASSERT_EQ(splits->size(), 4u);  // fixed by the protocol
+  std::set<std::string> held_out;
+  for (const Split& s : *splits) {
+    std::set<std::string> train_classes, test_classes;
+    for (size_t r : s.train_rows) train_classes.insert(set.object_of(r).object_class);
+    for (size_t r : s.test_rows) test_classes.insert(set.object_of(r).object_class);
+    ASSERT_EQ(test_classes.size(), 1u);
+    EXPECT_FALSE(train_classes.count(*test_classes.begin()));
+    held_out.insert(*test_classes.begin());
+  }
+  EXPECT_EQ(held_out.size(), 4u);
+}
+
+TEST(ScoreSplit, ContextRulesAndAggregation) {
+  ExampleSet set = Synthetic();
+  Split split;
+  // Test: object 0 (both states, pour), an "empty" context without suitable grasps.
+  for (size_t c = 0; c < set.contexts.size(); ++c)
+    if (set.contexts[c].object == 0 && set.contexts[c].task == "pour") {
+      split.test_contexts.push_back(c);
+      for (size_t r : set.contexts[c].rows) split.test_rows.push_back(r);
+    }
+  ASSERT_EQ(split.test_rows.size(), 8u);
+  // Scores: p(suitable) ranks grasps 3, 2, 1, 0 (the suitable/neutral handle grasps last).
+  Eigen::MatrixXd p(8, 3);
+  for (int i = 0; i < 8; ++i) {
+    int g = i % 4;
+    p(i, embeddings::kColSuitable) = 0.1 * g;
+    p(i, embeddings::kColNotSuitable) = 1 - 0.1 * g;
+    p(i, embeddings::kColNeutral) = 0;
+  }
+  SplitScore s = ScoreSplit(set, split, Protocol::kContext, p);
+  // Filled context: suitable grasps 0, 1 ranked 4th and 3rd: AP = (1/3 + 2/4) / 2.
+  const double ap = (1.0 / 3 + 2.0 / 4) / 2;
+  EXPECT_EQ(s.contexts, 1u);
+  EXPECT_NEAR(s.map, ap, 1e-12);                  // the empty context is left out
+  EXPECT_NEAR(s.map_neutral, (ap + ap) / 2, 1e-12);  // neutral grasps 0, 1 are the relevant ones there
+  EXPECT_NEAR(s.hit_at_1, 0.0, 1e-12);
+  // Unsuitable grasps 2, 3 have the highest p(not suitable)? No: grasp 0 has; so AP = ap too.
+  EXPECT_NEAR(s.negative_map, ap, 1e-12);
+}
+
+TEST(Baselines, RandomIsSeededAndUniform) {
+  auto a = RandomBaseline(100, 7), b = RandomBaseline(100, 7), c = RandomBaseline(100, 8);
+  EXPECT_TRUE(a.isApprox(b));
+  EXPECT_FALSE(a.isApprox(c));
+  EXPECT_GE(a.minCoeff(), 0.0);
+  EXPECT_LE(a.maxCoeff(), 1.0);
+}
+
+TEST(Baselines, FrequencyTableLearnsAffordancePerTask) {
+  ExampleSet set = Synthetic();
+  std::vector<size_t> train, test;
+  for (size_t r = 0; r < set.size(); ++r) (set.examples[r].object < 12 ? train : test).push_back(r);
+  auto p = FrequencyTableBaseline(set, train, test);
+  ASSERT_TRUE(p.ok());
+  for (size_t i = 0; i < test.size(); ++i) {
+    const auto& e = set.examples[test[i]];
+    // 22 of 24 training rows per (task, state, affordance) agree (object 0 "empty" is neutral).
+    if (e.label == 1) EXPECT_GT((*p)(i, embeddings::kColSuitable), 0.8);
+    if (e.label == -1) EXPECT_LT((*p)(i, embeddings::kColSuitable), 0.1);
+    EXPECT_NEAR(p->row(i).sum(), 1.0, 1e-12);
+  }
+  // An unseen (task, state, affordance) falls back: no error, valid probabilities.
+  set.grasps[test.size() > 0 ? set.examples[test[0]].grasp : 0].affordance = "lid";
+  auto q = FrequencyTableBaseline(set, train, test);
+  ASSERT_TRUE(q.ok());
+  EXPECT_NEAR(q->row(0).sum(), 1.0, 1e-12);
+  EXPECT_FALSE(FrequencyTableBaseline(set, {}, test).ok());
+}
+
+TEST(Baselines, VisualKnnVotesOverNearestNeighbours) {
+  ExampleSet set = Synthetic();
+  for (auto& o : set.objects) o.dense = {1, 1};  // objects look alike: grasps and task decide
+  std::vector<size_t> train, test;
+  for (size_t r = 0; r < set.size(); ++r) (set.examples[r].object < 12 ? train : test).push_back(r);
+  auto p = VisualKnnBaseline(set, train, test, {.k = 5});
+  ASSERT_TRUE(p.ok());
+  // Grasp features separate handle from body, task one-hot separates pour from lift, so the 5
+  // nearest neighbours of a test row (the same grasp index on other objects, same task and
+  // state) carry its label; object 0's neutral "empty" rows are among them for empty contexts.
+  size_t correct = 0;
+  for (size_t i = 0; i < test.size(); ++i) {
+    const auto& e = set.examples[test[i]];
+    int col = e.label + 1, best = 0;
+    p->row(i).maxCoeff(&best);
+    if (best == col) ++correct;
+    EXPECT_GE((*p)(i, col), 0.8);
+    EXPECT_NEAR(p->row(i).sum(), 1.0, 1e-12);
+  }
+  EXPECT_EQ(correct, test.size());
+  EXPECT_FALSE(VisualKnnBaseline(set, train, test, {.k = 0}).ok());
+}
+
+TEST(Evaluation, RunsBaselinesDeterministicallyAcrossJobCounts) {
+  ExampleSet set = Synthetic();
+  EvalOptions options;
+  options.methods = {"ft", "vf", "ca"};
+  options.split.splits = 3;
+  options.jobs = 1;
+  auto one = RunEvaluation(set, set, options);
+  ASSERT_TRUE(one.ok()) << one.status().ToString();
+  options.jobs = 3;
+  auto three = RunEvaluation(set, set, options);
+  ASSERT_TRUE(three.ok());
+  ASSERT_EQ(one->results.size(), 9u);
+  for (size_t i = 0; i < one->results.size(); ++i) {
+    EXPECT_EQ(one->results[i].map.mean, three->results[i].map.mean);
+    EXPECT_EQ(one->results[i].negative_map.mean, three->results[i].negative_map.mean);
+  }
+  // FT and VF are perfect on this data; CA is not.
+  EXPECT_NEAR(one->Find(Protocol::kContext, "ft")->map.mean, 1.0, 1e-12);
+  EXPECT_LT(one->Find(Protocol::kContext, "ca")->map.mean, 0.95);
+  EXPECT_FALSE(FormatReportTable(*one).empty());
+  EXPECT_NE(ReportToJson(*one).find("\"split_seeds\""), std::string::npos);
+  EXPECT_NE(ReportToSvg(*one).find("<svg"), std::string::npos);
+  options.methods = {"nope"};
+  EXPECT_FALSE(RunEvaluation(set, set, options).ok());
+}
+
+}  // namespace
+}  // namespace cage::datasets
