@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+#include <set>
+#include <tuple>
+
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
 
@@ -56,6 +60,151 @@ TEST(Reasoning, ClassDefaultsAreInferredWhenObjectListsNoParts) {
   ASSERT_TRUE((*parts)[0].material.has_value());
   EXPECT_EQ(*(*parts)[0].material, Node("plastic"));
   EXPECT_FALSE(ObjectParts(*store, Node("nope")).ok());
+}
+
+
+TEST(TripleStore, RandomBatchesMatchAReferenceModel) {
+  // Adds and removals in random batches; every pattern kind checked against a std::set.
+  auto store = TripleStore::InMemory(false);
+  std::set<std::tuple<int, int, int>> model;
+  std::mt19937_64 rng(7);
+  auto node = [](int i) { return Node("n" + std::to_string(i)); };
+  for (int round = 0; round < 40; ++round) {
+    Batch b;
+    std::set<std::tuple<int, int, int>> next = model;
+    for (int k = 0; k < 60; ++k) {
+      int s = static_cast<int>(rng() % 30), p = static_cast<int>(rng() % 4), o = static_cast<int>(rng() % 30);
+      if (rng() % 4 == 0) { b.Remove(node(s), node(100 + p), node(o)); next.erase({s, 100 + p, o}); }
+      else { b.Add(node(s), node(100 + p), node(o)); next.insert({s, 100 + p, o}); }
+    }
+    ASSERT_TRUE(store->Apply(b).ok());
+    model = next;
+    ASSERT_EQ(store->size(), model.size());
+  }
+  auto id = [&](int i) { return store->Lookup(node(i)); };
+  for (int s = 0; s < 30; ++s)
+    for (int p = 100; p < 104; ++p) {
+      size_t expect_sp = 0, expect_s = 0;
+      for (const auto& [a, b, c] : model) { expect_sp += a == s && b == p; expect_s += a == s; }
+      if (!id(s) || !id(p)) continue;
+      EXPECT_EQ(store->Match(id(s), id(p), std::nullopt).size(), expect_sp);
+      EXPECT_EQ(store->Count(id(s), id(p), std::nullopt), expect_sp);
+      EXPECT_EQ(store->Count(id(s), std::nullopt, std::nullopt), expect_s);
+    }
+  for (int o = 0; o < 30; ++o) {
+    if (!id(o)) continue;
+    size_t expect_o = 0, expect_so = 0;
+    for (const auto& [a, b, c] : model) { expect_o += c == o; expect_so += c == o && a == 3; }
+    EXPECT_EQ(store->Match(std::nullopt, std::nullopt, id(o)).size(), expect_o);
+    if (id(3)) EXPECT_EQ(store->Match(id(3), std::nullopt, id(o)).size(), expect_so);
+  }
+  // Full scan in SPO order, every triple present.
+  auto all = store->Match(std::nullopt, std::nullopt, std::nullopt);
+  ASSERT_EQ(all.size(), model.size());
+  for (const auto& t : all) {
+    Statement st = store->Decode(t);
+    EXPECT_TRUE(model.count({std::stoi(st.subject.LocalName().substr(1)), std::stoi(st.predicate.LocalName().substr(1)),
+                             std::stoi(st.object.LocalName().substr(1))}));
+  }
+}
+
+TEST(TripleStore, TermsOfEveryKindAreDistinctAndFound) {
+  auto store = TripleStore::InMemory(false);
+  Batch b;
+  const Term objects[] = {Term::String("1"), Term::Integer(1), Term::Double(1.0), Term::FloatVector({1.0f}), Node("1"),
+                          Term::Double(-0.0), Term::FloatVector({}), Term::String("")};
+  for (const Term& o : objects) b.Add(Node("s"), Node("p"), o);
+  ASSERT_TRUE(store->Apply(b).ok());
+  EXPECT_EQ(store->size(), 8u);
+  for (const Term& o : objects) EXPECT_TRUE(store->Contains(Node("s"), Node("p"), o)) << o.ToNTriples();
+  EXPECT_FALSE(store->Contains(Node("s"), Node("p"), Term::Integer(2)));
+}
+
+TEST(TripleStore, ProvenanceIsKeptPerTripleAndFirstWins) {
+  auto store = TripleStore::InMemory(false);
+  Batch b;
+  b.Add(Node("a"), Node("p"), Node("x"), {Origin::kAsserted, "src:one"});
+  b.Add(Node("a"), Node("p"), Node("y"), {Origin::kInferred, "rule:two"});
+  ASSERT_TRUE(store->Apply(b).ok());
+  Batch again;
+  again.Add(Node("a"), Node("p"), Node("x"), {Origin::kInferred, "src:later"});
+  ApplySummary summary;
+  ASSERT_TRUE(store->Apply(again, &summary).ok());
+  EXPECT_EQ(summary.unchanged, 1u);
+  auto stmts = store->StatementsAbout(Node("a"));
+  ASSERT_EQ(stmts.size(), 2u);
+  for (const auto& st : stmts) {
+    if (st.object == Node("x")) EXPECT_EQ(st.provenance.source, "src:one");
+    else EXPECT_EQ(st.provenance.origin, Origin::kInferred);
+  }
+  EXPECT_EQ(store->StatementsMentioning(Node("y")).size(), 1u);
+  auto counts = store->PredicateCounts();
+  ASSERT_EQ(counts.size(), 1u);
+  EXPECT_EQ(counts[0].second, 2u);
+}
+
+TEST(Reasoning, AssertedPartsWithMaterialsAndEvidence) {
+  auto store = TripleStore::InMemory();
+  Batch b;
+  b.Add(Node("mug_1"), Node("instanceOf"), Node("mug"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1"), Node("material"), Node("ceramic"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1"), Node("hasPart"), Node("mug_1_handle"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1_handle"), Node("affordance"), Node("handle"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1"), Node("hasPart"), Node("mug_1_body"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1_body"), Node("affordance"), Node("contain"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug_1_body"), Node("material"), Node("glass"), {Origin::kAsserted, "test"});
+  b.Add(Node("mug"), Node("typicalPart"), Node("mug_typical_rim"));  // ignored: the mug lists parts
+  b.Add(Node("g"), Node("graspOf"), Node("mug_1"));
+  b.Add(Node("g"), Node("onPart"), Node("mug_1_handle"), {Origin::kInferred, "datasets:geometry"});
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto parts = ObjectParts(*store, Node("mug_1"));
+  ASSERT_TRUE(parts.ok());
+  ASSERT_EQ(parts->size(), 2u);
+  for (const PartFact& p : *parts) {
+    EXPECT_EQ(p.provenance.origin, Origin::kAsserted);
+    EXPECT_EQ(p.provenance.source, "test");
+    ASSERT_TRUE(p.material.has_value());
+    if (p.part == Node("mug_1_handle")) {
+      EXPECT_EQ(p.affordance, Node("handle"));
+      EXPECT_EQ(*p.material, Node("ceramic"));  // inherited from the object
+      EXPECT_EQ(p.evidence.back().provenance.source, "rule:objectMaterial");
+      EXPECT_EQ(p.evidence.back().provenance.origin, Origin::kInferred);
+    } else {
+      EXPECT_EQ(*p.material, Node("glass"));  // its own
+      EXPECT_EQ(p.evidence.size(), 3u);       // hasPart, affordance, material
+    }
+  }
+  auto gp = GraspPart(*store, Node("g"));
+  ASSERT_TRUE(gp.ok());
+  ASSERT_TRUE(gp->has_value());
+  EXPECT_EQ((*gp)->part, Node("mug_1_handle"));
+  EXPECT_EQ((*gp)->provenance.source, "datasets:geometry");
+  EXPECT_EQ((*gp)->material.value(), Node("ceramic"));
+  EXPECT_EQ(ObjectClassOf(*store, Node("mug_1")).value(), Node("mug"));
+  EXPECT_EQ(ObjectClassOf(*store, Node("mug")).status().code(), StatusCode::kNotFound);
+}
+
+TEST(Reasoning, SuperclassDefaultsNearestFirst) {
+  auto store = TripleStore::InMemory();
+  Batch b;
+  b.Add(Node("obj"), Node("instanceOf"), Node("teacup"));
+  b.Add(Node("teacup"), Node("subClassOf"), Node("cup"));
+  b.Add(Node("cup"), Node("subClassOf"), Node("container"));
+  b.Add(Node("container"), Node("typicalPart"), Node("container_body"));
+  b.Add(Node("container_body"), Node("affordance"), Node("contain"));
+  b.Add(Node("cup"), Node("typicalPart"), Node("cup_handle"));
+  b.Add(Node("cup_handle"), Node("affordance"), Node("handle"));
+  ASSERT_TRUE(store->Apply(b).ok());
+  EXPECT_EQ(SuperClassesOf(*store, Node("teacup")), (std::vector<Term>{Node("cup"), Node("container")}));
+  auto parts = ObjectParts(*store, Node("obj"));
+  ASSERT_TRUE(parts.ok());
+  ASSERT_EQ(parts->size(), 1u);  // the nearest class with defaults (cup), not container too
+  EXPECT_EQ((*parts)[0].part, Node("cup_handle"));
+  EXPECT_EQ((*parts)[0].provenance.source, "rule:typicalPart(cage:cup)");
+  EXPECT_FALSE((*parts)[0].material.has_value());
+  // The inferred hasPart link is part of the evidence, marked inferred.
+  EXPECT_EQ((*parts)[0].evidence.front().predicate, Node("hasPart"));
+  EXPECT_EQ((*parts)[0].evidence.front().provenance.origin, Origin::kInferred);
 }
 
 }  // namespace
