@@ -10,6 +10,7 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib
+  librsvg2-bin
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
