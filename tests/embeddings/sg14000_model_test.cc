@@ -9,6 +9,7 @@
 #include <numeric>
 #include <random>
 #include <set>
+#include <ctime>
 
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
@@ -79,15 +80,17 @@ TEST(Sg14000Model, TrainingConvergesAndIsDeterministic) {
   ModelOptions o;
   TrainSummary summary;
   const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
   auto model = WideDeepModel::Train(*set, train, o, &summary);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   EXPECT_LT(summary.epoch_loss.back(), 0.7 * summary.epoch_loss.front());
   auto p = (*model)->Predict(*set, test);
   ASSERT_TRUE(p.ok());
   const double map = SuitableMap(*set, test, *p);
-  std::printf("SG14000-R context-aware split: %zu train rows, %d epochs in %.3f s; loss %.4f -> %.4f; MAP(suitable) %.4f\n",
-              train.size(), o.epochs, secs, summary.epoch_loss.front(), summary.epoch_loss.back(), map);
+  std::printf("SG14000-R context-aware split: %zu train rows, %d epochs in %.3f s (%.3f s CPU); loss %.4f -> %.4f; MAP(suitable) %.4f\n",
+              train.size(), o.epochs, secs, cpu, summary.epoch_loss.front(), summary.epoch_loss.back(), map);
   EXPECT_GT(map, 0.5);
   // Same seed, bitwise-identical scores.
   auto again = WideDeepModel::Train(*set, train, o);
