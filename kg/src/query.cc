@@ -75,6 +75,7 @@ class Parser {
 
  private:
   bool AtEnd() const { return pos_ >= text_.size(); }
+  static const char* Article(const char* role) { return role[0] == 'o' ? "an " : "a "; }
   void SkipSpace() {
     while (!AtEnd()) {
       if (std::isspace(static_cast<unsigned char>(text_[pos_]))) ++pos_;
@@ -103,7 +104,7 @@ class Parser {
 
   StatusOr<QueryTerm> ParseTerm(const char* role) {
     QueryTerm t;
-    if (AtEnd()) return Error(pos_, std::string("expected a ") + role + ", got the end of the query");
+    if (AtEnd()) return Error(pos_, std::string("expected ") + Article(role) + role + ", got the end of the query");
     const size_t start = pos_;
     if (std::string_view(role) == "predicate") last_term_start_p_ = start;
     const char c = text_[pos_];
@@ -183,7 +184,7 @@ class Parser {
       pos_ = local_end;
       return t;
     }
-    return Error(start, std::string("expected a ") + role + " term, got '" + Snippet() + "'");
+    return Error(start, std::string("expected ") + Article(role) + role + " term, got '" + Snippet() + "'");
   }
 
   std::string_view text_;

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <random>
 #include <thread>
@@ -127,6 +128,8 @@ constexpr int kTriplesPerBatch = 40;
     for (int j = 0; j < kTriplesPerBatch; ++j)
       b.Add(Node("b" + std::to_string(batch) + "_" + std::to_string(j)), Node("name"),
             Term::String("batch " + std::to_string(batch)), {Origin::kAsserted, "crash-test"});
+    const int begin = -(batch + 1);  // "about to apply batch"
+    if (write(fd, &begin, sizeof begin) != sizeof begin) _exit(5);
     if (!(*store)->Apply(b).ok()) _exit(4);
     if (write(fd, &batch, sizeof batch) != sizeof batch) _exit(5);
   }
@@ -135,9 +138,9 @@ constexpr int kTriplesPerBatch = 40;
 TEST(Persistence, BatchesAreAtomicAcrossKill9) {
   const std::string path = TempPath("crash.db");
   std::mt19937_64 rng(20260214);
-  std::uniform_int_distribution<int> delay_ms(2, 60);
+  std::uniform_int_distribution<int> delay_ms(0, 40);
   std::set<int> reported;
-  int next = 0, rounds_with_progress = 0;
+  int next = 0, rounds_with_progress = 0, killed_mid_batch = 0;
   for (int round = 0; round < 30; ++round) {
     int fds[2];
     ASSERT_EQ(pipe(fds), 0);
@@ -148,13 +151,23 @@ TEST(Persistence, BatchesAreAtomicAcrossKill9) {
       WriterChild(path, next, fds[1]);
     }
     close(fds[1]);
+    // Wait for the child's first commit of this round (so every round makes progress whatever
+    // the machine's load), then let it run a random while and kill it, most likely mid-batch.
+    int batch = -1;
+    while (batch < 0)
+      ASSERT_EQ(read(fds[0], &batch, sizeof batch), static_cast<ssize_t>(sizeof batch)) << "writer died before committing";
+    reported.insert(batch);
     std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms(rng)));
     kill(pid, SIGKILL);
     int wstatus = 0;
     waitpid(pid, &wstatus, 0);
     ASSERT_TRUE(WIFSIGNALED(wstatus)) << "writer exited by itself with " << WEXITSTATUS(wstatus);
-    int batch;
-    while (read(fds[0], &batch, sizeof batch) == sizeof batch) reported.insert(batch);
+    bool in_flight = false;  // the last message was "about to apply": killed inside Apply
+    while (read(fds[0], &batch, sizeof batch) == sizeof batch) {
+      in_flight = batch < 0;
+      if (batch >= 0) reported.insert(batch);
+    }
+    if (in_flight) ++killed_mid_batch;
     close(fds[0]);
 
     auto store = TripleStore::Open({.path = path, .read_only = true});
@@ -174,8 +187,10 @@ TEST(Persistence, BatchesAreAtomicAcrossKill9) {
     if (present > next) ++rounds_with_progress;
     next = present;
   }
-  EXPECT_GT(next, 0) << "no batch was ever committed";
-  EXPECT_GT(rounds_with_progress, 10);
+  EXPECT_EQ(rounds_with_progress, 30);
+  std::cout << "[ info ] " << next << " batches committed over 30 rounds; " << killed_mid_batch
+            << " kills landed inside Apply\n";
+  EXPECT_GT(killed_mid_batch, 0) << "no kill hit a batch in flight";
 }
 
 }  // namespace

@@ -48,10 +48,10 @@ TEST(QueryParser, ErrorsNameTheColumn) {
   struct Case { const char* text; const char* expected; };
   const Case cases[] = {
       {"", "column 1: empty query"},
-      {"?o cage:hasPart", "column 16: expected a object, got the end of the query"},
+      {"?o cage:hasPart", "column 16: expected an object, got the end of the query"},
       {"?o cage:hasPart ?p ?q", "column 20: expected '.' or LIMIT"},
       {"?o foo:bar ?p", "column 4: unknown prefix 'foo:'"},
-      {"?o cage:hasPart . ?p", "column 17: expected a object term, got '.'"},
+      {"?o cage:hasPart . ?p", "column 17: expected an object term, got '.'"},
       {"?o cage:hasPart <oops", "column 17: unterminated IRI"},
       {"?o cage:name \"open", "column 14: unterminated string"},
       {"?o cage:hasPart ?p LIMIT x", "column 26: LIMIT needs a positive integer"},

@@ -1,0 +1,167 @@
+// `cage graph` as a user runs it: build/bin/cage as a subprocess; error cases print a message a
+// user can act on and exit with the documented code.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Run {
+  int code = -1;
+  std::string out;  // stdout + stderr
+};
+
+Run Cage(const std::string& args) {
+  const std::string cmd = std::string(CAGE_BINARY_DIR) + "/bin/cage " + args + " 2>&1";
+  Run r;
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) return r;
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, pipe)) r.out.append(buf, n);
+  int status = pclose(pipe);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+class CageGraph : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fs::exists(std::string(CAGE_BINARY_DIR) + "/bin/cage")) GTEST_SKIP() << "build/bin/cage not built";
+    dir_ = fs::temp_directory_path() / ("cage_cli_graph_" + std::to_string(getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    store_ = (dir_ / "s.db").string();
+    std::ofstream(dir_ / "kb.ttl") << "@prefix cage: <https://w3id.org/cage/ns#> .\n"
+                                      "cage:mug a cage:ObjectClass .\n"
+                                      "cage:pour a cage:Task .\n"
+                                      "cage:mug_1 cage:instanceOf cage:mug ; cage:material cage:ceramic ;\n"
+                                      "  cage:hasPart cage:mug_1_handle, cage:mug_1_body .\n"
+                                      "cage:mug_1_handle cage:affordance cage:handle .\n"
+                                      "cage:mug_1_body cage:affordance cage:contain .\n"
+                                      "cage:g0 cage:graspOf cage:mug_1 ; cage:graspIndex 0 ; cage:onPart cage:mug_1_handle .\n"
+                                      "cage:g1 cage:graspOf cage:mug_1 ; cage:graspIndex 1 ; cage:onPart cage:mug_1_body .\n"
+                                      "cage:ctx cage:task cage:pour ; cage:object cage:mug_1 .\n"
+                                      "cage:l0 cage:context cage:ctx ; cage:grasp cage:g0 ; cage:label 1 .\n"
+                                      "cage:l1 cage:context cage:ctx ; cage:grasp cage:g1 ; cage:label -1 .\n";
+    Run r = Cage("graph import --store " + store_ + " --rdf " + (dir_ / "kb.ttl").string());
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  void TearDown() override {
+    std::error_code ec;
+    if (!dir_.empty()) fs::remove_all(dir_, ec);
+  }
+  fs::path dir_;
+  std::string store_;
+};
+
+TEST_F(CageGraph, HappyPathImportStatsQueryShowExportDraw) {
+  Run stats = Cage("graph stats --store " + store_ + " --json");
+  ASSERT_EQ(stats.code, 0) << stats.out;
+  EXPECT_NE(stats.out.find("\"triples\": 22"), std::string::npos) << stats.out;
+  EXPECT_NE(stats.out.find("\"cage:Label\": 2"), std::string::npos) << stats.out;
+
+  Run q = Cage("graph query --store " + store_ + " '?o cage:hasPart ?p . ?p cage:affordance cage:handle'");
+  ASSERT_EQ(q.code, 0) << q.out;
+  EXPECT_NE(q.out.find("cage:mug_1_handle"), std::string::npos) << q.out;
+  EXPECT_NE(q.out.find("1 row"), std::string::npos) << q.out;
+  Run qj = Cage("graph query --store " + store_ + " --json '?l cage:label ?v LIMIT 1'");
+  ASSERT_EQ(qj.code, 0) << qj.out;
+  EXPECT_NE(qj.out.find("\"truncated\": true"), std::string::npos) << qj.out;
+
+  Run show = Cage("graph show mug_1 --store " + store_ + " --depth 1");
+  ASSERT_EQ(show.code, 0) << show.out;
+  EXPECT_NE(show.out.find("cage:hasPart"), std::string::npos);
+  EXPECT_NE(show.out.find("rdf:kb.ttl"), std::string::npos) << "provenance missing:\n" << show.out;
+
+  const std::string nt = (dir_ / "out.nt").string();
+  Run ex = Cage("graph export --store " + store_ + " --format nt --out " + nt);
+  ASSERT_EQ(ex.code, 0) << ex.out;
+  std::ifstream in(nt);
+  int lines = 0;
+  for (std::string line; std::getline(in, line);) lines += !line.empty();
+  EXPECT_EQ(lines, 22);
+
+  const std::string dot = (dir_ / "ctx.dot").string();
+  Run draw = Cage("graph draw cage:ctx --store " + store_ + " --out " + dot);
+  ASSERT_EQ(draw.code, 0) << draw.out;
+  std::ifstream dot_in(dot);
+  std::string dot_text((std::istreambuf_iterator<char>(dot_in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(dot_text.find("#68d391"), std::string::npos) << "no suitable (green) grasp";
+  EXPECT_NE(dot_text.find("#fc8181"), std::string::npos) << "no unsuitable (red) grasp";
+  if (fs::exists("/usr/bin/dot")) {
+    const std::string svg = (dir_ / "mug.svg").string();
+    Run pic = Cage("graph draw '<https://w3id.org/cage/ns#mug_1>' --store " + store_ + " --out " + svg + " --grasps");
+    ASSERT_EQ(pic.code, 0) << pic.out;
+    EXPECT_GT(fs::file_size(svg), 1000u);
+  }
+}
+
+TEST_F(CageGraph, ErrorsAreActionable) {
+  struct Case { std::string args; int code; std::string expected; };
+  const std::string s = " --store " + store_;
+  const Case cases[] = {
+      {"graph stats --store " + (dir_ / "missing.db").string(), 1, "does not exist (create one with `cage graph import"},
+      {"graph query" + s + " '?o cage:hasPart . ?p'", 2, "column 17: expected an object term, got '.'"},
+      {"graph query" + s + " '?o foo:bar ?p'", 2, "column 4: unknown prefix 'foo:'"},
+      {"graph query '?o cage:hasPart ?p'", 2, "--store FILE is required"},
+      {"graph show mug_2" + s, 1, "unknown node cage:mug_2"},
+      {"graph show mug_l" + s, 1, "did you mean cage:mug_1?"},
+      {"graph show mug_1 --depth -1" + s, 2, "--depth must be >= 0"},
+      {"graph import" + s, 2, "nothing to import"},
+      {"graph import" + s + " --rdf x.rdf", 2, "use a .nt (N-Triples) or .ttl (Turtle)"},
+      {"graph import" + s + " --rdf " + (dir_ / "nope.ttl").string(), 1, "does not exist"},
+      {"graph import" + s + " --sg14000 " + (dir_ / "nodir").string(), 1, "SG14000 folder"},
+      {"graph export" + s + " --format xml", 2, "unknown --format 'xml' (use nt, ttl or dot)"},
+      {"graph draw mug_1" + s + " --out x.jpg", 2, "--out must end in .svg, .png or .dot"},
+      {"graph draw nothing_like_it_at_all" + s + " --out x.svg", 1, "unknown node"},
+      {"graph frobnicate", 2, ""},
+      {"graph stats", 2, "--store is required"},
+  };
+  for (const Case& c : cases) {
+    Run r = Cage(c.args);
+    EXPECT_EQ(r.code, c.code) << c.args << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.expected), std::string::npos) << c.args << "\n" << r.out;
+  }
+}
+
+TEST_F(CageGraph, BadImportNamesFileAndLineAndChangesNothing) {
+  const std::string bad = (dir_ / "bad.ttl").string();
+  std::ofstream(bad) << "@prefix cage: <https://w3id.org/cage/ns#> .\n"
+                        "cage:new_1 cage:name \"fine\" .\n"
+                        "cage:mug_1 cage:affordance cage:handle .\n";
+  Run r = Cage("graph import --store " + store_ + " --rdf " + bad);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("bad.ttl:3: cage:mug_1 would be a cage:Part"), std::string::npos) << r.out;
+  Run q = Cage("graph query --store " + store_ + " 'cage:new_1 ?p ?o'");
+  ASSERT_EQ(q.code, 0) << q.out;
+  EXPECT_NE(q.out.find("0 rows"), std::string::npos) << q.out;
+}
+
+TEST_F(CageGraph, CorruptStoreIsDataLoss) {
+  const std::string junk = (dir_ / "junk.db").string();
+  std::ofstream(junk) << std::string(8192, 'x');
+  Run r = Cage("graph stats --store " + junk);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("data_loss"), std::string::npos) << r.out;
+}
+
+TEST_F(CageGraph, EverySubcommandHasHelp) {
+  for (const char* sub : {"import", "stats", "query", "show", "export", "draw"}) {
+    Run r = Cage(std::string("graph ") + sub + " --help");
+    EXPECT_EQ(r.code, 0) << sub;
+    EXPECT_NE(r.out.find("--store"), std::string::npos) << sub << "\n" << r.out;
+  }
+  Run g = Cage("graph --help");
+  for (const char* sub : {"import", "stats", "query", "show", "export", "draw"}) EXPECT_NE(g.out.find(sub), std::string::npos);
+  Run b = Cage("bench graph --help");
+  EXPECT_EQ(b.code, 0);
+  EXPECT_NE(b.out.find("--triples"), std::string::npos);
+}
+
+}  // namespace
