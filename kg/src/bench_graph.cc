@@ -254,7 +254,9 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     for (size_t i = 0; i < options.lookups; ++i) {
       const EncodedTriple& t = sample[rng() % sample.size()];
       if (pat.o && store.term(t.o).is_literal() && !pat.p) { --i; continue; }  // ??o on IRIs only
-      if (pat.o && pat.p && store.Count(std::nullopt, t.p, t.o) > 1000) { --i; continue; }  // skip hub values
+      // Hub objects (a class, a material: ~10^4 subjects each) would turn the lookup benchmark
+      // into a scan benchmark; both stores skip the same ones.
+      if (pat.o && store.Count(std::nullopt, std::nullopt, t.o) > 1000) { --i; continue; }
       std::array<std::optional<TermId>, 3> q{};
       std::array<SordNode*, 3> sq{nullptr, nullptr, nullptr};
       if (pat.s) { q[0] = t.s; sq[0] = ToSord(world, store.term(t.s)); }

@@ -582,11 +582,6 @@ struct TripleKey {
   uint32_t s, p, o;
   friend bool operator==(const TripleKey&, const TripleKey&) = default;
 };
-struct TripleKeyHash {
-  size_t operator()(const TripleKey& k) const {
-    return Mix((uint64_t{k.s} << 32 | k.p) ^ Mix(k.o + 0x9e3779b97f4a7c15ULL));
-  }
-};
 
 struct Delta {
   bool added = false;  // else removed
@@ -625,33 +620,43 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
   }
   auto in_store = [&](const TripleKey& k) { return k.s < base && k.p < base && k.o < base && m.FindSpo(k.s, k.p, k.o); };
 
-  // 2. Net effect, in op order.
+  // 2. Net effect: group the ops by triple with one sort (no hashing), replay each group in
+  //    op order, keep the triples whose presence changes. `net` is in SPO order; `delta_order`
+  //    lists it in the order of the ops that caused each change (for messages).
   ApplySummary local;
-  std::unordered_map<TripleKey, Delta, TripleKeyHash> delta;
-  std::vector<TripleKey> delta_order;
-  for (size_t i = 0; i < ops.size(); ++i) {
-    const TripleKey& k = enc[i];
-    auto it = delta.find(k);
-    if (ops[i].kind == Batch::Op::Kind::kAdd) {
-      if (it != delta.end()) {
-        if (!it->second.added) delta.erase(it);  // removed then re-added: net unchanged
-        ++local.unchanged;
-      } else if (in_store(k)) {
-        ++local.unchanged;
-      } else {
-        delta.emplace(k, Delta{true, i});
-        delta_order.push_back(k);
-      }
-    } else {
-      if (k.s == UINT32_MAX) continue;
-      if (it != delta.end()) {
-        if (it->second.added) delta.erase(it);
-      } else if (in_store(k)) {
-        delta.emplace(k, Delta{false, i});
-        delta_order.push_back(k);
+  struct OpRef { TripleKey k; uint32_t op; };
+  std::vector<OpRef> refs;
+  refs.reserve(ops.size());
+  for (size_t i = 0; i < ops.size(); ++i)
+    if (enc[i].s != UINT32_MAX) refs.push_back({enc[i], static_cast<uint32_t>(i)});
+  std::sort(refs.begin(), refs.end(), [](const OpRef& a, const OpRef& b) {
+    if (a.k.s != b.k.s) return a.k.s < b.k.s;
+    if (a.k.p != b.k.p) return a.k.p < b.k.p;
+    if (a.k.o != b.k.o) return a.k.o < b.k.o;
+    return a.op < b.op;
+  });
+  std::vector<std::pair<TripleKey, Delta>> net;
+  for (size_t g = 0; g < refs.size();) {
+    const TripleKey k = refs[g].k;
+    const bool stored = in_store(k);
+    bool present = stored;
+    size_t cause = 0;
+    for (; g < refs.size() && refs[g].k == k; ++g) {
+      const size_t i = refs[g].op;
+      if (ops[i].kind == Batch::Op::Kind::kAdd) {
+        if (present || stored) ++local.unchanged;  // already there (or removed and re-added)
+        if (!present) { present = true; cause = i; }
+      } else if (present) {
+        present = false;
+        cause = i;
       }
     }
+    if (present != stored) net.push_back({k, Delta{present, cause}});
   }
+  refs = {};
+  std::vector<uint32_t> delta_order(net.size());
+  for (uint32_t i = 0; i < net.size(); ++i) delta_order[i] = i;
+  std::sort(delta_order.begin(), delta_order.end(), [&](uint32_t a, uint32_t b) { return net[a].second.op < net[b].second.op; });
 
   // 3. Validation.
   if (validate) {
@@ -751,12 +756,14 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       mask = next;
       return Status::Ok();
     };
-    for (const TripleKey& k : delta_order) {
-      auto d = delta.find(k);
-      if (d == delta.end()) continue;
-      size_t i = d->second.op;
+    node_mask.reserve(net.size());
+    first_op.reserve(net.size());
+    for (uint32_t ni : delta_order) {
+      const TripleKey& k = net[ni].first;
+      const Delta& d = net[ni].second;
+      size_t i = d.op;
       first_op.emplace(k.s, i);
-      if (!d->second.added) continue;
+      if (!d.added) continue;
       first_op.emplace(k.o, i);
       const auto pm = pred_masks(k.p);
       if (pm.domain) CAGE_RETURN_IF_ERROR(add_class(i, k.s, pm.domain, 0, k.p));
@@ -766,21 +773,23 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
     }
 
     // Cardinalities over the final state.
-    struct PairHash {
-      size_t operator()(const std::pair<TermId, TermId>& k) const { return Mix(uint64_t{k.first} << 32 | k.second); }
-    };
-    std::unordered_map<std::pair<TermId, TermId>, long, PairHash> change;  // (s, p) -> +added -removed
-    for (const TripleKey& k : delta_order) {
-      auto d = delta.find(k);
-      if (d != delta.end()) change[{k.s, k.p}] += d->second.added ? 1 : -1;
+    // `net` is SPO-sorted, so each (s, p) is one run: its change is +added -removed.
+    struct SpChange { TermId s, p; long n; };
+    std::vector<SpChange> change;
+    for (const auto& [k, d] : net) {
+      if (change.empty() || change.back().s != k.s || change.back().p != k.p) change.push_back({k.s, k.p, 0});
+      change.back().n += d.added ? 1 : -1;
     }
     auto final_count = [&](TermId s, TermId p) -> long {
       long n = (s < base && p < base) ? static_cast<long>(m.Count(s, p, std::nullopt)) : 0;
-      auto it = change.find({s, p});
-      return n + (it == change.end() ? 0 : it->second);
+      auto it = std::lower_bound(change.begin(), change.end(), std::make_pair(s, p), [](const SpChange& c, const auto& key) {
+        return c.s < key.first || (c.s == key.first && c.p < key.second);
+      });
+      return n + ((it != change.end() && it->s == s && it->p == p) ? it->n : 0);
     };
-    for (const auto& [sp, delta_n] : change) {
-      if (delta_n <= 0) continue;
+    for (const SpChange& c : change) {
+      const std::pair<TermId, TermId> sp{c.s, c.p};
+      if (c.n <= 0) continue;
       const Term& p = term_of(sp.second);
       const auto* rule = rule_of(sp.second);
       if (!rule || !rule->max_cardinality) continue;
@@ -792,11 +801,10 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
           for (auto [lo, hi] = PrefixRange(m.spo, sp.first, sp.second); lo != hi && values.size() < 4; ++lo)
             values.push_back(Compact(m.terms[lo->c]));
         size_t culprit = 0;
-        for (const TripleKey& k : delta_order) {
-          auto d = delta.find(k);
-          if (d == delta.end() || !d->second.added || k.s != sp.first || k.p != sp.second) continue;
+        for (const auto& [k, d] : net) {
+          if (!d.added || k.s != sp.first || k.p != sp.second) continue;
           if (values.size() < 4) values.push_back(Compact(term_of(k.o)));
-          culprit = std::max(culprit, d->second.op);
+          culprit = std::max(culprit, d.op);
         }
         std::string list;
         for (const auto& v : values) list += (list.empty() ? "" : ", ") + v;
@@ -839,16 +847,19 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
   std::map<std::pair<uint8_t, std::string>, uint32_t> new_prov_ids;
   std::vector<Row4> added;
   std::vector<Row3> removed;
-  for (const TripleKey& k : delta_order) {
-    auto d = delta.find(k);
-    if (d == delta.end()) continue;
-    if (!d->second.added) {
+  added.reserve(net.size());
+  const Provenance* last_provenance = nullptr;  // batches usually share one provenance
+  uint32_t last_prov = 0;
+  for (const auto& [k, d] : net) {  // SPO order: `added` and `removed` come out sorted
+    if (!d.added) {
       removed.push_back({k.s, k.p, k.o});
       continue;
     }
-    const Provenance& p = ops[d->second.op].provenance;
+    const Provenance& p = ops[d.op].provenance;
     uint32_t prov;
-    if (auto id = m.FindProvenance(p)) {
+    if (last_provenance && last_provenance->origin == p.origin && last_provenance->source == p.source) {
+      prov = last_prov;
+    } else if (auto id = m.FindProvenance(p)) {
       prov = *id;
     } else {
       auto key = std::make_pair(static_cast<uint8_t>(p.origin), p.source);
@@ -859,6 +870,8 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
       }
       prov = it->second;
     }
+    last_provenance = &p;
+    last_prov = prov;
     added.push_back({k.s, k.p, k.o, prov});
   }
   // Only terms used by a surviving addition are kept (ids stay dense: renumber the fresh ones).

@@ -9,7 +9,8 @@
 //   load     ours: TripleStore::Open of that SQLite file (read-only, into memory);
 //            Sord: its own persistent form, the N-Triples export, read by serd into a model
 //   lookups  random patterns with one bound position (s??, ??o) and two (sp?, ?po), every
-//            match visited; node ids/handles are resolved before timing for both
+//            match visited; node ids/handles are resolved before timing for both; hub
+//            objects (more than 1000 subjects, e.g. a class or a material) are skipped
 // Memory: mallinfo2() heap in use after loading minus before (dictionary + indexes), per triple.
 // Sord gets the indexes it needs to answer the same patterns without a scan (SPO, POS, OSP).
 #pragma once
@@ -25,7 +26,7 @@ namespace cage::kg {
 struct GraphBenchOptions {
   size_t triples = 1'000'000;  // target store size
   size_t batch_size = 100'000; // triples per Apply
-  size_t lookups = 200'000;    // random lookups per pattern kind
+  size_t lookups = 100'000;    // random lookups per pattern kind
   uint64_t seed = 1;
   std::string work_dir;        // where the SQLite / N-Triples files go ("" = a temp dir)
 };
