@@ -125,7 +125,7 @@ class TripleStore {
 
   // ---- Dictionary ----------------------------------------------------------------------
   std::optional<TermId> Lookup(const Term& term) const;
-  // @pre id was returned by this store.
+  // @pre id was returned by this store. The reference stays valid until the next Apply.
   const Term& term(TermId id) const;
   size_t term_count() const;
 
