@@ -170,11 +170,19 @@ def main():
         gd = std([grasp_dense[int(e["grasp"])] for e in rows], g_mean, g_inv)
         return cat, labels, pa, pm, mask, od, gd
 
+    # Cross lookup tables (vocabulary id pair -> cross slot; 0 = unseen pair or OOV), vectorised.
+    cross_tables = []
+    for k, (i, j) in enumerate(CROSSES):
+        t = torch.zeros(len(vocabs[i]), len(vocabs[j]), dtype=torch.long)
+        for (x, y), slot in cross_vocab[k].items():
+            if x and y:
+                t[x, y] = slot
+        cross_tables.append(t)
+
     def wide_ids(cat):
         cols = [cat[:, f] + offsets[k] for k, f in enumerate(WIDE_FIELDS)]
         for k, (i, j) in enumerate(CROSSES):
-            ids = [cross_vocab[k].get((int(x), int(y)), 0) if x and y else 0 for x, y in zip(cat[:, i], cat[:, j])]
-            cols.append(torch.tensor(ids, dtype=torch.long) + offsets[len(WIDE_FIELDS) + k])
+            cols.append(cross_tables[k][cat[:, i], cat[:, j]] + offsets[len(WIDE_FIELDS) + k])
         return torch.stack(cols, 1)
 
     tr = tensors(train)
@@ -188,6 +196,7 @@ def main():
     print(f"train rows {n}, test rows {len(test)}, parameters {sum(p.numel() for p in model.parameters())}")
 
     start = time.perf_counter()
+    cpu_start = time.process_time()
     model.train()
     first = last = None
     for epoch in range(a.epochs):
@@ -212,8 +221,10 @@ def main():
             first = total / n
         last = total / n
     train_seconds = time.perf_counter() - start
+    train_cpu = time.process_time() - cpu_start
     print(f"loss {first:.4f} -> {last:.4f}")
     print(f"RESULT train_seconds {train_seconds:.6f}")
+    print(f"RESULT train_cpu_seconds {train_cpu:.6f}")
 
     # Test MAP(suitable) over contexts with a suitable grasp.
     model.eval()

@@ -587,12 +587,18 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
       const float beta1 = static_cast<float>(options.beta1), beta2 = static_cast<float>(options.beta2);
       const float eps = static_cast<float>(options.epsilon), wd = static_cast<float>(options.weight_decay);
       for (size_t i = 0; i < net.params.size(); ++i) {
-        if (net.params[i].size() == 0) continue;
-        auto g = grads[i].array();
-        if (wd > 0 && !internal::IsBias(static_cast<int>(i))) g += wd * net.params[i].array();
-        m[i].array() = beta1 * m[i].array() + (1 - beta1) * g;
-        v[i].array() = beta2 * v[i].array() + (1 - beta2) * g.square();
-        net.params[i].array() -= lr * m[i].array() / (v[i].array().sqrt() * c2 + eps);
+        const Eigen::Index len = net.params[i].size();
+        if (len == 0) continue;
+        if (wd > 0 && !internal::IsBias(static_cast<int>(i))) grads[i] += wd * net.params[i];
+        float* __restrict w = net.params[i].data();
+        const float* __restrict g = grads[i].data();
+        float* __restrict mi = m[i].data();
+        float* __restrict vi = v[i].data();
+        for (Eigen::Index k = 0; k < len; ++k) {  // one fused, vectorised pass
+          mi[k] = beta1 * mi[k] + (1 - beta1) * g[k];
+          vi[k] = beta2 * vi[k] + (1 - beta2) * g[k] * g[k];
+          w[k] -= lr * mi[k] / (std::sqrt(vi[k]) * c2 + eps);
+        }
       }
     }
     epoch_loss /= std::max<size_t>(1, N);

@@ -132,17 +132,28 @@ void PoolBackward(const Mat<T>& dpooled, const std::vector<int>& offsets, bool m
 // Sparse linear (wide) layer: logits(i) = b + sum_k W.row(ids(i, k)).
 template <typename T>
 void WideForward(const Mat<T>& W, const Mat<T>& b, const IntMat& ids, Mat<T>* logits) {
-  logits->resize(ids.rows(), W.cols());
-  for (Eigen::Index i = 0; i < ids.rows(); ++i) {
-    logits->row(i) = b.row(0);
-    for (Eigen::Index k = 0; k < ids.cols(); ++k) logits->row(i) += W.row(ids(i, k));
+  const Eigen::Index n = ids.rows(), K = ids.cols(), C = W.cols();
+  logits->resize(n, C);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    T* out = logits->data() + i * C;  // row-major rows
+    for (Eigen::Index c = 0; c < C; ++c) out[c] = b(0, c);
+    for (Eigen::Index k = 0; k < K; ++k) {
+      const T* w = W.data() + ids(i, k) * C;
+      for (Eigen::Index c = 0; c < C; ++c) out[c] += w[c];
+    }
   }
 }
 template <typename T>
 void WideBackward(const Mat<T>& dlogits, const IntMat& ids, Mat<T>* dW, Mat<T>* db) {
   db->row(0) += dlogits.colwise().sum();
-  for (Eigen::Index i = 0; i < ids.rows(); ++i)
-    for (Eigen::Index k = 0; k < ids.cols(); ++k) dW->row(ids(i, k)) += dlogits.row(i);
+  const Eigen::Index n = ids.rows(), K = ids.cols(), C = dW->cols();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const T* d = dlogits.data() + i * C;
+    for (Eigen::Index k = 0; k < K; ++k) {
+      T* w = dW->data() + ids(i, k) * C;
+      for (Eigen::Index c = 0; c < C; ++c) w[c] += d[c];
+    }
+  }
 }
 
 // Row-wise softmax (numerically stable).

@@ -208,6 +208,7 @@ struct BenchArgs {
   std::string dump;
   std::string torch_script;
   bool torch = false;
+  int torch_epochs = 0;  // 0 = the model's epochs
   ModelArgs model;
 };
 
@@ -365,7 +366,8 @@ int RunBench(const BenchArgs& a) {
       }
       std::ostringstream cmd;
       // Debian's python3-torch lives in the system interpreter (a pyenv shim may shadow it).
-      cmd << (fs::exists("/usr/bin/python3") ? "/usr/bin/python3 " : "python3 ") << script << " --data " << dir << " --epochs " << options->epochs << " --batch-size "
+      const int torch_epochs = a.torch_epochs > 0 ? a.torch_epochs : options->epochs;
+      cmd << (fs::exists("/usr/bin/python3") ? "/usr/bin/python3 " : "python3 ") << script << " --data " << dir << " --epochs " << torch_epochs << " --batch-size "
           << options->batch_size << " --lr " << options->learning_rate << " --embedding-dim " << options->embedding_dim
           << " --part-dim " << options->part_dim << " --dropout " << options->dropout << " --hidden";
       for (int h : options->hidden) cmd << ' ' << h;
@@ -387,8 +389,12 @@ int RunBench(const BenchArgs& a) {
         std::printf("PyTorch reference failed (exit %d): no comparison (is python3-torch installed?)\n", rc);
       } else {
         std::printf("\nvs PyTorch CPU (1 thread), same model, data, batch size and epochs:\n");
-        std::printf("  training: torch %.3f s, CAGE %.3f s -> %.1fx faster\n", torch["train_seconds"], train_s,
-                    torch["train_seconds"] / train_s);
+        const double scale = double(options->epochs) / torch_epochs;
+        std::printf("  training, %d epochs: torch %.3f s%s, CAGE %.3f s -> %.1fx faster (CAGE CPU time %.3f s -> %.1fx)\n",
+                    options->epochs, torch["train_seconds"] * scale,
+                    scale != 1.0 ? (" (extrapolated from " + std::to_string(torch_epochs) + " epochs)").c_str() : "",
+                    train_s, torch["train_seconds"] * scale / train_s, train_cpu,
+                    torch.count("train_cpu_seconds") ? torch["train_cpu_seconds"] * scale / train_cpu : 0.0);
         for (size_t n : {size_t{20}, size_t{50}, size_t{500}}) {
           const std::string k = "score_" + std::to_string(n) + "_seconds";
           if (!torch.count(k)) continue;
@@ -427,6 +433,9 @@ void RegisterTrainCommands(CommandGroups& groups) {
     cmd->add_option("--dump", args->dump, "Write the walked examples as CSV to this folder (for the PyTorch reference)");
     cmd->add_flag("--torch", args->torch, "Also run embeddings/bench/torch_reference.py (needs python3-torch) and print ratios");
     cmd->add_option("--torch-script", args->torch_script, "Path of torch_reference.py");
+    cmd->add_option("--torch-epochs", args->torch_epochs,
+                    "Epochs for the PyTorch run (0 = same as CAGE; fewer: its time is scaled per epoch)")
+        ->capture_default_str();
     AddModelOptions(cmd, &args->model);
     cmd->callback([args] { ExitWith(RunBench(*args)); });
   }
