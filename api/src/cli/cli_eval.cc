@@ -17,6 +17,10 @@
 namespace cage::cli {
 namespace {
 
+constexpr int kEvalEpochs = 30;
+constexpr int kEvalBatchSize = 128;
+constexpr double kEvalLearningRate = 0.01;
+
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0;
@@ -59,6 +63,12 @@ int RunEval(const EvalArgs& args) {
   options.split.seed = args.seed;
   options.jobs = args.jobs;
   options.vf.standardize_one_hot = args.vf_standardize_one_hot;
+  // Evaluation preset: 24 splits x 7 Wide&Deep variants must train in well under a minute on
+  // two cores, so fewer epochs with a larger step and batch than the training defaults (the
+  // sweep behind these values is in docs/results.md). Each is overridable.
+  options.model.epochs = kEvalEpochs;
+  options.model.batch_size = kEvalBatchSize;
+  options.model.learning_rate = kEvalLearningRate;
   if (args.epochs > 0) options.model.epochs = args.epochs;
   if (args.batch_size > 0) options.model.batch_size = args.batch_size;
   if (args.learning_rate > 0) options.model.learning_rate = args.learning_rate;
@@ -163,16 +173,16 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--methods", args->methods,
                   "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,ft,vf,ca (default: all)");
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
-  cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = model default)")
+  cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = eval preset, 30)")
       ->check(CLI::Range(0, 100000));
   cmd->add_option("--vf-features", args->vf_features,
                   "Dense features of the VF baseline: grasp | grasp+object | all (grasp, object scalars, ESF)")
       ->capture_default_str()->check(CLI::IsMember({"grasp", "grasp+object", "all"}));
   cmd->add_flag("--vf-standardize-one-hot", args->vf_standardize_one_hot,
                "VF: standardise the one-hot task/state columns too (instead of 0/1)");
-  cmd->add_option("--batch-size", args->batch_size, "Override Wide&Deep mini-batch size (0 = default)")
+  cmd->add_option("--batch-size", args->batch_size, "Override Wide&Deep mini-batch size (0 = eval preset, 128)")
       ->check(CLI::Range(0, 1000000));
-  cmd->add_option("--learning-rate", args->learning_rate, "Override Wide&Deep Adam learning rate (0 = default)")
+  cmd->add_option("--learning-rate", args->learning_rate, "Override Wide&Deep Adam learning rate (0 = eval preset, 0.01)")
       ->check(CLI::Range(0.0, 10.0));
   cmd->add_option("--hidden", args->hidden, "Override Wide&Deep hidden widths, e.g. 64,32");
   cmd->add_option("--dropout", args->dropout, "Override Wide&Deep dropout")->check(CLI::Range(0.0, 0.99));
