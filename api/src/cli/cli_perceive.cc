@@ -21,6 +21,7 @@ struct PerceiveArgs {
   std::string rgbd, cloud, mask, mask_labels, materials, spectra, spectral_library, grasps, store, draw;
   std::string object_class, id;
   int sample = 50;
+  double grasp_offset = -1.0;
   uint64_t seed = 7;
   bool no_descriptors = false;
 };
@@ -91,6 +92,7 @@ Status Prepare(const PerceiveArgs& a, PerceptionInput* in, PerceptionOptions* op
     opt->material_classifier = clf->get();
   }
   opt->grasps_csv = a.grasps;
+  opt->grasp_centre_offset = a.grasp_offset;
   opt->sampler.count = a.sample;
   opt->sampler.seed = a.seed;
   opt->scene.seed = a.seed;
@@ -151,9 +153,11 @@ int RunBench(const BenchArgs& a) {
   const std::vector<std::pair<std::string, std::string>> captures = {
       {"mug_1", "mug"}, {"mug_2", "mug"}, {"pan_1", "pan"}, {"spat_1", "spatula"}};
   std::printf("cage bench perceive: %s, best of %d runs per capture, milliseconds\n", a.data.c_str(), a.repeat);
-  std::printf("%-8s %7s %7s | %9s %14s %7s %9s %7s %7s %11s | %8s | %16s %8s\n", "capture", "points", "object",
-              "unproject", "table+clusters", "parts", "materials", "grasps", "esf", "descriptors", "total",
-              "table no-voxel", "speedup");
+  const std::vector<std::string> stages = {"unproject", "table", "clusters", "outliers+normals", "parts",
+                                           "materials", "grasps", "esf", "descriptors"};
+  std::printf("%-8s %7s %7s |", "capture", "points", "object");
+  for (const auto& st : stages) std::printf(" %*s", static_cast<int>(std::max<size_t>(7, st.size())), st.c_str());
+  std::printf(" | %8s | %14s %8s\n", "total", "table no-voxel", "speedup");
   for (const auto& [name, cls] : captures) {
     const std::string dir = (fs::path(a.data) / name).string();
     auto frame = LoadRgbdFolder(dir);
@@ -191,19 +195,16 @@ int RunBench(const BenchArgs& a) {
     full.plane_voxel = 0;
     double baseline = 1e300;
     for (int r = 0; r < std::max(1, a.repeat); ++r) {
-      const auto t0 = std::chrono::steady_clock::now();
       auto seg = SegmentScene(*scene, frame->camera.Centre(), full);
-      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       if (!seg.ok()) {
         std::cerr << "cage bench perceive: baseline " << name << ": " << seg.status().ToString() << "\n";
         return kExitError;
       }
-      baseline = std::min(baseline, ms);
+      for (const auto& [stage, ms] : seg->timings) if (stage == "table") baseline = std::min(baseline, ms);
     }
-    std::printf("%-8s %7zu %7zu | %9.1f %14.1f %7.1f %9.2f %7.1f %7.1f %11.1f | %8.1f | %16.1f %7.2fx\n", name.c_str(),
-                points, object_points, best["unproject"], best["table+clusters"], best["parts"], best["materials"],
-                best["grasps"], best["esf"], best["descriptors"], best_total, baseline,
-                baseline / std::max(1e-9, best["table+clusters"]));
+    std::printf("%-8s %7zu %7zu |", name.c_str(), points, object_points);
+    for (const auto& st : stages) std::printf(" %*.1f", static_cast<int>(std::max<size_t>(7, st.size())), best[st]);
+    std::printf(" | %8.1f | %14.1f %7.2fx\n", best_total, baseline, baseline / std::max(1e-9, best["table"]));
   }
   std::printf("speedup = table stage with RANSAC on all points / with the %.0f mm voxel grid (same run)\n",
               SceneOptions{}.plane_voxel * 1000);
@@ -230,6 +231,8 @@ void RegisterPerceiveCommands(CommandGroups& groups) {
   auto* g_csv = cmd->add_option("--grasps", args->grasps, "Grasp candidates CSV (grasp_id,m00..m33)");
   auto* g_sample = cmd->add_option("--sample", args->sample, "Sample this many antipodal grasps (default 50, when --grasps is absent)");
   g_csv->excludes(g_sample);
+  cmd->add_option("--grasp-offset", args->grasp_offset,
+                  "Metres along the approach axis from a given pose to its grasp centre (default: estimated)");
   cmd->add_option("--store", args->store, "Graph store (SQLite file) to write the facts to")->required();
   cmd->add_option("--draw", args->draw, "Write a picture of parts and grasps (PNG)");
   cmd->add_option("--object-class", args->object_class, "Object class: mug, cup, pan, spatula, whisk, ... (default: from the folder name)");

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <sstream>
 
@@ -57,16 +58,82 @@ std::string Pad(std::string s, size_t width) {
 
 }  // namespace
 
+namespace {
+
+std::string Short(const std::string& term) { return term.rfind("cage:", 0) == 0 ? term.substr(5) : term; }
+
+std::string Signed(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%+.2f", x);
+  return buf;
+}
+
+// One trace step as a sentence (the structured fields are on the wire; this is only display).
+std::string StepLine(const embeddings::TraceStep& s) {
+  if (s.kind == "fact") {
+    return "fact       " + Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object) +
+           (s.text.empty() ? "" : "   [" + s.text + "]");
+  }
+  if (s.kind == "wide") return "learned    " + Signed(s.weight) + "  " + (s.subject.empty() ? s.text : s.subject);
+  if (s.kind == "deep") return "network    " + s.text;
+  if (s.kind == "part") {
+    return "part       without " + Short(s.subject) + " (" + s.predicate + (s.object.empty() ? "" : ", " + s.object) +
+           "): " + s.text;
+  }
+  if (s.kind == "precedent") return "precedent  " + s.text + (s.subject.empty() ? "" : "   [" + Short(s.subject) + "]");
+  if (s.kind == "oov") return "unknown    " + s.text;
+  if (s.kind == "reject") return "rejected   " + s.text;
+  return Pad(s.kind, 10) + " " + (s.text.empty() ? s.subject + " " + s.predicate + " " + s.object : s.text);
+}
+
+}  // namespace
+
 std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent) {
   std::string out;
   if (!grasp.trace.summary.empty()) out += indent + grasp.trace.summary + "\n";
+  for (const embeddings::TraceStep& s : grasp.trace.steps) out += indent + "  " + StepLine(s) + "\n";
+  return out;
+}
+
+std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent) {
+  std::string out;
+  if (!grasp.trace.summary.empty()) out += indent + grasp.trace.summary + "\n";
+  std::vector<std::string> wide, facts, precedents, other;
+  std::string deep;
   for (const embeddings::TraceStep& s : grasp.trace.steps) {
-    std::string text = s.text;
-    if (text.empty()) text = s.subject + " " + s.predicate + " " + s.object;
-    char weight[32] = "";
-    if (s.kind != "fact" && s.kind != "oov" && s.weight != 0.0) std::snprintf(weight, sizeof weight, " (%+.2f)", s.weight);
-    out += indent + "  - " + Pad(s.kind, 9) + " " + text + weight + "\n";
+    if (s.kind == "wide") {
+      wide.push_back(s.subject + " " + Signed(s.weight));
+    } else if (s.kind == "fact") {
+      facts.push_back(Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object));
+    } else if (s.kind == "precedent") {
+      precedents.push_back(s.text);
+    } else if (s.kind == "deep") {
+      deep = s.text;
+    } else if (s.kind == "oov" || s.kind == "reject") {
+      other.push_back(s.text);
+    }
   }
+  auto join = [](const std::vector<std::string>& v, size_t max) {
+    std::string r;
+    for (size_t i = 0; i < v.size() && i < max; ++i) r += (i ? "; " : "") + v[i];
+    if (v.size() > max) r += "; ... (" + std::to_string(v.size()) + " in all)";
+    return r;
+  };
+  if (!wide.empty()) out += indent + "  strongest learned terms: " + join(wide, 3) + "\n";
+  if (!deep.empty()) out += indent + "  network: " + deep + "\n";
+  if (!precedents.empty()) {
+    // Precedents are usually alike: say each distinct one once, with its count.
+    std::map<std::string, int> count;
+    std::vector<std::string> order;
+    for (const auto& p : precedents) {
+      if (count[p]++ == 0) order.push_back(p);
+    }
+    std::vector<std::string> shown;
+    for (const auto& p : order) shown.push_back(p + (count[p] > 1 ? " (x" + std::to_string(count[p]) + ")" : ""));
+    out += indent + "  similar labelled grasps: " + join(shown, 2) + "\n";
+  }
+  if (!facts.empty()) out += indent + "  graph facts used: " + join(facts, 4) + "\n";
+  for (const auto& o : other) out += indent + "  " + o + "\n";
   return out;
 }
 
@@ -86,7 +153,7 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
     out += std::string(rank) + "  " + Pad(g.id, id_width) + "  " + Pad(part, 10) + "  " +
            Pad("   " + Fixed(g.p_suitable), 11) + "  " + Pad("  " + Fixed(g.p_neutral), 10) + "  " +
            "   " + Fixed(g.p_not_suitable) + "\n";
-    if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTrace(g, "        ");
+    if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTraceBrief(g, "        ");
   }
   if (reply.rejected) {
     out += "  REJECTED: no candidate reaches p(suitable) >= " + Fixed(request.reject_threshold, 2) +

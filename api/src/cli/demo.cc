@@ -180,12 +180,12 @@ void PrintScenario(int number, const Scenario& s, const embeddings::RankReply& r
   const auto& best = reply.grasps.front();
   const auto& worst = reply.grasps.back();
   if (reply.rejected) {
-    std::printf("\n   Why even the best candidate (%s) is refused:\n%s", best.id.c_str(), FormatTrace(best, "     ").c_str());
+    std::printf("\n   Why even the best candidate (%s) is refused:\n%s", best.id.c_str(), FormatTraceBrief(best, "     ").c_str());
     return;
   }
-  std::printf("\n   Why %s comes first:\n%s", best.id.c_str(), FormatTrace(best, "     ").c_str());
+  std::printf("\n   Why %s comes first:\n%s", best.id.c_str(), FormatTraceBrief(best, "     ").c_str());
   if (&worst != &best) {
-    std::printf("   Why %s comes last:\n%s", worst.id.c_str(), FormatTrace(worst, "     ").c_str());
+    std::printf("   Why %s comes last:\n%s", worst.id.c_str(), FormatTraceBrief(worst, "     ").c_str());
   }
 }
 

@@ -16,10 +16,13 @@ namespace cage::cli {
 StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path);
 
 // The readable form of a reply: one row per ranked grasp (rank, id, part, the three
-// probabilities) and, when the grasps carry traces, each grasp's explanation under it.
+// probabilities) and, when the grasps carry traces, each grasp's brief explanation under it.
 std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply);
-// One grasp's explanation: summary line, then one line per trace step.
+// One grasp's explanation: summary line, then one readable line per trace step.
 std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent);
+// The same, condensed for tables: summary, strongest learned terms, network, distinct
+// precedents, the first graph facts, and any unknown-vocabulary or rejection note.
+std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent);
 
 // Exit code for a failed client call: no server / lost -> kExitNoServer, timeout ->
 // kExitTimeout, anything else (the server's error reply) -> kExitErrorReply.
