@@ -70,6 +70,7 @@ TEST(RankerService, DdsReplyEqualsInProcessRanking) {
   stored.task = "pour";
   stored.state = "lid_off";
   stored.object.id = "cage:starter_bottle_1";
+  stored.explain = true;
   for (int i = 0; i < 4; ++i) {
     embeddings::GraspCandidate g;
     g.id = "cage:starter_bottle_1_grasp_" + std::to_string(i);

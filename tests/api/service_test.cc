@@ -245,7 +245,7 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
   EXPECT_EQ((*server)->stats().clients_seen, static_cast<size_t>(kClients));
 }
 
-TEST(Service, CleanServerStopIsSeenAtOnce) {
+TEST(Service, CallAfterCleanStopReportsNoServer) {
   FakeBackend backend;
   Pair p = Start(backend, 109);
   ASSERT_TRUE(p.client);
