@@ -69,7 +69,7 @@ StatusOr<Image> DrawPerception(const PerceivedObject& o, const PerceptionInput& 
       cv::circle(overlay, cv::Point(u, v), 1, cv::Scalar(c[0], c[1], c[2]), cv::FILLED);
     }
   }
-  cv::addWeighted(overlay, 0.65, canvas, 0.35, 0, canvas);
+  cv::addWeighted(overlay, 0.8, canvas, 0.2, 0, canvas);
   std::vector<int> per_part(o.parts.parts.size(), 0);
   for (const Grasp& g : o.grasps) {
     cv::Point2d q, a, b;
@@ -77,11 +77,10 @@ StatusOr<Image> DrawPerception(const PerceivedObject& o, const PerceptionInput& 
     const auto c = PartColor(g.part);
     const Eigen::Vector3d x = g.pose.linear().col(0) * (g.width > 0 ? g.width / 2 : 0.02);
     if (project(g.centre() - x, &a) && project(g.centre() + x, &b)) {
-      cv::line(canvas, a, b, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
       cv::line(canvas, a, b, cv::Scalar(c[0], c[1], c[2]), 1, cv::LINE_AA);
     }
-    cv::circle(canvas, q, 5, cv::Scalar(0, 0, 0), 2, cv::LINE_AA);
-    cv::circle(canvas, q, 4, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
+    cv::circle(canvas, q, 3, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    cv::circle(canvas, q, 2, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
     if (g.part >= 0) ++per_part[g.part];
   }
   // Legend.

@@ -433,6 +433,9 @@ StatusOr<PartSegmentation> GeometricPartSource::Segment(const SegmentationInput&
   seg.notes.push_back("tool axis length " + Num(t_hi - t_lo) + " m; blade width " + Num(wb * 1000, 0) + " mm, handle width " +
                       Num(wh * 1000, 0) + " mm; split at " + Num(t_split - t_lo) + " m from the low end; " +
                       std::to_string(unlabelled) + " points further than " + Num(max_rad) + " m from the axis left unlabelled");
+  std::string profile;
+  for (int b = 0; b < nb; ++b) profile += (b ? " " : "") + Num(width[b] * 1000, 0);
+  seg.notes.push_back("width profile (mm, low end first): " + profile);
   if (wb < 1.3 * wh) seg.notes.push_back("warning: blade and handle widths are similar; the split is unreliable");
   return seg;
 }

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 
@@ -129,6 +130,34 @@ StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const An
                                    " m found in " + std::to_string(options.max_trials) + " trials");
   }
   return out;
+}
+
+StatusOr<double> EstimateGraspCentreOffset(const Cloud& object, const std::vector<Grasp>& grasps, double max_offset,
+                                           double* median_distance) {
+  if (grasps.empty()) return 0.0;
+  if (object.empty()) return FailedPreconditionError("grasp centre offset: the cloud is empty");
+  auto xyz = internal::ToPclXyz(object);
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(xyz);
+  pcl::Indices nn(1);
+  std::vector<float> d2(1);
+  double best = 0, best_median = std::numeric_limits<double>::infinity();
+  for (double s = 0; s <= max_offset + 1e-9; s += 0.002) {
+    std::vector<double> d;
+    for (const Grasp& g : grasps) {
+      const Eigen::Vector3d c = g.pose.translation() + s * g.pose.linear().col(2);
+      pcl::PointXYZ q(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
+      if (tree.nearestKSearch(q, 1, nn, d2) == 1) d.push_back(std::sqrt(d2[0]));
+    }
+    if (d.empty()) continue;
+    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+    if (d[d.size() / 2] < best_median - 1e-9) {
+      best_median = d[d.size() / 2];
+      best = s;
+    }
+  }
+  if (median_distance) *median_distance = best_median;
+  return best;
 }
 
 Status AssignGraspsToParts(const Cloud& object, const PartSegmentation& parts, std::vector<Grasp>* grasps,

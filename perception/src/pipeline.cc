@@ -63,9 +63,9 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
       scene = std::move(s).value();
     }
     out.scene_points = scene.size();
-    StageTimer t(&out.timings, "table+clusters");
     auto seg = SegmentScene(scene, viewpoint, options.scene);
     if (!seg.ok()) return seg.status().WithContext("table removal");
+    for (const auto& [stage, ms] : seg->timings) out.timings.push_back({stage, ms});
     out.table = seg->table;
     out.object = std::move(seg->object);
     seg->object = Cloud{};
@@ -142,6 +142,17 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
       auto g = LoadGraspsCsv(options.grasps_csv);
       if (!g.ok()) return g.status().WithContext("grasps");
       out.grasps = std::move(g).value();
+      double offset = options.grasp_centre_offset;
+      if (offset < 0) {
+        double median = 0;
+        auto est = EstimateGraspCentreOffset(out.object, out.grasps, 0.15, &median);
+        if (!est.ok()) return est.status().WithContext("grasps");
+        offset = *est;
+        out.notes.push_back("grasp centres are " + Num(offset * 1000, 0) +
+                            " mm along the approach axis from the given poses (estimated: median centre-to-cloud " +
+                            Num(median * 1000, 1) + " mm)");
+      }
+      for (Grasp& g : out.grasps) g.centre_offset = offset;
     } else if (options.sample_grasps) {
       auto g = SampleAntipodalGrasps(out.object, options.sampler, out.table.normal);
       if (!g.ok()) return g.status().WithContext("grasps");

@@ -5,6 +5,7 @@
 #include "cage/perception/scene.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numeric>
 
@@ -23,6 +24,10 @@
 
 namespace cage::perception {
 namespace {
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
 
 std::string Num(double v, int precision = 3) {
   char buf[64];
@@ -191,7 +196,10 @@ StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene, const Eigen::Vector
                                          const SceneOptions& options) {
   SceneSegmentation out;
   out.scene_points = scene.size();
+  auto t0 = std::chrono::steady_clock::now();
   CAGE_ASSIGN_OR_RETURN(out.table, FitTablePlane(scene, viewpoint, options, &out.plane_inliers));
+  out.timings.emplace_back("table", MsSince(t0));
+  t0 = std::chrono::steady_clock::now();
 
   std::vector<int> above;
   for (size_t i = 0; i < scene.size(); ++i) {
@@ -223,7 +231,10 @@ StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene, const Eigen::Vector
   out.chosen_cluster = 0;
   std::vector<int> chosen(clusters[0].indices.begin(), clusters[0].indices.end());
   std::sort(chosen.begin(), chosen.end());
+  out.timings.emplace_back("clusters", MsSince(t0));
+  t0 = std::chrono::steady_clock::now();
   CAGE_ASSIGN_OR_RETURN(out.object, CleanObjectCloud(rest.Subset(chosen), viewpoint, options, &out.outliers_removed));
+  out.timings.emplace_back("outliers+normals", MsSince(t0));
   return out;
 }
 

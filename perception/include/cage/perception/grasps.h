@@ -9,7 +9,11 @@
 //   (*grasps)[0].part_distance;   // metres from the grasp centre to that point
 //
 // Gripper convention (also of the sampler): the pose's x axis is the closing direction (the
-// line between the fingers), z the approach direction, the translation the grasp centre.
+// line between the fingers), z the approach direction. The grasp centre (between the
+// fingertips) is `centre_offset` metres along z from the pose origin: 0 for sampled grasps;
+// for given grasps EstimateGraspCentreOffset finds it (the real captures' grasps.csv poses sit
+// ~0.10 m behind the fingertips, at the gripper base, although their README calls the
+// translation the grasp centre).
 #pragma once
 
 #include <cstdint>
@@ -26,12 +30,13 @@ struct Grasp {
   int index = 0;                                       // cage:graspIndex
   Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  // gripper -> world
   double width = 0.0;                                  // finger opening (sampled grasps), 0 = unknown
+  double centre_offset = 0.0;                          // metres along the pose's z to the grasp centre
   std::string source;                                  // provenance: "perception:grasps-csv", ...
   int part = -1;                                       // index into PartSegmentation::parts
   double part_distance = -1.0;                         // metres to the nearest labelled point
   std::vector<float> descriptor;                       // SG14000 layout (descriptors.h), may be empty
 
-  Eigen::Vector3d centre() const { return pose.translation(); }
+  Eigen::Vector3d centre() const { return pose.translation() + centre_offset * pose.linear().col(2); }
   // x y z qw qx qy qz (the cage:pose floatVector layout).
   std::vector<float> PoseVector() const;
 };
@@ -56,6 +61,12 @@ struct AntipodalOptions {
 // kFailedPrecondition if the cloud has no normals or no pair was found.
 StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const AntipodalOptions& options,
                                                    const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
+
+// The offset along the approach axis (in [0, max_offset], 2 mm resolution) that puts the
+// grasps' centres closest to the object: the one minimising the median distance from the
+// shifted centres to their nearest cloud point. Returns 0 for an empty grasp list.
+StatusOr<double> EstimateGraspCentreOffset(const Cloud& object, const std::vector<Grasp>& grasps,
+                                           double max_offset = 0.15, double* median_distance = nullptr);
 
 // Sets grasp.part / part_distance from the nearest *labelled* object point. Grasps further
 // than max_distance from every labelled point keep part = -1. kFailedPrecondition if no

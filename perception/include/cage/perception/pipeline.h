@@ -47,6 +47,9 @@ struct PerceptionOptions {
   const MaterialClassifier* material_classifier = nullptr;  // with spectral_readings
   std::map<std::string, SpectralReading> spectral_readings;
   std::string grasps_csv;            // given grasps; empty = sample
+  // Given grasps: metres along the approach axis from the pose origin to the grasp centre;
+  // negative = estimate it (EstimateGraspCentreOffset).
+  double grasp_centre_offset = -1.0;
   AntipodalOptions sampler;          // used when grasps_csv is empty and sample_grasps
   bool sample_grasps = true;
   DescriptorOptions descriptors;

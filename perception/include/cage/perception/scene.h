@@ -54,6 +54,8 @@ struct SceneSegmentation {
   size_t chosen_cluster = 0;          // index into cluster_sizes
   size_t outliers_removed = 0;
   Cloud object;                       // the object's points, with normals
+  // Wall-clock time of the sub-stages: "table", "clusters", "outliers+normals" (milliseconds).
+  std::vector<std::pair<std::string, double>> timings;
 };
 
 // Depth image -> world-frame cloud (colours and source pixels attached). kInvalidArgument
