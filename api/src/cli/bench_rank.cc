@@ -86,6 +86,18 @@ embeddings::RankRequest BenchRequest(size_t n, bool explain) {
   return r;
 }
 
+// Approximate serialised size of a reply (CDR: strings with length prefix and NUL, doubles).
+size_t ApproxReplyBytes(const embeddings::RankReply& reply) {
+  size_t n = 64;
+  for (const auto& g : reply.grasps) {
+    n += 5 + g.id.size() + 4 + 3 * 8 + 4 + 5 + g.trace.summary.size();
+    for (const auto& s : g.trace.steps) {
+      n += 5 * 5 + s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size() + 8;
+    }
+  }
+  return n;
+}
+
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -174,10 +186,11 @@ int RunBench(const BenchArgs& args) {
     size_t grasps;
     bool explain;
     double median_us, p99_us, score_us;
+    size_t reply_bytes;
   };
   std::vector<Row> rows;
   std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
-  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)\n");
+  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n");
   for (size_t n : {1u, 20u, 50u, 200u}) {
     for (bool explain : {false, true}) {
       const auto request = BenchRequest(n, explain);
@@ -194,14 +207,16 @@ int RunBench(const BenchArgs& args) {
         }
         if (i >= 50) rtt.push_back(us);
       }
+      size_t reply_bytes = 0;
+      if (auto one = backend->Rank(request); one.ok()) reply_bytes = ApproxReplyBytes(*one);
       for (int i = 0; i < std::min(iterations, 500); ++i) {
         const auto t0 = Clock::now();
         auto reply = backend->Rank(request);
         score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
       }
-      rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5)});
-      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f\n", n, explain ? "yes" : "no", rows.back().median_us,
-                  rows.back().p99_us, rows.back().score_us);
+      rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5), reply_bytes});
+      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f   reply ≈ %zu bytes\n", n, explain ? "yes" : "no",
+                  rows.back().median_us, rows.back().p99_us, rows.back().score_us, reply_bytes);
     }
   }
 
@@ -249,6 +264,16 @@ int RunBench(const BenchArgs& args) {
   const size_t traced_50_bytes = 3072;
   const double tiny_half = DdsperfHalfRoundTripUs(args.domain + 1, config_file, args.ddsperf_seconds, 0);
   const double big_half = DdsperfHalfRoundTripUs(args.domain + 1, config_file, args.ddsperf_seconds, traced_50_bytes);
+  size_t traced_50_reply = 0;
+  for (const Row& r : rows) {
+    if (r.grasps == 50 && r.explain) traced_50_reply = r.reply_bytes;
+  }
+  // ddsperf's ping and pong both carry the size: half of it each way matches request + reply.
+  const size_t matched_size = std::max<size_t>(traced_50_reply / 2, 12);
+  const double matched_half = traced_50_reply > 0
+                                  ? DdsperfHalfRoundTripUs(args.domain + 1, config_file, args.ddsperf_seconds,
+                                                           static_cast<int>(matched_size))
+                                  : -1;
   std::remove(config_file.c_str());
   if (tiny_half < 0 || big_half < 0) {
     std::printf("\nddsperf: not available or no result (install cyclonedds-tools); ratios skipped\n");
@@ -267,8 +292,13 @@ int RunBench(const BenchArgs& args) {
   for (const Row& r : rows) {
     if (r.grasps == 50 && r.explain) {
       const double ratio = r.median_us / (big_rtt + r.score_us);
-      std::printf("\ntarget 1: 50 grasps with traces within 1.5x (ddsperf round trip + scoring): %.2fx — %s\n", ratio,
-                  ratio <= 1.5 ? "met" : "NOT met");
+      std::printf("\ntarget 1: 50 grasps with traces within 1.5x (ddsperf round trip + scoring)\n"
+                  "  vs ddsperf at %zu bytes: %.2fx — %s\n", traced_50_bytes, ratio, ratio <= 1.5 ? "met" : "NOT met");
+      if (matched_half > 0) {
+        const double matched = r.median_us / (2 * matched_half + r.score_us);
+        std::printf("  vs ddsperf at the traced reply's size (%zu bytes each way, %.1f µs round trip): %.2fx — %s\n",
+                    matched_size, 2 * matched_half, matched, matched <= 1.5 ? "met" : "NOT met");
+      }
     }
   }
   const double four = throughput.back().second;
