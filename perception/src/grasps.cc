@@ -72,19 +72,29 @@ StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const An
   if (!object.has_normals()) return FailedPreconditionError("antipodal sampler: the cloud has no normals");
   if (object.size() < 10) return FailedPreconditionError("antipodal sampler: the cloud has fewer than 10 points");
   if (options.count <= 0) return std::vector<Grasp>{};
-  auto xyz = internal::ToPclXyz(object);
+  // A few thousand points are plenty to find contact pairs; a full-resolution cloud makes the
+  // gripper-width ball searches return thousands of neighbours each.
+  Cloud thin;
+  if (object.size() > 4000) {
+    std::vector<int> idx;
+    const double step = static_cast<double>(object.size()) / 4000.0;
+    for (int k = 0; k < 4000; ++k) idx.push_back(static_cast<int>(k * step));
+    thin = object.Subset(idx);
+  }
+  const Cloud& cloud = object.size() > 4000 ? thin : object;
+  auto xyz = internal::ToPclXyz(cloud);
   pcl::KdTreeFLANN<pcl::PointXYZ> tree;
   tree.setInputCloud(xyz);
   std::mt19937_64 rng(options.seed);
-  std::uniform_int_distribution<size_t> pick(0, object.size() - 1);
+  std::uniform_int_distribution<size_t> pick(0, cloud.size() - 1);
   const double cos_cone = std::cos(options.friction_cone_deg * 3.14159265358979 / 180.0);
   std::vector<Grasp> out;
   pcl::Indices nn;
   std::vector<float> d2;
   for (int trial = 0; trial < options.max_trials && static_cast<int>(out.size()) < options.count; ++trial) {
     const size_t i = pick(rng);
-    const Eigen::Vector3d p = object.points[i].cast<double>();
-    const Eigen::Vector3d np = object.normals[i].cast<double>().normalized();
+    const Eigen::Vector3d p = cloud.points[i].cast<double>();
+    const Eigen::Vector3d np = cloud.normals[i].cast<double>().normalized();
     // Partners along the normal line: search a ball centred half a gripper width inside.
     const Eigen::Vector3d probe = p - np * (options.max_width / 2);
     pcl::PointXYZ q0(static_cast<float>(probe.x()), static_cast<float>(probe.y()), static_cast<float>(probe.z()));
@@ -93,11 +103,11 @@ StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const An
     int best_j = -1;
     for (size_t k = 0; k < nn.size(); k += std::max<size_t>(1, nn.size() / 200)) {
       const int j = nn[k];
-      const Eigen::Vector3d q = object.points[j].cast<double>();
+      const Eigen::Vector3d q = cloud.points[j].cast<double>();
       const double w = (q - p).norm();
       if (w < options.min_width || w > options.max_width) continue;
       const Eigen::Vector3d l = (q - p) / w;
-      const double a = std::abs(np.dot(l)), b = std::abs(object.normals[j].cast<double>().normalized().dot(l));
+      const double a = std::abs(np.dot(l)), b = std::abs(cloud.normals[j].cast<double>().normalized().dot(l));
       const double score = std::min(a, b);
       if (score >= cos_cone && score > best) {
         best = score;
@@ -105,7 +115,7 @@ StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const An
       }
     }
     if (best_j < 0) continue;
-    const Eigen::Vector3d q = object.points[best_j].cast<double>();
+    const Eigen::Vector3d q = cloud.points[best_j].cast<double>();
     const Eigen::Vector3d centre = 0.5 * (p + q);
     bool close = false;
     for (const Grasp& g : out) close |= (g.centre() - centre).norm() < options.min_separation;

@@ -204,6 +204,17 @@ StatusOr<Cloud> LoadCloudFile(const std::string& path) {
   try {
     if (ext == ".pcd") {
       pcl::PCDReader reader;
+      // PCL's reader dereferences missing fields on a malformed header (it crashes on a text
+      // file that is not a PCD); check the header with PCL's own header reader first.
+      pcl::PCLPointCloud2 header;
+      Eigen::Vector4f origin;
+      Eigen::Quaternionf orientation;
+      int version = 0, data_type = 0;
+      unsigned int data_idx = 0;
+      const int hrc = reader.readHeader(path, header, origin, orientation, version, data_type, data_idx);
+      if (hrc < 0 || header.fields.empty() || static_cast<size_t>(header.width) * header.height == 0) {
+        return ParseError("not a readable PCD file (bad header or no points): " + path);
+      }
       rc = reader.read(path, blob);
     } else if (ext == ".ply") {
       pcl::PLYReader reader;

@@ -79,7 +79,9 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
     c /= static_cast<double>(cloud.size());
     viewpoint = c + Eigen::Vector3d(0, 0, 1.0);  // clouds are z-up: look from above
     StageTimer t(&out.timings, "table+clusters");
-    auto seg = SegmentScene(cloud, viewpoint, options.scene);
+    SceneOptions scene_options = options.scene;
+    scene_options.max_below_fraction = std::min(scene_options.max_below_fraction, 0.02);
+    auto seg = SegmentScene(cloud, viewpoint, scene_options);
     if (seg.ok()) {
       out.table = seg->table;
       out.object = std::move(seg->object);

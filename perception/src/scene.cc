@@ -146,6 +146,15 @@ StatusOr<Plane> FitTablePlane(const Cloud& scene, const Eigen::Vector3d& viewpoi
                                    std::to_string(scene.size()) + " points (need " +
                                    Num(100 * options.min_plane_fraction, 0) + "%)");
   }
+  if (options.max_below_fraction < 1.0) {
+    size_t below = 0;
+    for (const auto& p : scene.points) below += plane.SignedDistance(p.cast<double>()) < -2 * options.plane_distance;
+    const double below_fraction = static_cast<double>(below) / static_cast<double>(scene.size());
+    if (below_fraction > options.max_below_fraction) {
+      return FailedPreconditionError("no table plane found: the best plane has " + Num(100 * below_fraction, 1) +
+                                     "% of the points below it (a table is under everything)");
+    }
+  }
   if (inliers_out) *inliers_out = idx.size();
   return plane;
 }

@@ -30,6 +30,10 @@ struct SceneOptions {
   int plane_iterations = 500;
   // The plane must hold at least this fraction of the points to count as a table.
   double min_plane_fraction = 0.25;
+  // ...and at most this fraction of the points may lie below it (more than 2 x plane_distance):
+  // a table is under everything. 1 = no check (scenes: the floor may be in view); cloud input
+  // uses 0.02 so that a pan's flat bottom in a cut-out cloud is not taken for the table.
+  double max_below_fraction = 1.0;
   // Points closer to the plane than this (or below it) belong to the table.
   double min_height = 0.006;
   // Only points within this height above the table are clustered (ignores overhanging stuff).
