@@ -120,15 +120,24 @@ std::vector<Scenario> StarterScenarios() {
 // With SG14000-R: a few labelled contexts of the store, ranked by object id and grasp nodes.
 std::vector<Scenario> StoreScenarios(const kg::TripleStore& store) {
   std::vector<Scenario> out;
-  std::set<std::string> tasks_done;
   const kg::Term task_p = kg::vocab::Node(kg::vocab::kTaskP);
   const kg::Term state_p = kg::vocab::Node(kg::vocab::kStateP);
   const kg::Term object_p = kg::vocab::Node(kg::vocab::kObjectP);
   const kg::Term grasp_of = kg::vocab::Node(kg::vocab::kGraspOf);
+  const kg::Term context_p = kg::vocab::Node(kg::vocab::kContextP);
+  const kg::Term label_p = kg::vocab::Node(kg::vocab::kLabelValue);
+  // Prefer contexts with at least one suitable grasp (a ranking to look at), in store order.
+  auto has_suitable = [&](const kg::Term& ctx) {
+    for (const kg::Term& label : store.Subjects(context_p, ctx)) {
+      auto v = store.Object(label, label_p);
+      if (v && v->integer() == kg::vocab::kSuitable) return true;
+    }
+    return false;
+  };
   for (const char* wanted : {"handover", "pour", "scoop"}) {
     for (const kg::Term& ctx : store.Subjects(task_p, kg::vocab::Node(wanted))) {
       auto object = store.Object(ctx, object_p);
-      if (!object) continue;
+      if (!object || !has_suitable(ctx)) continue;
       Scenario x;
       auto state = store.Object(ctx, state_p);
       x.request.task = wanted;
@@ -137,12 +146,11 @@ std::vector<Scenario> StoreScenarios(const kg::TripleStore& store) {
       auto name = store.Object(*object, kg::vocab::Node(kg::vocab::kDescription));
       x.title = std::string(wanted) + " with " + (name ? name->text() : object->LocalName()) +
                 (x.request.state.empty() ? "" : " (" + x.request.state + ")");
-      x.story = "A labelled context of SG14000-R (" + ctx.LocalName() + ").";
+      x.story = "A labelled context of SG14000-R (" + ctx.LocalName() + "), all its grasp candidates; top 5 shown.";
       for (const kg::Term& g : store.Subjects(grasp_of, *object)) {
         GraspCandidate c;
         c.id = g.ToCompact();
         x.request.grasps.push_back(c);
-        if (x.request.grasps.size() == 8) break;
       }
       if (x.request.grasps.empty()) continue;
       x.request.explain = true;
