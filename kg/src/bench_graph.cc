@@ -126,7 +126,8 @@ std::string GraphBenchSummary::ToTable() const {
   for (const auto& r : rows) {
     auto fmt = [&](double v) {
       char b[32];
-      if (r.unit == "s") std::snprintf(b, sizeof b, "%.3f s", v);
+      if (r.unit == "s" && v < 0.1) std::snprintf(b, sizeof b, "%.2f ms", v * 1e3);
+      else if (r.unit == "s") std::snprintf(b, sizeof b, "%.3f s", v);
       else std::snprintf(b, sizeof b, "%.1f %s", v, r.unit.c_str());
       return std::string(b);
     };
