@@ -1,0 +1,90 @@
+// The command line end to end: `cage serve` in a child process, `cage rank` over DDS and
+// `cage rank --offline` print exactly the same thing; exit codes for a rejected context, an
+// error reply and no server. Uses the `cage` binary of this build (domain 112).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace {
+
+const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
+const std::string kStarter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter";
+
+struct ShellRun {
+  int code = -1;
+  std::string out;
+};
+
+ShellRun Sh(const std::string& cmd) {
+  ShellRun r;
+  FILE* p = popen((cmd + " 2>/dev/null").c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
+  ASSERT_TRUE(std::filesystem::exists(kCage)) << kCage;
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_cli_test_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/starter.db", model = dir + "/starter.cage";
+  ASSERT_EQ(Sh(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl").code, 0);
+  ASSERT_EQ(Sh(kCage + " train --store " + db + " --out " + model +
+               " --no-grasp-descriptor --no-object-descriptor").code, 0);
+
+  const pid_t server = fork();
+  ASSERT_GE(server, 0);
+  if (server == 0) {
+    execl(kCage.c_str(), kCage.c_str(), "serve", "--store", db.c_str(), "--model", model.c_str(), "--domain", "112",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const std::string remote = " --domain 112 --timeout-ms 5000";
+  const std::string offline = " --offline --store " + db + " --model " + model;
+  for (const char* request : {"hot_mug_handover.json", "bottle_lid_on_pour.json"}) {
+    const std::string req = " --request " + kStarter + "/requests/" + request;
+    for (const char* format : {"", " --json"}) {
+      ShellRun dds = Sh(kCage + " rank" + req + remote + format);
+      ShellRun local = Sh(kCage + " rank" + req + offline + format);
+      EXPECT_EQ(dds.code, local.code) << request;
+      EXPECT_EQ(dds.out, local.out) << request << format;
+      EXPECT_FALSE(dds.out.empty());
+    }
+  }
+  EXPECT_EQ(Sh(kCage + " rank --request " + kStarter + "/requests/bottle_lid_on_pour.json" + remote).code, 3)
+      << "rejected context";
+  // An error reply (unknown task) and no server (another domain).
+  const std::string bad = dir + "/bad.json";
+  {
+    std::ifstream in(kStarter + "/requests/hot_mug_handover.json");
+    std::stringstream text;
+    text << in.rdbuf();
+    std::string s = text.str();
+    s.replace(s.find("\"handover\""), 10, "\"juggle\"");
+    std::ofstream(bad) << s;
+  }
+  EXPECT_EQ(Sh(kCage + " rank --request " + bad + remote).code, 4);
+  EXPECT_EQ(Sh(kCage + " rank --request " + bad + " --domain 113 --timeout-ms 300").code, 5);
+  ShellRun query = Sh(kCage + " graph query --remote --domain 112 '?p cage:affordance cage:handle' --limit 2");
+  EXPECT_EQ(query.code, 0);
+  EXPECT_NE(query.out.find("starter_"), std::string::npos) << query.out;
+
+  kill(server, SIGTERM);
+  int status = 0;
+  waitpid(server, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "clean shutdown on SIGTERM";
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
