@@ -68,8 +68,7 @@ std::string FormatReportTable(const EvalReport& report) {
   s << "Evaluation: " << report.contexts << " contexts, " << report.examples << " labelled grasps; splits:";
   for (const auto& [p, seeds] : report.split_seeds) s << " " << ProtocolName(p) << " " << seeds.size();
   s << "; seed " << o.split.seed << "\n";
-  s << "Wide&Deep: " << o.model.Summary() << ", epochs " << o.model.epochs << ", batch " << o.model.batch_size
-    << ", lr " << o.model.learning_rate << "\n";
+  s << "Wide&Deep: " << o.model.Summary() << " (model seed = split seed)\n";
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
        "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
   const size_t w0 = 24, w = 30;
