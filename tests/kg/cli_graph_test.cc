@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -102,10 +104,20 @@ TEST_F(CageGraph, HappyPathImportStatsQueryShowExportDraw) {
   }
 }
 
-TEST_F(CageGraph, ErrorsAreActionable) {
-  struct Case { std::string args; int code; std::string expected; };
+struct ErrorCase { std::string args; int code; std::string expected; };
+
+void ExpectErrors(const std::vector<ErrorCase>& cases) {
+  for (const ErrorCase& c : cases) {
+    CageRun r = Cage(c.args);
+    if (c.code < 0) EXPECT_NE(r.code, 0) << c.args << "\n" << r.out;
+    else EXPECT_EQ(r.code, c.code) << c.args << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.expected), std::string::npos) << c.args << "\n" << r.out;
+  }
+}
+
+TEST_F(CageGraph, QueryAndShowErrorsAreActionable) {
   const std::string s = " --store " + store_;
-  const Case cases[] = {
+  ExpectErrors({
       {"graph stats --store " + (dir_ / "missing.db").string(), 1, "does not exist (create one with `cage graph import"},
       {"graph query" + s + " '?o cage:hasPart . ?p'", 2, "column 17: expected an object term, got '.'"},
       {"graph query" + s + " '?o foo:bar ?p'", 2, "column 4: unknown prefix 'foo:'"},
@@ -113,6 +125,15 @@ TEST_F(CageGraph, ErrorsAreActionable) {
       {"graph show mug_2" + s, 1, "unknown node cage:mug_2"},
       {"graph show mug_l" + s, 1, "did you mean cage:mug_1?"},
       {"graph show mug_1 --depth -1" + s, 2, "--depth must be >= 0"},
+      // Command-line parse errors come from CLI11 via main(): any non-zero code (-1 below).
+      {"graph frobnicate", -1, "subcommand is required"},
+      {"graph stats", -1, "--store is required"},
+  });
+}
+
+TEST_F(CageGraph, ImportExportDrawErrorsAreActionable) {
+  const std::string s = " --store " + store_;
+  ExpectErrors({
       {"graph import" + s, 2, "nothing to import"},
       {"graph import" + s + " --rdf x.rdf", 2, "use a .nt (N-Triples) or .ttl (Turtle)"},
       {"graph import" + s + " --rdf " + (dir_ / "nope.ttl").string(), 1, "does not exist"},
@@ -120,16 +141,7 @@ TEST_F(CageGraph, ErrorsAreActionable) {
       {"graph export" + s + " --format xml", 2, "unknown --format 'xml' (use nt, ttl or dot)"},
       {"graph draw mug_1" + s + " --out x.jpg", 2, "--out must end in .svg, .png or .dot"},
       {"graph draw nothing_like_it_at_all" + s + " --out x.svg", 1, "unknown node"},
-      // Command-line parse errors come from CLI11 via main(): any non-zero code (-1 below).
-      {"graph frobnicate", -1, "subcommand is required"},
-      {"graph stats", -1, "--store is required"},
-  };
-  for (const Case& c : cases) {
-    CageRun r = Cage(c.args);
-    if (c.code < 0) EXPECT_NE(r.code, 0) << c.args << "\n" << r.out;
-    else EXPECT_EQ(r.code, c.code) << c.args << "\n" << r.out;
-    EXPECT_NE(r.out.find(c.expected), std::string::npos) << c.args << "\n" << r.out;
-  }
+  });
 }
 
 TEST_F(CageGraph, BadImportNamesFileAndLineAndChangesNothing) {
