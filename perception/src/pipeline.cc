@@ -250,7 +250,10 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
   const kg::Provenance derived{kg::Origin::kInferred, "perception:descriptors"};
   if (options.write_descriptors && o.object_descriptor.size() == kObjectDescriptorSize) {
     b.Add(obj, v::Node(v::kEsf), kg::Term::FloatVector(std::vector<float>(o.object_descriptor.begin() + 6, o.object_descriptor.end())), derived);
-    b.Add(obj, v::Node(v::kDescriptor), kg::Term::FloatVector(o.object_descriptor), derived);
+    // The graph's convention (docs/datasets.md): the object's cage:descriptor holds the six
+    // object-level features, the ESF goes to cage:esf.
+    b.Add(obj, v::Node(v::kDescriptor),
+          kg::Term::FloatVector(std::vector<float>(o.object_descriptor.begin(), o.object_descriptor.begin() + 6)), derived);
   }
   const kg::Provenance part_prov{kg::Origin::kInferred, o.parts.source};
   std::vector<kg::Term> part_nodes;

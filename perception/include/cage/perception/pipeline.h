@@ -93,7 +93,7 @@ struct GraphOptions {
 
 // All facts of one perceived object in one batch, each with its provenance:
 //   object: rdf:type cage:Object, instanceOf <class> (class typed cage:ObjectClass), name, source,
-//           esf, descriptor, hasPart                               asserted, "perception:<input>"
+//           esf (640, normalised), descriptor (the 6 object features, as the SG14000 importer), hasPart                               asserted, "perception:<input>"
 //   part:   rdf:type cage:Part, name, affordance (typed cage:Affordance)     inferred, parts.source
 //           material (typed cage:Material)                        part.material_source
 //   grasp:  rdf:type cage:Grasp, graspOf, graspIndex, pose, descriptor       grasp.source
