@@ -72,6 +72,7 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
     out.scene = std::move(seg).value();
   } else {
     const Cloud& cloud = *input.cloud;
+    out.input_source = input.source;
     out.scene_points = cloud.size();
     if (cloud.empty()) return InvalidArgumentError("table removal: the cloud is empty");
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
@@ -82,6 +83,25 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
     SceneOptions scene_options = options.scene;
     scene_options.max_below_fraction = std::min(scene_options.max_below_fraction, 0.02);
     auto seg = SegmentScene(cloud, viewpoint, scene_options);
+    if (seg.ok()) {
+      // A table surrounds what stands on it. A plane no wider than the rest of the cloud is a
+      // flat part of a cut-out object (a pan's or a mug's inside bottom), not a table.
+      Eigen::Vector2d lo_in(1e9, 1e9), hi_in(-1e9, -1e9), lo_out(1e9, 1e9), hi_out(-1e9, -1e9);
+      for (const auto& p : cloud.points) {
+        if (std::abs(seg->table.SignedDistance(p.cast<double>())) >= scene_options.plane_distance) continue;
+        lo_in = lo_in.cwiseMin(p.head<2>().cast<double>());
+        hi_in = hi_in.cwiseMax(p.head<2>().cast<double>());
+      }
+      for (const auto& p : seg->object.points) {
+        lo_out = lo_out.cwiseMin(p.head<2>().cast<double>());
+        hi_out = hi_out.cwiseMax(p.head<2>().cast<double>());
+      }
+      if ((hi_in - lo_in).norm() < 1.5 * (hi_out - lo_out).norm()) {
+        seg = FailedPreconditionError("no table plane found: the best plane (" + Num((hi_in - lo_in).norm(), 2) +
+                                      " m across) is not much wider than the object on it (" +
+                                      Num((hi_out - lo_out).norm(), 2) + " m)");
+      }
+    }
     if (seg.ok()) {
       out.table = seg->table;
       out.object = std::move(seg->object);

@@ -71,6 +71,7 @@ Status Prepare(const PerceiveArgs& a, PerceptionInput* in, PerceptionOptions* op
     CAGE_ASSIGN_OR_RETURN(in->frame, LoadRgbdFolder(a.rgbd));
   } else {
     CAGE_ASSIGN_OR_RETURN(in->cloud, LoadCloudFile(a.cloud));
+    in->source = a.cloud;
   }
   if (!a.mask.empty()) {
     if (a.rgbd.empty()) return InvalidArgumentError("--mask needs --rgbd (the mask is mapped through the capture's camera)");

@@ -36,6 +36,7 @@ struct PerceptionInput {
   std::optional<RgbdFrame> frame;   // a capture (depth + camera, colour optional), or
   std::optional<Cloud> cloud;       // a cloud in a z-up world frame (scene or cut-out object)
   std::optional<Image> mask;        // affordance label image (needs frame's camera)
+  std::string source;               // where the cloud came from (provenance, reports)
 };
 
 struct PerceptionOptions {
