@@ -25,8 +25,17 @@ int main(int argc, char** argv) {
   cage::cli::RegisterPerceiveCommands(groups);
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
+  } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::RuntimeError& e) {
+    return app.exit(e);  // a command's own exit code (kExit*), message already printed
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);  // prints CLI11's message and usage hint
+    return cage::cli::kExitUsage;
   }
   return 0;
 }
