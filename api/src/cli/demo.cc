@@ -105,7 +105,9 @@ std::vector<Scenario> StarterScenarios() {
   }
   {
     Scenario x{"Pour from a bottle with the lid still on",
-               "No grasp makes this work: the bottle has to be opened first, so CAGE should refuse.", {}};
+               "No grasp makes this work: the bottle has to be opened first, so CAGE should refuse.\n"
+               "   (This demo rejects below p(suitable) 0.30, stricter than the service default, the paper's 0.01,\n"
+               "   because a model trained on 126 illustrative labels is not calibrated that finely.)", {}};
     x.request = s[1].request;
     x.request.state = "lid_on";
     s.push_back(std::move(x));
