@@ -2,6 +2,9 @@
 // `cage rank --offline` print exactly the same thing; exit codes for a rejected context, an
 // error reply and no server. Uses the `cage` binary of this build (domain 112).
 #include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -51,6 +54,13 @@ TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
     _exit(127);
   }
   const std::string remote = " --domain 112 --timeout-ms 5000";
+  // Wait until the server answers (start-up and discovery take longer on a loaded machine).
+  bool up = false;
+  for (int attempt = 0; attempt < 30 && !up; ++attempt) {
+    up = Sh(kCage + " graph query --remote --domain 112 --timeout-ms 2000 '?p cage:affordance cage:handle' --limit 1").code == 0;
+    if (!up) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  ASSERT_TRUE(up) << "cage serve on domain 112 did not answer";
   const std::string offline = " --offline --store " + db + " --model " + model;
   for (const char* request : {"hot_mug_handover.json", "bottle_lid_on_pour.json"}) {
     const std::string req = " --request " + kStarter + "/requests/" + request;
@@ -76,7 +86,7 @@ TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
   }
   EXPECT_EQ(Sh(kCage + " rank --request " + bad + remote).code, 4);
   EXPECT_EQ(Sh(kCage + " rank --request " + bad + " --domain 113 --timeout-ms 300").code, 5);
-  ShellRun query = Sh(kCage + " graph query --remote --domain 112 '?p cage:affordance cage:handle' --limit 2");
+  ShellRun query = Sh(kCage + " graph query --remote --domain 112 --timeout-ms 5000 '?p cage:affordance cage:handle' --limit 2");
   EXPECT_EQ(query.code, 0);
   EXPECT_NE(query.out.find("starter_"), std::string::npos) << query.out;
 
