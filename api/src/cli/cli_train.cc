@@ -15,6 +15,7 @@
 #include <set>
 #include <sstream>
 
+#include "cage/datasets/metrics.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/ranker.h"
@@ -128,22 +129,21 @@ double Accuracy(const Eigen::MatrixXd& p, const ExampleSet& set, const std::vect
   return rows.empty() ? 0.0 : double(right) / rows.size();
 }
 
-// Mean average precision of p(suitable) over contexts with at least one suitable grasp.
+// Mean average precision of p(suitable) over contexts with at least one suitable grasp, with
+// the evaluation's AP (datasets/metrics.h: ties count as one threshold), so `cage train` and
+// `cage bench train` report the same metric as `cage eval`.
 double SuitableMap(const ExampleSet& set, const std::vector<size_t>& rows, const Eigen::MatrixXd& p) {
-  std::map<std::string, std::vector<std::pair<double, int>>> by_context;
-  for (size_t i = 0; i < rows.size(); ++i)
-    by_context[set.examples[rows[i]].context].push_back(
-        {p(static_cast<Eigen::Index>(i), embeddings::kColSuitable), set.examples[rows[i]].label});
+  std::map<std::string, std::pair<std::vector<double>, std::vector<bool>>> by_context;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    auto& [scores, relevant] = by_context[set.examples[rows[i]].context];
+    scores.push_back(p(static_cast<Eigen::Index>(i), embeddings::kColSuitable));
+    relevant.push_back(set.examples[rows[i]].label == 1);
+  }
   double sum = 0;
   int n = 0;
-  for (auto& [ctx, v] : by_context) {
-    std::stable_sort(v.begin(), v.end(), [](auto& a, auto& b) { return a.first > b.first; });
-    int hits = 0;
-    double ap = 0;
-    for (size_t k = 0; k < v.size(); ++k)
-      if (v[k].second == 1) ap += double(++hits) / (k + 1);
-    if (hits) {
-      sum += ap / hits;
+  for (const auto& [ctx, v] : by_context) {
+    if (auto ap = datasets::AveragePrecision(v.first, v.second)) {  // nullopt: no suitable grasp
+      sum += *ap;
       ++n;
     }
   }
