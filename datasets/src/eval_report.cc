@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <iomanip>
 #include <nlohmann/json.hpp>
+#include <functional>
 #include <sstream>
 
 #include "cage/datasets/evaluation.h"
@@ -60,6 +61,29 @@ std::string Escape(const std::string& s) {
   return out;
 }
 
+// One method x protocol table: a header row of protocol titles (+ `title_suffix`), a rule, and
+// one row per method whose cells are `cell(result)` ("-" where a method has no result).
+std::string MethodTable(const EvalReport& report, const std::string& title_suffix,
+                        const std::function<std::string(const MethodResult&)>& cell) {
+  const auto& o = report.options;
+  const size_t w0 = 24, w = 30;
+  std::ostringstream s;
+  s << Pad("method", w0);
+  for (Protocol p : o.protocols) s << " | " << Pad(std::string(ProtocolTitle(p)) + title_suffix, w);
+  s << "\n" << std::string(w0, '-');
+  for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
+  s << "\n";
+  for (const auto& m : o.methods) {
+    s << Pad(MethodTitle(m), w0);
+    for (Protocol p : o.protocols) {
+      const MethodResult* r = report.Find(p, m);
+      s << " | " << Pad(r ? cell(*r) : "-", w);
+    }
+    s << "\n";
+  }
+  return s.str();
+}
+
 }  // namespace
 
 std::string FormatReportTable(const EvalReport& report) {
@@ -71,40 +95,15 @@ std::string FormatReportTable(const EvalReport& report) {
   s << "Wide&Deep: " << o.model.Summary() << " (model seed = split seed)\n";
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
        "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
-  const size_t w0 = 24, w = 30;
-  s << Pad("method", w0);
-  for (Protocol p : o.protocols) s << " | " << Pad(ProtocolTitle(p), w);
-  s << "\n" << std::string(w0, '-');
-  for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
-  s << "\n";
-  for (const auto& m : o.methods) {
-    s << Pad(MethodTitle(m), w0);
-    for (Protocol p : o.protocols) {
-      const MethodResult* r = report.Find(p, m);
-      std::string cell = r ? Fixed(r->map.mean) + " ± " + Fixed(r->map.std) + " (" + PValue(r->vs_best_baseline) + ")" : "-";
-      s << " | " << Pad(cell, w);
-    }
-    s << "\n";
-  }
+  s << MethodTable(report, "", [](const MethodResult& r) {
+    return Fixed(r.map.mean) + " ± " + Fixed(r.map.std) + " (" + PValue(r.vs_best_baseline) + ")";
+  });
   s << "\nSecondary metrics (mean over splits): MAPn = positive MAP with the paper's rule (neutral grasps\n"
        "are the relevant ones in contexts without a suitable grasp), negMAP = unsuitable grasps ranked by\n"
        "p(not suitable), hit@1 = top grasp suitable:\n\n";
-  s << Pad("method", w0);
-  for (Protocol p : o.protocols) s << " | " << Pad(std::string(ProtocolTitle(p)) + " MAPn/negMAP/hit@1", w);
-  s << "\n" << std::string(w0, '-');
-  for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
-  s << "\n";
-  for (const auto& m : o.methods) {
-    s << Pad(MethodTitle(m), w0);
-    for (Protocol p : o.protocols) {
-      const MethodResult* r = report.Find(p, m);
-      std::string cell = r ? Fixed(r->map_neutral.mean, 3) + " / " + Fixed(r->negative_map.mean, 3) + " / " +
-                                 Fixed(r->hit_at_1.mean, 3)
-                           : "-";
-      s << " | " << Pad(cell, w);
-    }
-    s << "\n";
-  }
+  s << MethodTable(report, " MAPn/negMAP/hit@1", [](const MethodResult& r) {
+    return Fixed(r.map_neutral.mean, 3) + " / " + Fixed(r.negative_map.mean, 3) + " / " + Fixed(r.hit_at_1.mean, 3);
+  });
   s << "\nBest baseline:";
   for (const auto& [p, m] : report.best_baseline) s << " " << ProtocolName(p) << " " << m << ";";
   s << "\n";
