@@ -117,6 +117,13 @@ StatusOr<ObjectEntry> WalkObject(const kg::TripleStore& store, const kg::Term& o
   return entry;
 }
 
+// FeatureOptions::grasp_descriptor_dims: keep the first N entries (a shorter vector is left
+// as it is, for the model's size check to report).
+void TruncateGraspDescriptor(const FeatureOptions& options, std::vector<float>* dense) {
+  const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));
+  if (keep > 0 && dense->size() > keep) dense->resize(keep);
+}
+
 StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& grasp,
                                const FeatureOptions& options, FactPool& pool, ExampleSet& set) {
   GraspEntry entry;
@@ -135,6 +142,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
   }
   if (options.grasp_descriptor) {
     if (auto v = VectorOf(store, grasp, vocab::kDescriptor, pool, &entry.facts)) gf.dense = std::move(*v);
+    TruncateGraspDescriptor(options, &gf.dense);
   }
   entry.index = static_cast<int>(set.grasps.size());
   set.grasps.push_back(std::move(gf));
@@ -356,6 +364,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     } else if (stored_grasp && options.grasp_descriptor) {
       if (auto v = VectorOf(store, grasp_node, vocab::kDescriptor, pool, &grasp_facts)) gf.dense = std::move(*v);
     }
+    TruncateGraspDescriptor(options, &gf.dense);
     Example e;
     e.task = task;
     e.state = state;

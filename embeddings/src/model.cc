@@ -144,7 +144,7 @@ class Reader {
 };
 
 constexpr char kMagic[8] = {'C', 'A', 'G', 'E', 'W', 'D', 'M', '\n'};
-constexpr uint32_t kFormatVersion = 1;
+constexpr uint32_t kFormatVersion = 2;  // 2: grasp_descriptor_dims
 
 }  // namespace
 
@@ -167,6 +167,7 @@ Status ModelOptions::Validate() const {
     if (h < 1 || h > 4096) return InvalidArgumentError("hidden layer widths must be in [1, 4096]");
   if (!(dropout >= 0.0 && dropout < 1.0)) return InvalidArgumentError("dropout must be in [0, 1)");
   if (wide_only && deep_only) return InvalidArgumentError("wide_only and deep_only exclude each other");
+  if (features.grasp_descriptor_dims < 0) return InvalidArgumentError("grasp_descriptor_dims must be >= 0 (0 = all)");
   if (epochs < 0 || epochs > 100000) return InvalidArgumentError("epochs must be in [0, 100000]");
   if (!(learning_rate > 0.0 && std::isfinite(learning_rate))) return InvalidArgumentError("learning_rate must be > 0");
   if (!(beta1 >= 0.0 && beta1 < 1.0) || !(beta2 >= 0.0 && beta2 < 1.0)) return InvalidArgumentError("Adam betas must be in [0, 1)");
@@ -196,6 +197,9 @@ std::string ModelOptions::Summary() const {
   add(no_part_pooling, "no_part_pooling");
   add(no_dense, "no_dense");
   s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
+    << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
+            ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
+            : std::string())
     << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "") << ", epochs " << epochs
     << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
   return s.str();
@@ -619,6 +623,7 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
   w.Pod<uint8_t>(o.features.grasp_descriptor);
   w.Pod<uint8_t>(o.features.object_descriptor);
   w.Pod<uint8_t>(o.features.object_esf);
+  w.Pod<int32_t>(o.features.grasp_descriptor_dims);
   w.Pod<int32_t>(o.embedding_dim);
   w.Pod<int32_t>(o.part_dim);
   w.Pod<uint32_t>(static_cast<uint32_t>(o.hidden.size()));
@@ -665,6 +670,8 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
   };
   if (!flag(&o.features.grasp_descriptor) || !flag(&o.features.object_descriptor) || !flag(&o.features.object_esf))
     return truncated;
+  if (!r.Pod(&o.features.grasp_descriptor_dims)) return truncated;
+  if (o.features.grasp_descriptor_dims < 0) return DataLossError("negative grasp_descriptor_dims");
   if (!r.Pod(&o.embedding_dim) || !r.Pod(&o.part_dim) || !r.Pod(&u32) || u32 > 64) return truncated;
   o.hidden.assign(u32, 0);
   for (int& h : o.hidden)

@@ -20,11 +20,13 @@ namespace {
 constexpr int kEvalEpochs = 30;
 constexpr int kEvalBatchSize = 128;
 constexpr double kEvalLearningRate = 0.01;
+const std::vector<int> kEvalHidden = {64, 32};
 
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
-  int splits = 10, jobs = 2, epochs = 0, batch_size = 0;
-  double learning_rate = 0, dropout = -1, weight_decay = -1;
+  int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1;
+  double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1;
+  bool no_object_descriptor = false;
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
@@ -69,11 +71,15 @@ int RunEval(const EvalArgs& args) {
   options.model.epochs = kEvalEpochs;
   options.model.batch_size = kEvalBatchSize;
   options.model.learning_rate = kEvalLearningRate;
+  options.model.hidden = kEvalHidden;
   if (args.epochs > 0) options.model.epochs = args.epochs;
   if (args.batch_size > 0) options.model.batch_size = args.batch_size;
   if (args.learning_rate > 0) options.model.learning_rate = args.learning_rate;
   if (args.dropout >= 0) options.model.dropout = args.dropout;
   if (args.weight_decay >= 0) options.model.weight_decay = args.weight_decay;
+  if (args.grasp_dims >= 0) options.model.features.grasp_descriptor_dims = args.grasp_dims;
+  if (args.oov_rate >= 0) options.model.oov_rate = args.oov_rate;
+  if (args.no_object_descriptor) options.model.features.object_descriptor = false;
   if (!args.hidden.empty()) {
     options.model.hidden.clear();
     for (const auto& w : SplitList(args.hidden)) {
@@ -109,7 +115,8 @@ int RunEval(const EvalArgs& args) {
     std::cerr << "cage eval: " << model_set.status().ToString() << "\n";
     return kExitError;
   }
-  embeddings::FeatureOptions vf_features;  // what VF's k-NN sees
+  embeddings::FeatureOptions vf_features;  // what VF's k-NN sees: every visual feature (the paper's VF)
+  vf_features.grasp_descriptor_dims = 0;
   vf_features.object_descriptor = args.vf_features != "grasp";
   vf_features.object_esf = args.vf_features == "all";
   auto baseline_set = embeddings::ExtractExamples(*store, vf_features);
@@ -184,9 +191,15 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->check(CLI::Range(0, 1000000));
   cmd->add_option("--learning-rate", args->learning_rate, "Override Wide&Deep Adam learning rate (0 = eval preset, 0.01)")
       ->check(CLI::Range(0.0, 10.0));
-  cmd->add_option("--hidden", args->hidden, "Override Wide&Deep hidden widths, e.g. 64,32");
+  cmd->add_option("--hidden", args->hidden, "Override Wide&Deep hidden widths (eval preset 64,32), e.g. 32,16");
   cmd->add_option("--dropout", args->dropout, "Override Wide&Deep dropout")->check(CLI::Range(0.0, 0.99));
   cmd->add_option("--weight-decay", args->weight_decay, "Override Wide&Deep L2 weight decay")->check(CLI::Range(0.0, 10.0));
+  cmd->add_option("--grasp-dims", args->grasp_dims,
+                  "Override how many leading grasp-descriptor entries Wide&Deep reads (preset 5 = the grasp's geometry; 0 = all 98)")
+      ->check(CLI::Range(0, 100000));
+  cmd->add_option("--oov-rate", args->oov_rate, "Override Wide&Deep out-of-vocabulary training rate")
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_flag("--no-object-descriptor", args->no_object_descriptor, "Wide&Deep: do not read object descriptors");
   cmd->add_option("--json", args->json, "Write every number as JSON");
   cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
   cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));

@@ -75,6 +75,7 @@ struct ModelArgs {
   bool esf = false;
   bool no_grasp_descriptor = false;
   bool no_object_descriptor = false;
+  int grasp_dims = embeddings::FeatureOptions{}.grasp_descriptor_dims;
 };
 
 void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
@@ -92,6 +93,9 @@ void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
   cmd->add_flag("--esf", a->esf, "Also use the object's 640-bin ESF descriptor");
   cmd->add_flag("--no-grasp-descriptor", a->no_grasp_descriptor, "Do not read grasp descriptors");
   cmd->add_flag("--no-object-descriptor", a->no_object_descriptor, "Do not read object descriptors");
+  cmd->add_option("--grasp-dims", a->grasp_dims,
+                  "Leading grasp-descriptor entries to use (5 = the grasp's geometry in the SG14000 layout; 0 = all)")
+      ->capture_default_str()->check(CLI::Range(0, 100000));
 }
 
 StatusOr<ModelOptions> ToOptions(const ModelArgs& a) {
@@ -108,6 +112,7 @@ StatusOr<ModelOptions> ToOptions(const ModelArgs& a) {
   o.features.object_esf = a.esf;
   o.features.grasp_descriptor = !a.no_grasp_descriptor;
   o.features.object_descriptor = !a.no_object_descriptor;
+  o.features.grasp_descriptor_dims = a.grasp_dims;
   for (const std::string& ab : a.ablations) CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(ab, &o));
   CAGE_RETURN_IF_ERROR(o.Validate());
   return o;

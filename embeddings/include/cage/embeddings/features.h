@@ -45,6 +45,12 @@ struct FeatureOptions {
   bool grasp_descriptor = true;    // cage:descriptor on the grasp (SG14000-R: 98 base features)
   bool object_descriptor = true;   // cage:descriptor on the object (SG14000-R: 6 shape features)
   bool object_esf = false;         // cage:esf on the object (640-bin ESF); off by default (size)
+  // Keep only the first N entries of every grasp descriptor (stored or given in a request);
+  // 0 keeps them all. In the SG14000 layout the first 5 are the grasp's geometry (relative
+  // position x3, opening angle, opening distance), the other 93 image-patch histograms. The
+  // default keeps the geometry: on SG14000-R the histograms only add noise to the semantic
+  // model (context-aware MAP 0.85 with all 98, 0.92 with the first 5; docs/results.md).
+  int grasp_descriptor_dims = 5;
 };
 
 // One part of an object as the model sees it.
