@@ -32,6 +32,23 @@ TEST(ExtractExamples, WalksEveryLabelledPair) {
   EXPECT_EQ(tasks, (std::set<std::string>{"pour", "cut", "handover"}));
 }
 
+TEST(ExtractExamples, GraspDescriptorDimsKeepsTheLeadingEntries) {
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 2);
+  auto all = ExtractExamples(*store, {.grasp_descriptor_dims = 0});
+  auto two = ExtractExamples(*store, {.grasp_descriptor_dims = 2});
+  auto more = ExtractExamples(*store, {.grasp_descriptor_dims = 10});  // longer than stored: untouched
+  ASSERT_TRUE(all.ok() && two.ok() && more.ok());
+  ASSERT_EQ(all->grasps.size(), two->grasps.size());
+  for (size_t g = 0; g < all->grasps.size(); ++g) {
+    const std::vector<float>& full = all->grasps[g].dense;
+    ASSERT_EQ(full.size(), 3u);
+    EXPECT_EQ(two->grasps[g].dense, std::vector<float>(full.begin(), full.begin() + 2));
+    EXPECT_EQ(more->grasps[g].dense, full);
+  }
+  EXPECT_EQ(two->options.grasp_descriptor_dims, 2);
+}
+
 TEST(ExtractExamples, PartsMaterialsAndClassDefaults) {
   auto store = kg::TripleStore::InMemory();
   BuildToyGraph(*store, 1);

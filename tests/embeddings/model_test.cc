@@ -263,6 +263,31 @@ TEST(WideDeepModel, InvalidOptionsAndRowsAreErrors) {
             StatusCode::kInvalidArgument);
 }
 
+TEST(WideDeepModel, GraspDescriptorDimsAreRecordedInTheModelFile) {
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 1);
+  auto set = ExtractExamples(*store, {.grasp_descriptor_dims = 2});
+  ASSERT_TRUE(set.ok());
+  auto model = WideDeepModel::Train(*set, ToyOptions(2));
+  ASSERT_TRUE(model.ok());
+  EXPECT_EQ((*model)->features().grasp_descriptor_dims, 2);
+  auto loaded = WideDeepModel::Deserialize((*model)->Serialize());
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ((*loaded)->features().grasp_descriptor_dims, 2);
+  // The model reads 2 values per grasp: a walk with all 3 no longer fits.
+  auto full = ExtractExamples(*store, {.grasp_descriptor_dims = 0});
+  ASSERT_TRUE(full.ok());
+  EXPECT_EQ((*loaded)->Predict(*full).status().code(), StatusCode::kInvalidArgument);
+  auto same = ExtractExamples(*store, (*loaded)->features());
+  ASSERT_TRUE(same.ok());
+  auto p1 = (*model)->Predict(*set), p2 = (*loaded)->Predict(*same);
+  ASSERT_TRUE(p1.ok() && p2.ok());
+  EXPECT_TRUE((p1->array() == p2->array()).all());
+  ModelOptions bad = ToyOptions(1);
+  bad.features.grasp_descriptor_dims = -1;
+  EXPECT_EQ(bad.Validate().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(WideDeepModel, DescriptorSizeMismatchIsAnErrorAndMissingIsFlagged) {
   ExampleSet set = ToySet(1);
   auto model = WideDeepModel::Train(set, ToyOptions(2));
