@@ -236,8 +236,11 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
                                                        [&](const cage_idl_RankReply& reply) {
                                                          Status s = internal::FromWire(reply.status);
-                                                         if (s.ok()) out = internal::FromWire(reply);
-                                                         return s;
+                                                         if (!s.ok()) return s;
+                                                         auto r = internal::FromWire(reply);
+                                                         if (!r.ok()) return r.status();
+                                                         out = std::move(*r);
+                                                         return Status::Ok();
                                                        }));
   return out;
 }
@@ -258,8 +261,11 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_ExplainReply>(impl_->explain_, &sample, sample.request_id, timeout,
                                                           [&](const cage_idl_ExplainReply& reply) {
                                                             Status s = internal::FromWire(reply.status);
-                                                            if (s.ok()) out = internal::FromWire(reply.grasp);
-                                                            return s;
+                                                            if (!s.ok()) return s;
+                                                            auto g = internal::FromWire(reply);
+                                                            if (!g.ok()) return g.status();
+                                                            out = std::move(*g);
+                                                            return Status::Ok();
                                                           }));
   return out;
 }

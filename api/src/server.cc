@@ -250,16 +250,9 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
     grasp = Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });
     status = grasp.ok() ? Status::Ok() : grasp.status();
   }
-  const std::string message = status.message();
-  cage_idl_ExplainReply sample{};
-  sample.client = rq.client;
-  sample.request_id = rq.request_id;
-  internal::ToWire(status, message, &sample.status);
-  const embeddings::RankedGrasp empty;
-  internal::RankedGraspWire g(grasp.ok() ? *grasp : empty);
-  sample.grasp = g.sample();
+  internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
-  Write(explain_.writer, &sample, "explain", rq.client);
+  Write(explain_.writer, &wire.sample(), "explain", rq.client);
 }
 
 void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {

@@ -139,43 +139,92 @@ embeddings::RankRequest FromWire(const cage_idl_RankBody& body) {
   return r;
 }
 
-RankedGraspWire::RankedGraspWire(const embeddings::RankedGrasp& g) {
-  CopyBounded(g.id, sample_.id);
-  sample_.rank = g.rank;
-  sample_.p_suitable = g.p_suitable;
-  sample_.p_neutral = g.p_neutral;
-  sample_.p_not_suitable = g.p_not_suitable;
-  const size_t n = std::min(g.trace.steps.size(), RequestLimits::kMaxTraceSteps);
-  steps_.resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    const embeddings::TraceStep& s = g.trace.steps[i];
-    CopyBounded(s.kind, steps_[i].kind);
-    steps_[i].subject = Str(s.subject);
-    steps_[i].predicate = Str(s.predicate);
-    steps_[i].object = Str(s.object);
-    steps_[i].weight = s.weight;
-    steps_[i].text = Str(s.text);
-  }
-  PointSeq(&sample_.steps, steps_);
-  sample_.summary = Str(g.trace.summary);
+static_assert(cage_idl_STEP_SPANS == 10);
+
+void TextPool::Add(const std::string& s, uint32_t* span) {
+  span[0] = static_cast<uint32_t>(text_.size());
+  span[1] = static_cast<uint32_t>(s.size());
+  text_ += s;
 }
 
-embeddings::RankedGrasp FromWire(const cage_idl_RankedGrasp& g) {
-  embeddings::RankedGrasp out;
-  out.id = g.id;
+void TextPool::AddSteps(const std::vector<embeddings::TraceStep>& steps, std::vector<cage_idl_TraceStep>* out) {
+  const size_t n = std::min(steps.size(), RequestLimits::kMaxTraceSteps);
+  for (size_t i = 0; i < n; ++i) {
+    const embeddings::TraceStep& s = steps[i];
+    cage_idl_TraceStep& w = out->emplace_back();
+    Add(s.kind, &w.spans[0]);
+    Add(s.subject, &w.spans[2]);
+    Add(s.predicate, &w.spans[4]);
+    Add(s.object, &w.spans[6]);
+    Add(s.text, &w.spans[8]);
+    w.weight = s.weight;
+  }
+}
+
+dds_sequence_octet TextPool::sequence() const {
+  dds_sequence_octet seq{};
+  seq._maximum = seq._length = static_cast<uint32_t>(text_.size());
+  seq._buffer = text_.empty() ? nullptr : reinterpret_cast<uint8_t*>(const_cast<char*>(text_.data()));
+  seq._release = false;
+  return seq;
+}
+
+Status TextReader::Get(const uint32_t* span, std::string* out) const {
+  const uint64_t end = uint64_t{span[0]} + span[1];
+  if (end > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) {
+    return DataLossError("malformed reply: a trace string lies outside the reply's text (" + std::to_string(span[0]) +
+                         "+" + std::to_string(span[1]) + " > " + std::to_string(pool_._length) + ")");
+  }
+  out->assign(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  return Status::Ok();
+}
+
+Status TextReader::Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const {
+  out->resize(steps._length);
+  for (uint32_t i = 0; i < steps._length; ++i) {
+    const cage_idl_TraceStep& s = steps._buffer[i];
+    embeddings::TraceStep& t = (*out)[i];
+    CAGE_RETURN_IF_ERROR(Get(&s.spans[0], &t.kind));
+    CAGE_RETURN_IF_ERROR(Get(&s.spans[2], &t.subject));
+    CAGE_RETURN_IF_ERROR(Get(&s.spans[4], &t.predicate));
+    CAGE_RETURN_IF_ERROR(Get(&s.spans[6], &t.object));
+    CAGE_RETURN_IF_ERROR(Get(&s.spans[8], &t.text));
+    t.weight = s.weight;
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+// The fixed fields of a ranked grasp; its steps and summary are set by the caller.
+cage_idl_RankedGrasp GraspHead(const embeddings::RankedGrasp& g) {
+  cage_idl_RankedGrasp out{};
+  CopyBounded(g.id, out.id);
   out.rank = g.rank;
   out.p_suitable = g.p_suitable;
   out.p_neutral = g.p_neutral;
   out.p_not_suitable = g.p_not_suitable;
-  out.trace.steps.resize(g.steps._length);
-  for (uint32_t i = 0; i < g.steps._length; ++i) {
-    const cage_idl_TraceStep& s = g.steps._buffer[i];
-    out.trace.steps[i] = {s.kind, FromStr(s.subject), FromStr(s.predicate), FromStr(s.object), s.weight,
-                          FromStr(s.text)};
-  }
-  out.trace.summary = FromStr(g.summary);
   return out;
 }
+
+Status GraspFromWire(const cage_idl_RankedGrasp& g, const TextReader& text, embeddings::RankedGrasp* out) {
+  out->id = g.id;
+  out->rank = g.rank;
+  out->p_suitable = g.p_suitable;
+  out->p_neutral = g.p_neutral;
+  out->p_not_suitable = g.p_not_suitable;
+  CAGE_RETURN_IF_ERROR(text.Steps(g.steps, &out->trace.steps));
+  return text.Get(g.summary, &out->trace.summary);
+}
+
+// Bytes of text a trace adds to the pool (to allocate it once).
+size_t TraceBytes(const std::vector<embeddings::TraceStep>& steps) {
+  size_t n = 0;
+  for (const auto& s : steps) n += s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size();
+  return n;
+}
+
+}  // namespace
 
 RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                              const embeddings::RankReply* reply)
@@ -186,21 +235,65 @@ RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status&
   if (status.ok() && reply != nullptr) {
     sample_.rejected = reply->rejected;
     const size_t n = std::min(reply->grasps.size(), RequestLimits::kMaxGrasps);
-    holders_.reserve(n);
-    grasps_.reserve(n);
+    // Sized up front: the grasps point into steps_, which must not move.
+    size_t steps = 0, bytes = TraceBytes(reply->context_steps);
     for (size_t i = 0; i < n; ++i) {
-      holders_.emplace_back(reply->grasps[i]);
-      grasps_.push_back(holders_.back().sample());
+      const embeddings::ExplanationTrace& t = reply->grasps[i].trace;
+      steps += std::min(t.steps.size(), RequestLimits::kMaxTraceSteps);
+      bytes += TraceBytes(t.steps) + t.summary.size();
+    }
+    pool_.Reserve(bytes);
+    steps_.reserve(steps);
+    grasps_.reserve(n);
+    pool_.AddSteps(reply->context_steps, &context_steps_);
+    for (size_t i = 0; i < n; ++i) {
+      const embeddings::RankedGrasp& g = reply->grasps[i];
+      cage_idl_RankedGrasp out = GraspHead(g);
+      const size_t first = steps_.size();
+      pool_.AddSteps(g.trace.steps, &steps_);
+      out.steps._maximum = out.steps._length = static_cast<uint32_t>(steps_.size() - first);
+      out.steps._buffer = out.steps._length == 0 ? nullptr : steps_.data() + first;
+      out.steps._release = false;
+      pool_.Add(g.trace.summary, out.summary);
+      grasps_.push_back(out);
     }
   }
+  PointSeq(&sample_.context_steps, context_steps_);
   PointSeq(&sample_.grasps, grasps_);
+  sample_.text = pool_.sequence();
 }
 
-embeddings::RankReply FromWire(const cage_idl_RankReply& reply) {
+StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
+  const TextReader text(reply.text);
   embeddings::RankReply out;
   out.rejected = reply.rejected;
-  out.grasps.reserve(reply.grasps._length);
-  for (uint32_t i = 0; i < reply.grasps._length; ++i) out.grasps.push_back(FromWire(reply.grasps._buffer[i]));
+  CAGE_RETURN_IF_ERROR(text.Steps(reply.context_steps, &out.context_steps));
+  out.grasps.resize(reply.grasps._length);
+  for (uint32_t i = 0; i < reply.grasps._length; ++i) {
+    CAGE_RETURN_IF_ERROR(GraspFromWire(reply.grasps._buffer[i], text, &out.grasps[i]));
+  }
+  return out;
+}
+
+ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
+                                   const embeddings::RankedGrasp* grasp)
+    : message_(status.message()) {
+  sample_.client = client;
+  sample_.request_id = request_id;
+  ToWire(status, message_, &sample_.status);
+  if (status.ok() && grasp != nullptr) {
+    sample_.grasp = GraspHead(*grasp);
+    pool_.Reserve(TraceBytes(grasp->trace.steps) + grasp->trace.summary.size());
+    pool_.AddSteps(grasp->trace.steps, &steps_);
+    pool_.Add(grasp->trace.summary, sample_.grasp.summary);
+  }
+  PointSeq(&sample_.grasp.steps, steps_);
+  sample_.text = pool_.sequence();
+}
+
+StatusOr<embeddings::RankedGrasp> FromWire(const cage_idl_ExplainReply& reply) {
+  embeddings::RankedGrasp out;
+  CAGE_RETURN_IF_ERROR(GraspFromWire(reply.grasp, TextReader(reply.text), &out));
   return out;
 }
 

@@ -2,9 +2,10 @@
 // and reply types of cage::embeddings (internal to cage_api).
 //
 // Writing: the *Wire holders build a C sample whose sequences point into vectors the holder
-// owns and whose unbounded strings point into the C++ source object (which must outlive the
-// write); `_release` is false everywhere, so such a sample is never freed by DDS.
-// Bounded strings are copied (truncated at the bound: callers validate first).
+// owns and whose unbounded strings point into the holder or the C++ source object (which must
+// outlive the write); `_release` is false everywhere, so such a sample is never freed by DDS.
+// Bounded strings are copied (truncated at the bound: callers validate first). Trace strings
+// go into the reply's text pool (TextPool).
 // Reading: From*() copy a (loaned) sample into C++ values.
 #pragma once
 
@@ -30,18 +31,32 @@ class RankBodyWire {
 };
 embeddings::RankRequest FromWire(const cage_idl_RankBody& body);
 
-// One ranked grasp with its trace steps.
-class RankedGraspWire {
+// The text pool of one reply: every trace string is appended once and named on the wire by
+// (offset, length) in bytes, so a traced reply is one buffer, not five strings per step.
+class TextPool {
  public:
-  explicit RankedGraspWire(const embeddings::RankedGrasp& grasp);
-  RankedGraspWire(RankedGraspWire&&) = default;
-  const cage_idl_RankedGrasp& sample() const { return sample_; }
+  // Appends `s`; writes its offset and length to span[0], span[1].
+  void Add(const std::string& s, uint32_t* span);
+  // Appends at most RequestLimits::kMaxTraceSteps steps to `out`.
+  void AddSteps(const std::vector<embeddings::TraceStep>& steps, std::vector<cage_idl_TraceStep>* out);
+  void Reserve(size_t bytes) { text_.reserve(bytes); }
+  // The pool as a sequence pointing into this object (valid until the next Add).
+  dds_sequence_octet sequence() const;
 
  private:
-  cage_idl_RankedGrasp sample_{};
-  std::vector<cage_idl_TraceStep> steps_;
+  std::string text_;
 };
-embeddings::RankedGrasp FromWire(const cage_idl_RankedGrasp& grasp);
+
+// Reads spans back; a span outside the pool is kDataLoss (a malformed reply).
+class TextReader {
+ public:
+  explicit TextReader(const dds_sequence_octet& pool) : pool_(pool) {}
+  Status Get(const uint32_t* span, std::string* out) const;
+  Status Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const;
+
+ private:
+  const dds_sequence_octet& pool_;
+};
 
 class RankReplyWire {
  public:
@@ -53,10 +68,26 @@ class RankReplyWire {
  private:
   std::string message_;
   cage_idl_RankReply sample_{};
-  std::vector<RankedGraspWire> holders_;
+  TextPool pool_;
+  std::vector<cage_idl_TraceStep> context_steps_;
+  std::vector<cage_idl_TraceStep> steps_;  // every grasp's steps, one after the other
   std::vector<cage_idl_RankedGrasp> grasps_;
 };
-embeddings::RankReply FromWire(const cage_idl_RankReply& reply);
+StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply);
+
+class ExplainReplyWire {
+ public:
+  ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
+                   const embeddings::RankedGrasp* grasp);
+  const cage_idl_ExplainReply& sample() const { return sample_; }
+
+ private:
+  std::string message_;
+  cage_idl_ExplainReply sample_{};
+  TextPool pool_;
+  std::vector<cage_idl_TraceStep> steps_;
+};
+StatusOr<embeddings::RankedGrasp> FromWire(const cage_idl_ExplainReply& reply);
 
 class QueryReplyWire {
  public:

@@ -153,6 +153,33 @@ json StepToJson(const TraceStep& s) {
               {"object", s.object}, {"weight", s.weight},   {"text", s.text}};
 }
 
+json StepsToJson(const std::vector<TraceStep>& steps) {
+  json out = json::array();
+  for (const TraceStep& s : steps) out.push_back(StepToJson(s));
+  return out;
+}
+
+// `v` is the JSON array at `path`; its steps are appended to `out`.
+Status StepsFromJson(const json& v, const std::string& path, std::vector<TraceStep>* out) {
+  if (!v.is_array()) return InvalidArgumentError(path + ": expected an array");
+  for (size_t j = 0; j < v.size(); ++j) {
+    const json& s = v[j];
+    const std::string spath = Index(path, j);
+    CAGE_RETURN_IF_ERROR(RequireObject(s, spath));
+    TraceStep step;
+    CAGE_RETURN_IF_ERROR(ReadString(s, "kind", spath, true, &step.kind));
+    CAGE_RETURN_IF_ERROR(ReadString(s, "subject", spath, false, &step.subject));
+    CAGE_RETURN_IF_ERROR(ReadString(s, "predicate", spath, false, &step.predicate));
+    CAGE_RETURN_IF_ERROR(ReadString(s, "object", spath, false, &step.object));
+    CAGE_RETURN_IF_ERROR(ReadString(s, "text", spath, false, &step.text));
+    if (auto w = s.find("weight"); w != s.end()) {
+      CAGE_RETURN_IF_ERROR(ReadNumber(*w, Path(spath, "weight"), &step.weight));
+    }
+    out->push_back(std::move(step));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status ValidateRankRequest(const RankRequest& r) {
@@ -297,13 +324,12 @@ std::string RankReplyToJson(const RankReply& reply) {
               {"p_neutral", g.p_neutral},
               {"p_not_suitable", g.p_not_suitable}};
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) {
-      json steps = json::array();
-      for (const TraceStep& s : g.trace.steps) steps.push_back(StepToJson(s));
-      item["trace"] = json{{"summary", g.trace.summary}, {"steps", std::move(steps)}};
+      item["trace"] = json{{"summary", g.trace.summary}, {"steps", StepsToJson(g.trace.steps)}};
     }
     grasps.push_back(std::move(item));
   }
   json doc{{"rejected", reply.rejected}, {"grasps", std::move(grasps)}};
+  if (!reply.context_steps.empty()) doc["context_steps"] = StepsToJson(reply.context_steps);
   return doc.dump(2);
 }
 
@@ -338,25 +364,13 @@ StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
       CAGE_RETURN_IF_ERROR(RequireObject(*trace, tpath));
       CAGE_RETURN_IF_ERROR(ReadString(*trace, "summary", tpath, false, &g.trace.summary));
       if (auto steps = trace->find("steps"); steps != trace->end()) {
-        if (!steps->is_array()) return InvalidArgumentError(tpath + ".steps: expected an array");
-        for (size_t j = 0; j < steps->size(); ++j) {
-          const json& s = (*steps)[j];
-          const std::string spath = Index(tpath + ".steps", j);
-          CAGE_RETURN_IF_ERROR(RequireObject(s, spath));
-          TraceStep step;
-          CAGE_RETURN_IF_ERROR(ReadString(s, "kind", spath, true, &step.kind));
-          CAGE_RETURN_IF_ERROR(ReadString(s, "subject", spath, false, &step.subject));
-          CAGE_RETURN_IF_ERROR(ReadString(s, "predicate", spath, false, &step.predicate));
-          CAGE_RETURN_IF_ERROR(ReadString(s, "object", spath, false, &step.object));
-          CAGE_RETURN_IF_ERROR(ReadString(s, "text", spath, false, &step.text));
-          if (auto w = s.find("weight"); w != s.end()) {
-            CAGE_RETURN_IF_ERROR(ReadNumber(*w, Path(spath, "weight"), &step.weight));
-          }
-          g.trace.steps.push_back(std::move(step));
-        }
+        CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, tpath + ".steps", &g.trace.steps));
       }
     }
     reply.grasps.push_back(std::move(g));
+  }
+  if (auto steps = doc.find("context_steps"); steps != doc.end()) {
+    CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, "context_steps", &reply.context_steps));
   }
   return reply;
 }

@@ -13,8 +13,13 @@
 namespace cage::embeddings {
 namespace {
 
-constexpr size_t kMaxFacts = 24;
-constexpr size_t kMaxWideSteps = 6;
+// Trace sizes. A ranked grasp of a Rank reply carries only its own steps, leaner than the
+// full trace Explain returns: the context's facts go once into RankReply::context_steps, and
+// alike precedents are merged into one step with their count.
+constexpr size_t kMaxContextFacts = 24;
+constexpr size_t kMaxGraspFacts = 8;
+constexpr size_t kMaxWideSteps = 6;      // Explain
+constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
 
@@ -104,6 +109,42 @@ class Ranker::Impl {
     return g;
   }
 
+  // How many leading facts of `set.facts` describe the context (task, state, object) rather
+  // than one grasp. ExamplesFromRequest pools the context's facts before any grasp's, so the
+  // same walk without the grasps yields exactly them; checked triple by triple.
+  StatusOr<size_t> ContextFactCount(const RankRequest& request, const ExampleSet& set) const {
+    RankRequest context;
+    context.task = request.task;
+    context.state = request.state;
+    context.object = request.object;
+    CAGE_ASSIGN_OR_RETURN(ExampleSet c, ExamplesFromRequest(*store, context, model->features()));
+    const size_t n = std::min(c.facts.size(), set.facts.size());
+    for (size_t i = 0; i < n; ++i) {
+      const kg::Statement &a = c.facts[i], &b = set.facts[i];
+      if (a.subject != b.subject || a.predicate != b.predicate || a.object != b.object) return i;
+    }
+    return n;
+  }
+
+  static TraceStep FactStep(const kg::Statement& st) {
+    return {"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
+            std::string(kg::OriginName(st.provenance.origin)) +
+                (st.provenance.source.empty() ? "" : " (" + st.provenance.source + ")")};
+  }
+
+  // The steps shared by every grasp of the request: its context facts, then the reject rule.
+  std::vector<TraceStep> ContextSteps(const Scored& s, size_t context_facts, const RankRequest& request) const {
+    std::vector<TraceStep> steps;
+    for (size_t i = 0; i < context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i]));
+    if (s.rejected) steps.push_back(RejectStep(request));
+    return steps;
+  }
+
+  static TraceStep RejectStep(const RankRequest& request) {
+    return {"reject", "context", "reject_threshold", Fixed(request.reject_threshold, 3), request.reject_threshold,
+            "every grasp has p(suitable) below " + Fixed(request.reject_threshold, 3) + ": the context is rejected"};
+  }
+
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
   // class and state; ties broken by descriptor distance.
   std::vector<size_t> FindPrecedents(const ExampleSet& query, size_t row) const {
@@ -151,9 +192,13 @@ class Ranker::Impl {
     return out;
   }
 
-  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request) const {
-    CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, kMaxWideSteps));
+  // One grasp's trace. `full` (Explain): the context's facts and the reject rule included,
+  // every precedent its own step. Otherwise (Rank): only the grasp's own steps.
+  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request, size_t context_facts,
+                                   bool full) const {
+    CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, full ? kMaxWideSteps : kRankWideSteps));
     ExplanationTrace t;
+    t.steps.reserve(32);
     auto add = [&](TraceStep step) {
       if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(std::move(step));
     };
@@ -166,13 +211,14 @@ class Ranker::Impl {
            f + " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"});
     for (const std::string& f : b.missing)
       add({"oov", g.grasp, "descriptor", f, 0.0, f + " missing: replaced by the training mean"});
+    if (full) {
+      for (size_t i = 0; i < context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
+    }
     size_t facts = 0;
     for (uint32_t fi : e.facts) {
-      if (facts++ >= kMaxFacts) break;
-      const kg::Statement& st = s.set.facts[fi];
-      add({"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
-           std::string(kg::OriginName(st.provenance.origin)) +
-               (st.provenance.source.empty() ? "" : " (" + st.provenance.source + ")")});
+      if (fi < context_facts) continue;
+      if (facts++ >= kMaxGraspFacts) break;
+      add(FactStep(s.set.facts[fi]));
     }
     for (const WideTerm& w : b.wide_terms)
       add({"wide", w.feature, "suitable vs others", "", w.weight,
@@ -189,19 +235,32 @@ class Ranker::Impl {
     const std::vector<size_t> precedents = FindPrecedents(s.set, row);
     const ExampleSet& ps = Precedents();
     int suitable = 0;
+    // Rank: alike precedents (same text) become one step, "(xN)" appended; the first one's
+    // context and grasp name it.
+    std::vector<std::pair<size_t, int>> merged;  // (index into t.steps, count)
     for (size_t i = 0; i < precedents.size(); ++i) {
       const size_t r = precedents[i];
       const Example& pe = ps.examples[r];
       suitable += pe.label == 1;
-      if (i < kPrecedentSteps)
-        add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label),
-             "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") +
-                 " on a " + ps.object_of(r).object_class +
-                 (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance)});
+      if (i >= kPrecedentSteps) continue;
+      std::string text = "labelled " + LabelName(pe.label) + " for " + pe.task +
+                         (pe.state.empty() ? "" : " (" + pe.state + ")") + " on a " + ps.object_of(r).object_class +
+                         (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
+      if (!full) {
+        auto same = std::find_if(merged.begin(), merged.end(),
+                                 [&](const auto& m) { return t.steps[m.first].text == text; });
+        if (same != merged.end()) {
+          ++same->second;
+          continue;
+        }
+        if (t.steps.size() >= RequestLimits::kMaxTraceSteps) continue;
+        merged.push_back({t.steps.size(), 1});
+      }
+      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label), std::move(text)});
     }
-    if (s.rejected)
-      add({"reject", "context", "reject_threshold", Fixed(request.reject_threshold, 3), request.reject_threshold,
-           "every grasp has p(suitable) below " + Fixed(request.reject_threshold, 3) + ": the context is rejected"});
+    for (const auto& [index, count] : merged)
+      if (count > 1) t.steps[index].text += " (x" + std::to_string(count) + ")";
+    if (full && s.rejected) add(RejectStep(request));
 
     // The summary line.
     std::string part = g.affordance.empty() ? "grasp " + g.grasp : g.affordance;
@@ -248,10 +307,16 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.rejected = s.rejected;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
+  size_t context_facts = 0;
+  if (request.explain) {
+    CAGE_ASSIGN_OR_RETURN(context_facts, impl_->ContextFactCount(request, s.set));
+    reply.context_steps = impl_->ContextSteps(s, context_facts, request);
+  }
+  reply.grasps.reserve(n);
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, i);
     if (request.explain) {
-      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request));
+      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/false));
     }
     reply.grasps.push_back(std::move(g));
   }
@@ -263,7 +328,8 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
   for (size_t i = 0; i < s.order.size(); ++i) {
     if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
     RankedGrasp g = impl_->Ranked(s, i);
-    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request));
+    CAGE_ASSIGN_OR_RETURN(const size_t context_facts, impl_->ContextFactCount(request, s.set));
+    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/true));
     return g;
   }
   return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");

@@ -154,12 +154,22 @@ TEST(RankReplyJson, RoundTripsTraces) {
   g.trace.steps.push_back({"fact", "cage:a", "cage:b", "cage:c", 0.0, "a b c"});
   g.trace.steps.push_back({"wide", "", "", "", -1.5, "task=pour"});
   reply.grasps.push_back(g);
+  reply.context_steps.push_back({"fact", "<request>", "cage:task", "cage:pour", 0.0, "asserted (request)"});
+  reply.context_steps.push_back({"reject", "context", "reject_threshold", "0.300", 0.3, "rejected"});
   auto back = ParseRankReplyJson(RankReplyToJson(reply));
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   EXPECT_EQ(RankReplyToJson(*back), RankReplyToJson(reply));
   EXPECT_TRUE(back->rejected);
   ASSERT_EQ(back->grasps[0].trace.steps.size(), 2u);
   EXPECT_DOUBLE_EQ(back->grasps[0].trace.steps[1].weight, -1.5);
+  ASSERT_EQ(back->context_steps.size(), 2u);
+  EXPECT_EQ(back->context_steps[0].predicate, "cage:task");
+  EXPECT_DOUBLE_EQ(back->context_steps[1].weight, 0.3);
+  // Without traces the document has no context_steps member (replies without explain unchanged).
+  RankReply plain;
+  plain.grasps.push_back(RankedGrasp{.id = "g1", .rank = 1});
+  EXPECT_EQ(RankReplyToJson(plain).find("context_steps"), std::string::npos);
+  EXPECT_EQ(ParseRankReplyJson(R"({"grasps": [], "context_steps": 3})").status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace

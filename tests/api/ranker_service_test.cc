@@ -84,6 +84,8 @@ TEST(RankerService, DdsReplyEqualsInProcessRanking) {
     EXPECT_EQ(embeddings::RankReplyToJson(*remote), embeddings::RankReplyToJson(*local));
     ASSERT_FALSE(remote->grasps.empty());
     EXPECT_FALSE(remote->grasps.front().trace.steps.empty()) << "explain = true gives traces";
+    EXPECT_FALSE(remote->context_steps.empty()) << "the context's facts, once per reply";
+    EXPECT_EQ(remote->context_steps.size(), local->context_steps.size());
 
     auto explained_local = e.ranker->Explain(request, request.grasps[1].id);
     ASSERT_TRUE(explained_local.ok()) << explained_local.status().ToString();

@@ -50,6 +50,7 @@ class FakeBackend : public ServiceBackend {
       }
     }
     embeddings::RankReply reply;
+    if (r.explain) reply.context_steps.push_back({"fact", "<request>", "cage:task", "cage:" + task, 0.0, "asserted"});
     for (const auto& g : r.grasps) {
       embeddings::RankedGrasp out;
       out.id = g.id;

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <set>
 
 #include "cage/embeddings/model.h"
@@ -81,9 +82,14 @@ TEST(Ranker, RejectsWhenEveryGraspIsBelowTheThreshold) {
   auto reply = Shared().ranker->Rank(r);
   ASSERT_TRUE(reply.ok());
   EXPECT_TRUE(reply->rejected);
+  // The reject rule holds for the whole context: said once, in the shared steps.
   bool reject_step = false;
-  for (const TraceStep& s : reply->grasps[0].trace.steps) reject_step |= s.kind == "reject";
+  for (const TraceStep& s : reply->context_steps) reject_step |= s.kind == "reject";
   EXPECT_TRUE(reject_step);
+  for (const TraceStep& s : reply->grasps[0].trace.steps) EXPECT_NE(s.kind, "reject");
+  auto full = Shared().ranker->Explain(r, reply->grasps[0].id);
+  ASSERT_TRUE(full.ok());
+  EXPECT_EQ(full->trace.steps.back().kind, "reject") << "Explain's full trace includes it";
   r.reject_threshold = 0.0;
   reply = Shared().ranker->Rank(r);
   ASSERT_TRUE(reply.ok());
@@ -95,10 +101,24 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
   r.explain = true;
   auto reply = Shared().ranker->Rank(r);
   ASSERT_TRUE(reply.ok());
+  // The context's facts (task, object, parts) are said once for all grasps.
+  std::set<std::string> context_facts;
+  for (const TraceStep& s : reply->context_steps) {
+    EXPECT_EQ(s.kind, "fact");
+    context_facts.insert(s.subject + " " + s.predicate + " " + s.object);
+  }
+  EXPECT_TRUE(context_facts.count("<request> cage:task cage:pour")) << reply->context_steps.size();
   for (const RankedGrasp& g : reply->grasps) {
     std::set<std::string> kinds;
-    for (const TraceStep& s : g.trace.steps) kinds.insert(s.kind);
-    for (const char* k : {"fact", "wide", "deep", "part", "precedent"}) EXPECT_TRUE(kinds.count(k)) << g.id << ": " << k;
+    for (const TraceStep& s : g.trace.steps) {
+      kinds.insert(s.kind);
+      if (s.kind == "fact") {
+        EXPECT_FALSE(context_facts.count(s.subject + " " + s.predicate + " " + s.object)) << g.id << ": " << s.subject;
+        EXPECT_EQ(s.predicate, "cage:onPart") << g.id << ": only the grasp's own fact";
+      }
+    }
+    for (const char* k : {"wide", "deep", "part", "precedent"}) EXPECT_TRUE(kinds.count(k)) << g.id << ": " << k;
+    EXPECT_EQ(kinds.count("fact"), g.id == "unknown_part" ? 0u : 1u) << g.id;
     EXPECT_LE(g.trace.steps.size(), RequestLimits::kMaxTraceSteps);
     EXPECT_FALSE(g.trace.summary.empty());
     EXPECT_NE(g.trace.summary.find("for pour"), std::string::npos) << g.trace.summary;
@@ -139,6 +159,18 @@ TEST(Ranker, ExplainOneGraspMatchesRank) {
     EXPECT_EQ(one->rank, g.rank);
     EXPECT_EQ(one->p_suitable, g.p_suitable);
     EXPECT_EQ(one->trace.summary, g.trace.summary);
+    // The full trace: the shared context facts, then the grasp's own steps (more wide terms,
+    // precedents one by one).
+    auto has = [&](const TraceStep& want) {
+      return std::any_of(one->trace.steps.begin(), one->trace.steps.end(), [&](const TraceStep& s) {
+        return s.kind == want.kind && s.subject == want.subject && s.predicate == want.predicate &&
+               s.object == want.object;
+      });
+    };
+    for (const TraceStep& s : reply->context_steps) EXPECT_TRUE(has(s)) << s.subject << " " << s.predicate;
+    for (const TraceStep& s : g.trace.steps)
+      if (s.kind != "precedent") EXPECT_TRUE(has(s)) << s.kind << " " << s.subject;
+    EXPECT_GT(one->trace.steps.size(), g.trace.steps.size());
   }
   EXPECT_EQ(Shared().ranker->Explain(r, "nope").status().code(), StatusCode::kNotFound);
 }
@@ -153,8 +185,14 @@ TEST(Ranker, StoredObjectAndStoredGrasps) {
   ASSERT_TRUE(reply.ok()) << reply.status().ToString();
   EXPECT_EQ(reply->grasps[0].id, "knife_1_grasp_3");
   bool on_part = false;
-  for (const TraceStep& s : reply->grasps[0].trace.steps) on_part |= s.kind == "fact" && s.predicate == "cage:onPart";
+  for (const TraceStep& s : reply->grasps[0].trace.steps) {
+    on_part |= s.kind == "fact" && s.predicate == "cage:onPart";
+    EXPECT_NE(s.subject, "cage:knife_1") << "the object's facts are shared, not per grasp";
+  }
   EXPECT_TRUE(on_part);
+  bool object_fact = false;
+  for (const TraceStep& s : reply->context_steps) object_fact |= s.kind == "fact" && s.subject == "cage:knife_1";
+  EXPECT_TRUE(object_fact);
 }
 
 TEST(Ranker, UnknownVocabularyIsNotFoundButGraphTermsOutsideTheModelAreOov) {

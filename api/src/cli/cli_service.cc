@@ -137,6 +137,36 @@ std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::st
   return out;
 }
 
+std::string FormatContextSteps(const std::vector<embeddings::TraceStep>& steps, const std::string& indent) {
+  std::vector<std::string> facts, other;
+  for (const embeddings::TraceStep& s : steps) {
+    if (s.kind == "fact") {
+      facts.push_back(Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object));
+    } else {
+      other.push_back(s.text);
+    }
+  }
+  std::string out;
+  if (!facts.empty()) {
+    // Every fact once, wrapped at about 100 columns.
+    const std::string head = indent + "graph facts of the context (shared by every grasp): ";
+    const std::string cont(indent.size() + 2, ' ');
+    std::string line = head;
+    for (size_t i = 0; i < facts.size(); ++i) {
+      const std::string item = facts[i] + (i + 1 < facts.size() ? ";" : "");
+      if (i > 0 && line.size() + 1 + item.size() > 100) {
+        out += line + "\n";
+        line = cont + item;
+      } else {
+        line += (i > 0 ? " " : "") + item;
+      }
+    }
+    out += line + "\n";
+  }
+  for (const auto& o : other) out += indent + o + "\n";
+  return out;
+}
+
 std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply) {
   std::map<std::string, std::string> part_of;
   size_t id_width = 5;
@@ -144,7 +174,8 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
     part_of[g.id] = g.part_id;
     id_width = std::max(id_width, g.id.size());
   }
-  std::string out = "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", 10) +
+  std::string out = FormatContextSteps(reply.context_steps, "  ");
+  out += "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", 10) +
                     "  p(suitable)  p(neutral)  p(not suitable)\n";
   for (const auto& g : reply.grasps) {
     char rank[16];

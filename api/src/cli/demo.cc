@@ -184,6 +184,7 @@ void PrintScenario(int number, const Scenario& s, const embeddings::RankReply& r
   embeddings::RankReply table = reply;
   if (!all_traces) {
     for (auto& g : table.grasps) g.trace = {};
+    table.context_steps.clear();  // the context is described above in words
   }
   std::printf("%s", FormatRankReply(r, table).c_str());
   if (all_traces || reply.grasps.empty()) return;

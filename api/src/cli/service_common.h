@@ -4,6 +4,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/status.h"
@@ -15,9 +16,13 @@ namespace cage::cli {
 // else is opened as a SQLite store, read-only.
 StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path);
 
-// The readable form of a reply: one row per ranked grasp (rank, id, part, the three
-// probabilities) and, when the grasps carry traces, each grasp's brief explanation under it.
+// The readable form of a reply: the context's shared trace steps (if any), one row per ranked
+// grasp (rank, id, part, the three probabilities) and, when the grasps carry traces, each
+// grasp's brief explanation under it.
 std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply);
+// The steps a rank reply shares among its grasps (RankReply::context_steps): the context's
+// graph facts once, wrapped, then any other step's text on its own line.
+std::string FormatContextSteps(const std::vector<embeddings::TraceStep>& steps, const std::string& indent);
 // One grasp's explanation: summary line, then one readable line per trace step.
 std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent);
 // The same, condensed for tables: summary, strongest learned terms, network, distinct

@@ -99,6 +99,12 @@ struct RankedGrasp {
 
 struct RankReply {
   bool rejected = false;
+  // With explain: the steps that hold for every grasp of the request, sent once instead of in
+  // each grasp's trace — the graph facts about the task, state and object (class, parts,
+  // affordances, materials) and the reject rule when it applied. Each grasp's trace then holds
+  // only its own steps (its part fact, wide terms, deep share, part effects, precedents).
+  // Ranker::Explain returns one grasp's full trace (context steps included) instead.
+  std::vector<TraceStep> context_steps;
   std::vector<RankedGrasp> grasps;  // best first, at most top_k
 };
 
