@@ -12,6 +12,8 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <regex>
 #include <thread>
 
@@ -40,6 +42,7 @@ struct BenchArgs {
   double seconds = 2.0;
   int ddsperf_seconds = 3;
   bool ddsperf = true;
+  std::vector<size_t> grasps = {1, 20, 50, 200};
 };
 
 // Transport-only backend: echoes the candidates in order with fixed probabilities and a
@@ -67,6 +70,33 @@ class EchoBackend : public api::ServiceBackend {
   StatusOr<kg::QueryResult> Query(std::string_view, size_t) const override { return kg::QueryResult{}; }
 };
 
+// Transport and conversion only, with the real replies: each distinct request (grasp count,
+// explain) is ranked once by the wrapped backend, then its reply is replayed.
+class ReplayBackend : public api::ServiceBackend {
+ public:
+  explicit ReplayBackend(std::unique_ptr<api::ServiceBackend> inner) : inner_(std::move(inner)) {}
+  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto key = std::make_pair(r.grasps.size(), r.explain);
+    auto it = replies_.find(key);
+    if (it == replies_.end()) {
+      auto reply = inner_->Rank(r);
+      if (!reply.ok()) return reply.status();
+      it = replies_.emplace(key, std::move(*reply)).first;
+    }
+    return it->second;
+  }
+  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+    return inner_->Explain(r, id);
+  }
+  StatusOr<kg::QueryResult> Query(std::string_view q, size_t limit) const override { return inner_->Query(q, limit); }
+
+ private:
+  std::unique_ptr<api::ServiceBackend> inner_;
+  mutable std::mutex mu_;
+  mutable std::map<std::pair<size_t, bool>, embeddings::RankReply> replies_;
+};
+
 embeddings::RankRequest BenchRequest(size_t n, bool explain) {
   embeddings::RankRequest r;
   r.task = "pour";
@@ -86,15 +116,16 @@ embeddings::RankRequest BenchRequest(size_t n, bool explain) {
   return r;
 }
 
-// Approximate serialised size of a reply (CDR: strings with length prefix and NUL, doubles).
+// Approximate serialised size of a reply (CDR of api/idl/cage.idl): fixed fields, 48 bytes per
+// trace step (ten offsets and lengths, a weight) and the text pool the steps point into.
 size_t ApproxReplyBytes(const embeddings::RankReply& reply) {
-  size_t n = 64;
-  for (const auto& g : reply.grasps) {
-    n += 5 + g.id.size() + 4 + 3 * 8 + 4 + 5 + g.trace.summary.size();
-    for (const auto& s : g.trace.steps) {
-      n += 5 * 5 + s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size() + 8;
-    }
-  }
+  auto steps = [](const std::vector<embeddings::TraceStep>& v) {
+    size_t n = 0;
+    for (const auto& s : v) n += 48 + s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size();
+    return n;
+  };
+  size_t n = 64 + steps(reply.context_steps);
+  for (const auto& g : reply.grasps) n += 5 + g.id.size() + 4 + 3 * 8 + 4 + 8 + steps(g.trace.steps) + g.trace.summary.size();
   return n;
 }
 
@@ -133,7 +164,7 @@ int RunBench(const BenchArgs& args) {
   auto store = kg::TripleStore::InMemory();
   std::unique_ptr<embeddings::Ranker> ranker;
   std::unique_ptr<api::ServiceBackend> backend;
-  if (args.backend == "ranker") {
+  if (args.backend == "ranker" || args.backend == "replay") {
     auto imported = kg::ImportRdfString(*store, kStarterTtl, kg::RdfFormat::kTurtle, "starter.ttl");
     if (!imported.ok()) return (std::fprintf(stderr, "error: %s\n", imported.status().ToString().c_str()), kExitError);
     auto set = embeddings::ExtractExamples(*store, {.grasp_descriptor = false, .object_descriptor = false});
@@ -144,10 +175,11 @@ int RunBench(const BenchArgs& args) {
     if (!r.ok()) return (std::fprintf(stderr, "error: %s\n", r.status().ToString().c_str()), kExitError);
     ranker = std::move(*r);
     backend = api::MakeRankerBackend(*store, *ranker);
+    if (args.backend == "replay") backend = std::make_unique<ReplayBackend>(std::move(backend));
   } else if (args.backend == "fake") {
     backend = std::make_unique<EchoBackend>();
   } else {
-    std::fprintf(stderr, "error: --backend must be ranker or fake\n");
+    std::fprintf(stderr, "error: --backend must be ranker, replay or fake\n");
     return kExitUsage;
   }
   const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml()};
@@ -191,7 +223,7 @@ int RunBench(const BenchArgs& args) {
   std::vector<Row> rows;
   std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
   std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n");
-  for (size_t n : {1u, 20u, 50u, 200u}) {
+  for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
       const auto request = BenchRequest(n, explain);
       const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
@@ -311,12 +343,19 @@ int RunBench(const BenchArgs& args) {
 void RegisterRankBench(CommandGroups& groups) {
   auto args = std::make_shared<BenchArgs>();
   CLI::App* cmd = groups.bench->add_subcommand("rank", "Rank service round trip and throughput vs ddsperf ping/pong");
-  cmd->add_option("--backend", args->backend, "ranker (starter model) or fake (transport only)")->capture_default_str();
+  cmd->add_option("--backend", args->backend,
+                  "ranker (starter model), replay (the ranker's replies computed once, then replayed: transport "
+                  "and conversion only) or fake (short echo replies)")
+      ->capture_default_str();
   cmd->add_option("--domain", args->domain, "DDS domain (this and the next one are used)")->capture_default_str();
   cmd->add_option("--iterations", args->iterations, "Round trips per latency setting")->capture_default_str();
   cmd->add_option("--seconds", args->seconds, "Duration of each throughput setting")->capture_default_str();
   cmd->add_option("--ddsperf-seconds", args->ddsperf_seconds, "Duration of each ddsperf run")->capture_default_str();
   cmd->add_flag("!--no-ddsperf", args->ddsperf, "Skip the ddsperf baseline");
+  cmd->add_option("--grasps", args->grasps, "Grasp counts of the latency settings")
+      ->delimiter(',')
+      ->check(CLI::Range(size_t{1}, embeddings::RequestLimits::kMaxGrasps))
+      ->capture_default_str();
   cmd->callback([args] { ExitWith(RunBench(*args)); });
 }
 
