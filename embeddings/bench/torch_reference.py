@@ -246,7 +246,8 @@ def main():
             aps.append(ap / hits)
     print(f"RESULT test_map {sum(aps) / max(1, len(aps)):.6f}")
 
-    # Scoring: model forward on n prepared rows (tensors built beforehand: favours torch).
+    # Scoring: model forward on n prepared rows (tensors built beforehand: favours torch), and
+    # from the walked features (tensors built in the timed loop, like CAGE's Encode + forward).
     for size in (20, 50, 500):
         rows = [test[i % len(test)] for i in range(size)]
         t = tensors(rows)
@@ -257,7 +258,15 @@ def main():
             for _ in range(a.repeats):
                 torch.softmax(model(t[0], w, *t[2:]), 1)
             secs = (time.perf_counter() - s0) / a.repeats
+            # The same, from the walked features (as CAGE's Predict starts): build the tensors
+            # (vocabulary ids, parts, standardised descriptors, wide slots), then forward.
+            s0 = time.perf_counter()
+            for _ in range(a.repeats):
+                t = tensors(rows)
+                torch.softmax(model(t[0], wide_ids(t[0]), *t[2:]), 1)
+            secs_features = (time.perf_counter() - s0) / a.repeats
         print(f"RESULT score_{size}_seconds {secs:.9f}")
+        print(f"RESULT score_{size}_from_features_seconds {secs_features:.9f}")
 
 
 if __name__ == "__main__":

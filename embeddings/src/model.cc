@@ -380,7 +380,30 @@ class WideDeepModel::Impl {
     }
   }
 
-  void WideIds(const int* cat, int* out) const {
+  // The rows of a batch mostly repeat their neighbours' values (a rank request has one task,
+  // state and object): Encode remembers the last lookup per field and per cross.
+  struct LookupCache {
+    explicit LookupCache(size_t crosses) : cross_key(crosses, ~uint64_t{0}), cross_id(crosses, 0) {}
+    std::string value[kFieldCount];
+    int id[kFieldCount] = {-1, -1, -1, -1, -1};
+    std::vector<uint64_t> cross_key;
+    std::vector<int> cross_id;
+  };
+
+  void CategoricalCached(const ExampleSet& set, size_t r, int* cat, LookupCache* cache) const {
+    const Example& e = set.examples[r];
+    const std::string* values[kFieldCount] = {&e.task, &e.state, &set.objects[e.object].object_class,
+                                              &set.grasps[e.grasp].affordance, &set.grasps[e.grasp].material};
+    for (int f = 0; f < kFieldCount; ++f) {
+      if (cache->id[f] < 0 || *values[f] != cache->value[f]) {
+        cache->value[f] = *values[f];
+        cache->id[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
+      }
+      cat[f] = cache->id[f];
+    }
+  }
+
+  void WideIds(const int* cat, int* out, LookupCache* cache = nullptr) const {
     for (size_t k = 0; k < groups.size(); ++k) {
       const WideGroup& g = groups[k];
       if (g.field >= 0) {
@@ -389,8 +412,17 @@ class WideDeepModel::Impl {
         auto [a, b] = CrossFields(crosses[g.cross]);
         int id = 0;
         if (cat[a] != 0 && cat[b] != 0) {
-          auto it = cross_ids[g.cross].find(PairKey(cat[a], cat[b]));
-          if (it != cross_ids[g.cross].end()) id = it->second;
+          const uint64_t key = PairKey(cat[a], cat[b]);
+          if (cache && cache->cross_key[g.cross] == key) {
+            id = cache->cross_id[g.cross];
+          } else {
+            auto it = cross_ids[g.cross].find(key);
+            if (it != cross_ids[g.cross].end()) id = it->second;
+            if (cache) {
+              cache->cross_key[g.cross] = key;
+              cache->cross_id[g.cross] = id;
+            }
+          }
         }
         out[k] = g.offset + id;
       }
@@ -423,6 +455,7 @@ class WideDeepModel::Impl {
     b->part_offsets.assign(1, 0);
     b->grasp_dense.resize(n, grasp_std.dim());
     std::vector<int> local(set.objects.size(), -1), order;
+    LookupCache lookups(crosses.size());
     for (Eigen::Index i = 0; i < n; ++i) {
       const size_t r = rows[i];
       if (r >= set.examples.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
@@ -430,8 +463,8 @@ class WideDeepModel::Impl {
       if (e.object < 0 || e.object >= static_cast<int>(set.objects.size()) || e.grasp < 0 ||
           e.grasp >= static_cast<int>(set.grasps.size()))
         return InvalidArgumentError("row " + std::to_string(r) + ": object or grasp index out of range");
-      Categorical(set, r, b->cat.row(i).data(), nullptr);
-      WideIds(b->cat.row(i).data(), b->wide.row(i).data());
+      CategoricalCached(set, r, b->cat.row(i).data(), &lookups);
+      WideIds(b->cat.row(i).data(), b->wide.row(i).data(), &lookups);
       b->labels[i] = std::clamp(e.label, -1, 1) + 1;
       if (local[e.object] < 0) {
         local[e.object] = static_cast<int>(order.size());
@@ -474,13 +507,15 @@ class WideDeepModel::Impl {
   StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows) const {
     Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), 3);
     constexpr size_t kChunk = 4096;
-    EncodedBatch<float> batch;
-    ForwardCache<float> cache;
+    // Per-thread working memory: a model serving requests scores without allocating.
+    thread_local EncodedBatch<float> batch;
+    thread_local Network<float>::Scratch scratch;
+    thread_local Mat<float> probs;
     for (size_t start = 0; start < rows.size(); start += kChunk) {
       const size_t len = std::min(kChunk, rows.size() - start);
       CAGE_RETURN_IF_ERROR(Encode(set, rows.subspan(start, len), &batch));
-      net.Forward(batch, nullptr, &cache);
-      out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = cache.probs.cast<double>();
+      net.Infer(batch, &probs, nullptr, nullptr, &scratch);
+      out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = probs.cast<double>();
     }
     return out;
   }
@@ -613,6 +648,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
     summary->epochs = options.epochs;
     summary->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
+  net.PrepareInference();
   return Status::Ok();
 }
 
@@ -742,6 +778,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     std::memcpy(net.params[i].data(), data.data(), data.size() * sizeof(float));
   }
   if (!r.done()) return DataLossError("trailing bytes after the weights");
+  net.PrepareInference();
   return Status::Ok();
 }
 
@@ -790,12 +827,12 @@ StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t ro
   const size_t rows[1] = {row};
   EncodedBatch<float> batch;
   CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &batch));
-  ForwardCache<float> cache;
-  m.net.Forward(batch, nullptr, &cache);
+  Mat<float> probs, wide_logits, deep_logits;
+  m.net.Infer(batch, &probs, &wide_logits, &deep_logits);
   ScoreBreakdown out;
-  out.probabilities = cache.probs.row(0).transpose().cast<double>();
-  out.wide_logits = cache.wide_logits.row(0).transpose().cast<double>();
-  out.deep_logits = cache.deep_logits.row(0).transpose().cast<double>();
+  out.probabilities = probs.row(0).transpose().cast<double>();
+  out.wide_logits = wide_logits.row(0).transpose().cast<double>();
+  out.deep_logits = deep_logits.row(0).transpose().cast<double>();
 
   int cat[kFieldCount];
   m.Categorical(set, row, cat, &out.oov);
@@ -839,13 +876,13 @@ StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t ro
     for (size_t j = 0; j < object.parts.size(); ++j) {
       EncodedBatch<float> without;
       CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &without, static_cast<int>(j)));
-      ForwardCache<float> c2;
-      m.net.Forward(without, nullptr, &c2);
+      Mat<float> p_without;
+      m.net.Infer(without, &p_without);
       PartEffect e;
       e.part = object.parts[j].part;
       e.affordance = object.parts[j].affordance;
       e.material = object.parts[j].material;
-      e.p_suitable_without = double(c2.probs(0, kColSuitable));
+      e.p_suitable_without = double(p_without(0, kColSuitable));
       e.delta = out.probabilities(kColSuitable) - e.p_suitable_without;
       out.parts.push_back(std::move(e));
     }

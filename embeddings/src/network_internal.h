@@ -271,6 +271,7 @@ class Network {
   // biases and wide weights zero.
   void Init(const NetShape& s, std::mt19937_64& rng) {
     shape = s;
+    prepared_ = false;
     params.assign(kLayersBegin + 2 * shape.hidden.size(), Mat<T>());
     const int d = shape.embedding_dim;
     auto glorot = [&](int in, int out) {
@@ -392,7 +393,121 @@ class Network {
     }
   }
 
+  // ---- Inference -------------------------------------------------------------------------
+  // The first layer is linear in every embedding, so emb_f[id] W1_f = (E_f W1_f)[id]: after
+  // PrepareInference, Infer replaces the embedding product by one row lookup per field. Call
+  // it again whenever params change (after training, after loading); Infer falls back to
+  // Forward when it is stale. Same numbers as Forward up to float rounding (tested).
+  void PrepareInference() {
+    projected_.assign(kFieldCount, Mat<T>());
+    if (shape.use_deep && shape.EmbeddingInputs() > 0) {
+      Eigen::Index col = 0;
+      for (int f = 0; f < kFieldCount; ++f) {
+        if (!shape.use_field[f]) continue;
+        projected_[f] = params[TableOf(f)] * params[kFirstEmb].middleRows(col, shape.embedding_dim);
+        col += shape.embedding_dim;
+      }
+    }
+    prepared_params_ = params.size();
+    prepared_ = true;
+  }
+  void InvalidateInference() { prepared_ = false; }
+
+  // Working memory of Infer; a caller that scores often keeps one (per thread) so repeated
+  // calls of the same size allocate nothing.
+  struct Scratch {
+    Mat<T> logits, z, next;
+    ForwardCache<T> object;  // object block only
+  };
+
+  // Probabilities (n x 3) of a batch, dropout off; wide / deep logits on request.
+  void Infer(const EncodedBatch<T>& batch, Mat<T>* probs, Mat<T>* wide_logits = nullptr,
+             Mat<T>* deep_logits = nullptr, Scratch* scratch = nullptr) const {
+    if (!prepared_ || prepared_params_ != params.size()) {
+      ForwardCache<T> c;
+      Forward(batch, nullptr, &c);
+      *probs = std::move(c.probs);
+      if (wide_logits) *wide_logits = std::move(c.wide_logits);
+      if (deep_logits) *deep_logits = std::move(c.deep_logits);
+      return;
+    }
+    const Eigen::Index n = batch.size();
+    Scratch local;
+    Scratch& w = scratch ? *scratch : local;
+    Mat<T>& logits = w.logits;
+    if (shape.use_wide) {
+      WideForward(params[kWideW], params[kWideB], batch.wide, &logits);
+    } else {
+      logits.setZero(n, 3);
+    }
+    if (wide_logits) *wide_logits = logits;
+    if (!shape.use_deep) {
+      if (deep_logits) deep_logits->setZero(n, 3);
+      Softmax(logits, probs);
+      return;
+    }
+    const int h1 = shape.FirstWidth();
+    ForwardCache<T>& c = w.object;
+    if (shape.ObjectInputs() > 0) ObjectForward(batch, &c);
+    Mat<T>& z = w.z;
+    z.resize(n, h1);
+    const T* bias = params[kFirstB].data();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      T* out = z.data() + i * h1;
+      if (shape.ObjectInputs() > 0) {
+        const T* o = c.object_z.data() + static_cast<Eigen::Index>(batch.object[i]) * h1;
+        for (int k = 0; k < h1; ++k) out[k] = bias[k] + o[k];
+      } else {
+        for (int k = 0; k < h1; ++k) out[k] = bias[k];
+      }
+      for (int f = 0; f < kFieldCount; ++f) {
+        if (projected_[f].size() == 0) continue;
+        const T* p = projected_[f].data() + static_cast<Eigen::Index>(batch.cat(i, f)) * h1;
+        for (int k = 0; k < h1; ++k) out[k] += p[k];
+      }
+    }
+    if (shape.grasp_dense > 0) z.noalias() += batch.grasp_dense * params[kFirstGrasp];
+    // Hidden layers, alternating between two buffers (z, next).
+    Mat<T>* cur = &z;
+    Mat<T>* out = &w.next;
+    for (size_t l = 0; l < shape.hidden.size(); ++l) {
+      *cur = cur->cwiseMax(T(0));
+      DenseForward(*cur, params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], out);
+      std::swap(cur, out);
+    }
+    if (deep_logits) *deep_logits = *cur;
+    logits += *cur;
+    Softmax(logits, probs);
+  }
+
  private:
+  std::vector<Mat<T>> projected_;  // per field: vocab x FirstWidth (empty = field unused)
+  size_t prepared_params_ = 0;
+  bool prepared_ = false;
+
+  // First-layer contribution of every unique object (parts encoded and pooled, object
+  // descriptor): c->object_z, U x FirstWidth. Needs ObjectInputs() > 0.
+  void ObjectForward(const EncodedBatch<T>& batch, ForwardCache<T>* c) const {
+    const int h1 = shape.FirstWidth();
+    const Eigen::Index U = batch.objects();
+    c->object_in.resize(U, shape.ObjectInputs());
+    if (shape.use_parts) {
+      const Eigen::Index P = batch.parts.rows(), dd = shape.embedding_dim;
+      c->part_in.resize(P, 2 * dd);
+      for (Eigen::Index r = 0; r < P; ++r) {
+        c->part_in.row(r).head(dd) = params[kTableAffordance].row(batch.parts(r, 0));
+        c->part_in.row(r).tail(dd) = params[kTableMaterial].row(batch.parts(r, 1));
+      }
+      DenseForward(c->part_in, params[kPartW], params[kPartB], &c->part_act);
+      ReluForward(&c->part_act);
+      PoolForward(c->part_act, batch.part_offsets, shape.max_pool, &c->pooled, &c->argmax);
+      c->object_in.leftCols(shape.part_dim) = c->pooled;
+    }
+    if (shape.object_dense > 0) c->object_in.rightCols(shape.object_dense) = batch.object_dense;
+    c->object_z.resize(U, h1);
+    c->object_z.noalias() = c->object_in * params[kFirstObj];
+  }
+
   void DeepForward(const EncodedBatch<T>& batch, std::mt19937_64* rng, ForwardCache<T>* c) const {
     const Eigen::Index n = batch.size();
     const int h1 = shape.FirstWidth();
@@ -410,23 +525,7 @@ class Network {
     }
     if (shape.grasp_dense > 0) z.noalias() += batch.grasp_dense * params[kFirstGrasp];
     if (shape.ObjectInputs() > 0) {
-      const Eigen::Index U = batch.objects();
-      c->object_in.resize(U, shape.ObjectInputs());
-      if (shape.use_parts) {
-        const Eigen::Index P = batch.parts.rows(), dd = shape.embedding_dim;
-        c->part_in.resize(P, 2 * dd);
-        for (Eigen::Index r = 0; r < P; ++r) {
-          c->part_in.row(r).head(dd) = params[kTableAffordance].row(batch.parts(r, 0));
-          c->part_in.row(r).tail(dd) = params[kTableMaterial].row(batch.parts(r, 1));
-        }
-        DenseForward(c->part_in, params[kPartW], params[kPartB], &c->part_act);
-        ReluForward(&c->part_act);
-        PoolForward(c->part_act, batch.part_offsets, shape.max_pool, &c->pooled, &c->argmax);
-        c->object_in.leftCols(shape.part_dim) = c->pooled;
-      }
-      if (shape.object_dense > 0) c->object_in.rightCols(shape.object_dense) = batch.object_dense;
-      c->object_z.resize(U, h1);
-      c->object_z.noalias() = c->object_in * params[kFirstObj];
+      ObjectForward(batch, c);
       for (Eigen::Index i = 0; i < n; ++i) z.row(i) += c->object_z.row(batch.object[i]);
     }
     const size_t L = shape.hidden.size();

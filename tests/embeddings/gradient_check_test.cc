@@ -291,5 +291,40 @@ TEST(GradientCheck, WholeNetworkAblations) {
   CheckNetwork(s, "deep only, no hidden layer");
 }
 
+
+// The inference path (projected embedding tables, no cache) gives Forward's numbers, for every
+// shape the ablations produce, and falls back to Forward when its tables are stale.
+TEST(Inference, InferMatchesForwardForEveryShape) {
+  std::vector<NetShape> shapes(6, ToyShape());
+  shapes[1].max_pool = true;
+  shapes[2].use_field[kState] = shapes[2].use_field[kTask] = false;
+  shapes[3].use_parts = false;
+  shapes[3].grasp_dense = shapes[3].object_dense = 0;
+  shapes[4].use_deep = false;
+  shapes[5].use_wide = false;
+  shapes[5].hidden = {};
+  for (size_t k = 0; k < shapes.size(); ++k) {
+    std::mt19937_64 rng(11 + k);
+    Network<double> net;
+    net.Init(shapes[k], rng);
+    for (Md& p : net.params) p = Random(p.rows(), p.cols(), rng, 0.5);
+    const EncodedBatch<double> batch = ToyBatch(shapes[k], rng);
+    ForwardCache<double> cache;
+    net.Forward(batch, nullptr, &cache);
+    net.PrepareInference();
+    Md probs, wide, deep;
+    net.Infer(batch, &probs, &wide, &deep);
+    EXPECT_LT((probs - cache.probs).cwiseAbs().maxCoeff(), 1e-12) << "shape " << k;
+    EXPECT_LT((wide - cache.wide_logits).cwiseAbs().maxCoeff(), 1e-12) << "shape " << k;
+    EXPECT_LT((deep - cache.deep_logits).cwiseAbs().maxCoeff(), 1e-12) << "shape " << k;
+    // Changed weights without PrepareInference: Init marks the tables stale, Infer falls back.
+    net.Init(shapes[k], rng);
+    for (Md& p : net.params) p = Random(p.rows(), p.cols(), rng, 0.5);
+    net.Forward(batch, nullptr, &cache);
+    net.Infer(batch, &probs);
+    EXPECT_LT((probs - cache.probs).cwiseAbs().maxCoeff(), 1e-12) << "stale tables, shape " << k;
+  }
+}
+
 }  // namespace
 }  // namespace cage::embeddings::internal

@@ -350,7 +350,7 @@ int RunBench(const BenchArgs& a) {
     }
     const double model_only = std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() / a.repeats;
     ours_per_request[n] = model_only;
-    std::printf("  %3zu grasps%s: %8.1f us per request, %6.2f us per grasp (model forward alone: %7.1f us per request)\n",
+    std::printf("  %3zu grasps%s: %8.1f us per request, %6.2f us per grasp (model alone, WideDeepModel::Predict on the walked features: %7.1f us)\n",
                 n, count < n ? " (capped)" : "", 1e6 * per_request, 1e6 * per_request / count, 1e6 * model_only);
   }
 
@@ -403,8 +403,12 @@ int RunBench(const BenchArgs& a) {
         for (size_t n : {size_t{20}, size_t{50}, size_t{500}}) {
           const std::string k = "score_" + std::to_string(n) + "_seconds";
           if (!torch.count(k)) continue;
-          std::printf("  scoring %3zu grasps (model forward): torch %.1f us, CAGE %.1f us -> %.1fx faster\n", n,
+          std::printf("  scoring %3zu grasps, torch forward on prepared tensors: torch %.1f us, CAGE %.1f us -> %.1fx faster\n", n,
                       1e6 * torch[k], 1e6 * ours_per_request[n], torch[k] / ours_per_request[n]);
+          const std::string kf = "score_" + std::to_string(n) + "_from_features_seconds";
+          if (torch.count(kf))
+            std::printf("  scoring %3zu grasps, both from the walked features:    torch %.1f us, CAGE %.1f us -> %.1fx faster\n", n,
+                        1e6 * torch[kf], 1e6 * ours_per_request[n], torch[kf] / ours_per_request[n]);
         }
         if (torch.count("test_map")) std::printf("  torch test MAP(suitable) %.4f\n", torch["test_map"]);
       }
