@@ -15,6 +15,10 @@ static_assert(cage_idl_MAX_STRING == RequestLimits::kMaxString);
 static_assert(cage_idl_MAX_TRACE_STEPS == RequestLimits::kMaxTraceSteps);
 static_assert(cage_idl_MAX_QUERY_ROWS == RequestLimits::kMaxQueryRows);
 static_assert(cage_idl_MAX_QUERY_TEXT == RequestLimits::kMaxQueryText);
+// A request's lists may exceed the limits on the wire (then the server answers out_of_range).
+static_assert(cage_idl_WIRE_MAX_GRASPS == 2 * RequestLimits::kMaxGrasps);
+static_assert(cage_idl_WIRE_MAX_PARTS == 2 * RequestLimits::kMaxParts);
+static_assert(cage_idl_WIRE_MAX_DESCRIPTOR == 2 * RequestLimits::kMaxDescriptor);
 
 namespace {
 
@@ -43,6 +47,7 @@ void PointSeq(Seq* seq, std::vector<T>& v) {
 }  // namespace
 
 Status CheckWireBounds(const embeddings::RankRequest& r) {
+  // The same wording as ValidateRankRequest's, with the bound the wire cannot pass.
   auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
   auto error = [](const std::string& field, size_t n, size_t max) {
     return OutOfRangeError(field + ": " + std::to_string(n) + " exceeds the bound " + std::to_string(max));
@@ -50,20 +55,20 @@ Status CheckWireBounds(const embeddings::RankRequest& r) {
   for (const auto* s : {&r.task, &r.state, &r.object.id, &r.object.object_class, &r.object.material}) {
     if (too_long(*s)) return error("context string", s->size(), RequestLimits::kMaxString);
   }
-  if (r.object.parts.size() > RequestLimits::kMaxParts) return error("object.parts", r.object.parts.size(), RequestLimits::kMaxParts);
+  if (r.object.parts.size() > cage_idl_WIRE_MAX_PARTS) return error("object.parts", r.object.parts.size(), RequestLimits::kMaxParts);
   for (const auto& p : r.object.parts) {
     if (too_long(p.id) || too_long(p.affordance) || too_long(p.material)) {
       return error("object.parts string", std::max({p.id.size(), p.affordance.size(), p.material.size()}),
                    RequestLimits::kMaxString);
     }
   }
-  if (r.object.descriptor.size() > RequestLimits::kMaxDescriptor) {
+  if (r.object.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR) {
     return error("object.descriptor", r.object.descriptor.size(), RequestLimits::kMaxDescriptor);
   }
-  if (r.grasps.size() > RequestLimits::kMaxGrasps) return error("grasps", r.grasps.size(), RequestLimits::kMaxGrasps);
+  if (r.grasps.size() > cage_idl_WIRE_MAX_GRASPS) return error("grasps", r.grasps.size(), RequestLimits::kMaxGrasps);
   for (const auto& g : r.grasps) {
     if (too_long(g.id) || too_long(g.part_id)) return error("grasp id", std::max(g.id.size(), g.part_id.size()), RequestLimits::kMaxString);
-    if (g.descriptor.size() > RequestLimits::kMaxDescriptor) return error("grasp descriptor", g.descriptor.size(), RequestLimits::kMaxDescriptor);
+    if (g.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR) return error("grasp descriptor", g.descriptor.size(), RequestLimits::kMaxDescriptor);
   }
   return Status::Ok();
 }

@@ -114,7 +114,9 @@ StatusOr<kg::QueryResult> FromWire(const cage_idl_GraphQueryReply& reply);
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out);
 Status FromWire(const cage_idl_Status& status);
 
-// What the IDL bounds cannot carry (sizes and string lengths only): kOutOfRange naming the field.
+// What the IDL bounds cannot carry (strings over RequestLimits::kMaxString, lists over twice
+// their limit): kOutOfRange naming the field and its limit. Lists between the limit and the
+// wire bound travel, and the server answers them with the same typed error.
 Status CheckWireBounds(const embeddings::RankRequest& request);
 
 // Copies at most the bound into a fixed char array (always NUL-terminated).

@@ -163,9 +163,14 @@ TEST(Service, EveryBadRequestGetsItsTypedErrorAndTheServerKeepsServing) {
   }
   auto fine = p.client->Rank(MugRequest(3), 5s);
   EXPECT_TRUE(fine.ok()) << fine.status().ToString();
-  // Every bad request but the oversized one (which the IDL cannot carry) reached the server
-  // and was answered with an error reply, rank and explain alike.
-  EXPECT_EQ(p.server->stats().error_replies, 2u * (std::size(cases) - 1));
+  // Every bad request reached the server and was answered with an error reply, rank and
+  // explain alike — the oversized list too (the wire carries up to twice the limit).
+  EXPECT_EQ(p.server->stats().error_replies, 2u * std::size(cases));
+  // Beyond what the wire can carry the client refuses with the same typed status itself.
+  auto huge = p.client->Rank(MugRequest(2 * embeddings::RequestLimits::kMaxGrasps + 1), 5s);
+  ASSERT_FALSE(huge.ok());
+  EXPECT_EQ(huge.status().code(), StatusCode::kOutOfRange) << huge.status().ToString();
+  EXPECT_EQ(p.server->stats().error_replies, 2u * std::size(cases)) << "refused before sending";
   // With local validation (the default) the same checks give the same codes before sending.
   auto checked = Client::Connect({.dds = Loopback(105)});
   ASSERT_TRUE(checked.ok());
