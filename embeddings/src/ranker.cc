@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <mutex>
 #include <numeric>
 
@@ -53,10 +54,30 @@ class Ranker::Impl {
   const ExampleSet& Precedents() const {
     std::call_once(once_, [&] {
       auto set = ExtractExamples(*store, model->features());
-      if (set.ok()) precedents_ = std::move(set).value();
+      if (!set.ok()) return;
+      precedents_ = std::move(set).value();
+      // Each precedent's sentence, written once (a trace quotes the same few many times).
+      const ExampleSet& ps = precedents_;
+      precedent_text_.reserve(ps.size());
+      for (size_t r = 0; r < ps.size(); ++r) {
+        const Example& pe = ps.examples[r];
+        precedent_text_.push_back("labelled " + LabelName(pe.label) + " for " + pe.task +
+                                  (pe.state.empty() ? "" : " (" + pe.state + ")") + " on a " +
+                                  ps.object_of(r).object_class +
+                                  (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance));
+      }
     });
     return precedents_;
   }
+
+  // Precedent search state shared by the grasps of one request: the part of each precedent's
+  // score that depends only on the context, and the result for grasps without a descriptor
+  // (which then depends only on the grasp's affordance).
+  struct PrecedentSearch {
+    bool ready = false;
+    std::vector<int> context_score;
+    std::map<std::string, std::vector<size_t>, std::less<>> by_affordance;
+  };
 
   Status CheckVocabulary(const RankRequest& r) const {
     const WideDeepModel& m = *model;
@@ -146,28 +167,38 @@ class Ranker::Impl {
   }
 
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
-  // class and state; ties broken by descriptor distance.
-  std::vector<size_t> FindPrecedents(const ExampleSet& query, size_t row) const {
+  // class and state; ties broken by descriptor distance, then by row.
+  std::vector<size_t> FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
     const ExampleSet& p = Precedents();
     const Example& q = query.examples[row];
     const GraspFeatures& qg = query.grasp_of(row);
     const ObjectFeatures& qo = query.object_of(row);
+    if (!search->ready) {
+      search->context_score.resize(p.size());
+      for (size_t r = 0; r < p.size(); ++r) {
+        const Example& e = p.examples[r];
+        search->context_score[r] = (e.task == q.task ? 8 : 0) + (p.object_of(r).object_class == qo.object_class ? 2 : 0) +
+                                   (e.state == q.state ? 1 : 0);
+      }
+      search->ready = true;
+    }
+    if (qg.dense.empty()) {
+      if (auto it = search->by_affordance.find(qg.affordance); it != search->by_affordance.end()) return it->second;
+    }
     struct Candidate {
-      int score;
       double distance;
       size_t row;
     };
-    std::vector<Candidate> c;
-    c.reserve(p.size());
+    std::vector<Candidate> top;
     int best = 0;
     for (size_t r = 0; r < p.size(); ++r) {
-      const Example& e = p.examples[r];
       const GraspFeatures& g = p.grasp_of(r);
-      int score = 0;
-      if (e.task == q.task) score += 8;
-      if (!g.affordance.empty() && g.affordance == qg.affordance) score += 4;
-      if (p.object_of(r).object_class == qo.object_class) score += 2;
-      if (e.state == q.state) score += 1;
+      const int score = search->context_score[r] + (!g.affordance.empty() && g.affordance == qg.affordance ? 4 : 0);
+      if (score < best) continue;
+      if (score > best) {
+        best = score;
+        top.clear();
+      }
       double d = 0;
       if (g.dense.size() == qg.dense.size() && !g.dense.empty()) {
         for (size_t k = 0; k < g.dense.size(); ++k) {
@@ -177,25 +208,22 @@ class Ranker::Impl {
       } else {
         d = 1e300;
       }
-      best = std::max(best, score);
-      c.push_back({score, d, r});
+      top.push_back({d, r});
     }
-    std::vector<Candidate> top;
-    for (const Candidate& x : c)
-      if (x.score == best) top.push_back(x);
     const size_t k = std::min(kPrecedents, top.size());
     std::partial_sort(top.begin(), top.begin() + k, top.end(), [](const Candidate& a, const Candidate& b) {
       return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
     });
     std::vector<size_t> out;
     for (size_t i = 0; i < k; ++i) out.push_back(top[i].row);
+    if (qg.dense.empty()) search->by_affordance.emplace(qg.affordance, out);
     return out;
   }
 
   // One grasp's trace. `full` (Explain): the context's facts and the reject rule included,
   // every precedent its own step. Otherwise (Rank): only the grasp's own steps.
   StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request, size_t context_facts,
-                                   bool full) const {
+                                   bool full, PrecedentSearch* search) const {
     CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, full ? kMaxWideSteps : kRankWideSteps));
     ExplanationTrace t;
     t.steps.reserve(32);
@@ -232,7 +260,7 @@ class Ranker::Impl {
     for (const PartEffect& p : b.parts)
       add({"part", p.part, p.affordance, p.material, p.delta,
            "without this part p(suitable) = " + Fixed(p.p_suitable_without, 3) + " (" + Fixed(-p.delta, 3, true) + ")"});
-    const std::vector<size_t> precedents = FindPrecedents(s.set, row);
+    const std::vector<size_t> precedents = FindPrecedents(s.set, row, search);
     const ExampleSet& ps = Precedents();
     int suitable = 0;
     // Rank: alike precedents (same text) become one step, "(xN)" appended; the first one's
@@ -243,9 +271,7 @@ class Ranker::Impl {
       const Example& pe = ps.examples[r];
       suitable += pe.label == 1;
       if (i >= kPrecedentSteps) continue;
-      std::string text = "labelled " + LabelName(pe.label) + " for " + pe.task +
-                         (pe.state.empty() ? "" : " (" + pe.state + ")") + " on a " + ps.object_of(r).object_class +
-                         (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
+      const std::string& text = precedent_text_[r];
       if (!full) {
         auto same = std::find_if(merged.begin(), merged.end(),
                                  [&](const auto& m) { return t.steps[m.first].text == text; });
@@ -256,7 +282,7 @@ class Ranker::Impl {
         if (t.steps.size() >= RequestLimits::kMaxTraceSteps) continue;
         merged.push_back({t.steps.size(), 1});
       }
-      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label), std::move(text)});
+      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label), text});
     }
     for (const auto& [index, count] : merged)
       if (count > 1) t.steps[index].text += " (x" + std::to_string(count) + ")";
@@ -281,6 +307,7 @@ class Ranker::Impl {
  private:
   mutable std::once_flag once_;
   mutable ExampleSet precedents_;
+  mutable std::vector<std::string> precedent_text_;  // per row of precedents_
 };
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
@@ -313,10 +340,11 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
     reply.context_steps = impl_->ContextSteps(s, context_facts, request);
   }
   reply.grasps.reserve(n);
+  Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, i);
     if (request.explain) {
-      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/false));
+      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/false, &search));
     }
     reply.grasps.push_back(std::move(g));
   }
@@ -329,7 +357,8 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
     if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
     RankedGrasp g = impl_->Ranked(s, i);
     CAGE_ASSIGN_OR_RETURN(const size_t context_facts, impl_->ContextFactCount(request, s.set));
-    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/true));
+    Impl::PrecedentSearch search;
+    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/true, &search));
     return g;
   }
   return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");
