@@ -1,6 +1,7 @@
 #include "cage/embeddings/ranker.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -24,10 +25,14 @@ constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
 
+// printf("%+.*f") without printf: std::to_chars writes the same digits (as if by printf in
+// the "C" locale) several times faster, and a trace formats a dozen numbers per grasp.
 std::string Fixed(double v, int digits = 2, bool sign = false) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), sign ? "%+.*f" : "%.*f", digits, v);
-  return buf;
+  char buf[400];
+  char* p = buf;
+  if (sign && !std::signbit(v)) *p++ = '+';
+  const auto r = std::to_chars(p, buf + sizeof buf, v, std::chars_format::fixed, digits);
+  return std::string(buf, r.ec == std::errc() ? r.ptr : p);
 }
 
 std::string LabelName(int label) {
