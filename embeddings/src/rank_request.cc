@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <set>
+#include <unordered_set>
 
 #include <nlohmann/json.hpp>
 
@@ -182,6 +183,22 @@ Status StepsFromJson(const json& v, const std::string& path, std::vector<TraceSt
 
 }  // namespace
 
+namespace {
+
+// CheckString / CheckDescriptor with the field path built only when a check fails (a request
+// is validated on every call, per grasp: the paths of valid requests are never needed).
+template <typename Path>
+Status CheckStringAt(const std::string& value, const Path& path, bool required) {
+  if ((required && value.empty()) || value.size() > RequestLimits::kMaxString) return CheckString(value, path(), required);
+  return Status::Ok();
+}
+template <typename Path>
+Status CheckDescriptorAt(const std::vector<float>& d, const Path& path) {
+  return d.size() > RequestLimits::kMaxDescriptor ? CheckDescriptor(d, path()) : Status::Ok();
+}
+
+}  // namespace
+
 Status ValidateRankRequest(const RankRequest& r) {
   CAGE_RETURN_IF_ERROR(CheckString(r.task, "task", true));
   CAGE_RETURN_IF_ERROR(CheckString(r.state, "state", false));
@@ -197,14 +214,15 @@ Status ValidateRankRequest(const RankRequest& r) {
                            std::to_string(RequestLimits::kMaxParts) + " allowed");
   }
   CAGE_RETURN_IF_ERROR(CheckDescriptor(o.descriptor, "object.descriptor"));
-  std::set<std::string> part_ids;
+  std::unordered_set<std::string_view> part_ids;
+  part_ids.reserve(o.parts.size());
   for (size_t i = 0; i < o.parts.size(); ++i) {
-    const std::string path = Index("object.parts", i);
-    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].id, path + ".id", true));
-    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].affordance, path + ".affordance", true));
-    CAGE_RETURN_IF_ERROR(CheckString(o.parts[i].material, path + ".material", false));
+    auto path = [&](const char* field) { return [&, field] { return Index("object.parts", i) + field; }; };
+    CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].id, path(".id"), true));
+    CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].affordance, path(".affordance"), true));
+    CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].material, path(".material"), false));
     if (!part_ids.insert(o.parts[i].id).second) {
-      return InvalidArgumentError(path + ".id: duplicate part id '" + o.parts[i].id + "'");
+      return InvalidArgumentError(path(".id")() + ": duplicate part id '" + o.parts[i].id + "'");
     }
   }
   if (r.grasps.empty()) return InvalidArgumentError("grasps: the request has no grasp candidates");
@@ -212,33 +230,34 @@ Status ValidateRankRequest(const RankRequest& r) {
     return OutOfRangeError("grasps: " + std::to_string(r.grasps.size()) + " candidates, at most " +
                            std::to_string(RequestLimits::kMaxGrasps) + " allowed");
   }
-  std::set<std::string> grasp_ids;
+  std::unordered_set<std::string_view> grasp_ids;
+  grasp_ids.reserve(r.grasps.size());
   for (size_t i = 0; i < r.grasps.size(); ++i) {
     const GraspCandidate& g = r.grasps[i];
-    const std::string path = Index("grasps", i);
-    CAGE_RETURN_IF_ERROR(CheckString(g.id, path + ".id", true));
-    CAGE_RETURN_IF_ERROR(CheckString(g.part_id, path + ".part", false));
+    auto path = [&](const char* field) { return [&, field] { return Index("grasps", i) + field; }; };
+    CAGE_RETURN_IF_ERROR(CheckStringAt(g.id, path(".id"), true));
+    CAGE_RETURN_IF_ERROR(CheckStringAt(g.part_id, path(".part"), false));
     if (!grasp_ids.insert(g.id).second) {
-      return InvalidArgumentError(path + ".id: duplicate grasp id '" + g.id + "'");
+      return InvalidArgumentError(path(".id")() + ": duplicate grasp id '" + g.id + "'");
     }
     for (double x : g.position) {
-      if (!std::isfinite(x)) return InvalidArgumentError(path + ".position: not a finite number");
+      if (!std::isfinite(x)) return InvalidArgumentError(path(".position")() + ": not a finite number");
     }
     double norm2 = 0;
     for (double x : g.orientation) {
-      if (!std::isfinite(x)) return InvalidArgumentError(path + ".orientation: not a finite number");
+      if (!std::isfinite(x)) return InvalidArgumentError(path(".orientation")() + ": not a finite number");
       norm2 += x * x;
     }
     if (std::abs(std::sqrt(norm2) - 1.0) > 1e-3) {
-      return InvalidArgumentError(path + ".orientation: not a unit quaternion (|q| = " +
+      return InvalidArgumentError(path(".orientation")() + ": not a unit quaternion (|q| = " +
                                   std::to_string(std::sqrt(norm2)) + ")");
     }
     // An inline object names its parts here, so an unknown part can be caught now; for an
     // object in the store the ranker resolves the part against the graph.
     if (!g.part_id.empty() && o.id.empty() && !part_ids.count(g.part_id)) {
-      return NotFoundError(path + ".part: the object has no part '" + g.part_id + "'");
+      return NotFoundError(path(".part")() + ": the object has no part '" + g.part_id + "'");
     }
-    CAGE_RETURN_IF_ERROR(CheckDescriptor(g.descriptor, path + ".descriptor"));
+    CAGE_RETURN_IF_ERROR(CheckDescriptorAt(g.descriptor, path(".descriptor")));
   }
   if (r.top_k < 0) return InvalidArgumentError("top_k: must be >= 0 (0 = all)");
   if (!std::isfinite(r.reject_threshold) || r.reject_threshold < 0.0 || r.reject_threshold > 1.0) {
