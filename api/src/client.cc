@@ -20,9 +20,11 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-template <typename Reply>
-bool OwnReply(const void* sample, void* arg) {
-  return static_cast<const Reply*>(sample)->client == *static_cast<const uint64_t*>(arg);
+// The reply topics' filter: a sample passes when its instance (its key, the client id) is
+// this client's. It looks only at the sample info, so the reader does not deserialize every
+// reply a second time just to read the key (a sample filter would).
+bool OwnInstance(const dds_sample_info_t* info, void* arg) {
+  return info->instance_handle == *static_cast<const dds_instance_handle_t*>(arg);
 }
 
 // A client id unique across processes and clients: pid, a process-wide counter and a random
@@ -71,6 +73,9 @@ class Client::Impl {
   ClientOptions options_;
   uint64_t id_;
   internal::Participant participant_;
+  // Per service, the instance handle of this client's reply key (what the filter passes).
+  dds_instance_handle_t own_instance_[3] = {0, 0, 0};
+  int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
@@ -93,8 +98,34 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
   const dds_entity_t rr_topic = dds_create_topic(p, rr_desc, rr_name, nullptr, nullptr);
   if (rr_topic < 0) return DdsError(std::string("dds_create_topic ") + rr_name, rr_topic);
-  // Before the reader exists: only samples whose key is this client reach its cache.
-  dds_set_topic_filter_and_arg(rr_topic, &OwnReply<Reply>, &id_);
+  // Before the reader exists: only samples whose key is this client reach its cache. The
+  // filter compares instance handles; the handle of this client's key is obtained by
+  // registering it with a writer in a partition of its own (no reader is in that partition,
+  // so it matches nothing and never writes; it only holds the instance).
+  dds_instance_handle_t* own = &own_instance_[services_made_++];
+  {
+    auto pub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = "cage-client-" + std::to_string(id_);
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(pub_qos.get(), 1, partitions);
+    const dds_entity_t publisher = dds_create_publisher(p, pub_qos.get(), nullptr);
+    if (publisher < 0) return DdsError("dds_create_publisher", publisher);
+    auto key_qos = internal::ServiceQos(1);
+    const dds_entity_t key_writer = dds_create_writer(publisher, rr_topic, key_qos.get(), nullptr);
+    if (key_writer < 0) return DdsError(std::string("dds_create_writer (key) ") + rr_name, key_writer);
+    Reply key{};
+    key.client = id_;
+    key.status.message = const_cast<char*>("");
+    const dds_return_t rc = dds_register_instance(key_writer, own, &key);
+    if (rc < 0) return DdsError("dds_register_instance", rc);
+  }
+  dds_topic_filter filter{};
+  filter.mode = DDS_TOPIC_FILTER_SAMPLEINFO_ARG;
+  filter.f.sampleinfo_arg = &OwnInstance;
+  filter.arg = own;
+  if (const dds_return_t rc = dds_set_topic_filter_extended(rr_topic, &filter); rc < 0) {
+    return DdsError("dds_set_topic_filter_extended", rc);
+  }
   auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
   svc.writer = dds_create_writer(p, rq_topic, rq_qos.get(), nullptr);
   if (svc.writer < 0) return DdsError(std::string("dds_create_writer ") + rq_name, svc.writer);
@@ -172,7 +203,10 @@ Status Client::Impl::Call(const Service& svc, const void* request, uint64_t requ
     for (int i = 0; i < n; ++i) {
       if (!infos[i].valid_data) continue;
       const auto& reply = *static_cast<const Reply*>(samples[i]);
-      if (reply.client != id_) continue;  // the topic filter already ensures this
+      if (reply.client != id_) {  // the topic filter already ensures this
+        ++stats_.foreign_replies_seen;
+        continue;
+      }
       if (reply.request_id != request_id || got) {
         ++stats_.stale_replies_dropped;
         continue;

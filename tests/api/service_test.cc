@@ -216,7 +216,7 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
   constexpr int kClients = 4, kCalls = 60;
   std::atomic<int> ok{0}, wrong{0};
   std::vector<std::thread> threads;
-  std::vector<size_t> stale(kClients, 0);
+  std::vector<size_t> stale(kClients, 0), foreign(kClients, 0);
   for (int c = 0; c < kClients; ++c) {
     threads.emplace_back([&, c] {
       auto client = Client::Connect({.dds = Loopback(108)});
@@ -240,12 +240,14 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
         (mine ? ok : wrong)++;
       }
       stale[c] = (*client)->stats().stale_replies_dropped;
+      foreign[c] = (*client)->stats().foreign_replies_seen;
     });
   }
   for (auto& t : threads) t.join();
   EXPECT_EQ(ok.load(), kClients * kCalls);
   EXPECT_EQ(wrong.load(), 0);
   for (size_t s : stale) EXPECT_EQ(s, 0u) << "a reply arrived twice or late";
+  for (size_t f : foreign) EXPECT_EQ(f, 0u) << "the topic filter let another client's reply through";
   EXPECT_EQ((*server)->stats().rank_requests, static_cast<size_t>(kClients * kCalls));
   EXPECT_EQ((*server)->stats().clients_seen, static_cast<size_t>(kClients));
 }
