@@ -140,19 +140,34 @@ StatusOr<Eigen::MatrixXd> VisualKnnBaseline(const ExampleSet& set, std::span<con
     auto it = w.find(v);
     return it != w.end() ? it->second : (standardized ? 0.0 : 1.0);  // unseen value: its column is constant 0
   };
+  // Task and state as small integer ids with their one-hot weights, so the n_test x n_train
+  // distance loop compares integers, not strings.
+  std::map<std::string, int> task_id, state_id;
+  std::vector<double> task_w, state_w;
+  auto id_of = [&](std::map<std::string, int>& ids, std::vector<double>& ws, const std::map<std::string, double>& w,
+                   const std::string& v) {
+    auto [it, added] = ids.emplace(v, static_cast<int>(ws.size()));
+    if (added) ws.push_back(weight_of(w, v, options.standardize_one_hot));
+    return it->second;
+  };
+  auto row_ids = [&](std::span<const size_t> rows, std::vector<int>* tasks, std::vector<int>* states) {
+    for (size_t r : rows) {
+      tasks->push_back(id_of(task_id, task_w, task_weight, set.examples[r].task));
+      states->push_back(id_of(state_id, state_w, state_weight, set.examples[r].state));
+    }
+  };
+  std::vector<int> train_task, train_state, test_task, test_state;
+  row_ids(train, &train_task, &train_state);
+  row_ids(test, &test_task, &test_state);
   const int k = std::min<int>(options.k, static_cast<int>(train.size()));
   Eigen::MatrixXd p(test.size(), 3);
   std::vector<std::pair<double, size_t>> cand(train.size());
   for (size_t i = 0; i < test.size(); ++i) {
-    const auto& e = set.examples[test[i]];
+    const int eg = set.examples[test[i]].grasp, et = test_task[i], es = test_state[i];
     for (size_t t = 0; t < train.size(); ++t) {
-      const auto& f = set.examples[train[t]];
-      double d = std::max(0.0, d2(e.grasp, f.grasp));
-      if (e.task != f.task)
-        d += weight_of(task_weight, e.task, options.standardize_one_hot) + weight_of(task_weight, f.task, options.standardize_one_hot);
-      if (e.state != f.state)
-        d += weight_of(state_weight, e.state, options.standardize_one_hot) +
-             weight_of(state_weight, f.state, options.standardize_one_hot);
+      double d = std::max(0.0, d2(eg, set.examples[train[t]].grasp));
+      if (et != train_task[t]) d += task_w[et] + task_w[train_task[t]];
+      if (es != train_state[t]) d += state_w[es] + state_w[train_state[t]];
       cand[t] = {d, t};
     }
     std::partial_sort(cand.begin(), cand.begin() + k, cand.end());
