@@ -17,8 +17,11 @@
 // for this client's current request (other clients' replies are filtered out by DDS, stale
 // replies of earlier timed-out calls are dropped); when the server dies the call returns
 // kUnavailable within about a second (liveliness lease 500 ms) instead of waiting out its
-// timeout. Requests that break RequestLimits are refused locally with the status the server
-// would send (the IDL bounds cannot carry them).
+// timeout. With validate_before_sending (the default) a request that breaks RequestLimits is
+// refused locally with the status the server would send; without it, lists up to twice their
+// limit travel and the server answers out_of_range, and only what the wire cannot carry is
+// refused locally (same status). A traced RankReply carries the steps shared by all grasps
+// once, in context_steps (see rank_request.h).
 //
 // Thread safety: calls are serialised by an internal mutex; use one Client per thread for
 // parallel requests.
