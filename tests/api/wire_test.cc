@@ -1,0 +1,88 @@
+// The wire conversions of api/src/wire.h without DDS: a reply built for writing reads back as
+// the same C++ reply, a span outside the text pool is a typed error, and the request bounds.
+#include "wire.h"
+
+#include <gtest/gtest.h>
+
+#include "test_util.h"
+
+namespace cage::api::internal {
+namespace {
+
+embeddings::RankReply TracedReply() {
+  embeddings::RankReply reply;
+  reply.rejected = true;
+  reply.context_steps.push_back({"fact", "<request>", "cage:task", "cage:pour", 0.0, "asserted (request)"});
+  reply.context_steps.push_back({"reject", "context", "reject_threshold", "0.300", 0.3, "every grasp ..."});
+  for (int i = 0; i < 3; ++i) {
+    embeddings::RankedGrasp g{.id = "g" + std::to_string(i), .rank = i + 1, .p_suitable = 0.1 * i,
+                              .p_neutral = 0.2, .p_not_suitable = 0.7 - 0.1 * i};
+    g.trace.summary = "grasp " + g.id + ": a summary long enough not to fit a short string";
+    g.trace.steps.push_back({"wide", "task=pour", "suitable vs others", "", -1.25, "-1.25 to logit(suitable)"});
+    g.trace.steps.push_back({"part", "handle", "handle", "", 0.5, ""});  // empty strings survive too
+    reply.grasps.push_back(std::move(g));
+  }
+  return reply;
+}
+
+TEST(Wire, RankReplyReadsBackAsWritten) {
+  const embeddings::RankReply reply = TracedReply();
+  RankReplyWire wire(7, 11, Status::Ok(), &reply);
+  EXPECT_EQ(wire.sample().client, 7u);
+  EXPECT_EQ(wire.sample().request_id, 11u);
+  EXPECT_EQ(wire.sample().context_steps._length, 2u);
+  auto back = FromWire(wire.sample());
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(embeddings::RankReplyToJson(*back), embeddings::RankReplyToJson(reply));
+}
+
+TEST(Wire, ExplainReplyReadsBackAsWritten) {
+  const embeddings::RankedGrasp grasp = TracedReply().grasps[1];
+  ExplainReplyWire wire(7, 12, Status::Ok(), &grasp);
+  auto back = FromWire(wire.sample());
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  embeddings::RankReply a, b;
+  a.grasps = {*back};
+  b.grasps = {grasp};
+  EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
+  ExplainReplyWire error(7, 13, NotFoundError("no such grasp"), nullptr);
+  EXPECT_EQ(FromWire(error.sample().status).code(), StatusCode::kNotFound);
+}
+
+TEST(Wire, SpanOutsideTheTextPoolIsDataLoss) {
+  const embeddings::RankReply reply = TracedReply();
+  RankReplyWire wire(7, 11, Status::Ok(), &reply);
+  cage_idl_RankReply sample = wire.sample();  // shallow copy: same buffers
+  std::vector<cage_idl_TraceStep> steps(sample.grasps._buffer[0].steps._buffer,
+                                        sample.grasps._buffer[0].steps._buffer + sample.grasps._buffer[0].steps._length);
+  steps[0].spans[9] = sample.text._length + 1;  // the text's length runs past the pool
+  std::vector<cage_idl_RankedGrasp> grasps(sample.grasps._buffer, sample.grasps._buffer + sample.grasps._length);
+  grasps[0].steps._buffer = steps.data();
+  sample.grasps._buffer = grasps.data();
+  auto back = FromWire(sample);
+  ASSERT_FALSE(back.ok());
+  EXPECT_EQ(back.status().code(), StatusCode::kDataLoss) << back.status().ToString();
+  steps[0].spans[9] = 0;
+  steps[0].spans[8] = 0xffffffffu;  // offset + length overflows 32 bits: still caught
+  steps[0].spans[9] = 2;
+  EXPECT_EQ(FromWire(sample).status().code(), StatusCode::kDataLoss);
+}
+
+TEST(Wire, RequestListsMayExceedTheirLimitUpToTwice) {
+  using embeddings::RequestLimits;
+  auto over_limit = testing::MugRequest(RequestLimits::kMaxGrasps + 88);
+  EXPECT_TRUE(CheckWireBounds(over_limit).ok()) << "travels; the server answers out_of_range";
+  EXPECT_EQ(embeddings::ValidateRankRequest(over_limit).code(), StatusCode::kOutOfRange);
+  auto beyond = testing::MugRequest(2 * RequestLimits::kMaxGrasps + 1);
+  EXPECT_EQ(CheckWireBounds(beyond).code(), StatusCode::kOutOfRange);
+  auto long_id = testing::MugRequest(1);
+  long_id.grasps[0].id.assign(RequestLimits::kMaxString + 1, 'x');
+  EXPECT_EQ(CheckWireBounds(long_id).code(), StatusCode::kOutOfRange);
+  // The request body reads back field for field.
+  const auto request = testing::MugRequest(5, true);
+  RankBodyWire body(request);
+  EXPECT_EQ(embeddings::RankRequestToJson(FromWire(body.body())), embeddings::RankRequestToJson(request));
+}
+
+}  // namespace
+}  // namespace cage::api::internal
