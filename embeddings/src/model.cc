@@ -368,18 +368,6 @@ class WideDeepModel::Impl {
     return s;
   }
 
-  // Vocabulary ids of a row's categorical fields; OOV features are named into `oov`.
-  void Categorical(const ExampleSet& set, size_t r, int* cat, std::vector<std::string>* oov) const {
-    const Example& e = set.examples[r];
-    const ObjectFeatures& o = set.objects[e.object];
-    const GraspFeatures& g = set.grasps[e.grasp];
-    const std::string* values[kFieldCount] = {&e.task, &e.state, &o.object_class, &g.affordance, &g.material};
-    for (int f = 0; f < kFieldCount; ++f) {
-      cat[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
-      if (cat[f] == 0 && oov && FieldUsed(f)) oov->push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
-    }
-  }
-
   // The rows of a batch mostly repeat their neighbours' values (a rank request has one task,
   // state and object): Encode remembers the last lookup per field and per cross.
   struct LookupCache {
@@ -390,16 +378,25 @@ class WideDeepModel::Impl {
     std::vector<int> cross_id;
   };
 
-  void CategoricalCached(const ExampleSet& set, size_t r, int* cat, LookupCache* cache) const {
+  // Vocabulary ids of a row's categorical fields; OOV features are named into `oov` (may be
+  // null). With a cache, a value equal to the previous row's is not looked up again.
+  void Categorical(const ExampleSet& set, size_t r, int* cat, std::vector<std::string>* oov,
+                   LookupCache* cache = nullptr) const {
     const Example& e = set.examples[r];
-    const std::string* values[kFieldCount] = {&e.task, &e.state, &set.objects[e.object].object_class,
-                                              &set.grasps[e.grasp].affordance, &set.grasps[e.grasp].material};
+    const ObjectFeatures& o = set.objects[e.object];
+    const GraspFeatures& g = set.grasps[e.grasp];
+    const std::string* values[kFieldCount] = {&e.task, &e.state, &o.object_class, &g.affordance, &g.material};
     for (int f = 0; f < kFieldCount; ++f) {
-      if (cache->id[f] < 0 || *values[f] != cache->value[f]) {
-        cache->value[f] = *values[f];
-        cache->id[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
+      if (!cache) {
+        cat[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
+      } else {
+        if (cache->id[f] < 0 || *values[f] != cache->value[f]) {
+          cache->value[f] = *values[f];
+          cache->id[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
+        }
+        cat[f] = cache->id[f];
       }
-      cat[f] = cache->id[f];
+      if (cat[f] == 0 && oov && FieldUsed(f)) oov->push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
     }
   }
 
@@ -463,7 +460,7 @@ class WideDeepModel::Impl {
       if (e.object < 0 || e.object >= static_cast<int>(set.objects.size()) || e.grasp < 0 ||
           e.grasp >= static_cast<int>(set.grasps.size()))
         return InvalidArgumentError("row " + std::to_string(r) + ": object or grasp index out of range");
-      CategoricalCached(set, r, b->cat.row(i).data(), &lookups);
+      Categorical(set, r, b->cat.row(i).data(), nullptr, &lookups);
       WideIds(b->cat.row(i).data(), b->wide.row(i).data(), &lookups);
       b->labels[i] = std::clamp(e.label, -1, 1) + 1;
       if (local[e.object] < 0) {

@@ -396,8 +396,9 @@ class Network {
   // ---- Inference -------------------------------------------------------------------------
   // The first layer is linear in every embedding, so emb_f[id] W1_f = (E_f W1_f)[id]: after
   // PrepareInference, Infer replaces the embedding product by one row lookup per field. Call
-  // it again whenever params change (after training, after loading); Infer falls back to
-  // Forward when it is stale. Same numbers as Forward up to float rounding (tested).
+  // it again whenever params change (after training, after loading); Init marks the tables
+  // stale, and Infer then falls back to Forward. Same numbers as Forward up to float rounding
+  // (tested).
   void PrepareInference() {
     projected_.assign(kFieldCount, Mat<T>());
     if (shape.use_deep && shape.EmbeddingInputs() > 0) {
@@ -408,10 +409,8 @@ class Network {
         col += shape.embedding_dim;
       }
     }
-    prepared_params_ = params.size();
     prepared_ = true;
   }
-  void InvalidateInference() { prepared_ = false; }
 
   // Working memory of Infer; a caller that scores often keeps one (per thread) so repeated
   // calls of the same size allocate nothing.
@@ -423,7 +422,7 @@ class Network {
   // Probabilities (n x 3) of a batch, dropout off; wide / deep logits on request.
   void Infer(const EncodedBatch<T>& batch, Mat<T>* probs, Mat<T>* wide_logits = nullptr,
              Mat<T>* deep_logits = nullptr, Scratch* scratch = nullptr) const {
-    if (!prepared_ || prepared_params_ != params.size()) {
+    if (!prepared_) {
       ForwardCache<T> c;
       Forward(batch, nullptr, &c);
       *probs = std::move(c.probs);
@@ -482,7 +481,6 @@ class Network {
 
  private:
   std::vector<Mat<T>> projected_;  // per field: vocab x FirstWidth (empty = field unused)
-  size_t prepared_params_ = 0;
   bool prepared_ = false;
 
   // First-layer contribution of every unique object (parts encoded and pooled, object
