@@ -38,6 +38,16 @@ uint64_t NewClientId() {
   return id == 0 ? 1 : id;
 }
 
+// The reply handler of a call: the reply's status, then its body converted into *out.
+template <typename Reply, typename Out>
+auto TakeInto(Out* out) {
+  return [out](const Reply& reply) -> Status {
+    CAGE_RETURN_IF_ERROR(internal::FromWire(reply.status));
+    CAGE_ASSIGN_OR_RETURN(*out, internal::FromWire(reply));
+    return Status::Ok();
+  };
+}
+
 int64_t RemainingNs(Clock::time_point deadline) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - Clock::now()).count();
 }
@@ -268,14 +278,7 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
   sample.body = body.body();
   embeddings::RankReply out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
-                                                       [&](const cage_idl_RankReply& reply) {
-                                                         Status s = internal::FromWire(reply.status);
-                                                         if (!s.ok()) return s;
-                                                         auto r = internal::FromWire(reply);
-                                                         if (!r.ok()) return r.status();
-                                                         out = std::move(*r);
-                                                         return Status::Ok();
-                                                       }));
+                                 TakeInto<cage_idl_RankReply>(&out)));
   return out;
 }
 
@@ -293,14 +296,7 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
   internal::CopyBounded(std::string(grasp_id), sample.grasp_id);
   embeddings::RankedGrasp out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_ExplainReply>(impl_->explain_, &sample, sample.request_id, timeout,
-                                                          [&](const cage_idl_ExplainReply& reply) {
-                                                            Status s = internal::FromWire(reply.status);
-                                                            if (!s.ok()) return s;
-                                                            auto g = internal::FromWire(reply);
-                                                            if (!g.ok()) return g.status();
-                                                            out = std::move(*g);
-                                                            return Status::Ok();
-                                                          }));
+                                 TakeInto<cage_idl_ExplainReply>(&out)));
   return out;
 }
 
@@ -318,14 +314,7 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
   sample.limit = static_cast<uint32_t>(limit);
   kg::QueryResult out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_GraphQueryReply>(impl_->query_, &sample, sample.request_id, timeout,
-                                                             [&](const cage_idl_GraphQueryReply& reply) {
-                                                               Status s = internal::FromWire(reply.status);
-                                                               if (!s.ok()) return s;
-                                                               auto r = internal::FromWire(reply);
-                                                               if (!r.ok()) return r.status();
-                                                               out = std::move(*r);
-                                                               return Status::Ok();
-                                                             }));
+                                 TakeInto<cage_idl_GraphQueryReply>(&out)));
   return out;
 }
 
