@@ -106,6 +106,17 @@ bool KasaCircle(const std::vector<Eigen::Vector2d>& pts, Eigen::Vector2d* centre
   return true;
 }
 
+// Solves a small robust fit: dense QR, at most 100 iterations, one thread (deterministic).
+ceres::Solver::Summary SolveSmall(ceres::Problem* problem) {
+  ceres::Solver::Options opts;
+  opts.linear_solver_type = ceres::DENSE_QR;
+  opts.max_num_iterations = 100;
+  opts.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(opts, problem, &summary);
+  return summary;
+}
+
 // Robust circle fit with Ceres. Returns the fit (centre in the plane as x, y; z unused).
 StatusOr<PrimitiveFit> FitCircle(const std::vector<Eigen::Vector2d>& pts, Eigen::Vector2d start, double start_r,
                                  double loss_scale, const std::string& what) {
@@ -120,12 +131,7 @@ StatusOr<PrimitiveFit> FitCircle(const std::vector<Eigen::Vector2d>& pts, Eigen:
                              new ceres::CauchyLoss(loss_scale), c, &r);
   }
   problem.SetParameterLowerBound(&r, 0, 1e-3);
-  ceres::Solver::Options opts;
-  opts.linear_solver_type = ceres::DENSE_QR;
-  opts.max_num_iterations = 100;
-  opts.num_threads = 1;
-  ceres::Solver::Summary summary;
-  ceres::Solve(opts, &problem, &summary);
+  const ceres::Solver::Summary summary = SolveSmall(&problem);
   if (!summary.IsSolutionUsable() || !std::isfinite(r) || !std::isfinite(c[0]) || !std::isfinite(c[1])) {
     return FailedPreconditionError(what + ": circle fit did not converge: " + summary.BriefReport());
   }
@@ -363,12 +369,7 @@ StatusOr<PartSegmentation> GeometricPartSource::Segment(const SegmentationInput&
     }
     // The direction's length is free (the residual normalises it); fix it with a manifold.
     problem.SetManifold(axis_u, new ceres::SphereManifold<3>());
-    ceres::Solver::Options opts;
-    opts.linear_solver_type = ceres::DENSE_QR;
-    opts.max_num_iterations = 100;
-    opts.num_threads = 1;
-    ceres::Solver::Summary summary;
-    ceres::Solve(opts, &problem, &summary);
+    const ceres::Solver::Summary summary = SolveSmall(&problem);
     if (!summary.IsSolutionUsable()) return FailedPreconditionError("tool axis fit did not converge: " + summary.BriefReport());
   }
   const Eigen::Vector3d ac(axis_c[0], axis_c[1], axis_c[2]);
