@@ -90,7 +90,14 @@ std::string FormatReportTable(const EvalReport& report) {
   const auto& o = report.options;
   std::ostringstream s;
   s << "Evaluation: " << report.contexts << " contexts, " << report.examples << " labelled grasps; splits:";
-  for (const auto& [p, seeds] : report.split_seeds) s << " " << ProtocolName(p) << " " << seeds.size();
+  for (const auto& [p, seeds] : report.split_seeds) {
+    s << " " << ProtocolName(p) << " " << seeds.size();
+    if (p != Protocol::kClass) continue;
+    size_t with_map = 0;  // depends on the labels only: the same for every method
+    if (const MethodResult* r = report.Find(p, o.methods.front()))
+      for (const auto& split : r->splits) with_map += split.contexts > 0;
+    s << " (" << ClassTrainingName(o.split.class_training) << ", " << with_map << " with a suitable grasp)";
+  }
   s << "; seed " << o.split.seed << "\n";
   s << "Wide&Deep: " << o.model.Summary() << " (model seed = split seed)\n";
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
@@ -122,6 +129,10 @@ std::string ReportToJson(const EvalReport& report) {
   json seeds = json::object();
   for (const auto& [p, s] : report.split_seeds) seeds[ProtocolName(p)] = s;
   j["split_seeds"] = seeds;
+  json names = json::object();
+  for (const auto& [p, n] : report.split_names) names[ProtocolName(p)] = n;
+  j["split_names"] = names;
+  j["class_training"] = ClassTrainingName(report.options.split.class_training);
   json best = json::object();
   for (const auto& [p, m] : report.best_baseline) best[ProtocolName(p)] = m;
   j["best_baseline"] = best;
@@ -131,7 +142,8 @@ std::string ReportToJson(const EvalReport& report) {
     json splits = json::array();
     for (const auto& s : r.splits)
       splits.push_back({{"map", s.map}, {"map_neutral", s.map_neutral}, {"negative_map", s.negative_map},
-                        {"hit_at_1", s.hit_at_1}, {"contexts", s.contexts}});
+                        {"hit_at_1", s.hit_at_1}, {"contexts", s.contexts},
+                        {"neutral_contexts", s.neutral_contexts}, {"negative_contexts", s.negative_contexts}});
     json t = nullptr;
     if (r.vs_best_baseline.n > 0)
       t = {{"t", std::isfinite(r.vs_best_baseline.t) ? json(r.vs_best_baseline.t) : json(r.vs_best_baseline.t > 0 ? "inf" : "-inf")},

@@ -43,19 +43,56 @@ void AddContextRows(const ExampleSet& set, size_t context, std::vector<size_t>& 
   rows.insert(rows.end(), c.rows.begin(), c.rows.end());
 }
 
-// Splits a set of context indices into train and test rows.
-Split MakeSplit(const ExampleSet& set, const std::vector<bool>& is_test, uint64_t seed) {
+enum class Side { kNone, kTrain, kTest };
+
+// Collects each context's rows on its side of the split; kNone contexts are in neither.
+Split MakeSplit(const ExampleSet& set, const std::vector<Side>& side, uint64_t seed, std::string name) {
   Split s;
   s.seed = seed;
+  s.name = std::move(name);
   for (size_t c = 0; c < set.contexts.size(); ++c) {
-    if (is_test[c]) {
+    if (side[c] == Side::kTest) {
       s.test_contexts.push_back(c);
       AddContextRows(set, c, s.test_rows);
-    } else {
+    } else if (side[c] == Side::kTrain) {
       AddContextRows(set, c, s.train_rows);
     }
   }
   return s;
+}
+
+// The class protocol: one split per (task, held-out class) trained on that task's other classes
+// (the release), or one per held-out class trained on every task of the other classes.
+StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitOptions& options) {
+  std::set<std::string> classes, tasks;
+  for (const auto& c : set.contexts) classes.insert(ClassOf(set, c)), tasks.insert(c.task);
+  if (classes.size() < 2) return InvalidArgumentError("class protocol needs at least two object classes");
+  const size_t n = set.contexts.size();
+  std::vector<Split> splits;
+  int k = 0;
+  auto add = [&](const std::vector<Side>& side, std::string name) {
+    bool train = false, test = false;
+    for (Side s : side) train |= s == Side::kTrain, test |= s == Side::kTest;
+    if (train && test) splits.push_back(MakeSplit(set, side, SplitSeed(options.seed, Protocol::kClass, k++), std::move(name)));
+  };
+  if (options.class_training == ClassTraining::kAllTasks) {
+    for (const std::string& held_out : classes) {
+      std::vector<Side> side(n);
+      for (size_t c = 0; c < n; ++c) side[c] = ClassOf(set, set.contexts[c]) == held_out ? Side::kTest : Side::kTrain;
+      add(side, held_out);
+    }
+  } else {
+    for (const std::string& task : tasks)
+      for (const std::string& held_out : classes) {
+        std::vector<Side> side(n, Side::kNone);
+        for (size_t c = 0; c < n; ++c)
+          if (set.contexts[c].task == task)
+            side[c] = ClassOf(set, set.contexts[c]) == held_out ? Side::kTest : Side::kTrain;
+        add(side, task + ":" + held_out);  // skipped when the task has no other class (or not this one)
+      }
+  }
+  if (splits.empty()) return InvalidArgumentError("class protocol: no task has two object classes");
+  return splits;
 }
 
 size_t TestCount(size_t n, double fraction) {
@@ -73,6 +110,16 @@ const char* ProtocolName(Protocol protocol) {
     case Protocol::kClass: return "class";
   }
   return "?";
+}
+
+const char* ClassTrainingName(ClassTraining training) {
+  return training == ClassTraining::kSameTask ? "same-task" : "all-tasks";
+}
+
+StatusOr<ClassTraining> ParseClassTraining(std::string_view text) {
+  if (text == "same-task") return ClassTraining::kSameTask;
+  if (text == "all-tasks") return ClassTraining::kAllTasks;
+  return InvalidArgumentError("unknown class training '" + std::string(text) + "' (same-task, all-tasks)");
 }
 
 StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text) {
@@ -102,18 +149,7 @@ StatusOr<std::vector<Split>> MakeSplits(const ExampleSet& set, Protocol protocol
     return InvalidArgumentError("test_fraction must be in (0, 1)");
   std::vector<Split> splits;
   const size_t n = set.contexts.size();
-  if (protocol == Protocol::kClass) {
-    std::set<std::string> classes;
-    for (const auto& c : set.contexts) classes.insert(ClassOf(set, c));
-    if (classes.size() < 2) return InvalidArgumentError("class protocol needs at least two object classes");
-    int k = 0;
-    for (const std::string& held_out : classes) {
-      std::vector<bool> is_test(n);
-      for (size_t c = 0; c < n; ++c) is_test[c] = ClassOf(set, set.contexts[c]) == held_out;
-      splits.push_back(MakeSplit(set, is_test, SplitSeed(options.seed, protocol, k++)));
-    }
-    return splits;
-  }
+  if (protocol == Protocol::kClass) return MakeClassSplits(set, options);
   if (options.splits < 1) return InvalidArgumentError("splits must be >= 1");
   for (int k = 0; k < options.splits; ++k) {
     const uint64_t seed = SplitSeed(options.seed, protocol, k);
@@ -136,9 +172,10 @@ StatusOr<std::vector<Split>> MakeSplits(const ExampleSet& set, Protocol protocol
         for (int o : order) test_units.insert({cell.first, o});
       }
     }
-    std::vector<bool> is_test(n);
-    for (size_t c = 0; c < n; ++c) is_test[c] = test_units.count({set.contexts[c].task, set.contexts[c].object}) > 0;
-    splits.push_back(MakeSplit(set, is_test, seed));
+    std::vector<Side> side(n);
+    for (size_t c = 0; c < n; ++c)
+      side[c] = test_units.count({set.contexts[c].task, set.contexts[c].object}) > 0 ? Side::kTest : Side::kTrain;
+    splits.push_back(MakeSplit(set, side, seed, std::to_string(k)));
   }
   return splits;
 }
@@ -192,14 +229,16 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
     acc[1].Add(ap ? ap : AveragePrecision(suitable, neu));
     acc[2].Add(AveragePrecision(not_suitable, neg));
     if (ap) acc[3].Add(HitAtOne(suitable, pos));
-    if (ap) ++score.contexts;
   }
   double* out[4] = {&score.map, &score.map_neutral, &score.negative_map, &score.hit_at_1};
+  size_t* count[4] = {&score.contexts, &score.neutral_contexts, &score.negative_contexts, nullptr};
   for (int m = 0; m < 4; ++m) {
     double sum = 0;
     size_t n = 0;
-    for (const auto& [key, acc] : cells)
+    for (const auto& [key, acc] : cells) {
       if (acc[m].n > 0) sum += acc[m].sum / acc[m].n, ++n;
+      if (count[m]) *count[m] += acc[m].n;
+    }
     *out[m] = n > 0 ? sum / n : 0.0;
   }
   return score;
@@ -247,8 +286,10 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
   for (size_t pi = 0; pi < options.protocols.size(); ++pi) {
     CAGE_ASSIGN_OR_RETURN(splits[pi], MakeSplits(model_set, options.protocols[pi], options.split));
     std::vector<uint64_t> seeds;
-    for (const Split& s : splits[pi]) seeds.push_back(s.seed);
+    std::vector<std::string> names;
+    for (const Split& s : splits[pi]) seeds.push_back(s.seed), names.push_back(s.name);
     report.split_seeds.push_back({options.protocols[pi], seeds});
+    report.split_names.push_back({options.protocols[pi], names});
   }
   for (size_t pi = 0; pi < options.protocols.size(); ++pi)
     for (size_t si = 0; si < splits[pi].size(); ++si) items.push_back({options.protocols[pi], pi, si, &splits[pi][si]});
@@ -321,7 +362,11 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       for (size_t i = 0; i < items.size(); ++i)
         if (items[i].protocol_index == pi) r.splits.push_back(scores[i][m]), r.train_seconds += seconds[i][m];
       std::vector<double> a, b, c, d;
-      for (const auto& s : r.splits) a.push_back(s.map), b.push_back(s.map_neutral), c.push_back(s.negative_map), d.push_back(s.hit_at_1);
+      for (const auto& s : r.splits) {
+        if (s.contexts > 0) a.push_back(s.map), d.push_back(s.hit_at_1);
+        if (s.neutral_contexts > 0) b.push_back(s.map_neutral);
+        if (s.negative_contexts > 0) c.push_back(s.negative_map);
+      }
       r.map = ComputeMeanStd(a), r.map_neutral = ComputeMeanStd(b), r.negative_map = ComputeMeanStd(c);
       r.hit_at_1 = ComputeMeanStd(d);
       block.push_back(std::move(r));
@@ -331,13 +376,14 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       if (IsBaseline(r.method) && (!best || r.map.mean > best->map.mean)) best = &r;
     if (best) {
       report.best_baseline.push_back({protocol, best->method});
-      std::vector<double> base;
-      for (const auto& s : best->splits) base.push_back(s.map);
+      const std::vector<SplitScore> base_splits = best->splits;
       const std::string best_name = best->method;
       for (auto& r : block) {
         if (r.method == best_name) continue;
-        std::vector<double> mine;
-        for (const auto& s : r.splits) mine.push_back(s.map);
+        std::vector<double> mine, base;  // paired over the splits where both have a headline MAP
+        for (size_t k = 0; k < r.splits.size(); ++k)
+          if (r.splits[k].contexts > 0 && base_splits[k].contexts > 0)
+            mine.push_back(r.splits[k].map), base.push_back(base_splits[k].map);
         r.vs_best_baseline = PairedTTest(mine, base);
       }
     }

@@ -96,11 +96,35 @@ TEST(Splits, InstanceProtocolHoldsOutObjectsPerTaskAndClass) {
   }
 }
 
-TEST(Splits, ClassProtocolHoldsOutEachClassInTurn) {
+TEST(Splits, ClassProtocolHoldsOutEachClassPerTaskAndTrainsOnThatTask) {
   ExampleSet set = Synthetic();
-  auto splits = MakeSplits(set, Protocol::kClass, {.splits = 10, .seed = 1});
+  auto splits = MakeSplits(set, Protocol::kClass, {.splits = 10, .seed = 1});  // default: same task
   ASSERT_TRUE(splits.ok());
-  ASSERT_EQ(splits->size(), 4u);  // fixed by the protocol
+  ASSERT_EQ(splits->size(), 8u);  // 2 tasks x 4 classes, fixed by the protocol
+  std::set<std::string> names;
+  for (const Split& s : *splits) {
+    std::set<std::string> train_classes, test_classes, tasks;
+    for (size_t r : s.train_rows) train_classes.insert(set.object_of(r).object_class), tasks.insert(set.examples[r].task);
+    for (size_t r : s.test_rows) test_classes.insert(set.object_of(r).object_class), tasks.insert(set.examples[r].task);
+    ASSERT_EQ(test_classes.size(), 1u);
+    ASSERT_EQ(tasks.size(), 1u) << "train and test rows come from one task";
+    EXPECT_FALSE(train_classes.count(*test_classes.begin()));
+    EXPECT_EQ(train_classes.size(), 3u);
+    EXPECT_EQ(s.name, *tasks.begin() + ":" + *test_classes.begin());
+    // Every context of this task is on one side: 4 objects x 2 states tested, 12 x 2 trained on.
+    EXPECT_EQ(s.test_contexts.size(), 8u);
+    EXPECT_EQ(s.test_rows.size() + s.train_rows.size(), 32u * 4u);
+    names.insert(s.name);
+  }
+  EXPECT_EQ(names.size(), 8u);
+  EXPECT_EQ((*splits)[0].name, "lift:bottle");  // tasks, then classes, in name order
+}
+
+TEST(Splits, ClassProtocolAllTasksHoldsOutEachClassInTurn) {
+  ExampleSet set = Synthetic();
+  auto splits = MakeSplits(set, Protocol::kClass, {.splits = 10, .seed = 1, .class_training = ClassTraining::kAllTasks});
+  ASSERT_TRUE(splits.ok());
+  ASSERT_EQ(splits->size(), 4u);  // one per class
   std::set<std::string> held_out;
   for (const Split& s : *splits) {
     std::set<std::string> train_classes, test_classes;
@@ -108,9 +132,26 @@ TEST(Splits, ClassProtocolHoldsOutEachClassInTurn) {
     for (size_t r : s.test_rows) test_classes.insert(set.object_of(r).object_class);
     ASSERT_EQ(test_classes.size(), 1u);
     EXPECT_FALSE(train_classes.count(*test_classes.begin()));
+    EXPECT_EQ(s.train_rows.size() + s.test_rows.size(), set.size());
+    EXPECT_EQ(s.name, *test_classes.begin());
     held_out.insert(*test_classes.begin());
   }
   EXPECT_EQ(held_out.size(), 4u);
+}
+
+TEST(Splits, ClassProtocolSkipsTasksWithOneClass) {
+  ExampleSet set = Synthetic();
+  // Keep task "lift" only for bowls: no other class to train on for lift.
+  ExampleSet reduced = set;
+  reduced.contexts.clear();
+  for (const auto& c : set.contexts)
+    if (c.task == "pour" || set.objects[c.object].object_class == "bowl") reduced.contexts.push_back(c);
+  auto splits = MakeSplits(reduced, Protocol::kClass, {});
+  ASSERT_TRUE(splits.ok());
+  ASSERT_EQ(splits->size(), 4u);
+  for (const Split& s : *splits) EXPECT_EQ(s.name.rfind("pour:", 0), 0u) << s.name;
+  EXPECT_FALSE(ParseClassTraining("per-class").ok());
+  EXPECT_EQ(*ParseClassTraining("all-tasks"), ClassTraining::kAllTasks);
 }
 
 TEST(ScoreSplit, ContextRulesAndAggregation) {
@@ -218,6 +259,39 @@ TEST(Evaluation, RunsBaselinesDeterministicallyAcrossJobCounts) {
   EXPECT_NE(ReportToSvg(*one).find("<svg"), std::string::npos);
   options.methods = {"nope"};
   EXPECT_FALSE(RunEvaluation(set, set, options).ok());
+}
+
+TEST(Evaluation, SplitsWithoutASuitableGraspLeaveTheMeanAndTheTest) {
+  ExampleSet set = Synthetic();
+  for (auto& e : set.examples)  // lift:pan has no suitable grasp: its class split has no headline MAP
+    if (e.task == "lift" && set.objects[e.object].object_class == "pan") e.label = -1;
+  EvalOptions options;
+  options.protocols = {Protocol::kClass};
+  options.methods = {"ft", "ca"};
+  auto report = RunEvaluation(set, set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const MethodResult* ca = report->Find(Protocol::kClass, "ca");
+  const MethodResult* ft = report->Find(Protocol::kClass, "ft");
+  ASSERT_TRUE(ca && ft);
+  ASSERT_EQ(ca->splits.size(), 8u);
+  size_t empty = 0;
+  double sum = 0;
+  for (size_t k = 0; k < ca->splits.size(); ++k) {
+    if (ca->splits[k].contexts == 0) {
+      ++empty;
+      EXPECT_EQ(report->split_names[0].second[k], "lift:pan");
+      EXPECT_GT(ca->splits[k].negative_contexts, 0u);  // still has unsuitable grasps to rank
+    } else {
+      sum += ca->splits[k].map;
+    }
+  }
+  EXPECT_EQ(empty, 1u);
+  EXPECT_EQ(ca->map.n, 7u);
+  EXPECT_NEAR(ca->map.mean, sum / 7, 1e-12);  // a 0 for the empty split would pull it down
+  EXPECT_EQ(ca->negative_map.n, 8u);
+  EXPECT_EQ(report->best_baseline[0].second, "ft");
+  EXPECT_EQ(ca->vs_best_baseline.n, 7u);
+  EXPECT_NE(FormatReportTable(*report).find("class 8 (same-task, 7 with a suitable grasp)"), std::string::npos);
 }
 
 }  // namespace

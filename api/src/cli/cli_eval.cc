@@ -23,7 +23,7 @@ constexpr double kEvalLearningRate = 0.01;
 const std::vector<int> kEvalHidden = {64, 32};
 
 struct EvalArgs {
-  std::string store, data, protocol = "all", methods, json, plot, vf_features = "all";
+  std::string store, data, protocol = "all", methods, json, plot, vf_features = "all", class_training = "same-task";
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1;
   double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1;
   bool no_object_descriptor = false;
@@ -62,6 +62,12 @@ int RunEval(const EvalArgs& args) {
       return kExitUsage;
     }
   options.split.splits = args.splits;
+  auto class_training = datasets::ParseClassTraining(args.class_training);
+  if (!class_training.ok()) {
+    std::cerr << "cage eval: " << class_training.status().message() << "\n";
+    return kExitUsage;
+  }
+  options.split.class_training = *class_training;
   options.split.seed = args.seed;
   options.jobs = args.jobs;
   options.vf.standardize_one_hot = args.vf_standardize_one_hot;
@@ -175,8 +181,13 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->excludes(store);
   cmd->add_option("--protocol", args->protocol, "context | instance | class | all (comma list allowed)")
       ->capture_default_str();
-  cmd->add_option("--splits", args->splits, "Seeded splits per protocol (class: one per class)")
+  cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
+  cmd->add_option("--class-train", args->class_training,
+                  "Class protocol: same-task = one split per (task, held-out class), trained on that task's\n"
+                  "other classes (the release's code); all-tasks = one split per held-out class, trained on\n"
+                  "the other classes under every task")
+      ->capture_default_str()->check(CLI::IsMember({"same-task", "all-tasks"}));
   cmd->add_option("--methods", args->methods,
                   "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,ft,vf,ca (default: all)");
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();

@@ -6,9 +6,12 @@
 //    splits. Both states of a (task, object) fall on the same side.
 //  - kInstance ("instance"): for every (task, object class) cell, 30% of the class's objects
 //    (rounded, at least one) are test instances for that task; N seeded splits.
-//  - kClass ("class"): for every task, each object class is held out in turn; split k tests
-//    class k (sorted by name) on all tasks and trains on the other classes. The number of
-//    splits is the number of classes (the protocol fixes it).
+//  - kClass ("class"): for every task, each object class is held out in turn. As the release's
+//    code (DataReader.prepare_data_2), each (task, held-out class) is one split: it tests the
+//    class's contexts of that task and trains on that task's contexts of the other classes
+//    (ClassTraining::kSameTask, the default). ClassTraining::kAllTasks instead makes one split
+//    per class, testing it on all tasks and training on the other classes under every task.
+//    The protocol fixes the number of splits (tasks x classes, or classes).
 // Split k of a protocol uses std::mt19937_64(SplitSeed(seed, protocol, k)); the same seed is
 // passed to the method (model initialisation, random baseline).
 //
@@ -20,7 +23,9 @@
 // Aggregation per split, as the release does: context protocol — mean over the split's test
 // contexts; instance and class protocols — mean AP of the test contexts in each (task, class)
 // cell, then mean over cells. Over splits: mean and sample std; paired two-sided t-test of
-// every method against the best baseline (highest mean headline MAP among ca, ft, vf).
+// every method against the best baseline (highest mean headline MAP among ca, ft, vf). A split
+// whose test contexts have no suitable grasp at all has no headline MAP (SplitScore::contexts
+// is 0, e.g. a class protocol cell such as cut:bowl): it is left out of the mean and the test.
 //
 //   EvalOptions options;  options.methods = {"wd", "ft", "vf", "ca"};
 //   auto report = RunEvaluation(model_set, baseline_set, options);
@@ -52,12 +57,18 @@ struct Split {
   std::vector<size_t> train_rows, test_rows;  // indices into ExampleSet::examples
   std::vector<size_t> test_contexts;          // indices into ExampleSet::contexts
   uint64_t seed = 0;
+  std::string name;  // "3" (random splits), "pour:bowl" (class, same task), "bowl" (class, all tasks)
 };
 
+enum class ClassTraining { kSameTask, kAllTasks };
+const char* ClassTrainingName(ClassTraining training);  // "same-task", "all-tasks"
+StatusOr<ClassTraining> ParseClassTraining(std::string_view text);
+
 struct SplitOptions {
-  int splits = 10;           // ignored by kClass (one split per class)
+  int splits = 10;           // ignored by kClass (the protocol fixes its splits)
   uint64_t seed = 2020;
   double test_fraction = 0.3;
+  ClassTraining class_training = ClassTraining::kSameTask;  // kClass only
 };
 uint64_t SplitSeed(uint64_t seed, Protocol protocol, int split);
 StatusOr<std::vector<Split>> MakeSplits(const embeddings::ExampleSet& set, Protocol protocol,
@@ -71,12 +82,16 @@ Status CheckMethodName(std::string_view method);
 std::vector<std::string> AllMethods();
 
 // Per-context metric values of one method on one split, aggregated as described above.
+// A metric is defined only when at least one test context has one (its count > 0); an undefined
+// metric reads 0 and is left out of the aggregates.
 struct SplitScore {
   double map = 0;              // headline: positive MAP, ContextRule::kSkip
   double map_neutral = 0;      // positive MAP, ContextRule::kNeutralAsRelevant
   double negative_map = 0;     // unsuitable ranked by p(not suitable)
   double hit_at_1 = 0;         // over contexts with a suitable grasp
-  size_t contexts = 0;         // test contexts with a headline AP
+  size_t contexts = 0;         // test contexts with a headline AP (also counts hit@1)
+  size_t neutral_contexts = 0;   // test contexts with a MAPn AP
+  size_t negative_contexts = 0;  // test contexts with an unsuitable grasp
 };
 
 // Scores one split: `probabilities` has one row per split.test_rows entry (LabelColumn order).
@@ -87,8 +102,8 @@ struct MethodResult {
   std::string method;
   Protocol protocol = Protocol::kContext;
   std::vector<SplitScore> splits;
-  MeanStd map, map_neutral, negative_map, hit_at_1;
-  TTestResult vs_best_baseline;  // on headline MAP; n = 0 for the best baseline itself
+  MeanStd map, map_neutral, negative_map, hit_at_1;  // over the splits where each is defined
+  TTestResult vs_best_baseline;  // on headline MAP, paired over splits with one; n = 0 for the best baseline itself
   double train_seconds = 0;      // summed over splits
 };
 
@@ -105,6 +120,7 @@ struct EvalReport {
   std::vector<MethodResult> results;  // protocols x methods, in option order
   std::vector<std::pair<Protocol, std::string>> best_baseline;
   std::vector<std::pair<Protocol, std::vector<uint64_t>>> split_seeds;
+  std::vector<std::pair<Protocol, std::vector<std::string>>> split_names;  // Split::name
   size_t examples = 0, contexts = 0;
   double seconds = 0;
   EvalOptions options;
