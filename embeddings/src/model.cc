@@ -77,9 +77,17 @@ struct Standardizer {
       std::fill(out, out + dim(), 0.0f);
       return;
     }
-    for (int j = 0; j < dim(); ++j) out[j] = std::isfinite(x[j]) ? (x[j] - mean[j]) * inv_std[j] : 0.0f;
+    // Non-finite = missing (0, the training mean). The clamp keeps an absurd but finite input
+    // (3e38 times a large inv_std overflows to inf) from turning the forward pass into NaN.
+    constexpr float kLimit = 1e8f;
+    for (int j = 0; j < dim(); ++j)
+      out[j] = std::isfinite(x[j]) ? std::clamp((x[j] - mean[j]) * inv_std[j], -kLimit, kLimit) : 0.0f;
   }
 };
+
+bool AllFinite(const std::vector<float>& v) {
+  return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+}
 
 // FNV-1a 64-bit.
 uint64_t Fnv1a(std::string_view bytes) {
@@ -132,7 +140,7 @@ class Reader {
     uint64_t n;
     if (!Pod(&n) || (in_.size() - pos_) / sizeof(float) < n) return false;
     v->resize(n);
-    std::memcpy(v->data(), in_.data() + pos_, n * sizeof(float));
+    if (n > 0) std::memcpy(v->data(), in_.data() + pos_, n * sizeof(float));  // data() may be null when empty
     pos_ += n * sizeof(float);
     return true;
   }
@@ -638,6 +646,9 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
       }
     }
     epoch_loss /= std::max<size_t>(1, N);
+    if (!std::isfinite(epoch_loss))  // a diverged model would rank every grasp with NaN
+      return FailedPreconditionError("training diverged at epoch " + std::to_string(epoch) +
+                                     ": the loss is not finite (try a lower learning_rate)");
     if (summary) summary->epoch_loss.push_back(epoch_loss);
     if (on_epoch) on_epoch(epoch, epoch_loss);
   }
@@ -757,6 +768,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
   for (Standardizer* s : {&grasp_std, &object_std}) {
     if (!r.Floats(&s->mean) || !r.Floats(&s->inv_std)) return truncated;
     if (s->mean.size() != s->inv_std.size()) return DataLossError("standardisation sizes differ");
+    if (!AllFinite(s->mean) || !AllFinite(s->inv_std)) return DataLossError("standardisation holds non-finite values");
   }
   std::mt19937_64 rng(0);
   net.Init(Shape(), rng);  // allocates the expected shapes; weights are overwritten below
@@ -772,7 +784,8 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
       return DataLossError("parameter block " + std::to_string(i) + " has shape " + std::to_string(rows) + "x" +
                            std::to_string(cols) + ", expected " + std::to_string(net.params[i].rows()) + "x" +
                            std::to_string(net.params[i].cols()));
-    std::memcpy(net.params[i].data(), data.data(), data.size() * sizeof(float));
+    if (!AllFinite(data)) return DataLossError("parameter block " + std::to_string(i) + " holds non-finite values");
+    if (!data.empty()) std::memcpy(net.params[i].data(), data.data(), data.size() * sizeof(float));
   }
   if (!r.done()) return DataLossError("trailing bytes after the weights");
   net.PrepareInference();

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <set>
+#include <sstream>
 #include <unordered_set>
 
 #include <nlohmann/json.hpp>
@@ -29,6 +30,17 @@ Status CheckString(const std::string& value, const std::string& path, bool requi
   return Status::Ok();
 }
 
+// Finite values beyond the bound are an error; non-finite ones are left to the caller's rule.
+Status CheckMagnitude(const std::vector<float>& d, const std::string& path) {
+  for (size_t i = 0; i < d.size(); ++i)
+    if (std::isfinite(d[i]) && std::fabs(d[i]) > RequestLimits::kMaxDescriptorMagnitude) {
+      std::ostringstream s;
+      s << Index(path, i) << ": " << d[i] << " is out of range (|value| <= " << RequestLimits::kMaxDescriptorMagnitude << ")";
+      return OutOfRangeError(s.str());
+    }
+  return Status::Ok();
+}
+
 Status CheckDescriptor(const std::vector<float>& d, const std::string& path) {
   if (d.size() > RequestLimits::kMaxDescriptor) {
     return OutOfRangeError(path + ": " + std::to_string(d.size()) + " values, at most " +
@@ -37,7 +49,7 @@ Status CheckDescriptor(const std::vector<float>& d, const std::string& path) {
   for (size_t i = 0; i < d.size(); ++i) {
     if (!std::isfinite(d[i])) return InvalidArgumentError(Index(path, i) + ": not a finite number");
   }
-  return Status::Ok();
+  return CheckMagnitude(d, path);
 }
 
 // ---- JSON reading helpers: each returns a Status naming the path ---------------------------
@@ -194,7 +206,10 @@ Status CheckStringAt(const std::string& value, const Path& path, bool required) 
 }
 template <typename Path>
 Status CheckDescriptorAt(const std::vector<float>& d, const Path& path) {
-  return d.size() > RequestLimits::kMaxDescriptor ? CheckDescriptor(d, path()) : Status::Ok();
+  if (d.size() > RequestLimits::kMaxDescriptor) return CheckDescriptor(d, path());
+  for (float v : d)  // NaN/inf = missing values, allowed; a finite value must be in range
+    if (std::isfinite(v) && std::fabs(v) > RequestLimits::kMaxDescriptorMagnitude) return CheckMagnitude(d, path());
+  return Status::Ok();
 }
 
 }  // namespace

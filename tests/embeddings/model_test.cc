@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numeric>
 
 #include "toy_graph.h"
@@ -147,6 +149,40 @@ TEST(WideDeepModel, BadModelFilesFailWithClearMessages) {
   EXPECT_NE(from_file.status().message().find(path), std::string::npos) << "the message must name the file";
   std::filesystem::remove(path);
   EXPECT_EQ(WideDeepModel::Load(path).status().code(), StatusCode::kNotFound);
+}
+
+// 64-bit FNV-1a, the model file's checksum, to re-seal a hand-edited payload.
+uint64_t Fnv1a(std::string_view bytes) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+TEST(WideDeepModel, NonFiniteWeightsInAModelFileAreDataLoss) {
+  const ExampleSet set = ToySet(1);
+  auto model = WideDeepModel::Train(set, ToyOptions(2));
+  ASSERT_TRUE(model.ok());
+  std::string bytes = (*model)->Serialize();
+  // The last 4 payload bytes are the last weight (a float); make it NaN and fix the checksum.
+  const size_t end = bytes.size() - 8;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(bytes.data() + end - 4, &nan, 4);
+  const uint64_t checksum = Fnv1a(std::string_view(bytes).substr(20, end - 20));
+  std::memcpy(bytes.data() + end, &checksum, 8);
+  auto loaded = WideDeepModel::Deserialize(bytes);
+  ASSERT_FALSE(loaded.ok());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(loaded.status().message().find("non-finite"), std::string::npos) << loaded.status().message();
+}
+
+TEST(WideDeepModel, TrainingThatDivergesIsAnErrorNotANanModel) {
+  const ExampleSet set = ToySet(1);
+  ModelOptions o = ToyOptions(20);
+  o.learning_rate = 1e30;  // valid (finite, > 0) but absurd: the loss overflows
+  auto model = WideDeepModel::Train(set, o);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(model.status().message().find("diverged"), std::string::npos) << model.status().message();
 }
 
 TEST(WideDeepModel, OutOfVocabularyIsFlaggedNotFatal) {

@@ -35,6 +35,7 @@ struct RequestLimits {
   static constexpr size_t kMaxGrasps = 512;
   static constexpr size_t kMaxParts = 32;
   static constexpr size_t kMaxDescriptor = 1024;  // floats per descriptor
+  static constexpr float kMaxDescriptorMagnitude = 1e9f;  // |finite value|; NaN/inf in a grasp descriptor = missing
   static constexpr size_t kMaxString = 256;       // bytes per id / vocabulary term
   static constexpr size_t kMaxTraceSteps = 64;    // per ranked grasp
   static constexpr size_t kMaxQueryRows = 10000;
