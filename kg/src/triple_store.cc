@@ -82,7 +82,8 @@ bool SameTerm(const Term& a, const Term& b) {
     case TermKind::kDouble: return std::bit_cast<uint64_t>(a.real()) == std::bit_cast<uint64_t>(b.real());
     case TermKind::kFloatVector:
       return a.vector().size() == b.vector().size() &&
-             std::memcmp(a.vector().data(), b.vector().data(), a.vector().size() * sizeof(float)) == 0;
+             (a.vector().empty() ||  // data() may be null for an empty vector: no memcmp then
+              std::memcmp(a.vector().data(), b.vector().data(), a.vector().size() * sizeof(float)) == 0);
   }
   return false;
 }
