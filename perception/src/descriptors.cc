@@ -4,10 +4,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include <Eigen/Eigenvalues>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
+#include <pcl/common/centroid.h>
+#include <pcl/common/distances.h>
 #include <pcl/features/esf.h>
 #include <pcl/ModelCoefficients.h>
 #include <pcl/sample_consensus/method_types.h>
@@ -71,11 +74,51 @@ double SacInlierFraction(const Cloud& cloud, pcl::SacModel model, const Descript
   return static_cast<double>(inliers.indices.size()) / static_cast<double>(cloud.size());
 }
 
+// PCL's ESF (pcl/features/impl/esf.hpp) fits the cloud into a sphere of radius 32 and draws
+// random point triples until 20000 of them span a triangle with Heron's s(s-a)(s-b)(s-c)
+// > 0.001. A cloud whose points are coincident or (nearly) collinear never gets there, and the
+// call never returns (found by tests/robustness). So first estimate, in the same frame and with
+// our own seeded sampler, how many triples qualify, and refuse the cloud when almost none do:
+// with at least 1% qualifying, PCL needs at most about 2 million draws.
+Status CheckEsfCanSample(const pcl::PointCloud<pcl::PointXYZ>& xyz) {
+  // The same float arithmetic as PCL's scale_points_unit_sphere: coordinates near 1e38 make the
+  // distances overflow there (scale 0, every point at the origin), not only here.
+  Eigen::Vector4f centroid;
+  pcl::compute3DCentroid(xyz, centroid);
+  pcl::PointCloud<pcl::PointXYZ> local;
+  pcl::demeanPointCloud(xyz, centroid, local);
+  const pcl::PointXYZ origin(0, 0, 0);
+  float radius = 0;
+  for (const auto& p : local) radius = std::max(radius, pcl::euclideanDistance(origin, p));
+  const float scale = 1.0f / radius * 32.0f;
+  if (!(radius > 0) || !std::isfinite(radius) || !(scale > 0) || !std::isfinite(scale))
+    return InvalidArgumentError("ESF: the cloud's extent is zero or beyond float range; no shape to describe");
+  for (auto& p : local) p.getVector3fMap() *= scale;
+  const size_t n = local.size();
+  constexpr int kDraws = 4000, kNeeded = kDraws / 100;
+  std::mt19937_64 rng(0xE5F);
+  std::uniform_int_distribution<size_t> pick(0, n - 1);
+  int qualifying = 0;
+  for (int k = 0; k < kDraws && qualifying < kNeeded; ++k) {
+    const size_t i = pick(rng), j = pick(rng), l = pick(rng);
+    if (i == j || i == l || j == l) continue;
+    const Eigen::Vector3f p1 = local[i].getVector3fMap(), p2 = local[j].getVector3fMap(), p3 = local[l].getVector3fMap();
+    const float a = (p2 - p1).norm(), b = (p3 - p1).norm(), c = (p2 - p3).norm(), h = (a + b + c) * 0.5f;
+    if (h * (h - a) * (h - b) * (h - c) > 0.001f) ++qualifying;
+  }
+  if (qualifying < kNeeded)
+    return InvalidArgumentError("ESF: the cloud is degenerate: " + std::to_string(qualifying) + " of " +
+                                std::to_string(kDraws) +
+                                " random point triples span a triangle (the points are collinear or nearly coincident)");
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<std::array<float, kEsfSize>> ComputeEsf(const Cloud& object) {
   if (object.size() < 3) return InvalidArgumentError("ESF: the cloud has fewer than 3 points");
   auto xyz = internal::ToPclXyz(object);
+  CAGE_RETURN_IF_ERROR(CheckEsfCanSample(*xyz));
   pcl::ESFEstimation<pcl::PointXYZ, pcl::ESFSignature640> esf;
   esf.setInputCloud(xyz);
   pcl::PointCloud<pcl::ESFSignature640> out;

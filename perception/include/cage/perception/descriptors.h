@@ -39,6 +39,8 @@ inline constexpr size_t kObjectDescriptorSize = 646;
 inline constexpr size_t kGraspDescriptorSize = 98;
 
 // PCL's ESF estimator on the cloud, unmodified (what pcl::ESFEstimation returns).
+// kInvalidArgument for a cloud PCL's sampler could not finish on (fewer than 3 points,
+// coincident or collinear points, an extent beyond float range): PCL would loop forever.
 StatusOr<std::array<float, kEsfSize>> ComputeEsf(const Cloud& object);
 
 // PCA frame of an object: centroid, axes (columns, largest variance first), extents along them.
