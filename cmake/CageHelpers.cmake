@@ -9,11 +9,15 @@ function(cage_add_library)
   target_compile_options(${ARG_NAME} PRIVATE -Wall -Wextra -Wno-unused-parameter)
 endfunction()
 
-# cage_add_test(NAME <target> SOURCES ... LIBS ... [LABELS ...])
+# cage_add_test(NAME <target> SOURCES ... LIBS ... [LABELS ...] [TIMEOUT seconds])
 # A GoogleTest binary; every TEST becomes its own ctest entry. Tests run from the build dir
-# and get CAGE_SOURCE_DIR / CAGE_SHARED_DIR as environment variables.
+# and get CAGE_SOURCE_DIR / CAGE_SHARED_DIR as environment variables. TIMEOUT (default 1500,
+# ctest's) turns a hang into a quick failure.
 function(cage_add_test)
-  cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 1500)
+  endif()
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
   target_compile_definitions(${ARG_NAME} PRIVATE
@@ -21,5 +25,5 @@ function(cage_add_test)
     CAGE_BINARY_DIR="${PROJECT_BINARY_DIR}")
   set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   gtest_discover_tests(${ARG_NAME} DISCOVERY_MODE PRE_TEST
-    PROPERTIES LABELS "${ARG_LABELS}" ENVIRONMENT "CAGE_SHARED_DIR=${CAGE_SHARED_DIR}")
+    PROPERTIES LABELS "${ARG_LABELS}" ENVIRONMENT "CAGE_SHARED_DIR=${CAGE_SHARED_DIR}" TIMEOUT ${ARG_TIMEOUT})
 endfunction()

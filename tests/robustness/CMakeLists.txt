@@ -3,4 +3,11 @@
 cage_add_test(NAME robustness_fuzz_test
   SOURCES fuzz_test.cc
   LIBS cage_datasets cage_embeddings cage_kg
-  LABELS robustness)
+  LABELS robustness
+  TIMEOUT 120)
+# Perception's file readers (PCL, OpenCV underneath): clouds, grasp CSVs, camera matrices, PNGs.
+cage_add_test(NAME robustness_perception_test
+  SOURCES perception_fuzz_test.cc
+  LIBS cage_perception
+  LABELS robustness perception
+  TIMEOUT 120)
