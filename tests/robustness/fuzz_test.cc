@@ -273,12 +273,6 @@ TEST(Fuzz, Sg14000FoldersImportCompletelyOrNotAtAll) {
   EXPECT_GT(outcomes.rejected, 100);
 }
 
-}  // namespace
-}  // namespace cage
-
-namespace cage {
-namespace {
-
 TEST(EdgeValues, HugeRequestDescriptorsAreOutOfRangeTinyOnesRank) {
   for (float v : {3.4e38f, -3.4e38f, 1e30f, 2e9f, 1e9f, -1e-38f, 1e-45f, 0.0f}) {
     embeddings::RankRequest r;
