@@ -324,6 +324,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     set.objects.push_back(std::move(of));
   }
   const ObjectFeatures& object = set.objects.front();
+  set.context_facts = set.facts.size();  // every context fact is pooled before any grasp's
 
   ContextGroup group;
   group.task = task;

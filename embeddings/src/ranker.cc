@@ -134,23 +134,6 @@ class Ranker::Impl {
     return g;
   }
 
-  // How many leading facts of `set.facts` describe the context (task, state, object) rather
-  // than one grasp. ExamplesFromRequest pools the context's facts before any grasp's, so the
-  // same walk without the grasps yields exactly them; checked triple by triple.
-  StatusOr<size_t> ContextFactCount(const RankRequest& request, const ExampleSet& set) const {
-    RankRequest context;
-    context.task = request.task;
-    context.state = request.state;
-    context.object = request.object;
-    CAGE_ASSIGN_OR_RETURN(ExampleSet c, ExamplesFromRequest(*store, context, model->features()));
-    const size_t n = std::min(c.facts.size(), set.facts.size());
-    for (size_t i = 0; i < n; ++i) {
-      const kg::Statement &a = c.facts[i], &b = set.facts[i];
-      if (a.subject != b.subject || a.predicate != b.predicate || a.object != b.object) return i;
-    }
-    return n;
-  }
-
   static TraceStep FactStep(const kg::Statement& st) {
     return {"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
             std::string(kg::OriginName(st.provenance.origin)) +
@@ -158,9 +141,9 @@ class Ranker::Impl {
   }
 
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
-  std::vector<TraceStep> ContextSteps(const Scored& s, size_t context_facts, const RankRequest& request) const {
+  std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request) const {
     std::vector<TraceStep> steps;
-    for (size_t i = 0; i < context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i]));
+    for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i]));
     if (s.rejected) steps.push_back(RejectStep(request));
     return steps;
   }
@@ -226,7 +209,7 @@ class Ranker::Impl {
 
   // One grasp's trace. `full` (Explain): the context's facts and the reject rule included,
   // every precedent its own step. Otherwise (Rank): only the grasp's own steps.
-  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request, size_t context_facts,
+  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request,
                                    bool full, PrecedentSearch* search) const {
     CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, full ? kMaxWideSteps : kRankWideSteps));
     ExplanationTrace t;
@@ -244,11 +227,11 @@ class Ranker::Impl {
     for (const std::string& f : b.missing)
       add({"oov", g.grasp, "descriptor", f, 0.0, f + " missing: replaced by the training mean"});
     if (full) {
-      for (size_t i = 0; i < context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
+      for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
     }
     size_t facts = 0;
     for (uint32_t fi : e.facts) {
-      if (fi < context_facts) continue;
+      if (fi < s.set.context_facts) continue;
       if (facts++ >= kMaxGraspFacts) break;
       add(FactStep(s.set.facts[fi]));
     }
@@ -338,17 +321,13 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.rejected = s.rejected;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
-  size_t context_facts = 0;
-  if (request.explain) {
-    CAGE_ASSIGN_OR_RETURN(context_facts, impl_->ContextFactCount(request, s.set));
-    reply.context_steps = impl_->ContextSteps(s, context_facts, request);
-  }
+  if (request.explain) reply.context_steps = impl_->ContextSteps(s, request);
   reply.grasps.reserve(n);
   Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, i);
     if (request.explain) {
-      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/false, &search));
+      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, /*full=*/false, &search));
     }
     reply.grasps.push_back(std::move(g));
   }
@@ -360,9 +339,8 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
   for (size_t i = 0; i < s.order.size(); ++i) {
     if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
     RankedGrasp g = impl_->Ranked(s, i);
-    CAGE_ASSIGN_OR_RETURN(const size_t context_facts, impl_->ContextFactCount(request, s.set));
     Impl::PrecedentSearch search;
-    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, context_facts, /*full=*/true, &search));
+    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, /*full=*/true, &search));
     return g;
   }
   return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");

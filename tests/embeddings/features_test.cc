@@ -121,6 +121,12 @@ TEST(ExamplesFromRequest, InlineObjectAndStoredObject) {
   EXPECT_EQ(set->grasp_of(0).material, "plastic");
   EXPECT_EQ(set->grasp_of(1).material, "ceramic");
   EXPECT_TRUE(set->grasp_of(1).dense.empty());
+  // task, state, class, 2 x (hasPart, affordance, material): the context's facts come first,
+  // then each grasp's onPart.
+  EXPECT_EQ(set->context_facts, 9u);
+  ASSERT_EQ(set->facts.size(), 11u);
+  for (size_t i = set->context_facts; i < set->facts.size(); ++i)
+    EXPECT_EQ(set->facts[i].predicate.ToCompact(), "cage:onPart") << i;
 
   r.object = {};
   r.object.id = "knife_1";

@@ -107,6 +107,9 @@ struct ExampleSet {
   std::vector<ContextGroup> contexts;
   // The graph facts used by the walk, de-duplicated (dense-vector literals included once).
   std::vector<kg::Statement> facts;
+  // ExamplesFromRequest: facts[0, context_facts) describe the request's context (task, state,
+  // object and its parts); the grasps' own facts follow. 0 for ExtractExamples.
+  size_t context_facts = 0;
 
   size_t size() const { return examples.size(); }
   // Convenience accessors (@pre row < size()).
