@@ -229,14 +229,22 @@ size_t TraceBytes(const std::vector<embeddings::TraceStep>& steps) {
   return n;
 }
 
+// The fields every reply sample starts with: who asked, which request, its status (whose
+// message the holder keeps alive in `message`).
+template <typename Sample>
+void SetReplyHead(uint64_t client, uint64_t request_id, const Status& status, const std::string& message,
+                  Sample* sample) {
+  sample->client = client;
+  sample->request_id = request_id;
+  ToWire(status, message, &sample->status);
+}
+
 }  // namespace
 
 RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                              const embeddings::RankReply* reply)
     : message_(status.message()) {
-  sample_.client = client;
-  sample_.request_id = request_id;
-  ToWire(status, message_, &sample_.status);
+  SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && reply != nullptr) {
     sample_.rejected = reply->rejected;
     const size_t n = std::min(reply->grasps.size(), RequestLimits::kMaxGrasps);
@@ -283,9 +291,7 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
 ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                                    const embeddings::RankedGrasp* grasp)
     : message_(status.message()) {
-  sample_.client = client;
-  sample_.request_id = request_id;
-  ToWire(status, message_, &sample_.status);
+  SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && grasp != nullptr) {
     sample_.grasp = GraspHead(*grasp);
     pool_.Reserve(TraceBytes(grasp->trace.steps) + grasp->trace.summary.size());
@@ -305,9 +311,7 @@ StatusOr<embeddings::RankedGrasp> FromWire(const cage_idl_ExplainReply& reply) {
 QueryReplyWire::QueryReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                                const kg::QueryResult* result)
     : message_(status.message()) {
-  sample_.client = client;
-  sample_.request_id = request_id;
-  ToWire(status, message_, &sample_.status);
+  SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && result != nullptr) {
     sample_.truncated = result->truncated;
     variables_.resize(result->variables.size());
