@@ -13,14 +13,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include "../datasets/sg14000_fixture.h"
 #include "../embeddings/toy_graph.h"
-#include "cage/datasets/csv.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -35,6 +31,9 @@ namespace cage {
 namespace {
 
 using testing::Mutator;
+using testing::Outcomes;
+using testing::ReadAll;
+using testing::WriteAll;
 
 // Every triple of a store as N-Triples text: equal strings mean equal graphs.
 std::string Snapshot(const kg::TripleStore& store) {
@@ -42,21 +41,6 @@ std::string Snapshot(const kg::TripleStore& store) {
   EXPECT_TRUE(text.ok());
   return text.ok() ? *text : std::string();
 }
-
-// Counts outcomes so each test can check that its mutants reach both the accepting and the
-// rejecting paths (a mutator that only produced garbage, or nothing new, would test little).
-struct Outcomes {
-  int accepted = 0, rejected = 0;
-  void Check(const Status& status, int iteration) {
-    if (status.ok()) {
-      ++accepted;
-      return;
-    }
-    ++rejected;
-    EXPECT_NE(status.code(), StatusCode::kOk);
-    EXPECT_FALSE(status.message().empty()) << "iteration " << iteration;
-  }
-};
 
 struct ToyRanker {
   std::unique_ptr<kg::TripleStore> store = kg::TripleStore::InMemory();
@@ -241,12 +225,7 @@ TEST(Fuzz, Sg14000FoldersImportCompletelyOrNotAtAll) {
   const std::string dir = datasets::testing::TinySg14000::Write("fuzz");
   const char* files[] = {"objects.csv", "grasps.csv", "labels.csv"};
   std::string original[3];
-  for (int f = 0; f < 3; ++f) {
-    std::ifstream in(fs::path(dir) / files[f], std::ios::binary);
-    std::stringstream s;
-    s << in.rdbuf();
-    original[f] = s.str();
-  }
+  for (int f = 0; f < 3; ++f) original[f] = ReadAll(fs::path(dir) / files[f]);
   {  // The unmutated folder imports.
     auto store = kg::TripleStore::InMemory();
     ASSERT_TRUE(datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true}).ok());
@@ -255,10 +234,7 @@ TEST(Fuzz, Sg14000FoldersImportCompletelyOrNotAtAll) {
   Outcomes outcomes;
   for (int i = 0; i < 300; ++i) {
     const int f = static_cast<int>(mutator.rng()() % 3);
-    for (int k = 0; k < 3; ++k) {
-      std::ofstream out(fs::path(dir) / files[k], std::ios::binary | std::ios::trunc);
-      out << (k == f ? mutator.Mutate(original[k]) : original[k]);
-    }
+    for (int k = 0; k < 3; ++k) WriteAll(fs::path(dir) / files[k], k == f ? mutator.Mutate(original[k]) : original[k]);
     auto store = kg::TripleStore::InMemory();
     auto imported = datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true});
     outcomes.Check(imported.status(), i);

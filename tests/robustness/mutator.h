@@ -1,15 +1,23 @@
-// Test-only: seeded byte-level mutations of valid inputs, for the parser robustness tests.
+// Test-only: seeded byte-level mutations of valid inputs, and the bookkeeping the parser
+// robustness tests share (outcome counts, whole-file reads and writes).
 //
-// Each call applies 1-4 of: flip a bit, overwrite a byte with an "interesting" one, insert a
+// Mutator::Mutate applies 1-4 of: flip a bit, overwrite a byte with an "interesting" one, insert a
 // token of the format's own syntax, delete a range, duplicate a range, truncate. The same rng
 // state gives the same mutant, so a failure names its iteration and can be replayed.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>
+
+#include "cage/kg/status.h"
 
 namespace cage::testing {
 
@@ -62,5 +70,33 @@ class Mutator {
   std::mt19937_64 rng_;
   std::vector<std::string> tokens_;
 };
+
+// Counts outcomes so each test can check that its mutants reach both the accepting and the
+// rejecting paths (a mutator that only produced garbage, or nothing new, would test little).
+// A rejection must carry a message.
+struct Outcomes {
+  int accepted = 0, rejected = 0;
+  void Check(const Status& status, int iteration) {
+    if (status.ok()) {
+      ++accepted;
+      return;
+    }
+    ++rejected;
+    EXPECT_NE(status.code(), StatusCode::kOk);
+    EXPECT_FALSE(status.message().empty()) << "iteration " << iteration;
+  }
+};
+
+inline std::string ReadAll(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+inline void WriteAll(const std::filesystem::path& p, const std::string& bytes) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << bytes;
+}
 
 }  // namespace cage::testing

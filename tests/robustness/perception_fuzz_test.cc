@@ -7,7 +7,6 @@
 
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 
 #include "cage/perception/descriptors.h"
@@ -19,6 +18,9 @@ namespace cage::perception {
 namespace {
 
 using cage::testing::Mutator;
+using cage::testing::Outcomes;
+using cage::testing::ReadAll;
+using cage::testing::WriteAll;
 namespace fs = std::filesystem;
 
 struct TempDir {
@@ -26,18 +28,6 @@ struct TempDir {
   TempDir() { fs::create_directories(path); }
   ~TempDir() { fs::remove_all(path); }
 };
-
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-void WriteAll(const fs::path& p, const std::string& bytes) {
-  std::ofstream out(p, std::ios::binary | std::ios::trunc);
-  out << bytes;
-}
 
 // A small coloured cylinder (the rim of a cup), deterministic.
 Cloud Cylinder() {
@@ -87,18 +77,14 @@ TEST(PerceptionFuzz, CloudFilesLoadWellFormedOrFail) {
                        "TYPE U U U\n", "COUNT 3 1 1\n", "WIDTH 99999999\n", "HEIGHT 0\n", "POINTS -1\n", " nan", " inf",
                        "element vertex 4294967295\n", "property list uchar int vertex_indices\n", "format binary_little_endian 1.0\n",
                        std::string(16, '\xff'), std::string(8, '\0')});
-  int accepted = 0, rejected = 0;
+  Outcomes outcomes;
   for (int i = 0; i < 900; ++i) {
     const Seed& seed = seeds[static_cast<size_t>(i) % seeds.size()];
     const fs::path file = dir.path / ("m" + seed.name);
     WriteAll(file, mutator.Mutate(seed.bytes));
     auto cloud = LoadCloudFile(file.string());
-    if (!cloud.ok()) {
-      ++rejected;
-      EXPECT_FALSE(cloud.status().message().empty()) << "iteration " << i;
-      continue;
-    }
-    ++accepted;
+    outcomes.Check(cloud.status(), i);
+    if (!cloud.ok()) continue;
     ExpectWellFormed(*cloud, i);
     auto esf = ComputeEsf(*cloud);  // PCL's ESF on whatever was accepted
     if (esf.ok()) {
@@ -107,8 +93,8 @@ TEST(PerceptionFuzz, CloudFilesLoadWellFormedOrFail) {
       EXPECT_FALSE(esf.status().message().empty());
     }
   }
-  EXPECT_GT(accepted, 50);
-  EXPECT_GT(rejected, 50);
+  EXPECT_GT(outcomes.accepted, 50);
+  EXPECT_GT(outcomes.rejected, 50);
 }
 
 TEST(PerceptionFuzz, GraspCsvAndCameraMatricesParseOrFail) {
@@ -123,37 +109,33 @@ TEST(PerceptionFuzz, GraspCsvAndCameraMatricesParseOrFail) {
     ASSERT_EQ(grasps->size(), 6u);
   }
   Mutator mutator(71, {",", "\n", "nan", "1e400", "-0", "0.7071", "\"", ",,", "grasp_id", "\r\n"});
-  int accepted = 0, rejected = 0;
+  Outcomes outcomes;
   for (int i = 0; i < 1500; ++i) {
     const fs::path file = dir.path / "grasps.csv";
     WriteAll(file, mutator.Mutate(csv.str()));
     auto grasps = LoadGraspsCsv(file.string());
-    if (!grasps.ok()) {
-      ++rejected;
-      EXPECT_FALSE(grasps.status().message().empty()) << "iteration " << i;
-      continue;
-    }
-    ++accepted;
+    outcomes.Check(grasps.status(), i);
+    if (!grasps.ok()) continue;
     for (const Grasp& g : *grasps) {
       const Eigen::Matrix3d r = g.pose.linear();
       ASSERT_TRUE(r.allFinite() && g.pose.translation().allFinite()) << "iteration " << i;
       EXPECT_LT((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 1e-6) << "iteration " << i;
     }
   }
-  EXPECT_GT(accepted, 20);
-  EXPECT_GT(rejected, 200);
+  EXPECT_GT(outcomes.accepted, 20);
+  EXPECT_GT(outcomes.rejected, 200);
 
   const std::string k = "615.0 0 320.0\n0 615.0 240.0\n0 0 1\n";
   Mutator matrices(72, {" ", "\n", "nan", "1e400", "x", "-", "0x10"});
+  Outcomes matrix_outcomes;
   for (int i = 0; i < 1000; ++i) {
     const fs::path file = dir.path / "camera_intrinsics.txt";
     WriteAll(file, matrices.Mutate(k));
     auto m = LoadMatrixText(file.string(), 3, 3);
+    matrix_outcomes.Check(m.status(), i);
     if (m.ok()) {
       EXPECT_EQ(m->rows(), 3);
       EXPECT_EQ(m->cols(), 3);
-    } else {
-      EXPECT_FALSE(m.status().message().empty());
     }
   }
 }
@@ -166,25 +148,21 @@ TEST(PerceptionFuzz, LabelAndColourImagesDecodeOrFail) {
   const std::string png = ReadAll(dir.path / "label.png");
   ASSERT_TRUE(LoadLabelImage((dir.path / "label.png").string()).ok());
   Mutator mutator(81, {std::string(4, '\xff'), std::string(4, '\0'), "IDAT", "IEND", "IHDR"});
-  int decoded = 0, rejected = 0;
+  Outcomes outcomes;
   for (int i = 0; i < 600; ++i) {
     const fs::path file = dir.path / "m.png";
     WriteAll(file, mutator.Mutate(png));
     auto as_label = LoadLabelImage(file.string());
     auto as_colour = LoadColorImage(file.string());
     for (const StatusOr<Image>* im : {&as_label, &as_colour}) {
-      if (!im->ok()) {
-        ++rejected;
-        EXPECT_FALSE(im->status().message().empty());
-        continue;
-      }
-      ++decoded;
+      outcomes.Check(im->status(), i);
+      if (!im->ok()) continue;
       const Image& m = **im;
       ASSERT_EQ(m.data.size(), static_cast<size_t>(m.width) * m.height * m.channels) << "iteration " << i;
     }
   }
-  EXPECT_GT(decoded, 2);  // PNG chunks carry CRCs: few mutants still decode
-  EXPECT_GT(rejected, 100);
+  EXPECT_GT(outcomes.accepted, 2);  // PNG chunks carry CRCs: few mutants still decode
+  EXPECT_GT(outcomes.rejected, 100);
 }
 
 // PCL's ESF samples point triples until enough span a triangle, so on these clouds it would
