@@ -71,9 +71,10 @@ StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitO
   std::vector<Split> splits;
   int k = 0;
   auto add = [&](const std::vector<Side>& side, std::string name) {
-    bool train = false, test = false;
-    for (Side s : side) train |= s == Side::kTrain, test |= s == Side::kTest;
-    if (train && test) splits.push_back(MakeSplit(set, side, SplitSeed(options.seed, Protocol::kClass, k++), std::move(name)));
+    Split split = MakeSplit(set, side, SplitSeed(options.seed, Protocol::kClass, k), std::move(name));
+    if (split.train_rows.empty() || split.test_rows.empty()) return;  // nothing to train on, or to test
+    ++k;
+    splits.push_back(std::move(split));
   };
   if (options.class_training == ClassTraining::kAllTasks) {
     for (const std::string& held_out : classes) {
@@ -88,7 +89,7 @@ StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitO
         for (size_t c = 0; c < n; ++c)
           if (set.contexts[c].task == task)
             side[c] = ClassOf(set, set.contexts[c]) == held_out ? Side::kTest : Side::kTrain;
-        add(side, task + ":" + held_out);  // skipped when the task has no other class (or not this one)
+        add(side, task + ":" + held_out);  // skipped when the task has no other class, or not this one
       }
   }
   if (splits.empty()) return InvalidArgumentError("class protocol: no task has two object classes");
@@ -376,8 +377,8 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       if (IsBaseline(r.method) && (!best || r.map.mean > best->map.mean)) best = &r;
     if (best) {
       report.best_baseline.push_back({protocol, best->method});
-      const std::vector<SplitScore> base_splits = best->splits;
-      const std::string best_name = best->method;
+      const std::vector<SplitScore>& base_splits = best->splits;  // only vs_best_baseline changes below
+      const std::string& best_name = best->method;
       for (auto& r : block) {
         if (r.method == best_name) continue;
         std::vector<double> mine, base;  // paired over the splits where both have a headline MAP
