@@ -714,8 +714,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
   };
   if (!flag(&o.features.grasp_descriptor) || !flag(&o.features.object_descriptor) || !flag(&o.features.object_esf))
     return truncated;
-  if (!r.Pod(&o.features.grasp_descriptor_dims)) return truncated;
-  if (o.features.grasp_descriptor_dims < 0) return DataLossError("negative grasp_descriptor_dims");
+  if (!r.Pod(&o.features.grasp_descriptor_dims)) return truncated;  // range: o.Validate() below
   if (!r.Pod(&o.embedding_dim) || !r.Pod(&o.part_dim) || !r.Pod(&u32) || u32 > 64) return truncated;
   o.hidden.assign(u32, 0);
   for (int& h : o.hidden)
