@@ -470,7 +470,7 @@ class Network {
     Mat<T>* cur = &z;
     Mat<T>* out = &w.next;
     for (size_t l = 0; l < shape.hidden.size(); ++l) {
-      *cur = cur->cwiseMax(T(0));
+      ReluForward(cur);
       DenseForward(*cur, params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], out);
       std::swap(cur, out);
     }
