@@ -9,6 +9,17 @@
 
 namespace cage::datasets {
 
+std::string_view GraspPartRuleName(GraspPartRule rule) {
+  return rule == GraspPartRule::kSiteV2 ? kg::kGraspPartRuleV2 : kGraspPartRuleName;
+}
+
+StatusOr<GraspPartRule> ParseGraspPartRule(std::string_view name) {
+  if (name == "v1" || name == kGraspPartRuleName) return GraspPartRule::kGeometricV1;
+  if (name == "v2" || name == kg::kGraspPartRuleV2) return GraspPartRule::kSiteV2;
+  return InvalidArgumentError("unknown grasp-part rule '" + std::string(name) + "' (v1 = " +
+                              std::string(kGraspPartRuleName) + ", v2 = " + std::string(kg::kGraspPartRuleV2) + ")");
+}
+
 int AffordanceRank(std::string_view a) {
   if (a == "contain" || a == "opening" || a == "display" || a == "support" || a == "pound") return 0;
   if (a == "w_grasp") return 1;

@@ -13,6 +13,7 @@
 
 #include "cage/datasets/csv.h"
 #include "cage/datasets/grasp_parts.h"
+#include "cage/kg/grasp_semantics.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::datasets {
@@ -287,7 +288,8 @@ std::string Sg14000ImportSummary::ToString() const {
   std::ostringstream s;
   s << objects << " objects, " << contexts << " contexts, " << grasps << " grasps, " << labels << " labels (-1: "
     << labels_not_suitable << ", 0: " << labels_neutral << ", 1: " << labels_suitable << "); " << nan_values_imputed
-    << " NaN feature values imputed; " << grasp_parts_assigned << " grasps assigned to parts; " << triples_added
+    << " NaN feature values imputed; " << grasp_parts_assigned << " grasps assigned to parts; "
+    << grasp_semantics_facts << " shape and grasp-site facts derived; " << triples_added
     << " triples added, " << triples_unchanged << " unchanged";
   return s.str();
 }
@@ -405,9 +407,35 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
     else ++summary.labels_suitable;
   }
 
-  // Grasp -> part from geometry only (labels are not passed in).
-  if (options.assign_grasp_parts) {
+  // Shape and grasp-site facts, and grasp -> part, from geometry only (labels are not passed in).
+  if (options.derive_grasp_semantics || options.assign_grasp_parts) {
     for (const auto& [id, o] : objects) {
+      std::vector<GraspGeometry> geometry;
+      std::vector<const GraspRow*> rows;
+      std::vector<Term> grasp_nodes;
+      for (const auto& [key, g] : grasps)
+        if (g.object_id == id) {
+          GraspGeometry gg;
+          for (int a = 0; a < 3; ++a) gg.relative_position[a] = g.features[a];
+          gg.opening_angle = g.features[3];
+          gg.opening_distance = g.features[4];
+          geometry.push_back(gg);
+          rows.push_back(&g);
+          grasp_nodes.push_back(N(Sg14000GraspNode(id, g.grasp_idx)));
+        }
+      const std::string where = of + ":" + std::to_string(o.line);
+      auto shape = kg::ShapeDescriptor::FromSg14000(o.descriptor);
+      if (!shape.ok()) return shape.status().WithContext(where);
+      auto semantics = kg::DeriveGraspSemantics(*shape, geometry);
+      if (!semantics.ok()) return semantics.status().WithContext(where);
+      if (options.derive_grasp_semantics) {
+        const size_t before = batch.size();
+        kg::AddGraspSemanticsFacts(*semantics, N(Sg14000ObjectNode(id)), grasp_nodes, SourceLocation{of, o.line}, &batch);
+        for (size_t i = before; i < batch.size(); ++i)
+          if (batch.ops()[i].p != type) ++summary.grasp_semantics_facts;
+      }
+      if (!options.assign_grasp_parts) continue;
+
       std::vector<std::string> part_nodes, affordances = o.affordances;
       for (size_t k = 0; k < o.affordances.size(); ++k) part_nodes.push_back(Sg14000PartNode(id, static_cast<int>(k)));
       if (affordances.empty()) {
@@ -417,23 +445,17 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
         for (size_t k = 0; k < affordances.size(); ++k)
           part_nodes.push_back(Sg14000TypicalPartNode(o.object_class, static_cast<int>(k)));
       }
-      std::vector<GraspGeometry> geometry;
-      std::vector<const GraspRow*> rows;
-      for (const auto& [key, g] : grasps)
-        if (g.object_id == id) {
-          GraspGeometry gg;
-          for (int a = 0; a < 3; ++a) gg.relative_position[a] = g.features[a];
-          gg.opening_angle = g.features[3];
-          gg.opening_distance = g.features[4];
-          geometry.push_back(gg);
-          rows.push_back(&g);
-        }
-      ObjectGeometry object{o.object_class, affordances, o.descriptor};
-      auto assignment = AssignGraspParts(object, geometry);
-      if (!assignment.ok()) return assignment.status().WithContext(of + ":" + std::to_string(o.line));
-      const Provenance inferred{Origin::kInferred, "rule:" + std::string(kGraspPartRuleName)};
+      std::vector<int> assignment;
+      if (options.grasp_part_rule == GraspPartRule::kSiteV2) {
+        assignment = kg::AssignPartsBySite(affordances, *semantics);
+      } else {
+        auto v1 = AssignGraspParts(ObjectGeometry{o.object_class, affordances, o.descriptor}, geometry);
+        if (!v1.ok()) return v1.status().WithContext(where);
+        assignment = std::move(*v1);
+      }
+      const Provenance inferred{Origin::kInferred, "rule:" + std::string(GraspPartRuleName(options.grasp_part_rule))};
       for (size_t i = 0; i < rows.size(); ++i) {
-        int part = (*assignment)[i];
+        int part = assignment[i];
         if (part < 0) continue;
         add(Sg14000GraspNode(id, rows[i]->grasp_idx), vocab::kOnPart, N(part_nodes[part]), inferred, gf,
             rows[i]->line);

@@ -5,6 +5,7 @@
 #include <optional>
 #include <unordered_map>
 
+#include "cage/kg/grasp_semantics.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
 
@@ -60,6 +61,34 @@ std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const k
   return st->object.vector();
 }
 
+// The local name of the IRI object of the first (s, predicate, ?) statement, recorded in `facts`;
+// "" when there is none.
+std::string FactValue(const kg::TripleStore& store, const kg::Term& s, std::string_view predicate, FactPool& pool,
+                      std::vector<uint32_t>* facts) {
+  auto st = FirstStatement(store, s, vocab::Node(predicate));
+  if (!st || !st->object.is_iri()) return "";
+  facts->push_back(pool.Add(*st));
+  return LocalOf(st->object);
+}
+
+void ReadObjectSemantics(const kg::TripleStore& store, const kg::Term& object, FactPool& pool, ObjectFeatures* of,
+                         std::vector<uint32_t>* facts) {
+  of->upright = FactValue(store, object, vocab::kUprightShapeP, pool, facts);
+  of->footprint = FactValue(store, object, vocab::kFootprintP, pool, facts);
+  of->containment = FactValue(store, object, vocab::kContainmentP, pool, facts);
+  of->size = FactValue(store, object, vocab::kSizeClassP, pool, facts);
+}
+
+// True when the grasp has any stored grasp-site fact.
+bool ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
+                        std::vector<uint32_t>* facts) {
+  gf->approach = FactValue(store, grasp, vocab::kApproachP, pool, facts);
+  gf->region = FactValue(store, grasp, vocab::kHeightRegionP, pool, facts);
+  gf->protrusion = FactValue(store, grasp, vocab::kProtrusionP, pool, facts);
+  gf->along = FactValue(store, grasp, vocab::kAlongAxisP, pool, facts);
+  return !gf->approach.empty() || !gf->region.empty() || !gf->protrusion.empty() || !gf->along.empty();
+}
+
 PartFeature ToPartFeature(const kg::PartFact& fact) {
   PartFeature p;
   p.part = fact.part.ToCompact();
@@ -99,6 +128,7 @@ StatusOr<ObjectEntry> WalkObject(const kg::TripleStore& store, const kg::Term& o
     of.parts.push_back(ToPartFeature(fact));
     for (const kg::Statement& st : fact.evidence) entry.facts.push_back(pool.Add(st));
   }
+  if (options.grasp_semantics) ReadObjectSemantics(store, object, pool, &of, &entry.facts);
   std::vector<float> dense;
   bool complete = true;
   if (options.object_descriptor) {
@@ -144,6 +174,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
     if (auto v = VectorOf(store, grasp, vocab::kDescriptor, pool, &entry.facts)) gf.dense = std::move(*v);
     TruncateGraspDescriptor(options, &gf.dense);
   }
+  if (options.grasp_semantics) ReadGraspSemantics(store, grasp, pool, &gf, &entry.facts);
   entry.index = static_cast<int>(set.grasps.size());
   set.grasps.push_back(std::move(gf));
   return entry;
@@ -323,6 +354,51 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     of.dense = request.object.descriptor;
     set.objects.push_back(std::move(of));
   }
+  // Class-agnostic facts the graph does not hold: an inline object and the inline grasps get them
+  // derived from their SG14000-layout descriptors, by the rule the importers use.
+  auto grasp_node_of = [](const GraspCandidate& gc) {
+    return kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
+  };
+  std::vector<char> stored(request.grasps.size(), 0);
+  for (size_t i = 0; i < request.grasps.size(); ++i) {
+    const kg::Term node = grasp_node_of(request.grasps[i]);
+    stored[i] = object_node && store.Lookup(node) && store.Contains(node, vocab::Node(vocab::kGraspOf), *object_node);
+  }
+  std::vector<std::optional<kg::GraspSiteFacts>> derived(request.grasps.size());
+  const kg::Provenance semantics_rule{kg::Origin::kInferred, "rule:" + std::string(kg::kGraspSemanticsRule)};
+  if (options.grasp_semantics) {
+    ObjectFeatures& of = set.objects.front();
+    std::vector<float> shape_values = request.object.descriptor;
+    if (object_node)
+      if (auto d = store.Object(*object_node, vocab::Node(vocab::kDescriptor)); d && d->kind() == kg::TermKind::kFloatVector)
+        shape_values = d->vector();
+    auto shape = kg::ShapeDescriptor::FromSg14000(shape_values);
+    if (shape.ok()) {
+      std::vector<kg::GraspGeometry> geometry;
+      std::vector<size_t> which;
+      for (size_t i = 0; i < request.grasps.size(); ++i) {
+        if (stored[i]) continue;
+        auto g = kg::GraspGeometry::FromSg14000(request.grasps[i].descriptor);
+        if (g.ok()) geometry.push_back(*g), which.push_back(i);
+      }
+      auto semantics = kg::DeriveGraspSemantics(*shape, geometry);
+      if (semantics.ok()) {
+        if (of.upright.empty() && of.footprint.empty() && of.containment.empty() && of.size.empty()) {
+          const kg::ObjectShapeFacts& o = semantics->object;
+          const kg::Term subject = object_node ? *object_node : kg::Term::Iri("inline");
+          auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
+            *field = std::string(value);
+            context_facts.push_back(pool.Add({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
+          };
+          fact(&of.upright, vocab::kUprightShapeP, kg::LocalName(o.upright));
+          fact(&of.footprint, vocab::kFootprintP, kg::LocalName(o.footprint));
+          fact(&of.containment, vocab::kContainmentP, kg::ContainmentName(o.container));
+          fact(&of.size, vocab::kSizeClassP, kg::LocalName(o.size));
+        }
+        for (size_t k = 0; k < which.size(); ++k) derived[which[k]] = semantics->grasps[k];
+      }
+    }
+  }
   const ObjectFeatures& object = set.objects.front();
   set.context_facts = set.facts.size();  // every context fact is pooled before any grasp's
 
@@ -330,13 +406,13 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   group.task = task;
   group.state = state;
   group.object = 0;
-  for (const GraspCandidate& gc : request.grasps) {
+  for (size_t index = 0; index < request.grasps.size(); ++index) {
+    const GraspCandidate& gc = request.grasps[index];
     GraspFeatures gf;
     gf.grasp = gc.id;
     std::vector<uint32_t> grasp_facts;
-    const kg::Term grasp_node = kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
-    const bool stored_grasp = object_node && store.Lookup(grasp_node) &&
-                              store.Contains(grasp_node, vocab::Node(vocab::kGraspOf), *object_node);
+    const kg::Term grasp_node = grasp_node_of(gc);
+    const bool stored_grasp = stored[index] != 0;
     if (!gc.part_id.empty()) {
       const PartFeature* found = nullptr;
       for (const PartFeature& pf : object.parts) {
@@ -366,6 +442,23 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
       if (auto v = VectorOf(store, grasp_node, vocab::kDescriptor, pool, &grasp_facts)) gf.dense = std::move(*v);
     }
     TruncateGraspDescriptor(options, &gf.dense);
+    if (options.grasp_semantics) {
+      if (stored_grasp) {
+        ReadGraspSemantics(store, grasp_node, pool, &gf, &grasp_facts);
+      } else if (derived[index]) {
+        const kg::GraspSiteFacts& f = *derived[index];
+        const kg::Term subject = kg::Term::Iri(gc.id);
+        auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
+          if (value.empty()) return;
+          *field = std::string(value);
+          grasp_facts.push_back(pool.Add({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
+        };
+        fact(&gf.approach, vocab::kApproachP, kg::LocalName(f.approach));
+        fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
+        fact(&gf.protrusion, vocab::kProtrusionP, kg::LocalName(f.protrusion));
+        fact(&gf.along, vocab::kAlongAxisP, kg::LocalName(f.along));
+      }
+    }
     Example e;
     e.task = task;
     e.state = state;

@@ -23,11 +23,36 @@ using internal::NetShape;
 using internal::Network;
 using internal::kFieldCount;
 
-constexpr const char* kFieldNames[kFieldCount] = {"task", "state", "class", "grasp_affordance", "grasp_material"};
+// The network embeds the first kFieldCount fields; the class-agnostic semantic fields after them
+// (kg/grasp_semantics.h) are wide one-hot features, cross members and one-hot deep inputs.
+enum SemanticField : int {
+  kApproach = kFieldCount, kRegion, kProtrusion, kAlong,  // grasp facts
+  kShape, kFootprint, kContainment, kSize,                  // object facts
+  kAllFields
+};
+constexpr int kSemanticCount = kAllFields - kFieldCount;
+constexpr int kFirstObjectSemantic = kShape;
+constexpr const char* kFieldNames[kAllFields] = {"task",     "state",      "class",     "grasp_affordance",
+                                                 "grasp_material", "approach", "region", "protrusion",
+                                                 "along",    "shape",      "footprint", "containment", "size"};
 
 // Which fields a cross combines.
 std::pair<int, int> CrossFields(Cross c) {
   switch (c) {
+    case Cross::kTaskXRegion: return {internal::kTask, kRegion};
+    case Cross::kTaskXApproach: return {internal::kTask, kApproach};
+    case Cross::kTaskXProtrusion: return {internal::kTask, kProtrusion};
+    case Cross::kTaskXAlong: return {internal::kTask, kAlong};
+    case Cross::kStateXRegion: return {internal::kState, kRegion};
+    case Cross::kStateXApproach: return {internal::kState, kApproach};
+    case Cross::kStateXProtrusion: return {internal::kState, kProtrusion};
+    case Cross::kShapeXApproach: return {kShape, kApproach};
+    case Cross::kShapeXRegion: return {kShape, kRegion};
+    case Cross::kContainmentXRegion: return {kContainment, kRegion};
+    case Cross::kTaskXShape: return {internal::kTask, kShape};
+    case Cross::kTaskXContainment: return {internal::kTask, kContainment};
+    case Cross::kTaskXFootprint: return {internal::kTask, kFootprint};
+    case Cross::kApproachXRegion: return {kApproach, kRegion};
     case Cross::kTaskXGraspAffordance: return {internal::kTask, internal::kGraspAffordance};
     case Cross::kStateXGraspAffordance: return {internal::kState, internal::kGraspAffordance};
     case Cross::kTaskXClass: return {internal::kTask, internal::kClass};
@@ -37,8 +62,13 @@ std::pair<int, int> CrossFields(Cross c) {
   }
   return {0, 0};
 }
-constexpr Cross kAllCrosses[] = {Cross::kTaskXGraspAffordance, Cross::kStateXGraspAffordance, Cross::kTaskXClass,
-                                 Cross::kTaskXState, Cross::kTaskXGraspMaterial, Cross::kClassXGraspAffordance};
+constexpr Cross kAllCrosses[] = {
+    Cross::kTaskXGraspAffordance, Cross::kStateXGraspAffordance, Cross::kTaskXClass,       Cross::kTaskXState,
+    Cross::kTaskXGraspMaterial,   Cross::kClassXGraspAffordance, Cross::kTaskXRegion,      Cross::kTaskXApproach,
+    Cross::kTaskXProtrusion,      Cross::kTaskXAlong,            Cross::kStateXRegion,     Cross::kStateXApproach,
+    Cross::kStateXProtrusion,     Cross::kShapeXApproach,        Cross::kShapeXRegion,     Cross::kContainmentXRegion,
+    Cross::kTaskXShape,           Cross::kTaskXContainment,      Cross::kTaskXFootprint,   Cross::kApproachXRegion};
+constexpr Cross kLastCross = Cross::kApproachXRegion;
 
 // A vocabulary: id 0 is the out-of-vocabulary entry, known values from 1.
 struct Vocab {
@@ -55,8 +85,25 @@ struct Vocab {
 };
 
 // Which vocabulary each field uses (affordance and material are shared with the parts).
-enum VocabIndex : int { kVTask = 0, kVState, kVClass, kVAffordance, kVMaterial, kVocabCount };
-constexpr int kFieldVocab[kFieldCount] = {kVTask, kVState, kVClass, kVAffordance, kVMaterial};
+enum VocabIndex : int {
+  kVTask = 0, kVState, kVClass, kVAffordance, kVMaterial,
+  kVApproach, kVRegion, kVProtrusion, kVAlong, kVShape, kVFootprint, kVContainment, kVSize, kVocabCount
+};
+constexpr int kFieldVocab[kAllFields] = {kVTask,   kVState,   kVClass,      kVAffordance, kVMaterial,
+                                         kVApproach, kVRegion, kVProtrusion, kVAlong,      kVShape,
+                                         kVFootprint, kVContainment, kVSize};
+
+// The semantic values of a row, in SemanticField order.
+void SemanticValues(const ObjectFeatures& o, const GraspFeatures& g, const std::string** out) {
+  out[kApproach - kFieldCount] = &g.approach;
+  out[kRegion - kFieldCount] = &g.region;
+  out[kProtrusion - kFieldCount] = &g.protrusion;
+  out[kAlong - kFieldCount] = &g.along;
+  out[kShape - kFieldCount] = &o.upright;
+  out[kFootprint - kFieldCount] = &o.footprint;
+  out[kContainment - kFieldCount] = &o.containment;
+  out[kSize - kFieldCount] = &o.size;
+}
 
 // One wide group: a field's one-hot or a cross's one-hot, at rows [offset, offset + size).
 struct WideGroup {
@@ -152,7 +199,7 @@ class Reader {
 };
 
 constexpr char kMagic[8] = {'C', 'A', 'G', 'E', 'W', 'D', 'M', '\n'};
-constexpr uint32_t kFormatVersion = 2;  // 2: grasp_descriptor_dims
+constexpr uint32_t kFormatVersion = 3;  // 2: grasp_descriptor_dims; 3: grasp semantics, no_class, class_oov_rate
 
 }  // namespace
 
@@ -164,8 +211,37 @@ const char* CrossName(Cross cross) {
     case Cross::kTaskXState: return "task_x_state";
     case Cross::kTaskXGraspMaterial: return "task_x_grasp_material";
     case Cross::kClassXGraspAffordance: return "class_x_grasp_affordance";
+    case Cross::kTaskXRegion: return "task_x_region";
+    case Cross::kTaskXApproach: return "task_x_approach";
+    case Cross::kTaskXProtrusion: return "task_x_protrusion";
+    case Cross::kTaskXAlong: return "task_x_along";
+    case Cross::kStateXRegion: return "state_x_region";
+    case Cross::kStateXApproach: return "state_x_approach";
+    case Cross::kStateXProtrusion: return "state_x_protrusion";
+    case Cross::kShapeXApproach: return "shape_x_approach";
+    case Cross::kShapeXRegion: return "shape_x_region";
+    case Cross::kContainmentXRegion: return "containment_x_region";
+    case Cross::kTaskXShape: return "task_x_shape";
+    case Cross::kTaskXContainment: return "task_x_containment";
+    case Cross::kTaskXFootprint: return "task_x_footprint";
+    case Cross::kApproachXRegion: return "approach_x_region";
   }
   return "unknown";
+}
+
+StatusOr<Cross> ParseCross(std::string_view name) {
+  std::string names;
+  for (Cross c : kAllCrosses) {
+    if (name == CrossName(c)) return c;
+    names += (names.empty() ? "" : ", ") + std::string(CrossName(c));
+  }
+  return InvalidArgumentError("unknown cross '" + std::string(name) + "' (" + names + ")");
+}
+
+std::vector<Cross> SemanticCrosses() {
+  return {Cross::kTaskXRegion,    Cross::kTaskXApproach,   Cross::kTaskXProtrusion, Cross::kTaskXAlong,
+          Cross::kStateXRegion,   Cross::kStateXApproach,  Cross::kShapeXApproach,  Cross::kShapeXRegion,
+          Cross::kContainmentXRegion, Cross::kApproachXRegion};
 }
 
 Status ModelOptions::Validate() const {
@@ -183,6 +259,7 @@ Status ModelOptions::Validate() const {
   if (batch_size < 1) return InvalidArgumentError("batch_size must be >= 1");
   if (!(weight_decay >= 0.0)) return InvalidArgumentError("weight_decay must be >= 0");
   if (!(oov_rate >= 0.0 && oov_rate < 1.0)) return InvalidArgumentError("oov_rate must be in [0, 1)");
+  if (!(class_oov_rate >= 0.0 && class_oov_rate <= 1.0)) return InvalidArgumentError("class_oov_rate must be in [0, 1]");
   return Status::Ok();
 }
 
@@ -204,12 +281,15 @@ std::string ModelOptions::Summary() const {
   add(no_task, "no_task");
   add(no_part_pooling, "no_part_pooling");
   add(no_dense, "no_dense");
+  add(no_class, "no_class");
   s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
     << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
             : std::string())
-    << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "") << ", epochs " << epochs
-    << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
+    << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
+    << (grasp_semantics ? ", grasp semantics" : "");
+  if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
+  s << ", epochs " << epochs << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
   return s.str();
 }
 
@@ -223,9 +303,12 @@ Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
   else if (a == "no_task") options->no_task = true;
   else if (a == "no_part_pooling") options->no_part_pooling = true;
   else if (a == "no_dense") options->no_dense = true;
+  else if (a == "no_class") options->no_class = true;
+  else if (a == "no_semantics") options->grasp_semantics = false;
   else
     return InvalidArgumentError("unknown ablation '" + a +
-                                "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense)");
+                                "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense, "
+                                "no_class, no_semantics)");
   return Status::Ok();
 }
 
@@ -254,7 +337,29 @@ class WideDeepModel::Impl {
   bool FieldUsed(int f) const {
     if (f == internal::kTask) return !options.no_task;
     if (f == internal::kState) return !options.no_state;
+    if (f == internal::kClass) return !options.no_class;
+    if (f >= kFieldCount) return options.grasp_semantics;
     return true;
+  }
+  // One-hot deep inputs of the semantic fields: grasp fields after the grasp descriptor,
+  // object fields after the object descriptor (one column per vocabulary entry, OOV included).
+  bool SemanticDeep() const { return options.grasp_semantics && !options.wide_only; }
+  int SemanticColumns(bool grasp) const {
+    if (!SemanticDeep()) return 0;
+    int n = 0;
+    for (int f = grasp ? kFieldCount : kFirstObjectSemantic; f < (grasp ? kFirstObjectSemantic : kAllFields); ++f)
+      n += vocabs[kFieldVocab[f]].size();
+    return n;
+  }
+  // Writes the one-hot columns of `ids` (semantic ids in SemanticField order) into `out`.
+  void SemanticOneHot(const int* sem_ids, bool grasp, float* out) const {
+    int offset = 0;
+    for (int f = grasp ? kFieldCount : kFirstObjectSemantic; f < (grasp ? kFirstObjectSemantic : kAllFields); ++f) {
+      const int size = vocabs[kFieldVocab[f]].size();
+      std::fill(out + offset, out + offset + size, 0.0f);
+      out[offset + sem_ids[f - kFieldCount]] = 1.0f;
+      offset += size;
+    }
   }
 
   // Builds vocabulary, crosses, wide groups and standardisation from the training rows.
@@ -268,6 +373,11 @@ class WideDeepModel::Impl {
       vocabs[kVClass].Add(o.object_class);
       vocabs[kVAffordance].Add(g.affordance);
       vocabs[kVMaterial].Add(g.material);
+      if (options.grasp_semantics) {
+        const std::string* sem[kSemanticCount];
+        SemanticValues(o, g, sem);
+        for (int f = kFieldCount; f < kAllFields; ++f) vocabs[kFieldVocab[f]].Add(*sem[f - kFieldCount]);
+      }
       for (const PartFeature& p : o.parts) {
         vocabs[kVAffordance].Add(p.affordance);
         vocabs[kVMaterial].Add(p.material);
@@ -282,7 +392,7 @@ class WideDeepModel::Impl {
     cross_ids.assign(crosses.size(), {});
     cross_pairs.assign(crosses.size(), {});
     for (size_t r : rows) {
-      int cat[kFieldCount];
+      int cat[kAllFields];
       Categorical(set, r, cat, nullptr);
       for (size_t c = 0; c < crosses.size(); ++c) {
         auto [a, b] = CrossFields(crosses[c]);
@@ -335,7 +445,9 @@ class WideDeepModel::Impl {
     groups.clear();
     int offset = 0;
     static constexpr int kWideFields[] = {internal::kTask, internal::kClass, internal::kState,
-                                          internal::kGraspAffordance, internal::kGraspMaterial};
+                                          internal::kGraspAffordance, internal::kGraspMaterial,
+                                          kApproach, kRegion, kProtrusion, kAlong,
+                                          kShape, kFootprint, kContainment, kSize};
     for (int f : kWideFields) {
       if (!FieldUsed(f)) continue;
       WideGroup g;
@@ -365,8 +477,8 @@ class WideDeepModel::Impl {
     s.wide_terms = static_cast<int>(groups.size());
     s.embedding_dim = options.embedding_dim;
     s.part_dim = options.part_dim;
-    s.grasp_dense = grasp_std.dim();
-    s.object_dense = object_std.dim();
+    s.grasp_dense = grasp_std.dim() + SemanticColumns(true);
+    s.object_dense = object_std.dim() + SemanticColumns(false);
     s.hidden = options.hidden;
     s.use_wide = !options.deep_only;
     s.use_deep = !options.wide_only;
@@ -380,21 +492,23 @@ class WideDeepModel::Impl {
   // state and object): Encode remembers the last lookup per field and per cross.
   struct LookupCache {
     explicit LookupCache(size_t crosses) : cross_key(crosses, ~uint64_t{0}), cross_id(crosses, 0) {}
-    std::string value[kFieldCount];
-    int id[kFieldCount] = {-1, -1, -1, -1, -1};
+    std::string value[kAllFields];
+    int id[kAllFields] = {-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1};
     std::vector<uint64_t> cross_key;
     std::vector<int> cross_id;
   };
 
-  // Vocabulary ids of a row's categorical fields; OOV features are named into `oov` (may be
-  // null). With a cache, a value equal to the previous row's is not looked up again.
+  // Vocabulary ids of a row's categorical fields (kAllFields: the network's, then the semantic
+  // ones); OOV features are named into `oov` (may be null). With a cache, a value equal to the
+  // previous row's is not looked up again.
   void Categorical(const ExampleSet& set, size_t r, int* cat, std::vector<std::string>* oov,
                    LookupCache* cache = nullptr) const {
     const Example& e = set.examples[r];
     const ObjectFeatures& o = set.objects[e.object];
     const GraspFeatures& g = set.grasps[e.grasp];
-    const std::string* values[kFieldCount] = {&e.task, &e.state, &o.object_class, &g.affordance, &g.material};
-    for (int f = 0; f < kFieldCount; ++f) {
+    const std::string* values[kAllFields] = {&e.task, &e.state, &o.object_class, &g.affordance, &g.material};
+    SemanticValues(o, g, values + kFieldCount);
+    for (int f = 0; f < kAllFields; ++f) {
       if (!cache) {
         cat[f] = vocabs[kFieldVocab[f]].Id(*values[f]);
       } else {
@@ -405,6 +519,7 @@ class WideDeepModel::Impl {
         cat[f] = cache->id[f];
       }
       if (cat[f] == 0 && oov && FieldUsed(f)) oov->push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+      if (!FieldUsed(f)) cat[f] = 0;  // an unused field never reaches a cross
     }
   }
 
@@ -454,11 +569,14 @@ class WideDeepModel::Impl {
     const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
     const int K = static_cast<int>(groups.size());
     b->cat.resize(n, kFieldCount);
+    b->sem.resize(n, kSemanticCount);
     b->wide.resize(n, K);
     b->object.assign(n, 0);
     b->labels.assign(n, 0);
     b->part_offsets.assign(1, 0);
-    b->grasp_dense.resize(n, grasp_std.dim());
+    const int grasp_semantic = SemanticColumns(true), object_semantic = SemanticColumns(false);
+    b->grasp_dense.resize(n, grasp_std.dim() + grasp_semantic);
+    std::vector<int> object_first_row;
     std::vector<int> local(set.objects.size(), -1), order;
     LookupCache lookups(crosses.size());
     for (Eigen::Index i = 0; i < n; ++i) {
@@ -468,12 +586,16 @@ class WideDeepModel::Impl {
       if (e.object < 0 || e.object >= static_cast<int>(set.objects.size()) || e.grasp < 0 ||
           e.grasp >= static_cast<int>(set.grasps.size()))
         return InvalidArgumentError("row " + std::to_string(r) + ": object or grasp index out of range");
-      Categorical(set, r, b->cat.row(i).data(), nullptr, &lookups);
-      WideIds(b->cat.row(i).data(), b->wide.row(i).data(), &lookups);
+      int ids[kAllFields];
+      Categorical(set, r, ids, nullptr, &lookups);
+      for (int f = 0; f < kFieldCount; ++f) b->cat(i, f) = ids[f];
+      for (int f = kFieldCount; f < kAllFields; ++f) b->sem(i, f - kFieldCount) = ids[f];
+      WideIds(ids, b->wide.row(i).data(), &lookups);
       b->labels[i] = std::clamp(e.label, -1, 1) + 1;
       if (local[e.object] < 0) {
         local[e.object] = static_cast<int>(order.size());
         order.push_back(e.object);
+        object_first_row.push_back(static_cast<int>(i));
       }
       b->object[i] = local[e.object];
       if (grasp_std.dim() > 0) {
@@ -483,9 +605,10 @@ class WideDeepModel::Impl {
                                       " values, the model expects " + std::to_string(grasp_std.dim()));
         grasp_std.Apply(v, b->grasp_dense.row(i).data());
       }
+      if (grasp_semantic > 0) SemanticOneHot(ids + kFieldCount, true, b->grasp_dense.row(i).data() + grasp_std.dim());
     }
     const Eigen::Index U = static_cast<Eigen::Index>(order.size());
-    b->object_dense.resize(U, object_std.dim());
+    b->object_dense.resize(U, object_std.dim() + object_semantic);
     std::vector<std::pair<int, int>> parts;
     for (Eigen::Index u = 0; u < U; ++u) {
       const ObjectFeatures& o = set.objects[order[u]];
@@ -499,6 +622,11 @@ class WideDeepModel::Impl {
           return InvalidArgumentError("object " + o.object + ": descriptor has " + std::to_string(o.dense.size()) +
                                       " values, the model expects " + std::to_string(object_std.dim()));
         object_std.Apply(o.dense, b->object_dense.row(u).data());
+      }
+      if (object_semantic > 0) {
+        int sem_ids[kSemanticCount];
+        for (int f = 0; f < kSemanticCount; ++f) sem_ids[f] = b->sem(object_first_row[u], f);
+        SemanticOneHot(sem_ids, false, b->object_dense.row(u).data() + object_std.dim());
       }
     }
     b->parts.resize(static_cast<Eigen::Index>(parts.size()), 2);
@@ -560,6 +688,9 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
   std::vector<int> used_objects;
   const uint32_t oov_threshold = static_cast<uint32_t>(options.oov_rate * 65536.0);
   const bool oov = oov_threshold > 0;
+  const uint32_t class_oov_threshold =
+      static_cast<uint32_t>(std::min(65536.0, options.class_oov_rate * 65536.0));
+  const bool class_oov = class_oov_threshold > 0 && FieldUsed(internal::kClass);
   double b1t = 1.0, b2t = 1.0;
   if (summary) {
     summary->examples = N;
@@ -573,6 +704,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
       const Eigen::Index n = static_cast<Eigen::Index>(std::min<size_t>(B, N - s));
       // Gather the batch.
       batch.cat.resize(n, kFieldCount);
+      batch.sem.resize(n, kSemanticCount);
       batch.wide.resize(n, K);
       batch.object.resize(n);
       batch.labels.resize(n);
@@ -581,6 +713,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
       for (Eigen::Index i = 0; i < n; ++i) {
         const Eigen::Index r = static_cast<Eigen::Index>(order[s + i]);
         batch.cat.row(i) = all.cat.row(r);
+        batch.sem.row(i) = all.sem.row(r);
         batch.wide.row(i) = all.wide.row(r);
         batch.labels[i] = all.labels[r];
         if (all.grasp_dense.cols() > 0) batch.grasp_dense.row(i) = all.grasp_dense.row(r);
@@ -590,7 +723,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
           used_objects.push_back(o);
         }
         batch.object[i] = local[o];
-        if (oov) {
+        if (oov || class_oov) {
           // Feature-level dropout to OOV trains the OOV embeddings and wide weights.
           uint64_t bits = rng();
           bool changed = false;
@@ -599,7 +732,16 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
               batch.cat(i, f) = 0;
               changed = true;
             }
-          if (changed) WideIds(batch.cat.row(i).data(), batch.wide.row(i).data());
+          if (class_oov && batch.cat(i, internal::kClass) != 0 && (rng() & 0xffff) < class_oov_threshold) {
+            batch.cat(i, internal::kClass) = 0;
+            changed = true;
+          }
+          if (changed) {
+            int ids[kAllFields];
+            for (int f = 0; f < kFieldCount; ++f) ids[f] = batch.cat(i, f);
+            for (int f = kFieldCount; f < kAllFields; ++f) ids[f] = batch.sem(i, f - kFieldCount);
+            WideIds(ids, batch.wide.row(i).data());
+          }
         }
       }
       const Eigen::Index U = static_cast<Eigen::Index>(used_objects.size());
@@ -676,7 +818,10 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
   w.Pod<uint8_t>(o.pooling == Pooling::kMax);
   w.Pod<uint32_t>(static_cast<uint32_t>(o.crosses.size()));
   for (Cross c : o.crosses) w.Pod<int32_t>(static_cast<int32_t>(c));
-  for (bool b : {o.wide_only, o.deep_only, o.no_state, o.no_task, o.no_part_pooling, o.no_dense}) w.Pod<uint8_t>(b);
+  for (bool b : {o.wide_only, o.deep_only, o.no_state, o.no_task, o.no_part_pooling, o.no_dense, o.grasp_semantics,
+                 o.no_class})
+    w.Pod<uint8_t>(b);
+  w.Pod<double>(o.class_oov_rate);
   w.Pod<int32_t>(o.epochs);
   for (double d : {o.learning_rate, o.beta1, o.beta2, o.epsilon, o.weight_decay, o.oov_rate}) w.Pod<double>(d);
   w.Pod<int32_t>(o.batch_size);
@@ -725,11 +870,13 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
   o.crosses.clear();
   for (uint32_t i = 0; i < u32; ++i) {
     if (!r.Pod(&i32)) return truncated;
-    if (i32 < 0 || i32 > static_cast<int32_t>(Cross::kClassXGraspAffordance)) return DataLossError("unknown cross id");
+    if (i32 < 0 || i32 > static_cast<int32_t>(kLastCross)) return DataLossError("unknown cross id");
     o.crosses.push_back(static_cast<Cross>(i32));
   }
-  for (bool* b : {&o.wide_only, &o.deep_only, &o.no_state, &o.no_task, &o.no_part_pooling, &o.no_dense})
+  for (bool* b : {&o.wide_only, &o.deep_only, &o.no_state, &o.no_task, &o.no_part_pooling, &o.no_dense,
+                  &o.grasp_semantics, &o.no_class})
     if (!flag(b)) return truncated;
+  if (!r.Pod(&o.class_oov_rate)) return truncated;
   if (!r.Pod(&o.epochs)) return truncated;
   for (double* d : {&o.learning_rate, &o.beta1, &o.beta2, &o.epsilon, &o.weight_decay, &o.oov_rate})
     if (!r.Pod(d)) return truncated;
@@ -843,7 +990,7 @@ StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t ro
   out.wide_logits = wide_logits.row(0).transpose().cast<double>();
   out.deep_logits = deep_logits.row(0).transpose().cast<double>();
 
-  int cat[kFieldCount];
+  int cat[kAllFields];
   m.Categorical(set, row, cat, &out.oov);
   const ObjectFeatures& object = set.object_of(row);
   if (!m.options.wide_only) {
@@ -971,6 +1118,8 @@ bool WideDeepModel::InVocabulary(std::string_view field, std::string_view value)
   else if (field == "class") v = kVClass;
   else if (field == "affordance") v = kVAffordance;
   else if (field == "material") v = kVMaterial;
+  for (int f = kFieldCount; f < kAllFields; ++f)
+    if (field == kFieldNames[f]) v = kFieldVocab[f];
   if (v < 0) return false;
   return impl_->vocabs[v].Id(std::string(value)) != 0;
 }

@@ -25,8 +25,10 @@ const std::vector<int> kEvalHidden = {64, 32};
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all", class_training = "same-task";
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1;
-  double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1;
+  double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1, class_oov_rate = -1;
   bool no_object_descriptor = false;
+  std::string semantics, crosses, add_crosses, part_rule = "v1";
+  bool no_class = false;
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
@@ -86,6 +88,35 @@ int RunEval(const EvalArgs& args) {
   if (args.grasp_dims >= 0) options.model.features.grasp_descriptor_dims = args.grasp_dims;
   if (args.oov_rate >= 0) options.model.oov_rate = args.oov_rate;
   if (args.no_object_descriptor) options.model.features.object_descriptor = false;
+  if (args.semantics == "on") options.model.grasp_semantics = true;
+  else if (args.semantics == "off") options.model.grasp_semantics = false;
+  if (args.no_class) options.model.no_class = true;
+  if (args.class_oov_rate >= 0) options.model.class_oov_rate = args.class_oov_rate;
+  auto parse_crosses = [&](const std::string& text, std::vector<embeddings::Cross>* out) {
+    for (const auto& name : SplitList(text)) {
+      if (name == "semantic") {
+        for (auto c : embeddings::SemanticCrosses()) out->push_back(c);
+        continue;
+      }
+      auto c = embeddings::ParseCross(name);
+      if (!c.ok()) {
+        std::cerr << "cage eval: " << c.status().message() << "\n";
+        return false;
+      }
+      out->push_back(*c);
+    }
+    return true;
+  };
+  if (!args.crosses.empty()) {
+    options.model.crosses.clear();
+    if (args.crosses != "none" && !parse_crosses(args.crosses, &options.model.crosses)) return kExitUsage;
+  }
+  if (!args.add_crosses.empty() && !parse_crosses(args.add_crosses, &options.model.crosses)) return kExitUsage;
+  auto part_rule = datasets::ParseGraspPartRule(args.part_rule);
+  if (!part_rule.ok()) {
+    std::cerr << "cage eval: --part-rule: " << part_rule.status().message() << "\n";
+    return kExitUsage;
+  }
   if (!args.hidden.empty()) {
     options.model.hidden.clear();
     for (const auto& w : SplitList(args.hidden)) {
@@ -109,7 +140,7 @@ int RunEval(const EvalArgs& args) {
   } else {
     store = kg::TripleStore::InMemory();
     const std::string dir = args.data.empty() ? "../shared/datasets/sg14000" : args.data;
-    auto imported = datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true});
+    auto imported = datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true, .grasp_part_rule = *part_rule});
     if (!imported.ok()) {
       std::cerr << "cage eval: importing " << dir << ": " << imported.status().ToString() << "\n";
       return kExitError;
@@ -211,6 +242,20 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--oov-rate", args->oov_rate, "Override Wide&Deep out-of-vocabulary training rate")
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_flag("--no-object-descriptor", args->no_object_descriptor, "Wide&Deep: do not read object descriptors");
+  cmd->add_option("--semantics", args->semantics,
+                  "Wide&Deep: use the class-agnostic grasp-site and shape facts (on | off; default: the preset)")
+      ->check(CLI::IsMember({"on", "off"}));
+  cmd->add_flag("--no-class", args->no_class, "Wide&Deep: do not use the object class at all");
+  cmd->add_option("--class-oov-rate", args->class_oov_rate,
+                  "Wide&Deep: chance a training row's class is replaced by out-of-vocabulary")
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--crosses", args->crosses,
+                  "Wide&Deep crosses, replacing the preset: comma list of names (task_x_region, ...), "
+                  "'semantic' for all crosses over the grasp-site facts, or none");
+  cmd->add_option("--add-crosses", args->add_crosses, "Wide&Deep crosses added to the preset (same names)");
+  cmd->add_option("--part-rule", args->part_rule,
+                  "With --data: grasp -> part rule of the import, v1 (sg14000-geometric-v1) or v2 (grasp-site-v2)")
+      ->capture_default_str();
   cmd->add_option("--json", args->json, "Write every number as JSON");
   cmd->add_option("--plot", args->plot, "Write a bar chart (SVG)");
   cmd->add_option("--jobs", args->jobs, "Threads over splits")->capture_default_str()->check(CLI::Range(1, 64));

@@ -31,11 +31,19 @@
 #include <string_view>
 #include <vector>
 
+#include "cage/kg/grasp_semantics.h"
 #include "cage/kg/status.h"
 
 namespace cage::datasets {
 
 inline constexpr std::string_view kGraspPartRuleName = "sg14000-geometric-v1";
+
+// Which grasp -> part rule an import uses: v1 (this header) or v2 (kg::AssignPartsBySite, on
+// the class-agnostic grasp-site facts of kg/grasp_semantics.h).
+enum class GraspPartRule { kGeometricV1, kSiteV2 };
+std::string_view GraspPartRuleName(GraspPartRule rule);  // "sg14000-geometric-v1" / "grasp-site-v2"
+// "v1" / "v2" or the full names; kInvalidArgument otherwise.
+StatusOr<GraspPartRule> ParseGraspPartRule(std::string_view name);
 
 struct ObjectGeometry {
   std::string object_class;
@@ -45,11 +53,8 @@ struct ObjectGeometry {
   std::vector<float> descriptor;
 };
 
-struct GraspGeometry {
-  std::array<double, 3> relative_position{0, 0, 0};
-  double opening_angle = 0;
-  double opening_distance = 0;
-};
+// The SG14000-layout grasp geometry (relative position x3, opening angle, opening distance).
+using GraspGeometry = kg::GraspGeometry;
 
 // Rank of an affordance in step 1 (0 working end, 1 wall, 2 holding region).
 int AffordanceRank(std::string_view affordance);

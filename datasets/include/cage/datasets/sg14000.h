@@ -10,6 +10,7 @@
 
 #include <string>
 
+#include "cage/datasets/grasp_parts.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 
@@ -21,6 +22,11 @@ struct Sg14000ImportOptions {
   // Also infer which part each grasp lies on from geometry only (never labels), stored as
   // cage:onPart facts marked inferred (see grasp_parts.h).
   bool assign_grasp_parts = false;
+  // The rule assign_grasp_parts uses (grasp_parts.h).
+  GraspPartRule grasp_part_rule = GraspPartRule::kGeometricV1;
+  // Derive the class-agnostic shape and grasp-site facts (kg/grasp_semantics.h) of every object
+  // and grasp from the recorded descriptors (never labels), stored inferred.
+  bool derive_grasp_semantics = true;
 };
 
 struct Sg14000ImportSummary {
@@ -28,6 +34,7 @@ struct Sg14000ImportSummary {
   size_t labels_not_suitable = 0, labels_neutral = 0, labels_suitable = 0;
   size_t nan_values_imputed = 0;    // NaN grasp features replaced (see docs/datasets.md)
   size_t grasp_parts_assigned = 0;  // onPart facts from the geometric rule (assign_grasp_parts)
+  size_t grasp_semantics_facts = 0;  // shape / grasp-site facts derived (derive_grasp_semantics)
   size_t triples_added = 0, triples_unchanged = 0;
   std::string ToString() const;
 };

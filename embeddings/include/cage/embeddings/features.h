@@ -51,6 +51,12 @@ struct FeatureOptions {
   // default keeps the geometry: on SG14000-R the histograms only add noise to the semantic
   // model (context-aware MAP 0.85 with all 98, 0.92 with the first 5; docs/results.md).
   int grasp_descriptor_dims = 5;
+  // Read the class-agnostic grasp-site and shape facts (kg/grasp_semantics.h: cage:approach,
+  // cage:heightRegion, cage:protrusion, cage:alongAxis on grasps; cage:uprightShape,
+  // cage:footprint, cage:containment, cage:sizeClass on objects). A request's inline grasps
+  // (and a stored object's grasps without them) get them derived from their SG14000-layout
+  // descriptors by the same rule, marked inferred.
+  bool grasp_semantics = true;
 };
 
 // One part of an object as the model sees it.
@@ -69,6 +75,8 @@ struct ObjectFeatures {
   std::vector<PartFeature> parts;
   // Concatenation of the selected object descriptors (descriptor, then esf). Empty = missing.
   std::vector<float> dense;
+  // Shape facts (local names, "" = unknown): uprightShape, footprint, containment, sizeClass.
+  std::string upright, footprint, containment, size;
 };
 
 // Everything per grasp candidate.
@@ -78,6 +86,8 @@ struct GraspFeatures {
   std::string affordance;        // that part's affordance ("" = unknown)
   std::string material;          // that part's material ("" = unknown)
   std::vector<float> dense;      // grasp descriptor, empty = missing
+  // Grasp-site facts (local names, "" = unknown): approach, heightRegion, protrusion, alongAxis.
+  std::string approach, region, protrusion, along;
 };
 
 // One (context, grasp) pair.

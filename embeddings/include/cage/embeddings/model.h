@@ -53,8 +53,28 @@ enum class Cross {
   kTaskXState,
   kTaskXGraspMaterial,
   kClassXGraspAffordance,
+  // Crosses over the class-agnostic grasp-site and shape facts (kg/grasp_semantics.h): what
+  // transfers to an object class the model never saw.
+  kTaskXRegion,
+  kTaskXApproach,
+  kTaskXProtrusion,
+  kTaskXAlong,
+  kStateXRegion,
+  kStateXApproach,
+  kStateXProtrusion,
+  kShapeXApproach,
+  kShapeXRegion,
+  kContainmentXRegion,
+  kTaskXShape,
+  kTaskXContainment,
+  kTaskXFootprint,
+  kApproachXRegion,
 };
 const char* CrossName(Cross cross);  // "task_x_grasp_affordance", ...
+// The cross named `name` (CrossName's spelling); kInvalidArgument listing the names otherwise.
+StatusOr<Cross> ParseCross(std::string_view name);
+// The crosses over the class-agnostic facts that ModelOptions::TransferPreset adds.
+std::vector<Cross> SemanticCrosses();
 
 struct ModelOptions {
   // Features the walk collects (recorded in the model so ranking walks the same way).
@@ -77,6 +97,17 @@ struct ModelOptions {
   bool no_part_pooling = false;   // no pooled part embedding in the deep input
   bool no_dense = false;          // no dense descriptors in the deep input
 
+  // ---- Class-agnostic semantics (kg/grasp_semantics.h) ----
+  // Use the grasp-site facts (approach, height region, protrusion, position along the long
+  // axis) and the object's shape facts (upright shape, footprint, containment, size) as wide
+  // one-hot features, in the crosses that name them and as one-hot deep inputs.
+  bool grasp_semantics = false;
+  // The object class unused (wide, crosses and deep): the model must do without it.
+  bool no_class = false;
+  // Chance that the object class is replaced by out-of-vocabulary in a training row, on top of
+  // oov_rate: a class the model never saw then looks like one it was trained to expect.
+  double class_oov_rate = 0.0;
+
   // ---- Training ----
   int epochs = 150;
   double learning_rate = 1e-3;
@@ -93,7 +124,8 @@ struct ModelOptions {
 };
 
 // Sets the option named by `ablation`: "none", "wide_only", "deep_only", "no_state", "no_task",
-// "no_part_pooling", "no_dense" (also with dashes). kInvalidArgument for other names.
+// "no_part_pooling", "no_dense", "no_class", "no_semantics" (also with dashes). kInvalidArgument
+// for other names.
 Status ApplyAblation(std::string_view ablation, ModelOptions* options);
 
 struct TrainSummary {
@@ -169,7 +201,8 @@ class WideDeepModel {
   const ModelOptions& options() const;
   const FeatureOptions& features() const { return options().features; }
   // True when the model's vocabulary for `field` ("task", "state", "class", "affordance",
-  // "material") contains `value` (a local name).
+  // "material", or a semantic field: "approach", "region", "protrusion", "along", "shape",
+  // "footprint", "containment", "size") contains `value` (a local name).
   bool InVocabulary(std::string_view field, std::string_view value) const;
   size_t parameter_count() const;
 

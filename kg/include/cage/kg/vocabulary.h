@@ -44,6 +44,15 @@ inline constexpr std::string_view kState = "State";
 inline constexpr std::string_view kContext = "Context";
 inline constexpr std::string_view kGrasp = "Grasp";
 inline constexpr std::string_view kLabel = "Label";  // one labelled (context, grasp) pair
+// Value classes of the class-agnostic shape and grasp-site facts (grasp_semantics.h).
+inline constexpr std::string_view kUprightShape = "UprightShape";  // shape_tall | shape_squat | shape_flat
+inline constexpr std::string_view kFootprint = "Footprint";        // footprint_elongated | footprint_compact
+inline constexpr std::string_view kContainment = "Containment";    // hollow_container | non_container
+inline constexpr std::string_view kSizeClass = "SizeClass";        // size_small | size_medium | size_large
+inline constexpr std::string_view kApproach = "Approach";          // approach_above | approach_side | approach_below
+inline constexpr std::string_view kHeightRegion = "HeightRegion";  // region_rim .. region_base
+inline constexpr std::string_view kProtrusion = "Protrusion";      // protruding | on_main_body
+inline constexpr std::string_view kAxisPosition = "AxisPosition";  // long_axis_wide_end | _middle | _narrow_end
 
 // ---- Predicates ---------------------------------------------------------------------------
 inline constexpr std::string_view kInstanceOf = "instanceOf";    // Object -> ObjectClass
@@ -67,6 +76,15 @@ inline constexpr std::string_view kEsf = "esf";                  // Object -> fl
 inline constexpr std::string_view kName = "name";                // any -> xsd:string (human name)
 inline constexpr std::string_view kDescription = "description";  // any -> xsd:string
 inline constexpr std::string_view kSource = "source";            // any -> xsd:string (dataset / sensor)
+// Class-agnostic facts derived from geometry (grasp_semantics.h), all inferred.
+inline constexpr std::string_view kUprightShapeP = "uprightShape";  // Object -> UprightShape
+inline constexpr std::string_view kFootprintP = "footprint";        // Object -> Footprint
+inline constexpr std::string_view kContainmentP = "containment";    // Object -> Containment
+inline constexpr std::string_view kSizeClassP = "sizeClass";        // Object -> SizeClass
+inline constexpr std::string_view kApproachP = "approach";          // Grasp -> Approach
+inline constexpr std::string_view kHeightRegionP = "heightRegion";  // Grasp -> HeightRegion
+inline constexpr std::string_view kProtrusionP = "protrusion";      // Grasp -> Protrusion
+inline constexpr std::string_view kAlongAxisP = "alongAxis";        // Grasp -> AxisPosition
 
 // Label values.
 inline constexpr int kNotSuitable = -1;
