@@ -3,7 +3,9 @@
 #include <cstdio>
 #include <iomanip>
 #include <nlohmann/json.hpp>
+#include <algorithm>
 #include <functional>
+#include <map>
 #include <sstream>
 
 #include "cage/datasets/evaluation.h"
@@ -16,6 +18,8 @@ const char* ProtocolTitle(Protocol p) {
     case Protocol::kContext: return "context-aware";
     case Protocol::kInstance: return "object instance";
     case Protocol::kClass: return "object class";
+    case Protocol::kClassAllTasks: return "object class (all tasks)";
+    case Protocol::kTrainTest: return "train -> test";
   }
   return "?";
 }
@@ -92,14 +96,27 @@ std::string FormatReportTable(const EvalReport& report) {
   s << "Evaluation: " << report.contexts << " contexts, " << report.examples << " labelled grasps; splits:";
   for (const auto& [p, seeds] : report.split_seeds) {
     s << " " << ProtocolName(p) << " " << seeds.size();
-    if (p != Protocol::kClass) continue;
+    if (!IsClassProtocol(p)) continue;
     size_t with_map = 0;  // depends on the labels only: the same for every method
     if (const MethodResult* r = report.Find(p, o.methods.front()))
       for (const auto& split : r->splits) with_map += split.contexts > 0;
-    s << " (" << ClassTrainingName(o.split.class_training) << ", " << with_map << " with a suitable grasp)";
+    s << " (" << ClassTrainingName(p == Protocol::kClass ? o.split.class_training : ClassTraining::kAllTasks) << ", "
+      << with_map << " with a suitable grasp)";
   }
   s << "; seed " << o.split.seed << "\n";
   s << "Wide&Deep: " << o.model.Summary() << " (model seed = split seed)\n";
+  if (!o.candidates.empty()) {
+    s << "Nested selection on";
+    for (Protocol p : o.nested_protocols)
+      if (std::find(o.protocols.begin(), o.protocols.end(), p) != o.protocols.end()) s << " " << ProtocolName(p);
+    s << " (leave-one-class-out inside each split's training classes), candidates:\n";
+    for (const auto& c : o.candidates) s << "  " << c.name << ": " << c.options.Summary() << "\n";
+  }
+  for (const auto& gap : report.vocabulary_gaps) {
+    s << "Test vocabulary unseen in training: " << gap.field << " ";
+    for (size_t i = 0; i < gap.values.size(); ++i) s << (i ? ", " : "") << gap.values[i];
+    s << " (" << gap.contexts << " test contexts, out of vocabulary for the model)\n";
+  }
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
        "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
   s << MethodTable(report, "", [](const MethodResult& r) {
@@ -111,6 +128,58 @@ std::string FormatReportTable(const EvalReport& report) {
   s << MethodTable(report, " MAPn/negMAP/hit@1", [](const MethodResult& r) {
     return Fixed(r.map_neutral.mean, 3) + " / " + Fixed(r.negative_map.mean, 3) + " / " + Fixed(r.hit_at_1.mean, 3);
   });
+  s << "\nPaired two-sided t-test over test contexts (each context's AP vs the best baseline's, all splits'\n"
+       "contexts pooled; n = pairs):\n\n";
+  s << MethodTable(report, " per context", [](const MethodResult& r) {
+    if (r.vs_best_baseline_contexts.n == 0) return std::string("best base");
+    return PValue(r.vs_best_baseline_contexts) + " (n=" + std::to_string(r.vs_best_baseline_contexts.n) +
+           (r.vs_best_baseline_contexts.mean_difference >= 0 ? ", +" : ", ") +
+           Fixed(r.vs_best_baseline_contexts.mean_difference, 3) + ")";
+  });
+  for (Protocol p : o.protocols) {
+    if (!IsClassProtocol(p) && p != Protocol::kTrainTest) continue;
+    std::vector<std::string> classes;
+    for (const auto& r : report.results)
+      if (r.protocol == p)
+        for (const auto& [cls, v] : r.class_map)
+          if (std::find(classes.begin(), classes.end(), cls) == classes.end()) classes.push_back(cls);
+    std::sort(classes.begin(), classes.end());
+    if (classes.empty()) continue;
+    s << "\n" << ProtocolTitle(p) << ": headline MAP per " << (p == Protocol::kTrainTest ? "test" : "held-out")
+      << " class (mean over the class's " << (p == Protocol::kClass ? "cells" : "splits") << "; mean = over classes):\n\n";
+    const size_t w0 = 24, w = 9;
+    s << Pad("method", w0);
+    for (const auto& c : classes) s << " | " << Pad(c.empty() ? "(none)" : c, w);
+    s << " | " << Pad("mean", w) << "\n" << std::string(w0, '-');
+    for (size_t i = 0; i <= classes.size(); ++i) s << "-+-" << std::string(w, '-');
+    s << "\n";
+    for (const auto& m : o.methods) {
+      const MethodResult* r = report.Find(p, m);
+      if (!r) continue;
+      s << Pad(MethodTitle(m), w0);
+      double sum = 0;
+      size_t n = 0;
+      for (const auto& c : classes) {
+        auto it = std::find_if(r->class_map.begin(), r->class_map.end(), [&](const auto& e) { return e.first == c; });
+        if (it == r->class_map.end()) {
+          s << " | " << Pad("-", w);
+          continue;
+        }
+        s << " | " << Pad(Fixed(it->second.mean), w);
+        sum += it->second.mean, ++n;
+      }
+      s << " | " << Pad(n ? Fixed(sum / n) : "-", w) << "\n";
+    }
+  }
+  for (Protocol p : o.protocols) {
+    const MethodResult* r = report.Find(p, "wd");
+    if (!r || r->selected.empty()) continue;
+    std::map<std::string, size_t> counts;
+    for (const auto& name : r->selected) ++counts[name.empty() ? "(none)" : name];
+    s << "\nNested selection, " << ProtocolName(p) << ":";
+    for (const auto& [name, n] : counts) s << " " << name << " " << n << ";";
+    s << "\n";
+  }
   s << "\nBest baseline:";
   for (const auto& [p, m] : report.best_baseline) s << " " << ProtocolName(p) << " " << m << ";";
   s << "\n";
@@ -150,7 +219,20 @@ std::string ReportToJson(const EvalReport& report) {
            {"dof", r.vs_best_baseline.dof},
            {"p_value", r.vs_best_baseline.p_value},
            {"mean_difference", r.vs_best_baseline.mean_difference}};
+    json tc = nullptr;
+    if (r.vs_best_baseline_contexts.n > 0)
+      tc = {{"t", std::isfinite(r.vs_best_baseline_contexts.t) ? json(r.vs_best_baseline_contexts.t)
+                                                                : json(r.vs_best_baseline_contexts.t > 0 ? "inf" : "-inf")},
+            {"dof", r.vs_best_baseline_contexts.dof},
+            {"p_value", r.vs_best_baseline_contexts.p_value},
+            {"mean_difference", r.vs_best_baseline_contexts.mean_difference},
+            {"n", r.vs_best_baseline_contexts.n}};
+    json per_class = json::object();
+    for (const auto& [cls, v] : r.class_map) per_class[cls] = ms(v);
     results.push_back({{"method", r.method},
+                       {"vs_best_baseline_contexts", tc},
+                       {"class_map", per_class},
+                       {"selected", r.selected},
                        {"protocol", ProtocolName(r.protocol)},
                        {"map", ms(r.map)},
                        {"map_neutral", ms(r.map_neutral)},
@@ -160,6 +242,12 @@ std::string ReportToJson(const EvalReport& report) {
                        {"splits", splits}});
   }
   j["results"] = results;
+  json gaps = json::array();
+  for (const auto& g : report.vocabulary_gaps) gaps.push_back({{"field", g.field}, {"values", g.values}, {"contexts", g.contexts}});
+  j["vocabulary_gaps"] = gaps;
+  json candidates = json::array();
+  for (const auto& c : report.options.candidates) candidates.push_back({{"name", c.name}, {"options", c.options.Summary()}});
+  j["candidates"] = candidates;
   return j.dump(2) + "\n";
 }
 

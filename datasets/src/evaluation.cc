@@ -1,6 +1,7 @@
 #include "cage/datasets/evaluation.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -63,24 +64,26 @@ Split MakeSplit(const ExampleSet& set, const std::vector<Side>& side, uint64_t s
 
 // The class protocol: one split per (task, held-out class) trained on that task's other classes
 // (the release), or one per held-out class trained on every task of the other classes.
-StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitOptions& options) {
+StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitOptions& options, Protocol protocol,
+                                             ClassTraining training) {
   std::set<std::string> classes, tasks;
   for (const auto& c : set.contexts) classes.insert(ClassOf(set, c)), tasks.insert(c.task);
   if (classes.size() < 2) return InvalidArgumentError("class protocol needs at least two object classes");
   const size_t n = set.contexts.size();
   std::vector<Split> splits;
   int k = 0;
-  auto add = [&](const std::vector<Side>& side, std::string name) {
-    Split split = MakeSplit(set, side, SplitSeed(options.seed, Protocol::kClass, k), std::move(name));
+  auto add = [&](const std::vector<Side>& side, std::string name, const std::string& held_out) {
+    Split split = MakeSplit(set, side, SplitSeed(options.seed, protocol, k), std::move(name));
+    split.held_out_class = held_out;
     if (split.train_rows.empty() || split.test_rows.empty()) return;  // nothing to train on, or to test
     ++k;
     splits.push_back(std::move(split));
   };
-  if (options.class_training == ClassTraining::kAllTasks) {
+  if (training == ClassTraining::kAllTasks) {
     for (const std::string& held_out : classes) {
       std::vector<Side> side(n);
       for (size_t c = 0; c < n; ++c) side[c] = ClassOf(set, set.contexts[c]) == held_out ? Side::kTest : Side::kTrain;
-      add(side, held_out);
+      add(side, held_out, held_out);
     }
   } else {
     for (const std::string& task : tasks)
@@ -89,7 +92,7 @@ StatusOr<std::vector<Split>> MakeClassSplits(const ExampleSet& set, const SplitO
         for (size_t c = 0; c < n; ++c)
           if (set.contexts[c].task == task)
             side[c] = ClassOf(set, set.contexts[c]) == held_out ? Side::kTest : Side::kTrain;
-        add(side, task + ":" + held_out);  // skipped when the task has no other class, or not this one
+        add(side, task + ":" + held_out, held_out);  // skipped when the task has no other class, or not this one
       }
   }
   if (splits.empty()) return InvalidArgumentError("class protocol: no task has two object classes");
@@ -109,9 +112,13 @@ const char* ProtocolName(Protocol protocol) {
     case Protocol::kContext: return "context";
     case Protocol::kInstance: return "instance";
     case Protocol::kClass: return "class";
+    case Protocol::kClassAllTasks: return "class-all";
+    case Protocol::kTrainTest: return "train-test";
   }
   return "?";
 }
+
+bool IsClassProtocol(Protocol protocol) { return protocol == Protocol::kClass || protocol == Protocol::kClassAllTasks; }
 
 const char* ClassTrainingName(ClassTraining training) {
   return training == ClassTraining::kSameTask ? "same-task" : "all-tasks";
@@ -124,7 +131,8 @@ StatusOr<ClassTraining> ParseClassTraining(std::string_view text) {
 }
 
 StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text) {
-  if (text == "all") return std::vector<Protocol>{Protocol::kContext, Protocol::kInstance, Protocol::kClass};
+  if (text == "all")
+    return std::vector<Protocol>{Protocol::kContext, Protocol::kInstance, Protocol::kClass, Protocol::kClassAllTasks};
   std::vector<Protocol> out;
   size_t start = 0;
   while (start <= text.size()) {
@@ -134,7 +142,11 @@ StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text) {
     if (name == "context") out.push_back(Protocol::kContext);
     else if (name == "instance") out.push_back(Protocol::kInstance);
     else if (name == "class") out.push_back(Protocol::kClass);
-    else return InvalidArgumentError("unknown protocol '" + std::string(name) + "' (context, instance, class, all)");
+    else if (name == "class-all") out.push_back(Protocol::kClassAllTasks);
+    else if (name == "train-test") out.push_back(Protocol::kTrainTest);
+    else
+      return InvalidArgumentError("unknown protocol '" + std::string(name) +
+                                  "' (context, instance, class, class-all, train-test, all)");
     start = end + 1;
   }
   return out;
@@ -150,8 +162,19 @@ StatusOr<std::vector<Split>> MakeSplits(const ExampleSet& set, Protocol protocol
     return InvalidArgumentError("test_fraction must be in (0, 1)");
   std::vector<Split> splits;
   const size_t n = set.contexts.size();
-  if (protocol == Protocol::kClass) return MakeClassSplits(set, options);
+  if (protocol == Protocol::kClass) return MakeClassSplits(set, options, protocol, options.class_training);
+  if (protocol == Protocol::kClassAllTasks) return MakeClassSplits(set, options, protocol, ClassTraining::kAllTasks);
   if (options.splits < 1) return InvalidArgumentError("splits must be >= 1");
+  if (protocol == Protocol::kTrainTest) {
+    if (options.first_test_context == 0 || options.first_test_context >= n)
+      return InvalidArgumentError("train-test protocol: first_test_context must split the contexts (got " +
+                                  std::to_string(options.first_test_context) + " of " + std::to_string(n) + ")");
+    std::vector<Side> side(n);
+    for (size_t c = 0; c < n; ++c) side[c] = c < options.first_test_context ? Side::kTrain : Side::kTest;
+    for (int k = 0; k < options.splits; ++k)
+      splits.push_back(MakeSplit(set, side, SplitSeed(options.seed, protocol, k), std::to_string(k)));
+    return splits;
+  }
   for (int k = 0; k < options.splits; ++k) {
     const uint64_t seed = SplitSeed(options.seed, protocol, k);
     std::mt19937_64 rng(seed);
@@ -207,6 +230,7 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
   };
   // Per cell (a single cell for the context protocol): map, map_neutral, negative, hit.
   std::map<std::pair<std::string, std::string>, std::array<Acc, 4>> cells;
+  std::map<std::pair<std::string, std::string>, Acc> class_cells;  // (class, task) -> headline AP
   SplitScore score;
   for (size_t c : split.test_contexts) {
     const auto& group = set.contexts[c];
@@ -227,6 +251,10 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
     auto& acc = cells[key];
     auto ap = AveragePrecision(suitable, pos);
     acc[0].Add(ap);
+    if (ap) {
+      score.context_ap.emplace_back(c, *ap);
+      class_cells[{ClassOf(set, group), protocol == Protocol::kContext ? std::string() : group.task}].Add(ap);
+    }
     acc[1].Add(ap ? ap : AveragePrecision(suitable, neu));
     acc[2].Add(AveragePrecision(not_suitable, neg));
     if (ap) acc[3].Add(HitAtOne(suitable, pos));
@@ -242,8 +270,68 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
     }
     *out[m] = n > 0 ? sum / n : 0.0;
   }
+  // Per class, aggregated as the headline (context protocol: over contexts; else over cells).
+  for (auto it = class_cells.begin(); it != class_cells.end();) {
+    const std::string cls = it->first.first;
+    double sum = 0;
+    size_t n = 0;
+    for (; it != class_cells.end() && it->first.first == cls; ++it) sum += it->second.sum / it->second.n, ++n;
+    score.class_map.emplace_back(cls, sum / n);
+  }
   return score;
 }
+
+namespace {
+
+// Leave-one-class-out inside `split`'s training rows: the mean headline MAP of each candidate
+// over the folds (each training class tested once, trained on the other training classes) that
+// have a suitable grasp. Returns the index of the best candidate (ties: the earlier); 0 when no
+// fold can be scored. Never reads split.test_rows.
+StatusOr<size_t> SelectCandidate(const ExampleSet& set, const Split& split, const std::vector<size_t>& row_context,
+                                 const std::vector<ModelCandidate>& candidates) {
+  std::map<std::string, std::vector<size_t>> contexts_by_class;  // training contexts
+  {
+    std::set<size_t> seen;
+    for (size_t r : split.train_rows)
+      if (seen.insert(row_context[r]).second) contexts_by_class[ClassOf(set, set.contexts[row_context[r]])].push_back(row_context[r]);
+  }
+  if (contexts_by_class.size() < 2) return size_t{0};
+  std::vector<Split> folds;
+  for (const auto& [cls, held] : contexts_by_class) {
+    Split fold;
+    fold.seed = split.seed;
+    fold.name = cls;
+    bool suitable = false;
+    for (size_t c : held) {
+      fold.test_contexts.push_back(c);
+      AddContextRows(set, c, fold.test_rows);
+      for (size_t r : set.contexts[c].rows) suitable |= set.examples[r].label == 1;
+    }
+    for (const auto& [other, contexts] : contexts_by_class)
+      if (other != cls)
+        for (size_t c : contexts) AddContextRows(set, c, fold.train_rows);
+    if (suitable && !fold.train_rows.empty()) folds.push_back(std::move(fold));
+  }
+  size_t best = 0;
+  double best_score = -1;
+  for (size_t k = 0; k < candidates.size(); ++k) {
+    double sum = 0;
+    size_t n = 0;
+    for (const Split& fold : folds) {
+      embeddings::ModelOptions mo = candidates[k].options;
+      mo.seed = split.seed;
+      CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::Train(set, fold.train_rows, mo));
+      CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model->Predict(set, fold.test_rows));
+      SplitScore score = ScoreSplit(set, fold, Protocol::kClass, p);
+      if (score.contexts > 0) sum += score.map, ++n;
+    }
+    const double mean = n > 0 ? sum / n : -1;
+    if (mean > best_score + 1e-12) best_score = mean, best = k;
+  }
+  return best;
+}
+
+}  // namespace
 
 const MethodResult* EvalReport::Find(Protocol protocol, std::string_view method) const {
   for (const auto& r : results)
@@ -269,7 +357,18 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       embeddings::ModelOptions probe = options.model;
       CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(AblationOf(m), &probe));
       CAGE_RETURN_IF_ERROR(probe.Validate());
+      for (const ModelCandidate& c : options.candidates) {
+        probe = c.options;
+        CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(AblationOf(m), &probe));
+        Status valid = probe.Validate();
+        if (!valid.ok()) return valid.WithContext("candidate " + c.name);
+      }
     }
+  std::vector<size_t> row_context(model_set.size(), 0);
+  for (size_t c = 0; c < model_set.contexts.size(); ++c)
+    for (size_t r : model_set.contexts[c].rows) row_context[r] = c;
+  const bool any_model = std::any_of(options.methods.begin(), options.methods.end(),
+                                     [](const std::string& m) { return AblationOf(m) != nullptr; });
 
   EvalReport report;
   report.options = options;
@@ -299,6 +398,7 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
   // scores[item][method]
   std::vector<std::vector<SplitScore>> scores(items.size(), std::vector<SplitScore>(methods));
   std::vector<std::vector<double>> seconds(items.size(), std::vector<double>(methods, 0.0));
+  std::vector<std::string> selected(items.size());
   std::vector<Status> errors(items.size());
   std::atomic<size_t> next{0};
   std::mutex progress_mutex;
@@ -309,6 +409,19 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
     for (size_t i = next++; i < items.size(); i = next++) {
       const Item& item = items[i];
       const Split& split = *item.split;
+      const embeddings::ModelOptions* base = &options.model;
+      if (any_model && !options.candidates.empty() &&
+          std::find(options.nested_protocols.begin(), options.nested_protocols.end(), item.protocol) !=
+              options.nested_protocols.end()) {
+        auto choice = SelectCandidate(model_set, split, row_context, options.candidates);
+        if (!choice.ok()) {
+          errors[i] = choice.status().WithContext(std::string(ProtocolName(item.protocol)) + " split " + split.name +
+                                                  " nested selection");
+          continue;
+        }
+        base = &options.candidates[*choice].options;
+        selected[i] = options.candidates[*choice].name;
+      }
       for (size_t m = 0; m < methods; ++m) {
         const std::string& method = options.methods[m];
         const auto t0 = std::chrono::steady_clock::now();
@@ -320,7 +433,7 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
         } else if (method == "vf") {
           p = VisualKnnBaseline(baseline_set, split.train_rows, split.test_rows, options.vf);
         } else {
-          embeddings::ModelOptions mo = options.model;
+          embeddings::ModelOptions mo = *base;
           Status s = embeddings::ApplyAblation(AblationOf(method), &mo);
           mo.seed = split.seed;
           if (s.ok()) {
@@ -361,7 +474,17 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       r.method = options.methods[m];
       r.protocol = protocol;
       for (size_t i = 0; i < items.size(); ++i)
-        if (items[i].protocol_index == pi) r.splits.push_back(scores[i][m]), r.train_seconds += seconds[i][m];
+        if (items[i].protocol_index == pi) {
+          r.splits.push_back(scores[i][m]);
+          r.train_seconds += seconds[i][m];
+          if (AblationOf(r.method)) r.selected.push_back(selected[i]);
+        }
+      if (std::all_of(r.selected.begin(), r.selected.end(), [](const std::string& x) { return x.empty(); }))
+        r.selected.clear();
+      std::map<std::string, std::vector<double>> per_class;
+      for (const auto& s : r.splits)
+        for (const auto& [cls, v] : s.class_map) per_class[cls].push_back(v);
+      for (const auto& [cls, values] : per_class) r.class_map.emplace_back(cls, ComputeMeanStd(values));
       std::vector<double> a, b, c, d;
       for (const auto& s : r.splits) {
         if (s.contexts > 0) a.push_back(s.map), d.push_back(s.hit_at_1);
@@ -386,12 +509,95 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
           if (r.splits[k].contexts > 0 && base_splits[k].contexts > 0)
             mine.push_back(r.splits[k].map), base.push_back(base_splits[k].map);
         r.vs_best_baseline = PairedTTest(mine, base);
+        mine.clear(), base.clear();  // paired over every test context with a headline AP
+        for (size_t k = 0; k < r.splits.size(); ++k) {
+          const auto& a = r.splits[k].context_ap;
+          const auto& b = base_splits[k].context_ap;
+          for (size_t j = 0; j < a.size() && j < b.size(); ++j)
+            if (a[j].first == b[j].first) mine.push_back(a[j].second), base.push_back(b[j].second);
+        }
+        r.vs_best_baseline_contexts = PairedTTest(mine, base);
       }
     }
     for (auto& r : block) report.results.push_back(std::move(r));
   }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
+}
+
+StatusOr<TrainTestSet> MergeTrainTest(const ExampleSet& train, const ExampleSet& test) {
+  if (train.contexts.empty()) return InvalidArgumentError("train-test: the training set has no labelled contexts");
+  if (test.contexts.empty()) return InvalidArgumentError("train-test: the test set has no labelled contexts");
+  const auto& a = train.options;
+  const auto& b = test.options;
+  if (a.grasp_descriptor != b.grasp_descriptor || a.object_descriptor != b.object_descriptor ||
+      a.object_esf != b.object_esf || a.grasp_descriptor_dims != b.grasp_descriptor_dims ||
+      a.grasp_semantics != b.grasp_semantics)
+    return InvalidArgumentError("train-test: the two example sets were walked with different feature options");
+  TrainTestSet out;
+  out.set = train;
+  ExampleSet& set = out.set;
+  const int object_offset = static_cast<int>(set.objects.size()), grasp_offset = static_cast<int>(set.grasps.size());
+  const auto fact_offset = static_cast<uint32_t>(set.facts.size());
+  const size_t row_offset = set.examples.size();
+  set.objects.insert(set.objects.end(), test.objects.begin(), test.objects.end());
+  set.grasps.insert(set.grasps.end(), test.grasps.begin(), test.grasps.end());
+  set.facts.insert(set.facts.end(), test.facts.begin(), test.facts.end());
+  for (embeddings::Example e : test.examples) {
+    e.context = "test/" + e.context;
+    e.object += object_offset;
+    e.grasp += grasp_offset;
+    for (uint32_t& f : e.facts) f += fact_offset;
+    set.examples.push_back(std::move(e));
+  }
+  out.first_test_context = set.contexts.size();
+  for (embeddings::ContextGroup g : test.contexts) {
+    g.context = "test/" + g.context;
+    g.object += object_offset;
+    for (size_t& r : g.rows) r += row_offset;
+    set.contexts.push_back(std::move(g));
+  }
+
+  // What the test side uses that training never saw.
+  enum Field { kClassF, kTaskF, kStateF, kAffordanceF, kMaterialF, kFields };
+  const char* kNames[kFields] = {"object class", "task", "state", "part affordance", "part material"};
+  auto values_of = [](const ExampleSet& s, const embeddings::ContextGroup& g) {
+    std::array<std::set<std::string>, kFields> v;
+    const embeddings::ObjectFeatures& o = s.objects[g.object];
+    v[kClassF].insert(o.object_class);
+    v[kTaskF].insert(g.task);
+    if (!g.state.empty()) v[kStateF].insert(g.state);
+    for (const auto& p : o.parts) {
+      if (!p.affordance.empty()) v[kAffordanceF].insert(p.affordance);
+      if (!p.material.empty()) v[kMaterialF].insert(p.material);
+    }
+    for (size_t r : g.rows) {
+      const embeddings::GraspFeatures& gf = s.grasps[s.examples[r].grasp];
+      if (!gf.affordance.empty()) v[kAffordanceF].insert(gf.affordance);
+      if (!gf.material.empty()) v[kMaterialF].insert(gf.material);
+    }
+    return v;
+  };
+  std::array<std::set<std::string>, kFields> seen;
+  for (const auto& g : train.contexts) {
+    auto v = values_of(train, g);
+    for (int f = 0; f < kFields; ++f) seen[f].insert(v[f].begin(), v[f].end());
+  }
+  std::array<std::set<std::string>, kFields> unseen;
+  std::array<size_t, kFields> contexts{};
+  for (const auto& g : test.contexts) {
+    auto v = values_of(test, g);
+    for (int f = 0; f < kFields; ++f) {
+      bool any = false;
+      for (const auto& x : v[f])
+        if (!seen[f].count(x)) unseen[f].insert(x), any = true;
+      contexts[f] += any;
+    }
+  }
+  for (int f = 0; f < kFields; ++f)
+    if (!unseen[f].empty())
+      out.gaps.push_back({kNames[f], std::vector<std::string>(unseen[f].begin(), unseen[f].end()), contexts[f]});
+  return out;
 }
 
 }  // namespace cage::datasets

@@ -27,7 +27,8 @@ struct EvalArgs {
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1;
   double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1, class_oov_rate = -1;
   bool no_object_descriptor = false;
-  std::string semantics, crosses, add_crosses, part_rule = "v1";
+  std::string semantics, crosses, add_crosses, part_rule = "v1", select = "nested";
+  std::string train_data, test_data, train_store, test_store;
   bool no_class = false;
   std::string hidden;
   bool vf_standardize_one_hot = false;
@@ -40,6 +41,34 @@ std::vector<std::string> SplitList(const std::string& text) {
   for (std::string item; std::getline(in, item, ',');)
     if (!item.empty()) out.push_back(item);
   return out;
+}
+
+// The Wide&Deep settings nested selection chooses from (datasets::EvalOptions::candidates):
+// the preset, and the preset reading the class-agnostic facts with three ways of doing without
+// the class. Fixed before any evaluation ran; docs/results.md says why these.
+std::vector<datasets::ModelCandidate> TransferCandidates(const embeddings::ModelOptions& preset) {
+  embeddings::ModelOptions semantic = preset;
+  semantic.grasp_semantics = true;
+  for (auto c : embeddings::SemanticCrosses())
+    if (std::find(semantic.crosses.begin(), semantic.crosses.end(), c) == semantic.crosses.end())
+      semantic.crosses.push_back(c);
+  embeddings::ModelOptions class_oov = semantic;
+  class_oov.class_oov_rate = 0.5;
+  embeddings::ModelOptions no_class = semantic;
+  no_class.no_class = true;
+  return {{"preset", preset}, {"semantic", semantic}, {"semantic+class-oov", class_oov}, {"semantic-no-class", no_class}};
+}
+
+// A graph for evaluation: a store file opened read-only, or an SG14000-layout folder imported
+// in memory (with the grasp -> part rule).
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadGraph(const std::string& store_path, const std::string& data_dir,
+                                                     datasets::GraspPartRule rule) {
+  if (!store_path.empty()) return kg::TripleStore::Open({.path = store_path, .validate = true, .read_only = true});
+  auto store = kg::TripleStore::InMemory();
+  auto imported = datasets::ImportSg14000(*store, {.dir = data_dir, .assign_grasp_parts = true, .grasp_part_rule = rule});
+  if (!imported.ok()) return imported.status().WithContext("importing " + data_dir);
+  std::cerr << "imported " << data_dir << ": " << imported->ToString() << "\n";
+  return store;
 }
 
 bool WriteFile(const std::string& path, const std::string& text) {
@@ -129,46 +158,68 @@ int RunEval(const EvalArgs& args) {
     }
   }
 
-  std::unique_ptr<kg::TripleStore> store;
-  if (!args.store.empty()) {
-    auto opened = kg::TripleStore::Open({.path = args.store, .validate = true, .read_only = true});
-    if (!opened.ok()) {
-      std::cerr << "cage eval: " << opened.status().ToString() << "\n";
-      return kExitError;
-    }
-    store = std::move(*opened);
-  } else {
-    store = kg::TripleStore::InMemory();
-    const std::string dir = args.data.empty() ? "../shared/datasets/sg14000" : args.data;
-    auto imported = datasets::ImportSg14000(*store, {.dir = dir, .assign_grasp_parts = true, .grasp_part_rule = *part_rule});
-    if (!imported.ok()) {
-      std::cerr << "cage eval: importing " << dir << ": " << imported.status().ToString() << "\n";
-      return kExitError;
-    }
-    std::cerr << "imported " << dir << ": " << imported->ToString() << "\n";
-  }
-  auto model_set = embeddings::ExtractExamples(*store, options.model.features);
-  if (!model_set.ok()) {
-    std::cerr << "cage eval: " << model_set.status().ToString() << "\n";
-    return kExitError;
-  }
+  if (args.select == "nested") options.candidates = TransferCandidates(options.model);
+
   embeddings::FeatureOptions vf_features;  // what VF's k-NN sees: every visual feature (the paper's VF)
   vf_features.grasp_descriptor_dims = 0;
   vf_features.object_descriptor = args.vf_features != "grasp";
   vf_features.object_esf = args.vf_features == "all";
-  auto baseline_set = embeddings::ExtractExamples(*store, vf_features);
-  if (!baseline_set.ok()) {
-    std::cerr << "cage eval: " << baseline_set.status().ToString() << "\n";
+  auto fail = [](const Status& status) {
+    std::cerr << "cage eval: " << status.ToString() << "\n";
     return kExitError;
-  }
-  if (model_set->size() == 0) {
-    std::cerr << "cage eval: the store has no labelled grasps (cage:Label)\n";
-    return kExitError;
+  };
+  // Both example sets of one graph: the model's features and VF's.
+  auto extract = [&](const kg::TripleStore& store, embeddings::ExampleSet* model, embeddings::ExampleSet* vf) -> Status {
+    CAGE_ASSIGN_OR_RETURN(*model, embeddings::ExtractExamples(store, options.model.features));
+    CAGE_ASSIGN_OR_RETURN(*vf, embeddings::ExtractExamples(store, vf_features));
+    return Status::Ok();
+  };
+  const bool train_test =
+      !args.train_data.empty() || !args.test_data.empty() || !args.train_store.empty() || !args.test_store.empty();
+  embeddings::ExampleSet model_set, baseline_set;
+  std::vector<datasets::VocabularyGap> gaps;
+  if (train_test) {
+    if ((args.train_data.empty() == args.train_store.empty()) || (args.test_data.empty() == args.test_store.empty())) {
+      std::cerr << "cage eval: a train-test evaluation needs one of --train-data / --train-store and one of "
+                   "--test-data / --test-store\n";
+      return kExitUsage;
+    }
+    if (!args.store.empty() || !args.data.empty()) {
+      std::cerr << "cage eval: --store / --data do not go with --train-* / --test-*\n";
+      return kExitUsage;
+    }
+    options.protocols = {datasets::Protocol::kTrainTest};
+    embeddings::ExampleSet sides[2][2];  // [train, test][model, vf]
+    const std::string* stores[2] = {&args.train_store, &args.test_store};
+    const std::string* folders[2] = {&args.train_data, &args.test_data};
+    for (int side = 0; side < 2; ++side) {
+      auto graph = LoadGraph(*stores[side], *folders[side], *part_rule);
+      if (!graph.ok()) return fail(graph.status().WithContext(side == 0 ? "training set" : "test set"));
+      if (Status s = extract(**graph, &sides[side][0], &sides[side][1]); !s.ok())
+        return fail(s.WithContext(side == 0 ? "training set" : "test set"));
+    }
+    auto merged = datasets::MergeTrainTest(sides[0][0], sides[1][0]);
+    if (!merged.ok()) return fail(merged.status());
+    auto merged_vf = datasets::MergeTrainTest(sides[0][1], sides[1][1]);
+    if (!merged_vf.ok()) return fail(merged_vf.status());
+    model_set = std::move(merged->set);
+    baseline_set = std::move(merged_vf->set);
+    options.split.first_test_context = merged->first_test_context;
+    gaps = std::move(merged->gaps);
+  } else {
+    const std::string dir = args.data.empty() ? "../shared/datasets/sg14000" : args.data;
+    auto graph = LoadGraph(args.store, dir, *part_rule);
+    if (!graph.ok()) return fail(graph.status());
+    if (Status s = extract(**graph, &model_set, &baseline_set); !s.ok()) return fail(s);
+    if (model_set.size() == 0) {
+      std::cerr << "cage eval: the store has no labelled grasps (cage:Label)\n";
+      return kExitError;
+    }
   }
 
   auto report = [&] {
     std::unique_ptr<ProgressBar> real;
-    return datasets::RunEvaluation(*model_set, *baseline_set, options,
+    return datasets::RunEvaluation(model_set, baseline_set, options,
                                    [&](size_t done, size_t total, const std::string& note) {
                                      if (!real) real = std::make_unique<ProgressBar>("eval", total);
                                      real->Update(done, note);
@@ -178,6 +229,7 @@ int RunEval(const EvalArgs& args) {
     std::cerr << "cage eval: " << report.status().ToString() << "\n";
     return kExitError;
   }
+  report->vocabulary_gaps = std::move(gaps);
   std::cout << datasets::FormatReportTable(*report);
   if (!args.json.empty()) {
     if (!WriteFile(args.json, datasets::ReportToJson(*report))) {
@@ -210,7 +262,8 @@ void RegisterEvalCommands(CommandGroups& groups) {
   auto* store = cmd->add_option("--store", args->store, "Graph store (SQLite) holding labelled contexts");
   cmd->add_option("--data", args->data, "SG14000-R folder to import in memory instead of --store")
       ->excludes(store);
-  cmd->add_option("--protocol", args->protocol, "context | instance | class | all (comma list allowed)")
+  cmd->add_option("--protocol", args->protocol,
+                  "context | instance | class | class-all | all (the four; comma list allowed); --train-* / --test-* imply train-test")
       ->capture_default_str();
   cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
@@ -253,6 +306,15 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "Wide&Deep crosses, replacing the preset: comma list of names (task_x_region, ...), "
                   "'semantic' for all crosses over the grasp-site facts, or none");
   cmd->add_option("--add-crosses", args->add_crosses, "Wide&Deep crosses added to the preset (same names)");
+  cmd->add_option("--select", args->select,
+                  "Wide&Deep setting of the class and train-test protocols: nested (chosen per split by "
+                  "leave-one-class-out inside its training classes) or preset")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"nested", "preset"}));
+  cmd->add_option("--train-data", args->train_data, "Train-test evaluation: SG14000-layout folder to train on");
+  cmd->add_option("--test-data", args->test_data, "Train-test evaluation: SG14000-layout folder to test on");
+  cmd->add_option("--train-store", args->train_store, "Train-test evaluation: graph store to train on");
+  cmd->add_option("--test-store", args->test_store, "Train-test evaluation: graph store to test on");
   cmd->add_option("--part-rule", args->part_rule,
                   "With --data: grasp -> part rule of the import, v1 (sg14000-geometric-v1) or v2 (grasp-site-v2)")
       ->capture_default_str();

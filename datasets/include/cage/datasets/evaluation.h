@@ -12,6 +12,11 @@
 //    (ClassTraining::kSameTask, the default). ClassTraining::kAllTasks instead makes one split
 //    per class, testing it on all tasks and training on the other classes under every task.
 //    The protocol fixes the number of splits (tasks x classes, or classes).
+//  - kClassAllTasks ("class-all"): the kAllTasks variant of kClass as a protocol of its own, so
+//    that one run reports both variants.
+//  - kTrainTest ("train-test"): train on one labelled set, test on another (a user's newly
+//    labelled objects, see MergeTrainTest): SplitOptions::first_test_context separates them;
+//    every split has the same sides and differs only in its seed (model, random baseline).
 // Split k of a protocol uses std::mt19937_64(SplitSeed(seed, protocol, k)); the same seed is
 // passed to the method (model initialisation, random baseline).
 //
@@ -47,9 +52,12 @@
 
 namespace cage::datasets {
 
-enum class Protocol { kContext = 0, kInstance = 1, kClass = 2 };
-const char* ProtocolName(Protocol protocol);  // "context", "instance", "class"
-StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text);  // "context", ..., "all"
+enum class Protocol { kContext = 0, kInstance = 1, kClass = 2, kClassAllTasks = 3, kTrainTest = 4 };
+const char* ProtocolName(Protocol protocol);  // "context", "instance", "class", "class-all", "train-test"
+// "context", "instance", "class", "class-all", "train-test", comma lists, or "all" (the first four).
+StatusOr<std::vector<Protocol>> ParseProtocols(std::string_view text);
+// True for the protocols that test object classes held out of training (kClass, kClassAllTasks).
+bool IsClassProtocol(Protocol protocol);
 
 enum class ContextRule { kSkip, kNeutralAsRelevant };
 
@@ -58,6 +66,7 @@ struct Split {
   std::vector<size_t> test_contexts;          // indices into ExampleSet::contexts
   uint64_t seed = 0;
   std::string name;  // "3" (random splits), "pour:bowl" (class, same task), "bowl" (class, all tasks)
+  std::string held_out_class;  // class protocols: the class tested
 };
 
 enum class ClassTraining { kSameTask, kAllTasks };
@@ -69,6 +78,8 @@ struct SplitOptions {
   uint64_t seed = 2020;
   double test_fraction = 0.3;
   ClassTraining class_training = ClassTraining::kSameTask;  // kClass only
+  // kTrainTest: contexts [0, first_test_context) train, the rest test (MergeTrainTest sets it).
+  size_t first_test_context = 0;
 };
 uint64_t SplitSeed(uint64_t seed, Protocol protocol, int split);
 StatusOr<std::vector<Split>> MakeSplits(const embeddings::ExampleSet& set, Protocol protocol,
@@ -92,6 +103,12 @@ struct SplitScore {
   size_t contexts = 0;         // test contexts with a headline AP (also counts hit@1)
   size_t neutral_contexts = 0;   // test contexts with a MAPn AP
   size_t negative_contexts = 0;  // test contexts with an unsuitable grasp
+  // Headline AP of every test context that has one (index into ExampleSet::contexts), in
+  // split order: the pairs of the per-context paired test.
+  std::vector<std::pair<size_t, double>> context_ap;
+  // Headline MAP per object class of the test contexts (mean over the class's cells, aggregated
+  // as `map`), classes in name order; classes without a headline AP are absent.
+  std::vector<std::pair<std::string, double>> class_map;
 };
 
 // Scores one split: `probabilities` has one row per split.test_rows entry (LabelColumn order).
@@ -104,7 +121,21 @@ struct MethodResult {
   std::vector<SplitScore> splits;
   MeanStd map, map_neutral, negative_map, hit_at_1;  // over the splits where each is defined
   TTestResult vs_best_baseline;  // on headline MAP, paired over splits with one; n = 0 for the best baseline itself
+  // Paired over the test contexts instead (each context's AP under this method and under the
+  // best baseline, every split's contexts pooled): many more pairs than splits, so it tests
+  // whether a method ranks the same contexts better, not whether whole splits differ.
+  TTestResult vs_best_baseline_contexts;
+  // Headline MAP per object class (mean ± std over the splits that test the class).
+  std::vector<std::pair<std::string, MeanStd>> class_map;
+  // Nested selection (EvalOptions::candidates): the candidate chosen for each split ("" = none).
+  std::vector<std::string> selected;
   double train_seconds = 0;      // summed over splits
+};
+
+// A Wide&Deep setting nested selection may choose.
+struct ModelCandidate {
+  std::string name;
+  embeddings::ModelOptions options;
 };
 
 struct EvalOptions {
@@ -114,6 +145,20 @@ struct EvalOptions {
   int jobs = 2;                           // threads over (protocol, split) work items
   embeddings::ModelOptions model;         // Wide&Deep options; ablations are set per method
   VisualKnnOptions vf;                    // VF baseline
+  // Nested selection: for every split of `nested_protocols`, each candidate is scored by
+  // leave-one-class-out INSIDE the split's training rows (each training class held out in turn,
+  // trained on the others, headline MAP as the class protocol aggregates it; folds without a
+  // suitable grasp left out) and the best (ties: the earlier) becomes the split's Wide&Deep
+  // setting; ablations apply on top of it. The held-out rows are never seen. Empty: `model`.
+  std::vector<ModelCandidate> candidates;
+  std::vector<Protocol> nested_protocols = {Protocol::kClass, Protocol::kClassAllTasks, Protocol::kTrainTest};
+};
+
+// What the test side of a train-test evaluation holds that training never saw, counted.
+struct VocabularyGap {
+  std::string field;                  // "object class", "task", "state", "part affordance", "part material"
+  std::vector<std::string> values;    // unseen values, sorted
+  size_t contexts = 0;                // test contexts that use any of them
 };
 
 struct EvalReport {
@@ -122,10 +167,22 @@ struct EvalReport {
   std::vector<std::pair<Protocol, std::vector<uint64_t>>> split_seeds;
   std::vector<std::pair<Protocol, std::vector<std::string>>> split_names;  // Split::name
   size_t examples = 0, contexts = 0;
+  std::vector<VocabularyGap> vocabulary_gaps;  // train-test: unseen test vocabulary (MergeTrainTest)
   double seconds = 0;
   EvalOptions options;
   const MethodResult* Find(Protocol protocol, std::string_view method) const;
 };
+
+// One example set holding `train`'s contexts followed by `test`'s (objects, grasps and facts
+// appended; test contexts named "test/<context>"), with `first_test_context` for
+// SplitOptions and the test vocabulary the training side lacks. Both sets must use the same
+// FeatureOptions (kInvalidArgument otherwise). An empty side is kInvalidArgument.
+struct TrainTestSet {
+  embeddings::ExampleSet set;
+  size_t first_test_context = 0;
+  std::vector<VocabularyGap> gaps;
+};
+StatusOr<TrainTestSet> MergeTrainTest(const embeddings::ExampleSet& train, const embeddings::ExampleSet& test);
 
 // Called from worker threads (serialised by the runner) after each finished work item.
 using EvalProgress = std::function<void(size_t done, size_t total, const std::string& note)>;
