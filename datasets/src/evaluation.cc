@@ -283,24 +283,20 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
 
 namespace {
 
-// Leave-one-class-out inside `split`'s training rows: the mean headline MAP of each candidate
-// over the folds (each training class tested once, trained on the other training classes) that
-// have a suitable grasp. Returns the index of the best candidate (ties: the earlier); 0 when no
-// fold can be scored. Never reads split.test_rows.
-StatusOr<size_t> SelectCandidate(const ExampleSet& set, const Split& split, const std::vector<size_t>& row_context,
-                                 const std::vector<ModelCandidate>& candidates) {
+// The leave-one-class-out folds inside `split`'s training rows: each training class tested once
+// (if it has a suitable grasp), trained on the other training classes. Never reads test rows.
+std::vector<Split> InnerFolds(const ExampleSet& set, const Split& split, const std::vector<size_t>& row_context) {
   std::map<std::string, std::vector<size_t>> contexts_by_class;  // training contexts
-  {
-    std::set<size_t> seen;
-    for (size_t r : split.train_rows)
-      if (seen.insert(row_context[r]).second) contexts_by_class[ClassOf(set, set.contexts[row_context[r]])].push_back(row_context[r]);
-  }
-  if (contexts_by_class.size() < 2) return size_t{0};
+  std::set<size_t> seen;
+  for (size_t r : split.train_rows)
+    if (seen.insert(row_context[r]).second) contexts_by_class[ClassOf(set, set.contexts[row_context[r]])].push_back(row_context[r]);
   std::vector<Split> folds;
+  if (contexts_by_class.size() < 2) return folds;
   for (const auto& [cls, held] : contexts_by_class) {
     Split fold;
     fold.seed = split.seed;
-    fold.name = cls;
+    fold.name = split.name + "/" + cls;
+    fold.held_out_class = cls;
     bool suitable = false;
     for (size_t c : held) {
       fold.test_contexts.push_back(c);
@@ -312,6 +308,13 @@ StatusOr<size_t> SelectCandidate(const ExampleSet& set, const Split& split, cons
         for (size_t c : contexts) AddContextRows(set, c, fold.train_rows);
     if (suitable && !fold.train_rows.empty()) folds.push_back(std::move(fold));
   }
+  return folds;
+}
+
+// The candidate with the best mean headline MAP over `folds` (ties: the earlier; 0 when no fold
+// can be scored), each fold trained with its own seed.
+StatusOr<size_t> ChooseCandidate(const ExampleSet& set, const std::vector<Split>& folds,
+                                 const std::vector<ModelCandidate>& candidates) {
   size_t best = 0;
   double best_score = -1;
   for (size_t k = 0; k < candidates.size(); ++k) {
@@ -319,7 +322,7 @@ StatusOr<size_t> SelectCandidate(const ExampleSet& set, const Split& split, cons
     size_t n = 0;
     for (const Split& fold : folds) {
       embeddings::ModelOptions mo = candidates[k].options;
-      mo.seed = split.seed;
+      mo.seed = fold.seed;
       CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::Train(set, fold.train_rows, mo));
       CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model->Predict(set, fold.test_rows));
       SplitScore score = ScoreSplit(set, fold, Protocol::kClass, p);
@@ -394,11 +397,52 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
   for (size_t pi = 0; pi < options.protocols.size(); ++pi)
     for (size_t si = 0; si < splits[pi].size(); ++si) items.push_back({options.protocols[pi], pi, si, &splits[pi][si]});
 
+  // Nested selection, one choice per (protocol, held-out class) — the splits of a class protocol
+  // that test the same class pool their inner folds — or per split for other protocols. Groups
+  // run in parallel; a group's choice depends only on its training rows.
+  std::vector<int> choice(items.size(), -1);
+  std::vector<std::string> selected(items.size());
+  if (any_model && !options.candidates.empty()) {
+    std::map<std::pair<size_t, std::string>, std::vector<size_t>> groups;  // (protocol, class or split) -> items
+    for (size_t i = 0; i < items.size(); ++i) {
+      const Protocol p = items[i].protocol;
+      if (std::find(options.nested_protocols.begin(), options.nested_protocols.end(), p) == options.nested_protocols.end())
+        continue;
+      const std::string key = IsClassProtocol(p) ? items[i].split->held_out_class : items[i].split->name;
+      groups[{items[i].protocol_index, key}].push_back(i);
+    }
+    std::vector<std::vector<size_t>> list;
+    for (auto& [key, members] : groups) list.push_back(std::move(members));
+    std::vector<Status> group_errors(list.size());
+    std::atomic<size_t> next_group{0};
+    auto select = [&] {
+      for (size_t g = next_group++; g < list.size(); g = next_group++) {
+        std::vector<Split> folds;
+        for (size_t i : list[g]) {
+          auto inner = InnerFolds(model_set, *items[i].split, row_context);
+          for (auto& f : inner) folds.push_back(std::move(f));
+        }
+        auto best = ChooseCandidate(model_set, folds, options.candidates);
+        if (!best.ok()) {
+          group_errors[g] = best.status().WithContext(std::string(ProtocolName(items[list[g].front()].protocol)) +
+                                                      " nested selection");
+          continue;
+        }
+        for (size_t i : list[g]) choice[i] = static_cast<int>(*best), selected[i] = options.candidates[*best].name;
+      }
+    };
+    const int group_jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(list.size())));
+    std::vector<std::thread> selectors;
+    for (int j = 1; j < group_jobs; ++j) selectors.emplace_back(select);
+    select();
+    for (auto& t : selectors) t.join();
+    for (const Status& s : group_errors) CAGE_RETURN_IF_ERROR(s);
+  }
+
   const size_t methods = options.methods.size();
   // scores[item][method]
   std::vector<std::vector<SplitScore>> scores(items.size(), std::vector<SplitScore>(methods));
   std::vector<std::vector<double>> seconds(items.size(), std::vector<double>(methods, 0.0));
-  std::vector<std::string> selected(items.size());
   std::vector<Status> errors(items.size());
   std::atomic<size_t> next{0};
   std::mutex progress_mutex;
@@ -409,19 +453,8 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
     for (size_t i = next++; i < items.size(); i = next++) {
       const Item& item = items[i];
       const Split& split = *item.split;
-      const embeddings::ModelOptions* base = &options.model;
-      if (any_model && !options.candidates.empty() &&
-          std::find(options.nested_protocols.begin(), options.nested_protocols.end(), item.protocol) !=
-              options.nested_protocols.end()) {
-        auto choice = SelectCandidate(model_set, split, row_context, options.candidates);
-        if (!choice.ok()) {
-          errors[i] = choice.status().WithContext(std::string(ProtocolName(item.protocol)) + " split " + split.name +
-                                                  " nested selection");
-          continue;
-        }
-        base = &options.candidates[*choice].options;
-        selected[i] = options.candidates[*choice].name;
-      }
+      const embeddings::ModelOptions* base =
+          choice[i] >= 0 ? &options.candidates[static_cast<size_t>(choice[i])].options : &options.model;
       for (size_t m = 0; m < methods; ++m) {
         const std::string& method = options.methods[m];
         const auto t0 = std::chrono::steady_clock::now();

@@ -86,6 +86,7 @@ bool ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, Fac
   gf->region = FactValue(store, grasp, vocab::kHeightRegionP, pool, facts);
   gf->protrusion = FactValue(store, grasp, vocab::kProtrusionP, pool, facts);
   gf->along = FactValue(store, grasp, vocab::kAlongAxisP, pool, facts);
+  if (auto v = VectorOf(store, grasp, vocab::kSiteGeometryP, pool, facts)) gf->site = std::move(*v);
   return !gf->approach.empty() || !gf->region.empty() || !gf->protrusion.empty() || !gf->along.empty();
 }
 
@@ -457,6 +458,9 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
         fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
         fact(&gf.protrusion, vocab::kProtrusionP, kg::LocalName(f.protrusion));
         fact(&gf.along, vocab::kAlongAxisP, kg::LocalName(f.along));
+        const auto site = f.SiteGeometry();
+        gf.site.assign(site.begin(), site.end());
+        grasp_facts.push_back(pool.Add({subject, vocab::Node(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
       }
     }
     Example e;

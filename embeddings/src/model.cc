@@ -287,7 +287,7 @@ std::string ModelOptions::Summary() const {
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
             : std::string())
     << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
-    << (grasp_semantics ? ", grasp semantics" : "");
+    << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
   s << ", epochs " << epochs << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
   return s.str();
@@ -331,7 +331,7 @@ class WideDeepModel::Impl {
   std::vector<std::unordered_map<uint64_t, int>> cross_ids;  // per active cross: pair -> 1..
   std::vector<std::vector<uint64_t>> cross_pairs;            // per active cross, id-1 -> pair
   std::vector<WideGroup> groups;
-  Standardizer grasp_std, object_std;
+  Standardizer grasp_std, object_std, site_std;
   Network<float> net;
 
   bool FieldUsed(int f) const {
@@ -403,20 +403,25 @@ class WideDeepModel::Impl {
     BuildGroups();
 
     // Dense dimensions and statistics (training rows only).
-    auto stats = [&](bool grasp, Standardizer* st) -> Status {
+    // block 0: grasp descriptor, 1: object descriptor, 2: grasp site geometry.
+    auto block = [&](int which, size_t r) -> const std::vector<float>& {
+      return which == 0 ? set.grasp_of(r).dense : which == 1 ? set.object_of(r).dense : set.grasp_of(r).site;
+    };
+    auto stats = [&](int which, Standardizer* st) -> Status {
+      static const char* kBlock[] = {"grasp descriptors", "object descriptors", "grasp site geometries"};
       int dim = -1;
       for (size_t r : rows) {
-        const std::vector<float>& v = grasp ? set.grasp_of(r).dense : set.object_of(r).dense;
+        const std::vector<float>& v = block(which, r);
         if (v.empty()) continue;
         if (dim < 0) dim = static_cast<int>(v.size());
         if (static_cast<int>(v.size()) != dim)
-          return InvalidArgumentError(std::string(grasp ? "grasp" : "object") + " descriptors of different sizes (" +
-                                      std::to_string(dim) + " and " + std::to_string(v.size()) + ")");
+          return InvalidArgumentError(std::string(kBlock[which]) + " of different sizes (" + std::to_string(dim) +
+                                      " and " + std::to_string(v.size()) + ")");
       }
       if (dim <= 0 || options.no_dense || options.wide_only) return Status::Ok();
       std::vector<double> sum(dim, 0.0), sq(dim, 0.0), count(dim, 0.0);
       for (size_t r : rows) {
-        const std::vector<float>& v = grasp ? set.grasp_of(r).dense : set.object_of(r).dense;
+        const std::vector<float>& v = block(which, r);
         if (v.empty()) continue;
         for (int j = 0; j < dim; ++j)
           if (std::isfinite(v[j])) {
@@ -436,8 +441,9 @@ class WideDeepModel::Impl {
       }
       return Status::Ok();
     };
-    CAGE_RETURN_IF_ERROR(stats(true, &grasp_std));
-    CAGE_RETURN_IF_ERROR(stats(false, &object_std));
+    CAGE_RETURN_IF_ERROR(stats(0, &grasp_std));
+    CAGE_RETURN_IF_ERROR(stats(1, &object_std));
+    if (options.site_geometry) CAGE_RETURN_IF_ERROR(stats(2, &site_std));
     return Status::Ok();
   }
 
@@ -477,7 +483,7 @@ class WideDeepModel::Impl {
     s.wide_terms = static_cast<int>(groups.size());
     s.embedding_dim = options.embedding_dim;
     s.part_dim = options.part_dim;
-    s.grasp_dense = grasp_std.dim() + SemanticColumns(true);
+    s.grasp_dense = grasp_std.dim() + site_std.dim() + SemanticColumns(true);
     s.object_dense = object_std.dim() + SemanticColumns(false);
     s.hidden = options.hidden;
     s.use_wide = !options.deep_only;
@@ -575,7 +581,7 @@ class WideDeepModel::Impl {
     b->labels.assign(n, 0);
     b->part_offsets.assign(1, 0);
     const int grasp_semantic = SemanticColumns(true), object_semantic = SemanticColumns(false);
-    b->grasp_dense.resize(n, grasp_std.dim() + grasp_semantic);
+    b->grasp_dense.resize(n, grasp_std.dim() + site_std.dim() + grasp_semantic);
     std::vector<int> object_first_row;
     std::vector<int> local(set.objects.size(), -1), order;
     LookupCache lookups(crosses.size());
@@ -605,7 +611,12 @@ class WideDeepModel::Impl {
                                       " values, the model expects " + std::to_string(grasp_std.dim()));
         grasp_std.Apply(v, b->grasp_dense.row(i).data());
       }
-      if (grasp_semantic > 0) SemanticOneHot(ids + kFieldCount, true, b->grasp_dense.row(i).data() + grasp_std.dim());
+      if (site_std.dim() > 0) {
+        const std::vector<float>& v = set.grasps[e.grasp].site;  // missing or another size: the mean
+        site_std.Apply(v, b->grasp_dense.row(i).data() + grasp_std.dim());
+      }
+      if (grasp_semantic > 0)
+        SemanticOneHot(ids + kFieldCount, true, b->grasp_dense.row(i).data() + grasp_std.dim() + site_std.dim());
     }
     const Eigen::Index U = static_cast<Eigen::Index>(order.size());
     b->object_dense.resize(U, object_std.dim() + object_semantic);
@@ -819,7 +830,7 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
   w.Pod<uint32_t>(static_cast<uint32_t>(o.crosses.size()));
   for (Cross c : o.crosses) w.Pod<int32_t>(static_cast<int32_t>(c));
   for (bool b : {o.wide_only, o.deep_only, o.no_state, o.no_task, o.no_part_pooling, o.no_dense, o.grasp_semantics,
-                 o.no_class})
+                 o.no_class, o.site_geometry})
     w.Pod<uint8_t>(b);
   w.Pod<double>(o.class_oov_rate);
   w.Pod<int32_t>(o.epochs);
@@ -834,7 +845,7 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
     w.Pod<uint64_t>(pairs.size());
     for (uint64_t k : pairs) w.Pod<uint64_t>(k);
   }
-  for (const Standardizer* s : {&grasp_std, &object_std}) {
+  for (const Standardizer* s : {&grasp_std, &object_std, &site_std}) {
     w.Floats(s->mean.data(), s->mean.size());
     w.Floats(s->inv_std.data(), s->inv_std.size());
   }
@@ -874,7 +885,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     o.crosses.push_back(static_cast<Cross>(i32));
   }
   for (bool* b : {&o.wide_only, &o.deep_only, &o.no_state, &o.no_task, &o.no_part_pooling, &o.no_dense,
-                  &o.grasp_semantics, &o.no_class})
+                  &o.grasp_semantics, &o.no_class, &o.site_geometry})
     if (!flag(b)) return truncated;
   if (!r.Pod(&o.class_oov_rate)) return truncated;
   if (!r.Pod(&o.epochs)) return truncated;
@@ -911,7 +922,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     }
   }
   BuildGroups();
-  for (Standardizer* s : {&grasp_std, &object_std}) {
+  for (Standardizer* s : {&grasp_std, &object_std, &site_std}) {
     if (!r.Floats(&s->mean) || !r.Floats(&s->inv_std)) return truncated;
     if (s->mean.size() != s->inv_std.size()) return DataLossError("standardisation sizes differ");
     if (!AllFinite(s->mean) || !AllFinite(s->inv_std)) return DataLossError("standardisation holds non-finite values");

@@ -207,6 +207,8 @@ StatusOr<GraspSemantics> DeriveGraspSemantics(const ShapeDescriptor& shape, std:
                : f.height > o.base_below   ? HeightRegion::kLower
                                            : HeightRegion::kBase;
     f.along_axis = obj.long_axis_sign * g.relative_position[obj.long_axis];
+    f.cross_axis = g.relative_position[obj.cross_axis];
+    f.opening_angle = g.opening_angle;
     // The main body is the wide end's part of the long extent, as long as the short extent.
     f.protrusion = can_protrude && f.along_axis < 0.5 - obj.horizontal_ratio - o.protrusion_margin
                        ? Protrusion::kProtruding
@@ -219,6 +221,11 @@ StatusOr<GraspSemantics> DeriveGraspSemantics(const ShapeDescriptor& shape, std:
     out.grasps.push_back(f);
   }
   return out;
+}
+
+std::array<float, 5> GraspSiteFacts::SiteGeometry() const {
+  return {static_cast<float>(height), static_cast<float>(opening_angle), static_cast<float>(std::abs(along_axis)),
+          static_cast<float>(std::abs(cross_axis)), static_cast<float>(along_axis)};
 }
 
 void AddGraspSemanticsFacts(const GraspSemantics& s, const Term& object, std::span<const Term> grasps,
@@ -241,6 +248,8 @@ void AddGraspSemanticsFacts(const GraspSemantics& s, const Term& object, std::sp
     fact(grasps[i], vocab::kHeightRegionP, LocalName(g.region), vocab::kHeightRegion);
     fact(grasps[i], vocab::kProtrusionP, LocalName(g.protrusion), vocab::kProtrusion);
     fact(grasps[i], vocab::kAlongAxisP, LocalName(g.along), vocab::kAxisPosition);
+    const auto site = g.SiteGeometry();
+    batch->Add(grasps[i], vocab::Node(vocab::kSiteGeometryP), Term::FloatVector({site.begin(), site.end()}), rule, where);
   }
 }
 

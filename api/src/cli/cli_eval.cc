@@ -30,6 +30,7 @@ struct EvalArgs {
   std::string semantics, crosses, add_crosses, part_rule = "v1", select = "nested";
   std::string train_data, test_data, train_store, test_store;
   bool no_class = false;
+  std::string site_geometry;
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
@@ -47,16 +48,17 @@ std::vector<std::string> SplitList(const std::string& text) {
 // the preset, and the preset reading the class-agnostic facts with three ways of doing without
 // the class. Fixed before any evaluation ran; docs/results.md says why these.
 std::vector<datasets::ModelCandidate> TransferCandidates(const embeddings::ModelOptions& preset) {
-  embeddings::ModelOptions semantic = preset;
-  semantic.grasp_semantics = true;
+  embeddings::ModelOptions transfer = preset;
+  transfer.grasp_semantics = true;
+  transfer.site_geometry = true;
   for (auto c : embeddings::SemanticCrosses())
-    if (std::find(semantic.crosses.begin(), semantic.crosses.end(), c) == semantic.crosses.end())
-      semantic.crosses.push_back(c);
-  embeddings::ModelOptions class_oov = semantic;
-  class_oov.class_oov_rate = 0.5;
-  embeddings::ModelOptions no_class = semantic;
+    if (std::find(transfer.crosses.begin(), transfer.crosses.end(), c) == transfer.crosses.end())
+      transfer.crosses.push_back(c);
+  embeddings::ModelOptions no_class = transfer;
   no_class.no_class = true;
-  return {{"preset", preset}, {"semantic", semantic}, {"semantic+class-oov", class_oov}, {"semantic-no-class", no_class}};
+  embeddings::ModelOptions class_oov = transfer;
+  class_oov.class_oov_rate = 0.5;
+  return {{"preset", preset}, {"transfer-no-class", no_class}, {"transfer-class-oov", class_oov}};
 }
 
 // A graph for evaluation: a store file opened read-only, or an SG14000-layout folder imported
@@ -120,6 +122,8 @@ int RunEval(const EvalArgs& args) {
   if (args.semantics == "on") options.model.grasp_semantics = true;
   else if (args.semantics == "off") options.model.grasp_semantics = false;
   if (args.no_class) options.model.no_class = true;
+  if (args.site_geometry == "on") options.model.site_geometry = true;
+  else if (args.site_geometry == "off") options.model.site_geometry = false;
   if (args.class_oov_rate >= 0) options.model.class_oov_rate = args.class_oov_rate;
   auto parse_crosses = [&](const std::string& text, std::vector<embeddings::Cross>* out) {
     for (const auto& name : SplitList(text)) {
@@ -299,6 +303,9 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "Wide&Deep: use the class-agnostic grasp-site and shape facts (on | off; default: the preset)")
       ->check(CLI::IsMember({"on", "off"}));
   cmd->add_flag("--no-class", args->no_class, "Wide&Deep: do not use the object class at all");
+  cmd->add_option("--site-geometry", args->site_geometry,
+                  "Wide&Deep: add the grasp's site in the object's own frame to the deep input (on | off)")
+      ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--class-oov-rate", args->class_oov_rate,
                   "Wide&Deep: chance a training row's class is replaced by out-of-vocabulary")
       ->check(CLI::Range(0.0, 1.0));

@@ -149,7 +149,10 @@ struct EvalOptions {
   // leave-one-class-out INSIDE the split's training rows (each training class held out in turn,
   // trained on the others, headline MAP as the class protocol aggregates it; folds without a
   // suitable grasp left out) and the best (ties: the earlier) becomes the split's Wide&Deep
-  // setting; ablations apply on top of it. The held-out rows are never seen. Empty: `model`.
+  // setting; ablations apply on top of it. The splits of a class protocol that hold out the same
+  // class (same-task: one per task) pool their inner folds into one choice, so the choice rests
+  // on every task's folds rather than one cell's two training classes. The held-out rows are
+  // never seen. Empty: `model` everywhere.
   std::vector<ModelCandidate> candidates;
   std::vector<Protocol> nested_protocols = {Protocol::kClass, Protocol::kClassAllTasks, Protocol::kTrainTest};
 };

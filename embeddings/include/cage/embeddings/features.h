@@ -88,6 +88,8 @@ struct GraspFeatures {
   std::vector<float> dense;      // grasp descriptor, empty = missing
   // Grasp-site facts (local names, "" = unknown): approach, heightRegion, protrusion, alongAxis.
   std::string approach, region, protrusion, along;
+  // cage:siteGeometry (kg::GraspSiteFacts::SiteGeometry), empty = unknown.
+  std::vector<float> site;
 };
 
 // One (context, grasp) pair.

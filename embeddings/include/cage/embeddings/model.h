@@ -102,6 +102,11 @@ struct ModelOptions {
   // axis) and the object's shape facts (upright shape, footprint, containment, size) as wide
   // one-hot features, in the crosses that name them and as one-hot deep inputs.
   bool grasp_semantics = false;
+  // Add the grasp's site in the object's own frame (cage:siteGeometry: height, opening angle,
+  // |along|, |across|, along the long axis) to the deep input, standardised like the
+  // descriptors. Unlike the SG14000 relative position, whose vertical entry depends on the
+  // object's proportions, each entry means the same for every class.
+  bool site_geometry = false;
   // The object class unused (wide, crosses and deep): the model must do without it.
   bool no_class = false;
   // Chance that the object class is replaced by out-of-vocabulary in a training row, on top of

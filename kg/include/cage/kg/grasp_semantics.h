@@ -34,6 +34,7 @@
 //           cage:protrusion     protruding | on_main_body   (objects with a long footprint only)
 //           cage:alongAxis      long_axis_wide_end | long_axis_middle | long_axis_narrow_end
 //                               (objects with a long footprint only)
+//           cage:siteGeometry   floatVector[5]: GraspSiteFacts::SiteGeometry()
 // Every fact is stored inferred, with the rule `rule:grasp-geometry-v1` as provenance.
 //
 //   auto shape = ShapeDescriptor::FromSg14000(object_descriptor);          // 6 floats
@@ -121,7 +122,13 @@ struct GraspSiteFacts {
   AxisPosition along = AxisPosition::kUnknown;
   double height = 0;        // vertical relative position (0 centre, +0.5 top)
   double along_axis = 0;    // position along the long axis, wide end positive (about [-0.5, 0.5])
+  double cross_axis = 0;    // position across it (relative to the object centre; its sign is arbitrary)
+  double opening_angle = 0; // as recorded (cos of the approach with straight down)
+  // The grasp's place in the object's own frame, the same for every class: height, opening
+  // angle, |along|, |across|, along (wide end positive). Stored as cage:siteGeometry.
+  std::array<float, 5> SiteGeometry() const;
 };
+inline constexpr size_t kSiteGeometrySize = 5;
 
 struct GraspSemantics {
   ObjectShapeFacts object;

@@ -85,6 +85,7 @@ inline constexpr std::string_view kApproachP = "approach";          // Grasp -> 
 inline constexpr std::string_view kHeightRegionP = "heightRegion";  // Grasp -> HeightRegion
 inline constexpr std::string_view kProtrusionP = "protrusion";      // Grasp -> Protrusion
 inline constexpr std::string_view kAlongAxisP = "alongAxis";        // Grasp -> AxisPosition
+inline constexpr std::string_view kSiteGeometryP = "siteGeometry";  // Grasp -> floatVector[5] (object-frame site)
 
 // Label values.
 inline constexpr int kNotSuitable = -1;
