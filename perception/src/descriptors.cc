@@ -173,6 +173,41 @@ ObjectFrame ComputeObjectFrame(const Cloud& object, const Eigen::Vector3d& up) {
     f.top = std::max(f.top, p.cast<double>().dot(f.up));
   }
   f.extent = mx - mn;
+
+  // The SG14000 layout frame: up, and the principal directions of the cloud in the table plane.
+  Eigen::Vector3d u1 = f.up.unitOrthogonal();
+  Eigen::Vector3d u2 = f.up.cross(u1);
+  Eigen::Matrix2d cov2 = Eigen::Matrix2d::Zero();
+  for (const auto& p : object.points) {
+    const Eigen::Vector3d d = p.cast<double>() - f.centroid;
+    const Eigen::Vector2d q(d.dot(u1), d.dot(u2));
+    cov2 += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es2(cov2);
+  const Eigen::Vector2d major = es2.eigenvectors().col(1);
+  Eigen::Vector3d h1 = (major.x() * u1 + major.y() * u2).normalized();
+  // Deterministic sign: the largest component positive.
+  int big = 0;
+  h1.cwiseAbs().maxCoeff(&big);
+  if (h1(big) < 0) h1 = -h1;
+  const Eigen::Vector3d h2 = f.up.cross(h1);
+  Eigen::Matrix3d frame3;
+  frame3 << h1, h2, f.up;
+  Eigen::Vector3d lo3 = Eigen::Vector3d::Constant(1e9), hi3 = Eigen::Vector3d::Constant(-1e9);
+  for (const auto& p : object.points) {
+    const Eigen::Vector3d l = frame3.transpose() * p.cast<double>();
+    lo3 = lo3.cwiseMin(l);
+    hi3 = hi3.cwiseMax(l);
+  }
+  const Eigen::Vector3d ext3 = hi3 - lo3, mid3 = (hi3 + lo3) / 2;
+  int order[3] = {0, 1, 2};
+  std::stable_sort(order, order + 3, [&](int a, int b) { return ext3(a) > ext3(b); });
+  for (int k = 0; k < 3; ++k) {
+    f.layout_axes.col(k) = frame3.col(order[k]);
+    f.layout_extent(k) = ext3(order[k]);
+    if (order[k] == 2) f.layout_vertical = k;
+  }
+  f.layout_centre = frame3 * mid3;
   return f;
 }
 
@@ -183,10 +218,10 @@ std::vector<float> ObjectDescriptor(const Cloud& object, const ObjectFrame& fram
   const Cloud thin = Thin(object, 3000);
   d.push_back(static_cast<float>(SacInlierFraction(thin, pcl::SACMODEL_SPHERE, options)));
   d.push_back(static_cast<float>(SacInlierFraction(thin, pcl::SACMODEL_CYLINDER, options)));
-  const double l1 = std::max(frame.eigenvalues(0), 1e-12);
-  d.push_back(static_cast<float>(1.0 - std::sqrt(frame.eigenvalues(1) / l1)));
-  d.push_back(static_cast<float>(1.0 - std::sqrt(frame.eigenvalues(2) / l1)));
-  d.push_back(static_cast<float>(frame.extent.prod() * 1e6));  // m^3 -> cm^3
+  const double longest = std::max(frame.layout_extent(0), 1e-12);
+  d.push_back(static_cast<float>(frame.layout_extent(1) / longest));
+  d.push_back(static_cast<float>(frame.layout_extent(2) / longest));
+  d.push_back(static_cast<float>(frame.layout_extent.prod() * 1e6));  // m^3 -> cm^3
   bool opening = false;
   for (const Part& p : parts.parts) opening |= p.affordance == "contain" || p.affordance == "opening";
   d.push_back(opening ? 1.0f : 0.0f);
@@ -202,8 +237,8 @@ std::vector<float> GraspDescriptor(const Grasp& grasp, const Cloud& object, cons
   d.reserve(kGraspDescriptorSize);
   const Eigen::Vector3d c = grasp.centre();
   for (int k = 0; k < 3; ++k) {
-    const double e = frame.extent(k) > 1e-9 ? frame.extent(k) : 1.0;
-    d.push_back(static_cast<float>((c - frame.centroid).dot(frame.axes.col(k)) / e));
+    const double e = frame.layout_extent(k) > 1e-9 ? frame.layout_extent(k) : 1.0;
+    d.push_back(static_cast<float>((c - frame.layout_centre).dot(frame.layout_axes.col(k)) / e));
   }
   const Eigen::Vector3d approach = grasp.pose.linear().col(2);
   d.push_back(has_opening ? static_cast<float>(approach.dot(-frame.up)) : 0.0f);

@@ -200,8 +200,52 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
       g.descriptor = GraspDescriptor(g, out.object, out.frame, opening, color, out.camera ? &*out.camera : nullptr,
                                      options.descriptors);
     }
+    // The same facts SG14000-R's import derives, from the same layout (vertical known here).
+    auto shape = kg::ShapeDescriptor::FromSg14000(out.object_descriptor);
+    if (!shape.ok()) return shape.status().WithContext("descriptors");
+    std::vector<kg::GraspGeometry> geometry;
+    for (const Grasp& g : out.grasps) {
+      auto gg = kg::GraspGeometry::FromSg14000(g.descriptor);
+      if (!gg.ok()) return gg.status().WithContext("descriptors: grasp " + std::to_string(g.index));
+      geometry.push_back(*gg);
+    }
+    kg::GraspSemanticsOptions so;
+    so.vertical_axis = out.frame.layout_vertical;
+    auto semantics = kg::DeriveGraspSemantics(*shape, geometry, so);
+    if (!semantics.ok()) return semantics.status().WithContext("descriptors");
+    out.semantics = std::move(*semantics);
   }
   return out;
+}
+
+StatusOr<PartRuleAgreement> CheckPartRule(const PerceivedObject& o) {
+  if (!o.semantics) return FailedPreconditionError("part rule check: no grasp-site facts (descriptors were not computed)");
+  if (o.parts.parts.empty()) return FailedPreconditionError("part rule check: perception found no parts");
+  std::vector<std::string> affordances;
+  for (const Part& p : o.parts.parts) affordances.push_back(p.affordance);
+  const std::vector<int> rule = kg::AssignPartsBySite(affordances, *o.semantics);
+  PartRuleAgreement a;
+  a.counts.assign(affordances.size(), std::vector<size_t>(affordances.size(), 0));
+  for (size_t i = 0; i < o.grasps.size() && i < rule.size(); ++i) {
+    const int seen = o.grasps[i].part;
+    if (seen < 0 || rule[i] < 0) continue;
+    ++a.grasps;
+    a.agree += seen == rule[i];
+    ++a.counts[seen][rule[i]];
+  }
+  return a;
+}
+
+std::string PartRuleAgreement::ToString(const PerceivedObject& o) const {
+  std::ostringstream s;
+  s << "grasp -> part rule " << kg::kGraspPartRuleV2 << " vs perception's parts: " << agree << " of " << grasps
+    << " grasps agree (" << Num(100.0 * fraction(), 1) << "%)\n";
+  s << "  perceived part -> rule's part:";
+  for (size_t i = 0; i < counts.size(); ++i)
+    for (size_t j = 0; j < counts[i].size(); ++j)
+      if (counts[i][j]) s << " " << o.parts.parts[i].name << "->" << o.parts.parts[j].name << " " << counts[i][j] << ";";
+  s << "\n";
+  return s.str();
 }
 
 std::string PerceptionReport(const PerceivedObject& o) {
@@ -309,6 +353,11 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
       b.Add(gn, v::Node(v::kDescriptor), kg::Term::FloatVector(g.descriptor), derived);
     }
     if (g.part >= 0 && g.part < static_cast<int>(part_nodes.size())) b.Add(gn, v::Node(v::kOnPart), part_nodes[g.part], on_part);
+  }
+  if (o.semantics && o.semantics->grasps.size() == o.grasps.size()) {
+    std::vector<kg::Term> grasp_nodes;
+    for (const Grasp& g : o.grasps) grasp_nodes.push_back(v::Node(options.id + "_grasp_" + std::to_string(g.index)));
+    kg::AddGraspSemanticsFacts(*o.semantics, obj, grasp_nodes, {}, &b);
   }
   return b;
 }

@@ -24,6 +24,7 @@ struct PerceiveArgs {
   double grasp_offset = -1.0;
   uint64_t seed = 7;
   bool no_descriptors = false;
+  bool check_part_rule = false;
 };
 
 // "mug_1" -> "mug", "pan_1" -> "pan", "spat_1" -> "spatula": the real captures' folder names.
@@ -115,6 +116,19 @@ int RunPerceive(const PerceiveArgs& a) {
     return kExitError;
   }
   std::cout << PerceptionReport(*obj);
+  if (a.check_part_rule) {
+    auto agreement = CheckPartRule(*obj);
+    if (!agreement.ok()) {
+      std::cerr << "cage perceive: " << agreement.status().ToString() << "\n";
+      return kExitError;
+    }
+    std::cout << agreement->ToString(*obj);
+    if (a.store.empty()) return kExitOk;
+  }
+  if (a.store.empty()) {
+    std::cerr << "cage perceive: --store is required (only --check-part-rule runs without one)\n";
+    return kExitUsage;
+  }
   const std::string id = a.id.empty() ? DefaultId(a.rgbd.empty() ? a.cloud : a.rgbd) : a.id;
   auto batch = ToGraphBatch(*obj, {.id = id});
   if (!batch.ok()) {
@@ -234,7 +248,10 @@ void RegisterPerceiveCommands(CommandGroups& groups) {
   g_csv->excludes(g_sample);
   cmd->add_option("--grasp-offset", args->grasp_offset,
                   "Metres along the approach axis from a given pose to its grasp centre (default: estimated)");
-  cmd->add_option("--store", args->store, "Graph store (SQLite file) to write the facts to")->required();
+  cmd->add_option("--store", args->store, "Graph store (SQLite file) to write the facts to (required unless --check-part-rule)");
+  cmd->add_flag("--check-part-rule", args->check_part_rule,
+                "Print how far the label-free grasp -> part rule v2 (on the grasp-site facts) agrees with the parts "
+                "perceived for the same grasps");
   cmd->add_option("--draw", args->draw, "Write a picture of parts and grasps (PNG)");
   cmd->add_option("--object-class", args->object_class, "Object class: mug, cup, pan, spatula, whisk, ... (default: from the folder name)");
   cmd->add_option("--id", args->id, "Object node name in cage: (default perceived_<folder>)");

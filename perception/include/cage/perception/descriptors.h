@@ -4,13 +4,15 @@
 // Object descriptor (kObjectDescriptorSize = 646 floats), the order of objects.csv:
 //   0 spherical resemblance   inlier fraction of a RANSAC sphere fit (PCL)
 //   1 cylindrical resemblance inlier fraction of a RANSAC cylinder fit (PCL, normals)
-//   2..3 elongatedness        1 - sqrt(l2/l1), 1 - sqrt(l3/l1) of the PCA eigenvalues l1>=l2>=l3
-//   4 volume                  oriented (PCA) bounding-box volume in cm^3
+//   2..3 elongatedness        middle / longest and shortest / longest extent of the layout frame
+//                             (below), as SG14000's release defines them
+//   4 volume                  bounding-box volume of the layout frame in cm^3
 //   5 opening                 1 if a part affords contain/opening, else 0
 //   6..645 ESF                PCL's 640-bin Ensemble of Shape Functions, normalised to sum 1
 //                             (SG14000's ESF rows sum to 1)
 // Grasp descriptor (kGraspDescriptorSize = 98 floats), the order of grasps.csv:
-//   0..2  relative position   (c - centroid) on each PCA axis / the object's extent on it
+//   0..2  relative position   (c - box centre) along each axis of the layout frame / the extent
+//                             on it, longest axis first; along the vertical the sign is up
 //   3     opening angle       cos of the angle between the approach (pose z) and -up (0 if no opening)
 //   4     opening distance    height of the opening (object top) minus the grasp height, metres
 //   5..29 intensity hist 25   grey values of the image patch around the projected centre
@@ -22,6 +24,12 @@
 //                             histogram
 // Histograms are normalised to sum 1. Without an image (cloud input) the patch is replaced by
 // the colours of the object points within patch_radius of the grasp centre.
+//
+// The layout frame is SG14000's: the release measured its relative positions along the robot's
+// world axes (z up) sorted by the object's extent on them. Here: the table normal (up) and the
+// two principal directions of the cloud projected on the table, sorted by extent, longest
+// first; so entries 0..4 are the SG14000-layout geometry kg::DeriveGraspSemantics reads, with
+// the vertical entry known (ObjectFrame::layout_vertical) instead of inferred.
 #pragma once
 
 #include <array>
@@ -51,6 +59,12 @@ struct ObjectFrame {
   Eigen::Vector3d eigenvalues = Eigen::Vector3d::Zero();
   Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
   double top = 0.0;  // highest point along up (the opening plane for containers)
+  // The SG14000 layout frame: columns = up and the two in-table principal directions, sorted by
+  // the object's extent along them (longest first); the up column points up.
+  Eigen::Matrix3d layout_axes = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d layout_extent = Eigen::Vector3d::Zero();
+  Eigen::Vector3d layout_centre = Eigen::Vector3d::Zero();  // centre of the box in that frame
+  int layout_vertical = 2;                                 // which column is up
 };
 ObjectFrame ComputeObjectFrame(const Cloud& object, const Eigen::Vector3d& up);
 

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "cage/kg/grasp_semantics.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 #include "cage/perception/descriptors.h"
@@ -75,12 +76,29 @@ struct PerceivedObject {
   std::array<float, kEsfSize> esf{};  // PCL's raw ESF
   std::vector<float> object_descriptor;  // 646 floats (empty if not computed)
   ObjectFrame frame;
+  // The class-agnostic shape and grasp-site facts of the object and its grasps, derived from the
+  // SG14000-layout descriptors by kg::DeriveGraspSemantics (the rule the SG14000 importer uses),
+  // with the vertical known from the table. Empty without descriptors.
+  std::optional<kg::GraspSemantics> semantics;
   std::vector<StageTiming> timings;
   std::vector<std::string> notes;
   std::optional<CameraModel> camera;
 };
 
 StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const PerceptionOptions& options);
+
+// How far the label-free grasp -> part rule v2 (kg::AssignPartsBySite, on the grasp-site facts)
+// agrees with the parts perception found for the same grasps (nearest segmented point): a check
+// of the rule that SG14000-R's import relies on, on real clouds. Grasps on no part are left out.
+struct PartRuleAgreement {
+  size_t grasps = 0, agree = 0;
+  // counts[perceived part][rule part], both indices into object.parts.parts.
+  std::vector<std::vector<size_t>> counts;
+  double fraction() const { return grasps ? static_cast<double>(agree) / static_cast<double>(grasps) : 0.0; }
+  std::string ToString(const PerceivedObject& object) const;  // "52 of 64 grasps (81.2%) ..." + confusion
+};
+// kFailedPrecondition without semantics (descriptors not computed) or without parts.
+StatusOr<PartRuleAgreement> CheckPartRule(const PerceivedObject& object);
 
 // Readable summary: points, parts with sizes, grasps per part, notes.
 std::string PerceptionReport(const PerceivedObject& object);
@@ -99,6 +117,7 @@ struct GraphOptions {
 //           material (typed cage:Material)                        part.material_source
 //   grasp:  rdf:type cage:Grasp, graspOf, graspIndex, pose, descriptor       grasp.source
 //           onPart                                                 inferred, "perception:nearest-point"
+//   shape and grasp-site facts (semantics)                         inferred, "rule:grasp-geometry-v1"
 // kInvalidArgument for an empty id or a class/affordance/material that is not a valid local name.
 StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& object, const GraphOptions& options);
 
