@@ -1,6 +1,7 @@
 #include "cage/datasets/evaluation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <set>
 
@@ -292,6 +293,175 @@ TEST(Evaluation, SplitsWithoutASuitableGraspLeaveTheMeanAndTheTest) {
   EXPECT_EQ(report->best_baseline[0].second, "ft");
   EXPECT_EQ(ca->vs_best_baseline.n, 7u);
   EXPECT_NE(FormatReportTable(*report).find("class 8 (same-task, 7 with a suitable grasp)"), std::string::npos);
+}
+
+TEST(Splits, ClassAllTasksIsTheAllTasksVariantWithItsOwnSeeds) {
+  ExampleSet set = Synthetic();
+  auto protocol = MakeSplits(set, Protocol::kClassAllTasks, {});
+  auto variant = MakeSplits(set, Protocol::kClass, {.class_training = ClassTraining::kAllTasks});
+  ASSERT_TRUE(protocol.ok() && variant.ok());
+  ASSERT_EQ(protocol->size(), 4u);
+  ASSERT_EQ(protocol->size(), variant->size());
+  for (size_t k = 0; k < protocol->size(); ++k) {
+    EXPECT_EQ((*protocol)[k].train_rows, (*variant)[k].train_rows);
+    EXPECT_EQ((*protocol)[k].test_rows, (*variant)[k].test_rows);
+    EXPECT_EQ((*protocol)[k].held_out_class, (*protocol)[k].name);
+    EXPECT_EQ((*protocol)[k].seed, SplitSeed(2020, Protocol::kClassAllTasks, static_cast<int>(k)));
+    EXPECT_NE((*protocol)[k].seed, (*variant)[k].seed);
+  }
+  auto same_task = MakeSplits(set, Protocol::kClass, {});
+  ASSERT_TRUE(same_task.ok());
+  for (const Split& s : *same_task) EXPECT_EQ(s.name, s.name.substr(0, s.name.find(':')) + ":" + s.held_out_class);
+  auto parsed = ParseProtocols("all");
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_EQ(parsed->size(), 4u);
+  EXPECT_FALSE(ParseProtocols("class,bogus").ok());
+}
+
+TEST(Splits, TrainTestKeepsItsSidesAndVariesOnlyTheSeed) {
+  ExampleSet set = Synthetic();
+  auto splits = MakeSplits(set, Protocol::kTrainTest, {.splits = 3, .first_test_context = 10});
+  ASSERT_TRUE(splits.ok()) << splits.status().ToString();
+  ASSERT_EQ(splits->size(), 3u);
+  for (const Split& s : *splits) {
+    EXPECT_EQ(s.train_rows, (*splits)[0].train_rows);
+    EXPECT_EQ(s.test_contexts.front(), 10u);
+    EXPECT_EQ(s.test_contexts.size(), set.contexts.size() - 10);
+  }
+  EXPECT_NE((*splits)[0].seed, (*splits)[1].seed);
+  EXPECT_FALSE(MakeSplits(set, Protocol::kTrainTest, {.first_test_context = 0}).ok());
+  EXPECT_FALSE(MakeSplits(set, Protocol::kTrainTest, {.first_test_context = set.contexts.size()}).ok());
+}
+
+TEST(Evaluation, PerContextTestPairsEveryTestContextAndPerClassMaps) {
+  ExampleSet set = Synthetic();
+  EvalOptions options;
+  options.protocols = {Protocol::kContext, Protocol::kClass};
+  options.methods = {"ft", "ca"};
+  options.split.splits = 3;
+  auto report = RunEvaluation(set, set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  for (Protocol p : options.protocols) {
+    const MethodResult* ca = report->Find(p, "ca");
+    ASSERT_TRUE(ca);
+    size_t pairs = 0;
+    for (const auto& split : ca->splits) {
+      pairs += split.context_ap.size();
+      EXPECT_EQ(split.context_ap.size(), split.contexts);
+    }
+    EXPECT_EQ(ca->vs_best_baseline_contexts.n, pairs) << ProtocolName(p);
+    EXPECT_GT(pairs, ca->vs_best_baseline.n) << "far more pairs than splits";
+    EXPECT_EQ(ca->class_map.size(), 4u);
+  }
+  // FT is perfect here, so random loses on the contexts, with a small p.
+  const MethodResult* ca = report->Find(Protocol::kContext, "ca");
+  EXPECT_LT(ca->vs_best_baseline_contexts.mean_difference, 0);
+  EXPECT_LT(ca->vs_best_baseline_contexts.p_value, 0.01);
+  const std::string table = FormatReportTable(*report);
+  EXPECT_NE(table.find("Paired two-sided t-test over test contexts"), std::string::npos);
+  EXPECT_NE(table.find("object class: headline MAP per held-out class"), std::string::npos);
+}
+
+TEST(Evaluation, NestedSelectionDependsOnlyOnTheTrainingClasses) {
+  ExampleSet set = Synthetic();
+  EvalOptions options;
+  options.protocols = {Protocol::kClassAllTasks};
+  options.methods = {"wd", "ca"};
+  options.model.epochs = 3;
+  options.model.hidden = {4};
+  embeddings::ModelOptions wide = options.model;
+  wide.wide_only = true;
+  embeddings::ModelOptions deep = options.model;
+  deep.deep_only = true;
+  options.candidates = {{"wide", wide}, {"deep", deep}};
+  auto report = RunEvaluation(set, set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  const MethodResult* wd = report->Find(Protocol::kClassAllTasks, "wd");
+  ASSERT_TRUE(wd);
+  ASSERT_EQ(wd->selected.size(), 4u);
+  for (const auto& name : wd->selected) EXPECT_TRUE(name == "wide" || name == "deep") << name;
+  // Scramble the labels of the pan contexts: the choice for the split that holds pans out
+  // (trained and selected on the other classes only) stays; the others see pans and may change.
+  ExampleSet scrambled = set;
+  for (auto& e : scrambled.examples)
+    if (scrambled.objects[e.object].object_class == "pan") e.label = e.label == 1 ? -1 : 1;
+  auto again = RunEvaluation(scrambled, scrambled, options);
+  ASSERT_TRUE(again.ok());
+  const auto& names = report->split_names[0].second;
+  for (size_t k = 0; k < names.size(); ++k)
+    if (names[k] == "pan") EXPECT_EQ(again->Find(Protocol::kClassAllTasks, "wd")->selected[k], wd->selected[k]);
+  EXPECT_NE(FormatReportTable(*report).find("Nested selection, class-all:"), std::string::npos);
+  // Candidates are checked like the preset.
+  options.candidates[0].options.embedding_dim = 0;
+  EXPECT_FALSE(RunEvaluation(set, set, options).ok());
+}
+
+// The synthetic set restricted to some classes (object and grasp tables are kept whole).
+ExampleSet OnlyClasses(const ExampleSet& set, const std::set<std::string>& classes) {
+  ExampleSet out = set;
+  out.examples.clear();
+  out.contexts.clear();
+  for (const auto& c : set.contexts) {
+    if (!classes.count(set.objects[c.object].object_class)) continue;
+    embeddings::ContextGroup g = c;
+    g.rows.clear();
+    for (size_t r : c.rows) {
+      g.rows.push_back(out.examples.size());
+      out.examples.push_back(set.examples[r]);
+    }
+    out.contexts.push_back(std::move(g));
+  }
+  return out;
+}
+
+TEST(Evaluation, TrainTestOnANewClassCountsWhatTrainingNeverSaw) {
+  ExampleSet all = Synthetic();
+  ExampleSet train = OnlyClasses(all, {"bowl", "bottle", "pan"});
+  ExampleSet test = OnlyClasses(all, {"spatula"});
+  for (auto& e : test.examples)
+    if (e.state == "filled") e.state = "has_stuff";  // a state training never saw
+  for (auto& c : test.contexts)
+    if (c.state == "filled") c.state = "has_stuff";
+  auto merged = MergeTrainTest(train, test);
+  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  EXPECT_EQ(merged->first_test_context, train.contexts.size());
+  EXPECT_EQ(merged->set.contexts.size(), train.contexts.size() + test.contexts.size());
+  EXPECT_EQ(merged->set.contexts.back().context.rfind("test/", 0), 0u);
+  std::map<std::string, VocabularyGap> gaps;
+  for (const auto& g : merged->gaps) gaps[g.field] = g;
+  ASSERT_TRUE(gaps.count("object class"));
+  EXPECT_EQ(gaps["object class"].values, std::vector<std::string>{"spatula"});
+  EXPECT_EQ(gaps["object class"].contexts, test.contexts.size());
+  ASSERT_TRUE(gaps.count("state"));
+  EXPECT_EQ(gaps["state"].values, std::vector<std::string>{"has_stuff"});
+  EXPECT_EQ(gaps["state"].contexts, test.contexts.size() / 2);
+  EXPECT_FALSE(gaps.count("task"));
+
+  EvalOptions options;
+  options.protocols = {Protocol::kTrainTest};
+  options.methods = {"wd", "ft", "vf", "ca"};
+  options.model.epochs = 5;
+  options.split.splits = 2;
+  options.split.first_test_context = merged->first_test_context;
+  auto report = RunEvaluation(merged->set, merged->set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  for (const auto& m : options.methods) {
+    const MethodResult* r = report->Find(Protocol::kTrainTest, m);
+    ASSERT_TRUE(r) << m;
+    ASSERT_EQ(r->splits.size(), 2u);
+    EXPECT_TRUE(std::isfinite(r->map.mean)) << m;
+    EXPECT_GT(r->splits[0].contexts, 0u) << m;
+    ASSERT_EQ(r->class_map.size(), 1u);
+    EXPECT_EQ(r->class_map[0].first, "spatula");
+  }
+  report->vocabulary_gaps = merged->gaps;
+  const std::string table = FormatReportTable(*report);
+  EXPECT_NE(table.find("Test vocabulary unseen in training: object class spatula"), std::string::npos) << table;
+  EXPECT_NE(table.find("train -> test: headline MAP per test class"), std::string::npos);
+  // Sides walked with different feature options cannot be merged; nor can an empty side.
+  test.options.grasp_descriptor_dims = 3;
+  EXPECT_FALSE(MergeTrainTest(train, test).ok());
+  EXPECT_FALSE(MergeTrainTest(train, ExampleSet{}).ok());
 }
 
 }  // namespace

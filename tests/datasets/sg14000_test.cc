@@ -183,17 +183,40 @@ TEST(GraspParts, AssignmentIgnoresLabels) {
       out << c[0] << "," << c[1] << "," << c[2] << "," << c[3] << "," << values[i] << "\n";
     }
   }
-  auto a = kg::TripleStore::InMemory(), b = kg::TripleStore::InMemory();
-  ASSERT_TRUE(ImportSg14000(*a, {.dir = RealDir(), .assign_grasp_parts = true}).ok());
-  ASSERT_TRUE(ImportSg14000(*b, {.dir = dir.string(), .assign_grasp_parts = true}).ok());
-  size_t compared = 0;
-  for (const kg::Term& g : a->Subjects(vocab::Type(), Node(vocab::kGrasp))) {
-    auto pa = a->Object(g, Node(vocab::kOnPart)), pb = b->Object(g, Node(vocab::kOnPart));
-    ASSERT_TRUE(pa && pb);
-    EXPECT_EQ(*pa, *pb) << g.ToCompact();
-    ++compared;
+  for (GraspPartRule rule : {GraspPartRule::kGeometricV1, GraspPartRule::kSiteV2}) {
+    auto a = kg::TripleStore::InMemory(), b = kg::TripleStore::InMemory();
+    ASSERT_TRUE(ImportSg14000(*a, {.dir = RealDir(), .assign_grasp_parts = true, .grasp_part_rule = rule}).ok());
+    ASSERT_TRUE(ImportSg14000(*b, {.dir = dir.string(), .assign_grasp_parts = true, .grasp_part_rule = rule}).ok());
+    size_t compared = 0, derived = 0;
+    // Every rule-derived fact (onPart, the shape and grasp-site facts) of every grasp and object.
+    auto rule_facts = [](const kg::TripleStore& store, const kg::Term& node) {
+      std::vector<std::string> out;
+      for (const kg::Statement& st : store.StatementsAbout(node))
+        if (st.provenance.source.rfind("rule:", 0) == 0)
+          out.push_back(st.predicate.ToCompact() + " " + st.object.ToCompact() + " " + st.provenance.source);
+      std::sort(out.begin(), out.end());
+      return out;
+    };
+    for (const kg::Term& g : a->Subjects(vocab::Type(), Node(vocab::kGrasp))) {
+      auto pa = a->Object(g, Node(vocab::kOnPart)), pb = b->Object(g, Node(vocab::kOnPart));
+      ASSERT_TRUE(pa && pb);
+      EXPECT_EQ(*pa, *pb) << g.ToCompact();
+      auto fa = rule_facts(*a, g);
+      EXPECT_EQ(fa, rule_facts(*b, g)) << g.ToCompact();
+      derived += fa.size();
+      ++compared;
+    }
+    for (const kg::Term& o : a->Subjects(vocab::Type(), Node(vocab::kObject))) {
+      auto fa = rule_facts(*a, o);
+      EXPECT_EQ(fa.size(), 4u) << o.ToCompact() << ": upright shape, footprint, containment, size";
+      EXPECT_EQ(fa, rule_facts(*b, o)) << o.ToCompact();
+    }
+    EXPECT_EQ(compared, 640u);
+    EXPECT_GE(derived, 640u * 4) << "onPart, region, protrusion and site geometry at least, per grasp";
   }
-  EXPECT_EQ(compared, 640u);
+  auto a = kg::TripleStore::InMemory(), b = kg::TripleStore::InMemory();
+  ASSERT_TRUE(ImportSg14000(*a, {.dir = RealDir()}).ok());
+  ASSERT_TRUE(ImportSg14000(*b, {.dir = dir.string()}).ok());
   // And the labels really differ.
   size_t differing = 0;
   for (const kg::Term& l : a->Subjects(vocab::Type(), Node(vocab::kLabel)))
