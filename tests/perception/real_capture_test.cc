@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <random>
 #include <unordered_map>
 
+#include "cage/kg/vocabulary.h"
 #include "cage/perception/io.h"
 #include "cage/perception/pipeline.h"
 #include "test_util.h"
@@ -289,6 +291,39 @@ TEST(GraspToPart, EveryShippedGraspGetsAPartStablyAndNearby) {
     int same = 0;
     for (size_t k = 0; k < noisy.size(); ++k) same += noisy[k].part == obj->grasps[k].part;
     EXPECT_GE(same, static_cast<int>(0.9 * noisy.size())) << same << " of " << noisy.size() << " kept their part";
+  }
+}
+
+// The label-free grasp -> part rule v2 that SG14000-R's import can use, applied to the
+// SG14000-layout descriptors perception computes for the shipped grasps, against the parts
+// perception assigns the same grasps from the segmented cloud (issue 11: >= 80% on the two
+// mugs and the pan). The spatula is reported, not held to it (docs/perception.md).
+TEST(GraspPartRule, AgreesWithPerceivedPartsOnTheMugsAndThePan) {
+  CAGE_REQUIRE_REAL_RGBD();
+  for (const Capture& c : kCaptures) {
+    SCOPED_TRACE(c.name);
+    auto obj = testing::PerceiveCapture(c, /*descriptors=*/true);
+    ASSERT_TRUE(obj.ok()) << obj.status().ToString();
+    ASSERT_GT(obj->grasps.size(), 20u) << "the capture's shipped grasps";
+    ASSERT_TRUE(obj->semantics.has_value());
+    ASSERT_EQ(obj->semantics->grasps.size(), obj->grasps.size());
+    // The layout frame's vertical column is the table normal (up).
+    EXPECT_GT(obj->frame.layout_axes.col(obj->frame.layout_vertical).dot(obj->table.normal.normalized()), 0.999);
+    auto agreement = CheckPartRule(*obj);
+    ASSERT_TRUE(agreement.ok()) << agreement.status().ToString();
+    EXPECT_GT(agreement->grasps, obj->grasps.size() * 9 / 10) << "grasps with a perceived part";
+    std::cout << c.name << ": " << agreement->ToString(*obj);
+    if (std::string(c.object_class) != "spatula") EXPECT_GE(agreement->fraction(), 0.8);
+    // The graph gets the same facts, inferred by the rule.
+    auto batch = ToGraphBatch(*obj, {.id = "perceived_test"});
+    ASSERT_TRUE(batch.ok());
+    size_t regions = 0;
+    for (const auto& op : batch->ops())
+      if (op.p == kg::vocab::Node(kg::vocab::kHeightRegionP)) {
+        ++regions;
+        EXPECT_EQ(op.provenance.source, "rule:grasp-geometry-v1");
+      }
+    EXPECT_EQ(regions, obj->grasps.size());
   }
 }
 
