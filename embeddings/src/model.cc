@@ -238,6 +238,35 @@ StatusOr<Cross> ParseCross(std::string_view name) {
   return InvalidArgumentError("unknown cross '" + std::string(name) + "' (" + names + ")");
 }
 
+StatusOr<std::vector<Cross>> ParseCrosses(std::string_view list) {
+  std::vector<Cross> out;
+  if (list == "none") return out;
+  size_t start = 0;
+  while (start <= list.size()) {
+    size_t end = list.find(',', start);
+    if (end == std::string_view::npos) end = list.size();
+    const std::string_view name = list.substr(start, end - start);
+    start = end + 1;
+    if (name.empty()) continue;
+    if (name == "semantic") {
+      for (Cross c : SemanticCrosses()) out.push_back(c);
+      continue;
+    }
+    CAGE_ASSIGN_OR_RETURN(Cross c, ParseCross(name));
+    out.push_back(c);
+  }
+  return out;
+}
+
+void ApplyTransfer(ModelOptions* o, bool without_class) {
+  o->grasp_semantics = true;
+  o->site_geometry = true;
+  for (Cross c : SemanticCrosses())
+    if (std::find(o->crosses.begin(), o->crosses.end(), c) == o->crosses.end()) o->crosses.push_back(c);
+  if (without_class) o->no_class = true;
+  else o->class_oov_rate = 0.5;
+}
+
 std::vector<Cross> SemanticCrosses() {
   return {Cross::kTaskXRegion,    Cross::kTaskXApproach,   Cross::kTaskXProtrusion, Cross::kTaskXAlong,
           Cross::kStateXRegion,   Cross::kStateXApproach,  Cross::kShapeXApproach,  Cross::kShapeXRegion,

@@ -1,5 +1,7 @@
 #include "cage/embeddings/ranker.h"
 
+#include "cage/kg/grasp_semantics.h"
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -9,6 +11,7 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/kg/grasp_semantics.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::embeddings {
@@ -134,6 +137,15 @@ class Ranker::Impl {
     return g;
   }
 
+  // "side grasp below the rim of a tall container" from the grasp-site and shape facts; "" when
+  // the grasp has none.
+  static std::string SitePhrase(const GraspFeatures& g, const ObjectFeatures& o) {
+    if (g.approach.empty() && g.region.empty() && g.protrusion.empty() && g.along.empty()) return "";
+    return kg::DescribeGraspSite({.approach = g.approach, .region = g.region, .protrusion = g.protrusion,
+                                  .along = g.along, .upright = o.upright, .footprint = o.footprint,
+                                  .containment = o.containment, .size = o.size});
+  }
+
   static TraceStep FactStep(const kg::Statement& st) {
     return {"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
             std::string(kg::OriginName(st.provenance.origin)) +
@@ -229,6 +241,9 @@ class Ranker::Impl {
     if (full) {
       for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
     }
+    // Where the grasp sits, in the class-agnostic terms that carry to new object classes.
+    const std::string site = SitePhrase(g, o);
+    if (!site.empty()) add({"site", g.grasp, "cage:site", site, 0.0, site});
     size_t facts = 0;
     for (uint32_t fi : e.facts) {
       if (fi < s.set.context_facts) continue;
@@ -281,6 +296,7 @@ class Ranker::Impl {
     std::string line = part + material + " on a " + (e.state.empty() ? "" : e.state + " ") +
                        (o.object_class.empty() ? "object" : o.object_class) + " for " + e.task + ": p(suitable) " +
                        Fixed(b.probabilities(kColSuitable), 2);
+    if (!site.empty()) line += "; " + site;
     if (!b.wide_terms.empty()) line += "; " + Fixed(b.wide_terms.front().weight, 1, true) + " " + b.wide_terms.front().feature;
     if (!b.parts.empty()) line += "; top part " + b.parts.front().part + " " + Fixed(b.parts.front().delta, 2, true);
     if (!precedents.empty())

@@ -48,16 +48,9 @@ std::vector<std::string> SplitList(const std::string& text) {
 // the preset, and the preset reading the class-agnostic facts with three ways of doing without
 // the class. Fixed before any evaluation ran; docs/results.md says why these.
 std::vector<datasets::ModelCandidate> TransferCandidates(const embeddings::ModelOptions& preset) {
-  embeddings::ModelOptions transfer = preset;
-  transfer.grasp_semantics = true;
-  transfer.site_geometry = true;
-  for (auto c : embeddings::SemanticCrosses())
-    if (std::find(transfer.crosses.begin(), transfer.crosses.end(), c) == transfer.crosses.end())
-      transfer.crosses.push_back(c);
-  embeddings::ModelOptions no_class = transfer;
-  no_class.no_class = true;
-  embeddings::ModelOptions class_oov = transfer;
-  class_oov.class_oov_rate = 0.5;
+  embeddings::ModelOptions no_class = preset, class_oov = preset;
+  embeddings::ApplyTransfer(&no_class, /*without_class=*/true);
+  embeddings::ApplyTransfer(&class_oov, /*without_class=*/false);
   return {{"preset", preset}, {"transfer-no-class", no_class}, {"transfer-class-oov", class_oov}};
 }
 
@@ -125,26 +118,22 @@ int RunEval(const EvalArgs& args) {
   if (args.site_geometry == "on") options.model.site_geometry = true;
   else if (args.site_geometry == "off") options.model.site_geometry = false;
   if (args.class_oov_rate >= 0) options.model.class_oov_rate = args.class_oov_rate;
-  auto parse_crosses = [&](const std::string& text, std::vector<embeddings::Cross>* out) {
-    for (const auto& name : SplitList(text)) {
-      if (name == "semantic") {
-        for (auto c : embeddings::SemanticCrosses()) out->push_back(c);
-        continue;
-      }
-      auto c = embeddings::ParseCross(name);
-      if (!c.ok()) {
-        std::cerr << "cage eval: " << c.status().message() << "\n";
-        return false;
-      }
-      out->push_back(*c);
-    }
-    return true;
-  };
   if (!args.crosses.empty()) {
-    options.model.crosses.clear();
-    if (args.crosses != "none" && !parse_crosses(args.crosses, &options.model.crosses)) return kExitUsage;
+    auto crosses = embeddings::ParseCrosses(args.crosses);
+    if (!crosses.ok()) {
+      std::cerr << "cage eval: --crosses: " << crosses.status().message() << "\n";
+      return kExitUsage;
+    }
+    options.model.crosses = *crosses;
   }
-  if (!args.add_crosses.empty() && !parse_crosses(args.add_crosses, &options.model.crosses)) return kExitUsage;
+  if (!args.add_crosses.empty()) {
+    auto crosses = embeddings::ParseCrosses(args.add_crosses);
+    if (!crosses.ok()) {
+      std::cerr << "cage eval: --add-crosses: " << crosses.status().message() << "\n";
+      return kExitUsage;
+    }
+    options.model.crosses.insert(options.model.crosses.end(), crosses->begin(), crosses->end());
+  }
   auto part_rule = datasets::ParseGraspPartRule(args.part_rule);
   if (!part_rule.ok()) {
     std::cerr << "cage eval: --part-rule: " << part_rule.status().message() << "\n";

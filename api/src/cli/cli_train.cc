@@ -76,6 +76,8 @@ struct ModelArgs {
   bool no_grasp_descriptor = false;
   bool no_object_descriptor = false;
   int grasp_dims = embeddings::FeatureOptions{}.grasp_descriptor_dims;
+  std::string transfer = "off";  // off | no-class | class-oov (embeddings::ApplyTransfer)
+  std::string add_crosses;
 };
 
 void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
@@ -96,6 +98,13 @@ void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
   cmd->add_option("--grasp-dims", a->grasp_dims,
                   "Leading grasp-descriptor entries to use (5 = the grasp's geometry in the SG14000 layout; 0 = all)")
       ->capture_default_str()->check(CLI::Range(0, 100000));
+  cmd->add_option("--transfer", a->transfer,
+                  "Model that transfers to new object classes: off, no-class (class-agnostic grasp-site and shape "
+                  "facts, site geometry, semantic crosses, no class) or class-oov (the same, class dropped in half "
+                  "the training rows); see docs/results.md")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"off", "no-class", "class-oov"}));
+  cmd->add_option("--add-crosses", a->add_crosses, "Wide crosses to add: names such as task_x_region, or 'semantic'");
 }
 
 StatusOr<ModelOptions> ToOptions(const ModelArgs& a) {
@@ -113,6 +122,11 @@ StatusOr<ModelOptions> ToOptions(const ModelArgs& a) {
   o.features.grasp_descriptor = !a.no_grasp_descriptor;
   o.features.object_descriptor = !a.no_object_descriptor;
   o.features.grasp_descriptor_dims = a.grasp_dims;
+  if (a.transfer != "off") embeddings::ApplyTransfer(&o, a.transfer == "no-class");
+  if (!a.add_crosses.empty()) {
+    CAGE_ASSIGN_OR_RETURN(auto crosses, embeddings::ParseCrosses(a.add_crosses));
+    o.crosses.insert(o.crosses.end(), crosses.begin(), crosses.end());
+  }
   for (const std::string& ab : a.ablations) CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(ab, &o));
   CAGE_RETURN_IF_ERROR(o.Validate());
   return o;

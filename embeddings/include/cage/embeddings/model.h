@@ -73,8 +73,11 @@ enum class Cross {
 const char* CrossName(Cross cross);  // "task_x_grasp_affordance", ...
 // The cross named `name` (CrossName's spelling); kInvalidArgument listing the names otherwise.
 StatusOr<Cross> ParseCross(std::string_view name);
-// The crosses over the class-agnostic facts that ModelOptions::TransferPreset adds.
+// The crosses over the class-agnostic facts that ApplyTransfer adds.
 std::vector<Cross> SemanticCrosses();
+// A comma list of cross names; "semantic" stands for SemanticCrosses(), "none" for no cross.
+// kInvalidArgument naming an unknown name.
+StatusOr<std::vector<Cross>> ParseCrosses(std::string_view list);
 
 struct ModelOptions {
   // Features the walk collects (recorded in the model so ranking walks the same way).
@@ -132,6 +135,12 @@ struct ModelOptions {
 // "no_part_pooling", "no_dense", "no_class", "no_semantics" (also with dashes). kInvalidArgument
 // for other names.
 Status ApplyAblation(std::string_view ablation, ModelOptions* options);
+
+// The model that transfers to object classes it never saw (issue 11, docs/results.md): reads the
+// class-agnostic grasp-site and shape facts (grasp_semantics), the grasp's site in the object's
+// own frame (site_geometry) and the semantic crosses; with `without_class` the object class is
+// left out (no_class), otherwise it is replaced by out-of-vocabulary in half the training rows.
+void ApplyTransfer(ModelOptions* options, bool without_class = true);
 
 struct TrainSummary {
   size_t examples = 0;            // training rows

@@ -79,7 +79,8 @@ struct RankRequest {
 struct TraceStep {
   // "fact" (a graph triple used), "wide" (a wide term), "deep" (deep contribution), "part"
   // (leave-one-part-out effect), "precedent" (a labelled grasp), "oov" (unknown vocabulary),
-  // "reject" (threshold applied).
+  // "reject" (threshold applied), "site" (where the grasp sits in class-agnostic terms, from the
+  // grasp-site and shape facts: "side grasp below the rim of a tall container").
   std::string kind;
   std::string subject, predicate, object;
   double weight = 0.0;
