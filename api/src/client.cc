@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <mutex>
@@ -312,6 +313,9 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
   sample.request_id = ++impl_->next_request_;
   internal::CopyBounded(std::string(pattern), sample.pattern);
   sample.limit = static_cast<uint32_t>(limit);
+  // The server stops the query at 90% of this call's timeout, so that its error reply
+  // (deadline_exceeded, naming the bound) still arrives before the call gives up.
+  sample.timeout_ms = static_cast<uint32_t>(std::clamp<int64_t>(timeout.count() * 9 / 10, 1, UINT32_MAX));
   kg::QueryResult out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_GraphQueryReply>(impl_->query_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_GraphQueryReply>(&out)));

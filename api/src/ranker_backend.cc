@@ -17,8 +17,9 @@ class RankerBackend : public ServiceBackend {
                                             std::string_view grasp_id) const override {
     return ranker_.Explain(request, grasp_id);
   }
-  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit) const override {
-    return kg::RunQuery(store_, pattern, limit);
+  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                  const kg::QueryBudget& budget) const override {
+    return kg::RunQuery(store_, pattern, limit, budget);
   }
 
  private:

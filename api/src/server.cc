@@ -1,5 +1,8 @@
-// The CAGE server: one thread waits on the three request readers and a stop guard, takes
-// requests with loans, and writes exactly one reply per request (an error reply on failure).
+// The CAGE server: two threads, each waiting on its request readers and a stop guard — one for
+// rank and explain, one for graph queries, so that a query (bounded, but up to seconds) never
+// delays a rank request. Each takes requests with loans and writes exactly one reply per
+// request (an error reply on failure). Stop sets a flag every running query checks inside its
+// join loop, so both threads return within milliseconds.
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -48,9 +51,18 @@ class Server::Impl {
   struct Endpoint {
     dds_entity_t reader = 0, writer = 0;
   };
+  // A serving thread's waitset and its stop guard.
+  struct Loop {
+    dds_entity_t waitset = 0, guard = 0;
+    std::thread thread;
+  };
+  Status MakeLoop(Loop* loop);
   StatusOr<Endpoint> MakeEndpoint(const dds_topic_descriptor_t* rq_desc, const char* rq_name,
-                                  const dds_topic_descriptor_t* rr_desc, const char* rr_name);
-  void Run();
+                                  const dds_topic_descriptor_t* rr_desc, const char* rr_name, const Loop& loop);
+  void RunRank();
+  void RunQueries();
+  // Waits on `loop`; returns false when the server stops (or the wait fails).
+  bool Wait(const Loop& loop);
   // Takes everything available on `ep.reader` and handles it with `handle(sample)`.
   template <typename Request, typename Reply, typename Handler>
   void Drain(const Endpoint& ep, Handler handle);
@@ -65,9 +77,8 @@ class Server::Impl {
   ServerOptions options_;
   internal::Participant participant_;
   Endpoint rank_, explain_, query_;
-  dds_entity_t waitset_ = 0, guard_ = 0;
-  std::thread thread_;
-  std::atomic<bool> stop_{false};
+  Loop rank_loop_, query_loop_;  // rank + explain; graph queries
+  std::atomic<bool> stop_{false};  // also the cancel flag of every running query
   bool running_ = false;
 
   mutable std::mutex stats_mu_;
@@ -78,7 +89,7 @@ class Server::Impl {
 StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_descriptor_t* rq_desc,
                                                             const char* rq_name,
                                                             const dds_topic_descriptor_t* rr_desc,
-                                                            const char* rr_name) {
+                                                            const char* rr_name, const Loop& loop) {
   const dds_entity_t p = participant_.get();
   const dds_entity_t rq_topic = dds_create_topic(p, rq_desc, rq_name, nullptr, nullptr);
   if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
@@ -93,27 +104,34 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
   if (ep.writer < 0) return DdsError(std::string("dds_create_writer ") + rr_name, ep.writer);
   const dds_entity_t cond = dds_create_readcondition(ep.reader, DDS_ANY_STATE);
   if (cond < 0) return DdsError("dds_create_readcondition", cond);
-  const dds_return_t rc = dds_waitset_attach(waitset_, cond, static_cast<dds_attach_t>(ep.reader));
+  const dds_return_t rc = dds_waitset_attach(loop.waitset, cond, static_cast<dds_attach_t>(ep.reader));
   if (rc < 0) return DdsError("dds_waitset_attach", rc);
   return ep;
 }
 
+Status Server::Impl::MakeLoop(Loop* loop) {
+  loop->waitset = dds_create_waitset(participant_.get());
+  if (loop->waitset < 0) return DdsError("dds_create_waitset", loop->waitset);
+  loop->guard = dds_create_guardcondition(participant_.get());
+  if (loop->guard < 0) return DdsError("dds_create_guardcondition", loop->guard);
+  const dds_return_t rc = dds_waitset_attach(loop->waitset, loop->guard, 0);
+  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  return Status::Ok();
+}
+
 Status Server::Impl::Init() {
   CAGE_ASSIGN_OR_RETURN(participant_, internal::Participant::Create(options_.dds));
-  waitset_ = dds_create_waitset(participant_.get());
-  if (waitset_ < 0) return DdsError("dds_create_waitset", waitset_);
-  guard_ = dds_create_guardcondition(participant_.get());
-  if (guard_ < 0) return DdsError("dds_create_guardcondition", guard_);
-  dds_return_t rc = dds_waitset_attach(waitset_, guard_, 0);
-  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  CAGE_RETURN_IF_ERROR(MakeLoop(&rank_loop_));
+  CAGE_RETURN_IF_ERROR(MakeLoop(&query_loop_));
   CAGE_ASSIGN_OR_RETURN(rank_, MakeEndpoint(&cage_idl_RankRequest_desc, internal::kRankRequestTopic,
-                                            &cage_idl_RankReply_desc, internal::kRankReplyTopic));
+                                            &cage_idl_RankReply_desc, internal::kRankReplyTopic, rank_loop_));
   CAGE_ASSIGN_OR_RETURN(explain_, MakeEndpoint(&cage_idl_ExplainRequest_desc, internal::kExplainRequestTopic,
-                                               &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic));
+                                               &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic, rank_loop_));
   CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
-                                             &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
+                                             &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic, query_loop_));
   running_ = true;
-  thread_ = std::thread([this] { Run(); });
+  rank_loop_.thread = std::thread([this] { RunRank(); });
+  query_loop_.thread = std::thread([this] { RunQueries(); });
   spdlog::info("{}: serving on DDS domain {} ({})", options_.name, options_.dds.domain,
                options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration");
   return Status::Ok();
@@ -121,27 +139,36 @@ Status Server::Impl::Init() {
 
 void Server::Impl::Stop() {
   if (running_) {
-    stop_ = true;
-    dds_set_guardcondition(guard_, true);
-    thread_.join();
+    stop_ = true;  // a running query sees it within kg::kQueryCheckInterval rows
+    for (Loop* loop : {&rank_loop_, &query_loop_}) dds_set_guardcondition(loop->guard, true);
+    for (Loop* loop : {&rank_loop_, &query_loop_}) loop->thread.join();
     running_ = false;
     spdlog::info("{}: stopped; {}", options_.name, stats().ToString());
   }
   participant_ = internal::Participant();  // deletes every reader, writer and condition
 }
 
-void Server::Impl::Run() {
+bool Server::Impl::Wait(const Loop& loop) {
+  if (stop_) return false;
   dds_attach_t triggered[8];
-  while (!stop_) {
-    const dds_return_t n = dds_waitset_wait(waitset_, triggered, 8, DDS_INFINITY);
-    if (n < 0) {
-      spdlog::error("{}: dds_waitset_wait: {}", options_.name, dds_strretcode(n));
-      break;
-    }
-    if (stop_) break;
-    // Every request is handled inside a try block: nothing a request does escapes the loop.
+  const dds_return_t n = dds_waitset_wait(loop.waitset, triggered, 8, DDS_INFINITY);
+  if (n < 0) {
+    spdlog::error("{}: dds_waitset_wait: {}", options_.name, dds_strretcode(n));
+    return false;
+  }
+  return !stop_;
+}
+
+// Every request is handled inside a try block: nothing a request does escapes the loops.
+void Server::Impl::RunRank() {
+  while (Wait(rank_loop_)) {
     Drain<cage_idl_RankRequest, cage_idl_RankReply>(rank_, [this](const cage_idl_RankRequest& rq) { HandleRank(rq); });
     Drain<cage_idl_ExplainRequest, cage_idl_ExplainReply>(explain_, [this](const cage_idl_ExplainRequest& rq) { HandleExplain(rq); });
+  }
+}
+
+void Server::Impl::RunQueries() {
+  while (Wait(query_loop_)) {
     Drain<cage_idl_GraphQueryRequest, cage_idl_GraphQueryReply>(query_, [this](const cage_idl_GraphQueryRequest& rq) { HandleQuery(rq); });
   }
 }
@@ -158,6 +185,7 @@ void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
       return;
     }
     for (int i = 0; i < n; ++i) {
+      if (stop_) break;  // stopping: the remaining requests get no reply (clients see the server leave)
       const auto& rq = *static_cast<const Request*>(samples[i]);
       if (!infos[i].valid_data) {
         // The client left (its writer is gone): forget its reply instance so the writer's
@@ -184,7 +212,7 @@ void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
       }
     }
     dds_return_loan(ep.reader, samples, n);
-    if (n < kBatch) return;
+    if (n < kBatch || stop_) return;
   }
 }
 
@@ -260,9 +288,20 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   const std::string pattern = rq.pattern;
   size_t limit = rq.limit == 0 ? embeddings::RequestLimits::kMaxQueryRows : rq.limit;
   if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
+  // The budget: the server's bound on rows scanned; the client's deadline (its timeout, sent
+  // with the request) or the server's longest query time, whichever is shorter; the stop flag.
+  const auto max_time = std::chrono::duration_cast<std::chrono::milliseconds>(options_.query_max_time);
+  const bool client_sooner = rq.timeout_ms > 0 && std::chrono::milliseconds(rq.timeout_ms) < max_time;
+  const std::chrono::milliseconds budget_time = client_sooner ? std::chrono::milliseconds(rq.timeout_ms) : max_time;
+  kg::QueryBudget budget{
+      .max_rows_scanned = options_.query_max_rows_scanned,
+      .deadline = start + budget_time,
+      .deadline_source = (client_sooner ? "the request's deadline (" : "the server's query time bound (") +
+                         std::to_string(budget_time.count()) + " ms)",
+      .cancel = &stop_};
   StatusOr<kg::QueryResult> result = InvalidArgumentError("pattern: empty");
   if (!pattern.empty()) {
-    result = Guarded<kg::QueryResult>([&] { return backend_.Query(pattern, limit); });
+    result = Guarded<kg::QueryResult>([&] { return backend_.Query(pattern, limit, budget); });
   }
   const Status status = result.ok() ? Status::Ok() : result.status();
   internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);

@@ -230,12 +230,14 @@ std::string JsonEscape(const std::string& s) {
 
 StatusOr<ParsedQuery> ParseQuery(std::string_view text) { return Parser(text).Parse(); }
 
-StatusOr<QueryResult> RunQuery(const TripleStore& store, std::string_view text, size_t limit) {
+StatusOr<QueryResult> RunQuery(const TripleStore& store, std::string_view text, size_t limit,
+                               const QueryBudget& budget, QueryCost* cost) {
   CAGE_ASSIGN_OR_RETURN(ParsedQuery q, ParseQuery(text));
-  return RunQuery(store, q, limit);
+  return RunQuery(store, q, limit, budget, cost);
 }
 
-StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& query, size_t limit) {
+StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& query, size_t limit,
+                               const QueryBudget& budget, QueryCost* cost) {
   QueryResult result;
   result.variables = query.variables;
   if (query.patterns.empty()) return InvalidArgumentError("a query needs at least one triple pattern");
@@ -286,9 +288,32 @@ StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& quer
     todo.erase(todo.begin() + static_cast<long>(best));
   }
 
-  // Depth-first nested-loop join over the indexes.
+  // Depth-first nested-loop join over the indexes. The budget is checked per row visited, the
+  // clock and the cancel flag every kQueryCheckInterval rows.
   std::vector<std::optional<TermId>> binding(query.variables.size());
   bool stop = false;
+  size_t scanned = 0;
+  Status over;  // the bound that stopped the join
+  auto over_budget = [&]() -> bool {
+    ++scanned;
+    if (budget.max_rows_scanned && scanned > budget.max_rows_scanned) {
+      over = OutOfRangeError("the query was stopped after scanning " + std::to_string(budget.max_rows_scanned) +
+                             " index rows, its bound (max_rows_scanned); make the pattern more selective "
+                             "(constants, fewer unconnected variables) or add LIMIT");
+      return true;
+    }
+    if (scanned % kQueryCheckInterval != 0) return false;
+    if (budget.cancel && budget.cancel->load(std::memory_order_relaxed)) {
+      over = UnavailableError("the query was cancelled after scanning " + std::to_string(scanned) + " index rows");
+      return true;
+    }
+    if (std::chrono::steady_clock::now() >= budget.deadline) {
+      over = DeadlineExceededError("the query was stopped at " + budget.deadline_source + " after scanning " +
+                                   std::to_string(scanned) + " index rows; make the pattern more selective or add LIMIT");
+      return true;
+    }
+    return false;
+  };
   std::function<void(size_t)> step = [&](size_t depth) {
     if (stop) return;
     if (depth == plan.patterns.size()) {
@@ -307,6 +332,10 @@ StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& quer
     std::optional<TermId> ids[3];
     for (int k = 0; k < 3; ++k) ids[k] = pat[k].var >= 0 ? binding[static_cast<size_t>(pat[k].var)] : pat[k].id;
     store.Match(ids[0], ids[1], ids[2], [&](const EncodedTriple& t) {
+      if (over_budget()) {
+        stop = true;
+        return false;
+      }
       const TermId got[3] = {t.s, t.p, t.o};
       std::vector<int> newly;
       bool ok = true;
@@ -323,6 +352,8 @@ StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& quer
     });
   };
   step(0);
+  if (cost) cost->rows_scanned = scanned;
+  if (!over.ok()) return over;
   return result;
 }
 

@@ -25,9 +25,9 @@ struct ShellRun {
   std::string out;
 };
 
-ShellRun Sh(const std::string& cmd) {
+ShellRun Sh(const std::string& cmd, bool with_stderr = false) {
   ShellRun r;
-  FILE* p = popen((cmd + " 2>/dev/null").c_str(), "r");
+  FILE* p = popen((cmd + (with_stderr ? " 2>&1" : " 2>/dev/null")).c_str(), "r");
   if (!p) return r;
   char buf[4096];
   size_t n;
@@ -94,6 +94,81 @@ TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
   int status = 0;
   waitpid(server, &status, 0);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "clean shutdown on SIGTERM";
+  std::filesystem::remove_all(dir);
+}
+
+// Runs `cmd` with stderr folded into the output.
+ShellRun ShAll(const std::string& cmd) { return Sh(cmd, /*with_stderr=*/true); }
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Issue 17, rows 1 and 2: the probe's query against a served store is answered with the
+// bound's error (exit 4) and rank requests keep working; SIGINT stops `cage serve` within
+// 1 s even while a query with no row bound runs. Domain 143.
+TEST(Cli, ServedQueriesAreBoundedAndSigintStopsTheServerWithinASecond) {
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_cli_bounds_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/crowd.db", model = dir + "/crowd.cage", crowd = dir + "/crowd.ttl";
+  {
+    std::ofstream out(crowd);
+    out << "@prefix cage: <https://w3id.org/cage/ns#> .\n";
+    for (int i = 0; i < 2000; ++i) out << "cage:crowd_mug_" << i << " cage:instanceOf cage:mug .\n";
+  }
+  ASSERT_EQ(Sh(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl --rdf " + crowd).code, 0);
+  ASSERT_EQ(Sh(kCage + " train --store " + db + " --out " + model + " --no-grasp-descriptor --no-object-descriptor").code, 0);
+  // Locally the same bound applies (exit 1), and --unbounded lifts it (a selective query).
+  ShellRun local = ShAll(kCage + " graph query --store " + db + " '?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+  EXPECT_EQ(local.code, 1);
+  EXPECT_NE(local.out.find("out_of_range"), std::string::npos) << local.out;
+  EXPECT_NE(local.out.find("max_rows_scanned"), std::string::npos) << local.out;
+  EXPECT_EQ(Sh(kCage + " graph query --unbounded --store " + db + " '?p cage:affordance cage:handle'").code, 0);
+
+  auto serve = [&](const char* rows_bound) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      execl(kCage.c_str(), kCage.c_str(), "serve", "--store", db.c_str(), "--model", model.c_str(), "--domain", "143",
+            "--query-max-rows-scanned", rows_bound, "--log-level", "warn", static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    bool up = false;
+    for (int attempt = 0; attempt < 30 && !up; ++attempt) {
+      up = Sh(kCage + " graph query --remote --domain 143 --timeout-ms 2000 '?p cage:affordance cage:handle' --limit 1").code == 0;
+      if (!up) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    EXPECT_TRUE(up) << "cage serve on domain 143 did not answer";
+    return pid;
+  };
+  const std::string rank = kCage + " rank --request " + kStarter + "/requests/hot_mug_handover.json --domain 143";
+  {
+    const pid_t server = serve("10000000");
+    ShellRun q = ShAll(kCage + " graph query --remote --domain 143 --timeout-ms 20000 "
+                              "'?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+    EXPECT_EQ(q.code, 4) << q.out;
+    EXPECT_NE(q.out.find("max_rows_scanned"), std::string::npos) << q.out;
+    EXPECT_EQ(Sh(rank + " --timeout-ms 2000").code, 0) << "the server still ranks";
+    kill(server, SIGTERM);
+    int status = 0;
+    waitpid(server, &status, 0);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  }
+  {
+    const pid_t server = serve("0");  // no row bound: the query runs until its deadline
+    std::thread query([&] {
+      Sh(kCage + " graph query --remote --domain 143 --timeout-ms 30000 '?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(700));
+    EXPECT_EQ(Sh(rank + " --timeout-ms 1000").code, 0) << "a rank request is answered while the query runs";
+    const auto t0 = std::chrono::steady_clock::now();
+    kill(server, SIGINT);
+    int status = 0;
+    waitpid(server, &status, 0);
+    const double seconds = SecondsSince(t0);
+    query.join();
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    EXPECT_LT(seconds, 1.0) << "cage serve stops within 1 s of SIGINT while a query runs";
+  }
   std::filesystem::remove_all(dir);
 }
 

@@ -83,15 +83,30 @@ class FakeBackend : public ServiceBackend {
     return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "'");
   }
 
-  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit) const override {
+  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                  const kg::QueryBudget& budget) const override {
     if (store_ == nullptr) return FailedPreconditionError("no store");
-    return kg::RunQuery(*store_, pattern, limit);
+    return kg::RunQuery(*store_, pattern, limit, budget);
   }
 
  private:
   static std::string Local(const std::string& s) { return s.rfind("cage:", 0) == 0 ? s.substr(5) : s; }
   const kg::TripleStore* store_;
 };
+
+// `n` objects of one class. The probe's pattern below has n^3 solutions on it: unbounded,
+// a query for it would run for hours.
+inline std::unique_ptr<kg::TripleStore> CrowdedStore(int n) {
+  auto store = kg::TripleStore::InMemory();
+  kg::Batch b;
+  for (int i = 0; i < n; ++i) {
+    b.Add(kg::Term::Iri("https://w3id.org/cage/ns#mug_" + std::to_string(i)),
+          kg::Term::Iri("https://w3id.org/cage/ns#instanceOf"), kg::Term::Iri("https://w3id.org/cage/ns#mug"));
+  }
+  if (!store->Apply(b).ok()) return nullptr;
+  return store;
+}
+inline constexpr const char* kExplosiveQuery = "?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c";
 
 // An inline mug with a handle and a body and `n` grasp candidates g0..g{n-1} (prefix `prefix`).
 inline embeddings::RankRequest MugRequest(size_t n, bool explain = false, const std::string& prefix = "g") {

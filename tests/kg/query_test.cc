@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
+
 #include "cage/kg/vocabulary.h"
 
 namespace cage::kg {
@@ -129,6 +132,76 @@ TEST(Query, TableAndJsonOutput) {
   EXPECT_NE(table.find("cage:mug_2"), std::string::npos);
   EXPECT_NE(table.find("1 row"), std::string::npos);
   EXPECT_EQ(r->ToJson(), "{\"variables\": [\"o\", \"n\"], \"rows\": [{\"o\": \"cage:mug_2\", \"n\": \"mug number 2\"}], \"truncated\": false}");
+}
+
+// `n` objects of one class: the probe's pattern has n^3 solutions on it, far too many to list.
+std::unique_ptr<TripleStore> Crowd(int n) {
+  auto store = TripleStore::InMemory();
+  Batch b;
+  for (int i = 0; i < n; ++i) b.Add(Node("mug_" + std::to_string(i)), Node("instanceOf"), Node("mug"));
+  EXPECT_TRUE(store->Apply(b).ok());
+  return store;
+}
+constexpr const char* kExplosive = "?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c";
+
+TEST(QueryBudget, RowsScannedBoundStopsAnExplodingJoinNamingTheBound) {
+  auto store = Crowd(2000);  // 8e9 solutions: unbounded, this would run for hours
+  QueryCost cost;
+  auto r = RunQuery(*store, kExplosive, 0, {}, &cost);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kOutOfRange);
+  EXPECT_NE(r.status().message().find("10000000 index rows"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("max_rows_scanned"), std::string::npos);
+  EXPECT_EQ(cost.rows_scanned, QueryBudget::kDefaultMaxRowsScanned + 1);
+  // A small bound stops it at once, whatever the pattern.
+  auto small = RunQuery(*store, "?a ?p ?o . ?b ?p ?o", 0, {.max_rows_scanned = 1000}, &cost);
+  ASSERT_FALSE(small.ok());
+  EXPECT_EQ(small.status().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(cost.rows_scanned, 1001u);
+}
+
+TEST(QueryBudget, DeadlineAndCancelStopTheJoinInsideItsLoop) {
+  auto store = Crowd(2000);
+  const auto t0 = std::chrono::steady_clock::now();
+  QueryBudget late{.max_rows_scanned = 0,
+                   .deadline = t0 + std::chrono::milliseconds(200),
+                   .deadline_source = "the test's 200 ms deadline"};
+  auto timed = RunQuery(*store, kExplosive, 0, late);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_FALSE(timed.ok());
+  EXPECT_EQ(timed.status().code(), StatusCode::kDeadlineExceeded);
+  EXPECT_NE(timed.status().message().find("the test's 200 ms deadline"), std::string::npos) << timed.status().message();
+  EXPECT_LT(seconds, 5.0) << "the deadline is checked inside the join loop";
+
+  std::atomic<bool> cancel{true};
+  QueryCost cost;
+  auto cancelled = RunQuery(*store, kExplosive, 0, {.max_rows_scanned = 0, .cancel = &cancel}, &cost);
+  ASSERT_FALSE(cancelled.ok());
+  EXPECT_EQ(cancelled.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(cancelled.status().message().find("cancelled"), std::string::npos);
+  EXPECT_EQ(cost.rows_scanned, kQueryCheckInterval);
+}
+
+TEST(QueryBudget, SelectiveQueriesAreUnaffectedAndUnboundedLiftsTheBounds) {
+  auto store = Kitchen();
+  const char* pattern = "?o cage:hasPart ?p . ?p cage:affordance cage:handle";
+  QueryCost cost;
+  auto bounded = RunQuery(*store, pattern, 0, {}, &cost);
+  auto unbounded = RunQuery(*store, pattern, 0, QueryBudget::Unbounded());
+  ASSERT_TRUE(bounded.ok());
+  ASSERT_TRUE(unbounded.ok());
+  EXPECT_EQ(bounded->ToJson(), unbounded->ToJson());
+  EXPECT_EQ(bounded->rows.size(), 5u);
+  EXPECT_GT(cost.rows_scanned, 0u);
+  EXPECT_LT(cost.rows_scanned, 50u);
+  // Unbounded really is: on 250 objects the probe's pattern visits 250^3 = 1.6e7 rows (past
+  // the default bound) to find that no ?a links to a ?c.
+  auto crowd = Crowd(250);
+  EXPECT_EQ(RunQuery(*crowd, kExplosive).status().code(), StatusCode::kOutOfRange);
+  auto all = RunQuery(*crowd, kExplosive, 0, QueryBudget::Unbounded(), &cost);
+  ASSERT_TRUE(all.ok()) << all.status().ToString();
+  EXPECT_TRUE(all->rows.empty());
+  EXPECT_GT(cost.rows_scanned, QueryBudget::kDefaultMaxRowsScanned);
 }
 
 }  // namespace

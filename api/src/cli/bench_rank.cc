@@ -67,7 +67,9 @@ class EchoBackend : public api::ServiceBackend {
   StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
     return NotFoundError("echo backend");
   }
-  StatusOr<kg::QueryResult> Query(std::string_view, size_t) const override { return kg::QueryResult{}; }
+  StatusOr<kg::QueryResult> Query(std::string_view, size_t, const kg::QueryBudget&) const override {
+    return kg::QueryResult{};
+  }
 };
 
 // Transport and conversion only, with the real replies: each distinct request (grasp count,
@@ -89,7 +91,9 @@ class ReplayBackend : public api::ServiceBackend {
   StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
     return inner_->Explain(r, id);
   }
-  StatusOr<kg::QueryResult> Query(std::string_view q, size_t limit) const override { return inner_->Query(q, limit); }
+  StatusOr<kg::QueryResult> Query(std::string_view q, size_t limit, const kg::QueryBudget& budget) const override {
+    return inner_->Query(q, limit, budget);
+  }
 
  private:
   std::unique_ptr<api::ServiceBackend> inner_;

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <deque>
 #include <filesystem>
@@ -196,7 +197,8 @@ int RunStats(const std::string& path, bool json) {
 struct QueryArgs {
   std::string store, text, config;
   size_t limit = 0;
-  bool json = false, remote = false;
+  size_t max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
+  bool json = false, remote = false, unbounded = false;
   int domain = 0, timeout_ms = 5000;
 };
 
@@ -214,7 +216,14 @@ int RunQueryCommand(const QueryArgs& args) {
   }
   auto store = OpenForReading(args.store);
   if (!store.ok()) return Fail("query", store.status().ToString());
-  auto result = kg::RunQuery(**store, *parsed, args.limit);
+  // The same bounds as a served query (docs/knowledge-graph.md), unless lifted.
+  kg::QueryBudget budget = kg::QueryBudget::Unbounded();
+  if (!args.unbounded) {
+    budget.max_rows_scanned = args.max_rows_scanned;
+    budget.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(args.timeout_ms);
+    budget.deadline_source = "its time budget (--timeout-ms " + std::to_string(args.timeout_ms) + ", or --unbounded)";
+  }
+  auto result = kg::RunQuery(**store, *parsed, args.limit, budget);
   if (!result.ok()) return Fail("query", result.status().ToString());
   std::cout << (args.json ? result->ToJson() + "\n" : result->ToTable());
   return kExitOk;
@@ -626,7 +635,13 @@ void RegisterGraphCommands(CommandGroups& groups) {
   query->add_flag("--json", q->json, "Print JSON rows instead of a table");
   query->add_flag("--remote", q->remote, "Ask a running `cage serve` over DDS instead of a local store");
   query->add_option("--domain", q->domain, "DDS domain id for --remote")->capture_default_str();
-  query->add_option("--timeout-ms", q->timeout_ms, "Reply timeout for --remote")->capture_default_str();
+  query->add_option("--timeout-ms", q->timeout_ms, "Time budget: the reply timeout with --remote, the longest a local query runs")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600 * 1000));
+  query->add_option("--max-rows-scanned", q->max_rows_scanned,
+                    "Local query: stop after the join has visited this many index rows (out_of_range)")
+      ->capture_default_str();
+  query->add_flag("--unbounded", q->unbounded, "Local query: no bound on rows scanned or time (may run for hours)");
   query->add_option("--config", q->config, "Cyclone DDS XML configuration for --remote");
   query->callback([q] { ExitWith(RunQueryCommand(*q)); });
 

@@ -5,12 +5,15 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 #include "cage/api/client.h"
 #include "cage/api/config.h"
@@ -248,6 +251,67 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
 struct ServeArgs {
   std::string store, model, log_level = "info";
   DdsArgs dds;
+  size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
+  int query_max_time_ms = 10000;
+};
+
+// Takes SIGINT / SIGTERM (blocked in every thread) with sigwait on a thread of its own, and
+// guarantees the process is gone within 1 s of the signal: the main thread stops the server
+// (which cancels a running query and joins the serving threads, normally in milliseconds);
+// should anything not return in time — a backend call, or loading a large store — the
+// watchdog prints the summary it has and exits.
+class StopSignal {
+ public:
+  static constexpr auto kGrace = std::chrono::milliseconds(900);
+
+  // Call before any other thread exists (DDS threads inherit the blocked mask).
+  StopSignal() : state_(std::make_shared<State>()) {
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    std::thread([state = state_, signals] {
+      int sig = 0;
+      sigwait(&signals, &sig);
+      std::unique_lock<std::mutex> lock(state->mu);
+      state->signal = sig;
+      state->cv.notify_all();
+      if (!state->cv.wait_for(lock, kGrace, [&] { return state->stopped; })) {
+        std::fprintf(stderr, "cage serve: still busy %lld ms after %s; exiting without waiting\n",
+                     static_cast<long long>(kGrace.count()), sig == SIGINT ? "SIGINT" : "SIGTERM");
+        if (!state->summary.empty()) std::printf("cage serve: %s\n", state->summary.c_str());
+        std::fflush(stdout);
+        std::_Exit(kExitOk);
+      }
+    }).detach();  // ends with the process
+  }
+  // Blocks until a stop signal arrives; returns it.
+  int Wait() {
+    std::unique_lock<std::mutex> lock(state_->mu);
+    state_->cv.wait(lock, [&] { return state_->signal != 0; });
+    return state_->signal;
+  }
+  // What the watchdog prints if it has to exit.
+  void SetSummary(std::string summary) {
+    std::lock_guard<std::mutex> lock(state_->mu);
+    state_->summary = std::move(summary);
+  }
+  void Stopped() {
+    std::lock_guard<std::mutex> lock(state_->mu);
+    state_->stopped = true;
+    state_->cv.notify_all();
+  }
+
+ private:
+  struct State {
+    std::mutex mu;
+    std::condition_variable cv;
+    int signal = 0;
+    bool stopped = false;
+    std::string summary;
+  };
+  std::shared_ptr<State> state_;
 };
 
 int RunServe(const ServeArgs& args) {
@@ -255,13 +319,7 @@ int RunServe(const ServeArgs& args) {
   spdlog::set_level(level);
   auto dds = ToDds(args.dds);
   if (!dds.ok()) return Fail(dds.status(), kExitUsage);
-  // Block the stop signals before any thread exists (DDS threads inherit the mask); the main
-  // thread then waits for them with sigwait.
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGINT);
-  sigaddset(&stop_signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  StopSignal stop;
 
   const auto t0 = std::chrono::steady_clock::now();
   auto engine = LoadEngine(args.store, args.model);
@@ -269,14 +327,18 @@ int RunServe(const ServeArgs& args) {
   spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", engine->store->size(), args.store,
                args.model, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   auto backend = api::MakeRankerBackend(*engine->store, *engine->ranker);
-  auto server = api::Server::Start(*backend, {.dds = *dds, .name = "cage serve"});
+  auto server = api::Server::Start(*backend, {.dds = *dds,
+                                              .query_max_rows_scanned = args.query_max_rows_scanned,
+                                              .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
+                                              .name = "cage serve"});
   if (!server.ok()) return Fail(server.status(), kExitError);
   spdlog::info("ready; stop with Ctrl-C (SIGINT) or SIGTERM");
-  int sig = 0;
-  sigwait(&stop_signals, &sig);
+  const int sig = stop.Wait();
   spdlog::info("received {}, shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
   const api::ServerStats stats = (*server)->stats();
+  stop.SetSummary(stats.ToString());
   (*server)->Stop();
+  stop.Stopped();
   std::printf("cage serve: %s\n", stats.ToString().c_str());
   return kExitOk;
 }
@@ -384,6 +446,13 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->add_option("--model", args->model, "Trained model file (cage train)")->required();
     cmd->add_option("--log-level", args->log_level, "trace, debug (one line per request), info, warn, error")
         ->capture_default_str();
+    cmd->add_option("--query-max-rows-scanned", args->query_max_rows_scanned,
+                    "Graph queries: index rows a query's join may visit (0 = no bound; out_of_range beyond)")
+        ->capture_default_str();
+    cmd->add_option("--query-max-time-ms", args->query_max_time_ms,
+                    "Graph queries: the longest one may run, whatever its client's deadline (deadline_exceeded beyond)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 3600 * 1000));
     AddDdsOptions(cmd, &args->dds, false);
     cmd->callback([args] { ExitWith(RunServe(*args)); });
   }

@@ -1,8 +1,11 @@
 // cage::api::Server — the CAGE service on Cyclone DDS: rank, explain and graph query over
 // request/reply topics (wire contract: api/idl/cage.idl, design: docs/service.md).
 //
-// The server owns a DDS participant and one thread that takes requests, validates them
-// (ValidateRankRequest, query size), calls the ServiceBackend and writes one reply per request.
+// The server owns a DDS participant and two threads that take requests, validate them
+// (ValidateRankRequest, query size), call the ServiceBackend and write one reply per request:
+// one for rank and explain, one for graph queries, so that a costly query never delays a rank
+// request. Every query runs under a budget (ServerOptions: rows scanned, time) and is
+// cancelled when the server stops.
 // Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
 // backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
 // stop the server.
@@ -13,10 +16,13 @@
 //   ...                     // serve until told to stop
 //   (*server)->Stop();      // or destroy it; prints nothing, see stats()
 //
-// Thread safety: the backend is called from the server thread only, one request at a time.
-// The backend must outlive the server.
+// Thread safety: Rank and Explain are called from the rank thread, one at a time; Query from
+// the query thread, one at a time, possibly while a Rank runs (the backend's const methods
+// must allow that; the Ranker and TripleStore's const methods do). The backend must outlive
+// the server.
 #pragma once
 
+#include <chrono>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -43,8 +49,11 @@ class ServiceBackend {
   virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
   virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
                                                     std::string_view grasp_id) const = 0;
-  // `limit` is already capped at RequestLimits::kMaxQueryRows.
-  virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit) const = 0;
+  // `limit` is already capped at RequestLimits::kMaxQueryRows; `budget` carries the server's
+  // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
+  // kg::RunQuery: it is what keeps a query from running on).
+  virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                          const kg::QueryBudget& budget) const = 0;
 };
 
 // The production backend: embeddings::Ranker for rank/explain, kg::RunQuery for queries.
@@ -54,6 +63,11 @@ std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store,
 
 struct ServerOptions {
   DdsOptions dds;
+  // Bounds on every graph query (docs/service.md): index rows its join may scan, and the
+  // longest it may run whatever the client's deadline (the request's timeout_ms, when
+  // shorter, is the budget). Over a bound the reply is out_of_range / deadline_exceeded.
+  size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
+  std::chrono::milliseconds query_max_time{10000};
   // Name logged with every request line and the summary.
   std::string name = "cage";
 };
