@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs (apt) every Debian package CAGE needs to build, test and run, skipping what is there.
 # Safe to run repeatedly; needs root (or sudo) only when something is missing.
+# Usage: bash scripts/deps.sh [fuzz]
 set -euo pipefail
 PACKAGES=(
   build-essential cmake pkg-config git
@@ -12,6 +13,11 @@ PACKAGES=(
   graphviz python3 python3-rdflib
   librsvg2-bin
 )
+# `deps.sh fuzz`: also the libFuzzer toolchain for scripts/fuzz.sh (clang and its runtime,
+# which holds libFuzzer).
+if [ "${1:-}" = fuzz ]; then
+  PACKAGES+=(clang-14 libclang-rt-14-dev)
+fi
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

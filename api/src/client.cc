@@ -11,6 +11,7 @@
 #include <random>
 
 #include "cage/api/client.h"
+#include "cage/kg/input.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -288,6 +289,7 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
   if (grasp_id.size() > embeddings::RequestLimits::kMaxString) return OutOfRangeError("grasp id: too long");
+  CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_ExplainRequest sample{};
   sample.client = impl_->id_;
@@ -306,6 +308,8 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
     return OutOfRangeError("pattern: " + std::to_string(pattern.size()) + " bytes, at most " +
                            std::to_string(embeddings::RequestLimits::kMaxQueryText) + " allowed");
   }
+  // What the wire cannot carry as written (a NUL ends a DDS string): the parser's own error.
+  if (kg::FindBadText(pattern)) return kg::ParseQuery(pattern).status();
   if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_GraphQueryRequest sample{};

@@ -1,7 +1,6 @@
 #include "cage/api/config.h"
 
-#include <fstream>
-#include <sstream>
+#include "cage/kg/input.h"
 
 namespace cage::api {
 
@@ -34,11 +33,7 @@ StatusOr<std::string> ResolveConfigXml(const std::string& arg) {
   if (arg.empty() || arg == "loopback") return LoopbackConfigXml();
   if (arg == "default") return std::string();
   if (arg.front() == '<') return arg;
-  std::ifstream in(arg);
-  if (!in) return NotFoundError("DDS config '" + arg + "': cannot read the file");
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
+  return kg::ReadInputFile(arg, kg::InputKind::kConfig);
 }
 
 Status CheckDomainId(int domain) {

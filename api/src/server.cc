@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "cage/api/service.h"
+#include "cage/kg/input.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -273,6 +274,7 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
   Status status = embeddings::ValidateRankRequest(request);
+  if (status.ok()) status = kg::CheckText(grasp_id, "grasp id");
   StatusOr<embeddings::RankedGrasp> grasp = status;
   if (status.ok()) {
     grasp = Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });

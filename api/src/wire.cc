@@ -47,6 +47,14 @@ void PointSeq(Seq* seq, std::vector<T>& v) {
 }  // namespace
 
 Status CheckWireBounds(const embeddings::RankRequest& r) {
+  // A NUL would end its string on the wire: the request would mean something else there than
+  // offline. ValidateRankRequest names the field and the byte.
+  auto has_nul = [](const std::string& s) { return s.find('\0') != std::string::npos; };
+  bool nul = has_nul(r.task) || has_nul(r.state) || has_nul(r.object.id) || has_nul(r.object.object_class) ||
+             has_nul(r.object.material);
+  for (const auto& p : r.object.parts) nul = nul || has_nul(p.id) || has_nul(p.affordance) || has_nul(p.material);
+  for (const auto& g : r.grasps) nul = nul || has_nul(g.id) || has_nul(g.part_id);
+  if (nul) return embeddings::ValidateRankRequest(r);
   // The same wording as ValidateRankRequest's, with the bound the wire cannot pass.
   auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
   auto error = [](const std::string& field, size_t n, size_t max) {

@@ -1,5 +1,7 @@
 #include "cage/datasets/csv.h"
 
+#include "cage/kg/input.h"
+
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -110,12 +112,8 @@ StatusOr<CsvTable> ParseCsv(std::string_view text, std::string file) {
 }
 
 StatusOr<CsvTable> ReadCsvFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFoundError("cannot open " + path);
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) return IoError("cannot read " + path);
-  return ParseCsv(text.str(), BaseName(path));
+  CAGE_ASSIGN_OR_RETURN(const std::string text, kg::ReadInputFile(path, kg::InputKind::kDataset));
+  return ParseCsv(text, BaseName(path));
 }
 
 std::optional<long long> ParseCsvInteger(std::string_view cell) {

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "cage/kg/input.h"
 #include "network_internal.h"
 
 namespace cage::embeddings {
@@ -953,11 +954,8 @@ Status WideDeepModel::Save(const std::string& path) const {
 }
 
 StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Load(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFoundError("cannot open model file " + path);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  auto model = Deserialize(ss.str());
+  CAGE_ASSIGN_OR_RETURN(const std::string bytes, kg::ReadInputFile(path, kg::InputKind::kModel));
+  auto model = Deserialize(bytes);
   if (!model.ok()) return model.status().WithContext(path);
   return model;
 }

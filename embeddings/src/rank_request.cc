@@ -11,6 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cage/kg/input.h"
+
 namespace cage::embeddings {
 namespace {
 
@@ -23,6 +25,8 @@ std::string Index(const std::string& base, size_t i) { return base + "[" + std::
 
 Status CheckString(const std::string& value, const std::string& path, bool required) {
   if (required && value.empty()) return InvalidArgumentError(path + ": must not be empty");
+  // One meaning on every path: a NUL would end the string on the wire (kg/input.h).
+  CAGE_RETURN_IF_ERROR(kg::CheckText(value, path));
   if (value.size() > RequestLimits::kMaxString) {
     return OutOfRangeError(path + ": " + std::to_string(value.size()) + " bytes, at most " +
                            std::to_string(RequestLimits::kMaxString) + " allowed");
@@ -108,8 +112,22 @@ Status RequireObject(const json& v, const std::string& path) {
   return Status::Ok();
 }
 
+// An object with only the `known` keys: a misspelt field ("reject_treshold") must not be
+// ignored silently, since the request would then mean something else than was written.
+Status RequireKnownKeys(const json& v, const std::string& path, std::initializer_list<std::string_view> known) {
+  for (auto it = v.begin(); it != v.end(); ++it) {
+    if (std::find(known.begin(), known.end(), it.key()) != known.end()) continue;
+    std::string list;
+    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+    return InvalidArgumentError(Path(path, it.key()) + ": unknown field (" + (path.empty() ? "a request" : path) +
+                                " has: " + list + ")");
+  }
+  return Status::Ok();
+}
+
 Status ParsePart(const json& v, const std::string& path, PartSpec* part) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "affordance", "material"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &part->id));
   CAGE_RETURN_IF_ERROR(ReadString(v, "affordance", path, true, &part->affordance));
   return ReadString(v, "material", path, false, &part->material);
@@ -117,6 +135,7 @@ Status ParsePart(const json& v, const std::string& path, PartSpec* part) {
 
 Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "class", "material", "parts", "descriptor"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, false, &object->id));
   CAGE_RETURN_IF_ERROR(ReadString(v, "class", path, false, &object->object_class));
   CAGE_RETURN_IF_ERROR(ReadString(v, "material", path, false, &object->material));
@@ -139,6 +158,7 @@ Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
 
 Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "position", "orientation", "part", "descriptor"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &grasp->id));
   CAGE_RETURN_IF_ERROR(ReadFixed<3>(v, "position", path, false, &grasp->position));
   CAGE_RETURN_IF_ERROR(ReadFixed<4>(v, "orientation", path, false, &grasp->orientation));
@@ -147,7 +167,35 @@ Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp)
 }
 
 StatusOr<json> ParseDocument(std::string_view text) {
-  json doc = json::parse(text.begin(), text.end(), nullptr, /*allow_exceptions=*/false);
+  // Duplicate keys: nlohmann keeps the last silently; a key written twice is an error naming
+  // it with its path ("grasps[].id"). The callback sees every key in document order.
+  struct Frame {
+    std::string path;
+    bool array = false;
+    std::set<std::string> keys;
+    std::string last_key;
+  };
+  std::vector<Frame> frames;
+  std::string duplicate;
+  auto track = [&](int /*depth*/, json::parse_event_t event, json& parsed) {
+    using E = json::parse_event_t;
+    if (event == E::object_start || event == E::array_start) {
+      std::string path;
+      if (!frames.empty()) path = frames.back().array ? frames.back().path + "[]" : Path(frames.back().path, frames.back().last_key);
+      frames.push_back({std::move(path), event == E::array_start, {}, {}});
+    } else if (event == E::object_end || event == E::array_end) {
+      if (!frames.empty()) frames.pop_back();
+    } else if (event == E::key && !frames.empty() && duplicate.empty()) {
+      Frame& f = frames.back();
+      f.last_key = parsed.get<std::string>();
+      if (!f.keys.insert(f.last_key).second) duplicate = Path(f.path, f.last_key);
+    }
+    return true;
+  };
+  json doc = json::parse(text.begin(), text.end(), track, /*allow_exceptions=*/false);
+  if (!duplicate.empty() && !doc.is_discarded()) {
+    return InvalidArgumentError(duplicate + ": duplicate key (each field may appear once)");
+  }
   if (doc.is_discarded()) {
     // Re-parse with exceptions only to learn where it failed (the message has the byte offset).
     try {
@@ -201,7 +249,9 @@ namespace {
 // is validated on every call, per grasp: the paths of valid requests are never needed).
 template <typename Path>
 Status CheckStringAt(const std::string& value, const Path& path, bool required) {
-  if ((required && value.empty()) || value.size() > RequestLimits::kMaxString) return CheckString(value, path(), required);
+  if ((required && value.empty()) || value.size() > RequestLimits::kMaxString || kg::FindBadText(value)) {
+    return CheckString(value, path(), required);
+  }
   return Status::Ok();
 }
 template <typename Path>
@@ -284,6 +334,8 @@ Status ValidateRankRequest(const RankRequest& r) {
 StatusOr<RankRequest> ParseRankRequestJson(std::string_view text) {
   CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
   CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));
+  CAGE_RETURN_IF_ERROR(
+      RequireKnownKeys(doc, "", {"task", "state", "object", "grasps", "top_k", "explain", "reject_threshold"}));
   RankRequest r;
   CAGE_RETURN_IF_ERROR(ReadString(doc, "task", "", true, &r.task));
   CAGE_RETURN_IF_ERROR(ReadString(doc, "state", "", false, &r.state));

@@ -1,6 +1,7 @@
 #include "cage/embeddings/ranker.h"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <map>
@@ -32,6 +33,12 @@ std::string Fixed(double v, int digits = 2, bool sign = false) {
   if (sign && !std::signbit(v)) *p++ = '+';
   const auto r = std::to_chars(p, buf + sizeof buf, v, std::chars_format::fixed, digits);
   return std::string(buf, r.ec == std::errc() ? r.ptr : p);
+}
+
+// "a hot mug", "an empty bowl", "an object": the article a noun phrase takes.
+std::string WithArticle(const std::string& phrase) {
+  const char c = phrase.empty() ? 'x' : static_cast<char>(std::tolower(static_cast<unsigned char>(phrase[0])));
+  return (c == 'a' || c == 'e' || c == 'i' || c == 'o' || c == 'u' ? "an " : "a ") + phrase;
 }
 
 std::string LabelName(int label) {
@@ -66,8 +73,8 @@ class Ranker::Impl {
       for (size_t r = 0; r < ps.size(); ++r) {
         const Example& pe = ps.examples[r];
         precedent_text_.push_back("labelled " + LabelName(pe.label) + " for " + pe.task +
-                                  (pe.state.empty() ? "" : " (" + pe.state + ")") + " on a " +
-                                  ps.object_of(r).object_class +
+                                  (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
+                                  WithArticle(ps.object_of(r).object_class) +
                                   (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance));
       }
     });
@@ -278,8 +285,9 @@ class Ranker::Impl {
     // The summary line.
     std::string part = g.affordance.empty() ? "grasp " + g.grasp : g.affordance;
     const std::string material = g.material.empty() ? "" : " (" + g.material + ")";
-    std::string line = part + material + " on a " + (e.state.empty() ? "" : e.state + " ") +
-                       (o.object_class.empty() ? "object" : o.object_class) + " for " + e.task + ": p(suitable) " +
+    std::string line = part + material + " on " +
+                       WithArticle((e.state.empty() ? "" : e.state + " ") + (o.object_class.empty() ? "object" : o.object_class)) +
+                       " for " + e.task + ": p(suitable) " +
                        Fixed(b.probabilities(kColSuitable), 2);
     if (!b.wide_terms.empty()) line += "; " + Fixed(b.wide_terms.front().weight, 1, true) + " " + b.wide_terms.front().feature;
     if (!b.parts.empty()) line += "; top part " + b.parts.front().part + " " + Fixed(b.parts.front().delta, 2, true);

@@ -14,6 +14,7 @@
 #include <map>
 #include <sstream>
 
+#include "cage/kg/input.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::kg {
@@ -25,6 +26,10 @@ class Parser {
 
   StatusOr<ParsedQuery> Parse() {
     ParsedQuery q;
+    // One meaning on every path: a NUL would cut the pattern on the wire (kg/input.h).
+    if (auto bad = FindBadText(text_)) {
+      return Error(bad->offset, std::string("the query contains ") + bad->reason + " (text must be UTF-8 without NUL bytes)");
+    }
     SkipSpace();
     if (AtEnd()) return Error(pos_, "empty query: expected a triple pattern such as '?o cage:hasPart ?p'");
     while (true) {

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "cage/kg/input.h"
 #include "cage/kg/vocabulary.h"
 #include "rdf_parse_internal.h"
 
@@ -71,12 +72,9 @@ StatusOr<RdfImportSummary> ImportRdfFile(TripleStore& store, const std::string& 
     CAGE_ASSIGN_OR_RETURN(RdfFormat f, RdfFormatFromPath(path));
     format = f;
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFoundError("cannot read RDF file " + path);
-  std::ostringstream text;
-  text << in.rdbuf();
+  CAGE_ASSIGN_OR_RETURN(const std::string text, ReadInputFile(path, InputKind::kGraph));
   if (provenance.source.empty()) provenance.source = "rdf:" + BaseName(path);
-  return ImportRdfString(store, text.str(), *format, BaseName(path), std::move(provenance));
+  return ImportRdfString(store, text, *format, BaseName(path), std::move(provenance));
 }
 
 StatusOr<std::string> ExportRdfString(const TripleStore& store, RdfFormat format) {

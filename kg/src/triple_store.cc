@@ -25,6 +25,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "cage/kg/input.h"
 #include "cage/kg/schema.h"
 #include "cage/kg/vocabulary.h"
 
@@ -341,7 +342,8 @@ Status TripleStore::Impl::OpenDatabase() {
   const bool exists = std::filesystem::exists(path, ec);
   if (options.read_only && !exists)
     return NotFoundError("store file " + path + " does not exist (create it with `cage graph import --store " + path + " ...`)");
-  if (exists && std::filesystem::is_directory(path, ec)) return IoError(path + " is a directory, not a store file");
+  // Only a regular file below the bound (a directory, FIFO or device is refused, naming it).
+  if (exists) CAGE_RETURN_IF_ERROR(CheckInputFile(path, InputKind::kStore));
   int flags = options.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
   int rc = sqlite3_open_v2(path.c_str(), &db, flags | SQLITE_OPEN_NOMUTEX, nullptr);
   if (rc != SQLITE_OK) return SqliteError(db, rc, path, "cannot open");

@@ -10,6 +10,7 @@
 
 #include <pcl/kdtree/kdtree_flann.h>
 
+#include "cage/kg/input.h"
 #include "pcl_internal.h"
 
 namespace cage::perception {
@@ -22,8 +23,8 @@ std::vector<float> Grasp::PoseVector() const {
 }
 
 StatusOr<std::vector<Grasp>> LoadGraspsCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return NotFoundError("grasps file not found or unreadable: " + path);
+  CAGE_ASSIGN_OR_RETURN(const std::string text, kg::ReadInputFile(path, kg::InputKind::kCapture));
+  std::istringstream in(text);
   std::string line;
   if (!std::getline(in, line)) return ParseError(path + ": empty file (expected header grasp_id,m00..m33)");
   if (line.rfind("grasp_id", 0) != 0) return ParseError(path + ":1: expected header starting with grasp_id");

@@ -14,6 +14,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 
+#include "cage/kg/input.h"
 #include "pcl_internal.h"
 
 namespace cage::perception {
@@ -21,11 +22,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// A regular capture file below the bound (kg::CheckInputFile), its kind named in errors.
 Status RequireFile(const std::string& path, const std::string& what) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return NotFoundError(what + " not found: " + path);
-  if (!fs::is_regular_file(path, ec)) return InvalidArgumentError(what + " is not a file: " + path);
-  return Status::Ok();
+  Status s = kg::CheckInputFile(path, kg::InputKind::kCapture);
+  return s.ok() ? s : Status(s.code(), what + ": " + s.message());
 }
 
 StatusOr<cv::Mat> ReadImage(const std::string& path, int flags, const std::string& what) {

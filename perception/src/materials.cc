@@ -2,6 +2,8 @@
 // implementation.
 #include "cage/perception/materials.h"
 
+#include "cage/kg/input.h"
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -28,8 +30,8 @@ std::vector<std::string> SplitCsv(const std::string& line) {
 // Reads `key,<nm>...` CSVs into (key, spectrum) rows.
 StatusOr<std::vector<std::pair<std::string, SpectralReading>>> LoadSpectraCsv(const std::string& path,
                                                                                const std::string& key) {
-  std::ifstream in(path);
-  if (!in) return NotFoundError("spectra file not found: " + path);
+  CAGE_ASSIGN_OR_RETURN(const std::string text, kg::ReadInputFile(path, kg::InputKind::kCapture));
+  std::istringstream in(text);
   std::string line;
   if (!std::getline(in, line)) return ParseError(path + ": empty file");
   const auto header = SplitCsv(line);

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <thread>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -170,6 +171,69 @@ TEST(Cli, ServedQueriesAreBoundedAndSigintStopsTheServerWithinASecond) {
     EXPECT_LT(seconds, 1.0) << "cage serve stops within 1 s of SIGINT while a query runs";
   }
   std::filesystem::remove_all(dir);
+}
+
+// Issue 17, row 4: request, model, graph and config files are read only if they are regular
+// files below their bound; otherwise a typed error at once (the probe saw /dev/zero hang).
+TEST(Cli, EveryReaderRefusesDevicesFifosDirectoriesAndHugeFiles) {
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_cli_reads_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/st.db", model = dir + "/st.cage", fifo = dir + "/fifo.ttl", sparse = dir + "/big.json";
+  ASSERT_EQ(Sh(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl").code, 0);
+  ASSERT_EQ(Sh(kCage + " train --store " + db + " --out " + model + " --no-grasp-descriptor --no-object-descriptor --epochs 2").code, 0);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  ASSERT_EQ(Sh("truncate -s 1G " + sparse).code, 0);
+  const std::string req = kStarter + "/requests/hot_mug_handover.json";
+  const std::string offline = kCage + " rank --offline --store " + db;
+  struct Case { std::string cmd, expected; };
+  const Case cases[] = {
+      {offline + " --model " + model + " --request /dev/zero", "request file /dev/zero is a device"},
+      {offline + " --model " + model + " --request " + dir, "is a directory"},
+      {offline + " --model " + model + " --request " + sparse, "above the bound of 67108864 bytes"},
+      {offline + " --model /dev/zero --request " + req, "model file /dev/zero is a device"},
+      {offline + " --model " + fifo + " --request " + req, "is a FIFO"},
+      {kCage + " graph import --store " + dir + "/x.db --rdf " + fifo, "graph file " + fifo + " is a FIFO"},
+      {kCage + " graph stats --store /dev/zero", "store file /dev/zero is a device"},
+      {kCage + " rank --request " + req + " --config " + fifo + " --domain 146 --timeout-ms 200", "is a FIFO"},
+  };
+  for (const Case& c : cases) {
+    const auto t0 = std::chrono::steady_clock::now();
+    ShellRun r = ShAll("timeout 20 " + c.cmd);
+    EXPECT_TRUE(r.code == 1 || r.code == 2) << c.cmd << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.expected), std::string::npos) << c.cmd << "\n" << r.out;
+    EXPECT_LT(SecondsSince(t0), 10.0) << c.cmd;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// Issue 17, row 9: the demo's table and explanations say what the ranking holds.
+TEST(Cli, DemoOnSg14000ShowsPartsTheRankingsLastAndGoodGrammar) {
+  if (!std::filesystem::exists(std::string(CAGE_SHARED_DIR) + "/datasets/sg14000/objects.csv")) {
+    GTEST_SKIP() << "SG14000-R not found under " << CAGE_SHARED_DIR;
+  }
+  ShellRun demo = Sh(kCage + " demo --sg14000 --domain 145");
+  ASSERT_EQ(demo.code, 0) << demo.out;
+  std::istringstream lines(demo.out);
+  std::string line;
+  int rows = 0, lasts = 0;
+  while (std::getline(lines, line)) {
+    if (line.find("  cage:sg14000_obj_") != std::string::npos && line.find("grasp_") != std::string::npos &&
+        line.find("Why") == std::string::npos) {
+      ++rows;  // a table row of a stored grasp: its part comes from its onPart fact
+      EXPECT_NE(line.find("_part_"), std::string::npos) << "part column: " << line;
+    }
+    if (auto at = line.find("comes last (rank "); at != std::string::npos) {
+      ++lasts;
+      int rank = 0, of = 0;
+      ASSERT_EQ(std::sscanf(line.c_str() + at, "comes last (rank %d of %d)", &rank, &of), 2) << line;
+      EXPECT_EQ(rank, of) << "the ranking's last, not the last of the top 5: " << line;
+      EXPECT_GT(of, 5) << line;
+    }
+    for (const char* bad : {" a empty", " a a", " a e", " a i", " a o", " a u"})
+      EXPECT_EQ(line.find(bad), std::string::npos) << "grammar: " << line;
+  }
+  EXPECT_GT(rows, 10);
+  EXPECT_GT(lasts, 2);
 }
 
 }  // namespace

@@ -172,5 +172,58 @@ TEST(RankReplyJson, RoundTripsTraces) {
   EXPECT_EQ(ParseRankReplyJson(R"({"grasps": [], "context_steps": 3})").status().code(), StatusCode::kInvalidArgument);
 }
 
+// Issue 17, rows 2 and 3: one meaning for every input.
+TEST(RankRequestJson, UnknownFieldsAndDuplicateKeysAreErrorsNamingThem) {
+  std::string typo = kGood;
+  typo.replace(typo.find("reject_threshold"), 16, "reject_treshold");
+  auto t = ParseRankRequestJson(typo);
+  ASSERT_FALSE(t.ok());
+  EXPECT_EQ(t.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(t.status().message().find("reject_treshold: unknown field"), std::string::npos) << t.status().message();
+  EXPECT_NE(t.status().message().find("reject_threshold"), std::string::npos) << "lists the known fields";
+  auto nested = ParseRankRequestJson(R"({"task": "pour", "object": {"class": "mug", "colour": "red"}, "grasps": []})");
+  ASSERT_FALSE(nested.ok());
+  EXPECT_NE(nested.status().message().find("object.colour: unknown field"), std::string::npos) << nested.status().message();
+  auto grasp = ParseRankRequestJson(R"({"task": "pour", "object": {"class": "mug"}, "grasps": [{"id": "a", "pose": [1]}]})");
+  ASSERT_FALSE(grasp.ok());
+  EXPECT_NE(grasp.status().message().find("grasps[0].pose: unknown field"), std::string::npos) << grasp.status().message();
+
+  auto twice = ParseRankRequestJson(R"({"task": "pour", "task": "handover", "object": {"class": "mug"}, "grasps": []})");
+  ASSERT_FALSE(twice.ok());
+  EXPECT_EQ(twice.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(twice.status().message(), "task: duplicate key (each field may appear once)");
+  auto deep = ParseRankRequestJson(
+      R"({"task": "pour", "object": {"class": "mug"}, "grasps": [{"id": "a"}, {"id": "b", "part": "x", "part": "y"}]})");
+  ASSERT_FALSE(deep.ok());
+  EXPECT_EQ(deep.status().message(), "grasps[].part: duplicate key (each field may appear once)");
+  // The same key in two different objects is fine.
+  EXPECT_TRUE(ParseRankRequestJson(R"({"task": "pour", "object": {"id": "cage:x"}, "grasps": [{"id": "a"}, {"id": "b"}]})").ok());
+}
+
+TEST(RankRequestJson, NulAndInvalidUtf8AreRefusedNamingTheField) {
+  // JSON may escape a NUL (\u0000): the parsed string holds it, and validation refuses it.
+  std::string nul = kGood;
+  nul.replace(nul.find("\"cage:pour\""), 11, R"("handover\u0000junk")");
+  auto r = ParseRankRequestJson(nul);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const Status s = ValidateRankRequest(*r);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.message(), "task: contains a NUL byte at byte 8 (text must be UTF-8 without NUL bytes)");
+  // Ids that differ only after a NUL: a NUL error, not "duplicate id" (as over DDS before).
+  RankRequest ids = Good();
+  ids.grasps[0].id = std::string("a\0x", 3);
+  ids.grasps[1].id = std::string("a\0y", 3);
+  EXPECT_EQ(ValidateRankRequest(ids).message(),
+            "grasps[0].id: contains a NUL byte at byte 1 (text must be UTF-8 without NUL bytes)");
+  RankRequest utf = Good();
+  utf.object.parts[1].affordance = "hand\xffle";
+  EXPECT_EQ(ValidateRankRequest(utf).message(),
+            "object.parts[1].affordance: contains bytes that are not valid UTF-8 at byte 4 (text must be UTF-8 without NUL bytes)");
+  // Raw invalid UTF-8 in a request file is already a JSON syntax error.
+  std::string raw = kGood;
+  raw.replace(raw.find("ceramic"), 7, "cer\xff" "mic");
+  EXPECT_EQ(ParseRankRequestJson(raw).status().code(), StatusCode::kParseError);
+}
+
 }  // namespace
 }  // namespace cage::embeddings

@@ -107,5 +107,38 @@ TEST(ServiceBounds, StopCancelsARunningQueryWithinASecond) {
   EXPECT_EQ(query_status.code(), StatusCode::kUnavailable) << query_status.ToString();
 }
 
+// Issue 17, row 2: a NUL is refused before it travels, with the offline error; invalid UTF-8
+// travels and the server refuses it with the same error as offline.
+TEST(ServiceBounds, NulAndInvalidUtf8GetTheOfflineErrorOverDdsToo) {
+  FakeBackend backend;
+  auto server = Server::Start(backend, {.dds = Loopback(144)});
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  auto client = Client::Connect({.dds = Loopback(144), .validate_before_sending = false});
+  ASSERT_TRUE(client.ok());
+  ASSERT_TRUE((*client)->WaitForServer(5s).ok());
+  embeddings::RankRequest nul = MugRequest(3);
+  nul.task = std::string("handover\0junk", 13);
+  auto r = (*client)->Rank(nul, 5s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().ToString(), embeddings::ValidateRankRequest(nul).ToString());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  embeddings::RankRequest ids = MugRequest(2);
+  ids.grasps[0].id = std::string("a\0x", 3);
+  ids.grasps[1].id = std::string("a\0y", 3);
+  auto d = (*client)->Rank(ids, 5s);
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("NUL byte"), std::string::npos) << d.status().ToString();
+  embeddings::RankRequest utf = MugRequest(3);
+  utf.grasps[2].id = "g\xc3";
+  auto u = (*client)->Rank(utf, 5s);
+  ASSERT_FALSE(u.ok());
+  EXPECT_EQ(u.status().ToString(), embeddings::ValidateRankRequest(utf).ToString()) << "the server's error reply";
+  EXPECT_EQ((*server)->stats().error_replies, 1u) << "the NUL requests never left the client";
+  auto q = (*client)->Query(std::string("?o cage:hasPart\0 ?p", 20), 0, 5s);
+  ASSERT_FALSE(q.ok());
+  EXPECT_EQ(q.status().ToString(), kg::ParseQuery(std::string("?o cage:hasPart\0 ?p", 20)).status().ToString());
+  EXPECT_TRUE((*client)->Rank(MugRequest(3), 5s).ok());
+}
+
 }  // namespace
 }  // namespace cage::api

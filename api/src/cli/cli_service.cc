@@ -19,6 +19,7 @@
 #include "cage/api/config.h"
 #include "cage/api/service.h"
 #include "cage/embeddings/ranker.h"
+#include "cage/kg/input.h"
 #include "cage/kg/rdf_io.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
@@ -27,13 +28,7 @@ namespace cage::cli {
 
 // ---- Shared helpers -------------------------------------------------------------------------
 
-StatusOr<std::string> ReadTextFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFoundError(path + ": cannot open the file");
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
+StatusOr<std::string> ReadTextFile(const std::string& path) { return kg::ReadInputFile(path, kg::InputKind::kRequest); }
 
 StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
   auto format = kg::RdfFormatFromPath(path);
@@ -177,14 +172,24 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
     part_of[g.id] = g.part_id;
     id_width = std::max(id_width, g.id.size());
   }
-  std::string out = FormatContextSteps(reply.context_steps, "  ");
-  out += "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", 10) +
-                    "  p(suitable)  p(neutral)  p(not suitable)\n";
+  // A grasp of a stored object names no part in the request: its trace's onPart fact does.
+  std::vector<std::string> parts;
+  size_t part_width = 10;
   for (const auto& g : reply.grasps) {
+    std::string part = part_of.count(g.id) ? part_of[g.id] : "";
+    for (const embeddings::TraceStep& s : g.trace.steps)
+      if (part.empty() && s.kind == "fact" && Short(s.predicate) == "onPart") part = Short(s.object);
+    parts.push_back(part.empty() ? "-" : part);
+    part_width = std::max(part_width, parts.back().size());
+  }
+  std::string out = FormatContextSteps(reply.context_steps, "  ");
+  out += "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", part_width) +
+                    "  p(suitable)  p(neutral)  p(not suitable)\n";
+  for (size_t i = 0; i < reply.grasps.size(); ++i) {
+    const auto& g = reply.grasps[i];
     char rank[16];
     std::snprintf(rank, sizeof rank, "%6d", g.rank);
-    std::string part = part_of.count(g.id) && !part_of[g.id].empty() ? part_of[g.id] : "-";
-    out += std::string(rank) + "  " + Pad(g.id, id_width) + "  " + Pad(part, 10) + "  " +
+    out += std::string(rank) + "  " + Pad(g.id, id_width) + "  " + Pad(parts[i], part_width) + "  " +
            Pad("   " + Fixed(g.p_suitable), 11) + "  " + Pad("  " + Fixed(g.p_neutral), 10) + "  " +
            "   " + Fixed(g.p_not_suitable) + "\n";
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTraceBrief(g, "        ");

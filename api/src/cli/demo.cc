@@ -50,6 +50,7 @@ struct Scenario {
   std::string title;   // "Hand over a hot mug"
   std::string story;   // one sentence of why it matters
   RankRequest request;
+  size_t shown = 0;  // grasps shown in the table (0 = all); the request asks for the whole ranking
 };
 
 GraspCandidate Grasp(const std::string& id, const std::string& part, std::array<double, 3> position,
@@ -149,6 +150,7 @@ std::vector<Scenario> StoreScenarios(const kg::TripleStore& store) {
       x.title = std::string(wanted) + " with " + (name ? name->text() : object->LocalName()) +
                 (x.request.state.empty() ? "" : " (" + x.request.state + ")");
       x.story = "A labelled context of SG14000-R (" + ctx.LocalName() + "), all its grasp candidates; top 5 shown.";
+      x.shown = 5;
       for (const kg::Term& g : store.Subjects(grasp_of, *object)) {
         GraspCandidate c;
         c.id = g.ToCompact();
@@ -156,7 +158,7 @@ std::vector<Scenario> StoreScenarios(const kg::TripleStore& store) {
       }
       if (x.request.grasps.empty()) continue;
       x.request.explain = true;
-      x.request.top_k = 5;
+      x.request.top_k = 0;  // the whole ranking: "comes last" is about its last grasp
       x.request.reject_threshold = 0.3;
       out.push_back(std::move(x));
       break;
@@ -182,21 +184,36 @@ void PrintScenario(int number, const Scenario& s, const embeddings::RankReply& r
                 r.state.empty() ? "none" : r.state.c_str(), r.object.id.c_str(), r.grasps.size());
   }
   embeddings::RankReply table = reply;
+  RankRequest shown = r;  // for the table: each stored grasp's part, from its onPart fact
+  for (auto& c : shown.grasps) {
+    for (const auto& g : reply.grasps) {
+      if (g.id != c.id || !c.part_id.empty()) continue;
+      for (const auto& step : g.trace.steps)
+        if (step.kind == "fact" && step.predicate == kg::vocab::Node(kg::vocab::kOnPart).ToCompact()) {
+          c.part_id = kg::Term::Iri(kg::vocab::Expand(step.object)).LocalName();
+        }
+    }
+  }
+  if (s.shown > 0 && table.grasps.size() > s.shown) table.grasps.resize(s.shown);
   if (!all_traces) {
     for (auto& g : table.grasps) g.trace = {};
     table.context_steps.clear();  // the context is described above in words
   }
-  std::printf("%s", FormatRankReply(r, table).c_str());
+  std::printf("%s", FormatRankReply(shown, table).c_str());
+  if (table.grasps.size() < reply.grasps.size()) {
+    std::printf("   ... and %zu more, down to rank %d\n", reply.grasps.size() - table.grasps.size(), reply.grasps.back().rank);
+  }
   if (all_traces || reply.grasps.empty()) return;
   const auto& best = reply.grasps.front();
-  const auto& worst = reply.grasps.back();
+  const auto& worst = reply.grasps.back();  // the ranking's last, shown in the table or not
   if (reply.rejected) {
     std::printf("\n   Why even the best candidate (%s) is refused:\n%s", best.id.c_str(), FormatTraceBrief(best, "     ").c_str());
     return;
   }
   std::printf("\n   Why %s comes first:\n%s", best.id.c_str(), FormatTraceBrief(best, "     ").c_str());
   if (&worst != &best) {
-    std::printf("   Why %s comes last:\n%s", worst.id.c_str(), FormatTraceBrief(worst, "     ").c_str());
+    std::printf("   Why %s comes last (rank %d of %zu):\n%s", worst.id.c_str(), worst.rank, reply.grasps.size(),
+                FormatTraceBrief(worst, "     ").c_str());
   }
 }
 

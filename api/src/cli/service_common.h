@@ -33,7 +33,7 @@ std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::st
 // kExitTimeout, anything else (the server's error reply) -> kExitErrorReply.
 int ExitCodeForCall(const Status& status);
 
-// Reads a whole file (NotFound naming it).
+// Reads a whole request file, bounded (kg::ReadInputFile, InputKind::kRequest).
 StatusOr<std::string> ReadTextFile(const std::string& path);
 
 }  // namespace cage::cli
