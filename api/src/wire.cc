@@ -91,7 +91,10 @@ Status FromWire(const cage_idl_Status& status) {
   const int max_code = static_cast<int>(StatusCode::kInternal);
   const StatusCode code = status.code > 0 && status.code <= max_code ? static_cast<StatusCode>(status.code)
                                                                      : StatusCode::kInternal;
-  return Status(code, FromStr(status.message));
+  std::string message = FromStr(status.message);
+  // Found by fuzz_wire: a foreign server's error reply without a message must still say what it is.
+  if (message.empty()) message = "the server's error reply carries no message (code " + std::to_string(status.code) + ")";
+  return Status(code, std::move(message));
 }
 
 RankBodyWire::RankBodyWire(const embeddings::RankRequest& r) {

@@ -398,7 +398,8 @@ std::string RankRequestToJson(const RankRequest& r) {
   doc["top_k"] = r.top_k;
   doc["explain"] = r.explain;
   doc["reject_threshold"] = r.reject_threshold;
-  return doc.dump(2);
+  // Found by fuzz_wire: dump() throws on invalid UTF-8 (e.g. a foreign reply's text); replace it.
+  return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
 
 std::string RankReplyToJson(const RankReply& reply) {
@@ -416,7 +417,7 @@ std::string RankReplyToJson(const RankReply& reply) {
   }
   json doc{{"rejected", reply.rejected}, {"grasps", std::move(grasps)}};
   if (!reply.context_steps.empty()) doc["context_steps"] = StepsToJson(reply.context_steps);
-  return doc.dump(2);
+  return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
 
 StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {

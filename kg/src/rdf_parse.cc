@@ -86,6 +86,12 @@ bool Convert(ReadState* st, const SerdNode* node, const SerdNode* datatype, cons
         st->error = where + "undefined prefix in '" + lex + "'";
         return false;
       }
+      // Found by fuzz_rdf: a relative IRI ("http3sd//x") was stored but could not be written
+      // back (export failed). A node of the graph is an absolute IRI (scheme ':' ...).
+      if (!serd_uri_string_has_scheme(reinterpret_cast<const uint8_t*>(out->text.c_str()))) {
+        st->error = where + "<" + out->text + "> as " + role + " is not an absolute IRI (it needs a scheme such as https:)";
+        return false;
+      }
       return true;
     case SERD_LITERAL:
       out->is_literal = true;

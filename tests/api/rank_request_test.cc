@@ -225,5 +225,18 @@ TEST(RankRequestJson, NulAndInvalidUtf8AreRefusedNamingTheField) {
   EXPECT_EQ(ParseRankRequestJson(raw).status().code(), StatusCode::kParseError);
 }
 
+// Found by fuzz_wire: a reply whose text is not UTF-8 (a foreign server's) made
+// RankReplyToJson throw (cage rank --json aborted); invalid bytes are now replaced.
+TEST(RankReplyJson, InvalidUtf8TextDoesNotThrow) {
+  RankReply reply;
+  RankedGrasp g;
+  g.id = "g\xff";
+  g.trace.summary = "bad \xc3 text";
+  reply.grasps.push_back(g);
+  const std::string json = RankReplyToJson(reply);
+  EXPECT_NE(json.find("\"id\": \"g\xef\xbf\xbd\""), std::string::npos) << json;  // U+FFFD
+  EXPECT_TRUE(ParseRankReplyJson(json).ok());
+}
+
 }  // namespace
 }  // namespace cage::embeddings

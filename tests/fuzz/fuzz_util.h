@@ -27,11 +27,12 @@
 
 namespace cage::fuzz {
 
-// An error must be typed and say something.
-inline void CheckError(const Status& status) {
+// An error must be typed and say something. `internal` means a bug, except where a foreign
+// peer's status code is passed on (an unknown code reads as internal).
+inline void CheckError(const Status& status, bool internal_allowed = false) {
   if (status.ok()) return;
   FUZZ_CHECK(!status.message().empty(), "an error without a message");
-  FUZZ_CHECK(status.code() != StatusCode::kInternal, status.ToString().c_str());
+  FUZZ_CHECK(internal_allowed || status.code() != StatusCode::kInternal, status.ToString().c_str());
 }
 
 // A folder of this process for input files (in /dev/shm when it exists: no disk writes).

@@ -68,7 +68,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     }
     seq(&reply.grasps, grasps);
     reply.text = text;
-    fuzz::CheckError(api::internal::FromWire(reply.status));
+    fuzz::CheckError(api::internal::FromWire(reply.status), /*internal_allowed=*/true);
     auto out = api::internal::FromWire(reply);
     fuzz::CheckError(out.status());
     if (out.ok()) {
