@@ -174,6 +174,7 @@ std::string ReplyText(const embeddings::RankReply& reply) {
 // What a client sees: the request as the server reads it off the wire, the reply as the client
 // reads it back.
 StatusOr<embeddings::RankReply> RankOverWire(const api::ServiceBackend& backend, const embeddings::RankRequest& r) {
+  CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing (a NUL cannot travel)
   const api::internal::RankBodyWire body(r);
   const embeddings::RankRequest received = api::internal::FromWire(body.body());
   StatusOr<embeddings::RankReply> reply = backend.Rank(received);
@@ -185,6 +186,7 @@ StatusOr<embeddings::RankReply> RankOverWire(const api::ServiceBackend& backend,
 
 StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& backend,
                                                   const embeddings::RankRequest& r, const std::string& id) {
+  CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing
   const api::internal::RankBodyWire body(r);
   const embeddings::RankRequest received = api::internal::FromWire(body.body());
   StatusOr<embeddings::RankedGrasp> grasp = backend.Explain(received, id);

@@ -168,9 +168,11 @@ TEST(Fuzz, RankRequestsParseValidateRankAndExplainOrFail) {
       else EXPECT_FALSE(explained.status().message().empty());
     }
   }
-  EXPECT_GT(parse.accepted, 100);
+  // Since unknown fields and duplicate keys are errors (issue 17), a mutated key is rejected
+  // rather than ignored: fewer mutants parse (61 and 27 of them with this seed).
+  EXPECT_GT(parse.accepted, 40);
   EXPECT_GT(parse.rejected, 300);
-  EXPECT_GT(rank.accepted, 50);
+  EXPECT_GT(rank.accepted, 20);
   EXPECT_GT(rank.rejected, 10);
 }
 
