@@ -2,7 +2,9 @@
 // rank and explain, one for graph queries, so that a query (bounded, but up to seconds) never
 // delays a rank request. Each takes requests with loans and writes exactly one reply per
 // request (an error reply on failure). Stop sets a flag every running query checks inside its
-// join loop, so both threads return within milliseconds.
+// join loop, so both threads return within milliseconds. Rank and explain requests go to the
+// backend as they arrived: validating them is the backend's part of the contract (service.h),
+// so each request is checked once.
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -15,7 +17,6 @@
 #include <thread>
 
 #include "cage/api/service.h"
-#include "cage/kg/input.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -251,12 +252,9 @@ StatusOr<T> Guarded(const std::function<StatusOr<T>()>& f) {
 void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
   const auto start = std::chrono::steady_clock::now();
   const embeddings::RankRequest request = internal::FromWire(rq.body);
-  Status status = embeddings::ValidateRankRequest(request);
-  StatusOr<embeddings::RankReply> reply = status;
-  if (status.ok()) {
-    reply = Guarded<embeddings::RankReply>([&] { return backend_.Rank(request); });
-    status = reply.ok() ? Status::Ok() : reply.status();
-  }
+  // The backend validates (ServiceBackend's contract): the request is checked once.
+  const StatusOr<embeddings::RankReply> reply = Guarded<embeddings::RankReply>([&] { return backend_.Rank(request); });
+  const Status status = reply.ok() ? Status::Ok() : reply.status();
   internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
   // Counted before the reply leaves, so a client that reads stats() after its reply sees it.
   const bool rejected = reply.ok() && reply->rejected;
@@ -273,13 +271,9 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const auto start = std::chrono::steady_clock::now();
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
-  Status status = embeddings::ValidateRankRequest(request);
-  if (status.ok()) status = kg::CheckText(grasp_id, "grasp id");
-  StatusOr<embeddings::RankedGrasp> grasp = status;
-  if (status.ok()) {
-    grasp = Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });
-    status = grasp.ok() ? Status::Ok() : grasp.status();
-  }
+  const StatusOr<embeddings::RankedGrasp> grasp =
+      Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });
+  const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
   Write(explain_.writer, &wire.sample(), "explain", rq.client);

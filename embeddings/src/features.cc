@@ -19,6 +19,13 @@ class FactPool {
  public:
   explicit FactPool(std::vector<kg::Statement>* facts) : facts_(facts) {}
 
+  // A statement the pool cannot hold yet, appended without building its key (a later Add of
+  // the same statement would not find it).
+  uint32_t AddNew(kg::Statement st) {
+    facts_->push_back(std::move(st));
+    return static_cast<uint32_t>(facts_->size() - 1);
+  }
+
   uint32_t Add(const kg::Statement& st) {
     std::string key = st.subject.Key();
     key += '\x1f';
@@ -48,7 +55,17 @@ std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const 
   return out;
 }
 
-std::string LocalOf(const kg::Term& t) { return VocabularyName(t.text()); }
+// VocabularyName without a copy: the local part of `term`, a view into it.
+std::string_view LocalView(std::string_view term) {
+  const std::string_view ns = vocab::kNamespace;
+  if (term.substr(0, 5) == "cage:") return term.substr(5);
+  if (term.substr(0, ns.size()) == ns) return term.substr(ns.size());
+  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
+    return term.substr(1 + ns.size(), term.size() - ns.size() - 2);
+  return term;
+}
+
+std::string LocalOf(const kg::Term& t) { return std::string(LocalView(t.text())); }
 
 // A float vector literal (s, p, vec) or nullopt; the statement is added to `facts`.
 std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const kg::Term& s,
@@ -151,14 +168,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
 
 }  // namespace
 
-std::string VocabularyName(std::string_view term) {
-  const std::string_view ns = vocab::kNamespace;
-  if (term.substr(0, 5) == "cage:") return std::string(term.substr(5));
-  if (term.substr(0, ns.size()) == ns) return std::string(term.substr(ns.size()));
-  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
-    return std::string(term.substr(1 + ns.size(), term.size() - ns.size() - 2));
-  return std::string(term);
-}
+std::string VocabularyName(std::string_view term) { return std::string(LocalView(term)); }
 
 StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options) {
   ExampleSet set;
@@ -275,18 +285,30 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
 }
 
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
-                                         const FeatureOptions& options) {
+                                         const FeatureOptions& options, const ModelVocabulary& model_vocabulary) {
   ExampleSet set;
   set.options = options;
   FactPool pool(&set.facts);
   const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
   const kg::Term request_node = kg::Term::Iri("request");
   std::vector<uint32_t> context_facts;
+  // The node of a vocabulary value; kNotFound (with a model vocabulary to check against) when
+  // neither the graph nor the model knows it.
+  auto term = [&](std::string_view path, const char* field, const std::string& value) -> StatusOr<kg::Term> {
+    kg::Term node = vocab::Node(value);
+    if (model_vocabulary && !store.Lookup(node) && !model_vocabulary(field, value))
+      return NotFoundError(std::string(path) + ": unknown " + field + " '" + value +
+                           "' (neither in the graph nor in the model's vocabulary)");
+    return node;
+  };
   const std::string task = VocabularyName(request.task);
   const std::string state = VocabularyName(request.state);
-  context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kTaskP), vocab::Node(task), from_request}));
-  if (!state.empty())
-    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kStateP), vocab::Node(state), from_request}));
+  CAGE_ASSIGN_OR_RETURN(kg::Term task_node, term("task", "task", task));
+  context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
+  if (!state.empty()) {
+    CAGE_ASSIGN_OR_RETURN(kg::Term state_node, term("state", "state", state));
+    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request}));
+  }
 
   // The object: from the graph or inline.
   std::optional<kg::Term> object_node;
@@ -304,19 +326,32 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     of.object_class = VocabularyName(request.object.object_class);
     of.material = VocabularyName(request.object.material);
     const kg::Term inline_node = kg::Term::Iri("inline");
-    if (!of.object_class.empty())
-      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kInstanceOf), vocab::Node(of.object_class), from_request}));
-    for (const PartSpec& ps : request.object.parts) {
+    if (!of.object_class.empty()) {
+      CAGE_ASSIGN_OR_RETURN(kg::Term class_node, term("object.class", "class", of.object_class));
+      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request}));
+    }
+    std::optional<kg::Term> object_material;
+    if (!of.material.empty()) {
+      CAGE_ASSIGN_OR_RETURN(object_material, term("object.material", "material", of.material));
+    }
+    for (size_t i = 0; i < request.object.parts.size(); ++i) {
+      const PartSpec& ps = request.object.parts[i];
       PartFeature pf;
       pf.part = ps.id;
       pf.affordance = VocabularyName(ps.affordance);
       pf.material = ps.material.empty() ? of.material : VocabularyName(ps.material);
+      const std::string path = model_vocabulary ? "object.parts[" + std::to_string(i) + "]" : std::string();
+      CAGE_ASSIGN_OR_RETURN(kg::Term affordance_node, term(path + ".affordance", "affordance", pf.affordance));
+      std::optional<kg::Term> material_node = object_material;
+      if (!ps.material.empty()) {
+        CAGE_ASSIGN_OR_RETURN(material_node, term(path + ".material", "material", pf.material));
+      }
       const kg::Term part_node = kg::Term::Iri(ps.id);
       context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
-      context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kAffordanceP), vocab::Node(pf.affordance), from_request}));
-      if (!pf.material.empty()) {
+      context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request}));
+      if (material_node) {
         kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
-        context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kMaterialP), vocab::Node(pf.material), prov}));
+        context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov}));
       }
       of.parts.push_back(std::move(pf));
     }
@@ -330,17 +365,37 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   group.task = task;
   group.state = state;
   group.object = 0;
+  const size_t n = request.grasps.size();
+  set.grasps.reserve(n);
+  set.examples.reserve(n);
+  group.rows.reserve(n);
+  set.facts.reserve(set.facts.size() + n);
+  const kg::Term on_part = vocab::Node(vocab::kOnPart);
+  // A candidate whose id names a grasp of the stored object inherits its part and descriptor.
+  std::optional<kg::TermId> object_id, grasp_of;
+  if (object_node) {
+    object_id = store.Lookup(*object_node);
+    grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
+  }
+  const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
   for (const GraspCandidate& gc : request.grasps) {
     GraspFeatures gf;
     gf.grasp = gc.id;
-    std::vector<uint32_t> grasp_facts;
-    const kg::Term grasp_node = kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
-    const bool stored_grasp = object_node && store.Lookup(grasp_node) &&
-                              store.Contains(grasp_node, vocab::Node(vocab::kGraspOf), *object_node);
+    Example e;
+    e.facts.reserve(context_facts.size() + 2);
+    e.facts = context_facts;
+    std::optional<kg::Term> grasp_node;
+    bool stored_grasp = false;
+    if (object_id && grasp_of) {
+      grasp_node = kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
+      const auto grasp_id = store.Lookup(*grasp_node);
+      stored_grasp = grasp_id && store.Count(*grasp_id, *grasp_of, *object_id) > 0;
+    }
     if (!gc.part_id.empty()) {
+      const std::string_view wanted = LocalView(gc.part_id);
       const PartFeature* found = nullptr;
       for (const PartFeature& pf : object.parts) {
-        if (pf.part == gc.part_id || VocabularyName(pf.part) == VocabularyName(gc.part_id)) {
+        if (pf.part == gc.part_id || LocalView(pf.part) == wanted) {
           found = &pf;
           break;
         }
@@ -349,30 +404,30 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
       gf.part = found->part;
       gf.affordance = found->affordance;
       gf.material = found->material;
-      grasp_facts.push_back(pool.Add({kg::Term::Iri(gc.id), vocab::Node(vocab::kOnPart), kg::Term::Iri(found->part), from_request}));
+      // New to the pool: its subject is this candidate's id, unique in the request.
+      e.facts.push_back(pool.AddNew({kg::Term::Iri(gc.id), on_part, kg::Term::Iri(found->part), from_request}));
     } else if (stored_grasp) {
-      auto part = kg::GraspPart(store, grasp_node);
+      auto part = kg::GraspPart(store, *grasp_node);
       if (part.ok() && part->has_value()) {
         const kg::PartFact& fact = **part;
         gf.part = fact.part.ToCompact();
         gf.affordance = LocalOf(fact.affordance);
         if (fact.material) gf.material = LocalOf(*fact.material);
-        for (const kg::Statement& st : fact.evidence) grasp_facts.push_back(pool.Add(st));
+        for (const kg::Statement& st : fact.evidence) e.facts.push_back(pool.Add(st));
       }
     }
     if (!gc.descriptor.empty()) {
-      gf.dense = gc.descriptor;
+      // Only the entries the model reads (FeatureOptions::grasp_descriptor_dims).
+      const size_t used = keep > 0 ? std::min(keep, gc.descriptor.size()) : gc.descriptor.size();
+      gf.dense.assign(gc.descriptor.begin(), gc.descriptor.begin() + static_cast<std::ptrdiff_t>(used));
     } else if (stored_grasp && options.grasp_descriptor) {
-      if (auto v = VectorOf(store, grasp_node, vocab::kDescriptor, pool, &grasp_facts)) gf.dense = std::move(*v);
+      if (auto v = VectorOf(store, *grasp_node, vocab::kDescriptor, pool, &e.facts)) gf.dense = std::move(*v);
+      TruncateGraspDescriptor(options, &gf.dense);
     }
-    TruncateGraspDescriptor(options, &gf.dense);
-    Example e;
     e.task = task;
     e.state = state;
     e.object = 0;
     e.grasp = static_cast<int>(set.grasps.size());
-    e.facts = context_facts;
-    e.facts.insert(e.facts.end(), grasp_facts.begin(), grasp_facts.end());
     set.grasps.push_back(std::move(gf));
     group.rows.push_back(set.examples.size());
     set.examples.push_back(std::move(e));

@@ -86,6 +86,14 @@ struct Standardizer {
   }
 };
 
+// std::stable_sort without its temporary buffer: insertion sort, for the few wide terms and
+// parts of one explanation.
+template <typename T, typename Less>
+void StableSortSmall(std::vector<T>& v, Less less) {
+  for (size_t i = 1; i < v.size(); ++i)
+    for (size_t j = i; j > 0 && less(v[j], v[j - 1]); --j) std::swap(v[j], v[j - 1]);
+}
+
 bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
 }
@@ -526,6 +534,10 @@ class WideDeepModel::Impl {
     return out;
   }
 
+  StatusOr<ScoredBatch> Score(const ExampleSet& set, std::span<const size_t> rows) const;
+  StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
+                                                std::span<const size_t> rows, std::span<const Eigen::Index> positions,
+                                                size_t max_wide_terms) const;
   Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
   void Serialize(Writer& w) const;
   Status Deserialize(Reader& r);
@@ -831,75 +843,200 @@ StatusOr<Eigen::MatrixXd> WideDeepModel::Predict(const ExampleSet& set) const {
   return impl_->Predict(set, rows);
 }
 
+// ---- Explanations ---------------------------------------------------------------------------
+
+// The encoded rows and their forward pass (probabilities, wide and deep logits).
+class ScoredBatch::Impl {
+ public:
+  EncodedBatch<float> batch;
+  Mat<float> probs, wide_logits, deep_logits;
+};
+
+ScoredBatch::ScoredBatch() = default;
+ScoredBatch::ScoredBatch(ScoredBatch&&) noexcept = default;
+ScoredBatch& ScoredBatch::operator=(ScoredBatch&&) noexcept = default;
+ScoredBatch::~ScoredBatch() = default;
+
+StatusOr<ScoredBatch> WideDeepModel::Score(const ExampleSet& set) const {
+  std::vector<size_t> rows(set.size());
+  std::iota(rows.begin(), rows.end(), size_t{0});
+  return impl_->Score(set, rows);
+}
+
+StatusOr<ScoredBatch> WideDeepModel::Impl::Score(const ExampleSet& set, std::span<const size_t> rows) const {
+  ScoredBatch out;
+  out.impl_ = std::make_unique<ScoredBatch::Impl>();
+  ScoredBatch::Impl& b = *out.impl_;
+  CAGE_RETURN_IF_ERROR(Encode(set, rows, &b.batch));
+  thread_local Network<float>::Scratch scratch;
+  net.Infer(b.batch, &b.probs, &b.wide_logits, &b.deep_logits, &scratch);
+  out.probabilities_ = b.probs.cast<double>();
+  return out;
+}
+
+// `positions[i]`: the batch row of set row `rows[i]`.
+StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
+                                                                   std::span<const size_t> rows,
+                                                                   std::span<const Eigen::Index> positions,
+                                                                   size_t max_wide_terms) const {
+  const EncodedBatch<float>& batch = scored.batch;
+  std::vector<ScoreBreakdown> out(rows.size());
+  const bool part_effects = !options.wide_only && !options.no_part_pooling;
+  // The leave-one-part-out rows of every explained row, one batch: row i's categorical, wide
+  // and grasp inputs with a variant of its object that lacks one part. Variants are shared by
+  // the rows of one object.
+  EncodedBatch<float> left;
+  std::vector<std::pair<size_t, int>> left_of;    // per left-out row: (explained row, part index)
+  std::vector<std::vector<int>> variant_of(static_cast<size_t>(batch.objects()));  // per object: per part, its variant
+  std::vector<std::pair<int, int>> variants;  // (object, dropped part)
+  // Every term's weight; names only for the terms kept (and for unseen crosses of known
+  // values), each slot's name made once for all the rows.
+  struct Term {
+    double weight;
+    size_t group;
+    int slot;
+  };
+  std::vector<Term> terms;
+  terms.reserve(groups.size());
+  std::vector<std::pair<int, std::string>> names;  // (slot, name): the few slots of one batch
+  auto slot_name = [&](size_t group, int slot) -> const std::string& {
+    for (const auto& [s, name] : names)
+      if (s == slot) return name;
+    names.emplace_back(slot, WideFeatureName(groups[group], slot - groups[group].offset));
+    return names.back().second;
+  };
+
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const size_t row = rows[i];
+    const Eigen::Index b = positions[i];
+    ScoreBreakdown& o = out[i];
+    o.probabilities = scored.probs.row(b).transpose().cast<double>();
+    o.wide_logits = scored.wide_logits.row(b).transpose().cast<double>();
+    o.deep_logits = scored.deep_logits.row(b).transpose().cast<double>();
+
+    const Example& e = set.examples[row];
+    const ObjectFeatures& object = set.objects[e.object];
+    const GraspFeatures& grasp = set.grasps[e.grasp];
+    const std::string* values[kFieldCount] = {&e.task, &e.state, &object.object_class, &grasp.affordance, &grasp.material};
+    const int* cat = batch.cat.row(b).data();
+    for (int f = 0; f < kFieldCount; ++f)
+      if (cat[f] == 0 && FieldUsed(f)) o.oov.push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+    const int u = batch.object[b];
+    if (!options.wide_only) {
+      for (int q = batch.part_offsets[u], j = 0; q < batch.part_offsets[u + 1]; ++q, ++j) {
+        if (batch.parts(q, 0) == 0) o.oov.push_back("part affordance=" + object.parts[j].affordance);
+        if (batch.parts(q, 1) == 0) o.oov.push_back("part material=" + object.parts[j].material);
+      }
+    }
+    if (!options.deep_only) {
+      terms.clear();
+      for (size_t k = 0; k < groups.size(); ++k) {
+        const WideGroup& g = groups[k];
+        const int slot = batch.wide(b, static_cast<Eigen::Index>(k));
+        const auto w = net.params[internal::kWideW].row(slot);
+        terms.push_back({double(w(2)) - 0.5 * (double(w(0)) + double(w(1))), k, slot});
+        if (slot == g.offset && g.cross >= 0) {
+          auto [fa, fb] = CrossFields(crosses[g.cross]);
+          if (cat[fa] != 0 && cat[fb] != 0) o.oov.push_back(slot_name(k, slot));
+        }
+      }
+      StableSortSmall(terms, [](const Term& x, const Term& y) { return std::abs(x.weight) > std::abs(y.weight); });
+      if (terms.size() > max_wide_terms) terms.resize(max_wide_terms);
+      o.wide_terms.reserve(terms.size());
+      for (const Term& t : terms) o.wide_terms.push_back({slot_name(t.group, t.slot), t.weight, t.slot == groups[t.group].offset});
+    }
+    auto missing = [&](const std::vector<float>& v, const char* what) {
+      const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+      if (v.empty()) o.missing.push_back(std::string(what) + " descriptor");
+      else if (bad) o.missing.push_back(std::string(what) + " descriptor (" + std::to_string(bad) + " non-finite values)");
+    };
+    if (grasp_std.dim() > 0) missing(grasp.dense, "grasp");
+    if (object_std.dim() > 0) missing(object.dense, "object");
+
+    if (!part_effects) continue;
+    o.parts.reserve(static_cast<size_t>(batch.part_offsets[u + 1] - batch.part_offsets[u]));
+    std::vector<int>& by_part = variant_of[u];
+    const int parts = batch.part_offsets[u + 1] - batch.part_offsets[u];
+    if (by_part.empty()) {
+      by_part.resize(parts);
+      for (int j = 0; j < parts; ++j) {
+        by_part[j] = static_cast<int>(variants.size());
+        variants.emplace_back(u, j);
+      }
+    }
+    for (int j = 0; j < parts; ++j) left_of.emplace_back(i, j);
+  }
+  if (left_of.empty()) return out;
+
+  // Encode the left-out rows from the scored batch.
+  const Eigen::Index n = static_cast<Eigen::Index>(left_of.size());
+  left.cat.resize(n, batch.cat.cols());
+  left.wide.resize(n, batch.wide.cols());
+  left.grasp_dense.resize(n, batch.grasp_dense.cols());
+  left.object.resize(n);
+  left.labels.assign(n, 0);
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const Eigen::Index b = positions[left_of[r].first];
+    left.cat.row(r) = batch.cat.row(b);
+    left.wide.row(r) = batch.wide.row(b);
+    if (batch.grasp_dense.cols() > 0) left.grasp_dense.row(r) = batch.grasp_dense.row(b);
+    left.object[r] = variant_of[batch.object[b]][left_of[r].second];
+  }
+  const Eigen::Index V = static_cast<Eigen::Index>(variants.size());
+  left.object_dense.resize(V, batch.object_dense.cols());
+  left.part_offsets.assign(1, 0);
+  Eigen::Index P = 0;
+  for (const auto& [u, j] : variants) P += batch.part_offsets[u + 1] - batch.part_offsets[u] - 1;
+  left.parts.resize(P, 2);
+  Eigen::Index p = 0;
+  for (Eigen::Index v = 0; v < V; ++v) {
+    const auto [u, j] = variants[v];
+    for (int q = batch.part_offsets[u]; q < batch.part_offsets[u + 1]; ++q)
+      if (q - batch.part_offsets[u] != j) left.parts.row(p++) = batch.parts.row(q);
+    left.part_offsets.push_back(static_cast<int>(p));
+    if (batch.object_dense.cols() > 0) left.object_dense.row(v) = batch.object_dense.row(u);
+  }
+  thread_local Network<float>::Scratch scratch;
+  thread_local Mat<float> p_without;
+  net.Infer(left, &p_without, nullptr, nullptr, &scratch);
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const auto [i, j] = left_of[r];
+    ScoreBreakdown& o = out[i];
+    const PartFeature& part = set.object_of(rows[i]).parts[j];
+    PartEffect effect;
+    effect.part = part.part;
+    effect.affordance = part.affordance;
+    effect.material = part.material;
+    effect.p_suitable_without = double(p_without(r, kColSuitable));
+    effect.delta = o.probabilities(kColSuitable) - effect.p_suitable_without;
+    o.parts.push_back(std::move(effect));
+  }
+  for (ScoreBreakdown& o : out)
+    StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
+  return out;
+}
+
+StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored,
+                                                             std::span<const size_t> rows,
+                                                             size_t max_wide_terms) const {
+  if (!scored.impl_ || scored.impl_->batch.size() != static_cast<Eigen::Index>(set.size()))
+    return InvalidArgumentError("Explain: the scored batch is not Score() of this set");
+  std::vector<Eigen::Index> positions;
+  positions.reserve(rows.size());
+  for (size_t r : rows) {
+    if (r >= set.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
+    positions.push_back(static_cast<Eigen::Index>(r));
+  }
+  return impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms);
+}
+
 StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t row, size_t max_wide_terms) const {
   if (row >= set.size()) return InvalidArgumentError("row " + std::to_string(row) + " out of range");
-  const Impl& m = *impl_;
   const size_t rows[1] = {row};
-  EncodedBatch<float> batch;
-  CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &batch));
-  Mat<float> probs, wide_logits, deep_logits;
-  m.net.Infer(batch, &probs, &wide_logits, &deep_logits);
-  ScoreBreakdown out;
-  out.probabilities = probs.row(0).transpose().cast<double>();
-  out.wide_logits = wide_logits.row(0).transpose().cast<double>();
-  out.deep_logits = deep_logits.row(0).transpose().cast<double>();
-
-  int cat[kFieldCount];
-  m.Categorical(set, row, cat, &out.oov);
-  const ObjectFeatures& object = set.object_of(row);
-  if (!m.options.wide_only) {
-    for (const PartFeature& p : object.parts) {
-      if (m.vocabs[kVAffordance].Id(p.affordance) == 0) out.oov.push_back("part affordance=" + p.affordance);
-      if (m.vocabs[kVMaterial].Id(p.material) == 0) out.oov.push_back("part material=" + p.material);
-    }
-  }
-  if (!m.options.deep_only) {
-    for (size_t k = 0; k < m.groups.size(); ++k) {
-      const WideGroup& g = m.groups[k];
-      const int slot = batch.wide(0, static_cast<Eigen::Index>(k));
-      const auto w = m.net.params[internal::kWideW].row(slot);
-      WideTerm t;
-      t.feature = m.WideFeatureName(g, slot - g.offset);
-      t.weight = double(w(2)) - 0.5 * (double(w(0)) + double(w(1)));
-      t.oov = slot == g.offset;
-      if (t.oov && g.cross >= 0 && (cat[CrossFields(m.crosses[g.cross]).first] != 0 && cat[CrossFields(m.crosses[g.cross]).second] != 0))
-        out.oov.push_back(t.feature);
-      out.wide_terms.push_back(std::move(t));
-    }
-    std::stable_sort(out.wide_terms.begin(), out.wide_terms.end(),
-                     [](const WideTerm& a, const WideTerm& b) { return std::abs(a.weight) > std::abs(b.weight); });
-    if (out.wide_terms.size() > max_wide_terms) out.wide_terms.resize(max_wide_terms);
-  }
-  if (m.grasp_std.dim() > 0) {
-    const std::vector<float>& v = set.grasp_of(row).dense;
-    const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
-    if (v.empty()) out.missing.push_back("grasp descriptor");
-    else if (bad) out.missing.push_back("grasp descriptor (" + std::to_string(bad) + " non-finite values)");
-  }
-  if (m.object_std.dim() > 0) {
-    const std::vector<float>& v = object.dense;
-    const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
-    if (v.empty()) out.missing.push_back("object descriptor");
-    else if (bad) out.missing.push_back("object descriptor (" + std::to_string(bad) + " non-finite values)");
-  }
-  if (!m.options.wide_only && !m.options.no_part_pooling) {
-    for (size_t j = 0; j < object.parts.size(); ++j) {
-      EncodedBatch<float> without;
-      CAGE_RETURN_IF_ERROR(m.Encode(set, rows, &without, static_cast<int>(j)));
-      Mat<float> p_without;
-      m.net.Infer(without, &p_without);
-      PartEffect e;
-      e.part = object.parts[j].part;
-      e.affordance = object.parts[j].affordance;
-      e.material = object.parts[j].material;
-      e.p_suitable_without = double(p_without(0, kColSuitable));
-      e.delta = out.probabilities(kColSuitable) - e.p_suitable_without;
-      out.parts.push_back(std::move(e));
-    }
-    std::stable_sort(out.parts.begin(), out.parts.end(),
-                     [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
-  }
-  return out;
+  CAGE_ASSIGN_OR_RETURN(ScoredBatch scored, impl_->Score(set, rows));
+  const Eigen::Index positions[1] = {0};
+  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> out, impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms));
+  return std::move(out.front());
 }
 
 std::string WideDeepModel::Serialize() const {

@@ -4,10 +4,9 @@
 // that a malformed file produces a Status naming the field path, never an exception.
 #include "cage/embeddings/rank_request.h"
 
+#include <algorithm>
 #include <cmath>
-#include <set>
 #include <sstream>
-#include <unordered_set>
 
 #include <nlohmann/json.hpp>
 
@@ -262,6 +261,20 @@ Status CheckDescriptorAt(const std::vector<float>& d, const Path& path) {
   return Status::Ok();
 }
 
+// The first index whose id repeats an earlier one (size() if none): what a scan with a set of
+// the ids seen so far finds, with one sort of (id, index) pairs instead of a hash set.
+template <typename T>
+size_t FirstRepeatedId(const std::vector<T>& items) {
+  std::vector<std::pair<std::string_view, size_t>> ids;
+  ids.reserve(items.size());
+  for (size_t i = 0; i < items.size(); ++i) ids.emplace_back(items[i].id, i);
+  std::sort(ids.begin(), ids.end());
+  size_t first = items.size();
+  for (size_t k = 1; k < ids.size(); ++k)
+    if (ids[k].first == ids[k - 1].first) first = std::min(first, ids[k].second);
+  return first;
+}
+
 }  // namespace
 
 Status ValidateRankRequest(const RankRequest& r) {
@@ -279,14 +292,13 @@ Status ValidateRankRequest(const RankRequest& r) {
                            std::to_string(RequestLimits::kMaxParts) + " allowed");
   }
   CAGE_RETURN_IF_ERROR(CheckDescriptor(o.descriptor, "object.descriptor"));
-  std::unordered_set<std::string_view> part_ids;
-  part_ids.reserve(o.parts.size());
+  const size_t repeated_part = FirstRepeatedId(o.parts);
   for (size_t i = 0; i < o.parts.size(); ++i) {
     auto path = [&](const char* field) { return [&, field] { return Index("object.parts", i) + field; }; };
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].id, path(".id"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].affordance, path(".affordance"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].material, path(".material"), false));
-    if (!part_ids.insert(o.parts[i].id).second) {
+    if (i == repeated_part) {
       return InvalidArgumentError(path(".id")() + ": duplicate part id '" + o.parts[i].id + "'");
     }
   }
@@ -295,14 +307,13 @@ Status ValidateRankRequest(const RankRequest& r) {
     return OutOfRangeError("grasps: " + std::to_string(r.grasps.size()) + " candidates, at most " +
                            std::to_string(RequestLimits::kMaxGrasps) + " allowed");
   }
-  std::unordered_set<std::string_view> grasp_ids;
-  grasp_ids.reserve(r.grasps.size());
+  const size_t repeated_grasp = FirstRepeatedId(r.grasps);
   for (size_t i = 0; i < r.grasps.size(); ++i) {
     const GraspCandidate& g = r.grasps[i];
     auto path = [&](const char* field) { return [&, field] { return Index("grasps", i) + field; }; };
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.id, path(".id"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.part_id, path(".part"), false));
-    if (!grasp_ids.insert(g.id).second) {
+    if (i == repeated_grasp) {
       return InvalidArgumentError(path(".id")() + ": duplicate grasp id '" + g.id + "'");
     }
     for (double x : g.position) {
@@ -319,7 +330,8 @@ Status ValidateRankRequest(const RankRequest& r) {
     }
     // An inline object names its parts here, so an unknown part can be caught now; for an
     // object in the store the ranker resolves the part against the graph.
-    if (!g.part_id.empty() && o.id.empty() && !part_ids.count(g.part_id)) {
+    if (!g.part_id.empty() && o.id.empty() &&
+        std::none_of(o.parts.begin(), o.parts.end(), [&](const PartSpec& p) { return p.id == g.part_id; })) {
       return NotFoundError(path(".part")() + ": the object has no part '" + g.part_id + "'");
     }
     CAGE_RETURN_IF_ERROR(CheckDescriptorAt(g.descriptor, path(".descriptor")));

@@ -10,7 +10,7 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
-#include "cage/kg/vocabulary.h"
+#include "cage/kg/input.h"
 
 namespace cage::embeddings {
 namespace {
@@ -25,33 +25,59 @@ constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
 
-// printf("%+.*f") without printf: std::to_chars writes the same digits (as if by printf in
-// the "C" locale) several times faster, and a trace formats a dozen numbers per grasp.
-std::string Fixed(double v, int digits = 2, bool sign = false) {
-  char buf[400];
-  char* p = buf;
-  if (sign && !std::signbit(v)) *p++ = '+';
-  const auto r = std::to_chars(p, buf + sizeof buf, v, std::chars_format::fixed, digits);
-  return std::string(buf, r.ec == std::errc() ? r.ptr : p);
+// printf("%+.*f") without printf, as a trace formats a dozen numbers per grasp; the digits
+// stay on the stack until Cat copies them into the step's text. The digits are printf's (in
+// the "C" locale): with at most 4 decimals and |v| * 10^digits below 2e9, v * 10^digits is
+// within 3e-7 of its exact value, so unless that lies within 1e-6 of a rounding boundary the
+// integer rounding below is printf's; otherwise std::to_chars (exact, several times slower).
+struct Fixed {
+  explicit Fixed(double v, int digits = 2, bool sign = false) {
+    char* p = buf;
+    if (sign && !std::signbit(v)) *p++ = '+';
+    static constexpr double kScale[] = {1, 10, 100, 1000, 10000};
+    const double y = digits >= 0 && digits <= 4 ? std::fabs(v) * kScale[digits] : -1.0;
+    const double whole = std::floor(y), frac = y - whole;
+    if (y >= 0 && y < 2e9 && std::fabs(frac - 0.5) > 1e-6) {
+      if (std::signbit(v)) *p++ = '-';
+      const uint64_t n = static_cast<uint64_t>(whole) + (frac > 0.5);
+      const uint64_t scale = static_cast<uint64_t>(kScale[digits]);
+      p = std::to_chars(p, buf + sizeof buf, n / scale).ptr;
+      if (digits > 0) {
+        *p++ = '.';
+        uint64_t f = n % scale;
+        for (int i = digits - 1; i >= 0; --i, f /= 10) p[i] = static_cast<char>('0' + f % 10);
+        p += digits;
+      }
+      size = static_cast<size_t>(p - buf);
+      return;
+    }
+    const auto r = std::to_chars(p, buf + sizeof buf, v, std::chars_format::fixed, digits);
+    size = static_cast<size_t>((r.ec == std::errc() ? r.ptr : p) - buf);
+  }
+  operator std::string_view() const { return {buf, size}; }
+  char buf[400];  // room for any double in fixed notation
+  size_t size = 0;
+};
+
+// One allocation for a concatenation: a traced reply is a few thousand short strings.
+std::string Cat(std::initializer_list<std::string_view> parts) {
+  size_t n = 0;
+  for (std::string_view p : parts) n += p.size();
+  std::string out;
+  out.reserve(n);
+  for (std::string_view p : parts) out += p;
+  return out;
 }
 
 // "a hot mug", "an empty bowl", "an object": the article a noun phrase takes.
-std::string WithArticle(const std::string& phrase) {
+std::string_view Article(std::string_view phrase) {
   const char c = phrase.empty() ? 'x' : static_cast<char>(std::tolower(static_cast<unsigned char>(phrase[0])));
-  return (c == 'a' || c == 'e' || c == 'i' || c == 'o' || c == 'u' ? "an " : "a ") + phrase;
+  return c == 'a' || c == 'e' || c == 'i' || c == 'o' || c == 'u' ? "an " : "a ";
 }
+std::string WithArticle(const std::string& phrase) { return std::string(Article(phrase)) + phrase; }
 
 std::string LabelName(int label) {
   return label > 0 ? "suitable" : (label < 0 ? "not suitable" : "neutral");
-}
-
-// A vocabulary value is acceptable when the graph has the node or the model knows the value.
-Status CheckKnown(const kg::TripleStore& store, const WideDeepModel& model, std::string_view field,
-                  const std::string& what, const std::string& value) {
-  if (value.empty()) return Status::Ok();
-  if (store.Lookup(kg::vocab::Node(value)) || model.InVocabulary(field, value)) return Status::Ok();
-  return NotFoundError(what + ": unknown " + std::string(field) + " '" + value +
-                       "' (neither in the graph nor in the model's vocabulary)");
 }
 
 }  // namespace
@@ -88,45 +114,40 @@ class Ranker::Impl {
     bool ready = false;
     std::vector<int> context_score;
     std::map<std::string, std::vector<size_t>, std::less<>> by_affordance;
+    struct Candidate {
+      double distance;
+      size_t row;
+    };
+    std::vector<Candidate> top;  // working memory
+    std::vector<size_t> last;    // the last result for a grasp with a descriptor
   };
-
-  Status CheckVocabulary(const RankRequest& r) const {
-    const WideDeepModel& m = *model;
-    CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "task", "task", VocabularyName(r.task)));
-    CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "state", "state", VocabularyName(r.state)));
-    if (r.object.id.empty()) {
-      CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "class", "object.class", VocabularyName(r.object.object_class)));
-      CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "material", "object.material", VocabularyName(r.object.material)));
-      for (size_t i = 0; i < r.object.parts.size(); ++i) {
-        const std::string path = "object.parts[" + std::to_string(i) + "]";
-        CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "affordance", path + ".affordance", VocabularyName(r.object.parts[i].affordance)));
-        CAGE_RETURN_IF_ERROR(CheckKnown(*store, m, "material", path + ".material", VocabularyName(r.object.parts[i].material)));
-      }
-    }
-    return Status::Ok();
-  }
 
   struct Scored {
     ExampleSet set;
-    Eigen::MatrixXd probs;
+    ScoredBatch batch;          // the model's forward pass, reused by the explanations
     std::vector<size_t> order;  // rows, best first
     bool rejected = false;
+    double p(size_t row, int column) const { return batch.probabilities()(static_cast<Eigen::Index>(row), column); }
   };
 
+  // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
+  // by the feature walk as it reads it, scored once.
   StatusOr<Scored> Score(const RankRequest& request) const {
     CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
-    CAGE_RETURN_IF_ERROR(CheckVocabulary(request));
     Scored s;
-    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, request, model->features()));
-    CAGE_ASSIGN_OR_RETURN(s.probs, model->Predict(s.set));
+    const WideDeepModel& m = *model;
+    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, request, m.features(),
+                                                     [&m](std::string_view field, std::string_view value) {
+                                                       return m.InVocabulary(field, value);
+                                                     }));
+    CAGE_ASSIGN_OR_RETURN(s.batch, m.Score(s.set));
     s.order.resize(s.set.size());
     std::iota(s.order.begin(), s.order.end(), size_t{0});
-    std::stable_sort(s.order.begin(), s.order.end(), [&](size_t a, size_t b) {
-      return s.probs(static_cast<Eigen::Index>(a), kColSuitable) > s.probs(static_cast<Eigen::Index>(b), kColSuitable);
-    });
+    std::stable_sort(s.order.begin(), s.order.end(),
+                     [&](size_t a, size_t b) { return s.p(a, kColSuitable) > s.p(b, kColSuitable); });
     s.rejected = !s.order.empty();
     for (size_t r = 0; r < s.set.size(); ++r)
-      if (s.probs(static_cast<Eigen::Index>(r), kColSuitable) >= request.reject_threshold) s.rejected = false;
+      if (s.p(r, kColSuitable) >= request.reject_threshold) s.rejected = false;
     return s;
   }
 
@@ -135,16 +156,17 @@ class Ranker::Impl {
     RankedGrasp g;
     g.id = s.set.grasp_of(row).grasp;
     g.rank = static_cast<int>(position) + 1;
-    g.p_not_suitable = s.probs(static_cast<Eigen::Index>(row), kColNotSuitable);
-    g.p_neutral = s.probs(static_cast<Eigen::Index>(row), kColNeutral);
-    g.p_suitable = s.probs(static_cast<Eigen::Index>(row), kColSuitable);
+    g.p_not_suitable = s.p(row, kColNotSuitable);
+    g.p_neutral = s.p(row, kColNeutral);
+    g.p_suitable = s.p(row, kColSuitable);
     return g;
   }
 
   static TraceStep FactStep(const kg::Statement& st) {
+    const std::string_view origin = kg::OriginName(st.provenance.origin);
+    const std::string& source = st.provenance.source;
     return {"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
-            std::string(kg::OriginName(st.provenance.origin)) +
-                (st.provenance.source.empty() ? "" : " (" + st.provenance.source + ")")};
+            source.empty() ? std::string(origin) : Cat({origin, " (", source, ")"})};
   }
 
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
@@ -156,13 +178,15 @@ class Ranker::Impl {
   }
 
   static TraceStep RejectStep(const RankRequest& request) {
-    return {"reject", "context", "reject_threshold", Fixed(request.reject_threshold, 3), request.reject_threshold,
-            "every grasp has p(suitable) below " + Fixed(request.reject_threshold, 3) + ": the context is rejected"};
+    const Fixed threshold(request.reject_threshold, 3);
+    return {"reject", "context", "reject_threshold", std::string(threshold), request.reject_threshold,
+            Cat({"every grasp has p(suitable) below ", threshold, ": the context is rejected"})};
   }
 
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
   // class and state; ties broken by descriptor distance, then by row.
-  std::vector<size_t> FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
+  // The result lives in `search` until the next call.
+  const std::vector<size_t>& FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
     const ExampleSet& p = Precedents();
     const Example& q = query.examples[row];
     const GraspFeatures& qg = query.grasp_of(row);
@@ -179,11 +203,8 @@ class Ranker::Impl {
     if (qg.dense.empty()) {
       if (auto it = search->by_affordance.find(qg.affordance); it != search->by_affordance.end()) return it->second;
     }
-    struct Candidate {
-      double distance;
-      size_t row;
-    };
-    std::vector<Candidate> top;
+    std::vector<PrecedentSearch::Candidate>& top = search->top;
+    top.clear();
     int best = 0;
     for (size_t r = 0; r < p.size(); ++r) {
       const GraspFeatures& g = p.grasp_of(r);
@@ -205,34 +226,80 @@ class Ranker::Impl {
       top.push_back({d, r});
     }
     const size_t k = std::min(kPrecedents, top.size());
-    std::partial_sort(top.begin(), top.begin() + k, top.end(), [](const Candidate& a, const Candidate& b) {
-      return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
-    });
-    std::vector<size_t> out;
+    std::partial_sort(top.begin(), top.begin() + k, top.end(),
+                      [](const PrecedentSearch::Candidate& a, const PrecedentSearch::Candidate& b) {
+                        return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
+                      });
+    std::vector<size_t>& out = qg.dense.empty() ? search->by_affordance[qg.affordance] : search->last;
+    out.clear();
     for (size_t i = 0; i < k; ++i) out.push_back(top[i].row);
-    if (qg.dense.empty()) search->by_affordance.emplace(qg.affordance, out);
     return out;
   }
 
-  // One grasp's trace. `full` (Explain): the context's facts and the reject rule included,
-  // every precedent its own step. Otherwise (Rank): only the grasp's own steps.
-  StatusOr<ExplanationTrace> Trace(const Scored& s, size_t row, const RankRequest& request,
-                                   bool full, PrecedentSearch* search) const {
-    CAGE_ASSIGN_OR_RETURN(ScoreBreakdown b, model->Explain(s.set, row, full ? kMaxWideSteps : kRankWideSteps));
-    ExplanationTrace t;
-    t.steps.reserve(32);
-    auto add = [&](TraceStep step) {
-      if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(std::move(step));
-    };
+  // One grasp's trace from its score breakdown `b` (its strings are moved into the steps).
+  // `full` (Explain): the context's facts and the reject rule included, every precedent its
+  // own step. Otherwise (Rank): only the grasp's own steps.
+  ExplanationTrace Trace(const Scored& s, size_t row, ScoreBreakdown&& b, const RankRequest& request,
+                         bool full, PrecedentSearch* search) const {
     const Example& e = s.set.examples[row];
     const GraspFeatures& g = s.set.grasp_of(row);
     const ObjectFeatures& o = s.set.object_of(row);
+    const std::vector<size_t>& precedents = FindPrecedents(s.set, row, search);
+    const ExampleSet& ps = Precedents();
+    int suitable = 0;
+    for (size_t r : precedents) suitable += ps.examples[r].label == 1;
+    // Rank: alike precedents (same text) become one step, "(xN)" appended; the first one's
+    // context and grasp name it.
+    std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
+    size_t shown_count = 0;
+    for (size_t i = 0; i < precedents.size() && i < kPrecedentSteps; ++i) {
+      const size_t r = precedents[i];
+      auto same = std::find_if(shown, shown + shown_count,
+                               [&](const auto& m) { return precedent_text_[m.first] == precedent_text_[r]; });
+      if (!full && same != shown + shown_count) ++same->second;
+      else shown[shown_count++] = {r, 1};
+    }
 
-    for (const std::string& f : b.oov)
-      add({"oov", "model", "vocabulary", f, 0.0,
-           f + " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"});
-    for (const std::string& f : b.missing)
-      add({"oov", g.grasp, "descriptor", f, 0.0, f + " missing: replaced by the training mean"});
+    ExplanationTrace t;
+    // The summary line; it quotes the strongest wide term and the top part, whose strings move
+    // into the steps below.
+    {
+      const bool material = !g.material.empty(), wide = !b.wide_terms.empty(), top = !b.parts.empty();
+      const bool any = !precedents.empty(), oov = !b.oov.empty();
+      const Fixed p(b.probabilities(kColSuitable), 2);
+      const Fixed wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
+      const Fixed top_delta(top ? b.parts.front().delta : 0.0, 2, true);
+      const std::string n_suitable = any ? std::to_string(suitable) : "", n_all = any ? std::to_string(precedents.size()) : "",
+                        n_oov = oov ? std::to_string(b.oov.size()) : "";
+      using V = std::string_view;
+      const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
+      t.summary = Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
+                       material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
+                       e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
+                       wide ? "; " : "", wide ? V(wide_weight) : V(), wide ? " " : "",
+                       wide ? V(b.wide_terms.front().feature) : V(), top ? "; top part " : "",
+                       top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
+                       n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
+                       oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
+    }
+    size_t grasp_facts = 0;
+    for (uint32_t fi : e.facts) grasp_facts += fi >= s.set.context_facts;
+    t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps,
+                             b.oov.size() + b.missing.size() + (full ? std::min(s.set.context_facts, kMaxContextFacts) : 0) +
+                                 std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 1 + b.parts.size() +
+                                 shown_count + 1));
+    auto add = [&](TraceStep step) {
+      if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(std::move(step));
+    };
+
+    for (std::string& f : b.oov) {
+      std::string text = Cat({f, " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"});
+      add({"oov", "model", "vocabulary", std::move(f), 0.0, std::move(text)});
+    }
+    for (std::string& f : b.missing) {
+      std::string text = Cat({f, " missing: replaced by the training mean"});
+      add({"oov", g.grasp, "descriptor", std::move(f), 0.0, std::move(text)});
+    }
     if (full) {
       for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
     }
@@ -242,60 +309,26 @@ class Ranker::Impl {
       if (facts++ >= kMaxGraspFacts) break;
       add(FactStep(s.set.facts[fi]));
     }
-    for (const WideTerm& w : b.wide_terms)
-      add({"wide", w.feature, "suitable vs others", "", w.weight,
-           Fixed(w.weight, 2, true) + " to logit(suitable) - mean(other logits)" + (w.oov ? " [OOV]" : "")});
+    for (WideTerm& w : b.wide_terms)
+      add({"wide", std::move(w.feature), "suitable vs others", "", w.weight,
+           Cat({Fixed(w.weight, 2, true), " to logit(suitable) - mean(other logits)", w.oov ? " [OOV]" : ""})});
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
     if (!model->options().wide_only)
       add({"deep", "deep", "suitable vs others", "", deep_margin,
-           "deep part " + Fixed(deep_margin, 2, true) + ", wide part " + Fixed(wide_margin, 2, true) +
-               " (logit(suitable) - mean(other logits))"});
-    for (const PartEffect& p : b.parts)
-      add({"part", p.part, p.affordance, p.material, p.delta,
-           "without this part p(suitable) = " + Fixed(p.p_suitable_without, 3) + " (" + Fixed(-p.delta, 3, true) + ")"});
-    const std::vector<size_t> precedents = FindPrecedents(s.set, row, search);
-    const ExampleSet& ps = Precedents();
-    int suitable = 0;
-    // Rank: alike precedents (same text) become one step, "(xN)" appended; the first one's
-    // context and grasp name it.
-    std::vector<std::pair<size_t, int>> merged;  // (index into t.steps, count)
-    for (size_t i = 0; i < precedents.size(); ++i) {
-      const size_t r = precedents[i];
+           Cat({"deep part ", Fixed(deep_margin, 2, true), ", wide part ", Fixed(wide_margin, 2, true),
+                " (logit(suitable) - mean(other logits))"})});
+    for (PartEffect& p : b.parts)
+      add({"part", std::move(p.part), std::move(p.affordance), std::move(p.material), p.delta,
+           Cat({"without this part p(suitable) = ", Fixed(p.p_suitable_without, 3), " (", Fixed(-p.delta, 3, true), ")"})});
+    for (size_t i = 0; i < shown_count; ++i) {
+      const auto [r, count] = shown[i];
       const Example& pe = ps.examples[r];
-      suitable += pe.label == 1;
-      if (i >= kPrecedentSteps) continue;
       const std::string& text = precedent_text_[r];
-      if (!full) {
-        auto same = std::find_if(merged.begin(), merged.end(),
-                                 [&](const auto& m) { return t.steps[m.first].text == text; });
-        if (same != merged.end()) {
-          ++same->second;
-          continue;
-        }
-        if (t.steps.size() >= RequestLimits::kMaxTraceSteps) continue;
-        merged.push_back({t.steps.size(), 1});
-      }
-      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label), text});
+      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label),
+           count > 1 ? Cat({text, " (x", std::to_string(count), ")"}) : text});
     }
-    for (const auto& [index, count] : merged)
-      if (count > 1) t.steps[index].text += " (x" + std::to_string(count) + ")";
     if (full && s.rejected) add(RejectStep(request));
-
-    // The summary line.
-    std::string part = g.affordance.empty() ? "grasp " + g.grasp : g.affordance;
-    const std::string material = g.material.empty() ? "" : " (" + g.material + ")";
-    std::string line = part + material + " on " +
-                       WithArticle((e.state.empty() ? "" : e.state + " ") + (o.object_class.empty() ? "object" : o.object_class)) +
-                       " for " + e.task + ": p(suitable) " +
-                       Fixed(b.probabilities(kColSuitable), 2);
-    if (!b.wide_terms.empty()) line += "; " + Fixed(b.wide_terms.front().weight, 1, true) + " " + b.wide_terms.front().feature;
-    if (!b.parts.empty()) line += "; top part " + b.parts.front().part + " " + Fixed(b.parts.front().delta, 2, true);
-    if (!precedents.empty())
-      line += "; " + std::to_string(suitable) + " of " + std::to_string(precedents.size()) + " precedents suitable";
-    if (!b.oov.empty()) line += "; " + std::to_string(b.oov.size()) + " OOV";
-    if (s.rejected) line += "; rejected";
-    t.summary = std::move(line);
     return t;
   }
 
@@ -329,14 +362,16 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.rejected = s.rejected;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
-  if (request.explain) reply.context_steps = impl_->ContextSteps(s, request);
+  std::vector<ScoreBreakdown> breakdowns;
+  if (request.explain) {
+    reply.context_steps = impl_->ContextSteps(s, request);
+    CAGE_ASSIGN_OR_RETURN(breakdowns, impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps));
+  }
   reply.grasps.reserve(n);
   Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, i);
-    if (request.explain) {
-      CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, /*full=*/false, &search));
-    }
+    if (request.explain) g.trace = impl_->Trace(s, s.order[i], std::move(breakdowns[i]), request, /*full=*/false, &search);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
@@ -344,11 +379,14 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
 
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
   CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
+  CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
   for (size_t i = 0; i < s.order.size(); ++i) {
     if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
     RankedGrasp g = impl_->Ranked(s, i);
+    const size_t row[1] = {s.order[i]};
+    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set, s.batch, row, kMaxWideSteps));
     Impl::PrecedentSearch search;
-    CAGE_ASSIGN_OR_RETURN(g.trace, impl_->Trace(s, s.order[i], request, /*full=*/true, &search));
+    g.trace = impl_->Trace(s, row[0], std::move(b.front()), request, /*full=*/true, &search);
     return g;
   }
   return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");

@@ -183,6 +183,34 @@ TEST(Service, EveryBadRequestGetsItsTypedErrorAndTheServerKeepsServing) {
   }
 }
 
+// The ServiceBackend contract (service.h): the server checks nothing in a rank or explain
+// request and hands it to the backend as it arrived; the backend's validation is the one check.
+TEST(Service, TheServerHandsRequestsToTheBackendWhichValidatesThem) {
+  struct Recording : FakeBackend {
+    mutable std::atomic<int> rank_calls{0}, explain_calls{0};
+    StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+      ++rank_calls;
+      return FakeBackend::Rank(r);
+    }
+    StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+      ++explain_calls;
+      return FakeBackend::Explain(r, id);
+    }
+  } backend;
+  Pair p = Start(backend, 120, /*validate_before_sending=*/false);
+  ASSERT_TRUE(p.client);
+  auto request = MugRequest(3);
+  request.grasps[1].orientation = {1, 1, 1, 1};  // not a unit quaternion
+  auto reply = p.client->Rank(request, 5s);
+  ASSERT_FALSE(reply.ok());
+  EXPECT_EQ(reply.status().code(), StatusCode::kInvalidArgument) << reply.status().ToString();
+  EXPECT_NE(reply.status().message().find("grasps[1].orientation"), std::string::npos) << reply.status().message();
+  auto explain = p.client->Explain(request, "g0", 5s);
+  EXPECT_EQ(explain.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(backend.rank_calls.load(), 2) << "rank, and explain's own rank: both reached the backend";
+  EXPECT_EQ(backend.explain_calls.load(), 1);
+}
+
 TEST(Service, NoServerIsReportedWithinTheTimeout) {
   auto client = Client::Connect({.dds = Loopback(106)});
   ASSERT_TRUE(client.ok()) << client.status().ToString();

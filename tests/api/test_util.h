@@ -21,8 +21,9 @@ namespace cage::api::testing {
 
 inline DdsOptions Loopback(int domain) { return DdsOptions{.domain = domain, .config_xml = LoopbackConfigXml()}; }
 
-// Ranks by a fixed function of the pose; knows the tasks pour/handover/scoop and the store
-// objects "cage:known_mug" (parts handle, body). Sleeps `delay` per rank request.
+// Validates like a real backend, then ranks by a fixed function of the pose; knows the tasks
+// pour/handover/scoop and the store objects "cage:known_mug" (parts handle, body). Sleeps
+// `delay` per rank request.
 class FakeBackend : public ServiceBackend {
  public:
   explicit FakeBackend(const kg::TripleStore* store = nullptr) : store_(store) {}
@@ -30,6 +31,7 @@ class FakeBackend : public ServiceBackend {
 
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
     if (delay.count() > 0) std::this_thread::sleep_for(delay);
+    CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(r));  // the backend validates (service.h)
     const std::string task = Local(r.task);
     if (task != "pour" && task != "handover" && task != "scoop") {
       return NotFoundError("task '" + r.task + "' is not in the vocabulary");

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -235,6 +236,53 @@ TEST(WideDeepModel, PartEffectsEqualLeavingThePartOut) {
   EXPECT_NEAR((*without)(0, kColSuitable), top.p_suitable_without, 1e-6);
   EXPECT_NEAR(why->probabilities(kColSuitable) - (*without)(0, kColSuitable), top.delta, 1e-6);
   for (size_t i = 1; i < why->parts.size(); ++i) EXPECT_GE(why->parts[i - 1].delta, why->parts[i].delta);
+}
+
+// Explaining rows from Score's batch (the ranker's path: one forward pass, all the
+// leave-one-part-out rows in one batch) gives each row's one-row explanation.
+TEST(WideDeepModel, ExplainFromTheScoredBatchEqualsExplainingEachRow) {
+  const ExampleSet set = ToySet(2);
+  std::vector<size_t> train, rows;
+  for (size_t r = 0; r < set.size(); ++r) (r % 3 ? train : rows).push_back(r);
+  auto model = WideDeepModel::Train(set, train, ToyOptions(40));
+  ASSERT_TRUE(model.ok());
+  auto scored = (*model)->Score(set);
+  ASSERT_TRUE(scored.ok());
+  auto p = (*model)->Predict(set);
+  ASSERT_TRUE(p.ok());
+  EXPECT_TRUE(scored->probabilities().isApprox(*p, 1e-6));
+  std::reverse(rows.begin(), rows.end());  // any order, breakdowns in that order
+  auto batch = (*model)->Explain(set, *scored, rows, 4);
+  ASSERT_TRUE(batch.ok()) << batch.status().ToString();
+  ASSERT_EQ(batch->size(), rows.size());
+  size_t parts = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    auto one = (*model)->Explain(set, rows[i], 4);
+    ASSERT_TRUE(one.ok());
+    const ScoreBreakdown& b = (*batch)[i];
+    EXPECT_TRUE(b.probabilities.isApprox(one->probabilities, 1e-5)) << rows[i];
+    EXPECT_TRUE(b.wide_logits.isApprox(one->wide_logits, 1e-5)) << rows[i];
+    EXPECT_TRUE(b.deep_logits.isApprox(one->deep_logits, 1e-5)) << rows[i];
+    EXPECT_EQ(b.oov, one->oov);
+    EXPECT_EQ(b.missing, one->missing);
+    ASSERT_EQ(b.wide_terms.size(), one->wide_terms.size());
+    for (size_t k = 0; k < b.wide_terms.size(); ++k) {
+      EXPECT_EQ(b.wide_terms[k].feature, one->wide_terms[k].feature);
+      EXPECT_EQ(b.wide_terms[k].weight, one->wide_terms[k].weight);
+    }
+    ASSERT_EQ(b.parts.size(), one->parts.size());
+    for (size_t k = 0; k < b.parts.size(); ++k) {
+      EXPECT_NEAR(b.parts[k].p_suitable_without, one->parts[k].p_suitable_without, 1e-5);
+      EXPECT_NEAR(b.parts[k].delta, one->parts[k].delta, 1e-5);
+    }
+    parts += b.parts.size();
+  }
+  EXPECT_GT(parts, 0u) << "the toy objects have parts: leave-one-part-out rows were computed";
+  const size_t outside[] = {set.size()};
+  EXPECT_EQ((*model)->Explain(set, *scored, outside).status().code(), StatusCode::kInvalidArgument);
+  ExampleSet fewer = set;
+  fewer.examples.pop_back();
+  EXPECT_EQ((*model)->Explain(fewer, *scored, rows).status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(WideDeepModel, WideTermsExplainTheWideLogits) {

@@ -46,7 +46,8 @@ struct BenchArgs {
 };
 
 // Transport-only backend: echoes the candidates in order with fixed probabilities and a
-// five-step trace when asked (so the reply size is like the real one's).
+// five-step trace when asked (so the reply size is like the real one's). It validates nothing,
+// unlike a real backend (service.h): it measures the transport alone.
 class EchoBackend : public api::ServiceBackend {
  public:
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {

@@ -1,11 +1,11 @@
 // cage::api::Server — the CAGE service on Cyclone DDS: rank, explain and graph query over
 // request/reply topics (wire contract: api/idl/cage.idl, design: docs/service.md).
 //
-// The server owns a DDS participant and two threads that take requests, validate them
-// (ValidateRankRequest, query size), call the ServiceBackend and write one reply per request:
-// one for rank and explain, one for graph queries, so that a costly query never delays a rank
-// request. Every query runs under a budget (ServerOptions: rows scanned, time) and is
-// cancelled when the server stops.
+// The server owns a DDS participant and two threads that take requests, hand them to the
+// ServiceBackend as they arrived (the backend validates rank and explain requests, see its
+// contract below) and write one reply per request: one thread for rank and explain, one for
+// graph queries, so that a costly query never delays a rank request. Every query runs under a
+// budget (ServerOptions: rows scanned, time) and is cancelled when the server stops.
 // Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
 // backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
 // stop the server.
@@ -42,11 +42,26 @@ class TripleStore;
 
 namespace cage::api {
 
-// What the service answers with. The server validates requests before calling it.
+// What the service answers with: the server's one call per request.
+//
+// Who checks what:
+//  - The server checks nothing in a rank or explain request: it passes the request as it came
+//    off the wire (strings and lists within the IDL bounds, any numbers, ids not checked).
+//  - The backend validates — once, on the path it computes with. Rank and Explain must return
+//    ValidateRankRequest's errors (kInvalidArgument / kOutOfRange naming the field) for a
+//    malformed request (text that is not UTF-8 or holds a NUL included, Explain's grasp id
+//    too) and kNotFound for unknown vocabulary, objects, parts or grasp ids;
+//    MakeRankerBackend's embeddings::Ranker does exactly that.
+//  - Query gets a non-empty pattern, `limit` already capped at RequestLimits::kMaxQueryRows and
+//    the server's budget; a malformed pattern is the backend's error (kg::RunQuery's).
+//  - Errors are values: a backend must not throw. (The server still turns an escaping
+//    exception into a kInternal reply, so a bug cannot stop it.)
+// Every error status becomes the error reply the client sees, code and message unchanged.
 class ServiceBackend {
  public:
   virtual ~ServiceBackend() = default;
   virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
+  // The full trace of the candidate `grasp_id` (kNotFound if the request has none).
   virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
                                                     std::string_view grasp_id) const = 0;
   // `limit` is already capped at RequestLimits::kMaxQueryRows; `budget` carries the server's

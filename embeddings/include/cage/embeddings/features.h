@@ -30,7 +30,9 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cage/embeddings/rank_request.h"
@@ -121,13 +123,24 @@ struct ExampleSet {
 // cage:context, cage:grasp, cage:label). An empty graph gives an empty set (not an error).
 StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options = {});
 
+// Whether a model knows a vocabulary value the graph lacks: `field` is "task", "state",
+// "class", "affordance" or "material", `value` a local name (WideDeepModel::InVocabulary).
+using ModelVocabulary = std::function<bool(std::string_view field, std::string_view value)>;
+
 // The features of the request's grasp candidates, one example per candidate in request order
 // (label 0). The object is resolved from the store (request.object.id) or taken inline; a grasp
 // candidate whose id names a grasp node of the store inherits its onPart and descriptor when the
 // request gives none. Unknown object / part id -> kNotFound; a descriptor in the request is
-// used as is (size checks are the model's). Call ValidateRankRequest first.
+// used as is (size checks are the model's).
+// With `model_vocabulary`, the walk also checks the request's vocabulary as it reads it: a
+// task, state, inline class, material or part affordance that is neither a node of the graph
+// nor known to the model -> kNotFound naming the field ("object.parts[1].affordance: unknown
+// affordance 'x' (neither in the graph nor in the model's vocabulary)"). Without it the values
+// are taken as they are (out of vocabulary for the model).
+// @pre ValidateRankRequest(request) is ok (bounds, finite numbers, unique ids).
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
-                                         const FeatureOptions& options = {});
+                                         const FeatureOptions& options = {},
+                                         const ModelVocabulary& model_vocabulary = {});
 
 // "pour" for "cage:pour", the full cage IRI or "pour"; other IRIs unchanged.
 std::string VocabularyName(std::string_view term);

@@ -22,8 +22,8 @@
 //   auto p = (*model)->Predict(*set, test_rows);      // rows x 3, columns as Label
 //   (*model)->Save("model.cage");
 //
-// Thread safety: a trained / loaded model is immutable; Predict and Explain are const and may
-// run concurrently.
+// Thread safety: a trained / loaded model is immutable; Predict, Score and Explain are const and
+// may run concurrently.
 #pragma once
 
 #include <Eigen/Core>
@@ -133,6 +133,27 @@ struct ScoreBreakdown {
   std::vector<std::string> missing;  // "grasp descriptor", ... dense inputs replaced by the mean
 };
 
+// A forward pass over every row of a set, kept so that explaining some of those rows reuses the
+// rows' encoding and logits instead of computing them again (WideDeepModel::Score, then
+// Explain). It refers to neither the model nor the set: pass both again to Explain.
+class ScoredBatch {
+ public:
+  ScoredBatch();
+  ScoredBatch(ScoredBatch&&) noexcept;
+  ScoredBatch& operator=(ScoredBatch&&) noexcept;
+  ~ScoredBatch();
+
+  // set.size() x 3 probabilities (LabelColumn order).
+  const Eigen::MatrixXd& probabilities() const { return probabilities_; }
+
+  class Impl;
+
+ private:
+  friend class WideDeepModel;
+  Eigen::MatrixXd probabilities_;
+  std::unique_ptr<Impl> impl_;
+};
+
 class WideDeepModel {
  public:
   // Trains on `rows` of `set` (indices into set.examples; duplicates allowed). The feature
@@ -155,7 +176,18 @@ class WideDeepModel {
   StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows) const;
   StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set) const;  // all rows
 
-  // The score of one row taken apart (wide terms, deep logits, leave-one-part-out, OOV).
+  // Predict(set) that keeps what Explain reuses. Errors as Predict.
+  StatusOr<ScoredBatch> Score(const ExampleSet& set) const;
+
+  // The scores of `rows` (indices into the set) taken apart: wide terms, deep logits,
+  // leave-one-part-out effects, OOV features. `scored` must be Score(set) of this model: the
+  // rows' probabilities, logits and encoded inputs are read from it, and the leave-one-part-out
+  // variants of all the rows go through the network as one batch. Breakdowns in `rows` order.
+  // A row out of range or a `scored` of another set size -> kInvalidArgument.
+  StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch& scored,
+                                                std::span<const size_t> rows,
+                                                size_t max_wide_terms = 8) const;
+  // One row, scored on its own.
   StatusOr<ScoreBreakdown> Explain(const ExampleSet& set, size_t row, size_t max_wide_terms = 8) const;
 
   // Versioned binary model file (magic, version, options, vocabulary, standardisation, weights,
