@@ -185,27 +185,37 @@ dds_sequence_octet TextPool::sequence() const {
   return seq;
 }
 
-Status TextReader::Get(const uint32_t* span, std::string* out) const {
+Status TextReader::View(const uint32_t* span, std::string_view* out) const {
   const uint64_t end = uint64_t{span[0]} + span[1];
   if (end > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) {
     return DataLossError("malformed reply: a trace string lies outside the reply's text (" + std::to_string(span[0]) +
                          "+" + std::to_string(span[1]) + " > " + std::to_string(pool_._length) + ")");
   }
-  out->assign(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  *out = span[1] == 0 ? std::string_view() : std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  return Status::Ok();
+}
+
+Status TextReader::Get(const uint32_t* span, std::string* out) const {
+  std::string_view text;
+  CAGE_RETURN_IF_ERROR(View(span, &text));
+  out->assign(text);
   return Status::Ok();
 }
 
 Status TextReader::Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const {
-  out->resize(steps._length);
+  // Each string is made once, from its span (a traced reply is a thousand of them); a bad span
+  // is reported by View.
+  out->clear();
+  out->reserve(steps._length);
   for (uint32_t i = 0; i < steps._length; ++i) {
     const cage_idl_TraceStep& s = steps._buffer[i];
-    embeddings::TraceStep& t = (*out)[i];
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[0], &t.kind));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[2], &t.subject));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[4], &t.predicate));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[6], &t.object));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[8], &t.text));
-    t.weight = s.weight;
+    std::string_view f[5];  // kind, subject, predicate, object, text
+    for (int k = 0; k < 5; ++k) {
+      const uint32_t* span = &s.spans[2 * k];
+      if (uint64_t{span[0]} + span[1] > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) return View(span, &f[k]);
+      f[k] = std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+    }
+    out->push_back({std::string(f[0]), std::string(f[1]), std::string(f[2]), std::string(f[3]), s.weight, std::string(f[4])});
   }
   return Status::Ok();
 }

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cage.h"
@@ -52,6 +53,8 @@ class TextReader {
  public:
   explicit TextReader(const dds_sequence_octet& pool) : pool_(pool) {}
   Status Get(const uint32_t* span, std::string* out) const;
+  // The span's text inside the pool (valid while the pool is).
+  Status View(const uint32_t* span, std::string_view* out) const;
   Status Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const;
 
  private:

@@ -291,6 +291,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   FactPool pool(&set.facts);
   const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
   const kg::Term request_node = kg::Term::Iri("request");
+  // The request's own facts (task, state, object, inline class and parts) are new to the pool
+  // and distinct from one another (ids are unique: ValidateRankRequest), so they skip its key.
   std::vector<uint32_t> context_facts;
   // The node of a vocabulary value; kNotFound (with a model vocabulary to check against) when
   // neither the graph nor the model knows it.
@@ -304,10 +306,10 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   const std::string task = VocabularyName(request.task);
   const std::string state = VocabularyName(request.state);
   CAGE_ASSIGN_OR_RETURN(kg::Term task_node, term("task", "task", task));
-  context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
+  context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
   if (!state.empty()) {
     CAGE_ASSIGN_OR_RETURN(kg::Term state_node, term("state", "state", state));
-    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request}));
+    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request}));
   }
 
   // The object: from the graph or inline.
@@ -317,7 +319,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     kg::Term node = kg::Term::Iri(id.find(':') != std::string::npos ? vocab::Expand(id) : vocab::Iri(id));
     if (!store.Lookup(node)) return NotFoundError("object " + id + " is not in the graph");
     object_node = node;
-    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
+    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
     CAGE_ASSIGN_OR_RETURN(ObjectEntry oe, WalkObject(store, node, options, pool, set));
     context_facts.insert(context_facts.end(), oe.facts.begin(), oe.facts.end());
   } else {
@@ -328,7 +330,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     const kg::Term inline_node = kg::Term::Iri("inline");
     if (!of.object_class.empty()) {
       CAGE_ASSIGN_OR_RETURN(kg::Term class_node, term("object.class", "class", of.object_class));
-      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request}));
+      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request}));
     }
     std::optional<kg::Term> object_material;
     if (!of.material.empty()) {
@@ -347,11 +349,11 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
         CAGE_ASSIGN_OR_RETURN(material_node, term(path + ".material", "material", pf.material));
       }
       const kg::Term part_node = kg::Term::Iri(ps.id);
-      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
-      context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request}));
+      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
+      context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request}));
       if (material_node) {
         kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
-        context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov}));
+        context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov}));
       }
       of.parts.push_back(std::move(pf));
     }
