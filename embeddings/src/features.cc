@@ -55,6 +55,15 @@ std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const 
   return out;
 }
 
+// What names a grasp node in a request: its local name if it lies in the cage: namespace
+// ("x" for "cage:x" or the full IRI), else the IRI itself.
+std::string_view GraspKey(std::string_view iri) {
+  const std::string_view ns = vocab::kNamespace;
+  if (iri.substr(0, 5) == "cage:") return iri.substr(5);
+  if (iri.substr(0, ns.size()) == ns) return iri.substr(ns.size());
+  return iri;
+}
+
 // VocabularyName without a copy: the local part of `term`, a view into it.
 std::string_view LocalView(std::string_view term) {
   const std::string_view ns = vocab::kNamespace;
@@ -373,12 +382,19 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   group.rows.reserve(n);
   set.facts.reserve(set.facts.size() + n);
   const kg::Term on_part = vocab::Node(vocab::kOnPart);
-  // A candidate whose id names a grasp of the stored object inherits its part and descriptor.
-  std::optional<kg::TermId> object_id, grasp_of;
+  // A candidate whose id names a grasp of the stored object inherits its part and descriptor:
+  // the object's grasps, by their local name in the cage: namespace (else their full IRI).
+  std::vector<std::pair<std::string_view, kg::TermId>> stored_grasps;  // sorted by name
   if (object_node) {
-    object_id = store.Lookup(*object_node);
-    grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
+    const auto object_id = store.Lookup(*object_node), grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
+    if (object_id && grasp_of)
+      store.Match(std::nullopt, *grasp_of, *object_id, [&](const kg::EncodedTriple& t) {
+        stored_grasps.emplace_back(GraspKey(store.term(t.s).text()), t.s);
+        return true;
+      });
+    std::sort(stored_grasps.begin(), stored_grasps.end());
   }
+  std::string expanded;  // a candidate id with another prefix, expanded
   const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
   for (const GraspCandidate& gc : request.grasps) {
     GraspFeatures gf;
@@ -386,13 +402,18 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     Example e;
     e.facts.reserve(context_facts.size() + 2);
     e.facts = context_facts;
-    std::optional<kg::Term> grasp_node;
-    bool stored_grasp = false;
-    if (object_id && grasp_of) {
-      grasp_node = kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
-      const auto grasp_id = store.Lookup(*grasp_node);
-      stored_grasp = grasp_id && store.Count(*grasp_id, *grasp_of, *object_id) > 0;
+    const kg::Term* grasp_node = nullptr;
+    if (!stored_grasps.empty()) {
+      // The node the id names: "x", "cage:x", "<iri>" or another prefix's compact IRI.
+      std::string_view id = gc.id;
+      if (id.size() >= 2 && id.front() == '<' && id.back() == '>') id = id.substr(1, id.size() - 2);
+      else if (id.find(':') != std::string_view::npos && id.substr(0, 5) != "cage:") id = expanded = vocab::Expand(id);
+      const std::string_view key = GraspKey(id);
+      auto it = std::lower_bound(stored_grasps.begin(), stored_grasps.end(), key,
+                                 [](const auto& g, std::string_view k) { return g.first < k; });
+      if (it != stored_grasps.end() && it->first == key) grasp_node = &store.term(it->second);
     }
+    const bool stored_grasp = grasp_node != nullptr;
     if (!gc.part_id.empty()) {
       const std::string_view wanted = LocalView(gc.part_id);
       const PartFeature* found = nullptr;

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -257,22 +259,34 @@ Status CheckStringAt(const std::string& value, const Path& path, bool required) 
 template <typename Path>
 Status CheckDescriptorAt(const std::vector<float>& d, const Path& path) {
   if (d.size() > RequestLimits::kMaxDescriptor) return CheckDescriptor(d, path());
-  for (float v : d)  // NaN/inf = missing values, allowed; a finite value must be in range
-    if (std::isfinite(v) && std::fabs(v) > RequestLimits::kMaxDescriptorMagnitude) return CheckMagnitude(d, path());
-  return Status::Ok();
+  // NaN/inf = missing values, allowed; a finite value must be in range. Branch-free, so the
+  // loop vectorises (|NaN| compares false both ways).
+  bool out_of_range = false;
+  for (float v : d) {
+    const float a = std::fabs(v);
+    out_of_range |= (a > RequestLimits::kMaxDescriptorMagnitude) & (a < std::numeric_limits<float>::infinity());
+  }
+  return out_of_range ? CheckMagnitude(d, path()) : Status::Ok();
 }
 
 // The first index whose id repeats an earlier one (size() if none): what a scan with a set of
-// the ids seen so far finds, with one sort of (id, index) pairs instead of a hash set.
+// the ids seen so far finds, with one sort of (hash, index) pairs instead of a hash set.
 template <typename T>
 size_t FirstRepeatedId(const std::vector<T>& items) {
-  std::vector<std::pair<std::string_view, size_t>> ids;
+  std::vector<std::pair<size_t, size_t>> ids;  // (hash of the id, index)
   ids.reserve(items.size());
-  for (size_t i = 0; i < items.size(); ++i) ids.emplace_back(items[i].id, i);
+  for (size_t i = 0; i < items.size(); ++i) ids.emplace_back(std::hash<std::string_view>()(items[i].id), i);
   std::sort(ids.begin(), ids.end());
   size_t first = items.size();
-  for (size_t k = 1; k < ids.size(); ++k)
-    if (ids[k].first == ids[k - 1].first) first = std::min(first, ids[k].second);
+  for (size_t k = 1, run = 0; k < ids.size(); ++k) {
+    if (ids[k].first != ids[k - 1].first) {
+      run = k;
+      continue;
+    }
+    // Equal hashes: a repeat if an earlier index of the run has the same id.
+    for (size_t j = run; j < k; ++j)
+      if (items[ids[j].second].id == items[ids[k].second].id) first = std::min(first, ids[k].second);
+  }
   return first;
 }
 

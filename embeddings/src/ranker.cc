@@ -4,6 +4,7 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -143,8 +144,16 @@ class Ranker::Impl {
     CAGE_ASSIGN_OR_RETURN(s.batch, m.Score(s.set));
     s.order.resize(s.set.size());
     std::iota(s.order.begin(), s.order.end(), size_t{0});
-    std::stable_sort(s.order.begin(), s.order.end(),
-                     [&](size_t a, size_t b) { return s.p(a, kColSuitable) > s.p(b, kColSuitable); });
+    // Best first, ties in request order (a stable sort, without its temporary buffer); a NaN
+    // would rank last rather than break the ordering.
+    auto key = [&](size_t r) {
+      const double p = s.p(r, kColSuitable);
+      return std::isnan(p) ? -std::numeric_limits<double>::infinity() : p;
+    };
+    std::sort(s.order.begin(), s.order.end(), [&](size_t a, size_t b) {
+      const double pa = key(a), pb = key(b);
+      return pa != pb ? pa > pb : a < b;
+    });
     s.rejected = !s.order.empty();
     for (size_t r = 0; r < s.set.size(); ++r)
       if (s.p(r, kColSuitable) >= request.reject_threshold) s.rejected = false;

@@ -1,6 +1,6 @@
 // The benchmark runs end to end on a small graph (both stores find the same rows; the figures
 // themselves are only printed, never asserted).
-#include "cage/kg/bench_graph.h"
+#include "bench_graph.h"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
-// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (SQLite file),
-// and `cage bench graph`. See docs/knowledge-graph.md.
+// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (SQLite file).
+// See docs/knowledge-graph.md.
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -19,7 +19,6 @@
 #include <tuple>
 
 #include "cage/datasets/sg14000.h"
-#include "cage/kg/bench_graph.h"
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/reasoning.h"
@@ -580,18 +579,6 @@ int RunDraw(const std::string& path, const std::string& node_text, const std::st
   return kExitOk;
 }
 
-int RunBench(const kg::GraphBenchOptions& options) {
-  std::cerr << "cage bench graph: " << options.triples << " triples, batches of " << options.batch_size << ", "
-            << options.lookups << " lookups per pattern (seed " << options.seed << ")\n";
-  auto summary = kg::RunGraphBenchmark(options);
-  if (!summary.ok()) {
-    std::cerr << "cage bench graph: " << summary.status().ToString() << "\n";
-    return kExitError;
-  }
-  std::cout << summary->ToTable();
-  return kExitOk;
-}
-
 }  // namespace
 
 void RegisterGraphCommands(CommandGroups& groups) {
@@ -682,17 +669,6 @@ void RegisterGraphCommands(CommandGroups& groups) {
   draw->add_option("--out", *dr_out, "Picture file: .svg or .png (or .dot for the DOT source)")->required();
   draw->add_flag("--grasps", *dr_grasps, "For an object: also draw its grasp candidates");
   draw->callback([=] { ExitWith(RunDraw(*dr_store, *dr_node, *dr_out, *dr_grasps)); });
-
-  // bench graph
-  auto bench = std::make_shared<kg::GraphBenchOptions>();
-  CLI::App* b = groups.bench->add_subcommand(
-      "graph", "Triple store vs Sord on the same synthetic graph: insert, load, memory per triple, 1- and 2-bound lookups");
-  b->add_option("--triples", bench->triples, "Store size")->capture_default_str();
-  b->add_option("--batch", bench->batch_size, "Triples per batch")->capture_default_str();
-  b->add_option("--lookups", bench->lookups, "Random lookups per pattern kind")->capture_default_str();
-  b->add_option("--seed", bench->seed, "Random seed")->capture_default_str();
-  b->add_option("--dir", bench->work_dir, "Folder for the temporary SQLite and N-Triples files (default: a temp dir)");
-  b->callback([bench] { ExitWith(RunBench(*bench)); });
 }
 
 }  // namespace cage::cli

@@ -1,5 +1,5 @@
 // Service commands: `cage serve`, `cage rank`, `cage explain`, the client side of
-// `cage graph query --remote`, and the registration of `cage demo` and `cage bench rank`.
+// `cage graph query --remote`, and the registration of `cage demo`.
 #include <pthread.h>
 #include <signal.h>
 #include <spdlog/spdlog.h>
@@ -477,7 +477,6 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->callback([args] { ExitWith(RunExplain(*args)); });
   }
   RegisterDemoCommand(groups);
-  RegisterRankBench(groups);
 }
 
 }  // namespace cage::cli

@@ -1,5 +1,5 @@
 // The `cage` command line: one CLI11 app with git-style subcommands. Each module's commands are
-// registered by its own file (cli_<area>.cc). A command that fails throws
+// registered by its own file (cli_<area>.cc, bench_<what>.cc). A command that fails throws
 // CLI::RuntimeError(exit_code) after printing its message; main() turns it into the exit code.
 #pragma once
 
@@ -22,11 +22,18 @@ struct CommandGroups {
   CLI::App* bench = nullptr;  // `cage bench <what>`
 };
 
-void RegisterGraphCommands(CommandGroups& groups);     // cli_graph.cc:    graph ..., bench graph
-void RegisterTrainCommands(CommandGroups& groups);     // cli_train.cc:    train, bench train
+void RegisterGraphCommands(CommandGroups& groups);     // cli_graph.cc:    graph ...
+void RegisterTrainCommands(CommandGroups& groups);     // cli_train.cc:    train
 void RegisterEvalCommands(CommandGroups& groups);      // cli_eval.cc:     eval
-void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo, bench rank
-void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive, bench perceive
+void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo
+void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive
+
+// The benchmarks, one file each (bench_<what>.cc): `cage bench <what>` prints its figures and
+// same-run ratios against a baseline.
+void RegisterGraphBench(CommandGroups& groups);     // bench_graph.cc:    the store vs Sord
+void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    training and scoring (vs PyTorch)
+void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
+void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,

@@ -23,6 +23,10 @@ int main(int argc, char** argv) {
   cage::cli::RegisterEvalCommands(groups);
   cage::cli::RegisterServiceCommands(groups);
   cage::cli::RegisterPerceiveCommands(groups);
+  cage::cli::RegisterGraphBench(groups);
+  cage::cli::RegisterTrainBench(groups);
+  cage::cli::RegisterRankBench(groups);
+  cage::cli::RegisterPerceiveBench(groups);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

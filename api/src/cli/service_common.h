@@ -41,5 +41,4 @@ StatusOr<std::string> ReadTextFile(const std::string& path);
 namespace cage::cli {
 struct CommandGroups;
 void RegisterDemoCommand(CommandGroups& groups);  // demo.cc
-void RegisterRankBench(CommandGroups& groups);    // bench_rank.cc
 }  // namespace cage::cli

@@ -1,5 +1,5 @@
 // The graph benchmark (see bench_graph.h). The only code that links Sord.
-#include "cage/kg/bench_graph.h"
+#include "bench_graph.h"
 
 #include <malloc.h>
 #include <serd/serd.h>
