@@ -4,12 +4,14 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <mutex>
 #include <random>
 
 #include "cage/api/client.h"
+#include "cage/kg/input.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -287,6 +289,7 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
   if (grasp_id.size() > embeddings::RequestLimits::kMaxString) return OutOfRangeError("grasp id: too long");
+  CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_ExplainRequest sample{};
   sample.client = impl_->id_;
@@ -305,6 +308,8 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
     return OutOfRangeError("pattern: " + std::to_string(pattern.size()) + " bytes, at most " +
                            std::to_string(embeddings::RequestLimits::kMaxQueryText) + " allowed");
   }
+  // What the wire cannot carry as written (a NUL ends a DDS string): the parser's own error.
+  if (kg::FindBadText(pattern)) return kg::ParseQuery(pattern).status();
   if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_GraphQueryRequest sample{};
@@ -312,6 +317,9 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
   sample.request_id = ++impl_->next_request_;
   internal::CopyBounded(std::string(pattern), sample.pattern);
   sample.limit = static_cast<uint32_t>(limit);
+  // The server stops the query at 90% of this call's timeout, so that its error reply
+  // (deadline_exceeded, naming the bound) still arrives before the call gives up.
+  sample.timeout_ms = static_cast<uint32_t>(std::clamp<int64_t>(timeout.count() * 9 / 10, 1, UINT32_MAX));
   kg::QueryResult out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_GraphQueryReply>(impl_->query_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_GraphQueryReply>(&out)));

@@ -47,6 +47,14 @@ void PointSeq(Seq* seq, std::vector<T>& v) {
 }  // namespace
 
 Status CheckWireBounds(const embeddings::RankRequest& r) {
+  // A NUL would end its string on the wire: the request would mean something else there than
+  // offline. ValidateRankRequest names the field and the byte.
+  auto has_nul = [](const std::string& s) { return s.find('\0') != std::string::npos; };
+  bool nul = has_nul(r.task) || has_nul(r.state) || has_nul(r.object.id) || has_nul(r.object.object_class) ||
+             has_nul(r.object.material);
+  for (const auto& p : r.object.parts) nul = nul || has_nul(p.id) || has_nul(p.affordance) || has_nul(p.material);
+  for (const auto& g : r.grasps) nul = nul || has_nul(g.id) || has_nul(g.part_id);
+  if (nul) return embeddings::ValidateRankRequest(r);
   // The same wording as ValidateRankRequest's, with the bound the wire cannot pass.
   auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
   auto error = [](const std::string& field, size_t n, size_t max) {
@@ -83,7 +91,10 @@ Status FromWire(const cage_idl_Status& status) {
   const int max_code = static_cast<int>(StatusCode::kInternal);
   const StatusCode code = status.code > 0 && status.code <= max_code ? static_cast<StatusCode>(status.code)
                                                                      : StatusCode::kInternal;
-  return Status(code, FromStr(status.message));
+  std::string message = FromStr(status.message);
+  // Found by fuzz_wire: a foreign server's error reply without a message must still say what it is.
+  if (message.empty()) message = "the server's error reply carries no message (code " + std::to_string(status.code) + ")";
+  return Status(code, std::move(message));
 }
 
 RankBodyWire::RankBodyWire(const embeddings::RankRequest& r) {
@@ -174,27 +185,37 @@ dds_sequence_octet TextPool::sequence() const {
   return seq;
 }
 
-Status TextReader::Get(const uint32_t* span, std::string* out) const {
+Status TextReader::View(const uint32_t* span, std::string_view* out) const {
   const uint64_t end = uint64_t{span[0]} + span[1];
   if (end > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) {
     return DataLossError("malformed reply: a trace string lies outside the reply's text (" + std::to_string(span[0]) +
                          "+" + std::to_string(span[1]) + " > " + std::to_string(pool_._length) + ")");
   }
-  out->assign(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  *out = span[1] == 0 ? std::string_view() : std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  return Status::Ok();
+}
+
+Status TextReader::Get(const uint32_t* span, std::string* out) const {
+  std::string_view text;
+  CAGE_RETURN_IF_ERROR(View(span, &text));
+  out->assign(text);
   return Status::Ok();
 }
 
 Status TextReader::Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const {
-  out->resize(steps._length);
+  // Each string is made once, from its span (a traced reply is a thousand of them); a bad span
+  // is reported by View.
+  out->clear();
+  out->reserve(steps._length);
   for (uint32_t i = 0; i < steps._length; ++i) {
     const cage_idl_TraceStep& s = steps._buffer[i];
-    embeddings::TraceStep& t = (*out)[i];
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[0], &t.kind));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[2], &t.subject));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[4], &t.predicate));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[6], &t.object));
-    CAGE_RETURN_IF_ERROR(Get(&s.spans[8], &t.text));
-    t.weight = s.weight;
+    std::string_view f[5];  // kind, subject, predicate, object, text
+    for (int k = 0; k < 5; ++k) {
+      const uint32_t* span = &s.spans[2 * k];
+      if (uint64_t{span[0]} + span[1] > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) return View(span, &f[k]);
+      f[k] = std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+    }
+    out->push_back({std::string(f[0]), std::string(f[1]), std::string(f[2]), std::string(f[3]), s.weight, std::string(f[4])});
   }
   return Status::Ok();
 }

@@ -20,6 +20,13 @@ class FactPool {
  public:
   explicit FactPool(std::vector<kg::Statement>* facts) : facts_(facts) {}
 
+  // A statement the pool cannot hold yet, appended without building its key (a later Add of
+  // the same statement would not find it).
+  uint32_t AddNew(kg::Statement st) {
+    facts_->push_back(std::move(st));
+    return static_cast<uint32_t>(facts_->size() - 1);
+  }
+
   uint32_t Add(const kg::Statement& st) {
     std::string key = st.subject.Key();
     key += '\x1f';
@@ -49,7 +56,26 @@ std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const 
   return out;
 }
 
-std::string LocalOf(const kg::Term& t) { return VocabularyName(t.text()); }
+// What names a grasp node in a request: its local name if it lies in the cage: namespace
+// ("x" for "cage:x" or the full IRI), else the IRI itself.
+std::string_view GraspKey(std::string_view iri) {
+  const std::string_view ns = vocab::kNamespace;
+  if (iri.substr(0, 5) == "cage:") return iri.substr(5);
+  if (iri.substr(0, ns.size()) == ns) return iri.substr(ns.size());
+  return iri;
+}
+
+// VocabularyName without a copy: the local part of `term`, a view into it.
+std::string_view LocalView(std::string_view term) {
+  const std::string_view ns = vocab::kNamespace;
+  if (term.substr(0, 5) == "cage:") return term.substr(5);
+  if (term.substr(0, ns.size()) == ns) return term.substr(ns.size());
+  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
+    return term.substr(1 + ns.size(), term.size() - ns.size() - 2);
+  return term;
+}
+
+std::string LocalOf(const kg::Term& t) { return std::string(LocalView(t.text())); }
 
 // A float vector literal (s, p, vec) or nullopt; the statement is added to `facts`.
 std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const kg::Term& s,
@@ -79,15 +105,13 @@ void ReadObjectSemantics(const kg::TripleStore& store, const kg::Term& object, F
   of->size = FactValue(store, object, vocab::kSizeClassP, pool, facts);
 }
 
-// True when the grasp has any stored grasp-site fact.
-bool ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
+void ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
                         std::vector<uint32_t>* facts) {
   gf->approach = FactValue(store, grasp, vocab::kApproachP, pool, facts);
   gf->region = FactValue(store, grasp, vocab::kHeightRegionP, pool, facts);
   gf->protrusion = FactValue(store, grasp, vocab::kProtrusionP, pool, facts);
   gf->along = FactValue(store, grasp, vocab::kAlongAxisP, pool, facts);
   if (auto v = VectorOf(store, grasp, vocab::kSiteGeometryP, pool, facts)) gf->site = std::move(*v);
-  return !gf->approach.empty() || !gf->region.empty() || !gf->protrusion.empty() || !gf->along.empty();
 }
 
 PartFeature ToPartFeature(const kg::PartFact& fact) {
@@ -183,14 +207,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
 
 }  // namespace
 
-std::string VocabularyName(std::string_view term) {
-  const std::string_view ns = vocab::kNamespace;
-  if (term.substr(0, 5) == "cage:") return std::string(term.substr(5));
-  if (term.substr(0, ns.size()) == ns) return std::string(term.substr(ns.size()));
-  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
-    return std::string(term.substr(1 + ns.size(), term.size() - ns.size() - 2));
-  return std::string(term);
-}
+std::string VocabularyName(std::string_view term) { return std::string(LocalView(term)); }
 
 StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options) {
   ExampleSet set;
@@ -307,18 +324,32 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
 }
 
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
-                                         const FeatureOptions& options) {
+                                         const FeatureOptions& options, const ModelVocabulary& model_vocabulary) {
   ExampleSet set;
   set.options = options;
   FactPool pool(&set.facts);
   const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
   const kg::Term request_node = kg::Term::Iri("request");
+  // The request's own facts (task, state, object, inline class and parts) are new to the pool
+  // and distinct from one another (ids are unique: ValidateRankRequest), so they skip its key.
   std::vector<uint32_t> context_facts;
+  // The node of a vocabulary value; kNotFound (with a model vocabulary to check against) when
+  // neither the graph nor the model knows it.
+  auto term = [&](std::string_view path, const char* field, const std::string& value) -> StatusOr<kg::Term> {
+    kg::Term node = vocab::Node(value);
+    if (model_vocabulary && !store.Lookup(node) && !model_vocabulary(field, value))
+      return NotFoundError(std::string(path) + ": unknown " + field + " '" + value +
+                           "' (neither in the graph nor in the model's vocabulary)");
+    return node;
+  };
   const std::string task = VocabularyName(request.task);
   const std::string state = VocabularyName(request.state);
-  context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kTaskP), vocab::Node(task), from_request}));
-  if (!state.empty())
-    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kStateP), vocab::Node(state), from_request}));
+  CAGE_ASSIGN_OR_RETURN(kg::Term task_node, term("task", "task", task));
+  context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
+  if (!state.empty()) {
+    CAGE_ASSIGN_OR_RETURN(kg::Term state_node, term("state", "state", state));
+    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request}));
+  }
 
   // The object: from the graph or inline.
   std::optional<kg::Term> object_node;
@@ -327,7 +358,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     kg::Term node = kg::Term::Iri(id.find(':') != std::string::npos ? vocab::Expand(id) : vocab::Iri(id));
     if (!store.Lookup(node)) return NotFoundError("object " + id + " is not in the graph");
     object_node = node;
-    context_facts.push_back(pool.Add({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
+    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
     CAGE_ASSIGN_OR_RETURN(ObjectEntry oe, WalkObject(store, node, options, pool, set));
     context_facts.insert(context_facts.end(), oe.facts.begin(), oe.facts.end());
   } else {
@@ -336,55 +367,101 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     of.object_class = VocabularyName(request.object.object_class);
     of.material = VocabularyName(request.object.material);
     const kg::Term inline_node = kg::Term::Iri("inline");
-    if (!of.object_class.empty())
-      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kInstanceOf), vocab::Node(of.object_class), from_request}));
-    for (const PartSpec& ps : request.object.parts) {
+    if (!of.object_class.empty()) {
+      CAGE_ASSIGN_OR_RETURN(kg::Term class_node, term("object.class", "class", of.object_class));
+      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request}));
+    }
+    std::optional<kg::Term> object_material;
+    if (!of.material.empty()) {
+      CAGE_ASSIGN_OR_RETURN(object_material, term("object.material", "material", of.material));
+    }
+    for (size_t i = 0; i < request.object.parts.size(); ++i) {
+      const PartSpec& ps = request.object.parts[i];
       PartFeature pf;
       pf.part = ps.id;
       pf.affordance = VocabularyName(ps.affordance);
       pf.material = ps.material.empty() ? of.material : VocabularyName(ps.material);
+      const std::string path = model_vocabulary ? "object.parts[" + std::to_string(i) + "]" : std::string();
+      CAGE_ASSIGN_OR_RETURN(kg::Term affordance_node, term(path + ".affordance", "affordance", pf.affordance));
+      std::optional<kg::Term> material_node = object_material;
+      if (!ps.material.empty()) {
+        CAGE_ASSIGN_OR_RETURN(material_node, term(path + ".material", "material", pf.material));
+      }
       const kg::Term part_node = kg::Term::Iri(ps.id);
-      context_facts.push_back(pool.Add({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
-      context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kAffordanceP), vocab::Node(pf.affordance), from_request}));
-      if (!pf.material.empty()) {
+      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
+      context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request}));
+      if (material_node) {
         kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
-        context_facts.push_back(pool.Add({part_node, vocab::Node(vocab::kMaterialP), vocab::Node(pf.material), prov}));
+        context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov}));
       }
       of.parts.push_back(std::move(pf));
     }
     of.dense = request.object.descriptor;
     set.objects.push_back(std::move(of));
   }
+  ContextGroup group;
+  group.task = task;
+  group.state = state;
+  group.object = 0;
+  const size_t n = request.grasps.size();
+  set.grasps.reserve(n);
+  set.examples.reserve(n);
+  group.rows.reserve(n);
+  set.facts.reserve(set.facts.size() + n);
+  const kg::Term on_part = vocab::Node(vocab::kOnPart);
+  // A candidate whose id names a grasp of the stored object inherits its part, descriptor and
+  // grasp-site facts: the object's grasps, by their local name in the cage: namespace (else
+  // their full IRI).
+  std::vector<std::pair<std::string_view, kg::TermId>> stored_grasps;  // sorted by name
+  if (object_node) {
+    const auto object_id = store.Lookup(*object_node), grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
+    if (object_id && grasp_of)
+      store.Match(std::nullopt, *grasp_of, *object_id, [&](const kg::EncodedTriple& t) {
+        stored_grasps.emplace_back(GraspKey(store.term(t.s).text()), t.s);
+        return true;
+      });
+    std::sort(stored_grasps.begin(), stored_grasps.end());
+  }
+  std::string expanded;  // a candidate id with another prefix, expanded
+  std::vector<const kg::Term*> grasp_nodes(n, nullptr);
+  if (!stored_grasps.empty())
+    for (size_t i = 0; i < n; ++i) {
+      // The node the id names: "x", "cage:x", "<iri>" or another prefix's compact IRI.
+      std::string_view id = request.grasps[i].id;
+      if (id.size() >= 2 && id.front() == '<' && id.back() == '>') id = id.substr(1, id.size() - 2);
+      else if (id.find(':') != std::string_view::npos && id.substr(0, 5) != "cage:") id = expanded = vocab::Expand(id);
+      const std::string_view key = GraspKey(id);
+      auto it = std::lower_bound(stored_grasps.begin(), stored_grasps.end(), key,
+                                 [](const auto& g, std::string_view k) { return g.first < k; });
+      if (it != stored_grasps.end() && it->first == key) grasp_nodes[i] = &store.term(it->second);
+    }
+
   // Class-agnostic facts the graph does not hold: an inline object and the inline grasps get them
   // derived from their SG14000-layout descriptors, by the rule the importers use.
-  auto grasp_node_of = [](const GraspCandidate& gc) {
-    return kg::Term::Iri(gc.id.find(':') != std::string::npos ? vocab::Expand(gc.id) : vocab::Iri(gc.id));
-  };
-  std::vector<char> stored(request.grasps.size(), 0);
-  for (size_t i = 0; i < request.grasps.size(); ++i) {
-    const kg::Term node = grasp_node_of(request.grasps[i]);
-    stored[i] = object_node && store.Lookup(node) && store.Contains(node, vocab::Node(vocab::kGraspOf), *object_node);
-  }
-  std::vector<std::optional<kg::GraspSiteFacts>> derived(request.grasps.size());
+  std::vector<std::optional<kg::GraspSiteFacts>> derived(n);
   const kg::Provenance semantics_rule{kg::Origin::kInferred, "rule:" + std::string(kg::kGraspSemanticsRule)};
   if (options.grasp_semantics) {
     ObjectFeatures& of = set.objects.front();
-    std::vector<float> shape_values = request.object.descriptor;
-    if (object_node)
-      if (auto d = store.Object(*object_node, vocab::Node(vocab::kDescriptor)); d && d->kind() == kg::TermKind::kFloatVector)
-        shape_values = d->vector();
-    auto shape = kg::ShapeDescriptor::FromSg14000(shape_values);
-    if (shape.ok()) {
-      std::vector<kg::GraspGeometry> geometry;
-      std::vector<size_t> which;
-      for (size_t i = 0; i < request.grasps.size(); ++i) {
-        if (stored[i]) continue;
-        auto g = kg::GraspGeometry::FromSg14000(request.grasps[i].descriptor);
-        if (g.ok()) geometry.push_back(*g), which.push_back(i);
+    const bool object_known = !of.upright.empty() || !of.footprint.empty() || !of.containment.empty() || !of.size.empty();
+    std::vector<kg::GraspGeometry> geometry;
+    std::vector<size_t> which;
+    for (size_t i = 0; i < n; ++i) {
+      if (grasp_nodes[i] || request.grasps[i].descriptor.size() < 5) continue;
+      auto g = kg::GraspGeometry::FromSg14000(request.grasps[i].descriptor);
+      if (g.ok()) geometry.push_back(*g), which.push_back(i);
+    }
+    if (!object_known || !which.empty()) {
+      const std::vector<float>* shape_values = &request.object.descriptor;
+      std::optional<kg::Term> stored_descriptor;
+      if (object_node) {
+        stored_descriptor = store.Object(*object_node, vocab::Node(vocab::kDescriptor));
+        if (stored_descriptor && stored_descriptor->kind() == kg::TermKind::kFloatVector)
+          shape_values = &stored_descriptor->vector();
       }
-      auto semantics = kg::DeriveGraspSemantics(*shape, geometry);
+      auto shape = kg::ShapeDescriptor::FromSg14000(*shape_values);
+      auto semantics = shape.ok() ? kg::DeriveGraspSemantics(*shape, geometry) : StatusOr<kg::GraspSemantics>(shape.status());
       if (semantics.ok()) {
-        if (of.upright.empty() && of.footprint.empty() && of.containment.empty() && of.size.empty()) {
+        if (!object_known) {
           const kg::ObjectShapeFacts& o = semantics->object;
           const kg::Term subject = object_node ? *object_node : kg::Term::Iri("inline");
           auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
@@ -403,21 +480,21 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   const ObjectFeatures& object = set.objects.front();
   set.context_facts = set.facts.size();  // every context fact is pooled before any grasp's
 
-  ContextGroup group;
-  group.task = task;
-  group.state = state;
-  group.object = 0;
-  for (size_t index = 0; index < request.grasps.size(); ++index) {
+  const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
+  for (size_t index = 0; index < n; ++index) {
     const GraspCandidate& gc = request.grasps[index];
     GraspFeatures gf;
     gf.grasp = gc.id;
-    std::vector<uint32_t> grasp_facts;
-    const kg::Term grasp_node = grasp_node_of(gc);
-    const bool stored_grasp = stored[index] != 0;
+    Example e;
+    e.facts.reserve(context_facts.size() + 2);
+    e.facts = context_facts;
+    const kg::Term* grasp_node = grasp_nodes[index];
+    const bool stored_grasp = grasp_node != nullptr;
     if (!gc.part_id.empty()) {
+      const std::string_view wanted = LocalView(gc.part_id);
       const PartFeature* found = nullptr;
       for (const PartFeature& pf : object.parts) {
-        if (pf.part == gc.part_id || VocabularyName(pf.part) == VocabularyName(gc.part_id)) {
+        if (pf.part == gc.part_id || LocalView(pf.part) == wanted) {
           found = &pf;
           break;
         }
@@ -426,33 +503,36 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
       gf.part = found->part;
       gf.affordance = found->affordance;
       gf.material = found->material;
-      grasp_facts.push_back(pool.Add({kg::Term::Iri(gc.id), vocab::Node(vocab::kOnPart), kg::Term::Iri(found->part), from_request}));
+      // New to the pool: its subject is this candidate's id, unique in the request.
+      e.facts.push_back(pool.AddNew({kg::Term::Iri(gc.id), on_part, kg::Term::Iri(found->part), from_request}));
     } else if (stored_grasp) {
-      auto part = kg::GraspPart(store, grasp_node);
+      auto part = kg::GraspPart(store, *grasp_node);
       if (part.ok() && part->has_value()) {
         const kg::PartFact& fact = **part;
         gf.part = fact.part.ToCompact();
         gf.affordance = LocalOf(fact.affordance);
         if (fact.material) gf.material = LocalOf(*fact.material);
-        for (const kg::Statement& st : fact.evidence) grasp_facts.push_back(pool.Add(st));
+        for (const kg::Statement& st : fact.evidence) e.facts.push_back(pool.Add(st));
       }
     }
     if (!gc.descriptor.empty()) {
-      gf.dense = gc.descriptor;
+      // Only the entries the model reads (FeatureOptions::grasp_descriptor_dims).
+      const size_t used = keep > 0 ? std::min(keep, gc.descriptor.size()) : gc.descriptor.size();
+      gf.dense.assign(gc.descriptor.begin(), gc.descriptor.begin() + static_cast<std::ptrdiff_t>(used));
     } else if (stored_grasp && options.grasp_descriptor) {
-      if (auto v = VectorOf(store, grasp_node, vocab::kDescriptor, pool, &grasp_facts)) gf.dense = std::move(*v);
+      if (auto v = VectorOf(store, *grasp_node, vocab::kDescriptor, pool, &e.facts)) gf.dense = std::move(*v);
+      TruncateGraspDescriptor(options, &gf.dense);
     }
-    TruncateGraspDescriptor(options, &gf.dense);
     if (options.grasp_semantics) {
       if (stored_grasp) {
-        ReadGraspSemantics(store, grasp_node, pool, &gf, &grasp_facts);
+        ReadGraspSemantics(store, *grasp_node, pool, &gf, &e.facts);
       } else if (derived[index]) {
         const kg::GraspSiteFacts& f = *derived[index];
         const kg::Term subject = kg::Term::Iri(gc.id);
         auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
           if (value.empty()) return;
           *field = std::string(value);
-          grasp_facts.push_back(pool.Add({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
+          e.facts.push_back(pool.AddNew({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
         };
         fact(&gf.approach, vocab::kApproachP, kg::LocalName(f.approach));
         fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
@@ -460,16 +540,13 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
         fact(&gf.along, vocab::kAlongAxisP, kg::LocalName(f.along));
         const auto site = f.SiteGeometry();
         gf.site.assign(site.begin(), site.end());
-        grasp_facts.push_back(pool.Add({subject, vocab::Node(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
+        e.facts.push_back(pool.AddNew({subject, vocab::Node(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
       }
     }
-    Example e;
     e.task = task;
     e.state = state;
     e.object = 0;
     e.grasp = static_cast<int>(set.grasps.size());
-    e.facts = context_facts;
-    e.facts.insert(e.facts.end(), grasp_facts.begin(), grasp_facts.end());
     set.grasps.push_back(std::move(gf));
     group.rows.push_back(set.examples.size());
     set.examples.push_back(std::move(e));

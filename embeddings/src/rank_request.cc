@@ -4,12 +4,16 @@
 // that a malformed file produces a Status naming the field path, never an exception.
 #include "cage/embeddings/rank_request.h"
 
+#include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <set>
 #include <sstream>
-#include <unordered_set>
 
 #include <nlohmann/json.hpp>
+
+#include "cage/kg/input.h"
 
 namespace cage::embeddings {
 namespace {
@@ -23,6 +27,8 @@ std::string Index(const std::string& base, size_t i) { return base + "[" + std::
 
 Status CheckString(const std::string& value, const std::string& path, bool required) {
   if (required && value.empty()) return InvalidArgumentError(path + ": must not be empty");
+  // One meaning on every path: a NUL would end the string on the wire (kg/input.h).
+  CAGE_RETURN_IF_ERROR(kg::CheckText(value, path));
   if (value.size() > RequestLimits::kMaxString) {
     return OutOfRangeError(path + ": " + std::to_string(value.size()) + " bytes, at most " +
                            std::to_string(RequestLimits::kMaxString) + " allowed");
@@ -108,8 +114,22 @@ Status RequireObject(const json& v, const std::string& path) {
   return Status::Ok();
 }
 
+// An object with only the `known` keys: a misspelt field ("reject_treshold") must not be
+// ignored silently, since the request would then mean something else than was written.
+Status RequireKnownKeys(const json& v, const std::string& path, std::initializer_list<std::string_view> known) {
+  for (auto it = v.begin(); it != v.end(); ++it) {
+    if (std::find(known.begin(), known.end(), it.key()) != known.end()) continue;
+    std::string list;
+    for (std::string_view k : known) list += (list.empty() ? "" : ", ") + std::string(k);
+    return InvalidArgumentError(Path(path, it.key()) + ": unknown field (" + (path.empty() ? "a request" : path) +
+                                " has: " + list + ")");
+  }
+  return Status::Ok();
+}
+
 Status ParsePart(const json& v, const std::string& path, PartSpec* part) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "affordance", "material"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &part->id));
   CAGE_RETURN_IF_ERROR(ReadString(v, "affordance", path, true, &part->affordance));
   return ReadString(v, "material", path, false, &part->material);
@@ -117,6 +137,7 @@ Status ParsePart(const json& v, const std::string& path, PartSpec* part) {
 
 Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "class", "material", "parts", "descriptor"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, false, &object->id));
   CAGE_RETURN_IF_ERROR(ReadString(v, "class", path, false, &object->object_class));
   CAGE_RETURN_IF_ERROR(ReadString(v, "material", path, false, &object->material));
@@ -139,6 +160,7 @@ Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
 
 Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "position", "orientation", "part", "descriptor"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &grasp->id));
   CAGE_RETURN_IF_ERROR(ReadFixed<3>(v, "position", path, false, &grasp->position));
   CAGE_RETURN_IF_ERROR(ReadFixed<4>(v, "orientation", path, false, &grasp->orientation));
@@ -147,7 +169,35 @@ Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp)
 }
 
 StatusOr<json> ParseDocument(std::string_view text) {
-  json doc = json::parse(text.begin(), text.end(), nullptr, /*allow_exceptions=*/false);
+  // Duplicate keys: nlohmann keeps the last silently; a key written twice is an error naming
+  // it with its path ("grasps[].id"). The callback sees every key in document order.
+  struct Frame {
+    std::string path;
+    bool array = false;
+    std::set<std::string> keys;
+    std::string last_key;
+  };
+  std::vector<Frame> frames;
+  std::string duplicate;
+  auto track = [&](int /*depth*/, json::parse_event_t event, json& parsed) {
+    using E = json::parse_event_t;
+    if (event == E::object_start || event == E::array_start) {
+      std::string path;
+      if (!frames.empty()) path = frames.back().array ? frames.back().path + "[]" : Path(frames.back().path, frames.back().last_key);
+      frames.push_back({std::move(path), event == E::array_start, {}, {}});
+    } else if (event == E::object_end || event == E::array_end) {
+      if (!frames.empty()) frames.pop_back();
+    } else if (event == E::key && !frames.empty() && duplicate.empty()) {
+      Frame& f = frames.back();
+      f.last_key = parsed.get<std::string>();
+      if (!f.keys.insert(f.last_key).second) duplicate = Path(f.path, f.last_key);
+    }
+    return true;
+  };
+  json doc = json::parse(text.begin(), text.end(), track, /*allow_exceptions=*/false);
+  if (!duplicate.empty() && !doc.is_discarded()) {
+    return InvalidArgumentError(duplicate + ": duplicate key (each field may appear once)");
+  }
   if (doc.is_discarded()) {
     // Re-parse with exceptions only to learn where it failed (the message has the byte offset).
     try {
@@ -201,15 +251,43 @@ namespace {
 // is validated on every call, per grasp: the paths of valid requests are never needed).
 template <typename Path>
 Status CheckStringAt(const std::string& value, const Path& path, bool required) {
-  if ((required && value.empty()) || value.size() > RequestLimits::kMaxString) return CheckString(value, path(), required);
+  if ((required && value.empty()) || value.size() > RequestLimits::kMaxString || kg::FindBadText(value)) {
+    return CheckString(value, path(), required);
+  }
   return Status::Ok();
 }
 template <typename Path>
 Status CheckDescriptorAt(const std::vector<float>& d, const Path& path) {
   if (d.size() > RequestLimits::kMaxDescriptor) return CheckDescriptor(d, path());
-  for (float v : d)  // NaN/inf = missing values, allowed; a finite value must be in range
-    if (std::isfinite(v) && std::fabs(v) > RequestLimits::kMaxDescriptorMagnitude) return CheckMagnitude(d, path());
-  return Status::Ok();
+  // NaN/inf = missing values, allowed; a finite value must be in range. Branch-free, so the
+  // loop vectorises (|NaN| compares false both ways).
+  bool out_of_range = false;
+  for (float v : d) {
+    const float a = std::fabs(v);
+    out_of_range |= (a > RequestLimits::kMaxDescriptorMagnitude) & (a < std::numeric_limits<float>::infinity());
+  }
+  return out_of_range ? CheckMagnitude(d, path()) : Status::Ok();
+}
+
+// The first index whose id repeats an earlier one (size() if none): what a scan with a set of
+// the ids seen so far finds, with one sort of (hash, index) pairs instead of a hash set.
+template <typename T>
+size_t FirstRepeatedId(const std::vector<T>& items) {
+  std::vector<std::pair<size_t, size_t>> ids;  // (hash of the id, index)
+  ids.reserve(items.size());
+  for (size_t i = 0; i < items.size(); ++i) ids.emplace_back(std::hash<std::string_view>()(items[i].id), i);
+  std::sort(ids.begin(), ids.end());
+  size_t first = items.size();
+  for (size_t k = 1, run = 0; k < ids.size(); ++k) {
+    if (ids[k].first != ids[k - 1].first) {
+      run = k;
+      continue;
+    }
+    // Equal hashes: a repeat if an earlier index of the run has the same id.
+    for (size_t j = run; j < k; ++j)
+      if (items[ids[j].second].id == items[ids[k].second].id) first = std::min(first, ids[k].second);
+  }
+  return first;
 }
 
 }  // namespace
@@ -229,14 +307,13 @@ Status ValidateRankRequest(const RankRequest& r) {
                            std::to_string(RequestLimits::kMaxParts) + " allowed");
   }
   CAGE_RETURN_IF_ERROR(CheckDescriptor(o.descriptor, "object.descriptor"));
-  std::unordered_set<std::string_view> part_ids;
-  part_ids.reserve(o.parts.size());
+  const size_t repeated_part = FirstRepeatedId(o.parts);
   for (size_t i = 0; i < o.parts.size(); ++i) {
     auto path = [&](const char* field) { return [&, field] { return Index("object.parts", i) + field; }; };
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].id, path(".id"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].affordance, path(".affordance"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(o.parts[i].material, path(".material"), false));
-    if (!part_ids.insert(o.parts[i].id).second) {
+    if (i == repeated_part) {
       return InvalidArgumentError(path(".id")() + ": duplicate part id '" + o.parts[i].id + "'");
     }
   }
@@ -245,14 +322,13 @@ Status ValidateRankRequest(const RankRequest& r) {
     return OutOfRangeError("grasps: " + std::to_string(r.grasps.size()) + " candidates, at most " +
                            std::to_string(RequestLimits::kMaxGrasps) + " allowed");
   }
-  std::unordered_set<std::string_view> grasp_ids;
-  grasp_ids.reserve(r.grasps.size());
+  const size_t repeated_grasp = FirstRepeatedId(r.grasps);
   for (size_t i = 0; i < r.grasps.size(); ++i) {
     const GraspCandidate& g = r.grasps[i];
     auto path = [&](const char* field) { return [&, field] { return Index("grasps", i) + field; }; };
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.id, path(".id"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.part_id, path(".part"), false));
-    if (!grasp_ids.insert(g.id).second) {
+    if (i == repeated_grasp) {
       return InvalidArgumentError(path(".id")() + ": duplicate grasp id '" + g.id + "'");
     }
     for (double x : g.position) {
@@ -269,7 +345,8 @@ Status ValidateRankRequest(const RankRequest& r) {
     }
     // An inline object names its parts here, so an unknown part can be caught now; for an
     // object in the store the ranker resolves the part against the graph.
-    if (!g.part_id.empty() && o.id.empty() && !part_ids.count(g.part_id)) {
+    if (!g.part_id.empty() && o.id.empty() &&
+        std::none_of(o.parts.begin(), o.parts.end(), [&](const PartSpec& p) { return p.id == g.part_id; })) {
       return NotFoundError(path(".part")() + ": the object has no part '" + g.part_id + "'");
     }
     CAGE_RETURN_IF_ERROR(CheckDescriptorAt(g.descriptor, path(".descriptor")));
@@ -284,6 +361,8 @@ Status ValidateRankRequest(const RankRequest& r) {
 StatusOr<RankRequest> ParseRankRequestJson(std::string_view text) {
   CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
   CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));
+  CAGE_RETURN_IF_ERROR(
+      RequireKnownKeys(doc, "", {"task", "state", "object", "grasps", "top_k", "explain", "reject_threshold"}));
   RankRequest r;
   CAGE_RETURN_IF_ERROR(ReadString(doc, "task", "", true, &r.task));
   CAGE_RETURN_IF_ERROR(ReadString(doc, "state", "", false, &r.state));
@@ -346,7 +425,8 @@ std::string RankRequestToJson(const RankRequest& r) {
   doc["top_k"] = r.top_k;
   doc["explain"] = r.explain;
   doc["reject_threshold"] = r.reject_threshold;
-  return doc.dump(2);
+  // Found by fuzz_wire: dump() throws on invalid UTF-8 (e.g. a foreign reply's text); replace it.
+  return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
 
 std::string RankReplyToJson(const RankReply& reply) {
@@ -364,7 +444,7 @@ std::string RankReplyToJson(const RankReply& reply) {
   }
   json doc{{"rejected", reply.rejected}, {"grasps", std::move(grasps)}};
   if (!reply.context_steps.empty()) doc["context_steps"] = StepsToJson(reply.context_steps);
-  return doc.dump(2);
+  return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
 
 StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {

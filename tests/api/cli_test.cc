@@ -6,6 +6,7 @@
 #include <chrono>
 #include <thread>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -25,9 +26,9 @@ struct ShellRun {
   std::string out;
 };
 
-ShellRun Sh(const std::string& cmd) {
+ShellRun Sh(const std::string& cmd, bool with_stderr = false) {
   ShellRun r;
-  FILE* p = popen((cmd + " 2>/dev/null").c_str(), "r");
+  FILE* p = popen((cmd + (with_stderr ? " 2>&1" : " 2>/dev/null")).c_str(), "r");
   if (!p) return r;
   char buf[4096];
   size_t n;
@@ -95,6 +96,144 @@ TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
   waitpid(server, &status, 0);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "clean shutdown on SIGTERM";
   std::filesystem::remove_all(dir);
+}
+
+// Runs `cmd` with stderr folded into the output.
+ShellRun ShAll(const std::string& cmd) { return Sh(cmd, /*with_stderr=*/true); }
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Issue 17, rows 1 and 2: the probe's query against a served store is answered with the
+// bound's error (exit 4) and rank requests keep working; SIGINT stops `cage serve` within
+// 1 s even while a query with no row bound runs. Domain 143.
+TEST(Cli, ServedQueriesAreBoundedAndSigintStopsTheServerWithinASecond) {
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_cli_bounds_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/crowd.db", model = dir + "/crowd.cage", crowd = dir + "/crowd.ttl";
+  {
+    std::ofstream out(crowd);
+    out << "@prefix cage: <https://w3id.org/cage/ns#> .\n";
+    for (int i = 0; i < 2000; ++i) out << "cage:crowd_mug_" << i << " cage:instanceOf cage:mug .\n";
+  }
+  ASSERT_EQ(Sh(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl --rdf " + crowd).code, 0);
+  ASSERT_EQ(Sh(kCage + " train --store " + db + " --out " + model + " --no-grasp-descriptor --no-object-descriptor").code, 0);
+  // Locally the same bound applies (exit 1), and --unbounded lifts it (a selective query).
+  ShellRun local = ShAll(kCage + " graph query --store " + db + " '?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+  EXPECT_EQ(local.code, 1);
+  EXPECT_NE(local.out.find("out_of_range"), std::string::npos) << local.out;
+  EXPECT_NE(local.out.find("max_rows_scanned"), std::string::npos) << local.out;
+  EXPECT_EQ(Sh(kCage + " graph query --unbounded --store " + db + " '?p cage:affordance cage:handle'").code, 0);
+
+  auto serve = [&](const char* rows_bound) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      execl(kCage.c_str(), kCage.c_str(), "serve", "--store", db.c_str(), "--model", model.c_str(), "--domain", "143",
+            "--query-max-rows-scanned", rows_bound, "--log-level", "warn", static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    bool up = false;
+    for (int attempt = 0; attempt < 30 && !up; ++attempt) {
+      up = Sh(kCage + " graph query --remote --domain 143 --timeout-ms 2000 '?p cage:affordance cage:handle' --limit 1").code == 0;
+      if (!up) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    EXPECT_TRUE(up) << "cage serve on domain 143 did not answer";
+    return pid;
+  };
+  const std::string rank = kCage + " rank --request " + kStarter + "/requests/hot_mug_handover.json --domain 143";
+  {
+    const pid_t server = serve("10000000");
+    ShellRun q = ShAll(kCage + " graph query --remote --domain 143 --timeout-ms 20000 "
+                              "'?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+    EXPECT_EQ(q.code, 4) << q.out;
+    EXPECT_NE(q.out.find("max_rows_scanned"), std::string::npos) << q.out;
+    EXPECT_EQ(Sh(rank + " --timeout-ms 2000").code, 0) << "the server still ranks";
+    kill(server, SIGTERM);
+    int status = 0;
+    waitpid(server, &status, 0);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  }
+  {
+    const pid_t server = serve("0");  // no row bound: the query runs until its deadline
+    std::thread query([&] {
+      Sh(kCage + " graph query --remote --domain 143 --timeout-ms 30000 '?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c'");
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(700));
+    EXPECT_EQ(Sh(rank + " --timeout-ms 1000").code, 0) << "a rank request is answered while the query runs";
+    const auto t0 = std::chrono::steady_clock::now();
+    kill(server, SIGINT);
+    int status = 0;
+    waitpid(server, &status, 0);
+    const double seconds = SecondsSince(t0);
+    query.join();
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    EXPECT_LT(seconds, 1.0) << "cage serve stops within 1 s of SIGINT while a query runs";
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// Issue 17, row 4: request, model, graph and config files are read only if they are regular
+// files below their bound; otherwise a typed error at once (the probe saw /dev/zero hang).
+TEST(Cli, EveryReaderRefusesDevicesFifosDirectoriesAndHugeFiles) {
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_cli_reads_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/st.db", model = dir + "/st.cage", fifo = dir + "/fifo.ttl", sparse = dir + "/big.json";
+  ASSERT_EQ(Sh(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl").code, 0);
+  ASSERT_EQ(Sh(kCage + " train --store " + db + " --out " + model + " --no-grasp-descriptor --no-object-descriptor --epochs 2").code, 0);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  ASSERT_EQ(Sh("truncate -s 1G " + sparse).code, 0);
+  const std::string req = kStarter + "/requests/hot_mug_handover.json";
+  const std::string offline = kCage + " rank --offline --store " + db;
+  struct Case { std::string cmd, expected; };
+  const Case cases[] = {
+      {offline + " --model " + model + " --request /dev/zero", "request file /dev/zero is a device"},
+      {offline + " --model " + model + " --request " + dir, "is a directory"},
+      {offline + " --model " + model + " --request " + sparse, "above the bound of 67108864 bytes"},
+      {offline + " --model /dev/zero --request " + req, "model file /dev/zero is a device"},
+      {offline + " --model " + fifo + " --request " + req, "is a FIFO"},
+      {kCage + " graph import --store " + dir + "/x.db --rdf " + fifo, "graph file " + fifo + " is a FIFO"},
+      {kCage + " graph stats --store /dev/zero", "store file /dev/zero is a device"},
+      {kCage + " rank --request " + req + " --config " + fifo + " --domain 146 --timeout-ms 200", "is a FIFO"},
+  };
+  for (const Case& c : cases) {
+    const auto t0 = std::chrono::steady_clock::now();
+    ShellRun r = ShAll("timeout 20 " + c.cmd);
+    EXPECT_TRUE(r.code == 1 || r.code == 2) << c.cmd << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.expected), std::string::npos) << c.cmd << "\n" << r.out;
+    EXPECT_LT(SecondsSince(t0), 10.0) << c.cmd;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// Issue 17, row 9: the demo's table and explanations say what the ranking holds.
+TEST(Cli, DemoOnSg14000ShowsPartsTheRankingsLastAndGoodGrammar) {
+  if (!std::filesystem::exists(std::string(CAGE_SHARED_DIR) + "/datasets/sg14000/objects.csv")) {
+    GTEST_SKIP() << "SG14000-R not found under " << CAGE_SHARED_DIR;
+  }
+  ShellRun demo = Sh(kCage + " demo --sg14000 --domain 145");
+  ASSERT_EQ(demo.code, 0) << demo.out;
+  std::istringstream lines(demo.out);
+  std::string line;
+  int rows = 0, lasts = 0;
+  while (std::getline(lines, line)) {
+    if (line.find("  cage:sg14000_obj_") != std::string::npos && line.find("grasp_") != std::string::npos &&
+        line.find("Why") == std::string::npos) {
+      ++rows;  // a table row of a stored grasp: its part comes from its onPart fact
+      EXPECT_NE(line.find("_part_"), std::string::npos) << "part column: " << line;
+    }
+    if (auto at = line.find("comes last (rank "); at != std::string::npos) {
+      ++lasts;
+      int rank = 0, of = 0;
+      ASSERT_EQ(std::sscanf(line.c_str() + at, "comes last (rank %d of %d)", &rank, &of), 2) << line;
+      EXPECT_EQ(rank, of) << "the ranking's last, not the last of the top 5: " << line;
+      EXPECT_GT(of, 5) << line;
+    }
+    for (const char* bad : {" a empty", " a a", " a e", " a i", " a o", " a u"})
+      EXPECT_EQ(line.find(bad), std::string::npos) << "grammar: " << line;
+  }
+  EXPECT_GT(rows, 10);
+  EXPECT_GT(lasts, 2);
 }
 
 }  // namespace

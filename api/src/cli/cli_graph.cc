@@ -1,11 +1,12 @@
-// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (SQLite file),
-// and `cage bench graph`. See docs/knowledge-graph.md.
+// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (SQLite file).
+// See docs/knowledge-graph.md.
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <deque>
 #include <filesystem>
@@ -18,7 +19,6 @@
 #include <tuple>
 
 #include "cage/datasets/sg14000.h"
-#include "cage/kg/bench_graph.h"
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/reasoning.h"
@@ -196,7 +196,8 @@ int RunStats(const std::string& path, bool json) {
 struct QueryArgs {
   std::string store, text, config;
   size_t limit = 0;
-  bool json = false, remote = false;
+  size_t max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
+  bool json = false, remote = false, unbounded = false;
   int domain = 0, timeout_ms = 5000;
 };
 
@@ -214,7 +215,14 @@ int RunQueryCommand(const QueryArgs& args) {
   }
   auto store = OpenForReading(args.store);
   if (!store.ok()) return Fail("query", store.status().ToString());
-  auto result = kg::RunQuery(**store, *parsed, args.limit);
+  // The same bounds as a served query (docs/knowledge-graph.md), unless lifted.
+  kg::QueryBudget budget = kg::QueryBudget::Unbounded();
+  if (!args.unbounded) {
+    budget.max_rows_scanned = args.max_rows_scanned;
+    budget.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(args.timeout_ms);
+    budget.deadline_source = "its time budget (--timeout-ms " + std::to_string(args.timeout_ms) + ", or --unbounded)";
+  }
+  auto result = kg::RunQuery(**store, *parsed, args.limit, budget);
   if (!result.ok()) return Fail("query", result.status().ToString());
   std::cout << (args.json ? result->ToJson() + "\n" : result->ToTable());
   return kExitOk;
@@ -571,18 +579,6 @@ int RunDraw(const std::string& path, const std::string& node_text, const std::st
   return kExitOk;
 }
 
-int RunBench(const kg::GraphBenchOptions& options) {
-  std::cerr << "cage bench graph: " << options.triples << " triples, batches of " << options.batch_size << ", "
-            << options.lookups << " lookups per pattern (seed " << options.seed << ")\n";
-  auto summary = kg::RunGraphBenchmark(options);
-  if (!summary.ok()) {
-    std::cerr << "cage bench graph: " << summary.status().ToString() << "\n";
-    return kExitError;
-  }
-  std::cout << summary->ToTable();
-  return kExitOk;
-}
-
 }  // namespace
 
 void RegisterGraphCommands(CommandGroups& groups) {
@@ -626,7 +622,13 @@ void RegisterGraphCommands(CommandGroups& groups) {
   query->add_flag("--json", q->json, "Print JSON rows instead of a table");
   query->add_flag("--remote", q->remote, "Ask a running `cage serve` over DDS instead of a local store");
   query->add_option("--domain", q->domain, "DDS domain id for --remote")->capture_default_str();
-  query->add_option("--timeout-ms", q->timeout_ms, "Reply timeout for --remote")->capture_default_str();
+  query->add_option("--timeout-ms", q->timeout_ms, "Time budget: the reply timeout with --remote, the longest a local query runs")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600 * 1000));
+  query->add_option("--max-rows-scanned", q->max_rows_scanned,
+                    "Local query: stop after the join has visited this many index rows (out_of_range)")
+      ->capture_default_str();
+  query->add_flag("--unbounded", q->unbounded, "Local query: no bound on rows scanned or time (may run for hours)");
   query->add_option("--config", q->config, "Cyclone DDS XML configuration for --remote");
   query->callback([q] { ExitWith(RunQueryCommand(*q)); });
 
@@ -667,17 +669,6 @@ void RegisterGraphCommands(CommandGroups& groups) {
   draw->add_option("--out", *dr_out, "Picture file: .svg or .png (or .dot for the DOT source)")->required();
   draw->add_flag("--grasps", *dr_grasps, "For an object: also draw its grasp candidates");
   draw->callback([=] { ExitWith(RunDraw(*dr_store, *dr_node, *dr_out, *dr_grasps)); });
-
-  // bench graph
-  auto bench = std::make_shared<kg::GraphBenchOptions>();
-  CLI::App* b = groups.bench->add_subcommand(
-      "graph", "Triple store vs Sord on the same synthetic graph: insert, load, memory per triple, 1- and 2-bound lookups");
-  b->add_option("--triples", bench->triples, "Store size")->capture_default_str();
-  b->add_option("--batch", bench->batch_size, "Triples per batch")->capture_default_str();
-  b->add_option("--lookups", bench->lookups, "Random lookups per pattern kind")->capture_default_str();
-  b->add_option("--seed", bench->seed, "Random seed")->capture_default_str();
-  b->add_option("--dir", bench->work_dir, "Folder for the temporary SQLite and N-Triples files (default: a temp dir)");
-  b->callback([bench] { ExitWith(RunBench(*bench)); });
 }
 
 }  // namespace cage::cli

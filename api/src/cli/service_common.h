@@ -33,7 +33,7 @@ std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::st
 // kExitTimeout, anything else (the server's error reply) -> kExitErrorReply.
 int ExitCodeForCall(const Status& status);
 
-// Reads a whole file (NotFound naming it).
+// Reads a whole request file, bounded (kg::ReadInputFile, InputKind::kRequest).
 StatusOr<std::string> ReadTextFile(const std::string& path);
 
 }  // namespace cage::cli
@@ -41,5 +41,4 @@ StatusOr<std::string> ReadTextFile(const std::string& path);
 namespace cage::cli {
 struct CommandGroups;
 void RegisterDemoCommand(CommandGroups& groups);  // demo.cc
-void RegisterRankBench(CommandGroups& groups);    // bench_rank.cc
 }  // namespace cage::cli

@@ -1,8 +1,11 @@
 // cage::api::Server — the CAGE service on Cyclone DDS: rank, explain and graph query over
 // request/reply topics (wire contract: api/idl/cage.idl, design: docs/service.md).
 //
-// The server owns a DDS participant and one thread that takes requests, validates them
-// (ValidateRankRequest, query size), calls the ServiceBackend and writes one reply per request.
+// The server owns a DDS participant and two threads that take requests, hand them to the
+// ServiceBackend as they arrived (the backend validates rank and explain requests, see its
+// contract below) and write one reply per request: one thread for rank and explain, one for
+// graph queries, so that a costly query never delays a rank request. Every query runs under a
+// budget (ServerOptions: rows scanned, time) and is cancelled when the server stops.
 // Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
 // backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
 // stop the server.
@@ -13,10 +16,13 @@
 //   ...                     // serve until told to stop
 //   (*server)->Stop();      // or destroy it; prints nothing, see stats()
 //
-// Thread safety: the backend is called from the server thread only, one request at a time.
-// The backend must outlive the server.
+// Thread safety: Rank and Explain are called from the rank thread, one at a time; Query from
+// the query thread, one at a time, possibly while a Rank runs (the backend's const methods
+// must allow that; the Ranker and TripleStore's const methods do). The backend must outlive
+// the server.
 #pragma once
 
+#include <chrono>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -36,15 +42,33 @@ class TripleStore;
 
 namespace cage::api {
 
-// What the service answers with. The server validates requests before calling it.
+// What the service answers with: the server's one call per request.
+//
+// Who checks what:
+//  - The server checks nothing in a rank or explain request: it passes the request as it came
+//    off the wire (strings and lists within the IDL bounds, any numbers, ids not checked).
+//  - The backend validates — once, on the path it computes with. Rank and Explain must return
+//    ValidateRankRequest's errors (kInvalidArgument / kOutOfRange naming the field) for a
+//    malformed request (text that is not UTF-8 or holds a NUL included, Explain's grasp id
+//    too) and kNotFound for unknown vocabulary, objects, parts or grasp ids;
+//    MakeRankerBackend's embeddings::Ranker does exactly that.
+//  - Query gets a non-empty pattern, `limit` already capped at RequestLimits::kMaxQueryRows and
+//    the server's budget; a malformed pattern is the backend's error (kg::RunQuery's).
+//  - Errors are values: a backend must not throw. (The server still turns an escaping
+//    exception into a kInternal reply, so a bug cannot stop it.)
+// Every error status becomes the error reply the client sees, code and message unchanged.
 class ServiceBackend {
  public:
   virtual ~ServiceBackend() = default;
   virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
+  // The full trace of the candidate `grasp_id` (kNotFound if the request has none).
   virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
                                                     std::string_view grasp_id) const = 0;
-  // `limit` is already capped at RequestLimits::kMaxQueryRows.
-  virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit) const = 0;
+  // `limit` is already capped at RequestLimits::kMaxQueryRows; `budget` carries the server's
+  // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
+  // kg::RunQuery: it is what keeps a query from running on).
+  virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                          const kg::QueryBudget& budget) const = 0;
 };
 
 // The production backend: embeddings::Ranker for rank/explain, kg::RunQuery for queries.
@@ -54,6 +78,11 @@ std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store,
 
 struct ServerOptions {
   DdsOptions dds;
+  // Bounds on every graph query (docs/service.md): index rows its join may scan, and the
+  // longest it may run whatever the client's deadline (the request's timeout_ms, when
+  // shorter, is the budget). Over a bound the reply is out_of_range / deadline_exceeded.
+  size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
+  std::chrono::milliseconds query_max_time{10000};
   // Name logged with every request line and the summary.
   std::string name = "cage";
 };
