@@ -291,6 +291,7 @@ Status ModelOptions::Validate() const {
   if (wide_only && deep_only) return InvalidArgumentError("wide_only and deep_only exclude each other");
   if (features.grasp_descriptor_dims < 0) return InvalidArgumentError("grasp_descriptor_dims must be >= 0 (0 = all)");
   if (epochs < 0 || epochs > 100000) return InvalidArgumentError("epochs must be in [0, 100000]");
+  if (min_steps < 0 || min_steps > 10000000) return InvalidArgumentError("min_steps must be in [0, 10000000]");
   if (!(learning_rate > 0.0 && std::isfinite(learning_rate))) return InvalidArgumentError("learning_rate must be > 0");
   if (!(beta1 >= 0.0 && beta1 < 1.0) || !(beta2 >= 0.0 && beta2 < 1.0)) return InvalidArgumentError("Adam betas must be in [0, 1)");
   if (!(epsilon > 0.0)) return InvalidArgumentError("epsilon must be > 0");
@@ -327,7 +328,9 @@ std::string ModelOptions::Summary() const {
     << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
     << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
-  s << ", epochs " << epochs << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
+  s << ", epochs " << epochs;
+  if (min_steps > 0) s << " (>= " << min_steps << " steps)";
+  s << ", batch " << batch_size << ", lr " << learning_rate << ", seed " << seed;
   return s.str();
 }
 
@@ -750,7 +753,12 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
     summary->parameters = net.ParameterCount();
     summary->epoch_loss.clear();
   }
-  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+  int epochs = options.epochs;
+  if (options.min_steps > 0 && N > 0) {
+    const size_t batches = (N + static_cast<size_t>(B) - 1) / static_cast<size_t>(B);
+    epochs = std::max<int>(epochs, static_cast<int>((static_cast<size_t>(options.min_steps) + batches - 1) / batches));
+  }
+  for (int epoch = 1; epoch <= epochs; ++epoch) {
     std::shuffle(order.begin(), order.end(), rng);
     double epoch_loss = 0.0;
     for (size_t s = 0; s < N; s += B) {
@@ -848,7 +856,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
     if (on_epoch) on_epoch(epoch, epoch_loss);
   }
   if (summary) {
-    summary->epochs = options.epochs;
+    summary->epochs = epochs;
     summary->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   net.PrepareInference();
@@ -875,6 +883,7 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
                  o.no_class, o.site_geometry})
     w.Pod<uint8_t>(b);
   w.Pod<double>(o.class_oov_rate);
+  w.Pod<int32_t>(o.min_steps);
   w.Pod<int32_t>(o.epochs);
   for (double d : {o.learning_rate, o.beta1, o.beta2, o.epsilon, o.weight_decay, o.oov_rate}) w.Pod<double>(d);
   w.Pod<int32_t>(o.batch_size);
@@ -929,7 +938,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
   for (bool* b : {&o.wide_only, &o.deep_only, &o.no_state, &o.no_task, &o.no_part_pooling, &o.no_dense,
                   &o.grasp_semantics, &o.no_class, &o.site_geometry})
     if (!flag(b)) return truncated;
-  if (!r.Pod(&o.class_oov_rate)) return truncated;
+  if (!r.Pod(&o.class_oov_rate) || !r.Pod(&o.min_steps)) return truncated;
   o.features.grasp_semantics = o.grasp_semantics || o.site_geometry;
   if (!r.Pod(&o.epochs)) return truncated;
   for (double* d : {&o.learning_rate, &o.beta1, &o.beta2, &o.epsilon, &o.weight_decay, &o.oov_rate})

@@ -24,7 +24,7 @@ const std::vector<int> kEvalHidden = {64, 32};
 
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all", class_training = "same-task";
-  int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1;
+  int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1, min_steps = -1;
   double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1, class_oov_rate = -1;
   bool no_object_descriptor = false;
   std::string semantics, crosses, add_crosses, part_rule = "v1", select = "nested";
@@ -105,6 +105,7 @@ int RunEval(const EvalArgs& args) {
   options.model.learning_rate = kEvalLearningRate;
   options.model.hidden = kEvalHidden;
   if (args.epochs > 0) options.model.epochs = args.epochs;
+  if (args.min_steps >= 0) options.model.min_steps = args.min_steps;
   if (args.batch_size > 0) options.model.batch_size = args.batch_size;
   if (args.learning_rate > 0) options.model.learning_rate = args.learning_rate;
   if (args.dropout >= 0) options.model.dropout = args.dropout;
@@ -275,6 +276,8 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->capture_default_str()->check(CLI::IsMember({"grasp", "grasp+object", "all"}));
   cmd->add_flag("--vf-standardize-one-hot", args->vf_standardize_one_hot,
                "VF: standardise the one-hot task/state columns too (instead of 0/1)");
+  cmd->add_option("--min-steps", args->min_steps, "Override Wide&Deep's minimum optimiser steps per training")
+      ->check(CLI::Range(0, 10000000));
   cmd->add_option("--batch-size", args->batch_size, "Override Wide&Deep mini-batch size (0 = eval preset, 128)")
       ->check(CLI::Range(0, 1000000));
   cmd->add_option("--learning-rate", args->learning_rate, "Override Wide&Deep Adam learning rate (0 = eval preset, 0.01)")

@@ -118,6 +118,10 @@ struct ModelOptions {
 
   // ---- Training ----
   int epochs = 150;
+  // At least this many optimiser steps: a small training set gets more epochs (epochs is then
+  // raised to ceil(min_steps / batches per epoch)), so that every split is trained about as long
+  // whatever its size. 0 = epochs only.
+  int min_steps = 0;
   double learning_rate = 1e-3;
   double beta1 = 0.9, beta2 = 0.999, epsilon = 1e-8;  // Adam
   int batch_size = 64;
