@@ -16,6 +16,8 @@
 #include <sstream>
 #include <string>
 
+#include "../datasets/sg14000_fixture.h"
+
 namespace {
 
 const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
@@ -234,6 +236,39 @@ TEST(Cli, DemoOnSg14000ShowsPartsTheRankingsLastAndGoodGrammar) {
   }
   EXPECT_GT(rows, 10);
   EXPECT_GT(lasts, 2);
+}
+
+// `cage eval` trained on one labelled set and tested on another whose class, and one of whose
+// states, training never saw: every method runs, the unseen vocabulary is counted, nothing
+// crashes; a half-given pair of sets is a usage error.
+TEST(Cli, EvalTrainTestHandlesAnUnseenClass) {
+  ASSERT_TRUE(std::filesystem::exists(kCage)) << kCage;
+  namespace t = cage::datasets::testing;
+  const std::string train = t::TinySg14000::Write("train_test_train");
+  std::string cup = "50,cup,ceramic,contain grasp,a cup,0.5,0.4,0.8,0.7,300,1";
+  for (int i = 0; i < 640; ++i) cup += ",0.01";
+  cup += "\n";
+  std::string grasps, labels = "object_id,grasp_idx,task,state,label\n";
+  for (int k = 0; k < 4; ++k) {
+    grasps += "50," + std::to_string(k) + "," + std::to_string(0.1 * k) + ",0.1," + std::to_string(0.4 - 0.2 * k) + "," +
+              (k % 2 ? "0.9" : "0.1") + ",0.02,0.5,0.5\n";
+    for (const char* state : {"hot", "filled"})
+      labels += "50," + std::to_string(k) + ",pour," + state + "," + (k == 1 ? "1" : k == 2 ? "0" : "-1") + "\n";
+  }
+  const std::string test = t::TinySg14000::Write("train_test_test", labels, grasps, cup);
+  ShellRun r = Sh(kCage + " eval --train-data " + train + " --test-data " + test +
+                      " --methods wd,ft,vf,ca --splits 2 --epochs 3 --jobs 1",
+                  true);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("splits: train-test 2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Test vocabulary unseen in training: object class cup (2 test contexts"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("state hot (1 test contexts"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("train -> test: headline MAP per test class"), std::string::npos) << r.out;
+  EXPECT_EQ(Sh(kCage + " eval --train-data " + train).code, 2);
+  EXPECT_EQ(Sh(kCage + " eval --train-data " + train + " --test-data " + test + " --store x.db").code, 2);
+  std::filesystem::remove_all(train);
+  std::filesystem::remove_all(test);
 }
 
 }  // namespace
