@@ -20,6 +20,8 @@ function(cage_add_test)
   endif()
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
+  # tests/ itself: helpers every folder shares (test_data.h).
+  target_include_directories(${ARG_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${ARG_NAME} PRIVATE
     CAGE_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CAGE_SHARED_DIR="${CAGE_SHARED_DIR}"
     CAGE_BINARY_DIR="${PROJECT_BINARY_DIR}")

@@ -3,6 +3,8 @@
 // error reply and no server. Uses the `cage` binary of this build (domain 112).
 #include <gtest/gtest.h>
 
+#include "test_data.h"
+
 #include <chrono>
 #include <thread>
 #include <signal.h>
@@ -208,9 +210,7 @@ TEST(Cli, EveryReaderRefusesDevicesFifosDirectoriesAndHugeFiles) {
 
 // Issue 17, row 9: the demo's table and explanations say what the ranking holds.
 TEST(Cli, DemoOnSg14000ShowsPartsTheRankingsLastAndGoodGrammar) {
-  if (!std::filesystem::exists(std::string(CAGE_SHARED_DIR) + "/datasets/sg14000/objects.csv")) {
-    GTEST_SKIP() << "SG14000-R not found under " << CAGE_SHARED_DIR;
-  }
+  CAGE_REQUIRE_DATA(::cage::testing::Sg14000Dir() + "/objects.csv", "SG14000-R");
   ShellRun demo = Sh(kCage + " demo --sg14000 --domain 145");
   ASSERT_EQ(demo.code, 0) << demo.out;
   std::istringstream lines(demo.out);

@@ -7,6 +7,10 @@ set -euo pipefail
 cage=$1 src=$2 shared=$3
 data="$shared/datasets/sg14000"
 if [ ! -f "$data/labels.csv" ]; then
+  if [ "${CAGE_REQUIRE_DATA:-0}" = 1 ]; then  # CI: the data is there, a skip would hide a break
+    echo "FAIL: SG14000-R not found at $data and CAGE_REQUIRE_DATA=1"
+    exit 1
+  fi
   echo "SKIP: SG14000-R not found at $data (needs ../shared beside the repository)"
   exit 77
 fi

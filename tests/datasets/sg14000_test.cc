@@ -11,6 +11,8 @@
 
 #include <gtest/gtest.h>
 
+#include "test_data.h"
+
 #include "cage/datasets/csv.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
@@ -22,13 +24,12 @@ namespace {
 using kg::vocab::Node;
 namespace vocab = kg::vocab;
 
-std::string RealDir() { return std::string(CAGE_SHARED_DIR) + "/datasets/sg14000"; }
-bool HaveReal() { return std::filesystem::exists(RealDir() + "/labels.csv"); }
+std::string RealDir() { return ::cage::testing::Sg14000Dir(); }
 
 size_t CountType(const kg::TripleStore& s, std::string_view cls) { return s.Subjects(vocab::Type(), Node(cls)).size(); }
 
 TEST(Sg14000Import, CountsMatchTheCsvFiles) {
-  if (!HaveReal()) GTEST_SKIP() << "SG14000-R not found at " << RealDir() << " (needs ../shared)";
+  CAGE_REQUIRE_DATA(RealDir() + "/labels.csv", "SG14000-R");
   auto store = kg::TripleStore::InMemory();
   auto summary = ImportSg14000(*store, {.dir = RealDir()});
   ASSERT_TRUE(summary.ok()) << summary.status().ToString();
@@ -85,7 +86,7 @@ TEST(Sg14000Import, CountsMatchTheCsvFiles) {
 }
 
 TEST(Sg14000Import, ImportingTwiceIsIdempotent) {
-  if (!HaveReal()) GTEST_SKIP() << "SG14000-R not found at " << RealDir() << " (needs ../shared)";
+  CAGE_REQUIRE_DATA(RealDir() + "/labels.csv", "SG14000-R");
   auto store = kg::TripleStore::InMemory();
   auto first = ImportSg14000(*store, {.dir = RealDir(), .assign_grasp_parts = true});
   ASSERT_TRUE(first.ok()) << first.status().ToString();
@@ -163,7 +164,7 @@ TEST(Sg14000Import, MissingFolderIsNotFound) {
 // The grasp -> part rule never reads labels: shuffling the label column leaves every onPart
 // fact unchanged.
 TEST(GraspParts, AssignmentIgnoresLabels) {
-  if (!HaveReal()) GTEST_SKIP() << "SG14000-R not found at " << RealDir() << " (needs ../shared)";
+  CAGE_REQUIRE_DATA(RealDir() + "/labels.csv", "SG14000-R");
   namespace fs = std::filesystem;
   fs::path dir = fs::temp_directory_path() / ("cage_sg_shuffled_" + std::to_string(::getpid()));
   fs::create_directories(dir);

@@ -86,6 +86,7 @@ TEST(Ranker, RejectsWhenEveryGraspIsBelowTheThreshold) {
   bool reject_step = false;
   for (const TraceStep& s : reply->context_steps) reject_step |= s.kind == "reject";
   EXPECT_TRUE(reject_step);
+  ASSERT_FALSE(reply->grasps[0].trace.steps.empty());
   for (const TraceStep& s : reply->grasps[0].trace.steps) EXPECT_NE(s.kind, "reject");
   auto full = Shared().ranker->Explain(r, reply->grasps[0].id);
   ASSERT_TRUE(full.ok());
@@ -167,6 +168,8 @@ TEST(Ranker, ExplainOneGraspMatchesRank) {
                s.object == want.object;
       });
     };
+    ASSERT_FALSE(reply->context_steps.empty());
+    ASSERT_FALSE(g.trace.steps.empty());
     for (const TraceStep& s : reply->context_steps) EXPECT_TRUE(has(s)) << s.subject << " " << s.predicate;
     for (const TraceStep& s : g.trace.steps)
       if (s.kind != "precedent") EXPECT_TRUE(has(s)) << s.kind << " " << s.subject;

@@ -2,6 +2,8 @@
 // message when the data is absent. Prints (never asserts) timings.
 #include <gtest/gtest.h>
 
+#include "test_data.h"
+
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -17,7 +19,7 @@
 namespace cage::embeddings {
 namespace {
 
-std::string DataDir() { return std::string(CAGE_SHARED_DIR) + "/datasets/sg14000"; }
+std::string DataDir() { return ::cage::testing::Sg14000Dir(); }
 
 // The store and the walk, shared by the tests of this binary.
 const ExampleSet* Sg14000Set(bool assign_grasp_parts) {
@@ -73,7 +75,8 @@ double SuitableMap(const ExampleSet& set, const std::vector<size_t>& test, const
 
 TEST(Sg14000Model, TrainingConvergesAndIsDeterministic) {
   const ExampleSet* set = Sg14000Set(false);
-  if (!set) GTEST_SKIP() << "SG14000-R not found at " << DataDir() << " (needs ../shared)";
+  CAGE_REQUIRE_DATA(DataDir() + "/labels.csv", "SG14000-R");
+  ASSERT_NE(set, nullptr) << "SG14000-R present but not loaded";
   EXPECT_EQ(set->size(), 8960u);
   EXPECT_EQ(set->contexts.size(), 448u);
   auto [train, test] = ContextAwareSplit(*set, 1);
@@ -102,7 +105,8 @@ TEST(Sg14000Model, TrainingConvergesAndIsDeterministic) {
 
 TEST(Sg14000Model, HeldOutClassIsOutOfVocabulary) {
   const ExampleSet* set = Sg14000Set(false);
-  if (!set) GTEST_SKIP() << "SG14000-R not found at " << DataDir() << " (needs ../shared)";
+  CAGE_REQUIRE_DATA(DataDir() + "/labels.csv", "SG14000-R");
+  ASSERT_NE(set, nullptr) << "SG14000-R present but not loaded";
   std::vector<size_t> train, test;
   for (size_t r = 0; r < set->size(); ++r) (set->object_of(r).object_class == "pan" ? test : train).push_back(r);
   ModelOptions o;

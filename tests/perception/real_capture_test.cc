@@ -329,7 +329,11 @@ TEST(Pipeline, CutOutCloudWithoutTableUsesZeroPlane) {
   ASSERT_TRUE(obj.ok()) << obj.status().ToString();
   EXPECT_TRUE(obj->from_cut_out);
   EXPECT_NE(FindPart(obj->parts, "handle"), nullptr);
-  for (const Grasp& g : obj->grasps) EXPECT_GE(g.part, 0);
+  auto shipped = LoadGraspsCsv(Dir(kCaptures[2]) + "/grasps.csv");
+  ASSERT_TRUE(shipped.ok()) << shipped.status().ToString();
+  ASSERT_FALSE(shipped->empty());
+  ASSERT_EQ(obj->grasps.size(), shipped->size()) << "every given grasp perceived (the loop below checks them)";
+  for (const Grasp& g : obj->grasps) EXPECT_GE(g.part, 0) << "grasp " << g.index << " has no part";
 }
 
 }  // namespace

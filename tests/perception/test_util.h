@@ -1,6 +1,8 @@
 // Test helpers for the perception tests: where the real captures are, and one-call loaders.
 #pragma once
 
+#include "test_data.h"
+
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -12,18 +14,10 @@
 
 namespace cage::perception::testing {
 
-inline std::string RealRgbdDir() {
-  const char* env = std::getenv("CAGE_SHARED_DIR");
-  const std::string shared = env && *env ? env : CAGE_SHARED_DIR;
-  return shared + "/datasets/real_rgbd";
-}
+using ::cage::testing::RealRgbdDir;
 
-inline bool HaveRealRgbd() { return std::filesystem::exists(RealRgbdDir() + "/mug_1/depth.png"); }
-
-#define CAGE_REQUIRE_REAL_RGBD()                                                                       \
-  if (!::cage::perception::testing::HaveRealRgbd())                                                    \
-  GTEST_SKIP() << "real RGB-D captures not found at " << ::cage::perception::testing::RealRgbdDir() \
-               << " (needs ../shared)"
+// Skips (fails with CAGE_REQUIRE_DATA=1) without the real captures (test_data.h).
+#define CAGE_REQUIRE_REAL_RGBD() CAGE_REQUIRE_DATA(::cage::testing::RealRgbdDir() + "/mug_1/depth.png", "the real RGB-D captures")
 
 struct Capture {
   const char* name;
