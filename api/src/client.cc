@@ -304,13 +304,13 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
 }
 
 StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, std::chrono::milliseconds timeout) {
-  if (pattern.size() > embeddings::RequestLimits::kMaxQueryText) {
+  if (pattern.size() > kg::QueryLimits::kMaxText) {
     return OutOfRangeError("pattern: " + std::to_string(pattern.size()) + " bytes, at most " +
-                           std::to_string(embeddings::RequestLimits::kMaxQueryText) + " allowed");
+                           std::to_string(kg::QueryLimits::kMaxText) + " allowed");
   }
   // What the wire cannot carry as written (a NUL ends a DDS string): the parser's own error.
   if (kg::FindBadText(pattern)) return kg::ParseQuery(pattern).status();
-  if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
+  if (limit > kg::QueryLimits::kMaxRows) limit = kg::QueryLimits::kMaxRows;
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_GraphQueryRequest sample{};
   sample.client = impl_->id_;

@@ -282,8 +282,8 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
 void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   const auto start = std::chrono::steady_clock::now();
   const std::string pattern = rq.pattern;
-  size_t limit = rq.limit == 0 ? embeddings::RequestLimits::kMaxQueryRows : rq.limit;
-  if (limit > embeddings::RequestLimits::kMaxQueryRows) limit = embeddings::RequestLimits::kMaxQueryRows;
+  size_t limit = rq.limit == 0 ? kg::QueryLimits::kMaxRows : rq.limit;
+  if (limit > kg::QueryLimits::kMaxRows) limit = kg::QueryLimits::kMaxRows;
   // The budget: the server's bound on rows scanned; the client's deadline (its timeout, sent
   // with the request) or the server's longest query time, whichever is shorter; the stop flag.
   const auto max_time = std::chrono::duration_cast<std::chrono::milliseconds>(options_.query_max_time);

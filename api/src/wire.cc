@@ -13,8 +13,8 @@ static_assert(cage_idl_MAX_PARTS == RequestLimits::kMaxParts);
 static_assert(cage_idl_MAX_DESCRIPTOR == RequestLimits::kMaxDescriptor);
 static_assert(cage_idl_MAX_STRING == RequestLimits::kMaxString);
 static_assert(cage_idl_MAX_TRACE_STEPS == RequestLimits::kMaxTraceSteps);
-static_assert(cage_idl_MAX_QUERY_ROWS == RequestLimits::kMaxQueryRows);
-static_assert(cage_idl_MAX_QUERY_TEXT == RequestLimits::kMaxQueryText);
+static_assert(cage_idl_MAX_QUERY_ROWS == kg::QueryLimits::kMaxRows);
+static_assert(cage_idl_MAX_QUERY_TEXT == kg::QueryLimits::kMaxText);
 // A request's lists may exceed the limits on the wire (then the server answers out_of_range).
 static_assert(cage_idl_WIRE_MAX_GRASPS == 2 * RequestLimits::kMaxGrasps);
 static_assert(cage_idl_WIRE_MAX_PARTS == 2 * RequestLimits::kMaxParts);
@@ -337,7 +337,7 @@ QueryReplyWire::QueryReplyWire(uint64_t client, uint64_t request_id, const Statu
     sample_.truncated = result->truncated;
     variables_.resize(result->variables.size());
     for (size_t i = 0; i < variables_.size(); ++i) CopyBounded(result->variables[i], variables_[i].text);
-    const size_t n = std::min(result->rows.size(), RequestLimits::kMaxQueryRows);
+    const size_t n = std::min(result->rows.size(), kg::QueryLimits::kMaxRows);
     if (n < result->rows.size()) sample_.truncated = true;
     rows_.resize(n);
     cells_.resize(n);

@@ -71,7 +71,7 @@ class Client {
   StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
                                             std::string_view grasp_id,
                                             std::chrono::milliseconds timeout);
-  // `limit` 0 = the server's cap (RequestLimits::kMaxQueryRows).
+  // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   std::chrono::milliseconds timeout);
 

@@ -52,7 +52,7 @@ namespace cage::api {
 //    malformed request (text that is not UTF-8 or holds a NUL included, Explain's grasp id
 //    too) and kNotFound for unknown vocabulary, objects, parts or grasp ids;
 //    MakeRankerBackend's embeddings::Ranker does exactly that.
-//  - Query gets a non-empty pattern, `limit` already capped at RequestLimits::kMaxQueryRows and
+//  - Query gets a non-empty pattern, `limit` already capped at kg::QueryLimits::kMaxRows and
 //    the server's budget; a malformed pattern is the backend's error (kg::RunQuery's).
 //  - Errors are values: a backend must not throw. (The server still turns an escaping
 //    exception into a kInternal reply, so a bug cannot stop it.)
@@ -64,7 +64,7 @@ class ServiceBackend {
   // The full trace of the candidate `grasp_id` (kNotFound if the request has none).
   virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
                                                     std::string_view grasp_id) const = 0;
-  // `limit` is already capped at RequestLimits::kMaxQueryRows; `budget` carries the server's
+  // `limit` is already capped at kg::QueryLimits::kMaxRows; `budget` carries the server's
   // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
   // kg::RunQuery: it is what keeps a query from running on).
   virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,

@@ -38,8 +38,6 @@ struct RequestLimits {
   static constexpr float kMaxDescriptorMagnitude = 1e9f;  // |finite value|; NaN/inf in a grasp descriptor = missing
   static constexpr size_t kMaxString = 256;       // bytes per id / vocabulary term
   static constexpr size_t kMaxTraceSteps = 64;    // per ranked grasp
-  static constexpr size_t kMaxQueryRows = 10000;
-  static constexpr size_t kMaxQueryText = 4096;
 };
 
 struct PartSpec {

@@ -7,14 +7,36 @@
 //   prefixes := cage: rdf: rdfs: xsd:
 // e.g.  ?o cage:hasPart ?p . ?p cage:affordance cage:handle LIMIT 10
 //
-// Patterns are joined on shared variables (most selective pattern first). Errors give the
-// character position: "column 17: expected a term, got '.'".
+//   auto result = RunQuery(store, "?o cage:hasPart ?p . ?p cage:affordance cage:handle");
+//   if (!result.ok()) return result.status();     // see "Errors"
+//   for (const auto& row : result->rows) Use(row[0], row[1]);   // ?o, ?p
+//
+// Patterns are joined on shared variables (most selective pattern first).
+//
+// Errors (every one a value; nothing throws):
+//   kInvalidArgument  the text does not parse — empty, a missing or malformed term, an unknown
+//                     prefix, a literal predicate, LIMIT 0, text that is not UTF-8 or holds a
+//                     NUL — with the 1-based character column: "column 17: expected an object
+//                     term, got '.'"; RunQuery(ParsedQuery) without patterns or with an
+//                     undeclared variable.
+//   kOutOfRange / kDeadlineExceeded / kUnavailable  the run went over its QueryBudget (rows
+//                     scanned / deadline / cancelled); the message names the bound.
+// A constant the store does not hold is not an error: the result has no rows.
+//
+// Result (QueryResult): `variables` in order of first appearance in the text; one row per
+// solution, one term per variable in that order. Row order is the join's: deterministic for
+// the same store contents and text (the index order of the pattern run first, then of the
+// next), not sorted by value. With a limit (the text's LIMIT or RunQuery's `limit`, the smaller)
+// the first rows in that order are kept and `truncated` says that more existed.
 //
 // Every run is bounded (QueryBudget): by the index rows the join visits, by a deadline and by
 // a cancel flag, all checked inside the join loop. A query over its budget stops and returns
 // an error naming the bound (kOutOfRange for rows, kDeadlineExceeded for time, kUnavailable
 // when cancelled) instead of running on: a pattern such as
 // '?a ?p ?o . ?b ?p ?o . ?c ?p ?o . ?a ?q ?c' has ~10^12 solutions on SG14000-R.
+//
+// Thread safety: ParseQuery is pure; RunQuery only reads the store, so runs may overlap as long
+// as the store is not modified meanwhile.
 #pragma once
 
 #include <atomic>
@@ -28,6 +50,13 @@
 #include "cage/kg/triple_store.h"
 
 namespace cage::kg {
+
+// Bounds of a query on the DDS service (the IDL's MAX_QUERY_ROWS and MAX_QUERY_TEXT equal them:
+// static_assert in api/src/wire.cc). Local runs are bounded by their QueryBudget only.
+struct QueryLimits {
+  static constexpr size_t kMaxRows = 10000;  // rows one reply carries; the server caps `limit` here
+  static constexpr size_t kMaxText = 4096;   // bytes of query text a request carries
+};
 
 struct QueryTerm {
   bool is_variable = false;
@@ -48,7 +77,7 @@ struct ParsedQuery {
 struct QueryResult {
   std::vector<std::string> variables;
   std::vector<std::vector<Term>> rows;
-  bool truncated = false;  // the limit cut the result
+  bool truncated = false;  // a limit cut the result: more rows existed
 
   // An aligned text table with compact terms (cage:x).
   std::string ToTable() const;

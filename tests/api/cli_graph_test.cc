@@ -34,7 +34,7 @@ CageRun Cage(const std::string& args) {
 class CageGraph : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!fs::exists(std::string(CAGE_BINARY_DIR) + "/bin/cage")) GTEST_SKIP() << "build/bin/cage not built";
+    ASSERT_TRUE(fs::exists(std::string(CAGE_BINARY_DIR) + "/bin/cage")) << "build/bin/cage not built (a dependency of this test)";
     dir_ = fs::temp_directory_path() / ("cage_cli_graph_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
