@@ -55,26 +55,10 @@ std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const 
   return out;
 }
 
-// What names a grasp node in a request: its local name if it lies in the cage: namespace
-// ("x" for "cage:x" or the full IRI), else the IRI itself.
-std::string_view GraspKey(std::string_view iri) {
-  const std::string_view ns = vocab::kNamespace;
-  if (iri.substr(0, 5) == "cage:") return iri.substr(5);
-  if (iri.substr(0, ns.size()) == ns) return iri.substr(ns.size());
-  return iri;
-}
+// A request's vocabulary value as a local name ("pour" for "cage:pour"), owned.
+std::string Local(std::string_view term) { return std::string(vocab::LocalName(term)); }
 
-// VocabularyName without a copy: the local part of `term`, a view into it.
-std::string_view LocalView(std::string_view term) {
-  const std::string_view ns = vocab::kNamespace;
-  if (term.substr(0, 5) == "cage:") return term.substr(5);
-  if (term.substr(0, ns.size()) == ns) return term.substr(ns.size());
-  if (term.size() > ns.size() + 2 && term.front() == '<' && term.substr(1, ns.size()) == ns)
-    return term.substr(1 + ns.size(), term.size() - ns.size() - 2);
-  return term;
-}
-
-std::string LocalOf(const kg::Term& t) { return std::string(LocalView(t.text())); }
+std::string LocalOf(const kg::Term& t) { return std::string(vocab::LocalName(t.text())); }
 
 // A float vector literal (s, p, vec) or nullopt; the statement is added to `facts`.
 std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const kg::Term& s,
@@ -176,8 +160,6 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
 }
 
 }  // namespace
-
-std::string VocabularyName(std::string_view term) { return std::string(LocalView(term)); }
 
 StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const FeatureOptions& options) {
   ExampleSet set;
@@ -312,8 +294,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
                            "' (neither in the graph nor in the model's vocabulary)");
     return node;
   };
-  const std::string task = VocabularyName(request.task);
-  const std::string state = VocabularyName(request.state);
+  const std::string task = Local(request.task);
+  const std::string state = Local(request.state);
   CAGE_ASSIGN_OR_RETURN(kg::Term task_node, term("task", "task", task));
   context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
   if (!state.empty()) {
@@ -334,8 +316,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   } else {
     ObjectFeatures of;
     of.object = "inline";
-    of.object_class = VocabularyName(request.object.object_class);
-    of.material = VocabularyName(request.object.material);
+    of.object_class = Local(request.object.object_class);
+    of.material = Local(request.object.material);
     const kg::Term inline_node = kg::Term::Iri("inline");
     if (!of.object_class.empty()) {
       CAGE_ASSIGN_OR_RETURN(kg::Term class_node, term("object.class", "class", of.object_class));
@@ -349,8 +331,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
       const PartSpec& ps = request.object.parts[i];
       PartFeature pf;
       pf.part = ps.id;
-      pf.affordance = VocabularyName(ps.affordance);
-      pf.material = ps.material.empty() ? of.material : VocabularyName(ps.material);
+      pf.affordance = Local(ps.affordance);
+      pf.material = ps.material.empty() ? of.material : Local(ps.material);
       const std::string path = model_vocabulary ? "object.parts[" + std::to_string(i) + "]" : std::string();
       CAGE_ASSIGN_OR_RETURN(kg::Term affordance_node, term(path + ".affordance", "affordance", pf.affordance));
       std::optional<kg::Term> material_node = object_material;
@@ -383,13 +365,14 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   set.facts.reserve(set.facts.size() + n);
   const kg::Term on_part = vocab::Node(vocab::kOnPart);
   // A candidate whose id names a grasp of the stored object inherits its part and descriptor:
-  // the object's grasps, by their local name in the cage: namespace (else their full IRI).
+  // the object's grasps, by vocab::LocalName (their local name in the cage: namespace, else their
+  // full IRI).
   std::vector<std::pair<std::string_view, kg::TermId>> stored_grasps;  // sorted by name
   if (object_node) {
     const auto object_id = store.Lookup(*object_node), grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
     if (object_id && grasp_of)
       store.Match(std::nullopt, *grasp_of, *object_id, [&](const kg::EncodedTriple& t) {
-        stored_grasps.emplace_back(GraspKey(store.term(t.s).text()), t.s);
+        stored_grasps.emplace_back(vocab::LocalName(store.term(t.s).text()), t.s);
         return true;
       });
     std::sort(stored_grasps.begin(), stored_grasps.end());
@@ -408,17 +391,17 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
       std::string_view id = gc.id;
       if (id.size() >= 2 && id.front() == '<' && id.back() == '>') id = id.substr(1, id.size() - 2);
       else if (id.find(':') != std::string_view::npos && id.substr(0, 5) != "cage:") id = expanded = vocab::Expand(id);
-      const std::string_view key = GraspKey(id);
+      const std::string_view key = vocab::LocalName(id);
       auto it = std::lower_bound(stored_grasps.begin(), stored_grasps.end(), key,
                                  [](const auto& g, std::string_view k) { return g.first < k; });
       if (it != stored_grasps.end() && it->first == key) grasp_node = &store.term(it->second);
     }
     const bool stored_grasp = grasp_node != nullptr;
     if (!gc.part_id.empty()) {
-      const std::string_view wanted = LocalView(gc.part_id);
+      const std::string_view wanted = vocab::LocalName(gc.part_id);
       const PartFeature* found = nullptr;
       for (const PartFeature& pf : object.parts) {
-        if (pf.part == gc.part_id || LocalView(pf.part) == wanted) {
+        if (pf.part == gc.part_id || vocab::LocalName(pf.part) == wanted) {
           found = &pf;
           break;
         }

@@ -31,23 +31,6 @@ const std::set<std::string>& AnnotationIris() {
 
 std::string Compact(std::string_view iri) { return Term::Iri(std::string(iri)).ToCompact(); }
 
-size_t EditDistance(std::string_view a, std::string_view b) {
-  std::vector<size_t> row(b.size() + 1);
-  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (size_t i = 1; i <= a.size(); ++i) {
-    size_t diag = row[0];
-    row[0] = i;
-    for (size_t j = 1; j <= b.size(); ++j) {
-      size_t up = row[j];
-      size_t cost = std::tolower(static_cast<unsigned char>(a[i - 1])) ==
-                            std::tolower(static_cast<unsigned char>(b[j - 1])) ? 0 : 1;
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + cost});
-      diag = up;
-    }
-  }
-  return row[b.size()];
-}
-
 }  // namespace
 
 std::string_view Schema::BuiltinTurtle() { return internal::kCageTtl; }
@@ -205,12 +188,12 @@ std::optional<std::string> Schema::Suggest(std::string_view iri) const {
   std::string_view local = iri;
   if (local.rfind(vocab::kNamespace, 0) == 0) local.remove_prefix(vocab::kNamespace.size());
   std::optional<std::string> best;
-  size_t best_d = std::max<size_t>(2, local.size() / 3) + 1;
+  size_t best_d = 2 * (std::max<size_t>(2, local.size() / 3) + 1);  // half steps (vocab::NameDistance)
   auto consider = [&](const std::string& candidate) {
     std::string_view cl = candidate;
     if (cl.rfind(vocab::kNamespace, 0) != 0) return;
     cl.remove_prefix(vocab::kNamespace.size());
-    size_t d = EditDistance(local, cl);
+    size_t d = vocab::NameDistance(local, cl);
     if (d < best_d) { best_d = d; best = candidate; }
   };
   for (const auto& c : classes_) consider(c.iri);

@@ -1,6 +1,9 @@
 #include "cage/kg/vocabulary.h"
 
+#include <algorithm>
+#include <cctype>
 #include <optional>
+#include <vector>
 
 namespace cage::kg::vocab {
 
@@ -13,6 +16,39 @@ std::string Iri(std::string_view local_name) {
 Term Node(std::string_view local_name) { return Term::Iri(Iri(local_name)); }
 
 Term Type() { return Term::Iri(std::string(kRdfType)); }
+
+size_t NameDistance(std::string_view a, std::string_view b) {
+  auto sub = [](char x, char y) -> size_t {
+    if (x == y) return 0;
+    auto alike = [](char c) {
+      return c == 'l' || c == '1' || c == 'I' ? 'l'
+             : c == 'O' || c == 'o' || c == '0' ? 'o'
+                                                : static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    };
+    return alike(x) == alike(y) ? 1 : 2;
+  };
+  std::vector<size_t> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = 2 * j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diag = row[0];
+    row[0] = 2 * i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t up = row[j];
+      row[j] = std::min({row[j] + 2, row[j - 1] + 2, diag + sub(a[i - 1], b[j - 1])});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string_view LocalName(std::string_view term) {
+  if (term.substr(0, kPrefix.size() + 1) == "cage:") return term.substr(kPrefix.size() + 1);
+  if (term.substr(0, kNamespace.size()) == kNamespace) return term.substr(kNamespace.size());
+  if (term.size() > kNamespace.size() + 2 && term.front() == '<' && term.back() == '>' &&
+      term.substr(1, kNamespace.size()) == kNamespace)
+    return term.substr(1 + kNamespace.size(), term.size() - kNamespace.size() - 2);
+  return term;
+}
 
 std::string Expand(std::string_view t) {
   if (t.size() >= 2 && t.front() == '<' && t.back() == '>') return std::string(t.substr(1, t.size() - 2));

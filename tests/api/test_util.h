@@ -16,6 +16,7 @@
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/query.h"
 #include "cage/kg/triple_store.h"
+#include "cage/kg/vocabulary.h"
 
 namespace cage::api::testing {
 
@@ -92,7 +93,7 @@ class FakeBackend : public ServiceBackend {
   }
 
  private:
-  static std::string Local(const std::string& s) { return s.rfind("cage:", 0) == 0 ? s.substr(5) : s; }
+  static std::string Local(const std::string& s) { return std::string(kg::vocab::LocalName(s)); }
   const kg::TripleStore* store_;
 };
 

@@ -154,11 +154,5 @@ TEST(ExamplesFromRequest, UnknownObjectOrPartIsNotFound) {
   EXPECT_NE(bad.status().message().find("spout"), std::string::npos);
 }
 
-TEST(VocabularyName, StripsTheCageNamespace) {
-  EXPECT_EQ(VocabularyName("cage:pour"), "pour");
-  EXPECT_EQ(VocabularyName("https://w3id.org/cage/ns#pour"), "pour");
-  EXPECT_EQ(VocabularyName("pour"), "pour");
-}
-
 }  // namespace
 }  // namespace cage::embeddings

@@ -63,6 +63,26 @@ Batch WithBad(Term s, Term p, Term o, int line) {
   return b;
 }
 
+// LocalName undoes Expand for the cage: namespace, in every spelling a request may use.
+TEST(Vocabulary, LocalNameIsTheInverseOfExpandForTheCageNamespace) {
+  for (const char* t : {"cage:pour", "https://w3id.org/cage/ns#pour", "<https://w3id.org/cage/ns#pour>", "pour"})
+    EXPECT_EQ(vocab::LocalName(t), "pour") << t;
+  EXPECT_EQ(vocab::LocalName(vocab::Expand("cage:hasPart")), "hasPart");
+  EXPECT_EQ(vocab::LocalName("rdf:type"), "rdf:type");
+  EXPECT_EQ(vocab::LocalName("http://example.org/x"), "http://example.org/x");
+  EXPECT_EQ(vocab::LocalName("<https://w3id.org/cage/ns#"), "<https://w3id.org/cage/ns#");  // no closing '>'
+  EXPECT_EQ(vocab::LocalName(""), "");
+}
+
+TEST(Vocabulary, NameDistanceCountsHalfStepsForLookAlikes) {
+  EXPECT_EQ(vocab::NameDistance("hasPart", "hasPart"), 0u);
+  EXPECT_EQ(vocab::NameDistance("haspart", "hasPart"), 1u);  // case
+  EXPECT_EQ(vocab::NameDistance("obj_l", "obj_1"), 1u);      // l / 1
+  EXPECT_EQ(vocab::NameDistance("hasPrt", "hasPart"), 2u);   // one insertion
+  EXPECT_EQ(vocab::NameDistance("", "abc"), 6u);
+  EXPECT_LT(vocab::NameDistance("obj_l", "obj_1"), vocab::NameDistance("obj_l", "obj_2"));
+}
+
 TEST(Schema, BuiltinParsesAndDeclaresEveryVocabularyConstant) {
   const Schema& schema = Schema::Builtin();
   EXPECT_GE(schema.classes().size(), 10u);

@@ -52,28 +52,6 @@ StatusOr<std::unique_ptr<TripleStore>> OpenForReading(const std::string& path) {
   return std::move(store).value();
 }
 
-// Edit distance in half steps: insertions, deletions and substitutions cost 2, except swapping
-// look-alike characters (l/1/I, O/0, case), which costs 1 — so "obj_l" suggests "obj_1".
-size_t EditDistance(std::string_view a, std::string_view b) {
-  auto sub = [](char x, char y) -> size_t {
-    if (x == y) return 0;
-    auto alike = [](char c) { return c == 'l' || c == '1' || c == 'I' ? 'l' : c == 'O' || c == 'o' || c == '0' ? 'o' : std::tolower(static_cast<unsigned char>(c)); };
-    return alike(x) == alike(y) ? 1 : 2;
-  };
-  std::vector<size_t> row(b.size() + 1);
-  for (size_t j = 0; j <= b.size(); ++j) row[j] = 2 * j;
-  for (size_t i = 1; i <= a.size(); ++i) {
-    size_t diag = row[0];
-    row[0] = 2 * i;
-    for (size_t j = 1; j <= b.size(); ++j) {
-      size_t up = row[j];
-      row[j] = std::min({row[j] + 2, row[j - 1] + 2, diag + sub(a[i - 1], b[j - 1])});
-      diag = up;
-    }
-  }
-  return row[b.size()];
-}
-
 // NODE as written by a user: `cage:x`, `x` (taken as cage:x), `<iri>` or a full IRI.
 Term ParseNodeText(const std::string& text) {
   if (text.size() > 2 && text.front() == '<' && text.back() == '>') return Term::Iri(text.substr(1, text.size() - 2));
@@ -89,13 +67,13 @@ StatusOr<Term> ResolveNode(const TripleStore& store, const std::string& text) {
   if (store.Lookup(node)) return node;
   const std::string wanted = node.LocalName();
   std::string best;
-  size_t best_d = 2 * (std::max<size_t>(2, wanted.size() / 4) + 1);  // half steps
+  size_t best_d = 2 * (std::max<size_t>(2, wanted.size() / 4) + 1);  // half steps (vocab::NameDistance)
   for (kg::TermId id = 0; id < store.term_count(); ++id) {
     const Term& t = store.term(id);
     if (!t.is_iri()) continue;
     const std::string local = t.LocalName();
     if (2 * local.size() + best_d < 2 * wanted.size() || 2 * wanted.size() + best_d < 2 * local.size()) continue;
-    size_t d = EditDistance(wanted, local);
+    size_t d = kg::vocab::NameDistance(wanted, local);
     if (d < best_d) { best_d = d; best = t.ToCompact(); }
   }
   std::string message = "unknown node " + node.ToCompact() + " (not in " + store.path() + ")";

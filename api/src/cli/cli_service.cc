@@ -21,6 +21,7 @@
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/input.h"
 #include "cage/kg/rdf_io.h"
+#include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
 
@@ -58,7 +59,7 @@ std::string Pad(std::string s, size_t width) {
 
 namespace {
 
-std::string Short(const std::string& term) { return term.rfind("cage:", 0) == 0 ? term.substr(5) : term; }
+std::string Short(const std::string& term) { return std::string(kg::vocab::LocalName(term)); }
 
 std::string Signed(double x) {
   char buf[32];

@@ -142,7 +142,4 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
                                          const FeatureOptions& options = {},
                                          const ModelVocabulary& model_vocabulary = {});
 
-// "pour" for "cage:pour", the full cage IRI or "pour"; other IRIs unchanged.
-std::string VocabularyName(std::string_view term);
-
 }  // namespace cage::embeddings

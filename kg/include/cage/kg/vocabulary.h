@@ -32,6 +32,16 @@ Term Node(std::string_view local_name);
 Term Type();
 // Expands "cage:x", "rdf:type", "rdfs:x", "xsd:x" or "<full iri>"; other text returned as is.
 std::string Expand(std::string_view prefixed_or_full);
+// The inverse for the cage: namespace: "pour" for "cage:pour", "https://w3id.org/cage/ns#pour"
+// or "<https://w3id.org/cage/ns#pour>"; any other text (a bare "pour", another IRI) as is. A view
+// into `term`. (Term::LocalName is the same for a Term, with other IRIs compacted.)
+std::string_view LocalName(std::string_view term);
+
+// How far apart two names are, for "did you mean" suggestions (the schema's, `cage graph`'s):
+// edit distance in half steps — inserting, deleting or substituting a character costs 2,
+// substituting a look-alike (the other case, l/1/I, O/0) costs 1, so "obj_l" is closest to
+// "obj_1" and "haspart" to "hasPart".
+size_t NameDistance(std::string_view a, std::string_view b);
 
 // ---- Classes ----------------------------------------------------------------------------
 inline constexpr std::string_view kObjectClass = "ObjectClass";
