@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "cage/datasets/evaluation.h"
+#include "cage/kg/format.h"
 
 namespace cage::datasets {
 namespace {
@@ -20,12 +21,6 @@ const char* ProtocolTitle(Protocol p) {
   return "?";
 }
 
-std::string Fixed(double v, int digits = 4) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
-
 std::string PValue(const TTestResult& t) {
   if (t.n == 0) return "best base";
   char buf[64];
@@ -33,8 +28,6 @@ std::string PValue(const TTestResult& t) {
   else std::snprintf(buf, sizeof buf, "p=%.4f", t.p_value);
   return buf;
 }
-
-std::string Pad(const std::string& s, size_t width) { return s.size() >= width ? s : s + std::string(width - s.size(), ' '); }
 
 std::string MethodTitle(const std::string& m) {
   if (m == "wd") return "Wide&Deep (CAGE)";
@@ -68,16 +61,16 @@ std::string MethodTable(const EvalReport& report, const std::string& title_suffi
   const auto& o = report.options;
   const size_t w0 = 24, w = 30;
   std::ostringstream s;
-  s << Pad("method", w0);
-  for (Protocol p : o.protocols) s << " | " << Pad(std::string(ProtocolTitle(p)) + title_suffix, w);
+  s << PadRight("method", w0);
+  for (Protocol p : o.protocols) s << " | " << PadRight(std::string(ProtocolTitle(p)) + title_suffix, w);
   s << "\n" << std::string(w0, '-');
   for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
   s << "\n";
   for (const auto& m : o.methods) {
-    s << Pad(MethodTitle(m), w0);
+    s << PadRight(MethodTitle(m), w0);
     for (Protocol p : o.protocols) {
       const MethodResult* r = report.Find(p, m);
-      s << " | " << Pad(r ? cell(*r) : "-", w);
+      s << " | " << PadRight(r ? cell(*r) : "-", w);
     }
     s << "\n";
   }
@@ -103,7 +96,7 @@ std::string FormatReportTable(const EvalReport& report) {
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
        "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
   s << MethodTable(report, "", [](const MethodResult& r) {
-    return Fixed(r.map.mean) + " ± " + Fixed(r.map.std) + " (" + PValue(r.vs_best_baseline) + ")";
+    return Fixed(r.map.mean, 4) + " ± " + Fixed(r.map.std, 4) + " (" + PValue(r.vs_best_baseline) + ")";
   });
   s << "\nSecondary metrics (mean over splits): MAPn = positive MAP with the paper's rule (neutral grasps\n"
        "are the relevant ones in contexts without a suitable grasp), negMAP = unsuitable grasps ranked by\n"

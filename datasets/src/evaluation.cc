@@ -22,18 +22,6 @@ const std::vector<std::string>& ModelMethods() {
   return kNames;
 }
 
-// The ablation name of embeddings::ApplyAblation for a model method.
-const char* AblationOf(std::string_view method) {
-  if (method == "wd") return "none";
-  if (method == "wide") return "wide_only";
-  if (method == "deep") return "deep_only";
-  if (method == "no_pooling") return "no_part_pooling";
-  if (method == "no_state") return "no_state";
-  if (method == "no_task") return "no_task";
-  if (method == "no_dense") return "no_dense";
-  return nullptr;
-}
-
 std::string ClassOf(const ExampleSet& set, const embeddings::ContextGroup& c) {
   return c.object >= 0 ? set.objects[c.object].object_class : std::string();
 }
@@ -184,7 +172,8 @@ StatusOr<std::vector<Split>> MakeSplits(const ExampleSet& set, Protocol protocol
 bool IsBaseline(std::string_view method) { return method == "ft" || method == "vf" || method == "ca"; }
 
 Status CheckMethodName(std::string_view method) {
-  if (IsBaseline(method) || AblationOf(method)) return Status::Ok();
+  const auto& models = ModelMethods();
+  if (IsBaseline(method) || std::find(models.begin(), models.end(), method) != models.end()) return Status::Ok();
   return InvalidArgumentError("unknown method '" + std::string(method) +
                               "' (wd, wide, deep, no_state, no_task, no_pooling, no_dense, ft, vf, ca)");
 }
@@ -265,9 +254,9 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
         model_set.examples[r].grasp != baseline_set.examples[r].grasp)
       return InvalidArgumentError("model and baseline example sets differ at row " + std::to_string(r));
   for (const auto& m : options.methods)
-    if (AblationOf(m)) {
+    if (!IsBaseline(m)) {  // a model method: its name is its ablation's (embeddings::ApplyAblation)
       embeddings::ModelOptions probe = options.model;
-      CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(AblationOf(m), &probe));
+      CAGE_RETURN_IF_ERROR(embeddings::ApplyAblation(m, &probe));
       CAGE_RETURN_IF_ERROR(probe.Validate());
     }
 
@@ -321,7 +310,7 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
           p = VisualKnnBaseline(baseline_set, split.train_rows, split.test_rows, options.vf);
         } else {
           embeddings::ModelOptions mo = options.model;
-          Status s = embeddings::ApplyAblation(AblationOf(method), &mo);
+          Status s = embeddings::ApplyAblation(method, &mo);
           mo.seed = split.seed;
           if (s.ok()) {
             auto model = embeddings::WideDeepModel::Train(model_set, split.train_rows, mo);

@@ -195,6 +195,25 @@ Status ModelOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+// Every ablation once: its name (the ModelOptions switch), the evaluation's method name for it,
+// another accepted spelling, and the switch.
+struct Ablation {
+  const char* name;
+  const char* method;
+  const char* alias;
+  bool ModelOptions::*flag;
+};
+constexpr Ablation kAblations[] = {
+    {"wide_only", "wide", "no_deep", &ModelOptions::wide_only},
+    {"deep_only", "deep", "no_wide", &ModelOptions::deep_only},
+    {"no_state", "no_state", "no_state", &ModelOptions::no_state},
+    {"no_task", "no_task", "no_task", &ModelOptions::no_task},
+    {"no_part_pooling", "no_pooling", "no_pooling", &ModelOptions::no_part_pooling},
+    {"no_dense", "no_dense", "no_dense", &ModelOptions::no_dense},
+};
+}  // namespace
+
 std::string ModelOptions::Summary() const {
   std::ostringstream s;
   s << "emb " << embedding_dim << ", parts " << part_dim << (pooling == Pooling::kMax ? " max" : " mean") << ", hidden ";
@@ -204,15 +223,8 @@ std::string ModelOptions::Summary() const {
   for (size_t i = 0; i < crosses.size(); ++i) s << (i ? "," : "") << CrossName(crosses[i]);
   if (crosses.empty()) s << "none";
   std::string ab;
-  auto add = [&](bool on, const char* name) {
-    if (on) ab += (ab.empty() ? "" : ",") + std::string(name);
-  };
-  add(wide_only, "wide_only");
-  add(deep_only, "deep_only");
-  add(no_state, "no_state");
-  add(no_task, "no_task");
-  add(no_part_pooling, "no_part_pooling");
-  add(no_dense, "no_dense");
+  for (const Ablation& a : kAblations)
+    if (this->*a.flag) ab += (ab.empty() ? "" : ",") + std::string(a.name);
   s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
     << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
@@ -225,17 +237,15 @@ std::string ModelOptions::Summary() const {
 Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
   std::string a(ablation);
   std::replace(a.begin(), a.end(), '-', '_');
-  if (a == "none" || a.empty()) return Status::Ok();
-  if (a == "wide_only" || a == "no_deep") options->wide_only = true;
-  else if (a == "deep_only" || a == "no_wide") options->deep_only = true;
-  else if (a == "no_state") options->no_state = true;
-  else if (a == "no_task") options->no_task = true;
-  else if (a == "no_part_pooling") options->no_part_pooling = true;
-  else if (a == "no_dense") options->no_dense = true;
-  else
-    return InvalidArgumentError("unknown ablation '" + a +
-                                "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense)");
-  return Status::Ok();
+  if (a == "none" || a == "wd" || a.empty()) return Status::Ok();
+  for (const Ablation& ab : kAblations) {
+    if (a == ab.name || a == ab.method || a == ab.alias) {
+      options->*ab.flag = true;
+      return Status::Ok();
+    }
+  }
+  return InvalidArgumentError("unknown ablation '" + a +
+                              "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense)");
 }
 
 std::string TrainSummary::ToString() const {

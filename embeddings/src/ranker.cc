@@ -11,6 +11,7 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/kg/format.h"
 #include "cage/kg/input.h"
 
 namespace cage::embeddings {
@@ -25,40 +26,6 @@ constexpr size_t kMaxWideSteps = 6;      // Explain
 constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
-
-// printf("%+.*f") without printf, as a trace formats a dozen numbers per grasp; the digits
-// stay on the stack until Cat copies them into the step's text. The digits are printf's (in
-// the "C" locale): with at most 4 decimals and |v| * 10^digits below 2e9, v * 10^digits is
-// within 3e-7 of its exact value, so unless that lies within 1e-6 of a rounding boundary the
-// integer rounding below is printf's; otherwise std::to_chars (exact, several times slower).
-struct Fixed {
-  explicit Fixed(double v, int digits = 2, bool sign = false) {
-    char* p = buf;
-    if (sign && !std::signbit(v)) *p++ = '+';
-    static constexpr double kScale[] = {1, 10, 100, 1000, 10000};
-    const double y = digits >= 0 && digits <= 4 ? std::fabs(v) * kScale[digits] : -1.0;
-    const double whole = std::floor(y), frac = y - whole;
-    if (y >= 0 && y < 2e9 && std::fabs(frac - 0.5) > 1e-6) {
-      if (std::signbit(v)) *p++ = '-';
-      const uint64_t n = static_cast<uint64_t>(whole) + (frac > 0.5);
-      const uint64_t scale = static_cast<uint64_t>(kScale[digits]);
-      p = std::to_chars(p, buf + sizeof buf, n / scale).ptr;
-      if (digits > 0) {
-        *p++ = '.';
-        uint64_t f = n % scale;
-        for (int i = digits - 1; i >= 0; --i, f /= 10) p[i] = static_cast<char>('0' + f % 10);
-        p += digits;
-      }
-      size = static_cast<size_t>(p - buf);
-      return;
-    }
-    const auto r = std::to_chars(p, buf + sizeof buf, v, std::chars_format::fixed, digits);
-    size = static_cast<size_t>((r.ec == std::errc() ? r.ptr : p) - buf);
-  }
-  operator std::string_view() const { return {buf, size}; }
-  char buf[400];  // room for any double in fixed notation
-  size_t size = 0;
-};
 
 // One allocation for a concatenation: a traced reply is a few thousand short strings.
 std::string Cat(std::initializer_list<std::string_view> parts) {
@@ -187,7 +154,7 @@ class Ranker::Impl {
   }
 
   static TraceStep RejectStep(const RankRequest& request) {
-    const Fixed threshold(request.reject_threshold, 3);
+    const FixedDigits threshold(request.reject_threshold, 3);
     return {"reject", "context", "reject_threshold", std::string(threshold), request.reject_threshold,
             Cat({"every grasp has p(suitable) below ", threshold, ": the context is rejected"})};
   }
@@ -275,9 +242,9 @@ class Ranker::Impl {
     {
       const bool material = !g.material.empty(), wide = !b.wide_terms.empty(), top = !b.parts.empty();
       const bool any = !precedents.empty(), oov = !b.oov.empty();
-      const Fixed p(b.probabilities(kColSuitable), 2);
-      const Fixed wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
-      const Fixed top_delta(top ? b.parts.front().delta : 0.0, 2, true);
+      const FixedDigits p(b.probabilities(kColSuitable), 2);
+      const FixedDigits wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
+      const FixedDigits top_delta(top ? b.parts.front().delta : 0.0, 2, true);
       const std::string n_suitable = any ? std::to_string(suitable) : "", n_all = any ? std::to_string(precedents.size()) : "",
                         n_oov = oov ? std::to_string(b.oov.size()) : "";
       using V = std::string_view;
@@ -320,16 +287,16 @@ class Ranker::Impl {
     }
     for (WideTerm& w : b.wide_terms)
       add({"wide", std::move(w.feature), "suitable vs others", "", w.weight,
-           Cat({Fixed(w.weight, 2, true), " to logit(suitable) - mean(other logits)", w.oov ? " [OOV]" : ""})});
+           Cat({FixedDigits(w.weight, 2, true), " to logit(suitable) - mean(other logits)", w.oov ? " [OOV]" : ""})});
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
     if (!model->options().wide_only)
       add({"deep", "deep", "suitable vs others", "", deep_margin,
-           Cat({"deep part ", Fixed(deep_margin, 2, true), ", wide part ", Fixed(wide_margin, 2, true),
+           Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
                 " (logit(suitable) - mean(other logits))"})});
     for (PartEffect& p : b.parts)
       add({"part", std::move(p.part), std::move(p.affordance), std::move(p.material), p.delta,
-           Cat({"without this part p(suitable) = ", Fixed(p.p_suitable_without, 3), " (", Fixed(-p.delta, 3, true), ")"})});
+           Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (", FixedDigits(-p.delta, 3, true), ")"})});
     for (size_t i = 0; i < shown_count; ++i) {
       const auto [r, count] = shown[i];
       const Example& pe = ps.examples[r];

@@ -331,6 +331,14 @@ TEST(WideDeepModel, EveryAblationTrainsAndDiffers) {
   EXPECT_EQ(ApplyAblation("no_brain", &o).code(), StatusCode::kInvalidArgument);
   EXPECT_TRUE(ApplyAblation("no-state", &o).ok());
   EXPECT_TRUE(o.no_state);
+  // The evaluation's method names are the same ablations (one table, no translation).
+  for (auto [method, ablation] : {std::pair{"wd", "none"}, {"wide", "wide_only"}, {"deep", "deep_only"},
+                                  {"no_pooling", "no_part_pooling"}, {"no_dense", "no_dense"}}) {
+    ModelOptions by_method, by_name;
+    ASSERT_TRUE(ApplyAblation(method, &by_method).ok()) << method;
+    ASSERT_TRUE(ApplyAblation(ablation, &by_name).ok()) << ablation;
+    EXPECT_EQ(by_method.Summary(), by_name.Summary()) << method;
+  }
 }
 
 TEST(WideDeepModel, InvalidOptionsAndRowsAreErrors) {

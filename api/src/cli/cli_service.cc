@@ -20,6 +20,7 @@
 #include "cage/api/service.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/input.h"
+#include "cage/kg/format.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
@@ -44,28 +45,9 @@ StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
 
 namespace {
 
-std::string Fixed(double x, int decimals = 3) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, x);
-  return buf;
-}
-
-std::string Pad(std::string s, size_t width) {
-  if (s.size() < width) s.append(width - s.size(), ' ');
-  return s;
-}
-
-}  // namespace
-
-namespace {
-
 std::string Short(const std::string& term) { return std::string(kg::vocab::LocalName(term)); }
 
-std::string Signed(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%+.2f", x);
-  return buf;
-}
+std::string Signed(double x) { return Fixed(x, 2, /*sign=*/true); }
 
 // One trace step as a sentence (the structured fields are on the wire; this is only display).
 std::string StepLine(const embeddings::TraceStep& s) {
@@ -82,7 +64,7 @@ std::string StepLine(const embeddings::TraceStep& s) {
   if (s.kind == "precedent") return "precedent  " + s.text + (s.subject.empty() ? "" : "   [" + Short(s.subject) + "]");
   if (s.kind == "oov") return "unknown    " + s.text;
   if (s.kind == "reject") return "rejected   " + s.text;
-  return Pad(s.kind, 10) + " " + (s.text.empty() ? s.subject + " " + s.predicate + " " + s.object : s.text);
+  return PadRight(s.kind, 10) + " " + (s.text.empty() ? s.subject + " " + s.predicate + " " + s.object : s.text);
 }
 
 }  // namespace
@@ -184,15 +166,15 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
     part_width = std::max(part_width, parts.back().size());
   }
   std::string out = FormatContextSteps(reply.context_steps, "  ");
-  out += "  rank  " + Pad("grasp", id_width) + "  " + Pad("part", part_width) +
+  out += "  rank  " + PadRight("grasp", id_width) + "  " + PadRight("part", part_width) +
                     "  p(suitable)  p(neutral)  p(not suitable)\n";
   for (size_t i = 0; i < reply.grasps.size(); ++i) {
     const auto& g = reply.grasps[i];
     char rank[16];
     std::snprintf(rank, sizeof rank, "%6d", g.rank);
-    out += std::string(rank) + "  " + Pad(g.id, id_width) + "  " + Pad(parts[i], part_width) + "  " +
-           Pad("   " + Fixed(g.p_suitable), 11) + "  " + Pad("  " + Fixed(g.p_neutral), 10) + "  " +
-           "   " + Fixed(g.p_not_suitable) + "\n";
+    out += std::string(rank) + "  " + PadRight(g.id, id_width) + "  " + PadRight(parts[i], part_width) + "  " +
+           PadRight("   " + Fixed(g.p_suitable, 3), 11) + "  " + PadRight("  " + Fixed(g.p_neutral, 3), 10) + "  " +
+           "   " + Fixed(g.p_not_suitable, 3) + "\n";
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTraceBrief(g, "        ");
   }
   if (reply.rejected) {

@@ -93,7 +93,9 @@ struct ModelOptions {
 };
 
 // Sets the option named by `ablation`: "none", "wide_only", "deep_only", "no_state", "no_task",
-// "no_part_pooling", "no_dense" (also with dashes). kInvalidArgument for other names.
+// "no_part_pooling", "no_dense" (also with dashes), or the evaluation's method name for it
+// ("wd" = none, "wide", "deep", "no_pooling"; datasets/evaluation.h). kInvalidArgument for
+// other names.
 Status ApplyAblation(std::string_view ablation, ModelOptions* options);
 
 struct TrainSummary {

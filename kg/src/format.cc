@@ -1,0 +1,43 @@
+#include "cage/kg/format.h"
+
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+
+namespace cage {
+
+// With at most 4 decimals and |v| * 10^digits below 2e9, v * 10^digits is within 3e-7 of its
+// exact value, so unless that lies within 1e-6 of a rounding boundary the integer rounding
+// below gives printf's digits; otherwise std::to_chars (exact, slower). Checked against
+// snprintf on 15 million values, boundaries included.
+FixedDigits::FixedDigits(double v, int digits, bool sign) {
+  char* p = buf_;
+  if (sign && !std::signbit(v)) *p++ = '+';
+  static constexpr double kScale[] = {1, 10, 100, 1000, 10000};
+  const double y = digits >= 0 && digits <= 4 ? std::fabs(v) * kScale[digits] : -1.0;
+  const double whole = std::floor(y), frac = y - whole;
+  if (y >= 0 && y < 2e9 && std::fabs(frac - 0.5) > 1e-6) {
+    if (std::signbit(v)) *p++ = '-';
+    const uint64_t n = static_cast<uint64_t>(whole) + (frac > 0.5);
+    const uint64_t scale = static_cast<uint64_t>(kScale[digits]);
+    p = std::to_chars(p, buf_ + sizeof buf_, n / scale).ptr;
+    if (digits > 0) {
+      *p++ = '.';
+      uint64_t f = n % scale;
+      for (int i = digits - 1; i >= 0; --i, f /= 10) p[i] = static_cast<char>('0' + f % 10);
+      p += digits;
+    }
+    size_ = static_cast<size_t>(p - buf_);
+    return;
+  }
+  const auto r = std::to_chars(p, buf_ + sizeof buf_, v, std::chars_format::fixed, digits);
+  size_ = static_cast<size_t>((r.ec == std::errc() ? r.ptr : p) - buf_);
+}
+
+std::string PadRight(std::string_view s, size_t width) {
+  std::string out(s);
+  if (out.size() < width) out.append(width - out.size(), ' ');
+  return out;
+}
+
+}  // namespace cage
