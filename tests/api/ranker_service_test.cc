@@ -2,6 +2,9 @@
 // over DDS equals the in-process (`cage rank --offline`) result exactly.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+
 #include "cage/api/client.h"
 #include "cage/api/service.h"
 #include "cage/embeddings/features.h"
@@ -39,21 +42,14 @@ Engine TrainStarter() {
   return e;
 }
 
+// datasets/starter/requests/hot_mug_handover.json, the request `cage demo` starts with.
 embeddings::RankRequest HotMugHandover() {
-  embeddings::RankRequest r;
-  r.task = "handover";
-  r.state = "hot";
-  r.object.object_class = "mug";
-  r.object.material = "ceramic";
-  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
-  for (auto [id, part] : {std::pair{"h", "handle"}, {"b", "body"}, {"s", "base"}}) {
-    embeddings::GraspCandidate g;
-    g.id = id;
-    g.part_id = part;
-    r.grasps.push_back(g);
-  }
-  r.explain = true;
-  return r;
+  std::ifstream in(std::string(CAGE_SOURCE_DIR) + "/datasets/starter/requests/hot_mug_handover.json");
+  std::stringstream text;
+  text << in.rdbuf();
+  auto r = embeddings::ParseRankRequestJson(text.str());
+  EXPECT_TRUE(r.ok()) << r.status().ToString();
+  return r.ok() ? *r : embeddings::RankRequest{};
 }
 
 TEST(RankerService, DdsReplyEqualsInProcessRanking) {

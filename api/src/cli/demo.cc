@@ -27,7 +27,8 @@
 
 namespace cage::cli {
 
-extern const std::string_view kStarterTtl;  // starter_kb.cc (generated)
+extern const std::string_view kStarterTtl;            // starter_kb.cc (generated)
+extern const std::string_view kStarterHotMugRequest;  // the same file
 
 namespace {
 
@@ -71,14 +72,13 @@ std::vector<Scenario> StarterScenarios() {
   {
     Scenario x{"Hand over a hot mug",
                "The person needs the handle free, and the side wall is too hot to hold.", {}};
-    RankRequest& r = x.request;
-    r.task = "handover";
-    r.state = "hot";
-    r.object.object_class = "mug";
-    r.object.material = "ceramic";
-    r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
-    r.grasps = {Grasp("handle_side", "handle", {0.06, 0, 0.06}), Grasp("body_side", "body", {-0.04, 0, 0.05}, 180),
-                Grasp("rim_top", "body", {0, 0, 0.10}, 90), Grasp("base_under", "base", {0, 0, 0})};
+    // datasets/starter/requests/hot_mug_handover.json, compiled in.
+    auto request = embeddings::ParseRankRequestJson(kStarterHotMugRequest);
+    if (!request.ok()) {  // a golden case parses the same file: this cannot happen in a tested build
+      std::fprintf(stderr, "cage demo: hot_mug_handover.json: %s\n", request.status().ToString().c_str());
+      std::abort();
+    }
+    x.request = std::move(*request);
     s.push_back(std::move(x));
   }
   {
