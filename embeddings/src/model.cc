@@ -98,6 +98,17 @@ bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
 }
 
+// A loaded model's weights are finite, yet large ones can still overflow a forward pass (a
+// fuzzed model file did): such a score is refused, never returned. `rows[i]` is the set row of
+// output row i. kDataLoss: the model file is unusable.
+Status RequireFiniteScores(const Mat<float>& m, std::span<const size_t> rows, const char* what) {
+  if (m.allFinite()) return Status::Ok();
+  Eigen::Index i = 0;
+  while (i + 1 < m.rows() && m.row(i).allFinite()) ++i;
+  return DataLossError(std::string("the model's weights overflow: its ") + what + " for example row " +
+                       std::to_string(rows[static_cast<size_t>(i)]) + " are not finite (the model file is unusable)");
+}
+
 // FNV-1a 64-bit.
 uint64_t Fnv1a(std::string_view bytes) {
   uint64_t h = 1469598103934665603ull;
@@ -539,6 +550,7 @@ class WideDeepModel::Impl {
       const size_t len = std::min(kChunk, rows.size() - start);
       CAGE_RETURN_IF_ERROR(Encode(set, rows.subspan(start, len), &batch));
       net.Infer(batch, &probs, nullptr, nullptr, &scratch);
+      CAGE_RETURN_IF_ERROR(RequireFiniteScores(probs, rows.subspan(start, len), "probabilities"));
       out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = probs.cast<double>();
     }
     return out;
@@ -880,6 +892,9 @@ StatusOr<ScoredBatch> WideDeepModel::Impl::Score(const ExampleSet& set, std::spa
   CAGE_RETURN_IF_ERROR(Encode(set, rows, &b.batch));
   thread_local Network<float>::Scratch scratch;
   net.Infer(b.batch, &b.probs, &b.wide_logits, &b.deep_logits, &scratch);
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.probs, rows, "probabilities"));
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.wide_logits, rows, "wide logits"));
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.deep_logits, rows, "deep logits"));
   out.probabilities_ = b.probs.cast<double>();
   return out;
 }
@@ -1009,6 +1024,11 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   thread_local Network<float>::Scratch scratch;
   thread_local Mat<float> p_without;
   net.Infer(left, &p_without, nullptr, nullptr, &scratch);
+  {
+    std::vector<size_t> left_rows(left_of.size());
+    for (size_t r = 0; r < left_of.size(); ++r) left_rows[r] = rows[left_of[r].first];
+    CAGE_RETURN_IF_ERROR(RequireFiniteScores(p_without, left_rows, "probabilities without one part"));
+  }
   for (Eigen::Index r = 0; r < n; ++r) {
     const auto [i, j] = left_of[r];
     ScoreBreakdown& o = out[i];

@@ -15,6 +15,7 @@
 #include <pcl/io/ply_io.h>
 
 #include "cage/kg/input.h"
+#include "cloud_format_internal.h"
 #include "pcl_internal.h"
 
 namespace cage::perception {
@@ -197,30 +198,25 @@ StatusOr<RgbdFrame> LoadRgbdFolder(const std::string& folder) {
 }
 
 StatusOr<Cloud> LoadCloudFile(const std::string& path) {
-  CAGE_RETURN_IF_ERROR(RequireFile(path, "cloud file"));
   const std::string ext = Lower(fs::path(path).extension().string());
+  if (ext != ".pcd" && ext != ".ply") {
+    CAGE_RETURN_IF_ERROR(RequireFile(path, "cloud file"));
+    return InvalidArgumentError("cloud file must be .pcd or .ply: " + path);
+  }
+  // PCL's readers trust the file (cloud_format_internal.h): they read only what passed our
+  // checks of the whole file.
+  auto bytes = kg::ReadInputFile(path, kg::InputKind::kCapture);
+  if (!bytes.ok()) return Status(bytes.status().code(), "cloud file: " + bytes.status().message());
+  CAGE_RETURN_IF_ERROR(ext == ".pcd" ? internal::CheckPcdFile(*bytes, path) : internal::CheckPlyFile(*bytes, path));
   pcl::PCLPointCloud2 blob;
   int rc = -1;
   try {
     if (ext == ".pcd") {
       pcl::PCDReader reader;
-      // PCL's reader dereferences missing fields on a malformed header (it crashes on a text
-      // file that is not a PCD); check the header with PCL's own header reader first.
-      pcl::PCLPointCloud2 header;
-      Eigen::Vector4f origin;
-      Eigen::Quaternionf orientation;
-      int version = 0, data_type = 0;
-      unsigned int data_idx = 0;
-      const int hrc = reader.readHeader(path, header, origin, orientation, version, data_type, data_idx);
-      if (hrc < 0 || header.fields.empty() || static_cast<size_t>(header.width) * header.height == 0) {
-        return ParseError("not a readable PCD file (bad header or no points): " + path);
-      }
-      rc = reader.read(path, blob);
-    } else if (ext == ".ply") {
-      pcl::PLYReader reader;
       rc = reader.read(path, blob);
     } else {
-      return InvalidArgumentError("cloud file must be .pcd or .ply: " + path);
+      pcl::PLYReader reader;
+      rc = reader.read(path, blob);
     }
   } catch (const std::exception& e) {
     return ParseError("could not read cloud " + path + ": " + e.what());

@@ -176,6 +176,37 @@ TEST(WideDeepModel, NonFiniteWeightsInAModelFileAreDataLoss) {
   EXPECT_NE(loaded.status().message().find("non-finite"), std::string::npos) << loaded.status().message();
 }
 
+// A fuzzed model file (tests/fuzz/corpus/fuzz_model/non_finite_prediction): every weight is
+// finite, so it loads, but they overflow the forward pass. Predict, Score and Explain say so
+// (data_loss) instead of returning NaN probabilities.
+TEST(WideDeepModel, WeightsThatOverflowThePassAreDataLossNotNanScores) {
+  const ExampleSet set = ToySet(2);
+  std::ifstream in(std::string(CAGE_SOURCE_DIR) + "/tests/fuzz/corpus/fuzz_model/non_finite_prediction", std::ios::binary);
+  const std::string input((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_GT(input.size(), 1u);
+  ASSERT_TRUE(input[0] & 1) << "fuzz_model seals a payload when the first byte is odd";
+  auto trained = WideDeepModel::Train(set, ToyOptions(1));
+  ASSERT_TRUE(trained.ok());
+  const std::string payload = input.substr(1);
+  std::string bytes = (*trained)->Serialize().substr(0, 12);  // magic and format version
+  const uint64_t n = payload.size(), checksum = Fnv1a(payload);
+  bytes.append(reinterpret_cast<const char*>(&n), 8);
+  bytes += payload;
+  bytes.append(reinterpret_cast<const char*>(&checksum), 8);
+  auto model = WideDeepModel::Deserialize(bytes);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  auto p = (*model)->Predict(set);
+  ASSERT_FALSE(p.ok()) << "a prediction came back: finite " << p->allFinite();
+  EXPECT_EQ(p.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(p.status().message().find("the model's weights overflow"), std::string::npos) << p.status().message();
+  auto scored = (*model)->Score(set);
+  ASSERT_FALSE(scored.ok());
+  EXPECT_EQ(scored.status().code(), StatusCode::kDataLoss);
+  auto why = (*model)->Explain(set, 0);
+  ASSERT_FALSE(why.ok());
+  EXPECT_EQ(why.status().code(), StatusCode::kDataLoss);
+}
+
 TEST(WideDeepModel, TrainingThatDivergesIsAnErrorNotANanModel) {
   const ExampleSet set = ToySet(1);
   ModelOptions o = ToyOptions(20);

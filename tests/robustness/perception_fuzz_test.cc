@@ -93,7 +93,9 @@ TEST(PerceptionFuzz, CloudFilesLoadWellFormedOrFail) {
       EXPECT_FALSE(esf.status().message().empty());
     }
   }
-  EXPECT_GT(outcomes.accepted, 50);
+  // 47 of 900 pass the cloud-file checks (cloud_format_internal.h), which refuse what PCL
+  // half-read before: a point with a value missing or unparsable, binary data of the wrong length.
+  EXPECT_GT(outcomes.accepted, 30);
   EXPECT_GT(outcomes.rejected, 50);
 }
 
