@@ -7,7 +7,7 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev libceres-dev libpcl-dev libopencv-dev
   cyclonedds-dev cyclonedds-tools
-  libsqlite3-dev libserd-dev serdi libsord-dev
+  libsqlite3-dev libxxhash-dev libserd-dev serdi libsord-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib

@@ -9,9 +9,9 @@
 // so validation needs no scan.
 //
 // Persistence: SQLite (WAL). Apply = validate in memory, then ONE SQLite transaction with the
-// new terms, provenances, inserted and deleted triples, then (only after COMMIT succeeded) the
-// in-memory merge. Dictionary ids are dense and append-only, so a rolled back batch leaves
-// nothing behind.
+// new terms, provenances, inserted and deleted triples and the checksums of the row groups they
+// touch (store_checksums_internal.h), then (only after COMMIT succeeded) the in-memory merge.
+// Dictionary ids are dense and append-only, so a rolled back batch leaves nothing behind.
 #include "cage/kg/triple_store.h"
 
 #include <sqlite3.h>
@@ -28,6 +28,7 @@
 #include "cage/kg/input.h"
 #include "cage/kg/schema.h"
 #include "cage/kg/vocabulary.h"
+#include "store_checksums_internal.h"
 
 namespace cage::kg {
 
@@ -50,7 +51,9 @@ void Batch::Remove(Term s, Term p, Term o, SourceLocation where) {
 namespace {
 
 constexpr uint32_t kEmptySlot = UINT32_MAX;
-constexpr int kFormatVersion = 1;
+// 2: with content checksums (cage_checksums). A version-1 store gets them when opened for writing.
+constexpr int kFormatVersion = 2;
+constexpr int kFormatWithoutChecksums = 1;
 
 uint64_t Mix(uint64_t h) {
   h ^= h >> 33;
@@ -167,9 +170,13 @@ class Stmt {
 
 Status SqliteError(sqlite3* db, int rc, const std::string& path, const std::string& what) {
   std::string msg = path + ": " + what + ": " + (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
-  if (rc == SQLITE_NOTADB || rc == SQLITE_CORRUPT)
+  if (rc == SQLITE_NOTADB)
     return DataLossError(path + " is not a readable CAGE store (" + sqlite3_errstr(rc) +
                          "): the file is corrupt or not a SQLite database");
+  if (rc == SQLITE_CORRUPT) {  // what was being read, and the page when SQLite can tell
+    const std::string where = db ? internal::DescribeCorruption(db) : "";
+    return DataLossError(path + " is corrupt: " + what + ": " + sqlite3_errstr(rc) + (where.empty() ? "" : " (" + where + ")"));
+  }
   return IoError(msg);
 }
 
@@ -190,6 +197,8 @@ class TripleStore::Impl {
   std::vector<Row3> pos, osp;   // (p, o, s), (o, s, p)
   std::vector<Provenance> provenances;
   std::map<std::pair<uint8_t, std::string>, uint32_t> provenance_ids;
+  // The stored group checksums, kept equal to the file's (SQLite stores only).
+  internal::ContentChecksums checksums;
 
   // Per predicate id: the classes its domain / range imply (cached).
   struct PredicateMasks { uint64_t domain = 0, range = 0; bool is_type = false; };
@@ -331,7 +340,9 @@ class TripleStore::Impl {
   }
 
   Status OpenDatabase();
-  Status LoadAll();
+  Status CreateTables();
+  Status AddChecksums();
+  Status LoadAll(const internal::ContentChecksums* verify_against);
   Status Persist(const std::vector<Term>& new_terms, const std::vector<Provenance>& new_provs,
                  const std::vector<Row4>& added, const std::vector<Row3>& removed);
 };
@@ -350,13 +361,16 @@ Status TripleStore::Impl::OpenDatabase() {
   sqlite3_busy_timeout(db, 5000);
 
   // The first read tells a SQLite file from anything else.
-  int tables = 0, cage_meta = 0;
+  int tables = 0;
+  bool cage_meta = false, cage_checksums = false;
   {
     Stmt q(db, "SELECT name FROM sqlite_master WHERE type='table'");
     if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read the schema");
     while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
       ++tables;
-      if (std::string_view(reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0))) == "cage_meta") cage_meta = 1;
+      const std::string_view name(reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0)));
+      cage_meta |= name == "cage_meta";
+      cage_checksums |= name == "cage_checksums";
     }
     if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read the schema");
   }
@@ -367,39 +381,115 @@ Status TripleStore::Impl::OpenDatabase() {
     // empty store (read-only: nothing to load).
     if (options.read_only) return Status::Ok();
     CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
-    CAGE_RETURN_IF_ERROR(Exec(
-        "BEGIN IMMEDIATE;"
-        "CREATE TABLE cage_meta(key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;"
-        "INSERT INTO cage_meta VALUES('format', 'cage-kg'), ('version', '1');"
-        "CREATE TABLE terms(id INTEGER PRIMARY KEY, kind INTEGER NOT NULL, value);"
-        "CREATE TABLE provenances(id INTEGER PRIMARY KEY, origin INTEGER NOT NULL, source TEXT NOT NULL);"
-        "CREATE TABLE triples(s INTEGER NOT NULL, p INTEGER NOT NULL, o INTEGER NOT NULL,"
-        " prov INTEGER NOT NULL, PRIMARY KEY(s, p, o)) WITHOUT ROWID;"
-        "COMMIT;",
-        "cannot create the store tables"));
-  } else {
-    Stmt q(db, "SELECT value FROM cage_meta WHERE key='version'");
-    if (!q.ok() || sqlite3_step(q.get()) != SQLITE_ROW)
-      return DataLossError(path + ": cage_meta has no version: not a CAGE store");
-    int version = sqlite3_column_int(q.get(), 0);
-    if (version != kFormatVersion)
-      return FailedPreconditionError(path + ": store format version " + std::to_string(version) +
-                                     ", this build reads version " + std::to_string(kFormatVersion));
-    if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
+    CAGE_RETURN_IF_ERROR(CreateTables());
+    if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA synchronous=NORMAL", "cannot set synchronous"));
+    return LoadAll(nullptr);
   }
+  // cage_meta first, checked against its checksum before its version is believed: a flipped
+  // bit in "2" is damage, not a store from another build.
+  internal::ContentChecksums meta;
+  std::string version_text;
+  {
+    Stmt q(db, "SELECT key, value FROM cage_meta");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read cage_meta");
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      auto text = [&](int col) {
+        const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(q.get(), col));
+        return std::string(p ? p : "", static_cast<size_t>(sqlite3_column_bytes(q.get(), col)));
+      };
+      const std::string key = text(0), value = text(1);
+      meta.AddMeta(key, value);
+      if (key == "version") version_text = value;
+    }
+    if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read cage_meta");
+  }
+  std::optional<internal::ContentChecksums> stored;
+  if (cage_checksums) {
+    CAGE_ASSIGN_OR_RETURN(stored, internal::ReadStoredChecksums(db, path));
+    if (options.checksums)
+      CAGE_RETURN_IF_ERROR(internal::ContentChecksums::Compare(meta, *stored, path, {internal::ChecksumTable::kMeta}));
+  }
+  if (version_text.empty()) return DataLossError(path + ": cage_meta has no version: not a CAGE store");
+  const int version = std::atoi(version_text.c_str());
+  if (version != kFormatVersion && version != kFormatWithoutChecksums)
+    return FailedPreconditionError(path + ": store format version " + version_text + ", this build reads version " +
+                                   std::to_string(kFormatVersion));
+  if ((version == kFormatVersion) != cage_checksums)
+    return DataLossError(path + " is corrupt: cage_meta says format version " + version_text + " but the table of checksums is " +
+                         (cage_checksums ? "there" : "missing"));
+  if (version == kFormatWithoutChecksums && options.read_only)
+    return FailedPreconditionError(path + " was written without content checksums (store format version 1): open it once for "
+                                   "writing (e.g. any `cage graph import --store " + path + " ...`) to add them");
+  if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
   // NORMAL in WAL mode: a committed transaction survives a process crash (kill -9); only an
   // OS crash / power loss may lose the last commits (never corrupt the file).
   if (!options.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA synchronous=NORMAL", "cannot set synchronous"));
-  return LoadAll();
+  if (!stored) {  // version 1: read as it is, then checksum what was read
+    CAGE_RETURN_IF_ERROR(LoadAll(nullptr));
+    return AddChecksums();
+  }
+  return LoadAll(options.checksums ? &*stored : nullptr);
 }
 
-Status TripleStore::Impl::LoadAll() {
+Status TripleStore::Impl::CreateTables() {
+  const std::string version = std::to_string(kFormatVersion);
+  CAGE_RETURN_IF_ERROR(Exec(
+      ("BEGIN IMMEDIATE;"
+       "CREATE TABLE cage_meta(key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;"
+       "INSERT INTO cage_meta VALUES('format', 'cage-kg'), ('version', '" + version + "');"
+       "CREATE TABLE terms(id INTEGER PRIMARY KEY, kind INTEGER NOT NULL, value);"
+       "CREATE TABLE provenances(id INTEGER PRIMARY KEY, origin INTEGER NOT NULL, source TEXT NOT NULL);"
+       "CREATE TABLE triples(s INTEGER NOT NULL, p INTEGER NOT NULL, o INTEGER NOT NULL,"
+       " prov INTEGER NOT NULL, PRIMARY KEY(s, p, o)) WITHOUT ROWID;" +
+       std::string(internal::kCreateChecksumsTable) + ";").c_str(),
+      "cannot create the store tables"));
+  checksums = {};
+  checksums.AddMeta("format", "cage-kg");
+  checksums.AddMeta("version", version);
+  Status s = internal::WriteChecksums(db, options.path, checksums.Entries({internal::ChecksumTable::kMeta}));
+  if (s.ok()) s = Exec("COMMIT", "cannot create the store tables");
+  if (!s.ok()) sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+  return s;
+}
+
+// A version-1 store: the checksums of what LoadAll read (`checksums`), and version 2.
+Status TripleStore::Impl::AddChecksums() {
+  const std::string version = std::to_string(kFormatVersion);
+  CAGE_RETURN_IF_ERROR(Exec(("BEGIN IMMEDIATE;" + std::string(internal::kCreateChecksumsTable) +
+                             ";UPDATE cage_meta SET value = '" + version + "' WHERE key = 'version';").c_str(),
+                            "cannot add checksums"));
+  internal::ContentChecksums all = checksums;
+  {
+    Stmt q(db, "SELECT key, value FROM cage_meta");
+    int rc;
+    while (q.ok() && (rc = sqlite3_step(q.get())) == SQLITE_ROW)
+      all.AddMeta(reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0)),
+                  reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 1)));
+  }
+  Status s = internal::WriteChecksums(db, options.path, all.Entries({internal::ChecksumTable::kMeta, internal::ChecksumTable::kTerms,
+                                                                     internal::ChecksumTable::kProvenances,
+                                                                     internal::ChecksumTable::kTriples}));
+  if (s.ok()) s = Exec("COMMIT", "cannot add checksums");
+  if (!s.ok()) {
+    sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+    return s;
+  }
+  checksums = std::move(all);
+  return Status::Ok();
+}
+
+// Reads every row into memory, summing them by group as they come (options.checksums); with
+// `verify_against`, every group must match it (kDataLoss naming the first that does not).
+Status TripleStore::Impl::LoadAll(const internal::ContentChecksums* verify_against) {
   const std::string& path = options.path;
+  const bool sum = options.checksums;
+  internal::ContentChecksums read;
   int rc;
   size_t n_terms = 0, n_triples = 0;
   {
     Stmt q(db, "SELECT (SELECT count(*) FROM terms), (SELECT count(*) FROM triples)");
-    if (!q.ok() || (rc = sqlite3_step(q.get())) != SQLITE_ROW) return SqliteError(db, q.rc(), path, "cannot count rows");
+    if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot count the terms and triples");
+    if ((rc = sqlite3_step(q.get())) != SQLITE_ROW) return SqliteError(db, rc, path, "cannot count the terms and triples");
     n_terms = static_cast<size_t>(sqlite3_column_int64(q.get(), 0));
     n_triples = static_cast<size_t>(sqlite3_column_int64(q.get(), 1));
   }
@@ -412,7 +502,7 @@ Status TripleStore::Impl::LoadAll() {
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
       const int64_t id = sqlite3_column_int64(st, 0);
       if (id != static_cast<int64_t>(terms.size()))
-        return DataLossError(path + ": term ids are not dense (missing id " + std::to_string(terms.size()) + ")");
+        return DataLossError(path + " is corrupt: term " + std::to_string(terms.size()) + " is missing (term ids are not dense)");
       const int kind = sqlite3_column_int(st, 1);
       auto text = [&] {
         const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(st, 2));
@@ -426,14 +516,15 @@ Status TripleStore::Impl::LoadAll() {
         case TermKind::kFloatVector: {
           const void* blob = sqlite3_column_blob(st, 2);
           const size_t bytes = static_cast<size_t>(sqlite3_column_bytes(st, 2));
-          if (bytes % sizeof(float)) return DataLossError(path + ": float vector term " + std::to_string(id) + " is truncated");
+          if (bytes % sizeof(float)) return DataLossError(path + " is corrupt: float vector term " + std::to_string(id) + " is truncated");
           std::vector<float> v(bytes / sizeof(float));
           if (bytes) std::memcpy(v.data(), blob, bytes);
           terms.push_back(Term::FloatVector(std::move(v)));
           break;
         }
-        default: return DataLossError(path + ": term " + std::to_string(id) + " has unknown kind " + std::to_string(kind));
+        default: return DataLossError(path + " is corrupt: term " + std::to_string(id) + " has unknown kind " + std::to_string(kind));
       }
+      if (sum) read.AddTerm(static_cast<uint32_t>(id), terms.back());
     }
     if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read terms");
   }
@@ -444,9 +535,10 @@ Status TripleStore::Impl::LoadAll() {
     if (!q.ok()) return SqliteError(db, q.rc(), path, "cannot read provenances");
     while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
       if (sqlite3_column_int64(q.get(), 0) != static_cast<int64_t>(provenances.size()))
-        return DataLossError(path + ": provenance ids are not dense");
+        return DataLossError(path + " is corrupt: provenance " + std::to_string(provenances.size()) + " is missing (provenance ids are not dense)");
       const auto* src = reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 2));
       Provenance p{sqlite3_column_int(q.get(), 1) ? Origin::kInferred : Origin::kAsserted, src ? src : ""};
+      if (sum) read.AddProvenance(static_cast<uint32_t>(provenances.size()), p);
       provenance_ids[{static_cast<uint8_t>(p.origin), p.source}] = static_cast<uint32_t>(provenances.size());
       provenances.push_back(std::move(p));
     }
@@ -464,13 +556,24 @@ Status TripleStore::Impl::LoadAll() {
       int64_t s = sqlite3_column_int64(st, 0), p = sqlite3_column_int64(st, 1), o = sqlite3_column_int64(st, 2),
               pr = sqlite3_column_int64(st, 3);
       if (s < 0 || p < 0 || o < 0 || s >= nt || p >= nt || o >= nt || pr < 0 || pr >= np)
-        return DataLossError(path + ": a triple refers to a missing term or provenance");
+        return DataLossError(path + " is corrupt: the triple (" + std::to_string(s) + ", " + std::to_string(p) + ", " +
+                             std::to_string(o) + ") with provenance " + std::to_string(pr) + " refers to no term or provenance (" +
+                             std::to_string(nt) + " terms, " + std::to_string(np) + " provenances)");
       Row4 r{static_cast<uint32_t>(s), static_cast<uint32_t>(p), static_cast<uint32_t>(o), static_cast<uint32_t>(pr)};
       if (!spo.empty() && !(spo.back() < r)) sorted = false;
       spo.push_back(r);
+      if (sum) read.AddTriple(r.a, r.b, r.c, r.prov);
     }
     if (rc != SQLITE_DONE) return SqliteError(db, rc, path, "cannot read triples");
     if (!sorted) std::sort(spo.begin(), spo.end());
+  }
+  using internal::ChecksumTable;
+  if (verify_against) {
+    CAGE_RETURN_IF_ERROR(internal::ContentChecksums::Compare(
+        read, *verify_against, path, {ChecksumTable::kTerms, ChecksumTable::kProvenances, ChecksumTable::kTriples}));
+    checksums = *verify_against;
+  } else {
+    checksums.Set(read.Entries({ChecksumTable::kTerms, ChecksumTable::kProvenances, ChecksumTable::kTriples}));
   }
   RebuildDerived();
   return Status::Ok();
@@ -533,6 +636,22 @@ Status TripleStore::Impl::Persist(const std::vector<Term>& new_terms, const std:
       sqlite3_reset(ins.get());
     }
   }
+  std::vector<internal::ContentChecksums::Entry> sums;
+  if (options.checksums) {  // the groups this batch touches, in the same transaction
+    internal::ContentChecksums delta;
+    TermId id = static_cast<TermId>(terms.size());
+    for (const Term& t : new_terms) delta.AddTerm(id++, t);
+    uint32_t pid = static_cast<uint32_t>(provenances.size());
+    for (const Provenance& p : new_provs) delta.AddProvenance(pid++, p);
+    for (const Row4& r : added) delta.AddTriple(r.a, r.b, r.c, r.prov);
+    for (const Row3& r : removed)
+      if (const Row4* old = FindSpo(r.a, r.b, r.c)) delta.AddTriple(r.a, r.b, r.c, old->prov, -1);
+    sums = checksums.Updated(delta);
+    if (Status s = internal::WriteChecksums(db, path, sums); !s.ok()) {
+      sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+      return s;
+    }
+  }
   if (!removed.empty()) {
     Stmt del(db, "DELETE FROM triples WHERE s = ? AND p = ? AND o = ?");
     if (!del.ok()) return fail(del.rc(), "cannot prepare");
@@ -547,6 +666,7 @@ Status TripleStore::Impl::Persist(const std::vector<Term>& new_terms, const std:
   }
   int rc = sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
   if (rc != SQLITE_OK) return fail(rc, "cannot commit");
+  checksums.Set(sums);
   return Status::Ok();
 }
 

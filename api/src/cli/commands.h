@@ -34,6 +34,7 @@ void RegisterGraphBench(CommandGroups& groups);     // bench_graph.cc:    the st
 void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    training and scoring (vs PyTorch)
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
+void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,

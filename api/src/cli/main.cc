@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterServiceCommands(groups);
   cage::cli::RegisterPerceiveCommands(groups);
   cage::cli::RegisterGraphBench(groups);
+  cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);

@@ -96,6 +96,10 @@ struct StoreOptions {
   bool validate = true;
   // Open an existing file without writing to it (Apply fails with kFailedPrecondition).
   bool read_only = false;
+  // Content checksums (docs/knowledge-graph.md, "Corruption"): verified on Open, kept by every
+  // Apply. Off only to measure what they cost (`cage bench store`): a store written with them
+  // off is reported corrupt by the next Open with them on.
+  bool checksums = true;
 };
 
 // What one Apply did.
