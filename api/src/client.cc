@@ -106,10 +106,9 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   const dds_entity_t p = participant_.get();
   Service svc;
   svc.name = name;
-  const dds_entity_t rq_topic = dds_create_topic(p, rq_desc, rq_name, nullptr, nullptr);
-  if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
-  const dds_entity_t rr_topic = dds_create_topic(p, rr_desc, rr_name, nullptr, nullptr);
-  if (rr_topic < 0) return DdsError(std::string("dds_create_topic ") + rr_name, rr_topic);
+  CAGE_ASSIGN_OR_RETURN(const internal::ServiceTopics topics,
+                        internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
+  const dds_entity_t rr_topic = topics.reply;
   // Before the reader exists: only samples whose key is this client reach its cache. The
   // filter compares instance handles; the handle of this client's key is obtained by
   // registering it with a writer in a partition of its own (no reader is in that partition,
@@ -138,21 +137,17 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   if (const dds_return_t rc = dds_set_topic_filter_extended(rr_topic, &filter); rc < 0) {
     return DdsError("dds_set_topic_filter_extended", rc);
   }
-  auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
-  svc.writer = dds_create_writer(p, rq_topic, rq_qos.get(), nullptr);
-  if (svc.writer < 0) return DdsError(std::string("dds_create_writer ") + rq_name, svc.writer);
-  auto rr_qos = internal::ServiceQos(internal::kReplyDepth);
-  svc.reader = dds_create_reader(p, rr_topic, rr_qos.get(), nullptr);
-  if (svc.reader < 0) return DdsError(std::string("dds_create_reader ") + rr_name, svc.reader);
+  CAGE_ASSIGN_OR_RETURN(svc.writer, internal::CreateServiceWriter(p, topics.request, rq_name, internal::kRequestDepth));
+  CAGE_ASSIGN_OR_RETURN(svc.reader, internal::CreateServiceReader(p, rr_topic, rr_name, internal::kReplyDepth));
   dds_return_t rc = dds_set_status_mask(svc.reader, DDS_LIVELINESS_CHANGED_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS);
   if (rc < 0) return DdsError("dds_set_status_mask", rc);
   rc = dds_set_status_mask(svc.writer, DDS_PUBLICATION_MATCHED_STATUS);
   if (rc < 0) return DdsError("dds_set_status_mask", rc);
   svc.waitset = dds_create_waitset(p);
   if (svc.waitset < 0) return DdsError("dds_create_waitset", svc.waitset);
-  const dds_entity_t cond = dds_create_readcondition(svc.reader, DDS_ANY_STATE);
-  if (cond < 0) return DdsError("dds_create_readcondition", cond);
-  for (dds_entity_t e : {cond, svc.reader, svc.writer}) {
+  // Data (the read condition) and the reader's / writer's status changes wake the waitset.
+  CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(svc.waitset, svc.reader, static_cast<dds_attach_t>(svc.reader)));
+  for (dds_entity_t e : {svc.reader, svc.writer}) {
     rc = dds_waitset_attach(svc.waitset, e, static_cast<dds_attach_t>(e));
     if (rc < 0) return DdsError("dds_waitset_attach", rc);
   }

@@ -64,6 +64,39 @@ StatusOr<Participant> Participant::Create(const DdsOptions& options) {
   return p;
 }
 
+StatusOr<ServiceTopics> CreateServiceTopics(dds_entity_t participant, const dds_topic_descriptor_t* request_desc,
+                                            const char* request_name, const dds_topic_descriptor_t* reply_desc,
+                                            const char* reply_name) {
+  ServiceTopics t;
+  t.request = dds_create_topic(participant, request_desc, request_name, nullptr, nullptr);
+  if (t.request < 0) return DdsError(std::string("dds_create_topic ") + request_name, t.request);
+  t.reply = dds_create_topic(participant, reply_desc, reply_name, nullptr, nullptr);
+  if (t.reply < 0) return DdsError(std::string("dds_create_topic ") + reply_name, t.reply);
+  return t;
+}
+
+StatusOr<dds_entity_t> CreateServiceReader(dds_entity_t participant, dds_entity_t topic, const char* name, int depth) {
+  auto qos = ServiceQos(depth);
+  const dds_entity_t reader = dds_create_reader(participant, topic, qos.get(), nullptr);
+  if (reader < 0) return DdsError(std::string("dds_create_reader ") + name, reader);
+  return reader;
+}
+
+StatusOr<dds_entity_t> CreateServiceWriter(dds_entity_t participant, dds_entity_t topic, const char* name, int depth) {
+  auto qos = ServiceQos(depth);
+  const dds_entity_t writer = dds_create_writer(participant, topic, qos.get(), nullptr);
+  if (writer < 0) return DdsError(std::string("dds_create_writer ") + name, writer);
+  return writer;
+}
+
+Status AttachReadCondition(dds_entity_t waitset, dds_entity_t reader, dds_attach_t attach) {
+  const dds_entity_t cond = dds_create_readcondition(reader, DDS_ANY_STATE);
+  if (cond < 0) return DdsError("dds_create_readcondition", cond);
+  const dds_return_t rc = dds_waitset_attach(waitset, cond, attach);
+  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  return Status::Ok();
+}
+
 Qos ServiceQos(int depth) {
   Qos q(dds_create_qos());
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));

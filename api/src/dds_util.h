@@ -70,6 +70,21 @@ Qos ServiceQos(int depth);
 inline constexpr int kRequestDepth = 64;  // per client instance, at the server
 inline constexpr int kReplyDepth = 8;     // per client, at the client
 
+// The set-up both ends of a service share (server.cc, client.cc); every error names the call
+// and the topic.
+// The request and reply topics of one service.
+struct ServiceTopics {
+  dds_entity_t request = 0, reply = 0;
+};
+StatusOr<ServiceTopics> CreateServiceTopics(dds_entity_t participant, const dds_topic_descriptor_t* request_desc,
+                                            const char* request_name, const dds_topic_descriptor_t* reply_desc,
+                                            const char* reply_name);
+// A reader / writer of `topic` (named `name`) with ServiceQos(depth).
+StatusOr<dds_entity_t> CreateServiceReader(dds_entity_t participant, dds_entity_t topic, const char* name, int depth);
+StatusOr<dds_entity_t> CreateServiceWriter(dds_entity_t participant, dds_entity_t topic, const char* name, int depth);
+// A read condition on `reader` (any sample state), attached to `waitset` as `attach`.
+Status AttachReadCondition(dds_entity_t waitset, dds_entity_t reader, dds_attach_t attach);
+
 // Topic names (rq/ = requests, rr/ = replies, as in ROS 2 services).
 inline constexpr const char* kRankRequestTopic = "cage_rq_rank";
 inline constexpr const char* kRankReplyTopic = "cage_rr_rank";

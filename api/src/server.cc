@@ -93,21 +93,12 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
                                                             const dds_topic_descriptor_t* rr_desc,
                                                             const char* rr_name, const Loop& loop) {
   const dds_entity_t p = participant_.get();
-  const dds_entity_t rq_topic = dds_create_topic(p, rq_desc, rq_name, nullptr, nullptr);
-  if (rq_topic < 0) return DdsError(std::string("dds_create_topic ") + rq_name, rq_topic);
-  const dds_entity_t rr_topic = dds_create_topic(p, rr_desc, rr_name, nullptr, nullptr);
-  if (rr_topic < 0) return DdsError(std::string("dds_create_topic ") + rr_name, rr_topic);
+  CAGE_ASSIGN_OR_RETURN(const internal::ServiceTopics topics,
+                        internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   Endpoint ep;
-  auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
-  ep.reader = dds_create_reader(p, rq_topic, rq_qos.get(), nullptr);
-  if (ep.reader < 0) return DdsError(std::string("dds_create_reader ") + rq_name, ep.reader);
-  auto rr_qos = internal::ServiceQos(internal::kReplyDepth);
-  ep.writer = dds_create_writer(p, rr_topic, rr_qos.get(), nullptr);
-  if (ep.writer < 0) return DdsError(std::string("dds_create_writer ") + rr_name, ep.writer);
-  const dds_entity_t cond = dds_create_readcondition(ep.reader, DDS_ANY_STATE);
-  if (cond < 0) return DdsError("dds_create_readcondition", cond);
-  const dds_return_t rc = dds_waitset_attach(loop.waitset, cond, static_cast<dds_attach_t>(ep.reader));
-  if (rc < 0) return DdsError("dds_waitset_attach", rc);
+  CAGE_ASSIGN_OR_RETURN(ep.reader, internal::CreateServiceReader(p, topics.request, rq_name, internal::kRequestDepth));
+  CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, internal::kReplyDepth));
+  CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(loop.waitset, ep.reader, static_cast<dds_attach_t>(ep.reader)));
   return ep;
 }
 
