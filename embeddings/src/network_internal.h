@@ -466,16 +466,9 @@ class Network {
       }
     }
     if (shape.grasp_dense > 0) z.noalias() += batch.grasp_dense * params[kFirstGrasp];
-    // Hidden layers, alternating between two buffers (z, next).
-    Mat<T>* cur = &z;
-    Mat<T>* out = &w.next;
-    for (size_t l = 0; l < shape.hidden.size(); ++l) {
-      ReluForward(cur);
-      DenseForward(*cur, params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], out);
-      std::swap(cur, out);
-    }
-    if (deep_logits) *deep_logits = *cur;
-    logits += *cur;
+    const Mat<T>& deep = HiddenLayers(&z, &w.next, nullptr, nullptr);
+    if (deep_logits) *deep_logits = deep;
+    logits += deep;
     Softmax(logits, probs);
   }
 
@@ -526,28 +519,39 @@ class Network {
       ObjectForward(batch, c);
       for (Eigen::Index i = 0; i < n; ++i) z.row(i) += c->object_z.row(batch.object[i]);
     }
+    Mat<T> spare;
+    c->deep_logits = HiddenLayers(&z, &spare, rng, c);
+  }
+
+  // The layers after the first one's pre-activation `z` (n x FirstWidth), the one stack both
+  // passes run: for each hidden layer relu, dropout (training: `rng` set), dense. `spare` is a
+  // second buffer; the result (the deep logits) is one of the two. With `train`, each layer's
+  // activation (after relu and dropout) and dropout mask are kept there for Backward.
+  const Mat<T>& HiddenLayers(Mat<T>* z, Mat<T>* spare, std::mt19937_64* rng, ForwardCache<T>* train) const {
     const size_t L = shape.hidden.size();
-    c->acts.resize(L);
-    c->masks.clear();
-    if (rng && shape.dropout > 0) c->masks.resize(L);
-    Mat<T>* cur = &z;
+    const bool dropout = rng && shape.dropout > 0;
+    if (train) {
+      train->acts.resize(L);
+      train->masks.clear();
+      if (dropout) train->masks.resize(L);
+    }
+    Mat<T>* cur = z;
+    Mat<T>* out = spare;
     for (size_t l = 0; l < L; ++l) {
       ReluForward(cur);
-      if (rng && shape.dropout > 0) {
-        DropoutMask(cur->rows(), cur->cols(), shape.dropout, *rng, &c->masks[l]);
-        cur->array() *= c->masks[l].array();
+      if (dropout) {
+        DropoutMask(cur->rows(), cur->cols(), shape.dropout, *rng, &train->masks[l]);
+        cur->array() *= train->masks[l].array();
       }
-      c->acts[l] = std::move(*cur);
-      Mat<T> next;
-      DenseForward(c->acts[l], params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], &next);
-      if (l + 1 < L) {
-        z = std::move(next);
-        cur = &z;
-      } else {
-        c->deep_logits = std::move(next);
+      const Mat<T>* in = cur;
+      if (train) {  // kept for Backward; `cur` takes the old buffer, reused as an output below
+        train->acts[l].swap(*cur);
+        in = &train->acts[l];
       }
+      DenseForward(*in, params[kLayersBegin + 2 * l], params[kLayersBegin + 2 * l + 1], out);
+      std::swap(cur, out);
     }
-    if (L == 0) c->deep_logits = std::move(z);
+    return *cur;
   }
 };
 
