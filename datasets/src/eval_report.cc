@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "cage/datasets/evaluation.h"
+#include "cage/kg/format.h"
 
 namespace cage::datasets {
 namespace {
@@ -24,12 +25,6 @@ const char* ProtocolTitle(Protocol p) {
   return "?";
 }
 
-std::string Fixed(double v, int digits = 4) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
-
 std::string PValue(const TTestResult& t) {
   if (t.n == 0) return "best base";
   char buf[64];
@@ -37,8 +32,6 @@ std::string PValue(const TTestResult& t) {
   else std::snprintf(buf, sizeof buf, "p=%.4f", t.p_value);
   return buf;
 }
-
-std::string Pad(const std::string& s, size_t width) { return s.size() >= width ? s : s + std::string(width - s.size(), ' '); }
 
 std::string MethodTitle(const std::string& m) {
   if (m == "wd") return "Wide&Deep (CAGE)";
@@ -72,16 +65,16 @@ std::string MethodTable(const EvalReport& report, const std::string& title_suffi
   const auto& o = report.options;
   const size_t w0 = 24, w = 30;
   std::ostringstream s;
-  s << Pad("method", w0);
-  for (Protocol p : o.protocols) s << " | " << Pad(std::string(ProtocolTitle(p)) + title_suffix, w);
+  s << PadRight("method", w0);
+  for (Protocol p : o.protocols) s << " | " << PadRight(std::string(ProtocolTitle(p)) + title_suffix, w);
   s << "\n" << std::string(w0, '-');
   for (size_t i = 0; i < o.protocols.size(); ++i) s << "-+-" << std::string(w, '-');
   s << "\n";
   for (const auto& m : o.methods) {
-    s << Pad(MethodTitle(m), w0);
+    s << PadRight(MethodTitle(m), w0);
     for (Protocol p : o.protocols) {
       const MethodResult* r = report.Find(p, m);
-      s << " | " << Pad(r ? cell(*r) : "-", w);
+      s << " | " << PadRight(r ? cell(*r) : "-", w);
     }
     s << "\n";
   }
@@ -120,7 +113,7 @@ std::string FormatReportTable(const EvalReport& report) {
   s << "Positive MAP (HEADLINE: contexts without a suitable grasp left out, as the release's code), mean ± std over\n"
        "splits, p = paired two-sided t-test vs the best baseline of the protocol:\n\n";
   s << MethodTable(report, "", [](const MethodResult& r) {
-    return Fixed(r.map.mean) + " ± " + Fixed(r.map.std) + " (" + PValue(r.vs_best_baseline) + ")";
+    return Fixed(r.map.mean, 4) + " ± " + Fixed(r.map.std, 4) + " (" + PValue(r.vs_best_baseline) + ")";
   });
   s << "\nSecondary metrics (mean over splits): MAPn = positive MAP with the paper's rule (neutral grasps\n"
        "are the relevant ones in contexts without a suitable grasp), negMAP = unsuitable grasps ranked by\n"
@@ -148,27 +141,27 @@ std::string FormatReportTable(const EvalReport& report) {
     s << "\n" << ProtocolTitle(p) << ": headline MAP per " << (p == Protocol::kTrainTest ? "test" : "held-out")
       << " class (mean over the class's " << (p == Protocol::kClass ? "cells" : "splits") << "; mean = over classes):\n\n";
     const size_t w0 = 24, w = 9;
-    s << Pad("method", w0);
-    for (const auto& c : classes) s << " | " << Pad(c.empty() ? "(none)" : c, w);
-    s << " | " << Pad("mean", w) << "\n" << std::string(w0, '-');
+    s << PadRight("method", w0);
+    for (const auto& c : classes) s << " | " << PadRight(c.empty() ? "(none)" : c, w);
+    s << " | " << PadRight("mean", w) << "\n" << std::string(w0, '-');
     for (size_t i = 0; i <= classes.size(); ++i) s << "-+-" << std::string(w, '-');
     s << "\n";
     for (const auto& m : o.methods) {
       const MethodResult* r = report.Find(p, m);
       if (!r) continue;
-      s << Pad(MethodTitle(m), w0);
+      s << PadRight(MethodTitle(m), w0);
       double sum = 0;
       size_t n = 0;
       for (const auto& c : classes) {
         auto it = std::find_if(r->class_map.begin(), r->class_map.end(), [&](const auto& e) { return e.first == c; });
         if (it == r->class_map.end()) {
-          s << " | " << Pad("-", w);
+          s << " | " << PadRight("-", w);
           continue;
         }
-        s << " | " << Pad(Fixed(it->second.mean), w);
+        s << " | " << PadRight(Fixed(it->second.mean, 4), w);
         sum += it->second.mean, ++n;
       }
-      s << " | " << Pad(n ? Fixed(sum / n) : "-", w) << "\n";
+      s << " | " << PadRight(n ? Fixed(sum / n, 4) : "-", w) << "\n";
     }
   }
   for (Protocol p : o.protocols) {

@@ -145,6 +145,17 @@ bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
 }
 
+// A loaded model's weights are finite, yet large ones can still overflow a forward pass (a
+// fuzzed model file did): such a score is refused, never returned. `rows[i]` is the set row of
+// output row i. kDataLoss: the model file is unusable.
+Status RequireFiniteScores(const Mat<float>& m, std::span<const size_t> rows, const char* what) {
+  if (m.allFinite()) return Status::Ok();
+  Eigen::Index i = 0;
+  while (i + 1 < m.rows() && m.row(i).allFinite()) ++i;
+  return DataLossError(std::string("the model's weights overflow: its ") + what + " for example row " +
+                       std::to_string(rows[static_cast<size_t>(i)]) + " are not finite (the model file is unusable)");
+}
+
 // FNV-1a 64-bit.
 uint64_t Fnv1a(std::string_view bytes) {
   uint64_t h = 1469598103934665603ull;
@@ -302,6 +313,26 @@ Status ModelOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+// Every ablation once: its name (the ModelOptions switch), the evaluation's method name for it,
+// another accepted spelling, and the switch.
+struct Ablation {
+  const char* name;
+  const char* method;
+  const char* alias;
+  bool ModelOptions::*flag;
+};
+constexpr Ablation kAblations[] = {
+    {"wide_only", "wide", "no_deep", &ModelOptions::wide_only},
+    {"deep_only", "deep", "no_wide", &ModelOptions::deep_only},
+    {"no_state", "no_state", "no_state", &ModelOptions::no_state},
+    {"no_task", "no_task", "no_task", &ModelOptions::no_task},
+    {"no_part_pooling", "no_pooling", "no_pooling", &ModelOptions::no_part_pooling},
+    {"no_dense", "no_dense", "no_dense", &ModelOptions::no_dense},
+    {"no_class", "no_class", "no_class", &ModelOptions::no_class},
+};
+}  // namespace
+
 std::string ModelOptions::Summary() const {
   std::ostringstream s;
   s << "emb " << embedding_dim << ", parts " << part_dim << (pooling == Pooling::kMax ? " max" : " mean") << ", hidden ";
@@ -311,16 +342,8 @@ std::string ModelOptions::Summary() const {
   for (size_t i = 0; i < crosses.size(); ++i) s << (i ? "," : "") << CrossName(crosses[i]);
   if (crosses.empty()) s << "none";
   std::string ab;
-  auto add = [&](bool on, const char* name) {
-    if (on) ab += (ab.empty() ? "" : ",") + std::string(name);
-  };
-  add(wide_only, "wide_only");
-  add(deep_only, "deep_only");
-  add(no_state, "no_state");
-  add(no_task, "no_task");
-  add(no_part_pooling, "no_part_pooling");
-  add(no_dense, "no_dense");
-  add(no_class, "no_class");
+  for (const Ablation& a : kAblations)
+    if (this->*a.flag) ab += (ab.empty() ? "" : ",") + std::string(a.name);
   s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
     << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
@@ -337,20 +360,21 @@ std::string ModelOptions::Summary() const {
 Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
   std::string a(ablation);
   std::replace(a.begin(), a.end(), '-', '_');
-  if (a == "none" || a.empty()) return Status::Ok();
-  if (a == "wide_only" || a == "no_deep") options->wide_only = true;
-  else if (a == "deep_only" || a == "no_wide") options->deep_only = true;
-  else if (a == "no_state") options->no_state = true;
-  else if (a == "no_task") options->no_task = true;
-  else if (a == "no_part_pooling") options->no_part_pooling = true;
-  else if (a == "no_dense") options->no_dense = true;
-  else if (a == "no_class") options->no_class = true;
-  else if (a == "no_semantics") options->grasp_semantics = false;
-  else
-    return InvalidArgumentError("unknown ablation '" + a +
-                                "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense, "
-                                "no_class, no_semantics)");
-  return Status::Ok();
+  if (a == "none" || a == "wd" || a.empty()) return Status::Ok();
+  if (a == "no_semantics") {  // the one ablation that clears an option
+    options->grasp_semantics = false;
+    options->site_geometry = false;
+    return Status::Ok();
+  }
+  for (const Ablation& ab : kAblations) {
+    if (a == ab.name || a == ab.method || a == ab.alias) {
+      options->*ab.flag = true;
+      return Status::Ok();
+    }
+  }
+  return InvalidArgumentError("unknown ablation '" + a +
+                              "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense, "
+                              "no_class, no_semantics)");
 }
 
 std::string TrainSummary::ToString() const {
@@ -700,6 +724,7 @@ class WideDeepModel::Impl {
       const size_t len = std::min(kChunk, rows.size() - start);
       CAGE_RETURN_IF_ERROR(Encode(set, rows.subspan(start, len), &batch));
       net.Infer(batch, &probs, nullptr, nullptr, &scratch);
+      CAGE_RETURN_IF_ERROR(RequireFiniteScores(probs, rows.subspan(start, len), "probabilities"));
       out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = probs.cast<double>();
     }
     return out;
@@ -1069,6 +1094,9 @@ StatusOr<ScoredBatch> WideDeepModel::Impl::Score(const ExampleSet& set, std::spa
   CAGE_RETURN_IF_ERROR(Encode(set, rows, &b.batch));
   thread_local Network<float>::Scratch scratch;
   net.Infer(b.batch, &b.probs, &b.wide_logits, &b.deep_logits, &scratch);
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.probs, rows, "probabilities"));
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.wide_logits, rows, "wide logits"));
+  CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.deep_logits, rows, "deep logits"));
   out.probabilities_ = b.probs.cast<double>();
   return out;
 }
@@ -1201,6 +1229,11 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   thread_local Network<float>::Scratch scratch;
   thread_local Mat<float> p_without;
   net.Infer(left, &p_without, nullptr, nullptr, &scratch);
+  {
+    std::vector<size_t> left_rows(left_of.size());
+    for (size_t r = 0; r < left_of.size(); ++r) left_rows[r] = rows[left_of[r].first];
+    CAGE_RETURN_IF_ERROR(RequireFiniteScores(p_without, left_rows, "probabilities without one part"));
+  }
   for (Eigen::Index r = 0; r < n; ++r) {
     const auto [i, j] = left_of[r];
     ScoreBreakdown& o = out[i];
