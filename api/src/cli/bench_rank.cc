@@ -292,6 +292,21 @@ int RunBench(const BenchArgs& args) {
   client->reset();  // disconnect before the server leaves
   stop_server();
 
+  // Issue 16's targets, from the rows above (same run).
+  const Row* plain50 = nullptr;
+  const Row* traced50 = nullptr;
+  for (const Row& r : rows) {
+    if (r.grasps == 50) (r.explain ? traced50 : plain50) = &r;
+  }
+  if (plain50 && traced50) {
+    const double ratio = traced50->score_us / std::max(1e-9, plain50->score_us);
+    std::printf("\nscoring 50 grasps with traces / without (in-process backend, same run): %.1f / %.1f µs = %.2fx "
+                "(target <= 2.5x) — %s\n",
+                traced50->score_us, plain50->score_us, ratio, ratio <= 2.5 ? "met" : "NOT met");
+    std::printf("round trip of 50 grasps with traces: median %.1f µs (target <= 300 µs) — %s\n", traced50->median_us,
+                traced50->median_us <= 300 ? "met" : "NOT met");
+  }
+
   if (!args.ddsperf) return kExitOk;
   const std::string config_file = "/tmp/cage-bench-loopback-" + std::to_string(getpid()) + ".xml";
   {
