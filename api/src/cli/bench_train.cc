@@ -32,6 +32,7 @@ struct BenchArgs {
   bool torch = false;
   int torch_epochs = 0;  // 0 = the model's epochs
   ModelArgs model;
+  bool model_seed_given = false;  // --seed; otherwise the split's seed, as cage eval seeds its models
 };
 
 // Writes the walked examples for the PyTorch reference: examples.csv, objects.csv, grasps.csv.
@@ -114,6 +115,9 @@ int RunBench(const BenchArgs& a) {
   std::printf("context-aware split 0 of `cage eval --protocol context --seed %llu` (datasets::MakeSplits): %zu train "
               "rows, %zu test rows\n",
               static_cast<unsigned long long>(a.seed), train.size(), test.size());
+  // The evaluation trains each split's model with the split's seed: so does the bench, unless
+  // --seed says otherwise, so that its test MAP is the number `cage eval` reports for split 0.
+  if (!a.model_seed_given) options->seed = split.seed;
   std::printf("model: %s\n", options->Summary().c_str());
 
   // Training.
@@ -243,7 +247,10 @@ void RegisterTrainBench(CommandGroups& groups) {
                   "Epochs for the PyTorch run (0 = same as CAGE; fewer: its time is scaled per epoch)")
       ->capture_default_str();
   AddModelOptions(cmd, &args->model);
-  cmd->callback([args] { ExitWith(RunBench(*args)); });
+  cmd->callback([args, cmd] {
+    args->model_seed_given = cmd->count("--seed") > 0;
+    ExitWith(RunBench(*args));
+  });
 }
 
 }  // namespace cage::cli
