@@ -148,10 +148,10 @@ Status SqliteBackend::OpenAndLoad(StoreIndex& index) {
     return FailedPreconditionError(path + ": store format version " + version_text + ", this build reads version " +
                                    std::to_string(kFormatVersion));
   if ((version == kFormatVersion) != cage_checksums)
-    return DataLossError(path + " is corrupt: cage_meta says format version " + version_text + " but the table of checksums_ is " +
+    return DataLossError(path + " is corrupt: cage_meta says format version " + version_text + " but the table of checksums is " +
                          (cage_checksums ? "there" : "missing"));
   if (version == kFormatWithoutChecksums && options_.read_only)
-    return FailedPreconditionError(path + " was written without content checksums_ (store format version 1): open it once for "
+    return FailedPreconditionError(path + " was written without content checksums (store format version 1): open it once for "
                                    "writing (e.g. any `cage graph import --store " + path + " ...`) to add them");
   if (!options_.read_only) CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
   // NORMAL in WAL mode: a committed transaction survives a process crash (kill -9); only an
@@ -185,12 +185,12 @@ Status SqliteBackend::CreateTables() {
   return s;
 }
 
-// A version-1 store: the checksums_ of what LoadAll read (`checksums_`), and version 2.
+// A version-1 store: the checksums of what LoadAll read (`checksums_`), and version 2.
 Status SqliteBackend::AddChecksums() {
   const std::string version = std::to_string(kFormatVersion);
   CAGE_RETURN_IF_ERROR(Exec(("BEGIN IMMEDIATE;" + std::string(kCreateChecksumsTable) +
                              ";UPDATE cage_meta SET value = '" + version + "' WHERE key = 'version';").c_str(),
-                            "cannot add checksums_"));
+                            "cannot add checksums"));
   ContentChecksums all = checksums_;
   {
     Stmt q(db_, "SELECT key, value FROM cage_meta");
@@ -202,7 +202,7 @@ Status SqliteBackend::AddChecksums() {
   Status s = WriteChecksums(db_, options_.path, all.Entries({ChecksumTable::kMeta, ChecksumTable::kTerms,
                                                                      ChecksumTable::kProvenances,
                                                                      ChecksumTable::kTriples}));
-  if (s.ok()) s = Exec("COMMIT", "cannot add checksums_");
+  if (s.ok()) s = Exec("COMMIT", "cannot add checksums");
   if (!s.ok()) {
     sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
     return s;
