@@ -279,7 +279,7 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
   return out;
 }
 
-StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
+StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
@@ -292,7 +292,7 @@ StatusOr<embeddings::RankedGrasp> Client::Explain(const embeddings::RankRequest&
   internal::RankBodyWire body(request);
   sample.body = body.body();
   internal::CopyBounded(std::string(grasp_id), sample.grasp_id);
-  embeddings::RankedGrasp out;
+  embeddings::ExplainReply out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_ExplainReply>(impl_->explain_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_ExplainReply>(&out)));
   return out;

@@ -13,9 +13,10 @@ class RankerBackend : public ServiceBackend {
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override {
     return ranker_.Rank(request);
   }
-  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
-                                            std::string_view grasp_id) const override {
-    return ranker_.Explain(request, grasp_id);
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+                                             std::string_view grasp_id) const override {
+    CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, ranker_.Explain(request, grasp_id));
+    return embeddings::ExplainReply{std::move(grasp), ranker_.version()};
   }
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {

@@ -262,8 +262,8 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const auto start = std::chrono::steady_clock::now();
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
-  const StatusOr<embeddings::RankedGrasp> grasp =
-      Guarded<embeddings::RankedGrasp>([&] { return backend_.Explain(request, grasp_id); });
+  const StatusOr<embeddings::ExplainReply> grasp =
+      Guarded<embeddings::ExplainReply>([&] { return backend_.Explain(request, grasp_id); });
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);

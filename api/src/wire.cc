@@ -53,7 +53,7 @@ Status CheckWireBounds(const embeddings::RankRequest& r) {
   bool nul = has_nul(r.task) || has_nul(r.state) || has_nul(r.object.id) || has_nul(r.object.object_class) ||
              has_nul(r.object.material);
   for (const auto& p : r.object.parts) nul = nul || has_nul(p.id) || has_nul(p.affordance) || has_nul(p.material);
-  for (const auto& g : r.grasps) nul = nul || has_nul(g.id) || has_nul(g.part_id);
+  for (const auto& g : r.grasps) nul = nul || has_nul(g.id) || has_nul(g.part_id) || has_nul(g.frame);
   if (nul) return embeddings::ValidateRankRequest(r);
   // The same wording as ValidateRankRequest's, with the bound the wire cannot pass.
   auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
@@ -75,7 +75,9 @@ Status CheckWireBounds(const embeddings::RankRequest& r) {
   }
   if (r.grasps.size() > cage_idl_WIRE_MAX_GRASPS) return error("grasps", r.grasps.size(), RequestLimits::kMaxGrasps);
   for (const auto& g : r.grasps) {
-    if (too_long(g.id) || too_long(g.part_id)) return error("grasp id", std::max(g.id.size(), g.part_id.size()), RequestLimits::kMaxString);
+    if (too_long(g.id) || too_long(g.part_id) || too_long(g.frame)) {
+      return error("grasp id", std::max({g.id.size(), g.part_id.size(), g.frame.size()}), RequestLimits::kMaxString);
+    }
     if (g.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR) return error("grasp descriptor", g.descriptor.size(), RequestLimits::kMaxDescriptor);
   }
   return Status::Ok();
@@ -116,6 +118,7 @@ RankBodyWire::RankBodyWire(const embeddings::RankRequest& r) {
   for (size_t i = 0; i < grasps_.size(); ++i) {
     const embeddings::GraspCandidate& g = r.grasps[i];
     CopyBounded(g.id, grasps_[i].id);
+    CopyBounded(g.frame, grasps_[i].frame);
     CopyBounded(g.part_id, grasps_[i].part_id);
     for (int k = 0; k < 3; ++k) grasps_[i].position[k] = g.position[k];
     for (int k = 0; k < 4; ++k) grasps_[i].orientation[k] = g.orientation[k];
@@ -144,6 +147,7 @@ embeddings::RankRequest FromWire(const cage_idl_RankBody& body) {
     const cage_idl_Grasp& g = body.grasps._buffer[i];
     embeddings::GraspCandidate& out = r.grasps[i];
     out.id = g.id;
+    out.frame = g.frame;
     out.part_id = g.part_id;
     for (int k = 0; k < 3; ++k) out.position[k] = g.position[k];
     for (int k = 0; k < 4; ++k) out.orientation[k] = g.orientation[k];
@@ -230,6 +234,9 @@ cage_idl_RankedGrasp GraspHead(const embeddings::RankedGrasp& g) {
   out.p_suitable = g.p_suitable;
   out.p_neutral = g.p_neutral;
   out.p_not_suitable = g.p_not_suitable;
+  out.has_pose = g.has_pose;
+  for (int k = 0; k < 3; ++k) out.position[k] = g.position[k];
+  for (int k = 0; k < 4; ++k) out.orientation[k] = g.orientation[k];
   return out;
 }
 
@@ -239,6 +246,10 @@ Status GraspFromWire(const cage_idl_RankedGrasp& g, const TextReader& text, embe
   out->p_suitable = g.p_suitable;
   out->p_neutral = g.p_neutral;
   out->p_not_suitable = g.p_not_suitable;
+  out->has_pose = g.has_pose;
+  for (int k = 0; k < 3; ++k) out->position[k] = g.position[k];
+  for (int k = 0; k < 4; ++k) out->orientation[k] = g.orientation[k];
+  CAGE_RETURN_IF_ERROR(text.Get(g.frame, &out->frame));
   CAGE_RETURN_IF_ERROR(text.Steps(g.steps, &out->trace.steps));
   return text.Get(g.summary, &out->trace.summary);
 }
@@ -268,13 +279,14 @@ RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status&
   SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && reply != nullptr) {
     sample_.rejected = reply->rejected;
+    CopyBounded(reply->model_version, sample_.model_version);
     const size_t n = std::min(reply->grasps.size(), RequestLimits::kMaxGrasps);
     // Sized up front: the grasps point into steps_, which must not move.
     size_t steps = 0, bytes = TraceBytes(reply->context_steps);
     for (size_t i = 0; i < n; ++i) {
       const embeddings::ExplanationTrace& t = reply->grasps[i].trace;
       steps += std::min(t.steps.size(), RequestLimits::kMaxTraceSteps);
-      bytes += TraceBytes(t.steps) + t.summary.size();
+      bytes += TraceBytes(t.steps) + t.summary.size() + reply->grasps[i].frame.size();
     }
     pool_.Reserve(bytes);
     steps_.reserve(steps);
@@ -283,6 +295,7 @@ RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status&
     for (size_t i = 0; i < n; ++i) {
       const embeddings::RankedGrasp& g = reply->grasps[i];
       cage_idl_RankedGrasp out = GraspHead(g);
+      pool_.Add(g.frame, out.frame);
       const size_t first = steps_.size();
       pool_.AddSteps(g.trace.steps, &steps_);
       out.steps._maximum = out.steps._length = static_cast<uint32_t>(steps_.size() - first);
@@ -301,6 +314,7 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
   const TextReader text(reply.text);
   embeddings::RankReply out;
   out.rejected = reply.rejected;
+  out.model_version = reply.model_version;
   CAGE_RETURN_IF_ERROR(text.Steps(reply.context_steps, &out.context_steps));
   out.grasps.resize(reply.grasps._length);
   for (uint32_t i = 0; i < reply.grasps._length; ++i) {
@@ -310,12 +324,15 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
 }
 
 ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
-                                   const embeddings::RankedGrasp* grasp)
+                                   const embeddings::ExplainReply* reply)
     : message_(status.message()) {
   SetReplyHead(client, request_id, status, message_, &sample_);
-  if (status.ok() && grasp != nullptr) {
+  if (status.ok() && reply != nullptr) {
+    CopyBounded(reply->model_version, sample_.model_version);
+    const embeddings::RankedGrasp* grasp = &reply->grasp;
     sample_.grasp = GraspHead(*grasp);
-    pool_.Reserve(TraceBytes(grasp->trace.steps) + grasp->trace.summary.size());
+    pool_.Reserve(TraceBytes(grasp->trace.steps) + grasp->trace.summary.size() + grasp->frame.size());
+    pool_.Add(grasp->frame, sample_.grasp.frame);
     pool_.AddSteps(grasp->trace.steps, &steps_);
     pool_.Add(grasp->trace.summary, sample_.grasp.summary);
   }
@@ -323,9 +340,10 @@ ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const S
   sample_.text = pool_.sequence();
 }
 
-StatusOr<embeddings::RankedGrasp> FromWire(const cage_idl_ExplainReply& reply) {
-  embeddings::RankedGrasp out;
-  CAGE_RETURN_IF_ERROR(GraspFromWire(reply.grasp, TextReader(reply.text), &out));
+StatusOr<embeddings::ExplainReply> FromWire(const cage_idl_ExplainReply& reply) {
+  embeddings::ExplainReply out;
+  CAGE_RETURN_IF_ERROR(GraspFromWire(reply.grasp, TextReader(reply.text), &out.grasp));
+  out.model_version = reply.model_version;
   return out;
 }
 

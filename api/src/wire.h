@@ -81,7 +81,7 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply);
 class ExplainReplyWire {
  public:
   ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
-                   const embeddings::RankedGrasp* grasp);
+                   const embeddings::ExplainReply* reply);
   const cage_idl_ExplainReply& sample() const { return sample_; }
 
  private:
@@ -90,7 +90,7 @@ class ExplainReplyWire {
   TextPool pool_;
   std::vector<cage_idl_TraceStep> steps_;
 };
-StatusOr<embeddings::RankedGrasp> FromWire(const cage_idl_ExplainReply& reply);
+StatusOr<embeddings::ExplainReply> FromWire(const cage_idl_ExplainReply& reply);
 
 class QueryReplyWire {
  public:

@@ -160,10 +160,11 @@ Status ParseObject(const json& v, const std::string& path, ObjectSpec* object) {
 
 Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp) {
   CAGE_RETURN_IF_ERROR(RequireObject(v, path));
-  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "position", "orientation", "part", "descriptor"}));
+  CAGE_RETURN_IF_ERROR(RequireKnownKeys(v, path, {"id", "position", "orientation", "frame", "part", "descriptor"}));
   CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &grasp->id));
   CAGE_RETURN_IF_ERROR(ReadFixed<3>(v, "position", path, false, &grasp->position));
   CAGE_RETURN_IF_ERROR(ReadFixed<4>(v, "orientation", path, false, &grasp->orientation));
+  CAGE_RETURN_IF_ERROR(ReadString(v, "frame", path, false, &grasp->frame));
   CAGE_RETURN_IF_ERROR(ReadString(v, "part", path, false, &grasp->part_id));
   return ReadFloats(v, "descriptor", path, &grasp->descriptor);
 }
@@ -317,7 +318,9 @@ Status ValidateRankRequest(const RankRequest& r) {
       return InvalidArgumentError(path(".id")() + ": duplicate part id '" + o.parts[i].id + "'");
     }
   }
-  if (r.grasps.empty()) return InvalidArgumentError("grasps: the request has no grasp candidates");
+  if (r.grasps.empty() && o.id.empty()) {
+    return InvalidArgumentError("grasps: the request has no grasp candidates (only a request naming a stored object ranks its stored grasps)");
+  }
   if (r.grasps.size() > RequestLimits::kMaxGrasps) {
     return OutOfRangeError("grasps: " + std::to_string(r.grasps.size()) + " candidates, at most " +
                            std::to_string(RequestLimits::kMaxGrasps) + " allowed");
@@ -328,6 +331,7 @@ Status ValidateRankRequest(const RankRequest& r) {
     auto path = [&](const char* field) { return [&, field] { return Index("grasps", i) + field; }; };
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.id, path(".id"), true));
     CAGE_RETURN_IF_ERROR(CheckStringAt(g.part_id, path(".part"), false));
+    CAGE_RETURN_IF_ERROR(CheckStringAt(g.frame, path(".frame"), false));
     if (i == repeated_grasp) {
       return InvalidArgumentError(path(".id")() + ": duplicate grasp id '" + g.id + "'");
     }
@@ -370,9 +374,12 @@ StatusOr<RankRequest> ParseRankRequestJson(std::string_view text) {
   if (object == doc.end()) return InvalidArgumentError("object: missing");
   CAGE_RETURN_IF_ERROR(ParseObject(*object, "object", &r.object));
   auto grasps = doc.find("grasps");
-  if (grasps == doc.end()) return InvalidArgumentError("grasps: missing");
-  if (!grasps->is_array()) return InvalidArgumentError("grasps: expected an array");
-  for (size_t i = 0; i < grasps->size(); ++i) {
+  // Without grasps a stored object's own are ranked (RanksStoredGrasps).
+  if (grasps == doc.end() && r.object.id.empty()) {
+    return InvalidArgumentError("grasps: missing (only a request naming a stored object by id may leave them out)");
+  }
+  if (grasps != doc.end() && !grasps->is_array()) return InvalidArgumentError("grasps: expected an array");
+  for (size_t i = 0; grasps != doc.end() && i < grasps->size(); ++i) {
     GraspCandidate g;
     CAGE_RETURN_IF_ERROR(ParseGrasp((*grasps)[i], Index("grasps", i), &g));
     r.grasps.push_back(std::move(g));
@@ -417,11 +424,12 @@ std::string RankRequestToJson(const RankRequest& r) {
   json grasps = json::array();
   for (const GraspCandidate& g : r.grasps) {
     json grasp{{"id", g.id}, {"position", g.position}, {"orientation", g.orientation}};
+    if (!g.frame.empty()) grasp["frame"] = g.frame;
     if (!g.part_id.empty()) grasp["part"] = g.part_id;
     if (!g.descriptor.empty()) grasp["descriptor"] = g.descriptor;
     grasps.push_back(std::move(grasp));
   }
-  doc["grasps"] = std::move(grasps);
+  if (!RanksStoredGrasps(r)) doc["grasps"] = std::move(grasps);
   doc["top_k"] = r.top_k;
   doc["explain"] = r.explain;
   doc["reject_threshold"] = r.reject_threshold;
@@ -437,12 +445,14 @@ std::string RankReplyToJson(const RankReply& reply) {
               {"p_suitable", g.p_suitable},
               {"p_neutral", g.p_neutral},
               {"p_not_suitable", g.p_not_suitable}};
+    if (g.has_pose) item["pose"] = json{{"position", g.position}, {"orientation", g.orientation}, {"frame", g.frame}};
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) {
       item["trace"] = json{{"summary", g.trace.summary}, {"steps", StepsToJson(g.trace.steps)}};
     }
     grasps.push_back(std::move(item));
   }
   json doc{{"rejected", reply.rejected}, {"grasps", std::move(grasps)}};
+  if (!reply.model_version.empty()) doc["model_version"] = reply.model_version;
   if (!reply.context_steps.empty()) doc["context_steps"] = StepsToJson(reply.context_steps);
   return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
@@ -473,6 +483,14 @@ StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
       if (it == v.end()) return InvalidArgumentError(Path(path, key) + ": missing");
       CAGE_RETURN_IF_ERROR(ReadNumber(*it, Path(path, key), out));
     }
+    if (auto pose = v.find("pose"); pose != v.end() && !pose->is_null()) {
+      const std::string ppath = Path(path, "pose");
+      CAGE_RETURN_IF_ERROR(RequireObject(*pose, ppath));
+      CAGE_RETURN_IF_ERROR(ReadFixed<3>(*pose, "position", ppath, true, &g.position));
+      CAGE_RETURN_IF_ERROR(ReadFixed<4>(*pose, "orientation", ppath, true, &g.orientation));
+      CAGE_RETURN_IF_ERROR(ReadString(*pose, "frame", ppath, false, &g.frame));
+      g.has_pose = true;
+    }
     if (auto trace = v.find("trace"); trace != v.end() && !trace->is_null()) {
       const std::string tpath = Path(path, "trace");
       CAGE_RETURN_IF_ERROR(RequireObject(*trace, tpath));
@@ -486,6 +504,7 @@ StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
   if (auto steps = doc.find("context_steps"); steps != doc.end()) {
     CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, "context_steps", &reply.context_steps));
   }
+  CAGE_RETURN_IF_ERROR(ReadString(doc, "model_version", "", false, &reply.model_version));
   return reply;
 }
 

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -11,9 +13,11 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/model_registry.h"
 #include "cage/kg/grasp_semantics.h"
 #include "cage/kg/format.h"
 #include "cage/kg/input.h"
+#include "cage/kg/vocabulary.h"
 
 namespace cage::embeddings {
 namespace {
@@ -55,6 +59,7 @@ class Ranker::Impl {
  public:
   const kg::TripleStore* store = nullptr;
   std::shared_ptr<const WideDeepModel> model;
+  std::string version;  // ModelVersion::ToString(), "" = none given
 
   // The labelled examples of the store, walked once on first use (precedents).
   const ExampleSet& Precedents() const {
@@ -96,16 +101,33 @@ class Ranker::Impl {
     ScoredBatch batch;          // the model's forward pass, reused by the explanations
     std::vector<size_t> order;  // rows, best first
     bool rejected = false;
+    // A request for the stored grasps of its object: the candidates read from the store
+    // (StoredGraspCandidates); otherwise empty and the request's own are the rows' candidates.
+    std::vector<GraspCandidate> stored;
     double p(size_t row, int column) const { return batch.probabilities()(static_cast<Eigen::Index>(row), column); }
+    const GraspCandidate& candidate(const RankRequest& request, size_t row) const {
+      return stored.empty() ? request.grasps[row] : stored[row];
+    }
   };
 
   // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
-  // by the feature walk as it reads it, scored once.
+  // by the feature walk as it reads it, scored once. A request without grasps for a stored
+  // object ranks the object's stored grasps: the same request with them as its candidates.
   StatusOr<Scored> Score(const RankRequest& request) const {
     CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
     Scored s;
+    RankRequest with_stored;
+    const RankRequest* effective = &request;
+    if (RanksStoredGrasps(request)) {
+      CAGE_ASSIGN_OR_RETURN(s.stored, StoredGraspCandidates(*store, request.object.id));
+      with_stored.task = request.task;
+      with_stored.state = request.state;
+      with_stored.object = request.object;
+      with_stored.grasps = s.stored;  // the walk reads the candidates from the request it is given
+      effective = &with_stored;
+    }
     const WideDeepModel& m = *model;
-    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, request, m.features(),
+    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, *effective, m.features(),
                                                      [&m](std::string_view field, std::string_view value) {
                                                        return m.InVocabulary(field, value);
                                                      }));
@@ -128,7 +150,7 @@ class Ranker::Impl {
     return s;
   }
 
-  RankedGrasp Ranked(const Scored& s, size_t position) const {
+  RankedGrasp Ranked(const Scored& s, const RankRequest& request, size_t position) const {
     const size_t row = s.order[position];
     RankedGrasp g;
     g.id = s.set.grasp_of(row).grasp;
@@ -136,6 +158,11 @@ class Ranker::Impl {
     g.p_not_suitable = s.p(row, kColNotSuitable);
     g.p_neutral = s.p(row, kColNeutral);
     g.p_suitable = s.p(row, kColSuitable);
+    const GraspCandidate& c = s.candidate(request, row);  // rows are in candidate order
+    g.has_pose = c.has_pose;
+    g.position = c.position;
+    g.orientation = c.orientation;
+    g.frame = c.frame;
     return g;
   }
 
@@ -331,15 +358,21 @@ class Ranker::Impl {
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
   auto model = WideDeepModel::Load(model_path);
   if (!model.ok()) return model.status();
-  return FromModel(store, std::shared_ptr<const WideDeepModel>(std::move(model).value()));
+  std::error_code ec;
+  const auto mtime = std::filesystem::last_write_time(model_path, ec);
+  const std::string trained_at =
+      ec ? std::string() : UtcTimestamp(std::chrono::time_point_cast<std::chrono::system_clock::duration>(std::chrono::file_clock::to_sys(mtime)));
+  const ModelVersion version = ModelVersion::Of(**model, trained_at);
+  return FromModel(store, std::shared_ptr<const WideDeepModel>(std::move(model).value()), version.ToString());
 }
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store,
-                                                    std::shared_ptr<const WideDeepModel> model) {
+                                                    std::shared_ptr<const WideDeepModel> model, std::string version) {
   if (!model) return InvalidArgumentError("Ranker::FromModel: no model");
   auto impl = std::make_unique<Impl>();
   impl->store = &store;
   impl->model = std::move(model);
+  impl->version = std::move(version);
   return std::unique_ptr<Ranker>(new Ranker(std::move(impl)));
 }
 
@@ -350,6 +383,7 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
   RankReply reply;
   reply.rejected = s.rejected;
+  reply.model_version = impl_->version;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
   std::vector<ScoreBreakdown> breakdowns;
@@ -360,7 +394,7 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.grasps.reserve(n);
   Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
-    RankedGrasp g = impl_->Ranked(s, i);
+    RankedGrasp g = impl_->Ranked(s, request, i);
     if (request.explain) g.trace = impl_->Trace(s, s.order[i], std::move(breakdowns[i]), request, /*full=*/false, &search);
     reply.grasps.push_back(std::move(g));
   }
@@ -370,9 +404,12 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
   CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
   CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
+  // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
+  const bool stored = !s.stored.empty();
   for (size_t i = 0; i < s.order.size(); ++i) {
-    if (s.set.grasp_of(s.order[i]).grasp != grasp_id) continue;
-    RankedGrasp g = impl_->Ranked(s, i);
+    const std::string& id = s.set.grasp_of(s.order[i]).grasp;
+    if (id != grasp_id && !(stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(grasp_id))) continue;
+    RankedGrasp g = impl_->Ranked(s, request, i);
     const size_t row[1] = {s.order[i]};
     CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set, s.batch, row, kMaxWideSteps));
     Impl::PrecedentSearch search;
@@ -383,5 +420,8 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
 }
 
 const WideDeepModel& Ranker::model() const { return *impl_->model; }
+const std::shared_ptr<const WideDeepModel>& Ranker::shared_model() const { return impl_->model; }
+const std::string& Ranker::version() const { return impl_->version; }
+void Ranker::Warm() const { (void)impl_->Precedents(); }
 
 }  // namespace cage::embeddings

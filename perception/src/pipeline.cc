@@ -349,6 +349,7 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
     b.Add(gn, v::Node(v::kGraspOf), obj, gp);
     b.Add(gn, v::Node(v::kGraspIndex), kg::Term::Integer(g.index), gp);
     b.Add(gn, v::Node(v::kPose), kg::Term::FloatVector(g.PoseVector()), gp);
+    if (!options.pose_frame.empty()) b.Add(gn, v::Node(v::kPoseFrame), kg::Term::String(options.pose_frame), gp);
     if (options.write_descriptors && g.descriptor.size() == kGraspDescriptorSize) {
       b.Add(gn, v::Node(v::kDescriptor), kg::Term::FloatVector(g.descriptor), derived);
     }

@@ -72,7 +72,10 @@ TEST(RankerService, DdsReplyEqualsInProcessRanking) {
     g.id = "cage:starter_bottle_1_grasp_" + std::to_string(i);
     stored.grasps.push_back(g);
   }
-  for (const auto& request : {HotMugHandover(), stored}) {
+  // Issue 12: no grasps, the object's stored ones, each with its stored pose.
+  embeddings::RankRequest all_stored = stored;
+  all_stored.grasps.clear();
+  for (const auto& request : {HotMugHandover(), stored, all_stored}) {
     auto local = e.ranker->Rank(request);
     ASSERT_TRUE(local.ok()) << local.status().ToString();
     auto remote = (*client)->Rank(request, 5s);
@@ -82,14 +85,23 @@ TEST(RankerService, DdsReplyEqualsInProcessRanking) {
     EXPECT_FALSE(remote->grasps.front().trace.steps.empty()) << "explain = true gives traces";
     EXPECT_FALSE(remote->context_steps.empty()) << "the context's facts, once per reply";
     EXPECT_EQ(remote->context_steps.size(), local->context_steps.size());
+    if (embeddings::RanksStoredGrasps(request)) {
+      EXPECT_EQ(remote->grasps.size(), 4u) << "starter_bottle_1 has 4 stored grasps";
+      for (const auto& g : remote->grasps) {
+        EXPECT_TRUE(g.has_pose) << g.id;
+        EXPECT_EQ(g.frame, "object") << g.id;
+      }
+    }
 
-    auto explained_local = e.ranker->Explain(request, request.grasps[1].id);
+    const std::string explained_id = request.grasps.empty() ? remote->grasps[1].id : request.grasps[1].id;
+    auto explained_local = e.ranker->Explain(request, explained_id);
     ASSERT_TRUE(explained_local.ok()) << explained_local.status().ToString();
-    auto explained = (*client)->Explain(request, request.grasps[1].id, 5s);
+    auto explained = (*client)->Explain(request, explained_id, 5s);
     ASSERT_TRUE(explained.ok()) << explained.status().ToString();
     embeddings::RankReply a, b;
-    a.grasps = {*explained};
+    a.grasps = {explained->grasp};
     b.grasps = {*explained_local};
+    EXPECT_EQ(explained->model_version, e.ranker->version());
     EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
   }
   // Vocabulary the model and the graph do not know is a typed error reply from the real ranker.

@@ -81,10 +81,10 @@ TEST(Service, ExplainReturnsTheFullTrace) {
   auto local = backend.Explain(request, "g3");
   ASSERT_TRUE(local.ok());
   embeddings::RankReply a, b;
-  a.grasps = {*remote};
-  b.grasps = {*local};
+  a.grasps = {remote->grasp};
+  b.grasps = {local->grasp};
   EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
-  EXPECT_EQ(remote->trace.steps.size(), 2u);
+  EXPECT_EQ(remote->grasp.trace.steps.size(), 2u);
   auto missing = p.client->Explain(request, "nope", 5s);
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.status().code(), StatusCode::kNotFound);
@@ -192,7 +192,7 @@ TEST(Service, TheServerHandsRequestsToTheBackendWhichValidatesThem) {
       ++rank_calls;
       return FakeBackend::Rank(r);
     }
-    StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+    StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
       ++explain_calls;
       return FakeBackend::Explain(r, id);
     }

@@ -75,13 +75,13 @@ class FakeBackend : public ServiceBackend {
     return reply;
   }
 
-  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view grasp_id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view grasp_id) const override {
     embeddings::RankRequest all = r;
     all.explain = true;
     all.top_k = 0;
     CAGE_ASSIGN_OR_RETURN(embeddings::RankReply reply, Rank(all));
     for (const auto& g : reply.grasps) {
-      if (g.id == grasp_id) return g;
+      if (g.id == grasp_id) return embeddings::ExplainReply{g, reply.model_version};
     }
     return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "'");
   }

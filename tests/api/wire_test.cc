@@ -20,8 +20,13 @@ embeddings::RankReply TracedReply() {
     g.trace.summary = "grasp " + g.id + ": a summary long enough not to fit a short string";
     g.trace.steps.push_back({"wide", "task=pour", "suitable vs others", "", -1.25, "-1.25 to logit(suitable)"});
     g.trace.steps.push_back({"part", "handle", "handle", "", 0.5, ""});  // empty strings survive too
+    g.has_pose = i != 2;  // a stored grasp without a pose travels as one
+    g.position = {0.1 * i, -0.2, 0.3};
+    g.orientation = {0.5, 0.5, -0.5, 0.5};
+    g.frame = i == 0 ? "world" : "";
     reply.grasps.push_back(std::move(g));
   }
+  reply.model_version = "0123456789abcdef@2026-12-15T19:41:31.123Z";
   return reply;
 }
 
@@ -37,14 +42,16 @@ TEST(Wire, RankReplyReadsBackAsWritten) {
 }
 
 TEST(Wire, ExplainReplyReadsBackAsWritten) {
-  const embeddings::RankedGrasp grasp = TracedReply().grasps[1];
-  ExplainReplyWire wire(7, 12, Status::Ok(), &grasp);
+  const embeddings::ExplainReply explained{TracedReply().grasps[0], "0123456789abcdef@2026-12-15T19:41:31.123Z"};
+  ExplainReplyWire wire(7, 12, Status::Ok(), &explained);
   auto back = FromWire(wire.sample());
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   embeddings::RankReply a, b;
-  a.grasps = {*back};
-  b.grasps = {grasp};
+  a.grasps = {back->grasp};
+  b.grasps = {explained.grasp};
   EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
+  EXPECT_EQ(back->model_version, explained.model_version);
+  EXPECT_EQ(back->grasp.frame, "world");
   ExplainReplyWire error(7, 13, NotFoundError("no such grasp"), nullptr);
   EXPECT_EQ(FromWire(error.sample().status).code(), StatusCode::kNotFound);
 }

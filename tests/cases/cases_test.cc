@@ -156,6 +156,17 @@ std::string StepText(const embeddings::TraceStep& s) {
 std::string GraspText(const embeddings::RankedGrasp& g) {
   std::string out = "#" + std::to_string(g.rank) + " " + g.id + "  p(suitable) " + Num(g.p_suitable, 4) +
                     "  p(neutral) " + Num(g.p_neutral, 4) + "  p(not suitable) " + Num(g.p_not_suitable, 4) + "\n";
+  // The pose a robot would execute: shown for stored grasps and poses with a named frame (the
+  // inline requests' poses are their own input).
+  if (!g.has_pose) {
+    out += "  pose: none stored\n";
+  } else if (!g.frame.empty()) {
+    out += "  pose: position";
+    for (double x : g.position) out += " " + Num(x, 4);
+    out += " orientation";
+    for (double x : g.orientation) out += " " + Num(x, 4);
+    out += " frame " + g.frame + "\n";
+  }
   if (!g.trace.summary.empty()) out += "  summary: " + g.trace.summary + "\n";
   for (const auto& s : g.trace.steps) out += "  " + StepText(s);
   return out;
@@ -189,11 +200,12 @@ StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& bac
   CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing
   const api::internal::RankBodyWire body(r);
   const embeddings::RankRequest received = api::internal::FromWire(body.body());
-  StatusOr<embeddings::RankedGrasp> grasp = backend.Explain(received, id);
+  StatusOr<embeddings::ExplainReply> grasp = backend.Explain(received, id);
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   const api::internal::ExplainReplyWire wire(1, 1, status, grasp.ok() ? &*grasp : nullptr);
   CAGE_RETURN_IF_ERROR(api::internal::FromWire(wire.sample().status));
-  return api::internal::FromWire(wire.sample());
+  CAGE_ASSIGN_OR_RETURN(embeddings::ExplainReply reply, api::internal::FromWire(wire.sample()));
+  return reply.grasp;
 }
 
 std::string RunRank(const Case& c) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <set>
 
+#include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
 #include "toy_graph.h"
 
@@ -196,6 +197,85 @@ TEST(Ranker, StoredObjectAndStoredGrasps) {
   bool object_fact = false;
   for (const TraceStep& s : reply->context_steps) object_fact |= s.kind == "fact" && s.subject == "cage:knife_1";
   EXPECT_TRUE(object_fact);
+}
+
+// Issue 12: a request naming a stored object and no grasps ranks the object's stored grasps,
+// exactly as the same request with those grasps written out inline (other ids, the stored part,
+// descriptor and pose given explicitly), and every ranked grasp carries its pose.
+TEST(Ranker, StoredGraspsRankAsTheSameGraspsInline) {
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 3);
+  // Poses for two of knife_1's six grasps, one with a named frame; the others have none.
+  kg::Batch poses;
+  poses.Add(kg::vocab::Node("knife_1_grasp_1"), kg::vocab::Node("pose"), kg::Term::FloatVector({0.1f, -0.02f, 0.3f, 0, 1, 0, 0}));
+  poses.Add(kg::vocab::Node("knife_1_grasp_4"), kg::vocab::Node("pose"), kg::Term::FloatVector({0.5f, 0.25f, 0, 0.5f, 0.5f, 0.5f, 0.5f}));
+  poses.Add(kg::vocab::Node("knife_1_grasp_4"), kg::vocab::Node("poseFrame"), kg::Term::String("world"));
+  ASSERT_TRUE(store->Apply(poses).ok());
+  auto ranker = Ranker::FromModel(*store, Shared().model, "feedc0de00000000@2026-12-15T00:00:00.000Z");
+  ASSERT_TRUE(ranker.ok());
+
+  RankRequest stored;
+  stored.task = "handover";
+  stored.object.id = "cage:knife_1";
+  stored.explain = true;
+  auto from_store = (*ranker)->Rank(stored);
+  ASSERT_TRUE(from_store.ok()) << from_store.status().ToString();
+  ASSERT_EQ(from_store->grasps.size(), 6u);
+  EXPECT_EQ(from_store->model_version, "feedc0de00000000@2026-12-15T00:00:00.000Z");
+
+  auto candidates = StoredGraspCandidates(*store, "knife_1");
+  ASSERT_TRUE(candidates.ok());
+  RankRequest inline_request = stored;
+  for (size_t i = 0; i < candidates->size(); ++i) {
+    GraspCandidate c = (*candidates)[i];
+    const kg::Term node = kg::vocab::Node("knife_1_grasp_" + std::to_string(i));
+    EXPECT_EQ(c.id, node.ToCompact()) << "graspIndex order";
+    c.id = "inline_" + std::to_string(i);
+    c.part_id = store->Object(node, kg::vocab::Node("onPart"))->ToCompact();
+    c.descriptor = store->Object(node, kg::vocab::Node("descriptor"))->vector();
+    if (!c.has_pose) c.has_pose = true;  // inline candidates always have the pose they give
+    inline_request.grasps.push_back(c);
+  }
+  auto from_request = (*ranker)->Rank(inline_request);
+  ASSERT_TRUE(from_request.ok()) << from_request.status().ToString();
+  ASSERT_EQ(from_request->grasps.size(), from_store->grasps.size());
+  EXPECT_EQ(from_request->rejected, from_store->rejected);
+  for (size_t i = 0; i < from_store->grasps.size(); ++i) {
+    const RankedGrasp& a = from_store->grasps[i];
+    const RankedGrasp& b = from_request->grasps[i];
+    EXPECT_EQ(b.id, "inline_" + a.id.substr(a.id.rfind('_') + 1)) << "same order at rank " << i + 1;
+    EXPECT_EQ(a.p_suitable, b.p_suitable);
+    EXPECT_EQ(a.p_neutral, b.p_neutral);
+    EXPECT_EQ(a.p_not_suitable, b.p_not_suitable);
+    EXPECT_FALSE(a.trace.steps.empty());
+    EXPECT_FALSE(b.trace.steps.empty());
+    if (a.id == "cage:knife_1_grasp_1") {
+      EXPECT_TRUE(a.has_pose);
+      EXPECT_EQ(a.frame, "object") << "a pose without cage:poseFrame is in the object frame";
+      EXPECT_DOUBLE_EQ(a.position[1], -0.02);
+      EXPECT_DOUBLE_EQ(a.orientation[1], 1.0);
+    } else if (a.id == "cage:knife_1_grasp_4") {
+      EXPECT_TRUE(a.has_pose);
+      EXPECT_EQ(a.frame, "world");
+      EXPECT_DOUBLE_EQ(a.position[1], 0.25);
+      EXPECT_DOUBLE_EQ(a.orientation[3], 0.5);
+      EXPECT_EQ(b.frame, "world");
+    } else {
+      EXPECT_FALSE(a.has_pose) << a.id << " has no stored pose";
+    }
+  }
+  // Explain names a stored grasp by its node, compact or local.
+  auto one = (*ranker)->Explain(stored, "knife_1_grasp_4");
+  ASSERT_TRUE(one.ok()) << one.status().ToString();
+  EXPECT_EQ(one->id, "cage:knife_1_grasp_4");
+  EXPECT_EQ(one->frame, "world");
+  // An object without stored grasps, or not in the graph: kNotFound saying so.
+  stored.object.id = "cage:knife";
+  auto none = (*ranker)->Rank(stored);
+  EXPECT_EQ(none.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(none.status().message().find("no stored grasps"), std::string::npos) << none.status().message();
+  stored.object.id = "cage:no_such_knife";
+  EXPECT_EQ((*ranker)->Rank(stored).status().code(), StatusCode::kNotFound);
 }
 
 TEST(Ranker, UnknownVocabularyIsNotFoundButGraphTermsOutsideTheModelAreOov) {

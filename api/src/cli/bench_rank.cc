@@ -65,7 +65,7 @@ class EchoBackend : public api::ServiceBackend {
     }
     return reply;
   }
-  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
     return NotFoundError("echo backend");
   }
   StatusOr<kg::QueryResult> Query(std::string_view, size_t, const kg::QueryBudget&) const override {
@@ -89,7 +89,7 @@ class ReplayBackend : public api::ServiceBackend {
     }
     return it->second;
   }
-  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
     return inner_->Explain(r, id);
   }
   StatusOr<kg::QueryResult> Query(std::string_view q, size_t limit, const kg::QueryBudget& budget) const override {

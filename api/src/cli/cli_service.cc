@@ -159,6 +159,7 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
   std::vector<std::string> parts;
   size_t part_width = 10;
   for (const auto& g : reply.grasps) {
+    id_width = std::max(id_width, g.id.size());  // a stored object's grasps are not in the request
     std::string part = part_of.count(g.id) ? part_of[g.id] : "";
     for (const embeddings::TraceStep& s : g.trace.steps)
       if (part.empty() && s.kind == "fact" && Short(s.predicate) == "onPart") part = Short(s.object);
@@ -180,8 +181,19 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
   if (reply.rejected) {
     out += "  REJECTED: no candidate reaches p(suitable) >= " + Fixed(request.reject_threshold, 2) +
            " in this context; do not grasp.\n";
+  } else if (!reply.grasps.empty() && (embeddings::RanksStoredGrasps(request) || !reply.grasps.front().frame.empty())) {
+    out += "  best: " + FormatPose(reply.grasps.front()) + "\n";
   }
+  if (!reply.model_version.empty()) out += "  model " + reply.model_version + "\n";
   return out;
+}
+
+std::string FormatPose(const embeddings::RankedGrasp& g) {
+  if (!g.has_pose) return g.id + " (no pose stored)";
+  auto num = [](double x) { return Fixed(x, 4); };
+  return g.id + " at position (" + num(g.position[0]) + ", " + num(g.position[1]) + ", " + num(g.position[2]) +
+         ") m, orientation w x y z (" + num(g.orientation[0]) + ", " + num(g.orientation[1]) + ", " +
+         num(g.orientation[2]) + ", " + num(g.orientation[3]) + ")" + (g.frame.empty() ? "" : " in frame " + g.frame);
 }
 
 int ExitCodeForCall(const Status& status) {
@@ -335,12 +347,17 @@ int RunServe(const ServeArgs& args) {
 
 struct RankArgs {
   std::string request, store, model, grasp;
+  std::string object, task, state;  // a request for the stored grasps of an object, without a file
   bool offline = false, explain = false, json = false;
   DdsArgs dds;
 };
 
 void AddRankOptions(CLI::App* cmd, RankArgs* args) {
-  cmd->add_option("--request", args->request, "Request file (JSON, see docs/service.md)")->required();
+  cmd->add_option("--request", args->request, "Request file (JSON, see docs/service.md)");
+  cmd->add_option("--object", args->object,
+                  "Instead of --request: rank the stored grasps of this object of the graph (e.g. cage:perceived_mug_1)");
+  cmd->add_option("--task", args->task, "With --object: the task (pour, handover, ...)");
+  cmd->add_option("--state", args->state, "With --object: the object's state (hot, filled, ...; default none)");
   cmd->add_flag("--offline", args->offline, "Rank in this process (no DDS); needs --store and --model");
   cmd->add_option("--store", args->store, "Graph for --offline (.ttl, .nt or a SQLite store)");
   cmd->add_option("--model", args->model, "Model file for --offline");
@@ -348,11 +365,34 @@ void AddRankOptions(CLI::App* cmd, RankArgs* args) {
   AddDdsOptions(cmd, &args->dds, true);
 }
 
-int RunRank(const RankArgs& args) {
+// The request: from --request's file, or for the stored grasps of --object (--task, --state).
+// Usage errors exit kExitUsage, a bad file kExitError.
+StatusOr<embeddings::RankRequest> RequestOf(const RankArgs& args, int* exit_code) {
+  *exit_code = kExitUsage;
+  if (args.request.empty() == args.object.empty()) {
+    return InvalidArgumentError("give either --request FILE or --object NODE --task TASK [--state STATE]");
+  }
+  if (!args.object.empty()) {
+    if (args.task.empty()) return InvalidArgumentError("--object needs --task");
+    embeddings::RankRequest r;
+    r.task = args.task;
+    r.state = args.state;
+    r.object.id = args.object;
+    return r;
+  }
+  if (!args.task.empty() || !args.state.empty()) return InvalidArgumentError("--task and --state go with --object, not --request");
+  *exit_code = kExitError;
   auto text = ReadTextFile(args.request);
-  if (!text.ok()) return Fail(text.status(), kExitError);
+  if (!text.ok()) return text.status();
   auto request = embeddings::ParseRankRequestJson(*text);
-  if (!request.ok()) return Fail(request.status().WithContext(args.request), kExitError);
+  if (!request.ok()) return request.status().WithContext(args.request);
+  return request;
+}
+
+int RunRank(const RankArgs& args) {
+  int code = kExitOk;
+  auto request = RequestOf(args, &code);
+  if (!request.ok()) return Fail(request.status(), code);
   if (args.explain) request->explain = true;
   StatusOr<embeddings::RankReply> reply = InternalError("unset");
   if (args.offline) {
@@ -377,34 +417,38 @@ int RunRank(const RankArgs& args) {
 }
 
 int RunExplain(const RankArgs& args) {
-  auto text = ReadTextFile(args.request);
-  if (!text.ok()) return Fail(text.status(), kExitError);
-  auto request = embeddings::ParseRankRequestJson(*text);
-  if (!request.ok()) return Fail(request.status().WithContext(args.request), kExitError);
-  StatusOr<embeddings::RankedGrasp> grasp = InternalError("unset");
+  int code = kExitOk;
+  auto request = RequestOf(args, &code);
+  if (!request.ok()) return Fail(request.status(), code);
+  StatusOr<embeddings::ExplainReply> explained = InternalError("unset");
   if (args.offline) {
     if (args.store.empty() || args.model.empty()) {
       return Fail(InvalidArgumentError("--offline needs --store and --model"), kExitUsage);
     }
     auto engine = LoadEngine(args.store, args.model);
     if (!engine.ok()) return Fail(engine.status(), kExitError);
-    grasp = engine->ranker->Explain(*request, args.grasp);
+    auto grasp = engine->ranker->Explain(*request, args.grasp);
     if (!grasp.ok()) return Fail(grasp.status(), kExitError);
+    explained = embeddings::ExplainReply{std::move(*grasp), engine->ranker->version()};
   } else {
     auto dds = ToDds(args.dds);
     if (!dds.ok()) return Fail(dds.status(), kExitUsage);
     auto client = api::Client::Connect({.dds = *dds});
     if (!client.ok()) return Fail(client.status(), kExitNoServer);
-    grasp = (*client)->Explain(*request, args.grasp, std::chrono::milliseconds(args.dds.timeout_ms));
-    if (!grasp.ok()) return Fail(grasp.status(), ExitCodeForCall(grasp.status()));
+    explained = (*client)->Explain(*request, args.grasp, std::chrono::milliseconds(args.dds.timeout_ms));
+    if (!explained.ok()) return Fail(explained.status(), ExitCodeForCall(explained.status()));
   }
+  const embeddings::RankedGrasp& grasp = explained->grasp;
   embeddings::RankReply one;
-  one.grasps.push_back(*grasp);
+  one.grasps.push_back(grasp);
+  one.model_version = explained->model_version;
   if (args.json) {
     std::printf("%s\n", embeddings::RankReplyToJson(one).c_str());
   } else {
-    std::printf("grasp %s: p(suitable) %.3f, p(neutral) %.3f, p(not suitable) %.3f\n%s", grasp->id.c_str(),
-                grasp->p_suitable, grasp->p_neutral, grasp->p_not_suitable, FormatTrace(*grasp, "  ").c_str());
+    std::printf("grasp %s: p(suitable) %.3f, p(neutral) %.3f, p(not suitable) %.3f\n%s", grasp.id.c_str(),
+                grasp.p_suitable, grasp.p_neutral, grasp.p_not_suitable, FormatTrace(grasp, "  ").c_str());
+    if (grasp.has_pose) std::printf("  pose: %s\n", FormatPose(grasp).c_str());
+    if (!one.model_version.empty()) std::printf("  model %s\n", one.model_version.c_str());
   }
   return kExitOk;
 }

@@ -23,6 +23,9 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
 // The steps a rank reply shares among its grasps (RankReply::context_steps): the context's
 // graph facts once, wrapped, then any other step's text on its own line.
 std::string FormatContextSteps(const std::vector<embeddings::TraceStep>& steps, const std::string& indent);
+// "<id> at position (x, y, z) m, orientation w x y z (...) in frame <frame>", or that it has no
+// stored pose.
+std::string FormatPose(const embeddings::RankedGrasp& grasp);
 // One grasp's explanation: summary line, then one readable line per trace step.
 std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent);
 // The same, condensed for tables: summary, strongest learned terms, network, distinct

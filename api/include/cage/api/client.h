@@ -68,7 +68,7 @@ class Client {
 
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request,
                                        std::chrono::milliseconds timeout);
-  StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                             std::string_view grasp_id,
                                             std::chrono::milliseconds timeout);
   // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).

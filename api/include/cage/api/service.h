@@ -61,9 +61,10 @@ class ServiceBackend {
  public:
   virtual ~ServiceBackend() = default;
   virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
-  // The full trace of the candidate `grasp_id` (kNotFound if the request has none).
-  virtual StatusOr<embeddings::RankedGrasp> Explain(const embeddings::RankRequest& request,
-                                                    std::string_view grasp_id) const = 0;
+  // The full trace of the candidate `grasp_id` (kNotFound if the request has none). The reply
+  // names the model that answered (RankReply::model_version likewise for Rank).
+  virtual StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+                                                     std::string_view grasp_id) const = 0;
   // `limit` is already capped at kg::QueryLimits::kMaxRows; `budget` carries the server's
   // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
   // kg::RunQuery: it is what keeps a query from running on).

@@ -140,6 +140,18 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
 // "class", "affordance" or "material", `value` a local name (WideDeepModel::InVocabulary).
 using ModelVocabulary = std::function<bool(std::string_view field, std::string_view value)>;
 
+// The node a request's object id names: "cage:x" or another prefix's compact IRI expanded,
+// a bare "x" in the cage: namespace.
+kg::Term ObjectNodeOf(std::string_view object_id);
+
+// The grasps the store holds for the object `object_id` names (`?g cage:graspOf <object>`), as
+// request candidates in cage:graspIndex order (then node order): id = the node's compact form
+// ("cage:perceived_mug_1_grasp_3"), pose = its cage:pose (has_pose false without one), frame =
+// its cage:poseFrame ("object" when the pose names no frame), no part or descriptor (the walk
+// inherits the stored ones, ExamplesFromRequest). kNotFound for an object the graph does not
+// hold or one without grasps; kOutOfRange above RequestLimits::kMaxGrasps.
+StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id);
+
 // The features of the request's grasp candidates, one example per candidate in request order
 // (label 0). The object is resolved from the store (request.object.id) or taken inline; a grasp
 // candidate whose id names a grasp node of the store inherits its onPart and descriptor when the

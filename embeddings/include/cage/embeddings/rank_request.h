@@ -11,13 +11,23 @@
 //                          {"id": "handle", "affordance": "handle"}],
 //                "descriptor": [...]},              // optional dense object features
 //     "grasps": [{"id": "g0", "position": [x, y, z], "orientation": [qw, qx, qy, qz],
+//                 "frame": "world",                 // optional: the frame of the pose
 //                 "part": "handle",                 // optional
 //                 "descriptor": [...]}],            // optional dense grasp features
+//                                                   // omitted or [] with an object id: the
+//                                                   // object's stored grasps (see below)
 //     "top_k": 5,                                   // 0 = all
 //     "explain": true,
 //     "reject_threshold": 0.01
 //   }
 // Vocabulary terms may be written as "pour" or "cage:pour".
+//
+// Ranking what the graph holds: a request that names a stored object and gives no grasps
+// ranks every grasp the store holds for it (`?g cage:graspOf <object>`, in cage:graspIndex
+// order), each with its stored part (cage:onPart), descriptor and pose (cage:pose in the frame
+// cage:poseFrame names); the candidates are named by their node ("cage:perceived_mug_1_grasp_3")
+// and rank exactly as the same grasps would inline (ExpandStoredGrasps is that expansion).
+// Every ranked grasp carries its pose, so that a robot can execute the one it picks.
 #pragma once
 
 #include <array>
@@ -59,6 +69,12 @@ struct GraspCandidate {
   std::string id;
   std::array<double, 3> position{0, 0, 0};
   std::array<double, 4> orientation{1, 0, 0, 0};  // unit quaternion w, x, y, z
+  // The frame position and orientation are in ("world", "object", a robot's frame id); "" =
+  // not named (the frame the caller's poses are in). Carried to the ranked grasp unchanged.
+  std::string frame;
+  // False only for a stored grasp without a cage:pose (e.g. SG14000-R's): it has no pose to
+  // execute (position and orientation are then the identity, frame "").
+  bool has_pose = true;
   std::string part_id;              // optional: the part the grasp lies on
   std::vector<float> descriptor;    // optional dense grasp features
 };
@@ -95,6 +111,11 @@ struct RankedGrasp {
   int rank = 0;  // 1 = best
   double p_suitable = 0, p_neutral = 0, p_not_suitable = 0;
   ExplanationTrace trace;  // empty unless explain
+  // The candidate's pose, as the request gave it or as the store holds it (GraspCandidate).
+  bool has_pose = false;
+  std::array<double, 3> position{0, 0, 0};
+  std::array<double, 4> orientation{1, 0, 0, 0};  // w, x, y, z
+  std::string frame;
 };
 
 struct RankReply {
@@ -106,11 +127,26 @@ struct RankReply {
   // Ranker::Explain returns one grasp's full trace (context steps included) instead.
   std::vector<TraceStep> context_steps;
   std::vector<RankedGrasp> grasps;  // best first, at most top_k
+  // The model that answered: "<content hash>@<training time>" (embeddings::ModelVersion's
+  // string form, model_registry.h); "" when the ranker was given no version.
+  std::string model_version;
+};
+
+// What an explain request is answered with: one grasp's full trace and the model that gave it.
+struct ExplainReply {
+  RankedGrasp grasp;
+  std::string model_version;  // as RankReply::model_version
 };
 
 // Checks bounds, finite numbers and unit quaternions (|q| within 1e-3 of 1).
 // Returns kOutOfRange / kInvalidArgument naming the field ("grasps[3].orientation: ...").
+// An empty grasp list is valid only with an object id (the object's stored grasps).
 Status ValidateRankRequest(const RankRequest& request);
+
+// True when the request asks for the stored grasps of its object (an object id, no grasps).
+inline bool RanksStoredGrasps(const RankRequest& request) {
+  return request.grasps.empty() && !request.object.id.empty();
+}
 
 // JSON <-> structs. Parse errors are kParseError / kInvalidArgument with the field path.
 StatusOr<RankRequest> ParseRankRequestJson(std::string_view json);

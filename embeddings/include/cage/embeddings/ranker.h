@@ -26,10 +26,13 @@ class WideDeepModel;  // model.h
 
 class Ranker {
  public:
+  // The model file's version (model_registry.h) is its content hash and its modification time.
   static StatusOr<std::unique_ptr<Ranker>> FromModelFile(const kg::TripleStore& store,
                                                          const std::string& model_path);
+  // `version` (ModelVersion::ToString()) is what every reply names as the model that answered.
   static StatusOr<std::unique_ptr<Ranker>> FromModel(const kg::TripleStore& store,
-                                                     std::shared_ptr<const WideDeepModel> model);
+                                                     std::shared_ptr<const WideDeepModel> model,
+                                                     std::string version = "");
   ~Ranker();
 
   // Validates the request (ValidateRankRequest plus vocabulary and object resolution) and
@@ -40,6 +43,12 @@ class Ranker {
   StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
 
   const WideDeepModel& model() const;
+  const std::shared_ptr<const WideDeepModel>& shared_model() const;
+  // RankReply::model_version of every reply ("" when none was given).
+  const std::string& version() const;
+  // Walks the store's labelled grasps for the precedents of explanations now rather than on
+  // the first explained request (a service warms a new ranker before it serves).
+  void Warm() const;
 
   class Impl;
 

@@ -78,6 +78,7 @@ inline constexpr std::string_view kGraspOf = "graspOf";          // Grasp -> Obj
 inline constexpr std::string_view kGraspIndex = "graspIndex";    // Grasp -> xsd:integer
 inline constexpr std::string_view kOnPart = "onPart";            // Grasp -> Part (at most one)
 inline constexpr std::string_view kPose = "pose";                // Grasp -> floatVector[7] x y z qw qx qy qz
+inline constexpr std::string_view kPoseFrame = "poseFrame";      // Grasp -> xsd:string (frame of cage:pose)
 inline constexpr std::string_view kContextP = "context";         // Label -> Context (exactly one)
 inline constexpr std::string_view kGraspP = "grasp";             // Label -> Grasp (exactly one)
 inline constexpr std::string_view kLabelValue = "label";         // Label -> xsd:integer in {-1,0,1}

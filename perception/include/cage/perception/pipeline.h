@@ -108,6 +108,9 @@ struct GraphOptions {
   std::string id = "perceived_object";
   // Also write the 640-float ESF (cage:esf) and the descriptors (cage:descriptor).
   bool write_descriptors = true;
+  // The frame the grasp poses are in (cage:poseFrame): the capture's world frame (camera_pose.txt
+  // maps the camera into it; a cloud file's own frame for --cloud input). "" writes none.
+  std::string pose_frame = "world";
 };
 
 // All facts of one perceived object in one batch, each with its provenance:
@@ -115,7 +118,7 @@ struct GraphOptions {
 //           esf (640, normalised), descriptor (the 6 object features, as the SG14000 importer), hasPart                               asserted, "perception:<input>"
 //   part:   rdf:type cage:Part, name, affordance (typed cage:Affordance)     inferred, parts.source
 //           material (typed cage:Material)                        part.material_source
-//   grasp:  rdf:type cage:Grasp, graspOf, graspIndex, pose, descriptor       grasp.source
+//   grasp:  rdf:type cage:Grasp, graspOf, graspIndex, pose, poseFrame, descriptor   grasp.source
 //           onPart                                                 inferred, "perception:nearest-point"
 //   shape and grasp-site facts (semantics)                         inferred, "rule:grasp-geometry-v1"
 // kInvalidArgument for an empty id or a class/affordance/material that is not a valid local name.
