@@ -10,7 +10,9 @@
 
 #include <pcl/kdtree/kdtree_flann.h>
 
+#include "cage/kg/format.h"
 #include "cage/kg/input.h"
+#include "grasps_internal.h"
 #include "pcl_internal.h"
 
 namespace cage::perception {
@@ -68,8 +70,36 @@ StatusOr<std::vector<Grasp>> LoadGraspsCsv(const std::string& path) {
   return out;
 }
 
+namespace internal {
+
+Grasp SampledGrasp(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& up, std::string source,
+                   int index) {
+  const Eigen::Vector3d x = (q - p).normalized();
+  Eigen::Vector3d ref = up.normalized();
+  if (std::abs(ref.dot(x)) > 0.95) ref = std::abs(x.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d z = -(ref - ref.dot(x) * x).normalized();  // approach towards the object
+  const Eigen::Vector3d y = z.cross(x);
+  Grasp g;
+  g.index = index;
+  g.pose.linear().col(0) = x;
+  g.pose.linear().col(1) = y;
+  g.pose.linear().col(2) = z;
+  g.pose.translation() = 0.5 * (p + q);
+  g.width = (q - p).norm();
+  g.source = std::move(source);
+  return g;
+}
+
+bool FarFromAll(const std::vector<Grasp>& grasps, const Eigen::Vector3d& centre, double min_separation) {
+  for (const Grasp& g : grasps)
+    if ((g.centre() - centre).norm() < min_separation) return false;
+  return true;
+}
+
+}  // namespace internal
+
 StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const AntipodalOptions& options,
-                                                   const Eigen::Vector3d& up) {
+                                                   const Eigen::Vector3d& up, const std::optional<Eigen::Vector3d>& viewpoint) {
   if (!object.has_normals()) return FailedPreconditionError("antipodal sampler: the cloud has no normals");
   if (object.size() < 10) return FailedPreconditionError("antipodal sampler: the cloud has fewer than 10 points");
   if (options.count <= 0) return std::vector<Grasp>{};
@@ -117,28 +147,26 @@ StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const An
     }
     if (best_j < 0) continue;
     const Eigen::Vector3d q = cloud.points[best_j].cast<double>();
-    const Eigen::Vector3d centre = 0.5 * (p + q);
-    bool close = false;
-    for (const Grasp& g : out) close |= (g.centre() - centre).norm() < options.min_separation;
-    if (close) continue;
-    const Eigen::Vector3d x = (q - p).normalized();
-    Eigen::Vector3d ref = up.normalized();
-    if (std::abs(ref.dot(x)) > 0.95) ref = std::abs(x.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-    const Eigen::Vector3d z = -(ref - ref.dot(x) * x).normalized();  // approach towards the object
-    const Eigen::Vector3d y = z.cross(x);
-    Grasp g;
-    g.index = static_cast<int>(out.size());
-    g.pose.linear().col(0) = x;
-    g.pose.linear().col(1) = y;
-    g.pose.linear().col(2) = z;
-    g.pose.translation() = centre;
-    g.width = (q - p).norm();
-    g.source = "perception:antipodal-sampler";
-    out.push_back(std::move(g));
+    if (!internal::FarFromAll(out, 0.5 * (p + q), options.min_separation)) continue;
+    out.push_back(internal::SampledGrasp(p, q, up, "perception:antipodal-sampler", static_cast<int>(out.size())));
+  }
+  internal::PinchReport pinch;
+  if (options.pinch && static_cast<int>(out.size()) < options.count) {
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const auto& p : object.points) centroid += p.cast<double>();
+    centroid /= static_cast<double>(object.size());
+    Eigen::Vector3d view = viewpoint ? Eigen::Vector3d(centroid - *viewpoint) : Eigen::Vector3d(-up);
+    if (view.norm() < 1e-9) view = -up;
+    internal::SamplePinchGrasps(object, options, up, view.normalized(), rng, &out, &pinch);
   }
   if (out.empty()) {
-    return FailedPreconditionError("antipodal sampler: no antipodal pair within " + std::to_string(options.max_width) +
-                                   " m found in " + std::to_string(options.max_trials) + " trials");
+    return FailedPreconditionError(
+        "grasp sampler: no grasp found on the object's " + std::to_string(object.size()) +
+        " points. antipodal pass: no antipodal pair within " + Fixed(options.max_width, 3) + " m in " +
+        std::to_string(options.max_trials) +
+        " trials (a single view sees one side of the object: its normals face the camera); " +
+        (options.pinch ? pinch.ToString(options) : std::string("pinch pass off")) +
+        ". Give grasp candidates (--grasps) or a wider gripper (max_width)");
   }
   return out;
 }

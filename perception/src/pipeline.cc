@@ -176,7 +176,7 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
       }
       for (Grasp& g : out.grasps) g.centre_offset = offset;
     } else if (options.sample_grasps) {
-      auto g = SampleAntipodalGrasps(out.object, options.sampler, out.table.normal);
+      auto g = SampleAntipodalGrasps(out.object, options.sampler, out.table.normal, viewpoint);
       if (!g.ok()) return g.status().WithContext("grasps");
       out.grasps = std::move(g).value();
     }
@@ -343,7 +343,7 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
   const kg::Provenance on_part{kg::Origin::kInferred, "perception:nearest-point"};
   for (const Grasp& g : o.grasps) {
     const kg::Term gn = v::Node(options.id + "_grasp_" + std::to_string(g.index));
-    const bool sampled = g.source == "perception:antipodal-sampler";
+    const bool sampled = g.source == "perception:antipodal-sampler" || g.source == "perception:pinch-sampler";
     const kg::Provenance gp{sampled ? kg::Origin::kInferred : kg::Origin::kAsserted, g.source};
     b.Add(gn, type, v::Node(v::kGrasp), gp);
     b.Add(gn, v::Node(v::kGraspOf), obj, gp);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <iostream>
 #include <random>
+#include <set>
 #include <unordered_map>
 
 #include "cage/kg/vocabulary.h"
@@ -347,6 +348,41 @@ TEST(GraspSampler, AntipodalGraspsOnARealMugAreDeterministicAndOnTheObject) {
     const Eigen::Matrix3d r = (*a)[k].pose.linear();
     EXPECT_LT((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 1e-9);
     EXPECT_GT(r.determinant(), 0.0);
+  }
+}
+
+// Issue 12: the sampler finds grasps on every real capture, the spatula (a whisk lying on a jar,
+// seen from above: no antipodal pair) included — pinches across its handle and head, on both
+// parts.
+TEST(GraspSampler, FindsGraspsOnEveryCaptureAndPinchesTheSpatula) {
+  CAGE_REQUIRE_REAL_RGBD();
+  for (const Capture& c : kCaptures) {
+    PerceptionInput in;
+    auto frame = LoadRgbdFolder(Dir(c));
+    ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+    in.frame = std::move(*frame);
+    PerceptionOptions opt;
+    opt.object_class = c.object_class;
+    opt.compute_descriptors = false;
+    auto obj = Perceive(in, opt);
+    ASSERT_TRUE(obj.ok()) << c.name << ": " << obj.status().ToString();
+    size_t pinches = 0, on_part = 0;
+    std::set<int> parts;
+    for (const Grasp& g : obj->grasps) {
+      pinches += g.source == "perception:pinch-sampler";
+      EXPECT_LE(g.width, opt.sampler.max_width + 1e-9) << c.name;
+      EXPECT_GE(g.width, opt.sampler.min_width - 1e-9) << c.name;
+      if (g.part >= 0) ++on_part, parts.insert(g.part);
+    }
+    std::cout << c.name << ": " << obj->grasps.size() << " sampled grasps (" << pinches << " pinches), on "
+              << parts.size() << " parts\n";
+    EXPECT_GE(obj->grasps.size(), 8u) << c.name;
+    EXPECT_EQ(on_part, obj->grasps.size()) << c.name << ": every sampled grasp lies on a part";
+    if (c.object_class == std::string("spatula")) {
+      EXPECT_EQ(pinches, obj->grasps.size()) << "no antipodal pair on the spatula: all pinches";
+      EXPECT_GE(obj->grasps.size(), 12u);
+      EXPECT_EQ(parts.size(), 2u) << "grasps on the blade and on the handle";
+    }
   }
 }
 

@@ -184,6 +184,63 @@ TEST(GraspsCsv, BadRowsNameTheLine) {
   EXPECT_EQ(LoadGraspsCsv("/nonexistent.csv").status().code(), StatusCode::kNotFound);
 }
 
+// A flat plate on the table seen from above: `width` x `length` metres at height `z`, every
+// normal facing up (as a single view sees a thin flat object), points 2 mm apart.
+Cloud FlatPlate(double width, double length, double z = 0.003) {
+  Cloud c;
+  for (double x = -width / 2; x <= width / 2 + 1e-9; x += 0.002)
+    for (double y = -length / 2; y <= length / 2 + 1e-9; y += 0.002) {
+      c.points.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+      c.normals.emplace_back(0.0f, 0.0f, 1.0f);
+    }
+  return c;
+}
+
+// Issue 12: a thin flat object seen from one side has no opposing normals; the sampler pinches
+// it across its width, from edge to edge of its outline, with the fingers closing across it.
+TEST(GraspSampler, PinchesAThinFlatPlateAcrossItsWidth) {
+  const Cloud plate = FlatPlate(0.03, 0.20);  // a spatula handle's proportions
+  AntipodalOptions opt;
+  opt.count = 20;
+  const Eigen::Vector3d camera(0.0, -0.3, 0.5);
+  auto a = SampleAntipodalGrasps(plate, opt, Eigen::Vector3d::UnitZ(), camera);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  EXPECT_GE(a->size(), 10u);
+  auto b = SampleAntipodalGrasps(plate, opt, Eigen::Vector3d::UnitZ(), camera);
+  ASSERT_TRUE(b.ok());
+  ASSERT_EQ(a->size(), b->size()) << "deterministic for a seed";
+  for (size_t k = 0; k < a->size(); ++k) {
+    const Grasp& g = (*a)[k];
+    EXPECT_EQ(g.centre(), (*b)[k].centre());
+    EXPECT_EQ(g.source, "perception:pinch-sampler");
+    EXPECT_NEAR(g.width, 0.03, 0.006) << "across the 3 cm width, not along the 20 cm length";
+    const Eigen::Matrix3d r = g.pose.linear();
+    EXPECT_LT((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+    EXPECT_GT(std::abs(r.col(0).x()), 0.9) << "closing axis across the plate (x)";
+    EXPECT_LT(r.col(2).z(), -0.9) << "approach from above";
+    EXPECT_NEAR(g.centre().z(), 0.003, 1e-3) << "centre on the plate";
+    EXPECT_LE(std::abs(g.centre().y()), 0.1 + 1e-6);
+  }
+}
+
+// Nothing a parallel gripper can close on: a typed error saying what each pass tried and why.
+TEST(GraspSampler, NoGraspIsAFailedPreconditionThatSaysWhy) {
+  const Cloud wide = FlatPlate(0.30, 0.30);  // wider than the gripper both ways
+  AntipodalOptions opt;
+  opt.max_trials = 2000;
+  auto none = SampleAntipodalGrasps(wide, opt);
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.status().code(), StatusCode::kFailedPrecondition);
+  const std::string& m = none.status().message();
+  EXPECT_NE(m.find("no antipodal pair"), std::string::npos) << m;
+  EXPECT_NE(m.find("pinch pass"), std::string::npos) << m;
+  EXPECT_NE(m.find("wider than"), std::string::npos) << m;
+  opt.pinch = false;
+  none = SampleAntipodalGrasps(FlatPlate(0.03, 0.2), opt);
+  ASSERT_FALSE(none.ok()) << "without the pinch pass a flat plate has no grasp";
+  EXPECT_NE(none.status().message().find("pinch pass off"), std::string::npos) << none.status().message();
+}
+
 TEST(GraspsCsv, PoseVectorIsTranslationThenUnitQuaternion) {
   Grasp g;
   g.pose = Eigen::Translation3d(0.1, 0.2, 0.3) * Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ());

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,14 +54,33 @@ struct AntipodalOptions {
   double min_separation = 0.01;     // between accepted grasp centres (metres)
   int max_trials = 20000;
   uint64_t seed = 7;
+  // Second pass (when the first found fewer than `count`): pinch grasps across the visible
+  // surface, from edge to opposite edge of the object's silhouette as the camera sees it.
+  bool pinch = true;
+  double pinch_pixel = 0.002;       // metres per pixel of the silhouette image
 };
 
-// Antipodal pairs: a random point p, a partner q along -n(p) within max_width whose normal
-// opposes; both normals inside the friction cone of the line p-q. Approach = the component of
-// the camera-facing / up direction orthogonal to the closing line. Deterministic for a seed.
-// kFailedPrecondition if the cloud has no normals or no pair was found.
+// Grasp candidates in two passes, both deterministic for a seed.
+//  1. Antipodal pairs: a random point p, a partner q along -n(p) within max_width whose normal
+//     opposes; both normals inside the friction cone of the line p-q. A single view sees one
+//     side of an object, so this finds pairs only where the surface turns away from the camera
+//     on both sides (a mug's flanks) — none on a thin flat object (a spatula's blade: every
+//     normal faces the camera).
+//  2. Pinches across the visible surface (options.pinch): the object's points projected along
+//     the viewing direction (from `viewpoint` to the object; straight down along -up without
+//     one) into a silhouette image (pinch_pixel, small holes closed); from a random point of
+//     its edge (outer contour or hole: a handle's eye) a line along the edge's inward normal to
+//     where it leaves the silhouette; that exit must be an edge facing back within the friction
+//     cone, the two edge points (lifted to the object's own points there) between min_width
+//     and max_width apart, and the whole line over the object. The fingers close on the two
+//     edges: across a spatula's blade or handle, a pan's handle, a mug's handle or body.
+// Approach (both): the up direction's component orthogonal to the closing line, from above.
+// Grasp::source names the pass ("perception:antipodal-sampler", "perception:pinch-sampler").
+// kFailedPrecondition if the cloud has no normals, or no grasp was found — saying what each
+// pass tried (trials, edge points) and why nothing passed.
 StatusOr<std::vector<Grasp>> SampleAntipodalGrasps(const Cloud& object, const AntipodalOptions& options,
-                                                   const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
+                                                   const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(),
+                                                   const std::optional<Eigen::Vector3d>& viewpoint = std::nullopt);
 
 // The offset along the approach axis (in [0, max_offset], 2 mm resolution) that puts the
 // grasps' centres closest to the object: the one minimising the median distance from the
