@@ -389,6 +389,36 @@ StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStor
   return out;
 }
 
+StatusOr<RankRequest> InlineRankRequest(const kg::TripleStore& store, std::string_view object_id, bool inline_object) {
+  RankRequest r;
+  CAGE_ASSIGN_OR_RETURN(r.grasps, StoredGraspCandidates(store, object_id));
+  const kg::Term object = ObjectNodeOf(object_id);
+  for (GraspCandidate& c : r.grasps) {
+    const kg::Term node = ObjectNodeOf(c.id);
+    if (auto part = store.Object(node, vocab::Node(vocab::kOnPart))) c.part_id = part->ToCompact();
+    if (auto d = store.Object(node, vocab::Node(vocab::kDescriptor)); d && d->kind() == kg::TermKind::kFloatVector)
+      c.descriptor = d->vector();
+    c.has_pose = true;  // an inline candidate has the pose it gives (the identity when none is stored)
+  }
+  if (!inline_object) {
+    r.object.id = object.ToCompact();
+    return r;
+  }
+  if (auto cls = store.Object(object, vocab::Node(vocab::kInstanceOf))) r.object.object_class = cls->ToCompact();
+  if (r.object.object_class.empty()) return NotFoundError("object " + std::string(object_id) + " has no class (cage:instanceOf)");
+  if (auto m = store.Object(object, vocab::Node(vocab::kMaterialP))) r.object.material = m->ToCompact();
+  CAGE_ASSIGN_OR_RETURN(const std::vector<kg::PartFact> parts, kg::ObjectParts(store, object));
+  for (const kg::PartFact& p : parts) {
+    PartSpec spec{p.part.ToCompact(), p.affordance.ToCompact(), ""};
+    // The part's own material only: an inherited one is the object's, which the request names.
+    if (auto own = store.Object(p.part, vocab::Node(vocab::kMaterialP))) spec.material = own->ToCompact();
+    r.object.parts.push_back(std::move(spec));
+  }
+  if (auto d = store.Object(object, vocab::Node(vocab::kDescriptor)); d && d->kind() == kg::TermKind::kFloatVector)
+    r.object.descriptor = d->vector();
+  return r;
+}
+
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
                                          const FeatureOptions& options, const ModelVocabulary& model_vocabulary) {
   ExampleSet set;

@@ -1,15 +1,24 @@
 // `cage perceive`: RGB-D capture or cloud -> graph facts.
 #include <chrono>
+#include <cstdlib>
+#include <optional>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <sstream>
 
+#include "cage/api/client.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/format.h"
 #include "cage/kg/triple_store.h"
+#include "cage/kg/vocabulary.h"
 #include "cage/perception/io.h"
 #include "cage/perception/pipeline.h"
 #include "cli/commands.h"
+#include "cli/service_common.h"
 
 namespace cage::cli {
 namespace {
@@ -25,6 +34,12 @@ struct PerceiveArgs {
   uint64_t seed = 7;
   bool no_descriptors = false;
   bool check_part_rule = false;
+  // --rank: rank the perceived grasps for --task / --state, offline with --model or over DDS.
+  bool rank = false, explain = false;
+  std::string task, state, model;
+  double reject_threshold = 0.01;
+  int show = 10;
+  DdsArgs dds;
 };
 
 // "mug_1" -> "mug", "pan_1" -> "pan", "spat_1" -> "spatula": the real captures' folder names.
@@ -102,6 +117,78 @@ Status Prepare(const PerceiveArgs& a, PerceptionInput* in, PerceptionOptions* op
   return Status::Ok();
 }
 
+// Ranks the perceived object's grasps (already in `store` as cage:<id>): offline with --model
+// (the stored grasps of the object), or over DDS (the object and its grasps inline: the server's
+// graph need not hold them). Prints the best grasp's pose or the rejection; returns the exit code
+// (kExitRejected when rejected) and fills `drawing` for --draw.
+StatusOr<int> RankPerceived(const PerceiveArgs& a, const kg::TripleStore& store, const std::string& id,
+                            const PerceivedObject& obj, std::optional<RankingDrawing>* drawing) {
+  const std::string node = kg::vocab::Node(id).ToCompact();
+  embeddings::RankReply reply;
+  embeddings::RankRequest request;
+  // Why the best candidate is not good enough, when the context is rejected: its explanation.
+  std::function<StatusOr<embeddings::RankedGrasp>(const std::string&)> explain;
+  std::unique_ptr<embeddings::Ranker> ranker;
+  std::unique_ptr<api::Client> client;
+  const auto timeout = std::chrono::milliseconds(a.dds.timeout_ms);
+  if (!a.model.empty()) {
+    request.object.id = node;  // what the graph holds: the object's stored grasps
+    CAGE_ASSIGN_OR_RETURN(ranker, embeddings::Ranker::FromModelFile(store, a.model));
+    explain = [&](const std::string& grasp) { return ranker->Explain(request, grasp); };
+  } else {
+    CAGE_ASSIGN_OR_RETURN(request, embeddings::InlineRankRequest(store, node, /*inline_object=*/true));
+    CAGE_ASSIGN_OR_RETURN(const api::DdsOptions dds, ToDds(a.dds));
+    CAGE_ASSIGN_OR_RETURN(client, api::Client::Connect({.dds = dds}));
+    explain = [&](const std::string& grasp) -> StatusOr<embeddings::RankedGrasp> {
+      CAGE_ASSIGN_OR_RETURN(embeddings::ExplainReply e, client->Explain(request, grasp, timeout));
+      return e.grasp;
+    };
+  }
+  request.task = a.task;
+  request.state = a.state;
+  request.explain = a.explain;
+  request.reject_threshold = a.reject_threshold;
+  if (ranker) {
+    CAGE_ASSIGN_OR_RETURN(reply, ranker->Rank(request));
+  } else {
+    CAGE_ASSIGN_OR_RETURN(reply, client->Rank(request, timeout));
+  }
+  const std::string context = a.task + (a.state.empty() ? "" : " (" + a.state + ")");
+  std::cout << "ranking: " << reply.grasps.size() << " grasps of " << node << " for " << context
+            << (a.model.empty() ? " over DDS domain " + std::to_string(a.dds.domain) : " with " + a.model) << "\n";
+  embeddings::RankReply shown = reply;
+  if (a.show > 0 && shown.grasps.size() > static_cast<size_t>(a.show)) shown.grasps.resize(a.show);
+  std::cout << FormatRankReply(request, shown);
+  if (shown.grasps.size() < reply.grasps.size()) {
+    std::cout << "  (" << reply.grasps.size() - shown.grasps.size() << " more; --show 0 lists them all)\n";
+  }
+  if (reply.rejected) {
+    std::cout << "decision: REJECTED — no grasp reaches p(suitable) " << Fixed(request.reject_threshold, 2) << " for "
+              << context << "; do not grasp\n";
+    if (!reply.grasps.empty()) {
+      auto why = explain(reply.grasps.front().id);
+      if (why.ok()) std::cout << "why (the best candidate): " << why->trace.summary << "\n";
+    }
+  } else if (!reply.grasps.empty()) {
+    std::cout << "decision: execute " << FormatPose(reply.grasps.front()) << "\n";
+  }
+  RankingDrawing d;
+  d.title = context;
+  d.reject_threshold = request.reject_threshold;
+  d.rejected = reply.rejected;
+  for (const embeddings::RankedGrasp& g : reply.grasps) {
+    // The grasp node cage:<id>_grasp_<index> names the perceived grasp it came from.
+    const std::string suffix = "_grasp_";
+    const size_t at = g.id.rfind(suffix);
+    if (at == std::string::npos) continue;
+    const int index = std::atoi(g.id.c_str() + at + suffix.size());
+    for (size_t k = 0; k < obj.grasps.size(); ++k)
+      if (obj.grasps[k].index == index) d.marks.push_back({static_cast<int>(k), g.rank, g.p_suitable});
+  }
+  *drawing = std::move(d);
+  return reply.rejected ? kExitRejected : kExitOk;
+}
+
 int RunPerceive(const PerceiveArgs& a) {
   PerceptionInput in;
   PerceptionOptions opt;
@@ -125,8 +212,8 @@ int RunPerceive(const PerceiveArgs& a) {
     std::cout << agreement->ToString(*obj);
     if (a.store.empty()) return kExitOk;
   }
-  if (a.store.empty()) {
-    std::cerr << "cage perceive: --store is required (only --check-part-rule runs without one)\n";
+  if (a.store.empty() && !a.rank) {
+    std::cerr << "cage perceive: --store is required (only --check-part-rule and --rank run without one)\n";
     return kExitUsage;
   }
   const std::string id = a.id.empty() ? DefaultId(a.rgbd.empty() ? a.cloud : a.rgbd) : a.id;
@@ -135,7 +222,9 @@ int RunPerceive(const PerceiveArgs& a) {
     std::cerr << "cage perceive: " << batch.status().ToString() << "\n";
     return kExitError;
   }
-  auto store = kg::TripleStore::Open({.path = a.store});
+  // The facts go to --store, or (--rank without one) to a graph in memory that only ranking reads.
+  auto store = a.store.empty() ? StatusOr<std::unique_ptr<kg::TripleStore>>(kg::TripleStore::InMemory())
+                               : kg::TripleStore::Open({.path = a.store});
   if (!store.ok()) {
     std::cerr << "cage perceive: cannot open store " << a.store << ": " << store.status().ToString() << "\n";
     return kExitError;
@@ -145,10 +234,22 @@ int RunPerceive(const PerceiveArgs& a) {
     std::cerr << "cage perceive: the graph rejected the facts: " << s.ToString() << "\n";
     return kExitError;
   }
-  std::cout << "graph: object cage:" << id << " written to " << a.store << " (" << batch->size() << " facts; "
-            << summary.added << " added, " << summary.unchanged << " unchanged, " << summary.removed << " removed)\n";
+  if (!a.store.empty()) {
+    std::cout << "graph: object cage:" << id << " written to " << a.store << " (" << batch->size() << " facts; "
+              << summary.added << " added, " << summary.unchanged << " unchanged, " << summary.removed << " removed)\n";
+  }
+  std::optional<RankingDrawing> drawing;
+  int exit_code = kExitOk;
+  if (a.rank) {
+    auto ranked = RankPerceived(a, **store, id, *obj, &drawing);
+    if (!ranked.ok()) {
+      std::cerr << "cage perceive: ranking failed: " << ranked.status().ToString() << "\n";
+      return a.model.empty() ? ExitCodeForCall(ranked.status()) : kExitError;
+    }
+    exit_code = *ranked;
+  }
   if (!a.draw.empty()) {
-    auto img = DrawPerception(*obj, in);
+    auto img = DrawPerception(*obj, in, drawing ? &*drawing : nullptr);
     Status s = img.ok() ? SaveImage(*img, a.draw) : img.status();
     if (!s.ok()) {
       std::cerr << "cage perceive: drawing failed: " << s.ToString() << "\n";
@@ -156,7 +257,7 @@ int RunPerceive(const PerceiveArgs& a) {
     }
     std::cout << "drawing: " << a.draw << "\n";
   }
-  return kExitOk;
+  return exit_code;
 }
 
 }  // namespace
@@ -190,9 +291,28 @@ void RegisterPerceiveCommands(CommandGroups& groups) {
   cmd->add_option("--id", args->id, "Object node name in cage: (default perceived_<folder>)");
   cmd->add_option("--seed", args->seed, "Seed of the grasp sampler");
   cmd->add_flag("--no-descriptors", args->no_descriptors, "Skip ESF and the VF descriptors");
+  cmd->add_flag("--rank", args->rank,
+                "Then rank the perceived grasps for --task (--state): offline with --model, else over DDS "
+                "(--domain); print the best grasp's pose or the rejection (exit 3); --draw marks the ranking");
+  cmd->add_option("--task", args->task, "With --rank: the task (pour, handover, ...)");
+  cmd->add_option("--state", args->state, "With --rank: the object's state (hot, filled, ...)");
+  cmd->add_option("--model", args->model, "With --rank: rank in this process with this model file (no DDS)");
+  cmd->add_option("--reject-threshold", args->reject_threshold, "With --rank: reject when every p(suitable) is below")
+      ->capture_default_str();
+  cmd->add_option("--show", args->show, "With --rank: rows of the ranking to print (0 = all)")->capture_default_str();
+  cmd->add_flag("--explain", args->explain, "With --rank: explanation traces");
+  AddDdsOptions(cmd, &args->dds, true);
   cmd->callback([args, in_rgbd, in_cloud]() {
     if (in_rgbd->count() + in_cloud->count() != 1) {
       std::cerr << "cage perceive: give --rgbd DIR or --cloud FILE\n";
+      ExitWith(kExitUsage);
+    }
+    if (args->rank && args->task.empty()) {
+      std::cerr << "cage perceive: --rank needs --task\n";
+      ExitWith(kExitUsage);
+    }
+    if (!args->rank && (!args->task.empty() || !args->model.empty())) {
+      std::cerr << "cage perceive: --task and --model go with --rank\n";
       ExitWith(kExitUsage);
     }
     ExitWith(RunPerceive(*args));

@@ -205,14 +205,6 @@ int ExitCodeForCall(const Status& status) {
   }
 }
 
-namespace {
-
-struct DdsArgs {
-  int domain = api::kDefaultDomain;
-  std::string config = "loopback";
-  int timeout_ms = 2000;
-};
-
 void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout) {
   cmd->add_option("--domain", args->domain, "DDS domain id (0-232)")->capture_default_str();
   cmd->add_option("--config", args->config,
@@ -227,6 +219,8 @@ StatusOr<api::DdsOptions> ToDds(const DdsArgs& args) {
   CAGE_ASSIGN_OR_RETURN(std::string xml, api::ResolveConfigXml(args.config));
   return api::DdsOptions{.domain = args.domain, .config_xml = std::move(xml)};
 }
+
+namespace {
 
 int Fail(const Status& status, int code) {
   std::fprintf(stderr, "error: %s\n", status.ToString().c_str());

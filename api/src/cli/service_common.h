@@ -6,11 +6,26 @@
 #include <string>
 #include <vector>
 
+#include "cage/api/config.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 
+namespace CLI {
+class App;
+}
+
 namespace cage::cli {
+
+// The DDS options every client command takes: --domain, --config and (with_timeout) --timeout-ms.
+struct DdsArgs {
+  int domain = api::kDefaultDomain;
+  std::string config = "loopback";
+  int timeout_ms = 2000;
+};
+void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout);
+// kInvalidArgument for a bad domain id, kNotFound for an unreadable --config file.
+StatusOr<api::DdsOptions> ToDds(const DdsArgs& args);
 
 // A store from a file: .ttl / .nt are imported into a validating in-memory store; anything
 // else is opened as a SQLite store, read-only.

@@ -152,6 +152,14 @@ kg::Term ObjectNodeOf(std::string_view object_id);
 // hold or one without grasps; kOutOfRange above RequestLimits::kMaxGrasps.
 StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id);
 
+// The request for `object_id`'s stored grasps written out inline: StoredGraspCandidates plus each
+// grasp's stored part (cage:onPart, as the part's compact node) and descriptor; with
+// `inline_object` the object too — class, material, parts (kg::ObjectParts: id = the part's
+// compact node, affordance, own material) and cage:descriptor — instead of its id, so that a
+// service whose graph lacks the object can rank it (cage perceive --rank --domain). Task, state
+// and the other fields are the caller's. Errors as StoredGraspCandidates.
+StatusOr<RankRequest> InlineRankRequest(const kg::TripleStore& store, std::string_view object_id, bool inline_object);
+
 // The features of the request's grasp candidates, one example per candidate in request order
 // (label 0). The object is resolved from the store (request.object.id) or taken inline; a grasp
 // candidate whose id names a grasp node of the store inherits its onPart and descriptor when the

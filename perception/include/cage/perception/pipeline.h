@@ -124,10 +124,28 @@ struct GraphOptions {
 // kInvalidArgument for an empty id or a class/affordance/material that is not a valid local name.
 StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& object, const GraphOptions& options);
 
+// A ranking of the object's grasps to draw over the perception (cage perceive --rank --draw).
+struct GraspRankMark {
+  int grasp = -1;          // index into PerceivedObject::grasps
+  int rank = 0;            // 1 = best
+  double p_suitable = 0.0;
+};
+struct RankingDrawing {
+  std::string title;                // e.g. "pour (hot)"
+  std::vector<GraspRankMark> marks;  // best first
+  double reject_threshold = 0.0;
+  bool rejected = false;            // the whole context was rejected
+};
+
 // Draws the colour image (or, for cloud input, a top-down rendering of the cloud) with the
 // object's points coloured by part and each grasp marked (circle + closing line) in its part's
-// colour; a legend lists parts with sizes and grasp counts.
-StatusOr<Image> DrawPerception(const PerceivedObject& object, const PerceptionInput& input);
+// colour; a legend lists parts with sizes and grasp counts. With a ranking, the grasps are
+// marked by it instead: coloured from red (p(suitable) 0) to green (1), the best one ringed and
+// numbered 1 (the next four numbered too), grasps below the reject threshold (all of them when
+// the context is rejected) crossed out in grey, and the legend says which is best or that the
+// context was rejected.
+StatusOr<Image> DrawPerception(const PerceivedObject& object, const PerceptionInput& input,
+                               const RankingDrawing* ranking = nullptr);
 
 // The fixed colour (BGR) of part k in drawings.
 std::array<uint8_t, 3> PartColor(int k);
