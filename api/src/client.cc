@@ -63,6 +63,12 @@ class Client::Impl {
   struct Service {
     const char* name = "";
     dds_entity_t writer = 0, reader = 0, waitset = 0;
+    // Set by the first reply: the server has then matched this client's request writer and
+    // reply reader both ways. Until then (and again whenever another server is matched, seen
+    // as a change of the matched totals) a request or its reply can be lost to one-sided
+    // discovery, and Call re-sends the request.
+    bool confirmed = false;
+    uint32_t confirmed_writer_matches = 0, confirmed_reader_matches = 0;
   };
 
   Status Init();
@@ -77,9 +83,11 @@ class Client::Impl {
   }
   Status WaitMatched(const Service& svc, Clock::time_point deadline) const;
   bool Matched(const Service& svc) const;
+  bool Confirmed(const Service& svc) const;
+  void Confirm(Service& svc);
   // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
   template <typename Reply, typename Take>
-  Status Call(const Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
+  Status Call(Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
               Take take);
 
   ClientOptions options_;
@@ -192,13 +200,21 @@ Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline)
 }
 
 template <typename Reply, typename Take>
-Status Client::Impl::Call(const Service& svc, const void* request, uint64_t request_id,
+Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id,
                           std::chrono::milliseconds timeout, Take take) {
   const Clock::time_point deadline = Clock::now() + timeout;
   CAGE_RETURN_IF_ERROR(WaitMatched(svc, deadline));
   ++stats_.calls;
   const dds_return_t rc = dds_write(svc.writer, request);
   if (rc < 0) return DdsError(std::string("sending the ") + svc.name + " request", rc);
+  // Discovery is two one-sided matches per direction: this client may already see the
+  // server's reader and writer while the server has not yet matched this client's writer (the
+  // request is dropped) or reader (the reply goes nowhere), both volatile. Every request is
+  // idempotent (the same request id gives the same reply), so until a first reply confirms the
+  // pairing the request is written again with growing gaps; duplicate replies are dropped.
+  auto resend_gap = options_.first_resend_after;
+  Clock::time_point next_resend = Clock::time_point::max();
+  if (resend_gap.count() > 0 && !Confirmed(svc)) next_resend = Clock::now() + resend_gap;
   while (true) {
     // Data first: a reply delivered just before the server left must not read as "lost".
     constexpr int kBatch = 8;
@@ -222,7 +238,10 @@ Status Client::Impl::Call(const Service& svc, const void* request, uint64_t requ
       status = take(reply);
     }
     if (n > 0) dds_return_loan(svc.reader, samples, n);
-    if (got) return status;
+    if (got) {
+      Confirm(svc);
+      return status;
+    }
     if (n == kBatch) continue;
 
     dds_subscription_matched_status_t sm{};
@@ -239,8 +258,36 @@ Status Client::Impl::Call(const Service& svc, const void* request, uint64_t requ
       return DeadlineExceededError("no " + std::string(svc.name) + " reply within " +
                                    std::to_string(timeout.count()) + " ms");
     }
-    (void)dds_waitset_wait(svc.waitset, nullptr, 0, left);
+    const Clock::time_point now = Clock::now();
+    if (now >= next_resend) {
+      if (dds_write(svc.writer, request) >= 0) ++stats_.resends;
+      resend_gap = std::min(2 * resend_gap, std::chrono::milliseconds(1000));
+      next_resend = now + resend_gap;
+    }
+    const int64_t to_resend = next_resend == Clock::time_point::max()
+                                  ? left
+                                  : std::chrono::duration_cast<std::chrono::nanoseconds>(next_resend - now).count();
+    (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::max<int64_t>(0, std::min(left, to_resend)));
   }
+}
+
+bool Client::Impl::Confirmed(const Service& svc) const {
+  if (!svc.confirmed) return false;
+  dds_publication_matched_status_t pm{};
+  dds_subscription_matched_status_t sm{};
+  if (dds_get_publication_matched_status(svc.writer, &pm) < 0) return false;
+  if (dds_get_subscription_matched_status(svc.reader, &sm) < 0) return false;
+  return pm.total_count == svc.confirmed_writer_matches && sm.total_count == svc.confirmed_reader_matches;
+}
+
+void Client::Impl::Confirm(Service& svc) {
+  dds_publication_matched_status_t pm{};
+  dds_subscription_matched_status_t sm{};
+  if (dds_get_publication_matched_status(svc.writer, &pm) < 0) return;
+  if (dds_get_subscription_matched_status(svc.reader, &sm) < 0) return;
+  svc.confirmed = true;
+  svc.confirmed_writer_matches = pm.total_count;
+  svc.confirmed_reader_matches = sm.total_count;
 }
 
 StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {

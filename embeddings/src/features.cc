@@ -372,7 +372,10 @@ StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStor
         };
         for (int k = 0; k < 3; ++k) c.position[k] = decimal(v[k]);
         double q[4], qn = 0;
-        for (int k = 0; k < 4; ++k) qn += (q[k] = decimal(v[3 + k])) * q[k];
+        for (int k = 0; k < 4; ++k) {
+          q[k] = decimal(v[3 + k]);
+          qn += q[k] * q[k];
+        }
         for (int k = 0; k < 4; ++k) c.orientation[k] = q[k] / std::sqrt(qn);
         c.has_pose = true;
         return false;

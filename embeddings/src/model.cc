@@ -22,7 +22,7 @@ using internal::IntMat;
 using internal::Mat;
 using internal::NetShape;
 using internal::Network;
-using internal::kFieldCount;
+constexpr int kFieldCount = internal::kFieldCount;  // as an int: the semantic fields continue it
 
 // The network embeds the first kFieldCount fields; the class-agnostic semantic fields after them
 // (kg/grasp_semantics.h) are wide one-hot features, cross members and one-hot deep inputs.

@@ -244,7 +244,7 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
   constexpr int kClients = 4, kCalls = 60;
   std::atomic<int> ok{0}, wrong{0};
   std::vector<std::thread> threads;
-  std::vector<size_t> stale(kClients, 0), foreign(kClients, 0);
+  std::vector<size_t> stale(kClients, 0), foreign(kClients, 0), resends(kClients, 0);
   for (int c = 0; c < kClients; ++c) {
     threads.emplace_back([&, c] {
       auto client = Client::Connect({.dds = Loopback(108)});
@@ -269,15 +269,47 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
       }
       stale[c] = (*client)->stats().stale_replies_dropped;
       foreign[c] = (*client)->stats().foreign_replies_seen;
+      resends[c] = (*client)->stats().resends;
     });
   }
   for (auto& t : threads) t.join();
   EXPECT_EQ(ok.load(), kClients * kCalls);
   EXPECT_EQ(wrong.load(), 0);
-  for (size_t s : stale) EXPECT_EQ(s, 0u) << "a reply arrived twice or late";
+  size_t resent = 0;
+  for (int c = 0; c < kClients; ++c) {
+    // A first call re-sent during discovery is answered twice; its duplicate is dropped.
+    EXPECT_LE(stale[c], resends[c]) << "a reply arrived twice or late";
+    resent += resends[c];
+  }
   for (size_t f : foreign) EXPECT_EQ(f, 0u) << "the topic filter let another client's reply through";
-  EXPECT_EQ((*server)->stats().rank_requests, static_cast<size_t>(kClients * kCalls));
+  EXPECT_EQ((*server)->stats().rank_requests, static_cast<size_t>(kClients * kCalls) + resent);
   EXPECT_EQ((*server)->stats().clients_seen, static_cast<size_t>(kClients));
+}
+
+// Until a first reply confirms that the server matched this client, an unanswered request
+// is written again (a request or reply lost to one-sided discovery is recovered); the
+// duplicate reply is dropped, and once confirmed a slow call is not re-sent.
+TEST(Service, UnansweredFirstRequestIsResentUntilAReplyConfirmsThePairing) {
+  FakeBackend backend;
+  backend.delay = 300ms;
+  auto server = Server::Start(backend, {.dds = Loopback(121)});
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  auto client = Client::Connect({.dds = Loopback(121), .first_resend_after = 40ms});
+  ASSERT_TRUE(client.ok()) << client.status().ToString();
+  ASSERT_TRUE((*client)->WaitForServer(5s).ok());
+  auto first = (*client)->Rank(MugRequest(3), 10s);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  EXPECT_EQ(first->grasps.size(), 3u);
+  const size_t resends = (*client)->stats().resends;
+  EXPECT_GE(resends, 2u) << "re-sent after 40 and 80 more ms while the 300 ms reply was pending";
+  // The server answers one at a time: the duplicates are answered before the next request.
+  auto second = (*client)->Rank(MugRequest(4), 10s);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  EXPECT_EQ(second->grasps.size(), 4u) << "the reply of this request, not a duplicate of the first";
+  EXPECT_EQ((*client)->stats().resends, resends) << "confirmed: a slow reply is waited for, not re-requested";
+  EXPECT_EQ((*client)->stats().stale_replies_dropped, resends) << "every duplicate reply was dropped";
+  EXPECT_EQ((*server)->stats().rank_requests, 2 + resends);
+  EXPECT_EQ((*client)->stats().calls, 2u);
 }
 
 TEST(Service, CallAfterCleanStopReportsNoServer) {

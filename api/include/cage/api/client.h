@@ -17,10 +17,13 @@
 // for this client's current request (other clients' replies are filtered out by DDS, stale
 // replies of earlier timed-out calls are dropped); when the server dies the call returns
 // kUnavailable within about a second (liveliness lease 500 ms) instead of waiting out its
-// timeout. With validate_before_sending (the default) a request that breaks RequestLimits is
-// refused locally with the status the server would send; without it, lists up to twice their
-// limit travel and the server answers out_of_range, and only what the wire cannot carry is
-// refused locally (same status). A traced RankReply carries the steps shared by all grasps
+// timeout. A request is written again while no reply has yet shown that the server matched
+// this client (discovery is one-sided for a moment; see ClientOptions::first_resend_after),
+// so the server may see a request id twice and must answer it the same way. With
+// validate_before_sending (the default) a request that breaks RequestLimits is refused
+// locally with the status the server would send; without it, lists up to twice their limit
+// travel and the server answers out_of_range, and only what the wire cannot carry is refused
+// locally (same status). A traced RankReply carries the steps shared by all grasps
 // once, in context_steps (see rank_request.h).
 //
 // Thread safety: calls are serialised by an internal mutex; use one Client per thread for
@@ -45,12 +48,17 @@ struct ClientOptions {
   // bounds are checked locally and everything else is left to the server (tests use this to
   // exercise the server's error replies).
   bool validate_before_sending = true;
+  // Until the first reply from a server shows that it has matched this client both ways, a
+  // request whose reply has not come is written again after this gap (then twice the gap,
+  // at most 1 s apart). 0 turns re-sending off.
+  std::chrono::milliseconds first_resend_after{500};
 };
 
 struct ClientStats {
   size_t calls = 0;
   size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
   size_t foreign_replies_seen = 0;   // other clients' replies that passed the topic filter (0)
+  size_t resends = 0;                // requests written again before a first reply (discovery)
 };
 
 class Client {
