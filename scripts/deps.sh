@@ -8,6 +8,7 @@ PACKAGES=(
   libeigen3-dev libceres-dev libpcl-dev libopencv-dev
   cyclonedds-dev cyclonedds-tools
   libsqlite3-dev libxxhash-dev libserd-dev serdi libsord-dev
+  libpqxx-dev postgresql-15
   libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib

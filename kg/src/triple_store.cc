@@ -1,14 +1,23 @@
 // TripleStore: the façade over the in-memory index (store_index_internal.h), batch
 // validation (batch_validation_internal.h) and a backend (store_backend_internal.h).
 //
-// Apply = prepare (resolve + net effect + validate, in memory), then the backend's ONE
-// transaction, then (only after it committed) the in-memory merge. Dictionary ids are dense
-// and append-only, so a rolled back batch leaves nothing behind.
+// Apply = prepare (resolve + net effect + validate, in memory), then under the backend's
+// writer lock: merge what others committed meanwhile (and prepare again if they did), the
+// backend's ONE transaction, then (only after it committed) the in-memory merge. Dictionary
+// ids are dense and append-only, so a rolled back batch leaves nothing behind.
+//
+// Why two locks: `write_mutex` serialises everything that uses the backend (it is used by one
+// thread at a time) and is held across the database's transaction; `read_mutex` is taken
+// exclusively only for the in-memory merge, so readers (LockForReading) wait for a merge,
+// never for the database. Preparing a batch reads the index without `read_mutex`: only the
+// thread holding `write_mutex` changes the index.
 #include "cage/kg/triple_store.h"
 
 #include <bit>
+#include <mutex>
 
 #include "batch_validation_internal.h"
+#include "cage/kg/input.h"
 #include "cage/kg/schema.h"
 #include "store_backend_internal.h"
 #include "store_index_internal.h"
@@ -21,7 +30,29 @@ class TripleStore::Impl {
  public:
   StoreOptions options;
   internal::StoreIndex index;
-  std::unique_ptr<internal::StoreBackend> backend;  // null: in memory only
+  std::unique_ptr<internal::StoreBackend> backend;  // memory_backend for in-memory stores
+  mutable std::mutex write_mutex;
+  mutable std::shared_mutex read_mutex;
+
+  // Merges what ReadChanges returned (loading the store again when it says so).
+  Status MergeTheirs(internal::StoreChanges theirs, RefreshSummary* summary) {
+    summary->commits = theirs.commits;
+    summary->models_changed = theirs.models_changed;
+    if (theirs.reload) {
+      internal::StoreIndex fresh(&index.schema());
+      CAGE_RETURN_IF_ERROR(backend->Load(fresh));
+      std::unique_lock lock(read_mutex);
+      index = std::move(fresh);
+      summary->reloaded = true;
+      return Status::Ok();
+    }
+    summary->added = theirs.change.added.size();
+    summary->removed = theirs.change.removed.size();
+    if (theirs.change.empty()) return Status::Ok();
+    std::unique_lock lock(read_mutex);
+    index.Merge(std::move(theirs.change));
+    return Status::Ok();
+  }
 };
 
 TripleStore::TripleStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -30,11 +61,15 @@ TripleStore::~TripleStore() = default;
 StatusOr<std::unique_ptr<TripleStore>> TripleStore::Open(const StoreOptions& options) {
   auto impl = std::make_unique<Impl>();
   impl->options = options;
-  if (!options.path.empty()) {
-    CAGE_ASSIGN_OR_RETURN(impl->backend, internal::OpenSqliteBackend(options, impl->index));
-  } else if (options.read_only) {
-    return InvalidArgumentError("a read-only store needs a path");
+  if (options.path.empty()) {
+    if (options.read_only) return InvalidArgumentError("a read-only store needs a path");
+    impl->backend = internal::MakeMemoryBackend();
+  } else if (IsPostgresUri(options.path)) {
+    CAGE_ASSIGN_OR_RETURN(impl->backend, internal::OpenPostgresBackend(options));
+  } else {
+    CAGE_ASSIGN_OR_RETURN(impl->backend, internal::OpenSqliteBackend(options));
   }
+  CAGE_RETURN_IF_ERROR(impl->backend->Load(impl->index));
   return std::unique_ptr<TripleStore>(new TripleStore(std::move(impl)));
 }
 
@@ -46,12 +81,140 @@ std::unique_ptr<TripleStore> TripleStore::InMemory(bool validate) {
 
 Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
   Impl& m = *impl_;
-  if (m.options.read_only) return FailedPreconditionError("store " + m.options.path + " is open read-only");
+  if (m.options.read_only) return FailedPreconditionError("store " + location() + " is open read-only");
+  std::lock_guard writer(m.write_mutex);
+  // Prepared before the lock is taken (validating an import takes a while); again below if
+  // others committed meanwhile.
   CAGE_ASSIGN_OR_RETURN(internal::PreparedBatch prepared, internal::PrepareBatch(m.index, batch, m.options.validate));
-  if (m.backend && !prepared.empty()) CAGE_RETURN_IF_ERROR(m.backend->Commit(m.index, prepared));
+  CAGE_RETURN_IF_ERROR(m.backend->BeginWrite());
+  Status s = [&]() -> Status {
+    CAGE_ASSIGN_OR_RETURN(internal::StoreChanges theirs, m.backend->ReadChanges(m.index));
+    if (theirs.reload || theirs.commits > 0) {
+      RefreshSummary merged;
+      CAGE_RETURN_IF_ERROR(m.MergeTheirs(std::move(theirs), &merged));
+      CAGE_ASSIGN_OR_RETURN(prepared, internal::PrepareBatch(m.index, batch, m.options.validate));
+    }
+    return Status::Ok();
+  }();
+  if (!s.ok() || prepared.empty()) {
+    m.backend->AbortWrite();
+    if (s.ok() && summary) *summary = prepared.summary;
+    return s;
+  }
+  CAGE_RETURN_IF_ERROR(m.backend->Commit(m.index, prepared));
   if (summary) *summary = prepared.summary;
+  std::unique_lock lock(m.read_mutex);
   m.index.Merge(std::move(prepared.change));
   return Status::Ok();
+}
+
+Status TripleStore::CopyFrom(const TripleStore& source, CopySummary* summary) {
+  Impl& m = *impl_;
+  if (m.options.read_only) return FailedPreconditionError("store " + location() + " is open read-only");
+  if (&source == this) return InvalidArgumentError("a store cannot be copied into itself");
+  CopySummary local;
+  {
+    auto reading = source.LockForReading();
+    const internal::StoreIndex& from = source.impl_->index;
+    if (m.options.validate) {  // the same content as one batch on an empty graph
+      Batch all;
+      for (const Row4& r : from.spo())
+        all.Add(from.terms()[r.a], from.terms()[r.b], from.terms()[r.c], from.provenances()[r.prov]);
+      internal::StoreIndex empty(&m.index.schema());
+      CAGE_RETURN_IF_ERROR(internal::PrepareBatch(empty, all, true).status());
+    }
+    std::lock_guard writer(m.write_mutex);
+    CAGE_RETURN_IF_ERROR(m.backend->BeginWrite());
+    internal::PreparedBatch copy;
+    Status s = [&]() -> Status {
+      CAGE_ASSIGN_OR_RETURN(internal::StoreChanges theirs, m.backend->ReadChanges(m.index));
+      RefreshSummary merged;
+      CAGE_RETURN_IF_ERROR(m.MergeTheirs(std::move(theirs), &merged));
+      if (m.index.terms().size() > 0)
+        return FailedPreconditionError("cannot copy into " + location() + ": it is not empty (" + std::to_string(m.index.spo().size()) +
+                                       " triples, " + std::to_string(m.index.terms().size()) + " terms)");
+      copy.change.new_terms = from.terms();
+      copy.change.new_provenances = from.provenances();
+      copy.change.added = from.spo();
+      copy.summary.added = from.spo().size();
+      return Status::Ok();
+    }();
+    if (!s.ok()) {
+      m.backend->AbortWrite();
+      return s;
+    }
+    local = {.terms = copy.change.new_terms.size(), .provenances = copy.change.new_provenances.size(), .triples = copy.change.added.size()};
+    CAGE_RETURN_IF_ERROR(m.backend->Commit(m.index, copy));
+    std::unique_lock lock(m.read_mutex);
+    m.index.Merge(std::move(copy.change));
+  }
+  // Model versions, oldest first, then the active one activated.
+  CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> models, source.ListModels());
+  for (const ModelVersion& v : models) {
+    CAGE_ASSIGN_OR_RETURN(std::string content, source.ReadModel(v.id));
+    CAGE_RETURN_IF_ERROR(
+        PutModel(content, {.created_unix_ms = v.created_unix_ms, .description = v.description, .activate = false}).status());
+    ++local.models;
+  }
+  for (const ModelVersion& v : models)
+    if (v.active) CAGE_RETURN_IF_ERROR(ActivateModel(v.id, v.activated_by.empty() ? "cage graph copy" : v.activated_by));
+  if (summary) *summary = local;
+  return Status::Ok();
+}
+
+StatusOr<RefreshSummary> TripleStore::Refresh() {
+  Impl& m = *impl_;
+  std::lock_guard writer(m.write_mutex);
+  CAGE_ASSIGN_OR_RETURN(internal::StoreChanges theirs, m.backend->ReadChanges(m.index));
+  RefreshSummary summary;
+  CAGE_RETURN_IF_ERROR(m.MergeTheirs(std::move(theirs), &summary));
+  return summary;
+}
+
+StatusOr<bool> TripleStore::WaitForChange(std::chrono::milliseconds timeout) {
+  return impl_->backend->WaitForChange(timeout);
+}
+
+std::shared_lock<std::shared_mutex> TripleStore::LockForReading() const {
+  return std::shared_lock<std::shared_mutex>(impl_->read_mutex);
+}
+
+uint64_t TripleStore::commit_number() const { return impl_->backend->seq(); }
+
+// ---- Model versions -------------------------------------------------------------------------
+
+StatusOr<ModelVersion> TripleStore::PutModel(std::string_view content, const ModelInfo& info) {
+  Impl& m = *impl_;
+  if (m.options.read_only) return FailedPreconditionError("store " + location() + " is open read-only");
+  if (content.size() > MaxInputBytes(InputKind::kModel))
+    return OutOfRangeError("a model of " + std::to_string(content.size()) + " bytes is larger than a store keeps (" +
+                           std::to_string(MaxInputBytes(InputKind::kModel)) + ", the bound on model files)");
+  std::lock_guard writer(m.write_mutex);
+  return m.backend->PutModel(content, info);
+}
+
+StatusOr<std::string> TripleStore::ReadModel(std::string_view id) const {
+  std::lock_guard writer(impl_->write_mutex);
+  return impl_->backend->ReadModel(id);
+}
+
+StatusOr<std::vector<ModelVersion>> TripleStore::ListModels() const {
+  std::lock_guard writer(impl_->write_mutex);
+  return impl_->backend->ListModels();
+}
+
+StatusOr<std::optional<ModelVersion>> TripleStore::ActiveModel() const {
+  CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> all, ListModels());
+  for (ModelVersion& v : all)
+    if (v.active) return std::optional<ModelVersion>(std::move(v));
+  return std::optional<ModelVersion>();
+}
+
+Status TripleStore::ActivateModel(std::string_view id, std::string_view by) {
+  Impl& m = *impl_;
+  if (m.options.read_only) return FailedPreconditionError("store " + location() + " is open read-only");
+  std::lock_guard writer(m.write_mutex);
+  return m.backend->ActivateModel(id, by);
 }
 
 // ---- Reads ----------------------------------------------------------------------------------
@@ -164,6 +327,7 @@ Statement TripleStore::Decode(const EncodedTriple& t) const {
 
 const Schema* TripleStore::schema() const { return impl_->options.validate ? &impl_->index.schema() : nullptr; }
 const std::string& TripleStore::path() const { return impl_->options.path; }
+std::string TripleStore::location() const { return internal::RedactLocation(impl_->options.path); }
 bool TripleStore::read_only() const { return impl_->options.read_only; }
 
 }  // namespace cage::kg

@@ -1,5 +1,7 @@
 // `cage graph` as a user runs it: build/bin/cage as a subprocess; error cases print a message a
-// user can act on and exit with the documented code.
+// user can act on and exit with the documented code. The store is a SQLite file and a
+// PostgreSQL database (the tests' throwaway cluster, tests/postgres_test_cluster.h) in turn;
+// `cage graph copy` moves SG14000-R between the two without changing a byte of its export.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -9,6 +11,9 @@
 #include <fstream>
 #include <string>
 #include <vector>
+
+#include "postgres_test_cluster.h"
+#include "test_data.h"
 
 namespace {
 
@@ -31,6 +36,9 @@ CageRun Cage(const std::string& args) {
   return r;
 }
 
+// A shell word: URIs hold '?' and '&'.
+std::string Quoted(const std::string& s) { return "'" + s + "'"; }
+
 class CageGraph : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -38,7 +46,26 @@ class CageGraph : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("cage_cli_graph_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    store_ = (dir_ / "s.db").string();
+  }
+  void TearDown() override {
+    std::error_code ec;
+    if (!dir_.empty()) fs::remove_all(dir_, ec);
+  }
+  fs::path dir_;
+};
+
+// The same commands on each backend, from a small knowledge base imported in SetUp.
+class CageGraphOnBackend : public CageGraph, public ::testing::WithParamInterface<std::string> {
+ protected:
+  void SetUp() override {
+    CageGraph::SetUp();
+    if (GetParam() == "postgresql") {
+      std::string uri;
+      CAGE_REQUIRE_POSTGRES(uri);
+      store_ = Quoted(uri);
+    } else {
+      store_ = (dir_ / "s.db").string();
+    }
     std::ofstream(dir_ / "kb.ttl") << "@prefix cage: <https://w3id.org/cage/ns#> .\n"
                                       "cage:mug a cage:ObjectClass .\n"
                                       "cage:pour a cage:Task .\n"
@@ -54,15 +81,13 @@ class CageGraph : public ::testing::Test {
     CageRun r = Cage("graph import --store " + store_ + " --rdf " + (dir_ / "kb.ttl").string());
     ASSERT_EQ(r.code, 0) << r.out;
   }
-  void TearDown() override {
-    std::error_code ec;
-    if (!dir_.empty()) fs::remove_all(dir_, ec);
-  }
-  fs::path dir_;
-  std::string store_;
+  std::string store_;  // as a shell word
 };
 
-TEST_F(CageGraph, HappyPathImportStatsQueryShowExportDraw) {
+INSTANTIATE_TEST_SUITE_P(Backends, CageGraphOnBackend, ::testing::Values("sqlite", "postgresql"),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(CageGraphOnBackend, HappyPathImportStatsQueryShowExportDraw) {
   CageRun stats = Cage("graph stats --store " + store_ + " --json");
   ASSERT_EQ(stats.code, 0) << stats.out;
   EXPECT_NE(stats.out.find("\"triples\": 22"), std::string::npos) << stats.out;
@@ -115,13 +140,13 @@ void ExpectErrors(const std::vector<ErrorCase>& cases) {
   }
 }
 
-TEST_F(CageGraph, QueryAndShowErrorsAreActionable) {
+TEST_P(CageGraphOnBackend, QueryAndShowErrorsAreActionable) {
   const std::string s = " --store " + store_;
   ExpectErrors({
       {"graph stats --store " + (dir_ / "missing.db").string(), 1, "does not exist (create one with `cage graph import"},
       {"graph query" + s + " '?o cage:hasPart . ?p'", 2, "column 17: expected an object term, got '.'"},
       {"graph query" + s + " '?o foo:bar ?p'", 2, "column 4: unknown prefix 'foo:'"},
-      {"graph query '?o cage:hasPart ?p'", 2, "--store FILE is required"},
+      {"graph query '?o cage:hasPart ?p'", 2, "--store FILE|URI is required"},
       {"graph show mug_2" + s, 1, "unknown node cage:mug_2"},
       {"graph show mug_l" + s, 1, "did you mean cage:mug_1?"},
       {"graph show mug_1 --depth -1" + s, 2, "--depth must be >= 0"},
@@ -131,7 +156,7 @@ TEST_F(CageGraph, QueryAndShowErrorsAreActionable) {
   });
 }
 
-TEST_F(CageGraph, ImportExportDrawErrorsAreActionable) {
+TEST_P(CageGraphOnBackend, ImportExportDrawErrorsAreActionable) {
   const std::string s = " --store " + store_;
   ExpectErrors({
       {"graph import" + s, 2, "nothing to import"},
@@ -144,7 +169,7 @@ TEST_F(CageGraph, ImportExportDrawErrorsAreActionable) {
   });
 }
 
-TEST_F(CageGraph, BadImportNamesFileAndLineAndChangesNothing) {
+TEST_P(CageGraphOnBackend, BadImportNamesFileAndLineAndChangesNothing) {
   const std::string bad = (dir_ / "bad.ttl").string();
   std::ofstream(bad) << "@prefix cage: <https://w3id.org/cage/ns#> .\n"
                         "cage:new_1 cage:name \"fine\" .\n"
@@ -170,12 +195,50 @@ TEST_F(CageGraph, EverySubcommandHasHelp) {
     CageRun r = Cage(std::string("graph ") + sub + " --help");
     EXPECT_EQ(r.code, 0) << sub;
     EXPECT_NE(r.out.find("--store"), std::string::npos) << sub << "\n" << r.out;
+    EXPECT_NE(r.out.find("postgresql://"), std::string::npos) << sub << " --store takes a URI too\n" << r.out;
   }
+  CageRun c = Cage("graph copy --help");
+  EXPECT_EQ(c.code, 0);
+  EXPECT_NE(c.out.find("--from"), std::string::npos) << c.out;
   CageRun g = Cage("graph --help");
-  for (const char* sub : {"import", "stats", "query", "show", "export", "draw"}) EXPECT_NE(g.out.find(sub), std::string::npos);
+  for (const char* sub : {"import", "stats", "query", "show", "export", "draw", "copy"}) EXPECT_NE(g.out.find(sub), std::string::npos);
   CageRun b = Cage("bench graph --help");
   EXPECT_EQ(b.code, 0);
   EXPECT_NE(b.out.find("--triples"), std::string::npos);
+}
+
+std::string ReadAll(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+TEST_F(CageGraph, CopyRoundTripsSg14000BetweenSqliteAndPostgresExactly) {
+  CAGE_REQUIRE_DATA(cage::testing::Sg14000Dir() + "/labels.csv", "SG14000-R");
+  std::string uri;
+  CAGE_REQUIRE_POSTGRES(uri);
+  const std::string sqlite = (dir_ / "sg.db").string(), back = (dir_ / "back.db").string();
+  CageRun import = Cage("graph import --store " + sqlite + " --sg14000 " + cage::testing::Sg14000Dir() + " --assign-grasp-parts");
+  ASSERT_EQ(import.code, 0) << import.out;
+  CageRun to_pg = Cage("graph copy --from " + sqlite + " --to " + Quoted(uri));
+  ASSERT_EQ(to_pg.code, 0) << to_pg.out;
+  EXPECT_NE(to_pg.out.find("copied 44018 triples, 11636 terms"), std::string::npos) << to_pg.out;
+  CageRun to_file = Cage("graph copy --from " + Quoted(uri) + " --to " + back);
+  ASSERT_EQ(to_file.code, 0) << to_file.out;
+  std::vector<std::string> exports;
+  for (const std::string& store : {sqlite, Quoted(uri), back}) {
+    const fs::path out = dir_ / ("export" + std::to_string(exports.size()) + ".nt");
+    CageRun ex = Cage("graph export --store " + store + " --format nt --out " + out.string());
+    ASSERT_EQ(ex.code, 0) << ex.out;
+    exports.push_back(ReadAll(out));
+  }
+  ASSERT_GT(exports[0].size(), 1000000u) << "SG14000-R exports megabytes";
+  EXPECT_TRUE(exports[0] == exports[1]) << "SQLite and PostgreSQL exports differ";
+  EXPECT_TRUE(exports[0] == exports[2]) << "the round trip changed the export";
+  // A destination that is not empty is refused, and keeps what it holds.
+  CageRun again = Cage("graph copy --from " + sqlite + " --to " + Quoted(uri));
+  EXPECT_EQ(again.code, 1);
+  EXPECT_NE(again.out.find("is not empty (44018 triples"), std::string::npos) << again.out;
+  EXPECT_EQ(Cage("graph copy --from " + sqlite + " --to " + sqlite).code, 2) << "the same store";
 }
 
 }  // namespace

@@ -111,7 +111,7 @@ TEST(StoreChecksums, ADamagedVersionIsDataLossNotAnotherFormat) {
   TempDir dir;
   const std::string path = dir.File("version.db");
   BuildStore(path);
-  Sql(path, "UPDATE cage_meta SET value = '3' WHERE key = 'version'");
+  Sql(path, "UPDATE cage_meta SET value = '4' WHERE key = 'version'");
   auto store = TripleStore::Open({.path = path, .read_only = true});
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), StatusCode::kDataLoss) << store.status().ToString();

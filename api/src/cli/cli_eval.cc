@@ -253,7 +253,7 @@ void RegisterEvalCommands(CommandGroups& groups) {
       "Evaluate Wide&Deep, its ablations and the paper's baselines (FT, VF, CA) on labelled contexts:\n"
       "context-aware, object-instance and object-class protocols, MAP ± std over seeded splits,\n"
       "paired t-test vs the best baseline (see docs/results.md)");
-  auto* store = cmd->add_option("--store", args->store, "Graph store (SQLite) holding labelled contexts");
+  auto* store = cmd->add_option("--store", args->store, "Graph store holding labelled contexts: a SQLite file or a postgresql:// URI");
   cmd->add_option("--data", args->data, "SG14000-R folder to import in memory instead of --store")
       ->excludes(store);
   cmd->add_option("--protocol", args->protocol,

@@ -1,4 +1,5 @@
-// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (SQLite file).
+// `cage graph ...`: the offline inspection tool for a CAGE knowledge-graph store (a SQLite file or
+// a PostgreSQL database).
 // See docs/knowledge-graph.md.
 #include <spawn.h>
 #include <sys/wait.h>
@@ -19,6 +20,7 @@
 #include <tuple>
 
 #include "cage/datasets/sg14000.h"
+#include "cage/kg/format.h"
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/reasoning.h"
@@ -44,7 +46,7 @@ int Fail(const std::string& command, const std::string& message, int code = kExi
 
 StatusOr<std::unique_ptr<TripleStore>> OpenForReading(const std::string& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec))
+  if (!kg::IsPostgresUri(path) && !fs::exists(path, ec))
     return NotFoundError("store file '" + path + "' does not exist (create one with `cage graph import --store " + path +
                          " --sg14000 ../shared/datasets/sg14000`)");
   auto store = TripleStore::Open({.path = path, .validate = true, .read_only = true});
@@ -76,9 +78,9 @@ StatusOr<Term> ResolveNode(const TripleStore& store, const std::string& text) {
     size_t d = kg::vocab::NameDistance(wanted, local);
     if (d < best_d) { best_d = d; best = t.ToCompact(); }
   }
-  std::string message = "unknown node " + node.ToCompact() + " (not in " + store.path() + ")";
+  std::string message = "unknown node " + node.ToCompact() + " (not in " + store.location() + ")";
   if (!best.empty()) message += "; did you mean " + best + "?";
-  else message += "; list nodes with e.g. `cage graph query --store " + store.path() + " '?o a cage:Object'`";
+  else message += "; list nodes with e.g. `cage graph query --store " + store.location() + " '?o a cage:Object'`";
   return NotFoundError(message);
 }
 
@@ -181,7 +183,7 @@ struct QueryArgs {
 
 int RunQueryCommand(const QueryArgs& args) {
   if (args.remote) return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.json);
-  if (args.store.empty()) return Fail("query", "--store FILE is required (or --remote to ask a running `cage serve`)", kExitUsage);
+  if (args.store.empty()) return Fail("query", "--store FILE|URI is required (or --remote to ask a running `cage serve`)", kExitUsage);
   auto parsed = kg::ParseQuery(args.text);
   if (!parsed.ok()) {
     // Point at the column under the query text.
@@ -519,6 +521,22 @@ int RunExport(const std::string& path, std::string format, const std::string& ou
   return kExitOk;
 }
 
+int RunCopy(const std::string& from, const std::string& to) {
+  if (from == to) return Fail("copy", "--from and --to name the same store", kExitUsage);
+  auto source = OpenForReading(from);
+  if (!source.ok()) return Fail("copy", source.status().ToString());
+  auto destination = TripleStore::Open({.path = to});
+  if (!destination.ok()) return Fail("copy", destination.status().ToString());
+  const auto start = std::chrono::steady_clock::now();
+  kg::CopySummary summary;
+  if (Status s = (*destination)->CopyFrom(**source, &summary); !s.ok()) return Fail("copy", s.ToString());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cout << "copied " << summary.triples << " triples, " << summary.terms << " terms, " << summary.provenances
+            << " provenances and " << summary.models << " model versions from " << (*source)->location() << " to "
+            << (*destination)->location() << " in " << Fixed(seconds, 2) << " s\n";
+  return kExitOk;
+}
+
 int RunDraw(const std::string& path, const std::string& node_text, const std::string& out_path, bool grasps) {
   std::string ext = fs::path(out_path).extension().string();
   if (ext != ".svg" && ext != ".png" && ext != ".dot")
@@ -562,7 +580,8 @@ int RunDraw(const std::string& path, const std::string& node_text, const std::st
 void RegisterGraphCommands(CommandGroups& groups) {
   CLI::App* graph = groups.root->add_subcommand(
       "graph",
-      "Inspect and build a CAGE knowledge-graph store (a SQLite file): import, stats, query, show, export, draw.\n"
+      "Inspect and build a CAGE knowledge-graph store (a SQLite file or a postgresql:// URI): import, stats, query,\n"
+      "show, export, draw, copy.\n"
       "Nodes are written cage:x, x (= cage:x) or <full-iri>. See docs/knowledge-graph.md.");
   graph->require_subcommand(1);
 
@@ -572,7 +591,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
       "import",
       "Import SG14000-R and/or RDF files into a store (created if missing). Each source is one validated batch:\n"
       "on any error (file:line and reason are printed) nothing of that source is imported.");
-  import->add_option("--store", import_args->store, "Store file (SQLite), created if missing")->required();
+  import->add_option("--store", import_args->store, "Store: a SQLite file or a postgresql:// URI, created if missing")->required();
   import->add_option("--sg14000", import_args->sg14000, "SG14000-R folder with objects.csv, grasps.csv, labels.csv");
   import->add_option("--rdf", import_args->rdf, "RDF file to import (.nt N-Triples or .ttl Turtle); repeatable");
   import->add_flag("--assign-grasp-parts", import_args->assign_grasp_parts,
@@ -583,7 +602,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
   auto stats_store = std::make_shared<std::string>();
   auto stats_json = std::make_shared<bool>(false);
   CLI::App* stats = graph->add_subcommand("stats", "Counts: triples, terms, members per class, triples per predicate and per provenance");
-  stats->add_option("--store", *stats_store, "Store file")->required();
+  stats->add_option("--store", *stats_store, "Store: a SQLite file or a postgresql:// URI")->required();
   stats->add_flag("--json", *stats_json, "Print JSON instead of a table");
   stats->callback([stats_store, stats_json] { ExitWith(RunStats(*stats_store, *stats_json)); });
 
@@ -595,7 +614,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
       "Syntax: triple patterns 'S P O' separated by '.', optional 'LIMIT n' at the end; terms are ?var, cage:x,\n"
       "rdf:/rdfs:/xsd: names, <iri>, \"string\", integers, decimals and 'a' (rdf:type).");
   query->add_option("pattern", q->text, "The pattern (quote it for the shell)")->required();
-  query->add_option("--store", q->store, "Store file (not needed with --remote)");
+  query->add_option("--store", q->store, "Store: a SQLite file or a postgresql:// URI (not needed with --remote)");
   query->add_option("--limit", q->limit, "At most this many rows (in addition to any LIMIT in the pattern)");
   query->add_flag("--json", q->json, "Print JSON rows instead of a table");
   query->add_flag("--remote", q->remote, "Ask a running `cage serve` over DDS instead of a local store");
@@ -619,7 +638,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
       "show", "Print a node: its classes, outgoing and incoming statements with provenance, an object's parts;\n"
               "--depth N also prints the nodes up to N steps away");
   show->add_option("node", *show_node, "The node: cage:x, x or <iri>")->required();
-  show->add_option("--store", *show_store, "Store file")->required();
+  show->add_option("--store", *show_store, "Store: a SQLite file or a postgresql:// URI")->required();
   show->add_option("--depth", *show_depth, "Neighbourhood depth")->capture_default_str();
   show->add_option("--max-nodes", *show_max, "Print at most this many nodes")->capture_default_str();
   show->callback([=] { ExitWith(RunShow(*show_store, *show_node, *show_depth, *show_max)); });
@@ -629,7 +648,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
   auto ex_format = std::make_shared<std::string>();
   auto ex_out = std::make_shared<std::string>();
   CLI::App* exp = graph->add_subcommand("export", "Write the whole store as N-Triples, Turtle (readable by rdflib, serdi, ...) or graphviz DOT");
-  exp->add_option("--store", *ex_store, "Store file")->required();
+  exp->add_option("--store", *ex_store, "Store: a SQLite file or a postgresql:// URI")->required();
   exp->add_option("--format", *ex_format, "nt | ttl | dot (default: from --out's extension, else nt)");
   exp->add_option("--out", *ex_out, "Output file (default: standard output)");
   exp->callback([=] { ExitWith(RunExport(*ex_store, *ex_format, *ex_out)); });
@@ -643,10 +662,21 @@ void RegisterGraphCommands(CommandGroups& groups) {
       "draw", "Render a node with graphviz: an object with its class, parts, affordances and materials (class defaults\n"
               "dashed), or a context with its task, state, object and labelled grasps coloured by label");
   draw->add_option("node", *dr_node, "The node: cage:x, x or <iri>")->required();
-  draw->add_option("--store", *dr_store, "Store file")->required();
+  draw->add_option("--store", *dr_store, "Store: a SQLite file or a postgresql:// URI")->required();
   draw->add_option("--out", *dr_out, "Picture file: .svg or .png (or .dot for the DOT source)")->required();
   draw->add_flag("--grasps", *dr_grasps, "For an object: also draw its grasp candidates");
   draw->callback([=] { ExitWith(RunDraw(*dr_store, *dr_node, *dr_out, *dr_grasps)); });
+
+  // copy
+  auto copy_from = std::make_shared<std::string>();
+  auto copy_to = std::make_shared<std::string>();
+  CLI::App* copy = graph->add_subcommand(
+      "copy", "Copy a whole store — graph (same ids, so both export the same N-Triples) and model versions — into an\n"
+              "empty one, e.g. a SQLite file into PostgreSQL or back:\n"
+              "  cage graph copy --from sg.db --to postgresql://robot@lab-db/cage");
+  copy->add_option("--from", *copy_from, "Source store: a SQLite file or a postgresql:// URI")->required();
+  copy->add_option("--to", *copy_to, "Destination store, created if missing, must be empty")->required();
+  copy->callback([=] { ExitWith(RunCopy(*copy_from, *copy_to)); });
 }
 
 }  // namespace cage::cli

@@ -282,7 +282,7 @@ void RegisterPerceiveCommands(CommandGroups& groups) {
   g_csv->excludes(g_sample);
   cmd->add_option("--grasp-offset", args->grasp_offset,
                   "Metres along the approach axis from a given pose to its grasp centre (default: estimated)");
-  cmd->add_option("--store", args->store, "Graph store (SQLite file) to write the facts to (required unless --check-part-rule)");
+  cmd->add_option("--store", args->store, "Graph store to write the facts to: a SQLite file or a postgresql:// URI (required unless --check-part-rule)");
   cmd->add_flag("--check-part-rule", args->check_part_rule,
                 "Print how far the label-free grasp -> part rule v2 (on the grasp-site facts) agrees with the parts "
                 "perceived for the same grasps");

@@ -353,7 +353,7 @@ void AddRankOptions(CLI::App* cmd, RankArgs* args) {
   cmd->add_option("--task", args->task, "With --object: the task (pour, handover, ...)");
   cmd->add_option("--state", args->state, "With --object: the object's state (hot, filled, ...; default none)");
   cmd->add_flag("--offline", args->offline, "Rank in this process (no DDS); needs --store and --model");
-  cmd->add_option("--store", args->store, "Graph for --offline (.ttl, .nt or a SQLite store)");
+  cmd->add_option("--store", args->store, "Graph for --offline (.ttl, .nt, a SQLite store or a postgresql:// URI)");
   cmd->add_option("--model", args->model, "Model file for --offline");
   cmd->add_flag("--json", args->json, "Print the reply as JSON");
   AddDdsOptions(cmd, &args->dds, true);
@@ -468,7 +468,7 @@ void RegisterServiceCommands(CommandGroups& groups) {
     auto args = std::make_shared<ServeArgs>();
     CLI::App* cmd = groups.root->add_subcommand(
         "serve", "Serve rank / explain / graph-query requests over Cyclone DDS until SIGINT or SIGTERM");
-    cmd->add_option("--store", args->store, "Knowledge graph (.ttl, .nt or a SQLite store)")->required();
+    cmd->add_option("--store", args->store, "Knowledge graph (.ttl, .nt, a SQLite store or a postgresql:// URI)")->required();
     cmd->add_option("--model", args->model, "Trained model file (cage train)")->required();
     cmd->add_option("--log-level", args->log_level, "trace, debug (one line per request), info, warn, error")
         ->capture_default_str();

@@ -79,7 +79,7 @@ void RegisterTrainCommands(CommandGroups& groups) {
     auto args = std::make_shared<TrainArgs>();
     CLI::App* cmd = groups.root->add_subcommand(
         "train", "Train the Wide&Deep grasp scorer on every labelled (context, grasp) pair of a graph");
-    cmd->add_option("--store", args->store, "Graph store (SQLite) holding labelled contexts");
+    cmd->add_option("--store", args->store, "Graph store holding labelled contexts: a SQLite file or a postgresql:// URI");
     cmd->add_option("--data", args->data, "SG14000-R folder to import in memory when no --store is given")
         ->capture_default_str();
     cmd->add_option("--out", args->out, "Model file to write")->required();

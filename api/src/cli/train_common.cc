@@ -29,7 +29,7 @@ StatusOr<std::unique_ptr<kg::TripleStore>> LoadTrainingStore(const std::string& 
                                                              bool grasp_parts) {
   if (!store_path.empty()) {
     std::error_code ec;
-    if (!fs::exists(store_path, ec))
+    if (!kg::IsPostgresUri(store_path) && !fs::exists(store_path, ec))
       return NotFoundError("store file '" + store_path + "' does not exist (create one with `cage graph import --store " +
                            store_path + " --sg14000 ../shared/datasets/sg14000`, or pass --data DIR)");
     return kg::TripleStore::Open({.path = store_path, .validate = true, .read_only = true});

@@ -1,30 +1,43 @@
 // cage::kg::TripleStore — the CAGE knowledge graph: a dictionary-encoded, indexed triple store
-// with per-triple provenance, schema validation and (optionally) SQLite persistence.
+// with per-triple provenance, schema validation and persistence in SQLite or PostgreSQL.
 //
 // Every fact the engine reasons over lives here: objects, their parts, affordances and
-// materials, contexts (task, object, state), grasp candidates and labels. Writes go through a
-// Batch, which is validated as a whole against the schema (kg/vocab/cage.ttl) and applied
-// atomically: on any error the store is unchanged and the Status names the offending triple's
-// source location and the reason. With a SQLite path, a batch is one transaction (WAL), so a
-// committed batch survives kill -9 and an interrupted one leaves no trace.
+// materials, contexts (task, object, state), grasp candidates and labels — and the model files
+// trained from them. Writes go through a Batch, which is validated as a whole against the
+// schema (kg/vocab/cage.ttl) and applied atomically: on any error the store is unchanged and
+// the Status names the offending triple's source location and the reason. With a backend (a
+// SQLite file, or a PostgreSQL database named by a libpq URI), a batch is one transaction, so
+// a committed batch survives kill -9 and an interrupted one leaves no trace.
 //
-//   auto store = TripleStore::Open({.path = "grasps.db"});
+//   auto store = TripleStore::Open({.path = "grasps.db"});          // or "postgresql://host/db"
 //   if (!store.ok()) ...;
 //   Batch b;
 //   b.Add(vocab::Node("mug_1"), vocab::Node("instanceOf"), vocab::Node("mug"), {Origin::kAsserted, "demo"});
 //   Status s = (*store)->Apply(b);
 //   for (const Term& part : (*store)->Objects(vocab::Node("mug_1"), vocab::Node("hasPart"))) ...
 //
-// Thread safety: const methods may run concurrently with each other; Apply must not run
-// concurrently with anything else on the same store.
+// Several processes on one store (docs/knowledge-graph.md, "Several writers and readers"):
+// each holds the whole graph in memory and reads from there. Apply takes the store's writer
+// lock, first merges what others committed since (so it validates against the latest graph
+// and two writers adding the same triple keep one copy), then commits. Refresh merges what
+// others committed, whole batches only; WaitForChange blocks until there is something to
+// refresh (PostgreSQL: LISTEN/NOTIFY; SQLite: polling the file).
+//
+// Thread safety: const methods may run concurrently with each other. Apply, Refresh and the
+// model methods may be called from any thread (they serialise among themselves); Apply and
+// Refresh change what the const methods return, so a thread that reads while another may
+// call them holds LockForReading() for as long as it uses what it read (ids, references).
 #pragma once
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
+#include <shared_mutex>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -89,8 +102,14 @@ class Batch {
   std::vector<Op> ops_;
 };
 
+// True when `location` names a PostgreSQL database ("postgresql://..." or "postgres://...", a
+// libpq connection URI) rather than a SQLite file.
+bool IsPostgresUri(std::string_view location);
+
 struct StoreOptions {
-  // SQLite database file. Empty: a purely in-memory store (nothing persisted).
+  // Where the store lives: a SQLite database file, or a PostgreSQL database as a libpq
+  // connection URI ("postgresql://user@host:5432/db", "postgresql:///db?host=/run/sock"; also
+  // "postgres://"). Empty: a purely in-memory store (nothing persisted).
   std::string path;
   // Validate every batch against the built-in CAGE schema.
   bool validate = true;
@@ -109,11 +128,47 @@ struct ApplySummary {
   size_t removed = 0;
 };
 
+// What one Refresh merged (others' commits since this store last read or wrote).
+struct RefreshSummary {
+  size_t commits = 0;           // batches and model changes merged
+  size_t added = 0, removed = 0;
+  bool reloaded = false;        // too far behind for the change log: the whole store was read again
+  bool models_changed = false;  // a model version was stored or activated
+};
+
+// What one CopyFrom copied.
+struct CopySummary {
+  size_t terms = 0, provenances = 0, triples = 0, models = 0;
+};
+
+// A model file kept in the store (docs/knowledge-graph.md, "Model versions"), so that every
+// process serving the store can load the same model.
+struct ModelVersion {
+  std::string id;               // the content's hash: 16 lower-case hex digits (XXH3-64)
+  int64_t created_unix_ms = 0;  // when it was trained (ModelInfo)
+  std::string description;      // free text (ModelInfo)
+  uint64_t size_bytes = 0;
+  int64_t activated_unix_ms = 0;  // its latest activation, 0 if never
+  std::string activated_by;       // who activated it then
+  bool active = false;            // the most recently activated version
+};
+
+// What PutModel records with a model's content.
+struct ModelInfo {
+  int64_t created_unix_ms = 0;  // 0: now
+  std::string description;      // e.g. the training summary, JSON or a sentence
+  bool activate = true;         // make it the active version (as ActivateModel)
+  std::string by;               // who activates it (a host, a user, "cage serve --retrain")
+};
+
 class TripleStore {
  public:
   // Opens (creating if needed) the store described by `options` and loads it into memory.
-  // Errors: kNotFound (read-only and no such file), kDataLoss (not a SQLite file, corrupt, or a
-  // SQLite file that is not a CAGE store), kIoError (the OS / SQLite failed).
+  // Errors: kNotFound (read-only and no such file or no CAGE store in the database; a database
+  // that does not exist), kDataLoss (not a SQLite file, corrupt, or not a CAGE store),
+  // kFailedPrecondition (a store format this build does not read; a database whose tables
+  // clash with CAGE's), kUnavailable (the PostgreSQL server cannot be reached), kIoError (the
+  // OS or the database failed).
   static StatusOr<std::unique_ptr<TripleStore>> Open(const StoreOptions& options);
   // An empty in-memory store.
   static std::unique_ptr<TripleStore> InMemory(bool validate = true);
@@ -124,8 +179,50 @@ class TripleStore {
 
   // Validates and applies `batch` atomically (see the header comment). Adding a triple that is
   // already present changes nothing (its first provenance is kept); removing an absent triple
-  // is not an error.
+  // is not an error. With a backend it first merges what other processes committed (as
+  // Refresh), under the store's writer lock, and validates against that.
+  // Errors: kSchemaViolation (nothing written), kFailedPrecondition (read-only), kIoError /
+  // kUnavailable (the database failed or did not answer; nothing written), kDataLoss.
   Status Apply(const Batch& batch, ApplySummary* summary = nullptr);
+
+  // Copies everything `source` holds into this store, which must be empty (kFailedPrecondition
+  // otherwise): every term and provenance with its id, every triple, every model version (the
+  // active one active). The same ids make both export the same N-Triples. The graph is one
+  // transaction, validated as one batch (kSchemaViolation: nothing written); then each model
+  // version is one. `cage graph copy` moves a store between SQLite and PostgreSQL with it.
+  Status CopyFrom(const TripleStore& source, CopySummary* summary = nullptr);
+
+  // ---- Several processes on one store --------------------------------------------------
+  // Merges what other processes committed since this store last read or wrote: whole batches
+  // only, in commit order. In-memory stores: nothing to do. Errors: kIoError / kUnavailable
+  // (nothing merged), kDataLoss (what was read does not match its checksums; nothing merged).
+  StatusOr<RefreshSummary> Refresh();
+  // Blocks until another process may have committed something (then call Refresh) or
+  // `timeout` passed (false). PostgreSQL: a LISTEN connection woken by the writer's NOTIFY;
+  // SQLite: polls the file's commit counter every 10 ms. In-memory stores: sleeps, false.
+  StatusOr<bool> WaitForChange(std::chrono::milliseconds timeout);
+  // Held by a reader while another thread may Apply or Refresh (see the header comment).
+  [[nodiscard]] std::shared_lock<std::shared_mutex> LockForReading() const;
+  // The number of the last commit this store holds (0: none); grows with every Apply and
+  // Refresh that changed something.
+  uint64_t commit_number() const;
+
+  // ---- Model versions (docs/knowledge-graph.md, "Model versions") ----------------------
+  // Stores a model file (idempotent: the same bytes are the same version; the first info is
+  // kept) and, with info.activate, makes it the active version. One transaction; other
+  // processes see it after their Refresh (models_changed). kOutOfRange above 256 MiB
+  // (MaxInputBytes(kModel)); kFailedPrecondition read-only.
+  StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info);
+  // The content of a stored version. kNotFound: no such version; kDataLoss: the stored bytes
+  // no longer hash to their id.
+  StatusOr<std::string> ReadModel(std::string_view id) const;
+  // Every stored version, oldest first (by created time, then id), the active one marked.
+  StatusOr<std::vector<ModelVersion>> ListModels() const;
+  // The active version, nullopt when none was activated.
+  StatusOr<std::optional<ModelVersion>> ActiveModel() const;
+  // Makes a stored version the active one (a swap back is activating an older id); `by` is
+  // recorded. kNotFound: no such version.
+  Status ActivateModel(std::string_view id, std::string_view by = {});
 
   // ---- Dictionary ----------------------------------------------------------------------
   std::optional<TermId> Lookup(const Term& term) const;
@@ -168,8 +265,10 @@ class TripleStore {
 
   // The schema batches are validated against (nullptr when validation is off).
   const Schema* schema() const;
-  // The SQLite path, empty for in-memory stores.
+  // The SQLite path or the PostgreSQL URI as given, empty for in-memory stores.
   const std::string& path() const;
+  // The same for messages: a URI's password replaced by "***".
+  std::string location() const;
   bool read_only() const;
 
   class Impl;
