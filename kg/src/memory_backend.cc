@@ -31,11 +31,11 @@ class MemoryBackend : public StoreBackend {
     return false;
   }
 
-  StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info) override {
+  StatusOr<StoredModel> PutModel(std::string_view content, const StoredModelInfo& info) override {
     const std::string id = ModelId(content);
     auto [it, added] = models_.try_emplace(id);
     if (added) {
-      ModelVersion& v = it->second.version;
+      StoredModel& v = it->second.version;
       v.id = id;
       v.created_unix_ms = info.created_unix_ms ? info.created_unix_ms : NowUnixMs();
       v.description = info.description;
@@ -51,13 +51,13 @@ class MemoryBackend : public StoreBackend {
     if (it == models_.end()) return NotFoundError("no model version " + std::string(id) + " in this store");
     return it->second.content;
   }
-  StatusOr<std::vector<ModelVersion>> ListModels() override {
-    std::vector<ModelVersion> out;
+  StatusOr<std::vector<StoredModel>> ListModels() override {
+    std::vector<StoredModel> out;
     for (const auto& [id, m] : models_) {
       out.push_back(m.version);
       out.back().active = id == active_;
     }
-    std::sort(out.begin(), out.end(), [](const ModelVersion& a, const ModelVersion& b) {
+    std::sort(out.begin(), out.end(), [](const StoredModel& a, const StoredModel& b) {
       return a.created_unix_ms != b.created_unix_ms ? a.created_unix_ms < b.created_unix_ms : a.id < b.id;
     });
     return out;
@@ -73,15 +73,15 @@ class MemoryBackend : public StoreBackend {
   }
 
  private:
-  StatusOr<ModelVersion> Find(const std::string& id) {
+  StatusOr<StoredModel> Find(const std::string& id) {
     CAGE_ASSIGN_OR_RETURN(auto all, ListModels());
-    for (ModelVersion& v : all)
+    for (StoredModel& v : all)
       if (v.id == id) return std::move(v);
     return NotFoundError("no model version " + id + " in this store");
   }
 
   struct Stored {
-    ModelVersion version;
+    StoredModel version;
     std::string content;
   };
   std::map<std::string, Stored> models_;

@@ -147,9 +147,9 @@ class PostgresBackend : public StoreBackend {
   Status Commit(const StoreIndex& index, const PreparedBatch& batch) override;
   void AbortWrite() override;
   StatusOr<bool> WaitForChange(std::chrono::milliseconds timeout) override;
-  StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info) override;
+  StatusOr<StoredModel> PutModel(std::string_view content, const StoredModelInfo& info) override;
   StatusOr<std::string> ReadModel(std::string_view id) override;
-  StatusOr<std::vector<ModelVersion>> ListModels() override;
+  StatusOr<std::vector<StoredModel>> ListModels() override;
   Status ActivateModel(std::string_view id, std::string_view by) override;
 
  private:
@@ -163,7 +163,7 @@ class PostgresBackend : public StoreBackend {
   // In the caller's write transaction, after locking: the next commit number, logged, noted.
   uint64_t LogCommit(pqxx::transaction_base& tx, uint64_t locked_seq, int kind, const IndexChange* change);
   static uint64_t LockSeq(pqxx::transaction_base& tx);
-  StatusOr<std::vector<ModelVersion>> ListModelsIn(pqxx::transaction_base& tx);
+  StatusOr<std::vector<StoredModel>> ListModelsIn(pqxx::transaction_base& tx);
 
   class Listener : public pqxx::notification_receiver {
    public:
@@ -565,7 +565,7 @@ StatusOr<bool> PostgresBackend::WaitForChange(std::chrono::milliseconds timeout)
 
 // ---- Model versions -------------------------------------------------------------------------
 
-StatusOr<std::vector<ModelVersion>> PostgresBackend::ListModelsIn(pqxx::transaction_base& tx) {
+StatusOr<std::vector<StoredModel>> PostgresBackend::ListModelsIn(pqxx::transaction_base& tx) {
   const pqxx::result rows = tx.exec(
       "SELECT m.id, m.created_ms, m.description, m.size, a.at_ms, a.activated_by,"
       " coalesce(a.seq = (SELECT max(seq) FROM cage_model_activations), false)"
@@ -573,9 +573,9 @@ StatusOr<std::vector<ModelVersion>> PostgresBackend::ListModelsIn(pqxx::transact
       " LEFT JOIN (SELECT id, max(seq) AS seq FROM cage_model_activations GROUP BY id) last ON last.id = m.id"
       " LEFT JOIN cage_model_activations a ON a.seq = last.seq"
       " ORDER BY m.created_ms, m.id");
-  std::vector<ModelVersion> out;
+  std::vector<StoredModel> out;
   for (const auto& row : rows) {
-    ModelVersion v;
+    StoredModel v;
     v.id = row[0].c_str();
     ParseInt(row[1], &v.created_unix_ms);
     v.description = std::string(row[2].c_str(), row[2].size());
@@ -588,8 +588,8 @@ StatusOr<std::vector<ModelVersion>> PostgresBackend::ListModelsIn(pqxx::transact
   return out;
 }
 
-StatusOr<std::vector<ModelVersion>> PostgresBackend::ListModels() {
-  std::vector<ModelVersion> out;
+StatusOr<std::vector<StoredModel>> PostgresBackend::ListModels() {
+  std::vector<StoredModel> out;
   CAGE_RETURN_IF_ERROR(Guard("cannot list the models", [&]() -> Status {
     pqxx::read_transaction tx(*conn_);
     CAGE_ASSIGN_OR_RETURN(out, ListModelsIn(tx));
@@ -598,9 +598,9 @@ StatusOr<std::vector<ModelVersion>> PostgresBackend::ListModels() {
   return out;
 }
 
-StatusOr<ModelVersion> PostgresBackend::PutModel(std::string_view content, const ModelInfo& info) {
+StatusOr<StoredModel> PostgresBackend::PutModel(std::string_view content, const StoredModelInfo& info) {
   const std::string id = ModelId(content);
-  std::optional<ModelVersion> stored;
+  std::optional<StoredModel> stored;
   CAGE_RETURN_IF_ERROR(Guard("cannot store the model", [&]() -> Status {
     pqxx::work tx(*conn_);
     const uint64_t locked = LockSeq(tx);
@@ -611,9 +611,9 @@ StatusOr<ModelVersion> PostgresBackend::PutModel(std::string_view content, const
     if (info.activate)
       tx.exec_params("INSERT INTO cage_model_activations(id, at_ms, activated_by) VALUES ($1, $2, $3)", id, NowUnixMs(), info.by);
     LogCommit(tx, locked, kModelsCommit, nullptr);
-    CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> all, ListModelsIn(tx));
+    CAGE_ASSIGN_OR_RETURN(std::vector<StoredModel> all, ListModelsIn(tx));
     tx.commit();
-    for (ModelVersion& v : all)
+    for (StoredModel& v : all)
       if (v.id == id) stored = std::move(v);
     return Status::Ok();
   }));

@@ -105,9 +105,9 @@ class SqliteBackend : public StoreBackend {
   Status Commit(const StoreIndex& index, const PreparedBatch& batch) override;
   void AbortWrite() override;
   StatusOr<bool> WaitForChange(std::chrono::milliseconds timeout) override;
-  StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info) override;
+  StatusOr<StoredModel> PutModel(std::string_view content, const StoredModelInfo& info) override;
   StatusOr<std::string> ReadModel(std::string_view id) override;
-  StatusOr<std::vector<ModelVersion>> ListModels() override;
+  StatusOr<std::vector<StoredModel>> ListModels() override;
   Status ActivateModel(std::string_view id, std::string_view by) override;
 
  private:
@@ -134,7 +134,7 @@ class SqliteBackend : public StoreBackend {
   StatusOr<uint64_t> LogCommit(int kind, const IndexChange* change);
   // Runs `body` in a BEGIN IMMEDIATE transaction: COMMIT when it returned Ok, else ROLLBACK.
   Status InWriteTransaction(const std::function<Status()>& body);
-  StatusOr<std::optional<ModelVersion>> FindModel(std::string_view id);
+  StatusOr<std::optional<StoredModel>> FindModel(std::string_view id);
 
   StoreOptions options_;
   sqlite3* db_ = nullptr;
@@ -723,14 +723,14 @@ StatusOr<bool> SqliteBackend::WaitForChange(std::chrono::milliseconds timeout) {
   }
 }
 
-StatusOr<std::optional<ModelVersion>> SqliteBackend::FindModel(std::string_view id) {
-  CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> all, ListModels());
-  for (ModelVersion& v : all)
-    if (v.id == id) return std::optional<ModelVersion>(std::move(v));
-  return std::optional<ModelVersion>();
+StatusOr<std::optional<StoredModel>> SqliteBackend::FindModel(std::string_view id) {
+  CAGE_ASSIGN_OR_RETURN(std::vector<StoredModel> all, ListModels());
+  for (StoredModel& v : all)
+    if (v.id == id) return std::optional<StoredModel>(std::move(v));
+  return std::optional<StoredModel>();
 }
 
-StatusOr<ModelVersion> SqliteBackend::PutModel(std::string_view content, const ModelInfo& info) {
+StatusOr<StoredModel> SqliteBackend::PutModel(std::string_view content, const StoredModelInfo& info) {
   const std::string id = ModelId(content);
   CAGE_RETURN_IF_ERROR(InWriteTransaction([&]() -> Status {
     Stmt ins(db_, "INSERT OR IGNORE INTO cage_models(id, created_ms, description, size, content) VALUES(?, ?, ?, ?, ?)");
@@ -753,7 +753,7 @@ StatusOr<ModelVersion> SqliteBackend::PutModel(std::string_view content, const M
     }
     return LogCommit(kModelsCommit, nullptr).status();
   }));
-  CAGE_ASSIGN_OR_RETURN(std::optional<ModelVersion> stored, FindModel(id));
+  CAGE_ASSIGN_OR_RETURN(std::optional<StoredModel> stored, FindModel(id));
   if (!stored) return InternalError(options_.path + ": model " + id + " was stored but is not listed");
   return std::move(*stored);
 }
@@ -773,8 +773,8 @@ StatusOr<std::string> SqliteBackend::ReadModel(std::string_view id) {
   return content;
 }
 
-StatusOr<std::vector<ModelVersion>> SqliteBackend::ListModels() {
-  std::vector<ModelVersion> out;
+StatusOr<std::vector<StoredModel>> SqliteBackend::ListModels() {
+  std::vector<StoredModel> out;
   if (!has_log_) return out;
   const std::string& path = options_.path;
   Stmt q(db_,
@@ -787,7 +787,7 @@ StatusOr<std::vector<ModelVersion>> SqliteBackend::ListModels() {
   if (!q.ok()) return SqliteError(db_, q.rc(), path, "cannot list the models");
   int rc;
   while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
-    ModelVersion v;
+    StoredModel v;
     v.id = ColumnText(q.get(), 0);
     v.created_unix_ms = sqlite3_column_int64(q.get(), 1);
     v.description = ColumnText(q.get(), 2);

@@ -110,9 +110,9 @@ class StoreBackend {
   virtual StatusOr<bool> WaitForChange(std::chrono::milliseconds timeout) = 0;
 
   // Model versions (TripleStore's contract). PutModel and ActivateModel are commits.
-  virtual StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info) = 0;
+  virtual StatusOr<StoredModel> PutModel(std::string_view content, const StoredModelInfo& info) = 0;
   virtual StatusOr<std::string> ReadModel(std::string_view id) = 0;
-  virtual StatusOr<std::vector<ModelVersion>> ListModels() = 0;
+  virtual StatusOr<std::vector<StoredModel>> ListModels() = 0;
   virtual Status ActivateModel(std::string_view id, std::string_view by) = 0;
 
  protected:

@@ -149,14 +149,14 @@ Status TripleStore::CopyFrom(const TripleStore& source, CopySummary* summary) {
     m.index.Merge(std::move(copy.change));
   }
   // Model versions, oldest first, then the active one activated.
-  CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> models, source.ListModels());
-  for (const ModelVersion& v : models) {
+  CAGE_ASSIGN_OR_RETURN(std::vector<StoredModel> models, source.ListModels());
+  for (const StoredModel& v : models) {
     CAGE_ASSIGN_OR_RETURN(std::string content, source.ReadModel(v.id));
     CAGE_RETURN_IF_ERROR(
         PutModel(content, {.created_unix_ms = v.created_unix_ms, .description = v.description, .activate = false}).status());
     ++local.models;
   }
-  for (const ModelVersion& v : models)
+  for (const StoredModel& v : models)
     if (v.active) CAGE_RETURN_IF_ERROR(ActivateModel(v.id, v.activated_by.empty() ? "cage graph copy" : v.activated_by));
   if (summary) *summary = local;
   return Status::Ok();
@@ -183,7 +183,7 @@ uint64_t TripleStore::commit_number() const { return impl_->backend->seq(); }
 
 // ---- Model versions -------------------------------------------------------------------------
 
-StatusOr<ModelVersion> TripleStore::PutModel(std::string_view content, const ModelInfo& info) {
+StatusOr<StoredModel> TripleStore::PutModel(std::string_view content, const StoredModelInfo& info) {
   Impl& m = *impl_;
   if (m.options.read_only) return FailedPreconditionError("store " + location() + " is open read-only");
   if (content.size() > MaxInputBytes(InputKind::kModel))
@@ -198,16 +198,16 @@ StatusOr<std::string> TripleStore::ReadModel(std::string_view id) const {
   return impl_->backend->ReadModel(id);
 }
 
-StatusOr<std::vector<ModelVersion>> TripleStore::ListModels() const {
+StatusOr<std::vector<StoredModel>> TripleStore::ListModels() const {
   std::lock_guard writer(impl_->write_mutex);
   return impl_->backend->ListModels();
 }
 
-StatusOr<std::optional<ModelVersion>> TripleStore::ActiveModel() const {
-  CAGE_ASSIGN_OR_RETURN(std::vector<ModelVersion> all, ListModels());
-  for (ModelVersion& v : all)
-    if (v.active) return std::optional<ModelVersion>(std::move(v));
-  return std::optional<ModelVersion>();
+StatusOr<std::optional<StoredModel>> TripleStore::ActiveModel() const {
+  CAGE_ASSIGN_OR_RETURN(std::vector<StoredModel> all, ListModels());
+  for (StoredModel& v : all)
+    if (v.active) return std::optional<StoredModel>(std::move(v));
+  return std::optional<StoredModel>();
 }
 
 Status TripleStore::ActivateModel(std::string_view id, std::string_view by) {

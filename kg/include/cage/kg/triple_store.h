@@ -143,10 +143,10 @@ struct CopySummary {
 
 // A model file kept in the store (docs/knowledge-graph.md, "Model versions"), so that every
 // process serving the store can load the same model.
-struct ModelVersion {
+struct StoredModel {
   std::string id;               // the content's hash: 16 lower-case hex digits (XXH3-64)
-  int64_t created_unix_ms = 0;  // when it was trained (ModelInfo)
-  std::string description;      // free text (ModelInfo)
+  int64_t created_unix_ms = 0;  // when it was trained (StoredModelInfo)
+  std::string description;      // free text (StoredModelInfo)
   uint64_t size_bytes = 0;
   int64_t activated_unix_ms = 0;  // its latest activation, 0 if never
   std::string activated_by;       // who activated it then
@@ -154,7 +154,7 @@ struct ModelVersion {
 };
 
 // What PutModel records with a model's content.
-struct ModelInfo {
+struct StoredModelInfo {
   int64_t created_unix_ms = 0;  // 0: now
   std::string description;      // e.g. the training summary, JSON or a sentence
   bool activate = true;         // make it the active version (as ActivateModel)
@@ -212,14 +212,14 @@ class TripleStore {
   // kept) and, with info.activate, makes it the active version. One transaction; other
   // processes see it after their Refresh (models_changed). kOutOfRange above 256 MiB
   // (MaxInputBytes(kModel)); kFailedPrecondition read-only.
-  StatusOr<ModelVersion> PutModel(std::string_view content, const ModelInfo& info);
+  StatusOr<StoredModel> PutModel(std::string_view content, const StoredModelInfo& info);
   // The content of a stored version. kNotFound: no such version; kDataLoss: the stored bytes
   // no longer hash to their id.
   StatusOr<std::string> ReadModel(std::string_view id) const;
   // Every stored version, oldest first (by created time, then id), the active one marked.
-  StatusOr<std::vector<ModelVersion>> ListModels() const;
+  StatusOr<std::vector<StoredModel>> ListModels() const;
   // The active version, nullopt when none was activated.
-  StatusOr<std::optional<ModelVersion>> ActiveModel() const;
+  StatusOr<std::optional<StoredModel>> ActiveModel() const;
   // Makes a stored version the active one (a swap back is activating an older id); `by` is
   // recorded. kNotFound: no such version.
   Status ActivateModel(std::string_view id, std::string_view by = {});
