@@ -5,12 +5,14 @@
 # it after them (tests/CMakeLists.txt, fixture "postgres"); a test binary run by hand starts
 # its own (tests/postgres_test_cluster.h).
 #
-#   bash scripts/pg_test_cluster.sh start STATE   # STATE: "ok SOCKET_DIR PORT" or "unavailable WHY"
+#   bash scripts/pg_test_cluster.sh start STATE   # STATE: "ok SOCKET_DIR PORT", "absent WHY" or "failed WHY"
 #   bash scripts/pg_test_cluster.sh stop STATE
 #
 # initdb refuses to run as root: as root the cluster belongs to the `postgres` user (runuser).
-# Where PostgreSQL is not installed, `start` writes "unavailable ..." and succeeds: the tests
-# then skip saying why, or fail with CAGE_REQUIRE_DATA=1 (CI, where scripts/deps.sh installed it).
+# Where PostgreSQL is not installed, `start` writes "absent ..." and succeeds: the tests then
+# skip saying why, or fail with CAGE_REQUIRE_DATA=1 (CI, where scripts/deps.sh installed it).
+# Where it is installed but the cluster cannot be started, `start` writes "failed ..." and
+# fails, and so does every test that needs it (a broken set-up is never a skip).
 set -uo pipefail
 cmd=${1:-}
 state=${2:-}
@@ -20,10 +22,16 @@ if [ -z "$cmd" ] || [ -z "$state" ]; then
 fi
 port=5432
 
-unavailable() {
-  echo "unavailable $*" > "$state"
-  echo "pg_test_cluster: PostgreSQL unavailable: $*" >&2
+absent() {
+  echo "absent $*" > "$state"
+  echo "pg_test_cluster: PostgreSQL is not installed: $*" >&2
   exit 0
+}
+
+failed() {
+  echo "failed $*" > "$state"
+  echo "pg_test_cluster: could not start PostgreSQL: $*" >&2
+  exit 1
 }
 
 as_owner() {
@@ -61,19 +69,19 @@ case "$cmd" in
     ;;
 esac
 
-[ -n "$bindir" ] || unavailable "initdb not found (install postgresql-15: bash scripts/deps.sh)"
+[ -n "$bindir" ] || absent "initdb not found (install postgresql-15: bash scripts/deps.sh)"
 if [ "$(id -u)" -eq 0 ] && ! id postgres >/dev/null 2>&1; then
-  unavailable "running as root and there is no postgres user to own the cluster"
+  failed "running as root and there is no postgres user to own the cluster"
 fi
 stop_cluster  # a cluster left by an interrupted run
-dir=$(mktemp -d /tmp/cage_pg.XXXXXX) || unavailable "cannot create a temporary folder"
+dir=$(mktemp -d /tmp/cage_pg.XXXXXX) || failed "cannot create a temporary folder"
 chmod 755 "$dir"
 if [ "$(id -u)" -eq 0 ]; then chown postgres "$dir"; fi
 if ! as_owner "$bindir/initdb" -D "$dir/data" -U postgres -A trust -E UTF8 --no-locale --no-sync \
     >"$dir/initdb.log" 2>&1; then
   reason=$(tail -3 "$dir/initdb.log" | tr '\n' ' ')
   rm -rf "$dir"
-  unavailable "initdb failed: $reason"
+  failed "initdb failed: $reason"
 fi
 # Unix socket only: listen_addresses='' (no TCP), the socket in $dir.
 if ! as_owner "$bindir/pg_ctl" -D "$dir/data" -l "$dir/server.log" -w -t 60 \
@@ -81,7 +89,7 @@ if ! as_owner "$bindir/pg_ctl" -D "$dir/data" -l "$dir/server.log" -w -t 60 \
     start >/dev/null 2>&1; then
   reason=$(tail -3 "$dir/server.log" 2>/dev/null | tr '\n' ' ')
   rm -rf "$dir"
-  unavailable "the server did not start: $reason"
+  failed "the server did not start: $reason"
 fi
 echo "ok $dir $port" > "$state"
 echo "pg_test_cluster: PostgreSQL running on the socket in $dir (port $port, no TCP)" >&2

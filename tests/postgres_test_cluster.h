@@ -8,8 +8,9 @@
 //     CAGE_REQUIRE_POSTGRES(uri);        // a fresh empty database: "postgresql:///cage_t_..."
 //     auto store = kg::TripleStore::Open({.path = uri});
 //
-// Where PostgreSQL cannot be installed the test skips, saying why — unless CAGE_REQUIRE_DATA=1
-// (CI), where that is a failure (tests/test_data.h).
+// Where PostgreSQL is not installed the test skips, saying why — unless CAGE_REQUIRE_DATA=1
+// (CI, .ci/run), where that is a failure (tests/test_data.h). Where it is installed but the
+// cluster or the test's database cannot be had, the test fails.
 #pragma once
 
 #include <unistd.h>
@@ -37,6 +38,8 @@ class PostgresTestCluster {
   }
 
   bool available() const { return available_; }
+  // True when PostgreSQL is not installed here (the only case a test may skip).
+  bool absent() const { return absent_; }
   const std::string& why_not() const { return why_not_; }
 
   // libpq URI of database `name` (no TCP: the socket folder as host).
@@ -63,14 +66,12 @@ class PostgresTestCluster {
   PostgresTestCluster() {
     const std::string shared_state = std::string(CAGE_BINARY_DIR) + "/pg_test_cluster.state";
     std::string state = shared_state;
+    bool start_failed = false;
     if (!std::filesystem::exists(state)) {  // not under ctest's fixture: a cluster of our own
       state = (std::filesystem::temp_directory_path() / ("cage_pg_state_" + std::to_string(::getpid()))).string();
       own_state_ = state;
       const std::string cmd = "bash '" + std::string(CAGE_SOURCE_DIR) + "/scripts/pg_test_cluster.sh' start '" + state + "'";
-      if (std::system(cmd.c_str()) != 0) {
-        why_not_ = "scripts/pg_test_cluster.sh start failed";
-        return;
-      }
+      start_failed = std::system(cmd.c_str()) != 0;  // the state file says why
     }
     std::ifstream in(state);
     std::string status;
@@ -80,8 +81,10 @@ class PostgresTestCluster {
       available_ = !socket_dir_.empty() && !port_.empty();
       if (!available_) why_not_ = "the cluster's state file " + state + " is incomplete";
     } else {
+      absent_ = status == "absent";
       std::getline(in, why_not_);
-      if (why_not_.empty()) why_not_ = "no cluster state in " + state;
+      if (why_not_.empty())
+        why_not_ = start_failed ? "scripts/pg_test_cluster.sh start failed" : "no cluster state in " + state;
     }
   }
   ~PostgresTestCluster() {
@@ -90,23 +93,26 @@ class PostgresTestCluster {
     if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "could not stop the test's PostgreSQL cluster\n");
   }
 
-  bool available_ = false;
+  bool available_ = false, absent_ = false;
   std::string why_not_, socket_dir_, port_, own_state_;
 };
 
 }  // namespace cage::testing
 
-// Sets `uri` to a fresh database of the test cluster, or skips (fails with CAGE_REQUIRE_DATA=1)
-// saying why there is none. For a TEST body or a fixture's SetUp.
+// Sets `uri` to a fresh database of the test cluster, or fails saying why there is none —
+// skips only when PostgreSQL is not installed and CAGE_REQUIRE_DATA is not 1. For a TEST body
+// or a fixture's SetUp.
 #define CAGE_REQUIRE_POSTGRES(uri)                                                                          \
   do {                                                                                                      \
     auto& cage_pg_ = ::cage::testing::PostgresTestCluster::Get();                                           \
     std::string cage_pg_why_ = cage_pg_.why_not();                                                          \
     if (cage_pg_.available()) (uri) = cage_pg_.NewDatabase(&cage_pg_why_);                                 \
     if ((uri).empty()) {                                                                                    \
-      if (::cage::testing::DataRequired())                                                                  \
+      if (!cage_pg_.absent())                                                                               \
+        FAIL() << "PostgreSQL is installed but unusable: " << cage_pg_why_;                                 \
+      else if (::cage::testing::DataRequired())                                                             \
         FAIL() << "PostgreSQL is required (CAGE_REQUIRE_DATA=1) but " << cage_pg_why_;                      \
       else                                                                                                  \
-        GTEST_SKIP() << "PostgreSQL unavailable: " << cage_pg_why_ << " (bash scripts/deps.sh installs it)"; \
+        GTEST_SKIP() << "PostgreSQL is not installed: " << cage_pg_why_ << " (bash scripts/deps.sh installs it)"; \
     }                                                                                                       \
   } while (0)

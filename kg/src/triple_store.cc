@@ -153,7 +153,7 @@ Status TripleStore::CopyFrom(const TripleStore& source, CopySummary* summary) {
   for (const StoredModel& v : models) {
     CAGE_ASSIGN_OR_RETURN(std::string content, source.ReadModel(v.id));
     CAGE_RETURN_IF_ERROR(
-        PutModel(content, {.created_unix_ms = v.created_unix_ms, .description = v.description, .activate = false}).status());
+        PutModel(content, {.created_unix_ms = v.created_unix_ms, .description = v.description, .activate = false, .by = {}}).status());
     ++local.models;
   }
   for (const StoredModel& v : models)
