@@ -7,6 +7,7 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev libceres-dev libpcl-dev libopencv-dev
   cyclonedds-dev cyclonedds-tools
+  openssl libssl-dev libxml2-dev
   libsqlite3-dev libxxhash-dev libserd-dev serdi libsord-dev
   libpqxx-dev postgresql-15
   libcli11-dev nlohmann-json3-dev libspdlog-dev

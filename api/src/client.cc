@@ -124,7 +124,7 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   dds_instance_handle_t* own = &own_instance_[services_made_++];
   {
     auto pub_qos = internal::Qos(dds_create_qos());
-    const std::string partition = "cage-client-" + std::to_string(id_);
+    const std::string partition = internal::kClientKeyPartitionPrefix + std::to_string(id_);
     const char* partitions[] = {partition.c_str()};
     dds_qset_partition(pub_qos.get(), 1, partitions);
     const dds_entity_t publisher = dds_create_publisher(p, pub_qos.get(), nullptr);

@@ -1,5 +1,7 @@
 #include "dds_util.h"
 
+#include "security_internal.h"
+
 #include <map>
 #include <mutex>
 
@@ -53,12 +55,27 @@ StatusOr<std::shared_ptr<DomainRef>> AcquireDomain(int id, const std::string& xm
 
 StatusOr<Participant> Participant::Create(const DdsOptions& options) {
   CAGE_RETURN_IF_ERROR(CheckDomainId(options.domain));
+  const SecurityOptions& security = options.security;
   Participant p;
+  Qos qos;
+  if (security.enabled()) {
+    // Every check the plugins make, explained, before anything is created or sent.
+    CAGE_RETURN_IF_ERROR(CheckSecurity(security, options.domain).status());
+    qos = SecurityQos(security);
+  }
+  CAGE_ASSIGN_OR_RETURN(p.security_, ClaimDomainSecurity(options.domain, security));
   if (!options.config_xml.empty()) {
     CAGE_ASSIGN_OR_RETURN(p.domain_, AcquireDomain(options.domain, options.config_xml));
   }
-  const dds_entity_t handle =
-      dds_create_participant(static_cast<dds_domainid_t>(options.domain), nullptr, nullptr);
+  std::string log;
+  const dds_entity_t handle = CreateParticipantKeepingLog(options.domain, qos.get(), &log);
+  if (handle < 0 && security.enabled()) {
+    return PermissionDeniedError("DDS Security refused the participant of role '" + security.role + "' on domain " +
+                                 std::to_string(options.domain) + " (" + dds_strretcode(handle) + "): " +
+                                 (log.empty() ? std::string("Cyclone logged no reason") : log) +
+                                 " [identity certificate " + security.identity_certificate + ", permissions " +
+                                 security.permissions + ", governance " + security.governance + "]");
+  }
   if (handle < 0) return DdsError("dds_create_participant", handle);
   p.participant_ = Entity(handle);
   return p;

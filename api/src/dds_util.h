@@ -53,6 +53,12 @@ Status DdsError(const std::string& what, dds_return_t rc);
 class DomainRef;
 
 // A participant in `options.domain` (with its domain configuration, if any).
+// With options.security, CheckSecurity first (its typed errors, naming the file), then the
+// participant with Cyclone's dds.sec.* properties; Cyclone's own refusal is kPermissionDenied
+// with the plugins' log lines. kFailedPrecondition when this process already has participants
+// in the domain with other credentials (or without, or with, security): Cyclone 0.10.2 gives
+// every secured participant of a process and domain the first one's permissions.
+class DomainSecurityClaim;
 class Participant {
  public:
   Participant() = default;  // none (deletes nothing)
@@ -60,7 +66,9 @@ class Participant {
   dds_entity_t get() const { return participant_.get(); }
 
  private:
-  std::shared_ptr<DomainRef> domain_;  // declared first: destroyed after the participant
+  // Declared first: destroyed after the participant.
+  std::shared_ptr<DomainRef> domain_;
+  std::shared_ptr<DomainSecurityClaim> security_;
   Entity participant_;
 };
 
@@ -85,12 +93,18 @@ StatusOr<dds_entity_t> CreateServiceWriter(dds_entity_t participant, dds_entity_
 // A read condition on `reader` (any sample state), attached to `waitset` as `attach`.
 Status AttachReadCondition(dds_entity_t waitset, dds_entity_t reader, dds_attach_t attach);
 
-// Topic names (rq/ = requests, rr/ = replies, as in ROS 2 services).
+// Topic names (rq/ = requests, rr/ = replies, as in ROS 2 services): cage_rq_<service> and
+// cage_rr_<service>. The permissions documents (security.cc) are made from the same prefixes.
+inline constexpr const char* kRequestTopicPrefix = "cage_rq_";
+inline constexpr const char* kReplyTopicPrefix = "cage_rr_";
 inline constexpr const char* kRankRequestTopic = "cage_rq_rank";
 inline constexpr const char* kRankReplyTopic = "cage_rr_rank";
 inline constexpr const char* kExplainRequestTopic = "cage_rq_explain";
 inline constexpr const char* kExplainReplyTopic = "cage_rr_explain";
 inline constexpr const char* kQueryRequestTopic = "cage_rq_graph_query";
 inline constexpr const char* kQueryReplyTopic = "cage_rr_graph_query";
+// The partition of a client's key holder (client.cc): "cage-client-<client id>".
+inline constexpr const char* kClientKeyPartitionPrefix = "cage-client-";
+inline constexpr const char* kClientKeyPartitionPattern = "cage-client-*";
 
 }  // namespace cage::api::internal

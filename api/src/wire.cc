@@ -90,7 +90,7 @@ void ToWire(const Status& status, const std::string& message, cage_idl_Status* o
 
 Status FromWire(const cage_idl_Status& status) {
   if (status.code == 0) return Status::Ok();
-  const int max_code = static_cast<int>(StatusCode::kInternal);
+  const int max_code = static_cast<int>(kLastStatusCode);
   const StatusCode code = status.code > 0 && status.code <= max_code ? static_cast<StatusCode>(status.code)
                                                                      : StatusCode::kInternal;
   std::string message = FromStr(status.message);

@@ -58,6 +58,7 @@ uint64_t MaxInputBytes(InputKind kind) {
     case InputKind::kCapture: return 512 * kMiB;  // a 1280x720 binary cloud is ~30 MB
     case InputKind::kDataset: return 1024 * kMiB; // SG14000-R's objects.csv is ~1 MB
     case InputKind::kConfig: return 1 * kMiB;
+    case InputKind::kSecurity: return 1 * kMiB;  // a certificate is ~1 KB, a permissions document a few
   }
   return 0;
 }
@@ -71,6 +72,7 @@ const char* InputKindName(InputKind kind) {
     case InputKind::kCapture: return "capture file";
     case InputKind::kDataset: return "dataset file";
     case InputKind::kConfig: return "DDS configuration file";
+    case InputKind::kSecurity: return "DDS Security file";
   }
   return "file";
 }

@@ -28,6 +28,7 @@
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
+#include "cli/service_common.h"
 
 extern char** environ;
 
@@ -179,10 +180,13 @@ struct QueryArgs {
   size_t max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   bool json = false, remote = false, unbounded = false;
   int domain = 0, timeout_ms = 5000;
+  SecurityArgs security;  // --remote
 };
 
 int RunQueryCommand(const QueryArgs& args) {
-  if (args.remote) return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.json);
+  if (args.remote) {
+    return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.security, args.json);
+  }
   if (args.store.empty()) return Fail("query", "--store FILE|URI is required (or --remote to ask a running `cage serve`)", kExitUsage);
   auto parsed = kg::ParseQuery(args.text);
   if (!parsed.ok()) {
@@ -627,6 +631,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
       ->capture_default_str();
   query->add_flag("--unbounded", q->unbounded, "Local query: no bound on rows scanned or time (may run for hours)");
   query->add_option("--config", q->config, "Cyclone DDS XML configuration for --remote");
+  AddSecurityOptions(query, &q->security);
   query->callback([q] { ExitWith(RunQueryCommand(*q)); });
 
   // show

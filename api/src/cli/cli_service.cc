@@ -201,6 +201,7 @@ int ExitCodeForCall(const Status& status) {
     case StatusCode::kOk: return kExitOk;
     case StatusCode::kUnavailable: return kExitNoServer;
     case StatusCode::kDeadlineExceeded: return kExitTimeout;
+    case StatusCode::kPermissionDenied: return kExitPermissionDenied;
     default: return kExitErrorReply;
   }
 }
@@ -212,12 +213,14 @@ void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout) {
                   "or an XML file")
       ->capture_default_str();
   if (with_timeout) cmd->add_option("--timeout-ms", args->timeout_ms, "Reply timeout")->capture_default_str();
+  AddSecurityOptions(cmd, &args->security);
 }
 
 StatusOr<api::DdsOptions> ToDds(const DdsArgs& args) {
   CAGE_RETURN_IF_ERROR(api::CheckDomainId(args.domain));
   CAGE_ASSIGN_OR_RETURN(std::string xml, api::ResolveConfigXml(args.config));
-  return api::DdsOptions{.domain = args.domain, .config_xml = std::move(xml)};
+  CAGE_ASSIGN_OR_RETURN(api::SecurityOptions security, ToSecurity(args.security));
+  return api::DdsOptions{.domain = args.domain, .config_xml = std::move(xml), .security = std::move(security)};
 }
 
 namespace {
@@ -225,6 +228,11 @@ namespace {
 int Fail(const Status& status, int code) {
   std::fprintf(stderr, "error: %s\n", status.ToString().c_str());
   return code;
+}
+
+// Bad options are usage errors; a --security folder or profile that is missing is a local one.
+int ExitCodeForOptions(const Status& status) {
+  return status.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError;
 }
 
 // A store and a ranker loaded from files (for serve and --offline).
@@ -312,7 +320,7 @@ int RunServe(const ServeArgs& args) {
   auto level = spdlog::level::from_str(args.log_level);
   spdlog::set_level(level);
   auto dds = ToDds(args.dds);
-  if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+  if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
   StopSignal stop;
 
   const auto t0 = std::chrono::steady_clock::now();
@@ -325,7 +333,7 @@ int RunServe(const ServeArgs& args) {
                                               .query_max_rows_scanned = args.query_max_rows_scanned,
                                               .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
                                               .name = "cage serve"});
-  if (!server.ok()) return Fail(server.status(), kExitError);
+  if (!server.ok()) return Fail(server.status(), ExitCodeForSecurity(server.status()));
   spdlog::info("ready; stop with Ctrl-C (SIGINT) or SIGTERM");
   const int sig = stop.Wait();
   spdlog::info("received {}, shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
@@ -399,9 +407,9 @@ int RunRank(const RankArgs& args) {
     if (!reply.ok()) return Fail(reply.status(), kExitError);
   } else {
     auto dds = ToDds(args.dds);
-    if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+    if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
     auto client = api::Client::Connect({.dds = *dds});
-    if (!client.ok()) return Fail(client.status(), kExitNoServer);
+    if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
     reply = (*client)->Rank(*request, std::chrono::milliseconds(args.dds.timeout_ms));
     if (!reply.ok()) return Fail(reply.status(), ExitCodeForCall(reply.status()));
   }
@@ -426,9 +434,9 @@ int RunExplain(const RankArgs& args) {
     explained = embeddings::ExplainReply{std::move(*grasp), engine->ranker->version()};
   } else {
     auto dds = ToDds(args.dds);
-    if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+    if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
     auto client = api::Client::Connect({.dds = *dds});
-    if (!client.ok()) return Fail(client.status(), kExitNoServer);
+    if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
     explained = (*client)->Explain(*request, args.grasp, std::chrono::milliseconds(args.dds.timeout_ms));
     if (!explained.ok()) return Fail(explained.status(), ExitCodeForCall(explained.status()));
   }
@@ -450,12 +458,15 @@ int RunExplain(const RankArgs& args) {
 }  // namespace
 
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
-                        const std::string& config_xml, bool json) {
-  DdsArgs args{.domain = domain, .config = config_xml.empty() ? "loopback" : config_xml, .timeout_ms = timeout_ms};
+                        const std::string& config_xml, const SecurityArgs& security, bool json) {
+  DdsArgs args{.domain = domain,
+               .config = config_xml.empty() ? "loopback" : config_xml,
+               .timeout_ms = timeout_ms,
+               .security = security};
   auto dds = ToDds(args);
-  if (!dds.ok()) return Fail(dds.status(), kExitUsage);
+  if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
   auto client = api::Client::Connect({.dds = *dds});
-  if (!client.ok()) return Fail(client.status(), kExitNoServer);
+  if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
   auto result = (*client)->Query(text, limit, std::chrono::milliseconds(timeout_ms));
   if (!result.ok()) return Fail(result.status(), ExitCodeForCall(result.status()));
   if (json) std::printf("%s\n", result->ToJson().c_str());

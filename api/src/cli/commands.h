@@ -16,6 +16,7 @@ inline constexpr int kExitRejected = 3;     // the context was rejected (no suit
 inline constexpr int kExitErrorReply = 4;   // the server answered with an error
 inline constexpr int kExitNoServer = 5;     // no server found / server lost
 inline constexpr int kExitTimeout = 6;      // no reply within the timeout
+inline constexpr int kExitPermissionDenied = 7;  // DDS Security refused the credentials or the request
 
 struct CommandGroups {
   CLI::App* root = nullptr;
@@ -27,6 +28,7 @@ void RegisterTrainCommands(CommandGroups& groups);     // cli_train.cc:    train
 void RegisterEvalCommands(CommandGroups& groups);      // cli_eval.cc:     eval
 void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo
 void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive
+void RegisterSecurityCommands(CommandGroups& groups);  // cli_security.cc: security init, check
 
 // The benchmarks, one file each (bench_<what>.cc): `cage bench <what>` prints its figures and
 // same-run ratios against a baseline.
@@ -36,9 +38,13 @@ void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DD
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 
+// --security PATH --role NAME (DDS Security, api/security.h) on every DDS command.
+struct SecurityArgs;  // service_common.h
+void AddSecurityOptions(CLI::App* cmd, SecurityArgs* args);  // cli_security.cc
+
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
-                        const std::string& config_xml, bool json);
+                        const std::string& config_xml, const SecurityArgs& security, bool json);
 
 // Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
 inline void ExitWith(int code) {

@@ -10,7 +10,7 @@ int main(int argc, char** argv) {
       "over a knowledge graph of objects, parts, affordances, materials, tasks and states,\n"
       "and explains the ranking.\n\n"
       "Exit codes: 0 ok, 1 error, 2 usage, 3 context rejected, 4 error reply from the server,\n"
-      "5 no server / server lost, 6 timeout.",
+      "5 no server / server lost, 6 timeout, 7 refused by DDS Security.",
       "cage"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "cage 0.1.0");
@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterEvalCommands(groups);
   cage::cli::RegisterServiceCommands(groups);
   cage::cli::RegisterPerceiveCommands(groups);
+  cage::cli::RegisterSecurityCommands(groups);
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterTrainBench(groups);

@@ -17,11 +17,18 @@ class App;
 
 namespace cage::cli {
 
-// The DDS options every client command takes: --domain, --config and (with_timeout) --timeout-ms.
+// --security PATH --role NAME (DDS Security, api/security.h) on every DDS command.
+struct SecurityArgs {
+  std::string path, role;
+};
+
+// The DDS options every client command takes: --domain, --config, --security/--role and
+// (with_timeout) --timeout-ms.
 struct DdsArgs {
   int domain = api::kDefaultDomain;
   std::string config = "loopback";
   int timeout_ms = 2000;
+  SecurityArgs security;
 };
 void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout);
 // kInvalidArgument for a bad domain id, kNotFound for an unreadable --config file.
@@ -48,8 +55,16 @@ std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string&
 std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent);
 
 // Exit code for a failed client call: no server / lost -> kExitNoServer, timeout ->
-// kExitTimeout, anything else (the server's error reply) -> kExitErrorReply.
+// kExitTimeout, refused by DDS Security -> kExitPermissionDenied, anything else (the server's
+// error reply) -> kExitErrorReply.
 int ExitCodeForCall(const Status& status);
+// Exit code for a participant that could not be created (Client::Connect, Server::Start):
+// kExitPermissionDenied for refused credentials, kExitNoServer when DDS is unavailable,
+// kExitError for a missing or malformed file (cli_security.cc).
+int ExitCodeForSecurity(const Status& status);
+
+// The credentials --security/--role name (none without --security; --role alone is an error).
+StatusOr<api::SecurityOptions> ToSecurity(const SecurityArgs& args);  // cli_security.cc
 
 // Reads a whole request file, bounded (kg::ReadInputFile, InputKind::kRequest).
 StatusOr<std::string> ReadTextFile(const std::string& path);

@@ -7,6 +7,14 @@
 //
 // An empty `config_xml` leaves Cyclone DDS on its own configuration (CYCLONEDDS_URI or its
 // defaults). Domain ids must be <= 232; processes in one domain talk to each other.
+//
+// DDS Security (docs/security.md): fill `security` — usually with ResolveSecurity (security.h)
+// from a folder made by `cage security init` and a role — and every participant is created with
+// Cyclone's security properties; its files are checked first (CheckSecurity), so a
+// misconfiguration is a typed error naming the file before anything is sent.
+//
+//   auto sec = cage::api::ResolveSecurity("pki", "robot");
+//   cage::api::DdsOptions dds{.domain = 7, .config_xml = cage::api::LoopbackConfigXml(), .security = *sec};
 #pragma once
 
 #include <string>
@@ -18,10 +26,28 @@ namespace cage::api {
 inline constexpr int kDefaultDomain = 0;
 inline constexpr int kMaxDomainId = 232;
 
+// The six documents of one secured participant (paths; Cyclone reads them as file: URIs). All
+// empty: no DDS Security. Either all six or none (Cyclone refuses a partial set, and so does
+// CheckSecurity).
+struct SecurityOptions {
+  std::string identity_ca;           // the identity CA's certificate (PEM): whom to trust
+  std::string identity_certificate;  // this participant's certificate (PEM), signed by it
+  std::string private_key;           // its private key (PEM, not encrypted)
+  std::string permissions_ca;        // the permissions CA's certificate (PEM)
+  std::string governance;            // the domain's governance document, S/MIME-signed (.p7s)
+  std::string permissions;           // this participant's permissions, S/MIME-signed (.p7s)
+  std::string role;                  // a label for messages ("robot"); not sent anywhere
+
+  // True when any file is set (then all must be: CheckSecurity says which is missing).
+  bool enabled() const;
+};
+
 struct DdsOptions {
   int domain = kDefaultDomain;
   // Cyclone DDS XML (<CycloneDDS>...</CycloneDDS>). Empty: Cyclone's own configuration.
   std::string config_xml;
+  // DDS Security for this process's participants (none by default).
+  SecurityOptions security;
 };
 
 // Loopback-only configuration (see /docs/service.md): interface lo, multicast off, peer

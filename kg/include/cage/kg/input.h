@@ -53,6 +53,7 @@ enum class InputKind : uint8_t {
   kCapture,  // perception: clouds, images, grasp CSVs, camera matrices
   kDataset,  // SG14000-R CSVs
   kConfig,   // Cyclone DDS XML
+  kSecurity, // DDS Security: certificates, keys, governance and permissions documents, profiles
 };
 // The largest file of each kind CAGE reads (bytes); see docs/service.md.
 uint64_t MaxInputBytes(InputKind kind);

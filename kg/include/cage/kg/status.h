@@ -31,7 +31,10 @@ enum class StatusCode {
   kUnavailable,        // no server, server lost
   kDeadlineExceeded,   // timeout
   kInternal,           // a bug: should not happen
+  kPermissionDenied,   // DDS Security: credentials refused, or the role may not do this
 };
+// The last code (the wire accepts codes up to it; a later one reads as kInternal).
+inline constexpr StatusCode kLastStatusCode = StatusCode::kPermissionDenied;
 
 // Stable lower-case name of a code ("invalid_argument"), used on the wire and in JSON.
 const char* StatusCodeName(StatusCode code);
@@ -59,6 +62,7 @@ class [[nodiscard]] Status {
 
 inline Status InvalidArgumentError(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
 inline Status NotFoundError(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
+inline Status AlreadyExistsError(std::string m) { return {StatusCode::kAlreadyExists, std::move(m)}; }
 inline Status FailedPreconditionError(std::string m) { return {StatusCode::kFailedPrecondition, std::move(m)}; }
 inline Status OutOfRangeError(std::string m) { return {StatusCode::kOutOfRange, std::move(m)}; }
 inline Status SchemaViolationError(std::string m) { return {StatusCode::kSchemaViolation, std::move(m)}; }
@@ -68,6 +72,7 @@ inline Status IoError(std::string m) { return {StatusCode::kIoError, std::move(m
 inline Status UnavailableError(std::string m) { return {StatusCode::kUnavailable, std::move(m)}; }
 inline Status DeadlineExceededError(std::string m) { return {StatusCode::kDeadlineExceeded, std::move(m)}; }
 inline Status InternalError(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
+inline Status PermissionDeniedError(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
 
 // A value or an error. Accessing the value of an error aborts (programmer error).
 template <typename T>
