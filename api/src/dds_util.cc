@@ -8,6 +8,9 @@
 namespace cage::api::internal {
 
 Status DdsError(const std::string& what, dds_return_t rc) {
+  if (rc == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) {
+    return PermissionDeniedError(what + ": not allowed by this participant's DDS Security permissions");
+  }
   return UnavailableError(what + ": " + dds_strretcode(rc));
 }
 

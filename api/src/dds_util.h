@@ -45,7 +45,9 @@ struct QosDeleter {
 };
 using Qos = std::unique_ptr<dds_qos_t, QosDeleter>;
 
-// "what: <dds_strretcode>" as kUnavailable (DDS failures mean the service cannot be reached).
+// "what: <dds_strretcode>" as kUnavailable (DDS failures mean the service cannot be reached);
+// DDS_RETCODE_NOT_ALLOWED_BY_SECURITY (the permissions do not grant this topic) as
+// kPermissionDenied.
 Status DdsError(const std::string& what, dds_return_t rc);
 
 // A DDS domain configured with explicit XML, shared by every participant of this process in

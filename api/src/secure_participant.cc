@@ -100,8 +100,11 @@ void KeepingSink(void*, const dds_log_data_t* data) {
   std::fwrite(data->message - data->hdrsize, 1, data->hdrsize + data->size + 1, stderr);
   std::fflush(stderr);
   if (tl_kept_log != nullptr) {
+    // One line per message: OpenSSL's reasons come on lines of their own.
+    std::string line(data->message, data->size);
+    for (char& c : line) c = (c == '\n' || c == '\r') ? ' ' : c;
     if (!tl_kept_log->empty()) tl_kept_log->append("; ");
-    tl_kept_log->append(data->message, data->size);
+    tl_kept_log->append(line);
   }
 }
 

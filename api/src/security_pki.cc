@@ -89,8 +89,8 @@ class Openssl {
     argv.push_back(nullptr);
 
     int out[2], err[2];
-    if (pipe(out) != 0) return IoError("openssl: pipe: " + std::string(std::strerror(errno)));
-    if (pipe(err) != 0) {
+    if (pipe2(out, O_CLOEXEC) != 0) return IoError("openssl: pipe: " + std::string(std::strerror(errno)));
+    if (pipe2(err, O_CLOEXEC) != 0) {
       close(out[0]);
       close(out[1]);
       return IoError("openssl: pipe: " + std::string(std::strerror(errno)));
