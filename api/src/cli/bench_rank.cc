@@ -2,6 +2,8 @@
 // against `ddsperf` ping/pong (cyclonedds-tools) in the same run and on the same loopback
 // configuration. The server runs in a forked child process (forked before this process
 // touches DDS), so every request really crosses the loopback interface, as ddsperf's do.
+// `--security DIR` measures everything again with DDS Security in the same run (a second
+// server, secured, on a domain of its own) and prints the ratios.
 #include <signal.h>
 #include <spdlog/spdlog.h>
 #include <sys/wait.h>
@@ -24,7 +26,9 @@
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/rdf_io.h"
+#include "cage/api/security.h"
 #include "cli/commands.h"
+#include "cli/forked_server.h"
 #include "cli/service_common.h"
 
 namespace cage::cli {
@@ -42,6 +46,9 @@ struct BenchArgs {
   double seconds = 2.0;
   int ddsperf_seconds = 3;
   bool ddsperf = true;
+  int discovery_clients = 10;
+  std::string security;     // a `cage security init` folder: also measure with DDS Security
+  int secured_domain = 227;
   std::vector<size_t> grasps = {1, 20, 50, 200};
 };
 
@@ -163,9 +170,137 @@ double DdsperfHalfRoundTripUs(int domain, const std::string& config_file, int se
   return medians.back();  // the last report covers the steady state
 }
 
+struct Row {
+  size_t grasps;
+  bool explain;
+  double median_us, p99_us, score_us;
+  size_t reply_bytes;
+};
+
+// One configuration's figures: round trips per setting, throughput per client count, and how
+// long a new client takes to find the server.
+struct Measured {
+  std::vector<Row> rows;
+  std::vector<std::pair<int, double>> throughput;  // clients, requests/s
+  double discovery_median_ms = 0, discovery_max_ms = 0;
+};
+
+StatusOr<Measured> Measure(const BenchArgs& args, const api::ServiceBackend& backend, const api::DdsOptions& dds) {
+  Measured m;
+  // Discovery: a new participant until it is matched with the server on every service (for a
+  // secured one: the handshake and the key exchange included).
+  std::vector<double> discovery;
+  for (int i = 0; i < args.discovery_clients; ++i) {
+    const auto t0 = Clock::now();
+    CAGE_ASSIGN_OR_RETURN(auto fresh, api::Client::Connect({.dds = dds}));
+    CAGE_RETURN_IF_ERROR(fresh->WaitForServer(std::chrono::seconds(10)));
+    discovery.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  m.discovery_median_ms = Percentile(discovery, 0.5);
+  m.discovery_max_ms = discovery.empty() ? 0 : *std::max_element(discovery.begin(), discovery.end());
+  std::printf("\ndiscovery of a new client (Connect until matched on every service), %d clients: median %.1f ms, "
+              "max %.1f ms\n",
+              args.discovery_clients, m.discovery_median_ms, m.discovery_max_ms);
+
+  CAGE_ASSIGN_OR_RETURN(auto client, api::Client::Connect({.dds = dds}));
+  CAGE_RETURN_IF_ERROR(client->WaitForServer(std::chrono::seconds(10)));
+  std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
+  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n");
+  for (size_t n : args.grasps) {
+    for (bool explain : {false, true}) {
+      const auto request = BenchRequest(n, explain);
+      const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
+      std::vector<double> rtt, score;
+      for (int i = 0; i < 50 + iterations; ++i) {
+        const auto t0 = Clock::now();
+        auto reply = client->Rank(request, std::chrono::seconds(5));
+        const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+        if (!reply.ok()) return reply.status();
+        if (i >= 50) rtt.push_back(us);
+      }
+      size_t reply_bytes = 0;
+      if (auto one = backend.Rank(request); one.ok()) reply_bytes = ApproxReplyBytes(*one);
+      for (int i = 0; i < std::min(iterations, 500); ++i) {
+        const auto t0 = Clock::now();
+        auto reply = backend.Rank(request);
+        score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      }
+      m.rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5), reply_bytes});
+      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f   reply ≈ %zu bytes\n", n, explain ? "yes" : "no",
+                  m.rows.back().median_us, m.rows.back().p99_us, m.rows.back().score_us, reply_bytes);
+    }
+  }
+  client.reset();
+
+  std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting (each client its own participant)\n",
+              args.seconds);
+  for (int clients : {1, 2, 4}) {
+    std::atomic<size_t> done{0}, failed{0};
+    std::vector<std::unique_ptr<api::Client>> pool;
+    for (int c = 0; c < clients; ++c) {
+      CAGE_ASSIGN_OR_RETURN(auto cl, api::Client::Connect({.dds = dds}));
+      CAGE_RETURN_IF_ERROR(cl->WaitForServer(std::chrono::seconds(10)));
+      pool.push_back(std::move(cl));
+    }
+    const auto request = BenchRequest(1, false);
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(args.seconds));
+    const auto t0 = Clock::now();
+    std::vector<std::thread> threads;
+    for (int c = 0; c < clients; ++c) {
+      threads.emplace_back([&, c] {
+        while (Clock::now() < end) {
+          (pool[c]->Rank(request, std::chrono::seconds(5)).ok() ? done : failed)++;
+        }
+      });
+    }
+    for (auto& t : threads) t.join();
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    m.throughput.emplace_back(clients, static_cast<double>(done) / elapsed);
+    std::printf("  %d client%s  %9.0f requests/s  (%zu failed)\n", clients, clients == 1 ? " " : "s",
+                m.throughput.back().second, failed.load());
+  }
+  return m;
+}
+
+// The secured figures beside the plain ones (same run, same backend, same requests).
+void PrintSecurityCost(const Measured& plain, const Measured& secured) {
+  std::printf("\nDDS Security cost (same run): secured / plain\n");
+  std::printf("  grasps  traces   plain µs   secured µs   ratio   (median round trip)\n");
+  const Row* plain50 = nullptr;
+  const Row* secured50 = nullptr;
+  for (size_t i = 0; i < plain.rows.size() && i < secured.rows.size(); ++i) {
+    const Row& p = plain.rows[i];
+    const Row& s = secured.rows[i];
+    std::printf("  %6zu  %6s  %9.1f  %11.1f  %6.2fx\n", p.grasps, p.explain ? "yes" : "no", p.median_us, s.median_us,
+                s.median_us / std::max(1e-9, p.median_us));
+    if (p.grasps == 50 && !p.explain) {
+      plain50 = &p;
+      secured50 = &s;
+    }
+  }
+  for (size_t i = 0; i < plain.throughput.size() && i < secured.throughput.size(); ++i) {
+    std::printf("  throughput, %d client%s: %.0f plain, %.0f secured requests/s (%.2fx)\n", plain.throughput[i].first,
+                plain.throughput[i].first == 1 ? "" : "s", plain.throughput[i].second, secured.throughput[i].second,
+                secured.throughput[i].second / std::max(1e-9, plain.throughput[i].second));
+  }
+  std::printf("  discovery of a new client: median %.1f ms plain, %.1f ms secured (max %.1f / %.1f ms)\n",
+              plain.discovery_median_ms, secured.discovery_median_ms, plain.discovery_max_ms, secured.discovery_max_ms);
+  if (plain50 != nullptr) {
+    const double ratio = secured50->median_us / std::max(1e-9, plain50->median_us);
+    std::printf("\nsecurity target 1: secured round trip of 50 grasps without traces <= 1.5x plain: %.1f / %.1f µs "
+                "= %.2fx — %s\n",
+                secured50->median_us, plain50->median_us, ratio, ratio <= 1.5 ? "met" : "NOT met");
+  }
+  if (!secured.throughput.empty()) {
+    const double four = secured.throughput.back().second;
+    std::printf("security target 2: >= 10,000 requests/s with 4 clients, secured: %.0f requests/s — %s\n", four,
+                four >= 10000 ? "met" : "NOT met");
+  }
+}
+
 int RunBench(const BenchArgs& args) {
   spdlog::set_level(spdlog::level::warn);
-  // The backend, built before any DDS entity exists (the fork below must not copy DDS state).
+  // The backend, built before any DDS entity exists (the forks below must not copy DDS state).
   auto store = kg::TripleStore::InMemory();
   std::unique_ptr<embeddings::Ranker> ranker;
   std::unique_ptr<api::ServiceBackend> backend;
@@ -187,110 +322,49 @@ int RunBench(const BenchArgs& args) {
     std::fprintf(stderr, "error: --backend must be ranker, replay or fake\n");
     return kExitUsage;
   }
-  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml()};
-
-  int stop_pipe[2];
-  if (pipe(stop_pipe) != 0) return kExitError;
-  const pid_t child = fork();
-  if (child < 0) return kExitError;
-  if (child == 0) {
-    close(stop_pipe[1]);
-    auto server = api::Server::Start(*backend, {.dds = dds, .name = "bench server"});
-    if (!server.ok()) _exit(2);
-    char byte;
-    while (read(stop_pipe[0], &byte, 1) > 0) {
-    }
-    (*server)->Stop();
-    _exit(0);
-  }
-  close(stop_pipe[0]);
-  auto stop_server = [&] {
-    close(stop_pipe[1]);
-    int status = 0;
-    waitpid(child, &status, 0);
+  auto fail = [](const Status& s, int code) {
+    std::fprintf(stderr, "error: %s\n", s.ToString().c_str());
+    return code;
   };
+  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
+  // With --security: the same measurements on a domain of their own, the server as the folder's
+  // server role and the clients as robots.
+  api::DdsOptions secured_server_dds = dds, secured_dds = dds;
+  if (!args.security.empty()) {
+    auto server_role = api::ResolveSecurity(args.security, api::kServerRole);
+    if (!server_role.ok()) return fail(server_role.status(), kExitError);
+    auto robot_role = api::ResolveSecurity(args.security, api::kRobotRole);
+    if (!robot_role.ok()) return fail(robot_role.status(), kExitError);
+    secured_server_dds.domain = secured_dds.domain = args.secured_domain;
+    secured_server_dds.security = *server_role;
+    secured_dds.security = *robot_role;
+  }
+  // Both servers forked before this process touches DDS.
+  auto server = ForkedServer::Start(*backend, {.dds = dds, .name = "bench server"});
+  if (!server.ok()) return fail(server.status(), kExitError);
+  std::unique_ptr<ForkedServer> secured_server;
+  if (!args.security.empty()) {
+    auto started = ForkedServer::Start(*backend, {.dds = secured_server_dds, .name = "secured bench server"});
+    if (!started.ok()) return fail(started.status(), ExitCodeForSecurity(started.status()));
+    secured_server = std::move(*started);
+  }
 
   std::printf("cage bench rank: backend %s, server in child process %d, DDS domain %d (loopback)\n",
-              args.backend.c_str(), static_cast<int>(child), args.domain);
-  auto client = api::Client::Connect({.dds = dds});
-  if (!client.ok() || !(*client)->WaitForServer(std::chrono::seconds(10)).ok()) {
-    std::fprintf(stderr, "error: the bench server did not come up\n");
-    stop_server();
-    return kExitNoServer;
+              args.backend.c_str(), static_cast<int>((*server)->pid()), args.domain);
+  auto plain = Measure(args, *backend, dds);
+  (*server)->Stop();
+  if (!plain.ok()) return fail(plain.status(), ExitCodeForCall(plain.status()));
+  const std::vector<Row>& rows = plain->rows;
+  const auto& throughput = plain->throughput;
+  if (secured_server) {
+    std::printf("\n---- with DDS Security (%s): server in child process %d (role server), DDS domain %d, clients "
+                "as role robot;\n     discovery, liveliness and the cage_* data encrypted, their metadata signed\n",
+                args.security.c_str(), static_cast<int>(secured_server->pid()), secured_dds.domain);
+    auto secured = Measure(args, *backend, secured_dds);
+    secured_server->Stop();
+    if (!secured.ok()) return fail(secured.status(), ExitCodeForCall(secured.status()));
+    PrintSecurityCost(*plain, *secured);
   }
-
-  struct Row {
-    size_t grasps;
-    bool explain;
-    double median_us, p99_us, score_us;
-    size_t reply_bytes;
-  };
-  std::vector<Row> rows;
-  std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
-  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n");
-  for (size_t n : args.grasps) {
-    for (bool explain : {false, true}) {
-      const auto request = BenchRequest(n, explain);
-      const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
-      std::vector<double> rtt, score;
-      for (int i = 0; i < 50 + iterations; ++i) {
-        const auto t0 = Clock::now();
-        auto reply = (*client)->Rank(request, std::chrono::seconds(5));
-        const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-        if (!reply.ok()) {
-          std::fprintf(stderr, "error: %s\n", reply.status().ToString().c_str());
-          stop_server();
-          return ExitCodeForCall(reply.status());
-        }
-        if (i >= 50) rtt.push_back(us);
-      }
-      size_t reply_bytes = 0;
-      if (auto one = backend->Rank(request); one.ok()) reply_bytes = ApproxReplyBytes(*one);
-      for (int i = 0; i < std::min(iterations, 500); ++i) {
-        const auto t0 = Clock::now();
-        auto reply = backend->Rank(request);
-        score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
-      }
-      rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5), reply_bytes});
-      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f   reply ≈ %zu bytes\n", n, explain ? "yes" : "no",
-                  rows.back().median_us, rows.back().p99_us, rows.back().score_us, reply_bytes);
-    }
-  }
-
-  std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting (each client its own participant)\n",
-              args.seconds);
-  std::vector<std::pair<int, double>> throughput;
-  for (int clients : {1, 2, 4}) {
-    std::atomic<size_t> done{0}, failed{0};
-    std::vector<std::unique_ptr<api::Client>> pool;
-    for (int c = 0; c < clients; ++c) {
-      auto cl = api::Client::Connect({.dds = dds});
-      if (!cl.ok() || !(*cl)->WaitForServer(std::chrono::seconds(10)).ok()) {
-        std::fprintf(stderr, "error: bench client %d did not find the server\n", c);
-        stop_server();
-        return kExitNoServer;
-      }
-      pool.push_back(std::move(*cl));
-    }
-    const auto request = BenchRequest(1, false);
-    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(args.seconds));
-    const auto t0 = Clock::now();
-    std::vector<std::thread> threads;
-    for (int c = 0; c < clients; ++c) {
-      threads.emplace_back([&, c] {
-        while (Clock::now() < end) {
-          (pool[c]->Rank(request, std::chrono::seconds(5)).ok() ? done : failed)++;
-        }
-      });
-    }
-    for (auto& t : threads) t.join();
-    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    throughput.emplace_back(clients, static_cast<double>(done) / elapsed);
-    std::printf("  %d client%s  %9.0f requests/s  (%zu failed)\n", clients, clients == 1 ? " " : "s",
-                throughput.back().second, failed.load());
-  }
-  client->reset();  // disconnect before the server leaves
-  stop_server();
 
   // Issue 16's targets, from the rows above (same run).
   const Row* plain50 = nullptr;
@@ -372,6 +446,14 @@ void RegisterRankBench(CommandGroups& groups) {
   cmd->add_option("--seconds", args->seconds, "Duration of each throughput setting")->capture_default_str();
   cmd->add_option("--ddsperf-seconds", args->ddsperf_seconds, "Duration of each ddsperf run")->capture_default_str();
   cmd->add_flag("!--no-ddsperf", args->ddsperf, "Skip the ddsperf baseline");
+  cmd->add_option("--discovery-clients", args->discovery_clients, "New clients timed from Connect to matched")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
+  cmd->add_option("--security", args->security,
+                  "A `cage security init` folder: the same figures again with DDS Security (server role server, "
+                  "clients robot), and their ratios");
+  cmd->add_option("--secured-domain", args->secured_domain, "DDS domain of the secured measurements (<= 230)")
+      ->capture_default_str();
   cmd->add_option("--grasps", args->grasps, "Grasp counts of the latency settings")
       ->delimiter(',')
       ->check(CLI::Range(size_t{1}, embeddings::RequestLimits::kMaxGrasps))

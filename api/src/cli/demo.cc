@@ -1,6 +1,8 @@
 // `cage demo` — the one-minute tour: load a knowledge base, train a model, start the DDS
-// service in-process on a private loopback domain, and send it a few rank requests as a robot
-// program would, printing the ranked grasps, their explanations and a rejected context.
+// service in a child process on a private loopback domain, and send it a few rank requests as a
+// robot program would, printing the ranked grasps, their explanations and a rejected context.
+// `--security DIR` (after `cage security init DIR`) runs both ends with DDS Security: the
+// server as DIR's server role, the client as a robot (or --role).
 //
 // Runs on the starter knowledge base compiled into the binary (datasets/starter/starter.ttl,
 // illustrative hand-written data); `--sg14000` uses the real SG14000-R data instead
@@ -15,6 +17,7 @@
 
 #include "cage/api/client.h"
 #include "cage/api/config.h"
+#include "cage/api/security.h"
 #include "cage/api/service.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
@@ -23,6 +26,7 @@
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
+#include "cli/forked_server.h"
 #include "cli/service_common.h"
 
 namespace cage::cli {
@@ -45,6 +49,7 @@ struct DemoArgs {
   int epochs = 0;  // 0 = the default for the data
   int timeout_ms = 3000;
   bool show_all_traces = false;
+  SecurityArgs security;  // a `cage security init` folder: the server's and the client's roles
 };
 
 struct Scenario {
@@ -276,23 +281,47 @@ int RunDemo(DemoArgs args) {
   std::printf("[2/3] Model: Wide&Deep trained on %zu labelled grasps (%d epochs) in %.2f s.\n", set->size(),
               options.epochs, Since(t0));
 
-  // 3. Service and client, as two programs would use them.
+  // 3. Service and client, as two programs would use them: the server in a child process.
   t0 = Clock::now();
-  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml()};
+  api::DdsOptions server_dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
+  api::DdsOptions client_dds = server_dds;
+  if (!args.security.path.empty()) {
+    auto server_security = api::ResolveSecurity(args.security.path, api::kServerRole);
+    auto client_security =
+        api::ResolveSecurity(args.security.path, args.security.role.empty() ? api::kRobotRole : args.security.role);
+    for (const auto* s : {&server_security, &client_security}) {
+      if (!s->ok()) {
+        std::fprintf(stderr, "error: %s\n", s->status().ToString().c_str());
+        return kExitError;
+      }
+    }
+    server_dds.security = *server_security;
+    client_dds.security = *client_security;
+  }
   auto backend = api::MakeRankerBackend(*store, **ranker);
-  auto server = api::Server::Start(*backend, {.dds = dds, .name = "cage demo"});
+  auto server = ForkedServer::Start(*backend, {.dds = server_dds, .name = "cage demo"});
   if (!server.ok()) {
     std::fprintf(stderr, "error: starting the service: %s\n", server.status().ToString().c_str());
-    return kExitError;
+    return ExitCodeForSecurity(server.status());
   }
-  auto client = api::Client::Connect({.dds = dds});
-  if (!client.ok() || !(*client)->WaitForServer(std::chrono::milliseconds(args.timeout_ms)).ok()) {
+  auto client = api::Client::Connect({.dds = client_dds});
+  if (!client.ok()) {
+    std::fprintf(stderr, "error: %s\n", client.status().ToString().c_str());
+    return ExitCodeForSecurity(client.status());
+  }
+  if (!(*client)->WaitForServer(std::chrono::milliseconds(args.timeout_ms)).ok()) {
     std::fprintf(stderr, "error: the client did not find the service on DDS domain %d\n", args.domain);
     return kExitNoServer;
   }
-  std::printf("[3/3] Service: `cage serve` started in this process on DDS domain %d (loopback only);\n"
+  const std::string secured =
+      client_dds.security.enabled()
+          ? "DDS Security on: server role '" + server_dds.security.role + "', client role '" +
+                client_dds.security.role + "', traffic encrypted (" + args.security.path + ")"
+          : "no DDS Security (add --security DIR after `cage security init DIR`)";
+  std::printf("[3/3] Service: `cage serve` started in a child process on DDS domain %d (loopback only);\n"
+              "      %s;\n"
               "      a client found it in %.2f s. Every request below travels over DDS.\n",
-              args.domain, Since(t0));
+              args.domain, secured.c_str(), Since(t0));
 
   const auto scenarios = args.sg14000 ? StoreScenarios(*store) : StarterScenarios();
   int number = 0, failures = 0;
@@ -318,12 +347,12 @@ int RunDemo(DemoArgs args) {
     std::printf("\n── %d. A bad request: task \"juggle\" ──\n   %s\n", ++number,
                 reply.ok() ? "unexpectedly accepted" : ("error reply: " + reply.status().ToString()).c_str());
   }
-  const api::ServerStats stats = (*server)->stats();
-  (*server)->Stop();
+  client->reset();  // leave before the server does
+  const std::string stats = (*server)->Stop();
   std::printf("\nService summary: %s.\n"
               "Next: `cage serve --store KB --model MODEL` runs the service on its own; `cage rank\n"
               "--request REQ.json` asks it (see docs/service.md).\n",
-              stats.ToString().c_str());
+              stats.c_str());
   return failures == 0 ? kExitOk : kExitError;
 }
 
@@ -338,6 +367,9 @@ void RegisterDemoCommand(CommandGroups& groups) {
   cmd->add_option("--domain", args->domain, "Private DDS domain id for the demo")->capture_default_str();
   cmd->add_option("--epochs", args->epochs, "Training epochs (default 150 starter, 30 SG14000-R)");
   cmd->add_flag("--all-traces", args->show_all_traces, "Print the explanation of every grasp");
+  cmd->add_option("--security", args->security.path,
+                  "DDS Security: a `cage security init` folder (the server runs as its server role)");
+  cmd->add_option("--role", args->security.role, "The client's role in the --security folder (default robot)");
   cmd->callback([args] { ExitWith(RunDemo(*args)); });
 }
 
