@@ -7,7 +7,10 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev libceres-dev libpcl-dev libopencv-dev
   cyclonedds-dev cyclonedds-tools
-  openssl libssl-dev libxml2-dev
+  # DDS Security (docs/security.md): Cyclone's three plugins (libdds_security_auth/_ac/_crypto)
+  # are in libddsc0debian; `cage security init` runs the openssl command; CheckSecurity links
+  # libssl and libxml2.
+  libddsc0debian openssl libssl-dev libxml2-dev
   libsqlite3-dev libxxhash-dev libserd-dev serdi libsord-dev
   libpqxx-dev postgresql-15
   libcli11-dev nlohmann-json3-dev libspdlog-dev
