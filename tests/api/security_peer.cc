@@ -10,7 +10,10 @@
 //       An eavesdropper: readers on every CAGE topic and on the discovery topics, a writer on
 //       every request topic sending a rank request every 50 ms. Prints one JSON line: the
 //       participants and CAGE endpoints it discovered, the samples it received per topic, the
-//       topics it was not allowed to read or write.
+//       samples it wrote per topic, the topics it was not allowed to read or write.
+//       It also uses the teach service's topic names (cage_rq_teach, cage_rr_teach), with the
+//       rank request's type: access control decides by topic name, so what a role may do on
+//       them is checked without a teach client (the permissions grant teach to operators).
 #include <dds/dds.h>
 #include <spdlog/spdlog.h>
 #include <signal.h>
@@ -113,6 +116,12 @@ int Serve(const Args& a) {
   return 0;
 }
 
+// The teach service's topics (the naming rule of dds_util.h).
+const std::string kTeachRequestTopicName = std::string(internal::kRequestTopicPrefix) + "teach";
+const std::string kTeachReplyTopicName = std::string(internal::kReplyTopicPrefix) + "teach";
+const char* const kTeachRequestTopic = kTeachRequestTopicName.c_str();
+const char* const kTeachReplyTopic = kTeachReplyTopicName.c_str();
+
 struct ProbeTopic {
   const char* name;
   const dds_topic_descriptor_t* desc;
@@ -141,10 +150,13 @@ int Probe(const Args& a) {
       {internal::kExplainReplyTopic, &cage_idl_ExplainReply_desc, false},
       {internal::kQueryRequestTopic, &cage_idl_GraphQueryRequest_desc, true},
       {internal::kQueryReplyTopic, &cage_idl_GraphQueryReply_desc, false},
+      {kTeachRequestTopic, &cage_idl_RankRequest_desc, true},
+      {kTeachReplyTopic, &cage_idl_RankReply_desc, false},
   };
   nlohmann::json denied = nlohmann::json::array();
   std::map<std::string, dds_entity_t> readers;
-  dds_entity_t rank_writer = 0;
+  std::map<std::string, dds_entity_t> rank_writers;  // the request topics of the rank type
+  std::map<std::string, int> written;
   for (const ProbeTopic& t : topics) {
     const dds_entity_t topic = dds_create_topic(p, t.desc, t.name, nullptr, nullptr);
     if (topic < 0) {
@@ -157,7 +169,7 @@ int Probe(const Args& a) {
     if (t.request) {
       auto writer = internal::CreateServiceWriter(p, topic, t.name, internal::kRequestDepth);
       if (!writer.ok()) denied.push_back(std::string("write ") + t.name);
-      else if (t.desc == &cage_idl_RankRequest_desc) rank_writer = *writer;
+      else if (t.desc == &cage_idl_RankRequest_desc) rank_writers[t.name] = *writer;
     }
   }
   const dds_entity_t participants = dds_create_reader(p, DDS_BUILTIN_TOPIC_DCPSPARTICIPANT, nullptr, nullptr);
@@ -166,20 +178,22 @@ int Probe(const Args& a) {
 
   std::set<std::string> others, endpoints;
   std::map<std::string, int> samples;
-  int written = 0;
-  dds_instance_handle_t own_writer = 0;
-  if (rank_writer > 0) dds_get_instance_handle(rank_writer, &own_writer);
+  std::set<dds_instance_handle_t> own_writers;
+  for (const auto& [name, writer] : rank_writers) {
+    dds_instance_handle_t h = 0;
+    if (dds_get_instance_handle(writer, &h) == DDS_RETCODE_OK) own_writers.insert(h);
+  }
   const embeddings::RankRequest request = testing::MugRequest(3);
   internal::RankBodyWire body(request);
   auto guid_text = [](const dds_guid_t& g) { return std::string(reinterpret_cast<const char*>(g.v), sizeof g.v); };
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(a.seconds);
   while (std::chrono::steady_clock::now() < end) {
-    if (rank_writer > 0) {
+    for (const auto& [name, writer] : rank_writers) {
       cage_idl_RankRequest rq{};
       rq.client = a.client_id;
-      rq.request_id = static_cast<uint64_t>(++written);
+      rq.request_id = static_cast<uint64_t>(++written[name]);
       rq.body = body.body();
-      dds_write(rank_writer, &rq);
+      if (dds_write(writer, &rq) != DDS_RETCODE_OK) --written[name];
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     for (auto& [name, reader] : readers) {
@@ -188,7 +202,7 @@ int Probe(const Args& a) {
       int n;
       while ((n = dds_take(reader, buf, info, 16, 16)) > 0) {
         // Its own requests (local delivery to its own reader) do not count.
-        for (int i = 0; i < n; ++i) samples[name] += info[i].valid_data && info[i].publication_handle != own_writer ? 1 : 0;
+        for (int i = 0; i < n; ++i) samples[name] += info[i].valid_data && own_writers.count(info[i].publication_handle) == 0 ? 1 : 0;
         dds_return_loan(reader, buf, n);
       }
     }
@@ -226,7 +240,8 @@ int Probe(const Args& a) {
                                      {"cage_endpoints", endpoints.size()},
                                      {"samples", per_topic},
                                      {"samples_total", total},
-                                     {"requests_written", written},
+                                     {"requests_written", written[internal::kRankRequestTopic]},
+                                     {"written", written},
                                      {"denied", denied}}
                           .dump()
                           .c_str());

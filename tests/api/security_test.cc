@@ -25,6 +25,7 @@
 
 #include "cage/api/client.h"
 #include "cage/api/security.h"
+#include "dds_util.h"
 #include "security_internal.h"
 #include "test_util.h"
 
@@ -316,6 +317,44 @@ TEST(Security, ForgedRepliesNeverReachAClient) {
   ASSERT_FALSE(alone.ok());
   EXPECT_EQ(alone.status().code(), StatusCode::kUnavailable) << alone.status().ToString();
   EXPECT_EQ(forging.Finish()["rank_requests"], 0) << "no request ever reached the forger";
+}
+
+// ---- Who may teach --------------------------------------------------------------------------
+
+// The permissions grant the teach service's topics to operators only. Checked on the topic
+// names themselves (Cyclone's access control decides by name; the probe writes rank-typed
+// samples there): a robot cannot create a teach request writer and nothing it sends reaches a
+// reader with the server's rights, while an operator's samples do. (The teach client itself,
+// issue 12, is not on this branch: docs/security.md.)
+TEST(Security, OnlyAnOperatorMayWriteTeachRequests) {
+  constexpr int kDomain = 158;
+  const std::string teach_rq = std::string(internal::kRequestTopicPrefix) + "teach";
+  TempDir tmp;
+  const std::string pki = tmp / "pki";
+  MakePki(pki);
+  for (const char* role : {kRobotRole, kOperatorRole}) {
+    // A listener with the server's rights (it may read every request topic), then the caller.
+    std::vector<std::string> listen_args = PeerArgs("probe", kDomain, pki, kServerRole);
+    listen_args.insert(listen_args.end(), {"--seconds", "5"});
+    Peer listener(listen_args);
+    std::vector<std::string> caller_args = PeerArgs("probe", kDomain, pki, role);
+    caller_args.insert(caller_args.end(), {"--seconds", "3", "--client-id", "7"});
+    Peer caller(caller_args);
+    const nlohmann::json sent = caller.Finish(), heard = listener.Finish();
+    std::printf("%s: %s\nlistener (server role): %s\n", role, sent.dump().c_str(), heard.dump().c_str());
+    const std::string denied = sent["denied"].dump();
+    // The control: the caller was matched and heard on the rank service.
+    EXPECT_GT(heard["samples"].value("cage_rq_rank", 0), 0) << role;
+    if (std::string(role) == kRobotRole) {
+      EXPECT_NE(denied.find(teach_rq), std::string::npos) << "a robot may not write teach requests: " << denied;
+      EXPECT_EQ(sent["written"].value(teach_rq, 0), 0);
+      EXPECT_EQ(heard["samples"].value(teach_rq, 0), 0) << "no robot teach sample reaches the server";
+    } else {
+      EXPECT_EQ(denied.find("write " + teach_rq), std::string::npos) << denied;
+      EXPECT_GT(sent["written"].value(teach_rq, 0), 10);
+      EXPECT_GT(heard["samples"].value(teach_rq, 0), 0) << "an operator's teach samples reach the server";
+    }
+  }
 }
 
 TEST(Security, ServerOfAnotherIdentityCaIsNotTrusted) {
