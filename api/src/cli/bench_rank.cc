@@ -185,79 +185,112 @@ struct Measured {
   double discovery_median_ms = 0, discovery_max_ms = 0;
 };
 
-StatusOr<Measured> Measure(const BenchArgs& args, const api::ServiceBackend& backend, const api::DdsOptions& dds) {
-  Measured m;
+// One server to measure: its clients' DDS options and a label for the printed rows.
+struct Target {
+  std::string label;  // "plain", "secured" ("" when there is only one)
+  api::DdsOptions dds;
+};
+
+// Every figure for every target, setting by setting: with two targets (plain and secured) each
+// setting is measured on one and at once on the other, so that both see the same machine (a
+// busy neighbour slows both, not one). Returns one Measured per target, in order.
+StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::ServiceBackend& backend,
+                                        const std::vector<Target>& targets) {
+  std::vector<Measured> m(targets.size());
+  auto label = [&](size_t t) { return targets[t].label.empty() ? std::string() : targets[t].label + " "; };
   // Discovery: a new participant until it is matched with the server on every service (for a
   // secured one: the handshake and the key exchange included).
-  std::vector<double> discovery;
-  for (int i = 0; i < args.discovery_clients; ++i) {
-    const auto t0 = Clock::now();
-    CAGE_ASSIGN_OR_RETURN(auto fresh, api::Client::Connect({.dds = dds}));
-    CAGE_RETURN_IF_ERROR(fresh->WaitForServer(std::chrono::seconds(10)));
-    discovery.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  std::printf("\ndiscovery of a new client (Connect until matched on every service), %d clients\n",
+              args.discovery_clients);
+  for (size_t t = 0; t < targets.size(); ++t) {
+    std::vector<double> discovery;
+    for (int i = 0; i < args.discovery_clients; ++i) {
+      const auto t0 = Clock::now();
+      CAGE_ASSIGN_OR_RETURN(auto fresh, api::Client::Connect({.dds = targets[t].dds}));
+      CAGE_RETURN_IF_ERROR(fresh->WaitForServer(std::chrono::seconds(10)));
+      discovery.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    }
+    m[t].discovery_median_ms = Percentile(discovery, 0.5);
+    m[t].discovery_max_ms = discovery.empty() ? 0 : *std::max_element(discovery.begin(), discovery.end());
+    std::printf("  %smedian %.1f ms, max %.1f ms\n", label(t).c_str(), m[t].discovery_median_ms,
+                m[t].discovery_max_ms);
   }
-  m.discovery_median_ms = Percentile(discovery, 0.5);
-  m.discovery_max_ms = discovery.empty() ? 0 : *std::max_element(discovery.begin(), discovery.end());
-  std::printf("\ndiscovery of a new client (Connect until matched on every service), %d clients: median %.1f ms, "
-              "max %.1f ms\n",
-              args.discovery_clients, m.discovery_median_ms, m.discovery_max_ms);
 
-  CAGE_ASSIGN_OR_RETURN(auto client, api::Client::Connect({.dds = dds}));
-  CAGE_RETURN_IF_ERROR(client->WaitForServer(std::chrono::seconds(10)));
+  std::vector<std::unique_ptr<api::Client>> clients;
+  for (const Target& target : targets) {
+    CAGE_ASSIGN_OR_RETURN(auto client, api::Client::Connect({.dds = target.dds}));
+    CAGE_RETURN_IF_ERROR(client->WaitForServer(std::chrono::seconds(10)));
+    clients.push_back(std::move(client));
+  }
   std::printf("\nround trip (client call -> reply), %d calls each after 50 warm-up calls\n", args.iterations);
-  std::printf("  grasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n");
+  std::printf("  %sgrasps  traces   median µs     p99 µs   scoring µs (in-process backend, median)   size\n",
+              targets.size() > 1 ? "         " : "");
   for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
       const auto request = BenchRequest(n, explain);
       const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
-      std::vector<double> rtt, score;
-      for (int i = 0; i < 50 + iterations; ++i) {
-        const auto t0 = Clock::now();
-        auto reply = client->Rank(request, std::chrono::seconds(5));
-        const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-        if (!reply.ok()) return reply.status();
-        if (i >= 50) rtt.push_back(us);
-      }
       size_t reply_bytes = 0;
       if (auto one = backend.Rank(request); one.ok()) reply_bytes = ApproxReplyBytes(*one);
-      for (int i = 0; i < std::min(iterations, 500); ++i) {
-        const auto t0 = Clock::now();
-        auto reply = backend.Rank(request);
-        score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      for (size_t t = 0; t < targets.size(); ++t) {
+        std::vector<double> rtt, score;
+        for (int i = 0; i < 50 + iterations; ++i) {
+          const auto t0 = Clock::now();
+          auto reply = clients[t]->Rank(request, std::chrono::seconds(5));
+          const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+          if (!reply.ok()) return reply.status();
+          if (i >= 50) rtt.push_back(us);
+        }
+        for (int i = 0; i < std::min(iterations, 500); ++i) {
+          const auto t0 = Clock::now();
+          auto reply = backend.Rank(request);
+          score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+        }
+        m[t].rows.push_back(
+            {n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5), reply_bytes});
+        const Row& r = m[t].rows.back();
+        std::printf("  %-9s%6zu  %6s  %10.1f  %10.1f  %10.1f   reply ≈ %zu bytes\n",
+                    targets.size() > 1 ? targets[t].label.c_str() : "", n, explain ? "yes" : "no", r.median_us,
+                    r.p99_us, r.score_us, reply_bytes);
       }
-      m.rows.push_back({n, explain, Percentile(rtt, 0.5), Percentile(rtt, 0.99), Percentile(score, 0.5), reply_bytes});
-      std::printf("  %6zu  %6s  %10.1f  %10.1f  %10.1f   reply ≈ %zu bytes\n", n, explain ? "yes" : "no",
-                  m.rows.back().median_us, m.rows.back().p99_us, m.rows.back().score_us, reply_bytes);
     }
   }
-  client.reset();
+  clients.clear();
 
-  std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting (each client its own participant)\n",
+  std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting after 50 warm-up calls per client\n"
+              "(each client its own participant and thread)\n",
               args.seconds);
-  for (int clients : {1, 2, 4}) {
-    std::atomic<size_t> done{0}, failed{0};
-    std::vector<std::unique_ptr<api::Client>> pool;
-    for (int c = 0; c < clients; ++c) {
-      CAGE_ASSIGN_OR_RETURN(auto cl, api::Client::Connect({.dds = dds}));
-      CAGE_RETURN_IF_ERROR(cl->WaitForServer(std::chrono::seconds(10)));
-      pool.push_back(std::move(cl));
-    }
-    const auto request = BenchRequest(1, false);
-    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(args.seconds));
-    const auto t0 = Clock::now();
-    std::vector<std::thread> threads;
-    for (int c = 0; c < clients; ++c) {
-      threads.emplace_back([&, c] {
-        while (Clock::now() < end) {
-          (pool[c]->Rank(request, std::chrono::seconds(5)).ok() ? done : failed)++;
+  for (int count : {1, 2, 4}) {
+    for (size_t t = 0; t < targets.size(); ++t) {
+      std::atomic<size_t> done{0}, failed{0};
+      std::vector<std::unique_ptr<api::Client>> pool;
+      const auto request = BenchRequest(1, false);
+      for (int c = 0; c < count; ++c) {
+        CAGE_ASSIGN_OR_RETURN(auto cl, api::Client::Connect({.dds = targets[t].dds}));
+        CAGE_RETURN_IF_ERROR(cl->WaitForServer(std::chrono::seconds(10)));
+        // Warm up: a secured pair is matched before every key has arrived; the first calls
+        // pay for that, not the steady state.
+        for (int i = 0; i < 50; ++i) {
+          auto reply = cl->Rank(request, std::chrono::seconds(5));
+          if (!reply.ok()) return reply.status();
         }
-      });
+        pool.push_back(std::move(cl));
+      }
+      const auto t0 = Clock::now();
+      const auto end = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(args.seconds));
+      std::vector<std::thread> threads;
+      for (int c = 0; c < count; ++c) {
+        threads.emplace_back([&, c] {
+          while (Clock::now() < end) {
+            (pool[c]->Rank(request, std::chrono::seconds(5)).ok() ? done : failed)++;
+          }
+        });
+      }
+      for (auto& th : threads) th.join();
+      const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+      m[t].throughput.emplace_back(count, static_cast<double>(done) / elapsed);
+      std::printf("  %s%d client%s  %9.0f requests/s  (%zu failed)\n", label(t).c_str(), count, count == 1 ? " " : "s",
+                  m[t].throughput.back().second, failed.load());
     }
-    for (auto& t : threads) t.join();
-    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    m.throughput.emplace_back(clients, static_cast<double>(done) / elapsed);
-    std::printf("  %d client%s  %9.0f requests/s  (%zu failed)\n", clients, clients == 1 ? " " : "s",
-                m.throughput.back().second, failed.load());
   }
   return m;
 }
@@ -351,20 +384,21 @@ int RunBench(const BenchArgs& args) {
 
   std::printf("cage bench rank: backend %s, server in child process %d, DDS domain %d (loopback)\n",
               args.backend.c_str(), static_cast<int>((*server)->pid()), args.domain);
-  auto plain = Measure(args, *backend, dds);
-  (*server)->Stop();
-  if (!plain.ok()) return fail(plain.status(), ExitCodeForCall(plain.status()));
-  const std::vector<Row>& rows = plain->rows;
-  const auto& throughput = plain->throughput;
+  std::vector<Target> targets = {{"", dds}};
   if (secured_server) {
-    std::printf("\n---- with DDS Security (%s): server in child process %d (role server), DDS domain %d, clients "
-                "as role robot;\n     discovery, liveliness and the cage_* data encrypted, their metadata signed\n",
+    std::printf("with DDS Security (%s): a second server in child process %d (role server), DDS domain %d, its\n"
+                "clients as role robot; discovery, liveliness and the cage_* data encrypted, their metadata signed.\n"
+                "Every setting is measured plain, then at once secured (rows 'plain' / 'secured').\n",
                 args.security.c_str(), static_cast<int>(secured_server->pid()), secured_dds.domain);
-    auto secured = Measure(args, *backend, secured_dds);
-    secured_server->Stop();
-    if (!secured.ok()) return fail(secured.status(), ExitCodeForCall(secured.status()));
-    PrintSecurityCost(*plain, *secured);
+    targets = {{"plain", dds}, {"secured", secured_dds}};
   }
+  auto measured = Measure(args, *backend, targets);
+  (*server)->Stop();
+  if (secured_server) secured_server->Stop();
+  if (!measured.ok()) return fail(measured.status(), ExitCodeForCall(measured.status()));
+  const std::vector<Row>& rows = measured->front().rows;
+  const auto& throughput = measured->front().throughput;
+  if (secured_server) PrintSecurityCost(measured->at(0), measured->at(1));
 
   // Issue 16's targets, from the rows above (same run).
   const Row* plain50 = nullptr;
