@@ -172,23 +172,19 @@ StatusOr<SecurityOptions> ResolveSecurity(const std::string& arg, const std::str
 
 namespace internal {
 
-std::string FormatUtc(Clock::time_point t) {
+namespace {
+std::string FormatUtcAs(Clock::time_point t, const char* format) {
   const std::time_t tt = Clock::to_time_t(t);
   std::tm tm{};
   gmtime_r(&tt, &tm);
   char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S UTC", &tm);
+  std::strftime(buf, sizeof buf, format, &tm);
   return buf;
 }
+}  // namespace
 
-std::string FormatXmlDate(Clock::time_point t) {
-  const std::time_t tt = Clock::to_time_t(t);
-  std::tm tm{};
-  gmtime_r(&tt, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
+std::string FormatUtc(Clock::time_point t) { return FormatUtcAs(t, "%Y-%m-%d %H:%M:%S UTC"); }
+std::string FormatXmlDate(Clock::time_point t) { return FormatUtcAs(t, "%Y-%m-%dT%H:%M:%SZ"); }
 
 // CCYY-MM-DDThh:mm:ss[.fraction][Z|(+|-)hh:mm]; no zone = UTC (as the plugin reads it).
 std::optional<Clock::time_point> ParseXmlDate(std::string_view s) {
