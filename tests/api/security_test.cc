@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -39,6 +40,7 @@ using namespace std::chrono_literals;
 using Clock = std::chrono::system_clock;
 
 const std::string kPeer = std::string(CAGE_BINARY_DIR) + "/tests/security_peer";
+const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 
 // A fresh folder for this test's PKIs, removed at the end.
 class TempDir {
@@ -583,6 +585,42 @@ TEST(SecurityPki, InitMakesEveryFileRefusesToOverwriteAndValidatesOptions) {
   no_openssl.openssl = "openssl-that-is-not-installed";
   EXPECT_EQ(MakeDemoPki(no_openssl).status().code(), StatusCode::kNotFound);
   EXPECT_FALSE(fs::exists(tmp / "none"));
+}
+
+// From the command line, as README says: `cage security init DIR` then `cage demo --security
+// DIR` ranks over a secured domain (server and client in processes of their own); a client
+// role that may not call is refused with exit code 7, an unknown role is a local error.
+TEST(SecurityCli, InitThenSecuredDemoWorksAndRolesAreChecked) {
+  constexpr int kDomain = 159;
+  ASSERT_TRUE(fs::exists(kCage)) << kCage << " not built (a dependency of this test)";
+  TempDir tmp;
+  const std::string pki = tmp / "pki";
+  auto sh = [](const std::string& cmd) {
+    std::pair<int, std::string> r{-1, ""};
+    FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+    if (p == nullptr) return r;
+    char buf[4096];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.second.append(buf, n);
+    const int status = pclose(p);
+    r.first = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+  };
+  const auto init = sh(kCage + " security init " + pki + " --days 2");
+  ASSERT_EQ(init.first, 0) << init.second;
+  EXPECT_NE(init.second.find("operator/permissions.p7s"), std::string::npos) << init.second;
+  const std::string demo = kCage + " demo --domain " + std::to_string(kDomain) + " --security " + pki;
+  const auto secured = sh(demo);
+  EXPECT_EQ(secured.first, 0) << secured.second;
+  EXPECT_NE(secured.second.find("DDS Security on: server role 'server', client role 'robot'"), std::string::npos)
+      << secured.second;
+  EXPECT_NE(secured.second.find("Service summary: 5 rank"), std::string::npos) << secured.second;
+  const auto as_server = sh(demo + " --role server");
+  EXPECT_EQ(as_server.first, 7) << as_server.second;
+  EXPECT_NE(as_server.second.find("permission_denied"), std::string::npos) << as_server.second;
+  const auto nobody = sh(demo + " --role nobody");
+  EXPECT_EQ(nobody.first, 1) << nobody.second;
+  EXPECT_NE(nobody.second.find("no role 'nobody'"), std::string::npos) << nobody.second;
 }
 
 TEST(SecurityPki, PermissionsFollowTheAccessTable) {
