@@ -14,6 +14,7 @@
 #include <functional>
 #include <mutex>
 #include <set>
+#include <unordered_map>
 #include <thread>
 
 #include "cage/api/service.h"
@@ -52,7 +53,18 @@ class Server::Impl {
  private:
   struct Endpoint {
     dds_entity_t reader = 0, writer = 0;
+    // Per client, the last request answered and when (the server's clock, dds_time). A
+    // client re-sends an unanswered request while discovery may have lost it (client.h); a
+    // copy written before that answer left is the same question asked while it was being
+    // worked on, and is not worked on again (a slow graph query would otherwise run once per
+    // copy). A copy written after the answer means the answer was lost: it is answered again.
+    struct Answered {
+      uint64_t request_id = 0;
+      dds_time_t at = 0;
+    };
+    std::unordered_map<uint64_t, Answered> answered;
   };
+  static constexpr size_t kMaxAnswered = 1 << 16;  // clients remembered per service
   // A serving thread's waitset and its stop guard.
   struct Loop {
     dds_entity_t waitset = 0, guard = 0;
@@ -67,7 +79,7 @@ class Server::Impl {
   bool Wait(const Loop& loop);
   // Takes everything available on `ep.reader` and handles it with `handle(sample)`.
   template <typename Request, typename Reply, typename Handler>
-  void Drain(const Endpoint& ep, Handler handle);
+  void Drain(Endpoint& ep, Handler handle);
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
@@ -167,7 +179,7 @@ void Server::Impl::RunQueries() {
 }
 
 template <typename Request, typename Reply, typename Handler>
-void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
+void Server::Impl::Drain(Endpoint& ep, Handler handle) {
   constexpr int kBatch = 16;
   while (true) {
     void* samples[kBatch] = {nullptr};
@@ -189,7 +201,14 @@ void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
           key.client = rq.client;
           key.status.message = const_cast<char*>("");
           dds_unregister_instance(ep.writer, &key);
+          ep.answered.erase(rq.client);
         }
+        continue;
+      }
+      if (auto it = ep.answered.find(rq.client);
+          it != ep.answered.end() && it->second.request_id == rq.request_id && infos[i].source_timestamp < it->second.at) {
+        std::lock_guard<std::mutex> lock(stats_mu_);
+        ++stats_.duplicates_ignored;
         continue;
       }
       {
@@ -203,6 +222,8 @@ void Server::Impl::Drain(const Endpoint& ep, Handler handle) {
       } catch (...) {
         spdlog::error("{}: request from client {:016x} failed with an unknown exception", options_.name, rq.client);
       }
+      if (ep.answered.size() >= kMaxAnswered && !ep.answered.count(rq.client)) ep.answered.erase(ep.answered.begin());
+      ep.answered[rq.client] = {rq.request_id, dds_time()};
     }
     dds_return_loan(ep.reader, samples, n);
     if (n < kBatch || stop_) return;

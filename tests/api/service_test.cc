@@ -282,13 +282,15 @@ TEST(Service, ConcurrentClientsEachGetExactlyTheirOwnReplies) {
     resent += resends[c];
   }
   for (size_t f : foreign) EXPECT_EQ(f, 0u) << "the topic filter let another client's reply through";
-  EXPECT_EQ((*server)->stats().rank_requests, static_cast<size_t>(kClients * kCalls) + resent);
+  EXPECT_EQ((*server)->stats().rank_requests + (*server)->stats().duplicates_ignored,
+            static_cast<size_t>(kClients * kCalls) + resent);
   EXPECT_EQ((*server)->stats().clients_seen, static_cast<size_t>(kClients));
 }
 
 // Until a first reply confirms that the server matched this client, an unanswered request
-// is written again (a request or reply lost to one-sided discovery is recovered); the
-// duplicate reply is dropped, and once confirmed a slow call is not re-sent.
+// is written again (a request or reply lost to one-sided discovery is recovered); the server
+// does not work on a copy written while it was answering, and once confirmed a slow call is
+// not re-sent.
 TEST(Service, UnansweredFirstRequestIsResentUntilAReplyConfirmsThePairing) {
   FakeBackend backend;
   backend.delay = 300ms;
@@ -302,13 +304,14 @@ TEST(Service, UnansweredFirstRequestIsResentUntilAReplyConfirmsThePairing) {
   EXPECT_EQ(first->grasps.size(), 3u);
   const size_t resends = (*client)->stats().resends;
   EXPECT_GE(resends, 2u) << "re-sent after 40 and 80 more ms while the 300 ms reply was pending";
-  // The server answers one at a time: the duplicates are answered before the next request.
   auto second = (*client)->Rank(MugRequest(4), 10s);
   ASSERT_TRUE(second.ok()) << second.status().ToString();
   EXPECT_EQ(second->grasps.size(), 4u) << "the reply of this request, not a duplicate of the first";
   EXPECT_EQ((*client)->stats().resends, resends) << "confirmed: a slow reply is waited for, not re-requested";
-  EXPECT_EQ((*client)->stats().stale_replies_dropped, resends) << "every duplicate reply was dropped";
-  EXPECT_EQ((*server)->stats().rank_requests, 2 + resends);
+  // The copies were written while the first request was being worked on: not worked on again.
+  EXPECT_EQ((*server)->stats().duplicates_ignored, resends);
+  EXPECT_EQ((*server)->stats().rank_requests, 2u);
+  EXPECT_EQ((*client)->stats().stale_replies_dropped, 0u);
   EXPECT_EQ((*client)->stats().calls, 2u);
 }
 

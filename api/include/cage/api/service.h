@@ -93,6 +93,7 @@ struct ServerStats {
   size_t error_replies = 0;    // replies with a non-ok status
   size_t rejected = 0;         // rank replies with rejected = true
   size_t clients_seen = 0;     // distinct client ids
+  size_t duplicates_ignored = 0;  // copies of a request re-sent while it was being answered
   double busy_seconds = 0;     // time spent handling requests (backend + wire)
   std::string ToString() const;  // one line for the log
 };
