@@ -161,10 +161,21 @@ embeddings::RankRequest FromWire(const cage_idl_RankBody& body) {
 
 static_assert(cage_idl_STEP_SPANS == 10);
 
-void TextPool::Add(const std::string& s, uint32_t* span) {
-  span[0] = static_cast<uint32_t>(text_.size());
+TextPool::TextPool(const embeddings::TraceText* main) : main_(main), main_size_(main ? main->size() : 0) {}
+
+void TextPool::Add(std::string_view s, uint32_t* span) {
   span[1] = static_cast<uint32_t>(s.size());
-  text_ += s;
+  if (s.empty()) {
+    span[0] = 0;
+    return;
+  }
+  const size_t at = main_ ? main_->OffsetOf(s) : embeddings::TraceText::npos;
+  if (at != embeddings::TraceText::npos && at + s.size() <= main_size_) {
+    span[0] = static_cast<uint32_t>(at);
+    return;
+  }
+  span[0] = static_cast<uint32_t>(main_size_ + extra_.size());
+  extra_ += s;
 }
 
 void TextPool::AddSteps(const std::vector<embeddings::TraceStep>& steps, std::vector<cage_idl_TraceStep>* out) {
@@ -181,21 +192,42 @@ void TextPool::AddSteps(const std::vector<embeddings::TraceStep>& steps, std::ve
   }
 }
 
-dds_sequence_octet TextPool::sequence() const {
+dds_sequence_octet TextPool::sequence() {
+  std::string_view pool = extra_;
+  if (main_size_ > 0 && main_->blocks() == 1 && extra_.empty()) {
+    pool = main_->block(0);  // the reply's own text, as it is
+  } else if (main_size_ > 0) {
+    joined_.clear();
+    joined_.reserve(main_size_ + extra_.size());
+    for (size_t b = 0; b < main_->blocks(); ++b) joined_ += main_->block(b);
+    joined_ += extra_;
+    pool = joined_;
+  }
   dds_sequence_octet seq{};
-  seq._maximum = seq._length = static_cast<uint32_t>(text_.size());
-  seq._buffer = text_.empty() ? nullptr : reinterpret_cast<uint8_t*>(const_cast<char*>(text_.data()));
+  seq._maximum = seq._length = static_cast<uint32_t>(pool.size());
+  seq._buffer = pool.empty() ? nullptr : reinterpret_cast<uint8_t*>(const_cast<char*>(pool.data()));
   seq._release = false;
   return seq;
 }
 
+TextReader::TextReader(const dds_sequence_octet& pool) : length_(pool._length) {
+  if (pool._length == 0) return;
+  if (pool._buffer == nullptr) {
+    missing_ = true;
+    return;
+  }
+  auto text = std::make_shared<embeddings::TraceText>(pool._length);
+  pool_ = text->Add(std::string_view(reinterpret_cast<const char*>(pool._buffer), pool._length));
+  text_ = std::move(text);
+}
+
 Status TextReader::View(const uint32_t* span, std::string_view* out) const {
   const uint64_t end = uint64_t{span[0]} + span[1];
-  if (end > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) {
+  if (end > length_ || (span[1] > 0 && missing_)) {
     return DataLossError("malformed reply: a trace string lies outside the reply's text (" + std::to_string(span[0]) +
-                         "+" + std::to_string(span[1]) + " > " + std::to_string(pool_._length) + ")");
+                         "+" + std::to_string(span[1]) + " > " + std::to_string(length_) + ")");
   }
-  *out = span[1] == 0 ? std::string_view() : std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
+  *out = span[1] == 0 ? std::string_view() : pool_.substr(span[0], span[1]);
   return Status::Ok();
 }
 
@@ -207,19 +239,17 @@ Status TextReader::Get(const uint32_t* span, std::string* out) const {
 }
 
 Status TextReader::Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const {
-  // Each string is made once, from its span (a traced reply is a thousand of them); a bad span
-  // is reported by View.
   out->clear();
   out->reserve(steps._length);
   for (uint32_t i = 0; i < steps._length; ++i) {
     const cage_idl_TraceStep& s = steps._buffer[i];
-    std::string_view f[5];  // kind, subject, predicate, object, text
-    for (int k = 0; k < 5; ++k) {
-      const uint32_t* span = &s.spans[2 * k];
-      if (uint64_t{span[0]} + span[1] > pool_._length || (span[1] > 0 && pool_._buffer == nullptr)) return View(span, &f[k]);
-      f[k] = std::string_view(reinterpret_cast<const char*>(pool_._buffer) + span[0], span[1]);
-    }
-    out->push_back({std::string(f[0]), std::string(f[1]), std::string(f[2]), std::string(f[3]), s.weight, std::string(f[4])});
+    embeddings::TraceStep& step = out->emplace_back();
+    CAGE_RETURN_IF_ERROR(View(&s.spans[0], &step.kind));
+    CAGE_RETURN_IF_ERROR(View(&s.spans[2], &step.subject));
+    CAGE_RETURN_IF_ERROR(View(&s.spans[4], &step.predicate));
+    CAGE_RETURN_IF_ERROR(View(&s.spans[6], &step.object));
+    CAGE_RETURN_IF_ERROR(View(&s.spans[8], &step.text));
+    step.weight = s.weight;
   }
   return Status::Ok();
 }
@@ -251,14 +281,18 @@ Status GraspFromWire(const cage_idl_RankedGrasp& g, const TextReader& text, embe
   for (int k = 0; k < 4; ++k) out->orientation[k] = g.orientation[k];
   CAGE_RETURN_IF_ERROR(text.Get(g.frame, &out->frame));
   CAGE_RETURN_IF_ERROR(text.Steps(g.steps, &out->trace.steps));
-  return text.Get(g.summary, &out->trace.summary);
+  CAGE_RETURN_IF_ERROR(text.View(g.summary, &out->trace.summary));
+  if (!out->trace.steps.empty() || !out->trace.summary.empty()) out->trace.text = text.text();
+  return Status::Ok();
 }
 
-// Bytes of text a trace adds to the pool (to allocate it once).
-size_t TraceBytes(const std::vector<embeddings::TraceStep>& steps) {
-  size_t n = 0;
-  for (const auto& s : steps) n += s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size();
-  return n;
+// The text most of a reply's trace views lie in: the reply's own, else the first trace's.
+std::shared_ptr<const embeddings::TraceText> MainText(const Status& status, const embeddings::RankReply* reply) {
+  if (!status.ok() || reply == nullptr) return nullptr;
+  if (reply->text) return reply->text;
+  for (const auto& g : reply->grasps)
+    if (g.trace.text) return g.trace.text;
+  return nullptr;
 }
 
 // The fields every reply sample starts with: who asked, which request, its status (whose
@@ -275,20 +309,15 @@ void SetReplyHead(uint64_t client, uint64_t request_id, const Status& status, co
 
 RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                              const embeddings::RankReply* reply)
-    : message_(status.message()) {
+    : message_(status.message()), text_(MainText(status, reply)), pool_(text_.get()) {
   SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && reply != nullptr) {
     sample_.rejected = reply->rejected;
     CopyBounded(reply->model_version, sample_.model_version);
     const size_t n = std::min(reply->grasps.size(), RequestLimits::kMaxGrasps);
     // Sized up front: the grasps point into steps_, which must not move.
-    size_t steps = 0, bytes = TraceBytes(reply->context_steps);
-    for (size_t i = 0; i < n; ++i) {
-      const embeddings::ExplanationTrace& t = reply->grasps[i].trace;
-      steps += std::min(t.steps.size(), RequestLimits::kMaxTraceSteps);
-      bytes += TraceBytes(t.steps) + t.summary.size() + reply->grasps[i].frame.size();
-    }
-    pool_.Reserve(bytes);
+    size_t steps = 0;
+    for (size_t i = 0; i < n; ++i) steps += std::min(reply->grasps[i].trace.steps.size(), RequestLimits::kMaxTraceSteps);
     steps_.reserve(steps);
     grasps_.reserve(n);
     pool_.AddSteps(reply->context_steps, &context_steps_);
@@ -316,6 +345,7 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
   out.rejected = reply.rejected;
   out.model_version = reply.model_version;
   CAGE_RETURN_IF_ERROR(text.Steps(reply.context_steps, &out.context_steps));
+  if (!out.context_steps.empty()) out.text = text.text();
   out.grasps.resize(reply.grasps._length);
   for (uint32_t i = 0; i < reply.grasps._length; ++i) {
     CAGE_RETURN_IF_ERROR(GraspFromWire(reply.grasps._buffer[i], text, &out.grasps[i]));
@@ -325,13 +355,14 @@ StatusOr<embeddings::RankReply> FromWire(const cage_idl_RankReply& reply) {
 
 ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                                    const embeddings::ExplainReply* reply)
-    : message_(status.message()) {
+    : message_(status.message()),
+      text_(status.ok() && reply != nullptr ? reply->grasp.trace.text : nullptr),
+      pool_(text_.get()) {
   SetReplyHead(client, request_id, status, message_, &sample_);
   if (status.ok() && reply != nullptr) {
     CopyBounded(reply->model_version, sample_.model_version);
     const embeddings::RankedGrasp* grasp = &reply->grasp;
     sample_.grasp = GraspHead(*grasp);
-    pool_.Reserve(TraceBytes(grasp->trace.steps) + grasp->trace.summary.size() + grasp->frame.size());
     pool_.Add(grasp->frame, sample_.grasp.frame);
     pool_.AddSteps(grasp->trace.steps, &steps_);
     pool_.Add(grasp->trace.summary, sample_.grasp.summary);

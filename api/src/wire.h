@@ -5,7 +5,7 @@
 // owns and whose unbounded strings point into the holder or the C++ source object (which must
 // outlive the write); `_release` is false everywhere, so such a sample is never freed by DDS.
 // Bounded strings are copied (truncated at the bound: callers validate first). Trace strings
-// go into the reply's text pool (TextPool).
+// go into the reply's text pool (TextPool), which is the reply's TraceText itself where it can be.
 // Reading: From*() copy a (loaned) sample into C++ values.
 #pragma once
 
@@ -32,33 +32,45 @@ class RankBodyWire {
 };
 embeddings::RankRequest FromWire(const cage_idl_RankBody& body);
 
-// The text pool of one reply: every trace string is appended once and named on the wire by
-// (offset, length) in bytes, so a traced reply is one buffer, not five strings per step.
+// The text pool of one reply: every trace string is named on the wire by (offset, length) in
+// bytes into one buffer. The strings that lie in the reply's TraceText are named where they
+// lie: its bytes are the pool (sent as they are when the text is one block). Other strings
+// (literals, another text) are copied in after them.
 class TextPool {
  public:
-  // Appends `s`; writes its offset and length to span[0], span[1].
-  void Add(const std::string& s, uint32_t* span);
+  // `main`: the text the reply's views lie in (may be null); it must outlive the pool.
+  explicit TextPool(const embeddings::TraceText* main = nullptr);
+  // Names `s`: writes its offset and length to span[0], span[1].
+  void Add(std::string_view s, uint32_t* span);
   // Appends at most RequestLimits::kMaxTraceSteps steps to `out`.
   void AddSteps(const std::vector<embeddings::TraceStep>& steps, std::vector<cage_idl_TraceStep>* out);
-  void Reserve(size_t bytes) { text_.reserve(bytes); }
-  // The pool as a sequence pointing into this object (valid until the next Add).
-  dds_sequence_octet sequence() const;
+  // After the last Add: the pool as a sequence pointing into this object or `main`.
+  dds_sequence_octet sequence();
 
  private:
-  std::string text_;
+  const embeddings::TraceText* main_;
+  size_t main_size_;
+  std::string extra_;   // the strings outside main_, after its bytes
+  std::string joined_;  // main_'s blocks and extra_ as one buffer, when needed
 };
 
-// Reads spans back; a span outside the pool is kDataLoss (a malformed reply).
+// Reads spans back as views into one copy of the pool (a TraceText the reply's traces share);
+// a span outside the pool is kDataLoss (a malformed reply).
 class TextReader {
  public:
-  explicit TextReader(const dds_sequence_octet& pool) : pool_(pool) {}
+  explicit TextReader(const dds_sequence_octet& pool);
   Status Get(const uint32_t* span, std::string* out) const;
-  // The span's text inside the pool (valid while the pool is).
+  // The span's text in the copy.
   Status View(const uint32_t* span, std::string_view* out) const;
   Status Steps(const dds_sequence_cage_idl_TraceStep& steps, std::vector<embeddings::TraceStep>* out) const;
+  // The copy the views point into (null for an empty pool).
+  const std::shared_ptr<const embeddings::TraceText>& text() const { return text_; }
 
  private:
-  const dds_sequence_octet& pool_;
+  std::shared_ptr<const embeddings::TraceText> text_;
+  std::string_view pool_;
+  uint32_t length_ = 0;  // the pool's length as the sample gives it
+  bool missing_ = false;  // a non-empty pool without a buffer
 };
 
 class RankReplyWire {
@@ -71,6 +83,7 @@ class RankReplyWire {
  private:
   std::string message_;
   cage_idl_RankReply sample_{};
+  std::shared_ptr<const embeddings::TraceText> text_;  // keeps the pool's main text alive
   TextPool pool_;
   std::vector<cage_idl_TraceStep> context_steps_;
   std::vector<cage_idl_TraceStep> steps_;  // every grasp's steps, one after the other
@@ -87,6 +100,7 @@ class ExplainReplyWire {
  private:
   std::string message_;
   cage_idl_ExplainReply sample_{};
+  std::shared_ptr<const embeddings::TraceText> text_;
   TextPool pool_;
   std::vector<cage_idl_TraceStep> steps_;
 };

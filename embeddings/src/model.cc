@@ -396,6 +396,10 @@ class WideDeepModel::Impl {
   std::vector<std::unordered_map<uint64_t, int>> cross_ids;  // per active cross: pair -> 1..
   std::vector<std::vector<uint64_t>> cross_pairs;            // per active cross, id-1 -> pair
   std::vector<WideGroup> groups;
+  // Every wide slot's name (WideFeatureName), made once when the groups are: an explanation's
+  // wide terms are views into it. Slot s is wide_names[wide_name_offsets[s], [s + 1]).
+  std::string wide_names;
+  std::vector<uint32_t> wide_name_offsets;
   Standardizer grasp_std, object_std, site_std;
   Network<float> net;
 
@@ -536,6 +540,16 @@ class WideDeepModel::Impl {
       offset += g.size;
       groups.push_back(g);
     }
+    wide_names.clear();
+    wide_name_offsets.assign(1, 0);
+    for (const WideGroup& g : groups)
+      for (int slot = 0; slot < g.size; ++slot) {
+        wide_names += WideFeatureName(g, slot);
+        wide_name_offsets.push_back(static_cast<uint32_t>(wide_names.size()));
+      }
+  }
+  std::string_view WideName(int slot) const {
+    return std::string_view(wide_names).substr(wide_name_offsets[slot], wide_name_offsets[slot + 1] - wide_name_offsets[slot]);
   }
 
   NetShape Shape() const {
@@ -629,9 +643,12 @@ class WideDeepModel::Impl {
     std::string name = std::string(kFieldNames[a]) + "×" + kFieldNames[b] + "=";
     if (slot_in_group == 0) return name + "<unseen pair>";
     const uint64_t key = cross_pairs[g.cross][slot_in_group - 1];
-    auto label = [](const std::string& s) { return s.empty() ? std::string("none") : s; };
-    return name + label(vocabs[kFieldVocab[a]].values[key >> 32]) + "×" +
-           label(vocabs[kFieldVocab[b]].values[key & 0xffffffffu]);
+    // A model file's pair outside the vocabulary can never match a row (ids are in range).
+    auto label = [](const Vocab& v, uint64_t id) {
+      if (id >= v.values.size()) return std::string("<not in the vocabulary>");
+      return v.values[id].empty() ? std::string("none") : v.values[id];
+    };
+    return name + label(vocabs[kFieldVocab[a]], key >> 32) + "×" + label(vocabs[kFieldVocab[b]], key & 0xffffffffu);
   }
 
   // Encodes `rows` into a batch (no randomness). An object's part list can be overridden
@@ -1116,8 +1133,7 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   std::vector<std::pair<size_t, int>> left_of;    // per left-out row: (explained row, part index)
   std::vector<std::vector<int>> variant_of(static_cast<size_t>(batch.objects()));  // per object: per part, its variant
   std::vector<std::pair<int, int>> variants;  // (object, dropped part)
-  // Every term's weight; names only for the terms kept (and for unseen crosses of known
-  // values), each slot's name made once for all the rows.
+  // Every term's weight; the terms kept are named by views into the model's slot names.
   struct Term {
     double weight;
     size_t group;
@@ -1125,13 +1141,6 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   };
   std::vector<Term> terms;
   terms.reserve(groups.size());
-  std::vector<std::pair<int, std::string>> names;  // (slot, name): the few slots of one batch
-  auto slot_name = [&](size_t group, int slot) -> const std::string& {
-    for (const auto& [s, name] : names)
-      if (s == slot) return name;
-    names.emplace_back(slot, WideFeatureName(groups[group], slot - groups[group].offset));
-    return names.back().second;
-  };
 
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
@@ -1167,13 +1176,13 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
         terms.push_back({double(w(2)) - 0.5 * (double(w(0)) + double(w(1))), k, slot});
         if (slot == g.offset && g.cross >= 0) {
           auto [fa, fb] = CrossFields(crosses[g.cross]);
-          if (cat[fa] != 0 && cat[fb] != 0) o.oov.push_back(slot_name(k, slot));
+          if (cat[fa] != 0 && cat[fb] != 0) o.oov.emplace_back(WideName(slot));
         }
       }
       StableSortSmall(terms, [](const Term& x, const Term& y) { return std::abs(x.weight) > std::abs(y.weight); });
       if (terms.size() > max_wide_terms) terms.resize(max_wide_terms);
       o.wide_terms.reserve(terms.size());
-      for (const Term& t : terms) o.wide_terms.push_back({slot_name(t.group, t.slot), t.weight, t.slot == groups[t.group].offset});
+      for (const Term& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
     }
     auto missing = [&](const std::vector<float>& v, const char* what) {
       const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
@@ -1239,7 +1248,7 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
     ScoreBreakdown& o = out[i];
     const PartFeature& part = set.object_of(rows[i]).parts[j];
     PartEffect effect;
-    effect.part = part.part;
+    effect.part = part.part;  // views into the set
     effect.affordance = part.affordance;
     effect.material = part.material;
     effect.p_suitable_without = double(p_without(r, kColSuitable));

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <set>
@@ -223,19 +224,28 @@ json StepsToJson(const std::vector<TraceStep>& steps) {
   return out;
 }
 
-// `v` is the JSON array at `path`; its steps are appended to `out`.
-Status StepsFromJson(const json& v, const std::string& path, std::vector<TraceStep>* out) {
+// ReadString into `text`: `out` views the copy.
+Status ReadText(const json& obj, const char* key, const std::string& base, bool required, TraceText* text,
+                std::string_view* out) {
+  std::string value;
+  CAGE_RETURN_IF_ERROR(ReadString(obj, key, base, required, &value));
+  *out = text->Add(value);
+  return Status::Ok();
+}
+
+// `v` is the JSON array at `path`; its steps are appended to `out`, their strings to `text`.
+Status StepsFromJson(const json& v, const std::string& path, TraceText* text, std::vector<TraceStep>* out) {
   if (!v.is_array()) return InvalidArgumentError(path + ": expected an array");
   for (size_t j = 0; j < v.size(); ++j) {
     const json& s = v[j];
     const std::string spath = Index(path, j);
     CAGE_RETURN_IF_ERROR(RequireObject(s, spath));
     TraceStep step;
-    CAGE_RETURN_IF_ERROR(ReadString(s, "kind", spath, true, &step.kind));
-    CAGE_RETURN_IF_ERROR(ReadString(s, "subject", spath, false, &step.subject));
-    CAGE_RETURN_IF_ERROR(ReadString(s, "predicate", spath, false, &step.predicate));
-    CAGE_RETURN_IF_ERROR(ReadString(s, "object", spath, false, &step.object));
-    CAGE_RETURN_IF_ERROR(ReadString(s, "text", spath, false, &step.text));
+    CAGE_RETURN_IF_ERROR(ReadText(s, "kind", spath, true, text, &step.kind));
+    CAGE_RETURN_IF_ERROR(ReadText(s, "subject", spath, false, text, &step.subject));
+    CAGE_RETURN_IF_ERROR(ReadText(s, "predicate", spath, false, text, &step.predicate));
+    CAGE_RETURN_IF_ERROR(ReadText(s, "object", spath, false, text, &step.object));
+    CAGE_RETURN_IF_ERROR(ReadText(s, "text", spath, false, text, &step.text));
     if (auto w = s.find("weight"); w != s.end()) {
       CAGE_RETURN_IF_ERROR(ReadNumber(*w, Path(spath, "weight"), &step.weight));
     }
@@ -457,10 +467,66 @@ std::string RankReplyToJson(const RankReply& reply) {
   return doc.dump(2, ' ', false, json::error_handler_t::replace);
 }
 
+// ---- TraceText ------------------------------------------------------------------------------
+
+TraceText::TraceText(size_t capacity) {
+  if (capacity > 0) {
+    blocks_.push_back({std::make_unique_for_overwrite<char[]>(capacity), 0, capacity, 0});
+  }
+}
+
+TraceText::~TraceText() = default;
+
+char* TraceText::Reserve(size_t n) {
+  if (blocks_.empty() || blocks_.back().capacity - blocks_.back().size < n) {
+    // Doubling blocks: a trace of any length is a few allocations.
+    const size_t last = blocks_.empty() ? 0 : blocks_.back().capacity;
+    const size_t capacity = std::max({n, 2 * last, size_t{4096}});
+    blocks_.push_back({std::make_unique_for_overwrite<char[]>(capacity), 0, capacity, size_});
+  }
+  Block& b = blocks_.back();
+  return b.data.get() + b.size;
+}
+
+std::string_view TraceText::Add(std::string_view s) {
+  if (s.empty()) return {};
+  char* out = Reserve(s.size());
+  std::memcpy(out, s.data(), s.size());
+  blocks_.back().size += s.size();
+  size_ += s.size();
+  return {out, s.size()};
+}
+
+std::string_view TraceText::Cat(std::initializer_list<std::string_view> parts) {
+  size_t n = 0;
+  for (std::string_view p : parts) n += p.size();
+  if (n == 0) return {};
+  char* const out = Reserve(n);
+  char* at = out;
+  for (std::string_view p : parts) {
+    if (!p.empty()) std::memcpy(at, p.data(), p.size());
+    at += p.size();
+  }
+  blocks_.back().size += n;
+  size_ += n;
+  return {out, n};
+}
+
+size_t TraceText::OffsetOf(std::string_view s) const {
+  const std::less<const char*> before;  // a total order on unrelated pointers
+  for (const Block& b : blocks_) {
+    const char* begin = b.data.get();
+    if (!before(s.data(), begin) && !before(begin + b.size, s.data() + s.size()))
+      return b.base + static_cast<size_t>(s.data() - begin);
+  }
+  return npos;
+}
+
 StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
   CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
   CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));
   RankReply reply;
+  auto pool = std::make_shared<TraceText>();  // every trace string of the reply
   if (auto it = doc.find("rejected"); it != doc.end()) {
     if (!it->is_boolean()) return InvalidArgumentError("rejected: expected true or false");
     reply.rejected = it->get<bool>();
@@ -494,15 +560,17 @@ StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
     if (auto trace = v.find("trace"); trace != v.end() && !trace->is_null()) {
       const std::string tpath = Path(path, "trace");
       CAGE_RETURN_IF_ERROR(RequireObject(*trace, tpath));
-      CAGE_RETURN_IF_ERROR(ReadString(*trace, "summary", tpath, false, &g.trace.summary));
+      CAGE_RETURN_IF_ERROR(ReadText(*trace, "summary", tpath, false, pool.get(), &g.trace.summary));
       if (auto steps = trace->find("steps"); steps != trace->end()) {
-        CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, tpath + ".steps", &g.trace.steps));
+        CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, tpath + ".steps", pool.get(), &g.trace.steps));
       }
+      g.trace.text = pool;
     }
     reply.grasps.push_back(std::move(g));
   }
   if (auto steps = doc.find("context_steps"); steps != doc.end()) {
-    CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, "context_steps", &reply.context_steps));
+    CAGE_RETURN_IF_ERROR(StepsFromJson(*steps, "context_steps", pool.get(), &reply.context_steps));
+    reply.text = pool;
   }
   CAGE_RETURN_IF_ERROR(ReadString(doc, "model_version", "", false, &reply.model_version));
   return reply;

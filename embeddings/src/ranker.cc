@@ -5,6 +5,7 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -32,16 +33,6 @@ constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
 
-// One allocation for a concatenation: a traced reply is a few thousand short strings.
-std::string Cat(std::initializer_list<std::string_view> parts) {
-  size_t n = 0;
-  for (std::string_view p : parts) n += p.size();
-  std::string out;
-  out.reserve(n);
-  for (std::string_view p : parts) out += p;
-  return out;
-}
-
 // "a hot mug", "an empty bowl", "an object": the article a noun phrase takes.
 std::string_view Article(std::string_view phrase) {
   const char c = phrase.empty() ? 'x' : static_cast<char>(std::tolower(static_cast<unsigned char>(phrase[0])));
@@ -52,6 +43,68 @@ std::string WithArticle(const std::string& phrase) { return std::string(Article(
 std::string LabelName(int label) {
   return label > 0 ? "suitable" : (label < 0 ? "not suitable" : "neutral");
 }
+
+// Writes one reply's trace strings into its TraceText (rank_request.h), each string that
+// repeats across the reply's grasps once: the kinds and fixed words, the facts' terms and
+// provenances, the precedents' sentences, the wide features' and the parts' names. The steps
+// are views into it, so a traced reply of 50 grasps is a few blocks of text.
+class TraceWriter {
+ public:
+  explicit TraceWriter(size_t capacity) : owned_(std::make_shared<TraceText>(capacity)), text_(*owned_) {
+    fact = text_.Add("fact");
+    wide = text_.Add("wide");
+    deep = text_.Add("deep");
+    part = text_.Add("part");
+    precedent = text_.Add("precedent");
+    oov = text_.Add("oov");
+    reject = text_.Add("reject");
+    site = text_.Add("site");
+    vs_others = text_.Add("suitable vs others");
+    model = text_.Add("model");
+    vocabulary = text_.Add("vocabulary");
+    descriptor = text_.Add("descriptor");
+    cage_site = text_.Add("cage:site");
+    context = text_.Add("context");
+    reject_threshold = text_.Add("reject_threshold");
+    for (int label = -1; label <= 1; ++label) labels[label + 1] = text_.Add(LabelName(label));
+  }
+
+  std::string_view Add(std::string_view s) { return text_.Add(s); }
+  std::string_view Cat(std::initializer_list<std::string_view> parts) { return text_.Cat(parts); }
+  // The copy of a string that `key` stands for, made by `make` (a string or view) the first
+  // time the key is asked: equal keys give the same view. Linear: the keys of one reply are
+  // few (parts, precedents, wide features, fact terms).
+  template <typename Key, typename Make>
+  std::string_view Once(std::vector<std::pair<Key, std::string_view>>& cache, const Key& key, Make&& make) {
+    for (const auto& [k, v] : cache)
+      if (k == key) return v;
+    const std::string_view v = text_.Add(make());
+    if (cache.size() < kMaxCached) cache.emplace_back(key, v);
+    return v;
+  }
+  const std::shared_ptr<const TraceText>& shared() const { return shared_; }
+
+  std::string_view fact, wide, deep, part, precedent, oov, reject, site, vs_others, model, vocabulary, descriptor,
+      cage_site, context, reject_threshold;
+  std::string_view labels[3];  // LabelName(label), label + 1
+  std::string_view Label(int label) const { return labels[std::clamp(label, -1, 1) + 1]; }
+
+  // Caches for Once, by what their strings stand for.
+  std::vector<std::pair<std::string_view, std::string_view>> terms;  // an IRI -> its compact form
+  std::vector<std::pair<std::pair<int, std::string_view>, std::string_view>> provenances;  // (origin, source) -> text
+  std::vector<std::pair<std::pair<size_t, int>, std::string_view>> precedent_text;  // (row, count) -> sentence
+  std::vector<std::pair<size_t, std::string_view>> precedent_context, precedent_grasp;
+  // Strings that live while the reply is built (the model's names, the set's strings), by
+  // where they are.
+  std::vector<std::pair<std::pair<const char*, size_t>, std::string_view>> names;
+
+ private:
+  static constexpr size_t kMaxCached = 64;
+  std::shared_ptr<TraceText> owned_;
+  TraceText& text_;
+  std::shared_ptr<const TraceText> shared_ = owned_;
+};
+
 
 }  // namespace
 
@@ -175,25 +228,35 @@ class Ranker::Impl {
                                   .containment = o.containment, .size = o.size});
   }
 
-  static TraceStep FactStep(const kg::Statement& st) {
+  // A term of a fact as the trace names it (Term::ToCompact), an IRI's once per reply.
+  static std::string_view TermText(const kg::Term& t, TraceWriter& w) {
+    if (!t.is_iri()) return w.Add(t.ToCompact());
+    return w.Once(w.terms, std::string_view(t.text()), [&] { return t.ToCompact(); });
+  }
+
+  static TraceStep FactStep(const kg::Statement& st, TraceWriter& w) {
     const std::string_view origin = kg::OriginName(st.provenance.origin);
     const std::string& source = st.provenance.source;
-    return {"fact", st.subject.ToCompact(), st.predicate.ToCompact(), st.object.ToCompact(), 0.0,
-            source.empty() ? std::string(origin) : Cat({origin, " (", source, ")"})};
+    const std::string_view provenance =
+        w.Once(w.provenances, std::pair<int, std::string_view>(static_cast<int>(st.provenance.origin), source), [&] {
+          return source.empty() ? std::string(origin) : std::string(origin) + " (" + source + ")";
+        });
+    return {w.fact, TermText(st.subject, w), TermText(st.predicate, w), TermText(st.object, w), 0.0, provenance};
   }
 
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
-  std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request) const {
+  std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request, TraceWriter& w) const {
     std::vector<TraceStep> steps;
-    for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i]));
-    if (s.rejected) steps.push_back(RejectStep(request));
+    steps.reserve(std::min(s.set.context_facts, kMaxContextFacts) + 1);
+    for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i], w));
+    if (s.rejected) steps.push_back(RejectStep(request, w));
     return steps;
   }
 
-  static TraceStep RejectStep(const RankRequest& request) {
+  static TraceStep RejectStep(const RankRequest& request, TraceWriter& w) {
     const FixedDigits threshold(request.reject_threshold, 3);
-    return {"reject", "context", "reject_threshold", std::string(threshold), request.reject_threshold,
-            Cat({"every grasp has p(suitable) below ", threshold, ": the context is rejected"})};
+    return {w.reject, w.context, w.reject_threshold, w.Add(threshold), request.reject_threshold,
+            w.Cat({"every grasp has p(suitable) below ", threshold, ": the context is rejected"})};
   }
 
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
@@ -249,11 +312,11 @@ class Ranker::Impl {
     return out;
   }
 
-  // One grasp's trace from its score breakdown `b` (its strings are moved into the steps).
+  // One grasp's trace from its score breakdown `b`, its strings written by `w`.
   // `full` (Explain): the context's facts and the reject rule included, every precedent its
   // own step. Otherwise (Rank): only the grasp's own steps.
-  ExplanationTrace Trace(const Scored& s, size_t row, ScoreBreakdown&& b, const RankRequest& request,
-                         bool full, PrecedentSearch* search) const {
+  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
+                         bool full, PrecedentSearch* search, TraceWriter& w) const {
     const Example& e = s.set.examples[row];
     const GraspFeatures& g = s.set.grasp_of(row);
     const ObjectFeatures& o = s.set.object_of(row);
@@ -272,31 +335,37 @@ class Ranker::Impl {
       if (!full && same != shown + shown_count) ++same->second;
       else shown[shown_count++] = {r, 1};
     }
+    // The strings of the set and the breakdown that repeat across grasps, once per reply.
+    auto name = [&](std::string_view v) {
+      return v.empty() ? v : w.Once(w.names, std::pair(v.data(), v.size()), [&] { return v; });
+    };
 
     ExplanationTrace t;
     // Where the grasp sits, in the class-agnostic terms that carry to new object classes.
-    const std::string site = SitePhrase(g, o);
-    // The summary line; it quotes the strongest wide term and the top part, whose strings move
-    // into the steps below.
+    const std::string site_phrase = SitePhrase(g, o);
+    const std::string_view site = site_phrase.empty() ? std::string_view() : w.Add(site_phrase);
+    // The summary line; it quotes the strongest wide term and the top part.
     {
       const bool material = !g.material.empty(), wide = !b.wide_terms.empty(), top = !b.parts.empty();
       const bool any = !precedents.empty(), oov = !b.oov.empty();
       const FixedDigits p(b.probabilities(kColSuitable), 2);
       const FixedDigits wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
       const FixedDigits top_delta(top ? b.parts.front().delta : 0.0, 2, true);
-      const std::string n_suitable = any ? std::to_string(suitable) : "", n_all = any ? std::to_string(precedents.size()) : "",
-                        n_oov = oov ? std::to_string(b.oov.size()) : "";
+      char n_suitable[16] = "", n_all[16] = "", n_oov[16] = "";
+      if (any) std::snprintf(n_suitable, sizeof n_suitable, "%d", suitable);
+      if (any) std::snprintf(n_all, sizeof n_all, "%zu", precedents.size());
+      if (oov) std::snprintf(n_oov, sizeof n_oov, "%zu", b.oov.size());
       using V = std::string_view;
       const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
-      t.summary = Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
-                       material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
-                       e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
-                       site.empty() ? "" : "; ", site,
-                       wide ? "; " : "", wide ? V(wide_weight) : V(), wide ? " " : "",
-                       wide ? V(b.wide_terms.front().feature) : V(), top ? "; top part " : "",
-                       top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
-                       n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
-                       oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
+      t.summary = w.Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
+                         material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
+                         e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
+                         site.empty() ? "" : "; ", site,
+                         wide ? "; " : "", wide ? V(wide_weight) : V(), wide ? " " : "",
+                         wide ? V(b.wide_terms.front().feature) : V(), top ? "; top part " : "",
+                         top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
+                         n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
+                         oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
     }
     size_t grasp_facts = 0;
     for (uint32_t fi : e.facts) grasp_facts += fi >= s.set.context_facts;
@@ -304,48 +373,54 @@ class Ranker::Impl {
                              b.oov.size() + b.missing.size() + (full ? std::min(s.set.context_facts, kMaxContextFacts) : 0) +
                                  std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
                                  shown_count + 1));
-    auto add = [&](TraceStep step) {
-      if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(std::move(step));
+    auto add = [&](const TraceStep& step) {
+      if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(step);
     };
 
-    for (std::string& f : b.oov) {
-      std::string text = Cat({f, " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"});
-      add({"oov", "model", "vocabulary", std::move(f), 0.0, std::move(text)});
+    for (const std::string& f : b.oov) {
+      const std::string_view object = w.Add(f);
+      add({w.oov, w.model, w.vocabulary, object, 0.0,
+           w.Cat({f, " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"})});
     }
-    for (std::string& f : b.missing) {
-      std::string text = Cat({f, " missing: replaced by the training mean"});
-      add({"oov", g.grasp, "descriptor", std::move(f), 0.0, std::move(text)});
+    for (const std::string& f : b.missing) {
+      const std::string_view object = w.Add(f);
+      add({w.oov, name(g.grasp), w.descriptor, object, 0.0, w.Cat({f, " missing: replaced by the training mean"})});
     }
     if (full) {
-      for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i]));
+      for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i], w));
     }
-    if (!site.empty()) add({"site", g.grasp, "cage:site", site, 0.0, site});
+    if (!site.empty()) add({w.site, name(g.grasp), w.cage_site, site, 0.0, site});
     size_t facts = 0;
     for (uint32_t fi : e.facts) {
       if (fi < s.set.context_facts) continue;
       if (facts++ >= kMaxGraspFacts) break;
-      add(FactStep(s.set.facts[fi]));
+      add(FactStep(s.set.facts[fi], w));
     }
-    for (WideTerm& w : b.wide_terms)
-      add({"wide", std::move(w.feature), "suitable vs others", "", w.weight,
-           Cat({FixedDigits(w.weight, 2, true), " to logit(suitable) - mean(other logits)", w.oov ? " [OOV]" : ""})});
+    for (const WideTerm& term : b.wide_terms)
+      add({w.wide, name(term.feature), w.vs_others, {}, term.weight,
+           w.Cat({FixedDigits(term.weight, 2, true), " to logit(suitable) - mean(other logits)", term.oov ? " [OOV]" : ""})});
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
     if (!model->options().wide_only)
-      add({"deep", "deep", "suitable vs others", "", deep_margin,
-           Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
-                " (logit(suitable) - mean(other logits))"})});
-    for (PartEffect& p : b.parts)
-      add({"part", std::move(p.part), std::move(p.affordance), std::move(p.material), p.delta,
-           Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (", FixedDigits(-p.delta, 3, true), ")"})});
+      add({w.deep, w.deep, w.vs_others, {}, deep_margin,
+           w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
+                  " (logit(suitable) - mean(other logits))"})});
+    for (const PartEffect& p : b.parts)
+      add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta,
+           w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (", FixedDigits(-p.delta, 3, true), ")"})});
     for (size_t i = 0; i < shown_count; ++i) {
       const auto [r, count] = shown[i];
       const Example& pe = ps.examples[r];
-      const std::string& text = precedent_text_[r];
-      add({"precedent", pe.context, ps.grasp_of(r).grasp, LabelName(pe.label), double(pe.label),
-           count > 1 ? Cat({text, " (x", std::to_string(count), ")"}) : text});
+      const std::string& sentence = precedent_text_[r];
+      const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
+      const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });
+      const std::string_view text = w.Once(w.precedent_text, std::pair(r, count), [&] {
+        return count > 1 ? sentence + " (x" + std::to_string(count) + ")" : sentence;
+      });
+      add({w.precedent, context, grasp, w.Label(pe.label), double(pe.label), text});
     }
-    if (full && s.rejected) add(RejectStep(request));
+    if (full && s.rejected) add(RejectStep(request, w));
+    t.text = w.shared();
     return t;
   }
 
@@ -379,6 +454,9 @@ StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store
 Ranker::Ranker(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Ranker::~Ranker() = default;
 
+// Bytes of trace text a reply of `grasps` traced grasps takes, about (the writer grows past it).
+size_t TraceTextEstimate(size_t grasps) { return 2048 + 1024 * grasps; }
+
 StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
   RankReply reply;
@@ -386,16 +464,20 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.model_version = impl_->version;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
-  std::vector<ScoreBreakdown> breakdowns;
-  if (request.explain) {
-    reply.context_steps = impl_->ContextSteps(s, request);
-    CAGE_ASSIGN_OR_RETURN(breakdowns, impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps));
-  }
   reply.grasps.reserve(n);
+  if (!request.explain) {
+    for (size_t i = 0; i < n; ++i) reply.grasps.push_back(impl_->Ranked(s, request, i));
+    return reply;
+  }
+  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> breakdowns,
+                        impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps));
+  TraceWriter writer(TraceTextEstimate(n));
+  reply.context_steps = impl_->ContextSteps(s, request, writer);
+  reply.text = writer.shared();
   Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, request, i);
-    if (request.explain) g.trace = impl_->Trace(s, s.order[i], std::move(breakdowns[i]), request, /*full=*/false, &search);
+    g.trace = impl_->Trace(s, s.order[i], breakdowns[i], request, /*full=*/false, &search, writer);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
@@ -413,7 +495,8 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
     const size_t row[1] = {s.order[i]};
     CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set, s.batch, row, kMaxWideSteps));
     Impl::PrecedentSearch search;
-    g.trace = impl_->Trace(s, row[0], std::move(b.front()), request, /*full=*/true, &search);
+    TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set.context_facts, kMaxContextFacts));
+    g.trace = impl_->Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
     return g;
   }
   return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");

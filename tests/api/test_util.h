@@ -53,7 +53,11 @@ class FakeBackend : public ServiceBackend {
       }
     }
     embeddings::RankReply reply;
-    if (r.explain) reply.context_steps.push_back({"fact", "<request>", "cage:task", "cage:" + task, 0.0, "asserted"});
+    auto text = std::make_shared<embeddings::TraceText>();
+    if (r.explain) {
+      reply.context_steps.push_back({"fact", "<request>", "cage:task", text->Cat({"cage:", task}), 0.0, "asserted"});
+      reply.text = text;
+    }
     for (const auto& g : r.grasps) {
       embeddings::RankedGrasp out;
       out.id = g.id;
@@ -61,9 +65,11 @@ class FakeBackend : public ServiceBackend {
       out.p_neutral = (1.0 - out.p_suitable) * 0.25;
       out.p_not_suitable = 1.0 - out.p_suitable - out.p_neutral;
       if (r.explain) {
-        out.trace.summary = "grasp " + g.id + " for " + task;
-        out.trace.steps.push_back({"fact", "cage:" + g.id, "cage:onPart", g.part_id, 0.0, "lies on " + g.part_id});
-        out.trace.steps.push_back({"wide", "", "", "", out.p_suitable - 0.5, "task=" + task + " × affordance"});
+        out.trace.summary = text->Cat({"grasp ", g.id, " for ", task});
+        out.trace.steps.push_back({"fact", text->Cat({"cage:", g.id}), "cage:onPart", text->Add(g.part_id), 0.0,
+                                   text->Cat({"lies on ", g.part_id})});
+        out.trace.steps.push_back({"wide", "", "", "", out.p_suitable - 0.5, text->Cat({"task=", task, " × affordance"})});
+        out.trace.text = text;
       }
       reply.grasps.push_back(std::move(out));
     }

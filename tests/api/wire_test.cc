@@ -9,16 +9,20 @@
 namespace cage::api::internal {
 namespace {
 
+// Its trace strings lie in a TraceText of several blocks (16 bytes first) and in literals.
 embeddings::RankReply TracedReply() {
   embeddings::RankReply reply;
+  auto text = std::make_shared<embeddings::TraceText>(16);
+  reply.text = text;
   reply.rejected = true;
   reply.context_steps.push_back({"fact", "<request>", "cage:task", "cage:pour", 0.0, "asserted (request)"});
   reply.context_steps.push_back({"reject", "context", "reject_threshold", "0.300", 0.3, "every grasp ..."});
   for (int i = 0; i < 3; ++i) {
     embeddings::RankedGrasp g{.id = "g" + std::to_string(i), .rank = i + 1, .p_suitable = 0.1 * i,
                               .p_neutral = 0.2, .p_not_suitable = 0.7 - 0.1 * i};
-    g.trace.summary = "grasp " + g.id + ": a summary long enough not to fit a short string";
-    g.trace.steps.push_back({"wide", "task=pour", "suitable vs others", "", -1.25, "-1.25 to logit(suitable)"});
+    g.trace.summary = text->Cat({"grasp ", g.id, ": a summary long enough not to fit a short string"});
+    g.trace.steps.push_back({"wide", text->Add("task=pour"), "suitable vs others", "", -1.25, "-1.25 to logit(suitable)"});
+    g.trace.text = text;
     g.trace.steps.push_back({"part", "handle", "handle", "", 0.5, ""});  // empty strings survive too
     g.has_pose = i != 2;  // a stored grasp without a pose travels as one
     g.position = {0.1 * i, -0.2, 0.3};
@@ -39,6 +43,36 @@ TEST(Wire, RankReplyReadsBackAsWritten) {
   auto back = FromWire(wire.sample());
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   EXPECT_EQ(embeddings::RankReplyToJson(*back), embeddings::RankReplyToJson(reply));
+}
+
+TEST(Wire, AReplyWhoseTextIsOneBlockIsSentAsItIs) {
+  // What the ranker builds: every trace string in one block of the reply's text, no frames.
+  embeddings::RankReply reply;
+  auto text = std::make_shared<embeddings::TraceText>(4096);
+  const std::string_view fact = text->Add("fact"), subject = text->Add("<request>");
+  reply.context_steps.push_back({fact, subject, text->Add("cage:task"), text->Add("cage:pour"), 0.0, {}});
+  reply.text = text;
+  embeddings::RankedGrasp g{.id = "g0", .rank = 1};
+  g.trace.steps.push_back({fact, subject, text->Add("cage:onPart"), text->Add("<handle>"), 0.0, text->Add("asserted")});
+  g.trace.summary = text->Add("handle on a mug");
+  g.trace.text = text;
+  reply.grasps.push_back(g);
+  ASSERT_EQ(text->blocks(), 1u);
+  RankReplyWire wire(7, 11, Status::Ok(), &reply);
+  EXPECT_EQ(reinterpret_cast<const char*>(wire.sample().text._buffer), text->block(0).data()) << "no copy";
+  EXPECT_EQ(wire.sample().text._length, text->size());
+  // A string said twice is sent once: both steps name the same bytes.
+  const cage_idl_TraceStep& a = wire.sample().context_steps._buffer[0];
+  const cage_idl_TraceStep& b = wire.sample().grasps._buffer[0].steps._buffer[0];
+  EXPECT_EQ(a.spans[0], b.spans[0]);
+  EXPECT_EQ(a.spans[2], b.spans[2]);
+  auto back = FromWire(wire.sample());
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(embeddings::RankReplyToJson(*back), embeddings::RankReplyToJson(reply));
+  // The reply read back holds one copy of the pool, shared by its traces.
+  ASSERT_TRUE(back->text);
+  EXPECT_EQ(back->text, back->grasps[0].trace.text);
+  EXPECT_EQ(back->text->size(), text->size());
 }
 
 TEST(Wire, ExplainReplyReadsBackAsWritten) {

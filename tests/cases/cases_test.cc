@@ -149,8 +149,9 @@ std::string Num(double v, int digits) {
 
 // Every field of a step: kind | subject | predicate | object | weight | text.
 std::string StepText(const embeddings::TraceStep& s) {
-  return s.kind + " | " + s.subject + " | " + s.predicate + " | " + s.object + " | " + Num(s.weight, 3) + " | " +
-         s.text + "\n";
+  std::string out;
+  for (std::string_view field : {s.kind, s.subject, s.predicate, s.object}) (out += field) += " | ";
+  return ((out += Num(s.weight, 3)) += " | ") += std::string(s.text) + "\n";
 }
 
 std::string GraspText(const embeddings::RankedGrasp& g) {
@@ -167,7 +168,7 @@ std::string GraspText(const embeddings::RankedGrasp& g) {
     for (double x : g.orientation) out += " " + Num(x, 4);
     out += " frame " + g.frame + "\n";
   }
-  if (!g.trace.summary.empty()) out += "  summary: " + g.trace.summary + "\n";
+  if (!g.trace.summary.empty()) ((out += "  summary: ") += g.trace.summary) += "\n";
   for (const auto& s : g.trace.steps) out += "  " + StepText(s);
   return out;
 }

@@ -255,10 +255,11 @@ TEST(WideDeepModel, PartEffectsEqualLeavingThePartOut) {
                   .array().exp().matrix().normalized().norm(), 1.0, 1e-9);
   // Remove the top-contributing part from the object for real and score again.
   const PartEffect top = why->parts.front();
+  const std::string top_part(top.part);  // top.part views the set's string, which the erase moves
   ObjectFeatures& object = set.objects[set.examples[row].object];
   const size_t before = object.parts.size();
   object.parts.erase(std::remove_if(object.parts.begin(), object.parts.end(),
-                                    [&](const PartFeature& pf) { return pf.part == top.part; }),
+                                    [&](const PartFeature& pf) { return pf.part == top_part; }),
                      object.parts.end());
   ASSERT_EQ(object.parts.size(), before - 1);
   const size_t one[] = {row};

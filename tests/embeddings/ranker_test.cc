@@ -98,6 +98,11 @@ TEST(Ranker, RejectsWhenEveryGraspIsBelowTheThreshold) {
   EXPECT_FALSE(reply->rejected);
 }
 
+// "subject predicate object" of a fact step.
+std::string FactText(const TraceStep& s) {
+  return std::string(s.subject) + " " + std::string(s.predicate) + " " + std::string(s.object);
+}
+
 TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
   RankRequest r = MugPourRequest();
   r.explain = true;
@@ -107,15 +112,15 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
   std::set<std::string> context_facts;
   for (const TraceStep& s : reply->context_steps) {
     EXPECT_EQ(s.kind, "fact");
-    context_facts.insert(s.subject + " " + s.predicate + " " + s.object);
+    context_facts.insert(FactText(s));
   }
   EXPECT_TRUE(context_facts.count("<request> cage:task cage:pour")) << reply->context_steps.size();
   for (const RankedGrasp& g : reply->grasps) {
     std::set<std::string> kinds;
     for (const TraceStep& s : g.trace.steps) {
-      kinds.insert(s.kind);
+      kinds.emplace(s.kind);
       if (s.kind == "fact") {
-        EXPECT_FALSE(context_facts.count(s.subject + " " + s.predicate + " " + s.object)) << g.id << ": " << s.subject;
+        EXPECT_FALSE(context_facts.count(FactText(s))) << g.id << ": " << s.subject;
         EXPECT_EQ(s.predicate, "cage:onPart") << g.id << ": only the grasp's own fact";
       }
     }
@@ -145,7 +150,7 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
     }
     EXPECT_EQ(checked, 2);
   }
-  const std::string& top = reply->grasps[0].trace.summary;
+  const std::string_view top = reply->grasps[0].trace.summary;
   EXPECT_EQ(top.rfind("handle", 0), 0u) << top;  // starts with the grasp's part
 }
 

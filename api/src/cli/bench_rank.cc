@@ -13,6 +13,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -30,6 +31,7 @@
 #include "cli/commands.h"
 #include "cli/forked_server.h"
 #include "cli/service_common.h"
+#include "wire.h"
 
 namespace cage::cli {
 
@@ -49,6 +51,8 @@ struct BenchArgs {
   int discovery_clients = 10;
   std::string security;     // a `cage security init` folder: also measure with DDS Security
   int secured_domain = 227;
+  bool in_process = false;  // only the in-process stages (no DDS), e.g. for a profiler
+  int stage_repeats = 2000;
   std::vector<size_t> grasps = {1, 20, 50, 200};
 };
 
@@ -59,14 +63,18 @@ class EchoBackend : public api::ServiceBackend {
  public:
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
     embeddings::RankReply reply;
+    auto text = std::make_shared<embeddings::TraceText>();
+    const std::string_view term = text->Cat({"task=", r.task, " x affordance=handle"});
     int rank = 0;
     for (const auto& g : r.grasps) {
-      embeddings::RankedGrasp out{g.id, ++rank, 0.6, 0.3, 0.1, {}};
+      embeddings::RankedGrasp out;
+      out.id = g.id;
+      out.rank = ++rank;
+      out.p_suitable = 0.6, out.p_neutral = 0.3, out.p_not_suitable = 0.1;
       if (r.explain) {
-        for (int i = 0; i < 5; ++i) {
-          out.trace.steps.push_back({"wide", "", "", "", 0.25 * i, "task=" + r.task + " x affordance=handle"});
-        }
-        out.trace.summary = "suitable: " + g.id;
+        for (int i = 0; i < 5; ++i) out.trace.steps.push_back({"wide", "", "", "", 0.25 * i, term});
+        out.trace.summary = text->Cat({"suitable: ", g.id});
+        out.trace.text = text;
       }
       reply.grasps.push_back(std::move(out));
     }
@@ -129,15 +137,14 @@ embeddings::RankRequest BenchRequest(size_t n, bool explain) {
 }
 
 // Approximate serialised size of a reply (CDR of api/idl/cage.idl): fixed fields, 48 bytes per
-// trace step (ten offsets and lengths, a weight) and the text pool the steps point into.
+// trace step (ten offsets and lengths, a weight) and the text pool the steps point into, as
+// the server's wire sample has them.
 size_t ApproxReplyBytes(const embeddings::RankReply& reply) {
-  auto steps = [](const std::vector<embeddings::TraceStep>& v) {
-    size_t n = 0;
-    for (const auto& s : v) n += 48 + s.kind.size() + s.subject.size() + s.predicate.size() + s.object.size() + s.text.size();
-    return n;
-  };
-  size_t n = 64 + steps(reply.context_steps);
-  for (const auto& g : reply.grasps) n += 5 + g.id.size() + 4 + 3 * 8 + 4 + 8 + steps(g.trace.steps) + g.trace.summary.size();
+  const api::internal::RankReplyWire wire(1, 1, Status::Ok(), &reply);
+  const cage_idl_RankReply& s = wire.sample();
+  size_t n = 64 + 48 * size_t{s.context_steps._length} + s.text._length;
+  for (uint32_t i = 0; i < s.grasps._length; ++i)
+    n += 5 + std::strlen(s.grasps._buffer[i].id) + 4 + 3 * 8 + 1 + 7 * 8 + 8 + 4 + 48 * size_t{s.grasps._buffer[i].steps._length} + 8;
   return n;
 }
 
@@ -331,6 +338,42 @@ void PrintSecurityCost(const Measured& plain, const Measured& secured) {
   }
 }
 
+// The in-process stages of one round trip, each timed alone (median of `repeats`): the backend's
+// Rank, the server's reply -> wire sample (RankReplyWire) and the client's wire sample -> reply
+// (FromWire). What is left of a round trip is CDR serialisation, transport and wake-ups.
+void PrintStages(const api::ServiceBackend& backend, const BenchArgs& args) {
+  std::printf("\nin-process stages of a round trip (median of %d each, µs)\n", args.stage_repeats);
+  std::printf("  grasps  traces      Rank   reply->wire   wire->reply   text pool bytes\n");
+  for (size_t n : args.grasps) {
+    for (bool explain : {false, true}) {
+      const auto request = BenchRequest(n, explain);
+      auto reply = backend.Rank(request);
+      if (!reply.ok()) {
+        std::fprintf(stderr, "error: %s\n", reply.status().ToString().c_str());
+        return;
+      }
+      const int repeats = n >= 200 ? std::max(1, args.stage_repeats / 4) : args.stage_repeats;
+      std::vector<double> rank, to_wire, from_wire;
+      for (int i = 0; i < repeats; ++i) {
+        const auto t0 = Clock::now();
+        auto r = backend.Rank(request);
+        const auto t1 = Clock::now();
+        api::internal::RankReplyWire wire(1, 1, Status::Ok(), &*reply);
+        const auto t2 = Clock::now();
+        auto back = api::internal::FromWire(wire.sample());
+        const auto t3 = Clock::now();
+        if (!r.ok() || !back.ok()) return;
+        rank.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+        to_wire.push_back(std::chrono::duration<double, std::micro>(t2 - t1).count());
+        from_wire.push_back(std::chrono::duration<double, std::micro>(t3 - t2).count());
+      }
+      const api::internal::RankReplyWire wire(1, 1, Status::Ok(), &*reply);
+      std::printf("  %6zu  %6s  %8.1f  %12.1f  %12.1f   %zu\n", n, explain ? "yes" : "no", Percentile(rank, 0.5),
+                  Percentile(to_wire, 0.5), Percentile(from_wire, 0.5), size_t{wire.sample().text._length});
+    }
+  }
+}
+
 int RunBench(const BenchArgs& args) {
   spdlog::set_level(spdlog::level::warn);
   // The backend, built before any DDS entity exists (the forks below must not copy DDS state).
@@ -359,6 +402,10 @@ int RunBench(const BenchArgs& args) {
     std::fprintf(stderr, "error: %s\n", s.ToString().c_str());
     return code;
   };
+  if (args.in_process) {
+    PrintStages(*backend, args);
+    return kExitOk;
+  }
   const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
   // With --security: the same measurements on a domain of their own, the server as the folder's
   // server role and the clients as robots.
@@ -399,6 +446,7 @@ int RunBench(const BenchArgs& args) {
   const std::vector<Row>& rows = measured->front().rows;
   const auto& throughput = measured->front().throughput;
   if (secured_server) PrintSecurityCost(measured->at(0), measured->at(1));
+  PrintStages(*backend, args);
 
   // Issue 16's targets, from the rows above (same run).
   const Row* plain50 = nullptr;
@@ -487,6 +535,10 @@ void RegisterRankBench(CommandGroups& groups) {
                   "A `cage security init` folder: the same figures again with DDS Security (server role server, "
                   "clients robot), and their ratios");
   cmd->add_option("--secured-domain", args->secured_domain, "DDS domain of the secured measurements (<= 230)")
+      ->capture_default_str();
+  cmd->add_flag("--in-process", args->in_process, "Only the in-process stages (Rank, reply->wire, wire->reply), no DDS");
+  cmd->add_option("--stage-repeats", args->stage_repeats, "Repetitions of each in-process stage")
+      ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   cmd->add_option("--grasps", args->grasps, "Grasp counts of the latency settings")
       ->delimiter(',')

@@ -45,53 +45,55 @@ StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
 
 namespace {
 
-std::string Short(const std::string& term) { return std::string(kg::vocab::LocalName(term)); }
+std::string Short(std::string_view term) { return std::string(kg::vocab::LocalName(term)); }
 
 std::string Signed(double x) { return Fixed(x, 2, /*sign=*/true); }
 
 // One trace step as a sentence (the structured fields are on the wire; this is only display).
 std::string StepLine(const embeddings::TraceStep& s) {
+  const std::string text(s.text);
   if (s.kind == "fact") {
     return "fact       " + Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object) +
-           (s.text.empty() ? "" : "   [" + s.text + "]");
+           (text.empty() ? "" : "   [" + text + "]");
   }
-  if (s.kind == "wide") return "learned    " + Signed(s.weight) + "  " + (s.subject.empty() ? s.text : s.subject);
-  if (s.kind == "deep") return "network    " + s.text;
+  if (s.kind == "wide") return "learned    " + Signed(s.weight) + "  " + (s.subject.empty() ? text : std::string(s.subject));
+  if (s.kind == "deep") return "network    " + text;
   if (s.kind == "part") {
-    return "part       without " + Short(s.subject) + " (" + s.predicate + (s.object.empty() ? "" : ", " + s.object) +
-           "): " + s.text;
+    return "part       without " + Short(s.subject) + " (" + std::string(s.predicate) +
+           (s.object.empty() ? "" : ", " + std::string(s.object)) + "): " + text;
   }
-  if (s.kind == "precedent") return "precedent  " + s.text + (s.subject.empty() ? "" : "   [" + Short(s.subject) + "]");
-  if (s.kind == "oov") return "unknown    " + s.text;
-  if (s.kind == "reject") return "rejected   " + s.text;
-  return PadRight(s.kind, 10) + " " + (s.text.empty() ? s.subject + " " + s.predicate + " " + s.object : s.text);
+  if (s.kind == "precedent") return "precedent  " + text + (s.subject.empty() ? "" : "   [" + Short(s.subject) + "]");
+  if (s.kind == "oov") return "unknown    " + text;
+  if (s.kind == "reject") return "rejected   " + text;
+  return PadRight(s.kind, 10) + " " +
+         (text.empty() ? std::string(s.subject) + " " + std::string(s.predicate) + " " + std::string(s.object) : text);
 }
 
 }  // namespace
 
 std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string& indent) {
   std::string out;
-  if (!grasp.trace.summary.empty()) out += indent + grasp.trace.summary + "\n";
+  if (!grasp.trace.summary.empty()) out += indent + std::string(grasp.trace.summary) + "\n";
   for (const embeddings::TraceStep& s : grasp.trace.steps) out += indent + "  " + StepLine(s) + "\n";
   return out;
 }
 
 std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent) {
   std::string out;
-  if (!grasp.trace.summary.empty()) out += indent + grasp.trace.summary + "\n";
+  if (!grasp.trace.summary.empty()) out += indent + std::string(grasp.trace.summary) + "\n";
   std::vector<std::string> wide, facts, precedents, other;
   std::string deep;
   for (const embeddings::TraceStep& s : grasp.trace.steps) {
     if (s.kind == "wide") {
-      wide.push_back(s.subject + " " + Signed(s.weight));
+      wide.push_back(std::string(s.subject) + " " + Signed(s.weight));
     } else if (s.kind == "fact") {
       facts.push_back(Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object));
     } else if (s.kind == "precedent") {
-      precedents.push_back(s.text);
+      precedents.emplace_back(s.text);
     } else if (s.kind == "deep") {
       deep = s.text;
     } else if (s.kind == "oov" || s.kind == "reject") {
-      other.push_back(s.text);
+      other.emplace_back(s.text);
     }
   }
   auto join = [](const std::vector<std::string>& v, size_t max) {
@@ -124,7 +126,7 @@ std::string FormatContextSteps(const std::vector<embeddings::TraceStep>& steps, 
     if (s.kind == "fact") {
       facts.push_back(Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object));
     } else {
-      other.push_back(s.text);
+      other.emplace_back(s.text);
     }
   }
   std::string out;

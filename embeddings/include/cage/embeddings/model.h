@@ -161,15 +161,17 @@ using EpochCallback = std::function<void(int epoch, double loss)>;
 
 // One wide term: a feature (or cross) active for the example and its contribution to
 // logit(suitable) minus the mean of the other two logits.
+// `feature` is a view into the model's table of names: valid as long as the model.
 struct WideTerm {
-  std::string feature;  // "task=pour", "task×grasp_affordance=pour×handle"
+  std::string_view feature;  // "task=pour", "task×grasp_affordance=pour×handle"
   double weight = 0.0;
   bool oov = false;     // the feature's value is out of vocabulary (OOV weight used)
 };
 
-// Effect of leaving one part out of the pooling.
+// Effect of leaving one part out of the pooling. The names are views into the explained set's
+// PartFeature strings: valid as long as the set.
 struct PartEffect {
-  std::string part, affordance, material;
+  std::string_view part, affordance, material;
   double p_suitable_without = 0.0;
   double delta = 0.0;   // p(suitable) with all parts minus without this part
 };
