@@ -1214,10 +1214,14 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   left.grasp_dense.resize(n, batch.grasp_dense.cols());
   left.object.resize(n);
   left.labels.assign(n, 0);
+  // A left-out row's wide ids are its explained row's, so are its wide logits (computed by Score).
+  thread_local Mat<float> left_wide;
+  left_wide.resize(n, scored.wide_logits.cols());
   for (Eigen::Index r = 0; r < n; ++r) {
     const Eigen::Index b = positions[left_of[r].first];
     left.cat.row(r) = batch.cat.row(b);
     left.wide.row(r) = batch.wide.row(b);
+    left_wide.row(r) = scored.wide_logits.row(b);
     if (batch.grasp_dense.cols() > 0) left.grasp_dense.row(r) = batch.grasp_dense.row(b);
     left.object[r] = variant_of[batch.object[b]][left_of[r].second];
   }
@@ -1237,7 +1241,7 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
   }
   thread_local Network<float>::Scratch scratch;
   thread_local Mat<float> p_without;
-  net.Infer(left, &p_without, nullptr, nullptr, &scratch);
+  net.Infer(left, &p_without, nullptr, nullptr, &scratch, left_wide.cols() == 3 ? &left_wide : nullptr);
   {
     std::vector<size_t> left_rows(left_of.size());
     for (size_t r = 0; r < left_of.size(); ++r) left_rows[r] = rows[left_of[r].first];

@@ -156,19 +156,24 @@ void WideBackward(const Mat<T>& dlogits, const IntMat& ids, Mat<T>* dW, Mat<T>* 
   }
 }
 
-// Row-wise softmax (numerically stable).
+// Row-wise softmax (numerically stable), on the raw rows: a batch has three columns, too few
+// for Eigen's row expressions to pay for themselves.
 template <typename T>
 void Softmax(const Mat<T>& logits, Mat<T>* probs) {
-  probs->resize(logits.rows(), logits.cols());
-  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
-    const T m = logits.row(i).maxCoeff();
+  const Eigen::Index n = logits.rows(), C = logits.cols();
+  probs->resize(n, C);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const T* l = logits.data() + i * C;  // row-major rows
+    T* p = probs->data() + i * C;
+    T m = l[0];
+    for (Eigen::Index c = 1; c < C; ++c) m = l[c] > m ? l[c] : m;
     T sum(0);
-    for (Eigen::Index c = 0; c < logits.cols(); ++c) {
+    for (Eigen::Index c = 0; c < C; ++c) {
       using std::exp;
-      (*probs)(i, c) = exp(logits(i, c) - m);
-      sum += (*probs)(i, c);
+      p[c] = exp(l[c] - m);
+      sum += p[c];
     }
-    probs->row(i) /= sum;
+    for (Eigen::Index c = 0; c < C; ++c) p[c] /= sum;
   }
 }
 
@@ -422,8 +427,10 @@ class Network {
   };
 
   // Probabilities (n x 3) of a batch, dropout off; wide / deep logits on request.
+  // `known_wide`: the batch's wide logits, computed before (the rows' wide ids are those of a
+  // batch already scored), used instead of the wide layer.
   void Infer(const EncodedBatch<T>& batch, Mat<T>* probs, Mat<T>* wide_logits = nullptr,
-             Mat<T>* deep_logits = nullptr, Scratch* scratch = nullptr) const {
+             Mat<T>* deep_logits = nullptr, Scratch* scratch = nullptr, const Mat<T>* known_wide = nullptr) const {
     if (!prepared_) {
       ForwardCache<T> c;
       Forward(batch, nullptr, &c);
@@ -436,7 +443,9 @@ class Network {
     Scratch local;
     Scratch& w = scratch ? *scratch : local;
     Mat<T>& logits = w.logits;
-    if (shape.use_wide) {
+    if (shape.use_wide && known_wide) {
+      logits = *known_wide;
+    } else if (shape.use_wide) {
       WideForward(params[kWideW], params[kWideB], batch.wide, &logits);
     } else {
       logits.setZero(n, 3);

@@ -469,6 +469,28 @@ std::string RankReplyToJson(const RankReply& reply) {
 
 // ---- TraceText ------------------------------------------------------------------------------
 
+namespace {
+
+// memcpy for the short pieces a trace is made of (a word, a number), without a library call:
+// two fixed-size copies that overlap cover any length in [k, 2k].
+inline void CopyPiece(char* out, const char* in, size_t n) {
+  if (n >= 8 && n <= 16) {
+    std::memcpy(out, in, 8);
+    std::memcpy(out + n - 8, in + n - 8, 8);
+  } else if (n >= 4 && n < 8) {
+    std::memcpy(out, in, 4);
+    std::memcpy(out + n - 4, in + n - 4, 4);
+  } else if (n < 4) {
+    if (n > 0) out[0] = in[0];
+    if (n > 1) out[1] = in[1];
+    if (n > 2) out[2] = in[2];
+  } else {
+    std::memcpy(out, in, n);
+  }
+}
+
+}  // namespace
+
 TraceText::TraceText(size_t capacity) {
   if (capacity > 0) {
     blocks_.push_back({std::make_unique_for_overwrite<char[]>(capacity), 0, capacity, 0});
@@ -504,7 +526,7 @@ std::string_view TraceText::Cat(std::initializer_list<std::string_view> parts) {
   char* const out = Reserve(n);
   char* at = out;
   for (std::string_view p : parts) {
-    if (!p.empty()) std::memcpy(at, p.data(), p.size());
+    CopyPiece(at, p.data(), p.size());
     at += p.size();
   }
   blocks_.back().size += n;

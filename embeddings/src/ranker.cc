@@ -1,11 +1,12 @@
 #include "cage/embeddings/ranker.h"
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
+#include <cstdint>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -44,6 +45,35 @@ std::string LabelName(int label) {
   return label > 0 ? "suitable" : (label < 0 ? "not suitable" : "neutral");
 }
 
+// A small open-addressing table for TraceWriter::Once (N a power of two): a reply's keys are
+// a few hundred at most, looked up once or twice per grasp.
+template <typename Key, size_t N>
+struct OnceCache {
+  static_assert((N & (N - 1)) == 0);
+  struct Slot {
+    uint64_t hash = 0;  // 0: free
+    Key key{};
+    std::string_view value;
+  };
+  std::array<Slot, N> slots{};
+  size_t used = 0;
+};
+
+uint64_t OnceMix(uint64_t x) {  // splitmix64's finaliser
+  x ^= x >> 30;
+  x *= 0xbf58476d1ce4e5b9ull;
+  x ^= x >> 27;
+  x *= 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+uint64_t OnceHash(std::string_view s) { return std::hash<std::string_view>{}(s); }
+uint64_t OnceHash(size_t v) { return OnceMix(v); }
+uint64_t OnceHash(const std::pair<int, std::string_view>& k) { return OnceMix(static_cast<uint64_t>(k.first)) ^ OnceHash(k.second); }
+uint64_t OnceHash(const std::pair<size_t, int>& k) { return OnceMix(k.first * 131 + static_cast<uint64_t>(k.second)); }
+uint64_t OnceHash(const std::pair<const char*, size_t>& k) {
+  return OnceMix(reinterpret_cast<uintptr_t>(k.first) ^ (static_cast<uint64_t>(k.second) << 48));
+}
+
 // Writes one reply's trace strings into its TraceText (rank_request.h), each string that
 // repeats across the reply's grasps once: the kinds and fixed words, the facts' terms and
 // provenances, the precedents' sentences, the wide features' and the parts' names. The steps
@@ -72,14 +102,18 @@ class TraceWriter {
   std::string_view Add(std::string_view s) { return text_.Add(s); }
   std::string_view Cat(std::initializer_list<std::string_view> parts) { return text_.Cat(parts); }
   // The copy of a string that `key` stands for, made by `make` (a string or view) the first
-  // time the key is asked: equal keys give the same view. Linear: the keys of one reply are
-  // few (parts, precedents, wide features, fact terms).
-  template <typename Key, typename Make>
-  std::string_view Once(std::vector<std::pair<Key, std::string_view>>& cache, const Key& key, Make&& make) {
-    for (const auto& [k, v] : cache)
-      if (k == key) return v;
+  // time the key is asked: equal keys give the same view. A cache that is full copies again.
+  template <typename Key, size_t N, typename Make>
+  std::string_view Once(OnceCache<Key, N>& cache, const Key& key, Make&& make) {
+    const uint64_t h = OnceHash(key) | 1;  // 0 marks a free slot
+    size_t i = h & (N - 1);
+    for (; cache.slots[i].hash != 0; i = (i + 1) & (N - 1))
+      if (cache.slots[i].hash == h && cache.slots[i].key == key) return cache.slots[i].value;
     const std::string_view v = text_.Add(make());
-    if (cache.size() < kMaxCached) cache.emplace_back(key, v);
+    if (4 * cache.used < 3 * N) {
+      cache.slots[i] = {h, key, v};
+      ++cache.used;
+    }
     return v;
   }
   const std::shared_ptr<const TraceText>& shared() const { return shared_; }
@@ -89,17 +123,17 @@ class TraceWriter {
   std::string_view labels[3];  // LabelName(label), label + 1
   std::string_view Label(int label) const { return labels[std::clamp(label, -1, 1) + 1]; }
 
-  // Caches for Once, by what their strings stand for.
-  std::vector<std::pair<std::string_view, std::string_view>> terms;  // an IRI -> its compact form
-  std::vector<std::pair<std::pair<int, std::string_view>, std::string_view>> provenances;  // (origin, source) -> text
-  std::vector<std::pair<std::pair<size_t, int>, std::string_view>> precedent_text;  // (row, count) -> sentence
-  std::vector<std::pair<size_t, std::string_view>> precedent_context, precedent_grasp;
+  // Caches for Once, by what their strings stand for (a reply has a grasp id each, the rest
+  // repeats).
+  OnceCache<std::string_view, 256> terms;                      // an IRI -> its compact form
+  OnceCache<std::pair<int, std::string_view>, 16> provenances;  // (origin, source) -> text
+  OnceCache<std::pair<size_t, int>, 64> precedent_text;         // (row, count) -> sentence
+  OnceCache<size_t, 64> precedent_context, precedent_grasp;
   // Strings that live while the reply is built (the model's names, the set's strings), by
   // where they are.
-  std::vector<std::pair<std::pair<const char*, size_t>, std::string_view>> names;
+  OnceCache<std::pair<const char*, size_t>, 256> names;
 
  private:
-  static constexpr size_t kMaxCached = 64;
   std::shared_ptr<TraceText> owned_;
   TraceText& text_;
   std::shared_ptr<const TraceText> shared_ = owned_;
@@ -351,11 +385,13 @@ class Ranker::Impl {
       const FixedDigits p(b.probabilities(kColSuitable), 2);
       const FixedDigits wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
       const FixedDigits top_delta(top ? b.parts.front().delta : 0.0, 2, true);
-      char n_suitable[16] = "", n_all[16] = "", n_oov[16] = "";
-      if (any) std::snprintf(n_suitable, sizeof n_suitable, "%d", suitable);
-      if (any) std::snprintf(n_all, sizeof n_all, "%zu", precedents.size());
-      if (oov) std::snprintf(n_oov, sizeof n_oov, "%zu", b.oov.size());
       using V = std::string_view;
+      char digits[3][24];  // the three counts in decimal (to_chars: no locale, no allocation)
+      auto count = [&](int k, bool shown, size_t value) {
+        return shown ? V(digits[k], static_cast<size_t>(std::to_chars(digits[k], digits[k] + 24, value).ptr - digits[k])) : V();
+      };
+      const V n_suitable = count(0, any, static_cast<size_t>(suitable)), n_all = count(1, any, precedents.size()),
+              n_oov = count(2, oov, b.oov.size());
       const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
       t.summary = w.Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
                          material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
