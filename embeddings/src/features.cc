@@ -582,9 +582,10 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
   for (size_t index = 0; index < n; ++index) {
     const GraspCandidate& gc = request.grasps[index];
-    GraspFeatures gf;
+    // Built in place (an error returns no set, so a half-built row is never seen).
+    GraspFeatures& gf = set.grasps.emplace_back();
     gf.grasp = gc.id;
-    Example e;
+    Example& e = set.examples.emplace_back();
     e.facts.reserve(context_facts.size() + 2);
     e.facts = context_facts;
     const kg::Term* grasp_node = grasp_nodes[index];
@@ -645,10 +646,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     e.task = task;
     e.state = state;
     e.object = 0;
-    e.grasp = static_cast<int>(set.grasps.size());
-    set.grasps.push_back(std::move(gf));
-    group.rows.push_back(set.examples.size());
-    set.examples.push_back(std::move(e));
+    e.grasp = static_cast<int>(set.grasps.size() - 1);
+    group.rows.push_back(set.examples.size() - 1);
   }
   set.contexts.push_back(std::move(group));
   return set;

@@ -141,6 +141,23 @@ void StableSortSmall(std::vector<T>& v, Less less) {
     for (size_t j = i; j > 0 && less(v[j], v[j - 1]); --j) std::swap(v[j], v[j - 1]);
 }
 
+// What StableSortSmall(v, less) then v.resize(m) leaves, without sorting the rest: the m first
+// in `less` order, ties in their order in v (a wide explanation keeps 3 of ~20 terms).
+template <typename T, typename Less>
+void StableTopSmall(std::vector<T>& v, size_t m, Less less) {
+  size_t kept = 0;  // v[0, kept) holds the best so far, in order; kept <= i
+  for (size_t i = 0; i < v.size() && m > 0; ++i) {
+    const T x = v[i];
+    size_t j = kept;
+    while (j > 0 && less(x, v[j - 1])) --j;  // after every one it does not beat
+    if (j >= m) continue;
+    for (size_t k = std::min(kept, m - 1); k > j; --k) v[k] = v[k - 1];
+    v[j] = x;
+    kept = std::min(kept + 1, m);
+  }
+  v.resize(std::min(kept, v.size()));
+}
+
 bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
 }
@@ -1179,8 +1196,7 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
           if (cat[fa] != 0 && cat[fb] != 0) o.oov.emplace_back(WideName(slot));
         }
       }
-      StableSortSmall(terms, [](const Term& x, const Term& y) { return std::abs(x.weight) > std::abs(y.weight); });
-      if (terms.size() > max_wide_terms) terms.resize(max_wide_terms);
+      StableTopSmall(terms, max_wide_terms, [](const Term& x, const Term& y) { return std::abs(x.weight) > std::abs(y.weight); });
       o.wide_terms.reserve(terms.size());
       for (const Term& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
     }
