@@ -34,4 +34,37 @@ std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store, 
   return std::make_unique<RankerBackend>(store, ranker);
 }
 
+LiveRankerBackend::LiveRankerBackend(const kg::TripleStore& store, std::shared_ptr<const embeddings::Ranker> ranker)
+    : store_(store), ranker_(std::move(ranker)) {}
+LiveRankerBackend::~LiveRankerBackend() = default;
+
+void LiveRankerBackend::SetRanker(std::shared_ptr<const embeddings::Ranker> ranker) {
+  std::lock_guard<std::mutex> lock(mu_);
+  ranker_ = std::move(ranker);
+}
+
+std::shared_ptr<const embeddings::Ranker> LiveRankerBackend::ranker() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return ranker_;
+}
+
+StatusOr<embeddings::RankReply> LiveRankerBackend::Rank(const embeddings::RankRequest& request) const {
+  const auto reading = store_.LockForReading();
+  return ranker()->Rank(request);
+}
+
+StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::RankRequest& request,
+                                                              std::string_view grasp_id) const {
+  const auto reading = store_.LockForReading();
+  const std::shared_ptr<const embeddings::Ranker> r = ranker();
+  CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, r->Explain(request, grasp_id));
+  return embeddings::ExplainReply{std::move(grasp), r->version()};
+}
+
+StatusOr<kg::QueryResult> LiveRankerBackend::Query(std::string_view pattern, size_t limit,
+                                                   const kg::QueryBudget& budget) const {
+  const auto reading = store_.LockForReading();
+  return kg::RunQuery(store_, pattern, limit, budget);
+}
+
 }  // namespace cage::api

@@ -1,8 +1,10 @@
 // `cage graph` as a user runs it: build/bin/cage as a subprocess; error cases print a message a
 // user can act on and exit with the documented code. The store is a SQLite file and a
 // PostgreSQL database (the tests' throwaway cluster, tests/postgres_test_cluster.h) in turn;
-// `cage graph copy` moves SG14000-R between the two without changing a byte of its export.
+// `cage graph copy` moves SG14000-R between the two without changing a byte of its export;
+// `cage serve` on either sees what another process commits while it serves (domains 186-187).
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -34,6 +36,11 @@ CageRun Cage(const std::string& args) {
   int status = pclose(pipe);
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+std::string ReadAll(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
 // A shell word: URIs hold '?' and '&'.
@@ -182,6 +189,61 @@ TEST_P(CageGraphOnBackend, BadImportNamesFileAndLineAndChangesNothing) {
   EXPECT_NE(q.out.find("0 rows"), std::string::npos) << q.out;
 }
 
+// `cage serve` follows its store (docs/knowledge-graph.md, "Live updates"): a stored object
+// another process imports while it serves is found by a remote query and ranked by
+// `cage rank --object`, without a restart. Domains 186 (SQLite) and 187 (PostgreSQL).
+TEST_P(CageGraphOnBackend, ServeSeesWhatAnotherProcessCommitsWithoutARestart) {
+  const std::string domain = GetParam() == "sqlite" ? "186" : "187";
+  const std::string starter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl";
+  const std::string model = (dir_ / "starter.cage").string(), log = (dir_ / "serve.log").string();
+  ASSERT_EQ(Cage("graph import --store " + (dir_ / "starter.db").string() + " --rdf " + starter).code, 0);
+  CageRun train = Cage("train --store " + (dir_ / "starter.db").string() + " --out " + model +
+                       " --no-grasp-descriptor --no-object-descriptor");
+  ASSERT_EQ(train.code, 0) << train.out;
+  const pid_t serve = fork();
+  ASSERT_GE(serve, 0);
+  if (serve == 0) {
+    const std::string cmd = "exec " + std::string(CAGE_BINARY_DIR) + "/bin/cage serve --store " + store_ + " --model " +
+                            model + " --domain " + domain + " >" + log + " 2>&1";
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  const std::string remote = " --domain " + domain + " --timeout-ms 3000 ";
+  bool up = false;
+  for (int i = 0; i < 100 && !up; ++i) up = Cage("graph query --remote" + remote + "'?t a cage:Task' --limit 1").code == 0;
+  EXPECT_TRUE(up) << "cage serve on domain " << domain << " did not answer";
+  const std::string rank = "rank --object cage:mug_2 --task pour" + remote;
+  CageRun before = Cage(rank);
+  EXPECT_EQ(before.code, 4) << "mug_2 is not in the graph yet\n" << before.out;
+  std::ofstream(dir_ / "more.ttl") << "@prefix cage: <https://w3id.org/cage/ns#> .\n"
+                                      "cage:mug_2 cage:instanceOf cage:mug ; cage:material cage:glass ;\n"
+                                      "  cage:hasPart cage:mug_2_handle .\n"
+                                      "cage:mug_2_handle cage:affordance cage:handle .\n"
+                                      "cage:g20 cage:graspOf cage:mug_2 ; cage:graspIndex 0 ; cage:onPart cage:mug_2_handle .\n";
+  CageRun more = Cage("graph import --store " + store_ + " --rdf " + (dir_ / "more.ttl").string());
+  EXPECT_EQ(more.code, 0) << more.out;
+  bool seen = false;
+  for (int i = 0; i < 100 && !seen; ++i) {
+    CageRun q = Cage("graph query --remote" + remote + "'?g cage:graspOf cage:mug_2'");
+    seen = q.code == 0 && q.out.find("cage:g20") != std::string::npos;
+  }
+  EXPECT_TRUE(seen) << "the running server never saw the other process's commit";
+  CageRun after = Cage(rank);
+  EXPECT_TRUE(after.code == 0 || after.code == 3) << after.out;
+  EXPECT_NE(after.out.find("cage:g20"), std::string::npos) << "the stored grasp is ranked\n" << after.out;
+  kill(serve, SIGTERM);
+  int status = 0;
+  waitpid(serve, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "cage serve did not stop cleanly";
+  const std::string served = ReadAll(log);
+  // What the import added (its "N triples (K new)") is what the server merged, in one commit.
+  const size_t open = more.out.find(" ("), close = more.out.find(" new)");
+  ASSERT_TRUE(open != std::string::npos && close != std::string::npos) << more.out;
+  const std::string added = more.out.substr(open + 2, close - open - 2);
+  EXPECT_NE(served.find("merged 1 commit(s) by other writers (+" + added + " -0 triples)"), std::string::npos)
+      << "import: " << more.out << "\nserve: " << served;
+}
+
 TEST_F(CageGraph, CorruptStoreIsDataLoss) {
   const std::string junk = (dir_ / "junk.db").string();
   std::ofstream(junk) << std::string(8192, 'x');
@@ -205,11 +267,6 @@ TEST_F(CageGraph, EverySubcommandHasHelp) {
   CageRun b = Cage("bench graph --help");
   EXPECT_EQ(b.code, 0);
   EXPECT_NE(b.out.find("--triples"), std::string::npos);
-}
-
-std::string ReadAll(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
 TEST_F(CageGraph, CopyRoundTripsSg14000BetweenSqliteAndPostgresExactly) {

@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
@@ -17,6 +18,7 @@
 #include <set>
 #include <thread>
 
+#include "cage/kg/store_follower.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
 #include "postgres_test_cluster.h"
@@ -358,6 +360,77 @@ TEST_P(StoreOnBackend, ARefreshingReaderNeverSeesHalfABatch) {
   EXPECT_EQ(seen_batches, kBatches) << "the last refresh holds every batch";
   EXPECT_EQ((*reader)->size(), size_t{kBatches * kTriplesPerBatch});
   std::cout << "[ info ] " << GetParam() << ": " << refreshes << " refreshes while " << kBatches << " batches were written\n";
+}
+
+// A read-only store followed by a StoreFollower (what `cage serve` does) merges what another
+// process commits, whole batches only, while a reader holding LockForReading reads it.
+TEST_P(StoreOnBackend, AFollowerMergesWhatAnotherProcessCommitsWhileReadersRead) {
+  const std::string path = NewStore("follower");
+  {
+    auto created = TripleStore::Open({.path = path});
+    ASSERT_TRUE(created.ok()) << created.status().ToString();
+  }
+  auto store = TripleStore::Open({.path = path, .read_only = true});
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  constexpr int kBatches = 40;
+  std::atomic<int> changes{0};
+  std::atomic<size_t> added{0};
+  StoreFollower follower(**store, {.wait_slice = std::chrono::milliseconds(50),
+                                   .on_change =
+                                       [&](const RefreshSummary& merged) {
+                                         ++changes;
+                                         added += merged.added;
+                                       }});
+  pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    auto writer = TripleStore::Open({.path = path});
+    if (!writer.ok()) _exit(3);
+    for (int batch = 0; batch < kBatches; ++batch) {
+      Batch b;
+      for (int j = 0; j < kTriplesPerBatch; ++j)
+        b.Add(Node("f" + std::to_string(batch) + "_" + std::to_string(j)), Node("name"), Term::String("batch " + std::to_string(batch)));
+      if (!(*writer)->Apply(b).ok()) _exit(4);
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    _exit(0);
+  }
+  int partial = 0, reads = 0;
+  bool writer_done = false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < deadline) {
+    int wstatus = 0;
+    if (!writer_done && waitpid(pid, &wstatus, WNOHANG) == pid) {
+      writer_done = true;
+      ASSERT_TRUE(WIFEXITED(wstatus) && WEXITSTATUS(wstatus) == 0) << "the writer failed";
+    }
+    {
+      const auto reading = (*store)->LockForReading();
+      std::map<std::string, int> count;
+      if (auto name = (*store)->Lookup(Node("name")))
+        (*store)->Match(std::nullopt, name, std::nullopt, [&](const EncodedTriple& t) {
+          ++count[(*store)->term(t.o).text()];
+          return true;
+        });
+      for (const auto& [batch, n] : count) partial += n != kTriplesPerBatch;
+      ++reads;
+      if (writer_done && count.size() == size_t{kBatches}) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  follower.Stop();
+  EXPECT_TRUE(writer_done);
+  EXPECT_EQ(partial, 0) << "a reader saw part of a batch";
+  EXPECT_EQ((*store)->size(), size_t{kBatches * kTriplesPerBatch}) << "every batch arrived without a restart";
+  EXPECT_EQ(added.load(), size_t{kBatches * kTriplesPerBatch});
+  const StoreFollowerStats stats = follower.stats();
+  EXPECT_EQ(stats.commits, uint64_t{kBatches});
+  EXPECT_EQ(stats.errors, 0u) << stats.last_error;
+  EXPECT_EQ(static_cast<uint64_t>(changes.load()), stats.refreshes);
+  EXPECT_GE(stats.refreshes, 1u);
+  EXPECT_EQ((*store)->Apply(Batch{}).code(), StatusCode::kFailedPrecondition) << "still read-only";
+  std::cout << "[ info ] " << GetParam() << ": " << stats.refreshes << " refreshes, " << stats.wakeups << " wake-ups, "
+            << reads << " reads while " << kBatches << " batches were written\n";
 }
 
 TEST_P(StoreOnBackend, WaitForChangeWakesOnAnotherWritersCommitAndRefreshMergesIt) {

@@ -22,6 +22,7 @@
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
 #include "cage/kg/rdf_io.h"
+#include "cage/kg/store_follower.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
@@ -254,6 +255,7 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
 
 struct ServeArgs {
   std::string store, model, log_level = "info";
+  bool no_follow = false;
   DdsArgs dds;
   size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   int query_max_time_ms = 10000;
@@ -330,7 +332,36 @@ int RunServe(const ServeArgs& args) {
   if (!engine.ok()) return Fail(engine.status(), kExitError);
   spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", engine->store->size(), args.store,
                args.model, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  auto backend = api::MakeRankerBackend(*engine->store, *engine->ranker);
+  kg::TripleStore& store = *engine->store;
+  auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
+  // Live updates (docs/knowledge-graph.md, "Live updates"): what other processes commit to a
+  // SQLite or PostgreSQL store is merged while serving, and the next request ranks with it (a
+  // ranker built again for the refreshed graph, its precedents walked before it serves).
+  std::unique_ptr<kg::StoreFollower> follower;
+  if (!store.path().empty() && !args.no_follow) {
+    follower = std::make_unique<kg::StoreFollower>(
+        store, kg::StoreFollowerOptions{
+                   .on_change =
+                       [&store, live = backend.get()](const kg::RefreshSummary& merged) {
+                         const auto t = std::chrono::steady_clock::now();
+                         const auto reading = store.LockForReading();
+                         const auto current = live->ranker();
+                         auto fresh = embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
+                         if (!fresh.ok()) {
+                           spdlog::warn("merged others' commits but kept the previous ranker: {}", fresh.status().ToString());
+                           return;
+                         }
+                         (*fresh)->Warm();
+                         live->SetRanker(std::move(fresh).value());
+                         spdlog::info("merged {} commit(s) by other writers (+{} -{} triples{}), now {} triples; ranker "
+                                      "rebuilt in {:.1f} ms",
+                                      merged.commits, merged.added, merged.removed, merged.reloaded ? ", reloaded" : "",
+                                      store.size(),
+                                      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count());
+                       },
+                   .on_error = [](const Status& error) { spdlog::warn("following the store: {}", error.ToString()); }});
+    spdlog::info("following {} for others' commits", store.location());
+  }
   auto server = api::Server::Start(*backend, {.dds = *dds,
                                               .query_max_rows_scanned = args.query_max_rows_scanned,
                                               .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
@@ -342,6 +373,7 @@ int RunServe(const ServeArgs& args) {
   const api::ServerStats stats = (*server)->stats();
   stop.SetSummary(stats.ToString());
   (*server)->Stop();
+  if (follower) follower->Stop();
   stop.Stopped();
   std::printf("cage serve: %s\n", stats.ToString().c_str());
   return kExitOk;
@@ -485,6 +517,8 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->add_option("--model", args->model, "Trained model file (cage train)")->required();
     cmd->add_option("--log-level", args->log_level, "trace, debug (one line per request), info, warn, error")
         ->capture_default_str();
+    cmd->add_flag("--no-follow", args->no_follow,
+                  "Serve the store as it was at start (default: merge what other processes commit, live)");
     cmd->add_option("--query-max-rows-scanned", args->query_max_rows_scanned,
                     "Graph queries: index rows a query's join may visit (0 = no bound; out_of_range beyond)")
         ->capture_default_str();

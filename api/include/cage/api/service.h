@@ -25,6 +25,7 @@
 #include <chrono>
 #include <cstddef>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 
@@ -76,6 +77,30 @@ class ServiceBackend {
 // Both references must outlive the backend.
 std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store,
                                                   const embeddings::Ranker& ranker);
+
+// The production backend over a store that other processes write (`cage serve`, with a
+// kg::StoreFollower refreshing `store`): every call reads under store.LockForReading(), so a
+// refresh never lands in the middle of one, and SetRanker swaps in the ranker built for the
+// refreshed graph (its precedents walked again) between calls — a call keeps the ranker it
+// started with. The store must outlive the backend.
+class LiveRankerBackend : public ServiceBackend {
+ public:
+  LiveRankerBackend(const kg::TripleStore& store, std::shared_ptr<const embeddings::Ranker> ranker);
+  ~LiveRankerBackend() override;
+  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override;
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+                                             std::string_view grasp_id) const override;
+  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                  const kg::QueryBudget& budget) const override;
+  // Any thread; the next call uses `ranker`.
+  void SetRanker(std::shared_ptr<const embeddings::Ranker> ranker);
+  std::shared_ptr<const embeddings::Ranker> ranker() const;
+
+ private:
+  const kg::TripleStore& store_;
+  mutable std::mutex mu_;  // guards ranker_ (the pointer, not the ranker)
+  std::shared_ptr<const embeddings::Ranker> ranker_;
+};
 
 struct ServerOptions {
   DdsOptions dds;
