@@ -648,6 +648,27 @@ Status PostgresBackend::ActivateModel(std::string_view id, std::string_view by) 
   });
 }
 
+Status DropPostgresStore(std::string_view uri) {
+  const std::string where = RedactLocation(uri);
+  try {
+    pqxx::connection c{std::string(uri)};
+    pqxx::work tx(c);
+    const bool has_meta =
+        !tx.exec("SELECT 1 FROM pg_tables WHERE tablename = 'cage_meta' AND schemaname = current_schema()").empty();
+    if (!has_meta) return Status::Ok();  // nothing to drop (a store's tables come with cage_meta)
+    const pqxx::result format = tx.exec("SELECT value FROM cage_meta WHERE key = 'format'");
+    if (format.empty() || std::string(format[0][0].c_str()) != "cage-kg")
+      return FailedPreconditionError(where + ": cage_meta does not describe a CAGE store; nothing dropped");
+    tx.exec("DROP TABLE cage_model_activations, cage_models, cage_commits, triples, provenances, terms, cage_meta");
+    tx.commit();
+    return Status::Ok();
+  } catch (const pqxx::broken_connection& e) {
+    return UnavailableError(where + ": cannot reach the PostgreSQL server: " + e.what());
+  } catch (const std::exception& e) {
+    return IoError(where + ": cannot drop the store: " + e.what());
+  }
+}
+
 StatusOr<std::unique_ptr<StoreBackend>> OpenPostgresBackend(const StoreOptions& options) {
   auto backend = std::make_unique<PostgresBackend>(options);
   CAGE_RETURN_IF_ERROR(backend->Open());

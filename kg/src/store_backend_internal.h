@@ -131,6 +131,9 @@ StatusOr<std::unique_ptr<StoreBackend>> OpenSqliteBackend(const StoreOptions& op
 // tables unless read-only.
 StatusOr<std::unique_ptr<StoreBackend>> OpenPostgresBackend(const StoreOptions& options);
 
+// Drops a PostgreSQL store's tables (DropStore).
+Status DropPostgresStore(std::string_view uri);
+
 // The location for messages: a URI's password replaced by "***".
 std::string RedactLocation(std::string_view location);
 

@@ -14,6 +14,8 @@
 #include "cage/kg/triple_store.h"
 
 #include <bit>
+#include <filesystem>
+#include <fstream>
 #include <mutex>
 
 #include "batch_validation_internal.h"
@@ -71,6 +73,24 @@ StatusOr<std::unique_ptr<TripleStore>> TripleStore::Open(const StoreOptions& opt
   }
   CAGE_RETURN_IF_ERROR(impl->backend->Load(impl->index));
   return std::unique_ptr<TripleStore>(new TripleStore(std::move(impl)));
+}
+
+Status DropStore(std::string_view location) {
+  if (location.empty()) return InvalidArgumentError("DropStore: no location");
+  if (IsPostgresUri(location)) return internal::DropPostgresStore(location);
+  const std::string path(location);
+  if (std::filesystem::exists(path)) {  // never a file that is not a SQLite database
+    char head[16] = {};
+    std::ifstream(path, std::ios::binary).read(head, sizeof head);
+    if (std::string_view(head, sizeof head) != std::string_view("SQLite format 3\0", 16))
+      return FailedPreconditionError(path + " is not a SQLite database; nothing removed");
+  }
+  for (const char* suffix : {"", "-wal", "-shm"}) {
+    std::error_code ec;
+    std::filesystem::remove(std::string(location) + suffix, ec);
+    if (ec) return IoError("cannot remove " + std::string(location) + suffix + ": " + ec.message());
+  }
+  return Status::Ok();
 }
 
 std::unique_ptr<TripleStore> TripleStore::InMemory(bool validate) {

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <random>
@@ -360,6 +361,33 @@ TEST_P(StoreOnBackend, ARefreshingReaderNeverSeesHalfABatch) {
   EXPECT_EQ(seen_batches, kBatches) << "the last refresh holds every batch";
   EXPECT_EQ((*reader)->size(), size_t{kBatches * kTriplesPerBatch});
   std::cout << "[ info ] " << GetParam() << ": " << refreshes << " refreshes while " << kBatches << " batches were written\n";
+}
+
+TEST_P(StoreOnBackend, DropStoreRemovesTheStoreAndNothingElse) {
+  const std::string path = NewStore("drop");
+  {
+    auto store = TripleStore::Open({.path = path});
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    Batch b;
+    b.Add(Node("mug_1"), Node("instanceOf"), Node("mug"));
+    ASSERT_TRUE((*store)->Apply(b).ok());
+    ASSERT_TRUE((*store)->PutModel("model bytes", {}).ok());
+  }
+  ASSERT_TRUE(DropStore(path).ok());
+  EXPECT_EQ(TripleStore::Open({.path = path, .read_only = true}).status().code(), StatusCode::kNotFound) << "gone";
+  EXPECT_TRUE(DropStore(path).ok()) << "nothing there is not an error";
+  auto again = TripleStore::Open({.path = path});
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ((*again)->size(), 0u);
+  auto models = (*again)->ListModels();
+  ASSERT_TRUE(models.ok());
+  EXPECT_TRUE(models->empty());
+  if (GetParam() == "sqlite") {  // a file that is not a SQLite database is never removed
+    const std::string text = (dir_ / "notes.txt").string();
+    std::ofstream(text) << "not a store";
+    EXPECT_EQ(DropStore(text).code(), StatusCode::kFailedPrecondition);
+    EXPECT_TRUE(fs::exists(text));
+  }
 }
 
 // A read-only store followed by a StoreFollower (what `cage serve` does) merges what another

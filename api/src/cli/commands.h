@@ -37,6 +37,7 @@ void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    traini
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
+void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
 
 // --security PATH --role NAME (DDS Security, api/security.h) on every DDS command.
 struct SecurityArgs;  // service_common.h

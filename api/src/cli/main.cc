@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterSecurityCommands(groups);
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
+  cage::cli::RegisterBackendsBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);

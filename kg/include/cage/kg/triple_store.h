@@ -106,6 +106,12 @@ class Batch {
 // libpq connection URI) rather than a SQLite file.
 bool IsPostgresUri(std::string_view location);
 
+// Removes the store at `location` — a SQLite file (and its -wal, -shm), or a PostgreSQL
+// database's CAGE tables (one transaction; the database itself stays) — so that the next Open
+// creates it empty. Nothing there: Ok. kFailedPrecondition for tables that are not a CAGE
+// store's (nothing dropped); kUnavailable / kIoError as Open. No process may have it open.
+Status DropStore(std::string_view location);
+
 struct StoreOptions {
   // Where the store lives: a SQLite database file, or a PostgreSQL database as a libpq
   // connection URI ("postgresql://user@host:5432/db", "postgresql:///db?host=/run/sock"; also
