@@ -177,19 +177,27 @@ StatusOr<TeachResult> Teach(const std::string& location, const BackendBenchOptio
   return r;
 }
 
-// One fact per trial committed on one connection; the time until a second, read-only
-// connection followed by a StoreFollower holds it (polled every 0.1 ms under its read lock).
-StatusOr<std::vector<double>> LiveDelays(const std::string& location, int trials) {
+// One fact per trial committed on one connection; the time from the writer's Apply call (and
+// from its return: the commit done) until a second, read-only connection followed by a
+// StoreFollower holds it (polled every 0.1 ms under its read lock). The pause between trials
+// is random (seeded), so the trials do not fall in step with SQLite's 10 ms polling.
+struct LiveDelays {
+  std::vector<double> from_apply, from_commit;  // ms
+};
+
+StatusOr<LiveDelays> MeasureLiveDelays(const std::string& location, int trials, uint64_t seed) {
   CAGE_ASSIGN_OR_RETURN(auto writer, kg::TripleStore::Open({.path = location}));
   CAGE_ASSIGN_OR_RETURN(auto served, kg::TripleStore::Open({.path = location, .read_only = true}));
   kg::StoreFollower follower(*served);
-  std::vector<double> delays;
+  std::mt19937_64 rng(seed);
+  LiveDelays delays;
   for (int i = 0; i < trials; ++i) {
     const kg::Term node = Node("bench_live_" + std::to_string(i));
     kg::Batch b;
     b.Add(node, Node("name"), kg::Term::String("live fact " + std::to_string(i)));
     const auto t0 = Clock::now();
     CAGE_RETURN_IF_ERROR(writer->Apply(b));
+    const auto committed = Clock::now();
     for (bool seen = false; !seen;) {
       {
         const auto reading = served->LockForReading();
@@ -200,8 +208,9 @@ StatusOr<std::vector<double>> LiveDelays(const std::string& location, int trials
         std::this_thread::sleep_for(std::chrono::microseconds(100));
       }
     }
-    delays.push_back(Seconds(t0) * 1e3);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a fleet's pace, not a burst
+    delays.from_apply.push_back(Seconds(t0) * 1e3);
+    delays.from_commit.push_back(Seconds(committed) * 1e3);
+    std::this_thread::sleep_for(std::chrono::microseconds(5000 + rng() % 20000));  // a fleet's pace, not a burst
   }
   follower.Stop();
   return delays;
@@ -253,12 +262,12 @@ int RunBench(const BackendBenchOptions& o) {
     return kExitError;
   }
   TeachResult teach[2];
-  std::vector<double> live[2];
+  LiveDelays live[2];
   for (int b = 0; b < 2; ++b) {
     auto t = Teach(where[b], o);
     if (!t.ok()) return Fail("teach", t.status());
     teach[b] = *t;
-    auto d = LiveDelays(where[b], o.live_trials);
+    auto d = MeasureLiveDelays(where[b], o.live_trials, o.seed);
     if (!d.ok()) return Fail("live updates", d.status());
     live[b] = *d;
   }
@@ -282,11 +291,16 @@ int RunBench(const BackendBenchOptions& o) {
   for (int b = 0; b < 2; ++b)
     std::printf("  %-10s %zu of %d labels present afterwards, %zu writer(s) failed\n", names[b], teach[b].present,
                 o.writers * o.labels, teach[b].failed_writers);
-  std::snprintf(what, sizeof what, "live update: commit -> follower holds it (median, %d)", o.live_trials);
-  Row(what, "ms", Median(live[0]), Median(live[1]));
-  Row("live update: 90th percentile", "ms", Percentile(live[0], 0.9), Percentile(live[1], 0.9));
-  Row("live update: slowest", "ms", *std::max_element(live[0].begin(), live[0].end()),
-      *std::max_element(live[1].begin(), live[1].end()));
+  auto live_rows = [&](const char* from, std::vector<double> LiveDelays::*v) {
+    std::snprintf(what, sizeof what, "live update, %s -> follower holds it: median", from);
+    Row(what, "ms", Median(live[0].*v), Median(live[1].*v));
+    Row("  90th percentile", "ms", Percentile(live[0].*v, 0.9), Percentile(live[1].*v, 0.9));
+    Row("  slowest", "ms", *std::max_element((live[0].*v).begin(), (live[0].*v).end()),
+        *std::max_element((live[1].*v).begin(), (live[1].*v).end()));
+  };
+  std::printf("live updates: %d facts, one commit each, a fact every 5-25 ms\n", o.live_trials);
+  live_rows("Apply called", &LiveDelays::from_apply);
+  live_rows("commit done", &LiveDelays::from_commit);
   const bool complete = teach[0].present == size_t(o.writers * o.labels) && teach[1].present == size_t(o.writers * o.labels) &&
                         teach[0].failed_writers + teach[1].failed_writers == 0;
   return complete ? kExitOk : kExitError;
