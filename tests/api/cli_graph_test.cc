@@ -2,7 +2,8 @@
 // user can act on and exit with the documented code. The store is a SQLite file and a
 // PostgreSQL database (the tests' throwaway cluster, tests/postgres_test_cluster.h) in turn;
 // `cage graph copy` moves SG14000-R between the two without changing a byte of its export;
-// `cage serve` on either sees what another process commits while it serves (domains 186-187).
+// `cage serve` on either sees what another process commits while it serves — facts, and the
+// active model version (domains 186-189).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -244,6 +245,66 @@ TEST_P(CageGraphOnBackend, ServeSeesWhatAnotherProcessCommitsWithoutARestart) {
       << "import: " << more.out << "\nserve: " << served;
 }
 
+// `cage serve` without --model serves the store's active model version and follows it: a new
+// version activated by another process (`cage graph models --put`), then a rollback
+// (`--activate` the old id), each answers the next requests without a restart. Domains 188
+// (SQLite) and 189 (PostgreSQL).
+TEST_P(CageGraphOnBackend, ServeFollowsTheStoresActiveModelVersion) {
+  const std::string domain = GetParam() == "sqlite" ? "188" : "189";
+  const std::string starter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl";
+  const std::string training = (dir_ / "starter.db").string(), log = (dir_ / "serve.log").string();
+  ASSERT_EQ(Cage("graph import --store " + training + " --rdf " + starter).code, 0);
+  const std::string a = (dir_ / "a.cage").string(), b = (dir_ / "b.cage").string();
+  for (const auto& [out, seed] : {std::pair{a, "1"}, std::pair{b, "7"}}) {
+    CageRun t = Cage("train --store " + training + " --out " + out + " --seed " + seed + " --no-grasp-descriptor --no-object-descriptor");
+    ASSERT_EQ(t.code, 0) << t.out;
+  }
+  const std::string serve = "serve --store " + store_ + " --domain " + domain;
+  CageRun none = Cage(serve);
+  EXPECT_EQ(none.code, 2) << none.out;
+  EXPECT_NE(none.out.find("has no active model version"), std::string::npos) << none.out;
+  CageRun not_a_model = Cage("graph models --store " + store_ + " --put " + starter);
+  EXPECT_EQ(not_a_model.code, 1);
+  EXPECT_NE(not_a_model.out.find("is not a CAGE model file"), std::string::npos) << not_a_model.out;
+  auto put = [&](const std::string& file) {
+    CageRun r = Cage("graph models --store " + store_ + " --put " + file);
+    EXPECT_EQ(r.code, 0) << r.out;
+    const size_t at = r.out.find(" as version ");
+    return at == std::string::npos ? std::string("?") : r.out.substr(at + 12, 16);
+  };
+  const std::string id_a = put(a);
+  const pid_t server = fork();
+  ASSERT_GE(server, 0);
+  if (server == 0) {
+    const std::string cmd = "exec " + std::string(CAGE_BINARY_DIR) + "/bin/cage " + serve + " >" + log + " 2>&1";
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  const std::string rank = "rank --object cage:mug_1 --task pour --domain " + domain + " --timeout-ms 3000";
+  // The version the server answers with, once it says `model <id>@...` for `id`.
+  auto answers_with = [&](const std::string& id) {
+    for (int i = 0; i < 100; ++i)
+      if (Cage(rank).out.find("model " + id + "@") != std::string::npos) return true;
+    return false;
+  };
+  EXPECT_TRUE(answers_with(id_a)) << "the active version at start\n" << Cage(rank).out;
+  const std::string id_b = put(b);
+  EXPECT_NE(id_a, id_b);
+  EXPECT_TRUE(answers_with(id_b)) << "the version another process activated\n" << Cage(rank).out;
+  CageRun back = Cage("graph models --store " + store_ + " --activate " + id_a);
+  EXPECT_EQ(back.code, 0) << back.out;
+  EXPECT_NE(back.out.find("* " + id_a), std::string::npos) << "listed as the active one\n" << back.out;
+  EXPECT_TRUE(answers_with(id_a)) << "the rollback\n" << Cage(rank).out;
+  EXPECT_EQ(Cage("graph models --store " + store_ + " --activate 0123456789abcdef").code, 1) << "no such version";
+  kill(server, SIGTERM);
+  int status = 0;
+  waitpid(server, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "cage serve did not stop cleanly";
+  const std::string served = ReadAll(log);
+  EXPECT_NE(served.find("now serving model version " + id_b), std::string::npos) << served;
+  EXPECT_NE(served.find("now serving model version " + id_a), std::string::npos) << served;
+}
+
 TEST_F(CageGraph, CorruptStoreIsDataLoss) {
   const std::string junk = (dir_ / "junk.db").string();
   std::ofstream(junk) << std::string(8192, 'x');
@@ -253,7 +314,7 @@ TEST_F(CageGraph, CorruptStoreIsDataLoss) {
 }
 
 TEST_F(CageGraph, EverySubcommandHasHelp) {
-  for (const char* sub : {"import", "stats", "query", "show", "export", "draw"}) {
+  for (const char* sub : {"import", "stats", "query", "show", "export", "draw", "models"}) {
     CageRun r = Cage(std::string("graph ") + sub + " --help");
     EXPECT_EQ(r.code, 0) << sub;
     EXPECT_NE(r.out.find("--store"), std::string::npos) << sub << "\n" << r.out;
@@ -263,7 +324,8 @@ TEST_F(CageGraph, EverySubcommandHasHelp) {
   EXPECT_EQ(c.code, 0);
   EXPECT_NE(c.out.find("--from"), std::string::npos) << c.out;
   CageRun g = Cage("graph --help");
-  for (const char* sub : {"import", "stats", "query", "show", "export", "draw", "copy"}) EXPECT_NE(g.out.find(sub), std::string::npos);
+  for (const char* sub : {"import", "stats", "query", "show", "export", "draw", "copy", "models"})
+    EXPECT_NE(g.out.find(sub), std::string::npos);
   CageRun b = Cage("bench graph --help");
   EXPECT_EQ(b.code, 0);
   EXPECT_NE(b.out.find("--triples"), std::string::npos);

@@ -20,6 +20,9 @@
 #include <tuple>
 
 #include "cage/datasets/sg14000.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/model_registry.h"
+#include "cage/kg/input.h"
 #include "cage/kg/format.h"
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
@@ -541,6 +544,45 @@ int RunCopy(const std::string& from, const std::string& to) {
   return kExitOk;
 }
 
+struct ModelsArgs {
+  std::string store, put, description, activate;
+  bool no_activate = false;
+};
+
+// `cage graph models`: the model versions kept in the store; --put stores a model file (checked
+// to be one) and activates it unless --no-activate; --activate ID makes a stored version the
+// active one (a rollback is activating an older id). Then lists them, the active one marked.
+int RunModels(const ModelsArgs& args) {
+  const bool writes = !args.put.empty() || !args.activate.empty();
+  if (!args.put.empty() && !args.activate.empty()) return Fail("models", "--put and --activate are one each", kExitUsage);
+  auto store = writes ? TripleStore::Open({.path = args.store}) : OpenForReading(args.store);
+  if (!store.ok()) return Fail("models", store.status().ToString());
+  if (!args.put.empty()) {
+    auto bytes = kg::ReadInputFile(args.put, kg::InputKind::kModel);
+    if (!bytes.ok()) return Fail("models", bytes.status().ToString());
+    if (auto model = embeddings::WideDeepModel::Deserialize(*bytes); !model.ok())
+      return Fail("models", args.put + " is not a CAGE model file: " + model.status().ToString());
+    const std::string by = "cage graph models --put " + fs::path(args.put).filename().string();
+    auto stored = (*store)->PutModel(*bytes, {.created_unix_ms = 0, .description = args.description,
+                                              .activate = !args.no_activate, .by = by});
+    if (!stored.ok()) return Fail("models", stored.status().ToString());
+    std::cout << "stored " << args.put << " as version " << stored->id << (stored->active ? " (active)" : "") << "\n";
+  }
+  if (!args.activate.empty()) {
+    if (Status s = (*store)->ActivateModel(args.activate, "cage graph models --activate"); !s.ok())
+      return Fail("models", s.ToString());
+    std::cout << "activated " << args.activate << "\n";
+  }
+  auto models = (*store)->ListModels();
+  if (!models.ok()) return Fail("models", models.status().ToString());
+  if (models->empty()) std::cout << "no model versions in " << (*store)->location() << "\n";
+  for (const kg::StoredModel& v : *models)
+    std::cout << (v.active ? "* " : "  ") << v.id << "  " << v.size_bytes << " bytes  created "
+              << embeddings::UtcTimestamp(std::chrono::system_clock::time_point(std::chrono::milliseconds(v.created_unix_ms)))
+              << (v.description.empty() ? "" : "  " + v.description) << "\n";
+  return kExitOk;
+}
+
 int RunDraw(const std::string& path, const std::string& node_text, const std::string& out_path, bool grasps) {
   std::string ext = fs::path(out_path).extension().string();
   if (ext != ".svg" && ext != ".png" && ext != ".dot")
@@ -585,7 +627,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
   CLI::App* graph = groups.root->add_subcommand(
       "graph",
       "Inspect and build a CAGE knowledge-graph store (a SQLite file or a postgresql:// URI): import, stats, query,\n"
-      "show, export, draw, copy.\n"
+      "show, export, draw, copy, models.\n"
       "Nodes are written cage:x, x (= cage:x) or <full-iri>. See docs/knowledge-graph.md.");
   graph->require_subcommand(1);
 
@@ -682,6 +724,18 @@ void RegisterGraphCommands(CommandGroups& groups) {
   copy->add_option("--from", *copy_from, "Source store: a SQLite file or a postgresql:// URI")->required();
   copy->add_option("--to", *copy_to, "Destination store, created if missing, must be empty")->required();
   copy->callback([=] { ExitWith(RunCopy(*copy_from, *copy_to)); });
+
+  // models
+  auto models = std::make_shared<ModelsArgs>();
+  CLI::App* m = graph->add_subcommand(
+      "models", "The model versions kept in the store (what `cage serve` without --model serves): list, --put a model\n"
+                "file (activated unless --no-activate), --activate a stored version (a rollback is an older id)");
+  m->add_option("--store", models->store, "A SQLite store or a postgresql:// URI")->required();
+  m->add_option("--put", models->put, "Store this model file (cage train --out) as a version");
+  m->add_option("--description", models->description, "With --put: free text kept with the version");
+  m->add_flag("--no-activate", models->no_activate, "With --put: store it without making it the active version");
+  m->add_option("--activate", models->activate, "Make this stored version (its id) the active one");
+  m->callback([models] { ExitWith(RunModels(*models)); });
 }
 
 }  // namespace cage::cli

@@ -18,6 +18,8 @@
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/api/service.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/model_registry.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
@@ -251,6 +253,30 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
   return e;
 }
 
+// A ranker for the model version `v` kept in the store (docs/knowledge-graph.md, "Model
+// versions"); the version it names is `<id>@<created>`, the id being the content hash.
+StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v) {
+  CAGE_ASSIGN_OR_RETURN(std::string bytes, store.ReadModel(v.id));
+  auto model = embeddings::WideDeepModel::Deserialize(bytes);
+  if (!model.ok()) return Status(model.status().code(), "stored model version " + v.id + ": " + model.status().message());
+  const embeddings::ModelVersion version{
+      v.id, embeddings::UtcTimestamp(std::chrono::system_clock::time_point(std::chrono::milliseconds(v.created_unix_ms)))};
+  return embeddings::Ranker::FromModel(store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(model).value()),
+                                       version.ToString());
+}
+
+// `cage serve` without --model: the store's active model version.
+StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::string& store_path) {
+  Engine e;
+  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path));
+  CAGE_ASSIGN_OR_RETURN(std::optional<kg::StoredModel> active, e.store->ActiveModel());
+  if (!active)
+    return FailedPreconditionError("no --model given and " + e.store->location() +
+                                   " has no active model version (store one: cage graph models --store STORE --put model.cage)");
+  CAGE_ASSIGN_OR_RETURN(e.ranker, RankerForStoredModel(*e.store, *active));
+  return std::make_pair(std::move(e), active->id);
+}
+
 // ---- serve ------------------------------------------------------------------------------------
 
 struct ServeArgs {
@@ -328,11 +354,23 @@ int RunServe(const ServeArgs& args) {
   StopSignal stop;
 
   const auto t0 = std::chrono::steady_clock::now();
-  auto engine = LoadEngine(args.store, args.model);
+  const bool stored_model = args.model.empty();  // serve the store's active version, and follow it
+  std::string model_id;                          // that version's id (the follower's thread owns it)
+  StatusOr<Engine> engine = InternalError("not loaded");
+  if (stored_model) {
+    auto loaded = LoadEngineWithStoredModel(args.store);
+    if (!loaded.ok())
+      return Fail(loaded.status(), loaded.status().code() == StatusCode::kFailedPrecondition ? kExitUsage : kExitError);
+    model_id = loaded->second;
+    engine = std::move(loaded->first);
+  } else {
+    engine = LoadEngine(args.store, args.model);
+  }
   if (!engine.ok()) return Fail(engine.status(), kExitError);
-  spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", engine->store->size(), args.store,
-               args.model, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   kg::TripleStore& store = *engine->store;
+  spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", store.size(), store.location(),
+               stored_model ? "version " + engine->ranker->version() + " (the store's active one)" : args.model,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
   // Live updates (docs/knowledge-graph.md, "Live updates"): what other processes commit to a
   // SQLite or PostgreSQL store is merged while serving, and the next request ranks with it (a
@@ -342,16 +380,31 @@ int RunServe(const ServeArgs& args) {
     follower = std::make_unique<kg::StoreFollower>(
         store, kg::StoreFollowerOptions{
                    .on_change =
-                       [&store, live = backend.get()](const kg::RefreshSummary& merged) {
+                       [&store, &model_id, stored_model, live = backend.get()](const kg::RefreshSummary& merged) {
                          const auto t = std::chrono::steady_clock::now();
-                         const auto reading = store.LockForReading();
+                         // Served from the store: another version activated (a new one, or a rollback)?
+                         std::optional<kg::StoredModel> activated;
+                         if (stored_model && merged.models_changed) {
+                           auto active = store.ActiveModel();
+                           if (!active.ok())
+                             spdlog::warn("cannot read the store's active model version: {}", active.status().ToString());
+                           else if (*active && (*active)->id != model_id)
+                             activated = **active;
+                         }
                          const auto current = live->ranker();
-                         auto fresh = embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
+                         auto fresh = activated ? RankerForStoredModel(store, *activated)
+                                                : embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
+                         const auto reading = store.LockForReading();  // Warm reads the graph
                          if (!fresh.ok()) {
                            spdlog::warn("merged others' commits but kept the previous ranker: {}", fresh.status().ToString());
                            return;
                          }
                          (*fresh)->Warm();
+                         if (activated) {
+                           model_id = activated->id;
+                           spdlog::info("now serving model version {} (activated by {})", (*fresh)->version(),
+                                        activated->activated_by.empty() ? "another process" : activated->activated_by);
+                         }
                          live->SetRanker(std::move(fresh).value());
                          spdlog::info("merged {} commit(s) by other writers (+{} -{} triples{}), now {} triples; ranker "
                                       "rebuilt in {:.1f} ms",
@@ -514,7 +567,9 @@ void RegisterServiceCommands(CommandGroups& groups) {
     CLI::App* cmd = groups.root->add_subcommand(
         "serve", "Serve rank / explain / graph-query requests over Cyclone DDS until SIGINT or SIGTERM");
     cmd->add_option("--store", args->store, "Knowledge graph (.ttl, .nt, a SQLite store or a postgresql:// URI)")->required();
-    cmd->add_option("--model", args->model, "Trained model file (cage train)")->required();
+    cmd->add_option("--model", args->model,
+                    "Trained model file (cage train); without it, the store's active model version, followed as other "
+                    "processes activate others (cage graph models)");
     cmd->add_option("--log-level", args->log_level, "trace, debug (one line per request), info, warn, error")
         ->capture_default_str();
     cmd->add_flag("--no-follow", args->no_follow,
