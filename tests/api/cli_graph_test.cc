@@ -252,13 +252,17 @@ TEST_P(CageGraphOnBackend, ServeSeesWhatAnotherProcessCommitsWithoutARestart) {
 TEST_P(CageGraphOnBackend, ServeFollowsTheStoresActiveModelVersion) {
   const std::string domain = GetParam() == "sqlite" ? "188" : "189";
   const std::string starter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl";
-  const std::string training = (dir_ / "starter.db").string(), log = (dir_ / "serve.log").string();
-  ASSERT_EQ(Cage("graph import --store " + training + " --rdf " + starter).code, 0);
+  const std::string log = (dir_ / "serve.log").string();
+  // Trained from this backend's store: the starter knowledge base beside the fixture's.
+  ASSERT_EQ(Cage("graph import --store " + store_ + " --rdf " + starter).code, 0);
   const std::string a = (dir_ / "a.cage").string(), b = (dir_ / "b.cage").string();
   for (const auto& [out, seed] : {std::pair{a, "1"}, std::pair{b, "7"}}) {
-    CageRun t = Cage("train --store " + training + " --out " + out + " --seed " + seed + " --no-grasp-descriptor --no-object-descriptor");
+    CageRun t = Cage("train --store " + store_ + " --out " + out + " --seed " + seed + " --no-grasp-descriptor --no-object-descriptor");
     ASSERT_EQ(t.code, 0) << t.out;
   }
+  CageRun offline = Cage("rank --offline --store " + store_ + " --model " + a + " --object cage:mug_1 --task pour");
+  EXPECT_TRUE(offline.code == 0 || offline.code == 3) << offline.out;
+  EXPECT_NE(offline.out.find("cage:g0"), std::string::npos) << "the stored grasps ranked offline\n" << offline.out;
   const std::string serve = "serve --store " + store_ + " --domain " + domain;
   CageRun none = Cage(serve);
   EXPECT_EQ(none.code, 2) << none.out;
