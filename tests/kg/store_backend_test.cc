@@ -318,6 +318,22 @@ TEST_P(StoreOnBackend, WritersAtOnceKeepEveryBatchOneCopyOfWhatTheyShareAndNoErr
   EXPECT_EQ(distinct.size(), (*store)->term_count());
 }
 
+// A writer process: `batches` batches of kTriplesPerBatch (PREFIX<batch>_<j> cage:name
+// "batch <batch>"), `pause` after each. Exit code 0: every Apply was ok.
+[[noreturn]] void BatchWriterChild(const std::string& path, const std::string& prefix, int batches,
+                                   std::chrono::milliseconds pause) {
+  auto store = TripleStore::Open({.path = path});
+  if (!store.ok()) _exit(3);
+  for (int batch = 0; batch < batches; ++batch) {
+    Batch b;
+    for (int j = 0; j < kTriplesPerBatch; ++j)
+      b.Add(Node(prefix + std::to_string(batch) + "_" + std::to_string(j)), Node("name"), Term::String("batch " + std::to_string(batch)));
+    if (!(*store)->Apply(b).ok()) _exit(4);
+    std::this_thread::sleep_for(pause);
+  }
+  _exit(0);
+}
+
 TEST_P(StoreOnBackend, ARefreshingReaderNeverSeesHalfABatch) {
   const std::string path = NewStore("reader");
   auto reader = TripleStore::Open({.path = path});  // creates it; reads only from here on
@@ -325,17 +341,7 @@ TEST_P(StoreOnBackend, ARefreshingReaderNeverSeesHalfABatch) {
   constexpr int kBatches = 80;
   pid_t pid = fork();
   ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    auto store = TripleStore::Open({.path = path});
-    if (!store.ok()) _exit(3);
-    for (int batch = 0; batch < kBatches; ++batch) {
-      Batch b;
-      for (int j = 0; j < kTriplesPerBatch; ++j)
-        b.Add(Node("r" + std::to_string(batch) + "_" + std::to_string(j)), Node("name"), Term::String("batch " + std::to_string(batch)));
-      if (!(*store)->Apply(b).ok()) _exit(4);
-    }
-    _exit(0);
-  }
+  if (pid == 0) BatchWriterChild(path, "r", kBatches, std::chrono::milliseconds(0));
   int refreshes = 0, partial = 0, seen_batches = 0;
   auto check = [&] {
     std::map<std::string, int> count;
@@ -411,18 +417,7 @@ TEST_P(StoreOnBackend, AFollowerMergesWhatAnotherProcessCommitsWhileReadersRead)
                                        }});
   pid_t pid = fork();
   ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    auto writer = TripleStore::Open({.path = path});
-    if (!writer.ok()) _exit(3);
-    for (int batch = 0; batch < kBatches; ++batch) {
-      Batch b;
-      for (int j = 0; j < kTriplesPerBatch; ++j)
-        b.Add(Node("f" + std::to_string(batch) + "_" + std::to_string(j)), Node("name"), Term::String("batch " + std::to_string(batch)));
-      if (!(*writer)->Apply(b).ok()) _exit(4);
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    _exit(0);
-  }
+  if (pid == 0) BatchWriterChild(path, "f", kBatches, std::chrono::milliseconds(5));
   int partial = 0, reads = 0;
   bool writer_done = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
