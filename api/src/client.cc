@@ -1,6 +1,8 @@
 // The CAGE client: per service a request writer and a reply reader whose topic filter passes
 // only this client's replies; a call writes one request and waits on a waitset (reply data,
-// or the reply reader's liveliness / matched status) until its deadline.
+// or the reply reader's liveliness / matched status) until its deadline. A server whose
+// liveliness lapsed but that has not left is "not answering" — lost only when it has left or
+// its process is seen gone (peer_process.h).
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -13,6 +15,7 @@
 #include "cage/api/client.h"
 #include "cage/kg/input.h"
 #include "dds_util.h"
+#include "peer_process.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -22,22 +25,26 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// The reply topics' filter: a sample passes when its instance (its key, the client id) is
+// The reply topics' filter: a sample passes when its instance (its key, the reply slot) is
 // this client's. It looks only at the sample info, so the reader does not deserialize every
-// reply a second time just to read the key (a sample filter would).
+// reply a second time just to read the key (a sample filter would). A slot is shared by the
+// client ids equal modulo REPLY_SLOTS: Call drops the few replies of another client.
 bool OwnInstance(const dds_sample_info_t* info, void* arg) {
   return info->instance_handle == *static_cast<const dds_instance_handle_t*>(arg);
 }
 
 // A client id unique across processes and clients: pid, a process-wide counter and a random
-// draw seeded from the clock (identity only; nothing computed depends on it).
+// draw seeded from the clock (identity only; nothing computed depends on it). Its reply slot
+// (the id modulo REPLY_SLOTS) is the process's pid spread by a multiplier plus the counter, so
+// the clients of one process never share a slot (up to REPLY_SLOTS of them) and those of
+// different processes rarely do.
 uint64_t NewClientId() {
   static std::atomic<uint32_t> counter{0};
-  std::mt19937_64 rng(static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^
-                      (static_cast<uint64_t>(getpid()) << 20));
-  const uint64_t id = (static_cast<uint64_t>(getpid()) << 40) ^ (static_cast<uint64_t>(++counter) << 28) ^
-                      (rng() & 0x0fffffffULL);
-  return id == 0 ? 1 : id;
+  const uint64_t pid = static_cast<uint64_t>(getpid());
+  std::mt19937_64 rng(static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^ (pid << 20));
+  const uint64_t slot = (pid * 2654435761ULL + ++counter) % cage_idl_REPLY_SLOTS;
+  const uint64_t id = (rng() / cage_idl_REPLY_SLOTS) * cage_idl_REPLY_SLOTS + slot;
+  return id == 0 ? cage_idl_REPLY_SLOTS : id;  // 0 is no client; REPLY_SLOTS has slot 0 too
 }
 
 // The reply handler of a call: the reply's status, then its body converted into *out.
@@ -81,10 +88,16 @@ class Client::Impl {
     }
     return internal::CheckWireBounds(request);
   }
-  Status WaitMatched(const Service& svc, Clock::time_point deadline) const;
+  Status WaitMatched(const Service& svc, Clock::time_point deadline);
   bool Matched(const Service& svc) const;
   bool Confirmed(const Service& svc) const;
   void Confirm(Service& svc);
+  // The processes of the servers `svc`'s reply reader is matched with (peer_process.h).
+  std::vector<internal::PeerProcess> ServerProcesses(const Service& svc);
+  // How a matched but silent server looks: kUnavailable when every process behind it is
+  // gone, else kDeadlineExceeded "<prefix>: the CAGE server is not answering ..." (silent for
+  // at least `silent_ms`, when >= 0).
+  Status NotAnswering(const Service& svc, const std::string& prefix, int64_t silent_ms);
   // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
   template <typename Reply, typename Take>
   Status Call(Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
@@ -97,6 +110,7 @@ class Client::Impl {
   dds_instance_handle_t own_instance_[3] = {0, 0, 0};
   int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
+  dds_entity_t participants_ = 0;  // DCPSParticipant reader, made when a server falls silent
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
   ClientStats stats_;
@@ -133,6 +147,7 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
     const dds_entity_t key_writer = dds_create_writer(publisher, rr_topic, key_qos.get(), nullptr);
     if (key_writer < 0) return DdsError(std::string("dds_create_writer (key) ") + rr_name, key_writer);
     Reply key{};
+    key.slot = internal::ReplySlot(id_);
     key.client = id_;
     key.status.message = const_cast<char*>("");
     const dds_return_t rc = dds_register_instance(key_writer, own, &key);
@@ -186,12 +201,45 @@ bool Client::Impl::Matched(const Service& svc) const {
   return pm.current_count > 0 && sm.current_count > 0 && lc.alive_count > 0;
 }
 
-Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) const {
+std::vector<internal::PeerProcess> Client::Impl::ServerProcesses(const Service& svc) {
+  if (participants_ <= 0) participants_ = internal::MakeParticipantReader(participant_.get());
+  return internal::ProcessesOfMatchedWriters(svc.reader, participants_);
+}
+
+Status Client::Impl::NotAnswering(const Service& svc, const std::string& prefix, int64_t silent_ms) {
+  const std::vector<internal::PeerProcess> peers = ServerProcesses(svc);
+  const bool gone = !peers.empty() && std::all_of(peers.begin(), peers.end(), [](const internal::PeerProcess& p) {
+    return p.state == internal::PeerProcess::State::kGone;
+  });
+  if (gone) return UnavailableError(prefix + ": the CAGE server was lost: its " + peers.front().Describe());
+  char silent[64] = "";
+  if (silent_ms >= 0) std::snprintf(silent, sizeof silent, " for at least %.1f s", static_cast<double>(silent_ms) / 1000.0);
+  return DeadlineExceededError(prefix + ": the CAGE server is not answering: it has not left DDS domain " +
+                               std::to_string(options_.dds.domain) + " but has shown no sign of life" + silent + " (" +
+                               (peers.empty() ? std::string("its process cannot be looked at from here")
+                                              : peers.front().Describe()) + ")");
+}
+
+Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) {
   while (!Matched(svc)) {
     const int64_t left = RemainingNs(deadline);
     if (left <= 0) {
-      return UnavailableError("no CAGE server answers " + std::string(svc.name) + " requests on DDS domain " +
-                              std::to_string(options_.dds.domain) + " (is `cage serve` running there?)");
+      dds_publication_matched_status_t pm{};
+      dds_subscription_matched_status_t sm{};
+      dds_get_publication_matched_status(svc.writer, &pm);
+      dds_get_subscription_matched_status(svc.reader, &sm);
+      if (pm.current_count > 0 && sm.current_count > 0)  // known, but not alive
+        return NotAnswering(svc, "the " + std::string(svc.name) + " request was not sent", -1);
+      // Nothing discovered. A stopped process holding a slot of the domain may be the server,
+      // stopped before this client started (it cannot answer discovery): say so.
+      const std::string none = "no CAGE server answers " + std::string(svc.name) + " requests on DDS domain " +
+                               std::to_string(options_.dds.domain);
+      for (const internal::PeerProcess& p : internal::ProcessesHoldingSlots(options_.dds.domain)) {
+        if (p.state != internal::PeerProcess::State::kStopped) continue;
+        return DeadlineExceededError(none + ", and " + p.Describe() + " while holding a participant slot of the " +
+                                     "domain: if it is the CAGE server, the server is not answering (alive but stopped)");
+      }
+      return UnavailableError(none + " (is `cage serve` running there?)");
     }
     // Wakes on any matched/liveliness change; the timeout bounds the wait.
     (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::min<int64_t>(left, DDS_MSECS(50)));
@@ -215,6 +263,8 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
   auto resend_gap = options_.first_resend_after;
   Clock::time_point next_resend = Clock::time_point::max();
   if (resend_gap.count() > 0 && !Confirmed(svc)) next_resend = Clock::now() + resend_gap;
+  bool silent = false;                // the server's liveliness was seen lapsed ...
+  Clock::time_point silent_since{};  // ... since then
   while (true) {
     // Data first: a reply delivered just before the server left must not read as "lost".
     constexpr int kBatch = 8;
@@ -226,7 +276,7 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     for (int i = 0; i < n; ++i) {
       if (!infos[i].valid_data) continue;
       const auto& reply = *static_cast<const Reply*>(samples[i]);
-      if (reply.client != id_) {  // the topic filter already ensures this
+      if (reply.client != id_) {  // another client of this reply slot
         ++stats_.foreign_replies_seen;
         continue;
       }
@@ -250,15 +300,25 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     dds_get_subscription_matched_status(svc.reader, &sm);
     dds_get_liveliness_changed_status(svc.reader, &lc);
     dds_get_publication_matched_status(svc.writer, &pm);
-    if (sm.current_count == 0 || pm.current_count == 0 || lc.alive_count == 0) {
+    if (sm.current_count == 0 || pm.current_count == 0) {  // it left (or its participant's lease ended)
       return UnavailableError(std::string("the CAGE server was lost while waiting for the ") + svc.name + " reply");
     }
-    const int64_t left = RemainingNs(deadline);
-    if (left <= 0) {
-      return DeadlineExceededError("no " + std::string(svc.name) + " reply within " +
-                                   std::to_string(timeout.count()) + " ms");
-    }
     const Clock::time_point now = Clock::now();
+    const std::string prefix = "no " + std::string(svc.name) + " reply within " + std::to_string(timeout.count()) + " ms";
+    if (lc.alive_count == 0) {
+      // Silent but still there: stopped, hung or killed — lost only if its process is seen
+      // gone; otherwise wait on (it may come back) and say "not answering" at the deadline.
+      if (!silent) silent_since = now;
+      silent = true;
+      const int64_t silent_ms = std::chrono::duration_cast<std::chrono::milliseconds>(now - silent_since).count();
+      Status s = NotAnswering(svc, prefix, silent_ms);
+      if (s.code() == StatusCode::kUnavailable) return s;
+      if (RemainingNs(deadline) <= 0) return s;
+    } else {
+      silent = false;
+    }
+    const int64_t left = RemainingNs(deadline);
+    if (left <= 0) return DeadlineExceededError(prefix + " (the server is alive: busy?)");
     if (now >= next_resend) {
       if (dds_write(svc.writer, request) >= 0) ++stats_.resends;
       resend_gap = std::min(2 * resend_gap, std::chrono::milliseconds(1000));
@@ -267,7 +327,9 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     const int64_t to_resend = next_resend == Clock::time_point::max()
                                   ? left
                                   : std::chrono::duration_cast<std::chrono::nanoseconds>(next_resend - now).count();
-    (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::max<int64_t>(0, std::min(left, to_resend)));
+    // While the server is silent, look at its process again every 100 ms.
+    const int64_t wait = std::max<int64_t>(0, std::min(left, to_resend));
+    (void)dds_waitset_wait(svc.waitset, nullptr, 0, silent ? std::min<int64_t>(wait, DDS_MSECS(100)) : wait);
   }
 }
 

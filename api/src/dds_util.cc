@@ -4,6 +4,7 @@
 
 #include <map>
 #include <mutex>
+#include <string>
 
 namespace cage::api::internal {
 
@@ -36,19 +37,35 @@ std::map<int, std::weak_ptr<DomainRef>>& Registry() {
   return r;
 }
 
+// The error of a failed dds_create_domain / dds_create_participant, with what Cyclone logged
+// (its return code says only "Error", its log says why, e.g. "Failed to find a free
+// participant index for domain 148"); kResourceExhausted when every participant slot of the
+// domain is taken on this machine.
+Status CreationError(const std::string& what, int domain, dds_return_t rc, const std::string& log) {
+  if (log.find("free participant index") != std::string::npos) {
+    return ResourceExhaustedError(
+        what + ": no free DDS participant slot for domain " + std::to_string(domain) +
+        " on this machine (" + log + "): each process in a domain takes one, up to MaxAutoParticipantIndex; "
+        "with the loopback configuration raise it with --max-participants N or CAGE_DDS_MAX_PARTICIPANTS=N (2-" +
+        std::to_string(kMaxParticipantsLimit) + ", the same on every process of the domain)");
+  }
+  return UnavailableError(what + ": " + dds_strretcode(rc) + (log.empty() ? "" : " (" + log + ")"));
+}
+
 // Cyclone allows one configuration per domain and process: the first participant's wins.
 StatusOr<std::shared_ptr<DomainRef>> AcquireDomain(int id, const std::string& xml) {
   std::lock_guard<std::mutex> lock(RegistryMutex());
   auto& slot = Registry()[id];
   if (auto existing = slot.lock()) return existing;
-  const dds_entity_t domain = dds_create_domain(static_cast<dds_domainid_t>(id), xml.c_str());
+  std::string log;
+  const dds_entity_t domain = CreateDomainKeepingLog(id, xml, &log);
   if (domain == DDS_RETCODE_PRECONDITION_NOT_MET) {
     // Already created implicitly in this process (by a participant without XML): reuse it.
     auto ref = std::make_shared<DomainRef>(0);
     slot = ref;
     return ref;
   }
-  if (domain < 0) return DdsError("dds_create_domain(" + std::to_string(id) + ")", domain);
+  if (domain < 0) return CreationError("dds_create_domain(" + std::to_string(id) + ")", id, domain, log);
   auto ref = std::make_shared<DomainRef>(domain);
   slot = ref;
   return ref;
@@ -79,7 +96,7 @@ StatusOr<Participant> Participant::Create(const DdsOptions& options) {
                                  " [identity certificate " + security.identity_certificate + ", permissions " +
                                  security.permissions + ", governance " + security.governance + "]");
   }
-  if (handle < 0) return DdsError("dds_create_participant", handle);
+  if (handle < 0) return CreationError("dds_create_participant", options.domain, handle, log);
   p.participant_ = Entity(handle);
   return p;
 }

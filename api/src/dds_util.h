@@ -77,7 +77,10 @@ class Participant {
 // QoS of every CAGE reader and writer: RELIABLE (max blocking 1 s), VOLATILE, KEEP_LAST
 // `depth`, liveliness AUTOMATIC with a 500 ms lease.
 Qos ServiceQos(int depth);
-inline constexpr int kRequestDepth = 64;  // per client instance, at the server
+// Requests have no key: the server's request readers hold at most kRequestQueue requests not
+// yet taken (a client has one call in flight; beyond the queue, the oldest are dropped).
+inline constexpr int kRequestQueue = 256;
+inline constexpr int kRequestDepth = 64;  // at a client's request writer
 inline constexpr int kReplyDepth = 8;     // per client, at the client
 
 // The set-up both ends of a service share (server.cc, client.cc); every error names the call

@@ -110,16 +110,30 @@ void KeepingSink(void*, const dds_log_data_t* data) {
 
 }  // namespace
 
-dds_entity_t CreateParticipantKeepingLog(int domain, const dds_qos_t* qos, std::string* log) {
-  // The sink is process-wide: one creation at a time keeps it, and puts Cyclone's back after.
+namespace {
+
+// Runs `create` with Cyclone's log lines kept in *log. The sink is process-wide: one creation
+// at a time keeps it, and puts Cyclone's back after.
+template <typename Create>
+dds_entity_t KeepingLog(std::string* log, Create create) {
   static std::mutex mu;
   std::lock_guard<std::mutex> lock(mu);
   tl_kept_log = log;
   dds_set_log_sink(&KeepingSink, nullptr);
-  const dds_entity_t handle = dds_create_participant(static_cast<dds_domainid_t>(domain), qos, nullptr);
+  const dds_entity_t handle = create();
   dds_set_log_sink(nullptr, nullptr);
   tl_kept_log = nullptr;
   return handle;
+}
+
+}  // namespace
+
+dds_entity_t CreateParticipantKeepingLog(int domain, const dds_qos_t* qos, std::string* log) {
+  return KeepingLog(log, [&] { return dds_create_participant(static_cast<dds_domainid_t>(domain), qos, nullptr); });
+}
+
+dds_entity_t CreateDomainKeepingLog(int domain, const std::string& xml, std::string* log) {
+  return KeepingLog(log, [&] { return dds_create_domain(static_cast<dds_domainid_t>(domain), xml.c_str()); });
 }
 
 }  // namespace cage::api::internal

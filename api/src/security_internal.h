@@ -54,5 +54,7 @@ StatusOr<std::shared_ptr<DomainSecurityClaim>> ClaimDomainSecurity(int domain, c
 // dds_create_participant(domain, qos), keeping the lines Cyclone logs meanwhile in this thread
 // (the security plugins' reasons for refusing) in *log; they still go to stderr too.
 dds_entity_t CreateParticipantKeepingLog(int domain, const dds_qos_t* qos, std::string* log);
+// The same for dds_create_domain(domain, xml).
+dds_entity_t CreateDomainKeepingLog(int domain, const std::string& xml, std::string* log);
 
 }  // namespace cage::api::internal

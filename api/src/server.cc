@@ -4,20 +4,24 @@
 // request (an error reply on failure). Stop sets a flag every running query checks inside its
 // join loop, so both threads return within milliseconds. Rank and explain requests go to the
 // backend as they arrived: validating them is the backend's part of the contract (service.h),
-// so each request is checked once.
+// so each request is checked once. Nothing the server keeps grows with the client ids it is
+// sent: requests have no key, replies are keyed on one of REPLY_SLOTS slots (cage.idl), and
+// each thread remembers a bounded table of ids for its statistics (client_table.h).
 #include <spdlog/spdlog.h>
 
 #include <atomic>
+#include <algorithm>
 #include <chrono>
 #include <cinttypes>
+#include <cstring>
 #include <exception>
 #include <functional>
 #include <mutex>
-#include <set>
-#include <unordered_map>
 #include <thread>
+#include <unordered_set>
 
 #include "cage/api/service.h"
+#include "client_table.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -27,12 +31,12 @@ using internal::DdsError;
 using internal::Entity;
 
 std::string ServerStats::ToString() const {
-  char buf[256];
+  char buf[320];
   std::snprintf(buf, sizeof buf,
-                "%zu rank, %zu explain, %zu graph-query requests from %zu clients; %zu error replies, "
-                "%zu rejected contexts; %.3f s busy",
-                rank_requests, explain_requests, query_requests, clients_seen, error_replies, rejected,
-                busy_seconds);
+                "%zu rank, %zu explain, %zu graph-query requests from %zu client ids (%zu remembered); "
+                "%zu error replies, %zu rejected contexts; %.3f s busy",
+                rank_requests, explain_requests, query_requests, clients_seen, clients_active, error_replies,
+                rejected, busy_seconds);
   return buf;
 }
 
@@ -46,25 +50,17 @@ class Server::Impl {
   ServerStats stats() const {
     std::lock_guard<std::mutex> lock(stats_mu_);
     ServerStats s = stats_;
-    s.clients_seen = clients_.size();
+    s.clients_seen = rank_clients_.admitted() + query_clients_.admitted();
+    s.clients_active = rank_clients_.size() + query_clients_.size();
     return s;
   }
 
  private:
   struct Endpoint {
     dds_entity_t reader = 0, writer = 0;
-    // Per client, the last request answered and when (the server's clock, dds_time). A
-    // client re-sends an unanswered request while discovery may have lost it (client.h); a
-    // copy written before that answer left is the same question asked while it was being
-    // worked on, and is not worked on again (a slow graph query would otherwise run once per
-    // copy). A copy written after the answer means the answer was lost: it is answered again.
-    struct Answered {
-      uint64_t request_id = 0;
-      dds_time_t at = 0;
-    };
-    std::unordered_map<uint64_t, Answered> answered;
+    // Request writers whose participant has a reader matched on `writer` (see ReplyReaderMatched).
+    std::unordered_set<dds_instance_handle_t> ready;
   };
-  static constexpr size_t kMaxAnswered = 1 << 16;  // clients remembered per service
   // A serving thread's waitset and its stop guard.
   struct Loop {
     dds_entity_t waitset = 0, guard = 0;
@@ -77,9 +73,15 @@ class Server::Impl {
   void RunQueries();
   // Waits on `loop`; returns false when the server stops (or the wait fails).
   bool Wait(const Loop& loop);
-  // Takes everything available on `ep.reader` and handles it with `handle(sample)`.
-  template <typename Request, typename Reply, typename Handler>
-  void Drain(Endpoint& ep, Handler handle);
+  // Takes everything available on `ep.reader` and handles it with `handle(sample)`; `clients`
+  // is the table of the thread that serves `ep`.
+  template <typename Request, typename Handler>
+  void Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle);
+  // Waits (up to 1 s) until `ep.writer` has matched a reader of the participant whose writer
+  // `publication` sent a request: discovery runs both ways at once, and a client's first
+  // request can arrive before this server knows the client's reply reader — a reply written
+  // then would be lost (the topics are volatile) and the client would time out.
+  void AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication);
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
@@ -95,9 +97,10 @@ class Server::Impl {
   std::atomic<bool> stop_{false};  // also the cancel flag of every running query
   bool running_ = false;
 
-  mutable std::mutex stats_mu_;
+  mutable std::mutex stats_mu_;  // also guards the client tables (stats() reads them)
   ServerStats stats_;
-  std::set<uint64_t> clients_;
+  internal::ClientTable rank_clients_{options_.max_clients, options_.client_idle};   // rank + explain thread
+  internal::ClientTable query_clients_{options_.max_clients, options_.client_idle};  // query thread
 };
 
 StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_descriptor_t* rq_desc,
@@ -108,7 +111,7 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
   CAGE_ASSIGN_OR_RETURN(const internal::ServiceTopics topics,
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   Endpoint ep;
-  CAGE_ASSIGN_OR_RETURN(ep.reader, internal::CreateServiceReader(p, topics.request, rq_name, internal::kRequestDepth));
+  CAGE_ASSIGN_OR_RETURN(ep.reader, internal::CreateServiceReader(p, topics.request, rq_name, internal::kRequestQueue));
   CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, internal::kReplyDepth));
   CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(loop.waitset, ep.reader, static_cast<dds_attach_t>(ep.reader)));
   return ep;
@@ -167,19 +170,49 @@ bool Server::Impl::Wait(const Loop& loop) {
 // Every request is handled inside a try block: nothing a request does escapes the loops.
 void Server::Impl::RunRank() {
   while (Wait(rank_loop_)) {
-    Drain<cage_idl_RankRequest, cage_idl_RankReply>(rank_, [this](const cage_idl_RankRequest& rq) { HandleRank(rq); });
-    Drain<cage_idl_ExplainRequest, cage_idl_ExplainReply>(explain_, [this](const cage_idl_ExplainRequest& rq) { HandleExplain(rq); });
+    Drain<cage_idl_RankRequest>(rank_, rank_clients_, [this](const cage_idl_RankRequest& rq) { HandleRank(rq); });
+    Drain<cage_idl_ExplainRequest>(explain_, rank_clients_,
+                                                          [this](const cage_idl_ExplainRequest& rq) { HandleExplain(rq); });
   }
 }
 
 void Server::Impl::RunQueries() {
   while (Wait(query_loop_)) {
-    Drain<cage_idl_GraphQueryRequest, cage_idl_GraphQueryReply>(query_, [this](const cage_idl_GraphQueryRequest& rq) { HandleQuery(rq); });
+    Drain<cage_idl_GraphQueryRequest>(query_, query_clients_,
+                                                                [this](const cage_idl_GraphQueryRequest& rq) { HandleQuery(rq); });
   }
 }
 
-template <typename Request, typename Reply, typename Handler>
-void Server::Impl::Drain(Endpoint& ep, Handler handle) {
+void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication) {
+  if (ep.ready.count(publication)) return;
+  dds_builtintopic_endpoint_t* writer = dds_get_matched_publication_data(ep.reader, publication);
+  if (writer == nullptr) return;  // already gone
+  const dds_guid_t client = writer->participant_key;
+  dds_builtintopic_free_endpoint(writer);
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+  while (!stop_) {
+    dds_instance_handle_t readers[256];
+    const dds_return_t n = dds_get_matched_subscriptions(ep.writer, readers, 256);
+    bool same = false;
+    for (dds_return_t i = 0; i < std::min<dds_return_t>(n, 256) && !same; ++i) {
+      dds_builtintopic_endpoint_t* r = dds_get_matched_subscription_data(ep.writer, readers[i]);
+      if (r == nullptr) continue;
+      same = std::memcmp(&r->participant_key, &client, sizeof client) == 0;
+      dds_builtintopic_free_endpoint(r);
+    }
+    // Matched, or given up (a reply reader elsewhere, or none): either way this writer's
+    // requests are not waited for again.
+    if (same || std::chrono::steady_clock::now() > give_up) {
+      if (ep.ready.size() >= 4096) ep.ready.clear();  // bounded: a forgotten writer is checked again
+      ep.ready.insert(publication);
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
+template <typename Request, typename Handler>
+void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle) {
   constexpr int kBatch = 16;
   while (true) {
     void* samples[kBatch] = {nullptr};
@@ -192,29 +225,19 @@ void Server::Impl::Drain(Endpoint& ep, Handler handle) {
     for (int i = 0; i < n; ++i) {
       if (stop_) break;  // stopping: the remaining requests get no reply (clients see the server leave)
       const auto& rq = *static_cast<const Request*>(samples[i]);
-      if (!infos[i].valid_data) {
-        // The client left (its writer is gone): forget its reply instance so the writer's
-        // memory does not grow with every client ever seen.
-        // (An invalid sample carries the key, i.e. the client id.)
-        if (infos[i].instance_state != DDS_IST_ALIVE) {
-          Reply key{};
-          key.client = rq.client;
-          key.status.message = const_cast<char*>("");
-          dds_unregister_instance(ep.writer, &key);
-          ep.answered.erase(rq.client);
-        }
-        continue;
-      }
-      if (auto it = ep.answered.find(rq.client);
-          it != ep.answered.end() && it->second.request_id == rq.request_id && infos[i].source_timestamp < it->second.at) {
-        std::lock_guard<std::mutex> lock(stats_mu_);
-        ++stats_.duplicates_ignored;
-        continue;
-      }
+      if (!infos[i].valid_data) continue;
       {
+        // A copy of a request written while it was being answered (a client re-sends an
+        // unanswered request while discovery may have lost it, client.h) is the same question
+        // and is not worked on again (a slow graph query would otherwise run once per copy); a
+        // copy written after the answer means the answer was lost: it is answered again.
         std::lock_guard<std::mutex> lock(stats_mu_);
-        clients_.insert(rq.client);
+        if (clients.IsCopyOfAnswered(rq.client, rq.request_id, infos[i].source_timestamp)) {
+          ++stats_.duplicates_ignored;
+          continue;
+        }
       }
+      AwaitReplyReader(ep, infos[i].publication_handle);
       try {
         handle(rq);
       } catch (const std::exception& e) {
@@ -222,8 +245,8 @@ void Server::Impl::Drain(Endpoint& ep, Handler handle) {
       } catch (...) {
         spdlog::error("{}: request from client {:016x} failed with an unknown exception", options_.name, rq.client);
       }
-      if (ep.answered.size() >= kMaxAnswered && !ep.answered.count(rq.client)) ep.answered.erase(ep.answered.begin());
-      ep.answered[rq.client] = {rq.request_id, dds_time()};
+      std::lock_guard<std::mutex> lock(stats_mu_);
+      clients.Answered(rq.client, rq.request_id, dds_time(), std::chrono::steady_clock::now());
     }
     dds_return_loan(ep.reader, samples, n);
     if (n < kBatch || stop_) return;

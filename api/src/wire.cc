@@ -300,6 +300,7 @@ std::shared_ptr<const embeddings::TraceText> MainText(const Status& status, cons
 template <typename Sample>
 void SetReplyHead(uint64_t client, uint64_t request_id, const Status& status, const std::string& message,
                   Sample* sample) {
+  sample->slot = ReplySlot(client);
   sample->client = client;
   sample->request_id = request_id;
   ToWire(status, message, &sample->status);

@@ -20,6 +20,9 @@
 
 namespace cage::api::internal {
 
+// The key of a client's replies (cage.idl: REPLY_SLOTS buckets of client ids).
+inline uint16_t ReplySlot(uint64_t client) { return static_cast<uint16_t>(client % cage_idl_REPLY_SLOTS); }
+
 class RankBodyWire {
  public:
   explicit RankBodyWire(const embeddings::RankRequest& request);

@@ -2,6 +2,7 @@
 // only checks what they return and turns exceptions and empty results into Status values.
 #include "cage/perception/io.h"
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -29,15 +30,24 @@ Status RequireFile(const std::string& path, const std::string& what) {
   return s.ok() ? s : Status(s.code(), what + ": " + s.message());
 }
 
+// PNG only. OpenCV picks a decoder by the file's content, not its name: a ".png" holding a
+// DICOM, JPEG 2000 or GDAL-readable file reached those parsers (a fuzzed DICOM made GDCM abort
+// the process). So the bytes are read here, bounded, must start with the PNG signature, and
+// are decoded from memory (OpenCV's PNG decoder claims a PNG signature before the others).
 StatusOr<cv::Mat> ReadImage(const std::string& path, int flags, const std::string& what) {
-  CAGE_RETURN_IF_ERROR(RequireFile(path, what));
+  auto bytes = kg::ReadInputFile(path, kg::InputKind::kCapture);
+  if (!bytes.ok()) return Status(bytes.status().code(), what + ": " + bytes.status().message());
+  static constexpr unsigned char kPngSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (bytes->size() < sizeof kPngSignature || std::memcmp(bytes->data(), kPngSignature, sizeof kPngSignature) != 0)
+    return ParseError(what + " is not a PNG file (CAGE reads PNG images only): " + path);
   cv::Mat m;
   try {
-    m = cv::imread(path, flags);
+    const cv::Mat raw(1, static_cast<int>(bytes->size()), CV_8UC1, bytes->data());
+    m = cv::imdecode(raw, flags);
   } catch (const cv::Exception& e) {
     return ParseError(what + " could not be decoded: " + path + ": " + e.what());
   }
-  if (m.empty()) return ParseError(what + " could not be decoded (not an image?): " + path);
+  if (m.empty()) return ParseError(what + " could not be decoded (a damaged PNG?): " + path);
   return m;
 }
 

@@ -96,6 +96,28 @@ TEST(RgbdIo, NonRotationPoseIsParseError) {
   EXPECT_EQ(f.status().code(), StatusCode::kParseError);
 }
 
+// OpenCV picks a decoder by content: a fuzzed DICOM named image.png made GDCM abort the process
+// (tests/fuzz/corpus/fuzz_png/dicom_named_png). Only PNG bytes are decoded, whatever the name.
+TEST(ImageIo, OnlyPngIsDecodedWhateverTheFileIsCalled) {
+  const std::string dicom = std::string(CAGE_SOURCE_DIR) + "/tests/fuzz/corpus/fuzz_png/dicom_named_png";
+  const fs::path d = TempDir("notpng");
+  fs::copy_file(dicom, d / "depth.png");
+  cv::imwrite((d / "real.jpg").string(), cv::Mat(8, 8, CV_8UC3, cv::Scalar(10, 20, 30)));
+  fs::copy_file(d / "real.jpg", d / "color.png");
+  for (const auto& [file, result] :
+       {std::pair{d / "depth.png", LoadDepthImage((d / "depth.png").string()).status()},
+        std::pair{d / "color.png", LoadColorImage((d / "color.png").string()).status()},
+        std::pair{d / "color.png", LoadLabelImage((d / "color.png").string()).status()}}) {
+    EXPECT_EQ(result.code(), StatusCode::kParseError) << file << ": " << result.ToString();
+    EXPECT_NE(result.message().find("is not a PNG file (CAGE reads PNG images only)"), std::string::npos) << result.ToString();
+  }
+  cv::imwrite((d / "ok.png").string(), cv::Mat(8, 8, CV_8UC3, cv::Scalar(10, 20, 30)));
+  auto ok = LoadColorImage((d / "ok.png").string());
+  ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+  EXPECT_EQ(ok->width, 8);
+  EXPECT_EQ(ok->data[0], 10);  // OpenCV's BGR order, kept
+}
+
 TEST(CloudIo, MissingAndUnknownFormatAreErrors) {
   EXPECT_EQ(LoadCloudFile("/nonexistent.pcd").status().code(), StatusCode::kNotFound);
   const fs::path d = TempDir("xyz");

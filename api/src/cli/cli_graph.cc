@@ -179,13 +179,14 @@ struct QueryArgs {
   size_t limit = 0;
   size_t max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   bool json = false, remote = false, unbounded = false;
-  int domain = 0, timeout_ms = 5000;
+  int domain = 0, timeout_ms = 5000, max_participants = 0;
   SecurityArgs security;  // --remote
 };
 
 int RunQueryCommand(const QueryArgs& args) {
   if (args.remote) {
-    return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.security, args.json);
+    return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.max_participants,
+                               args.security, args.json);
   }
   if (args.store.empty()) return Fail("query", "--store FILE|URI is required (or --remote to ask a running `cage serve`)", kExitUsage);
   auto parsed = kg::ParseQuery(args.text);
@@ -632,6 +633,9 @@ void RegisterGraphCommands(CommandGroups& groups) {
   query->add_flag("--unbounded", q->unbounded, "Local query: no bound on rows scanned or time (may run for hours)");
   query->add_option("--config", q->config, "Cyclone DDS XML configuration for --remote");
   AddSecurityOptions(query, &q->security);
+  query->add_option("--max-participants", q->max_participants,
+                    "With --remote and the loopback configuration: processes per DDS domain on this machine "
+                    "(default: CAGE_DDS_MAX_PARTICIPANTS, else 32)");
   query->callback([q] { ExitWith(RunQueryCommand(*q)); });
 
   // show

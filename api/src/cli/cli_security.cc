@@ -55,6 +55,7 @@ int RunCheck(const CheckArgs& args) {
 int ExitCodeForSecurity(const Status& status) {
   switch (status.code()) {
     case StatusCode::kPermissionDenied: return kExitPermissionDenied;
+    case StatusCode::kResourceExhausted: return kExitNoSlot;
     case StatusCode::kUnavailable: return kExitNoServer;
     default: return kExitError;
   }

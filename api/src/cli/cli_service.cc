@@ -204,6 +204,7 @@ int ExitCodeForCall(const Status& status) {
     case StatusCode::kUnavailable: return kExitNoServer;
     case StatusCode::kDeadlineExceeded: return kExitTimeout;
     case StatusCode::kPermissionDenied: return kExitPermissionDenied;
+    case StatusCode::kResourceExhausted: return kExitNoSlot;
     default: return kExitErrorReply;
   }
 }
@@ -214,13 +215,16 @@ void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout) {
                   "Cyclone DDS configuration: loopback (built-in, lo only), default (CYCLONEDDS_URI), "
                   "or an XML file")
       ->capture_default_str();
+  cmd->add_option("--max-participants", args->max_participants,
+                  "With the loopback configuration: processes per DDS domain on this machine (default: "
+                  "CAGE_DDS_MAX_PARTICIPANTS, else 32; the same on every process of the domain)");
   if (with_timeout) cmd->add_option("--timeout-ms", args->timeout_ms, "Reply timeout")->capture_default_str();
   AddSecurityOptions(cmd, &args->security);
 }
 
 StatusOr<api::DdsOptions> ToDds(const DdsArgs& args) {
   CAGE_RETURN_IF_ERROR(api::CheckDomainId(args.domain));
-  CAGE_ASSIGN_OR_RETURN(std::string xml, api::ResolveConfigXml(args.config));
+  CAGE_ASSIGN_OR_RETURN(std::string xml, api::ResolveConfigXml(args.config, args.max_participants));
   CAGE_ASSIGN_OR_RETURN(api::SecurityOptions security, ToSecurity(args.security));
   return api::DdsOptions{.domain = args.domain, .config_xml = std::move(xml), .security = std::move(security)};
 }
@@ -257,6 +261,8 @@ struct ServeArgs {
   DdsArgs dds;
   size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   int query_max_time_ms = 10000;
+  size_t max_clients = 1024;
+  int client_idle_ms = 60000;
 };
 
 // Takes SIGINT / SIGTERM (blocked in every thread) with sigwait on a thread of its own, and
@@ -334,6 +340,8 @@ int RunServe(const ServeArgs& args) {
   auto server = api::Server::Start(*backend, {.dds = *dds,
                                               .query_max_rows_scanned = args.query_max_rows_scanned,
                                               .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
+                                              .max_clients = args.max_clients,
+                                              .client_idle = std::chrono::milliseconds(args.client_idle_ms),
                                               .name = "cage serve"});
   if (!server.ok()) return Fail(server.status(), ExitCodeForSecurity(server.status()));
   spdlog::info("ready; stop with Ctrl-C (SIGINT) or SIGTERM");
@@ -460,10 +468,12 @@ int RunExplain(const RankArgs& args) {
 }  // namespace
 
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
-                        const std::string& config_xml, const SecurityArgs& security, bool json) {
+                        const std::string& config_xml, int max_participants, const SecurityArgs& security,
+                        bool json) {
   DdsArgs args{.domain = domain,
                .config = config_xml.empty() ? "loopback" : config_xml,
                .timeout_ms = timeout_ms,
+               .max_participants = max_participants,
                .security = security};
   auto dds = ToDds(args);
   if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
@@ -492,6 +502,13 @@ void RegisterServiceCommands(CommandGroups& groups) {
                     "Graph queries: the longest one may run, whatever its client's deadline (deadline_exceeded beyond)")
         ->capture_default_str()
         ->check(CLI::Range(1, 3600 * 1000));
+    cmd->add_option("--max-clients", args->max_clients,
+                    "Client ids each serving thread remembers for its statistics (the least recently seen are forgotten)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
+    cmd->add_option("--client-idle-ms", args->client_idle_ms, "A client id unseen this long is forgotten")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 24 * 3600 * 1000));
     AddDdsOptions(cmd, &args->dds, false);
     cmd->callback([args] { ExitWith(RunServe(*args)); });
   }

@@ -15,8 +15,9 @@ inline constexpr int kExitUsage = 2;        // bad command line (CLI11 parse err
 inline constexpr int kExitRejected = 3;     // the context was rejected (no suitable grasp)
 inline constexpr int kExitErrorReply = 4;   // the server answered with an error
 inline constexpr int kExitNoServer = 5;     // no server found / server lost
-inline constexpr int kExitTimeout = 6;      // no reply within the timeout
+inline constexpr int kExitTimeout = 6;      // no reply within the timeout (a silent server says "not answering")
 inline constexpr int kExitPermissionDenied = 7;  // DDS Security refused the credentials or the request
+inline constexpr int kExitNoSlot = 8;       // no free DDS participant slot on this machine (--max-participants)
 
 struct CommandGroups {
   CLI::App* root = nullptr;
@@ -44,7 +45,8 @@ void AddSecurityOptions(CLI::App* cmd, SecurityArgs* args);  // cli_security.cc
 
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
-                        const std::string& config_xml, const SecurityArgs& security, bool json);
+                        const std::string& config_xml, int max_participants, const SecurityArgs& security,
+                        bool json);
 
 // Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
 inline void ExitWith(int code) {

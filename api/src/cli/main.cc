@@ -10,7 +10,8 @@ int main(int argc, char** argv) {
       "over a knowledge graph of objects, parts, affordances, materials, tasks and states,\n"
       "and explains the ranking.\n\n"
       "Exit codes: 0 ok, 1 error, 2 usage, 3 context rejected, 4 error reply from the server,\n"
-      "5 no server / server lost, 6 timeout, 7 refused by DDS Security.",
+      "5 no server / server lost, 6 timeout (or the server is not answering), 7 refused by DDS Security,\n"
+      "8 no free DDS participant slot on this machine (see --max-participants).",
       "cage"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "cage 0.1.0");

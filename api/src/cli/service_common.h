@@ -22,12 +22,13 @@ struct SecurityArgs {
   std::string path, role;
 };
 
-// The DDS options every client command takes: --domain, --config, --security/--role and
-// (with_timeout) --timeout-ms.
+// The DDS options every client command takes: --domain, --config, --max-participants,
+// --security/--role and (with_timeout) --timeout-ms.
 struct DdsArgs {
   int domain = api::kDefaultDomain;
   std::string config = "loopback";
   int timeout_ms = 2000;
+  int max_participants = 0;  // <= 0: CAGE_DDS_MAX_PARTICIPANTS, else api::kDefaultMaxParticipants
   SecurityArgs security;
 };
 void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout);
@@ -59,12 +60,15 @@ std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::st
 // error reply) -> kExitErrorReply.
 int ExitCodeForCall(const Status& status);
 // Exit code for a participant that could not be created (Client::Connect, Server::Start):
-// kExitPermissionDenied for refused credentials, kExitNoServer when DDS is unavailable,
-// kExitError for a missing or malformed file (cli_security.cc).
+// kExitPermissionDenied for refused credentials, kExitNoSlot when no DDS participant slot is
+// free, kExitNoServer when DDS is unavailable, kExitError for a missing or malformed file
+// (cli_security.cc).
 int ExitCodeForSecurity(const Status& status);
 
 // The credentials --security/--role name (none without --security; --role alone is an error).
 StatusOr<api::SecurityOptions> ToSecurity(const SecurityArgs& args);  // cli_security.cc
+// Exit code for a failed Client::Connect: no participant slot -> kExitNoSlot, else kExitNoServer.
+int ExitCodeForConnect(const Status& status);
 
 // Reads a whole request file, bounded (kg::ReadInputFile, InputKind::kRequest).
 StatusOr<std::string> ReadTextFile(const std::string& path);

@@ -57,7 +57,7 @@ struct ClientOptions {
 struct ClientStats {
   size_t calls = 0;
   size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
-  size_t foreign_replies_seen = 0;   // other clients' replies that passed the topic filter (0)
+  size_t foreign_replies_seen = 0;   // replies of another client of this reply slot (0 in one process)
   size_t resends = 0;                // requests written again before a first reply (discovery)
 };
 

@@ -50,13 +50,27 @@ struct DdsOptions {
   SecurityOptions security;
 };
 
-// Loopback-only configuration (see /docs/service.md): interface lo, multicast off, peer
-// 127.0.0.1, participant index auto (up to 32 participants per domain), shared memory off.
-const std::string& LoopbackConfigXml();
+// How many processes of this machine may be in one DDS domain at a time under the loopback
+// configuration (each process takes one participant slot per domain, whatever number of
+// participants it creates there): CAGE_DDS_MAX_PARTICIPANTS when set, else 32. At most
+// kMaxParticipantsLimit: beyond it Cyclone's ports would run into the next domain's.
+inline constexpr int kDefaultMaxParticipants = 32;
+inline constexpr int kMaxParticipantsLimit = 120;
+// kInvalidArgument unless 2 <= n <= kMaxParticipantsLimit.
+Status CheckMaxParticipants(int n);
+// `max_participants` <= 0: the default above (the environment variable, else 32).
+StatusOr<int> ResolveMaxParticipants(int max_participants);
 
-// Resolves a --config argument: "loopback" (the built-in XML), "default" (Cyclone's own, i.e.
-// empty), inline XML (starts with '<') or the path of an XML file (NotFound if unreadable).
-StatusOr<std::string> ResolveConfigXml(const std::string& arg);
+// Loopback-only configuration (see /docs/service.md): interface lo, multicast off, peer
+// 127.0.0.1, participant index auto (up to `max_participants` processes per domain, see
+// above; <= 0 or out of range: the default), shared memory off.
+std::string LoopbackConfigXml(int max_participants = 0);
+
+// Resolves a --config argument: "loopback" (the built-in XML with `max_participants` slots,
+// <= 0: the default), "default" (Cyclone's own, i.e. empty), inline XML (starts with '<') or
+// the path of an XML file (NotFound if unreadable). The limit applies to "loopback" only: any
+// other configuration sets Discovery/MaxAutoParticipantIndex itself.
+StatusOr<std::string> ResolveConfigXml(const std::string& arg, int max_participants = 0);
 
 // kInvalidArgument unless 0 <= domain <= kMaxDomainId.
 Status CheckDomainId(int domain);

@@ -84,6 +84,12 @@ struct ServerOptions {
   // shorter, is the budget). Over a bound the reply is out_of_range / deadline_exceeded.
   size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   std::chrono::milliseconds query_max_time{10000};
+  // Per-client state (docs/service.md, "Per-client state"): the server remembers at most
+  // `max_clients` client ids — for each, the instance of its replies on the three reply
+  // writers — and forgets an id idle for `client_idle` (or the least recently seen one when a
+  // new id comes to a full table). A forgotten client that calls again is simply new again.
+  size_t max_clients = 1024;
+  std::chrono::milliseconds client_idle{60000};
   // Name logged with every request line and the summary.
   std::string name = "cage";
 };
@@ -92,7 +98,8 @@ struct ServerStats {
   size_t rank_requests = 0, explain_requests = 0, query_requests = 0;
   size_t error_replies = 0;    // replies with a non-ok status
   size_t rejected = 0;         // rank replies with rejected = true
-  size_t clients_seen = 0;     // distinct client ids
+  size_t clients_seen = 0;     // client ids admitted (an id seen again after it was forgotten counts again)
+  size_t clients_active = 0;   // client ids remembered now (<= ServerOptions::max_clients)
   size_t duplicates_ignored = 0;  // copies of a request re-sent while it was being answered
   double busy_seconds = 0;     // time spent handling requests (backend + wire)
   std::string ToString() const;  // one line for the log

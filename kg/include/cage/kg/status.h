@@ -32,9 +32,10 @@ enum class StatusCode {
   kDeadlineExceeded,   // timeout
   kInternal,           // a bug: should not happen
   kPermissionDenied,   // DDS Security: credentials refused, or the role may not do this
+  kResourceExhausted,  // a limit of this machine was reached (e.g. no free DDS participant slot)
 };
 // The last code (the wire accepts codes up to it; a later one reads as kInternal).
-inline constexpr StatusCode kLastStatusCode = StatusCode::kPermissionDenied;
+inline constexpr StatusCode kLastStatusCode = StatusCode::kResourceExhausted;
 
 // Stable lower-case name of a code ("invalid_argument"), used on the wire and in JSON.
 const char* StatusCodeName(StatusCode code);
@@ -73,6 +74,7 @@ inline Status UnavailableError(std::string m) { return {StatusCode::kUnavailable
 inline Status DeadlineExceededError(std::string m) { return {StatusCode::kDeadlineExceeded, std::move(m)}; }
 inline Status InternalError(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
 inline Status PermissionDeniedError(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
+inline Status ResourceExhaustedError(std::string m) { return {StatusCode::kResourceExhausted, std::move(m)}; }
 
 // A value or an error. Accessing the value of an error aborts (programmer error).
 template <typename T>
