@@ -418,6 +418,13 @@ StatusOr<kg::QueryResult> FromWire(const cage_idl_GraphQueryReply& reply) {
   out.rows.resize(reply.rows._length);
   for (uint32_t r = 0; r < reply.rows._length; ++r) {
     const cage_idl_Row& row = reply.rows._buffer[r];
+    // One cell per variable: a foreign writer's shorter row would be read past its end by
+    // every consumer of the result (ToTable, ToJson index rows by variable).
+    if (row.cells._length != reply.variables._length) {
+      return DataLossError("malformed graph query reply: row " + std::to_string(r + 1) + " has " +
+                           std::to_string(row.cells._length) + " cells for " + std::to_string(reply.variables._length) +
+                           " variables");
+    }
     out.rows[r].reserve(row.cells._length);
     for (uint32_t c = 0; c < row.cells._length; ++c) {
       const cage_idl_Cell& cell = row.cells._buffer[c];

@@ -11,7 +11,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <array>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -95,22 +94,8 @@ struct Reaper {
   }
 };
 
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-
-ShellRun Sh(const std::string& cmd) {
-  ShellRun r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using testing::RunShell;
+using testing::ShellRun;
 
 TEST(ParticipantSlots, ExhaustedSlotsSayHowToRaiseTheLimitAndARaisedLimitWorks) {
   constexpr int kDomain = 148;
@@ -139,12 +124,12 @@ TEST(ParticipantSlots, ExhaustedSlotsSayHowToRaiseTheLimitAndARaisedLimitWorks) 
   const std::string request = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/requests/hot_mug_handover.json";
   for (const std::string& limit : {std::string(" --max-participants 2"), std::string("")}) {
     const std::string env = limit.empty() ? "CAGE_DDS_MAX_PARTICIPANTS=2 " : "";
-    ShellRun r = Sh(env + cage + " rank --request " + request + " --domain 148 --timeout-ms 500" + limit);
+    ShellRun r = RunShell(env + cage + " rank --request " + request + " --domain 148 --timeout-ms 500" + limit);
     EXPECT_EQ(r.code, 8) << r.out;
     EXPECT_NE(r.out.find("resource_exhausted: "), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("no free DDS participant slot"), std::string::npos) << r.out;
   }
-  ShellRun bad = Sh("CAGE_DDS_MAX_PARTICIPANTS=1 " + cage + " rank --request " + request + " --domain 148");
+  ShellRun bad = RunShell("CAGE_DDS_MAX_PARTICIPANTS=1 " + cage + " rank --request " + request + " --domain 148");
   EXPECT_EQ(bad.code, 2) << bad.out;
   EXPECT_NE(bad.out.find("CAGE_DDS_MAX_PARTICIPANTS=1: must be an integer in [2, 120]"), std::string::npos) << bad.out;
 
@@ -199,7 +184,7 @@ TEST(NotAnswering, AStoppedServerIsNotAnsweringThenAnswersAgainAndAKilledOneIsLo
     EXPECT_NE(lm.find("process " + std::to_string(server) + " on this host is stopped"), std::string::npos) << lm;
     const std::string cage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
     const std::string request = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/requests/hot_mug_handover.json";
-    ShellRun cli = Sh(cage + " rank --request " + request + " --domain 149 --timeout-ms 1000");
+    ShellRun cli = RunShell(cage + " rank --request " + request + " --domain 149 --timeout-ms 1000");
     EXPECT_EQ(cli.code, 6) << cli.out;
     EXPECT_NE(cli.out.find("error: deadline_exceeded: no CAGE server answers rank requests on DDS domain 149, and process " +
                            std::to_string(server) + " ("),

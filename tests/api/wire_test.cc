@@ -109,6 +109,38 @@ TEST(Wire, SpanOutsideTheTextPoolIsDataLoss) {
   EXPECT_EQ(FromWire(sample).status().code(), StatusCode::kDataLoss);
 }
 
+// Found by fuzz_wire (tests/fuzz/corpus/fuzz_wire/query_row_short): a reply row with fewer
+// cells than variables was accepted, and QueryResult::ToJson read past the row's end.
+TEST(Wire, QueryReplyRowsMustHaveOneCellPerVariable) {
+  cage_idl_Name names[2] = {"a", "b"};
+  char lexical[] = "https://w3id.org/cage/ns#mug";
+  cage_idl_Cell cells[2] = {};
+  for (auto& c : cells) c.lexical = lexical;
+  cage_idl_Row row{};
+  row.cells._buffer = cells;
+  cage_idl_GraphQueryReply reply{};
+  reply.status.message = const_cast<char*>("");
+  reply.variables._buffer = names;
+  reply.variables._length = reply.variables._maximum = 2;
+  reply.rows._buffer = &row;
+  reply.rows._length = reply.rows._maximum = 1;
+  for (uint32_t n : {0u, 1u, 2u}) {
+    row.cells._length = row.cells._maximum = n;
+    auto out = FromWire(reply);
+    if (n == 2) {
+      ASSERT_TRUE(out.ok()) << out.status().ToString();
+      ASSERT_EQ(out->rows.size(), 1u);
+      EXPECT_EQ(out->rows[0].size(), 2u);
+      EXPECT_NE(out->ToJson().find("\"b\": \"cage:mug\""), std::string::npos) << out->ToJson();
+    } else {
+      ASSERT_FALSE(out.ok()) << n << " cells";
+      EXPECT_EQ(out.status().code(), StatusCode::kDataLoss);
+      EXPECT_EQ(out.status().message(),
+                "malformed graph query reply: row 1 has " + std::to_string(n) + " cells for 2 variables");
+    }
+  }
+}
+
 TEST(Wire, RequestListsMayExceedTheirLimitUpToTwice) {
   using embeddings::RequestLimits;
   auto over_limit = testing::MugRequest(RequestLimits::kMaxGrasps + 88);
