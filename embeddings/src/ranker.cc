@@ -445,7 +445,9 @@ class Ranker::Impl {
       add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta,
            w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (", FixedDigits(-p.delta, 3, true), ")"})});
     for (size_t i = 0; i < shown_count; ++i) {
-      const auto [r, count] = shown[i];
+      // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture one.
+      const auto r = shown[i].first;
+      const auto count = shown[i].second;
       const Example& pe = ps.examples[r];
       const std::string& sentence = precedent_text_[r];
       const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
