@@ -19,27 +19,17 @@
 #include <string>
 
 #include "../datasets/sg14000_fixture.h"
+#include "shell.h"
 
 namespace {
 
 const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 const std::string kStarter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter";
 
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-
+using cage::api::testing::ShellRun;
+// The cage binary's stdout (and stderr when asked) and exit code.
 ShellRun Sh(const std::string& cmd, bool with_stderr = false) {
-  ShellRun r;
-  FILE* p = popen((cmd + (with_stderr ? " 2>&1" : " 2>/dev/null")).c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return cage::api::testing::RunShell(cmd, with_stderr);
 }
 
 TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {

@@ -12,6 +12,7 @@
 #include <string>
 #include <thread>
 
+#include "shell.h"
 #include "test_data.h"
 
 namespace {
@@ -22,22 +23,8 @@ using namespace std::chrono_literals;
 const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 const std::string kStarter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter";
 
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-
-ShellRun Sh(const std::string& cmd) {
-  ShellRun r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using cage::api::testing::ShellRun;
+ShellRun Sh(const std::string& cmd) { return cage::api::testing::RunShell(cmd); }
 
 // A scratch folder for one test, removed with it.
 struct Scratch {

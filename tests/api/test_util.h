@@ -20,27 +20,11 @@
 #include "cage/kg/query.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
+#include "shell.h"
 
 namespace cage::api::testing {
 
 inline DdsOptions Loopback(int domain) { return DdsOptions{.domain = domain, .config_xml = LoopbackConfigXml()}; }
-
-// A shell command's exit code (-1 if it did not exit) and its stdout and stderr together.
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-inline ShellRun RunShell(const std::string& cmd) {
-  ShellRun r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
 
 // Validates like a real backend, then ranks by a fixed function of the pose; knows the tasks
 // pour/handover/scoop and the store objects "cage:known_mug" (parts handle, body). Sleeps
