@@ -765,9 +765,9 @@ class WideDeepModel::Impl {
   }
 
   StatusOr<ScoredBatch> Score(const ExampleSet& set, std::span<const size_t> rows) const;
-  StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
-                                                std::span<const size_t> rows, std::span<const Eigen::Index> positions,
-                                                size_t max_wide_terms) const;
+  Status Explain(const ExampleSet& set, const ScoredBatch::Impl& scored, std::span<const size_t> rows,
+                 std::span<const Eigen::Index> positions, size_t max_wide_terms,
+                 std::vector<ScoreBreakdown>* out) const;
   Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
   void Serialize(Writer& w) const;
   Status Deserialize(Reader& r);
@@ -1135,34 +1135,67 @@ StatusOr<ScoredBatch> WideDeepModel::Impl::Score(const ExampleSet& set, std::spa
   return out;
 }
 
-// `positions[i]`: the batch row of set row `rows[i]`.
-StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
-                                                                   std::span<const size_t> rows,
-                                                                   std::span<const Eigen::Index> positions,
-                                                                   size_t max_wide_terms) const {
+namespace {
+
+// One wide term of an explained row, before the few largest are kept.
+struct TermWeight {
+  double weight, magnitude;  // magnitude = |weight|, the order they are kept in
+  size_t group;
+  int slot;
+};
+
+// Working memory of Explain, one per thread: a server explaining replies of about the same
+// size allocates nothing here after the first.
+struct ExplainScratch {
+  EncodedBatch<float> left;                     // the leave-one-part-out rows
+  std::vector<std::pair<size_t, int>> left_of;  // per left-out row: (explained row, part index)
+  std::vector<int> first_variant;               // per object: its first variant (-1: none yet)
+  std::vector<std::pair<int, int>> variants;    // (object, dropped part); an object's are consecutive
+  std::vector<TermWeight> terms;
+  std::vector<Eigen::Index> positions;
+  Mat<float> left_wide, p_without;
+  Network<float>::Scratch net;
+};
+ExplainScratch& ThreadExplainScratch() {
+  thread_local ExplainScratch scratch;
+  return scratch;
+}
+
+// Copies row `from` of `in` to row `to` of `out` (same column count, row-major).
+template <typename M>
+void CopyRow(const M& in, Eigen::Index from, M* out, Eigen::Index to) {
+  const Eigen::Index cols = in.cols();
+  if (cols > 0) std::copy_n(in.data() + from * cols, cols, out->data() + to * cols);
+}
+
+}  // namespace
+
+// `positions[i]`: the batch row of set row `rows[i]`. `result`'s elements are reused.
+Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Impl& scored, std::span<const size_t> rows,
+                                    std::span<const Eigen::Index> positions, size_t max_wide_terms,
+                                    std::vector<ScoreBreakdown>* result) const {
   const EncodedBatch<float>& batch = scored.batch;
-  std::vector<ScoreBreakdown> out(rows.size());
+  std::vector<ScoreBreakdown>& out = *result;
+  out.resize(rows.size());
+  ExplainScratch& w = ThreadExplainScratch();
   const bool part_effects = !options.wide_only && !options.no_part_pooling;
   // The leave-one-part-out rows of every explained row, one batch: row i's categorical, wide
   // and grasp inputs with a variant of its object that lacks one part. Variants are shared by
   // the rows of one object.
-  EncodedBatch<float> left;
-  std::vector<std::pair<size_t, int>> left_of;    // per left-out row: (explained row, part index)
-  std::vector<std::vector<int>> variant_of(static_cast<size_t>(batch.objects()));  // per object: per part, its variant
-  std::vector<std::pair<int, int>> variants;  // (object, dropped part)
-  // Every term's weight; the terms kept are named by views into the model's slot names.
-  struct Term {
-    double weight;
-    size_t group;
-    int slot;
-  };
-  std::vector<Term> terms;
+  w.left_of.clear();
+  w.variants.clear();
+  w.first_variant.assign(static_cast<size_t>(batch.objects()), -1);
+  std::vector<TermWeight>& terms = w.terms;
   terms.reserve(groups.size());
 
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
     const Eigen::Index b = positions[i];
     ScoreBreakdown& o = out[i];
+    o.wide_terms.clear();
+    o.parts.clear();
+    o.oov.clear();
+    o.missing.clear();
     o.probabilities = scored.probs.row(b).transpose().cast<double>();
     o.wide_logits = scored.wide_logits.row(b).transpose().cast<double>();
     o.deep_logits = scored.deep_logits.row(b).transpose().cast<double>();
@@ -1170,13 +1203,15 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
     const Example& e = set.examples[row];
     const ObjectFeatures& object = set.objects[e.object];
     const GraspFeatures& grasp = set.grasps[e.grasp];
-    const std::string* values[kAllFields] = {&e.task, &e.state, &object.object_class, &grasp.affordance, &grasp.material};
-    SemanticValues(object, grasp, values + kFieldCount);
     int cat[kAllFields];  // the network's fields, then the semantic ones
     for (int f = 0; f < kFieldCount; ++f) cat[f] = batch.cat(b, f);
     for (int f = kFieldCount; f < kAllFields; ++f) cat[f] = batch.sem(b, f - kFieldCount);
-    for (int f = 0; f < kAllFields; ++f)
-      if (cat[f] == 0 && FieldUsed(f)) o.oov.push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+    for (int f = 0; f < kAllFields; ++f) {
+      if (cat[f] != 0 || !FieldUsed(f)) continue;
+      const std::string* values[kAllFields] = {&e.task, &e.state, &object.object_class, &grasp.affordance, &grasp.material};
+      SemanticValues(object, grasp, values + kFieldCount);
+      o.oov.push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+    }
     const int u = batch.object[b];
     if (!options.wide_only) {
       for (int q = batch.part_offsets[u], j = 0; q < batch.part_offsets[u + 1]; ++q, ++j) {
@@ -1186,19 +1221,20 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
     }
     if (!options.deep_only) {
       terms.clear();
+      const float* wide_w = net.params[internal::kWideW].data();  // row-major, 3 columns
       for (size_t k = 0; k < groups.size(); ++k) {
         const WideGroup& g = groups[k];
         const int slot = batch.wide(b, static_cast<Eigen::Index>(k));
-        const auto w = net.params[internal::kWideW].row(slot);
-        terms.push_back({double(w(2)) - 0.5 * (double(w(0)) + double(w(1))), k, slot});
+        const float* wr = wide_w + static_cast<Eigen::Index>(slot) * 3;
+        const double weight = double(wr[2]) - 0.5 * (double(wr[0]) + double(wr[1]));
+        terms.push_back({weight, std::abs(weight), k, slot});
         if (slot == g.offset && g.cross >= 0) {
           auto [fa, fb] = CrossFields(crosses[g.cross]);
           if (cat[fa] != 0 && cat[fb] != 0) o.oov.emplace_back(WideName(slot));
         }
       }
-      StableTopSmall(terms, max_wide_terms, [](const Term& x, const Term& y) { return std::abs(x.weight) > std::abs(y.weight); });
-      o.wide_terms.reserve(terms.size());
-      for (const Term& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
+      StableTopSmall(terms, max_wide_terms, [](const TermWeight& x, const TermWeight& y) { return x.magnitude > y.magnitude; });
+      for (const TermWeight& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
     }
     auto missing = [&](const std::vector<float>& v, const char* what) {
       const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
@@ -1209,89 +1245,90 @@ StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Impl::Explain(const Example
     if (object_std.dim() > 0) missing(object.dense, "object");
 
     if (!part_effects) continue;
-    o.parts.reserve(static_cast<size_t>(batch.part_offsets[u + 1] - batch.part_offsets[u]));
-    std::vector<int>& by_part = variant_of[u];
     const int parts = batch.part_offsets[u + 1] - batch.part_offsets[u];
-    if (by_part.empty()) {
-      by_part.resize(parts);
-      for (int j = 0; j < parts; ++j) {
-        by_part[j] = static_cast<int>(variants.size());
-        variants.emplace_back(u, j);
-      }
+    if (w.first_variant[u] < 0) {
+      w.first_variant[u] = static_cast<int>(w.variants.size());
+      for (int j = 0; j < parts; ++j) w.variants.emplace_back(u, j);
     }
-    for (int j = 0; j < parts; ++j) left_of.emplace_back(i, j);
+    for (int j = 0; j < parts; ++j) w.left_of.emplace_back(i, j);
   }
-  if (left_of.empty()) return out;
+  if (w.left_of.empty()) return Status::Ok();
 
   // Encode the left-out rows from the scored batch.
-  const Eigen::Index n = static_cast<Eigen::Index>(left_of.size());
+  EncodedBatch<float>& left = w.left;
+  const Eigen::Index n = static_cast<Eigen::Index>(w.left_of.size());
   left.cat.resize(n, batch.cat.cols());
   left.wide.resize(n, batch.wide.cols());
   left.grasp_dense.resize(n, batch.grasp_dense.cols());
   left.object.resize(n);
   left.labels.assign(n, 0);
   // A left-out row's wide ids are its explained row's, so are its wide logits (computed by Score).
-  thread_local Mat<float> left_wide;
+  Mat<float>& left_wide = w.left_wide;
   left_wide.resize(n, scored.wide_logits.cols());
   for (Eigen::Index r = 0; r < n; ++r) {
-    const Eigen::Index b = positions[left_of[r].first];
-    left.cat.row(r) = batch.cat.row(b);
-    left.wide.row(r) = batch.wide.row(b);
-    left_wide.row(r) = scored.wide_logits.row(b);
-    if (batch.grasp_dense.cols() > 0) left.grasp_dense.row(r) = batch.grasp_dense.row(b);
-    left.object[r] = variant_of[batch.object[b]][left_of[r].second];
+    const Eigen::Index b = positions[w.left_of[r].first];
+    CopyRow(batch.cat, b, &left.cat, r);
+    CopyRow(batch.wide, b, &left.wide, r);
+    CopyRow(scored.wide_logits, b, &left_wide, r);
+    CopyRow(batch.grasp_dense, b, &left.grasp_dense, r);
+    left.object[r] = w.first_variant[batch.object[b]] + w.left_of[r].second;
   }
-  const Eigen::Index V = static_cast<Eigen::Index>(variants.size());
+  const Eigen::Index V = static_cast<Eigen::Index>(w.variants.size());
   left.object_dense.resize(V, batch.object_dense.cols());
   left.part_offsets.assign(1, 0);
   Eigen::Index P = 0;
-  for (const auto& [u, j] : variants) P += batch.part_offsets[u + 1] - batch.part_offsets[u] - 1;
+  for (const auto& [u, j] : w.variants) P += batch.part_offsets[u + 1] - batch.part_offsets[u] - 1;
   left.parts.resize(P, 2);
   Eigen::Index p = 0;
   for (Eigen::Index v = 0; v < V; ++v) {
-    const auto [u, j] = variants[v];
+    const auto [u, j] = w.variants[v];
     for (int q = batch.part_offsets[u]; q < batch.part_offsets[u + 1]; ++q)
-      if (q - batch.part_offsets[u] != j) left.parts.row(p++) = batch.parts.row(q);
+      if (q - batch.part_offsets[u] != j) CopyRow(batch.parts, q, &left.parts, p++);
     left.part_offsets.push_back(static_cast<int>(p));
-    if (batch.object_dense.cols() > 0) left.object_dense.row(v) = batch.object_dense.row(u);
+    CopyRow(batch.object_dense, u, &left.object_dense, v);
   }
-  thread_local Network<float>::Scratch scratch;
-  thread_local Mat<float> p_without;
-  net.Infer(left, &p_without, nullptr, nullptr, &scratch, left_wide.cols() == 3 ? &left_wide : nullptr);
-  {
-    std::vector<size_t> left_rows(left_of.size());
-    for (size_t r = 0; r < left_of.size(); ++r) left_rows[r] = rows[left_of[r].first];
-    CAGE_RETURN_IF_ERROR(RequireFiniteScores(p_without, left_rows, "probabilities without one part"));
+  Mat<float>& p_without = w.p_without;
+  net.Infer(left, &p_without, nullptr, nullptr, &w.net, left_wide.cols() == 3 ? &left_wide : nullptr);
+  if (!p_without.allFinite()) {
+    std::vector<size_t> left_rows(w.left_of.size());
+    for (size_t r = 0; r < w.left_of.size(); ++r) left_rows[r] = rows[w.left_of[r].first];
+    return RequireFiniteScores(p_without, left_rows, "probabilities without one part");
   }
   for (Eigen::Index r = 0; r < n; ++r) {
-    const auto [i, j] = left_of[r];
+    const auto [i, j] = w.left_of[r];
     ScoreBreakdown& o = out[i];
     const PartFeature& part = set.object_of(rows[i]).parts[j];
-    PartEffect effect;
+    PartEffect& effect = o.parts.emplace_back();
     effect.part = part.part;  // views into the set
     effect.affordance = part.affordance;
     effect.material = part.material;
     effect.p_suitable_without = double(p_without(r, kColSuitable));
     effect.delta = o.probabilities(kColSuitable) - effect.p_suitable_without;
-    o.parts.push_back(std::move(effect));
   }
   for (ScoreBreakdown& o : out)
     StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
-  return out;
+  return Status::Ok();
+}
+
+Status WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
+                              size_t max_wide_terms, std::vector<ScoreBreakdown>* out) const {
+  if (!scored.impl_ || scored.impl_->batch.size() != static_cast<Eigen::Index>(set.size()))
+    return InvalidArgumentError("Explain: the scored batch is not Score() of this set");
+  std::vector<Eigen::Index>& positions = ThreadExplainScratch().positions;
+  positions.clear();
+  for (size_t r : rows) {
+    if (r >= set.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
+    positions.push_back(static_cast<Eigen::Index>(r));
+  }
+  return impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms, out);
 }
 
 StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored,
                                                              std::span<const size_t> rows,
                                                              size_t max_wide_terms) const {
-  if (!scored.impl_ || scored.impl_->batch.size() != static_cast<Eigen::Index>(set.size()))
-    return InvalidArgumentError("Explain: the scored batch is not Score() of this set");
-  std::vector<Eigen::Index> positions;
-  positions.reserve(rows.size());
-  for (size_t r : rows) {
-    if (r >= set.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
-    positions.push_back(static_cast<Eigen::Index>(r));
-  }
-  return impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms);
+  std::vector<ScoreBreakdown> out;
+  CAGE_RETURN_IF_ERROR(Explain(set, scored, rows, max_wide_terms, &out));
+  return out;
 }
 
 StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t row, size_t max_wide_terms) const {
@@ -1299,7 +1336,8 @@ StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t ro
   const size_t rows[1] = {row};
   CAGE_ASSIGN_OR_RETURN(ScoredBatch scored, impl_->Score(set, rows));
   const Eigen::Index positions[1] = {0};
-  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> out, impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms));
+  std::vector<ScoreBreakdown> out;
+  CAGE_RETURN_IF_ERROR(impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms, &out));
   return std::move(out.front());
 }
 

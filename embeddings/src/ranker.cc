@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -74,6 +75,26 @@ uint64_t OnceHash(const std::pair<const char*, size_t>& k) {
   return OnceMix(reinterpret_cast<uintptr_t>(k.first) ^ (static_cast<uint64_t>(k.second) << 48));
 }
 
+// A wide term of one grasp's trace: its name (a view into the model's names), its weight's bits
+// and whether it is the OOV slot. The weight is the slot's, so the grasps of one reply share the
+// few wide terms their context activates, and each one's text is written once.
+struct WideKey {
+  const char* feature;
+  size_t size;
+  uint64_t weight_bits;
+  bool oov;
+  bool operator==(const WideKey&) const = default;
+};
+uint64_t OnceHash(const WideKey& k) {
+  return OnceMix(reinterpret_cast<uintptr_t>(k.feature) ^ (k.weight_bits * 31) ^ (static_cast<uint64_t>(k.size) << 48) ^
+                 static_cast<uint64_t>(k.oov));
+}
+WideKey KeyOf(const WideTerm& t) {
+  uint64_t bits;
+  std::memcpy(&bits, &t.weight, sizeof bits);
+  return {t.feature.data(), t.feature.size(), bits, t.oov};
+}
+
 // Writes one reply's trace strings into its TraceText (rank_request.h), each string that
 // repeats across the reply's grasps once: the kinds and fixed words, the facts' terms and
 // provenances, the precedents' sentences, the wide features' and the parts' names. The steps
@@ -105,11 +126,16 @@ class TraceWriter {
   // time the key is asked: equal keys give the same view. A cache that is full copies again.
   template <typename Key, size_t N, typename Make>
   std::string_view Once(OnceCache<Key, N>& cache, const Key& key, Make&& make) {
+    return OnceWritten(cache, key, [&] { return text_.Add(make()); });
+  }
+  // Once for a `write` that writes the string into this text itself (with Cat) and returns it.
+  template <typename Key, size_t N, typename Write>
+  std::string_view OnceWritten(OnceCache<Key, N>& cache, const Key& key, Write&& write) {
     const uint64_t h = OnceHash(key) | 1;  // 0 marks a free slot
     size_t i = h & (N - 1);
     for (; cache.slots[i].hash != 0; i = (i + 1) & (N - 1))
       if (cache.slots[i].hash == h && cache.slots[i].key == key) return cache.slots[i].value;
-    const std::string_view v = text_.Add(make());
+    const std::string_view v = write();
     if (4 * cache.used < 3 * N) {
       cache.slots[i] = {h, key, v};
       ++cache.used;
@@ -132,6 +158,8 @@ class TraceWriter {
   // Strings that live while the reply is built (the model's names, the set's strings), by
   // where they are.
   OnceCache<std::pair<const char*, size_t>, 256> names;
+  // A wide term's step text, and the summary's mention of it.
+  OnceCache<WideKey, 64> wide_steps, wide_summaries;
 
  private:
   std::shared_ptr<TraceText> owned_;
@@ -157,6 +185,8 @@ class Ranker::Impl {
       // Each precedent's sentence, written once (a trace quotes the same few many times).
       const ExampleSet& ps = precedents_;
       precedent_text_.reserve(ps.size());
+      precedent_text_id_.reserve(ps.size());
+      std::unordered_map<std::string_view, uint32_t> ids;
       for (size_t r = 0; r < ps.size(); ++r) {
         const Example& pe = ps.examples[r];
         precedent_text_.push_back("labelled " + LabelName(pe.label) + " for " + pe.task +
@@ -164,6 +194,8 @@ class Ranker::Impl {
                                   WithArticle(ps.object_of(r).object_class) +
                                   (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance));
       }
+      for (const std::string& text : precedent_text_)
+        precedent_text_id_.push_back(ids.emplace(text, static_cast<uint32_t>(ids.size())).first->second);
     });
     return precedents_;
   }
@@ -365,7 +397,7 @@ class Ranker::Impl {
     for (size_t i = 0; i < precedents.size() && i < kPrecedentSteps; ++i) {
       const size_t r = precedents[i];
       auto same = std::find_if(shown, shown + shown_count,
-                               [&](const auto& m) { return precedent_text_[m.first] == precedent_text_[r]; });
+                               [&](const auto& m) { return precedent_text_id_[m.first] == precedent_text_id_[r]; });
       if (!full && same != shown + shown_count) ++same->second;
       else shown[shown_count++] = {r, 1};
     }
@@ -383,7 +415,6 @@ class Ranker::Impl {
       const bool material = !g.material.empty(), wide = !b.wide_terms.empty(), top = !b.parts.empty();
       const bool any = !precedents.empty(), oov = !b.oov.empty();
       const FixedDigits p(b.probabilities(kColSuitable), 2);
-      const FixedDigits wide_weight(wide ? b.wide_terms.front().weight : 0.0, 1, true);
       const FixedDigits top_delta(top ? b.parts.front().delta : 0.0, 2, true);
       using V = std::string_view;
       char digits[3][24];  // the three counts in decimal (to_chars: no locale, no allocation)
@@ -393,12 +424,16 @@ class Ranker::Impl {
       const V n_suitable = count(0, any, static_cast<size_t>(suitable)), n_all = count(1, any, precedents.size()),
               n_oov = count(2, oov, b.oov.size());
       const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
+      // "; +0.3 task×grasp_affordance=pour×handle", once per wide term of the reply.
+      const V wide_part = !wide ? V() : w.OnceWritten(w.wide_summaries, KeyOf(b.wide_terms.front()), [&] {
+        const WideTerm& front = b.wide_terms.front();
+        return w.Cat({"; ", FixedDigits(front.weight, 1, true), " ", front.feature});
+      });
       t.summary = w.Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
                          material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
                          e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
                          site.empty() ? "" : "; ", site,
-                         wide ? "; " : "", wide ? V(wide_weight) : V(), wide ? " " : "",
-                         wide ? V(b.wide_terms.front().feature) : V(), top ? "; top part " : "",
+                         wide_part, top ? "; top part " : "",
                          top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
                          n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
                          oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
@@ -432,9 +467,12 @@ class Ranker::Impl {
       if (facts++ >= kMaxGraspFacts) break;
       add(FactStep(s.set.facts[fi], w));
     }
-    for (const WideTerm& term : b.wide_terms)
-      add({w.wide, name(term.feature), w.vs_others, {}, term.weight,
-           w.Cat({FixedDigits(term.weight, 2, true), " to logit(suitable) - mean(other logits)", term.oov ? " [OOV]" : ""})});
+    for (const WideTerm& term : b.wide_terms) {
+      const std::string_view text = w.OnceWritten(w.wide_steps, KeyOf(term), [&] {
+        return w.Cat({FixedDigits(term.weight, 2, true), " to logit(suitable) - mean(other logits)", term.oov ? " [OOV]" : ""});
+      });
+      add({w.wide, name(term.feature), w.vs_others, {}, term.weight, text});
+    }
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
     if (!model->options().wide_only)
@@ -466,6 +504,7 @@ class Ranker::Impl {
   mutable std::once_flag once_;
   mutable ExampleSet precedents_;
   mutable std::vector<std::string> precedent_text_;  // per row of precedents_
+  mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
 };
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
@@ -507,8 +546,9 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
     for (size_t i = 0; i < n; ++i) reply.grasps.push_back(impl_->Ranked(s, request, i));
     return reply;
   }
-  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> breakdowns,
-                        impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps));
+  // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.
+  thread_local std::vector<ScoreBreakdown> breakdowns;
+  CAGE_RETURN_IF_ERROR(impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
   TraceWriter writer(TraceTextEstimate(n));
   reply.context_steps = impl_->ContextSteps(s, request, writer);
   reply.text = writer.shared();

@@ -240,6 +240,11 @@ class WideDeepModel {
   StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch& scored,
                                                 std::span<const size_t> rows,
                                                 size_t max_wide_terms = 8) const;
+  // The same into `out`, whose elements' storage is reused: a caller that explains often and
+  // keeps one vector (per thread) allocates nothing for the breakdowns after the first call.
+  // On an error `out` holds nothing usable.
+  Status Explain(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
+                 size_t max_wide_terms, std::vector<ScoreBreakdown>* out) const;
   // One row, scored on its own.
   StatusOr<ScoreBreakdown> Explain(const ExampleSet& set, size_t row, size_t max_wide_terms = 8) const;
 
