@@ -18,7 +18,7 @@ namespace {
 namespace vocab = kg::vocab;
 
 // Collects de-duplicated statements. Dense-vector literals are keyed by subject and predicate
-// only, so a 640-float vector is never turned into a key string.
+// only, so a 640-float vector is never compared or turned into a key string.
 class FactPool {
  public:
   explicit FactPool(std::vector<kg::Statement>* facts) : facts_(facts) {}
@@ -31,19 +31,44 @@ class FactPool {
   }
 
   uint32_t Add(const kg::Statement& st) {
-    std::string key = st.subject.Key();
-    key += '\x1f';
-    key += st.predicate.Key();
-    key += '\x1f';
-    key += st.object.kind() == kg::TermKind::kFloatVector ? std::string("vec") : st.object.Key();
-    auto [it, inserted] = index_.try_emplace(std::move(key), static_cast<uint32_t>(facts_->size()));
-    if (inserted) facts_->push_back(st);
-    return it->second;
+    const uint64_t h = Hash(st);
+    auto [first, last] = index_.equal_range(h);
+    for (auto it = first; it != last; ++it)
+      if (Same(st, (*facts_)[it->second])) return it->second;
+    const uint32_t id = static_cast<uint32_t>(facts_->size());
+    facts_->push_back(st);
+    index_.emplace(h, id);
+    return id;
   }
 
  private:
+  // The identity of a term as Term::Key() has it (kind and lexical form), without building it
+  // for IRIs and strings, which is what a walk's statements are made of.
+  static bool Textual(const kg::Term& t) { return t.kind() == kg::TermKind::kIri || t.kind() == kg::TermKind::kString; }
+  // `object`: the statement's object, where a float vector is keyed as "vec" (any vector).
+  static uint64_t HashTerm(const kg::Term& t, bool object = false) {
+    const uint64_t kind = static_cast<uint64_t>(t.kind()) * 0x9e3779b97f4a7c15ull;
+    if (object && t.kind() == kg::TermKind::kFloatVector) return kind;
+    if (Textual(t)) return kind ^ std::hash<std::string_view>{}(t.text());
+    return kind ^ std::hash<std::string>{}(t.Key());
+  }
+  static bool SameTerm(const kg::Term& a, const kg::Term& b, bool object = false) {
+    if (a.kind() != b.kind()) return false;
+    if (object && a.kind() == kg::TermKind::kFloatVector) return true;
+    return Textual(a) ? a.text() == b.text() : a.Key() == b.Key();
+  }
+  static uint64_t Hash(const kg::Statement& st) {
+    uint64_t h = HashTerm(st.subject);
+    h = ((h ^ (h >> 29)) * 0xbf58476d1ce4e5b9ull) ^ HashTerm(st.predicate);
+    h = ((h ^ (h >> 29)) * 0xbf58476d1ce4e5b9ull) ^ HashTerm(st.object, true);
+    return h;
+  }
+  static bool Same(const kg::Statement& a, const kg::Statement& b) {
+    return SameTerm(a.subject, b.subject) && SameTerm(a.predicate, b.predicate) && SameTerm(a.object, b.object, true);
+  }
+
   std::vector<kg::Statement>* facts_;
-  std::unordered_map<std::string, uint32_t> index_;
+  std::unordered_multimap<uint64_t, uint32_t> index_;
 };
 
 // The first stored statement (s, p, ?) with its provenance.
@@ -426,12 +451,15 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
                                          const FeatureOptions& options, const ModelVocabulary& model_vocabulary) {
   ExampleSet set;
   set.options = options;
+  // Room for the context's facts and about one per grasp, so the pool's statements are not
+  // moved as it grows (the reserve below grows it once more for grasps with many).
+  set.facts.reserve(32 + request.grasps.size());
   FactPool pool(&set.facts);
   const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
   const kg::Term request_node = kg::Term::Iri("request");
   // The request's own facts (task, state, object, inline class and parts) are new to the pool
   // and distinct from one another (ids are unique: ValidateRankRequest), so they skip its key.
-  std::vector<uint32_t> context_facts;
+  // They and the object's are every row's: set.facts[0, set.context_facts), not listed per row.
   // The node of a vocabulary value; kNotFound (with a model vocabulary to check against) when
   // neither the graph nor the model knows it.
   auto term = [&](std::string_view path, const char* field, const std::string& value) -> StatusOr<kg::Term> {
@@ -444,10 +472,10 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   const std::string task = Local(request.task);
   const std::string state = Local(request.state);
   CAGE_ASSIGN_OR_RETURN(kg::Term task_node, term("task", "task", task));
-  context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request}));
+  pool.AddNew({request_node, vocab::Node(vocab::kTaskP), std::move(task_node), from_request});
   if (!state.empty()) {
     CAGE_ASSIGN_OR_RETURN(kg::Term state_node, term("state", "state", state));
-    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request}));
+    pool.AddNew({request_node, vocab::Node(vocab::kStateP), std::move(state_node), from_request});
   }
 
   // The object: from the graph or inline.
@@ -457,9 +485,8 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     kg::Term node = ObjectNodeOf(id);
     if (!store.Lookup(node)) return NotFoundError("object " + id + " is not in the graph");
     object_node = node;
-    context_facts.push_back(pool.AddNew({request_node, vocab::Node(vocab::kObjectP), node, from_request}));
-    CAGE_ASSIGN_OR_RETURN(ObjectEntry oe, WalkObject(store, node, options, pool, set));
-    context_facts.insert(context_facts.end(), oe.facts.begin(), oe.facts.end());
+    pool.AddNew({request_node, vocab::Node(vocab::kObjectP), node, from_request});
+    CAGE_RETURN_IF_ERROR(WalkObject(store, node, options, pool, set).status());
   } else {
     ObjectFeatures of;
     of.object = "inline";
@@ -468,7 +495,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     const kg::Term inline_node = kg::Term::Iri("inline");
     if (!of.object_class.empty()) {
       CAGE_ASSIGN_OR_RETURN(kg::Term class_node, term("object.class", "class", of.object_class));
-      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request}));
+      pool.AddNew({inline_node, vocab::Node(vocab::kInstanceOf), std::move(class_node), from_request});
     }
     std::optional<kg::Term> object_material;
     if (!of.material.empty()) {
@@ -487,11 +514,11 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
         CAGE_ASSIGN_OR_RETURN(material_node, term(path + ".material", "material", pf.material));
       }
       const kg::Term part_node = kg::Term::Iri(ps.id);
-      context_facts.push_back(pool.AddNew({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request}));
-      context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request}));
+      pool.AddNew({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request});
+      pool.AddNew({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request});
       if (material_node) {
         kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
-        context_facts.push_back(pool.AddNew({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov}));
+        pool.AddNew({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov});
       }
       of.parts.push_back(std::move(pf));
     }
@@ -565,7 +592,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
           const kg::Term subject = object_node ? *object_node : kg::Term::Iri("inline");
           auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
             *field = std::string(value);
-            context_facts.push_back(pool.Add({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
+            pool.Add({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule});
           };
           fact(&of.upright, vocab::kUprightShapeP, kg::LocalName(o.upright));
           fact(&of.footprint, vocab::kFootprintP, kg::LocalName(o.footprint));
@@ -586,8 +613,7 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     GraspFeatures& gf = set.grasps.emplace_back();
     gf.grasp = gc.id;
     Example& e = set.examples.emplace_back();
-    e.facts.reserve(context_facts.size() + 2);
-    e.facts = context_facts;
+    e.facts.reserve(2);  // the grasp's own facts: its part, or a stored grasp's evidence
     const kg::Term* grasp_node = grasp_nodes[index];
     const bool stored_grasp = grasp_node != nullptr;
     if (!gc.part_id.empty()) {

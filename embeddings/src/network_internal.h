@@ -134,6 +134,24 @@ template <typename T>
 void WideForward(const Mat<T>& W, const Mat<T>& b, const IntMat& ids, Mat<T>* logits) {
   const Eigen::Index n = ids.rows(), K = ids.cols(), C = W.cols();
   logits->resize(n, C);
+  if (C == 3) {  // the model's three labels: the sums in registers, added in the same order
+    const T* w = W.data();
+    const int* id = ids.data();
+    for (Eigen::Index i = 0; i < n; ++i, id += K) {
+      T l0 = b(0, 0), l1 = b(0, 1), l2 = b(0, 2);
+      for (Eigen::Index k = 0; k < K; ++k) {
+        const T* r = w + static_cast<Eigen::Index>(id[k]) * 3;
+        l0 += r[0];
+        l1 += r[1];
+        l2 += r[2];
+      }
+      T* out = logits->data() + i * 3;
+      out[0] = l0;
+      out[1] = l1;
+      out[2] = l2;
+    }
+    return;
+  }
   for (Eigen::Index i = 0; i < n; ++i) {
     T* out = logits->data() + i * C;  // row-major rows
     for (Eigen::Index c = 0; c < C; ++c) out[c] = b(0, c);

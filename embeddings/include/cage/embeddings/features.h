@@ -103,7 +103,9 @@ struct Example {
   std::string state;    // local name, "" = no state
   int object = -1;      // index into ExampleSet::objects
   int grasp = -1;       // index into ExampleSet::grasps
-  std::vector<uint32_t> facts;  // indices into ExampleSet::facts, in walk order
+  // Indices into ExampleSet::facts, in walk order. ExamplesFromRequest lists only the grasp's
+  // own facts here: the context's, facts[0, context_facts), hold for every row.
+  std::vector<uint32_t> facts;
 };
 
 // The examples of one context (for ranking and per-context metrics).
@@ -123,7 +125,8 @@ struct ExampleSet {
   // The graph facts used by the walk, de-duplicated (dense-vector literals included once).
   std::vector<kg::Statement> facts;
   // ExamplesFromRequest: facts[0, context_facts) describe the request's context (task, state,
-  // object and its parts); the grasps' own facts follow. 0 for ExtractExamples.
+  // object and its parts) and hold for every row; the grasps' own facts follow (a grasp fact
+  // that is also a context fact keeps its index below context_facts). 0 for ExtractExamples.
   size_t context_facts = 0;
 
   size_t size() const { return examples.size(); }
