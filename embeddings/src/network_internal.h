@@ -480,18 +480,31 @@ class Network {
     Mat<T>& z = w.z;
     z.resize(n, h1);
     const T* bias = params[kFirstB].data();
+    const bool objects = shape.ObjectInputs() > 0;
+    int fields[kFieldCount], used = 0;
+    for (int f = 0; f < kFieldCount; ++f)
+      if (projected_[f].size() > 0) fields[used++] = f;
     for (Eigen::Index i = 0; i < n; ++i) {
+      // z_i = ((bias + object) + field 0's row) + field 1's row + ..., element by element, in
+      // that order; a block of kBlock elements is summed in registers and stored once.
       T* out = z.data() + i * h1;
-      if (shape.ObjectInputs() > 0) {
-        const T* o = c.object_z.data() + static_cast<Eigen::Index>(batch.object[i]) * h1;
-        for (int k = 0; k < h1; ++k) out[k] = bias[k] + o[k];
-      } else {
-        for (int k = 0; k < h1; ++k) out[k] = bias[k];
+      const T* o = objects ? c.object_z.data() + static_cast<Eigen::Index>(batch.object[i]) * h1 : nullptr;
+      const T* rows[kFieldCount];
+      for (int u = 0; u < used; ++u)
+        rows[u] = projected_[fields[u]].data() + static_cast<Eigen::Index>(batch.cat(i, fields[u])) * h1;
+      constexpr int kBlock = 8;
+      using Block = Eigen::Array<T, kBlock, 1>;
+      using In = Eigen::Map<const Block>;
+      int k0 = 0;
+      for (; k0 + kBlock <= h1; k0 += kBlock) {
+        Block acc = o ? Block(In(bias + k0) + In(o + k0)) : Block(In(bias + k0));
+        for (int u = 0; u < used; ++u) acc += In(rows[u] + k0);
+        Eigen::Map<Block>(out + k0) = acc;
       }
-      for (int f = 0; f < kFieldCount; ++f) {
-        if (projected_[f].size() == 0) continue;
-        const T* p = projected_[f].data() + static_cast<Eigen::Index>(batch.cat(i, f)) * h1;
-        for (int k = 0; k < h1; ++k) out[k] += p[k];
+      for (int k = k0; k < h1; ++k) {
+        T acc = o ? bias[k] + o[k] : bias[k];
+        for (int u = 0; u < used; ++u) acc += rows[u][k];
+        out[k] = acc;
       }
     }
     if (shape.grasp_dense > 0) z.noalias() += batch.grasp_dense * params[kFirstGrasp];

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <deque>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -67,10 +68,35 @@ uint64_t OnceMix(uint64_t x) {  // splitmix64's finaliser
   x *= 0x94d049bb133111ebull;
   return x ^ (x >> 31);
 }
-uint64_t OnceHash(std::string_view s) { return std::hash<std::string_view>{}(s); }
+// A string's hash from its length and three 8-byte windows (start, middle, end): the keys are
+// IRIs and names that share long prefixes and differ near their end; a collision costs a
+// comparison, never a wrong answer.
+uint64_t OnceHash(std::string_view s) {
+  const size_t n = s.size();
+  uint64_t h = OnceMix(n + 0x9e3779b97f4a7c15ull);
+  if (n >= 8) {
+    uint64_t a, b, c;
+    std::memcpy(&a, s.data(), 8);
+    std::memcpy(&b, s.data() + n / 2 - 4, 8);
+    std::memcpy(&c, s.data() + n - 8, 8);
+    return OnceMix(h ^ a ^ OnceMix(b ^ OnceMix(c)));
+  }
+  uint64_t a = 0;
+  std::memcpy(&a, s.data(), n);
+  return OnceMix(h ^ a);
+}
 uint64_t OnceHash(size_t v) { return OnceMix(v); }
 uint64_t OnceHash(const std::pair<int, std::string_view>& k) { return OnceMix(static_cast<uint64_t>(k.first)) ^ OnceHash(k.second); }
 uint64_t OnceHash(const std::pair<size_t, int>& k) { return OnceMix(k.first * 131 + static_cast<uint64_t>(k.second)); }
+uint64_t OnceHash(const std::pair<uint64_t, uint64_t>& k) { return OnceMix(k.first ^ OnceMix(k.second)); }
+
+// Two numbers of a step as the key of its text (their exact bits).
+std::pair<uint64_t, uint64_t> NumbersKey(double a, double b) {
+  std::pair<uint64_t, uint64_t> k;
+  std::memcpy(&k.first, &a, sizeof a);
+  std::memcpy(&k.second, &b, sizeof b);
+  return k;
+}
 uint64_t OnceHash(const std::pair<const char*, size_t>& k) {
   return OnceMix(reinterpret_cast<uintptr_t>(k.first) ^ (static_cast<uint64_t>(k.second) << 48));
 }
@@ -160,6 +186,10 @@ class TraceWriter {
   OnceCache<std::pair<const char*, size_t>, 256> names;
   // A wide term's step text, and the summary's mention of it.
   OnceCache<WideKey, 64> wide_steps, wide_summaries;
+  // The deep step's text by its two margins, a part step's by p(suitable) without the part and
+  // the difference: grasps with the same inputs (the same part, no descriptor a model reads)
+  // share them.
+  OnceCache<std::pair<uint64_t, uint64_t>, 128> deep_steps, part_steps;
 
  private:
   std::shared_ptr<TraceText> owned_;
@@ -206,7 +236,8 @@ class Ranker::Impl {
   struct PrecedentSearch {
     bool ready = false;
     std::vector<int> context_score;
-    std::map<std::string, std::vector<size_t>, std::less<>> by_affordance;
+    // Per grasp affordance (a view into the query set), its result; a request has a few.
+    std::deque<std::pair<std::string_view, std::vector<size_t>>> by_affordance;
     struct Candidate {
       double distance;
       size_t row;
@@ -343,7 +374,8 @@ class Ranker::Impl {
       search->ready = true;
     }
     if (qg.dense.empty()) {
-      if (auto it = search->by_affordance.find(qg.affordance); it != search->by_affordance.end()) return it->second;
+      for (const auto& [affordance, found] : search->by_affordance)
+        if (affordance == qg.affordance) return found;
     }
     std::vector<PrecedentSearch::Candidate>& top = search->top;
     top.clear();
@@ -372,7 +404,8 @@ class Ranker::Impl {
                       [](const PrecedentSearch::Candidate& a, const PrecedentSearch::Candidate& b) {
                         return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
                       });
-    std::vector<size_t>& out = qg.dense.empty() ? search->by_affordance[qg.affordance] : search->last;
+    std::vector<size_t>& out =
+        qg.dense.empty() ? search->by_affordance.emplace_back(qg.affordance, std::vector<size_t>()).second : search->last;
     out.clear();
     for (size_t i = 0; i < k; ++i) out.push_back(top[i].row);
     return out;
@@ -475,13 +508,20 @@ class Ranker::Impl {
     }
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
-    if (!model->options().wide_only)
-      add({w.deep, w.deep, w.vs_others, {}, deep_margin,
-           w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
-                  " (logit(suitable) - mean(other logits))"})});
-    for (const PartEffect& p : b.parts)
-      add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta,
-           w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (", FixedDigits(-p.delta, 3, true), ")"})});
+    if (!model->options().wide_only) {
+      const std::string_view text = w.OnceWritten(w.deep_steps, NumbersKey(deep_margin, wide_margin), [&] {
+        return w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
+                      " (logit(suitable) - mean(other logits))"});
+      });
+      add({w.deep, w.deep, w.vs_others, {}, deep_margin, text});
+    }
+    for (const PartEffect& p : b.parts) {
+      const std::string_view text = w.OnceWritten(w.part_steps, NumbersKey(p.p_suitable_without, p.delta), [&] {
+        return w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (",
+                      FixedDigits(-p.delta, 3, true), ")"});
+      });
+      add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta, text});
+    }
     for (size_t i = 0; i < shown_count; ++i) {
       // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture one.
       const auto r = shown[i].first;
