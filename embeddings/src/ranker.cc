@@ -14,6 +14,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <unordered_map>
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -49,16 +50,24 @@ std::string LabelName(int label) {
 
 // A small open-addressing table for TraceWriter::Once (N a power of two): a reply's keys are
 // a few hundred at most, looked up once or twice per grasp.
+// The tables are kept per thread from one reply to the next: a slot is in use when its
+// generation is the table's (Reset starts a new one), so a reply does not clear them.
 template <typename Key, size_t N>
 struct OnceCache {
   static_assert((N & (N - 1)) == 0);
   struct Slot {
-    uint64_t hash = 0;  // 0: free
+    uint64_t generation = 0;
+    uint64_t hash = 0;
     Key key{};
     std::string_view value;
   };
   std::array<Slot, N> slots{};
   size_t used = 0;
+  uint64_t generation = 1;
+  void Reset() {
+    ++generation;
+    used = 0;
+  }
 };
 
 uint64_t OnceMix(uint64_t x) {  // splitmix64's finaliser
@@ -125,9 +134,74 @@ WideKey KeyOf(const WideTerm& t) {
 // repeats across the reply's grasps once: the kinds and fixed words, the facts' terms and
 // provenances, the precedents' sentences, the wide features' and the parts' names. The steps
 // are views into it, so a traced reply of 50 grasps is a few blocks of text.
+// TraceWriter's tables (a reply has a grasp id each, the rest repeats).
+struct TraceCaches {
+  OnceCache<std::string_view, 256> terms;                      // an IRI -> its compact form
+  OnceCache<std::pair<int, std::string_view>, 16> provenances;  // (origin, source) -> text
+  OnceCache<std::pair<size_t, int>, 64> precedent_text;         // (row, count) -> sentence
+  OnceCache<size_t, 64> precedent_context, precedent_grasp;
+  // Strings that live while the reply is built (the model's names, the set's strings), by
+  // where they are.
+  OnceCache<std::pair<const char*, size_t>, 256> names;
+  // A wide term's step text, and the summary's mention of it.
+  OnceCache<WideKey, 64> wide_steps, wide_summaries;
+  // The deep step's text by its two margins, a part step's by p(suitable) without the part and
+  // the difference: grasps with the same inputs (the same part, no descriptor a model reads)
+  // share them.
+  OnceCache<std::pair<uint64_t, uint64_t>, 128> deep_steps, part_steps;
+  // In front of `names`: the names asked before, direct-mapped by where they are.
+  struct Recent {
+    uint64_t generation = 0;
+    std::string_view original, copy;
+  };
+  std::array<Recent, 64> recent{};
+  uint64_t generation = 1;
+  bool in_use = false;
+
+  void Reset() {
+    for (auto* c : {&precedent_context, &precedent_grasp}) c->Reset();
+    for (auto* c : {&wide_steps, &wide_summaries}) c->Reset();
+    for (auto* c : {&deep_steps, &part_steps}) c->Reset();
+    terms.Reset();
+    provenances.Reset();
+    precedent_text.Reset();
+    names.Reset();
+    ++generation;
+  }
+};
+
 class TraceWriter {
+ private:  // first: the members below are initialised from these
+  // The thread's tables, or (when a writer of this thread is alive already) tables of its own.
+  static TraceCaches& Acquire(std::unique_ptr<TraceCaches>* own) {
+    thread_local TraceCaches thread_caches;
+    TraceCaches& c = thread_caches.in_use ? *(*own = std::make_unique<TraceCaches>()) : thread_caches;
+    c.in_use = true;
+    c.Reset();
+    return c;
+  }
+
+  std::shared_ptr<TraceText> owned_;
+  TraceText& text_;
+  std::unique_ptr<TraceCaches> own_caches_;  // before caches_: Acquire may fill it
+  TraceCaches& caches_;
+  std::shared_ptr<const TraceText> shared_ = owned_;
+
  public:
-  explicit TraceWriter(size_t capacity) : owned_(std::make_shared<TraceText>(capacity)), text_(*owned_) {
+  explicit TraceWriter(size_t capacity)
+      : owned_(std::make_shared<TraceText>(capacity)),
+        text_(*owned_),
+        caches_(Acquire(&own_caches_)),
+        terms(caches_.terms),
+        provenances(caches_.provenances),
+        precedent_text(caches_.precedent_text),
+        precedent_context(caches_.precedent_context),
+        precedent_grasp(caches_.precedent_grasp),
+        names(caches_.names),
+        wide_steps(caches_.wide_steps),
+        wide_summaries(caches_.wide_summaries),
+        deep_steps(caches_.deep_steps),
+        part_steps(caches_.part_steps) {
     fact = text_.Add("fact");
     wide = text_.Add("wide");
     deep = text_.Add("deep");
@@ -145,6 +219,9 @@ class TraceWriter {
     reject_threshold = text_.Add("reject_threshold");
     for (int label = -1; label <= 1; ++label) labels[label + 1] = text_.Add(LabelName(label));
   }
+  ~TraceWriter() { caches_.in_use = false; }
+  TraceWriter(const TraceWriter&) = delete;
+  TraceWriter& operator=(const TraceWriter&) = delete;
 
   std::string_view Add(std::string_view s) { return text_.Add(s); }
   std::string_view Cat(std::initializer_list<std::string_view> parts) { return text_.Cat(parts); }
@@ -157,44 +234,48 @@ class TraceWriter {
   // Once for a `write` that writes the string into this text itself (with Cat) and returns it.
   template <typename Key, size_t N, typename Write>
   std::string_view OnceWritten(OnceCache<Key, N>& cache, const Key& key, Write&& write) {
-    const uint64_t h = OnceHash(key) | 1;  // 0 marks a free slot
+    const uint64_t h = OnceHash(key);
     size_t i = h & (N - 1);
-    for (; cache.slots[i].hash != 0; i = (i + 1) & (N - 1))
+    for (; cache.slots[i].generation == cache.generation; i = (i + 1) & (N - 1))
       if (cache.slots[i].hash == h && cache.slots[i].key == key) return cache.slots[i].value;
     const std::string_view v = write();
     if (4 * cache.used < 3 * N) {
-      cache.slots[i] = {h, key, v};
+      cache.slots[i] = {cache.generation, h, key, v};
       ++cache.used;
     }
     return v;
   }
   const std::shared_ptr<const TraceText>& shared() const { return shared_; }
 
+  // The copy of a string that lives while the reply is built (a model's or a set's), by where
+  // it is: a direct-mapped table of the names asked before (a grasp's parts, its wide terms),
+  // then the hash table.
+  std::string_view Name(std::string_view v) {
+    if (v.empty()) return v;
+    const uintptr_t at = reinterpret_cast<uintptr_t>(v.data());
+    TraceCaches::Recent& entry = caches_.recent[((at >> 4) ^ (at >> 10)) % caches_.recent.size()];
+    if (entry.generation == caches_.generation && entry.original.data() == v.data() && entry.original.size() == v.size())
+      return entry.copy;
+    entry = {caches_.generation, v, Once(names, std::pair(v.data(), v.size()), [&] { return v; })};
+    return entry.copy;
+  }
+
   std::string_view fact, wide, deep, part, precedent, oov, reject, site, vs_others, model, vocabulary, descriptor,
       cage_site, context, reject_threshold;
   std::string_view labels[3];  // LabelName(label), label + 1
   std::string_view Label(int label) const { return labels[std::clamp(label, -1, 1) + 1]; }
 
-  // Caches for Once, by what their strings stand for (a reply has a grasp id each, the rest
-  // repeats).
-  OnceCache<std::string_view, 256> terms;                      // an IRI -> its compact form
-  OnceCache<std::pair<int, std::string_view>, 16> provenances;  // (origin, source) -> text
-  OnceCache<std::pair<size_t, int>, 64> precedent_text;         // (row, count) -> sentence
-  OnceCache<size_t, 64> precedent_context, precedent_grasp;
-  // Strings that live while the reply is built (the model's names, the set's strings), by
-  // where they are.
-  OnceCache<std::pair<const char*, size_t>, 256> names;
-  // A wide term's step text, and the summary's mention of it.
-  OnceCache<WideKey, 64> wide_steps, wide_summaries;
-  // The deep step's text by its two margins, a part step's by p(suitable) without the part and
-  // the difference: grasps with the same inputs (the same part, no descriptor a model reads)
-  // share them.
-  OnceCache<std::pair<uint64_t, uint64_t>, 128> deep_steps, part_steps;
-
- private:
-  std::shared_ptr<TraceText> owned_;
-  TraceText& text_;
-  std::shared_ptr<const TraceText> shared_ = owned_;
+  // Caches for Once (TraceCaches), by what their strings stand for.
+  OnceCache<std::string_view, 256>& terms;
+  OnceCache<std::pair<int, std::string_view>, 16>& provenances;
+  OnceCache<std::pair<size_t, int>, 64>& precedent_text;
+  OnceCache<size_t, 64>& precedent_context;
+  OnceCache<size_t, 64>& precedent_grasp;
+  OnceCache<std::pair<const char*, size_t>, 256>& names;
+  OnceCache<WideKey, 64>& wide_steps;
+  OnceCache<WideKey, 64>& wide_summaries;
+  OnceCache<std::pair<uint64_t, uint64_t>, 128>& deep_steps;
+  OnceCache<std::pair<uint64_t, uint64_t>, 128>& part_steps;
 };
 
 
@@ -226,6 +307,15 @@ class Ranker::Impl {
       }
       for (const std::string& text : precedent_text_)
         precedent_text_id_.push_back(ids.emplace(text, static_cast<uint32_t>(ids.size())).first->second);
+      // Each precedent's task, class and state as small ids, compared by FindPrecedents.
+      precedent_context_.reserve(ps.size());
+      auto intern = [](std::unordered_map<std::string_view, int>& m, std::string_view v) {
+        return m.emplace(v, static_cast<int>(m.size())).first->second;
+      };
+      for (size_t r = 0; r < ps.size(); ++r)
+        precedent_context_.push_back({intern(context_ids_[0], ps.examples[r].task),
+                                      intern(context_ids_[1], ps.object_of(r).object_class),
+                                      intern(context_ids_[2], ps.examples[r].state)});
     });
     return precedents_;
   }
@@ -328,7 +418,12 @@ class Ranker::Impl {
   // A term of a fact as the trace names it (Term::ToCompact), an IRI's once per reply.
   static std::string_view TermText(const kg::Term& t, TraceWriter& w) {
     if (!t.is_iri()) return w.Add(t.ToCompact());
-    return w.Once(w.terms, std::string_view(t.text()), [&] { return t.ToCompact(); });
+    const std::string_view iri = t.text();
+    return w.OnceWritten(w.terms, iri, [&] {
+      // An IRI without ':' (a request's own node: "g3", "handle") is none of the prefixed
+      // namespaces, so ToCompact() gives "<iri>": written in place.
+      return iri.find(':') == std::string_view::npos ? w.Cat({"<", iri, ">"}) : w.Add(t.ToCompact());
+    });
   }
 
   static TraceStep FactStep(const kg::Statement& st, TraceWriter& w) {
@@ -365,11 +460,17 @@ class Ranker::Impl {
     const GraspFeatures& qg = query.grasp_of(row);
     const ObjectFeatures& qo = query.object_of(row);
     if (!search->ready) {
+      // The query's task, class and state as the precedents' ids (-1: no precedent has it).
+      auto id = [](const std::unordered_map<std::string_view, int>& m, std::string_view v) {
+        const auto it = m.find(v);
+        return it == m.end() ? -1 : it->second;
+      };
+      const int task = id(context_ids_[0], q.task), cls = id(context_ids_[1], qo.object_class),
+                state = id(context_ids_[2], q.state);
       search->context_score.resize(p.size());
       for (size_t r = 0; r < p.size(); ++r) {
-        const Example& e = p.examples[r];
-        search->context_score[r] = (e.task == q.task ? 8 : 0) + (p.object_of(r).object_class == qo.object_class ? 2 : 0) +
-                                   (e.state == q.state ? 1 : 0);
+        const std::array<int, 3>& c = precedent_context_[r];
+        search->context_score[r] = (c[0] == task ? 8 : 0) + (c[1] == cls ? 2 : 0) + (c[2] == state ? 1 : 0);
       }
       search->ready = true;
     }
@@ -435,9 +536,7 @@ class Ranker::Impl {
       else shown[shown_count++] = {r, 1};
     }
     // The strings of the set and the breakdown that repeat across grasps, once per reply.
-    auto name = [&](std::string_view v) {
-      return v.empty() ? v : w.Once(w.names, std::pair(v.data(), v.size()), [&] { return v; });
-    };
+    auto name = [&](std::string_view v) { return w.Name(v); };
 
     ExplanationTrace t;
     // Where the grasp sits, in the class-agnostic terms that carry to new object classes.
@@ -545,6 +644,8 @@ class Ranker::Impl {
   mutable ExampleSet precedents_;
   mutable std::vector<std::string> precedent_text_;  // per row of precedents_
   mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
+  mutable std::unordered_map<std::string_view, int> context_ids_[3];  // task, class, state -> id
+  mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: those ids
 };
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
