@@ -1220,21 +1220,30 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       }
     }
     if (!options.deep_only) {
-      terms.clear();
-      const float* wide_w = net.params[internal::kWideW].data();  // row-major, 3 columns
+      const int* wide_ids = batch.wide.data() + b * batch.wide.cols();
       for (size_t k = 0; k < groups.size(); ++k) {
         const WideGroup& g = groups[k];
-        const int slot = batch.wide(b, static_cast<Eigen::Index>(k));
-        const float* wr = wide_w + static_cast<Eigen::Index>(slot) * 3;
-        const double weight = double(wr[2]) - 0.5 * (double(wr[0]) + double(wr[1]));
-        terms.push_back({weight, std::abs(weight), k, slot});
-        if (slot == g.offset && g.cross >= 0) {
-          auto [fa, fb] = CrossFields(crosses[g.cross]);
-          if (cat[fa] != 0 && cat[fb] != 0) o.oov.emplace_back(WideName(slot));
-        }
+        if (wide_ids[k] != g.offset || g.cross < 0) continue;
+        auto [fa, fb] = CrossFields(crosses[g.cross]);
+        if (cat[fa] != 0 && cat[fb] != 0) o.oov.emplace_back(WideName(wide_ids[k]));
       }
-      StableTopSmall(terms, max_wide_terms, [](const TermWeight& x, const TermWeight& y) { return x.magnitude > y.magnitude; });
-      for (const TermWeight& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
+      // The wide terms are a function of the row's wide ids: rows with the previous row's ids
+      // (alike grasps rank next to each other) take its terms.
+      if (i > 0 &&
+          std::equal(wide_ids, wide_ids + groups.size(), batch.wide.data() + positions[i - 1] * batch.wide.cols())) {
+        o.wide_terms.assign(out[i - 1].wide_terms.begin(), out[i - 1].wide_terms.end());
+      } else {
+        terms.clear();
+        const float* wide_w = net.params[internal::kWideW].data();  // row-major, 3 columns
+        for (size_t k = 0; k < groups.size(); ++k) {
+          const int slot = wide_ids[k];
+          const float* wr = wide_w + static_cast<Eigen::Index>(slot) * 3;
+          const double weight = double(wr[2]) - 0.5 * (double(wr[0]) + double(wr[1]));
+          terms.push_back({weight, std::abs(weight), k, slot});
+        }
+        StableTopSmall(terms, max_wide_terms, [](const TermWeight& x, const TermWeight& y) { return x.magnitude > y.magnitude; });
+        for (const TermWeight& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
+      }
     }
     auto missing = [&](const std::vector<float>& v, const char* what) {
       const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });

@@ -326,14 +326,24 @@ class Ranker::Impl {
   struct PrecedentSearch {
     bool ready = false;
     std::vector<int> context_score;
+    // A search's result: the precedents' rows, and once traced (`steps` set) what a trace
+    // takes from them, for the next grasp with the same result.
+    struct Result {
+      std::vector<size_t> rows;
+      bool reusable = false;  // a result of by_affordance (the same for all its grasps)
+      bool traced = false;
+      int suitable = 0;
+      size_t step_count = 0;
+      TraceStep steps[kPrecedentSteps];
+    };
     // Per grasp affordance (a view into the query set), its result; a request has a few.
-    std::deque<std::pair<std::string_view, std::vector<size_t>>> by_affordance;
+    std::deque<std::pair<std::string_view, Result>> by_affordance;
     struct Candidate {
       double distance;
       size_t row;
     };
     std::vector<Candidate> top;  // working memory
-    std::vector<size_t> last;    // the last result for a grasp with a descriptor
+    Result last;                 // the last result for a grasp with a descriptor
   };
 
   struct Scored {
@@ -454,7 +464,7 @@ class Ranker::Impl {
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
   // class and state; ties broken by descriptor distance, then by row.
   // The result lives in `search` until the next call.
-  const std::vector<size_t>& FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
+  PrecedentSearch::Result& FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
     const ExampleSet& p = Precedents();
     const Example& q = query.examples[row];
     const GraspFeatures& qg = query.grasp_of(row);
@@ -475,8 +485,8 @@ class Ranker::Impl {
       search->ready = true;
     }
     if (qg.dense.empty()) {
-      for (const auto& [affordance, found] : search->by_affordance)
-        if (affordance == qg.affordance) return found;
+      for (auto& entry : search->by_affordance)
+        if (entry.first == qg.affordance) return entry.second;
     }
     std::vector<PrecedentSearch::Candidate>& top = search->top;
     top.clear();
@@ -505,11 +515,45 @@ class Ranker::Impl {
                       [](const PrecedentSearch::Candidate& a, const PrecedentSearch::Candidate& b) {
                         return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
                       });
-    std::vector<size_t>& out =
-        qg.dense.empty() ? search->by_affordance.emplace_back(qg.affordance, std::vector<size_t>()).second : search->last;
-    out.clear();
-    for (size_t i = 0; i < k; ++i) out.push_back(top[i].row);
+    PrecedentSearch::Result& out =
+        qg.dense.empty() ? search->by_affordance.emplace_back(qg.affordance, PrecedentSearch::Result()).second : search->last;
+    out.reusable = qg.dense.empty();
+    out.rows.clear();
+    for (size_t i = 0; i < k; ++i) out.rows.push_back(top[i].row);
     return out;
+  }
+
+  // What a trace takes from a precedent search's result: the count of suitable precedents and
+  // the steps. Rank (not `full`): alike precedents (same text) become one step, "(xN)"
+  // appended; the first one's context and grasp name it.
+  void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const {
+    const ExampleSet& ps = Precedents();
+    found->suitable = 0;
+    for (size_t r : found->rows) found->suitable += ps.examples[r].label == 1;
+    std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
+    size_t shown_count = 0;
+    for (size_t i = 0; i < found->rows.size() && i < kPrecedentSteps; ++i) {
+      const size_t r = found->rows[i];
+      auto same = std::find_if(shown, shown + shown_count,
+                               [&](const auto& m) { return precedent_text_id_[m.first] == precedent_text_id_[r]; });
+      if (!full && same != shown + shown_count) ++same->second;
+      else shown[shown_count++] = {r, 1};
+    }
+    found->step_count = shown_count;
+    for (size_t i = 0; i < shown_count; ++i) {
+      // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture one.
+      const auto r = shown[i].first;
+      const auto count = shown[i].second;
+      const Example& pe = ps.examples[r];
+      const std::string& sentence = precedent_text_[r];
+      const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
+      const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });
+      const std::string_view text = w.Once(w.precedent_text, std::pair(r, count), [&] {
+        return count > 1 ? sentence + " (x" + std::to_string(count) + ")" : sentence;
+      });
+      found->steps[i] = {w.precedent, context, grasp, w.Label(pe.label), double(pe.label), text};
+    }
+    found->traced = true;
   }
 
   // One grasp's trace from its score breakdown `b`, its strings written by `w`.
@@ -520,21 +564,10 @@ class Ranker::Impl {
     const Example& e = s.set.examples[row];
     const GraspFeatures& g = s.set.grasp_of(row);
     const ObjectFeatures& o = s.set.object_of(row);
-    const std::vector<size_t>& precedents = FindPrecedents(s.set, row, search);
-    const ExampleSet& ps = Precedents();
-    int suitable = 0;
-    for (size_t r : precedents) suitable += ps.examples[r].label == 1;
-    // Rank: alike precedents (same text) become one step, "(xN)" appended; the first one's
-    // context and grasp name it.
-    std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
-    size_t shown_count = 0;
-    for (size_t i = 0; i < precedents.size() && i < kPrecedentSteps; ++i) {
-      const size_t r = precedents[i];
-      auto same = std::find_if(shown, shown + shown_count,
-                               [&](const auto& m) { return precedent_text_id_[m.first] == precedent_text_id_[r]; });
-      if (!full && same != shown + shown_count) ++same->second;
-      else shown[shown_count++] = {r, 1};
-    }
+    PrecedentSearch::Result& found = FindPrecedents(s.set, row, search);
+    const std::vector<size_t>& precedents = found.rows;
+    if (!found.traced) PrecedentSteps(&found, full, w);
+    const int suitable = found.suitable;
     // The strings of the set and the breakdown that repeat across grasps, once per reply.
     auto name = [&](std::string_view v) { return w.Name(v); };
 
@@ -575,7 +608,7 @@ class Ranker::Impl {
     t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps,
                              b.oov.size() + b.missing.size() + (full ? std::min(s.set.context_facts, kMaxContextFacts) : 0) +
                                  std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
-                                 shown_count + 1));
+                                 found.step_count + 1));
     auto add = [&](const TraceStep& step) {
       if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(step);
     };
@@ -621,19 +654,8 @@ class Ranker::Impl {
       });
       add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta, text});
     }
-    for (size_t i = 0; i < shown_count; ++i) {
-      // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture one.
-      const auto r = shown[i].first;
-      const auto count = shown[i].second;
-      const Example& pe = ps.examples[r];
-      const std::string& sentence = precedent_text_[r];
-      const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
-      const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });
-      const std::string_view text = w.Once(w.precedent_text, std::pair(r, count), [&] {
-        return count > 1 ? sentence + " (x" + std::to_string(count) + ")" : sentence;
-      });
-      add({w.precedent, context, grasp, w.Label(pe.label), double(pe.label), text});
-    }
+    for (size_t i = 0; i < found.step_count; ++i) add(found.steps[i]);
+    if (!found.reusable) found.traced = false;
     if (full && s.rejected) add(RejectStep(request, w));
     t.text = w.shared();
     return t;
