@@ -263,6 +263,14 @@ class TraceWriter {
   std::string_view fact, wide, deep, part, precedent, oov, reject, site, vs_others, model, vocabulary, descriptor,
       cage_site, context, reject_threshold;
   std::string_view labels[3];  // LabelName(label), label + 1
+  // The previous fact step's subject, predicate, object and provenance: the key (a view into
+  // the fact) and its text.
+  struct Last {
+    bool valid = false;
+    int origin = 0;  // provenance: its origin; `key` its source
+    std::string_view key, text;
+  };
+  Last last_fact[4];
   std::string_view Label(int label) const { return labels[std::clamp(label, -1, 1) + 1]; }
 
   // Caches for Once (TraceCaches), by what their strings stand for.
@@ -426,24 +434,37 @@ class Ranker::Impl {
   }
 
   // A term of a fact as the trace names it (Term::ToCompact), an IRI's once per reply.
-  static std::string_view TermText(const kg::Term& t, TraceWriter& w) {
+  // `last`: the previous fact's term in the same position and its text — consecutive facts
+  // mostly share their predicate and provenance, often their object.
+  static std::string_view TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last) {
     if (!t.is_iri()) return w.Add(t.ToCompact());
     const std::string_view iri = t.text();
-    return w.OnceWritten(w.terms, iri, [&] {
+    if (last->valid && last->key == iri) return last->text;
+    const std::string_view text = w.OnceWritten(w.terms, iri, [&] {
       // An IRI without ':' (a request's own node: "g3", "handle") is none of the prefixed
       // namespaces, so ToCompact() gives "<iri>": written in place.
       return iri.find(':') == std::string_view::npos ? w.Cat({"<", iri, ">"}) : w.Add(t.ToCompact());
     });
+    *last = {true, 0, iri, text};
+    return text;
   }
 
   static TraceStep FactStep(const kg::Statement& st, TraceWriter& w) {
-    const std::string_view origin = kg::OriginName(st.provenance.origin);
+    const int origin_id = static_cast<int>(st.provenance.origin);
     const std::string& source = st.provenance.source;
-    const std::string_view provenance =
-        w.Once(w.provenances, std::pair<int, std::string_view>(static_cast<int>(st.provenance.origin), source), [&] {
-          return source.empty() ? std::string(origin) : std::string(origin) + " (" + source + ")";
-        });
-    return {w.fact, TermText(st.subject, w), TermText(st.predicate, w), TermText(st.object, w), 0.0, provenance};
+    TraceWriter::Last& last = w.last_fact[3];
+    std::string_view provenance;
+    if (last.valid && last.origin == origin_id && last.key == source) {
+      provenance = last.text;
+    } else {
+      const std::string_view origin = kg::OriginName(st.provenance.origin);
+      provenance = w.Once(w.provenances, std::pair<int, std::string_view>(origin_id, source), [&] {
+        return source.empty() ? std::string(origin) : std::string(origin) + " (" + source + ")";
+      });
+      last = {true, origin_id, source, provenance};
+    }
+    return {w.fact, TermText(st.subject, w, &w.last_fact[0]), TermText(st.predicate, w, &w.last_fact[1]),
+            TermText(st.object, w, &w.last_fact[2]), 0.0, provenance};
   }
 
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
