@@ -320,10 +320,14 @@ class Ranker::Impl {
       auto intern = [](std::unordered_map<std::string_view, int>& m, std::string_view v) {
         return m.emplace(v, static_cast<int>(m.size())).first->second;
       };
-      for (size_t r = 0; r < ps.size(); ++r)
+      precedent_affordance_.reserve(ps.size());
+      for (size_t r = 0; r < ps.size(); ++r) {
         precedent_context_.push_back({intern(context_ids_[0], ps.examples[r].task),
                                       intern(context_ids_[1], ps.object_of(r).object_class),
                                       intern(context_ids_[2], ps.examples[r].state)});
+        const std::string& affordance = ps.grasp_of(r).affordance;
+        precedent_affordance_.push_back(affordance.empty() ? -1 : intern(context_ids_[3], affordance));
+      }
     });
     return precedents_;
   }
@@ -512,9 +516,14 @@ class Ranker::Impl {
     std::vector<PrecedentSearch::Candidate>& top = search->top;
     top.clear();
     int best = 0;
+    // The query's grasp affordance as the precedents' id (-1: none has it; an empty one never
+    // matches).
+    int affordance = -1;
+    if (!qg.affordance.empty())
+      if (auto it = context_ids_[3].find(qg.affordance); it != context_ids_[3].end()) affordance = it->second;
     for (size_t r = 0; r < p.size(); ++r) {
       const GraspFeatures& g = p.grasp_of(r);
-      const int score = search->context_score[r] + (!g.affordance.empty() && g.affordance == qg.affordance ? 4 : 0);
+      const int score = search->context_score[r] + (affordance >= 0 && precedent_affordance_[r] == affordance ? 4 : 0);
       if (score < best) continue;
       if (score > best) {
         best = score;
@@ -687,8 +696,9 @@ class Ranker::Impl {
   mutable ExampleSet precedents_;
   mutable std::vector<std::string> precedent_text_;  // per row of precedents_
   mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
-  mutable std::unordered_map<std::string_view, int> context_ids_[3];  // task, class, state -> id
-  mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: those ids
+  mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
+  mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
+  mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)
 };
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
