@@ -447,10 +447,50 @@ StatusOr<RankRequest> InlineRankRequest(const kg::TripleStore& store, std::strin
   return r;
 }
 
+namespace {
+
+// Element `i` (at most v.size()) of a reused array, reset to a new one but for its buffers (a
+// grasp's descriptors, an example's facts), which are kept for the values written next.
+GraspFeatures& Recycled(std::vector<GraspFeatures>& v, size_t i) {
+  if (i == v.size()) return v.emplace_back();
+  GraspFeatures& g = v[i];
+  std::vector<float> dense = std::move(g.dense), site = std::move(g.site);
+  g = GraspFeatures();
+  dense.clear();
+  site.clear();
+  g.dense = std::move(dense);
+  g.site = std::move(site);
+  return g;
+}
+Example& Recycled(std::vector<Example>& v, size_t i) {
+  if (i == v.size()) return v.emplace_back();
+  Example& e = v[i];
+  std::vector<uint32_t> facts = std::move(e.facts);
+  e = Example();
+  facts.clear();
+  e.facts = std::move(facts);
+  return e;
+}
+
+}  // namespace
+
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
                                          const FeatureOptions& options, const ModelVocabulary& model_vocabulary) {
   ExampleSet set;
+  CAGE_RETURN_IF_ERROR(ExamplesFromRequest(store, request, options, model_vocabulary, &set));
+  return set;
+}
+
+Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request, const FeatureOptions& options,
+                           const ModelVocabulary& model_vocabulary, ExampleSet* out) {
+  ExampleSet& set = *out;
+  // Everything but the rows' arrays starts again; their elements are rewritten one by one below
+  // (Recycled) and the ones left over dropped at the end.
   set.options = options;
+  set.objects.clear();
+  set.contexts.clear();
+  set.facts.clear();
+  set.context_facts = 0;
   // Room for the context's facts and about one per grasp, so the pool's statements are not
   // moved as it grows (the reserve below grows it once more for grasps with many).
   set.facts.reserve(32 + request.grasps.size());
@@ -610,10 +650,9 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
   for (size_t index = 0; index < n; ++index) {
     const GraspCandidate& gc = request.grasps[index];
     // Built in place (an error returns no set, so a half-built row is never seen).
-    GraspFeatures& gf = set.grasps.emplace_back();
+    GraspFeatures& gf = Recycled(set.grasps, index);
     gf.grasp = gc.id;
-    Example& e = set.examples.emplace_back();
-    e.facts.reserve(2);  // the grasp's own facts: its part, or a stored grasp's evidence
+    Example& e = Recycled(set.examples, index);
     const kg::Term* grasp_node = grasp_nodes[index];
     const bool stored_grasp = grasp_node != nullptr;
     if (!gc.part_id.empty()) {
@@ -672,11 +711,13 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
     e.task = task;
     e.state = state;
     e.object = 0;
-    e.grasp = static_cast<int>(set.grasps.size() - 1);
-    group.rows.push_back(set.examples.size() - 1);
+    e.grasp = static_cast<int>(index);
+    group.rows.push_back(index);
   }
+  set.grasps.resize(n);  // rows of an earlier, larger request
+  set.examples.resize(n);
   set.contexts.push_back(std::move(group));
-  return set;
+  return Status::Ok();
 }
 
 }  // namespace cage::embeddings

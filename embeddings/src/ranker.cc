@@ -375,9 +375,12 @@ class Ranker::Impl {
   // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
   // by the feature walk as it reads it, scored once. A request without grasps for a stored
   // object ranks the object's stored grasps: the same request with them as its candidates.
-  StatusOr<Scored> Score(const RankRequest& request) const {
+  // Into `out`, whose storage is reused (Rank keeps one per thread); on an error it holds
+  // nothing usable.
+  Status Score(const RankRequest& request, Scored* out) const {
     CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
-    Scored s;
+    Scored& s = *out;
+    s.stored.clear();
     RankRequest with_stored;
     const RankRequest* effective = &request;
     if (RanksStoredGrasps(request)) {
@@ -389,10 +392,9 @@ class Ranker::Impl {
       effective = &with_stored;
     }
     const WideDeepModel& m = *model;
-    CAGE_ASSIGN_OR_RETURN(s.set, ExamplesFromRequest(*store, *effective, m.features(),
-                                                     [&m](std::string_view field, std::string_view value) {
-                                                       return m.InVocabulary(field, value);
-                                                     }));
+    CAGE_RETURN_IF_ERROR(ExamplesFromRequest(
+        *store, *effective, m.features(),
+        [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, &s.set));
     CAGE_ASSIGN_OR_RETURN(s.batch, m.Score(s.set));
     s.order.resize(s.set.size());
     std::iota(s.order.begin(), s.order.end(), size_t{0});
@@ -409,7 +411,7 @@ class Ranker::Impl {
     s.rejected = !s.order.empty();
     for (size_t r = 0; r < s.set.size(); ++r)
       if (s.p(r, kColSuitable) >= request.reject_threshold) s.rejected = false;
-    return s;
+    return Status::Ok();
   }
 
   RankedGrasp Ranked(const Scored& s, const RankRequest& request, size_t position) const {
@@ -729,7 +731,10 @@ Ranker::~Ranker() = default;
 size_t TraceTextEstimate(size_t grasps) { return 2048 + 1024 * grasps; }
 
 StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
-  CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
+  // Kept per thread: the next request's rows are written into this one's storage.
+  thread_local Impl::Scored scored;
+  Impl::Scored& s = scored;
+  CAGE_RETURN_IF_ERROR(impl_->Score(request, &s));
   RankReply reply;
   reply.rejected = s.rejected;
   reply.model_version = impl_->version;
@@ -756,7 +761,8 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
 }
 
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
-  CAGE_ASSIGN_OR_RETURN(Impl::Scored s, impl_->Score(request));
+  Impl::Scored s;
+  CAGE_RETURN_IF_ERROR(impl_->Score(request, &s));
   CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
   const bool stored = !s.stored.empty();

@@ -177,5 +177,10 @@ StatusOr<RankRequest> InlineRankRequest(const kg::TripleStore& store, std::strin
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
                                          const FeatureOptions& options = {},
                                          const ModelVocabulary& model_vocabulary = {});
+// The same into `out`, whose storage is reused: a caller that ranks often and keeps one set (per
+// thread) writes the rows into the arrays and descriptor buffers of the last request instead
+// of allocating them again. On an error `out` holds nothing usable.
+Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request, const FeatureOptions& options,
+                           const ModelVocabulary& model_vocabulary, ExampleSet* out);
 
 }  // namespace cage::embeddings
