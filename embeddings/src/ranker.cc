@@ -155,6 +155,13 @@ struct TraceCaches {
     std::string_view original, copy;
   };
   std::array<Recent, 64> recent{};
+  // A part step's three names by where the part's strings are (a reply names a few parts).
+  struct PartNames {
+    uint64_t generation = 0;
+    const char *part = nullptr, *affordance = nullptr, *material = nullptr;
+    std::string_view copies[3];
+  };
+  std::array<PartNames, 16> part_names{};
   uint64_t generation = 1;
   bool in_use = false;
 
@@ -258,6 +265,19 @@ class TraceWriter {
       return entry.copy;
     entry = {caches_.generation, v, Once(names, std::pair(v.data(), v.size()), [&] { return v; })};
     return entry.copy;
+  }
+
+  // The copies of a part effect's part, affordance and material (Name, by the part).
+  const std::string_view* PartNames(const PartEffect& p) {
+    const uintptr_t at = reinterpret_cast<uintptr_t>(p.part.data());
+    TraceCaches::PartNames& e = caches_.part_names[((at >> 4) ^ (at >> 9)) % caches_.part_names.size()];
+    if (e.generation != caches_.generation || e.part != p.part.data() || e.affordance != p.affordance.data() ||
+        e.material != p.material.data() || e.copies[0].size() != p.part.size() ||
+        e.copies[1].size() != p.affordance.size() || e.copies[2].size() != p.material.size()) {
+      e = {caches_.generation, p.part.data(), p.affordance.data(), p.material.data(),
+           {Name(p.part), Name(p.affordance), Name(p.material)}};
+    }
+    return e.copies;
   }
 
   std::string_view fact, wide, deep, part, precedent, oov, reject, site, vs_others, model, vocabulary, descriptor,
@@ -684,7 +704,8 @@ class Ranker::Impl {
         return w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (",
                       FixedDigits(-p.delta, 3, true), ")"});
       });
-      add({w.part, name(p.part), name(p.affordance), name(p.material), p.delta, text});
+      const std::string_view* names = w.PartNames(p);
+      add({w.part, names[0], names[1], names[2], p.delta, text});
     }
     for (size_t i = 0; i < found.step_count; ++i) add(found.steps[i]);
     if (!found.reusable) found.traced = false;
