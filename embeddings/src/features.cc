@@ -604,7 +604,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
 
   // Class-agnostic facts the graph does not hold: an inline object and the inline grasps get them
   // derived from their SG14000-layout descriptors, by the rule the importers use.
-  std::vector<std::optional<kg::GraspSiteFacts>> derived(n);
+  std::vector<std::optional<kg::GraspSiteFacts>> derived(options.grasp_semantics ? n : 0);
   const kg::Provenance semantics_rule{kg::Origin::kInferred, "rule:" + std::string(kg::kGraspSemanticsRule)};
   if (options.grasp_semantics) {
     ObjectFeatures& of = set.objects.front();
