@@ -9,6 +9,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <vector>
 
 #include "cage/datasets/evaluation.h"
 #include "cage/embeddings/model.h"
@@ -142,18 +143,26 @@ int RunBench(const BenchArgs& a) {
   auto ranker = embeddings::Ranker::FromModel(**store, shared);
   if (!ranker.ok()) return Fail("bench train", ranker.status().ToString(), kExitError);
   std::map<size_t, double> ours_per_request;
-  std::printf("\nscoring (Ranker::Rank, stored object, inline candidates, %d requests each):\n", a.repeats);
+  std::printf("\nscoring (Ranker::Rank, stored object, inline candidates, %d requests each; mean and median):\n", a.repeats);
   for (size_t n : {size_t{20}, size_t{50}, size_t{500}}) {
     const size_t count = std::min(n, embeddings::RequestLimits::kMaxGrasps);
     const auto request = ScoringRequest(*set, set->contexts.front(), count);
     auto warm = (*ranker)->Rank(request);
     if (!warm.ok()) return Fail("bench train", warm.status().ToString(), kExitError);
+    // Each request timed on its own too: the median is what a busy machine (other processes
+    // taking the core now and then) leaves of the mean.
+    std::vector<double> each;
+    each.reserve(static_cast<size_t>(a.repeats));
     const auto ts = std::chrono::steady_clock::now();
     for (int i = 0; i < a.repeats; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
       auto reply = (*ranker)->Rank(request);
+      each.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
       if (!reply.ok()) return Fail("bench train", reply.status().ToString(), kExitError);
     }
     const double per_request = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() / a.repeats;
+    std::nth_element(each.begin(), each.begin() + static_cast<std::ptrdiff_t>(each.size() / 2), each.end());
+    const double median = each[each.size() / 2];
     // The model alone (Predict on already-walked rows).
     auto req_set = embeddings::ExamplesFromRequest(**store, request, shared->features());
     if (!req_set.ok()) return Fail("bench train", req_set.status().ToString(), kExitError);
@@ -164,8 +173,8 @@ int RunBench(const BenchArgs& a) {
     }
     const double model_only = std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() / a.repeats;
     ours_per_request[n] = model_only;
-    std::printf("  %3zu grasps%s: %8.1f us per request, %6.2f us per grasp (model alone, WideDeepModel::Predict on the walked features: %7.1f us)\n",
-                n, count < n ? " (capped)" : "", 1e6 * per_request, 1e6 * per_request / count, 1e6 * model_only);
+    std::printf("  %3zu grasps%s: %8.1f us per request (median %.1f us), %6.2f us per grasp (model alone, WideDeepModel::Predict on the walked features: %7.1f us)\n",
+                n, count < n ? " (capped)" : "", 1e6 * per_request, 1e6 * median, 1e6 * per_request / count, 1e6 * model_only);
   }
 
   // PyTorch reference, same architecture, sizes, batch, epochs, data; measured in this run.
