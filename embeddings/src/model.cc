@@ -360,12 +360,13 @@ std::string ModelOptions::Summary() const {
   if (crosses.empty()) s << "none";
   std::string ab;
   for (const Ablation& a : kAblations)
-    if (this->*a.flag) ab += (ab.empty() ? "" : ",") + std::string(a.name);
-  s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
-    << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
-            ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
-            : std::string())
-    << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
+    if (this->*a.flag) {
+      if (!ab.empty()) ab += ',';
+      ab += a.name;
+    }
+  s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "");
+  if (features.grasp_descriptor && features.grasp_descriptor_dims > 0) s << "[:" << features.grasp_descriptor_dims << "]";
+  s << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
     << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
   s << ", epochs " << epochs;
