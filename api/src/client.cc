@@ -2,7 +2,9 @@
 // only this client's replies; a call writes one request and waits on a waitset (reply data,
 // or the reply reader's liveliness / matched status) until its deadline. A server whose
 // liveliness lapsed but that has not left is "not answering" — lost only when it has left or
-// its process is seen gone (peer_process.h).
+// its process is seen gone (peer_process.h). With replicas (replicas.h), a call is written for
+// one live replica, moved to the next when that one's liveliness is lost, and hedged to a second
+// one when its reply is late; the first reply wins.
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -10,12 +12,16 @@
 #include <atomic>
 #include <chrono>
 #include <mutex>
+#include <optional>
 #include <random>
+#include <set>
+#include <thread>
 
 #include "cage/api/client.h"
 #include "cage/kg/input.h"
 #include "dds_util.h"
 #include "peer_process.h"
+#include "replicas.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -76,6 +82,7 @@ class Client::Impl {
     // discovery, and Call re-sends the request.
     bool confirmed = false;
     uint32_t confirmed_writer_matches = 0, confirmed_reader_matches = 0;
+    uint64_t last_answered = 0;  // the request id of the last reply delivered
   };
 
   Status Init();
@@ -98,10 +105,17 @@ class Client::Impl {
   // gone, else kDeadlineExceeded "<prefix>: the CAGE server is not answering ..." (silent for
   // at least `silent_ms`, when >= 0).
   Status NotAnswering(const Service& svc, const std::string& prefix, int64_t silent_ms);
-  // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
-  template <typename Reply, typename Take>
-  Status Call(Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
-              Take take);
+  // Writes `request` (to the replica this client routes to, see replicas.h) and waits for the
+  // reply with `request_id`; `take` copies it out. Any service's call goes through here: a
+  // request type needs only its `replica` field (cage.idl) to be routed.
+  template <typename Reply, typename Request, typename Take>
+  Status Call(Service& svc, Request* request, uint64_t request_id, std::chrono::milliseconds timeout, Take take);
+  // The live replicas a call may go to, best first (empty: no status seen, any server answers);
+  // with ClientOptions::model_version, only those serving it, waiting for statuses until
+  // `deadline` (kFailedPrecondition when none does).
+  StatusOr<std::vector<std::string>> RouteFor(Clock::time_point deadline);
+  // Reads the replicas' statuses; warns once when the live ones disagree.
+  void RefreshReplicas();
 
   ClientOptions options_;
   uint64_t id_;
@@ -114,6 +128,9 @@ class Client::Impl {
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
   ClientStats stats_;
+  internal::ReplicaView replicas_;
+  bool warned_disagreement_ = false;
+  std::string last_replica_;
 
  private:
   template <typename Reply>
@@ -188,7 +205,7 @@ Status Client::Impl::Init() {
   CAGE_ASSIGN_OR_RETURN(query_, MakeService<cage_idl_GraphQueryReply>(
                                     "graph query", &cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                     &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
-  return Status::Ok();
+  return replicas_.Init(participant_.get(), {rank_.waitset, explain_.waitset, query_.waitset});
 }
 
 bool Client::Impl::Matched(const Service& svc) const {
@@ -220,6 +237,37 @@ Status Client::Impl::NotAnswering(const Service& svc, const std::string& prefix,
                                               : peers.front().Describe()) + ")");
 }
 
+void Client::Impl::RefreshReplicas() {
+  replicas_.Refresh();
+  if (warned_disagreement_) return;
+  const std::string disagreement = replicas_.Disagreement();
+  if (disagreement.empty()) return;
+  warned_disagreement_ = true;
+  spdlog::warn("CAGE client {:016x} on DDS domain {}: {}", id_, options_.dds.domain, disagreement);
+}
+
+StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point deadline) {
+  RefreshReplicas();
+  const std::string& version = options_.model_version;
+  while (true) {
+    std::vector<std::string> order = replicas_.Ranked(id_, version);
+    if (!order.empty() || version.empty()) return order;
+    const std::vector<ReplicaInfo> live = replicas_.Live();
+    if (!live.empty()) {
+      std::string serving;
+      for (const ReplicaInfo& r : live) serving += (serving.empty() ? "" : ", ") + r.name + " serves " + r.model_version;
+      return FailedPreconditionError("no live CAGE replica on DDS domain " + std::to_string(options_.dds.domain) +
+                                     " serves model version " + version + " (" + serving + ")");
+    }
+    if (RemainingNs(deadline) <= 0) {
+      return FailedPreconditionError("no CAGE replica status seen on DDS domain " + std::to_string(options_.dds.domain) +
+                                     " before the deadline: cannot tell which replica serves model version " + version);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    RefreshReplicas();
+  }
+}
+
 Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) {
   while (!Matched(svc)) {
     const int64_t left = RemainingNs(deadline);
@@ -241,19 +289,38 @@ Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline)
       }
       return UnavailableError(none + " (is `cage serve` running there?)");
     }
-    // Wakes on any matched/liveliness change; the timeout bounds the wait.
+    // Wakes on any matched/liveliness change (or a replica status, taken here so that it does
+    // not wake the wait again); the timeout bounds the wait.
     (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::min<int64_t>(left, DDS_MSECS(50)));
+    RefreshReplicas();
   }
   return Status::Ok();
 }
 
-template <typename Reply, typename Take>
-Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id,
-                          std::chrono::milliseconds timeout, Take take) {
-  const Clock::time_point deadline = Clock::now() + timeout;
+template <typename Reply, typename Request, typename Take>
+Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, std::chrono::milliseconds timeout,
+                          Take take) {
+  const Clock::time_point start = Clock::now();
+  const Clock::time_point deadline = start + timeout;
   CAGE_RETURN_IF_ERROR(WaitMatched(svc, deadline));
+  CAGE_ASSIGN_OR_RETURN(const std::vector<std::string> order, RouteFor(deadline));
   ++stats_.calls;
-  const dds_return_t rc = dds_write(svc.writer, request);
+  // Where the request went: `current` is the replica it is for now ("" = any server).
+  std::set<std::string> sent;
+  std::string current = order.empty() ? "" : order.front();
+  const std::string first = current;
+  auto send = [&](const std::string& replica) {
+    internal::CopyBounded(replica, request->replica);
+    sent.insert(replica);
+    return dds_write(svc.writer, request);
+  };
+  // The best live replica not yet asked.
+  auto untried = [&]() -> std::optional<std::string> {
+    for (std::string& r : replicas_.Ranked(id_, options_.model_version))
+      if (!sent.count(r)) return std::move(r);
+    return std::nullopt;
+  };
+  const dds_return_t rc = send(current);
   if (rc < 0) return DdsError(std::string("sending the ") + svc.name + " request", rc);
   // Discovery is two one-sided matches per direction: this client may already see the
   // server's reader and writer while the server has not yet matched this client's writer (the
@@ -263,6 +330,11 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
   auto resend_gap = options_.first_resend_after;
   Clock::time_point next_resend = Clock::time_point::max();
   if (resend_gap.count() > 0 && !Confirmed(svc)) next_resend = Clock::now() + resend_gap;
+  // Hedging (replicas only): a second replica after hedge_after, every other one after 4x.
+  const auto hedge = options_.hedge_after;
+  int hedge_step = 0;
+  Clock::time_point hedge_at = Clock::time_point::max();
+  if (hedge.count() > 0 && !current.empty()) hedge_at = start + hedge;
   bool silent = false;                // the server's liveliness was seen lapsed ...
   Clock::time_point silent_since{};  // ... since then
   while (true) {
@@ -281,18 +353,46 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
         continue;
       }
       if (reply.request_id != request_id || got) {
-        ++stats_.stale_replies_dropped;
+        // The first reply is the one delivered: a second replica's answer is dropped here.
+        if (got || reply.request_id == svc.last_answered) ++stats_.late_replies_dropped;
+        else ++stats_.stale_replies_dropped;
         continue;
       }
       got = true;
+      last_replica_ = reply.replica;
       status = take(reply);
     }
     if (n > 0) dds_return_loan(svc.reader, samples, n);
     if (got) {
       Confirm(svc);
+      svc.last_answered = request_id;
+      // Hedged and answered by another: the first is slow or gone; its next status clears it.
+      if (!first.empty() && last_replica_ != first) replicas_.Suspect(first);
       return status;
     }
     if (n == kBatch) continue;
+
+    const Clock::time_point now = Clock::now();
+    RefreshReplicas();
+    // Fail-over: the replica asked has lost its liveliness (killed, stopped, left): ask the
+    // next live one at once (or, all asked, the best live one again).
+    if (!current.empty() && !replicas_.Alive(current)) {
+      std::optional<std::string> next = untried();
+      if (!next) {
+        const std::vector<std::string> live = replicas_.Ranked(id_, options_.model_version);
+        if (!live.empty()) next = live.front();
+      }
+      if (next && send(*next) >= 0) {
+        ++stats_.failovers;
+        current = *next;
+      }
+    }
+    if (now >= hedge_at) {
+      std::optional<std::string> next = untried();
+      if (next && send(hedge_step == 0 ? *next : std::string()) >= 0) ++stats_.hedges;
+      hedge_at = hedge_step == 0 ? start + 4 * hedge : Clock::time_point::max();
+      ++hedge_step;
+    }
 
     dds_subscription_matched_status_t sm{};
     dds_liveliness_changed_status_t lc{};
@@ -303,7 +403,6 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     if (sm.current_count == 0 || pm.current_count == 0) {  // it left (or its participant's lease ended)
       return UnavailableError(std::string("the CAGE server was lost while waiting for the ") + svc.name + " reply");
     }
-    const Clock::time_point now = Clock::now();
     const std::string prefix = "no " + std::string(svc.name) + " reply within " + std::to_string(timeout.count()) + " ms";
     if (lc.alive_count == 0) {
       // Silent but still there: stopped, hung or killed — lost only if its process is seen
@@ -320,15 +419,16 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     const int64_t left = RemainingNs(deadline);
     if (left <= 0) return DeadlineExceededError(prefix + " (the server is alive: busy?)");
     if (now >= next_resend) {
-      if (dds_write(svc.writer, request) >= 0) ++stats_.resends;
+      if (send(current) >= 0) ++stats_.resends;
       resend_gap = std::min(2 * resend_gap, std::chrono::milliseconds(1000));
       next_resend = now + resend_gap;
     }
-    const int64_t to_resend = next_resend == Clock::time_point::max()
-                                  ? left
-                                  : std::chrono::duration_cast<std::chrono::nanoseconds>(next_resend - now).count();
+    const Clock::time_point wake = std::min(next_resend, hedge_at);
+    const int64_t to_wake = wake == Clock::time_point::max()
+                                ? left
+                                : std::chrono::duration_cast<std::chrono::nanoseconds>(wake - now).count();
     // While the server is silent, look at its process again every 100 ms.
-    const int64_t wait = std::max<int64_t>(0, std::min(left, to_resend));
+    const int64_t wait = std::max<int64_t>(0, std::min(left, to_wake));
     (void)dds_waitset_wait(svc.waitset, nullptr, 0, silent ? std::min<int64_t>(wait, DDS_MSECS(100)) : wait);
   }
 }
@@ -428,6 +528,26 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_GraphQueryReply>(impl_->query_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_GraphQueryReply>(&out)));
   return out;
+}
+
+std::vector<ReplicaInfo> Client::Replicas(std::chrono::milliseconds settle) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  // Statuses come at discovery (transient-local): wait for a first, then a little for the rest.
+  const Clock::time_point deadline = Clock::now() + settle;
+  Clock::time_point enough = Clock::time_point::max();
+  while (true) {
+    impl_->RefreshReplicas();
+    const Clock::time_point now = Clock::now();
+    if (impl_->replicas_.seen_any() && enough == Clock::time_point::max()) enough = now + std::chrono::milliseconds(300);
+    if (now >= deadline || now >= enough) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return impl_->replicas_.Live();
+}
+
+std::string Client::last_replica() const {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  return impl_->last_replica_;
 }
 
 uint64_t Client::id() const { return impl_->id_; }

@@ -29,6 +29,7 @@
 
 #include "cage/kg/input.h"
 #include "dds_util.h"
+#include "replicas.h"
 #include "security_internal.h"
 
 namespace cage::api {
@@ -66,6 +67,12 @@ std::vector<TopicAccess> CageTopicAccess() {
     rows.push_back({rr, "", {kServerRole}, s.callers});
     rows.push_back({rr, internal::kClientKeyPartitionPattern, s.callers, {}});
   }
+  // Replicas' statuses (replicas.h): every server writes its own, every caller reads them.
+  std::vector<std::string> callers;
+  for (const ServiceCallers& s : Services())
+    for (const std::string& c : s.callers)
+      if (std::find(callers.begin(), callers.end(), c) == callers.end()) callers.push_back(c);
+  rows.push_back({internal::kStatusTopic, "", {kServerRole}, callers});
   return rows;
 }
 

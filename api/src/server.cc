@@ -23,6 +23,7 @@
 #include "cage/api/service.h"
 #include "client_table.h"
 #include "dds_util.h"
+#include "replicas.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -31,18 +32,21 @@ using internal::DdsError;
 using internal::Entity;
 
 std::string ServerStats::ToString() const {
-  char buf[320];
+  char buf[400];
   std::snprintf(buf, sizeof buf,
                 "%zu rank, %zu explain, %zu graph-query requests from %zu client ids (%zu remembered); "
-                "%zu error replies, %zu rejected contexts; %.3f s busy",
+                "%zu error replies, %zu rejected contexts; %zu requests for other replicas ignored; %.3f s busy",
                 rank_requests, explain_requests, query_requests, clients_seen, clients_active, error_replies,
-                rejected, busy_seconds);
+                rejected, other_replicas_requests, busy_seconds);
   return buf;
 }
 
 class Server::Impl {
  public:
-  Impl(const ServiceBackend& backend, ServerOptions options) : backend_(backend), options_(std::move(options)) {}
+  Impl(const ServiceBackend& backend, ServerOptions options) : backend_(backend), options_(std::move(options)) {
+    replica_ = options_.replica_name.empty() ? internal::DefaultReplicaName() : options_.replica_name;
+    options_.name += " [" + replica_ + "]";  // every log line names the replica
+  }
   ~Impl() { Stop(); }
 
   Status Init();
@@ -54,6 +58,7 @@ class Server::Impl {
     s.clients_active = rank_clients_.size() + query_clients_.size();
     return s;
   }
+  const std::string& replica() const { return replica_; }
 
  private:
   struct Endpoint {
@@ -89,8 +94,18 @@ class Server::Impl {
   void Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
              std::chrono::steady_clock::time_point start, const std::string& detail);
 
+  // The replica's status (replicas.h), read by its publisher's thread.
+  internal::ReplicaState State() const;
+  // Sets the reply's `replica` (every reply names the replica that answered).
+  template <typename Reply>
+  void Sign(Reply* reply) const {
+    internal::CopyBounded(replica_, reply->replica);
+  }
+
   const ServiceBackend& backend_;
   ServerOptions options_;
+  std::string replica_;
+  std::unique_ptr<internal::StatusPublisher> status_;
   internal::Participant participant_;
   Endpoint rank_, explain_, query_;
   Loop rank_loop_, query_loop_;  // rank + explain; graph queries
@@ -137,6 +152,8 @@ Status Server::Impl::Init() {
                                                &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic, rank_loop_));
   CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                              &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic, query_loop_));
+  CAGE_ASSIGN_OR_RETURN(status_, internal::StatusPublisher::Start(participant_.get(), replica_,
+                                                                  [this] { return State(); }, options_.status_period));
   running_ = true;
   rank_loop_.thread = std::thread([this] { RunRank(); });
   query_loop_.thread = std::thread([this] { RunQueries(); });
@@ -145,7 +162,20 @@ Status Server::Impl::Init() {
   return Status::Ok();
 }
 
+internal::ReplicaState Server::Impl::State() const {
+  internal::ReplicaState s;
+  if (options_.model_version) s.model_version = options_.model_version();
+  s.store = options_.store;
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  s.rank_requests = stats_.rank_requests;
+  s.explain_requests = stats_.explain_requests;
+  s.query_requests = stats_.query_requests;
+  s.other_replicas_requests = stats_.other_replicas_requests;
+  return s;
+}
+
 void Server::Impl::Stop() {
+  status_.reset();  // its instance is unregistered at once: clients move to the other replicas
   if (running_) {
     stop_ = true;  // a running query sees it within kg::kQueryCheckInterval rows
     for (Loop* loop : {&rank_loop_, &query_loop_}) dds_set_guardcondition(loop->guard, true);
@@ -226,6 +256,11 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
       if (stop_) break;  // stopping: the remaining requests get no reply (clients see the server leave)
       const auto& rq = *static_cast<const Request*>(samples[i]);
       if (!infos[i].valid_data) continue;
+      if (rq.replica[0] != '\0' && replica_ != rq.replica) {  // another replica's (cage.idl)
+        std::lock_guard<std::mutex> lock(stats_mu_);
+        ++stats_.other_replicas_requests;
+        continue;
+      }
       {
         // A copy of a request written while it was being answered (a client re-sends an
         // unanswered request while discovery may have lost it, client.h) is the same question
@@ -299,6 +334,7 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
   }
   Count("rank", rq.client, rq.request_id, status, start,
         "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
+  Sign(&wire.sample());
   Write(rank_.writer, &wire.sample(), "rank", rq.client);
 }
 
@@ -311,6 +347,7 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
+  Sign(&wire.sample());
   Write(explain_.writer, &wire.sample(), "explain", rq.client);
 }
 
@@ -338,6 +375,8 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);
   Count("query", rq.client, rq.request_id, status, start,
         "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
+  Sign(&wire.sample());
+  if (options_.model_version) internal::CopyBounded(options_.model_version(), wire.sample().model_version);
   Write(query_.writer, &wire.sample(), "graph query", rq.client);
 }
 
@@ -351,5 +390,6 @@ Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Server::~Server() = default;
 void Server::Stop() { impl_->Stop(); }
 ServerStats Server::stats() const { return impl_->stats(); }
+std::string Server::replica_name() const { return impl_->replica(); }
 
 }  // namespace cage::api

@@ -82,6 +82,7 @@ class RankReplyWire {
   RankReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                 const embeddings::RankReply* reply);
   const cage_idl_RankReply& sample() const { return sample_; }
+  cage_idl_RankReply& sample() { return sample_; }
 
  private:
   std::string message_;
@@ -99,6 +100,7 @@ class ExplainReplyWire {
   ExplainReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                    const embeddings::ExplainReply* reply);
   const cage_idl_ExplainReply& sample() const { return sample_; }
+  cage_idl_ExplainReply& sample() { return sample_; }
 
  private:
   std::string message_;
@@ -114,6 +116,7 @@ class QueryReplyWire {
   QueryReplyWire(uint64_t client, uint64_t request_id, const Status& status,
                  const kg::QueryResult* result);
   const cage_idl_GraphQueryReply& sample() const { return sample_; }
+  cage_idl_GraphQueryReply& sample() { return sample_; }
 
  private:
   std::string message_;

@@ -291,6 +291,7 @@ struct ServeArgs {
   int query_max_time_ms = 10000;
   size_t max_clients = 1024;
   int client_idle_ms = 60000;
+  std::string replica_name;  // "" = host-pid-random (docs/service.md, "Replicas")
 };
 
 // Takes SIGINT / SIGTERM (blocked in every thread) with sigwait on a thread of its own, and
@@ -426,9 +427,12 @@ int RunServe(const ServeArgs& args) {
                                               .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
                                               .max_clients = args.max_clients,
                                               .client_idle = std::chrono::milliseconds(args.client_idle_ms),
-                                              .name = "cage serve"});
+                                              .name = "cage serve",
+                                              .replica_name = args.replica_name,
+                                              .store = store.location(),
+                                              .model_version = [live = backend.get()] { return live->ranker()->version(); }});
   if (!server.ok()) return Fail(server.status(), ExitCodeForSecurity(server.status()));
-  spdlog::info("ready; stop with Ctrl-C (SIGINT) or SIGTERM");
+  spdlog::info("ready as replica {}; stop with Ctrl-C (SIGINT) or SIGTERM", (*server)->replica_name());
   const int sig = stop.Wait();
   spdlog::info("received {}, shutting down", sig == SIGINT ? "SIGINT" : "SIGTERM");
   const api::ServerStats stats = (*server)->stats();
@@ -492,6 +496,7 @@ int RunRank(const RankArgs& args) {
   if (!request.ok()) return Fail(request.status(), code);
   if (args.explain) request->explain = true;
   StatusOr<embeddings::RankReply> reply = InternalError("unset");
+  std::string answered_by;  // the replica (DDS only)
   if (args.offline) {
     if (args.store.empty() || args.model.empty()) {
       return Fail(InvalidArgumentError("--offline needs --store and --model"), kExitUsage);
@@ -507,9 +512,11 @@ int RunRank(const RankArgs& args) {
     if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
     reply = (*client)->Rank(*request, std::chrono::milliseconds(args.dds.timeout_ms));
     if (!reply.ok()) return Fail(reply.status(), ExitCodeForCall(reply.status()));
+    answered_by = (*client)->last_replica();
   }
   if (args.json) std::printf("%s\n", embeddings::RankReplyToJson(*reply).c_str());
   else std::printf("%s", FormatRankReply(*request, *reply).c_str());
+  if (!args.json && !answered_by.empty()) std::printf("  answered by replica %s\n", answered_by.c_str());
   return reply->rejected ? kExitRejected : kExitOk;
 }
 
@@ -598,6 +605,9 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->add_option("--client-idle-ms", args->client_idle_ms, "A client id unseen this long is forgotten")
         ->capture_default_str()
         ->check(CLI::Range(1, 24 * 3600 * 1000));
+    cmd->add_option("--replica-name", args->replica_name,
+                    "This server's name among the replicas of the domain (default: host-pid-random); "
+                    "`cage status` lists them");
     AddDdsOptions(cmd, &args->dds, false);
     cmd->callback([args] { ExitWith(RunServe(*args)); });
   }
@@ -617,6 +627,8 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->callback([args] { ExitWith(RunExplain(*args)); });
   }
   RegisterDemoCommand(groups);
+  RegisterStatusCommand(groups);
+  RegisterFailoverBench(groups);
 }
 
 }  // namespace cage::cli

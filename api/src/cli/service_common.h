@@ -78,4 +78,6 @@ StatusOr<std::string> ReadTextFile(const std::string& path);
 namespace cage::cli {
 struct CommandGroups;
 void RegisterDemoCommand(CommandGroups& groups);  // demo.cc
+void RegisterStatusCommand(CommandGroups& groups);  // cli_status.cc: cage status (replicas)
+void RegisterFailoverBench(CommandGroups& groups);  // bench_failover.cc: cage bench failover, soak
 }  // namespace cage::cli

@@ -26,6 +26,17 @@
 // locally (same status). A traced RankReply carries the steps shared by all grasps
 // once, in context_steps (see rank_request.h).
 //
+// Replicas (docs/service.md, "Replicas"): with several servers on the domain, each publishing
+// its status, a call goes to ONE live replica — the first for this client's id in rendezvous
+// order, so a client sticks to one — and every other replica ignores it. When that replica's
+// liveliness is lost (killed, stopped, or gone) the call is sent at once to the next live one;
+// when no reply came after hedge_after it is sent to a second replica too, and after four times
+// that to every replica. The first reply is delivered, later ones dropped: a call returns exactly
+// one reply or a typed error. Rank, explain and graph query are idempotent, so answering a
+// request twice is harmless. Before any replica status is seen (older servers, the first moments
+// of a client), a request is for any server, as without replicas. last_replica() names who
+// answered; replicas serving different model versions or stores are logged once as a warning.
+//
 // Thread safety: calls are serialised by an internal mutex; use one Client per thread for
 // parallel requests.
 #pragma once
@@ -33,7 +44,9 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "cage/api/config.h"
 #include "cage/embeddings/rank_request.h"
@@ -52,6 +65,21 @@ struct ClientOptions {
   // request whose reply has not come is written again after this gap (then twice the gap,
   // at most 1 s apart). 0 turns re-sending off.
   std::chrono::milliseconds first_resend_after{500};
+  // Replicas: only those serving this model version ("<hash>@<trained at>", as replies name
+  // it) are asked; "" = any. kFailedPrecondition when live replicas are known and none serves it.
+  std::string model_version{};
+  // A call unanswered this long is also sent to a second live replica (then, after 4x, to all);
+  // 0 = never (a call then moves only when its replica's liveliness is lost).
+  std::chrono::milliseconds hedge_after{100};
+};
+
+// One replica as its status shows it (Client::Replicas, `cage status`).
+struct ReplicaInfo {
+  std::string name, model_version, store, host;
+  int64_t pid = 0, started_unix_ms = 0;
+  uint64_t rank_requests = 0, explain_requests = 0, query_requests = 0;
+  uint64_t other_replicas_requests = 0;  // requests for other replicas that it ignored
+  bool alive = false;
 };
 
 struct ClientStats {
@@ -59,6 +87,9 @@ struct ClientStats {
   size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
   size_t foreign_replies_seen = 0;   // replies of another client of this reply slot (0 in one process)
   size_t resends = 0;                // requests written again before a first reply (discovery)
+  size_t failovers = 0;              // requests sent again because their replica's liveliness was lost
+  size_t hedges = 0;                 // requests sent to another replica because no reply came in time
+  size_t late_replies_dropped = 0;   // replies to a request already answered (by another replica)
 };
 
 class Client {
@@ -82,6 +113,12 @@ class Client {
   // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   std::chrono::milliseconds timeout);
+
+  // The live replicas as their statuses show them, after waiting up to `settle` for statuses
+  // to arrive (0: what is known now).
+  std::vector<ReplicaInfo> Replicas(std::chrono::milliseconds settle);
+  // The replica that answered the last call ("" before any, or a server without a name).
+  std::string last_replica() const;
 
   uint64_t id() const;  // this client's identity on the wire
   ClientStats stats() const;

@@ -24,6 +24,7 @@
 
 #include <chrono>
 #include <cstddef>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -115,8 +116,16 @@ struct ServerOptions {
   // new id comes to a full table). A forgotten client that calls again is simply new again.
   size_t max_clients = 1024;
   std::chrono::milliseconds client_idle{60000};
-  // Name logged with every request line and the summary.
+  // Name logged with every request line and the summary (with the replica name after it).
   std::string name = "cage";
+  // Replicas (docs/service.md, "Replicas"): this server's name among the servers of the domain
+  // ("" = "<host>-<pid>-<random>"); every reply names it and its status (topic cage_status)
+  // carries it with the model version and store below, every `status_period` and on a change.
+  // Requests addressed to another replica are ignored.
+  std::string replica_name{};
+  std::string store{};                         // what the status names as the store served
+  std::function<std::string()> model_version{};  // the model served now (null: ""); any thread
+  std::chrono::milliseconds status_period{1000};
 };
 
 struct ServerStats {
@@ -126,6 +135,7 @@ struct ServerStats {
   size_t clients_seen = 0;     // client ids admitted (an id seen again after it was forgotten counts again)
   size_t clients_active = 0;   // client ids remembered now (<= ServerOptions::max_clients)
   size_t duplicates_ignored = 0;  // copies of a request re-sent while it was being answered
+  size_t other_replicas_requests = 0;  // requests addressed to another replica (ignored)
   double busy_seconds = 0;     // time spent handling requests (backend + wire)
   std::string ToString() const;  // one line for the log
 };
@@ -143,6 +153,8 @@ class Server {
   // Idempotent.
   void Stop();
   ServerStats stats() const;
+  // This server's replica name (ServerOptions::replica_name, or the one made up).
+  std::string replica_name() const;
 
   class Impl;
 

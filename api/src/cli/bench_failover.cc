@@ -1,0 +1,522 @@
+// `cage bench failover` and `cage bench soak` (docs/service.md, "Replicas"): real `cage serve`
+// replicas (this binary, started as child processes on the starter knowledge base and a model
+// trained at start) under steady load from client threads of this process.
+//
+// failover: 4 clients at a steady rate against 2 replicas, one killed with SIGKILL mid-run and
+// started again; then 3 replicas losing 2 at once. Per client: requests sent, answered, failed,
+// wrong replies delivered (a reply that is not its own request's: a duplicate or another's),
+// the longest gap between two answers; throughput before / during / after. Then the clients
+// at full speed against 1 and against 2 replicas: throughput and the servers' CPU per request.
+// soak: steady load (half the measured peak) for M minutes: throughput, p50/p99 latency and
+// the servers' RSS at intervals, and the RSS growth after the first minute.
+#include <fcntl.h>
+#include <signal.h>
+#include <spdlog/spdlog.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "cage/api/client.h"
+#include "cage/api/config.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/kg/rdf_io.h"
+#include "cli/commands.h"
+#include "cli/service_common.h"
+
+namespace cage::cli {
+
+extern const std::string_view kStarterTtl;
+extern const std::string_view kStarterHotMugRequest;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// The starter store and a model trained on it, in a temporary folder (removed at the end).
+struct Files {
+  fs::path dir, store, model;
+  ~Files() {
+    std::error_code ec;
+    if (!dir.empty()) fs::remove_all(dir, ec);
+  }
+};
+
+Status Prepare(Files* f) {
+  char tmpl[] = "/tmp/cage-bench-replicas-XXXXXX";
+  if (mkdtemp(tmpl) == nullptr) return IoError(std::string("mkdtemp: ") + std::strerror(errno));
+  f->dir = tmpl;
+  f->store = f->dir / "starter.ttl";
+  f->model = f->dir / "starter.cage";
+  {
+    std::ofstream out(f->store);
+    out << kStarterTtl;
+    if (!out) return IoError("cannot write " + f->store.string());
+  }
+  auto store = kg::TripleStore::InMemory();
+  CAGE_RETURN_IF_ERROR(kg::ImportRdfString(*store, kStarterTtl, kg::RdfFormat::kTurtle, "starter.ttl").status());
+  CAGE_ASSIGN_OR_RETURN(auto set, embeddings::ExtractExamples(*store, {.grasp_descriptor = false, .object_descriptor = false}));
+  CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::Train(set, embeddings::ModelOptions{}));
+  return model->Save(f->model.string());
+}
+
+// One `cage serve` child (this binary), its output in the bench folder.
+class Replica {
+ public:
+  Replica(const Files& files, int domain, std::string name) : name_(std::move(name)) {
+    char exe[4096];
+    const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (n <= 0) return;
+    exe[n] = '\0';
+    std::vector<std::string> args = {exe, "serve", "--store", files.store.string(), "--model", files.model.string(),
+                                     "--domain", std::to_string(domain), "--replica-name", name_, "--log-level", "warn"};
+    const std::string log = (files.dir / (name_ + ".log")).string();
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    pid_ = fork();
+    if (pid_ == 0) {  // only exec from here: this process has DDS threads
+      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      if (fd >= 0) {
+        dup2(fd, STDOUT_FILENO);
+        dup2(fd, STDERR_FILENO);
+      }
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+  }
+  ~Replica() { Kill(); }
+  const std::string& name() const { return name_; }
+  pid_t pid() const { return pid_; }
+  void Kill() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+  }
+  // User + system CPU seconds so far (/proc/<pid>/stat), 0 if gone.
+  double CpuSeconds() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/stat");
+    std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t close = s.rfind(')');
+    if (close == std::string::npos) return 0;
+    std::istringstream fields(s.substr(close + 2));
+    std::string f;
+    double ticks = 0;
+    for (int i = 3; fields >> f; ++i) {
+      if (i == 14 || i == 15) ticks += std::stod(f);
+      if (i == 15) break;
+    }
+    return ticks / static_cast<double>(sysconf(_SC_CLK_TCK));
+  }
+  // Resident set size in MB (/proc/<pid>/status VmRSS), 0 if gone.
+  double RssMb() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+    return 0;
+  }
+
+ private:
+  std::string name_;
+  pid_t pid_ = -1;
+};
+
+// Waits until `probe` sees every replica in `names` live (the replica has loaded, warmed and
+// published its status).
+bool AwaitReplicas(api::Client& probe, const std::vector<std::string>& names, std::chrono::seconds timeout) {
+  const auto end = Clock::now() + timeout;
+  while (Clock::now() < end) {
+    size_t seen = 0;
+    for (const api::ReplicaInfo& r : probe.Replicas(std::chrono::milliseconds(0)))
+      seen += std::count(names.begin(), names.end(), r.name);
+    if (seen == names.size()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+// One client thread's record.
+struct Tally {
+  size_t sent = 0, answered = 0, failed = 0, wrong = 0;
+  double longest_gap = 0;
+  std::vector<double> answered_at;  // seconds since the load started
+  std::vector<double> latency_ms;   // since the last Drain (soak)
+  std::string first_error;
+  api::ClientStats stats;
+};
+
+// `clients` threads, each with its own Client, sending the starter request (its grasps renamed
+// per call) at `rate` per second each (0 = as fast as it can) until Stop.
+class Load {
+ public:
+  Load(const api::DdsOptions& dds, int clients, double rate, int timeout_ms)
+      : tallies_(static_cast<size_t>(clients)), rate_(rate), timeout_ms_(timeout_ms) {
+    auto request = embeddings::ParseRankRequestJson(kStarterHotMugRequest);
+    if (request.ok()) request_ = *request;
+    request_.explain = false;
+    for (int i = 0; i < clients; ++i) {
+      auto c = api::Client::Connect({.dds = dds});
+      if (!c.ok()) {
+        error_ = c.status();
+        return;
+      }
+      (void)(*c)->WaitForServer(std::chrono::seconds(10));
+      clients_.push_back(std::move(*c));
+    }
+  }
+  const Status& error() const { return error_; }
+  void Start() {
+    t0_ = Clock::now();
+    for (size_t i = 0; i < clients_.size(); ++i) threads_.emplace_back([this, i] { Run(i); });
+  }
+  void Stop() {
+    stop_ = true;
+    for (auto& t : threads_) t.join();
+    threads_.clear();
+    for (size_t i = 0; i < clients_.size(); ++i) tallies_[i].stats = clients_[i]->stats();
+  }
+  Clock::time_point t0() const { return t0_; }
+  const std::vector<Tally>& tallies() const { return tallies_; }
+  // Latencies since the last call, and answered / failed counts (soak).
+  std::vector<double> DrainLatencies(size_t* answered, size_t* failed) {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::vector<double> all;
+    *answered = *failed = 0;
+    for (Tally& t : tallies_) {
+      all.insert(all.end(), t.latency_ms.begin(), t.latency_ms.end());
+      t.latency_ms.clear();
+      *answered += t.answered;
+      *failed += t.failed;
+    }
+    return all;
+  }
+  // Answers in [from, to) seconds since the start, over all clients.
+  size_t AnsweredBetween(double from, double to) const {
+    size_t n = 0;
+    for (const Tally& t : tallies_)
+      for (double a : t.answered_at) n += a >= from && a < to;
+    return n;
+  }
+
+ private:
+  void Run(size_t i) {
+    api::Client& client = *clients_[i];
+    Tally& t = tallies_[i];
+    const auto period = rate_ > 0 ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate_))
+                                  : Clock::duration::zero();
+    auto next = Clock::now();
+    double last_answer = 0;
+    embeddings::RankRequest request = request_;
+    for (uint64_t seq = 0; !stop_; ++seq) {
+      if (rate_ > 0) {
+        std::this_thread::sleep_until(next);
+        next += period;
+      }
+      const std::string prefix = "c" + std::to_string(i) + "s" + std::to_string(seq) + "_";
+      for (size_t g = 0; g < request.grasps.size(); ++g) request.grasps[g].id = prefix + request_.grasps[g].id;
+      const auto start = Clock::now();
+      auto reply = client.Rank(request, std::chrono::milliseconds(timeout_ms_));
+      const double now = Since(t0_);
+      std::lock_guard<std::mutex> lock(mu_);
+      ++t.sent;
+      if (!reply.ok()) {
+        ++t.failed;
+        if (t.first_error.empty()) t.first_error = reply.status().ToString();
+        continue;
+      }
+      bool own = !reply->grasps.empty();
+      for (const auto& g : reply->grasps) own = own && g.id.rfind(prefix, 0) == 0;
+      if (!own) ++t.wrong;
+      ++t.answered;
+      t.answered_at.push_back(now);
+      t.latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - start).count());
+      t.longest_gap = std::max(t.longest_gap, now - last_answer);
+      last_answer = now;
+    }
+  }
+
+  std::vector<std::unique_ptr<api::Client>> clients_;
+  std::vector<Tally> tallies_;
+  std::vector<std::thread> threads_;
+  embeddings::RankRequest request_;
+  double rate_;
+  int timeout_ms_;
+  std::atomic<bool> stop_{false};
+  std::mutex mu_;
+  Clock::time_point t0_;
+  Status error_;
+};
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))];
+}
+
+struct FailoverArgs {
+  int domain = 225;
+  int clients = 4;
+  double rate = 100;     // per client, requests per second
+  double phase_s = 4;    // before / during / after
+  double cpu_s = 4;      // each full-speed run
+  int timeout_ms = 2000;
+};
+
+// Prints the per-client table and the phase throughputs; returns false if a target is missed.
+bool Report(const char* title, Load& load, const std::vector<std::pair<const char*, std::pair<double, double>>>& phases) {
+  std::printf("\n%s\n  client      sent  answered  failed  wrong  longest gap (ms)  hedges  failovers  late dropped\n",
+              title);
+  bool ok = true;
+  double longest = 0;
+  for (size_t i = 0; i < load.tallies().size(); ++i) {
+    const Tally& t = load.tallies()[i];
+    std::printf("  %6zu  %8zu  %8zu  %6zu  %5zu  %16.1f  %6zu  %9zu  %12zu\n", i, t.sent, t.answered, t.failed, t.wrong,
+                t.longest_gap * 1e3, t.stats.hedges, t.stats.failovers, t.stats.late_replies_dropped);
+    if (!t.first_error.empty()) std::printf("          first failure: %s\n", t.first_error.c_str());
+    ok = ok && t.failed == 0 && t.wrong == 0 && t.sent == t.answered;
+    longest = std::max(longest, t.longest_gap);
+  }
+  std::printf("  throughput (answers/s):");
+  for (const auto& p : phases) {
+    const double seconds = p.second.second - p.second.first;
+    std::printf("  %s %.0f", p.first, static_cast<double>(load.AnsweredBetween(p.second.first, p.second.second)) / seconds);
+  }
+  std::printf("\n  longest gap %.1f ms (target <= 250 ms); failed/lost/wrong: %s\n", longest * 1e3,
+              ok ? "none (target met)" : "SOME (target missed)");
+  return ok && longest <= 0.25;
+}
+
+int RunFailover(const FailoverArgs& args) {
+  spdlog::set_level(spdlog::level::warn);
+  Files files;
+  if (Status s = Prepare(&files); !s.ok()) return (std::fprintf(stderr, "error: %s\n", s.ToString().c_str()), kExitError);
+  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
+  auto probe = api::Client::Connect({.dds = dds});
+  if (!probe.ok()) return (std::fprintf(stderr, "error: %s\n", probe.status().ToString().c_str()), kExitNoServer);
+  const auto phase = std::chrono::duration<double>(args.phase_s);
+  std::printf("cage bench failover: %d clients at %.0f requests/s each (the starter request, 4 grasps), call timeout "
+              "%d ms; replicas are `cage serve` processes on DDS domain %d; %u cores\n",
+              args.clients, args.rate, args.timeout_ms, args.domain, std::thread::hardware_concurrency());
+  bool met = true;
+  {  // 2 replicas, one killed and started again
+    auto a = std::make_unique<Replica>(files, args.domain, "fa"), b = std::make_unique<Replica>(files, args.domain, "fb");
+    if (!AwaitReplicas(**probe, {"fa", "fb"}, std::chrono::seconds(30)))
+      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+    Load load(dds, args.clients, args.rate, args.timeout_ms);
+    if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
+    load.Start();
+    std::this_thread::sleep_for(phase);
+    const double killed = Since(load.t0());
+    a->Kill();
+    std::this_thread::sleep_for(phase);
+    const double restarted = Since(load.t0());
+    a = std::make_unique<Replica>(files, args.domain, "fa");
+    const bool back = AwaitReplicas(**probe, {"fa", "fb"}, std::chrono::seconds(30));
+    const double joined = Since(load.t0());
+    std::this_thread::sleep_for(phase);
+    load.Stop();
+    const double end = Since(load.t0());
+    char title[200];
+    std::snprintf(title, sizeof title, "2 replicas: fa killed (SIGKILL) at %.1f s, started again at %.1f s (%s at %.1f s), end %.1f s",
+                  killed, restarted, back ? "serving" : "NOT BACK", joined, end);
+    met = Report(title, load, {{"before", {0.5, killed}}, {"during", {killed, restarted}}, {"after", {joined, end}}}) && met;
+  }
+  {  // 3 replicas losing 2
+    Replica a(files, args.domain, "ta"), b(files, args.domain, "tb"), c(files, args.domain, "tc");
+    if (!AwaitReplicas(**probe, {"ta", "tb", "tc"}, std::chrono::seconds(30)))
+      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+    Load load(dds, args.clients, args.rate, args.timeout_ms);
+    if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
+    load.Start();
+    std::this_thread::sleep_for(phase);
+    const double killed = Since(load.t0());
+    a.Kill();
+    b.Kill();
+    std::this_thread::sleep_for(2 * phase);
+    load.Stop();
+    const double end = Since(load.t0());
+    char title[160];
+    std::snprintf(title, sizeof title, "3 replicas: ta and tb killed (SIGKILL) together at %.1f s, end %.1f s", killed, end);
+    met = Report(title, load, {{"before", {0.5, killed}}, {"during+after", {killed, end}}}) && met;
+  }
+  // Full speed against 1, then 2 replicas: throughput and the servers' CPU per request.
+  std::printf("\nfull speed (%d clients, no pause between calls), %.0f s each\n  replicas  answers/s  server CPU s  CPU per request (us)  per replica\n",
+              args.clients, args.cpu_s);
+  double cpu_one = 0, tput_one = 0;
+  for (int n : {1, 2}) {
+    std::vector<std::unique_ptr<Replica>> replicas;
+    std::vector<std::string> names;
+    for (int i = 0; i < n; ++i) {
+      names.push_back("cpu" + std::to_string(n) + std::to_string(i));
+      replicas.push_back(std::make_unique<Replica>(files, args.domain, names.back()));
+    }
+    if (!AwaitReplicas(**probe, names, std::chrono::seconds(30)))
+      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+    Load load(dds, args.clients, 0, args.timeout_ms);
+    if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
+    load.Start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // warm
+    std::vector<double> cpu0;
+    for (auto& r : replicas) cpu0.push_back(r->CpuSeconds());
+    const double from = Since(load.t0());
+    std::this_thread::sleep_for(std::chrono::duration<double>(args.cpu_s));
+    const double to = Since(load.t0());
+    std::vector<double> cpu;
+    double total = 0;
+    for (size_t i = 0; i < replicas.size(); ++i) {
+      cpu.push_back(replicas[i]->CpuSeconds() - cpu0[i]);
+      total += cpu.back();
+    }
+    load.Stop();
+    const double answered = static_cast<double>(load.AnsweredBetween(from, to));
+    const double tput = answered / (to - from), per = answered > 0 ? total / answered * 1e6 : 0;
+    std::string split;
+    for (double c : cpu) split += (split.empty() ? "" : " / ") + std::to_string(static_cast<int>(c / total * 100 + 0.5)) + "%";
+    std::printf("  %8d  %9.0f  %12.2f  %20.1f  %s\n", n, tput, total, per, split.c_str());
+    if (n == 1) {
+      cpu_one = per;
+      tput_one = tput;
+    } else {
+      std::printf("  2 replicas vs 1: throughput %.2fx (target >= 1), CPU per request %.2fx (target <= 1.2)\n",
+                  tput / tput_one, per / cpu_one);
+      met = met && tput >= tput_one && per <= 1.2 * cpu_one;
+    }
+  }
+  std::printf("\ntargets %s\n", met ? "met" : "NOT all met");
+  return kExitOk;
+}
+
+struct SoakArgs {
+  int domain = 224;
+  double minutes = 10;
+  int clients = 4;
+  int replicas = 2;
+  double interval_s = 60;
+  double rate = 0;  // per client; 0 = half the peak measured first
+  int timeout_ms = 2000;
+};
+
+int RunSoak(const SoakArgs& args) {
+  spdlog::set_level(spdlog::level::warn);
+  Files files;
+  if (Status s = Prepare(&files); !s.ok()) return (std::fprintf(stderr, "error: %s\n", s.ToString().c_str()), kExitError);
+  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
+  auto probe = api::Client::Connect({.dds = dds});
+  if (!probe.ok()) return (std::fprintf(stderr, "error: %s\n", probe.status().ToString().c_str()), kExitNoServer);
+  std::vector<std::unique_ptr<Replica>> replicas;
+  std::vector<std::string> names;
+  for (int i = 0; i < args.replicas; ++i) {
+    names.push_back("soak" + std::to_string(i));
+    replicas.push_back(std::make_unique<Replica>(files, args.domain, names.back()));
+  }
+  if (!AwaitReplicas(**probe, names, std::chrono::seconds(30)))
+    return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+  double rate = args.rate;
+  if (rate <= 0) {
+    Load peak(dds, args.clients, 0, args.timeout_ms);
+    if (!peak.error().ok()) return (std::fprintf(stderr, "error: %s\n", peak.error().ToString().c_str()), kExitNoServer);
+    peak.Start();
+    std::this_thread::sleep_for(std::chrono::seconds(4));
+    peak.Stop();
+    const double measured = static_cast<double>(peak.AnsweredBetween(1, 4)) / 3.0;
+    rate = measured / 2 / args.clients;
+    std::printf("peak %.0f answers/s (%d clients at full speed, %d replicas): soaking at half, %.0f/s per client\n",
+                measured, args.clients, args.replicas, rate);
+  }
+  std::printf("cage bench soak: %.1f min, %d clients at %.0f requests/s each, %d replicas, DDS domain %d\n"
+              "  t (s)  answers/s  p50 (ms)  p99 (ms)  failed  server RSS (MB)\n",
+              args.minutes, args.clients, rate, args.replicas, args.domain);
+  Load load(dds, args.clients, rate, args.timeout_ms);
+  if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
+  load.Start();
+  const double total_s = args.minutes * 60;
+  size_t last_answered = 0;
+  std::vector<double> rss_at_minute, rss_end;
+  double t = 0;
+  while (t < total_s) {
+    const double step = std::min(args.interval_s, total_s - t);
+    std::this_thread::sleep_for(std::chrono::duration<double>(step));
+    t += step;
+    size_t answered = 0, failed = 0;
+    const std::vector<double> lat = load.DrainLatencies(&answered, &failed);
+    std::string rss;
+    std::vector<double> now;
+    for (auto& r : replicas) {
+      now.push_back(r->RssMb());
+      char b[32];
+      std::snprintf(b, sizeof b, "%s%.1f", rss.empty() ? "" : " / ", now.back());
+      rss += b;
+    }
+    if (rss_at_minute.empty() && t >= 60) rss_at_minute = now;
+    rss_end = now;
+    std::printf("  %5.0f  %9.0f  %8.2f  %8.2f  %6zu  %s\n", t, static_cast<double>(answered - last_answered) / step,
+                Percentile(lat, 0.5), Percentile(lat, 0.99), failed, rss.c_str());
+    std::fflush(stdout);
+    last_answered = answered;
+  }
+  load.Stop();
+  size_t failed = 0, sent = 0, wrong = 0;
+  for (const Tally& x : load.tallies()) {
+    failed += x.failed;
+    sent += x.sent;
+    wrong += x.wrong;
+  }
+  std::printf("  %zu sent, %zu failed, %zu wrong replies\n", sent, failed, wrong);
+  if (!rss_at_minute.empty()) {
+    for (size_t i = 0; i < replicas.size(); ++i) {
+      const double growth = (rss_end[i] - rss_at_minute[i]) / rss_at_minute[i] * 100;
+      std::printf("  %s: RSS %.1f MB after the first minute, %.1f MB at the end: %+.1f%% (target < 5%%)\n",
+                  names[i].c_str(), rss_at_minute[i], rss_end[i], growth);
+    }
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterFailoverBench(CommandGroups& groups) {
+  {
+    auto args = std::make_shared<FailoverArgs>();
+    CLI::App* cmd = groups.bench->add_subcommand(
+        "failover", "Replicas under load: kill -9 one of 2 (and restart it), 3 losing 2; CPU per request 1 vs 2");
+    cmd->add_option("--domain", args->domain, "DDS domain id")->capture_default_str();
+    cmd->add_option("--clients", args->clients, "Client threads")->capture_default_str()->check(CLI::Range(1, 32));
+    cmd->add_option("--rate", args->rate, "Requests per second per client")->capture_default_str()->check(CLI::Range(1.0, 10000.0));
+    cmd->add_option("--phase-seconds", args->phase_s, "Length of each phase")->capture_default_str()->check(CLI::Range(1.0, 600.0));
+    cmd->add_option("--cpu-seconds", args->cpu_s, "Length of each full-speed run")->capture_default_str()->check(CLI::Range(1.0, 600.0));
+    cmd->add_option("--timeout-ms", args->timeout_ms, "Call timeout")->capture_default_str();
+    cmd->callback([args] { ExitWith(RunFailover(*args)); });
+  }
+  {
+    auto args = std::make_shared<SoakArgs>();
+    CLI::App* cmd = groups.bench->add_subcommand("soak", "Steady load for M minutes: throughput, p50/p99, server RSS");
+    cmd->add_option("--minutes", args->minutes, "Length")->capture_default_str()->check(CLI::Range(0.1, 24 * 60.0));
+    cmd->add_option("--domain", args->domain, "DDS domain id")->capture_default_str();
+    cmd->add_option("--clients", args->clients, "Client threads")->capture_default_str()->check(CLI::Range(1, 32));
+    cmd->add_option("--replicas", args->replicas, "Replicas")->capture_default_str()->check(CLI::Range(1, 8));
+    cmd->add_option("--interval-seconds", args->interval_s, "Print every")->capture_default_str()->check(CLI::Range(1.0, 3600.0));
+    cmd->add_option("--rate", args->rate, "Requests per second per client (0 = half the measured peak)")->capture_default_str();
+    cmd->add_option("--timeout-ms", args->timeout_ms, "Call timeout")->capture_default_str();
+    cmd->callback([args] { ExitWith(RunSoak(*args)); });
+  }
+}
+
+}  // namespace cage::cli

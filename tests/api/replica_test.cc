@@ -1,0 +1,294 @@
+// Replicas and fail-over (docs/service.md, "Replicas"): several servers on one domain, each in
+// a process of its own (replica_peer), so that a test can kill one with SIGKILL, stop it with
+// SIGSTOP, or start one after its clients exist. Domain ids 210-219, one per TEST.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <future>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "cage/api/client.h"
+#include "test_util.h"
+
+extern char** environ;
+
+namespace cage::api {
+namespace {
+
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+using testing::Loopback;
+using testing::MugRequest;
+
+const std::string kPeer = std::string(CAGE_BINARY_DIR) + "/tests/replica_peer";
+const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
+
+// A replica_peer child: stopped by closing its standard input, or killed.
+class Replica {
+ public:
+  Replica(int domain, const std::string& name, const std::string& version = "v1", int delay_ms = 0) : name_(name) {
+    std::vector<std::string> args = {kPeer, std::to_string(domain), name, version, std::to_string(delay_ms)};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    int in[2], out[2];
+    if (pipe2(in, O_CLOEXEC) != 0) return;
+    if (pipe2(out, O_CLOEXEC) != 0) return;
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, in[0], STDIN_FILENO);
+    posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
+    const int rc = posix_spawn(&pid_, kPeer.c_str(), &fa, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(in[0]);
+    close(out[1]);
+    stdin_ = in[1];
+    if (rc != 0) {
+      pid_ = -1;
+      close(out[0]);
+      return;
+    }
+    // "ready NAME" once it serves, after its log lines (it ends early with "error ...").
+    std::string line;
+    char c;
+    while (read(out[0], &c, 1) == 1) {
+      if (c != '\n') {
+        line.push_back(c);
+        continue;
+      }
+      if (line == "ready " + name) {
+        ready_ = true;
+        break;
+      }
+      line.clear();
+    }
+    close(out[0]);
+  }
+  ~Replica() { Kill(); }
+  bool ready() const { return ready_; }
+  pid_t pid() const { return pid_; }
+  const std::string& name() const { return name_; }
+  void Signal(int sig) const {
+    if (pid_ > 0) kill(pid_, sig);
+  }
+  void Kill() {
+    if (pid_ > 0) {
+      kill(pid_, SIGCONT);
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+      pid_ = -1;
+    }
+    if (stdin_ >= 0) close(stdin_);
+    stdin_ = -1;
+  }
+
+ private:
+  std::string name_;
+  pid_t pid_ = -1;
+  int stdin_ = -1;
+  bool ready_ = false;
+};
+
+std::unique_ptr<Client> Connect(int domain, ClientOptions options = {}) {
+  options.dds = Loopback(domain);
+  auto client = Client::Connect(options);
+  EXPECT_TRUE(client.ok()) << client.status().ToString();
+  if (!client.ok()) return nullptr;
+  EXPECT_TRUE((*client)->WaitForServer(10s).ok());
+  return std::move(*client);
+}
+
+// Waits until `client` sees `n` live replicas (bounded).
+bool SeesReplicas(Client& client, size_t n, std::chrono::milliseconds timeout = 10s) {
+  const auto end = Clock::now() + timeout;
+  while (Clock::now() < end) {
+    if (client.Replicas(0ms).size() == n) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return false;
+}
+
+// Every reply is the one for its own request: its grasps carry the call's own prefix.
+bool RepliesToItsOwnRequest(const embeddings::RankReply& reply, const std::string& prefix) {
+  if (reply.grasps.empty()) return false;
+  for (const auto& g : reply.grasps)
+    if (g.id.rfind(prefix, 0) != 0) return false;
+  return true;
+}
+
+TEST(Replicas, TwoReplicasNeverGiveAClientTwoReplies) {
+  constexpr int kDomain = 210;
+  Replica a(kDomain, "ra"), b(kDomain, "rb");
+  ASSERT_TRUE(a.ready() && b.ready());
+  auto client = Connect(kDomain);
+  ASSERT_TRUE(client);
+  ASSERT_TRUE(SeesReplicas(*client, 2));
+  constexpr int kCalls = 200;
+  std::set<std::string> answered_by;
+  for (int i = 0; i < kCalls; ++i) {
+    const std::string prefix = "c" + std::to_string(i) + "_g";
+    auto reply = client->Rank(MugRequest(3, false, prefix), 5s);
+    ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+    EXPECT_TRUE(RepliesToItsOwnRequest(*reply, prefix)) << "call " << i << " got another call's reply";
+    answered_by.insert(client->last_replica());
+  }
+  const ClientStats stats = client->stats();
+  EXPECT_EQ(stats.calls, static_cast<size_t>(kCalls));
+  // Sticky: one replica answers this client while both live (unless a call was hedged).
+  if (stats.hedges == 0) EXPECT_EQ(answered_by.size(), 1u);
+  // Each request was computed once: the replicas' counts (published every second) add up to
+  // the calls (plus any hedge or re-send), and one of them ignored the other's requests.
+  std::this_thread::sleep_for(1500ms);
+  const std::vector<ReplicaInfo> replicas = client->Replicas(0ms);
+  ASSERT_EQ(replicas.size(), 2u);
+  uint64_t computed = 0, ignored = 0;
+  for (const ReplicaInfo& r : replicas) {
+    computed += r.rank_requests;
+    ignored += r.other_replicas_requests;
+    EXPECT_EQ(r.model_version, "v1");
+    EXPECT_EQ(r.store, "fake-store");
+  }
+  EXPECT_GE(computed, static_cast<uint64_t>(kCalls));
+  EXPECT_LE(computed, static_cast<uint64_t>(kCalls) + stats.hedges + stats.resends + 1);
+  EXPECT_GE(ignored, static_cast<uint64_t>(kCalls) - 1);
+  std::printf("%zu calls: %llu computed, %llu ignored by the other replica; %zu hedges, %zu resends, %zu late replies dropped\n",
+              stats.calls, static_cast<unsigned long long>(computed), static_cast<unsigned long long>(ignored),
+              stats.hedges, stats.resends, stats.late_replies_dropped);
+}
+
+TEST(Replicas, KillOfTheReplicaInUseMidCallStillCompletesTheCall) {
+  constexpr int kDomain = 211;
+  Replica a(kDomain, "ka", "v1", 300), b(kDomain, "kb", "v1", 300);
+  ASSERT_TRUE(a.ready() && b.ready());
+  // No hedging: the call can only complete by moving when its replica's liveliness is lost.
+  auto client = Connect(kDomain, {.hedge_after = 0ms});
+  ASSERT_TRUE(client);
+  ASSERT_TRUE(SeesReplicas(*client, 2));
+  ASSERT_TRUE(client->Rank(MugRequest(2), 5s).ok());
+  const std::string used = client->last_replica();
+  Replica& victim = used == a.name() ? a : b;
+  ASSERT_EQ(victim.name(), used);
+  auto call = std::async(std::launch::async, [&] {
+    const auto start = Clock::now();
+    auto reply = client->Rank(MugRequest(2, false, "mid_g"), 5s);
+    return std::make_pair(std::move(reply), std::chrono::duration<double>(Clock::now() - start).count());
+  });
+  std::this_thread::sleep_for(100ms);  // the replica is computing it (300 ms)
+  victim.Signal(SIGKILL);
+  auto [reply, seconds] = call.get();
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  EXPECT_TRUE(RepliesToItsOwnRequest(*reply, "mid_g"));
+  EXPECT_NE(client->last_replica(), used);
+  EXPECT_GE(client->stats().failovers, 1u);
+  EXPECT_LT(seconds, 5.0);
+  std::printf("replica %s killed mid-call: answered by %s after %.2f s\n", used.c_str(), client->last_replica().c_str(),
+              seconds);
+}
+
+TEST(Replicas, ALaterReplicaJoinsAndTheFirstCallAfterARestartDoesNotTimeOut) {
+  constexpr int kDomain = 212;
+  auto first = std::make_unique<Replica>(kDomain, "ja");
+  ASSERT_TRUE(first->ready());
+  constexpr int kClients = 8;
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < kClients; ++i) {
+    clients.push_back(Connect(kDomain));
+    ASSERT_TRUE(clients.back());
+    ASSERT_TRUE(clients.back()->Rank(MugRequest(2), 5s).ok());
+    EXPECT_EQ(clients.back()->last_replica(), "ja");
+  }
+  // A second replica, started while the clients run: they see it and some move to it.
+  auto second = std::make_unique<Replica>(kDomain, "jb");
+  ASSERT_TRUE(second->ready());
+  std::set<std::string> answered_by;
+  for (auto& c : clients) {
+    ASSERT_TRUE(SeesReplicas(*c, 2));
+    for (int k = 0; k < 3; ++k) {
+      auto reply = c->Rank(MugRequest(2), 5s);
+      ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+      answered_by.insert(c->last_replica());
+    }
+  }
+  EXPECT_EQ(answered_by.size(), 2u) << "8 clients, 2 replicas: rendezvous hashing puts some on each";
+  // Both killed, one started again under the same name: every client's first call works.
+  first->Signal(SIGKILL);
+  second->Signal(SIGKILL);
+  first.reset();
+  second.reset();
+  Replica again(kDomain, "ja");
+  ASSERT_TRUE(again.ready());
+  int ok = 0;
+  for (auto& c : clients) {
+    const auto start = Clock::now();
+    auto reply = c->Rank(MugRequest(2), 2s);  // the command line's default timeout
+    EXPECT_TRUE(reply.ok()) << reply.status().ToString() << " after "
+                            << std::chrono::duration<double>(Clock::now() - start).count() << " s";
+    ok += reply.ok();
+  }
+  EXPECT_EQ(ok, kClients);
+}
+
+TEST(Replicas, AStoppedReplicaIsSurvivedWithinTheDeadline) {
+  constexpr int kDomain = 213;
+  Replica a(kDomain, "sa"), b(kDomain, "sb");
+  ASSERT_TRUE(a.ready() && b.ready());
+  auto moving = Connect(kDomain, {.hedge_after = 0ms});  // moves on liveliness only
+  auto hedging = Connect(kDomain);                          // hedges after 100 ms
+  ASSERT_TRUE(moving && hedging);
+  ASSERT_TRUE(SeesReplicas(*moving, 2) && SeesReplicas(*hedging, 2));
+  ASSERT_TRUE(moving->Rank(MugRequest(2), 5s).ok());
+  const std::string used = moving->last_replica();
+  Replica& victim = used == a.name() ? a : b;
+  victim.Signal(SIGSTOP);
+  for (Client* c : {moving.get(), hedging.get()}) {
+    for (int k = 0; k < 3; ++k) {
+      const auto start = Clock::now();
+      auto reply = c->Rank(MugRequest(2), 2s);
+      const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+      EXPECT_NE(c->last_replica(), used);
+      EXPECT_LT(seconds, 1.5);
+      if (k == 0) std::printf("%s stopped: first call answered by %s in %.3f s\n", used.c_str(), c->last_replica().c_str(), seconds);
+    }
+  }
+  victim.Signal(SIGCONT);
+  ASSERT_TRUE(SeesReplicas(*moving, 2));
+  EXPECT_TRUE(moving->Rank(MugRequest(2), 2s).ok());
+}
+
+TEST(Replicas, AClientMayRequireAModelVersionAndDisagreementIsReported) {
+  constexpr int kDomain = 214;
+  Replica a(kDomain, "va", "v1"), b(kDomain, "vb", "v2");
+  ASSERT_TRUE(a.ready() && b.ready());
+  auto v2 = Connect(kDomain, {.model_version = "v2"});
+  ASSERT_TRUE(v2);
+  for (int k = 0; k < 5; ++k) {
+    auto reply = v2->Rank(MugRequest(2), 5s);
+    ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+    EXPECT_EQ(reply->model_version, "v2");
+    EXPECT_EQ(v2->last_replica(), "vb");
+  }
+  auto v3 = Connect(kDomain, {.model_version = "v3"});
+  ASSERT_TRUE(v3);
+  auto none = v3->Rank(MugRequest(2), 2s);
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.status().code(), StatusCode::kFailedPrecondition) << none.status().ToString();
+  EXPECT_NE(none.status().message().find("v3"), std::string::npos) << none.status().ToString();
+  // `cage status`: both replicas, and that they disagree (exit 1).
+  const auto status = testing::RunShell(kCage + " status --domain " + std::to_string(kDomain) + " --json", false);
+  EXPECT_EQ(status.code, 1) << status.out;
+  EXPECT_NE(status.out.find("\"va\""), std::string::npos) << status.out;
+  EXPECT_NE(status.out.find("\"vb\""), std::string::npos) << status.out;
+  EXPECT_NE(status.out.find("\"model_versions_disagree\": true"), std::string::npos) << status.out;
+}
+
+}  // namespace
+}  // namespace cage::api
