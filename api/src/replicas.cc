@@ -136,6 +136,7 @@ void ReplicaView::OnLivelinessChanged(dds_entity_t, const dds_liveliness_changed
   if (status.alive_count_change == 0 && status.not_alive_count_change == 0) return;
   {
     std::lock_guard<std::mutex> lock(view->events_mu_);
+    if (view->events_.size() >= 1024) view->events_.erase(view->events_.begin());  // a client that never calls
     view->events_.push_back({status.last_publication_handle, status.alive_count_change > 0});
   }
   dds_set_guardcondition(view->wake_, true);

@@ -496,7 +496,6 @@ int RunRank(const RankArgs& args) {
   if (!request.ok()) return Fail(request.status(), code);
   if (args.explain) request->explain = true;
   StatusOr<embeddings::RankReply> reply = InternalError("unset");
-  std::string answered_by;  // the replica (DDS only)
   if (args.offline) {
     if (args.store.empty() || args.model.empty()) {
       return Fail(InvalidArgumentError("--offline needs --store and --model"), kExitUsage);
@@ -512,11 +511,9 @@ int RunRank(const RankArgs& args) {
     if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
     reply = (*client)->Rank(*request, std::chrono::milliseconds(args.dds.timeout_ms));
     if (!reply.ok()) return Fail(reply.status(), ExitCodeForCall(reply.status()));
-    answered_by = (*client)->last_replica();
   }
   if (args.json) std::printf("%s\n", embeddings::RankReplyToJson(*reply).c_str());
   else std::printf("%s", FormatRankReply(*request, *reply).c_str());
-  if (!args.json && !answered_by.empty()) std::printf("  answered by replica %s\n", answered_by.c_str());
   return reply->rejected ? kExitRejected : kExitOk;
 }
 
