@@ -12,6 +12,7 @@
 #include <atomic>
 #include <chrono>
 #include <mutex>
+#include <map>
 #include <optional>
 #include <random>
 #include <set>
@@ -83,6 +84,10 @@ class Client::Impl {
     bool confirmed = false;
     uint32_t confirmed_writer_matches = 0, confirmed_reader_matches = 0;
     uint64_t last_answered = 0;  // the request id of the last reply delivered
+    // Replicas: a request writer per replica, in that replica's partition (dds_util.h), so that
+    // the other replicas are not even sent the request.
+    dds_entity_t request_topic = 0;
+    std::map<std::string, dds_entity_t> replica_writers{};
   };
 
   Status Init();
@@ -116,6 +121,9 @@ class Client::Impl {
   StatusOr<std::vector<std::string>> RouteFor(Clock::time_point deadline);
   // Reads the replicas' statuses; warns once when the live ones disagree.
   void RefreshReplicas();
+  // The writer for a request to `replica`: its partition's once that one is matched, else the
+  // default partition's (every replica reads it and ignores what is not its own).
+  dds_entity_t WriterFor(Service& svc, const std::string& replica);
 
   ClientOptions options_;
   uint64_t id_;
@@ -148,6 +156,7 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   CAGE_ASSIGN_OR_RETURN(const internal::ServiceTopics topics,
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   const dds_entity_t rr_topic = topics.reply;
+  svc.request_topic = topics.request;
   // Before the reader exists: only samples whose key is this client reach its cache. The
   // filter compares instance handles; the handle of this client's key is obtained by
   // registering it with a writer in a partition of its own (no reader is in that partition,
@@ -268,6 +277,42 @@ StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point dead
   }
 }
 
+dds_entity_t Client::Impl::WriterFor(Service& svc, const std::string& replica) {
+  if (replica.empty()) return svc.writer;
+  auto it = svc.replica_writers.find(replica);
+  if (it == svc.replica_writers.end()) {
+    // Made now, used from the next request on (once matched); writers of replicas that are
+    // gone are deleted when there are many.
+    if (svc.replica_writers.size() >= 32) {
+      for (auto w = svc.replica_writers.begin(); w != svc.replica_writers.end();) {
+        if (replicas_.Alive(w->first)) {
+          ++w;
+          continue;
+        }
+        dds_delete(w->second);
+        w = svc.replica_writers.erase(w);
+      }
+    }
+    auto pub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = internal::kReplicaPartitionPrefix + replica;
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(pub_qos.get(), 1, partitions);
+    const dds_entity_t publisher = dds_create_publisher(participant_.get(), pub_qos.get(), nullptr);
+    if (publisher < 0) return svc.writer;
+    auto qos = internal::ServiceQos(internal::kRequestDepth);
+    const dds_entity_t writer = dds_create_writer(publisher, svc.request_topic, qos.get(), nullptr);
+    if (writer < 0) {
+      dds_delete(publisher);
+      return svc.writer;
+    }
+    svc.replica_writers.emplace(replica, writer);
+    return svc.writer;
+  }
+  dds_publication_matched_status_t pm{};
+  if (dds_get_publication_matched_status(it->second, &pm) >= 0 && pm.current_count > 0) return it->second;
+  return svc.writer;
+}
+
 Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) {
   while (!Matched(svc)) {
     const int64_t left = RemainingNs(deadline);
@@ -312,7 +357,7 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
   auto send = [&](const std::string& replica) {
     internal::CopyBounded(replica, request->replica);
     sent.insert(replica);
-    return dds_write(svc.writer, request);
+    return dds_write(WriterFor(svc, replica), request);
   };
   // The best live replica not yet asked.
   auto untried = [&]() -> std::optional<std::string> {

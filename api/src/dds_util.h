@@ -111,5 +111,10 @@ inline constexpr const char* kQueryReplyTopic = "cage_rr_graph_query";
 // The partition of a client's key holder (client.cc): "cage-client-<client id>".
 inline constexpr const char* kClientKeyPartitionPrefix = "cage-client-";
 inline constexpr const char* kClientKeyPartitionPattern = "cage-client-*";
+// The partition of the requests for one replica (replicas.h): "cage-replica-<replica name>".
+// A replica's request readers are in it and in the default partition (requests for any
+// replica, or written before the client's writer in the partition was matched).
+inline constexpr const char* kReplicaPartitionPrefix = "cage-replica-";
+inline constexpr const char* kReplicaPartitionPattern = "cage-replica-*";
 
 }  // namespace cage::api::internal

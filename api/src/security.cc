@@ -66,6 +66,7 @@ std::vector<TopicAccess> CageTopicAccess() {
     rows.push_back({rq, "", s.callers, {kServerRole}});
     rows.push_back({rr, "", {kServerRole}, s.callers});
     rows.push_back({rr, internal::kClientKeyPartitionPattern, s.callers, {}});
+    rows.push_back({rq, internal::kReplicaPartitionPattern, s.callers, {kServerRole}});  // replicas.h
   }
   // Replicas' statuses (replicas.h): every server writes its own, every caller reads them.
   std::vector<std::string> callers;

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <algorithm>
 #include <chrono>
+#include <cctype>
 #include <cinttypes>
 #include <cstring>
 #include <exception>
@@ -62,7 +63,9 @@ class Server::Impl {
 
  private:
   struct Endpoint {
-    dds_entity_t reader = 0, writer = 0;
+    // Requests in the default partition (for any replica, or not yet in the client's
+    // partition writer for this one) and in this replica's partition (dds_util.h).
+    dds_entity_t reader = 0, own_reader = 0, writer = 0;
     // Request writers whose participant has a reader matched on `writer` (see ReplyReaderMatched).
     std::unordered_set<dds_instance_handle_t> ready;
   };
@@ -82,11 +85,13 @@ class Server::Impl {
   // is the table of the thread that serves `ep`.
   template <typename Request, typename Handler>
   void Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle);
+  template <typename Request, typename Handler>
+  void DrainReader(dds_entity_t reader, Endpoint& ep, internal::ClientTable& clients, Handler& handle);
   // Waits (up to 1 s) until `ep.writer` has matched a reader of the participant whose writer
   // `publication` sent a request: discovery runs both ways at once, and a client's first
   // request can arrive before this server knows the client's reply reader — a reply written
   // then would be lost (the topics are volatile) and the client would time out.
-  void AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication);
+  void AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, dds_instance_handle_t publication);
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
@@ -127,6 +132,18 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   Endpoint ep;
   CAGE_ASSIGN_OR_RETURN(ep.reader, internal::CreateServiceReader(p, topics.request, rq_name, internal::kRequestQueue));
+  {
+    auto sub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = internal::kReplicaPartitionPrefix + replica_;
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(sub_qos.get(), 1, partitions);
+    const dds_entity_t subscriber = dds_create_subscriber(p, sub_qos.get(), nullptr);
+    if (subscriber < 0) return DdsError("dds_create_subscriber", subscriber);
+    CAGE_ASSIGN_OR_RETURN(ep.own_reader,
+                          internal::CreateServiceReader(subscriber, topics.request, rq_name, internal::kRequestQueue));
+    CAGE_RETURN_IF_ERROR(
+        internal::AttachReadCondition(loop.waitset, ep.own_reader, static_cast<dds_attach_t>(ep.own_reader)));
+  }
   CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, internal::kReplyDepth));
   CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(loop.waitset, ep.reader, static_cast<dds_attach_t>(ep.reader)));
   return ep;
@@ -143,6 +160,13 @@ Status Server::Impl::MakeLoop(Loop* loop) {
 }
 
 Status Server::Impl::Init() {
+  // A replica name is a DDS partition name too: no wildcards, nothing a log line would garble.
+  if (replica_.empty() || replica_.size() > 200 ||
+      !std::all_of(replica_.begin(), replica_.end(), [](char c) {
+        return std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.';
+      })) {
+    return InvalidArgumentError("replica name '" + replica_ + "': 1-200 letters, digits, '-', '_' or '.'");
+  }
   CAGE_ASSIGN_OR_RETURN(participant_, internal::Participant::Create(options_.dds));
   CAGE_RETURN_IF_ERROR(MakeLoop(&rank_loop_));
   CAGE_RETURN_IF_ERROR(MakeLoop(&query_loop_));
@@ -213,9 +237,9 @@ void Server::Impl::RunQueries() {
   }
 }
 
-void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication) {
+void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, dds_instance_handle_t publication) {
   if (ep.ready.count(publication)) return;
-  dds_builtintopic_endpoint_t* writer = dds_get_matched_publication_data(ep.reader, publication);
+  dds_builtintopic_endpoint_t* writer = dds_get_matched_publication_data(request_reader, publication);
   if (writer == nullptr) return;  // already gone
   const dds_guid_t client = writer->participant_key;
   dds_builtintopic_free_endpoint(writer);
@@ -243,11 +267,16 @@ void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publicat
 
 template <typename Request, typename Handler>
 void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle) {
+  for (const dds_entity_t reader : {ep.own_reader, ep.reader}) DrainReader<Request>(reader, ep, clients, handle);
+}
+
+template <typename Request, typename Handler>
+void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::ClientTable& clients, Handler& handle) {
   constexpr int kBatch = 16;
   while (true) {
     void* samples[kBatch] = {nullptr};
     dds_sample_info_t infos[kBatch];
-    const dds_return_t n = dds_take(ep.reader, samples, infos, kBatch, kBatch);
+    const dds_return_t n = dds_take(reader, samples, infos, kBatch, kBatch);
     if (n <= 0) {
       if (n < 0) spdlog::error("{}: dds_take: {}", options_.name, dds_strretcode(n));
       return;
@@ -272,7 +301,7 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
           continue;
         }
       }
-      AwaitReplyReader(ep, infos[i].publication_handle);
+      AwaitReplyReader(ep, reader, infos[i].publication_handle);
       try {
         handle(rq);
       } catch (const std::exception& e) {
@@ -283,7 +312,7 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
       std::lock_guard<std::mutex> lock(stats_mu_);
       clients.Answered(rq.client, rq.request_id, dds_time(), std::chrono::steady_clock::now());
     }
-    dds_return_loan(ep.reader, samples, n);
+    dds_return_loan(reader, samples, n);
     if (n < kBatch || stop_) return;
   }
 }

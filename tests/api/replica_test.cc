@@ -145,7 +145,9 @@ TEST(Replicas, TwoReplicasNeverGiveAClientTwoReplies) {
   // Sticky: one replica answers this client while both live (unless a call was hedged).
   if (stats.hedges == 0) EXPECT_EQ(answered_by.size(), 1u);
   // Each request was computed once: the replicas' counts (published every second) add up to
-  // the calls (plus any hedge or re-send), and one of them ignored the other's requests.
+  // the calls (plus any hedge or re-send). The other replica is not even sent them (they go in
+  // the partition of the replica asked), but for the first few, written in the default
+  // partition before that writer was matched: those it ignores.
   std::this_thread::sleep_for(1500ms);
   const std::vector<ReplicaInfo> replicas = client->Replicas(0ms);
   ASSERT_EQ(replicas.size(), 2u);
@@ -158,8 +160,8 @@ TEST(Replicas, TwoReplicasNeverGiveAClientTwoReplies) {
   }
   EXPECT_GE(computed, static_cast<uint64_t>(kCalls));
   EXPECT_LE(computed, static_cast<uint64_t>(kCalls) + stats.hedges + stats.resends + 1);
-  EXPECT_GE(ignored, static_cast<uint64_t>(kCalls) - 1);
-  std::printf("%zu calls: %llu computed, %llu ignored by the other replica; %zu hedges, %zu resends, %zu late replies dropped\n",
+  EXPECT_LE(ignored, static_cast<uint64_t>(kCalls) / 10);
+  std::printf("%zu calls: %llu computed, %llu reached the other replica (ignored); %zu hedges, %zu resends, %zu late replies dropped\n",
               stats.calls, static_cast<unsigned long long>(computed), static_cast<unsigned long long>(ignored),
               stats.hedges, stats.resends, stats.late_replies_dropped);
 }

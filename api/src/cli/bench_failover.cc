@@ -222,7 +222,9 @@ class Load {
     Tally& t = tallies_[i];
     const auto period = rate_ > 0 ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate_))
                                   : Clock::duration::zero();
-    auto next = Clock::now();
+    // Independent clients: each starts at its own point of the period (spread evenly, not all
+    // at once, which would let one server take every client's request in one wake-up).
+    auto next = Clock::now() + period * static_cast<long>(i) / static_cast<long>(tallies_.size());
     double last_answer = 0;
     embeddings::RankRequest request = request_;
     for (uint64_t seq = 0; !stop_; ++seq) {
@@ -276,7 +278,9 @@ struct FailoverArgs {
   int clients = 4;
   double rate = 100;     // per client, requests per second
   double phase_s = 4;    // before / during / after
-  double cpu_s = 4;      // each full-speed run
+  double cpu_s = 5;      // each CPU run
+  double cpu_rate = 1000;  // per client, the steady CPU run
+  int rounds = 3;          // of each CPU comparison
   int timeout_ms = 2000;
 };
 
@@ -357,21 +361,27 @@ int RunFailover(const FailoverArgs& args) {
     std::snprintf(title, sizeof title, "3 replicas: ta and tb killed (SIGKILL) together at %.1f s, end %.1f s", killed, end);
     met = Report(title, load, {{"before", {0.5, killed}}, {"during+after", {killed, end}}}) && met;
   }
-  // Full speed against 1, then 2 replicas: throughput and the servers' CPU per request.
-  std::printf("\nfull speed (%d clients, no pause between calls), %.0f s each\n  replicas  answers/s  server CPU s  CPU per request (us)  per replica\n",
+  // 1, then 2 replicas, at a steady rate and at full speed: throughput and the servers' CPU
+  // per request (user + system time of the `cage serve` processes over the window).
+  std::printf("\n1 vs 2 replicas, %d clients, %.0f s each\n"
+              "  load                  replicas  answers/s  server CPU s  CPU per request (us)  per replica\n",
               args.clients, args.cpu_s);
-  double cpu_one = 0, tput_one = 0;
-  for (int n : {1, 2}) {
+  // One run of `n` replicas at `rate` (0 = full speed): answers/s and CPU us per request.
+  struct Run {
+    double tput = 0, per = 0;
+  };
+  auto measure = [&](int n, double rate, const char* mode, Run* out) -> bool {
     std::vector<std::unique_ptr<Replica>> replicas;
     std::vector<std::string> names;
+    static int round = 0;
+    ++round;
     for (int i = 0; i < n; ++i) {
-      names.push_back("cpu" + std::to_string(n) + std::to_string(i));
+      names.push_back("cpu" + std::to_string(round) + "r" + std::to_string(i));
       replicas.push_back(std::make_unique<Replica>(files, args.domain, names.back()));
     }
-    if (!AwaitReplicas(**probe, names, std::chrono::seconds(30)))
-      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
-    Load load(dds, args.clients, 0, args.timeout_ms);
-    if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
+    if (!AwaitReplicas(**probe, names, std::chrono::seconds(30))) return false;
+    Load load(dds, args.clients, rate, args.timeout_ms);
+    if (!load.error().ok()) return false;
     load.Start();
     std::this_thread::sleep_for(std::chrono::milliseconds(500));  // warm
     std::vector<double> cpu0;
@@ -387,18 +397,36 @@ int RunFailover(const FailoverArgs& args) {
     }
     load.Stop();
     const double answered = static_cast<double>(load.AnsweredBetween(from, to));
-    const double tput = answered / (to - from), per = answered > 0 ? total / answered * 1e6 : 0;
+    out->tput = answered / (to - from);
+    out->per = answered > 0 ? total / answered * 1e6 : 0;
     std::string split;
-    for (double c : cpu) split += (split.empty() ? "" : " / ") + std::to_string(static_cast<int>(c / total * 100 + 0.5)) + "%";
-    std::printf("  %8d  %9.0f  %12.2f  %20.1f  %s\n", n, tput, total, per, split.c_str());
-    if (n == 1) {
-      cpu_one = per;
-      tput_one = tput;
-    } else {
-      std::printf("  2 replicas vs 1: throughput %.2fx (target >= 1), CPU per request %.2fx (target <= 1.2)\n",
-                  tput / tput_one, per / cpu_one);
-      met = met && tput >= tput_one && per <= 1.2 * cpu_one;
+    for (double c : cpu)
+      split += (split.empty() ? "" : " / ") + std::to_string(static_cast<int>(c / std::max(total, 1e-9) * 100 + 0.5)) + "%";
+    std::printf("  %-20s  %8d  %9.0f  %12.2f  %20.1f  %s\n", mode, n, out->tput, total, out->per, split.c_str());
+    std::fflush(stdout);
+    return true;
+  };
+  auto median = [](std::vector<double> v) { return Percentile(std::move(v), 0.5); };
+  for (const double rate : {args.cpu_rate, 0.0}) {
+    char mode[40];
+    if (rate > 0) std::snprintf(mode, sizeof mode, "%.0f/s per client", rate);
+    else std::snprintf(mode, sizeof mode, "full speed");
+    // Alternating 1 and 2 replicas, `rounds` times: the medians (the machine's load moves).
+    std::vector<double> tput[2], per[2];
+    for (int round = 0; round < args.rounds; ++round) {
+      for (int n : {1, 2}) {
+        Run r;
+        if (!measure(n, rate, mode, &r))
+          return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+        tput[n - 1].push_back(r.tput);
+        per[n - 1].push_back(r.per);
+      }
     }
+    const double t1 = median(tput[0]), t2 = median(tput[1]), c1 = median(per[0]), c2 = median(per[1]);
+    std::printf("  %-20s  medians of %d: 2 replicas vs 1: throughput %.0f vs %.0f/s = %.2fx (target >= 1), CPU per "
+                "request %.1f vs %.1f us = %.2fx (target <= 1.2)\n",
+                mode, args.rounds, t2, t1, t2 / t1, c2, c1, c2 / c1);
+    met = met && t2 >= t1 && c2 <= 1.2 * c1;
   }
   std::printf("\ntargets %s\n", met ? "met" : "NOT all met");
   return kExitOk;
@@ -501,7 +529,11 @@ void RegisterFailoverBench(CommandGroups& groups) {
     cmd->add_option("--clients", args->clients, "Client threads")->capture_default_str()->check(CLI::Range(1, 32));
     cmd->add_option("--rate", args->rate, "Requests per second per client")->capture_default_str()->check(CLI::Range(1.0, 10000.0));
     cmd->add_option("--phase-seconds", args->phase_s, "Length of each phase")->capture_default_str()->check(CLI::Range(1.0, 600.0));
-    cmd->add_option("--cpu-seconds", args->cpu_s, "Length of each full-speed run")->capture_default_str()->check(CLI::Range(1.0, 600.0));
+    cmd->add_option("--cpu-rate", args->cpu_rate, "Requests per second per client of the steady CPU run")
+        ->capture_default_str()
+        ->check(CLI::Range(1.0, 100000.0));
+    cmd->add_option("--rounds", args->rounds, "Rounds of each 1-vs-2 comparison (medians)")->capture_default_str()->check(CLI::Range(1, 20));
+    cmd->add_option("--cpu-seconds", args->cpu_s, "Length of each CPU run")->capture_default_str()->check(CLI::Range(1.0, 600.0));
     cmd->add_option("--timeout-ms", args->timeout_ms, "Call timeout")->capture_default_str();
     cmd->callback([args] { ExitWith(RunFailover(*args)); });
   }
