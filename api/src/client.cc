@@ -88,6 +88,9 @@ class Client::Impl {
     // the other replicas are not even sent the request.
     dds_entity_t request_topic = 0;
     std::map<std::string, dds_entity_t> replica_writers{};
+    // Whether a late call is hedged (ClientOptions::hedge_after): rank and explain, short and
+    // cheap, are; a graph query (up to seconds of work) moves only when its replica is lost.
+    bool hedged = false;
   };
 
   Status Init();
@@ -214,6 +217,7 @@ Status Client::Impl::Init() {
   CAGE_ASSIGN_OR_RETURN(query_, MakeService<cage_idl_GraphQueryReply>(
                                     "graph query", &cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                     &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
+  rank_.hedged = explain_.hedged = true;
   return replicas_.Init(participant_.get(), {rank_.waitset, explain_.waitset, query_.waitset});
 }
 
@@ -289,7 +293,7 @@ dds_entity_t Client::Impl::WriterFor(Service& svc, const std::string& replica) {
           ++w;
           continue;
         }
-        dds_delete(w->second);
+        dds_delete(dds_get_parent(w->second));  // its publisher, and so the writer
         w = svc.replica_writers.erase(w);
       }
     }
@@ -379,7 +383,7 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
   const auto hedge = options_.hedge_after;
   int hedge_step = 0;
   Clock::time_point hedge_at = Clock::time_point::max();
-  if (hedge.count() > 0 && !current.empty()) hedge_at = start + hedge;
+  if (hedge.count() > 0 && svc.hedged && !current.empty()) hedge_at = start + hedge;
   bool silent = false;                // the server's liveliness was seen lapsed ...
   Clock::time_point silent_since{};  // ... since then
   while (true) {

@@ -7,6 +7,9 @@
 // so each request is checked once. Nothing the server keeps grows with the client ids it is
 // sent: requests have no key, replies are keyed on one of REPLY_SLOTS slots (cage.idl), and
 // each thread remembers a bounded table of ids for its statistics (client_table.h).
+// Replicas (replicas.h): the server publishes its status under its replica name, reads requests
+// in the default partition and in its own (`cage-replica-<name>`), drops those addressed to
+// another replica, and names itself in every reply.
 #include <spdlog/spdlog.h>
 
 #include <atomic>

@@ -9,6 +9,9 @@
 // Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
 // backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
 // stop the server.
+// Several servers may serve one domain as replicas (ServerOptions::replica_name, docs/service.md
+// "Replicas"): each publishes its status, answers the requests addressed to it (or to any), and
+// names itself in every reply.
 //
 //   auto ranker = cage::embeddings::Ranker::FromModelFile(*store, "model.cage");
 //   auto backend = cage::api::MakeRankerBackend(*store, **ranker);
