@@ -379,7 +379,8 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
   auto resend_gap = options_.first_resend_after;
   Clock::time_point next_resend = Clock::time_point::max();
   if (resend_gap.count() > 0 && !Confirmed(svc)) next_resend = Clock::now() + resend_gap;
-  // Hedging (replicas only): a second replica after hedge_after, every other one after 4x.
+  // Hedging (replicas only): a second replica after hedge_after, every other one after 2x (two
+  // replicas lost at once: the second one asked may be dead too).
   const auto hedge = options_.hedge_after;
   int hedge_step = 0;
   Clock::time_point hedge_at = Clock::time_point::max();
@@ -439,7 +440,7 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
     if (now >= hedge_at) {
       std::optional<std::string> next = untried();
       if (next && send(hedge_step == 0 ? *next : std::string()) >= 0) ++stats_.hedges;
-      hedge_at = hedge_step == 0 ? start + 4 * hedge : Clock::time_point::max();
+      hedge_at = hedge_step == 0 ? start + 2 * hedge : Clock::time_point::max();
       ++hedge_step;
     }
 

@@ -28,11 +28,11 @@
 //
 // Replicas (docs/service.md, "Replicas"): with several servers on the domain, each publishing
 // its status, a call goes to ONE live replica — the first for this client's id in rendezvous
-// order, so a client sticks to one — and every other replica ignores it. When that replica's
-// liveliness is lost (killed, stopped, or gone) the call is sent at once to the next live one;
-// when no rank or explain reply came after hedge_after it is sent to a second replica too, and
-// after four times that to every replica. The first reply is delivered, later ones dropped: a call returns exactly
-// one reply or a typed error. Rank, explain and graph query are idempotent, so answering a
+// order, so a client sticks to one — and the others are not sent it (it goes in that replica's
+// DDS partition). When that replica's liveliness is lost (killed, stopped, or gone) the call is
+// sent at once to the next live one; when no rank or explain reply came after hedge_after it is
+// sent to a second replica too, and after twice that to every replica. The first reply is
+// delivered, later ones dropped: a call returns exactly one reply or a typed error. Rank, explain and graph query are idempotent, so answering a
 // request twice is harmless. Before any replica status is seen (older servers, the first moments
 // of a client), a request is for any server, as without replicas. last_replica() names who
 // answered; replicas serving different model versions or stores are logged once as a warning.
@@ -69,7 +69,7 @@ struct ClientOptions {
   // it) are asked; "" = any. kFailedPrecondition when live replicas are known and none serves it.
   std::string model_version{};
   // A rank or explain call unanswered this long is also sent to a second live replica (then,
-  // after 4x, to all); 0 = never. A call then moves only when its replica's liveliness is lost,
+  // after 2x, to all); 0 = never. A call then moves only when its replica's liveliness is lost,
   // as graph queries always do (they may rightly take seconds: hedging would repeat the work).
   std::chrono::milliseconds hedge_after{100};
 };
