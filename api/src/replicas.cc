@@ -157,11 +157,14 @@ Status ReplicaView::Init(dds_entity_t participant, const std::vector<dds_entity_
   reader_ = dds_create_reader(participant, topic, qos.get(), listener);
   dds_delete_listener(listener);
   if (reader_ < 0) return DdsError(std::string("dds_create_reader ") + kStatusTopic, reader_);
-  for (dds_entity_t ws : waitsets) {
-    CAGE_RETURN_IF_ERROR(AttachReadCondition(ws, reader_, static_cast<dds_attach_t>(reader_)));
-    const dds_return_t rc = dds_waitset_attach(ws, wake_, static_cast<dds_attach_t>(wake_));
-    if (rc < 0) return DdsError("dds_waitset_attach", rc);
-  }
+  for (dds_entity_t ws : waitsets) CAGE_RETURN_IF_ERROR(Attach(ws));
+  return Status::Ok();
+}
+
+Status ReplicaView::Attach(dds_entity_t waitset) {
+  CAGE_RETURN_IF_ERROR(AttachReadCondition(waitset, reader_, static_cast<dds_attach_t>(reader_)));
+  const dds_return_t rc = dds_waitset_attach(waitset, wake_, static_cast<dds_attach_t>(wake_));
+  if (rc < 0) return DdsError("dds_waitset_attach", rc);
   return Status::Ok();
 }
 

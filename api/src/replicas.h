@@ -86,6 +86,8 @@ class ReplicaView {
   // a replica's liveliness changes) attached to each of `waitsets`: a call waiting for its
   // reply wakes when a replica comes, goes, or falls silent.
   Status Init(dds_entity_t participant, const std::vector<dds_entity_t>& waitsets);
+  // The same for the waitset of a service made later (after Init).
+  Status Attach(dds_entity_t waitset);
   dds_entity_t reader() const { return reader_; }
 
   // Takes what the reader has; true when the set of live replicas changed.
