@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cinttypes>
 #include <chrono>
 #include <mutex>
 #include <random>
@@ -16,6 +17,7 @@
 #include "cage/kg/input.h"
 #include "dds_util.h"
 #include "peer_process.h"
+#include "teach_internal.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -103,13 +105,24 @@ class Client::Impl {
   Status Call(Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
               Take take);
 
+  StatusOr<Service> MakeTeachService() {
+    return MakeService<cage_idl_TeachReply>("teach", &cage_idl_TeachRequest_desc, internal::kTeachRequestTopic,
+                                            &cage_idl_TeachReply_desc, internal::kTeachReplyTopic);
+  }
+
   ClientOptions options_;
   uint64_t id_;
   internal::Participant participant_;
   // Per service, the instance handle of this client's reply key (what the filter passes).
-  dds_instance_handle_t own_instance_[3] = {0, 0, 0};
+  dds_instance_handle_t own_instance_[4] = {0, 0, 0, 0};
   int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
+  // The teach service: made by the first Teach call, never by Connect (a robot identity may
+  // not create its topics under DDS Security); its error, if making it failed, is kept.
+  Service teach_{"teach"};
+  bool teach_made_ = false;
+  Status teach_error_;
+  uint64_t teach_ids_ = 0;  // Teach's own teach ids when the caller gives none
   dds_entity_t participants_ = 0;  // DCPSParticipant reader, made when a server falls silent
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
@@ -432,5 +445,42 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
 
 uint64_t Client::id() const { return impl_->id_; }
 ClientStats Client::stats() const { return impl_->stats_; }
+
+// ---- Teach (docs/service.md, "Teach") ------------------------------------------------------------
+
+StatusOr<TeachAck> Client::Teach(const TeachRequest& request, std::chrono::milliseconds timeout) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  TeachRequest r = request;
+  if (r.teach_id.empty()) {
+    char id[48];
+    std::snprintf(id, sizeof id, "%016" PRIx64 "-%" PRIu64, impl_->id_, ++impl_->teach_ids_);
+    r.teach_id = id;
+  }
+  CAGE_RETURN_IF_ERROR(ValidateTeachRequest(r));
+  if (!impl_->teach_made_ && impl_->teach_error_.ok()) {
+    auto made = impl_->MakeTeachService();
+    if (!made.ok()) {
+      impl_->teach_error_ = made.status().code() == StatusCode::kPermissionDenied
+                                ? PermissionDeniedError("this identity may not teach (DDS Security grants the teach "
+                                                        "service to the operator role only): " + made.status().message())
+                                : made.status();
+    } else {
+      impl_->teach_ = *made;
+      impl_->teach_made_ = true;
+    }
+  }
+  if (!impl_->teach_error_.ok()) return impl_->teach_error_;
+  cage_idl_TeachRequest sample;
+  const uint64_t request_id = ++impl_->next_request_;
+  internal::ToWire(impl_->id_, request_id, r, &sample);
+  TeachAck out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_TeachReply>(impl_->teach_, &sample, request_id, timeout,
+                                                        [&out](const cage_idl_TeachReply& reply) -> Status {
+                                                          CAGE_RETURN_IF_ERROR(internal::FromWire(reply.status));
+                                                          out = internal::FromWire(reply);
+                                                          return Status::Ok();
+                                                        }));
+  return out;
+}
 
 }  // namespace cage::api

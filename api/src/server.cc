@@ -23,6 +23,7 @@
 #include "cage/api/service.h"
 #include "client_table.h"
 #include "dds_util.h"
+#include "teach_internal.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -33,9 +34,9 @@ using internal::Entity;
 std::string ServerStats::ToString() const {
   char buf[320];
   std::snprintf(buf, sizeof buf,
-                "%zu rank, %zu explain, %zu graph-query requests from %zu client ids (%zu remembered); "
+                "%zu rank, %zu explain, %zu graph-query, %zu teach requests from %zu client ids (%zu remembered); "
                 "%zu error replies, %zu rejected contexts; %.3f s busy",
-                rank_requests, explain_requests, query_requests, clients_seen, clients_active, error_replies,
+                rank_requests, explain_requests, query_requests, teach_requests, clients_seen, clients_active, error_replies,
                 rejected, busy_seconds);
   return buf;
 }
@@ -50,8 +51,8 @@ class Server::Impl {
   ServerStats stats() const {
     std::lock_guard<std::mutex> lock(stats_mu_);
     ServerStats s = stats_;
-    s.clients_seen = rank_clients_.admitted() + query_clients_.admitted();
-    s.clients_active = rank_clients_.size() + query_clients_.size();
+    s.clients_seen = rank_clients_.admitted() + query_clients_.admitted() + teach_clients_.admitted();
+    s.clients_active = rank_clients_.size() + query_clients_.size() + teach_clients_.size();
     return s;
   }
 
@@ -85,6 +86,12 @@ class Server::Impl {
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
+  // Teach (only for a backend that teaches): its own thread, so that a store commit never
+  // delays rank or query; the reply is written after the backend's Teach returned, i.e. after
+  // the label's batch is committed.
+  Status StartTeach();
+  void RunTeach();
+  void HandleTeach(const cage_idl_TeachRequest& rq);
   void Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client);
   void Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
              std::chrono::steady_clock::time_point start, const std::string& detail);
@@ -94,6 +101,9 @@ class Server::Impl {
   internal::Participant participant_;
   Endpoint rank_, explain_, query_;
   Loop rank_loop_, query_loop_;  // rank + explain; graph queries
+  Endpoint teach_;
+  Loop teach_loop_;
+  bool teaching_ = false;  // teach_ and teach_loop_ exist
   std::atomic<bool> stop_{false};  // also the cancel flag of every running query
   bool running_ = false;
 
@@ -101,6 +111,7 @@ class Server::Impl {
   ServerStats stats_;
   internal::ClientTable rank_clients_{options_.max_clients, options_.client_idle};   // rank + explain thread
   internal::ClientTable query_clients_{options_.max_clients, options_.client_idle};  // query thread
+  internal::ClientTable teach_clients_{options_.max_clients, options_.client_idle};  // teach thread
 };
 
 StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_descriptor_t* rq_desc,
@@ -137,11 +148,14 @@ Status Server::Impl::Init() {
                                                &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic, rank_loop_));
   CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                              &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic, query_loop_));
+  if (backend_.teaches()) CAGE_RETURN_IF_ERROR(StartTeach());
   running_ = true;
   rank_loop_.thread = std::thread([this] { RunRank(); });
   query_loop_.thread = std::thread([this] { RunQueries(); });
-  spdlog::info("{}: serving on DDS domain {} ({})", options_.name, options_.dds.domain,
-               options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration");
+  if (teaching_) teach_loop_.thread = std::thread([this] { RunTeach(); });
+  spdlog::info("{}: serving on DDS domain {} ({}){}", options_.name, options_.dds.domain,
+               options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration",
+               teaching_ ? "; teach requests accepted" : "");
   return Status::Ok();
 }
 
@@ -149,7 +163,9 @@ void Server::Impl::Stop() {
   if (running_) {
     stop_ = true;  // a running query sees it within kg::kQueryCheckInterval rows
     for (Loop* loop : {&rank_loop_, &query_loop_}) dds_set_guardcondition(loop->guard, true);
+    if (teaching_) dds_set_guardcondition(teach_loop_.guard, true);
     for (Loop* loop : {&rank_loop_, &query_loop_}) loop->thread.join();
+    if (teaching_) teach_loop_.thread.join();
     running_ = false;
     spdlog::info("{}: stopped; {}", options_.name, stats().ToString());
   }
@@ -265,6 +281,7 @@ void Server::Impl::Count(const char* what, uint64_t client, uint64_t request_id,
     std::lock_guard<std::mutex> lock(stats_mu_);
     if (what[0] == 'r') ++stats_.rank_requests;
     else if (what[0] == 'e') ++stats_.explain_requests;
+    else if (what[0] == 't') ++stats_.teach_requests;
     else ++stats_.query_requests;
     if (!status.ok()) ++stats_.error_replies;
     stats_.busy_seconds += seconds;
@@ -339,6 +356,37 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   Count("query", rq.client, rq.request_id, status, start,
         "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
   Write(query_.writer, &wire.sample(), "graph query", rq.client);
+}
+
+// ---- Teach ----------------------------------------------------------------------------------
+
+Status Server::Impl::StartTeach() {
+  CAGE_RETURN_IF_ERROR(MakeLoop(&teach_loop_));
+  CAGE_ASSIGN_OR_RETURN(teach_, MakeEndpoint(&cage_idl_TeachRequest_desc, internal::kTeachRequestTopic,
+                                             &cage_idl_TeachReply_desc, internal::kTeachReplyTopic, teach_loop_));
+  teaching_ = true;
+  return Status::Ok();
+}
+
+void Server::Impl::RunTeach() {
+  while (Wait(teach_loop_)) {
+    Drain<cage_idl_TeachRequest>(teach_, teach_clients_, [this](const cage_idl_TeachRequest& rq) { HandleTeach(rq); });
+  }
+}
+
+void Server::Impl::HandleTeach(const cage_idl_TeachRequest& rq) {
+  const auto start = std::chrono::steady_clock::now();
+  const TeachRequest request = internal::FromWire(rq);
+  // Returns once the label's batch is committed (or refused): only then is the ack written.
+  const StatusOr<TeachAck> ack = Guarded<TeachAck>([&] { return backend_.Teach(request); });
+  const Status status = ack.ok() ? Status::Ok() : ack.status();
+  cage_idl_TeachReply reply;
+  std::string message;
+  internal::ToWire(rq.client, rq.request_id, status, ack.ok() ? *ack : TeachAck{}, &message, &reply);
+  Count("teach", rq.client, rq.request_id, status, start,
+        "teach_id=" + request.teach_id + " grasp=" + request.grasp + " label=" + std::to_string(request.label) +
+            (ack.ok() && ack->repeated ? " repeated" : ""));
+  Write(teach_.writer, &reply, "teach", rq.client);
 }
 
 StatusOr<std::unique_ptr<Server>> Server::Start(const ServiceBackend& backend, const ServerOptions& options) {

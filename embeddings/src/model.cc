@@ -768,16 +768,18 @@ class WideDeepModel::Impl {
   StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
                                                 std::span<const size_t> rows, std::span<const Eigen::Index> positions,
                                                 size_t max_wide_terms) const;
-  Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
+  // `warm`: start from the current weights (ContinueTraining) instead of fresh ones.
+  Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch,
+             bool warm = false);
   void Serialize(Writer& w) const;
   Status Deserialize(Reader& r);
 };
 
 Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary,
-                                const EpochCallback& on_epoch) {
+                                const EpochCallback& on_epoch, bool warm) {
   const auto start = std::chrono::steady_clock::now();
   std::mt19937_64 rng(options.seed);
-  net.Init(Shape(), rng);
+  if (!warm) net.Init(Shape(), rng);
   const size_t N = rows.size();
 
   // Encode every training row once; batches gather from these.
@@ -1082,6 +1084,28 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& 
   CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
   CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
+}
+
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::ContinueTraining(const WideDeepModel& from, const ExampleSet& set,
+                                                                         std::span<const size_t> rows,
+                                                                         const WarmStartOptions& warm,
+                                                                         TrainSummary* summary) {
+  if (warm.epochs < 1) return InvalidArgumentError("warm start: epochs must be at least 1");
+  if (!(warm.learning_rate > 0)) return InvalidArgumentError("warm start: learning_rate must be positive");
+  if (rows.empty()) return InvalidArgumentError("no training rows");
+  for (size_t r : rows)
+    if (r >= set.examples.size())
+      return InvalidArgumentError("training row " + std::to_string(r) + " out of range (" +
+                                  std::to_string(set.examples.size()) + " examples)");
+  // A deep copy through the model file: vocabulary, standardisation, groups and weights.
+  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<WideDeepModel> copy, Deserialize(from.Serialize()));
+  Impl& impl = *copy->impl_;
+  impl.options.epochs = warm.epochs;
+  impl.options.min_steps = 0;
+  impl.options.learning_rate = warm.learning_rate;
+  impl.options.seed = warm.seed;
+  CAGE_RETURN_IF_ERROR(impl.Fit(set, rows, summary, {}, /*warm=*/true));
+  return copy;
 }
 
 StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set, const ModelOptions& options,

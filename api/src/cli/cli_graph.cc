@@ -729,17 +729,20 @@ void RegisterGraphCommands(CommandGroups& groups) {
   copy->add_option("--to", *copy_to, "Destination store, created if missing, must be empty")->required();
   copy->callback([=] { ExitWith(RunCopy(*copy_from, *copy_to)); });
 
-  // models
-  auto models = std::make_shared<ModelsArgs>();
-  CLI::App* m = graph->add_subcommand(
-      "models", "The model versions kept in the store (what `cage serve` without --model serves): list, --put a model\n"
-                "file (activated unless --no-activate), --activate a stored version (a rollback is an older id)");
-  m->add_option("--store", models->store, "A SQLite store or a postgresql:// URI")->required();
-  m->add_option("--put", models->put, "Store this model file (cage train --out) as a version");
-  m->add_option("--description", models->description, "With --put: free text kept with the version");
-  m->add_flag("--no-activate", models->no_activate, "With --put: store it without making it the active version");
-  m->add_option("--activate", models->activate, "Make this stored version (its id) the active one");
-  m->callback([models] { ExitWith(RunModels(*models)); });
+  // models: `cage graph models`, and the same command as `cage models` (the robot loop's).
+  for (CLI::App* parent : {graph, groups.root}) {
+    auto models = std::make_shared<ModelsArgs>();
+    CLI::App* m = parent->add_subcommand(
+        "models", "The model versions kept in the store (what `cage serve` without --model serves, and what its\n"
+                  "--retrain-* versions become, refused ones marked): list, --put a model file (activated unless\n"
+                  "--no-activate), --activate a stored version (a rollback is an older id)");
+    m->add_option("--store", models->store, "A SQLite store or a postgresql:// URI")->required();
+    m->add_option("--put", models->put, "Store this model file (cage train --out) as a version");
+    m->add_option("--description", models->description, "With --put: free text kept with the version");
+    m->add_flag("--no-activate", models->no_activate, "With --put: store it without making it the active version");
+    m->add_option("--activate", models->activate, "Make this stored version (its id) the active one");
+    m->callback([models] { ExitWith(RunModels(*models)); });
+  }
 }
 
 }  // namespace cage::cli

@@ -27,6 +27,7 @@
 #include "cage/kg/store_follower.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
+#include "cli/retrain.h"
 #include "cli/service_common.h"
 
 namespace cage::cli {
@@ -35,7 +36,7 @@ namespace cage::cli {
 
 StatusOr<std::string> ReadTextFile(const std::string& path) { return kg::ReadInputFile(path, kg::InputKind::kRequest); }
 
-StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path, bool writable) {
   auto format = kg::RdfFormatFromPath(path);
   if (format.ok()) {
     auto store = kg::TripleStore::InMemory();
@@ -43,8 +44,10 @@ StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path) {
     if (!summary.ok()) return summary.status();
     return store;
   }
-  return kg::TripleStore::Open({.path = path, .validate = true, .read_only = true});
+  return kg::TripleStore::Open({.path = path, .validate = true, .read_only = !writable});
 }
+
+bool IsDatabaseStore(const std::string& path) { return !kg::RdfFormatFromPath(path).ok(); }
 
 namespace {
 
@@ -250,9 +253,9 @@ struct Engine {
   std::unique_ptr<embeddings::Ranker> ranker;
 };
 
-StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path) {
+StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path, bool writable = false) {
   Engine e;
-  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path));
+  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path, writable));
   CAGE_ASSIGN_OR_RETURN(e.ranker, embeddings::Ranker::FromModelFile(*e.store, model_path));
   return e;
 }
@@ -270,9 +273,9 @@ StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::Tri
 }
 
 // `cage serve` without --model: the store's active model version.
-StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::string& store_path) {
+StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::string& store_path, bool writable) {
   Engine e;
-  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path));
+  CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path, writable));
   CAGE_ASSIGN_OR_RETURN(std::optional<kg::StoredModel> active, e.store->ActiveModel());
   if (!active)
     return FailedPreconditionError("no --model given and " + e.store->location() +
@@ -286,6 +289,9 @@ StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::st
 struct ServeArgs {
   std::string store, model, log_level = "info";
   bool no_follow = false;
+  bool no_teach = false;
+  RetrainOptions retrain;
+  int retrain_every_s = 0;
   DdsArgs dds;
   size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   int query_max_time_ms = 10000;
@@ -359,18 +365,30 @@ int RunServe(const ServeArgs& args) {
   if (!dds.ok()) return Fail(dds.status(), ExitCodeForOptions(dds.status()));
   StopSignal stop;
 
+  RetrainOptions retrain = args.retrain;
+  retrain.every = std::chrono::seconds(args.retrain_every_s);
+  if (Status s = retrain.Validate(); !s.ok()) return Fail(s, kExitUsage);
+  // Teach (docs/service.md, "Teach"): over a SQLite or PostgreSQL store, opened for writing;
+  // a graph read from a Turtle / N-Triples file lives in memory only, so it is not taught.
+  const bool teach = !args.no_teach && IsDatabaseStore(args.store);
+  if (retrain.enabled() && !teach)
+    return Fail(InvalidArgumentError("--retrain-after / --retrain-every need a store that is taught (a SQLite or "
+                                     "PostgreSQL store, without --no-teach)"),
+                kExitUsage);
+
   const auto t0 = std::chrono::steady_clock::now();
   const bool stored_model = args.model.empty();  // serve the store's active version, and follow it
-  std::string model_id;                          // that version's id (the follower's thread owns it)
+  std::string model_id;                          // that version's id (guarded by swap_mu)
+  std::mutex swap_mu;  // one ranker change at a time: the follower's and the retrainer's
   StatusOr<Engine> engine = InternalError("not loaded");
   if (stored_model) {
-    auto loaded = LoadEngineWithStoredModel(args.store);
+    auto loaded = LoadEngineWithStoredModel(args.store, teach);
     if (!loaded.ok())
       return Fail(loaded.status(), loaded.status().code() == StatusCode::kFailedPrecondition ? kExitUsage : kExitError);
     model_id = loaded->second;
     engine = std::move(loaded->first);
   } else {
-    engine = LoadEngine(args.store, args.model);
+    engine = LoadEngine(args.store, args.model, teach);
   }
   if (!engine.ok()) return Fail(engine.status(), kExitError);
   kg::TripleStore& store = *engine->store;
@@ -378,6 +396,19 @@ int RunServe(const ServeArgs& args) {
                stored_model ? "version " + engine->ranker->version() + " (the store's active one)" : args.model,
                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
+  // Serving a stored version `v` (activated by another process, or by the retrainer): its
+  // ranker built and warmed before it answers; requests in flight finish on the old one.
+  auto swap_to = [&store, &model_id, live = backend.get()](const kg::StoredModel& v, const std::string& by) -> Status {
+    CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::Ranker> fresh, RankerForStoredModel(store, v));
+    {
+      const auto reading = store.LockForReading();  // Warm reads the graph
+      fresh->Warm();
+    }
+    model_id = v.id;
+    spdlog::info("now serving model version {} (activated by {})", fresh->version(), by);
+    live->SetRanker(std::move(fresh));
+    return Status::Ok();
+  };
   // Live updates (docs/knowledge-graph.md, "Live updates"): what other processes commit to a
   // SQLite or PostgreSQL store is merged while serving, and the next request ranks with it (a
   // ranker built again for the refreshed graph, its precedents walked before it serves).
@@ -386,7 +417,9 @@ int RunServe(const ServeArgs& args) {
     follower = std::make_unique<kg::StoreFollower>(
         store, kg::StoreFollowerOptions{
                    .on_change =
-                       [&store, &model_id, stored_model, live = backend.get()](const kg::RefreshSummary& merged) {
+                       [&store, &model_id, &swap_mu, &swap_to, stored_model,
+                        live = backend.get()](const kg::RefreshSummary& merged) {
+                         std::lock_guard<std::mutex> swapping(swap_mu);
                          const auto t = std::chrono::steady_clock::now();
                          // Served from the store: another version activated (a new one, or a rollback)?
                          std::optional<kg::StoredModel> activated;
@@ -397,21 +430,24 @@ int RunServe(const ServeArgs& args) {
                            else if (*active && (*active)->id != model_id)
                              activated = **active;
                          }
-                         const auto current = live->ranker();
-                         auto fresh = activated ? RankerForStoredModel(store, *activated)
-                                                : embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
-                         const auto reading = store.LockForReading();  // Warm reads the graph
-                         if (!fresh.ok()) {
-                           spdlog::warn("merged others' commits but kept the previous ranker: {}", fresh.status().ToString());
-                           return;
-                         }
-                         (*fresh)->Warm();
+                         // Only a model change (this process's own retraining, a refused version): the
+                         // graph is the same, the ranker too.
+                         if (!activated && merged.added == 0 && merged.removed == 0 && !merged.reloaded) return;
                          if (activated) {
-                           model_id = activated->id;
-                           spdlog::info("now serving model version {} (activated by {})", (*fresh)->version(),
-                                        activated->activated_by.empty() ? "another process" : activated->activated_by);
+                           const Status s = swap_to(*activated, activated->activated_by.empty() ? "another process"
+                                                                                               : activated->activated_by);
+                           if (!s.ok()) spdlog::warn("merged others' commits but kept the previous ranker: {}", s.ToString());
+                         } else {
+                           const auto current = live->ranker();
+                           auto fresh = embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
+                           const auto reading = store.LockForReading();  // Warm reads the graph
+                           if (!fresh.ok()) {
+                             spdlog::warn("merged others' commits but kept the previous ranker: {}", fresh.status().ToString());
+                             return;
+                           }
+                           (*fresh)->Warm();
+                           live->SetRanker(std::move(fresh).value());
                          }
-                         live->SetRanker(std::move(fresh).value());
                          spdlog::info("merged {} commit(s) by other writers (+{} -{} triples{}), now {} triples; ranker "
                                       "rebuilt in {:.1f} ms",
                                       merged.commits, merged.added, merged.removed, merged.reloaded ? ", reloaded" : "",
@@ -421,7 +457,26 @@ int RunServe(const ServeArgs& args) {
                    .on_error = [](const Status& error) { spdlog::warn("following the store: {}", error.ToString()); }});
     spdlog::info("following {} for others' commits", store.location());
   }
-  auto server = api::Server::Start(*backend, {.dds = *dds,
+  // Teach and retrain: the teaching backend answers rank/explain/query with `backend` and writes
+  // labels into `store`; each committed label is counted by the retrainer.
+  std::unique_ptr<Retrainer> retrainer;
+  if (retrain.enabled()) {
+    retrainer = std::make_unique<Retrainer>(store, *backend, retrain, [&swap_mu, &swap_to, &model_id](const kg::StoredModel& v) {
+      std::lock_guard<std::mutex> swapping(swap_mu);
+      if (model_id == v.id) return Status::Ok();  // the follower saw the activation first
+      return swap_to(v, "cage serve --retrain");
+    });
+    spdlog::info("retraining after {} taught label(s){}", retrain.after_labels,
+                 retrain.every.count() > 0 ? " and every " + std::to_string(retrain.every.count()) + " s" : "");
+  }
+  std::unique_ptr<api::TeachingBackend> teaching;
+  if (teach) {
+    teaching = std::make_unique<api::TeachingBackend>(*backend, store, [r = retrainer.get()](const api::TeachAck&) {
+      if (r) r->OnTaught();
+    });
+  }
+  const api::ServiceBackend& served = teaching ? static_cast<const api::ServiceBackend&>(*teaching) : *backend;
+  auto server = api::Server::Start(served, {.dds = *dds,
                                               .query_max_rows_scanned = args.query_max_rows_scanned,
                                               .query_max_time = std::chrono::milliseconds(args.query_max_time_ms),
                                               .max_clients = args.max_clients,
@@ -434,6 +489,7 @@ int RunServe(const ServeArgs& args) {
   const api::ServerStats stats = (*server)->stats();
   stop.SetSummary(stats.ToString());
   (*server)->Stop();
+  if (retrainer) retrainer->Stop();
   if (follower) follower->Stop();
   stop.Stopped();
   std::printf("cage serve: %s\n", stats.ToString().c_str());
@@ -584,6 +640,28 @@ void RegisterServiceCommands(CommandGroups& groups) {
         ->capture_default_str();
     cmd->add_flag("--no-follow", args->no_follow,
                   "Serve the store as it was at start (default: merge what other processes commit, live)");
+    cmd->add_flag("--no-teach", args->no_teach,
+                  "Open the store read-only and offer no teach service (default: a SQLite or PostgreSQL store is "
+                  "taught: cage teach)");
+    cmd->add_option("--retrain-after", args->retrain.after_labels,
+                    "Retrain in the background after this many labels were taught here, then serve the new model if "
+                    "its held-out MAP is not worse (0 = not by count)")
+        ->capture_default_str();
+    cmd->add_option("--retrain-every", args->retrain_every_s,
+                    "Retrain every this many seconds when the store changed since (0 = not by time)")
+        ->capture_default_str();
+    cmd->add_option("--retrain-epochs", args->retrain.epochs, "Warm-start epochs from the serving model's weights")
+        ->capture_default_str();
+    cmd->add_option("--retrain-learning-rate", args->retrain.learning_rate, "Warm-start learning rate (Adam)")
+        ->capture_default_str();
+    cmd->add_option("--retrain-taught-weight", args->retrain.taught_weight,
+                    "Times a label taught at run time counts in retraining")
+        ->capture_default_str();
+    cmd->add_option("--retrain-holdout", args->retrain.holdout, "Share of the contexts held out for the check")
+        ->capture_default_str();
+    cmd->add_option("--retrain-tolerance", args->retrain.tolerance,
+                    "A new model is refused when its held-out MAP is below the serving model's minus this")
+        ->capture_default_str();
     cmd->add_option("--query-max-rows-scanned", args->query_max_rows_scanned,
                     "Graph queries: index rows a query's join may visit (0 = no bound; out_of_range beyond)")
         ->capture_default_str();

@@ -30,6 +30,7 @@ void RegisterEvalCommands(CommandGroups& groups);      // cli_eval.cc:     eval
 void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo
 void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive
 void RegisterSecurityCommands(CommandGroups& groups);  // cli_security.cc: security init, check
+void RegisterTeachCommands(CommandGroups& groups);     // cli_teach.cc:    teach
 
 // The benchmarks, one file each (bench_<what>.cc): `cage bench <what>` prints its figures and
 // same-run ratios against a baseline.
@@ -39,6 +40,7 @@ void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DD
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
+void RegisterTeachBench(CommandGroups& groups);     // bench_teach.cc:    teach, retrain and a model swap under load
 
 // --security PATH --role NAME (DDS Security, api/security.h) on every DDS command.
 struct SecurityArgs;  // service_common.h

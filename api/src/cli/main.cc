@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterServiceCommands(groups);
   cage::cli::RegisterPerceiveCommands(groups);
   cage::cli::RegisterSecurityCommands(groups);
+  cage::cli::RegisterTeachCommands(groups);
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterBackendsBench(groups);

@@ -36,8 +36,10 @@ void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout);
 StatusOr<api::DdsOptions> ToDds(const DdsArgs& args);
 
 // A store from a file: .ttl / .nt are imported into a validating in-memory store; anything
-// else is opened as a SQLite store, read-only.
-StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path);
+// else is opened as a SQLite store or a postgresql:// URI, read-only unless `writable`.
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path, bool writable = false);
+// True for a SQLite store or a postgresql:// URI (what LoadStore does not read into memory).
+bool IsDatabaseStore(const std::string& path);
 
 // The readable form of a reply: the context's shared trace steps (if any), one row per ranked
 // grasp (rank, id, part, the three probabilities) and, when the grasps carry traces, each

@@ -36,6 +36,7 @@
 #include <string_view>
 
 #include "cage/api/config.h"
+#include "cage/api/teach.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/query.h"
 #include "cage/kg/status.h"
@@ -69,9 +70,10 @@ class Client {
   Client(const Client&) = delete;
   Client& operator=(const Client&) = delete;
 
-  // Ok once a server is matched on every service; kUnavailable after `timeout` otherwise.
+  // Ok once a server is matched on rank, explain and graph query (the teach service is not
+  // looked at: a robot may not create its topics); kUnavailable after `timeout` otherwise.
   Status WaitForServer(std::chrono::milliseconds timeout);
-  // True when a live server is matched right now (non-blocking).
+  // True when a live server is matched right now on rank, explain and graph query (non-blocking).
   bool ServerAvailable() const;
 
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request,
@@ -82,6 +84,29 @@ class Client {
   // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   std::chrono::milliseconds timeout);
+
+  // Teaches one label (teach.h; docs/service.md, "Teach"): returns once the server has
+  // committed it — the ack is durable, a kill -9 of the server right after it loses nothing.
+  //
+  //   cage::api::TeachRequest t{.teach_id = "op-42-0007", .object = "cage:perceived_mug_1",
+  //                             .task = "pour", .state = "hot", .grasp = "cage:perceived_mug_1_grasp_3",
+  //                             .label = cage::kg::vocab::kNotSuitable, .by = "alice"};
+  //   auto ack = client->Teach(t, std::chrono::seconds(2));
+  //   if (!ack.ok() && ack.status().code() == cage::StatusCode::kDeadlineExceeded)
+  //     ack = client->Teach(t, std::chrono::seconds(2));   // same teach_id: written at most once
+  //
+  // The teach service's topics are created by the first Teach call, not by Connect: under DDS
+  // Security only the operator role may create them, and a robot's Connect, WaitForServer and
+  // ServerAvailable work without them. Errors: kPermissionDenied when this identity may not
+  // teach (nothing is sent; every later Teach says the same); kInvalidArgument / kOutOfRange
+  // for malformed fields (checked here, as the server would); kUnavailable when no server
+  // accepts teach requests (a server teaches only over a writable store, `cage serve --store`);
+  // the server's error replies: kNotFound for an unknown object, grasp, task or state,
+  // kInvalidArgument for a grasp of another object, kAlreadyExists for a teach_id used for
+  // another label — in every error case nothing was written. Give every label a teach_id of your
+  // own to make retries safe; an empty one gets a fresh id per call ("<client id>-<n>"), which
+  // covers only this call's own re-sends.
+  StatusOr<TeachAck> Teach(const TeachRequest& request, std::chrono::milliseconds timeout);
 
   uint64_t id() const;  // this client's identity on the wire
   ClientStats stats() const;

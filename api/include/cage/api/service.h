@@ -4,7 +4,9 @@
 // The server owns a DDS participant and two threads that take requests, hand them to the
 // ServiceBackend as they arrived (the backend validates rank and explain requests, see its
 // contract below) and write one reply per request: one thread for rank and explain, one for
-// graph queries, so that a costly query never delays a rank request. Every query runs under a
+// graph queries, so that a costly query never delays a rank request. A backend that teaches
+// (ServiceBackend::teaches) gets a third thread and the teach topics: a store commit never
+// delays a rank or a query, and a teach is acknowledged only once its label is committed. Every query runs under a
 // budget (ServerOptions: rows scanned, time) and is cancelled when the server stops.
 // Every failure — unknown vocabulary, bad numbers, oversized lists, malformed patterns, a
 // backend error — becomes an error reply with a cage::StatusCode; nothing a client sends can
@@ -18,18 +20,21 @@
 //
 // Thread safety: Rank and Explain are called from the rank thread, one at a time; Query from
 // the query thread, one at a time, possibly while a Rank runs (the backend's const methods
-// must allow that; the Ranker and TripleStore's const methods do). The backend must outlive
-// the server.
+// must allow that; the Ranker and TripleStore's const methods do); Teach from the teach
+// thread, one at a time, while the others run. The backend must outlive the server.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <cstddef>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <string_view>
 
 #include "cage/api/config.h"
+#include "cage/api/teach.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/query.h"
 #include "cage/kg/status.h"
@@ -71,6 +76,19 @@ class ServiceBackend {
   // kg::RunQuery: it is what keeps a query from running on).
   virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                           const kg::QueryBudget& budget) const = 0;
+
+  // ---- Teach (docs/service.md, "Teach") -------------------------------------------------
+  // Whether this backend writes taught labels. A server creates the teach service's topics
+  // (and its teach thread) only for a backend that teaches, so a server over a read-only graph
+  // does not advertise a service it cannot give: a client's Teach then finds no teach server
+  // (kUnavailable) rather than a server that always says no.
+  virtual bool teaches() const { return false; }
+  // Validates and writes one label (teach.h: ApplyTeach's contract); returns only once the
+  // label is committed. Called from the server's teach thread, one at a time, while Rank and
+  // Query may run. Default: kUnimplemented.
+  virtual StatusOr<TeachAck> Teach(const TeachRequest& request) const {
+    return UnimplementedError("this CAGE backend does not teach");
+  }
 };
 
 // The production backend: embeddings::Ranker for rank/explain, kg::RunQuery for queries.
@@ -102,6 +120,36 @@ class LiveRankerBackend : public ServiceBackend {
   std::shared_ptr<const embeddings::Ranker> ranker_;
 };
 
+// A backend that teaches: Rank, Explain and Query are `inner`'s; Teach is ApplyTeach on
+// `store` (through "dds teach"), then `on_taught` with the ack (on the teach thread; the
+// retrainer counts labels with it). `store` may be the one `inner` reads (kg::TripleStore
+// serialises writes, and readers hold LockForReading). Both must outlive the backend.
+class TeachingBackend : public ServiceBackend {
+ public:
+  TeachingBackend(const ServiceBackend& inner, kg::TripleStore& store,
+                  std::function<void(const TeachAck&)> on_taught = {});
+  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override {
+    return inner_.Rank(request);
+  }
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+                                             std::string_view grasp_id) const override {
+    return inner_.Explain(request, grasp_id);
+  }
+  StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
+                                  const kg::QueryBudget& budget) const override {
+    return inner_.Query(pattern, limit, budget);
+  }
+  bool teaches() const override { return true; }
+  StatusOr<TeachAck> Teach(const TeachRequest& request) const override;
+  uint64_t labels_taught() const { return labels_taught_; }
+
+ private:
+  const ServiceBackend& inner_;
+  kg::TripleStore& store_;
+  std::function<void(const TeachAck&)> on_taught_;
+  mutable std::atomic<uint64_t> labels_taught_{0};
+};
+
 struct ServerOptions {
   DdsOptions dds;
   // Bounds on every graph query (docs/service.md): index rows its join may scan, and the
@@ -120,7 +168,7 @@ struct ServerOptions {
 };
 
 struct ServerStats {
-  size_t rank_requests = 0, explain_requests = 0, query_requests = 0;
+  size_t rank_requests = 0, explain_requests = 0, query_requests = 0, teach_requests = 0;
   size_t error_replies = 0;    // replies with a non-ok status
   size_t rejected = 0;         // rank replies with rejected = true
   size_t clients_seen = 0;     // client ids admitted (an id seen again after it was forgotten counts again)

@@ -156,6 +156,13 @@ struct TrainSummary {
   std::string ToString() const;   // multi-line report
 };
 
+// A warm start (WideDeepModel::ContinueTraining): a few epochs from a trained model's weights.
+struct WarmStartOptions {
+  int epochs = 3;
+  double learning_rate = 1e-3;  // Adam, with fresh moments
+  uint64_t seed = 1;            // shuffling, dropout and OOV replacement
+};
+
 // Called after every epoch (1-based) with the epoch's mean loss.
 using EpochCallback = std::function<void(int epoch, double loss)>;
 
@@ -223,6 +230,17 @@ class WideDeepModel {
                                                         const ModelOptions& options,
                                                         TrainSummary* summary = nullptr,
                                                         const EpochCallback& on_epoch = {});
+
+  // Warm start (`cage serve --retrain-*`): a copy of `from` — vocabulary, standardisation,
+  // crosses, options and weights — trained further on `rows` of `set` for warm.epochs epochs
+  // (fresh Adam moments, warm.learning_rate); `from` is unchanged. The vocabulary is not
+  // rebuilt: a task, state or class `from` never saw stays out-of-vocabulary until a full
+  // Train. `set` should be extracted with from.features(). Errors as Train (kInvalidArgument
+  // for epochs < 1, a learning rate <= 0, no rows, a row out of range).
+  static StatusOr<std::unique_ptr<WideDeepModel>> ContinueTraining(const WideDeepModel& from, const ExampleSet& set,
+                                                                   std::span<const size_t> rows,
+                                                                   const WarmStartOptions& warm,
+                                                                   TrainSummary* summary = nullptr);
 
   // rows x 3 probabilities (LabelColumn order). Dense descriptors of the wrong size ->
   // kInvalidArgument; missing or non-finite ones are replaced by the training mean.

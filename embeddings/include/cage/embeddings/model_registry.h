@@ -1,5 +1,4 @@
-// Model versions, and the store's record of them: the models a CAGE service has served live in
-// its knowledge graph, beside the labels they were trained on.
+// Model versions: how a CAGE model is named, wherever it is kept.
 //
 // A version names a model by its content and its training time: `<hash>@<trained_at>`, e.g.
 // `3f9a0c1d22b7e845@2026-12-15T19:41:31.123Z`. The hash is the first 16 hex digits of XXH3-64
@@ -8,21 +7,20 @@
 // training the store has no record of, the file's modification time. Every rank and explain
 // reply names the version that answered (RankReply::model_version).
 //
-// In the graph (kg/vocab/cage.ttl), one node per version, `cage:model_<hash>` a cage:Model:
-//   cage:modelHash, cage:trainedAt (xsd:string), cage:modelStatus ("accepted", "refused",
-//   "imported"), cage:trainingLabels (labels it was trained on), cage:holdoutMap and
-//   cage:baselineMap (its MAP and the serving model's on the held-out slice when it was
-//   checked), cage:description (why it was refused), cage:modelData (the model file, hex;
-//   refused versions carry none), and `cage:models cage:activeModel <node>`: what a service
-//   serves at start and after a rollback. Everything goes through kg::TripleStore's batches, so
-//   every store backend carries it, atomically and durably.
+// The store's record of versions is kg::TripleStore's (docs/knowledge-graph.md, "Model
+// versions"): PutModel keeps a model file's bytes under its hash with the time it was trained,
+// a description and who activated it; ListModels, ActiveModel, ReadModel and ActivateModel (a
+// rollback is activating an older id) read and switch them, on SQLite and PostgreSQL alike,
+// each one transaction. `cage serve` without --model serves the active version and follows
+// activations; its background retraining (`--retrain-*`) puts every model it trains there —
+// accepted ones activated, refused ones not, their held-out figures in the description.
+// `cage models` (= `cage graph models`) lists them and rolls back.
 //
-//   auto version = ModelVersion::Of(model, UtcNow());
-//   CAGE_RETURN_IF_ERROR(RegisterModel(store, model, {.version = version, .status = "accepted"}, true));
-//   auto listed = ListModels(store);                 // newest first
-//   auto model = LoadRegisteredModel(store, "3f9a");  // a unique hash prefix
+//   auto version = ModelVersion::Of(model, UtcNow());                // "<hash>@<time>"
+//   auto stored = store.PutModel(model.Serialize(), {.description = "...", .by = "me"});
+//   ModelVersion v{stored->id, UtcTimestamp(created)};               // the same name, from the store
 //
-// Thread safety: as kg::TripleStore (the Register/Activate calls write it: Apply's rules).
+// Thread safety: the functions below are pure (UtcNow reads the clock).
 #pragma once
 
 #include <chrono>

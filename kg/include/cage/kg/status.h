@@ -33,9 +33,10 @@ enum class StatusCode {
   kInternal,           // a bug: should not happen
   kPermissionDenied,   // DDS Security: credentials refused, or the role may not do this
   kResourceExhausted,  // a limit of this machine was reached (e.g. no free DDS participant slot)
+  kUnimplemented,      // the callee does not offer this operation (e.g. a backend that cannot teach)
 };
 // The last code (the wire accepts codes up to it; a later one reads as kInternal).
-inline constexpr StatusCode kLastStatusCode = StatusCode::kResourceExhausted;
+inline constexpr StatusCode kLastStatusCode = StatusCode::kUnimplemented;
 
 // Stable lower-case name of a code ("invalid_argument"), used on the wire and in JSON.
 const char* StatusCodeName(StatusCode code);
@@ -75,6 +76,7 @@ inline Status DeadlineExceededError(std::string m) { return {StatusCode::kDeadli
 inline Status InternalError(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
 inline Status PermissionDeniedError(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
 inline Status ResourceExhaustedError(std::string m) { return {StatusCode::kResourceExhausted, std::move(m)}; }
+inline Status UnimplementedError(std::string m) { return {StatusCode::kUnimplemented, std::move(m)}; }
 
 // A value or an error. Accessing the value of an error aborts (programmer error).
 template <typename T>

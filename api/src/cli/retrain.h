@@ -1,0 +1,96 @@
+// `cage serve --retrain-after N / --retrain-every SECONDS` (docs/service.md, "Retrain and
+// hot-swap"): a background thread that trains a new model from the graph while the old one
+// serves, checks it on a held-out slice against the serving model, records it in the store —
+// activated if it is not worse, refused (not activated, its figures in the description)
+// otherwise — and hands an accepted one to `swap`, which makes the server answer with it.
+//
+//   Retrainer retrainer(store, live, {.after_labels = 1}, swap);   // thread started
+//   teaching backend's on_taught: retrainer.OnTaught();            // counts, wakes the thread
+//   retrainer.Stop();                                              // joins (a run in flight ends first)
+//
+// Training is a warm start (WideDeepModel::ContinueTraining) from the serving model's weights:
+// a few epochs over every label except the held-out slice, the labels taught at run time
+// (api::IsTaughtLabel) repeated `taught_weight` times so that a correction counts. The held-out
+// slice is a fixed share of the contexts (by a hash of the context node), never one with a
+// taught label; the serving model was usually trained on it too, so the check guards against
+// a model that got worse, it is not a fresh test score.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "cage/api/service.h"
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::cli {
+
+struct RetrainOptions {
+  int after_labels = 0;               // retrain once this many labels were taught here (0: not by count)
+  std::chrono::seconds every{0};      // and/or this often, when the store changed since (0: not by time)
+  int epochs = 3;                     // warm-start epochs
+  double learning_rate = 1e-3;
+  uint64_t seed = 1;
+  int taught_weight = 20;             // times a taught label is repeated in the training rows
+  double holdout = 0.2;               // share of the contexts held out for the check
+  // Refused when held-out MAP < serving MAP - tolerance. The serving model was usually trained
+  // on the slice too (a warm start that leaves it out forgets a little: 0.01-0.02 MAP after 3
+  // epochs on SG14000-R), so the tolerance separates forgetting from getting worse.
+  double tolerance = 0.03;
+  bool enabled() const { return after_labels > 0 || every.count() > 0; }
+  // Ok, or kInvalidArgument naming the bad field.
+  Status Validate() const;
+};
+
+// One retraining, as logged and recorded.
+struct RetrainSummary {
+  bool accepted = false;
+  std::string version;                // the new model's "<id>@<created>" (refused ones too)
+  std::string serving;                // the version it was checked against
+  double map_new = 0, map_serving = 0;
+  size_t examples = 0, taught = 0, holdout_contexts = 0;
+  double extract_s = 0, train_s = 0, check_s = 0, store_s = 0, swap_s = 0;
+  std::string ToString() const;       // one line for the log
+};
+
+// Trains, checks and stores one model from `store` against the `serving` ranker's model.
+// The caller swaps when accepted. Errors: no labels, training failed, the store refused.
+StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::Ranker& serving,
+                                     const RetrainOptions& options, kg::StoredModel* stored);
+
+class Retrainer {
+ public:
+  // `swap` makes the server answer with a stored, activated version (cli_service.cc).
+  using Swap = std::function<Status(const kg::StoredModel&)>;
+  Retrainer(kg::TripleStore& store, const api::LiveRankerBackend& live, RetrainOptions options, Swap swap);
+  ~Retrainer();
+  Retrainer(const Retrainer&) = delete;
+  Retrainer& operator=(const Retrainer&) = delete;
+
+  // A label was committed here (TeachingBackend's on_taught; any thread).
+  void OnTaught();
+  void Stop();
+  size_t runs() const;
+
+ private:
+  void Run();
+
+  kg::TripleStore& store_;
+  const api::LiveRankerBackend& live_;
+  const RetrainOptions options_;
+  const Swap swap_;
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  int pending_labels_ = 0;
+  bool stop_ = false;
+  size_t runs_ = 0;
+  std::thread thread_;
+};
+
+}  // namespace cage::cli
