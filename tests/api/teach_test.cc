@@ -333,7 +333,7 @@ TEST(Retrain, TeachThenRetrainMovesTheTaughtGraspTowardsItsLabel) {
   EXPECT_NE(models.out.find("retrained by cage serve --retrain"), std::string::npos) << models.out;
 }
 
-// A retrained model worse on the held-out slice is refused: recorded in the store (not active,
+// A retrained model worse on the check slice is refused: recorded in the store (not active,
 // its MAPs in the description), and the serving model keeps answering.
 TEST(Retrain, AWorseModelIsRefusedAndRecorded) {
   CAGE_SG14000_STORE(sg, "refuse");
@@ -355,7 +355,7 @@ TEST(Retrain, AWorseModelIsRefusedAndRecorded) {
   }
   ASSERT_NE(models.out.find("REFUSED by cage serve --retrain"), std::string::npos)
       << models.out << Sh("cat " + sg.path("serve.log")).out;
-  EXPECT_NE(models.out.find("held-out MAP"), std::string::npos) << models.out;
+  EXPECT_NE(models.out.find("check-slice MAP"), std::string::npos) << models.out;
   EXPECT_NE(models.out.find("* " + before.model.substr(0, before.model.find('@'))), std::string::npos)
       << "the serving version stays active\n" << models.out;
   EXPECT_EQ(RankGrasp(205, "cage:sg14000_obj_0_grasp_1").model, before.model);

@@ -645,7 +645,7 @@ void RegisterServiceCommands(CommandGroups& groups) {
                   "taught: cage teach)");
     cmd->add_option("--retrain-after", args->retrain.after_labels,
                     "Retrain in the background after this many labels were taught here, then serve the new model if "
-                    "its held-out MAP is not worse (0 = not by count)")
+                    "its check-slice MAP is not worse (0 = not by count)")
         ->capture_default_str();
     cmd->add_option("--retrain-every", args->retrain_every_s,
                     "Retrain every this many seconds when the store changed since (0 = not by time)")
@@ -657,10 +657,14 @@ void RegisterServiceCommands(CommandGroups& groups) {
     cmd->add_option("--retrain-taught-weight", args->retrain.taught_weight,
                     "Times a label taught at run time counts in retraining")
         ->capture_default_str();
-    cmd->add_option("--retrain-holdout", args->retrain.holdout, "Share of the contexts held out for the check")
+    cmd->add_option("--retrain-holdout", args->retrain.holdout,
+                    "Share of the contexts in the check slice (both models trained on it: a regression check)")
+        ->capture_default_str();
+    cmd->add_option("--retrain-nice", args->retrain.nice,
+                    "Nice value of the retraining thread (0-19): it yields the CPU to the serving threads")
         ->capture_default_str();
     cmd->add_option("--retrain-tolerance", args->retrain.tolerance,
-                    "A new model is refused when its held-out MAP is below the serving model's minus this")
+                    "A new model is refused when its check-slice MAP is below the serving model's minus this")
         ->capture_default_str();
     cmd->add_option("--query-max-rows-scanned", args->query_max_rows_scanned,
                     "Graph queries: index rows a query's join may visit (0 = no bound; out_of_range beyond)")

@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterBackendsBench(groups);
+  cage::cli::RegisterTeachBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);

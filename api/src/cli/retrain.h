@@ -9,11 +9,13 @@
 //   retrainer.Stop();                                              // joins (a run in flight ends first)
 //
 // Training is a warm start (WideDeepModel::ContinueTraining) from the serving model's weights:
-// a few epochs over every label except the held-out slice, the labels taught at run time
-// (api::IsTaughtLabel) repeated `taught_weight` times so that a correction counts. The held-out
-// slice is a fixed share of the contexts (by a hash of the context node), never one with a
-// taught label; the serving model was usually trained on it too, so the check guards against
-// a model that got worse, it is not a fresh test score.
+// a few epochs over every label, the labels taught at run time (api::IsTaughtLabel) repeated
+// `taught_weight` times so that a correction counts. The check slice is a fixed share of the
+// contexts (by a hash of the context node), none with a taught label, on which the new model
+// must not be worse than the serving one. Both models were trained on it (the serving model by
+// `cage train` on everything; leaving it out of the warm start made every retraining forget it
+// and the slice's MAP drift down from one accepted model to the next), so it is a regression
+// check — a model wrecked by its training or by wrong labels is refused — not a test score.
 #pragma once
 
 #include <chrono>
@@ -38,11 +40,13 @@ struct RetrainOptions {
   double learning_rate = 1e-3;
   uint64_t seed = 1;
   int taught_weight = 20;             // times a taught label is repeated in the training rows
-  double holdout = 0.2;               // share of the contexts held out for the check
-  // Refused when held-out MAP < serving MAP - tolerance. The serving model was usually trained
-  // on the slice too (a warm start that leaves it out forgets a little: 0.01-0.02 MAP after 3
-  // epochs on SG14000-R), so the tolerance separates forgetting from getting worse.
-  double tolerance = 0.03;
+  // The retraining thread's nice value (Linux, per thread): training and the new ranker's
+  // build yield the CPU to the serving threads, which keeps their latency during a swap.
+  int nice = 5;
+  double holdout = 0.2;               // share of the contexts in the check slice
+  // Refused when the slice's MAP < serving MAP - tolerance (training noise: a warm start of a
+  // few epochs moves it by a few thousandths on SG14000-R).
+  double tolerance = 0.01;
   bool enabled() const { return after_labels > 0 || every.count() > 0; }
   // Ok, or kInvalidArgument naming the bad field.
   Status Validate() const;
