@@ -326,8 +326,8 @@ TEST(Security, ForgedRepliesNeverReachAClient) {
 // The permissions grant the teach service's topics to operators only. Checked on the topic
 // names themselves (Cyclone's access control decides by name; the probe writes rank-typed
 // samples there): a robot cannot create a teach request writer and nothing it sends reaches a
-// reader with the server's rights, while an operator's samples do. (The teach client itself,
-// issue 12, is not on this branch: docs/security.md.)
+// reader with the server's rights, while an operator's samples do. (The teach client itself:
+// teach_test.cc, TeachSecurity.ARobotMayNotTeachAnOperatorMay.)
 TEST(Security, OnlyAnOperatorMayWriteTeachRequests) {
   constexpr int kDomain = 158;
   const std::string teach_rq = std::string(internal::kRequestTopicPrefix) + "teach";

@@ -1,7 +1,7 @@
 // Issue 12, parts 4-6: teach (a label over DDS, written durably with provenance), retraining in
 // the background and the model swap under load. The store is SG14000-R imported into a SQLite
 // file by the `cage` binary of this build, with a quickly trained model stored in it; servers
-// run in-process (a TeachingBackend) or as `cage serve` children. Domains 200-209.
+// run in-process (a TeachingBackend) or as `cage serve` children. Domains 200-208.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -360,6 +360,39 @@ TEST(Retrain, AWorseModelIsRefusedAndRecorded) {
       << "the serving version stays active\n" << models.out;
   EXPECT_EQ(RankGrasp(205, "cage:sg14000_obj_0_grasp_1").model, before.model);
   EXPECT_NE(Sh("cat " + sg.path("serve.log")).out.find("retrain REFUSED"), std::string::npos);
+}
+
+// --retrain-every: a label another process wrote into the store (`cage teach --store`, through
+// "cli") is merged by the server's follower, and the next timed retraining serves a new model.
+TEST(Retrain, EveryRetrainsOnLabelsAnotherProcessWrote) {
+  CAGE_SG14000_STORE(sg, "every");
+  Served server("--store " + sg.db() + " --domain 208 --retrain-every 1", sg.path("serve.log"));
+  ASSERT_TRUE(WaitForServer(208));
+  const Scored before = RankGrasp(208, "cage:sg14000_obj_0_grasp_1");
+  ASSERT_FALSE(before.model.empty());
+  std::this_thread::sleep_for(1500ms);
+  EXPECT_EQ(RankGrasp(208, "cage:sg14000_obj_0_grasp_1").model, before.model) << "nothing changed: no retraining";
+  const testing::ShellRun taught =
+      Sh(kCage + " teach --store " + sg.db() + " --object cage:sg14000_obj_0 --task pour --state filled "
+                 "--grasp cage:sg14000_obj_0_grasp_1 --label unsuitable --teach-id every-1");
+  ASSERT_EQ(taught.code, 0) << taught.out;
+  Scored after;
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    after = RankGrasp(208, "cage:sg14000_obj_0_grasp_1");
+    if (!after.model.empty() && after.model != before.model) break;
+    std::this_thread::sleep_for(100ms);
+  }
+  ASSERT_NE(after.model, before.model) << Sh("cat " + sg.path("serve.log")).out;
+  EXPECT_GT(after.p[2], before.p[2]) << "p(not suitable) " << before.p[2] << " -> " << after.p[2];
+  // The label's provenance names the path it came by.
+  auto store = OpenOrDie(sg.db(), true);
+  const auto labels = store->Subjects(vocab::Node(vocab::kSource), kg::Term::String("teach:every-1"));
+  ASSERT_EQ(labels.size(), 1u);
+  bool cli = false;
+  for (const kg::Statement& st : store->StatementsAbout(labels.front()))
+    cli |= st.provenance.source.rfind("cli by ", 0) == 0;
+  EXPECT_TRUE(cli);
 }
 
 // ---- The swap under load -------------------------------------------------------------------------

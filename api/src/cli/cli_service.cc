@@ -466,8 +466,12 @@ int RunServe(const ServeArgs& args) {
       if (model_id == v.id) return Status::Ok();  // the follower saw the activation first
       return swap_to(v, "cage serve --retrain");
     });
-    spdlog::info("retraining after {} taught label(s){}", retrain.after_labels,
-                 retrain.every.count() > 0 ? " and every " + std::to_string(retrain.every.count()) + " s" : "");
+    std::string when;
+    if (retrain.after_labels > 0) when = "after " + std::to_string(retrain.after_labels) + " taught label(s)";
+    if (retrain.every.count() > 0)
+      when += (when.empty() ? "" : " and ") + std::string("every ") + std::to_string(retrain.every.count()) +
+              " s when the store changed";
+    spdlog::info("retraining in the background {} (warm start, {} epochs)", when, retrain.epochs);
   }
   std::unique_ptr<api::TeachingBackend> teaching;
   if (teach) {

@@ -215,10 +215,14 @@ void Retrainer::Run() {
     if (!by_count && store_.commit_number() == trained_at_commit) continue;
     pending_labels_ = 0;
     lock.unlock();
-    trained_at_commit = store_.commit_number();
+    const uint64_t commit_before = store_.commit_number();
     const auto start = Clock::now();
     kg::StoredModel stored;
     StatusOr<RetrainSummary> summary = RetrainOnce(store_, *live_.ranker(), options_, &stored);
+    // This run's own PutModel is one commit: not a reason to train again. Anything more was
+    // committed by others meanwhile, and the next timed round trains on it.
+    const uint64_t commit_after = store_.commit_number();
+    trained_at_commit = commit_after - commit_before <= 1 ? commit_after : commit_before;
     if (summary.ok() && summary->accepted) {
       const auto t = Clock::now();
       if (Status s = swap_(stored); !s.ok()) {
