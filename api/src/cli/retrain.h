@@ -42,7 +42,7 @@ struct RetrainOptions {
   int taught_weight = 20;             // times a taught label is repeated in the training rows
   // The retraining thread's nice value (Linux, per thread): training and the new ranker's
   // build yield the CPU to the serving threads, which keeps their latency during a swap.
-  int nice = 5;
+  int nice = 19;
   double holdout = 0.2;               // share of the contexts in the check slice
   // Refused when the slice's MAP < serving MAP - tolerance (training noise: a warm start of a
   // few epochs moves it by a few thousandths on SG14000-R).
