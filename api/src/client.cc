@@ -118,7 +118,7 @@ class Client::Impl {
   int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
   // The teach service: made by the first Teach call, never by Connect (a robot identity may
-  // not create its topics under DDS Security); its error, if making it failed, is kept.
+  // not create its topics under DDS Security); a permission refusal, once seen, is kept.
   Service teach_{"teach"};
   bool teach_made_ = false;
   Status teach_error_;
@@ -458,12 +458,14 @@ StatusOr<TeachAck> Client::Teach(const TeachRequest& request, std::chrono::milli
   }
   CAGE_RETURN_IF_ERROR(ValidateTeachRequest(r));
   if (!impl_->teach_made_ && impl_->teach_error_.ok()) {
+    impl_->services_made_ = 3;  // the teach service's key slot (a failed attempt is tried again in it)
     auto made = impl_->MakeTeachService();
     if (!made.ok()) {
-      impl_->teach_error_ = made.status().code() == StatusCode::kPermissionDenied
-                                ? PermissionDeniedError("this identity may not teach (DDS Security grants the teach "
-                                                        "service to the operator role only): " + made.status().message())
-                                : made.status();
+      // Refused credentials do not change while the client lives: kept. Other DDS failures
+      // are returned, and the next call tries again.
+      if (made.status().code() != StatusCode::kPermissionDenied) return made.status();
+      impl_->teach_error_ = PermissionDeniedError("this identity may not teach (DDS Security grants the teach "
+                                                  "service to the operator role only): " + made.status().message());
     } else {
       impl_->teach_ = *made;
       impl_->teach_made_ = true;
