@@ -360,7 +360,10 @@ std::string ModelOptions::Summary() const {
   if (crosses.empty()) s << "none";
   std::string ab;
   for (const Ablation& a : kAblations)
-    if (this->*a.flag) ab += (ab.empty() ? "" : ",") + std::string(a.name);
+    if (this->*a.flag) {  // appended piecewise: GCC 12 warns (-Wrestrict, falsely) on "" + std::string here
+      if (!ab.empty()) ab += ',';
+      ab += a.name;
+    }
   s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
     << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
@@ -419,6 +422,8 @@ class WideDeepModel::Impl {
   std::vector<uint32_t> wide_name_offsets;
   Standardizer grasp_std, object_std, site_std;
   Network<float> net;
+  // Fit continues from the current weights instead of fresh ones (ContinueTraining).
+  bool warm_start = false;
 
   bool FieldUsed(int f) const {
     if (f == internal::kTask) return !options.no_task;
@@ -768,18 +773,16 @@ class WideDeepModel::Impl {
   StatusOr<std::vector<ScoreBreakdown>> Explain(const ExampleSet& set, const ScoredBatch::Impl& scored,
                                                 std::span<const size_t> rows, std::span<const Eigen::Index> positions,
                                                 size_t max_wide_terms) const;
-  // `warm`: start from the current weights (ContinueTraining) instead of fresh ones.
-  Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch,
-             bool warm = false);
+  Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
   void Serialize(Writer& w) const;
   Status Deserialize(Reader& r);
 };
 
 Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary,
-                                const EpochCallback& on_epoch, bool warm) {
+                                const EpochCallback& on_epoch) {
   const auto start = std::chrono::steady_clock::now();
   std::mt19937_64 rng(options.seed);
-  if (!warm) net.Init(Shape(), rng);
+  if (!warm_start) net.Init(Shape(), rng);
   const size_t N = rows.size();
 
   // Encode every training row once; batches gather from these.
@@ -1104,7 +1107,9 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::ContinueTraining(const W
   impl.options.min_steps = 0;
   impl.options.learning_rate = warm.learning_rate;
   impl.options.seed = warm.seed;
-  CAGE_RETURN_IF_ERROR(impl.Fit(set, rows, summary, {}, /*warm=*/true));
+  impl.warm_start = true;
+  CAGE_RETURN_IF_ERROR(impl.Fit(set, rows, summary, {}));
+  impl.warm_start = false;
   return copy;
 }
 
