@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cinttypes>
 #include <chrono>
 #include <mutex>
 #include <map>
@@ -23,6 +24,7 @@
 #include "dds_util.h"
 #include "peer_process.h"
 #include "replicas.h"
+#include "teach_internal.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -128,13 +130,24 @@ class Client::Impl {
   // default partition's (every replica reads it and ignores what is not its own).
   dds_entity_t WriterFor(Service& svc, const std::string& replica);
 
+  StatusOr<Service> MakeTeachService() {
+    return MakeService<cage_idl_TeachReply>("teach", &cage_idl_TeachRequest_desc, internal::kTeachRequestTopic,
+                                            &cage_idl_TeachReply_desc, internal::kTeachReplyTopic);
+  }
+
   ClientOptions options_;
   uint64_t id_;
   internal::Participant participant_;
   // Per service, the instance handle of this client's reply key (what the filter passes).
-  dds_instance_handle_t own_instance_[3] = {0, 0, 0};
+  dds_instance_handle_t own_instance_[4] = {0, 0, 0, 0};
   int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
+  // The teach service: made by the first Teach call, never by Connect (a robot identity may
+  // not create its topics under DDS Security); a permission refusal, once seen, is kept.
+  Service teach_{"teach"};
+  bool teach_made_ = false;
+  Status teach_error_;
+  uint64_t teach_ids_ = 0;  // Teach's own teach ids when the caller gives none
   dds_entity_t participants_ = 0;  // DCPSParticipant reader, made when a server falls silent
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
@@ -266,7 +279,9 @@ StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point dead
     std::vector<std::string> order = replicas_.Ranked(id_, version);
     if (!order.empty() || version.empty()) return order;
     const std::vector<ReplicaInfo> live = replicas_.Live();
-    if (!live.empty()) {
+    // Statuses arrive one by one: the replica serving it may be the next; none came for 300 ms.
+    const bool settled = Clock::now() - replicas_.last_arrival() >= std::chrono::milliseconds(300);
+    if (!live.empty() && (settled || RemainingNs(deadline) <= 0)) {
       std::string serving;
       for (const ReplicaInfo& r : live) serving += (serving.empty() ? "" : ", ") + r.name + " serves " + r.model_version;
       return FailedPreconditionError("no live CAGE replica on DDS domain " + std::to_string(options_.dds.domain) +
@@ -602,5 +617,48 @@ std::string Client::last_replica() const {
 
 uint64_t Client::id() const { return impl_->id_; }
 ClientStats Client::stats() const { return impl_->stats_; }
+
+// ---- Teach (docs/service.md, "Teach") ------------------------------------------------------------
+
+StatusOr<TeachAck> Client::Teach(const TeachRequest& request, std::chrono::milliseconds timeout) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  TeachRequest r = request;
+  if (r.teach_id.empty()) {
+    char id[48];
+    std::snprintf(id, sizeof id, "%016" PRIx64 "-%" PRIu64, impl_->id_, ++impl_->teach_ids_);
+    r.teach_id = id;
+  }
+  CAGE_RETURN_IF_ERROR(ValidateTeachRequest(r));
+  if (!impl_->teach_made_ && impl_->teach_error_.ok()) {
+    impl_->services_made_ = 3;  // the teach service's key slot (a failed attempt is tried again in it)
+    auto made = impl_->MakeTeachService();
+    if (!made.ok()) {
+      // Refused credentials do not change while the client lives: kept. Other DDS failures
+      // are returned, and the next call tries again.
+      if (made.status().code() != StatusCode::kPermissionDenied) return made.status();
+      impl_->teach_error_ = PermissionDeniedError("this identity may not teach (DDS Security grants the teach "
+                                                  "service to the operator role only): " + made.status().message());
+    } else {
+      impl_->teach_ = *made;
+      impl_->teach_made_ = true;
+      // Routed like the other services (replicas.h); not hedged (Service::hedged): a teach is
+      // retried on another replica only when the one asked is lost, and its teach_id makes
+      // that retry write at most once (over a store the replicas share).
+      CAGE_RETURN_IF_ERROR(impl_->replicas_.Attach(impl_->teach_.waitset));
+    }
+  }
+  if (!impl_->teach_error_.ok()) return impl_->teach_error_;
+  cage_idl_TeachRequest sample;
+  const uint64_t request_id = ++impl_->next_request_;
+  internal::ToWire(impl_->id_, request_id, r, &sample);
+  TeachAck out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_TeachReply>(impl_->teach_, &sample, request_id, timeout,
+                                                        [&out](const cage_idl_TeachReply& reply) -> Status {
+                                                          CAGE_RETURN_IF_ERROR(internal::FromWire(reply.status));
+                                                          out = internal::FromWire(reply);
+                                                          return Status::Ok();
+                                                        }));
+  return out;
+}
 
 }  // namespace cage::api

@@ -197,6 +197,7 @@ bool ReplicaView::Refresh() {
       }
       ReplicaInfo& r = replicas_[name];
       if (r.alive != alive) changed = true;
+      if (alive && !r.alive) last_arrival_ = std::chrono::steady_clock::now();
       r.alive = alive;
       r.name = name;
       if (infos[i].valid_data) {
@@ -224,6 +225,7 @@ bool ReplicaView::Refresh() {
       auto w = writer_of_.find(entry.first);
       if (w == writer_of_.end() || w->second != e.writer || entry.second.alive == e.alive) continue;
       entry.second.alive = e.alive;
+      if (e.alive) last_arrival_ = std::chrono::steady_clock::now();
       changed = true;
     }
   }

@@ -95,6 +95,8 @@ class ReplicaView {
   // True once any replica's status was seen (servers without it, or the first moments of a
   // client, are routed as before: any server answers).
   bool seen_any() const { return seen_any_; }
+  // When a replica last came alive (or was first seen); statuses arrive one by one.
+  std::chrono::steady_clock::time_point last_arrival() const { return last_arrival_; }
   bool Alive(const std::string& name) const;
   // The live replicas serving `model_version` ("" = any), in rendezvous order for `client`,
   // suspects last.
@@ -116,6 +118,7 @@ class ReplicaView {
   std::vector<LivelinessEvent> events_;
   std::map<std::string, dds_instance_handle_t> writer_of_;  // the status writer of each replica
   bool seen_any_ = false;
+  std::chrono::steady_clock::time_point last_arrival_{};
   std::map<std::string, ReplicaInfo> replicas_;  // by name; alive or not
   std::set<std::string> suspects_;
 };
