@@ -453,8 +453,11 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
       }
     }
     if (now >= hedge_at) {
+      // First the best replica not yet asked; then every replica (the default partition: one
+      // asked may be a restarted replica whose partition reader is not matched yet).
       std::optional<std::string> next = untried();
-      if (next && send(hedge_step == 0 ? *next : std::string()) >= 0) ++stats_.hedges;
+      if (hedge_step > 0) next = std::string();
+      if (next && send(*next) >= 0) ++stats_.hedges;
       hedge_at = hedge_step == 0 ? start + 2 * hedge : Clock::time_point::max();
       ++hedge_step;
     }
@@ -483,6 +486,12 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
     }
     const int64_t left = RemainingNs(deadline);
     if (left <= 0) return DeadlineExceededError(prefix + " (the server is alive: busy?)");
+    // A server matched during the call (a replica started or restarted) may have missed the
+    // request as the first one did: re-send as for a first call.
+    if (next_resend == Clock::time_point::max() && options_.first_resend_after.count() > 0 && !Confirmed(svc)) {
+      resend_gap = options_.first_resend_after;
+      next_resend = now + resend_gap;
+    }
     if (now >= next_resend) {
       if (send(current) >= 0) ++stats_.resends;
       resend_gap = std::min(2 * resend_gap, std::chrono::milliseconds(1000));
