@@ -2,20 +2,29 @@
 // only this client's replies; a call writes one request and waits on a waitset (reply data,
 // or the reply reader's liveliness / matched status) until its deadline. A server whose
 // liveliness lapsed but that has not left is "not answering" — lost only when it has left or
-// its process is seen gone (peer_process.h).
+// its process is seen gone (peer_process.h). With replicas (replicas.h), a call is written for
+// one live replica, moved to the next when that one's liveliness is lost, and hedged to a second
+// one when its reply is late; the first reply wins.
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cinttypes>
 #include <chrono>
 #include <mutex>
+#include <map>
+#include <optional>
 #include <random>
+#include <set>
+#include <thread>
 
 #include "cage/api/client.h"
 #include "cage/kg/input.h"
 #include "dds_util.h"
 #include "peer_process.h"
+#include "replicas.h"
+#include "teach_internal.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -76,6 +85,14 @@ class Client::Impl {
     // discovery, and Call re-sends the request.
     bool confirmed = false;
     uint32_t confirmed_writer_matches = 0, confirmed_reader_matches = 0;
+    uint64_t last_answered = 0;  // the request id of the last reply delivered
+    // Replicas: a request writer per replica, in that replica's partition (dds_util.h), so that
+    // the other replicas are not even sent the request.
+    dds_entity_t request_topic = 0;
+    std::map<std::string, dds_entity_t> replica_writers{};
+    // Whether a late call is hedged (ClientOptions::hedge_after): rank and explain, short and
+    // cheap, are; a graph query (up to seconds of work) moves only when its replica is lost.
+    bool hedged = false;
   };
 
   Status Init();
@@ -98,22 +115,46 @@ class Client::Impl {
   // gone, else kDeadlineExceeded "<prefix>: the CAGE server is not answering ..." (silent for
   // at least `silent_ms`, when >= 0).
   Status NotAnswering(const Service& svc, const std::string& prefix, int64_t silent_ms);
-  // Writes `request` and waits for the reply with `request_id`; `take` copies it out.
-  template <typename Reply, typename Take>
-  Status Call(Service& svc, const void* request, uint64_t request_id, std::chrono::milliseconds timeout,
-              Take take);
+  // Writes `request` (to the replica this client routes to, see replicas.h) and waits for the
+  // reply with `request_id`; `take` copies it out. Any service's call goes through here: a
+  // request type needs only its `replica` field (cage.idl) to be routed.
+  template <typename Reply, typename Request, typename Take>
+  Status Call(Service& svc, Request* request, uint64_t request_id, std::chrono::milliseconds timeout, Take take);
+  // The live replicas a call may go to, best first (empty: no status seen, any server answers);
+  // with ClientOptions::model_version, only those serving it, waiting for statuses until
+  // `deadline` (kFailedPrecondition when none does).
+  StatusOr<std::vector<std::string>> RouteFor(Clock::time_point deadline);
+  // Reads the replicas' statuses; warns once when the live ones disagree.
+  void RefreshReplicas();
+  // The writer for a request to `replica`: its partition's once that one is matched, else the
+  // default partition's (every replica reads it and ignores what is not its own).
+  dds_entity_t WriterFor(Service& svc, const std::string& replica);
+
+  StatusOr<Service> MakeTeachService() {
+    return MakeService<cage_idl_TeachReply>("teach", &cage_idl_TeachRequest_desc, internal::kTeachRequestTopic,
+                                            &cage_idl_TeachReply_desc, internal::kTeachReplyTopic);
+  }
 
   ClientOptions options_;
   uint64_t id_;
   internal::Participant participant_;
   // Per service, the instance handle of this client's reply key (what the filter passes).
-  dds_instance_handle_t own_instance_[3] = {0, 0, 0};
+  dds_instance_handle_t own_instance_[4] = {0, 0, 0, 0};
   int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
+  // The teach service: made by the first Teach call, never by Connect (a robot identity may
+  // not create its topics under DDS Security); a permission refusal, once seen, is kept.
+  Service teach_{"teach"};
+  bool teach_made_ = false;
+  Status teach_error_;
+  uint64_t teach_ids_ = 0;  // Teach's own teach ids when the caller gives none
   dds_entity_t participants_ = 0;  // DCPSParticipant reader, made when a server falls silent
   std::mutex call_mu_;
   uint64_t next_request_ = 0;
   ClientStats stats_;
+  internal::ReplicaView replicas_;
+  bool warned_disagreement_ = false;
+  std::string last_replica_;
 
  private:
   template <typename Reply>
@@ -131,6 +172,7 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
   CAGE_ASSIGN_OR_RETURN(const internal::ServiceTopics topics,
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   const dds_entity_t rr_topic = topics.reply;
+  svc.request_topic = topics.request;
   // Before the reader exists: only samples whose key is this client reach its cache. The
   // filter compares instance handles; the handle of this client's key is obtained by
   // registering it with a writer in a partition of its own (no reader is in that partition,
@@ -188,7 +230,8 @@ Status Client::Impl::Init() {
   CAGE_ASSIGN_OR_RETURN(query_, MakeService<cage_idl_GraphQueryReply>(
                                     "graph query", &cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                     &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic));
-  return Status::Ok();
+  rank_.hedged = explain_.hedged = true;
+  return replicas_.Init(participant_.get(), {rank_.waitset, explain_.waitset, query_.waitset});
 }
 
 bool Client::Impl::Matched(const Service& svc) const {
@@ -220,6 +263,75 @@ Status Client::Impl::NotAnswering(const Service& svc, const std::string& prefix,
                                               : peers.front().Describe()) + ")");
 }
 
+void Client::Impl::RefreshReplicas() {
+  replicas_.Refresh();
+  if (warned_disagreement_) return;
+  const std::string disagreement = replicas_.Disagreement();
+  if (disagreement.empty()) return;
+  warned_disagreement_ = true;
+  spdlog::warn("CAGE client {:016x} on DDS domain {}: {}", id_, options_.dds.domain, disagreement);
+}
+
+StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point deadline) {
+  RefreshReplicas();
+  const std::string& version = options_.model_version;
+  while (true) {
+    std::vector<std::string> order = replicas_.Ranked(id_, version);
+    if (!order.empty() || version.empty()) return order;
+    const std::vector<ReplicaInfo> live = replicas_.Live();
+    // Statuses arrive one by one: the replica serving it may be the next; none came for 300 ms.
+    const bool settled = Clock::now() - replicas_.last_arrival() >= std::chrono::milliseconds(300);
+    if (!live.empty() && (settled || RemainingNs(deadline) <= 0)) {
+      std::string serving;
+      for (const ReplicaInfo& r : live) serving += (serving.empty() ? "" : ", ") + r.name + " serves " + r.model_version;
+      return FailedPreconditionError("no live CAGE replica on DDS domain " + std::to_string(options_.dds.domain) +
+                                     " serves model version " + version + " (" + serving + ")");
+    }
+    if (RemainingNs(deadline) <= 0) {
+      return FailedPreconditionError("no CAGE replica status seen on DDS domain " + std::to_string(options_.dds.domain) +
+                                     " before the deadline: cannot tell which replica serves model version " + version);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    RefreshReplicas();
+  }
+}
+
+dds_entity_t Client::Impl::WriterFor(Service& svc, const std::string& replica) {
+  if (replica.empty()) return svc.writer;
+  auto it = svc.replica_writers.find(replica);
+  if (it == svc.replica_writers.end()) {
+    // Made now, used from the next request on (once matched); writers of replicas that are
+    // gone are deleted when there are many.
+    if (svc.replica_writers.size() >= 32) {
+      for (auto w = svc.replica_writers.begin(); w != svc.replica_writers.end();) {
+        if (replicas_.Alive(w->first)) {
+          ++w;
+          continue;
+        }
+        dds_delete(dds_get_parent(w->second));  // its publisher, and so the writer
+        w = svc.replica_writers.erase(w);
+      }
+    }
+    auto pub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = internal::kReplicaPartitionPrefix + replica;
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(pub_qos.get(), 1, partitions);
+    const dds_entity_t publisher = dds_create_publisher(participant_.get(), pub_qos.get(), nullptr);
+    if (publisher < 0) return svc.writer;
+    auto qos = internal::ServiceQos(internal::kRequestDepth);
+    const dds_entity_t writer = dds_create_writer(publisher, svc.request_topic, qos.get(), nullptr);
+    if (writer < 0) {
+      dds_delete(publisher);
+      return svc.writer;
+    }
+    svc.replica_writers.emplace(replica, writer);
+    return svc.writer;
+  }
+  dds_publication_matched_status_t pm{};
+  if (dds_get_publication_matched_status(it->second, &pm) >= 0 && pm.current_count > 0) return it->second;
+  return svc.writer;
+}
+
 Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline) {
   while (!Matched(svc)) {
     const int64_t left = RemainingNs(deadline);
@@ -241,19 +353,38 @@ Status Client::Impl::WaitMatched(const Service& svc, Clock::time_point deadline)
       }
       return UnavailableError(none + " (is `cage serve` running there?)");
     }
-    // Wakes on any matched/liveliness change; the timeout bounds the wait.
+    // Wakes on any matched/liveliness change (or a replica status, taken here so that it does
+    // not wake the wait again); the timeout bounds the wait.
     (void)dds_waitset_wait(svc.waitset, nullptr, 0, std::min<int64_t>(left, DDS_MSECS(50)));
+    RefreshReplicas();
   }
   return Status::Ok();
 }
 
-template <typename Reply, typename Take>
-Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id,
-                          std::chrono::milliseconds timeout, Take take) {
-  const Clock::time_point deadline = Clock::now() + timeout;
+template <typename Reply, typename Request, typename Take>
+Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, std::chrono::milliseconds timeout,
+                          Take take) {
+  const Clock::time_point start = Clock::now();
+  const Clock::time_point deadline = start + timeout;
   CAGE_RETURN_IF_ERROR(WaitMatched(svc, deadline));
+  CAGE_ASSIGN_OR_RETURN(const std::vector<std::string> order, RouteFor(deadline));
   ++stats_.calls;
-  const dds_return_t rc = dds_write(svc.writer, request);
+  // Where the request went: `current` is the replica it is for now ("" = any server).
+  std::set<std::string> sent;
+  std::string current = order.empty() ? "" : order.front();
+  const std::string first = current;
+  auto send = [&](const std::string& replica) {
+    internal::CopyBounded(replica, request->replica);
+    sent.insert(replica);
+    return dds_write(WriterFor(svc, replica), request);
+  };
+  // The best live replica not yet asked.
+  auto untried = [&]() -> std::optional<std::string> {
+    for (std::string& r : replicas_.Ranked(id_, options_.model_version))
+      if (!sent.count(r)) return std::move(r);
+    return std::nullopt;
+  };
+  const dds_return_t rc = send(current);
   if (rc < 0) return DdsError(std::string("sending the ") + svc.name + " request", rc);
   // Discovery is two one-sided matches per direction: this client may already see the
   // server's reader and writer while the server has not yet matched this client's writer (the
@@ -263,6 +394,12 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
   auto resend_gap = options_.first_resend_after;
   Clock::time_point next_resend = Clock::time_point::max();
   if (resend_gap.count() > 0 && !Confirmed(svc)) next_resend = Clock::now() + resend_gap;
+  // Hedging (replicas only): a second replica after hedge_after, every other one after 2x (two
+  // replicas lost at once: the second one asked may be dead too).
+  const auto hedge = options_.hedge_after;
+  int hedge_step = 0;
+  Clock::time_point hedge_at = Clock::time_point::max();
+  if (hedge.count() > 0 && svc.hedged && !current.empty()) hedge_at = start + hedge;
   bool silent = false;                // the server's liveliness was seen lapsed ...
   Clock::time_point silent_since{};  // ... since then
   while (true) {
@@ -281,18 +418,49 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
         continue;
       }
       if (reply.request_id != request_id || got) {
-        ++stats_.stale_replies_dropped;
+        // The first reply is the one delivered: a second replica's answer is dropped here.
+        if (got || reply.request_id == svc.last_answered) ++stats_.late_replies_dropped;
+        else ++stats_.stale_replies_dropped;
         continue;
       }
       got = true;
+      last_replica_ = reply.replica;
       status = take(reply);
     }
     if (n > 0) dds_return_loan(svc.reader, samples, n);
     if (got) {
       Confirm(svc);
+      svc.last_answered = request_id;
+      // Hedged and answered by another: the first is slow or gone; its next status clears it.
+      if (!first.empty() && last_replica_ != first) replicas_.Suspect(first);
       return status;
     }
     if (n == kBatch) continue;
+
+    const Clock::time_point now = Clock::now();
+    RefreshReplicas();
+    // Fail-over: the replica asked has lost its liveliness (killed, stopped, left): ask the
+    // next live one at once (or, all asked, the best live one again).
+    if (!current.empty() && !replicas_.Alive(current)) {
+      std::optional<std::string> next = untried();
+      if (!next) {
+        const std::vector<std::string> live = replicas_.Ranked(id_, options_.model_version);
+        if (!live.empty()) next = live.front();
+      }
+      if (next && send(*next) >= 0) {
+        ++stats_.failovers;
+        current = *next;
+      }
+    }
+    if (now >= hedge_at) {
+      // First the best replica not yet asked; then every replica (the default partition: one
+      // asked may be a restarted replica whose partition reader is not matched yet).
+      std::optional<std::string> next = untried();
+      if (hedge_step > 0) next = std::string();
+      if (next && send(*next) >= 0) ++stats_.hedges;
+      hedge_at = hedge_step == 0 ? start + 2 * hedge : Clock::time_point::max();
+      ++hedge_step;
+    }
 
     dds_subscription_matched_status_t sm{};
     dds_liveliness_changed_status_t lc{};
@@ -303,7 +471,6 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     if (sm.current_count == 0 || pm.current_count == 0) {  // it left (or its participant's lease ended)
       return UnavailableError(std::string("the CAGE server was lost while waiting for the ") + svc.name + " reply");
     }
-    const Clock::time_point now = Clock::now();
     const std::string prefix = "no " + std::string(svc.name) + " reply within " + std::to_string(timeout.count()) + " ms";
     if (lc.alive_count == 0) {
       // Silent but still there: stopped, hung or killed — lost only if its process is seen
@@ -319,16 +486,23 @@ Status Client::Impl::Call(Service& svc, const void* request, uint64_t request_id
     }
     const int64_t left = RemainingNs(deadline);
     if (left <= 0) return DeadlineExceededError(prefix + " (the server is alive: busy?)");
+    // A server matched during the call (a replica started or restarted) may have missed the
+    // request as the first one did: re-send as for a first call.
+    if (next_resend == Clock::time_point::max() && options_.first_resend_after.count() > 0 && !Confirmed(svc)) {
+      resend_gap = options_.first_resend_after;
+      next_resend = now + resend_gap;
+    }
     if (now >= next_resend) {
-      if (dds_write(svc.writer, request) >= 0) ++stats_.resends;
+      if (send(current) >= 0) ++stats_.resends;
       resend_gap = std::min(2 * resend_gap, std::chrono::milliseconds(1000));
       next_resend = now + resend_gap;
     }
-    const int64_t to_resend = next_resend == Clock::time_point::max()
-                                  ? left
-                                  : std::chrono::duration_cast<std::chrono::nanoseconds>(next_resend - now).count();
+    const Clock::time_point wake = std::min(next_resend, hedge_at);
+    const int64_t to_wake = wake == Clock::time_point::max()
+                                ? left
+                                : std::chrono::duration_cast<std::chrono::nanoseconds>(wake - now).count();
     // While the server is silent, look at its process again every 100 ms.
-    const int64_t wait = std::max<int64_t>(0, std::min(left, to_resend));
+    const int64_t wait = std::max<int64_t>(0, std::min(left, to_wake));
     (void)dds_waitset_wait(svc.waitset, nullptr, 0, silent ? std::min<int64_t>(wait, DDS_MSECS(100)) : wait);
   }
 }
@@ -430,7 +604,70 @@ StatusOr<kg::QueryResult> Client::Query(std::string_view pattern, size_t limit, 
   return out;
 }
 
+std::vector<ReplicaInfo> Client::Replicas(std::chrono::milliseconds settle) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  // Statuses come at discovery (transient-local): wait for a first, then a little for the rest.
+  const Clock::time_point deadline = Clock::now() + settle;
+  Clock::time_point enough = Clock::time_point::max();
+  while (true) {
+    impl_->RefreshReplicas();
+    const Clock::time_point now = Clock::now();
+    if (impl_->replicas_.seen_any() && enough == Clock::time_point::max()) enough = now + std::chrono::milliseconds(300);
+    if (now >= deadline || now >= enough) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return impl_->replicas_.Live();
+}
+
+std::string Client::last_replica() const {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  return impl_->last_replica_;
+}
+
 uint64_t Client::id() const { return impl_->id_; }
 ClientStats Client::stats() const { return impl_->stats_; }
+
+// ---- Teach (docs/service.md, "Teach") ------------------------------------------------------------
+
+StatusOr<TeachAck> Client::Teach(const TeachRequest& request, std::chrono::milliseconds timeout) {
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  TeachRequest r = request;
+  if (r.teach_id.empty()) {
+    char id[48];
+    std::snprintf(id, sizeof id, "%016" PRIx64 "-%" PRIu64, impl_->id_, ++impl_->teach_ids_);
+    r.teach_id = id;
+  }
+  CAGE_RETURN_IF_ERROR(ValidateTeachRequest(r));
+  if (!impl_->teach_made_ && impl_->teach_error_.ok()) {
+    impl_->services_made_ = 3;  // the teach service's key slot (a failed attempt is tried again in it)
+    auto made = impl_->MakeTeachService();
+    if (!made.ok()) {
+      // Refused credentials do not change while the client lives: kept. Other DDS failures
+      // are returned, and the next call tries again.
+      if (made.status().code() != StatusCode::kPermissionDenied) return made.status();
+      impl_->teach_error_ = PermissionDeniedError("this identity may not teach (DDS Security grants the teach "
+                                                  "service to the operator role only): " + made.status().message());
+    } else {
+      impl_->teach_ = *made;
+      impl_->teach_made_ = true;
+      // Routed like the other services (replicas.h); not hedged (Service::hedged): a teach is
+      // retried on another replica only when the one asked is lost, and its teach_id makes
+      // that retry write at most once (over a store the replicas share).
+      CAGE_RETURN_IF_ERROR(impl_->replicas_.Attach(impl_->teach_.waitset));
+    }
+  }
+  if (!impl_->teach_error_.ok()) return impl_->teach_error_;
+  cage_idl_TeachRequest sample;
+  const uint64_t request_id = ++impl_->next_request_;
+  internal::ToWire(impl_->id_, request_id, r, &sample);
+  TeachAck out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_TeachReply>(impl_->teach_, &sample, request_id, timeout,
+                                                        [&out](const cage_idl_TeachReply& reply) -> Status {
+                                                          CAGE_RETURN_IF_ERROR(internal::FromWire(reply.status));
+                                                          out = internal::FromWire(reply);
+                                                          return Status::Ok();
+                                                        }));
+  return out;
+}
 
 }  // namespace cage::api

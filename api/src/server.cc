@@ -7,11 +7,15 @@
 // so each request is checked once. Nothing the server keeps grows with the client ids it is
 // sent: requests have no key, replies are keyed on one of REPLY_SLOTS slots (cage.idl), and
 // each thread remembers a bounded table of ids for its statistics (client_table.h).
+// Replicas (replicas.h): the server publishes its status under its replica name, reads requests
+// in the default partition and in its own (`cage-replica-<name>`), drops those addressed to
+// another replica, and names itself in every reply.
 #include <spdlog/spdlog.h>
 
 #include <atomic>
 #include <algorithm>
 #include <chrono>
+#include <cctype>
 #include <cinttypes>
 #include <cstring>
 #include <exception>
@@ -23,6 +27,8 @@
 #include "cage/api/service.h"
 #include "client_table.h"
 #include "dds_util.h"
+#include "replicas.h"
+#include "teach_internal.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -31,18 +37,21 @@ using internal::DdsError;
 using internal::Entity;
 
 std::string ServerStats::ToString() const {
-  char buf[320];
+  char buf[400];
   std::snprintf(buf, sizeof buf,
-                "%zu rank, %zu explain, %zu graph-query requests from %zu client ids (%zu remembered); "
-                "%zu error replies, %zu rejected contexts; %.3f s busy",
-                rank_requests, explain_requests, query_requests, clients_seen, clients_active, error_replies,
-                rejected, busy_seconds);
+                "%zu rank, %zu explain, %zu graph-query, %zu teach requests from %zu client ids (%zu remembered); "
+                "%zu error replies, %zu rejected contexts; %zu requests for other replicas ignored; %.3f s busy",
+                rank_requests, explain_requests, query_requests, teach_requests, clients_seen, clients_active, error_replies,
+                rejected, other_replicas_requests, busy_seconds);
   return buf;
 }
 
 class Server::Impl {
  public:
-  Impl(const ServiceBackend& backend, ServerOptions options) : backend_(backend), options_(std::move(options)) {}
+  Impl(const ServiceBackend& backend, ServerOptions options) : backend_(backend), options_(std::move(options)) {
+    replica_ = options_.replica_name.empty() ? internal::DefaultReplicaName() : options_.replica_name;
+    options_.name += " [" + replica_ + "]";  // every log line names the replica
+  }
   ~Impl() { Stop(); }
 
   Status Init();
@@ -50,14 +59,17 @@ class Server::Impl {
   ServerStats stats() const {
     std::lock_guard<std::mutex> lock(stats_mu_);
     ServerStats s = stats_;
-    s.clients_seen = rank_clients_.admitted() + query_clients_.admitted();
-    s.clients_active = rank_clients_.size() + query_clients_.size();
+    s.clients_seen = rank_clients_.admitted() + query_clients_.admitted() + teach_clients_.admitted();
+    s.clients_active = rank_clients_.size() + query_clients_.size() + teach_clients_.size();
     return s;
   }
+  const std::string& replica() const { return replica_; }
 
  private:
   struct Endpoint {
-    dds_entity_t reader = 0, writer = 0;
+    // Requests in the default partition (for any replica, or not yet in the client's
+    // partition writer for this one) and in this replica's partition (dds_util.h).
+    dds_entity_t reader = 0, own_reader = 0, writer = 0;
     // Request writers whose participant has a reader matched on `writer` (see ReplyReaderMatched).
     std::unordered_set<dds_instance_handle_t> ready;
   };
@@ -77,23 +89,44 @@ class Server::Impl {
   // is the table of the thread that serves `ep`.
   template <typename Request, typename Handler>
   void Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle);
+  template <typename Request, typename Handler>
+  void DrainReader(dds_entity_t reader, Endpoint& ep, internal::ClientTable& clients, Handler& handle);
   // Waits (up to 1 s) until `ep.writer` has matched a reader of the participant whose writer
   // `publication` sent a request: discovery runs both ways at once, and a client's first
   // request can arrive before this server knows the client's reply reader — a reply written
   // then would be lost (the topics are volatile) and the client would time out.
-  void AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication);
+  void AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, dds_instance_handle_t publication);
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
+  // Teach (only for a backend that teaches): its own thread, so that a store commit never
+  // delays rank or query; the reply is written after the backend's Teach returned, i.e. after
+  // the label's batch is committed.
+  Status StartTeach();
+  void RunTeach();
+  void HandleTeach(const cage_idl_TeachRequest& rq);
   void Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client);
   void Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
              std::chrono::steady_clock::time_point start, const std::string& detail);
 
+  // The replica's status (replicas.h), read by its publisher's thread.
+  internal::ReplicaState State() const;
+  // Sets the reply's `replica` (every reply names the replica that answered).
+  template <typename Reply>
+  void Sign(Reply* reply) const {
+    internal::CopyBounded(replica_, reply->replica);
+  }
+
   const ServiceBackend& backend_;
   ServerOptions options_;
+  std::string replica_;
+  std::unique_ptr<internal::StatusPublisher> status_;
   internal::Participant participant_;
   Endpoint rank_, explain_, query_;
   Loop rank_loop_, query_loop_;  // rank + explain; graph queries
+  Endpoint teach_;
+  Loop teach_loop_;
+  bool teaching_ = false;  // teach_ and teach_loop_ exist
   std::atomic<bool> stop_{false};  // also the cancel flag of every running query
   bool running_ = false;
 
@@ -101,6 +134,7 @@ class Server::Impl {
   ServerStats stats_;
   internal::ClientTable rank_clients_{options_.max_clients, options_.client_idle};   // rank + explain thread
   internal::ClientTable query_clients_{options_.max_clients, options_.client_idle};  // query thread
+  internal::ClientTable teach_clients_{options_.max_clients, options_.client_idle};  // teach thread
 };
 
 StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_descriptor_t* rq_desc,
@@ -112,6 +146,18 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   Endpoint ep;
   CAGE_ASSIGN_OR_RETURN(ep.reader, internal::CreateServiceReader(p, topics.request, rq_name, internal::kRequestQueue));
+  {
+    auto sub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = internal::kReplicaPartitionPrefix + replica_;
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(sub_qos.get(), 1, partitions);
+    const dds_entity_t subscriber = dds_create_subscriber(p, sub_qos.get(), nullptr);
+    if (subscriber < 0) return DdsError("dds_create_subscriber", subscriber);
+    CAGE_ASSIGN_OR_RETURN(ep.own_reader,
+                          internal::CreateServiceReader(subscriber, topics.request, rq_name, internal::kRequestQueue));
+    CAGE_RETURN_IF_ERROR(
+        internal::AttachReadCondition(loop.waitset, ep.own_reader, static_cast<dds_attach_t>(ep.own_reader)));
+  }
   CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, internal::kReplyDepth));
   CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(loop.waitset, ep.reader, static_cast<dds_attach_t>(ep.reader)));
   return ep;
@@ -128,6 +174,13 @@ Status Server::Impl::MakeLoop(Loop* loop) {
 }
 
 Status Server::Impl::Init() {
+  // A replica name is a DDS partition name too: no wildcards, nothing a log line would garble.
+  if (replica_.empty() || replica_.size() > 200 ||
+      !std::all_of(replica_.begin(), replica_.end(), [](char c) {
+        return std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.';
+      })) {
+    return InvalidArgumentError("replica name '" + replica_ + "': 1-200 letters, digits, '-', '_' or '.'");
+  }
   CAGE_ASSIGN_OR_RETURN(participant_, internal::Participant::Create(options_.dds));
   CAGE_RETURN_IF_ERROR(MakeLoop(&rank_loop_));
   CAGE_RETURN_IF_ERROR(MakeLoop(&query_loop_));
@@ -137,19 +190,39 @@ Status Server::Impl::Init() {
                                                &cage_idl_ExplainReply_desc, internal::kExplainReplyTopic, rank_loop_));
   CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                              &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic, query_loop_));
+  if (backend_.teaches()) CAGE_RETURN_IF_ERROR(StartTeach());
+  CAGE_ASSIGN_OR_RETURN(status_, internal::StatusPublisher::Start(participant_.get(), replica_,
+                                                                  [this] { return State(); }, options_.status_period));
   running_ = true;
   rank_loop_.thread = std::thread([this] { RunRank(); });
   query_loop_.thread = std::thread([this] { RunQueries(); });
-  spdlog::info("{}: serving on DDS domain {} ({})", options_.name, options_.dds.domain,
-               options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration");
+  if (teaching_) teach_loop_.thread = std::thread([this] { RunTeach(); });
+  spdlog::info("{}: serving on DDS domain {} ({}){}", options_.name, options_.dds.domain,
+               options_.dds.config_xml.empty() ? "Cyclone default configuration" : "explicit configuration",
+               teaching_ ? "; teach requests accepted" : "");
   return Status::Ok();
 }
 
+internal::ReplicaState Server::Impl::State() const {
+  internal::ReplicaState s;
+  if (options_.model_version) s.model_version = options_.model_version();
+  s.store = options_.store;
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  s.rank_requests = stats_.rank_requests;
+  s.explain_requests = stats_.explain_requests;
+  s.query_requests = stats_.query_requests;
+  s.other_replicas_requests = stats_.other_replicas_requests;
+  return s;
+}
+
 void Server::Impl::Stop() {
+  status_.reset();  // its instance is unregistered at once: clients move to the other replicas
   if (running_) {
     stop_ = true;  // a running query sees it within kg::kQueryCheckInterval rows
     for (Loop* loop : {&rank_loop_, &query_loop_}) dds_set_guardcondition(loop->guard, true);
+    if (teaching_) dds_set_guardcondition(teach_loop_.guard, true);
     for (Loop* loop : {&rank_loop_, &query_loop_}) loop->thread.join();
+    if (teaching_) teach_loop_.thread.join();
     running_ = false;
     spdlog::info("{}: stopped; {}", options_.name, stats().ToString());
   }
@@ -183,9 +256,9 @@ void Server::Impl::RunQueries() {
   }
 }
 
-void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publication) {
+void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, dds_instance_handle_t publication) {
   if (ep.ready.count(publication)) return;
-  dds_builtintopic_endpoint_t* writer = dds_get_matched_publication_data(ep.reader, publication);
+  dds_builtintopic_endpoint_t* writer = dds_get_matched_publication_data(request_reader, publication);
   if (writer == nullptr) return;  // already gone
   const dds_guid_t client = writer->participant_key;
   dds_builtintopic_free_endpoint(writer);
@@ -213,11 +286,16 @@ void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_instance_handle_t publicat
 
 template <typename Request, typename Handler>
 void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle) {
+  for (const dds_entity_t reader : {ep.own_reader, ep.reader}) DrainReader<Request>(reader, ep, clients, handle);
+}
+
+template <typename Request, typename Handler>
+void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::ClientTable& clients, Handler& handle) {
   constexpr int kBatch = 16;
   while (true) {
     void* samples[kBatch] = {nullptr};
     dds_sample_info_t infos[kBatch];
-    const dds_return_t n = dds_take(ep.reader, samples, infos, kBatch, kBatch);
+    const dds_return_t n = dds_take(reader, samples, infos, kBatch, kBatch);
     if (n <= 0) {
       if (n < 0) spdlog::error("{}: dds_take: {}", options_.name, dds_strretcode(n));
       return;
@@ -226,6 +304,11 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
       if (stop_) break;  // stopping: the remaining requests get no reply (clients see the server leave)
       const auto& rq = *static_cast<const Request*>(samples[i]);
       if (!infos[i].valid_data) continue;
+      if (rq.replica[0] != '\0' && replica_ != rq.replica) {  // another replica's (cage.idl)
+        std::lock_guard<std::mutex> lock(stats_mu_);
+        ++stats_.other_replicas_requests;
+        continue;
+      }
       {
         // A copy of a request written while it was being answered (a client re-sends an
         // unanswered request while discovery may have lost it, client.h) is the same question
@@ -237,7 +320,7 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
           continue;
         }
       }
-      AwaitReplyReader(ep, infos[i].publication_handle);
+      AwaitReplyReader(ep, reader, infos[i].publication_handle);
       try {
         handle(rq);
       } catch (const std::exception& e) {
@@ -248,7 +331,7 @@ void Server::Impl::Drain(Endpoint& ep, internal::ClientTable& clients, Handler h
       std::lock_guard<std::mutex> lock(stats_mu_);
       clients.Answered(rq.client, rq.request_id, dds_time(), std::chrono::steady_clock::now());
     }
-    dds_return_loan(ep.reader, samples, n);
+    dds_return_loan(reader, samples, n);
     if (n < kBatch || stop_) return;
   }
 }
@@ -265,6 +348,7 @@ void Server::Impl::Count(const char* what, uint64_t client, uint64_t request_id,
     std::lock_guard<std::mutex> lock(stats_mu_);
     if (what[0] == 'r') ++stats_.rank_requests;
     else if (what[0] == 'e') ++stats_.explain_requests;
+    else if (what[0] == 't') ++stats_.teach_requests;
     else ++stats_.query_requests;
     if (!status.ok()) ++stats_.error_replies;
     stats_.busy_seconds += seconds;
@@ -299,6 +383,7 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
   }
   Count("rank", rq.client, rq.request_id, status, start,
         "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
+  Sign(&wire.sample());
   Write(rank_.writer, &wire.sample(), "rank", rq.client);
 }
 
@@ -311,6 +396,7 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
+  Sign(&wire.sample());
   Write(explain_.writer, &wire.sample(), "explain", rq.client);
 }
 
@@ -338,7 +424,41 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
   internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);
   Count("query", rq.client, rq.request_id, status, start,
         "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
+  Sign(&wire.sample());
+  if (options_.model_version) internal::CopyBounded(options_.model_version(), wire.sample().model_version);
   Write(query_.writer, &wire.sample(), "graph query", rq.client);
+}
+
+// ---- Teach ----------------------------------------------------------------------------------
+
+Status Server::Impl::StartTeach() {
+  CAGE_RETURN_IF_ERROR(MakeLoop(&teach_loop_));
+  CAGE_ASSIGN_OR_RETURN(teach_, MakeEndpoint(&cage_idl_TeachRequest_desc, internal::kTeachRequestTopic,
+                                             &cage_idl_TeachReply_desc, internal::kTeachReplyTopic, teach_loop_));
+  teaching_ = true;
+  return Status::Ok();
+}
+
+void Server::Impl::RunTeach() {
+  while (Wait(teach_loop_)) {
+    Drain<cage_idl_TeachRequest>(teach_, teach_clients_, [this](const cage_idl_TeachRequest& rq) { HandleTeach(rq); });
+  }
+}
+
+void Server::Impl::HandleTeach(const cage_idl_TeachRequest& rq) {
+  const auto start = std::chrono::steady_clock::now();
+  const TeachRequest request = internal::FromWire(rq);
+  // Returns once the label's batch is committed (or refused): only then is the ack written.
+  const StatusOr<TeachAck> ack = Guarded<TeachAck>([&] { return backend_.Teach(request); });
+  const Status status = ack.ok() ? Status::Ok() : ack.status();
+  cage_idl_TeachReply reply;
+  std::string message;
+  internal::ToWire(rq.client, rq.request_id, status, ack.ok() ? *ack : TeachAck{}, &message, &reply);
+  Count("teach", rq.client, rq.request_id, status, start,
+        "teach_id=" + request.teach_id + " grasp=" + request.grasp + " label=" + std::to_string(request.label) +
+            (ack.ok() && ack->repeated ? " repeated" : ""));
+  Sign(&reply);
+  Write(teach_.writer, &reply, "teach", rq.client);
 }
 
 StatusOr<std::unique_ptr<Server>> Server::Start(const ServiceBackend& backend, const ServerOptions& options) {
@@ -351,5 +471,6 @@ Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Server::~Server() = default;
 void Server::Stop() { impl_->Stop(); }
 ServerStats Server::stats() const { return impl_->stats(); }
+std::string Server::replica_name() const { return impl_->replica(); }
 
 }  // namespace cage::api

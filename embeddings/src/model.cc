@@ -360,13 +360,15 @@ std::string ModelOptions::Summary() const {
   if (crosses.empty()) s << "none";
   std::string ab;
   for (const Ablation& a : kAblations)
-    if (this->*a.flag) {
+    if (this->*a.flag) {  // appended piecewise: GCC 12 warns (-Wrestrict, falsely) on "" + std::string here
       if (!ab.empty()) ab += ',';
       ab += a.name;
     }
-  s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "");
-  if (features.grasp_descriptor && features.grasp_descriptor_dims > 0) s << "[:" << features.grasp_descriptor_dims << "]";
-  s << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
+  s << ", ablation " << (ab.empty() ? "none" : ab) << ", dense " << (features.grasp_descriptor ? "grasp" : "")
+    << (features.grasp_descriptor && features.grasp_descriptor_dims > 0
+            ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
+            : std::string())
+    << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
     << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
   s << ", epochs " << epochs;
@@ -420,6 +422,8 @@ class WideDeepModel::Impl {
   std::vector<uint32_t> wide_name_offsets;
   Standardizer grasp_std, object_std, site_std;
   Network<float> net;
+  // Fit continues from the current weights instead of fresh ones (ContinueTraining).
+  bool warm_start = false;
 
   bool FieldUsed(int f) const {
     if (f == internal::kTask) return !options.no_task;
@@ -778,7 +782,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
                                 const EpochCallback& on_epoch) {
   const auto start = std::chrono::steady_clock::now();
   std::mt19937_64 rng(options.seed);
-  net.Init(Shape(), rng);
+  if (!warm_start) net.Init(Shape(), rng);
   const size_t N = rows.size();
 
   // Encode every training row once; batches gather from these.
@@ -1083,6 +1087,30 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& 
   CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
   CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
+}
+
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::ContinueTraining(const WideDeepModel& from, const ExampleSet& set,
+                                                                         std::span<const size_t> rows,
+                                                                         const WarmStartOptions& warm,
+                                                                         TrainSummary* summary) {
+  if (warm.epochs < 1) return InvalidArgumentError("warm start: epochs must be at least 1");
+  if (!(warm.learning_rate > 0)) return InvalidArgumentError("warm start: learning_rate must be positive");
+  if (rows.empty()) return InvalidArgumentError("no training rows");
+  for (size_t r : rows)
+    if (r >= set.examples.size())
+      return InvalidArgumentError("training row " + std::to_string(r) + " out of range (" +
+                                  std::to_string(set.examples.size()) + " examples)");
+  // A deep copy through the model file: vocabulary, standardisation, groups and weights.
+  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<WideDeepModel> copy, Deserialize(from.Serialize()));
+  Impl& impl = *copy->impl_;
+  impl.options.epochs = warm.epochs;
+  impl.options.min_steps = 0;
+  impl.options.learning_rate = warm.learning_rate;
+  impl.options.seed = warm.seed;
+  impl.warm_start = true;
+  CAGE_RETURN_IF_ERROR(impl.Fit(set, rows, summary, {}));
+  impl.warm_start = false;
+  return copy;
 }
 
 StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set, const ModelOptions& options,

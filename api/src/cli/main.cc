@@ -25,9 +25,11 @@ int main(int argc, char** argv) {
   cage::cli::RegisterServiceCommands(groups);
   cage::cli::RegisterPerceiveCommands(groups);
   cage::cli::RegisterSecurityCommands(groups);
+  cage::cli::RegisterTeachCommands(groups);
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterBackendsBench(groups);
+  cage::cli::RegisterTeachBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);
