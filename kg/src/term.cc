@@ -168,10 +168,20 @@ std::string Term::DatatypeIri() const {
   return {};
 }
 
+namespace {
+// `open` + s + `close`, appended piecewise (GCC 12 warns, falsely, -Wrestrict, on "<" + s).
+std::string Wrapped(std::string_view open, std::string_view s, std::string_view close) {
+  std::string out;
+  out.reserve(open.size() + s.size() + close.size());
+  out.append(open).append(s).append(close);
+  return out;
+}
+}  // namespace
+
 std::string Term::ToNTriples() const {
-  if (kind_ == TermKind::kIri) return "<" + text_ + ">";
-  if (kind_ == TermKind::kString) return "\"" + EscapeNTriplesString(text_) + "\"";
-  return "\"" + Lexical() + "\"^^<" + DatatypeIri() + ">";
+  if (kind_ == TermKind::kIri) return Wrapped("<", text_, ">");
+  if (kind_ == TermKind::kString) return Wrapped("\"", EscapeNTriplesString(text_), "\"");
+  return Wrapped("\"", Lexical(), "\"^^<") + DatatypeIri() + ">";
 }
 
 std::string Term::ToCompact() const {
@@ -183,9 +193,9 @@ std::string Term::ToCompact() const {
       if (text_.rfind("http://www.w3.org/2000/01/rdf-schema#", 0) == 0) return "rdfs:" + text_.substr(37);
       if (text_.rfind("http://www.w3.org/1999/02/22-rdf-syntax-ns#", 0) == 0) return "rdf:" + text_.substr(43);
       if (text_.rfind(vocab::kXsd, 0) == 0) return "xsd:" + text_.substr(vocab::kXsd.size());
-      return "<" + text_ + ">";
+      return Wrapped("<", text_, ">");
     }
-    case TermKind::kString: return "\"" + EscapeNTriplesString(text_) + "\"";
+    case TermKind::kString: return Wrapped("\"", EscapeNTriplesString(text_), "\"");
     case TermKind::kInteger:
     case TermKind::kDouble: return Lexical();
     case TermKind::kFloatVector: return "vec[" + std::to_string(vector_.size()) + "]";

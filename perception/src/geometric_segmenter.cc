@@ -435,7 +435,10 @@ StatusOr<PartSegmentation> GeometricPartSource::Segment(const SegmentationInput&
                       Num(wh * 1000, 0) + " mm; split at " + Num(t_split - t_lo) + " m from the low end; " +
                       std::to_string(unlabelled) + " points further than " + Num(max_rad) + " m from the axis left unlabelled");
   std::string profile;
-  for (int b = 0; b < nb; ++b) profile += (b ? " " : "") + Num(width[b] * 1000, 0);
+  for (int b = 0; b < nb; ++b) {
+    if (b) profile += ' ';
+    profile += Num(width[b] * 1000, 0);
+  }
   seg.notes.push_back("width profile (mm, low end first): " + profile);
   if (wb < 1.3 * wh) seg.notes.push_back("warning: blade and handle widths are similar; the split is unreliable");
   return seg;

@@ -102,7 +102,10 @@ StatusOr<PartSegmentation> MaskPartSource::Segment(const SegmentationInput& inpu
                       std::to_string(cloud.size() - direct - n_filled) + " left without a part");
   if (!unknown_ids.empty()) {
     std::string ids;
-    for (int id : unknown_ids) ids += (ids.empty() ? "" : ",") + std::to_string(id);
+    for (int id : unknown_ids) {
+      if (!ids.empty()) ids += ',';
+      ids += std::to_string(id);
+    }
     seg.notes.push_back("ignored label ids with no affordance: " + ids);
   }
   return seg;
