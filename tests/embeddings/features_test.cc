@@ -139,6 +139,95 @@ TEST(ExamplesFromRequest, InlineObjectAndStoredObject) {
   EXPECT_EQ(set->grasp_of(1).affordance, "handle");
 }
 
+// Every field ExamplesFromRequest writes, of two sets.
+void ExpectSameSet(const ExampleSet& a, const ExampleSet& b) {
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_EQ(a.grasps.size(), b.grasps.size());
+  ASSERT_EQ(a.objects.size(), b.objects.size());
+  ASSERT_EQ(a.facts.size(), b.facts.size());
+  EXPECT_EQ(a.context_facts, b.context_facts);
+  for (size_t i = 0; i < a.facts.size(); ++i) {
+    EXPECT_EQ(a.facts[i].subject, b.facts[i].subject) << i;
+    EXPECT_EQ(a.facts[i].predicate, b.facts[i].predicate) << i;
+    EXPECT_EQ(a.facts[i].object, b.facts[i].object) << i;
+    EXPECT_EQ(a.facts[i].provenance.source, b.facts[i].provenance.source) << i;
+  }
+  for (size_t r = 0; r < a.size(); ++r) {
+    const Example &x = a.examples[r], &y = b.examples[r];
+    EXPECT_EQ(x.context, y.context);
+    EXPECT_EQ(x.label, y.label);
+    EXPECT_EQ(x.task, y.task);
+    EXPECT_EQ(x.state, y.state);
+    EXPECT_EQ(x.object, y.object);
+    EXPECT_EQ(x.grasp, y.grasp);
+    EXPECT_EQ(x.facts, y.facts) << r;
+  }
+  for (size_t g = 0; g < a.grasps.size(); ++g) {
+    const GraspFeatures &x = a.grasps[g], &y = b.grasps[g];
+    EXPECT_EQ(x.grasp, y.grasp);
+    EXPECT_EQ(x.part, y.part);
+    EXPECT_EQ(x.affordance, y.affordance);
+    EXPECT_EQ(x.material, y.material);
+    EXPECT_EQ(x.dense, y.dense) << x.grasp;
+    EXPECT_EQ(x.site, y.site);
+    EXPECT_EQ(x.approach, y.approach);
+    EXPECT_EQ(x.region, y.region);
+    EXPECT_EQ(x.protrusion, y.protrusion);
+    EXPECT_EQ(x.along, y.along);
+  }
+  for (size_t o = 0; o < a.objects.size(); ++o) {
+    EXPECT_EQ(a.objects[o].object, b.objects[o].object);
+    EXPECT_EQ(a.objects[o].object_class, b.objects[o].object_class);
+    EXPECT_EQ(a.objects[o].dense, b.objects[o].dense);
+    ASSERT_EQ(a.objects[o].parts.size(), b.objects[o].parts.size());
+    for (size_t j = 0; j < a.objects[o].parts.size(); ++j) {
+      EXPECT_EQ(a.objects[o].parts[j].part, b.objects[o].parts[j].part);
+      EXPECT_EQ(a.objects[o].parts[j].affordance, b.objects[o].parts[j].affordance);
+      EXPECT_EQ(a.objects[o].parts[j].material, b.objects[o].parts[j].material);
+    }
+  }
+  ASSERT_EQ(a.contexts.size(), b.contexts.size());
+  for (size_t c = 0; c < a.contexts.size(); ++c) EXPECT_EQ(a.contexts[c].rows, b.contexts[c].rows);
+}
+
+// The reusing form (a ranker keeps one set per thread) leaves nothing of the request before:
+// after a larger request with descriptors on a stored object, a smaller inline one without
+// descriptors, and the other way round, the set equals the one a fresh walk gives.
+TEST(ExamplesFromRequest, AReusedSetEqualsAFreshOne) {
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 3);
+  RankRequest stored;
+  stored.task = "cut";
+  stored.object.id = "knife_1";
+  stored.grasps = {{.id = "knife_1_grasp_0"}, {.id = "x", .part_id = "cage:knife_1_handle", .descriptor = {1, 2, 3}},
+                   {.id = "y", .descriptor = {4, 5, 6}}, {.id = "z"}, {.id = "knife_1_grasp_3"}};
+  RankRequest inline_mug;
+  inline_mug.task = "pour";
+  inline_mug.state = "hot";
+  inline_mug.object.object_class = "mug";
+  inline_mug.object.material = "ceramic";
+  inline_mug.object.parts = {{"body", "contain", ""}, {"handle", "handle", "plastic"}};
+  inline_mug.grasps = {{.id = "a", .part_id = "body"}, {.id = "b", .part_id = "handle", .descriptor = {0.5f}}};
+  const FeatureOptions options;
+  for (const auto& [first, second] : {std::pair(&stored, &inline_mug), std::pair(&inline_mug, &stored)}) {
+    ExampleSet reused;
+    ASSERT_TRUE(ExamplesFromRequest(*store, *first, options, {}, &reused).ok());
+    ASSERT_EQ(reused.size(), first->grasps.size());
+    ASSERT_TRUE(ExamplesFromRequest(*store, *second, options, {}, &reused).ok());
+    auto fresh = ExamplesFromRequest(*store, *second, options);
+    ASSERT_TRUE(fresh.ok()) << fresh.status().ToString();
+    ExpectSameSet(reused, *fresh);
+  }
+  // A failed walk leaves the set to be written again: the next request's is whole.
+  RankRequest bad = inline_mug;
+  bad.grasps[1].part_id = "lid";
+  ExampleSet reused;
+  ASSERT_TRUE(ExamplesFromRequest(*store, stored, options, {}, &reused).ok());
+  EXPECT_EQ(ExamplesFromRequest(*store, bad, options, {}, &reused).code(), StatusCode::kNotFound);
+  ASSERT_TRUE(ExamplesFromRequest(*store, inline_mug, options, {}, &reused).ok());
+  ExpectSameSet(reused, *ExamplesFromRequest(*store, inline_mug, options));
+}
+
 TEST(ExamplesFromRequest, UnknownObjectOrPartIsNotFound) {
   auto store = kg::TripleStore::InMemory();
   BuildToyGraph(*store, 1);

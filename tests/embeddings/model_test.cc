@@ -317,6 +317,53 @@ TEST(WideDeepModel, ExplainFromTheScoredBatchEqualsExplainingEachRow) {
   EXPECT_EQ((*model)->Explain(fewer, *scored, rows).status().code(), StatusCode::kInvalidArgument);
 }
 
+// Explain into a vector that held other breakdowns (a ranker keeps one per thread) gives what
+// a fresh Explain gives, to the bit.
+TEST(WideDeepModel, ExplainIntoReusedBreakdownsEqualsAFreshExplain) {
+  const ExampleSet set = ToySet(2);
+  std::vector<size_t> train, all, some;
+  for (size_t r = 0; r < set.size(); ++r) {
+    (r % 3 ? train : some).push_back(r);
+    all.push_back(r);
+  }
+  auto model = WideDeepModel::Train(set, train, ToyOptions(40));
+  ASSERT_TRUE(model.ok());
+  auto scored = (*model)->Score(set);
+  ASSERT_TRUE(scored.ok());
+  std::vector<ScoreBreakdown> reused;
+  ASSERT_TRUE((*model)->Explain(set, *scored, all, 8, &reused).ok());
+  ASSERT_EQ(reused.size(), all.size());
+  std::reverse(some.begin(), some.end());
+  ASSERT_TRUE((*model)->Explain(set, *scored, some, 3, &reused).ok());
+  auto fresh = (*model)->Explain(set, *scored, some, 3);
+  ASSERT_TRUE(fresh.ok());
+  ASSERT_EQ(reused.size(), fresh->size());
+  size_t parts = 0;
+  for (size_t i = 0; i < some.size(); ++i) {
+    const ScoreBreakdown &a = reused[i], &b = (*fresh)[i];
+    EXPECT_EQ(a.probabilities, b.probabilities) << some[i];
+    EXPECT_EQ(a.wide_logits, b.wide_logits);
+    EXPECT_EQ(a.deep_logits, b.deep_logits);
+    EXPECT_EQ(a.oov, b.oov);
+    EXPECT_EQ(a.missing, b.missing);
+    ASSERT_EQ(a.wide_terms.size(), b.wide_terms.size());
+    EXPECT_LE(a.wide_terms.size(), 3u);
+    for (size_t k = 0; k < a.wide_terms.size(); ++k) {
+      EXPECT_EQ(a.wide_terms[k].feature, b.wide_terms[k].feature);
+      EXPECT_EQ(a.wide_terms[k].weight, b.wide_terms[k].weight);
+      EXPECT_EQ(a.wide_terms[k].oov, b.wide_terms[k].oov);
+    }
+    ASSERT_EQ(a.parts.size(), b.parts.size());
+    for (size_t k = 0; k < a.parts.size(); ++k) {
+      EXPECT_EQ(a.parts[k].part, b.parts[k].part);
+      EXPECT_EQ(a.parts[k].p_suitable_without, b.parts[k].p_suitable_without);
+      EXPECT_EQ(a.parts[k].delta, b.parts[k].delta);
+    }
+    parts += a.parts.size();
+  }
+  EXPECT_GT(parts, 0u);
+}
+
 TEST(WideDeepModel, WideTermsExplainTheWideLogits) {
   const ExampleSet set = ToySet(2);
   ModelOptions o = ToyOptions(40);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <set>
+#include <thread>
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -319,6 +320,59 @@ TEST(Ranker, UnknownVocabularyIsNotFoundButGraphTermsOutsideTheModelAreOov) {
   for (const TraceStep& s : reply->grasps[0].trace.steps) flagged |= s.kind == "oov" && s.object == "state=frozen";
   EXPECT_TRUE(flagged);
   EXPECT_NE(reply->grasps[0].trace.summary.find("OOV"), std::string::npos);
+}
+
+// Every number and string of two replies.
+void ExpectSameReply(const RankReply& a, const RankReply& b) {
+  EXPECT_EQ(a.rejected, b.rejected);
+  auto same_steps = [](const std::vector<TraceStep>& x, const std::vector<TraceStep>& y) {
+    ASSERT_EQ(x.size(), y.size());
+    for (size_t i = 0; i < x.size(); ++i) {
+      EXPECT_EQ(x[i].kind, y[i].kind) << i;
+      EXPECT_EQ(x[i].subject, y[i].subject) << i;
+      EXPECT_EQ(x[i].predicate, y[i].predicate) << i;
+      EXPECT_EQ(x[i].object, y[i].object) << i;
+      EXPECT_EQ(x[i].weight, y[i].weight) << i;
+      EXPECT_EQ(x[i].text, y[i].text) << i;
+    }
+  };
+  same_steps(a.context_steps, b.context_steps);
+  ASSERT_EQ(a.grasps.size(), b.grasps.size());
+  for (size_t i = 0; i < a.grasps.size(); ++i) {
+    EXPECT_EQ(a.grasps[i].id, b.grasps[i].id);
+    EXPECT_EQ(a.grasps[i].p_suitable, b.grasps[i].p_suitable);
+    EXPECT_EQ(a.grasps[i].p_neutral, b.grasps[i].p_neutral);
+    EXPECT_EQ(a.grasps[i].p_not_suitable, b.grasps[i].p_not_suitable);
+    EXPECT_EQ(a.grasps[i].trace.summary, b.grasps[i].trace.summary);
+    same_steps(a.grasps[i].trace.steps, b.grasps[i].trace.steps);
+  }
+}
+
+// Rank keeps its working memory per thread (the request's rows, the explanations' breakdowns
+// and batch, the trace writer's tables): a reply after other requests on the same thread is
+// the reply a fresh thread gives.
+TEST(Ranker, AReplyAfterOtherRequestsOnTheThreadIsTheFreshThreadsReply) {
+  const Ranker& ranker = *Shared().ranker;
+  RankRequest stored;
+  stored.task = "cut";
+  stored.object.id = "cage:knife_1";
+  stored.grasps = {{.id = "knife_1_grasp_0"}, {.id = "knife_1_grasp_3"}, {.id = "other", .descriptor = {1, 0, 0}}};
+  stored.explain = true;
+  RankRequest mug = MugPourRequest();
+  mug.explain = true;
+  RankRequest untraced = MugPourRequest();
+  untraced.grasps.pop_back();
+  for (const RankRequest* last : {&mug, &stored}) {
+    StatusOr<RankReply> fresh = InternalError("not run");
+    std::thread([&] { fresh = ranker.Rank(*last); }).join();
+    ASSERT_TRUE(fresh.ok()) << fresh.status().ToString();
+    std::thread([&] {
+      for (const RankRequest* before : {&stored, &mug, &untraced}) ASSERT_TRUE(ranker.Rank(*before).ok());
+      auto again = ranker.Rank(*last);
+      ASSERT_TRUE(again.ok());
+      ExpectSameReply(*again, *fresh);
+    }).join();
+  }
 }
 
 TEST(Ranker, FromModelFileReportsBadFiles) {
