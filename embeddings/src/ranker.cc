@@ -378,19 +378,74 @@ class Ranker::Impl {
     Result last;                 // the last result for a grasp with a descriptor
   };
 
-  struct Scored {
+  // A stored object's grasps walked for one (object, task, state) at one commit of the store:
+  // the candidates read from it (StoredGraspCandidates) and the rows the walk made of them.
+  // Immutable once made, shared by the requests (and threads) that rank the same context.
+  struct StoredWalk {
+    uint64_t commit = 0;  // the store's commit_number() it was read at
+    std::vector<GraspCandidate> candidates;
     ExampleSet set;
+  };
+
+  struct Scored {
+    ExampleSet own;             // the rows of a request with its own grasps (storage reused)
     ScoredBatch batch;          // the model's forward pass, reused by the explanations
     std::vector<size_t> order;  // rows, best first
     bool rejected = false;
-    // A request for the stored grasps of its object: the candidates read from the store
-    // (StoredGraspCandidates); otherwise empty and the request's own are the rows' candidates.
-    std::vector<GraspCandidate> stored;
+    // A request for the stored grasps of its object: the walk of them (shared); otherwise
+    // null and the request's own grasps are the rows' candidates.
+    std::shared_ptr<const StoredWalk> walk;
+    const ExampleSet& set() const { return walk ? walk->set : own; }
+    bool ranks_stored() const { return walk != nullptr; }
     double p(size_t row, int column) const { return batch.probabilities()(static_cast<Eigen::Index>(row), column); }
     const GraspCandidate& candidate(const RankRequest& request, size_t row) const {
-      return stored.empty() ? request.grasps[row] : stored[row];
+      return walk ? walk->candidates[row] : request.grasps[row];
     }
   };
+
+  // The walk of `request`'s stored grasps (RanksStoredGrasps): kept per (object id, task,
+  // state) while the store's commit number stays the same, so repeated requests for a
+  // perceived object skip reading its grasps' facts again. The walk of a request that names
+  // more than the object's id (inline fields, which the walk may read) is not kept.
+  StatusOr<std::shared_ptr<const StoredWalk>> WalkStored(const RankRequest& request) const {
+    const ObjectSpec& o = request.object;
+    const bool keep = o.object_class.empty() && o.material.empty() && o.parts.empty() && o.descriptor.empty();
+    // Request strings hold no NUL (ValidateRankRequest), so the key is unambiguous.
+    std::string key;
+    if (keep) {
+      key.reserve(o.id.size() + request.task.size() + request.state.size() + 2);
+      key.append(o.id).push_back('\0');
+      key.append(request.task).push_back('\0');
+      key.append(request.state);
+    }
+    const uint64_t commit = store->commit_number();
+    if (keep) {
+      std::lock_guard<std::mutex> lock(walks_mu_);
+      auto it = walks_.find(key);
+      if (it != walks_.end() && it->second->commit == commit) return it->second;
+    }
+    auto walk = std::make_shared<StoredWalk>();
+    walk->commit = commit;
+    CAGE_ASSIGN_OR_RETURN(walk->candidates, StoredGraspCandidates(*store, o.id));
+    RankRequest with_stored;
+    with_stored.task = request.task;
+    with_stored.state = request.state;
+    with_stored.object = o;
+    with_stored.grasps = walk->candidates;  // the walk reads the candidates from the request it is given
+    const WideDeepModel& m = *model;
+    CAGE_RETURN_IF_ERROR(ExamplesFromRequest(
+        *store, with_stored, m.features(),
+        [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, &walk->set));
+    // Kept only when the store did not change while it was read (a walk across a commit is
+    // this request's alone).
+    if (keep && store->commit_number() == commit) {
+      std::lock_guard<std::mutex> lock(walks_mu_);
+      for (auto it = walks_.begin(); it != walks_.end();) it = it->second->commit != commit ? walks_.erase(it) : std::next(it);
+      if (walks_.size() >= kMaxStoredWalks) walks_.clear();
+      walks_[std::move(key)] = walk;
+    }
+    return std::shared_ptr<const StoredWalk>(std::move(walk));
+  }
 
   // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
   // by the feature walk as it reads it, scored once. A request without grasps for a stored
@@ -400,23 +455,17 @@ class Ranker::Impl {
   Status Score(const RankRequest& request, Scored* out) const {
     CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
     Scored& s = *out;
-    s.stored.clear();
-    RankRequest with_stored;
-    const RankRequest* effective = &request;
-    if (RanksStoredGrasps(request)) {
-      CAGE_ASSIGN_OR_RETURN(s.stored, StoredGraspCandidates(*store, request.object.id));
-      with_stored.task = request.task;
-      with_stored.state = request.state;
-      with_stored.object = request.object;
-      with_stored.grasps = s.stored;  // the walk reads the candidates from the request it is given
-      effective = &with_stored;
-    }
+    s.walk.reset();
     const WideDeepModel& m = *model;
-    CAGE_RETURN_IF_ERROR(ExamplesFromRequest(
-        *store, *effective, m.features(),
-        [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, &s.set));
-    CAGE_ASSIGN_OR_RETURN(s.batch, m.Score(s.set));
-    s.order.resize(s.set.size());
+    if (RanksStoredGrasps(request)) {
+      CAGE_ASSIGN_OR_RETURN(s.walk, WalkStored(request));
+    } else {
+      CAGE_RETURN_IF_ERROR(ExamplesFromRequest(
+          *store, request, m.features(),
+          [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, &s.own));
+    }
+    CAGE_ASSIGN_OR_RETURN(s.batch, m.Score(s.set()));
+    s.order.resize(s.set().size());
     std::iota(s.order.begin(), s.order.end(), size_t{0});
     // Best first, ties in request order (a stable sort, without its temporary buffer); a NaN
     // would rank last rather than break the ordering.
@@ -429,7 +478,7 @@ class Ranker::Impl {
       return pa != pb ? pa > pb : a < b;
     });
     s.rejected = !s.order.empty();
-    for (size_t r = 0; r < s.set.size(); ++r)
+    for (size_t r = 0; r < s.set().size(); ++r)
       if (s.p(r, kColSuitable) >= request.reject_threshold) s.rejected = false;
     return Status::Ok();
   }
@@ -437,7 +486,7 @@ class Ranker::Impl {
   RankedGrasp Ranked(const Scored& s, const RankRequest& request, size_t position) const {
     const size_t row = s.order[position];
     RankedGrasp g;
-    g.id = s.set.grasp_of(row).grasp;
+    g.id = s.set().grasp_of(row).grasp;
     g.rank = static_cast<int>(position) + 1;
     g.p_not_suitable = s.p(row, kColNotSuitable);
     g.p_neutral = s.p(row, kColNeutral);
@@ -496,8 +545,8 @@ class Ranker::Impl {
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
   std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request, TraceWriter& w) const {
     std::vector<TraceStep> steps;
-    steps.reserve(std::min(s.set.context_facts, kMaxContextFacts) + 1);
-    for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set.facts[i], w));
+    steps.reserve(std::min(s.set().context_facts, kMaxContextFacts) + 1);
+    for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set().facts[i], w));
     if (s.rejected) steps.push_back(RejectStep(request, w));
     return steps;
   }
@@ -613,10 +662,10 @@ class Ranker::Impl {
   // own step. Otherwise (Rank): only the grasp's own steps.
   ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
                          bool full, PrecedentSearch* search, TraceWriter& w) const {
-    const Example& e = s.set.examples[row];
-    const GraspFeatures& g = s.set.grasp_of(row);
-    const ObjectFeatures& o = s.set.object_of(row);
-    PrecedentSearch::Result& found = FindPrecedents(s.set, row, search);
+    const Example& e = s.set().examples[row];
+    const GraspFeatures& g = s.set().grasp_of(row);
+    const ObjectFeatures& o = s.set().object_of(row);
+    PrecedentSearch::Result& found = FindPrecedents(s.set(), row, search);
     const std::vector<size_t>& precedents = found.rows;
     if (!found.traced) PrecedentSteps(&found, full, w);
     const int suitable = found.suitable;
@@ -656,9 +705,9 @@ class Ranker::Impl {
                          oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
     }
     size_t grasp_facts = 0;
-    for (uint32_t fi : e.facts) grasp_facts += fi >= s.set.context_facts;
+    for (uint32_t fi : e.facts) grasp_facts += fi >= s.set().context_facts;
     t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps,
-                             b.oov.size() + b.missing.size() + (full ? std::min(s.set.context_facts, kMaxContextFacts) : 0) +
+                             b.oov.size() + b.missing.size() + (full ? std::min(s.set().context_facts, kMaxContextFacts) : 0) +
                                  std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
                                  found.step_count + 1));
     auto add = [&](const TraceStep& step) {
@@ -675,14 +724,14 @@ class Ranker::Impl {
       add({w.oov, name(g.grasp), w.descriptor, object, 0.0, w.Cat({f, " missing: replaced by the training mean"})});
     }
     if (full) {
-      for (size_t i = 0; i < s.set.context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set.facts[i], w));
+      for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set().facts[i], w));
     }
     if (!site.empty()) add({w.site, name(g.grasp), w.cage_site, site, 0.0, site});
     size_t facts = 0;
     for (uint32_t fi : e.facts) {
-      if (fi < s.set.context_facts) continue;
+      if (fi < s.set().context_facts) continue;
       if (facts++ >= kMaxGraspFacts) break;
-      add(FactStep(s.set.facts[fi], w));
+      add(FactStep(s.set().facts[fi], w));
     }
     for (const WideTerm& term : b.wide_terms) {
       const std::string_view text = w.OnceWritten(w.wide_steps, KeyOf(term), [&] {
@@ -722,6 +771,10 @@ class Ranker::Impl {
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
   mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
   mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)
+  // WalkStored's walks by "object id\0task\0state", all of one commit of the store.
+  static constexpr size_t kMaxStoredWalks = 32;
+  mutable std::mutex walks_mu_;
+  mutable std::unordered_map<std::string, std::shared_ptr<const StoredWalk>> walks_;
 };
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& store, const std::string& model_path) {
@@ -768,7 +821,7 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   }
   // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.
   thread_local std::vector<ScoreBreakdown> breakdowns;
-  CAGE_RETURN_IF_ERROR(impl_->model->Explain(s.set, s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
+  CAGE_RETURN_IF_ERROR(impl_->model->Explain(s.set(), s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
   TraceWriter writer(TraceTextEstimate(n));
   reply.context_steps = impl_->ContextSteps(s, request, writer);
   reply.text = writer.shared();
@@ -786,15 +839,15 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
   CAGE_RETURN_IF_ERROR(impl_->Score(request, &s));
   CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
-  const bool stored = !s.stored.empty();
+  const bool stored = s.ranks_stored();
   for (size_t i = 0; i < s.order.size(); ++i) {
-    const std::string& id = s.set.grasp_of(s.order[i]).grasp;
+    const std::string& id = s.set().grasp_of(s.order[i]).grasp;
     if (id != grasp_id && !(stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(grasp_id))) continue;
     RankedGrasp g = impl_->Ranked(s, request, i);
     const size_t row[1] = {s.order[i]};
-    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set, s.batch, row, kMaxWideSteps));
+    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set(), s.batch, row, kMaxWideSteps));
     Impl::PrecedentSearch search;
-    TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set.context_facts, kMaxContextFacts));
+    TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
     g.trace = impl_->Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
     return g;
   }

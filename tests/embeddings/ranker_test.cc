@@ -8,6 +8,7 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/rank_request.h"
 #include "toy_graph.h"
 
 namespace cage::embeddings {
@@ -282,6 +283,69 @@ TEST(Ranker, StoredGraspsRankAsTheSameGraspsInline) {
   EXPECT_NE(none.status().message().find("no stored grasps"), std::string::npos) << none.status().message();
   stored.object.id = "cage:no_such_knife";
   EXPECT_EQ((*ranker)->Rank(stored).status().code(), StatusCode::kNotFound);
+}
+
+// A stored object's walk is kept between requests (per object, task and state) while the store
+// does not change: a repeated request, and the same request from several threads at once, get
+// the first reply bit for bit; after a commit that moves a grasp to another part the reply is
+// a fresh ranker's on the changed store, not the kept one.
+TEST(Ranker, StoredGraspWalkIsKeptUntilTheStoreChanges) {
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 3);
+  auto ranker = Ranker::FromModel(*store, Shared().model);
+  ASSERT_TRUE(ranker.ok());
+  RankRequest stored;
+  stored.task = "handover";
+  stored.object.id = "cage:knife_1";
+  stored.explain = true;
+  auto first = (*ranker)->Rank(stored);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  const std::string first_json = RankReplyToJson(*first);
+  auto again = (*ranker)->Rank(stored);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(RankReplyToJson(*again), first_json);
+  // Another state of the same object is another walk; the first is still served as it was.
+  RankRequest hot = stored;
+  hot.state = "hot";
+  ASSERT_TRUE((*ranker)->Rank(hot).ok());
+  auto after_other = (*ranker)->Rank(stored);
+  ASSERT_TRUE(after_other.ok());
+  EXPECT_EQ(RankReplyToJson(*after_other), first_json);
+  {
+    std::vector<std::string> replies(4 * 20);
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 4; ++t)
+      threads.emplace_back([&, t] {
+        for (int i = 0; i < 20; ++i) {
+          auto r = (*ranker)->Rank(stored);
+          replies[static_cast<size_t>(t * 20 + i)] = r.ok() ? RankReplyToJson(*r) : r.status().ToString();
+        }
+      });
+    for (auto& th : threads) th.join();
+    for (const std::string& r : replies) EXPECT_EQ(r, first_json);
+  }
+
+  auto p_suitable = [](const RankReply& reply, const std::string& id) {
+    for (const RankedGrasp& g : reply.grasps)
+      if (g.id == id) return g.p_suitable;
+    return -1.0;
+  };
+  const double blade_before = p_suitable(*first, "cage:knife_1_grasp_0");
+  ASSERT_GE(blade_before, 0.0);
+  kg::Batch to_handle;
+  to_handle.Remove(kg::vocab::Node("knife_1_grasp_0"), kg::vocab::Node("onPart"), kg::vocab::Node("knife_1_blade"));
+  to_handle.Add(kg::vocab::Node("knife_1_grasp_0"), kg::vocab::Node("onPart"), kg::vocab::Node("knife_1_handle"));
+  ASSERT_TRUE(store->Apply(to_handle).ok());
+  stored.explain = false;  // the precedents (walked once per ranker) are the old graph's
+  auto moved = (*ranker)->Rank(stored);
+  ASSERT_TRUE(moved.ok()) << moved.status().ToString();
+  auto fresh = Ranker::FromModel(*store, Shared().model);
+  ASSERT_TRUE(fresh.ok());
+  auto expected = (*fresh)->Rank(stored);
+  ASSERT_TRUE(expected.ok());
+  EXPECT_EQ(RankReplyToJson(*moved), RankReplyToJson(*expected));
+  // Handover: the blade suits, the handle does not, so the moved grasp lost.
+  EXPECT_LT(p_suitable(*moved, "cage:knife_1_grasp_0"), blade_before);
 }
 
 TEST(Ranker, UnknownVocabularyIsNotFoundButGraphTermsOutsideTheModelAreOov) {

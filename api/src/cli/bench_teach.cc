@@ -55,6 +55,7 @@ struct TeachBenchOptions {
   int base_epochs = 30;
   int pairs = 500;  // stored / inline request pairs
   std::string retrain_args;  // extra `cage serve` options
+  std::string only;          // "stored": part 3 only (stored vs inline), "" = all
 };
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
@@ -161,140 +162,142 @@ int RunBench(const TeachBenchOptions& o) {
   dds.config_xml = *xml;
   const auto start = Clock::now();
 
-  // ---- 1 and 2: the swap under load ------------------------------------------------------------
-  embeddings::RankRequest request;
-  request.task = "pour";
-  request.state = "filled";
-  request.object.id = "cage:sg14000_obj_0";
-  const std::string grasp_prefix = "cage:sg14000_obj_0_grasp_";
-  std::atomic<bool> done{false};
-  std::atomic<int> ready{0};
-  std::mutex mu;
-  std::vector<Sample> samples;
-  std::vector<std::thread> threads;
-  std::atomic<int> connect_errors{0};
-  for (int c = 0; c < o.clients; ++c) {
-    threads.emplace_back([&] {
-      auto client = api::Client::Connect({.dds = dds});
-      if (!client.ok() || !(*client)->WaitForServer(30s).ok()) {
-        ++connect_errors;
-        ++ready;
-        return;
-      }
-      ++ready;
-      std::vector<Sample> mine;
-      while (!done) {
-        Sample s;
-        const auto t = Clock::now();
-        s.sent_s = std::chrono::duration<double>(t - start).count();
-        auto reply = (*client)->Rank(request, 2s);
-        s.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - t).count();
-        s.ok = reply.ok();
-        if (reply.ok()) {
-          s.model = reply->model_version;
-          s.misrouted = reply->grasps.size() != 20;
-          for (const auto& g : reply->grasps) s.misrouted |= g.id.rfind(grasp_prefix, 0) != 0;
+  if (o.only != "stored") {
+    // ---- 1 and 2: the swap under load ------------------------------------------------------------
+    embeddings::RankRequest request;
+    request.task = "pour";
+    request.state = "filled";
+    request.object.id = "cage:sg14000_obj_0";
+    const std::string grasp_prefix = "cage:sg14000_obj_0_grasp_";
+    std::atomic<bool> done{false};
+    std::atomic<int> ready{0};
+    std::mutex mu;
+    std::vector<Sample> samples;
+    std::vector<std::thread> threads;
+    std::atomic<int> connect_errors{0};
+    for (int c = 0; c < o.clients; ++c) {
+      threads.emplace_back([&] {
+        auto client = api::Client::Connect({.dds = dds});
+        if (!client.ok() || !(*client)->WaitForServer(30s).ok()) {
+          ++connect_errors;
+          ++ready;
+          return;
         }
-        mine.push_back(std::move(s));
-      }
-      std::lock_guard<std::mutex> lock(mu);
-      samples.insert(samples.end(), mine.begin(), mine.end());
-    });
-  }
-  while (ready < o.clients) std::this_thread::sleep_for(10ms);
-  std::this_thread::sleep_for(500ms);  // warm
-  const double before_from = Seconds(start);
-  std::this_thread::sleep_for(std::chrono::duration<double>(o.before_s));
-  const double before_to = Seconds(start);
+        ++ready;
+        std::vector<Sample> mine;
+        while (!done) {
+          Sample s;
+          const auto t = Clock::now();
+          s.sent_s = std::chrono::duration<double>(t - start).count();
+          auto reply = (*client)->Rank(request, 2s);
+          s.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+          s.ok = reply.ok();
+          if (reply.ok()) {
+            s.model = reply->model_version;
+            s.misrouted = reply->grasps.size() != 20;
+            for (const auto& g : reply->grasps) s.misrouted |= g.id.rfind(grasp_prefix, 0) != 0;
+          }
+          mine.push_back(std::move(s));
+        }
+        std::lock_guard<std::mutex> lock(mu);
+        samples.insert(samples.end(), mine.begin(), mine.end());
+      });
+    }
+    while (ready < o.clients) std::this_thread::sleep_for(10ms);
+    std::this_thread::sleep_for(500ms);  // warm
+    const double before_from = Seconds(start);
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.before_s));
+    const double before_to = Seconds(start);
 
-  auto teacher = api::Client::Connect({.dds = dds});
-  if (!teacher.ok()) return Fail("teacher", teacher.status());
-  struct Swap {
-    double ack_s = 0, ack_ms = 0;  // when the ack came (since start), the teach round trip
-    std::string old_model;
-    double first_new_s = -1;
-  };
-  std::vector<Swap> swaps;
-  for (int k = 0; k < o.swaps; ++k) {
-    api::TeachRequest t{.teach_id = "bench-" + std::to_string(getpid()) + "-" + std::to_string(k),
-                        .object = "cage:sg14000_obj_0",
-                        .task = "pour",
-                        .state = "filled",
-                        .grasp = grasp_prefix + std::to_string(k % 20),
-                        .label = k % 2 == 0 ? kg::vocab::kNotSuitable : kg::vocab::kSuitable,
-                        .by = "cage bench teach"};
-    Swap s;
-    const auto t0 = Clock::now();
-    auto ack = (*teacher)->Teach(t, 5s);
-    if (!ack.ok()) return Fail("teach", ack.status());
-    s.ack_s = Seconds(start);
-    s.ack_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    swaps.push_back(s);
-    std::this_thread::sleep_for(2500ms);  // the retraining, the swap, and some load on the new model
-  }
-  done = true;
-  for (auto& th : threads) th.join();
-  if (connect_errors > 0) return Fail("clients", UnavailableError(std::to_string(connect_errors) + " clients found no server"));
+    auto teacher = api::Client::Connect({.dds = dds});
+    if (!teacher.ok()) return Fail("teacher", teacher.status());
+    struct Swap {
+      double ack_s = 0, ack_ms = 0;  // when the ack came (since start), the teach round trip
+      std::string old_model;
+      double first_new_s = -1;
+    };
+    std::vector<Swap> swaps;
+    for (int k = 0; k < o.swaps; ++k) {
+      api::TeachRequest t{.teach_id = "bench-" + std::to_string(getpid()) + "-" + std::to_string(k),
+                          .object = "cage:sg14000_obj_0",
+                          .task = "pour",
+                          .state = "filled",
+                          .grasp = grasp_prefix + std::to_string(k % 20),
+                          .label = k % 2 == 0 ? kg::vocab::kNotSuitable : kg::vocab::kSuitable,
+                          .by = "cage bench teach"};
+      Swap s;
+      const auto t0 = Clock::now();
+      auto ack = (*teacher)->Teach(t, 5s);
+      if (!ack.ok()) return Fail("teach", ack.status());
+      s.ack_s = Seconds(start);
+      s.ack_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+      swaps.push_back(s);
+      std::this_thread::sleep_for(2500ms);  // the retraining, the swap, and some load on the new model
+    }
+    done = true;
+    for (auto& th : threads) th.join();
+    if (connect_errors > 0) return Fail("clients", UnavailableError(std::to_string(connect_errors) + " clients found no server"));
 
-  // Which model answered when: the first reply (by send time) naming each version.
-  std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.sent_s < b.sent_s; });
-  for (Swap& s : swaps) {
-    for (const Sample& x : samples)  // the model answering just before the ack
-      if (x.ok && x.sent_s + x.latency_ms / 1e3 <= s.ack_s) s.old_model = x.model;
-    for (const Sample& x : samples)
-      if (x.ok && x.sent_s >= s.ack_s - 0.5 && !x.model.empty() && x.model != s.old_model &&
-          x.sent_s + x.latency_ms / 1e3 >= s.ack_s) {
-        s.first_new_s = x.sent_s + x.latency_ms / 1e3;  // when that reply arrived
-        break;
-      }
-  }
-  size_t failed = 0, misrouted = 0, total = samples.size();
-  std::vector<double> before, during;
-  for (const Sample& x : samples) {
-    if (!x.ok) ++failed;
-    if (x.misrouted) ++misrouted;
-    if (!x.ok) continue;
-    if (x.sent_s >= before_from && x.sent_s < before_to) before.push_back(x.latency_ms);
-    for (const Swap& s : swaps) {
-      const double end = (s.first_new_s < 0 ? s.ack_s + 2.0 : s.first_new_s) + 0.5;
-      if (x.sent_s >= s.ack_s && x.sent_s < end) {
-        during.push_back(x.latency_ms);
-        break;
+    // Which model answered when: the first reply (by send time) naming each version.
+    std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.sent_s < b.sent_s; });
+    for (Swap& s : swaps) {
+      for (const Sample& x : samples)  // the model answering just before the ack
+        if (x.ok && x.sent_s + x.latency_ms / 1e3 <= s.ack_s) s.old_model = x.model;
+      for (const Sample& x : samples)
+        if (x.ok && x.sent_s >= s.ack_s - 0.5 && !x.model.empty() && x.model != s.old_model &&
+            x.sent_s + x.latency_ms / 1e3 >= s.ack_s) {
+          s.first_new_s = x.sent_s + x.latency_ms / 1e3;  // when that reply arrived
+          break;
+        }
+    }
+    size_t failed = 0, misrouted = 0, total = samples.size();
+    std::vector<double> before, during;
+    for (const Sample& x : samples) {
+      if (!x.ok) ++failed;
+      if (x.misrouted) ++misrouted;
+      if (!x.ok) continue;
+      if (x.sent_s >= before_from && x.sent_s < before_to) before.push_back(x.latency_ms);
+      for (const Swap& s : swaps) {
+        const double end = (s.first_new_s < 0 ? s.ack_s + 2.0 : s.first_new_s) + 0.5;
+        if (x.sent_s >= s.ack_s && x.sent_s < end) {
+          during.push_back(x.latency_ms);
+          break;
+        }
       }
     }
-  }
-  std::printf("\n1. model swap under steady load (%d clients ranking a 20-grasp stored object without pause)\n", o.clients);
-  std::printf("  requests %zu: failed %zu, mis-routed %zu (lost = failed: every call returns a reply or an error)\n", total,
-              failed, misrouted);
-  const double p99_before = Percentile(before, 0.99), p99_during = Percentile(during, 0.99);
-  std::printf("  before the first teach: %zu replies, median %.2f ms, p99 %.2f ms\n", before.size(), Percentile(before, 0.5),
-              p99_before);
-  std::printf("  while swapping (ack -> 0.5 s after the new model's first reply, %zu swaps): %zu replies, median %.2f ms, "
-              "p99 %.2f ms\n",
-              swaps.size(), during.size(), Percentile(during, 0.5), p99_during);
-  std::printf("  p99 ratio during / before: %.2fx (target <= 2x)\n", p99_before > 0 ? p99_during / p99_before : 0.0);
+    std::printf("\n1. model swap under steady load (%d clients ranking a 20-grasp stored object without pause)\n", o.clients);
+    std::printf("  requests %zu: failed %zu, mis-routed %zu (lost = failed: every call returns a reply or an error)\n", total,
+                failed, misrouted);
+    const double p99_before = Percentile(before, 0.99), p99_during = Percentile(during, 0.99);
+    std::printf("  before the first teach: %zu replies, median %.2f ms, p99 %.2f ms\n", before.size(), Percentile(before, 0.5),
+                p99_before);
+    std::printf("  while swapping (ack -> 0.5 s after the new model's first reply, %zu swaps): %zu replies, median %.2f ms, "
+                "p99 %.2f ms\n",
+                swaps.size(), during.size(), Percentile(during, 0.5), p99_during);
+    std::printf("  p99 ratio during / before: %.2fx (target <= 2x)\n", p99_before > 0 ? p99_during / p99_before : 0.0);
 
-  std::printf("\n2. acknowledged teach -> first reply from the new model (retrain after 1 label, warm start)\n");
-  std::vector<double> delays;
-  for (size_t k = 0; k < swaps.size(); ++k) {
-    const Swap& s = swaps[k];
-    if (s.first_new_s < 0) {
-      std::printf("  swap %zu: teach ack %.1f ms; no new model within 2.5 s (refused? see %s)\n", k + 1, s.ack_ms, log.c_str());
-      continue;
-    }
-    delays.push_back((s.first_new_s - s.ack_s) * 1e3);
-    std::printf("  swap %zu: teach ack %.1f ms; first reply of the new model %.0f ms after the ack\n", k + 1, s.ack_ms,
-                delays.back());
-  }
-  std::printf("  median %.0f ms, slowest %.0f ms (target <= 2000 ms); %zu of %zu teaches swapped\n", Percentile(delays, 0.5),
-              delays.empty() ? 0.0 : *std::max_element(delays.begin(), delays.end()), delays.size(), swaps.size());
-  {  // The server's own account of each retraining.
-    std::istringstream lines(ReadAll(log));
-    for (std::string line; std::getline(lines, line);)
-      if (line.find("retrain ") != std::string::npos) {
-        const size_t at = line.find("retrain ");
-        std::printf("    server: %s\n", line.substr(at).c_str());
+    std::printf("\n2. acknowledged teach -> first reply from the new model (retrain after 1 label, warm start)\n");
+    std::vector<double> delays;
+    for (size_t k = 0; k < swaps.size(); ++k) {
+      const Swap& s = swaps[k];
+      if (s.first_new_s < 0) {
+        std::printf("  swap %zu: teach ack %.1f ms; no new model within 2.5 s (refused? see %s)\n", k + 1, s.ack_ms, log.c_str());
+        continue;
       }
+      delays.push_back((s.first_new_s - s.ack_s) * 1e3);
+      std::printf("  swap %zu: teach ack %.1f ms; first reply of the new model %.0f ms after the ack\n", k + 1, s.ack_ms,
+                  delays.back());
+    }
+    std::printf("  median %.0f ms, slowest %.0f ms (target <= 2000 ms); %zu of %zu teaches swapped\n", Percentile(delays, 0.5),
+                delays.empty() ? 0.0 : *std::max_element(delays.begin(), delays.end()), delays.size(), swaps.size());
+    {  // The server's own account of each retraining.
+      std::istringstream lines(ReadAll(log));
+      for (std::string line; std::getline(lines, line);)
+        if (line.find("retrain ") != std::string::npos) {
+          const size_t at = line.find("retrain ");
+          std::printf("    server: %s\n", line.substr(at).c_str());
+        }
+    }
   }
 
   // ---- 3: stored 64-grasp object vs the same request inline ---------------------------------------
@@ -313,6 +316,7 @@ int RunBench(const TeachBenchOptions& o) {
   }
   auto client = api::Client::Connect({.dds = dds});
   if (!client.ok()) return Fail("client", client.status());
+  if (Status up = (*client)->WaitForServer(30s); !up.ok()) return Fail("server", up);
   std::vector<double> lat[2];
   size_t grasps[2] = {0, 0};
   for (int i = -50; i < o.pairs; ++i) {
@@ -387,6 +391,8 @@ void RegisterTeachBench(CommandGroups& groups) {
   b->add_option("--before-s", o->before_s, "Seconds of load before the first teach")->capture_default_str();
   b->add_option("--base-epochs", o->base_epochs, "Epochs of the base model")->capture_default_str();
   b->add_option("--pairs", o->pairs, "Stored / inline request pairs")->capture_default_str()->check(CLI::Range(1, 100000));
+  b->add_option("--only", o->only, "Run one part only: \"stored\" (3, stored vs inline; no swaps)")
+      ->check(CLI::IsMember({"stored"}));
   b->add_option("--serve-args", o->retrain_args, "More `cage serve` options, e.g. \"--retrain-epochs 5\"");
   b->add_option("--dir", o->work_dir, "Folder for the store and the server log (default: a temp dir, removed after)");
   b->callback([o] { ExitWith(RunBench(*o)); });
