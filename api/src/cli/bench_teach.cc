@@ -150,6 +150,7 @@ int RunBench(const TeachBenchOptions& o) {
   struct Reap {
     pid_t pid;
     ~Reap() {
+      if (pid <= 0) return;  // kill(-1) would signal every process this user may signal
       kill(pid, SIGTERM);
       Wait(pid);
     }
