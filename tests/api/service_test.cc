@@ -308,8 +308,10 @@ TEST(Service, UnansweredFirstRequestIsResentUntilAReplyConfirmsThePairing) {
   ASSERT_TRUE(second.ok()) << second.status().ToString();
   EXPECT_EQ(second->grasps.size(), 4u) << "the reply of this request, not a duplicate of the first";
   EXPECT_EQ((*client)->stats().resends, resends) << "confirmed: a slow reply is waited for, not re-requested";
-  // The copies were written while the first request was being worked on: not worked on again.
-  EXPECT_EQ((*server)->stats().duplicates_ignored, resends);
+  // Every copy (discovery re-sends, and with the server's status seen a hedge of a slow call to
+  // the default partition) was written while its request was being worked on: not worked on again.
+  const ClientStats st = (*client)->stats();
+  EXPECT_EQ((*server)->stats().duplicates_ignored, st.resends + st.hedges + st.failovers);
   EXPECT_EQ((*server)->stats().rank_requests, 2u);
   EXPECT_EQ((*client)->stats().stale_replies_dropped, 0u);
   EXPECT_EQ((*client)->stats().calls, 2u);

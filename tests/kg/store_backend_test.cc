@@ -407,6 +407,13 @@ TEST_P(StoreOnBackend, AFollowerMergesWhatAnotherProcessCommitsWhileReadersRead)
   auto store = TripleStore::Open({.path = path, .read_only = true});
   ASSERT_TRUE(store.ok()) << store.status().ToString();
   constexpr int kBatches = 40;
+  // Fork before the follower's thread exists: a child forked while another thread holds one of
+  // SQLite's (or malloc's) locks inherits it locked and hangs in its first allocation (seen:
+  // the writer child stuck in SqliteBackend::Open, the test out of time). The follower merges
+  // every commit made since `store` was opened, so starting it after the writer loses nothing.
+  pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) BatchWriterChild(path, "f", kBatches, std::chrono::milliseconds(5));
   std::atomic<int> changes{0};
   std::atomic<size_t> added{0};
   StoreFollower follower(**store, {.wait_slice = std::chrono::milliseconds(50),
@@ -415,9 +422,6 @@ TEST_P(StoreOnBackend, AFollowerMergesWhatAnotherProcessCommitsWhileReadersRead)
                                          ++changes;
                                          added += merged.added;
                                        }});
-  pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) BatchWriterChild(path, "f", kBatches, std::chrono::milliseconds(5));
   int partial = 0, reads = 0;
   bool writer_done = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
