@@ -308,10 +308,12 @@ TEST(Service, UnansweredFirstRequestIsResentUntilAReplyConfirmsThePairing) {
   ASSERT_TRUE(second.ok()) << second.status().ToString();
   EXPECT_EQ(second->grasps.size(), 4u) << "the reply of this request, not a duplicate of the first";
   EXPECT_EQ((*client)->stats().resends, resends) << "confirmed: a slow reply is waited for, not re-requested";
-  // Every copy (discovery re-sends, and with the server's status seen a hedge of a slow call to
-  // the default partition) was written while its request was being worked on: not worked on again.
+  // The copies (discovery re-sends; with the server's status seen, also a hedge of the slow call
+  // and a copy in the replica's partition, which may go unmatched and be dropped by DDS) were
+  // written while their request was being worked on: none worked on again (rank_requests below).
   const ClientStats st = (*client)->stats();
-  EXPECT_EQ((*server)->stats().duplicates_ignored, st.resends + st.hedges + st.failovers);
+  EXPECT_GE((*server)->stats().duplicates_ignored, 1u);
+  EXPECT_LE((*server)->stats().duplicates_ignored, st.resends + st.hedges + st.failovers);
   EXPECT_EQ((*server)->stats().rank_requests, 2u);
   EXPECT_EQ((*client)->stats().stale_replies_dropped, 0u);
   EXPECT_EQ((*client)->stats().calls, 2u);
