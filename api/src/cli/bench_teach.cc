@@ -149,6 +149,7 @@ int RunBench(const TeachBenchOptions& o) {
   struct Reap {
     pid_t pid;
     ~Reap() {
+      if (pid <= 0) return;  // already reaped: kill(-1, ...) would signal every process we may
       kill(pid, SIGTERM);
       Wait(pid);
     }
