@@ -25,6 +25,7 @@
 #include "cage/kg/store_follower.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 
 namespace cage::cli {
@@ -51,11 +52,6 @@ double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
 }
-double Percentile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
-}
-
 int Fail(const char* what, const Status& s) {
   std::fprintf(stderr, "cage bench backends: %s: %s\n", what, s.ToString().c_str());
   return kExitError;

@@ -34,6 +34,7 @@
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
 #include "cage/kg/rdf_io.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
 
@@ -266,12 +267,6 @@ class Load {
   Clock::time_point t0_;
   Status error_;
 };
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))];
-}
 
 struct FailoverArgs {
   int domain = 225;

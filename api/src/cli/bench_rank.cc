@@ -28,6 +28,7 @@
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/api/security.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 #include "cli/forked_server.h"
 #include "cli/service_common.h"
@@ -146,13 +147,6 @@ size_t ApproxReplyBytes(const embeddings::RankReply& reply) {
   for (uint32_t i = 0; i < s.grasps._length; ++i)
     n += 5 + std::strlen(s.grasps._buffer[i].id) + 4 + 3 * 8 + 1 + 7 * 8 + 8 + 4 + 48 * size_t{s.grasps._buffer[i].steps._length} + 8;
   return n;
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
-  return v[i];
 }
 
 // Median of ddsperf's printed latency (half the round trip) for `size` bytes, in µs; <0 if it failed.

@@ -35,6 +35,7 @@
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 
 extern char** environ;
@@ -59,11 +60,6 @@ struct TeachBenchOptions {
 };
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
-double Percentile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
-}
-
 int Fail(const std::string& what, const Status& s) {
   std::fprintf(stderr, "cage bench teach: %s: %s\n", what.c_str(), s.ToString().c_str());
   return s.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError;
