@@ -36,6 +36,7 @@
 #include "cage/kg/rdf_io.h"
 #include "cli/bench_stats.h"
 #include "cli/commands.h"
+#include "cli/forked_server.h"
 #include "cli/service_common.h"
 
 namespace cage::cli {
@@ -80,28 +81,11 @@ Status Prepare(Files* f) {
 // One `cage serve` child (this binary), its output in the bench folder.
 class Replica {
  public:
-  Replica(const Files& files, int domain, std::string name) : name_(std::move(name)) {
-    char exe[4096];
-    const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-    if (n <= 0) return;
-    exe[n] = '\0';
-    std::vector<std::string> args = {exe, "serve", "--store", files.store.string(), "--model", files.model.string(),
-                                     "--domain", std::to_string(domain), "--replica-name", name_, "--log-level", "warn"};
-    const std::string log = (files.dir / (name_ + ".log")).string();
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = fork();
-    if (pid_ == 0) {  // only exec from here: this process has DDS threads
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      if (fd >= 0) {
-        dup2(fd, STDOUT_FILENO);
-        dup2(fd, STDERR_FILENO);
-      }
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-  }
+  Replica(const Files& files, int domain, std::string name)
+      : name_(std::move(name)),
+        pid_(SpawnSelf({"serve", "--store", files.store.string(), "--model", files.model.string(), "--domain",
+                        std::to_string(domain), "--replica-name", name_, "--log-level", "warn"},
+                       (files.dir / (name_ + ".log")).string())) {}
   ~Replica() { Kill(); }
   const std::string& name() const { return name_; }
   pid_t pid() const { return pid_; }

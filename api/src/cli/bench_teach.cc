@@ -11,7 +11,6 @@
 //     inline (embeddings::InlineRankRequest), alternated in one run.
 #include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -37,8 +36,7 @@
 #include "cage/kg/vocabulary.h"
 #include "cli/bench_stats.h"
 #include "cli/commands.h"
-
-extern char** environ;
+#include "cli/forked_server.h"
 
 namespace cage::cli {
 namespace {
@@ -63,23 +61,6 @@ double Seconds(Clock::time_point since) { return std::chrono::duration<double>(C
 int Fail(const std::string& what, const Status& s) {
   std::fprintf(stderr, "cage bench teach: %s: %s\n", what.c_str(), s.ToString().c_str());
   return s.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError;
-}
-
-// The cage binary's own command in a child process; its output to `log`.
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  std::vector<std::string> all = {"cage"};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, "/proc/self/exe", &fa, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  return rc == 0 ? pid : -1;
 }
 
 int Wait(pid_t pid) {
@@ -130,7 +111,7 @@ int RunBench(const TeachBenchOptions& o) {
     std::printf("  base model: %d epochs on %zu labels in %.2f s, version %s\n", o.base_epochs, set->size(), Seconds(t),
                 stored->id.c_str());
   }
-  const pid_t perceive = Spawn({"perceive", "--rgbd", o.capture, "--materials", "ceramic", "--sample", "64", "--store", db,
+  const pid_t perceive = SpawnSelf({"perceive", "--rgbd", o.capture, "--materials", "ceramic", "--sample", "64", "--store", db,
                                 "--id", "bench_object", "--seed", "1"},
                                (dir / "perceive.log").string());
   if (perceive < 0 || Wait(perceive) != 0)
@@ -141,7 +122,7 @@ int RunBench(const TeachBenchOptions& o) {
     std::istringstream extra(o.retrain_args);
     for (std::string a; extra >> a;) serve.push_back(a);
   }
-  const pid_t server = Spawn(serve, log);
+  const pid_t server = SpawnSelf(serve, log);
   if (server < 0) return Fail("serve", InternalError("cannot start cage serve"));
   struct Reap {
     pid_t pid;

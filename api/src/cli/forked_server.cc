@@ -1,6 +1,7 @@
 #include "cli/forked_server.h"
 
 #include <fcntl.h>
+#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -9,6 +10,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <vector>
+
+extern char** environ;  // posix_spawn passes it on
 
 namespace cage::cli {
 
@@ -113,5 +116,21 @@ std::string ForkedServer::Stop() {
 }
 
 ForkedServer::~ForkedServer() { Stop(); }
+
+pid_t SpawnSelf(const std::vector<std::string>& args, const std::string& log) {
+  std::vector<std::string> all = {"cage"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, "/proc/self/exe", &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  return rc == 0 ? pid : -1;
+}
 
 }  // namespace cage::cli

@@ -16,6 +16,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "cage/api/service.h"
 #include "cage/kg/status.h"
@@ -42,5 +43,10 @@ class ForkedServer {
   pid_t pid_;
   int stop_fd_, report_fd_;  // parent's ends: closing stop_fd stops the child; it reports on report_fd
 };
+
+// This binary (`cage`) with `args` (e.g. {"serve", "--domain", "7"}) in a child process, its
+// stdout and stderr appended to `log`; the child's pid, or -1 if it could not be started. Safe
+// in a process with DDS threads (posix_spawn: nothing of this process runs in the child).
+pid_t SpawnSelf(const std::vector<std::string>& args, const std::string& log);
 
 }  // namespace cage::cli
