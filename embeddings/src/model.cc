@@ -1178,6 +1178,8 @@ struct TermWeight {
 struct ExplainScratch {
   EncodedBatch<float> left;                     // the leave-one-part-out rows
   std::vector<std::pair<size_t, int>> left_of;  // per left-out row: (explained row, part index)
+  std::vector<int> first_left;                  // per explained row: its first left-out row (-1: none)
+  std::vector<int> slots;                       // open-addressing table of explained rows by input hash
   std::vector<int> first_variant;               // per object: its first variant (-1: none yet)
   std::vector<std::pair<int, int>> variants;    // (object, dropped part); an object's are consecutive
   std::vector<TermWeight> terms;
@@ -1197,6 +1199,39 @@ void CopyRow(const M& in, Eigen::Index from, M* out, Eigen::Index to) {
   if (cols > 0) std::copy_n(in.data() + from * cols, cols, out->data() + to * cols);
 }
 
+// Row `r` of a row-major matrix as bytes.
+template <typename M>
+std::string_view RowBytes(const M& m, Eigen::Index r) {
+  const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename M::Scalar);
+  return {reinterpret_cast<const char*>(m.data()) + static_cast<size_t>(r) * n, n};
+}
+
+// Everything the network reads of batch row `b` (leave-one-part-out included): its object, its
+// categorical ids, its wide ids and its grasp inputs. Rows alike in all of these have the same
+// leave-one-part-out probabilities, so they are computed once.
+bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::Index b) {
+  return batch.object[a] == batch.object[b] && RowBytes(batch.cat, a) == RowBytes(batch.cat, b) &&
+         RowBytes(batch.wide, a) == RowBytes(batch.wide, b) && RowBytes(batch.grasp_dense, a) == RowBytes(batch.grasp_dense, b);
+}
+uint64_t NetworkInputsHash(const EncodedBatch<float>& batch, Eigen::Index b) {
+  uint64_t h = 0x9e3779b97f4a7c15ull ^ static_cast<uint64_t>(batch.object[b]);
+  auto mix = [&h](uint64_t word) { h = (h ^ word) * 0xff51afd7ed558ccdull; };
+  for (std::string_view bytes : {RowBytes(batch.cat, b), RowBytes(batch.wide, b), RowBytes(batch.grasp_dense, b)}) {
+    size_t k = 0;
+    for (; k + 8 <= bytes.size(); k += 8) {
+      uint64_t word;
+      std::memcpy(&word, bytes.data() + k, 8);
+      mix(word);
+    }
+    if (k < bytes.size()) {
+      uint64_t word = 0;
+      std::memcpy(&word, bytes.data() + k, bytes.size() - k);
+      mix(word);
+    }
+  }
+  return h ^ (h >> 29);
+}
+
 }  // namespace
 
 // `positions[i]`: the batch row of set row `rows[i]`. `result`'s elements are reused.
@@ -1210,10 +1245,15 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
   const bool part_effects = !options.wide_only && !options.no_part_pooling;
   // The leave-one-part-out rows of every explained row, one batch: row i's categorical, wide
   // and grasp inputs with a variant of its object that lacks one part. Variants are shared by
-  // the rows of one object.
+  // the rows of one object, and rows with the same network inputs (alike grasps on one part)
+  // share their left-out rows: only the first of them is in the batch.
   w.left_of.clear();
   w.variants.clear();
   w.first_variant.assign(static_cast<size_t>(batch.objects()), -1);
+  w.first_left.assign(rows.size(), -1);
+  size_t table = 16;
+  while (table < 2 * rows.size()) table *= 2;
+  if (part_effects) w.slots.assign(table, -1);
   std::vector<TermWeight>& terms = w.terms;
   terms.reserve(groups.size());
 
@@ -1288,6 +1328,15 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       w.first_variant[u] = static_cast<int>(w.variants.size());
       for (int j = 0; j < parts; ++j) w.variants.emplace_back(u, j);
     }
+    if (parts == 0) continue;
+    size_t slot = NetworkInputsHash(batch, b) & (table - 1);
+    while (w.slots[slot] >= 0 && !SameNetworkInputs(batch, positions[w.slots[slot]], b)) slot = (slot + 1) & (table - 1);
+    if (w.slots[slot] >= 0) {  // an earlier row with these inputs: its left-out rows
+      w.first_left[i] = w.first_left[w.slots[slot]];
+      continue;
+    }
+    w.slots[slot] = static_cast<int>(i);
+    w.first_left[i] = static_cast<int>(w.left_of.size());
     for (int j = 0; j < parts; ++j) w.left_of.emplace_back(i, j);
   }
   if (w.left_of.empty()) return Status::Ok();
@@ -1332,16 +1381,19 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     for (size_t r = 0; r < w.left_of.size(); ++r) left_rows[r] = rows[w.left_of[r].first];
     return RequireFiniteScores(p_without, left_rows, "probabilities without one part");
   }
-  for (Eigen::Index r = 0; r < n; ++r) {
-    const auto [i, j] = w.left_of[r];
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (w.first_left[i] < 0) continue;
     ScoreBreakdown& o = out[i];
-    const PartFeature& part = set.object_of(rows[i]).parts[j];
-    PartEffect& effect = o.parts.emplace_back();
-    effect.part = part.part;  // views into the set
-    effect.affordance = part.affordance;
-    effect.material = part.material;
-    effect.p_suitable_without = double(p_without(r, kColSuitable));
-    effect.delta = o.probabilities(kColSuitable) - effect.p_suitable_without;
+    const std::vector<PartFeature>& parts = set.object_of(rows[i]).parts;
+    for (size_t j = 0; j < parts.size(); ++j) {
+      const PartFeature& part = parts[j];
+      PartEffect& effect = o.parts.emplace_back();
+      effect.part = part.part;  // views into the set
+      effect.affordance = part.affordance;
+      effect.material = part.material;
+      effect.p_suitable_without = double(p_without(w.first_left[i] + static_cast<Eigen::Index>(j), kColSuitable));
+      effect.delta = o.probabilities(kColSuitable) - effect.p_suitable_without;
+    }
   }
   for (ScoreBreakdown& o : out)
     StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });

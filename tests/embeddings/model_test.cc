@@ -317,6 +317,41 @@ TEST(WideDeepModel, ExplainFromTheScoredBatchEqualsExplainingEachRow) {
   EXPECT_EQ((*model)->Explain(fewer, *scored, rows).status().code(), StatusCode::kInvalidArgument);
 }
 
+// Rows with the same network inputs (here: a copy of a row, as alike grasps on one part of a
+// model that reads no descriptor are) share their leave-one-part-out rows: their part effects
+// are the same to the bit and are those of explaining the row alone; rows in between that differ
+// keep their own.
+TEST(WideDeepModel, RowsWithTheSameInputsShareTheirPartEffects) {
+  ExampleSet set = ToySet(2);
+  std::vector<size_t> train;
+  for (size_t r = 0; r < set.size(); ++r)
+    if (r % 3) train.push_back(r);
+  auto model = WideDeepModel::Train(set, train, ToyOptions(40));
+  ASSERT_TRUE(model.ok());
+  const size_t original = 0, other = 1, copy = set.size();
+  set.examples.push_back(set.examples[original]);
+  auto scored = (*model)->Score(set);
+  ASSERT_TRUE(scored.ok());
+  const size_t rows[] = {original, other, copy};
+  auto batch = (*model)->Explain(set, *scored, rows, 4);
+  ASSERT_TRUE(batch.ok()) << batch.status().ToString();
+  ASSERT_EQ(batch->size(), 3u);
+  const ScoreBreakdown &a = (*batch)[0], &between = (*batch)[1], &b = (*batch)[2];
+  ASSERT_FALSE(a.parts.empty());
+  ASSERT_EQ(a.parts.size(), b.parts.size());
+  auto alone = (*model)->Explain(set, original, 4);
+  auto other_alone = (*model)->Explain(set, other, 4);
+  ASSERT_TRUE(alone.ok() && other_alone.ok());
+  for (size_t k = 0; k < a.parts.size(); ++k) {
+    EXPECT_EQ(a.parts[k].part, b.parts[k].part);
+    EXPECT_EQ(a.parts[k].p_suitable_without, b.parts[k].p_suitable_without);
+    EXPECT_NEAR(a.parts[k].p_suitable_without, alone->parts[k].p_suitable_without, 1e-5);
+  }
+  ASSERT_EQ(between.parts.size(), other_alone->parts.size());
+  for (size_t k = 0; k < between.parts.size(); ++k)
+    EXPECT_NEAR(between.parts[k].p_suitable_without, other_alone->parts[k].p_suitable_without, 1e-5);
+}
+
 // Explain into a vector that held other breakdowns (a ranker keeps one per thread) gives what
 // a fresh Explain gives, to the bit.
 TEST(WideDeepModel, ExplainIntoReusedBreakdownsEqualsAFreshExplain) {
