@@ -138,6 +138,36 @@ bool AwaitReplicas(api::Client& probe, const std::vector<std::string>& names, st
   return false;
 }
 
+// What each replica bench starts from: the starter files, the loopback DDS options of its domain
+// and a client that watches the replicas' statuses.
+struct Bench {
+  Files files;
+  api::DdsOptions dds;
+  std::unique_ptr<api::Client> probe;
+
+  // 0 when ready, else the exit code (the error printed).
+  int SetUp(int domain) {
+    spdlog::set_level(spdlog::level::warn);
+    if (Status s = Prepare(&files); !s.ok()) return (std::fprintf(stderr, "error: %s\n", s.ToString().c_str()), kExitError);
+    dds = {.domain = domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
+    auto client = api::Client::Connect({.dds = dds});
+    if (!client.ok()) return (std::fprintf(stderr, "error: %s\n", client.status().ToString().c_str()), kExitNoServer);
+    probe = std::move(*client);
+    return kExitOk;
+  }
+  // Starts a replica per name (appended to `out`) and waits until the probe sees them all live;
+  // false, with a message naming the logs, when they are not within 30 s.
+  bool Start(const std::vector<std::string>& names, std::vector<std::unique_ptr<Replica>>* out) const {
+    for (const std::string& name : names) out->push_back(std::make_unique<Replica>(files, dds.domain, name));
+    return Await(names);
+  }
+  bool Await(const std::vector<std::string>& names) const {
+    if (AwaitReplicas(*probe, names, std::chrono::seconds(30))) return true;
+    std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str());
+    return false;
+  }
+};
+
 // One client thread's record.
 struct Tally {
   size_t sent = 0, answered = 0, failed = 0, wrong = 0;
@@ -288,21 +318,19 @@ bool Report(const char* title, Load& load, const std::vector<std::pair<const cha
 }
 
 int RunFailover(const FailoverArgs& args) {
-  spdlog::set_level(spdlog::level::warn);
-  Files files;
-  if (Status s = Prepare(&files); !s.ok()) return (std::fprintf(stderr, "error: %s\n", s.ToString().c_str()), kExitError);
-  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
-  auto probe = api::Client::Connect({.dds = dds});
-  if (!probe.ok()) return (std::fprintf(stderr, "error: %s\n", probe.status().ToString().c_str()), kExitNoServer);
+  Bench bench;
+  if (const int rc = bench.SetUp(args.domain); rc != kExitOk) return rc;
+  const Files& files = bench.files;
+  const api::DdsOptions& dds = bench.dds;
   const auto phase = std::chrono::duration<double>(args.phase_s);
   std::printf("cage bench failover: %d clients at %.0f requests/s each (the starter request, 4 grasps), call timeout "
               "%d ms; replicas are `cage serve` processes on DDS domain %d; %u cores\n",
               args.clients, args.rate, args.timeout_ms, args.domain, std::thread::hardware_concurrency());
   bool met = true;
   {  // 2 replicas, one killed and started again
-    auto a = std::make_unique<Replica>(files, args.domain, "fa"), b = std::make_unique<Replica>(files, args.domain, "fb");
-    if (!AwaitReplicas(**probe, {"fa", "fb"}, std::chrono::seconds(30)))
-      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+    std::vector<std::unique_ptr<Replica>> replicas;
+    if (!bench.Start({"fa", "fb"}, &replicas)) return kExitNoServer;
+    std::unique_ptr<Replica>& a = replicas[0];
     Load load(dds, args.clients, args.rate, args.timeout_ms);
     if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
     load.Start();
@@ -312,7 +340,7 @@ int RunFailover(const FailoverArgs& args) {
     std::this_thread::sleep_for(phase);
     const double restarted = Since(load.t0());
     a = std::make_unique<Replica>(files, args.domain, "fa");
-    const bool back = AwaitReplicas(**probe, {"fa", "fb"}, std::chrono::seconds(30));
+    const bool back = AwaitReplicas(*bench.probe, {"fa", "fb"}, std::chrono::seconds(30));
     const double joined = Since(load.t0());
     std::this_thread::sleep_for(phase);
     load.Stop();
@@ -323,9 +351,9 @@ int RunFailover(const FailoverArgs& args) {
     met = Report(title, load, {{"before", {0.5, killed}}, {"during", {killed, restarted}}, {"after", {joined, end}}}) && met;
   }
   {  // 3 replicas losing 2
-    Replica a(files, args.domain, "ta"), b(files, args.domain, "tb"), c(files, args.domain, "tc");
-    if (!AwaitReplicas(**probe, {"ta", "tb", "tc"}, std::chrono::seconds(30)))
-      return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+    std::vector<std::unique_ptr<Replica>> replicas;
+    if (!bench.Start({"ta", "tb", "tc"}, &replicas)) return kExitNoServer;
+    Replica &a = *replicas[0], &b = *replicas[1];
     Load load(dds, args.clients, args.rate, args.timeout_ms);
     if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
     load.Start();
@@ -354,13 +382,10 @@ int RunFailover(const FailoverArgs& args) {
     std::vector<std::string> names;
     static int round = 0;
     ++round;
-    for (int i = 0; i < n; ++i) {
-      names.push_back("cpu" + std::to_string(round) + "r" + std::to_string(i));
-      replicas.push_back(std::make_unique<Replica>(files, args.domain, names.back()));
-    }
-    if (!AwaitReplicas(**probe, names, std::chrono::seconds(30))) return false;
+    for (int i = 0; i < n; ++i) names.push_back("cpu" + std::to_string(round) + "r" + std::to_string(i));
+    if (!bench.Start(names, &replicas)) return false;
     Load load(dds, args.clients, rate, args.timeout_ms);
-    if (!load.error().ok()) return false;
+    if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), false);
     load.Start();
     std::this_thread::sleep_for(std::chrono::milliseconds(500));  // warm
     std::vector<double> cpu0;
@@ -395,8 +420,7 @@ int RunFailover(const FailoverArgs& args) {
     for (int round = 0; round < args.rounds; ++round) {
       for (int n : {1, 2}) {
         Run r;
-        if (!measure(n, rate, mode, &r))
-          return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+        if (!measure(n, rate, mode, &r)) return kExitNoServer;  // the error printed
         tput[n - 1].push_back(r.tput);
         per[n - 1].push_back(r.per);
       }
@@ -422,20 +446,13 @@ struct SoakArgs {
 };
 
 int RunSoak(const SoakArgs& args) {
-  spdlog::set_level(spdlog::level::warn);
-  Files files;
-  if (Status s = Prepare(&files); !s.ok()) return (std::fprintf(stderr, "error: %s\n", s.ToString().c_str()), kExitError);
-  const api::DdsOptions dds{.domain = args.domain, .config_xml = api::LoopbackConfigXml(), .security = {}};
-  auto probe = api::Client::Connect({.dds = dds});
-  if (!probe.ok()) return (std::fprintf(stderr, "error: %s\n", probe.status().ToString().c_str()), kExitNoServer);
+  Bench bench;
+  if (const int rc = bench.SetUp(args.domain); rc != kExitOk) return rc;
+  const api::DdsOptions& dds = bench.dds;
   std::vector<std::unique_ptr<Replica>> replicas;
   std::vector<std::string> names;
-  for (int i = 0; i < args.replicas; ++i) {
-    names.push_back("soak" + std::to_string(i));
-    replicas.push_back(std::make_unique<Replica>(files, args.domain, names.back()));
-  }
-  if (!AwaitReplicas(**probe, names, std::chrono::seconds(30)))
-    return (std::fprintf(stderr, "error: the replicas did not start (logs in %s)\n", files.dir.c_str()), kExitNoServer);
+  for (int i = 0; i < args.replicas; ++i) names.push_back("soak" + std::to_string(i));
+  if (!bench.Start(names, &replicas)) return kExitNoServer;
   double rate = args.rate;
   if (rate <= 0) {
     Load peak(dds, args.clients, 0, args.timeout_ms);
