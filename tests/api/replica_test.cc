@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "cage/api/client.h"
+#include "replicas.h"  // RendezvousScore: which replica a client ranks first
 #include "test_util.h"
 
 extern char** environ;
@@ -199,14 +200,20 @@ TEST(Replicas, ALaterReplicaJoinsAndTheFirstCallAfterARestartDoesNotTimeOut) {
   constexpr int kDomain = 212;
   auto first = std::make_unique<Replica>(kDomain, "ja");
   ASSERT_TRUE(first->ready());
-  constexpr int kClients = 8;
+  // At least 8 clients, and more until the rendezvous hash puts one on each replica (ids are
+  // random: 8 clients would all rank the same replica first once in 128 runs).
   std::vector<std::unique_ptr<Client>> clients;
-  for (int i = 0; i < kClients; ++i) {
+  std::set<std::string> expected;
+  while (clients.size() < 8 || (expected.size() < 2 && clients.size() < 64)) {
     clients.push_back(Connect(kDomain));
     ASSERT_TRUE(clients.back());
     ASSERT_TRUE(clients.back()->Rank(MugRequest(2), 5s).ok());
     EXPECT_EQ(clients.back()->last_replica(), "ja");
+    const uint64_t id = clients.back()->id();
+    expected.insert(internal::RendezvousScore(id, "jb") > internal::RendezvousScore(id, "ja") ? "jb" : "ja");
   }
+  ASSERT_EQ(expected.size(), 2u);
+  const int kClients = static_cast<int>(clients.size());
   // A second replica, started while the clients run: they see it and some move to it.
   auto second = std::make_unique<Replica>(kDomain, "jb");
   ASSERT_TRUE(second->ready());
@@ -219,7 +226,7 @@ TEST(Replicas, ALaterReplicaJoinsAndTheFirstCallAfterARestartDoesNotTimeOut) {
       answered_by.insert(c->last_replica());
     }
   }
-  EXPECT_EQ(answered_by.size(), 2u) << "8 clients, 2 replicas: rendezvous hashing puts some on each";
+  EXPECT_EQ(answered_by.size(), 2u) << kClients << " clients, 2 replicas: rendezvous hashing puts some on each";
   // Both killed, one started again under the same name: every client's first call works.
   first->Signal(SIGKILL);
   second->Signal(SIGKILL);
