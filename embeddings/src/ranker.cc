@@ -370,6 +370,9 @@ class Ranker::Impl {
     };
     // Per grasp affordance (a view into the query set), its result; a request has a few.
     std::deque<std::pair<std::string_view, Result>> by_affordance;
+    // Per grasp affordance, the precedents of the best score (context and affordance), in row
+    // order: the only ones a grasp with that affordance can be given.
+    std::deque<std::pair<std::string_view, std::vector<uint32_t>>> tiers;
     struct Candidate {
       double distance;
       size_t row;
@@ -586,20 +589,8 @@ class Ranker::Impl {
     }
     std::vector<PrecedentSearch::Candidate>& top = search->top;
     top.clear();
-    int best = 0;
-    // The query's grasp affordance as the precedents' id (-1: none has it; an empty one never
-    // matches).
-    int affordance = -1;
-    if (!qg.affordance.empty())
-      if (auto it = context_ids_[3].find(qg.affordance); it != context_ids_[3].end()) affordance = it->second;
-    for (size_t r = 0; r < p.size(); ++r) {
+    for (const uint32_t r : BestTier(qg.affordance, search)) {
       const GraspFeatures& g = p.grasp_of(r);
-      const int score = search->context_score[r] + (affordance >= 0 && precedent_affordance_[r] == affordance ? 4 : 0);
-      if (score < best) continue;
-      if (score > best) {
-        best = score;
-        top.clear();
-      }
       double d = 0;
       if (g.dense.size() == qg.dense.size() && !g.dense.empty()) {
         for (size_t k = 0; k < g.dense.size(); ++k) {
@@ -622,6 +613,29 @@ class Ranker::Impl {
     out.rows.clear();
     for (size_t i = 0; i < k; ++i) out.rows.push_back(top[i].row);
     return out;
+  }
+
+  // The precedents of the best score for a grasp of `affordance` (search->tiers), found once
+  // per request and affordance.
+  const std::vector<uint32_t>& BestTier(std::string_view affordance_name, PrecedentSearch* search) const {
+    for (const auto& tier : search->tiers)
+      if (tier.first == affordance_name) return tier.second;
+    // The grasp affordance as the precedents' id (-1: none has it; an empty one never matches).
+    int affordance = -1;
+    if (!affordance_name.empty())
+      if (auto it = context_ids_[3].find(affordance_name); it != context_ids_[3].end()) affordance = it->second;
+    std::vector<uint32_t>& rows = search->tiers.emplace_back(affordance_name, std::vector<uint32_t>()).second;
+    int best = 0;
+    for (size_t r = 0; r < search->context_score.size(); ++r) {
+      const int score = search->context_score[r] + (affordance >= 0 && precedent_affordance_[r] == affordance ? 4 : 0);
+      if (score < best) continue;
+      if (score > best) {
+        best = score;
+        rows.clear();
+      }
+      rows.push_back(static_cast<uint32_t>(r));
+    }
+    return rows;
   }
 
   // What a trace takes from a precedent search's result: the count of suitable precedents and

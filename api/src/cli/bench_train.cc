@@ -14,6 +14,7 @@
 #include "cage/datasets/evaluation.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/ranker.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 #include "cli/train_common.h"
 
@@ -161,8 +162,7 @@ int RunBench(const BenchArgs& a) {
       if (!reply.ok()) return Fail("bench train", reply.status().ToString(), kExitError);
     }
     const double per_request = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() / a.repeats;
-    std::nth_element(each.begin(), each.begin() + static_cast<std::ptrdiff_t>(each.size() / 2), each.end());
-    const double median = each[each.size() / 2];
+    const double median = Percentile(each, 0.5);
     // The model alone (Predict on already-walked rows).
     auto req_set = embeddings::ExamplesFromRequest(**store, request, shared->features());
     if (!req_set.ok()) return Fail("bench train", req_set.status().ToString(), kExitError);
@@ -175,6 +175,21 @@ int RunBench(const BenchArgs& a) {
     ours_per_request[n] = model_only;
     std::printf("  %3zu grasps%s: %8.1f us per request (median %.1f us), %6.2f us per grasp (model alone, WideDeepModel::Predict on the walked features: %7.1f us)\n",
                 n, count < n ? " (capped)" : "", 1e6 * per_request, 1e6 * median, 1e6 * per_request / count, 1e6 * model_only);
+    if (n != 50) continue;
+    // The same request with traces (precedents from every labelled grasp of the graph).
+    auto traced = request;
+    traced.explain = true;
+    std::vector<double> each_traced;
+    each_traced.reserve(each.size());
+    for (int i = 0; i < a.repeats; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      auto reply = (*ranker)->Rank(traced);
+      each_traced.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      if (!reply.ok()) return Fail("bench train", reply.status().ToString(), kExitError);
+    }
+    const double traced_median = Percentile(each_traced, 0.5);
+    std::printf("  %3zu grasps, traced: median %.1f us per request = %.2fx untraced\n", n, 1e6 * traced_median,
+                traced_median / median);
   }
 
   // PyTorch reference, same architecture, sizes, batch, epochs, data; measured in this run.
