@@ -14,8 +14,6 @@
 namespace cage::kg::internal {
 namespace {
 
-constexpr const char* kTableNames[] = {"cage_meta", "terms", "provenances", "triples"};
-
 // The seed names the row: its table, kind and id, so the same bytes elsewhere hash differently.
 uint64_t Seed(ChecksumTable table, uint32_t kind, uint64_t id) {
   return (static_cast<uint64_t>(table) << 56) ^ (static_cast<uint64_t>(kind) << 40) ^ id;
