@@ -9,6 +9,7 @@
 #include <random>
 #include <sstream>
 #include <unordered_map>
+#include <xxhash.h>
 
 #include "cage/kg/input.h"
 #include "network_internal.h"
@@ -1214,22 +1215,10 @@ bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::
          RowBytes(batch.wide, a) == RowBytes(batch.wide, b) && RowBytes(batch.grasp_dense, a) == RowBytes(batch.grasp_dense, b);
 }
 uint64_t NetworkInputsHash(const EncodedBatch<float>& batch, Eigen::Index b) {
-  uint64_t h = 0x9e3779b97f4a7c15ull ^ static_cast<uint64_t>(batch.object[b]);
-  auto mix = [&h](uint64_t word) { h = (h ^ word) * 0xff51afd7ed558ccdull; };
-  for (std::string_view bytes : {RowBytes(batch.cat, b), RowBytes(batch.wide, b), RowBytes(batch.grasp_dense, b)}) {
-    size_t k = 0;
-    for (; k + 8 <= bytes.size(); k += 8) {
-      uint64_t word;
-      std::memcpy(&word, bytes.data() + k, 8);
-      mix(word);
-    }
-    if (k < bytes.size()) {
-      uint64_t word = 0;
-      std::memcpy(&word, bytes.data() + k, bytes.size() - k);
-      mix(word);
-    }
-  }
-  return h ^ (h >> 29);
+  uint64_t h = static_cast<uint64_t>(batch.object[b]);
+  for (std::string_view bytes : {RowBytes(batch.cat, b), RowBytes(batch.wide, b), RowBytes(batch.grasp_dense, b)})
+    h = XXH3_64bits_withSeed(bytes.data(), bytes.size(), h);
+  return h;
 }
 
 }  // namespace
