@@ -368,11 +368,16 @@ class Ranker::Impl {
       size_t step_count = 0;
       TraceStep steps[kPrecedentSteps];
     };
-    // Per grasp affordance (a view into the query set), its result; a request has a few.
-    std::deque<std::pair<std::string_view, Result>> by_affordance;
-    // Per grasp affordance, the precedents of the best score (context and affordance), in row
-    // order: the only ones a grasp with that affordance can be given.
-    std::deque<std::pair<std::string_view, std::vector<uint32_t>>> tiers;
+    // Per grasp affordance (a view into the query set; a request has a few): the precedents of
+    // the best score (context and affordance) in row order, the only ones a grasp of that
+    // affordance can be given, and once found, the result of its grasps without a descriptor.
+    struct ByAffordance {
+      std::string_view affordance;
+      std::vector<uint32_t> best;
+      bool has_result = false;
+      Result result;
+    };
+    std::deque<ByAffordance> by_affordance;
     struct Candidate {
       double distance;
       size_t row;
@@ -583,13 +588,11 @@ class Ranker::Impl {
       }
       search->ready = true;
     }
-    if (qg.dense.empty()) {
-      for (auto& entry : search->by_affordance)
-        if (entry.first == qg.affordance) return entry.second;
-    }
+    PrecedentSearch::ByAffordance& same = ForAffordance(qg.affordance, search);
+    if (qg.dense.empty() && same.has_result) return same.result;
     std::vector<PrecedentSearch::Candidate>& top = search->top;
     top.clear();
-    for (const uint32_t r : BestTier(qg.affordance, search)) {
+    for (const uint32_t r : same.best) {
       const GraspFeatures& g = p.grasp_of(r);
       double d = 0;
       if (g.dense.size() == qg.dense.size() && !g.dense.empty()) {
@@ -607,24 +610,26 @@ class Ranker::Impl {
                       [](const PrecedentSearch::Candidate& a, const PrecedentSearch::Candidate& b) {
                         return a.distance != b.distance ? a.distance < b.distance : a.row < b.row;
                       });
-    PrecedentSearch::Result& out =
-        qg.dense.empty() ? search->by_affordance.emplace_back(qg.affordance, PrecedentSearch::Result()).second : search->last;
+    PrecedentSearch::Result& out = qg.dense.empty() ? same.result : search->last;
     out.reusable = qg.dense.empty();
+    if (out.reusable) same.has_result = true;
     out.rows.clear();
     for (size_t i = 0; i < k; ++i) out.rows.push_back(top[i].row);
     return out;
   }
 
-  // The precedents of the best score for a grasp of `affordance` (search->tiers), found once
-  // per request and affordance.
-  const std::vector<uint32_t>& BestTier(std::string_view affordance_name, PrecedentSearch* search) const {
-    for (const auto& tier : search->tiers)
-      if (tier.first == affordance_name) return tier.second;
+  // The entry of `affordance_name` in search->by_affordance, made (its best precedents found)
+  // the first time a request asks for it.
+  PrecedentSearch::ByAffordance& ForAffordance(std::string_view affordance_name, PrecedentSearch* search) const {
+    for (PrecedentSearch::ByAffordance& entry : search->by_affordance)
+      if (entry.affordance == affordance_name) return entry;
     // The grasp affordance as the precedents' id (-1: none has it; an empty one never matches).
     int affordance = -1;
     if (!affordance_name.empty())
       if (auto it = context_ids_[3].find(affordance_name); it != context_ids_[3].end()) affordance = it->second;
-    std::vector<uint32_t>& rows = search->tiers.emplace_back(affordance_name, std::vector<uint32_t>()).second;
+    PrecedentSearch::ByAffordance& entry = search->by_affordance.emplace_back();
+    entry.affordance = affordance_name;
+    std::vector<uint32_t>& rows = entry.best;
     int best = 0;
     for (size_t r = 0; r < search->context_score.size(); ++r) {
       const int score = search->context_score[r] + (affordance >= 0 && precedent_affordance_[r] == affordance ? 4 : 0);
@@ -635,7 +640,7 @@ class Ranker::Impl {
       }
       rows.push_back(static_cast<uint32_t>(r));
     }
-    return rows;
+    return entry;
   }
 
   // What a trace takes from a precedent search's result: the count of suitable precedents and
