@@ -144,14 +144,11 @@ int RunBench(const BenchArgs& a) {
   auto ranker = embeddings::Ranker::FromModel(**store, shared);
   if (!ranker.ok()) return Fail("bench train", ranker.status().ToString(), kExitError);
   std::map<size_t, double> ours_per_request;
-  std::printf("\nscoring (Ranker::Rank, stored object, inline candidates, %d requests each; mean and median):\n", a.repeats);
-  for (size_t n : {size_t{20}, size_t{50}, size_t{500}}) {
-    const size_t count = std::min(n, embeddings::RequestLimits::kMaxGrasps);
-    const auto request = ScoringRequest(*set, set->contexts.front(), count);
-    auto warm = (*ranker)->Rank(request);
-    if (!warm.ok()) return Fail("bench train", warm.status().ToString(), kExitError);
-    // Each request timed on its own too: the median is what a busy machine (other processes
-    // taking the core now and then) leaves of the mean.
+  // One warm-up Rank of `request`, then `a.repeats` timed: the mean (the whole run / repeats) and
+  // the median of the requests timed one by one (what a busy machine, other processes taking
+  // the core now and then, leaves of the mean).
+  auto time_ranks = [&](const embeddings::RankRequest& request, double* mean, double* median) -> Status {
+    CAGE_RETURN_IF_ERROR((*ranker)->Rank(request).status());
     std::vector<double> each;
     each.reserve(static_cast<size_t>(a.repeats));
     const auto ts = std::chrono::steady_clock::now();
@@ -159,10 +156,18 @@ int RunBench(const BenchArgs& a) {
       const auto t0 = std::chrono::steady_clock::now();
       auto reply = (*ranker)->Rank(request);
       each.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      if (!reply.ok()) return Fail("bench train", reply.status().ToString(), kExitError);
+      CAGE_RETURN_IF_ERROR(reply.status());
     }
-    const double per_request = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() / a.repeats;
-    const double median = Percentile(each, 0.5);
+    *mean = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() / a.repeats;
+    *median = Percentile(std::move(each), 0.5);
+    return Status::Ok();
+  };
+  std::printf("\nscoring (Ranker::Rank, stored object, inline candidates, %d requests each; mean and median):\n", a.repeats);
+  for (size_t n : {size_t{20}, size_t{50}, size_t{500}}) {
+    const size_t count = std::min(n, embeddings::RequestLimits::kMaxGrasps);
+    const auto request = ScoringRequest(*set, set->contexts.front(), count);
+    double per_request = 0, median = 0;
+    if (Status s = time_ranks(request, &per_request, &median); !s.ok()) return Fail("bench train", s.ToString(), kExitError);
     // The model alone (Predict on already-walked rows).
     auto req_set = embeddings::ExamplesFromRequest(**store, request, shared->features());
     if (!req_set.ok()) return Fail("bench train", req_set.status().ToString(), kExitError);
@@ -179,15 +184,9 @@ int RunBench(const BenchArgs& a) {
     // The same request with traces (precedents from every labelled grasp of the graph).
     auto traced = request;
     traced.explain = true;
-    std::vector<double> each_traced;
-    each_traced.reserve(each.size());
-    for (int i = 0; i < a.repeats; ++i) {
-      const auto t0 = std::chrono::steady_clock::now();
-      auto reply = (*ranker)->Rank(traced);
-      each_traced.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      if (!reply.ok()) return Fail("bench train", reply.status().ToString(), kExitError);
-    }
-    const double traced_median = Percentile(each_traced, 0.5);
+    double traced_mean = 0, traced_median = 0;
+    if (Status s = time_ranks(traced, &traced_mean, &traced_median); !s.ok())
+      return Fail("bench train", s.ToString(), kExitError);
     std::printf("  %3zu grasps, traced: median %.1f us per request = %.2fx untraced\n", n, 1e6 * traced_median,
                 traced_median / median);
   }
