@@ -565,9 +565,7 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
 StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
-  if (grasp_id.empty()) return InvalidArgumentError("grasp id: must not be empty");
-  if (grasp_id.size() > embeddings::RequestLimits::kMaxString) return OutOfRangeError("grasp id: too long");
-  CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp id", true));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_ExplainRequest sample{};
   sample.client = impl_->id_;

@@ -14,7 +14,6 @@
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model_registry.h"
 #include "cage/embeddings/rank_request.h"
-#include "cage/kg/input.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
 #include "teach_internal.h"
@@ -42,14 +41,6 @@ const char* TeachLabelName(int label) {
 }
 
 namespace {
-
-Status CheckField(const std::string& value, const char* what, bool required) {
-  if (required && value.empty()) return InvalidArgumentError(std::string(what) + ": must not be empty");
-  if (value.size() > embeddings::RequestLimits::kMaxString)
-    return OutOfRangeError(std::string(what) + ": " + std::to_string(value.size()) + " bytes, at most " +
-                           std::to_string(embeddings::RequestLimits::kMaxString) + " allowed");
-  return kg::CheckText(value, what);
-}
 
 bool HasClass(const kg::TripleStore& store, const Term& node, std::string_view cls) {
   const std::vector<std::string> classes = store.ClassesOf(node);
@@ -124,12 +115,12 @@ std::optional<Term> FindContext(const kg::TripleStore& store, const Resolved& r)
 }  // namespace
 
 Status ValidateTeachRequest(const TeachRequest& r) {
-  CAGE_RETURN_IF_ERROR(CheckField(r.teach_id, "teach_id", true));
-  CAGE_RETURN_IF_ERROR(CheckField(r.object, "object", true));
-  CAGE_RETURN_IF_ERROR(CheckField(r.task, "task", true));
-  CAGE_RETURN_IF_ERROR(CheckField(r.state, "state", false));
-  CAGE_RETURN_IF_ERROR(CheckField(r.grasp, "grasp", true));
-  CAGE_RETURN_IF_ERROR(CheckField(r.by, "by", false));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.teach_id, "teach_id", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.object, "object", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.task, "task", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.state, "state", false));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.grasp, "grasp", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(r.by, "by", false));
   if (r.label != vocab::kSuitable && r.label != vocab::kNeutral && r.label != vocab::kNotSuitable)
     return InvalidArgumentError("label " + std::to_string(r.label) + ": must be -1 (unsuitable), 0 (neutral) or 1 (suitable)");
   return Status::Ok();

@@ -17,16 +17,8 @@
 #include "cage/kg/input.h"
 
 namespace cage::embeddings {
-namespace {
 
-using nlohmann::json;
-
-std::string Path(const std::string& base, const std::string& field) {
-  return base.empty() ? field : base + "." + field;
-}
-std::string Index(const std::string& base, size_t i) { return base + "[" + std::to_string(i) + "]"; }
-
-Status CheckString(const std::string& value, const std::string& path, bool required) {
+Status CheckRequestString(std::string_view value, const std::string& path, bool required) {
   if (required && value.empty()) return InvalidArgumentError(path + ": must not be empty");
   // One meaning on every path: a NUL would end the string on the wire (kg/input.h).
   CAGE_RETURN_IF_ERROR(kg::CheckText(value, path));
@@ -36,6 +28,15 @@ Status CheckString(const std::string& value, const std::string& path, bool requi
   }
   return Status::Ok();
 }
+
+namespace {
+
+using nlohmann::json;
+
+std::string Path(const std::string& base, const std::string& field) {
+  return base.empty() ? field : base + "." + field;
+}
+std::string Index(const std::string& base, size_t i) { return base + "[" + std::to_string(i) + "]"; }
 
 // Finite values beyond the bound are an error; non-finite ones are left to the caller's rule.
 Status CheckMagnitude(const std::vector<float>& d, const std::string& path) {
@@ -263,7 +264,7 @@ namespace {
 template <typename Path>
 Status CheckStringAt(const std::string& value, const Path& path, bool required) {
   if ((required && value.empty()) || value.size() > RequestLimits::kMaxString || kg::FindBadText(value)) {
-    return CheckString(value, path(), required);
+    return CheckRequestString(value, path(), required);
   }
   return Status::Ok();
 }
@@ -304,12 +305,12 @@ size_t FirstRepeatedId(const std::vector<T>& items) {
 }  // namespace
 
 Status ValidateRankRequest(const RankRequest& r) {
-  CAGE_RETURN_IF_ERROR(CheckString(r.task, "task", true));
-  CAGE_RETURN_IF_ERROR(CheckString(r.state, "state", false));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(r.task, "task", true));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(r.state, "state", false));
   const ObjectSpec& o = r.object;
-  CAGE_RETURN_IF_ERROR(CheckString(o.id, "object.id", false));
-  CAGE_RETURN_IF_ERROR(CheckString(o.object_class, "object.class", false));
-  CAGE_RETURN_IF_ERROR(CheckString(o.material, "object.material", false));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(o.id, "object.id", false));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(o.object_class, "object.class", false));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(o.material, "object.material", false));
   if (o.id.empty() && o.object_class.empty()) {
     return InvalidArgumentError("object: give either an id in the store or an inline class");
   }

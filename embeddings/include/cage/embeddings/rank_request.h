@@ -206,6 +206,11 @@ struct ExplainReply {
   std::string model_version;  // as RankReply::model_version
 };
 
+// One string field of a request (rank, explain or teach): kInvalidArgument when `required` and
+// empty or when it is not UTF-8 without NUL (kg::CheckText), kOutOfRange beyond
+// RequestLimits::kMaxString bytes; the message starts with `path`.
+Status CheckRequestString(std::string_view value, const std::string& path, bool required);
+
 // Checks bounds, finite numbers and unit quaternions (|q| within 1e-3 of 1).
 // Returns kOutOfRange / kInvalidArgument naming the field ("grasps[3].orientation: ...").
 // An empty grasp list is valid only with an object id (the object's stored grasps).
