@@ -77,8 +77,15 @@ class Replica {
   bool ready() const { return ready_; }
   pid_t pid() const { return pid_; }
   const std::string& name() const { return name_; }
+  // SIGSTOP returns once the replica is stopped (kill only queues it: a request sent at once
+  // could still be answered by the replica "stopped" for it).
   void Signal(int sig) const {
-    if (pid_ > 0) kill(pid_, sig);
+    if (pid_ <= 0) return;
+    kill(pid_, sig);
+    if (sig == SIGSTOP) {
+      int status = 0;
+      waitpid(pid_, &status, WUNTRACED);
+    }
   }
   void Kill() {
     if (pid_ > 0) {
