@@ -10,6 +10,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "cage/kg/input.h"
 #include "cage/kg/schema.h"
 #include "cage/kg/vocabulary.h"
 
@@ -45,10 +46,18 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   std::unordered_map<const Term*, TermId, TermPtrHash, TermPtrEq> fresh;
   std::vector<const Term*> fresh_order;
   const TermId base = static_cast<TermId>(index.terms().size());
-  auto resolve = [&](const Term& t) -> TermId {
+  // A new IRI or string must be UTF-8 without NUL, as every other input (kg/input.h): found by
+  // fuzz_rdf, a literal holding a NUL was stored, and its export ended at the NUL (two literals
+  // alike up to it came back as one). The first such term fails the batch, whatever `validate`.
+  Status bad_text;
+  auto resolve = [&](const Term& t, size_t op, const char* role) -> TermId {
     if (auto id = index.Find(t)) return *id;
     auto [it, inserted] = fresh.emplace(&t, base + static_cast<TermId>(fresh_order.size()));
-    if (inserted) fresh_order.push_back(&t);
+    if (inserted) {
+      fresh_order.push_back(&t);
+      if (bad_text.ok() && (t.is_iri() || t.kind() == TermKind::kString) && FindBadText(t.text()))
+        bad_text = CheckText(t.text(), ops[op].where.ToString() + ": " + role);  // the message, built only here
+    }
     return it->second;
   };
   auto term_of = [&](TermId id) -> const Term& { return id < base ? index.terms()[id] : *fresh_order[id - base]; };
@@ -60,8 +69,9 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
       enc[i] = (s && p && o) ? TripleKey{*s, *p, *o} : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
       continue;
     }
-    enc[i] = {resolve(op.s), resolve(op.p), resolve(op.o)};
+    enc[i] = {resolve(op.s, i, "subject"), resolve(op.p, i, "predicate"), resolve(op.o, i, "object")};
   }
+  CAGE_RETURN_IF_ERROR(bad_text);
   auto in_store = [&](const TripleKey& k) { return k.s < base && k.p < base && k.o < base && index.FindSpo(k.s, k.p, k.o); };
 
   // 2. Net effect: group the ops by triple with one sort (no hashing), replay each group in

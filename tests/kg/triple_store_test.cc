@@ -26,6 +26,32 @@ TEST(TripleStore, AddDuplicateIsIdempotent) {
   EXPECT_EQ(summary.unchanged, 1u);
 }
 
+// A new IRI or string that is not UTF-8 without NUL fails the whole batch, with or without
+// schema validation, and changes nothing: its export would end at the NUL (found by fuzz_rdf).
+TEST(TripleStore, TextThatCannotBeWrittenBackFailsTheBatch) {
+  for (const bool validate : {false, true}) {
+    auto store = TripleStore::InMemory(validate);
+    Batch good;
+    good.Add(Node("mug_1"), Node("name"), Term::String("mug"));
+    ASSERT_TRUE(store->Apply(good).ok());
+    const size_t triples = store->size(), terms = store->term_count();
+    for (const std::string& bad : {std::string("mug\0one", 7), std::string("mug\xff"), std::string("mug\xc3")}) {
+      Batch b;
+      b.Add(Node("mug_1"), Node("name"), Term::String("fine"));
+      b.Add(Node("mug_1"), Node("name"), Term::String(bad));
+      const Status s = store->Apply(b);
+      EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
+      EXPECT_NE(s.message().find("object: contains"), std::string::npos) << s.message();
+      EXPECT_EQ(store->size(), triples);
+      EXPECT_EQ(store->term_count(), terms);
+    }
+    Batch iri;
+    iri.Add(Term::Iri(std::string("https://w3id.org/cage/ns#a\0b", 28)), Node("name"), Term::String("x"));
+    EXPECT_EQ(store->Apply(iri).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(store->size(), triples);
+  }
+}
+
 TEST(TripleStore, MatchAnswersEveryBoundCombination) {
   auto store = TripleStore::InMemory(false);
   Batch b;
