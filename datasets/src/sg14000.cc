@@ -14,6 +14,7 @@
 #include "cage/datasets/csv.h"
 #include "cage/datasets/grasp_parts.h"
 #include "cage/kg/grasp_semantics.h"
+#include "cage/kg/affordances.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::datasets {
@@ -289,7 +290,8 @@ std::string Sg14000ImportSummary::ToString() const {
   s << objects << " objects, " << contexts << " contexts, " << grasps << " grasps, " << labels << " labels (-1: "
     << labels_not_suitable << ", 0: " << labels_neutral << ", 1: " << labels_suitable << "); " << nan_values_imputed
     << " NaN feature values imputed; " << grasp_parts_assigned << " grasps assigned to parts; "
-    << grasp_semantics_facts << " shape and grasp-site facts derived; " << triples_added
+    << grasp_semantics_facts << " shape and grasp-site facts derived; " << ontology_triples
+    << " affordance-ontology triples; " << triples_added
     << " triples added, " << triples_unchanged << " unchanged";
   return s.str();
 }
@@ -463,6 +465,11 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
       }
     }
   }
+
+  // The affordance ontology, so that parts written later in other words (a perceived mug's
+  // handle) are read in the same vocabulary as SG14000-R's (kg/affordances.h).
+  kg::AddAffordanceOntology(&batch);
+  summary.ontology_triples = kg::AffordanceOntology().size();
 
   kg::ApplySummary applied;
   CAGE_RETURN_IF_ERROR(store.Apply(batch, &applied));

@@ -8,6 +8,7 @@
 #include <optional>
 #include <unordered_map>
 
+#include "cage/kg/affordances.h"
 #include "cage/kg/grasp_semantics.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
@@ -130,6 +131,8 @@ PartFeature ToPartFeature(const kg::PartFact& fact) {
   PartFeature p;
   p.part = fact.part.ToCompact();
   p.affordance = LocalOf(fact.affordance);
+  p.kind = LocalOf(fact.kind);
+  p.affordance_mapped = fact.affordance_mapped;
   if (fact.material) p.material = LocalOf(*fact.material);
   p.inferred = fact.provenance.origin == kg::Origin::kInferred;
   return p;
@@ -204,6 +207,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
     const kg::PartFact& fact = **part;
     gf.part = fact.part.ToCompact();
     gf.affordance = LocalOf(fact.affordance);
+    gf.kind = LocalOf(fact.kind);
     if (fact.material) gf.material = LocalOf(*fact.material);
     for (const kg::Statement& st : fact.evidence) entry.facts.push_back(pool.Add(st));
   }
@@ -546,6 +550,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       PartFeature pf;
       pf.part = ps.id;
       pf.affordance = Local(ps.affordance);
+      pf.kind = pf.affordance;
       pf.material = ps.material.empty() ? of.material : Local(ps.material);
       const std::string path = model_vocabulary ? "object.parts[" + std::to_string(i) + "]" : std::string();
       CAGE_ASSIGN_OR_RETURN(kg::Term affordance_node, term(path + ".affordance", "affordance", pf.affordance));
@@ -555,7 +560,12 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       }
       const kg::Term part_node = kg::Term::Iri(ps.id);
       pool.AddNew({inline_node, vocab::Node(vocab::kHasPart), part_node, from_request});
+      // Through the graph's ontology, as a stored part's (kg::ObjectParts): "handle" -> grasp.
+      kg::AffordanceResolution resolved = kg::ResolveAffordance(store, affordance_node);
       pool.AddNew({part_node, vocab::Node(vocab::kAffordanceP), std::move(affordance_node), from_request});
+      for (const kg::Statement& st : resolved.evidence) pool.Add(st);
+      pf.affordance = LocalOf(resolved.canonical);
+      pf.affordance_mapped = resolved.mapped;
       if (material_node) {
         kg::Provenance prov = ps.material.empty() ? kg::Provenance{kg::Origin::kInferred, "rule:objectMaterial"} : from_request;
         pool.AddNew({part_node, vocab::Node(vocab::kMaterialP), std::move(*material_node), prov});
@@ -667,6 +677,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       if (!found) return NotFoundError("grasps[" + gc.id + "].part: object has no part " + gc.part_id);
       gf.part = found->part;
       gf.affordance = found->affordance;
+      gf.kind = found->kind;
       gf.material = found->material;
       // New to the pool: its subject is this candidate's id, unique in the request.
       e.facts.push_back(pool.AddNew({kg::Term::Iri(gc.id), on_part, kg::Term::Iri(found->part), from_request}));
@@ -676,6 +687,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         const kg::PartFact& fact = **part;
         gf.part = fact.part.ToCompact();
         gf.affordance = LocalOf(fact.affordance);
+        gf.kind = LocalOf(fact.kind);
         if (fact.material) gf.material = LocalOf(*fact.material);
         for (const kg::Statement& st : fact.evidence) e.facts.push_back(pool.Add(st));
       }

@@ -23,8 +23,13 @@ PartFact DescribePart(const TripleStore& store, const Term& part) {
   const Term affordance_p = vocab::Node(vocab::kAffordanceP);
   const Term material_p = vocab::Node(vocab::kMaterialP);
   if (auto a = store.Object(part, affordance_p)) {
-    fact.affordance = *a;
+    fact.kind = *a;
     if (auto st = Stored(store, part, affordance_p, *a)) fact.evidence.push_back(*st);
+    // Through the ontology: a part kind arrives as what it affords, with the triples followed.
+    AffordanceResolution resolved = ResolveAffordance(store, *a);
+    fact.affordance = std::move(resolved.canonical);
+    fact.affordance_mapped = resolved.mapped;
+    for (Statement& st : resolved.evidence) fact.evidence.push_back(std::move(st));
   }
   if (auto m = store.Object(part, material_p)) {
     fact.material = *m;

@@ -7,6 +7,7 @@
 #include <map>
 #include <sstream>
 
+#include "cage/kg/affordances.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::perception {
@@ -360,6 +361,9 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
     for (const Grasp& g : o.grasps) grasp_nodes.push_back(v::Node(options.id + "_grasp_" + std::to_string(g.index)));
     kg::AddGraspSemanticsFacts(*o.semantics, obj, grasp_nodes, {}, &b);
   }
+  // The part kinds written above (body, opening, handle) mean what the affordance ontology says
+  // they afford: the ontology goes into the graph with them (kg/affordances.h).
+  kg::AddAffordanceOntology(&b);
   return b;
 }
 

@@ -14,6 +14,10 @@
 //   rdf/*.ttl|nt  RDF -> kg::ImportRdfString into the starter KB: counts, or the error (and
 //                 then the store must be unchanged).
 //   csv/*.csv     CSV -> datasets::ParseCsv: header and rows, or the error.
+//   affordances/*.ttl  parts in some vocabulary -> imported with the affordance ontology into an
+//                 empty validating store: every part's affordance as the walk reads it
+//                 (kg::ObjectParts / ResolveAffordance), the ontology triples followed, and the
+//                 store's unmapped names (what `cage graph stats` reports); or the import error.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -28,6 +32,9 @@
 
 #include "cage/api/service.h"
 #include "cage/datasets/csv.h"
+#include "cage/kg/affordances.h"
+#include "cage/kg/reasoning.h"
+#include "cage/kg/vocabulary.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/embeddings/ranker.h"
@@ -91,6 +98,7 @@ std::vector<Case> DiscoverCases() {
   scan("query", kCases / "query", {".rq"});
   scan("rdf", kCases / "rdf", {".ttl", ".nt"});
   scan("csv", kCases / "csv", {".csv"});
+  scan("affordances", kCases / "affordances", {".ttl"});
   return cases;
 }
 
@@ -260,6 +268,31 @@ std::string RunRdf(const Case& c) {
   return ErrorText(summary.status());
 }
 
+std::string RunAffordances(const Case& c) {
+  auto store = kg::TripleStore::InMemory(/*validate=*/true);
+  kg::Batch ontology;
+  kg::AddAffordanceOntology(&ontology);
+  if (Status s = store->Apply(ontology); !s.ok()) return ErrorText(s);
+  auto summary = kg::ImportRdfString(*store, ReadFile(c.input), kg::RdfFormat::kTurtle, c.input.filename().string());
+  if (!summary.ok()) return ErrorText(summary.status());
+  std::string out;
+  for (const kg::Term& object : store->Subjects(kg::vocab::Type(), kg::vocab::Node(kg::vocab::kObject))) {
+    auto parts = kg::ObjectParts(*store, object);
+    if (!parts.ok()) return ErrorText(parts.status());
+    for (const kg::PartFact& p : *parts) {
+      out += p.part.ToCompact() + ": " + p.kind.ToCompact() + " -> " + p.affordance.ToCompact() +
+             (p.affordance_mapped ? "" : " (unmapped)") + "\n";
+      for (const kg::Statement& st : p.evidence)
+        if (st.predicate == kg::vocab::Node("affords") || st.predicate == kg::vocab::Node("subKindOf"))
+          out += "  via " + st.subject.ToCompact() + " " + st.predicate.ToCompact() + " " + st.object.ToCompact() +
+                 " [" + st.provenance.source + "]\n";
+    }
+  }
+  out += "unmapped:";
+  for (const kg::Term& t : kg::UnmappedAffordances(*store)) out += " " + t.ToCompact();
+  return out + "\n";
+}
+
 std::string RunCsv(const Case& c) {
   auto table = datasets::ParseCsv(ReadFile(c.input), c.input.filename().string());
   if (!table.ok()) return ErrorText(table.status());
@@ -286,6 +319,7 @@ TEST_P(GoldenCase, OutputMatchesExpected) {
   if (c.kind == "rank") actual = RunRank(c);
   else if (c.kind == "query") actual = RunQuery(c);
   else if (c.kind == "rdf") actual = RunRdf(c);
+  else if (c.kind == "affordances") actual = RunAffordances(c);
   else actual = RunCsv(c);
   ASSERT_FALSE(actual.empty());
   std::error_code ec;
@@ -313,7 +347,7 @@ TEST(GoldenCases, EveryExpectedFileHasOneInputAndEveryKindHasCases) {
   for (size_t i = 0; i < cases.size(); ++i)
     for (size_t j = i + 1; j < cases.size(); ++j)
       EXPECT_NE(cases[i].expected, cases[j].expected) << cases[i].input << " and " << cases[j].input;
-  for (const char* kind : {"rank", "query", "rdf", "csv"}) {
+  for (const char* kind : {"rank", "query", "rdf", "csv", "affordances"}) {
     EXPECT_TRUE(std::any_of(cases.begin(), cases.end(), [&](const Case& c) { return c.kind == kind; }))
         << "no " << kind << " cases under " << kCases;
     std::error_code ec;

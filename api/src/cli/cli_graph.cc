@@ -22,6 +22,7 @@
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
+#include "cage/kg/affordances.h"
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
 #include "cage/kg/query.h"
@@ -151,6 +152,10 @@ int RunStats(const std::string& path, bool json) {
   });
   auto classes = s.ClassCounts();
   auto predicates = s.PredicateCounts();
+  // Part affordances the store's affordance ontology does not map (kg/affordances.h): the model
+  // reads them as they are, so a name no training data used is out of its vocabulary.
+  const bool ontology = kg::HasAffordanceOntology(s);
+  const std::vector<Term> unmapped = kg::UnmappedAffordances(s);
   if (json) {
     nlohmann::ordered_json j;
     j["store"] = path;
@@ -162,6 +167,9 @@ int RunStats(const std::string& path, bool json) {
     for (const auto& [p, n] : predicates) j["predicates"][p.ToCompact()] = n;
     j["provenance"] = nlohmann::ordered_json::array();
     for (const auto& [k, n] : sources) j["provenance"].push_back({{"origin", k.first}, {"source", k.second}, {"triples", n}});
+    j["affordance_ontology"] = ontology;
+    j["unmapped_affordances"] = nlohmann::ordered_json::array();
+    for (const Term& a : unmapped) j["unmapped_affordances"].push_back(a.ToCompact());
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
@@ -172,6 +180,10 @@ int RunStats(const std::string& path, bool json) {
   for (const auto& [p, n] : predicates) std::printf("  %-24s %10zu\n", p.ToCompact().c_str(), n);
   std::printf("\ntriples per provenance\n");
   for (const auto& [k, n] : sources) std::printf("  %-9s %-36s %10zu\n", k.first.c_str(), k.second.empty() ? "-" : k.second.c_str(), n);
+  std::printf("\naffordance ontology: %s\n", ontology ? "in the store" : "not in the store (kg/vocab/affordances.ttl)");
+  std::printf("unmapped part affordances (read as they are): %zu", unmapped.size());
+  for (size_t i = 0; i < unmapped.size(); ++i) std::printf("%s%s", i ? ", " : " — ", unmapped[i].ToCompact().c_str());
+  std::printf("\n");
   return kExitOk;
 }
 

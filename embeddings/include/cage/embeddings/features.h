@@ -65,7 +65,11 @@ struct FeatureOptions {
 // One part of an object as the model sees it.
 struct PartFeature {
   std::string part;        // part node (compact, "cage:...") or the request's part id
-  std::string affordance;  // local name, "" = unknown
+  // What the part affords, local name ("" = unknown): its affordance read through the graph's
+  // affordance ontology (kg/affordances.h: a perceived "handle" arrives as "grasp").
+  std::string affordance;
+  std::string kind;        // the affordance as stored or requested ("handle"); == affordance when basic
+  bool affordance_mapped = false;  // the graph's ontology maps it (false: used as it is, reported)
   std::string material;    // local name, "" = unknown (own material, else the object's)
   bool inferred = false;   // from class defaults (rule:typicalPart)
 };
@@ -86,7 +90,8 @@ struct ObjectFeatures {
 struct GraspFeatures {
   std::string grasp;             // grasp node (compact) or the request's candidate id
   std::string part;              // the part it lies on ("" = unknown)
-  std::string affordance;        // that part's affordance ("" = unknown)
+  std::string affordance;        // that part's affordance, through the ontology ("" = unknown)
+  std::string kind;              // that part's affordance as stored ("handle")
   std::string material;          // that part's material ("" = unknown)
   std::vector<float> dense;      // grasp descriptor, empty = missing
   // Grasp-site facts (local names, "" = unknown): approach, heightRegion, protrusion, alongAxis.

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "cage/kg/affordances.h"
 #include "cage/kg/status.h"
 #include "cage/kg/term.h"
 #include "cage/kg/triple_store.h"
@@ -17,7 +18,12 @@ namespace cage::kg {
 // One part of an object with its affordance and material.
 struct PartFact {
   Term part;
+  // What the part affords in the basic vocabulary: its cage:affordance read through the
+  // store's affordance ontology (affordances.h; cage:handle -> cage:grasp), or the stored
+  // value as it is when the ontology does not map it (`affordance_mapped` false).
   Term affordance;
+  Term kind;  // the part's cage:affordance as stored (cage:handle); == affordance when basic
+  bool affordance_mapped = false;
   std::optional<Term> material;  // the part's own, else the object's (inferred), else none
   // kAsserted when the object lists the part (hasPart); kInferred ("rule:typicalPart") when it
   // comes from the class defaults because the object lists no parts.

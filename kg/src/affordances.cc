@@ -1,0 +1,112 @@
+#include "cage/kg/affordances.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstdio>
+#include <set>
+#include <string>
+
+#include "cage/kg/vocabulary.h"
+#include "rdf_parse_internal.h"
+
+namespace cage::kg {
+namespace internal {
+extern const char kAffordancesTtl[];
+}  // namespace internal
+
+namespace {
+
+std::vector<Statement> ParseOntology() {
+  std::vector<internal::RawStatement> raw;
+  const Status parsed = internal::ParseRdfText(internal::kAffordancesTtl, RdfFormat::kTurtle, "affordances.ttl", &raw);
+  if (!parsed.ok()) {  // the file is part of the build: a broken one is a programmer error
+    std::fprintf(stderr, "cage: the embedded kg/vocab/affordances.ttl does not parse: %s\n", parsed.message().c_str());
+    std::abort();
+  }
+  const Provenance from{Origin::kAsserted, std::string(kAffordanceOntologySource)};
+  std::vector<Statement> out;
+  out.reserve(raw.size());
+  auto term = [](const internal::RawNode& n) -> Term {
+    if (!n.is_literal) return Term::Iri(n.text);
+    auto t = Term::FromLiteral(n.text, n.datatype);
+    if (!t.ok()) {
+      std::fprintf(stderr, "cage: bad literal in the embedded affordances.ttl: %s\n", t.status().message().c_str());
+      std::abort();
+    }
+    return *t;
+  };
+  for (const auto& st : raw) out.push_back({term(st.s), term(st.p), term(st.o), from});
+  return out;
+}
+
+bool IsBasic(const TripleStore& store, const Term& affordance) {
+  static const Term type = vocab::Type();
+  static const Term basic = vocab::Node("BasicAffordance");
+  return store.Contains(affordance, type, basic);
+}
+
+// The stored statement (s, p, o) with its provenance (the ontology's, or what a user wrote).
+Statement StoredStatement(const TripleStore& store, const Term& s, const Term& p, const Term& o) {
+  Statement found{s, p, o, {Origin::kAsserted, std::string(kAffordanceOntologySource)}};
+  auto si = store.Lookup(s), pi = store.Lookup(p), oi = store.Lookup(o);
+  if (si && pi && oi) store.Match(si, pi, oi, [&](const EncodedTriple& t) { found = store.Decode(t); return false; });
+  return found;
+}
+
+}  // namespace
+
+const std::vector<Statement>& AffordanceOntology() {
+  static const std::vector<Statement> ontology = ParseOntology();
+  return ontology;
+}
+
+void AddAffordanceOntology(Batch* batch) {
+  for (const Statement& st : AffordanceOntology())
+    batch->Add(st.subject, st.predicate, st.object, st.provenance, {"affordances.ttl", 0});
+}
+
+bool HasAffordanceOntology(const TripleStore& store) { return IsBasic(store, vocab::Node("grasp")); }
+
+AffordanceResolution ResolveAffordance(const TripleStore& store, const Term& affordance) {
+  static const Term affords = vocab::Node("affords");
+  static const Term sub_kind_of = vocab::Node("subKindOf");
+  AffordanceResolution r;
+  r.given = affordance;
+  r.canonical = affordance;
+  Term at = affordance;
+  for (int step = 0; step <= kMaxAffordanceChain; ++step) {
+    if (IsBasic(store, at)) {
+      r.canonical = at;
+      r.mapped = true;
+      return r;
+    }
+    if (step == kMaxAffordanceChain) break;
+    std::optional<Term> next = store.Object(at, affords);
+    const Term* via = &affords;
+    if (!next) next = store.Object(at, sub_kind_of), via = &sub_kind_of;
+    if (!next) break;
+    r.evidence.push_back(StoredStatement(store, at, *via, *next));
+    at = *next;
+  }
+  r.evidence.clear();  // unmapped: no chain to a basic affordance (none, a cycle or too long)
+  return r;
+}
+
+std::vector<Term> UnmappedAffordances(const TripleStore& store) {
+  std::vector<Term> out;
+  const auto predicate = store.Lookup(vocab::Node(vocab::kAffordanceP));
+  if (!predicate) return out;
+  std::set<TermId> values;
+  store.Match(std::nullopt, *predicate, std::nullopt, [&](const EncodedTriple& t) {
+    values.insert(t.o);
+    return true;
+  });
+  for (TermId id : values) {
+    const Term& value = store.term(id);
+    if (!ResolveAffordance(store, value).mapped) out.push_back(value);
+  }
+  std::sort(out.begin(), out.end(), [](const Term& a, const Term& b) { return a.Key() < b.Key(); });
+  return out;
+}
+
+}  // namespace cage::kg
