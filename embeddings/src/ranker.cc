@@ -216,6 +216,7 @@ class TraceWriter {
     precedent = text_.Add("precedent");
     oov = text_.Add("oov");
     reject = text_.Add("reject");
+    unfamiliar = text_.Add("unfamiliar");
     site = text_.Add("site");
     vs_others = text_.Add("suitable vs others");
     model = text_.Add("model");
@@ -280,7 +281,7 @@ class TraceWriter {
     return e.copies;
   }
 
-  std::string_view fact, wide, deep, part, precedent, oov, reject, site, vs_others, model, vocabulary, descriptor,
+  std::string_view fact, wide, deep, part, precedent, oov, reject, unfamiliar, site, vs_others, model, vocabulary, descriptor,
       cage_site, context, reject_threshold;
   std::string_view labels[3];  // LabelName(label), label + 1
   // The previous fact step's subject, predicate, object and provenance: the key (a view into
@@ -400,6 +401,11 @@ class Ranker::Impl {
     ScoredBatch batch;          // the model's forward pass, reused by the explanations
     std::vector<size_t> order;  // rows, best first
     bool rejected = false;
+    // What the model never saw in training (field, value: "class", "mug"), and whether a
+    // rejection was withheld because of it (the reject option never fires on unfamiliarity
+    // alone: a low score there is no evidence that no grasp suits the job).
+    std::vector<std::pair<std::string_view, std::string>> unfamiliar;
+    bool reject_withheld = false;
     // A request for the stored grasps of its object: the walk of them (shared); otherwise
     // null and the request's own grasps are the rows' candidates.
     std::shared_ptr<const StoredWalk> walk;
@@ -488,7 +494,34 @@ class Ranker::Impl {
     s.rejected = !s.order.empty();
     for (size_t r = 0; r < s.set().size(); ++r)
       if (s.p(r, kColSuitable) >= request.reject_threshold) s.rejected = false;
+    FindUnfamiliar(s);
+    s.reject_withheld = s.rejected && !s.unfamiliar.empty();
+    if (s.reject_withheld) s.rejected = false;
     return Status::Ok();
+  }
+
+  // The request's vocabulary the model was not trained on: task, state, class (when the model
+  // reads it), each part's affordance (after the graph's ontology) and material.
+  void FindUnfamiliar(Scored& s) const {
+    s.unfamiliar.clear();
+    const WideDeepModel& m = *model;
+    const ModelOptions& o = m.options();
+    auto check = [&](std::string_view field, const std::string& value) {
+      if (value.empty() || m.InVocabulary(field, value)) return;
+      for (const auto& [f, v] : s.unfamiliar)
+        if (f == field && v == value) return;
+      s.unfamiliar.emplace_back(field, value);
+    };
+    if (s.set().examples.empty()) return;
+    const Example& e = s.set().examples.front();
+    if (!o.no_task) check("task", e.task);
+    if (!o.no_state) check("state", e.state);
+    const ObjectFeatures& object = s.set().object_of(0);
+    if (!o.no_class) check("class", object.object_class);
+    for (const PartFeature& p : object.parts) {
+      check("affordance", p.affordance);
+      check("material", p.material);
+    }
   }
 
   RankedGrasp Ranked(const Scored& s, const RankRequest& request, size_t position) const {
@@ -556,7 +589,32 @@ class Ranker::Impl {
     steps.reserve(std::min(s.set().context_facts, kMaxContextFacts) + 1);
     for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set().facts[i], w));
     if (s.rejected) steps.push_back(RejectStep(request, w));
+    AddUnfamiliarSteps(s, request, w, &steps);
     return steps;
+  }
+
+  // One step per unfamiliar value, and the withheld rejection, in every reply that has them
+  // (traced or not): "class 'mug' is unfamiliar: ...".
+  void AddUnfamiliarSteps(const Scored& s, const RankRequest& request, TraceWriter& w, std::vector<TraceStep>* steps) const {
+    for (const auto& [field, value] : s.unfamiliar) {
+      const std::string_view v = w.Add(value);
+      std::string_view how;
+      if (field == "class")
+        how = "scored without it: the class's learned out-of-vocabulary entry, and what transfers (the parts' "
+              "affordances and materials, the task and state, the grasp's site and geometry)";
+      else if (field == "affordance")
+        how = "a part affordance the model never saw and the graph's affordance ontology does not map to one it "
+              "did: the part is read as out-of-vocabulary";
+      else
+        how = "never in the model's training data: read as out-of-vocabulary";
+      steps->push_back({w.unfamiliar, w.Add(field), w.model, v, 0.0, w.Cat({field, " '", v, "' is unfamiliar: ", how})});
+    }
+    if (s.reject_withheld) {
+      const FixedDigits threshold(request.reject_threshold, 3);
+      steps->push_back({w.reject, w.context, w.reject_threshold, w.Add(threshold), request.reject_threshold,
+                        w.Cat({"every grasp has p(suitable) below ", threshold,
+                               ", but the context is unfamiliar to the model: not rejected on unfamiliarity alone"})});
+    }
   }
 
   static TraceStep RejectStep(const RankRequest& request, TraceWriter& w) {
@@ -836,6 +894,11 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.grasps.reserve(n);
   if (!request.explain) {
     for (size_t i = 0; i < n; ++i) reply.grasps.push_back(impl_->Ranked(s, request, i));
+    if (!s.unfamiliar.empty()) {  // every reply says what was unfamiliar, traced or not
+      TraceWriter writer(1024);
+      impl_->AddUnfamiliarSteps(s, request, writer, &reply.context_steps);
+      reply.text = writer.shared();
+    }
     return reply;
   }
   // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.

@@ -70,7 +70,8 @@ std::string StepLine(const embeddings::TraceStep& s) {
   }
   if (s.kind == "precedent") return "precedent  " + text + (s.subject.empty() ? "" : "   [" + Short(s.subject) + "]");
   if (s.kind == "oov") return "unknown    " + text;
-  if (s.kind == "reject") return "rejected   " + text;
+  if (s.kind == "reject") return (s.text.find("not rejected") != std::string_view::npos ? "not rejected " : "rejected   ") + text;
+  if (s.kind == "unfamiliar") return "unfamiliar " + text;
   return PadRight(s.kind, 10) + " " +
          (text.empty() ? std::string(s.subject) + " " + std::string(s.predicate) + " " + std::string(s.object) : text);
 }

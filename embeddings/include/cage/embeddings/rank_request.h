@@ -155,7 +155,8 @@ class TraceView : public std::string_view {
 struct TraceStep {
   // "fact" (a graph triple used), "wide" (a wide term), "deep" (deep contribution), "part"
   // (leave-one-part-out effect), "precedent" (a labelled grasp), "oov" (unknown vocabulary),
-  // "reject" (threshold applied), "site" (where the grasp sits in class-agnostic terms, from the
+  // "reject" (threshold applied, or withheld), "unfamiliar" (a task, state, class, part affordance
+  // or material the model never saw: in every reply's context steps, traced or not), "site" (where the grasp sits in class-agnostic terms, from the
   // grasp-site and shape facts: "side grasp below the rim of a tall container").
   TraceView kind;
   TraceView subject, predicate, object;
