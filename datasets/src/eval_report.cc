@@ -41,6 +41,7 @@ std::string MethodTitle(const std::string& m) {
   if (m == "no_task") return "  without task";
   if (m == "no_pooling") return "  without part pooling";
   if (m == "no_dense") return "  without dense descr.";
+  if (m == "lr") return "LR (linear probe)";
   if (m == "ft") return "FT (frequency table)";
   if (m == "vf") return "VF (visual k-NN)";
   if (m == "ca") return "CA (random)";
@@ -120,6 +121,12 @@ std::string FormatReportTable(const EvalReport& report) {
        "p(not suitable), hit@1 = top grasp suitable:\n\n";
   s << MethodTable(report, " MAPn/negMAP/hit@1", [](const MethodResult& r) {
     return Fixed(r.map_neutral.mean, 3) + " / " + Fixed(r.negative_map.mean, 3) + " / " + Fixed(r.hit_at_1.mean, 3);
+  });
+  s << "\nCalibration and rejection (mean over splits): ECE = expected calibration error of p(suitable)\n"
+       "(10 bins), false rej. = share of the test contexts with a suitable grasp that the reject option\n"
+       "(every p(suitable) < 0.01) would reject:\n\n";
+  s << MethodTable(report, " ECE / false rej.", [](const MethodResult& r) {
+    return Fixed(r.ece.mean, 3) + " / " + Fixed(100 * r.false_rejection.mean, 1) + " %";
   });
   s << "\nPaired two-sided t-test over test contexts (each context's AP vs the best baseline's, all splits'\n"
        "contexts pooled; n = pairs):\n\n";
@@ -204,7 +211,8 @@ std::string ReportToJson(const EvalReport& report) {
     json splits = json::array();
     for (const auto& s : r.splits)
       splits.push_back({{"map", s.map}, {"map_neutral", s.map_neutral}, {"negative_map", s.negative_map},
-                        {"hit_at_1", s.hit_at_1}, {"contexts", s.contexts},
+                        {"hit_at_1", s.hit_at_1}, {"ece", s.ece}, {"false_rejection", s.false_rejection},
+                        {"contexts", s.contexts},
                         {"neutral_contexts", s.neutral_contexts}, {"negative_contexts", s.negative_contexts}});
     json t = nullptr;
     if (r.vs_best_baseline.n > 0)
@@ -231,6 +239,8 @@ std::string ReportToJson(const EvalReport& report) {
                        {"map_neutral", ms(r.map_neutral)},
                        {"negative_map", ms(r.negative_map)},
                        {"hit_at_1", ms(r.hit_at_1)},
+                       {"ece", ms(r.ece)},
+                       {"false_rejection", ms(r.false_rejection)},
                        {"vs_best_baseline", t},
                        {"splits", splits}});
   }

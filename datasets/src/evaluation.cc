@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "cage/datasets/baselines.h"
+#include "cage/datasets/linear_probe.h"
 
 namespace cage::datasets {
 namespace {
@@ -192,18 +193,18 @@ StatusOr<std::vector<Split>> MakeSplits(const ExampleSet& set, Protocol protocol
   return splits;
 }
 
-bool IsBaseline(std::string_view method) { return method == "ft" || method == "vf" || method == "ca"; }
+bool IsBaseline(std::string_view method) { return method == "lr" || method == "ft" || method == "vf" || method == "ca"; }
 
 Status CheckMethodName(std::string_view method) {
   const auto& models = ModelMethods();
   if (IsBaseline(method) || std::find(models.begin(), models.end(), method) != models.end()) return Status::Ok();
   return InvalidArgumentError("unknown method '" + std::string(method) +
-                              "' (wd, wide, deep, no_state, no_task, no_pooling, no_dense, ft, vf, ca)");
+                              "' (wd, wide, deep, no_state, no_task, no_pooling, no_dense, lr, ft, vf, ca)");
 }
 
 std::vector<std::string> AllMethods() {
   std::vector<std::string> out = ModelMethods();
-  for (const char* b : {"ft", "vf", "ca"}) out.push_back(b);
+  for (const char* b : {"lr", "ft", "vf", "ca"}) out.push_back(b);
   return out;
 }
 
@@ -221,6 +222,9 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
   std::map<std::pair<std::string, std::string>, std::array<Acc, 4>> cells;
   std::map<std::pair<std::string, std::string>, Acc> class_cells;  // (class, task) -> headline AP
   SplitScore score;
+  constexpr int kBins = 10;
+  std::array<double, kBins> bin_p{}, bin_pos{}, bin_n{};
+  size_t positive_contexts = 0, rejected = 0, calibration_rows = 0;
   for (size_t c : split.test_contexts) {
     const auto& group = set.contexts[c];
     std::vector<double> suitable, not_suitable;
@@ -238,6 +242,15 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
     auto key = protocol == Protocol::kContext ? std::make_pair(std::string(), std::string())
                                               : std::make_pair(group.task, ClassOf(set, group));
     auto& acc = cells[key];
+    for (size_t i = 0; i < suitable.size(); ++i) {
+      const double ps = std::isfinite(suitable[i]) ? std::clamp(suitable[i], 0.0, 1.0) : 0.0;
+      const int b = std::min(kBins - 1, static_cast<int>(ps * kBins));
+      bin_p[b] += ps, bin_pos[b] += pos[i] ? 1.0 : 0.0, bin_n[b] += 1.0, ++calibration_rows;
+    }
+    if (std::find(pos.begin(), pos.end(), true) != pos.end()) {
+      ++positive_contexts;
+      if (std::all_of(suitable.begin(), suitable.end(), [](double v) { return !(v >= kRejectThreshold); })) ++rejected;
+    }
     auto ap = AveragePrecision(suitable, pos);
     acc[0].Add(ap);
     if (ap) {
@@ -259,6 +272,9 @@ SplitScore ScoreSplit(const ExampleSet& set, const Split& split, Protocol protoc
     }
     *out[m] = n > 0 ? sum / n : 0.0;
   }
+  for (int b = 0; b < kBins; ++b)
+    if (bin_n[b] > 0) score.ece += std::abs(bin_p[b] - bin_pos[b]) / static_cast<double>(calibration_rows);
+  score.false_rejection = positive_contexts > 0 ? static_cast<double>(rejected) / positive_contexts : 0.0;
   // Per class, aggregated as the headline (context protocol: over contexts; else over cells).
   for (auto it = class_cells.begin(); it != class_cells.end();) {
     const std::string cls = it->first.first;
@@ -450,6 +466,8 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
         StatusOr<Eigen::MatrixXd> p = Status(StatusCode::kInternal, "not run");
         if (method == "ca") {
           p = RandomBaseline(split.test_rows.size(), split.seed);
+        } else if (method == "lr") {
+          p = LinearProbeBaseline(model_set, split.train_rows, split.test_rows);
         } else if (method == "ft") {
           p = FrequencyTableBaseline(model_set, split.train_rows, split.test_rows);
         } else if (method == "vf") {
@@ -507,14 +525,15 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       for (const auto& s : r.splits)
         for (const auto& [cls, v] : s.class_map) per_class[cls].push_back(v);
       for (const auto& [cls, values] : per_class) r.class_map.emplace_back(cls, ComputeMeanStd(values));
-      std::vector<double> a, b, c, d;
+      std::vector<double> a, b, c, d, e, f;
       for (const auto& s : r.splits) {
-        if (s.contexts > 0) a.push_back(s.map), d.push_back(s.hit_at_1);
+        if (s.contexts > 0) a.push_back(s.map), d.push_back(s.hit_at_1), e.push_back(s.ece), f.push_back(s.false_rejection);
         if (s.neutral_contexts > 0) b.push_back(s.map_neutral);
         if (s.negative_contexts > 0) c.push_back(s.negative_map);
       }
       r.map = ComputeMeanStd(a), r.map_neutral = ComputeMeanStd(b), r.negative_map = ComputeMeanStd(c);
       r.hit_at_1 = ComputeMeanStd(d);
+      r.ece = ComputeMeanStd(e), r.false_rejection = ComputeMeanStd(f);
       block.push_back(std::move(r));
     }
     const MethodResult* best = nullptr;

@@ -31,6 +31,7 @@ struct EvalArgs {
   std::string train_data, test_data, train_store, test_store;
   bool no_class = false;
   std::string site_geometry;
+  std::string invariant_geometry;
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
@@ -118,6 +119,8 @@ int RunEval(const EvalArgs& args) {
   if (args.no_class) options.model.no_class = true;
   if (args.site_geometry == "on") options.model.site_geometry = true;
   else if (args.site_geometry == "off") options.model.site_geometry = false;
+  if (args.invariant_geometry == "on") options.model.invariant_geometry = true;
+  else if (args.invariant_geometry == "off") options.model.invariant_geometry = false;
   if (args.class_oov_rate >= 0) options.model.class_oov_rate = args.class_oov_rate;
   if (!args.crosses.empty()) {
     auto crosses = embeddings::ParseCrosses(args.crosses);
@@ -267,7 +270,7 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "the other classes under every task")
       ->capture_default_str()->check(CLI::IsMember({"same-task", "all-tasks"}));
   cmd->add_option("--methods", args->methods,
-                  "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,ft,vf,ca (default: all)");
+                  "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,lr,ft,vf,ca (default: all)");
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
   cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = eval preset, 30)")
       ->check(CLI::Range(0, 100000));
@@ -297,6 +300,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_flag("--no-class", args->no_class, "Wide&Deep: do not use the object class at all");
   cmd->add_option("--site-geometry", args->site_geometry,
                   "Wide&Deep: add the grasp's site in the object's own frame to the deep input (on | off)")
+      ->check(CLI::IsMember({"on", "off"}));
+  cmd->add_option("--invariant-geometry", args->invariant_geometry,
+                  "Wide&Deep: read the grasp's site in the object's own frame instead of its relative position, so that "
+                  "mirroring an object's horizontal axes changes no input (on | off; default: the preset)")
       ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--class-oov-rate", args->class_oov_rate,
                   "Wide&Deep: chance a training row's class is replaced by out-of-vocabulary")

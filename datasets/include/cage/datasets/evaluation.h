@@ -103,6 +103,13 @@ struct SplitScore {
   size_t contexts = 0;         // test contexts with a headline AP (also counts hit@1)
   size_t neutral_contexts = 0;   // test contexts with a MAPn AP
   size_t negative_contexts = 0;  // test contexts with an unsuitable grasp
+  // Calibration of p(suitable) as a probability of "suitable" over the split's test rows:
+  // expected calibration error, 10 equal-width bins, |mean p - share suitable| weighted by the
+  // bin's share of the rows.
+  double ece = 0;
+  // Share of the test contexts with a suitable grasp that the reject option would reject
+  // (every p(suitable) below kRejectThreshold, the service's default).
+  double false_rejection = 0;
   // Headline AP of every test context that has one (index into ExampleSet::contexts), in
   // split order: the pairs of the per-context paired test.
   std::vector<std::pair<size_t, double>> context_ap;
@@ -110,6 +117,9 @@ struct SplitScore {
   // as `map`), classes in name order; classes without a headline AP are absent.
   std::vector<std::pair<std::string, double>> class_map;
 };
+
+// The reject threshold false rejections are counted at (RankRequest's default).
+inline constexpr double kRejectThreshold = 0.01;
 
 // Scores one split: `probabilities` has one row per split.test_rows entry (LabelColumn order).
 SplitScore ScoreSplit(const embeddings::ExampleSet& set, const Split& split, Protocol protocol,
@@ -120,6 +130,7 @@ struct MethodResult {
   Protocol protocol = Protocol::kContext;
   std::vector<SplitScore> splits;
   MeanStd map, map_neutral, negative_map, hit_at_1;  // over the splits where each is defined
+  MeanStd ece, false_rejection;                      // SplitScore's, over the splits with contexts
   TTestResult vs_best_baseline;  // on headline MAP, paired over splits with one; n = 0 for the best baseline itself
   // Paired over the test contexts instead (each context's AP under this method and under the
   // best baseline, every split's contexts pooled): many more pairs than splits, so it tests
