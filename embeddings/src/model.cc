@@ -117,6 +117,11 @@ struct WideGroup {
 uint64_t PairKey(int a, int b) { return (static_cast<uint64_t>(static_cast<uint32_t>(a)) << 32) | static_cast<uint32_t>(b); }
 
 // Standardisation of one dense block.
+// The grasp descriptor's first entries in the SG14000 layout: the relative position (x3).
+constexpr int kRelativePositionDims = 3;
+// Standardised dense inputs are clipped to this many standard deviations of the training data.
+constexpr float kDenseClip = 3.0f;
+
 struct Standardizer {
   std::vector<float> mean, inv_std;
   int dim() const { return static_cast<int>(mean.size()); }
@@ -126,9 +131,13 @@ struct Standardizer {
       std::fill(out, out + dim(), 0.0f);
       return;
     }
-    // Non-finite = missing (0, the training mean). The clamp keeps an absurd but finite input
-    // (3e38 times a large inv_std overflows to inf) from turning the forward pass into NaN.
-    constexpr float kLimit = 1e8f;
+    // Non-finite = missing (0, the training mean). The clamp to kDenseClip standard deviations
+    // keeps a value far outside the training data (a perceived mug's proportions, which no
+    // SG14000 object has) from driving the deep part's relus linearly into a certain answer:
+    // beyond the clip the network sees "as far as anything it was trained on", and the reply
+    // says the input was unfamiliar. It also keeps an absurd but finite input (3e38) from
+    // overflowing the forward pass into NaN.
+    constexpr float kLimit = kDenseClip;
     for (int j = 0; j < dim(); ++j)
       out[j] = std::isfinite(x[j]) ? std::clamp((x[j] - mean[j]) * inv_std[j], -kLimit, kLimit) : 0.0f;
   }
@@ -370,7 +379,8 @@ std::string ModelOptions::Summary() const {
             ? "[:" + std::to_string(features.grasp_descriptor_dims) + "]"
             : std::string())
     << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
-    << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "");
+    << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "")
+    << (invariant_geometry ? ", invariant geometry" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
   s << ", epochs " << epochs;
   if (min_steps > 0) s << " (>= " << min_steps << " steps)";
@@ -536,6 +546,8 @@ class WideDeepModel::Impl {
     CAGE_RETURN_IF_ERROR(stats(0, &grasp_std));
     CAGE_RETURN_IF_ERROR(stats(1, &object_std));
     if (options.site_geometry) CAGE_RETURN_IF_ERROR(stats(2, &site_std));
+    if (options.invariant_geometry)  // the relative position reads as 0 whatever its value
+      for (int j = 0; j < std::min(kRelativePositionDims, grasp_std.dim()); ++j) grasp_std.mean[j] = 0, grasp_std.inv_std[j] = 0;
     return Status::Ok();
   }
 
@@ -1005,6 +1017,7 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     if (!flag(b)) return truncated;
   if (!r.Pod(&o.class_oov_rate) || !r.Pod(&o.min_steps)) return truncated;
   o.features.grasp_semantics = o.grasp_semantics || o.site_geometry;
+  o.invariant_geometry = false;  // from the standardiser, once it is read (ReadsRelativePosition)
   if (!r.Pod(&o.epochs)) return truncated;
   for (double* d : {&o.learning_rate, &o.beta1, &o.beta2, &o.epsilon, &o.weight_decay, &o.oov_rate})
     if (!r.Pod(d)) return truncated;
@@ -1043,6 +1056,12 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     if (!r.Floats(&s->mean) || !r.Floats(&s->inv_std)) return truncated;
     if (s->mean.size() != s->inv_std.size()) return DataLossError("standardisation sizes differ");
     if (!AllFinite(s->mean) || !AllFinite(s->inv_std)) return DataLossError("standardisation holds non-finite values");
+  }
+  {
+    // A model trained invariant reads its relative position as 0: its standardiser says so.
+    const Standardizer& g = grasp_std;
+    o.invariant_geometry = g.dim() >= kRelativePositionDims;
+    for (int j = 0; j < std::min(kRelativePositionDims, g.dim()); ++j) o.invariant_geometry &= g.inv_std[j] == 0.0f;
   }
   std::mt19937_64 rng(0);
   net.Init(Shape(), rng);  // allocates the expected shapes; weights are overwritten below
@@ -1083,8 +1102,9 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& 
   auto impl = std::make_unique<Impl>();
   impl->options = options;
   impl->options.features = set.options;
+  if (options.invariant_geometry) impl->options.site_geometry = true;  // the site stands in for the position
   // Ranking walks the grasp-site facts only for a model that reads them.
-  impl->options.features.grasp_semantics = options.grasp_semantics || options.site_geometry;
+  impl->options.features.grasp_semantics = impl->options.grasp_semantics || impl->options.site_geometry;
   CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
   CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));

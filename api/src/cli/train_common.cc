@@ -58,6 +58,11 @@ void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
   cmd->add_option("--grasp-dims", a->grasp_dims,
                   "Leading grasp-descriptor entries to use (5 = the grasp's geometry in the SG14000 layout; 0 = all)")
       ->capture_default_str()->check(CLI::Range(0, 100000));
+  cmd->add_option("--invariant-geometry", a->invariant_geometry,
+                  "Read the grasp's site in the object's own frame instead of its frame-dependent relative position "
+                  "(on | off): mirroring an object's horizontal axes then changes no score")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--transfer", a->transfer,
                   "Model that transfers to new object classes: off, no-class (class-agnostic grasp-site and shape "
                   "facts, site geometry, semantic crosses, no class) or class-oov (the same, class dropped in half "
@@ -82,6 +87,7 @@ StatusOr<embeddings::ModelOptions> ToOptions(const ModelArgs& a) {
   o.features.grasp_descriptor = !a.no_grasp_descriptor;
   o.features.object_descriptor = !a.no_object_descriptor;
   o.features.grasp_descriptor_dims = a.grasp_dims;
+  o.invariant_geometry = a.invariant_geometry == "on";
   if (a.transfer != "off") embeddings::ApplyTransfer(&o, a.transfer == "no-class");
   if (!a.add_crosses.empty()) {
     CAGE_ASSIGN_OR_RETURN(auto crosses, embeddings::ParseCrosses(a.add_crosses));

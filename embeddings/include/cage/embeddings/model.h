@@ -110,6 +110,15 @@ struct ModelOptions {
   // descriptors. Unlike the SG14000 relative position, whose vertical entry depends on the
   // object's proportions, each entry means the same for every class.
   bool site_geometry = false;
+  // Invariant by construction to what is arbitrary in a frame: the grasp descriptor's relative
+  // position (SG14000 entries 0-2, whose horizontal signs only say where the robot stood and
+  // whose order follows the extents) is not read — its standardiser scales it to 0, which the
+  // model file keeps, so a loaded model reports this from its standardiser — and the grasp's
+  // site in the object's own frame (site_geometry, set with it) stands in: height along the up
+  // axis, |along| and |across| the footprint's long axis, along towards the wide end. Mirroring
+  // an object's horizontal axes changes none of the model's inputs (test
+  // Invariance.MirroringTheHorizontalAxesKeepsTheRanking).
+  bool invariant_geometry = false;
   // The object class unused (wide, crosses and deep): the model must do without it.
   bool no_class = false;
   // Chance that the object class is replaced by out-of-vocabulary in a training row, on top of
