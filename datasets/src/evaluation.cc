@@ -467,7 +467,8 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
         if (method == "ca") {
           p = RandomBaseline(split.test_rows.size(), split.seed);
         } else if (method == "lr") {
-          p = LinearProbeBaseline(model_set, split.train_rows, split.test_rows);
+          // The baselines' walk: the object's shape is there whatever the model reads.
+          p = LinearProbeBaseline(baseline_set, split.train_rows, split.test_rows);
         } else if (method == "ft") {
           p = FrequencyTableBaseline(model_set, split.train_rows, split.test_rows);
         } else if (method == "vf") {

@@ -27,6 +27,7 @@ struct EvalArgs {
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1, min_steps = -1;
   double learning_rate = 0, dropout = -1, weight_decay = -1, oov_rate = -1, class_oov_rate = -1;
   bool no_object_descriptor = false;
+  std::string object_descriptor;  // on | off; default: the preset (off)
   std::string semantics, crosses, add_crosses, part_rule = "v1", select = "nested";
   std::string train_data, test_data, train_store, test_store;
   bool no_class = false;
@@ -105,6 +106,11 @@ int RunEval(const EvalArgs& args) {
   options.model.batch_size = kEvalBatchSize;
   options.model.learning_rate = kEvalLearningRate;
   options.model.hidden = kEvalHidden;
+  // The product's defaults for a model that meets new objects (docs/results.md, "Objects never
+  // seen"): geometry in the object's own frame, and no object descriptor — with 32 objects its
+  // six numbers name the object, and an unseen one's drive the deep part into certainty.
+  options.model.invariant_geometry = true;
+  options.model.features.object_descriptor = false;
   if (args.epochs > 0) options.model.epochs = args.epochs;
   if (args.min_steps >= 0) options.model.min_steps = args.min_steps;
   if (args.batch_size > 0) options.model.batch_size = args.batch_size;
@@ -113,6 +119,7 @@ int RunEval(const EvalArgs& args) {
   if (args.weight_decay >= 0) options.model.weight_decay = args.weight_decay;
   if (args.grasp_dims >= 0) options.model.features.grasp_descriptor_dims = args.grasp_dims;
   if (args.oov_rate >= 0) options.model.oov_rate = args.oov_rate;
+  if (args.object_descriptor == "on") options.model.features.object_descriptor = true;
   if (args.no_object_descriptor) options.model.features.object_descriptor = false;
   if (args.semantics == "on") options.model.grasp_semantics = true;
   else if (args.semantics == "off") options.model.grasp_semantics = false;
@@ -293,7 +300,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->check(CLI::Range(0, 100000));
   cmd->add_option("--oov-rate", args->oov_rate, "Override Wide&Deep out-of-vocabulary training rate")
       ->check(CLI::Range(0.0, 1.0));
-  cmd->add_flag("--no-object-descriptor", args->no_object_descriptor, "Wide&Deep: do not read object descriptors");
+  cmd->add_flag("--no-object-descriptor", args->no_object_descriptor, "Wide&Deep: do not read object descriptors (the preset)");
+  cmd->add_option("--object-descriptor", args->object_descriptor,
+                  "Wide&Deep: read the object's shape descriptor (on | off; default off: with 32 objects it names them)")
+      ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--semantics", args->semantics,
                   "Wide&Deep: use the class-agnostic grasp-site and shape facts (on | off; default: the preset)")
       ->check(CLI::IsMember({"on", "off"}));

@@ -54,7 +54,12 @@ void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
   cmd->add_option("--pooling", a->pooling, "Part pooling: mean | max")->capture_default_str()->check(CLI::IsMember({"mean", "max"}));
   cmd->add_flag("--esf", a->esf, "Also use the object's 640-bin ESF descriptor");
   cmd->add_flag("--no-grasp-descriptor", a->no_grasp_descriptor, "Do not read grasp descriptors");
-  cmd->add_flag("--no-object-descriptor", a->no_object_descriptor, "Do not read object descriptors");
+  cmd->add_flag("--no-object-descriptor", a->no_object_descriptor, "Do not read object descriptors (the default)");
+  cmd->add_option("--object-descriptor", a->object_descriptor,
+                  "Read the object's shape descriptor (on | off): with SG14000-R's 32 objects its six numbers name "
+                  "the object, and an unseen object's drive the deep part into certainty (docs/results.md)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--grasp-dims", a->grasp_dims,
                   "Leading grasp-descriptor entries to use (5 = the grasp's geometry in the SG14000 layout; 0 = all)")
       ->capture_default_str()->check(CLI::Range(0, 100000));
@@ -85,7 +90,7 @@ StatusOr<embeddings::ModelOptions> ToOptions(const ModelArgs& a) {
   o.pooling = a.pooling == "max" ? embeddings::Pooling::kMax : embeddings::Pooling::kMean;
   o.features.object_esf = a.esf;
   o.features.grasp_descriptor = !a.no_grasp_descriptor;
-  o.features.object_descriptor = !a.no_object_descriptor;
+  o.features.object_descriptor = a.object_descriptor == "on" && !a.no_object_descriptor;
   o.features.grasp_descriptor_dims = a.grasp_dims;
   o.invariant_geometry = a.invariant_geometry == "on";
   if (a.transfer != "off") embeddings::ApplyTransfer(&o, a.transfer == "no-class");

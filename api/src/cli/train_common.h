@@ -41,6 +41,7 @@ struct ModelArgs {
   bool esf = false;
   bool no_grasp_descriptor = false;
   bool no_object_descriptor = false;
+  std::string object_descriptor = "off";  // on | off (FeatureOptions::object_descriptor)
   std::string invariant_geometry = "on";  // on | off (ModelOptions::invariant_geometry)
   int grasp_dims = embeddings::FeatureOptions{}.grasp_descriptor_dims;
   std::string transfer = "off";  // off | no-class | class-oov (embeddings::ApplyTransfer)
