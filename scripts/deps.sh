@@ -16,6 +16,8 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib
+  # The Python package (python/, docs/python.md), built for and tested with /usr/bin/python3.
+  pybind11-dev python3-pybind11 python3-numpy python3-pytest
   librsvg2-bin
 )
 # `deps.sh fuzz`: also the libFuzzer toolchain for scripts/fuzz.sh (clang and its runtime,

@@ -17,11 +17,6 @@
 namespace cage::cli {
 namespace {
 
-constexpr int kEvalEpochs = 30;
-constexpr int kEvalBatchSize = 128;
-constexpr double kEvalLearningRate = 0.01;
-const std::vector<int> kEvalHidden = {64, 32};
-
 struct EvalArgs {
   std::string store, data, protocol = "all", methods, json, plot, vf_features = "all", class_training = "same-task";
   int splits = 10, jobs = 2, epochs = 0, batch_size = 0, grasp_dims = -1, min_steps = -1;
@@ -42,16 +37,6 @@ std::vector<std::string> SplitList(const std::string& text) {
   for (std::string item; std::getline(in, item, ',');)
     if (!item.empty()) out.push_back(item);
   return out;
-}
-
-// The Wide&Deep settings nested selection chooses from (datasets::EvalOptions::candidates):
-// the preset, and the preset reading the class-agnostic facts with three ways of doing without
-// the class. Fixed before any evaluation ran; docs/results.md says why these.
-std::vector<datasets::ModelCandidate> TransferCandidates(const embeddings::ModelOptions& preset) {
-  embeddings::ModelOptions no_class = preset, class_oov = preset;
-  embeddings::ApplyTransfer(&no_class, /*without_class=*/true);
-  embeddings::ApplyTransfer(&class_oov, /*without_class=*/false);
-  return {{"preset", preset}, {"transfer-no-class", no_class}, {"transfer-class-oov", class_oov}};
 }
 
 // A graph for evaluation: a store file opened read-only, or an SG14000-layout folder imported
@@ -97,13 +82,8 @@ int RunEval(const EvalArgs& args) {
   options.split.seed = args.seed;
   options.jobs = args.jobs;
   options.vf.standardize_one_hot = args.vf_standardize_one_hot;
-  // Evaluation preset: 24 splits x 7 Wide&Deep variants must train in well under a minute on
-  // two cores, so fewer epochs with a larger step and batch than the training defaults (the
-  // sweep behind these values is in docs/results.md). Each is overridable.
-  options.model.epochs = kEvalEpochs;
-  options.model.batch_size = kEvalBatchSize;
-  options.model.learning_rate = kEvalLearningRate;
-  options.model.hidden = kEvalHidden;
+  // The evaluation preset (datasets::EvalPresetModelOptions); each field is overridable.
+  options.model = datasets::EvalPresetModelOptions();
   if (args.epochs > 0) options.model.epochs = args.epochs;
   if (args.min_steps >= 0) options.model.min_steps = args.min_steps;
   if (args.batch_size > 0) options.model.batch_size = args.batch_size;
@@ -152,12 +132,14 @@ int RunEval(const EvalArgs& args) {
     }
   }
 
-  if (args.select == "nested") options.candidates = TransferCandidates(options.model);
+  if (args.select == "nested") options.candidates = datasets::TransferCandidates(options.model);
 
-  embeddings::FeatureOptions vf_features;  // what VF's k-NN sees: every visual feature (the paper's VF)
-  vf_features.grasp_descriptor_dims = 0;
-  vf_features.object_descriptor = args.vf_features != "grasp";
-  vf_features.object_esf = args.vf_features == "all";
+  auto vf_choice = datasets::VisualBaselineFeatures(args.vf_features);
+  if (!vf_choice.ok()) {
+    std::cerr << "cage eval: --vf-features: " << vf_choice.status().message() << "\n";
+    return kExitUsage;
+  }
+  const embeddings::FeatureOptions vf_features = *vf_choice;
   auto fail = [](const Status& status) {
     std::cerr << "cage eval: " << status.ToString() << "\n";
     return kExitError;

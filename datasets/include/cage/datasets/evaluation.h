@@ -42,6 +42,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cage/datasets/baselines.h"
@@ -137,6 +138,20 @@ struct ModelCandidate {
   std::string name;
   embeddings::ModelOptions options;
 };
+
+// The Wide&Deep options an evaluation starts from (`cage eval`'s preset, `cage.evaluate`'s):
+// 24 splits x 7 Wide&Deep variants must train in well under a minute on two cores, so fewer
+// epochs (30) with a larger step (0.01) and batch (128) and hidden widths 64-32, unlike the
+// training defaults; the sweep behind these values is in docs/results.md.
+embeddings::ModelOptions EvalPresetModelOptions();
+// The settings nested selection chooses from (EvalOptions::candidates): `preset`, and `preset`
+// reading the class-agnostic facts without the class ("transfer-no-class") and with the class
+// replaced by out-of-vocabulary in half the rows ("transfer-class-oov"). Fixed before any
+// evaluation ran; docs/results.md says why these.
+std::vector<ModelCandidate> TransferCandidates(const embeddings::ModelOptions& preset);
+// The dense features of the VF baseline: "grasp" (the whole grasp descriptor), "grasp+object"
+// (and the object's scalars) or "all" (and its ESF); kInvalidArgument otherwise.
+StatusOr<embeddings::FeatureOptions> VisualBaselineFeatures(std::string_view name);
 
 struct EvalOptions {
   std::vector<Protocol> protocols = {Protocol::kContext, Protocol::kInstance, Protocol::kClass};
