@@ -59,7 +59,7 @@ endforeach()
 # pytest, run by ctest with the same interpreter (python/tests; docs/python.md).
 if(CAGE_BUILD_TESTS)
   add_test(NAME python_tests
-    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -rs -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_tests PROPERTIES LABELS "python;dds"
     ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CAGE_BIN=$<TARGET_FILE:cage>;CAGE_SOURCE_DIR=${PROJECT_SOURCE_DIR};CAGE_SHARED_DIR=${CAGE_SHARED_DIR};PYTHONDONTWRITEBYTECODE=1"
     TIMEOUT 900)
