@@ -1,8 +1,10 @@
 #include "arrays.h"
 
+#include <charconv>
 #include <cmath>
 #include <limits>
 #include <string_view>
+#include <type_traits>
 #include <unordered_map>
 
 #include "status_py.h"
@@ -35,64 +37,111 @@ std::string ShapeText(const py::array& a) {
   return s + (a.ndim() == 1 ? ",)" : ")");
 }
 
-std::string Str(const py::handle& obj, const std::string& what) {
-  if (!py::isinstance<py::str>(obj)) ThrowInvalid(what + ": expected str, got " + TypeName(obj));
-  return obj.cast<std::string>();
+// Where a value sits in the call, for messages: built only when there is an error.
+struct Where {
+  const char* method;      // "Ranker.rank"
+  const char* name;        // "grasp_parts"
+  long index = -1;         // [index] when >= 0
+  const char* sub = "";    // ".affordance", ...
+  std::string Text() const {
+    std::string s = std::string(method) + ": " + name;
+    if (index >= 0) s += "[" + std::to_string(index) + "]";
+    return s + sub;
+  }
+};
+
+std::string Str(const py::handle& obj, const Where& w) {
+  if (!py::isinstance<py::str>(obj)) ThrowInvalid(w.Text() + ": expected str, got " + TypeName(obj));
+  Py_ssize_t size = 0;
+  const char* data = PyUnicode_AsUTF8AndSize(obj.ptr(), &size);
+  if (!data) throw py::error_already_set();
+  return std::string(data, static_cast<size_t>(size));
 }
 
-// A list of str of length n (None entries or None: ""), `what` naming it.
-std::vector<std::string> StrList(const py::handle& obj, size_t n, const std::string& what) {
+// A list of str of length n (None entries: "").
+std::vector<std::string> StrList(const py::handle& obj, size_t n, const Where& w) {
   if (py::isinstance<py::str>(obj) || !py::isinstance<py::sequence>(obj))
-    ThrowInvalid(what + ": expected a list of " + std::to_string(n) + " str, got " + TypeName(obj));
+    ThrowInvalid(w.Text() + ": expected a list of " + std::to_string(n) + " str, got " + TypeName(obj));
   py::sequence seq = py::reinterpret_borrow<py::sequence>(obj);
   if (static_cast<size_t>(seq.size()) != n)
-    ThrowInvalid(what + ": " + std::to_string(seq.size()) + " entries for " + std::to_string(n) + " grasps");
+    ThrowInvalid(w.Text() + ": " + std::to_string(seq.size()) + " entries for " + std::to_string(n) + " grasps");
   std::vector<std::string> out(n);
   for (size_t i = 0; i < n; ++i) {
-    py::handle item = seq[i];
-    if (!item.is_none()) out[i] = Str(item, what + "[" + std::to_string(i) + "]");
+    py::object item = seq[i];
+    if (!item.is_none()) out[i] = Str(item, {w.method, w.name, static_cast<long>(i)});
   }
   return out;
 }
 
-PartSpec PartFrom(const py::handle& obj, const std::string& what) {
+PartSpec PartFrom(const py::handle& obj, const char* method, long i) {
   PartSpec part;
   if (py::isinstance<py::dict>(obj)) {
     py::dict d = py::reinterpret_borrow<py::dict>(obj);
     for (auto [k, v] : d) {
-      const std::string key = Str(k, what + " key");
-      if (key == "id") part.id = Str(v, what + ".id");
-      else if (key == "affordance") part.affordance = Str(v, what + ".affordance");
-      else if (key == "material") part.material = v.is_none() ? "" : Str(v, what + ".material");
-      else ThrowInvalid(what + ": unknown key '" + key + "' (id, affordance, material)");
+      const std::string key = Str(k, {method, "parts", i, " key"});
+      if (key == "id") part.id = Str(v, {method, "parts", i, ".id"});
+      else if (key == "affordance") part.affordance = Str(v, {method, "parts", i, ".affordance"});
+      else if (key == "material") part.material = v.is_none() ? "" : Str(v, {method, "parts", i, ".material"});
+      else ThrowInvalid(Where{method, "parts", i}.Text() + ": unknown key '" + key + "' (id, affordance, material)");
     }
     return part;
   }
   if (py::isinstance<py::tuple>(obj) || py::isinstance<py::list>(obj)) {
     py::sequence seq = py::reinterpret_borrow<py::sequence>(obj);
-    if (seq.size() < 2 || seq.size() > 3) ThrowInvalid(what + ": expected (id, affordance[, material])");
-    part.id = Str(seq[0], what + "[0]");
-    part.affordance = Str(seq[1], what + "[1]");
-    if (seq.size() == 3 && !py::handle(seq[2]).is_none()) part.material = Str(seq[2], what + "[2]");
+    if (seq.size() < 2 || seq.size() > 3) ThrowInvalid(Where{method, "parts", i}.Text() + ": expected (id, affordance[, material])");
+    part.id = Str(seq[0], {method, "parts", i, "[0]"});
+    part.affordance = Str(seq[1], {method, "parts", i, "[1]"});
+    if (seq.size() == 3 && !py::object(seq[2]).is_none()) part.material = Str(seq[2], {method, "parts", i, "[2]"});
     return part;
   }
-  ThrowInvalid(what + ": expected a dict {id, affordance, material} or a tuple (id, affordance[, material]), got " +
-               TypeName(obj));
+  ThrowInvalid(Where{method, "parts", i}.Text() +
+               ": expected a dict {id, affordance, material} or a tuple (id, affordance[, material]), got " + TypeName(obj));
 }
 
-const char* const kKeys[] = {"request", "task", "state", "object", "object_class", "material", "parts",
-                             "object_descriptor", "grasps", "grasp_ids", "grasp_parts", "descriptors", "frame",
-                             "top_k", "explain", "reject_threshold"};
+// The keywords of a rank request, read in one pass over the call's keywords (None = not given).
+enum Key { kRequest, kTask, kState, kObject, kObjectClass, kMaterial, kParts, kObjectDescriptor, kGrasps, kGraspIds,
+           kGraspParts, kDescriptors, kFrame, kTopK, kExplain, kRejectThreshold, kKeyCount };
+const char* const kKeys[kKeyCount] = {"request", "task", "state", "object", "object_class", "material", "parts",
+                                      "object_descriptor", "grasps", "grasp_ids", "grasp_parts", "descriptors", "frame",
+                                      "top_k", "explain", "reject_threshold"};
 
-bool KnownKey(std::string_view key) {
-  for (const char* k : kKeys)
-    if (key == k) return true;
-  return false;
+struct Args {
+  py::handle slot[kKeyCount];
+  bool has(Key k) const { return slot[k].ptr() != nullptr; }
+};
+
+Args ReadArgs(const py::kwargs& kw, const char* method) {
+  Args a;
+  for (auto [k, v] : kw) {
+    Py_ssize_t size = 0;
+    const char* key = PyUnicode_AsUTF8AndSize(k.ptr(), &size);
+    if (!key) throw py::error_already_set();
+    const std::string_view name(key, static_cast<size_t>(size));
+    int found = -1;
+    for (int i = 0; i < kKeyCount && found < 0; ++i)
+      if (name == kKeys[i]) found = i;
+    if (found < 0) throw py::type_error(std::string(method) + "() got an unexpected keyword argument '" + std::string(name) + "'");
+    if (!v.is_none()) a.slot[found] = v;
+  }
+  return a;
+}
+
+template <typename T>
+T Scalar(const py::handle& v, const char* method, const char* name, const char* type) {
+  if (std::is_same_v<T, bool> ? !py::isinstance<py::bool_>(v) && !py::isinstance<py::int_>(v)
+                              : std::is_integral_v<T> && (py::isinstance<py::float_>(v) || py::isinstance<py::str>(v)))
+    ThrowInvalid(std::string(method) + ": " + name + " must be " + type + ", got " + TypeName(v));
+  try {
+    return v.cast<T>();
+  } catch (const py::cast_error&) {
+    ThrowInvalid(std::string(method) + ": " + name + " must be " + type + ", got " + TypeName(v));
+  }
 }
 
 // The grasps of an N x 7 pose array, with their ids, parts, descriptors and frame.
-void GraspsFromArray(const py::handle& obj, const py::kwargs& kw, const std::string& where, RankRequest* r) {
-  auto poses = RealMatrix(obj, where + ": grasps", 7, "N x 7 (x y z qw qx qy qz)");
+void GraspsFromArray(const Args& args, const char* method, RankRequest* r) {
+  const std::string where = method;
+  auto poses = RealMatrix(args.slot[kGrasps], where + ": grasps", 7, "N x 7 (x y z qw qx qy qz)");
   const size_t n = static_cast<size_t>(poses.shape(0));
   // Bounded here too, so that a huge array is refused before anything is allocated per grasp
   // (ValidateRankRequest refuses it with the same code and says the same).
@@ -106,18 +155,22 @@ void GraspsFromArray(const py::handle& obj, const py::kwargs& kw, const std::str
     g.position = {p[0], p[1], p[2]};
     g.orientation = {p[3], p[4], p[5], p[6]};
   }
-  if (kw.contains("grasp_ids") && !kw["grasp_ids"].is_none()) {
-    auto ids = StrList(kw["grasp_ids"], n, where + ": grasp_ids");
+  if (args.has(kGraspIds)) {
+    auto ids = StrList(args.slot[kGraspIds], n, {method, "grasp_ids"});
     for (size_t i = 0; i < n; ++i) r->grasps[i].id = std::move(ids[i]);
   } else {
-    for (size_t i = 0; i < n; ++i) r->grasps[i].id = "g" + std::to_string(i);
+    char id[24] = "g";
+    for (size_t i = 0; i < n; ++i) {
+      char* end = std::to_chars(id + 1, id + sizeof(id), i).ptr;
+      r->grasps[i].id.assign(id, end);
+    }
   }
-  if (kw.contains("grasp_parts") && !kw["grasp_parts"].is_none()) {
-    auto parts = StrList(kw["grasp_parts"], n, where + ": grasp_parts");
+  if (args.has(kGraspParts)) {
+    auto parts = StrList(args.slot[kGraspParts], n, {method, "grasp_parts"});
     for (size_t i = 0; i < n; ++i) r->grasps[i].part_id = std::move(parts[i]);
   }
-  if (kw.contains("descriptors") && !kw["descriptors"].is_none()) {
-    auto d = RealMatrix(kw["descriptors"], where + ": descriptors", -1, "N x D");
+  if (args.has(kDescriptors)) {
+    auto d = RealMatrix(args.slot[kDescriptors], where + ": descriptors", -1, "N x D");
     if (static_cast<size_t>(d.shape(0)) != n)
       ThrowInvalid(where + ": descriptors: " + std::to_string(d.shape(0)) + " rows for " + std::to_string(n) + " grasps");
     const size_t dims = static_cast<size_t>(d.shape(1));
@@ -127,8 +180,8 @@ void GraspsFromArray(const py::handle& obj, const py::kwargs& kw, const std::str
     const double* q = d.data();
     for (size_t i = 0; i < n; ++i, q += dims) r->grasps[i].descriptor.assign(q, q + dims);
   }
-  if (kw.contains("frame") && !kw["frame"].is_none()) {
-    const std::string frame = Str(kw["frame"], where + ": frame");
+  if (args.has(kFrame)) {
+    const std::string frame = Str(args.slot[kFrame], {method, "frame"});
     for (auto& g : r->grasps) g.frame = frame;
   }
 }
@@ -151,64 +204,61 @@ std::vector<float> FloatVector(const py::handle& obj, const std::string& what) {
   return std::vector<float>(f.data(), f.data() + f.size());
 }
 
-RankCall RequestFromKwargs(const py::kwargs& kw, const char* where_c) {
-  const std::string where = where_c;
-  for (auto [k, v] : kw) {
-    const std::string key = py::str(k);
-    if (!KnownKey(key)) throw py::type_error(where + "() got an unexpected keyword argument '" + key + "'");
-  }
+RankCall RequestFromKwargs(const py::kwargs& kw, const char* method) {
+  const Args args = ReadArgs(kw, method);
+  const std::string where = method;
   RankCall call;
   RankRequest& r = call.request;
-  auto has = [&](const char* key) { return kw.contains(key) && !kw[key].is_none(); };
-  if (has("request")) {
-    for (const char* k : kKeys)
-      if (std::string_view(k) != "request" && std::string_view(k) != "explain" && has(k))
-        ThrowInvalid(where + ": request= is a whole request; give '" + k + "' inside it, not beside it");
-    py::object req = kw["request"];
+  if (args.has(kRequest)) {
+    for (int k = 0; k < kKeyCount; ++k)
+      if (k != kRequest && k != kExplain && args.has(static_cast<Key>(k)))
+        ThrowInvalid(where + ": request= is a whole request; give '" + kKeys[k] + "' inside it, not beside it");
+    py::handle req = args.slot[kRequest];
     std::string text = py::isinstance<py::str>(req) ? req.cast<std::string>()
                                                     : py::module_::import("json").attr("dumps")(req).cast<std::string>();
     r = Unwrap(embeddings::ParseRankRequestJson(text));
-    if (has("explain")) r.explain = kw["explain"].cast<bool>();
+    if (args.has(kExplain)) r.explain = Scalar<bool>(args.slot[kExplain], method, "explain", "bool");
     return call;
   }
-  if (!has("task")) ThrowInvalid(where + ": task= is required (e.g. task=\"pour\")");
-  r.task = Str(kw["task"], where + ": task");
-  if (has("state")) r.state = Str(kw["state"], where + ": state");
-  if (has("object")) r.object.id = Str(kw["object"], where + ": object");
-  if (has("object_class")) r.object.object_class = Str(kw["object_class"], where + ": object_class");
-  if (has("material")) r.object.material = Str(kw["material"], where + ": material");
-  if (has("parts")) {
-    py::handle parts = kw["parts"];
+  if (!args.has(kTask)) ThrowInvalid(where + ": task= is required (e.g. task=\"pour\")");
+  r.task = Str(args.slot[kTask], {method, "task"});
+  if (args.has(kState)) r.state = Str(args.slot[kState], {method, "state"});
+  if (args.has(kObject)) r.object.id = Str(args.slot[kObject], {method, "object"});
+  if (args.has(kObjectClass)) r.object.object_class = Str(args.slot[kObjectClass], {method, "object_class"});
+  if (args.has(kMaterial)) r.object.material = Str(args.slot[kMaterial], {method, "material"});
+  if (args.has(kParts)) {
+    py::handle parts = args.slot[kParts];
     if (!py::isinstance<py::sequence>(parts) || py::isinstance<py::str>(parts))
       ThrowInvalid(where + ": parts: expected a list of parts, got " + TypeName(parts));
-    size_t i = 0;
-    for (py::handle p : parts) r.object.parts.push_back(PartFrom(p, where + ": parts[" + std::to_string(i++) + "]"));
+    long i = 0;
+    for (py::handle p : parts) r.object.parts.push_back(PartFrom(p, method, i++));
   }
-  if (has("object_descriptor")) r.object.descriptor = FloatVector(kw["object_descriptor"], where + ": object_descriptor");
+  if (args.has(kObjectDescriptor)) r.object.descriptor = FloatVector(args.slot[kObjectDescriptor], where + ": object_descriptor");
   if (!r.object.id.empty() && (!r.object.object_class.empty() || !r.object.parts.empty()))
     ThrowInvalid(where + ": object= names a stored object; object_class= and parts= describe one inline: give one of them");
   if (r.object.id.empty() && r.object.object_class.empty())
     ThrowInvalid(where + ": give object= (a stored object, e.g. \"cage:perceived_mug_1\") or object_class= and parts=");
-  if (has("grasps")) {
-    py::handle g = kw["grasps"];
-    const bool id_list = (py::isinstance<py::list>(g) || py::isinstance<py::tuple>(g)) &&
-                         py::len(g) > 0 && py::isinstance<py::str>(py::reinterpret_borrow<py::sequence>(g)[0]);
+  if (args.has(kGrasps)) {
+    py::handle g = args.slot[kGrasps];
+    const bool id_list = (py::isinstance<py::list>(g) || py::isinstance<py::tuple>(g)) && py::len(g) > 0 &&
+                         py::isinstance<py::str>(py::object(py::reinterpret_borrow<py::sequence>(g)[0]));
     if (id_list) {
       if (r.object.id.empty()) ThrowInvalid(where + ": grasps as stored ids need object= (the object they belong to)");
-      call.stored_ids = StrList(g, py::len(g), where + ": grasps");
+      call.stored_ids = StrList(g, py::len(g), {method, "grasps"});
       call.wants_stored = true;
     } else {
-      GraspsFromArray(g, kw, where, &r);
+      GraspsFromArray(args, method, &r);
     }
   } else {
     if (r.object.id.empty()) ThrowInvalid(where + ": grasps= is required for an inline object (an N x 7 pose array)");
     call.wants_stored = true;  // every stored grasp of the object
   }
-  if (call.wants_stored && (has("grasp_ids") || has("grasp_parts") || has("descriptors")))
+  if (call.wants_stored && (args.has(kGraspIds) || args.has(kGraspParts) || args.has(kDescriptors)))
     ThrowInvalid(where + ": grasp_ids, grasp_parts and descriptors go with a pose array; stored grasps have their own");
-  if (has("top_k")) r.top_k = kw["top_k"].cast<int>();
-  if (has("explain")) r.explain = kw["explain"].cast<bool>();
-  if (has("reject_threshold")) r.reject_threshold = kw["reject_threshold"].cast<double>();
+  if (args.has(kTopK)) r.top_k = Scalar<int>(args.slot[kTopK], method, "top_k", "int");
+  if (args.has(kExplain)) r.explain = Scalar<bool>(args.slot[kExplain], method, "explain", "bool");
+  if (args.has(kRejectThreshold))
+    r.reject_threshold = Scalar<double>(args.slot[kRejectThreshold], method, "reject_threshold", "float");
   return call;
 }
 
@@ -245,14 +295,25 @@ RankResult::RankResult(embeddings::RankReply reply, std::vector<std::string> can
   }
   p_.assign(ids_.size() * 3, std::numeric_limits<double>::quiet_NaN());
   order_.reserve(reply_.grasps.size());
+  // A reply names only the request's grasps. Most calls use the default ids "g<i>", whose
+  // index is in the id; others are looked up in a table made on the first miss.
   std::unordered_map<std::string_view, int64_t> index;
-  index.reserve(ids_.size());
-  for (size_t i = 0; i < ids_.size(); ++i) index.emplace(ids_[i], static_cast<int64_t>(i));
+  auto find = [&](const std::string& id) -> int64_t {
+    if (id.size() > 1 && id[0] == 'g') {
+      size_t k = 0;
+      auto [end, ec] = std::from_chars(id.data() + 1, id.data() + id.size(), k);
+      if (ec == std::errc() && end == id.data() + id.size() && k < ids_.size() && ids_[k] == id) return static_cast<int64_t>(k);
+    }
+    if (index.empty())
+      for (size_t i = 0; i < ids_.size(); ++i) index.emplace(ids_[i], static_cast<int64_t>(i));
+    auto it = index.find(id);
+    return it == index.end() ? -1 : it->second;
+  };
   for (const auto& g : reply_.grasps) {
-    auto it = index.find(g.id);
-    if (it == index.end()) continue;  // cannot happen: a reply names only the request's grasps
-    order_.push_back(it->second);
-    double* row = &p_[static_cast<size_t>(it->second) * 3];
+    const int64_t i = find(g.id);
+    if (i < 0) continue;  // cannot happen (see above)
+    order_.push_back(i);
+    double* row = &p_[static_cast<size_t>(i) * 3];
     row[0] = g.p_not_suitable;
     row[1] = g.p_neutral;
     row[2] = g.p_suitable;
