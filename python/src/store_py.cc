@@ -271,7 +271,10 @@ geometry with part_rule "v1" or "v2". Returns the import summary's counts.)")
           py::arg("path") = "", py::kw_only(), py::arg("format") = "",
           "Writes every triple to `path` (format from its extension, or format=) and returns None; without\n"
           "a path returns the text (Turtle unless format=\"ntriples\").")
-      .def("__repr__", [](const StoreHandle& h) { return "<cage.Store " + h.store->location() + ">"; });
+      .def("__repr__", [](const StoreHandle& h) {
+        const std::string where = h.store->location().empty() ? h.path : h.store->location();
+        return "<cage.Store " + (where.empty() ? std::string("in memory") : where) + ">";
+      });
 }
 
 }  // namespace cage::python
