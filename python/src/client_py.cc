@@ -21,7 +21,9 @@ using Ms = std::chrono::milliseconds;
 namespace {
 
 struct ClientHandle {
-  std::unique_ptr<api::Client> client;
+  // Shared with the calls in flight: close() in one thread while another waits for a reply
+  // leaves the waiting call its client, destroyed when it returns.
+  std::shared_ptr<api::Client> client;
   int timeout_ms = 2000;
   int domain = 0;
 };
@@ -45,9 +47,16 @@ std::unique_ptr<ClientHandle> Connect(int domain, const std::string& config, con
   return h;
 }
 
-api::Client& Live(const ClientHandle& h) {
+// The client of a call, taken with the GIL held (see ClientHandle::client).
+std::shared_ptr<api::Client> Live(const ClientHandle& h) {
   if (!h.client) ThrowStatus(FailedPreconditionError("the client is closed"));
-  return *h.client;
+  return h.client;
+}
+
+Ms CheckedMs(int ms, const char* what, bool positive) {
+  if (positive ? ms <= 0 : ms < 0)
+    ThrowInvalid(std::string(what) + " must be " + (positive ? "> 0" : ">= 0") + ", got " + std::to_string(ms));
+  return Ms(ms);
 }
 
 // The timeout of one call: timeout_ms= if given (and removed from the request's keywords).
@@ -56,10 +65,13 @@ Ms TakeTimeout(const ClientHandle& h, py::kwargs* kw) {
   if (kw->contains("timeout_ms")) {
     py::object v = (*kw)["timeout_ms"];
     PyDict_DelItemString(kw->ptr(), "timeout_ms");
-    if (!v.is_none()) ms = v.cast<int>();
+    if (!v.is_none()) {
+      if (!py::isinstance<py::int_>(v) || py::isinstance<py::bool_>(v))
+        ThrowInvalid("timeout_ms must be an int (milliseconds), got " + std::string(py::str(py::type::handle_of(v).attr("__name__"))));
+      ms = v.cast<int>();
+    }
   }
-  if (ms <= 0) ThrowInvalid("timeout_ms must be > 0, got " + std::to_string(ms));
-  return Ms(ms);
+  return CheckedMs(ms, "timeout_ms", true);
 }
 
 // Over DDS the client has no graph: stored grasps are the server's to expand, all of them.
@@ -120,11 +132,13 @@ timeout_ms: the default timeout of every call.)")
       .def(
           "wait_for_server",
           [](ClientHandle& h, int timeout_ms) {
+            const Ms timeout = CheckedMs(timeout_ms, "timeout_ms", false);
+            auto c = Live(h);
             py::gil_scoped_release nogil;
-            ThrowIfError(Live(h).WaitForServer(Ms(timeout_ms)));
+            ThrowIfError(c->WaitForServer(timeout));
           },
           py::arg("timeout_ms") = 2000, "Returns once a server is matched; cage.UnavailableError after timeout_ms.")
-      .def_property_readonly("server_available", [](const ClientHandle& h) { return Live(h).ServerAvailable(); })
+      .def_property_readonly("server_available", [](const ClientHandle& h) { return Live(h)->ServerAvailable(); })
       .def(
           "rank",
           [](ClientHandle& h, py::kwargs kw) {
@@ -132,8 +146,9 @@ timeout_ms: the default timeout of every call.)")
             RankCall call = RemoteCall(kw, "Client.rank");
             embeddings::RankReply reply;
             {
+              auto c = Live(h);
               py::gil_scoped_release nogil;
-              reply = Unwrap(Live(h).Rank(call.request, timeout));
+              reply = Unwrap(c->Rank(call.request, timeout));
             }
             std::vector<std::string> candidates;
             for (auto& g : call.request.grasps) candidates.push_back(std::move(g.id));
@@ -151,8 +166,9 @@ timeout_ms: the default timeout of every call.)")
             RankCall call = RemoteCall(kw, "Client.explain");
             embeddings::ExplainReply reply;
             {
+              auto c = Live(h);
               py::gil_scoped_release nogil;
-              reply = Unwrap(Live(h).Explain(call.request, grasp_id, timeout));
+              reply = Unwrap(c->Explain(call.request, grasp_id, timeout));
             }
             py::dict d = RankedGraspToDict(reply.grasp);
             d["model_version"] = reply.model_version;
@@ -166,11 +182,12 @@ timeout_ms: the default timeout of every call.)")
       .def(
           "query",
           [](ClientHandle& h, const std::string& pattern, size_t limit, std::optional<int> timeout_ms) {
-            const Ms timeout(timeout_ms.value_or(h.timeout_ms));
+            const Ms timeout = CheckedMs(timeout_ms.value_or(h.timeout_ms), "timeout_ms", true);
             kg::QueryResult result;
             {
+              auto c = Live(h);
               py::gil_scoped_release nogil;
-              result = Unwrap(Live(h).Query(pattern, limit, timeout));
+              result = Unwrap(c->Query(pattern, limit, timeout));
             }
             return QueryRows(result);
           },
@@ -183,11 +200,12 @@ timeout_ms: the default timeout of every call.)")
              std::optional<int> timeout_ms) {
             api::TeachRequest t{.teach_id = teach_id, .object = object, .task = task, .state = state, .grasp = grasp,
                                 .label = LabelOf(label), .by = by};
-            const Ms timeout(timeout_ms.value_or(h.timeout_ms));
+            const Ms timeout = CheckedMs(timeout_ms.value_or(h.timeout_ms), "timeout_ms", true);
             api::TeachAck ack;
             {
+              auto c = Live(h);
               py::gil_scoped_release nogil;
-              ack = Unwrap(Live(h).Teach(t, timeout));
+              ack = Unwrap(c->Teach(t, timeout));
             }
             py::dict d;
             d["teach_id"] = ack.teach_id;
@@ -209,9 +227,11 @@ repeated, taught_at, labels_taught}. Give a teach_id of your own to make retries
           "status",
           [](ClientHandle& h, int settle_ms) {
             std::vector<api::ReplicaInfo> replicas;
+            const Ms settle = CheckedMs(settle_ms, "settle_ms", false);
             {
+              auto c = Live(h);
               py::gil_scoped_release nogil;
-              replicas = Live(h).Replicas(Ms(settle_ms));
+              replicas = c->Replicas(settle);
             }
             py::list out;
             for (const auto& r : replicas) out.append(ReplicaDict(r));
@@ -220,17 +240,20 @@ repeated, taught_at, labels_taught}. Give a teach_id of your own to make retries
           py::arg("settle_ms") = 500,
           "The live servers (replicas) as their statuses show them, after waiting up to settle_ms: dicts\n"
           "{name, model_version, store, host, pid, started_unix_ms, rank_requests, ..., alive} (`cage status`).")
-      .def_property_readonly("last_replica", [](const ClientHandle& h) { return Live(h).last_replica(); })
-      .def_property_readonly("id", [](const ClientHandle& h) { return Live(h).id(); })
+      .def_property_readonly("last_replica", [](const ClientHandle& h) { return Live(h)->last_replica(); })
+      .def_property_readonly("id", [](const ClientHandle& h) { return Live(h)->id(); })
       .def_property_readonly("domain", [](const ClientHandle& h) { return h.domain; })
       .def("close", [](ClientHandle& h) {
+        std::shared_ptr<api::Client> c = std::move(h.client);  // with the GIL: calls copy it with it
         py::gil_scoped_release nogil;
-        h.client.reset();
-      }, "Leaves DDS now (also done when the client is garbage-collected).")
+        c.reset();  // leaves DDS now, or when the last call in flight returns
+      }, "Leaves DDS now (also done when the client is garbage-collected); later calls raise\n"
+         "cage.FailedPreconditionError.")
       .def("__enter__", [](py::object self) { return self; })
       .def("__exit__", [](ClientHandle& h, py::args) {
+        std::shared_ptr<api::Client> c = std::move(h.client);
         py::gil_scoped_release nogil;
-        h.client.reset();
+        c.reset();
       });
 
   // The baseline of python/bench/rank_timing.py: the same request ranked `iterations` times by
@@ -240,9 +263,10 @@ repeated, taught_at, labels_taught}. Give a teach_id of your own to make retries
       [](ClientHandle& h, int iterations, py::kwargs kw) {
         const Ms timeout = TakeTimeout(h, &kw);
         RankCall call = RemoteCall(kw, "_native_client_rank_seconds");
+        auto c = Live(h);
         py::gil_scoped_release nogil;
         const auto t0 = std::chrono::steady_clock::now();
-        for (int i = 0; i < iterations; ++i) Unwrap(Live(h).Rank(call.request, timeout));
+        for (int i = 0; i < iterations; ++i) Unwrap(c->Rank(call.request, timeout));
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / std::max(1, iterations);
       },
       py::arg("client"), py::arg("iterations"));

@@ -82,6 +82,7 @@ py::list QueryRows(const kg::QueryResult& result) {
 }
 
 std::shared_ptr<StoreHandle> StoreOf(const py::handle& obj, const std::string& what) {
+  if (obj.is_none()) ThrowInvalid(what + ": expected a cage.Store, got None");
   try {
     return obj.cast<std::shared_ptr<StoreHandle>>();
   } catch (const py::cast_error&) {

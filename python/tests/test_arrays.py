@@ -136,3 +136,16 @@ def test_model_and_store_errors(tmp_path):
         cage.Store(str(tmp_path / "missing.db"), read_only=True)
     with pytest.raises(cage.InvalidArgumentError, match="expected a cage.Store"):
         cage.Ranker("store.db", None)
+
+
+def test_none_where_an_object_is_needed(ranker):
+    with pytest.raises(cage.InvalidArgumentError, match="got None"):
+        cage.Ranker(None, ranker.model)
+    with pytest.raises(cage.InvalidArgumentError, match="got None"):
+        cage.train(None)
+    with pytest.raises(cage.InvalidArgumentError, match="model is None"):
+        cage.Ranker(ranker.store, None)
+    with pytest.raises(cage.InvalidArgumentError, match="top_k must be int"):
+        rank(ranker, top_k=1.5)
+    with pytest.raises(cage.InvalidArgumentError, match="explain must be bool"):
+        rank(ranker, explain="yes")

@@ -109,6 +109,34 @@ def test_errors_over_dds(served):
         cage.Client(domain=999)
     with pytest.raises(cage.NotFoundError):
         cage.Client(domain=DOMAIN, config="/no/such/config.xml")
+    with pytest.raises(cage.NotFoundError):
+        cage.Client(domain=DOMAIN, security="/no/such/pki", role="robot")
+    with pytest.raises(cage.InvalidArgumentError, match="role= goes with security="):
+        cage.Client(domain=DOMAIN, role="robot")
+    with pytest.raises(cage.InvalidArgumentError, match="timeout_ms must be an int"):
+        client.rank(request=bad, timeout_ms="soon")
+    with pytest.raises(cage.InvalidArgumentError, match="timeout_ms must be > 0"):
+        client.query("?p cage:affordance cage:handle", timeout_ms=-5)
+
+
+def test_close_while_another_thread_waits():
+    silent = cage.Client(domain=SILENT_DOMAIN, timeout_ms=800)
+    errors = []
+
+    def call():
+        try:
+            silent.rank(request=REQUESTS[0].read_text())
+        except cage.Error as e:
+            errors.append(e)
+
+    t = threading.Thread(target=call)
+    t.start()
+    time.sleep(0.2)
+    silent.close()  # the waiting call keeps its client until it returns
+    t.join()
+    assert len(errors) == 1 and isinstance(errors[0], cage.UnavailableError)
+    with pytest.raises(cage.FailedPreconditionError, match="closed"):
+        silent.rank(request=REQUESTS[0].read_text())
 
 
 def test_no_server_is_unavailable_and_waits_without_the_gil():
