@@ -126,6 +126,8 @@ Args ReadArgs(const py::kwargs& kw, const char* method) {
   return a;
 }
 
+// A scalar keyword: a bool must be a bool (or an int), an int neither a float nor a str (which
+// pybind11 would truncate or parse); anything else that does not convert is refused too.
 template <typename T>
 T Scalar(const py::handle& v, const char* method, const char* name, const char* type) {
   if (std::is_same_v<T, bool> ? !py::isinstance<py::bool_>(v) && !py::isinstance<py::int_>(v)
