@@ -53,7 +53,7 @@ def train(store: Store, *,
           site_geometry: bool = ..., grasp_descriptor: bool = ..., object_descriptor: bool = ...,
           esf: bool = ..., grasp_dims: int = ..., ablation: Union[str, Sequence[str]] = ...,
           transfer: str = ..., crosses: str = ..., add_crosses: str = ...,
-          on_epoch: Optional[Callable[[int, float], None]] = ...) -> Model: ...
+          no_class: bool = ..., on_epoch: Optional[Callable[[int, float], None]] = ...) -> Model: ...
 
 
 class RankResult:

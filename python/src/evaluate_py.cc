@@ -7,6 +7,7 @@
 #include "cage/datasets/evaluation.h"
 #include "cage/datasets/grasp_parts.h"
 #include "cage/datasets/sg14000.h"
+#include "rank_py.h"
 #include "status_py.h"
 #include "store_py.h"
 
@@ -15,15 +16,6 @@ namespace cage::python {
 namespace py = pybind11;
 
 namespace {
-
-template <typename T>
-T Option(const py::handle& v, const std::string& key, const char* type) {
-  try {
-    return v.cast<T>();
-  } catch (const py::cast_error&) {
-    ThrowInvalid("evaluate: " + key + " must be " + type);
-  }
-}
 
 py::object Evaluate(const py::object& store_obj, const std::string& data, const std::string& protocol,
                     const std::optional<std::vector<std::string>>& methods, int splits, uint64_t seed, int jobs,
@@ -44,26 +36,11 @@ py::object Evaluate(const py::object& store_obj, const std::string& data, const 
   options.split.class_training = Unwrap(datasets::ParseClassTraining(class_train));
   options.jobs = jobs;
   options.model = datasets::EvalPresetModelOptions();
-  // Overrides of the preset, by ModelOptions field name.
+  // Overrides of the preset, by ModelOptions field name (as cage.train takes them).
   for (auto [k, v] : model_kw) {
     const std::string key = py::str(k);
-    embeddings::ModelOptions& o = options.model;
-    if (key == "epochs") o.epochs = Option<int>(v, key, "int");
-    else if (key == "min_steps") o.min_steps = Option<int>(v, key, "int");
-    else if (key == "batch_size") o.batch_size = Option<int>(v, key, "int");
-    else if (key == "learning_rate") o.learning_rate = Option<double>(v, key, "float");
-    else if (key == "hidden") o.hidden = Option<std::vector<int>>(v, key, "a list of int");
-    else if (key == "dropout") o.dropout = Option<double>(v, key, "float");
-    else if (key == "weight_decay") o.weight_decay = Option<double>(v, key, "float");
-    else if (key == "oov_rate") o.oov_rate = Option<double>(v, key, "float");
-    else if (key == "class_oov_rate") o.class_oov_rate = Option<double>(v, key, "float");
-    else if (key == "grasp_dims") o.features.grasp_descriptor_dims = Option<int>(v, key, "int");
-    else if (key == "object_descriptor") o.features.object_descriptor = Option<bool>(v, key, "bool");
-    else if (key == "grasp_semantics") o.grasp_semantics = Option<bool>(v, key, "bool");
-    else if (key == "site_geometry") o.site_geometry = Option<bool>(v, key, "bool");
-    else if (key == "no_class") o.no_class = Option<bool>(v, key, "bool");
-    else if (key == "crosses") o.crosses = Unwrap(embeddings::ParseCrosses(Option<std::string>(v, key, "str")));
-    else throw py::type_error("evaluate() got an unexpected keyword argument '" + key + "'");
+    if (!SetModelOption(&options.model, key, v, "evaluate"))
+      throw py::type_error("evaluate() got an unexpected keyword argument '" + key + "'");
   }
   ThrowIfError(options.model.Validate());
   if (select == "nested") options.candidates = datasets::TransferCandidates(options.model);
@@ -110,9 +87,9 @@ protocol: "context", "instance", "class", "class-all" or "all" (a comma list all
 methods: e.g. ["wd", "ft", "vf"] (default all); splits, seed, jobs (threads), class_train
 ("same-task" | "all-tasks"), select ("nested" | "preset"), vf_features ("grasp" |
 "grasp+object" | "all"). Further keywords override the Wide&Deep preset (epochs 30, batch_size
-128, learning_rate 0.01, hidden [64, 32]): epochs, min_steps, batch_size, learning_rate,
-hidden, dropout, weight_decay, oov_rate, class_oov_rate, grasp_dims, object_descriptor,
-grasp_semantics, site_geometry, no_class, crosses. Runs without the GIL.)");
+128, learning_rate 0.01, hidden [64, 32]), by the names cage.train takes for ModelOptions'
+fields (epochs, min_steps, learning_rate, dropout, grasp_dims, object_descriptor,
+grasp_semantics, site_geometry, no_class, crosses, ...). Runs without the GIL.)");
 }
 
 }  // namespace cage::python

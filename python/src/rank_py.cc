@@ -44,50 +44,29 @@ std::shared_ptr<ModelHandle> LoadModel(const std::string& path) {
 }
 
 template <typename T>
-T Cast(const py::handle& v, const std::string& key, const char* type) {
+T Cast(const py::handle& v, const char* where, const std::string& key, const char* type) {
   try {
     return v.cast<T>();
   } catch (const py::cast_error&) {
-    ThrowInvalid("train: " + key + " must be " + type + ", got " + std::string(py::str(py::type::handle_of(v).attr("__name__"))));
+    ThrowInvalid(std::string(where) + ": " + key + " must be " + type + ", got " +
+                 std::string(py::str(py::type::handle_of(v).attr("__name__"))));
   }
 }
 
-// train(**options) -> ModelOptions: the fields of embeddings::ModelOptions by name, and the
-// command line's shorthands (ablation, transfer, add_crosses) through the library's parsers.
+// train(**options) -> ModelOptions: the fields (SetModelOption) and the command line's
+// shorthands (ablation, transfer, add_crosses) through the library's parsers.
 ModelOptions OptionsFromKwargs(const py::kwargs& kw, py::object* on_epoch) {
   ModelOptions o;
   std::vector<std::string> ablations;
   std::string transfer = "off", add_crosses;
   for (auto [k, v] : kw) {
     const std::string key = py::str(k);
-    if (key == "epochs") o.epochs = Cast<int>(v, key, "int");
-    else if (key == "seed") o.seed = Cast<uint64_t>(v, key, "a non-negative int");
-    else if (key == "batch_size") o.batch_size = Cast<int>(v, key, "int");
-    else if (key == "learning_rate") o.learning_rate = Cast<double>(v, key, "float");
-    else if (key == "embedding_dim") o.embedding_dim = Cast<int>(v, key, "int");
-    else if (key == "part_dim") o.part_dim = Cast<int>(v, key, "int");
-    else if (key == "hidden") o.hidden = Cast<std::vector<int>>(v, key, "a list of int");
-    else if (key == "dropout") o.dropout = Cast<double>(v, key, "float");
-    else if (key == "weight_decay") o.weight_decay = Cast<double>(v, key, "float");
-    else if (key == "oov_rate") o.oov_rate = Cast<double>(v, key, "float");
-    else if (key == "class_oov_rate") o.class_oov_rate = Cast<double>(v, key, "float");
-    else if (key == "min_steps") o.min_steps = Cast<int>(v, key, "int");
-    else if (key == "grasp_semantics") o.grasp_semantics = Cast<bool>(v, key, "bool");
-    else if (key == "site_geometry") o.site_geometry = Cast<bool>(v, key, "bool");
-    else if (key == "pooling") {
-      const std::string p = Cast<std::string>(v, key, "\"mean\" or \"max\"");
-      if (p != "mean" && p != "max") ThrowInvalid("train: pooling must be \"mean\" or \"max\", got \"" + p + "\"");
-      o.pooling = p == "max" ? embeddings::Pooling::kMax : embeddings::Pooling::kMean;
-    } else if (key == "grasp_descriptor") o.features.grasp_descriptor = Cast<bool>(v, key, "bool");
-    else if (key == "object_descriptor") o.features.object_descriptor = Cast<bool>(v, key, "bool");
-    else if (key == "esf") o.features.object_esf = Cast<bool>(v, key, "bool");
-    else if (key == "grasp_dims") o.features.grasp_descriptor_dims = Cast<int>(v, key, "int");
-    else if (key == "crosses") o.crosses = Unwrap(embeddings::ParseCrosses(Cast<std::string>(v, key, "str")));
-    else if (key == "add_crosses") add_crosses = Cast<std::string>(v, key, "str");
-    else if (key == "transfer") transfer = Cast<std::string>(v, key, "str");
+    if (SetModelOption(&o, key, v, "train")) continue;
+    if (key == "add_crosses") add_crosses = Cast<std::string>(v, "train", key, "str");
+    else if (key == "transfer") transfer = Cast<std::string>(v, "train", key, "str");
     else if (key == "ablation") {
       if (py::isinstance<py::str>(v)) ablations.push_back(v.cast<std::string>());
-      else ablations = Cast<std::vector<std::string>>(v, key, "a str or a list of str");
+      else ablations = Cast<std::vector<std::string>>(v, "train", key, "a str or a list of str");
     } else if (key == "on_epoch") *on_epoch = py::reinterpret_borrow<py::object>(v);
     else throw py::type_error("train() got an unexpected keyword argument '" + key + "'");
   }
@@ -171,6 +150,35 @@ std::unique_ptr<RankResult> RankOffline(const RankerHandle& r, RankCall call) {
 }
 
 }  // namespace
+
+bool SetModelOption(ModelOptions* o, const std::string& key, const py::handle& v, const char* where) {
+  if (key == "epochs") o->epochs = Cast<int>(v, where, key, "int");
+  else if (key == "seed") o->seed = Cast<uint64_t>(v, where, key, "a non-negative int");
+  else if (key == "batch_size") o->batch_size = Cast<int>(v, where, key, "int");
+  else if (key == "learning_rate") o->learning_rate = Cast<double>(v, where, key, "float");
+  else if (key == "embedding_dim") o->embedding_dim = Cast<int>(v, where, key, "int");
+  else if (key == "part_dim") o->part_dim = Cast<int>(v, where, key, "int");
+  else if (key == "hidden") o->hidden = Cast<std::vector<int>>(v, where, key, "a list of int");
+  else if (key == "dropout") o->dropout = Cast<double>(v, where, key, "float");
+  else if (key == "weight_decay") o->weight_decay = Cast<double>(v, where, key, "float");
+  else if (key == "oov_rate") o->oov_rate = Cast<double>(v, where, key, "float");
+  else if (key == "class_oov_rate") o->class_oov_rate = Cast<double>(v, where, key, "float");
+  else if (key == "min_steps") o->min_steps = Cast<int>(v, where, key, "int");
+  else if (key == "grasp_semantics") o->grasp_semantics = Cast<bool>(v, where, key, "bool");
+  else if (key == "site_geometry") o->site_geometry = Cast<bool>(v, where, key, "bool");
+  else if (key == "no_class") o->no_class = Cast<bool>(v, where, key, "bool");
+  else if (key == "pooling") {
+    const std::string p = Cast<std::string>(v, where, key, "\"mean\" or \"max\"");
+    if (p != "mean" && p != "max") ThrowInvalid(std::string(where) + ": pooling must be \"mean\" or \"max\", got \"" + p + "\"");
+    o->pooling = p == "max" ? embeddings::Pooling::kMax : embeddings::Pooling::kMean;
+  } else if (key == "grasp_descriptor") o->features.grasp_descriptor = Cast<bool>(v, where, key, "bool");
+  else if (key == "object_descriptor") o->features.object_descriptor = Cast<bool>(v, where, key, "bool");
+  else if (key == "esf") o->features.object_esf = Cast<bool>(v, where, key, "bool");
+  else if (key == "grasp_dims") o->features.grasp_descriptor_dims = Cast<int>(v, where, key, "int");
+  else if (key == "crosses") o->crosses = Unwrap(embeddings::ParseCrosses(Cast<std::string>(v, where, key, "str")));
+  else return false;
+  return true;
+}
 
 std::vector<std::string> ResolveStoredGrasps(const kg::TripleStore& store, RankCall* call) {
   auto stored = Unwrap(embeddings::StoredGraspCandidates(store, call->request.object.id));

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <pybind11/pybind11.h>
@@ -22,6 +23,13 @@ struct ModelHandle {
 // Needs no GIL.
 struct RankCall;
 std::vector<std::string> ResolveStoredGrasps(const kg::TripleStore& store, RankCall* call);
+
+// Sets the embeddings::ModelOptions field named `key` (its C++ name; the feature options as
+// grasp_descriptor, object_descriptor, esf, grasp_dims; crosses as a comma list) from `value`;
+// false for another name. A value of the wrong type is kInvalidArgument naming `where` and the
+// field. Shared by cage.train and cage.evaluate.
+bool SetModelOption(embeddings::ModelOptions* options, const std::string& key, const pybind11::handle& value,
+                    const char* where);
 
 void RegisterRanking(pybind11::module_& m);
 

@@ -25,6 +25,15 @@ def run_cage(*args, check=True):
     return proc
 
 
+def without_times(x):
+    """An evaluation report without its wall-clock figures (the only entries two runs may differ in)."""
+    if isinstance(x, dict):
+        return {k: without_times(v) for k, v in x.items() if "seconds" not in k}
+    if isinstance(x, list):
+        return [without_times(v) for v in x]
+    return x
+
+
 def require_data(path, what):
     """Skips the test when `path` is absent, or fails it under CAGE_REQUIRE_DATA=1 (as tests/test_data.h)."""
     path = pathlib.Path(path)

@@ -8,19 +8,10 @@ import numpy as np
 import pytest
 
 import cage
-from conftest import SHARED_DIR, require_data, run_cage
+from conftest import SHARED_DIR, require_data, run_cage, without_times
 
 SG14000 = SHARED_DIR / "datasets" / "sg14000"
 MUG_1 = SHARED_DIR / "datasets" / "real_rgbd" / "mug_1"
-
-
-def without_times(x):
-    """The report without its wall-clock figures (the only entries two runs may differ in)."""
-    if isinstance(x, dict):
-        return {k: without_times(v) for k, v in x.items() if "seconds" not in k}
-    if isinstance(x, list):
-        return [without_times(v) for v in x]
-    return x
 
 
 def test_evaluate_equals_cage_eval_json(tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import cage
-from conftest import STARTER, run_cage
+from conftest import STARTER, run_cage, without_times
 
 
 @pytest.fixture()
@@ -122,3 +122,18 @@ def test_train_option_errors(starter):
         cage.train(starter, epoch=3)
     with pytest.raises(cage.FailedPreconditionError, match="no labelled"):
         cage.train(cage.Store(), epochs=1)
+
+
+def test_evaluate_on_the_starter_kb_equals_cage_eval_json(starter_files, tmp_path):
+    db, _ = starter_files
+    out = tmp_path / "eval.json"
+    run_cage("eval", "--store", db, "--protocol", "context", "--methods", "wd,ft,no_state", "--splits", "3",
+             "--epochs", "3", "--no-object-descriptor", "--json", out)
+    report = cage.evaluate(store=cage.Store(str(db), read_only=True), protocol="context",
+                           methods=["wd", "ft", "no_state"], splits=3, epochs=3, object_descriptor=False)
+    assert without_times(report) == without_times(json.loads(out.read_text()))
+    assert [r["method"] for r in report["results"]] == ["wd", "ft", "no_state"]
+    with pytest.raises(TypeError, match="unexpected keyword argument 'epoch'"):
+        cage.evaluate(store=cage.Store(str(db), read_only=True), epoch=3)
+    with pytest.raises(cage.InvalidArgumentError, match="store= .* or data="):
+        cage.evaluate()
