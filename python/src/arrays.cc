@@ -24,7 +24,16 @@ std::string TypeName(const py::handle& obj) { return py::str(py::type::handle_of
 // an object or string array, which forcecast would try to parse.
 py::array RealArray(const py::handle& obj, const std::string& what) {
   py::array a = py::array::ensure(obj);
-  if (!a) ThrowInvalid(what + ": expected a NumPy array of numbers, got " + TypeName(obj));
+  if (!a) {
+    // Only on this path: NumPy's own words for why it is no array (a ragged list, ...).
+    std::string why;
+    try {
+      py::module_::import("numpy").attr("asarray")(obj);
+    } catch (py::error_already_set& e) {
+      why = std::string(" (") + e.what() + ")";
+    }
+    ThrowInvalid(what + ": expected a NumPy array of numbers, got " + TypeName(obj) + why);
+  }
   const char kind = a.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b')
     ThrowInvalid(what + ": expected a real-valued array, got dtype " + std::string(py::str(a.dtype())));

@@ -149,3 +149,10 @@ def test_none_where_an_object_is_needed(ranker):
         rank(ranker, top_k=1.5)
     with pytest.raises(cage.InvalidArgumentError, match="explain must be bool"):
         rank(ranker, explain="yes")
+
+
+def test_ragged_lists_say_why(ranker):
+    with pytest.raises(cage.InvalidArgumentError, match=r"grasps: expected a NumPy array of numbers, got list \(.*inhomogeneous"):
+        rank(ranker, grasps=[[0, 0, 0, 1, 0, 0, 0], [0, 0, 0, 1]], grasp_parts=None)
+    with pytest.raises(cage.InvalidArgumentError, match="descriptors"):
+        rank(ranker, descriptors=[[1, 2], [3]] * 2)
