@@ -1,7 +1,7 @@
 """Shared fixtures of the cage Python tests (run by ctest as `python_tests`; docs/python.md).
 
 The environment ctest sets: PYTHONPATH (build/python), CAGE_BIN (the `cage` binary),
-CAGE_SOURCE_DIR, CAGE_SHARED_DIR. Run by hand:
+CAGE_SOURCE_DIR, CAGE_BINARY_DIR, CAGE_SHARED_DIR. Run by hand:
 
     PYTHONPATH=build/python CAGE_BIN=build/bin/cage /usr/bin/python3 -m pytest python/tests
 """
@@ -13,6 +13,7 @@ import pytest
 
 SOURCE_DIR = pathlib.Path(os.environ.get("CAGE_SOURCE_DIR", pathlib.Path(__file__).resolve().parents[2]))
 CAGE_BIN = os.environ.get("CAGE_BIN", str(SOURCE_DIR / "build" / "bin" / "cage"))
+BINARY_DIR = pathlib.Path(os.environ.get("CAGE_BINARY_DIR", SOURCE_DIR / "build"))
 SHARED_DIR = pathlib.Path(os.environ.get("CAGE_SHARED_DIR", SOURCE_DIR.parent / "shared"))
 STARTER = SOURCE_DIR / "datasets" / "starter"
 
@@ -60,3 +61,38 @@ def ranker(starter_files):
     import cage
     db, model = starter_files
     return cage.Ranker(cage.Store(str(db), read_only=True), cage.Model.load(str(model)))
+
+
+@pytest.fixture(scope="session")
+def postgres_database(tmp_path_factory):
+    """A function making a fresh empty database of the throwaway PostgreSQL cluster
+    (scripts/pg_test_cluster.sh; under ctest the one of the "postgres" fixture, by hand one of
+    our own) and returning its URI. Skips only where PostgreSQL is not installed (fails then
+    under CAGE_REQUIRE_DATA=1), as tests/postgres_test_cluster.h does."""
+    script = SOURCE_DIR / "scripts" / "pg_test_cluster.sh"
+    state = BINARY_DIR / "pg_test_cluster.state"
+    own = None
+    if not state.exists():
+        own = tmp_path_factory.mktemp("pg") / "state"
+        subprocess.run(["bash", str(script), "start", str(own)], capture_output=True, text=True, timeout=300)
+        state = own
+    words = state.read_text().split(maxsplit=2) if state.exists() else ["failed", "no state file"]
+    if words[0] != "ok":
+        why = " ".join(words[1:])
+        if words[0] == "absent" and os.environ.get("CAGE_REQUIRE_DATA") != "1":
+            pytest.skip(f"PostgreSQL is not installed: {why} (bash scripts/deps.sh installs it)")
+        pytest.fail(f"PostgreSQL is required or installed but unusable: {words[0]} {why}")
+    socket_dir, port = words[1], words[2].strip()
+    counter = [0]
+
+    def make():
+        counter[0] += 1
+        name = f"cage_py_{os.getpid()}_{counter[0]}"
+        uri = f"postgresql:///postgres?host={socket_dir}&port={port}&user=postgres"
+        psql = subprocess.run(["psql", uri, "-qc", f"CREATE DATABASE {name}"], capture_output=True, text=True, timeout=60)
+        assert psql.returncode == 0, f"cannot create a test database: {psql.stderr}"
+        return f"postgresql:///{name}?host={socket_dir}&port={port}&user=postgres"
+
+    yield make
+    if own is not None:
+        subprocess.run(["bash", str(script), "stop", str(own)], capture_output=True, timeout=300)

@@ -137,3 +137,16 @@ def test_evaluate_on_the_starter_kb_equals_cage_eval_json(starter_files, tmp_pat
         cage.evaluate(store=cage.Store(str(db), read_only=True), epoch=3)
     with pytest.raises(cage.InvalidArgumentError, match="store= .* or data="):
         cage.evaluate()
+
+
+def test_a_postgresql_store_holds_what_a_file_does(postgres_database, starter):
+    uri = postgres_database()
+    pg = cage.Store(uri)
+    assert pg.import_rdf(str(STARTER / "starter.ttl"))["added"] == len(starter)
+    pattern = "?o a cage:Object . ?o cage:instanceOf cage:mug"
+    assert pg.query(pattern) == starter.query(pattern)
+    again = cage.Store(uri, read_only=True)  # persisted
+    assert len(again) == len(starter)
+    model = cage.train(starter, epochs=5, grasp_descriptor=False, object_descriptor=False)
+    kw = dict(task="pour", state="hot", object="cage:starter_mug_1")
+    assert np.array_equal(cage.Ranker(again, model).rank(**kw).p, cage.Ranker(starter, model).rank(**kw).p)
