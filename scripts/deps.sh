@@ -17,7 +17,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib
   # The Python package (python/, docs/python.md), built for and tested with /usr/bin/python3.
-  pybind11-dev python3-pybind11 python3-numpy python3-pytest
+  # (python3-dev: Python.h, which pybind11-dev does not pull in.)
+  pybind11-dev python3-pybind11 python3-dev python3-numpy python3-pytest
   librsvg2-bin
 )
 # `deps.sh fuzz`: also the libFuzzer toolchain for scripts/fuzz.sh (clang and its runtime,
