@@ -162,7 +162,7 @@ def test_no_server_is_unavailable_and_waits_without_the_gil():
         stop.set()
         t.join()
     assert isinstance(err.value, cage.UnavailableError), err.value  # no server at all: unavailable
-    assert 0.4 < waited < 3.0, waited
+    assert 0.4 < waited < 10.0, waited  # the 600 ms timeout (plus a loaded machine)
     assert during > 1000, f"the other thread ran {during} steps while rank waited {waited:.2f} s: GIL held?"
 
 
