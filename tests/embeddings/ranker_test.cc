@@ -100,6 +100,51 @@ TEST(Ranker, RejectsWhenEveryGraspIsBelowTheThreshold) {
   EXPECT_FALSE(reply->rejected);
 }
 
+// What the model never saw is named in every reply, traced or not, and a rejection is withheld
+// when it would rest on unfamiliarity alone.
+TEST(Ranker, UnfamiliarValuesAreNamedAndNeverRejectAlone) {
+  kg::Batch b;  // a class the graph knows but the model was not trained on
+  b.Add(kg::vocab::Node("teapot"), kg::vocab::Type(), kg::vocab::Node("ObjectClass"));
+  auto store = kg::TripleStore::InMemory();
+  BuildToyGraph(*store, 1);
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto ranker = Ranker::FromModel(*store, Shared().model);
+  ASSERT_TRUE(ranker.ok());
+  auto unfamiliar = [](const RankReply& reply) {
+    std::vector<std::string> out;
+    for (const TraceStep& s : reply.context_steps)
+      if (s.kind == "unfamiliar") out.push_back(std::string(s.subject) + "=" + std::string(s.object));
+    return out;
+  };
+
+  RankRequest familiar = MugPourRequest();
+  auto reply = (*ranker)->Rank(familiar);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  EXPECT_TRUE(unfamiliar(*reply).empty()) << "a familiar context says nothing";
+
+  RankRequest r = MugPourRequest();
+  r.object.object_class = "teapot";
+  reply = (*ranker)->Rank(r);  // not traced: the steps are there all the same
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  EXPECT_EQ(unfamiliar(*reply), std::vector<std::string>{"class=teapot"});
+  ASSERT_NE(reply->text, nullptr) << "the steps' text is owned by the reply";
+
+  // Every grasp below the threshold: a familiar context is rejected, an unfamiliar one is not.
+  familiar.reject_threshold = 0.999999;
+  reply = (*ranker)->Rank(familiar);
+  ASSERT_TRUE(reply.ok());
+  EXPECT_TRUE(reply->rejected);
+  r.reject_threshold = 0.999999;
+  r.explain = true;
+  reply = (*ranker)->Rank(r);
+  ASSERT_TRUE(reply.ok());
+  EXPECT_FALSE(reply->rejected) << "rejected on unfamiliarity alone";
+  bool withheld = false;
+  for (const TraceStep& s : reply->context_steps)
+    withheld |= s.kind == "reject" && s.text.find("not rejected on unfamiliarity alone") != std::string_view::npos;
+  EXPECT_TRUE(withheld);
+}
+
 // "subject predicate object" of a fact step.
 std::string FactText(const TraceStep& s) {
   return std::string(s.subject) + " " + std::string(s.predicate) + " " + std::string(s.object);
