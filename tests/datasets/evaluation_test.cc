@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "cage/datasets/baselines.h"
+#include "cage/datasets/linear_probe.h"
 
 namespace cage::datasets {
 namespace {
@@ -234,6 +235,62 @@ TEST(Baselines, VisualKnnVotesOverNearestNeighbours) {
   }
   EXPECT_EQ(correct, test.size());
   EXPECT_FALSE(VisualKnnBaseline(set, train, test, {.k = 0}).ok());
+}
+
+TEST(Baselines, LinearProbeLearnsPerTaskFromTheSiteAndIsMirrorInvariant) {
+  ExampleSet set = Synthetic();
+  // Site geometry: handle grasps high on the object (height +0.4), body grasps low (-0.3); the
+  // signed "along" entry (index 4) flips between objects, as a mirror would.
+  for (size_t g = 0; g < set.grasps.size(); ++g) {
+    const bool handle = set.grasps[g].affordance == "handle";
+    const float along = (g / 4) % 2 ? 0.2f : -0.2f;
+    set.grasps[g].site = {handle ? 0.4f : -0.3f, 0.0f, 0.1f, 0.1f, along};
+  }
+  std::vector<size_t> train, test;
+  for (size_t r = 0; r < set.size(); ++r) (set.examples[r].object < 12 ? train : test).push_back(r);
+  auto p = LinearProbeBaseline(set, train, test);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  for (size_t i = 0; i < test.size(); ++i) {
+    const auto& e = set.examples[test[i]];
+    if (e.label == 1) EXPECT_GT((*p)(i, embeddings::kColSuitable), 0.7) << i;   // per task: pour up, lift down
+    if (e.label == -1) EXPECT_LT((*p)(i, embeddings::kColSuitable), 0.3) << i;
+    EXPECT_NEAR((*p)(i, embeddings::kColSuitable) + (*p)(i, embeddings::kColNotSuitable), 1.0, 1e-12);
+  }
+  // The features it reads do not change when a horizontal axis is mirrored (|along|, |across|
+  // and the along-towards-the-wide-end entry are the site's own; the raw relative position is
+  // not read).
+  ExampleSet mirrored = set;
+  for (auto& g : mirrored.grasps) g.dense[1] = -g.dense[1];
+  for (size_t r : test)
+    EXPECT_EQ(InvariantGraspFeatures(set, r, true), InvariantGraspFeatures(mirrored, r, true)) << r;
+  EXPECT_FALSE(LinearProbeBaseline(set, {}, test).ok());
+  EXPECT_FALSE(LinearProbeBaseline(set, train, test, {.l2 = -1}).ok());
+}
+
+TEST(ScoreSplit, CalibrationErrorAndFalseRejections) {
+  ExampleSet set = Synthetic();
+  Split split;
+  for (size_t c = 0; c < set.contexts.size(); ++c)
+    if (set.contexts[c].task == "pour" && set.contexts[c].object == 5) {
+      split.test_contexts.push_back(c);
+      for (size_t r : set.contexts[c].rows) split.test_rows.push_back(r);
+    }
+  ASSERT_EQ(split.test_rows.size(), 8u);  // two contexts, each with 2 suitable grasps of 4
+  Eigen::MatrixXd p = Eigen::MatrixXd::Zero(8, 3);
+  // Perfectly sure and right: ECE 0, nothing rejected.
+  for (int i = 0; i < 8; ++i) p(i, embeddings::kColSuitable) = set.examples[split.test_rows[i]].label == 1 ? 1.0 : 0.0;
+  SplitScore s = ScoreSplit(set, split, Protocol::kContext, p);
+  EXPECT_NEAR(s.ece, 0.0, 1e-12);
+  EXPECT_NEAR(s.false_rejection, 0.0, 1e-12);
+  // p = 0.5 everywhere, half the rows suitable: one bin, |0.5 - 0.5| = 0.
+  p.col(embeddings::kColSuitable).setConstant(0.5);
+  EXPECT_NEAR(ScoreSplit(set, split, Protocol::kContext, p).ece, 0.0, 1e-12);
+  // p = 0.9 everywhere: |0.9 - 0.5| = 0.4.
+  p.col(embeddings::kColSuitable).setConstant(0.9);
+  EXPECT_NEAR(ScoreSplit(set, split, Protocol::kContext, p).ece, 0.4, 1e-9);
+  // Every grasp of the first context below the reject threshold: half the contexts rejected.
+  for (int i = 0; i < 4; ++i) p(i, embeddings::kColSuitable) = 0.001;
+  EXPECT_NEAR(ScoreSplit(set, split, Protocol::kContext, p).false_rejection, 0.5, 1e-12);
 }
 
 TEST(Evaluation, RunsBaselinesDeterministicallyAcrossJobCounts) {
