@@ -11,6 +11,7 @@
 #include "cage/datasets/grasp_parts.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
+#include "cage/kg/store_stats.h"
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/reasoning.h"
@@ -175,34 +176,32 @@ origin, source}] (objects only)}. An unknown node raises cage.NotFoundError.)")
           "stats",
           [](const StoreHandle& h) {
             std::shared_lock lock(h.mu);
-            const kg::TripleStore& s = *h.store;
-            std::map<std::pair<std::string, std::string>, size_t> sources;
-            s.Match(std::nullopt, std::nullopt, std::nullopt, [&](const kg::EncodedTriple& t) {
-              auto p = s.provenance(t);
-              ++sources[{kg::OriginName(p.origin), p.source}];
-              return true;
-            });
+            const kg::StoreStats st = kg::ComputeStoreStats(*h.store);  // what cage graph stats reports
             py::dict out, classes, predicates;
             out["store"] = h.path;
-            out["triples"] = s.size();
-            out["terms"] = s.term_count();
-            for (const auto& [iri, n] : s.ClassCounts()) classes[py::str(Term::Iri(iri).ToCompact())] = n;
-            for (const auto& [p, n] : s.PredicateCounts()) predicates[py::str(p.ToCompact())] = n;
-            py::list provenance;
-            for (const auto& [k, n] : sources) {
+            out["triples"] = st.triples;
+            out["terms"] = st.terms;
+            for (const auto& [iri, n] : st.classes) classes[py::str(Term::Iri(iri).ToCompact())] = n;
+            for (const auto& [p, n] : st.predicates) predicates[py::str(p.ToCompact())] = n;
+            py::list provenance, unmapped;
+            for (const auto& src : st.provenance) {
               py::dict d;
-              d["origin"] = k.first;
-              d["source"] = k.second;
-              d["triples"] = n;
+              d["origin"] = src.origin;
+              d["source"] = src.source;
+              d["triples"] = src.triples;
               provenance.append(d);
             }
+            for (const Term& a : st.unmapped_affordances) unmapped.append(a.ToCompact());
             out["classes"] = classes;
             out["predicates"] = predicates;
             out["provenance"] = provenance;
+            out["affordance_ontology"] = st.affordance_ontology;
+            out["unmapped_affordances"] = unmapped;
             return out;
           },
           "Counts, as `cage graph stats --json` writes them: {store, triples, terms, classes,\n"
-          "predicates, provenance: [{origin, source, triples}]}.")
+          "predicates, provenance: [{origin, source, triples}], affordance_ontology (bool),\n"
+          "unmapped_affordances: [part affordances the store's ontology does not map]}.")
       .def(
           "import_rdf",
           [](StoreHandle& h, const std::string& path, const std::string& text, const std::string& format) {

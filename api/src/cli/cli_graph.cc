@@ -22,7 +22,7 @@
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
-#include "cage/kg/affordances.h"
+#include "cage/kg/store_stats.h"
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
 #include "cage/kg/query.h"
@@ -143,46 +143,38 @@ int RunImport(const ImportArgs& args) {
 int RunStats(const std::string& path, bool json) {
   auto store = OpenForReading(path);
   if (!store.ok()) return Fail("stats", store.status().ToString());
-  const TripleStore& s = **store;
-  std::map<std::pair<std::string, std::string>, size_t> sources;
-  s.Match(std::nullopt, std::nullopt, std::nullopt, [&](const kg::EncodedTriple& t) {
-    auto p = s.provenance(t);
-    ++sources[{kg::OriginName(p.origin), p.source}];
-    return true;
-  });
-  auto classes = s.ClassCounts();
-  auto predicates = s.PredicateCounts();
-  // Part affordances the store's affordance ontology does not map (kg/affordances.h): the model
-  // reads them as they are, so a name no training data used is out of its vocabulary.
-  const bool ontology = kg::HasAffordanceOntology(s);
-  const std::vector<Term> unmapped = kg::UnmappedAffordances(s);
+  const kg::StoreStats st = kg::ComputeStoreStats(**store);
   if (json) {
     nlohmann::ordered_json j;
     j["store"] = path;
-    j["triples"] = s.size();
-    j["terms"] = s.term_count();
+    j["triples"] = st.triples;
+    j["terms"] = st.terms;
     j["classes"] = nlohmann::ordered_json::object();
-    for (const auto& [iri, n] : classes) j["classes"][Term::Iri(iri).ToCompact()] = n;
+    for (const auto& [iri, n] : st.classes) j["classes"][Term::Iri(iri).ToCompact()] = n;
     j["predicates"] = nlohmann::ordered_json::object();
-    for (const auto& [p, n] : predicates) j["predicates"][p.ToCompact()] = n;
+    for (const auto& [p, n] : st.predicates) j["predicates"][p.ToCompact()] = n;
     j["provenance"] = nlohmann::ordered_json::array();
-    for (const auto& [k, n] : sources) j["provenance"].push_back({{"origin", k.first}, {"source", k.second}, {"triples", n}});
-    j["affordance_ontology"] = ontology;
+    for (const auto& s : st.provenance) j["provenance"].push_back({{"origin", s.origin}, {"source", s.source}, {"triples", s.triples}});
+    j["affordance_ontology"] = st.affordance_ontology;
     j["unmapped_affordances"] = nlohmann::ordered_json::array();
-    for (const Term& a : unmapped) j["unmapped_affordances"].push_back(a.ToCompact());
+    for (const Term& a : st.unmapped_affordances) j["unmapped_affordances"].push_back(a.ToCompact());
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
-  std::printf("%s: %zu triples, %zu terms\n\nclass members (rdf:type, or implied by domain/range)\n", path.c_str(), s.size(),
-              s.term_count());
-  for (const auto& [iri, n] : classes) std::printf("  %-24s %10zu\n", Term::Iri(iri).ToCompact().c_str(), n);
+  std::printf("%s: %zu triples, %zu terms\n\nclass members (rdf:type, or implied by domain/range)\n", path.c_str(), st.triples,
+              st.terms);
+  for (const auto& [iri, n] : st.classes) std::printf("  %-24s %10zu\n", Term::Iri(iri).ToCompact().c_str(), n);
   std::printf("\ntriples per predicate\n");
-  for (const auto& [p, n] : predicates) std::printf("  %-24s %10zu\n", p.ToCompact().c_str(), n);
+  for (const auto& [p, n] : st.predicates) std::printf("  %-24s %10zu\n", p.ToCompact().c_str(), n);
   std::printf("\ntriples per provenance\n");
-  for (const auto& [k, n] : sources) std::printf("  %-9s %-36s %10zu\n", k.first.c_str(), k.second.empty() ? "-" : k.second.c_str(), n);
-  std::printf("\naffordance ontology: %s\n", ontology ? "in the store" : "not in the store (kg/vocab/affordances.ttl)");
-  std::printf("unmapped part affordances (read as they are): %zu", unmapped.size());
-  for (size_t i = 0; i < unmapped.size(); ++i) std::printf("%s%s", i ? ", " : " — ", unmapped[i].ToCompact().c_str());
+  for (const auto& s : st.provenance)
+    std::printf("  %-9s %-36s %10zu\n", s.origin.c_str(), s.source.empty() ? "-" : s.source.c_str(), s.triples);
+  // Part affordances the store's affordance ontology does not map (kg/affordances.h): the model
+  // reads them as they are, so a name no training data used is out of its vocabulary.
+  std::printf("\naffordance ontology: %s\n", st.affordance_ontology ? "in the store" : "not in the store (kg/vocab/affordances.ttl)");
+  std::printf("unmapped part affordances (read as they are): %zu", st.unmapped_affordances.size());
+  for (size_t i = 0; i < st.unmapped_affordances.size(); ++i)
+    std::printf("%s%s", i ? ", " : " — ", st.unmapped_affordances[i].ToCompact().c_str());
   std::printf("\n");
   return kExitOk;
 }
