@@ -22,6 +22,7 @@
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
+#include "cage/kg/affordances.h"
 #include "cage/kg/store_stats.h"
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
@@ -135,6 +136,14 @@ int RunImport(const ImportArgs& args) {
   }
   std::cout << args.store << ": " << (*store)->size() << " triples (" << ((*store)->size() - before) << " new), "
             << (*store)->term_count() << " terms\n";
+  // Part affordances the store's ontology does not map are read as they are: say so at once.
+  const std::vector<Term> unmapped = kg::UnmappedAffordances(**store);
+  if (!unmapped.empty()) {
+    std::cout << "unmapped part affordances (the affordance ontology maps none of them" <<
+        (kg::HasAffordanceOntology(**store) ? "" : "; it is not in this store") << "):";
+    for (const Term& a : unmapped) std::cout << " " << a.ToCompact();
+    std::cout << "\n";
+  }
   return kExitOk;
 }
 

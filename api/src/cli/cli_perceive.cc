@@ -12,6 +12,7 @@
 #include "cage/api/client.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/ranker.h"
+#include "cage/kg/reasoning.h"
 #include "cage/kg/format.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
@@ -237,6 +238,14 @@ int RunPerceive(const PerceiveArgs& a) {
   if (!a.store.empty()) {
     std::cout << "graph: object cage:" << id << " written to " << a.store << " (" << batch->size() << " facts; "
               << summary.added << " added, " << summary.unchanged << " unchanged, " << summary.removed << " removed)\n";
+    // Its parts' affordances as the model will read them (through the store's affordance ontology).
+    std::string parts;
+    auto facts = kg::ObjectParts(**store, kg::vocab::Node(id));
+    if (facts.ok())
+      for (const kg::PartFact& p : *facts)
+        parts += (parts.empty() ? "" : ", ") + p.kind.LocalName() +
+                 (p.affordance_mapped ? " -> " + p.affordance.LocalName() : " (unmapped)");
+    if (!parts.empty()) std::cout << "parts as the model reads them: " << parts << "\n";
   }
   std::optional<RankingDrawing> drawing;
   int exit_code = kExitOk;
