@@ -90,6 +90,17 @@ std::string Local(std::string_view term) { return std::string(vocab::LocalName(t
 
 std::string LocalOf(const kg::Term& t) { return std::string(vocab::LocalName(t.text())); }
 
+// vocab::Node(local) for a local name in static storage (a vocabulary constant, a
+// kg::LocalName value), made once per thread: the derived grasp-site facts of a request's
+// inline grasps name the same few nodes for every grasp, and building their IRIs was a seventh
+// of a 50-grasp rank.
+const kg::Term& StaticNode(std::string_view local) {
+  thread_local std::unordered_map<const char*, kg::Term> nodes;
+  auto it = nodes.find(local.data());
+  if (it == nodes.end()) it = nodes.emplace(local.data(), vocab::Node(local)).first;
+  return it->second;
+}
+
 // A float vector literal (s, p, vec) or nullopt; the statement is added to `facts`.
 std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const kg::Term& s,
                                            std::string_view predicate, FactPool& pool,
@@ -583,7 +594,8 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   set.grasps.reserve(n);
   set.examples.reserve(n);
   group.rows.reserve(n);
-  set.facts.reserve(set.facts.size() + n);
+  // About one fact per grasp, and six more per grasp whose grasp-site facts are derived.
+  set.facts.reserve(set.facts.size() + n * (options.grasp_semantics ? 7 : 1));
   const kg::Term on_part = vocab::Node(vocab::kOnPart);
   // A candidate whose id names a grasp of the stored object inherits its part, descriptor and
   // grasp-site facts: the object's grasps, by vocab::LocalName (their local name in the cage:
@@ -709,7 +721,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
           if (value.empty()) return;
           *field = std::string(value);
-          e.facts.push_back(pool.AddNew({subject, vocab::Node(predicate), vocab::Node(value), semantics_rule}));
+          e.facts.push_back(pool.AddNew({subject, StaticNode(predicate), StaticNode(value), semantics_rule}));
         };
         fact(&gf.approach, vocab::kApproachP, kg::LocalName(f.approach));
         fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
@@ -717,7 +729,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         fact(&gf.along, vocab::kAlongAxisP, kg::LocalName(f.along));
         const auto site = f.SiteGeometry();
         gf.site.assign(site.begin(), site.end());
-        e.facts.push_back(pool.AddNew({subject, vocab::Node(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
+        e.facts.push_back(pool.AddNew({subject, StaticNode(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
       }
     }
     e.task = task;
