@@ -13,7 +13,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DIR=${CAGE_FUZZ_BUILD_DIR:-build-fuzz}
-TARGETS=(fuzz_rank_request fuzz_wire fuzz_graph_query fuzz_rdf fuzz_sg14000 fuzz_pcd fuzz_ply fuzz_png fuzz_model)
+TARGETS=(fuzz_rank_request fuzz_wire fuzz_graph_query fuzz_rdf fuzz_sg14000 fuzz_pcd fuzz_ply fuzz_png fuzz_model
+  fuzz_perceive_pcd fuzz_perceive_ply fuzz_rgbd)
 
 build() {
   bash scripts/deps.sh fuzz

@@ -123,7 +123,7 @@ class Client::Impl {
   // The live replicas a call may go to, best first (empty: no status seen, any server answers);
   // with ClientOptions::model_version, only those serving it, waiting for statuses until
   // `deadline` (kFailedPrecondition when none does).
-  StatusOr<std::vector<std::string>> RouteFor(Clock::time_point deadline);
+  StatusOr<std::vector<std::string>> RouteFor(Clock::time_point start, Clock::time_point deadline);
   // Reads the replicas' statuses; warns once when the live ones disagree.
   void RefreshReplicas();
   // The writer for a request to `replica`: its partition's once that one is matched, else the
@@ -153,7 +153,8 @@ class Client::Impl {
   uint64_t next_request_ = 0;
   ClientStats stats_;
   internal::ReplicaView replicas_;
-  bool warned_disagreement_ = false;
+  std::string warned_disagreement_;  // the disagreement last warned about
+  bool route_settled_ = false;       // the replica view was given time to fill before a first route
   std::string last_replica_;
 
  private:
@@ -265,16 +266,31 @@ Status Client::Impl::NotAnswering(const Service& svc, const std::string& prefix,
 
 void Client::Impl::RefreshReplicas() {
   replicas_.Refresh();
-  if (warned_disagreement_) return;
+  // Once per client and disagreement (a one-shot `cage rank` warns on every run).
   const std::string disagreement = replicas_.Disagreement();
-  if (disagreement.empty()) return;
-  warned_disagreement_ = true;
+  if (disagreement.empty() || disagreement == warned_disagreement_) return;
+  warned_disagreement_ = disagreement;
   spdlog::warn("CAGE client {:016x} on DDS domain {}: {}", id_, options_.dds.domain, disagreement);
 }
 
-StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point deadline) {
+StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point start, Clock::time_point deadline) {
   RefreshReplicas();
   const std::string& version = options_.model_version;
+  if (version.empty() && !route_settled_) {
+    // A first call routed on a partial view would go to whichever replica's status came first
+    // (or to any server before any status): with replicas on different models, a one-shot
+    // client got each model half of the time. Replicas are discovered and their statuses
+    // arrive one by one (the matched count of the request topic lags too: counting it let 1 run
+    // in 100 route on half the view): wait until one came and none for kSettle — at most
+    // kSettleMax and a quarter of the call's timeout.
+    constexpr auto kSettle = std::chrono::milliseconds(100), kSettleMax = std::chrono::milliseconds(600);
+    const Clock::time_point until = std::min({deadline, start + (deadline - start) / 4, Clock::now() + kSettleMax});
+    while (Clock::now() < until && !(replicas_.seen_any() && Clock::now() - replicas_.last_arrival() >= kSettle)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      RefreshReplicas();
+    }
+    route_settled_ = true;
+  }
   while (true) {
     std::vector<std::string> order = replicas_.Ranked(id_, version);
     if (!order.empty() || version.empty()) return order;
@@ -367,7 +383,7 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
   const Clock::time_point start = Clock::now();
   const Clock::time_point deadline = start + timeout;
   CAGE_RETURN_IF_ERROR(WaitMatched(svc, deadline));
-  CAGE_ASSIGN_OR_RETURN(const std::vector<std::string> order, RouteFor(deadline));
+  CAGE_ASSIGN_OR_RETURN(const std::vector<std::string> order, RouteFor(start, deadline));
   ++stats_.calls;
   // Where the request went: `current` is the replica it is for now ("" = any server).
   std::set<std::string> sent;
@@ -471,7 +487,10 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
     if (sm.current_count == 0 || pm.current_count == 0) {  // it left (or its participant's lease ended)
       return UnavailableError(std::string("the CAGE server was lost while waiting for the ") + svc.name + " reply");
     }
-    const std::string prefix = "no " + std::string(svc.name) + " reply within " + std::to_string(timeout.count()) + " ms";
+    // The time actually waited (a lost server is reported before the timeout).
+    const std::string prefix = "no " + std::string(svc.name) + " reply after " +
+                               std::to_string(std::chrono::duration_cast<std::chrono::milliseconds>(now - start).count()) +
+                               " ms (timeout " + std::to_string(timeout.count()) + " ms)";
     if (lc.alive_count == 0) {
       // Silent but still there: stopped, hung or killed — lost only if its process is seen
       // gone; otherwise wait on (it may come back) and say "not answering" at the deadline.

@@ -92,7 +92,7 @@ StatusPublisher::~StatusPublisher() {
 }
 
 void StatusPublisher::Run() {
-  std::string version;
+  std::string version, graph, store_error;
   auto next = std::chrono::steady_clock::now() + period_;
   std::unique_lock<std::mutex> lock(mu_);
   while (!stop_) {
@@ -101,8 +101,10 @@ void StatusPublisher::Run() {
     lock.unlock();
     const ReplicaState s = state_();
     const auto now = std::chrono::steady_clock::now();
-    if (now >= next || s.model_version != version) {
+    if (now >= next || s.model_version != version || s.graph != graph || s.store_error != store_error) {
       version = s.model_version;
+      graph = s.graph;
+      store_error = s.store_error;
       Write(s);
       next = now + period_;
     }
@@ -115,6 +117,8 @@ void StatusPublisher::Write(const ReplicaState& s) {
   CopyBounded(replica_, sample.replica);
   CopyBounded(s.model_version, sample.model_version);
   CopyBounded(s.store, sample.store);
+  CopyBounded(s.graph, sample.graph);
+  CopyBounded(s.store_error, sample.store_error);
   CopyBounded(host_, sample.host);
   sample.rank_requests = s.rank_requests;
   sample.explain_requests = s.explain_requests;
@@ -206,6 +210,8 @@ bool ReplicaView::Refresh() {
         suspects_.erase(name);  // it spoke again: ranked as usual
         r.model_version = s.model_version;
         r.store = s.store;
+        r.graph = s.graph;
+        r.store_error = s.store_error;
         r.host = s.host;
         r.pid = s.pid;
         r.started_unix_ms = s.started_unix_ms;
@@ -247,7 +253,11 @@ bool ReplicaView::Alive(const std::string& name) const {
   return it != replicas_.end() && it->second.alive;
 }
 
-std::vector<std::string> ReplicaView::Ranked(uint64_t client, const std::string& model_version) const {
+std::vector<std::string> ReplicaView::Ranked(uint64_t client, const std::string& requested_version) const {
+  // No version asked for: replicas that disagree would answer this client's requests with
+  // different models, one or the other as the rendezvous order and fail-over pick them. All such
+  // clients go to the one version of RoutedModelVersion.
+  const std::string model_version = requested_version.empty() ? RoutedVersion() : requested_version;
   std::vector<std::pair<std::pair<bool, uint64_t>, std::string>> scored;
   for (const auto& entry : replicas_) {
     const ReplicaInfo& r = entry.second;
@@ -258,6 +268,13 @@ std::vector<std::string> ReplicaView::Ranked(uint64_t client, const std::string&
   std::vector<std::string> out;
   for (auto& s : scored) out.push_back(std::move(s.second));
   return out;
+}
+
+std::string ReplicaView::RoutedVersion() const {
+  std::set<std::string> versions;
+  for (const auto& entry : replicas_)
+    if (entry.second.alive) versions.insert(entry.second.model_version);
+  return versions.size() > 1 ? RoutedModelVersion(Live()) : "";
 }
 
 std::vector<ReplicaInfo> ReplicaView::Live() const {
@@ -281,7 +298,36 @@ std::string ReplicaView::Disagreement() const {
   if (versions.size() <= 1 && stores.size() <= 1) return "";
   return std::string("the live replicas disagree on their ") +
          (versions.size() > 1 ? (stores.size() > 1 ? "model version and store" : "model version") : "store") + ": " +
-         who + "; replies may differ with the replica that answers (require one with ClientOptions::model_version)";
+         who +
+         (versions.size() > 1 ? "; requests that name no model version go to model version " + RoutedVersion() +
+                                    " (require another with ClientOptions::model_version)"
+                              : std::string("; replies may differ with the replica that answers"));
 }
 
 }  // namespace cage::api::internal
+
+namespace cage::api {
+
+std::string RoutedModelVersion(const std::vector<ReplicaInfo>& live) {
+  struct Count {
+    size_t replicas = 0;
+    int64_t newest_start = 0;
+  };
+  std::map<std::string, Count> by_version;
+  for (const ReplicaInfo& r : live) {
+    Count& c = by_version[r.model_version];
+    ++c.replicas;
+    c.newest_start = std::max(c.newest_start, r.started_unix_ms);
+  }
+  std::string best;
+  const Count* top = nullptr;
+  for (const auto& [version, c] : by_version) {  // ascending names: a later equal one wins the tie
+    if (!top || c.replicas > top->replicas || (c.replicas == top->replicas && c.newest_start >= top->newest_start)) {
+      best = version;
+      top = &c;
+    }
+  }
+  return best;
+}
+
+}  // namespace cage::api

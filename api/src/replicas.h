@@ -47,7 +47,7 @@ std::string DefaultReplicaName();
 
 // What a replica says about itself (ReplicaStatus without the DDS types).
 struct ReplicaState {
-  std::string model_version, store;
+  std::string model_version, store, graph, store_error;
   uint64_t rank_requests = 0, explain_requests = 0, query_requests = 0, other_replicas_requests = 0;
 };
 
@@ -103,8 +103,12 @@ class ReplicaView {
   std::vector<std::string> Ranked(uint64_t client, const std::string& model_version) const;
   void Suspect(const std::string& name) { suspects_.insert(name); }
   std::vector<ReplicaInfo> Live() const;
-  // "" when the live replicas agree on model version and store; else a sentence naming them.
+  // "" when the live replicas agree on model version and store; else a sentence naming them
+  // (and the version requests naming none go to).
   std::string Disagreement() const;
+  // The version requests that name none are routed to: RoutedModelVersion of the live
+  // replicas when they disagree, else "" (any).
+  std::string RoutedVersion() const;
 
  private:
   struct LivelinessEvent {

@@ -207,6 +207,8 @@ internal::ReplicaState Server::Impl::State() const {
   internal::ReplicaState s;
   if (options_.model_version) s.model_version = options_.model_version();
   s.store = options_.store;
+  if (options_.graph) s.graph = options_.graph();
+  if (options_.store_error) s.store_error = options_.store_error();
   std::lock_guard<std::mutex> lock(stats_mu_);
   s.rank_requests = stats_.rank_requests;
   s.explain_requests = stats_.explain_requests;

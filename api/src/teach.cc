@@ -94,6 +94,35 @@ std::string ProvenanceSource(const kg::TripleStore& store, const Term& s, const 
   return out;
 }
 
+// The label value of a label node (its first cage:label), if any.
+std::optional<int> StoredLabel(const kg::TripleStore& store, const Term& label) {
+  for (const Term& v : store.Objects(label, vocab::Node(vocab::kLabelValue)))
+    if (v.kind() == kg::TermKind::kInteger) return static_cast<int>(v.integer());
+  return std::nullopt;
+}
+
+// The label value teach `teach_id` wrote on `label`: the value it committed, or, when a later
+// teach replaced that value, the one its cage:description names ("<label>, taught by ... (teach
+// id <id>)").
+std::optional<int> LabelTaughtBy(const kg::TripleStore& store, const Term& label, const std::string& teach_id) {
+  const Term value_p = vocab::Node(vocab::kLabelValue);
+  const std::string by_it = " (teach " + teach_id + ")";
+  for (const Term& v : store.Objects(label, value_p)) {
+    const std::string prov = ProvenanceSource(store, label, value_p, v);
+    if (v.kind() == kg::TermKind::kInteger && prov.size() >= by_it.size() &&
+        prov.compare(prov.size() - by_it.size(), by_it.size(), by_it) == 0)
+      return static_cast<int>(v.integer());
+  }
+  const std::string named = " (teach id " + teach_id + ")";
+  for (const Term& d : store.Objects(label, vocab::Node(vocab::kDescription))) {
+    const std::string& text = d.text();
+    if (text.size() < named.size() || text.compare(text.size() - named.size(), named.size(), named) != 0) continue;
+    auto value = ParseTeachLabel(text.substr(0, text.find(',')));
+    if (value.ok()) return *value;
+  }
+  return std::nullopt;
+}
+
 struct Resolved {
   Term object, grasp, task, state;  // state: empty IRI when none
   bool has_state = false;
@@ -165,9 +194,19 @@ StatusOr<TeachAck> ApplyTeach(kg::TripleStore& store, const TeachRequest& reques
       if (!(ctx && r.context && *ctx == *r.context && grasp && *grasp == r.grasp))
         return AlreadyExistsError("teach id " + request.teach_id + " was already used for another label (" +
                                   l.ToCompact() + "); a new label needs a new teach id");
+      // The same teach id with another label is a conflict, not a correction: a retry must not
+      // change what was taught, and a correction is a teaching of its own (a new id).
+      const std::optional<int> taught = LabelTaughtBy(store, l, request.teach_id);
+      const std::optional<int> stored = StoredLabel(store, l);
+      if (taught && *taught != request.label)
+        return AlreadyExistsError("teach id " + request.teach_id + " already taught " + TeachLabelName(*taught) + " for " +
+                                  request.grasp + " in " + (ctx ? ctx->ToCompact() : std::string("its context")) +
+                                  " (stored now: " + (stored ? TeachLabelName(*stored) : "none") + "); to change it to " +
+                                  TeachLabelName(request.label) + ", teach again with a new teach id");
       // The same teaching (its value may have been changed by a later teach since): nothing to write.
       const std::string prov = ProvenanceSource(store, l, source_p, marker);
       ack.repeated = true;
+      ack.label = stored.value_or(request.label);
       ack.label_node = l.ToCompact();
       ack.context_node = ctx->ToCompact();
       ack.taught_at = TimeOf(prov);
@@ -176,6 +215,7 @@ StatusOr<TeachAck> ApplyTeach(kg::TripleStore& store, const TeachRequest& reques
     }
 
     ack.taught_at = embeddings::UtcNow();
+    ack.label = request.label;
     const kg::Provenance prov{kg::Origin::kAsserted, ProvenanceOf(through, by, ack.taught_at, request.teach_id)};
     const Term description =
         Term::String(std::string(TeachLabelName(request.label)) + ", taught by " + by + " through " +
@@ -287,13 +327,14 @@ void ToWire(uint64_t client, uint64_t request_id, const Status& status, const Te
   CopyBounded(ack.context_node, out->context_node);
   out->created_context = ack.created_context;
   out->repeated = ack.repeated;
+  out->label = ack.label;
   CopyBounded(ack.taught_at, out->taught_at);
   out->labels_taught = ack.labels_taught;
 }
 
 TeachAck FromWire(const cage_idl_TeachReply& r) {
   return TeachAck{.teach_id = r.teach_id, .label_node = r.label_node, .context_node = r.context_node,
-                  .created_context = r.created_context, .repeated = r.repeated, .taught_at = r.taught_at,
+                  .created_context = r.created_context, .repeated = r.repeated, .label = r.label, .taught_at = r.taught_at,
                   .labels_taught = r.labels_taught};
 }
 

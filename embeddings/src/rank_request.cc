@@ -171,29 +171,60 @@ Status ParseGrasp(const json& v, const std::string& path, GraspCandidate* grasp)
   return ReadFloats(v, "descriptor", path, &grasp->descriptor);
 }
 
+// The nesting depth of `text` is checked before it is parsed: nlohmann's parser and the
+// duplicate-key tracking below keep a frame per open level, so a file of nested '[' would cost
+// memory and time in proportion to its depth. One pass, strings skipped; JSON validity is left
+// to the parser.
+Status CheckNestingDepth(std::string_view text) {
+  size_t depth = 0;
+  bool in_string = false, escaped = false;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (escaped) escaped = false;
+      else if (c == '\\') escaped = true;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > RequestLimits::kMaxJsonDepth)
+        return OutOfRangeError("JSON nested deeper than " + std::to_string(RequestLimits::kMaxJsonDepth) +
+                               " levels (at byte " + std::to_string(i) + "; at most " +
+                               std::to_string(RequestLimits::kMaxJsonDepth) + " allowed)");
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  return Status::Ok();
+}
+
 StatusOr<json> ParseDocument(std::string_view text) {
+  CAGE_RETURN_IF_ERROR(CheckNestingDepth(text));
   // Duplicate keys: nlohmann keeps the last silently; a key written twice is an error naming
-  // it with its path ("grasps[].id"). The callback sees every key in document order.
+  // it with its path ("grasps[].id"). The callback sees every key in document order. A frame
+  // keeps only its own key: the path is built from the frames when a duplicate is reported.
   struct Frame {
-    std::string path;
     bool array = false;
     std::set<std::string> keys;
     std::string last_key;
   };
   std::vector<Frame> frames;
   std::string duplicate;
+  auto path_of_top = [&] {
+    std::string path;
+    for (size_t k = 0; k + 1 < frames.size(); ++k) path = frames[k].array ? path + "[]" : Path(path, frames[k].last_key);
+    return path;
+  };
   auto track = [&](int /*depth*/, json::parse_event_t event, json& parsed) {
     using E = json::parse_event_t;
     if (event == E::object_start || event == E::array_start) {
-      std::string path;
-      if (!frames.empty()) path = frames.back().array ? frames.back().path + "[]" : Path(frames.back().path, frames.back().last_key);
-      frames.push_back({std::move(path), event == E::array_start, {}, {}});
+      frames.push_back({event == E::array_start, {}, {}});
     } else if (event == E::object_end || event == E::array_end) {
       if (!frames.empty()) frames.pop_back();
     } else if (event == E::key && !frames.empty() && duplicate.empty()) {
       Frame& f = frames.back();
       f.last_key = parsed.get<std::string>();
-      if (!f.keys.insert(f.last_key).second) duplicate = Path(f.path, f.last_key);
+      if (!f.keys.insert(f.last_key).second) duplicate = Path(path_of_top(), f.last_key);
     }
     return true;
   };

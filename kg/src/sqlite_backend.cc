@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <functional>
@@ -119,7 +120,20 @@ class SqliteBackend : public StoreBackend {
     return Status::Ok();
   }
   void Rollback() { sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr); }
-  Status CreateTables();
+  // Switching a new file to WAL needs it for a moment alone, and SQLite answers SQLITE_BUSY at
+  // once (no busy handler) while another process is creating the same store: retried within
+  // the busy timeout.
+  Status EnableWal() {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(kBusyTimeoutMs);
+    while (true) {
+      const int rc = sqlite3_exec(db_, "PRAGMA journal_mode=WAL", nullptr, nullptr, nullptr);
+      if (rc == SQLITE_OK) return Status::Ok();
+      if (rc != SQLITE_BUSY || std::chrono::steady_clock::now() >= end) return SqliteError(db_, rc, options_.path, "cannot enable WAL");
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  }
+  // False when another connection created the store between Open's look and our lock.
+  StatusOr<bool> CreateTables();
   Status UpgradeToLog();
   Status AddChecksums();
   // Reads every row into `index`, summing them by group as they come (options_.checksums);
@@ -181,9 +195,15 @@ Status SqliteBackend::Open() {
     // An empty SQLite file is what a creation interrupted before its first commit leaves: an
     // empty store (read-only: nothing to load).
     if (options_.read_only) return Status::Ok();
-    CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
+    CAGE_RETURN_IF_ERROR(EnableWal());
     CAGE_RETURN_IF_ERROR(Exec("PRAGMA synchronous=NORMAL", "cannot set synchronous"));
-    return CreateTables();
+    CAGE_ASSIGN_OR_RETURN(const bool created, CreateTables());
+    if (created) return Status::Ok();
+    // Another process created it meanwhile: open it again, as the store it now is (once: the
+    // tables exist from now on).
+    sqlite3_close(db_);
+    db_ = nullptr;
+    return Open();
   }
   // cage_meta first, checked against its checksum before its version is believed: a flipped
   // bit in "3" is damage, not a store from another build.
@@ -217,7 +237,7 @@ Status SqliteBackend::Open() {
   has_tables_ = true;
   has_log_ = version == kFormatVersion;
   if (options_.read_only) return Status::Ok();
-  CAGE_RETURN_IF_ERROR(Exec("PRAGMA journal_mode=WAL", "cannot enable WAL"));
+  CAGE_RETURN_IF_ERROR(EnableWal());
   // NORMAL in WAL mode: a committed transaction survives a process crash (kill -9); only an
   // OS crash / power loss may lose the last commits (never corrupt the file).
   CAGE_RETURN_IF_ERROR(Exec("PRAGMA synchronous=NORMAL", "cannot set synchronous"));
@@ -226,29 +246,50 @@ Status SqliteBackend::Open() {
   return Status::Ok();
 }
 
-Status SqliteBackend::CreateTables() {
+StatusOr<bool> SqliteBackend::CreateTables() {
+  // Under the writer lock, and only if nobody created the tables since Open looked: processes
+  // creating one new store at once would otherwise all run CREATE TABLE, and all but the first
+  // fail ("table cage_meta already exists").
+  CAGE_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE", "cannot create the store (the writer lock)"));
+  bool exists = false;
+  {
+    Stmt q(db_, "SELECT 1 FROM sqlite_master WHERE type='table' AND name='cage_meta'");
+    if (!q.ok()) {
+      Rollback();
+      return SqliteError(db_, q.rc(), options_.path, "cannot read the schema");
+    }
+    const int rc = sqlite3_step(q.get());
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) {
+      Rollback();
+      return SqliteError(db_, rc, options_.path, "cannot read the schema");
+    }
+    exists = rc == SQLITE_ROW;
+  }
+  if (exists) {
+    Rollback();
+    return false;
+  }
   const std::string version = std::to_string(kFormatVersion);
-  CAGE_RETURN_IF_ERROR(Exec(
-      ("BEGIN IMMEDIATE;"
-       "CREATE TABLE cage_meta(key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;"
+  Status s = Exec(
+      ("CREATE TABLE cage_meta(key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;"
        "INSERT INTO cage_meta VALUES('format', 'cage-kg'), ('version', '" + version + "');"
        "CREATE TABLE terms(id INTEGER PRIMARY KEY, kind INTEGER NOT NULL, value);"
        "CREATE TABLE provenances(id INTEGER PRIMARY KEY, origin INTEGER NOT NULL, source TEXT NOT NULL);"
        "CREATE TABLE triples(s INTEGER NOT NULL, p INTEGER NOT NULL, o INTEGER NOT NULL,"
        " prov INTEGER NOT NULL, PRIMARY KEY(s, p, o)) WITHOUT ROWID;" +
        std::string(kCreateChecksumsTable) + ";" + kCreateLogTables + ";").c_str(),
-      "cannot create the store tables"));
+      "cannot create the store tables");
   checksums_ = {};
   checksums_.AddMeta("format", "cage-kg");
   checksums_.AddMeta("version", version);
-  Status s = WriteChecksums(db_, options_.path, checksums_.Entries({ChecksumTable::kMeta}));
+  if (s.ok()) s = WriteChecksums(db_, options_.path, checksums_.Entries({ChecksumTable::kMeta}));
   if (s.ok()) s = Exec("COMMIT", "cannot create the store tables");
   if (!s.ok()) {
     Rollback();
     return s;
   }
   has_tables_ = has_log_ = true;
-  return Status::Ok();
+  return true;
 }
 
 // A version-2 store opened for writing: the change log and model tables, and version 3 (the

@@ -28,6 +28,7 @@ void StoreFollower::Count(const Status& error) {
     std::lock_guard<std::mutex> lock(mu_);
     ++stats_.errors;
     stats_.last_error = error.ToString();
+    stats_.current_error = stats_.last_error;
   }
   if (options_.on_error) options_.on_error(error);
 }
@@ -51,12 +52,12 @@ void StoreFollower::Run() {
       if (!SleepFor(options_.retry_after)) return;
       continue;
     }
-    if (*woken) {
+    {
       std::lock_guard<std::mutex> lock(mu_);
-      ++stats_.wakeups;
-    } else if (Clock::now() - last_refresh < options_.refresh_every) {
-      continue;
+      stats_.current_error.clear();  // the store answered
+      if (*woken) ++stats_.wakeups;
     }
+    if (!*woken && Clock::now() - last_refresh < options_.refresh_every) continue;
     last_refresh = Clock::now();
     StatusOr<RefreshSummary> merged = store_.Refresh();
     if (!merged.ok()) {

@@ -3,6 +3,8 @@
 // PCL the way it reads, within PCL's buffers. See cloud_format_internal.h.
 #include "cloud_format_internal.h"
 
+#include "cage/perception/io.h"
+
 #include <algorithm>
 #include <cctype>
 #include <charconv>
@@ -271,6 +273,9 @@ Status CheckPcdFile(std::string_view bytes, const std::string& path) {
     point_bytes += f.count * static_cast<uint64_t>(f.type.bytes);
     values += f.count;
   }
+  if (points > CaptureLimits::kMaxCloudPoints)
+    return OutOfRangeError(path + ": " + std::to_string(points) + " POINTS, at most " +
+                           std::to_string(CaptureLimits::kMaxCloudPoints) + " allowed (refused before reading)");
   if (points * point_bytes > kMaxCloudBytes)
     return bad(header_lines, std::to_string(points) + " points of " + std::to_string(point_bytes) +
                                  " bytes are above the bound of " + std::to_string(kMaxCloudBytes) + " bytes for a cloud");
@@ -537,6 +542,9 @@ Status CheckPlyFile(std::string_view bytes, const std::string& path) {
   if (width * height != vertex->count)
     return bad(header_lines, "obj_info num_cols x num_rows (" + std::to_string(width) + " x " + std::to_string(height) +
                                  ") is not the vertex count " + std::to_string(vertex->count));
+  if (vertex->count > CaptureLimits::kMaxCloudPoints)
+    return OutOfRangeError(path + ": " + std::to_string(vertex->count) + " vertices, at most " +
+                           std::to_string(CaptureLimits::kMaxCloudPoints) + " allowed (refused before reading)");
   if (vertex->count * point_bytes > kMaxCloudBytes)
     return bad(header_lines, std::to_string(vertex->count) + " vertices of " + std::to_string(point_bytes) +
                                  " bytes are above the bound of " + std::to_string(kMaxCloudBytes) + " bytes for a cloud");

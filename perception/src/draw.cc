@@ -8,6 +8,7 @@
 
 #include "cage/kg/format.h"
 #include "cage/perception/pipeline.h"
+#include "library_errors_internal.h"
 
 namespace cage::perception {
 
@@ -18,7 +19,9 @@ std::array<uint8_t, 3> PartColor(int k) {
   return kColors[k % 7];
 }
 
-StatusOr<Image> DrawPerception(const PerceivedObject& o, const PerceptionInput& input, const RankingDrawing* ranking) {
+namespace {
+
+StatusOr<Image> Draw(const PerceivedObject& o, const PerceptionInput& input, const RankingDrawing* ranking) {
   cv::Mat canvas;
   // Projection of a world point into the canvas.
   std::function<bool(const Eigen::Vector3d&, cv::Point2d*)> project;
@@ -153,6 +156,12 @@ StatusOr<Image> DrawPerception(const PerceivedObject& o, const PerceptionInput& 
   out.channels = 3;
   out.data.assign(canvas.data, canvas.data + canvas.total() * 3);
   return out;
+}
+
+}  // namespace
+
+StatusOr<Image> DrawPerception(const PerceivedObject& o, const PerceptionInput& input, const RankingDrawing* ranking) {
+  return internal::CatchLibraryErrors("drawing " + o.input_source, [&] { return Draw(o, input, ranking); });
 }
 
 }  // namespace cage::perception

@@ -30,6 +30,27 @@ Status RequireFile(const std::string& path, const std::string& what) {
   return s.ok() ? s : Status(s.code(), what + ": " + s.message());
 }
 
+// The image size of a PNG from its header (the IHDR chunk, which the format puts first), checked
+// against CaptureLimits before anything is decoded.
+Status CheckPngSize(const std::string& bytes, const std::string& path, const std::string& what) {
+  // signature (8), IHDR length (4), "IHDR" (4), width (4, big-endian), height (4)
+  if (bytes.size() < 24 || std::memcmp(bytes.data() + 12, "IHDR", 4) != 0)
+    return ParseError(what + " has no PNG image header (IHDR) where the format puts it: " + path);
+  auto be32 = [&](size_t at) {
+    const auto* b = reinterpret_cast<const unsigned char*>(bytes.data() + at);
+    return (uint32_t{b[0]} << 24) | (uint32_t{b[1]} << 16) | (uint32_t{b[2]} << 8) | uint32_t{b[3]};
+  };
+  const uint64_t width = be32(16), height = be32(20);
+  if (width == 0 || height == 0) return ParseError(what + " has an empty size in its PNG header: " + path);
+  if (width > CaptureLimits::kMaxImageSide || height > CaptureLimits::kMaxImageSide ||
+      width * height > CaptureLimits::kMaxImagePixels)
+    return OutOfRangeError(what + " is " + std::to_string(width) + "x" + std::to_string(height) +
+                           " pixels, above the limit of " + std::to_string(CaptureLimits::kMaxImageSide) +
+                           " per side and " + std::to_string(CaptureLimits::kMaxImagePixels) +
+                           " pixels (refused before decoding): " + path);
+  return Status::Ok();
+}
+
 // PNG only. OpenCV picks a decoder by the file's content, not its name: a ".png" holding a
 // DICOM, JPEG 2000 or GDAL-readable file reached those parsers (a fuzzed DICOM made GDCM abort
 // the process). So the bytes are read here, bounded, must start with the PNG signature, and
@@ -40,6 +61,7 @@ StatusOr<cv::Mat> ReadImage(const std::string& path, int flags, const std::strin
   static constexpr unsigned char kPngSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   if (bytes->size() < sizeof kPngSignature || std::memcmp(bytes->data(), kPngSignature, sizeof kPngSignature) != 0)
     return ParseError(what + " is not a PNG file (CAGE reads PNG images only): " + path);
+  CAGE_RETURN_IF_ERROR(CheckPngSize(*bytes, path, what));
   cv::Mat m;
   try {
     const cv::Mat raw(1, static_cast<int>(bytes->size()), CV_8UC1, bytes->data());
@@ -57,6 +79,22 @@ std::string Lower(std::string s) {
 }
 
 }  // namespace
+
+Status CheckCloudLimits(const Cloud& cloud, const std::string& what) {
+  if (cloud.size() > CaptureLimits::kMaxCloudPoints)
+    return OutOfRangeError(what + ": " + std::to_string(cloud.size()) + " points, at most " +
+                           std::to_string(CaptureLimits::kMaxCloudPoints) + " allowed");
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3f& p = cloud.points[i];
+    if (!(p.cwiseAbs().maxCoeff() <= CaptureLimits::kMaxCoordinate) && p.allFinite()) {
+      std::ostringstream s;
+      s << what << ": point " << i << " (" << p.x() << " " << p.y() << " " << p.z() << ") is out of range (|coordinate| <= "
+        << CaptureLimits::kMaxCoordinate << ")";
+      return OutOfRangeError(s.str());
+    }
+  }
+  return Status::Ok();
+}
 
 Cloud Cloud::Subset(const std::vector<int>& indices) const {
   Cloud out;
@@ -270,6 +308,7 @@ StatusOr<Cloud> LoadCloudFile(const std::string& path) {
     return ParseError("could not convert cloud " + path + ": " + e.what());
   }
   if (out.empty()) return InvalidArgumentError("cloud " + path + " has no finite points");
+  CAGE_RETURN_IF_ERROR(CheckCloudLimits(out, "cloud " + path));
   return out;
 }
 

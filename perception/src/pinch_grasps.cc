@@ -56,9 +56,12 @@ void SamplePinchGrasps(const Cloud& object, const AntipodalOptions& options, con
     umin = std::min(umin, uv[i].x()), umax = std::max(umax, uv[i].x());
     wmin = std::min(wmin, uv[i].y()), wmax = std::max(wmax, uv[i].y());
   }
-  const int cols = static_cast<int>((umax - umin) / px) + 2 * kMargin + 1;
-  const int rows = static_cast<int>((wmax - wmin) / px) + 2 * kMargin + 1;
-  if (cols > 4096 || rows > 4096) return;  // an object metres across: no gripper pinches it
+  // Compared as doubles before the cast: (umax - umin) / px of a far point does not fit an int
+  // (a point at 1e30 made cols negative and cv::Mat abort).
+  const double ucells = (umax - umin) / px, wcells = (wmax - wmin) / px;
+  if (!(ucells < 4096) || !(wcells < 4096)) return;  // an object metres across: no gripper pinches it
+  const int cols = static_cast<int>(ucells) + 2 * kMargin + 1;
+  const int rows = static_cast<int>(wcells) + 2 * kMargin + 1;
   auto pixel_of = [&](const Eigen::Vector2d& q) {
     return cv::Point(static_cast<int>((q.x() - umin) / px) + kMargin, static_cast<int>((wmax - q.y()) / px) + kMargin);
   };

@@ -9,6 +9,8 @@
 
 #include "cage/kg/affordances.h"
 #include "cage/kg/vocabulary.h"
+#include "cage/perception/io.h"
+#include "library_errors_internal.h"
 
 namespace cage::perception {
 namespace {
@@ -42,9 +44,7 @@ bool ValidLocalName(const std::string& s) {
   return true;
 }
 
-}  // namespace
-
-StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const PerceptionOptions& options) {
+StatusOr<PerceivedObject> PerceiveStages(const PerceptionInput& input, const PerceptionOptions& options) {
   PerceivedObject out;
   out.object_class = options.object_class;
   if (input.frame.has_value() == input.cloud.has_value()) {
@@ -217,6 +217,14 @@ StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const Perceptio
     out.semantics = std::move(*semantics);
   }
   return out;
+}
+
+}  // namespace
+
+StatusOr<PerceivedObject> Perceive(const PerceptionInput& input, const PerceptionOptions& options) {
+  const std::string what = "perceive " + (input.frame ? input.frame->source : input.source);
+  if (input.cloud) CAGE_RETURN_IF_ERROR(CheckCloudLimits(*input.cloud, what));
+  return internal::CatchLibraryErrors(what, [&] { return PerceiveStages(input, options); });
 }
 
 StatusOr<PartRuleAgreement> CheckPartRule(const PerceivedObject& o) {

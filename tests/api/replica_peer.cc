@@ -1,10 +1,10 @@
 // One CAGE replica in a process of its own for replica_test (a test kills it with SIGKILL or
 // stops it with SIGSTOP, and starts replicas after its client exists, which fork alone cannot).
 //
-//   replica_peer DOMAIN NAME MODEL_VERSION [DELAY_MS]
+//   replica_peer DOMAIN NAME MODEL_VERSION [DELAY_MS [GRAPH [STORE_ERROR]]]
 //
 // Serves the fake backend of test_util.h (each rank reply naming MODEL_VERSION, each rank
-// request taking DELAY_MS) as replica NAME on loopback DOMAIN; prints "ready NAME" once
+// request taking DELAY_MS; its status naming GRAPH and STORE_ERROR) as replica NAME on loopback DOMAIN; prints "ready NAME" once
 // serving, and stops when its standard input closes.
 #include <unistd.h>
 
@@ -41,11 +41,14 @@ int main(int argc, char** argv) {
   const std::string name = argv[2], version = argv[3];
   VersionedBackend backend(version);
   if (argc > 4) backend.delay = std::chrono::milliseconds(std::atoi(argv[4]));
+  const std::string graph = argc > 5 ? argv[5] : "", store_error = argc > 6 ? argv[6] : "";
   auto server = cage::api::Server::Start(backend, {.dds = cage::api::testing::Loopback(domain),
                                                    .name = "replica_peer",
                                                    .replica_name = name,
                                                    .store = "fake-store",
-                                                   .model_version = [version] { return version; }});
+                                                   .model_version = [version] { return version; },
+                                                   .graph = [graph] { return graph; },
+                                                   .store_error = [store_error] { return store_error; }});
   if (!server.ok()) {
     std::printf("error %s\n", server.status().ToString().c_str());
     return 1;

@@ -1,6 +1,6 @@
 // Replicas and fail-over (docs/service.md, "Replicas"): several servers on one domain, each in
 // a process of its own (replica_peer), so that a test can kill one with SIGKILL, stop it with
-// SIGSTOP, or start one after its clients exist. Domain ids 210-219, one per TEST.
+// SIGSTOP, or start one after its clients exist. Domain ids 210-219, one per TEST (215: --json output, 216: graphs and store state, 217: routing by model version).
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -9,13 +9,19 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <future>
 #include <set>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "cage/api/client.h"
+#include "cage/embeddings/rank_request.h"
 #include "replicas.h"  // RendezvousScore: which replica a client ranks first
 #include "test_util.h"
 
@@ -35,8 +41,10 @@ const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 // A replica_peer child: stopped by closing its standard input, or killed.
 class Replica {
  public:
-  Replica(int domain, const std::string& name, const std::string& version = "v1", int delay_ms = 0) : name_(name) {
-    std::vector<std::string> args = {kPeer, std::to_string(domain), name, version, std::to_string(delay_ms)};
+  Replica(int domain, const std::string& name, const std::string& version = "v1", int delay_ms = 0,
+          const std::string& graph = "", const std::string& store_error = "")
+      : name_(name) {
+    std::vector<std::string> args = {kPeer, std::to_string(domain), name, version, std::to_string(delay_ms), graph, store_error};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -304,6 +312,142 @@ TEST(Replicas, AClientMayRequireAModelVersionAndDisagreementIsReported) {
   EXPECT_NE(status.out.find("\"va\""), std::string::npos) << status.out;
   EXPECT_NE(status.out.find("\"vb\""), std::string::npos) << status.out;
   EXPECT_NE(status.out.find("\"model_versions_disagree\": true"), std::string::npos) << status.out;
+}
+
+// `--json` stays JSON when replicas disagree: the client's warning (and `cage status`'s
+// WARNING lines) go to standard error. `cage status --json` failed to parse 5 of 5 times and
+// `cage rank --json` 5 of 20 with the warning on standard output.
+TEST(Replicas, JsonOutputStaysJsonWhenReplicasDisagree) {
+  constexpr int kDomain = 215;
+  Replica a(kDomain, "ja", "v1"), b(kDomain, "jb", "v2");
+  ASSERT_TRUE(a.ready() && b.ready());
+  const std::string dir = ::testing::TempDir() + "cage_json_" + std::to_string(getpid());
+  std::filesystem::create_directories(dir);
+  const std::string request = dir + "/mug.json", err = dir + "/stderr.txt";
+  std::ofstream(request) << embeddings::RankRequestToJson(MugRequest(3));
+  auto read_err = [&] {
+    std::ifstream in(err);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  const std::string domain = " --domain " + std::to_string(kDomain);
+  for (int k = 0; k < 3; ++k) {
+    const auto status = testing::RunShell("(" + kCage + " status --json" + domain + " 2>" + err + ")", false);
+    EXPECT_EQ(status.code, 1) << status.out;
+    EXPECT_TRUE(nlohmann::json::accept(status.out)) << "run " << k << ": not JSON:\n" << status.out;
+    EXPECT_NE(read_err().find("the live replicas disagree on their model version"), std::string::npos)
+        << "the warning is on standard error: " << read_err();
+  }
+  const auto human = testing::RunShell("(" + kCage + " status" + domain + " 2>" + err + ")", false);
+  EXPECT_EQ(human.out.find("WARNING"), std::string::npos) << human.out;
+  EXPECT_NE(read_err().find("WARNING: the replicas serve 2 different model versions"), std::string::npos) << read_err();
+  int parsed = 0;
+  constexpr int kRuns = 10;
+  for (int k = 0; k < kRuns; ++k) {
+    const auto rank = testing::RunShell("(" + kCage + " rank --json --request " + request + domain + " 2>" + err + ")", false);
+    EXPECT_EQ(rank.code, 0) << read_err();
+    parsed += nlohmann::json::accept(rank.out);
+    EXPECT_TRUE(nlohmann::json::accept(rank.out)) << "run " << k << ": not JSON:\n" << rank.out;
+  }
+  EXPECT_EQ(parsed, kRuns);
+  std::filesystem::remove_all(dir);
+}
+
+// `cage status` notices replicas of one store whose graphs differ (a copy of the store, or one
+// not following it) and a replica whose store does not answer: exit 1 and a WARNING on
+// standard error (it exited 0).
+TEST(Replicas, StatusNoticesDifferentGraphsAndAStoreThatIsDown) {
+  constexpr int kDomain = 216;
+  const std::string dir = ::testing::TempDir() + "cage_graphs_" + std::to_string(getpid());
+  std::filesystem::create_directories(dir);
+  const std::string err = dir + "/stderr.txt";
+  auto status = [&] {
+    auto r = testing::RunShell("(" + kCage + " status --json --domain " + std::to_string(kDomain) + " 2>" + err + ")", false);
+    std::ifstream in(err);
+    return std::make_pair(r, std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()));
+  };
+  {
+    Replica a(kDomain, "ga", "v1", 0, "10 triples, commit 3"), b(kDomain, "gb", "v1", 0, "10 triples, commit 3");
+    ASSERT_TRUE(a.ready() && b.ready());
+    auto [same, same_err] = status();
+    EXPECT_EQ(same.code, 0) << same.out << same_err;
+    auto j = nlohmann::json::parse(same.out, nullptr, false);
+    EXPECT_EQ(j["graphs_disagree"], false) << same.out;
+    EXPECT_EQ(j["replicas"][0]["graph"], "10 triples, commit 3") << same.out;
+  }
+  {
+    Replica a(kDomain, "ga", "v1", 0, "10 triples, commit 3"), b(kDomain, "gb", "v1", 0, "12 triples, commit 5");
+    ASSERT_TRUE(a.ready() && b.ready());
+    auto [differ, differ_err] = status();
+    EXPECT_EQ(differ.code, 1) << differ.out << differ_err;
+    auto j = nlohmann::json::parse(differ.out, nullptr, false);
+    EXPECT_EQ(j["graphs_disagree"], true) << differ.out;
+    EXPECT_EQ(j["model_versions_disagree"], false) << differ.out;
+  }
+  {
+    Replica a(kDomain, "ga", "v1", 0, "10 triples, commit 3", "unavailable: the PostgreSQL server does not answer");
+    ASSERT_TRUE(a.ready());
+    auto [down, down_err] = status();
+    EXPECT_EQ(down.code, 1) << down.out << down_err;
+    auto j = nlohmann::json::parse(down.out, nullptr, false);
+    EXPECT_EQ(j["stores_unavailable"], 1) << down.out;
+    EXPECT_NE(down_err.find("WARNING: the store of replica ga does not answer: unavailable: the PostgreSQL server"),
+              std::string::npos)
+        << down_err;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// Replicas serving different models: every client that names no model version goes to the one
+// RoutedModelVersion picks — here the newer replica's (one replica each, b started last) —
+// run after run; each run warns on standard error and `cage status` says which. (A one-shot
+// `cage rank` got each model half of the time, exit 0, and warned in 3 of 10 runs.)
+TEST(Replicas, OneShotClientsGetTheSameModelWhenReplicasDisagree) {
+  constexpr int kDomain = 217;
+  Replica a(kDomain, "ma", "v1");
+  ASSERT_TRUE(a.ready());
+  std::this_thread::sleep_for(20ms);  // b starts later: its started_unix_ms is greater
+  Replica b(kDomain, "mb", "v2");
+  ASSERT_TRUE(b.ready());
+  const std::string dir = ::testing::TempDir() + "cage_routed_" + std::to_string(getpid());
+  std::filesystem::create_directories(dir);
+  const std::string request = dir + "/mug.json", err = dir + "/stderr.txt";
+  std::ofstream(request) << embeddings::RankRequestToJson(MugRequest(3));
+  auto read_err = [&] {
+    std::ifstream in(err);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  const std::string domain = " --domain " + std::to_string(kDomain);
+  constexpr int kRuns = 20;
+  int v2 = 0, warned = 0;
+  for (int k = 0; k < kRuns; ++k) {
+    const auto rank = testing::RunShell("(" + kCage + " rank --json --request " + request + domain + " 2>" + err + ")", false);
+    EXPECT_EQ(rank.code, 0) << read_err();
+    const auto j = nlohmann::json::parse(rank.out, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << rank.out;
+    v2 += j.value("model_version", "") == "v2";
+    warned += read_err().find("requests that name no model version go to model version v2") != std::string::npos;
+  }
+  EXPECT_EQ(v2, kRuns) << "every one-shot run is answered by model v2";
+  EXPECT_EQ(warned, kRuns) << "every run warns on standard error";
+  // In-process clients with different ids: the same.
+  for (int k = 0; k < 5; ++k) {
+    auto client = Connect(kDomain);
+    ASSERT_TRUE(client);
+    auto reply = client->Rank(MugRequest(2), 5s);
+    ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+    EXPECT_EQ(reply->model_version, "v2");
+    EXPECT_EQ(client->last_replica(), "mb");
+  }
+  // Asking for v1 still gets v1.
+  auto v1 = Connect(kDomain, {.model_version = "v1"});
+  ASSERT_TRUE(v1);
+  auto old = v1->Rank(MugRequest(2), 5s);
+  ASSERT_TRUE(old.ok()) << old.status().ToString();
+  EXPECT_EQ(old->model_version, "v1");
+  const auto status = testing::RunShell("(" + kCage + " status --json" + domain + " 2>" + err + ")", false);
+  const auto j = nlohmann::json::parse(status.out, nullptr, false);
+  EXPECT_EQ(j["routed_model_version"], "v2") << status.out;
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

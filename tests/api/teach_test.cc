@@ -265,12 +265,36 @@ TEST(Teach, RetriedTeachIdWritesOnceAndNewContextsAreCreated) {
   EXPECT_EQ(store->Object(ctx, vocab::Node(vocab::kStateP))->LocalName(), "hot");
   EXPECT_EQ(store->Object(ctx, vocab::Node(vocab::kObjectP))->ToCompact(), "cage:sg14000_obj_0");
 
+  EXPECT_EQ(first->label, vocab::kSuitable) << "the ack states the label stored";
+
   TeachRequest other = hot;
   other.grasp = "cage:sg14000_obj_0_grasp_2";
   auto reused = client->Teach(other, 3s);
   ASSERT_FALSE(reused.ok());
   EXPECT_EQ(reused.status().code(), StatusCode::kAlreadyExists) << reused.status().ToString();
   EXPECT_EQ(store->size(), triples);
+
+  // The same id and pair with another label: a conflict that writes nothing (it was an ack
+  // "already taught" while the store kept the first label).
+  TeachRequest relabel = hot;
+  relabel.label = vocab::kNotSuitable;
+  auto conflict = client->Teach(relabel, 3s);
+  ASSERT_FALSE(conflict.ok());
+  EXPECT_EQ(conflict.status().code(), StatusCode::kAlreadyExists) << conflict.status().ToString();
+  EXPECT_NE(conflict.status().message().find("already taught suitable"), std::string::npos) << conflict.status().ToString();
+  EXPECT_EQ(store->commit_number(), commit);
+  EXPECT_EQ(LabelOf(*store, first->context_node, hot.grasp), vocab::kSuitable);
+  // A correction is a new teach id; the old id retried then says what is stored now.
+  relabel.teach_id = "new-context-1-correction";
+  auto corrected = client->Teach(relabel, 3s);
+  ASSERT_TRUE(corrected.ok()) << corrected.status().ToString();
+  EXPECT_EQ(corrected->label, vocab::kNotSuitable);
+  EXPECT_EQ(corrected->label_node, first->label_node);
+  auto retried = client->Teach(hot, 3s);
+  ASSERT_TRUE(retried.ok()) << retried.status().ToString();
+  EXPECT_TRUE(retried->repeated);
+  EXPECT_EQ(retried->label, vocab::kNotSuitable);
+  EXPECT_EQ(LabelOf(*store, first->context_node, hot.grasp), vocab::kNotSuitable);
 }
 
 // A server whose backend does not teach has no teach service: the client says so (unavailable)

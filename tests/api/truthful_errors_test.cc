@@ -209,6 +209,10 @@ TEST(NotAnswering, AStoppedServerIsNotAnsweringThenAnswersAgainAndAKilledOneIsLo
   EXPECT_EQ(killed.status().code(), StatusCode::kUnavailable) << killed.status().ToString();
   EXPECT_NE(killed.status().message().find("lost"), std::string::npos) << killed.status().message();
   EXPECT_LT(lost_after, 5.0) << "a killed server is lost after its liveliness lease, not the 20 s timeout";
+  // The message states the time waited, not the timeout ("no rank reply within 20000 ms"
+  // after ~0.5 s).
+  EXPECT_EQ(killed.status().message().find("within 20000 ms"), std::string::npos) << killed.status().message();
+  EXPECT_NE(killed.status().message().find("(timeout 20000 ms)"), std::string::npos) << killed.status().message();
   std::printf("stopped: not answering after %.2f s (timeout 2 s); killed: lost after %.2f s\n", waited, lost_after);
   waitpid(server, nullptr, 0);
   reaper.pid = 0;

@@ -200,6 +200,40 @@ TEST(RankRequestJson, UnknownFieldsAndDuplicateKeysAreErrorsNamingThem) {
   EXPECT_TRUE(ParseRankRequestJson(R"({"task": "pour", "object": {"id": "cage:x"}, "grasps": [{"id": "a"}, {"id": "b"}]})").ok());
 }
 
+// Nesting is bounded before parsing (the parser kept a frame with its whole path per level:
+// 80 KB of '[' took 1.9 GB). The limit is in the message; brackets inside strings do not count.
+TEST(RankRequestJson, DeepNestingIsRefusedBeforeParsingNamingTheLimit) {
+  const std::string limit = std::to_string(RequestLimits::kMaxJsonDepth);
+  for (const std::string& deep : {std::string(200000, '['), std::string(100000, '{') + "\"a\":" ,
+                                  R"({"task": "pour", "object": {"class": "mug"}, "grasps": )" + std::string(50000, '[')}) {
+    auto r = ParseRankRequestJson(deep);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), StatusCode::kOutOfRange) << r.status().ToString();
+    EXPECT_NE(r.status().message().find("deeper than " + limit + " levels"), std::string::npos) << r.status().message();
+    auto reply = ParseRankReplyJson(deep);
+    ASSERT_FALSE(reply.ok());
+    EXPECT_EQ(reply.status().code(), StatusCode::kOutOfRange) << reply.status().ToString();
+  }
+  // Exactly the limit parses (and fails later, on what the request means); one more does not.
+  auto nest = [](size_t levels) { return std::string(levels, '[') + std::string(levels, ']'); };
+  auto at_limit = ParseRankRequestJson(nest(RequestLimits::kMaxJsonDepth));
+  ASSERT_FALSE(at_limit.ok());
+  EXPECT_EQ(at_limit.status().message(), "request: expected a JSON object");
+  auto over = ParseRankRequestJson(nest(RequestLimits::kMaxJsonDepth + 1));
+  ASSERT_FALSE(over.ok());
+  EXPECT_EQ(over.status().code(), StatusCode::kOutOfRange);
+  EXPECT_NE(over.status().message().find("at byte " + limit), std::string::npos) << over.status().message();
+  // Brackets in strings (escaped quotes too) are text, not nesting.
+  std::string in_string = std::string(R"({"task": "pour\"[[[)") + std::string(100, '[') + R"(", "object": {"class": "mug"}, "grasps": []})";
+  auto text = ParseRankRequestJson(in_string);
+  EXPECT_TRUE(text.ok()) << text.status().ToString();
+  // A duplicate key deep inside still names its path (built only when reported).
+  auto dup = ParseRankRequestJson(
+      R"({"task": "pour", "object": {"class": "mug", "parts": [{"id": "a", "affordance": "x", "id": "b"}]}, "grasps": []})");
+  ASSERT_FALSE(dup.ok());
+  EXPECT_EQ(dup.status().message(), "object.parts[].id: duplicate key (each field may appear once)");
+}
+
 TEST(RankRequestJson, NulAndInvalidUtf8AreRefusedNamingTheField) {
   // JSON may escape a NUL (\u0000): the parsed string holds it, and validation refuses it.
   std::string nul = kGood;

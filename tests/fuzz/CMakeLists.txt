@@ -20,6 +20,10 @@ cage_add_fuzzer(fuzz_sg14000 SOURCES fuzz_sg14000.cc LIBS cage_datasets cage_kg)
 cage_add_fuzzer(fuzz_pcd SOURCES fuzz_cloud.cc LIBS cage_perception DEFINES CAGE_FUZZ_CLOUD_EXT=".pcd")
 cage_add_fuzzer(fuzz_ply SOURCES fuzz_cloud.cc LIBS cage_perception DEFINES CAGE_FUZZ_CLOUD_EXT=".ply")
 cage_add_fuzzer(fuzz_png SOURCES fuzz_png.cc LIBS cage_perception)
+# The pipeline on what the readers accept (issue 23: a point at 1e30 aborted in OpenCV).
+cage_add_fuzzer(fuzz_perceive_pcd SOURCES fuzz_perceive_cloud.cc LIBS cage_perception DEFINES CAGE_FUZZ_CLOUD_EXT=".pcd")
+cage_add_fuzzer(fuzz_perceive_ply SOURCES fuzz_perceive_cloud.cc LIBS cage_perception DEFINES CAGE_FUZZ_CLOUD_EXT=".ply")
+cage_add_fuzzer(fuzz_rgbd SOURCES fuzz_rgbd.cc LIBS cage_perception)
 # The toy graph of the embeddings tests checks its own batch with a gtest assertion.
 find_package(GTest REQUIRED)
 cage_add_fuzzer(fuzz_model SOURCES fuzz_model.cc LIBS cage_embeddings cage_kg GTest::gtest)

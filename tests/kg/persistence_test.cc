@@ -68,5 +68,51 @@ TEST(Persistence, MissingCorruptAndForeignFilesGiveClearErrors) {
   EXPECT_FALSE(TripleStore::Open({.path = dir}).ok());
 }
 
+// Many processes importing into a store that does not exist yet: each creates it or finds it
+// created, none fails, nothing is lost (16 of 80 failed with SQLite's "table cage_meta already
+// exists" and lost their data). The children start together, released by one pipe.
+TEST(Persistence, ConcurrentCreationOfANewStoreLosesNothing) {
+  constexpr int kRounds = 4, kWriters = 12;
+  for (int round = 0; round < kRounds; ++round) {
+    const std::string path = TempPath("created_at_once_" + std::to_string(round) + ".db");
+    int go[2];
+    ASSERT_EQ(pipe(go), 0);
+    std::vector<pid_t> children;
+    for (int w = 0; w < kWriters; ++w) {
+      const pid_t pid = fork();
+      ASSERT_GE(pid, 0);
+      if (pid == 0) {
+        close(go[1]);
+        char c;
+        (void)!read(go[0], &c, 1);  // returns at EOF: the parent closed its end
+        auto store = TripleStore::Open({.path = path});
+        Status s = store.ok() ? Status::Ok() : store.status();
+        if (s.ok()) {
+          Batch b;
+          b.Add(Node("writer_" + std::to_string(w)), Node("name"), Term::String("writer " + std::to_string(w)));
+          s = (*store)->Apply(b);
+        }
+        if (!s.ok()) std::cerr << "writer " << w << ": " << s.ToString() << "\n";
+        _exit(s.ok() ? 0 : 1);
+      }
+      children.push_back(pid);
+    }
+    close(go[0]);
+    close(go[1]);
+    int failed = 0;
+    for (pid_t pid : children) {
+      int status = 0;
+      ASSERT_EQ(waitpid(pid, &status, 0), pid);
+      failed += !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    }
+    EXPECT_EQ(failed, 0) << "round " << round << ": writers failed (their messages are above)";
+    auto store = TripleStore::Open({.path = path, .read_only = true});
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    for (int w = 0; w < kWriters; ++w)
+      EXPECT_TRUE((*store)->Object(Node("writer_" + std::to_string(w)), Node("name")).has_value())
+          << "round " << round << ": writer " << w << "'s fact is lost";
+  }
+}
+
 }  // namespace
 }  // namespace cage::kg

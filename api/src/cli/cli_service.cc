@@ -254,6 +254,13 @@ struct Engine {
   std::unique_ptr<embeddings::Ranker> ranker;
 };
 
+// What a served store holds, for the replica status: replicas of one store agree once they
+// have followed its commits; two different stores differ (almost surely) in one of the two.
+std::string GraphSummary(const kg::TripleStore& store) {
+  const auto reading = store.LockForReading();
+  return std::to_string(store.size()) + " triples, commit " + std::to_string(store.commit_number());
+}
+
 StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path, bool writable = false) {
   Engine e;
   CAGE_ASSIGN_OR_RETURN(e.store, LoadStore(store_path, writable));
@@ -490,7 +497,9 @@ int RunServe(const ServeArgs& args) {
                                               .name = "cage serve",
                                               .replica_name = args.replica_name,
                                               .store = store.location(),
-                                              .model_version = [live = backend.get()] { return live->ranker()->version(); }});
+                                              .model_version = [live = backend.get()] { return live->ranker()->version(); },
+                                              .graph = [&store] { return GraphSummary(store); },
+                                              .store_error = [f = follower.get()] { return f ? f->stats().current_error : ""; }});
   if (!server.ok()) return Fail(server.status(), ExitCodeForSecurity(server.status()));
   spdlog::info("ready as replica {}; stop with Ctrl-C (SIGINT) or SIGTERM", (*server)->replica_name());
   const int sig = stop.Wait();

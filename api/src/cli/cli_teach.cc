@@ -45,19 +45,30 @@ std::string DefaultBy() {
   return user != nullptr && *user != '\0' ? user : "cli";
 }
 
+// The ack states what the store holds now (`label`), which for a repeated teach id may be a
+// later teaching's value.
 void Print(const api::TeachAck& ack, const api::TeachRequest& r, bool json) {
   if (json) {
     std::printf(
-        "{\"teach_id\": \"%s\", \"label_node\": \"%s\", \"context_node\": \"%s\", \"created_context\": %s, "
-        "\"repeated\": %s, \"taught_at\": \"%s\", \"labels_taught\": %llu}\n",
-        ack.teach_id.c_str(), ack.label_node.c_str(), ack.context_node.c_str(), ack.created_context ? "true" : "false",
-        ack.repeated ? "true" : "false", ack.taught_at.c_str(), static_cast<unsigned long long>(ack.labels_taught));
+        "{\"teach_id\": \"%s\", \"label_node\": \"%s\", \"context_node\": \"%s\", \"label\": \"%s\", "
+        "\"label_value\": %d, \"created_context\": %s, \"repeated\": %s, \"taught_at\": \"%s\", \"labels_taught\": %llu}\n",
+        ack.teach_id.c_str(), ack.label_node.c_str(), ack.context_node.c_str(), api::TeachLabelName(ack.label), ack.label,
+        ack.created_context ? "true" : "false", ack.repeated ? "true" : "false", ack.taught_at.c_str(),
+        static_cast<unsigned long long>(ack.labels_taught));
     return;
   }
   std::printf("%s %s: %s for %s%s%s (context %s%s), teach id %s, at %s\n", ack.repeated ? "already taught" : "taught",
               ack.label_node.c_str(), api::TeachLabelName(r.label), r.task.c_str(), r.state.empty() ? "" : "/",
               r.state.c_str(), ack.context_node.c_str(), ack.created_context ? ", new" : "", ack.teach_id.c_str(),
               ack.taught_at.c_str());
+  if (ack.label != r.label)
+    std::printf("the store now holds %s for this grasp in this context (a later teaching changed it)\n",
+                api::TeachLabelName(ack.label));
+}
+
+// A teach id used before for another label or pair: the conflict exit code, else `otherwise`.
+int ExitCodeForTeach(const Status& status, int otherwise) {
+  return status.code() == StatusCode::kAlreadyExists ? kExitConflict : otherwise;
 }
 
 int RunTeach(const TeachArgs& args) {
@@ -75,7 +86,7 @@ int RunTeach(const TeachArgs& args) {
     auto store = kg::TripleStore::Open({.path = args.store});
     if (!store.ok()) return Fail(store.status(), kExitError);
     auto ack = api::ApplyTeach(**store, r, "cli");
-    if (!ack.ok()) return Fail(ack.status(), kExitError);
+    if (!ack.ok()) return Fail(ack.status(), ExitCodeForTeach(ack.status(), kExitError));
     Print(*ack, r, args.json);
     return kExitOk;
   }
@@ -84,7 +95,7 @@ int RunTeach(const TeachArgs& args) {
   auto client = api::Client::Connect({.dds = *dds});
   if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
   auto ack = (*client)->Teach(r, std::chrono::milliseconds(args.dds.timeout_ms));
-  if (!ack.ok()) return Fail(ack.status(), ExitCodeForCall(ack.status()));
+  if (!ack.ok()) return Fail(ack.status(), ExitCodeForTeach(ack.status(), ExitCodeForCall(ack.status())));
   Print(*ack, r, args.json);
   return kExitOk;
 }
@@ -105,7 +116,8 @@ void RegisterTeachCommands(CommandGroups& groups) {
   cmd->add_option("--label", args->label, "suitable, neutral or unsuitable")->required();
   cmd->add_option("--by", args->by, "Who teaches (default: $USER)");
   cmd->add_option("--teach-id", args->teach_id,
-                  "Your name for this teaching: running the command again with it writes nothing twice (default: a new id)");
+                  "Your name for this teaching: running the command again with it writes nothing twice; with another "
+                  "label it is a conflict (exit 9; a correction needs a new id) (default: a new id)");
   cmd->add_option("--store", args->store, "Write this SQLite store or postgresql:// URI directly (no DDS)");
   cmd->add_flag("--json", args->json, "Print the acknowledgement as JSON");
   AddDdsOptions(cmd, &args->dds, true);

@@ -18,6 +18,7 @@ inline constexpr int kExitNoServer = 5;     // no server found / server lost
 inline constexpr int kExitTimeout = 6;      // no reply within the timeout (a silent server says "not answering")
 inline constexpr int kExitPermissionDenied = 7;  // DDS Security refused the credentials or the request
 inline constexpr int kExitNoSlot = 8;       // no free DDS participant slot on this machine (--max-participants)
+inline constexpr int kExitConflict = 9;     // a teach id already used for another label (cage teach)
 
 struct CommandGroups {
   CLI::App* root = nullptr;

@@ -1,5 +1,10 @@
 // `cage` — the Context-Aware Grasping Engine command line.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
 
 #include "cli/commands.h"
 
@@ -11,9 +16,14 @@ int main(int argc, char** argv) {
       "and explains the ranking.\n\n"
       "Exit codes: 0 ok, 1 error, 2 usage, 3 context rejected, 4 error reply from the server,\n"
       "5 no server / server lost, 6 timeout (or the server is not answering), 7 refused by DDS Security,\n"
-      "8 no free DDS participant slot on this machine (see --max-participants).",
+      "8 no free DDS participant slot on this machine (see --max-participants), 9 conflict (a teach id\n"
+      "already used for another label).",
       "cage"};
   app.require_subcommand(1);
+  // Log lines (warnings of the client, the server's log) go to standard error: standard output
+  // is the command's result, which --json keeps JSON.
+  spdlog::default_logger()->sinks().clear();
+  spdlog::default_logger()->sinks().push_back(std::make_shared<spdlog::sinks::stderr_color_sink_mt>());
   app.set_version_flag("--version", "cage 0.1.0");
   cage::cli::CommandGroups groups;
   groups.root = &app;
@@ -46,6 +56,14 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     app.exit(e);  // prints CLI11's message and usage hint
     return cage::cli::kExitUsage;
+  } catch (const std::exception& e) {
+    // A library's exception that a module let through is a bug, reported as an error (exit 1),
+    // never an abort.
+    std::fprintf(stderr, "cage: internal error (please report it): %s\n", e.what());
+    return cage::cli::kExitError;
+  } catch (...) {
+    std::fprintf(stderr, "cage: internal error (please report it): an unknown exception\n");
+    return cage::cli::kExitError;
   }
   return 0;
 }

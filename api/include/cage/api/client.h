@@ -67,7 +67,11 @@ struct ClientOptions {
   // at most 1 s apart). 0 turns re-sending off.
   std::chrono::milliseconds first_resend_after{500};
   // Replicas: only those serving this model version ("<hash>@<trained at>", as replies name
-  // it) are asked; "" = any. kFailedPrecondition when live replicas are known and none serves it.
+  // it) are asked; kFailedPrecondition when live replicas are known and none serves it. "" =
+  // any while the replicas agree; when they serve different versions, the one of
+  // RoutedModelVersion (below), the same for every client (logged as a warning). A first call
+  // waits for the replicas' statuses (until none new for 0.1 s; at most 0.6 s and a quarter of
+  // its timeout), so that a one-shot client routes on the whole view, not the first replica seen.
   std::string model_version{};
   // A rank or explain call unanswered this long is also sent to a second live replica (then,
   // after 2x, to all); 0 = never. A call then moves only when its replica's liveliness is lost,
@@ -78,6 +82,8 @@ struct ClientOptions {
 // One replica as its status shows it (Client::Replicas, `cage status`).
 struct ReplicaInfo {
   std::string name, model_version, store, host;
+  std::string graph;        // what its store holds ("<triples> triples, commit <n>"); "" = not known
+  std::string store_error;  // "" = its store answers; else why not
   int64_t pid = 0, started_unix_ms = 0;
   uint64_t rank_requests = 0, explain_requests = 0, query_requests = 0;
   uint64_t other_replicas_requests = 0;  // requests for other replicas that it ignored
@@ -93,6 +99,13 @@ struct ClientStats {
   size_t hedges = 0;                 // requests sent to another replica because no reply came in time
   size_t late_replies_dropped = 0;   // replies to a request already answered (by another replica)
 };
+
+// The model version a client without ClientOptions::model_version is routed to when the live
+// replicas serve different ones: the version most of them serve; on a tie the one the most
+// recently started of those replicas serves (a replica started after a model change), then the
+// greatest name. "" when `live` is empty. The same for every client that sees the same replicas,
+// so one-shot clients (`cage rank`) get the same model run after run; `cage status` prints it.
+std::string RoutedModelVersion(const std::vector<ReplicaInfo>& live);
 
 class Client {
  public:

@@ -175,6 +175,11 @@ struct ServerOptions {
   std::string replica_name{};
   std::string store{};                         // what the status names as the store served
   std::function<std::string()> model_version{};  // the model served now (null: ""); any thread
+  // What the store holds now ("<triples> triples, commit <n>": replicas of one store agree once
+  // they have followed its commits) and why the store does not answer ("" = it does); any
+  // thread, null = not known. `cage status` compares the first and reports the second.
+  std::function<std::string()> graph{};
+  std::function<std::string()> store_error{};
   std::chrono::milliseconds status_period{1000};
 };
 

@@ -22,8 +22,10 @@
 // (kInvalidArgument), then against the graph: the object, the grasp, the task and the state
 // must be known (kNotFound naming the term), and the grasp must be one of the object's
 // (kInvalidArgument). A teach_id already applied to the same label answers the same ack with
-// `repeated` set and writes nothing (even if a later teach changed that label since); one
-// applied to another (context, grasp) is kAlreadyExists.
+// `repeated` set and writes nothing (even if a later teach changed that label since: the ack's
+// `label` is the value stored now); one applied to another (context, grasp), or to the same
+// pair with another label value, is kAlreadyExists (a conflict: `cage teach` exits 9) and writes
+// nothing — a correction is a new teaching with a new teach id, which supersedes the old value.
 // Thread safety: as kg::TripleStore::Apply (ApplyTeach reads under LockForReading, then Applies).
 #pragma once
 
@@ -57,6 +59,7 @@ struct TeachAck {
   std::string label_node, context_node;  // compact IRIs (cage:...)
   bool created_context = false;          // the context was made by this teach
   bool repeated = false;                 // the teach id was applied before: nothing written now
+  int label = 0;                         // the pair's label as stored now (-1, 0, 1): what training sees
   std::string taught_at;                 // UTC time the label was committed (UtcTimestamp)
   uint64_t labels_taught = 0;            // labels the answering server has written since it started
 };

@@ -51,6 +51,9 @@ struct RequestLimits {
   static constexpr float kMaxDescriptorMagnitude = 1e9f;  // |finite value|; NaN/inf in a grasp descriptor = missing
   static constexpr size_t kMaxString = 256;       // bytes per id / vocabulary term
   static constexpr size_t kMaxTraceSteps = 64;    // per ranked grasp
+  // Nesting of '[' and '{' in request / reply JSON (a request needs 4, a reply 6): deeper
+  // input is refused before it is parsed.
+  static constexpr size_t kMaxJsonDepth = 16;
 };
 
 struct PartSpec {
@@ -222,7 +225,8 @@ inline bool RanksStoredGrasps(const RankRequest& request) {
   return request.grasps.empty() && !request.object.id.empty();
 }
 
-// JSON <-> structs. Parse errors are kParseError / kInvalidArgument with the field path.
+// JSON <-> structs. Parse errors are kParseError / kInvalidArgument with the field path;
+// kOutOfRange for JSON nested deeper than RequestLimits::kMaxJsonDepth (refused before parsing).
 StatusOr<RankRequest> ParseRankRequestJson(std::string_view json);
 std::string RankRequestToJson(const RankRequest& request);
 std::string RankReplyToJson(const RankReply& reply);

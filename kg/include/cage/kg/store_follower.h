@@ -46,6 +46,9 @@ struct StoreFollowerStats {
   uint64_t commits = 0;    // commits merged in all
   uint64_t errors = 0;
   std::string last_error;  // empty when none
+  // The error of the last wait or refresh while it lasts: empty again once the store answers
+  // (what `cage serve` publishes as its store's state).
+  std::string current_error;
 };
 
 class StoreFollower {

@@ -13,7 +13,10 @@
 //   CAGE_RETURN_IF_ERROR(store->Apply(*batch));
 //
 // Guarantees: deterministic for a given input and options (all sampling is seeded); every
-// failure is a Status whose message starts with the stage ("table removal: ...").
+// failure is a Status whose message starts with the stage ("table removal: ..."); a cloud
+// beyond CaptureLimits (io.h) is kOutOfRange before any stage runs; an exception a library
+// throws (OpenCV, PCL, Ceres) is caught here and returned as kInternal naming the input, as is
+// one from DrawPerception: nothing thrown leaves the module.
 #pragma once
 
 #include <memory>
