@@ -17,7 +17,13 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib
   librsvg2-bin
+  # SPARQL over HTTP and the web inspector (docs/inspector.md): cpp-httplib; node runs the
+  # reference engine (Oxigraph, from npm at build time: scripts/npm_deps.sh).
+  libcpp-httplib-dev nodejs
 )
+# npm: Debian's package, unless node came with its own (NodeSource's nodejs includes npm and
+# conflicts with Debian's npm package).
+if ! command -v npm >/dev/null 2>&1; then PACKAGES+=(npm); fi
 # `deps.sh fuzz`: also the libFuzzer toolchain for scripts/fuzz.sh (clang and its runtime,
 # which holds libFuzzer).
 if [ "${1:-}" = fuzz ]; then

@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "cage/kg/input.h"
+#include "result_format_internal.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::kg {
@@ -209,7 +210,9 @@ struct Plan {
   std::vector<std::array<Slot, 3>> patterns;  // in execution order
 };
 
-std::string JsonEscape(const std::string& s) {
+}  // namespace
+
+std::string JsonEscape(std::string_view s) {
   std::string out;
   for (char c : s) {
     switch (c) {
@@ -230,8 +233,6 @@ std::string JsonEscape(const std::string& s) {
   }
   return out;
 }
-
-}  // namespace
 
 StatusOr<ParsedQuery> ParseQuery(std::string_view text) { return Parser(text).Parse(); }
 
@@ -362,18 +363,12 @@ StatusOr<QueryResult> RunQuery(const TripleStore& store, const ParsedQuery& quer
   return result;
 }
 
-std::string QueryResult::ToTable() const {
+std::string FormatResultTable(const std::vector<std::string>& variables,
+                              const std::vector<std::vector<std::string>>& cells, bool truncated) {
   std::vector<size_t> width(variables.size());
   for (size_t i = 0; i < variables.size(); ++i) width[i] = variables[i].size() + 1;
-  std::vector<std::vector<std::string>> cells;
-  for (const auto& row : rows) {
-    std::vector<std::string> line;
-    for (size_t i = 0; i < row.size(); ++i) {
-      line.push_back(row[i].ToCompact());
-      width[i] = std::max(width[i], line.back().size());
-    }
-    cells.push_back(std::move(line));
-  }
+  for (const auto& line : cells)
+    for (size_t i = 0; i < line.size(); ++i) width[i] = std::max(width[i], line[i].size());
   std::ostringstream out;
   auto pad = [&](const std::string& s, size_t w, bool last) {
     out << s;
@@ -387,8 +382,18 @@ std::string QueryResult::ToTable() const {
     for (size_t i = 0; i < line.size(); ++i) pad(line[i], width[i], i + 1 == line.size());
     out << "\n";
   }
-  out << rows.size() << (rows.size() == 1 ? " row" : " rows") << (truncated ? " (limit reached)" : "") << "\n";
+  out << cells.size() << (cells.size() == 1 ? " row" : " rows") << (truncated ? " (limit reached)" : "") << "\n";
   return out.str();
+}
+
+std::string QueryResult::ToTable() const {
+  std::vector<std::vector<std::string>> cells;
+  for (const auto& row : rows) {
+    std::vector<std::string> line;
+    for (const Term& t : row) line.push_back(t.ToCompact());
+    cells.push_back(std::move(line));
+  }
+  return FormatResultTable(variables, cells, truncated);
 }
 
 std::string QueryResult::ToJson() const {
