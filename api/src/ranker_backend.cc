@@ -1,7 +1,9 @@
-// The production ServiceBackend: embeddings::Ranker and kg::RunQuery over one store.
+// The production ServiceBackend: embeddings::Ranker, and kg::RunPatternOrSparql (the short pattern
+// form or SPARQL) over one store.
 #include "cage/api/service.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/query.h"
+#include "cage/kg/sparql.h"
 #include "cage/kg/triple_store.h"
 
 namespace cage::api {
@@ -20,7 +22,7 @@ class RankerBackend : public ServiceBackend {
   }
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {
-    return kg::RunQuery(store_, pattern, limit, budget);
+    return kg::RunPatternOrSparql(store_, pattern, limit, budget);
   }
 
  private:
@@ -64,7 +66,7 @@ StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::
 StatusOr<kg::QueryResult> LiveRankerBackend::Query(std::string_view pattern, size_t limit,
                                                    const kg::QueryBudget& budget) const {
   const auto reading = store_.LockForReading();
-  return kg::RunQuery(store_, pattern, limit, budget);
+  return kg::RunPatternOrSparql(store_, pattern, limit, budget);
 }
 
 }  // namespace cage::api

@@ -271,8 +271,10 @@ bool LooksLikeSparql(std::string_view text) {
   size_t end = i;
   while (end < text.size() && std::isalpha(static_cast<unsigned char>(text[end]))) ++end;
   const std::string word = sparql_internal::Upper(text.substr(i, end - i));
+  // SPARQL Update's verbs too, so that they are refused as such ("queries never write").
   return word == "PREFIX" || word == "BASE" || word == "SELECT" || word == "ASK" || word == "CONSTRUCT" ||
-         word == "DESCRIBE";
+         word == "DESCRIBE" || word == "INSERT" || word == "DELETE" || word == "LOAD" || word == "CLEAR" ||
+         word == "DROP" || word == "CREATE" || word == "WITH";
 }
 
 }  // namespace cage::kg

@@ -111,4 +111,48 @@ std::string SparqlResult::ToTable() const {
   return FormatResultTable(variables, cells, truncated);
 }
 
+QueryResult SparqlResult::ToQueryResult() const {
+  QueryResult out;
+  out.truncated = truncated;
+  if (is_ask) {
+    if (ask) out.rows.emplace_back();
+    return out;
+  }
+  out.variables = variables;
+  for (const auto& row : rows) {
+    std::vector<Term> terms;
+    terms.reserve(row.size());
+    for (const auto& v : row) terms.push_back(!v ? Term() : v->is_boolean ? Term::String(Lexical(*v)) : v->term);
+    out.rows.push_back(std::move(terms));
+  }
+  return out;
+}
+
+SparqlResult SparqlResult::FromQueryResult(const QueryResult& rows, bool is_ask) {
+  SparqlResult out;
+  out.truncated = rows.truncated;
+  if (is_ask) {
+    out.is_ask = true;
+    out.ask = !rows.rows.empty();
+    return out;
+  }
+  out.variables = rows.variables;
+  for (const auto& row : rows.rows) {
+    std::vector<std::optional<SparqlValue>> values;
+    for (const Term& t : row) {
+      if (t.is_iri() && t.text().empty()) values.emplace_back();
+      else values.push_back(SparqlValue{t});
+    }
+    out.rows.push_back(std::move(values));
+  }
+  return out;
+}
+
+StatusOr<QueryResult> RunPatternOrSparql(const TripleStore& store, std::string_view text, size_t limit,
+                                         const QueryBudget& budget, QueryCost* cost) {
+  if (!LooksLikeSparql(text)) return RunQuery(store, text, limit, budget, cost);
+  CAGE_ASSIGN_OR_RETURN(SparqlResult r, RunSparql(store, text, limit, budget, cost));
+  return r.ToQueryResult();
+}
+
 }  // namespace cage::kg

@@ -28,6 +28,7 @@
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/schema.h"
+#include "cage/kg/sparql.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
@@ -178,7 +179,7 @@ int RunStats(const std::string& path, bool json) {
 // ---- query -------------------------------------------------------------------------------------
 
 struct QueryArgs {
-  std::string store, text, config;
+  std::string store, text, file, config, format = "table";
   size_t limit = 0;
   size_t max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   bool json = false, remote = false, unbounded = false;
@@ -186,33 +187,80 @@ struct QueryArgs {
   SecurityArgs security;  // --remote
 };
 
-int RunQueryCommand(const QueryArgs& args) {
+// The query's error with the text's line and a caret under the column it names ("column 17: ..."
+// of the pattern form, "line 2, column 5: ..." of SPARQL).
+std::string WithCaret(const Status& status, const std::string& text) {
+  const std::string message = status.code() == StatusCode::kInvalidArgument ? status.message() : status.ToString();
+  size_t line = 1, column = 0;
+  if (std::sscanf(status.message().c_str(), "line %zu, column %zu", &line, &column) != 2 &&
+      std::sscanf(status.message().c_str(), "column %zu", &column) != 1)
+    return message;
+  if (column == 0) return message;
+  std::istringstream lines(text);
+  std::string l;
+  for (size_t i = 0; i < line && std::getline(lines, l); ++i) {}
+  return message + "\n  " + l + "\n  " + std::string(column - 1, ' ') + "^";
+}
+
+int PrintSparql(const kg::SparqlResult& r, const std::string& format) {
+  if (format == "json") std::cout << r.ToJson();
+  else if (format == "csv") std::cout << r.ToCsv();
+  else if (format == "tsv") std::cout << r.ToTsv();
+  else std::cout << r.ToTable();
+  return kExitOk;
+}
+
+int RunQueryCommand(QueryArgs args) {
+  if (args.json) args.format = "json";
+  if (!args.file.empty()) {
+    if (!args.text.empty()) return Fail("query", "give the query as an argument or --file, not both", kExitUsage);
+    auto text = kg::ReadInputFile(args.file, kg::InputKind::kRequest);
+    if (!text.ok()) return Fail("query", text.status().ToString(), kExitUsage);
+    args.text = *text;
+  }
+  if (args.text.empty()) return Fail("query", "no query: give it as an argument or with --file", kExitUsage);
+  const bool sparql = kg::LooksLikeSparql(args.text);
+  if (!sparql && (args.format == "csv" || args.format == "tsv"))
+    return Fail("query", "--format csv/tsv needs a SPARQL query (the short pattern form prints a table or JSON)", kExitUsage);
   if (args.remote) {
+    if (!sparql) {
+      return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.max_participants,
+                                 args.security, args.format == "json");
+    }
+    auto parsed = kg::ParseSparql(args.text);  // the same error here as the server's, before any DDS
+    if (!parsed.ok()) return Fail("query", WithCaret(parsed.status(), args.text), kExitUsage);
+    const bool is_ask = parsed->is_ask();
     return RunRemoteGraphQuery(args.text, args.limit, args.domain, args.timeout_ms, args.config, args.max_participants,
-                               args.security, args.json);
+                               args.security, args.format == "json",
+                               [&](const kg::QueryResult& rows) {
+                                 return PrintSparql(kg::SparqlResult::FromQueryResult(rows, is_ask), args.format);
+                               });
   }
   if (args.store.empty()) return Fail("query", "--store FILE|URI is required (or --remote to ask a running `cage serve`)", kExitUsage);
-  auto parsed = kg::ParseQuery(args.text);
-  if (!parsed.ok()) {
-    // Point at the column under the query text.
-    std::string msg = parsed.status().message();
-    size_t column = 0;
-    if (std::sscanf(msg.c_str(), "column %zu", &column) == 1 && column > 0)
-      msg += "\n  " + args.text + "\n  " + std::string(column - 1, ' ') + "^";
-    return Fail("query", msg, kExitUsage);
-  }
-  auto store = OpenForReading(args.store);
-  if (!store.ok()) return Fail("query", store.status().ToString());
   // The same bounds as a served query (docs/knowledge-graph.md), unless lifted.
   kg::QueryBudget budget = kg::QueryBudget::Unbounded();
   if (!args.unbounded) {
     budget.max_rows_scanned = args.max_rows_scanned;
-    budget.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(args.timeout_ms);
     budget.deadline_source = "its time budget (--timeout-ms " + std::to_string(args.timeout_ms) + ", or --unbounded)";
   }
+  if (sparql) {
+    auto parsed = kg::ParseSparql(args.text);
+    if (!parsed.ok()) return Fail("query", WithCaret(parsed.status(), args.text), kExitUsage);
+    auto store = OpenForReading(args.store);
+    if (!store.ok()) return Fail("query", store.status().ToString());
+    if (!args.unbounded) budget.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(args.timeout_ms);
+    auto result = kg::RunSparql(**store, *parsed, args.limit, budget);
+    if (!result.ok()) return Fail("query", result.status().ToString());
+    return PrintSparql(*result, args.format);
+  }
+  auto parsed = kg::ParseQuery(args.text);
+  if (!parsed.ok()) return Fail("query", WithCaret(parsed.status(), args.text), kExitUsage);
+  auto store = OpenForReading(args.store);
+  if (!store.ok()) return Fail("query", store.status().ToString());
+  if (!args.unbounded) budget.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(args.timeout_ms);
   auto result = kg::RunQuery(**store, *parsed, args.limit, budget);
   if (!result.ok()) return Fail("query", result.status().ToString());
-  std::cout << (args.json ? result->ToJson() + "\n" : result->ToTable());
+  std::cout << (args.format == "json" ? result->ToJson() + "\n" : result->ToTable());
   return kExitOk;
 }
 
@@ -657,13 +705,21 @@ void RegisterGraphCommands(CommandGroups& groups) {
   auto q = std::make_shared<QueryArgs>();
   CLI::App* query = graph->add_subcommand(
       "query",
-      "Run a basic graph pattern, e.g.  cage graph query --store s.db '?o cage:hasPart ?p . ?p cage:affordance cage:handle'\n"
-      "Syntax: triple patterns 'S P O' separated by '.', optional 'LIMIT n' at the end; terms are ?var, cage:x,\n"
-      "rdf:/rdfs:/xsd: names, <iri>, \"string\", integers, decimals and 'a' (rdf:type).");
-  query->add_option("pattern", q->text, "The pattern (quote it for the shell)")->required();
+      "Run a SPARQL 1.1 SELECT or ASK query, or a short basic graph pattern, e.g.\n"
+      "  cage graph query --store s.db 'SELECT ?o (COUNT(?p) AS ?n) { ?o cage:hasPart ?p } GROUP BY ?o'\n"
+      "  cage graph query --store s.db '?o cage:hasPart ?p . ?p cage:affordance cage:handle'\n"
+      "SPARQL (text starting with PREFIX, BASE, SELECT or ASK; docs/knowledge-graph.md, \"SPARQL\"): triple patterns,\n"
+      "FILTER, OPTIONAL, UNION, MINUS, BIND, VALUES, DISTINCT, ORDER BY, LIMIT/OFFSET, GROUP BY/HAVING, COUNT SUM MIN\n"
+      "MAX SAMPLE; cage: rdf: rdfs: xsd: are predeclared. Short form: triple patterns 'S P O' separated by '.', an\n"
+      "optional 'LIMIT n' at the end; terms are ?var, cage:x, rdf:/rdfs:/xsd: names, <iri>, \"string\", numbers, 'a'.");
+  query->add_option("pattern", q->text, "The query (quote it for the shell)");
+  query->add_option("--file", q->file, "Read the query from this file (e.g. a .rq file)");
+  query->add_option("--format", q->format, "Output: table, json (SPARQL: the W3C results JSON), csv or tsv (SPARQL only)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"table", "json", "csv", "tsv"}));
   query->add_option("--store", q->store, "Store: a SQLite file or a postgresql:// URI (not needed with --remote)");
-  query->add_option("--limit", q->limit, "At most this many rows (in addition to any LIMIT in the pattern)");
-  query->add_flag("--json", q->json, "Print JSON rows instead of a table");
+  query->add_option("--limit", q->limit, "At most this many rows (in addition to any LIMIT in the query)");
+  query->add_flag("--json", q->json, "Same as --format json");
   query->add_flag("--remote", q->remote, "Ask a running `cage serve` over DDS instead of a local store");
   query->add_option("--domain", q->domain, "DDS domain id for --remote")->capture_default_str();
   query->add_option("--timeout-ms", q->timeout_ms, "Time budget: the reply timeout with --remote, the longest a local query runs")

@@ -618,7 +618,7 @@ int RunExplain(const RankArgs& args) {
 
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
                         const std::string& config_xml, int max_participants, const SecurityArgs& security,
-                        bool json) {
+                        bool json, const std::function<int(const kg::QueryResult&)>& print) {
   DdsArgs args{.domain = domain,
                .config = config_xml.empty() ? "loopback" : config_xml,
                .timeout_ms = timeout_ms,
@@ -630,6 +630,7 @@ int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int t
   if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
   auto result = (*client)->Query(text, limit, std::chrono::milliseconds(timeout_ms));
   if (!result.ok()) return Fail(result.status(), ExitCodeForCall(result.status()));
+  if (print) return print(*result);
   if (json) std::printf("%s\n", result->ToJson().c_str());
   else std::printf("%s", result->ToTable().c_str());
   return kExitOk;

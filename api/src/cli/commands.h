@@ -4,7 +4,10 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <functional>
 #include <string>
+
+#include "cage/kg/query.h"
 
 namespace cage::cli {
 
@@ -47,9 +50,10 @@ struct SecurityArgs;  // service_common.h
 void AddSecurityOptions(CLI::App* cmd, SecurityArgs* args);  // cli_security.cc
 
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
+// `print` (when set) prints the answer instead of its table or JSON (a SPARQL answer's formats).
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
                         const std::string& config_xml, int max_participants, const SecurityArgs& security,
-                        bool json);
+                        bool json, const std::function<int(const kg::QueryResult&)>& print = nullptr);
 
 // Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
 inline void ExitWith(int code) {

@@ -94,7 +94,8 @@ class ServiceBackend {
   }
 };
 
-// The production backend: embeddings::Ranker for rank/explain, kg::RunQuery for queries.
+// The production backend: embeddings::Ranker for rank/explain, kg::RunPatternOrSparql (the short
+// pattern form or SPARQL) for queries.
 // Both references must outlive the backend.
 std::unique_ptr<ServiceBackend> MakeRankerBackend(const kg::TripleStore& store,
                                                   const embeddings::Ranker& ranker);

@@ -94,10 +94,19 @@ struct SparqlResult {
   std::string ToTsv() const;
   // An aligned text table with compact terms (cage:x), as QueryResult::ToTable.
   std::string ToTable() const;
+
+  // As rows of terms, the shape the DDS GraphQuery reply carries (QueryResult): an unbound
+  // value is the empty IRI (Term(), never a stored term); a computed boolean the string
+  // "true"/"false"; ASK no variables and one empty row for true, none for false (what the
+  // algebra's projection onto no variable gives). FromQueryResult undoes it (booleans stay
+  // strings).
+  QueryResult ToQueryResult() const;
+  static SparqlResult FromQueryResult(const QueryResult& rows, bool is_ask);
 };
 
 // True when `text` reads as SPARQL rather than RunQuery's short pattern form: its first word
-// (after comments) is PREFIX, BASE, SELECT, ASK, CONSTRUCT or DESCRIBE.
+// (after comments) is PREFIX, BASE, SELECT, ASK, CONSTRUCT or DESCRIBE — or a verb of SPARQL
+// Update (INSERT, DELETE, LOAD, CLEAR, DROP, CREATE, WITH), which ParseSparql refuses.
 bool LooksLikeSparql(std::string_view text);
 
 StatusOr<ParsedSparql> ParseSparql(std::string_view text);
@@ -108,5 +117,11 @@ StatusOr<SparqlResult> RunSparql(const TripleStore& store, std::string_view text
                                  const QueryBudget& budget = {}, QueryCost* cost = nullptr);
 StatusOr<SparqlResult> RunSparql(const TripleStore& store, const ParsedSparql& query, size_t max_rows = 0,
                                  const QueryBudget& budget = {}, QueryCost* cost = nullptr);
+
+// For callers that speak QueryResult (the DDS GraphQuery service, `cage graph query --remote`):
+// `text` runs as SPARQL when LooksLikeSparql(text) (the answer as SparqlResult::ToQueryResult,
+// `limit` as RunSparql's max_rows), else as RunQuery's short pattern form.
+StatusOr<QueryResult> RunPatternOrSparql(const TripleStore& store, std::string_view text, size_t limit,
+                                         const QueryBudget& budget = {}, QueryCost* cost = nullptr);
 
 }  // namespace cage::kg
