@@ -41,6 +41,7 @@ void RegisterGraphBench(CommandGroups& groups);     // bench_graph.cc:    the st
 void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    training and scoring (vs PyTorch)
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
+void RegisterSparqlBench(CommandGroups& groups);    // bench_sparql.cc: SPARQL vs Oxigraph
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
 void RegisterTeachBench(CommandGroups& groups);     // bench_teach.cc:    teach, retrain and a model swap under load

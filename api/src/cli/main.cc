@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);
+  cage::cli::RegisterSparqlBench(groups);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
