@@ -32,6 +32,7 @@
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
 #include "cli/commands.h"
+#include "cli/node_text.h"
 #include "cli/service_common.h"
 
 extern char** environ;
@@ -58,6 +59,8 @@ StatusOr<std::unique_ptr<TripleStore>> OpenForReading(const std::string& path) {
   if (!store.ok()) return store.status();
   return std::move(store).value();
 }
+
+}  // namespace
 
 // NODE as written by a user: `cage:x`, `x` (taken as cage:x), `<iri>` or a full IRI.
 Term ParseNodeText(const std::string& text) {
@@ -88,6 +91,8 @@ StatusOr<Term> ResolveNode(const TripleStore& store, const std::string& text) {
   else message += "; list nodes with e.g. `cage graph query --store " + store.location() + " '?o a cage:Object'`";
   return NotFoundError(message);
 }
+
+namespace {
 
 bool HasClass(const TripleStore& store, const Term& node, std::string_view local) {
   auto classes = store.ClassesOf(node);

@@ -262,6 +262,8 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
 
 // A ranker for the model version `v` kept in the store (docs/knowledge-graph.md, "Model
 // versions"); the version it names is `<id>@<created>`, the id being the content hash.
+}  // namespace
+
 StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v) {
   CAGE_ASSIGN_OR_RETURN(std::string bytes, store.ReadModel(v.id));
   auto model = embeddings::WideDeepModel::Deserialize(bytes);
@@ -271,6 +273,8 @@ StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::Tri
   return embeddings::Ranker::FromModel(store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(model).value()),
                                        version.ToString());
 }
+
+namespace {
 
 // `cage serve` without --model: the store's active model version.
 StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::string& store_path, bool writable) {

@@ -42,6 +42,7 @@ void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    traini
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 void RegisterSparqlBench(CommandGroups& groups);    // bench_sparql.cc: SPARQL vs Oxigraph
+void RegisterInspectCommand(CommandGroups& groups); // cli_inspect.cc: SPARQL over HTTP and the web inspector
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
 void RegisterTeachBench(CommandGroups& groups);     // bench_teach.cc:    teach, retrain and a model swap under load

@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);
   cage::cli::RegisterSparqlBench(groups);
+  cage::cli::RegisterInspectCommand(groups);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

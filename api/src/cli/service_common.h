@@ -8,6 +8,7 @@
 
 #include "cage/api/config.h"
 #include "cage/embeddings/rank_request.h"
+#include "cage/embeddings/ranker.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 
@@ -38,6 +39,9 @@ StatusOr<api::DdsOptions> ToDds(const DdsArgs& args);
 // A store from a file: .ttl / .nt are imported into a validating in-memory store; anything
 // else is opened as a SQLite store or a postgresql:// URI, read-only unless `writable`.
 StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path, bool writable = false);
+// A ranker serving the stored model version `v` (its bytes from the store's registry), named
+// "<id>@<created>" in every reply (cli_service.cc).
+StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v);
 // True for a SQLite store or a postgresql:// URI (what LoadStore does not read into memory).
 bool IsDatabaseStore(const std::string& path);
 
