@@ -20,6 +20,8 @@ PACKAGES=(
   # SPARQL over HTTP and the web inspector (docs/inspector.md): cpp-httplib; node runs the
   # reference engine (Oxigraph, from npm at build time: scripts/npm_deps.sh).
   libcpp-httplib-dev nodejs
+  # The inspector's browser tests: headless Chromium driven through chromedriver (WebDriver).
+  chromium chromium-driver
 )
 # npm: Debian's package, unless node came with its own (NodeSource's nodejs includes npm and
 # conflicts with Debian's npm package).

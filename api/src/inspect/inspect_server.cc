@@ -29,6 +29,7 @@ int HttpStatusFor(const Status& s) {
     case StatusCode::kParseError:
     case StatusCode::kSchemaViolation: return 400;
     case StatusCode::kNotFound: return 404;
+    case StatusCode::kPermissionDenied: return 403;
     case StatusCode::kFailedPrecondition: return 409;
     case StatusCode::kOutOfRange:
     case StatusCode::kDeadlineExceeded:
