@@ -98,7 +98,8 @@ function drawGraph(g) {
       { selector: 'edge', style: { width: 1, 'line-color': '#bbb', 'curve-style': 'haystack', label: 'data(label)', 'font-size': 7, color: '#888' } },
       { selector: 'edge[inferred = 1]', style: { 'line-style': 'dashed', 'line-color': '#e0a060' } },
     ],
-    layout: { name: 'cose', animate: false, randomize: false, numIter: 300 },
+    // Rings by distance from the node: deterministic and fast (a force layout took ~100 ms here).
+    layout: { name: 'breadthfirst', roots: [g.root], circle: true, spacingFactor: 1.1, animate: false },
   });
   cy.on('tap', 'node', (ev) => { location.hash = '#/node/' + encodeURIComponent(ev.target.id()); });
   document.getElementById('graph').dataset.nodes = String(cy.nodes().length);
@@ -124,8 +125,8 @@ async function nodePage(id) {
 
 // ---- a context's ranking -------------------------------------------------------------------
 function stepText(s) {
-  return [s.kind, s.text || [s.subject, s.predicate, s.object].filter(Boolean).join(' ')].join(': ') +
-    (s.weight ? ` (${Number(s.weight).toFixed(3)})` : '');
+  const spo = [s.subject, s.predicate, s.object].filter(Boolean).join(' ');
+  return `${s.kind}: ${spo}${spo && s.text ? ' — ' : ''}${s.text || ''}` + (s.weight ? ` (${Number(s.weight).toFixed(3)})` : '');
 }
 async function contextPage(id) {
   view.innerHTML = `<p>Ranking ${esc(id)}…</p>`;

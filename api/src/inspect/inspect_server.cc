@@ -11,6 +11,7 @@
 #include <arpa/inet.h>
 
 #include <atomic>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "cage/kg/rdf_io.h"
@@ -21,7 +22,7 @@
 namespace cage::inspect {
 namespace {
 
-constexpr size_t kThreads = 4;  // requests served at once (more wait for a thread)
+constexpr size_t kThreads = 16;  // connections served at once (more wait for a thread)
 
 int HttpStatusFor(const Status& s) {
   switch (s.code()) {
@@ -39,14 +40,30 @@ int HttpStatusFor(const Status& s) {
   }
 }
 
+// The reply's body, sent as it is. (cpp-httplib compresses a body given with set_content for a
+// client that accepts brotli, at brotli's slowest setting: 1.2-3.3 s for cytoscape.min.js, per
+// request. A body of known length from a content provider is sent uncompressed; on loopback
+// compression saves nothing.)
+void Body(httplib::Response& res, std::string body, const std::string& type) {
+  auto shared = std::make_shared<const std::string>(std::move(body));
+  res.set_content_provider(shared->size(), type, [shared](size_t offset, size_t length, httplib::DataSink& sink) {
+    return sink.write(shared->data() + offset, length);
+  });
+}
+void Body(httplib::Response& res, std::string_view static_body, const std::string& type) {
+  res.set_content_provider(static_body.size(), type, [static_body](size_t offset, size_t length, httplib::DataSink& sink) {
+    return sink.write(static_body.data() + offset, length);
+  });
+}
+
 void Error(httplib::Response& res, const Status& s) {
   res.status = HttpStatusFor(s);
-  res.set_content(s.ToString() + "\n", "text/plain; charset=utf-8");
+  Body(res, s.ToString() + "\n", "text/plain; charset=utf-8");
 }
 
 void Json(httplib::Response& res, const StatusOr<std::string>& json) {
   if (!json.ok()) return Error(res, json.status());
-  res.set_content(*json, "application/json");
+  Body(res, *json, "application/json");
 }
 
 std::string Param(const httplib::Request& req, const char* name) {
@@ -94,8 +111,10 @@ class InspectServer::Impl {
     const auto io = options_.io_timeout;
     http_.set_read_timeout(static_cast<time_t>(io.count() / 1000), static_cast<time_t>((io.count() % 1000) * 1000));
     http_.set_write_timeout(static_cast<time_t>(io.count() / 1000), static_cast<time_t>((io.count() % 1000) * 1000));
-    http_.set_keep_alive_timeout(static_cast<time_t>(std::max<int64_t>(1, io.count() / 1000)));
-    http_.set_keep_alive_max_count(100);
+    // One request per connection: cpp-httplib holds a pool thread for as long as a connection
+    // lives, so a browser's idle keep-alive connections would leave later requests waiting for
+    // a thread (measured: every page took ~1.4 s instead of milliseconds).
+    http_.set_keep_alive_max_count(1);
     http_.set_payload_max_length(options_.max_body_bytes);
     http_.new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
     http_.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
@@ -143,9 +162,9 @@ class InspectServer::Impl {
       result = kg::RunSparql(store_, query, options_.max_result_rows, Budget());
     }
     if (!result.ok()) return Error(res, result.status());
-    if (format == "csv") res.set_content(result->ToCsv(), "text/csv; charset=utf-8");
-    else if (format == "tsv") res.set_content(result->ToTsv(), "text/tab-separated-values; charset=utf-8");
-    else res.set_content(result->ToJson(), "application/sparql-results+json");
+    if (format == "csv") Body(res, result->ToCsv(), "text/csv; charset=utf-8");
+    else if (format == "tsv") Body(res, result->ToTsv(), "text/tab-separated-values; charset=utf-8");
+    else Body(res, result->ToJson(), "application/sparql-results+json");
     if (result->truncated) res.set_header("X-Cage-Truncated", std::to_string(options_.max_result_rows));
   }
 
@@ -197,9 +216,8 @@ class InspectServer::Impl {
     });
     http_.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) {
       const auto reading = store_.LockForReading();
-      res.set_content("{\"store\": \"" + store_.location() + "\", \"triples\": " + std::to_string(store_.size()) +
-                          ", \"writable\": " + (options_.writable ? "true" : "false") + "}",
-                      "application/json");
+      Body(res, nlohmann::json{{"store", store_.location()}, {"triples", store_.size()}, {"writable", options_.writable}}.dump(),
+           "application/json");
     });
     if (options_.writable) {
       // The only write: RDF (Turtle or N-Triples) added to the store as one validated batch.
@@ -209,7 +227,7 @@ class InspectServer::Impl {
         auto summary = kg::ImportRdfString(store_, req.body, format, "POST /store",
                                            {kg::Origin::kAsserted, "cage inspect POST /store"});
         if (!summary.ok()) return Error(res, summary.status());
-        res.set_content("{\"added\": " + std::to_string(summary->added) + ", \"unchanged\": " +
+        Body(res, "{\"added\": " + std::to_string(summary->added) + ", \"unchanged\": " +
                             std::to_string(summary->unchanged) + "}", "application/json");
       });
     }
@@ -227,7 +245,7 @@ class InspectServer::Impl {
     http_.Get("/.*", [](const httplib::Request& req, httplib::Response& res) {
       const Asset* asset = FindAsset(req.path == "/" ? "/index.html" : req.path);
       if (!asset) return Error(res, NotFoundError("no page " + req.path));
-      res.set_content(std::string(asset->body), std::string(asset->content_type));
+      Body(res, asset->body, std::string(asset->content_type));
       res.set_header("Cache-Control", "no-cache");
     });
   }
