@@ -23,6 +23,11 @@ struct SparqlConstant {
   bool numeric_decimal = false;  // a decimal literal: numerically a double
 };
 
+// "lexical"^^<datatype> (sparql_expr.cc): the datatypes term.h stores are kept as such; an
+// xsd:boolean is a boolean; any other never matches a triple. kInvalidArgument for a lexical
+// form its (stored) datatype does not read.
+StatusOr<SparqlConstant> TypedConstant(const std::string& lexical, const std::string& datatype);
+
 enum class ExprOp : uint8_t {
   kConstant, kVariable, kAggregate,      // leaves (kAggregate reads the hidden variable `var`)
   kOr, kAnd, kNot,

@@ -367,6 +367,12 @@ class Evaluator {
 StatusOr<SparqlResult> FinishSolutions(const SparqlQuery& q, std::vector<Row> rows, EvalContext& ctx,
                                        size_t max_rows, const std::function<bool()>& tick);
 
+ParsedSparql::ParsedSparql(std::unique_ptr<SparqlQuery> query) : query_(std::move(query)) {}
+ParsedSparql::ParsedSparql(ParsedSparql&&) noexcept = default;
+ParsedSparql& ParsedSparql::operator=(ParsedSparql&&) noexcept = default;
+ParsedSparql::~ParsedSparql() = default;
+bool ParsedSparql::is_ask() const { return query_->ask; }
+
 Status FinishSparqlQuery(SparqlQuery& q) {
   if (q.select_star) {
     if (q.grouped) return InvalidArgumentError("SELECT * cannot be used with GROUP BY or aggregates: name the projected variables");

@@ -10,7 +10,7 @@
 namespace cage::kg::sparql_internal {
 namespace {
 
-constexpr std::string_view kXsd = "http://www.w3.org/2001/XMLSchema#";
+constexpr std::string_view kXsd = kXsdNamespace;
 
 bool IsNumeric(const Value& v) {
   return v.kind == Value::Kind::kTerm &&
@@ -339,3 +339,27 @@ void ExprVariables(const SparqlExpr& e, std::vector<int>& out) {
 }
 
 }  // namespace cage::kg::sparql_internal
+
+namespace cage::kg {
+
+StatusOr<SparqlConstant> TypedConstant(const std::string& lexical, const std::string& dt) {
+  const std::string xsd(sparql_internal::kXsdNamespace);
+  SparqlConstant c;
+  if (dt == xsd + "boolean") {
+    if (lexical != "true" && lexical != "false" && lexical != "1" && lexical != "0")
+      return InvalidArgumentError("'" + lexical + "' is not an xsd:boolean");
+    c.value.is_boolean = true;
+    c.value.boolean = lexical == "true" || lexical == "1";
+    c.matchable = false;
+    return c;
+  }
+  const bool stored = dt == xsd + "string" || dt == xsd + "integer" || dt == xsd + "double" || dt == vocab::Iri("floatVector");
+  auto term = Term::FromLiteral(lexical, dt);
+  if (stored && !term.ok()) return InvalidArgumentError(term.status().message() + " (datatype <" + dt + ">)");
+  c.value.term = term.ok() ? std::move(term).value() : Term::String(lexical);
+  c.matchable = stored;
+  c.numeric_decimal = dt == xsd + "decimal";
+  return c;
+}
+
+}  // namespace cage::kg

@@ -17,6 +17,7 @@
 
 namespace cage::kg::sparql_internal {
 
+inline constexpr std::string_view kXsdNamespace = "http://www.w3.org/2001/XMLSchema#";
 inline constexpr TermId kUnbound = 0xFFFFFFFFu;
 // Computed values get ids from here up; a computed term the store holds gets the store's id, so
 // equal ids are equal terms everywhere (DISTINCT, GROUP BY, joins).

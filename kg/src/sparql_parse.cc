@@ -90,6 +90,33 @@ class Parser {
     return Status::Ok();
   }
 
+  // Nesting (groups, parentheses, unary operators) is bounded, so that no text can exhaust the
+  // stack of the recursive descent (or of the evaluation that follows its tree).
+  static constexpr int kMaxNesting = 128;
+  struct Nest {
+    explicit Nest(int& depth) : depth_(depth) { ++depth_; }
+    ~Nest() { --depth_; }
+    int& depth_;
+  };
+  Status CheckNesting() const {
+    if (depth_ <= kMaxNesting) return Status::Ok();
+    return ErrorAt(Cur(), "nested more than " + std::to_string(kMaxNesting) + " levels deep");
+  }
+
+  // Operands of one chain of binary operators ('a || b || ...': a tree as deep as it is long).
+  static constexpr size_t kMaxOperands = 1024;
+  static constexpr size_t kMaxTriples = 256;  // triple patterns of one block (the join nests one level each)
+  Status CheckChain(size_t operands) const {
+    if (operands <= kMaxOperands) return Status::Ok();
+    return ErrorAt(Cur(), "more than " + std::to_string(kMaxOperands) + " operands in one chain of operators");
+  }
+
+  Status ExpectWord(std::string_view kw, const std::string& what) {
+    if (!IsWord(kw)) return Expected(what);
+    Advance();
+    return Status::Ok();
+  }
+
   int Var(const std::string& name) {
     auto it = std::find(q_->var_names.begin(), q_->var_names.end(), name);
     if (it != q_->var_names.end()) return static_cast<int>(it - q_->var_names.begin());
@@ -140,8 +167,7 @@ class Parser {
           allow_aggregates_ = true;
           CAGE_ASSIGN_OR_RETURN(SparqlExpr e, Expression());
           allow_aggregates_ = false;
-          if (!IsWord("AS")) return Expected("AS ?name after the expression");
-          Advance();
+          CAGE_RETURN_IF_ERROR(ExpectWord("AS", "AS ?name after the expression"));
           if (Cur().kind != Tok::kVar) return Expected("a variable after AS");
           const Token at = Cur();
           if (std::find(q_->var_names.begin(), q_->var_names.end(), at.text) != q_->var_names.end())
@@ -171,8 +197,7 @@ class Parser {
   Status SolutionModifier() {
     if (IsWord("GROUP")) {
       Advance();
-      if (!IsWord("BY")) return Expected("BY after GROUP");
-      Advance();
+      CAGE_RETURN_IF_ERROR(ExpectWord("BY", "BY after GROUP"));
       q_->grouped = true;
       if (Cur().kind != Tok::kVar) return Cur().kind == Tok::kPunct && Cur().text == "("
                                               ? Unimplemented("GROUP BY an expression is not supported (group by variables)")
@@ -194,8 +219,7 @@ class Parser {
     }
     if (IsWord("ORDER")) {
       Advance();
-      if (!IsWord("BY")) return Expected("BY after ORDER");
-      Advance();
+      CAGE_RETURN_IF_ERROR(ExpectWord("BY", "BY after ORDER"));
       allow_aggregates_ = true;
       while (true) {
         SparqlOrderKey key;
@@ -240,6 +264,8 @@ class Parser {
 
   // ---- GroupGraphPattern ----------------------------------------------------------------
   Status GroupGraphPattern(SparqlGroup& group) {
+    Nest nest(depth_);
+    CAGE_RETURN_IF_ERROR(CheckNesting());
     CAGE_RETURN_IF_ERROR(Expect("{"));
     if (IsWord("SELECT")) return Unimplemented("subqueries are not supported");
     while (!IsPunct("}")) {
@@ -277,8 +303,7 @@ class Parser {
         e.kind = SparqlElement::Kind::kBind;
         CAGE_RETURN_IF_ERROR(Expect("("));
         CAGE_ASSIGN_OR_RETURN(e.expr, Expression());
-        if (!IsWord("AS")) return Expected("AS ?name in BIND");
-        Advance();
+        CAGE_RETURN_IF_ERROR(ExpectWord("AS", "AS ?name in BIND"));
         if (Cur().kind != Tok::kVar) return Expected("a variable after AS");
         e.var = Var(Cur().text);
         Advance();
@@ -361,6 +386,8 @@ class Parser {
         while (true) {  // ObjectList
           CAGE_ASSIGN_OR_RETURN(SparqlPatternTerm o, GraphTerm(true));
           out.push_back({s, p, std::move(o)});
+          if (out.size() > kMaxTriples)
+            return ErrorAt(Cur(), "more than " + std::to_string(kMaxTriples) + " triple patterns in one block");
           if (!IsPunct(",")) break;
           Advance();
         }
@@ -446,7 +473,9 @@ class Parser {
         } else if (IsPunct("^^")) {
           Advance();
           CAGE_ASSIGN_OR_RETURN(std::string dt, Iri());
-          return Typed(num, dt);
+          auto typed = TypedConstant(num.text, dt);
+          if (!typed.ok()) return ErrorAt(num, typed.status().message());
+          return typed;
         }
         return c;
       }
@@ -464,43 +493,19 @@ class Parser {
     }
   }
 
-  // "lexical"^^<datatype>: the datatypes term.h stores are kept; others never match a triple.
-  StatusOr<SparqlConstant> Typed(const Token& lexical, const std::string& dt) {
-    SparqlConstant c;
-    if (dt == std::string(kXsd) + "boolean") {
-      if (lexical.text != "true" && lexical.text != "false" && lexical.text != "1" && lexical.text != "0")
-        return ErrorAt(lexical, "'" + lexical.text + "' is not an xsd:boolean");
-      c.value.is_boolean = true;
-      c.value.boolean = lexical.text == "true" || lexical.text == "1";
-      c.matchable = false;
-      return c;
-    }
-    const bool stored = dt == std::string(kXsd) + "string" || dt == std::string(kXsd) + "integer" ||
-                        dt == std::string(kXsd) + "double" || dt == vocab::Iri("floatVector");
-    auto term = Term::FromLiteral(lexical.text, dt);
-    if (stored && !term.ok()) return ErrorAt(lexical, term.status().message() + " (datatype <" + dt + ">)");
-    if (term.ok()) c.value.term = std::move(term).value();
-    else c.value.term = Term::String(lexical.text);
-    c.matchable = stored;
-    c.numeric_decimal = dt == std::string(kXsd) + "decimal";
-    return c;
-  }
-
   // ---- Expressions (ConditionalOrExpression down to PrimaryExpression) ---------------------
   StatusOr<SparqlExpr> Constraint() {  // BrackettedExpression | BuiltInCall
     if (IsPunct("(")) return Primary();
     if (Cur().kind == Tok::kWord) return Primary();
     return Expected("'(' or a function call");
   }
-  static SparqlExpr Node(ExprOp op, std::vector<SparqlExpr> args) {
-    SparqlExpr e;
-    e.op = op;
-    e.args = std::move(args);
-    return e;
-  }
+  static SparqlExpr Node(ExprOp op, std::vector<SparqlExpr> args) { return SparqlExpr{.op = op, .args = std::move(args)}; }
   StatusOr<SparqlExpr> Expression() {
+    Nest nest(depth_);
+    CAGE_RETURN_IF_ERROR(CheckNesting());
     CAGE_ASSIGN_OR_RETURN(SparqlExpr left, And());
-    while (IsPunct("||")) {
+    for (size_t n = 2; IsPunct("||"); ++n) {
+      CAGE_RETURN_IF_ERROR(CheckChain(n));
       Advance();
       CAGE_ASSIGN_OR_RETURN(SparqlExpr right, And());
       left = Node(ExprOp::kOr, {std::move(left), std::move(right)});
@@ -509,7 +514,8 @@ class Parser {
   }
   StatusOr<SparqlExpr> And() {
     CAGE_ASSIGN_OR_RETURN(SparqlExpr left, Relational());
-    while (IsPunct("&&")) {
+    for (size_t n = 2; IsPunct("&&"); ++n) {
+      CAGE_RETURN_IF_ERROR(CheckChain(n));
       Advance();
       CAGE_ASSIGN_OR_RETURN(SparqlExpr right, Relational());
       left = Node(ExprOp::kAnd, {std::move(left), std::move(right)});
@@ -545,7 +551,8 @@ class Parser {
   }
   StatusOr<SparqlExpr> Additive() {
     CAGE_ASSIGN_OR_RETURN(SparqlExpr left, Multiplicative());
-    while (IsPunct("+") || IsPunct("-")) {
+    for (size_t n = 2; IsPunct("+") || IsPunct("-"); ++n) {
+      CAGE_RETURN_IF_ERROR(CheckChain(n));
       const ExprOp op = IsPunct("+") ? ExprOp::kAdd : ExprOp::kSub;
       Advance();
       CAGE_ASSIGN_OR_RETURN(SparqlExpr right, Multiplicative());
@@ -555,7 +562,8 @@ class Parser {
   }
   StatusOr<SparqlExpr> Multiplicative() {
     CAGE_ASSIGN_OR_RETURN(SparqlExpr left, Unary());
-    while (IsPunct("*") || IsPunct("/")) {
+    for (size_t n = 2; IsPunct("*") || IsPunct("/"); ++n) {
+      CAGE_RETURN_IF_ERROR(CheckChain(n));
       const ExprOp op = IsPunct("*") ? ExprOp::kMul : ExprOp::kDiv;
       Advance();
       CAGE_ASSIGN_OR_RETURN(SparqlExpr right, Unary());
@@ -564,6 +572,8 @@ class Parser {
     return left;
   }
   StatusOr<SparqlExpr> Unary() {
+    Nest nest(depth_);
+    CAGE_RETURN_IF_ERROR(CheckNesting());
     for (const auto& [text, op] : {std::pair{"!", ExprOp::kNot}, {"-", ExprOp::kNegate}, {"+", ExprOp::kPlus}}) {
       if (!IsPunct(text)) continue;
       Advance();
@@ -659,18 +669,13 @@ class Parser {
   std::map<std::string, std::string> prefixes_;
   std::string base_;
   bool allow_aggregates_ = false;
+  int depth_ = 0;
 };
 
 }  // namespace
 
 // Fills in SELECT *, checks grouping and compiles constant REGEX patterns (sparql_eval.cc).
 Status FinishSparqlQuery(SparqlQuery& query);
-
-ParsedSparql::ParsedSparql(std::unique_ptr<SparqlQuery> query) : query_(std::move(query)) {}
-ParsedSparql::ParsedSparql(ParsedSparql&&) noexcept = default;
-ParsedSparql& ParsedSparql::operator=(ParsedSparql&&) noexcept = default;
-ParsedSparql::~ParsedSparql() = default;
-bool ParsedSparql::is_ask() const { return query_->ask; }
 
 StatusOr<ParsedSparql> ParseSparql(std::string_view text) {
   if (text.size() > QueryLimits::kMaxText * 16)

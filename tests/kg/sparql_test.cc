@@ -176,6 +176,28 @@ TEST(Sparql, ErrorsNameLineAndColumn) {
       {"SELECT ?x {\n  ?x ?p ?y FILTER NOT EXISTS { ?x ?p 1 } }", StatusCode::kUnimplemented, "line 2, column 19: EXISTS"},
       {"SELECT ?x { ?x ?p \"a\xff\" }", StatusCode::kInvalidArgument, "line 1, column 21: the query contains bytes that are not valid UTF-8"},
   };
+  // Nesting is bounded: no text exhausts the parser's stack.
+  const std::string deep = "SELECT ?x { ?x ?p ?o FILTER(" + std::string(30000, '(') + "1" + std::string(30000, ')') + ") }";
+  auto too_deep = RunSparql(*s, deep);
+  ASSERT_FALSE(too_deep.ok());
+  EXPECT_NE(too_deep.status().message().find("nested more than 128 levels deep"), std::string::npos) << too_deep.status().ToString();
+  std::string groups = "SELECT ?x ";
+  for (int i = 0; i < 20000; ++i) groups += "{ ";
+  auto too_many = RunSparql(*s, groups);
+  ASSERT_FALSE(too_many.ok());
+  EXPECT_NE(too_many.status().message().find("nested more than"), std::string::npos);
+  std::string ors = "SELECT ?x { ?x ?p ?o FILTER(1";
+  for (int i = 0; i < 5000; ++i) ors += "||1";
+  auto long_chain = RunSparql(*s, ors + ") }");
+  ASSERT_FALSE(long_chain.ok());
+  EXPECT_NE(long_chain.status().message().find("more than 1024 operands"), std::string::npos);
+  std::string triples = "SELECT * {";
+  for (int i = 0; i < 300; ++i) triples += " ?a" + std::to_string(i) + " ?p ?b" + std::to_string(i) + " .";
+  auto many = RunSparql(*s, triples + " }");
+  ASSERT_FALSE(many.ok());
+  EXPECT_NE(many.status().message().find("more than 256 triple patterns"), std::string::npos);
+  std::string nots = "SELECT ?x { ?x ?p ?o FILTER(" + std::string(50000, '!') + "true) }";
+  EXPECT_FALSE(RunSparql(*s, nots).ok());
   for (const Case& c : cases) {
     const size_t before = s->size();
     auto r = RunSparql(*s, c.text);

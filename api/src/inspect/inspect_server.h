@@ -9,7 +9,8 @@
 //
 // Guarantees: it binds a loopback address unless `allow_remote`; the request line (8 KiB: 414),
 // each header line (8 KiB) and the body (`max_body_bytes`: 413) are bounded; a connection idle
-// or slow past `io_timeout` is closed; at most 4 requests run at once (others wait); every query runs under a QueryBudget (rows scanned,
+// or slow past `io_timeout` is closed; one request per connection, at most 16 connections served
+// at once (others wait); every query runs under a QueryBudget (rows scanned,
 // `query_max_time`, cancelled by Stop); nothing writes to the store unless `writable`, and then
 // only POST /store (RDF added as one validated batch). No handler can throw past the server:
 // every failure is an HTTP status with a text/plain message.
@@ -34,7 +35,7 @@ struct InspectOptions {
   bool allow_remote = false;       // binding a non-loopback address needs this
   bool writable = false;           // offer POST /store (adding RDF); otherwise nothing writes
   size_t max_body_bytes = 1 << 20;                   // a POST body (413 above)
-  std::chrono::milliseconds io_timeout{5000};        // reading a request, writing a reply, idle keep-alive
+  std::chrono::milliseconds io_timeout{5000};        // reading a request, writing a reply
   size_t query_max_rows_scanned = kg::QueryBudget::kDefaultMaxRowsScanned;
   std::chrono::milliseconds query_max_time{10000};   // per SPARQL query
   size_t max_result_rows = 100000;                   // rows of one SPARQL answer (then truncated)
