@@ -13,7 +13,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DIR=${CAGE_FUZZ_BUILD_DIR:-build-fuzz}
-TARGETS=(fuzz_rank_request fuzz_wire fuzz_graph_query fuzz_rdf fuzz_sg14000 fuzz_pcd fuzz_ply fuzz_png fuzz_model)
+TARGETS=(fuzz_rank_request fuzz_wire fuzz_graph_query fuzz_sparql fuzz_rdf fuzz_sg14000 fuzz_pcd fuzz_ply fuzz_png fuzz_model)
 
 build() {
   bash scripts/deps.sh fuzz

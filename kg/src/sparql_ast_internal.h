@@ -83,6 +83,7 @@ struct SparqlAggregate {
 struct SparqlProjection {
   int var = -1;
   std::optional<SparqlExpr> expr;  // (expr AS ?var)
+  size_t offset = 0;               // where the text names it (for errors)
 };
 
 struct SparqlOrderKey {
@@ -94,6 +95,7 @@ struct SparqlQuery {
   bool ask = false;
   bool distinct = false;          // DISTINCT or REDUCED
   bool select_star = false;
+  size_t select_offset = 0;       // the SELECT keyword (for errors about the projection)
   std::vector<std::string> var_names;  // index -> name; hidden ones start with '.'
   std::vector<SparqlProjection> projection;  // SELECT * : every named variable of the pattern
   SparqlGroup where;

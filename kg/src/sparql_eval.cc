@@ -19,6 +19,7 @@
 #include "cage/kg/sparql.h"
 #include "sparql_ast_internal.h"
 #include "sparql_expr_internal.h"
+#include "sparql_lex_internal.h"
 
 namespace cage::kg {
 
@@ -373,9 +374,11 @@ ParsedSparql& ParsedSparql::operator=(ParsedSparql&&) noexcept = default;
 ParsedSparql::~ParsedSparql() = default;
 bool ParsedSparql::is_ask() const { return query_->ask; }
 
-Status FinishSparqlQuery(SparqlQuery& q) {
+Status FinishSparqlQuery(SparqlQuery& q, std::string_view text) {
   if (q.select_star) {
-    if (q.grouped) return InvalidArgumentError("SELECT * cannot be used with GROUP BY or aggregates: name the projected variables");
+    if (q.grouped)
+      return InvalidArgumentError(sparql_internal::Where(text, q.select_offset) +
+                                  ": SELECT * cannot be used with GROUP BY or aggregates: name the projected variables");
     std::vector<int> vars;
     PatternVariables(q.where, vars);
     std::sort(vars.begin(), vars.end());
@@ -394,7 +397,7 @@ Status FinishSparqlQuery(SparqlQuery& q) {
       else vars.push_back(p.var);
       for (int v : vars)
         if (!grouped(v) && std::find(aliases.begin(), aliases.end(), v) == aliases.end())
-          return InvalidArgumentError("?" + q.var_names[static_cast<size_t>(v)] +
+          return InvalidArgumentError(sparql_internal::Where(text, p.offset) + ": ?" + q.var_names[static_cast<size_t>(v)] +
                                       " is projected but neither grouped (GROUP BY) nor aggregated");
       if (p.expr) aliases.push_back(p.var);
     }

@@ -11,6 +11,7 @@
 
 #include "cage/kg/vocabulary.h"
 #include "sparql_ast_internal.h"
+#include "sparql_expr_internal.h"
 #include "sparql_lex_internal.h"
 
 namespace cage::kg {
@@ -151,6 +152,7 @@ class Parser {
   }
 
   Status SelectQuery() {
+    q_->select_offset = Cur().offset;
     Advance();  // SELECT
     if (IsWord("DISTINCT") || IsWord("REDUCED")) { q_->distinct = true; Advance(); }
     if (IsPunct("*")) {
@@ -159,6 +161,7 @@ class Parser {
     } else {
       while (Cur().kind == Tok::kVar || IsPunct("(")) {
         SparqlProjection p;
+        p.offset = Cur().offset;
         if (Cur().kind == Tok::kVar) {
           p.var = Var(Cur().text);
           Advance();
@@ -633,6 +636,11 @@ class Parser {
       return ErrorAt(name, u + " takes " + (lo == hi ? std::to_string(lo) : std::to_string(lo) + " to " + std::to_string(hi)) +
                                " argument" + (hi == 1 ? "" : "s") + ", got " + std::to_string(n));
     if (u == "BOUND" && e.args[0].op != ExprOp::kVariable) return ErrorAt(name, "BOUND takes a variable");
+    auto constant_string = [](const SparqlExpr& a) {
+      return a.op == ExprOp::kConstant && !a.constant.value.is_boolean && a.constant.value.term.kind() == TermKind::kString;
+    };
+    if (u == "REGEX" && constant_string(e.args[1]) && (n == 2 || constant_string(e.args[2])))  // compiled once
+      e.regex = sparql_internal::CompileRegex(e.args[1].constant.value.term.text(), n == 2 ? "" : e.args[2].constant.value.term.text());
     return e;
   }
 
@@ -674,8 +682,8 @@ class Parser {
 
 }  // namespace
 
-// Fills in SELECT *, checks grouping and compiles constant REGEX patterns (sparql_eval.cc).
-Status FinishSparqlQuery(SparqlQuery& query);
+// Fills in SELECT * and checks grouping (sparql_eval.cc); errors name their place in `text`.
+Status FinishSparqlQuery(SparqlQuery& query, std::string_view text);
 
 StatusOr<ParsedSparql> ParseSparql(std::string_view text) {
   if (text.size() > QueryLimits::kMaxText * 16)
@@ -685,7 +693,7 @@ StatusOr<ParsedSparql> ParseSparql(std::string_view text) {
   if (tokens.size() == 1) return InvalidArgumentError("line 1, column 1: empty query: expected SELECT or ASK");
   Parser parser(text, std::move(tokens));
   CAGE_ASSIGN_OR_RETURN(auto query, parser.Parse());
-  CAGE_RETURN_IF_ERROR(FinishSparqlQuery(*query));
+  CAGE_RETURN_IF_ERROR(FinishSparqlQuery(*query, text));
   return ParsedSparql(std::move(query));
 }
 

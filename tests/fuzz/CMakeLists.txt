@@ -15,6 +15,7 @@ cage_add_fuzzer(fuzz_rank_request SOURCES fuzz_rank_request.cc LIBS cage_embeddi
 cage_add_fuzzer(fuzz_wire SOURCES fuzz_wire.cc LIBS cage_api cage_idl cage_embeddings)
 target_include_directories(fuzz_wire PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 cage_add_fuzzer(fuzz_graph_query SOURCES fuzz_graph_query.cc LIBS cage_kg)
+cage_add_fuzzer(fuzz_sparql SOURCES fuzz_sparql.cc LIBS cage_kg)
 cage_add_fuzzer(fuzz_rdf SOURCES fuzz_rdf.cc LIBS cage_kg)
 cage_add_fuzzer(fuzz_sg14000 SOURCES fuzz_sg14000.cc LIBS cage_datasets cage_kg)
 cage_add_fuzzer(fuzz_pcd SOURCES fuzz_cloud.cc LIBS cage_perception DEFINES CAGE_FUZZ_CLOUD_EXT=".pcd")

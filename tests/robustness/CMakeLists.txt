@@ -11,3 +11,9 @@ cage_add_test(NAME robustness_perception_test
   LIBS cage_perception
   LABELS robustness perception
   TIMEOUT 120)
+# SPARQL: mutants of the query files of tests/kg/sparql/ (kg/sparql.h).
+cage_add_test(NAME robustness_sparql_test
+  SOURCES sparql_fuzz_test.cc
+  LIBS cage_kg
+  LABELS robustness kg
+  TIMEOUT 120)
