@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -160,6 +161,29 @@ TEST_F(InspectHttp, ServesThePagesJson) {
   auto cytoscape = http.Get("/cytoscape.min.js");
   ASSERT_TRUE(cytoscape);
   EXPECT_GT(cytoscape->body.size(), 100000u);  // vendored at build time, served from the binary
+}
+
+// A SPARQL client as people use it: rdflib's SPARQLStore (Debian's python3-rdflib) over the
+// protocol, a SELECT and an ASK.
+TEST_F(InspectHttp, RdflibsSparqlStoreQueriesIt) {
+  InspectProcess server(kCage, {"--store", db_});
+  ASSERT_FALSE(server.url().empty()) << server.first_line();
+  const std::string script =
+      "import sys, rdflib\n"
+      "from rdflib.plugins.stores.sparqlstore import SPARQLStore\n"
+      "g = rdflib.Graph(store=SPARQLStore(sys.argv[1] + 'sparql', returnFormat='json'))\n"
+      "p = 'PREFIX cage: <https://w3id.org/cage/ns#> '\n"
+      "rows = list(g.query(p + 'SELECT ?part WHERE { cage:starter_mug_1 cage:hasPart ?part } ORDER BY ?part'))\n"
+      "print(len(rows), rows[0][0])\n"
+      "print(g.query(p + 'ASK { cage:starter_mug_1 a cage:Object }').askAnswer)\n";
+  {
+    std::ofstream f(dir_ + "/client.py");
+    f << script;
+  }
+  // Debian's interpreter, where python3-rdflib is installed (scripts/deps.sh).
+  auto r = RunShell("/usr/bin/python3 " + dir_ + "/client.py " + server.url());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "3 https://w3id.org/cage/ns#starter_mug_1_base\nTrue\n");
 }
 
 TEST(InspectCommand, NonLoopbackNeedsAnExplicitFlag) {
