@@ -10,6 +10,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 
 #include "inspect_process.h"
 #include "shell.h"
@@ -96,6 +97,29 @@ TEST_F(InspectHttp, RefusesBadQueriesOversizedRequestsAndWrites) {
   // Nothing was written.
   auto count = RunShell(kCage + " graph query --store " + db_ + " --format csv 'SELECT (COUNT(*) AS ?n) { ?s cage:name \"renamed\" }'");
   EXPECT_EQ(count.out, "n\r\n0\r\n");
+}
+
+// What another process commits to the store is served without a restart (kg::StoreFollower).
+TEST_F(InspectHttp, ServesWhatAnotherProcessCommits) {
+  InspectProcess server(kCage, {"--store", db_});
+  ASSERT_FALSE(server.url().empty()) << server.first_line();
+  httplib::Client http("127.0.0.1", server.port());
+  const std::string ask = "/sparql?query=" + httplib::detail::encode_query_param("ASK { cage:starter_mug_7 cage:instanceOf cage:mug }");
+  auto before = http.Get(ask);
+  ASSERT_TRUE(before);
+  EXPECT_EQ(json::parse(before->body)["boolean"], false);
+  {
+    std::ofstream f(dir_ + "/more.ttl");
+    f << "@prefix cage: <https://w3id.org/cage/ns#> .\ncage:starter_mug_7 cage:instanceOf cage:mug .\n";
+  }
+  ASSERT_EQ(RunShell(kCage + " graph import --store " + db_ + " --rdf " + dir_ + "/more.ttl").code, 0);
+  bool seen = false;
+  for (int i = 0; i < 100 && !seen; ++i) {  // the follower polls SQLite every 10 ms, refreshes every 2 s
+    auto after = http.Get(ask);
+    seen = after && json::parse(after->body)["boolean"] == true;
+    if (!seen) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_TRUE(seen) << "the commit of another process was not served within 5 s";
 }
 
 TEST_F(InspectHttp, WritableAddsRdfAsOneValidatedBatch) {

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "cage/kg/store_follower.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
 #include "cli/train_common.h"
@@ -47,6 +48,10 @@ int RunInspect(InspectArgs args) {
 
   auto store = LoadStore(args.store, args.options.writable);
   if (!store.ok()) return Fail("inspect", store.status().ToString(), kExitError);
+  // A SQLite or PostgreSQL store is followed: what other processes commit is merged, whole
+  // commits only, while the handlers hold the store's read lock (docs/knowledge-graph.md).
+  std::unique_ptr<kg::StoreFollower> follower;
+  if (IsDatabaseStore(args.store)) follower = std::make_unique<kg::StoreFollower>(**store);
   auto server = inspect::InspectServer::Start(**store, args.options);
   if (!server.ok()) return Fail("inspect", server.status().ToString(), kExitError);
   std::printf("cage inspect: %s (%zu triples) at %s — SPARQL at %ssparql%s; stop with Ctrl-C\n",
@@ -56,6 +61,7 @@ int RunInspect(InspectArgs args) {
   int sig = 0;
   sigwait(&signals, &sig);
   (*server)->Stop();
+  if (follower) follower->Stop();
   std::printf("cage inspect: stopped (%s)\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
   return kExitOk;
 }
