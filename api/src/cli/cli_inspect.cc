@@ -82,7 +82,7 @@ void RegisterInspectCommand(CommandGroups& groups) {
   cmd->add_flag("--writable", args->options.writable,
                 "Offer POST /store (Turtle or N-Triples added as one validated batch); without it nothing writes");
   cmd->add_option("--max-body-bytes", args->options.max_body_bytes, "Largest request body (413 above)")->capture_default_str();
-  cmd->add_option("--io-timeout-ms", args->io_timeout_ms, "Reading a request / writing a reply / keep-alive idle")
+  cmd->add_option("--io-timeout-ms", args->io_timeout_ms, "Reading a request / writing a reply (one request per connection)")
       ->capture_default_str()
       ->check(CLI::Range(1, 600000));
   cmd->add_option("--query-max-rows-scanned", args->options.query_max_rows_scanned,
