@@ -20,7 +20,15 @@ PACKAGES=(
   # (python3-dev: Python.h, which pybind11-dev does not pull in.)
   pybind11-dev python3-pybind11 python3-dev python3-numpy python3-pytest
   librsvg2-bin
+  # SPARQL over HTTP and the web inspector (docs/inspector.md): cpp-httplib; node runs the
+  # reference engine (Oxigraph, from npm at build time: scripts/npm_deps.sh).
+  libcpp-httplib-dev nodejs
+  # The inspector's browser tests: headless Chromium driven through chromedriver (WebDriver).
+  chromium chromium-driver
 )
+# npm: Debian's package, unless node came with its own (NodeSource's nodejs includes npm and
+# conflicts with Debian's npm package).
+if ! command -v npm >/dev/null 2>&1; then PACKAGES+=(npm); fi
 # `deps.sh fuzz`: also the libFuzzer toolchain for scripts/fuzz.sh (clang and its runtime,
 # which holds libFuzzer).
 if [ "${1:-}" = fuzz ]; then

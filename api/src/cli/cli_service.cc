@@ -270,6 +270,8 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
 
 // A ranker for the model version `v` kept in the store (docs/knowledge-graph.md, "Model
 // versions"); the version it names is `<id>@<created>`, the id being the content hash.
+}  // namespace
+
 StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v) {
   CAGE_ASSIGN_OR_RETURN(std::string bytes, store.ReadModel(v.id));
   auto model = embeddings::WideDeepModel::Deserialize(bytes);
@@ -279,6 +281,8 @@ StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::Tri
   return embeddings::Ranker::FromModel(store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(model).value()),
                                        version.ToString());
 }
+
+namespace {
 
 // `cage serve` without --model: the store's active model version.
 StatusOr<std::pair<Engine, std::string>> LoadEngineWithStoredModel(const std::string& store_path, bool writable) {
@@ -628,7 +632,7 @@ int RunExplain(const RankArgs& args) {
 
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
                         const std::string& config_xml, int max_participants, const SecurityArgs& security,
-                        bool json) {
+                        bool json, const std::function<int(const kg::QueryResult&)>& print) {
   DdsArgs args{.domain = domain,
                .config = config_xml.empty() ? "loopback" : config_xml,
                .timeout_ms = timeout_ms,
@@ -640,6 +644,7 @@ int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int t
   if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
   auto result = (*client)->Query(text, limit, std::chrono::milliseconds(timeout_ms));
   if (!result.ok()) return Fail(result.status(), ExitCodeForCall(result.status()));
+  if (print) return print(*result);
   if (json) std::printf("%s\n", result->ToJson().c_str());
   else std::printf("%s", result->ToTable().c_str());
   return kExitOk;

@@ -4,7 +4,10 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <functional>
 #include <string>
+
+#include "cage/kg/query.h"
 
 namespace cage::cli {
 
@@ -39,6 +42,8 @@ void RegisterGraphBench(CommandGroups& groups);     // bench_graph.cc:    the st
 void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    training and scoring (vs PyTorch)
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
+void RegisterSparqlBench(CommandGroups& groups);    // bench_sparql.cc: SPARQL vs Oxigraph
+void RegisterInspectCommand(CommandGroups& groups); // cli_inspect.cc: SPARQL over HTTP and the web inspector
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
 void RegisterTeachBench(CommandGroups& groups);     // bench_teach.cc:    teach, retrain and a model swap under load
@@ -48,9 +53,10 @@ struct SecurityArgs;  // service_common.h
 void AddSecurityOptions(CLI::App* cmd, SecurityArgs* args);  // cli_security.cc
 
 // `cage graph query --remote`: implemented with the DDS client in cli_service.cc.
+// `print` (when set) prints the answer instead of its table or JSON (a SPARQL answer's formats).
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
                         const std::string& config_xml, int max_participants, const SecurityArgs& security,
-                        bool json);
+                        bool json, const std::function<int(const kg::QueryResult&)>& print = nullptr);
 
 // Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
 inline void ExitWith(int code) {
