@@ -716,12 +716,16 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       if (stored_grasp) {
         ReadGraspSemantics(store, *grasp_node, pool, &gf, &e.facts);
       } else if (derived[index]) {
+        // The derived facts feed traces only: an untraced request skips their statements (five a
+        // grasp, each with IRIs and a provenance to copy — more than half of an untraced
+        // 50-grasp rank).
         const kg::GraspSiteFacts& f = *derived[index];
-        const kg::Term subject = kg::Term::Iri(gc.id);
+        const bool record = request.explain;
+        const kg::Term subject = record ? kg::Term::Iri(gc.id) : kg::Term();
         auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
           if (value.empty()) return;
           *field = std::string(value);
-          e.facts.push_back(pool.AddNew({subject, StaticNode(predicate), StaticNode(value), semantics_rule}));
+          if (record) e.facts.push_back(pool.AddNew({subject, StaticNode(predicate), StaticNode(value), semantics_rule}));
         };
         fact(&gf.approach, vocab::kApproachP, kg::LocalName(f.approach));
         fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
@@ -729,7 +733,9 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         fact(&gf.along, vocab::kAlongAxisP, kg::LocalName(f.along));
         const auto site = f.SiteGeometry();
         gf.site.assign(site.begin(), site.end());
-        e.facts.push_back(pool.AddNew({subject, StaticNode(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
+        if (record)
+          e.facts.push_back(
+              pool.AddNew({subject, StaticNode(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
       }
     }
     e.task = task;

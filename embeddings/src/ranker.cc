@@ -442,6 +442,7 @@ class Ranker::Impl {
     walk->commit = commit;
     CAGE_ASSIGN_OR_RETURN(walk->candidates, StoredGraspCandidates(*store, o.id));
     RankRequest with_stored;
+    with_stored.explain = true;  // kept for traced requests too: with every fact
     with_stored.task = request.task;
     with_stored.state = request.state;
     with_stored.object = o;
@@ -918,7 +919,9 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
 
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
   Impl::Scored s;
-  CAGE_RETURN_IF_ERROR(impl_->Score(request, &s));
+  RankRequest traced = request;  // the walk lists every fact of a traced request
+  traced.explain = true;
+  CAGE_RETURN_IF_ERROR(impl_->Score(traced, &s));
   CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
   const bool stored = s.ranks_stored();

@@ -178,6 +178,8 @@ StatusOr<RankRequest> InlineRankRequest(const kg::TripleStore& store, std::strin
 // nor known to the model -> kNotFound naming the field ("object.parts[1].affordance: unknown
 // affordance 'x' (neither in the graph nor in the model's vocabulary)"). Without it the values
 // are taken as they are (out of vocabulary for the model).
+// The grasp-site facts derived for inline grasps (FeatureOptions::grasp_semantics) are listed in
+// the rows' facts only when request.explain: they feed traces and nothing else.
 // @pre ValidateRankRequest(request) is ok (bounds, finite numbers, unique ids).
 StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request,
                                          const FeatureOptions& options = {},
