@@ -8,6 +8,7 @@
 
 #include "cage/kg/vocabulary.h"
 #include "rdf_parse_internal.h"
+#include "stored_statement_internal.h"
 
 namespace cage::kg {
 namespace internal {
@@ -27,8 +28,7 @@ std::vector<Statement> ParseOntology() {
   std::vector<Statement> out;
   out.reserve(raw.size());
   auto term = [](const internal::RawNode& n) -> Term {
-    if (!n.is_literal) return Term::Iri(n.text);
-    auto t = Term::FromLiteral(n.text, n.datatype);
+    auto t = internal::ToTerm(n, "affordances.ttl");
     if (!t.ok()) {
       std::fprintf(stderr, "cage: bad literal in the embedded affordances.ttl: %s\n", t.status().message().c_str());
       std::abort();
@@ -43,14 +43,6 @@ bool IsBasic(const TripleStore& store, const Term& affordance) {
   static const Term type = vocab::Type();
   static const Term basic = vocab::Node("BasicAffordance");
   return store.Contains(affordance, type, basic);
-}
-
-// The stored statement (s, p, o) with its provenance (the ontology's, or what a user wrote).
-Statement StoredStatement(const TripleStore& store, const Term& s, const Term& p, const Term& o) {
-  Statement found{s, p, o, {Origin::kAsserted, std::string(kAffordanceOntologySource)}};
-  auto si = store.Lookup(s), pi = store.Lookup(p), oi = store.Lookup(o);
-  if (si && pi && oi) store.Match(si, pi, oi, [&](const EncodedTriple& t) { found = store.Decode(t); return false; });
-  return found;
 }
 
 }  // namespace
@@ -71,7 +63,6 @@ AffordanceResolution ResolveAffordance(const TripleStore& store, const Term& aff
   static const Term affords = vocab::Node("affords");
   static const Term sub_kind_of = vocab::Node("subKindOf");
   AffordanceResolution r;
-  r.given = affordance;
   r.canonical = affordance;
   Term at = affordance;
   for (int step = 0; step <= kMaxAffordanceChain; ++step) {
@@ -85,7 +76,8 @@ AffordanceResolution ResolveAffordance(const TripleStore& store, const Term& aff
     const Term* via = &affords;
     if (!next) next = store.Object(at, sub_kind_of), via = &sub_kind_of;
     if (!next) break;
-    r.evidence.push_back(StoredStatement(store, at, *via, *next));
+    // Found by store.Object, so it is stored: its provenance says the ontology's or a user's.
+    r.evidence.push_back(*internal::StoredStatement(store, at, *via, *next));
     at = *next;
   }
   r.evidence.clear();  // unmapped: no chain to a basic affordance (none, a cycle or too long)

@@ -20,13 +20,6 @@ std::string BaseName(const std::string& path) {
   return slash == std::string::npos ? path : path.substr(slash + 1);
 }
 
-StatusOr<Term> ToTerm(const internal::RawNode& n, const std::string& where) {
-  if (!n.is_literal) return Term::Iri(n.text);
-  auto t = Term::FromLiteral(n.text, n.datatype);
-  if (!t.ok()) return ParseError(where + ": " + t.status().message());
-  return t;
-}
-
 size_t StringSink(const void* buf, size_t len, void* stream) {
   static_cast<std::string*>(stream)->append(static_cast<const char*>(buf), len);
   return len;
@@ -52,9 +45,9 @@ StatusOr<RdfImportSummary> ImportRdfString(TripleStore& store, std::string_view 
   Batch batch;
   for (const auto& st : raw) {
     const std::string where = source_name + ":" + std::to_string(st.line);
-    CAGE_ASSIGN_OR_RETURN(Term s, ToTerm(st.s, where));
-    CAGE_ASSIGN_OR_RETURN(Term p, ToTerm(st.p, where));
-    CAGE_ASSIGN_OR_RETURN(Term o, ToTerm(st.o, where));
+    CAGE_ASSIGN_OR_RETURN(Term s, internal::ToTerm(st.s, where));
+    CAGE_ASSIGN_OR_RETURN(Term p, internal::ToTerm(st.p, where));
+    CAGE_ASSIGN_OR_RETURN(Term o, internal::ToTerm(st.o, where));
     batch.Add(std::move(s), std::move(p), std::move(o), provenance, {source_name, st.line});
   }
   ApplySummary applied;

@@ -142,4 +142,11 @@ Status ParseRdfText(std::string_view text, RdfFormat format, const std::string& 
   return Status::Ok();
 }
 
+StatusOr<Term> ToTerm(const RawNode& n, const std::string& where) {
+  if (!n.is_literal) return Term::Iri(n.text);
+  auto t = Term::FromLiteral(n.text, n.datatype);
+  if (!t.ok()) return ParseError(where + ": " + t.status().message());
+  return t;
+}
+
 }  // namespace cage::kg::internal

@@ -8,6 +8,7 @@
 
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/status.h"
+#include "cage/kg/term.h"
 
 namespace cage::kg::internal {
 
@@ -23,6 +24,9 @@ struct RawStatement {
   RawNode s, p, o;
   int line = 0;  // 1-based line where the statement ended
 };
+
+// The Term a raw node stands for; a malformed literal is ParseError("where: reason").
+StatusOr<Term> ToTerm(const RawNode& n, const std::string& where);
 
 // Parses `text`; errors are ParseError("source:line:col: reason"). Blank nodes are rejected.
 Status ParseRdfText(std::string_view text, RdfFormat format, const std::string& source_name,

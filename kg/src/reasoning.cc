@@ -3,18 +3,21 @@
 #include <set>
 
 #include "cage/kg/vocabulary.h"
+#include "stored_statement_internal.h"
 
 namespace cage::kg {
-namespace {
 
-// The statement (s, p, o) as stored, or nothing.
-std::optional<Statement> Stored(const TripleStore& store, const Term& s, const Term& p, const Term& o) {
+std::optional<Statement> internal::StoredStatement(const TripleStore& store, const Term& s, const Term& p, const Term& o) {
   auto si = store.Lookup(s), pi = store.Lookup(p), oi = store.Lookup(o);
   if (!si || !pi || !oi) return std::nullopt;
   std::optional<Statement> out;
   store.Match(si, pi, oi, [&](const EncodedTriple& t) { out = store.Decode(t); return false; });
   return out;
 }
+
+namespace {
+
+using internal::StoredStatement;
 
 // Affordance and (own) material of a part, with the statements they come from.
 PartFact DescribePart(const TripleStore& store, const Term& part) {
@@ -24,7 +27,7 @@ PartFact DescribePart(const TripleStore& store, const Term& part) {
   const Term material_p = vocab::Node(vocab::kMaterialP);
   if (auto a = store.Object(part, affordance_p)) {
     fact.kind = *a;
-    if (auto st = Stored(store, part, affordance_p, *a)) fact.evidence.push_back(*st);
+    if (auto st = StoredStatement(store, part, affordance_p, *a)) fact.evidence.push_back(*st);
     // Through the ontology: a part kind arrives as what it affords, with the triples followed.
     AffordanceResolution resolved = ResolveAffordance(store, *a);
     fact.affordance = std::move(resolved.canonical);
@@ -33,7 +36,7 @@ PartFact DescribePart(const TripleStore& store, const Term& part) {
   }
   if (auto m = store.Object(part, material_p)) {
     fact.material = *m;
-    if (auto st = Stored(store, part, material_p, *m)) fact.evidence.push_back(*st);
+    if (auto st = StoredStatement(store, part, material_p, *m)) fact.evidence.push_back(*st);
   }
   return fact;
 }
@@ -74,7 +77,7 @@ StatusOr<std::vector<PartFact>> ObjectParts(const TripleStore& store, const Term
   std::vector<PartFact> parts;
   for (const Term& part : store.Objects(object, has_part)) {
     PartFact fact = DescribePart(store, part);
-    if (auto st = Stored(store, object, has_part, part)) {
+    if (auto st = StoredStatement(store, object, has_part, part)) {
       fact.provenance = st->provenance;
       fact.evidence.insert(fact.evidence.begin(), *st);
     }
@@ -92,7 +95,7 @@ StatusOr<std::vector<PartFact>> ObjectParts(const TripleStore& store, const Term
         for (const Term& part : store.Objects(c, typical)) {
           PartFact fact = DescribePart(store, part);
           fact.provenance = {Origin::kInferred, "rule:typicalPart(" + c.ToCompact() + ")"};
-          if (auto st = Stored(store, c, typical, part)) fact.evidence.insert(fact.evidence.begin(), *st);
+          if (auto st = StoredStatement(store, c, typical, part)) fact.evidence.insert(fact.evidence.begin(), *st);
           fact.evidence.insert(fact.evidence.begin(), Statement{object, has_part, part, fact.provenance});
           parts.push_back(std::move(fact));
         }
@@ -117,7 +120,7 @@ StatusOr<std::optional<PartFact>> GraspPart(const TripleStore& store, const Term
   auto part = store.Object(grasp, on_part);
   if (!part) return std::optional<PartFact>();
   PartFact fact = DescribePart(store, *part);
-  if (auto st = Stored(store, grasp, on_part, *part)) {
+  if (auto st = StoredStatement(store, grasp, on_part, *part)) {
     fact.provenance = st->provenance;
     fact.evidence.insert(fact.evidence.begin(), *st);
   }

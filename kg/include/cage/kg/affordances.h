@@ -47,8 +47,7 @@ void AddAffordanceOntology(Batch* batch);
 bool HasAffordanceOntology(const TripleStore& store);
 
 struct AffordanceResolution {
-  Term given;      // the affordance as stored or requested (cage:handle)
-  Term canonical;  // what the model reads: a basic affordance (cage:grasp), or `given` if unmapped
+  Term canonical;  // what the model reads: a basic affordance (cage:grasp), or the input if unmapped
   bool mapped = false;  // canonical is a cage:BasicAffordance of the store
   // The ontology triples followed, in order (empty for a basic affordance itself).
   std::vector<Statement> evidence;
