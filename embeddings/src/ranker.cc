@@ -610,18 +610,16 @@ class Ranker::Impl {
         how = "never in the model's training data: read as out-of-vocabulary";
       steps->push_back({w.unfamiliar, w.Add(field), w.model, v, 0.0, w.Cat({field, " '", v, "' is unfamiliar: ", how})});
     }
-    if (s.reject_withheld) {
-      const FixedDigits threshold(request.reject_threshold, 3);
-      steps->push_back({w.reject, w.context, w.reject_threshold, w.Add(threshold), request.reject_threshold,
-                        w.Cat({"every grasp has p(suitable) below ", threshold,
-                               ", but the context is unfamiliar to the model: not rejected on unfamiliarity alone"})});
-    }
+    if (s.reject_withheld) steps->push_back(RejectStep(request, w, /*withheld=*/true));
   }
 
-  static TraceStep RejectStep(const RankRequest& request, TraceWriter& w) {
+  // The reject rule as it applied, or as it was withheld for an unfamiliar context.
+  static TraceStep RejectStep(const RankRequest& request, TraceWriter& w, bool withheld = false) {
     const FixedDigits threshold(request.reject_threshold, 3);
     return {w.reject, w.context, w.reject_threshold, w.Add(threshold), request.reject_threshold,
-            w.Cat({"every grasp has p(suitable) below ", threshold, ": the context is rejected"})};
+            w.Cat({"every grasp has p(suitable) below ", threshold,
+                   withheld ? ", but the context is unfamiliar to the model: not rejected on unfamiliarity alone"
+                            : ": the context is rejected"})};
   }
 
   // The most similar labelled grasps of the graph: same task and grasp affordance first, then
