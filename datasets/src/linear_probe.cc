@@ -85,13 +85,16 @@ StatusOr<Eigen::MatrixXd> LinearProbeBaseline(const ExampleSet& set, std::span<c
   for (size_t r : train) task_index.emplace(set.examples[r].task, 0);
   int next = 0;
   for (auto& [task, index] : task_index) index = next++;
-  const size_t base = InvariantGraspFeatures(set, train.front(), options.object_shape).size();
+  // The training rows' features, read once: for the statistics and for the design matrix.
+  std::vector<std::vector<double>> train_features;
+  train_features.reserve(train.size());
+  for (size_t r : train) train_features.push_back(InvariantGraspFeatures(set, r, options.object_shape));
+  const size_t base = train_features.front().size();
 
   // Standardisation statistics over the training rows.
   Eigen::VectorXd mean = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(base));
   Eigen::VectorXd sq = mean;
-  for (size_t r : train) {
-    const std::vector<double> f = InvariantGraspFeatures(set, r, options.object_shape);
+  for (const std::vector<double>& f : train_features) {
     const Eigen::Map<const Eigen::VectorXd> v(f.data(), static_cast<Eigen::Index>(f.size()));
     mean += v;
     sq += v.cwiseProduct(v);
@@ -104,9 +107,8 @@ StatusOr<Eigen::MatrixXd> LinearProbeBaseline(const ExampleSet& set, std::span<c
   // Columns: a shared block [1, features], then per task [1, features].
   const Eigen::Index block = static_cast<Eigen::Index>(base) + 1;
   const Eigen::Index cols = block * (1 + static_cast<Eigen::Index>(task_index.size()));
-  auto fill = [&](size_t r, Eigen::RowVectorXd& out) {
+  auto fill = [&](size_t r, const std::vector<double>& f, Eigen::RowVectorXd& out) {
     out.setZero(cols);
-    const std::vector<double> f = InvariantGraspFeatures(set, r, options.object_shape);
     Eigen::RowVectorXd z(block);
     z(0) = 1.0;
     for (size_t k = 0; k < base; ++k) z(static_cast<Eigen::Index>(k) + 1) = (f[k] - mean(k)) * scale(k);
@@ -118,7 +120,7 @@ StatusOr<Eigen::MatrixXd> LinearProbeBaseline(const ExampleSet& set, std::span<c
   Eigen::VectorXd y(static_cast<Eigen::Index>(train.size()));
   Eigen::RowVectorXd row(cols);
   for (size_t i = 0; i < train.size(); ++i) {
-    fill(train[i], row);
+    fill(train[i], train_features[i], row);
     x.row(static_cast<Eigen::Index>(i)) = row;
     y(static_cast<Eigen::Index>(i)) = set.examples[train[i]].label == 1 ? 1.0 : 0.0;
   }
@@ -138,7 +140,7 @@ StatusOr<Eigen::MatrixXd> LinearProbeBaseline(const ExampleSet& set, std::span<c
 
   Eigen::MatrixXd p(static_cast<Eigen::Index>(test.size()), 3);
   for (size_t i = 0; i < test.size(); ++i) {
-    fill(test[i], row);
+    fill(test[i], InvariantGraspFeatures(set, test[i], options.object_shape), row);
     const double ps = 1.0 / (1.0 + std::exp(-row.dot(weights)));
     const auto ri = static_cast<Eigen::Index>(i);
     p(ri, embeddings::kColSuitable) = ps;
