@@ -10,6 +10,7 @@
 
 #include "cage/perception/io.h"
 #include "cage/perception/pipeline.h"
+#include "fuzz_perception_util.h"
 #include "fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -22,13 +23,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   perception::PerceptionInput in;
   in.cloud = std::move(*cloud);
   in.source = path;
-  perception::PerceptionOptions options;
-  options.object_class = "mug";
-  options.materials = *perception::ParseMaterialLabels("ceramic");
-  // A few grasps from a few hundred trials: the sampler's search (about 1 s for a real capture
-  // with the defaults, 10 s and more under the sanitizers) would make every input a timeout.
-  options.sampler.count = 6;
-  options.sampler.max_trials = 300;
+  const perception::PerceptionOptions options = fuzz::FuzzPerceptionOptions();
   auto object = perception::Perceive(in, options);
   fuzz::CheckError(object.status());
   if (!object.ok()) return 0;
