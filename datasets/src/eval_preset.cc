@@ -13,8 +13,12 @@ embeddings::ModelOptions EvalPresetModelOptions() {
   // The product's defaults for a model that meets new objects (docs/results.md, "Objects never
   // seen"): geometry in the object's own frame, and no object descriptor — with 32 objects its
   // six numbers name the object, and an unseen one's drive the deep part into certainty.
+  // The walk still collects the descriptor: the class-agnostic head, which scores a class the
+  // model never saw, reads the object's shape from it.
   o.invariant_geometry = true;
-  o.features.object_descriptor = false;
+  o.features.object_descriptor = true;
+  o.ignore_object_descriptor = true;
+  o.class_agnostic_head = true;
   return o;
 }
 

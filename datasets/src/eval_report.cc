@@ -35,6 +35,7 @@ std::string PValue(const TTestResult& t) {
 
 std::string MethodTitle(const std::string& m) {
   if (m == "wd") return "Wide&Deep (CAGE)";
+  if (m == "no_head") return "  network alone";
   if (m == "wide") return "  wide only";
   if (m == "deep") return "  deep only";
   if (m == "no_state") return "  without state";

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <set>
 #include <thread>
@@ -23,6 +24,9 @@ const std::vector<std::string>& ModelMethods() {
   static const std::vector<std::string> kNames = {"wd", "wide", "deep", "no_state", "no_task", "no_pooling", "no_dense"};
   return kNames;
 }
+// Accepted beside them, not run by default (it keeps `cage eval --protocol all` under a minute):
+// the network alone, without its class-agnostic head.
+constexpr std::string_view kNetworkAlone = "no_head";
 
 std::string ClassOf(const ExampleSet& set, const embeddings::ContextGroup& c) {
   return c.object >= 0 ? set.objects[c.object].object_class : std::string();
@@ -197,9 +201,10 @@ bool IsBaseline(std::string_view method) { return method == "lr" || method == "f
 
 Status CheckMethodName(std::string_view method) {
   const auto& models = ModelMethods();
-  if (IsBaseline(method) || std::find(models.begin(), models.end(), method) != models.end()) return Status::Ok();
+  if (IsBaseline(method) || method == kNetworkAlone || std::find(models.begin(), models.end(), method) != models.end())
+    return Status::Ok();
   return InvalidArgumentError("unknown method '" + std::string(method) +
-                              "' (wd, wide, deep, no_state, no_task, no_pooling, no_dense, lr, ft, vf, ca)");
+                              "' (wd, no_head, wide, deep, no_state, no_task, no_pooling, no_dense, lr, ft, vf, ca)");
 }
 
 std::vector<std::string> AllMethods() {
@@ -316,19 +321,45 @@ std::vector<Split> InnerFolds(const ExampleSet& set, const Split& split, const s
   return folds;
 }
 
+// The class-agnostic heads of a run's training sets, fitted once each: a head depends only on
+// the training rows and its options, not on the Wide&Deep setting or ablation, so a split's
+// methods (and a fold's candidates) share one. Not thread-safe: one per thread's work.
+class SharedHeads {
+ public:
+  explicit SharedHeads(size_t slots) : heads_(slots) {}
+  // The head for slot `k` (fitted on `rows` with options.head), nullptr when the options use
+  // none; fitted at the first call, refitted when the head options differ from the kept one's.
+  StatusOr<const embeddings::ClassAgnosticHead*> For(size_t k, const ExampleSet& set, std::span<const size_t> rows,
+                                                     const embeddings::ModelOptions& options) {
+    if (!options.class_agnostic_head) return static_cast<const embeddings::ClassAgnosticHead*>(nullptr);
+    std::optional<embeddings::ClassAgnosticHead>& slot = heads_[k];
+    if (!slot || !(slot->options() == options.head)) {
+      CAGE_ASSIGN_OR_RETURN(embeddings::ClassAgnosticHead head, embeddings::ClassAgnosticHead::Fit(set, rows, options.head));
+      slot = std::move(head);
+    }
+    return &*slot;
+  }
+
+ private:
+  std::vector<std::optional<embeddings::ClassAgnosticHead>> heads_;
+};
+
 // The candidate with the best mean headline MAP over `folds` (ties: the earlier; 0 when no fold
 // can be scored), each fold trained with its own seed.
 StatusOr<size_t> ChooseCandidate(const ExampleSet& set, const std::vector<Split>& folds,
                                  const std::vector<ModelCandidate>& candidates) {
   size_t best = 0;
   double best_score = -1;
+  SharedHeads heads(folds.size());  // one class-agnostic head per fold, for every candidate
   for (size_t k = 0; k < candidates.size(); ++k) {
     double sum = 0;
     size_t n = 0;
-    for (const Split& fold : folds) {
+    for (size_t f = 0; f < folds.size(); ++f) {
+      const Split& fold = folds[f];
       embeddings::ModelOptions mo = candidates[k].options;
       mo.seed = fold.seed;
-      CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::Train(set, fold.train_rows, mo));
+      CAGE_ASSIGN_OR_RETURN(const embeddings::ClassAgnosticHead* head, heads.For(f, set, fold.train_rows, mo));
+      CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::Train(set, fold.train_rows, mo, nullptr, {}, head));
       CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model->Predict(set, fold.test_rows));
       SplitScore score = ScoreSplit(set, fold, Protocol::kClass, p);
       if (score.contexts > 0) sum += score.map, ++n;
@@ -460,6 +491,7 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
       const Split& split = *item.split;
       const embeddings::ModelOptions* base =
           choice[i] >= 0 ? &options.candidates[static_cast<size_t>(choice[i])].options : &options.model;
+      SharedHeads heads(1);  // this split's, for all its methods
       for (size_t m = 0; m < methods; ++m) {
         const std::string& method = options.methods[m];
         const auto t0 = std::chrono::steady_clock::now();
@@ -477,8 +509,11 @@ StatusOr<EvalReport> RunEvaluation(const ExampleSet& model_set, const ExampleSet
           embeddings::ModelOptions mo = *base;
           Status s = embeddings::ApplyAblation(method, &mo);
           mo.seed = split.seed;
+          StatusOr<const embeddings::ClassAgnosticHead*> head = s.ok() ? heads.For(0, model_set, split.train_rows, mo)
+                                                                       : StatusOr<const embeddings::ClassAgnosticHead*>(s);
+          if (!head.ok()) s = head.status();
           if (s.ok()) {
-            auto model = embeddings::WideDeepModel::Train(model_set, split.train_rows, mo);
+            auto model = embeddings::WideDeepModel::Train(model_set, split.train_rows, mo, nullptr, {}, *head);
             if (model.ok()) p = (*model)->Predict(model_set, split.test_rows);
             else p = model.status();
           } else {

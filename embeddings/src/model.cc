@@ -6,12 +6,14 @@
 #include <cstring>
 #include <fstream>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <unordered_map>
 #include <xxhash.h>
 
 #include "cage/kg/input.h"
+#include "binary_io_internal.h"
 #include "network_internal.h"
 
 namespace cage::embeddings {
@@ -193,60 +195,14 @@ uint64_t Fnv1a(std::string_view bytes) {
   return h;
 }
 
-class Writer {
- public:
-  template <typename T>
-  void Pod(const T& v) {
-    out_.append(reinterpret_cast<const char*>(&v), sizeof(T));
-  }
-  void Str(const std::string& s) {
-    Pod<uint32_t>(static_cast<uint32_t>(s.size()));
-    out_ += s;
-  }
-  void Floats(const float* p, size_t n) {
-    Pod<uint64_t>(n);
-    out_.append(reinterpret_cast<const char*>(p), n * sizeof(float));
-  }
-  std::string& str() { return out_; }
-
- private:
-  std::string out_;
-};
-
-class Reader {
- public:
-  explicit Reader(std::string_view in) : in_(in) {}
-  template <typename T>
-  bool Pod(T* v) {
-    if (in_.size() - pos_ < sizeof(T)) return false;
-    std::memcpy(v, in_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return true;
-  }
-  bool Str(std::string* s) {
-    uint32_t n;
-    if (!Pod(&n) || in_.size() - pos_ < n) return false;
-    s->assign(in_.data() + pos_, n);
-    pos_ += n;
-    return true;
-  }
-  bool Floats(std::vector<float>* v) {
-    uint64_t n;
-    if (!Pod(&n) || (in_.size() - pos_) / sizeof(float) < n) return false;
-    v->resize(n);
-    if (n > 0) std::memcpy(v->data(), in_.data() + pos_, n * sizeof(float));  // data() may be null when empty
-    pos_ += n * sizeof(float);
-    return true;
-  }
-  bool done() const { return pos_ == in_.size(); }
-
- private:
-  std::string_view in_;
-  size_t pos_ = 0;
-};
+using Writer = internal::BinaryWriter;
+using Reader = internal::BinaryReader;
 
 constexpr char kMagic[8] = {'C', 'A', 'G', 'E', 'W', 'D', 'M', '\n'};
-constexpr uint32_t kFormatVersion = 3;  // 2: grasp_descriptor_dims; 3: grasp semantics, no_class, class_oov_rate
+// 2: grasp_descriptor_dims; 3: grasp semantics, no_class, class_oov_rate; 4: a class-agnostic head
+// after the weights. A model without a head is written as version 3, byte for byte as before.
+constexpr uint32_t kFormatVersion = 4;
+constexpr uint32_t kFormatWithoutHead = 3;
 
 }  // namespace
 
@@ -337,6 +293,7 @@ Status ModelOptions::Validate() const {
   if (!(weight_decay >= 0.0)) return InvalidArgumentError("weight_decay must be >= 0");
   if (!(oov_rate >= 0.0 && oov_rate < 1.0)) return InvalidArgumentError("oov_rate must be in [0, 1)");
   if (!(class_oov_rate >= 0.0 && class_oov_rate <= 1.0)) return InvalidArgumentError("class_oov_rate must be in [0, 1]");
+  if (class_agnostic_head) CAGE_RETURN_IF_ERROR(head.Validate());
   return Status::Ok();
 }
 
@@ -380,7 +337,8 @@ std::string ModelOptions::Summary() const {
             : std::string())
     << (features.object_descriptor ? "+object" : "") << (features.object_esf ? "+esf" : "")
     << (grasp_semantics ? ", grasp semantics" : "") << (site_geometry ? ", site geometry" : "")
-    << (invariant_geometry ? ", invariant geometry" : "");
+    << (invariant_geometry ? ", invariant geometry" : "") << (ignore_object_descriptor ? ", object descriptor not read" : "")
+    << (class_agnostic_head ? ", class-agnostic head" : "");
   if (class_oov_rate > 0) s << ", class oov " << class_oov_rate;
   s << ", epochs " << epochs;
   if (min_steps > 0) s << " (>= " << min_steps << " steps)";
@@ -392,9 +350,13 @@ Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
   std::string a(ablation);
   std::replace(a.begin(), a.end(), '-', '_');
   if (a == "none" || a == "wd" || a.empty()) return Status::Ok();
-  if (a == "no_semantics") {  // the one ablation that clears an option
+  if (a == "no_semantics") {  // the ablations that clear an option
     options->grasp_semantics = false;
     options->site_geometry = false;
+    return Status::Ok();
+  }
+  if (a == "no_head") {  // the network alone, also on a class it never saw
+    options->class_agnostic_head = false;
     return Status::Ok();
   }
   for (const Ablation& ab : kAblations) {
@@ -405,7 +367,7 @@ Status ApplyAblation(std::string_view ablation, ModelOptions* options) {
   }
   return InvalidArgumentError("unknown ablation '" + a +
                               "' (none, wide_only, deep_only, no_state, no_task, no_part_pooling, no_dense, "
-                              "no_class, no_semantics)");
+                              "no_class, no_semantics, no_head)");
 }
 
 std::string TrainSummary::ToString() const {
@@ -435,6 +397,26 @@ class WideDeepModel::Impl {
   Network<float> net;
   // Fit continues from the current weights instead of fresh ones (ContinueTraining).
   bool warm_start = false;
+  std::optional<ClassAgnosticHead> head;  // ModelOptions::class_agnostic_head
+
+  // The class-agnostic head scores the row: its class is one the model never saw.
+  bool Unfamiliar(const ExampleSet& set, size_t row) const {
+    return head && !head->Fitted(set.object_of(row).object_class);
+  }
+  // p(suitable) of an unfamiliar row from the head; the network's p(neutral) : p(not suitable)
+  // shares the rest. Returns the network's p(suitable).
+  template <typename Row>
+  double ComposeHead(const ExampleSet& set, size_t row, Row&& p) const {
+    const double network = p(kColSuitable);
+    const double suitable = head->Suitable(set, row);
+    const double rest = double(p(kColNeutral)) + double(p(kColNotSuitable));
+    const double share = rest > 0 ? (1.0 - suitable) / rest : 0.0;
+    p(kColNeutral) = rest > 0 ? static_cast<std::decay_t<decltype(p(0))>>(p(kColNeutral) * share) : 0;
+    p(kColNotSuitable) = rest > 0 ? static_cast<std::decay_t<decltype(p(0))>>(p(kColNotSuitable) * share)
+                                  : static_cast<std::decay_t<decltype(p(0))>>(1.0 - suitable);
+    p(kColSuitable) = static_cast<std::decay_t<decltype(p(0))>>(suitable);
+    return network;
+  }
 
   bool FieldUsed(int f) const {
     if (f == internal::kTask) return !options.no_task;
@@ -548,6 +530,9 @@ class WideDeepModel::Impl {
     if (options.site_geometry) CAGE_RETURN_IF_ERROR(stats(2, &site_std));
     if (options.invariant_geometry)  // the relative position reads as 0 whatever its value
       for (int j = 0; j < std::min(kRelativePositionDims, grasp_std.dim()); ++j) grasp_std.mean[j] = 0, grasp_std.inv_std[j] = 0;
+    if (options.ignore_object_descriptor)  // the network reads 0 for it; the head reads it
+      std::fill(object_std.mean.begin(), object_std.mean.end(), 0.0f),
+          std::fill(object_std.inv_std.begin(), object_std.inv_std.end(), 0.0f);
     return Status::Ok();
   }
 
@@ -778,6 +763,9 @@ class WideDeepModel::Impl {
       net.Infer(batch, &probs, nullptr, nullptr, &scratch);
       CAGE_RETURN_IF_ERROR(RequireFiniteScores(probs, rows.subspan(start, len), "probabilities"));
       out.middleRows(static_cast<Eigen::Index>(start), static_cast<Eigen::Index>(len)) = probs.cast<double>();
+      if (head)
+        for (size_t i = start; i < start + len; ++i)
+          if (Unfamiliar(set, rows[i])) ComposeHead(set, rows[i], out.row(static_cast<Eigen::Index>(i)));
     }
     return out;
   }
@@ -786,9 +774,11 @@ class WideDeepModel::Impl {
   Status Explain(const ExampleSet& set, const ScoredBatch::Impl& scored, std::span<const size_t> rows,
                  std::span<const Eigen::Index> positions, size_t max_wide_terms,
                  std::vector<ScoreBreakdown>* out) const;
+  void ExplainByHead(const ExampleSet& set, std::span<const size_t> rows, size_t max_wide_terms,
+                     std::vector<ScoreBreakdown>* out) const;
   Status Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary, const EpochCallback& on_epoch);
   void Serialize(Writer& w) const;
-  Status Deserialize(Reader& r);
+  Status Deserialize(Reader& r, uint32_t version);
 };
 
 Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> rows, TrainSummary* summary,
@@ -983,9 +973,14 @@ void WideDeepModel::Impl::Serialize(Writer& w) const {
     w.Pod<int64_t>(p.cols());
     w.Floats(p.data(), static_cast<size_t>(p.size()));
   }
+  if (head) {  // version 4
+    std::string bytes;
+    head->Serialize(&bytes);
+    w.Array(bytes.data(), bytes.size());
+  }
 }
 
-Status WideDeepModel::Impl::Deserialize(Reader& r) {
+Status WideDeepModel::Impl::Deserialize(Reader& r, uint32_t version) {
   const Status truncated = DataLossError("model data truncated");
   ModelOptions& o = options;
   uint8_t b8;
@@ -1080,7 +1075,19 @@ Status WideDeepModel::Impl::Deserialize(Reader& r) {
     if (!AllFinite(data)) return DataLossError("parameter block " + std::to_string(i) + " holds non-finite values");
     if (!data.empty()) std::memcpy(net.params[i].data(), data.data(), data.size() * sizeof(float));
   }
+  if (version >= 4) {
+    std::vector<char> bytes;
+    if (!r.Array(&bytes)) return truncated;
+    auto h = ClassAgnosticHead::Deserialize(std::string_view(bytes.data(), bytes.size()));
+    if (!h.ok()) return h.status();
+    head = std::move(*h);
+    o.class_agnostic_head = true;
+    o.head = head->options();
+  }
   if (!r.done()) return DataLossError("trailing bytes after the weights");
+  // A model that does not read the object descriptor says so in its standardiser.
+  o.ignore_object_descriptor = object_std.dim() > 0 && std::all_of(object_std.inv_std.begin(), object_std.inv_std.end(),
+                                                                   [](float v) { return v == 0.0f; });
   net.PrepareInference();
   return Status::Ok();
 }
@@ -1092,8 +1099,11 @@ WideDeepModel::~WideDeepModel() = default;
 
 StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& set, std::span<const size_t> rows,
                                                               const ModelOptions& options, TrainSummary* summary,
-                                                              const EpochCallback& on_epoch) {
+                                                              const EpochCallback& on_epoch,
+                                                              const ClassAgnosticHead* fitted_head) {
   CAGE_RETURN_IF_ERROR(options.Validate());
+  if (fitted_head && !(options.class_agnostic_head && fitted_head->options() == options.head))
+    return InvalidArgumentError("the fitted class-agnostic head was fitted with other options than the model's");
   if (rows.empty()) return InvalidArgumentError("no training rows");
   for (size_t r : rows)
     if (r >= set.examples.size())
@@ -1106,7 +1116,15 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& 
   // Ranking walks the grasp-site facts only for a model that reads them.
   impl->options.features.grasp_semantics = impl->options.grasp_semantics || impl->options.site_geometry;
   CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
+  // As a loaded model reports it: only a descriptor the walk found can be left unread.
+  impl->options.ignore_object_descriptor &= impl->object_std.dim() > 0;
   CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
+  if (fitted_head) {
+    impl->head = *fitted_head;
+  } else if (options.class_agnostic_head) {
+    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, ClassAgnosticHead::Fit(set, rows, options.head));
+    impl->head = std::move(head);
+  }
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }
 
@@ -1131,6 +1149,10 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::ContinueTraining(const W
   impl.warm_start = true;
   CAGE_RETURN_IF_ERROR(impl.Fit(set, rows, summary, {}));
   impl.warm_start = false;
+  if (impl.head) {  // refitted on the same rows: cheap, and a taught label reaches it at once
+    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, ClassAgnosticHead::Fit(set, rows, impl.head->options()));
+    impl.head = std::move(head);
+  }
   return copy;
 }
 
@@ -1157,7 +1179,8 @@ StatusOr<Eigen::MatrixXd> WideDeepModel::Predict(const ExampleSet& set) const {
 class ScoredBatch::Impl {
  public:
   EncodedBatch<float> batch;
-  Mat<float> probs, wide_logits, deep_logits;
+  Mat<float> probs, wide_logits, deep_logits;  // probs: with the class-agnostic head's where it scored
+  std::vector<float> network_suitable;         // per row: the network's p(suitable) where the head scored, else NaN
 };
 
 ScoredBatch::ScoredBatch() = default;
@@ -1181,6 +1204,12 @@ StatusOr<ScoredBatch> WideDeepModel::Impl::Score(const ExampleSet& set, std::spa
   CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.probs, rows, "probabilities"));
   CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.wide_logits, rows, "wide logits"));
   CAGE_RETURN_IF_ERROR(RequireFiniteScores(b.deep_logits, rows, "deep logits"));
+  if (head) {
+    b.network_suitable.assign(rows.size(), std::numeric_limits<float>::quiet_NaN());
+    for (size_t i = 0; i < rows.size(); ++i)
+      if (Unfamiliar(set, rows[i]))
+        b.network_suitable[i] = static_cast<float>(ComposeHead(set, rows[i], b.probs.row(static_cast<Eigen::Index>(i))));
+  }
   out.probabilities_ = b.probs.cast<double>();
   return out;
 }
@@ -1275,6 +1304,8 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     o.oov.clear();
     o.missing.clear();
     o.probabilities = scored.probs.row(b).transpose().cast<double>();
+    o.class_agnostic = !scored.network_suitable.empty() && !std::isnan(scored.network_suitable[static_cast<size_t>(b)]);
+    o.network_suitable = o.class_agnostic ? scored.network_suitable[static_cast<size_t>(b)] : o.probabilities(kColSuitable);
     o.wide_logits = scored.wide_logits.row(b).transpose().cast<double>();
     o.deep_logits = scored.deep_logits.row(b).transpose().cast<double>();
 
@@ -1401,12 +1432,31 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       effect.affordance = part.affordance;
       effect.material = part.material;
       effect.p_suitable_without = double(p_without(w.first_left[i] + static_cast<Eigen::Index>(j), kColSuitable));
-      effect.delta = o.probabilities(kColSuitable) - effect.p_suitable_without;
+      effect.delta = o.network_suitable - effect.p_suitable_without;  // the network's effect
     }
   }
   for (ScoreBreakdown& o : out)
     StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
   return Status::Ok();
+}
+
+// A row the class-agnostic head scored is explained by the head (after Explain).
+void WideDeepModel::Impl::ExplainByHead(const ExampleSet& set, std::span<const size_t> rows, size_t max_wide_terms,
+                                        std::vector<ScoreBreakdown>* out) const {
+  // A row the class-agnostic head scored is explained by the head: its exact terms stand where
+  // the network's wide terms were; the network's part effects and OOV features did not form
+  // the score and are left out (the reply's unfamiliar step says what was unfamiliar).
+  if (!head) return;
+  thread_local std::vector<ClassAgnosticHead::Contribution> terms;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    ScoreBreakdown& o = (*out)[i];
+    if (!o.class_agnostic) continue;
+    o.parts.clear();
+    o.oov.clear();
+    head->Contributions(set, rows[i], max_wide_terms, &terms);
+    o.wide_terms.clear();
+    for (const auto& t : terms) o.wide_terms.push_back({t.feature, t.value, false});
+  }
 }
 
 Status WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
@@ -1419,7 +1469,9 @@ Status WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored, 
     if (r >= set.size()) return InvalidArgumentError("row " + std::to_string(r) + " out of range");
     positions.push_back(static_cast<Eigen::Index>(r));
   }
-  return impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms, out);
+  CAGE_RETURN_IF_ERROR(impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms, out));
+  impl_->ExplainByHead(set, rows, max_wide_terms, out);
+  return Status::Ok();
 }
 
 StatusOr<std::vector<ScoreBreakdown>> WideDeepModel::Explain(const ExampleSet& set, const ScoredBatch& scored,
@@ -1437,6 +1489,7 @@ StatusOr<ScoreBreakdown> WideDeepModel::Explain(const ExampleSet& set, size_t ro
   const Eigen::Index positions[1] = {0};
   std::vector<ScoreBreakdown> out;
   CAGE_RETURN_IF_ERROR(impl_->Explain(set, *scored.impl_, rows, positions, max_wide_terms, &out));
+  impl_->ExplainByHead(set, rows, max_wide_terms, &out);
   return std::move(out.front());
 }
 
@@ -1445,7 +1498,7 @@ std::string WideDeepModel::Serialize() const {
   impl_->Serialize(payload);
   Writer file;
   file.str().append(kMagic, sizeof(kMagic));
-  file.Pod<uint32_t>(kFormatVersion);
+  file.Pod<uint32_t>(impl_->head ? kFormatVersion : kFormatWithoutHead);
   file.Pod<uint64_t>(payload.str().size());
   file.str() += payload.str();
   file.Pod<uint64_t>(Fnv1a(payload.str()));
@@ -1459,9 +1512,9 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_
   uint32_t version;
   uint64_t size;
   if (!header.Pod(&version)) return DataLossError("model file truncated in its header");
-  if (version != kFormatVersion)
-    return FailedPreconditionError("model format version " + std::to_string(version) + ", this build reads version " +
-                                   std::to_string(kFormatVersion));
+  if (version != kFormatVersion && version != kFormatWithoutHead)
+    return FailedPreconditionError("model format version " + std::to_string(version) + ", this build reads versions " +
+                                   std::to_string(kFormatWithoutHead) + " and " + std::to_string(kFormatVersion));
   if (!header.Pod(&size)) return DataLossError("model file truncated in its header");
   const size_t head = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
   if (bytes.size() < head + size + sizeof(uint64_t))
@@ -1474,7 +1527,7 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_
   if (checksum != Fnv1a(payload)) return DataLossError("model file corrupt: checksum mismatch");
   auto impl = std::make_unique<Impl>();
   Reader r(payload);
-  CAGE_RETURN_IF_ERROR(impl->Deserialize(r));
+  CAGE_RETURN_IF_ERROR(impl->Deserialize(r, version));
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }
 
@@ -1514,5 +1567,7 @@ bool WideDeepModel::InVocabulary(std::string_view field, std::string_view value)
 }
 
 size_t WideDeepModel::parameter_count() const { return impl_->net.ParameterCount(); }
+
+const ClassAgnosticHead* WideDeepModel::class_agnostic_head() const { return impl_->head ? &*impl_->head : nullptr; }
 
 }  // namespace cage::embeddings

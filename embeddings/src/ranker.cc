@@ -217,6 +217,7 @@ class TraceWriter {
     oov = text_.Add("oov");
     reject = text_.Add("reject");
     unfamiliar = text_.Add("unfamiliar");
+    head = text_.Add("head");
     site = text_.Add("site");
     vs_others = text_.Add("suitable vs others");
     model = text_.Add("model");
@@ -281,7 +282,7 @@ class TraceWriter {
     return e.copies;
   }
 
-  std::string_view fact, wide, deep, part, precedent, oov, reject, unfamiliar, site, vs_others, model, vocabulary, descriptor,
+  std::string_view fact, wide, deep, part, precedent, oov, reject, unfamiliar, head, site, vs_others, model, vocabulary, descriptor,
       cage_site, context, reject_threshold;
   std::string_view labels[3];  // LabelName(label), label + 1
   // The previous fact step's subject, predicate, object and provenance: the key (a view into
@@ -518,7 +519,12 @@ class Ranker::Impl {
     if (!o.no_task) check("task", e.task);
     if (!o.no_state) check("state", e.state);
     const ObjectFeatures& object = s.set().object_of(0);
-    if (!o.no_class) check("class", object.object_class);
+    if (const ClassAgnosticHead* head = m.class_agnostic_head()) {
+      // The head scores a class the network has too few contexts of, even one it has seen.
+      if (!object.object_class.empty() && !head->Fitted(object.object_class)) s.unfamiliar.emplace_back("class", object.object_class);
+    } else if (!o.no_class) {
+      check("class", object.object_class);
+    }
     for (const PartFeature& p : object.parts) {
       check("affordance", p.affordance);
       check("material", p.material);
@@ -600,9 +606,19 @@ class Ranker::Impl {
     for (const auto& [field, value] : s.unfamiliar) {
       const std::string_view v = w.Add(value);
       std::string_view how;
-      if (field == "class")
+      if (field == "class" && model->class_agnostic_head()) {
+        const ClassAgnosticHead& head = *model->class_agnostic_head();
+        auto it = head.class_contexts().find(value);
+        const int seen = it == head.class_contexts().end() ? 0 : it->second;
+        how = w.Cat({"p(suitable) from the class-agnostic head, which never reads the class: a logistic regression over "
+                     "the task x the grasp's site in the object's own frame and the object's shape, calibrated on "
+                     "classes left out in training (",
+                     w.Add(std::to_string(seen)), " labelled contexts of it, fewer than ",
+                     w.Add(std::to_string(head.options().min_class_contexts)), ")"});
+      } else if (field == "class") {
         how = "scored without it: the class's learned out-of-vocabulary entry, and what transfers (the parts' "
               "affordances and materials, the task and state, the grasp's site and geometry)";
+      }
       else if (field == "affordance")
         how = "a part affordance the model never saw and the graph's affordance ontology does not map to one it "
               "did: the part is read as out-of-vocabulary";
@@ -809,7 +825,15 @@ class Ranker::Impl {
       if (facts++ >= kMaxGraspFacts) break;
       add(FactStep(s.set().facts[fi], w));
     }
-    for (const WideTerm& term : b.wide_terms) {
+    if (b.class_agnostic) {  // the head's exact terms, then what the network alone said
+      for (const WideTerm& term : b.wide_terms)
+        add({w.wide, name(term.feature), w.head, {}, term.weight,
+             w.Cat({FixedDigits(term.weight, 2, true), " to the class-agnostic head's logit(suitable)"})});
+      add({w.head, w.head, w.model, {}, b.network_suitable,
+           w.Cat({"scored by the class-agnostic head (the class is unfamiliar); the network alone gave p(suitable) ",
+                  FixedDigits(b.network_suitable, 3)})});
+    }
+    for (const WideTerm& term : b.class_agnostic ? std::span<const WideTerm>() : std::span<const WideTerm>(b.wide_terms)) {
       const std::string_view text = w.OnceWritten(w.wide_steps, KeyOf(term), [&] {
         return w.Cat({FixedDigits(term.weight, 2, true), " to logit(suitable) - mean(other logits)", term.oov ? " [OOV]" : ""});
       });
@@ -817,7 +841,7 @@ class Ranker::Impl {
     }
     const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
     const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
-    if (!model->options().wide_only) {
+    if (!model->options().wide_only && !b.class_agnostic) {
       const std::string_view text = w.OnceWritten(w.deep_steps, NumbersKey(deep_margin, wide_margin), [&] {
         return w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
                       " (logit(suitable) - mean(other logits))"});

@@ -172,7 +172,12 @@ bool SetModelOption(ModelOptions* o, const std::string& key, const py::handle& v
     if (p != "mean" && p != "max") ThrowInvalid(std::string(where) + ": pooling must be \"mean\" or \"max\", got \"" + p + "\"");
     o->pooling = p == "max" ? embeddings::Pooling::kMax : embeddings::Pooling::kMean;
   } else if (key == "grasp_descriptor") o->features.grasp_descriptor = Cast<bool>(v, where, key, "bool");
-  else if (key == "object_descriptor") o->features.object_descriptor = Cast<bool>(v, where, key, "bool");
+  else if (key == "object_descriptor") {
+    // As `cage train --object-descriptor`: off = the network does not read it; the walk still
+    // collects it (the class-agnostic head reads the object's shape from it).
+    o->ignore_object_descriptor = !Cast<bool>(v, where, key, "bool");
+    o->features.object_descriptor = true;
+  } else if (key == "class_agnostic_head") o->class_agnostic_head = Cast<bool>(v, where, key, "bool");
   else if (key == "esf") o->features.object_esf = Cast<bool>(v, where, key, "bool");
   else if (key == "grasp_dims") o->features.grasp_descriptor_dims = Cast<int>(v, where, key, "int");
   else if (key == "crosses") o->crosses = Unwrap(embeddings::ParseCrosses(Cast<std::string>(v, where, key, "str")));
@@ -241,8 +246,10 @@ Immutable: several rankers and threads may share one.)")
 `cage train` does, and returns the Model (its `summary` says how training went). Runs without
 the GIL. Options (keywords; defaults are embeddings::ModelOptions'): epochs, seed, batch_size,
 learning_rate, embedding_dim, part_dim, hidden (list of int), dropout, pooling ("mean" | "max"),
-weight_decay, oov_rate, class_oov_rate, min_steps, grasp_semantics, site_geometry;
-features: grasp_descriptor, object_descriptor, esf (bools), grasp_dims (int);
+weight_decay, oov_rate, class_oov_rate, min_steps, grasp_semantics, site_geometry,
+class_agnostic_head (bool: score a class never seen with the calibrated class-agnostic head);
+features: grasp_descriptor, object_descriptor (False: the network does not read it), esf (bools),
+grasp_dims (int);
 ablation (str or list: "wide_only", "no_state", ...), transfer ("off" | "no-class" |
 "class-oov"), crosses / add_crosses (comma lists of cross names, "semantic", "none");
 on_epoch (callable(epoch, loss), called with the GIL after every epoch).

@@ -5,8 +5,9 @@
 // What must hold: the perceived parts (body, opening, handle) arrive through the graph's
 // affordance ontology — 0 unmapped affordances — so the only unfamiliar value is the class;
 // the reply says so; the context is not rejected, and the model is not certain that nothing
-// suits (issue 22 found every p(suitable) 0.000). Where the top grasp for pouring lies is
-// printed, not asserted: on mug_1 it is still on the opening (docs/results.md says why).
+// suits (issue 22 found every p(suitable) 0.000); the top grasp for pouring is not on the
+// opening (the class-agnostic head scores the mug: embeddings/class_agnostic.h). One taught label
+// (a handle grasp, suitable for pour/hot) then moves the handle grasps more than the others.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -110,7 +111,55 @@ TEST_F(NewObject, AMugForPouringIsNotRejectedAndNotScoredAsCertainlyUnsuitable) 
     const double best = reply["grasps"][0]["p_suitable"];
     EXPECT_GE(best, 0.01) << capture << ": every grasp scored (almost) certainly unsuitable";
     std::printf("%s pour/hot: top grasp %s on %s, p(suitable) %.3f\n", capture.c_str(), top.c_str(), parts.at(top).c_str(), best);
+    EXPECT_EQ(parts.at(top).find("_part_opening"), std::string::npos) << capture << ": the top grasp for pouring is on the opening";
+    // Every context step of a reply scored by the head says so.
+    bool says_head = false;
+    for (const json& s : reply["context_steps"])
+      says_head |= s["kind"] == "unfamiliar" && s["text"].get<std::string>().find("class-agnostic head") != std::string::npos;
+    EXPECT_TRUE(says_head) << capture;
   }
+}
+
+TEST_F(NewObject, OneTaughtHandleGraspMovesTheHandleGraspsMoreThanTheOthers) {
+  const std::string object = Perceive("mug_1");
+  const auto parts = PartsOf(object);
+  const json before = Rank(object, "pour", "hot");
+  std::string handle;
+  for (const auto& [grasp, part] : parts)
+    if (part.find("_part_handle") != std::string::npos && handle.empty()) handle = grasp;
+  ASSERT_FALSE(handle.empty()) << "mug_1 has no grasp on its handle";
+  // Teach into a copy of the store, retrain from scratch on it (cage train), rank again.
+  const std::string taught_store = (dir_ / "taught.db").string(), taught_model = (dir_ / "taught.model").string();
+  fs::copy_file(Store(), taught_store, fs::copy_options::overwrite_existing);
+  const ShellRun teach = Sh(kCage + " teach --store " + taught_store + " --object " + object +
+                            " --task pour --state hot --grasp " + handle + " --label suitable");
+  ASSERT_EQ(teach.code, 0) << teach.out;
+  const ShellRun train = Sh(kCage + " train --store " + taught_store + " --out " + taught_model);
+  ASSERT_EQ(train.code, 0) << train.out;
+  const ShellRun rank = Sh(kCage + " rank --offline --store " + taught_store + " --model " + taught_model + " --object " +
+                               object + " --task pour --state hot --json",
+                           false);
+  ASSERT_EQ(rank.code, 0) << rank.out;
+  const json after = json::parse(rank.out);
+  std::map<std::string, double> p_before;
+  for (const json& g : before["grasps"]) p_before[g["id"]] = g["p_suitable"];
+  std::map<std::string, std::pair<double, int>> rise;  // part kind -> (sum of rises, grasps)
+  for (const json& g : after["grasps"]) {
+    const std::string id = g["id"];
+    if (!parts.count(id)) continue;
+    const std::string& part = parts.at(id);
+    const std::string kind = part.substr(part.rfind('_') + 1);
+    rise[kind].first += g["p_suitable"].get<double>() - p_before.at(id);
+    rise[kind].second += 1;
+  }
+  ASSERT_TRUE(rise.count("handle") && rise.count("opening")) << rank.out.substr(0, 2000);
+  const double handle_rise = rise["handle"].first / rise["handle"].second;
+  const double opening_rise = rise["opening"].first / rise["opening"].second;
+  std::printf("after one taught handle grasp: mean rise handle %+.3f (%d grasps), opening %+.3f (%d), body %+.3f (%d)\n",
+              handle_rise, rise["handle"].second, opening_rise, rise["opening"].second,
+              rise.count("body") ? rise["body"].first / rise["body"].second : 0.0, rise["body"].second);
+  EXPECT_GT(handle_rise, opening_rise + 0.05);
+  EXPECT_EQ(after["grasps"][0]["id"], handle) << "the taught grasp is not first";
 }
 
 }  // namespace

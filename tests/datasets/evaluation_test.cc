@@ -261,8 +261,17 @@ TEST(Baselines, LinearProbeLearnsPerTaskFromTheSiteAndIsMirrorInvariant) {
   // not read).
   ExampleSet mirrored = set;
   for (auto& g : mirrored.grasps) g.dense[1] = -g.dense[1];
-  for (size_t r : test)
-    EXPECT_EQ(InvariantGraspFeatures(set, r, true), InvariantGraspFeatures(mirrored, r, true)) << r;
+  auto head = embeddings::ClassAgnosticHead::Fit(set, train, LinearProbeHeadOptions());
+  ASSERT_TRUE(head.ok()) << head.status().ToString();
+  std::vector<double> numeric, numeric_mirrored;
+  std::vector<int> onehots, onehots_mirrored;
+  for (size_t r : test) {
+    head->Inputs(set, r, &numeric, &onehots);
+    head->Inputs(mirrored, r, &numeric_mirrored, &onehots_mirrored);
+    ASSERT_EQ(numeric.size(), 12u + 6u) << r;  // site x5, opening, their squares; the shape scalars
+    EXPECT_EQ(numeric, numeric_mirrored) << r;
+    EXPECT_EQ(onehots, onehots_mirrored) << r;
+  }
   EXPECT_FALSE(LinearProbeBaseline(set, {}, test).ok());
   EXPECT_FALSE(LinearProbeBaseline(set, train, test, {.l2 = -1}).ok());
 }

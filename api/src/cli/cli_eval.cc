@@ -28,6 +28,7 @@ struct EvalArgs {
   bool no_class = false;
   std::string site_geometry;
   std::string invariant_geometry;
+  std::string class_agnostic_head;
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
@@ -94,8 +95,10 @@ int RunEval(const EvalArgs& args) {
   if (args.weight_decay >= 0) options.model.weight_decay = args.weight_decay;
   if (args.grasp_dims >= 0) options.model.features.grasp_descriptor_dims = args.grasp_dims;
   if (args.oov_rate >= 0) options.model.oov_rate = args.oov_rate;
-  if (args.object_descriptor == "on") options.model.features.object_descriptor = true;
-  if (args.no_object_descriptor) options.model.features.object_descriptor = false;
+  if (args.object_descriptor == "on") options.model.features.object_descriptor = true, options.model.ignore_object_descriptor = false;
+  if (args.no_object_descriptor || args.object_descriptor == "off") options.model.ignore_object_descriptor = true;
+  if (args.class_agnostic_head == "on") options.model.class_agnostic_head = true;
+  else if (args.class_agnostic_head == "off") options.model.class_agnostic_head = false;
   if (args.semantics == "on") options.model.grasp_semantics = true;
   else if (args.semantics == "off") options.model.grasp_semantics = false;
   if (args.no_class) options.model.no_class = true;
@@ -254,7 +257,7 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "the other classes under every task")
       ->capture_default_str()->check(CLI::IsMember({"same-task", "all-tasks"}));
   cmd->add_option("--methods", args->methods,
-                  "Comma list of wd,wide,deep,no_state,no_task,no_pooling,no_dense,lr,ft,vf,ca (default: all)");
+                  "Comma list of wd,no_head,wide,deep,no_state,no_task,no_pooling,no_dense,lr,ft,vf,ca (default: all)");
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
   cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = eval preset, 30)")
       ->check(CLI::Range(0, 100000));
@@ -280,6 +283,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_flag("--no-object-descriptor", args->no_object_descriptor, "Wide&Deep: do not read object descriptors (the preset)");
   cmd->add_option("--object-descriptor", args->object_descriptor,
                   "Wide&Deep: read the object's shape descriptor (on | off; default off: with 32 objects it names them)")
+      ->check(CLI::IsMember({"on", "off"}));
+  cmd->add_option("--class-agnostic-head", args->class_agnostic_head,
+                  "Wide&Deep: score an object class it never saw with its calibrated class-agnostic head (on | off; "
+                  "default: the preset, on; docs/model.md)")
       ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--semantics", args->semantics,
                   "Wide&Deep: use the class-agnostic grasp-site and shape facts (on | off; default: the preset)")

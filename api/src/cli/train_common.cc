@@ -63,6 +63,11 @@ void AddModelOptions(CLI::App* cmd, ModelArgs* a) {
   cmd->add_option("--grasp-dims", a->grasp_dims,
                   "Leading grasp-descriptor entries to use (5 = the grasp's geometry in the SG14000 layout; 0 = all)")
       ->capture_default_str()->check(CLI::Range(0, 100000));
+  cmd->add_option("--class-agnostic-head", a->class_agnostic_head,
+                  "Score an object class the model never saw with a calibrated logistic regression over task x the "
+                  "grasp's invariant site and the object's shape, kept in the model file (on | off; docs/model.md)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--invariant-geometry", a->invariant_geometry,
                   "Read the grasp's site in the object's own frame instead of its frame-dependent relative position "
                   "(on | off): mirroring an object's horizontal axes then changes no score")
@@ -90,7 +95,11 @@ StatusOr<embeddings::ModelOptions> ToOptions(const ModelArgs& a) {
   o.pooling = a.pooling == "max" ? embeddings::Pooling::kMax : embeddings::Pooling::kMean;
   o.features.object_esf = a.esf;
   o.features.grasp_descriptor = !a.no_grasp_descriptor;
-  o.features.object_descriptor = a.object_descriptor == "on" && !a.no_object_descriptor;
+  // The network reads the object descriptor only when asked; the walk collects it for the
+  // class-agnostic head, which reads the object's shape from it.
+  o.class_agnostic_head = a.class_agnostic_head == "on";
+  o.features.object_descriptor = true;
+  o.ignore_object_descriptor = a.object_descriptor != "on" || a.no_object_descriptor;
   o.features.grasp_descriptor_dims = a.grasp_dims;
   o.invariant_geometry = a.invariant_geometry == "on";
   if (a.transfer != "off") embeddings::ApplyTransfer(&o, a.transfer == "no-class");

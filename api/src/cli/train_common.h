@@ -43,6 +43,7 @@ struct ModelArgs {
   bool no_object_descriptor = false;
   std::string object_descriptor = "off";  // on | off (FeatureOptions::object_descriptor)
   std::string invariant_geometry = "on";  // on | off (ModelOptions::invariant_geometry)
+  std::string class_agnostic_head = "on";  // on | off (ModelOptions::class_agnostic_head)
   int grasp_dims = embeddings::FeatureOptions{}.grasp_descriptor_dims;
   std::string transfer = "off";  // off | no-class | class-oov (embeddings::ApplyTransfer)
   std::string add_crosses;

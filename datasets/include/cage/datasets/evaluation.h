@@ -86,7 +86,8 @@ uint64_t SplitSeed(uint64_t seed, Protocol protocol, int split);
 StatusOr<std::vector<Split>> MakeSplits(const embeddings::ExampleSet& set, Protocol protocol,
                                         const SplitOptions& options);
 
-// Method names: "wd" (full Wide&Deep), "wide" (wide only), "deep" (deep only), "no_state",
+// Method names: "wd" (full Wide&Deep), "no_head" (its network alone, without the class-agnostic
+// head; not among the defaults), "wide" (wide only), "deep" (deep only), "no_state",
 // "no_task", "no_pooling" (no part pooling), "no_dense" (no dense descriptors); baselines "ft",
 // "vf", "ca".
 bool IsBaseline(std::string_view method);

@@ -35,6 +35,7 @@
 #include <string_view>
 #include <vector>
 
+#include "cage/embeddings/class_agnostic.h"
 #include "cage/embeddings/features.h"
 #include "cage/kg/status.h"
 
@@ -119,6 +120,17 @@ struct ModelOptions {
   // an object's horizontal axes changes none of the model's inputs (test
   // Invariance.MirroringTheHorizontalAxesKeepsTheRanking).
   bool invariant_geometry = false;
+  // The network does not read the object's descriptor (its standardiser scales it to 0, which
+  // the model file keeps) although the walk collects it — for the class-agnostic head. With 32
+  // objects its six numbers name the object, and an unseen one's drive the deep part into
+  // certainty (docs/results.md).
+  bool ignore_object_descriptor = false;
+  // Fit a ClassAgnosticHead (class_agnostic.h) beside the network, kept in the model file, and
+  // score every row whose object class none of its training rows had with it: p(suitable) is the
+  // head's (calibrated leave-one-class-out), the network's p(neutral) : p(not suitable) ratio
+  // shares the rest. A class the model has no data for is not a class it can memorise.
+  bool class_agnostic_head = false;
+  ClassAgnosticOptions head;
   // The object class unused (wide, crosses and deep): the model must do without it.
   bool no_class = false;
   // Chance that the object class is replaced by out-of-vocabulary in a training row, on top of
@@ -145,7 +157,8 @@ struct ModelOptions {
 };
 
 // Sets the option named by `ablation`: "none", "wide_only", "deep_only", "no_state", "no_task",
-// "no_part_pooling", "no_dense", "no_class", "no_semantics" (also with dashes), or the
+// "no_part_pooling", "no_dense", "no_class", "no_semantics", "no_head" (no class-agnostic head:
+// the network alone) (also with dashes), or the
 // evaluation's method name for it ("wd" = none, "wide", "deep", "no_pooling";
 // datasets/evaluation.h). kInvalidArgument for other names.
 Status ApplyAblation(std::string_view ablation, ModelOptions* options);
@@ -200,6 +213,11 @@ struct ScoreBreakdown {
   std::vector<PartEffect> parts;     // largest delta first (empty with no_part_pooling / wide_only)
   std::vector<std::string> oov;      // "task=unscrew", ... features not in the vocabulary
   std::vector<std::string> missing;  // "grasp descriptor", ... dense inputs replaced by the mean
+  // The class is out of the vocabulary and the class-agnostic head scored the row:
+  // probabilities(kColSuitable) is the head's; the network's own is network_suitable (the wide
+  // terms, logits and part effects are the network's).
+  bool class_agnostic = false;
+  double network_suitable = 0.0;
 };
 
 // A forward pass over every row of a set, kept so that explaining some of those rows reuses the
@@ -229,11 +247,15 @@ class WideDeepModel {
   // options of the set are recorded in the model (options.features is overwritten by
   // set.options). Errors: invalid options, no rows, a row out of range, inconsistent dense
   // sizes -> kInvalidArgument.
+  // `fitted_head`: a class-agnostic head already fitted on exactly `rows` of `set` with
+  // options.head, used instead of fitting another (the evaluation shares one across the methods
+  // of a split); kInvalidArgument when its options differ.
   static StatusOr<std::unique_ptr<WideDeepModel>> Train(const ExampleSet& set,
                                                         std::span<const size_t> rows,
                                                         const ModelOptions& options,
                                                         TrainSummary* summary = nullptr,
-                                                        const EpochCallback& on_epoch = {});
+                                                        const EpochCallback& on_epoch = {},
+                                                        const ClassAgnosticHead* fitted_head = nullptr);
   // Trains on every example of the set.
   static StatusOr<std::unique_ptr<WideDeepModel>> Train(const ExampleSet& set,
                                                         const ModelOptions& options,
@@ -290,6 +312,8 @@ class WideDeepModel {
   // "footprint", "containment", "size") contains `value` (a local name).
   bool InVocabulary(std::string_view field, std::string_view value) const;
   size_t parameter_count() const;
+  // The class-agnostic head (ModelOptions::class_agnostic_head), nullptr when the model has none.
+  const ClassAgnosticHead* class_agnostic_head() const;
 
   ~WideDeepModel();
   class Impl;

@@ -1,0 +1,473 @@
+#include "cage/embeddings/class_agnostic.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "binary_io_internal.h"
+
+namespace cage::embeddings {
+namespace {
+
+constexpr int kSiteDims = 5;     // cage:siteGeometry
+constexpr int kShapeDims = 6;    // SG14000-R object descriptor
+constexpr int kOpeningEntry = 4; // SG14000 grasp descriptor: the opening distance
+
+using SparseRows = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+
+double Finite(double v) { return std::isfinite(v) ? v : 0.0; }
+
+// Mean negative log-likelihood of a logistic model + l2/2 |w|².
+class LogisticLoss final : public ceres::FirstOrderFunction {
+ public:
+  LogisticLoss(const SparseRows* x, const Eigen::VectorXd* y, double l2) : x_(x), y_(y), l2_(l2) {}
+  bool Evaluate(const double* parameters, double* cost, double* gradient) const override {
+    const Eigen::Map<const Eigen::VectorXd> w(parameters, x_->cols());
+    const Eigen::VectorXd z = *x_ * w;
+    double loss = 0;
+    Eigen::VectorXd residual(z.size());
+    for (Eigen::Index i = 0; i < z.size(); ++i) {
+      // log(1 + e^z) - y z, stably; its derivative is sigmoid(z) - y.
+      const double zi = z(i);
+      loss += (zi > 0 ? zi + std::log1p(std::exp(-zi)) : std::log1p(std::exp(zi))) - (*y_)(i) * zi;
+      residual(i) = 1.0 / (1.0 + std::exp(-zi)) - (*y_)(i);
+    }
+    const double n = static_cast<double>(x_->rows());
+    cost[0] = loss / n + 0.5 * l2_ * w.squaredNorm();
+    if (gradient) {
+      Eigen::Map<Eigen::VectorXd> g(gradient, x_->cols());
+      g = x_->transpose() * residual / n + l2_ * w;
+    }
+    return true;
+  }
+  int NumParameters() const override { return static_cast<int>(x_->cols()); }
+
+ private:
+  const SparseRows* x_;
+  const Eigen::VectorXd* y_;
+  double l2_;
+};
+
+// Mean NLL of sigmoid(e^s z + b) over held-out logits: the calibration's two parameters. The
+// scale is e^s > 0, a temperature: calibrating never reorders the grasps.
+class CalibrationLoss final : public ceres::FirstOrderFunction {
+ public:
+  CalibrationLoss(const std::vector<double>* z, const std::vector<double>* y) : z_(z), y_(y) {}
+  bool Evaluate(const double* p, double* cost, double* gradient) const override {
+    double loss = 0, ga = 0, gb = 0;
+    const double a = std::exp(p[0]);
+    for (size_t i = 0; i < z_->size(); ++i) {
+      const double t = a * (*z_)[i] + p[1];
+      loss += (t > 0 ? t + std::log1p(std::exp(-t)) : std::log1p(std::exp(t))) - (*y_)[i] * t;
+      const double r = 1.0 / (1.0 + std::exp(-t)) - (*y_)[i];
+      ga += r * a * (*z_)[i];
+      gb += r;
+    }
+    const double n = static_cast<double>(z_->size());
+    cost[0] = loss / n;
+    if (gradient) gradient[0] = ga / n, gradient[1] = gb / n;
+    return true;
+  }
+  int NumParameters() const override { return 2; }
+
+ private:
+  const std::vector<double>* z_;
+  const std::vector<double>* y_;
+};
+
+Status Minimise(ceres::FirstOrderFunction* loss, int max_iterations, double* parameters, const char* what) {
+  ceres::GradientProblem problem(loss);
+  ceres::GradientProblemSolver::Options solver;
+  solver.line_search_direction_type = ceres::LBFGS;
+  solver.max_num_iterations = max_iterations;
+  solver.logging_type = ceres::SILENT;
+  solver.minimizer_progress_to_stdout = false;
+  ceres::GradientProblemSolver::Summary summary;
+  ceres::Solve(solver, problem, parameters, &summary);
+  if (summary.termination_type == ceres::FAILURE)
+    return InternalError(std::string("class-agnostic head: the ") + what + " solver failed: " + summary.message);
+  return Status::Ok();
+}
+
+double Sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
+
+// The categorical values of a row, in a fixed order ("" values are left out).
+template <typename Fn>
+void ForEachCategory(const ClassAgnosticOptions& o, const ExampleSet& set, size_t row, Fn&& fn) {
+  const Example& e = set.examples[row];
+  const ObjectFeatures& obj = set.object_of(row);
+  const GraspFeatures& g = set.grasp_of(row);
+  auto emit = [&](const char* field, const std::string& value) {
+    if (value.empty()) return;
+    std::string key = field;
+    key += '=';
+    key += value;
+    fn(key);
+  };
+  if (o.shape_facts) {
+    emit("upright", obj.upright);
+    emit("footprint", obj.footprint);
+    emit("containment", obj.containment);
+    emit("size", obj.size);
+  }
+  if (o.part_affordance) emit("affordance", g.affordance);
+  if (o.state) emit("state", e.state);
+  if (o.state_x_affordance && !e.state.empty() && !g.affordance.empty()) emit("state_x_affordance", e.state + "x" + g.affordance);
+}
+
+}  // namespace
+
+Status ClassAgnosticOptions::Validate() const {
+  if (!(l2 >= 0) || !std::isfinite(l2)) return InvalidArgumentError("class-agnostic head: l2 must be a finite value >= 0");
+  if (max_iterations < 1) return InvalidArgumentError("class-agnostic head: max_iterations must be >= 1");
+  if (min_class_contexts < 1) return InvalidArgumentError("class-agnostic head: min_class_contexts must be >= 1");
+  if (!(memory_gain >= 0) || !std::isfinite(memory_gain) || !(memory_bandwidth > 0) || !std::isfinite(memory_bandwidth))
+    return InvalidArgumentError("class-agnostic head: memory_gain must be >= 0 and memory_bandwidth > 0");
+  return Status::Ok();
+}
+
+std::string ClassAgnosticOptions::Summary() const {
+  std::ostringstream s;
+  s << "site";
+  if (object_shape) s << ", shape";
+  if (shape_facts) s << ", shape facts";
+  if (part_affordance) s << ", affordance";
+  if (state) s << ", state";
+  if (state_x_affordance) s << ", state x affordance";
+  s << ", l2 " << l2 << (calibrate ? ", calibrated" : "");
+  return s.str();
+}
+
+void ClassAgnosticHead::Inputs(const ExampleSet& set, size_t row, std::vector<double>* numeric,
+                                 std::vector<int>* onehots) const {
+  const GraspFeatures& g = set.grasp_of(row);
+  numeric->clear();
+  for (int k = 0; k < kSiteDims; ++k) numeric->push_back(k < static_cast<int>(g.site.size()) ? Finite(g.site[k]) : 0.0);
+  numeric->push_back(g.dense.size() > kOpeningEntry ? Finite(g.dense[kOpeningEntry]) : 0.0);
+  const size_t linear = numeric->size();
+  for (size_t k = 0; k < linear; ++k) numeric->push_back((*numeric)[k] * (*numeric)[k]);
+  if (options_.object_shape) {
+    const std::vector<float>& o = set.object_of(row).dense;
+    for (int k = 0; k < kShapeDims; ++k) {
+      double v = k < static_cast<int>(o.size()) ? Finite(o[k]) : 0.0;
+      if (k == 4) v = std::log1p(std::max(0.0, v));  // the volume in cm³ spans decades
+      numeric->push_back(v);
+    }
+  }
+  onehots->clear();
+  ForEachCategory(options_, set, row, [&](const std::string& key) {
+    auto it = category_index_.find(key);
+    if (it != category_index_.end()) onehots->push_back(it->second);
+  });
+}
+
+double ClassAgnosticHead::RawLogit(const ExampleSet& set, size_t row) const {
+  thread_local std::vector<double> numeric;
+  thread_local std::vector<int> onehots;
+  Inputs(set, row, &numeric, &onehots);
+  const size_t block = 1 + mean_.size();
+  auto dot = [&](size_t offset) {
+    double z = weights_[offset];
+    for (size_t k = 0; k < numeric.size(); ++k) z += weights_[offset + 1 + k] * (numeric[k] - mean_[k]) * inv_std_[k];
+    for (int c : onehots) z += weights_[offset + 1 + static_cast<size_t>(numeric_ + c)] * inv_std_[numeric_ + c];
+    return z;
+  };
+  double z = dot(0);
+  auto it = task_index_.find(set.examples[row].task);
+  if (it != task_index_.end()) z += dot(block * (1 + static_cast<size_t>(it->second)));
+  return z;
+}
+
+std::vector<double> ClassAgnosticHead::SiteKey(const ExampleSet& set, size_t row) const {
+  thread_local std::vector<double> numeric;
+  thread_local std::vector<int> onehots;
+  Inputs(set, row, &numeric, &onehots);
+  std::vector<double> key(kSiteDims + 1);
+  for (int k = 0; k <= kSiteDims; ++k) key[k] = (numeric[k] - mean_[k]) * inv_std_[k];
+  return key;
+}
+
+double ClassAgnosticHead::MemoryShift(const ExampleSet& set, size_t row) const {
+  if (memory_.empty()) return 0.0;
+  const Example& e = set.examples[row];
+  const std::string& cls = set.object_of(row).object_class;
+  const std::string& affordance = set.grasp_of(row).affordance;
+  std::vector<double> key;
+  double shift = 0.0;
+  for (const Memory& m : memory_) {
+    if (m.task != e.task || m.state != e.state || m.object_class != cls) continue;
+    if (key.empty()) key = SiteKey(set, row);
+    double d2 = 0.0;
+    for (size_t k = 0; k < key.size(); ++k) d2 += (key[k] - m.site[k]) * (key[k] - m.site[k]);
+    const double kernel = std::exp(-d2 / (2.0 * options_.memory_bandwidth * options_.memory_bandwidth));
+    shift += options_.memory_gain * m.residual * kernel * (m.affordance == affordance ? 1.0 : 0.5);
+  }
+  return shift;
+}
+
+void ClassAgnosticHead::Contributions(const ExampleSet& set, size_t row, size_t max_terms,
+                                      std::vector<Contribution>* out) const {
+  static constexpr std::string_view kNumeric[] = {
+      "site height", "site opening angle", "site |along|", "site |across|", "site along to the wide end", "opening distance",
+      "site height²", "site opening angle²", "site |along|²", "site |across|²", "site along to the wide end²",
+      "opening distance²", "shape: spherical", "shape: cylindrical", "shape: elongated (1)", "shape: elongated (2)",
+      "shape: log volume", "shape: opening"};
+  static_assert(std::size(kNumeric) == 2 * (kSiteDims + 1) + kShapeDims);
+  thread_local std::vector<double> numeric;
+  thread_local std::vector<int> onehots;
+  Inputs(set, row, &numeric, &onehots);
+  out->clear();
+  const size_t block = 1 + mean_.size();
+  auto it = task_index_.find(set.examples[row].task);
+  const size_t task = it == task_index_.end() ? 0 : block * (1 + static_cast<size_t>(it->second));
+  auto weight = [&](size_t k) { return weights_[k] + (task ? weights_[task + k] : 0.0); };
+  for (size_t k = 0; k < numeric.size(); ++k)
+    out->push_back({kNumeric[k], scale_ * weight(1 + k) * (numeric[k] - mean_[k]) * inv_std_[k]});
+  for (int c : onehots) {
+    const size_t col = static_cast<size_t>(numeric_ + c);
+    out->push_back({categories_[static_cast<size_t>(c)], scale_ * weight(1 + col) * inv_std_[col]});
+  }
+  if (const double shift = MemoryShift(set, row); shift != 0.0) out->push_back({"taught labels nearby", shift});
+  std::stable_sort(out->begin(), out->end(),
+                   [](const Contribution& a, const Contribution& b) { return std::abs(a.value) > std::abs(b.value); });
+  // The intercept and the calibration bias are the same for every grasp of a context: they set
+  // the level, not the order, and come last (kept whatever max_terms, so the terms sum to Logit
+  // when nothing was cut).
+  if (max_terms > 0 && out->size() + 2 > max_terms) out->resize(max_terms > 2 ? max_terms - 2 : 0);
+  out->push_back({"intercept", scale_ * weight(0)});
+  out->push_back({"calibration bias", bias_});
+}
+
+double ClassAgnosticHead::Logit(const ExampleSet& set, size_t row) const {
+  return scale_ * RawLogit(set, row) + bias_ + MemoryShift(set, row);
+}
+double ClassAgnosticHead::Suitable(const ExampleSet& set, size_t row) const { return Sigmoid(Logit(set, row)); }
+
+StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::span<const size_t> rows,
+                                                   const ClassAgnosticOptions& options) {
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  if (rows.empty()) return InvalidArgumentError("class-agnostic head: no training rows");
+  for (size_t r : rows)
+    if (r >= set.size()) return InvalidArgumentError("class-agnostic head: row " + std::to_string(r) + " out of range");
+
+  ClassAgnosticHead head;
+  head.options_ = options;
+  // Tasks and categorical values of the training rows, sorted: the columns do not depend on the
+  // order of the rows.
+  std::set<std::string> tasks, categories;
+  std::map<std::string, std::set<std::string>> contexts;  // class -> its contexts
+  for (size_t r : rows) {
+    tasks.insert(set.examples[r].task);
+    if (!set.object_of(r).object_class.empty())
+      contexts[set.object_of(r).object_class].insert(set.examples[r].context + "#" + std::to_string(set.examples[r].object) +
+                                                     "/" + set.examples[r].task + "/" + set.examples[r].state);
+    ForEachCategory(options, set, r, [&](const std::string& key) { categories.insert(key); });
+  }
+  for (const auto& [cls, ids] : contexts) head.class_contexts_.emplace(cls, static_cast<int>(ids.size()));
+  for (const std::string& t : tasks) head.task_index_.emplace(t, static_cast<int>(head.tasks_.size())), head.tasks_.push_back(t);
+  for (const std::string& c : categories)
+    head.category_index_.emplace(c, static_cast<int>(head.categories_.size())), head.categories_.push_back(c);
+
+  // Features of every training row, read once.
+  std::vector<std::vector<double>> numeric(rows.size());
+  std::vector<std::vector<int>> onehots(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) head.Inputs(set, rows[i], &numeric[i], &onehots[i]);
+  head.numeric_ = static_cast<int>(numeric.front().size());
+  const size_t base = numeric.front().size() + head.categories_.size();
+
+  // Standardisation: numeric entries centred and scaled; one-hots scaled only (they stay sparse,
+  // the intercept absorbs their mean).
+  const double n = static_cast<double>(rows.size());
+  head.mean_.assign(base, 0.0);
+  head.inv_std_.assign(base, 0.0);
+  std::vector<double> sq(base, 0.0);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    for (size_t k = 0; k < numeric[i].size(); ++k) head.mean_[k] += numeric[i][k], sq[k] += numeric[i][k] * numeric[i][k];
+    for (int c : onehots[i]) sq[static_cast<size_t>(head.numeric_ + c)] += 1.0;
+  }
+  for (size_t k = 0; k < base; ++k) {
+    const bool centred = k < static_cast<size_t>(head.numeric_);
+    const double mean = centred ? head.mean_[k] / n : 0.0;
+    const double var = centred ? sq[k] / n - mean * mean : (sq[k] / n) * (1.0 - sq[k] / n);
+    head.mean_[k] = mean;
+    head.inv_std_[k] = var > 1e-12 ? 1.0 / std::sqrt(var) : 0.0;
+  }
+
+  // Sparse design: a shared block [1, features], then the row's task block.
+  const size_t block = 1 + base;
+  const size_t cols = block * (1 + head.tasks_.size());
+  std::vector<Eigen::Triplet<double>> entries;
+  entries.reserve(rows.size() * 2 * (1 + numeric.front().size() + 8));
+  Eigen::VectorXd y(static_cast<Eigen::Index>(rows.size()));
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const int ri = static_cast<int>(i);
+    auto put = [&](size_t offset) {
+      entries.emplace_back(ri, static_cast<int>(offset), 1.0);
+      for (size_t k = 0; k < numeric[i].size(); ++k)
+        entries.emplace_back(ri, static_cast<int>(offset + 1 + k), (numeric[i][k] - head.mean_[k]) * head.inv_std_[k]);
+      for (int c : onehots[i]) {
+        const size_t col = static_cast<size_t>(head.numeric_ + c);
+        entries.emplace_back(ri, static_cast<int>(offset + 1 + col), head.inv_std_[col]);
+      }
+    };
+    put(0);
+    put(block * (1 + static_cast<size_t>(head.task_index_.at(set.examples[rows[i]].task))));
+    y(ri) = set.examples[rows[i]].label == 1 ? 1.0 : 0.0;
+  }
+  SparseRows x(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols));
+  x.setFromTriplets(entries.begin(), entries.end());
+  head.weights_.assign(cols, 0.0);
+  CAGE_RETURN_IF_ERROR(Minimise(new LogisticLoss(&x, &y, options.l2), options.max_iterations, head.weights_.data(), "fit"));
+
+  if (options.calibrate) CAGE_RETURN_IF_ERROR(head.Calibrate(set, rows));
+  // The memory: the labels of classes too thin for the network, against the calibrated head.
+  for (size_t r : rows) {
+    const std::string& cls = set.object_of(r).object_class;
+    if (cls.empty() || head.Fitted(cls) || head.memory_.size() >= kMaxMemory) continue;
+    Memory m{set.examples[r].task, set.examples[r].state, cls, set.grasp_of(r).affordance, head.SiteKey(set, r), 0.0};
+    m.residual = (set.examples[r].label == 1 ? 1.0 : 0.0) - Sigmoid(head.scale_ * head.RawLogit(set, r) + head.bias_);
+    head.memory_.push_back(std::move(m));
+  }
+  return head;
+}
+
+Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows) {
+  ClassAgnosticHead& head = *this;
+  const ClassAgnosticOptions& options = options_;
+  // Leave-one-class-out: the logits a head fitted without a class gives that class.
+  std::map<std::string, std::vector<size_t>> by_class;
+  for (size_t r : rows)
+    if (!set.object_of(r).object_class.empty()) by_class[set.object_of(r).object_class].push_back(r);
+  if (by_class.size() < 2) return Status::Ok();
+  ClassAgnosticOptions inner = options;
+  inner.calibrate = false;
+  std::vector<double> z, labels;
+  std::vector<size_t> others;
+  for (const auto& [cls, held] : by_class) {
+    others.clear();
+    for (size_t r : rows)
+      if (set.object_of(r).object_class != cls) others.push_back(r);
+    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, Fit(set, others, inner));
+    for (size_t r : held) {
+      z.push_back(without.RawLogit(set, r));
+      labels.push_back(set.examples[r].label == 1 ? 1.0 : 0.0);
+    }
+  }
+  double ab[2] = {0.0, 0.0};  // log scale, bias
+  CAGE_RETURN_IF_ERROR(Minimise(new CalibrationLoss(&z, &labels), 100, ab, "calibration"));
+  if (!std::isfinite(std::exp(ab[0])) || !std::isfinite(ab[1]))
+    return InternalError("class-agnostic head: the calibration did not converge");
+  head.scale_ = std::exp(ab[0]);
+  head.bias_ = ab[1];
+  head.calibration_classes_ = static_cast<int>(by_class.size());
+  return Status::Ok();
+}
+
+std::string ClassAgnosticHead::Describe() const {
+  std::ostringstream s;
+  s << "logistic regression over task x (" << options_.Summary() << "): " << weights_.size() << " weights";
+  if (calibration_classes_ > 0)
+    s << ", calibrated on " << calibration_classes_ << " classes left out (scale " << scale_ << ", bias " << bias_ << ")";
+  return s.str();
+}
+
+void ClassAgnosticHead::Serialize(std::string* out) const {
+  internal::BinaryWriter w;
+  const ClassAgnosticOptions& o = options_;
+  for (bool b : {o.object_shape, o.shape_facts, o.part_affordance, o.state, o.state_x_affordance, o.calibrate})
+    w.Pod<uint8_t>(b);
+  w.Pod<double>(o.l2);
+  w.Pod<int32_t>(o.max_iterations);
+  w.Pod<int32_t>(numeric_);
+  w.Pod<int32_t>(o.min_class_contexts);
+  w.Pod<uint32_t>(static_cast<uint32_t>(class_contexts_.size()));
+  for (const auto& [c, n] : class_contexts_) w.Str(c), w.Pod<int32_t>(n);
+  for (const std::vector<std::string>* names : {&tasks_, &categories_}) {
+    w.Pod<uint32_t>(static_cast<uint32_t>(names->size()));
+    for (const std::string& s : *names) w.Str(s);
+  }
+  w.Array(mean_.data(), mean_.size());
+  w.Array(inv_std_.data(), inv_std_.size());
+  w.Array(weights_.data(), weights_.size());
+  w.Pod<double>(scale_);
+  w.Pod<double>(bias_);
+  w.Pod<int32_t>(calibration_classes_);
+  w.Pod<double>(o.memory_gain);
+  w.Pod<double>(o.memory_bandwidth);
+  w.Pod<uint32_t>(static_cast<uint32_t>(memory_.size()));
+  for (const Memory& m : memory_) {
+    for (const std::string* s : {&m.task, &m.state, &m.object_class, &m.affordance}) w.Str(*s);
+    w.Array(m.site.data(), m.site.size());
+    w.Pod<double>(m.residual);
+  }
+  *out += w.str();
+}
+
+StatusOr<ClassAgnosticHead> ClassAgnosticHead::Deserialize(std::string_view bytes) {
+  const Status truncated = DataLossError("class-agnostic head truncated");
+  internal::BinaryReader r(bytes);
+  ClassAgnosticHead h;
+  ClassAgnosticOptions& o = h.options_;
+  for (bool* b : {&o.object_shape, &o.shape_facts, &o.part_affordance, &o.state, &o.state_x_affordance, &o.calibrate}) {
+    uint8_t v;
+    if (!r.Pod(&v)) return truncated;
+    *b = v != 0;
+  }
+  if (!r.Pod(&o.l2) || !r.Pod(&o.max_iterations) || !r.Pod(&h.numeric_)) return truncated;
+  if (Status s = o.Validate(); !s.ok()) return DataLossError("class-agnostic head options invalid: " + s.message());
+  const int expected_numeric = 2 * (kSiteDims + 1) + (o.object_shape ? kShapeDims : 0);
+  if (h.numeric_ != expected_numeric) return DataLossError("class-agnostic head: wrong number of numeric features");
+  uint32_t class_count;
+  if (!r.Pod(&o.min_class_contexts) || !r.Pod(&class_count) || class_count > (1u << 20)) return truncated;
+  if (o.min_class_contexts < 1) return DataLossError("class-agnostic head: min_class_contexts < 1");
+  for (uint32_t i = 0; i < class_count; ++i) {
+    std::string c;
+    int32_t n;
+    if (!r.Str(&c) || !r.Pod(&n)) return truncated;
+    if (n < 1 || !h.class_contexts_.emplace(std::move(c), n).second) return DataLossError("class-agnostic head: bad class count");
+  }
+  for (auto [names, index] : {std::pair{&h.tasks_, &h.task_index_}, std::pair{&h.categories_, &h.category_index_}}) {
+    uint32_t count;
+    if (!r.Pod(&count) || count > (1u << 20)) return truncated;
+    for (uint32_t i = 0; i < count; ++i) {
+      std::string s;
+      if (!r.Str(&s)) return truncated;
+      if (!index->emplace(s, static_cast<int>(names->size())).second) return DataLossError("class-agnostic head: duplicate name");
+      names->push_back(std::move(s));
+    }
+  }
+  if (!r.Array(&h.mean_) || !r.Array(&h.inv_std_) || !r.Array(&h.weights_)) return truncated;
+  const size_t base = static_cast<size_t>(h.numeric_) + h.categories_.size();
+  if (h.mean_.size() != base || h.inv_std_.size() != base || h.weights_.size() != (1 + base) * (1 + h.tasks_.size()))
+    return DataLossError("class-agnostic head: sizes do not match its features");
+  if (!r.Pod(&h.scale_) || !r.Pod(&h.bias_) || !r.Pod(&h.calibration_classes_)) return truncated;
+  uint32_t memories;
+  if (!r.Pod(&o.memory_gain) || !r.Pod(&o.memory_bandwidth) || !r.Pod(&memories)) return truncated;
+  if (Status s = o.Validate(); !s.ok()) return DataLossError("class-agnostic head options invalid: " + s.message());
+  if (memories > kMaxMemory) return DataLossError("class-agnostic head: memory too large");
+  for (uint32_t i = 0; i < memories; ++i) {
+    Memory& m = h.memory_.emplace_back();
+    for (std::string* s : {&m.task, &m.state, &m.object_class, &m.affordance})
+      if (!r.Str(s)) return truncated;
+    if (!r.Array(&m.site) || !r.Pod(&m.residual)) return truncated;
+    if (m.site.size() != kSiteDims + 1 || !std::isfinite(m.residual) || std::abs(m.residual) > 1.0)
+      return DataLossError("class-agnostic head: invalid memory entry");
+    for (double d : m.site)
+      if (!std::isfinite(d)) return DataLossError("class-agnostic head: invalid memory entry");
+  }
+  if (!r.done()) return DataLossError("class-agnostic head: trailing bytes");
+  for (const std::vector<double>* v : {&h.mean_, &h.inv_std_, &h.weights_})
+    for (double d : *v)
+      if (!std::isfinite(d)) return DataLossError("class-agnostic head holds non-finite values");
+  if (!(h.scale_ > 0) || !std::isfinite(h.scale_) || !std::isfinite(h.bias_) || h.calibration_classes_ < 0)
+    return DataLossError("class-agnostic head: invalid calibration");
+  return h;
+}
+
+}  // namespace cage::embeddings
