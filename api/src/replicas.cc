@@ -6,6 +6,7 @@
 #include <algorithm>
 
 #include "cage.h"
+#include "cage/kg/hash.h"
 #include "dds_util.h"
 #include "wire.h"
 
@@ -34,18 +35,10 @@ std::string HostName() {
   return host;
 }
 
-// SplitMix64's finaliser: spreads the bits of a 64-bit value.
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-
 }  // namespace
 
 std::string DefaultReplicaName() {
-  const uint64_t r = Mix(static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count()) ^
+  const uint64_t r = SplitMix64(static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count()) ^
                          static_cast<uint64_t>(getpid()));
   char suffix[8];
   std::snprintf(suffix, sizeof suffix, "%04x", static_cast<unsigned>(r & 0xffff));
@@ -53,9 +46,8 @@ std::string DefaultReplicaName() {
 }
 
 uint64_t RendezvousScore(uint64_t client, const std::string& replica) {
-  uint64_t h = 1469598103934665603ULL;  // FNV-1a of the name, then mixed with the client id
-  for (unsigned char c : replica) h = (h ^ c) * 1099511628211ULL;
-  return Mix(h ^ Mix(client));
+  // FNV-1a of the name, then mixed with the client id.
+  return SplitMix64(Fnv1a64(replica) ^ SplitMix64(client));
 }
 
 // ---- StatusPublisher --------------------------------------------------------------------------

@@ -11,6 +11,7 @@
 #include <unordered_map>
 #include <xxhash.h>
 
+#include "cage/kg/hash.h"
 #include "cage/kg/input.h"
 #include "network_internal.h"
 
@@ -183,15 +184,8 @@ Status RequireFiniteScores(const Mat<float>& m, std::span<const size_t> rows, co
                        std::to_string(rows[static_cast<size_t>(i)]) + " are not finite (the model file is unusable)");
 }
 
-// FNV-1a 64-bit.
-uint64_t Fnv1a(std::string_view bytes) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) {
-    h ^= c;
-    h *= 1099511628211ull;
-  }
-  return h;
-}
+// The model file's checksum: FNV-1a 64-bit as kg/hash.h defines it (one definition).
+uint64_t Fnv1a(std::string_view bytes) { return Fnv1a64(bytes); }
 
 class Writer {
  public:

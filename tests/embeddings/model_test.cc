@@ -10,6 +10,7 @@
 #include <limits>
 #include <numeric>
 
+#include "model_file_util.h"
 #include "toy_graph.h"
 
 namespace cage::embeddings {
@@ -152,24 +153,16 @@ TEST(WideDeepModel, BadModelFilesFailWithClearMessages) {
   EXPECT_EQ(WideDeepModel::Load(path).status().code(), StatusCode::kNotFound);
 }
 
-// 64-bit FNV-1a, the model file's checksum, to re-seal a hand-edited payload.
-uint64_t Fnv1a(std::string_view bytes) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
-
 TEST(WideDeepModel, NonFiniteWeightsInAModelFileAreDataLoss) {
   const ExampleSet set = ToySet(1);
   auto model = WideDeepModel::Train(set, ToyOptions(2));
   ASSERT_TRUE(model.ok());
-  std::string bytes = (*model)->Serialize();
-  // The last 4 payload bytes are the last weight (a float); make it NaN and fix the checksum.
-  const size_t end = bytes.size() - 8;
+  const std::string file = (*model)->Serialize();
+  // The last 4 payload bytes are the last weight (a float); make it NaN and seal it again.
+  std::string payload(testing::ModelFilePayload(file));
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  std::memcpy(bytes.data() + end - 4, &nan, 4);
-  const uint64_t checksum = Fnv1a(std::string_view(bytes).substr(20, end - 20));
-  std::memcpy(bytes.data() + end, &checksum, 8);
+  std::memcpy(payload.data() + payload.size() - 4, &nan, 4);
+  const std::string bytes = testing::SealModelPayload(file, payload);
   auto loaded = WideDeepModel::Deserialize(bytes);
   ASSERT_FALSE(loaded.ok());
   EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
@@ -187,12 +180,7 @@ TEST(WideDeepModel, WeightsThatOverflowThePassAreDataLossNotNanScores) {
   ASSERT_TRUE(input[0] & 1) << "fuzz_model seals a payload when the first byte is odd";
   auto trained = WideDeepModel::Train(set, ToyOptions(1));
   ASSERT_TRUE(trained.ok());
-  const std::string payload = input.substr(1);
-  std::string bytes = (*trained)->Serialize().substr(0, 12);  // magic and format version
-  const uint64_t n = payload.size(), checksum = Fnv1a(payload);
-  bytes.append(reinterpret_cast<const char*>(&n), 8);
-  bytes += payload;
-  bytes.append(reinterpret_cast<const char*>(&checksum), 8);
+  const std::string bytes = testing::SealModelPayload((*trained)->Serialize(), std::string_view(input).substr(1));
   auto model = WideDeepModel::Deserialize(bytes);
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   auto p = (*model)->Predict(set);

@@ -8,6 +8,7 @@
 #include <string>
 #include <string_view>
 
+#include "../embeddings/model_file_util.h"
 #include "../embeddings/toy_graph.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -16,16 +17,10 @@
 
 namespace {
 
-uint64_t Fnv1a(std::string_view bytes) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
-
 struct Toy {
   std::unique_ptr<cage::kg::TripleStore> store = cage::kg::TripleStore::InMemory();
   cage::embeddings::ExampleSet set;
-  std::string head;  // magic + version of a real model file
+  std::string real;  // a real model file (its magic and version seal the fuzzer's payloads)
   Toy() {
     cage::embeddings::testing::BuildToyGraph(*store, 2);
     auto s = cage::embeddings::ExtractExamples(*store);
@@ -35,7 +30,7 @@ struct Toy {
     o.epochs = 1;
     auto m = cage::embeddings::WideDeepModel::Train(set, o);
     FUZZ_CHECK(m.ok(), "toy model");
-    head = (*m)->Serialize().substr(0, 12);
+    real = (*m)->Serialize();
   }
 };
 
@@ -48,11 +43,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view rest(reinterpret_cast<const char*>(data) + 1, size - 1);
   std::string file;
   if (data[0] & 1) {
-    file = toy.head;
-    const uint64_t n = rest.size(), checksum = Fnv1a(rest);
-    file.append(reinterpret_cast<const char*>(&n), 8);
-    file += rest;
-    file.append(reinterpret_cast<const char*>(&checksum), 8);
+    file = cage::embeddings::testing::SealModelPayload(toy.real, rest);
   } else {
     file.assign(rest);
   }

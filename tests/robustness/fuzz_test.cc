@@ -16,6 +16,7 @@
 #include <filesystem>
 
 #include "../datasets/sg14000_fixture.h"
+#include "../embeddings/model_file_util.h"
 #include "../embeddings/toy_graph.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
@@ -176,19 +177,12 @@ TEST(Fuzz, RankRequestsParseValidateRankAndExplainOrFail) {
   EXPECT_GT(rank.rejected, 10);
 }
 
-// 64-bit FNV-1a, the model file's checksum: mutants are re-sealed so that they reach the
-// payload parser instead of stopping at the checksum.
-uint64_t Fnv1a(std::string_view bytes) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
-
 TEST(Fuzz, ModelFilePayloadsLoadAndPredictOrFail) {
+  // Mutants are re-sealed (model_file_util.h) so that they reach the payload parser instead of
+  // stopping at the checksum.
   const std::string bytes = Toy().model->Serialize();
-  constexpr size_t kHead = 8 + 4 + 8;  // magic, version, payload size
-  ASSERT_GT(bytes.size(), kHead + 8);
-  const std::string payload = bytes.substr(kHead, bytes.size() - kHead - 8);
+  ASSERT_GT(bytes.size(), embeddings::testing::kModelFileHead + embeddings::testing::kModelFileTail);
+  const std::string payload(embeddings::testing::ModelFilePayload(bytes));
   auto set = embeddings::ExtractExamples(*Toy().store);
   ASSERT_TRUE(set.ok());
   Mutator mutator(41, {std::string(4, '\xff'), std::string(8, '\xff'), std::string(4, '\0'), std::string("\x7f\x7f\x7f\x7f", 4),
@@ -197,11 +191,7 @@ TEST(Fuzz, ModelFilePayloadsLoadAndPredictOrFail) {
   int predicted = 0;
   for (int i = 0; i < 3000; ++i) {
     const std::string mutated = mutator.Mutate(payload);
-    std::string file = bytes.substr(0, 12);
-    const uint64_t size = mutated.size(), checksum = Fnv1a(mutated);
-    file.append(reinterpret_cast<const char*>(&size), 8);
-    file += mutated;
-    file.append(reinterpret_cast<const char*>(&checksum), 8);
+    const std::string file = embeddings::testing::SealModelPayload(bytes, mutated);
     auto model = embeddings::WideDeepModel::Deserialize(file);
     outcomes.Check(model.status(), i);
     if (!model.ok()) {
