@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -129,12 +130,15 @@ TEST_P(CageGraphOnBackend, HappyPathImportStatsQueryShowExportDraw) {
   std::string dot_text((std::istreambuf_iterator<char>(dot_in)), std::istreambuf_iterator<char>());
   EXPECT_NE(dot_text.find("#68d391"), std::string::npos) << "no suitable (green) grasp";
   EXPECT_NE(dot_text.find("#fc8181"), std::string::npos) << "no unsuitable (red) grasp";
-  if (fs::exists("/usr/bin/dot")) {
-    const std::string svg = (dir_ / "mug.svg").string();
-    CageRun pic = Cage("graph draw '<https://w3id.org/cage/ns#mug_1>' --store " + store_ + " --out " + svg + " --grasps");
-    ASSERT_EQ(pic.code, 0) << pic.out;
-    EXPECT_GT(fs::file_size(svg), 1000u);
-  }
+  // graphviz is a dependency (scripts/deps.sh): without it this test fails, it does not skip.
+  ASSERT_EQ(std::system("command -v dot > /dev/null 2>&1"), 0) << "graphviz `dot` is not on PATH: run scripts/deps.sh";
+  const std::string svg = (dir_ / "mug.svg").string();
+  CageRun pic = Cage("graph draw '<https://w3id.org/cage/ns#mug_1>' --store " + store_ + " --out " + svg + " --grasps");
+  ASSERT_EQ(pic.code, 0) << pic.out;
+  EXPECT_GT(fs::file_size(svg), 1000u);
+  std::ifstream svg_in(svg);
+  const std::string svg_text((std::istreambuf_iterator<char>(svg_in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(svg_text.find("<svg"), std::string::npos) << "dot wrote an SVG picture";
 }
 
 struct ErrorCase { std::string args; int code; std::string expected; };

@@ -162,6 +162,8 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
     context_facts.insert(FactText(s));
   }
   EXPECT_TRUE(context_facts.count("<request> cage:task cage:pour")) << reply->context_steps.size();
+  ASSERT_EQ(reply->grasps.size(), 3u) << "every grasp of the request is ranked and traced";
+  size_t unknown_part_checked = 0;
   for (const RankedGrasp& g : reply->grasps) {
     std::set<std::string> kinds;
     for (const TraceStep& s : g.trace.steps) {
@@ -180,6 +182,7 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
     // A part step's reported effect is what removing the part from the request really does
     // (checked for the grasp that references no part, so either part can be removed).
     if (g.id != "unknown_part") continue;
+    ++unknown_part_checked;
     int checked = 0;
     for (const TraceStep& s : g.trace.steps) {
       if (s.kind != "part") continue;
@@ -197,6 +200,7 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
     }
     EXPECT_EQ(checked, 2);
   }
+  EXPECT_EQ(unknown_part_checked, 1u) << "the grasp that references no part is in the reply";
   const std::string_view top = reply->grasps[0].trace.summary;
   EXPECT_EQ(top.rfind("handle", 0), 0u) << top;  // starts with the grasp's part
 }
@@ -208,8 +212,10 @@ TEST(Ranker, ExplainOneGraspMatchesRank) {
   ASSERT_TRUE(reply.ok());
   auto one = Shared().ranker->Explain(r, "on_body");
   ASSERT_TRUE(one.ok()) << one.status().ToString();
+  size_t matched = 0;
   for (const RankedGrasp& g : reply->grasps) {
     if (g.id != "on_body") continue;
+    ++matched;
     EXPECT_EQ(one->rank, g.rank);
     EXPECT_EQ(one->p_suitable, g.p_suitable);
     EXPECT_EQ(one->trace.summary, g.trace.summary);
@@ -228,6 +234,7 @@ TEST(Ranker, ExplainOneGraspMatchesRank) {
       if (s.kind != "precedent") EXPECT_TRUE(has(s)) << s.kind << " " << s.subject;
     EXPECT_GT(one->trace.steps.size(), g.trace.steps.size());
   }
+  EXPECT_EQ(matched, 1u) << "on_body is ranked in the reply, so its explanation is compared";
   EXPECT_EQ(Shared().ranker->Explain(r, "nope").status().code(), StatusCode::kNotFound);
 }
 

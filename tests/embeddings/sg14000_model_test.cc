@@ -13,6 +13,7 @@
 #include <set>
 #include <ctime>
 
+#include "cage/datasets/metrics.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/model.h"
 
@@ -52,24 +53,22 @@ std::pair<std::vector<size_t>, std::vector<size_t>> ContextAwareSplit(const Exam
   return {train, test};
 }
 
-// Mean average precision of p(suitable) over test contexts that have a suitable grasp.
+// Mean average precision of p(suitable) over test contexts that have a suitable grasp, each
+// context's AP by datasets::AveragePrecision (the evaluation's own rule, ties included).
 double SuitableMap(const ExampleSet& set, const std::vector<size_t>& test, const Eigen::MatrixXd& p) {
-  std::map<std::string, std::vector<std::pair<double, int>>> by_context;
-  for (size_t i = 0; i < test.size(); ++i)
-    by_context[set.examples[test[i]].context].push_back({p(static_cast<Eigen::Index>(i), kColSuitable),
-                                                        set.examples[test[i]].label});
+  std::map<std::string, std::pair<std::vector<double>, std::vector<bool>>> by_context;
+  for (size_t i = 0; i < test.size(); ++i) {
+    auto& [scores, relevant] = by_context[set.examples[test[i]].context];
+    scores.push_back(p(static_cast<Eigen::Index>(i), kColSuitable));
+    relevant.push_back(set.examples[test[i]].label == 1);
+  }
   double sum = 0;
   int n = 0;
-  for (auto& [ctx, v] : by_context) {
-    std::stable_sort(v.begin(), v.end(), [](auto& a, auto& b) { return a.first > b.first; });
-    int hits = 0;
-    double ap = 0;
-    for (size_t k = 0; k < v.size(); ++k)
-      if (v[k].second == 1) ap += double(++hits) / (k + 1);
-    if (hits == 0) continue;
-    sum += ap / hits;
-    ++n;
-  }
+  for (const auto& [ctx, v] : by_context)
+    if (const std::optional<double> ap = datasets::AveragePrecision(v.first, v.second)) {
+      sum += *ap;
+      ++n;
+    }
   return n ? sum / n : 0.0;
 }
 

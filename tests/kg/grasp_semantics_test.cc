@@ -127,6 +127,7 @@ TEST(GraspSemantics, ProtrusionAndLongAxisFollowTheGeometryNotTheAxisSign) {
   // A compact footprint has nothing sticking out and no long axis.
   auto bowl = DeriveGraspSemantics(Shape(0.95, 0.4, 1500, true), Pan(1), o);
   ASSERT_TRUE(bowl.ok());
+  ASSERT_EQ(bowl->grasps.size(), 8u) << "one set of facts per grasp";
   for (const auto& f : bowl->grasps) {
     EXPECT_EQ(f.protrusion, Protrusion::kOnMainBody);
     EXPECT_EQ(f.along, AxisPosition::kUnknown);
