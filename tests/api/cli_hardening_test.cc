@@ -13,6 +13,7 @@
 
 #include "shell.h"
 #include "test_data.h"
+#include "test_files.h"
 
 namespace {
 
@@ -23,19 +24,9 @@ using cage::api::testing::ShellRun;
 const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 const std::string kSource = CAGE_SOURCE_DIR;
 
-fs::path TempDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("cage_cli_hardening_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
-
-std::string Read(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
-void Write(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
+fs::path TempDir(const std::string& name) { return cage::testing::TempDir("cage_cli_hardening", name); }
+std::string Read(const fs::path& p) { return cage::testing::ReadFile(p); }
+void Write(const fs::path& p, const std::string& text) { cage::testing::WriteFile(p, text); }
 
 // stdout and stderr of one run, apart.
 struct CageRun {

@@ -8,16 +8,12 @@
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/sparql.h"
 #include "cage/kg/triple_store.h"
+#include "fuzz_starter_store.h"
 #include "fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace cage;
-  static const std::unique_ptr<kg::TripleStore> store = [] {
-    auto s = kg::TripleStore::InMemory();
-    auto r = kg::ImportRdfFile(*s, std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl");
-    FUZZ_CHECK(r.ok(), "cannot load the starter knowledge base");
-    return s;
-  }();
+  const kg::TripleStore* store = &fuzz::StarterStore();
   const std::string_view text(reinterpret_cast<const char*>(data), size);
   kg::QueryBudget budget{.max_rows_scanned = 200000};
   kg::QueryCost cost;

@@ -12,24 +12,16 @@
 #include "cage/perception/grasps.h"
 #include "cage/perception/io.h"
 #include "cage/perception/pipeline.h"
+#include "test_files.h"
 
 namespace cage::perception {
 namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TempDir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("cage_perception_limits_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
-
-std::string Read(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-void Write(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
+fs::path TempDir(const std::string& name) { return cage::testing::TempDir("cage_perception_limits", name); }
+std::string Read(const fs::path& p) { return cage::testing::ReadFile(p); }
+void Write(const fs::path& p, const std::string& s) { cage::testing::WriteFile(p, s); }
 
 // A real small PNG with the size in its header replaced (its CRC then no longer matches: a
 // decoder would fail on it, so only a check of the header can give the limit's error).
