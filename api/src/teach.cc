@@ -168,21 +168,21 @@ StatusOr<TeachAck> ApplyTeach(kg::TripleStore& store, const TeachRequest& reques
   std::vector<std::string> replaced;  // "<node> (<old value>)", for the log
   {
     const auto reading = store.LockForReading();
-    r.object = embeddings::ObjectNodeOf(request.object);
+    r.object = vocab::NodeFromText(request.object);
     if (!store.Lookup(r.object) || !HasClass(store, r.object, vocab::kObject))
       return NotFoundError("object " + request.object + " is not in the graph");
-    r.grasp = embeddings::ObjectNodeOf(request.grasp);
+    r.grasp = vocab::NodeFromText(request.grasp);
     if (!store.Lookup(r.grasp) || !HasClass(store, r.grasp, vocab::kGrasp))
       return NotFoundError("grasp " + request.grasp + " is not in the graph");
     const std::optional<Term> of = store.Object(r.grasp, vocab::Node(vocab::kGraspOf));
     if (!of || *of != r.object)
       return InvalidArgumentError("grasp " + request.grasp + " is not a grasp of " + request.object +
                                   (of ? " (it is one of " + of->ToCompact() + ")" : " (it names no object)"));
-    r.task = embeddings::ObjectNodeOf(request.task);
+    r.task = vocab::NodeFromText(request.task);
     CAGE_RETURN_IF_ERROR(CheckVocabulary(store, r.task, vocab::kTask, request.task, "task"));
     r.has_state = !request.state.empty();
     if (r.has_state) {
-      r.state = embeddings::ObjectNodeOf(request.state);
+      r.state = vocab::NodeFromText(request.state);
       CAGE_RETURN_IF_ERROR(CheckVocabulary(store, r.state, vocab::kState, request.state, "state"));
     }
     r.context = FindContext(store, r);

@@ -348,9 +348,7 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
   return set;
 }
 
-kg::Term ObjectNodeOf(std::string_view id) {
-  return kg::Term::Iri(id.find(':') != std::string_view::npos ? vocab::Expand(id) : vocab::Iri(id));
-}
+kg::Term ObjectNodeOf(std::string_view id) { return vocab::NodeFromText(id); }
 
 StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id) {
   const kg::Term object = ObjectNodeOf(object_id);
@@ -614,11 +612,10 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   std::vector<const kg::Term*> grasp_nodes(n, nullptr);
   if (!stored_grasps.empty())
     for (size_t i = 0; i < n; ++i) {
-      // The node the id names: "x", "cage:x", "<iri>" or another prefix's compact IRI.
-      std::string_view id = request.grasps[i].id;
-      if (id.size() >= 2 && id.front() == '<' && id.back() == '>') id = id.substr(1, id.size() - 2);
-      else if (id.find(':') != std::string_view::npos && id.substr(0, 5) != "cage:") id = expanded = vocab::Expand(id);
-      const std::string_view key = vocab::LocalName(id);
+      // The node the id names (vocab::NodeFromText), by its local name; a plain "x" is its own.
+      const std::string_view id = request.grasps[i].id;
+      const std::string_view key =
+          id.find_first_of(":<") == std::string_view::npos ? id : vocab::LocalName(expanded = vocab::IriFromText(id));
       auto it = std::lower_bound(stored_grasps.begin(), stored_grasps.end(), key,
                                  [](const auto& g, std::string_view k) { return g.first < k; });
       if (it != stored_grasps.end() && it->first == key) grasp_nodes[i] = &store.term(it->second);

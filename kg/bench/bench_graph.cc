@@ -13,6 +13,7 @@
 #include <random>
 #include <sstream>
 
+#include "cage/kg/timing.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/triple_store.h"
 #include "cage/kg/vocabulary.h"
@@ -21,7 +22,6 @@ namespace cage::kg {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 size_t HeapInUse() {
   malloc_trim(0);
   return mallinfo2().uordblks;
@@ -166,7 +166,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     auto store = TripleStore::InMemory(/*validate=*/true);
     auto t0 = Clock::now();
     for (const Batch& b : batches) CAGE_RETURN_IF_ERROR(store->Apply(b));
-    insert.ours = Seconds(t0);
+    insert.ours = SecondsSince(t0);
     summary.triples = store->size();
     summary.terms = store->term_count();
   }
@@ -182,7 +182,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
         for (SordNode* node : n) sord_node_free(world, node);
       }
     }
-    insert.sord = Seconds(t0);
+    insert.sord = SecondsSince(t0);
     sord_free(model);
     sord_world_free(world);
   }
@@ -195,7 +195,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     if (!store.ok()) return store.status();
     auto t0 = Clock::now();
     for (const Batch& b : batches) CAGE_RETURN_IF_ERROR((*store)->Apply(b));
-    persist.ours = Seconds(t0);
+    persist.ours = SecondsSince(t0);
     summary.rows.push_back(persist);
     CAGE_RETURN_IF_ERROR(ExportRdfFile(**store, nt_path, RdfFormat::kNTriples));
   }
@@ -208,7 +208,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
   size_t heap0 = HeapInUse();
   auto t0 = Clock::now();
   auto loaded = TripleStore::Open({.path = db_path, .read_only = true});
-  load.ours = Seconds(t0);
+  load.ours = SecondsSince(t0);
   if (!loaded.ok()) return loaded.status();
   const TripleStore& store = **loaded;
   memory.ours = static_cast<double>(HeapInUse() - heap0) / static_cast<double>(store.size());
@@ -228,7 +228,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     serd_env_free(env);
     if (st) return InternalError("sord could not read " + nt_path);
   }
-  load.sord = Seconds(t0);
+  load.sord = SecondsSince(t0);
   memory.sord = static_cast<double>(HeapInUse() - heap0) / static_cast<double>(sord_num_quads(model));
   if (sord_num_quads(model) != store.size())
     return InternalError("sord holds " + std::to_string(sord_num_quads(model)) + " triples, cage " + std::to_string(store.size()));
@@ -270,10 +270,10 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     size_t ours_rows = 0, sord_rows = 0;
     auto start = Clock::now();
     for (const auto& q : ours) store.Match(q[0], q[1], q[2], [&](const EncodedTriple&) { ++ours_rows; return true; });
-    row.ours = Seconds(start);
+    row.ours = SecondsSince(start);
     start = Clock::now();
     for (const auto& q : theirs) sord_rows += SordCount(model, q[0], q[1], q[2]);
-    row.sord = Seconds(start);
+    row.sord = SecondsSince(start);
     for (const auto& q : theirs)
       for (SordNode* n : q)
         if (n) sord_node_free(world, n);

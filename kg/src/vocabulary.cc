@@ -50,6 +50,14 @@ std::string_view LocalName(std::string_view term) {
   return term;
 }
 
+std::string IriFromText(std::string_view text) {
+  if (text.size() >= 2 && text.front() == '<' && text.back() == '>') return std::string(text.substr(1, text.size() - 2));
+  if (text.find(':') != std::string_view::npos) return Expand(text);
+  return Iri(text);
+}
+
+Term NodeFromText(std::string_view text) { return Term::Iri(IriFromText(text)); }
+
 std::string Expand(std::string_view t) {
   if (t.size() >= 2 && t.front() == '<' && t.back() == '>') return std::string(t.substr(1, t.size() - 2));
   auto with = [&](std::string_view prefix, std::string_view ns) -> std::optional<std::string> {

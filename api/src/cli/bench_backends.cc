@@ -19,6 +19,7 @@
 #include <set>
 #include <thread>
 
+#include "cage/kg/timing.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/rank_request.h"
@@ -46,16 +47,7 @@ struct BackendBenchOptions {
   uint64_t seed = 13;
 };
 
-double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-int Fail(const char* what, const Status& s) {
-  std::fprintf(stderr, "cage bench backends: %s: %s\n", what, s.ToString().c_str());
-  return kExitError;
-}
+int Failed(const char* what, const Status& s) { return Fail(std::string("cage bench backends: ") + what, s); }
 
 void Row(const char* what, const char* unit, double sqlite, double postgres) {
   std::printf("%-52s %11.3f %11.3f %8.2fx  %s\n", what, sqlite, postgres, sqlite > 0 ? postgres / sqlite : 0.0, unit);
@@ -78,7 +70,7 @@ std::pair<double, size_t> Lookups(const kg::TripleStore& store, size_t n, uint64
       return true;
     });
   }
-  return {Seconds(t0) * 1e9 / static_cast<double>(n), rows};
+  return {SecondsSince(t0) * 1e9 / static_cast<double>(n), rows};
 }
 
 // The rank request of the walk: the SG14000-R object with the most stored grasps, its grasps
@@ -164,7 +156,7 @@ StatusOr<TeachResult> Teach(const std::string& location, const BackendBenchOptio
     waitpid(pid, &status, 0);
     r.failed_writers += !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
   }
-  r.seconds = Seconds(t0);
+  r.seconds = SecondsSince(t0);
   CAGE_ASSIGN_OR_RETURN(auto store, kg::TripleStore::Open({.path = location, .read_only = true}));
   for (int w = 0; w < o.writers; ++w)
     for (int i = 0; i < o.labels; ++i)
@@ -200,12 +192,12 @@ StatusOr<LiveDelays> MeasureLiveDelays(const std::string& location, int trials, 
         seen = served->Contains(node, Node("name"), kg::Term::String("live fact " + std::to_string(i)));
       }
       if (!seen) {
-        if (Seconds(t0) > 10) return DeadlineExceededError("fact " + std::to_string(i) + " not visible after 10 s");
+        if (SecondsSince(t0) > 10) return DeadlineExceededError("fact " + std::to_string(i) + " not visible after 10 s");
         std::this_thread::sleep_for(std::chrono::microseconds(100));
       }
     }
-    delays.from_apply.push_back(Seconds(t0) * 1e3);
-    delays.from_commit.push_back(Seconds(committed) * 1e3);
+    delays.from_apply.push_back(SecondsSince(t0) * 1e3);
+    delays.from_commit.push_back(SecondsSince(committed) * 1e3);
     std::this_thread::sleep_for(std::chrono::microseconds(5000 + rng() % 20000));  // a fleet's pace, not a burst
   }
   follower.Stop();
@@ -224,31 +216,31 @@ int RunBench(const BackendBenchOptions& o) {
   size_t lookup_rows[2] = {0, 0}, walk_examples[2] = {0, 0};
   for (int r = 0; r < o.repeats; ++r) {
     for (int b = 0; b < 2; ++b) {
-      if (Status s = kg::DropStore(where[b]); !s.ok()) return Fail("dropping the previous store", s);
+      if (Status s = kg::DropStore(where[b]); !s.ok()) return Failed("dropping the previous store", s);
       const auto t0 = Clock::now();
       {
         auto store = kg::TripleStore::Open({.path = where[b]});
-        if (!store.ok()) return Fail(names[b], store.status());
+        if (!store.ok()) return Failed(names[b], store.status());
         auto summary = datasets::ImportSg14000(**store, {.dir = o.sg14000_dir, .assign_grasp_parts = true});
-        if (!summary.ok()) return Fail(names[b], summary.status());
+        if (!summary.ok()) return Failed(names[b], summary.status());
       }
-      import_s[b].push_back(Seconds(t0));
+      import_s[b].push_back(SecondsSince(t0));
       const auto t1 = Clock::now();
       auto loaded = kg::TripleStore::Open({.path = where[b], .read_only = true});
-      if (!loaded.ok()) return Fail(names[b], loaded.status());
-      open_s[b].push_back(Seconds(t1));
+      if (!loaded.ok()) return Failed(names[b], loaded.status());
+      open_s[b].push_back(SecondsSince(t1));
       triples[b] = (*loaded)->size();
       if (r + 1 == o.repeats) {  // reads on the last round's store
         std::tie(lookup_ns[b], lookup_rows[b]) = Lookups(**loaded, o.lookups, o.seed);
         auto request = FiftyGraspRequest(**loaded);
-        if (!request.ok()) return Fail("the 50-grasp request", request.status());
+        if (!request.ok()) return Failed("the 50-grasp request", request.status());
         const auto t2 = Clock::now();
         for (int k = 0; k < o.walks; ++k) {
           auto set = embeddings::ExamplesFromRequest(**loaded, *request);
-          if (!set.ok()) return Fail("the feature walk", set.status());
+          if (!set.ok()) return Failed("the feature walk", set.status());
           walk_examples[b] = set->size();
         }
-        walk_us[b] = Seconds(t2) * 1e6 / o.walks;
+        walk_us[b] = SecondsSince(t2) * 1e6 / o.walks;
       }
     }
   }
@@ -261,10 +253,10 @@ int RunBench(const BackendBenchOptions& o) {
   LiveDelays live[2];
   for (int b = 0; b < 2; ++b) {
     auto t = Teach(where[b], o);
-    if (!t.ok()) return Fail("teach", t.status());
+    if (!t.ok()) return Failed("teach", t.status());
     teach[b] = *t;
     auto d = MeasureLiveDelays(where[b], o.live_trials, o.seed);
-    if (!d.ok()) return Fail("live updates", d.status());
+    if (!d.ok()) return Failed("live updates", d.status());
     live[b] = *d;
   }
   for (const std::string& w : where) (void)kg::DropStore(w);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 namespace cage::cli {
@@ -15,5 +16,8 @@ inline double Percentile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
   return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
 }
+
+// The median: Percentile(v, 0.5), the upper middle of an even-sized sample; 0 for an empty one.
+inline double Median(std::vector<double> v) { return Percentile(std::move(v), 0.5); }
 
 }  // namespace cage::cli

@@ -13,6 +13,7 @@
 
 #include "cage/datasets/sg14000.h"
 #include "cage/kg/triple_store.h"
+#include "cli/bench_stats.h"
 #include "cli/commands.h"
 
 namespace cage::cli {
@@ -26,11 +27,6 @@ struct StoreBenchOptions {
   int repeats = 15;
   std::string work_dir;
 };
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 double CpuSeconds() {
   timespec t{};

@@ -26,6 +26,7 @@
 #include <thread>
 #include <vector>
 
+#include "cage/kg/timing.h"
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/datasets/sg14000.h"
@@ -57,10 +58,8 @@ struct TeachBenchOptions {
   std::string only;          // "stored": part 3 only (stored vs inline), "" = all
 };
 
-double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
-int Fail(const std::string& what, const Status& s) {
-  std::fprintf(stderr, "cage bench teach: %s: %s\n", what.c_str(), s.ToString().c_str());
-  return s.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError;
+int Failed(const std::string& what, const Status& s) {
+  return Fail("cage bench teach: " + what, s, s.code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError);
 }
 
 int Wait(pid_t pid) {
@@ -96,26 +95,26 @@ int RunBench(const TeachBenchOptions& o) {
   // The store: SG14000-R, a trained model (active), a perceived capture with 64 grasps.
   {
     auto store = kg::TripleStore::Open({.path = db});
-    if (!store.ok()) return Fail("store", store.status());
+    if (!store.ok()) return Failed("store", store.status());
     auto imported = datasets::ImportSg14000(**store, {.dir = o.sg14000_dir, .assign_grasp_parts = true});
-    if (!imported.ok()) return Fail("import", imported.status());
+    if (!imported.ok()) return Failed("import", imported.status());
     auto set = embeddings::ExtractExamples(**store);
-    if (!set.ok()) return Fail("examples", set.status());
+    if (!set.ok()) return Failed("examples", set.status());
     embeddings::ModelOptions mo;
     mo.epochs = o.base_epochs;
     const auto t = Clock::now();
     auto model = embeddings::WideDeepModel::Train(*set, mo);
-    if (!model.ok()) return Fail("training the base model", model.status());
+    if (!model.ok()) return Failed("training the base model", model.status());
     auto stored = (*store)->PutModel((*model)->Serialize(), {.description = "cage bench teach: base model", .by = "cage bench teach"});
-    if (!stored.ok()) return Fail("storing the base model", stored.status());
-    std::printf("  base model: %d epochs on %zu labels in %.2f s, version %s\n", o.base_epochs, set->size(), Seconds(t),
+    if (!stored.ok()) return Failed("storing the base model", stored.status());
+    std::printf("  base model: %d epochs on %zu labels in %.2f s, version %s\n", o.base_epochs, set->size(), SecondsSince(t),
                 stored->id.c_str());
   }
   const pid_t perceive = SpawnSelf({"perceive", "--rgbd", o.capture, "--materials", "ceramic", "--sample", "64", "--store", db,
                                 "--id", "bench_object", "--seed", "1"},
                                (dir / "perceive.log").string());
   if (perceive < 0 || Wait(perceive) != 0)
-    return Fail("perceive", InternalError("cage perceive failed:\n" + ReadAll((dir / "perceive.log").string())));
+    return Failed("perceive", InternalError("cage perceive failed:\n" + ReadAll((dir / "perceive.log").string())));
 
   std::vector<std::string> serve = {"serve", "--store", db, "--domain", std::to_string(o.domain), "--retrain-after", "1"};
   {
@@ -123,7 +122,7 @@ int RunBench(const TeachBenchOptions& o) {
     for (std::string a; extra >> a;) serve.push_back(a);
   }
   const pid_t server = SpawnSelf(serve, log);
-  if (server < 0) return Fail("serve", InternalError("cannot start cage serve"));
+  if (server < 0) return Failed("serve", InternalError("cannot start cage serve"));
   struct Reap {
     pid_t pid;
     ~Reap() {
@@ -134,7 +133,7 @@ int RunBench(const TeachBenchOptions& o) {
   } reap{server};
 
   auto xml = api::ResolveConfigXml("loopback", 0);
-  if (!xml.ok()) return Fail("DDS configuration", xml.status());
+  if (!xml.ok()) return Failed("DDS configuration", xml.status());
   api::DdsOptions dds;
   dds.domain = o.domain;
   dds.config_xml = *xml;
@@ -183,12 +182,12 @@ int RunBench(const TeachBenchOptions& o) {
     }
     while (ready < o.clients) std::this_thread::sleep_for(10ms);
     std::this_thread::sleep_for(500ms);  // warm
-    const double before_from = Seconds(start);
+    const double before_from = SecondsSince(start);
     std::this_thread::sleep_for(std::chrono::duration<double>(o.before_s));
-    const double before_to = Seconds(start);
+    const double before_to = SecondsSince(start);
 
     auto teacher = api::Client::Connect({.dds = dds});
-    if (!teacher.ok()) return Fail("teacher", teacher.status());
+    if (!teacher.ok()) return Failed("teacher", teacher.status());
     struct Swap {
       double ack_s = 0, ack_ms = 0;  // when the ack came (since start), the teach round trip
       std::string old_model;
@@ -206,15 +205,15 @@ int RunBench(const TeachBenchOptions& o) {
       Swap s;
       const auto t0 = Clock::now();
       auto ack = (*teacher)->Teach(t, 5s);
-      if (!ack.ok()) return Fail("teach", ack.status());
-      s.ack_s = Seconds(start);
+      if (!ack.ok()) return Failed("teach", ack.status());
+      s.ack_s = SecondsSince(start);
       s.ack_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
       swaps.push_back(s);
       std::this_thread::sleep_for(2500ms);  // the retraining, the swap, and some load on the new model
     }
     done = true;
     for (auto& th : threads) th.join();
-    if (connect_errors > 0) return Fail("clients", UnavailableError(std::to_string(connect_errors) + " clients found no server"));
+    if (connect_errors > 0) return Failed("clients", UnavailableError(std::to_string(connect_errors) + " clients found no server"));
 
     // Which model answered when: the first reply (by send time) naming each version.
     std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.sent_s < b.sent_s; });
@@ -282,9 +281,9 @@ int RunBench(const TeachBenchOptions& o) {
   embeddings::RankRequest stored_rq, inline_rq;
   {
     auto store = kg::TripleStore::Open({.path = db, .read_only = true});
-    if (!store.ok()) return Fail("store", store.status());
+    if (!store.ok()) return Failed("store", store.status());
     auto made = embeddings::InlineRankRequest(**store, "cage:bench_object", false);
-    if (!made.ok()) return Fail("inline request", made.status());
+    if (!made.ok()) return Failed("inline request", made.status());
     inline_rq = *made;
   }
   stored_rq.object.id = "cage:bench_object";
@@ -293,8 +292,8 @@ int RunBench(const TeachBenchOptions& o) {
     r->state = "hot";
   }
   auto client = api::Client::Connect({.dds = dds});
-  if (!client.ok()) return Fail("client", client.status());
-  if (Status up = (*client)->WaitForServer(30s); !up.ok()) return Fail("server", up);
+  if (!client.ok()) return Failed("client", client.status());
+  if (Status up = (*client)->WaitForServer(30s); !up.ok()) return Failed("server", up);
   std::vector<double> lat[2];
   size_t grasps[2] = {0, 0};
   for (int i = -50; i < o.pairs; ++i) {
@@ -304,7 +303,7 @@ int RunBench(const TeachBenchOptions& o) {
       const auto t = Clock::now();
       auto reply = (*client)->Rank(kind == 0 ? stored_rq : inline_rq, 2s);
       const double us = std::chrono::duration<double, std::micro>(Clock::now() - t).count();
-      if (!reply.ok()) return Fail(kind == 0 ? "stored rank" : "inline rank", reply.status());
+      if (!reply.ok()) return Failed(kind == 0 ? "stored rank" : "inline rank", reply.status());
       grasps[kind] = reply->grasps.size();
       if (i >= 0) lat[kind].push_back(us);
     }
@@ -317,16 +316,16 @@ int RunBench(const TeachBenchOptions& o) {
   std::printf("  stored / inline, median: %.2fx (target <= 1.1)\n", Percentile(lat[0], 0.5) / Percentile(lat[1], 0.5));
   {  // Where it goes: the same two requests ranked in this process (the backend's part of it).
     auto store = kg::TripleStore::Open({.path = db, .read_only = true});
-    if (!store.ok()) return Fail("store", store.status());
+    if (!store.ok()) return Failed("store", store.status());
     auto active = (*store)->ActiveModel();
-    if (!active.ok() || !*active) return Fail("active model", active.ok() ? NotFoundError("none") : active.status());
+    if (!active.ok() || !*active) return Failed("active model", active.ok() ? NotFoundError("none") : active.status());
     auto bytes = (*store)->ReadModel((*active)->id);
-    if (!bytes.ok()) return Fail("model", bytes.status());
+    if (!bytes.ok()) return Failed("model", bytes.status());
     auto model = embeddings::WideDeepModel::Deserialize(*bytes);
-    if (!model.ok()) return Fail("model", model.status());
+    if (!model.ok()) return Failed("model", model.status());
     auto ranker = embeddings::Ranker::FromModel(**store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(*model)),
                                                 "bench");
-    if (!ranker.ok()) return Fail("ranker", ranker.status());
+    if (!ranker.ok()) return Failed("ranker", ranker.status());
     (*ranker)->Warm();
     std::vector<double> in[2];
     for (int i = -50; i < o.pairs; ++i)
@@ -334,7 +333,7 @@ int RunBench(const TeachBenchOptions& o) {
         const auto t = Clock::now();
         auto reply = (*ranker)->Rank(kind == 0 ? stored_rq : inline_rq);
         const double us = std::chrono::duration<double, std::micro>(Clock::now() - t).count();
-        if (!reply.ok()) return Fail("in-process rank", reply.status());
+        if (!reply.ok()) return Failed("in-process rank", reply.status());
         if (i >= 0) in[kind].push_back(us);
       }
     std::printf("  in this process (Ranker::Rank, no DDS): stored median %.1f µs, inline median %.1f µs, ratio %.2fx\n",

@@ -97,18 +97,18 @@ embeddings::RankRequest ScoringRequest(const ExampleSet& set, const embeddings::
 
 int RunBench(const BenchArgs& a) {
   auto options = ToOptions(a.model);
-  if (!options.ok()) return Fail("bench train", options.status().ToString(), kExitUsage);
+  if (!options.ok()) return Fail("cage bench train", options.status().ToString(), kExitUsage);
   const auto t_import = std::chrono::steady_clock::now();
   auto store = LoadTrainingStore("", a.data, false);
-  if (!store.ok()) return Fail("bench train", store.status().ToString(), kExitError);
+  if (!store.ok()) return Fail("cage bench train", store.status().ToString(), kExitError);
   const double import_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_import).count();
   const auto t_walk = std::chrono::steady_clock::now();
   auto set = embeddings::ExtractExamples(**store, options->features);
-  if (!set.ok()) return Fail("bench train", set.status().ToString(), kExitError);
+  if (!set.ok()) return Fail("cage bench train", set.status().ToString(), kExitError);
   const double walk_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_walk).count();
   // The evaluation's own split and score: split 0 of `cage eval --protocol context --seed S`.
   auto splits = datasets::MakeSplits(*set, datasets::Protocol::kContext, {.splits = 1, .seed = a.seed});
-  if (!splits.ok()) return Fail("bench train", splits.status().ToString(), kExitError);
+  if (!splits.ok()) return Fail("cage bench train", splits.status().ToString(), kExitError);
   const datasets::Split& split = splits->front();
   const std::vector<size_t>& train = split.train_rows;
   const std::vector<size_t>& test = split.test_rows;
@@ -129,9 +129,9 @@ int RunBench(const BenchArgs& a) {
   auto model = WideDeepModel::Train(*set, train, *options, &summary);
   const double train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double train_cpu = CpuSeconds() - cpu0;
-  if (!model.ok()) return Fail("bench train", model.status().ToString(), kExitError);
+  if (!model.ok()) return Fail("cage bench train", model.status().ToString(), kExitError);
   auto p = (*model)->Predict(*set, test);
-  if (!p.ok()) return Fail("bench train", p.status().ToString(), kExitError);
+  if (!p.ok()) return Fail("cage bench train", p.status().ToString(), kExitError);
   std::printf("\ntraining, %d epochs: %.3f s wall, %.3f s CPU, %.1f us per example-epoch; loss %.4f -> %.4f; "
               "test MAP(suitable) %.4f (datasets::ScoreSplit), accuracy %.4f\n",
               options->epochs, train_s, train_cpu, 1e6 * train_s / (double(train.size()) * std::max(1, options->epochs)),
@@ -142,7 +142,7 @@ int RunBench(const BenchArgs& a) {
   // Scoring: full Ranker requests (resolution, graph walk, scoring, sorting; no explanation).
   std::shared_ptr<const WideDeepModel> shared(std::move(model).value());
   auto ranker = embeddings::Ranker::FromModel(**store, shared);
-  if (!ranker.ok()) return Fail("bench train", ranker.status().ToString(), kExitError);
+  if (!ranker.ok()) return Fail("cage bench train", ranker.status().ToString(), kExitError);
   std::map<size_t, double> ours_per_request;
   // One warm-up Rank of `request`, then `a.repeats` timed: the mean (the whole run / repeats) and
   // the median of the requests timed one by one (what a busy machine, other processes taking
@@ -167,14 +167,14 @@ int RunBench(const BenchArgs& a) {
     const size_t count = std::min(n, embeddings::RequestLimits::kMaxGrasps);
     const auto request = ScoringRequest(*set, set->contexts.front(), count);
     double per_request = 0, median = 0;
-    if (Status s = time_ranks(request, &per_request, &median); !s.ok()) return Fail("bench train", s.ToString(), kExitError);
+    if (Status s = time_ranks(request, &per_request, &median); !s.ok()) return Fail("cage bench train", s.ToString(), kExitError);
     // The model alone (Predict on already-walked rows).
     auto req_set = embeddings::ExamplesFromRequest(**store, request, shared->features());
-    if (!req_set.ok()) return Fail("bench train", req_set.status().ToString(), kExitError);
+    if (!req_set.ok()) return Fail("cage bench train", req_set.status().ToString(), kExitError);
     const auto tm = std::chrono::steady_clock::now();
     for (int i = 0; i < a.repeats; ++i) {
       auto probs = shared->Predict(*req_set);
-      if (!probs.ok()) return Fail("bench train", probs.status().ToString(), kExitError);
+      if (!probs.ok()) return Fail("cage bench train", probs.status().ToString(), kExitError);
     }
     const double model_only = std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() / a.repeats;
     ours_per_request[n] = model_only;
@@ -186,7 +186,7 @@ int RunBench(const BenchArgs& a) {
     traced.explain = true;
     double traced_mean = 0, traced_median = 0;
     if (Status s = time_ranks(traced, &traced_mean, &traced_median); !s.ok())
-      return Fail("bench train", s.ToString(), kExitError);
+      return Fail("cage bench train", s.ToString(), kExitError);
     std::printf("  %3zu grasps, traced: median %.1f us per request = %.2fx untraced\n", n, 1e6 * traced_median,
                 traced_median / median);
   }
@@ -195,7 +195,7 @@ int RunBench(const BenchArgs& a) {
   if (a.torch || !a.dump.empty()) {
     const std::string dir = a.dump.empty() ? (fs::temp_directory_path() / "cage_bench_train").string() : a.dump;
     const Status dumped = Dump(*set, train, dir);
-    if (!dumped.ok()) return Fail("bench train", dumped.ToString(), kExitError);
+    if (!dumped.ok()) return Fail("cage bench train", dumped.ToString(), kExitError);
     std::printf("\nwrote %s/{examples,objects,grasps}.csv\n", dir.c_str());
     if (a.torch) {
       std::string script = a.torch_script;
@@ -217,7 +217,7 @@ int RunBench(const BenchArgs& a) {
       std::printf("running: %s\n", cmd.str().c_str());
       std::fflush(stdout);
       FILE* pipe = popen(cmd.str().c_str(), "r");
-      if (!pipe) return Fail("bench train", "cannot run python3", kExitError);
+      if (!pipe) return Fail("cage bench train", "cannot run python3", kExitError);
       std::map<std::string, double> torch;
       char line[1024];
       while (std::fgets(line, sizeof(line), pipe)) {

@@ -24,7 +24,7 @@ struct InspectArgs {
 int RunInspect(InspectArgs args) {
   const size_t colon = args.http.rfind(':');
   if (colon == std::string::npos || colon == 0)
-    return Fail("inspect", "--http " + args.http + ": expected HOST:PORT, e.g. 127.0.0.1:8080", kExitUsage);
+    return Fail("cage inspect", "--http " + args.http + ": expected HOST:PORT, e.g. 127.0.0.1:8080", kExitUsage);
   args.options.host = args.http.substr(0, colon);
   if (args.options.host.size() > 2 && args.options.host.front() == '[' && args.options.host.back() == ']')
     args.options.host = args.options.host.substr(1, args.options.host.size() - 2);  // [::1]:8080
@@ -33,11 +33,11 @@ int RunInspect(InspectArgs args) {
     args.options.port = std::stoi(args.http.substr(colon + 1), &used);
     if (used != args.http.size() - colon - 1) throw std::invalid_argument("port");
   } catch (const std::exception&) {
-    return Fail("inspect", "--http " + args.http + ": the port is not a number", kExitUsage);
+    return Fail("cage inspect", "--http " + args.http + ": the port is not a number", kExitUsage);
   }
   args.options.io_timeout = std::chrono::milliseconds(args.io_timeout_ms);
   args.options.query_max_time = std::chrono::milliseconds(args.query_max_time_ms);
-  if (Status valid = args.options.Validate(); !valid.ok()) return Fail("inspect", valid.message(), kExitUsage);
+  if (Status valid = args.options.Validate(); !valid.ok()) return Fail("cage inspect", valid.message(), kExitUsage);
 
   // SIGINT / SIGTERM are taken by sigwait below: block them before the server's threads exist.
   sigset_t signals;
@@ -47,13 +47,13 @@ int RunInspect(InspectArgs args) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   auto store = LoadStore(args.store, args.options.writable);
-  if (!store.ok()) return Fail("inspect", store.status().ToString(), kExitError);
+  if (!store.ok()) return Fail("cage inspect", store.status().ToString(), kExitError);
   // A SQLite or PostgreSQL store is followed: what other processes commit is merged, whole
   // commits only, while the handlers hold the store's read lock (docs/knowledge-graph.md).
   std::unique_ptr<kg::StoreFollower> follower;
   if (IsDatabaseStore(args.store)) follower = std::make_unique<kg::StoreFollower>(**store);
   auto server = inspect::InspectServer::Start(**store, args.options);
-  if (!server.ok()) return Fail("inspect", server.status().ToString(), kExitError);
+  if (!server.ok()) return Fail("cage inspect", server.status().ToString(), kExitError);
   std::printf("cage inspect: %s (%zu triples) at %s — SPARQL at %ssparql%s; stop with Ctrl-C\n",
               (*store)->location().c_str(), (*store)->size(), (*server)->url().c_str(), (*server)->url().c_str(),
               args.options.writable ? "; writable (POST /store)" : "");

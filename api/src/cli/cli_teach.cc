@@ -23,11 +23,6 @@ struct TeachArgs {
   DdsArgs dds;
 };
 
-int Fail(const Status& status, int code) {
-  std::fprintf(stderr, "cage teach: %s\n", status.ToString().c_str());
-  return code;
-}
-
 // A teach id nobody else picks: host, pid, time and a random draw (identity only).
 std::string NewTeachId() {
   char host[64] = "host";
@@ -73,7 +68,7 @@ int ExitCodeForTeach(const Status& status, int otherwise) {
 
 int RunTeach(const TeachArgs& args) {
   auto label = api::ParseTeachLabel(args.label);
-  if (!label.ok()) return Fail(label.status(), kExitUsage);
+  if (!label.ok()) return Fail("cage teach", label.status(), kExitUsage);
   api::TeachRequest r{.teach_id = args.teach_id.empty() ? NewTeachId() : args.teach_id,
                       .object = args.object,
                       .task = args.task,
@@ -81,21 +76,21 @@ int RunTeach(const TeachArgs& args) {
                       .grasp = args.grasp,
                       .label = *label,
                       .by = args.by.empty() ? DefaultBy() : args.by};
-  if (Status s = api::ValidateTeachRequest(r); !s.ok()) return Fail(s, kExitUsage);
+  if (Status s = api::ValidateTeachRequest(r); !s.ok()) return Fail("cage teach", s, kExitUsage);
   if (!args.store.empty()) {  // offline: this process writes the store
     auto store = kg::TripleStore::Open({.path = args.store});
-    if (!store.ok()) return Fail(store.status(), kExitError);
+    if (!store.ok()) return Fail("cage teach", store.status(), kExitError);
     auto ack = api::ApplyTeach(**store, r, "cli");
-    if (!ack.ok()) return Fail(ack.status(), ExitCodeForTeach(ack.status(), kExitError));
+    if (!ack.ok()) return Fail("cage teach", ack.status(), ExitCodeForTeach(ack.status(), kExitError));
     Print(*ack, r, args.json);
     return kExitOk;
   }
   auto dds = ToDds(args.dds);
-  if (!dds.ok()) return Fail(dds.status(), dds.status().code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError);
+  if (!dds.ok()) return Fail("cage teach", dds.status(), dds.status().code() == StatusCode::kInvalidArgument ? kExitUsage : kExitError);
   auto client = api::Client::Connect({.dds = *dds});
-  if (!client.ok()) return Fail(client.status(), ExitCodeForSecurity(client.status()));
+  if (!client.ok()) return Fail("cage teach", client.status(), ExitCodeForSecurity(client.status()));
   auto ack = (*client)->Teach(r, std::chrono::milliseconds(args.dds.timeout_ms));
-  if (!ack.ok()) return Fail(ack.status(), ExitCodeForTeach(ack.status(), ExitCodeForCall(ack.status())));
+  if (!ack.ok()) return Fail("cage teach", ack.status(), ExitCodeForTeach(ack.status(), ExitCodeForCall(ack.status())));
   Print(*ack, r, args.json);
   return kExitOk;
 }

@@ -28,12 +28,12 @@ struct TrainArgs {
 
 int RunTrain(const TrainArgs& a) {
   auto options = ToOptions(a.model);
-  if (!options.ok()) return Fail("train", options.status().ToString(), kExitUsage);
+  if (!options.ok()) return Fail("cage train", options.status().ToString(), kExitUsage);
   auto store = LoadTrainingStore(a.store, a.data, a.grasp_parts);
-  if (!store.ok()) return Fail("train", store.status().ToString(), kExitError);
+  if (!store.ok()) return Fail("cage train", store.status().ToString(), kExitError);
   auto set = embeddings::ExtractExamples(**store, options->features);
-  if (!set.ok()) return Fail("train", set.status().ToString(), kExitError);
-  if (set->size() == 0) return Fail("train", "the graph holds no labelled (context, grasp) pairs (cage:Label nodes)", kExitError);
+  if (!set.ok()) return Fail("cage train", set.status().ToString(), kExitError);
+  if (set->size() == 0) return Fail("cage train", "the graph holds no labelled (context, grasp) pairs (cage:Label nodes)", kExitError);
   std::cerr << "cage train: " << set->size() << " labelled pairs in " << set->contexts.size() << " contexts; "
             << options->Summary() << "\n";
   embeddings::TrainSummary summary;
@@ -47,13 +47,13 @@ int RunTrain(const TrainArgs& a) {
     bar.Finish(summary.epoch_loss.empty() ? "" : "loss " + std::to_string(summary.epoch_loss.back()));
     return m;
   }();
-  if (!model.ok()) return Fail("train", model.status().ToString(), kExitError);
+  if (!model.ok()) return Fail("cage train", model.status().ToString(), kExitError);
   auto p = (*model)->Predict(*set);
-  if (!p.ok()) return Fail("train", p.status().ToString(), kExitError);
+  if (!p.ok()) return Fail("cage train", p.status().ToString(), kExitError);
   std::vector<size_t> rows(set->size());
   std::iota(rows.begin(), rows.end(), size_t{0});
   const Status saved = (*model)->Save(a.out);
-  if (!saved.ok()) return Fail("train", saved.ToString(), kExitError);
+  if (!saved.ok()) return Fail("cage train", saved.ToString(), kExitError);
   std::error_code ec;
   const auto bytes = fs::file_size(a.out, ec);
   std::printf("trained on %zu examples (%zu contexts), %zu parameters, %d epochs in %.2f s\n", summary.examples,

@@ -5,9 +5,12 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <iostream>
 #include <string>
+#include <string_view>
 
 #include "cage/kg/query.h"
+#include "cage/kg/status.h"
 
 namespace cage::cli {
 
@@ -28,10 +31,10 @@ struct CommandGroups {
   CLI::App* bench = nullptr;  // `cage bench <what>`
 };
 
-void RegisterGraphCommands(CommandGroups& groups);     // cli_graph.cc:    graph ...
+void RegisterGraphCommands(CommandGroups& groups);     // cli_graph.cc:    graph ... (cli_graph_internal.h)
 void RegisterTrainCommands(CommandGroups& groups);     // cli_train.cc:    train
 void RegisterEvalCommands(CommandGroups& groups);      // cli_eval.cc:     eval
-void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  serve, rank, explain, demo
+void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  rank, explain; serve (cli_serve.cc), demo
 void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive
 void RegisterSecurityCommands(CommandGroups& groups);  // cli_security.cc: security init, check
 void RegisterTeachCommands(CommandGroups& groups);     // cli_teach.cc:    teach
@@ -57,6 +60,16 @@ void AddSecurityOptions(CLI::App* cmd, SecurityArgs* args);  // cli_security.cc
 int RunRemoteGraphQuery(const std::string& text, size_t limit, int domain, int timeout_ms,
                         const std::string& config_xml, int max_participants, const SecurityArgs& security,
                         bool json, const std::function<int(const kg::QueryResult&)>& print = nullptr);
+
+// Every command's error line: prints "<who>: <message>" to stderr ("cage graph show: unknown node
+// cage:mug_2 ...") and returns `code`, the exit code the command then ends with.
+inline int Fail(std::string_view who, std::string_view message, int code = kExitError) {
+  std::cerr << who << ": " << message << "\n";
+  return code;
+}
+inline int Fail(std::string_view who, const Status& status, int code = kExitError) {
+  return Fail(who, status.ToString(), code);
+}
 
 // Throws CLI::RuntimeError(code) when code != 0 (use at the end of a subcommand callback).
 inline void ExitWith(int code) {

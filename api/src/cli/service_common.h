@@ -1,9 +1,10 @@
-// Helpers shared by the service commands (cli_service.cc) and `cage demo` (demo.cc):
-// loading a store, printing rank replies, mapping client statuses to exit codes.
+// Helpers shared by the commands (service_common.cc; the reply formats: reply_format.cc): the one
+// store opener, loading a ranker, printing rank replies, mapping statuses to exit codes.
 #pragma once
 
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cage/api/config.h"
@@ -36,11 +37,20 @@ void AddDdsOptions(CLI::App* cmd, DdsArgs* args, bool with_timeout);
 // kInvalidArgument for a bad domain id, kNotFound for an unreadable --config file.
 StatusOr<api::DdsOptions> ToDds(const DdsArgs& args);
 
-// A store from a file: .ttl / .nt are imported into a validating in-memory store; anything
-// else is opened as a SQLite store or a postgresql:// URI, read-only unless `writable`.
-StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path, bool writable = false);
+// The store a command names, the one opener of the command line: .ttl / .nt are imported into a
+// validating in-memory store; anything else is opened as a SQLite store or a postgresql:// URI,
+// read-only unless `writable`. A read-only SQLite file that does not exist is kNotFound saying
+// how to create one (`missing_hint` is appended to that advice, e.g. ", or pass --data DIR").
+StatusOr<std::unique_ptr<kg::TripleStore>> LoadStore(const std::string& path, bool writable = false,
+                                                     std::string_view missing_hint = "");
+// A store and a ranker loaded from files (`cage serve --model`, `cage rank --offline`).
+struct Engine {
+  std::unique_ptr<kg::TripleStore> store;
+  std::unique_ptr<embeddings::Ranker> ranker;
+};
+StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path, bool writable = false);
 // A ranker serving the stored model version `v` (its bytes from the store's registry), named
-// "<id>@<created>" in every reply (cli_service.cc).
+// "<id>@<created>" in every reply.
 StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v);
 // True for a SQLite store or a postgresql:// URI (what LoadStore does not read into memory).
 bool IsDatabaseStore(const std::string& path);
@@ -61,6 +71,9 @@ std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string&
 // precedents, the first graph facts, and any unknown-vocabulary or rejection note.
 std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent);
 
+// Exit code for bad options: kExitUsage for kInvalidArgument, else kExitError (a --security
+// folder or profile that is missing is a local error).
+int ExitCodeForOptions(const Status& status);
 // Exit code for a failed client call: no server / lost -> kExitNoServer, timeout ->
 // kExitTimeout, refused by DDS Security -> kExitPermissionDenied, anything else (the server's
 // error reply) -> kExitErrorReply.
@@ -83,6 +96,7 @@ StatusOr<std::string> ReadTextFile(const std::string& path);
 
 namespace cage::cli {
 struct CommandGroups;
+void RegisterServeCommand(CommandGroups& groups);  // cli_serve.cc: cage serve
 void RegisterDemoCommand(CommandGroups& groups);  // demo.cc
 void RegisterStatusCommand(CommandGroups& groups);  // cli_status.cc: cage status (replicas)
 void RegisterFailoverBench(CommandGroups& groups);  // bench_failover.cc: cage bench failover, soak

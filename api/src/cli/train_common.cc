@@ -6,15 +6,11 @@
 #include <iostream>
 
 #include "cage/datasets/sg14000.h"
+#include "cli/service_common.h"
 
 namespace cage::cli {
 
 namespace fs = std::filesystem;
-
-int Fail(const std::string& command, const std::string& message, int code) {
-  std::cerr << "cage " << command << ": " << message << "\n";
-  return code;
-}
 
 // The default SG14000-R folder: ../shared/datasets/sg14000 relative to the repository.
 std::string DefaultData() {
@@ -28,11 +24,7 @@ std::string DefaultData() {
 StatusOr<std::unique_ptr<kg::TripleStore>> LoadTrainingStore(const std::string& store_path, const std::string& data,
                                                              bool grasp_parts) {
   if (!store_path.empty()) {
-    std::error_code ec;
-    if (!kg::IsPostgresUri(store_path) && !fs::exists(store_path, ec))
-      return NotFoundError("store file '" + store_path + "' does not exist (create one with `cage graph import --store " +
-                           store_path + " --sg14000 ../shared/datasets/sg14000`, or pass --data DIR)");
-    return kg::TripleStore::Open({.path = store_path, .validate = true, .read_only = true});
+    return LoadStore(store_path, false, ", or pass --data DIR");
   }
   auto store = kg::TripleStore::InMemory();
   auto imported = datasets::ImportSg14000(*store, {.dir = data, .assign_grasp_parts = grasp_parts});

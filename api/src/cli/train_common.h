@@ -15,9 +15,6 @@
 
 namespace cage::cli {
 
-// Prints "cage <command>: <message>" to stderr and returns `code`.
-int Fail(const std::string& command, const std::string& message, int code);
-
 // The default SG14000-R folder: ../shared/datasets/sg14000 beside the repository.
 std::string DefaultData();
 

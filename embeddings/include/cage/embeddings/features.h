@@ -148,8 +148,8 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
 // "class", "affordance" or "material", `value` a local name (WideDeepModel::InVocabulary).
 using ModelVocabulary = std::function<bool(std::string_view field, std::string_view value)>;
 
-// The node a request's object id names: "cage:x" or another prefix's compact IRI expanded,
-// a bare "x" in the cage: namespace.
+// The node a request's object id names: kg::vocab::NodeFromText, the one rule from text to node
+// (a bare "x" is cage:x; "<iri>", cage:/rdf:/rdfs:/xsd: names and other IRIs as written).
 kg::Term ObjectNodeOf(std::string_view object_id);
 
 // The grasps the store holds for the object `object_id` names (`?g cage:graspOf <object>`), as

@@ -32,6 +32,18 @@ Term Node(std::string_view local_name);
 Term Type();
 // Expands "cage:x", "rdf:type", "rdfs:x", "xsd:x" or "<full iri>"; other text returned as is.
 std::string Expand(std::string_view prefixed_or_full);
+// The one rule from text to node, for everything a user or a client names a node with: `cage
+// graph` and the inspector (NODE arguments), rank requests (object and grasp ids) and teach
+// (object, grasp, task, state), so that the same text names the same node everywhere:
+//   "<iri>"                               -> that IRI
+//   "cage:x", "rdf:x", "rdfs:x", "xsd:x"  -> expanded (Expand)
+//   other text with a ':' ("ex:mug", "https://example.org/mug", "urn:x") -> that IRI, as written
+//   anything else ("mug")                 -> cage:mug
+// No prefixes beyond the four above are known: a Turtle file's `@prefix ex:` is not, so its
+// nodes are named by their full IRI.
+std::string IriFromText(std::string_view text);
+// Term::Iri(IriFromText(text)).
+Term NodeFromText(std::string_view text);
 // The inverse for the cage: namespace: "pour" for "cage:pour", "https://w3id.org/cage/ns#pour"
 // or "<https://w3id.org/cage/ns#pour>"; any other text (a bare "pour", another IRI) as is. A view
 // into `term`. (Term::LocalName is the same for a Term, with other IRIs compacted.)

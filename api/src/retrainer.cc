@@ -1,7 +1,7 @@
-// The retrainer of `cage serve` (retrain.h). RetrainOnce reads the graph under LockForReading
+// The retrainer of `cage serve` (cage/api/retrainer.h). RetrainOnce reads the graph under LockForReading
 // (the follower and the teach thread may write meanwhile), trains outside it, and writes the
 // model through PutModel (one transaction, durable like every batch).
-#include "cli/retrain.h"
+#include "cage/api/retrainer.h"
 
 #include <spdlog/spdlog.h>
 #include <sys/resource.h>
@@ -21,9 +21,10 @@
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
 #include "cage/embeddings/ranker.h"
+#include "cage/kg/timing.h"
 #include "cage/kg/vocabulary.h"
 
-namespace cage::cli {
+namespace cage::api {
 
 namespace vocab = kg::vocab;
 using Clock = std::chrono::steady_clock;
@@ -52,8 +53,6 @@ std::string RetrainSummary::ToString() const {
 }
 
 namespace {
-
-double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 
 // Mean average precision over `contexts` (suitable = relevant; a context without a suitable
 // grasp has no AP and is skipped), from p(suitable) of `rows` (the rows of those contexts).
@@ -92,7 +91,7 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
     const auto reading = store.LockForReading();
     extracted = embeddings::ExtractExamples(store, from.features());
     for (const kg::Term& l : store.Subjects(vocab::Type(), vocab::Node(vocab::kLabel))) {
-      if (!api::IsTaughtLabel(store, l)) continue;
+      if (!IsTaughtLabel(store, l)) continue;
       const auto c = store.Object(l, vocab::Node(vocab::kContextP));
       const auto g = store.Object(l, vocab::Node(vocab::kGraspP));
       if (c && g) taught.emplace(c->ToCompact(), g->ToCompact());
@@ -101,7 +100,7 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
   if (!extracted.ok()) return extracted.status();
   const embeddings::ExampleSet& set = *extracted;
   if (set.size() == 0) return FailedPreconditionError("the graph holds no labels to train on");
-  summary.extract_s = Seconds(t);
+  summary.extract_s = SecondsSince(t);
 
   // Held out: a fixed share of the contexts, by a hash of their node, none with a taught label.
   std::set<std::string> taught_contexts;
@@ -133,7 +132,7 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
       std::unique_ptr<embeddings::WideDeepModel> model,
       embeddings::WideDeepModel::ContinueTraining(
           from, set, train_rows, {.epochs = options.epochs, .learning_rate = options.learning_rate, .seed = options.seed}));
-  summary.train_s = Seconds(t);
+  summary.train_s = SecondsSince(t);
 
   t = Clock::now();
   if (!holdout_rows.empty()) {
@@ -143,7 +142,7 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
     summary.map_serving = MeanAp(set, holdout_contexts, holdout_rows, p_old);
   }
   summary.accepted = summary.map_new >= summary.map_serving - options.tolerance;
-  summary.check_s = Seconds(t);
+  summary.check_s = SecondsSince(t);
 
   t = Clock::now();
   const std::string bytes = model->Serialize();
@@ -163,13 +162,13 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
   summary.version = embeddings::ModelVersion{stored->id, embeddings::UtcTimestamp(std::chrono::system_clock::time_point(
                                                              std::chrono::milliseconds(stored->created_unix_ms)))}
                         .ToString();
-  summary.store_s = Seconds(t);
+  summary.store_s = SecondsSince(t);
   return summary;
 }
 
 // ---- The thread ----------------------------------------------------------------------------------
 
-Retrainer::Retrainer(kg::TripleStore& store, const api::LiveRankerBackend& live, RetrainOptions options, Swap swap)
+Retrainer::Retrainer(kg::TripleStore& store, const LiveRankerBackend& live, RetrainOptions options, Swap swap)
     : store_(store), live_(live), options_(std::move(options)), swap_(std::move(swap)) {
   thread_ = std::thread([this] { Run(); });
 }
@@ -228,14 +227,14 @@ void Retrainer::Run() {
       if (Status s = swap_(stored); !s.ok()) {
         spdlog::warn("retrained {} but could not serve it: {}", summary->version, s.ToString());
       }
-      summary->swap_s = Seconds(t);
+      summary->swap_s = SecondsSince(t);
     }
     if (!summary.ok()) spdlog::warn("retraining failed: {}", summary.status().ToString());
-    else if (summary->accepted) spdlog::info("retrain {} ({:.0f} ms in all)", summary->ToString(), Seconds(start) * 1e3);
+    else if (summary->accepted) spdlog::info("retrain {} ({:.0f} ms in all)", summary->ToString(), SecondsSince(start) * 1e3);
     else spdlog::warn("retrain {}: kept serving {}", summary->ToString(), summary->serving);
     lock.lock();
     ++runs_;
   }
 }
 
-}  // namespace cage::cli
+}  // namespace cage::api

@@ -1,5 +1,5 @@
-// `cage serve --retrain-after N / --retrain-every SECONDS` (docs/service.md, "Retrain and
-// hot-swap"): a background thread that trains a new model from the graph while the old one
+// The retrainer behind `cage serve --retrain-after N / --retrain-every SECONDS` (docs/service.md,
+// "Retrain and hot-swap"): a background thread that trains a new model from the graph while the old one
 // serves, checks it on a held-out slice against the serving model, records it in the store —
 // activated if it is not worse, refused (not activated, its figures in the description)
 // otherwise — and hands an accepted one to `swap`, which makes the server answer with it.
@@ -28,10 +28,11 @@
 #include <thread>
 
 #include "cage/api/service.h"
+#include "cage/embeddings/ranker.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 
-namespace cage::cli {
+namespace cage::api {
 
 struct RetrainOptions {
   int after_labels = 0;               // retrain once this many labels were taught here (0: not by count)
@@ -63,30 +64,35 @@ struct RetrainSummary {
   std::string ToString() const;       // one line for the log
 };
 
-// Trains, checks and stores one model from `store` against the `serving` ranker's model.
-// The caller swaps when accepted. Errors: no labels, training failed, the store refused.
+// Trains, checks and stores one model from `store` against the `serving` ranker's model, and
+// fills `stored` with the version it recorded (activated only when accepted). The caller swaps
+// when accepted. Errors: kFailedPrecondition (no labels, or every label held out), the
+// training's and the store's own errors; on an error nothing is recorded.
 StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::Ranker& serving,
                                      const RetrainOptions& options, kg::StoredModel* stored);
 
 class Retrainer {
  public:
-  // `swap` makes the server answer with a stored, activated version (cli_service.cc).
+  // `swap` makes the server answer with a stored, activated version (`cage serve`: a ranker for
+  // it, set on `live`). The thread starts here; `live` serves the model retraining starts from.
   using Swap = std::function<Status(const kg::StoredModel&)>;
-  Retrainer(kg::TripleStore& store, const api::LiveRankerBackend& live, RetrainOptions options, Swap swap);
+  Retrainer(kg::TripleStore& store, const LiveRankerBackend& live, RetrainOptions options, Swap swap);
   ~Retrainer();
   Retrainer(const Retrainer&) = delete;
   Retrainer& operator=(const Retrainer&) = delete;
 
   // A label was committed here (TeachingBackend's on_taught; any thread).
   void OnTaught();
+  // Stops the thread (a run in flight ends first); idempotent, also done by the destructor.
   void Stop();
+  // Retrainings finished so far (accepted, refused or failed).
   size_t runs() const;
 
  private:
   void Run();
 
   kg::TripleStore& store_;
-  const api::LiveRankerBackend& live_;
+  const LiveRankerBackend& live_;
   const RetrainOptions options_;
   const Swap swap_;
   mutable std::mutex mu_;
@@ -97,4 +103,4 @@ class Retrainer {
   std::thread thread_;
 };
 
-}  // namespace cage::cli
+}  // namespace cage::api
