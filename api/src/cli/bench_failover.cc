@@ -29,6 +29,7 @@
 #include <thread>
 #include <vector>
 
+#include "cage/kg/timing.h"
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/embeddings/features.h"
@@ -49,7 +50,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
 
-double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 // The starter store and a model trained on it, in a temporary folder (removed at the end).
 struct Files {
@@ -251,7 +251,7 @@ class Load {
       for (size_t g = 0; g < request.grasps.size(); ++g) request.grasps[g].id = prefix + request_.grasps[g].id;
       const auto start = Clock::now();
       auto reply = client.Rank(request, std::chrono::milliseconds(timeout_ms_));
-      const double now = Since(t0_);
+      const double now = SecondsSince(t0_);
       std::lock_guard<std::mutex> lock(mu_);
       ++t.sent;
       if (!reply.ok()) {
@@ -335,16 +335,16 @@ int RunFailover(const FailoverArgs& args) {
     if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
     load.Start();
     std::this_thread::sleep_for(phase);
-    const double killed = Since(load.t0());
+    const double killed = SecondsSince(load.t0());
     a->Kill();
     std::this_thread::sleep_for(phase);
-    const double restarted = Since(load.t0());
+    const double restarted = SecondsSince(load.t0());
     a = std::make_unique<Replica>(files, args.domain, "fa");
     const bool back = AwaitReplicas(*bench.probe, {"fa", "fb"}, std::chrono::seconds(30));
-    const double joined = Since(load.t0());
+    const double joined = SecondsSince(load.t0());
     std::this_thread::sleep_for(phase);
     load.Stop();
-    const double end = Since(load.t0());
+    const double end = SecondsSince(load.t0());
     char title[200];
     std::snprintf(title, sizeof title, "2 replicas: fa killed (SIGKILL) at %.1f s, started again at %.1f s (%s at %.1f s), end %.1f s",
                   killed, restarted, back ? "serving" : "NOT BACK", joined, end);
@@ -358,12 +358,12 @@ int RunFailover(const FailoverArgs& args) {
     if (!load.error().ok()) return (std::fprintf(stderr, "error: %s\n", load.error().ToString().c_str()), kExitNoServer);
     load.Start();
     std::this_thread::sleep_for(phase);
-    const double killed = Since(load.t0());
+    const double killed = SecondsSince(load.t0());
     a.Kill();
     b.Kill();
     std::this_thread::sleep_for(2 * phase);
     load.Stop();
-    const double end = Since(load.t0());
+    const double end = SecondsSince(load.t0());
     char title[160];
     std::snprintf(title, sizeof title, "3 replicas: ta and tb killed (SIGKILL) together at %.1f s, end %.1f s", killed, end);
     met = Report(title, load, {{"before", {0.5, killed}}, {"during+after", {killed, end}}}) && met;
@@ -390,9 +390,9 @@ int RunFailover(const FailoverArgs& args) {
     std::this_thread::sleep_for(std::chrono::milliseconds(500));  // warm
     std::vector<double> cpu0;
     for (auto& r : replicas) cpu0.push_back(r->CpuSeconds());
-    const double from = Since(load.t0());
+    const double from = SecondsSince(load.t0());
     std::this_thread::sleep_for(std::chrono::duration<double>(args.cpu_s));
-    const double to = Since(load.t0());
+    const double to = SecondsSince(load.t0());
     std::vector<double> cpu;
     double total = 0;
     for (size_t i = 0; i < replicas.size(); ++i) {

@@ -20,6 +20,7 @@
 #include <regex>
 #include <thread>
 
+#include "cage/kg/timing.h"
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/api/service.h"
@@ -287,7 +288,7 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
         });
       }
       for (auto& th : threads) th.join();
-      const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+      const double elapsed = SecondsSince(t0);
       m[t].throughput.emplace_back(count, static_cast<double>(done) / elapsed);
       std::printf("  %s%d client%s  %9.0f requests/s  (%zu failed)\n", label(t).c_str(), count, count == 1 ? " " : "s",
                   m[t].throughput.back().second, failed.load());

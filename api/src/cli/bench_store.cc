@@ -11,6 +11,7 @@
 #include <iostream>
 #include <unistd.h>
 
+#include "cage/kg/timing.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/kg/triple_store.h"
 #include "cli/bench_stats.h"
@@ -43,7 +44,6 @@ int RunBench(const StoreBenchOptions& o) {
                                           : fs::path(o.work_dir);
   fs::create_directories(dir);
   using Clock = std::chrono::steady_clock;
-  auto seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
   std::vector<double> import_s[2], open_s[2], import_cpu[2], open_cpu[2];  // [0] checksums on, [1] off
   size_t triples = 0, terms = 0, bytes = 0;
   for (int r = 0; r < o.repeats; ++r) {
@@ -64,7 +64,7 @@ int RunBench(const StoreBenchOptions& o) {
           return kExitError;
         }
       }  // closed: the WAL is checkpointed into the file, as after `cage graph import`
-      import_s[off].push_back(seconds(t0));
+      import_s[off].push_back(SecondsSince(t0));
       import_cpu[off].push_back(CpuSeconds() - c0);
       const auto t1 = Clock::now();
       const double c1 = CpuSeconds();
@@ -73,7 +73,7 @@ int RunBench(const StoreBenchOptions& o) {
         std::cerr << "cage bench store: " << loaded.status().ToString() << "\n";
         return kExitError;
       }
-      open_s[off].push_back(seconds(t1));
+      open_s[off].push_back(SecondsSince(t1));
       open_cpu[off].push_back(CpuSeconds() - c1);
       triples = (*loaded)->size();
       terms = (*loaded)->term_count();

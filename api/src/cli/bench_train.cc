@@ -11,6 +11,7 @@
 #include <sstream>
 #include <vector>
 
+#include "cage/kg/timing.h"
 #include "cage/datasets/evaluation.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/ranker.h"
@@ -101,11 +102,11 @@ int RunBench(const BenchArgs& a) {
   const auto t_import = std::chrono::steady_clock::now();
   auto store = LoadTrainingStore("", a.data, false);
   if (!store.ok()) return Fail("cage bench train", store.status().ToString(), kExitError);
-  const double import_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_import).count();
+  const double import_s = SecondsSince(t_import);
   const auto t_walk = std::chrono::steady_clock::now();
   auto set = embeddings::ExtractExamples(**store, options->features);
   if (!set.ok()) return Fail("cage bench train", set.status().ToString(), kExitError);
-  const double walk_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_walk).count();
+  const double walk_s = SecondsSince(t_walk);
   // The evaluation's own split and score: split 0 of `cage eval --protocol context --seed S`.
   auto splits = datasets::MakeSplits(*set, datasets::Protocol::kContext, {.splits = 1, .seed = a.seed});
   if (!splits.ok()) return Fail("cage bench train", splits.status().ToString(), kExitError);
@@ -127,7 +128,7 @@ int RunBench(const BenchArgs& a) {
   const double cpu0 = CpuSeconds();
   const auto t0 = std::chrono::steady_clock::now();
   auto model = WideDeepModel::Train(*set, train, *options, &summary);
-  const double train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double train_s = SecondsSince(t0);
   const double train_cpu = CpuSeconds() - cpu0;
   if (!model.ok()) return Fail("cage bench train", model.status().ToString(), kExitError);
   auto p = (*model)->Predict(*set, test);
@@ -155,10 +156,10 @@ int RunBench(const BenchArgs& a) {
     for (int i = 0; i < a.repeats; ++i) {
       const auto t0 = std::chrono::steady_clock::now();
       auto reply = (*ranker)->Rank(request);
-      each.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      each.push_back(SecondsSince(t0));
       CAGE_RETURN_IF_ERROR(reply.status());
     }
-    *mean = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() / a.repeats;
+    *mean = SecondsSince(ts) / a.repeats;
     *median = Percentile(std::move(each), 0.5);
     return Status::Ok();
   };
@@ -176,7 +177,7 @@ int RunBench(const BenchArgs& a) {
       auto probs = shared->Predict(*req_set);
       if (!probs.ok()) return Fail("cage bench train", probs.status().ToString(), kExitError);
     }
-    const double model_only = std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() / a.repeats;
+    const double model_only = SecondsSince(tm) / a.repeats;
     ours_per_request[n] = model_only;
     std::printf("  %3zu grasps%s: %8.1f us per request (median %.1f us), %6.2f us per grasp (model alone, WideDeepModel::Predict on the walked features: %7.1f us)\n",
                 n, count < n ? " (capped)" : "", 1e6 * per_request, 1e6 * median, 1e6 * per_request / count, 1e6 * model_only);

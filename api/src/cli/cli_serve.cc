@@ -16,6 +16,7 @@
 #include <sstream>
 #include <thread>
 
+#include "cage/kg/timing.h"
 #include "cage/api/config.h"
 #include "cage/api/retrainer.h"
 #include "cage/api/service.h"
@@ -167,7 +168,7 @@ int RunServe(const ServeArgs& args) {
   kg::TripleStore& store = *engine->store;
   spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", store.size(), store.location(),
                stored_model ? "version " + engine->ranker->version() + " (the store's active one)" : args.model,
-               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+               SecondsSince(t0));
   auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
   // Serving a stored version `v` (activated by another process, or by the retrainer): its
   // ranker built and warmed before it answers; requests in flight finish on the old one.

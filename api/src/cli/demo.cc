@@ -15,6 +15,7 @@
 #include <map>
 #include <set>
 
+#include "cage/kg/timing.h"
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/api/security.h"
@@ -40,7 +41,6 @@ using Clock = std::chrono::steady_clock;
 using embeddings::GraspCandidate;
 using embeddings::RankRequest;
 
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 struct DemoArgs {
   bool sg14000 = false;  // also implied by --data
@@ -253,7 +253,7 @@ int RunDemo(DemoArgs args) {
     }
     kb_name = "the starter knowledge base (datasets/starter/starter.ttl, illustrative hand-written data)";
   }
-  std::printf("[1/3] Knowledge graph: %s — %zu triples, loaded in %.2f s.\n", kb_name.c_str(), store->size(), Since(t0));
+  std::printf("[1/3] Knowledge graph: %s — %zu triples, loaded in %.2f s.\n", kb_name.c_str(), store->size(), SecondsSince(t0));
 
   // 2. Model.
   t0 = Clock::now();
@@ -279,7 +279,7 @@ int RunDemo(DemoArgs args) {
     return kExitError;
   }
   std::printf("[2/3] Model: Wide&Deep trained on %zu labelled grasps (%d epochs) in %.2f s.\n", set->size(),
-              options.epochs, Since(t0));
+              options.epochs, SecondsSince(t0));
 
   // 3. Service and client, as two programs would use them: the server in a child process.
   t0 = Clock::now();
@@ -321,7 +321,7 @@ int RunDemo(DemoArgs args) {
   std::printf("[3/3] Service: `cage serve` started in a child process on DDS domain %d (loopback only);\n"
               "      %s;\n"
               "      a client found it in %.2f s. Every request below travels over DDS.\n",
-              args.domain, secured.c_str(), Since(t0));
+              args.domain, secured.c_str(), SecondsSince(t0));
 
   const auto scenarios = args.sg14000 ? StoreScenarios(*store) : StarterScenarios();
   int number = 0, failures = 0;
@@ -329,7 +329,7 @@ int RunDemo(DemoArgs args) {
     ++number;
     const auto start = Clock::now();
     auto reply = (*client)->Rank(s.request, std::chrono::milliseconds(args.timeout_ms));
-    const double ms = Since(start) * 1e3;
+    const double ms = SecondsSince(start) * 1e3;
     if (!reply.ok()) {
       std::printf("\n── %d. %s ──\n   error reply: %s\n", number, s.title.c_str(), reply.status().ToString().c_str());
       ++failures;

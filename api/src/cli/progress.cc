@@ -4,6 +4,8 @@
 
 #include <cstdio>
 
+#include "cage/kg/timing.h"
+
 namespace cage::cli {
 
 ProgressBar::ProgressBar(std::string label, size_t total)
@@ -41,7 +43,7 @@ void ProgressBar::Update(size_t done, const std::string& note) {
 void ProgressBar::Finish(const std::string& note) {
   if (finished_) return;
   finished_ = true;
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double elapsed = SecondsSince(start_);
   if (tty_) std::fprintf(stderr, "\r%s done in %.1fs %s\033[K\n", label_.c_str(), elapsed, note.c_str());
   else std::fprintf(stderr, "%s done in %.1fs %s\n", label_.c_str(), elapsed, note.c_str());
   std::fflush(stderr);
