@@ -612,10 +612,12 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   std::vector<const kg::Term*> grasp_nodes(n, nullptr);
   if (!stored_grasps.empty())
     for (size_t i = 0; i < n; ++i) {
-      // The node the id names (vocab::NodeFromText), by its local name; a plain "x" is its own.
+      // The node the id names (vocab::NodeFromText), by its local name; "x" and "cage:x" name
+      // theirs without building the IRI.
       const std::string_view id = request.grasps[i].id;
-      const std::string_view key =
-          id.find_first_of(":<") == std::string_view::npos ? id : vocab::LocalName(expanded = vocab::IriFromText(id));
+      const std::string_view key = id.find_first_of(":<") == std::string_view::npos || id.substr(0, 5) == "cage:"
+                                       ? vocab::LocalName(id)
+                                       : vocab::LocalName(expanded = vocab::IriFromText(id));
       auto it = std::lower_bound(stored_grasps.begin(), stored_grasps.end(), key,
                                  [](const auto& g, std::string_view k) { return g.first < k; });
       if (it != stored_grasps.end() && it->first == key) grasp_nodes[i] = &store.term(it->second);
