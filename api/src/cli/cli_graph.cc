@@ -248,7 +248,8 @@ void RegisterGraphCommands(CommandGroups& groups) {
       "graph",
       "Inspect and build a CAGE knowledge-graph store (a SQLite file or a postgresql:// URI): import, stats, query,\n"
       "show, export, draw, copy, models.\n"
-      "Nodes are written cage:x, x (= cage:x) or <full-iri>. See docs/knowledge-graph.md.");
+      "Nodes are written cage:x, x (= cage:x), <iri> or an IRI as it is (ex:mug, https://...), as in rank requests\n"
+      "and teach. See docs/knowledge-graph.md.");
   graph->require_subcommand(1);
 
   // import
@@ -315,7 +316,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
   CLI::App* show = graph->add_subcommand(
       "show", "Print a node: its classes, outgoing and incoming statements with provenance, an object's parts;\n"
               "--depth N also prints the nodes up to N steps away");
-  show->add_option("node", *show_node, "The node: cage:x, x or <iri>")->required();
+  show->add_option("node", *show_node, "The node: cage:x, x, <iri> or a full IRI")->required();
   show->add_option("--store", *show_store, "Store: a SQLite file or a postgresql:// URI")->required();
   show->add_option("--depth", *show_depth, "Neighbourhood depth")->capture_default_str();
   show->add_option("--max-nodes", *show_max, "Print at most this many nodes")->capture_default_str();
@@ -339,7 +340,7 @@ void RegisterGraphCommands(CommandGroups& groups) {
   CLI::App* draw = graph->add_subcommand(
       "draw", "Render a node with graphviz: an object with its class, parts, affordances and materials (class defaults\n"
               "dashed), or a context with its task, state, object and labelled grasps coloured by label");
-  draw->add_option("node", *dr_node, "The node: cage:x, x or <iri>")->required();
+  draw->add_option("node", *dr_node, "The node: cage:x, x, <iri> or a full IRI")->required();
   draw->add_option("--store", *dr_store, "Store: a SQLite file or a postgresql:// URI")->required();
   draw->add_option("--out", *dr_out, "Picture file: .svg or .png (or .dot for the DOT source)")->required();
   draw->add_flag("--grasps", *dr_grasps, "For an object: also draw its grasp candidates");
