@@ -1,6 +1,5 @@
 #include "cage/datasets/linear_probe.h"
 
-#include <cstdlib>
 #include <string>
 
 #include "cage/embeddings/model.h"
@@ -21,16 +20,7 @@ StatusOr<Eigen::MatrixXd> LinearProbeBaseline(const embeddings::ExampleSet& set,
   for (size_t r : test)
     if (r >= set.size()) return InvalidArgumentError("linear probe: test row " + std::to_string(r) + " out of range");
   if (train.empty()) return InvalidArgumentError("linear probe: no training rows");
-  embeddings::ClassAgnosticOptions head_options = LinearProbeHeadOptions(options);
-  if (const char* e = std::getenv("CAGE_LR_EXPERIMENT")) {  // TEMPORARY: prototyping only
-    std::string x = e;
-    head_options.shape_facts = x.find('f') != std::string::npos;
-    head_options.part_affordance = x.find('a') != std::string::npos;
-    head_options.state = x.find('s') != std::string::npos;
-    head_options.state_x_affordance = x.find('x') != std::string::npos;
-    head_options.calibrate = x.find('c') != std::string::npos;
-    head_options.object_shape = x.find('o') != std::string::npos;
-  }
+  const embeddings::ClassAgnosticOptions head_options = LinearProbeHeadOptions(options);
   auto head = embeddings::ClassAgnosticHead::Fit(set, train, head_options);
   if (!head.ok()) return Status(head.status().code(), "linear probe: " + head.status().message());
   Eigen::MatrixXd p(static_cast<Eigen::Index>(test.size()), 3);
