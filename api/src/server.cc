@@ -96,9 +96,18 @@ class Server::Impl {
   // request can arrive before this server knows the client's reply reader — a reply written
   // then would be lost (the topics are volatile) and the client would time out.
   void AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, dds_instance_handle_t publication);
+  // One reply per request, whatever happens (docs/service.md, "One reply per request"): Handle*
+  // runs *One (the request's conversion, the backend, the reply's conversion and its write, in
+  // that order) inside Answer, which turns anything thrown into one kInternal error reply.
+  template <typename Handle, typename ErrorReply>
+  void Answer(const char* what, uint64_t client, uint64_t request_id, Handle handle, ErrorReply error_reply);
   void HandleRank(const cage_idl_RankRequest& rq);
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
+  void RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_clock::time_point start);
+  void ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start);
+  void QueryOne(const cage_idl_GraphQueryRequest& rq, std::chrono::steady_clock::time_point start);
+  void TeachOne(const cage_idl_TeachRequest& rq, std::chrono::steady_clock::time_point start);
   // Teach (only for a backend that teaches): its own thread, so that a store commit never
   // delays rank or query; the reply is written after the backend's Teach returned, i.e. after
   // the label's batch is committed.
@@ -242,7 +251,7 @@ bool Server::Impl::Wait(const Loop& loop) {
   return !stop_;
 }
 
-// Every request is handled inside a try block: nothing a request does escapes the loops.
+// Every request is answered inside Answer's guard: nothing a request does escapes the loops.
 void Server::Impl::RunRank() {
   while (Wait(rank_loop_)) {
     Drain<cage_idl_RankRequest>(rank_, rank_clients_, [this](const cage_idl_RankRequest& rq) { HandleRank(rq); });
@@ -324,11 +333,10 @@ void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::Clie
       }
       AwaitReplyReader(ep, reader, infos[i].publication_handle);
       try {
-        handle(rq);
-      } catch (const std::exception& e) {
-        spdlog::error("{}: request from client {:016x} failed: {}", options_.name, rq.client, e.what());
+        handle(rq);  // answers even what throws (Answer); this catch is for its error reply failing too
       } catch (...) {
-        spdlog::error("{}: request from client {:016x} failed with an unknown exception", options_.name, rq.client);
+        spdlog::error("{}: request from client {:016x}: not even an error reply could be written", options_.name,
+                      rq.client);
       }
       std::lock_guard<std::mutex> lock(stats_mu_);
       clients.Answered(rq.client, rq.request_id, dds_time(), std::chrono::steady_clock::now());
@@ -340,7 +348,12 @@ void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::Clie
 
 void Server::Impl::Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client) {
   const dds_return_t rc = dds_write(writer, sample);
-  if (rc < 0) spdlog::error("{}: writing the {} reply to client {:016x}: {}", options_.name, what, client, dds_strretcode(rc));
+  if (rc >= 0) return;
+  // Nothing after the write may throw (Answer would write a second reply): the log is guarded.
+  try {
+    spdlog::error("{}: writing the {} reply to client {:016x}: {}", options_.name, what, client, dds_strretcode(rc));
+  } catch (...) {
+  }
 }
 
 void Server::Impl::Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
@@ -360,21 +373,53 @@ void Server::Impl::Count(const char* what, uint64_t client, uint64_t request_id,
 }
 
 namespace {
-template <typename T>
-StatusOr<T> Guarded(const std::function<StatusOr<T>()>& f) {
+// What was thrown, for the error reply: a std::exception's what(), else that it was something else.
+Status ThrownStatus(const char* what, std::exception_ptr thrown) {
+  std::string detail;
   try {
-    return f();
+    std::rethrow_exception(thrown);
   } catch (const std::exception& e) {
-    return InternalError(std::string("the backend threw: ") + e.what());
+    detail = e.what();
+  } catch (...) {
+    detail = "an exception that is not a std::exception";
   }
+  return InternalError(std::string("the server failed on this ") + what + " request: " + detail +
+                       " (the request was not applied; docs/service.md, \"One reply per request\")");
 }
 }  // namespace
 
-void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
+template <typename Handle, typename ErrorReply>
+void Server::Impl::Answer(const char* what, uint64_t client, uint64_t request_id, Handle handle,
+                          ErrorReply error_reply) {
   const auto start = std::chrono::steady_clock::now();
+  std::exception_ptr thrown;
+  try {
+    handle(start);  // converts the request, calls the backend, builds and writes the reply (last)
+    return;
+  } catch (...) {
+    thrown = std::current_exception();
+  }
+  // Nothing was written (the write is the handler's last step and does not throw): one error reply.
+  const Status status = ThrownStatus(what, thrown);
+  spdlog::error("{}: {} request {} from client {:016x}: {}", options_.name, what, request_id, client,
+                status.message());
+  Count(what, client, request_id, status, start, "thrown");
+  error_reply(status);
+}
+
+void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
+  Answer("rank", rq.client, rq.request_id, [&](std::chrono::steady_clock::time_point start) { RankOne(rq, start); },
+         [&](const Status& status) {
+           internal::RankReplyWire wire(rq.client, rq.request_id, status, nullptr);
+           Sign(&wire.sample());
+           Write(rank_.writer, &wire.sample(), "rank", rq.client);
+         });
+}
+
+void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_clock::time_point start) {
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   // The backend validates (ServiceBackend's contract): the request is checked once.
-  const StatusOr<embeddings::RankReply> reply = Guarded<embeddings::RankReply>([&] { return backend_.Rank(request); });
+  const StatusOr<embeddings::RankReply> reply = backend_.Rank(request);
   const Status status = reply.ok() ? Status::Ok() : reply.status();
   internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
   // Counted before the reply leaves, so a client that reads stats() after its reply sees it.
@@ -390,11 +435,19 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
 }
 
 void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
-  const auto start = std::chrono::steady_clock::now();
+  Answer("explain", rq.client, rq.request_id,
+         [&](std::chrono::steady_clock::time_point start) { ExplainOne(rq, start); },
+         [&](const Status& status) {
+           internal::ExplainReplyWire wire(rq.client, rq.request_id, status, nullptr);
+           Sign(&wire.sample());
+           Write(explain_.writer, &wire.sample(), "explain", rq.client);
+         });
+}
+
+void Server::Impl::ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start) {
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
-  const StatusOr<embeddings::ExplainReply> grasp =
-      Guarded<embeddings::ExplainReply>([&] { return backend_.Explain(request, grasp_id); });
+  const StatusOr<embeddings::ExplainReply> grasp = backend_.Explain(request, grasp_id);
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
@@ -403,7 +456,16 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
 }
 
 void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
-  const auto start = std::chrono::steady_clock::now();
+  Answer("graph query", rq.client, rq.request_id,
+         [&](std::chrono::steady_clock::time_point start) { QueryOne(rq, start); },
+         [&](const Status& status) {
+           internal::QueryReplyWire wire(rq.client, rq.request_id, status, nullptr);
+           Sign(&wire.sample());
+           Write(query_.writer, &wire.sample(), "graph query", rq.client);
+         });
+}
+
+void Server::Impl::QueryOne(const cage_idl_GraphQueryRequest& rq, std::chrono::steady_clock::time_point start) {
   const std::string pattern = rq.pattern;
   size_t limit = rq.limit == 0 ? kg::QueryLimits::kMaxRows : rq.limit;
   if (limit > kg::QueryLimits::kMaxRows) limit = kg::QueryLimits::kMaxRows;
@@ -420,7 +482,7 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
       .cancel = &stop_};
   StatusOr<kg::QueryResult> result = InvalidArgumentError("pattern: empty");
   if (!pattern.empty()) {
-    result = Guarded<kg::QueryResult>([&] { return backend_.Query(pattern, limit, budget); });
+    result = backend_.Query(pattern, limit, budget);
   }
   const Status status = result.ok() ? Status::Ok() : result.status();
   internal::QueryReplyWire wire(rq.client, rq.request_id, status, result.ok() ? &*result : nullptr);
@@ -448,10 +510,20 @@ void Server::Impl::RunTeach() {
 }
 
 void Server::Impl::HandleTeach(const cage_idl_TeachRequest& rq) {
-  const auto start = std::chrono::steady_clock::now();
+  Answer("teach", rq.client, rq.request_id, [&](std::chrono::steady_clock::time_point start) { TeachOne(rq, start); },
+         [&](const Status& status) {
+           cage_idl_TeachReply reply;
+           std::string message;
+           internal::ToWire(rq.client, rq.request_id, status, TeachAck{}, &message, &reply);
+           Sign(&reply);
+           Write(teach_.writer, &reply, "teach", rq.client);
+         });
+}
+
+void Server::Impl::TeachOne(const cage_idl_TeachRequest& rq, std::chrono::steady_clock::time_point start) {
   const TeachRequest request = internal::FromWire(rq);
   // Returns once the label's batch is committed (or refused): only then is the ack written.
-  const StatusOr<TeachAck> ack = Guarded<TeachAck>([&] { return backend_.Teach(request); });
+  const StatusOr<TeachAck> ack = backend_.Teach(request);
   const Status status = ack.ok() ? Status::Ok() : ack.status();
   cage_idl_TeachReply reply;
   std::string message;
