@@ -24,6 +24,7 @@
 #include "dds_util.h"
 #include "peer_process.h"
 #include "replicas.h"
+#include "reply_routes.h"
 #include "teach_internal.h"
 #include "wire.h"
 
@@ -33,14 +34,6 @@ using internal::DdsError;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-// The reply topics' filter: a sample passes when its instance (its key, the reply slot) is
-// this client's. It looks only at the sample info, so the reader does not deserialize every
-// reply a second time just to read the key (a sample filter would). A slot is shared by the
-// client ids equal modulo REPLY_SLOTS: Call drops the few replies of another client.
-bool OwnInstance(const dds_sample_info_t* info, void* arg) {
-  return info->instance_handle == *static_cast<const dds_instance_handle_t*>(arg);
-}
 
 // A client id unique across processes and clients: pid, a process-wide counter and a random
 // draw seeded from the clock (identity only; nothing computed depends on it). Its reply slot
@@ -138,9 +131,6 @@ class Client::Impl {
   ClientOptions options_;
   uint64_t id_;
   internal::Participant participant_;
-  // Per service, the instance handle of this client's reply key (what the filter passes).
-  dds_instance_handle_t own_instance_[4] = {0, 0, 0, 0};
-  int services_made_ = 0;
   Service rank_{"rank"}, explain_{"explain"}, query_{"graph query"};
   // The teach service: made by the first Teach call, never by Connect (a robot identity may
   // not create its topics under DDS Security); a permission refusal, once seen, is kept.
@@ -174,37 +164,20 @@ StatusOr<Client::Impl::Service> Client::Impl::MakeService(const char* name, cons
                         internal::CreateServiceTopics(p, rq_desc, rq_name, rr_desc, rr_name));
   const dds_entity_t rr_topic = topics.reply;
   svc.request_topic = topics.request;
-  // Before the reader exists: only samples whose key is this client reach its cache. The
-  // filter compares instance handles; the handle of this client's key is obtained by
-  // registering it with a writer in a partition of its own (no reader is in that partition,
-  // so it matches nothing and never writes; it only holds the instance).
-  dds_instance_handle_t* own = &own_instance_[services_made_++];
-  {
-    auto pub_qos = internal::Qos(dds_create_qos());
-    const std::string partition = internal::kClientKeyPartitionPrefix + std::to_string(id_);
-    const char* partitions[] = {partition.c_str()};
-    dds_qset_partition(pub_qos.get(), 1, partitions);
-    const dds_entity_t publisher = dds_create_publisher(p, pub_qos.get(), nullptr);
-    if (publisher < 0) return DdsError("dds_create_publisher", publisher);
-    auto key_qos = internal::ServiceQos(1);
-    const dds_entity_t key_writer = dds_create_writer(publisher, rr_topic, key_qos.get(), nullptr);
-    if (key_writer < 0) return DdsError(std::string("dds_create_writer (key) ") + rr_name, key_writer);
-    Reply key{};
-    key.slot = internal::ReplySlot(id_);
-    key.client = id_;
-    key.status.message = const_cast<char*>("");
-    const dds_return_t rc = dds_register_instance(key_writer, own, &key);
-    if (rc < 0) return DdsError("dds_register_instance", rc);
-  }
-  dds_topic_filter filter{};
-  filter.mode = DDS_TOPIC_FILTER_SAMPLEINFO_ARG;
-  filter.f.sampleinfo_arg = &OwnInstance;
-  filter.arg = own;
-  if (const dds_return_t rc = dds_set_topic_filter_extended(rr_topic, &filter); rc < 0) {
-    return DdsError("dds_set_topic_filter_extended", rc);
-  }
   CAGE_ASSIGN_OR_RETURN(svc.writer, internal::CreateServiceWriter(p, topics.request, rq_name, internal::kRequestDepth));
-  CAGE_ASSIGN_OR_RETURN(svc.reader, internal::CreateServiceReader(p, rr_topic, rr_name, internal::kReplyDepth));
+  // The reply reader is in this client's reply partition (reply_routes.h): DDS delivers it only
+  // the replies the server writes there, this client's; under DDS Security its role may read
+  // no other client's partition (its grant names "cage-reply-<role>.*").
+  {
+    auto sub_qos = internal::Qos(dds_create_qos());
+    const std::string partition = internal::ReplyPartition(
+        options_.dds.security.enabled() ? options_.dds.security.role : std::string(), id_);
+    const char* partitions[] = {partition.c_str()};
+    dds_qset_partition(sub_qos.get(), 1, partitions);
+    const dds_entity_t subscriber = dds_create_subscriber(p, sub_qos.get(), nullptr);
+    if (subscriber < 0) return DdsError("dds_create_subscriber " + partition, subscriber);
+    CAGE_ASSIGN_OR_RETURN(svc.reader, internal::CreateServiceReader(subscriber, rr_topic, rr_name, internal::kReplyDepth));
+  }
   dds_return_t rc = dds_set_status_mask(svc.reader, DDS_LIVELINESS_CHANGED_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS);
   if (rc < 0) return DdsError("dds_set_status_mask", rc);
   rc = dds_set_status_mask(svc.writer, DDS_PUBLICATION_MATCHED_STATUS);
@@ -429,6 +402,7 @@ Status Client::Impl::Call(Service& svc, Request* request, uint64_t request_id, s
     for (int i = 0; i < n; ++i) {
       if (!infos[i].valid_data) continue;
       const auto& reply = *static_cast<const Reply*>(samples[i]);
+      ++stats_.replies_received;
       if (reply.client != id_) {  // another client of this reply slot
         ++stats_.foreign_replies_seen;
         continue;
@@ -656,7 +630,6 @@ StatusOr<TeachAck> Client::Teach(const TeachRequest& request, std::chrono::milli
   }
   CAGE_RETURN_IF_ERROR(ValidateTeachRequest(r));
   if (!impl_->teach_made_ && impl_->teach_error_.ok()) {
-    impl_->services_made_ = 3;  // the teach service's key slot (a failed attempt is tried again in it)
     auto made = impl_->MakeTeachService();
     if (!made.ok()) {
       // Refused credentials do not change while the client lives: kept. Other DDS failures

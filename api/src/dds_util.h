@@ -108,9 +108,7 @@ inline constexpr const char* kExplainRequestTopic = "cage_rq_explain";
 inline constexpr const char* kExplainReplyTopic = "cage_rr_explain";
 inline constexpr const char* kQueryRequestTopic = "cage_rq_graph_query";
 inline constexpr const char* kQueryReplyTopic = "cage_rr_graph_query";
-// The partition of a client's key holder (client.cc): "cage-client-<client id>".
-inline constexpr const char* kClientKeyPartitionPrefix = "cage-client-";
-inline constexpr const char* kClientKeyPartitionPattern = "cage-client-*";
+// A client's reply partition, "cage-reply-<role>.<client id>": reply_routes.h.
 // The partition of the requests for one replica (replicas.h): "cage-replica-<replica name>".
 // A replica's request readers are in it and in the default partition (requests for any
 // replica, or written before the client's writer in the partition was matched).

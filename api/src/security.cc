@@ -30,6 +30,7 @@
 #include "cage/kg/input.h"
 #include "dds_util.h"
 #include "replicas.h"
+#include "reply_routes.h"
 #include "security_internal.h"
 
 namespace cage::api {
@@ -64,8 +65,13 @@ std::vector<TopicAccess> CageTopicAccess() {
     const std::string rq = internal::kRequestTopicPrefix + std::string(s.service);
     const std::string rr = internal::kReplyTopicPrefix + std::string(s.service);
     rows.push_back({rq, "", s.callers, {kServerRole}});
-    rows.push_back({rr, "", {kServerRole}, s.callers});
-    rows.push_back({rr, internal::kClientKeyPartitionPattern, s.callers, {}});
+    // Replies (reply_routes.h): each caller role reads only its clients' own partitions,
+    // cage-reply-<role>.*; the server writes there, and in the default partition for programs
+    // without a reply partition, which no role may read.
+    rows.push_back({rr, "", {kServerRole}, {}});
+    for (const std::string& caller : s.callers) {
+      rows.push_back({rr, internal::ReplyPartitionPattern(caller), {kServerRole}, {caller}});
+    }
     rows.push_back({rq, internal::kReplicaPartitionPattern, s.callers, {kServerRole}});  // replicas.h
   }
   // Replicas' statuses (replicas.h): every server writes its own, every caller reads them.

@@ -368,7 +368,7 @@ class PkiMaker {
   std::string Rights(const std::string& role) const {
     std::vector<std::string> pub, sub;
     for (const TopicAccess& row : options_.access) {
-      if (!row.partition.empty()) continue;  // the key holders are a detail
+      if (!row.partition.empty() && row.partition.rfind("cage-reply-", 0) != 0) continue;  // replica partitions: a detail
       if (std::find(row.publishers.begin(), row.publishers.end(), role) != row.publishers.end()) pub.push_back(row.topic);
       if (std::find(row.subscribers.begin(), row.subscribers.end(), role) != row.subscribers.end()) sub.push_back(row.topic);
     }

@@ -28,6 +28,7 @@
 #include "client_table.h"
 #include "dds_util.h"
 #include "replicas.h"
+#include "reply_routes.h"
 #include "teach_internal.h"
 #include "wire.h"
 
@@ -61,6 +62,13 @@ class Server::Impl {
     ServerStats s = stats_;
     s.clients_seen = rank_clients_.admitted() + query_clients_.admitted() + teach_clients_.admitted();
     s.clients_active = rank_clients_.size() + query_clients_.size() + teach_clients_.size();
+    if (routes_) {
+      const internal::ReplyRouteStats r = routes_->stats();
+      s.reply_routes = r.routes;
+      s.reply_slots = r.slots;
+      s.reply_bytes = r.bytes;
+      s.reply_routes_evicted = r.routes_evicted;
+    }
     return s;
   }
   const std::string& replica() const { return replica_; }
@@ -70,6 +78,8 @@ class Server::Impl {
     // Requests in the default partition (for any replica, or not yet in the client's
     // partition writer for this one) and in this replica's partition (dds_util.h).
     dds_entity_t reader = 0, own_reader = 0, writer = 0;
+    dds_entity_t reply_topic = 0;
+    internal::ReplyService service = internal::ReplyService::kRank;  // its reply routes (reply_routes.h)
     // Request writers whose participant has a reader matched on `writer` (see ReplyReaderMatched).
     std::unordered_set<dds_instance_handle_t> ready;
   };
@@ -91,7 +101,7 @@ class Server::Impl {
   void Drain(Endpoint& ep, internal::ClientTable& clients, Handler handle);
   template <typename Request, typename Handler>
   void DrainReader(dds_entity_t reader, Endpoint& ep, internal::ClientTable& clients, Handler& handle);
-  // Waits (up to 1 s) until `ep.writer` has matched a reader of the participant whose writer
+  // Waits (up to 1 s) until `ep`'s default-partition reply writer has matched a reader of the participant whose writer
   // `publication` sent a request: discovery runs both ways at once, and a client's first
   // request can arrive before this server knows the client's reply reader — a reply written
   // then would be lost (the topics are volatile) and the client would time out.
@@ -114,7 +124,10 @@ class Server::Impl {
   Status StartTeach();
   void RunTeach();
   void HandleTeach(const cage_idl_TeachRequest& rq);
-  void Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client);
+  // Writes a reply of `ep`'s service to `client`: on its route (its own reply partition), else
+  // in the default partition (reply_routes.h); `bytes` (about its serialised size) is counted
+  // in the reply memory budget.
+  void Write(const Endpoint& ep, const void* sample, uint16_t slot, size_t bytes, const char* what, uint64_t client);
   void Count(const char* what, uint64_t client, uint64_t request_id, const Status& status,
              std::chrono::steady_clock::time_point start, const std::string& detail);
 
@@ -135,6 +148,7 @@ class Server::Impl {
   Loop rank_loop_, query_loop_;  // rank + explain; graph queries
   Endpoint teach_;
   Loop teach_loop_;
+  std::unique_ptr<internal::ReplyRoutes> routes_;  // made after the endpoints, stopped before them
   bool teaching_ = false;  // teach_ and teach_loop_ exist
   std::atomic<bool> stop_{false};  // also the cancel flag of every running query
   bool running_ = false;
@@ -167,7 +181,10 @@ StatusOr<Server::Impl::Endpoint> Server::Impl::MakeEndpoint(const dds_topic_desc
     CAGE_RETURN_IF_ERROR(
         internal::AttachReadCondition(loop.waitset, ep.own_reader, static_cast<dds_attach_t>(ep.own_reader)));
   }
-  CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, internal::kReplyDepth));
+  // KEEP_LAST 1 per reply slot: a writer keeps about `depth` serialised replies per instance
+  // (reply_routes.h), and a slot's client waits for one reply at a time.
+  ep.reply_topic = topics.reply;
+  CAGE_ASSIGN_OR_RETURN(ep.writer, internal::CreateServiceWriter(p, topics.reply, rr_name, 1));
   CAGE_RETURN_IF_ERROR(internal::AttachReadCondition(loop.waitset, ep.reader, static_cast<dds_attach_t>(ep.reader)));
   return ep;
 }
@@ -200,6 +217,17 @@ Status Server::Impl::Init() {
   CAGE_ASSIGN_OR_RETURN(query_, MakeEndpoint(&cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic,
                                              &cage_idl_GraphQueryReply_desc, internal::kQueryReplyTopic, query_loop_));
   if (backend_.teaches()) CAGE_RETURN_IF_ERROR(StartTeach());
+  rank_.service = internal::ReplyService::kRank;
+  explain_.service = internal::ReplyService::kExplain;
+  query_.service = internal::ReplyService::kQuery;
+  teach_.service = internal::ReplyService::kTeach;
+  CAGE_ASSIGN_OR_RETURN(routes_, internal::ReplyRoutes::Start(
+                                     participant_.get(),
+                                     {rank_.reply_topic, explain_.reply_topic, query_.reply_topic, teach_.reply_topic},
+                                     {rank_.writer, explain_.writer, query_.writer, teach_.writer},
+                                     {.max_routes = options_.max_reply_routes,
+                                      .byte_budget = options_.reply_memory_bytes,
+                                      .name = options_.name}));
   CAGE_ASSIGN_OR_RETURN(status_, internal::StatusPublisher::Start(participant_.get(), replica_,
                                                                   [this] { return State(); }, options_.status_period));
   running_ = true;
@@ -234,6 +262,7 @@ void Server::Impl::Stop() {
     if (teaching_) dds_set_guardcondition(teach_loop_.guard, true);
     for (Loop* loop : {&rank_loop_, &query_loop_}) loop->thread.join();
     if (teaching_) teach_loop_.thread.join();
+    routes_.reset();  // its discovery thread
     running_ = false;
     spdlog::info("{}: stopped; {}", options_.name, stats().ToString());
   }
@@ -274,12 +303,14 @@ void Server::Impl::AwaitReplyReader(Endpoint& ep, dds_entity_t request_reader, d
   const dds_guid_t client = writer->participant_key;
   dds_builtintopic_free_endpoint(writer);
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+  // The default partition's writer (ReplyRoutes renews it; ep.writer was the first one).
+  const dds_entity_t reply_writer = routes_ ? routes_->Fallback(ep.service) : ep.writer;
   while (!stop_) {
     dds_instance_handle_t readers[256];
-    const dds_return_t n = dds_get_matched_subscriptions(ep.writer, readers, 256);
+    const dds_return_t n = dds_get_matched_subscriptions(reply_writer, readers, 256);
     bool same = false;
     for (dds_return_t i = 0; i < std::min<dds_return_t>(n, 256) && !same; ++i) {
-      dds_builtintopic_endpoint_t* r = dds_get_matched_subscription_data(ep.writer, readers[i]);
+      dds_builtintopic_endpoint_t* r = dds_get_matched_subscription_data(reply_writer, readers[i]);
       if (r == nullptr) continue;
       same = std::memcmp(&r->participant_key, &client, sizeof client) == 0;
       dds_builtintopic_free_endpoint(r);
@@ -331,7 +362,9 @@ void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::Clie
           continue;
         }
       }
-      AwaitReplyReader(ep, reader, infos[i].publication_handle);
+      // A client with a reply route reads its own partition: its route existed before it could
+      // call (reply_routes.h). Only a program reading the default partition is waited for.
+      if (!routes_ || !routes_->Known(ep.service, rq.client)) AwaitReplyReader(ep, reader, infos[i].publication_handle);
       try {
         handle(rq);  // answers even what throws (Answer); this catch is for its error reply failing too
       } catch (...) {
@@ -346,7 +379,10 @@ void Server::Impl::DrainReader(dds_entity_t reader, Endpoint& ep, internal::Clie
   }
 }
 
-void Server::Impl::Write(dds_entity_t writer, const void* sample, const char* what, uint64_t client) {
+void Server::Impl::Write(const Endpoint& ep, const void* sample, uint16_t slot, size_t bytes, const char* what,
+                         uint64_t client) {
+  bool routed = false;
+  const dds_entity_t writer = routes_ ? routes_->WriterFor(ep.service, client, slot, bytes, &routed) : ep.writer;
   const dds_return_t rc = dds_write(writer, sample);
   if (rc >= 0) return;
   // Nothing after the write may throw (Answer would write a second reply): the log is guarded.
@@ -412,7 +448,7 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
          [&](const Status& status) {
            internal::RankReplyWire wire(rq.client, rq.request_id, status, nullptr);
            Sign(&wire.sample());
-           Write(rank_.writer, &wire.sample(), "rank", rq.client);
+           Write(rank_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "rank", rq.client);
          });
 }
 
@@ -431,7 +467,7 @@ void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_c
   Count("rank", rq.client, rq.request_id, status, start,
         "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
   Sign(&wire.sample());
-  Write(rank_.writer, &wire.sample(), "rank", rq.client);
+  Write(rank_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "rank", rq.client);
 }
 
 void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
@@ -440,7 +476,7 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
          [&](const Status& status) {
            internal::ExplainReplyWire wire(rq.client, rq.request_id, status, nullptr);
            Sign(&wire.sample());
-           Write(explain_.writer, &wire.sample(), "explain", rq.client);
+           Write(explain_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "explain", rq.client);
          });
 }
 
@@ -452,7 +488,7 @@ void Server::Impl::ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::st
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
   Sign(&wire.sample());
-  Write(explain_.writer, &wire.sample(), "explain", rq.client);
+  Write(explain_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "explain", rq.client);
 }
 
 void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
@@ -461,7 +497,7 @@ void Server::Impl::HandleQuery(const cage_idl_GraphQueryRequest& rq) {
          [&](const Status& status) {
            internal::QueryReplyWire wire(rq.client, rq.request_id, status, nullptr);
            Sign(&wire.sample());
-           Write(query_.writer, &wire.sample(), "graph query", rq.client);
+           Write(query_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "graph query", rq.client);
          });
 }
 
@@ -490,7 +526,7 @@ void Server::Impl::QueryOne(const cage_idl_GraphQueryRequest& rq, std::chrono::s
         "rows=" + std::to_string(result.ok() ? result->rows.size() : 0));
   Sign(&wire.sample());
   if (options_.model_version) internal::CopyBounded(options_.model_version(), wire.sample().model_version);
-  Write(query_.writer, &wire.sample(), "graph query", rq.client);
+  Write(query_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "graph query", rq.client);
 }
 
 // ---- Teach ----------------------------------------------------------------------------------
@@ -516,7 +552,7 @@ void Server::Impl::HandleTeach(const cage_idl_TeachRequest& rq) {
            std::string message;
            internal::ToWire(rq.client, rq.request_id, status, TeachAck{}, &message, &reply);
            Sign(&reply);
-           Write(teach_.writer, &reply, "teach", rq.client);
+           Write(teach_, &reply, reply.slot, sizeof reply, "teach", rq.client);
          });
 }
 
@@ -532,7 +568,7 @@ void Server::Impl::TeachOne(const cage_idl_TeachRequest& rq, std::chrono::steady
         "teach_id=" + request.teach_id + " grasp=" + request.grasp + " label=" + std::to_string(request.label) +
             (ack.ok() && ack->repeated ? " repeated" : ""));
   Sign(&reply);
-  Write(teach_.writer, &reply, "teach", rq.client);
+  Write(teach_, &reply, reply.slot, sizeof reply, "teach", rq.client);
 }
 
 StatusOr<std::unique_ptr<Server>> Server::Start(const ServiceBackend& backend, const ServerOptions& options) {

@@ -83,6 +83,34 @@ Status CheckWireBounds(const embeddings::RankRequest& r) {
   return Status::Ok();
 }
 
+namespace {
+size_t StrBytes(const char* s) { return 4 + (s ? std::strlen(s) + 1 : 1); }
+size_t GraspBytes(const cage_idl_RankedGrasp& g) {
+  return StrBytes(g.id) + 4 + 3 * 8 + 1 + 7 * 8 + 2 * 4 + 4 + 48 * size_t{g.steps._length} + 2 * 4;
+}
+}  // namespace
+
+size_t ApproxBytes(const cage_idl_RankReply& r) {
+  size_t n = 64 + StrBytes(r.status.message) + 48 * size_t{r.context_steps._length} + r.text._length;
+  for (uint32_t i = 0; i < r.grasps._length; ++i) n += GraspBytes(r.grasps._buffer[i]);
+  return n;
+}
+
+size_t ApproxBytes(const cage_idl_ExplainReply& r) {
+  return 64 + StrBytes(r.status.message) + GraspBytes(r.grasp) + r.text._length;
+}
+
+size_t ApproxBytes(const cage_idl_GraphQueryReply& r) {
+  size_t n = 64 + StrBytes(r.status.message) + 8 * size_t{r.variables._length};
+  for (uint32_t i = 0; i < r.variables._length; ++i) n += std::strlen(r.variables._buffer[i]);
+  for (uint32_t i = 0; i < r.rows._length; ++i) {
+    const cage_idl_Row& row = r.rows._buffer[i];
+    n += 4;
+    for (uint32_t c = 0; c < row.cells._length; ++c) n += StrBytes(row.cells._buffer[c].lexical) + StrBytes(row.cells._buffer[c].datatype);
+  }
+  return n;
+}
+
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out) {
   out->code = static_cast<int32_t>(status.code());
   out->message = Str(message);

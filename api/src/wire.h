@@ -133,6 +133,12 @@ class QueryReplyWire {
 // Rebuilds the terms (kParseError if a literal does not parse).
 StatusOr<kg::QueryResult> FromWire(const cage_idl_GraphQueryReply& reply);
 
+// About the serialised (CDR) size of a reply sample in bytes: its text pool, 48 bytes per trace
+// step, its strings and fixed fields. What the reply memory budget counts (reply_routes.h).
+size_t ApproxBytes(const cage_idl_RankReply& reply);
+size_t ApproxBytes(const cage_idl_ExplainReply& reply);
+size_t ApproxBytes(const cage_idl_GraphQueryReply& reply);
+
 // Status on the wire: code + message (message points into `message`).
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out);
 Status FromWire(const cage_idl_Status& status);

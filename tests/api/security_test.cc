@@ -27,6 +27,7 @@
 #include "cage/api/client.h"
 #include "cage/api/security.h"
 #include "dds_util.h"
+#include "reply_routes.h"
 #include "security_internal.h"
 #include "test_util.h"
 
@@ -229,12 +230,61 @@ TEST(Security, OutsiderDiscoversNoEndpointReceivesNothingWhileTheServerServes) {
   // authenticated probe (each with an id of its own).
   EXPECT_EQ(served["clients"], 2);
   EXPECT_GE(served["rank_requests"].get<size_t>(), calls);
-  // The control: an authenticated robot discovers the endpoints and reads the reply topic (a
-  // documented limit: robots share the reply topic), but may not read requests.
+  // The control: an authenticated robot discovers the endpoints, but may read neither the
+  // requests nor the replies of the default partition (every client's replies are in its own
+  // partition, docs/service.md "Reply routing"): it receives none of this client's replies.
   EXPECT_GT(in["cage_endpoints"].get<int>(), 0);
-  EXPECT_GT(in["samples"].value("cage_rr_rank", 0), 0);
+  EXPECT_EQ(in["samples"].value("cage_rr_rank", 0), 0);
   EXPECT_EQ(in["samples"].value("cage_rq_rank", 0), 0);
   EXPECT_NE(in["denied"].dump().find("read cage_rq_rank"), std::string::npos) << in["denied"].dump();
+  EXPECT_NE(in["denied"].dump().find("read cage_rr_rank"), std::string::npos) << in["denied"].dump();
+}
+
+// Issue 23 item 9: two robots calling at once each receive only their own replies — counted as
+// samples taken from their reply readers (no filter: DDS delivers a reader only its partition's
+// replies) — and an operator's replies reach neither.
+TEST(Security, EachRobotReceivesOnlyItsOwnReplies) {
+  constexpr int kDomain = 192;
+  TempDir tmp;
+  const std::string pki = tmp / "pki";
+  MakePki(pki);
+  Peer server(PeerArgs("serve", kDomain, pki, kServerRole));
+  ASSERT_EQ(server.Line(), "ready");
+  auto a = ConnectOrDie(Secured(kDomain, Role(pki, kRobotRole)));
+  auto b = ConnectOrDie(Secured(kDomain, Role(pki, kRobotRole)));
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  ASSERT_TRUE(a->WaitForServer(10s).ok());
+  ASSERT_TRUE(b->WaitForServer(10s).ok());
+  // An operator in a process of its own calls meanwhile (its replies are in cage-reply-operator.*).
+  std::vector<std::string> op_args = PeerArgs("probe", kDomain, pki, kOperatorRole);
+  op_args.insert(op_args.end(), {"--client-id", "3"});
+  Peer op(op_args);
+  constexpr int kCalls = 150;
+  auto calls = [](Client* c, int* ok) {
+    for (int i = 0; i < kCalls; ++i) *ok += c->Rank(testing::MugRequest(3 + i % 3), 5s).ok() ? 1 : 0;
+  };
+  int ok_a = 0, ok_b = 0;
+  std::thread ta(calls, a.get(), &ok_a), tb(calls, b.get(), &ok_b);
+  ta.join();
+  tb.join();
+  const ClientStats sa = a->stats(), sb = b->stats();
+  op.Finish();
+  const nlohmann::json served = server.Finish();
+  std::printf("robot a: %d/%d ok, %zu reply samples received, %zu another client's; robot b: %d/%d ok, %zu, %zu; "
+              "server: %s\n",
+              ok_a, kCalls, sa.replies_received, sa.foreign_replies_seen, ok_b, kCalls, sb.replies_received,
+              sb.foreign_replies_seen, served.dump().c_str());
+  EXPECT_EQ(ok_a, kCalls);
+  EXPECT_EQ(ok_b, kCalls);
+  EXPECT_EQ(sa.foreign_replies_seen, 0u) << "robot a received robot b's (or the operator's) replies";
+  EXPECT_EQ(sb.foreign_replies_seen, 0u) << "robot b received robot a's (or the operator's) replies";
+  // What each reader received is its own replies (duplicates of a re-sent request at most).
+  EXPECT_GE(sa.replies_received, static_cast<size_t>(kCalls));
+  EXPECT_LE(sa.replies_received, static_cast<size_t>(kCalls) + sa.resends + sa.hedges);
+  EXPECT_GE(sb.replies_received, static_cast<size_t>(kCalls));
+  EXPECT_LE(sb.replies_received, static_cast<size_t>(kCalls) + sb.resends + sb.hedges);
+  EXPECT_GE(served["rank_requests"].get<size_t>(), 2u * kCalls);
 }
 
 TEST(Security, PlainClientFindsNoSecuredServer) {
@@ -641,9 +691,18 @@ TEST(SecurityPki, PermissionsFollowTheAccessTable) {
   const TopicAccess* teach = find("cage_rq_teach", "");
   ASSERT_NE(teach, nullptr);
   EXPECT_EQ(teach->publishers, std::vector<std::string>{kOperatorRole});
-  const TopicAccess* key = find(internal::kRankReplyTopic, internal::kClientKeyPartitionPattern);
-  ASSERT_NE(key, nullptr);
-  EXPECT_TRUE(key->subscribers.empty()) << "nobody reads the key holders' partitions";
+  // Replies: each caller role reads only its own clients' partitions; nobody reads the default one.
+  for (const char* topic : {internal::kRankReplyTopic, internal::kExplainReplyTopic, internal::kQueryReplyTopic}) {
+    const TopicAccess* shared = find(topic, "");
+    ASSERT_NE(shared, nullptr) << topic;
+    EXPECT_TRUE(shared->subscribers.empty()) << topic << ": no role reads the default partition's replies";
+    for (const char* role : {kRobotRole, kOperatorRole}) {
+      const TopicAccess* own = find(topic, internal::ReplyPartitionPattern(role));
+      ASSERT_NE(own, nullptr) << topic << " " << role;
+      EXPECT_EQ(own->subscribers, std::vector<std::string>{role});
+      EXPECT_EQ(own->publishers, std::vector<std::string>{kServerRole});
+    }
+  }
 }
 
 }  // namespace

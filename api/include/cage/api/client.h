@@ -93,7 +93,9 @@ struct ReplicaInfo {
 struct ClientStats {
   size_t calls = 0;
   size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
-  size_t foreign_replies_seen = 0;   // replies of another client of this reply slot (0 in one process)
+  size_t replies_received = 0;       // every reply sample taken from the reply readers, own or not
+  size_t foreign_replies_seen = 0;   // of those, replies to another client (0: DDS routes each client
+                                     // only its own, docs/service.md "Reply routing")
   size_t resends = 0;                // requests written again before a first reply (discovery)
   size_t failovers = 0;              // requests sent again because their replica's liveliness was lost
   size_t hedges = 0;                 // requests sent to another replica because no reply came in time

@@ -167,6 +167,15 @@ struct ServerOptions {
   // new id comes to a full table). A forgotten client that calls again is simply new again.
   size_t max_clients = 1024;
   std::chrono::milliseconds client_idle{60000};
+  // Reply routing and memory (docs/service.md, "Reply routing", "Reply memory"): each client's
+  // replies are written into its own reply partition, by a writer made for it (a route), at
+  // most `max_reply_routes` of them (one per client and service); the replies kept by DDS for
+  // the routes and for the default partition's reply slots are bounded by
+  // `reply_memory_bytes` (about one serialised reply each). Beyond either bound the least
+  // recently used route is deleted (made again when its client next calls) and the least
+  // recently used slot released.
+  size_t max_reply_routes = 1024;
+  size_t reply_memory_bytes = size_t{32} << 20;
   // Name logged with every request line and the summary (with the replica name after it).
   std::string name = "cage";
   // Replicas (docs/service.md, "Replicas"): this server's name among the servers of the domain
@@ -192,6 +201,10 @@ struct ServerStats {
   size_t clients_active = 0;   // client ids remembered now (<= ServerOptions::max_clients)
   size_t duplicates_ignored = 0;  // copies of a request re-sent while it was being answered
   size_t other_replicas_requests = 0;  // requests addressed to another replica (ignored)
+  size_t reply_routes = 0;          // route writers now (<= ServerOptions::max_reply_routes)
+  size_t reply_slots = 0;           // default-partition reply slots holding a reply now
+  size_t reply_bytes = 0;           // bytes accounted to both (<= ServerOptions::reply_memory_bytes)
+  size_t reply_routes_evicted = 0;  // routes deleted for the bounds
   double busy_seconds = 0;     // time spent handling requests (backend + wire)
   std::string ToString() const;  // one line for the log
 };

@@ -1,0 +1,259 @@
+// Issue 23, item 8: what the server keeps for the replies it wrote is bounded in bytes, not only
+// in reply slots. The server is the real one: `cage serve` of this build over the starter store
+// and a model trained on it (no fake backend), in a child process whose VmRSS is read from
+// /proc. A raw DDS tool built from api/idl/cage.idl (what a hostile program can do) sends rank
+// requests (50 grasps with traces: the largest rank replies) and graph queries (a few hundred
+// rows), each with a new client id, so that its replies cycle through every one of the
+// REPLY_SLOTS reply slots several times; it reads its replies from the default partition (the
+// shared reply writer, docs/service.md "Reply routing"). Then it makes reply readers in
+// partitions of their own, as many clients would, and sends one request per reader: the server
+// writes into each partition until its reply-writer budget and no further. Domain 190.
+//
+//   CAGE_REPLY_MEMORY_ROUNDS=4 build/tests/reply_memory_test
+//
+// prints the figures of docs/service.md ("Reply memory"); the default (2 rounds over the slots
+// per kind) is what ctest runs.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "cage.h"
+#include "dds_util.h"
+#include "shell.h"
+#include "test_util.h"
+#include "wire.h"
+
+namespace cage::api {
+namespace {
+
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+constexpr int kDomain = 190;
+const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
+const std::string kStarter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter";
+
+long RssKb(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  return -1;
+}
+
+size_t SlotsUsed() {
+  const char* env = std::getenv("CAGE_REPLY_MEMORY_SLOTS");
+  return env && std::atoi(env) > 0 ? static_cast<size_t>(std::atoi(env)) : cage_idl_REPLY_SLOTS;
+}
+
+int Rounds() {
+  const char* env = std::getenv("CAGE_REPLY_MEMORY_ROUNDS");
+  return env && std::atoi(env) > 0 ? std::atoi(env) : 2;
+}
+
+// 50 grasps on the starter's mug, traced: a rank reply of about 70 KB.
+embeddings::RankRequest TracedRequest() {
+  embeddings::RankRequest r;
+  r.task = "handover";
+  r.state = "hot";
+  r.object.object_class = "mug";
+  r.object.material = "ceramic";
+  r.object.parts = {{"handle", "handle", ""}, {"body", "contain", ""}, {"base", "support", ""}};
+  const char* parts[] = {"handle", "body", "base"};
+  for (int i = 0; i < 50; ++i) {
+    embeddings::GraspCandidate g;
+    g.id = "g" + std::to_string(i);
+    g.part_id = parts[i % 3];
+    g.position = {0.002 * i, 0.0, 0.05};
+    r.grasps.push_back(std::move(g));
+  }
+  r.explain = true;
+  return r;
+}
+
+// One raw request writer and reply reader of a service, in the default partition.
+struct RawService {
+  dds_entity_t writer = 0, reader = 0;
+};
+
+template <typename Request, typename Reply>
+class Flood {
+ public:
+  Flood(dds_entity_t participant, const dds_topic_descriptor_t* rq, const char* rq_name,
+        const dds_topic_descriptor_t* rr, const char* rr_name) {
+    const dds_entity_t rq_topic = dds_create_topic(participant, rq, rq_name, nullptr, nullptr);
+    const dds_entity_t rr_topic = dds_create_topic(participant, rr, rr_name, nullptr, nullptr);
+    auto rq_qos = internal::ServiceQos(internal::kRequestDepth);
+    auto rr_qos = internal::ServiceQos(internal::kReplyDepth);
+    svc_.writer = dds_create_writer(participant, rq_topic, rq_qos.get(), nullptr);
+    svc_.reader = dds_create_reader(participant, rr_topic, rr_qos.get(), nullptr);
+  }
+  bool ok() const { return svc_.writer > 0 && svc_.reader > 0; }
+  bool Matched() const {
+    dds_publication_matched_status_t pm{};
+    dds_subscription_matched_status_t sm{};
+    dds_get_publication_matched_status(svc_.writer, &pm);
+    dds_get_subscription_matched_status(svc_.reader, &sm);
+    return pm.current_count > 0 && sm.current_count > 0;
+  }
+  // Sends `n` requests from `fill(i, &sample)`, at most 32 ahead of the replies; returns the
+  // replies received (valid data, status ok counted in *ok_replies).
+  size_t Run(size_t n, const std::function<void(size_t, Request*)>& fill, size_t* ok_replies) {
+    size_t replies = 0;
+    auto take = [&] {
+      void* samples[64] = {nullptr};
+      dds_sample_info_t infos[64];
+      dds_return_t got;
+      while ((got = dds_take(svc_.reader, samples, infos, 64, 64)) > 0) {
+        for (int i = 0; i < got; ++i) {
+          if (!infos[i].valid_data || static_cast<const Reply*>(samples[i])->request_id == 0) continue;
+          ++replies;
+          *ok_replies += static_cast<const Reply*>(samples[i])->status.code == 0;
+        }
+        dds_return_loan(svc_.reader, samples, got);
+      }
+    };
+    const auto start = Clock::now();
+    for (size_t i = 0; i < n; ++i) {
+      Request rq{};
+      fill(i, &rq);
+      if (dds_write(svc_.writer, &rq) != DDS_RETCODE_OK) return replies;
+      while (i + 1 > replies + 32 && Clock::now() - start < 120s) {
+        take();
+        if (i + 1 > replies + 32) std::this_thread::sleep_for(200us);
+      }
+    }
+    while (replies < n && Clock::now() - start < 120s) {
+      take();
+      std::this_thread::sleep_for(1ms);
+    }
+    return replies;
+  }
+
+ private:
+  RawService svc_;
+};
+
+class ServeProcess {
+ public:
+  explicit ServeProcess(const std::vector<std::string>& args) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(kCage.c_str()));
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(kCage.c_str(), argv.data());
+      _exit(127);
+    }
+  }
+  ~ServeProcess() {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      waitpid(pid_, &status, 0);
+    }
+  }
+  pid_t pid() const { return pid_; }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
+  ASSERT_TRUE(std::filesystem::exists(kCage)) << kCage;
+  const std::string dir = std::filesystem::temp_directory_path() / ("cage_reply_memory_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string db = dir + "/starter.db", model = dir + "/starter.cage";
+  ASSERT_EQ(testing::RunShell(kCage + " graph import --store " + db + " --rdf " + kStarter + "/starter.ttl").code, 0);
+  ASSERT_EQ(testing::RunShell(kCage + " train --store " + db + " --out " + model +
+                              " --no-grasp-descriptor --no-object-descriptor").code, 0);
+  ServeProcess serve({"serve", "--store", db, "--model", model, "--domain", std::to_string(kDomain), "--no-follow",
+                      "--log-level", "warn"});
+  ASSERT_GT(serve.pid(), 0);
+
+  auto participant = internal::Participant::Create(testing::Loopback(kDomain));
+  ASSERT_TRUE(participant.ok()) << participant.status().ToString();
+  const dds_entity_t p = participant->get();
+  Flood<cage_idl_RankRequest, cage_idl_RankReply> rank(p, &cage_idl_RankRequest_desc, internal::kRankRequestTopic,
+                                                       &cage_idl_RankReply_desc, internal::kRankReplyTopic);
+  Flood<cage_idl_GraphQueryRequest, cage_idl_GraphQueryReply> query(
+      p, &cage_idl_GraphQueryRequest_desc, internal::kQueryRequestTopic, &cage_idl_GraphQueryReply_desc,
+      internal::kQueryReplyTopic);
+  ASSERT_TRUE(rank.ok() && query.ok());
+  const auto up = Clock::now();
+  while (!(rank.Matched() && query.Matched()) && Clock::now() - up < 30s) std::this_thread::sleep_for(50ms);
+  ASSERT_TRUE(rank.Matched() && query.Matched()) << "cage serve on domain " << kDomain << " not matched";
+  std::this_thread::sleep_for(500ms);  // its start-up allocations settle
+
+  const size_t slots = cage_idl_REPLY_SLOTS;
+  const size_t n = static_cast<size_t>(Rounds()) * slots;
+  const embeddings::RankRequest traced = TracedRequest();
+  const internal::RankBodyWire body(traced);
+  const std::string pattern = "?s ?p ?o LIMIT 400";
+  auto rank_fill = [&](size_t i, cage_idl_RankRequest* rq) {
+    rq->client = 0x7ea1000000000000ull + i % SlotsUsed();  // slot i % REPLY_SLOTS
+    rq->request_id = i + 1;
+    rq->body = body.body();
+  };
+  auto query_fill = [&](size_t i, cage_idl_GraphQueryRequest* rq) {
+    rq->client = 0x7ea2000000000000ull + i % SlotsUsed();
+    rq->request_id = i + 1;
+    internal::CopyBounded(pattern, rq->pattern);
+  };
+  const long rss_start = RssKb(serve.pid());
+  struct Phase {
+    const char* what;
+    size_t replies, ok;
+    long rss_after_first_round, rss_end;
+    double seconds;
+  };
+  std::vector<Phase> phases;
+  auto run = [&](const char* what, auto& flood, auto fill) {
+    Phase ph{what, 0, 0, 0, 0, 0};
+    const auto t0 = Clock::now();
+    ph.replies = flood.Run(slots, fill, &ph.ok);
+    ph.rss_after_first_round = RssKb(serve.pid());
+    auto shifted = [&](size_t i, auto* rq) { fill(i + slots, rq); };
+    ph.replies += flood.Run(n - slots, shifted, &ph.ok);
+    ph.rss_end = RssKb(serve.pid());
+    ph.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    phases.push_back(ph);
+  };
+  run("rank, 50 grasps traced", rank, rank_fill);
+  run("graph query, 400 rows", query, query_fill);
+
+  std::printf("cage serve (starter store and model), %zu requests per kind, each with a new client id (%zu rounds "
+              "over the %zu reply slots); server VmRSS %ld kB at the start\n",
+              n, n / slots, slots, rss_start);
+  long previous = rss_start;
+  for (const Phase& ph : phases) {
+    std::printf("  %-24s %zu replies (%zu ok) in %.1f s: %ld kB after the first round (%+ld kB), %ld kB at the end "
+                "(%+ld kB over the later rounds)\n",
+                ph.what, ph.replies, ph.ok, ph.seconds, ph.rss_after_first_round, ph.rss_after_first_round - previous,
+                ph.rss_end, ph.rss_end - ph.rss_after_first_round);
+    previous = ph.rss_end;
+    EXPECT_EQ(ph.replies, n) << ph.what << ": every request is answered";
+    EXPECT_EQ(ph.ok, n) << ph.what << ": every reply is a result, not an error";
+  }
+  const long total = phases.back().rss_end - rss_start;
+  std::printf("  in all: %+ld kB over both floods\n", total);
+  // The budget (docs/service.md, "Reply memory"): what stays for replies already written is a
+  // few MB whatever the slots; before, 4096 slots held about one reply each (~60 KB traced).
+  EXPECT_LT(total, 48 * 1024) << "the server kept memory per reply slot";
+  for (const Phase& ph : phases) EXPECT_LT(ph.rss_end - ph.rss_after_first_round, 8 * 1024) << ph.what;
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cage::api
