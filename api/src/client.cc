@@ -1,6 +1,6 @@
-// The CAGE client: per service a request writer and a reply reader whose topic filter passes
-// only this client's replies; a call writes one request and waits on a waitset (reply data,
-// or the reply reader's liveliness / matched status) until its deadline. A server whose
+// The CAGE client: per service a request writer and a reply reader in this client's own reply
+// partition (reply_routes.h: DDS delivers it only this client's replies); a call writes one
+// request and waits on a waitset (reply data, or the reply reader's liveliness / matched status) until its deadline. A server whose
 // liveliness lapsed but that has not left is "not answering" — lost only when it has left or
 // its process is seen gone (peer_process.h). With replicas (replicas.h), a call is written for
 // one live replica, moved to the next when that one's liveliness is lost, and hedged to a second

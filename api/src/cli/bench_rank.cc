@@ -55,6 +55,7 @@ struct BenchArgs {
   bool in_process = false;  // only the in-process stages (no DDS), e.g. for a profiler
   int stage_repeats = 2000;
   std::vector<size_t> grasps = {1, 20, 50, 200};
+  std::vector<int> clients = {1, 2, 4};  // client counts of the throughput settings
 };
 
 // Transport-only backend: echoes the candidates in order with fixed probabilities and a
@@ -260,7 +261,7 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
   std::printf("\nthroughput, 1 grasp per request, no traces, %.1f s per setting after 50 warm-up calls per client\n"
               "(each client its own participant and thread)\n",
               args.seconds);
-  for (int count : {1, 2, 4}) {
+  for (int count : args.clients) {
     for (size_t t = 0; t < targets.size(); ++t) {
       std::atomic<size_t> done{0}, failed{0};
       std::vector<std::unique_ptr<api::Client>> pool;
@@ -325,7 +326,7 @@ void PrintSecurityCost(const Measured& plain, const Measured& secured) {
                 "= %.2fx — %s\n",
                 secured50->median_us, plain50->median_us, ratio, ratio <= 1.5 ? "met" : "NOT met");
   }
-  if (!secured.throughput.empty()) {
+  if (!secured.throughput.empty() && secured.throughput.back().first == 4) {
     const double four = secured.throughput.back().second;
     std::printf("security target 2: >= 10,000 requests/s with 4 clients, secured: %.0f requests/s — %s\n", four,
                 four >= 10000 ? "met" : "NOT met");
@@ -503,6 +504,7 @@ int RunBench(const BenchArgs& args) {
       }
     }
   }
+  if (throughput.empty() || throughput.back().first != 4) return kExitOk;
   const double four = throughput.back().second;
   std::printf("target 2: 10,000 requests/s with 4 clients: %.0f requests/s — %s\n", four, four >= 10000 ? "met" : "NOT met");
   return kExitOk;
@@ -533,6 +535,12 @@ void RegisterRankBench(CommandGroups& groups) {
   cmd->add_flag("--in-process", args->in_process, "Only the in-process stages (Rank, reply->wire, wire->reply), no DDS");
   cmd->add_option("--stage-repeats", args->stage_repeats, "Repetitions of each in-process stage")
       ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--clients", args->clients,
+                  "Client counts of the throughput settings (each client its own participant and thread; the "
+                  "targets read the last, 4)")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 64))
       ->capture_default_str();
   cmd->add_option("--grasps", args->grasps, "Grasp counts of the latency settings")
       ->delimiter(',')

@@ -66,11 +66,12 @@ struct TopicAccess {
 };
 
 // The CAGE service's rows, made from one table of services and their callers (security.cc):
-// for each service s, its callers write cage_rq_<s> and read cage_rr_<s>, the server reads
-// cage_rq_<s> and writes cage_rr_<s>; the callers may also write cage_rr_<s> in the partitions
-// cage-client-* (the key holder behind a client's reply filter, client.cc, which no reader
-// shares: a client can never write into the partition the others read). Adding a service or a
-// topic is one row there.
+// for each service s, its callers write cage_rq_<s> (in the default partition and in
+// cage-replica-*), the server reads it; the server writes cage_rr_<s> in the default partition
+// (which no role reads) and in cage-reply-<role>.* for each calling role, which only that role
+// reads: a client's replies are in its own partition (docs/service.md, "Reply routing"), so a
+// robot never receives an operator's replies, and two roles never each other's. Adding a
+// service or a topic is one row there.
 std::vector<TopicAccess> CageTopicAccess();
 
 // ---- Using credentials ------------------------------------------------------------------------
