@@ -32,6 +32,7 @@
 #include "dds_util.h"
 #include "shell.h"
 #include "test_util.h"
+#include "reply_routes.h"
 #include "wire.h"
 
 namespace cage::api {
@@ -54,6 +55,11 @@ long RssKb(pid_t pid) {
 size_t SlotsUsed() {
   const char* env = std::getenv("CAGE_REPLY_MEMORY_SLOTS");
   return env && std::atoi(env) > 0 ? static_cast<size_t>(std::atoi(env)) : cage_idl_REPLY_SLOTS;
+}
+
+size_t RouteReaders() {
+  const char* env = std::getenv("CAGE_REPLY_MEMORY_ROUTES");
+  return env && std::atoi(env) > 0 ? static_cast<size_t>(std::atoi(env)) : 200;
 }
 
 int Rounds() {
@@ -99,6 +105,7 @@ class Flood {
     svc_.reader = dds_create_reader(participant, rr_topic, rr_qos.get(), nullptr);
   }
   bool ok() const { return svc_.writer > 0 && svc_.reader > 0; }
+  dds_entity_t writer() const { return svc_.writer; }
   bool Matched() const {
     dds_publication_matched_status_t pm{};
     dds_subscription_matched_status_t sm{};
@@ -196,6 +203,7 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
   ASSERT_TRUE(rank.Matched() && query.Matched()) << "cage serve on domain " << kDomain << " not matched";
   std::this_thread::sleep_for(500ms);  // its start-up allocations settle
 
+  const dds_entity_t rank_writer_for_routes = rank.writer();
   const size_t slots = cage_idl_REPLY_SLOTS;
   const size_t n = static_cast<size_t>(Rounds()) * slots;
   const embeddings::RankRequest traced = TracedRequest();
@@ -246,6 +254,68 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
     EXPECT_EQ(ph.replies, n) << ph.what << ": every request is answered";
     EXPECT_EQ(ph.ok, n) << ph.what << ": every reply is a result, not an error";
   }
+  // Clients with reply partitions of their own: each reader is a route (reply_routes.h), at most
+  // max_reply_routes (1024) of them, and their replies count in the same byte budget.
+  const size_t readers = RouteReaders();
+  long rss_routes_before = RssKb(serve.pid()), rss_routes_end = 0;
+  size_t routed_replies = 0;
+  {
+    const dds_entity_t rr_topic = dds_create_topic(p, &cage_idl_RankReply_desc, internal::kRankReplyTopic, nullptr, nullptr);
+    std::vector<dds_entity_t> own(readers);
+    for (size_t r = 0; r < readers; ++r) {
+      auto qos = internal::Qos(dds_create_qos());
+      const std::string partition = internal::ReplyPartition("", 0x7ea3000000000000ull + r);
+      const char* names[] = {partition.c_str()};
+      dds_qset_partition(qos.get(), 1, names);
+      const dds_entity_t sub = dds_create_subscriber(p, qos.get(), nullptr);
+      auto rqos = internal::ServiceQos(internal::kReplyDepth);
+      own[r] = dds_create_reader(sub, rr_topic, rqos.get(), nullptr);
+      ASSERT_GT(own[r], 0);
+    }
+    auto matched = [&] {
+      size_t m = 0;
+      for (dds_entity_t rd : own) {
+        dds_subscription_matched_status_t sm{};
+        dds_get_subscription_matched_status(rd, &sm);
+        m += sm.current_count > 0;
+      }
+      return m;
+    };
+    const auto t0 = Clock::now();
+    while (matched() < readers && Clock::now() - t0 < 60s) std::this_thread::sleep_for(100ms);
+    const size_t routes = matched();
+    rss_routes_before = RssKb(serve.pid());
+    for (size_t round = 0; round < 2; ++round) {
+      for (size_t r = 0; r < readers; ++r) {
+        cage_idl_RankRequest rq{};
+        rank_fill(r, &rq);
+        rq.client = 0x7ea3000000000000ull + r;
+        rq.request_id = 100000 + round * readers + r;
+        ASSERT_EQ(dds_write(rank_writer_for_routes, &rq), DDS_RETCODE_OK);
+        if (r % 16 == 15) std::this_thread::sleep_for(5ms);
+      }
+      std::this_thread::sleep_for(2s);
+    }
+    for (dds_entity_t rd : own) {
+      void* samples[16] = {nullptr};
+      dds_sample_info_t infos[16];
+      dds_return_t got;
+      while ((got = dds_take(rd, samples, infos, 16, 16)) > 0) {
+        for (int i = 0; i < got; ++i) routed_replies += infos[i].valid_data;
+        dds_return_loan(rd, samples, got);
+      }
+    }
+    rss_routes_end = RssKb(serve.pid());
+    std::printf("  %zu clients with reply partitions of their own (%zu routes matched in %.1f s): %zu of %zu replies "
+                "read there; server VmRSS %ld kB before their requests, %ld kB after (%+ld kB)\n",
+                readers, routes, std::chrono::duration<double>(Clock::now() - t0).count(), routed_replies, 2 * readers,
+                rss_routes_before, rss_routes_end, rss_routes_end - rss_routes_before);
+    EXPECT_EQ(routes, readers) << "every reply reader in its own partition gets a route";
+    EXPECT_GE(routed_replies, 2 * readers * 9 / 10) << "the replies reach their partitions";
+    for (dds_entity_t rd : own) dds_delete(rd);
+  }
+  EXPECT_LT(rss_routes_end - rss_routes_before, 48 * 1024) << "routes kept memory beyond the reply budget";
+
   const long total = phases.back().rss_end - rss_start;
   std::printf("  in all: %+ld kB over both floods\n", total);
   // The budget (docs/service.md, "Reply memory"): what stays for replies already written is a
