@@ -180,6 +180,7 @@ dds_entity_t ReplyRoutes::MakeRoute(ReplyService s, uint64_t client, const std::
   route.lru = lru.begin();
   route.in_lru = true;
   ++counters_.routes_made;
+  Evict(static_cast<int>(s), &route);  // max_routes holds for routes made at discovery too
   return writer;
 }
 

@@ -10,6 +10,7 @@
 // writes into each partition until its reply-writer budget and no further. Domain 190.
 //
 //   CAGE_REPLY_MEMORY_ROUNDS=4 build/tests/reply_memory_test
+//   CAGE_REPLY_MEMORY_ROUTES=1100 build/tests/reply_memory_test   (more clients than routes)
 //
 // prints the figures of docs/service.md ("Reply memory"); the default (2 rounds over the slots
 // per kind) is what ctest runs.
@@ -18,6 +19,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -282,7 +284,10 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
       return m;
     };
     const auto t0 = Clock::now();
-    while (matched() < readers && Clock::now() - t0 < 60s) std::this_thread::sleep_for(100ms);
+    // At most ServerOptions::max_reply_routes (1024) routes at once: beyond, the least recently
+    // used one goes, and is made again when its client calls.
+    const size_t routable = std::min<size_t>(readers, 1024);
+    while (matched() < routable && Clock::now() - t0 < 60s) std::this_thread::sleep_for(100ms);
     const size_t routes = matched();
     rss_routes_before = RssKb(serve.pid());
     for (size_t round = 0; round < 2; ++round) {
@@ -292,7 +297,7 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
         rq.client = 0x7ea3000000000000ull + r;
         rq.request_id = 100000 + round * readers + r;
         ASSERT_EQ(dds_write(rank_writer_for_routes, &rq), DDS_RETCODE_OK);
-        if (r % 16 == 15) std::this_thread::sleep_for(5ms);
+        if (r % 64 == 63) std::this_thread::sleep_for(100ms);  // within the server's request queue (256)
       }
       std::this_thread::sleep_for(2s);
     }
@@ -310,7 +315,7 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
                 "read there; server VmRSS %ld kB before their requests, %ld kB after (%+ld kB)\n",
                 readers, routes, std::chrono::duration<double>(Clock::now() - t0).count(), routed_replies, 2 * readers,
                 rss_routes_before, rss_routes_end, rss_routes_end - rss_routes_before);
-    EXPECT_EQ(routes, readers) << "every reply reader in its own partition gets a route";
+    EXPECT_EQ(routes, routable) << "every reply reader in its own partition gets a route, up to the bound";
     EXPECT_GE(routed_replies, 2 * readers * 9 / 10) << "the replies reach their partitions";
     for (dds_entity_t rd : own) dds_delete(rd);
   }

@@ -14,11 +14,12 @@
 //   }
 //
 // Guarantees: a call returns within its timeout (plus a few ms); a reply is only ever the one
-// for this client's current request (other clients' replies are filtered out by DDS, stale
-// replies of earlier timed-out calls are dropped); when the server dies the call returns
-// kUnavailable within about a second (liveliness lease 500 ms) instead of waiting out its
-// timeout. A request is written again while no reply has yet shown that the server matched
-// this client (discovery is one-sided for a moment; see ClientOptions::first_resend_after),
+// for this client's current request (other clients' replies never reach it: the server writes
+// them into their own reply partitions; stale replies of earlier timed-out calls are dropped);
+// when the server dies the call returns kUnavailable within about a second (liveliness lease
+// 500 ms) instead of waiting out its timeout. A request is written again while no reply has
+// yet shown that the server matched this client (discovery is one-sided for a moment; see
+// ClientOptions::first_resend_after),
 // so the server may see a request id twice and must answer it the same way. With
 // validate_before_sending (the default) a request that breaks RequestLimits is refused
 // locally with the status the server would send; without it, lists up to twice their limit
