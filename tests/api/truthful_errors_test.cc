@@ -169,10 +169,11 @@ TEST(NotAnswering, AStoppedServerIsNotAnsweringThenAnswersAgainAndAKilledOneIsLo
   EXPECT_EQ(m.find("lost"), std::string::npos) << m;
   EXPECT_GT(waited, 1.8) << "it waited for its timeout: a stopped server may come back";
 
-  // A client made while the server is stopped: in this process it shares the domain (and what
-  // discovery knew) with the first client; a `cage rank` started now discovers nothing (the
-  // server cannot answer discovery), but is told of the stopped process holding a slot of the
-  // domain (exit 6, deadline_exceeded, not 5 "no server").
+  // A client made while the server is stopped: its reply reader is in a partition of its own,
+  // for which the stopped server cannot make a reply route (docs/service.md, "Reply routing"),
+  // so, like a `cage rank` started now (which discovers nothing: the server cannot answer
+  // discovery), it is told of the stopped process holding a slot of the domain (exit 6,
+  // deadline_exceeded, not 5 "no server").
   {
     auto late = Client::Connect({.dds = testing::Loopback(kDomain)});
     ASSERT_TRUE(late.ok()) << late.status().ToString();
@@ -180,8 +181,8 @@ TEST(NotAnswering, AStoppedServerIsNotAnsweringThenAnswersAgainAndAKilledOneIsLo
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.status().code(), StatusCode::kDeadlineExceeded) << r.status().ToString();
     const std::string& lm = r.status().message();
-    EXPECT_NE(lm.find("the CAGE server is not answering"), std::string::npos) << lm;
-    EXPECT_NE(lm.find("process " + std::to_string(server) + " on this host is stopped"), std::string::npos) << lm;
+    EXPECT_NE(lm.find("process " + std::to_string(server) + " ("), std::string::npos) << lm;
+    EXPECT_NE(lm.find("is stopped (SIGSTOP?) while holding a participant slot of the domain"), std::string::npos) << lm;
     const std::string cage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
     const std::string request = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/requests/hot_mug_handover.json";
     ShellRun cli = RunShell(cage + " rank --request " + request + " --domain 149 --timeout-ms 1000");
