@@ -14,11 +14,12 @@
 //   }
 //
 // Guarantees: a call returns within its timeout (plus a few ms); a reply is only ever the one
-// for this client's current request (other clients' replies are filtered out by DDS, stale
-// replies of earlier timed-out calls are dropped); when the server dies the call returns
-// kUnavailable within about a second (liveliness lease 500 ms) instead of waiting out its
-// timeout. A request is written again while no reply has yet shown that the server matched
-// this client (discovery is one-sided for a moment; see ClientOptions::first_resend_after),
+// for this client's current request (other clients' replies never reach it: the server writes
+// them into their own reply partitions; stale replies of earlier timed-out calls are dropped);
+// when the server dies the call returns kUnavailable within about a second (liveliness lease
+// 500 ms) instead of waiting out its timeout. A request is written again while no reply has
+// yet shown that the server matched this client (discovery is one-sided for a moment; see
+// ClientOptions::first_resend_after),
 // so the server may see a request id twice and must answer it the same way. With
 // validate_before_sending (the default) a request that breaks RequestLimits is refused
 // locally with the status the server would send; without it, lists up to twice their limit
@@ -93,7 +94,9 @@ struct ReplicaInfo {
 struct ClientStats {
   size_t calls = 0;
   size_t stale_replies_dropped = 0;  // replies to earlier (timed-out) requests
-  size_t foreign_replies_seen = 0;   // replies of another client of this reply slot (0 in one process)
+  size_t replies_received = 0;       // every reply sample taken from the reply readers, own or not
+  size_t foreign_replies_seen = 0;   // of those, replies to another client (0: DDS routes each client
+                                     // only its own, docs/service.md "Reply routing")
   size_t resends = 0;                // requests written again before a first reply (discovery)
   size_t failovers = 0;              // requests sent again because their replica's liveliness was lost
   size_t hedges = 0;                 // requests sent to another replica because no reply came in time
