@@ -1,4 +1,4 @@
-// Little-endian binary writer and bounds-checked reader of the model file (model.cc) and the
+// Little-endian binary writer and bounds-checked reader of the model file (model_file.cc) and the
 // blocks embedded in it (class_agnostic.cc). The reader never reads past its input: every call
 // returns false instead, and the caller reports kDataLoss.
 #pragma once

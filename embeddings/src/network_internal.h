@@ -261,7 +261,7 @@ template <typename T>
 struct EncodedBatch {
   IntMat cat;                 // n x kFieldCount vocabulary ids (0 = OOV)
   IntMat sem;                 // n x semantic fields: vocabulary ids of the model's wide-only /
-                              // one-hot fields (model.cc), not read by the network
+                              // one-hot fields (feature_encoder.cc), not read by the network
   IntMat wide;                // n x wide_terms wide slot ids
   std::vector<int> object;    // n: row of the unique-object arrays
   std::vector<int> part_offsets{0};  // U + 1

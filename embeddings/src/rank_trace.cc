@@ -1,0 +1,211 @@
+// A ranked grasp's explanation trace (Trace): its summary line, OOV and missing-descriptor steps,
+// its facts, the wide terms, the deep part, each part's effect and the precedents; the context
+// steps shared by a reply's grasps, the unfamiliar and reject steps.
+#include "cage/embeddings/ranker.h"
+
+#include <algorithm>
+#include <charconv>
+#include <span>
+#include <string>
+
+#include "cage/kg/format.h"
+#include "cage/kg/grasp_semantics.h"
+
+#include "ranker_internal.h"
+
+namespace cage::embeddings {
+
+std::string Ranker::Impl::SitePhrase(const GraspFeatures& g, const ObjectFeatures& o) {
+  if (g.approach.empty() && g.region.empty() && g.protrusion.empty() && g.along.empty()) return "";
+  return kg::DescribeGraspSite({.approach = g.approach, .region = g.region, .protrusion = g.protrusion,
+                                .along = g.along, .upright = o.upright, .footprint = o.footprint,
+                                .containment = o.containment, .size = o.size});
+}
+
+std::string_view Ranker::Impl::TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last) {
+  if (!t.is_iri()) return w.Add(t.ToCompact());
+  const std::string_view iri = t.text();
+  if (last->valid && last->key == iri) return last->text;
+  const std::string_view text = w.OnceWritten(w.terms, iri, [&] {
+    // An IRI without ':' (a request's own node: "g3", "handle") is none of the prefixed
+    // namespaces, so ToCompact() gives "<iri>": written in place.
+    return iri.find(':') == std::string_view::npos ? w.Cat({"<", iri, ">"}) : w.Add(t.ToCompact());
+  });
+  *last = {true, 0, iri, text};
+  return text;
+}
+
+TraceStep Ranker::Impl::FactStep(const kg::Statement& st, TraceWriter& w) {
+  const int origin_id = static_cast<int>(st.provenance.origin);
+  const std::string& source = st.provenance.source;
+  TraceWriter::Last& last = w.last_fact[3];
+  std::string_view provenance;
+  if (last.valid && last.origin == origin_id && last.key == source) {
+    provenance = last.text;
+  } else {
+    const std::string_view origin = kg::OriginName(st.provenance.origin);
+    provenance = w.Once(w.provenances, std::pair<int, std::string_view>(origin_id, source), [&] {
+      return source.empty() ? std::string(origin) : std::string(origin) + " (" + source + ")";
+    });
+    last = {true, origin_id, source, provenance};
+  }
+  return {w.fact, TermText(st.subject, w, &w.last_fact[0]), TermText(st.predicate, w, &w.last_fact[1]),
+          TermText(st.object, w, &w.last_fact[2]), 0.0, provenance};
+}
+
+std::vector<TraceStep> Ranker::Impl::ContextSteps(const Scored& s, const RankRequest& request, TraceWriter& w) const {
+  std::vector<TraceStep> steps;
+  steps.reserve(std::min(s.set().context_facts, kMaxContextFacts) + 1);
+  for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) steps.push_back(FactStep(s.set().facts[i], w));
+  if (s.rejected) steps.push_back(RejectStep(request, w));
+  AddUnfamiliarSteps(s, request, w, &steps);
+  return steps;
+}
+
+void Ranker::Impl::AddUnfamiliarSteps(const Scored& s, const RankRequest& request, TraceWriter& w, std::vector<TraceStep>* steps) const {
+  for (const auto& [field, value] : s.unfamiliar) {
+    const std::string_view v = w.Add(value);
+    std::string_view how;
+    if (field == "class" && model->class_agnostic_head()) {
+      const ClassAgnosticHead& head = *model->class_agnostic_head();
+      auto it = head.class_contexts().find(value);
+      const int seen = it == head.class_contexts().end() ? 0 : it->second;
+      how = w.Cat({"p(suitable) from the class-agnostic head, which never reads the class: a logistic regression over "
+                   "the task x the grasp's site in the object's own frame and the object's shape, calibrated on "
+                   "classes left out in training (",
+                   w.Add(std::to_string(seen)), " labelled contexts of it, fewer than ",
+                   w.Add(std::to_string(head.options().min_class_contexts)), ")"});
+    } else if (field == "class") {
+      how = "scored without it: the class's learned out-of-vocabulary entry, and what transfers (the parts' "
+            "affordances and materials, the task and state, the grasp's site and geometry)";
+    }
+    else if (field == "affordance")
+      how = "a part affordance the model never saw and the graph's affordance ontology does not map to one it "
+            "did: the part is read as out-of-vocabulary";
+    else
+      how = "never in the model's training data: read as out-of-vocabulary";
+    steps->push_back({w.unfamiliar, w.Add(field), w.model, v, 0.0, w.Cat({field, " '", v, "' is unfamiliar: ", how})});
+  }
+  if (s.reject_withheld) steps->push_back(RejectStep(request, w, /*withheld=*/true));
+}
+
+TraceStep Ranker::Impl::RejectStep(const RankRequest& request, TraceWriter& w, bool withheld) {
+  const FixedDigits threshold(request.reject_threshold, 3);
+  return {w.reject, w.context, w.reject_threshold, w.Add(threshold), request.reject_threshold,
+          w.Cat({"every grasp has p(suitable) below ", threshold,
+                 withheld ? ", but the context is unfamiliar to the model: not rejected on unfamiliarity alone"
+                          : ": the context is rejected"})};
+}
+
+ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
+                       bool full, PrecedentSearch* search, TraceWriter& w) const {
+  const Example& e = s.set().examples[row];
+  const GraspFeatures& g = s.set().grasp_of(row);
+  const ObjectFeatures& o = s.set().object_of(row);
+  PrecedentSearch::Result& found = FindPrecedents(s.set(), row, search);
+  const std::vector<size_t>& precedents = found.rows;
+  if (!found.traced) PrecedentSteps(&found, full, w);
+  const int suitable = found.suitable;
+  // The strings of the set and the breakdown that repeat across grasps, once per reply.
+  auto name = [&](std::string_view v) { return w.Name(v); };
+
+  ExplanationTrace t;
+  // Where the grasp sits, in the class-agnostic terms that carry to new object classes.
+  const std::string site_phrase = SitePhrase(g, o);
+  const std::string_view site = site_phrase.empty() ? std::string_view() : w.Add(site_phrase);
+  // The summary line; it quotes the strongest wide term and the top part.
+  {
+    const bool material = !g.material.empty(), wide = !b.wide_terms.empty(), top = !b.parts.empty();
+    const bool any = !precedents.empty(), oov = !b.oov.empty();
+    const FixedDigits p(b.probabilities(kColSuitable), 2);
+    const FixedDigits top_delta(top ? b.parts.front().delta : 0.0, 2, true);
+    using V = std::string_view;
+    char digits[3][24];  // the three counts in decimal (to_chars: no locale, no allocation)
+    auto count = [&](int k, bool shown, size_t value) {
+      return shown ? V(digits[k], static_cast<size_t>(std::to_chars(digits[k], digits[k] + 24, value).ptr - digits[k])) : V();
+    };
+    const V n_suitable = count(0, any, static_cast<size_t>(suitable)), n_all = count(1, any, precedents.size()),
+            n_oov = count(2, oov, b.oov.size());
+    const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
+    // "; +0.3 task×grasp_affordance=pour×handle", once per wide term of the reply.
+    const V wide_part = !wide ? V() : w.OnceWritten(w.wide_summaries, KeyOf(b.wide_terms.front()), [&] {
+      const WideTerm& front = b.wide_terms.front();
+      return w.Cat({"; ", FixedDigits(front.weight, 1, true), " ", front.feature});
+    });
+    t.summary = w.Cat({g.affordance.empty() ? V("grasp ") : V(g.affordance), g.affordance.empty() ? V(g.grasp) : V(),
+                       material ? " (" : "", g.material, material ? ")" : "", " on ", Article(e.state.empty() ? noun : V(e.state)), e.state,
+                       e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
+                       site.empty() ? "" : "; ", site,
+                       wide_part, top ? "; top part " : "",
+                       top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
+                       n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
+                       oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
+  }
+  size_t grasp_facts = 0;
+  for (uint32_t fi : e.facts) grasp_facts += fi >= s.set().context_facts;
+  t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps,
+                           b.oov.size() + b.missing.size() + (full ? std::min(s.set().context_facts, kMaxContextFacts) : 0) +
+                               std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
+                               found.step_count + 1));
+  auto add = [&](const TraceStep& step) {
+    if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(step);
+  };
+
+  for (const std::string& f : b.oov) {
+    const std::string_view object = w.Add(f);
+    add({w.oov, w.model, w.vocabulary, object, 0.0,
+         w.Cat({f, " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"})});
+  }
+  for (const std::string& f : b.missing) {
+    const std::string_view object = w.Add(f);
+    add({w.oov, name(g.grasp), w.descriptor, object, 0.0, w.Cat({f, " missing: replaced by the training mean"})});
+  }
+  if (full) {
+    for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set().facts[i], w));
+  }
+  if (!site.empty()) add({w.site, name(g.grasp), w.cage_site, site, 0.0, site});
+  size_t facts = 0;
+  for (uint32_t fi : e.facts) {
+    if (fi < s.set().context_facts) continue;
+    if (facts++ >= kMaxGraspFacts) break;
+    add(FactStep(s.set().facts[fi], w));
+  }
+  if (b.class_agnostic) {  // the head's exact terms, then what the network alone said
+    for (const WideTerm& term : b.wide_terms)
+      add({w.wide, name(term.feature), w.head, {}, term.weight,
+           w.Cat({FixedDigits(term.weight, 2, true), " to the class-agnostic head's logit(suitable)"})});
+    add({w.head, w.head, w.model, {}, b.network_suitable,
+         w.Cat({"scored by the class-agnostic head (the class is unfamiliar); the network alone gave p(suitable) ",
+                FixedDigits(b.network_suitable, 3)})});
+  }
+  for (const WideTerm& term : b.class_agnostic ? std::span<const WideTerm>() : std::span<const WideTerm>(b.wide_terms)) {
+    const std::string_view text = w.OnceWritten(w.wide_steps, KeyOf(term), [&] {
+      return w.Cat({FixedDigits(term.weight, 2, true), " to logit(suitable) - mean(other logits)", term.oov ? " [OOV]" : ""});
+    });
+    add({w.wide, name(term.feature), w.vs_others, {}, term.weight, text});
+  }
+  const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
+  const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
+  if (!model->options().wide_only && !b.class_agnostic) {
+    const std::string_view text = w.OnceWritten(w.deep_steps, NumbersKey(deep_margin, wide_margin), [&] {
+      return w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
+                    " (logit(suitable) - mean(other logits))"});
+    });
+    add({w.deep, w.deep, w.vs_others, {}, deep_margin, text});
+  }
+  for (const PartEffect& p : b.parts) {
+    const std::string_view text = w.OnceWritten(w.part_steps, NumbersKey(p.p_suitable_without, p.delta), [&] {
+      return w.Cat({"without this part p(suitable) = ", FixedDigits(p.p_suitable_without, 3), " (",
+                    FixedDigits(-p.delta, 3, true), ")"});
+    });
+    const std::string_view* names = w.PartNames(p);
+    add({w.part, names[0], names[1], names[2], p.delta, text});
+  }
+  for (size_t i = 0; i < found.step_count; ++i) add(found.steps[i]);
+  if (!found.reusable) found.traced = false;
+  if (full && s.rejected) add(RejectStep(request, w));
+  t.text = w.shared();
+  return t;
+}
+
+}  // namespace cage::embeddings

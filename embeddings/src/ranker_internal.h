@@ -1,0 +1,185 @@
+// Ranker::Impl, the state of a Ranker, shared by its stages (internal to embeddings/src):
+//   ranker.cc      scoring a request (the walk of its own or its stored grasps, the model's
+//                  score), ordering, the unfamiliar context, the public Ranker
+//   precedents.cc  the labelled examples of the store as precedents: index and search
+//   rank_trace.cc  a ranked grasp's explanation trace: context facts, wide, deep, part,
+//                  precedent, unfamiliar and reject steps
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/triple_store.h"
+#include "trace_writer_internal.h"
+
+namespace cage::embeddings {
+
+// Trace sizes. A ranked grasp of a Rank reply carries only its own steps, leaner than the
+// full trace Explain returns: the context's facts go once into RankReply::context_steps, and
+// alike precedents are merged into one step with their count.
+constexpr size_t kMaxContextFacts = 24;
+constexpr size_t kMaxGraspFacts = 8;
+constexpr size_t kMaxWideSteps = 6;      // Explain
+constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
+constexpr size_t kPrecedents = 10;
+constexpr size_t kPrecedentSteps = 5;
+
+class Ranker::Impl {
+ public:
+  const kg::TripleStore* store = nullptr;
+  std::shared_ptr<const WideDeepModel> model;
+  std::string version;  // ModelVersion::ToString(), "" = none given
+
+
+  // The labelled examples of the store, walked once on first use (precedents).
+  const ExampleSet& Precedents() const;
+
+  // Precedent search state shared by the grasps of one request: the part of each precedent's
+  // score that depends only on the context, and the result for grasps without a descriptor
+  // (which then depends only on the grasp's affordance).
+  struct PrecedentSearch {
+    bool ready = false;
+    std::vector<int> context_score;
+    // A search's result: the precedents' rows, and once traced (`steps` set) what a trace
+    // takes from them, for the next grasp with the same result.
+    struct Result {
+      std::vector<size_t> rows;
+      bool reusable = false;  // a result of by_affordance (the same for all its grasps)
+      bool traced = false;
+      int suitable = 0;
+      size_t step_count = 0;
+      TraceStep steps[kPrecedentSteps];
+    };
+    // Per grasp affordance (a view into the query set; a request has a few): the precedents of
+    // the best score (context and affordance) in row order, the only ones a grasp of that
+    // affordance can be given, and once found, the result of its grasps without a descriptor.
+    struct ByAffordance {
+      std::string_view affordance;
+      std::vector<uint32_t> best;
+      bool has_result = false;
+      Result result;
+    };
+    std::deque<ByAffordance> by_affordance;
+    struct Candidate {
+      double distance;
+      size_t row;
+    };
+    std::vector<Candidate> top;  // working memory
+    Result last;                 // the last result for a grasp with a descriptor
+  };
+
+  // A stored object's grasps walked for one (object, task, state) at one commit of the store:
+  // the candidates read from it (StoredGraspCandidates) and the rows the walk made of them.
+  // Immutable once made, shared by the requests (and threads) that rank the same context.
+  struct StoredWalk {
+    uint64_t commit = 0;  // the store's commit_number() it was read at
+    std::vector<GraspCandidate> candidates;
+    ExampleSet set;
+  };
+
+  struct Scored {
+    ExampleSet own;             // the rows of a request with its own grasps (storage reused)
+    ScoredBatch batch;          // the model's forward pass, reused by the explanations
+    std::vector<size_t> order;  // rows, best first
+    bool rejected = false;
+    // What the model never saw in training (field, value: "class", "mug"), and whether a
+    // rejection was withheld because of it (the reject option never fires on unfamiliarity
+    // alone: a low score there is no evidence that no grasp suits the job).
+    std::vector<std::pair<std::string_view, std::string>> unfamiliar;
+    bool reject_withheld = false;
+    // A request for the stored grasps of its object: the walk of them (shared); otherwise
+    // null and the request's own grasps are the rows' candidates.
+    std::shared_ptr<const StoredWalk> walk;
+    const ExampleSet& set() const { return walk ? walk->set : own; }
+    bool ranks_stored() const { return walk != nullptr; }
+    double p(size_t row, int column) const { return batch.probabilities()(static_cast<Eigen::Index>(row), column); }
+    const GraspCandidate& candidate(const RankRequest& request, size_t row) const {
+      return walk ? walk->candidates[row] : request.grasps[row];
+    }
+  };
+
+  // The walk of `request`'s stored grasps (RanksStoredGrasps): kept per (object id, task,
+  // state) while the store's commit number stays the same, so repeated requests for a
+  // perceived object skip reading its grasps' facts again. The walk of a request that names
+  // more than the object's id (inline fields, which the walk may read) is not kept.
+  StatusOr<std::shared_ptr<const StoredWalk>> WalkStored(const RankRequest& request) const;
+
+  // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
+  // by the feature walk as it reads it, scored once. A request without grasps for a stored
+  // object ranks the object's stored grasps: the same request with them as its candidates.
+  // Into `out`, whose storage is reused (Rank keeps one per thread); on an error it holds
+  // nothing usable.
+  Status Score(const RankRequest& request, Scored* out) const;
+
+  // The request's vocabulary the model was not trained on: task, state, class (when the model
+  // reads it), each part's affordance (after the graph's ontology) and material.
+  void FindUnfamiliar(Scored& s) const;
+
+  RankedGrasp Ranked(const Scored& s, const RankRequest& request, size_t position) const;
+
+  // "side grasp below the rim of a tall container" from the grasp-site and shape facts; "" when
+  // the grasp has none.
+  static std::string SitePhrase(const GraspFeatures& g, const ObjectFeatures& o);
+
+  // A term of a fact as the trace names it (Term::ToCompact), an IRI's once per reply.
+  // `last`: the previous fact's term in the same position and its text — consecutive facts
+  // mostly share their predicate and provenance, often their object.
+  static std::string_view TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last);
+
+  static TraceStep FactStep(const kg::Statement& st, TraceWriter& w);
+
+  // The steps shared by every grasp of the request: its context facts, then the reject rule.
+  std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request, TraceWriter& w) const;
+
+  // One step per unfamiliar value, and the withheld rejection, in every reply that has them
+  // (traced or not): "class 'mug' is unfamiliar: ...".
+  void AddUnfamiliarSteps(const Scored& s, const RankRequest& request, TraceWriter& w, std::vector<TraceStep>* steps) const;
+
+  // The reject rule as it applied, or as it was withheld for an unfamiliar context.
+  static TraceStep RejectStep(const RankRequest& request, TraceWriter& w, bool withheld = false);
+
+  // The most similar labelled grasps of the graph: same task and grasp affordance first, then
+  // class and state; ties broken by descriptor distance, then by row.
+  // The result lives in `search` until the next call.
+  PrecedentSearch::Result& FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const;
+
+  // The entry of `affordance_name` in search->by_affordance, made (its best precedents found)
+  // the first time a request asks for it.
+  PrecedentSearch::ByAffordance& ForAffordance(std::string_view affordance_name, PrecedentSearch* search) const;
+
+  // What a trace takes from a precedent search's result: the count of suitable precedents and
+  // the steps. Rank (not `full`): alike precedents (same text) become one step, "(xN)"
+  // appended; the first one's context and grasp name it.
+  void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
+
+  // One grasp's trace from its score breakdown `b`, its strings written by `w`.
+  // `full` (Explain): the context's facts and the reject rule included, every precedent its
+  // own step. Otherwise (Rank): only the grasp's own steps.
+  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
+                         bool full, PrecedentSearch* search, TraceWriter& w) const;
+
+ private:
+  mutable std::once_flag once_;
+  mutable ExampleSet precedents_;
+  mutable std::vector<std::string> precedent_text_;  // per row of precedents_
+  mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
+  mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
+  mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
+  mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)
+  // WalkStored's walks by "object id\0task\0state", all of one commit of the store.
+  static constexpr size_t kMaxStoredWalks = 32;
+  mutable std::mutex walks_mu_;
+  mutable std::unordered_map<std::string, std::shared_ptr<const StoredWalk>> walks_;
+};
+
+}  // namespace cage::embeddings
