@@ -163,7 +163,7 @@ struct ModelOptions {
 // datasets/evaluation.h). kInvalidArgument for other names.
 Status ApplyAblation(std::string_view ablation, ModelOptions* options);
 
-// The model that transfers to object classes it never saw (issue 11, docs/results.md): reads the
+// The model that transfers to object classes it never saw (docs/results.md): reads the
 // class-agnostic grasp-site and shape facts (grasp_semantics), the grasp's site in the object's
 // own frame (site_geometry) and the semantic crosses; with `without_class` the object class is
 // left out (no_class), otherwise it is replaced by out-of-vocabulary in half the training rows.

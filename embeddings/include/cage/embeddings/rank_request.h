@@ -27,7 +27,8 @@
 // ranks every grasp the store holds for it (`?g cage:graspOf <object>`, in cage:graspIndex
 // order), each with its stored part (cage:onPart), descriptor and pose (cage:pose in the frame
 // cage:poseFrame names); the candidates are named by their node ("cage:perceived_mug_1_grasp_3")
-// and rank exactly as the same grasps would inline (ExpandStoredGrasps is that expansion).
+// and rank exactly as the same grasps would inline (StoredGraspCandidates in features.h reads
+// them; the Ranker ranks them as the request's candidates).
 // Every ranked grasp carries its pose, so that a robot can execute the one it picks.
 #pragma once
 
