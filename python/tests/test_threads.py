@@ -36,8 +36,10 @@ def test_two_threads_rank_concurrently(ranker):
     finally:
         sys.setswitchinterval(old)
     switches = sum(1 for x, y in zip(log, log[1:]) if x != y)
-    # Holding the GIL through rank, one thread would finish all its calls first: 1 switch.
-    assert switches > 10, f"rank calls did not interleave ({switches} switches): is the GIL released?"
+    # Holding the GIL through rank, one thread would finish all its calls first: 1 switch. With
+    # it released, how often the other thread wins the GIL back depends on the OS scheduler: on
+    # a loaded 2-core machine 10 switches of 400 calls were seen, unloaded hundreds.
+    assert switches >= 3, f"rank calls did not interleave ({switches} switches): is the GIL released?"
     for name in "ab":
         assert len(results[name]) == calls
         assert all(np.array_equal(p, expected) for p in results[name])
