@@ -1,0 +1,23 @@
+// Validation of a rank request at the trust boundary (the server, the offline entry), in one
+// wording for every caller.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include "cage/embeddings/request.h"
+#include "cage/kg/status.h"
+
+namespace cage::embeddings {
+
+// One string field of a request (rank, explain or teach): kInvalidArgument when `required` and
+// empty or when it is not UTF-8 without NUL (kg::CheckText), kOutOfRange beyond
+// RequestLimits::kMaxString bytes; the message starts with `path`.
+Status CheckRequestString(std::string_view value, const std::string& path, bool required);
+
+// Checks bounds, finite numbers and unit quaternions (|q| within 1e-3 of 1).
+// Returns kOutOfRange / kInvalidArgument naming the field ("grasps[3].orientation: ...").
+// An empty grasp list is valid only with an object id (the object's stored grasps).
+Status ValidateRankRequest(const RankRequest& request);
+
+}  // namespace cage::embeddings
