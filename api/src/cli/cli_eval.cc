@@ -257,7 +257,7 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "the other classes under every task")
       ->capture_default_str()->check(CLI::IsMember({"same-task", "all-tasks"}));
   cmd->add_option("--methods", args->methods,
-                  "Comma list of wd,no_head,wide,deep,no_state,no_task,no_pooling,no_dense,lr,ft,vf,ca (default: all)");
+                  "Comma list of wd,no_head,wide,deep,no_state,no_task,no_pooling,no_dense,lr,ft,vf,ca (default: all but no_head, the network without its class-agnostic head)");
   cmd->add_option("--seed", args->seed, "Base seed of the splits and models")->capture_default_str();
   cmd->add_option("--epochs", args->epochs, "Override Wide&Deep training epochs (0 = eval preset, 30)")
       ->check(CLI::Range(0, 100000));
