@@ -8,7 +8,6 @@
 #include <iterator>
 #include <map>
 #include <set>
-#include <sstream>
 
 #include "binary_io_internal.h"
 
@@ -22,6 +21,9 @@ constexpr int kOpeningEntry = 4; // SG14000 grasp descriptor: the opening distan
 using SparseRows = Eigen::SparseMatrix<double, Eigen::RowMajor>;
 
 double Finite(double v) { return std::isfinite(v) ? v : 0.0; }
+double Sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
+// -log p(y | z) of a logistic model, log(1 + e^z) - y z, stably; its derivative is sigmoid(z) - y.
+double LogLoss(double z, double y) { return (z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z))) - y * z; }
 
 // Mean negative log-likelihood of a logistic model + l2/2 |w|².
 class LogisticLoss final : public ceres::FirstOrderFunction {
@@ -33,10 +35,8 @@ class LogisticLoss final : public ceres::FirstOrderFunction {
     double loss = 0;
     Eigen::VectorXd residual(z.size());
     for (Eigen::Index i = 0; i < z.size(); ++i) {
-      // log(1 + e^z) - y z, stably; its derivative is sigmoid(z) - y.
-      const double zi = z(i);
-      loss += (zi > 0 ? zi + std::log1p(std::exp(-zi)) : std::log1p(std::exp(zi))) - (*y_)(i) * zi;
-      residual(i) = 1.0 / (1.0 + std::exp(-zi)) - (*y_)(i);
+      loss += LogLoss(z(i), (*y_)(i));
+      residual(i) = Sigmoid(z(i)) - (*y_)(i);
     }
     const double n = static_cast<double>(x_->rows());
     cost[0] = loss / n + 0.5 * l2_ * w.squaredNorm();
@@ -64,8 +64,8 @@ class CalibrationLoss final : public ceres::FirstOrderFunction {
     const double a = std::exp(p[0]);
     for (size_t i = 0; i < z_->size(); ++i) {
       const double t = a * (*z_)[i] + p[1];
-      loss += (t > 0 ? t + std::log1p(std::exp(-t)) : std::log1p(std::exp(t))) - (*y_)[i] * t;
-      const double r = 1.0 / (1.0 + std::exp(-t)) - (*y_)[i];
+      loss += LogLoss(t, (*y_)[i]);
+      const double r = Sigmoid(t) - (*y_)[i];
       ga += r * a * (*z_)[i];
       gb += r;
     }
@@ -94,8 +94,6 @@ Status Minimise(ceres::FirstOrderFunction* loss, int max_iterations, double* par
     return InternalError(std::string("class-agnostic head: the ") + what + " solver failed: " + summary.message);
   return Status::Ok();
 }
-
-double Sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
 
 // The categorical values of a row, in a fixed order ("" values are left out).
 template <typename Fn>
@@ -130,18 +128,6 @@ Status ClassAgnosticOptions::Validate() const {
   if (!(memory_gain >= 0) || !std::isfinite(memory_gain) || !(memory_bandwidth > 0) || !std::isfinite(memory_bandwidth))
     return InvalidArgumentError("class-agnostic head: memory_gain must be >= 0 and memory_bandwidth > 0");
   return Status::Ok();
-}
-
-std::string ClassAgnosticOptions::Summary() const {
-  std::ostringstream s;
-  s << "site";
-  if (object_shape) s << ", shape";
-  if (shape_facts) s << ", shape facts";
-  if (part_affordance) s << ", affordance";
-  if (state) s << ", state";
-  if (state_x_affordance) s << ", state x affordance";
-  s << ", l2 " << l2 << (calibrate ? ", calibrated" : "");
-  return s.str();
 }
 
 void ClassAgnosticHead::Inputs(const ExampleSet& set, size_t row, std::vector<double>* numeric,
@@ -338,14 +324,12 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
 }
 
 Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows) {
-  ClassAgnosticHead& head = *this;
-  const ClassAgnosticOptions& options = options_;
   // Leave-one-class-out: the logits a head fitted without a class gives that class.
   std::map<std::string, std::vector<size_t>> by_class;
   for (size_t r : rows)
     if (!set.object_of(r).object_class.empty()) by_class[set.object_of(r).object_class].push_back(r);
   if (by_class.size() < 2) return Status::Ok();
-  ClassAgnosticOptions inner = options;
+  ClassAgnosticOptions inner = options_;
   inner.calibrate = false;
   std::vector<double> z, labels;
   std::vector<size_t> others;
@@ -363,18 +347,10 @@ Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_
   CAGE_RETURN_IF_ERROR(Minimise(new CalibrationLoss(&z, &labels), 100, ab, "calibration"));
   if (!std::isfinite(std::exp(ab[0])) || !std::isfinite(ab[1]))
     return InternalError("class-agnostic head: the calibration did not converge");
-  head.scale_ = std::exp(ab[0]);
-  head.bias_ = ab[1];
-  head.calibration_classes_ = static_cast<int>(by_class.size());
+  scale_ = std::exp(ab[0]);
+  bias_ = ab[1];
+  calibration_classes_ = static_cast<int>(by_class.size());
   return Status::Ok();
-}
-
-std::string ClassAgnosticHead::Describe() const {
-  std::ostringstream s;
-  s << "logistic regression over task x (" << options_.Summary() << "): " << weights_.size() << " weights";
-  if (calibration_classes_ > 0)
-    s << ", calibrated on " << calibration_classes_ << " classes left out (scale " << scale_ << ", bias " << bias_ << ")";
-  return s.str();
 }
 
 void ClassAgnosticHead::Serialize(std::string* out) const {

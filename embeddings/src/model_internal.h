@@ -192,14 +192,19 @@ class WideDeepModel::Impl {
   // shares the rest. Returns the network's p(suitable).
   template <typename Row>
   double ComposeHead(const ExampleSet& set, size_t row, Row&& p) const {
+    using T = std::decay_t<decltype(p(0))>;  // float (a scored batch) or double (Predict)
     const double network = p(kColSuitable);
     const double suitable = head->Suitable(set, row);
     const double rest = double(p(kColNeutral)) + double(p(kColNotSuitable));
-    const double share = rest > 0 ? (1.0 - suitable) / rest : 0.0;
-    p(kColNeutral) = rest > 0 ? static_cast<std::decay_t<decltype(p(0))>>(p(kColNeutral) * share) : 0;
-    p(kColNotSuitable) = rest > 0 ? static_cast<std::decay_t<decltype(p(0))>>(p(kColNotSuitable) * share)
-                                  : static_cast<std::decay_t<decltype(p(0))>>(1.0 - suitable);
-    p(kColSuitable) = static_cast<std::decay_t<decltype(p(0))>>(suitable);
+    if (rest > 0) {
+      const double share = (1.0 - suitable) / rest;
+      p(kColNeutral) = static_cast<T>(p(kColNeutral) * share);
+      p(kColNotSuitable) = static_cast<T>(p(kColNotSuitable) * share);
+    } else {
+      p(kColNeutral) = 0;
+      p(kColNotSuitable) = static_cast<T>(1.0 - suitable);
+    }
+    p(kColSuitable) = static_cast<T>(suitable);
     return network;
   }
 

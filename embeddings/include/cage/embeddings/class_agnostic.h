@@ -75,8 +75,6 @@ struct ClassAgnosticOptions {
   bool operator==(const ClassAgnosticOptions&) const = default;
   // Ok, or kInvalidArgument naming the bad field.
   Status Validate() const;
-  // "site, shape facts, affordance, state, state x affordance, l2 0.01, calibrated".
-  std::string Summary() const;
 };
 
 class ClassAgnosticHead {
@@ -117,11 +115,8 @@ class ClassAgnosticHead {
   double calibration_scale() const { return scale_; }
   double calibration_bias() const { return bias_; }
   int calibration_classes() const { return calibration_classes_; }
-  size_t parameter_count() const { return weights_.size(); }
   static constexpr size_t kMaxMemory = 4096;
   size_t memory_size() const { return memory_.size(); }
-  // "logistic regression over task x (...): 312 weights, calibrated on 4 classes left out (scale 0.61, bias -0.20)".
-  std::string Describe() const;
 
   // Binary form (little-endian, embedded in the model file). Deserialize checks every size and
   // value: kDataLoss naming what is wrong.
