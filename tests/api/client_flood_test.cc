@@ -31,14 +31,7 @@ namespace {
 using namespace std::chrono_literals;
 constexpr int kDomain = 147;
 
-// Resident memory of process `pid` in kB (VmRSS), or -1.
-long RssKb(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
-  return -1;
-}
+using testing::RssKb;
 
 size_t FloodClients() {
   const char* env = std::getenv("CAGE_FLOOD_CLIENTS");

@@ -46,13 +46,7 @@ constexpr int kDomain = 190;
 const std::string kCage = std::string(CAGE_BINARY_DIR) + "/bin/cage";
 const std::string kStarter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter";
 
-long RssKb(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
-  return -1;
-}
+using testing::RssKb;
 
 size_t SlotsUsed() {
   const char* env = std::getenv("CAGE_REPLY_MEMORY_SLOTS");

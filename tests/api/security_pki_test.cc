@@ -63,32 +63,23 @@ TEST(SecurityCli, InitThenSecuredDemoWorksAndRolesAreChecked) {
   ASSERT_TRUE(fs::exists(kCage)) << kCage << " not built (a dependency of this test)";
   TempDir tmp;
   const std::string pki = tmp / "pki";
-  auto sh = [](const std::string& cmd) {
-    std::pair<int, std::string> r{-1, ""};
-    FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-    if (p == nullptr) return r;
-    char buf[4096];
-    size_t n;
-    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.second.append(buf, n);
-    const int status = pclose(p);
-    r.first = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return r;
-  };
+  auto sh = [](const std::string& cmd) { return testing::RunShell(cmd); };
+
   const auto init = sh(kCage + " security init " + pki + " --days 2");
-  ASSERT_EQ(init.first, 0) << init.second;
-  EXPECT_NE(init.second.find("operator/permissions.p7s"), std::string::npos) << init.second;
+  ASSERT_EQ(init.code, 0) << init.out;
+  EXPECT_NE(init.out.find("operator/permissions.p7s"), std::string::npos) << init.out;
   const std::string demo = kCage + " demo --domain " + std::to_string(kDomain) + " --security " + pki;
   const auto secured = sh(demo);
-  EXPECT_EQ(secured.first, 0) << secured.second;
-  EXPECT_NE(secured.second.find("DDS Security on: server role 'server', client role 'robot'"), std::string::npos)
-      << secured.second;
-  EXPECT_NE(secured.second.find("Service summary: 5 rank"), std::string::npos) << secured.second;
+  EXPECT_EQ(secured.code, 0) << secured.out;
+  EXPECT_NE(secured.out.find("DDS Security on: server role 'server', client role 'robot'"), std::string::npos)
+      << secured.out;
+  EXPECT_NE(secured.out.find("Service summary: 5 rank"), std::string::npos) << secured.out;
   const auto as_server = sh(demo + " --role server");
-  EXPECT_EQ(as_server.first, 7) << as_server.second;
-  EXPECT_NE(as_server.second.find("permission_denied"), std::string::npos) << as_server.second;
+  EXPECT_EQ(as_server.code, 7) << as_server.out;
+  EXPECT_NE(as_server.out.find("permission_denied"), std::string::npos) << as_server.out;
   const auto nobody = sh(demo + " --role nobody");
-  EXPECT_EQ(nobody.first, 1) << nobody.second;
-  EXPECT_NE(nobody.second.find("no role 'nobody'"), std::string::npos) << nobody.second;
+  EXPECT_EQ(nobody.code, 1) << nobody.out;
+  EXPECT_NE(nobody.out.find("no role 'nobody'"), std::string::npos) << nobody.out;
 }
 
 TEST(SecurityPki, PermissionsFollowTheAccessTable) {

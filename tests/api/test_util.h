@@ -11,6 +11,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <fstream>
 #include <string>
 #include <thread>
 
@@ -23,6 +25,15 @@
 #include "shell.h"
 
 namespace cage::api::testing {
+
+// Resident memory of process `pid` in kB (VmRSS of /proc/<pid>/status), or -1.
+inline long RssKb(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  return -1;
+}
 
 inline DdsOptions Loopback(int domain) { return DdsOptions{.domain = domain, .config_xml = LoopbackConfigXml()}; }
 
