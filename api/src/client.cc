@@ -558,7 +558,7 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
 StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
-  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp id", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp_id", true));  // as the server words it
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_ExplainRequest sample{};
   sample.client = impl_->id_;

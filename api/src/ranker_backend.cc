@@ -12,10 +12,10 @@ namespace {
 class RankerBackend : public ServiceBackend {
  public:
   RankerBackend(const kg::TripleStore& store, const embeddings::Ranker& ranker) : store_(store), ranker_(ranker) {}
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const override {
     return ranker_.Rank(request);
   }
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& request,
                                              std::string_view grasp_id) const override {
     CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, ranker_.Explain(request, grasp_id));
     return embeddings::ExplainReply{std::move(grasp), ranker_.version()};
@@ -50,12 +50,12 @@ std::shared_ptr<const embeddings::Ranker> LiveRankerBackend::ranker() const {
   return ranker_;
 }
 
-StatusOr<embeddings::RankReply> LiveRankerBackend::Rank(const embeddings::RankRequest& request) const {
+StatusOr<embeddings::RankReply> LiveRankerBackend::Rank(const embeddings::ValidRankRequest& request) const {
   const auto reading = store_.LockForReading();
   return ranker()->Rank(request);
 }
 
-StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::RankRequest& request,
+StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::ValidRankRequest& request,
                                                               std::string_view grasp_id) const {
   const auto reading = store_.LockForReading();
   const std::shared_ptr<const embeddings::Ranker> r = ranker();

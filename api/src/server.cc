@@ -453,9 +453,10 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
 }
 
 void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_clock::time_point start) {
-  const embeddings::RankRequest request = internal::FromWire(rq.body);
-  // The backend validates (ServiceBackend's contract): the request is checked once.
-  const StatusOr<embeddings::RankReply> reply = backend_.Rank(request);
+  // Validated once, here where it enters (ServiceBackend's contract); the backend checks nothing again.
+  const StatusOr<embeddings::ValidRankRequest> valid = internal::TakeRankRequest(rq.body);
+  const StatusOr<embeddings::RankReply> reply =
+      valid.ok() ? backend_.Rank(*valid) : StatusOr<embeddings::RankReply>(valid.status());
   const Status status = reply.ok() ? Status::Ok() : reply.status();
   internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
   // Counted before the reply leaves, so a client that reads stats() after its reply sees it.
@@ -465,7 +466,8 @@ void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_c
     ++stats_.rejected;
   }
   Count("rank", rq.client, rq.request_id, status, start,
-        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
+        "task=" + std::string(rq.body.context.task) + " grasps=" + std::to_string(rq.body.grasps._length) +
+            (rejected ? " rejected" : ""));
   Sign(&wire.sample());
   Write(rank_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "rank", rq.client);
 }
@@ -481,12 +483,14 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
 }
 
 void Server::Impl::ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start) {
-  const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
-  const StatusOr<embeddings::ExplainReply> grasp = backend_.Explain(request, grasp_id);
+  // Validated once, here (ServiceBackend's contract).
+  const StatusOr<embeddings::ValidRankRequest> valid = internal::TakeExplainRequest(rq.body, grasp_id);
+  const StatusOr<embeddings::ExplainReply> grasp =
+      valid.ok() ? backend_.Explain(*valid, grasp_id) : StatusOr<embeddings::ExplainReply>(valid.status());
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
-  Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);
+  Count("explain", rq.client, rq.request_id, status, start, "task=" + std::string(rq.body.context.task) + " grasp=" + grasp_id);
   Sign(&wire.sample());
   Write(explain_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "explain", rq.client);
 }

@@ -47,40 +47,32 @@ void PointSeq(Seq* seq, std::vector<T>& v) {
 }  // namespace
 
 Status CheckWireBounds(const embeddings::RankRequest& r) {
-  // A NUL would end its string on the wire: the request would mean something else there than
-  // offline. ValidateRankRequest names the field and the byte.
-  auto has_nul = [](const std::string& s) { return s.find('\0') != std::string::npos; };
-  bool nul = has_nul(r.task) || has_nul(r.state) || has_nul(r.object.id) || has_nul(r.object.object_class) ||
-             has_nul(r.object.material);
-  for (const auto& p : r.object.parts) nul = nul || has_nul(p.id) || has_nul(p.affordance) || has_nul(p.material);
-  for (const auto& g : r.grasps) nul = nul || has_nul(g.id) || has_nul(g.part_id) || has_nul(g.frame);
-  if (nul) return embeddings::ValidateRankRequest(r);
-  // The same wording as ValidateRankRequest's, with the bound the wire cannot pass.
-  auto too_long = [](const std::string& s) { return s.size() > RequestLimits::kMaxString; };
-  auto error = [](const std::string& field, size_t n, size_t max) {
-    return OutOfRangeError(field + ": " + std::to_string(n) + " exceeds the bound " + std::to_string(max));
-  };
-  for (const auto* s : {&r.task, &r.state, &r.object.id, &r.object.object_class, &r.object.material}) {
-    if (too_long(*s)) return error("context string", s->size(), RequestLimits::kMaxString);
-  }
-  if (r.object.parts.size() > cage_idl_WIRE_MAX_PARTS) return error("object.parts", r.object.parts.size(), RequestLimits::kMaxParts);
-  for (const auto& p : r.object.parts) {
-    if (too_long(p.id) || too_long(p.affordance) || too_long(p.material)) {
-      return error("object.parts string", std::max({p.id.size(), p.affordance.size(), p.material.size()}),
-                   RequestLimits::kMaxString);
-    }
-  }
-  if (r.object.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR) {
-    return error("object.descriptor", r.object.descriptor.size(), RequestLimits::kMaxDescriptor);
-  }
-  if (r.grasps.size() > cage_idl_WIRE_MAX_GRASPS) return error("grasps", r.grasps.size(), RequestLimits::kMaxGrasps);
-  for (const auto& g : r.grasps) {
-    if (too_long(g.id) || too_long(g.part_id) || too_long(g.frame)) {
-      return error("grasp id", std::max({g.id.size(), g.part_id.size(), g.frame.size()}), RequestLimits::kMaxString);
-    }
-    if (g.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR) return error("grasp descriptor", g.descriptor.size(), RequestLimits::kMaxDescriptor);
-  }
-  return Status::Ok();
+  // What the wire cannot carry as it is: a NUL (it would end its string, so the request would
+  // mean something else there than offline), a string over its char array's bound (it would be
+  // cut), a list over its IDL sequence bound. Each of these is also an error of
+  // ValidateRankRequest, which then names it in its one wording.
+  static_assert(cage_idl_WIRE_MAX_PARTS >= RequestLimits::kMaxParts && cage_idl_WIRE_MAX_GRASPS >= RequestLimits::kMaxGrasps &&
+                cage_idl_WIRE_MAX_DESCRIPTOR >= RequestLimits::kMaxDescriptor);
+  auto bad = [](const std::string& s) { return s.size() > RequestLimits::kMaxString || s.find('\0') != std::string::npos; };
+  bool cannot = bad(r.task) || bad(r.state) || bad(r.object.id) || bad(r.object.object_class) || bad(r.object.material) ||
+                r.object.parts.size() > cage_idl_WIRE_MAX_PARTS || r.object.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR ||
+                r.grasps.size() > cage_idl_WIRE_MAX_GRASPS;
+  for (const auto& p : r.object.parts) cannot = cannot || bad(p.id) || bad(p.affordance) || bad(p.material);
+  for (const auto& g : r.grasps)
+    cannot = cannot || bad(g.id) || bad(g.part_id) || bad(g.frame) || g.descriptor.size() > cage_idl_WIRE_MAX_DESCRIPTOR;
+  if (!cannot) return Status::Ok();
+  Status s = embeddings::ValidateRankRequest(r);
+  return s.ok() ? InternalError("CheckWireBounds: a request the wire cannot carry passed ValidateRankRequest") : s;
+}
+
+StatusOr<embeddings::ValidRankRequest> TakeRankRequest(const cage_idl_RankBody& body) {
+  return embeddings::ValidRankRequest::Check(FromWire(body));
+}
+
+StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id) {
+  CAGE_ASSIGN_OR_RETURN(embeddings::ValidRankRequest valid, TakeRankRequest(body));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp_id", true));
+  return valid;
 }
 
 namespace {

@@ -143,10 +143,17 @@ size_t ApproxBytes(const cage_idl_GraphQueryReply& reply);
 void ToWire(const Status& status, const std::string& message, cage_idl_Status* out);
 Status FromWire(const cage_idl_Status& status);
 
-// What the IDL bounds cannot carry (strings over RequestLimits::kMaxString, lists over twice
-// their limit): kOutOfRange naming the field and its limit. Lists between the limit and the
-// wire bound travel, and the server answers them with the same typed error.
+// What the IDL cannot carry as it is (a NUL, strings over RequestLimits::kMaxString, lists
+// over twice their limit): ValidateRankRequest's error for the request, in its one wording.
+// Lists between the limit and the wire bound travel, and the server answers them with the same
+// error.
 Status CheckWireBounds(const embeddings::RankRequest& request);
+
+// What the server makes of a request's body as it takes it: FromWire, then the one validation
+// (embeddings::ValidRankRequest::Check). An explain request's grasp id is checked too, as a
+// request string ("grasp_id: ..."). The backend gets the result and checks nothing again.
+StatusOr<embeddings::ValidRankRequest> TakeRankRequest(const cage_idl_RankBody& body);
+StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id);
 
 // Copies at most the bound into a fixed char array (always NUL-terminated).
 template <size_t N>

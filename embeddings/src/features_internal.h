@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -72,6 +73,14 @@ class FactPool {
   std::vector<kg::Statement>* facts_;
   std::unordered_multimap<uint64_t, uint32_t> index_;
 };
+
+// ExamplesFromRequest (features.h) for a request whose candidates are grasp nodes of its stored
+// object already resolved (`stored_nodes[i]` is candidate i's node; empty: resolve candidate ids
+// by name, as the public one does). The ranker's walk of a stored object's grasps passes the
+// nodes StoredGraspCandidates read, so they are not looked up again by their names.
+Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request, const FeatureOptions& options,
+                           const ModelVocabulary& model_vocabulary, std::span<const kg::TermId> stored_nodes,
+                           ExampleSet* out);
 
 // The first stored statement (s, p, ?) with its provenance.
 std::optional<kg::Statement> FirstStatement(const kg::TripleStore& store, const kg::Term& s,

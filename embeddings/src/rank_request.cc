@@ -404,6 +404,11 @@ Status ValidateRankRequest(const RankRequest& r) {
   return Status::Ok();
 }
 
+StatusOr<ValidRankRequest> ValidRankRequest::Check(RankRequest request) {
+  CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
+  return ValidRankRequest(std::move(request));
+}
+
 StatusOr<RankRequest> ParseRankRequestJson(std::string_view text) {
   CAGE_ASSIGN_OR_RETURN(json doc, ParseDocument(text));
   CAGE_RETURN_IF_ERROR(RequireObject(doc, ""));

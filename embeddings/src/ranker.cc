@@ -15,6 +15,7 @@
 #include "cage/kg/input.h"
 #include "cage/kg/vocabulary.h"
 
+#include "features_internal.h"
 #include "ranker_internal.h"
 
 namespace cage::embeddings {
@@ -38,17 +39,22 @@ StatusOr<std::shared_ptr<const Ranker::Impl::StoredWalk>> Ranker::Impl::WalkStor
   }
   auto walk = std::make_shared<StoredWalk>();
   walk->commit = commit;
-  CAGE_ASSIGN_OR_RETURN(walk->candidates, StoredGraspCandidates(*store, o.id));
+  std::vector<kg::TermId> nodes;
+  CAGE_ASSIGN_OR_RETURN(walk->candidates, StoredGraspCandidates(*store, o.id, &nodes));
   RankRequest with_stored;
   with_stored.explain = true;  // kept for traced requests too: with every fact
   with_stored.task = request.task;
   with_stored.state = request.state;
   with_stored.object = o;
-  with_stored.grasps = walk->candidates;  // the walk reads the candidates from the request it is given
+  // The walk reads the candidates from the request it is given (lent, not copied), and their
+  // grasp nodes as StoredGraspCandidates found them.
+  with_stored.grasps = std::move(walk->candidates);
   const WideDeepModel& m = *model;
-  CAGE_RETURN_IF_ERROR(ExamplesFromRequest(
+  const Status walked = feature_walk::ExamplesFromRequest(
       *store, with_stored, m.features(),
-      [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, &walk->set));
+      [&m](std::string_view field, std::string_view value) { return m.InVocabulary(field, value); }, nodes, &walk->set);
+  walk->candidates = std::move(with_stored.grasps);
+  CAGE_RETURN_IF_ERROR(walked);
   // Kept only when the store did not change while it was read (a walk across a commit is
   // this request's alone).
   if (keep && store->commit_number() == commit) {
@@ -61,7 +67,6 @@ StatusOr<std::shared_ptr<const Ranker::Impl::StoredWalk>> Ranker::Impl::WalkStor
 }
 
 Status Ranker::Impl::Score(const RankRequest& request, Scored* out) const {
-  CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
   Scored& s = *out;
   s.walk.reset();
   const WideDeepModel& m = *model;
@@ -165,60 +170,79 @@ Ranker::~Ranker() = default;
 size_t TraceTextEstimate(size_t grasps) { return 2048 + 1024 * grasps; }
 
 StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
+  CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
+  return impl_->Rank(request);
+}
+StatusOr<RankReply> Ranker::Rank(const ValidRankRequest& request) const { return impl_->Rank(*request); }
+
+StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
+  CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
+  CAGE_RETURN_IF_ERROR(CheckRequestString(grasp_id, "grasp_id", true));
+  return impl_->Explain(request, grasp_id);
+}
+StatusOr<RankedGrasp> Ranker::Explain(const ValidRankRequest& request, std::string_view grasp_id) const {
+  return impl_->Explain(*request, grasp_id);
+}
+
+StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   // Kept per thread: the next request's rows are written into this one's storage.
-  thread_local Impl::Scored scored;
-  Impl::Scored& s = scored;
-  CAGE_RETURN_IF_ERROR(impl_->Score(request, &s));
+  thread_local Scored scored;
+  Scored& s = scored;
+  CAGE_RETURN_IF_ERROR(Score(request, &s));
   RankReply reply;
   reply.rejected = s.rejected;
-  reply.model_version = impl_->version;
+  reply.model_version = version;
   size_t n = s.order.size();
   if (request.top_k > 0) n = std::min(n, static_cast<size_t>(request.top_k));
   reply.grasps.reserve(n);
   if (!request.explain) {
-    for (size_t i = 0; i < n; ++i) reply.grasps.push_back(impl_->Ranked(s, request, i));
+    for (size_t i = 0; i < n; ++i) reply.grasps.push_back(Ranked(s, request, i));
     if (!s.unfamiliar.empty()) {  // every reply says what was unfamiliar, traced or not
       TraceWriter writer(1024);
-      impl_->AddUnfamiliarSteps(s, request, writer, &reply.context_steps);
+      AddUnfamiliarSteps(s, request, writer, &reply.context_steps);
       reply.text = writer.shared();
     }
     return reply;
   }
   // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.
   thread_local std::vector<ScoreBreakdown> breakdowns;
-  CAGE_RETURN_IF_ERROR(impl_->model->Explain(s.set(), s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
+  CAGE_RETURN_IF_ERROR(model->Explain(s.set(), s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
   TraceWriter writer(TraceTextEstimate(n));
-  reply.context_steps = impl_->ContextSteps(s, request, writer);
+  reply.context_steps = ContextSteps(s, request, writer);
   reply.text = writer.shared();
-  Impl::PrecedentSearch search;
+  PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
-    RankedGrasp g = impl_->Ranked(s, request, i);
-    g.trace = impl_->Trace(s, s.order[i], breakdowns[i], request, /*full=*/false, &search, writer);
+    RankedGrasp g = Ranked(s, request, i);
+    g.trace = Trace(s, s.order[i], breakdowns[i], request, /*full=*/false, &search, writer);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
 }
 
-StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
-  Impl::Scored s;
+StatusOr<RankedGrasp> Ranker::Impl::Explain(const RankRequest& request, std::string_view grasp_id) const {
+  auto not_found = [&] { return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request"); };
+  // An inline request's candidates are its own: an id it lacks is an error before any scoring.
+  if (!RanksStoredGrasps(request) &&
+      std::none_of(request.grasps.begin(), request.grasps.end(), [&](const GraspCandidate& g) { return g.id == grasp_id; }))
+    return not_found();
+  Scored s;
   RankRequest traced = request;  // the walk lists every fact of a traced request
   traced.explain = true;
-  CAGE_RETURN_IF_ERROR(impl_->Score(traced, &s));
-  CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
+  CAGE_RETURN_IF_ERROR(Score(traced, &s));
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
   const bool stored = s.ranks_stored();
   for (size_t i = 0; i < s.order.size(); ++i) {
     const std::string& id = s.set().grasp_of(s.order[i]).grasp;
     if (id != grasp_id && !(stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(grasp_id))) continue;
-    RankedGrasp g = impl_->Ranked(s, request, i);
+    RankedGrasp g = Ranked(s, request, i);
     const size_t row[1] = {s.order[i]};
-    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set(), s.batch, row, kMaxWideSteps));
-    Impl::PrecedentSearch search;
+    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, model->Explain(s.set(), s.batch, row, kMaxWideSteps));
+    PrecedentSearch search;
     TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
-    g.trace = impl_->Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
+    g.trace = Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
     return g;
   }
-  return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");
+  return not_found();
 }
 
 const WideDeepModel& Ranker::model() const { return *impl_->model; }

@@ -114,7 +114,11 @@ class Ranker::Impl {
   // more than the object's id (inline fields, which the walk may read) is not kept.
   StatusOr<std::shared_ptr<const StoredWalk>> WalkStored(const RankRequest& request) const;
 
-  // The one pass over a request: validated once (ValidateRankRequest), its vocabulary checked
+  // Ranker::Rank and Ranker::Explain of a request already validated (ValidRankRequest).
+  StatusOr<RankReply> Rank(const RankRequest& request) const;
+  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
+
+  // The one pass over a validated request (ValidRankRequest: nothing is checked again), its vocabulary checked
   // by the feature walk as it reads it, scored once. A request without grasps for a stored
   // object ranks the object's stored grasps: the same request with them as its candidates.
   // Into `out`, whose storage is reused (Rank keeps one per thread); on an error it holds

@@ -9,6 +9,7 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <span>
 
 #include "cage/kg/affordances.h"
 #include "cage/kg/reasoning.h"
@@ -71,6 +72,16 @@ StatusOr<ExampleSet> ExamplesFromRequest(const kg::TripleStore& store, const Ran
 
 Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request, const FeatureOptions& options,
                            const ModelVocabulary& model_vocabulary, ExampleSet* out) {
+  return feature_walk::ExamplesFromRequest(store, request, options, model_vocabulary, {}, out);
+}
+
+namespace feature_walk {
+
+Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& request, const FeatureOptions& options,
+                           const ModelVocabulary& model_vocabulary, std::span<const kg::TermId> stored_nodes,
+                           ExampleSet* out) {
+  if (!stored_nodes.empty() && (stored_nodes.size() != request.grasps.size() || request.object.id.empty()))
+    return InternalError("ExamplesFromRequest: stored grasp nodes given for a request that is not their object's");
   ExampleSet& set = *out;
   // Everything but the rows' arrays starts again; their elements are rewritten one by one below
   // (Recycled) and the ones left over dropped at the end.
@@ -174,7 +185,9 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   // grasp-site facts: the object's grasps, by vocab::LocalName (their local name in the cage:
   // namespace, else their full IRI).
   std::vector<std::pair<std::string_view, kg::TermId>> stored_grasps;  // sorted by name
-  if (object_node) {
+  std::vector<const kg::Term*> grasp_nodes(n, nullptr);
+  for (size_t i = 0; i < stored_nodes.size(); ++i) grasp_nodes[i] = &store.term(stored_nodes[i]);
+  if (object_node && stored_nodes.empty()) {
     const auto object_id = store.Lookup(*object_node), grasp_of = store.Lookup(vocab::Node(vocab::kGraspOf));
     if (object_id && grasp_of)
       store.Match(std::nullopt, *grasp_of, *object_id, [&](const kg::EncodedTriple& t) {
@@ -184,7 +197,6 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
     std::sort(stored_grasps.begin(), stored_grasps.end());
   }
   std::string expanded;  // a candidate id with another prefix, expanded
-  std::vector<const kg::Term*> grasp_nodes(n, nullptr);
   if (!stored_grasps.empty())
     for (size_t i = 0; i < n; ++i) {
       // The node the id names (vocab::NodeFromText), by its local name; "x" and "cage:x" name
@@ -323,6 +335,8 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   set.contexts.push_back(std::move(group));
   return Status::Ok();
 }
+
+}  // namespace feature_walk
 
 
 }  // namespace cage::embeddings

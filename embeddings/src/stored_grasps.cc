@@ -15,7 +15,8 @@ namespace cage::embeddings {
 
 kg::Term ObjectNodeOf(std::string_view id) { return vocab::NodeFromText(id); }
 
-StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id) {
+StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id,
+                                                            std::vector<kg::TermId>* node_ids) {
   const kg::Term object = ObjectNodeOf(object_id);
   const auto object_term = store.Lookup(object);
   if (!object_term) return NotFoundError("object " + std::string(object_id) + " is not in the graph");
@@ -52,6 +53,10 @@ StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStor
   });
   const auto pose_p = store.Lookup(vocab::Node(vocab::kPose)), frame_p = store.Lookup(vocab::Node(vocab::kPoseFrame));
   std::vector<GraspCandidate> out(nodes.size());
+  if (node_ids) {
+    node_ids->clear();
+    for (const Stored& n : nodes) node_ids->push_back(n.node);
+  }
   for (size_t i = 0; i < nodes.size(); ++i) {
     GraspCandidate& c = out[i];
     c.id = store.term(nodes[i].node).ToCompact();

@@ -20,8 +20,8 @@ using namespace std::chrono_literals;
 class StuckBackend : public testing::FakeBackend {
  public:
   explicit StuckBackend(int fd) : fd_(fd) {}
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
-    if (r.task == "handover") {  // the request to die on
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& r) const override {
+    if (r->task == "handover") {  // the request to die on
       const char byte = 'r';
       (void)!write(fd_, &byte, 1);
       std::this_thread::sleep_for(60s);

@@ -20,7 +20,7 @@ namespace {
 class VersionedBackend : public cage::api::testing::FakeBackend {
  public:
   explicit VersionedBackend(std::string version) : version_(std::move(version)) {}
-  cage::StatusOr<cage::embeddings::RankReply> Rank(const cage::embeddings::RankRequest& r) const override {
+  cage::StatusOr<cage::embeddings::RankReply> Rank(const cage::embeddings::ValidRankRequest& r) const override {
     auto reply = FakeBackend::Rank(r);
     if (reply.ok()) reply->model_version = version_;
     return reply;

@@ -32,13 +32,13 @@ struct NotAnException {
 // Throws what the task (or pattern, or grasp id) names; otherwise the FakeBackend's answer.
 class ThrowingBackend : public testing::FakeBackend {
  public:
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
-    if (r.task == "throw_int") throw 42;
-    if (r.task == "throw_std") throw std::runtime_error("the model file vanished");
-    if (r.task == "throw_struct") throw NotAnException{};
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& r) const override {
+    if (r->task == "throw_int") throw 42;
+    if (r->task == "throw_std") throw std::runtime_error("the model file vanished");
+    if (r->task == "throw_struct") throw NotAnException{};
     return FakeBackend::Rank(r);
   }
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& r, std::string_view id) const override {
     if (id == "throw") throw NotAnException{};
     return FakeBackend::Explain(r, id);
   }
@@ -155,7 +155,7 @@ TEST(ReplyContract, ThrowingBackendsAndMalformedSamplesGetExactlyOneTypedReplyEa
       internal::CopyBounded(grasp, rq.grasp_id);
       ASSERT_EQ(dds_write(explain_w, &rq), DDS_RETCODE_OK);
       explain_expected[rq.request_id] = {std::string("explain, grasp '") + grasp + "'",
-                                         grasp[0] ? StatusCode::kInternal : StatusCode::kNotFound};
+                                         grasp[0] ? StatusCode::kInternal : StatusCode::kInvalidArgument};
     }
   }
   for (const char* pattern : {"throw", ""}) {

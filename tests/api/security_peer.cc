@@ -75,7 +75,7 @@ StatusOr<DdsOptions> Options(const Args& a) {
 // sees "FORGED" believed this process.
 class ForgingBackend : public testing::FakeBackend {
  public:
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& r) const override {
     CAGE_ASSIGN_OR_RETURN(embeddings::RankReply reply, FakeBackend::Rank(r));
     for (auto& g : reply.grasps) {
       g.id = "FORGED-" + g.id;

@@ -45,7 +45,7 @@ TEST(Service, RankReplyMatchesInProcessResult) {
       const auto request = MugRequest(n, explain);
       auto remote = p.client->Rank(request, 5s);
       ASSERT_TRUE(remote.ok()) << remote.status().ToString();
-      auto local = backend.Rank(request);
+      auto local = backend.Rank(*embeddings::ValidRankRequest::Check(request));
       ASSERT_TRUE(local.ok());
       EXPECT_EQ(embeddings::RankReplyToJson(*remote), embeddings::RankReplyToJson(*local)) << n;
       EXPECT_EQ(remote->grasps.size(), n);
@@ -78,7 +78,7 @@ TEST(Service, ExplainReturnsTheFullTrace) {
   const auto request = MugRequest(5);
   auto remote = p.client->Explain(request, "g3", 5s);
   ASSERT_TRUE(remote.ok()) << remote.status().ToString();
-  auto local = backend.Explain(request, "g3");
+  auto local = backend.Explain(*embeddings::ValidRankRequest::Check(request), "g3");
   ASSERT_TRUE(local.ok());
   embeddings::RankReply a, b;
   a.grasps = {remote->grasp};
@@ -185,14 +185,14 @@ TEST(Service, EveryBadRequestGetsItsTypedErrorAndTheServerKeepsServing) {
 
 // The ServiceBackend contract (service.h): the server checks nothing in a rank or explain
 // request and hands it to the backend as it arrived; the backend's validation is the one check.
-TEST(Service, TheServerHandsRequestsToTheBackendWhichValidatesThem) {
+TEST(Service, TheServerValidatesEachRequestOnceAndTheBackendGetsOnlyValidOnes) {
   struct Recording : FakeBackend {
     mutable std::atomic<int> rank_calls{0}, explain_calls{0};
-    StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+    StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& r) const override {
       ++rank_calls;
       return FakeBackend::Rank(r);
     }
-    StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+    StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& r, std::string_view id) const override {
       ++explain_calls;
       return FakeBackend::Explain(r, id);
     }
@@ -207,6 +207,15 @@ TEST(Service, TheServerHandsRequestsToTheBackendWhichValidatesThem) {
   EXPECT_NE(reply.status().message().find("grasps[1].orientation"), std::string::npos) << reply.status().message();
   auto explain = p.client->Explain(request, "g0", 5s);
   EXPECT_EQ(explain.status().code(), StatusCode::kInvalidArgument);
+  // The same wording as the offline check's: one validation, worded once.
+  EXPECT_EQ(reply.status().ToString(), embeddings::ValidateRankRequest(request).ToString());
+  EXPECT_EQ(explain.status().ToString(), embeddings::ValidateRankRequest(request).ToString());
+  auto bad_id = p.client->Explain(MugRequest(3), std::string("g\0", 2), 5s);
+  EXPECT_EQ(bad_id.status().code(), StatusCode::kInvalidArgument) << bad_id.status().ToString();
+  EXPECT_EQ(backend.rank_calls.load(), 0) << "an invalid request never reaches the backend";
+  EXPECT_EQ(backend.explain_calls.load(), 0);
+  ASSERT_TRUE(p.client->Rank(MugRequest(3), 5s).ok());
+  ASSERT_TRUE(p.client->Explain(MugRequest(3), "g1", 5s).ok());
   EXPECT_EQ(backend.rank_calls.load(), 2) << "rank, and explain's own rank: both reached the backend";
   EXPECT_EQ(backend.explain_calls.load(), 1);
 }

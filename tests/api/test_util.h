@@ -37,7 +37,7 @@ inline long RssKb(pid_t pid) {
 
 inline DdsOptions Loopback(int domain) { return DdsOptions{.domain = domain, .config_xml = LoopbackConfigXml()}; }
 
-// Validates like a real backend, then ranks by a fixed function of the pose; knows the tasks
+// Ranks (the server validated the request) by a fixed function of the pose; knows the tasks
 // pour/handover/scoop and the store objects "cage:known_mug" (parts handle, body). Sleeps
 // `delay` per rank request.
 class FakeBackend : public ServiceBackend {
@@ -45,9 +45,9 @@ class FakeBackend : public ServiceBackend {
   explicit FakeBackend(const kg::TripleStore* store = nullptr) : store_(store) {}
   std::chrono::milliseconds delay{0};
 
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const override {
     if (delay.count() > 0) std::this_thread::sleep_for(delay);
-    CAGE_RETURN_IF_ERROR(embeddings::ValidateRankRequest(r));  // the backend validates (service.h)
+    const embeddings::RankRequest& r = *request;  // validated by the server (service.h)
     const std::string task = Local(r.task);
     if (task != "pour" && task != "handover" && task != "scoop") {
       return NotFoundError("task '" + r.task + "' is not in the vocabulary");
@@ -96,11 +96,12 @@ class FakeBackend : public ServiceBackend {
     return reply;
   }
 
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view grasp_id) const override {
-    embeddings::RankRequest all = r;
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& r, std::string_view grasp_id) const override {
+    embeddings::RankRequest all = *r;
     all.explain = true;
     all.top_k = 0;
-    CAGE_ASSIGN_OR_RETURN(embeddings::RankReply reply, Rank(all));
+    CAGE_ASSIGN_OR_RETURN(const embeddings::ValidRankRequest checked, embeddings::ValidRankRequest::Check(std::move(all)));
+    CAGE_ASSIGN_OR_RETURN(embeddings::RankReply reply, Rank(checked));
     for (const auto& g : reply.grasps) {
       if (g.id == grasp_id) return embeddings::ExplainReply{g, reply.model_version};
     }

@@ -151,6 +151,15 @@ TEST(Wire, RequestListsMayExceedTheirLimitUpToTwice) {
   auto long_id = testing::MugRequest(1);
   long_id.grasps[0].id.assign(RequestLimits::kMaxString + 1, 'x');
   EXPECT_EQ(CheckWireBounds(long_id).code(), StatusCode::kOutOfRange);
+  auto nul = testing::MugRequest(3);
+  nul.grasps[2].part_id = std::string("hand\0le", 7);
+  EXPECT_EQ(CheckWireBounds(nul).code(), StatusCode::kInvalidArgument);
+  // One wording: what the client refuses to write is worded as the server's validation words it.
+  for (const auto* r : {&beyond, &long_id, &nul}) {
+    const Status wire = CheckWireBounds(*r), valid = embeddings::ValidateRankRequest(*r);
+    ASSERT_FALSE(valid.ok());
+    EXPECT_EQ(wire.ToString(), valid.ToString());
+  }
   // The request body reads back field for field.
   const auto request = testing::MugRequest(5, true);
   RankBodyWire body(request);

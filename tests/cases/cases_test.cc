@@ -196,8 +196,9 @@ std::string ReplyText(const embeddings::RankReply& reply) {
 StatusOr<embeddings::RankReply> RankOverWire(const api::ServiceBackend& backend, const embeddings::RankRequest& r) {
   CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing (a NUL cannot travel)
   const api::internal::RankBodyWire body(r);
-  const embeddings::RankRequest received = api::internal::FromWire(body.body());
-  StatusOr<embeddings::RankReply> reply = backend.Rank(received);
+  // The server's one validation as it takes the request, then the backend.
+  const StatusOr<embeddings::ValidRankRequest> received = api::internal::TakeRankRequest(body.body());
+  StatusOr<embeddings::RankReply> reply = received.ok() ? backend.Rank(*received) : StatusOr<embeddings::RankReply>(received.status());
   const Status status = reply.ok() ? Status::Ok() : reply.status();
   const api::internal::RankReplyWire wire(1, 1, status, reply.ok() ? &*reply : nullptr);
   CAGE_RETURN_IF_ERROR(api::internal::FromWire(wire.sample().status));
@@ -208,8 +209,9 @@ StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& bac
                                                   const embeddings::RankRequest& r, const std::string& id) {
   CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing
   const api::internal::RankBodyWire body(r);
-  const embeddings::RankRequest received = api::internal::FromWire(body.body());
-  StatusOr<embeddings::ExplainReply> grasp = backend.Explain(received, id);
+  const StatusOr<embeddings::ValidRankRequest> received = api::internal::TakeExplainRequest(body.body(), id);
+  StatusOr<embeddings::ExplainReply> grasp =
+      received.ok() ? backend.Explain(*received, id) : StatusOr<embeddings::ExplainReply>(received.status());
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   const api::internal::ExplainReplyWire wire(1, 1, status, grasp.ok() ? &*grasp : nullptr);
   CAGE_RETURN_IF_ERROR(api::internal::FromWire(wire.sample().status));

@@ -60,11 +60,12 @@ struct BenchArgs {
 };
 
 // Transport-only backend: echoes the candidates in order with fixed probabilities and a
-// five-step trace when asked (so the reply size is like the real one's). It validates nothing,
-// unlike a real backend (service.h): it measures the transport alone.
+// five-step trace when asked (so the reply size is like the real one's): it measures the
+// transport and the server's validation of each request (service.h), without a model.
 class EchoBackend : public api::ServiceBackend {
  public:
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const override {
+    const embeddings::RankRequest& r = *request;
     embeddings::RankReply reply;
     auto text = std::make_shared<embeddings::TraceText>();
     const std::string_view term = text->Cat({"task=", r.task, " x affordance=handle"});
@@ -83,7 +84,7 @@ class EchoBackend : public api::ServiceBackend {
     }
     return reply;
   }
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& r, std::string_view id) const override {
     return NotFoundError("echo backend");
   }
   StatusOr<kg::QueryResult> Query(std::string_view, size_t, const kg::QueryBudget&) const override {
@@ -96,9 +97,9 @@ class EchoBackend : public api::ServiceBackend {
 class ReplayBackend : public api::ServiceBackend {
  public:
   explicit ReplayBackend(std::unique_ptr<api::ServiceBackend> inner) : inner_(std::move(inner)) {}
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& r) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& r) const override {
     std::lock_guard<std::mutex> lock(mu_);
-    const auto key = std::make_pair(r.grasps.size(), r.explain);
+    const auto key = std::make_pair(r->grasps.size(), r->explain);
     auto it = replies_.find(key);
     if (it == replies_.end()) {
       auto reply = inner_->Rank(r);
@@ -107,7 +108,7 @@ class ReplayBackend : public api::ServiceBackend {
     }
     return it->second;
   }
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& r, std::string_view id) const override {
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& r, std::string_view id) const override {
     return inner_->Explain(r, id);
   }
   StatusOr<kg::QueryResult> Query(std::string_view q, size_t limit, const kg::QueryBudget& budget) const override {
@@ -230,10 +231,13 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
               targets.size() > 1 ? "         " : "");
   for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
-      const auto request = BenchRequest(n, explain);
+      // Validated once, as the server does before it calls the backend.
+      CAGE_ASSIGN_OR_RETURN(const embeddings::ValidRankRequest valid,
+                            embeddings::ValidRankRequest::Check(BenchRequest(n, explain)));
+      const embeddings::RankRequest& request = *valid;
       const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
       size_t reply_bytes = 0;
-      if (auto one = backend.Rank(request); one.ok()) reply_bytes = ApproxReplyBytes(*one);
+      if (auto one = backend.Rank(valid); one.ok()) reply_bytes = ApproxReplyBytes(*one);
       for (size_t t = 0; t < targets.size(); ++t) {
         std::vector<double> rtt, score;
         for (int i = 0; i < 50 + iterations; ++i) {
@@ -245,7 +249,7 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
         }
         for (int i = 0; i < std::min(iterations, 500); ++i) {
           const auto t0 = Clock::now();
-          auto reply = backend.Rank(request);
+          auto reply = backend.Rank(valid);
           score.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
         }
         m[t].rows.push_back(
@@ -342,8 +346,8 @@ void PrintStages(const api::ServiceBackend& backend, const BenchArgs& args) {
   std::printf("  grasps  traces      Rank   reply->wire   wire->reply   text pool bytes\n");
   for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
-      const auto request = BenchRequest(n, explain);
-      auto reply = backend.Rank(request);
+      const auto valid = embeddings::ValidRankRequest::Check(BenchRequest(n, explain));
+      auto reply = valid.ok() ? backend.Rank(*valid) : StatusOr<embeddings::RankReply>(valid.status());
       if (!reply.ok()) {
         std::fprintf(stderr, "error: %s\n", reply.status().ToString().c_str());
         return;
@@ -352,7 +356,7 @@ void PrintStages(const api::ServiceBackend& backend, const BenchArgs& args) {
       std::vector<double> rank, to_wire, from_wire;
       for (int i = 0; i < repeats; ++i) {
         const auto t0 = Clock::now();
-        auto r = backend.Rank(request);
+        auto r = backend.Rank(*valid);
         const auto t1 = Clock::now();
         api::internal::RankReplyWire wire(1, 1, Status::Ok(), &*reply);
         const auto t2 = Clock::now();

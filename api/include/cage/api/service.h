@@ -2,8 +2,8 @@
 // request/reply topics (wire contract: api/idl/cage.idl, design: docs/service.md).
 //
 // The server owns a DDS participant and two threads that take requests, hand them to the
-// ServiceBackend as they arrived (the backend validates rank and explain requests, see its
-// contract below) and write one reply per request: one thread for rank and explain, one for
+// ServiceBackend as they arrived (validated once, by the server, as it takes them: see the
+// backend's contract below) and write one reply per request: one thread for rank and explain, one for
 // graph queries, so that a costly query never delays a rank request. A backend that teaches
 // (ServiceBackend::teaches) gets a third thread and the teach topics: a store commit never
 // delays a rank or a query, and a teach is acknowledged only once its label is committed. Every query runs under a
@@ -54,13 +54,14 @@ namespace cage::api {
 // What the service answers with: the server's one call per request.
 //
 // Who checks what:
-//  - The server checks nothing in a rank or explain request: it passes the request as it came
-//    off the wire (strings and lists within the IDL bounds, any numbers, ids not checked).
-//  - The backend validates — once, on the path it computes with. Rank and Explain must return
-//    ValidateRankRequest's errors (kInvalidArgument / kOutOfRange naming the field) for a
-//    malformed request (text that is not UTF-8 or holds a NUL included, Explain's grasp id
-//    too) and kNotFound for unknown vocabulary, objects, parts or grasp ids;
-//    MakeRankerBackend's embeddings::Ranker does exactly that.
+//  - The server validates a rank or explain request once, as it takes it off the wire:
+//    embeddings::ValidRankRequest::Check (ValidateRankRequest's errors, kInvalidArgument /
+//    kOutOfRange naming the field, for a malformed request: text that is not UTF-8 or holds a
+//    NUL included), and Explain's grasp id as a request string ("grasp_id: ..."). A request
+//    that fails is answered with that error; the backend never sees it.
+//  - The backend gets a ValidRankRequest (the type says it was checked) and checks nothing
+//    again; it returns kNotFound for unknown vocabulary, objects, parts or grasp ids, as
+//    MakeRankerBackend's embeddings::Ranker does.
 //  - Query gets a non-empty pattern, `limit` already capped at kg::QueryLimits::kMaxRows and
 //    the server's budget; a malformed pattern is the backend's error (kg::RunQuery's).
 //  - Errors are values: a backend must not throw. (The server still turns an escaping
@@ -69,10 +70,10 @@ namespace cage::api {
 class ServiceBackend {
  public:
   virtual ~ServiceBackend() = default;
-  virtual StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const = 0;
+  virtual StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const = 0;
   // The full trace of the candidate `grasp_id` (kNotFound if the request has none). The reply
   // names the model that answered (RankReply::model_version likewise for Rank).
-  virtual StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+  virtual StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& request,
                                                      std::string_view grasp_id) const = 0;
   // `limit` is already capped at kg::QueryLimits::kMaxRows; `budget` carries the server's
   // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
@@ -109,8 +110,8 @@ class LiveRankerBackend : public ServiceBackend {
  public:
   LiveRankerBackend(const kg::TripleStore& store, std::shared_ptr<const embeddings::Ranker> ranker);
   ~LiveRankerBackend() override;
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override;
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const override;
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& request,
                                              std::string_view grasp_id) const override;
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override;
@@ -132,10 +133,10 @@ class TeachingBackend : public ServiceBackend {
  public:
   TeachingBackend(const ServiceBackend& inner, kg::TripleStore& store,
                   std::function<void(const TeachAck&)> on_taught = {});
-  StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override {
+  StatusOr<embeddings::RankReply> Rank(const embeddings::ValidRankRequest& request) const override {
     return inner_.Rank(request);
   }
-  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::ValidRankRequest& request,
                                              std::string_view grasp_id) const override {
     return inner_.Explain(request, grasp_id);
   }

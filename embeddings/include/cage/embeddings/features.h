@@ -158,7 +158,10 @@ kg::Term ObjectNodeOf(std::string_view object_id);
 // its cage:poseFrame ("object" when the pose names no frame), no part or descriptor (the walk
 // inherits the stored ones, ExamplesFromRequest). kNotFound for an object the graph does not
 // hold or one without grasps; kOutOfRange above RequestLimits::kMaxGrasps.
-StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id);
+// With `nodes`, also each candidate's grasp node, in the same order (the walk of a stored
+// object's grasps reads them by node, not by their names again).
+StatusOr<std::vector<GraspCandidate>> StoredGraspCandidates(const kg::TripleStore& store, std::string_view object_id,
+                                                            std::vector<kg::TermId>* nodes = nullptr);
 
 // The request for `object_id`'s stored grasps written out inline: StoredGraspCandidates plus each
 // grasp's stored part (cage:onPart, as the part's compact node) and descriptor; with

@@ -17,6 +17,7 @@
 #include <string_view>
 
 #include "cage/embeddings/rank_request.h"
+#include "cage/embeddings/request_validation.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
 
@@ -35,11 +36,17 @@ class Ranker {
                                                      std::string version = "");
   ~Ranker();
 
-  // Validates the request (ValidateRankRequest plus vocabulary and object resolution) and
-  // ranks its grasps. Unknown task/state/affordance/material/object/part -> kNotFound.
+  // Ranks a validated request's grasps (resolving its vocabulary and object against the graph
+  // as the walk reads them). Unknown task/state/affordance/material/object/part -> kNotFound.
+  StatusOr<RankReply> Rank(const ValidRankRequest& request) const;
+  // The offline entry: validates the request once (ValidateRankRequest's errors), then as above.
   StatusOr<RankReply> Rank(const RankRequest& request) const;
 
-  // The full trace for one grasp of the request's candidates (kNotFound if no such id).
+  // The full trace for one grasp of the request's candidates (kNotFound if no such id; an
+  // inline request's ids are looked at before anything is scored).
+  StatusOr<RankedGrasp> Explain(const ValidRankRequest& request, std::string_view grasp_id) const;
+  // The offline entry: the request validated as Rank's, the grasp id as a request string
+  // (CheckRequestString: "grasp_id: ..."), then as above.
   StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
 
   const WideDeepModel& model() const;

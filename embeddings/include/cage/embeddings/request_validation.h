@@ -4,6 +4,7 @@
 
 #include <string>
 #include <string_view>
+#include <utility>
 
 #include "cage/embeddings/request.h"
 #include "cage/kg/status.h"
@@ -19,5 +20,22 @@ Status CheckRequestString(std::string_view value, const std::string& path, bool 
 // Returns kOutOfRange / kInvalidArgument naming the field ("grasps[3].orientation: ...").
 // An empty grasp list is valid only with an object id (the object's stored grasps).
 Status ValidateRankRequest(const RankRequest& request);
+
+// A rank request that passed ValidateRankRequest. Only Check makes one, so a function that
+// takes a ValidRankRequest (Ranker::Rank, ServiceBackend::Rank) relies on it and checks nothing
+// again: the request is validated once, where it enters (the server as it takes a sample, the
+// offline entry), and its errors are worded once.
+class ValidRankRequest {
+ public:
+  // ValidateRankRequest's error, or the request (moved in: the server's own copy off the wire).
+  static StatusOr<ValidRankRequest> Check(RankRequest request);
+  const RankRequest& get() const { return request_; }
+  const RankRequest& operator*() const { return request_; }
+  const RankRequest* operator->() const { return &request_; }
+
+ private:
+  explicit ValidRankRequest(RankRequest request) : request_(std::move(request)) {}
+  RankRequest request_;
+};
 
 }  // namespace cage::embeddings
