@@ -58,6 +58,18 @@ void ReadObjectSemantics(const kg::TripleStore& store, const kg::Term& object, F
 
 }  // namespace
 
+Status ReadGraspPart(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
+                     std::vector<uint32_t>* facts) {
+  CAGE_ASSIGN_OR_RETURN(const std::optional<kg::PartFact> part, kg::GraspPart(store, grasp));
+  if (!part) return Status::Ok();
+  gf->part = part->part.ToCompact();
+  gf->affordance = LocalOf(part->affordance);
+  gf->kind = LocalOf(part->kind);
+  if (part->material) gf->material = LocalOf(*part->material);
+  for (const kg::Statement& st : part->evidence) facts->push_back(pool.Add(st));
+  return Status::Ok();
+}
+
 void ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
                         std::vector<uint32_t>* facts) {
   gf->approach = FactValue(store, grasp, vocab::kApproachP, pool, facts);
@@ -135,16 +147,7 @@ StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& gra
   gf.grasp = grasp.ToCompact();
   if (auto idx = store.Object(grasp, vocab::Node(vocab::kGraspIndex)))
     if (idx->kind() == kg::TermKind::kInteger) entry.grasp_index = static_cast<int>(idx->integer());
-  auto part = kg::GraspPart(store, grasp);
-  if (!part.ok()) return part.status();
-  if (part->has_value()) {
-    const kg::PartFact& fact = **part;
-    gf.part = fact.part.ToCompact();
-    gf.affordance = LocalOf(fact.affordance);
-    gf.kind = LocalOf(fact.kind);
-    if (fact.material) gf.material = LocalOf(*fact.material);
-    for (const kg::Statement& st : fact.evidence) entry.facts.push_back(pool.Add(st));
-  }
+  CAGE_RETURN_IF_ERROR(ReadGraspPart(store, grasp, pool, &gf, &entry.facts));
   if (options.grasp_descriptor) {
     if (auto v = VectorOf(store, grasp, vocab::kDescriptor, pool, &entry.facts)) gf.dense = std::move(*v);
     TruncateGraspDescriptor(options, &gf.dense);

@@ -93,6 +93,12 @@ std::optional<std::vector<float>> VectorOf(const kg::TripleStore& store, const k
                                            std::string_view predicate, FactPool& pool,
                                            std::vector<uint32_t>* facts);
 
+// The part a stored grasp is on (kg::GraspPart: cage:onPart, its kind, affordance through the
+// ontology, material) into `gf`, its evidence into `facts`; GraspPart's error (a grasp on a part
+// its object lacks) is returned, never dropped. Nothing when the grasp names no part.
+Status ReadGraspPart(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
+                     std::vector<uint32_t>* facts);
+
 void ReadGraspSemantics(const kg::TripleStore& store, const kg::Term& grasp, FactPool& pool, GraspFeatures* gf,
                         std::vector<uint32_t>* facts);
 

@@ -1,6 +1,7 @@
 // The model file: magic, format version, payload (options, vocabularies, cross pairs,
 // standardisation, weights, the class-agnostic head) and its FNV-1a checksum; Save and Load.
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/model_file.h"
 
 #include <algorithm>
 #include <cstring>
@@ -190,27 +191,25 @@ Status WideDeepModel::Impl::Deserialize(Reader& r, uint32_t version) {
   return Status::Ok();
 }
 
-std::string WideDeepModel::Serialize() const {
-  Writer payload;
-  impl_->Serialize(payload);
+std::string SealModelFile(uint32_t version, std::string_view payload) {
   Writer file;
   file.str().append(kMagic, sizeof(kMagic));
-  file.Pod<uint32_t>(impl_->head ? kFormatVersion : kFormatWithoutHead);
-  file.Pod<uint64_t>(payload.str().size());
-  file.str() += payload.str();
-  file.Pod<uint64_t>(Fnv1a(payload.str()));
+  file.Pod<uint32_t>(version);
+  file.Pod<uint64_t>(payload.size());
+  file.str() += payload;
+  file.Pod<uint64_t>(Fnv1a(payload));
   return std::move(file.str());
 }
 
-StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_view bytes) {
+StatusOr<ModelFileFrame> OpenModelFile(std::string_view bytes) {
   if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
     return ParseError("not a CAGE model file (bad magic)");
   Reader header(bytes.substr(sizeof(kMagic)));
-  uint32_t version;
+  ModelFileFrame frame;
   uint64_t size;
-  if (!header.Pod(&version)) return DataLossError("model file truncated in its header");
-  if (version != kFormatVersion && version != kFormatWithoutHead)
-    return FailedPreconditionError("model format version " + std::to_string(version) + ", this build reads versions " +
+  if (!header.Pod(&frame.version)) return DataLossError("model file truncated in its header");
+  if (frame.version != kFormatVersion && frame.version != kFormatWithoutHead)
+    return FailedPreconditionError("model format version " + std::to_string(frame.version) + ", this build reads versions " +
                                    std::to_string(kFormatWithoutHead) + " and " + std::to_string(kFormatVersion));
   if (!header.Pod(&size)) return DataLossError("model file truncated in its header");
   const size_t head = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
@@ -218,13 +217,24 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_
     return DataLossError("model file truncated: " + std::to_string(bytes.size()) + " bytes, expected " +
                          std::to_string(head + size + sizeof(uint64_t)));
   if (bytes.size() > head + size + sizeof(uint64_t)) return DataLossError("model file has trailing bytes");
-  const std::string_view payload = bytes.substr(head, size);
+  frame.payload = bytes.substr(head, size);
   uint64_t checksum;
   std::memcpy(&checksum, bytes.data() + head + size, sizeof(checksum));
-  if (checksum != Fnv1a(payload)) return DataLossError("model file corrupt: checksum mismatch");
+  if (checksum != Fnv1a(frame.payload)) return DataLossError("model file corrupt: checksum mismatch");
+  return frame;
+}
+
+std::string WideDeepModel::Serialize() const {
+  Writer payload;
+  impl_->Serialize(payload);
+  return SealModelFile(impl_->head ? kFormatVersion : kFormatWithoutHead, payload.str());
+}
+
+StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Deserialize(std::string_view bytes) {
+  CAGE_ASSIGN_OR_RETURN(const ModelFileFrame frame, OpenModelFile(bytes));
   auto impl = std::make_unique<Impl>();
-  Reader r(payload);
-  CAGE_RETURN_IF_ERROR(impl->Deserialize(r, version));
+  Reader r(frame.payload);
+  CAGE_RETURN_IF_ERROR(impl->Deserialize(r, frame.version));
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }
 

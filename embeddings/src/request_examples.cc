@@ -280,15 +280,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       // New to the pool: its subject is this candidate's id, unique in the request.
       e.facts.push_back(pool.AddNew({kg::Term::Iri(gc.id), on_part, kg::Term::Iri(found->part), from_request}));
     } else if (stored_grasp) {
-      auto part = kg::GraspPart(store, *grasp_node);
-      if (part.ok() && part->has_value()) {
-        const kg::PartFact& fact = **part;
-        gf.part = fact.part.ToCompact();
-        gf.affordance = LocalOf(fact.affordance);
-        gf.kind = LocalOf(fact.kind);
-        if (fact.material) gf.material = LocalOf(*fact.material);
-        for (const kg::Statement& st : fact.evidence) e.facts.push_back(pool.Add(st));
-      }
+      CAGE_RETURN_IF_ERROR(ReadGraspPart(store, *grasp_node, pool, &gf, &e.facts));
     }
     if (!gc.descriptor.empty()) {
       // Only the entries the model reads (FeatureOptions::grasp_descriptor_dims).

@@ -153,6 +153,20 @@ TEST(WideDeepModel, BadModelFilesFailWithClearMessages) {
   EXPECT_EQ(WideDeepModel::Load(path).status().code(), StatusCode::kNotFound);
 }
 
+TEST(WideDeepModel, SerializeFramesItsPayloadWithTheOneModelFileWriter) {
+  auto model = WideDeepModel::Train(ToySet(1), ToyOptions(2));
+  ASSERT_TRUE(model.ok());
+  const std::string bytes = (*model)->Serialize();
+  auto frame = OpenModelFile(bytes);
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_EQ(frame->version, 3u) << "a model without a class-agnostic head is written as version 3";
+  EXPECT_EQ(SealModelFile(frame->version, frame->payload), bytes);
+  EXPECT_EQ(OpenModelFile(std::string_view(bytes).substr(1)).status().code(), StatusCode::kParseError);
+  std::string flipped = bytes;
+  flipped.back() ^= 1;
+  EXPECT_EQ(OpenModelFile(flipped).status().message(), "model file corrupt: checksum mismatch");
+}
+
 TEST(WideDeepModel, NonFiniteWeightsInAModelFileAreDataLoss) {
   const ExampleSet set = ToySet(1);
   auto model = WideDeepModel::Train(set, ToyOptions(2));

@@ -181,8 +181,8 @@ TEST(Fuzz, ModelFilePayloadsLoadAndPredictOrFail) {
   // Mutants are re-sealed (model_file_util.h) so that they reach the payload parser instead of
   // stopping at the checksum.
   const std::string bytes = Toy().model->Serialize();
-  ASSERT_GT(bytes.size(), embeddings::testing::kModelFileHead + embeddings::testing::kModelFileTail);
   const std::string payload(embeddings::testing::ModelFilePayload(bytes));
+  ASSERT_GT(payload.size(), 64u);
   auto set = embeddings::ExtractExamples(*Toy().store);
   ASSERT_TRUE(set.ok());
   Mutator mutator(41, {std::string(4, '\xff'), std::string(8, '\xff'), std::string(4, '\0'), std::string("\x7f\x7f\x7f\x7f", 4),
