@@ -10,6 +10,8 @@
 // Internal to embeddings/src: nothing outside these files includes it.
 #pragma once
 
+#include <iterator>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -47,39 +49,50 @@ constexpr const char* kFieldNames[kAllFields] = {"task",     "state",      "clas
                                                  "grasp_material", "approach", "region", "protrusion",
                                                  "along",    "shape",      "footprint", "containment", "size"};
 
+// Every cross, once, in the enum's order: its name (CrossName, ParseCross, model options), the
+// two fields it combines, and whether it is one of SemanticCrosses() (the crosses over the
+// class-agnostic facts that ApplyTransfer adds, in this order).
+struct CrossSpec {
+  Cross cross;
+  const char* name;
+  int a, b;  // fields (internal::Field, SemanticField)
+  bool semantic;
+};
+inline constexpr CrossSpec kCrossTable[] = {
+    {Cross::kTaskXGraspAffordance, "task_x_grasp_affordance", internal::kTask, internal::kGraspAffordance, false},
+    {Cross::kStateXGraspAffordance, "state_x_grasp_affordance", internal::kState, internal::kGraspAffordance, false},
+    {Cross::kTaskXClass, "task_x_class", internal::kTask, internal::kClass, false},
+    {Cross::kTaskXState, "task_x_state", internal::kTask, internal::kState, false},
+    {Cross::kTaskXGraspMaterial, "task_x_grasp_material", internal::kTask, internal::kGraspMaterial, false},
+    {Cross::kClassXGraspAffordance, "class_x_grasp_affordance", internal::kClass, internal::kGraspAffordance, false},
+    {Cross::kTaskXRegion, "task_x_region", internal::kTask, kRegion, true},
+    {Cross::kTaskXApproach, "task_x_approach", internal::kTask, kApproach, true},
+    {Cross::kTaskXProtrusion, "task_x_protrusion", internal::kTask, kProtrusion, true},
+    {Cross::kTaskXAlong, "task_x_along", internal::kTask, kAlong, true},
+    {Cross::kStateXRegion, "state_x_region", internal::kState, kRegion, true},
+    {Cross::kStateXApproach, "state_x_approach", internal::kState, kApproach, true},
+    {Cross::kStateXProtrusion, "state_x_protrusion", internal::kState, kProtrusion, false},
+    {Cross::kShapeXApproach, "shape_x_approach", kShape, kApproach, true},
+    {Cross::kShapeXRegion, "shape_x_region", kShape, kRegion, true},
+    {Cross::kContainmentXRegion, "containment_x_region", kContainment, kRegion, true},
+    {Cross::kTaskXShape, "task_x_shape", internal::kTask, kShape, false},
+    {Cross::kTaskXContainment, "task_x_containment", internal::kTask, kContainment, false},
+    {Cross::kTaskXFootprint, "task_x_footprint", internal::kTask, kFootprint, false},
+    {Cross::kApproachXRegion, "approach_x_region", kApproach, kRegion, true},
+};
+constexpr bool CrossTableInEnumOrder() {
+  for (size_t i = 0; i < std::size(kCrossTable); ++i)
+    if (static_cast<size_t>(kCrossTable[i].cross) != i) return false;
+  return true;
+}
+static_assert(CrossTableInEnumOrder(), "kCrossTable lists every Cross once, in the enum's order");
+constexpr Cross kLastCross = kCrossTable[std::size(kCrossTable) - 1].cross;
+
 // Which fields a cross combines.
 inline std::pair<int, int> CrossFields(Cross c) {
-  switch (c) {
-    case Cross::kTaskXRegion: return {internal::kTask, kRegion};
-    case Cross::kTaskXApproach: return {internal::kTask, kApproach};
-    case Cross::kTaskXProtrusion: return {internal::kTask, kProtrusion};
-    case Cross::kTaskXAlong: return {internal::kTask, kAlong};
-    case Cross::kStateXRegion: return {internal::kState, kRegion};
-    case Cross::kStateXApproach: return {internal::kState, kApproach};
-    case Cross::kStateXProtrusion: return {internal::kState, kProtrusion};
-    case Cross::kShapeXApproach: return {kShape, kApproach};
-    case Cross::kShapeXRegion: return {kShape, kRegion};
-    case Cross::kContainmentXRegion: return {kContainment, kRegion};
-    case Cross::kTaskXShape: return {internal::kTask, kShape};
-    case Cross::kTaskXContainment: return {internal::kTask, kContainment};
-    case Cross::kTaskXFootprint: return {internal::kTask, kFootprint};
-    case Cross::kApproachXRegion: return {kApproach, kRegion};
-    case Cross::kTaskXGraspAffordance: return {internal::kTask, internal::kGraspAffordance};
-    case Cross::kStateXGraspAffordance: return {internal::kState, internal::kGraspAffordance};
-    case Cross::kTaskXClass: return {internal::kTask, internal::kClass};
-    case Cross::kTaskXState: return {internal::kTask, internal::kState};
-    case Cross::kTaskXGraspMaterial: return {internal::kTask, internal::kGraspMaterial};
-    case Cross::kClassXGraspAffordance: return {internal::kClass, internal::kGraspAffordance};
-  }
-  return {0, 0};
+  const CrossSpec& spec = kCrossTable[static_cast<size_t>(c)];
+  return {spec.a, spec.b};
 }
-constexpr Cross kAllCrosses[] = {
-    Cross::kTaskXGraspAffordance, Cross::kStateXGraspAffordance, Cross::kTaskXClass,       Cross::kTaskXState,
-    Cross::kTaskXGraspMaterial,   Cross::kClassXGraspAffordance, Cross::kTaskXRegion,      Cross::kTaskXApproach,
-    Cross::kTaskXProtrusion,      Cross::kTaskXAlong,            Cross::kStateXRegion,     Cross::kStateXApproach,
-    Cross::kStateXProtrusion,     Cross::kShapeXApproach,        Cross::kShapeXRegion,     Cross::kContainmentXRegion,
-    Cross::kTaskXShape,           Cross::kTaskXContainment,      Cross::kTaskXFootprint,   Cross::kApproachXRegion};
-constexpr Cross kLastCross = Cross::kApproachXRegion;
 
 // A vocabulary: id 0 is the out-of-vocabulary entry, known values from 1.
 struct Vocab {

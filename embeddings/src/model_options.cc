@@ -11,36 +11,15 @@
 namespace cage::embeddings {
 
 const char* CrossName(Cross cross) {
-  switch (cross) {
-    case Cross::kTaskXGraspAffordance: return "task_x_grasp_affordance";
-    case Cross::kStateXGraspAffordance: return "state_x_grasp_affordance";
-    case Cross::kTaskXClass: return "task_x_class";
-    case Cross::kTaskXState: return "task_x_state";
-    case Cross::kTaskXGraspMaterial: return "task_x_grasp_material";
-    case Cross::kClassXGraspAffordance: return "class_x_grasp_affordance";
-    case Cross::kTaskXRegion: return "task_x_region";
-    case Cross::kTaskXApproach: return "task_x_approach";
-    case Cross::kTaskXProtrusion: return "task_x_protrusion";
-    case Cross::kTaskXAlong: return "task_x_along";
-    case Cross::kStateXRegion: return "state_x_region";
-    case Cross::kStateXApproach: return "state_x_approach";
-    case Cross::kStateXProtrusion: return "state_x_protrusion";
-    case Cross::kShapeXApproach: return "shape_x_approach";
-    case Cross::kShapeXRegion: return "shape_x_region";
-    case Cross::kContainmentXRegion: return "containment_x_region";
-    case Cross::kTaskXShape: return "task_x_shape";
-    case Cross::kTaskXContainment: return "task_x_containment";
-    case Cross::kTaskXFootprint: return "task_x_footprint";
-    case Cross::kApproachXRegion: return "approach_x_region";
-  }
-  return "unknown";
+  const size_t i = static_cast<size_t>(cross);
+  return i < std::size(kCrossTable) ? kCrossTable[i].name : "unknown";
 }
 
 StatusOr<Cross> ParseCross(std::string_view name) {
   std::string names;
-  for (Cross c : kAllCrosses) {
-    if (name == CrossName(c)) return c;
-    names += (names.empty() ? "" : ", ") + std::string(CrossName(c));
+  for (const CrossSpec& c : kCrossTable) {
+    if (name == c.name) return c.cross;
+    names += (names.empty() ? "" : ", ") + std::string(c.name);
   }
   return InvalidArgumentError("unknown cross '" + std::string(name) + "' (" + names + ")");
 }
@@ -75,9 +54,10 @@ void ApplyTransfer(ModelOptions* o, bool without_class) {
 }
 
 std::vector<Cross> SemanticCrosses() {
-  return {Cross::kTaskXRegion,    Cross::kTaskXApproach,   Cross::kTaskXProtrusion, Cross::kTaskXAlong,
-          Cross::kStateXRegion,   Cross::kStateXApproach,  Cross::kShapeXApproach,  Cross::kShapeXRegion,
-          Cross::kContainmentXRegion, Cross::kApproachXRegion};
+  std::vector<Cross> out;
+  for (const CrossSpec& c : kCrossTable)
+    if (c.semantic) out.push_back(c.cross);
+  return out;
 }
 
 Status ModelOptions::Validate() const {
