@@ -87,8 +87,10 @@ StatusOr<ExampleSet> ExtractExamples(const kg::TripleStore& store, const Feature
     pending.push_back({ctx->text(), grasp->text(), value});
   }
 
-  // Sort: context IRI, then grasp index (if any), then grasp IRI; one example per pair.
-  std::sort(pending.begin(), pending.end(), [&](const Pending& a, const Pending& b) {
+  // Sort: context IRI, then grasp index (if any), then grasp IRI; one example per pair, the
+  // first label read (by value term, then label node) when a pair has several (stable, so that
+  // IncrementalExamples can tell which).
+  std::stable_sort(pending.begin(), pending.end(), [&](const Pending& a, const Pending& b) {
     if (a.context != b.context) return a.context < b.context;
     const int ia = grasps.at(a.grasp).grasp_index, ib = grasps.at(b.grasp).grasp_index;
     if (ia != ib) return ia < ib;

@@ -19,6 +19,7 @@
 #include <mutex>
 
 #include "batch_validation_internal.h"
+#include "change_journal_internal.h"
 #include "cage/kg/input.h"
 #include "cage/kg/schema.h"
 #include "store_backend_internal.h"
@@ -35,6 +36,14 @@ class TripleStore::Impl {
   std::unique_ptr<internal::StoreBackend> backend;  // memory_backend for in-memory stores
   mutable std::mutex write_mutex;
   mutable std::shared_mutex read_mutex;
+  internal::ChangeJournal journal;  // changed with the index, under read_mutex
+
+  // Every merge into the index goes through here, so the journal holds it. @pre read_mutex
+  // held exclusively.
+  void MergeIndex(internal::IndexChange change) {
+    journal.Record(change);
+    index.Merge(std::move(change));
+  }
 
   // Merges what ReadChanges returned (loading the store again when it says so).
   Status MergeTheirs(internal::StoreChanges theirs, RefreshSummary* summary) {
@@ -45,6 +54,7 @@ class TripleStore::Impl {
       CAGE_RETURN_IF_ERROR(backend->Load(fresh));
       std::unique_lock lock(read_mutex);
       index = std::move(fresh);
+      journal.Forget();
       summary->reloaded = true;
       return Status::Ok();
     }
@@ -52,7 +62,7 @@ class TripleStore::Impl {
     summary->removed = theirs.change.removed.size();
     if (theirs.change.empty()) return Status::Ok();
     std::unique_lock lock(read_mutex);
-    index.Merge(std::move(theirs.change));
+    MergeIndex(std::move(theirs.change));
     return Status::Ok();
   }
 };
@@ -124,7 +134,7 @@ Status TripleStore::Apply(const Batch& batch, ApplySummary* summary) {
   CAGE_RETURN_IF_ERROR(m.backend->Commit(m.index, prepared));
   if (summary) *summary = prepared.summary;
   std::unique_lock lock(m.read_mutex);
-  m.index.Merge(std::move(prepared.change));
+  m.MergeIndex(std::move(prepared.change));
   return Status::Ok();
 }
 
@@ -166,7 +176,7 @@ Status TripleStore::CopyFrom(const TripleStore& source, CopySummary* summary) {
     local = {.terms = copy.change.new_terms.size(), .provenances = copy.change.new_provenances.size(), .triples = copy.change.added.size()};
     CAGE_RETURN_IF_ERROR(m.backend->Commit(m.index, copy));
     std::unique_lock lock(m.read_mutex);
-    m.index.Merge(std::move(copy.change));
+    m.MergeIndex(std::move(copy.change));
   }
   // Model versions, oldest first, then the active one activated.
   CAGE_ASSIGN_OR_RETURN(std::vector<StoredModel> models, source.ListModels());
@@ -200,6 +210,10 @@ std::shared_lock<std::shared_mutex> TripleStore::LockForReading() const {
 }
 
 uint64_t TripleStore::commit_number() const { return impl_->backend->seq(); }
+
+uint64_t TripleStore::graph_version() const { return impl_->journal.version(); }
+
+std::optional<GraphChanges> TripleStore::ChangesSince(uint64_t version) const { return impl_->journal.Since(version); }
 
 // ---- Model versions -------------------------------------------------------------------------
 

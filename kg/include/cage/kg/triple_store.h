@@ -142,6 +142,15 @@ struct RefreshSummary {
   bool models_changed = false;  // a model version was stored or activated
 };
 
+// What the in-memory graph gained and lost since a version (TripleStore::ChangesSince), for
+// what caches a walk of the graph and updates only what a change touched. A triple can be in
+// both (added, then removed, or its provenance changed); the order within each is merge order.
+struct GraphChanges {
+  uint64_t to_version = 0;  // graph_version() these changes lead to
+  std::vector<EncodedTriple> added, removed;
+  size_t size() const { return added.size() + removed.size(); }
+};
+
 // What one CopyFrom copied.
 struct CopySummary {
   size_t terms = 0, provenances = 0, triples = 0, models = 0;
@@ -212,6 +221,18 @@ class TripleStore {
   // The number of the last commit this store holds (0: none); grows with every Apply and
   // Refresh that changed something.
   uint64_t commit_number() const;
+
+  // ---- What changed (docs/knowledge-graph.md, "The change journal") ----------------------
+  // Grows by one with every merge (readable from any thread) into the in-memory graph: an Apply that changed something,
+  // a Refresh that merged others' commits (or loaded the store again), a CopyFrom. Unlike
+  // commit_number it counts only what this process holds, and in-memory stores have it too.
+  uint64_t graph_version() const;
+  // The triples added and removed since `version` (a value graph_version() returned), or
+  // nullopt when the journal no longer reaches back that far — the store was loaded again
+  // (a reader too far behind the change log), a change had more than 2^19 rows (an import),
+  // or more than that many rows changed since: then read the graph again. The caller holds
+  // LockForReading() if another thread may Apply or Refresh.
+  std::optional<GraphChanges> ChangesSince(uint64_t version) const;
 
   // ---- Model versions (docs/knowledge-graph.md, "Model versions") ----------------------
   // Stores a model file (idempotent: the same bytes are the same version; the first info is

@@ -1,0 +1,601 @@
+// IncrementalExamples (cage/embeddings/incremental_examples.h): the training walk's rows kept
+// per context block, re-read where the store's change journal says a change landed.
+//
+// The state mirrors what ExtractExamples computes, keyed by term id: every label node with its
+// values, every context a label names with its (grasp -> candidate labels) pairs, every object
+// and grasp walked (its slot in set.objects / set.grasps, its facts, the nodes those facts
+// name). A pair's row takes the label ExtractExamples would keep: it sorts the labels by
+// (value term, label node) — the order its POS scan reads them — and keeps the first of equal
+// pairs, so the winner is the smallest (value term id, label id).
+//
+// Rows are laid out as ExtractExamples lays them out: contexts by IRI, a context's rows by
+// (cage:graspIndex, grasp IRI). An update rebuilds the blocks of the contexts it touched and
+// splices them in (a few: each splice moves the rows after it once), or lays every row out
+// again in one pass (many).
+#include "cage/embeddings/incremental_examples.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iterator>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "features_internal.h"
+
+namespace cage::embeddings {
+
+namespace {
+
+using kg::TermId;
+
+// More touched contexts than this: lay every row out again instead of splicing block by block.
+constexpr size_t kSpliceLimit = 8;
+
+// One (label node, value) of a (context, grasp) pair.
+struct Candidate {
+  TermId value_term = 0;
+  TermId label = 0;
+  int value = 0;
+};
+bool Before(const Candidate& a, const Candidate& b) {
+  return a.value_term != b.value_term ? a.value_term < b.value_term : a.label < b.label;
+}
+
+enum ItemKind : uint64_t { kObjectItem = 0, kGraspItem = 1 };
+
+}  // namespace
+
+std::string ExampleUpdate::ToString() const {
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "%s%s%s: %zu changed triple(s); re-read %zu label(s), %zu context(s), %zu object(s), %zu grasp(s); "
+                "%zu -> %zu rows (%zu changed) in %.1f ms",
+                full ? "full walk (" : "incremental", full ? reason.c_str() : "", full ? ")" : "", changed_triples, labels,
+                contexts, objects, grasps, rows_before, rows_after, changed_rows.size(), seconds * 1e3);
+  return buf;
+}
+
+struct IncrementalExamples::State {
+  FeatureOptions options;
+  ExampleSet set;
+  // This update's fact pool: de-duplicates within one update only, since a pool keys a vector
+  // literal by subject and predicate and ignores provenance, and both may have changed since.
+  FactPool* pool = nullptr;
+  std::vector<std::pair<TermId, TermId>> row_pair;  // per row of set.examples: its (context, grasp)
+  std::vector<TermId> block_context;  // per set.contexts entry: its context node
+  uint64_t version = 0;
+  bool broken = true;                 // walk everything at the next Update
+  size_t facts_at_full = 0;
+
+  struct Label {
+    TermId context = 0, grasp = 0;
+    std::vector<std::pair<TermId, int>> values;  // (value term, value)
+  };
+  std::unordered_map<TermId, Label> labels;  // every well-formed label node
+  std::unordered_set<TermId> bad_labels;     // a value without context or grasp, or not -1/0/1
+
+  struct Context {
+    std::string task, state;
+    TermId object = 0;
+    bool valid = false;  // has a task and an object
+    std::vector<uint32_t> facts;
+    std::unordered_map<TermId, std::vector<Candidate>> pairs;  // by grasp
+  };
+  std::unordered_map<TermId, Context> contexts;  // every context a well-formed label names
+  std::unordered_set<TermId> bad_contexts;
+
+  struct Item {
+    int index = -1;        // into set.objects / set.grasps
+    int grasp_index = -1;  // grasps: cage:graspIndex
+    std::vector<uint32_t> facts;
+    std::vector<TermId> deps;  // sorted: the nodes its facts name (kept, never dropped)
+    std::unordered_set<TermId> users;  // contexts that use it
+  };
+  std::unordered_map<TermId, Item> objects, grasps;
+  std::unordered_map<TermId, std::vector<uint64_t>> dependents;  // node -> kind << 32 | item
+  size_t live_objects = 0, live_grasps = 0;
+
+  // Terms the update needs, looked up once per store.
+  struct Ids {
+    std::optional<TermId> label_value, context_p, grasp_p, graspof;
+    std::vector<TermId> ontology;  // subClassOf, typicalPart, affords, subKindOf
+    std::optional<TermId> basic;
+  } ids;
+
+  // This update's work.
+  std::unordered_set<TermId> dirty_labels, dirty_contexts, dirty_objects, dirty_grasps, blocks;
+  ExampleUpdate summary;
+
+  void LookupIds(const kg::TripleStore& store) {
+    ids.label_value = store.Lookup(vocab::Node(vocab::kLabelValue));
+    ids.context_p = store.Lookup(vocab::Node(vocab::kContextP));
+    ids.grasp_p = store.Lookup(vocab::Node(vocab::kGraspP));
+    ids.graspof = store.Lookup(vocab::Node(vocab::kGraspOf));
+    ids.ontology.clear();
+    for (std::string_view p : {vocab::kSubClassOf, vocab::kTypicalPart, std::string_view("affords"), std::string_view("subKindOf")})
+      if (auto id = store.Lookup(vocab::Node(p))) ids.ontology.push_back(*id);
+    ids.basic = store.Lookup(vocab::Node("BasicAffordance"));
+  }
+
+  const std::string& Text(const kg::TripleStore& store, TermId id) const { return store.term(id).text(); }
+
+  // ---- Labels and contexts (the maps only; set is not touched) ---------------------------
+  void DropLabel(TermId l) {
+    auto it = labels.find(l);
+    if (it == labels.end()) return;
+    auto cit = contexts.find(it->second.context);
+    if (cit != contexts.end()) {
+      auto pit = cit->second.pairs.find(it->second.grasp);
+      if (pit != cit->second.pairs.end()) {
+        auto& cands = pit->second;
+        cands.erase(std::remove_if(cands.begin(), cands.end(), [&](const Candidate& c) { return c.label == l; }), cands.end());
+        if (cands.empty()) {
+          cit->second.pairs.erase(pit);
+          if (auto git = grasps.find(it->second.grasp); git != grasps.end()) git->second.users.erase(it->second.context);
+        }
+      }
+      blocks.insert(it->second.context);
+    }
+    labels.erase(it);
+  }
+
+  void ReadLabel(const kg::TripleStore& store, TermId l) {
+    DropLabel(l);
+    bad_labels.erase(l);
+    if (!ids.label_value) return;
+    Label label;
+    bool bad = false;
+    store.Match(l, *ids.label_value, std::nullopt, [&](const kg::EncodedTriple& t) {
+      const kg::Term& v = store.term(t.o);
+      if (v.kind() != kg::TermKind::kInteger || v.integer() < -1 || v.integer() > 1) bad = true;
+      else label.values.emplace_back(t.o, static_cast<int>(v.integer()));
+      return true;
+    });
+    if (label.values.empty() && !bad) return;  // not a label (no cage:label value)
+    const kg::Term& node = store.term(l);
+    auto ctx = store.Object(node, vocab::Node(vocab::kContextP));
+    auto grasp = store.Object(node, vocab::Node(vocab::kGraspP));
+    if (bad || !ctx || !grasp) {
+      bad_labels.insert(l);
+      return;
+    }
+    label.context = *store.Lookup(*ctx);
+    label.grasp = *store.Lookup(*grasp);
+    auto [cit, fresh] = contexts.try_emplace(label.context);
+    if (fresh) dirty_contexts.insert(label.context);
+    auto& cands = cit->second.pairs[label.grasp];
+    for (const auto& [term, value] : label.values) cands.push_back({term, l, value});
+    auto [git, new_grasp] = grasps.try_emplace(label.grasp);
+    if (new_grasp || git->second.users.empty()) dirty_grasps.insert(label.grasp);  // unused ones are not kept current
+    git->second.users.insert(label.context);
+    blocks.insert(label.context);
+    labels.emplace(l, std::move(label));
+  }
+
+  void ReadContext(const kg::TripleStore& store, TermId c) {
+    blocks.insert(c);
+    auto it = contexts.find(c);
+    if (it == contexts.end()) return;
+    Context& ctx = it->second;
+    if (ctx.pairs.empty()) {  // no label names it any more
+      if (auto oit = objects.find(ctx.object); oit != objects.end()) oit->second.users.erase(c);
+      bad_contexts.erase(c);
+      contexts.erase(it);
+      return;
+    }
+    const kg::Term& node = store.term(c);
+    auto task = FirstStatement(store, node, vocab::Node(vocab::kTaskP));
+    auto object = FirstStatement(store, node, vocab::Node(vocab::kObjectP));
+    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) oit->second.users.erase(c);
+    ctx.facts.clear();
+    ctx.state.clear();
+    ctx.valid = task && object;
+    if (!ctx.valid) {
+      ctx.object = 0;
+      bad_contexts.insert(c);
+      return;
+    }
+    bad_contexts.erase(c);
+    ctx.task = LocalOf(task->object);
+    ctx.facts.push_back(pool->Add(*task));
+    if (auto state = FirstStatement(store, node, vocab::Node(vocab::kStateP))) {
+      ctx.state = LocalOf(state->object);
+      ctx.facts.push_back(pool->Add(*state));
+    }
+    ctx.facts.push_back(pool->Add(*object));
+    ctx.object = *store.Lookup(object->object);
+    auto [oit, fresh] = objects.try_emplace(ctx.object);
+    if (fresh || oit->second.users.empty()) dirty_objects.insert(ctx.object);  // unused ones are not kept current
+    oit->second.users.insert(c);
+  }
+
+  // ---- Objects and grasps (written into set) ---------------------------------------------
+  // The nodes `facts` name (subjects and IRI objects, not predicates), plus `self`
+  // and `extra`, registered as dependents of `key`.
+  void Depend(const kg::TripleStore& store, uint64_t key, Item& item, TermId self, std::optional<TermId> extra) {
+    std::vector<TermId> deps{self};
+    if (extra) deps.push_back(*extra);
+    for (uint32_t f : item.facts) {
+      const kg::Statement& st = set.facts[f];
+      for (const kg::Term* t : {&st.subject, &st.object})
+        if (t->kind() == kg::TermKind::kIri)
+          if (auto id = store.Lookup(*t)) deps.push_back(*id);
+    }
+    std::sort(deps.begin(), deps.end());
+    deps.erase(std::unique(deps.begin(), deps.end()), deps.end());
+    std::vector<TermId> added;
+    std::set_difference(deps.begin(), deps.end(), item.deps.begin(), item.deps.end(), std::back_inserter(added));
+    for (TermId d : added) dependents[d].push_back(key);
+    if (!added.empty()) {
+      std::vector<TermId> all;
+      std::set_union(deps.begin(), deps.end(), item.deps.begin(), item.deps.end(), std::back_inserter(all));
+      item.deps = std::move(all);
+    }
+  }
+
+  Status WalkObjectInto(const kg::TripleStore& store, TermId o) {
+    Item& item = objects.at(o);
+    if (item.users.empty()) return Status::Ok();  // walked when a context uses it again
+    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, set));
+    if (item.index >= 0) {
+      set.objects[item.index] = std::move(set.objects.back());
+      set.objects.pop_back();
+    } else {
+      item.index = entry.index;
+    }
+    item.facts = std::move(entry.facts);
+    Depend(store, kObjectItem << 32 | o, item, o, std::nullopt);
+    ++summary.objects;
+    blocks.insert(item.users.begin(), item.users.end());
+    return Status::Ok();
+  }
+
+  Status WalkGraspInto(const kg::TripleStore& store, TermId g) {
+    Item& item = grasps.at(g);
+    if (item.users.empty()) return Status::Ok();
+    const kg::Term& node = store.term(g);
+    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, set));
+    if (item.index >= 0) {
+      set.grasps[item.index] = std::move(set.grasps.back());
+      set.grasps.pop_back();
+    } else {
+      item.index = entry.index;
+    }
+    item.grasp_index = entry.grasp_index;
+    item.facts = std::move(entry.facts);
+    std::optional<TermId> of;  // its part may inherit this object's material (kg::GraspPart)
+    if (auto o = store.Object(node, vocab::Node(vocab::kGraspOf))) of = store.Lookup(*o);
+    Depend(store, kGraspItem << 32 | g, item, g, of);
+    ++summary.grasps;
+    blocks.insert(item.users.begin(), item.users.end());
+    return Status::Ok();
+  }
+
+  // ---- Rows ---------------------------------------------------------------------------------
+  // The rows of context `c` as ExtractExamples makes them (empty when no label names it), and
+  // per row whether this update changed it.
+  void BuildBlock(const kg::TripleStore& store, TermId c, std::vector<Example>* rows, std::vector<std::pair<TermId, TermId>>* row_labels,
+                  std::vector<bool>* changed) const {
+    rows->clear();
+    row_labels->clear();
+    changed->clear();
+    auto cit = contexts.find(c);
+    if (cit == contexts.end() || cit->second.pairs.empty()) return;
+    const Context& ctx = cit->second;
+    const Item& object = objects.at(ctx.object);
+    struct Row {
+      TermId grasp;
+      const Item* item;
+      Candidate winner;
+    };
+    std::vector<Row> order;
+    order.reserve(ctx.pairs.size());
+    for (const auto& [g, cands] : ctx.pairs)
+      order.push_back({g, &grasps.at(g), *std::min_element(cands.begin(), cands.end(), Before)});
+    std::sort(order.begin(), order.end(), [&](const Row& a, const Row& b) {
+      if (a.item->grasp_index != b.item->grasp_index) return a.item->grasp_index < b.item->grasp_index;
+      return Text(store, a.grasp) < Text(store, b.grasp);
+    });
+    const std::string context = kg::Term::Iri(Text(store, c)).ToCompact();
+    const bool context_changed = dirty_contexts.count(c) || dirty_objects.count(ctx.object);
+    for (const Row& r : order) {
+      Example e;
+      e.context = context;
+      e.label = r.winner.value;
+      e.task = ctx.task;
+      e.state = ctx.state;
+      e.object = object.index;
+      e.grasp = r.item->index;
+      e.facts.reserve(ctx.facts.size() + object.facts.size() + r.item->facts.size());
+      e.facts = ctx.facts;
+      e.facts.insert(e.facts.end(), object.facts.begin(), object.facts.end());
+      e.facts.insert(e.facts.end(), r.item->facts.begin(), r.item->facts.end());
+      rows->push_back(std::move(e));
+      row_labels->push_back({c, r.grasp});
+      changed->push_back(context_changed || dirty_labels.count(r.winner.label) || dirty_grasps.count(r.grasp));
+    }
+  }
+
+  ContextGroup Group(size_t first, const std::vector<Example>& rows) const {
+    ContextGroup g;
+    g.context = rows.front().context;
+    g.task = rows.front().task;
+    g.state = rows.front().state;
+    g.object = rows.front().object;
+    g.rows.resize(rows.size());
+    for (size_t i = 0; i < rows.size(); ++i) g.rows[i] = first + i;
+    return g;
+  }
+
+  // Replaces context c's block by its rows now (few touched contexts).
+  void Splice(const kg::TripleStore& store, TermId c, std::unordered_map<TermId, std::vector<bool>>* changed) {
+    std::vector<Example> rows;
+    std::vector<std::pair<TermId, TermId>> labels_of;
+    std::vector<bool> flags;
+    BuildBlock(store, c, &rows, &labels_of, &flags);
+    const std::string& text = Text(store, c);
+    const size_t p = static_cast<size_t>(
+        std::lower_bound(block_context.begin(), block_context.end(), text,
+                         [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
+        block_context.begin());
+    const bool exists = p < block_context.size() && block_context[p] == c;
+    const size_t begin = exists ? set.contexts[p].rows.front()
+                                : (p < set.contexts.size() ? set.contexts[p].rows.front() : set.examples.size());
+    const size_t old_n = exists ? set.contexts[p].rows.size() : 0, new_n = rows.size();
+    if (new_n > old_n) {
+      set.examples.insert(set.examples.begin() + static_cast<ptrdiff_t>(begin + old_n), new_n - old_n, Example{});
+      row_pair.insert(row_pair.begin() + static_cast<ptrdiff_t>(begin + old_n), new_n - old_n, {0, 0});
+    } else if (new_n < old_n) {
+      set.examples.erase(set.examples.begin() + static_cast<ptrdiff_t>(begin + new_n),
+                         set.examples.begin() + static_cast<ptrdiff_t>(begin + old_n));
+      row_pair.erase(row_pair.begin() + static_cast<ptrdiff_t>(begin + new_n),
+                     row_pair.begin() + static_cast<ptrdiff_t>(begin + old_n));
+    }
+    for (size_t i = 0; i < new_n; ++i) {
+      set.examples[begin + i] = std::move(rows[i]);
+      row_pair[begin + i] = labels_of[i];
+    }
+    size_t next = p;
+    if (new_n == 0 && exists) {
+      set.contexts.erase(set.contexts.begin() + static_cast<ptrdiff_t>(p));
+      block_context.erase(block_context.begin() + static_cast<ptrdiff_t>(p));
+    } else if (new_n > 0) {
+      ContextGroup g;
+      g.context = set.examples[begin].context;
+      g.task = set.examples[begin].task;
+      g.state = set.examples[begin].state;
+      g.object = set.examples[begin].object;
+      g.rows.resize(new_n);
+      for (size_t i = 0; i < new_n; ++i) g.rows[i] = begin + i;
+      if (exists) {
+        set.contexts[p] = std::move(g);
+      } else {
+        set.contexts.insert(set.contexts.begin() + static_cast<ptrdiff_t>(p), std::move(g));
+        block_context.insert(block_context.begin() + static_cast<ptrdiff_t>(p), c);
+      }
+      next = p + 1;
+      (*changed)[c] = std::move(flags);
+    }
+    const ptrdiff_t shift = static_cast<ptrdiff_t>(new_n) - static_cast<ptrdiff_t>(old_n);
+    if (shift != 0)
+      for (size_t q = next; q < set.contexts.size(); ++q)
+        for (size_t& r : set.contexts[q].rows) r = static_cast<size_t>(static_cast<ptrdiff_t>(r) + shift);
+  }
+
+  // Lays every row out again: untouched blocks moved, touched ones rebuilt (many touched).
+  void LayOut(const kg::TripleStore& store, std::unordered_map<TermId, std::vector<bool>>* changed) {
+    std::vector<TermId> touched;
+    for (TermId c : blocks)
+      if (auto it = contexts.find(c); it != contexts.end() && !it->second.pairs.empty()) touched.push_back(c);
+    auto by_text = [&](TermId a, TermId b) { return Text(store, a) < Text(store, b); };
+    std::sort(touched.begin(), touched.end(), by_text);
+    std::vector<TermId> kept;  // untouched blocks, in order, with their old group
+    std::vector<size_t> kept_group;
+    for (size_t i = 0; i < block_context.size(); ++i)
+      if (!blocks.count(block_context[i])) {
+        kept.push_back(block_context[i]);
+        kept_group.push_back(i);
+      }
+    std::vector<Example> examples;
+    std::vector<std::pair<TermId, TermId>> labels_out;
+    std::vector<ContextGroup> groups;
+    std::vector<TermId> order;
+    examples.reserve(set.examples.size() + touched.size());
+    groups.reserve(kept.size() + touched.size());
+    std::vector<Example> rows;
+    std::vector<std::pair<TermId, TermId>> row_labels;
+    std::vector<bool> flags;
+    size_t i = 0, j = 0;
+    while (i < kept.size() || j < touched.size()) {
+      const bool take_kept = j == touched.size() || (i < kept.size() && by_text(kept[i], touched[j]));
+      const size_t first = examples.size();
+      if (take_kept) {
+        ContextGroup& old = set.contexts[kept_group[i]];
+        for (size_t r : old.rows) {
+          examples.push_back(std::move(set.examples[r]));
+          labels_out.push_back(row_pair[r]);
+        }
+        for (size_t k = 0; k < old.rows.size(); ++k) old.rows[k] = first + k;
+        groups.push_back(std::move(old));
+        order.push_back(kept[i++]);
+      } else {
+        const TermId c = touched[j++];
+        BuildBlock(store, c, &rows, &row_labels, &flags);
+        if (rows.empty()) continue;
+        groups.push_back(Group(first, rows));
+        for (size_t k = 0; k < rows.size(); ++k) {
+          examples.push_back(std::move(rows[k]));
+          labels_out.push_back(row_labels[k]);
+        }
+        (*changed)[c] = flags;
+        order.push_back(c);
+      }
+    }
+    set.examples = std::move(examples);
+    set.contexts = std::move(groups);
+    row_pair = std::move(labels_out);
+    block_context = std::move(order);
+  }
+
+  // ---- One update ---------------------------------------------------------------------------
+  void Reset() {
+    const FeatureOptions keep = options;
+    set = ExampleSet{};
+    set.options = keep;
+    row_pair.clear();
+    block_context.clear();
+    labels.clear();
+    bad_labels.clear();
+    contexts.clear();
+    bad_contexts.clear();
+    objects.clear();
+    grasps.clear();
+    dependents.clear();
+  }
+
+  // Which labels, contexts, objects and grasps `changes` touch; false: walk everything (why in
+  // summary.reason).
+  bool Classify(const kg::GraphChanges& changes) {
+    auto touch = [&](const kg::EncodedTriple& t) {
+      for (TermId p : ids.ontology)
+        if (t.p == p) return false;
+      if (ids.basic && t.o == *ids.basic) return false;
+      if (t.p == ids.label_value || t.p == ids.context_p || t.p == ids.grasp_p || labels.count(t.s) || bad_labels.count(t.s))
+        dirty_labels.insert(t.s);
+      if (contexts.count(t.s)) dirty_contexts.insert(t.s);
+      if (auto it = dependents.find(t.s); it != dependents.end())
+        for (uint64_t key : it->second) ((key >> 32) == kObjectItem ? dirty_objects : dirty_grasps).insert(static_cast<TermId>(key));
+      return true;
+    };
+    for (const auto* list : {&changes.removed, &changes.added})
+      for (const kg::EncodedTriple& t : *list)
+        if (!touch(t)) {
+          summary.reason = "the class or affordance ontology changed";
+          return false;
+        }
+    return true;
+  }
+
+  Status Apply(const kg::TripleStore& store, bool full) {
+    if (full) {
+      if (ids.label_value)
+        store.Match(std::nullopt, *ids.label_value, std::nullopt, [&](const kg::EncodedTriple& t) {
+          dirty_labels.insert(t.s);
+          return true;
+        });
+    }
+    for (TermId l : dirty_labels) ReadLabel(store, l);
+    // Every context a changed label names (or named) read again: one no label names any more
+    // is dropped. Rows count as changed only for a context whose own triples changed.
+    std::unordered_set<TermId> reread(dirty_contexts.begin(), dirty_contexts.end());
+    reread.insert(blocks.begin(), blocks.end());
+    for (TermId c : reread) ReadContext(store, c);
+    summary.labels = dirty_labels.size();
+    summary.contexts = reread.size();
+    if (!bad_labels.empty() || !bad_contexts.empty()) {
+      broken = true;  // the maps ran ahead of set: start again next time
+      auto walked = ExtractExamples(store, options);
+      if (!walked.ok()) return walked.status();
+      return InternalError("incremental extraction: a malformed label or context that ExtractExamples accepts");
+    }
+    for (TermId o : dirty_objects)
+      if (objects.count(o)) CAGE_RETURN_IF_ERROR(WalkObjectInto(store, o));
+    for (TermId g : dirty_grasps)
+      if (grasps.count(g)) CAGE_RETURN_IF_ERROR(WalkGraspInto(store, g));
+    std::unordered_map<TermId, std::vector<bool>> changed;
+    if (full || blocks.size() > kSpliceLimit) {
+      LayOut(store, &changed);
+    } else {
+      std::vector<TermId> touched(blocks.begin(), blocks.end());
+      for (TermId c : touched) Splice(store, c, &changed);
+    }
+    if (!full)
+      for (size_t q = 0; q < set.contexts.size() && !changed.empty(); ++q) {
+        auto it = changed.find(block_context[q]);
+        if (it == changed.end()) continue;
+        for (size_t k = 0; k < it->second.size(); ++k)
+          if (it->second[k]) summary.changed_rows.push_back(set.contexts[q].rows[k]);
+        changed.erase(it);
+      }
+    std::sort(summary.changed_rows.begin(), summary.changed_rows.end());
+    live_objects = live_grasps = 0;
+    for (const auto& [o, item] : objects) live_objects += !item.users.empty() && item.index >= 0;
+    for (const auto& [g, item] : grasps) live_grasps += !item.users.empty() && item.index >= 0;
+    if (full) facts_at_full = set.facts.size();
+    broken = false;
+    return Status::Ok();
+  }
+
+  StatusOr<ExampleUpdate> Run(const kg::TripleStore& store, bool first) {
+    const auto start = std::chrono::steady_clock::now();
+    summary = ExampleUpdate{};
+    summary.rows_before = set.size();
+    dirty_labels.clear();
+    dirty_contexts.clear();
+    dirty_objects.clear();
+    dirty_grasps.clear();
+    blocks.clear();
+    const uint64_t now = store.graph_version();
+    LookupIds(store);
+    bool full = first || broken;
+    summary.reason = first ? "first walk" : "the last update failed";
+    if (!full) {
+      std::optional<kg::GraphChanges> changes = store.ChangesSince(version);
+      if (!changes) {
+        full = true;
+        summary.reason = "the store cannot say what changed (reloaded, or a change too big for its journal)";
+      } else {
+        summary.changed_triples = changes->size();
+        full = !Classify(*changes);
+      }
+    }
+    // Compaction: more than half of what is kept no longer used.
+    if (!full && (set.objects.size() > 2 * live_objects + 64 || set.grasps.size() > 2 * live_grasps + 256 ||
+                  set.facts.size() > 2 * facts_at_full + 4096)) {
+      full = true;
+      summary.reason = "compaction";
+    }
+    summary.full = full;
+    if (full) Reset();
+    FactPool local(&set.facts);
+    pool = &local;
+    const Status applied = Apply(store, full);
+    pool = nullptr;
+    CAGE_RETURN_IF_ERROR(applied);
+    version = now;
+    summary.rows_after = set.size();
+    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return summary;
+  }
+};
+
+IncrementalExamples::IncrementalExamples(std::unique_ptr<State> state) : state_(std::move(state)) {}
+IncrementalExamples::~IncrementalExamples() = default;
+
+StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(const kg::TripleStore& store,
+                                                                            const FeatureOptions& options,
+                                                                            ExampleUpdate* summary) {
+  auto state = std::make_unique<State>();
+  state->options = options;
+  state->set.options = options;
+  CAGE_ASSIGN_OR_RETURN(ExampleUpdate done, state->Run(store, /*first=*/true));
+  if (summary) *summary = std::move(done);
+  return std::unique_ptr<IncrementalExamples>(new IncrementalExamples(std::move(state)));
+}
+
+StatusOr<ExampleUpdate> IncrementalExamples::Update(const kg::TripleStore& store) { return state_->Run(store, false); }
+
+const ExampleSet& IncrementalExamples::set() const { return state_->set; }
+std::vector<kg::TermId> IncrementalExamples::labels_of(size_t row) const {
+  const auto [c, g] = state_->row_pair[row];
+  std::vector<Candidate> cands = state_->contexts.at(c).pairs.at(g);
+  std::sort(cands.begin(), cands.end(), Before);
+  std::vector<kg::TermId> out;
+  for (const Candidate& x : cands)
+    if (std::find(out.begin(), out.end(), x.label) == out.end()) out.push_back(x.label);
+  return out;
+}
+uint64_t IncrementalExamples::graph_version() const { return state_->version; }
+
+}  // namespace cage::embeddings

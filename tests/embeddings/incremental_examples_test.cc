@@ -1,0 +1,309 @@
+// IncrementalExamples: after any sequence of changes the kept set equals a full walk
+// (ExtractExamples), row for row; a teach re-reads only what it touched.
+#include "cage/embeddings/incremental_examples.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <string>
+#include <vector>
+
+#include "cage/embeddings/model.h"
+#include "cage/kg/affordances.h"
+#include "cage/kg/vocabulary.h"
+#include "example_set_compare.h"
+#include "toy_graph.h"
+
+namespace cage::embeddings {
+namespace {
+
+using testing::BuildToyGraph;
+using testing::ExpectSameRows;
+using testing::N;
+namespace v = kg::vocab;
+
+const kg::Provenance kSrc{kg::Origin::kAsserted, "test"};
+
+// A seeded stream of the changes a fleet makes: teaches (new labels, corrected values, new
+// contexts), labels removed, perceived objects with grasps and labels, edits of objects,
+// parts and grasps, an import of many labels, a second label for a labelled pair, the
+// ontology, and a malformed label fixed again.
+class ChangeStream {
+ public:
+  explicit ChangeStream(kg::TripleStore& store, uint64_t seed) : store_(store), rng_(seed) {}
+
+  // One change; returns what it was.
+  std::string Next() {
+    kg::Batch b;
+    std::string what;
+    const int kind = Pick(12);
+    auto add = [&](const kg::Term& s, std::string_view p, const kg::Term& o) { b.Add(s, N(std::string(p)), o, kSrc); };
+    if (kind <= 2) {  // teach: a new label on a grasp of an object, in an existing or a new context
+      const std::string o = Object();
+      const std::string ctx = Pick(2) ? ExistingContextOf(o) : NewContext(o, &b);
+      const std::string lid = "taught_" + std::to_string(counter_++);
+      add(N(lid), v::kContextP, N(ctx));
+      add(N(lid), v::kGraspP, N(GraspOf(o)));
+      add(N(lid), v::kLabelValue, kg::Term::Integer(Pick(3) - 1));
+      what = "teach " + lid + " in " + ctx;
+    } else if (kind == 3) {  // correct a label's value
+      const kg::Term l = AnyLabel();
+      for (const kg::Term& value : store_.Objects(l, N(std::string(v::kLabelValue)))) b.Remove(l, N(std::string(v::kLabelValue)), value);
+      add(l, v::kLabelValue, kg::Term::Integer(Pick(3) - 1));
+      what = "correct " + l.ToCompact();
+    } else if (kind == 4) {  // remove a label
+      const kg::Term l = AnyLabel();
+      for (const kg::Statement& st : store_.StatementsAbout(l)) b.Remove(st.subject, st.predicate, st.object);
+      what = "remove " + l.ToCompact();
+    } else if (kind == 5) {  // perceive an object: parts, grasps, a context and some labels
+      const std::string o = "perceived_" + std::to_string(counter_++);
+      add(N(o), v::kInstanceOf, N(Pick(2) ? "mug" : "bowl"));
+      add(N(o), v::kMaterialP, N("ceramic"));
+      add(N(o), v::kDescriptor, kg::Term::FloatVector({0.5f, float(Pick(10))}));
+      const int parts = Pick(3);  // 0: no parts listed (class defaults for a mug)
+      for (int p = 0; p < parts; ++p) {
+        add(N(o), v::kHasPart, N(o + "_part_" + std::to_string(p)));
+        add(N(o + "_part_" + std::to_string(p)), v::kAffordanceP, N(p == 0 ? "handle" : "contain"));
+      }
+      const std::string ctx = "ctx_" + o;
+      add(N(ctx), v::kTaskP, N("pour"));
+      add(N(ctx), v::kObjectP, N(o));
+      for (int g = 0; g < 4; ++g) {
+        const std::string gid = o + "_grasp_" + std::to_string(g);
+        add(N(gid), v::kGraspOf, N(o));
+        add(N(gid), v::kGraspIndex, kg::Term::Integer(3 - g));
+        if (parts > 0) add(N(gid), v::kOnPart, N(o + "_part_" + std::to_string(g % parts)));
+        add(N(gid), v::kDescriptor, kg::Term::FloatVector({float(g), 0.1f, 0.2f}));
+        if (g < 3) {
+          const std::string lid = "plabel_" + std::to_string(counter_++);
+          add(N(lid), v::kContextP, N(ctx));
+          add(N(lid), v::kGraspP, N(gid));
+          add(N(lid), v::kLabelValue, kg::Term::Integer(g == 0 ? 1 : -1));
+        }
+      }
+      objects_.push_back(o);
+      what = "perceive " + o;
+    } else if (kind == 6) {  // an object's material, or a part added / removed
+      const std::string o = Object();
+      if (Pick(2)) {
+        for (const kg::Term& m : store_.Objects(N(o), N(std::string(v::kMaterialP)))) b.Remove(N(o), N(std::string(v::kMaterialP)), m);
+        add(N(o), v::kMaterialP, N(Pick(2) ? "glass" : "steel"));
+        what = "material of " + o;
+      } else {
+        const auto parts = store_.Objects(N(o), N(std::string(v::kHasPart)));
+        if (!parts.empty() && Pick(2)) {
+          b.Remove(N(o), N(std::string(v::kHasPart)), parts[Pick(static_cast<int>(parts.size()))]);
+          what = "part removed from " + o;
+        } else {
+          const std::string p = o + "_extra_" + std::to_string(counter_++);
+          add(N(o), v::kHasPart, N(p));
+          add(N(p), v::kAffordanceP, N("grasp"));
+          what = "part added to " + o;
+        }
+      }
+    } else if (kind == 7) {  // a part's material or affordance
+      const std::string o = Object();
+      const auto parts = store_.Objects(N(o), N(std::string(v::kHasPart)));
+      if (parts.empty()) return "nothing (" + o + " lists no parts)";
+      const kg::Term& p = parts[Pick(static_cast<int>(parts.size()))];
+      if (Pick(2)) add(p, v::kMaterialP, N("rubber"));
+      else {
+        for (const kg::Term& a : store_.Objects(p, N(std::string(v::kAffordanceP)))) b.Remove(p, N(std::string(v::kAffordanceP)), a);
+        add(p, v::kAffordanceP, N(Pick(2) ? "handle" : "blade"));
+      }
+      what = "part " + p.ToCompact();
+    } else if (kind == 8) {  // a grasp: its index, descriptor or part
+      const std::string o = Object();
+      const std::string g = GraspOf(o);
+      const int field = Pick(3);
+      const std::string_view p = field == 0 ? v::kGraspIndex : field == 1 ? v::kDescriptor : v::kOnPart;
+      for (const kg::Term& old : store_.Objects(N(g), N(std::string(p)))) b.Remove(N(g), N(std::string(p)), old);
+      if (field == 0) add(N(g), p, kg::Term::Integer(Pick(40)));
+      else if (field == 1) add(N(g), p, kg::Term::FloatVector({float(Pick(5)), 1.0f, 2.0f}));
+      else if (auto parts = store_.Objects(N(o), N(std::string(v::kHasPart))); !parts.empty()) add(N(g), p, parts.front());
+      what = "grasp " + g + " " + std::string(p);
+    } else if (kind == 9) {  // an import: many labels in many contexts at once
+      for (int k = 0; k < 12; ++k) {
+        const std::string o = Object();
+        const std::string ctx = NewContext(o, &b);
+        for (int g = 0; g < 2; ++g) {
+          const std::string lid = "imported_" + std::to_string(counter_++);
+          add(N(lid), v::kContextP, N(ctx));
+          add(N(lid), v::kGraspP, N(GraspOf(o)));
+          add(N(lid), v::kLabelValue, kg::Term::Integer(Pick(3) - 1));
+        }
+      }
+      what = "import";
+    } else if (kind == 10) {  // a second label node for a labelled pair
+      const kg::Term l = AnyLabel();
+      const auto c = store_.Object(l, N(std::string(v::kContextP)));
+      const auto g = store_.Object(l, N(std::string(v::kGraspP)));
+      if (!c || !g) return "nothing";
+      const std::string lid = "second_" + std::to_string(counter_++);
+      add(N(lid), v::kContextP, *c);
+      add(N(lid), v::kGraspP, *g);
+      add(N(lid), v::kLabelValue, kg::Term::Integer(Pick(3) - 1));
+      what = "second label " + lid;
+    } else {  // the ontology: class defaults, or a class hierarchy
+      if (Pick(2)) add(N("mug"), v::kTypicalPart, N("mug_typical_" + std::to_string(counter_++)));
+      else add(N("bowl"), v::kSubClassOf, N("mug"));
+      what = "ontology";
+    }
+    const Status s = store_.Apply(b);
+    EXPECT_TRUE(s.ok()) << what << ": " << s.ToString();
+    return what;
+  }
+
+  int Pick(int n) { return std::uniform_int_distribution<int>(0, n - 1)(rng_); }
+
+ private:
+  std::string Object() { return objects_[Pick(static_cast<int>(objects_.size()))]; }
+  std::string GraspOf(const std::string& o) {
+    const auto grasps = store_.Subjects(N(std::string(v::kGraspOf)), N(o));
+    return grasps.empty() ? o + "_grasp_0" : grasps[Pick(static_cast<int>(grasps.size()))].LocalName();
+  }
+  std::string ExistingContextOf(const std::string& o) {
+    const auto ctxs = store_.Subjects(N(std::string(v::kObjectP)), N(o));
+    return ctxs.empty() ? "ctx_none" : ctxs[Pick(static_cast<int>(ctxs.size()))].LocalName();
+  }
+  std::string NewContext(const std::string& o, kg::Batch* b) {
+    const std::string ctx = "new_ctx_" + std::to_string(counter_++);
+    b->Add(N(ctx), N(std::string(v::kTaskP)), N(Pick(2) ? "handover" : "scoop"), kSrc);
+    if (Pick(2)) b->Add(N(ctx), N(std::string(v::kStateP)), N("full"), kSrc);
+    b->Add(N(ctx), N(std::string(v::kObjectP)), N(o), kSrc);
+    return ctx;
+  }
+  kg::Term AnyLabel() {
+    std::vector<kg::Term> all;
+    store_.Match(std::nullopt, store_.Lookup(N(std::string(v::kLabelValue))), std::nullopt, [&](const kg::EncodedTriple& t) {
+      all.push_back(store_.term(t.s));
+      return true;
+    });
+    return all[Pick(static_cast<int>(all.size()))];
+  }
+
+  kg::TripleStore& store_;
+  std::mt19937_64 rng_;
+  int counter_ = 0;
+  std::vector<std::string> objects_ = {"mug_1", "mug_2", "knife_1", "knife_2", "pan_1", "pan_2"};
+};
+
+TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    auto store = kg::TripleStore::InMemory(/*validate=*/false);
+    BuildToyGraph(*store, 2);
+    kg::Batch ontology;
+    kg::AddAffordanceOntology(&ontology);
+    ASSERT_TRUE(store->Apply(ontology).ok());
+    auto examples = IncrementalExamples::Extract(*store);
+    ASSERT_TRUE(examples.ok()) << examples.status().ToString();
+    ChangeStream stream(*store, seed);
+    size_t incremental = 0, full = 0;
+    for (int step = 0; step < 60; ++step) {
+      const std::string what = stream.Next();
+      auto update = (*examples)->Update(*store);
+      ASSERT_TRUE(update.ok()) << what << ": " << update.status().ToString();
+      (update->full ? full : incremental) += 1;
+      auto want = ExtractExamples(*store);
+      ASSERT_TRUE(want.ok()) << want.status().ToString();
+      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")");
+      if (::testing::Test::HasFailure()) return;
+      for (size_t r : update->changed_rows) ASSERT_LT(r, (*examples)->set().size());
+    }
+    // Most changes were followed without a full walk (only the ontology's and compaction need one).
+    EXPECT_GT(incremental, 3 * full) << "seed " << seed;
+  }
+}
+
+TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 3);
+  auto examples = IncrementalExamples::Extract(*store);
+  ASSERT_TRUE(examples.ok());
+  const size_t before = (*examples)->set().size();
+  // A label in a context new to the graph (as `cage teach` makes one).
+  kg::Batch b;
+  b.Add(N("taught_ctx"), N(std::string(v::kTaskP)), N("handover"), kSrc);
+  b.Add(N("taught_ctx"), N(std::string(v::kObjectP)), N("mug_1"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kContextP)), N("taught_ctx"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kGraspP)), N("mug_1_grasp_5"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kLabelValue)), kg::Term::Integer(-1), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kSource)), kg::Term::String("teach:x"), kSrc);
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok());
+  EXPECT_FALSE(update->full) << update->reason;
+  EXPECT_EQ(update->labels, 1u);
+  EXPECT_EQ(update->objects + update->grasps, 0u);  // both walked already
+  EXPECT_EQ((*examples)->set().size(), before + 1);
+  ASSERT_EQ(update->changed_rows.size(), 1u) << update->ToString();
+  size_t row = update->changed_rows.front();
+  EXPECT_EQ((*examples)->set().grasp_of(row).grasp, "cage:mug_1_grasp_5");
+  EXPECT_EQ(store->term((*examples)->labels_of(row).front()).LocalName(), "taught_x");
+  EXPECT_EQ((*examples)->set().examples[row].label, -1);
+  auto want = ExtractExamples(*store);
+  ASSERT_TRUE(want.ok());
+  ExpectSameRows((*examples)->set(), *want, "after the teach");
+
+  // A correction: the label's value replaced.
+  kg::Batch fix;
+  fix.Remove(N("taught_x"), N(std::string(v::kLabelValue)), kg::Term::Integer(-1));
+  fix.Add(N("taught_x"), N(std::string(v::kLabelValue)), kg::Term::Integer(1), kSrc);
+  ASSERT_TRUE(store->Apply(fix).ok());
+  update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok());
+  ASSERT_EQ(update->changed_rows.size(), 1u) << update->ToString();
+  row = update->changed_rows.front();
+  EXPECT_EQ((*examples)->set().examples[row].label, 1);
+  EXPECT_EQ((*examples)->set().size(), before + 1);
+}
+
+TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 2);
+  auto examples = IncrementalExamples::Extract(*store);
+  ASSERT_TRUE(examples.ok());
+  kg::Batch b;
+  b.Add(N("broken"), N(std::string(v::kContextP)), N("ctx_cut_knife_1"), kSrc);
+  b.Add(N("broken"), N(std::string(v::kLabelValue)), kg::Term::Integer(1), kSrc);
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto update = (*examples)->Update(*store);
+  ASSERT_FALSE(update.ok());
+  EXPECT_EQ(update.status().message(), ExtractExamples(*store).status().message());
+  kg::Batch fix;
+  fix.Add(N("broken"), N(std::string(v::kGraspP)), N("knife_1_grasp_0"), kSrc);
+  ASSERT_TRUE(store->Apply(fix).ok());
+  update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok()) << update.status().ToString();
+  EXPECT_TRUE(update->full);  // after a failed update
+  auto want = ExtractExamples(*store);
+  ASSERT_TRUE(want.ok());
+  ExpectSameRows((*examples)->set(), *want, "fixed");
+}
+
+TEST(IncrementalExamples, AModelTrainedOnTheKeptSetEqualsOneTrainedOnAFullWalk) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 2);
+  auto examples = IncrementalExamples::Extract(*store);
+  ASSERT_TRUE(examples.ok());
+  ChangeStream stream(*store, 9);
+  for (int i = 0; i < 20; ++i) {
+    stream.Next();
+    ASSERT_TRUE((*examples)->Update(*store).ok());
+  }
+  auto want = ExtractExamples(*store);
+  ASSERT_TRUE(want.ok());
+  ModelOptions options;
+  options.epochs = 3;
+  options.class_agnostic_head = false;
+  auto a = WideDeepModel::Train((*examples)->set(), options);
+  auto b = WideDeepModel::Train(*want, options);
+  ASSERT_TRUE(a.ok() && b.ok());
+  auto pa = (*a)->Predict((*examples)->set(), std::vector<size_t>{0, 1, 2, 3});
+  auto pb = (*b)->Predict(*want, std::vector<size_t>{0, 1, 2, 3});
+  ASSERT_TRUE(pa.ok() && pb.ok());
+  EXPECT_TRUE(*pa == *pb);  // bitwise: the same rows in the same order
+}
+
+}  // namespace
+}  // namespace cage::embeddings
