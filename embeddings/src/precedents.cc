@@ -13,11 +13,15 @@ namespace cage::embeddings {
 
 const ExampleSet& Ranker::Impl::Precedents() const {
   std::call_once(once_, [&] {
-    auto set = ExtractExamples(*store, model->features());
-    if (!set.ok()) return;
-    precedents_ = std::move(set).value();
+    if (precedent_walk) {  // a snapshot of the walk other rankers of the store share
+      auto snapshot = precedent_walk->Snapshot(model->features());
+      precedents_ = snapshot.ok() ? *snapshot : std::make_shared<const ExampleSet>();
+    } else {
+      auto set = ExtractExamples(*store, model->features());
+      precedents_ = std::make_shared<const ExampleSet>(set.ok() ? std::move(set).value() : ExampleSet{});
+    }
     // Each precedent's sentence, written once (a trace quotes the same few many times).
-    const ExampleSet& ps = precedents_;
+    const ExampleSet& ps = *precedents_;
     precedent_text_.reserve(ps.size());
     precedent_text_id_.reserve(ps.size());
     std::unordered_map<std::string_view, uint32_t> ids;
@@ -44,7 +48,7 @@ const ExampleSet& Ranker::Impl::Precedents() const {
       precedent_affordance_.push_back(affordance.empty() ? -1 : intern(context_ids_[3], affordance));
     }
   });
-  return precedents_;
+  return *precedents_;
 }
 
 Ranker::Impl::PrecedentSearch::Result& Ranker::Impl::FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {

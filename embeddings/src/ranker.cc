@@ -149,12 +149,14 @@ StatusOr<std::unique_ptr<Ranker>> Ranker::FromModelFile(const kg::TripleStore& s
 }
 
 StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store,
-                                                    std::shared_ptr<const WideDeepModel> model, std::string version) {
+                                                    std::shared_ptr<const WideDeepModel> model, std::string version,
+                                                    std::shared_ptr<PrecedentWalk> precedents) {
   if (!model) return InvalidArgumentError("Ranker::FromModel: no model");
   auto impl = std::make_unique<Impl>();
   impl->store = &store;
   impl->model = std::move(model);
   impl->version = std::move(version);
+  impl->precedent_walk = std::move(precedents);
   return std::unique_ptr<Ranker>(new Ranker(std::move(impl)));
 }
 

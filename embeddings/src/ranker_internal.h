@@ -18,6 +18,7 @@
 
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/precedent_walk.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/triple_store.h"
 #include "trace_writer_internal.h"
@@ -39,6 +40,9 @@ class Ranker::Impl {
   const kg::TripleStore* store = nullptr;
   std::shared_ptr<const WideDeepModel> model;
   std::string version;  // ModelVersion::ToString(), "" = none given
+  // Where the precedents come from: a walk shared with other rankers of the store (a snapshot of
+  // it), or null: this ranker walks the store itself (ExtractExamples).
+  std::shared_ptr<PrecedentWalk> precedent_walk;
 
 
   // The labelled examples of the store, walked once on first use (precedents).
@@ -170,7 +174,7 @@ class Ranker::Impl {
 
  private:
   mutable std::once_flag once_;
-  mutable ExampleSet precedents_;
+  mutable std::shared_ptr<const ExampleSet> precedents_;  // set once (once_)
   mutable std::vector<std::string> precedent_text_;  // per row of precedents_
   mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id

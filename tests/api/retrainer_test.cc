@@ -51,7 +51,8 @@ TEST(RetrainOptions, ValidateNamesTheBadOption) {
       {{.after_labels = -1}, "--retrain-after"},      {{.epochs = 0}, "--retrain-epochs"},
       {{.learning_rate = 0}, "--retrain-learning-rate"}, {{.taught_weight = 0}, "--retrain-taught-weight"},
       {{.nice = 20}, "--retrain-nice"},              {{.holdout = 1}, "--retrain-holdout"},
-      {{.tolerance = -0.1}, "--retrain-tolerance"}};
+      {{.tolerance = -0.1}, "--retrain-tolerance"},     {{.bounded_steps = 0}, "--retrain-bounded-steps"},
+      {{.full_every = -1}, "--retrain-full-every"},    {{.check_contexts = 0}, "--retrain-check-contexts"}};
   for (const auto& [options, name] : bad) {
     const Status s = options.Validate();
     EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << name;
@@ -139,6 +140,85 @@ TEST(RetrainOnce, AGraphWithoutLabelsIsFailedPreconditionAndStoresNothing) {
   auto models = empty->ListModels();
   ASSERT_TRUE(models.ok());
   EXPECT_TRUE(models->empty());
+}
+
+// A state carried from run to run (the examples updated, not walked again) changes nothing when
+// not bounded: the same bytes, so the same version id.
+TEST(RetrainOnce, WithAStateAndNotBoundedItIsTheSameModel) {
+  Served served;
+  const RetrainOptions options{.epochs = 2, .holdout = 0.5, .tolerance = 1.0};
+  kg::StoredModel plain, kept;
+  ASSERT_TRUE(RetrainOnce(*served.store, *served.ranker, options, &plain).ok());
+  RetrainState state;
+  ASSERT_TRUE(state.Prime(*served.store, served.ranker->model().features()).ok());
+  auto summary = RetrainOnce(*served.store, *served.ranker, options, &kept, &state);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_FALSE(summary->bounded);
+  EXPECT_EQ(kept.id, plain.id);
+}
+
+// Bounded: after a teach, the retraining trains on the taught row (weighed) and a replayed sample,
+// a fixed number of steps; the taught grasp moves towards its new label; the schedule makes every
+// `full_every`-th one a full warm start.
+TEST(RetrainOnce, BoundedTrainsOnTheTaughtRowAndASampleForAFixedNumberOfSteps) {
+  Served served(60);
+  kg::Batch typed;  // taught labels are found among the rdf:type cage:Label nodes (as in the test above)
+  served.store->Match(std::nullopt, served.store->Lookup(kg::vocab::Node(kg::vocab::kLabelValue)), std::nullopt,
+                      [&](const kg::EncodedTriple& t) {
+                        typed.Add(served.store->term(t.s), kg::vocab::Type(), kg::vocab::Node(kg::vocab::kLabel),
+                                  {kg::Origin::kAsserted, "retrainer_test"});
+                        return true;
+                      });
+  ASSERT_TRUE(served.store->Apply(typed).ok());
+  RetrainState state;
+  ASSERT_TRUE(state.Prime(*served.store, served.ranker->model().features()).ok());
+  embeddings::RankRequest request;
+  request.task = "pour";
+  request.state = "hot";
+  request.object.id = "mug_1";
+  auto p_of = [&](const embeddings::Ranker& r, const std::string& grasp) {
+    auto reply = r.Rank(request);
+    EXPECT_TRUE(reply.ok()) << reply.status().ToString();
+    for (const auto& g : reply->grasps)
+      if (g.id == grasp) return g.p_suitable;
+    ADD_FAILURE() << "no " << grasp;
+    return 0.0;
+  };
+  // mug_1's body grasp (0) is unsuitable for pouring when hot; teach it suitable.
+  const double before = p_of(*served.ranker, "cage:mug_1_grasp_0");
+  auto ack = ApplyTeach(*served.store,
+                        {.teach_id = "bounded-1", .object = "mug_1", .task = "pour", .state = "hot", .grasp = "mug_1_grasp_0",
+                         .label = 1, .by = "retrainer_test"},
+                        "test");
+  ASSERT_TRUE(ack.ok()) << ack.status().ToString();
+  const RetrainOptions options{.taught_weight = 20, .holdout = 0.3, .tolerance = 1.0, .bounded = true, .bounded_steps = 30,
+                               .full_every = 2};
+  kg::StoredModel stored;
+  auto summary = RetrainOnce(*served.store, *served.ranker, options, &stored, &state);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_TRUE(summary->bounded) << summary->ToString();
+  EXPECT_FALSE(summary->fell_back);
+  EXPECT_EQ(summary->changed_rows, 1u) << summary->extraction;
+  EXPECT_EQ(summary->taught, 1u);
+  EXPECT_EQ(summary->trained_rows, 30u * 64u) << "3 x 20 copies of the taught row and a sample filling 30 batches";
+  EXPECT_NE(summary->ToString().find("bounded: 1920 rows (1 changed)"), std::string::npos) << summary->ToString();
+  auto bytes = served.store->ReadModel(stored.id);
+  ASSERT_TRUE(bytes.ok());
+  auto model = embeddings::WideDeepModel::Deserialize(*bytes);
+  ASSERT_TRUE(model.ok());
+  auto retrained = embeddings::Ranker::FromModel(*served.store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(*model)), "new");
+  ASSERT_TRUE(retrained.ok());
+  EXPECT_GT(p_of(**retrained, "cage:mug_1_grasp_0"), before) << "the taught label pulls its grasp up";
+  // The next one is the schedule's full warm start (full_every = 2).
+  auto ack2 = ApplyTeach(*served.store,
+                         {.teach_id = "bounded-2", .object = "mug_1", .task = "pour", .state = "hot", .grasp = "mug_1_grasp_1",
+                          .label = 1, .by = "retrainer_test"},
+                         "test");
+  ASSERT_TRUE(ack2.ok());
+  summary = RetrainOnce(*served.store, **retrained, options, &stored, &state);
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_FALSE(summary->bounded) << summary->ToString();
+  EXPECT_EQ(summary->taught, 2u) << "a full pass trains on every taught row";
 }
 
 // The thread: no run before `after_labels` labels, one run after, the accepted version swapped in.

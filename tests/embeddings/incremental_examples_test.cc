@@ -9,6 +9,8 @@
 #include <vector>
 
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/precedent_walk.h"
+#include "cage/embeddings/ranker.h"
 #include "cage/kg/affordances.h"
 #include "cage/kg/vocabulary.h"
 #include "example_set_compare.h"
@@ -303,6 +305,64 @@ TEST(IncrementalExamples, AModelTrainedOnTheKeptSetEqualsOneTrainedOnAFullWalk) 
   auto pb = (*b)->Predict(*want, std::vector<size_t>{0, 1, 2, 3});
   ASSERT_TRUE(pa.ok() && pb.ok());
   EXPECT_TRUE(*pa == *pb);  // bitwise: the same rows in the same order
+}
+
+
+// A ranker built on a shared PrecedentWalk explains with the same precedents as one that walks
+// the store itself; after a teach the next ranker's snapshot is the walk brought up to date (not
+// walked again), and an unchanged graph gives the same snapshot.
+TEST(PrecedentWalk, RankersShareItAndANewOneReadsOnlyTheChange) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 2);
+  auto set = ExtractExamples(*store);
+  ASSERT_TRUE(set.ok());
+  ModelOptions options;
+  options.epochs = 5;
+  auto trained = WideDeepModel::Train(*set, options);
+  ASSERT_TRUE(trained.ok());
+  std::shared_ptr<const WideDeepModel> model = std::move(trained).value();
+  auto walk = std::make_shared<PrecedentWalk>(*store);
+  RankRequest request;
+  request.task = "pour";
+  request.state = "hot";
+  request.object.id = "mug_1";
+  request.explain = true;
+  auto explain = [&](const Ranker& r) {
+    auto reply = r.Rank(request);
+    EXPECT_TRUE(reply.ok()) << reply.status().ToString();
+    std::string text;
+    for (const RankedGrasp& g : reply->grasps)
+      for (const TraceStep& step : g.trace.steps) text += std::string(step.text) + "\n";
+    return text;
+  };
+  auto alone = Ranker::FromModel(*store, model, "v");
+  auto shared = Ranker::FromModel(*store, model, "v", walk);
+  ASSERT_TRUE(alone.ok() && shared.ok());
+  EXPECT_EQ(explain(**shared), explain(**alone));
+  ExampleUpdate update;
+  auto same = walk->Snapshot(model->features(), &update);
+  ASSERT_TRUE(same.ok());
+  EXPECT_EQ(update.reason, "unchanged");
+
+  kg::Batch b;
+  b.Add(N("taught_ctx"), N(std::string(v::kTaskP)), N("pour"), kSrc);
+  b.Add(N("taught_ctx"), N(std::string(v::kObjectP)), N("mug_2"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kContextP)), N("taught_ctx"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kGraspP)), N("mug_2_grasp_0"), kSrc);
+  b.Add(N("taught_x"), N(std::string(v::kLabelValue)), kg::Term::Integer(1), kSrc);
+  ASSERT_TRUE(store->Apply(b).ok());
+  auto after = walk->Snapshot(model->features(), &update);
+  ASSERT_TRUE(after.ok());
+  EXPECT_FALSE(update.full) << update.reason;
+  EXPECT_EQ((*after)->size(), (*same)->size() + 1);
+  EXPECT_EQ((*same)->size(), set->size()) << "the old snapshot is kept as it was";
+  auto want = ExtractExamples(*store);
+  ASSERT_TRUE(want.ok());
+  ExpectSameRows(**after, *want, "snapshot after the teach");
+  auto fresh_alone = Ranker::FromModel(*store, model, "v");
+  auto fresh_shared = Ranker::FromModel(*store, model, "v", walk);
+  ASSERT_TRUE(fresh_alone.ok() && fresh_shared.ok());
+  EXPECT_EQ(explain(**fresh_shared), explain(**fresh_alone));
 }
 
 }  // namespace

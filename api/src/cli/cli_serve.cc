@@ -22,6 +22,7 @@
 #include "cage/api/service.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
+#include "cage/embeddings/precedent_walk.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/input.h"
 #include "cage/kg/format.h"
@@ -169,11 +170,20 @@ int RunServe(const ServeArgs& args) {
   spdlog::info("loaded {} triples from {} and the model {} in {:.2f} s", store.size(), store.location(),
                stored_model ? "version " + engine->ranker->version() + " (the store's active one)" : args.model,
                SecondsSince(t0));
+  // One walk of the store's labelled examples shared by every ranker this server builds (the
+  // precedents of explanations): a new ranker brings it up to date with what changed instead of
+  // walking the whole graph again (embeddings/precedent_walk.h).
+  auto precedents = std::make_shared<embeddings::PrecedentWalk>(store);
+  {
+    auto shared = embeddings::Ranker::FromModel(store, engine->ranker->shared_model(), engine->ranker->version(), precedents);
+    if (!shared.ok()) return Fail("error", shared.status(), kExitError);
+    engine->ranker = std::move(shared).value();
+  }
   auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
   // Serving a stored version `v` (activated by another process, or by the retrainer): its
   // ranker built and warmed before it answers; requests in flight finish on the old one.
-  auto swap_to = [&store, &model_id, live = backend.get()](const kg::StoredModel& v, const std::string& by) -> Status {
-    CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::Ranker> fresh, RankerForStoredModel(store, v));
+  auto swap_to = [&store, &model_id, &precedents, live = backend.get()](const kg::StoredModel& v, const std::string& by) -> Status {
+    CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::Ranker> fresh, RankerForStoredModel(store, v, precedents));
     {
       const auto reading = store.LockForReading();  // Warm reads the graph
       fresh->Warm();
@@ -191,7 +201,7 @@ int RunServe(const ServeArgs& args) {
     follower = std::make_unique<kg::StoreFollower>(
         store, kg::StoreFollowerOptions{
                    .on_change =
-                       [&store, &model_id, &swap_mu, &swap_to, stored_model,
+                       [&store, &model_id, &swap_mu, &swap_to, &precedents, stored_model,
                         live = backend.get()](const kg::RefreshSummary& merged) {
                          std::lock_guard<std::mutex> swapping(swap_mu);
                          const auto t = std::chrono::steady_clock::now();
@@ -213,7 +223,8 @@ int RunServe(const ServeArgs& args) {
                            if (!s.ok()) spdlog::warn("merged others' commits but kept the previous ranker: {}", s.ToString());
                          } else {
                            const auto current = live->ranker();
-                           auto fresh = embeddings::Ranker::FromModel(store, current->shared_model(), current->version());
+                           auto fresh = embeddings::Ranker::FromModel(store, current->shared_model(), current->version(),
+                                                                      precedents);
                            const auto reading = store.LockForReading();  // Warm reads the graph
                            if (!fresh.ok()) {
                              spdlog::warn("merged others' commits but kept the previous ranker: {}", fresh.status().ToString());
@@ -245,7 +256,10 @@ int RunServe(const ServeArgs& args) {
     if (retrain.every.count() > 0)
       when += (when.empty() ? "" : " and ") + std::string("every ") + std::to_string(retrain.every.count()) +
               " s when the store changed";
-    spdlog::info("retraining in the background {} (warm start, {} epochs)", when, retrain.epochs);
+    spdlog::info("retraining in the background {} ({})", when,
+                 retrain.bounded ? "bounded: " + std::to_string(retrain.bounded_steps) + " steps, a full warm start every " +
+                                       std::to_string(retrain.full_every)
+                                 : "warm start, " + std::to_string(retrain.epochs) + " epochs");
   }
   std::unique_ptr<api::TeachingBackend> teaching;
   if (teach) {
@@ -318,6 +332,17 @@ void RegisterServeCommand(CommandGroups& groups) {
       ->capture_default_str();
   cmd->add_option("--retrain-tolerance", args->retrain.tolerance,
                   "A new model is refused when its check-slice MAP is below the serving model's minus this")
+      ->capture_default_str();
+  cmd->add_flag("--retrain-bounded", args->retrain.bounded,
+                "Bounded retraining: the labels changed since the last retraining plus a seeded sample of the others, "
+                "--retrain-bounded-steps batches, instead of --retrain-epochs over every label (docs/service.md)");
+  cmd->add_option("--retrain-bounded-steps", args->retrain.bounded_steps, "Optimiser steps of a bounded retraining")
+      ->capture_default_str();
+  cmd->add_option("--retrain-full-every", args->retrain.full_every,
+                  "With --retrain-bounded: every Nth retraining is a full warm start (0 = only after a refusal)")
+      ->capture_default_str();
+  cmd->add_option("--retrain-check-contexts", args->retrain.check_contexts,
+                  "With --retrain-bounded: the check slice's contexts at most")
       ->capture_default_str();
   cmd->add_option("--query-max-rows-scanned", args->query_max_rows_scanned,
                   "Graph queries: index rows a query's join may visit (0 = no bound; out_of_range beyond)")

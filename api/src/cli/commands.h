@@ -50,6 +50,8 @@ void RegisterInspectCommand(CommandGroups& groups); // cli_inspect.cc: SPARQL ov
 void RegisterStoreBench(CommandGroups& groups);     // bench_store.cc:    the store's content checksums
 void RegisterBackendsBench(CommandGroups& groups);  // bench_backends.cc: SQLite and PostgreSQL side by side
 void RegisterTeachBench(CommandGroups& groups);     // bench_teach.cc:    teach, retrain and a model swap under load
+void RegisterScaleBench(CommandGroups& groups);     // bench_scale.cc:    learning on graphs N times SG14000-R
+void RegisterRetrainBench(CommandGroups& groups);   // bench_retrain.cc:  bounded vs full retraining (MAP)
 
 // --security PATH --role NAME (DDS Security, api/security.h) on every DDS command.
 struct SecurityArgs;  // service_common.h

@@ -40,6 +40,8 @@ int main(int argc, char** argv) {
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterBackendsBench(groups);
   cage::cli::RegisterTeachBench(groups);
+  cage::cli::RegisterScaleBench(groups);
+  cage::cli::RegisterRetrainBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
   cage::cli::RegisterPerceiveBench(groups);

@@ -81,14 +81,15 @@ StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& mo
 
 // A ranker for the model version `v` kept in the store (docs/knowledge-graph.md, "Model
 // versions"); the version it names is `<id>@<created>`, the id being the content hash.
-StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v) {
+StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v,
+                                                                   std::shared_ptr<embeddings::PrecedentWalk> precedents) {
   CAGE_ASSIGN_OR_RETURN(std::string bytes, store.ReadModel(v.id));
   auto model = embeddings::WideDeepModel::Deserialize(bytes);
   if (!model.ok()) return Status(model.status().code(), "stored model version " + v.id + ": " + model.status().message());
   const embeddings::ModelVersion version{
       v.id, embeddings::UtcTimestamp(std::chrono::system_clock::time_point(std::chrono::milliseconds(v.created_unix_ms)))};
   return embeddings::Ranker::FromModel(store, std::shared_ptr<const embeddings::WideDeepModel>(std::move(model).value()),
-                                       version.ToString());
+                                       version.ToString(), std::move(precedents));
 }
 
 }  // namespace cage::cli

@@ -9,6 +9,7 @@
 
 #include "cage/api/config.h"
 #include "cage/embeddings/rank_request.h"
+#include "cage/embeddings/precedent_walk.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
@@ -51,7 +52,8 @@ struct Engine {
 StatusOr<Engine> LoadEngine(const std::string& store_path, const std::string& model_path, bool writable = false);
 // A ranker serving the stored model version `v` (its bytes from the store's registry), named
 // "<id>@<created>" in every reply.
-StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v);
+StatusOr<std::unique_ptr<embeddings::Ranker>> RankerForStoredModel(const kg::TripleStore& store, const kg::StoredModel& v,
+                                                                   std::shared_ptr<embeddings::PrecedentWalk> precedents = nullptr);
 // True for a SQLite store or a postgresql:// URI (what LoadStore does not read into memory).
 bool IsDatabaseStore(const std::string& path);
 

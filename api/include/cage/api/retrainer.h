@@ -24,10 +24,13 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "cage/api/service.h"
+#include "cage/embeddings/features.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
@@ -48,6 +51,19 @@ struct RetrainOptions {
   // Refused when the slice's MAP < serving MAP - tolerance (training noise: a warm start of a
   // few epochs moves it by a few thousandths on SG14000-R).
   double tolerance = 0.01;
+  // Bounded retraining (docs/service.md, "Bounded retraining"); off by default. Off, every
+  // retraining is the warm start above: `epochs` over every label. On, a retraining trains on
+  // the rows the change touched since the last one (each `epochs` times, taught ones
+  // `epochs` x `taught_weight` times: as often as a full warm start shows them) and a
+  // seeded sample of the others, `bounded_steps` batches of 64 in all, in one pass; it is a
+  // full warm start instead when the examples were walked in full (the first retraining, a
+  // reload), every `full_every`-th retraining (0: never by count), after a run that failed or
+  // was refused, and at once in place of a bounded model the check slice refuses. The check
+  // slice is cut to the `check_contexts` held-out contexts of the smallest hash.
+  bool bounded = false;
+  int bounded_steps = 200;
+  int full_every = 20;
+  int check_contexts = 2000;
   bool enabled() const { return after_labels > 0 || every.count() > 0; }
   // Ok, or kInvalidArgument naming the bad field.
   Status Validate() const;
@@ -61,6 +77,12 @@ struct RetrainSummary {
   double map_new = 0, map_serving = 0;
   size_t examples = 0, taught = 0, holdout_contexts = 0;
   double extract_s = 0, train_s = 0, check_s = 0, store_s = 0, swap_s = 0;
+  // Bounded retraining: whether this one was bounded, the rows it trained on (the changed
+  // ones and the replayed sample), and whether a refused bounded model was replaced by a full
+  // warm start. `extraction` says how the examples were brought up to date.
+  bool bounded = false, fell_back = false;
+  size_t changed_rows = 0, trained_rows = 0;
+  std::string extraction;
   std::string ToString() const;       // one line for the log
 };
 
@@ -70,6 +92,40 @@ struct RetrainSummary {
 // training's and the store's own errors; on an error nothing is recorded.
 StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::Ranker& serving,
                                      const RetrainOptions& options, kg::StoredModel* stored);
+
+// What retraining keeps from one run to the next: the example set kept current with the store
+// (embeddings::IncrementalExamples, so that a retraining reads only what changed), which labels
+// were taught, and the bounded runs since the last full one. The Retrainer holds one.
+class RetrainState {
+ public:
+  RetrainState();
+  ~RetrainState();
+  RetrainState(const RetrainState&) = delete;
+  RetrainState& operator=(const RetrainState&) = delete;
+  // Walks the store's examples now (under store.LockForReading()), so that the first retraining
+  // reads only what changed since. Errors: the walk's.
+  Status Prime(const kg::TripleStore& store, const embeddings::FeatureOptions& features);
+  struct Impl;
+
+ private:
+  friend StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore&, const embeddings::Ranker&, const RetrainOptions&,
+                                              kg::StoredModel*, RetrainState*);
+  std::unique_ptr<Impl> impl_;
+};
+
+// RetrainOnce with `state` carried from the previous run (the same store and serving model
+// lineage): the examples are updated, not walked again, and with options.bounded the
+// training is bounded by the change. The same model as RetrainOnce without a state when not
+// bounded.
+StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::Ranker& serving,
+                                     const RetrainOptions& options, kg::StoredModel* stored, RetrainState* state);
+
+// The rows of a bounded retraining: each of `changed` `copies(row)` times, then rows drawn
+// uniformly (seeded by `seed`) from `pool` — from [0, rows) when `pool` is empty — until there
+// are `steps` batches of `batch` rows (all of `changed` when they alone are more). Shared by the
+// Retrainer and `cage bench retrain`.
+std::vector<size_t> BoundedTrainingRows(std::span<const size_t> changed, size_t rows, std::span<const size_t> pool, int steps,
+                                        int batch, uint64_t seed, const std::function<int(size_t)>& copies);
 
 class Retrainer {
  public:
@@ -100,6 +156,7 @@ class Retrainer {
   int pending_labels_ = 0;
   bool stop_ = false;
   size_t runs_ = 0;
+  RetrainState state_;  // used by the thread only
   std::thread thread_;
 };
 

@@ -23,6 +23,7 @@
 namespace cage::embeddings {
 
 class WideDeepModel;  // model.h
+class PrecedentWalk;  // precedent_walk.h
 
 class Ranker {
  public:
@@ -30,9 +31,12 @@ class Ranker {
   static StatusOr<std::unique_ptr<Ranker>> FromModelFile(const kg::TripleStore& store,
                                                          const std::string& model_path);
   // `version` (ModelVersion::ToString()) is what every reply names as the model that answered.
+  // With `precedents` (precedent_walk.h), the precedents of explanations are a snapshot of that
+  // walk, shared with the other rankers of the store, instead of a walk of the whole store.
   static StatusOr<std::unique_ptr<Ranker>> FromModel(const kg::TripleStore& store,
                                                      std::shared_ptr<const WideDeepModel> model,
-                                                     std::string version = "");
+                                                     std::string version = "",
+                                                     std::shared_ptr<PrecedentWalk> precedents = nullptr);
   ~Ranker();
 
   // Validates the request (ValidateRankRequest plus vocabulary and object resolution) and
@@ -47,7 +51,8 @@ class Ranker {
   // RankReply::model_version of every reply ("" when none was given).
   const std::string& version() const;
   // Walks the store's labelled grasps for the precedents of explanations now rather than on
-  // the first explained request (a service warms a new ranker before it serves).
+  // the first explained request (a service warms a new ranker before it serves); with a
+  // PrecedentWalk, takes its snapshot (what changed since the last one read, not everything).
   void Warm() const;
 
   class Impl;
