@@ -170,6 +170,8 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
   request.task = "pour";
   request.state = "filled";
   request.object.id = "cage:sg14000_obj_0";
+  // Validated once, as the server does before its backend sees a request.
+  CAGE_ASSIGN_OR_RETURN(const embeddings::ValidRankRequest valid, embeddings::ValidRankRequest::Check(request));
   std::atomic<bool> done{false};
   std::vector<std::vector<double>> latencies(static_cast<size_t>(o.clients));
   std::atomic<int> failures{0};
@@ -178,7 +180,7 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
     load.emplace_back([&, c] {
       while (!done) {
         const auto s = Clock::now();
-        auto reply = live.Rank(request);
+        auto reply = live.Rank(valid);
         latencies[static_cast<size_t>(c)].push_back(std::chrono::duration<double, std::micro>(Clock::now() - s).count());
         if (!reply.ok()) ++failures;
         if (o.think_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(o.think_us));
