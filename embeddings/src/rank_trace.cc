@@ -97,8 +97,9 @@ TraceStep Ranker::Impl::RejectStep(const RankRequest& request, TraceWriter& w, b
                           : ": the context is rejected"})};
 }
 
-ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
-                       bool full, PrecedentSearch* search, TraceWriter& w) const {
+ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
+                                     const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
+                                     const Versus* versus) const {
   const Example& e = s.set().examples[row];
   const GraspFeatures& g = s.set().grasp_of(row);
   const ObjectFeatures& o = s.set().object_of(row);
@@ -146,7 +147,8 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
   t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps,
                            b.oov.size() + b.missing.size() + (full ? std::min(s.set().context_facts, kMaxContextFacts) : 0) +
                                std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
-                               found.step_count + 1));
+                               found.step_count + 1 + (full ? kReasonSteps : kRankReasonSteps) + 1 +
+                               (versus ? kContrastSteps + 1 : 0)));
   auto add = [&](const TraceStep& step) {
     if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(step);
   };
@@ -169,6 +171,14 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
     if (fi < s.set().context_facts) continue;
     if (facts++ >= kMaxGraspFacts) break;
     add(FactStep(s.set().facts[fi], w));
+  }
+  {  // why: the contrast with the other grasp, then the largest shares of the log-odds
+    thread_local std::vector<TraceStep> why;
+    why.clear();
+    if (versus && versus->attribution)
+      ContrastSteps(s.set(), row, a, versus->row, *versus->attribution, kContrastSteps, w, &why);
+    AttributionSteps(s.set(), row, a, full ? kReasonSteps : kRankReasonSteps, w, &why);
+    for (const TraceStep& step : why) add(step);
   }
   if (b.class_agnostic) {  // the head's exact terms, then what the network alone said
     for (const WideTerm& term : b.wide_terms)

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <limits>
 #include <numeric>
+#include <optional>
 
 #include "cage/embeddings/model_registry.h"
 #include "cage/kg/format.h"
@@ -187,38 +188,61 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.
   thread_local std::vector<ScoreBreakdown> breakdowns;
   CAGE_RETURN_IF_ERROR(impl_->model->Explain(s.set(), s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
+  thread_local std::vector<Attribution> attributions;
+  CAGE_RETURN_IF_ERROR(impl_->model->Attribute(s.set(), s.batch, std::span(s.order).first(n), &attributions));
   TraceWriter writer(TraceTextEstimate(n));
   reply.context_steps = impl_->ContextSteps(s, request, writer);
   reply.text = writer.shared();
   Impl::PrecedentSearch search;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, request, i);
-    g.trace = impl_->Trace(s, s.order[i], breakdowns[i], request, /*full=*/false, &search, writer);
+    // Each grasp after the first against the first: what separates it from the best.
+    const Impl::Versus first{s.order[0], &attributions[0]};
+    g.trace = impl_->Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
+                           i > 0 ? &first : nullptr);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
 }
 
 StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
+  return Explain(request, grasp_id, {});
+}
+
+StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id,
+                                      std::string_view versus_id) const {
   Impl::Scored s;
   RankRequest traced = request;  // the walk lists every fact of a traced request
   traced.explain = true;
   CAGE_RETURN_IF_ERROR(impl_->Score(traced, &s));
   CAGE_RETURN_IF_ERROR(kg::CheckText(grasp_id, "grasp id"));  // UTF-8 without NUL, as every request string
+  CAGE_RETURN_IF_ERROR(kg::CheckText(versus_id, "versus grasp id"));
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
   const bool stored = s.ranks_stored();
-  for (size_t i = 0; i < s.order.size(); ++i) {
-    const std::string& id = s.set().grasp_of(s.order[i]).grasp;
-    if (id != grasp_id && !(stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(grasp_id))) continue;
-    RankedGrasp g = impl_->Ranked(s, request, i);
-    const size_t row[1] = {s.order[i]};
-    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set(), s.batch, row, kMaxWideSteps));
-    Impl::PrecedentSearch search;
-    TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
-    g.trace = impl_->Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
-    return g;
+  auto find = [&](std::string_view wanted) -> std::optional<size_t> {
+    for (size_t i = 0; i < s.order.size(); ++i) {
+      const std::string& id = s.set().grasp_of(s.order[i]).grasp;
+      if (id == wanted || (stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(wanted))) return i;
+    }
+    return std::nullopt;
+  };
+  const std::optional<size_t> at = find(grasp_id);
+  if (!at) return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");
+  std::optional<size_t> versus_at;
+  if (!versus_id.empty()) {
+    versus_at = find(versus_id);
+    if (!versus_at) return NotFoundError("no grasp candidate '" + std::string(versus_id) + "' (--versus) in the request");
   }
-  return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request");
+  RankedGrasp g = impl_->Ranked(s, request, *at);
+  const size_t rows[2] = {s.order[*at], versus_at ? s.order[*versus_at] : s.order[*at]};
+  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set(), s.batch, std::span(rows, 1), kMaxWideSteps));
+  std::vector<Attribution> a;
+  CAGE_RETURN_IF_ERROR(impl_->model->Attribute(s.set(), s.batch, std::span(rows, versus_at ? 2 : 1), &a));
+  Impl::PrecedentSearch search;
+  TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
+  const Impl::Versus versus{rows[1], versus_at ? &a[1] : nullptr};
+  g.trace = impl_->Trace(s, rows[0], b.front(), a[0], request, /*full=*/true, &search, writer, versus_at ? &versus : nullptr);
+  return g;
 }
 
 const WideDeepModel& Ranker::model() const { return *impl_->model; }

@@ -33,6 +33,9 @@ constexpr size_t kMaxWideSteps = 6;      // Explain
 constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
+constexpr size_t kReasonSteps = 8;        // Explain: the largest attribution groups
+constexpr size_t kRankReasonSteps = 3;    // each grasp of a Rank reply
+constexpr size_t kContrastSteps = 4;      // the groups that separate two grasps
 
 class Ranker::Impl {
  public:
@@ -162,11 +165,35 @@ class Ranker::Impl {
   // appended; the first one's context and grasp name it.
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
 
-  // One grasp's trace from its score breakdown `b`, its strings written by `w`.
-  // `full` (Explain): the context's facts and the reject rule included, every precedent its
-  // own step. Otherwise (Rank): only the grasp's own steps.
-  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
-                         bool full, PrecedentSearch* search, TraceWriter& w) const;
+  // A grasp compared with another of the same request (a contrastive explanation): the other's
+  // row and attribution.
+  struct Versus {
+    size_t row = 0;
+    const Attribution* attribution = nullptr;
+  };
+
+  // One grasp's trace from its score breakdown `b` and its attribution `a`, its strings written
+  // by `w`. `full` (Explain): the context's facts and the reject rule included, every precedent
+  // its own step. Otherwise (Rank): only the grasp's own steps. With `versus`: the contrast
+  // steps of this grasp against that one.
+  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
+                         const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
+                         const Versus* versus = nullptr) const;
+
+  // An attribution group as the trace names it (attribution_trace.cc): the graph triple it
+  // stands for and words a person can check ("side grasp", "the handle (grasp, ceramic): what it
+  // affords", "height along the up axis 0.31").
+  struct GroupText {
+    std::string_view subject, predicate, object, words;
+  };
+  static GroupText DescribeGroup(const InputAttribution& g, const ExampleSet& set, size_t row, TraceWriter& w);
+  // The `reason` steps: the log-odds against the baseline, then the `top` largest groups.
+  static void AttributionSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t top, TraceWriter& w,
+                               std::vector<TraceStep>* steps);
+  // The `contrast` steps of `row` against `versus_row`: the difference of their log-odds, then
+  // the `top` groups that separate them with their share of the difference.
+  static void ContrastSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t versus_row,
+                            const Attribution& b, size_t top, TraceWriter& w, std::vector<TraceStep>* steps);
 
  private:
   mutable std::once_flag once_;

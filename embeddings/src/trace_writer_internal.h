@@ -207,6 +207,8 @@ class TraceWriter {
     vocabulary = text_.Add("vocabulary");
     descriptor = text_.Add("descriptor");
     cage_site = text_.Add("cage:site");
+    reason = text_.Add("reason");
+    contrast = text_.Add("contrast");
     context = text_.Add("context");
     reject_threshold = text_.Add("reject_threshold");
     for (int label = -1; label <= 1; ++label) labels[label + 1] = text_.Add(LabelName(label));
@@ -266,7 +268,7 @@ class TraceWriter {
   }
 
   std::string_view fact, wide, deep, part, precedent, oov, reject, unfamiliar, head, site, vs_others, model, vocabulary, descriptor,
-      cage_site, context, reject_threshold;
+      cage_site, context, reject_threshold, reason, contrast;
   std::string_view labels[3];  // LabelName(label), label + 1
   // The previous fact step's subject, predicate, object and provenance: the key (a view into
   // the fact) and its text.

@@ -35,6 +35,8 @@
 #include "cage/kg/affordances.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
+#include "cage/embeddings/attribution.h"
+#include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/embeddings/ranker.h"
@@ -217,6 +219,35 @@ StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& bac
   return reply.grasp;
 }
 
+// Completeness on every rank case (embeddings/attribution.h): each candidate's attributions sum
+// to its log-odds of p(suitable) minus the baseline's within 1e-6, and the contrast of the first
+// candidate with each other to the difference of their log-odds.
+void ExpectCompleteAttributions(const Engine& e, embeddings::RankRequest r, const fs::path& input) {
+  if (embeddings::RanksStoredGrasps(r)) {
+    auto stored = embeddings::StoredGraspCandidates(*e.store, r.object.id);
+    if (!stored.ok()) return;
+    r.grasps = std::move(*stored);
+  }
+  if (!embeddings::ValidateRankRequest(r).ok()) return;
+  const embeddings::WideDeepModel& model = e.ranker->model();
+  auto set = embeddings::ExamplesFromRequest(*e.store, r, model.features());
+  if (!set.ok() || set->size() == 0) return;
+  auto scored = model.Score(*set);
+  ASSERT_TRUE(scored.ok()) << input;
+  std::vector<size_t> rows(set->size());
+  for (size_t i = 0; i < rows.size(); ++i) rows[i] = i;
+  std::vector<embeddings::Attribution> a;
+  ASSERT_TRUE(model.Attribute(*set, *scored, rows, &a).ok()) << input;
+  for (size_t i = 0; i < a.size(); ++i) {
+    double sum = 0;
+    for (const embeddings::InputAttribution& g : a[i].groups) sum += g.value_attribution;
+    EXPECT_NEAR(sum, a[i].logit - a[i].baseline_logit, 1e-6) << input << " grasp " << i;
+    double contrast = 0;
+    for (const embeddings::ContrastTerm& t : embeddings::Contrast(a[0], a[i])) contrast += t.difference();
+    EXPECT_NEAR(contrast, a[0].logit - a[i].logit, 1e-6) << input << " grasp 0 vs " << i;
+  }
+}
+
 std::string RunRank(const Case& c) {
   const Engine& e = StarterEngine();
   if (!e.ranker) return "no starter model\n";
@@ -229,6 +260,14 @@ std::string RunRank(const Case& c) {
   const std::string remote_text = remote.ok() ? ReplyText(*remote) : ErrorText(remote.status());
   EXPECT_EQ(remote_text, out.substr(out.find('\n') + 1)) << c.input << ": the service's reply differs from the ranker's";
   if (!reply.ok()) return out;
+  ExpectCompleteAttributions(e, *request, c.input);
+  if (reply->grasps.size() >= 2) {  // why the first and not the last
+    const std::string& first = reply->grasps.front().id;
+    const std::string& last = reply->grasps.back().id;
+    out += "== Ranker::Explain " + first + " --versus " + last + "\n";
+    auto g = e.ranker->Explain(*request, first, last);
+    out += g.ok() ? GraspText(*g) : ErrorText(g.status());
+  }
   for (size_t i = 0; i < reply->grasps.size() && i < kExplained; ++i) {
     const std::string& id = reply->grasps[i].id;
     out += "== Ranker::Explain " + id + "\n";

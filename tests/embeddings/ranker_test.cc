@@ -231,7 +231,9 @@ TEST(Ranker, ExplainOneGraspMatchesRank) {
     ASSERT_FALSE(g.trace.steps.empty());
     for (const TraceStep& s : reply->context_steps) EXPECT_TRUE(has(s)) << s.subject << " " << s.predicate;
     for (const TraceStep& s : g.trace.steps)
-      if (s.kind != "precedent") EXPECT_TRUE(has(s)) << s.kind << " " << s.subject;
+      // A rank reply's grasps after the first carry their contrast with the first; an Explain
+      // without --versus has none.
+      if (s.kind != "precedent" && s.kind != "contrast") EXPECT_TRUE(has(s)) << s.kind << " " << s.subject;
     EXPECT_GT(one->trace.steps.size(), g.trace.steps.size());
   }
   EXPECT_EQ(matched, 1u) << "on_body is ranked in the reply, so its explanation is compared";
@@ -250,7 +252,7 @@ TEST(Ranker, StoredObjectAndStoredGrasps) {
   bool on_part = false;
   for (const TraceStep& s : reply->grasps[0].trace.steps) {
     on_part |= s.kind == "fact" && s.predicate == "cage:onPart";
-    EXPECT_NE(s.subject, "cage:knife_1") << "the object's facts are shared, not per grasp";
+    if (s.kind == "fact") EXPECT_NE(s.subject, "cage:knife_1") << "the object's facts are shared, not per grasp";
   }
   EXPECT_TRUE(on_part);
   bool object_fact = false;

@@ -35,6 +35,7 @@
 #include <string_view>
 #include <vector>
 
+#include "cage/embeddings/attribution.h"
 #include "cage/embeddings/class_agnostic.h"
 #include "cage/embeddings/features.h"
 #include "cage/kg/status.h"
@@ -296,6 +297,19 @@ class WideDeepModel {
                  size_t max_wide_terms, std::vector<ScoreBreakdown>* out) const;
   // One row, scored on its own.
   StatusOr<ScoreBreakdown> Explain(const ExampleSet& set, size_t row, size_t max_wide_terms = 8) const;
+
+  // Exact attributions of each row's log-odds of p(suitable) to named input groups
+  // (attribution.h: the groups, the baseline, the method and its guarantee), from `scored`
+  // (Score(set) of this model) as Explain reads it. Into `out`, in `rows` order, its elements'
+  // storage reused. Errors as Explain.
+  Status Attribute(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
+                   std::vector<Attribution>* out) const;
+  // The probabilities (LabelColumn order) of `row` with the groups of `attribution` (Attribute of
+  // that row) moved towards the baseline: group i's input is baseline + keep[i] x (input -
+  // baseline); keep all 1 gives the row's own probabilities (in double), all 0 the baseline's.
+  // kInvalidArgument when keep's size is not the number of groups, or a row out of range.
+  StatusOr<Eigen::Vector3d> ProbabilitiesKeeping(const ExampleSet& set, const ScoredBatch& scored, size_t row,
+                                                 const Attribution& attribution, std::span<const double> keep) const;
 
   // Versioned binary model file (magic, version, options, vocabulary, standardisation, weights,
   // FNV-1a checksum). Load fails with kDataLoss (truncated / corrupt / checksum), kParseError

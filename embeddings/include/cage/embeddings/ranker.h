@@ -41,6 +41,11 @@ class Ranker {
 
   // The full trace for one grasp of the request's candidates (kNotFound if no such id).
   StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
+  // The same with the contrast against another candidate of the request (`versus_id`; "" =
+  // none): `contrast` steps naming the inputs that separate the two grasps, each with its
+  // share of the difference of their log-odds of p(suitable) (attribution.h). kNotFound when
+  // either id is not a candidate.
+  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id, std::string_view versus_id) const;
 
   const WideDeepModel& model() const;
   const std::shared_ptr<const WideDeepModel>& shared_model() const;

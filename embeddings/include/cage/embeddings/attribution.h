@@ -1,0 +1,109 @@
+// Attributions of a score to named input groups, exact (WideDeepModel::Attribute).
+//
+// What is explained: the log-odds of p(suitable), F = log p(suitable) / (1 - p(suitable)), of
+// one (context, grasp) row — a monotone function of the p(suitable) the ranking sorts by, so a
+// group that raises F raises the grasp in the ranking.
+//
+// The groups are the model's inputs by what they mean: the task, the state, the object class,
+// the grasp's affordance and material, each grasp-site and shape fact (approach, height region,
+// protrusion, along the long axis, upright shape, footprint, containment, size), each wide
+// cross (a learned weight of a pair of facts, e.g. task × class), each part's affordance and
+// material, the grasp's geometry as named quantities (opening angle, opening distance, height
+// along the up axis, |along| and |across| the footprint's long axis, towards the wide end), the
+// image-patch features and the object's shape descriptor as one group each.
+//
+// The baseline: every categorical input out of vocabulary (its learned OOV embedding and OOV
+// wide weight; an OOV member makes a cross its OOV slot too), every dense input at the
+// training mean (standardised 0), every part present with an OOV affordance and material:
+// the model's own "knows nothing about this grasp" input.
+//
+// The method, network rows: integrated gradients along the straight path from the baseline to
+// the input, computed exactly. The network is ReLU layers over embeddings and a pooled part
+// encoder, so along the path every pre-activation is piecewise linear in the path parameter;
+// the path is split where any ReLU (or a max-pooling arg-max) switches, and on each piece the
+// gradient of the logits is constant and the softmax's part of F is integrated in closed form.
+// Guarantee (completeness): the groups' values sum to F(input) - F(baseline) up to rounding
+// (double precision; tested to 1e-6 on the golden cases and on SG14000-R rows).
+// Rows the class-agnostic head scored (a class the network has too few contexts of): the head
+// is a logistic regression, so its terms (ClassAgnosticHead::Contributions) are exact; the
+// baseline is the head's intercept and calibration bias (every input at its training mean).
+//
+// Contrast: two rows' attributions against the same baseline; their differences, group by
+// group, sum exactly to F(A) - F(B) (Contrast()).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace cage::embeddings {
+
+enum class InputGroupKind : uint8_t {
+  kField,           // a categorical field: task, state, class, grasp affordance / material, a site or shape fact
+  kCross,           // a wide cross of two fields
+  kPartAffordance,  // one part's affordance
+  kPartMaterial,    // one part's material
+  kQuantity,        // a named quantity of the grasp's geometry (GraspQuantity)
+  kDescriptor,      // the image-patch features (index 0) or the object's shape descriptor (index 1)
+  kHeadTerm,        // a term of the class-agnostic head
+};
+
+// The grasp's geometry as the network reads it (SG14000 layout and cage:siteGeometry).
+enum GraspQuantity : int {
+  kRelativePosition = 0,  // the raw relative position (read only without invariant geometry)
+  kOpeningAngle,          // cos of the approach with straight down (descriptor and site)
+  kOpeningDistance,       // height relative to the opening plane
+  kSiteHeight,            // height along the up axis (0 centre, +0.5 top)
+  kSiteAlong,             // |along| the footprint's long axis
+  kSiteAcross,            // |across| it
+  kSiteTowardsWideEnd,    // along the long axis, wide end positive
+  kGraspDescriptor,       // a grasp descriptor not in the SG14000 layout, as one group
+  kQuantityCount
+};
+
+// One group's share of F(input) - F(baseline).
+struct InputAttribution {
+  InputGroupKind kind = InputGroupKind::kField;
+  int index = -1;  // kField: the field (0 task, 1 state, 2 class, 3 grasp affordance, 4 grasp
+                   // material, 5.. approach, region, protrusion, along, shape, footprint,
+                   // containment, size); kCross: the model's active cross; kQuantity: a
+                   // GraspQuantity; kDescriptor: 0 image-patch features, 1 object descriptor
+  int part = -1;   // parts: index into the row's object parts
+  // What the group is ("task", "approach", "task×class", "opening angle", a head term's name) and
+  // its value ("handover", "approach_side", "handover×bowl"; "" for quantities). Views into the
+  // model or static storage: valid as long as the model.
+  std::string_view name, value;
+  double value_attribution = 0.0;
+  // Kind, index and part: the same group in two rows of one object has the same key.
+  uint64_t key() const {
+    return (uint64_t(kind) << 56) | (uint64_t(uint32_t(index) & 0xffffff) << 32) | uint32_t(part);
+  }
+};
+
+struct Attribution {
+  double logit = 0.0;           // F(input), in double
+  double baseline_logit = 0.0;  // F(baseline)
+  bool class_agnostic = false;  // the row was scored (and is explained) by the class-agnostic head
+  int segments = 0;             // linear pieces of the path (0 for the head)
+  // Every group whose input differs from the baseline, in a fixed order per model and object;
+  // the values sum to logit - baseline_logit.
+  std::vector<InputAttribution> groups;
+};
+
+// One group's part of F(A) - F(B): a's and b's values against the same baseline (0 where a row
+// lacks the group).
+struct ContrastTerm {
+  InputAttribution a;  // the group (as in a; as in b when a lacks it)
+  double in_a = 0.0, in_b = 0.0;
+  std::string_view value_b;  // the group's value in b
+  double difference() const { return in_a - in_b; }
+};
+
+// The groups that separate `a` from `b`, largest |difference| first (ties in group order);
+// their differences sum to a.logit - b.logit up to rounding. Groups with no difference are
+// left out.
+std::vector<ContrastTerm> Contrast(const Attribution& a, const Attribution& b);
+
+}  // namespace cage::embeddings

@@ -1,0 +1,176 @@
+// Exact attributions (embeddings/attribution.h): completeness to 1e-6 on the toy graph for every
+// network shape the options make, on random SG14000-R rows (skipped with a message without the
+// data), and for the class-agnostic head's rows; contrast sums; the erasure evaluation's ends.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "cage/datasets/sg14000.h"
+#include "cage/embeddings/attribution.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "test_data.h"
+#include "toy_graph.h"
+
+namespace cage::embeddings {
+namespace {
+
+double LogOdds(double p) { return std::log(p) - std::log1p(-p); }
+
+// Checks every row of `set`: the groups sum to logit - baseline_logit within 1e-6, the logit is
+// the model's own log-odds (float rounding apart), keeping every group gives the row's
+// probabilities and keeping none the baseline's.
+void ExpectComplete(const WideDeepModel& model, const ExampleSet& set, std::span<const size_t> rows, const std::string& what) {
+  auto scored = model.Score(set);
+  ASSERT_TRUE(scored.ok()) << scored.status().ToString();
+  std::vector<Attribution> out;
+  ASSERT_TRUE(model.Attribute(set, *scored, rows, &out).ok());
+  ASSERT_EQ(out.size(), rows.size());
+  double worst = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const Attribution& a = out[i];
+    double sum = 0;
+    for (const InputAttribution& g : a.groups) sum += g.value_attribution;
+    worst = std::max(worst, std::abs(sum - (a.logit - a.baseline_logit)));
+    ASSERT_NEAR(sum, a.logit - a.baseline_logit, 1e-6) << what << " row " << rows[i];
+    const double p = scored->probabilities()(static_cast<Eigen::Index>(rows[i]), kColSuitable);
+    if (p > 1e-5 && p < 1 - 1e-5) EXPECT_NEAR(a.logit, LogOdds(p), 2e-3 * (1 + std::abs(a.logit))) << what << " row " << rows[i];
+    std::vector<double> keep(a.groups.size(), 1.0);
+    auto all = model.ProbabilitiesKeeping(set, *scored, rows[i], a, keep);
+    ASSERT_TRUE(all.ok());
+    EXPECT_NEAR(LogOdds((*all)(kColSuitable)), a.logit, 1e-9 * (1 + std::abs(a.logit)));
+    std::fill(keep.begin(), keep.end(), 0.0);
+    auto none = model.ProbabilitiesKeeping(set, *scored, rows[i], a, keep);
+    ASSERT_TRUE(none.ok());
+    EXPECT_NEAR(LogOdds((*none)(kColSuitable)), a.baseline_logit, 1e-9 * (1 + std::abs(a.baseline_logit)));
+  }
+  std::printf("%s: %zu rows, largest |sum - (F - F0)| %.2e\n", what.c_str(), rows.size(), worst);
+}
+
+std::vector<size_t> AllRows(const ExampleSet& set) {
+  std::vector<size_t> rows(set.size());
+  for (size_t i = 0; i < rows.size(); ++i) rows[i] = i;
+  return rows;
+}
+
+TEST(Attribution, SumsToTheLogitDifferenceForEveryNetworkShape) {
+  auto store = kg::TripleStore::InMemory();
+  testing::BuildToyGraph(*store);
+  auto set = ExtractExamples(*store);
+  ASSERT_TRUE(set.ok()) << set.status().ToString();
+  struct Variant {
+    std::string name;
+    std::function<void(ModelOptions*)> set;
+  };
+  const std::vector<Variant> variants = {
+      {"default", [](ModelOptions*) {}},
+      {"max pooling", [](ModelOptions* o) { o->pooling = Pooling::kMax; }},
+      {"no hidden layers", [](ModelOptions* o) { o->hidden.clear(); }},
+      {"three hidden layers", [](ModelOptions* o) { o->hidden = {16, 8, 8}; }},
+      {"wide only", [](ModelOptions* o) { ASSERT_TRUE(ApplyAblation("wide_only", o).ok()); }},
+      {"deep only", [](ModelOptions* o) { ASSERT_TRUE(ApplyAblation("deep_only", o).ok()); }},
+      {"no part pooling", [](ModelOptions* o) { ASSERT_TRUE(ApplyAblation("no_part_pooling", o).ok()); }},
+      {"no state", [](ModelOptions* o) { ASSERT_TRUE(ApplyAblation("no_state", o).ok()); }},
+  };
+  for (const Variant& v : variants) {
+    ModelOptions options;
+    options.epochs = 30;
+    v.set(&options);
+    auto model = WideDeepModel::Train(*set, options);
+    ASSERT_TRUE(model.ok()) << v.name << ": " << model.status().ToString();
+    const std::vector<size_t> rows = AllRows(*set);
+    ExpectComplete(**model, *set, rows, "toy, " + v.name);
+  }
+}
+
+TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {
+  auto store = kg::TripleStore::InMemory();
+  testing::BuildToyGraph(*store);
+  auto set = ExtractExamples(*store);
+  ASSERT_TRUE(set.ok());
+  ModelOptions options;
+  options.epochs = 30;
+  auto model = WideDeepModel::Train(*set, options);
+  ASSERT_TRUE(model.ok());
+  auto scored = (*model)->Score(*set);
+  ASSERT_TRUE(scored.ok());
+  std::vector<Attribution> out;
+  const std::vector<size_t> rows = AllRows(*set);
+  ASSERT_TRUE((*model)->Attribute(*set, *scored, rows, &out).ok());
+  int pairs = 0;
+  for (size_t i = 0; i + 1 < rows.size(); ++i) {
+    // Rows of one context: same object, same baseline.
+    if (set->examples[i].context != set->examples[i + 1].context) continue;
+    const std::vector<ContrastTerm> terms = Contrast(out[i], out[i + 1]);
+    double sum = 0;
+    for (const ContrastTerm& t : terms) sum += t.difference();
+    EXPECT_NEAR(out[i].baseline_logit, out[i + 1].baseline_logit, 1e-9);
+    EXPECT_NEAR(sum, out[i].logit - out[i + 1].logit, 1e-6);
+    for (size_t k = 1; k < terms.size(); ++k) EXPECT_GE(std::abs(terms[k - 1].difference()), std::abs(terms[k].difference()));
+    ++pairs;
+  }
+  EXPECT_GT(pairs, 10);
+}
+
+TEST(Attribution, NamesTheGroupsByWhatTheyMean) {
+  auto store = kg::TripleStore::InMemory();
+  testing::BuildToyGraph(*store);
+  auto set = ExtractExamples(*store);
+  ASSERT_TRUE(set.ok());
+  ModelOptions options;
+  options.epochs = 5;
+  auto model = WideDeepModel::Train(*set, options);
+  ASSERT_TRUE(model.ok());
+  auto scored = (*model)->Score(*set);
+  ASSERT_TRUE(scored.ok());
+  std::vector<Attribution> out;
+  const size_t row[1] = {0};
+  ASSERT_TRUE((*model)->Attribute(*set, *scored, row, &out).ok());
+  bool task = false, part = false, cross = false;
+  for (const InputAttribution& g : out[0].groups) {
+    EXPECT_FALSE(g.name.empty());
+    EXPECT_EQ(g.name.find('['), std::string_view::npos) << g.name;  // never a vector index
+    if (g.kind == InputGroupKind::kField && g.name == "task") task = g.value == set->examples[0].task;
+    if (g.kind == InputGroupKind::kPartAffordance) part = !g.value.empty();
+    if (g.kind == InputGroupKind::kCross) cross = g.name.find("×") != std::string_view::npos;
+  }
+  EXPECT_TRUE(task && part && cross);
+}
+
+// SG14000-R: the evaluation's transfer options (site geometry, grasp semantics, the head), and
+// random rows of every kind, the head's included.
+TEST(Attribution, SumsToTheLogitDifferenceOnSg14000Rows) {
+  CAGE_REQUIRE_DATA(::cage::testing::Sg14000Dir() + "/labels.csv", "SG14000-R");
+  auto store = kg::TripleStore::InMemory();
+  auto imported = datasets::ImportSg14000(*store, {.dir = ::cage::testing::Sg14000Dir()});
+  ASSERT_TRUE(imported.ok()) << imported.status().ToString();
+  FeatureOptions features;
+  features.grasp_semantics = true;
+  auto set = ExtractExamples(*store, features);
+  ASSERT_TRUE(set.ok()) << set.status().ToString();
+  ModelOptions options;
+  ApplyTransfer(&options, /*without_class=*/false);
+  options.invariant_geometry = true;
+  options.class_agnostic_head = true;
+  options.epochs = 10;
+  // Train on the contexts of all but a few classes: their rows are the head's.
+  std::vector<size_t> train;
+  std::set<std::string> classes;
+  for (size_t r = 0; r < set->size(); ++r) classes.insert(set->object_of(r).object_class);
+  const std::set<std::string> held(classes.begin(), std::next(classes.begin(), 2));
+  for (size_t r = 0; r < set->size(); ++r)
+    if (!held.count(set->object_of(r).object_class)) train.push_back(r);
+  auto model = WideDeepModel::Train(*set, train, options);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  std::mt19937_64 rng(25);
+  std::vector<size_t> rows;
+  std::uniform_int_distribution<size_t> pick(0, set->size() - 1);
+  for (int i = 0; i < 300; ++i) rows.push_back(pick(rng));
+  for (size_t r = 0; r < set->size() && rows.size() < 320; ++r)
+    if (held.count(set->object_of(r).object_class)) rows.push_back(r);
+  ExpectComplete(**model, *set, rows, "SG14000-R");
+}
+
+}  // namespace
+}  // namespace cage::embeddings
