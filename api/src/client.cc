@@ -557,8 +557,14 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
 
 StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
+  return Explain(request, grasp_id, {}, timeout);
+}
+
+StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
+                                                  std::string_view versus_id, std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp id", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(versus_id, "versus grasp id", false));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_ExplainRequest sample{};
   sample.client = impl_->id_;
@@ -566,6 +572,7 @@ StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest
   internal::RankBodyWire body(request);
   sample.body = body.body();
   internal::CopyBounded(std::string(grasp_id), sample.grasp_id);
+  internal::CopyBounded(std::string(versus_id), sample.versus_id);
   embeddings::ExplainReply out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_ExplainReply>(impl_->explain_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_ExplainReply>(&out)));

@@ -20,6 +20,11 @@ class RankerBackend : public ServiceBackend {
     CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, ranker_.Explain(request, grasp_id));
     return embeddings::ExplainReply{std::move(grasp), ranker_.version()};
   }
+  StatusOr<embeddings::ExplainReply> ExplainVersus(const embeddings::RankRequest& request, std::string_view grasp_id,
+                                                   std::string_view versus_id) const override {
+    CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, ranker_.Explain(request, grasp_id, versus_id));
+    return embeddings::ExplainReply{std::move(grasp), ranker_.version()};
+  }
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {
     return kg::RunPatternOrSparql(store_, pattern, limit, budget);
@@ -60,6 +65,15 @@ StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::
   const auto reading = store_.LockForReading();
   const std::shared_ptr<const embeddings::Ranker> r = ranker();
   CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, r->Explain(request, grasp_id));
+  return embeddings::ExplainReply{std::move(grasp), r->version()};
+}
+
+StatusOr<embeddings::ExplainReply> LiveRankerBackend::ExplainVersus(const embeddings::RankRequest& request,
+                                                                    std::string_view grasp_id,
+                                                                    std::string_view versus_id) const {
+  const auto reading = store_.LockForReading();
+  const std::shared_ptr<const embeddings::Ranker> r = ranker();
+  CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, r->Explain(request, grasp_id, versus_id));
   return embeddings::ExplainReply{std::move(grasp), r->version()};
 }
 

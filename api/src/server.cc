@@ -483,7 +483,9 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
 void Server::Impl::ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start) {
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   const std::string grasp_id = rq.grasp_id;
-  const StatusOr<embeddings::ExplainReply> grasp = backend_.Explain(request, grasp_id);
+  const std::string versus_id = rq.versus_id;  // "" = no contrast
+  const StatusOr<embeddings::ExplainReply> grasp =
+      versus_id.empty() ? backend_.Explain(request, grasp_id) : backend_.ExplainVersus(request, grasp_id, versus_id);
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + request.task + " grasp=" + grasp_id);

@@ -12,6 +12,8 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <string>
+#include <unordered_map>
 
 #include "cage/embeddings/attribution.h"
 #include "cage/embeddings/model.h"
@@ -24,13 +26,14 @@ using MatD = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMaj
 using RowD = Eigen::RowVectorXd;
 
 constexpr const char* kQuantityNames[kQuantityCount] = {
-    "relative position", "opening angle", "opening distance", "height along the up axis",
+    "position along the object's longest extent", "position along its middle extent",
+    "position along its shortest extent", "opening angle", "opening distance", "height along the up axis",
     "distance along the long axis", "distance across the long axis", "position towards the wide end",
     "grasp descriptor"};
 // The SG14000 layout: grasp descriptor entries 0-2 relative position, 3 opening angle, 4 opening
 // distance, then image-patch histograms; cage:siteGeometry height, opening angle, |along|,
 // |across|, along (kg/grasp_semantics.h).
-constexpr int kSgGraspQuantity[5] = {kRelativePosition, kRelativePosition, kRelativePosition, kOpeningAngle,
+constexpr int kSgGraspQuantity[5] = {kPositionLongestAxis, kPositionMiddleAxis, kPositionShortestAxis, kOpeningAngle,
                                      kOpeningDistance};
 constexpr int kSiteQuantity[5] = {kSiteHeight, kOpeningAngle, kSiteAlong, kSiteAcross, kSiteTowardsWideEnd};
 
@@ -118,27 +121,47 @@ Eigen::RowVector3d Evaluate(const NetD& net, const RowPath& r, std::span<const d
   return logits + z;
 }
 
+// Working memory of Integrate (per thread): a row's pieces allocate nothing after the first row.
+struct IntegrateScratch {
+  RowD D, Gz, pooled, pooled_s, gp;
+  MatD S, Gp, act, act_s;
+  Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> part_on;
+  std::vector<RowD> z, zs, g;  // per layer: pre-activation, its slope, F's covector
+  std::vector<Eigen::Array<bool, 1, Eigen::Dynamic>> masks;
+  std::vector<int> best;
+};
+
 // Integrated gradients along keep = (α, ..., α), α from 0 to 1, piece by piece. Returns the
 // groups' values and the number of pieces.
-int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
+int Integrate(const NetD& net, const RowPath& r, IntegrateScratch& x, std::vector<double>* out) {
   const Eigen::Index G = r.U.rows(), P = net.parts ? r.P0.rows() : 0;
   const Eigen::RowVector3d dw = r.DW.colwise().sum();
-  const RowD D = net.deep ? RowD(r.U.colwise().sum()) : RowD();
-  MatD S;  // P x pd: part pre-activation slopes along the path
+  const size_t L = net.w.size();
+  if (net.deep) {
+    x.D.noalias() = r.U.colwise().sum();
+    x.Gz.setZero(net.h1);
+    x.z.resize(L + 1);
+    x.zs.resize(L + 1);
+    x.g.resize(L + 1);
+    x.masks.resize(L);
+    x.z[0].resize(net.h1);
+    for (size_t k = 0; k < L; ++k) {
+      x.z[k + 1].resize(net.w[k].cols());
+      x.masks[k].resize(net.w[k].rows());
+    }
+  }
   if (P > 0) {
-    S = MatD::Zero(P, net.pd);
+    x.S.setZero(P, net.pd);  // part pre-activation slopes along the path
     for (Eigen::Index j = 0; j < P; ++j)
       for (int k = 0; k < 2; ++k)
-        if (r.part_group[2 * j + k] >= 0) S.row(j) += r.PD.row(2 * j + k);
+        if (r.part_group[2 * j + k] >= 0) x.S.row(j) += r.PD.row(2 * j + k);
+    x.Gp.setZero(P, net.pd);  // ∫ dF/d(part pre-activation) dα
+    x.act.resize(P, net.pd);
+    x.act_s.resize(P, net.pd);
+    x.part_on.resize(P, net.pd);
+    x.best.assign(static_cast<size_t>(net.pd), 0);
   }
-  RowD Gz = RowD::Zero(net.deep ? net.h1 : 0);  // ∫ dF/dz1 dα over the pieces
   Eigen::RowVector3d Gw = Eigen::RowVector3d::Zero();
-  MatD Gp = MatD::Zero(P, net.pd);  // ∫ dF/d(part pre-activation) dα
-  const size_t L = net.w.size();
-  std::vector<Eigen::Array<bool, 1, Eigen::Dynamic>> masks(L);
-  MatD act(P, net.pd), act_s(P, net.pd);
-  Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> part_on(P, net.pd);
-  std::vector<int> best(static_cast<size_t>(net.pd), 0);
   double a = 0.0;
   int pieces = 0;
   while (a < 1.0 && pieces < 100000) {
@@ -151,49 +174,57 @@ int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
     };
     Eigen::RowVector3d l = r.w0 + a * dw, ls = dw;
     if (net.deep) {
-      RowD z = r.A + a * D, zs = D;
+      RowD& z = x.z[0];
+      RowD& zs = x.zs[0];
+      z.noalias() = r.A + a * x.D;
+      zs = x.D;
       if (P > 0) {
         for (Eigen::Index j = 0; j < P; ++j)
           for (int c = 0; c < net.pd; ++c) {
-            const double q = r.P0(j, c) + a * S(j, c), s = S(j, c);
+            const double q = r.P0(j, c) + a * x.S(j, c), s = x.S(j, c);
             const bool on = On(q, s);
-            part_on(j, c) = on;
-            act(j, c) = on ? q : 0.0;
-            act_s(j, c) = on ? s : 0.0;
+            x.part_on(j, c) = on;
+            x.act(j, c) = on ? q : 0.0;
+            x.act_s(j, c) = on ? s : 0.0;
             crossing(q, s, on);
           }
-        RowD pooled(net.pd), pooled_s(net.pd);
         if (net.max_pool) {
+          x.pooled.resize(net.pd);
+          x.pooled_s.resize(net.pd);
           for (int c = 0; c < net.pd; ++c) {
             int k = 0;  // the arg-max over the piece: the largest, then the steepest
             for (int j = 1; j < P; ++j)
-              if (act(j, c) > act(k, c) + 1e-12 || (act(j, c) >= act(k, c) - 1e-12 && act_s(j, c) > act_s(k, c))) k = j;
-            best[static_cast<size_t>(c)] = k;
-            pooled(c) = act(k, c);
-            pooled_s(c) = act_s(k, c);
+              if (x.act(j, c) > x.act(k, c) + 1e-12 || (x.act(j, c) >= x.act(k, c) - 1e-12 && x.act_s(j, c) > x.act_s(k, c)))
+                k = j;
+            x.best[static_cast<size_t>(c)] = k;
+            x.pooled(c) = x.act(k, c);
+            x.pooled_s(c) = x.act_s(k, c);
             for (int j = 0; j < P; ++j)
-              if (j != k && act_s(j, c) > act_s(k, c)) crossing(act(j, c) - act(k, c), act_s(j, c) - act_s(k, c), false);
+              if (j != k && x.act_s(j, c) > x.act_s(k, c))
+                crossing(x.act(j, c) - x.act(k, c), x.act_s(j, c) - x.act_s(k, c), false);
           }
         } else {
-          pooled = act.colwise().sum() / double(P);
-          pooled_s = act_s.colwise().sum() / double(P);
+          x.pooled.noalias() = x.act.colwise().sum() / double(P);
+          x.pooled_s.noalias() = x.act_s.colwise().sum() / double(P);
         }
-        z += pooled * net.first_top;
-        zs += pooled_s * net.first_top;
+        z.noalias() += x.pooled * net.first_top;
+        zs.noalias() += x.pooled_s * net.first_top;
       }
       for (size_t k = 0; k < L; ++k) {
-        masks[k].resize(z.size());
-        for (Eigen::Index c = 0; c < z.size(); ++c) {
-          const bool on = On(z(c), zs(c));
-          masks[k](c) = on;
-          crossing(z(c), zs(c), on);
-          if (!on) z(c) = zs(c) = 0.0;
+        RowD& h = x.z[k];
+        RowD& hs = x.zs[k];
+        for (Eigen::Index c = 0; c < h.size(); ++c) {
+          const bool on = On(h(c), hs(c));
+          x.masks[k](c) = on;
+          crossing(h(c), hs(c), on);
+          if (!on) h(c) = hs(c) = 0.0;
         }
-        z = z * net.w[k] + net.b[k];
-        zs = zs * net.w[k];
+        x.z[k + 1].noalias() = h * net.w[k];
+        x.z[k + 1] += net.b[k];
+        x.zs[k + 1].noalias() = hs * net.w[k];
       }
-      l += z;
-      ls += zs;
+      l += x.z[L];
+      ls += x.zs[L];
     }
     // F's derivative on the piece: (-σ(l0 - l1), -σ(l1 - l0), 1) · the logits' slopes.
     const double len = t - a, c0 = l(0) - l(1), cs = ls(0) - ls(1);
@@ -202,22 +233,23 @@ int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
     const Eigen::RowVector3d g(-i0, -(len - i0), len);
     Gw += g;
     if (net.deep) {
-      RowD gz = g;
+      x.g[L] = g;
       for (size_t k = L; k-- > 0;) {
-        gz = gz * net.w[k].transpose();
-        for (Eigen::Index c = 0; c < gz.size(); ++c)
-          if (!masks[k](c)) gz(c) = 0.0;
+        x.g[k].noalias() = x.g[k + 1] * net.w[k].transpose();
+        for (Eigen::Index c = 0; c < x.g[k].size(); ++c)
+          if (!x.masks[k](c)) x.g[k](c) = 0.0;
       }
-      Gz += gz;
+      const RowD& gz = x.g[0];
+      x.Gz += gz;
       if (P > 0) {
-        const RowD gp = gz * net.first_top.transpose();
+        x.gp.noalias() = gz * net.first_top.transpose();
         for (int c = 0; c < net.pd; ++c) {
           if (net.max_pool) {
-            const int j = best[static_cast<size_t>(c)];
-            if (part_on(j, c)) Gp(j, c) += gp(c);
+            const int j = x.best[static_cast<size_t>(c)];
+            if (x.part_on(j, c)) x.Gp(j, c) += x.gp(c);
           } else {
             for (Eigen::Index j = 0; j < P; ++j)
-              if (part_on(j, c)) Gp(j, c) += gp(c) / double(P);
+              if (x.part_on(j, c)) x.Gp(j, c) += x.gp(c) / double(P);
           }
         }
       }
@@ -228,12 +260,12 @@ int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
   out->assign(static_cast<size_t>(G), 0.0);
   for (Eigen::Index gi = 0; gi < G; ++gi) {
     double v = r.DW.row(gi).dot(Gw);
-    if (net.deep) v += r.U.row(gi).dot(Gz);
+    if (net.deep) v += r.U.row(gi).dot(x.Gz);
     (*out)[static_cast<size_t>(gi)] = v;
   }
   for (Eigen::Index j = 0; j < P; ++j)
     for (int k = 0; k < 2; ++k)
-      if (const int gi = r.part_group[2 * j + k]; gi >= 0) (*out)[static_cast<size_t>(gi)] += r.PD.row(2 * j + k).dot(Gp.row(j));
+      if (const int gi = r.part_group[2 * j + k]; gi >= 0) (*out)[static_cast<size_t>(gi)] += r.PD.row(2 * j + k).dot(x.Gp.row(j));
   return pieces;
 }
 
@@ -399,6 +431,8 @@ struct AttributionScratch {
   RowPath path;
   std::vector<double> values, keep;
   std::vector<ClassAgnosticHead::Contribution> terms;
+  std::unordered_map<std::string, size_t> seen;
+  IntegrateScratch integrate;
 };
 AttributionScratch& ThreadAttributionScratch() {
   thread_local AttributionScratch s;
@@ -436,6 +470,15 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
   const Impl& m = *impl_;
   w.net.From(m.net);
   out->resize(rows.size());
+  // Rows with the same network inputs (alike grasps on one part, when the model reads no grasp
+  // descriptor) have the same attribution: computed once.
+  const EncodedBatch<float>& batch = scored.impl_->batch;
+  auto bytes = [](const auto& m, Eigen::Index r) {
+    const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename std::decay_t<decltype(m)>::Scalar);
+    return std::string_view(reinterpret_cast<const char*>(m.data()) + static_cast<size_t>(r) * n, n);
+  };
+  std::unordered_map<std::string, size_t>& seen = w.seen;
+  seen.clear();
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
     if (row >= set.size()) return InvalidArgumentError("row " + std::to_string(row) + " out of range");
@@ -446,8 +489,16 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
       HeadAttribution(*m.head, set, row, &w.terms, &a);
       continue;
     }
+    const Eigen::Index b = static_cast<Eigen::Index>(row);
+    std::string key(reinterpret_cast<const char*>(&batch.object[static_cast<size_t>(b)]), sizeof(int));
+    for (std::string_view part : {bytes(batch.cat, b), bytes(batch.sem, b), bytes(batch.wide, b), bytes(batch.grasp_dense, b)})
+      key.append(part);
+    if (auto [it, fresh] = seen.emplace(std::move(key), i); !fresh) {
+      a = (*out)[it->second];
+      continue;
+    }
     BuildPath(m, w.net, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
-    a.segments = Integrate(w.net, w.path, &w.values);
+    a.segments = Integrate(w.net, w.path, w.integrate, &w.values);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
     w.keep.assign(a.groups.size(), 1.0);
     a.logit = LogOdds(Evaluate(w.net, w.path, w.keep));
@@ -488,6 +539,123 @@ StatusOr<Eigen::Vector3d> WideDeepModel::ProbabilitiesKeeping(const ExampleSet& 
   const double mx = l.maxCoeff();
   Eigen::Vector3d p = (l.array() - mx).exp().transpose();
   return Eigen::Vector3d(p / p.sum());
+}
+
+Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& scored, size_t row, size_t versus,
+                                      Attribution* out) const {
+  if (!scored.impl_ || scored.impl_->batch.size() != static_cast<Eigen::Index>(set.size()))
+    return InvalidArgumentError("AttributeVersus: the scored batch is not Score() of this set");
+  if (row >= set.size() || versus >= set.size())
+    return InvalidArgumentError("row " + std::to_string(std::max(row, versus)) + " out of range");
+  if (set.examples[row].object != set.examples[versus].object)
+    return InvalidArgumentError("AttributeVersus: rows " + std::to_string(row) + " and " + std::to_string(versus) +
+                                " are of different objects");
+  const Impl& m = *impl_;
+  AttributionScratch& w = ThreadAttributionScratch();
+  out->groups.clear();
+  out->versus_values.clear();
+  if (m.Unfamiliar(set, row) || m.Unfamiliar(set, versus)) {  // the head is linear: its terms' differences
+    Attribution a, b;
+    HeadAttribution(*m.head, set, row, &w.terms, &a);
+    HeadAttribution(*m.head, set, versus, &w.terms, &b);
+    for (const ContrastTerm& t : Contrast(a, b)) {
+      InputAttribution g = t.a;
+      g.value_attribution = t.difference();
+      out->groups.push_back(g);
+      out->versus_values.push_back(t.value_b);
+    }
+    out->class_agnostic = true;
+    out->segments = 0;
+    out->logit = a.logit;
+    out->baseline_logit = b.logit;
+    return Status::Ok();
+  }
+  w.net.From(m.net);
+  const EncodedBatch<float>& batch = scored.impl_->batch;
+  std::vector<InputAttribution> ga, gb;
+  RowPath pa, pb;
+  BuildPath(m, w.net, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
+  BuildPath(m, w.net, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
+  // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
+  // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
+  std::vector<int> b_of(ga.size(), -1), extra;
+  for (size_t j = 0; j < gb.size(); ++j) {
+    bool found = false;
+    for (size_t i = 0; i < ga.size() && !found; ++i)
+      if (b_of[i] < 0 && ga[i].key() == gb[j].key()) b_of[i] = static_cast<int>(j), found = true;
+    if (!found) extra.push_back(static_cast<int>(j));
+  }
+  const Eigen::Index G = static_cast<Eigen::Index>(ga.size() + extra.size());
+  RowPath& c = w.path;
+  const Eigen::Index h = pa.U.cols();
+  c.U.setZero(G, h);
+  c.DW.setZero(G, 3);
+  c.A = pa.A;
+  c.w0 = pa.w0;
+  for (Eigen::Index j = 0; j < pb.U.rows(); ++j) {
+    if (h > 0) c.A += pb.U.row(j);
+    c.w0 += pb.DW.row(j);
+  }
+  for (size_t i = 0; i < ga.size(); ++i) {
+    const Eigen::Index gi = static_cast<Eigen::Index>(i);
+    c.U.row(gi) = pa.U.row(gi);
+    c.DW.row(gi) = pa.DW.row(gi);
+    if (b_of[i] >= 0) {
+      c.U.row(gi) -= pb.U.row(b_of[i]);
+      c.DW.row(gi) -= pb.DW.row(b_of[i]);
+    }
+    out->groups.push_back(ga[i]);
+    out->versus_values.push_back(b_of[i] >= 0 ? gb[static_cast<size_t>(b_of[i])].value : std::string_view());
+  }
+  for (size_t k = 0; k < extra.size(); ++k) {
+    const Eigen::Index gi = static_cast<Eigen::Index>(ga.size() + k);
+    c.U.row(gi) = -pb.U.row(extra[k]);
+    c.DW.row(gi) = -pb.DW.row(extra[k]);
+    InputAttribution g = gb[static_cast<size_t>(extra[k])];
+    g.value = {};
+    out->groups.push_back(g);
+    out->versus_values.push_back(gb[static_cast<size_t>(extra[k])].value);
+  }
+  // Parts: the same parts (one object); b's part inputs are the start, a's minus b's the direction.
+  const Eigen::Index P = pa.P0.rows();
+  c.P0 = pa.P0;
+  c.PD.setZero(2 * P, pa.PD.cols());
+  c.part_group.assign(static_cast<size_t>(2 * P), -1);
+  auto group_of = [&](bool in_a, int index) -> int {  // index in `out` of a's (or b's) group `index`
+    if (index < 0) return -1;
+    if (in_a) return index;
+    for (size_t i = 0; i < b_of.size(); ++i)
+      if (b_of[i] == index) return static_cast<int>(i);
+    for (size_t k = 0; k < extra.size(); ++k)
+      if (extra[k] == index) return static_cast<int>(ga.size() + k);
+    return -1;
+  };
+  for (Eigen::Index r = 0; r < 2 * P; ++r) {
+    const int ia = pa.part_group[static_cast<size_t>(r)], ib = pb.part_group[static_cast<size_t>(r)];
+    if (ib >= 0) c.P0.row(r / 2) += pb.PD.row(r);
+    if (ia >= 0) c.PD.row(r) += pa.PD.row(r);
+    if (ib >= 0) c.PD.row(r) -= pb.PD.row(r);
+    const int g = ia >= 0 ? group_of(true, ia) : group_of(false, ib);
+    c.part_group[static_cast<size_t>(r)] = g;
+  }
+  out->class_agnostic = false;
+  out->segments = Integrate(w.net, c, w.integrate, &w.values);
+  for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
+  w.keep.assign(out->groups.size(), 1.0);
+  out->logit = LogOdds(Evaluate(w.net, c, w.keep));
+  w.keep.assign(out->groups.size(), 0.0);
+  out->baseline_logit = LogOdds(Evaluate(w.net, c, w.keep));
+  // Groups whose input is the same in both rows have no direction: left out.
+  for (size_t g = out->groups.size(); g-- > 0;) {
+    const Eigen::Index gi = static_cast<Eigen::Index>(g);
+    bool moves = (h > 0 && c.U.row(gi).squaredNorm() > 0) || c.DW.row(gi).squaredNorm() > 0;
+    for (Eigen::Index r = 0; r < 2 * P && !moves; ++r)
+      moves = c.part_group[static_cast<size_t>(r)] == static_cast<int>(g) && c.PD.row(r).squaredNorm() > 0;
+    if (moves) continue;
+    out->groups.erase(out->groups.begin() + static_cast<long>(g));
+    out->versus_values.erase(out->versus_values.begin() + static_cast<long>(g));
+  }
+  return Status::Ok();
 }
 
 std::vector<ContrastTerm> Contrast(const Attribution& a, const Attribution& b) {

@@ -62,8 +62,34 @@ V FieldPredicate(int field) {
 
 }  // namespace
 
+std::string Ranker::Impl::StoredSitePhrase(const GraspFeatures& grasp, const ObjectFeatures& object) const {
+  std::string phrase = SitePhrase(grasp, object);
+  if (!phrase.empty() || !store || grasp.grasp.find(':') == std::string::npos) return phrase;
+  // A model that does not read the grasp-site facts walks none: the graph's own, for the words.
+  namespace vocab = kg::vocab;
+  const kg::Term g = kg::Term::Iri(vocab::Expand(grasp.grasp));
+  auto local = [&](std::string_view p, const kg::Term& s) {
+    auto o = store->Object(s, vocab::Node(p));
+    return o && o->is_iri() ? std::string(o->LocalName()) : std::string();
+  };
+  GraspFeatures site = grasp;
+  site.approach = local(vocab::kApproachP, g);
+  site.region = local(vocab::kHeightRegionP, g);
+  site.protrusion = local(vocab::kProtrusionP, g);
+  site.along = local(vocab::kAlongAxisP, g);
+  ObjectFeatures shape;
+  if (object.object.find(':') != std::string::npos) {
+    const kg::Term o = kg::Term::Iri(vocab::Expand(object.object));
+    shape.upright = local(vocab::kUprightShapeP, o);
+    shape.footprint = local(vocab::kFootprintP, o);
+    shape.containment = local(vocab::kContainmentP, o);
+    shape.size = local(vocab::kSizeClassP, o);
+  }
+  return SitePhrase(site, shape);
+}
+
 Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, const ExampleSet& set, size_t row,
-                                                    TraceWriter& w) {
+                                                    TraceWriter& w) const {
   const GraspFeatures& grasp = set.grasp_of(row);
   const ObjectFeatures& object = set.object_of(row);
   const V object_node = object.object == "inline" ? V("<inline>") : w.Name(object.object);
@@ -80,6 +106,7 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
   switch (g.kind) {
     case InputGroupKind::kField: {
       const int f = g.index;
+      if (g.value.empty()) return {"", cage(FieldPredicate(f)), "", w.Cat({g.name, " unknown to the model"})};
       const V pred = cage(FieldPredicate(f)), obj = cage(g.value);
       if (f == 0) return {"<request>", pred, obj, w.Cat({"the task ", g.value})};
       if (f == 1) return {"<request>", pred, obj, w.Cat({"the state ", g.value})};
@@ -93,6 +120,7 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
       return {subject, pred, obj, w.Cat({f < kFirstObjectSemantic ? V() : V("the object: "), ValueWords(g.value)})};
     }
     case InputGroupKind::kCross: {
+      if (g.value.empty()) return {"<model>", w.Cat({"cross ", g.name}), "", V("a pairing the model never saw")};
       std::string words(g.value);
       for (size_t at; (at = words.find("×")) != std::string::npos;) words.replace(at, std::string("×").size(), " with ");
       return {"<model>", w.Cat({"cross ", g.name}), w.Add(g.value), w.Cat({"the pairing ", w.Add(words), " (learned together)"})};
@@ -101,6 +129,7 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
     case InputGroupKind::kPartMaterial: {
       const bool aff = g.kind == InputGroupKind::kPartAffordance;
       if (g.part < 0 || static_cast<size_t>(g.part) >= object.parts.size()) return {"<part>", "", w.Add(g.value), w.Add(g.value)};
+      if (g.value.empty()) return {"<part>", "", "", aff ? V("an affordance unknown to the model") : V("a material unknown to the model")};
       const PartFeature& p = object.parts[static_cast<size_t>(g.part)];
       return {part_node(p.part), cage(aff ? kg::vocab::kAffordanceP : kg::vocab::kMaterialP), cage(g.value),
               w.Cat({part_words(p), aff ? ": what it affords" : ": its material"})};
@@ -111,6 +140,9 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
       const std::vector<float>& site = grasp.site;
       const std::vector<float>& d = grasp.dense;
       switch (g.index) {
+        case kPositionLongestAxis:
+        case kPositionMiddleAxis:
+        case kPositionShortestAxis: value = d.size() > 2 ? d[static_cast<size_t>(g.index)] : value; break;
         case kOpeningAngle: value = site.size() == 5 ? site[1] : d.size() > 3 ? d[3] : value; break;
         case kOpeningDistance: value = d.size() > 4 ? d[4] : value; break;
         case kSiteHeight: value = site.size() == 5 ? site[0] : value; break;
@@ -121,8 +153,13 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
       }
       const bool from_site = g.index >= kSiteHeight && g.index <= kSiteTowardsWideEnd;
       const V number = std::isfinite(value) ? w.Add(FixedDigits(value, 2)) : V();
-      return {grasp_node, from_site || g.index == kOpeningAngle ? cage(kg::vocab::kSiteGeometryP) : V("cage:descriptor"),
-              w.Cat({g.name, number.empty() ? "" : " ", number}), w.Cat({g.name, number.empty() ? "" : " ", number})};
+      // Where that puts the grasp, in the words of its grasp-site facts (cage:approach,
+      // cage:heightRegion, ...: the same geometry by the graph's rule), when it has them.
+      const std::string site_phrase = StoredSitePhrase(grasp, object);
+      const V where = site_phrase.empty() ? V() : w.Add(site_phrase);
+      const V named = w.Cat({g.name, number.empty() ? "" : " ", number});
+      return {grasp_node, from_site ? cage(kg::vocab::kSiteGeometryP) : V("cage:descriptor"), named,
+              where.empty() ? named : w.Cat({named, " (", where, ")"})};
     }
     case InputGroupKind::kDescriptor:
       return {g.index == 0 ? grasp_node : object_node, "cage:descriptor", w.Add(g.name),
@@ -134,7 +171,7 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
 }
 
 void Ranker::Impl::AttributionSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t top, TraceWriter& w,
-                                    std::vector<TraceStep>* steps) {
+                                    std::vector<TraceStep>* steps) const {
   const size_t n = a.groups.size();
   thread_local std::vector<size_t> order;
   order.resize(n);
@@ -158,29 +195,36 @@ void Ranker::Impl::AttributionSteps(const ExampleSet& set, size_t row, const Att
   }
 }
 
-void Ranker::Impl::ContrastSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t versus_row,
-                                 const Attribution& b, size_t top, TraceWriter& w, std::vector<TraceStep>* steps) {
-  const std::vector<ContrastTerm> terms = Contrast(a, b);
-  const double diff = a.logit - b.logit;
+void Ranker::Impl::ContrastSteps(const ExampleSet& set, size_t row, size_t versus_row, const Attribution& path,
+                                 size_t top, TraceWriter& w, std::vector<TraceStep>* steps) const {
+  const size_t n = path.groups.size();
+  thread_local std::vector<size_t> order;
+  order.resize(n);
+  for (size_t i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t x, size_t y) {
+    return std::abs(path.groups[x].value_attribution) > std::abs(path.groups[y].value_attribution);
+  });
+  const double diff = path.logit - path.baseline_logit;
   const V other = w.Name(set.grasp_of(versus_row).grasp);
   const V total = w.Add(FixedDigits(diff, 2, true));
+  const V method = path.class_agnostic ? V("the class-agnostic head's terms")
+                                       : w.Cat({"exact integrated gradients from that grasp's inputs to this one's, ",
+                                                w.Add(std::to_string(path.segments)), " linear pieces"});
   steps->push_back({w.contrast, other, "log-odds difference", total, diff,
-                    w.Cat({"vs ", other, ": log-odds of p(suitable) ", FixedDigits(a.logit, 2, true), " here, ",
-                           FixedDigits(b.logit, 2, true), " there; the difference ", total,
-                           " is the sum of the inputs' differences (same baseline); the largest follow"})});
-  for (size_t k = 0; k < terms.size() && k < top; ++k) {
-    const ContrastTerm& t = terms[k];
-    const GroupText here = DescribeGroup(t.a, set, row, w);
-    // The same group as the other grasp has it (its value, or its quantity's value).
-    InputAttribution there_group = t.a;
-    there_group.value = t.value_b;
+                    w.Cat({"vs ", other, ": log-odds of p(suitable) ", FixedDigits(path.logit, 2, true), " here, ",
+                           FixedDigits(path.baseline_logit, 2, true), " there; the difference ", total,
+                           " is the sum of the shares of the ", w.Add(std::to_string(n)), " inputs that differ (", method,
+                           "); the largest follow"})});
+  for (size_t k = 0; k < n && k < top; ++k) {
+    const InputAttribution& g = path.groups[order[k]];
+    const GroupText here = DescribeGroup(g, set, row, w);
+    InputAttribution there_group = g;  // the same group as the other grasp has it
+    there_group.value = order[k] < path.versus_values.size() ? path.versus_values[order[k]] : V();
     const GroupText there = DescribeGroup(there_group, set, versus_row, w);
-    const double share = diff != 0 ? 100.0 * t.difference() / diff : 0.0;
-    const bool same = here.words == there.words;
-    steps->push_back({w.contrast, other, here.predicate, here.object, t.difference(),
-                      w.Cat({FixedDigits(t.difference(), 2, true), " (", FixedDigits(share, 0), "% of the difference) ",
-                             here.words, same ? V(" (in both; it weighs differently with the other inputs)") : V(" here, "),
-                             same ? V() : there.words, same ? V() : V(" there")})});
+    const double share = diff != 0 ? 100.0 * g.value_attribution / diff : 0.0;
+    steps->push_back({w.contrast, other, here.predicate, here.object, g.value_attribution,
+                      w.Cat({FixedDigits(g.value_attribution, 2, true), " (", FixedDigits(share, 0), "% of the difference) ",
+                             here.words, " here, ", there.words, " there"})});
   }
 }
 

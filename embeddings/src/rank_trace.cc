@@ -22,7 +22,30 @@ std::string Ranker::Impl::SitePhrase(const GraspFeatures& g, const ObjectFeature
                                 .containment = o.containment, .size = o.size});
 }
 
+namespace {
+// A float vector of a fact in words: its entries named where the layout is known (the SG14000
+// grasp and object descriptors, cage:siteGeometry), never "vec[98]".
+std::string VectorWords(const std::vector<float>& v) {
+  auto num = [](float x) { return std::string(FixedDigits(x, 2)); };
+  const size_t n = v.size();
+  if (n == kg::kSiteGeometrySize)  // cage:siteGeometry, or a 5-entry grasp descriptor (SG14000's geometry)
+    return "5 values (as the grasp's site: height " + num(v[0]) + ", opening angle " + num(v[1]) + ", |along| " +
+           num(v[2]) + ", |across| " + num(v[3]) + ", towards the wide end " + num(v[4]) +
+           "; as an SG14000 grasp descriptor: position " + num(v[0]) + " / " + num(v[1]) + " / " + num(v[2]) +
+           " along the extents, opening angle " + num(v[3]) + ", opening distance " + num(v[4]) + ")";
+  if (n == 6)
+    return "6 shape values (spherical " + num(v[0]) + ", cylindrical " + num(v[1]) + ", elongatedness " + num(v[2]) +
+           " and " + num(v[3]) + ", volume " + num(v[4]) + " cm3, opening " + num(v[5]) + ")";
+  if (n > 5)
+    return std::to_string(n) + " values (SG14000 grasp layout: position " + num(v[0]) + " / " + num(v[1]) + " / " +
+           num(v[2]) + " along the extents, opening angle " + num(v[3]) + ", opening distance " + num(v[4]) + ", then " +
+           std::to_string(n - 5) + " image-patch features)";
+  return std::to_string(n) + " values";
+}
+}  // namespace
+
 std::string_view Ranker::Impl::TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last) {
+  if (t.kind() == kg::TermKind::kFloatVector) return w.Add(VectorWords(t.vector()));
   if (!t.is_iri()) return w.Add(t.ToCompact());
   const std::string_view iri = t.text();
   if (last->valid && last->key == iri) return last->text;
@@ -128,6 +151,16 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
     const V n_suitable = count(0, any, static_cast<size_t>(suitable)), n_all = count(1, any, precedents.size()),
             n_oov = count(2, oov, b.oov.size());
     const V noun = o.object_class.empty() ? V("object") : V(o.object_class);
+    // The top part by its kind and affordance ("the handle (grasp, ceramic)"), not its node id.
+    V top_part;
+    if (top) {
+      const PartEffect& front = b.parts.front();
+      V kind = front.affordance;
+      for (const PartFeature& p : o.parts)
+        if (p.part == front.part && !p.kind.empty()) kind = p.kind;
+      top_part = w.Cat({"the ", kind.empty() ? V("part") : kind, " (", front.affordance, front.material.empty() ? "" : ", ",
+                        front.material, ")"});
+    }
     // "; +0.3 task×grasp_affordance=pour×handle", once per wide term of the reply.
     const V wide_part = !wide ? V() : w.OnceWritten(w.wide_summaries, KeyOf(b.wide_terms.front()), [&] {
       const WideTerm& front = b.wide_terms.front();
@@ -138,8 +171,8 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
                        e.state.empty() ? "" : " ", noun, " for ", e.task, ": p(suitable) ", p,
                        site.empty() ? "" : "; ", site,
                        wide_part, top ? "; top part " : "",
-                       top ? V(b.parts.front().part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
-                       n_suitable, any ? " of " : "", n_all, any ? " precedents suitable" : "", oov ? "; " : "", n_oov,
+                       top ? V(top_part) : V(), top ? " " : "", top ? V(top_delta) : V(), any ? "; " : "",
+                       n_suitable, any ? " of the " : "", n_all, any ? " most similar labelled grasps suitable" : "", oov ? "; " : "", n_oov,
                        oov ? " OOV" : "", s.rejected ? "; rejected" : ""});
   }
   size_t grasp_facts = 0;
@@ -175,8 +208,7 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
   {  // why: the contrast with the other grasp, then the largest shares of the log-odds
     thread_local std::vector<TraceStep> why;
     why.clear();
-    if (versus && versus->attribution)
-      ContrastSteps(s.set(), row, a, versus->row, *versus->attribution, kContrastSteps, w, &why);
+    if (versus && versus->path) ContrastSteps(s.set(), row, versus->row, *versus->path, kContrastSteps, w, &why);
     AttributionSteps(s.set(), row, a, full ? kReasonSteps : kRankReasonSteps, w, &why);
     for (const TraceStep& step : why) add(step);
   }

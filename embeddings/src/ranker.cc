@@ -194,10 +194,12 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.context_steps = impl_->ContextSteps(s, request, writer);
   reply.text = writer.shared();
   Impl::PrecedentSearch search;
+  thread_local Attribution path;
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, request, i);
     // Each grasp after the first against the first: what separates it from the best.
-    const Impl::Versus first{s.order[0], &attributions[0]};
+    if (i > 0) CAGE_RETURN_IF_ERROR(impl_->model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &path));
+    const Impl::Versus first{s.order[0], &path};
     g.trace = impl_->Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
                            i > 0 ? &first : nullptr);
     reply.grasps.push_back(std::move(g));
@@ -237,10 +239,12 @@ StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_vi
   const size_t rows[2] = {s.order[*at], versus_at ? s.order[*versus_at] : s.order[*at]};
   CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, impl_->model->Explain(s.set(), s.batch, std::span(rows, 1), kMaxWideSteps));
   std::vector<Attribution> a;
-  CAGE_RETURN_IF_ERROR(impl_->model->Attribute(s.set(), s.batch, std::span(rows, versus_at ? 2 : 1), &a));
+  CAGE_RETURN_IF_ERROR(impl_->model->Attribute(s.set(), s.batch, std::span(rows, 1), &a));
+  Attribution path;
+  if (versus_at) CAGE_RETURN_IF_ERROR(impl_->model->AttributeVersus(s.set(), s.batch, rows[0], rows[1], &path));
   Impl::PrecedentSearch search;
   TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
-  const Impl::Versus versus{rows[1], versus_at ? &a[1] : nullptr};
+  const Impl::Versus versus{rows[1], &path};
   g.trace = impl_->Trace(s, rows[0], b.front(), a[0], request, /*full=*/true, &search, writer, versus_at ? &versus : nullptr);
   return g;
 }

@@ -166,10 +166,10 @@ class Ranker::Impl {
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
 
   // A grasp compared with another of the same request (a contrastive explanation): the other's
-  // row and attribution.
+  // row and the attribution of the path from its inputs to this grasp's (AttributeVersus).
   struct Versus {
     size_t row = 0;
-    const Attribution* attribution = nullptr;
+    const Attribution* path = nullptr;
   };
 
   // One grasp's trace from its score breakdown `b` and its attribution `a`, its strings written
@@ -186,14 +186,18 @@ class Ranker::Impl {
   struct GroupText {
     std::string_view subject, predicate, object, words;
   };
-  static GroupText DescribeGroup(const InputAttribution& g, const ExampleSet& set, size_t row, TraceWriter& w);
+  GroupText DescribeGroup(const InputAttribution& g, const ExampleSet& set, size_t row, TraceWriter& w) const;
+  // SitePhrase from the grasp's walked site facts, or else from the graph's (a model that does
+  // not read them walks none).
+  std::string StoredSitePhrase(const GraspFeatures& grasp, const ObjectFeatures& object) const;
   // The `reason` steps: the log-odds against the baseline, then the `top` largest groups.
-  static void AttributionSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t top, TraceWriter& w,
-                               std::vector<TraceStep>* steps);
-  // The `contrast` steps of `row` against `versus_row`: the difference of their log-odds, then
-  // the `top` groups that separate them with their share of the difference.
-  static void ContrastSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t versus_row,
-                            const Attribution& b, size_t top, TraceWriter& w, std::vector<TraceStep>* steps);
+  void AttributionSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t top, TraceWriter& w,
+                        std::vector<TraceStep>* steps) const;
+  // The `contrast` steps of `row` against `versus_row` from `path` (WideDeepModel::AttributeVersus
+  // of the two): the difference of their log-odds, then the `top` groups that separate them
+  // with their share of the difference.
+  void ContrastSteps(const ExampleSet& set, size_t row, size_t versus_row, const Attribution& path, size_t top,
+                     TraceWriter& w, std::vector<TraceStep>* steps) const;
 
  private:
   mutable std::once_flag once_;

@@ -207,11 +207,12 @@ StatusOr<embeddings::RankReply> RankOverWire(const api::ServiceBackend& backend,
 }
 
 StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& backend,
-                                                  const embeddings::RankRequest& r, const std::string& id) {
+                                                  const embeddings::RankRequest& r, const std::string& id,
+                                                  const std::string& versus = "") {
   CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing
   const api::internal::RankBodyWire body(r);
   const embeddings::RankRequest received = api::internal::FromWire(body.body());
-  StatusOr<embeddings::ExplainReply> grasp = backend.Explain(received, id);
+  StatusOr<embeddings::ExplainReply> grasp = backend.ExplainVersus(received, id, versus);
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   const api::internal::ExplainReplyWire wire(1, 1, status, grasp.ok() ? &*grasp : nullptr);
   CAGE_RETURN_IF_ERROR(api::internal::FromWire(wire.sample().status));
@@ -266,7 +267,11 @@ std::string RunRank(const Case& c) {
     const std::string& last = reply->grasps.back().id;
     out += "== Ranker::Explain " + first + " --versus " + last + "\n";
     auto g = e.ranker->Explain(*request, first, last);
-    out += g.ok() ? GraspText(*g) : ErrorText(g.status());
+    const std::string text = g.ok() ? GraspText(*g) : ErrorText(g.status());
+    out += text;
+    auto remote_g = ExplainOverWire(*e.backend, *request, first, last);
+    EXPECT_EQ(remote_g.ok() ? GraspText(*remote_g) : ErrorText(remote_g.status()), text)
+        << c.input << ": the service's contrast of " << first << " and " << last << " differs from the ranker's";
   }
   for (size_t i = 0; i < reply->grasps.size() && i < kExplained; ++i) {
     const std::string& id = reply->grasps[i].id;

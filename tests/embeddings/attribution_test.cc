@@ -5,11 +5,14 @@
 
 #include <cmath>
 #include <random>
+#include <set>
 
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/attribution.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/kg/vocabulary.h"
 #include "test_data.h"
 #include "toy_graph.h"
 
@@ -108,6 +111,18 @@ TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {
     EXPECT_NEAR(out[i].baseline_logit, out[i + 1].baseline_logit, 1e-9);
     EXPECT_NEAR(sum, out[i].logit - out[i + 1].logit, 1e-6);
     for (size_t k = 1; k < terms.size(); ++k) EXPECT_GE(std::abs(terms[k - 1].difference()), std::abs(terms[k].difference()));
+    // The path from one grasp's inputs to the other's: sums to the difference, and only groups
+    // whose input differs carry a share.
+    Attribution path;
+    ASSERT_TRUE((*model)->AttributeVersus(*set, *scored, i, i + 1, &path).ok());
+    double along = 0;
+    for (const InputAttribution& g : path.groups) along += g.value_attribution;
+    EXPECT_NEAR(path.logit, out[i].logit, 1e-9);
+    EXPECT_NEAR(path.baseline_logit, out[i + 1].logit, 1e-9);
+    EXPECT_NEAR(along, out[i].logit - out[i + 1].logit, 1e-6);
+    EXPECT_EQ(path.versus_values.size(), path.groups.size());
+    for (const InputAttribution& g : path.groups)
+      EXPECT_NE(g.kind == InputGroupKind::kField && g.name == "task", true) << "the task is the same in both rows";
     ++pairs;
   }
   EXPECT_GT(pairs, 10);
@@ -170,6 +185,69 @@ TEST(Attribution, SumsToTheLogitDifferenceOnSg14000Rows) {
   for (size_t r = 0; r < set->size() && rows.size() < 320; ++r)
     if (held.count(set->object_of(r).object_class)) rows.push_back(r);
   ExpectComplete(**model, *set, rows, "SG14000-R");
+}
+
+// `cage demo --sg14000`'s first scenario: the first handover context of the store with a
+// suitable grasp (a glass bowl, empty), the demo's model (default options, 30 epochs, grasps
+// assigned to parts by geometry). Why grasp 13 and not grasp 10: a grasp-site fact — one of the
+// grasp's site inputs, in the words of its cage:approach / cage:heightRegion facts — is among
+// the first two reasons.
+TEST(Attribution, TheDemosBowlContrastNamesAGraspSiteFact) {
+  CAGE_REQUIRE_DATA(::cage::testing::Sg14000Dir() + "/labels.csv", "SG14000-R");
+  auto store = kg::TripleStore::InMemory();
+  ASSERT_TRUE(datasets::ImportSg14000(*store, {.dir = ::cage::testing::Sg14000Dir(), .assign_grasp_parts = true}).ok());
+  auto set = ExtractExamples(*store);
+  ASSERT_TRUE(set.ok());
+  ModelOptions options;
+  options.epochs = 30;
+  auto model = WideDeepModel::Train(*set, options);
+  ASSERT_TRUE(model.ok());
+  auto ranker = Ranker::FromModel(*store, std::shared_ptr<const WideDeepModel>(std::move(*model)));
+  ASSERT_TRUE(ranker.ok());
+  namespace vocab = kg::vocab;
+  const kg::Term ctx = [&] {
+    for (const kg::Term& c : store->Subjects(vocab::Node(vocab::kTaskP), vocab::Node("handover")))
+      for (const kg::Term& label : store->Subjects(vocab::Node(vocab::kContextP), c)) {
+        auto v = store->Object(label, vocab::Node(vocab::kLabelValue));
+        if (v && v->integer() == vocab::kSuitable) return c;
+      }
+    return kg::Term();
+  }();
+  auto object = store->Object(ctx, vocab::Node(vocab::kObjectP));
+  ASSERT_TRUE(object.has_value());
+  auto name = store->Object(*object, vocab::Node(vocab::kDescription));
+  ASSERT_TRUE(name && name->text().find("bowl") != std::string::npos) << "the demo's first scenario is a bowl";
+  RankRequest r;
+  r.task = "handover";
+  auto state = store->Object(ctx, vocab::Node(vocab::kStateP));
+  r.state = state ? state->LocalName() : "";
+  r.object.id = object->ToCompact();
+  std::string g13, g10;
+  for (const kg::Term& g : store->Subjects(vocab::Node(vocab::kGraspOf), *object)) {
+    r.grasps.push_back({.id = g.ToCompact()});
+    const std::string local = g.LocalName();
+    if (local.size() > 3 && local.substr(local.size() - 3) == "_13") g13 = g.ToCompact();
+    if (local.size() > 3 && local.substr(local.size() - 3) == "_10") g10 = g.ToCompact();
+  }
+  ASSERT_FALSE(g13.empty() || g10.empty());
+  auto why = (*ranker)->Explain(r, g13, g10);
+  ASSERT_TRUE(why.ok()) << why.status().ToString();
+  std::vector<const TraceStep*> reasons;
+  for (const TraceStep& s : why->trace.steps)
+    if (s.kind == "contrast" && s.predicate != "log-odds difference") reasons.push_back(&s);
+  ASSERT_GE(reasons.size(), 2u);
+  bool site = false;
+  for (size_t i = 0; i < 2; ++i) {
+    std::printf("contrast %zu: %s | %s | %s\n", i + 1, std::string(reasons[i]->predicate).c_str(),
+                std::string(reasons[i]->object).c_str(), std::string(reasons[i]->text).c_str());
+    const std::string_view p = reasons[i]->predicate;
+    const bool site_input = p == "cage:approach" || p == "cage:heightRegion" || p == "cage:protrusion" ||
+                            p == "cage:alongAxis" || p == "cage:siteGeometry" || p == "cage:descriptor";
+    const std::string_view text = reasons[i]->text;
+    const bool in_words = text.find("grasp from") != std::string_view::npos || text.find("side grasp") != std::string_view::npos;
+    site |= site_input && in_words;
+  }
+  EXPECT_TRUE(site) << "no grasp-site fact among the first two reasons of " << g13 << " vs " << g10;
 }
 
 }  // namespace

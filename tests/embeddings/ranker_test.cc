@@ -178,7 +178,7 @@ TEST(Ranker, TracesAreCompleteAndConsistentWithScores) {
     EXPECT_LE(g.trace.steps.size(), RequestLimits::kMaxTraceSteps);
     EXPECT_FALSE(g.trace.summary.empty());
     EXPECT_NE(g.trace.summary.find("for pour"), std::string::npos) << g.trace.summary;
-    EXPECT_NE(g.trace.summary.find("precedents suitable"), std::string::npos) << g.trace.summary;
+    EXPECT_NE(g.trace.summary.find("most similar labelled grasps suitable"), std::string::npos) << g.trace.summary;
     // A part step's reported effect is what removing the part from the request really does
     // (checked for the grasp that references no part, so either part can be removed).
     if (g.id != "unknown_part") continue;

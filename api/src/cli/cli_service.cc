@@ -28,7 +28,7 @@ namespace {
 // ---- rank / explain -----------------------------------------------------------------------------
 
 struct RankArgs {
-  std::string request, store, model, grasp;
+  std::string request, store, model, grasp, versus;
   std::string object, task, state;  // a request for the stored grasps of an object, without a file
   bool offline = false, explain = false, json = false;
   DdsArgs dds;
@@ -109,7 +109,7 @@ int RunExplain(const RankArgs& args) {
     }
     auto engine = LoadEngine(args.store, args.model);
     if (!engine.ok()) return Fail("error", engine.status(), kExitError);
-    auto grasp = engine->ranker->Explain(*request, args.grasp);
+    auto grasp = engine->ranker->Explain(*request, args.grasp, args.versus);
     if (!grasp.ok()) return Fail("error", grasp.status(), kExitError);
     explained = embeddings::ExplainReply{std::move(*grasp), engine->ranker->version()};
   } else {
@@ -117,7 +117,7 @@ int RunExplain(const RankArgs& args) {
     if (!dds.ok()) return Fail("error", dds.status(), ExitCodeForOptions(dds.status()));
     auto client = api::Client::Connect({.dds = *dds});
     if (!client.ok()) return Fail("error", client.status(), ExitCodeForSecurity(client.status()));
-    explained = (*client)->Explain(*request, args.grasp, std::chrono::milliseconds(args.dds.timeout_ms));
+    explained = (*client)->Explain(*request, args.grasp, args.versus, std::chrono::milliseconds(args.dds.timeout_ms));
     if (!explained.ok()) return Fail("error", explained.status(), ExitCodeForCall(explained.status()));
   }
   const embeddings::RankedGrasp& grasp = explained->grasp;
@@ -172,6 +172,9 @@ void RegisterServiceCommands(CommandGroups& groups) {
     CLI::App* cmd = groups.root->add_subcommand("explain", "The full explanation trace of one grasp of a request");
     AddRankOptions(cmd, args.get());
     cmd->add_option("--grasp", args->grasp, "Grasp candidate id")->required();
+    cmd->add_option("--versus", args->versus,
+                    "Another candidate: why --grasp and not this one (contrast steps: the inputs that separate them, "
+                    "each with its share of the difference)");
     cmd->callback([args] { ExitWith(RunExplain(*args)); });
   }
   RegisterDemoCommand(groups);

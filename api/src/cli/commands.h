@@ -44,6 +44,7 @@ void RegisterTeachCommands(CommandGroups& groups);     // cli_teach.cc:    teach
 void RegisterGraphBench(CommandGroups& groups);     // bench_graph.cc:    the store vs Sord
 void RegisterTrainBench(CommandGroups& groups);     // bench_train.cc:    training and scoring (vs PyTorch)
 void RegisterRankBench(CommandGroups& groups);      // bench_rank.cc:     the DDS service vs ddsperf
+void RegisterExplainBench(CommandGroups& groups);   // bench_explain.cc:  faithfulness (ERASER) and cost of explanations
 void RegisterPerceiveBench(CommandGroups& groups);  // bench_perceive.cc: perception stages
 void RegisterSparqlBench(CommandGroups& groups);    // bench_sparql.cc: SPARQL vs Oxigraph
 void RegisterInspectCommand(CommandGroups& groups); // cli_inspect.cc: SPARQL over HTTP and the web inspector

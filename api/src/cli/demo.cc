@@ -217,8 +217,10 @@ void PrintScenario(int number, const Scenario& s, const embeddings::RankReply& r
   }
   std::printf("\n   Why %s comes first:\n%s", best.id.c_str(), FormatTraceBrief(best, "     ").c_str());
   if (&worst != &best) {
-    std::printf("   Why %s comes last (rank %d of %zu):\n%s", worst.id.c_str(), worst.rank, reply.grasps.size(),
-                FormatTraceBrief(worst, "     ").c_str());
+    // Its trace ends with what separates it from the first (the contrast steps every grasp
+    // after the first carries): why the first and not this one.
+    std::printf("   Why %s comes last (rank %d of %zu), and not first like %s:\n%s", worst.id.c_str(), worst.rank,
+                reply.grasps.size(), best.id.c_str(), FormatTraceBrief(worst, "     ").c_str());
   }
 }
 

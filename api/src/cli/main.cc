@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterTeachBench(groups);
   cage::cli::RegisterTrainBench(groups);
   cage::cli::RegisterRankBench(groups);
+  cage::cli::RegisterExplainBench(groups);
   cage::cli::RegisterPerceiveBench(groups);
   cage::cli::RegisterSparqlBench(groups);
   cage::cli::RegisterInspectCommand(groups);

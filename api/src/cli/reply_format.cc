@@ -52,10 +52,15 @@ std::string FormatTrace(const embeddings::RankedGrasp& grasp, const std::string&
 std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::string& indent) {
   std::string out;
   if (!grasp.trace.summary.empty()) out += indent + std::string(grasp.trace.summary) + "\n";
-  std::vector<std::string> wide, facts, precedents, other;
-  std::string deep;
+  std::vector<std::string> wide, facts, precedents, other, reasons, contrast;
+  std::string deep, versus;
   for (const embeddings::TraceStep& s : grasp.trace.steps) {
-    if (s.kind == "wide") {
+    if (s.kind == "reason") {
+      if (s.subject != "log-odds(suitable)") reasons.emplace_back(s.text);
+    } else if (s.kind == "contrast") {
+      if (s.predicate == "log-odds difference") versus = s.text;
+      else contrast.emplace_back(s.text);
+    } else if (s.kind == "wide") {
       wide.push_back(std::string(s.subject) + " " + Signed(s.weight));
     } else if (s.kind == "fact") {
       facts.push_back(Short(s.subject) + " " + Short(s.predicate) + " " + Short(s.object));
@@ -73,6 +78,11 @@ std::string FormatTraceBrief(const embeddings::RankedGrasp& grasp, const std::st
     if (v.size() > max) r += "; ... (" + std::to_string(v.size()) + " in all)";
     return r;
   };
+  if (!reasons.empty()) out += indent + "  why (shares of the log-odds of p(suitable)): " + join(reasons, 3) + "\n";
+  if (!versus.empty()) {
+    out += indent + "  " + versus + ":\n";
+    for (const auto& c : contrast) out += indent + "    " + c + "\n";
+  }
   if (!wide.empty()) out += indent + "  strongest learned terms: " + join(wide, 3) + "\n";
   if (!deep.empty()) out += indent + "  network: " + deep + "\n";
   if (!precedents.empty()) {

@@ -129,6 +129,11 @@ class Client {
   StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                             std::string_view grasp_id,
                                             std::chrono::milliseconds timeout);
+  // The same with the contrast of `grasp_id` against the candidate `versus_id` ("" = Explain):
+  // the reply's trace adds the contrast steps (embeddings::Ranker::Explain's three-argument form).
+  StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
+                                            std::string_view grasp_id, std::string_view versus_id,
+                                            std::chrono::milliseconds timeout);
   // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   std::chrono::milliseconds timeout);

@@ -74,6 +74,14 @@ class ServiceBackend {
   // names the model that answered (RankReply::model_version likewise for Rank).
   virtual StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                                      std::string_view grasp_id) const = 0;
+  // The same with the contrast steps against the candidate `versus_id` (Ranker::Explain's
+  // three-argument form); "" = Explain. Default: kUnimplemented for a non-empty `versus_id`.
+  virtual StatusOr<embeddings::ExplainReply> ExplainVersus(const embeddings::RankRequest& request,
+                                                           std::string_view grasp_id,
+                                                           std::string_view versus_id) const {
+    if (versus_id.empty()) return Explain(request, grasp_id);
+    return UnimplementedError("this CAGE backend does not explain one grasp against another");
+  }
   // `limit` is already capped at kg::QueryLimits::kMaxRows; `budget` carries the server's
   // bound on rows scanned, the request's deadline and the server's stop flag (pass it on to
   // kg::RunQuery: it is what keeps a query from running on).
@@ -112,6 +120,8 @@ class LiveRankerBackend : public ServiceBackend {
   StatusOr<embeddings::RankReply> Rank(const embeddings::RankRequest& request) const override;
   StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                              std::string_view grasp_id) const override;
+  StatusOr<embeddings::ExplainReply> ExplainVersus(const embeddings::RankRequest& request, std::string_view grasp_id,
+                                                   std::string_view versus_id) const override;
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override;
   // Any thread; the next call uses `ranker`.
@@ -138,6 +148,10 @@ class TeachingBackend : public ServiceBackend {
   StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                              std::string_view grasp_id) const override {
     return inner_.Explain(request, grasp_id);
+  }
+  StatusOr<embeddings::ExplainReply> ExplainVersus(const embeddings::RankRequest& request, std::string_view grasp_id,
+                                                   std::string_view versus_id) const override {
+    return inner_.ExplainVersus(request, grasp_id, versus_id);
   }
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {

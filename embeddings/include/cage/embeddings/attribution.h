@@ -28,8 +28,13 @@
 // is a logistic regression, so its terms (ClassAgnosticHead::Contributions) are exact; the
 // baseline is the head's intercept and calibration bias (every input at its training mean).
 //
-// Contrast: two rows' attributions against the same baseline; their differences, group by
-// group, sum exactly to F(A) - F(B) (Contrast()).
+// Contrast, two ways, both exact:
+//   AttributeVersus(A, B) (what traces show): integrated gradients along the straight path from
+//     B's inputs to A's, computed as above; the groups' values sum to F(A) - F(B), and a group
+//     whose input is the same in both grasps has none — only what differs separates them.
+//   Contrast(a, b): two rows' attributions against the common baseline, group by group; the
+//     differences sum to F(A) - F(B) too, but a group equal in both can carry a difference
+//     through its interactions with the others.
 #pragma once
 
 #include <cstdint>
@@ -52,7 +57,11 @@ enum class InputGroupKind : uint8_t {
 
 // The grasp's geometry as the network reads it (SG14000 layout and cage:siteGeometry).
 enum GraspQuantity : int {
-  kRelativePosition = 0,  // the raw relative position (read only without invariant geometry)
+  // The raw relative position along the object's longest, middle and shortest extent (SG14000
+  // descriptor entries 0-2; read only without invariant geometry).
+  kPositionLongestAxis = 0,
+  kPositionMiddleAxis,
+  kPositionShortestAxis,
   kOpeningAngle,          // cos of the approach with straight down (descriptor and site)
   kOpeningDistance,       // height relative to the opening plane
   kSiteHeight,            // height along the up axis (0 centre, +0.5 top)
@@ -90,6 +99,8 @@ struct Attribution {
   // Every group whose input differs from the baseline, in a fixed order per model and object;
   // the values sum to logit - baseline_logit.
   std::vector<InputAttribution> groups;
+  // WideDeepModel::AttributeVersus only: each group's value in the other row ("" = baseline).
+  std::vector<std::string_view> versus_values;
 };
 
 // One group's part of F(A) - F(B): a's and b's values against the same baseline (0 where a row

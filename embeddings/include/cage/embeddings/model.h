@@ -304,6 +304,13 @@ class WideDeepModel {
   // storage reused. Errors as Explain.
   Status Attribute(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
                    std::vector<Attribution>* out) const;
+  // Why `row` and not `versus` (rows of one object): integrated gradients along the straight path
+  // from versus's inputs to row's, exact (attribution.h); the groups' values sum to
+  // out->logit - out->baseline_logit = F(row) - F(versus), groups equal in both are left out,
+  // out->versus_values[i] is group i's value in `versus`. Rows the class-agnostic head scored:
+  // the differences of its terms. kInvalidArgument for a row out of range or rows of two objects.
+  Status AttributeVersus(const ExampleSet& set, const ScoredBatch& scored, size_t row, size_t versus,
+                         Attribution* out) const;
   // The probabilities (LabelColumn order) of `row` with the groups of `attribution` (Attribute of
   // that row) moved towards the baseline: group i's input is baseline + keep[i] x (input -
   // baseline); keep all 1 gives the row's own probabilities (in double), all 0 the baseline's.
