@@ -10,6 +10,7 @@
 #include <limits>
 #include <numeric>
 #include <optional>
+#include <unordered_map>
 
 #include "cage/embeddings/model_registry.h"
 #include "cage/kg/format.h"
@@ -194,12 +195,26 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
   reply.context_steps = impl_->ContextSteps(s, request, writer);
   reply.text = writer.shared();
   Impl::PrecedentSearch search;
-  thread_local Attribution path;
+  // Each grasp after the first against the first: what separates it from the best. Grasps with
+  // the same inputs (alike grasps on one part) have bit-for-bit the same attribution, and the
+  // same path from the first: computed once, for the first of them.
+  thread_local std::vector<Attribution> paths;
+  thread_local std::unordered_map<std::string, size_t> path_of;
+  paths.resize(std::max<size_t>(paths.size(), n));
+  path_of.clear();
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = impl_->Ranked(s, request, i);
-    // Each grasp after the first against the first: what separates it from the best.
-    if (i > 0) CAGE_RETURN_IF_ERROR(impl_->model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &path));
-    const Impl::Versus first{s.order[0], &path};
+    size_t p = i;
+    if (i > 0) {
+      const Attribution& a = attributions[i];
+      std::string key(reinterpret_cast<const char*>(&a.logit), sizeof a.logit);
+      for (const InputAttribution& group : a.groups)
+        key.append(reinterpret_cast<const char*>(&group.value_attribution), sizeof group.value_attribution);
+      auto [it, fresh] = path_of.emplace(std::move(key), i);
+      p = it->second;
+      if (fresh) CAGE_RETURN_IF_ERROR(impl_->model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
+    }
+    const Impl::Versus first{s.order[0], &paths[p]};
     g.trace = impl_->Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
                            i > 0 ? &first : nullptr);
     reply.grasps.push_back(std::move(g));

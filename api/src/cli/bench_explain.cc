@@ -70,7 +70,7 @@ int RunBench(const BenchArgs& a) {
               set->size(), a.splits, static_cast<unsigned long long>(a.seed));
   std::printf("model: %s\n", options->Summary().c_str());
 
-  Erasure all[std::size(kKs)], suitable[std::size(kKs)];
+  Erasure all[std::size(kKs)], suitable[std::size(kKs)], predicted[std::size(kKs)];
   std::mt19937_64 rng(a.random_seed);
   std::vector<double> attribute_us, completeness;
   double worst_completeness = 0;
@@ -109,6 +109,25 @@ int RunBench(const BenchArgs& a) {
         auto q = (*model)->ProbabilitiesKeeping(*set, *scored, row, at, keep);
         return q.ok() ? (*q)(embeddings::kColSuitable) : p;
       };
+      // ERASER's own form: the probability of the predicted answer (suitable when p >= 0.5, else
+      // not), the groups cited for it (largest attribution towards it) against random ones.
+      const bool says_suitable = p >= 0.5;
+      std::vector<size_t> for_answer = by_value;
+      if (!says_suitable) std::reverse(for_answer.begin(), for_answer.end());
+      for (size_t ki = 0; ki < std::size(kKs); ++ki) {
+        const size_t k = std::min<size_t>(static_cast<size_t>(kKs[ki]), n);
+        const std::vector<size_t> cited(for_answer.begin(), for_answer.begin() + static_cast<long>(k));
+        std::vector<size_t> drawn = for_answer;
+        std::shuffle(drawn.begin(), drawn.end(), rng);
+        drawn.resize(k);
+        const double sign = says_suitable ? 1.0 : -1.0;  // the answer's probability: p or 1 - p
+        Erasure& e = predicted[ki];
+        e.top += sign * (p - p_with(cited, false));
+        e.random += sign * (p - p_with(drawn, false));
+        e.keep_top += sign * (p - p_with(cited, true));
+        e.keep_random += sign * (p - p_with(drawn, true));
+        ++e.rows;
+      }
       for (size_t ki = 0; ki < std::size(kKs); ++ki) {
         const size_t k = std::min<size_t>(static_cast<size_t>(kKs[ki]), n);
         const std::vector<size_t> top(by_value.begin(), by_value.begin() + static_cast<long>(k));
@@ -143,14 +162,22 @@ int RunBench(const BenchArgs& a) {
                   e[ki].keep_top / n, e[ki].keep_random / n);
     }
   };
-  print("every test row: mean drop in p(suitable)", all);
+  print("every test row, the predicted answer (suitable if p >= 0.5, else not suitable): mean drop in its probability, "
+        "groups cited for it",
+        predicted);
+  print("every test row: mean drop in p(suitable), groups cited for suitable", all);
   print("test rows the model calls suitable (p >= 0.5): mean drop in p(suitable)", suitable);
-  {
-    const double n = std::max<size_t>(1, all[1].rows);
-    const double top = all[1].top / n, random = all[1].random / n;
-    std::printf("\ncomprehensiveness@3, every test row: top-3 %.4f vs random-3 %.4f = %.1fx (target >= 3x) — %s\n", top,
-                random, random > 0 ? top / random : 0.0, random > 0 && top >= 3 * random ? "met" : "NOT met");
-  }
+  auto verdict = [](const char* what, const Erasure& e) {
+    const double n = std::max<size_t>(1, e.rows);
+    const double top = e.top / n, random = e.random / n;
+    std::printf("comprehensiveness@3, %s: top-3 %.4f vs random-3 %.4f = %s (target >= 3x) — %s\n", what, top, random,
+                random > 0 ? (std::to_string(top / random).substr(0, 4) + "x").c_str() : "no ratio (random-3 <= 0)",
+                random > 0 && top >= 3 * random ? "met" : "NOT met");
+  };
+  std::printf("\n");
+  verdict("the predicted answer, every test row", predicted[1]);
+  verdict("p(suitable), every test row", all[1]);
+  verdict("p(suitable), rows called suitable", suitable[1]);
 
   // Cost, on the last split's model: a 50-grasp context of the store ranked and explained.
   auto ranker = embeddings::Ranker::FromModel(**store, last_model);
