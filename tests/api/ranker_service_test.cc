@@ -103,6 +103,18 @@ TEST(RankerService, DdsReplyEqualsInProcessRanking) {
     b.grasps = {*explained_local};
     EXPECT_EQ(explained->model_version, e.ranker->version());
     EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
+
+    // Why one grasp and not another (ExplainRequest.versus_id): the same contrast over DDS.
+    const std::string first = remote->grasps.front().id, last = remote->grasps.back().id;
+    auto versus_local = e.ranker->Explain(request, first, last);
+    ASSERT_TRUE(versus_local.ok()) << versus_local.status().ToString();
+    auto versus = (*client)->Explain(request, first, last, 5s);
+    ASSERT_TRUE(versus.ok()) << versus.status().ToString();
+    a.grasps = {versus->grasp};
+    b.grasps = {*versus_local};
+    EXPECT_EQ(embeddings::RankReplyToJson(a), embeddings::RankReplyToJson(b));
+    EXPECT_NE(embeddings::RankReplyToJson(a).find("\"contrast\""), std::string::npos) << "the contrast steps travel";
+    EXPECT_EQ((*client)->Explain(request, first, "no_such_grasp", 5s).status().code(), StatusCode::kNotFound);
   }
   // Vocabulary the model and the graph do not know is a typed error reply from the real ranker.
   auto unknown = HotMugHandover();

@@ -1,8 +1,11 @@
 // `cage bench explain` — how faithful the explanations are, and what they cost.
 //
 // Faithfulness, ERASER-style (DeYoung et al. 2020), on the test rows of SG14000-R's
-// context-aware splits (`cage eval --protocol context`'s, datasets::MakeSplits), each split's
-// model trained as `cage train` trains (the command line's model options):
+// context-aware splits, in ERASER's own form first — the probability of the predicted answer
+// (suitable when p(suitable) >= 0.5, else not suitable) with the groups cited for that answer —
+// then in p(suitable) (every row, and the rows called suitable). The splits are `cage eval
+// --protocol context`'s (datasets::MakeSplits), each split's model trained as `cage train`
+// trains (the command line's model options):
 //   comprehensiveness@k: p(suitable) minus p(suitable) with the k groups the explanation ranks
 //     highest (largest attribution to suitable) set to the baseline, against k random groups of
 //     the same row (seeded) set to the baseline; a faithful explanation's drop is much larger;
