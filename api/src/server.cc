@@ -484,10 +484,13 @@ void Server::Impl::HandleExplain(const cage_idl_ExplainRequest& rq) {
 
 void Server::Impl::ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start) {
   const std::string grasp_id = rq.grasp_id;
+  const std::string versus_id = rq.versus_id;  // "" = no contrast
   // Validated once, here (ServiceBackend's contract).
-  const StatusOr<embeddings::ValidRankRequest> valid = internal::TakeExplainRequest(rq.body, grasp_id);
+  const StatusOr<embeddings::ValidRankRequest> valid = internal::TakeExplainRequest(rq.body, grasp_id, versus_id);
   const StatusOr<embeddings::ExplainReply> grasp =
-      valid.ok() ? backend_.Explain(*valid, grasp_id) : StatusOr<embeddings::ExplainReply>(valid.status());
+      !valid.ok()          ? StatusOr<embeddings::ExplainReply>(valid.status())
+      : versus_id.empty() ? backend_.Explain(*valid, grasp_id)
+                          : backend_.ExplainVersus(*valid, grasp_id, versus_id);
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   internal::ExplainReplyWire wire(rq.client, rq.request_id, status, grasp.ok() ? &*grasp : nullptr);
   Count("explain", rq.client, rq.request_id, status, start, "task=" + std::string(rq.body.context.task) + " grasp=" + grasp_id);

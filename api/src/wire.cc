@@ -69,9 +69,11 @@ StatusOr<embeddings::ValidRankRequest> TakeRankRequest(const cage_idl_RankBody& 
   return embeddings::ValidRankRequest::Check(FromWire(body));
 }
 
-StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id) {
+StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id,
+                                                          std::string_view versus_id) {
   CAGE_ASSIGN_OR_RETURN(embeddings::ValidRankRequest valid, TakeRankRequest(body));
   CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(grasp_id, "grasp_id", true));
+  CAGE_RETURN_IF_ERROR(embeddings::CheckRequestString(versus_id, "versus_id", false));
   return valid;
 }
 

@@ -153,7 +153,9 @@ Status CheckWireBounds(const embeddings::RankRequest& request);
 // (embeddings::ValidRankRequest::Check). An explain request's grasp id is checked too, as a
 // request string ("grasp_id: ..."). The backend gets the result and checks nothing again.
 StatusOr<embeddings::ValidRankRequest> TakeRankRequest(const cage_idl_RankBody& body);
-StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id);
+// `versus_id` ("" = no contrast) is checked as an optional request string ("versus_id: ...").
+StatusOr<embeddings::ValidRankRequest> TakeExplainRequest(const cage_idl_RankBody& body, std::string_view grasp_id,
+                                                          std::string_view versus_id = {});
 
 // Copies at most the bound into a fixed char array (always NUL-terminated).
 template <size_t N>

@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <limits>
 #include <numeric>
+#include <optional>
+#include <unordered_map>
 
 #include "cage/embeddings/model_registry.h"
 #include "cage/kg/format.h"
@@ -177,13 +179,16 @@ StatusOr<RankReply> Ranker::Rank(const RankRequest& request) const {
 }
 StatusOr<RankReply> Ranker::Rank(const ValidRankRequest& request) const { return impl_->Rank(*request); }
 
-StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id) const {
+StatusOr<RankedGrasp> Ranker::Explain(const RankRequest& request, std::string_view grasp_id,
+                                      std::string_view versus_id) const {
   CAGE_RETURN_IF_ERROR(ValidateRankRequest(request));
   CAGE_RETURN_IF_ERROR(CheckRequestString(grasp_id, "grasp_id", true));
-  return impl_->Explain(request, grasp_id);
+  CAGE_RETURN_IF_ERROR(CheckRequestString(versus_id, "versus_id", false));
+  return impl_->Explain(request, grasp_id, versus_id);
 }
-StatusOr<RankedGrasp> Ranker::Explain(const ValidRankRequest& request, std::string_view grasp_id) const {
-  return impl_->Explain(*request, grasp_id);
+StatusOr<RankedGrasp> Ranker::Explain(const ValidRankRequest& request, std::string_view grasp_id,
+                                      std::string_view versus_id) const {
+  return impl_->Explain(*request, grasp_id, versus_id);
 }
 
 StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
@@ -209,42 +214,84 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   // Kept per thread: the breakdowns' vectors keep their storage from one reply to the next.
   thread_local std::vector<ScoreBreakdown> breakdowns;
   CAGE_RETURN_IF_ERROR(model->Explain(s.set(), s.batch, std::span(s.order).first(n), kRankWideSteps, &breakdowns));
+  thread_local std::vector<Attribution> attributions;
+  CAGE_RETURN_IF_ERROR(model->Attribute(s.set(), s.batch, std::span(s.order).first(n), &attributions));
   TraceWriter writer(TraceTextEstimate(n));
   reply.context_steps = ContextSteps(s, request, writer);
   reply.text = writer.shared();
   PrecedentSearch search;
+  // Each grasp after the first against the first: what separates it from the best. Grasps with
+  // the same inputs (alike grasps on one part) have bit-for-bit the same attribution, and the
+  // same path from the first: computed once, for the first of them.
+  thread_local std::vector<Attribution> paths;
+  thread_local std::unordered_map<std::string, size_t> path_of;
+  paths.resize(std::max<size_t>(paths.size(), n));
+  path_of.clear();
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = Ranked(s, request, i);
-    g.trace = Trace(s, s.order[i], breakdowns[i], request, /*full=*/false, &search, writer);
+    size_t p = i;
+    if (i > 0) {
+      const Attribution& a = attributions[i];
+      std::string key(reinterpret_cast<const char*>(&a.logit), sizeof a.logit);
+      for (const InputAttribution& group : a.groups)
+        key.append(reinterpret_cast<const char*>(&group.value_attribution), sizeof group.value_attribution);
+      auto [it, fresh] = path_of.emplace(std::move(key), i);
+      p = it->second;
+      if (fresh) CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
+    }
+    const Versus first{s.order[0], &paths[p]};
+    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
+                    i > 0 ? &first : nullptr);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
 }
 
-StatusOr<RankedGrasp> Ranker::Impl::Explain(const RankRequest& request, std::string_view grasp_id) const {
-  auto not_found = [&] { return NotFoundError("no grasp candidate '" + std::string(grasp_id) + "' in the request"); };
+StatusOr<RankedGrasp> Ranker::Impl::Explain(const RankRequest& request, std::string_view grasp_id,
+                                            std::string_view versus_id) const {
+  auto missing = [](std::string_view id, const char* what) {
+    return NotFoundError("no grasp candidate '" + std::string(id) + "'" + what + " in the request");
+  };
   // An inline request's candidates are its own: an id it lacks is an error before any scoring.
-  if (!RanksStoredGrasps(request) &&
-      std::none_of(request.grasps.begin(), request.grasps.end(), [&](const GraspCandidate& g) { return g.id == grasp_id; }))
-    return not_found();
+  if (!RanksStoredGrasps(request)) {
+    auto has = [&](std::string_view id) {
+      return std::any_of(request.grasps.begin(), request.grasps.end(), [&](const GraspCandidate& g) { return g.id == id; });
+    };
+    if (!has(grasp_id)) return missing(grasp_id, "");
+    if (!versus_id.empty() && !has(versus_id)) return missing(versus_id, " (--versus)");
+  }
   Scored s;
   RankRequest traced = request;  // the walk lists every fact of a traced request
   traced.explain = true;
   CAGE_RETURN_IF_ERROR(Score(traced, &s));
   // A stored grasp may be named by its local name too ("perceived_mug_1_grasp_3").
   const bool stored = s.ranks_stored();
-  for (size_t i = 0; i < s.order.size(); ++i) {
-    const std::string& id = s.set().grasp_of(s.order[i]).grasp;
-    if (id != grasp_id && !(stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(grasp_id))) continue;
-    RankedGrasp g = Ranked(s, request, i);
-    const size_t row[1] = {s.order[i]};
-    CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, model->Explain(s.set(), s.batch, row, kMaxWideSteps));
-    PrecedentSearch search;
-    TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
-    g.trace = Trace(s, row[0], b.front(), request, /*full=*/true, &search, writer);
-    return g;
+  auto find = [&](std::string_view wanted) -> std::optional<size_t> {
+    for (size_t i = 0; i < s.order.size(); ++i) {
+      const std::string& id = s.set().grasp_of(s.order[i]).grasp;
+      if (id == wanted || (stored && kg::vocab::LocalName(id) == kg::vocab::LocalName(wanted))) return i;
+    }
+    return std::nullopt;
+  };
+  const std::optional<size_t> at = find(grasp_id);
+  if (!at) return missing(grasp_id, "");
+  std::optional<size_t> versus_at;
+  if (!versus_id.empty()) {
+    versus_at = find(versus_id);
+    if (!versus_at) return missing(versus_id, " (--versus)");
   }
-  return not_found();
+  RankedGrasp g = Ranked(s, request, *at);
+  const size_t rows[2] = {s.order[*at], versus_at ? s.order[*versus_at] : s.order[*at]};
+  CAGE_ASSIGN_OR_RETURN(std::vector<ScoreBreakdown> b, model->Explain(s.set(), s.batch, std::span(rows, 1), kMaxWideSteps));
+  std::vector<Attribution> a;
+  CAGE_RETURN_IF_ERROR(model->Attribute(s.set(), s.batch, std::span(rows, 1), &a));
+  Attribution path;
+  if (versus_at) CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, rows[0], rows[1], &path));
+  PrecedentSearch search;
+  TraceWriter writer(TraceTextEstimate(1) + 128 * std::min(s.set().context_facts, kMaxContextFacts));
+  const Versus versus{rows[1], &path};
+  g.trace = Trace(s, rows[0], b.front(), a[0], request, /*full=*/true, &search, writer, versus_at ? &versus : nullptr);
+  return g;
 }
 
 const WideDeepModel& Ranker::model() const { return *impl_->model; }

@@ -34,6 +34,9 @@ constexpr size_t kMaxWideSteps = 6;      // Explain
 constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
+constexpr size_t kReasonSteps = 8;        // Explain: the largest attribution groups
+constexpr size_t kRankReasonSteps = 3;    // each grasp of a Rank reply
+constexpr size_t kContrastSteps = 4;      // the groups that separate two grasps
 
 class Ranker::Impl {
  public:
@@ -120,7 +123,7 @@ class Ranker::Impl {
 
   // Ranker::Rank and Ranker::Explain of a request already validated (ValidRankRequest).
   StatusOr<RankReply> Rank(const RankRequest& request) const;
-  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
+  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id, std::string_view versus_id) const;
 
   // The one pass over a validated request (ValidRankRequest: nothing is checked again), its vocabulary checked
   // by the feature walk as it reads it, scored once. A request without grasps for a stored
@@ -170,11 +173,39 @@ class Ranker::Impl {
   // appended; the first one's context and grasp name it.
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
 
-  // One grasp's trace from its score breakdown `b`, its strings written by `w`.
-  // `full` (Explain): the context's facts and the reject rule included, every precedent its
-  // own step. Otherwise (Rank): only the grasp's own steps.
-  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const RankRequest& request,
-                         bool full, PrecedentSearch* search, TraceWriter& w) const;
+  // A grasp compared with another of the same request (a contrastive explanation): the other's
+  // row and the attribution of the path from its inputs to this grasp's (AttributeVersus).
+  struct Versus {
+    size_t row = 0;
+    const Attribution* path = nullptr;
+  };
+
+  // One grasp's trace from its score breakdown `b` and its attribution `a`, its strings written
+  // by `w`. `full` (Explain): the context's facts and the reject rule included, every precedent
+  // its own step. Otherwise (Rank): only the grasp's own steps. With `versus`: the contrast
+  // steps of this grasp against that one.
+  ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
+                         const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
+                         const Versus* versus = nullptr) const;
+
+  // An attribution group as the trace names it (attribution_trace.cc): the graph triple it
+  // stands for and words a person can check ("side grasp", "the handle (grasp, ceramic): what it
+  // affords", "height along the up axis 0.31").
+  struct GroupText {
+    std::string_view subject, predicate, object, words;
+  };
+  GroupText DescribeGroup(const InputAttribution& g, const ExampleSet& set, size_t row, TraceWriter& w) const;
+  // SitePhrase from the grasp's walked site facts, or else from the graph's (a model that does
+  // not read them walks none).
+  std::string StoredSitePhrase(const GraspFeatures& grasp, const ObjectFeatures& object) const;
+  // The `reason` steps: the log-odds against the baseline, then the `top` largest groups.
+  void AttributionSteps(const ExampleSet& set, size_t row, const Attribution& a, size_t top, TraceWriter& w,
+                        std::vector<TraceStep>* steps) const;
+  // The `contrast` steps of `row` against `versus_row` from `path` (WideDeepModel::AttributeVersus
+  // of the two): the difference of their log-odds, then the `top` groups that separate them
+  // with their share of the difference.
+  void ContrastSteps(const ExampleSet& set, size_t row, size_t versus_row, const Attribution& path, size_t top,
+                     TraceWriter& w, std::vector<TraceStep>* steps) const;
 
  private:
   mutable std::once_flag once_;

@@ -35,6 +35,8 @@
 #include "cage/kg/affordances.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
+#include "cage/embeddings/attribution.h"
+#include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/embeddings/ranker.h"
@@ -206,17 +208,48 @@ StatusOr<embeddings::RankReply> RankOverWire(const api::ServiceBackend& backend,
 }
 
 StatusOr<embeddings::RankedGrasp> ExplainOverWire(const api::ServiceBackend& backend,
-                                                  const embeddings::RankRequest& r, const std::string& id) {
+                                                  const embeddings::RankRequest& r, const std::string& id,
+                                                  const std::string& versus = "") {
   CAGE_RETURN_IF_ERROR(api::internal::CheckWireBounds(r));  // the client's check before writing
   const api::internal::RankBodyWire body(r);
-  const StatusOr<embeddings::ValidRankRequest> received = api::internal::TakeExplainRequest(body.body(), id);
+  // The server's one validation as it takes the request, then the backend.
+  const StatusOr<embeddings::ValidRankRequest> received = api::internal::TakeExplainRequest(body.body(), id, versus);
   StatusOr<embeddings::ExplainReply> grasp =
-      received.ok() ? backend.Explain(*received, id) : StatusOr<embeddings::ExplainReply>(received.status());
+      received.ok() ? backend.ExplainVersus(*received, id, versus) : StatusOr<embeddings::ExplainReply>(received.status());
   const Status status = grasp.ok() ? Status::Ok() : grasp.status();
   const api::internal::ExplainReplyWire wire(1, 1, status, grasp.ok() ? &*grasp : nullptr);
   CAGE_RETURN_IF_ERROR(api::internal::FromWire(wire.sample().status));
   CAGE_ASSIGN_OR_RETURN(embeddings::ExplainReply reply, api::internal::FromWire(wire.sample()));
   return reply.grasp;
+}
+
+// Completeness on every rank case (embeddings/attribution.h): each candidate's attributions sum
+// to its log-odds of p(suitable) minus the baseline's within 1e-6, and the contrast of the first
+// candidate with each other to the difference of their log-odds.
+void ExpectCompleteAttributions(const Engine& e, embeddings::RankRequest r, const fs::path& input) {
+  if (embeddings::RanksStoredGrasps(r)) {
+    auto stored = embeddings::StoredGraspCandidates(*e.store, r.object.id);
+    if (!stored.ok()) return;
+    r.grasps = std::move(*stored);
+  }
+  if (!embeddings::ValidateRankRequest(r).ok()) return;
+  const embeddings::WideDeepModel& model = e.ranker->model();
+  auto set = embeddings::ExamplesFromRequest(*e.store, r, model.features());
+  if (!set.ok() || set->size() == 0) return;
+  auto scored = model.Score(*set);
+  ASSERT_TRUE(scored.ok()) << input;
+  std::vector<size_t> rows(set->size());
+  for (size_t i = 0; i < rows.size(); ++i) rows[i] = i;
+  std::vector<embeddings::Attribution> a;
+  ASSERT_TRUE(model.Attribute(*set, *scored, rows, &a).ok()) << input;
+  for (size_t i = 0; i < a.size(); ++i) {
+    double sum = 0;
+    for (const embeddings::InputAttribution& g : a[i].groups) sum += g.value_attribution;
+    EXPECT_NEAR(sum, a[i].logit - a[i].baseline_logit, 1e-6) << input << " grasp " << i;
+    double contrast = 0;
+    for (const embeddings::ContrastTerm& t : embeddings::Contrast(a[0], a[i])) contrast += t.difference();
+    EXPECT_NEAR(contrast, a[0].logit - a[i].logit, 1e-6) << input << " grasp 0 vs " << i;
+  }
 }
 
 std::string RunRank(const Case& c) {
@@ -231,6 +264,18 @@ std::string RunRank(const Case& c) {
   const std::string remote_text = remote.ok() ? ReplyText(*remote) : ErrorText(remote.status());
   EXPECT_EQ(remote_text, out.substr(out.find('\n') + 1)) << c.input << ": the service's reply differs from the ranker's";
   if (!reply.ok()) return out;
+  ExpectCompleteAttributions(e, *request, c.input);
+  if (reply->grasps.size() >= 2) {  // why the first and not the last
+    const std::string& first = reply->grasps.front().id;
+    const std::string& last = reply->grasps.back().id;
+    out += "== Ranker::Explain " + first + " --versus " + last + "\n";
+    auto g = e.ranker->Explain(*request, first, last);
+    const std::string text = g.ok() ? GraspText(*g) : ErrorText(g.status());
+    out += text;
+    auto remote_g = ExplainOverWire(*e.backend, *request, first, last);
+    EXPECT_EQ(remote_g.ok() ? GraspText(*remote_g) : ErrorText(remote_g.status()), text)
+        << c.input << ": the service's contrast of " << first << " and " << last << " differs from the ranker's";
+  }
   for (size_t i = 0; i < reply->grasps.size() && i < kExplained; ++i) {
     const std::string& id = reply->grasps[i].id;
     out += "== Ranker::Explain " + id + "\n";

@@ -46,12 +46,17 @@ class Ranker {
   // The offline entry: validates the request once (ValidateRankRequest's errors), then as above.
   StatusOr<RankReply> Rank(const RankRequest& request) const;
 
-  // The full trace for one grasp of the request's candidates (kNotFound if no such id; an
-  // inline request's ids are looked at before anything is scored).
-  StatusOr<RankedGrasp> Explain(const ValidRankRequest& request, std::string_view grasp_id) const;
-  // The offline entry: the request validated as Rank's, the grasp id as a request string
-  // (CheckRequestString: "grasp_id: ..."), then as above.
-  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id) const;
+  // The full trace for one grasp of the request's candidates, and with `versus_id` ("" = none)
+  // the contrast against another candidate: `contrast` steps naming the inputs that separate
+  // the two grasps, each with its share of the difference of their log-odds of p(suitable)
+  // (attribution.h). kNotFound when either id is not a candidate (an inline request's ids are
+  // looked at before anything is scored).
+  StatusOr<RankedGrasp> Explain(const ValidRankRequest& request, std::string_view grasp_id,
+                                std::string_view versus_id = {}) const;
+  // The offline entry: the request validated as Rank's, the ids as request strings
+  // (CheckRequestString: "grasp_id: ...", "versus_id: ..."), then as above.
+  StatusOr<RankedGrasp> Explain(const RankRequest& request, std::string_view grasp_id,
+                                std::string_view versus_id = {}) const;
 
   const WideDeepModel& model() const;
   const std::shared_ptr<const WideDeepModel>& shared_model() const;
