@@ -156,10 +156,14 @@ std::vector<size_t> BoundedTrainingRows(std::span<const size_t> changed, size_t 
     for (int k = 0, n = copies ? copies(r) : 1; k < n; ++k) out.push_back(r);
   const size_t want = static_cast<size_t>(std::max(0, steps)) * static_cast<size_t>(std::max(1, batch));
   const size_t n = pool.empty() ? rows : pool.size();
-  if (n == 0) return out;
-  std::mt19937_64 rng(seed);
-  std::uniform_int_distribution<size_t> pick(0, n - 1);
-  while (out.size() < want) out.push_back(pool.empty() ? pick(rng) : pool[pick(rng)]);
+  if (n > 0) {
+    std::mt19937_64 rng(seed);
+    std::uniform_int_distribution<size_t> pick(0, n - 1);
+    while (out.size() < want) out.push_back(pool.empty() ? pick(rng) : pool[pick(rng)]);
+  }
+  // In row order: training shuffles its batches anyway, and encoding consecutive rows of one
+  // context reuses their vocabulary and cross lookups.
+  std::sort(out.begin(), out.end());
   return out;
 }
 

@@ -288,11 +288,13 @@ struct IncrementalExamples::State {
       TermId grasp;
       const Item* item;
       Candidate winner;
+      bool label_changed;  // any label of the pair re-read (its winner's value or another's source)
     };
     std::vector<Row> order;
     order.reserve(ctx.pairs.size());
     for (const auto& [g, cands] : ctx.pairs)
-      order.push_back({g, &grasps.at(g), *std::min_element(cands.begin(), cands.end(), Before)});
+      order.push_back({g, &grasps.at(g), *std::min_element(cands.begin(), cands.end(), Before),
+                       std::any_of(cands.begin(), cands.end(), [&](const Candidate& c) { return dirty_labels.count(c.label) > 0; })});
     std::sort(order.begin(), order.end(), [&](const Row& a, const Row& b) {
       if (a.item->grasp_index != b.item->grasp_index) return a.item->grasp_index < b.item->grasp_index;
       return Text(store, a.grasp) < Text(store, b.grasp);
@@ -313,7 +315,7 @@ struct IncrementalExamples::State {
       e.facts.insert(e.facts.end(), r.item->facts.begin(), r.item->facts.end());
       rows->push_back(std::move(e));
       row_labels->push_back({c, r.grasp});
-      changed->push_back(context_changed || dirty_labels.count(r.winner.label) || dirty_grasps.count(r.grasp));
+      changed->push_back(context_changed || r.label_changed || dirty_grasps.count(r.grasp));
     }
   }
 

@@ -13,6 +13,7 @@
 // averaged, and the time of a retraining, with a model trained from scratch on every training
 // label as the reference.
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cstdio>
 #include <numeric>
@@ -21,6 +22,7 @@
 
 #include "cage/api/retrainer.h"
 #include "cage/datasets/evaluation.h"
+#include "cage/embeddings/class_agnostic.h"
 #include "cage/embeddings/model.h"
 #include "cage/kg/timing.h"
 #include "cli/bench_stats.h"
@@ -115,6 +117,15 @@ int RunBench(const RetrainBenchOptions& o) {
                                                          {.epochs = 1, .learning_rate = o.learning_rate, .seed = seed});
       }
       if (!g.ok()) return Failed("bounded retraining", g.status());
+      if (std::getenv("CAGE_BENCH_HEAD_TIMES")) {  // where a retraining's time goes: the head's refit alone
+        const auto th = Clock::now();
+        (void)embeddings::ClassAgnosticHead::Fit(*set, seen, options.head);
+        const double full_head = SecondsSince(th) * 1e3;
+        const auto tb = Clock::now();
+        (void)embeddings::ClassAgnosticHead::Fit(
+            *set, api::BoundedTrainingRows(batch, 0, before, o.bounded_steps, 128, seed, [&](size_t) { return o.epochs; }), options.head);
+        std::printf("    head refit: on the full rows %.0f ms, on the bounded rows %.0f ms\n", full_head, SecondsSince(tb) * 1e3);
+      }
       bounded_ms.push_back(SecondsSince(t) * 1e3);
       bounded = std::move(g).value();
       bounded_from = bounded.get();

@@ -122,8 +122,8 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
 
 // The rows of a bounded retraining: each of `changed` `copies(row)` times, then rows drawn
 // uniformly (seeded by `seed`) from `pool` — from [0, rows) when `pool` is empty — until there
-// are `steps` batches of `batch` rows (all of `changed` when they alone are more). Shared by the
-// Retrainer and `cage bench retrain`.
+// are `steps` batches of `batch` rows (all of `changed` when they alone are more); sorted.
+// Shared by the Retrainer and `cage bench retrain`.
 std::vector<size_t> BoundedTrainingRows(std::span<const size_t> changed, size_t rows, std::span<const size_t> pool, int steps,
                                         int batch, uint64_t seed, const std::function<int(size_t)>& copies);
 

@@ -57,7 +57,8 @@ struct ExampleUpdate {
   size_t changed_triples = 0; // triples the store reported changed
   size_t labels = 0, contexts = 0, objects = 0, grasps = 0;  // re-read
   size_t rows_before = 0, rows_after = 0;
-  // Rows (of set() after the update) that are new or whose label or features changed, sorted.
+  // Rows (of set() after the update) that are new, whose features changed or one of whose pair's
+  // labels was re-read (its value, or another triple of the label node, changed), sorted.
   // After a full walk: empty (every row may have changed; see `full`).
   std::vector<size_t> changed_rows;
   double seconds = 0;
