@@ -340,6 +340,7 @@ void Retrainer::Run() {
   // The examples walked once now, so that each retraining reads only what changed since.
   if (Status s = state_.Prime(store_, live_.ranker()->model().features()); !s.ok())
     spdlog::warn("retraining thread: cannot walk the store's examples yet: {}", s.ToString());
+  primed_ = true;
   uint64_t trained_at_commit = store_.commit_number();
   auto next_timed = options_.every.count() > 0 ? Clock::now() + options_.every : Clock::time_point::max();
   std::unique_lock<std::mutex> lock(mu_);

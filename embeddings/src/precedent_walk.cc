@@ -9,6 +9,29 @@ bool SameFeatures(const FeatureOptions& a, const FeatureOptions& b) {
          a.object_esf == b.object_esf && a.grasp_descriptor_dims == b.grasp_descriptor_dims &&
          a.grasp_semantics == b.grasp_semantics;
 }
+// The set without its facts: precedents are quoted by their rows' context, grasp, label and
+// features, never by the facts their walk read (those of the ranked request are), and the fact
+// pool — every descriptor vector among them — is most of what a copy would cost.
+ExampleSet Lean(const ExampleSet& set) {
+  ExampleSet out;
+  out.options = set.options;
+  out.objects = set.objects;
+  out.grasps = set.grasps;
+  out.contexts = set.contexts;
+  out.examples.reserve(set.examples.size());
+  for (const Example& e : set.examples) {
+    Example copy;
+    copy.context = e.context;
+    copy.label = e.label;
+    copy.task = e.task;
+    copy.state = e.state;
+    copy.object = e.object;
+    copy.grasp = e.grasp;
+    out.examples.push_back(std::move(copy));
+  }
+  return out;
+}
+
 }  // namespace
 
 StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const FeatureOptions& features, ExampleUpdate* update) {
@@ -30,7 +53,7 @@ StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const Featur
     }
     done = std::move(updated).value();
   }
-  snapshot_ = std::make_shared<const ExampleSet>(examples_->set());
+  snapshot_ = std::make_shared<const ExampleSet>(Lean(examples_->set()));
   snapshot_version_ = examples_->graph_version();
   if (update) *update = std::move(done);
   return snapshot_;

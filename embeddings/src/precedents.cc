@@ -20,20 +20,7 @@ const ExampleSet& Ranker::Impl::Precedents() const {
       auto set = ExtractExamples(*store, model->features());
       precedents_ = std::make_shared<const ExampleSet>(set.ok() ? std::move(set).value() : ExampleSet{});
     }
-    // Each precedent's sentence, written once (a trace quotes the same few many times).
     const ExampleSet& ps = *precedents_;
-    precedent_text_.reserve(ps.size());
-    precedent_text_id_.reserve(ps.size());
-    std::unordered_map<std::string_view, uint32_t> ids;
-    for (size_t r = 0; r < ps.size(); ++r) {
-      const Example& pe = ps.examples[r];
-      precedent_text_.push_back("labelled " + LabelName(pe.label) + " for " + pe.task +
-                                (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
-                                WithArticle(ps.object_of(r).object_class) +
-                                (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance));
-    }
-    for (const std::string& text : precedent_text_)
-      precedent_text_id_.push_back(ids.emplace(text, static_cast<uint32_t>(ids.size())).first->second);
     // Each precedent's task, class and state as small ids, compared by FindPrecedents.
     precedent_context_.reserve(ps.size());
     auto intern = [](std::unordered_map<std::string_view, int>& m, std::string_view v) {
@@ -124,18 +111,32 @@ Ranker::Impl::PrecedentSearch::ByAffordance& Ranker::Impl::ForAffordance(std::st
   return entry;
 }
 
+// A precedent's sentence: "labelled suitable for pour (hot) on a mug, grasp on handle". Written
+// when a trace quotes it (a few rows per search), not for every row of the store at Warm.
+std::string Ranker::Impl::PrecedentSentence(size_t r) const {
+  const ExampleSet& ps = *precedents_;
+  const Example& pe = ps.examples[r];
+  return "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
+         WithArticle(ps.object_of(r).object_class) +
+         (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
+}
+
 void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const {
   const ExampleSet& ps = Precedents();
   found->suitable = 0;
   for (size_t r : found->rows) found->suitable += ps.examples[r].label == 1;
   std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
+  std::string sentences[kPrecedentSteps];         // of the shown rows
   size_t shown_count = 0;
   for (size_t i = 0; i < found->rows.size() && i < kPrecedentSteps; ++i) {
     const size_t r = found->rows[i];
-    auto same = std::find_if(shown, shown + shown_count,
-                             [&](const auto& m) { return precedent_text_id_[m.first] == precedent_text_id_[r]; });
-    if (!full && same != shown + shown_count) ++same->second;
-    else shown[shown_count++] = {r, 1};
+    std::string sentence = PrecedentSentence(r);
+    const auto same = std::find(sentences, sentences + shown_count, sentence);
+    if (!full && same != sentences + shown_count) ++shown[same - sentences].second;
+    else {
+      sentences[shown_count] = std::move(sentence);
+      shown[shown_count++] = {r, 1};
+    }
   }
   found->step_count = shown_count;
   for (size_t i = 0; i < shown_count; ++i) {
@@ -143,7 +144,7 @@ void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, Tra
     const auto r = shown[i].first;
     const auto count = shown[i].second;
     const Example& pe = ps.examples[r];
-    const std::string& sentence = precedent_text_[r];
+    const std::string& sentence = sentences[i];
     const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
     const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });
     const std::string_view text = w.Once(w.precedent_text, std::pair(r, count), [&] {

@@ -165,6 +165,8 @@ class Ranker::Impl {
   // the steps. Rank (not `full`): alike precedents (same text) become one step, "(xN)"
   // appended; the first one's context and grasp name it.
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
+  // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle").
+  std::string PrecedentSentence(size_t row) const;
 
   // One grasp's trace from its score breakdown `b`, its strings written by `w`.
   // `full` (Explain): the context's facts and the reject rule included, every precedent its
@@ -175,8 +177,6 @@ class Ranker::Impl {
  private:
   mutable std::once_flag once_;
   mutable std::shared_ptr<const ExampleSet> precedents_;  // set once (once_)
-  mutable std::vector<std::string> precedent_text_;  // per row of precedents_
-  mutable std::vector<uint32_t> precedent_text_id_;  // per row: equal sentences, equal ids
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
   mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
   mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)

@@ -358,7 +358,13 @@ TEST(PrecedentWalk, RankersShareItAndANewOneReadsOnlyTheChange) {
   EXPECT_EQ((*same)->size(), set->size()) << "the old snapshot is kept as it was";
   auto want = ExtractExamples(*store);
   ASSERT_TRUE(want.ok());
-  ExpectSameRows(**after, *want, "snapshot after the teach");
+  ASSERT_EQ((*after)->size(), want->size());
+  EXPECT_TRUE((*after)->facts.empty()) << "a snapshot keeps no facts";
+  for (size_t r = 0; r < want->size(); ++r) {
+    EXPECT_EQ((*after)->examples[r].context, want->examples[r].context);
+    EXPECT_EQ((*after)->examples[r].label, want->examples[r].label);
+    EXPECT_EQ((*after)->grasp_of(r).grasp, want->grasp_of(r).grasp);
+  }
   auto fresh_alone = Ranker::FromModel(*store, model, "v");
   auto fresh_shared = Ranker::FromModel(*store, model, "v", walk);
   ASSERT_TRUE(fresh_alone.ok() && fresh_shared.ok());

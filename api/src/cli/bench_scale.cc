@@ -165,7 +165,9 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
     swapped_cv.notify_all();
     return Status::Ok();
   });
-  std::this_thread::sleep_for(200ms);  // the retrainer walks the examples once before it waits
+  // The retrainer walks the examples once when it starts (holding the store's read lock): the
+  // load and the teaches start after it, so that they measure the steady state.
+  while (!retrainer.primed()) std::this_thread::sleep_for(20ms);
   embeddings::RankRequest request;
   request.task = "pour";
   request.state = "filled";

@@ -18,6 +18,7 @@
 // check — a model wrecked by its training or by wrong labels is refused — not a test score.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -143,6 +144,10 @@ class Retrainer {
   void Stop();
   // Retrainings finished so far (accepted, refused or failed).
   size_t runs() const;
+  // Whether the thread has walked the store's examples once (RetrainState::Prime, done when it
+  // starts; until then it holds store.LockForReading() for the walk, which at SG14000-R x100
+  // takes seconds: a teach committed meanwhile waits for it).
+  bool primed() const { return primed_.load(); }
 
  private:
   void Run();
@@ -157,6 +162,7 @@ class Retrainer {
   bool stop_ = false;
   size_t runs_ = 0;
   RetrainState state_;  // used by the thread only
+  std::atomic<bool> primed_{false};
   std::thread thread_;
 };
 

@@ -3,7 +3,9 @@
 // ranker. `cage serve` builds a ranker per model swap and per change other processes commit;
 // each used to walk the whole graph (ExtractExamples) before it served. With one PrecedentWalk
 // shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples) brought up
-// to date with what changed since the last one, then copied.
+// to date with what changed since the last one, then copied without the facts its walk read
+// (precedents are quoted by their rows, never by those facts: a snapshot's rows have no facts
+// and its `facts` is empty).
 //
 //   auto walk = std::make_shared<PrecedentWalk>(store);
 //   auto ranker = Ranker::FromModel(store, model, version, walk);   // Warm() takes a snapshot
