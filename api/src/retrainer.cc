@@ -126,9 +126,7 @@ struct RetrainState::Impl {
   // Brings the examples up to date (or walks them); @pre store.LockForReading() held.
   StatusOr<embeddings::ExampleUpdate> Update(const kg::TripleStore& store, const embeddings::FeatureOptions& wanted) {
     embeddings::ExampleUpdate update;
-    if (!examples || !(features.grasp_descriptor == wanted.grasp_descriptor && features.object_descriptor == wanted.object_descriptor &&
-                       features.object_esf == wanted.object_esf && features.grasp_descriptor_dims == wanted.grasp_descriptor_dims &&
-                       features.grasp_semantics == wanted.grasp_semantics)) {
+    if (!examples || !(features == wanted)) {
       CAGE_ASSIGN_OR_RETURN(examples, embeddings::IncrementalExamples::Extract(store, wanted, &update));
       features = wanted;
     } else {

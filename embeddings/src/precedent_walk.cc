@@ -4,11 +4,6 @@
 namespace cage::embeddings {
 
 namespace {
-bool SameFeatures(const FeatureOptions& a, const FeatureOptions& b) {
-  return a.grasp_descriptor == b.grasp_descriptor && a.object_descriptor == b.object_descriptor &&
-         a.object_esf == b.object_esf && a.grasp_descriptor_dims == b.grasp_descriptor_dims &&
-         a.grasp_semantics == b.grasp_semantics;
-}
 // The set without its facts: precedents are quoted by their rows' context, grasp, label and
 // features, never by the facts their walk read (those of the ranked request are), and the fact
 // pool — every descriptor vector among them — is most of what a copy would cost.
@@ -36,7 +31,7 @@ ExampleSet Lean(const ExampleSet& set) {
 
 StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const FeatureOptions& features, ExampleUpdate* update) {
   std::lock_guard<std::mutex> lock(mu_);
-  const bool same = examples_ && SameFeatures(features, features_);
+  const bool same = examples_ && features == features_;
   if (same && snapshot_ && snapshot_version_ == store_.graph_version()) {
     if (update) *update = ExampleUpdate{.reason = "unchanged"};
     return snapshot_;

@@ -16,6 +16,9 @@
 // `cage train` on everything; leaving it out of the warm start made every retraining forget it
 // and the slice's MAP drift down from one accepted model to the next), so it is a regression
 // check — a model wrecked by its training or by wrong labels is refused — not a test score.
+// The examples are kept between retrainings (RetrainState, embeddings::IncrementalExamples): a
+// retraining reads only what the graph changed since the last one. With RetrainOptions::bounded
+// it also trains only on that and a replayed sample (docs/service.md, "Bounded retraining").
 #pragma once
 
 #include <atomic>

@@ -60,6 +60,7 @@ struct FeatureOptions {
   // descriptors by the same rule, marked inferred. A trained model records whether it reads
   // them (WideDeepModel::features()), so ranking walks them only for such a model.
   bool grasp_semantics = true;
+  friend bool operator==(const FeatureOptions&, const FeatureOptions&) = default;
 };
 
 // One part of an object as the model sees it.
