@@ -126,9 +126,7 @@ struct RetrainState::Impl {
   // Brings the examples up to date (or walks them); @pre store.LockForReading() held.
   StatusOr<embeddings::ExampleUpdate> Update(const kg::TripleStore& store, const embeddings::FeatureOptions& wanted) {
     embeddings::ExampleUpdate update;
-    if (!examples || !(features.grasp_descriptor == wanted.grasp_descriptor && features.object_descriptor == wanted.object_descriptor &&
-                       features.object_esf == wanted.object_esf && features.grasp_descriptor_dims == wanted.grasp_descriptor_dims &&
-                       features.grasp_semantics == wanted.grasp_semantics)) {
+    if (!examples || !(features == wanted)) {
       CAGE_ASSIGN_OR_RETURN(examples, embeddings::IncrementalExamples::Extract(store, wanted, &update));
       features = wanted;
     } else {
@@ -156,10 +154,14 @@ std::vector<size_t> BoundedTrainingRows(std::span<const size_t> changed, size_t 
     for (int k = 0, n = copies ? copies(r) : 1; k < n; ++k) out.push_back(r);
   const size_t want = static_cast<size_t>(std::max(0, steps)) * static_cast<size_t>(std::max(1, batch));
   const size_t n = pool.empty() ? rows : pool.size();
-  if (n == 0) return out;
-  std::mt19937_64 rng(seed);
-  std::uniform_int_distribution<size_t> pick(0, n - 1);
-  while (out.size() < want) out.push_back(pool.empty() ? pick(rng) : pool[pick(rng)]);
+  if (n > 0) {
+    std::mt19937_64 rng(seed);
+    std::uniform_int_distribution<size_t> pick(0, n - 1);
+    while (out.size() < want) out.push_back(pool.empty() ? pick(rng) : pool[pick(rng)]);
+  }
+  // In row order: training shuffles its batches anyway, and encoding consecutive rows of one
+  // context reuses their vocabulary and cross lookups.
+  std::sort(out.begin(), out.end());
   return out;
 }
 
@@ -336,6 +338,7 @@ void Retrainer::Run() {
   // The examples walked once now, so that each retraining reads only what changed since.
   if (Status s = state_.Prime(store_, live_.ranker()->model().features()); !s.ok())
     spdlog::warn("retraining thread: cannot walk the store's examples yet: {}", s.ToString());
+  primed_ = true;
   uint64_t trained_at_commit = store_.commit_number();
   auto next_timed = options_.every.count() > 0 ? Clock::now() + options_.every : Clock::time_point::max();
   std::unique_lock<std::mutex> lock(mu_);

@@ -16,8 +16,12 @@
 // `cage train` on everything; leaving it out of the warm start made every retraining forget it
 // and the slice's MAP drift down from one accepted model to the next), so it is a regression
 // check — a model wrecked by its training or by wrong labels is refused — not a test score.
+// The examples are kept between retrainings (RetrainState, embeddings::IncrementalExamples): a
+// retraining reads only what the graph changed since the last one. With RetrainOptions::bounded
+// it also trains only on that and a replayed sample (docs/service.md, "Bounded retraining").
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -122,8 +126,8 @@ StatusOr<RetrainSummary> RetrainOnce(kg::TripleStore& store, const embeddings::R
 
 // The rows of a bounded retraining: each of `changed` `copies(row)` times, then rows drawn
 // uniformly (seeded by `seed`) from `pool` — from [0, rows) when `pool` is empty — until there
-// are `steps` batches of `batch` rows (all of `changed` when they alone are more). Shared by the
-// Retrainer and `cage bench retrain`.
+// are `steps` batches of `batch` rows (all of `changed` when they alone are more); sorted.
+// Shared by the Retrainer and `cage bench retrain`.
 std::vector<size_t> BoundedTrainingRows(std::span<const size_t> changed, size_t rows, std::span<const size_t> pool, int steps,
                                         int batch, uint64_t seed, const std::function<int(size_t)>& copies);
 
@@ -143,6 +147,10 @@ class Retrainer {
   void Stop();
   // Retrainings finished so far (accepted, refused or failed).
   size_t runs() const;
+  // Whether the thread has walked the store's examples once (RetrainState::Prime, done when it
+  // starts; until then it holds store.LockForReading() for the walk, which at SG14000-R x100
+  // takes seconds: a teach committed meanwhile waits for it).
+  bool primed() const { return primed_.load(); }
 
  private:
   void Run();
@@ -157,6 +165,7 @@ class Retrainer {
   bool stop_ = false;
   size_t runs_ = 0;
   RetrainState state_;  // used by the thread only
+  std::atomic<bool> primed_{false};
   std::thread thread_;
 };
 
