@@ -555,6 +555,25 @@ StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& requ
   return out;
 }
 
+StatusOr<embeddings::RankReply> Client::Ask(const embeddings::RankRequest& request,
+                                            const embeddings::LabelQueryOptions& options,
+                                            std::chrono::milliseconds timeout) {
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
+  std::lock_guard<std::mutex> lock(impl_->call_mu_);
+  cage_idl_RankRequest sample{};
+  sample.client = impl_->id_;
+  sample.request_id = ++impl_->next_request_;
+  internal::RankBodyWire body(request);
+  sample.body = body.body();
+  sample.ask_count = static_cast<uint32_t>(options.count);
+  internal::CopyBounded(std::string(embeddings::LabelCriterionName(options.criterion)), sample.ask_criterion);
+  embeddings::RankReply out;
+  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
+                                 TakeInto<cage_idl_RankReply>(&out)));
+  return out;
+}
+
 StatusOr<embeddings::ExplainReply> Client::Explain(const embeddings::RankRequest& request, std::string_view grasp_id,
                                                   std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));

@@ -1,6 +1,7 @@
 // The production ServiceBackend: embeddings::Ranker, and kg::RunPatternOrSparql (the short pattern
 // form or SPARQL) over one store.
 #include "cage/api/service.h"
+#include "cage/embeddings/label_query.h"
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/query.h"
 #include "cage/kg/sparql.h"
@@ -23,6 +24,10 @@ class RankerBackend : public ServiceBackend {
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {
     return kg::RunPatternOrSparql(store_, pattern, limit, budget);
+  }
+  StatusOr<embeddings::RankReply> Ask(const embeddings::RankRequest& request,
+                                      const embeddings::LabelQueryOptions& options) const override {
+    return embeddings::AskForLabels(store_, ranker_, request, options);
   }
 
  private:
@@ -61,6 +66,12 @@ StatusOr<embeddings::ExplainReply> LiveRankerBackend::Explain(const embeddings::
   const std::shared_ptr<const embeddings::Ranker> r = ranker();
   CAGE_ASSIGN_OR_RETURN(embeddings::RankedGrasp grasp, r->Explain(request, grasp_id));
   return embeddings::ExplainReply{std::move(grasp), r->version()};
+}
+
+StatusOr<embeddings::RankReply> LiveRankerBackend::Ask(const embeddings::RankRequest& request,
+                                                      const embeddings::LabelQueryOptions& options) const {
+  const auto reading = store_.LockForReading();
+  return embeddings::AskForLabels(store_, *ranker(), request, options);
 }
 
 StatusOr<kg::QueryResult> LiveRankerBackend::Query(std::string_view pattern, size_t limit,

@@ -115,6 +115,7 @@ class Server::Impl {
   void HandleExplain(const cage_idl_ExplainRequest& rq);
   void HandleQuery(const cage_idl_GraphQueryRequest& rq);
   void RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_clock::time_point start);
+  StatusOr<embeddings::RankReply> AskOne(const cage_idl_RankRequest& rq, const embeddings::RankRequest& request) const;
   void ExplainOne(const cage_idl_ExplainRequest& rq, std::chrono::steady_clock::time_point start);
   void QueryOne(const cage_idl_GraphQueryRequest& rq, std::chrono::steady_clock::time_point start);
   void TeachOne(const cage_idl_TeachRequest& rq, std::chrono::steady_clock::time_point start);
@@ -452,10 +453,20 @@ void Server::Impl::HandleRank(const cage_idl_RankRequest& rq) {
          });
 }
 
+// An ask request (RankRequest.ask_count > 0, cage.idl): the backend's Ask, answered as a rank reply.
+StatusOr<embeddings::RankReply> Server::Impl::AskOne(const cage_idl_RankRequest& rq,
+                                                     const embeddings::RankRequest& request) const {
+  CAGE_ASSIGN_OR_RETURN(const embeddings::LabelCriterion criterion,
+                        embeddings::ParseLabelCriterion(std::string_view(rq.ask_criterion)));
+  const embeddings::LabelQueryOptions options{.count = static_cast<int>(std::min<uint32_t>(rq.ask_count, INT32_MAX)),
+                                              .criterion = criterion};
+  return backend_.Ask(request, options);
+}
+
 void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_clock::time_point start) {
   const embeddings::RankRequest request = internal::FromWire(rq.body);
   // The backend validates (ServiceBackend's contract): the request is checked once.
-  const StatusOr<embeddings::RankReply> reply = backend_.Rank(request);
+  const StatusOr<embeddings::RankReply> reply = rq.ask_count > 0 ? AskOne(rq, request) : backend_.Rank(request);
   const Status status = reply.ok() ? Status::Ok() : reply.status();
   internal::RankReplyWire wire(rq.client, rq.request_id, status, reply.ok() ? &*reply : nullptr);
   // Counted before the reply leaves, so a client that reads stats() after its reply sees it.
@@ -465,7 +476,8 @@ void Server::Impl::RankOne(const cage_idl_RankRequest& rq, std::chrono::steady_c
     ++stats_.rejected;
   }
   Count("rank", rq.client, rq.request_id, status, start,
-        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : ""));
+        "task=" + request.task + " grasps=" + std::to_string(request.grasps.size()) + (rejected ? " rejected" : "") +
+            (rq.ask_count > 0 ? " ask=" + std::to_string(rq.ask_count) : ""));
   Sign(&wire.sample());
   Write(rank_, &wire.sample(), wire.sample().slot, internal::ApproxBytes(wire.sample()), "rank", rq.client);
 }

@@ -38,6 +38,7 @@ void RegisterServiceCommands(CommandGroups& groups);   // cli_service.cc:  rank,
 void RegisterPerceiveCommands(CommandGroups& groups);  // cli_perceive.cc: perceive
 void RegisterSecurityCommands(CommandGroups& groups);  // cli_security.cc: security init, check
 void RegisterTeachCommands(CommandGroups& groups);     // cli_teach.cc:    teach
+void RegisterAskCommand(CommandGroups& groups);        // cli_ask.cc:      ask
 
 // The benchmarks, one file each (bench_<what>.cc): `cage bench <what>` prints its figures and
 // same-run ratios against a baseline.

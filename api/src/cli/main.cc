@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   cage::cli::RegisterPerceiveCommands(groups);
   cage::cli::RegisterSecurityCommands(groups);
   cage::cli::RegisterTeachCommands(groups);
+  cage::cli::RegisterAskCommand(groups);
   cage::cli::RegisterGraphBench(groups);
   cage::cli::RegisterStoreBench(groups);
   cage::cli::RegisterBackendsBench(groups);

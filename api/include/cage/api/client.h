@@ -51,6 +51,7 @@
 
 #include "cage/api/config.h"
 #include "cage/api/teach.h"
+#include "cage/embeddings/label_query.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/query.h"
 #include "cage/kg/status.h"
@@ -129,6 +130,13 @@ class Client {
   StatusOr<embeddings::ExplainReply> Explain(const embeddings::RankRequest& request,
                                             std::string_view grasp_id,
                                             std::chrono::milliseconds timeout);
+  // The grasps of the request's context whose labels would teach the served model most
+  // (`cage ask`; embeddings/label_query.h), sent as a rank request with ask_count (cage.idl) to
+  // the same replicas: the reply's grasps are the asked ones, most informative first, each with
+  // one "ask" step. Options and request are checked before sending (the same typed errors).
+  StatusOr<embeddings::RankReply> Ask(const embeddings::RankRequest& request,
+                                      const embeddings::LabelQueryOptions& options,
+                                      std::chrono::milliseconds timeout);
   // `limit` 0 = the server's cap (kg::QueryLimits::kMaxRows).
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   std::chrono::milliseconds timeout);

@@ -38,6 +38,7 @@
 
 #include "cage/api/config.h"
 #include "cage/api/teach.h"
+#include "cage/embeddings/label_query.h"
 #include "cage/embeddings/rank_request.h"
 #include "cage/kg/query.h"
 #include "cage/kg/status.h"
@@ -80,6 +81,14 @@ class ServiceBackend {
   virtual StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                           const kg::QueryBudget& budget) const = 0;
 
+  // ---- Ask (docs/service.md, "Ask for labels") ------------------------------------------
+  // The grasps of the request's context whose labels would teach the model most
+  // (embeddings::AskForLabels' contract: its validation and typed errors). Default: kUnimplemented.
+  virtual StatusOr<embeddings::RankReply> Ask(const embeddings::RankRequest& request,
+                                              const embeddings::LabelQueryOptions& options) const {
+    return UnimplementedError("this CAGE backend does not answer ask requests");
+  }
+
   // ---- Teach (docs/service.md, "Teach") -------------------------------------------------
   // Whether this backend writes taught labels. A server creates the teach service's topics
   // (and its teach thread) only for a backend that teaches, so a server over a read-only graph
@@ -114,6 +123,8 @@ class LiveRankerBackend : public ServiceBackend {
                                              std::string_view grasp_id) const override;
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override;
+  StatusOr<embeddings::RankReply> Ask(const embeddings::RankRequest& request,
+                                      const embeddings::LabelQueryOptions& options) const override;
   // Any thread; the next call uses `ranker`.
   void SetRanker(std::shared_ptr<const embeddings::Ranker> ranker);
   std::shared_ptr<const embeddings::Ranker> ranker() const;
@@ -142,6 +153,10 @@ class TeachingBackend : public ServiceBackend {
   StatusOr<kg::QueryResult> Query(std::string_view pattern, size_t limit,
                                   const kg::QueryBudget& budget) const override {
     return inner_.Query(pattern, limit, budget);
+  }
+  StatusOr<embeddings::RankReply> Ask(const embeddings::RankRequest& request,
+                                      const embeddings::LabelQueryOptions& options) const override {
+    return inner_.Ask(request, options);
   }
   bool teaches() const override { return true; }
   StatusOr<TeachAck> Teach(const TeachRequest& request) const override;

@@ -1,0 +1,105 @@
+// cage::embeddings label queries — which grasps of a context an operator should label so that the
+// model learns most from the fewest labels (`cage ask`, the service's ask request, the few-shot
+// protocol of `cage eval`).
+//
+//   LabelQueryOptions ask{.count = 3};
+//   auto reply = AskForLabels(store, ranker, request, ask);   // request: object id, task, state
+//   for (const RankedGrasp& g : reply->grasps) ...            // most informative first
+//
+// The criterion (LabelCriterion):
+//  - kEntropy ("entropy"): uncertainty sampling on the predictive entropy of the model's 3-way
+//    softmax, H = -sum p log p (nats, at most ln 3).
+//  - kSuitable ("suitable"): uncertainty about the one outcome the ranking orders by — the
+//    binary entropy of p(suitable) (at most ln 2, at p = 0.5). A grasp split between neutral and
+//    not suitable has a high 3-way entropy but nothing to teach the ranking.
+//  - kDiverse ("diverse", the default): kSuitable's uncertainty, picked greedily so that the asked
+//    grasps are not near-duplicates of each other or of grasps labelled already: each next pick
+//    maximises U x (1 - e(d)) x (1 - e(d')), e(d) = exp(-d^2 / 2 r^2), d the distance from the
+//    candidate's grasp site to the nearest grasp labelled in this context or picked already, d'
+//    to the nearest labelled in another context of the object (the model learns where a grasp
+//    sits from every task's label of it: on SG14000-R counting those at half weight made the
+//    asked labels no better than random ones, docs/results.md "Few-shot"), in standard
+//    deviations of the grasps' sites per entry, r = `radius`. Three uncertain grasps on three
+//    parts teach the model three things, two side by side on a handle one. Equal scores (every
+//    grasp labelled for another task: all 0) go to the more uncertain. Without sites (no
+//    cage:siteGeometry and no grasp descriptor) e = 0 and the pick is kSuitable's.
+// Measured on SG14000-R (`cage eval --protocol few-shot`, docs/results.md "Few-shot"): diverse
+// beat random labels at k = 1 and 3; entropy and suitable alone did not.
+// Grasps that already carry a label in the context itself are never asked for. Ties keep the
+// candidates' order. Deterministic.
+#pragma once
+
+#include <cstddef>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/reply.h"
+#include "cage/embeddings/request.h"
+#include "cage/kg/status.h"
+#include "cage/kg/triple_store.h"
+
+namespace cage::embeddings {
+
+class Ranker;
+
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse };
+const char* LabelCriterionName(LabelCriterion criterion);  // "entropy", "suitable", "diverse"
+// "entropy", "suitable" or "diverse" ("" = the default, diverse); kInvalidArgument otherwise.
+StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text);
+
+struct LabelQueryOptions {
+  int count = 3;                                  // grasps asked for, 1 to RequestLimits::kMaxGrasps
+  LabelCriterion criterion = LabelCriterion::kDiverse;
+  double radius = 1.0;                            // kDiverse: standard deviations of the grasp site
+  // Ok, or kInvalidArgument (count < 1, radius not > 0) / kOutOfRange (count above the limit).
+  Status Validate() const;
+};
+
+// One grasp asked for.
+struct LabelPick {
+  size_t candidate = 0;   // index into the `candidates` given to PickLabels
+  double score = 0.0;     // the criterion's value when it was picked
+  double entropy = 0.0;   // 3-way predictive entropy, nats
+  double nearest = -1.0;  // distance to the nearest picked or labelled grasp (sd); -1 = none
+};
+
+// Predictive entropy of one row of probabilities (LabelColumn order; nats; 0 * log 0 = 0).
+double PredictiveEntropy(const Eigen::Ref<const Eigen::RowVector3d>& p);
+// Binary entropy of p(suitable) (nats; 0 at 0, 1 and for a non-number).
+double SuitableEntropy(double p_suitable);
+
+// The up to options.count candidates to ask for, best first. `candidates` are rows of `set` (the
+// grasps that may be asked for, one context), `p` their probabilities (candidates.size() x 3,
+// LabelColumn order), `labelled` rows of `set` labelled in this context and `elsewhere` rows
+// labelled in the object's other contexts (kDiverse's distances only). @pre options.Validate()
+// is ok, p.rows() == candidates.size().
+std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t> candidates, const Eigen::MatrixXd& p,
+                                  std::span<const size_t> labelled, std::span<const size_t> elsewhere,
+                                  const LabelQueryOptions& options);
+
+// The grasps (compact node names, sorted) the store holds labels for: in the request's context
+// (its object id, task and state) and in the object's other contexts. Empty without an object id.
+struct ContextLabels {
+  std::vector<std::string> here, elsewhere;
+};
+ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request);
+
+// `cage ask`: the request's candidates (its grasps, or the object's stored grasps when it names
+// an object and no grasps) scored by `ranker` (Ranker::Rank: the same validation and typed errors
+// — kInvalidArgument / kOutOfRange naming the field, kNotFound for an unknown object, task, state
+// or vocabulary), minus the grasps already labelled in the context, picked by PickLabels. The
+// reply is a RankReply: its grasps are the asked ones, best first (rank 1..), with the model's
+// probabilities and poses, and each trace holds one step of kind "ask" (weight = the criterion's
+// value; text: entropy, distance to the nearest, the probabilities) and its summary line; its
+// context steps are the ranking's (e.g. "unfamiliar"). Fewer than `count` grasps when fewer are
+// unlabelled (none: an empty list). Invalid options are kInvalidArgument / kOutOfRange.
+// Reads the store: the caller holds what keeps it from changing (LockForReading) if others write.
+StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ranker, const RankRequest& request,
+                                 const LabelQueryOptions& options);
+
+}  // namespace cage::embeddings

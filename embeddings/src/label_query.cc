@@ -1,0 +1,231 @@
+// Label queries (cage/embeddings/label_query.h): the entropy of the model's softmax, picked greedily
+// away from the grasps already asked for or labelled, and the ask reply built from a ranking.
+#include "cage/embeddings/label_query.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "cage/embeddings/request_validation.h"
+#include "cage/kg/vocabulary.h"
+
+namespace cage::embeddings {
+
+namespace vocab = kg::vocab;
+
+const char* LabelCriterionName(LabelCriterion criterion) {
+  switch (criterion) {
+    case LabelCriterion::kEntropy: return "entropy";
+    case LabelCriterion::kSuitable: return "suitable";
+    case LabelCriterion::kDiverse: return "diverse";
+  }
+  return "?";
+}
+
+StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
+  if (text.empty() || text == "diverse") return LabelCriterion::kDiverse;
+  if (text == "entropy") return LabelCriterion::kEntropy;
+  if (text == "suitable") return LabelCriterion::kSuitable;
+  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, suitable or entropy");
+}
+
+Status LabelQueryOptions::Validate() const {
+  if (count < 1) return InvalidArgumentError("count: " + std::to_string(count) + ", at least 1");
+  if (static_cast<size_t>(count) > RequestLimits::kMaxGrasps)
+    return OutOfRangeError("count: " + std::to_string(count) + ", at most " + std::to_string(RequestLimits::kMaxGrasps));
+  if (!(radius > 0) || !std::isfinite(radius)) return InvalidArgumentError("radius: must be a positive number");
+  return Status::Ok();
+}
+
+double PredictiveEntropy(const Eigen::Ref<const Eigen::RowVector3d>& p) {
+  double h = 0;
+  for (int c = 0; c < 3; ++c)
+    if (p(c) > 0 && std::isfinite(p(c))) h -= p(c) * std::log(p(c));
+  return h;
+}
+
+double SuitableEntropy(double p) {
+  if (!(p > 0) || !(p < 1)) return 0.0;  // certain, or not a number
+  return -p * std::log(p) - (1 - p) * std::log(1 - p);
+}
+
+namespace {
+
+// Where a grasp sits, as the distances compare it: its cage:siteGeometry, else its descriptor.
+const std::vector<float>& SiteOf(const ExampleSet& set, size_t row) {
+  const GraspFeatures& g = set.grasp_of(row);
+  return g.site.empty() ? g.dense : g.site;
+}
+
+}  // namespace
+
+std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t> candidates, const Eigen::MatrixXd& p,
+                                  std::span<const size_t> labelled, std::span<const size_t> elsewhere,
+                                  const LabelQueryOptions& options) {
+  const size_t n = candidates.size();
+  std::vector<double> entropy(n), uncertainty(n);
+  for (size_t i = 0; i < n; ++i) {
+    const auto row = p.row(static_cast<Eigen::Index>(i));
+    entropy[i] = PredictiveEntropy(row);
+    uncertainty[i] = options.criterion == LabelCriterion::kEntropy ? entropy[i] : SuitableEntropy(row(kColSuitable));
+  }
+
+  // Sites standardised per entry over the context's grasps (candidates and labelled ones) that
+  // have one of the common length; a grasp without one is at no distance from anything known.
+  std::vector<size_t> all(candidates.begin(), candidates.end());
+  all.insert(all.end(), labelled.begin(), labelled.end());
+  all.insert(all.end(), elsewhere.begin(), elsewhere.end());
+  size_t dims = 0;
+  for (size_t r : all) dims = std::max(dims, SiteOf(set, r).size());
+  std::vector<double> mean(dims, 0.0), inv_std(dims, 0.0);
+  size_t with_site = 0;
+  for (size_t r : all)
+    if (SiteOf(set, r).size() == dims) {
+      ++with_site;
+      for (size_t d = 0; d < dims; ++d) mean[d] += SiteOf(set, r)[d];
+    }
+  for (size_t d = 0; d < dims && with_site > 0; ++d) mean[d] /= static_cast<double>(with_site);
+  for (size_t d = 0; d < dims && with_site > 1; ++d) {
+    double v = 0;
+    for (size_t r : all)
+      if (SiteOf(set, r).size() == dims) v += std::pow(SiteOf(set, r)[d] - mean[d], 2);
+    const double sd = std::sqrt(v / static_cast<double>(with_site));
+    inv_std[d] = sd > 1e-9 && std::isfinite(sd) ? 1.0 / sd : 0.0;
+  }
+  auto distance = [&](size_t a, size_t b) {
+    const auto& x = SiteOf(set, a);
+    const auto& y = SiteOf(set, b);
+    if (dims == 0 || x.size() != dims || y.size() != dims) return std::numeric_limits<double>::infinity();
+    double s = 0;
+    for (size_t d = 0; d < dims; ++d) {
+      const double z = (static_cast<double>(x[d]) - y[d]) * inv_std[d];
+      if (std::isfinite(z)) s += z * z;
+    }
+    return std::sqrt(s);
+  };
+
+  // Distance of every candidate to the nearest grasp known in this context (labelled, then
+  // picked) and to the nearest labelled in the object's other contexts.
+  const double inf = std::numeric_limits<double>::infinity();
+  const bool diverse = options.criterion == LabelCriterion::kDiverse;
+  std::vector<double> nearest(n, inf), nearest_elsewhere(n, inf);
+  if (diverse)
+    for (size_t i = 0; i < n; ++i) {
+      for (size_t r : labelled) nearest[i] = std::min(nearest[i], distance(candidates[i], r));
+      for (size_t r : elsewhere) nearest_elsewhere[i] = std::min(nearest_elsewhere[i], distance(candidates[i], r));
+    }
+  std::vector<bool> taken(n, false);
+  std::vector<LabelPick> picks;
+  const double two_r2 = 2.0 * options.radius * options.radius;
+  auto near = [&](double d) { return d < inf ? std::exp(-d * d / two_r2) : 0.0; };
+  while (picks.size() < static_cast<size_t>(options.count) && picks.size() < n) {
+    size_t best = n;
+    double best_score = -1, best_uncertainty = -1;
+    for (size_t i = 0; i < n; ++i) {
+      if (taken[i]) continue;
+      double score = uncertainty[i];
+      if (diverse) score *= 1.0 - near(std::min(nearest[i], nearest_elsewhere[i]));
+      // Ties (e.g. every grasp labelled for another task already: all at distance 0) go to the
+      // more uncertain, then to the earlier candidate.
+      if (score > best_score || (score == best_score && uncertainty[i] > best_uncertainty))
+        best_score = score, best_uncertainty = uncertainty[i], best = i;
+    }
+    if (best == n) break;
+    taken[best] = true;
+    const double d = std::min(nearest[best], nearest_elsewhere[best]);
+    picks.push_back({best, best_score, entropy[best], d < inf ? d : -1.0});
+    if (diverse)
+      for (size_t i = 0; i < n; ++i)
+        if (!taken[i]) nearest[i] = std::min(nearest[i], distance(candidates[i], candidates[best]));
+  }
+  return picks;
+}
+
+ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request) {
+  ContextLabels out;
+  if (request.object.id.empty()) return out;
+  const kg::Term object = ObjectNodeOf(request.object.id);
+  const kg::Term task = vocab::NodeFromText(request.task);
+  const std::optional<kg::Term> state =
+      request.state.empty() ? std::nullopt : std::optional<kg::Term>(vocab::NodeFromText(request.state));
+  for (const kg::Term& c : store.Subjects(vocab::Node(vocab::kObjectP), object)) {  // its contexts
+    const bool here =
+        store.Object(c, vocab::Node(vocab::kTaskP)) == task && store.Object(c, vocab::Node(vocab::kStateP)) == state;
+    for (const kg::Term& label : store.Subjects(vocab::Node(vocab::kContextP), c))
+      if (auto g = store.Object(label, vocab::Node(vocab::kGraspP))) (here ? out.here : out.elsewhere).push_back(g->ToCompact());
+  }
+  for (auto* list : {&out.here, &out.elsewhere}) {
+    std::sort(list->begin(), list->end());
+    list->erase(std::unique(list->begin(), list->end()), list->end());
+  }
+  return out;
+}
+
+StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ranker, const RankRequest& request,
+                                 const LabelQueryOptions& options) {
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  RankRequest all = request;
+  all.top_k = 0;
+  all.explain = false;
+  // The ranking validates the request and resolves its object and vocabulary (typed errors).
+  CAGE_ASSIGN_OR_RETURN(RankReply ranked, ranker.Rank(all));
+  if (RanksStoredGrasps(all)) {  // the walk below takes the candidates as listed
+    CAGE_ASSIGN_OR_RETURN(all.grasps, StoredGraspCandidates(store, all.object.id));
+  }
+  CAGE_ASSIGN_OR_RETURN(ExampleSet set, ExamplesFromRequest(store, all, ranker.model().features()));
+  const ContextLabels labels = LabelledGraspsOf(store, request);
+  std::map<std::string_view, const RankedGrasp*> by_id;
+  for (const RankedGrasp& g : ranked.grasps) by_id[g.id] = &g;
+  auto in = [](const std::vector<std::string>& sorted, const std::string& id) {
+    return std::binary_search(sorted.begin(), sorted.end(), id);
+  };
+  std::vector<size_t> candidates, labelled, elsewhere;
+  for (size_t r = 0; r < set.size(); ++r) {
+    const std::string& id = set.grasp_of(r).grasp;
+    const bool here = in(labels.here, id);
+    if (here) labelled.push_back(r);
+    else if (by_id.count(id)) candidates.push_back(r);
+    if (!here && in(labels.elsewhere, id)) elsewhere.push_back(r);
+  }
+  Eigen::MatrixXd p(static_cast<Eigen::Index>(candidates.size()), 3);
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    const RankedGrasp& g = *by_id[set.grasp_of(candidates[i]).grasp];
+    p.row(static_cast<Eigen::Index>(i)) << g.p_not_suitable, g.p_neutral, g.p_suitable;
+  }
+  const std::vector<LabelPick> picks = PickLabels(set, candidates, p, labelled, elsewhere, options);
+
+  RankReply reply;
+  reply.model_version = ranked.model_version;
+  auto text = std::make_shared<TraceText>();  // one text for the whole reply
+  for (const TraceStep& s : ranked.context_steps)
+    reply.context_steps.push_back(TraceStep{text->Add(s.kind), text->Add(s.subject), text->Add(s.predicate),
+                                            text->Add(s.object), s.weight, text->Add(s.text)});
+  for (const LabelPick& pick : picks) {
+    RankedGrasp g = *by_id[set.grasp_of(candidates[pick.candidate]).grasp];
+    g.rank = static_cast<int>(reply.grasps.size()) + 1;
+    char buf[256];
+    const int used = std::snprintf(
+        buf, sizeof buf, "p(suitable) %.2f: uncertainty %.3f nats (3-way entropy %.3f of %.2f / %.2f / %.2f)",
+        g.p_suitable, SuitableEntropy(g.p_suitable), pick.entropy, g.p_suitable, g.p_neutral, g.p_not_suitable);
+    if (pick.nearest >= 0 && used > 0 && static_cast<size_t>(used) < sizeof buf)
+      std::snprintf(buf + used, sizeof buf - static_cast<size_t>(used),
+                    "; %.2f sd from the nearest grasp labelled (any task of the object) or asked for", pick.nearest);
+    const std::string_view line = text->Add(buf);
+    g.trace.steps.clear();
+    g.trace.steps.push_back(TraceStep{"ask", text->Add(g.id), "criterion", LabelCriterionName(options.criterion),
+                                      pick.score, line});
+    g.trace.summary = text->Cat({"ask: ", line});
+    g.trace.text = text;
+    reply.grasps.push_back(std::move(g));
+  }
+  reply.text = text;
+  return reply;
+}
+
+}  // namespace cage::embeddings

@@ -1,0 +1,171 @@
+// Label queries (cage/embeddings/label_query.h): the order each criterion asks in, the spread of
+// the diverse pick, the typed errors, and `cage ask`'s path over the toy graph.
+#include "cage/embeddings/label_query.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/model.h"
+#include "cage/embeddings/ranker.h"
+#include "toy_graph.h"
+
+namespace cage::embeddings {
+namespace {
+
+// A set of one context whose grasps sit at the given 1-D sites.
+ExampleSet Sites(const std::vector<float>& sites) {
+  ExampleSet set;
+  set.objects.push_back({});
+  for (size_t i = 0; i < sites.size(); ++i) {
+    GraspFeatures g;
+    g.grasp = "g" + std::to_string(i);
+    g.site = {sites[i], 0.0f};
+    set.grasps.push_back(g);
+    Example e;
+    e.object = 0;
+    e.grasp = static_cast<int>(i);
+    set.examples.push_back(e);
+  }
+  return set;
+}
+
+// Rows of (p not suitable, p neutral, p suitable).
+Eigen::MatrixXd P(const std::vector<std::array<double, 3>>& rows) {
+  Eigen::MatrixXd p(static_cast<Eigen::Index>(rows.size()), 3);
+  for (size_t i = 0; i < rows.size(); ++i) p.row(static_cast<Eigen::Index>(i)) << rows[i][0], rows[i][1], rows[i][2];
+  return p;
+}
+
+std::vector<size_t> Order(const std::vector<LabelPick>& picks) {
+  std::vector<size_t> out;
+  for (const LabelPick& p : picks) out.push_back(p.candidate);
+  return out;
+}
+
+TEST(LabelQuery, EachCriterionAsksInItsOrder) {
+  const ExampleSet set = Sites({0, 1, 2, 3});
+  const std::vector<size_t> rows = {0, 1, 2, 3};
+  // 0: certain; 1: split between neutral and not suitable (3-way entropy high, p(suitable) 0);
+  // 2: p(suitable) 0.5; 3: uniform.
+  const Eigen::MatrixXd p = P({{0.98, 0.01, 0.01}, {0.5, 0.5, 0.0}, {0.25, 0.25, 0.5}, {1 / 3.0, 1 / 3.0, 1 / 3.0}});
+  const auto entropy = PickLabels(set, rows, p, {}, {}, {.count = 4, .criterion = LabelCriterion::kEntropy});
+  EXPECT_EQ(Order(entropy), (std::vector<size_t>{3, 2, 1, 0}));
+  EXPECT_NEAR(entropy[0].score, std::log(3.0), 1e-12);
+  const auto suitable = PickLabels(set, rows, p, {}, {}, {.count = 4, .criterion = LabelCriterion::kSuitable});
+  EXPECT_EQ(Order(suitable), (std::vector<size_t>{2, 3, 0, 1})) << "p(suitable) 0.5 first, 0 last";
+  EXPECT_NEAR(suitable[0].score, std::log(2.0), 1e-12);
+  EXPECT_EQ(suitable[3].score, 0.0);
+  // count bounds the list.
+  EXPECT_EQ(PickLabels(set, rows, p, {}, {}, {.count = 2}).size(), 2u);
+}
+
+TEST(LabelQuery, DiverseSkipsNearDuplicatesAndGraspsLabelledAlready) {
+  // Grasps 0 and 1 side by side and as uncertain; 2 far away and less uncertain; 3 near 4.
+  const ExampleSet set = Sites({0.0f, 0.01f, 5.0f, 10.0f, 10.01f});
+  const std::vector<size_t> rows = {0, 1, 2, 3};
+  const Eigen::MatrixXd p = P({{0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.5, 0.2, 0.3}, {0.3, 0.2, 0.5}});
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, {}, {.count = 2, .criterion = LabelCriterion::kSuitable})),
+            (std::vector<size_t>{0, 1})) << "uncertainty alone asks for the twin";
+  const auto diverse = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kDiverse});
+  EXPECT_EQ(Order(diverse), (std::vector<size_t>{0, 3, 2})) << "the twin of the first pick comes last";
+  EXPECT_LT(diverse[0].nearest, 0) << "nothing known before the first pick";
+  EXPECT_GT(diverse[1].nearest, 0);
+  // Row 4 (beside candidate 3) labelled in this context, or in another context of the object:
+  // candidate 3 drops behind the far ones either way.
+  const std::vector<size_t> four = {4};
+  EXPECT_EQ(Order(PickLabels(set, rows, p, four, {}, {.count = 2})), (std::vector<size_t>{0, 2}));
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, four, {.count = 2})), (std::vector<size_t>{0, 2}));
+}
+
+TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
+  EXPECT_TRUE(LabelQueryOptions{}.Validate().ok());
+  EXPECT_EQ(LabelQueryOptions{.count = 0}.Validate().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(LabelQueryOptions{.count = 513}.Validate().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(LabelQueryOptions{.radius = 0}.Validate().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(LabelQueryOptions{.radius = NAN}.Validate().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(*ParseLabelCriterion(""), LabelCriterion::kDiverse);
+  EXPECT_EQ(*ParseLabelCriterion("entropy"), LabelCriterion::kEntropy);
+  EXPECT_EQ(*ParseLabelCriterion("suitable"), LabelCriterion::kSuitable);
+  const auto bad = ParseLabelCriterion("margin");
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("diverse"), std::string::npos) << bad.status().message();
+}
+
+struct Toy {
+  std::unique_ptr<kg::TripleStore> store = kg::TripleStore::InMemory();
+  std::unique_ptr<Ranker> ranker;
+  Toy() {
+    testing::BuildToyGraph(*store, 2);
+    auto set = ExtractExamples(*store);
+    EXPECT_TRUE(set.ok());
+    ModelOptions o;
+    o.epochs = 20;
+    auto model = WideDeepModel::Train(*set, o);
+    EXPECT_TRUE(model.ok()) << model.status().ToString();
+    auto r = Ranker::FromModel(*store, std::shared_ptr<const WideDeepModel>(std::move(*model)), "toy@1");
+    EXPECT_TRUE(r.ok());
+    ranker = std::move(*r);
+  }
+};
+
+TEST(AskForLabels, NamesUnlabelledGraspsOfTheContextWithTheirScores) {
+  Toy toy;
+  RankRequest r;
+  r.object.id = "cage:mug_1";
+  r.task = "handover";
+  r.state = "hot";  // the toy graph has no such context for mug_1: nothing labelled here
+  auto reply = AskForLabels(*toy.store, *toy.ranker, r, {.count = 3});
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  ASSERT_EQ(reply->grasps.size(), 3u);
+  EXPECT_EQ(reply->model_version, "toy@1");
+  for (size_t i = 0; i < reply->grasps.size(); ++i) {
+    const RankedGrasp& g = reply->grasps[i];
+    EXPECT_EQ(g.rank, static_cast<int>(i) + 1);
+    EXPECT_EQ(g.id.rfind("cage:mug_1_grasp_", 0), 0u) << g.id;
+    ASSERT_EQ(g.trace.steps.size(), 1u);
+    EXPECT_EQ(g.trace.steps[0].kind, "ask");
+    EXPECT_EQ(g.trace.steps[0].object, "diverse");
+    EXPECT_NE(std::string(g.trace.steps[0].text).find("p(suitable)"), std::string::npos);
+    if (i > 0) EXPECT_GE(reply->grasps[i - 1].trace.steps[0].weight, g.trace.steps[0].weight) << "best first";
+  }
+  // The same probabilities as the ranking.
+  RankRequest all = r;
+  auto ranked = toy.ranker->Rank(all);
+  ASSERT_TRUE(ranked.ok());
+  for (const RankedGrasp& g : reply->grasps)
+    for (const RankedGrasp& h : ranked->grasps)
+      if (h.id == g.id) EXPECT_EQ(h.p_suitable, g.p_suitable);
+
+  // A context whose every grasp is labelled: nothing to ask.
+  r.state = "empty";
+  auto none = AskForLabels(*toy.store, *toy.ranker, r, {.count = 3});
+  ASSERT_TRUE(none.ok()) << none.status().ToString();
+  EXPECT_TRUE(none->grasps.empty());
+  const ContextLabels labels = LabelledGraspsOf(*toy.store, r);
+  EXPECT_EQ(labels.here.size(), 4u) << "two parts x two grasps";
+}
+
+TEST(AskForLabels, BadInputIsATypedErrorNamingIt) {
+  Toy toy;
+  RankRequest r;
+  r.object.id = "cage:no_such_object";
+  r.task = "pour";
+  auto missing = AskForLabels(*toy.store, *toy.ranker, r, {});
+  EXPECT_EQ(missing.status().code(), StatusCode::kNotFound) << missing.status().ToString();
+  r.object.id = "cage:mug_1";
+  r.task = "juggle";
+  auto task = AskForLabels(*toy.store, *toy.ranker, r, {});
+  EXPECT_EQ(task.status().code(), StatusCode::kNotFound) << task.status().ToString();
+  EXPECT_NE(task.status().message().find("juggle"), std::string::npos) << task.status().message();
+  r.task = "pour";
+  EXPECT_EQ(AskForLabels(*toy.store, *toy.ranker, r, {.count = 0}).status().code(), StatusCode::kInvalidArgument);
+  r.task = "";
+  EXPECT_EQ(AskForLabels(*toy.store, *toy.ranker, r, {}).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace cage::embeddings
