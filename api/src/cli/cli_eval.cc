@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "cage/datasets/evaluation.h"
+#include "cage/datasets/few_shot.h"
 #include "cage/datasets/sg14000.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -32,6 +33,10 @@ struct EvalArgs {
   std::string hidden;
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
+  // --protocol few-shot (datasets/few_shot.h)
+  std::string shots = "0,1,3,5", ask_criterion = "diverse";
+  double ask_radius = 1.0, warm_learning_rate = 3e-3;
+  int warm_epochs = 3, taught_weight = 20;
 };
 
 std::vector<std::string> SplitList(const std::string& text) {
@@ -60,10 +65,65 @@ bool WriteFile(const std::string& path, const std::string& text) {
   return static_cast<bool>(out);
 }
 
+// `cage eval --protocol few-shot` (datasets/few_shot.h), on the set the other protocols use.
+int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& model, const embeddings::ExampleSet& set,
+                       std::chrono::steady_clock::time_point start) {
+  datasets::FewShotOptions options;
+  options.model = model;
+  options.seed = args.seed;
+  options.jobs = args.jobs;
+  options.taught_weight = args.taught_weight;
+  options.warm.epochs = args.warm_epochs;
+  options.warm.learning_rate = args.warm_learning_rate;
+  options.ask.radius = args.ask_radius;
+  options.shots.clear();
+  for (const std::string& k : SplitList(args.shots)) {
+    try {
+      options.shots.push_back(std::stoi(k));
+    } catch (const std::exception&) {
+      std::cerr << "cage eval: --shots: not a list of label counts: " << args.shots << "\n";
+      return kExitUsage;
+    }
+  }
+  auto criterion = embeddings::ParseLabelCriterion(args.ask_criterion);
+  if (!criterion.ok()) {
+    std::cerr << "cage eval: --ask-criterion: " << criterion.status().message() << "\n";
+    return kExitUsage;
+  }
+  options.ask.criterion = *criterion;
+  if (Status s = options.Validate(); !s.ok()) {
+    std::cerr << "cage eval: few-shot: " << s.message() << "\n";
+    return kExitUsage;
+  }
+  std::unique_ptr<ProgressBar> bar;
+  auto report = datasets::RunFewShot(set, options, [&](size_t done, size_t total, const std::string& note) {
+    if (!bar) bar = std::make_unique<ProgressBar>("few-shot", total);
+    bar->Update(done, note);
+  });
+  bar.reset();
+  if (!report.ok()) {
+    std::cerr << "cage eval: " << report.status().ToString() << "\n";
+    return kExitError;
+  }
+  std::cout << datasets::FormatFewShotTable(*report);
+  if (!args.json.empty()) {
+    if (!WriteFile(args.json, datasets::FewShotToJson(*report))) {
+      std::cerr << "cage eval: cannot write " << args.json << "\n";
+      return kExitError;
+    }
+    std::cout << "wrote " << args.json << "\n";
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("wall time %.1f s (few-shot %.1f s, %d jobs)\n", wall, report->seconds, options.jobs);
+  return kExitOk;
+}
+
 int RunEval(const EvalArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   datasets::EvalOptions options;
-  auto protocols = datasets::ParseProtocols(args.protocol);
+  const bool few_shot = args.protocol == "few-shot";
+  auto protocols = few_shot ? std::vector<datasets::Protocol>{datasets::Protocol::kClassAllTasks}
+                            : datasets::ParseProtocols(args.protocol);
   if (!protocols.ok()) {
     std::cerr << "cage eval: " << protocols.status().message() << "\n";
     return kExitUsage;
@@ -200,6 +260,7 @@ int RunEval(const EvalArgs& args) {
       return kExitError;
     }
   }
+  if (few_shot) return RunFewShotProtocol(args, options.model, model_set, start);
 
   auto report = [&] {
     std::unique_ptr<ProgressBar> real;
@@ -247,8 +308,26 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--data", args->data, "SG14000-R folder to import in memory instead of --store")
       ->excludes(store);
   cmd->add_option("--protocol", args->protocol,
-                  "context | instance | class | class-all | all (the four; comma list allowed); --train-* / --test-* imply train-test")
+                  "context | instance | class | class-all | all (the four; comma list allowed); --train-* / --test-* imply train-test;\n"
+                  "few-shot: each class held out, k labels per held-out context taught (asked for by cage ask vs at random),\n"
+                  "warm retraining, MAP of the grasps not taught (on its own; --shots, --ask-criterion, --warm-*)")
       ->capture_default_str();
+  cmd->add_option("--shots", args->shots, "few-shot: labels taught per held-out context, ascending comma list (0-20)")
+      ->capture_default_str();
+  cmd->add_option("--ask-criterion", args->ask_criterion,
+                  "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites), suitable or entropy")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"diverse", "suitable", "entropy"}));
+  cmd->add_option("--ask-radius", args->ask_radius, "few-shot, diverse: site distance (standard deviations) that counts as apart")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-6, 1e6));
+  cmd->add_option("--warm-epochs", args->warm_epochs, "few-shot: warm-retraining epochs")->capture_default_str()->check(CLI::Range(1, 1000));
+  cmd->add_option("--warm-learning-rate", args->warm_learning_rate, "few-shot: warm-retraining learning rate")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-9, 1.0));
+  cmd->add_option("--taught-weight", args->taught_weight, "few-shot: times a taught label is repeated in the warm retraining")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
   cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--class-train", args->class_training,

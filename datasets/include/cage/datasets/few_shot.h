@@ -1,0 +1,79 @@
+// The few-shot protocol of `cage eval --protocol few-shot`: how fast a class the model never saw is
+// learnt from a few taught labels, and whether the labels `cage ask` chooses teach more than
+// labels chosen at random.
+//
+// For every object class (the class-all splits of evaluation.h: the class held out under every
+// task, the model trained on the other classes), for k in `shots` (ascending, e.g. 0, 1, 3, 5)
+// and for each strategy:
+//  - "ask": in every held-out context, the grasps embeddings::PickLabels names from the model of
+//    the previous k (k = 0: the model trained without the class), added to those asked before
+//    until the context has k labels;
+//  - "random": k grasps of the context drawn without replacement (seeded by the split's seed and
+//    the context; the k = 3 draw contains the k = 1 one);
+// the labels are taught — their rows added to the training rows, each `taught_weight` times — and
+// the model trained without the class is warm-retrained on them (WideDeepModel::ContinueTraining,
+// as `cage serve --retrain` does). The score is the headline MAP (evaluation.h's class-all
+// aggregation: mean over the class's (task, class) cells) over the held-out contexts' REMAINING
+// grasps, those not taught; a context left without a suitable grasp drops out. k = 0 is the
+// class-all protocol's number for that class. Note: the remaining grasps differ between the
+// strategies (each removes the grasps it taught).
+//
+//   FewShotOptions options;  options.model = EvalPresetModelOptions();
+//   auto report = RunFewShot(set, options);
+//   std::cout << FormatFewShotTable(*report);
+//
+// Deterministic: the report depends only on the data and the options (not on jobs).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "cage/datasets/evaluation.h"
+#include "cage/embeddings/features.h"
+#include "cage/embeddings/label_query.h"
+#include "cage/embeddings/model.h"
+#include "cage/kg/status.h"
+
+namespace cage::datasets {
+
+struct FewShotOptions {
+  std::vector<int> shots = {0, 1, 3, 5};  // labels per held-out context, ascending, 0 to 20
+  embeddings::ModelOptions model;         // the model trained without the class (seed = split seed)
+  embeddings::WarmStartOptions warm{.epochs = 3, .learning_rate = 3e-3};  // seed = split seed; lr: docs/results.md "Few-shot"
+  int taught_weight = 20;                 // times a taught row is repeated (cage serve's default)
+  embeddings::LabelQueryOptions ask;      // criterion and radius (count: set per step)
+  uint64_t seed = 2020;                   // split seeds as class-all's (SplitSeed)
+  int jobs = 2;                           // threads over the held-out classes
+  // Ok, or kInvalidArgument naming the bad field.
+  Status Validate() const;
+};
+
+// One held-out class.
+struct FewShotClass {
+  std::string held_out_class;
+  uint64_t seed = 0;
+  size_t contexts = 0;               // held-out contexts
+  std::vector<double> ask_map;       // per shots entry
+  std::vector<double> random_map;    // per shots entry
+  std::vector<size_t> ask_contexts, random_contexts;  // contexts scored (with a suitable grasp left)
+  double seconds = 0;
+};
+
+struct FewShotReport {
+  FewShotOptions options;
+  std::vector<FewShotClass> classes;  // class name order
+  std::vector<double> ask_mean, random_mean;  // over the classes, per shots entry
+  double seconds = 0;
+};
+
+// Errors: invalid options, no class to hold out (evaluation.h's MakeSplits), training's errors.
+StatusOr<FewShotReport> RunFewShot(const embeddings::ExampleSet& set, const FewShotOptions& options,
+                                   const EvalProgress& progress = {});
+
+// Plain-text table: per class and mean, one column per (k, strategy).
+std::string FormatFewShotTable(const FewShotReport& report);
+// Every number as JSON.
+std::string FewShotToJson(const FewShotReport& report);
+
+}  // namespace cage::datasets

@@ -1,0 +1,82 @@
+// The few-shot protocol (cage/datasets/few_shot.h) on the toy graph: k = 0 is the class-all
+// protocol's number, taught grasps leave the scored ones, the report is deterministic and
+// independent of the jobs, and bad options are typed errors naming the field.
+#include "cage/datasets/few_shot.h"
+
+#include <gtest/gtest.h>
+
+#include "../embeddings/toy_graph.h"
+#include "cage/datasets/evaluation.h"
+
+namespace cage::datasets {
+namespace {
+
+embeddings::ExampleSet ToySet() {
+  auto store = kg::TripleStore::InMemory();
+  embeddings::testing::BuildToyGraph(*store, 3);
+  auto set = embeddings::ExtractExamples(*store);
+  EXPECT_TRUE(set.ok()) << set.status().ToString();
+  return set.ok() ? std::move(*set) : embeddings::ExampleSet{};
+}
+
+FewShotOptions Small() {
+  FewShotOptions o;
+  o.model = EvalPresetModelOptions();
+  o.model.epochs = 10;
+  o.shots = {0, 1, 2};
+  return o;
+}
+
+TEST(FewShot, ZeroShotsIsTheClassAllNumberAndTaughtGraspsAreNotScored) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions options = Small();
+  auto report = RunFewShot(set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  ASSERT_EQ(report->classes.size(), 3u) << "knife, mug, pan";
+  EvalOptions eval;
+  eval.protocols = {Protocol::kClassAllTasks};
+  eval.methods = {"wd"};
+  eval.model = options.model;
+  eval.split.seed = options.seed;
+  auto reference = RunEvaluation(set, set, eval);
+  ASSERT_TRUE(reference.ok()) << reference.status().ToString();
+  const MethodResult* wd = reference->Find(Protocol::kClassAllTasks, "wd");
+  ASSERT_NE(wd, nullptr);
+  for (size_t c = 0; c < report->classes.size(); ++c) {
+    const FewShotClass& cls = report->classes[c];
+    SCOPED_TRACE(cls.held_out_class);
+    ASSERT_EQ(cls.ask_map.size(), 3u);
+    EXPECT_EQ(cls.ask_map[0], cls.random_map[0]);
+    if (wd->splits[c].contexts > 0) EXPECT_DOUBLE_EQ(cls.ask_map[0], wd->splits[c].map);
+    for (double m : cls.ask_map) EXPECT_TRUE(m >= 0 && m <= 1) << m;
+    // Scored contexts can only drop out as their suitable grasps are taught.
+    EXPECT_LE(cls.ask_contexts[2], cls.ask_contexts[0]);
+    EXPECT_LE(cls.random_contexts[2], cls.random_contexts[0]);
+  }
+  // Deterministic, and the same with one job.
+  options.jobs = 1;
+  auto again = RunFewShot(set, options);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(FewShotToJson(*again).substr(0, FewShotToJson(*again).find("\"seconds\"")),
+            FewShotToJson(*report).substr(0, FewShotToJson(*report).find("\"seconds\"")));
+  EXPECT_NE(FormatFewShotTable(*report).find("k=2 ask"), std::string::npos);
+}
+
+TEST(FewShot, BadOptionsAreTypedErrorsNamingTheField) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions o = Small();
+  o.shots = {3, 1};
+  auto r = RunFewShot(set, o);
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("shots"), std::string::npos) << r.status().message();
+  o = Small();
+  o.taught_weight = 0;
+  EXPECT_NE(RunFewShot(set, o).status().message().find("taught weight"), std::string::npos);
+  o = Small();
+  o.ask.radius = -1;
+  EXPECT_EQ(RunFewShot(set, o).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(RunFewShot(embeddings::ExampleSet{}, Small()).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace cage::datasets
