@@ -19,6 +19,7 @@
 #include "cage/kg/timing.h"
 #include "cage/api/config.h"
 #include "cage/api/retrainer.h"
+#include "cage/api/trainer_lease.h"
 #include "cage/api/service.h"
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
@@ -183,6 +184,14 @@ int RunServe(const ServeArgs& args) {
     live->SetRanker(std::move(fresh));
     return Status::Ok();
   };
+  // The retrainer, while this replica holds the trainer lease (docs/service.md, "One trainer per
+  // fleet"): made when the lease is taken, stopped when it is lost. `taught` counts a label for it.
+  std::mutex trainer_mu;
+  std::unique_ptr<Retrainer> retrainer;
+  auto taught = [&trainer_mu, &retrainer] {
+    std::lock_guard<std::mutex> lock(trainer_mu);
+    if (retrainer) retrainer->OnTaught();
+  };
   // Live updates (docs/knowledge-graph.md, "Live updates"): what other processes commit to a
   // SQLite or PostgreSQL store is merged while serving, and the next request ranks with it (a
   // ranker built again for the refreshed graph, its precedents walked before it serves).
@@ -191,8 +200,11 @@ int RunServe(const ServeArgs& args) {
     follower = std::make_unique<kg::StoreFollower>(
         store, kg::StoreFollowerOptions{
                    .on_change =
-                       [&store, &model_id, &swap_mu, &swap_to, stored_model,
+                       [&store, &model_id, &swap_mu, &swap_to, &taught, stored_model,
                         live = backend.get()](const kg::RefreshSummary& merged) {
+                         // Labels another replica was taught reach the trainer through the store:
+                         // a merge that changed the graph counts as one taught label.
+                         if (merged.added > 0 || merged.removed > 0) taught();
                          std::lock_guard<std::mutex> swapping(swap_mu);
                          const auto t = std::chrono::steady_clock::now();
                          // Served from the store: another version activated (a new one, or a rollback)?
@@ -233,13 +245,31 @@ int RunServe(const ServeArgs& args) {
   }
   // Teach and retrain: the teaching backend answers rank/explain/query with `backend` and writes
   // labels into `store`; each committed label is counted by the retrainer.
-  std::unique_ptr<Retrainer> retrainer;
+  std::unique_ptr<api::TrainerLease> lease;
   if (retrain.enabled()) {
-    retrainer = std::make_unique<Retrainer>(store, *backend, retrain, [&swap_mu, &swap_to, &model_id](const kg::StoredModel& v) {
+    auto swap_retrained = [&swap_mu, &swap_to, &model_id](const kg::StoredModel& v) {
       std::lock_guard<std::mutex> swapping(swap_mu);
       if (model_id == v.id) return Status::Ok();  // the follower saw the activation first
       return swap_to(v, "cage serve --retrain");
-    });
+    };
+    lease = std::make_unique<api::TrainerLease>(
+        args.store, [&store, &trainer_mu, &retrainer, &retrain, swap_retrained, live = backend.get()](bool held) {
+          std::unique_ptr<Retrainer> stopped;
+          {
+            std::lock_guard<std::mutex> lock(trainer_mu);
+            if (held && !retrainer) retrainer = std::make_unique<Retrainer>(store, *live, retrain, swap_retrained);
+            if (!held) stopped = std::move(retrainer);
+          }
+          stopped.reset();  // joins its thread (a run in flight ends first), outside trainer_mu
+          if (held) spdlog::info("trainer lease: held, this replica retrains");
+          else spdlog::warn("trainer lease: lost, this replica stopped retraining");
+        });
+    if (lease->shared() && !lease->held())
+      spdlog::info("trainer lease: not held (another replica of {} may hold it); this replica follows the store's "
+                   "active model version and retrains only once it takes the lease",
+                   store.location());
+    if (lease->shared() && !stored_model)
+      spdlog::warn("--model with a shared store: this replica serves its file, not the trainer's versions");
     std::string when;
     if (retrain.after_labels > 0) when = "after " + std::to_string(retrain.after_labels) + " taught label(s)";
     if (retrain.every.count() > 0)
@@ -249,9 +279,7 @@ int RunServe(const ServeArgs& args) {
   }
   std::unique_ptr<api::TeachingBackend> teaching;
   if (teach) {
-    teaching = std::make_unique<api::TeachingBackend>(*backend, store, [r = retrainer.get()](const api::TeachAck&) {
-      if (r) r->OnTaught();
-    });
+    teaching = std::make_unique<api::TeachingBackend>(*backend, store, [&taught](const api::TeachAck&) { taught(); });
   }
   const api::ServiceBackend& served = teaching ? static_cast<const api::ServiceBackend&>(*teaching) : *backend;
   auto server = api::Server::Start(served, {.dds = *dds,
@@ -272,7 +300,7 @@ int RunServe(const ServeArgs& args) {
   const api::ServerStats stats = (*server)->stats();
   stop.SetSummary(stats.ToString());
   (*server)->Stop();
-  if (retrainer) retrainer->Stop();
+  lease.reset();  // stops the retrainer (a run in flight ends first), then frees the lease
   if (follower) follower->Stop();
   stop.Stopped();
   std::printf("cage serve: %s\n", stats.ToString().c_str());
