@@ -542,23 +542,19 @@ bool Client::ServerAvailable() const {
 }
 
 StatusOr<embeddings::RankReply> Client::Rank(const embeddings::RankRequest& request, std::chrono::milliseconds timeout) {
-  CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
-  std::lock_guard<std::mutex> lock(impl_->call_mu_);
-  cage_idl_RankRequest sample{};
-  sample.client = impl_->id_;
-  sample.request_id = ++impl_->next_request_;
-  internal::RankBodyWire body(request);
-  sample.body = body.body();
-  embeddings::RankReply out;
-  CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
-                                 TakeInto<cage_idl_RankReply>(&out)));
-  return out;
+  return CallRank(request, 0, "", timeout);
 }
 
 StatusOr<embeddings::RankReply> Client::Ask(const embeddings::RankRequest& request,
                                             const embeddings::LabelQueryOptions& options,
                                             std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(options.Validate());
+  return CallRank(request, static_cast<uint32_t>(options.count), embeddings::LabelCriterionName(options.criterion),
+                  timeout);
+}
+
+StatusOr<embeddings::RankReply> Client::CallRank(const embeddings::RankRequest& request, uint32_t ask_count,
+                                                 std::string_view ask_criterion, std::chrono::milliseconds timeout) {
   CAGE_RETURN_IF_ERROR(impl_->CheckBeforeSending(request));
   std::lock_guard<std::mutex> lock(impl_->call_mu_);
   cage_idl_RankRequest sample{};
@@ -566,8 +562,8 @@ StatusOr<embeddings::RankReply> Client::Ask(const embeddings::RankRequest& reque
   sample.request_id = ++impl_->next_request_;
   internal::RankBodyWire body(request);
   sample.body = body.body();
-  sample.ask_count = static_cast<uint32_t>(options.count);
-  internal::CopyBounded(std::string(embeddings::LabelCriterionName(options.criterion)), sample.ask_criterion);
+  sample.ask_count = ask_count;
+  internal::CopyBounded(std::string(ask_criterion), sample.ask_criterion);
   embeddings::RankReply out;
   CAGE_RETURN_IF_ERROR(impl_->Call<cage_idl_RankReply>(impl_->rank_, &sample, sample.request_id, timeout,
                                  TakeInto<cage_idl_RankReply>(&out)));

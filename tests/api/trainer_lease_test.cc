@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "postgres_test_cluster.h"
+#include "shell.h"
 
 namespace {
 
@@ -63,20 +64,8 @@ TEST(TrainerLease, AStoreThatIsNotPostgresHoldsItAtOnce) {
   EXPECT_TRUE(held) << "on_change(true) from the constructor";
 }
 
-struct CageRun {
-  int code = -1;
-  std::string out;
-};
-CageRun Cage(const std::string& args) {
-  const std::string cmd = std::string(CAGE_BINARY_DIR) + "/bin/cage " + args + " 2>&1";
-  CageRun r;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  if (!pipe) return r;
-  char buf[4096];
-  while (size_t n = fread(buf, 1, sizeof buf, pipe)) r.out.append(buf, n);
-  const int status = pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+cage::api::testing::ShellRun Cage(const std::string& args) {
+  return cage::api::testing::RunShell(std::string(CAGE_BINARY_DIR) + "/bin/cage " + args);
 }
 std::string ReadAll(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
@@ -96,10 +85,10 @@ TEST(TrainerLease, ThreeReplicasOneTrainerKillNineHandsItOverAndALabelIsLearned)
   const std::string store = "'" + uri + "'", model = (dir / "starter.cage").string();
   const std::string starter = std::string(CAGE_SOURCE_DIR) + "/datasets/starter/starter.ttl";
   ASSERT_EQ(Cage("graph import --store " + store + " --rdf " + starter).code, 0);
-  CageRun train = Cage("train --store " + store + " --out " + model +
+  cage::api::testing::ShellRun train = Cage("train --store " + store + " --out " + model +
                        " --epochs 20 --no-grasp-descriptor --no-object-descriptor");
   ASSERT_EQ(train.code, 0) << train.out;
-  CageRun put = Cage("graph models --store " + store + " --put " + model);
+  cage::api::testing::ShellRun put = Cage("graph models --store " + store + " --put " + model);
   ASSERT_EQ(put.code, 0) << put.out;
 
   const std::string domain = "226";
@@ -151,7 +140,7 @@ TEST(TrainerLease, ThreeReplicasOneTrainerKillNineHandsItOverAndALabelIsLearned)
   // A label taught over DDS (whichever replica the client is routed to) is learned by the new
   // trainer. A new pair (pour without a state: a context the starter lacks), so that the label
   // node is the teach's own and the retrainer counts it as taught.
-  CageRun teach = Cage("teach --domain " + domain + " --timeout-ms 5000 --object cage:starter_mug_1 --task pour "
+  cage::api::testing::ShellRun teach = Cage("teach --domain " + domain + " --timeout-ms 5000 --object cage:starter_mug_1 --task pour "
                        "--grasp cage:starter_mug_1_grasp_0 --label suitable --by lease-test");
   ASSERT_EQ(teach.code, 0) << teach.out;
   ASSERT_TRUE(Eventually([&] { return ReadAll(logs[trainer]).find("retrain accepted") != std::string::npos; }, 30s))

@@ -177,6 +177,9 @@ class Client {
 
  private:
   explicit Client(std::unique_ptr<Impl> impl);
+  // Rank and Ask: one rank request, `ask_count` 0 for a ranking.
+  StatusOr<embeddings::RankReply> CallRank(const embeddings::RankRequest& request, uint32_t ask_count,
+                                           std::string_view ask_criterion, std::chrono::milliseconds timeout);
   std::unique_ptr<Impl> impl_;
 };
 
