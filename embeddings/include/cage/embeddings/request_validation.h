@@ -32,6 +32,13 @@ class ValidRankRequest {
   const RankRequest& get() const { return request_; }
   const RankRequest& operator*() const { return request_; }
   const RankRequest* operator->() const { return &request_; }
+  // The same request asking for another output (top_k, 0 = all; traces or not): still valid.
+  ValidRankRequest WithOutput(int top_k, bool explain) const {
+    ValidRankRequest out(request_);
+    out.request_.top_k = top_k < 0 ? 0 : top_k;
+    out.request_.explain = explain;
+    return out;
+  }
 
  private:
   explicit ValidRankRequest(RankRequest request) : request_(std::move(request)) {}
