@@ -284,6 +284,19 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
     while (matched() < routable && Clock::now() - t0 < 60s) std::this_thread::sleep_for(100ms);
     const size_t routes = matched();
     rss_routes_before = RssKb(serve.pid());
+    // Every reply read as it arrives (a traced rank takes milliseconds on a loaded machine: the
+    // replies keep coming after the requests are written), until all are in or 60 s passed.
+    auto take_replies = [&] {
+      for (dds_entity_t rd : own) {
+        void* samples[16] = {nullptr};
+        dds_sample_info_t infos[16];
+        dds_return_t got;
+        while ((got = dds_take(rd, samples, infos, 16, 16)) > 0) {
+          for (int i = 0; i < got; ++i) routed_replies += infos[i].valid_data;
+          dds_return_loan(rd, samples, got);
+        }
+      }
+    };
     for (size_t round = 0; round < 2; ++round) {
       for (size_t r = 0; r < readers; ++r) {
         cage_idl_RankRequest rq{};
@@ -291,18 +304,16 @@ TEST(ReplyMemory, RepliesCyclingEverySlotStayWithinTheByteBudget) {
         rq.client = 0x7ea3000000000000ull + r;
         rq.request_id = 100000 + round * readers + r;
         ASSERT_EQ(dds_write(rank_writer_for_routes, &rq), DDS_RETCODE_OK);
-        if (r % 64 == 63) std::this_thread::sleep_for(100ms);  // within the server's request queue (256)
+        if (r % 64 == 63) {  // within the server's request queue (256)
+          std::this_thread::sleep_for(100ms);
+          take_replies();
+        }
       }
-      std::this_thread::sleep_for(2s);
+      for (int k = 0; k < 20; ++k, std::this_thread::sleep_for(100ms)) take_replies();
     }
-    for (dds_entity_t rd : own) {
-      void* samples[16] = {nullptr};
-      dds_sample_info_t infos[16];
-      dds_return_t got;
-      while ((got = dds_take(rd, samples, infos, 16, 16)) > 0) {
-        for (int i = 0; i < got; ++i) routed_replies += infos[i].valid_data;
-        dds_return_loan(rd, samples, got);
-      }
+    for (const auto until = Clock::now() + 60s; routed_replies < 2 * readers && Clock::now() < until;) {
+      std::this_thread::sleep_for(100ms);
+      take_replies();
     }
     rss_routes_end = RssKb(serve.pid());
     std::printf("  %zu clients with reply partitions of their own (%zu routes matched in %.1f s): %zu of %zu replies "
