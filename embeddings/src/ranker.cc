@@ -14,7 +14,6 @@
 
 #include "cage/embeddings/model_registry.h"
 #include "cage/kg/format.h"
-#include "cage/kg/input.h"
 #include "cage/kg/vocabulary.h"
 
 #include "features_internal.h"

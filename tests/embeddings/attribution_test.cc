@@ -57,6 +57,29 @@ std::vector<size_t> AllRows(const ExampleSet& set) {
   return rows;
 }
 
+// The toy graph's examples, a model trained on them for `epochs` (default options otherwise)
+// and its scored batch: what the toy tests below attribute.
+struct TrainedToy {
+  std::unique_ptr<kg::TripleStore> store = kg::TripleStore::InMemory();
+  ExampleSet set;
+  std::unique_ptr<WideDeepModel> model;
+  ScoredBatch scored;
+};
+void TrainToy(int epochs, TrainedToy* toy) {
+  testing::BuildToyGraph(*toy->store);
+  auto set = ExtractExamples(*toy->store);
+  ASSERT_TRUE(set.ok()) << set.status().ToString();
+  toy->set = std::move(*set);
+  ModelOptions options;
+  options.epochs = epochs;
+  auto model = WideDeepModel::Train(toy->set, options);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  toy->model = std::move(*model);
+  auto scored = toy->model->Score(toy->set);
+  ASSERT_TRUE(scored.ok()) << scored.status().ToString();
+  toy->scored = std::move(*scored);
+}
+
 TEST(Attribution, SumsToTheLogitDifferenceForEveryNetworkShape) {
   auto store = kg::TripleStore::InMemory();
   testing::BuildToyGraph(*store);
@@ -88,23 +111,15 @@ TEST(Attribution, SumsToTheLogitDifferenceForEveryNetworkShape) {
 }
 
 TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {
-  auto store = kg::TripleStore::InMemory();
-  testing::BuildToyGraph(*store);
-  auto set = ExtractExamples(*store);
-  ASSERT_TRUE(set.ok());
-  ModelOptions options;
-  options.epochs = 30;
-  auto model = WideDeepModel::Train(*set, options);
-  ASSERT_TRUE(model.ok());
-  auto scored = (*model)->Score(*set);
-  ASSERT_TRUE(scored.ok());
+  TrainedToy toy;
+  ASSERT_NO_FATAL_FAILURE(TrainToy(30, &toy));
   std::vector<Attribution> out;
-  const std::vector<size_t> rows = AllRows(*set);
-  ASSERT_TRUE((*model)->Attribute(*set, *scored, rows, &out).ok());
+  const std::vector<size_t> rows = AllRows(toy.set);
+  ASSERT_TRUE(toy.model->Attribute(toy.set, toy.scored, rows, &out).ok());
   int pairs = 0;
   for (size_t i = 0; i + 1 < rows.size(); ++i) {
     // Rows of one context: same object, same baseline.
-    if (set->examples[i].context != set->examples[i + 1].context) continue;
+    if (toy.set.examples[i].context != toy.set.examples[i + 1].context) continue;
     const std::vector<ContrastTerm> terms = Contrast(out[i], out[i + 1]);
     double sum = 0;
     for (const ContrastTerm& t : terms) sum += t.difference();
@@ -114,7 +129,7 @@ TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {
     // The path from one grasp's inputs to the other's: sums to the difference, and only groups
     // whose input differs carry a share.
     Attribution path;
-    ASSERT_TRUE((*model)->AttributeVersus(*set, *scored, i, i + 1, &path).ok());
+    ASSERT_TRUE(toy.model->AttributeVersus(toy.set, toy.scored, i, i + 1, &path).ok());
     double along = 0;
     for (const InputAttribution& g : path.groups) along += g.value_attribution;
     EXPECT_NEAR(path.logit, out[i].logit, 1e-9);
@@ -129,24 +144,16 @@ TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {
 }
 
 TEST(Attribution, NamesTheGroupsByWhatTheyMean) {
-  auto store = kg::TripleStore::InMemory();
-  testing::BuildToyGraph(*store);
-  auto set = ExtractExamples(*store);
-  ASSERT_TRUE(set.ok());
-  ModelOptions options;
-  options.epochs = 5;
-  auto model = WideDeepModel::Train(*set, options);
-  ASSERT_TRUE(model.ok());
-  auto scored = (*model)->Score(*set);
-  ASSERT_TRUE(scored.ok());
+  TrainedToy toy;
+  ASSERT_NO_FATAL_FAILURE(TrainToy(5, &toy));
   std::vector<Attribution> out;
   const size_t row[1] = {0};
-  ASSERT_TRUE((*model)->Attribute(*set, *scored, row, &out).ok());
+  ASSERT_TRUE(toy.model->Attribute(toy.set, toy.scored, row, &out).ok());
   bool task = false, part = false, cross = false;
   for (const InputAttribution& g : out[0].groups) {
     EXPECT_FALSE(g.name.empty());
     EXPECT_EQ(g.name.find('['), std::string_view::npos) << g.name;  // never a vector index
-    if (g.kind == InputGroupKind::kField && g.name == "task") task = g.value == set->examples[0].task;
+    if (g.kind == InputGroupKind::kField && g.name == "task") task = g.value == toy.set.examples[0].task;
     if (g.kind == InputGroupKind::kPartAffordance) part = !g.value.empty();
     if (g.kind == InputGroupKind::kCross) cross = g.name.find("×") != std::string_view::npos;
   }
