@@ -2,12 +2,13 @@
 
 #include <ceres/ceres.h>
 
-#include <Eigen/SparseCore>
 #include <algorithm>
 #include <cmath>
 #include <iterator>
 #include <map>
+#include <numeric>
 #include <set>
+#include <unordered_map>
 
 #include "binary_io_internal.h"
 
@@ -18,39 +19,75 @@ constexpr int kSiteDims = 5;     // cage:siteGeometry
 constexpr int kShapeDims = 6;    // SG14000-R object descriptor
 constexpr int kOpeningEntry = 4; // SG14000 grasp descriptor: the opening distance
 
-using SparseRows = Eigen::SparseMatrix<double, Eigen::RowMajor>;
-
 double Finite(double v) { return std::isfinite(v) ? v : 0.0; }
 double Sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
 // -log p(y | z) of a logistic model, log(1 + e^z) - y z, stably; its derivative is sigmoid(z) - y.
 double LogLoss(double z, double y) { return (z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z))) - y * z; }
 
-// Mean negative log-likelihood of a logistic model + l2/2 |w|².
-class LogisticLoss final : public ceres::FirstOrderFunction {
+// Rows with one set of inputs: (grasp, object, task block, state id or -1).
+struct GroupKey {
+  int grasp, object, task, state;
+  bool operator==(const GroupKey&) const = default;
+};
+struct GroupKeyHash {
+  size_t operator()(const GroupKey& k) const {
+    uint64_t h = 0x9e3779b97f4a7c15ULL;
+    for (int v : {k.grasp, k.object, k.task, k.state}) {
+      h ^= static_cast<uint32_t>(v) + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
+      h *= 0xbf58476d1ce4e5b9ULL;
+    }
+    return static_cast<size_t>(h ^ (h >> 31));
+  }
+};
+
+// The fit's data: per group its standardised inputs (row-major, `base` each), task block, row
+// count and suitable count; `rows` the rows they stand for.
+struct GroupedDesign {
+  const std::vector<double>* x;
+  const std::vector<int>* task;
+  const std::vector<double>* count;
+  const std::vector<double>* positive;
+  size_t base;
+  double rows;
+};
+
+// Mean negative log-likelihood of a logistic model over the rows + l2/2 |w|², each group of
+// identical rows summed at once: count log(1 + e^z) - positive z. The logit of a group of task t
+// is w[0] + w[1..base]·x + w[b_t] + w[b_t+1..]·x with b_t = (1 + base)(1 + t).
+class GroupedLogisticLoss final : public ceres::FirstOrderFunction {
  public:
-  LogisticLoss(const SparseRows* x, const Eigen::VectorXd* y, double l2) : x_(x), y_(y), l2_(l2) {}
-  bool Evaluate(const double* parameters, double* cost, double* gradient) const override {
-    const Eigen::Map<const Eigen::VectorXd> w(parameters, x_->cols());
-    const Eigen::VectorXd z = *x_ * w;
+  GroupedLogisticLoss(const GroupedDesign* d, size_t cols, double l2) : d_(d), cols_(cols), l2_(l2) {}
+  bool Evaluate(const double* w, double* cost, double* gradient) const override {
+    const size_t base = d_->base, block = 1 + base;
+    if (gradient) std::fill(gradient, gradient + cols_, 0.0);
     double loss = 0;
-    Eigen::VectorXd residual(z.size());
-    for (Eigen::Index i = 0; i < z.size(); ++i) {
-      loss += LogLoss(z(i), (*y_)(i));
-      residual(i) = Sigmoid(z(i)) - (*y_)(i);
+    const size_t groups = d_->task->size();
+    for (size_t g = 0; g < groups; ++g) {
+      const double* x = d_->x->data() + g * base;
+      const size_t t = block * (1 + static_cast<size_t>((*d_->task)[g]));
+      double z = w[0] + w[t];
+      for (size_t k = 0; k < base; ++k) z += (w[1 + k] + w[t + 1 + k]) * x[k];
+      const double c = (*d_->count)[g], p = (*d_->positive)[g];
+      loss += c * LogLoss(z, 0.0) - p * z;
+      if (gradient) {
+        const double r = c * Sigmoid(z) - p;
+        gradient[0] += r;
+        gradient[t] += r;
+        for (size_t k = 0; k < base; ++k) gradient[1 + k] += r * x[k], gradient[t + 1 + k] += r * x[k];
+      }
     }
-    const double n = static_cast<double>(x_->rows());
-    cost[0] = loss / n + 0.5 * l2_ * w.squaredNorm();
-    if (gradient) {
-      Eigen::Map<Eigen::VectorXd> g(gradient, x_->cols());
-      g = x_->transpose() * residual / n + l2_ * w;
-    }
+    double norm = 0;
+    for (size_t k = 0; k < cols_; ++k) norm += w[k] * w[k];
+    cost[0] = loss / d_->rows + 0.5 * l2_ * norm;
+    if (gradient)
+      for (size_t k = 0; k < cols_; ++k) gradient[k] = gradient[k] / d_->rows + l2_ * w[k];
     return true;
   }
-  int NumParameters() const override { return static_cast<int>(x_->cols()); }
+  int NumParameters() const override { return static_cast<int>(cols_); }
 
  private:
-  const SparseRows* x_;
-  const Eigen::VectorXd* y_;
+  const GroupedDesign* d_;
+  size_t cols_;
   double l2_;
 };
 
@@ -260,22 +297,59 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   for (const std::string& c : categories)
     head.category_index_.emplace(c, static_cast<int>(head.categories_.size())), head.categories_.push_back(c);
 
-  // Features of every training row, read once.
-  std::vector<std::vector<double>> numeric(rows.size());
-  std::vector<std::vector<int>> onehots(rows.size());
-  for (size_t i = 0; i < rows.size(); ++i) head.Inputs(set, rows[i], &numeric[i], &onehots[i]);
-  head.numeric_ = static_cast<int>(numeric.front().size());
-  const size_t base = numeric.front().size() + head.categories_.size();
+  // Rows with the same inputs (the same grasp of the same object under the same task, and the
+  // same state when the head reads it) differ only in their labels: each such group enters the
+  // loss once, with its row count and its count of suitable labels. The objective is the same;
+  // the fit streams one dense row of standardised features per group on every iteration, so
+  // what it holds per row is what a large graph pays (docs/model.md, "Memory and linearity").
+  const bool reads_state = options.state || options.state_x_affordance;
+  std::unordered_map<std::string, int> state_ids;
+  std::unordered_map<GroupKey, size_t, GroupKeyHash> group_of;
+  group_of.reserve(rows.size());
+  std::vector<size_t> first_row;    // a row of each group
+  std::vector<int> group_task;      // its task's block
+  std::vector<double> count, positive;
+  for (size_t r : rows) {
+    const Example& e = set.examples[r];
+    int state = -1;
+    if (reads_state) state = state_ids.emplace(e.state, static_cast<int>(state_ids.size())).first->second;
+    const GroupKey key{e.grasp, e.object, head.task_index_.at(e.task), state};
+    auto [it, added] = group_of.emplace(key, first_row.size());
+    if (added) {
+      first_row.push_back(r);
+      group_task.push_back(key.task);
+      count.push_back(0.0);
+      positive.push_back(0.0);
+    }
+    count[it->second] += 1.0;
+    if (e.label == 1) positive[it->second] += 1.0;
+  }
+  const size_t groups = first_row.size();
+  std::vector<double> numeric;
+  std::vector<int> onehots;
+  head.Inputs(set, first_row.front(), &numeric, &onehots);
+  head.numeric_ = static_cast<int>(numeric.size());
+  const size_t base = numeric.size() + head.categories_.size();
 
-  // Standardisation: numeric entries centred and scaled; one-hots scaled only (they stay sparse,
-  // the intercept absorbs their mean).
+  // Standardisation over the rows (a group counts as many times as it has rows): numeric entries
+  // centred and scaled; one-hots scaled only (the intercept absorbs their mean).
   const double n = static_cast<double>(rows.size());
   head.mean_.assign(base, 0.0);
   head.inv_std_.assign(base, 0.0);
   std::vector<double> sq(base, 0.0);
-  for (size_t i = 0; i < rows.size(); ++i) {
-    for (size_t k = 0; k < numeric[i].size(); ++k) head.mean_[k] += numeric[i][k], sq[k] += numeric[i][k] * numeric[i][k];
-    for (int c : onehots[i]) sq[static_cast<size_t>(head.numeric_ + c)] += 1.0;
+  std::vector<double> raw(groups * base, 0.0);  // the groups' inputs, one-hots as 1
+  for (size_t g = 0; g < groups; ++g) {
+    head.Inputs(set, first_row[g], &numeric, &onehots);
+    double* x = raw.data() + g * base;
+    for (size_t k = 0; k < numeric.size(); ++k) {
+      x[k] = numeric[k];
+      head.mean_[k] += count[g] * numeric[k], sq[k] += count[g] * numeric[k] * numeric[k];
+    }
+    for (int c : onehots) {
+      const size_t col = static_cast<size_t>(head.numeric_ + c);
+      x[col] = 1.0;
+      sq[col] += count[g];
+    }
   }
   for (size_t k = 0; k < base; ++k) {
     const bool centred = k < static_cast<size_t>(head.numeric_);
@@ -284,32 +358,23 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
     head.mean_[k] = mean;
     head.inv_std_[k] = var > 1e-12 ? 1.0 / std::sqrt(var) : 0.0;
   }
-
-  // Sparse design: a shared block [1, features], then the row's task block.
-  const size_t block = 1 + base;
-  const size_t cols = block * (1 + head.tasks_.size());
-  std::vector<Eigen::Triplet<double>> entries;
-  entries.reserve(rows.size() * 2 * (1 + numeric.front().size() + 8));
-  Eigen::VectorXd y(static_cast<Eigen::Index>(rows.size()));
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const int ri = static_cast<int>(i);
-    auto put = [&](size_t offset) {
-      entries.emplace_back(ri, static_cast<int>(offset), 1.0);
-      for (size_t k = 0; k < numeric[i].size(); ++k)
-        entries.emplace_back(ri, static_cast<int>(offset + 1 + k), (numeric[i][k] - head.mean_[k]) * head.inv_std_[k]);
-      for (int c : onehots[i]) {
-        const size_t col = static_cast<size_t>(head.numeric_ + c);
-        entries.emplace_back(ri, static_cast<int>(offset + 1 + col), head.inv_std_[col]);
-      }
-    };
-    put(0);
-    put(block * (1 + static_cast<size_t>(head.task_index_.at(set.examples[rows[i]].task))));
-    y(ri) = set.examples[rows[i]].label == 1 ? 1.0 : 0.0;
+  // Rows that all carry one label (none suitable, or all) say nothing about which inputs make a
+  // grasp suitable: the exact optimum then has every input weight 0, but the solver would leave
+  // rounding noise there, and a ranking by noise is no ranking. Such a head is its intercepts
+  // only, and ties every grasp.
+  const double suitable = std::accumulate(positive.begin(), positive.end(), 0.0);
+  const bool contrast = suitable > 0 && suitable < n;
+  for (size_t g = 0; g < groups; ++g) {
+    double* x = raw.data() + g * base;
+    for (size_t k = 0; k < base; ++k) x[k] = contrast ? (x[k] - head.mean_[k]) * head.inv_std_[k] : 0.0;
   }
-  SparseRows x(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols));
-  x.setFromTriplets(entries.begin(), entries.end());
+
+  // The design: a shared block [1, features], then the row's task block, in the loss's loop.
+  const size_t cols = (1 + base) * (1 + head.tasks_.size());
   head.weights_.assign(cols, 0.0);
-  CAGE_RETURN_IF_ERROR(Minimise(new LogisticLoss(&x, &y, options.l2), options.max_iterations, head.weights_.data(), "fit"));
+  const GroupedDesign design{&raw, &group_task, &count, &positive, base, n};
+  CAGE_RETURN_IF_ERROR(Minimise(new GroupedLogisticLoss(&design, cols, options.l2), options.max_iterations,
+                                head.weights_.data(), "fit"));
 
   if (options.calibrate) CAGE_RETURN_IF_ERROR(head.Calibrate(set, rows));
   // The memory: the labels of classes too thin for the network, against the calibrated head.
