@@ -2,9 +2,9 @@
 // per context block, re-read where the store's change journal says a change landed.
 //
 // The state mirrors what ExtractExamples computes, keyed by term id: every label node with its
-// values, every context a label names with its (grasp -> candidate labels) pairs, every object
-// and grasp walked (its slot in set.objects / set.grasps, its facts, the nodes those facts
-// name). A pair's row takes the label ExtractExamples would keep: it sorts the labels by
+// (context, grasp), every context a label names with its (grasp, candidate label) pairs, every
+// object and grasp walked (its slot in set.objects / set.grasps, its facts when kept, the nodes
+// those facts name). A pair's row takes the label ExtractExamples would keep: it sorts the labels by
 // (value term, label node) — the order its POS scan reads them — and keeps the first of equal
 // pairs, so the winner is the smallest (value term id, label id).
 //
@@ -12,6 +12,13 @@
 // (cage:graspIndex, grasp IRI). An update rebuilds the blocks of the contexts it touched and
 // splices them in (a few: each splice moves the rows after it once), or lays every row out
 // again in one pass (many).
+//
+// Memory (why the containers are what they are): at SG14000-R x100 (896,000 rows, 10^6 terms)
+// node-based maps cost more than the rows. Labels are a vector indexed by term id (8 bytes a
+// term), a context's pairs and an item's users sorted vectors, and the facts (a kg::Statement
+// per fact, descriptor vectors included) are dropped after each walk unless asked for
+// (KeptFacts::kAll): a kept set then costs about its rows (docs/model.md, "Incremental
+// extraction").
 #include "cage/embeddings/incremental_examples.h"
 
 #include <algorithm>
@@ -44,6 +51,18 @@ bool Before(const Candidate& a, const Candidate& b) {
 
 enum ItemKind : uint64_t { kObjectItem = 0, kGraspItem = 1 };
 
+constexpr TermId kNoTerm = UINT32_MAX;
+
+// A sorted vector of ids as a set (a grasp's or an object's users: a few dozen at most).
+void InsertSorted(std::vector<TermId>& v, TermId x) {
+  auto it = std::lower_bound(v.begin(), v.end(), x);
+  if (it == v.end() || *it != x) v.insert(it, x);
+}
+void EraseSorted(std::vector<TermId>& v, TermId x) {
+  auto it = std::lower_bound(v.begin(), v.end(), x);
+  if (it != v.end() && *it == x) v.erase(it);
+}
+
 }  // namespace
 
 std::string ExampleUpdate::ToString() const {
@@ -58,10 +77,14 @@ std::string ExampleUpdate::ToString() const {
 
 struct IncrementalExamples::State {
   FeatureOptions options;
+  bool keep_facts = false;
   ExampleSet set;
   // This update's fact pool: de-duplicates within one update only, since a pool keys a vector
   // literal by subject and predicate and ignores provenance, and both may have changed since.
+  // It fills set.facts when the facts are kept, else `scratch` (emptied after the update).
   FactPool* pool = nullptr;
+  const std::vector<kg::Statement>* pooled = nullptr;
+  std::vector<kg::Statement> scratch;
   std::vector<std::pair<TermId, TermId>> row_pair;  // per row of set.examples: its (context, grasp)
   std::vector<TermId> block_context;  // per set.contexts entry: its context node
   uint64_t version = 0;
@@ -69,18 +92,23 @@ struct IncrementalExamples::State {
   size_t facts_at_full = 0;
 
   struct Label {
-    TermId context = 0, grasp = 0;
-    std::vector<std::pair<TermId, int>> values;  // (value term, value)
+    TermId context = kNoTerm, grasp = kNoTerm;  // kNoTerm: not a (well-formed) label
   };
-  std::unordered_map<TermId, Label> labels;  // every well-formed label node
-  std::unordered_set<TermId> bad_labels;     // a value without context or grasp, or not -1/0/1
+  std::vector<Label> labels;              // by term id: every well-formed label node
+  std::unordered_set<TermId> bad_labels;  // a value without context or grasp, or not -1/0/1
+  bool IsLabel(TermId l) const { return l < labels.size() && labels[l].context != kNoTerm; }
 
   struct Context {
     std::string task, state;
     TermId object = 0;
     bool valid = false;  // has a task and an object
     std::vector<uint32_t> facts;
-    std::unordered_map<TermId, std::vector<Candidate>> pairs;  // by grasp
+    std::vector<std::pair<TermId, Candidate>> pairs;  // (grasp, candidate), sorted by grasp
+    // The candidates of grasp g: [first, second).
+    auto Pair(TermId g) {
+      return std::equal_range(pairs.begin(), pairs.end(), std::pair<TermId, Candidate>{g, {}},
+                              [](const auto& a, const auto& b) { return a.first < b.first; });
+    }
   };
   std::unordered_map<TermId, Context> contexts;  // every context a well-formed label names
   std::unordered_set<TermId> bad_contexts;
@@ -88,9 +116,9 @@ struct IncrementalExamples::State {
   struct Item {
     int index = -1;        // into set.objects / set.grasps
     int grasp_index = -1;  // grasps: cage:graspIndex
-    std::vector<uint32_t> facts;
-    std::vector<TermId> deps;  // sorted: the nodes its facts name (kept, never dropped)
-    std::unordered_set<TermId> users;  // contexts that use it
+    std::vector<uint32_t> facts;  // when kept
+    std::vector<TermId> deps;     // sorted: the nodes its facts name (kept, never dropped)
+    std::vector<TermId> users;    // sorted: contexts that use it
   };
   std::unordered_map<TermId, Item> objects, grasps;
   std::unordered_map<TermId, std::vector<uint64_t>> dependents;  // node -> kind << 32 | item
@@ -122,22 +150,20 @@ struct IncrementalExamples::State {
 
   // ---- Labels and contexts (the maps only; set is not touched) ---------------------------
   void DropLabel(TermId l) {
-    auto it = labels.find(l);
-    if (it == labels.end()) return;
-    auto cit = contexts.find(it->second.context);
-    if (cit != contexts.end()) {
-      auto pit = cit->second.pairs.find(it->second.grasp);
-      if (pit != cit->second.pairs.end()) {
-        auto& cands = pit->second;
-        cands.erase(std::remove_if(cands.begin(), cands.end(), [&](const Candidate& c) { return c.label == l; }), cands.end());
-        if (cands.empty()) {
-          cit->second.pairs.erase(pit);
-          if (auto git = grasps.find(it->second.grasp); git != grasps.end()) git->second.users.erase(it->second.context);
-        }
-      }
-      blocks.insert(it->second.context);
+    if (!IsLabel(l)) return;
+    const Label label = labels[l];
+    labels[l] = Label{};
+    auto cit = contexts.find(label.context);
+    if (cit == contexts.end()) return;
+    auto [lo, hi] = cit->second.Pair(label.grasp);
+    if (lo != hi) {
+      const auto end = std::remove_if(lo, hi, [&](const auto& c) { return c.second.label == l; });
+      const bool emptied = end == lo;
+      cit->second.pairs.erase(end, hi);
+      if (emptied)
+        if (auto git = grasps.find(label.grasp); git != grasps.end()) EraseSorted(git->second.users, label.context);
     }
-    labels.erase(it);
+    blocks.insert(label.context);
   }
 
   void ReadLabel(const kg::TripleStore& store, TermId l) {
@@ -145,14 +171,15 @@ struct IncrementalExamples::State {
     bad_labels.erase(l);
     if (!ids.label_value) return;
     Label label;
+    std::vector<std::pair<TermId, int>> values;  // (value term, value)
     bool bad = false;
     store.Match(l, *ids.label_value, std::nullopt, [&](const kg::EncodedTriple& t) {
       const kg::Term& v = store.term(t.o);
       if (v.kind() != kg::TermKind::kInteger || v.integer() < -1 || v.integer() > 1) bad = true;
-      else label.values.emplace_back(t.o, static_cast<int>(v.integer()));
+      else values.emplace_back(t.o, static_cast<int>(v.integer()));
       return true;
     });
-    if (label.values.empty() && !bad) return;  // not a label (no cage:label value)
+    if (values.empty() && !bad) return;  // not a label (no cage:label value)
     const kg::Term& node = store.term(l);
     auto ctx = store.Object(node, vocab::Node(vocab::kContextP));
     auto grasp = store.Object(node, vocab::Node(vocab::kGraspP));
@@ -164,13 +191,15 @@ struct IncrementalExamples::State {
     label.grasp = *store.Lookup(*grasp);
     auto [cit, fresh] = contexts.try_emplace(label.context);
     if (fresh) dirty_contexts.insert(label.context);
-    auto& cands = cit->second.pairs[label.grasp];
-    for (const auto& [term, value] : label.values) cands.push_back({term, l, value});
+    auto& pairs = cit->second.pairs;
+    auto at = cit->second.Pair(label.grasp).second;
+    for (const auto& [term, value] : values) at = pairs.insert(at, {label.grasp, Candidate{term, l, value}}) + 1;
     auto [git, new_grasp] = grasps.try_emplace(label.grasp);
     if (new_grasp || git->second.users.empty()) dirty_grasps.insert(label.grasp);  // unused ones are not kept current
-    git->second.users.insert(label.context);
+    InsertSorted(git->second.users, label.context);
     blocks.insert(label.context);
-    labels.emplace(l, std::move(label));
+    if (labels.size() <= l) labels.resize(store.term_count(), Label{});
+    labels[l] = label;
   }
 
   void ReadContext(const kg::TripleStore& store, TermId c) {
@@ -179,7 +208,7 @@ struct IncrementalExamples::State {
     if (it == contexts.end()) return;
     Context& ctx = it->second;
     if (ctx.pairs.empty()) {  // no label names it any more
-      if (auto oit = objects.find(ctx.object); oit != objects.end()) oit->second.users.erase(c);
+      if (auto oit = objects.find(ctx.object); oit != objects.end()) EraseSorted(oit->second.users, c);
       bad_contexts.erase(c);
       contexts.erase(it);
       return;
@@ -187,7 +216,7 @@ struct IncrementalExamples::State {
     const kg::Term& node = store.term(c);
     auto task = FirstStatement(store, node, vocab::Node(vocab::kTaskP));
     auto object = FirstStatement(store, node, vocab::Node(vocab::kObjectP));
-    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) oit->second.users.erase(c);
+    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) EraseSorted(oit->second.users, c);
     ctx.facts.clear();
     ctx.state.clear();
     ctx.valid = task && object;
@@ -198,26 +227,27 @@ struct IncrementalExamples::State {
     }
     bad_contexts.erase(c);
     ctx.task = LocalOf(task->object);
-    ctx.facts.push_back(pool->Add(*task));
+    if (keep_facts) ctx.facts.push_back(pool->Add(*task));
     if (auto state = FirstStatement(store, node, vocab::Node(vocab::kStateP))) {
       ctx.state = LocalOf(state->object);
-      ctx.facts.push_back(pool->Add(*state));
+      if (keep_facts) ctx.facts.push_back(pool->Add(*state));
     }
-    ctx.facts.push_back(pool->Add(*object));
+    if (keep_facts) ctx.facts.push_back(pool->Add(*object));
     ctx.object = *store.Lookup(object->object);
     auto [oit, fresh] = objects.try_emplace(ctx.object);
     if (fresh || oit->second.users.empty()) dirty_objects.insert(ctx.object);  // unused ones are not kept current
-    oit->second.users.insert(c);
+    InsertSorted(oit->second.users, c);
   }
 
   // ---- Objects and grasps (written into set) ---------------------------------------------
-  // The nodes `facts` name (subjects and IRI objects, not predicates), plus `self`
-  // and `extra`, registered as dependents of `key`.
-  void Depend(const kg::TripleStore& store, uint64_t key, Item& item, TermId self, std::optional<TermId> extra) {
+  // The nodes `facts` (of this update's pool) name (subjects and IRI objects, not predicates),
+  // plus `self` and `extra`, registered as dependents of `key`; the facts kept in `item` if asked.
+  void Depend(const kg::TripleStore& store, uint64_t key, Item& item, std::vector<uint32_t> facts, TermId self,
+              std::optional<TermId> extra) {
     std::vector<TermId> deps{self};
     if (extra) deps.push_back(*extra);
-    for (uint32_t f : item.facts) {
-      const kg::Statement& st = set.facts[f];
+    for (uint32_t f : facts) {
+      const kg::Statement& st = (*pooled)[f];
       for (const kg::Term* t : {&st.subject, &st.object})
         if (t->kind() == kg::TermKind::kIri)
           if (auto id = store.Lookup(*t)) deps.push_back(*id);
@@ -232,6 +262,7 @@ struct IncrementalExamples::State {
       std::set_union(deps.begin(), deps.end(), item.deps.begin(), item.deps.end(), std::back_inserter(all));
       item.deps = std::move(all);
     }
+    if (keep_facts) item.facts = std::move(facts);
   }
 
   Status WalkObjectInto(const kg::TripleStore& store, TermId o) {
@@ -244,8 +275,7 @@ struct IncrementalExamples::State {
     } else {
       item.index = entry.index;
     }
-    item.facts = std::move(entry.facts);
-    Depend(store, kObjectItem << 32 | o, item, o, std::nullopt);
+    Depend(store, kObjectItem << 32 | o, item, std::move(entry.facts), o, std::nullopt);
     ++summary.objects;
     blocks.insert(item.users.begin(), item.users.end());
     return Status::Ok();
@@ -263,10 +293,9 @@ struct IncrementalExamples::State {
       item.index = entry.index;
     }
     item.grasp_index = entry.grasp_index;
-    item.facts = std::move(entry.facts);
     std::optional<TermId> of;  // its part may inherit this object's material (kg::GraspPart)
     if (auto o = store.Object(node, vocab::Node(vocab::kGraspOf))) of = store.Lookup(*o);
-    Depend(store, kGraspItem << 32 | g, item, g, of);
+    Depend(store, kGraspItem << 32 | g, item, std::move(entry.facts), g, of);
     ++summary.grasps;
     blocks.insert(item.users.begin(), item.users.end());
     return Status::Ok();
@@ -291,10 +320,15 @@ struct IncrementalExamples::State {
       bool label_changed;  // any label of the pair re-read (its winner's value or another's source)
     };
     std::vector<Row> order;
-    order.reserve(ctx.pairs.size());
-    for (const auto& [g, cands] : ctx.pairs)
-      order.push_back({g, &grasps.at(g), *std::min_element(cands.begin(), cands.end(), Before),
-                       std::any_of(cands.begin(), cands.end(), [&](const Candidate& c) { return dirty_labels.count(c.label) > 0; })});
+    for (auto lo = ctx.pairs.begin(); lo != ctx.pairs.end();) {
+      const TermId g = lo->first;
+      Row row{g, &grasps.at(g), lo->second, false};
+      for (; lo != ctx.pairs.end() && lo->first == g; ++lo) {
+        if (Before(lo->second, row.winner)) row.winner = lo->second;
+        row.label_changed |= dirty_labels.count(lo->second.label) > 0;
+      }
+      order.push_back(row);
+    }
     std::sort(order.begin(), order.end(), [&](const Row& a, const Row& b) {
       if (a.item->grasp_index != b.item->grasp_index) return a.item->grasp_index < b.item->grasp_index;
       return Text(store, a.grasp) < Text(store, b.grasp);
@@ -309,10 +343,12 @@ struct IncrementalExamples::State {
       e.state = ctx.state;
       e.object = object.index;
       e.grasp = r.item->index;
-      e.facts.reserve(ctx.facts.size() + object.facts.size() + r.item->facts.size());
-      e.facts = ctx.facts;
-      e.facts.insert(e.facts.end(), object.facts.begin(), object.facts.end());
-      e.facts.insert(e.facts.end(), r.item->facts.begin(), r.item->facts.end());
+      if (keep_facts) {
+        e.facts.reserve(ctx.facts.size() + object.facts.size() + r.item->facts.size());
+        e.facts = ctx.facts;
+        e.facts.insert(e.facts.end(), object.facts.begin(), object.facts.end());
+        e.facts.insert(e.facts.end(), r.item->facts.begin(), r.item->facts.end());
+      }
       rows->push_back(std::move(e));
       row_labels->push_back({c, r.grasp});
       changed->push_back(context_changed || r.label_changed || dirty_grasps.count(r.grasp));
@@ -403,7 +439,16 @@ struct IncrementalExamples::State {
     std::vector<std::pair<TermId, TermId>> labels_out;
     std::vector<ContextGroup> groups;
     std::vector<TermId> order;
-    examples.reserve(set.examples.size() + touched.size());
+    // Exactly the rows there will be: a vector grown by doubling keeps up to half its rows
+    // again unused (70 MB at SG14000-R x100).
+    size_t rows_after = 0;
+    for (size_t g : kept_group) rows_after += set.contexts[g].rows.size();
+    for (TermId c : touched) {
+      const auto& pairs = contexts.at(c).pairs;
+      for (size_t k = 0; k < pairs.size(); ++k) rows_after += k == 0 || pairs[k].first != pairs[k - 1].first;
+    }
+    examples.reserve(rows_after);
+    labels_out.reserve(rows_after);
     groups.reserve(kept.size() + touched.size());
     std::vector<Example> rows;
     std::vector<std::pair<TermId, TermId>> row_labels;
@@ -463,7 +508,7 @@ struct IncrementalExamples::State {
       for (TermId p : ids.ontology)
         if (t.p == p) return false;
       if (ids.basic && t.o == *ids.basic) return false;
-      if (t.p == ids.label_value || t.p == ids.context_p || t.p == ids.grasp_p || labels.count(t.s) || bad_labels.count(t.s))
+      if (t.p == ids.label_value || t.p == ids.context_p || t.p == ids.grasp_p || IsLabel(t.s) || bad_labels.count(t.s))
         dirty_labels.insert(t.s);
       if (contexts.count(t.s)) dirty_contexts.insert(t.s);
       if (auto it = dependents.find(t.s); it != dependents.end())
@@ -560,10 +605,16 @@ struct IncrementalExamples::State {
     }
     summary.full = full;
     if (full) Reset();
-    FactPool local(&set.facts);
+    pooled = keep_facts ? &set.facts : &scratch;
+    FactPool local(keep_facts ? &set.facts : &scratch);
     pool = &local;
     const Status applied = Apply(store, full);
     pool = nullptr;
+    // What only this update needed (a full walk's sets hold every label), freed: not `= {}`,
+    // which clears and keeps the storage.
+    scratch = std::vector<kg::Statement>();
+    for (auto* ids : {&dirty_labels, &dirty_contexts, &dirty_objects, &dirty_grasps, &blocks})
+      *ids = std::unordered_set<TermId>();
     CAGE_RETURN_IF_ERROR(applied);
     version = now;
     summary.rows_after = set.size();
@@ -577,9 +628,10 @@ IncrementalExamples::~IncrementalExamples() = default;
 
 StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(const kg::TripleStore& store,
                                                                             const FeatureOptions& options,
-                                                                            ExampleUpdate* summary) {
+                                                                            ExampleUpdate* summary, KeptFacts facts) {
   auto state = std::make_unique<State>();
   state->options = options;
+  state->keep_facts = facts == KeptFacts::kAll;
   state->set.options = options;
   CAGE_ASSIGN_OR_RETURN(ExampleUpdate done, state->Run(store, /*first=*/true));
   if (summary) *summary = std::move(done);
@@ -591,7 +643,9 @@ StatusOr<ExampleUpdate> IncrementalExamples::Update(const kg::TripleStore& store
 const ExampleSet& IncrementalExamples::set() const { return state_->set; }
 std::vector<kg::TermId> IncrementalExamples::labels_of(size_t row) const {
   const auto [c, g] = state_->row_pair[row];
-  std::vector<Candidate> cands = state_->contexts.at(c).pairs.at(g);
+  auto [lo, hi] = state_->contexts.at(c).Pair(g);
+  std::vector<Candidate> cands;
+  for (; lo != hi; ++lo) cands.push_back(lo->second);
   std::sort(cands.begin(), cands.end(), Before);
   std::vector<kg::TermId> out;
   for (const Candidate& x : cands)

@@ -40,7 +40,9 @@ inline bool SameStatement(const kg::Statement& a, const kg::Statement& b) {
 }
 
 // Row for row: what every row says, its object, grasp and facts as statements; the groups.
-inline void ExpectSameRows(const ExampleSet& got, const ExampleSet& want, const std::string& step) {
+// `facts` false: `got` was kept without its facts (KeptFacts::kNone): it must hold none.
+inline void ExpectSameRows(const ExampleSet& got, const ExampleSet& want, const std::string& step, bool facts = true) {
+  if (!facts) EXPECT_TRUE(got.facts.empty()) << step << ": " << got.facts.size() << " facts kept";
   ASSERT_EQ(got.size(), want.size()) << step;
   for (size_t r = 0; r < want.size(); ++r) {
     const Example &a = got.examples[r], &b = want.examples[r];
@@ -51,6 +53,10 @@ inline void ExpectSameRows(const ExampleSet& got, const ExampleSet& want, const 
     EXPECT_EQ(a.state, b.state) << where;
     ExpectSameObject(got.object_of(r), want.object_of(r), where);
     ExpectSameGrasp(got.grasp_of(r), want.grasp_of(r), where);
+    if (!facts) {
+      EXPECT_TRUE(a.facts.empty()) << where;
+      continue;
+    }
     ASSERT_EQ(a.facts.size(), b.facts.size()) << where;
     for (size_t f = 0; f < a.facts.size(); ++f)
       EXPECT_TRUE(SameStatement(got.facts[a.facts[f]], want.facts[b.facts[f]]))

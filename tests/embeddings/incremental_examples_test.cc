@@ -190,14 +190,16 @@ class ChangeStream {
   std::vector<std::string> objects_ = {"mug_1", "mug_2", "knife_1", "knife_2", "pan_1", "pan_2"};
 };
 
+// With the facts kept (seeds 1-3) and without (4-6: the rows alike, no facts).
 TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
-  for (uint64_t seed : {1u, 2u, 3u}) {
+  for (uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    const bool facts = seed <= 3;
     auto store = kg::TripleStore::InMemory(/*validate=*/false);
     BuildToyGraph(*store, 2);
     kg::Batch ontology;
     kg::AddAffordanceOntology(&ontology);
     ASSERT_TRUE(store->Apply(ontology).ok());
-    auto examples = IncrementalExamples::Extract(*store);
+    auto examples = IncrementalExamples::Extract(*store, {}, nullptr, facts ? KeptFacts::kAll : KeptFacts::kNone);
     ASSERT_TRUE(examples.ok()) << examples.status().ToString();
     ChangeStream stream(*store, seed);
     size_t incremental = 0, full = 0;
@@ -208,7 +210,8 @@ TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
       (update->full ? full : incremental) += 1;
       auto want = ExtractExamples(*store);
       ASSERT_TRUE(want.ok()) << want.status().ToString();
-      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")");
+      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")",
+                     facts);
       if (::testing::Test::HasFailure()) return;
       for (size_t r : update->changed_rows) ASSERT_LT(r, (*examples)->set().size());
     }
@@ -220,7 +223,7 @@ TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
 TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 3);
-  auto examples = IncrementalExamples::Extract(*store);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kAll);
   ASSERT_TRUE(examples.ok());
   const size_t before = (*examples)->set().size();
   // A label in a context new to the graph (as `cage teach` makes one).
@@ -263,7 +266,7 @@ TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
 TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 2);
-  auto examples = IncrementalExamples::Extract(*store);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kAll);
   ASSERT_TRUE(examples.ok());
   kg::Batch b;
   b.Add(N("broken"), N(std::string(v::kContextP)), N("ctx_cut_knife_1"), kSrc);

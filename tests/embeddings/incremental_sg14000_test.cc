@@ -24,7 +24,7 @@ TEST(IncrementalExamplesSg14000, FollowsTeachesACorrectionAndAMaterialRowForRow)
   auto store = kg::TripleStore::InMemory();
   auto imported = datasets::ImportSg14000(*store, {.dir = ::cage::testing::Sg14000Dir(), .assign_grasp_parts = true});
   ASSERT_TRUE(imported.ok()) << imported.status().ToString();
-  auto examples = IncrementalExamples::Extract(*store);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kAll);
   ASSERT_TRUE(examples.ok()) << examples.status().ToString();
   const kg::Provenance prov{kg::Origin::kAsserted, "teach:test"};
   double update_ms = 0, walk_ms = 0;

@@ -27,7 +27,11 @@
 //
 // Guarantee: after any Update, set() equals ExtractExamples(store, options) row for row — the
 // same examples in the same order, each with equal context, label, task, state, object and
-// grasp features and the same facts (as statements) — and ContextGroups equal. What differs is
+// grasp features and, when the facts are kept (KeptFacts::kAll), the same facts (as statements)
+// — and ContextGroups equal. By default the facts are not kept: every row's `facts` and
+// set().facts are empty. Training, the retrainer's check slice and a ranker's precedents read
+// rows only, and the facts (a kg::Statement per fact the walk read, descriptor vectors
+// included) were two thirds of a kept set's memory (1.0 GB of 1.5 GB at SG14000-R x100). What differs is
 // bookkeeping no caller reads by position: the order of set().objects, set().grasps and
 // set().facts (indices into them are consistent), which may also hold entries no row uses.
 // Training reads rows only, so a model trained on set() equals one trained on ExtractExamples'.
@@ -65,12 +69,16 @@ struct ExampleUpdate {
   std::string ToString() const;  // one line for a log
 };
 
+// Whether a kept set holds the facts its walk read (see the guarantee above).
+enum class KeptFacts { kNone, kAll };
+
 class IncrementalExamples {
  public:
   // A full walk (ExtractExamples' result and errors).
   static StatusOr<std::unique_ptr<IncrementalExamples>> Extract(const kg::TripleStore& store,
                                                                 const FeatureOptions& options = {},
-                                                                ExampleUpdate* summary = nullptr);
+                                                                ExampleUpdate* summary = nullptr,
+                                                                KeptFacts facts = KeptFacts::kNone);
   ~IncrementalExamples();
   IncrementalExamples(const IncrementalExamples&) = delete;
   IncrementalExamples& operator=(const IncrementalExamples&) = delete;
