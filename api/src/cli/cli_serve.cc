@@ -291,6 +291,29 @@ int RunServe(const ServeArgs& args) {
                                        std::to_string(retrain.full_every)
                                  : "warm start, " + std::to_string(retrain.epochs) + " epochs");
   }
+  // The store's labelled examples walked before this server says it serves (docs/service.md,
+  // "The first walks"): the precedents of the first ranker, here, and the retrainer's examples,
+  // in its thread, at once (each holds store.LockForReading(); about 6 s at SG14000-R x100).
+  // Otherwise a teach sent right after the start waited for the retrainer's walk (its commit's
+  // merge needs the lock), and the first swap or explained request walked the precedents.
+  {
+    const auto tw = std::chrono::steady_clock::now();
+    {
+      const auto reading = store.LockForReading();
+      backend->ranker()->Warm();
+    }
+    bool retraining = false;
+    for (;;) {
+      {
+        std::lock_guard<std::mutex> lock(trainer_mu);
+        retraining = retrainer != nullptr;
+        if (!retrainer || retrainer->primed()) break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    spdlog::info("walked the store's labelled examples (the precedents{}) in {:.2f} s",
+                 retraining ? " and the retrainer's" : "", SecondsSince(tw));
+  }
   std::unique_ptr<api::TeachingBackend> teaching;
   if (teach) {
     teaching = std::make_unique<api::TeachingBackend>(*backend, store, [&taught](const api::TeachAck&) { taught(); });
