@@ -137,7 +137,10 @@ StatusOr<ObjectEntry> WalkObject(const kg::TripleStore& store, const kg::Term& o
 // as it is, for the model's size check to report).
 void TruncateGraspDescriptor(const FeatureOptions& options, std::vector<float>* dense) {
   const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));
-  if (keep > 0 && dense->size() > keep) dense->resize(keep);
+  if (keep > 0 && dense->size() > keep) {
+    dense->resize(keep);
+    dense->shrink_to_fit();  // a kept set holds one per grasp: 98 floats' room for 5 was 24 MB at SG14000-R x100
+  }
 }
 
 StatusOr<GraspEntry> WalkGrasp(const kg::TripleStore& store, const kg::Term& grasp,

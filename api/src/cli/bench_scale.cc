@@ -12,6 +12,7 @@
 //  5. the incremental extraction after one label (IncrementalExamples::Update), timed alone;
 //  6. the stored-grasp rank latency under that load (p50 / p99) and the RSS.
 // Growth ratios are against the first factor of the same run.
+#include <malloc.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -136,6 +137,9 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
   set = embeddings::ExampleSet{};  // the serving side walks its own
   CAGE_ASSIGN_OR_RETURN(kg::StoredModel base, store.PutModel(trained->Serialize(), {.description = "cage bench scale", .by = "cage bench scale"}));
   trained.reset();
+  // The heap the import and the training freed, returned to the system: `cage serve` loads its
+  // store in a process of its own, which never held them (the RSS below is the serving part's).
+  malloc_trim(0);
   t = Clock::now();
   CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::IncrementalExamples> kept,
                         embeddings::IncrementalExamples::Extract(store, options.features));
