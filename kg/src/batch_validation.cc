@@ -79,16 +79,28 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   //    lists it in the order of the ops that caused each change (for messages).
   ApplySummary local;
   struct OpRef { TripleKey k; uint32_t op; };
+  // Bucketed by subject first (a counting sort: the ids are dense), then each subject's few ops
+  // sorted: linear in the ops and terms where one std::sort of an import was n log n.
   std::vector<OpRef> refs;
-  refs.reserve(ops.size());
-  for (size_t i = 0; i < ops.size(); ++i)
-    if (enc[i].s != UINT32_MAX) refs.push_back({enc[i], static_cast<uint32_t>(i)});
-  std::sort(refs.begin(), refs.end(), [](const OpRef& a, const OpRef& b) {
-    if (a.k.s != b.k.s) return a.k.s < b.k.s;
-    if (a.k.p != b.k.p) return a.k.p < b.k.p;
-    if (a.k.o != b.k.o) return a.k.o < b.k.o;
-    return a.op < b.op;
-  });
+  {
+    const size_t n_ids = base + fresh_order.size();
+    std::vector<uint32_t> start(n_ids + 1, 0);
+    size_t n = 0;
+    for (size_t i = 0; i < ops.size(); ++i)
+      if (enc[i].s != UINT32_MAX) ++start[enc[i].s + 1], ++n;
+    for (size_t i = 1; i <= n_ids; ++i) start[i] += start[i - 1];
+    refs.resize(n);
+    std::vector<uint32_t> next(start.begin(), start.end() - 1);
+    for (size_t i = 0; i < ops.size(); ++i)
+      if (enc[i].s != UINT32_MAX) refs[next[enc[i].s]++] = {enc[i], static_cast<uint32_t>(i)};
+    for (size_t s = 0; s < n_ids; ++s)
+      if (start[s + 1] - start[s] > 1)
+        std::sort(refs.begin() + start[s], refs.begin() + start[s + 1], [](const OpRef& a, const OpRef& b) {
+          if (a.k.p != b.k.p) return a.k.p < b.k.p;
+          if (a.k.o != b.k.o) return a.k.o < b.k.o;
+          return a.op < b.op;
+        });
+  }
   std::vector<std::pair<TripleKey, Delta>> net;
   for (size_t g = 0; g < refs.size();) {
     const TripleKey k = refs[g].k;
@@ -108,9 +120,15 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
     if (present != stored) net.push_back({k, Delta{present, cause}});
   }
   refs = {};
-  std::vector<uint32_t> delta_order(net.size());
-  for (uint32_t i = 0; i < net.size(); ++i) delta_order[i] = i;
-  std::sort(delta_order.begin(), delta_order.end(), [&](uint32_t a, uint32_t b) { return net[a].second.op < net[b].second.op; });
+  // Each change has its own causing op: ordered by it through a table indexed by op (linear).
+  std::vector<uint32_t> delta_order;
+  {
+    std::vector<uint32_t> by_op(ops.size(), UINT32_MAX);
+    for (uint32_t i = 0; i < net.size(); ++i) by_op[net[i].second.op] = i;
+    delta_order.reserve(net.size());
+    for (uint32_t i : by_op)
+      if (i != UINT32_MAX) delta_order.push_back(i);
+  }
 
   // 3. Validation.
   if (validate) {

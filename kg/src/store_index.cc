@@ -33,6 +33,27 @@ void MergeInto(std::vector<Row>& rows, const std::vector<Row>& add) {
   }
 }
 
+// POS and OSP of SPO-sorted `spo` (ids < n_terms) by two stable counting sorts, O(rows + terms):
+// ordering SPO stably by o gives (o, s, p) = OSP, and that stably by p gives (p, o, s) = POS.
+// std::sort of 4.3 M rows was a seventh of loading SG14000-R x100, and n log n (why an import or
+// a load grew faster than the graph).
+template <typename Row>
+void DerivedOrders(const std::vector<Row>& spo, size_t n_terms, std::vector<Row3>* pos, std::vector<Row3>* osp) {
+  std::vector<uint32_t> start(n_terms + 1, 0);
+  for (const Row& r : spo) ++start[r.c + 1];
+  for (size_t i = 1; i <= n_terms; ++i) start[i] += start[i - 1];
+  osp->resize(spo.size());
+  for (const Row& r : spo) (*osp)[start[r.c]++] = {r.c, r.a, r.b};
+  std::fill(start.begin(), start.end(), 0);
+  for (const Row3& r : *osp) ++start[r.c + 1];
+  for (size_t i = 1; i <= n_terms; ++i) start[i] += start[i - 1];
+  pos->resize(spo.size());
+  for (const Row3& r : *osp) (*pos)[start[r.c]++] = {r.c, r.a, r.b};
+}
+
+// Whether a change of `rows` rows is big enough for DerivedOrders (its cost is O(terms)).
+bool CountingPays(size_t rows, size_t n_terms) { return rows >= 4096 && rows * 4 >= n_terms; }
+
 template <typename Row, typename Key>
 void EraseSorted(std::vector<Row>& rows, std::vector<Key> remove) {
   if (remove.empty()) return;
@@ -217,14 +238,9 @@ void StoreIndex::RecomputeMask(TermId id) {
 void StoreIndex::RebuildDerived() {
   pos_.clear();
   osp_.clear();
-  pos_.reserve(spo_.size());
-  osp_.reserve(spo_.size());
-  for (const Row4& r : spo_) {
-    pos_.push_back({r.b, r.c, r.a});
-    osp_.push_back({r.c, r.a, r.b});
-  }
-  std::sort(pos_.begin(), pos_.end());
-  std::sort(osp_.begin(), osp_.end());
+  pos_.shrink_to_fit();
+  osp_.shrink_to_fit();
+  DerivedOrders(spo_, terms_.size(), &pos_, &osp_);
   std::fill(masks_.begin(), masks_.end(), 0);
   // POS is grouped by predicate: one mask lookup per predicate run.
   for (size_t i = 0; i < pos_.size();) {
@@ -267,16 +283,21 @@ void StoreIndex::Merge(IndexChange change) {
   if (!change.added.empty()) {
     std::vector<Row4>& added = change.added;
     std::vector<Row3> apos, aosp;
-    apos.reserve(added.size());
-    aosp.reserve(added.size());
-    for (const Row4& r : added) {
-      apos.push_back({r.b, r.c, r.a});
-      aosp.push_back({r.c, r.a, r.b});
-      AddMasks(r.a, r.b, r.c);
+    for (const Row4& r : added) AddMasks(r.a, r.b, r.c);
+    // In SPO order (a prepared batch's additions already are).
+    if (!std::is_sorted(added.begin(), added.end())) std::sort(added.begin(), added.end());
+    if (CountingPays(added.size(), terms_.size())) {
+      DerivedOrders(added, terms_.size(), &apos, &aosp);
+    } else {
+      apos.reserve(added.size());
+      aosp.reserve(added.size());
+      for (const Row4& r : added) {
+        apos.push_back({r.b, r.c, r.a});
+        aosp.push_back({r.c, r.a, r.b});
+      }
+      std::sort(apos.begin(), apos.end());
+      std::sort(aosp.begin(), aosp.end());
     }
-    std::sort(added.begin(), added.end());
-    std::sort(apos.begin(), apos.end());
-    std::sort(aosp.begin(), aosp.end());
     MergeInto(spo_, added);
     MergeInto(pos_, apos);
     MergeInto(osp_, aosp);

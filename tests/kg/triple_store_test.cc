@@ -89,6 +89,56 @@ TEST(Reasoning, ClassDefaultsAreInferredWhenObjectListsNoParts) {
 }
 
 
+// Batches big enough for the index's counting sorts (thousands of rows against a few hundred
+// terms), into an empty store and into a full one: every bound pattern answers as a std::set
+// does, and POS / OSP patterns list their rows in index order.
+TEST(TripleStore, LargeBatchesIndexEveryPermutation) {
+  auto store = TripleStore::InMemory(false);
+  std::set<std::tuple<int, int, int>> model;
+  std::mt19937_64 rng(11);
+  auto node = [](int i) { return Node("n" + std::to_string(i)); };
+  for (int round = 0; round < 3; ++round) {
+    Batch b;
+    for (int k = 0; k < 6000; ++k) {
+      const int s = static_cast<int>(rng() % 200), p = 1000 + static_cast<int>(rng() % 5), o = static_cast<int>(rng() % 200);
+      if (round == 2 && rng() % 3 == 0) {
+        b.Remove(node(s), node(p), node(o));
+        model.erase({s, p, o});
+      } else {
+        b.Add(node(s), node(p), node(o));
+        model.insert({s, p, o});
+      }
+    }
+    ASSERT_TRUE(store->Apply(b).ok());
+    ASSERT_EQ(store->size(), model.size()) << "round " << round;
+  }
+  auto id = [&](int i) { return *store->Lookup(node(i)); };
+  for (int p = 1000; p < 1005; ++p)
+    for (int o = 0; o < 200; o += 7) {
+      std::vector<TermId> want;
+      for (const auto& [a, b, c] : model)
+        if (b == p && c == o) want.push_back(id(a));
+      std::sort(want.begin(), want.end());
+      std::vector<TermId> got;
+      for (const auto& t : store->Match(std::nullopt, id(p), id(o))) got.push_back(t.s);
+      EXPECT_EQ(got, want) << "(? n" << p << " n" << o << ")";
+    }
+  for (int o = 0; o < 200; o += 3) {
+    std::vector<std::pair<TermId, TermId>> want;  // (s, p) in OSP order
+    for (const auto& [a, b, c] : model)
+      if (c == o) want.push_back({id(a), id(b)});
+    std::sort(want.begin(), want.end());
+    std::vector<std::pair<TermId, TermId>> got;
+    for (const auto& t : store->Match(std::nullopt, std::nullopt, id(o))) got.push_back({t.s, t.p});
+    EXPECT_EQ(got, want) << "(? ? n" << o << ")";
+  }
+  for (int p = 1000; p < 1005; ++p) {
+    size_t want = 0;
+    for (const auto& [a, b, c] : model) want += b == p;
+    EXPECT_EQ(store->Count(std::nullopt, id(p), std::nullopt), want);
+  }
+}
+
 TEST(TripleStore, RandomBatchesMatchAReferenceModel) {
   // Adds and removals in random batches; every pattern kind checked against a std::set.
   auto store = TripleStore::InMemory(false);
