@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -415,8 +416,10 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
       std::vector<GraspGeometry> geometry;
       std::vector<const GraspRow*> rows;
       std::vector<Term> grasp_nodes;
-      for (const auto& [key, g] : grasps)
-        if (g.object_id == id) {
+      // The object's grasps: one range of the map, keyed (object, grasp) (a scan of every grasp
+      // per object made the import quadratic: 2 * 10^8 steps at SG14000-R x100).
+      for (auto it = grasps.lower_bound({id, std::numeric_limits<int>::min()}); it != grasps.end() && it->first.first == id; ++it)
+        if (const GraspRow& g = it->second; g.object_id == id) {
           GraspGeometry gg;
           for (int a = 0; a < 3; ++a) gg.relative_position[a] = g.features[a];
           gg.opening_angle = g.features[3];

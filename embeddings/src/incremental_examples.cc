@@ -78,7 +78,9 @@ std::string ExampleUpdate::ToString() const {
 struct IncrementalExamples::State {
   FeatureOptions options;
   bool keep_facts = false;
-  ExampleSet set;
+  // The kept set, shared by Share(): copied before an update changes it while a share is held.
+  std::shared_ptr<ExampleSet> held = std::make_shared<ExampleSet>();
+  ExampleSet* set = held.get();
   // This update's fact pool: de-duplicates within one update only, since a pool keys a vector
   // literal by subject and predicate and ignores provenance, and both may have changed since.
   // It fills set.facts when the facts are kept, else `scratch` (emptied after the update).
@@ -268,10 +270,10 @@ struct IncrementalExamples::State {
   Status WalkObjectInto(const kg::TripleStore& store, TermId o) {
     Item& item = objects.at(o);
     if (item.users.empty()) return Status::Ok();  // walked when a context uses it again
-    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, set));
+    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, *set));
     if (item.index >= 0) {
-      set.objects[item.index] = std::move(set.objects.back());
-      set.objects.pop_back();
+      set->objects[item.index] = std::move(set->objects.back());
+      set->objects.pop_back();
     } else {
       item.index = entry.index;
     }
@@ -285,10 +287,10 @@ struct IncrementalExamples::State {
     Item& item = grasps.at(g);
     if (item.users.empty()) return Status::Ok();
     const kg::Term& node = store.term(g);
-    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, set));
+    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, *set));
     if (item.index >= 0) {
-      set.grasps[item.index] = std::move(set.grasps.back());
-      set.grasps.pop_back();
+      set->grasps[item.index] = std::move(set->grasps.back());
+      set->grasps.pop_back();
     } else {
       item.index = entry.index;
     }
@@ -378,38 +380,38 @@ struct IncrementalExamples::State {
                          [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
         block_context.begin());
     const bool exists = p < block_context.size() && block_context[p] == c;
-    const size_t begin = exists ? set.contexts[p].rows.front()
-                                : (p < set.contexts.size() ? set.contexts[p].rows.front() : set.examples.size());
-    const size_t old_n = exists ? set.contexts[p].rows.size() : 0, new_n = rows.size();
+    const size_t begin = exists ? set->contexts[p].rows.front()
+                                : (p < set->contexts.size() ? set->contexts[p].rows.front() : set->examples.size());
+    const size_t old_n = exists ? set->contexts[p].rows.size() : 0, new_n = rows.size();
     if (new_n > old_n) {
-      set.examples.insert(set.examples.begin() + static_cast<ptrdiff_t>(begin + old_n), new_n - old_n, Example{});
+      set->examples.insert(set->examples.begin() + static_cast<ptrdiff_t>(begin + old_n), new_n - old_n, Example{});
       row_pair.insert(row_pair.begin() + static_cast<ptrdiff_t>(begin + old_n), new_n - old_n, {0, 0});
     } else if (new_n < old_n) {
-      set.examples.erase(set.examples.begin() + static_cast<ptrdiff_t>(begin + new_n),
-                         set.examples.begin() + static_cast<ptrdiff_t>(begin + old_n));
+      set->examples.erase(set->examples.begin() + static_cast<ptrdiff_t>(begin + new_n),
+                         set->examples.begin() + static_cast<ptrdiff_t>(begin + old_n));
       row_pair.erase(row_pair.begin() + static_cast<ptrdiff_t>(begin + new_n),
                      row_pair.begin() + static_cast<ptrdiff_t>(begin + old_n));
     }
     for (size_t i = 0; i < new_n; ++i) {
-      set.examples[begin + i] = std::move(rows[i]);
+      set->examples[begin + i] = std::move(rows[i]);
       row_pair[begin + i] = labels_of[i];
     }
     size_t next = p;
     if (new_n == 0 && exists) {
-      set.contexts.erase(set.contexts.begin() + static_cast<ptrdiff_t>(p));
+      set->contexts.erase(set->contexts.begin() + static_cast<ptrdiff_t>(p));
       block_context.erase(block_context.begin() + static_cast<ptrdiff_t>(p));
     } else if (new_n > 0) {
       ContextGroup g;
-      g.context = set.examples[begin].context;
-      g.task = set.examples[begin].task;
-      g.state = set.examples[begin].state;
-      g.object = set.examples[begin].object;
+      g.context = set->examples[begin].context;
+      g.task = set->examples[begin].task;
+      g.state = set->examples[begin].state;
+      g.object = set->examples[begin].object;
       g.rows.resize(new_n);
       for (size_t i = 0; i < new_n; ++i) g.rows[i] = begin + i;
       if (exists) {
-        set.contexts[p] = std::move(g);
+        set->contexts[p] = std::move(g);
       } else {
-        set.contexts.insert(set.contexts.begin() + static_cast<ptrdiff_t>(p), std::move(g));
+        set->contexts.insert(set->contexts.begin() + static_cast<ptrdiff_t>(p), std::move(g));
         block_context.insert(block_context.begin() + static_cast<ptrdiff_t>(p), c);
       }
       next = p + 1;
@@ -417,8 +419,8 @@ struct IncrementalExamples::State {
     }
     const ptrdiff_t shift = static_cast<ptrdiff_t>(new_n) - static_cast<ptrdiff_t>(old_n);
     if (shift != 0)
-      for (size_t q = next; q < set.contexts.size(); ++q)
-        for (size_t& r : set.contexts[q].rows) r = static_cast<size_t>(static_cast<ptrdiff_t>(r) + shift);
+      for (size_t q = next; q < set->contexts.size(); ++q)
+        for (size_t& r : set->contexts[q].rows) r = static_cast<size_t>(static_cast<ptrdiff_t>(r) + shift);
   }
 
   // Lays every row out again: untouched blocks moved, touched ones rebuilt (many touched).
@@ -442,7 +444,7 @@ struct IncrementalExamples::State {
     // Exactly the rows there will be: a vector grown by doubling keeps up to half its rows
     // again unused (70 MB at SG14000-R x100).
     size_t rows_after = 0;
-    for (size_t g : kept_group) rows_after += set.contexts[g].rows.size();
+    for (size_t g : kept_group) rows_after += set->contexts[g].rows.size();
     for (TermId c : touched) {
       const auto& pairs = contexts.at(c).pairs;
       for (size_t k = 0; k < pairs.size(); ++k) rows_after += k == 0 || pairs[k].first != pairs[k - 1].first;
@@ -458,9 +460,9 @@ struct IncrementalExamples::State {
       const bool take_kept = j == touched.size() || (i < kept.size() && by_text(kept[i], touched[j]));
       const size_t first = examples.size();
       if (take_kept) {
-        ContextGroup& old = set.contexts[kept_group[i]];
+        ContextGroup& old = set->contexts[kept_group[i]];
         for (size_t r : old.rows) {
-          examples.push_back(std::move(set.examples[r]));
+          examples.push_back(std::move(set->examples[r]));
           labels_out.push_back(row_pair[r]);
         }
         for (size_t k = 0; k < old.rows.size(); ++k) old.rows[k] = first + k;
@@ -479,8 +481,8 @@ struct IncrementalExamples::State {
         order.push_back(c);
       }
     }
-    set.examples = std::move(examples);
-    set.contexts = std::move(groups);
+    set->examples = std::move(examples);
+    set->contexts = std::move(groups);
     row_pair = std::move(labels_out);
     block_context = std::move(order);
   }
@@ -488,8 +490,9 @@ struct IncrementalExamples::State {
   // ---- One update ---------------------------------------------------------------------------
   void Reset() {
     const FeatureOptions keep = options;
-    set = ExampleSet{};
-    set.options = keep;
+    held = std::make_shared<ExampleSet>();  // a share of the old one keeps it
+    set = held.get();
+    set->options = keep;
     row_pair.clear();
     block_context.clear();
     labels.clear();
@@ -558,18 +561,18 @@ struct IncrementalExamples::State {
       for (TermId c : touched) Splice(store, c, &changed);
     }
     if (!full)
-      for (size_t q = 0; q < set.contexts.size() && !changed.empty(); ++q) {
+      for (size_t q = 0; q < set->contexts.size() && !changed.empty(); ++q) {
         auto it = changed.find(block_context[q]);
         if (it == changed.end()) continue;
         for (size_t k = 0; k < it->second.size(); ++k)
-          if (it->second[k]) summary.changed_rows.push_back(set.contexts[q].rows[k]);
+          if (it->second[k]) summary.changed_rows.push_back(set->contexts[q].rows[k]);
         changed.erase(it);
       }
     std::sort(summary.changed_rows.begin(), summary.changed_rows.end());
     live_objects = live_grasps = 0;
     for (const auto& [o, item] : objects) live_objects += !item.users.empty() && item.index >= 0;
     for (const auto& [g, item] : grasps) live_grasps += !item.users.empty() && item.index >= 0;
-    if (full) facts_at_full = set.facts.size();
+    if (full) facts_at_full = set->facts.size();
     broken = false;
     return Status::Ok();
   }
@@ -577,7 +580,7 @@ struct IncrementalExamples::State {
   StatusOr<ExampleUpdate> Run(const kg::TripleStore& store, bool first) {
     const auto start = std::chrono::steady_clock::now();
     summary = ExampleUpdate{};
-    summary.rows_before = set.size();
+    summary.rows_before = set->size();
     dirty_labels.clear();
     dirty_contexts.clear();
     dirty_objects.clear();
@@ -598,15 +601,19 @@ struct IncrementalExamples::State {
       }
     }
     // Compaction: more than half of what is kept no longer used.
-    if (!full && (set.objects.size() > 2 * live_objects + 64 || set.grasps.size() > 2 * live_grasps + 256 ||
-                  set.facts.size() > 2 * facts_at_full + 4096)) {
+    if (!full && (set->objects.size() > 2 * live_objects + 64 || set->grasps.size() > 2 * live_grasps + 256 ||
+                  set->facts.size() > 2 * facts_at_full + 4096)) {
       full = true;
       summary.reason = "compaction";
     }
     summary.full = full;
     if (full) Reset();
-    pooled = keep_facts ? &set.facts : &scratch;
-    FactPool local(keep_facts ? &set.facts : &scratch);
+    else if (held.use_count() > 1) {  // shared (Share): the share keeps what it had
+      held = std::make_shared<ExampleSet>(*held);
+      set = held.get();
+    }
+    pooled = keep_facts ? &set->facts : &scratch;
+    FactPool local(keep_facts ? &set->facts : &scratch);
     pool = &local;
     const Status applied = Apply(store, full);
     pool = nullptr;
@@ -617,7 +624,7 @@ struct IncrementalExamples::State {
       *ids = std::unordered_set<TermId>();
     CAGE_RETURN_IF_ERROR(applied);
     version = now;
-    summary.rows_after = set.size();
+    summary.rows_after = set->size();
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return summary;
   }
@@ -632,7 +639,7 @@ StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(cons
   auto state = std::make_unique<State>();
   state->options = options;
   state->keep_facts = facts == KeptFacts::kAll;
-  state->set.options = options;
+  state->set->options = options;
   CAGE_ASSIGN_OR_RETURN(ExampleUpdate done, state->Run(store, /*first=*/true));
   if (summary) *summary = std::move(done);
   return std::unique_ptr<IncrementalExamples>(new IncrementalExamples(std::move(state)));
@@ -640,7 +647,8 @@ StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(cons
 
 StatusOr<ExampleUpdate> IncrementalExamples::Update(const kg::TripleStore& store) { return state_->Run(store, false); }
 
-const ExampleSet& IncrementalExamples::set() const { return state_->set; }
+const ExampleSet& IncrementalExamples::set() const { return *state_->set; }
+std::shared_ptr<const ExampleSet> IncrementalExamples::Share() const { return state_->held; }
 std::vector<kg::TermId> IncrementalExamples::labels_of(size_t row) const {
   const auto [c, g] = state_->row_pair[row];
   auto [lo, hi] = state_->contexts.at(c).Pair(g);

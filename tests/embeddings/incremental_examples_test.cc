@@ -263,6 +263,35 @@ TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
   EXPECT_EQ((*examples)->set().size(), before + 1);
 }
 
+// A share (what PrecedentWalk hands its rankers) never changes: the update after it works on a
+// copy; without a share the set is updated in place.
+TEST(IncrementalExamples, AShareKeepsItsRowsWhileTheSetMovesOn) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 2);
+  auto examples = IncrementalExamples::Extract(*store);
+  ASSERT_TRUE(examples.ok());
+  auto before = ExtractExamples(*store);
+  ASSERT_TRUE(before.ok());
+  std::shared_ptr<const ExampleSet> share = (*examples)->Share();
+  EXPECT_EQ(share.get(), &(*examples)->set());
+  ChangeStream stream(*store, 5);
+  for (int i = 0; i < 10; ++i) {
+    const std::string what = stream.Next();
+    ASSERT_TRUE((*examples)->Update(*store).ok()) << what;
+  }
+  ExpectSameRows(*share, *before, "the share after 10 changes", /*facts=*/false);
+  auto now = ExtractExamples(*store);
+  ASSERT_TRUE(now.ok());
+  ExpectSameRows((*examples)->set(), *now, "the set after 10 changes", /*facts=*/false);
+  EXPECT_NE(share.get(), &(*examples)->set());
+  share.reset();
+  const ExampleSet* unshared = &(*examples)->set();
+  const std::string what = stream.Next();
+  auto update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok()) << what;
+  if (!update->full) EXPECT_EQ(unshared, &(*examples)->set()) << what;  // a full walk starts a new set
+}
+
 TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 2);

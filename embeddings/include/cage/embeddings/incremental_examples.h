@@ -88,6 +88,10 @@ class IncrementalExamples {
   StatusOr<ExampleUpdate> Update(const kg::TripleStore& store);
 
   const ExampleSet& set() const;
+  // set() as it is now, shared and immutable: the next Update that changes the set copies it
+  // first while a share is held (copy on write), so a share never changes and costs no copy
+  // until then (PrecedentWalk's snapshots).
+  std::shared_ptr<const ExampleSet> Share() const;
   // The label nodes of `row`'s (context, grasp) pair, the one that gave the row its label first
   // (@pre row < set().size()).
   std::vector<kg::TermId> labels_of(size_t row) const;

@@ -2,10 +2,11 @@
 // precedents in explanations, kept current with the store instead of walked again by every
 // ranker. `cage serve` builds a ranker per model swap and per change other processes commit;
 // each used to walk the whole graph (ExtractExamples) before it served. With one PrecedentWalk
-// shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples) brought up
-// to date with what changed since the last one, then copied without the facts its walk read
-// (precedents are quoted by their rows, never by those facts: a snapshot's rows have no facts
-// and its `facts` is empty).
+// shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples, without
+// facts: precedents are quoted by their rows, never by the facts their walk read) brought up to
+// date with what changed since the last one, and shared as it is (IncrementalExamples::Share:
+// the update after it copies the rows first while a ranker still holds them, so the server
+// keeps one copy of the rows between swaps, two during one).
 //
 //   auto walk = std::make_shared<PrecedentWalk>(store);
 //   auto ranker = Ranker::FromModel(store, model, version, walk);   // Warm() takes a snapshot
