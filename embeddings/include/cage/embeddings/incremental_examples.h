@@ -31,8 +31,8 @@
 // — and ContextGroups equal. By default the facts are not kept: every row's `facts` and
 // set().facts are empty. Training, the retrainer's check slice and a ranker's precedents read
 // rows only, and the facts (a kg::Statement per fact the walk read, descriptor vectors
-// included) were two thirds of a kept set's memory (1.0 GB of 1.5 GB at SG14000-R x100). What differs is
-// bookkeeping no caller reads by position: the order of set().objects, set().grasps and
+// included), with node-based maps, made a kept set 938 MB at SG14000-R x100 (274 MB without).
+// What differs is bookkeeping no caller reads by position: the order of set().objects, set().grasps and
 // set().facts (indices into them are consistent), which may also hold entries no row uses.
 // Training reads rows only, so a model trained on set() equals one trained on ExtractExamples'.
 // When the graph holds a malformed label or context, Update returns ExtractExamples' error and
