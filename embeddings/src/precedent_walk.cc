@@ -23,8 +23,8 @@ StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const Featur
     done = std::move(updated).value();
   }
   // The kept set itself, shared (it holds no facts: KeptFacts::kNone; precedents are quoted by
-  // their rows, never by the facts their walk read); the next update that changes it copies it
-  // first while a ranker still holds this one.
+  // their rows, never by the facts their walk read); the next update copies it first, as
+  // snapshot_ (and maybe a ranker) still holds this one.
   snapshot_ = examples_->Share();
   snapshot_version_ = examples_->graph_version();
   if (update) *update = std::move(done);

@@ -5,7 +5,7 @@
 // shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples, without
 // facts: precedents are quoted by their rows, never by the facts their walk read) brought up to
 // date with what changed since the last one, and shared as it is (IncrementalExamples::Share:
-// the update after it copies the rows first while a ranker still holds them, so the server
+// the next update copies the rows first, since the walk keeps its last snapshot; so the server
 // keeps one copy of the rows between swaps, two during one).
 //
 //   auto walk = std::make_shared<PrecedentWalk>(store);
