@@ -190,14 +190,16 @@ class ChangeStream {
   std::vector<std::string> objects_ = {"mug_1", "mug_2", "knife_1", "knife_2", "pan_1", "pan_2"};
 };
 
+// With the facts kept (seeds 1-3) and without (4-6: the rows alike, no facts).
 TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
-  for (uint64_t seed : {1u, 2u, 3u}) {
+  for (uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    const bool facts = seed <= 3;
     auto store = kg::TripleStore::InMemory(/*validate=*/false);
     BuildToyGraph(*store, 2);
     kg::Batch ontology;
     kg::AddAffordanceOntology(&ontology);
     ASSERT_TRUE(store->Apply(ontology).ok());
-    auto examples = IncrementalExamples::Extract(*store);
+    auto examples = IncrementalExamples::Extract(*store, {}, nullptr, facts ? KeptFacts::kAll : KeptFacts::kNone);
     ASSERT_TRUE(examples.ok()) << examples.status().ToString();
     ChangeStream stream(*store, seed);
     size_t incremental = 0, full = 0;
@@ -208,7 +210,8 @@ TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
       (update->full ? full : incremental) += 1;
       auto want = ExtractExamples(*store);
       ASSERT_TRUE(want.ok()) << want.status().ToString();
-      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")");
+      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")",
+                     facts);
       if (::testing::Test::HasFailure()) return;
       for (size_t r : update->changed_rows) ASSERT_LT(r, (*examples)->set().size());
     }
@@ -220,7 +223,7 @@ TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
 TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 3);
-  auto examples = IncrementalExamples::Extract(*store);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kAll);
   ASSERT_TRUE(examples.ok());
   const size_t before = (*examples)->set().size();
   // A label in a context new to the graph (as `cage teach` makes one).
@@ -260,10 +263,39 @@ TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
   EXPECT_EQ((*examples)->set().size(), before + 1);
 }
 
-TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
+// A share (what PrecedentWalk hands its rankers) never changes: the update after it works on a
+// copy; without a share the set is updated in place.
+TEST(IncrementalExamples, AShareKeepsItsRowsWhileTheSetMovesOn) {
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 2);
   auto examples = IncrementalExamples::Extract(*store);
+  ASSERT_TRUE(examples.ok());
+  auto before = ExtractExamples(*store);
+  ASSERT_TRUE(before.ok());
+  std::shared_ptr<const ExampleSet> share = (*examples)->Share();
+  EXPECT_EQ(share.get(), &(*examples)->set());
+  ChangeStream stream(*store, 5);
+  for (int i = 0; i < 10; ++i) {
+    const std::string what = stream.Next();
+    ASSERT_TRUE((*examples)->Update(*store).ok()) << what;
+  }
+  ExpectSameRows(*share, *before, "the share after 10 changes", /*facts=*/false);
+  auto now = ExtractExamples(*store);
+  ASSERT_TRUE(now.ok());
+  ExpectSameRows((*examples)->set(), *now, "the set after 10 changes", /*facts=*/false);
+  EXPECT_NE(share.get(), &(*examples)->set());
+  share.reset();
+  const ExampleSet* unshared = &(*examples)->set();
+  const std::string what = stream.Next();
+  auto update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok()) << what;
+  if (!update->full) EXPECT_EQ(unshared, &(*examples)->set()) << what;  // a full walk starts a new set
+}
+
+TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 2);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kAll);
   ASSERT_TRUE(examples.ok());
   kg::Batch b;
   b.Add(N("broken"), N(std::string(v::kContextP)), N("ctx_cut_knife_1"), kSrc);

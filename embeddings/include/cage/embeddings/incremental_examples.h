@@ -27,8 +27,12 @@
 //
 // Guarantee: after any Update, set() equals ExtractExamples(store, options) row for row — the
 // same examples in the same order, each with equal context, label, task, state, object and
-// grasp features and the same facts (as statements) — and ContextGroups equal. What differs is
-// bookkeeping no caller reads by position: the order of set().objects, set().grasps and
+// grasp features and, when the facts are kept (KeptFacts::kAll), the same facts (as statements)
+// — and ContextGroups equal. By default the facts are not kept: every row's `facts` and
+// set().facts are empty. Training, the retrainer's check slice and a ranker's precedents read
+// rows only, and the facts (a kg::Statement per fact the walk read, descriptor vectors
+// included), with node-based maps, made a kept set 938 MB at SG14000-R x100 (274 MB without).
+// What differs is bookkeeping no caller reads by position: the order of set().objects, set().grasps and
 // set().facts (indices into them are consistent), which may also hold entries no row uses.
 // Training reads rows only, so a model trained on set() equals one trained on ExtractExamples'.
 // When the graph holds a malformed label or context, Update returns ExtractExamples' error and
@@ -65,12 +69,16 @@ struct ExampleUpdate {
   std::string ToString() const;  // one line for a log
 };
 
+// Whether a kept set holds the facts its walk read (see the guarantee above).
+enum class KeptFacts { kNone, kAll };
+
 class IncrementalExamples {
  public:
   // A full walk (ExtractExamples' result and errors).
   static StatusOr<std::unique_ptr<IncrementalExamples>> Extract(const kg::TripleStore& store,
                                                                 const FeatureOptions& options = {},
-                                                                ExampleUpdate* summary = nullptr);
+                                                                ExampleUpdate* summary = nullptr,
+                                                                KeptFacts facts = KeptFacts::kNone);
   ~IncrementalExamples();
   IncrementalExamples(const IncrementalExamples&) = delete;
   IncrementalExamples& operator=(const IncrementalExamples&) = delete;
@@ -80,6 +88,10 @@ class IncrementalExamples {
   StatusOr<ExampleUpdate> Update(const kg::TripleStore& store);
 
   const ExampleSet& set() const;
+  // set() as it is now, shared and immutable: the next Update that changes the set copies it
+  // first while a share is held (copy on write), so a share never changes and costs no copy
+  // until then (PrecedentWalk's snapshots).
+  std::shared_ptr<const ExampleSet> Share() const;
   // The label nodes of `row`'s (context, grasp) pair, the one that gave the row its label first
   // (@pre row < set().size()).
   std::vector<kg::TermId> labels_of(size_t row) const;
