@@ -336,8 +336,10 @@ void Retrainer::Run() {
   if (options_.nice != 0 && setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options_.nice) != 0)
     spdlog::warn("retraining thread: setpriority({}) failed; it runs at the serving threads' priority", options_.nice);
   // The examples walked once now, so that each retraining reads only what changed since.
+  const auto walk_start = Clock::now();
   if (Status s = state_.Prime(store_, live_.ranker()->model().features()); !s.ok())
     spdlog::warn("retraining thread: cannot walk the store's examples yet: {}", s.ToString());
+  else spdlog::info("retraining thread: primed (the examples walked in {:.2f} s)", SecondsSince(walk_start));  // cage bench scale waits for it
   primed_ = true;
   uint64_t trained_at_commit = store_.commit_number();
   auto next_timed = options_.every.count() > 0 ? Clock::now() + options_.every : Clock::time_point::max();

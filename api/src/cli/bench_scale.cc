@@ -1,24 +1,29 @@
-// `cage bench scale` — issue 26's figures on graphs N times SG14000-R (docs/service.md, "Figures:
-// learning at fleet scale"). For each factor, in a child process of its own (so that its RSS is
-// its own): SG14000-R's CSVs written N times with the object ids shifted by 1000 per copy, then
-//  1. imported into a temporary SQLite store (datasets::ImportSg14000, as `cage graph import`);
-//  2. the training walk in full (ExtractExamples) and the incremental set's first walk;
+// `cage bench scale` — issue 26's figures on graphs N times SG14000-R (docs/service.md, "Issue 26:
+// learning at fleet scale"). For each factor and store (SQLite, PostgreSQL: a temporary cluster of
+// scripts/pg_test_cluster.sh unless --postgres), in a child process of its own: SG14000-R's CSVs
+// written N times with the object ids shifted by 1000 per copy, then
+//  1. imported into an empty store (datasets::ImportSg14000, as `cage graph import`);
+//  2. the training walk in full (ExtractExamples);
 //  3. a model trained on every label (`cage train`'s options, --epochs), stored and activated;
-//  4. serving it as `cage serve --retrain-after 1` does, in this process (no DDS): a
-//     LiveRankerBackend, --clients threads ranking the stored grasps of one object (--think-us
-//     apart, as a client over DDS waits for its reply), the Retrainer with its swap (the new version's ranker built and warmed, then set);
-//     --teaches labels taught one after another (api::ApplyTeach, what a DDS teach runs), each
-//     timed from its commit until the new model serves;
-//  5. the incremental extraction after one label (IncrementalExamples::Update), timed alone;
-//  6. the stored-grasp rank latency under that load (p50 / p99) and the RSS.
-// Growth ratios are against the first factor of the same run.
+//  4. served with `cage serve --retrain-after 1` (bench_scale_serve.cc, --mode serve, the default:
+//     the real server in a child process, --clients DDS clients ranking the stored grasps of one
+//     object, --teaches labels taught over DDS, each timed from its send until the first reply
+//     that names the new model; the extraction after one label from the server's log) or, with
+//     --mode in-process, as cage serve does it but in this process (a LiveRankerBackend, client
+//     threads, the Retrainer and its swap, api::ApplyTeach, each teach timed from its commit until
+//     the new model serves; the incremental extraction after one label timed alone);
+//  5. the stored-grasp rank latency under that load (p50 / p99) and the serving process's RSS.
+// Growth ratios are against the first factor of the same run and store; the targets are printed
+// met / NOT met.
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -41,47 +46,15 @@
 #include "cli/bench_stats.h"
 #include "cli/commands.h"
 #include "cli/service_common.h"
+#include "cli/bench_scale_internal.h"
 #include "cli/train_common.h"
 
-namespace cage::cli {
+namespace cage::cli::scale {
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
-
-struct ScaleOptions {
-  std::string data = DefaultData();
-  std::vector<int> factors = {1, 10};
-  int epochs = 10;
-  int teaches = 5;
-  int clients = 4;
-  int think_us = 500;  // each ranking thread's pause between requests (a DDS client's round trip)
-  std::string retrain = "bounded";  // bounded | full
-  std::string dir;
-};
-
-// What one factor measured (a plain struct: the child writes it to the parent through a pipe).
-struct FactorResult {
-  int factor = 0;
-  int ok = 0;
-  size_t triples = 0, labels = 0;
-  double import_s = 0, import_rss_mb = 0, walk_s = 0, incremental_walk_s = 0, train_s = 0;
-  double update_ms = 0;                          // extraction after one label, median
-  double teach_median_ms = 0, teach_max_ms = 0;  // commit -> new model serving
-  int swapped = 0;
-  double rank_p50_us = 0, rank_p99_us = 0;
-  size_t ranks = 0;
-  double rss_mb = 0, hwm_mb = 0;
-  char error[256] = {};
-};
-
-double StatusMb(const char* key) {
-  std::ifstream in("/proc/self/status");
-  for (std::string line; std::getline(in, line);)
-    if (line.rfind(key, 0) == 0) return std::stod(line.substr(std::string(key).size())) / 1024.0;
-  return 0;
-}
 
 // SG14000-R's three CSVs written `factor` times into `out`, object ids + 1000 per copy.
 Status WriteCopies(const std::string& data, int factor, const fs::path& out) {
@@ -105,17 +78,25 @@ Status WriteCopies(const std::string& data, int factor, const fs::path& out) {
   return Status::Ok();
 }
 
-Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
+}  // namespace
+
+double StatusMb(const char* key, int pid) {
+  std::ifstream in(pid == 0 ? std::string("/proc/self/status") : "/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind(key, 0) == 0) return std::stod(line.substr(std::string(key).size())) / 1024.0;
+  return 0;
+}
+
+StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string& location, const fs::path& dir,
+                           FactorResult* r) {
   r->factor = factor;
-  const fs::path dir = fs::path(o.dir) / ("x" + std::to_string(factor));
-  fs::remove_all(dir);
   CAGE_RETURN_IF_ERROR(WriteCopies(o.data, factor, dir / "csv"));
-  const std::string db = (dir / "scale.db").string();
 
   // 1. Import.
-  auto opened = kg::TripleStore::Open({.path = db});
-  if (!opened.ok()) return opened.status();
-  kg::TripleStore& store = **opened;
+  if (kg::IsPostgresUri(location)) CAGE_RETURN_IF_ERROR(kg::DropStore(location));
+  Prepared p;
+  CAGE_ASSIGN_OR_RETURN(p.store, kg::TripleStore::Open({.path = location}));
+  kg::TripleStore& store = *p.store;
   auto t = Clock::now();
   CAGE_ASSIGN_OR_RETURN(datasets::Sg14000ImportSummary imported, datasets::ImportSg14000(store, {.dir = (dir / "csv").string()}));
   r->import_s = SecondsSince(t);
@@ -126,17 +107,26 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
   // 2 and 3. The walk and a model trained on every label.
   ModelArgs args;
   args.epochs = o.epochs;
-  CAGE_ASSIGN_OR_RETURN(embeddings::ModelOptions options, ToOptions(args));
+  CAGE_ASSIGN_OR_RETURN(p.options, ToOptions(args));
   t = Clock::now();
-  CAGE_ASSIGN_OR_RETURN(embeddings::ExampleSet set, embeddings::ExtractExamples(store, options.features));
+  CAGE_ASSIGN_OR_RETURN(embeddings::ExampleSet set, embeddings::ExtractExamples(store, p.options.features));
   r->walk_s = SecondsSince(t);
   t = Clock::now();
-  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> trained, embeddings::WideDeepModel::Train(set, options));
+  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> trained, embeddings::WideDeepModel::Train(set, p.options));
   r->train_s = SecondsSince(t);
   set = embeddings::ExampleSet{};  // the serving side walks its own
-  CAGE_ASSIGN_OR_RETURN(kg::StoredModel base, store.PutModel(trained->Serialize(), {.description = "cage bench scale", .by = "cage bench scale"}));
-  trained.reset();
-  t = Clock::now();
+  CAGE_ASSIGN_OR_RETURN(p.base, store.PutModel(trained->Serialize(), {.description = "cage bench scale", .by = "cage bench scale"}));
+  return p;
+}
+
+namespace {
+
+// The in-process mode after Prepare: the serving of `cage serve --retrain-after 1` without DDS.
+Status RunInProcess(const ScaleOptions& o, Prepared prepared, FactorResult* r) {
+  kg::TripleStore& store = *prepared.store;
+  const embeddings::ModelOptions& options = prepared.options;
+  const kg::StoredModel& base = prepared.base;
+  auto t = Clock::now();
   CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::IncrementalExamples> kept,
                         embeddings::IncrementalExamples::Extract(store, options.features));
   r->incremental_walk_s = SecondsSince(t);
@@ -188,7 +178,6 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
         if (o.think_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(o.think_us));
       }
     });
-  std::vector<double> delays;
   for (int k = 0; k < o.teaches; ++k) {
     std::string before;
     {
@@ -213,8 +202,7 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
     retrainer.OnTaught();
     std::unique_lock<std::mutex> lock(mu);
     if (swapped_cv.wait_for(lock, 120s, [&] { return serving_id != before; })) {
-      delays.push_back(std::chrono::duration<double, std::milli>(swapped_at - t0).count());
-      ++r->swapped;
+      r->teach_ms[r->swapped++] = std::chrono::duration<double, std::milli>(swapped_at - t0).count();
     }
   }
   done = true;
@@ -225,8 +213,7 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
   r->ranks = all.size();
   r->rank_p50_us = Percentile(all, 0.5);
   r->rank_p99_us = Percentile(all, 0.99);
-  r->teach_median_ms = Median(delays);
-  r->teach_max_ms = delays.empty() ? 0 : *std::max_element(delays.begin(), delays.end());
+  r->rank_failures = static_cast<size_t>(failures.load());
   if (failures > 0) return InternalError(std::to_string(failures.load()) + " rank requests failed");
 
   // 5. Extraction after one label, alone.
@@ -257,70 +244,186 @@ Status RunFactor(const ScaleOptions& o, int factor, FactorResult* r) {
   return Status::Ok();
 }
 
+// A temporary PostgreSQL cluster (scripts/pg_test_cluster.sh, the tests' own: initdb in a
+// temporary folder, a Unix socket there, no TCP), stopped and removed by the destructor.
+class TemporaryPostgres {
+ public:
+  ~TemporaryPostgres() {
+    if (state_.empty()) return;
+    const std::string cmd = "bash '" + Script() + "' stop '" + state_ + "' >/dev/null 2>&1";
+    if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "cage bench scale: could not stop the PostgreSQL cluster\n");
+  }
+  // The URI of its `postgres` database, or why there is none.
+  StatusOr<std::string> Start(const fs::path& dir) {
+    state_ = (dir / "pg.state").string();
+    const std::string cmd = "bash '" + Script() + "' start '" + state_ + "'";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream in(state_);
+    std::string status, socket_dir, port;
+    in >> status >> socket_dir >> port;
+    if (rc != 0 || status != "ok") {
+      std::string why;
+      std::getline(in, why);
+      return UnavailableError("no PostgreSQL cluster (" + Script() + "): " + status + " " + socket_dir + " " + port + why);
+    }
+    return "postgresql:///postgres?host=" + socket_dir + "&port=" + port + "&user=postgres";
+  }
+
+ private:
+  static std::string Script() { return std::string(CAGE_SOURCE_DIR) + "/scripts/pg_test_cluster.sh"; }
+  std::string state_;
+};
+
+// One (store, factor) in a child process of its own (its RSS its own, its DDS entities too).
+FactorResult RunChild(const ScaleOptions& o, int factor, const std::string& store, const std::string& location, int domain) {
+  FactorResult r;
+  r.factor = factor;
+  std::snprintf(r.store, sizeof r.store, "%s", store.c_str());
+  int fd[2];
+  if (pipe(fd) != 0) {
+    std::snprintf(r.error, sizeof r.error, "pipe failed");
+    return r;
+  }
+  std::fflush(stdout);
+  const pid_t child = fork();
+  if (child == 0) {
+    close(fd[0]);
+    const fs::path dir = fs::path(o.dir) / (store + "_x" + std::to_string(factor));
+    fs::remove_all(dir);
+    Status s = [&]() -> Status {
+      CAGE_ASSIGN_OR_RETURN(Prepared prepared, Prepare(o, factor, location, dir, &r));
+      if (o.mode == "in-process") return RunInProcess(o, std::move(prepared), &r);
+      prepared.store.reset();  // the server opens it
+      return RunServed(o, factor, location, domain, dir, &r);
+    }();
+    if (!s.ok()) std::snprintf(r.error, sizeof r.error, "%s", s.ToString().c_str());
+    if (s.ok()) r.ok = 1;
+    if (kg::IsPostgresUri(location)) (void)kg::DropStore(location);
+    if (!o.keep_files) fs::remove_all(dir);
+    std::fflush(stdout);
+    const ssize_t n = write(fd[1], &r, sizeof r);
+    _exit(n == static_cast<ssize_t>(sizeof r) ? 0 : 1);
+  }
+  close(fd[1]);
+  FactorResult got;
+  const ssize_t n = read(fd[0], &got, sizeof got);
+  close(fd[0]);
+  int status = 0;
+  waitpid(child, &status, 0);
+  if (n != static_cast<ssize_t>(sizeof got)) {
+    std::snprintf(r.error, sizeof r.error, "the child died");
+    return r;
+  }
+  return got;
+}
+
+std::vector<double> Delays(const FactorResult& r) { return {r.teach_ms, r.teach_ms + r.swapped}; }
+
+void PrintFactor(const ScaleOptions& o, const FactorResult& r) {
+  const std::vector<double> d = Delays(r);
+  std::string each;
+  for (double ms : d) each += (each.empty() ? "" : ", ") + std::to_string(static_cast<long>(ms + 0.5));
+  std::printf(
+      "%-8s x%-3d %zu triples, %zu labels: import %.2f s (RSS %.0f MB); walk %.2f s; train %d epochs %.2f s\n"
+      "     teach -> new model serving: median %.0f ms, slowest %.0f ms (%d of %d swapped: %s ms); extraction after one "
+      "label %.2f ms (median)\n"
+      "     stored-grasp rank under load (%d clients): p50 %.1f us, p99 %.1f us (%zu requests, %zu failed); RSS of the "
+      "server %.0f MB, peak %.0f MB\n",
+      r.store, r.factor, r.triples, r.labels, r.import_s, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, Median(d),
+      d.empty() ? 0.0 : *std::max_element(d.begin(), d.end()), r.swapped, o.teaches, each.c_str(), r.update_ms, o.clients,
+      r.rank_p50_us, r.rank_p99_us, r.ranks, r.rank_failures, r.rss_mb, r.hwm_mb);
+  std::fflush(stdout);
+}
+
+const char* Met(bool met) { return met ? "met" : "NOT met"; }
+
+// Growth against the store's first factor, and issue 26's targets.
+void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& results) {
+  for (const std::string& store : o.stores) {
+    std::vector<const FactorResult*> of;
+    for (const FactorResult& r : results)
+      if (r.ok && store == r.store) of.push_back(&r);
+    if (of.empty()) continue;
+    const FactorResult& b = *of.front();
+    if (of.size() > 1) std::printf("\n%s, growth against x%d (data ratio = triples ratio):\n", store.c_str(), b.factor);
+    for (size_t i = 1; i < of.size(); ++i) {
+      const FactorResult& r = *of[i];
+      const double data = static_cast<double>(r.triples) / static_cast<double>(b.triples);
+      std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio); train %.1fx (%.2f); teach -> serving %.1fx; "
+                  "extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
+                  r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
+                  r.train_s / b.train_s / data, Median(Delays(r)) / Median(Delays(b)), r.update_ms / b.update_ms,
+                  r.rank_p99_us / b.rank_p99_us, r.rss_mb / b.rss_mb);
+    }
+    std::printf("\n%s, targets (issue 26; %s):\n", store.c_str(),
+                o.mode == "serve" ? "cage serve over DDS" : "in process, no DDS");
+    for (const FactorResult* r : of) {
+      const double median = Median(Delays(*r));
+      const bool all = r->swapped == o.teaches;
+      if (r->factor == 10 || r->factor == 100) {
+        const double limit = r->factor == 10 ? 2000 : 5000;
+        std::printf("  x%d teach -> serving median %.0f ms of %d teaches (target <= %.0f ms under a %d-client load): %s\n",
+                    r->factor, median, r->swapped, limit, o.clients, Met(all && median <= limit && o.teaches >= 5 && o.clients >= 4));
+      }
+      if (r->factor == 100) {
+        std::printf("  x100 extraction after one label %.1f ms (target <= 50 ms): %s\n", r->update_ms, Met(r->update_ms <= 50));
+        std::printf("  x100 rank p99 %.2fx x%d's (target <= 1.5x x1): %s\n", r->rank_p99_us / b.rank_p99_us, b.factor,
+                    b.factor == 1 ? Met(r->rank_p99_us <= 1.5 * b.rank_p99_us) : "no x1 in this run");
+        std::printf("  x100 RSS of the server %.0f MB, peak %.0f MB (target <= 2048 MB): %s\n", r->rss_mb, r->hwm_mb,
+                    Met(r->hwm_mb <= 2048));
+      }
+      if (r != &b) {
+        const double data = static_cast<double>(r->triples) / static_cast<double>(b.triples);
+        std::printf("  x%d import growth %.2f and training growth %.2f of the data ratio (target <= 1.2): %s, %s\n", r->factor,
+                    r->import_s / b.import_s / data, r->train_s / b.train_s / data, Met(r->import_s / b.import_s / data <= 1.2),
+                    Met(r->train_s / b.train_s / data <= 1.2));
+      }
+    }
+  }
+}
+
 int RunBench(ScaleOptions o) {
   const bool temp = o.dir.empty();
+  o.keep_files = !temp;
   if (temp) o.dir = (fs::temp_directory_path() / ("cage_bench_scale_" + std::to_string(getpid()))).string();
   fs::create_directories(o.dir);
   double load[3] = {0, 0, 0};
   getloadavg(load, 3);
-  std::printf("cage bench scale: SG14000-R x%s in %s, %d training epochs, %d teaches under %d ranking threads (%d µs apart), %s retraining; "
-              "load average %.2f at start\n",
-              [&] {
-                std::string f;
-                for (int x : o.factors) f += (f.empty() ? "" : ",") + std::to_string(x);
-                return f;
-              }()
-                  .c_str(),
+  std::string factors, stores;
+  for (int x : o.factors) factors += (factors.empty() ? "" : ",") + std::to_string(x);
+  for (const std::string& s : o.stores) stores += (stores.empty() ? "" : ",") + s;
+  std::printf("cage bench scale: SG14000-R x%s on %s, %s, in %s, %d training epochs, %d teaches under %d ranking "
+              "clients (%d µs apart), %s retraining; load average %.2f at start\n",
+              factors.c_str(), stores.c_str(), o.mode == "serve" ? "`cage serve` over DDS" : "in process (no DDS)",
               o.dir.c_str(), o.epochs, o.teaches, o.clients, o.think_us, o.retrain.c_str(), load[0]);
   std::fflush(stdout);
+  std::string postgres = o.postgres;
+  TemporaryPostgres cluster;  // started only if needed
+  if (postgres.empty() && std::find(o.stores.begin(), o.stores.end(), "postgres") != o.stores.end()) {
+    auto uri = cluster.Start(o.dir);
+    if (!uri.ok()) {
+      std::printf("postgres: FAILED: %s\n", uri.status().ToString().c_str());
+      std::erase(o.stores, "postgres");
+    } else {
+      postgres = *uri;
+      std::printf("PostgreSQL: a temporary cluster (%s)\n", postgres.c_str());
+    }
+  }
   std::vector<FactorResult> results;
-  for (int factor : o.factors) {
-    int fd[2];
-    if (pipe(fd) != 0) return Fail("cage bench scale", IoError("pipe failed"), kExitError);
-    const pid_t child = fork();
-    if (child == 0) {
-      close(fd[0]);
-      FactorResult r;
-      const Status s = RunFactor(o, factor, &r);
-      if (!s.ok()) std::snprintf(r.error, sizeof r.error, "%s", s.ToString().c_str());
-      const ssize_t n = write(fd[1], &r, sizeof r);
-      _exit(n == static_cast<ssize_t>(sizeof r) ? 0 : 1);
+  int run = 0;
+  for (int factor : o.factors)
+    for (const std::string& store : o.stores) {
+      const std::string location =
+          store == "postgres" ? postgres : (fs::path(o.dir) / (store + "_x" + std::to_string(factor)) / "scale.db").string();
+      FactorResult r = RunChild(o, factor, store, location, o.domain + run++);
+      if (!r.ok) {
+        std::printf("%s x%d: FAILED: %s\n", store.c_str(), factor, r.error);
+        continue;
+      }
+      PrintFactor(o, r);
+      results.push_back(r);
     }
-    close(fd[1]);
-    FactorResult r;
-    const ssize_t n = read(fd[0], &r, sizeof r);
-    close(fd[0]);
-    int status = 0;
-    waitpid(child, &status, 0);
-    if (n != static_cast<ssize_t>(sizeof r) || !r.ok) {
-      std::printf("x%d: FAILED: %s\n", factor, n == static_cast<ssize_t>(sizeof r) ? r.error : "the child died");
-      continue;
-    }
-    std::printf(
-        "x%-3d %zu triples, %zu labels: import %.2f s (RSS %.0f MB); walk %.2f s (incremental set's first walk %.2f s); "
-        "train %d epochs %.2f s\n"
-        "     teach -> new model serving: median %.0f ms, slowest %.0f ms (%d of %d swapped); extraction after one label "
-        "%.2f ms (median of 5)\n"
-        "     stored-grasp rank under load: p50 %.1f us, p99 %.1f us (%zu requests); RSS %.0f MB, peak %.0f MB\n",
-        factor, r.triples, r.labels, r.import_s, r.import_rss_mb, r.walk_s, r.incremental_walk_s, o.epochs, r.train_s,
-        r.teach_median_ms, r.teach_max_ms, r.swapped, o.teaches, r.update_ms, r.rank_p50_us, r.rank_p99_us, r.ranks, r.rss_mb,
-        r.hwm_mb);
-    std::fflush(stdout);
-    results.push_back(r);
-  }
-  if (results.size() > 1) {
-    const FactorResult& b = results.front();
-    std::printf("\ngrowth against x%d (data ratio = triples ratio):\n", b.factor);
-    for (size_t i = 1; i < results.size(); ++i) {
-      const FactorResult& r = results[i];
-      const double data = static_cast<double>(r.triples) / static_cast<double>(b.triples);
-      std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio, target <= 1.2); train %.1fx (%.2f, target <= 1.2); "
-                  "teach -> serving %.1fx; extraction after one label %.1fx; rank p99 %.2fx (target <= 1.5 at x100); RSS %.1fx\n",
-                  r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
-                  r.train_s / b.train_s / data, r.teach_median_ms / b.teach_median_ms, r.update_ms / b.update_ms,
-                  r.rank_p99_us / b.rank_p99_us, r.rss_mb / b.rss_mb);
-    }
-  }
+  PrintTargets(o, results);
   getloadavg(load, 3);
   std::printf("load average %.2f at the end\n", load[0]);
   if (temp) fs::remove_all(o.dir);
@@ -328,27 +431,48 @@ int RunBench(ScaleOptions o) {
 }
 
 }  // namespace
+}  // namespace cage::cli::scale
+
+namespace cage::cli {
 
 void RegisterScaleBench(CommandGroups& groups) {
-  auto o = std::make_shared<ScaleOptions>();
+  auto o = std::make_shared<scale::ScaleOptions>();
+  o->data = DefaultData();
   CLI::App* b = groups.bench->add_subcommand(
       "scale", "Learning at fleet scale: import, training, teach -> serving, stored-grasp rank latency and RSS on graphs\n"
-               "N times SG14000-R (object ids shifted per copy), each factor in a child process, with growth ratios");
+               "N times SG14000-R (object ids shifted per copy) in SQLite and PostgreSQL, each (store, factor) in a child\n"
+               "process, served by a real `cage serve` over DDS (run it in a network namespace:\n"
+               "  unshare -n bash -c 'ip link set lo up; cage bench scale --factor 1,10') or in process, with growth\n"
+               "ratios and issue 26's targets");
   b->add_option("--data", o->data, "SG14000-R folder (objects.csv, grasps.csv, labels.csv)")->capture_default_str();
   b->add_option("--factor", o->factors, "Copies of SG14000-R, e.g. 1,10,100")->delimiter(',')->capture_default_str()->check(CLI::Range(1, 1000));
+  b->add_option("--store", o->stores, "Stores, each measured: sqlite, postgres (a temporary cluster unless --postgres)")
+      ->delimiter(',')
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sqlite", "postgres"}));
+  b->add_option("--mode", o->mode, "serve: `cage serve --retrain-after 1 --retrain-bounded --retrain-nice 0` in a child process, "
+                                   "clients and teaches over DDS; in-process: the same serving in the bench's process, no DDS")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"serve", "in-process"}));
   b->add_option("--epochs", o->epochs, "Epochs of the full training timed (`cage train` uses 150)")->capture_default_str()->check(CLI::Range(1, 1000));
   b->add_option("--teaches", o->teaches, "Labels taught one after another, each retrained and swapped in")
       ->capture_default_str()
-      ->check(CLI::Range(1, 100));
-  b->add_option("--clients", o->clients, "Threads ranking a stored object without pause")->capture_default_str()->check(CLI::Range(0, 16));
-  b->add_option("--think-us", o->think_us, "Each ranking thread's pause between requests, µs (a client's round trip over DDS)")
+      ->check(CLI::Range(1, scale::kMaxTeaches));
+  b->add_option("--clients", o->clients, "Clients (threads) ranking a stored object's 20 grasps during the teaches")->capture_default_str()->check(CLI::Range(0, 16));
+  b->add_option("--think-us", o->think_us, "Each ranking client's pause between requests, µs")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000000));
   b->add_option("--retrain", o->retrain, "bounded (--retrain-bounded) or full (every label, 3 epochs)")
       ->capture_default_str()
       ->check(CLI::IsMember({"bounded", "full"}));
-  b->add_option("--dir", o->dir, "Folder for the stores (default: a temp dir, removed after)");
-  b->callback([o] { ExitWith(RunBench(*o)); });
+  b->add_option("--postgres", o->postgres, "A PostgreSQL database (libpq URI) the bench may wipe (kg::DropStore) instead of a "
+                                           "temporary cluster");
+  b->add_option("--domain", o->domain, "serve: DDS domain id of the first run (each next run the next id)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 224));
+  b->add_option("--serve-args", o->serve_args, "serve: more `cage serve` options, e.g. \"--retrain-nice 19\"");
+  b->add_option("--dir", o->dir, "Folder for the stores and the server logs (default: a temp dir, removed after)");
+  b->callback([o] { ExitWith(scale::RunBench(*o)); });
 }
 
 }  // namespace cage::cli
