@@ -51,7 +51,7 @@ std::string RetrainSummary::ToString() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "%s %s: check-slice MAP %.4f vs %.4f of the serving %s (%zu contexts); %zu examples, %zu taught; "
-                "extract %.0f ms, train %.0f ms, check %.0f ms, store %.0f ms, swap %.0f ms",
+                "extract %.1f ms, train %.0f ms, check %.0f ms, store %.0f ms, swap %.0f ms",
                 accepted ? "accepted" : "REFUSED", version.c_str(), map_new, map_serving, serving.c_str(),
                 holdout_contexts, examples, taught, extract_s * 1e3, train_s * 1e3, check_s * 1e3, store_s * 1e3,
                 swap_s * 1e3);

@@ -111,36 +111,97 @@ void Draw(const ExampleSet& set, const Split& split, int k, Taught* taught) {
   }
 }
 
-StatusOr<FewShotClass> RunClass(const ExampleSet& set, const Split& split, const FewShotOptions& options) {
+// The strategies from `base` (trained without the split's class): asked (options.ask's
+// criterion) and, with `with_random`, random; MAP per shots entry.
+Status RunStrategies(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
+                     const FewShotOptions& options, bool with_random, FewShotClass* out) {
+  Taught asked(split.test_contexts.size()), drawn(split.test_contexts.size());
+  const embeddings::WideDeepModel* current = &base;  // the model the next ask reads
+  std::unique_ptr<embeddings::WideDeepModel> last;
+  for (int k : options.shots) {
+    if (k == 0) {
+      CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, base.Predict(set, split.test_rows));
+      const SplitScore score = ScoreSplit(set, split, Protocol::kClassAllTasks, p);
+      out->ask_map.push_back(score.map), out->random_map.push_back(score.map);
+      out->ask_contexts.push_back(score.contexts), out->random_contexts.push_back(score.contexts);
+      continue;
+    }
+    CAGE_RETURN_IF_ERROR(Ask(set, split, *current, k, options, &asked));
+    CAGE_ASSIGN_OR_RETURN(auto a, TeachAndScore(set, split, base, asked, options));
+    out->ask_map.push_back(a.first.map), out->ask_contexts.push_back(a.first.contexts);
+    last = std::move(a.second);
+    current = last.get();
+    if (!with_random) continue;
+    Draw(set, split, k, &drawn);
+    CAGE_ASSIGN_OR_RETURN(auto r, TeachAndScore(set, split, base, drawn, options));
+    out->random_map.push_back(r.first.map), out->random_contexts.push_back(r.first.contexts);
+  }
+  return Status::Ok();
+}
+
+// Mean asked MAP over the shots with k > 0.
+double MeanAsked(const FewShotOptions& options, const std::vector<double>& ask_map) {
+  double sum = 0;
+  int n = 0;
+  for (size_t k = 0; k < options.shots.size(); ++k)
+    if (options.shots[k] > 0) sum += ask_map[k], ++n;
+  return n > 0 ? sum / n : 0.0;
+}
+
+// options.choose_from: the criterion for `outer`'s class, chosen on the training classes only —
+// each of them held out in turn from the others (`splits`: every class-all split), the protocol
+// run per criterion, the best mean asked MAP (over k > 0 and those classes) wins.
+StatusOr<embeddings::LabelCriterion> ChooseCriterion(const ExampleSet& set, const std::vector<Split>& splits, size_t outer,
+                                                     const FewShotOptions& options, FewShotClass* out) {
+  std::set<size_t> outer_test(splits[outer].test_rows.begin(), splits[outer].test_rows.end());
+  out->choice_scores.assign(options.choose_from.size(), 0.0);
+  size_t inner_classes = 0;
+  for (size_t j = 0; j < splits.size(); ++j) {
+    if (j == outer) continue;
+    Split inner = splits[j];  // class j held out; trained on the classes that are neither
+    std::set<size_t> test(inner.test_rows.begin(), inner.test_rows.end());
+    inner.train_rows.clear();
+    for (size_t r : splits[outer].train_rows)
+      if (!test.count(r) && !outer_test.count(r)) inner.train_rows.push_back(r);
+    embeddings::ModelOptions mo = options.model;
+    mo.seed = inner.seed;
+    CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
+                          embeddings::WideDeepModel::Train(set, inner.train_rows, mo));
+    for (size_t c = 0; c < options.choose_from.size(); ++c) {
+      FewShotOptions with = options;
+      with.ask.criterion = options.choose_from[c];
+      FewShotClass scored;
+      CAGE_RETURN_IF_ERROR(RunStrategies(set, inner, *base, with, false, &scored));
+      out->choice_scores[c] += MeanAsked(options, scored.ask_map);
+    }
+    ++inner_classes;
+  }
+  size_t best = 0;
+  for (size_t c = 0; c < out->choice_scores.size(); ++c) {
+    out->choice_scores[c] /= static_cast<double>(std::max<size_t>(1, inner_classes));
+    if (out->choice_scores[c] > out->choice_scores[best]) best = c;
+  }
+  return options.choose_from[best];
+}
+
+StatusOr<FewShotClass> RunClass(const ExampleSet& set, const std::vector<Split>& splits, size_t index,
+                                const FewShotOptions& options) {
+  const Split& split = splits[index];
   const auto start = std::chrono::steady_clock::now();
   FewShotClass out;
   out.held_out_class = split.held_out_class;
   out.seed = split.seed;
   out.contexts = split.test_contexts.size();
+  FewShotOptions chosen = options;
+  if (!options.choose_from.empty()) {
+    CAGE_ASSIGN_OR_RETURN(chosen.ask.criterion, ChooseCriterion(set, splits, index, options, &out));
+  }
+  out.criterion = embeddings::LabelCriterionName(chosen.ask.criterion);
   embeddings::ModelOptions mo = options.model;
   mo.seed = split.seed;
   CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
                         embeddings::WideDeepModel::Train(set, split.train_rows, mo));
-  Taught asked(split.test_contexts.size()), drawn(split.test_contexts.size());
-  const embeddings::WideDeepModel* current = base.get();  // the model the next ask reads
-  std::unique_ptr<embeddings::WideDeepModel> last;
-  for (int k : options.shots) {
-    if (k == 0) {
-      CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, base->Predict(set, split.test_rows));
-      const SplitScore score = ScoreSplit(set, split, Protocol::kClassAllTasks, p);
-      out.ask_map.push_back(score.map), out.random_map.push_back(score.map);
-      out.ask_contexts.push_back(score.contexts), out.random_contexts.push_back(score.contexts);
-      continue;
-    }
-    CAGE_RETURN_IF_ERROR(Ask(set, split, *current, k, options, &asked));
-    CAGE_ASSIGN_OR_RETURN(auto a, TeachAndScore(set, split, *base, asked, options));
-    out.ask_map.push_back(a.first.map), out.ask_contexts.push_back(a.first.contexts);
-    last = std::move(a.second);
-    current = last.get();
-    Draw(set, split, k, &drawn);
-    CAGE_ASSIGN_OR_RETURN(auto r, TeachAndScore(set, split, *base, drawn, options));
-    out.random_map.push_back(r.first.map), out.random_contexts.push_back(r.first.contexts);
-  }
+  CAGE_RETURN_IF_ERROR(RunStrategies(set, split, *base, chosen, true, &out));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
@@ -162,7 +223,7 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   size_t done = 0;
   auto work = [&] {
     for (size_t i = next++; i < splits.size(); i = next++) {
-      auto result = RunClass(set, splits[i], options);
+      auto result = RunClass(set, splits, i, options);
       if (!result.ok()) {
         errors[i] = result.status().WithContext("few-shot, class " + splits[i].held_out_class);
         continue;
@@ -197,7 +258,7 @@ std::string FormatFewShotTable(const FewShotReport& report) {
   std::snprintf(buf, sizeof buf,
                 "Few-shot: each class held out (all tasks), k labels taught per held-out context, asked for (%s, radius "
                 "%.2f) or at random (seeded);\n",
-                embeddings::LabelCriterionName(o.ask.criterion), o.ask.radius);
+                o.choose_from.empty() ? embeddings::LabelCriterionName(o.ask.criterion) : "chosen per class", o.ask.radius);
   s << buf;
   std::snprintf(buf, sizeof buf,
                 "warm retraining %d epochs at lr %g, taught rows x%d; MAP of the grasps not taught; seed %llu\n\n",
@@ -221,6 +282,18 @@ std::string FormatFewShotTable(const FewShotReport& report) {
   };
   for (const FewShotClass& c : report.classes) row(c.held_out_class, std::to_string(c.contexts), c.ask_map, c.random_map);
   row("mean", "", report.ask_mean, report.random_mean);
+  if (!o.choose_from.empty()) {
+    s << "\ncriterion per held-out class, chosen on the training classes (mean asked MAP over k > 0 there):\n";
+    for (const FewShotClass& c : report.classes) {
+      s << "  " << c.held_out_class << ": " << c.criterion << " (";
+      for (size_t k = 0; k < o.choose_from.size(); ++k) {
+        std::snprintf(buf, sizeof buf, "%s%s %.4f", k ? ", " : "", embeddings::LabelCriterionName(o.choose_from[k]),
+                      c.choice_scores[k]);
+        s << buf;
+      }
+      s << ")\n";
+    }
+  }
   return s.str();
 }
 
@@ -231,6 +304,8 @@ std::string FewShotToJson(const FewShotReport& report) {
   j["protocol"] = "few-shot";
   j["shots"] = o.shots;
   j["criterion"] = embeddings::LabelCriterionName(o.ask.criterion);
+  j["choose_from"] = json::array();
+  for (embeddings::LabelCriterion c : o.choose_from) j["choose_from"].push_back(embeddings::LabelCriterionName(c));
   j["radius"] = o.ask.radius;
   j["warm_epochs"] = o.warm.epochs;
   j["warm_learning_rate"] = o.warm.learning_rate;
@@ -245,6 +320,8 @@ std::string FewShotToJson(const FewShotReport& report) {
                             {"random_map", c.random_map},
                             {"ask_contexts_scored", c.ask_contexts},
                             {"random_contexts_scored", c.random_contexts},
+                            {"criterion", c.criterion},
+                            {"choice_scores", c.choice_scores},
                             {"seconds", c.seconds}});
   j["ask_mean"] = report.ask_mean;
   j["random_mean"] = report.random_mean;

@@ -24,6 +24,8 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kEntropy: return "entropy";
     case LabelCriterion::kSuitable: return "suitable";
     case LabelCriterion::kDiverse: return "diverse";
+    case LabelCriterion::kChange: return "change";
+    case LabelCriterion::kFacts: return "facts";
   }
   return "?";
 }
@@ -32,7 +34,9 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text.empty() || text == "diverse") return LabelCriterion::kDiverse;
   if (text == "entropy") return LabelCriterion::kEntropy;
   if (text == "suitable") return LabelCriterion::kSuitable;
-  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, suitable or entropy");
+  if (text == "change") return LabelCriterion::kChange;
+  if (text == "facts") return LabelCriterion::kFacts;
+  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, change, facts, suitable or entropy");
 }
 
 Status LabelQueryOptions::Validate() const {
@@ -63,6 +67,109 @@ const std::vector<float>& SiteOf(const ExampleSet& set, size_t row) {
   return g.site.empty() ? g.dense : g.site;
 }
 
+// The site facts a grasp's label teaches the model's crosses about: (slot, value) pairs.
+std::vector<std::pair<int, std::string_view>> FactsOf(const GraspFeatures& g) {
+  std::vector<std::pair<int, std::string_view>> out;
+  int slot = 0;
+  for (const std::string* f : {&g.kind, &g.approach, &g.region, &g.protrusion, &g.along}) {
+    if (!f->empty()) out.emplace_back(slot, *f);
+    ++slot;
+  }
+  return out;
+}
+
+// kFacts (label_query.h).
+std::vector<LabelPick> PickByNewFacts(const ExampleSet& set, std::span<const size_t> candidates,
+                                      std::span<const size_t> labelled, const std::vector<double>& uncertainty,
+                                      const std::vector<double>& entropy, int count) {
+  std::map<std::pair<int, std::string_view>, int> known;  // labels in the context with each fact
+  for (size_t r : labelled)
+    for (const auto& f : FactsOf(set.grasp_of(r))) ++known[f];
+  const size_t n = candidates.size();
+  std::vector<bool> taken(n, false);
+  std::vector<LabelPick> picks;
+  while (picks.size() < static_cast<size_t>(count) && picks.size() < n) {
+    size_t best = n;
+    double best_score = -1;
+    for (size_t i = 0; i < n; ++i) {
+      if (taken[i]) continue;
+      const auto facts = FactsOf(set.grasp_of(candidates[i]));
+      double novelty = facts.empty() ? 1.0 : 0.0;
+      for (const auto& f : facts) {
+        const auto it = known.find(f);
+        novelty += 1.0 / (1.0 + (it == known.end() ? 0 : it->second)) / static_cast<double>(facts.size());
+      }
+      const double score = uncertainty[i] * novelty;
+      if (score > best_score) best_score = score, best = i;
+    }
+    if (best == n) break;
+    taken[best] = true;
+    for (const auto& f : FactsOf(set.grasp_of(candidates[best]))) ++known[f];
+    picks.push_back({best, best_score, entropy[best], -1.0});
+  }
+  return picks;
+}
+
+// kChange (label_query.h): `context` holds the n candidates, then the grasps labelled in the
+// context; `distance` compares two rows of the set.
+template <typename Distance>
+std::vector<LabelPick> PickByExpectedChange(const Eigen::MatrixXd& p, const std::vector<size_t>& context, size_t n,
+                                            const Distance& distance, int count, const std::vector<double>& entropy) {
+  const size_t m = context.size();
+  // Pairwise site distances; the kernel's bandwidth is their median (the median heuristic).
+  Eigen::MatrixXd d = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(m), static_cast<Eigen::Index>(m));
+  std::vector<double> finite;
+  for (size_t a = 0; a < m; ++a)
+    for (size_t b = a + 1; b < m; ++b) {
+      const double x = distance(context[a], context[b]);
+      d(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b)) = d(static_cast<Eigen::Index>(b), static_cast<Eigen::Index>(a)) = x;
+      if (std::isfinite(x)) finite.push_back(x);
+    }
+  double h = 0;
+  if (!finite.empty()) {
+    std::nth_element(finite.begin(), finite.begin() + static_cast<std::ptrdiff_t>(finite.size() / 2), finite.end());
+    h = finite[finite.size() / 2];
+  }
+  // w(a, b): how much of b's label the model transfers to a. Without sites (or all alike) only
+  // a grasp's own label counts for it.
+  auto w = [&](size_t a, size_t b) {
+    if (a == b) return 1.0;
+    const double x = d(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b));
+    return h > 1e-12 && std::isfinite(x) ? std::exp(-x * x / (2 * h * h)) : 0.0;
+  };
+  // residual[j]: what is still unknown about candidate j's label, after the known ones.
+  std::vector<double> residual(n, 1.0);
+  for (size_t j = 0; j < n; ++j)
+    for (size_t l = n; l < m; ++l) residual[j] *= 1.0 - w(j, l);
+  std::vector<bool> taken(n, false);
+  std::vector<LabelPick> picks;
+  while (picks.size() < static_cast<size_t>(count) && picks.size() < n) {
+    size_t best = n;
+    double best_score = -1;
+    for (size_t i = 0; i < n; ++i) {
+      if (taken[i]) continue;
+      const double pi = p(static_cast<Eigen::Index>(i), kColSuitable);
+      if (!std::isfinite(pi)) continue;
+      // E over y ~ p(suitable) of the change |y - p_j| the label makes at each unlabelled grasp j.
+      double change = 0;
+      for (size_t j = 0; j < n; ++j) {
+        if (taken[j]) continue;
+        const double pj = p(static_cast<Eigen::Index>(j), kColSuitable);
+        if (std::isfinite(pj)) change += w(i, j) * residual[j] * (pi * (1 - pj) + (1 - pi) * pj);
+      }
+      if (change > best_score) best_score = change, best = i;
+    }
+    if (best == n) break;
+    double nearest = std::numeric_limits<double>::infinity();  // to a grasp labelled or picked before
+    for (size_t l = 0; l < m; ++l)
+      if (l >= n || taken[l]) nearest = std::min(nearest, d(static_cast<Eigen::Index>(best), static_cast<Eigen::Index>(l)));
+    taken[best] = true;
+    picks.push_back({best, best_score, entropy[best], std::isfinite(nearest) ? nearest : -1.0});
+    for (size_t j = 0; j < n; ++j) residual[j] *= 1.0 - w(j, best);
+  }
+  return picks;
+}
+
 }  // namespace
 
 std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t> candidates, const Eigen::MatrixXd& p,
@@ -75,6 +182,8 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
     entropy[i] = PredictiveEntropy(row);
     uncertainty[i] = options.criterion == LabelCriterion::kEntropy ? entropy[i] : SuitableEntropy(row(kColSuitable));
   }
+
+  if (options.criterion == LabelCriterion::kFacts) return PickByNewFacts(set, candidates, labelled, uncertainty, entropy, options.count);
 
   // Sites standardised per entry over the context's grasps (candidates and labelled ones) that
   // have one of the common length; a grasp without one is at no distance from anything known.
@@ -110,9 +219,15 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
     return std::sqrt(s);
   };
 
+  const double inf = std::numeric_limits<double>::infinity();
+  if (options.criterion == LabelCriterion::kChange) {
+    std::vector<size_t> context(candidates.begin(), candidates.end());
+    context.insert(context.end(), labelled.begin(), labelled.end());
+    return PickByExpectedChange(p, context, n, distance, options.count, entropy);
+  }
+
   // Distance of every candidate to the nearest grasp known in this context (labelled, then
   // picked) and to the nearest labelled in the object's other contexts.
-  const double inf = std::numeric_limits<double>::infinity();
   const bool diverse = options.criterion == LabelCriterion::kDiverse;
   std::vector<double> nearest(n, inf), nearest_elsewhere(n, inf);
   if (diverse)

@@ -62,6 +62,39 @@ TEST(FewShot, ZeroShotsIsTheClassAllNumberAndTaughtGraspsAreNotScored) {
   EXPECT_NE(FormatFewShotTable(*report).find("k=2 ask"), std::string::npos);
 }
 
+TEST(FewShot, TheCriterionIsChosenOnTheTrainingClassesAlone) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions options = Small();
+  options.choose_from = {embeddings::LabelCriterion::kSuitable, embeddings::LabelCriterion::kChange};
+  auto report = RunFewShot(set, options);
+  ASSERT_TRUE(report.ok()) << report.status().ToString();
+  ASSERT_EQ(report->classes.size(), 3u);
+  // Each class's asked numbers are those of its chosen criterion run on its own.
+  for (size_t c = 0; c < report->classes.size(); ++c) {
+    const FewShotClass& cls = report->classes[c];
+    SCOPED_TRACE(cls.held_out_class);
+    ASSERT_EQ(cls.choice_scores.size(), 2u);
+    const size_t best = cls.choice_scores[1] > cls.choice_scores[0] ? 1 : 0;
+    EXPECT_EQ(cls.criterion, embeddings::LabelCriterionName(options.choose_from[best]));
+    FewShotOptions fixed = Small();
+    fixed.ask.criterion = options.choose_from[best];
+    auto alone = RunFewShot(set, fixed);
+    ASSERT_TRUE(alone.ok());
+    EXPECT_EQ(alone->classes[c].ask_map, cls.ask_map);
+    EXPECT_EQ(alone->classes[c].random_map, cls.random_map);
+  }
+  // The held-out class's labels play no part in its own choice, and a part in the others'.
+  embeddings::ExampleSet changed = set;
+  const std::string first = report->classes[0].held_out_class;
+  for (embeddings::Example& e : changed.examples)
+    if (changed.objects[static_cast<size_t>(e.object)].object_class == first) e.label = -e.label;
+  auto again = RunFewShot(changed, options);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  EXPECT_EQ(again->classes[0].choice_scores, report->classes[0].choice_scores);
+  EXPECT_NE(again->classes[1].choice_scores, report->classes[1].choice_scores);
+  EXPECT_NE(FormatFewShotTable(*report).find("chosen on the training classes"), std::string::npos);
+}
+
 TEST(FewShot, BadOptionsAreTypedErrorsNamingTheField) {
   const embeddings::ExampleSet set = ToySet();
   FewShotOptions o = Small();

@@ -1,5 +1,5 @@
 // Label queries (cage/embeddings/label_query.h): the order each criterion asks in, the spread of
-// the diverse pick, the typed errors, and `cage ask`'s path over the toy graph.
+// the diverse pick, the expected-change pick, the typed errors, and `cage ask`'s path over the toy graph.
 #include "cage/embeddings/label_query.h"
 
 #include <gtest/gtest.h>
@@ -81,6 +81,53 @@ TEST(LabelQuery, DiverseSkipsNearDuplicatesAndGraspsLabelledAlready) {
   EXPECT_EQ(Order(PickLabels(set, rows, p, {}, four, {.count = 2})), (std::vector<size_t>{0, 2}));
 }
 
+TEST(LabelQuery, ExpectedChangeAsksWhereALabelMovesMostAndThenElsewhere) {
+  // A cluster of three uncertain grasps (0, 1, 2), one uncertain grasp far away (3), one nearly
+  // certain (4) farther still.
+  const ExampleSet set = Sites({0.0f, 0.1f, 0.2f, 10.0f, 20.0f, 0.05f});
+  const std::vector<size_t> rows = {0, 1, 2, 3, 4};
+  const Eigen::MatrixXd p = P({{0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.9, 0.05, 0.05}});
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, {}, {.count = 2, .criterion = LabelCriterion::kSuitable})),
+            (std::vector<size_t>{0, 1})) << "uncertainty alone asks for two of the cluster";
+  const auto change = PickLabels(set, rows, p, {}, {}, {.count = 2, .criterion = LabelCriterion::kChange});
+  ASSERT_EQ(change.size(), 2u);
+  EXPECT_LE(change[0].candidate, 2u) << "one of the cluster (its label moves all three)";
+  EXPECT_EQ(change[1].candidate, 3u) << "then the far uncertain one, not another of the cluster";
+  EXPECT_GT(change[0].score, change[1].score);
+  EXPECT_LT(change[0].nearest, 0);
+  EXPECT_GT(change[1].nearest, 1.0) << "the second pick is away from the first (sd)";
+  // Row 5 (inside the cluster) labelled in the context already: the far grasp first.
+  const std::vector<size_t> five = {5};
+  EXPECT_EQ(PickLabels(set, rows, p, five, {}, {.count = 1, .criterion = LabelCriterion::kChange})[0].candidate, 3u);
+  // Without sites only a grasp's own label counts: the order of p(suitable)'s uncertainty.
+  ExampleSet bare = set;
+  for (GraspFeatures& g : bare.grasps) g.site.clear();
+  const Eigen::MatrixXd q = P({{0.9, 0.05, 0.05}, {0.25, 0.25, 0.5}, {0.6, 0.1, 0.3}, {0.8, 0.1, 0.1}, {0.9, 0.05, 0.05}});
+  const auto alone = PickLabels(bare, rows, q, {}, {}, {.count = 3, .criterion = LabelCriterion::kChange});
+  EXPECT_EQ(Order(alone), (std::vector<size_t>{1, 2, 3}));
+  EXPECT_NEAR(alone[0].score, 2 * 0.5 * 0.5, 1e-12);
+}
+
+TEST(LabelQuery, FactsAsksForSiteFactsNotTaughtYet) {
+  // Grasps 0-2 on the handle's top, equally uncertain; 3 on the body's bottom, a little less.
+  ExampleSet set = Sites({0, 1, 2, 3, 4});
+  for (size_t i = 0; i < set.grasps.size(); ++i) {
+    GraspFeatures& g = set.grasps[i];
+    g.kind = i == 3 ? "body" : "handle";
+    g.region = i == 3 ? "bottom" : "top";
+    g.approach = "side";
+  }
+  const std::vector<size_t> rows = {0, 1, 2, 3};
+  const Eigen::MatrixXd p = P({{0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.25, 0.25, 0.5}, {0.4, 0.2, 0.4}});
+  const auto facts = PickLabels(set, rows, p, {}, {}, {.count = 2, .criterion = LabelCriterion::kFacts});
+  EXPECT_EQ(Order(facts), (std::vector<size_t>{0, 3})) << "the second pick on the facts the first did not teach";
+  EXPECT_NEAR(facts[0].score, std::log(2.0), 1e-12);
+  EXPECT_NEAR(facts[1].score, SuitableEntropy(0.4) * (1 + 1 + 0.5) / 3, 1e-12) << "approach 'side' taught once";
+  // Row 4 (handle, top, side) labelled in the context: the body grasp first.
+  const std::vector<size_t> four = {4};
+  EXPECT_EQ(PickLabels(set, rows, p, four, {}, {.count = 1, .criterion = LabelCriterion::kFacts})[0].candidate, 3u);
+}
+
 TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_TRUE(LabelQueryOptions{}.Validate().ok());
   EXPECT_EQ(LabelQueryOptions{.count = 0}.Validate().code(), StatusCode::kInvalidArgument);
@@ -90,6 +137,9 @@ TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_EQ(*ParseLabelCriterion(""), LabelCriterion::kDiverse);
   EXPECT_EQ(*ParseLabelCriterion("entropy"), LabelCriterion::kEntropy);
   EXPECT_EQ(*ParseLabelCriterion("suitable"), LabelCriterion::kSuitable);
+  EXPECT_EQ(*ParseLabelCriterion("change"), LabelCriterion::kChange);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kChange), "change");
+  EXPECT_EQ(*ParseLabelCriterion("facts"), LabelCriterion::kFacts);
   const auto bad = ParseLabelCriterion("margin");
   EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("diverse"), std::string::npos) << bad.status().message();

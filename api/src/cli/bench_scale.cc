@@ -352,8 +352,8 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
       std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio); train %.1fx (%.2f); teach -> serving %.1fx; "
                   "extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
                   r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
-                  r.train_s / b.train_s / data, Median(Delays(r)) / Median(Delays(b)), r.update_ms / b.update_ms,
-                  r.rank_p99_us / b.rank_p99_us, r.rss_mb / b.rss_mb);
+                  r.train_s / b.train_s / data, Median(Delays(r)) / Median(Delays(b)),
+                  b.update_ms > 0 ? r.update_ms / b.update_ms : 0.0, r.rank_p99_us / b.rank_p99_us, r.rss_mb / b.rss_mb);
     }
     std::printf("\n%s, targets (issue 26; %s):\n", store.c_str(),
                 o.mode == "serve" ? "cage serve over DDS" : "in process, no DDS");

@@ -34,7 +34,7 @@ struct EvalArgs {
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
   // --protocol few-shot (datasets/few_shot.h)
-  std::string shots = "0,1,3,5", ask_criterion = "diverse";
+  std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose;
   double ask_radius = 1.0, warm_learning_rate = 3e-3;
   int warm_epochs = 3, taught_weight = 20;
 };
@@ -91,6 +91,14 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
     return kExitUsage;
   }
   options.ask.criterion = *criterion;
+  for (const std::string& c : SplitList(args.ask_choose)) {
+    auto parsed = embeddings::ParseLabelCriterion(c);
+    if (!parsed.ok()) {
+      std::cerr << "cage eval: --ask-choose: " << parsed.status().message() << "\n";
+      return kExitUsage;
+    }
+    options.choose_from.push_back(*parsed);
+  }
   if (Status s = options.Validate(); !s.ok()) {
     std::cerr << "cage eval: few-shot: " << s.message() << "\n";
     return kExitUsage;
@@ -315,9 +323,14 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--shots", args->shots, "few-shot: labels taught per held-out context, ascending comma list (0-20)")
       ->capture_default_str();
   cmd->add_option("--ask-criterion", args->ask_criterion,
-                  "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites), suitable or entropy")
+                  "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites),\n"
+                  "change (expected model change over the grasp sites), facts (uncertainty on site facts not yet taught),\n"
+                  "suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "suitable", "entropy"}));
+      ->check(CLI::IsMember({"diverse", "change", "facts", "suitable", "entropy"}));
+  cmd->add_option("--ask-choose", args->ask_choose,
+                  "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
+                  "training classes only (each held out in turn from the others); replaces --ask-criterion");
   cmd->add_option("--ask-radius", args->ask_radius, "few-shot, diverse: site distance (standard deviations) that counts as apart")
       ->capture_default_str()
       ->check(CLI::Range(1e-6, 1e6));

@@ -43,6 +43,11 @@ struct FewShotOptions {
   embeddings::WarmStartOptions warm{.epochs = 3, .learning_rate = 3e-3};  // seed = split seed; lr: docs/results.md "Few-shot"
   int taught_weight = 20;                 // times a taught row is repeated (cage serve's default)
   embeddings::LabelQueryOptions ask;      // criterion and radius (count: set per step)
+  // Non-empty: the criterion is chosen per held-out class among these, on the training classes
+  // alone (nested: each training class held out in turn from the other training classes, the
+  // protocol's asked strategy run with every criterion, the best mean asked MAP over k > 0
+  // wins; ask.criterion is then unused). The held-out class never takes part in its choice.
+  std::vector<embeddings::LabelCriterion> choose_from;
   uint64_t seed = 2020;                   // split seeds as class-all's (SplitSeed)
   int jobs = 2;                           // threads over the held-out classes
   // Ok, or kInvalidArgument naming the bad field.
@@ -57,6 +62,8 @@ struct FewShotClass {
   std::vector<double> ask_map;       // per shots entry
   std::vector<double> random_map;    // per shots entry
   std::vector<size_t> ask_contexts, random_contexts;  // contexts scored (with a suitable grasp left)
+  std::string criterion;             // the asked strategy's (chosen, with choose_from)
+  std::vector<double> choice_scores;  // choose_from: each criterion's mean asked MAP on the training classes
   double seconds = 0;
 };
 

@@ -23,6 +23,24 @@
 //    parts teach the model three things, two side by side on a handle one. Equal scores (every
 //    grasp labelled for another task: all 0) go to the more uncertain. Without sites (no
 //    cage:siteGeometry and no grasp descriptor) e = 0 and the pick is kSuitable's.
+//  - kChange ("change"): expected model change. The retrained model moves its p(suitable) of a
+//    grasp j towards a taught label y of grasp i as far as it transfers what it learns between
+//    their sites; approximated by a kernel w(i, j) = exp(-d^2 / 2 h^2) over the standardised
+//    site distance d (h: the median distance between the context's grasps, the median
+//    heuristic; w(i, i) = 1), the expected change is
+//        C(i) = sum_j w(i, j) r_j E_{y ~ p_i}|y - p_j| = sum_j w(i, j) r_j (p_i (1 - p_j) + (1 - p_i) p_j)
+//    over the context's unlabelled grasps j (i itself included: its own uncertainty 2 p (1 - p)),
+//    r_j = prod over the grasps l labelled in the context or picked already of (1 - w(j, l)):
+//    what is still unknown about j. Picked greedily (each pick shrinks r around it), so a batch
+//    covers distinct sites and favours uncertain grasps whose neighbours are uncertain too or
+//    predicted the other way. Binary (suitable or not: what the ranking orders by). `radius` is
+//    not used. Without sites: w = identity, C(i) = 2 p_i (1 - p_i), kSuitable's order.
+//  - kFacts ("facts"): kSuitable's uncertainty times the share of the grasp's site facts (its
+//    part's kind, approach, height region, protrusion, position along the axis) the context's
+//    labels have not taught yet: U x mean over its facts f of 1 / (1 + n_f), n_f the grasps
+//    labelled in the context or picked already that share f. The model's wide crosses (task x
+//    region, ...) learn from a label only through the facts it carries: a label on facts not yet
+//    taught changes more of them. Picked greedily (n_f counts the picks). Without facts: U.
 // Measured on SG14000-R (`cage eval --protocol few-shot`, docs/results.md "Few-shot"): diverse
 // beat random labels at k = 1 and 3; entropy and suitable alone did not.
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
@@ -48,9 +66,9 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse };
-const char* LabelCriterionName(LabelCriterion criterion);  // "entropy", "suitable", "diverse"
-// "entropy", "suitable" or "diverse" ("" = the default, diverse); kInvalidArgument otherwise.
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts };
+const char* LabelCriterionName(LabelCriterion criterion);  // "entropy", "suitable", "diverse", "change", "facts"
+// "entropy", "suitable", "diverse", "change" or "facts" ("" = the default, diverse); kInvalidArgument otherwise.
 StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text);
 
 struct LabelQueryOptions {
