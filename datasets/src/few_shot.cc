@@ -90,9 +90,12 @@ Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeep
     ask.count = more;
     // The labels of the object's other contexts count for the distances, as `cage ask` counts them.
     std::vector<size_t> elsewhere;
-    const int object = set.contexts[split.test_contexts[i]].object;
+    // diverse-task: those of the same task only, as ContextLabels::same_task.
+    const embeddings::ContextGroup& here = set.contexts[split.test_contexts[i]];
+    const bool same_task_only = options.ask.criterion == embeddings::LabelCriterion::kDiverseTask;
     for (size_t j = 0; j < split.test_contexts.size(); ++j)
-      if (j != i && set.contexts[split.test_contexts[j]].object == object)
+      if (j != i && set.contexts[split.test_contexts[j]].object == here.object &&
+          (!same_task_only || set.contexts[split.test_contexts[j]].task == here.task))
         elsewhere.insert(elsewhere.end(), (*taught)[j].begin(), (*taught)[j].end());
     for (const embeddings::LabelPick& pick : embeddings::PickLabels(set, candidates, p, labelled, elsewhere, ask))
       labelled.push_back(candidates[pick.candidate]);

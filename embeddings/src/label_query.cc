@@ -26,6 +26,7 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kDiverse: return "diverse";
     case LabelCriterion::kChange: return "change";
     case LabelCriterion::kFacts: return "facts";
+    case LabelCriterion::kDiverseTask: return "diverse-task";
   }
   return "?";
 }
@@ -36,7 +37,8 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "suitable") return LabelCriterion::kSuitable;
   if (text == "change") return LabelCriterion::kChange;
   if (text == "facts") return LabelCriterion::kFacts;
-  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, change, facts, suitable or entropy");
+  if (text == "diverse-task") return LabelCriterion::kDiverseTask;
+  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, diverse-task, change, facts, suitable or entropy");
 }
 
 Status LabelQueryOptions::Validate() const {
@@ -228,7 +230,7 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 
   // Distance of every candidate to the nearest grasp known in this context (labelled, then
   // picked) and to the nearest labelled in the object's other contexts.
-  const bool diverse = options.criterion == LabelCriterion::kDiverse;
+  const bool diverse = options.criterion == LabelCriterion::kDiverse || options.criterion == LabelCriterion::kDiverseTask;
   std::vector<double> nearest(n, inf), nearest_elsewhere(n, inf);
   if (diverse)
     for (size_t i = 0; i < n; ++i) {
@@ -272,10 +274,14 @@ ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& 
   for (const kg::Term& c : store.Subjects(vocab::Node(vocab::kObjectP), object)) {  // its contexts
     const bool here =
         store.Object(c, vocab::Node(vocab::kTaskP)) == task && store.Object(c, vocab::Node(vocab::kStateP)) == state;
+    const bool same_task = !here && store.Object(c, vocab::Node(vocab::kTaskP)) == task;
     for (const kg::Term& label : store.Subjects(vocab::Node(vocab::kContextP), c))
-      if (auto g = store.Object(label, vocab::Node(vocab::kGraspP))) (here ? out.here : out.elsewhere).push_back(g->ToCompact());
+      if (auto g = store.Object(label, vocab::Node(vocab::kGraspP))) {
+        (here ? out.here : out.elsewhere).push_back(g->ToCompact());
+        if (same_task) out.same_task.push_back(g->ToCompact());
+      }
   }
-  for (auto* list : {&out.here, &out.elsewhere}) {
+  for (auto* list : {&out.here, &out.elsewhere, &out.same_task}) {
     std::sort(list->begin(), list->end());
     list->erase(std::unique(list->begin(), list->end()), list->end());
   }
@@ -302,6 +308,7 @@ StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ran
   }
   CAGE_ASSIGN_OR_RETURN(ExampleSet set, ExamplesFromRequest(store, all, ranker.model().features()));
   const ContextLabels labels = LabelledGraspsOf(store, request);
+  const std::vector<std::string>& other = options.criterion == LabelCriterion::kDiverseTask ? labels.same_task : labels.elsewhere;
   std::map<std::string_view, const RankedGrasp*> by_id;
   for (const RankedGrasp& g : ranked.grasps) by_id[g.id] = &g;
   auto in = [](const std::vector<std::string>& sorted, const std::string& id) {
@@ -313,7 +320,7 @@ StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ran
     const bool here = in(labels.here, id);
     if (here) labelled.push_back(r);
     else if (by_id.count(id)) candidates.push_back(r);
-    if (!here && in(labels.elsewhere, id)) elsewhere.push_back(r);
+    if (!here && in(other, id)) elsewhere.push_back(r);
   }
   Eigen::MatrixXd p(static_cast<Eigen::Index>(candidates.size()), 3);
   for (size_t i = 0; i < candidates.size(); ++i) {

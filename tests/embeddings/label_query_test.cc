@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -140,6 +141,7 @@ TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_EQ(*ParseLabelCriterion("change"), LabelCriterion::kChange);
   EXPECT_STREQ(LabelCriterionName(LabelCriterion::kChange), "change");
   EXPECT_EQ(*ParseLabelCriterion("facts"), LabelCriterion::kFacts);
+  EXPECT_EQ(*ParseLabelCriterion("diverse-task"), LabelCriterion::kDiverseTask);
   const auto bad = ParseLabelCriterion("margin");
   EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("diverse"), std::string::npos) << bad.status().message();
@@ -197,6 +199,17 @@ TEST(AskForLabels, NamesUnlabelledGraspsOfTheContextWithTheirScores) {
   EXPECT_TRUE(none->grasps.empty());
   const ContextLabels labels = LabelledGraspsOf(*toy.store, r);
   EXPECT_EQ(labels.here.size(), 4u) << "two parts x two grasps";
+  // For handover/hot, handover/empty's labels are the same task's; diverse-task reads only those.
+  r.state = "hot";
+  const ContextLabels hot = LabelledGraspsOf(*toy.store, r);
+  EXPECT_TRUE(hot.here.empty());
+  EXPECT_EQ(hot.same_task, labels.here);
+  EXPECT_TRUE(std::includes(hot.elsewhere.begin(), hot.elsewhere.end(), hot.same_task.begin(), hot.same_task.end()));
+  EXPECT_TRUE(labels.same_task.empty()) << "no other handover context of mug_1 is labelled";
+  auto task_only = AskForLabels(*toy.store, *toy.ranker, r, {.count = 3, .criterion = LabelCriterion::kDiverseTask});
+  ASSERT_TRUE(task_only.ok()) << task_only.status().ToString();
+  EXPECT_EQ(task_only->grasps.size(), 3u);
+  EXPECT_EQ(task_only->grasps[0].trace.steps[0].object, "diverse-task");
 }
 
 TEST(AskForLabels, BadInputIsATypedErrorNamingIt) {

@@ -324,10 +324,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
       ->capture_default_str();
   cmd->add_option("--ask-criterion", args->ask_criterion,
                   "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites),\n"
-                  "change (expected model change over the grasp sites), facts (uncertainty on site facts not yet taught),\n"
-                  "suitable or entropy")
+                  "diverse-task (the same, other contexts counted for the same task only), change (expected model change\n"
+                  "over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "change", "facts", "suitable", "entropy"}));
+      ->check(CLI::IsMember({"diverse", "diverse-task", "change", "facts", "suitable", "entropy"}));
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
                   "training classes only (each held out in turn from the others); replaces --ask-criterion");

@@ -23,6 +23,10 @@
 //    parts teach the model three things, two side by side on a handle one. Equal scores (every
 //    grasp labelled for another task: all 0) go to the more uncertain. Without sites (no
 //    cage:siteGeometry and no grasp descriptor) e = 0 and the pick is kSuitable's.
+//  - kDiverseTask ("diverse-task"): kDiverse with d' over the grasps labelled in the object's
+//    contexts of the same task only (its other states): a grasp labelled under another task
+//    still has its suitability for this one to teach. Callers pass those as `elsewhere`
+//    (ContextLabels::same_task; AskForLabels does).
 //  - kChange ("change"): expected model change. The retrained model moves its p(suitable) of a
 //    grasp j towards a taught label y of grasp i as far as it transfers what it learns between
 //    their sites; approximated by a kernel w(i, j) = exp(-d^2 / 2 h^2) over the standardised
@@ -66,9 +70,10 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts };
-const char* LabelCriterionName(LabelCriterion criterion);  // "entropy", "suitable", "diverse", "change", "facts"
-// "entropy", "suitable", "diverse", "change" or "facts" ("" = the default, diverse); kInvalidArgument otherwise.
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask };
+// "entropy", "suitable", "diverse", "change", "facts", "diverse-task"
+const char* LabelCriterionName(LabelCriterion criterion);
+// One of those names ("" = the default, diverse); kInvalidArgument otherwise.
 StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text);
 
 struct LabelQueryOptions {
@@ -105,6 +110,7 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 // (its object id, task and state) and in the object's other contexts. Empty without an object id.
 struct ContextLabels {
   std::vector<std::string> here, elsewhere;
+  std::vector<std::string> same_task;  // of elsewhere: labelled in the object's contexts of the request's task
 };
 ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request);
 
