@@ -45,8 +45,10 @@
 //    labelled in the context or picked already that share f. The model's wide crosses (task x
 //    region, ...) learn from a label only through the facts it carries: a label on facts not yet
 //    taught changes more of them. Picked greedily (n_f counts the picks). Without facts: U.
-// Measured on SG14000-R (`cage eval --protocol few-shot`, docs/results.md "Few-shot"): diverse
-// beat random labels at k = 1 and 3; entropy and suitable alone did not.
+// Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
+// "Few-shot"): chosen on the training classes alone, diverse has the best mean of these criteria
+// (hence the default); over three seeds the asked labels are level with random ones at k = 1
+// and behind them at k = 3 and 5.
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
 // candidates' order. Deterministic.
 #pragma once
