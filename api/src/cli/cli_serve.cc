@@ -179,6 +179,10 @@ int RunServe(const ServeArgs& args) {
     auto shared = embeddings::Ranker::FromModel(store, engine->ranker->shared_model(), engine->ranker->version(), precedents);
     if (!shared.ok()) return Fail("error", shared.status(), kExitError);
     engine->ranker = std::move(shared).value();
+    // The shared walk done now, before serving: else the first swap (a teach's retraining) or the
+    // first explanation pays it (15 s at SG14000-R x100, cage bench scale).
+    const auto reading = store.LockForReading();
+    engine->ranker->Warm();
   }
   auto backend = std::make_unique<api::LiveRankerBackend>(store, std::move(engine->ranker));
   // Serving a stored version `v` (activated by another process, or by the retrainer): its
