@@ -248,10 +248,13 @@ Status RunInProcess(const ScaleOptions& o, Prepared prepared, FactorResult* r) {
 // temporary folder, a Unix socket there, no TCP), stopped and removed by the destructor.
 class TemporaryPostgres {
  public:
-  ~TemporaryPostgres() {
+  ~TemporaryPostgres() { Stop(); }
+  // Idempotent; before the folder holding its state file is removed.
+  void Stop() {
     if (state_.empty()) return;
     const std::string cmd = "bash '" + Script() + "' stop '" + state_ + "' >/dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "cage bench scale: could not stop the PostgreSQL cluster\n");
+    state_.clear();
   }
   // The URI of its `postgres` database, or why there is none.
   StatusOr<std::string> Start(const fs::path& dir) {
@@ -426,6 +429,7 @@ int RunBench(ScaleOptions o) {
   PrintTargets(o, results);
   getloadavg(load, 3);
   std::printf("load average %.2f at the end\n", load[0]);
+  cluster.Stop();  // its state file is in o.dir
   if (temp) fs::remove_all(o.dir);
   return kExitOk;
 }
