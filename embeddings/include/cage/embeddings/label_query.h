@@ -23,8 +23,32 @@
 //    parts teach the model three things, two side by side on a handle one. Equal scores (every
 //    grasp labelled for another task: all 0) go to the more uncertain. Without sites (no
 //    cage:siteGeometry and no grasp descriptor) e = 0 and the pick is kSuitable's.
-// Measured on SG14000-R (`cage eval --protocol few-shot`, docs/results.md "Few-shot"): diverse
-// beat random labels at k = 1 and 3; entropy and suitable alone did not.
+//  - kDiverseTask ("diverse-task"): kDiverse with d' over the grasps labelled in the object's
+//    contexts of the same task only (its other states): a grasp labelled under another task
+//    still has its suitability for this one to teach. Callers pass those as `elsewhere`
+//    (ContextLabels::same_task; AskForLabels does).
+//  - kChange ("change"): expected model change. The retrained model moves its p(suitable) of a
+//    grasp j towards a taught label y of grasp i as far as it transfers what it learns between
+//    their sites; approximated by a kernel w(i, j) = exp(-d^2 / 2 h^2) over the standardised
+//    site distance d (h: the median distance between the context's grasps, the median
+//    heuristic; w(i, i) = 1), the expected change is
+//        C(i) = sum_j w(i, j) r_j E_{y ~ p_i}|y - p_j| = sum_j w(i, j) r_j (p_i (1 - p_j) + (1 - p_i) p_j)
+//    over the context's unlabelled grasps j (i itself included: its own uncertainty 2 p (1 - p)),
+//    r_j = prod over the grasps l labelled in the context or picked already of (1 - w(j, l)):
+//    what is still unknown about j. Picked greedily (each pick shrinks r around it), so a batch
+//    covers distinct sites and favours uncertain grasps whose neighbours are uncertain too or
+//    predicted the other way. Binary (suitable or not: what the ranking orders by). `radius` is
+//    not used. Without sites: w = identity, C(i) = 2 p_i (1 - p_i), kSuitable's order.
+//  - kFacts ("facts"): kSuitable's uncertainty times the share of the grasp's site facts (its
+//    part's kind, approach, height region, protrusion, position along the axis) the context's
+//    labels have not taught yet: U x mean over its facts f of 1 / (1 + n_f), n_f the grasps
+//    labelled in the context or picked already that share f. The model's wide crosses (task x
+//    region, ...) learn from a label only through the facts it carries: a label on facts not yet
+//    taught changes more of them. Picked greedily (n_f counts the picks). Without facts: U.
+// Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
+// "Few-shot"): chosen on the training classes alone, diverse has the best mean of these criteria
+// (hence the default); over three seeds the asked labels are level with random ones at k = 1
+// and behind them at k = 3 and 5.
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
 // candidates' order. Deterministic.
 #pragma once
@@ -48,9 +72,10 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse };
-const char* LabelCriterionName(LabelCriterion criterion);  // "entropy", "suitable", "diverse"
-// "entropy", "suitable" or "diverse" ("" = the default, diverse); kInvalidArgument otherwise.
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask };
+// "entropy", "suitable", "diverse", "change", "facts", "diverse-task"
+const char* LabelCriterionName(LabelCriterion criterion);
+// One of those names ("" = the default, diverse); kInvalidArgument otherwise.
 StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text);
 
 struct LabelQueryOptions {
@@ -87,6 +112,7 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 // (its object id, task and state) and in the object's other contexts. Empty without an object id.
 struct ContextLabels {
   std::vector<std::string> here, elsewhere;
+  std::vector<std::string> same_task;  // of elsewhere: labelled in the object's contexts of the request's task
 };
 ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request);
 
