@@ -21,7 +21,9 @@
 // robot stood) or the image histograms. Every feature is standardised on the training rows.
 //
 // Fit minimises the mean negative log-likelihood of "suitable" (label 1) vs not + l2/2 |w|²
-// with Ceres's L-BFGS from w = 0: deterministic and convex. With `calibrate` and at least two
+// with Ceres's L-BFGS from w = 0: deterministic and convex. Rows with the same inputs are summed
+// as one group (same objective, fewer and denser rows); rows that all carry one label give an
+// intercept-only head, which ties every grasp. With `calibrate` and at least two
 // object classes in the rows, the logit is then calibrated for classes never seen: the head is
 // refitted once per training class with that class left out, its logits on the left-out class
 // collected, and a scale a and bias b fitted (Ceres, NLL of sigmoid(a z + b)) on those — the
