@@ -17,13 +17,33 @@
 
 #include "cage/embeddings/attribution.h"
 #include "cage/embeddings/model.h"
+#include "attribution_internal.h"
 #include "model_internal.h"
 
 namespace cage::embeddings {
+namespace attribution_internal {
+
+// What every attribution of one model reads, made once (WideDeepModel::Impl::attribution_net):
+// the network in double, each embedded field's first-layer rows, the parts' encoder rows, and
+// the baseline's first-layer pre-activation and wide logits.
+struct AttributionNet {
+  NetD net;
+  MatD wide_w, first_grasp, first_obj;  // the wide weights, the grasp and object rows of the first layer
+  MatD field_rows[kFieldCount];         // per embedded field: vocabulary x h1, its values' first-layer rows
+  MatD part_rows[2];                    // affordance, material: vocabulary x pd, their part-encoder rows
+  RowD part_base;                       // a part with an OOV affordance and material
+  RowD A;                               // the baseline's first-layer pre-activation, without the parts
+  Eigen::RowVector3d w0 = Eigen::RowVector3d::Zero();  // its wide logits
+  int emb_col[kFieldCount] = {};        // first-layer row of each embedded field (-1: none)
+  int sem_col[kAllFields] = {};         // first-layer row of each semantic field's one-hot OOV column
+  bool sem_deep = false;
+};
+
+}  // namespace attribution_internal
+
 namespace {
 
-using MatD = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using RowD = Eigen::RowVectorXd;
+using namespace attribution_internal;
 
 constexpr const char* kQuantityNames[kQuantityCount] = {
     "position along the object's longest extent", "position along its middle extent",
@@ -37,312 +57,128 @@ constexpr int kSgGraspQuantity[5] = {kPositionLongestAxis, kPositionMiddleAxis, 
                                      kOpeningDistance};
 constexpr int kSiteQuantity[5] = {kSiteHeight, kOpeningAngle, kSiteAlong, kSiteAcross, kSiteTowardsWideEnd};
 
-// The network's weights in double (per call: a few thousand numbers).
-struct NetD {
-  bool wide = false, deep = false, parts = false, max_pool = false;
-  int d = 0, pd = 0, h1 = 0;
-  MatD part_w, first_top;  // 2d x pd; pd x h1 (the pooled parts' rows of the first layer)
-  RowD part_b;
-  std::vector<MatD> w;     // hidden layers: W_l (in x out)
-  std::vector<RowD> b;
-  void From(const Network<float>& net) {
-    const NetShape& s = net.shape;
-    wide = s.use_wide;
-    deep = s.use_deep;
-    parts = deep && s.use_parts;
-    max_pool = s.max_pool;
-    d = s.embedding_dim;
-    pd = s.part_dim;
-    h1 = s.FirstWidth();
-    if (parts) {
-      part_w = net.params[internal::kPartW].cast<double>();
-      part_b = net.params[internal::kPartB].row(0).cast<double>();
-      first_top = net.params[internal::kFirstObj].topRows(pd).cast<double>();
-    }
-    w.clear();
-    b.clear();
-    if (!deep) return;
-    for (size_t l = 0; l < s.hidden.size(); ++l) {
-      w.push_back(net.params[internal::kLayersBegin + 2 * l].cast<double>());
-      b.push_back(net.params[internal::kLayersBegin + 2 * l + 1].row(0).cast<double>());
-    }
-  }
-};
-
-// One row as lines from the baseline: input(m) = baseline + m_G (input - baseline) per group G.
-struct RowPath {
-  RowD A;            // first-layer pre-activation at the baseline, without the parts
-  MatD U;            // G x h1: each group's first-layer direction (not the parts')
-  MatD DW;           // G x 3: each group's wide-logit direction
-  Eigen::RowVector3d w0 = Eigen::RowVector3d::Zero();  // wide logits at the baseline
-  MatD P0;           // P x pd: part pre-activations at the baseline
-  MatD PD;           // 2P x pd: part j's affordance direction (row 2j), material direction (2j + 1)
-  std::vector<int> part_group;  // 2P: the group of each PD row (-1: none)
-};
-
-double Softplus(double x) { return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x)); }
 double Sigmoid(double x) { return x >= 0 ? 1.0 / (1.0 + std::exp(-x)) : std::exp(x) / (1.0 + std::exp(x)); }
-// F = l2 - log(exp l0 + exp l1).
-double LogOdds(const Eigen::RowVector3d& l) {
-  const double m = std::max(l(0), l(1));
-  return l(2) - (m + std::log(std::exp(l(0) - m) + std::exp(l(1) - m)));
+
+std::shared_ptr<const AttributionNet> MakeAttributionNet(const WideDeepModel::Impl& m) {
+  auto out = std::make_shared<AttributionNet>();
+  AttributionNet& an = *out;
+  const Network<float>& network = m.net;
+  const NetShape& s = network.shape;
+  const auto& params = network.params;
+  NetD& net = an.net;
+  net.wide = s.use_wide;
+  net.deep = s.use_deep;
+  net.parts = net.deep && s.use_parts;
+  net.max_pool = s.max_pool;
+  net.d = s.embedding_dim;
+  net.pd = s.part_dim;
+  net.h1 = s.FirstWidth();
+  const int h1 = net.h1;
+  if (net.parts) {
+    net.part_w = params[internal::kPartW].cast<double>();
+    net.part_b = params[internal::kPartB].row(0).cast<double>();
+    net.first_top = params[internal::kFirstObj].topRows(net.pd).cast<double>();
+    const int dd = s.embedding_dim;
+    const MatD wa = net.part_w.topRows(dd), wm = net.part_w.bottomRows(dd);
+    an.part_rows[0] = params[internal::kTableAffordance].cast<double>() * wa;
+    an.part_rows[1] = params[internal::kTableMaterial].cast<double>() * wm;
+    an.part_base = an.part_rows[0].row(0) + an.part_rows[1].row(0) + net.part_b;
+  }
+  if (net.deep)
+    for (size_t l = 0; l < s.hidden.size(); ++l) {
+      net.w.push_back(params[internal::kLayersBegin + 2 * l].cast<double>());
+      net.wt.push_back(net.w.back().transpose());
+      net.b.push_back(params[internal::kLayersBegin + 2 * l + 1].row(0).cast<double>());
+    }
+  an.wide_w = params[internal::kWideW].cast<double>();
+  if (net.wide) {
+    an.w0 = params[internal::kWideB].row(0).cast<double>();
+    for (const WideGroup& g : m.groups) an.w0 += an.wide_w.row(g.offset);
+  }
+  an.first_grasp = params[internal::kFirstGrasp].cast<double>();
+  an.first_obj = params[internal::kFirstObj].cast<double>();
+  for (int f = 0, col = 0; f < kFieldCount; ++f) {
+    an.emb_col[f] = s.use_field[f] ? col : -1;
+    if (s.use_field[f]) col += s.embedding_dim;
+  }
+  const int grasp_sem0 = m.grasp_std.dim() + m.site_std.dim();
+  const int object_sem0 = (s.use_parts ? s.part_dim : 0) + m.object_std.dim();
+  for (int f = kFieldCount, gc = 0, oc = 0; f < kAllFields; ++f) {
+    const int size = m.vocabs[kFieldVocab[f]].size();
+    if (f < kFirstObjectSemantic) an.sem_col[f] = grasp_sem0 + gc, gc += size;
+    else an.sem_col[f] = object_sem0 + oc, oc += size;
+  }
+  an.sem_deep = net.deep && m.SemanticDeep();
+  // The baseline: every used field's OOV row (the fields a row has at their value differ from it).
+  an.A = net.deep ? RowD(params[internal::kFirstB].row(0).cast<double>()) : RowD();
+  for (int f = 0; f < kAllFields && net.deep; ++f) {
+    if (!m.FieldUsed(f)) continue;
+    if (f < kFieldCount && an.emb_col[f] >= 0) {
+      const auto block = params[internal::kFirstEmb].middleRows(an.emb_col[f], s.embedding_dim).cast<double>();
+      an.field_rows[f] = params[internal::TableOf(f)].cast<double>() * block;
+      an.A += an.field_rows[f].row(0);
+    } else if (an.sem_deep && f >= kFieldCount) {
+      an.A += (f < kFirstObjectSemantic ? an.first_grasp : an.first_obj).row(an.sem_col[f]);
+    }
+  }
+  (void)h1;
+  return out;
 }
 
-// A unit is on over the piece that starts here: positive, or at zero and rising.
-inline bool On(double q, double slope) {
-  constexpr double kTol = 1e-12;
-  return q > kTol || (q >= -kTol && slope > 0);
-}
-
-// The logits at `keep` (per group).
-Eigen::RowVector3d Evaluate(const NetD& net, const RowPath& r, std::span<const double> keep) {
-  Eigen::RowVector3d logits = r.w0;
-  const Eigen::Index G = r.U.rows();
-  for (Eigen::Index g = 0; g < G; ++g) logits += keep[g] * r.DW.row(g);
-  if (!net.deep) return logits;
-  RowD z = r.A;
-  for (Eigen::Index g = 0; g < G; ++g) z += keep[g] * r.U.row(g);
-  const Eigen::Index P = r.P0.rows();
-  if (net.parts && P > 0) {
-    RowD pooled = RowD::Zero(net.pd);
-    if (net.max_pool) pooled.setConstant(-std::numeric_limits<double>::infinity());
-    for (Eigen::Index j = 0; j < P; ++j) {
-      RowD p = r.P0.row(j);
-      for (int k = 0; k < 2; ++k)
-        if (const int g = r.part_group[2 * j + k]; g >= 0) p += keep[g] * r.PD.row(2 * j + k);
-      p = p.cwiseMax(0.0);
-      if (net.max_pool) pooled = pooled.cwiseMax(p);
-      else pooled += p;
-    }
-    if (!net.max_pool) pooled /= double(P);
-    z += pooled * net.first_top;
-  }
-  for (size_t l = 0; l < net.w.size(); ++l) z = z.cwiseMax(0.0) * net.w[l] + net.b[l];
-  return logits + z;
-}
-
-// Working memory of Integrate (per thread): a row's pieces allocate nothing after the first row.
-struct IntegrateScratch {
-  RowD D, Gz, pooled, pooled_s, gp;
-  MatD S, Gp, act, act_s;
-  Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> part_on;
-  std::vector<RowD> z, zs, g;  // per layer: pre-activation, its slope, F's covector
-  std::vector<Eigen::Array<bool, 1, Eigen::Dynamic>> masks;
-  std::vector<int> best;
-};
-
-// Integrated gradients along keep = (α, ..., α), α from 0 to 1, piece by piece. Returns the
-// groups' values and the number of pieces.
-int Integrate(const NetD& net, const RowPath& r, IntegrateScratch& x, std::vector<double>* out) {
-  const Eigen::Index G = r.U.rows(), P = net.parts ? r.P0.rows() : 0;
-  const Eigen::RowVector3d dw = r.DW.colwise().sum();
-  const size_t L = net.w.size();
-  if (net.deep) {
-    x.D.noalias() = r.U.colwise().sum();
-    x.Gz.setZero(net.h1);
-    x.z.resize(L + 1);
-    x.zs.resize(L + 1);
-    x.g.resize(L + 1);
-    x.masks.resize(L);
-    x.z[0].resize(net.h1);
-    for (size_t k = 0; k < L; ++k) {
-      x.z[k + 1].resize(net.w[k].cols());
-      x.masks[k].resize(net.w[k].rows());
-    }
-  }
-  if (P > 0) {
-    x.S.setZero(P, net.pd);  // part pre-activation slopes along the path
-    for (Eigen::Index j = 0; j < P; ++j)
-      for (int k = 0; k < 2; ++k)
-        if (r.part_group[2 * j + k] >= 0) x.S.row(j) += r.PD.row(2 * j + k);
-    x.Gp.setZero(P, net.pd);  // ∫ dF/d(part pre-activation) dα
-    x.act.resize(P, net.pd);
-    x.act_s.resize(P, net.pd);
-    x.part_on.resize(P, net.pd);
-    x.best.assign(static_cast<size_t>(net.pd), 0);
-  }
-  Eigen::RowVector3d Gw = Eigen::RowVector3d::Zero();
-  double a = 0.0;
-  int pieces = 0;
-  while (a < 1.0 && pieces < 100000) {
-    double t = 1.0;
-    auto crossing = [&](double q, double s, bool on) {  // where a unit at q with slope s switches
-      if ((on && s < 0) || (!on && s > 0)) {
-        const double at = a - q / s;
-        if (at > a) t = std::min(t, at);
-      }
-    };
-    Eigen::RowVector3d l = r.w0 + a * dw, ls = dw;
-    if (net.deep) {
-      RowD& z = x.z[0];
-      RowD& zs = x.zs[0];
-      z.noalias() = r.A + a * x.D;
-      zs = x.D;
-      if (P > 0) {
-        for (Eigen::Index j = 0; j < P; ++j)
-          for (int c = 0; c < net.pd; ++c) {
-            const double q = r.P0(j, c) + a * x.S(j, c), s = x.S(j, c);
-            const bool on = On(q, s);
-            x.part_on(j, c) = on;
-            x.act(j, c) = on ? q : 0.0;
-            x.act_s(j, c) = on ? s : 0.0;
-            crossing(q, s, on);
-          }
-        if (net.max_pool) {
-          x.pooled.resize(net.pd);
-          x.pooled_s.resize(net.pd);
-          for (int c = 0; c < net.pd; ++c) {
-            int k = 0;  // the arg-max over the piece: the largest, then the steepest
-            for (int j = 1; j < P; ++j)
-              if (x.act(j, c) > x.act(k, c) + 1e-12 || (x.act(j, c) >= x.act(k, c) - 1e-12 && x.act_s(j, c) > x.act_s(k, c)))
-                k = j;
-            x.best[static_cast<size_t>(c)] = k;
-            x.pooled(c) = x.act(k, c);
-            x.pooled_s(c) = x.act_s(k, c);
-            for (int j = 0; j < P; ++j)
-              if (j != k && x.act_s(j, c) > x.act_s(k, c))
-                crossing(x.act(j, c) - x.act(k, c), x.act_s(j, c) - x.act_s(k, c), false);
-          }
-        } else {
-          x.pooled.noalias() = x.act.colwise().sum() / double(P);
-          x.pooled_s.noalias() = x.act_s.colwise().sum() / double(P);
-        }
-        z.noalias() += x.pooled * net.first_top;
-        zs.noalias() += x.pooled_s * net.first_top;
-      }
-      for (size_t k = 0; k < L; ++k) {
-        RowD& h = x.z[k];
-        RowD& hs = x.zs[k];
-        for (Eigen::Index c = 0; c < h.size(); ++c) {
-          const bool on = On(h(c), hs(c));
-          x.masks[k](c) = on;
-          crossing(h(c), hs(c), on);
-          if (!on) h(c) = hs(c) = 0.0;
-        }
-        x.z[k + 1].noalias() = h * net.w[k];
-        x.z[k + 1] += net.b[k];
-        x.zs[k + 1].noalias() = hs * net.w[k];
-      }
-      l += x.z[L];
-      ls += x.zs[L];
-    }
-    // F's derivative on the piece: (-σ(l0 - l1), -σ(l1 - l0), 1) · the logits' slopes.
-    const double len = t - a, c0 = l(0) - l(1), cs = ls(0) - ls(1);
-    const double i0 = std::abs(cs * len) > 1e-7 ? (Softplus(c0 + cs * len) - Softplus(c0)) / cs
-                                                 : len * Sigmoid(c0 + 0.5 * cs * len);
-    const Eigen::RowVector3d g(-i0, -(len - i0), len);
-    Gw += g;
-    if (net.deep) {
-      x.g[L] = g;
-      for (size_t k = L; k-- > 0;) {
-        x.g[k].noalias() = x.g[k + 1] * net.w[k].transpose();
-        for (Eigen::Index c = 0; c < x.g[k].size(); ++c)
-          if (!x.masks[k](c)) x.g[k](c) = 0.0;
-      }
-      const RowD& gz = x.g[0];
-      x.Gz += gz;
-      if (P > 0) {
-        x.gp.noalias() = gz * net.first_top.transpose();
-        for (int c = 0; c < net.pd; ++c) {
-          if (net.max_pool) {
-            const int j = x.best[static_cast<size_t>(c)];
-            if (x.part_on(j, c)) x.Gp(j, c) += x.gp(c);
-          } else {
-            for (Eigen::Index j = 0; j < P; ++j)
-              if (x.part_on(j, c)) x.Gp(j, c) += x.gp(c) / double(P);
-          }
-        }
-      }
-    }
-    a = t;
-    ++pieces;
-  }
-  out->assign(static_cast<size_t>(G), 0.0);
-  for (Eigen::Index gi = 0; gi < G; ++gi) {
-    double v = r.DW.row(gi).dot(Gw);
-    if (net.deep) v += r.U.row(gi).dot(x.Gz);
-    (*out)[static_cast<size_t>(gi)] = v;
-  }
-  for (Eigen::Index j = 0; j < P; ++j)
-    for (int k = 0; k < 2; ++k)
-      if (const int gi = r.part_group[2 * j + k]; gi >= 0) (*out)[static_cast<size_t>(gi)] += r.PD.row(2 * j + k).dot(x.Gp.row(j));
-  return pieces;
+// The model's AttributionNet, made on first use.
+std::shared_ptr<const AttributionNet> NetOf(const WideDeepModel::Impl& m) {
+  std::lock_guard<std::mutex> lock(m.attribution_mu);
+  if (!m.attribution_net) m.attribution_net = MakeAttributionNet(m);
+  return m.attribution_net;
 }
 
 }  // namespace
 
 // Builds the groups of batch row `b` (set row `row`) into `path` and `groups`.
-static void BuildPath(const WideDeepModel::Impl& m, const NetD& net, const ExampleSet& set, size_t row,
+static void BuildPath(const WideDeepModel::Impl& m, const AttributionNet& an, const ExampleSet& set, size_t row,
                       const EncodedBatch<float>& batch, Eigen::Index b, RowPath* path,
                       std::vector<InputAttribution>* groups) {
   groups->clear();
+  const NetD& net = an.net;
   const NetShape& shape = m.net.shape;
-  const auto& params = m.net.params;
-  const int h1 = net.h1;
-  // Rows of the directions, grown per group.
-  std::vector<RowD> U;
-  std::vector<Eigen::RowVector3d> DW;
-  RowD A = net.deep ? RowD(params[internal::kFirstB].row(0).cast<double>()) : RowD();
-  Eigen::RowVector3d w0 = Eigen::RowVector3d::Zero();
-  if (net.wide) {
-    w0 = params[internal::kWideB].row(0).cast<double>();
-    for (const WideGroup& g : m.groups) w0 += params[internal::kWideW].row(g.offset).cast<double>();
-  }
+  const int h1 = net.deep ? net.h1 : 0;
+  const int u_obj = batch.object[b];
+  const int q0 = batch.part_offsets[u_obj], P = net.parts ? batch.part_offsets[u_obj + 1] - q0 : 0;
+  // Every group's rows, written in place (at most one per field, cross, part input and quantity).
+  thread_local MatD U, DW;
+  const Eigen::Index most = kAllFields + static_cast<Eigen::Index>(m.groups.size()) + 2 * P + kQuantityCount + 2;
+  if (U.rows() < most || U.cols() != h1) U.resize(most, h1);
+  if (DW.rows() < most) DW.resize(most, 3);
   auto add = [&](InputGroupKind kind, int index, int part, std::string_view name, std::string_view value) {
+    const size_t gi = groups->size();
     groups->push_back({kind, index, part, name, value, 0.0});
-    U.push_back(RowD::Zero(net.deep ? h1 : 0));
-    DW.push_back(Eigen::RowVector3d::Zero());
-    return groups->size() - 1;
+    U.row(static_cast<Eigen::Index>(gi)).setZero();
+    DW.row(static_cast<Eigen::Index>(gi)).setZero();
+    return gi;
   };
-  auto wide_delta = [&](size_t k, int slot) {  // wide group k's slot against its OOV slot
-    if (!net.wide) return Eigen::RowVector3d(Eigen::RowVector3d::Zero());
-    const WideGroup& g = m.groups[k];
-    return Eigen::RowVector3d(params[internal::kWideW].row(slot).cast<double>() -
-                              params[internal::kWideW].row(g.offset).cast<double>());
+  auto wide_delta = [&](size_t k, int slot, Eigen::Index gi) {  // wide group k's slot against its OOV slot
+    if (net.wide) DW.row(gi) = an.wide_w.row(slot) - an.wide_w.row(m.groups[k].offset);
   };
   const int* wide_ids = batch.wide.data() + b * batch.wide.cols();
   int cat[kAllFields];
   for (int f = 0; f < kFieldCount; ++f) cat[f] = batch.cat(b, f);
   for (int f = kFieldCount; f < kAllFields; ++f) cat[f] = batch.sem(b, f - kFieldCount);
-  // The first-layer rows of the embeddings and of the one-hot semantic columns.
-  int emb_col[kFieldCount];
-  for (int f = 0, col = 0; f < kFieldCount; ++f) {
-    emb_col[f] = shape.use_field[f] ? col : -1;
-    if (shape.use_field[f]) col += shape.embedding_dim;
-  }
-  const int grasp_sem0 = m.grasp_std.dim() + m.site_std.dim();
-  const int object_sem0 = (shape.use_parts ? shape.part_dim : 0) + m.object_std.dim();
-  int sem_col[kAllFields] = {};
-  for (int f = kFieldCount, gc = 0, oc = 0; f < kAllFields; ++f) {
-    const int size = m.vocabs[kFieldVocab[f]].size();
-    if (f < kFirstObjectSemantic) sem_col[f] = grasp_sem0 + gc, gc += size;
-    else sem_col[f] = object_sem0 + oc, oc += size;
-  }
-  const bool sem_deep = net.deep && m.SemanticDeep();
 
-  // Categorical fields: embedding (or one-hot) and wide one-hot.
+  // Categorical fields: embedding (or one-hot) and wide one-hot, against their OOV value.
   for (int f = 0; f < kAllFields; ++f) {
     if (!m.FieldUsed(f)) continue;
     const int id = cat[f];
-    RowD u = RowD::Zero(net.deep ? h1 : 0), base = RowD::Zero(net.deep ? h1 : 0);
-    if (net.deep && f < kFieldCount && emb_col[f] >= 0) {
-      const Mat<float>& table = params[internal::TableOf(f)];
-      const auto block = params[internal::kFirstEmb].middleRows(emb_col[f], shape.embedding_dim).cast<double>();
-      base = table.row(0).cast<double>() * block;
-      u = table.row(id).cast<double>() * block - base;
-    } else if (sem_deep && f >= kFieldCount) {
-      const Mat<float>& W = f < kFirstObjectSemantic ? params[internal::kFirstGrasp] : params[internal::kFirstObj];
-      base = W.row(sem_col[f]).cast<double>();
-      u = W.row(sem_col[f] + id).cast<double>() - base;
-    }
-    if (net.deep) A += base;
-    Eigen::RowVector3d dw = Eigen::RowVector3d::Zero();
-    for (size_t k = 0; k < m.groups.size(); ++k)
-      if (m.groups[k].field == f) dw = wide_delta(k, wide_ids[k]);
     if (id == 0) continue;  // at the baseline already
-    const size_t gi = add(InputGroupKind::kField, f, -1, kFieldNames[f], m.vocabs[kFieldVocab[f]].values[id]);
-    U[gi] = u;
-    DW[gi] = dw;
+    const Eigen::Index gi = static_cast<Eigen::Index>(
+        add(InputGroupKind::kField, f, -1, kFieldNames[f], m.vocabs[kFieldVocab[f]].values[id]));
+    if (net.deep && f < kFieldCount && an.emb_col[f] >= 0) {
+      U.row(gi) = an.field_rows[f].row(id) - an.field_rows[f].row(0);
+    } else if (an.sem_deep && f >= kFieldCount) {
+      const MatD& W = f < kFirstObjectSemantic ? an.first_grasp : an.first_obj;
+      U.row(gi) = W.row(an.sem_col[f] + id) - W.row(an.sem_col[f]);
+    }
+    for (size_t k = 0; k < m.groups.size(); ++k)
+      if (m.groups[k].field == f) wide_delta(k, wide_ids[k], gi);
   }
   // Crosses (wide only).
   if (net.wide) {
@@ -351,43 +187,31 @@ static void BuildPath(const WideDeepModel::Impl& m, const NetD& net, const Examp
       if (g.cross < 0 || wide_ids[k] == g.offset) continue;
       const std::string_view name = m.WideName(wide_ids[k]);  // "task×class=handover×bowl"
       const size_t eq = name.find('=');
-      const size_t gi = add(InputGroupKind::kCross, g.cross, -1, name.substr(0, eq), name.substr(eq + 1));
-      DW[gi] = wide_delta(k, wide_ids[k]);
+      wide_delta(k, wide_ids[k], static_cast<Eigen::Index>(add(InputGroupKind::kCross, g.cross, -1, name.substr(0, eq), name.substr(eq + 1))));
     }
   }
   // Parts.
-  const int u_obj = batch.object[b];
-  const int q0 = batch.part_offsets[u_obj], P = net.parts ? batch.part_offsets[u_obj + 1] - q0 : 0;
   const std::vector<PartFeature>& parts = set.object_of(row).parts;
   path->P0.resize(P, net.pd);
   path->PD.setZero(2 * P, net.pd);
   path->part_group.assign(static_cast<size_t>(2 * P), -1);
-  if (P > 0) {
-    const Mat<float>& ta = params[internal::kTableAffordance];
-    const Mat<float>& tm = params[internal::kTableMaterial];
-    const int dd = shape.embedding_dim;
-    const MatD wa = net.part_w.topRows(dd), wm = net.part_w.bottomRows(dd);
-    const RowD base = ta.row(0).cast<double>() * wa + tm.row(0).cast<double>() * wm + net.part_b;
-    for (int j = 0; j < P; ++j) {
-      path->P0.row(j) = base;
-      const int ids[2] = {batch.parts(q0 + j, 0), batch.parts(q0 + j, 1)};
-      for (int k = 0; k < 2; ++k) {
-        if (ids[k] == 0) continue;
-        const Mat<float>& table = k == 0 ? ta : tm;
-        path->PD.row(2 * j + k) = (table.row(ids[k]).cast<double>() - table.row(0).cast<double>()) * (k == 0 ? wa : wm);
-        const std::string_view value = static_cast<size_t>(j) < parts.size()
-                                           ? std::string_view(k == 0 ? parts[j].affordance : parts[j].material)
-                                           : std::string_view(m.vocabs[k == 0 ? kVAffordance : kVMaterial].values[ids[k]]);
-        path->part_group[2 * j + k] = static_cast<int>(
-            add(k == 0 ? InputGroupKind::kPartAffordance : InputGroupKind::kPartMaterial, k, j,
-                k == 0 ? "part affordance" : "part material", value));
-      }
+  for (int j = 0; j < P; ++j) {
+    path->P0.row(j) = an.part_base;
+    const int ids[2] = {batch.parts(q0 + j, 0), batch.parts(q0 + j, 1)};
+    for (int k = 0; k < 2; ++k) {
+      if (ids[k] == 0) continue;
+      path->PD.row(2 * j + k) = an.part_rows[k].row(ids[k]) - an.part_rows[k].row(0);
+      const std::string_view value = static_cast<size_t>(j) < parts.size()
+                                         ? std::string_view(k == 0 ? parts[j].affordance : parts[j].material)
+                                         : std::string_view(m.vocabs[k == 0 ? kVAffordance : kVMaterial].values[ids[k]]);
+      path->part_group[2 * j + k] = static_cast<int>(
+          add(k == 0 ? InputGroupKind::kPartAffordance : InputGroupKind::kPartMaterial, k, j,
+              k == 0 ? "part affordance" : "part material", value));
     }
   }
   // Dense inputs: the grasp's quantities, the image-patch features, the object descriptor.
   if (net.deep) {
     const float* gd = batch.grasp_dense.data() + b * batch.grasp_dense.cols();
-    const Mat<float>& Wg = params[internal::kFirstGrasp];
     const bool sg_layout = m.grasp_std.dim() >= 5;
     auto quantity = [&](int kind, int index) {
       const std::string_view name = kind == 0 ? kQuantityNames[index] : (index == 0 ? "image-patch features" : "object shape descriptor");
@@ -396,43 +220,38 @@ static void BuildPath(const WideDeepModel::Impl& m, const NetD& net, const Examp
         if ((*groups)[gi].kind == k && (*groups)[gi].index == index) return gi;
       return add(k, index, -1, name, "");
     };
-    auto dense = [&](size_t gi, const Mat<float>& W, int row, float x) {
-      if (x != 0.0f) U[gi] += double(x) * W.row(row).cast<double>();
+    auto dense = [&](size_t gi, const MatD& W, int r, float x) {
+      if (x != 0.0f) U.row(static_cast<Eigen::Index>(gi)) += double(x) * W.row(r);
     };
     for (int c = 0; c < m.grasp_std.dim(); ++c) {
       if (gd[c] == 0.0f) continue;
       const size_t gi = !sg_layout ? quantity(0, kGraspDescriptor) : c < 5 ? quantity(0, kSgGraspQuantity[c]) : quantity(1, 0);
-      dense(gi, Wg, c, gd[c]);
+      dense(gi, an.first_grasp, c, gd[c]);
     }
     for (int c = 0; c < m.site_std.dim(); ++c) {
       const float x = gd[m.grasp_std.dim() + c];
       if (x == 0.0f) continue;
-      dense(m.site_std.dim() == 5 ? quantity(0, kSiteQuantity[c]) : quantity(0, kGraspDescriptor), Wg, m.grasp_std.dim() + c, x);
+      dense(m.site_std.dim() == 5 ? quantity(0, kSiteQuantity[c]) : quantity(0, kGraspDescriptor), an.first_grasp,
+            m.grasp_std.dim() + c, x);
     }
     const float* od = batch.object_dense.data() + u_obj * batch.object_dense.cols();
     const int obj0 = shape.use_parts ? shape.part_dim : 0;
     for (int c = 0; c < m.object_std.dim(); ++c)
-      if (od[c] != 0.0f) dense(quantity(1, 1), params[internal::kFirstObj], obj0 + c, od[c]);
+      if (od[c] != 0.0f) dense(quantity(1, 1), an.first_obj, obj0 + c, od[c]);
   }
   const Eigen::Index G = static_cast<Eigen::Index>(groups->size());
-  path->A = A;
-  path->w0 = w0;
-  path->U.resize(G, net.deep ? h1 : 0);
-  path->DW.resize(G, 3);
-  for (Eigen::Index g = 0; g < G; ++g) {
-    if (net.deep) path->U.row(g) = U[static_cast<size_t>(g)];
-    path->DW.row(g) = DW[static_cast<size_t>(g)];
-  }
+  path->A = an.A;
+  path->w0 = an.w0;
+  path->U = U.topRows(G);
+  path->DW = DW.topRows(G);
 }
 
 namespace {
 struct AttributionScratch {
-  NetD net;
   RowPath path;
   std::vector<double> values, keep;
   std::vector<ClassAgnosticHead::Contribution> terms;
   std::unordered_map<std::string, size_t> seen;
-  IntegrateScratch integrate;
 };
 AttributionScratch& ThreadAttributionScratch() {
   thread_local AttributionScratch s;
@@ -468,7 +287,8 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     return InvalidArgumentError("Attribute: the scored batch is not Score() of this set");
   AttributionScratch& w = ThreadAttributionScratch();
   const Impl& m = *impl_;
-  w.net.From(m.net);
+  const std::shared_ptr<const AttributionNet> an = NetOf(m);
+  const NetD& net = an->net;
   out->resize(rows.size());
   // Rows with the same network inputs (alike grasps on one part, when the model reads no grasp
   // descriptor) have the same attribution: computed once.
@@ -497,13 +317,13 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
       a = (*out)[it->second];
       continue;
     }
-    BuildPath(m, w.net, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
-    a.segments = Integrate(w.net, w.path, w.integrate, &w.values);
+    BuildPath(m, *an, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
+    a.segments = Integrate(net, w.path, &w.values);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
     w.keep.assign(a.groups.size(), 1.0);
-    a.logit = LogOdds(Evaluate(w.net, w.path, w.keep));
+    a.logit = LogOdds(Evaluate(net, w.path, w.keep));
     w.keep.assign(a.groups.size(), 0.0);
-    a.baseline_logit = LogOdds(Evaluate(w.net, w.path, w.keep));
+    a.baseline_logit = LogOdds(Evaluate(net, w.path, w.keep));
   }
   return Status::Ok();
 }
@@ -531,11 +351,11 @@ StatusOr<Eigen::Vector3d> WideDeepModel::ProbabilitiesKeeping(const ExampleSet& 
     return out;
   }
   AttributionScratch& w = ThreadAttributionScratch();
-  w.net.From(m.net);
-  std::vector<InputAttribution> groups;
-  BuildPath(m, w.net, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &groups);
+  const std::shared_ptr<const AttributionNet> an = NetOf(m);
+  thread_local std::vector<InputAttribution> groups;
+  BuildPath(m, *an, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &groups);
   if (groups.size() != keep.size()) return InvalidArgumentError("ProbabilitiesKeeping: the attribution is not of this row");
-  const Eigen::RowVector3d l = Evaluate(w.net, w.path, keep);
+  const Eigen::RowVector3d l = Evaluate(an->net, w.path, keep);
   const double mx = l.maxCoeff();
   Eigen::Vector3d p = (l.array() - mx).exp().transpose();
   return Eigen::Vector3d(p / p.sum());
@@ -570,12 +390,13 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     out->baseline_logit = b.logit;
     return Status::Ok();
   }
-  w.net.From(m.net);
+  const std::shared_ptr<const AttributionNet> an = NetOf(m);
+  const NetD& net = an->net;
   const EncodedBatch<float>& batch = scored.impl_->batch;
-  std::vector<InputAttribution> ga, gb;
-  RowPath pa, pb;
-  BuildPath(m, w.net, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
-  BuildPath(m, w.net, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
+  thread_local std::vector<InputAttribution> ga, gb;
+  thread_local RowPath pa, pb;
+  BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
+  BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
   // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
   // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
   std::vector<int> b_of(ga.size(), -1), extra;
@@ -639,12 +460,12 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     c.part_group[static_cast<size_t>(r)] = g;
   }
   out->class_agnostic = false;
-  out->segments = Integrate(w.net, c, w.integrate, &w.values);
+  out->segments = Integrate(net, c, &w.values);
   for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
   w.keep.assign(out->groups.size(), 1.0);
-  out->logit = LogOdds(Evaluate(w.net, c, w.keep));
+  out->logit = LogOdds(Evaluate(net, c, w.keep));
   w.keep.assign(out->groups.size(), 0.0);
-  out->baseline_logit = LogOdds(Evaluate(w.net, c, w.keep));
+  out->baseline_logit = LogOdds(Evaluate(net, c, w.keep));
   // Groups whose input is the same in both rows have no direction: left out.
   for (size_t g = out->groups.size(); g-- > 0;) {
     const Eigen::Index gi = static_cast<Eigen::Index>(g);

@@ -15,6 +15,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
@@ -179,6 +181,10 @@ namespace cage::embeddings {
 // The stages' shared names, unqualified as in one file (internal TUs only).
 using namespace wide_deep;
 
+namespace attribution_internal {
+struct AttributionNet;  // attribution.cc
+}
+
 class WideDeepModel::Impl {
  public:
   ModelOptions options;
@@ -196,6 +202,10 @@ class WideDeepModel::Impl {
   // Fit continues from the current weights instead of fresh ones (ContinueTraining).
   bool warm_start = false;
   std::optional<ClassAgnosticHead> head;  // ModelOptions::class_agnostic_head
+  // The network in double and its baseline, for exact attributions (attribution.cc): made on the
+  // first attribution after the weights are final, shared by the threads; Fit drops it.
+  mutable std::mutex attribution_mu;
+  mutable std::shared_ptr<const attribution_internal::AttributionNet> attribution_net;
 
   // The class-agnostic head scores the row: its class is one the model never saw.
   bool Unfamiliar(const ExampleSet& set, size_t row) const {

@@ -168,6 +168,10 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
     summary->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   net.PrepareInference();
+  {
+    std::lock_guard<std::mutex> lock(attribution_mu);
+    attribution_net.reset();  // made again from the new weights on the next attribution
+  }
   return Status::Ok();
 }
 
