@@ -228,4 +228,24 @@ void Ranker::Impl::ContrastSteps(const ExampleSet& set, size_t row, size_t versu
   }
 }
 
+void Ranker::Impl::WhySteps(const ExampleSet& set, size_t row, const Attribution& a, const Versus* versus, bool full,
+                            TraceWriter& w, std::vector<TraceStep>* steps) const {
+  if (versus && versus->path) ContrastSteps(set, row, versus->row, *versus->path, kContrastSteps, w, steps);
+  AttributionSteps(set, row, a, full ? kReasonSteps : kRankReasonSteps, w, steps);
+}
+
+bool Ranker::Impl::NamesTheGrasp(const Attribution& a, const GraspFeatures& grasp) {
+  // DescribeGroup's subjects and words: the grasp's node for its site facts, quantities and
+  // image-patch features, and for its affordance and material when it names no part.
+  return std::any_of(a.groups.begin(), a.groups.end(), [&](const InputAttribution& g) {
+    switch (g.kind) {
+      case InputGroupKind::kField:
+        return (g.index >= kApproach && g.index < kFirstObjectSemantic) || ((g.index == 3 || g.index == 4) && grasp.part.empty());
+      case InputGroupKind::kQuantity: return true;
+      case InputGroupKind::kDescriptor: return g.index == 0;
+      default: return false;
+    }
+  });
+}
+
 }  // namespace cage::embeddings

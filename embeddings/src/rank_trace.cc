@@ -122,7 +122,7 @@ TraceStep Ranker::Impl::RejectStep(const RankRequest& request, TraceWriter& w, b
 
 ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
                                      const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
-                                     const Versus* versus) const {
+                                     const Versus* versus, const std::vector<TraceStep>* why) const {
   const Example& e = s.set().examples[row];
   const GraspFeatures& g = s.set().grasp_of(row);
   const ObjectFeatures& o = s.set().object_of(row);
@@ -206,11 +206,13 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
     add(FactStep(s.set().facts[fi], w));
   }
   {  // why: the contrast with the other grasp, then the largest shares of the log-odds
-    thread_local std::vector<TraceStep> why;
-    why.clear();
-    if (versus && versus->path) ContrastSteps(s.set(), row, versus->row, *versus->path, kContrastSteps, w, &why);
-    AttributionSteps(s.set(), row, a, full ? kReasonSteps : kRankReasonSteps, w, &why);
-    for (const TraceStep& step : why) add(step);
+    thread_local std::vector<TraceStep> own_why;
+    if (!why) {
+      own_why.clear();
+      WhySteps(s.set(), row, a, versus, full, w, &own_why);
+      why = &own_why;
+    }
+    for (const TraceStep& step : *why) add(step);
   }
   if (b.class_agnostic) {  // the head's exact terms, then what the network alone said
     for (const WideTerm& term : b.wide_terms)

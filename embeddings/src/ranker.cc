@@ -222,8 +222,17 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   // Each grasp after the first against the first: what separates it from the best. Grasps with
   // the same inputs (alike grasps on one part) have bit-for-bit the same attribution, and the
   // same path from the first: computed once, for the first of them.
+  // Their why steps (contrast and reasons) are the same words too, unless the words name the
+  // grasp itself: written once per attribution and grasp part.
   thread_local std::vector<Attribution> paths;
   thread_local std::unordered_map<std::string, size_t> path_of;
+  struct Why {
+    size_t attribution;             // the first grasp with this attribution (and contrast)
+    std::string_view part, grasp;   // the grasp's part, and its id when the words name it
+    std::vector<TraceStep> steps;
+  };
+  thread_local std::vector<Why> whys;
+  size_t why_count = 0;
   paths.resize(std::max<size_t>(paths.size(), n));
   path_of.clear();
   for (size_t i = 0; i < n; ++i) {
@@ -232,15 +241,35 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     if (i > 0) {
       const Attribution& a = attributions[i];
       std::string key(reinterpret_cast<const char*>(&a.logit), sizeof a.logit);
-      for (const InputAttribution& group : a.groups)
+      for (const InputAttribution& group : a.groups) {
+        const uint64_t group_key = group.key();
+        key.append(reinterpret_cast<const char*>(&group_key), sizeof group_key);
         key.append(reinterpret_cast<const char*>(&group.value_attribution), sizeof group.value_attribution);
+      }
       auto [it, fresh] = path_of.emplace(std::move(key), i);
       p = it->second;
       if (fresh) CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
     }
     const Versus first{s.order[0], &paths[p]};
-    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
-                    i > 0 ? &first : nullptr);
+    const Versus* versus = i > 0 ? &first : nullptr;
+    const GraspFeatures& grasp = s.set().grasp_of(s.order[i]);
+    // Grasp 0 has no contrast: its why is its own.
+    const bool named = i == 0 || NamesTheGrasp(attributions[i], grasp) || NamesTheGrasp(paths[p], grasp);
+    const std::string_view part = grasp.part, id = named ? std::string_view(grasp.grasp) : std::string_view();
+    Why* why = nullptr;
+    for (size_t k = 0; k < why_count && !named; ++k)
+      if (whys[k].attribution == p && whys[k].part == part && whys[k].grasp == id) why = &whys[k];
+    if (!why) {
+      if (whys.size() <= why_count) whys.emplace_back();
+      why = &whys[why_count++];
+      why->attribution = p;
+      why->part = part;
+      why->grasp = id;
+      why->steps.clear();
+      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &why->steps);
+    }
+    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
+                    &why->steps);
     reply.grasps.push_back(std::move(g));
   }
   return reply;

@@ -186,9 +186,10 @@ class Ranker::Impl {
   // by `w`. `full` (Explain): the context's facts and the reject rule included, every precedent
   // its own step. Otherwise (Rank): only the grasp's own steps. With `versus`: the contrast
   // steps of this grasp against that one.
+  // `why`: the grasp's contrast and reason steps (WhySteps) when the caller has them already.
   ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
                          const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
-                         const Versus* versus = nullptr) const;
+                         const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr) const;
 
   // An attribution group as the trace names it (attribution_trace.cc): the graph triple it
   // stands for and words a person can check ("side grasp", "the handle (grasp, ceramic): what it
@@ -208,6 +209,14 @@ class Ranker::Impl {
   // with their share of the difference.
   void ContrastSteps(const ExampleSet& set, size_t row, size_t versus_row, const Attribution& path, size_t top,
                      TraceWriter& w, std::vector<TraceStep>* steps) const;
+  // A trace's why: ContrastSteps against `versus` (when given), then AttributionSteps (`full`:
+  // kReasonSteps groups, else kRankReasonSteps).
+  void WhySteps(const ExampleSet& set, size_t row, const Attribution& a, const Versus* versus, bool full, TraceWriter& w,
+                std::vector<TraceStep>* steps) const;
+  // Whether the words of `a`'s groups name the grasp itself (its node, its geometry or site), not
+  // only its part, the context and the object: grasps with the same attribution, contrast and
+  // part share their WhySteps only when this is false for both.
+  static bool NamesTheGrasp(const Attribution& a, const GraspFeatures& grasp);
 
  private:
   mutable std::once_flag once_;
