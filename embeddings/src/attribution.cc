@@ -1,19 +1,18 @@
 // Exact attributions (attribution.h): the row's inputs as named groups, each a straight line from
-// the baseline, and integrated gradients along it computed piece by piece where the network is
-// linear; rows of the class-agnostic head by its exact terms.
+// the baseline (a RowPath), their shares by the rescale rule or, for max pooling, integrated
+// gradients (attribution_path.cc); rows of the class-agnostic head by its exact terms.
 //
-// Why exact and not sampled: the network is linear between the points where a ReLU or a max
-// pooling switches, so the path splits into pieces on each of which the logits' gradient is
-// constant; only the softmax bends F on a piece, and F's derivative along it is
-// σ-weighted sums of the logits' slopes, whose integral has a closed form (softplus). A Riemann
-// sum would need hundreds of forward passes for 1e-6; this needs one small pass per piece (a few
-// dozen per row) and completeness holds to rounding.
+// Why the network's weights and baseline are made once per model (AttributionNet): a traced rank
+// explains a few distinct rows of one request, each in about a microsecond; converting the
+// weights to double and projecting every field's OOV row each call cost more than the shares.
 #include <algorithm>
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <cstring>
 #include <string>
-#include <unordered_map>
+
+#include <xxhash.h>
 
 #include "cage/embeddings/attribution.h"
 #include "cage/embeddings/model.h"
@@ -123,6 +122,52 @@ std::shared_ptr<const AttributionNet> MakeAttributionNet(const WideDeepModel::Im
   }
   (void)h1;
   return out;
+}
+
+// The groups' shares of F(to) - F(from) between the path's ends, and F at both: the rescale
+// rule, or for max pooling integrated gradients (returns their pieces; 0 for the rescale rule).
+int Shares(const NetD& net, const RowPath& path, std::vector<double>* values, std::vector<double>* keep, double* f_from,
+           double* f_to) {
+  if (!(net.deep && net.parts && net.max_pool && path.P0.rows() > 0)) {
+    Rescale(net, path, values, f_from, f_to);
+    return 0;
+  }
+  const int pieces = Integrate(net, path, values);
+  keep->assign(values->size(), 1.0);
+  *f_to = LogOdds(Evaluate(net, path, *keep));
+  keep->assign(values->size(), 0.0);
+  *f_from = LogOdds(Evaluate(net, path, *keep));
+  return pieces;
+}
+
+// A batch row's network inputs as bytes: the object (its parts and descriptor), the categorical
+// ids, the wide slots, the grasp's dense inputs.
+template <typename F>
+void ForEachInput(const EncodedBatch<float>& batch, Eigen::Index b, F&& f) {
+  auto bytes = [&](const auto& m) {
+    const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename std::decay_t<decltype(m)>::Scalar);
+    f(reinterpret_cast<const char*>(m.data()) + static_cast<size_t>(b) * n, n);
+  };
+  f(reinterpret_cast<const char*>(&batch.object[static_cast<size_t>(b)]), sizeof(int));
+  bytes(batch.cat);
+  bytes(batch.sem);
+  bytes(batch.wide);
+  bytes(batch.grasp_dense);
+}
+uint64_t InputHash(const EncodedBatch<float>& batch, Eigen::Index b) {
+  uint64_t h = 0;
+  ForEachInput(batch, b, [&](const char* p, size_t n) { h = XXH3_64bits_withSeed(p, n, h); });
+  return h;
+}
+bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index x, Eigen::Index y) {
+  if (x == y) return true;
+  bool same = true;
+  thread_local std::vector<std::pair<const char*, size_t>> xs;
+  xs.clear();
+  ForEachInput(batch, x, [&](const char* p, size_t n) { xs.push_back({p, n}); });
+  size_t k = 0;
+  ForEachInput(batch, y, [&](const char* p, size_t n) { same = same && std::memcmp(xs[k++].first, p, n) == 0; });
+  return same;
 }
 
 // The model's AttributionNet, made on first use.
@@ -251,7 +296,7 @@ struct AttributionScratch {
   RowPath path;
   std::vector<double> values, keep;
   std::vector<ClassAgnosticHead::Contribution> terms;
-  std::unordered_map<std::string, size_t> seen;
+  std::vector<std::pair<uint64_t, size_t>> seen;
 };
 AttributionScratch& ThreadAttributionScratch() {
   thread_local AttributionScratch s;
@@ -293,11 +338,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
   // Rows with the same network inputs (alike grasps on one part, when the model reads no grasp
   // descriptor) have the same attribution: computed once.
   const EncodedBatch<float>& batch = scored.impl_->batch;
-  auto bytes = [](const auto& m, Eigen::Index r) {
-    const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename std::decay_t<decltype(m)>::Scalar);
-    return std::string_view(reinterpret_cast<const char*>(m.data()) + static_cast<size_t>(r) * n, n);
-  };
-  std::unordered_map<std::string, size_t>& seen = w.seen;
+  std::vector<std::pair<uint64_t, size_t>>& seen = w.seen;  // (inputs' hash, i) of each row computed
   seen.clear();
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
@@ -310,20 +351,18 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
       continue;
     }
     const Eigen::Index b = static_cast<Eigen::Index>(row);
-    std::string key(reinterpret_cast<const char*>(&batch.object[static_cast<size_t>(b)]), sizeof(int));
-    for (std::string_view part : {bytes(batch.cat, b), bytes(batch.sem, b), bytes(batch.wide, b), bytes(batch.grasp_dense, b)})
-      key.append(part);
-    if (auto [it, fresh] = seen.emplace(std::move(key), i); !fresh) {
-      a = (*out)[it->second];
+    const uint64_t hash = InputHash(batch, b);
+    const auto same = std::find_if(seen.begin(), seen.end(), [&](const std::pair<uint64_t, size_t>& e) {
+      return e.first == hash && SameInputs(batch, b, static_cast<Eigen::Index>(rows[e.second]));
+    });
+    if (same != seen.end()) {
+      a = (*out)[same->second];
       continue;
     }
+    seen.push_back({hash, i});
     BuildPath(m, *an, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
-    a.segments = Integrate(net, w.path, &w.values);
+    a.segments = Shares(net, w.path, &w.values, &w.keep, &a.baseline_logit, &a.logit);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
-    w.keep.assign(a.groups.size(), 1.0);
-    a.logit = LogOdds(Evaluate(net, w.path, w.keep));
-    w.keep.assign(a.groups.size(), 0.0);
-    a.baseline_logit = LogOdds(Evaluate(net, w.path, w.keep));
   }
   return Status::Ok();
 }
@@ -396,10 +435,20 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   thread_local std::vector<InputAttribution> ga, gb;
   thread_local RowPath pa, pb;
   BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
+  out->class_agnostic = false;
+  if (SameInputs(batch, static_cast<Eigen::Index>(row), static_cast<Eigen::Index>(versus))) {
+    // The same inputs (alike grasps): nothing separates them.
+    w.keep.assign(ga.size(), 1.0);
+    out->logit = out->baseline_logit = LogOdds(Evaluate(net, pa, w.keep));
+    out->segments = 0;
+    return Status::Ok();
+  }
   BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
   // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
   // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
-  std::vector<int> b_of(ga.size(), -1), extra;
+  thread_local std::vector<int> b_of, extra;
+  b_of.assign(ga.size(), -1);
+  extra.clear();
   for (size_t j = 0; j < gb.size(); ++j) {
     bool found = false;
     for (size_t i = 0; i < ga.size() && !found; ++i)
@@ -460,12 +509,8 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     c.part_group[static_cast<size_t>(r)] = g;
   }
   out->class_agnostic = false;
-  out->segments = Integrate(net, c, &w.values);
+  out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit);
   for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
-  w.keep.assign(out->groups.size(), 1.0);
-  out->logit = LogOdds(Evaluate(net, c, w.keep));
-  w.keep.assign(out->groups.size(), 0.0);
-  out->baseline_logit = LogOdds(Evaluate(net, c, w.keep));
   // Groups whose input is the same in both rows have no direction: left out.
   for (size_t g = out->groups.size(); g-- > 0;) {
     const Eigen::Index gi = static_cast<Eigen::Index>(g);

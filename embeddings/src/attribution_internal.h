@@ -1,8 +1,9 @@
 // What the stages of an exact attribution share (internal to embeddings/src):
 //   attribution.cc       a row's inputs as named groups (BuildPath), the network's weights in
 //                        double once per model (AttributionNet), Attribute / AttributeVersus
-//   attribution_path.cc  the path integral: integrated gradients along a RowPath, piece by piece
-//                        where the network is linear, and the logits at a point of the path
+//   attribution_path.cc  the shares of a RowPath's groups: DeepLIFT's rescale rule (one backward
+//                        pass), or integrated gradients piece by piece (max pooling); the logits
+//                        at a point of the path
 #pragma once
 
 #include <Eigen/Core>
@@ -22,7 +23,7 @@ struct NetD {
   MatD part_w, first_top;  // 2d x pd; pd x h1 (the pooled parts' rows of the first layer)
   RowD part_b;
   std::vector<MatD> w;     // hidden layers: W_l (in x out)
-  std::vector<MatD> wt;    // their transposes (a unit's column as a row)
+  std::vector<MatD> wt;    // their transposes (for the backward pass)
   std::vector<RowD> b;
 };
 
@@ -43,15 +44,18 @@ double LogOdds(const Eigen::RowVector3d& l);
 // The logits at `keep` (one weight per group: 0 the baseline, 1 the input).
 Eigen::RowVector3d Evaluate(const NetD& net, const RowPath& r, std::span<const double> keep);
 
-// Integrated gradients of F along keep = (α, ..., α), α from 0 to 1, exactly: each group's value
-// into `out` (they sum to F(1) - F(0) up to rounding). Returns the number of linear pieces.
-// Mean pooling: one pass over the kinks, each unit that switches updating the slopes below it and
-// the logits' Jacobian above it by a rank-one change; max pooling (whose arg-max switches too):
-// IntegrateByPieces.
-int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out);
+// DeepLIFT's rescale rule between the path's two ends, keep = 0 (`from`) and keep = 1 (`to`):
+// each ReLU's multiplier is its output's change over its input's, the layers are linear, and F's
+// multipliers of the logits are F integrated along the straight line between the two ends'
+// logits (closed form). Each group's value into `out`: its input's change times its multiplier;
+// they sum to F(to) - F(from) up to rounding (summation to delta), into *f_to and *f_from. One
+// forward pass at each end and one backward pass. Networks without parts or with mean pooling.
+void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to);
 
-// The same integral with a full forward and backward pass on each piece: any network (max
-// pooling included); the reference the rank-one updates are tested against.
-int IntegrateByPieces(const NetD& net, const RowPath& r, std::vector<double>* out);
+// Integrated gradients of F along keep = (α, ..., α), α from 0 to 1, exactly: the path split
+// where a ReLU or a max pooling's arg-max switches, a forward and backward pass per linear piece.
+// Each group's value into `out` (they sum to F(1) - F(0) up to rounding). Returns the number of
+// pieces. Any network; what max-pooling models are explained by.
+int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out);
 
 }  // namespace cage::embeddings::attribution_internal

@@ -1,14 +1,13 @@
-// The path integral of an exact attribution (attribution_internal.h): integrated gradients of
-// the log-odds F along a straight path through the network's input space, exact because the
-// network is piecewise linear along it.
+// The shares of an exact attribution (attribution_internal.h): how F's change between the two
+// ends of a RowPath splits over its groups.
 //
-// Why two integrators: on each linear piece the logits' gradient is constant, so the integral is
-// a sum over pieces; IntegrateByPieces does a full forward and backward pass per piece (any
-// network, max pooling included). Integrate walks the same pieces as events: between two kinks
-// nothing changes, and at a kink one unit switches, which changes the slopes below it (the
-// forward direction) and the logits' Jacobian above it (the backward direction) by a rank-one
-// term. A row of the starter model has ~40 kinks and ~100 units: a few hundred multiply-adds per
-// kink instead of two passes over every layer. Same pieces, same sums up to rounding.
+// Why the rescale rule: the network is ReLU layers over linear ones, and for a ReLU the ratio of
+// its output's change to its input's is a multiplier whose product with the input's change is the
+// output's change exactly; chained down the layers (the linear ones pass multipliers through
+// their weights) the groups' shares add up to F's change with one forward pass at each end and
+// one backward pass. Integrated gradients along the straight path give the same guarantee but
+// need a pass per linear piece (~40 per row of the starter model, ~30 µs against ~1 µs): kept for
+// max pooling, whose arg-max the rescale rule has no exact multiplier for.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -87,7 +86,7 @@ Eigen::RowVector3d Evaluate(const NetD& net, const RowPath& r, std::span<const d
   return logits + z;
 }
 
-int IntegrateByPieces(const NetD& net, const RowPath& r, std::vector<double>* out) {
+int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
   thread_local IntegrateScratch x;
   const Eigen::Index G = r.U.rows(), P = net.parts ? r.P0.rows() : 0;
   const Eigen::RowVector3d dw = r.DW.colwise().sum();
@@ -223,271 +222,81 @@ int IntegrateByPieces(const NetD& net, const RowPath& r, std::vector<double>* ou
 
 
 namespace {
-// A hidden layer as Integrate reads it: W (n x m, row-major) from its units to the next layer's,
-// its transpose, and where the two layers' units start in the scratch arrays.
-struct LayerView {
-  int n = 0, m = 0, off = 0, next = 0;
-  const double* W = nullptr;
-  const double* Wt = nullptr;
+// Working memory of Rescale (per thread): each layer's pre-activations at the path's two ends.
+struct RescaleScratch {
+  std::vector<RowD> from, to, m;  // per layer (0..L-1): at keep = 0, at keep = 1, F's multiplier
+  RowD pooled_from, pooled_to, mp;
+  MatD part_from, part_to;  // P x pd
 };
 
-// Working memory of Integrate (per thread). Units are numbered layer by layer (the first layer
-// from 0, the logits last); R holds ∂(logits)/∂(each unit's pre-activation), one array per logit.
-struct EventScratch {
-  std::vector<LayerView> layers;
-  std::vector<double> zv, zs, R, d, dn, v, vn, Gz;
-  std::vector<int> on;
-  std::vector<double> S, part_acc, part_start;  // parts: slope; ∫ of the pooled unit's F-gradient while on
-  std::vector<int> part_on;
-  std::vector<std::pair<double, int>> part_events;  // (α where a part unit switches, the unit), sorted
-};
-
-// Layer k's slope change `d` through the layers above (with their current masks), added to their
-// slopes. `d` is neither buffer.
-void PushSlopes(const LayerView* layers, size_t L, size_t k, const double* d, double* buf_a, double* buf_b,
-                const int* on, double* zs) {
-  for (; k < L; ++k) {
-    const LayerView& y = layers[k];
-    double* __restrict dn = k % 2 == 0 ? buf_a : buf_b;
-    for (int c = 0; c < y.m; ++c) dn[c] = 0.0;
-    for (int u = 0; u < y.n; ++u) {
-      const double du = d[u];
-      if (!on[y.off + u] || du == 0.0) continue;
-      const double* __restrict w = y.W + u * y.m;
-      for (int c = 0; c < y.m; ++c) dn[c] += du * w[c];
-    }
-    double* __restrict z = zs + y.next;
-    for (int c = 0; c < y.m; ++c) z[c] += dn[c];
-    d = dn;
-  }
+// Layer k's units through their ReLU and W_k, plus the bias.
+void Next(const NetD& net, size_t k, const RowD& z, RowD* out) {
+  out->noalias() = z.cwiseMax(0.0) * net.w[k];
+  *out += net.b[k];
 }
 }  // namespace
 
-int Integrate(const NetD& net, const RowPath& r, std::vector<double>* out) {
+void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to) {
   const Eigen::Index G = r.U.rows();
   const int P = net.parts ? static_cast<int>(r.P0.rows()) : 0;
-  if (net.deep && net.max_pool && P > 0) return IntegrateByPieces(net, r, out);
-  const Eigen::RowVector3d dw = r.DW.colwise().sum();
   out->assign(static_cast<size_t>(G), 0.0);
-  if (!net.deep) {  // the wide part alone: linear, one piece
-    const Eigen::RowVector3d g = PieceCovector(r.w0, dw, 1.0);
-    for (Eigen::Index gi = 0; gi < G; ++gi) (*out)[static_cast<size_t>(gi)] = r.DW.row(gi).dot(g);
-    return 1;
-  }
-  thread_local EventScratch x;
+  Eigen::RowVector3d l_from = r.w0, l_to = r.w0 + r.DW.colwise().sum();
+  thread_local RescaleScratch x;
   const size_t L = net.w.size();
-  const int h1 = net.h1, pd = net.pd;
-  x.layers.resize(L);
-  int units = h1, widest = std::max(3, h1);
-  for (size_t k = 0; k < L; ++k) {
-    LayerView& y = x.layers[k];
-    y.n = static_cast<int>(net.w[k].rows());
-    y.m = static_cast<int>(net.w[k].cols());
-    y.off = units - y.n;
-    y.next = units;
-    y.W = net.w[k].data();
-    y.Wt = net.wt[k].data();
-    units += y.m;
-    widest = std::max(widest, y.m);
-  }
-  const int hidden_units = L > 0 ? x.layers[L - 1].next : 0, top = units - 3;  // the logits' units
-  x.zv.assign(static_cast<size_t>(units), 0.0);
-  x.zs.assign(static_cast<size_t>(units), 0.0);
-  x.R.assign(3 * static_cast<size_t>(units), 0.0);
-  x.on.assign(static_cast<size_t>(std::max(hidden_units, 1)), 0);
-  for (auto* buf : {&x.d, &x.dn, &x.v, &x.vn}) buf->assign(static_cast<size_t>(widest), 0.0);
-  x.Gz.assign(static_cast<size_t>(h1), 0.0);
-  double* __restrict zv = x.zv.data();
-  double* __restrict zs = x.zs.data();
-  double* __restrict Gz = x.Gz.data();
-  double* R[3] = {x.R.data(), x.R.data() + units, x.R.data() + 2 * units};
-  int* on = x.on.data();
-  const LayerView* layers = x.layers.data();
-  // The first layer at α = 0: the baseline, with every group's direction as its slope.
-  for (int c = 0; c < h1; ++c) zv[c] = r.A(c);
-  for (Eigen::Index gi = 0; gi < G; ++gi)
-    for (int c = 0; c < h1; ++c) zs[c] += r.U(gi, c);
-  const double inv_p = P > 0 ? 1.0 / P : 0.0;
-  x.part_events.clear();
-  if (P > 0) {
-    x.S.assign(static_cast<size_t>(P * pd), 0.0);
-    x.part_on.assign(static_cast<size_t>(P * pd), 0);
-    x.part_acc.assign(static_cast<size_t>(P * pd), 0.0);
-    x.part_start.assign(static_cast<size_t>(P * pd), 0.0);
-    for (int j = 0; j < P; ++j)
-      for (int k = 0; k < 2; ++k)
-        if (r.part_group[static_cast<size_t>(2 * j + k)] >= 0)
-          for (int c = 0; c < pd; ++c) x.S[static_cast<size_t>(j * pd + c)] += r.PD(2 * j + k, c);
-    // Each part unit is linear along the whole path: it switches once at most, at -q/s.
-    for (int j = 0; j < P; ++j)
-      for (int c = 0; c < pd; ++c) {
-        const int i = j * pd + c;
-        const double q = r.P0(j, c), s = x.S[static_cast<size_t>(i)];
-        const bool unit_on = On(q, s);
-        x.part_on[static_cast<size_t>(i)] = unit_on;
-        if ((unit_on && s < 0) || (!unit_on && s > 0))
-          if (const double at = -q / s; at < 1.0) x.part_events.push_back({at, i});
-        if (!unit_on) continue;
-        const double* ft = net.first_top.data() + c * h1;
-        for (int u = 0; u < h1; ++u) {
-          zv[u] += inv_p * q * ft[u];
-          zs[u] += inv_p * s * ft[u];
-        }
-      }
-    std::sort(x.part_events.begin(), x.part_events.end());
-  }
-  // The layers above and their masks, then the Jacobians from the logits down.
-  for (size_t k = 0; k < L; ++k) {
-    const LayerView& y = layers[k];
-    for (int c = 0; c < y.m; ++c) zv[y.next + c] = net.b[k](c);
-    for (int u = 0; u < y.n; ++u) {
-      const int i = y.off + u;
-      on[i] = On(zv[i], zs[i]);
-      if (!on[i]) continue;
-      const double* w = y.W + u * y.m;
-      for (int c = 0; c < y.m; ++c) {
-        zv[y.next + c] += zv[i] * w[c];
-        zs[y.next + c] += zs[i] * w[c];
-      }
+  if (net.deep) {
+    x.from.resize(L + 1);
+    x.to.resize(L + 1);
+    x.m.resize(L + 1);
+    x.from[0] = r.A;
+    x.to[0] = r.A + r.U.colwise().sum();
+    if (P > 0) {  // mean pooling (max pooling: Integrate)
+      x.part_from = r.P0;
+      x.part_to = r.P0;
+      for (int j = 0; j < P; ++j)
+        for (int k = 0; k < 2; ++k)
+          if (r.part_group[static_cast<size_t>(2 * j + k)] >= 0) x.part_to.row(j) += r.PD.row(2 * j + k);
+      x.pooled_from = x.part_from.cwiseMax(0.0).colwise().sum() / double(P);
+      x.pooled_to = x.part_to.cwiseMax(0.0).colwise().sum() / double(P);
+      x.from[0].noalias() += x.pooled_from * net.first_top;
+      x.to[0].noalias() += x.pooled_to * net.first_top;
     }
-  }
-  for (int o = 0; o < 3; ++o) R[o][top + o] = 1.0;
-  for (size_t k = L; k-- > 0;) {
-    const LayerView& y = layers[k];
-    for (int u = 0; u < y.n; ++u) {
-      if (!on[y.off + u]) continue;
-      const double* w = y.W + u * y.m;
-      for (int o = 0; o < 3; ++o) {
-        double s = 0.0;
-        for (int c = 0; c < y.m; ++c) s += w[c] * R[o][y.next + c];
-        R[o][y.off + u] = s;
-      }
-    }
-  }
-
-  Eigen::RowVector3d Gw = Eigen::RowVector3d::Zero();
-  double a = 0.0;
-  int pieces = 0;
-  size_t next_part = 0;
-  while (a < 1.0 && pieces < 100000) {
-    // The piece ends where the first unit switches.
-    double t = next_part < x.part_events.size() ? x.part_events[next_part].first : 1.0;
-    for (int i = 0; i < hidden_units; ++i) {
-      const double s = zs[i];
-      if (on[i] ? s < 0 : s > 0) {
-        const double at = a - zv[i] / s;
-        if (at > a && at < t) t = at;
-      }
-    }
-    const Eigen::RowVector3d l = r.w0 + a * dw + Eigen::RowVector3d(zv[top], zv[top + 1], zv[top + 2]);
-    const Eigen::RowVector3d ls = dw + Eigen::RowVector3d(zs[top], zs[top + 1], zs[top + 2]);
-    const double len = t - a;
-    const Eigen::RowVector3d g = PieceCovector(l, ls, len);
-    Gw += g;
-    {
-      const double g0 = g(0), g1 = g(1), g2 = g(2);
-      const double *r0 = R[0], *r1 = R[1], *r2 = R[2];
-      for (int u = 0; u < h1; ++u) Gz[u] += r0[u] * g0 + r1[u] * g1 + r2[u] * g2;
-    }
-    for (int i = 0; i < units; ++i) zv[i] += len * zs[i];
-    a = t;
-    ++pieces;
-    if (a >= 1.0) break;
-    // Parts that switch here: the pooled slopes change, and with them every slope above.
-    if (next_part < x.part_events.size() && x.part_events[next_part].first == a) {
-      double* __restrict v = x.v.data();
-      for (int u = 0; u < h1; ++u) v[u] = 0.0;
-      for (; next_part < x.part_events.size() && x.part_events[next_part].first == a; ++next_part) {
-        const size_t i = static_cast<size_t>(x.part_events[next_part].second);
-        const double* __restrict ft = net.first_top.data() + (static_cast<int>(i) % pd) * h1;
-        double snap = 0.0;
-        for (int u = 0; u < h1; ++u) snap += ft[u] * Gz[u];
-        if (x.part_on[i]) x.part_acc[i] += snap - x.part_start[i];
-        else x.part_start[i] = snap;
-        x.part_on[i] = !x.part_on[i];
-        const double ds = (x.part_on[i] ? x.S[i] : -x.S[i]) * inv_p;
-        for (int u = 0; u < h1; ++u) v[u] += ds * ft[u];
-      }
-      for (int u = 0; u < h1; ++u) zs[u] += v[u];
-      PushSlopes(layers, L, 0, v, x.d.data(), x.dn.data(), on, zs);
-    }
-    // Units that switch here, the lowest layer first (a switch changes the slopes above it).
     for (size_t k = 0; k < L; ++k) {
-      const LayerView& y = layers[k];
-      for (int u = 0; u < y.n; ++u) {
-        const int i = y.off + u;
-        const bool now = On(zv[i], zs[i]);
-        if (now == static_cast<bool>(on[i])) continue;
-        on[i] = now;
-        const double* __restrict w = y.W + u * y.m;
-        // Forward: the unit's output slope appears (or goes), and with it a change of the slopes above.
-        const double delta = now ? zs[i] : -zs[i];
-        double* __restrict v = x.v.data();
-        for (int c = 0; c < y.m; ++c) v[c] = delta * w[c];
-        for (int c = 0; c < y.m; ++c) zs[y.next + c] += v[c];
-        PushSlopes(layers, L, k + 1, v, x.d.data(), x.dn.data(), on, zs);
-        // Backward: its row of the Jacobian appears (or goes), a rank-one change (column ⊗ dr) below.
-        double dr[3];
-        for (int o = 0; o < 3; ++o) {
-          if (now) {
-            double s = 0.0;
-            for (int c = 0; c < y.m; ++c) s += w[c] * R[o][y.next + c];
-            dr[o] = s;
-          } else {
-            dr[o] = -R[o][i];
-          }
-          R[o][i] += dr[o];
-        }
-        if (k == 0) continue;
-        const LayerView& below = layers[k - 1];
-        double* __restrict col = x.vn.data();  // ∂(layer k-1's pre-activations)/∂(this unit's output), masked
-        const double* wt = below.Wt + u * below.n;
-        for (int c = 0; c < below.n; ++c) col[c] = on[below.off + c] ? wt[c] : 0.0;
-        for (size_t j = k - 1;; --j) {
-          const LayerView& yj = layers[j];
-          for (int o = 0; o < 3; ++o) {
-            double* __restrict Ro = R[o] + yj.off;
-            const double dro = dr[o];
-            for (int c = 0; c < yj.n; ++c) Ro[c] += col[c] * dro;
-          }
-          if (j == 0) break;
-          // The column one layer further down: W_{j-1} (masked) times this one.
-          const LayerView& yb = layers[j - 1];
-          double* __restrict next_col = col == x.vn.data() ? x.d.data() : x.vn.data();
-          for (int c = 0; c < yb.n; ++c) {
-            double s = 0.0;
-            if (on[yb.off + c]) {
-              const double* row = yb.W + c * yb.m;
-              for (int e = 0; e < yb.m; ++e) s += row[e] * col[e];
-            }
-            next_col[c] = s;
-          }
-          col = next_col;
-        }
-      }
+      Next(net, k, x.from[k], &x.from[k + 1]);
+      Next(net, k, x.to[k], &x.to[k + 1]);
     }
+    l_from += x.from[L];
+    l_to += x.to[L];
   }
-  // Parts still on at the end, then each group: its direction times the integrated gradient.
-  for (size_t i = 0; i < x.part_on.size() && P > 0; ++i) {
-    if (!x.part_on[i]) continue;
-    const double* ft = net.first_top.data() + (static_cast<int>(i) % pd) * h1;
-    double snap = 0.0;
-    for (int u = 0; u < h1; ++u) snap += ft[u] * Gz[u];
-    x.part_acc[i] += snap - x.part_start[i];
+  *f_from = LogOdds(l_from);
+  *f_to = LogOdds(l_to);
+  // F's multipliers of the logits: F along the straight line between the two ends' logits, in
+  // closed form, so that g · (l_to - l_from) = F(to) - F(from) exactly.
+  const Eigen::RowVector3d g = PieceCovector(l_from, l_to - l_from, 1.0);
+  for (Eigen::Index gi = 0; gi < G; ++gi) (*out)[static_cast<size_t>(gi)] = r.DW.row(gi).dot(g);
+  if (!net.deep) return;
+  // Down the layers: a ReLU's multiplier is its output's change over its input's (the rescale
+  // rule; 0 where the input does not change, and so neither does the output).
+  auto rescale = [](double from, double to) {
+    const double dz = to - from;
+    return dz != 0.0 ? (std::max(to, 0.0) - std::max(from, 0.0)) / dz : 0.0;
+  };
+  x.m[L] = g;
+  for (size_t k = L; k-- > 0;) {
+    x.m[k].noalias() = x.m[k + 1] * net.wt[k];
+    for (Eigen::Index u = 0; u < x.m[k].size(); ++u) x.m[k](u) *= rescale(x.from[k](u), x.to[k](u));
   }
-  for (Eigen::Index gi = 0; gi < G; ++gi) {
-    double v = r.DW.row(gi).dot(Gw);
-    for (int u = 0; u < h1; ++u) v += r.U(gi, u) * Gz[u];
-    (*out)[static_cast<size_t>(gi)] = v;
-  }
+  const RowD& m0 = x.m[0];  // F's multipliers of the first layer's pre-activations (linear in the inputs)
+  for (Eigen::Index gi = 0; gi < G; ++gi) (*out)[static_cast<size_t>(gi)] += r.U.row(gi).dot(m0);
+  if (P == 0) return;
+  x.mp.noalias() = m0 * net.first_top.transpose();  // of the pooled parts
   for (int j = 0; j < P; ++j)
-    for (int k = 0; k < 2; ++k)
-      if (const int gi = r.part_group[static_cast<size_t>(2 * j + k)]; gi >= 0) {
-        double v = 0.0;
-        for (int c = 0; c < pd; ++c) v += r.PD(2 * j + k, c) * x.part_acc[static_cast<size_t>(j * pd + c)];
-        (*out)[static_cast<size_t>(gi)] += inv_p * v;
-      }
-  return pieces;
+    for (int k = 0; k < 2; ++k) {
+      const int gi = r.part_group[static_cast<size_t>(2 * j + k)];
+      if (gi < 0) continue;
+      double v = 0.0;
+      for (int c = 0; c < net.pd; ++c) v += r.PD(2 * j + k, c) * x.mp(c) * rescale(x.part_from(j, c), x.part_to(j, c));
+      (*out)[static_cast<size_t>(gi)] += v / double(P);
+    }
 }
 
 }  // namespace cage::embeddings::attribution_internal

@@ -180,7 +180,8 @@ void Ranker::Impl::AttributionSteps(const ExampleSet& set, size_t row, const Att
     return std::abs(a.groups[x].value_attribution) > std::abs(a.groups[y].value_attribution);
   });
   const V method = a.class_agnostic ? V("the class-agnostic head's exact terms")
-                                    : w.Cat({"exact integrated gradients, ", w.Add(std::to_string(a.segments)), " linear pieces"});
+                    : a.segments > 0 ? w.Cat({"exact integrated gradients, ", w.Add(std::to_string(a.segments)), " linear pieces"})
+                                     : V("DeepLIFT's rescale rule against the baseline's activations");
   steps->push_back({w.reason, "log-odds(suitable)", "baseline", w.Add(FixedDigits(a.baseline_logit, 2, true)), a.logit,
                     w.Cat({"log-odds of p(suitable) ", FixedDigits(a.logit, 2, true), " = ", FixedDigits(a.baseline_logit, 2, true),
                            a.class_agnostic ? " (the head with every input at its training mean)"
@@ -208,8 +209,9 @@ void Ranker::Impl::ContrastSteps(const ExampleSet& set, size_t row, size_t versu
   const V other = w.Name(set.grasp_of(versus_row).grasp);
   const V total = w.Add(FixedDigits(diff, 2, true));
   const V method = path.class_agnostic ? V("the class-agnostic head's terms")
-                                       : w.Cat({"exact integrated gradients from that grasp's inputs to this one's, ",
-                                                w.Add(std::to_string(path.segments)), " linear pieces"});
+                    : path.segments > 0 ? w.Cat({"exact integrated gradients from that grasp's inputs to this one's, ",
+                                                 w.Add(std::to_string(path.segments)), " linear pieces"})
+                                        : V("DeepLIFT's rescale rule from that grasp's activations to this one's");
   steps->push_back({w.contrast, other, "log-odds difference", total, diff,
                     w.Cat({"vs ", other, ": log-odds of p(suitable) ", FixedDigits(path.logit, 2, true), " here, ",
                            FixedDigits(path.baseline_logit, 2, true), " there; the difference ", total,

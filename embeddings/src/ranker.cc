@@ -169,6 +169,16 @@ StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store
 Ranker::Ranker(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Ranker::~Ranker() = default;
 
+namespace {
+// Bit for bit the same groups and values (grasps with the same inputs).
+bool SameAttribution(const Attribution& a, const Attribution& b) {
+  if (a.logit != b.logit || a.baseline_logit != b.baseline_logit || a.groups.size() != b.groups.size()) return false;
+  for (size_t g = 0; g < a.groups.size(); ++g)
+    if (a.groups[g].key() != b.groups[g].key() || a.groups[g].value_attribution != b.groups[g].value_attribution) return false;
+  return true;
+}
+}  // namespace
+
 // Bytes of trace text a reply of `grasps` traced grasps takes, about (the writer grows past it).
 size_t TraceTextEstimate(size_t grasps) { return 2048 + 1024 * grasps; }
 
@@ -225,7 +235,7 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   // Their why steps (contrast and reasons) are the same words too, unless the words name the
   // grasp itself: written once per attribution and grasp part.
   thread_local std::vector<Attribution> paths;
-  thread_local std::unordered_map<std::string, size_t> path_of;
+  thread_local std::vector<size_t> distinct;  // the grasps (after the first) with an attribution of their own
   struct Why {
     size_t attribution;             // the first grasp with this attribution (and contrast)
     std::string_view part, grasp;   // the grasp's part, and its id when the words name it
@@ -234,21 +244,19 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   thread_local std::vector<Why> whys;
   size_t why_count = 0;
   paths.resize(std::max<size_t>(paths.size(), n));
-  path_of.clear();
+  distinct.clear();
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = Ranked(s, request, i);
     size_t p = i;
     if (i > 0) {
-      const Attribution& a = attributions[i];
-      std::string key(reinterpret_cast<const char*>(&a.logit), sizeof a.logit);
-      for (const InputAttribution& group : a.groups) {
-        const uint64_t group_key = group.key();
-        key.append(reinterpret_cast<const char*>(&group_key), sizeof group_key);
-        key.append(reinterpret_cast<const char*>(&group.value_attribution), sizeof group.value_attribution);
+      const auto same = std::find_if(distinct.begin(), distinct.end(),
+                                     [&](size_t k) { return SameAttribution(attributions[k], attributions[i]); });
+      if (same != distinct.end()) {
+        p = *same;
+      } else {
+        distinct.push_back(i);
+        CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
       }
-      auto [it, fresh] = path_of.emplace(std::move(key), i);
-      p = it->second;
-      if (fresh) CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
     }
     const Versus first{s.order[0], &paths[p]};
     const Versus* versus = i > 0 ? &first : nullptr;

@@ -1,5 +1,6 @@
-// Exact attributions (embeddings/attribution.h): completeness to 1e-6 on the toy graph for every
-// network shape the options make, on random SG14000-R rows (skipped with a message without the
+// Exact attributions (embeddings/attribution.h): the rescale rule on a hand-built network,
+// completeness to 1e-6 on the toy graph for every network shape the options make (and which
+// method explains it), on random SG14000-R rows (skipped with a message without the
 // data), and for the class-agnostic head's rows; contrast sums; the erasure evaluation's ends.
 #include <gtest/gtest.h>
 
@@ -8,6 +9,7 @@
 #include <set>
 
 #include "cage/datasets/sg14000.h"
+#include "attribution_internal.h"
 #include "cage/embeddings/attribution.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/model.h"
@@ -107,7 +109,50 @@ TEST(Attribution, SumsToTheLogitDifferenceForEveryNetworkShape) {
     ASSERT_TRUE(model.ok()) << v.name << ": " << model.status().ToString();
     const std::vector<size_t> rows = AllRows(*set);
     ExpectComplete(**model, *set, rows, "toy, " + v.name);
+    // The method: integrated gradients (their linear pieces counted) for max pooling only, the
+    // rescale rule (no pieces) otherwise.
+    auto scored = (*model)->Score(*set);
+    ASSERT_TRUE(scored.ok());
+    std::vector<Attribution> out;
+    ASSERT_TRUE((*model)->Attribute(*set, *scored, rows, &out).ok());
+    for (const Attribution& a : out)
+      if (!a.class_agnostic) EXPECT_EQ(a.segments > 0, v.name == "max pooling") << v.name;
   }
+}
+
+// DeepLIFT's rescale rule on a network small enough to do by hand: two first-layer units, one
+// crossing zero between the ends (its multiplier 1/2), one positive at both (1); the logits
+// (0, 0, 3 relu(z0) - 2 relu(z1)) make F = l2 - log 2, so F's change is l2's.
+TEST(Attribution, RescaleRuleOnAHandBuiltNetwork) {
+  using namespace attribution_internal;
+  NetD net;
+  net.deep = true;
+  net.h1 = 2;
+  net.w.push_back(MatD(2, 3));
+  net.w[0] << 0, 0, 3, 0, 0, -2;
+  net.wt.push_back(net.w[0].transpose());
+  net.b.push_back(RowD::Zero(3));
+  RowPath path;
+  path.A = RowD(2);
+  path.A << -1, 0.5;  // relu (0, 0.5): l2 = -1
+  path.U = MatD(2, 2);
+  path.U << 2, 1, 0, 1;  // at the input (1, 2.5): l2 = 3 - 5 = -2
+  path.DW = MatD::Zero(2, 3);
+  std::vector<double> shares;
+  double from = 0, to = 0;
+  Rescale(net, path, &shares, &from, &to);
+  EXPECT_NEAR(from, -1 - std::log(2.0), 1e-12);
+  EXPECT_NEAR(to, -2 - std::log(2.0), 1e-12);
+  ASSERT_EQ(shares.size(), 2u);
+  // Multipliers of the first layer: 3 x 1/2 and -2 x 1; group 0 moves both units (2, 1), group 1 the second.
+  EXPECT_NEAR(shares[0], 2 * 1.5 + 1 * -2.0, 1e-12);
+  EXPECT_NEAR(shares[1], -2.0, 1e-12);
+  // Integrated gradients on the same path (two pieces: the first unit switches on halfway): here
+  // the same shares, the network being linear in each unit's output.
+  std::vector<double> ig;
+  EXPECT_EQ(Integrate(net, path, &ig), 2);
+  EXPECT_NEAR(ig[0], shares[0], 1e-12);
+  EXPECT_NEAR(ig[1], shares[1], 1e-12);
 }
 
 TEST(Attribution, ContrastSumsToTheDifferenceOfLogits) {

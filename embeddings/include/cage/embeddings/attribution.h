@@ -17,20 +17,27 @@
 // training mean (standardised 0), every part present with an OOV affordance and material:
 // the model's own "knows nothing about this grasp" input.
 //
-// The method, network rows: integrated gradients along the straight path from the baseline to
-// the input, computed exactly. The network is ReLU layers over embeddings and a pooled part
-// encoder, so along the path every pre-activation is piecewise linear in the path parameter;
-// the path is split where any ReLU (or a max-pooling arg-max) switches, and on each piece the
-// gradient of the logits is constant and the softmax's part of F is integrated in closed form.
-// Guarantee (completeness): the groups' values sum to F(input) - F(baseline) up to rounding
-// (double precision; tested to 1e-6 on the golden cases and on SG14000-R rows).
+// The method, network rows: DeepLIFT's rescale rule against the baseline's activations. The
+// network is ReLU layers over linear ones (embeddings, the part encoder, mean pooling, the MLP):
+// one forward pass at the baseline and one at the input give each ReLU's multiplier, its output's
+// change over its input's (0 where the input does not change), whose product with the input's
+// change is the output's change exactly; the linear layers pass the multipliers on through their
+// weights, and F's multipliers of the three logits are F integrated in closed form along the
+// straight line between the two ends' logits (softplus). A group's value is its input's change
+// times its multiplier: one backward pass per row (~1 µs for the starter model).
+// Max pooling (ModelOptions::pooling, not the default), whose arg-max has no exact multiplier:
+// integrated gradients along the straight path, computed exactly piece by piece where the network
+// is linear (Attribution::segments pieces).
+// Guarantee (completeness, "summation to delta"): the groups' values sum to F(input) -
+// F(baseline) up to rounding (double precision; tested to 1e-6 on the golden cases and on
+// SG14000-R rows).
 // Rows the class-agnostic head scored (a class the network has too few contexts of): the head
 // is a logistic regression, so its terms (ClassAgnosticHead::Contributions) are exact; the
 // baseline is the head's intercept and calibration bias (every input at its training mean).
 //
 // Contrast, two ways, both exact:
-//   AttributeVersus(A, B) (what traces show): integrated gradients along the straight path from
-//     B's inputs to A's, computed as above; the groups' values sum to F(A) - F(B), and a group
+//   AttributeVersus(A, B) (what traces show): the same method with B's inputs as the baseline
+//     (B's activations as the reference); the groups' values sum to F(A) - F(B), and a group
 //     whose input is the same in both grasps has none — only what differs separates them.
 //   Contrast(a, b): two rows' attributions against the common baseline, group by group; the
 //     differences sum to F(A) - F(B) too, but a group equal in both can carry a difference
@@ -95,7 +102,7 @@ struct Attribution {
   double logit = 0.0;           // F(input), in double
   double baseline_logit = 0.0;  // F(baseline)
   bool class_agnostic = false;  // the row was scored (and is explained) by the class-agnostic head
-  int segments = 0;             // linear pieces of the path (0 for the head)
+  int segments = 0;             // integrated gradients' linear pieces (max pooling); 0: the rescale rule or the head
   // Every group whose input differs from the baseline, in a fixed order per model and object;
   // the values sum to logit - baseline_logit.
   std::vector<InputAttribution> groups;

@@ -304,8 +304,8 @@ class WideDeepModel {
   // storage reused. Errors as Explain.
   Status Attribute(const ExampleSet& set, const ScoredBatch& scored, std::span<const size_t> rows,
                    std::vector<Attribution>* out) const;
-  // Why `row` and not `versus` (rows of one object): integrated gradients along the straight path
-  // from versus's inputs to row's, exact (attribution.h); the groups' values sum to
+  // Why `row` and not `versus` (rows of one object): the attribution of row's inputs against
+  // versus's as the baseline, exact (attribution.h); the groups' values sum to
   // out->logit - out->baseline_logit = F(row) - F(versus), groups equal in both are left out,
   // out->versus_values[i] is group i's value in `versus`. Rows the class-agnostic head scored:
   // the differences of its terms. kInvalidArgument for a row out of range or rows of two objects.
