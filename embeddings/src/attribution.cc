@@ -141,7 +141,7 @@ int Shares(const NetD& net, const RowPath& path, std::vector<double>* values, st
 }
 
 // A batch row's network inputs as bytes: the object (its parts and descriptor), the categorical
-// ids, the wide slots, the grasp's dense inputs.
+// ids, the wide slots, the grasp's dense inputs (SameInputs compares the same).
 template <typename F>
 void ForEachInput(const EncodedBatch<float>& batch, Eigen::Index b, F&& f) {
   auto bytes = [&](const auto& m) {
@@ -161,13 +161,13 @@ uint64_t InputHash(const EncodedBatch<float>& batch, Eigen::Index b) {
 }
 bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index x, Eigen::Index y) {
   if (x == y) return true;
-  bool same = true;
-  thread_local std::vector<std::pair<const char*, size_t>> xs;
-  xs.clear();
-  ForEachInput(batch, x, [&](const char* p, size_t n) { xs.push_back({p, n}); });
-  size_t k = 0;
-  ForEachInput(batch, y, [&](const char* p, size_t n) { same = same && std::memcmp(xs[k++].first, p, n) == 0; });
-  return same;
+  auto same = [&](const auto& m) {
+    const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename std::decay_t<decltype(m)>::Scalar);
+    const char* p = reinterpret_cast<const char*>(m.data());
+    return std::memcmp(p + static_cast<size_t>(x) * n, p + static_cast<size_t>(y) * n, n) == 0;
+  };
+  return batch.object[static_cast<size_t>(x)] == batch.object[static_cast<size_t>(y)] && same(batch.cat) &&
+         same(batch.sem) && same(batch.wide) && same(batch.grasp_dense);
 }
 
 // The model's AttributionNet, made on first use.
