@@ -340,17 +340,28 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
   const EncodedBatch<float>& batch = scored.impl_->batch;
   std::vector<std::pair<uint64_t, size_t>>& seen = w.seen;  // (inputs' hash, i) of each row computed
   seen.clear();
+  const ObjectFeatures* last_object = nullptr;  // Unfamiliar depends on the object only
+  bool unfamiliar = false;
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
     if (row >= set.size()) return InvalidArgumentError("row " + std::to_string(row) + " out of range");
     Attribution& a = (*out)[i];
     a.groups.clear();
     a.class_agnostic = false;
-    if (m.Unfamiliar(set, row)) {
+    if (&set.object_of(row) != last_object) {
+      last_object = &set.object_of(row);
+      unfamiliar = m.Unfamiliar(set, row);
+    }
+    if (unfamiliar) {
       HeadAttribution(*m.head, set, row, &w.terms, &a);
       continue;
     }
     const Eigen::Index b = static_cast<Eigen::Index>(row);
+    // Alike rows mostly follow each other (they score the same): the previous one first.
+    if (i > 0 && !(*out)[i - 1].class_agnostic && SameInputs(batch, b, static_cast<Eigen::Index>(rows[i - 1]))) {
+      a = (*out)[i - 1];
+      continue;
+    }
     const uint64_t hash = InputHash(batch, b);
     const auto same = std::find_if(seen.begin(), seen.end(), [&](const std::pair<uint64_t, size_t>& e) {
       return e.first == hash && SameInputs(batch, b, static_cast<Eigen::Index>(rows[e.second]));

@@ -242,15 +242,18 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     std::vector<TraceStep> steps;
   };
   thread_local std::vector<Why> whys;
-  size_t why_count = 0;
+  size_t why_count = 0, previous = 0;  // previous: the grasp before's p (below)
   paths.resize(std::max<size_t>(paths.size(), n));
   distinct.clear();
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = Ranked(s, request, i);
     size_t p = i;
     if (i > 0) {
-      const auto same = std::find_if(distinct.begin(), distinct.end(),
-                                     [&](size_t k) { return SameAttribution(attributions[k], attributions[i]); });
+      // Alike grasps mostly follow each other (they score the same): the previous one first.
+      const auto same = i > 1 && SameAttribution(attributions[i - 1], attributions[i])
+                            ? std::find(distinct.begin(), distinct.end(), previous)
+                            : std::find_if(distinct.begin(), distinct.end(),
+                                           [&](size_t k) { return SameAttribution(attributions[k], attributions[i]); });
       if (same != distinct.end()) {
         p = *same;
       } else {
@@ -258,6 +261,7 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
         CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
       }
     }
+    previous = p;
     const Versus first{s.order[0], &paths[p]};
     const Versus* versus = i > 0 ? &first : nullptr;
     const GraspFeatures& grasp = s.set().grasp_of(s.order[i]);
