@@ -24,22 +24,43 @@ namespace vocab = kg::vocab;
 // only, so a 640-float vector is never compared or turned into a key string.
 class FactPool {
  public:
-  explicit FactPool(std::vector<kg::Statement>* facts) : facts_(facts) {}
+  // Appends to `facts`. `recycle`: `facts` holds an earlier walk's statements, which are
+  // overwritten in place (their strings keep their storage: a traced rank's walk writes about
+  // six statements a grasp) and the ones left over dropped when the pool is destroyed.
+  explicit FactPool(std::vector<kg::Statement>* facts, bool recycle = false)
+      : facts_(facts), size_(recycle ? 0 : facts->size()), recycle_(recycle) {}
+  ~FactPool() {
+    if (recycle_) facts_->erase(facts_->begin() + static_cast<std::ptrdiff_t>(size_), facts_->end());
+  }
+  FactPool(const FactPool&) = delete;
+  FactPool& operator=(const FactPool&) = delete;
+
+  // The statements pooled so far (the vector may hold more while it is recycled).
+  size_t size() const { return size_; }
 
   // A statement the pool cannot hold yet, appended without building its key (a later Add of
   // the same statement would not find it).
-  uint32_t AddNew(kg::Statement st) {
-    facts_->push_back(std::move(st));
-    return static_cast<uint32_t>(facts_->size() - 1);
+  uint32_t AddNew(const kg::Term& s, const kg::Term& p, const kg::Term& o, const kg::Provenance& provenance) {
+    if (size_ < facts_->size()) {
+      kg::Statement& st = (*facts_)[size_];
+      st.subject = s;
+      st.predicate = p;
+      st.object = o;
+      st.provenance.origin = provenance.origin;
+      st.provenance.source = provenance.source;
+    } else {
+      facts_->push_back({s, p, o, provenance});
+    }
+    return static_cast<uint32_t>(size_++);
   }
+  uint32_t AddNew(const kg::Statement& st) { return AddNew(st.subject, st.predicate, st.object, st.provenance); }
 
   uint32_t Add(const kg::Statement& st) {
     const uint64_t h = Hash(st);
     auto [first, last] = index_.equal_range(h);
     for (auto it = first; it != last; ++it)
       if (Same(st, (*facts_)[it->second])) return it->second;
-    const uint32_t id = static_cast<uint32_t>(facts_->size());
-    facts_->push_back(st);
+    const uint32_t id = AddNew(st);
     index_.emplace(h, id);
     return id;
   }
@@ -71,6 +92,8 @@ class FactPool {
   }
 
   std::vector<kg::Statement>* facts_;
+  size_t size_;
+  bool recycle_;
   std::unordered_multimap<uint64_t, uint32_t> index_;
 };
 

@@ -24,28 +24,38 @@ std::string Ranker::Impl::SitePhrase(const GraspFeatures& g, const ObjectFeature
 
 namespace {
 // A float vector of a fact in words: its entries named where the layout is known (the SG14000
-// grasp and object descriptors, cage:siteGeometry), never "vec[98]".
-std::string VectorWords(const std::vector<float>& v) {
-  auto num = [](float x) { return std::string(FixedDigits(x, 2)); };
+// grasp and object descriptors, cage:siteGeometry), never "vec[98]". Written into the reply's
+// text in one piece (a traced rank writes one per grasp).
+std::string_view VectorWords(const std::vector<float>& v, TraceWriter& w) {
+  using V = std::string_view;
   const size_t n = v.size();
-  if (n == kg::kSiteGeometrySize)  // cage:siteGeometry, or a 5-entry grasp descriptor (SG14000's geometry)
-    return "5 values (as the grasp's site: height " + num(v[0]) + ", opening angle " + num(v[1]) + ", |along| " +
-           num(v[2]) + ", |across| " + num(v[3]) + ", towards the wide end " + num(v[4]) +
-           "; as an SG14000 grasp descriptor: position " + num(v[0]) + " / " + num(v[1]) + " / " + num(v[2]) +
-           " along the extents, opening angle " + num(v[3]) + ", opening distance " + num(v[4]) + ")";
-  if (n == 6)
-    return "6 shape values (spherical " + num(v[0]) + ", cylindrical " + num(v[1]) + ", elongatedness " + num(v[2]) +
-           " and " + num(v[3]) + ", volume " + num(v[4]) + " cm3, opening " + num(v[5]) + ")";
-  if (n > 5)
-    return std::to_string(n) + " values (SG14000 grasp layout: position " + num(v[0]) + " / " + num(v[1]) + " / " +
-           num(v[2]) + " along the extents, opening angle " + num(v[3]) + ", opening distance " + num(v[4]) + ", then " +
-           std::to_string(n - 5) + " image-patch features)";
-  return std::to_string(n) + " values";
+  char count[2][24];  // n and n - 5 in decimal
+  auto decimal = [&](int k, size_t value) {
+    return V(count[k], static_cast<size_t>(std::to_chars(count[k], count[k] + 24, value).ptr - count[k]));
+  };
+  if (n == kg::kSiteGeometrySize) {  // cage:siteGeometry, or a 5-entry grasp descriptor (SG14000's geometry)
+    const FixedDigits a(v[0], 2), b(v[1], 2), c(v[2], 2), d(v[3], 2), e(v[4], 2);
+    return w.Cat({"5 values (as the grasp's site: height ", a, ", opening angle ", b, ", |along| ", c, ", |across| ", d,
+                  ", towards the wide end ", e, "; as an SG14000 grasp descriptor: position ", a, " / ", b, " / ", c,
+                  " along the extents, opening angle ", d, ", opening distance ", e, ")"});
+  }
+  if (n == 6) {
+    const FixedDigits a(v[0], 2), b(v[1], 2), c(v[2], 2), d(v[3], 2), e(v[4], 2), f(v[5], 2);
+    return w.Cat({"6 shape values (spherical ", a, ", cylindrical ", b, ", elongatedness ", c, " and ", d, ", volume ", e,
+                  " cm3, opening ", f, ")"});
+  }
+  if (n > 5) {
+    const FixedDigits a(v[0], 2), b(v[1], 2), c(v[2], 2), d(v[3], 2), e(v[4], 2);
+    return w.Cat({decimal(0, n), " values (SG14000 grasp layout: position ", a, " / ", b, " / ", c,
+                  " along the extents, opening angle ", d, ", opening distance ", e, ", then ", decimal(1, n - 5),
+                  " image-patch features)"});
+  }
+  return w.Cat({decimal(0, n), " values"});
 }
 }  // namespace
 
 std::string_view Ranker::Impl::TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last) {
-  if (t.kind() == kg::TermKind::kFloatVector) return w.Add(VectorWords(t.vector()));
+  if (t.kind() == kg::TermKind::kFloatVector) return VectorWords(t.vector(), w);
   if (!t.is_iri()) return w.Add(t.ToCompact());
   const std::string_view iri = t.text();
   if (last->valid && last->key == iri) return last->text;

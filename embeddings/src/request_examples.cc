@@ -88,12 +88,11 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   set.options = options;
   set.objects.clear();
   set.contexts.clear();
-  set.facts.clear();
   set.context_facts = 0;
   // Room for the context's facts and about one per grasp, so the pool's statements are not
   // moved as it grows (the reserve below grows it once more for grasps with many).
   set.facts.reserve(32 + request.grasps.size());
-  FactPool pool(&set.facts);
+  FactPool pool(&set.facts, /*recycle=*/true);  // set.facts: the earlier walk's, overwritten
   const kg::Provenance from_request{kg::Origin::kAsserted, "request"};
   const kg::Term request_node = kg::Term::Iri("request");
   // The request's own facts (task, state, object, inline class and parts) are new to the pool
@@ -179,7 +178,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   set.examples.reserve(n);
   group.rows.reserve(n);
   // About one fact per grasp, and six more per grasp whose grasp-site facts are derived.
-  set.facts.reserve(set.facts.size() + n * (options.grasp_semantics ? 7 : 1));
+  set.facts.reserve(pool.size() + n * (options.grasp_semantics ? 7 : 1));
   const kg::Term on_part = vocab::Node(vocab::kOnPart);
   // A candidate whose id names a grasp of the stored object inherits its part, descriptor and
   // grasp-site facts: the object's grasps, by vocab::LocalName (their local name in the cage:
@@ -252,7 +251,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
     }
   }
   const ObjectFeatures& object = set.objects.front();
-  set.context_facts = set.facts.size();  // every context fact is pooled before any grasp's
+  set.context_facts = pool.size();  // every context fact is pooled before any grasp's
 
   const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
   for (size_t index = 0; index < n; ++index) {
@@ -303,7 +302,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         auto fact = [&](std::string* field, std::string_view predicate, std::string_view value) {
           if (value.empty()) return;
           *field = std::string(value);
-          if (record) e.facts.push_back(pool.AddNew({subject, StaticNode(predicate), StaticNode(value), semantics_rule}));
+          if (record) e.facts.push_back(pool.AddNew(subject, StaticNode(predicate), StaticNode(value), semantics_rule));
         };
         fact(&gf.approach, vocab::kApproachP, kg::LocalName(f.approach));
         fact(&gf.region, vocab::kHeightRegionP, kg::LocalName(f.region));
@@ -313,7 +312,7 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
         gf.site.assign(site.begin(), site.end());
         if (record)
           e.facts.push_back(
-              pool.AddNew({subject, StaticNode(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule}));
+              pool.AddNew(subject, StaticNode(vocab::kSiteGeometryP), kg::Term::FloatVector(gf.site), semantics_rule));
       }
     }
     e.task = task;
