@@ -254,6 +254,10 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
   set.context_facts = pool.size();  // every context fact is pooled before any grasp's
 
   const size_t keep = static_cast<size_t>(std::max(0, options.grasp_descriptor_dims));  // 0 = all
+  // The object's parts as nodes, made once (every candidate's cage:onPart names one).
+  std::vector<kg::Term> part_terms;
+  part_terms.reserve(object.parts.size());
+  for (const PartFeature& pf : object.parts) part_terms.push_back(kg::Term::Iri(pf.part));
   for (size_t index = 0; index < n; ++index) {
     const GraspCandidate& gc = request.grasps[index];
     // Built in place (an error returns no set, so a half-built row is never seen).
@@ -277,7 +281,8 @@ Status ExamplesFromRequest(const kg::TripleStore& store, const RankRequest& requ
       gf.kind = found->kind;
       gf.material = found->material;
       // New to the pool: its subject is this candidate's id, unique in the request.
-      e.facts.push_back(pool.AddNew({kg::Term::Iri(gc.id), on_part, kg::Term::Iri(found->part), from_request}));
+      e.facts.push_back(pool.AddNew(kg::Term::Iri(gc.id), on_part, part_terms[static_cast<size_t>(found - object.parts.data())],
+                                    from_request));
     } else if (stored_grasp) {
       CAGE_RETURN_IF_ERROR(ReadGraspPart(store, *grasp_node, pool, &gf, &e.facts));
     }
