@@ -169,6 +169,16 @@ StatusOr<std::unique_ptr<Ranker>> Ranker::FromModel(const kg::TripleStore& store
 Ranker::Ranker(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Ranker::~Ranker() = default;
 
+namespace {
+// Bit for bit the same groups and values (grasps with the same inputs).
+bool SameAttribution(const Attribution& a, const Attribution& b) {
+  if (a.logit != b.logit || a.baseline_logit != b.baseline_logit || a.groups.size() != b.groups.size()) return false;
+  for (size_t g = 0; g < a.groups.size(); ++g)
+    if (a.groups[g].key() != b.groups[g].key() || a.groups[g].value_attribution != b.groups[g].value_attribution) return false;
+  return true;
+}
+}  // namespace
+
 // Bytes of trace text a reply of `grasps` traced grasps takes, about (the writer grows past it).
 size_t TraceTextEstimate(size_t grasps) { return 2048 + 1024 * grasps; }
 
@@ -222,25 +232,56 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   // Each grasp after the first against the first: what separates it from the best. Grasps with
   // the same inputs (alike grasps on one part) have bit-for-bit the same attribution, and the
   // same path from the first: computed once, for the first of them.
+  // Their why steps (contrast and reasons) are the same words too, unless the words name the
+  // grasp itself: written once per attribution and grasp part.
   thread_local std::vector<Attribution> paths;
-  thread_local std::unordered_map<std::string, size_t> path_of;
+  thread_local std::vector<size_t> distinct;  // the grasps (after the first) with an attribution of their own
+  struct Why {
+    size_t attribution;             // the first grasp with this attribution (and contrast)
+    std::string_view part, grasp;   // the grasp's part, and its id when the words name it
+    std::vector<TraceStep> steps;
+  };
+  thread_local std::vector<Why> whys;
+  size_t why_count = 0, previous = 0;  // previous: the grasp before's p (below)
   paths.resize(std::max<size_t>(paths.size(), n));
-  path_of.clear();
+  distinct.clear();
   for (size_t i = 0; i < n; ++i) {
     RankedGrasp g = Ranked(s, request, i);
     size_t p = i;
     if (i > 0) {
-      const Attribution& a = attributions[i];
-      std::string key(reinterpret_cast<const char*>(&a.logit), sizeof a.logit);
-      for (const InputAttribution& group : a.groups)
-        key.append(reinterpret_cast<const char*>(&group.value_attribution), sizeof group.value_attribution);
-      auto [it, fresh] = path_of.emplace(std::move(key), i);
-      p = it->second;
-      if (fresh) CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
+      // Alike grasps mostly follow each other (they score the same): the previous one first.
+      const auto same = i > 1 && SameAttribution(attributions[i - 1], attributions[i])
+                            ? std::find(distinct.begin(), distinct.end(), previous)
+                            : std::find_if(distinct.begin(), distinct.end(),
+                                           [&](size_t k) { return SameAttribution(attributions[k], attributions[i]); });
+      if (same != distinct.end()) {
+        p = *same;
+      } else {
+        distinct.push_back(i);
+        CAGE_RETURN_IF_ERROR(model->AttributeVersus(s.set(), s.batch, s.order[i], s.order[0], &paths[i]));
+      }
     }
+    previous = p;
     const Versus first{s.order[0], &paths[p]};
-    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer,
-                    i > 0 ? &first : nullptr);
+    const Versus* versus = i > 0 ? &first : nullptr;
+    const GraspFeatures& grasp = s.set().grasp_of(s.order[i]);
+    // Grasp 0 has no contrast: its why is its own.
+    const bool named = i == 0 || NamesTheGrasp(attributions[i], grasp) || NamesTheGrasp(paths[p], grasp);
+    const std::string_view part = grasp.part, id = named ? std::string_view(grasp.grasp) : std::string_view();
+    Why* why = nullptr;
+    for (size_t k = 0; k < why_count && !named; ++k)
+      if (whys[k].attribution == p && whys[k].part == part && whys[k].grasp == id) why = &whys[k];
+    if (!why) {
+      if (whys.size() <= why_count) whys.emplace_back();
+      why = &whys[why_count++];
+      why->attribution = p;
+      why->part = part;
+      why->grasp = id;
+      why->steps.clear();
+      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &why->steps);
+    }
+    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
+                    &why->steps);
     reply.grasps.push_back(std::move(g));
   }
   return reply;
