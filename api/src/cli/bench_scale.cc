@@ -362,7 +362,8 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
                   "extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
                   r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
                   r.train_s / b.train_s / data, Median(Delays(r)) / Median(Delays(b)),
-                  b.update_ms > 0 ? r.update_ms / b.update_ms : 0.0, r.rank_p99_us / b.rank_p99_us, r.rss_mb / b.rss_mb);
+                  b.update_ms > 0 ? r.update_ms / b.update_ms : 0.0, b.rank_p99_us > 0 ? r.rank_p99_us / b.rank_p99_us : 0.0,
+                  r.rss_mb / b.rss_mb);
     }
     std::printf("\n%s, targets (issue 26; %s):\n", store.c_str(),
                 o.mode == "serve" ? "cage serve over DDS" : "in process, no DDS");
@@ -371,13 +372,20 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
       const bool all = r->swapped == o.teaches;
       if (r->factor == 10 || r->factor == 100) {
         const double limit = r->factor == 10 ? 2000 : 5000;
-        std::printf("  x%d teach -> serving median %.0f ms of %d teaches (target <= %.0f ms under a %d-client load): %s\n",
-                    r->factor, median, r->swapped, limit, o.clients, Met(all && median <= limit && o.teaches >= 5 && o.clients >= 4));
+        const bool as_stated = o.teaches >= 5 && o.clients >= 4;  // the target's conditions
+        std::printf("  x%d teach -> serving median %.0f ms of %d teaches (target <= %.0f ms, median of 5 under a 4-client "
+                    "load; this run: %d teaches, %d clients): %s\n",
+                    r->factor, median, r->swapped, limit, o.teaches, o.clients,
+                    !as_stated ? "not measured as stated (--teaches >= 5, --clients >= 4)" : Met(all && median <= limit));
       }
       if (r->factor == 100) {
         std::printf("  x100 extraction after one label %.1f ms (target <= 50 ms): %s\n", r->update_ms, Met(r->update_ms <= 50));
-        std::printf("  x100 rank p99 %.2fx x%d's (target <= 1.5x x1): %s\n", r->rank_p99_us / b.rank_p99_us, b.factor,
-                    b.factor == 1 ? Met(r->rank_p99_us <= 1.5 * b.rank_p99_us) : "no x1 in this run");
+        const bool ranked = r->rank_p99_us > 0 && b.rank_p99_us > 0;
+        std::printf("  x100 rank p99 %.2fx x%d's (target <= 1.5x x1): %s\n", ranked ? r->rank_p99_us / b.rank_p99_us : 0.0,
+                    b.factor,
+                    !ranked ? "not measured (no ranking clients)"
+                    : b.factor == 1 ? Met(r->rank_p99_us <= 1.5 * b.rank_p99_us)
+                                    : "no x1 in this run");
         std::printf("  x100 RSS of the server %.0f MB, peak %.0f MB (target <= 2048 MB): %s\n", r->rss_mb, r->hwm_mb,
                     Met(r->hwm_mb <= 2048));
       }
