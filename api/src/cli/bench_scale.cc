@@ -81,6 +81,16 @@ Status WriteCopies(const std::string& data, int factor, const fs::path& out) {
 
 }  // namespace
 
+api::TeachRequest ScaleTeach(int k, std::string teach_id) {
+  return {.teach_id = std::move(teach_id),
+          .object = "cage:sg14000_obj_0",
+          .task = "pour",
+          .state = "filled",
+          .grasp = "cage:sg14000_obj_0_grasp_" + std::to_string(k % 20),
+          .label = k % 2 == 0 ? kg::vocab::kNotSuitable : kg::vocab::kSuitable,
+          .by = "cage bench scale"};
+}
+
 double StatusMb(const char* key, int pid) {
   std::ifstream in(pid == 0 ? std::string("/proc/self/status") : "/proc/" + std::to_string(pid) + "/status");
   for (std::string line; std::getline(in, line);)
@@ -191,15 +201,7 @@ Status RunInProcess(const ScaleOptions& o, Prepared prepared, FactorResult* r) {
       before = serving_id;
     }
     const auto t0 = Clock::now();
-    auto ack = api::ApplyTeach(store,
-                               {.teach_id = "scale-" + std::to_string(k),
-                                .object = "cage:sg14000_obj_0",
-                                .task = "pour",
-                                .state = "filled",
-                                .grasp = "cage:sg14000_obj_0_grasp_" + std::to_string(k % 20),
-                                .label = k % 2 == 0 ? kg::vocab::kNotSuitable : kg::vocab::kSuitable,
-                                .by = "cage bench scale"},
-                               "cage bench scale");
+    auto ack = api::ApplyTeach(store, ScaleTeach(k, "scale-" + std::to_string(k)), "cage bench scale");
     if (!ack.ok()) {
       done = true;
       for (auto& th : load) th.join();

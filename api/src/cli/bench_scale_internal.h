@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "cage/api/teach.h"
 #include "cage/embeddings/model.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
@@ -57,6 +58,10 @@ struct Prepared {
 };
 StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string& location, const std::filesystem::path& dir,
                            FactorResult* r);
+
+// The k-th label both modes teach: object 0's grasps in turn under pour / filled, alternately
+// not suitable and suitable.
+api::TeachRequest ScaleTeach(int k, std::string teach_id);
 
 // VmRSS: / VmHWM: of /proc/<pid>/status (pid 0: this process), MB; 0 if unreadable.
 double StatusMb(const char* key, int pid = 0);

@@ -24,7 +24,6 @@
 #include "cage/api/client.h"
 #include "cage/api/config.h"
 #include "cage/kg/timing.h"
-#include "cage/kg/vocabulary.h"
 #include "cli/bench_scale_internal.h"
 #include "cli/bench_stats.h"
 #include "cli/forked_server.h"
@@ -160,14 +159,7 @@ Status RunServed(const ScaleOptions& o, int factor, const std::string& location,
       before = serving.model;
     }
     const auto t0 = Clock::now();
-    auto ack = (*teacher)->Teach({.teach_id = "scale-" + std::to_string(getpid()) + "-" + std::to_string(k),
-                                  .object = "cage:sg14000_obj_0",
-                                  .task = "pour",
-                                  .state = "filled",
-                                  .grasp = "cage:sg14000_obj_0_grasp_" + std::to_string(k % 20),
-                                  .label = k % 2 == 0 ? kg::vocab::kNotSuitable : kg::vocab::kSuitable,
-                                  .by = "cage bench scale"},
-                                 30s);
+    auto ack = (*teacher)->Teach(ScaleTeach(k, "scale-" + std::to_string(getpid()) + "-" + std::to_string(k)), 30s);
     if (!ack.ok()) {
       stop_clients();
       return ack.status().WithContext("teach " + std::to_string(k + 1));
