@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <utility>
 
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/ranker.h"
@@ -80,6 +81,31 @@ std::vector<std::pair<int, std::string_view>> FactsOf(const GraspFeatures& g) {
   return out;
 }
 
+// The greedy choice every criterion makes: up to `count` times (at most once per candidate), the
+// candidate not yet taken with the highest score(i, taken) wins (nullopt: it never does; equal
+// scores go to the higher tie-break, then to the earlier candidate). take(best, score, taken)
+// then makes its pick and updates what the scores read, before `best` is marked taken.
+using PickScore = std::optional<std::pair<double, double>>;  // (score, tie-break); nullopt: never picked
+template <typename Score, typename Take>
+std::vector<LabelPick> PickGreedily(size_t n, int count, const Score& score, const Take& take) {
+  std::vector<bool> taken(n, false);
+  std::vector<LabelPick> picks;
+  while (picks.size() < static_cast<size_t>(count) && picks.size() < n) {
+    size_t best = n;
+    double best_score = -1, best_tie = -1;
+    for (size_t i = 0; i < n; ++i) {
+      if (taken[i]) continue;
+      const PickScore s = score(i, taken);
+      if (s && (s->first > best_score || (s->first == best_score && s->second > best_tie)))
+        best_score = s->first, best_tie = s->second, best = i;
+    }
+    if (best == n) break;
+    picks.push_back(take(best, best_score, taken));
+    taken[best] = true;
+  }
+  return picks;
+}
+
 // kFacts (label_query.h).
 std::vector<LabelPick> PickByNewFacts(const ExampleSet& set, std::span<const size_t> candidates,
                                       std::span<const size_t> labelled, const std::vector<double>& uncertainty,
@@ -87,29 +113,21 @@ std::vector<LabelPick> PickByNewFacts(const ExampleSet& set, std::span<const siz
   std::map<std::pair<int, std::string_view>, int> known;  // labels in the context with each fact
   for (size_t r : labelled)
     for (const auto& f : FactsOf(set.grasp_of(r))) ++known[f];
-  const size_t n = candidates.size();
-  std::vector<bool> taken(n, false);
-  std::vector<LabelPick> picks;
-  while (picks.size() < static_cast<size_t>(count) && picks.size() < n) {
-    size_t best = n;
-    double best_score = -1;
-    for (size_t i = 0; i < n; ++i) {
-      if (taken[i]) continue;
-      const auto facts = FactsOf(set.grasp_of(candidates[i]));
-      double novelty = facts.empty() ? 1.0 : 0.0;
-      for (const auto& f : facts) {
-        const auto it = known.find(f);
-        novelty += 1.0 / (1.0 + (it == known.end() ? 0 : it->second)) / static_cast<double>(facts.size());
-      }
-      const double score = uncertainty[i] * novelty;
-      if (score > best_score) best_score = score, best = i;
-    }
-    if (best == n) break;
-    taken[best] = true;
-    for (const auto& f : FactsOf(set.grasp_of(candidates[best]))) ++known[f];
-    picks.push_back({best, best_score, entropy[best], -1.0});
-  }
-  return picks;
+  return PickGreedily(
+      candidates.size(), count,
+      [&](size_t i, const std::vector<bool>&) -> PickScore {
+        const auto facts = FactsOf(set.grasp_of(candidates[i]));
+        double novelty = facts.empty() ? 1.0 : 0.0;
+        for (const auto& f : facts) {
+          const auto it = known.find(f);
+          novelty += 1.0 / (1.0 + (it == known.end() ? 0 : it->second)) / static_cast<double>(facts.size());
+        }
+        return std::pair{uncertainty[i] * novelty, 0.0};
+      },
+      [&](size_t best, double score, const std::vector<bool>&) {
+        for (const auto& f : FactsOf(set.grasp_of(candidates[best]))) ++known[f];
+        return LabelPick{best, score, entropy[best], -1.0};
+      });
 }
 
 // kChange (label_query.h): `context` holds the n candidates, then the grasps labelled in the
@@ -143,33 +161,27 @@ std::vector<LabelPick> PickByExpectedChange(const Eigen::MatrixXd& p, const std:
   std::vector<double> residual(n, 1.0);
   for (size_t j = 0; j < n; ++j)
     for (size_t l = n; l < m; ++l) residual[j] *= 1.0 - w(j, l);
-  std::vector<bool> taken(n, false);
-  std::vector<LabelPick> picks;
-  while (picks.size() < static_cast<size_t>(count) && picks.size() < n) {
-    size_t best = n;
-    double best_score = -1;
-    for (size_t i = 0; i < n; ++i) {
-      if (taken[i]) continue;
-      const double pi = p(static_cast<Eigen::Index>(i), kColSuitable);
-      if (!std::isfinite(pi)) continue;
-      // E over y ~ p(suitable) of the change |y - p_j| the label makes at each unlabelled grasp j.
-      double change = 0;
-      for (size_t j = 0; j < n; ++j) {
-        if (taken[j]) continue;
-        const double pj = p(static_cast<Eigen::Index>(j), kColSuitable);
-        if (std::isfinite(pj)) change += w(i, j) * residual[j] * (pi * (1 - pj) + (1 - pi) * pj);
-      }
-      if (change > best_score) best_score = change, best = i;
-    }
-    if (best == n) break;
-    double nearest = std::numeric_limits<double>::infinity();  // to a grasp labelled or picked before
-    for (size_t l = 0; l < m; ++l)
-      if (l >= n || taken[l]) nearest = std::min(nearest, d(static_cast<Eigen::Index>(best), static_cast<Eigen::Index>(l)));
-    taken[best] = true;
-    picks.push_back({best, best_score, entropy[best], std::isfinite(nearest) ? nearest : -1.0});
-    for (size_t j = 0; j < n; ++j) residual[j] *= 1.0 - w(j, best);
-  }
-  return picks;
+  return PickGreedily(
+      n, count,
+      [&](size_t i, const std::vector<bool>& taken) -> PickScore {
+        const double pi = p(static_cast<Eigen::Index>(i), kColSuitable);
+        if (!std::isfinite(pi)) return std::nullopt;
+        // E over y ~ p(suitable) of the change |y - p_j| the label makes at each unlabelled grasp j.
+        double change = 0;
+        for (size_t j = 0; j < n; ++j) {
+          if (taken[j]) continue;
+          const double pj = p(static_cast<Eigen::Index>(j), kColSuitable);
+          if (std::isfinite(pj)) change += w(i, j) * residual[j] * (pi * (1 - pj) + (1 - pi) * pj);
+        }
+        return std::pair{change, 0.0};
+      },
+      [&](size_t best, double score, const std::vector<bool>& taken) {
+        double nearest = std::numeric_limits<double>::infinity();  // to a grasp labelled or picked before
+        for (size_t l = 0; l < m; ++l)
+          if (l >= n || taken[l]) nearest = std::min(nearest, d(static_cast<Eigen::Index>(best), static_cast<Eigen::Index>(l)));
+        for (size_t j = 0; j < n; ++j) residual[j] *= 1.0 - w(j, best);
+        return LabelPick{best, score, entropy[best], std::isfinite(nearest) ? nearest : -1.0};
+      });
 }
 
 }  // namespace
@@ -237,31 +249,24 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
       for (size_t r : labelled) nearest[i] = std::min(nearest[i], distance(candidates[i], r));
       for (size_t r : elsewhere) nearest_elsewhere[i] = std::min(nearest_elsewhere[i], distance(candidates[i], r));
     }
-  std::vector<bool> taken(n, false);
-  std::vector<LabelPick> picks;
   const double two_r2 = 2.0 * options.radius * options.radius;
   auto near = [&](double d) { return d < inf ? std::exp(-d * d / two_r2) : 0.0; };
-  while (picks.size() < static_cast<size_t>(options.count) && picks.size() < n) {
-    size_t best = n;
-    double best_score = -1, best_uncertainty = -1;
-    for (size_t i = 0; i < n; ++i) {
-      if (taken[i]) continue;
-      double score = uncertainty[i];
-      if (diverse) score *= 1.0 - near(std::min(nearest[i], nearest_elsewhere[i]));
-      // Ties (e.g. every grasp labelled for another task already: all at distance 0) go to the
-      // more uncertain, then to the earlier candidate.
-      if (score > best_score || (score == best_score && uncertainty[i] > best_uncertainty))
-        best_score = score, best_uncertainty = uncertainty[i], best = i;
-    }
-    if (best == n) break;
-    taken[best] = true;
-    const double d = std::min(nearest[best], nearest_elsewhere[best]);
-    picks.push_back({best, best_score, entropy[best], d < inf ? d : -1.0});
-    if (diverse)
-      for (size_t i = 0; i < n; ++i)
-        if (!taken[i]) nearest[i] = std::min(nearest[i], distance(candidates[i], candidates[best]));
-  }
-  return picks;
+  return PickGreedily(
+      n, options.count,
+      [&](size_t i, const std::vector<bool>&) -> PickScore {
+        double score = uncertainty[i];
+        if (diverse) score *= 1.0 - near(std::min(nearest[i], nearest_elsewhere[i]));
+        // Ties (e.g. every grasp labelled for another task already: all at distance 0) go to the
+        // more uncertain, then to the earlier candidate.
+        return std::pair{score, uncertainty[i]};
+      },
+      [&](size_t best, double score, const std::vector<bool>& taken) {
+        const double d = std::min(nearest[best], nearest_elsewhere[best]);
+        if (diverse)
+          for (size_t i = 0; i < n; ++i)
+            if (!taken[i] && i != best) nearest[i] = std::min(nearest[i], distance(candidates[i], candidates[best]));
+        return LabelPick{best, score, entropy[best], d < inf ? d : -1.0};
+      });
 }
 
 ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request) {
