@@ -12,24 +12,36 @@
 namespace cage::embeddings {
 
 Status WideDeepModel::Impl::Build(const ExampleSet& set, std::span<const size_t> rows) {
+  // Values are numbered in the order the rows first show them. An object's or a grasp's values
+  // are added at its first row only: adding a known value again changes nothing, so the order
+  // (and every id) is the same as adding them at every row, without a lookup per row.
+  std::vector<char> object_seen(set.objects.size(), 0);
+  std::vector<int> grasp_seen_with(set.grasps.size(), -1);  // the object of the grasp's first row
   for (size_t r : rows) {
     const Example& e = set.examples[r];
     vocabs[kVTask].Add(e.task);
     vocabs[kVState].Add(e.state);
     const ObjectFeatures& o = set.objects[e.object];
     const GraspFeatures& g = set.grasps[e.grasp];
-    vocabs[kVClass].Add(o.object_class);
-    vocabs[kVAffordance].Add(g.affordance);
-    vocabs[kVMaterial].Add(g.material);
-    if (options.grasp_semantics) {
-      const std::string* sem[kSemanticCount];
-      SemanticValues(o, g, sem);
-      for (int f = kFieldCount; f < kAllFields; ++f) vocabs[kFieldVocab[f]].Add(*sem[f - kFieldCount]);
+    const bool new_object = !object_seen[e.object];
+    const bool new_grasp = grasp_seen_with[e.grasp] != e.object;  // semantics read the pair
+    object_seen[e.object] = 1;
+    grasp_seen_with[e.grasp] = e.object;
+    if (new_object) vocabs[kVClass].Add(o.object_class);
+    if (new_grasp) {
+      vocabs[kVAffordance].Add(g.affordance);
+      vocabs[kVMaterial].Add(g.material);
+      if (options.grasp_semantics) {
+        const std::string* sem[kSemanticCount];
+        SemanticValues(o, g, sem);
+        for (int f = kFieldCount; f < kAllFields; ++f) vocabs[kFieldVocab[f]].Add(*sem[f - kFieldCount]);
+      }
     }
-    for (const PartFeature& p : o.parts) {
-      vocabs[kVAffordance].Add(p.affordance);
-      vocabs[kVMaterial].Add(p.material);
-    }
+    if (new_object)
+      for (const PartFeature& p : o.parts) {
+        vocabs[kVAffordance].Add(p.affordance);
+        vocabs[kVMaterial].Add(p.material);
+      }
   }
   for (Cross c : options.crosses) {
     auto [a, b] = CrossFields(c);
@@ -39,12 +51,15 @@ Status WideDeepModel::Impl::Build(const ExampleSet& set, std::span<const size_t>
   }
   cross_ids.assign(crosses.size(), {});
   cross_pairs.assign(crosses.size(), {});
+  LookupCache lookups(crosses.size());
   for (size_t r : rows) {
     int cat[kAllFields];
-    Categorical(set, r, cat, nullptr);
+    Categorical(set, r, cat, nullptr, &lookups);
     for (size_t c = 0; c < crosses.size(); ++c) {
       auto [a, b] = CrossFields(crosses[c]);
       const uint64_t key = PairKey(cat[a], cat[b]);
+      if (key == lookups.cross_key[c]) continue;  // the previous row's pair: known already
+      lookups.cross_key[c] = key;
       if (cross_ids[c].emplace(key, static_cast<int>(cross_pairs[c].size()) + 1).second) cross_pairs[c].push_back(key);
     }
   }

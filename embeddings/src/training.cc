@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -12,11 +13,21 @@
 #include "model_internal.h"
 
 namespace cage::embeddings {
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
 
 std::string TrainSummary::ToString() const {
   std::ostringstream s;
   s << "trained on " << examples << " examples, " << parameters << " parameters, " << epochs << " epochs in "
-    << seconds << " s\n";
+    << seconds << " s";
+  if (build_seconds > 0 || head_seconds > 0)
+    s << " (and " << build_seconds << " s building the vocabularies, " << head_seconds << " s fitting the head)";
+  s << "\n";
   if (!epoch_loss.empty())
     s << "loss: first epoch " << epoch_loss.front() << ", last epoch " << epoch_loss.back() << "\n";
   return s.str();
@@ -66,11 +77,30 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
     const size_t batches = (N + static_cast<size_t>(B) - 1) / static_cast<size_t>(B);
     epochs = std::max<int>(epochs, static_cast<int>((static_cast<size_t>(options.min_steps) + batches - 1) / batches));
   }
+  // The shuffled rows are read at random: on a large set each is a cache (and TLB) miss, so the
+  // next batch's rows are fetched while this one is computed.
+  auto prefetch = [&all](size_t r) {
+    const auto lines = [](const void* p, size_t bytes) {
+      const uintptr_t begin = reinterpret_cast<uintptr_t>(p), end = begin + bytes;
+      for (uintptr_t line = begin & ~uintptr_t{63}; line < end; line += 64)
+        __builtin_prefetch(reinterpret_cast<const void*>(line));
+    };
+    const Eigen::Index i = static_cast<Eigen::Index>(r);
+    lines(all.cat.row(i).data(), sizeof(int) * static_cast<size_t>(all.cat.cols()));
+    lines(all.sem.row(i).data(), sizeof(int) * static_cast<size_t>(all.sem.cols()));
+    lines(all.wide.row(i).data(), sizeof(int) * static_cast<size_t>(all.wide.cols()));
+    if (all.grasp_dense.cols() > 0)
+      lines(all.grasp_dense.row(i).data(), sizeof(float) * static_cast<size_t>(all.grasp_dense.cols()));
+    __builtin_prefetch(&all.labels[r]);
+    __builtin_prefetch(&all.object[r]);
+  };
   for (int epoch = 1; epoch <= epochs; ++epoch) {
     std::shuffle(order.begin(), order.end(), rng);
     double epoch_loss = 0.0;
+    for (size_t i = 0; i < std::min<size_t>(B, N); ++i) prefetch(order[i]);
     for (size_t s = 0; s < N; s += B) {
       const Eigen::Index n = static_cast<Eigen::Index>(std::min<size_t>(B, N - s));
+      for (size_t i = s + B; i < std::min<size_t>(s + 2 * static_cast<size_t>(B), N); ++i) prefetch(order[i]);
       // Gather the batch.
       batch.cat.resize(n, kFieldCount);
       batch.sem.resize(n, kSemanticCount);
@@ -193,15 +223,19 @@ StatusOr<std::unique_ptr<WideDeepModel>> WideDeepModel::Train(const ExampleSet& 
   if (options.invariant_geometry) impl->options.site_geometry = true;  // the site stands in for the position
   // Ranking walks the grasp-site facts only for a model that reads them.
   impl->options.features.grasp_semantics = impl->options.grasp_semantics || impl->options.site_geometry;
+  const auto build_start = std::chrono::steady_clock::now();
   CAGE_RETURN_IF_ERROR(impl->Build(set, rows));
+  if (summary) summary->build_seconds = SecondsSince(build_start);
   // As a loaded model reports it: only a descriptor the walk found can be left unread.
   impl->options.ignore_object_descriptor &= impl->object_std.dim() > 0;
   CAGE_RETURN_IF_ERROR(impl->Fit(set, rows, summary, on_epoch));
   if (fitted_head) {
     impl->head = *fitted_head;
   } else if (options.class_agnostic_head) {
+    const auto head_start = std::chrono::steady_clock::now();
     CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, ClassAgnosticHead::Fit(set, rows, options.head));
     impl->head = std::move(head);
+    if (summary) summary->head_seconds = SecondsSince(head_start);
   }
   return std::unique_ptr<WideDeepModel>(new WideDeepModel(std::move(impl)));
 }

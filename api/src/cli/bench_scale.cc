@@ -109,8 +109,10 @@ StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string&
   CAGE_ASSIGN_OR_RETURN(p.store, kg::TripleStore::Open({.path = location}));
   kg::TripleStore& store = *p.store;
   auto t = Clock::now();
+  const double import_cpu0 = CpuSeconds();
   CAGE_ASSIGN_OR_RETURN(datasets::Sg14000ImportSummary imported, datasets::ImportSg14000(store, {.dir = (dir / "csv").string()}));
   r->import_s = SecondsSince(t);
+  r->import_cpu_s = CpuSeconds() - import_cpu0;
   r->import_rss_mb = StatusMb("VmRSS:");
   r->triples = store.size();
   r->labels = imported.labels;
@@ -122,9 +124,27 @@ StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string&
   t = Clock::now();
   CAGE_ASSIGN_OR_RETURN(embeddings::ExampleSet set, embeddings::ExtractExamples(store, p.options.features));
   r->walk_s = SecondsSince(t);
-  t = Clock::now();
-  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> trained, embeddings::WideDeepModel::Train(set, p.options));
-  r->train_s = SecondsSince(t);
+  // Timed in wall and in the process's CPU time (nothing else runs in it yet), which another
+  // process's load moves far less. A training shorter than a second is repeated (up to 5 times,
+  // the same seed and so the same model) and the medians kept: a ×1 training of a tenth of a
+  // second is otherwise at the mercy of one scheduling delay, and it is every ratio's baseline.
+  std::unique_ptr<embeddings::WideDeepModel> trained;
+  std::vector<double> wall, cpu, network, head;
+  while (wall.size() < 5 && (wall.empty() || std::accumulate(wall.begin(), wall.end(), 0.0) < 1.0)) {
+    embeddings::TrainSummary summary;
+    const double cpu0 = CpuSeconds();
+    t = Clock::now();
+    CAGE_ASSIGN_OR_RETURN(trained, embeddings::WideDeepModel::Train(set, p.options, &summary));
+    wall.push_back(SecondsSince(t));
+    cpu.push_back(CpuSeconds() - cpu0);
+    network.push_back(summary.seconds);
+    head.push_back(summary.head_seconds);
+  }
+  r->train_s = Median(wall);
+  r->train_cpu_s = Median(cpu);
+  r->train_network_s = Median(network);
+  r->train_head_s = Median(head);
+  r->train_runs = static_cast<int>(wall.size());
   set = embeddings::ExampleSet{};  // the serving side walks its own
   CAGE_ASSIGN_OR_RETURN(p.base, store.PutModel(trained->Serialize(), {.description = "cage bench scale", .by = "cage bench scale"}));
   trained.reset();
@@ -335,12 +355,13 @@ void PrintFactor(const ScaleOptions& o, const FactorResult& r) {
   std::string each;
   for (double ms : d) each += (each.empty() ? "" : ", ") + std::to_string(static_cast<long>(ms + 0.5));
   std::printf(
-      "%-8s x%-3d %zu triples, %zu labels: import %.2f s (RSS %.0f MB); walk %.2f s; train %d epochs %.2f s\n"
+      "%-8s x%-3d %zu triples, %zu labels: import %.2f s (CPU %.2f s, RSS %.0f MB); walk %.2f s; train %d epochs %.2f s (CPU %.2f s; network %.2f s, "
+      "head %.2f s; median of %d)\n"
       "     teach -> new model serving: median %.0f ms, slowest %.0f ms (%d of %d swapped: %s ms); extraction after one "
       "label %.2f ms (median)\n"
       "     stored-grasp rank under load (%d clients): p50 %.1f us, p99 %.1f us (%zu requests, %zu failed); RSS of the "
       "server %.0f MB, peak %.0f MB\n",
-      r.store, r.factor, r.triples, r.labels, r.import_s, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, Median(d),
+      r.store, r.factor, r.triples, r.labels, r.import_s, r.import_cpu_s, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, r.train_cpu_s, r.train_network_s, r.train_head_s, r.train_runs, Median(d),
       d.empty() ? 0.0 : *std::max_element(d.begin(), d.end()), r.swapped, o.teaches, each.c_str(), r.update_ms, o.clients,
       r.rank_p50_us, r.rank_p99_us, r.ranks, r.rank_failures, r.rss_mb, r.hwm_mb);
   std::fflush(stdout);
@@ -360,10 +381,10 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
     for (size_t i = 1; i < of.size(); ++i) {
       const FactorResult& r = *of[i];
       const double data = static_cast<double>(r.triples) / static_cast<double>(b.triples);
-      std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio); train %.1fx (%.2f); teach -> serving %.1fx; "
-                  "extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
+      std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio); train %.1fx (%.2f; CPU time %.2f); "
+                  "teach -> serving %.1fx; extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
                   r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
-                  r.train_s / b.train_s / data, Median(Delays(r)) / Median(Delays(b)),
+                  r.train_s / b.train_s / data, r.train_cpu_s / b.train_cpu_s / data, Median(Delays(r)) / Median(Delays(b)),
                   b.update_ms > 0 ? r.update_ms / b.update_ms : 0.0, b.rank_p99_us > 0 ? r.rank_p99_us / b.rank_p99_us : 0.0,
                   r.rss_mb / b.rss_mb);
     }
@@ -393,9 +414,14 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
       }
       if (r != &b) {
         const double data = static_cast<double>(r->triples) / static_cast<double>(b.triples);
-        std::printf("  x%d import growth %.2f and training growth %.2f of the data ratio (target <= 1.2): %s, %s\n", r->factor,
-                    r->import_s / b.import_s / data, r->train_s / b.train_s / data, Met(r->import_s / b.import_s / data <= 1.2),
-                    Met(r->train_s / b.train_s / data <= 1.2));
+        // The training reads no store and waits on nothing: its CPU time is its work, and another
+        // process's load moves it far less than the wall time (printed beside it). The import's
+        // wall time is kept: on PostgreSQL part of its work is the server's.
+        const double import_growth = r->import_s / b.import_s / data, train_growth = r->train_cpu_s / b.train_cpu_s / data;
+        std::printf("  x%d import growth %.2f (wall) and training growth %.2f (CPU time; wall %.2f) of the data ratio "
+                    "(target <= 1.2): %s, %s\n",
+                    r->factor, import_growth, train_growth, r->train_s / b.train_s / data, Met(import_growth <= 1.2),
+                    Met(train_growth <= 1.2));
       }
     }
   }

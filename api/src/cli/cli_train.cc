@@ -58,6 +58,8 @@ int RunTrain(const TrainArgs& a) {
   const auto bytes = fs::file_size(a.out, ec);
   std::printf("trained on %zu examples (%zu contexts), %zu parameters, %d epochs in %.2f s\n", summary.examples,
               set->contexts.size(), summary.parameters, summary.epochs, summary.seconds);
+  std::printf("  and %.2f s building the vocabularies, %.2f s fitting the class-agnostic head\n", summary.build_seconds,
+              summary.head_seconds);
   if (!summary.epoch_loss.empty())
     std::printf("loss %.4f (epoch 1) -> %.4f (epoch %d)\n", summary.epoch_loss.front(), summary.epoch_loss.back(),
                 summary.epochs);

@@ -175,7 +175,9 @@ struct TrainSummary {
   size_t parameters = 0;
   int epochs = 0;
   std::vector<double> epoch_loss; // mean training cross-entropy per epoch
-  double seconds = 0.0;
+  double seconds = 0.0;           // the network: encoding the rows once and the epochs
+  double build_seconds = 0.0;     // vocabularies, crosses and standardisation, before the epochs
+  double head_seconds = 0.0;      // the class-agnostic head's fit (0 without a head)
   std::string ToString() const;   // multi-line report
 };
 
