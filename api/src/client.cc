@@ -254,11 +254,13 @@ StatusOr<std::vector<std::string>> Client::Impl::RouteFor(Clock::time_point star
     // (or to any server before any status): with replicas on different models, a one-shot
     // client got each model half of the time. Replicas are discovered and their statuses
     // arrive one by one (the matched count of the request topic lags too: counting it let 1 run
-    // in 100 route on half the view): wait until one came and none for kSettle — at most
-    // kSettleMax and a quarter of the call's timeout.
+    // in 100 route on half the view): wait until one came, none for kSettle, and every status
+    // writer the reader matched has delivered (under load a second replica's status came more
+    // than kSettle after the first) — at most kSettleMax and a quarter of the call's timeout.
     constexpr auto kSettle = std::chrono::milliseconds(100), kSettleMax = std::chrono::milliseconds(600);
     const Clock::time_point until = std::min({deadline, start + (deadline - start) / 4, Clock::now() + kSettleMax});
-    while (Clock::now() < until && !(replicas_.seen_any() && Clock::now() - replicas_.last_arrival() >= kSettle)) {
+    while (Clock::now() < until && !(replicas_.seen_any() && Clock::now() - replicas_.last_arrival() >= kSettle &&
+                                     !replicas_.StatusesPending())) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
       RefreshReplicas();
     }
@@ -627,7 +629,7 @@ std::vector<ReplicaInfo> Client::Replicas(std::chrono::milliseconds settle) {
     impl_->RefreshReplicas();
     const Clock::time_point now = Clock::now();
     if (impl_->replicas_.seen_any() && enough == Clock::time_point::max()) enough = now + std::chrono::milliseconds(300);
-    if (now >= deadline || now >= enough) break;
+    if (now >= deadline || (now >= enough && !impl_->replicas_.StatusesPending())) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return impl_->replicas_.Live();

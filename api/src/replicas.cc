@@ -269,6 +269,14 @@ std::string ReplicaView::RoutedVersion() const {
   return versions.size() > 1 ? RoutedModelVersion(Live()) : "";
 }
 
+bool ReplicaView::StatusesPending() const {
+  dds_subscription_matched_status_t matched{};
+  if (reader_ <= 0 || dds_get_subscription_matched_status(reader_, &matched) < 0) return false;
+  size_t live = 0;
+  for (const auto& entry : replicas_) live += entry.second.alive;
+  return matched.current_count > live;
+}
+
 std::vector<ReplicaInfo> ReplicaView::Live() const {
   std::vector<ReplicaInfo> out;
   for (const auto& entry : replicas_)

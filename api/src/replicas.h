@@ -97,6 +97,9 @@ class ReplicaView {
   bool seen_any() const { return seen_any_; }
   // When a replica last came alive (or was first seen); statuses arrive one by one.
   std::chrono::steady_clock::time_point last_arrival() const { return last_arrival_; }
+  // True while the reader has matched more status writers than it has live replicas: a
+  // replica was discovered but its (transient-local) status has not been read yet.
+  bool StatusesPending() const;
   bool Alive(const std::string& name) const;
   // The live replicas serving `model_version` ("" = any), in rendezvous order for `client`,
   // suspects last.
