@@ -28,6 +28,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <numeric>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -103,16 +104,32 @@ StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string&
   r->factor = factor;
   CAGE_RETURN_IF_ERROR(WriteCopies(o.data, factor, dir / "csv"));
 
-  // 1. Import.
-  if (kg::IsPostgresUri(location)) CAGE_RETURN_IF_ERROR(kg::DropStore(location));
+  // 1. Import into a new store. One shorter than a second is repeated, each into a new store (up
+  // to 5 times, the medians kept), as the training below: it is every import ratio's baseline.
   Prepared p;
-  CAGE_ASSIGN_OR_RETURN(p.store, kg::TripleStore::Open({.path = location}));
-  kg::TripleStore& store = *p.store;
+  datasets::Sg14000ImportSummary imported;
+  std::vector<double> import_wall, import_cpu;
   auto t = Clock::now();
-  const double import_cpu0 = CpuSeconds();
-  CAGE_ASSIGN_OR_RETURN(datasets::Sg14000ImportSummary imported, datasets::ImportSg14000(store, {.dir = (dir / "csv").string()}));
-  r->import_s = SecondsSince(t);
-  r->import_cpu_s = CpuSeconds() - import_cpu0;
+  while (import_wall.size() < 5 &&
+         (import_wall.empty() || std::accumulate(import_wall.begin(), import_wall.end(), 0.0) < 1.0)) {
+    p.store.reset();
+    if (kg::IsPostgresUri(location)) {
+      CAGE_RETURN_IF_ERROR(kg::DropStore(location));
+    } else {
+      std::error_code ec;
+      for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(location + suffix, ec);
+    }
+    CAGE_ASSIGN_OR_RETURN(p.store, kg::TripleStore::Open({.path = location}));
+    t = Clock::now();
+    const double cpu0 = CpuSeconds();
+    CAGE_ASSIGN_OR_RETURN(imported, datasets::ImportSg14000(*p.store, {.dir = (dir / "csv").string()}));
+    import_wall.push_back(SecondsSince(t));
+    import_cpu.push_back(CpuSeconds() - cpu0);
+  }
+  kg::TripleStore& store = *p.store;
+  r->import_s = Median(import_wall);
+  r->import_cpu_s = Median(import_cpu);
+  r->import_runs = static_cast<int>(import_wall.size());
   r->import_rss_mb = StatusMb("VmRSS:");
   r->triples = store.size();
   r->labels = imported.labels;
@@ -355,13 +372,13 @@ void PrintFactor(const ScaleOptions& o, const FactorResult& r) {
   std::string each;
   for (double ms : d) each += (each.empty() ? "" : ", ") + std::to_string(static_cast<long>(ms + 0.5));
   std::printf(
-      "%-8s x%-3d %zu triples, %zu labels: import %.2f s (CPU %.2f s, RSS %.0f MB); walk %.2f s; train %d epochs %.2f s (CPU %.2f s; network %.2f s, "
+      "%-8s x%-3d %zu triples, %zu labels: import %.2f s (CPU %.2f s, median of %d; RSS %.0f MB); walk %.2f s; train %d epochs %.2f s (CPU %.2f s; network %.2f s, "
       "head %.2f s; median of %d)\n"
       "     teach -> new model serving: median %.0f ms, slowest %.0f ms (%d of %d swapped: %s ms); extraction after one "
       "label %.2f ms (median)\n"
       "     stored-grasp rank under load (%d clients): p50 %.1f us, p99 %.1f us (%zu requests, %zu failed); RSS of the "
       "server %.0f MB, peak %.0f MB\n",
-      r.store, r.factor, r.triples, r.labels, r.import_s, r.import_cpu_s, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, r.train_cpu_s, r.train_network_s, r.train_head_s, r.train_runs, Median(d),
+      r.store, r.factor, r.triples, r.labels, r.import_s, r.import_cpu_s, r.import_runs, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, r.train_cpu_s, r.train_network_s, r.train_head_s, r.train_runs, Median(d),
       d.empty() ? 0.0 : *std::max_element(d.begin(), d.end()), r.swapped, o.teaches, each.c_str(), r.update_ms, o.clients,
       r.rank_p50_us, r.rank_p99_us, r.ranks, r.rank_failures, r.rss_mb, r.hwm_mb);
   std::fflush(stdout);

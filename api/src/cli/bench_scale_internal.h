@@ -43,7 +43,7 @@ struct FactorResult {
   double import_s = 0, import_rss_mb = 0, walk_s = 0, incremental_walk_s = 0, train_s = 0;
   double import_cpu_s = 0, train_cpu_s = 0;       // CPU time of the import and of the training (the process's)
   double train_network_s = 0, train_head_s = 0;  // of train_s: the network's epochs, the head's fit
-  int train_runs = 1;                             // trainings timed (the medians are kept)
+  int import_runs = 1, train_runs = 1;            // imports and trainings timed (the medians are kept)
   double update_ms = 0;  // extraction after one label, median
   double teach_ms[kMaxTeaches] = {};  // commit (in process) or send (DDS) -> new model serving, each teach
   int swapped = 0;
