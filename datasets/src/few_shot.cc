@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -40,10 +41,11 @@ namespace {
 // The labels taught so far in each held-out context (rows of the set), per strategy.
 using Taught = std::vector<std::vector<size_t>>;
 
-// The split with only the grasps not taught as test rows.
-Split Remaining(const Split& split, const Taught& taught) {
+// The split with only the grasps no `taught` holds as test rows.
+Split Remaining(const Split& split, std::initializer_list<const Taught*> taught) {
   std::set<size_t> used;
-  for (const auto& rows : taught) used.insert(rows.begin(), rows.end());
+  for (const Taught* t : taught)
+    for (const auto& rows : *t) used.insert(rows.begin(), rows.end());
   Split out = split;
   out.test_rows.clear();
   for (size_t r : split.test_rows)
@@ -51,27 +53,35 @@ Split Remaining(const Split& split, const Taught& taught) {
   return out;
 }
 
-struct Step {
-  double map = 0;
-  size_t contexts = 0;
+// One strategy at one k: what it taught and the model warm-retrained on it (k = 0: nothing, the
+// model trained without the class).
+struct Arm {
+  Taught taught;
+  std::unique_ptr<embeddings::WideDeepModel> owned;
+  const embeddings::WideDeepModel* model = nullptr;
 };
 
-// Warm-retrains `base` on the training rows and the taught ones, scores the remaining grasps.
-StatusOr<std::pair<Step, std::unique_ptr<embeddings::WideDeepModel>>> TeachAndScore(
-    const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base, const Taught& taught,
-    const FewShotOptions& options) {
+StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const embeddings::WideDeepModel& model) {
+  CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model.Predict(set, scored.test_rows));
+  return ScoreSplit(set, scored, Protocol::kClassAllTasks, p);
+}
+
+// Warm-retrains `base` on the training rows and the taught ones.
+Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
+             const FewShotOptions& options, Arm* arm) {
+  if (std::all_of(arm->taught.begin(), arm->taught.end(), [](const auto& c) { return c.empty(); })) {
+    arm->model = &base;
+    return Status::Ok();
+  }
   std::vector<size_t> rows = split.train_rows;
-  for (const auto& context : taught)
+  for (const auto& context : arm->taught)
     for (size_t r : context)
       for (int k = 0; k < options.taught_weight; ++k) rows.push_back(r);
   embeddings::WarmStartOptions warm = options.warm;
   warm.seed = split.seed;
-  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> model,
-                        embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
-  const Split remaining = Remaining(split, taught);
-  CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model->Predict(set, remaining.test_rows));
-  const SplitScore score = ScoreSplit(set, remaining, Protocol::kClassAllTasks, p);
-  return std::make_pair(Step{score.map, score.contexts}, std::move(model));
+  CAGE_ASSIGN_OR_RETURN(arm->owned, embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
+  arm->model = arm->owned.get();
+  return Status::Ok();
 }
 
 // Adds asked-for grasps to every context until it has `k` labels, from `model`'s probabilities.
@@ -114,46 +124,68 @@ void Draw(const ExampleSet& set, const Split& split, int k, Taught* taught) {
   }
 }
 
-// The strategies from `base` (trained without the split's class): asked (options.ask's
-// criterion) and, with `with_random`, random; MAP per shots entry.
-Status RunStrategies(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
-                     const FewShotOptions& options, bool with_random, FewShotClass* out) {
-  Taught asked(split.test_contexts.size()), drawn(split.test_contexts.size());
+// The asked strategy (options.ask's criterion) from `base` (trained without the split's class):
+// one arm per shots entry, each k asked from the model of the previous one.
+StatusOr<std::vector<Arm>> RunAsked(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
+                                    const FewShotOptions& options) {
+  std::vector<Arm> arms(options.shots.size());
+  Taught asked(split.test_contexts.size());
   const embeddings::WideDeepModel* current = &base;  // the model the next ask reads
-  std::unique_ptr<embeddings::WideDeepModel> last;
-  for (int k : options.shots) {
-    if (k == 0) {
-      CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, base.Predict(set, split.test_rows));
-      const SplitScore score = ScoreSplit(set, split, Protocol::kClassAllTasks, p);
-      out->ask_map.push_back(score.map), out->random_map.push_back(score.map);
-      out->ask_contexts.push_back(score.contexts), out->random_contexts.push_back(score.contexts);
-      continue;
-    }
-    CAGE_RETURN_IF_ERROR(Ask(set, split, *current, k, options, &asked));
-    CAGE_ASSIGN_OR_RETURN(auto a, TeachAndScore(set, split, base, asked, options));
-    out->ask_map.push_back(a.first.map), out->ask_contexts.push_back(a.first.contexts);
-    last = std::move(a.second);
-    current = last.get();
-    if (!with_random) continue;
-    Draw(set, split, k, &drawn);
-    CAGE_ASSIGN_OR_RETURN(auto r, TeachAndScore(set, split, base, drawn, options));
-    out->random_map.push_back(r.first.map), out->random_contexts.push_back(r.first.contexts);
+  for (size_t s = 0; s < options.shots.size(); ++s) {
+    if (options.shots[s] > 0) CAGE_RETURN_IF_ERROR(Ask(set, split, *current, options.shots[s], options, &asked));
+    arms[s].taught = asked;
+    CAGE_RETURN_IF_ERROR(Teach(set, split, base, options, &arms[s]));
+    current = arms[s].model;
+  }
+  return arms;
+}
+
+// The random strategy: one arm per shots entry (nested draws).
+StatusOr<std::vector<Arm>> RunRandom(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
+                                     const FewShotOptions& options) {
+  std::vector<Arm> arms(options.shots.size());
+  for (size_t s = 0; s < options.shots.size(); ++s) {
+    arms[s].taught.resize(split.test_contexts.size());
+    Draw(set, split, options.shots[s], &arms[s].taught);
+    CAGE_RETURN_IF_ERROR(Teach(set, split, base, options, &arms[s]));
+  }
+  return arms;
+}
+
+// Scores both strategies per shots entry into `out`: each on the grasps it did not teach
+// (unpaired) and both on the grasps neither taught (paired, with the per-context APs).
+Status ScoreArms(const ExampleSet& set, const Split& split, const std::vector<Arm>& asked,
+                 const std::vector<Arm>& random, FewShotClass* out) {
+  for (size_t s = 0; s < asked.size(); ++s) {
+    CAGE_ASSIGN_OR_RETURN(SplitScore a, Score(set, Remaining(split, {&asked[s].taught}), *asked[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore r, Score(set, Remaining(split, {&random[s].taught}), *random[s].model));
+    out->ask_map.push_back(a.map), out->ask_contexts.push_back(a.contexts);
+    out->random_map.push_back(r.map), out->random_contexts.push_back(r.contexts);
+    const Split common = Remaining(split, {&asked[s].taught, &random[s].taught});
+    CAGE_ASSIGN_OR_RETURN(SplitScore pa, Score(set, common, *asked[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore pr, Score(set, common, *random[s].model));
+    FewShotPaired paired;
+    paired.ask_map = pa.map, paired.random_map = pr.map, paired.contexts = pa.contexts;
+    for (const auto& [context, ap] : pa.context_ap) paired.ask_ap.push_back(ap);
+    for (const auto& [context, ap] : pr.context_ap) paired.random_ap.push_back(ap);
+    paired.test = PairedTTest(paired.ask_ap, paired.random_ap);
+    out->paired.push_back(std::move(paired));
   }
   return Status::Ok();
 }
 
-// Mean asked MAP over the shots with k > 0.
-double MeanAsked(const FewShotOptions& options, const std::vector<double>& ask_map) {
+// Mean over the shots with k > 0 of the paired asked-minus-random MAP: what the choice maximises.
+double MeanGain(const FewShotOptions& options, const FewShotClass& scored) {
   double sum = 0;
   int n = 0;
   for (size_t k = 0; k < options.shots.size(); ++k)
-    if (options.shots[k] > 0) sum += ask_map[k], ++n;
+    if (options.shots[k] > 0) sum += scored.paired[k].ask_map - scored.paired[k].random_map, ++n;
   return n > 0 ? sum / n : 0.0;
 }
 
 // options.choose_from: the criterion for `outer`'s class, chosen on the training classes only —
 // each of them held out in turn from the others (`splits`: every class-all split), the protocol
-// run per criterion, the best mean asked MAP (over k > 0 and those classes) wins.
+// run per criterion, the best mean paired gain over random (over k > 0 and those classes) wins.
 StatusOr<embeddings::LabelCriterion> ChooseCriterion(const ExampleSet& set, const std::vector<Split>& splits, size_t outer,
                                                      const FewShotOptions& options, FewShotClass* out) {
   std::set<size_t> outer_test(splits[outer].test_rows.begin(), splits[outer].test_rows.end());
@@ -170,12 +202,14 @@ StatusOr<embeddings::LabelCriterion> ChooseCriterion(const ExampleSet& set, cons
     mo.seed = inner.seed;
     CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
                           embeddings::WideDeepModel::Train(set, inner.train_rows, mo));
+    CAGE_ASSIGN_OR_RETURN(std::vector<Arm> random, RunRandom(set, inner, *base, options));  // shared by the criteria
     for (size_t c = 0; c < options.choose_from.size(); ++c) {
       FewShotOptions with = options;
       with.ask.criterion = options.choose_from[c];
+      CAGE_ASSIGN_OR_RETURN(std::vector<Arm> asked, RunAsked(set, inner, *base, with));
       FewShotClass scored;
-      CAGE_RETURN_IF_ERROR(RunStrategies(set, inner, *base, with, false, &scored));
-      out->choice_scores[c] += MeanAsked(options, scored.ask_map);
+      CAGE_RETURN_IF_ERROR(ScoreArms(set, inner, asked, random, &scored));
+      out->choice_scores[c] += MeanGain(options, scored);
     }
     ++inner_classes;
   }
@@ -204,7 +238,9 @@ StatusOr<FewShotClass> RunClass(const ExampleSet& set, const std::vector<Split>&
   mo.seed = split.seed;
   CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
                         embeddings::WideDeepModel::Train(set, split.train_rows, mo));
-  CAGE_RETURN_IF_ERROR(RunStrategies(set, split, *base, chosen, true, &out));
+  CAGE_ASSIGN_OR_RETURN(std::vector<Arm> asked, RunAsked(set, split, *base, chosen));
+  CAGE_ASSIGN_OR_RETURN(std::vector<Arm> random, RunRandom(set, split, *base, chosen));
+  CAGE_RETURN_IF_ERROR(ScoreArms(set, split, asked, random, &out));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
@@ -244,11 +280,22 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   work();
   for (auto& t : threads) t.join();
   for (const Status& s : errors) CAGE_RETURN_IF_ERROR(s);
+  const double classes = static_cast<double>(report.classes.size());
   for (size_t k = 0; k < options.shots.size(); ++k) {
     double a = 0, r = 0;
-    for (const FewShotClass& c : report.classes) a += c.ask_map[k], r += c.random_map[k];
-    report.ask_mean.push_back(a / static_cast<double>(report.classes.size()));
-    report.random_mean.push_back(r / static_cast<double>(report.classes.size()));
+    FewShotPaired pooled;
+    for (const FewShotClass& c : report.classes) {
+      a += c.ask_map[k], r += c.random_map[k];
+      const FewShotPaired& p = c.paired[k];
+      pooled.ask_map += p.ask_map / classes, pooled.random_map += p.random_map / classes;
+      pooled.contexts += p.contexts;
+      pooled.ask_ap.insert(pooled.ask_ap.end(), p.ask_ap.begin(), p.ask_ap.end());
+      pooled.random_ap.insert(pooled.random_ap.end(), p.random_ap.begin(), p.random_ap.end());
+    }
+    report.ask_mean.push_back(a / classes);
+    report.random_mean.push_back(r / classes);
+    pooled.test = PairedTTest(pooled.ask_ap, pooled.random_ap);
+    report.paired_mean.push_back(std::move(pooled));
   }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
@@ -257,40 +304,70 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
 std::string FormatFewShotTable(const FewShotReport& report) {
   const FewShotOptions& o = report.options;
   std::ostringstream s;
-  char buf[160];
+  char buf[200];
   std::snprintf(buf, sizeof buf,
                 "Few-shot: each class held out (all tasks), k labels taught per held-out context, asked for (%s, radius "
                 "%.2f) or at random (seeded);\n",
                 o.choose_from.empty() ? embeddings::LabelCriterionName(o.ask.criterion) : "chosen per class", o.ask.radius);
   s << buf;
-  std::snprintf(buf, sizeof buf,
-                "warm retraining %d epochs at lr %g, taught rows x%d; MAP of the grasps not taught; seed %llu\n\n",
-                o.warm.epochs, o.warm.learning_rate, o.taught_weight, static_cast<unsigned long long>(o.seed));
+  std::snprintf(buf, sizeof buf, "warm retraining %d epochs at lr %g, taught rows x%d; seed %llu\n", o.warm.epochs,
+                o.warm.learning_rate, o.taught_weight, static_cast<unsigned long long>(o.seed));
   s << buf;
-  s << "class       | contexts";
-  for (int k : o.shots) {
-    std::snprintf(buf, sizeof buf, " | k=%d ask | k=%d rnd", k, k);
-    s << buf;
-  }
-  s << "\n";
-  auto row = [&](const std::string& name, const std::string& contexts, const std::vector<double>& ask,
-                 const std::vector<double>& random) {
-    std::snprintf(buf, sizeof buf, "%-11s | %8s", name.c_str(), contexts.c_str());
-    s << buf;
-    for (size_t k = 0; k < ask.size(); ++k) {
-      std::snprintf(buf, sizeof buf, " | %9.4f | %9.4f", ask[k], random[k]);
+  auto table = [&](const char* title, auto ask_of, auto random_of, auto contexts_of) {
+    s << "\n" << title << "\nclass       | contexts";
+    for (int k : o.shots) {
+      std::snprintf(buf, sizeof buf, " | k=%d ask | k=%d rnd", k, k);
       s << buf;
     }
     s << "\n";
+    auto row = [&](const std::string& name, const std::string& contexts, auto value_of) {
+      std::snprintf(buf, sizeof buf, "%-11s | %8s", name.c_str(), contexts.c_str());
+      s << buf;
+      for (size_t k = 0; k < o.shots.size(); ++k) {
+        const auto [ask, random] = value_of(k);
+        std::snprintf(buf, sizeof buf, " | %9.4f | %9.4f", ask, random);
+        s << buf;
+      }
+      s << "\n";
+    };
+    for (const FewShotClass& c : report.classes)
+      row(c.held_out_class, contexts_of(c), [&](size_t k) { return std::pair{ask_of(c, k), random_of(c, k)}; });
+    row("mean", "", [&](size_t k) { return std::pair{ask_of(report, k), random_of(report, k)}; });
   };
-  for (const FewShotClass& c : report.classes) row(c.held_out_class, std::to_string(c.contexts), c.ask_map, c.random_map);
-  row("mean", "", report.ask_mean, report.random_mean);
+  struct Paired {
+    double operator()(const FewShotClass& c, size_t k) const { return ask ? c.paired[k].ask_map : c.paired[k].random_map; }
+    double operator()(const FewShotReport& r, size_t k) const {
+      return ask ? r.paired_mean[k].ask_map : r.paired_mean[k].random_map;
+    }
+    bool ask;
+  };
+  struct Unpaired {
+    double operator()(const FewShotClass& c, size_t k) const { return ask ? c.ask_map[k] : c.random_map[k]; }
+    double operator()(const FewShotReport& r, size_t k) const { return ask ? r.ask_mean[k] : r.random_mean[k]; }
+    bool ask;
+  };
+  auto contexts = [](const FewShotClass& c) { return std::to_string(c.contexts); };
+  table("Paired: both strategies scored on the grasps NEITHER taught at that k (headline MAP)", Paired{true},
+        Paired{false}, contexts);
+  table("Unpaired: each strategy on the grasps IT did not teach (different grasps per strategy)", Unpaired{true},
+        Unpaired{false}, contexts);
+  s << "\nPaired t-test over contexts (AP asked - AP random on the grasps neither taught), per k:\n";
+  auto test_row = [&](const std::string& name, const FewShotPaired& p, int k) {
+    std::snprintf(buf, sizeof buf, "  %-8s k=%d: mean difference %+.4f, t %+.2f, n %zu, p %.3g\n", name.c_str(), k,
+                  p.test.mean_difference, p.test.t, p.test.n, p.test.p_value);
+    s << buf;
+  };
+  for (size_t k = 0; k < o.shots.size(); ++k) {
+    if (o.shots[k] == 0) continue;
+    for (const FewShotClass& c : report.classes) test_row(c.held_out_class, c.paired[k], o.shots[k]);
+    test_row("all", report.paired_mean[k], o.shots[k]);
+  }
   if (!o.choose_from.empty()) {
-    s << "\ncriterion per held-out class, chosen on the training classes (mean asked MAP over k > 0 there):\n";
+    s << "\ncriterion per held-out class, chosen on the training classes (mean paired MAP gain over random, k > 0, there):\n";
     for (const FewShotClass& c : report.classes) {
       s << "  " << c.held_out_class << ": " << c.criterion << " (";
       for (size_t k = 0; k < o.choose_from.size(); ++k) {
-        std::snprintf(buf, sizeof buf, "%s%s %.4f", k ? ", " : "", embeddings::LabelCriterionName(o.choose_from[k]),
+        std::snprintf(buf, sizeof buf, "%s%s %+.4f", k ? ", " : "", embeddings::LabelCriterionName(o.choose_from[k]),
                       c.choice_scores[k]);
         s << buf;
       }
@@ -299,6 +376,23 @@ std::string FormatFewShotTable(const FewShotReport& report) {
   }
   return s.str();
 }
+
+namespace {
+
+nlohmann::json PairedJson(const std::vector<FewShotPaired>& paired) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const FewShotPaired& p : paired)
+    out.push_back({{"ask_map", p.ask_map},
+                   {"random_map", p.random_map},
+                   {"contexts_scored", p.contexts},
+                   {"mean_difference", p.test.mean_difference},
+                   {"t", std::isfinite(p.test.t) ? nlohmann::json(p.test.t) : nlohmann::json(nullptr)},
+                   {"dof", p.test.dof},
+                   {"p_value", p.test.p_value}});
+  return out;
+}
+
+}  // namespace
 
 std::string FewShotToJson(const FewShotReport& report) {
   using nlohmann::json;
@@ -323,11 +417,13 @@ std::string FewShotToJson(const FewShotReport& report) {
                             {"random_map", c.random_map},
                             {"ask_contexts_scored", c.ask_contexts},
                             {"random_contexts_scored", c.random_contexts},
+                            {"paired", PairedJson(c.paired)},
                             {"criterion", c.criterion},
                             {"choice_scores", c.choice_scores},
                             {"seconds", c.seconds}});
   j["ask_mean"] = report.ask_mean;
   j["random_mean"] = report.random_mean;
+  j["paired_mean"] = PairedJson(report.paired_mean);
   j["seconds"] = report.seconds;
   return j.dump(2) + "\n";
 }

@@ -52,7 +52,28 @@ TEST(FewShot, ZeroShotsIsTheClassAllNumberAndTaughtGraspsAreNotScored) {
     // Scored contexts can only drop out as their suitable grasps are taught.
     EXPECT_LE(cls.ask_contexts[2], cls.ask_contexts[0]);
     EXPECT_LE(cls.random_contexts[2], cls.random_contexts[0]);
+    // Paired: both strategies on the same grasps (neither taught), so on the same contexts,
+    // no more than either scores alone; k = 0 taught nothing.
+    ASSERT_EQ(cls.paired.size(), 3u);
+    EXPECT_EQ(cls.paired[0].ask_map, cls.ask_map[0]);
+    EXPECT_EQ(cls.paired[0].random_map, cls.ask_map[0]);
+    EXPECT_EQ(cls.paired[0].test.mean_difference, 0.0);
+    for (const FewShotPaired& p : cls.paired) {
+      ASSERT_EQ(p.ask_ap.size(), p.contexts);
+      ASSERT_EQ(p.random_ap.size(), p.contexts);
+      EXPECT_EQ(p.test.n, p.contexts);
+      double diff = 0;
+      for (size_t i = 0; i < p.contexts; ++i) diff += p.ask_ap[i] - p.random_ap[i];
+      if (p.contexts > 0) EXPECT_NEAR(p.test.mean_difference, diff / static_cast<double>(p.contexts), 1e-12);
+    }
+    for (size_t k = 0; k < 3; ++k) {
+      EXPECT_LE(cls.paired[k].contexts, std::min(cls.ask_contexts[k], cls.random_contexts[k]));
+    }
   }
+  // The pooled test runs over every class's contexts.
+  size_t pooled = 0;
+  for (const FewShotClass& cls : report->classes) pooled += cls.paired[2].contexts;
+  EXPECT_EQ(report->paired_mean[2].test.n, pooled);
   // Deterministic, and the same with one job.
   options.jobs = 1;
   auto again = RunFewShot(set, options);
@@ -60,6 +81,8 @@ TEST(FewShot, ZeroShotsIsTheClassAllNumberAndTaughtGraspsAreNotScored) {
   EXPECT_EQ(FewShotToJson(*again).substr(0, FewShotToJson(*again).find("\"seconds\"")),
             FewShotToJson(*report).substr(0, FewShotToJson(*report).find("\"seconds\"")));
   EXPECT_NE(FormatFewShotTable(*report).find("k=2 ask"), std::string::npos);
+  EXPECT_NE(FormatFewShotTable(*report).find("NEITHER taught"), std::string::npos);
+  EXPECT_NE(FewShotToJson(*report).find("\"paired_mean\""), std::string::npos);
 }
 
 TEST(FewShot, TheCriterionIsChosenOnTheTrainingClassesAlone) {

@@ -12,11 +12,18 @@
 //    the context; the k = 3 draw contains the k = 1 one);
 // the labels are taught — their rows added to the training rows, each `taught_weight` times — and
 // the model trained without the class is warm-retrained on them (WideDeepModel::ContinueTraining,
-// as `cage serve --retrain` does). The score is the headline MAP (evaluation.h's class-all
-// aggregation: mean over the class's (task, class) cells) over the held-out contexts' REMAINING
-// grasps, those not taught; a context left without a suitable grasp drops out. k = 0 is the
-// class-all protocol's number for that class. Note: the remaining grasps differ between the
-// strategies (each removes the grasps it taught).
+// as `cage serve --retrain` does). Scored, with the headline MAP (evaluation.h's class-all
+// aggregation: mean over the class's (task, class) cells; a context without a suitable grasp
+// among the scored ones drops out):
+//  - paired (the comparison): at each k, both strategies' models on the same grasps, those of
+//    the held-out contexts that NEITHER strategy taught at that k; with a paired t-test over the
+//    contexts of the AP difference, per class and pooled over the classes. (Not a fixed
+//    evaluation half of each context: that would leave only half the grasps askable, unlike
+//    `cage ask`, and half of a context's two or three suitable grasps to score.)
+//  - unpaired (kept for comparison with earlier figures): each strategy on the grasps IT did not
+//    teach. Those sets differ, and which grasps a strategy teaches changes the share of suitable
+//    ones left (teaching a suitable grasp lowers the MAP of the rest, whatever the model learnt).
+// k = 0 is the class-all protocol's number for that class (both ways).
 //
 //   FewShotOptions options;  options.model = EvalPresetModelOptions();
 //   auto report = RunFewShot(set, options);
@@ -30,6 +37,7 @@
 #include <vector>
 
 #include "cage/datasets/evaluation.h"
+#include "cage/datasets/metrics.h"
 #include "cage/embeddings/features.h"
 #include "cage/embeddings/label_query.h"
 #include "cage/embeddings/model.h"
@@ -45,8 +53,9 @@ struct FewShotOptions {
   embeddings::LabelQueryOptions ask;      // criterion and radius (count: set per step)
   // Non-empty: the criterion is chosen per held-out class among these, on the training classes
   // alone (nested: each training class held out in turn from the other training classes, the
-  // protocol's asked strategy run with every criterion, the best mean asked MAP over k > 0
-  // wins; ask.criterion is then unused). The held-out class never takes part in its choice.
+  // protocol run with every criterion, the best mean paired gain over random, asked minus random
+  // MAP over k > 0, wins; ask.criterion is then unused). The held-out class never takes part in
+  // its choice.
   std::vector<embeddings::LabelCriterion> choose_from;
   uint64_t seed = 2020;                   // split seeds as class-all's (SplitSeed)
   int jobs = 2;                           // threads over the held-out classes
@@ -54,23 +63,38 @@ struct FewShotOptions {
   Status Validate() const;
 };
 
+// Both strategies at one k scored on the same grasps: those of the held-out contexts that
+// NEITHER taught at that k (the paired comparison; the unpaired one scores each strategy on the
+// grasps it did not teach, so the two score different grasps, and which grasps a strategy
+// teaches changes the share of suitable ones left).
+struct FewShotPaired {
+  double ask_map = 0, random_map = 0;         // headline MAP (class-all aggregation)
+  size_t contexts = 0;                        // contexts with a suitable grasp among those grasps
+  std::vector<double> ask_ap, random_ap;      // their APs, context for context
+  TTestResult test;                           // paired t-test of ask_ap - random_ap (over contexts)
+};
+
 // One held-out class.
 struct FewShotClass {
   std::string held_out_class;
   uint64_t seed = 0;
   size_t contexts = 0;               // held-out contexts
-  std::vector<double> ask_map;       // per shots entry
-  std::vector<double> random_map;    // per shots entry
+  std::vector<double> ask_map;       // per shots entry, unpaired: each on the grasps it did not teach
+  std::vector<double> random_map;    // per shots entry, unpaired
+  std::vector<FewShotPaired> paired;  // per shots entry: both on the grasps neither taught
   std::vector<size_t> ask_contexts, random_contexts;  // contexts scored (with a suitable grasp left)
   std::string criterion;             // the asked strategy's (chosen, with choose_from)
-  std::vector<double> choice_scores;  // choose_from: each criterion's mean asked MAP on the training classes
+  std::vector<double> choice_scores;  // choose_from: each criterion's mean paired gain over random on the training classes
   double seconds = 0;
 };
 
 struct FewShotReport {
   FewShotOptions options;
   std::vector<FewShotClass> classes;  // class name order
-  std::vector<double> ask_mean, random_mean;  // over the classes, per shots entry
+  std::vector<double> ask_mean, random_mean;  // unpaired, mean over the classes, per shots entry
+  // Per shots entry: MAPs the mean over the classes' paired MAPs, APs and test pooled over
+  // every class's contexts.
+  std::vector<FewShotPaired> paired_mean;
   double seconds = 0;
 };
 
