@@ -100,9 +100,9 @@ Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeep
     ask.count = more;
     // The labels of the object's other contexts count for the distances, as `cage ask` counts them.
     std::vector<size_t> elsewhere;
-    // diverse-task: those of the same task only, as ContextLabels::same_task.
+    // diverse-task, likely, spread: those of the same task only, as ContextLabels::same_task.
     const embeddings::ContextGroup& here = set.contexts[split.test_contexts[i]];
-    const bool same_task_only = options.ask.criterion == embeddings::LabelCriterion::kDiverseTask;
+    const bool same_task_only = embeddings::CountsSameTaskOnly(options.ask.criterion);
     for (size_t j = 0; j < split.test_contexts.size(); ++j)
       if (j != i && set.contexts[split.test_contexts[j]].object == here.object &&
           (!same_task_only || set.contexts[split.test_contexts[j]].task == here.task))

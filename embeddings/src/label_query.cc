@@ -28,6 +28,8 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kChange: return "change";
     case LabelCriterion::kFacts: return "facts";
     case LabelCriterion::kDiverseTask: return "diverse-task";
+    case LabelCriterion::kLikely: return "likely";
+    case LabelCriterion::kSpread: return "spread";
   }
   return "?";
 }
@@ -39,7 +41,15 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "change") return LabelCriterion::kChange;
   if (text == "facts") return LabelCriterion::kFacts;
   if (text == "diverse-task") return LabelCriterion::kDiverseTask;
-  return InvalidArgumentError("criterion '" + std::string(text) + "': diverse, diverse-task, change, facts, suitable or entropy");
+  if (text == "likely") return LabelCriterion::kLikely;
+  if (text == "spread") return LabelCriterion::kSpread;
+  return InvalidArgumentError("criterion '" + std::string(text) +
+                              "': diverse, diverse-task, likely, spread, change, facts, suitable or entropy");
+}
+
+bool CountsSameTaskOnly(LabelCriterion criterion) {
+  return criterion == LabelCriterion::kDiverseTask || criterion == LabelCriterion::kLikely ||
+         criterion == LabelCriterion::kSpread;
 }
 
 Status LabelQueryOptions::Validate() const {
@@ -242,7 +252,8 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 
   // Distance of every candidate to the nearest grasp known in this context (labelled, then
   // picked) and to the nearest labelled in the object's other contexts.
-  const bool diverse = options.criterion == LabelCriterion::kDiverse || options.criterion == LabelCriterion::kDiverseTask;
+  const bool diverse = options.criterion == LabelCriterion::kDiverse || options.criterion == LabelCriterion::kDiverseTask ||
+                       options.criterion == LabelCriterion::kLikely || options.criterion == LabelCriterion::kSpread;
   std::vector<double> nearest(n, inf), nearest_elsewhere(n, inf);
   if (diverse)
     for (size_t i = 0; i < n; ++i) {
@@ -251,10 +262,34 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
     }
   const double two_r2 = 2.0 * options.radius * options.radius;
   auto near = [&](double d) { return d < inf ? std::exp(-d * d / two_r2) : 0.0; };
+  if (options.criterion == LabelCriterion::kSpread) {
+    // Density: how many of the context's candidates sit within the radius of each (the first
+    // pick, with nothing known yet, is the most typical grasp, not the first listed).
+    std::vector<double> density(n, 0.0);
+    for (size_t i = 0; i < n; ++i)
+      for (size_t j = 0; j < n; ++j)
+        if (j != i) density[i] += near(distance(candidates[i], candidates[j]));
+    return PickGreedily(
+        n, options.count,
+        [&](size_t i, const std::vector<bool>&) -> PickScore {
+          const double d = std::min(nearest[i], nearest_elsewhere[i]);
+          return std::pair{d < inf ? d : std::numeric_limits<double>::max(), density[i]};
+        },
+        [&](size_t best, double, const std::vector<bool>& taken) {
+          const double d = std::min(nearest[best], nearest_elsewhere[best]);
+          for (size_t i = 0; i < n; ++i)
+            if (!taken[i] && i != best) nearest[i] = std::min(nearest[i], distance(candidates[i], candidates[best]));
+          // Its value: the distance it was picked for (0 when nothing was known yet).
+          return LabelPick{best, d < inf ? d : 0.0, entropy[best], d < inf ? d : -1.0};
+        });
+  }
+  const bool likely = options.criterion == LabelCriterion::kLikely;
   return PickGreedily(
       n, options.count,
       [&](size_t i, const std::vector<bool>&) -> PickScore {
-        double score = uncertainty[i];
+        const double ps = p(static_cast<Eigen::Index>(i), kColSuitable);
+        if (likely && !std::isfinite(ps)) return std::nullopt;
+        double score = likely ? ps : uncertainty[i];
         if (diverse) score *= 1.0 - near(std::min(nearest[i], nearest_elsewhere[i]));
         // Ties (e.g. every grasp labelled for another task already: all at distance 0) go to the
         // more uncertain, then to the earlier candidate.
@@ -313,7 +348,7 @@ StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ran
   }
   CAGE_ASSIGN_OR_RETURN(ExampleSet set, ExamplesFromRequest(store, all, ranker.model().features()));
   const ContextLabels labels = LabelledGraspsOf(store, request);
-  const std::vector<std::string>& other = options.criterion == LabelCriterion::kDiverseTask ? labels.same_task : labels.elsewhere;
+  const std::vector<std::string>& other = CountsSameTaskOnly(options.criterion) ? labels.same_task : labels.elsewhere;
   std::map<std::string_view, const RankedGrasp*> by_id;
   for (const RankedGrasp& g : ranked.grasps) by_id[g.id] = &g;
   auto in = [](const std::vector<std::string>& sorted, const std::string& id) {

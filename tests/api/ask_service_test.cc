@@ -42,7 +42,8 @@ TEST(AskService, DdsReplyEqualsInProcessAskAndErrorsAreTyped) {
   r.task = "handover";
   r.state = "hot";  // a context the toy graph lacks: every grasp may be asked for
   for (const auto criterion :
-       {embeddings::LabelCriterion::kDiverse, embeddings::LabelCriterion::kSuitable, embeddings::LabelCriterion::kEntropy}) {
+       {embeddings::LabelCriterion::kDiverse, embeddings::LabelCriterion::kSuitable, embeddings::LabelCriterion::kEntropy,
+        embeddings::LabelCriterion::kSpread}) {
     const embeddings::LabelQueryOptions options{.count = 4, .criterion = criterion};
     auto local = embeddings::AskForLabels(*store, *backend.ranker(), r, options);
     ASSERT_TRUE(local.ok()) << local.status().ToString();

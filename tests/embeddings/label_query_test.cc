@@ -129,6 +129,44 @@ TEST(LabelQuery, FactsAsksForSiteFactsNotTaughtYet) {
   EXPECT_EQ(PickLabels(set, rows, p, four, {}, {.count = 1, .criterion = LabelCriterion::kFacts})[0].candidate, 3u);
 }
 
+TEST(LabelQuery, SpreadAsksTheTypicalGraspThenTheFarthestWhateverTheModelSays) {
+  // Three grasps on one site (1, 2, 3: the typical one), one at 0 (0), one at 11 (4), one far
+  // away at 30 (5); row 6 beside it.
+  const ExampleSet set = Sites({0.0f, 5.0f, 5.0f, 5.0f, 11.0f, 30.0f, 29.9f});
+  const std::vector<size_t> rows = {0, 1, 2, 3, 4, 5};
+  const Eigen::MatrixXd p = P({{0.9, 0.05, 0.05}, {0.25, 0.25, 0.5}, {0.9, 0.05, 0.05}, {0.25, 0.25, 0.5},
+                               {0.1, 0.1, 0.8}, {0.9, 0.05, 0.05}});
+  const auto spread = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kSpread});
+  EXPECT_EQ(Order(spread), (std::vector<size_t>{1, 5, 4})) << "the typical site, the farthest from it, then the farthest from both";
+  EXPECT_EQ(spread[0].score, 0.0) << "nothing known before the first pick";
+  EXPECT_LT(spread[0].nearest, 0);
+  EXPECT_GT(spread[1].score, spread[2].score) << "each pick's distance to the nearest known grasp (sd)";
+  EXPECT_EQ(spread[1].score, spread[1].nearest);
+  // The model's probabilities play no part.
+  const Eigen::MatrixXd q = P({{0.1, 0.1, 0.8}, {0.9, 0.05, 0.05}, {0.1, 0.1, 0.8}, {0.9, 0.05, 0.05},
+                               {0.9, 0.05, 0.05}, {0.25, 0.25, 0.5}});
+  EXPECT_EQ(Order(PickLabels(set, rows, q, {}, {}, {.count = 3, .criterion = LabelCriterion::kSpread})),
+            Order(spread));
+  // Row 6 (beside 5) labelled in another context of the same task: the farthest from it first.
+  const std::vector<size_t> six = {6};
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, six, {.count = 2, .criterion = LabelCriterion::kSpread})),
+            (std::vector<size_t>{0, 4}));
+  EXPECT_EQ(Order(PickLabels(set, rows, p, six, {}, {.count = 1, .criterion = LabelCriterion::kSpread})),
+            (std::vector<size_t>{0})) << "the same when it is labelled in this context";
+}
+
+TEST(LabelQuery, LikelyAsksTheMostLikelySuitableSpreadOverTheSites) {
+  // 0 and 1 side by side, both likely suitable; 2 far away, less likely; 3 unlikely.
+  const ExampleSet set = Sites({0.0f, 0.01f, 5.0f, 10.0f});
+  const std::vector<size_t> rows = {0, 1, 2, 3};
+  const Eigen::MatrixXd p = P({{0.05, 0.05, 0.9}, {0.05, 0.06, 0.89}, {0.5, 0.2, 0.3}, {0.9, 0.05, 0.05}});
+  const auto likely = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kLikely});
+  EXPECT_EQ(Order(likely), (std::vector<size_t>{0, 2, 3})) << "the twin of the first pick comes last";
+  EXPECT_NEAR(likely[0].score, 0.9, 1e-12);
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, {}, {.count = 1, .criterion = LabelCriterion::kSuitable})),
+            (std::vector<size_t>{2})) << "uncertainty asks for p(suitable) 0.3 instead";
+}
+
 TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_TRUE(LabelQueryOptions{}.Validate().ok());
   EXPECT_EQ(LabelQueryOptions{.count = 0}.Validate().code(), StatusCode::kInvalidArgument);
@@ -142,6 +180,13 @@ TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_STREQ(LabelCriterionName(LabelCriterion::kChange), "change");
   EXPECT_EQ(*ParseLabelCriterion("facts"), LabelCriterion::kFacts);
   EXPECT_EQ(*ParseLabelCriterion("diverse-task"), LabelCriterion::kDiverseTask);
+  EXPECT_EQ(*ParseLabelCriterion("likely"), LabelCriterion::kLikely);
+  EXPECT_EQ(*ParseLabelCriterion("spread"), LabelCriterion::kSpread);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kSpread), "spread");
+  EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kSpread));
+  EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kLikely));
+  EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kDiverseTask));
+  EXPECT_FALSE(CountsSameTaskOnly(LabelCriterion::kDiverse));
   const auto bad = ParseLabelCriterion("margin");
   EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("diverse"), std::string::npos) << bad.status().message();
@@ -210,6 +255,13 @@ TEST(AskForLabels, NamesUnlabelledGraspsOfTheContextWithTheirScores) {
   ASSERT_TRUE(task_only.ok()) << task_only.status().ToString();
   EXPECT_EQ(task_only->grasps.size(), 3u);
   EXPECT_EQ(task_only->grasps[0].trace.steps[0].object, "diverse-task");
+  // spread reads the same task's labels too: every candidate sits on a grasp labelled for
+  // handover/empty, so each pick is at distance 0 from a known one.
+  auto spread = AskForLabels(*toy.store, *toy.ranker, r, {.count = 3, .criterion = LabelCriterion::kSpread});
+  ASSERT_TRUE(spread.ok()) << spread.status().ToString();
+  ASSERT_EQ(spread->grasps.size(), 3u);
+  EXPECT_EQ(spread->grasps[0].trace.steps[0].object, "spread");
+  for (const RankedGrasp& g : spread->grasps) EXPECT_EQ(g.trace.steps[0].weight, 0.0) << g.id;
 }
 
 TEST(AskForLabels, BadInputIsATypedErrorNamingIt) {

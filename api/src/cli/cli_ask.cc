@@ -97,7 +97,7 @@ void RegisterAskCommand(CommandGroups& groups) {
   cmd->add_option("--task", args->task, "The task (pour, handover, ...)")->required();
   cmd->add_option("--state", args->state, "The object's state (hot, filled, ...; default none)");
   cmd->add_option("--count", args->count, "How many grasps to ask for (1-512)")->capture_default_str();
-  cmd->add_option("--criterion", args->criterion, "diverse, diverse-task, change, facts, suitable or entropy (docs/service.md, \"Ask for labels\")")
+  cmd->add_option("--criterion", args->criterion, "diverse, diverse-task, likely, spread, change, facts, suitable or entropy (docs/service.md, \"Ask for labels\")")
       ->capture_default_str();
   cmd->add_option("--store", args->store, "Ask in this process, over this graph (.ttl, .nt, SQLite, postgresql://)");
   cmd->add_option("--model", args->model, "With --store: the model file (default: the store's active model version)");

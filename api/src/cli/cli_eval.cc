@@ -318,16 +318,18 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--protocol", args->protocol,
                   "context | instance | class | class-all | all (the four; comma list allowed); --train-* / --test-* imply train-test;\n"
                   "few-shot: each class held out, k labels per held-out context taught (asked for by cage ask vs at random),\n"
-                  "warm retraining, MAP of the grasps not taught (on its own; --shots, --ask-criterion, --warm-*)")
+                  "warm retraining, MAP of the grasps neither strategy taught (paired, with a t-test over contexts) and of\n"
+                  "the grasps each did not teach (unpaired); on its own; --shots, --ask-criterion, --ask-choose, --warm-*")
       ->capture_default_str();
   cmd->add_option("--shots", args->shots, "few-shot: labels taught per held-out context, ascending comma list (0-20)")
       ->capture_default_str();
   cmd->add_option("--ask-criterion", args->ask_criterion,
                   "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites),\n"
-                  "diverse-task (the same, other contexts counted for the same task only), change (expected model change\n"
-                  "over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
+                  "diverse-task (the same, other contexts counted for the same task only), likely (p(suitable), spread the\n"
+                  "same way), spread (the sites farthest from every label of the task, no model), change (expected model\n"
+                  "change over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "diverse-task", "change", "facts", "suitable", "entropy"}));
+      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "change", "facts", "suitable", "entropy"}));
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
                   "training classes only (each held out in turn from the others); replaces --ask-criterion");

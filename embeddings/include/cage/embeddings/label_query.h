@@ -45,10 +45,24 @@
 //    labelled in the context or picked already that share f. The model's wide crosses (task x
 //    region, ...) learn from a label only through the facts it carries: a label on facts not yet
 //    taught changes more of them. Picked greedily (n_f counts the picks). Without facts: U.
+//  - kSpread ("spread"): no model at all — coverage of the grasp sites. The first pick, with
+//    nothing known, is the most typical grasp (the largest sum of e(d) to the context's other
+//    candidates: many grasps sit near it); each next pick is the candidate whose site is farthest
+//    from every grasp known — labelled in the context, picked already, or labelled in the
+//    object's contexts of the same task (`elsewhere` as for kDiverseTask) — greedy k-centre.
+//    Value: that distance (sd; 0 for a pick made with nothing known). Rationale: the model's
+//    probabilities on a class it never saw are not trustworthy, so criteria built on them ask
+//    where it is wrong about being unsure; random labels do well because they spread; this
+//    spreads on purpose. Without sites: the candidates' order.
+//  - kLikely ("likely"): kDiverseTask with p(suitable) in place of the uncertainty (ask where the
+//    model expects a suitable grasp: suitable grasps are rare, and a false one at the top costs a
+//    ranking most).
 // Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
-// "Few-shot"): chosen on the training classes alone, diverse has the best mean of these criteria
-// (hence the default); over three seeds the asked labels are level with random ones at k = 1
-// and behind them at k = 3 and 5.
+// "Few-shot", paired protocol: both strategies scored on the grasps neither taught): chosen on
+// the training classes alone, spread has the best mean gain over random of these criteria at
+// every seed tried; over three seeds the asked labels are level with random ones at k = 1 and
+// k = 3 (within ±0.03 MAP, no per-context test significant). The default stays diverse (the
+// wire's "" means diverse).
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
 // candidates' order. Deterministic.
 #pragma once
@@ -72,9 +86,12 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask };
-// "entropy", "suitable", "diverse", "change", "facts", "diverse-task"
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread };
+// "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread"
 const char* LabelCriterionName(LabelCriterion criterion);
+// Whether the criterion's `elsewhere` grasps are those labelled in the object's contexts of the
+// same task only (ContextLabels::same_task) rather than in all its other contexts.
+bool CountsSameTaskOnly(LabelCriterion criterion);
 // One of those names ("" = the default, diverse); kInvalidArgument otherwise.
 StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text);
 
