@@ -91,8 +91,9 @@ void RegisterAskCommand(CommandGroups& groups) {
       "ask",
       "Name the grasps of an object whose labels (cage teach) would teach the model most for a task (and state):\n"
       "the ones it is least sure are suitable, spread over the object's grasp sites (criterion diverse), or by\n"
-      "uncertainty alone (suitable: of p(suitable); entropy: of the 3-way softmax). Grasps labelled in this\n"
-      "context are never asked for. Over DDS from a running `cage serve`, or --store in this process.");
+      "uncertainty alone (suitable: of p(suitable); entropy: of the 3-way softmax), or without the model\n"
+      "(spread: the grasp sites farthest from every label of the task). Grasps labelled in this context are\n"
+      "never asked for. Over DDS from a running `cage serve`, or --store in this process.");
   cmd->add_option("--object", args->object, "A stored object (cage:perceived_mug_1)")->required();
   cmd->add_option("--task", args->task, "The task (pour, handover, ...)")->required();
   cmd->add_option("--state", args->state, "The object's state (hot, filled, ...; default none)");
