@@ -23,6 +23,11 @@ std::string Ranker::Impl::SitePhrase(const GraspFeatures& g, const ObjectFeature
 }
 
 namespace {
+// A step appended to a trace while it has room (RequestLimits::kMaxTraceSteps).
+void AddStep(ExplanationTrace* t, const TraceStep& step) {
+  if (t->steps.size() < RequestLimits::kMaxTraceSteps) t->steps.push_back(step);
+}
+
 // A float vector of a fact in words: its entries named where the layout is known (the SG14000
 // grasp and object descriptors, cage:siteGeometry), never "vec[98]". Written into the reply's
 // text in one piece (a traced rank writes one per grasp).
@@ -132,7 +137,7 @@ TraceStep Ranker::Impl::RejectStep(const RankRequest& request, TraceWriter& w, b
 
 ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
                                      const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
-                                     const Versus* versus, const std::vector<TraceStep>* why) const {
+                                     const Versus* versus, const std::vector<TraceStep>* why, TraceShape* shape) const {
   const Example& e = s.set().examples[row];
   const GraspFeatures& g = s.set().grasp_of(row);
   const ObjectFeatures& o = s.set().object_of(row);
@@ -192,29 +197,16 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
                                std::min(grasp_facts, kMaxGraspFacts) + b.wide_terms.size() + 2 + b.parts.size() +
                                found.step_count + 1 + (full ? kReasonSteps : kRankReasonSteps) + 1 +
                                (versus ? kContrastSteps + 1 : 0)));
-  auto add = [&](const TraceStep& step) {
-    if (t.steps.size() < RequestLimits::kMaxTraceSteps) t.steps.push_back(step);
-  };
+  auto add = [&](const TraceStep& step) { AddStep(&t, step); };
 
   for (const std::string& f : b.oov) {
     const std::string_view object = w.Add(f);
     add({w.oov, w.model, w.vocabulary, object, 0.0,
          w.Cat({f, " is not in the model's vocabulary: its out-of-vocabulary embedding and wide weight were used"})});
   }
-  for (const std::string& f : b.missing) {
-    const std::string_view object = w.Add(f);
-    add({w.oov, name(g.grasp), w.descriptor, object, 0.0, w.Cat({f, " missing: replaced by the training mean"})});
-  }
-  if (full) {
-    for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) add(FactStep(s.set().facts[i], w));
-  }
-  if (!site.empty()) add({w.site, name(g.grasp), w.cage_site, site, 0.0, site});
-  size_t facts = 0;
-  for (uint32_t fi : e.facts) {
-    if (fi < s.set().context_facts) continue;
-    if (facts++ >= kMaxGraspFacts) break;
-    add(FactStep(s.set().facts[fi], w));
-  }
+  const size_t own_begin = t.steps.size();
+  OwnSteps(s, row, b, site, full, w, &t);
+  const size_t tail_begin = t.steps.size();
   {  // why: the contrast with the other grasp, then the largest shares of the log-odds
     thread_local std::vector<TraceStep> own_why;
     if (!why) {
@@ -258,6 +250,73 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
   for (size_t i = 0; i < found.step_count; ++i) add(found.steps[i]);
   if (!found.reusable) found.traced = false;
   if (full && s.rejected) add(RejectStep(request, w));
+  t.text = w.shared();
+  if (shape)
+    *shape = {own_begin, tail_begin, site,
+              !full && found.reusable && !g.affordance.empty() && t.steps.size() < RequestLimits::kMaxTraceSteps};
+  return t;
+}
+
+void Ranker::Impl::OwnSteps(const Scored& s, size_t row, const ScoreBreakdown& b, std::string_view site, bool full,
+                            TraceWriter& w, ExplanationTrace* t) {
+  const Example& e = s.set().examples[row];
+  const GraspFeatures& g = s.set().grasp_of(row);
+  for (const std::string& f : b.missing) {
+    const std::string_view object = w.Add(f);
+    AddStep(t, {w.oov, w.Name(g.grasp), w.descriptor, object, 0.0, w.Cat({f, " missing: replaced by the training mean"})});
+  }
+  if (full) {
+    for (size_t i = 0; i < s.set().context_facts && i < kMaxContextFacts; ++i) AddStep(t, FactStep(s.set().facts[i], w));
+  }
+  if (!site.empty()) AddStep(t, {w.site, w.Name(g.grasp), w.cage_site, site, 0.0, site});
+  size_t facts = 0;
+  for (uint32_t fi : e.facts) {
+    if (fi < s.set().context_facts) continue;
+    if (facts++ >= kMaxGraspFacts) break;
+    AddStep(t, FactStep(s.set().facts[fi], w));
+  }
+}
+
+bool Ranker::Impl::TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
+                              const ScoreBreakdown& like_b) {
+  const ExampleSet& set = s.set();
+  const Example &e = set.examples[row], &f = set.examples[like_row];
+  const GraspFeatures &g = set.grasp_of(row), &h = set.grasp_of(like_row);
+  // What Trace reads of the row besides the breakdown (the summary, the site, the precedents).
+  if (e.object != f.object || e.task != f.task || e.state != f.state || !g.dense.empty() || !h.dense.empty() ||
+      g.affordance != h.affordance || g.material != h.material || g.approach != h.approach || g.region != h.region ||
+      g.protrusion != h.protrusion || g.along != h.along)
+    return false;
+  // The breakdown as Trace reads it (its missing descriptors are the grasp's own steps).
+  auto same_terms = [](const std::vector<WideTerm>& x, const std::vector<WideTerm>& y) {
+    return std::equal(x.begin(), x.end(), y.begin(), y.end(), [](const WideTerm& a, const WideTerm& c) {
+      return a.feature == c.feature && a.weight == c.weight && a.oov == c.oov;
+    });
+  };
+  auto same_parts = [](const std::vector<PartEffect>& x, const std::vector<PartEffect>& y) {
+    return std::equal(x.begin(), x.end(), y.begin(), y.end(), [](const PartEffect& a, const PartEffect& c) {
+      return a.part == c.part && a.affordance == c.affordance && a.material == c.material &&
+             a.p_suitable_without == c.p_suitable_without && a.delta == c.delta;
+    });
+  };
+  return b.probabilities == like_b.probabilities && b.wide_logits == like_b.wide_logits &&
+         b.deep_logits == like_b.deep_logits && b.class_agnostic == like_b.class_agnostic &&
+         b.network_suitable == like_b.network_suitable && b.oov == like_b.oov && same_terms(b.wide_terms, like_b.wide_terms) &&
+         same_parts(b.parts, like_b.parts);
+}
+
+ExplanationTrace Ranker::Impl::SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b,
+                                           const ExplanationTrace& like, const TraceShape& shape, TraceWriter& w) const {
+  ExplanationTrace t;
+  t.summary = like.summary;
+  const std::vector<TraceStep>& steps = like.steps;
+  size_t facts = 0;
+  for (uint32_t fi : s.set().examples[row].facts) facts += fi >= s.set().context_facts;
+  t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps, steps.size() - (shape.tail_begin - shape.own_begin) +
+                                                              b.missing.size() + 1 + std::min(facts, kMaxGraspFacts)));
+  for (size_t i = 0; i < shape.own_begin; ++i) AddStep(&t, steps[i]);
+  OwnSteps(s, row, b, shape.site, /*full=*/false, w, &t);
+  for (size_t i = shape.tail_begin; i < steps.size(); ++i) AddStep(&t, steps[i]);
   t.text = w.shared();
   return t;
 }

@@ -242,6 +242,13 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     std::vector<TraceStep> steps;
   };
   thread_local std::vector<Why> whys;
+  // The traces later grasps may share (SharedTrace): the grasp, its why entry and its trace's shape.
+  struct Like {
+    size_t grasp, why;
+    TraceShape shape;
+  };
+  thread_local std::vector<Like> likes;
+  likes.clear();
   size_t why_count = 0, previous = 0;  // previous: the grasp before's p (below)
   paths.resize(std::max<size_t>(paths.size(), n));
   distinct.clear();
@@ -268,20 +275,34 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     // Grasp 0 has no contrast: its why is its own.
     const bool named = i == 0 || NamesTheGrasp(attributions[i], grasp) || NamesTheGrasp(paths[p], grasp);
     const std::string_view part = grasp.part, id = named ? std::string_view(grasp.grasp) : std::string_view();
-    Why* why = nullptr;
+    size_t why = why_count;
     for (size_t k = 0; k < why_count && !named; ++k)
-      if (whys[k].attribution == p && whys[k].part == part && whys[k].grasp == id) why = &whys[k];
-    if (!why) {
+      if (whys[k].attribution == p && whys[k].part == part && whys[k].grasp == id) why = k;
+    if (why == why_count) {
       if (whys.size() <= why_count) whys.emplace_back();
-      why = &whys[why_count++];
-      why->attribution = p;
-      why->part = part;
-      why->grasp = id;
-      why->steps.clear();
-      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &why->steps);
+      Why& made = whys[why_count++];
+      made.attribution = p;
+      made.part = part;
+      made.grasp = id;
+      made.steps.clear();
+      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &made.steps);
     }
-    g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
-                    &why->steps);
+    // An alike grasp before with the same why (alike grasps on one part): its trace but for this
+    // grasp's own steps.
+    const Like* like = nullptr;
+    for (const Like& l : likes)
+      if (l.why == why && TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
+        like = &l;
+        break;
+      }
+    if (like) {
+      g.trace = SharedTrace(s, s.order[i], breakdowns[i], reply.grasps[like->grasp].trace, like->shape, writer);
+    } else {
+      TraceShape shape;
+      g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
+                      &whys[why].steps, &shape);
+      if (shape.shareable) likes.push_back({i, why, shape});
+    }
     reply.grasps.push_back(std::move(g));
   }
   return reply;

@@ -182,14 +182,43 @@ class Ranker::Impl {
     const Attribution* path = nullptr;
   };
 
+  // Where the steps of a Rank trace come from (Trace fills it): [0, own_begin) its OOV steps,
+  // [own_begin, tail_begin) the grasp's own (missing descriptors, site, its facts: they name the
+  // grasp), [tail_begin, end) the why, wide, deep, part and precedent steps; `site` its site
+  // phrase. `shareable`: nothing was cut at RequestLimits::kMaxTraceSteps, the summary does not
+  // name the grasp and the precedents are its affordance's (no descriptor): a grasp alike to it
+  // (TraceAlike) has the same trace but for its own steps (SharedTrace).
+  struct TraceShape {
+    size_t own_begin = 0, tail_begin = 0;
+    std::string_view site;
+    bool shareable = false;
+  };
+
   // One grasp's trace from its score breakdown `b` and its attribution `a`, its strings written
   // by `w`. `full` (Explain): the context's facts and the reject rule included, every precedent
   // its own step. Otherwise (Rank): only the grasp's own steps. With `versus`: the contrast
   // steps of this grasp against that one.
   // `why`: the grasp's contrast and reason steps (WhySteps) when the caller has them already.
+  // `shape` (not `full`): where its steps come from, for SharedTrace.
   ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
                          const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
-                         const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr) const;
+                         const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr,
+                         TraceShape* shape = nullptr) const;
+  // Whether row `row` (breakdown `b`) gets the same Rank trace as `like_row` (`like_b`), whose
+  // TraceShape is shareable, but for its own steps, given the same why steps: the same context
+  // and object, grasp affordance, material and site facts, no descriptor (the precedents are
+  // the affordance's), and bit for bit the same breakdown as far as a trace reads it.
+  static bool TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
+                         const ScoreBreakdown& like_b);
+  // The Rank trace of `row` from `like`, the trace of a grasp TraceAlike to it: its steps but
+  // the grasp's own, which are written for `row` (the same as Trace writes them).
+  ExplanationTrace SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b, const ExplanationTrace& like,
+                               const TraceShape& shape, TraceWriter& w) const;
+  // The grasp's own steps of a trace (they name it): its missing descriptors, (`full`: the
+  // context's facts), its site step (when `site` is not empty) and its facts, each appended to `t`
+  // while it has room.
+  static void OwnSteps(const Scored& s, size_t row, const ScoreBreakdown& b, std::string_view site, bool full,
+                       TraceWriter& w, ExplanationTrace* t);
 
   // An attribution group as the trace names it (attribution_trace.cc): the graph triple it
   // stands for and words a person can check ("side grasp", "the handle (grasp, ceramic): what it

@@ -55,6 +55,7 @@ struct BenchArgs {
   int secured_domain = 227;
   bool in_process = false;  // only the in-process stages (no DDS), e.g. for a profiler
   int stage_repeats = 2000;
+  std::string traces = "both";  // the in-process stages of traced requests, untraced ones, or both
   std::vector<size_t> grasps = {1, 20, 50, 200};
   std::vector<int> clients = {1, 2, 4};  // client counts of the throughput settings
 };
@@ -346,6 +347,7 @@ void PrintStages(const api::ServiceBackend& backend, const BenchArgs& args) {
   std::printf("  grasps  traces      Rank   reply->wire   wire->reply   text pool bytes\n");
   for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
+      if (args.traces != "both" && (args.traces == "yes") != explain) continue;
       const auto valid = embeddings::ValidRankRequest::Check(BenchRequest(n, explain));
       auto reply = valid.ok() ? backend.Rank(*valid) : StatusOr<embeddings::RankReply>(valid.status());
       if (!reply.ok()) {
@@ -538,6 +540,11 @@ void RegisterRankBench(CommandGroups& groups) {
   cmd->add_option("--secured-domain", args->secured_domain, "DDS domain of the secured measurements (<= 230)")
       ->capture_default_str();
   cmd->add_flag("--in-process", args->in_process, "Only the in-process stages (Rank, reply->wire, wire->reply), no DDS");
+  cmd->add_option("--stage-traces", args->traces,
+                  "Which requests' in-process stages to time: both, yes (traced only) or no (untraced only), e.g. "
+                  "to profile one of them")
+      ->check(CLI::IsMember({"both", "yes", "no"}))
+      ->capture_default_str();
   cmd->add_option("--stage-repeats", args->stage_repeats, "Repetitions of each in-process stage")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
