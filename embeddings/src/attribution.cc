@@ -38,6 +38,28 @@ struct AttributionNet {
   bool sem_deep = false;
 };
 
+// The paths Attribute built for the rows of one scored batch (ScoredBatch::Impl::attribution_paths),
+// for AttributeVersus of the same rows: a rank reply contrasts the rows it has just attributed.
+// A row alike to a built one (the same network inputs) names that one's path.
+struct PathMemo {
+  struct Built {
+    RowPath path;
+    std::vector<InputAttribution> groups;  // BuildPath's (no values)
+  };
+  std::vector<Built> built;  // [0, count) in use (the rest: storage kept for the next batch)
+  size_t count = 0;
+  std::vector<std::pair<Eigen::Index, size_t>> rows;  // batch row -> its path in `built`
+  Built& Add() {
+    if (count == built.size()) built.emplace_back();
+    return built[count++];
+  }
+  const Built* Find(Eigen::Index b) const {
+    for (const auto& [row, k] : rows)
+      if (row == b) return &built[k];
+    return nullptr;
+  }
+};
+
 }  // namespace attribution_internal
 
 namespace {
@@ -297,6 +319,7 @@ struct AttributionScratch {
   std::vector<double> values, keep;
   std::vector<ClassAgnosticHead::Contribution> terms;
   std::vector<std::pair<uint64_t, size_t>> seen;
+  std::vector<int> path_of;
 };
 AttributionScratch& ThreadAttributionScratch() {
   thread_local AttributionScratch s;
@@ -340,6 +363,25 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
   const EncodedBatch<float>& batch = scored.impl_->batch;
   std::vector<std::pair<uint64_t, size_t>>& seen = w.seen;  // (inputs' hash, i) of each row computed
   seen.clear();
+  // The paths built, kept with the batch for AttributeVersus (at most kMaxKeptPaths of them).
+  constexpr size_t kMaxKeptPaths = 128;
+  // A memo no batch holds any more is filled again (its paths' storage reused).
+  thread_local std::vector<std::shared_ptr<PathMemo>> memos;
+  std::shared_ptr<PathMemo> memo;
+  for (const auto& m : memos)
+    if (m.use_count() == 1) memo = m;
+  if (!memo) {
+    memo = std::make_shared<PathMemo>();
+    if (memos.size() < 4) memos.push_back(memo);
+  }
+  memo->count = 0;
+  memo->rows.clear();
+  std::vector<int>& path_of = w.path_of;  // per i: its path in memo->built (-1: none)
+  path_of.assign(rows.size(), -1);
+  auto alias = [&](size_t i, size_t from) {
+    path_of[i] = path_of[from];
+    if (path_of[i] >= 0) memo->rows.push_back({static_cast<Eigen::Index>(rows[i]), static_cast<size_t>(path_of[i])});
+  };
   const ObjectFeatures* last_object = nullptr;  // Unfamiliar depends on the object only
   bool unfamiliar = false;
   for (size_t i = 0; i < rows.size(); ++i) {
@@ -360,6 +402,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     // Alike rows mostly follow each other (they score the same): the previous one first.
     if (i > 0 && !(*out)[i - 1].class_agnostic && SameInputs(batch, b, static_cast<Eigen::Index>(rows[i - 1]))) {
       a = (*out)[i - 1];
+      alias(i, i - 1);
       continue;
     }
     const uint64_t hash = InputHash(batch, b);
@@ -368,12 +411,27 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     });
     if (same != seen.end()) {
       a = (*out)[same->second];
+      alias(i, same->second);
       continue;
     }
     seen.push_back({hash, i});
-    BuildPath(m, *an, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
-    a.segments = Shares(net, w.path, &w.values, &w.keep, &a.baseline_logit, &a.logit);
+    const RowPath* path = &w.path;
+    if (memo->count < kMaxKeptPaths) {
+      PathMemo::Built& kept = memo->Add();
+      BuildPath(m, *an, set, row, batch, b, &kept.path, &kept.groups);
+      a.groups = kept.groups;
+      path = &kept.path;
+      path_of[i] = static_cast<int>(memo->count - 1);
+      memo->rows.push_back({b, memo->count - 1});
+    } else {
+      BuildPath(m, *an, set, row, batch, b, &w.path, &a.groups);
+    }
+    a.segments = Shares(net, *path, &w.values, &w.keep, &a.baseline_logit, &a.logit);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
+  }
+  if (memo->count > 0) {
+    std::lock_guard<std::mutex> lock(scored.impl_->attribution_mu);
+    scored.impl_->attribution_paths = std::move(memo);
   }
   return Status::Ok();
 }
@@ -443,9 +501,18 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   const std::shared_ptr<const AttributionNet> an = NetOf(m);
   const NetD& net = an->net;
   const EncodedBatch<float>& batch = scored.impl_->batch;
-  thread_local std::vector<InputAttribution> ga, gb;
-  thread_local RowPath pa, pb;
-  BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
+  std::shared_ptr<const PathMemo> memo;
+  {
+    std::lock_guard<std::mutex> lock(scored.impl_->attribution_mu);
+    memo = scored.impl_->attribution_paths;
+  }
+  // Each row's path as Attribute built it, or built here.
+  thread_local std::vector<InputAttribution> built_a, built_b;
+  thread_local RowPath path_a, path_b;
+  const PathMemo::Built* kept_a = memo ? memo->Find(static_cast<Eigen::Index>(row)) : nullptr;
+  if (!kept_a) BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &path_a, &built_a);
+  const RowPath& pa = kept_a ? kept_a->path : path_a;
+  const std::vector<InputAttribution>& ga = kept_a ? kept_a->groups : built_a;
   out->class_agnostic = false;
   if (SameInputs(batch, static_cast<Eigen::Index>(row), static_cast<Eigen::Index>(versus))) {
     // The same inputs (alike grasps): nothing separates them.
@@ -454,7 +521,10 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     out->segments = 0;
     return Status::Ok();
   }
-  BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
+  const PathMemo::Built* kept_b = memo ? memo->Find(static_cast<Eigen::Index>(versus)) : nullptr;
+  if (!kept_b) BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &path_b, &built_b);
+  const RowPath& pb = kept_b ? kept_b->path : path_b;
+  const std::vector<InputAttribution>& gb = kept_b ? kept_b->groups : built_b;
   // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
   // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
   thread_local std::vector<int> b_of, extra;
@@ -469,8 +539,8 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   const Eigen::Index G = static_cast<Eigen::Index>(ga.size() + extra.size());
   RowPath& c = w.path;
   const Eigen::Index h = pa.U.cols();
-  c.U.setZero(G, h);
-  c.DW.setZero(G, 3);
+  c.U.resize(G, h);  // every row is written below
+  c.DW.resize(G, 3);
   c.A = pa.A;
   c.w0 = pa.w0;
   for (Eigen::Index j = 0; j < pb.U.rows(); ++j) {
@@ -522,16 +592,20 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   out->class_agnostic = false;
   out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit);
   for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
-  // Groups whose input is the same in both rows have no direction: left out.
-  for (size_t g = out->groups.size(); g-- > 0;) {
+  // Groups whose input is the same in both rows have no direction: left out (in one pass).
+  size_t kept = 0;
+  for (size_t g = 0; g < out->groups.size(); ++g) {
     const Eigen::Index gi = static_cast<Eigen::Index>(g);
     bool moves = (h > 0 && c.U.row(gi).squaredNorm() > 0) || c.DW.row(gi).squaredNorm() > 0;
     for (Eigen::Index r = 0; r < 2 * P && !moves; ++r)
       moves = c.part_group[static_cast<size_t>(r)] == static_cast<int>(g) && c.PD.row(r).squaredNorm() > 0;
-    if (moves) continue;
-    out->groups.erase(out->groups.begin() + static_cast<long>(g));
-    out->versus_values.erase(out->versus_values.begin() + static_cast<long>(g));
+    if (!moves) continue;
+    out->groups[kept] = out->groups[g];
+    out->versus_values[kept] = out->versus_values[g];
+    ++kept;
   }
+  out->groups.resize(kept);
+  out->versus_values.resize(kept);
   return Status::Ok();
 }
 

@@ -193,6 +193,11 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       for (int j = 0; j < parts; ++j) w.variants.emplace_back(u, j);
     }
     if (parts == 0) continue;
+    // Alike rows mostly follow each other (they score the same): the previous row's inputs first.
+    if (i > 0 && w.first_left[i - 1] >= 0 && SameNetworkInputs(batch, positions[i - 1], b)) {
+      w.first_left[i] = w.first_left[i - 1];
+      continue;
+    }
     size_t slot = NetworkInputsHash(batch, b) & (table - 1);
     while (w.slots[slot] >= 0 && !SameNetworkInputs(batch, positions[w.slots[slot]], b)) slot = (slot + 1) & (table - 1);
     if (w.slots[slot] >= 0) {  // an earlier row with these inputs: its left-out rows
@@ -248,6 +253,12 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
   for (size_t i = 0; i < rows.size(); ++i) {
     if (w.first_left[i] < 0) continue;
     ScoreBreakdown& o = out[i];
+    // The previous row's effects when it left out the same rows and scored the same.
+    if (i > 0 && w.first_left[i] == w.first_left[i - 1] && o.network_suitable == out[i - 1].network_suitable &&
+        &set.object_of(rows[i]) == &set.object_of(rows[i - 1])) {
+      o.parts.assign(out[i - 1].parts.begin(), out[i - 1].parts.end());
+      continue;
+    }
     const std::vector<PartFeature>& parts = set.object_of(rows[i]).parts;
     for (size_t j = 0; j < parts.size(); ++j) {
       const PartFeature& part = parts[j];

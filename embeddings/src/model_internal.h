@@ -183,6 +183,7 @@ using namespace wide_deep;
 
 namespace attribution_internal {
 struct AttributionNet;  // attribution.cc
+struct PathMemo;        // attribution.cc
 }
 
 class WideDeepModel::Impl {
@@ -334,6 +335,10 @@ class ScoredBatch::Impl {
   EncodedBatch<float> batch;
   Mat<float> probs, wide_logits, deep_logits;  // probs: with the class-agnostic head's where it scored
   std::vector<float> network_suitable;         // per row: the network's p(suitable) where the head scored, else NaN
+  // The attribution paths Attribute built for rows of this batch, which AttributeVersus of the
+  // same rows reads instead of building them again (attribution.cc); null until then.
+  mutable std::mutex attribution_mu;
+  mutable std::shared_ptr<attribution_internal::PathMemo> attribution_paths;
 };
 
 }  // namespace cage::embeddings

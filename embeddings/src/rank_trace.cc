@@ -277,32 +277,40 @@ void Ranker::Impl::OwnSteps(const Scored& s, size_t row, const ScoreBreakdown& b
   }
 }
 
+namespace {
+// Equal text, the same storage first (the views of two rows' breakdowns into one set or model).
+bool SameText(std::string_view a, std::string_view b) {
+  return a.size() == b.size() && (a.data() == b.data() || a == b);
+}
+}  // namespace
+
 bool Ranker::Impl::TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
                               const ScoreBreakdown& like_b) {
+  // The breakdown as Trace reads it (its missing descriptors are the grasp's own steps), the
+  // numbers first: they tell most rows apart.
+  if (b.probabilities != like_b.probabilities || b.wide_logits != like_b.wide_logits ||
+      b.deep_logits != like_b.deep_logits || b.class_agnostic != like_b.class_agnostic ||
+      b.network_suitable != like_b.network_suitable || b.wide_terms.size() != like_b.wide_terms.size() ||
+      b.parts.size() != like_b.parts.size() || b.oov != like_b.oov)
+    return false;
+  for (size_t k = 0; k < b.wide_terms.size(); ++k) {
+    const WideTerm &x = b.wide_terms[k], &y = like_b.wide_terms[k];
+    if (x.weight != y.weight || x.oov != y.oov || !SameText(x.feature, y.feature)) return false;
+  }
+  for (size_t k = 0; k < b.parts.size(); ++k) {
+    const PartEffect &x = b.parts[k], &y = like_b.parts[k];
+    if (x.p_suitable_without != y.p_suitable_without || x.delta != y.delta || !SameText(x.part, y.part) ||
+        !SameText(x.affordance, y.affordance) || !SameText(x.material, y.material))
+      return false;
+  }
+  // What Trace reads of the row besides the breakdown (the summary, the site, the precedents).
   const ExampleSet& set = s.set();
   const Example &e = set.examples[row], &f = set.examples[like_row];
   const GraspFeatures &g = set.grasp_of(row), &h = set.grasp_of(like_row);
-  // What Trace reads of the row besides the breakdown (the summary, the site, the precedents).
-  if (e.object != f.object || e.task != f.task || e.state != f.state || !g.dense.empty() || !h.dense.empty() ||
-      g.affordance != h.affordance || g.material != h.material || g.approach != h.approach || g.region != h.region ||
-      g.protrusion != h.protrusion || g.along != h.along)
-    return false;
-  // The breakdown as Trace reads it (its missing descriptors are the grasp's own steps).
-  auto same_terms = [](const std::vector<WideTerm>& x, const std::vector<WideTerm>& y) {
-    return std::equal(x.begin(), x.end(), y.begin(), y.end(), [](const WideTerm& a, const WideTerm& c) {
-      return a.feature == c.feature && a.weight == c.weight && a.oov == c.oov;
-    });
-  };
-  auto same_parts = [](const std::vector<PartEffect>& x, const std::vector<PartEffect>& y) {
-    return std::equal(x.begin(), x.end(), y.begin(), y.end(), [](const PartEffect& a, const PartEffect& c) {
-      return a.part == c.part && a.affordance == c.affordance && a.material == c.material &&
-             a.p_suitable_without == c.p_suitable_without && a.delta == c.delta;
-    });
-  };
-  return b.probabilities == like_b.probabilities && b.wide_logits == like_b.wide_logits &&
-         b.deep_logits == like_b.deep_logits && b.class_agnostic == like_b.class_agnostic &&
-         b.network_suitable == like_b.network_suitable && b.oov == like_b.oov && same_terms(b.wide_terms, like_b.wide_terms) &&
-         same_parts(b.parts, like_b.parts);
+  return e.object == f.object && g.dense.empty() && h.dense.empty() && SameText(e.task, f.task) &&
+         SameText(e.state, f.state) && SameText(g.affordance, h.affordance) && SameText(g.material, h.material) &&
+         SameText(g.approach, h.approach) && SameText(g.region, h.region) && SameText(g.protrusion, h.protrusion) &&
+         SameText(g.along, h.along);
 }
 
 ExplanationTrace Ranker::Impl::SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b,
@@ -314,9 +322,13 @@ ExplanationTrace Ranker::Impl::SharedTrace(const Scored& s, size_t row, const Sc
   for (uint32_t fi : s.set().examples[row].facts) facts += fi >= s.set().context_facts;
   t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps, steps.size() - (shape.tail_begin - shape.own_begin) +
                                                               b.missing.size() + 1 + std::min(facts, kMaxGraspFacts)));
-  for (size_t i = 0; i < shape.own_begin; ++i) AddStep(&t, steps[i]);
+  // The head fits (it did in `like`); the tail as far as there is room, as AddStep would.
+  t.steps.assign(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(shape.own_begin));
   OwnSteps(s, row, b, shape.site, /*full=*/false, w, &t);
-  for (size_t i = shape.tail_begin; i < steps.size(); ++i) AddStep(&t, steps[i]);
+  const size_t room = RequestLimits::kMaxTraceSteps - std::min(RequestLimits::kMaxTraceSteps, t.steps.size());
+  const size_t tail = std::min(room, steps.size() - shape.tail_begin);
+  t.steps.insert(t.steps.end(), steps.begin() + static_cast<std::ptrdiff_t>(shape.tail_begin),
+                 steps.begin() + static_cast<std::ptrdiff_t>(shape.tail_begin + tail));
   t.text = w.shared();
   return t;
 }
