@@ -149,9 +149,9 @@ std::shared_ptr<const AttributionNet> MakeAttributionNet(const WideDeepModel::Im
 // The groups' shares of F(to) - F(from) between the path's ends, and F at both: the rescale
 // rule, or for max pooling integrated gradients (returns their pieces; 0 for the rescale rule).
 int Shares(const NetD& net, const RowPath& path, std::vector<double>* values, std::vector<double>* keep, double* f_from,
-           double* f_to) {
+           double* f_to, RescaleStart* start = nullptr) {
   if (!(net.deep && net.parts && net.max_pool && path.P0.rows() > 0)) {
-    Rescale(net, path, values, f_from, f_to);
+    Rescale(net, path, values, f_from, f_to, start);
     return 0;
   }
   const int pieces = Integrate(net, path, values);
@@ -317,6 +317,15 @@ namespace {
 struct AttributionScratch {
   RowPath path;
   std::vector<double> values, keep;
+  // The forward passes at the baseline (Attribute) and at the other grasp (AttributeVersus) kept
+  // from the last call, for `net` (held, so that its address names it).
+  std::shared_ptr<const AttributionNet> net;
+  RescaleStart baseline, versus;
+  void Use(const std::shared_ptr<const AttributionNet>& an) {
+    if (net == an) return;
+    net = an;
+    baseline.valid = versus.valid = false;
+  }
   std::vector<ClassAgnosticHead::Contribution> terms;
   std::vector<std::pair<uint64_t, size_t>> seen;
   std::vector<int> path_of;
@@ -390,6 +399,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     Attribution& a = (*out)[i];
     a.groups.clear();
     a.class_agnostic = false;
+    a.source = i;
     if (&set.object_of(row) != last_object) {
       last_object = &set.object_of(row);
       unfamiliar = m.Unfamiliar(set, row);
@@ -426,7 +436,8 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     } else {
       BuildPath(m, *an, set, row, batch, b, &w.path, &a.groups);
     }
-    a.segments = Shares(net, *path, &w.values, &w.keep, &a.baseline_logit, &a.logit);
+    w.Use(an);
+    a.segments = Shares(net, *path, &w.values, &w.keep, &a.baseline_logit, &a.logit, &w.baseline);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
   }
   if (memo->count > 0) {
@@ -590,7 +601,8 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     c.part_group[static_cast<size_t>(r)] = g;
   }
   out->class_agnostic = false;
-  out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit);
+  w.Use(an);
+  out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit, &w.versus);
   for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
   // Groups whose input is the same in both rows have no direction: left out (in one pass).
   size_t kept = 0;

@@ -50,7 +50,19 @@ Eigen::RowVector3d Evaluate(const NetD& net, const RowPath& r, std::span<const d
 // logits (closed form). Each group's value into `out`: its input's change times its multiplier;
 // they sum to F(to) - F(from) up to rounding (summation to delta), into *f_to and *f_from. One
 // forward pass at each end and one backward pass. Networks without parts or with mean pooling.
-void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to);
+// `start` (optional): the forward pass at `from` kept from an earlier call, used when `r` starts
+// where that one did (the same A, P0 and w0 bit for bit: the baseline for every row of an object,
+// the same grasp for every contrast against it), else made here and kept in it.
+struct RescaleStart {
+  bool valid = false;
+  RowD A;
+  MatD P0;
+  Eigen::RowVector3d w0 = Eigen::RowVector3d::Zero();
+  std::vector<RowD> from;  // per layer, as Rescale's
+  MatD part_from;
+};
+void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to,
+             RescaleStart* start = nullptr);
 
 // Integrated gradients of F along keep = (α, ..., α), α from 0 to 1, exactly: the path split
 // where a ReLU or a max pooling's arg-max switches, a forward and backward pass per linear piece.

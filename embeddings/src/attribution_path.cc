@@ -236,36 +236,64 @@ void Next(const NetD& net, size_t k, const RowD& z, RowD* out) {
 }
 }  // namespace
 
-void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to) {
+namespace {
+bool SameBits(const MatD& a, const MatD& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::equal(a.data(), a.data() + a.size(), b.data());
+}
+bool SameBits(const RowD& a, const RowD& b) {
+  return a.size() == b.size() && std::equal(a.data(), a.data() + a.size(), b.data());
+}
+}  // namespace
+
+void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to,
+             RescaleStart* start) {
   const Eigen::Index G = r.U.rows();
   const int P = net.parts ? static_cast<int>(r.P0.rows()) : 0;
   out->assign(static_cast<size_t>(G), 0.0);
   Eigen::RowVector3d l_from = r.w0, l_to = r.w0 + r.DW.colwise().sum();
   thread_local RescaleScratch x;
   const size_t L = net.w.size();
+  // The pass at `from` as an earlier call made it (the same start bit for bit: the same values).
+  const bool kept = start && start->valid && start->w0 == r.w0 && SameBits(start->A, r.A) && SameBits(start->P0, r.P0);
   if (net.deep) {
     x.from.resize(L + 1);
     x.to.resize(L + 1);
     x.m.resize(L + 1);
-    x.from[0] = r.A;
+    if (kept) {
+      for (size_t k = 0; k <= L; ++k) x.from[k] = start->from[k];
+      x.part_from = start->part_from;
+    } else {
+      x.from[0] = r.A;
+    }
     x.to[0] = r.A + r.U.colwise().sum();
     if (P > 0) {  // mean pooling (max pooling: Integrate)
-      x.part_from = r.P0;
+      if (!kept) x.part_from = r.P0;
       x.part_to = r.P0;
       for (int j = 0; j < P; ++j)
         for (int k = 0; k < 2; ++k)
           if (r.part_group[static_cast<size_t>(2 * j + k)] >= 0) x.part_to.row(j) += r.PD.row(2 * j + k);
-      x.pooled_from = x.part_from.cwiseMax(0.0).colwise().sum() / double(P);
+      if (!kept) {
+        x.pooled_from = x.part_from.cwiseMax(0.0).colwise().sum() / double(P);
+        x.from[0].noalias() += x.pooled_from * net.first_top;
+      }
       x.pooled_to = x.part_to.cwiseMax(0.0).colwise().sum() / double(P);
-      x.from[0].noalias() += x.pooled_from * net.first_top;
       x.to[0].noalias() += x.pooled_to * net.first_top;
     }
     for (size_t k = 0; k < L; ++k) {
-      Next(net, k, x.from[k], &x.from[k + 1]);
+      if (!kept) Next(net, k, x.from[k], &x.from[k + 1]);
       Next(net, k, x.to[k], &x.to[k + 1]);
     }
     l_from += x.from[L];
     l_to += x.to[L];
+  }
+  if (start && !kept) {
+    start->valid = true;
+    start->A = r.A;
+    start->P0 = r.P0;
+    start->w0 = r.w0;
+    start->from.assign(x.from.begin(), x.from.end());
+    start->part_from = x.part_from;
   }
   *f_from = LogOdds(l_from);
   *f_to = LogOdds(l_to);

@@ -40,6 +40,19 @@ V ValueWords(V v) {
   return v;
 }
 
+// The groups of `a` largest |value| first, ties in group order (a stable insertion sort: a row
+// has a few dozen groups, and std::stable_sort's buffer cost more than the sort).
+void LargestFirst(const Attribution& a, std::vector<size_t>* order) {
+  const size_t n = a.groups.size();
+  order->resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const double v = std::abs(a.groups[i].value_attribution);
+    size_t j = i;
+    for (; j > 0 && v > std::abs(a.groups[(*order)[j - 1]].value_attribution); --j) (*order)[j] = (*order)[j - 1];
+    (*order)[j] = i;
+  }
+}
+
 // The predicate of a field (a cage: local name).
 V FieldPredicate(int field) {
   namespace vocab = kg::vocab;
@@ -174,11 +187,7 @@ void Ranker::Impl::AttributionSteps(const ExampleSet& set, size_t row, const Att
                                     std::vector<TraceStep>* steps) const {
   const size_t n = a.groups.size();
   thread_local std::vector<size_t> order;
-  order.resize(n);
-  for (size_t i = 0; i < n; ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t x, size_t y) {
-    return std::abs(a.groups[x].value_attribution) > std::abs(a.groups[y].value_attribution);
-  });
+  LargestFirst(a, &order);
   const V method = a.class_agnostic ? V("the class-agnostic head's exact terms")
                     : a.segments > 0 ? w.Cat({"exact integrated gradients, ", w.Add(std::to_string(a.segments)), " linear pieces"})
                                      : V("DeepLIFT's rescale rule against the baseline's activations");
@@ -200,11 +209,7 @@ void Ranker::Impl::ContrastSteps(const ExampleSet& set, size_t row, size_t versu
                                  size_t top, TraceWriter& w, std::vector<TraceStep>* steps) const {
   const size_t n = path.groups.size();
   thread_local std::vector<size_t> order;
-  order.resize(n);
-  for (size_t i = 0; i < n; ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t x, size_t y) {
-    return std::abs(path.groups[x].value_attribution) > std::abs(path.groups[y].value_attribution);
-  });
+  LargestFirst(path, &order);
   const double diff = path.logit - path.baseline_logit;
   const V other = w.Name(set.grasp_of(versus_row).grasp);
   const V total = w.Add(FixedDigits(diff, 2, true));

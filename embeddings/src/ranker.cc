@@ -250,6 +250,8 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   thread_local std::vector<Like> likes;
   likes.clear();
   size_t why_count = 0, previous = 0;  // previous: the grasp before's p (below)
+  size_t previous_p = 0;                // the same, for `named` (below)
+  bool previous_named = true, previous_has_part = false;
   paths.resize(std::max<size_t>(paths.size(), n));
   distinct.clear();
   for (size_t i = 0; i < n; ++i) {
@@ -257,7 +259,8 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     size_t p = i;
     if (i > 0) {
       // Alike grasps mostly follow each other (they score the same): the previous one first.
-      const auto same = i > 1 && SameAttribution(attributions[i - 1], attributions[i])
+      const auto same = i > 1 && (attributions[i - 1].source == attributions[i].source ||
+                                  SameAttribution(attributions[i - 1], attributions[i]))
                             ? std::find(distinct.begin(), distinct.end(), previous)
                             : std::find_if(distinct.begin(), distinct.end(),
                                            [&](size_t k) { return SameAttribution(attributions[k], attributions[i]); });
@@ -273,7 +276,16 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     const Versus* versus = i > 0 ? &first : nullptr;
     const GraspFeatures& grasp = s.set().grasp_of(s.order[i]);
     // Grasp 0 has no contrast: its why is its own.
-    const bool named = i == 0 || NamesTheGrasp(attributions[i], grasp) || NamesTheGrasp(paths[p], grasp);
+    // Whether the words name the grasp: a function of the attributions and whether the grasp has
+    // a part, the same as the grasp before's when those are.
+    const bool has_part = !grasp.part.empty();
+    const bool named = i == 0 || (i > 1 && p == previous_p && has_part == previous_has_part &&
+                                          attributions[i].source == attributions[i - 1].source
+                                      ? previous_named
+                                      : NamesTheGrasp(attributions[i], grasp) || NamesTheGrasp(paths[p], grasp));
+    previous_named = named;
+    previous_has_part = has_part;
+    previous_p = p;
     const std::string_view part = grasp.part, id = named ? std::string_view(grasp.grasp) : std::string_view();
     size_t why = why_count;
     for (size_t k = 0; k < why_count && !named; ++k)

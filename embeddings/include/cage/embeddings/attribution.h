@@ -108,6 +108,10 @@ struct Attribution {
   std::vector<InputAttribution> groups;
   // WideDeepModel::AttributeVersus only: each group's value in the other row ("" = baseline).
   std::vector<std::string_view> versus_values;
+  // WideDeepModel::Attribute only: the index (into its rows) of the row whose computation this
+  // attribution is — its own, or an earlier row's with the same network inputs, of which it is a
+  // copy bit for bit (two attributions with the same source are equal).
+  size_t source = 0;
 };
 
 // One group's part of F(A) - F(B): a's and b's values against the same baseline (0 where a row
