@@ -49,20 +49,17 @@ Ranker::Impl::PrecedentSearch::Result& Ranker::Impl::FindPrecedents(const Exampl
       const auto it = m.find(v);
       return it == m.end() ? -1 : it->second;
     };
-    const int task = id(context_ids_[0], q.task), cls = id(context_ids_[1], qo.object_class),
-              state = id(context_ids_[2], q.state);
-    search->context_score.resize(p.size());
-    for (size_t r = 0; r < p.size(); ++r) {
-      const std::array<int, 3>& c = precedent_context_[r];
-      search->context_score[r] = (c[0] == task ? 8 : 0) + (c[1] == cls ? 2 : 0) + (c[2] == state ? 1 : 0);
-    }
+    search->context[0] = id(context_ids_[0], q.task);
+    search->context[1] = id(context_ids_[1], qo.object_class);
+    search->context[2] = id(context_ids_[2], q.state);
+    search->context_score.clear();
     search->ready = true;
   }
   PrecedentSearch::ByAffordance& same = ForAffordance(qg.affordance, search);
   if (qg.dense.empty() && same.has_result) return same.result;
   std::vector<PrecedentSearch::Candidate>& top = search->top;
   top.clear();
-  for (const uint32_t r : same.best) {
+  for (const uint32_t r : *same.best) {
     const GraspFeatures& g = p.grasp_of(r);
     double d = 0;
     if (g.dense.size() == qg.dense.size() && !g.dense.empty()) {
@@ -97,26 +94,51 @@ Ranker::Impl::PrecedentSearch::ByAffordance& Ranker::Impl::ForAffordance(std::st
     if (auto it = context_ids_[3].find(affordance_name); it != context_ids_[3].end()) affordance = it->second;
   PrecedentSearch::ByAffordance& entry = search->by_affordance.emplace_back();
   entry.affordance = affordance_name;
-  std::vector<uint32_t>& rows = entry.best;
+  // The best rows of this context and affordance: the ranker's once found (the precedents are
+  // fixed), else found here and kept.
+  const std::array<int, 4> key = {search->context[0], search->context[1], search->context[2], affordance};
+  {
+    std::lock_guard<std::mutex> lock(precedent_cache_mu_);
+    if (auto it = best_precedents_.find(key); it != best_precedents_.end()) {
+      entry.best = it->second;
+      return entry;
+    }
+  }
+  const std::vector<std::array<int, 3>>& contexts = precedent_context_;
+  if (search->context_score.size() != contexts.size()) {
+    search->context_score.resize(contexts.size());
+    for (size_t r = 0; r < contexts.size(); ++r) {
+      const std::array<int, 3>& c = contexts[r];
+      search->context_score[r] = (c[0] == key[0] ? 8 : 0) + (c[1] == key[1] ? 2 : 0) + (c[2] == key[2] ? 1 : 0);
+    }
+  }
+  auto rows = std::make_shared<std::vector<uint32_t>>();
   int best = 0;
   for (size_t r = 0; r < search->context_score.size(); ++r) {
     const int score = search->context_score[r] + (affordance >= 0 && precedent_affordance_[r] == affordance ? 4 : 0);
     if (score < best) continue;
     if (score > best) {
       best = score;
-      rows.clear();
+      rows->clear();
     }
-    rows.push_back(static_cast<uint32_t>(r));
+    rows->push_back(static_cast<uint32_t>(r));
   }
+  entry.best = rows;
+  std::lock_guard<std::mutex> lock(precedent_cache_mu_);
+  if (best_precedents_.size() >= kMaxBestPrecedents) best_precedents_.clear();
+  best_precedents_.emplace(key, std::move(rows));
   return entry;
 }
 
 // A precedent's sentence: "labelled suitable for pour (hot) on a mug, grasp on handle". Written
 // when a trace quotes it (a few rows per search), not for every row of the store at Warm.
 std::string Ranker::Impl::PrecedentSentence(size_t r) const {
+  std::lock_guard<std::mutex> lock(precedent_cache_mu_);
+  if (auto it = sentences_.find(r); it != sentences_.end()) return it->second;
+  if (sentences_.size() >= kMaxSentences) sentences_.clear();
   const ExampleSet& ps = *precedents_;
   const Example& pe = ps.examples[r];
-  return "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
+  return sentences_[r] = "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
          WithArticle(ps.object_of(r).object_class) +
          (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
 }

@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -34,6 +35,8 @@ constexpr size_t kMaxWideSteps = 6;      // Explain
 constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
+constexpr size_t kMaxSentences = 4096;       // precedent sentences a ranker keeps
+constexpr size_t kMaxBestPrecedents = 256;   // (context, affordance) best-row lists a ranker keeps
 constexpr size_t kReasonSteps = 8;        // Explain: the largest attribution groups
 constexpr size_t kRankReasonSteps = 3;    // each grasp of a Rank reply
 constexpr size_t kContrastSteps = 4;      // the groups that separate two grasps
@@ -56,7 +59,8 @@ class Ranker::Impl {
   // (which then depends only on the grasp's affordance).
   struct PrecedentSearch {
     bool ready = false;
-    std::vector<int> context_score;
+    int context[3] = {-1, -1, -1};   // the request's task, class and state as the precedents' ids
+    std::vector<int> context_score;  // made on the first affordance the ranker has no best rows of
     // A search's result: the precedents' rows, and once traced (`steps` set) what a trace
     // takes from them, for the next grasp with the same result.
     struct Result {
@@ -72,7 +76,7 @@ class Ranker::Impl {
     // affordance can be given, and once found, the result of its grasps without a descriptor.
     struct ByAffordance {
       std::string_view affordance;
-      std::vector<uint32_t> best;
+      std::shared_ptr<const std::vector<uint32_t>> best;  // shared with the ranker's (BestPrecedents)
       bool has_result = false;
       Result result;
     };
@@ -172,7 +176,9 @@ class Ranker::Impl {
   // the steps. Rank (not `full`): alike precedents (same text) become one step, "(xN)"
   // appended; the first one's context and grasp name it.
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
-  // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle").
+  // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle"),
+  // written the first time a trace quotes the row and kept (the precedents do not change; at most
+  // kMaxSentences kept).
   std::string PrecedentSentence(size_t row) const;
 
   // A grasp compared with another of the same request (a contrastive explanation): the other's
@@ -253,6 +259,11 @@ class Ranker::Impl {
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
   mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
   mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)
+  // The precedents' sentences quoted so far, and each (task, class, state, grasp affordance) id
+  // tuple's best rows (ForAffordance): what every traced request of the same context asks again.
+  mutable std::mutex precedent_cache_mu_;
+  mutable std::unordered_map<size_t, std::string> sentences_;
+  mutable std::map<std::array<int, 4>, std::shared_ptr<const std::vector<uint32_t>>> best_precedents_;
   // WalkStored's walks by "object id\0task\0state", all of one commit of the store.
   static constexpr size_t kMaxStoredWalks = 32;
   mutable std::mutex walks_mu_;

@@ -493,6 +493,41 @@ TEST(Ranker, AReplyAfterOtherRequestsOnTheThreadIsTheFreshThreadsReply) {
   }
 }
 
+// Alike grasps (the same part, no descriptor) share one trace but for their own steps (their
+// facts, their missing descriptor), which are written for each of them (rank --explain's
+// SharedTrace); a fresh ranker of the same model, which
+// keeps nothing of the requests before (attribution paths, precedents, sentences), gives the
+// same reply.
+TEST(Ranker, AlikeGraspsShareATraceButForTheirOwnSteps) {
+  const Ranker& ranker = *Shared().ranker;
+  RankRequest r = MugPourRequest();
+  r.explain = true;
+  r.grasps.clear();
+  for (int i = 0; i < 12; ++i) r.grasps.push_back({.id = "g" + std::to_string(i), .part_id = i % 2 ? "handle" : "body"});
+  RankRequest other = MugPourRequest();
+  other.explain = true;
+  ASSERT_TRUE(ranker.Rank(other).ok());
+  ASSERT_TRUE(ranker.Rank(r).ok());
+  auto again = ranker.Rank(r);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  auto fresh_ranker = Ranker::FromModel(*Shared().store, ranker.shared_model());
+  ASSERT_TRUE(fresh_ranker.ok());
+  StatusOr<RankReply> fresh = InternalError("not run");
+  std::thread([&] { fresh = (*fresh_ranker)->Rank(r); }).join();
+  ASSERT_TRUE(fresh.ok()) << fresh.status().ToString();
+  ExpectSameReply(*again, *fresh);
+  for (const RankedGrasp& g : again->grasps) {
+    size_t own = 0;
+    for (const TraceStep& step : g.trace.steps) {
+      if (step.kind == "fact" && step.subject == "<" + g.id + ">") ++own;
+      if (step.kind == "contrast") continue;  // against the first grasp, which they name
+      for (const RankedGrasp& h : again->grasps)  // no other step names another grasp
+        if (h.id != g.id) EXPECT_TRUE(step.subject != h.id && step.subject != "<" + h.id + ">") << g.id << ": " << step.text;
+    }
+    EXPECT_EQ(own, 1u) << g.id;
+  }
+}
+
 TEST(Ranker, FromModelFileReportsBadFiles) {
   auto store = kg::TripleStore::InMemory();
   auto r = Ranker::FromModelFile(*store, "/nonexistent/model.cage");
