@@ -539,12 +539,16 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
   // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
   thread_local std::vector<int> b_of, extra;
+  thread_local std::vector<uint64_t> keys_a;
   b_of.assign(ga.size(), -1);
   extra.clear();
+  keys_a.resize(ga.size());
+  for (size_t i = 0; i < ga.size(); ++i) keys_a[i] = ga[i].key();
   for (size_t j = 0; j < gb.size(); ++j) {
+    const uint64_t key = gb[j].key();
     bool found = false;
     for (size_t i = 0; i < ga.size() && !found; ++i)
-      if (b_of[i] < 0 && ga[i].key() == gb[j].key()) b_of[i] = static_cast<int>(j), found = true;
+      if (b_of[i] < 0 && keys_a[i] == key) b_of[i] = static_cast<int>(j), found = true;
     if (!found) extra.push_back(static_cast<int>(j));
   }
   const Eigen::Index G = static_cast<Eigen::Index>(ga.size() + extra.size());
@@ -554,17 +558,25 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   c.DW.resize(G, 3);
   c.A = pa.A;
   c.w0 = pa.w0;
+  // Element by element (the rows are row-major): the same sums and differences as row operations.
+  auto add_row = [](double* to, const double* x, Eigen::Index n) {
+    for (Eigen::Index k = 0; k < n; ++k) to[k] += x[k];
+  };
+  auto difference = [](double* to, const double* x, const double* y, Eigen::Index n) {
+    for (Eigen::Index k = 0; k < n; ++k) to[k] = x[k] - y[k];
+  };
   for (Eigen::Index j = 0; j < pb.U.rows(); ++j) {
-    if (h > 0) c.A += pb.U.row(j);
+    if (h > 0) add_row(c.A.data(), pb.U.data() + j * h, h);
     c.w0 += pb.DW.row(j);
   }
   for (size_t i = 0; i < ga.size(); ++i) {
     const Eigen::Index gi = static_cast<Eigen::Index>(i);
-    c.U.row(gi) = pa.U.row(gi);
-    c.DW.row(gi) = pa.DW.row(gi);
     if (b_of[i] >= 0) {
-      c.U.row(gi) -= pb.U.row(b_of[i]);
-      c.DW.row(gi) -= pb.DW.row(b_of[i]);
+      difference(c.U.data() + gi * h, pa.U.data() + gi * h, pb.U.data() + b_of[i] * h, h);
+      difference(c.DW.data() + gi * 3, pa.DW.data() + gi * 3, pb.DW.data() + b_of[i] * 3, 3);
+    } else {
+      std::copy_n(pa.U.data() + gi * h, h, c.U.data() + gi * h);
+      std::copy_n(pa.DW.data() + gi * 3, 3, c.DW.data() + gi * 3);
     }
     out->groups.push_back(ga[i]);
     out->versus_values.push_back(b_of[i] >= 0 ? gb[static_cast<size_t>(b_of[i])].value : std::string_view());
