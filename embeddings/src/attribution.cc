@@ -6,6 +6,7 @@
 // explains a few distinct rows of one request, each in about a microsecond; converting the
 // weights to double and projecting every field's OOV row each call cost more than the shares.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -36,6 +37,28 @@ struct AttributionNet {
   int emb_col[kFieldCount] = {};        // first-layer row of each embedded field (-1: none)
   int sem_col[kAllFields] = {};         // first-layer row of each semantic field's one-hot OOV column
   bool sem_deep = false;
+};
+
+// The paths Attribute built for the rows of one scored batch (ScoredBatch::Impl::attribution_paths),
+// for AttributeVersus of the same rows: a rank reply contrasts the rows it has just attributed.
+// A row alike to a built one (the same network inputs) names that one's path.
+struct PathMemo {
+  struct Built {
+    RowPath path;
+    std::vector<InputAttribution> groups;  // BuildPath's (no values)
+  };
+  std::vector<Built> built;  // [0, count) in use (the rest: storage kept for the next batch)
+  size_t count = 0;
+  std::vector<std::pair<Eigen::Index, size_t>> rows;  // batch row -> its path in `built`
+  Built& Add() {
+    if (count == built.size()) built.emplace_back();
+    return built[count++];
+  }
+  const Built* Find(Eigen::Index b) const {
+    for (const auto& [row, k] : rows)
+      if (row == b) return &built[k];
+    return nullptr;
+  }
 };
 
 }  // namespace attribution_internal
@@ -127,9 +150,9 @@ std::shared_ptr<const AttributionNet> MakeAttributionNet(const WideDeepModel::Im
 // The groups' shares of F(to) - F(from) between the path's ends, and F at both: the rescale
 // rule, or for max pooling integrated gradients (returns their pieces; 0 for the rescale rule).
 int Shares(const NetD& net, const RowPath& path, std::vector<double>* values, std::vector<double>* keep, double* f_from,
-           double* f_to) {
+           double* f_to, RescaleStart* start = nullptr) {
   if (!(net.deep && net.parts && net.max_pool && path.P0.rows() > 0)) {
-    Rescale(net, path, values, f_from, f_to);
+    Rescale(net, path, values, f_from, f_to, start);
     return 0;
   }
   const int pieces = Integrate(net, path, values);
@@ -161,10 +184,16 @@ uint64_t InputHash(const EncodedBatch<float>& batch, Eigen::Index b) {
 }
 bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index x, Eigen::Index y) {
   if (x == y) return true;
+  // Byte for byte, as 4-byte words (ints and floats; a row is a few dozen): a loop the compiler
+  // inlines, where memcmp of so few bytes cost more than the comparison (a traced rank asks ~50).
   auto same = [&](const auto& m) {
-    const size_t n = static_cast<size_t>(m.cols()) * sizeof(typename std::decay_t<decltype(m)>::Scalar);
-    const char* p = reinterpret_cast<const char*>(m.data());
-    return std::memcmp(p + static_cast<size_t>(x) * n, p + static_cast<size_t>(y) * n, n) == 0;
+    using Scalar = typename std::decay_t<decltype(m)>::Scalar;
+    static_assert(sizeof(Scalar) == sizeof(uint32_t));
+    const size_t n = static_cast<size_t>(m.cols());
+    const Scalar *a = m.data() + static_cast<size_t>(x) * n, *b = m.data() + static_cast<size_t>(y) * n;
+    for (size_t k = 0; k < n; ++k)
+      if (std::bit_cast<uint32_t>(a[k]) != std::bit_cast<uint32_t>(b[k])) return false;
+    return true;
   };
   return batch.object[static_cast<size_t>(x)] == batch.object[static_cast<size_t>(y)] && same(batch.cat) &&
          same(batch.sem) && same(batch.wide) && same(batch.grasp_dense);
@@ -295,8 +324,18 @@ namespace {
 struct AttributionScratch {
   RowPath path;
   std::vector<double> values, keep;
+  // The forward passes at the baseline (Attribute) and at the other grasp (AttributeVersus) kept
+  // from the last call, for `net` (held, so that its address names it).
+  std::shared_ptr<const AttributionNet> net;
+  RescaleStart baseline, versus;
+  void Use(const std::shared_ptr<const AttributionNet>& an) {
+    if (net == an) return;
+    net = an;
+    baseline.valid = versus.valid = false;
+  }
   std::vector<ClassAgnosticHead::Contribution> terms;
   std::vector<std::pair<uint64_t, size_t>> seen;
+  std::vector<int> path_of;
 };
 AttributionScratch& ThreadAttributionScratch() {
   thread_local AttributionScratch s;
@@ -340,6 +379,25 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
   const EncodedBatch<float>& batch = scored.impl_->batch;
   std::vector<std::pair<uint64_t, size_t>>& seen = w.seen;  // (inputs' hash, i) of each row computed
   seen.clear();
+  // The paths built, kept with the batch for AttributeVersus (at most kMaxKeptPaths of them).
+  constexpr size_t kMaxKeptPaths = 128;
+  // A memo no batch holds any more is filled again (its paths' storage reused).
+  thread_local std::vector<std::shared_ptr<PathMemo>> memos;
+  std::shared_ptr<PathMemo> memo;
+  for (const auto& m : memos)
+    if (m.use_count() == 1) memo = m;
+  if (!memo) {
+    memo = std::make_shared<PathMemo>();
+    if (memos.size() < 4) memos.push_back(memo);
+  }
+  memo->count = 0;
+  memo->rows.clear();
+  std::vector<int>& path_of = w.path_of;  // per i: its path in memo->built (-1: none)
+  path_of.assign(rows.size(), -1);
+  auto alias = [&](size_t i, size_t from) {
+    path_of[i] = path_of[from];
+    if (path_of[i] >= 0) memo->rows.push_back({static_cast<Eigen::Index>(rows[i]), static_cast<size_t>(path_of[i])});
+  };
   const ObjectFeatures* last_object = nullptr;  // Unfamiliar depends on the object only
   bool unfamiliar = false;
   for (size_t i = 0; i < rows.size(); ++i) {
@@ -348,6 +406,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     Attribution& a = (*out)[i];
     a.groups.clear();
     a.class_agnostic = false;
+    a.source = i;
     if (&set.object_of(row) != last_object) {
       last_object = &set.object_of(row);
       unfamiliar = m.Unfamiliar(set, row);
@@ -360,6 +419,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     // Alike rows mostly follow each other (they score the same): the previous one first.
     if (i > 0 && !(*out)[i - 1].class_agnostic && SameInputs(batch, b, static_cast<Eigen::Index>(rows[i - 1]))) {
       a = (*out)[i - 1];
+      alias(i, i - 1);
       continue;
     }
     const uint64_t hash = InputHash(batch, b);
@@ -368,12 +428,28 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     });
     if (same != seen.end()) {
       a = (*out)[same->second];
+      alias(i, same->second);
       continue;
     }
     seen.push_back({hash, i});
-    BuildPath(m, *an, set, row, scored.impl_->batch, static_cast<Eigen::Index>(row), &w.path, &a.groups);
-    a.segments = Shares(net, w.path, &w.values, &w.keep, &a.baseline_logit, &a.logit);
+    const RowPath* path = &w.path;
+    if (memo->count < kMaxKeptPaths) {
+      PathMemo::Built& kept = memo->Add();
+      BuildPath(m, *an, set, row, batch, b, &kept.path, &kept.groups);
+      a.groups = kept.groups;
+      path = &kept.path;
+      path_of[i] = static_cast<int>(memo->count - 1);
+      memo->rows.push_back({b, memo->count - 1});
+    } else {
+      BuildPath(m, *an, set, row, batch, b, &w.path, &a.groups);
+    }
+    w.Use(an);
+    a.segments = Shares(net, *path, &w.values, &w.keep, &a.baseline_logit, &a.logit, &w.baseline);
     for (size_t g = 0; g < a.groups.size(); ++g) a.groups[g].value_attribution = w.values[g];
+  }
+  if (memo->count > 0) {
+    std::lock_guard<std::mutex> lock(scored.impl_->attribution_mu);
+    scored.impl_->attribution_paths = std::move(memo);
   }
   return Status::Ok();
 }
@@ -443,9 +519,18 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   const std::shared_ptr<const AttributionNet> an = NetOf(m);
   const NetD& net = an->net;
   const EncodedBatch<float>& batch = scored.impl_->batch;
-  thread_local std::vector<InputAttribution> ga, gb;
-  thread_local RowPath pa, pb;
-  BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &pa, &ga);
+  std::shared_ptr<const PathMemo> memo;
+  {
+    std::lock_guard<std::mutex> lock(scored.impl_->attribution_mu);
+    memo = scored.impl_->attribution_paths;
+  }
+  // Each row's path as Attribute built it, or built here.
+  thread_local std::vector<InputAttribution> built_a, built_b;
+  thread_local RowPath path_a, path_b;
+  const PathMemo::Built* kept_a = memo ? memo->Find(static_cast<Eigen::Index>(row)) : nullptr;
+  if (!kept_a) BuildPath(m, *an, set, row, batch, static_cast<Eigen::Index>(row), &path_a, &built_a);
+  const RowPath& pa = kept_a ? kept_a->path : path_a;
+  const std::vector<InputAttribution>& ga = kept_a ? kept_a->groups : built_a;
   out->class_agnostic = false;
   if (SameInputs(batch, static_cast<Eigen::Index>(row), static_cast<Eigen::Index>(versus))) {
     // The same inputs (alike grasps): nothing separates them.
@@ -454,36 +539,51 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     out->segments = 0;
     return Status::Ok();
   }
-  BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &pb, &gb);
+  const PathMemo::Built* kept_b = memo ? memo->Find(static_cast<Eigen::Index>(versus)) : nullptr;
+  if (!kept_b) BuildPath(m, *an, set, versus, batch, static_cast<Eigen::Index>(versus), &path_b, &built_b);
+  const RowPath& pb = kept_b ? kept_b->path : path_b;
+  const std::vector<InputAttribution>& gb = kept_b ? kept_b->groups : built_b;
   // The path from b's inputs to a's: start at b (the common baseline plus b's directions), each
   // group's direction a's minus b's. A group only one row has moves from (or to) the baseline.
   thread_local std::vector<int> b_of, extra;
+  thread_local std::vector<uint64_t> keys_a;
   b_of.assign(ga.size(), -1);
   extra.clear();
+  keys_a.resize(ga.size());
+  for (size_t i = 0; i < ga.size(); ++i) keys_a[i] = ga[i].key();
   for (size_t j = 0; j < gb.size(); ++j) {
+    const uint64_t key = gb[j].key();
     bool found = false;
     for (size_t i = 0; i < ga.size() && !found; ++i)
-      if (b_of[i] < 0 && ga[i].key() == gb[j].key()) b_of[i] = static_cast<int>(j), found = true;
+      if (b_of[i] < 0 && keys_a[i] == key) b_of[i] = static_cast<int>(j), found = true;
     if (!found) extra.push_back(static_cast<int>(j));
   }
   const Eigen::Index G = static_cast<Eigen::Index>(ga.size() + extra.size());
   RowPath& c = w.path;
   const Eigen::Index h = pa.U.cols();
-  c.U.setZero(G, h);
-  c.DW.setZero(G, 3);
+  c.U.resize(G, h);  // every row is written below
+  c.DW.resize(G, 3);
   c.A = pa.A;
   c.w0 = pa.w0;
+  // Element by element (the rows are row-major): the same sums and differences as row operations.
+  auto add_row = [](double* to, const double* x, Eigen::Index n) {
+    for (Eigen::Index k = 0; k < n; ++k) to[k] += x[k];
+  };
+  auto difference = [](double* to, const double* x, const double* y, Eigen::Index n) {
+    for (Eigen::Index k = 0; k < n; ++k) to[k] = x[k] - y[k];
+  };
   for (Eigen::Index j = 0; j < pb.U.rows(); ++j) {
-    if (h > 0) c.A += pb.U.row(j);
+    if (h > 0) add_row(c.A.data(), pb.U.data() + j * h, h);
     c.w0 += pb.DW.row(j);
   }
   for (size_t i = 0; i < ga.size(); ++i) {
     const Eigen::Index gi = static_cast<Eigen::Index>(i);
-    c.U.row(gi) = pa.U.row(gi);
-    c.DW.row(gi) = pa.DW.row(gi);
     if (b_of[i] >= 0) {
-      c.U.row(gi) -= pb.U.row(b_of[i]);
-      c.DW.row(gi) -= pb.DW.row(b_of[i]);
+      difference(c.U.data() + gi * h, pa.U.data() + gi * h, pb.U.data() + b_of[i] * h, h);
+      difference(c.DW.data() + gi * 3, pa.DW.data() + gi * 3, pb.DW.data() + b_of[i] * 3, 3);
+    } else {
+      std::copy_n(pa.U.data() + gi * h, h, c.U.data() + gi * h);
+      std::copy_n(pa.DW.data() + gi * 3, 3, c.DW.data() + gi * 3);
     }
     out->groups.push_back(ga[i]);
     out->versus_values.push_back(b_of[i] >= 0 ? gb[static_cast<size_t>(b_of[i])].value : std::string_view());
@@ -520,18 +620,23 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
     c.part_group[static_cast<size_t>(r)] = g;
   }
   out->class_agnostic = false;
-  out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit);
+  w.Use(an);
+  out->segments = Shares(net, c, &w.values, &w.keep, &out->baseline_logit, &out->logit, &w.versus);
   for (size_t g = 0; g < out->groups.size(); ++g) out->groups[g].value_attribution = w.values[g];
-  // Groups whose input is the same in both rows have no direction: left out.
-  for (size_t g = out->groups.size(); g-- > 0;) {
+  // Groups whose input is the same in both rows have no direction: left out (in one pass).
+  size_t kept = 0;
+  for (size_t g = 0; g < out->groups.size(); ++g) {
     const Eigen::Index gi = static_cast<Eigen::Index>(g);
     bool moves = (h > 0 && c.U.row(gi).squaredNorm() > 0) || c.DW.row(gi).squaredNorm() > 0;
     for (Eigen::Index r = 0; r < 2 * P && !moves; ++r)
       moves = c.part_group[static_cast<size_t>(r)] == static_cast<int>(g) && c.PD.row(r).squaredNorm() > 0;
-    if (moves) continue;
-    out->groups.erase(out->groups.begin() + static_cast<long>(g));
-    out->versus_values.erase(out->versus_values.begin() + static_cast<long>(g));
+    if (!moves) continue;
+    out->groups[kept] = out->groups[g];
+    out->versus_values[kept] = out->versus_values[g];
+    ++kept;
   }
+  out->groups.resize(kept);
+  out->versus_values.resize(kept);
   return Status::Ok();
 }
 

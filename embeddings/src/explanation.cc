@@ -4,6 +4,7 @@
 #include "cage/embeddings/model.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <string>
 #include <xxhash.h>
@@ -82,9 +83,21 @@ std::string_view RowBytes(const M& m, Eigen::Index r) {
 // Everything the network reads of batch row `b` (leave-one-part-out included): its object, its
 // categorical ids, its wide ids and its grasp inputs. Rows alike in all of these have the same
 // leave-one-part-out probabilities, so they are computed once.
+// Rows `a` and `b` of a row-major matrix of 4-byte scalars byte for byte, as words (a loop the
+// compiler inlines: memcmp of a few dozen bytes cost more than the comparison).
+template <typename M>
+bool SameRow(const M& m, Eigen::Index a, Eigen::Index b) {
+  using Scalar = typename M::Scalar;
+  static_assert(sizeof(Scalar) == sizeof(uint32_t));
+  const size_t n = static_cast<size_t>(m.cols());
+  const Scalar *x = m.data() + static_cast<size_t>(a) * n, *y = m.data() + static_cast<size_t>(b) * n;
+  for (size_t k = 0; k < n; ++k)
+    if (std::bit_cast<uint32_t>(x[k]) != std::bit_cast<uint32_t>(y[k])) return false;
+  return true;
+}
 bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::Index b) {
-  return batch.object[a] == batch.object[b] && RowBytes(batch.cat, a) == RowBytes(batch.cat, b) &&
-         RowBytes(batch.wide, a) == RowBytes(batch.wide, b) && RowBytes(batch.grasp_dense, a) == RowBytes(batch.grasp_dense, b);
+  return batch.object[a] == batch.object[b] && SameRow(batch.cat, a, b) && SameRow(batch.wide, a, b) &&
+         SameRow(batch.grasp_dense, a, b);
 }
 uint64_t NetworkInputsHash(const EncodedBatch<float>& batch, Eigen::Index b) {
   uint64_t h = static_cast<uint64_t>(batch.object[b]);
@@ -193,6 +206,11 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       for (int j = 0; j < parts; ++j) w.variants.emplace_back(u, j);
     }
     if (parts == 0) continue;
+    // Alike rows mostly follow each other (they score the same): the previous row's inputs first.
+    if (i > 0 && w.first_left[i - 1] >= 0 && SameNetworkInputs(batch, positions[i - 1], b)) {
+      w.first_left[i] = w.first_left[i - 1];
+      continue;
+    }
     size_t slot = NetworkInputsHash(batch, b) & (table - 1);
     while (w.slots[slot] >= 0 && !SameNetworkInputs(batch, positions[w.slots[slot]], b)) slot = (slot + 1) & (table - 1);
     if (w.slots[slot] >= 0) {  // an earlier row with these inputs: its left-out rows
@@ -248,6 +266,12 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
   for (size_t i = 0; i < rows.size(); ++i) {
     if (w.first_left[i] < 0) continue;
     ScoreBreakdown& o = out[i];
+    // The previous row's effects when it left out the same rows and scored the same.
+    if (i > 0 && w.first_left[i] == w.first_left[i - 1] && o.network_suitable == out[i - 1].network_suitable &&
+        &set.object_of(rows[i]) == &set.object_of(rows[i - 1])) {
+      o.parts.assign(out[i - 1].parts.begin(), out[i - 1].parts.end());
+      continue;
+    }
     const std::vector<PartFeature>& parts = set.object_of(rows[i]).parts;
     for (size_t j = 0; j < parts.size(); ++j) {
       const PartFeature& part = parts[j];

@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -34,6 +35,8 @@ constexpr size_t kMaxWideSteps = 6;      // Explain
 constexpr size_t kRankWideSteps = 3;     // each grasp of a Rank reply
 constexpr size_t kPrecedents = 10;
 constexpr size_t kPrecedentSteps = 5;
+constexpr size_t kMaxSentences = 4096;       // precedent sentences a ranker keeps
+constexpr size_t kMaxBestPrecedents = 256;   // (context, affordance) best-row lists a ranker keeps
 constexpr size_t kReasonSteps = 8;        // Explain: the largest attribution groups
 constexpr size_t kRankReasonSteps = 3;    // each grasp of a Rank reply
 constexpr size_t kContrastSteps = 4;      // the groups that separate two grasps
@@ -56,7 +59,8 @@ class Ranker::Impl {
   // (which then depends only on the grasp's affordance).
   struct PrecedentSearch {
     bool ready = false;
-    std::vector<int> context_score;
+    int context[3] = {-1, -1, -1};   // the request's task, class and state as the precedents' ids
+    std::vector<int> context_score;  // made on the first affordance the ranker has no best rows of
     // A search's result: the precedents' rows, and once traced (`steps` set) what a trace
     // takes from them, for the next grasp with the same result.
     struct Result {
@@ -72,7 +76,7 @@ class Ranker::Impl {
     // affordance can be given, and once found, the result of its grasps without a descriptor.
     struct ByAffordance {
       std::string_view affordance;
-      std::vector<uint32_t> best;
+      std::shared_ptr<const std::vector<uint32_t>> best;  // shared with the ranker's (BestPrecedents)
       bool has_result = false;
       Result result;
     };
@@ -172,7 +176,9 @@ class Ranker::Impl {
   // the steps. Rank (not `full`): alike precedents (same text) become one step, "(xN)"
   // appended; the first one's context and grasp name it.
   void PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const;
-  // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle").
+  // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle"),
+  // written the first time a trace quotes the row and kept (the precedents do not change; at most
+  // kMaxSentences kept).
   std::string PrecedentSentence(size_t row) const;
 
   // A grasp compared with another of the same request (a contrastive explanation): the other's
@@ -182,14 +188,43 @@ class Ranker::Impl {
     const Attribution* path = nullptr;
   };
 
+  // Where the steps of a Rank trace come from (Trace fills it): [0, own_begin) its OOV steps,
+  // [own_begin, tail_begin) the grasp's own (missing descriptors, site, its facts: they name the
+  // grasp), [tail_begin, end) the why, wide, deep, part and precedent steps; `site` its site
+  // phrase. `shareable`: nothing was cut at RequestLimits::kMaxTraceSteps, the summary does not
+  // name the grasp and the precedents are its affordance's (no descriptor): a grasp alike to it
+  // (TraceAlike) has the same trace but for its own steps (SharedTrace).
+  struct TraceShape {
+    size_t own_begin = 0, tail_begin = 0;
+    std::string_view site;
+    bool shareable = false;
+  };
+
   // One grasp's trace from its score breakdown `b` and its attribution `a`, its strings written
   // by `w`. `full` (Explain): the context's facts and the reject rule included, every precedent
   // its own step. Otherwise (Rank): only the grasp's own steps. With `versus`: the contrast
   // steps of this grasp against that one.
   // `why`: the grasp's contrast and reason steps (WhySteps) when the caller has them already.
+  // `shape` (not `full`): where its steps come from, for SharedTrace.
   ExplanationTrace Trace(const Scored& s, size_t row, const ScoreBreakdown& b, const Attribution& a,
                          const RankRequest& request, bool full, PrecedentSearch* search, TraceWriter& w,
-                         const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr) const;
+                         const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr,
+                         TraceShape* shape = nullptr) const;
+  // Whether row `row` (breakdown `b`) gets the same Rank trace as `like_row` (`like_b`), whose
+  // TraceShape is shareable, but for its own steps, given the same why steps: the same context
+  // and object, grasp affordance, material and site facts, no descriptor (the precedents are
+  // the affordance's), and bit for bit the same breakdown as far as a trace reads it.
+  static bool TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
+                         const ScoreBreakdown& like_b);
+  // The Rank trace of `row` from `like`, the trace of a grasp TraceAlike to it: its steps but
+  // the grasp's own, which are written for `row` (the same as Trace writes them).
+  ExplanationTrace SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b, const ExplanationTrace& like,
+                               const TraceShape& shape, TraceWriter& w) const;
+  // The grasp's own steps of a trace (they name it): its missing descriptors, (`full`: the
+  // context's facts), its site step (when `site` is not empty) and its facts, each appended to `t`
+  // while it has room.
+  static void OwnSteps(const Scored& s, size_t row, const ScoreBreakdown& b, std::string_view site, bool full,
+                       TraceWriter& w, ExplanationTrace* t);
 
   // An attribution group as the trace names it (attribution_trace.cc): the graph triple it
   // stands for and words a person can check ("side grasp", "the handle (grasp, ceramic): what it
@@ -224,6 +259,11 @@ class Ranker::Impl {
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
   mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
   mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)
+  // The precedents' sentences quoted so far, and each (task, class, state, grasp affordance) id
+  // tuple's best rows (ForAffordance): what every traced request of the same context asks again.
+  mutable std::mutex precedent_cache_mu_;
+  mutable std::unordered_map<size_t, std::string> sentences_;
+  mutable std::map<std::array<int, 4>, std::shared_ptr<const std::vector<uint32_t>>> best_precedents_;
   // WalkStored's walks by "object id\0task\0state", all of one commit of the store.
   static constexpr size_t kMaxStoredWalks = 32;
   mutable std::mutex walks_mu_;
