@@ -457,10 +457,28 @@ int RunBench(const BenchArgs& args) {
     if (r.grasps == 50) (r.explain ? traced50 : plain50) = &r;
   }
   if (plain50 && traced50) {
-    const double ratio = traced50->score_us / std::max(1e-9, plain50->score_us);
+    // The two medians above were timed one block after the other, so a neighbour's load that
+    // comes and goes between them moves their ratio. The target's ratio is timed interleaved:
+    // one request without traces, then the same with, 2,000 times, each kind's median kept.
+    const auto plain = embeddings::ValidRankRequest::Check(BenchRequest(50, false));
+    const auto traced = embeddings::ValidRankRequest::Check(BenchRequest(50, true));
+    if (!plain.ok() || !traced.ok()) return fail(plain.ok() ? traced.status() : plain.status(), kExitError);
+    std::vector<double> without, with;
+    for (int i = 0; i < 2000; ++i) {
+      const auto t0 = Clock::now();
+      const bool a = backend->Rank(*plain).ok();
+      const auto t1 = Clock::now();
+      const bool b = backend->Rank(*traced).ok();
+      const auto t2 = Clock::now();
+      if (!a || !b) return fail(InternalError("a bench request failed"), kExitError);
+      without.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      with.push_back(std::chrono::duration<double, std::micro>(t2 - t1).count());
+    }
+    const double w = Percentile(with, 0.5), wo = Percentile(without, 0.5), ratio = w / std::max(1e-9, wo);
     std::printf("\nscoring 50 grasps with traces / without (in-process backend, same run): %.1f / %.1f µs = %.2fx "
-                "(target <= 2.5x) — %s\n",
-                traced50->score_us, plain50->score_us, ratio, ratio <= 2.5 ? "met" : "NOT met");
+                "timed apart (the rows above); interleaved, 2,000 pairs: %.1f / %.1f µs = %.2fx (target <= 2.5x) — %s\n",
+                traced50->score_us, plain50->score_us, traced50->score_us / std::max(1e-9, plain50->score_us), w, wo,
+                ratio, ratio <= 2.5 ? "met" : "NOT met");
     std::printf("round trip of 50 grasps with traces: median %.1f µs (target <= 300 µs) — %s\n", traced50->median_us,
                 traced50->median_us <= 300 ? "met" : "NOT met");
   }
