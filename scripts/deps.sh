@@ -16,6 +16,9 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev
   graphviz python3 python3-rdflib
+  # WordNet 3.0's database files (/usr/share/wordnet): scripts/wordnet_classes.py reads them to
+  # generate kg/vocab/classes.ttl, and tests/kg/classes_test.cc regenerates and compares.
+  wordnet-base
   # The Python package (python/, docs/python.md), built for and tested with /usr/bin/python3.
   # (python3-dev: Python.h, which pybind11-dev does not pull in.)
   pybind11-dev python3-pybind11 python3-dev python3-numpy python3-pytest

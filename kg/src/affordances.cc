@@ -1,8 +1,6 @@
 #include "cage/kg/affordances.h"
 
 #include <algorithm>
-#include <cstdlib>
-#include <cstdio>
 #include <set>
 #include <string>
 
@@ -17,28 +15,6 @@ extern const char kAffordancesTtl[];
 
 namespace {
 
-std::vector<Statement> ParseOntology() {
-  std::vector<internal::RawStatement> raw;
-  const Status parsed = internal::ParseRdfText(internal::kAffordancesTtl, RdfFormat::kTurtle, "affordances.ttl", &raw);
-  if (!parsed.ok()) {  // the file is part of the build: a broken one is a programmer error
-    std::fprintf(stderr, "cage: the embedded kg/vocab/affordances.ttl does not parse: %s\n", parsed.message().c_str());
-    std::abort();
-  }
-  const Provenance from{Origin::kAsserted, std::string(kAffordanceOntologySource)};
-  std::vector<Statement> out;
-  out.reserve(raw.size());
-  auto term = [](const internal::RawNode& n) -> Term {
-    auto t = internal::ToTerm(n, "affordances.ttl");
-    if (!t.ok()) {
-      std::fprintf(stderr, "cage: bad literal in the embedded affordances.ttl: %s\n", t.status().message().c_str());
-      std::abort();
-    }
-    return *t;
-  };
-  for (const auto& st : raw) out.push_back({term(st.s), term(st.p), term(st.o), from});
-  return out;
-}
-
 bool IsBasic(const TripleStore& store, const Term& affordance) {
   static const Term type = vocab::Type();
   static const Term basic = vocab::Node("BasicAffordance");
@@ -48,7 +24,8 @@ bool IsBasic(const TripleStore& store, const Term& affordance) {
 }  // namespace
 
 const std::vector<Statement>& AffordanceOntology() {
-  static const std::vector<Statement> ontology = ParseOntology();
+  static const std::vector<Statement> ontology = internal::ParseEmbeddedVocabulary(
+      internal::kAffordancesTtl, "affordances.ttl", {Origin::kAsserted, std::string(kAffordanceOntologySource)});
   return ontology;
 }
 

@@ -5,6 +5,7 @@
 
 #include <cstdarg>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 #include "rdf_parse_internal.h"
@@ -147,6 +148,28 @@ StatusOr<Term> ToTerm(const RawNode& n, const std::string& where) {
   auto t = Term::FromLiteral(n.text, n.datatype);
   if (!t.ok()) return ParseError(where + ": " + t.status().message());
   return t;
+}
+
+std::vector<Statement> ParseEmbeddedVocabulary(std::string_view text, const std::string& file_name,
+                                               const Provenance& provenance) {
+  std::vector<RawStatement> raw;
+  const Status parsed = ParseRdfText(text, RdfFormat::kTurtle, file_name, &raw);
+  if (!parsed.ok()) {
+    std::fprintf(stderr, "cage: the embedded kg/vocab/%s does not parse: %s\n", file_name.c_str(), parsed.message().c_str());
+    std::abort();
+  }
+  std::vector<Statement> out;
+  out.reserve(raw.size());
+  auto term = [&](const RawNode& n) -> Term {
+    auto t = ToTerm(n, file_name);
+    if (!t.ok()) {
+      std::fprintf(stderr, "cage: bad literal in the embedded kg/vocab/%s: %s\n", file_name.c_str(), t.status().message().c_str());
+      std::abort();
+    }
+    return *t;
+  };
+  for (const auto& st : raw) out.push_back({term(st.s), term(st.p), term(st.o), provenance});
+  return out;
 }
 
 }  // namespace cage::kg::internal

@@ -9,6 +9,7 @@
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/status.h"
 #include "cage/kg/term.h"
+#include "cage/kg/triple_store.h"
 
 namespace cage::kg::internal {
 
@@ -31,5 +32,11 @@ StatusOr<Term> ToTerm(const RawNode& n, const std::string& where);
 // Parses `text`; errors are ParseError("source:line:col: reason"). Blank nodes are rejected.
 Status ParseRdfText(std::string_view text, RdfFormat format, const std::string& source_name,
                     std::vector<RawStatement>* out);
+
+// The statements of a Turtle vocabulary embedded in the library (kg/CMakeLists.txt
+// cage_embed_text: affordances.ttl, classes.ttl), each with `provenance`. The file is part of the
+// build, so one that does not parse is a programmer error: aborts with a message naming it.
+std::vector<Statement> ParseEmbeddedVocabulary(std::string_view text, const std::string& file_name,
+                                               const Provenance& provenance);
 
 }  // namespace cage::kg::internal

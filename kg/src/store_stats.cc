@@ -3,6 +3,7 @@
 #include <map>
 
 #include "cage/kg/affordances.h"
+#include "cage/kg/classes.h"
 
 namespace cage::kg {
 
@@ -21,6 +22,8 @@ StoreStats ComputeStoreStats(const TripleStore& store) {
   out.predicates = store.PredicateCounts();
   out.affordance_ontology = HasAffordanceOntology(store);
   out.unmapped_affordances = UnmappedAffordances(store);
+  out.class_ontology = HasClassOntology(store);
+  out.unmapped_classes = UnmappedClasses(store);
   return out;
 }
 

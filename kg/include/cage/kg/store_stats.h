@@ -27,6 +27,10 @@ struct StoreStats {
   // affordances it does not map (the model reads those as they are).
   bool affordance_ontology = false;
   std::vector<Term> unmapped_affordances;
+  // The class ontology (classes.h): whether the store holds it, and the object classes it does
+  // not map to a WordNet synset.
+  bool class_ontology = false;
+  std::vector<Term> unmapped_classes;
 };
 
 StoreStats ComputeStoreStats(const TripleStore& store);
