@@ -16,6 +16,7 @@
 #include "cage/datasets/grasp_parts.h"
 #include "cage/kg/grasp_semantics.h"
 #include "cage/kg/affordances.h"
+#include "cage/kg/classes.h"
 #include "cage/kg/vocabulary.h"
 
 namespace cage::datasets {
@@ -292,7 +293,7 @@ std::string Sg14000ImportSummary::ToString() const {
     << labels_not_suitable << ", 0: " << labels_neutral << ", 1: " << labels_suitable << "); " << nan_values_imputed
     << " NaN feature values imputed; " << grasp_parts_assigned << " grasps assigned to parts; "
     << grasp_semantics_facts << " shape and grasp-site facts derived; " << ontology_triples
-    << " affordance-ontology triples; " << triples_added
+    << " affordance-ontology triples; " << class_ontology_triples << " class-ontology triples; " << triples_added
     << " triples added, " << triples_unchanged << " unchanged";
   return s.str();
 }
@@ -473,6 +474,9 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
   // handle) are read in the same vocabulary as SG14000-R's (kg/affordances.h).
   kg::AddAffordanceOntology(&batch);
   summary.ontology_triples = kg::AffordanceOntology().size();
+  // The class ontology: each class's WordNet 3.0 hypernyms (kg/classes.h).
+  kg::AddClassOntology(&batch);
+  summary.class_ontology_triples = kg::ClassOntology().size();
 
   kg::ApplySummary applied;
   CAGE_RETURN_IF_ERROR(store.Apply(batch, &applied));

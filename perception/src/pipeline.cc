@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "cage/kg/affordances.h"
+#include "cage/kg/classes.h"
 #include "cage/kg/vocabulary.h"
 #include "cage/perception/io.h"
 #include "library_errors_internal.h"
@@ -372,6 +373,8 @@ StatusOr<kg::Batch> ToGraphBatch(const PerceivedObject& o, const GraphOptions& o
   // The part kinds written above (body, opening, handle) mean what the affordance ontology says
   // they afford: the ontology goes into the graph with them (kg/affordances.h).
   kg::AddAffordanceOntology(&b);
+  // And the class written above means what the class ontology says it is (kg/classes.h).
+  kg::AddClassOntology(&b);
   return b;
 }
 

@@ -348,7 +348,7 @@ TEST_F(CageGraph, CopyRoundTripsSg14000BetweenSqliteAndPostgresExactly) {
   ASSERT_EQ(import.code, 0) << import.out;
   CageRun to_pg = Cage("graph copy --from " + sqlite + " --to " + Quoted(uri));
   ASSERT_EQ(to_pg.code, 0) << to_pg.out;
-  EXPECT_NE(to_pg.out.find("copied 44105 triples, 11722 terms"), std::string::npos) << to_pg.out;
+  EXPECT_NE(to_pg.out.find("copied 44538 triples, 12057 terms"), std::string::npos) << to_pg.out;
   CageRun to_file = Cage("graph copy --from " + Quoted(uri) + " --to " + back);
   ASSERT_EQ(to_file.code, 0) << to_file.out;
   std::vector<std::string> exports;
@@ -364,7 +364,7 @@ TEST_F(CageGraph, CopyRoundTripsSg14000BetweenSqliteAndPostgresExactly) {
   // A destination that is not empty is refused, and keeps what it holds.
   CageRun again = Cage("graph copy --from " + sqlite + " --to " + Quoted(uri));
   EXPECT_EQ(again.code, 1);
-  EXPECT_NE(again.out.find("is not empty (44105 triples"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("is not empty (44538 triples"), std::string::npos) << again.out;
   EXPECT_EQ(Cage("graph copy --from " + sqlite + " --to " + sqlite).code, 2) << "the same store";
 }
 

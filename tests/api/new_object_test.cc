@@ -92,6 +92,13 @@ TEST_F(NewObject, PerceivedPartsAreReadThroughTheOntology) {
   EXPECT_TRUE(j["unmapped_affordances"].empty()) << j["unmapped_affordances"].dump();
   const ShellRun show = Sh(kCage + " graph show cage:handle --store " + Store(), false);
   EXPECT_NE(show.out.find("affords"), std::string::npos) << show.out;
+  // The class comes with its WordNet hypernyms (kg/classes.h): a mug is a drinking vessel, as a
+  // bottle and a bowl are vessels.
+  EXPECT_TRUE(j["class_ontology"].get<bool>());
+  EXPECT_TRUE(j["unmapped_classes"].empty()) << j["unmapped_classes"].dump();
+  const ShellRun mug = Sh(kCage + " graph show cage:mug --store " + Store(), false);
+  EXPECT_NE(mug.out.find("hypernyms (WordNet 3.0, nearest first): drinking vessel, vessel, container"), std::string::npos)
+      << mug.out;
 }
 
 TEST_F(NewObject, AMugForPouringIsNotRejectedAndNotScoredAsCertainlyUnsuitable) {

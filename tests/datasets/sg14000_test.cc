@@ -14,6 +14,7 @@
 #include "test_data.h"
 
 #include "cage/datasets/csv.h"
+#include "cage/kg/classes.h"
 #include "cage/kg/reasoning.h"
 #include "cage/kg/vocabulary.h"
 #include "sg14000_fixture.h"
@@ -83,6 +84,30 @@ TEST(Sg14000Import, CountsMatchTheCsvFiles) {
   EXPECT_EQ(store->Object(Node(ctx), Node(vocab::kStateP)), Node("has_stuff"));
   EXPECT_EQ(store->Object(Node(ctx), Node(vocab::kTaskP)), Node("scoop"));
   EXPECT_EQ(store->Subjects(Node(vocab::kContextP), Node(ctx)).size(), 20u);
+}
+
+// The class ontology comes with the data: every SG14000-R class has its WordNet 3.0 chain in the
+// store, none is unmapped, and the classes stay the four the data holds.
+TEST(Sg14000Import, WritesTheClassHypernyms) {
+  CAGE_REQUIRE_DATA(RealDir() + "/labels.csv", "SG14000-R");
+  auto store = kg::TripleStore::InMemory();
+  auto summary = ImportSg14000(*store, {.dir = RealDir()});
+  ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+  EXPECT_EQ(summary->class_ontology_triples, kg::ClassOntology().size());
+  EXPECT_NE(summary->ToString().find(std::to_string(kg::ClassOntology().size()) + " class-ontology triples"), std::string::npos)
+      << summary->ToString();
+  EXPECT_TRUE(kg::HasClassOntology(*store));
+  EXPECT_TRUE(kg::UnmappedClasses(*store).empty());
+  for (const char* cls : {"bottle", "bowl", "pan", "spatula"}) EXPECT_TRUE(store->Object(Node(cls), Node("synset"))) << cls;
+  auto chain = [&](const char* cls) {
+    std::vector<kg::Term> h = kg::Hypernyms(*store, Node(cls));
+    h.resize(std::min<size_t>(h.size(), 2));
+    return h;
+  };
+  EXPECT_EQ(chain("bottle"), (std::vector<kg::Term>{Node("wn_vessel_n_03"), Node("wn_container_n_01")}));
+  EXPECT_EQ(chain("spatula"), (std::vector<kg::Term>{Node("wn_turner_n_08"), Node("wn_cooking_utensil_n_01")}));
+  EXPECT_EQ(store->StatementsAbout(Node("wn_vessel_n_03")).front().provenance.source, kg::kClassOntologySource);
+  EXPECT_EQ(CountType(*store, vocab::kObjectClass), 4u);
 }
 
 TEST(Sg14000Import, ImportingTwiceIsIdempotent) {

@@ -15,6 +15,7 @@
 #include "cage/embeddings/model.h"
 #include "cage/embeddings/model_registry.h"
 #include "cage/kg/affordances.h"
+#include "cage/kg/classes.h"
 #include "cage/kg/format.h"
 #include "cage/kg/input.h"
 #include "cage/kg/rdf_io.h"
@@ -91,6 +92,14 @@ int RunImport(const ImportArgs& args) {
     for (const Term& a : unmapped) std::cout << " " << a.ToCompact();
     std::cout << "\n";
   }
+  // So are object classes the class ontology (kg/classes.h) has no WordNet synset for.
+  const std::vector<Term> unmapped_classes = kg::UnmappedClasses(**store);
+  if (!unmapped_classes.empty()) {
+    std::cout << "unmapped object classes (the class ontology gives none of them a WordNet synset" <<
+        (kg::HasClassOntology(**store) ? "" : "; it is not in this store") << "):";
+    for (const Term& c : unmapped_classes) std::cout << " " << c.ToCompact();
+    std::cout << "\n";
+  }
   return kExitOk;
 }
 
@@ -114,6 +123,9 @@ int RunStats(const std::string& path, bool json) {
     j["affordance_ontology"] = st.affordance_ontology;
     j["unmapped_affordances"] = nlohmann::ordered_json::array();
     for (const Term& a : st.unmapped_affordances) j["unmapped_affordances"].push_back(a.ToCompact());
+    j["class_ontology"] = st.class_ontology;
+    j["unmapped_classes"] = nlohmann::ordered_json::array();
+    for (const Term& c : st.unmapped_classes) j["unmapped_classes"].push_back(c.ToCompact());
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
@@ -131,6 +143,11 @@ int RunStats(const std::string& path, bool json) {
   std::printf("unmapped part affordances (read as they are): %zu", st.unmapped_affordances.size());
   for (size_t i = 0; i < st.unmapped_affordances.size(); ++i)
     std::printf("%s%s", i ? ", " : " — ", st.unmapped_affordances[i].ToCompact().c_str());
+  // Object classes without a WordNet synset in the class ontology (kg/classes.h).
+  std::printf("\nclass ontology: %s\n", st.class_ontology ? "in the store" : "not in the store (kg/vocab/classes.ttl)");
+  std::printf("unmapped object classes (no WordNet synset): %zu", st.unmapped_classes.size());
+  for (size_t i = 0; i < st.unmapped_classes.size(); ++i)
+    std::printf("%s%s", i ? ", " : " — ", st.unmapped_classes[i].ToCompact().c_str());
   std::printf("\n");
   return kExitOk;
 }
@@ -179,6 +196,15 @@ int RunShow(const std::string& path, const std::string& node_text, int depth, si
           std::printf("  part %-30s affordance %-12s material %-10s (%s)\n", p.part.ToCompact().c_str(),
                       p.affordance.ToCompact().c_str(), p.material ? p.material->ToCompact().c_str() : "-",
                       Describe(p.provenance).c_str());
+    }
+    // A class's (or synset's) whole WordNet hypernym chain, which --depth would cut (kg/classes.h).
+    if (const std::vector<Term> hypernyms = kg::Hypernyms(s, n); !hypernyms.empty()) {
+      std::string chain;
+      for (const Term& h : hypernyms) {
+        const std::optional<Term> label = s.Object(h, Term::Iri(std::string(kg::vocab::kRdfsLabel)));
+        chain += (chain.empty() ? "" : ", ") + (label && label->is_literal() ? label->text() : h.ToCompact());
+      }
+      std::printf("  hypernyms (WordNet 3.0, nearest first): %s\n", chain.c_str());
     }
     std::cout << "\n";
   }
@@ -268,7 +294,9 @@ void RegisterGraphCommands(CommandGroups& groups) {
   // stats
   auto stats_store = std::make_shared<std::string>();
   auto stats_json = std::make_shared<bool>(false);
-  CLI::App* stats = graph->add_subcommand("stats", "Counts: triples, terms, members per class, triples per predicate and per provenance");
+  CLI::App* stats = graph->add_subcommand("stats", "Counts: triples, terms, members per class, triples per predicate and per provenance;\n"
+      "the part affordances the affordance ontology does not map and the object classes the class ontology\n"
+      "(WordNet 3.0 hypernyms, kg/vocab/classes.ttl) gives no synset");
   stats->add_option("--store", *stats_store, "Store: a SQLite file or a postgresql:// URI")->required();
   stats->add_flag("--json", *stats_json, "Print JSON instead of a table");
   stats->callback([stats_store, stats_json] { ExitWith(RunStats(*stats_store, *stats_json)); });
@@ -314,8 +342,8 @@ void RegisterGraphCommands(CommandGroups& groups) {
   auto show_depth = std::make_shared<int>(1);
   auto show_max = std::make_shared<size_t>(50);
   CLI::App* show = graph->add_subcommand(
-      "show", "Print a node: its classes, outgoing and incoming statements with provenance, an object's parts;\n"
-              "--depth N also prints the nodes up to N steps away");
+      "show", "Print a node: its classes, outgoing and incoming statements with provenance, an object's parts,\n"
+              "a class's WordNet hypernyms; --depth N also prints the nodes up to N steps away");
   show->add_option("node", *show_node, "The node: cage:x, x, <iri> or a full IRI")->required();
   show->add_option("--store", *show_store, "Store: a SQLite file or a postgresql:// URI")->required();
   show->add_option("--depth", *show_depth, "Neighbourhood depth")->capture_default_str();

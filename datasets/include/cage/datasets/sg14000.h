@@ -36,6 +36,7 @@ struct Sg14000ImportSummary {
   size_t grasp_parts_assigned = 0;  // onPart facts from the geometric rule (assign_grasp_parts)
   size_t grasp_semantics_facts = 0;  // shape / grasp-site facts derived (derive_grasp_semantics)
   size_t ontology_triples = 0;       // the affordance ontology written with the data (kg/affordances.h)
+  size_t class_ontology_triples = 0;  // the class ontology (WordNet 3.0 hypernyms) written with it (kg/classes.h)
   size_t triples_added = 0, triples_unchanged = 0;
   std::string ToString() const;
 };
