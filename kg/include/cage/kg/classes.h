@@ -16,7 +16,7 @@
 // (UnmappedClasses: `cage graph stats`, the import), never silent.
 //
 // These are facts for the graph and for a reader; no model input reads them yet (docs/results.md,
-// issue 22). Thread-safe (reads only).
+// "Meeting a new object"). Thread-safe (reads only).
 #pragma once
 
 #include <string_view>
