@@ -191,17 +191,22 @@ origin, source}] (objects only)}. An unknown node raises cage.NotFoundError.)")
               d["triples"] = src.triples;
               provenance.append(d);
             }
+            py::list unmapped_classes;
             for (const Term& a : st.unmapped_affordances) unmapped.append(a.ToCompact());
+            for (const Term& c : st.unmapped_classes) unmapped_classes.append(c.ToCompact());
             out["classes"] = classes;
             out["predicates"] = predicates;
             out["provenance"] = provenance;
             out["affordance_ontology"] = st.affordance_ontology;
             out["unmapped_affordances"] = unmapped;
+            out["class_ontology"] = st.class_ontology;
+            out["unmapped_classes"] = unmapped_classes;
             return out;
           },
           "Counts, as `cage graph stats --json` writes them: {store, triples, terms, classes,\n"
           "predicates, provenance: [{origin, source, triples}], affordance_ontology (bool),\n"
-          "unmapped_affordances: [part affordances the store's ontology does not map]}.")
+          "unmapped_affordances: [part affordances the store's ontology does not map],\n"
+          "class_ontology (bool), unmapped_classes: [object classes without a WordNet synset]}.")
       .def(
           "import_rdf",
           [](StoreHandle& h, const std::string& path, const std::string& text, const std::string& format) {
