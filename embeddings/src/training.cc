@@ -10,16 +10,10 @@
 #include <random>
 #include <sstream>
 
+#include "cage/kg/timing.h"
 #include "model_internal.h"
 
 namespace cage::embeddings {
-namespace {
-
-double SecondsSince(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-}  // namespace
 
 std::string TrainSummary::ToString() const {
   std::ostringstream s;
