@@ -184,19 +184,10 @@ uint64_t InputHash(const EncodedBatch<float>& batch, Eigen::Index b) {
 }
 bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index x, Eigen::Index y) {
   if (x == y) return true;
-  // Byte for byte, as 4-byte words (ints and floats; a row is a few dozen): a loop the compiler
-  // inlines, where memcmp of so few bytes cost more than the comparison (a traced rank asks ~50).
-  auto same = [&](const auto& m) {
-    using Scalar = typename std::decay_t<decltype(m)>::Scalar;
-    static_assert(sizeof(Scalar) == sizeof(uint32_t));
-    const size_t n = static_cast<size_t>(m.cols());
-    const Scalar *a = m.data() + static_cast<size_t>(x) * n, *b = m.data() + static_cast<size_t>(y) * n;
-    for (size_t k = 0; k < n; ++k)
-      if (std::bit_cast<uint32_t>(a[k]) != std::bit_cast<uint32_t>(b[k])) return false;
-    return true;
-  };
-  return batch.object[static_cast<size_t>(x)] == batch.object[static_cast<size_t>(y)] && same(batch.cat) &&
-         same(batch.sem) && same(batch.wide) && same(batch.grasp_dense);
+  // Byte for byte (a traced rank asks ~50 times), every input the network and the wide part read.
+  using internal::SameRow;
+  return batch.object[static_cast<size_t>(x)] == batch.object[static_cast<size_t>(y)] && SameRow(batch.cat, x, y) &&
+         SameRow(batch.sem, x, y) && SameRow(batch.wide, x, y) && SameRow(batch.grasp_dense, x, y);
 }
 
 // The model's AttributionNet, made on first use.

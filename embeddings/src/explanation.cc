@@ -83,19 +83,8 @@ std::string_view RowBytes(const M& m, Eigen::Index r) {
 // Everything the network reads of batch row `b` (leave-one-part-out included): its object, its
 // categorical ids, its wide ids and its grasp inputs. Rows alike in all of these have the same
 // leave-one-part-out probabilities, so they are computed once.
-// Rows `a` and `b` of a row-major matrix of 4-byte scalars byte for byte, as words (a loop the
-// compiler inlines: memcmp of a few dozen bytes cost more than the comparison).
-template <typename M>
-bool SameRow(const M& m, Eigen::Index a, Eigen::Index b) {
-  using Scalar = typename M::Scalar;
-  static_assert(sizeof(Scalar) == sizeof(uint32_t));
-  const size_t n = static_cast<size_t>(m.cols());
-  const Scalar *x = m.data() + static_cast<size_t>(a) * n, *y = m.data() + static_cast<size_t>(b) * n;
-  for (size_t k = 0; k < n; ++k)
-    if (std::bit_cast<uint32_t>(x[k]) != std::bit_cast<uint32_t>(y[k])) return false;
-  return true;
-}
 bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::Index b) {
+  using internal::SameRow;
   return batch.object[a] == batch.object[b] && SameRow(batch.cat, a, b) && SameRow(batch.wide, a, b) &&
          SameRow(batch.grasp_dense, a, b);
 }

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <random>
@@ -272,6 +273,19 @@ struct EncodedBatch {
   Eigen::Index size() const { return cat.rows(); }
   Eigen::Index objects() const { return static_cast<Eigen::Index>(part_offsets.size()) - 1; }
 };
+
+// Rows `a` and `b` of a row-major matrix of 4-byte scalars byte for byte, as words: a loop the
+// compiler inlines (memcmp of the few dozen bytes of a row cost more than the comparison).
+template <typename M>
+bool SameRow(const M& m, Eigen::Index a, Eigen::Index b) {
+  using Scalar = typename M::Scalar;
+  static_assert(sizeof(Scalar) == sizeof(uint32_t));
+  const size_t n = static_cast<size_t>(m.cols());
+  const Scalar *x = m.data() + static_cast<size_t>(a) * n, *y = m.data() + static_cast<size_t>(b) * n;
+  for (size_t k = 0; k < n; ++k)
+    if (std::bit_cast<uint32_t>(x[k]) != std::bit_cast<uint32_t>(y[k])) return false;
+  return true;
+}
 
 template <typename T>
 struct ForwardCache {
