@@ -300,17 +300,31 @@ std::string Sg14000ImportSummary::ToString() const {
 
 StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg14000ImportOptions& options) {
   const std::string dir = options.dir.empty() ? "." : options.dir;
-  CAGE_ASSIGN_OR_RETURN(CsvTable objects_csv, ReadCsvFile(dir + "/objects.csv"));
-  CAGE_ASSIGN_OR_RETURN(CsvTable grasps_csv, ReadCsvFile(dir + "/grasps.csv"));
-  CAGE_ASSIGN_OR_RETURN(CsvTable labels_csv, ReadCsvFile(dir + "/labels.csv"));
-  CAGE_ASSIGN_OR_RETURN(auto objects, ReadObjects(objects_csv));
-  CAGE_ASSIGN_OR_RETURN(auto grasps, ReadGrasps(grasps_csv, objects));
-  CAGE_ASSIGN_OR_RETURN(auto labels, ReadLabels(labels_csv, objects, grasps));
+  // Each file's cells are parsed into rows and dropped before the next file is read: held
+  // together while the batch is built they were a third of a large import's peak memory.
+  std::map<int, ObjectRow> objects;
+  std::map<std::pair<int, int>, GraspRow> grasps;
+  std::vector<LabelRow> labels;
+  {
+    CAGE_ASSIGN_OR_RETURN(CsvTable table, ReadCsvFile(dir + "/objects.csv"));
+    CAGE_ASSIGN_OR_RETURN(objects, ReadObjects(table));
+  }
+  {
+    CAGE_ASSIGN_OR_RETURN(CsvTable table, ReadCsvFile(dir + "/grasps.csv"));
+    CAGE_ASSIGN_OR_RETURN(grasps, ReadGrasps(table, objects));
+  }
+  {
+    CAGE_ASSIGN_OR_RETURN(CsvTable table, ReadCsvFile(dir + "/labels.csv"));
+    CAGE_ASSIGN_OR_RETURN(labels, ReadLabels(table, objects, grasps));
+  }
 
   Sg14000ImportSummary summary;
   summary.nan_values_imputed = ImputeNans(grasps);
 
   Batch batch;
+  // At most (the code below): an object's 8 facts and 3 per part, a grasp's 5 and its site facts
+  // (kg::AddGraspSemanticsFacts, 7) and part, a label's 4 and its context's 4, the ontologies.
+  batch.Reserve(objects.size() * 32 + grasps.size() * 16 + labels.size() * 8 + 4096);
   const Term type = vocab::Type();
   const Provenance from_objects{Origin::kAsserted, "sg14000:objects.csv"};
   const Provenance from_grasps{Origin::kAsserted, "sg14000:grasps.csv"};

@@ -93,6 +93,10 @@ class Batch {
   void Add(Term s, Term p, Term o, Provenance provenance = {}, SourceLocation where = {});
   void Remove(Term s, Term p, Term o, SourceLocation where = {});
 
+  // Room for `ops` operations, allocated once: a caller that knows roughly how many it adds
+  // (an import) spares the vector's doublings, each a copy of every op so far, and the peak of
+  // the old and the new array held at once. Pages of room never used are never touched.
+  void Reserve(size_t ops) { ops_.reserve(ops); }
   const std::vector<Op>& ops() const { return ops_; }
   size_t size() const { return ops_.size(); }
   bool empty() const { return ops_.empty(); }
