@@ -56,7 +56,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
     if (inserted) {
       fresh_order.push_back(&t);
       if (bad_text.ok() && (t.is_iri() || t.kind() == TermKind::kString) && FindBadText(t.text()))
-        bad_text = CheckText(t.text(), ops[op].where.ToString() + ": " + role);  // the message, built only here
+        bad_text = CheckText(t.text(), batch.where(ops[op]).ToString() + ": " + role);  // the message, built only here
     }
     return it->second;
   };
@@ -133,7 +133,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   // 3. Validation.
   if (validate) {
     auto fail = [&](size_t i, const std::string& reason) {
-      return SchemaViolationError(ops[i].where.ToString() + ": " + reason);
+      return SchemaViolationError(batch.where(ops[i]).ToString() + ": " + reason);
     };
     auto class_list = [&](uint64_t mask) {
       std::string out;
@@ -319,7 +319,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
       removed.push_back({k.s, k.p, k.o});
       continue;
     }
-    const Provenance& p = ops[d.op].provenance;
+    const Provenance& p = batch.provenance(ops[d.op]);
     uint32_t prov;
     if (last_provenance && last_provenance->origin == p.origin && last_provenance->source == p.source) {
       prov = last_prov;

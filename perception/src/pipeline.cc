@@ -393,8 +393,8 @@ kg::Batch ReplacingBatch(const kg::TripleStore& store, const std::string& object
     for (const kg::Statement& st : store.StatementsAbout(s)) out.Remove(st.subject, st.predicate, st.object);
   }
   for (const auto& op : batch.ops()) {
-    if (op.kind == kg::Batch::Op::Kind::kAdd) out.Add(op.s, op.p, op.o, op.provenance, op.where);
-    else out.Remove(op.s, op.p, op.o, op.where);
+    if (op.kind == kg::Batch::Op::Kind::kAdd) out.Add(op.s, op.p, op.o, batch.provenance(op), batch.where(op));
+    else out.Remove(op.s, op.p, op.o, batch.where(op));
   }
   return out;
 }

@@ -322,7 +322,7 @@ TEST(GraspPartRule, AgreesWithPerceivedPartsOnTheMugsAndThePan) {
     for (const auto& op : batch->ops())
       if (op.p == kg::vocab::Node(kg::vocab::kHeightRegionP)) {
         ++regions;
-        EXPECT_EQ(op.provenance.source, "rule:grasp-geometry-v1");
+        EXPECT_EQ(batch->provenance(op).source, "rule:grasp-geometry-v1");
       }
     EXPECT_EQ(regions, obj->grasps.size());
   }

@@ -38,6 +38,7 @@
 #include <shared_mutex>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -82,28 +83,40 @@ struct Statement {
 // A set of additions and removals applied atomically by TripleStore::Apply.
 class Batch {
  public:
+  // One addition or removal. Its provenance and source location are kept once per batch (an
+  // import's millions of ops share a handful): read them with provenance(op) and where(op).
   struct Op {
     enum class Kind : uint8_t { kAdd, kRemove };
     Kind kind = Kind::kAdd;
+    uint32_t provenance = 0;  // index into the batch's provenances
+    uint32_t file = 0;        // index into the batch's file names
+    int line = 0;
     Term s, p, o;
-    Provenance provenance;
-    SourceLocation where;
   };
 
-  void Add(Term s, Term p, Term o, Provenance provenance = {}, SourceLocation where = {});
-  void Remove(Term s, Term p, Term o, SourceLocation where = {});
+  void Add(Term s, Term p, Term o, const Provenance& provenance = {}, const SourceLocation& where = {});
+  void Remove(Term s, Term p, Term o, const SourceLocation& where = {});
 
+  const std::vector<Op>& ops() const { return ops_; }
+  const Provenance& provenance(const Op& op) const { return provenances_[op.provenance]; }
+  SourceLocation where(const Op& op) const { return {files_[op.file], op.line}; }
   // Room for `ops` operations, allocated once: a caller that knows roughly how many it adds
   // (an import) spares the vector's doublings, each a copy of every op so far, and the peak of
   // the old and the new array held at once. Pages of room never used are never touched.
   void Reserve(size_t ops) { ops_.reserve(ops); }
-  const std::vector<Op>& ops() const { return ops_; }
   size_t size() const { return ops_.size(); }
   bool empty() const { return ops_.empty(); }
-  void Clear() { ops_.clear(); }
+  void Clear();
 
  private:
+  uint32_t ProvenanceId(const Provenance& provenance);
+  uint32_t FileId(const std::string& file);
+
   std::vector<Op> ops_;
+  std::vector<Provenance> provenances_{Provenance{}};  // [0]: the default (asserted, no source)
+  std::vector<std::string> files_{std::string()};     // [0]: none
+  std::unordered_map<std::string, uint32_t> provenance_ids_{{std::string(1, '\0'), 0}};  // origin byte + source
+  std::unordered_map<std::string, uint32_t> file_ids_{{std::string(), 0}};
 };
 
 // True when `location` names a PostgreSQL database ("postgresql://..." or "postgres://...", a
