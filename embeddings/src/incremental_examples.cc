@@ -124,7 +124,35 @@ struct IncrementalExamples::State {
   };
   std::unordered_map<TermId, Item> objects, grasps;
   std::unordered_map<TermId, std::vector<uint64_t>> dependents;  // node -> kind << 32 | item
+  // Objects and grasps some context uses and set holds (compaction's measure), kept by the
+  // items an update touches: was_live holds their liveness before it (counting every item
+  // again cost a few ms at SG14000-R x100, 67,000 map nodes, up to 100 ms on a loaded machine).
   size_t live_objects = 0, live_grasps = 0;
+  std::unordered_map<TermId, bool> was_live_objects, was_live_grasps;
+  static bool Live(const Item& item) { return !item.users.empty() && item.index >= 0; }
+  // Before an item's users or index change.
+  void Touch(std::unordered_map<TermId, bool>& was_live, TermId id, const Item& item) { was_live.try_emplace(id, Live(item)); }
+  void AddUser(std::unordered_map<TermId, bool>& was_live, TermId id, Item& item, TermId c) {
+    Touch(was_live, id, item);
+    InsertSorted(item.users, c);
+  }
+  void DropUser(std::unordered_map<TermId, bool>& was_live, TermId id, Item& item, TermId c) {
+    Touch(was_live, id, item);
+    EraseSorted(item.users, c);
+  }
+  // After an update: the counts moved by what it touched (after a full walk, counted).
+  void CountLive(bool full) {
+    if (full) {
+      live_objects = live_grasps = 0;
+      for (const auto& [o, item] : objects) live_objects += Live(item);
+      for (const auto& [g, item] : grasps) live_grasps += Live(item);
+    } else {
+      for (const auto& [o, before] : was_live_objects) live_objects += Live(objects.at(o)) - static_cast<size_t>(before);
+      for (const auto& [g, before] : was_live_grasps) live_grasps += Live(grasps.at(g)) - static_cast<size_t>(before);
+    }
+    was_live_objects = {};
+    was_live_grasps = {};
+  }
 
   // Terms the update needs, looked up once per store.
   struct Ids {
@@ -163,7 +191,7 @@ struct IncrementalExamples::State {
       const bool emptied = end == lo;
       cit->second.pairs.erase(end, hi);
       if (emptied)
-        if (auto git = grasps.find(label.grasp); git != grasps.end()) EraseSorted(git->second.users, label.context);
+        if (auto git = grasps.find(label.grasp); git != grasps.end()) DropUser(was_live_grasps, label.grasp, git->second, label.context);
     }
     blocks.insert(label.context);
   }
@@ -198,9 +226,14 @@ struct IncrementalExamples::State {
     for (const auto& [term, value] : values) at = pairs.insert(at, {label.grasp, Candidate{term, l, value}}) + 1;
     auto [git, new_grasp] = grasps.try_emplace(label.grasp);
     if (new_grasp || git->second.users.empty()) dirty_grasps.insert(label.grasp);  // unused ones are not kept current
-    InsertSorted(git->second.users, label.context);
+    AddUser(was_live_grasps, label.grasp, git->second, label.context);
     blocks.insert(label.context);
-    if (labels.size() <= l) labels.resize(store.term_count(), Label{});
+    if (labels.size() <= l) {
+      // A quarter more than the terms now: each teach makes new terms, and growing a vector of
+      // every term (8 bytes each) by doubling copied 35 MB at SG14000-R x100 on the first one.
+      if (labels.capacity() <= l) labels.reserve(store.term_count() + store.term_count() / 4);
+      labels.resize(store.term_count(), Label{});
+    }
     labels[l] = label;
   }
 
@@ -210,7 +243,7 @@ struct IncrementalExamples::State {
     if (it == contexts.end()) return;
     Context& ctx = it->second;
     if (ctx.pairs.empty()) {  // no label names it any more
-      if (auto oit = objects.find(ctx.object); oit != objects.end()) EraseSorted(oit->second.users, c);
+      if (auto oit = objects.find(ctx.object); oit != objects.end()) DropUser(was_live_objects, ctx.object, oit->second, c);
       bad_contexts.erase(c);
       contexts.erase(it);
       return;
@@ -218,7 +251,7 @@ struct IncrementalExamples::State {
     const kg::Term& node = store.term(c);
     auto task = FirstStatement(store, node, vocab::Node(vocab::kTaskP));
     auto object = FirstStatement(store, node, vocab::Node(vocab::kObjectP));
-    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) EraseSorted(oit->second.users, c);
+    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) DropUser(was_live_objects, ctx.object, oit->second, c);
     ctx.facts.clear();
     ctx.state.clear();
     ctx.valid = task && object;
@@ -238,7 +271,7 @@ struct IncrementalExamples::State {
     ctx.object = *store.Lookup(object->object);
     auto [oit, fresh] = objects.try_emplace(ctx.object);
     if (fresh || oit->second.users.empty()) dirty_objects.insert(ctx.object);  // unused ones are not kept current
-    InsertSorted(oit->second.users, c);
+    AddUser(was_live_objects, ctx.object, oit->second, c);
   }
 
   // ---- Objects and grasps (written into set) ---------------------------------------------
@@ -271,6 +304,7 @@ struct IncrementalExamples::State {
     Item& item = objects.at(o);
     if (item.users.empty()) return Status::Ok();  // walked when a context uses it again
     CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, *set));
+    Touch(was_live_objects, o, item);
     if (item.index >= 0) {
       set->objects[item.index] = std::move(set->objects.back());
       set->objects.pop_back();
@@ -288,6 +322,7 @@ struct IncrementalExamples::State {
     if (item.users.empty()) return Status::Ok();
     const kg::Term& node = store.term(g);
     CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, *set));
+    Touch(was_live_grasps, g, item);
     if (item.index >= 0) {
       set->grasps[item.index] = std::move(set->grasps.back());
       set->grasps.pop_back();
@@ -368,17 +403,21 @@ struct IncrementalExamples::State {
     return g;
   }
 
+  // Where context c's block is in set.contexts (block_context), or would be.
+  size_t BlockPosition(const kg::TripleStore& store, TermId c) const {
+    const std::string& text = Text(store, c);
+    return static_cast<size_t>(std::lower_bound(block_context.begin(), block_context.end(), text,
+                                                [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
+                               block_context.begin());
+  }
+
   // Replaces context c's block by its rows now (few touched contexts).
   void Splice(const kg::TripleStore& store, TermId c, std::unordered_map<TermId, std::vector<bool>>* changed) {
     std::vector<Example> rows;
     std::vector<std::pair<TermId, TermId>> labels_of;
     std::vector<bool> flags;
     BuildBlock(store, c, &rows, &labels_of, &flags);
-    const std::string& text = Text(store, c);
-    const size_t p = static_cast<size_t>(
-        std::lower_bound(block_context.begin(), block_context.end(), text,
-                         [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
-        block_context.begin());
+    const size_t p = BlockPosition(store, c);
     const bool exists = p < block_context.size() && block_context[p] == c;
     const size_t begin = exists ? set->contexts[p].rows.front()
                                 : (p < set->contexts.size() ? set->contexts[p].rows.front() : set->examples.size());
@@ -502,6 +541,8 @@ struct IncrementalExamples::State {
     objects.clear();
     grasps.clear();
     dependents.clear();
+    was_live_objects.clear();
+    was_live_grasps.clear();
   }
 
   // Which labels, contexts, objects and grasps `changes` touch; false: walk everything (why in
@@ -561,17 +602,13 @@ struct IncrementalExamples::State {
       for (TermId c : touched) Splice(store, c, &changed);
     }
     if (!full)
-      for (size_t q = 0; q < set->contexts.size() && !changed.empty(); ++q) {
-        auto it = changed.find(block_context[q]);
-        if (it == changed.end()) continue;
-        for (size_t k = 0; k < it->second.size(); ++k)
-          if (it->second[k]) summary.changed_rows.push_back(set->contexts[q].rows[k]);
-        changed.erase(it);
+      for (const auto& [c, flags] : changed) {
+        const size_t q = BlockPosition(store, c);  // there: its block has rows (changed holds no empty one)
+        for (size_t k = 0; k < flags.size(); ++k)
+          if (flags[k]) summary.changed_rows.push_back(set->contexts[q].rows[k]);
       }
     std::sort(summary.changed_rows.begin(), summary.changed_rows.end());
-    live_objects = live_grasps = 0;
-    for (const auto& [o, item] : objects) live_objects += !item.users.empty() && item.index >= 0;
-    for (const auto& [g, item] : grasps) live_grasps += !item.users.empty() && item.index >= 0;
+    CountLive(full);
     if (full) facts_at_full = set->facts.size();
     broken = false;
     return Status::Ok();
@@ -622,7 +659,10 @@ struct IncrementalExamples::State {
     scratch = std::vector<kg::Statement>();
     for (auto* ids : {&dirty_labels, &dirty_contexts, &dirty_objects, &dirty_grasps, &blocks})
       *ids = std::unordered_set<TermId>();
-    CAGE_RETURN_IF_ERROR(applied);
+    if (!applied.ok()) {
+      broken = true;  // the maps may have run ahead of set: start again next time
+      return applied;
+    }
     version = now;
     summary.rows_after = set->size();
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
