@@ -28,6 +28,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "example_rows_internal.h"
 #include "features_internal.h"
 
 namespace cage::embeddings {
@@ -78,9 +79,14 @@ std::string ExampleUpdate::ToString() const {
 struct IncrementalExamples::State {
   FeatureOptions options;
   bool keep_facts = false;
-  // The kept set, shared by Share(): copied before an update changes it while a share is held.
-  std::shared_ptr<ExampleSet> held = std::make_shared<ExampleSet>();
-  ExampleSet* set = held.get();
+  // The kept set. Flat (KeptLayout::kFlat): its rows, groups, objects and grasps in `set`.
+  // Chunked: in `chunks`, shared by Share() (`set` holds the options and the facts only; the
+  // walk of an object or a grasp writes into `walked`, moved into chunks).
+  bool chunked = false;
+  ExampleSet kept;
+  ExampleSet* set = &kept;
+  ChunkedRows chunks;
+  ExampleSet walked;
   // This update's fact pool: de-duplicates within one update only, since a pool keys a vector
   // literal by subject and predicate and ignores provenance, and both may have changed since.
   // It fills set.facts when the facts are kept, else `scratch` (emptied after the update).
@@ -303,9 +309,12 @@ struct IncrementalExamples::State {
   Status WalkObjectInto(const kg::TripleStore& store, TermId o) {
     Item& item = objects.at(o);
     if (item.users.empty()) return Status::Ok();  // walked when a context uses it again
-    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, *set));
+    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, chunked ? walked : *set));
     Touch(was_live_objects, o, item);
-    if (item.index >= 0) {
+    if (chunked) {
+      item.index = chunks.PutObject(item.index, std::move(walked.objects.back()));
+      walked.objects.clear();
+    } else if (item.index >= 0) {
       set->objects[item.index] = std::move(set->objects.back());
       set->objects.pop_back();
     } else {
@@ -321,9 +330,12 @@ struct IncrementalExamples::State {
     Item& item = grasps.at(g);
     if (item.users.empty()) return Status::Ok();
     const kg::Term& node = store.term(g);
-    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, *set));
+    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, chunked ? walked : *set));
     Touch(was_live_grasps, g, item);
-    if (item.index >= 0) {
+    if (chunked) {
+      item.index = chunks.PutGrasp(item.index, std::move(walked.grasps.back()));
+      walked.grasps.clear();
+    } else if (item.index >= 0) {
       set->grasps[item.index] = std::move(set->grasps.back());
       set->grasps.pop_back();
     } else {
@@ -419,6 +431,14 @@ struct IncrementalExamples::State {
     BuildBlock(store, c, &rows, &labels_of, &flags);
     const size_t p = BlockPosition(store, c);
     const bool exists = p < block_context.size() && block_context[p] == c;
+    if (chunked) {  // the chunk of the block edited, the others untouched
+      const bool rows_now = !rows.empty();
+      chunks.Splice(p, exists, std::move(rows));
+      if (exists && !rows_now) block_context.erase(block_context.begin() + static_cast<ptrdiff_t>(p));
+      if (!exists && rows_now) block_context.insert(block_context.begin() + static_cast<ptrdiff_t>(p), c);
+      if (rows_now) (*changed)[c] = std::move(flags);
+      return;
+    }
     const size_t begin = exists ? set->contexts[p].rows.front()
                                 : (p < set->contexts.size() ? set->contexts[p].rows.front() : set->examples.size());
     const size_t old_n = exists ? set->contexts[p].rows.size() : 0, new_n = rows.size();
@@ -529,9 +549,9 @@ struct IncrementalExamples::State {
   // ---- One update ---------------------------------------------------------------------------
   void Reset() {
     const FeatureOptions keep = options;
-    held = std::make_shared<ExampleSet>();  // a share of the old one keeps it
-    set = held.get();
+    kept = ExampleSet();
     set->options = keep;
+    chunks.Clear();  // a snapshot keeps its chunks
     row_pair.clear();
     block_context.clear();
     labels.clear();
@@ -595,17 +615,18 @@ struct IncrementalExamples::State {
     for (TermId g : dirty_grasps)
       if (grasps.count(g)) CAGE_RETURN_IF_ERROR(WalkGraspInto(store, g));
     std::unordered_map<TermId, std::vector<bool>> changed;
-    if (full || blocks.size() > kSpliceLimit) {
+    if (!chunked && (full || blocks.size() > kSpliceLimit)) {
       LayOut(store, &changed);
-    } else {
+    } else {  // chunked: a splice edits one chunk, in order a full walk appends them
       std::vector<TermId> touched(blocks.begin(), blocks.end());
+      if (chunked) std::sort(touched.begin(), touched.end(), [&](TermId a, TermId b) { return Text(store, a) < Text(store, b); });
       for (TermId c : touched) Splice(store, c, &changed);
     }
     if (!full)
       for (const auto& [c, flags] : changed) {
         const size_t q = BlockPosition(store, c);  // there: its block has rows (changed holds no empty one)
         for (size_t k = 0; k < flags.size(); ++k)
-          if (flags[k]) summary.changed_rows.push_back(set->contexts[q].rows[k]);
+          if (flags[k]) summary.changed_rows.push_back(chunked ? chunks.BlockStart(q) + k : set->contexts[q].rows[k]);
       }
     std::sort(summary.changed_rows.begin(), summary.changed_rows.end());
     CountLive(full);
@@ -614,10 +635,12 @@ struct IncrementalExamples::State {
     return Status::Ok();
   }
 
+  size_t Rows() const { return chunked ? chunks.size() : set->size(); }
+
   StatusOr<ExampleUpdate> Run(const kg::TripleStore& store, bool first) {
     const auto start = std::chrono::steady_clock::now();
     summary = ExampleUpdate{};
-    summary.rows_before = set->size();
+    summary.rows_before = Rows();
     dirty_labels.clear();
     dirty_contexts.clear();
     dirty_objects.clear();
@@ -638,17 +661,15 @@ struct IncrementalExamples::State {
       }
     }
     // Compaction: more than half of what is kept no longer used.
-    if (!full && (set->objects.size() > 2 * live_objects + 64 || set->grasps.size() > 2 * live_grasps + 256 ||
+    const size_t objects_kept = chunked ? chunks.object_count() : set->objects.size();
+    const size_t grasps_kept = chunked ? chunks.grasp_count() : set->grasps.size();
+    if (!full && (objects_kept > 2 * live_objects + 64 || grasps_kept > 2 * live_grasps + 256 ||
                   set->facts.size() > 2 * facts_at_full + 4096)) {
       full = true;
       summary.reason = "compaction";
     }
     summary.full = full;
     if (full) Reset();
-    else if (held.use_count() > 1) {  // shared (Share): the share keeps what it had
-      held = std::make_shared<ExampleSet>(*held);
-      set = held.get();
-    }
     pooled = keep_facts ? &set->facts : &scratch;
     FactPool local(keep_facts ? &set->facts : &scratch);
     pool = &local;
@@ -664,7 +685,7 @@ struct IncrementalExamples::State {
       return applied;
     }
     version = now;
-    summary.rows_after = set->size();
+    summary.rows_after = Rows();
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return summary;
   }
@@ -675,10 +696,14 @@ IncrementalExamples::~IncrementalExamples() = default;
 
 StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(const kg::TripleStore& store,
                                                                             const FeatureOptions& options,
-                                                                            ExampleUpdate* summary, KeptFacts facts) {
+                                                                            ExampleUpdate* summary, KeptFacts facts,
+                                                                            KeptLayout layout) {
+  if (facts == KeptFacts::kAll && layout == KeptLayout::kChunked)
+    return InvalidArgumentError("IncrementalExamples: a chunked kept set keeps no facts (its snapshots hold none)");
   auto state = std::make_unique<State>();
   state->options = options;
   state->keep_facts = facts == KeptFacts::kAll;
+  state->chunked = layout == KeptLayout::kChunked;
   state->set->options = options;
   CAGE_ASSIGN_OR_RETURN(ExampleUpdate done, state->Run(store, /*first=*/true));
   if (summary) *summary = std::move(done);
@@ -688,8 +713,11 @@ StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(cons
 StatusOr<ExampleUpdate> IncrementalExamples::Update(const kg::TripleStore& store) { return state_->Run(store, false); }
 
 const ExampleSet& IncrementalExamples::set() const { return *state_->set; }
-std::shared_ptr<const ExampleSet> IncrementalExamples::Share() const { return state_->held; }
+std::shared_ptr<const ExampleRows> IncrementalExamples::Share() const {
+  return state_->chunked ? state_->chunks.Share(state_->options) : nullptr;
+}
 std::vector<kg::TermId> IncrementalExamples::labels_of(size_t row) const {
+  if (state_->chunked) return {};
   const auto [c, g] = state_->row_pair[row];
   auto [lo, hi] = state_->contexts.at(c).Pair(g);
   std::vector<Candidate> cands;

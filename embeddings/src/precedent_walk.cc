@@ -3,7 +3,7 @@
 
 namespace cage::embeddings {
 
-StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const FeatureOptions& features, ExampleUpdate* update) {
+StatusOr<std::shared_ptr<const ExampleRows>> PrecedentWalk::Snapshot(const FeatureOptions& features, ExampleUpdate* update) {
   std::lock_guard<std::mutex> lock(mu_);
   const bool same = examples_ && features == features_;
   if (same && snapshot_ && snapshot_version_ == store_.graph_version()) {
@@ -12,7 +12,7 @@ StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const Featur
   }
   ExampleUpdate done;
   if (!same) {
-    CAGE_ASSIGN_OR_RETURN(examples_, IncrementalExamples::Extract(store_, features, &done));
+    CAGE_ASSIGN_OR_RETURN(examples_, IncrementalExamples::Extract(store_, features, &done, KeptFacts::kNone, KeptLayout::kChunked));
     features_ = features;
   } else {
     auto updated = examples_->Update(store_);
@@ -22,9 +22,9 @@ StatusOr<std::shared_ptr<const ExampleSet>> PrecedentWalk::Snapshot(const Featur
     }
     done = std::move(updated).value();
   }
-  // The kept set itself, shared (it holds no facts: KeptFacts::kNone; precedents are quoted by
-  // their rows, never by the facts their walk read); the next update copies it first, as
-  // snapshot_ (and maybe a ranker) still holds this one.
+  // The kept set's chunks, shared (no facts: precedents are quoted by their rows, never by the
+  // facts their walk read); the next update copies the chunks it changes, as snapshot_ (and
+  // maybe a ranker) still holds these.
   snapshot_ = examples_->Share();
   snapshot_version_ = examples_->graph_version();
   if (update) *update = std::move(done);

@@ -11,16 +11,16 @@
 
 namespace cage::embeddings {
 
-const ExampleSet& Ranker::Impl::Precedents() const {
+const ExampleRows& Ranker::Impl::Precedents() const {
   std::call_once(once_, [&] {
     if (precedent_walk) {  // a snapshot of the walk other rankers of the store share
       auto snapshot = precedent_walk->Snapshot(model->features());
-      precedents_ = snapshot.ok() ? *snapshot : std::make_shared<const ExampleSet>();
+      precedents_ = snapshot.ok() ? *snapshot : ExampleRows::Of({});
     } else {
       auto set = ExtractExamples(*store, model->features());
-      precedents_ = std::make_shared<const ExampleSet>(set.ok() ? std::move(set).value() : ExampleSet{});
+      precedents_ = ExampleRows::Of(set.ok() ? std::move(set).value() : ExampleSet{});
     }
-    const ExampleSet& ps = *precedents_;
+    const ExampleRows& ps = *precedents_;
     // Each precedent's task, class and state as small ids, compared by FindPrecedents.
     precedent_context_.reserve(ps.size());
     auto intern = [](std::unordered_map<std::string_view, int>& m, std::string_view v) {
@@ -28,9 +28,9 @@ const ExampleSet& Ranker::Impl::Precedents() const {
     };
     precedent_affordance_.reserve(ps.size());
     for (size_t r = 0; r < ps.size(); ++r) {
-      precedent_context_.push_back({intern(context_ids_[0], ps.examples[r].task),
+      precedent_context_.push_back({intern(context_ids_[0], ps.example(r).task),
                                     intern(context_ids_[1], ps.object_of(r).object_class),
-                                    intern(context_ids_[2], ps.examples[r].state)});
+                                    intern(context_ids_[2], ps.example(r).state)});
       const std::string& affordance = ps.grasp_of(r).affordance;
       precedent_affordance_.push_back(affordance.empty() ? -1 : intern(context_ids_[3], affordance));
     }
@@ -39,7 +39,7 @@ const ExampleSet& Ranker::Impl::Precedents() const {
 }
 
 Ranker::Impl::PrecedentSearch::Result& Ranker::Impl::FindPrecedents(const ExampleSet& query, size_t row, PrecedentSearch* search) const {
-  const ExampleSet& p = Precedents();
+  const ExampleRows& p = Precedents();
   const Example& q = query.examples[row];
   const GraspFeatures& qg = query.grasp_of(row);
   const ObjectFeatures& qo = query.object_of(row);
@@ -136,17 +136,17 @@ std::string Ranker::Impl::PrecedentSentence(size_t r) const {
   std::lock_guard<std::mutex> lock(precedent_cache_mu_);
   if (auto it = sentences_.find(r); it != sentences_.end()) return it->second;
   if (sentences_.size() >= kMaxSentences) sentences_.clear();
-  const ExampleSet& ps = *precedents_;
-  const Example& pe = ps.examples[r];
+  const ExampleRows& ps = *precedents_;
+  const Example& pe = ps.example(r);
   return sentences_[r] = "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
          WithArticle(ps.object_of(r).object_class) +
          (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
 }
 
 void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const {
-  const ExampleSet& ps = Precedents();
+  const ExampleRows& ps = Precedents();
   found->suitable = 0;
-  for (size_t r : found->rows) found->suitable += ps.examples[r].label == 1;
+  for (size_t r : found->rows) found->suitable += ps.example(r).label == 1;
   std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
   std::string sentences[kPrecedentSteps];         // of the shown rows
   size_t shown_count = 0;
@@ -165,7 +165,7 @@ void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, Tra
     // Plain variables, not a structured binding: clang 14 (the fuzz build) cannot capture one.
     const auto r = shown[i].first;
     const auto count = shown[i].second;
-    const Example& pe = ps.examples[r];
+    const Example& pe = ps.example(r);
     const std::string& sentence = sentences[i];
     const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
     const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });

@@ -52,7 +52,7 @@ class Ranker::Impl {
 
 
   // The labelled examples of the store, walked once on first use (precedents).
-  const ExampleSet& Precedents() const;
+  const ExampleRows& Precedents() const;
 
   // Precedent search state shared by the grasps of one request: the part of each precedent's
   // score that depends only on the context, and the result for grasps without a descriptor
@@ -255,7 +255,7 @@ class Ranker::Impl {
 
  private:
   mutable std::once_flag once_;
-  mutable std::shared_ptr<const ExampleSet> precedents_;  // set once (once_)
+  mutable std::shared_ptr<const ExampleRows> precedents_;  // set once (once_)
   mutable std::unordered_map<std::string_view, int> context_ids_[4];  // task, class, state, grasp affordance -> id
   mutable std::vector<std::array<int, 3>> precedent_context_;        // per row: its task, class and state ids
   mutable std::vector<int> precedent_affordance_;                    // per row: its grasp affordance id (-1: none)

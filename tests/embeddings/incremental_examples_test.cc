@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,7 @@
 #include "cage/embeddings/ranker.h"
 #include "cage/kg/affordances.h"
 #include "cage/kg/vocabulary.h"
+#include "example_rows_internal.h"
 #include "example_set_compare.h"
 #include "toy_graph.h"
 
@@ -190,17 +192,44 @@ class ChangeStream {
   std::vector<std::string> objects_ = {"mug_1", "mug_2", "knife_1", "knife_2", "pan_1", "pan_2"};
 };
 
-// With the facts kept (seeds 1-3) and without (4-6: the rows alike, no facts).
+// Chunks of a few rows for the kept sets a test makes (its chunks split, merge and shift as they
+// would at scale), the usual size again after it.
+class SmallChunks {
+ public:
+  explicit SmallChunks(size_t rows) { ChunkedRows::SetChunkRowsForTesting(rows); }
+  ~SmallChunks() { ChunkedRows::SetChunkRowsForTesting(0); }
+};
+
+// A chunked kept set's snapshot row for row as a full walk, read through its accessors (each
+// row's chunk found by the row table) and as one set (Flatten: the context groups too).
+void ExpectSameSnapshot(const ExampleRows& got, const ExampleSet& want, const std::string& step) {
+  ASSERT_EQ(got.size(), want.size()) << step;
+  for (size_t r = 0; r < want.size(); ++r) {
+    ASSERT_EQ(got.example(r).context, want.examples[r].context) << step << ", row " << r;
+    ASSERT_EQ(got.example(r).label, want.examples[r].label) << step << ", row " << r;
+    ASSERT_EQ(got.grasp_of(r).grasp, want.grasp_of(r).grasp) << step << ", row " << r;
+    ASSERT_EQ(got.object_of(r).object, want.object_of(r).object) << step << ", row " << r;
+  }
+  ExpectSameRows(got.Flatten(), want, step, /*facts=*/false);
+}
+
+// With the facts kept (seeds 1-3), without (4-6: the rows alike, no facts), and chunked (7-9:
+// chunks of 4 rows, each update's snapshot compared).
 TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
-  for (uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
-    const bool facts = seed <= 3;
+  for (uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u, 7u, 8u, 9u}) {
+    const bool facts = seed <= 3, chunked = seed >= 7;
+    SmallChunks small(4);
     auto store = kg::TripleStore::InMemory(/*validate=*/false);
     BuildToyGraph(*store, 2);
     kg::Batch ontology;
     kg::AddAffordanceOntology(&ontology);
     ASSERT_TRUE(store->Apply(ontology).ok());
-    auto examples = IncrementalExamples::Extract(*store, {}, nullptr, facts ? KeptFacts::kAll : KeptFacts::kNone);
+    auto examples = IncrementalExamples::Extract(*store, {}, nullptr, facts ? KeptFacts::kAll : KeptFacts::kNone,
+                                                 chunked ? KeptLayout::kChunked : KeptLayout::kFlat);
     ASSERT_TRUE(examples.ok()) << examples.status().ToString();
+    std::shared_ptr<const ExampleRows> held;  // chunked: the last snapshot, held across the next update
+    auto twin = IncrementalExamples::Extract(*store);  // chunked: a flat one, whose changed rows are the same
+    ASSERT_TRUE(twin.ok());
     ChangeStream stream(*store, seed);
     size_t incremental = 0, full = 0;
     for (int step = 0; step < 60; ++step) {
@@ -208,12 +237,25 @@ TEST(IncrementalExamples, EqualsAFullWalkAfterASeededStreamOfChanges) {
       auto update = (*examples)->Update(*store);
       ASSERT_TRUE(update.ok()) << what << ": " << update.status().ToString();
       (update->full ? full : incremental) += 1;
+      if (chunked) {
+        auto flat = (*twin)->Update(*store);
+        ASSERT_TRUE(flat.ok()) << what;
+        EXPECT_EQ(update->changed_rows, flat->changed_rows) << what;
+        EXPECT_EQ(update->full, flat->full) << what;
+      }
       auto want = ExtractExamples(*store);
       ASSERT_TRUE(want.ok()) << want.status().ToString();
-      ExpectSameRows((*examples)->set(), *want, "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")",
-                     facts);
+      const std::string where = "seed " + std::to_string(seed) + ", step " + std::to_string(step) + " (" + what + ")";
+      if (chunked) {
+        held = (*examples)->Share();
+        ExpectSameSnapshot(*held, *want, where);
+        EXPECT_EQ((*examples)->set().size(), 0u) << where;
+      } else {
+        ExpectSameRows((*examples)->set(), *want, where, facts);
+        EXPECT_EQ((*examples)->Share(), nullptr);
+      }
       if (::testing::Test::HasFailure()) return;
-      for (size_t r : update->changed_rows) ASSERT_LT(r, (*examples)->set().size());
+      for (size_t r : update->changed_rows) ASSERT_LT(r, want->size());
     }
     // Most changes were followed without a full walk (only the ontology's and compaction need one).
     EXPECT_GT(incremental, 3 * full) << "seed " << seed;
@@ -263,33 +305,130 @@ TEST(IncrementalExamples, ATeachReadsOnlyItsLabelAndNamesItsRow) {
   EXPECT_EQ((*examples)->set().size(), before + 1);
 }
 
-// A share (what PrecedentWalk hands its rankers) never changes: the update after it works on a
-// copy; without a share the set is updated in place.
-TEST(IncrementalExamples, AShareKeepsItsRowsWhileTheSetMovesOn) {
+// A snapshot (what PrecedentWalk hands its rankers) never changes while the kept set moves on.
+TEST(IncrementalExamples, ASnapshotKeepsItsRowsWhileTheSetMovesOn) {
+  SmallChunks small(8);
   auto store = kg::TripleStore::InMemory(false);
   BuildToyGraph(*store, 2);
-  auto examples = IncrementalExamples::Extract(*store);
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kNone, KeptLayout::kChunked);
   ASSERT_TRUE(examples.ok());
   auto before = ExtractExamples(*store);
   ASSERT_TRUE(before.ok());
-  std::shared_ptr<const ExampleSet> share = (*examples)->Share();
-  EXPECT_EQ(share.get(), &(*examples)->set());
+  std::shared_ptr<const ExampleRows> share = (*examples)->Share();
   ChangeStream stream(*store, 5);
   for (int i = 0; i < 10; ++i) {
     const std::string what = stream.Next();
     ASSERT_TRUE((*examples)->Update(*store).ok()) << what;
   }
-  ExpectSameRows(*share, *before, "the share after 10 changes", /*facts=*/false);
+  ExpectSameSnapshot(*share, *before, "the snapshot after 10 changes");
   auto now = ExtractExamples(*store);
   ASSERT_TRUE(now.ok());
-  ExpectSameRows((*examples)->set(), *now, "the set after 10 changes", /*facts=*/false);
-  EXPECT_NE(share.get(), &(*examples)->set());
-  share.reset();
-  const ExampleSet* unshared = &(*examples)->set();
-  const std::string what = stream.Next();
+  ExpectSameSnapshot(*(*examples)->Share(), *now, "the set after 10 changes");
+}
+
+// The row chunks of `b` that `a` lacks (copied or made by the updates between them), and the
+// rows in them.
+std::pair<size_t, size_t> NewChunks(const ExampleRows& a, const ExampleRows& b) {
+  std::set<const void*> old, fresh;
+  for (size_t r = 0; r < a.size(); ++r) old.insert(a.row_chunk(r));
+  size_t rows = 0;
+  for (size_t r = 0; r < b.size(); ++r)
+    if (!old.count(b.row_chunk(r))) {
+      fresh.insert(b.row_chunk(r));
+      ++rows;
+    }
+  return {fresh.size(), rows};
+}
+
+// The update after one label while a snapshot is held costs O(change): it leaves the snapshot as
+// it was and copies only the chunk of rows the label is in (every other chunk of rows, objects
+// and grasps the same object in both); a chunk no snapshot holds is edited in place. A new
+// context (rows inserted) and an edited grasp copy one chunk each too, the chunks after the
+// insertion shared although their rows moved.
+TEST(IncrementalExamples, AnUpdateWhileASnapshotIsHeldCopiesOnlyTheChunksItChanges) {
+  SmallChunks small(16);
+  auto store = kg::TripleStore::InMemory(false);
+  BuildToyGraph(*store, 30);  // 6 objects, 22 contexts, 1,770 rows: chunks of 1 to 2 contexts
+  auto examples = IncrementalExamples::Extract(*store, {}, nullptr, KeptFacts::kNone, KeptLayout::kChunked);
+  ASSERT_TRUE(examples.ok());
+  auto s0 = (*examples)->Share();
+  ASSERT_GT(s0->size(), 1000u);
+  ASSERT_GT(s0->row_chunks(), 10u);
+  const ExampleSet f0 = s0->Flatten();
+
+  // One label corrected: the row of its pair changes, nothing moves.
+  const kg::Term label = store->Subjects(N(std::string(v::kGraspP)), N("mug_2_grasp_7")).front();
+  const kg::Term old_value = store->Objects(label, N(std::string(v::kLabelValue))).front();
+  kg::Batch fix;
+  fix.Remove(label, N(std::string(v::kLabelValue)), old_value);
+  fix.Add(label, N(std::string(v::kLabelValue)), kg::Term::Integer(old_value.integer() == 1 ? -1 : 1), kSrc);
+  ASSERT_TRUE(store->Apply(fix).ok());
   auto update = (*examples)->Update(*store);
-  ASSERT_TRUE(update.ok()) << what;
-  if (!update->full) EXPECT_EQ(unshared, &(*examples)->set()) << what;  // a full walk starts a new set
+  ASSERT_TRUE(update.ok());
+  ASSERT_FALSE(update->full) << update->reason;
+  ASSERT_EQ(update->changed_rows.size(), 1u);
+  const size_t row = update->changed_rows.front();
+  auto s1 = (*examples)->Share();
+  ExpectSameSnapshot(*s0, f0, "the snapshot held across the update");
+  ExpectSameSnapshot(*s1, *ExtractExamples(*store), "after the correction");
+  EXPECT_NE(s1->example(row).label, s0->example(row).label);
+  for (size_t r = 0; r < s1->size(); ++r)  // the same rows in the same chunks, but the label's
+    if (s0->row_chunk(r) != s0->row_chunk(row)) ASSERT_EQ(s1->row_chunk(r), s0->row_chunk(r)) << "row " << r;
+  EXPECT_NE(s1->row_chunk(row), s0->row_chunk(row)) << "the held chunk is copied, not edited";
+  EXPECT_EQ(NewChunks(*s0, *s1).first, 1u) << "one chunk copied";
+  EXPECT_LT(NewChunks(*s0, *s1).second, s1->size() / 10) << "one chunk copied";
+  for (size_t i = 0; i < s1->object_count(); ++i) EXPECT_EQ(s1->object_chunk(int(i)), s0->object_chunk(int(i)));
+  for (size_t i = 0; i < s1->grasp_count(); ++i) EXPECT_EQ(s1->grasp_chunk(int(i)), s0->grasp_chunk(int(i)));
+
+  // The same label corrected back with no snapshot held but s1: s0 released, its copied chunk
+  // (held by s1 only) is copied again, the rest is still shared; then, s1 released too, an
+  // update edits its chunk in place.
+  s0.reset();
+  const void* edited = s1->row_chunk(row);
+  s1.reset();
+  kg::Batch back;
+  back.Remove(label, N(std::string(v::kLabelValue)), store->Objects(label, N(std::string(v::kLabelValue))).front());
+  back.Add(label, N(std::string(v::kLabelValue)), old_value, kSrc);
+  ASSERT_TRUE(store->Apply(back).ok());
+  ASSERT_TRUE((*examples)->Update(*store).ok());
+  auto s2 = (*examples)->Share();
+  EXPECT_EQ(s2->row_chunk(row), edited) << "no snapshot held it: edited in place";
+  ExpectSameSnapshot(*s2, f0, "corrected back");
+
+  // A new context before most others (rows inserted) and a grasp's descriptor edited.
+  kg::Batch b;
+  b.Add(N("a_taught_ctx"), N(std::string(v::kTaskP)), N("handover"), kSrc);
+  b.Add(N("a_taught_ctx"), N(std::string(v::kObjectP)), N("mug_1"), kSrc);
+  b.Add(N("a_taught_x"), N(std::string(v::kContextP)), N("a_taught_ctx"), kSrc);
+  b.Add(N("a_taught_x"), N(std::string(v::kGraspP)), N("mug_1_grasp_5"), kSrc);
+  b.Add(N("a_taught_x"), N(std::string(v::kLabelValue)), kg::Term::Integer(1), kSrc);
+  ASSERT_TRUE(store->Apply(b).ok());
+  update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok());
+  ASSERT_FALSE(update->full) << update->reason;
+  auto s3 = (*examples)->Share();
+  ExpectSameSnapshot(*s3, *ExtractExamples(*store), "after a new context");
+  ExpectSameSnapshot(*s2, f0, "the snapshot held across the insertion");
+  EXPECT_EQ(s3->size(), s2->size() + 1);
+  // The chunk it joins copied (and split in two when it grew past twice the chunk size).
+  EXPECT_LE(NewChunks(*s2, *s3).first, 2u) << "one chunk copied, the ones after it shared though moved";
+  EXPECT_LT(NewChunks(*s2, *s3).second, s3->size() / 10);
+
+  const kg::Term grasp = N("pan_1_grasp_3");
+  kg::Batch edit;
+  for (const kg::Term& d : store->Objects(grasp, N(std::string(v::kDescriptor)))) edit.Remove(grasp, N(std::string(v::kDescriptor)), d);
+  edit.Add(grasp, N(std::string(v::kDescriptor)), kg::Term::FloatVector({9.0f, 9.0f, 9.0f}), kSrc);
+  ASSERT_TRUE(store->Apply(edit).ok());
+  update = (*examples)->Update(*store);
+  ASSERT_TRUE(update.ok());
+  ASSERT_FALSE(update->full) << update->reason;
+  EXPECT_EQ(update->grasps, 1u);
+  auto s4 = (*examples)->Share();
+  ExpectSameSnapshot(*s4, *ExtractExamples(*store), "after a grasp edit");
+  size_t copied = 0;
+  for (size_t i = 0; i < s4->grasp_count(); ++i) copied += s4->grasp_chunk(int(i)) != s3->grasp_chunk(int(i));
+  EXPECT_EQ(copied, size_t{1} << ExampleRows::kItemBits) << "one chunk of grasps copied";
+  for (size_t i = 0; i < s4->object_count(); ++i) EXPECT_EQ(s4->object_chunk(int(i)), s3->object_chunk(int(i)));
 }
 
 TEST(IncrementalExamples, AMalformedLabelIsExtractExamplesErrorAndIsFollowedOnceFixed) {
@@ -391,12 +530,7 @@ TEST(PrecedentWalk, RankersShareItAndANewOneReadsOnlyTheChange) {
   auto want = ExtractExamples(*store);
   ASSERT_TRUE(want.ok());
   ASSERT_EQ((*after)->size(), want->size());
-  EXPECT_TRUE((*after)->facts.empty()) << "a snapshot keeps no facts";
-  for (size_t r = 0; r < want->size(); ++r) {
-    EXPECT_EQ((*after)->examples[r].context, want->examples[r].context);
-    EXPECT_EQ((*after)->examples[r].label, want->examples[r].label);
-    EXPECT_EQ((*after)->grasp_of(r).grasp, want->grasp_of(r).grasp);
-  }
+  ExpectSameSnapshot(**after, *want, "the walk's snapshot after the teach");  // no facts
   auto fresh_alone = Ranker::FromModel(*store, model, "v");
   auto fresh_shared = Ranker::FromModel(*store, model, "v", walk);
   ASSERT_TRUE(fresh_alone.ok() && fresh_shared.ok());

@@ -48,6 +48,7 @@
 #include <string>
 #include <vector>
 
+#include "cage/embeddings/example_rows.h"
 #include "cage/embeddings/features.h"
 #include "cage/kg/status.h"
 #include "cage/kg/triple_store.h"
@@ -72,13 +73,20 @@ struct ExampleUpdate {
 // Whether a kept set holds the facts its walk read (see the guarantee above).
 enum class KeptFacts { kNone, kAll };
 
+// How a kept set holds its rows. kFlat: as one ExampleSet, set(), which training reads (the
+// retrainer's). kChunked: in chunks that snapshots share (Share, cage/embeddings/example_rows.h;
+// a PrecedentWalk's): set() then holds no rows, objects or grasps, labels_of nothing, and the
+// facts are never kept. The same rows either way, and changed_rows the same.
+enum class KeptLayout { kFlat, kChunked };
+
 class IncrementalExamples {
  public:
   // A full walk (ExtractExamples' result and errors).
   static StatusOr<std::unique_ptr<IncrementalExamples>> Extract(const kg::TripleStore& store,
                                                                 const FeatureOptions& options = {},
                                                                 ExampleUpdate* summary = nullptr,
-                                                                KeptFacts facts = KeptFacts::kNone);
+                                                                KeptFacts facts = KeptFacts::kNone,
+                                                                KeptLayout layout = KeptLayout::kFlat);
   ~IncrementalExamples();
   IncrementalExamples(const IncrementalExamples&) = delete;
   IncrementalExamples& operator=(const IncrementalExamples&) = delete;
@@ -87,13 +95,15 @@ class IncrementalExamples {
   // is left as it was and the next Update walks the whole graph.
   StatusOr<ExampleUpdate> Update(const kg::TripleStore& store);
 
+  // The kept rows (KeptLayout::kFlat; chunked: the options only).
   const ExampleSet& set() const;
-  // set() as it is now, shared and immutable: the next Update that changes the set copies it
-  // first while a share is held (copy on write), so a share never changes and costs no copy
-  // until then (PrecedentWalk's snapshots).
-  std::shared_ptr<const ExampleSet> Share() const;
+  // The rows as they are now, immutable (KeptLayout::kChunked; flat: null): the chunks of the
+  // kept set, shared. An Update copies a chunk it changes while a snapshot holds it, so a
+  // snapshot never changes, and neither it nor the update after it copies the whole set: an
+  // update after one label copies one chunk of rows at most (PrecedentWalk's snapshots).
+  std::shared_ptr<const ExampleRows> Share() const;
   // The label nodes of `row`'s (context, grasp) pair, the one that gave the row its label first
-  // (@pre row < set().size()).
+  // (@pre row < set().size(); chunked: none).
   std::vector<kg::TermId> labels_of(size_t row) const;
   // The store's graph_version() set() reflects.
   uint64_t graph_version() const;

@@ -2,11 +2,12 @@
 // precedents in explanations, kept current with the store instead of walked again by every
 // ranker. `cage serve` builds a ranker per model swap and per change other processes commit;
 // each used to walk the whole graph (ExtractExamples) before it served. With one PrecedentWalk
-// shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples, without
-// facts: precedents are quoted by their rows, never by the facts their walk read) brought up to
-// date with what changed since the last one, and shared as it is (IncrementalExamples::Share:
-// the next update copies the rows first, since the walk keeps its last snapshot; so the server
-// keeps one copy of the rows between swaps, two during one).
+// shared by them, a new ranker takes a snapshot: the kept set (IncrementalExamples, chunked,
+// without facts: precedents are quoted by their rows, never by the facts their walk read)
+// brought up to date with what changed since the last one, and shared as it is
+// (IncrementalExamples::Share, ExampleRows: the next update copies only the chunks it changes,
+// since the walk keeps its last snapshot; so the server keeps one copy of the rows, and a teach
+// costs a chunk of rows, not all of them: 274 MB and 150-260 ms at SG14000-R x100 before).
 //
 //   auto walk = std::make_shared<PrecedentWalk>(store);
 //   auto ranker = Ranker::FromModel(store, model, version, walk);   // Warm() takes a snapshot
@@ -34,14 +35,14 @@ class PrecedentWalk {
   // The store's labelled examples for `features` as of now: the previous snapshot when the
   // graph has not changed since (and the features are the same), otherwise a new one. Errors:
   // ExtractExamples'. `update`, when given, says how the kept set was brought up to date.
-  StatusOr<std::shared_ptr<const ExampleSet>> Snapshot(const FeatureOptions& features, ExampleUpdate* update = nullptr);
+  StatusOr<std::shared_ptr<const ExampleRows>> Snapshot(const FeatureOptions& features, ExampleUpdate* update = nullptr);
 
  private:
   const kg::TripleStore& store_;
   std::mutex mu_;
   FeatureOptions features_;
   std::unique_ptr<IncrementalExamples> examples_;
-  std::shared_ptr<const ExampleSet> snapshot_;
+  std::shared_ptr<const ExampleRows> snapshot_;
   uint64_t snapshot_version_ = 0;
 };
 
