@@ -10,8 +10,8 @@
 //
 // Rows are laid out as ExtractExamples lays them out: contexts by IRI, a context's rows by
 // (cage:graspIndex, grasp IRI). An update rebuilds the blocks of the contexts it touched and
-// splices them in (a few: each splice moves the rows after it once), or lays every row out
-// again in one pass (many).
+// splices them in (flat, a few: each splice moves the rows after it once; chunked, any number:
+// a splice edits one chunk, ChunkedRows), or lays every row out again in one pass (flat, many).
 //
 // Memory (why the containers are what they are): at SG14000-R x100 (896,000 rows, 10^6 terms)
 // node-based maps cost more than the rows. Labels are a vector indexed by term id (8 bytes a
@@ -130,9 +130,8 @@ struct IncrementalExamples::State {
   };
   std::unordered_map<TermId, Item> objects, grasps;
   std::unordered_map<TermId, std::vector<uint64_t>> dependents;  // node -> kind << 32 | item
-  // Objects and grasps some context uses and set holds (compaction's measure), kept by the
-  // items an update touches: was_live holds their liveness before it (counting every item
-  // again cost a few ms at SG14000-R x100, 67,000 map nodes, up to 100 ms on a loaded machine).
+  // Objects and grasps some context uses and set holds (compaction's measure), moved by the items
+  // an update touches (was_live: their liveness before it), not counted again over every item.
   size_t live_objects = 0, live_grasps = 0;
   std::unordered_map<TermId, bool> was_live_objects, was_live_grasps;
   static bool Live(const Item& item) { return !item.users.empty() && item.index >= 0; }

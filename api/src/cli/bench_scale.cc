@@ -92,6 +92,13 @@ api::TeachRequest ScaleTeach(int k, std::string teach_id) {
           .by = "cage bench scale"};
 }
 
+void SetUpdates(const std::vector<double>& ms, FactorResult* r) {
+  r->update_ms = Median(ms);
+  r->update_min_ms = ms.empty() ? 0 : *std::min_element(ms.begin(), ms.end());
+  r->update_max_ms = ms.empty() ? 0 : *std::max_element(ms.begin(), ms.end());
+  r->updates = static_cast<int>(ms.size());
+}
+
 double StatusMb(const char* key, int pid) {
   std::ifstream in(pid == 0 ? std::string("/proc/self/status") : "/proc/" + std::to_string(pid) + "/status");
   for (std::string line; std::getline(in, line);)
@@ -281,7 +288,7 @@ Status RunInProcess(const ScaleOptions& o, Prepared prepared, FactorResult* r) {
       if (u.full) return InternalError("the update after one label walked everything: " + u.reason);
       ms.push_back(u.seconds * 1e3);
     }
-    r->update_ms = Median(ms);
+    SetUpdates(ms, r);
   }
   r->rss_mb = StatusMb("VmRSS:");
   r->hwm_mb = StatusMb("VmHWM:");
@@ -375,11 +382,12 @@ void PrintFactor(const ScaleOptions& o, const FactorResult& r) {
       "%-8s x%-3d %zu triples, %zu labels: import %.2f s (CPU %.2f s, median of %d; RSS %.0f MB); walk %.2f s; train %d epochs %.2f s (CPU %.2f s; network %.2f s, "
       "head %.2f s; median of %d)\n"
       "     teach -> new model serving: median %.0f ms, slowest %.0f ms (%d of %d swapped: %s ms); extraction after one "
-      "label %.2f ms (median)\n"
+      "label %.2f ms (median; %.2f-%.2f ms over %d)\n"
       "     stored-grasp rank under load (%d clients): p50 %.1f us, p99 %.1f us (%zu requests, %zu failed); RSS of the "
       "server %.0f MB, peak %.0f MB\n",
       r.store, r.factor, r.triples, r.labels, r.import_s, r.import_cpu_s, r.import_runs, r.import_rss_mb, r.walk_s, o.epochs, r.train_s, r.train_cpu_s, r.train_network_s, r.train_head_s, r.train_runs, Median(d),
-      d.empty() ? 0.0 : *std::max_element(d.begin(), d.end()), r.swapped, o.teaches, each.c_str(), r.update_ms, o.clients,
+      d.empty() ? 0.0 : *std::max_element(d.begin(), d.end()), r.swapped, o.teaches, each.c_str(), r.update_ms, r.update_min_ms,
+      r.update_max_ms, r.updates, o.clients,
       r.rank_p50_us, r.rank_p99_us, r.ranks, r.rank_failures, r.rss_mb, r.hwm_mb);
   std::fflush(stdout);
 }

@@ -45,6 +45,8 @@ struct FactorResult {
   double train_network_s = 0, train_head_s = 0;  // of train_s: the network's epochs, the head's fit
   int import_runs = 1, train_runs = 1;            // imports and trainings timed (the medians are kept)
   double update_ms = 0;  // extraction after one label, median
+  double update_min_ms = 0, update_max_ms = 0;  // and its spread
+  int updates = 0;       // extractions timed
   double teach_ms[kMaxTeaches] = {};  // commit (in process) or send (DDS) -> new model serving, each teach
   int swapped = 0;
   double rank_p50_us = 0, rank_p99_us = 0;
@@ -65,6 +67,9 @@ StatusOr<Prepared> Prepare(const ScaleOptions& o, int factor, const std::string&
 // The k-th label both modes teach: object 0's grasps in turn under pour / filled, alternately
 // not suitable and suitable.
 api::TeachRequest ScaleTeach(int k, std::string teach_id);
+
+// The extractions after one label timed (ms): their median, fastest, slowest and count into `r`.
+void SetUpdates(const std::vector<double>& ms, FactorResult* r);
 
 // VmRSS: / VmHWM: of /proc/<pid>/status (pid 0: this process), MB; 0 if unreadable.
 double StatusMb(const char* key, int pid = 0);

@@ -196,7 +196,7 @@ Status RunServed(const ScaleOptions& o, int factor, const std::string& location,
     const size_t e = line.find("extract ");
     if (e != std::string::npos) extract_ms.push_back(std::atof(line.c_str() + e + 8));
   }
-  r->update_ms = Median(extract_ms);
+  SetUpdates(extract_ms, r);
   if (r->swapped < o.teaches)
     std::printf("     %d of %d teaches served no new model within 120 s (see %s)\n", o.teaches - r->swapped, o.teaches,
                 log.c_str());

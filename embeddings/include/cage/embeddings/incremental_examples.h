@@ -32,6 +32,7 @@
 // set().facts are empty. Training, the retrainer's check slice and a ranker's precedents read
 // rows only, and the facts (a kg::Statement per fact the walk read, descriptor vectors
 // included), with node-based maps, made a kept set 938 MB at SG14000-R x100 (274 MB without).
+// In the chunked layout (KeptLayout::kChunked) the same holds for Share()'s rows.
 // What differs is bookkeeping no caller reads by position: the order of set().objects, set().grasps and
 // set().facts (indices into them are consistent), which may also hold entries no row uses.
 // Training reads rows only, so a model trained on set() equals one trained on ExtractExamples'.
