@@ -27,6 +27,16 @@ std::vector<std::shared_ptr<const std::vector<T>>> InChunks(std::vector<T>& item
   return out;
 }
 
+// Whether only the kept set holds `chunk`. Other owners appear only through Share (this thread)
+// and may only go away meanwhile, so a count of 1 stays 1; the fence orders a reader's last reads,
+// before its release, before the edit that follows.
+template <class T>
+bool Unshared(const std::shared_ptr<T>& chunk) {
+  if (chunk.use_count() > 1) return false;
+  std::atomic_thread_fence(std::memory_order_acquire);
+  return true;
+}
+
 }  // namespace
 
 // ---- ExampleRows -------------------------------------------------------------------------------
@@ -93,7 +103,7 @@ size_t ChunkedRows::ChunkOfBlock(size_t p) const {
 }
 
 ExampleRowChunk& ChunkedRows::Edit(size_t j) {
-  if (chunks_[j].use_count() > 1) chunks_[j] = std::make_shared<ExampleRowChunk>(*chunks_[j]);
+  if (!Unshared(chunks_[j])) chunks_[j] = std::make_shared<ExampleRowChunk>(*chunks_[j]);
   return *chunks_[j];
 }
 
@@ -102,7 +112,7 @@ void ChunkedRows::Splice(size_t p, bool exists, std::vector<Example>&& rows) {
   // A new block after the last starts a new chunk when the last is full (a full walk appends
   // its blocks in order), the full one's spare room given back.
   if (chunks_.empty() || (!exists && p == blocks() && chunks_.back()->rows.size() >= chunk_rows_)) {
-    if (!chunks_.empty() && chunks_.back().use_count() == 1) chunks_.back()->rows.shrink_to_fit();
+    if (!chunks_.empty() && Unshared(chunks_.back())) chunks_.back()->rows.shrink_to_fit();
     chunks_.push_back(std::make_shared<ExampleRowChunk>());
     first_row_.push_back(first_row_.back());
     first_block_.push_back(first_block_.back());
@@ -169,7 +179,7 @@ int ChunkedRows::Put(std::vector<std::shared_ptr<std::vector<T>>>& chunks, size_
     chunks.back()->reserve(size_t{1} << ExampleRows::kItemBits);
   }
   std::shared_ptr<std::vector<T>>& chunk = chunks[hi];
-  if (chunk.use_count() > 1) {  // a snapshot holds it: it keeps the old one
+  if (!Unshared(chunk)) {  // a snapshot holds it: it keeps the old one
     auto copy = std::make_shared<std::vector<T>>();
     copy->reserve(size_t{1} << ExampleRows::kItemBits);
     copy->assign(chunk->begin(), chunk->end());
