@@ -36,11 +36,12 @@
 // What differs is bookkeeping no caller reads by position: the order of set().objects, set().grasps and
 // set().facts (indices into them are consistent), which may also hold entries no row uses.
 // Training reads rows only, so a model trained on set() equals one trained on ExtractExamples'.
-// When the graph holds a malformed label or context, Update returns ExtractExamples' error and
-// the next Update walks everything again.
+// When the graph holds a malformed label or context, Update returns ExtractExamples' error; after
+// any failed Update the next one walks everything again.
 //
 // Thread safety: none of its own. Extract and Update read the store: the caller holds
-// store.LockForReading() if another thread may Apply or Refresh.
+// store.LockForReading() if another thread may Apply or Refresh. A snapshot (Share) may be read
+// and released on any thread while the kept set is updated.
 #pragma once
 
 #include <cstddef>
