@@ -10,8 +10,8 @@
 //
 // Rows are laid out as ExtractExamples lays them out: contexts by IRI, a context's rows by
 // (cage:graspIndex, grasp IRI). An update rebuilds the blocks of the contexts it touched and
-// splices them in (a few: each splice moves the rows after it once), or lays every row out
-// again in one pass (many).
+// splices them in (flat, a few: each splice moves the rows after it once; chunked, any number:
+// a splice edits one chunk, ChunkedRows), or lays every row out again in one pass (flat, many).
 //
 // Memory (why the containers are what they are): at SG14000-R x100 (896,000 rows, 10^6 terms)
 // node-based maps cost more than the rows. Labels are a vector indexed by term id (8 bytes a
@@ -28,6 +28,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "example_rows_internal.h"
 #include "features_internal.h"
 
 namespace cage::embeddings {
@@ -78,9 +79,14 @@ std::string ExampleUpdate::ToString() const {
 struct IncrementalExamples::State {
   FeatureOptions options;
   bool keep_facts = false;
-  // The kept set, shared by Share(): copied before an update changes it while a share is held.
-  std::shared_ptr<ExampleSet> held = std::make_shared<ExampleSet>();
-  ExampleSet* set = held.get();
+  // The kept set. Flat (KeptLayout::kFlat): its rows, groups, objects and grasps in `set`.
+  // Chunked: in `chunks`, shared by Share() (`set` holds the options and the facts only; the
+  // walk of an object or a grasp writes into `walked`, moved into chunks).
+  bool chunked = false;
+  ExampleSet kept;
+  ExampleSet* set = &kept;
+  ChunkedRows chunks;
+  ExampleSet walked;
   // This update's fact pool: de-duplicates within one update only, since a pool keys a vector
   // literal by subject and predicate and ignores provenance, and both may have changed since.
   // It fills set.facts when the facts are kept, else `scratch` (emptied after the update).
@@ -124,7 +130,34 @@ struct IncrementalExamples::State {
   };
   std::unordered_map<TermId, Item> objects, grasps;
   std::unordered_map<TermId, std::vector<uint64_t>> dependents;  // node -> kind << 32 | item
+  // Objects and grasps some context uses and set holds (compaction's measure), moved by the items
+  // an update touches (was_live: their liveness before it), not counted again over every item.
   size_t live_objects = 0, live_grasps = 0;
+  std::unordered_map<TermId, bool> was_live_objects, was_live_grasps;
+  static bool Live(const Item& item) { return !item.users.empty() && item.index >= 0; }
+  // Before an item's users or index change.
+  void Touch(std::unordered_map<TermId, bool>& was_live, TermId id, const Item& item) { was_live.try_emplace(id, Live(item)); }
+  void AddUser(std::unordered_map<TermId, bool>& was_live, TermId id, Item& item, TermId c) {
+    Touch(was_live, id, item);
+    InsertSorted(item.users, c);
+  }
+  void DropUser(std::unordered_map<TermId, bool>& was_live, TermId id, Item& item, TermId c) {
+    Touch(was_live, id, item);
+    EraseSorted(item.users, c);
+  }
+  // After an update: the counts moved by what it touched (after a full walk, counted).
+  void CountLive(bool full) {
+    if (full) {
+      live_objects = live_grasps = 0;
+      for (const auto& [o, item] : objects) live_objects += Live(item);
+      for (const auto& [g, item] : grasps) live_grasps += Live(item);
+    } else {
+      for (const auto& [o, before] : was_live_objects) live_objects += Live(objects.at(o)) - static_cast<size_t>(before);
+      for (const auto& [g, before] : was_live_grasps) live_grasps += Live(grasps.at(g)) - static_cast<size_t>(before);
+    }
+    was_live_objects = {};
+    was_live_grasps = {};
+  }
 
   // Terms the update needs, looked up once per store.
   struct Ids {
@@ -163,7 +196,7 @@ struct IncrementalExamples::State {
       const bool emptied = end == lo;
       cit->second.pairs.erase(end, hi);
       if (emptied)
-        if (auto git = grasps.find(label.grasp); git != grasps.end()) EraseSorted(git->second.users, label.context);
+        if (auto git = grasps.find(label.grasp); git != grasps.end()) DropUser(was_live_grasps, label.grasp, git->second, label.context);
     }
     blocks.insert(label.context);
   }
@@ -198,9 +231,14 @@ struct IncrementalExamples::State {
     for (const auto& [term, value] : values) at = pairs.insert(at, {label.grasp, Candidate{term, l, value}}) + 1;
     auto [git, new_grasp] = grasps.try_emplace(label.grasp);
     if (new_grasp || git->second.users.empty()) dirty_grasps.insert(label.grasp);  // unused ones are not kept current
-    InsertSorted(git->second.users, label.context);
+    AddUser(was_live_grasps, label.grasp, git->second, label.context);
     blocks.insert(label.context);
-    if (labels.size() <= l) labels.resize(store.term_count(), Label{});
+    if (labels.size() <= l) {
+      // A quarter more than the terms now: each teach makes new terms, and growing a vector of
+      // every term (8 bytes each) by doubling copied 35 MB at SG14000-R x100 on the first one.
+      if (labels.capacity() <= l) labels.reserve(store.term_count() + store.term_count() / 4);
+      labels.resize(store.term_count(), Label{});
+    }
     labels[l] = label;
   }
 
@@ -210,7 +248,7 @@ struct IncrementalExamples::State {
     if (it == contexts.end()) return;
     Context& ctx = it->second;
     if (ctx.pairs.empty()) {  // no label names it any more
-      if (auto oit = objects.find(ctx.object); oit != objects.end()) EraseSorted(oit->second.users, c);
+      if (auto oit = objects.find(ctx.object); oit != objects.end()) DropUser(was_live_objects, ctx.object, oit->second, c);
       bad_contexts.erase(c);
       contexts.erase(it);
       return;
@@ -218,7 +256,7 @@ struct IncrementalExamples::State {
     const kg::Term& node = store.term(c);
     auto task = FirstStatement(store, node, vocab::Node(vocab::kTaskP));
     auto object = FirstStatement(store, node, vocab::Node(vocab::kObjectP));
-    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) EraseSorted(oit->second.users, c);
+    if (auto oit = objects.find(ctx.object); ctx.object && oit != objects.end()) DropUser(was_live_objects, ctx.object, oit->second, c);
     ctx.facts.clear();
     ctx.state.clear();
     ctx.valid = task && object;
@@ -238,7 +276,7 @@ struct IncrementalExamples::State {
     ctx.object = *store.Lookup(object->object);
     auto [oit, fresh] = objects.try_emplace(ctx.object);
     if (fresh || oit->second.users.empty()) dirty_objects.insert(ctx.object);  // unused ones are not kept current
-    InsertSorted(oit->second.users, c);
+    AddUser(was_live_objects, ctx.object, oit->second, c);
   }
 
   // ---- Objects and grasps (written into set) ---------------------------------------------
@@ -270,8 +308,12 @@ struct IncrementalExamples::State {
   Status WalkObjectInto(const kg::TripleStore& store, TermId o) {
     Item& item = objects.at(o);
     if (item.users.empty()) return Status::Ok();  // walked when a context uses it again
-    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, *set));
-    if (item.index >= 0) {
+    CAGE_ASSIGN_OR_RETURN(ObjectEntry entry, WalkObject(store, store.term(o), options, *pool, chunked ? walked : *set));
+    Touch(was_live_objects, o, item);
+    if (chunked) {
+      item.index = chunks.PutObject(item.index, std::move(walked.objects.back()));
+      walked.objects.clear();
+    } else if (item.index >= 0) {
       set->objects[item.index] = std::move(set->objects.back());
       set->objects.pop_back();
     } else {
@@ -287,8 +329,12 @@ struct IncrementalExamples::State {
     Item& item = grasps.at(g);
     if (item.users.empty()) return Status::Ok();
     const kg::Term& node = store.term(g);
-    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, *set));
-    if (item.index >= 0) {
+    CAGE_ASSIGN_OR_RETURN(GraspEntry entry, WalkGrasp(store, node, options, *pool, chunked ? walked : *set));
+    Touch(was_live_grasps, g, item);
+    if (chunked) {
+      item.index = chunks.PutGrasp(item.index, std::move(walked.grasps.back()));
+      walked.grasps.clear();
+    } else if (item.index >= 0) {
       set->grasps[item.index] = std::move(set->grasps.back());
       set->grasps.pop_back();
     } else {
@@ -368,18 +414,30 @@ struct IncrementalExamples::State {
     return g;
   }
 
+  // Where context c's block is in set.contexts (block_context), or would be.
+  size_t BlockPosition(const kg::TripleStore& store, TermId c) const {
+    const std::string& text = Text(store, c);
+    return static_cast<size_t>(std::lower_bound(block_context.begin(), block_context.end(), text,
+                                                [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
+                               block_context.begin());
+  }
+
   // Replaces context c's block by its rows now (few touched contexts).
   void Splice(const kg::TripleStore& store, TermId c, std::unordered_map<TermId, std::vector<bool>>* changed) {
     std::vector<Example> rows;
     std::vector<std::pair<TermId, TermId>> labels_of;
     std::vector<bool> flags;
     BuildBlock(store, c, &rows, &labels_of, &flags);
-    const std::string& text = Text(store, c);
-    const size_t p = static_cast<size_t>(
-        std::lower_bound(block_context.begin(), block_context.end(), text,
-                         [&](TermId a, const std::string& t) { return Text(store, a) < t; }) -
-        block_context.begin());
+    const size_t p = BlockPosition(store, c);
     const bool exists = p < block_context.size() && block_context[p] == c;
+    if (chunked) {  // the chunk of the block edited, the others untouched
+      const bool rows_now = !rows.empty();
+      chunks.Splice(p, exists, std::move(rows));
+      if (exists && !rows_now) block_context.erase(block_context.begin() + static_cast<ptrdiff_t>(p));
+      if (!exists && rows_now) block_context.insert(block_context.begin() + static_cast<ptrdiff_t>(p), c);
+      if (rows_now) (*changed)[c] = std::move(flags);
+      return;
+    }
     const size_t begin = exists ? set->contexts[p].rows.front()
                                 : (p < set->contexts.size() ? set->contexts[p].rows.front() : set->examples.size());
     const size_t old_n = exists ? set->contexts[p].rows.size() : 0, new_n = rows.size();
@@ -490,9 +548,9 @@ struct IncrementalExamples::State {
   // ---- One update ---------------------------------------------------------------------------
   void Reset() {
     const FeatureOptions keep = options;
-    held = std::make_shared<ExampleSet>();  // a share of the old one keeps it
-    set = held.get();
+    kept = ExampleSet();
     set->options = keep;
+    chunks.Clear();  // a snapshot keeps its chunks
     row_pair.clear();
     block_context.clear();
     labels.clear();
@@ -502,6 +560,8 @@ struct IncrementalExamples::State {
     objects.clear();
     grasps.clear();
     dependents.clear();
+    was_live_objects.clear();
+    was_live_grasps.clear();
   }
 
   // Which labels, contexts, objects and grasps `changes` touch; false: walk everything (why in
@@ -554,33 +614,32 @@ struct IncrementalExamples::State {
     for (TermId g : dirty_grasps)
       if (grasps.count(g)) CAGE_RETURN_IF_ERROR(WalkGraspInto(store, g));
     std::unordered_map<TermId, std::vector<bool>> changed;
-    if (full || blocks.size() > kSpliceLimit) {
+    if (!chunked && (full || blocks.size() > kSpliceLimit)) {
       LayOut(store, &changed);
-    } else {
+    } else {  // chunked: a splice edits one chunk, in order a full walk appends them
       std::vector<TermId> touched(blocks.begin(), blocks.end());
+      if (chunked) std::sort(touched.begin(), touched.end(), [&](TermId a, TermId b) { return Text(store, a) < Text(store, b); });
       for (TermId c : touched) Splice(store, c, &changed);
     }
     if (!full)
-      for (size_t q = 0; q < set->contexts.size() && !changed.empty(); ++q) {
-        auto it = changed.find(block_context[q]);
-        if (it == changed.end()) continue;
-        for (size_t k = 0; k < it->second.size(); ++k)
-          if (it->second[k]) summary.changed_rows.push_back(set->contexts[q].rows[k]);
-        changed.erase(it);
+      for (const auto& [c, flags] : changed) {
+        const size_t q = BlockPosition(store, c);  // there: its block has rows (changed holds no empty one)
+        for (size_t k = 0; k < flags.size(); ++k)
+          if (flags[k]) summary.changed_rows.push_back(chunked ? chunks.BlockStart(q) + k : set->contexts[q].rows[k]);
       }
     std::sort(summary.changed_rows.begin(), summary.changed_rows.end());
-    live_objects = live_grasps = 0;
-    for (const auto& [o, item] : objects) live_objects += !item.users.empty() && item.index >= 0;
-    for (const auto& [g, item] : grasps) live_grasps += !item.users.empty() && item.index >= 0;
+    CountLive(full);
     if (full) facts_at_full = set->facts.size();
     broken = false;
     return Status::Ok();
   }
 
+  size_t Rows() const { return chunked ? chunks.size() : set->size(); }
+
   StatusOr<ExampleUpdate> Run(const kg::TripleStore& store, bool first) {
     const auto start = std::chrono::steady_clock::now();
     summary = ExampleUpdate{};
-    summary.rows_before = set->size();
+    summary.rows_before = Rows();
     dirty_labels.clear();
     dirty_contexts.clear();
     dirty_objects.clear();
@@ -601,17 +660,15 @@ struct IncrementalExamples::State {
       }
     }
     // Compaction: more than half of what is kept no longer used.
-    if (!full && (set->objects.size() > 2 * live_objects + 64 || set->grasps.size() > 2 * live_grasps + 256 ||
+    const size_t objects_kept = chunked ? chunks.object_count() : set->objects.size();
+    const size_t grasps_kept = chunked ? chunks.grasp_count() : set->grasps.size();
+    if (!full && (objects_kept > 2 * live_objects + 64 || grasps_kept > 2 * live_grasps + 256 ||
                   set->facts.size() > 2 * facts_at_full + 4096)) {
       full = true;
       summary.reason = "compaction";
     }
     summary.full = full;
     if (full) Reset();
-    else if (held.use_count() > 1) {  // shared (Share): the share keeps what it had
-      held = std::make_shared<ExampleSet>(*held);
-      set = held.get();
-    }
     pooled = keep_facts ? &set->facts : &scratch;
     FactPool local(keep_facts ? &set->facts : &scratch);
     pool = &local;
@@ -622,9 +679,12 @@ struct IncrementalExamples::State {
     scratch = std::vector<kg::Statement>();
     for (auto* ids : {&dirty_labels, &dirty_contexts, &dirty_objects, &dirty_grasps, &blocks})
       *ids = std::unordered_set<TermId>();
-    CAGE_RETURN_IF_ERROR(applied);
+    if (!applied.ok()) {
+      broken = true;  // the maps may have run ahead of set: start again next time
+      return applied;
+    }
     version = now;
-    summary.rows_after = set->size();
+    summary.rows_after = Rows();
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return summary;
   }
@@ -635,10 +695,14 @@ IncrementalExamples::~IncrementalExamples() = default;
 
 StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(const kg::TripleStore& store,
                                                                             const FeatureOptions& options,
-                                                                            ExampleUpdate* summary, KeptFacts facts) {
+                                                                            ExampleUpdate* summary, KeptFacts facts,
+                                                                            KeptLayout layout) {
+  if (facts == KeptFacts::kAll && layout == KeptLayout::kChunked)
+    return InvalidArgumentError("IncrementalExamples: a chunked kept set keeps no facts (its snapshots hold none)");
   auto state = std::make_unique<State>();
   state->options = options;
   state->keep_facts = facts == KeptFacts::kAll;
+  state->chunked = layout == KeptLayout::kChunked;
   state->set->options = options;
   CAGE_ASSIGN_OR_RETURN(ExampleUpdate done, state->Run(store, /*first=*/true));
   if (summary) *summary = std::move(done);
@@ -648,8 +712,11 @@ StatusOr<std::unique_ptr<IncrementalExamples>> IncrementalExamples::Extract(cons
 StatusOr<ExampleUpdate> IncrementalExamples::Update(const kg::TripleStore& store) { return state_->Run(store, false); }
 
 const ExampleSet& IncrementalExamples::set() const { return *state_->set; }
-std::shared_ptr<const ExampleSet> IncrementalExamples::Share() const { return state_->held; }
+std::shared_ptr<const ExampleRows> IncrementalExamples::Share() const {
+  return state_->chunked ? state_->chunks.Share(state_->options) : nullptr;
+}
 std::vector<kg::TermId> IncrementalExamples::labels_of(size_t row) const {
+  if (state_->chunked) return {};
   const auto [c, g] = state_->row_pair[row];
   auto [lo, hi] = state_->contexts.at(c).Pair(g);
   std::vector<Candidate> cands;
