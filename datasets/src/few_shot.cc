@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdio>
 #include <initializer_list>
+#include <limits>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -16,6 +18,8 @@
 #include <set>
 #include <sstream>
 #include <thread>
+
+#include "cage/embeddings/class_agnostic.h"
 
 namespace cage::datasets {
 
@@ -153,6 +157,12 @@ StatusOr<std::vector<Arm>> RunRandom(const ExampleSet& set, const Split& split, 
   return arms;
 }
 
+// Whether `model` scores `cls`'s grasps with its class-agnostic head rather than the network.
+bool ScoredByHead(const embeddings::WideDeepModel& model, const std::string& cls) {
+  const embeddings::ClassAgnosticHead* head = model.class_agnostic_head();
+  return head != nullptr && !head->Fitted(cls);
+}
+
 // Scores both strategies per shots entry into `out`: each on the grasps it did not teach
 // (unpaired) and both on the grasps neither taught (paired, with the per-context APs).
 Status ScoreArms(const ExampleSet& set, const Split& split, const std::vector<Arm>& asked,
@@ -171,6 +181,7 @@ Status ScoreArms(const ExampleSet& set, const Split& split, const std::vector<Ar
     for (const auto& [context, ap] : pr.context_ap) paired.random_ap.push_back(ap);
     paired.test = PairedTTest(paired.ask_ap, paired.random_ap);
     out->paired.push_back(std::move(paired));
+    out->scored_by_head.push_back(ScoredByHead(*asked[s].model, split.held_out_class));
   }
   return Status::Ok();
 }
@@ -302,6 +313,109 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   return report;
 }
 
+namespace {
+
+// RunLabelValues for one held-out class.
+StatusOr<std::vector<LabelValue>> ClassLabelValues(const ExampleSet& set, const Split& split, const FewShotOptions& options,
+                                                   const std::vector<embeddings::LabelCriterion>& criteria) {
+  embeddings::ModelOptions mo = options.model;
+  mo.seed = split.seed;
+  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
+                        embeddings::WideDeepModel::Train(set, split.train_rows, mo));
+  const bool head = ScoredByHead(*base, split.held_out_class);
+  // Each criterion's first pick per context, from the untaught model (as Ask at k = 1: nothing
+  // labelled anywhere yet).
+  std::vector<std::vector<std::vector<int>>> rank(split.test_contexts.size());  // [context][criterion][grasp]
+  std::vector<Eigen::MatrixXd> p(split.test_contexts.size());
+  size_t longest = 0;
+  for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+    const std::vector<size_t>& rows = set.contexts[split.test_contexts[i]].rows;
+    longest = std::max(longest, rows.size());
+    CAGE_ASSIGN_OR_RETURN(p[i], base->Predict(set, rows));
+    for (embeddings::LabelCriterion c : criteria) {
+      embeddings::LabelQueryOptions ask = options.ask;
+      ask.count = static_cast<int>(rows.size()), ask.criterion = c;
+      std::vector<int>& order = rank[i].emplace_back(rows.size(), static_cast<int>(rows.size()));
+      int place = 0;
+      for (const embeddings::LabelPick& pick : embeddings::PickLabels(set, rows, p[i], {}, {}, ask)) order[pick.candidate] = place++;
+    }
+  }
+  std::vector<LabelValue> out;
+  for (size_t t = 0; t < longest; ++t) {
+    Arm arm;
+    arm.taught.resize(split.test_contexts.size());
+    for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+      const std::vector<size_t>& rows = set.contexts[split.test_contexts[i]].rows;
+      if (t < rows.size()) arm.taught[i] = {rows[t]};
+    }
+    CAGE_RETURN_IF_ERROR(Teach(set, split, *base, options, &arm));
+    const Split scored = Remaining(split, {&arm.taught});
+    CAGE_ASSIGN_OR_RETURN(SplitScore before, Score(set, scored, *base));
+    CAGE_ASSIGN_OR_RETURN(SplitScore after, Score(set, scored, *arm.model));
+    const std::map<size_t, double> ap_before(before.context_ap.begin(), before.context_ap.end());
+    const std::map<size_t, double> ap_after(after.context_ap.begin(), after.context_ap.end());
+    const bool head_after = ScoredByHead(*arm.model, split.held_out_class);
+    for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+      if (arm.taught[i].empty()) continue;
+      const size_t c = split.test_contexts[i];
+      LabelValue v;
+      v.held_out_class = split.held_out_class;
+      v.context = c, v.row = arm.taught[i][0], v.label = set.examples[v.row].label;
+      v.p_suitable = p[i](static_cast<Eigen::Index>(t), embeddings::kColSuitable);
+      v.head = head, v.head_after = head_after;
+      const double nan = std::numeric_limits<double>::quiet_NaN();
+      v.ap_before = ap_before.count(c) ? ap_before.at(c) : nan;
+      v.ap_after = ap_after.count(c) ? ap_after.at(c) : nan;
+      for (size_t k = 0; k < criteria.size(); ++k) v.rank_by.push_back(rank[i][k][t]);
+      out.push_back(std::move(v));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+StatusOr<std::vector<LabelValue>> RunLabelValues(const ExampleSet& set, const FewShotOptions& options,
+                                                 const std::vector<embeddings::LabelCriterion>& criteria) {
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  SplitOptions split_options;
+  split_options.seed = options.seed;
+  CAGE_ASSIGN_OR_RETURN(std::vector<Split> splits, MakeSplits(set, Protocol::kClassAllTasks, split_options));
+  std::vector<StatusOr<std::vector<LabelValue>>> per(splits.size(), std::vector<LabelValue>{});
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    for (size_t i = next++; i < splits.size(); i = next++) per[i] = ClassLabelValues(set, splits[i], options, criteria);
+  };
+  const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(splits.size())));
+  std::vector<std::thread> threads;
+  for (int j = 1; j < jobs; ++j) threads.emplace_back(work);
+  work();
+  for (auto& t : threads) t.join();
+  std::vector<LabelValue> out;
+  for (size_t i = 0; i < splits.size(); ++i) {
+    if (!per[i].ok()) return per[i].status().WithContext("label values, class " + splits[i].held_out_class);
+    out.insert(out.end(), per[i]->begin(), per[i]->end());
+  }
+  return out;
+}
+
+std::string LabelValuesToJsonLines(const ExampleSet& set, const std::vector<LabelValue>& values) {
+  std::string out;
+  auto number = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  for (const LabelValue& v : values) {
+    const embeddings::ContextGroup& c = set.contexts[v.context];
+    nlohmann::json j{{"class", v.held_out_class},     {"context", c.context},    {"task", c.task},
+                     {"state", c.state},              {"object", c.object},      {"row", v.row},
+                     {"grasp", set.grasp_of(v.row).grasp}, {"label", v.label}, {"p_suitable", v.p_suitable},
+                     {"head", v.head},                {"head_after", v.head_after}, {"ap_before", number(v.ap_before)},
+                     {"ap_after", number(v.ap_after)}, {"rank_by", v.rank_by},
+                     {"site", set.grasp_of(v.row).site},  {"kind", set.grasp_of(v.row).kind},
+                     {"region", set.grasp_of(v.row).region}};
+    out += j.dump() + "\n";
+  }
+  return out;
+}
+
 std::string FormatFewShotTable(const FewShotReport& report) {
   const FewShotOptions& o = report.options;
   std::ostringstream s;
@@ -352,6 +466,15 @@ std::string FormatFewShotTable(const FewShotReport& report) {
         Paired{false}, contexts);
   table("Unpaired: each strategy on the grasps IT did not teach (different grasps per strategy)", Unpaired{true},
         Unpaired{false}, contexts);
+  s << "\nscored by (the asked strategy's model, per k; the random one's switches at the same k):";
+  for (size_t k = 0; k < o.shots.size(); ++k) {
+    int heads = 0;
+    for (const FewShotClass& c : report.classes) heads += k < c.scored_by_head.size() && c.scored_by_head[k];
+    std::snprintf(buf, sizeof buf, " k=%d %s", o.shots[k],
+                  heads == 0 ? "network" : heads == static_cast<int>(report.classes.size()) ? "head" : "mixed");
+    s << buf;
+  }
+  s << " (head: the class-agnostic head, the class unfamiliar)\n";
   s << "\nPaired t-test over contexts (AP asked - AP random on the grasps neither taught), per k:\n";
   auto test_row = [&](const std::string& name, const FewShotPaired& p, int k) {
     std::snprintf(buf, sizeof buf, "  %-8s k=%d: mean difference %+.4f, t %+.2f, n %zu, p %.3g\n", name.c_str(), k,
@@ -421,6 +544,7 @@ std::string FewShotToJson(const FewShotReport& report) {
                             {"paired", PairedJson(c.paired)},
                             {"criterion", c.criterion},
                             {"choice_scores", c.choice_scores},
+                            {"scored_by_head", c.scored_by_head},
                             {"seconds", c.seconds}});
   j["ask_mean"] = report.ask_mean;
   j["random_mean"] = report.random_mean;

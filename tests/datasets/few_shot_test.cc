@@ -5,6 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <map>
+
 #include "../embeddings/toy_graph.h"
 #include "cage/datasets/evaluation.h"
 
@@ -116,6 +120,52 @@ TEST(FewShot, TheCriterionIsChosenOnTheTrainingClassesAlone) {
   EXPECT_EQ(again->classes[0].choice_scores, report->classes[0].choice_scores);
   EXPECT_NE(again->classes[1].choice_scores, report->classes[1].choice_scores);
   EXPECT_NE(FormatFewShotTable(*report).find("chosen on the training classes"), std::string::npos);
+}
+
+TEST(FewShot, LabelValuesTeachEachGraspPositionAndScoreTheOtherGrasps) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions options = Small();
+  const std::vector<embeddings::LabelCriterion> criteria = {embeddings::LabelCriterion::kSpread,
+                                                            embeddings::LabelCriterion::kSuitable};
+  auto values = RunLabelValues(set, options, criteria);
+  ASSERT_TRUE(values.ok()) << values.status().ToString();
+  auto splits = MakeSplits(set, Protocol::kClassAllTasks, {.seed = options.seed});
+  ASSERT_TRUE(splits.ok());
+  // One value per grasp of every held-out context: each grasp taught once.
+  size_t held_out_rows = 0;
+  for (const Split& s : *splits) held_out_rows += s.test_rows.size();
+  ASSERT_EQ(values->size(), held_out_rows);
+  std::map<size_t, std::vector<const LabelValue*>> by_context;
+  for (const LabelValue& v : *values) by_context[v.context].push_back(&v);
+  for (const auto& [context, list] : by_context) {
+    const std::vector<size_t>& rows = set.contexts[context].rows;
+    ASSERT_EQ(list.size(), rows.size());
+    std::vector<int> picks(criteria.size(), 0);
+    for (const LabelValue* v : list) {
+      EXPECT_NE(std::find(rows.begin(), rows.end(), v->row), rows.end());
+      EXPECT_EQ(v->label, set.examples[v->row].label);
+      EXPECT_TRUE(v->p_suitable >= 0 && v->p_suitable <= 1);
+      // The AP before and after are over the same grasps: both defined or neither.
+      EXPECT_EQ(std::isnan(v->ap_before), std::isnan(v->ap_after));
+      ASSERT_EQ(v->rank_by.size(), criteria.size());
+      for (size_t k = 0; k < criteria.size(); ++k) picks[k] += v->rank_by[k] == 0;
+    }
+    // Each criterion's first pick is exactly one grasp of the context.
+    for (int n : picks) EXPECT_EQ(n, 1) << set.contexts[context].context;
+  }
+  // The untaught model scores the class it never saw with its head; one label in every context
+  // makes it familiar (the network scores it).
+  for (const LabelValue& v : *values) EXPECT_TRUE(v.head && !v.head_after) << v.held_out_class;
+  const std::string lines = LabelValuesToJsonLines(set, *values);
+  EXPECT_EQ(static_cast<size_t>(std::count(lines.begin(), lines.end(), '\n')), values->size());
+  EXPECT_NE(lines.find("\"ap_after\""), std::string::npos);
+  auto report = RunFewShot(set, options);
+  ASSERT_TRUE(report.ok());
+  for (const FewShotClass& c : report->classes) {
+    ASSERT_EQ(c.scored_by_head.size(), options.shots.size());
+    EXPECT_TRUE(c.scored_by_head[0]);
+    EXPECT_FALSE(c.scored_by_head[1]);
+  }
 }
 
 TEST(FewShot, BadOptionsAreTypedErrorsNamingTheField) {

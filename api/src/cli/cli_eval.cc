@@ -34,7 +34,7 @@ struct EvalArgs {
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
   // --protocol few-shot (datasets/few_shot.h)
-  std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose;
+  std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose, ask_values;
   double ask_radius = 1.0, warm_learning_rate = 3e-3;
   int warm_epochs = 3, taught_weight = 20;
 };
@@ -102,6 +102,19 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
   if (Status s = options.Validate(); !s.ok()) {
     std::cerr << "cage eval: few-shot: " << s.message() << "\n";
     return kExitUsage;
+  }
+  if (!args.ask_values.empty()) {  // the diagnostic instead of the protocol
+    auto values = datasets::RunLabelValues(set, options, options.choose_from);
+    if (!values.ok()) {
+      std::cerr << "cage eval: " << values.status().ToString() << "\n";
+      return kExitError;
+    }
+    if (!WriteFile(args.ask_values, datasets::LabelValuesToJsonLines(set, *values))) {
+      std::cerr << "cage eval: cannot write " << args.ask_values << "\n";
+      return kExitError;
+    }
+    std::cout << "wrote " << values->size() << " label values to " << args.ask_values << "\n";
+    return kExitOk;
   }
   std::unique_ptr<ProgressBar> bar;
   auto report = datasets::RunFewShot(set, options, [&](size_t done, size_t total, const std::string& note) {
@@ -333,6 +346,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
                   "training classes only (each held out in turn from the others); replaces --ask-criterion");
+  cmd->add_option("--ask-values", args->ask_values,
+                  "few-shot diagnostic, instead of the protocol: what each single label is worth at k = 1 (every grasp\n"
+                  "position taught in every held-out context in turn, AP of the context's other grasps before and after),\n"
+                  "as JSON lines to this file; the --ask-choose criteria's first picks marked (datasets/few_shot.h)");
   cmd->add_option("--ask-radius", args->ask_radius, "few-shot, diverse: site distance (standard deviations) that counts as apart")
       ->capture_default_str()
       ->check(CLI::Range(1e-6, 1e6));

@@ -85,6 +85,10 @@ struct FewShotClass {
   std::vector<size_t> ask_contexts, random_contexts;  // contexts scored (with a suitable grasp left)
   std::string criterion;             // the asked strategy's (chosen, with choose_from)
   std::vector<double> choice_scores;  // choose_from: each criterion's mean paired gain over random on the training classes
+  // Per shots entry: whether the asked strategy's model scored the class's grasps with its
+  // class-agnostic head (the class "unfamiliar": fewer than min_class_contexts labelled contexts)
+  // rather than with the network; the random strategy's models switch at the same k.
+  std::vector<bool> scored_by_head;
   double seconds = 0;
 };
 
@@ -101,6 +105,31 @@ struct FewShotReport {
 // Errors: invalid options, no class to hold out (evaluation.h's MakeSplits), training's errors.
 StatusOr<FewShotReport> RunFewShot(const embeddings::ExampleSet& set, const FewShotOptions& options,
                                    const EvalProgress& progress = {});
+
+// What one label is worth at k = 1, a diagnostic of what any asking criterion could gain (and
+// why one does or does not): per held-out class, for each grasp position t of the contexts, every
+// held-out context is taught its t-th grasp (one label per context, as k = 1 teaches), the model
+// trained without the class is warm-retrained as RunFewShot does, and each context's AP on its
+// OTHER grasps is compared with the untaught model's AP on those same grasps. The mean over t of a
+// context's gains is what a random label gains in expectation; the best one what an oracle could.
+struct LabelValue {
+  std::string held_out_class;
+  size_t context = 0;        // index into ExampleSet::contexts
+  size_t row = 0;            // the taught row
+  int label = 0;             // its label (kg::vocab: -1, 0, 1)
+  double p_suitable = 0;     // the untaught model's p(suitable): what the criteria read
+  bool head = false;         // the untaught model scored the row with its class-agnostic head
+  bool head_after = false;   // the retrained model scores the context's other rows with its head
+  double ap_before = 0, ap_after = 0;  // headline AP on the context's other grasps (NaN: no suitable one)
+  // Per criterion of `criteria`: the row's place in its order of the context's grasps, asked with
+  // nothing labelled (0 = its first pick, the one it asks for at k = 1).
+  std::vector<int> rank_by;
+};
+// Errors: as RunFewShot's.
+StatusOr<std::vector<LabelValue>> RunLabelValues(const embeddings::ExampleSet& set, const FewShotOptions& options,
+                                                 const std::vector<embeddings::LabelCriterion>& criteria);
+// One JSON object per line, every field.
+std::string LabelValuesToJsonLines(const embeddings::ExampleSet& set, const std::vector<LabelValue>& values);
 
 // Plain-text table: per class and mean, one column per (k, strategy).
 std::string FormatFewShotTable(const FewShotReport& report);
