@@ -34,6 +34,7 @@ Status FewShotOptions::Validate() const {
   if (warm.epochs < 1 || warm.epochs > 1000) return InvalidArgumentError("warm epochs: 1 to 1000");
   if (!(warm.learning_rate > 0) || warm.learning_rate > 1) return InvalidArgumentError("warm learning rate: in (0, 1]");
   if (taught_weight < 1 || taught_weight > 1000) return InvalidArgumentError("taught weight: 1 to 1000");
+  if (warm_repeats < 1 || warm_repeats > 100) return InvalidArgumentError("warm repeats: 1 to 100");
   if (jobs < 1) return InvalidArgumentError("jobs: at least 1");
   embeddings::LabelQueryOptions probe = ask;
   probe.count = 1;
@@ -58,12 +59,12 @@ Split Remaining(const Split& split, std::initializer_list<const Taught*> taught)
   return out;
 }
 
-// One strategy at one k: what it taught and the model warm-retrained on it (k = 0: nothing, the
-// model trained without the class).
+// One strategy at one k: what it taught and the models warm-retrained on it, one per warm
+// repeat (k = 0: nothing, the model trained without the class alone).
 struct Arm {
   Taught taught;
-  std::unique_ptr<embeddings::WideDeepModel> owned;
-  const embeddings::WideDeepModel* model = nullptr;
+  std::vector<std::unique_ptr<embeddings::WideDeepModel>> owned;
+  std::vector<const embeddings::WideDeepModel*> models;
 };
 
 StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const embeddings::WideDeepModel& model) {
@@ -71,26 +72,55 @@ StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const emb
   return ScoreSplit(set, scored, Protocol::kClassAllTasks, p);
 }
 
-// Warm-retrains `base` on the training rows and the taught ones.
+// The arm's expected score over its warm repeats: MAP and each context's AP the mean over its
+// models (each scored on the same grasps, so the contexts scored are the same).
+StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const Arm& arm) {
+  CAGE_ASSIGN_OR_RETURN(SplitScore mean, Score(set, scored, *arm.models[0]));
+  for (size_t m = 1; m < arm.models.size(); ++m) {
+    CAGE_ASSIGN_OR_RETURN(SplitScore one, Score(set, scored, *arm.models[m]));
+    mean.map += one.map;
+    for (size_t c = 0; c < mean.context_ap.size(); ++c) mean.context_ap[c].second += one.context_ap[c].second;
+  }
+  const double n = static_cast<double>(arm.models.size());
+  mean.map /= n;
+  for (auto& [context, ap] : mean.context_ap) ap /= n;
+  return mean;
+}
+
+// The mean of the arm's models' probabilities on `rows` (what the next ask reads).
+StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows, const Arm& arm) {
+  CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd mean, arm.models[0]->Predict(set, rows));
+  for (size_t m = 1; m < arm.models.size(); ++m) {
+    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd one, arm.models[m]->Predict(set, rows));
+    mean += one;
+  }
+  return Eigen::MatrixXd(mean / static_cast<double>(arm.models.size()));
+}
+
+// Warm-retrains `base` on the training rows and the taught ones, options.warm_repeats times
+// (repeat r seeded split seed + r: repeat 0 is the single retraining of warm_repeats = 1).
 Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
              const FewShotOptions& options, Arm* arm) {
   if (std::all_of(arm->taught.begin(), arm->taught.end(), [](const auto& c) { return c.empty(); })) {
-    arm->model = &base;
+    arm->models = {&base};
     return Status::Ok();
   }
   std::vector<size_t> rows = split.train_rows;
   for (const auto& context : arm->taught)
     for (size_t r : context)
       for (int k = 0; k < options.taught_weight; ++k) rows.push_back(r);
-  embeddings::WarmStartOptions warm = options.warm;
-  warm.seed = split.seed;
-  CAGE_ASSIGN_OR_RETURN(arm->owned, embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
-  arm->model = arm->owned.get();
+  for (int r = 0; r < options.warm_repeats; ++r) {
+    embeddings::WarmStartOptions warm = options.warm;
+    warm.seed = split.seed + static_cast<uint64_t>(r);
+    CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
+    arm->models.push_back(model.get());
+    arm->owned.push_back(std::move(model));
+  }
   return Status::Ok();
 }
 
 // Adds asked-for grasps to every context until it has `k` labels, from `model`'s probabilities.
-Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& model, int k,
+Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
            const FewShotOptions& options, Taught* taught) {
   for (size_t i = 0; i < split.test_contexts.size(); ++i) {
     std::vector<size_t>& labelled = (*taught)[i];
@@ -100,7 +130,7 @@ Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeep
     for (size_t r : set.contexts[split.test_contexts[i]].rows)
       if (std::find(labelled.begin(), labelled.end(), r) == labelled.end()) candidates.push_back(r);
     if (candidates.empty()) continue;
-    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model.Predict(set, candidates));
+    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, Predict(set, candidates, model));
     embeddings::LabelQueryOptions ask = options.ask;
     ask.count = more;
     // The labels of the object's other contexts count for the distances, as `cage ask` counts them.
@@ -135,12 +165,14 @@ StatusOr<std::vector<Arm>> RunAsked(const ExampleSet& set, const Split& split, c
                                     const FewShotOptions& options) {
   std::vector<Arm> arms(options.shots.size());
   Taught asked(split.test_contexts.size());
-  const embeddings::WideDeepModel* current = &base;  // the model the next ask reads
+  Arm untaught;
+  untaught.models = {&base};
+  const Arm* current = &untaught;  // the models the next ask reads
   for (size_t s = 0; s < options.shots.size(); ++s) {
     if (options.shots[s] > 0) CAGE_RETURN_IF_ERROR(Ask(set, split, *current, options.shots[s], options, &asked));
     arms[s].taught = asked;
     CAGE_RETURN_IF_ERROR(Teach(set, split, base, options, &arms[s]));
-    current = arms[s].model;
+    current = &arms[s];
   }
   return arms;
 }
@@ -168,20 +200,20 @@ bool ScoredByHead(const embeddings::WideDeepModel& model, const std::string& cls
 Status ScoreArms(const ExampleSet& set, const Split& split, const std::vector<Arm>& asked,
                  const std::vector<Arm>& random, FewShotClass* out) {
   for (size_t s = 0; s < asked.size(); ++s) {
-    CAGE_ASSIGN_OR_RETURN(SplitScore a, Score(set, Remaining(split, {&asked[s].taught}), *asked[s].model));
-    CAGE_ASSIGN_OR_RETURN(SplitScore r, Score(set, Remaining(split, {&random[s].taught}), *random[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore a, Score(set, Remaining(split, {&asked[s].taught}), asked[s]));
+    CAGE_ASSIGN_OR_RETURN(SplitScore r, Score(set, Remaining(split, {&random[s].taught}), random[s]));
     out->ask_map.push_back(a.map), out->ask_contexts.push_back(a.contexts);
     out->random_map.push_back(r.map), out->random_contexts.push_back(r.contexts);
     const Split common = Remaining(split, {&asked[s].taught, &random[s].taught});
-    CAGE_ASSIGN_OR_RETURN(SplitScore pa, Score(set, common, *asked[s].model));
-    CAGE_ASSIGN_OR_RETURN(SplitScore pr, Score(set, common, *random[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore pa, Score(set, common, asked[s]));
+    CAGE_ASSIGN_OR_RETURN(SplitScore pr, Score(set, common, random[s]));
     FewShotPaired paired;
     paired.ask_map = pa.map, paired.random_map = pr.map, paired.contexts = pa.contexts;
     for (const auto& [context, ap] : pa.context_ap) paired.ask_ap.push_back(ap);
     for (const auto& [context, ap] : pr.context_ap) paired.random_ap.push_back(ap);
     paired.test = PairedTTest(paired.ask_ap, paired.random_ap);
     out->paired.push_back(std::move(paired));
-    out->scored_by_head.push_back(ScoredByHead(*asked[s].model, split.held_out_class));
+    out->scored_by_head.push_back(ScoredByHead(*asked[s].models[0], split.held_out_class));
   }
   return Status::Ok();
 }
@@ -351,10 +383,10 @@ StatusOr<std::vector<LabelValue>> ClassLabelValues(const ExampleSet& set, const 
     CAGE_RETURN_IF_ERROR(Teach(set, split, *base, options, &arm));
     const Split scored = Remaining(split, {&arm.taught});
     CAGE_ASSIGN_OR_RETURN(SplitScore before, Score(set, scored, *base));
-    CAGE_ASSIGN_OR_RETURN(SplitScore after, Score(set, scored, *arm.model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore after, Score(set, scored, arm));
     const std::map<size_t, double> ap_before(before.context_ap.begin(), before.context_ap.end());
     const std::map<size_t, double> ap_after(after.context_ap.begin(), after.context_ap.end());
-    const bool head_after = ScoredByHead(*arm.model, split.held_out_class);
+    const bool head_after = ScoredByHead(*arm.models[0], split.held_out_class);
     for (size_t i = 0; i < split.test_contexts.size(); ++i) {
       if (arm.taught[i].empty()) continue;
       const size_t c = split.test_contexts[i];
@@ -425,8 +457,9 @@ std::string FormatFewShotTable(const FewShotReport& report) {
                 "%.2f) or at random (seeded);\n",
                 o.choose_from.empty() ? embeddings::LabelCriterionName(o.ask.criterion) : "chosen per class", o.ask.radius);
   s << buf;
-  std::snprintf(buf, sizeof buf, "warm retraining %d epochs at lr %g, taught rows x%d; seed %llu\n", o.warm.epochs,
-                o.warm.learning_rate, o.taught_weight, static_cast<unsigned long long>(o.seed));
+  std::snprintf(buf, sizeof buf, "warm retraining %d epochs at lr %g, taught rows x%d, %d repeat(s) per arm; seed %llu\n",
+                o.warm.epochs, o.warm.learning_rate, o.taught_weight, o.warm_repeats,
+                static_cast<unsigned long long>(o.seed));
   s << buf;
   auto table = [&](const char* title, auto ask_of, auto random_of, auto contexts_of) {
     s << "\n" << title << "\nclass       | contexts";
@@ -531,6 +564,7 @@ std::string FewShotToJson(const FewShotReport& report) {
   j["warm_epochs"] = o.warm.epochs;
   j["warm_learning_rate"] = o.warm.learning_rate;
   j["taught_weight"] = o.taught_weight;
+  j["warm_repeats"] = o.warm_repeats;
   j["seed"] = o.seed;
   j["classes"] = json::array();
   for (const FewShotClass& c : report.classes)

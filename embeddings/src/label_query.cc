@@ -30,6 +30,7 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kDiverseTask: return "diverse-task";
     case LabelCriterion::kLikely: return "likely";
     case LabelCriterion::kSpread: return "spread";
+    case LabelCriterion::kCover: return "cover";
   }
   return "?";
 }
@@ -43,13 +44,14 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "diverse-task") return LabelCriterion::kDiverseTask;
   if (text == "likely") return LabelCriterion::kLikely;
   if (text == "spread") return LabelCriterion::kSpread;
+  if (text == "cover") return LabelCriterion::kCover;
   return InvalidArgumentError("criterion '" + std::string(text) +
-                              "': diverse, diverse-task, likely, spread, change, facts, suitable or entropy");
+                              "': diverse, diverse-task, likely, spread, cover, change, facts, suitable or entropy");
 }
 
 bool CountsSameTaskOnly(LabelCriterion criterion) {
   return criterion == LabelCriterion::kDiverseTask || criterion == LabelCriterion::kLikely ||
-         criterion == LabelCriterion::kSpread;
+         criterion == LabelCriterion::kSpread || criterion == LabelCriterion::kCover;
 }
 
 Status LabelQueryOptions::Validate() const {
@@ -253,7 +255,8 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
   // Distance of every candidate to the nearest grasp known in this context (labelled, then
   // picked) and to the nearest labelled in the object's other contexts.
   const bool diverse = options.criterion == LabelCriterion::kDiverse || options.criterion == LabelCriterion::kDiverseTask ||
-                       options.criterion == LabelCriterion::kLikely || options.criterion == LabelCriterion::kSpread;
+                       options.criterion == LabelCriterion::kLikely || options.criterion == LabelCriterion::kSpread ||
+                       options.criterion == LabelCriterion::kCover;
   std::vector<double> nearest(n, inf), nearest_elsewhere(n, inf);
   if (diverse)
     for (size_t i = 0; i < n; ++i) {
@@ -281,6 +284,35 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
             if (!taken[i] && i != best) nearest[i] = std::min(nearest[i], distance(candidates[i], candidates[best]));
           // Its value: the distance it was picked for (0 when nothing was known yet).
           return LabelPick{best, d < inf ? d : 0.0, entropy[best], d < inf ? d : -1.0};
+        });
+  }
+  if (options.criterion == LabelCriterion::kCover) {
+    // covered[j]: how well the grasps known so far (labelled here or for the task elsewhere,
+    // then picked) cover candidate j, max e(d) over them; a pick's value is the coverage it adds
+    // to the OTHER candidates (it leaves the scored grasps itself), greedy facility location.
+    std::vector<double> covered(n);
+    for (size_t j = 0; j < n; ++j) covered[j] = near(std::min(nearest[j], nearest_elsewhere[j]));
+    Eigen::MatrixXd e(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+    for (size_t i = 0; i < n; ++i)
+      for (size_t j = 0; j < n; ++j)
+        e(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = i == j ? 1.0 : near(distance(candidates[i], candidates[j]));
+    return PickGreedily(
+        n, options.count,
+        [&](size_t i, const std::vector<bool>& taken) -> PickScore {
+          double gain = 0;
+          for (size_t j = 0; j < n; ++j)
+            if (j != i && !taken[j]) gain += std::max(0.0, e(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) - covered[j]);
+          // Equal gains (nothing left uncovered) go to the grasp farthest from every known one, as kSpread.
+          const double d = std::min(nearest[i], nearest_elsewhere[i]);
+          return std::pair{gain, d < inf ? d : std::numeric_limits<double>::max()};
+        },
+        [&](size_t best, double score, const std::vector<bool>& taken) {
+          const double d = std::min(nearest[best], nearest_elsewhere[best]);
+          for (size_t j = 0; j < n; ++j) {
+            covered[j] = std::max(covered[j], e(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(best)));
+            if (!taken[j] && j != best) nearest[j] = std::min(nearest[j], distance(candidates[j], candidates[best]));
+          }
+          return LabelPick{best, score, entropy[best], d < inf ? d : -1.0};
         });
   }
   const bool likely = options.criterion == LabelCriterion::kLikely;

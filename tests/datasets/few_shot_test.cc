@@ -168,6 +168,32 @@ TEST(FewShot, LabelValuesTeachEachGraspPositionAndScoreTheOtherGrasps) {
   }
 }
 
+TEST(FewShot, WarmRepeatsAverageSeveralRetrainingsAndLeaveTheUntaughtModelAlone) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions options = Small();
+  options.model.epochs = 2;  // a model far from saturated, so that a retraining's seed shows
+  options.warm.epochs = 1;
+  auto one = RunFewShot(set, options);
+  options.warm_repeats = 3;
+  auto three = RunFewShot(set, options);
+  ASSERT_TRUE(one.ok() && three.ok());
+  bool moved = false;
+  for (size_t c = 0; c < one->classes.size(); ++c) {
+    // k = 0 retrains nothing: the same model, the same number.
+    EXPECT_EQ(three->classes[c].paired[0].ask_map, one->classes[c].paired[0].ask_map);
+    for (size_t k = 1; k < options.shots.size(); ++k) {
+      const FewShotPaired& p = three->classes[c].paired[k];
+      EXPECT_TRUE(p.ask_map >= 0 && p.ask_map <= 1);
+      ASSERT_EQ(p.ask_ap.size(), p.contexts);
+      moved |= p.random_ap != one->classes[c].paired[k].random_ap || p.ask_ap != one->classes[c].paired[k].ask_ap;
+    }
+  }
+  EXPECT_TRUE(moved) << "the mean over three retrainings is not the first one's ";
+  EXPECT_NE(FormatFewShotTable(*three).find("3 repeat(s) per arm"), std::string::npos);
+  options.warm_repeats = 0;
+  EXPECT_NE(RunFewShot(set, options).status().message().find("warm repeats"), std::string::npos);
+}
+
 TEST(FewShot, BadOptionsAreTypedErrorsNamingTheField) {
   const embeddings::ExampleSet set = ToySet();
   FewShotOptions o = Small();

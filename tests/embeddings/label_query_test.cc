@@ -155,6 +155,34 @@ TEST(LabelQuery, SpreadAsksTheTypicalGraspThenTheFarthestWhateverTheModelSays) {
             (std::vector<size_t>{0})) << "the same when it is labelled in this context";
 }
 
+TEST(LabelQuery, CoverAsksTheTypicalGraspThenWhatCoversMostOfTheRestNotTheOutlier) {
+  // The sites of the spread test: three grasps on one site (1, 2, 3), 0 and 4 near it, 5 far.
+  const ExampleSet set = Sites({0.0f, 5.0f, 5.0f, 5.0f, 11.0f, 30.0f, 29.9f});
+  const std::vector<size_t> rows = {0, 1, 2, 3, 4, 5};
+  const Eigen::MatrixXd p = P({{0.9, 0.05, 0.05}, {0.25, 0.25, 0.5}, {0.9, 0.05, 0.05}, {0.25, 0.25, 0.5},
+                               {0.1, 0.1, 0.8}, {0.9, 0.05, 0.05}});
+  const auto cover = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kCover});
+  // 4 covers the far grasp 5 a little better than 1 does; 0 covers nothing 1 has not. With
+  // nothing left to cover, the farthest grasp, as spread.
+  EXPECT_EQ(Order(cover), (std::vector<size_t>{1, 4, 5}));
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, {}, {.count = 1, .criterion = LabelCriterion::kSpread})),
+            (std::vector<size_t>{1})) << "the first pick is spread's: the most typical grasp";
+  EXPECT_GT(cover[0].score, cover[1].score) << "each pick's value: the coverage it adds to the other grasps";
+  EXPECT_GT(cover[1].score, 0.0);
+  EXPECT_EQ(cover[2].score, 0.0);
+  // The model's probabilities play no part; a grasp labelled for the task elsewhere covers too.
+  const Eigen::MatrixXd q = P({{0.1, 0.1, 0.8}, {0.9, 0.05, 0.05}, {0.1, 0.1, 0.8}, {0.9, 0.05, 0.05},
+                               {0.9, 0.05, 0.05}, {0.25, 0.25, 0.5}});
+  EXPECT_EQ(Order(PickLabels(set, rows, q, {}, {}, {.count = 3, .criterion = LabelCriterion::kCover})), Order(cover));
+  const std::vector<size_t> two = {2};
+  const auto after = PickLabels(set, rows, p, {}, two, {.count = 1, .criterion = LabelCriterion::kCover});
+  EXPECT_NE(after[0].candidate, 1u) << "its twin is known already";
+  EXPECT_NE(after[0].candidate, 3u);
+  EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kCover));
+  EXPECT_EQ(*ParseLabelCriterion("cover"), LabelCriterion::kCover);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kCover), "cover");
+}
+
 TEST(LabelQuery, LikelyAsksTheMostLikelySuitableSpreadOverTheSites) {
   // 0 and 1 side by side, both likely suitable; 2 far away, less likely; 3 unlikely.
   const ExampleSet set = Sites({0.0f, 0.01f, 5.0f, 10.0f});

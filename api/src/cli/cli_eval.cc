@@ -36,7 +36,7 @@ struct EvalArgs {
   // --protocol few-shot (datasets/few_shot.h)
   std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose, ask_values;
   double ask_radius = 1.0, warm_learning_rate = 3e-3;
-  int warm_epochs = 3, taught_weight = 20;
+  int warm_epochs = 3, taught_weight = 20, warm_repeats = 1;
 };
 
 std::vector<std::string> SplitList(const std::string& text) {
@@ -73,6 +73,7 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
   options.seed = args.seed;
   options.jobs = args.jobs;
   options.taught_weight = args.taught_weight;
+  options.warm_repeats = args.warm_repeats;
   options.warm.epochs = args.warm_epochs;
   options.warm.learning_rate = args.warm_learning_rate;
   options.ask.radius = args.ask_radius;
@@ -342,7 +343,7 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "same way), spread (the sites farthest from every label of the task, no model), change (expected model\n"
                   "change over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "change", "facts", "suitable", "entropy"}));
+      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "cover", "change", "facts", "suitable", "entropy"}));
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
                   "training classes only (each held out in turn from the others); replaces --ask-criterion");
@@ -360,6 +361,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--taught-weight", args->taught_weight, "few-shot: times a taught label is repeated in the warm retraining")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
+  cmd->add_option("--warm-repeats", args->warm_repeats,
+                  "few-shot: warm retrainings per strategy and k (seeds split seed + r), scores their mean (1 = as cage serve)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
   cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--class-train", args->class_training,

@@ -50,6 +50,13 @@ struct FewShotOptions {
   embeddings::ModelOptions model;         // the model trained without the class (seed = split seed)
   embeddings::WarmStartOptions warm{.epochs = 3, .learning_rate = 3e-3};  // seed = split seed; lr: docs/results.md "Few-shot"
   int taught_weight = 20;                 // times a taught row is repeated (cage serve's default)
+  // Warm retrainings per (strategy, k), seeded split seed + r: scores (MAP, each context's AP)
+  // are their mean, and the next ask reads their mean probabilities. 1 = the single retraining
+  // `cage serve` does. One retraining's seed moves a strategy's MAP by about ±0.01 with the
+  // taught labels fixed (docs/results.md "Few-shot"), as much as the strategies differ, and the
+  // per-context t-test does not see that noise (every context shares the arm's model): more
+  // repeats measure the expected MAP of a retraining, the quantity the comparison is about.
+  int warm_repeats = 1;
   embeddings::LabelQueryOptions ask;      // criterion and radius (count: set per step)
   // Non-empty: the criterion is chosen per held-out class among these, on the training classes
   // alone (nested: each training class held out in turn from the other training classes, the

@@ -86,8 +86,8 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread };
-// "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread"
+enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread, kCover };
+// "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread", "cover"
 const char* LabelCriterionName(LabelCriterion criterion);
 // Whether the criterion's `elsewhere` grasps are those labelled in the object's contexts of the
 // same task only (ContextLabels::same_task) rather than in all its other contexts.
