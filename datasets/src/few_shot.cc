@@ -355,15 +355,24 @@ StatusOr<std::vector<LabelValue>> ClassLabelValues(const ExampleSet& set, const 
   CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
                         embeddings::WideDeepModel::Train(set, split.train_rows, mo));
   const bool head = ScoredByHead(*base, split.held_out_class);
+  // The network's own probabilities where the head scores the class: the same training without
+  // the head (the head is fitted after the network and draws nothing from its seed).
+  std::unique_ptr<embeddings::WideDeepModel> network_only;
+  if (head) {
+    embeddings::ModelOptions without = mo;
+    without.class_agnostic_head = false;
+    CAGE_ASSIGN_OR_RETURN(network_only, embeddings::WideDeepModel::Train(set, split.train_rows, without));
+  }
   // Each criterion's first pick per context, from the untaught model (as Ask at k = 1: nothing
   // labelled anywhere yet).
   std::vector<std::vector<std::vector<int>>> rank(split.test_contexts.size());  // [context][criterion][grasp]
-  std::vector<Eigen::MatrixXd> p(split.test_contexts.size());
+  std::vector<Eigen::MatrixXd> p(split.test_contexts.size()), p_network(split.test_contexts.size());
   size_t longest = 0;
   for (size_t i = 0; i < split.test_contexts.size(); ++i) {
     const std::vector<size_t>& rows = set.contexts[split.test_contexts[i]].rows;
     longest = std::max(longest, rows.size());
     CAGE_ASSIGN_OR_RETURN(p[i], base->Predict(set, rows));
+    CAGE_ASSIGN_OR_RETURN(p_network[i], (network_only ? *network_only : *base).Predict(set, rows));
     for (embeddings::LabelCriterion c : criteria) {
       embeddings::LabelQueryOptions ask = options.ask;
       ask.count = static_cast<int>(rows.size()), ask.criterion = c;
@@ -394,6 +403,7 @@ StatusOr<std::vector<LabelValue>> ClassLabelValues(const ExampleSet& set, const 
       v.held_out_class = split.held_out_class;
       v.context = c, v.row = arm.taught[i][0], v.label = set.examples[v.row].label;
       v.p_suitable = p[i](static_cast<Eigen::Index>(t), embeddings::kColSuitable);
+      v.p_network = p_network[i](static_cast<Eigen::Index>(t), embeddings::kColSuitable);
       v.head = head, v.head_after = head_after;
       const double nan = std::numeric_limits<double>::quiet_NaN();
       v.ap_before = ap_before.count(c) ? ap_before.at(c) : nan;
@@ -438,7 +448,7 @@ std::string LabelValuesToJsonLines(const ExampleSet& set, const std::vector<Labe
     const embeddings::ContextGroup& c = set.contexts[v.context];
     nlohmann::json j{{"class", v.held_out_class},     {"context", c.context},    {"task", c.task},
                      {"state", c.state},              {"object", c.object},      {"row", v.row},
-                     {"grasp", set.grasp_of(v.row).grasp}, {"label", v.label}, {"p_suitable", v.p_suitable},
+                     {"grasp", set.grasp_of(v.row).grasp}, {"label", v.label}, {"p_suitable", v.p_suitable}, {"p_network", v.p_network},
                      {"head", v.head},                {"head_after", v.head_after}, {"ap_before", number(v.ap_before)},
                      {"ap_after", number(v.ap_after)}, {"rank_by", v.rank_by},
                      {"site", set.grasp_of(v.row).site},  {"kind", set.grasp_of(v.row).kind},

@@ -125,6 +125,7 @@ struct LabelValue {
   size_t row = 0;            // the taught row
   int label = 0;             // its label (kg::vocab: -1, 0, 1)
   double p_suitable = 0;     // the untaught model's p(suitable): what the criteria read
+  double p_network = 0;      // its network's own p(suitable) (= p_suitable where `head` is false)
   bool head = false;         // the untaught model scored the row with its class-agnostic head
   bool head_after = false;   // the retrained model scores the context's other rows with its head
   double ap_before = 0, ap_after = 0;  // headline AP on the context's other grasps (NaN: no suitable one)
