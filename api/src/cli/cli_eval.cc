@@ -340,7 +340,8 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--ask-criterion", args->ask_criterion,
                   "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites),\n"
                   "diverse-task (the same, other contexts counted for the same task only), likely (p(suitable), spread the\n"
-                  "same way), spread (the sites farthest from every label of the task, no model), change (expected model\n"
+                  "same way), spread (the sites farthest from every label of the task, no model), cover (the sites covering\n"
+                  "most of the grasps no label covers yet, no model), change (expected model\n"
                   "change over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
       ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "cover", "change", "facts", "suitable", "entropy"}));

@@ -57,12 +57,26 @@
 //  - kLikely ("likely"): kDiverseTask with p(suitable) in place of the uncertainty (ask where the
 //    model expects a suitable grasp: suitable grasps are rare, and a false one at the top costs a
 //    ranking most).
+//  - kCover ("cover"): no model either — greedy facility location over the grasp sites. Known
+//    grasps (labelled in the context, labelled in the object's contexts of the same task, picked
+//    already) cover each candidate j by c_j = max e(d) over them; each pick maximises the coverage
+//    it adds to the OTHER candidates, sum_j max(0, e(d_ij) - c_j) (its value), so the first pick is
+//    kSpread's (the most typical grasp) and the next ones cover dense regions not yet covered
+//    instead of kSpread's outliers; equal gains (nothing left to cover) go to the farthest grasp,
+//    as kSpread. Rationale (docs/results.md "Few-shot", the label-value diagnostic of `cage eval
+//    --protocol few-shot --ask-values`): what a single label teaches the warm-retrained model is
+//    predicted by no model's probabilities on a class it never saw (correlation with the gain
+//    about 0), weakly by how typical its site is (+0.09 in each of the four classes) and against
+//    the farthest picks (extreme heights, -0.11).
 // Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
-// "Few-shot", paired protocol: both strategies scored on the grasps neither taught): chosen on
-// the training classes alone, spread has the best mean gain over random of these criteria at
-// every seed tried; over three seeds the asked labels are level with random ones at k = 1 and
-// k = 3 (within ±0.03 MAP, no per-context test significant). The default stays diverse (the
-// wire's "" means diverse).
+// "Few-shot", paired protocol: both strategies scored on the grasps neither taught): over seeds
+// 2020-2024 no criterion's asked labels beat random ones at k = 1 or k = 3 (cover, with five warm
+// retrainings per arm: -0.003 and -0.004 MAP, mean over the seeds), and why is measured there:
+// on a class it never saw, neither the class-agnostic head the criteria read at k = 0 nor the
+// network that then learns ranks a context's grasps much better than chance (within-context AUC
+// 0.58 and 0.55), so no uncertainty points at the labels that teach most — those are the ones
+// that surprise the network (|y - p|), which only the label itself tells. The default stays
+// diverse (the wire's "" means diverse).
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
 // candidates' order. Deterministic.
 #pragma once
