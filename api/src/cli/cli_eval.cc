@@ -36,7 +36,7 @@ struct EvalArgs {
   // --protocol few-shot (datasets/few_shot.h)
   std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose, ask_values;
   double ask_radius = 1.0, warm_learning_rate = 3e-3;
-  int warm_epochs = 3, taught_weight = 20, warm_repeats = 1;
+  int warm_epochs = 3, taught_weight = 20, warm_repeats = 1, head_min_contexts = 0;
 };
 
 std::vector<std::string> SplitList(const std::string& text) {
@@ -74,6 +74,7 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
   options.jobs = args.jobs;
   options.taught_weight = args.taught_weight;
   options.warm_repeats = args.warm_repeats;
+  if (args.head_min_contexts > 0) options.model.head.min_class_contexts = args.head_min_contexts;
   options.warm.epochs = args.warm_epochs;
   options.warm.learning_rate = args.warm_learning_rate;
   options.ask.radius = args.ask_radius;
@@ -366,6 +367,10 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "few-shot: warm retrainings per strategy and k (seeds split seed + r), scores their mean (1 = as cage serve)")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
+  cmd->add_option("--head-min-contexts", args->head_min_contexts,
+                  "few-shot: labelled contexts from which a class is scored by the network, not the class-agnostic head\n"
+                  "and its label memory (ClassAgnosticOptions::min_class_contexts; 0 = the model's default, 3)")
+      ->check(CLI::Range(0, 1000000));
   cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--class-train", args->class_training,

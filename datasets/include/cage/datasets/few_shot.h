@@ -23,7 +23,10 @@
 //  - unpaired (kept for comparison with earlier figures): each strategy on the grasps IT did not
 //    teach. Those sets differ, and which grasps a strategy teaches changes the share of suitable
 //    ones left (teaching a suitable grasp lowers the MAP of the rest, whatever the model learnt).
-// k = 0 is the class-all protocol's number for that class (both ways).
+// k = 0 is the class-all protocol's number for that class (both ways). Each k also records which
+// scores the class, the class-agnostic head or the network (FewShotClass::scored_by_head: on
+// SG14000-R the head at k = 0, the network from k = 1 on). RunLabelValues is the diagnostic of
+// what any criterion could gain: each single label's worth to the warm-retrained model.
 //
 //   FewShotOptions options;  options.model = EvalPresetModelOptions();
 //   auto report = RunFewShot(set, options);
