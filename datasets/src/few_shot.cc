@@ -265,6 +265,19 @@ StatusOr<embeddings::LabelCriterion> ChooseCriterion(const ExampleSet& set, cons
   return options.choose_from[best];
 }
 
+// work(i) for i in [0, n), on up to `jobs` threads (this one included), each i once.
+template <typename Work>
+void ForEachSplit(size_t n, int jobs, const Work& work) {
+  std::atomic<size_t> next{0};
+  auto loop = [&] {
+    for (size_t i = next++; i < n; i = next++) work(i);
+  };
+  std::vector<std::thread> threads;
+  for (int j = 1; j < std::max(1, std::min<int>(jobs, static_cast<int>(n))); ++j) threads.emplace_back(loop);
+  loop();
+  for (auto& t : threads) t.join();
+}
+
 StatusOr<FewShotClass> RunClass(const ExampleSet& set, const std::vector<Split>& splits, size_t index,
                                 const FewShotOptions& options) {
   const Split& split = splits[index];
@@ -301,28 +314,20 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   report.options = options;
   report.classes.resize(splits.size());
   std::vector<Status> errors(splits.size());
-  std::atomic<size_t> next{0};
   std::mutex progress_mu;
   size_t done = 0;
-  auto work = [&] {
-    for (size_t i = next++; i < splits.size(); i = next++) {
-      auto result = RunClass(set, splits, i, options);
-      if (!result.ok()) {
-        errors[i] = result.status().WithContext("few-shot, class " + splits[i].held_out_class);
-        continue;
-      }
-      report.classes[i] = std::move(result).value();
-      if (progress) {
-        std::lock_guard<std::mutex> lock(progress_mu);
-        progress(++done, splits.size(), "few-shot " + splits[i].held_out_class);
-      }
+  ForEachSplit(splits.size(), options.jobs, [&](size_t i) {
+    auto result = RunClass(set, splits, i, options);
+    if (!result.ok()) {
+      errors[i] = result.status().WithContext("few-shot, class " + splits[i].held_out_class);
+      return;
     }
-  };
-  const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(splits.size())));
-  std::vector<std::thread> threads;
-  for (int j = 1; j < jobs; ++j) threads.emplace_back(work);
-  work();
-  for (auto& t : threads) t.join();
+    report.classes[i] = std::move(result).value();
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mu);
+      progress(++done, splits.size(), "few-shot " + splits[i].held_out_class);
+    }
+  });
   for (const Status& s : errors) CAGE_RETURN_IF_ERROR(s);
   const double classes = static_cast<double>(report.classes.size());
   for (size_t k = 0; k < options.shots.size(); ++k) {
@@ -424,15 +429,7 @@ StatusOr<std::vector<LabelValue>> RunLabelValues(const ExampleSet& set, const Fe
   split_options.seed = options.seed;
   CAGE_ASSIGN_OR_RETURN(std::vector<Split> splits, MakeSplits(set, Protocol::kClassAllTasks, split_options));
   std::vector<StatusOr<std::vector<LabelValue>>> per(splits.size(), std::vector<LabelValue>{});
-  std::atomic<size_t> next{0};
-  auto work = [&] {
-    for (size_t i = next++; i < splits.size(); i = next++) per[i] = ClassLabelValues(set, splits[i], options, criteria);
-  };
-  const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(splits.size())));
-  std::vector<std::thread> threads;
-  for (int j = 1; j < jobs; ++j) threads.emplace_back(work);
-  work();
-  for (auto& t : threads) t.join();
+  ForEachSplit(splits.size(), options.jobs, [&](size_t i) { per[i] = ClassLabelValues(set, splits[i], options, criteria); });
   std::vector<LabelValue> out;
   for (size_t i = 0; i < splits.size(); ++i) {
     if (!per[i].ok()) return per[i].status().WithContext("label values, class " + splits[i].held_out_class);
