@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdio>
 #include <initializer_list>
+#include <limits>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -16,6 +18,8 @@
 #include <set>
 #include <sstream>
 #include <thread>
+
+#include "cage/embeddings/class_agnostic.h"
 
 namespace cage::datasets {
 
@@ -30,6 +34,7 @@ Status FewShotOptions::Validate() const {
   if (warm.epochs < 1 || warm.epochs > 1000) return InvalidArgumentError("warm epochs: 1 to 1000");
   if (!(warm.learning_rate > 0) || warm.learning_rate > 1) return InvalidArgumentError("warm learning rate: in (0, 1]");
   if (taught_weight < 1 || taught_weight > 1000) return InvalidArgumentError("taught weight: 1 to 1000");
+  if (warm_repeats < 1 || warm_repeats > 100) return InvalidArgumentError("warm repeats: 1 to 100");
   if (jobs < 1) return InvalidArgumentError("jobs: at least 1");
   embeddings::LabelQueryOptions probe = ask;
   probe.count = 1;
@@ -54,12 +59,12 @@ Split Remaining(const Split& split, std::initializer_list<const Taught*> taught)
   return out;
 }
 
-// One strategy at one k: what it taught and the model warm-retrained on it (k = 0: nothing, the
-// model trained without the class).
+// One strategy at one k: what it taught and the models warm-retrained on it, one per warm
+// repeat (k = 0: nothing, the model trained without the class alone).
 struct Arm {
   Taught taught;
-  std::unique_ptr<embeddings::WideDeepModel> owned;
-  const embeddings::WideDeepModel* model = nullptr;
+  std::vector<std::unique_ptr<embeddings::WideDeepModel>> owned;
+  std::vector<const embeddings::WideDeepModel*> models;
 };
 
 StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const embeddings::WideDeepModel& model) {
@@ -67,26 +72,55 @@ StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const emb
   return ScoreSplit(set, scored, Protocol::kClassAllTasks, p);
 }
 
-// Warm-retrains `base` on the training rows and the taught ones.
+// The arm's expected score over its warm repeats: MAP and each context's AP the mean over its
+// models (each scored on the same grasps, so the contexts scored are the same).
+StatusOr<SplitScore> Score(const ExampleSet& set, const Split& scored, const Arm& arm) {
+  CAGE_ASSIGN_OR_RETURN(SplitScore mean, Score(set, scored, *arm.models[0]));
+  for (size_t m = 1; m < arm.models.size(); ++m) {
+    CAGE_ASSIGN_OR_RETURN(SplitScore one, Score(set, scored, *arm.models[m]));
+    mean.map += one.map;
+    for (size_t c = 0; c < mean.context_ap.size(); ++c) mean.context_ap[c].second += one.context_ap[c].second;
+  }
+  const double n = static_cast<double>(arm.models.size());
+  mean.map /= n;
+  for (auto& [context, ap] : mean.context_ap) ap /= n;
+  return mean;
+}
+
+// The mean of the arm's models' probabilities on `rows` (what the next ask reads).
+StatusOr<Eigen::MatrixXd> Predict(const ExampleSet& set, std::span<const size_t> rows, const Arm& arm) {
+  CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd mean, arm.models[0]->Predict(set, rows));
+  for (size_t m = 1; m < arm.models.size(); ++m) {
+    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd one, arm.models[m]->Predict(set, rows));
+    mean += one;
+  }
+  return Eigen::MatrixXd(mean / static_cast<double>(arm.models.size()));
+}
+
+// Warm-retrains `base` on the training rows and the taught ones, options.warm_repeats times
+// (repeat r seeded split seed + r: repeat 0 is the single retraining of warm_repeats = 1).
 Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& base,
              const FewShotOptions& options, Arm* arm) {
   if (std::all_of(arm->taught.begin(), arm->taught.end(), [](const auto& c) { return c.empty(); })) {
-    arm->model = &base;
+    arm->models = {&base};
     return Status::Ok();
   }
   std::vector<size_t> rows = split.train_rows;
   for (const auto& context : arm->taught)
     for (size_t r : context)
       for (int k = 0; k < options.taught_weight; ++k) rows.push_back(r);
-  embeddings::WarmStartOptions warm = options.warm;
-  warm.seed = split.seed;
-  CAGE_ASSIGN_OR_RETURN(arm->owned, embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
-  arm->model = arm->owned.get();
+  for (int r = 0; r < options.warm_repeats; ++r) {
+    embeddings::WarmStartOptions warm = options.warm;
+    warm.seed = split.seed + static_cast<uint64_t>(r);
+    CAGE_ASSIGN_OR_RETURN(auto model, embeddings::WideDeepModel::ContinueTraining(base, set, rows, warm));
+    arm->models.push_back(model.get());
+    arm->owned.push_back(std::move(model));
+  }
   return Status::Ok();
 }
 
 // Adds asked-for grasps to every context until it has `k` labels, from `model`'s probabilities.
-Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeepModel& model, int k,
+Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
            const FewShotOptions& options, Taught* taught) {
   for (size_t i = 0; i < split.test_contexts.size(); ++i) {
     std::vector<size_t>& labelled = (*taught)[i];
@@ -96,7 +130,7 @@ Status Ask(const ExampleSet& set, const Split& split, const embeddings::WideDeep
     for (size_t r : set.contexts[split.test_contexts[i]].rows)
       if (std::find(labelled.begin(), labelled.end(), r) == labelled.end()) candidates.push_back(r);
     if (candidates.empty()) continue;
-    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, model.Predict(set, candidates));
+    CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, Predict(set, candidates, model));
     embeddings::LabelQueryOptions ask = options.ask;
     ask.count = more;
     // The labels of the object's other contexts count for the distances, as `cage ask` counts them.
@@ -131,12 +165,14 @@ StatusOr<std::vector<Arm>> RunAsked(const ExampleSet& set, const Split& split, c
                                     const FewShotOptions& options) {
   std::vector<Arm> arms(options.shots.size());
   Taught asked(split.test_contexts.size());
-  const embeddings::WideDeepModel* current = &base;  // the model the next ask reads
+  Arm untaught;
+  untaught.models = {&base};
+  const Arm* current = &untaught;  // the models the next ask reads
   for (size_t s = 0; s < options.shots.size(); ++s) {
     if (options.shots[s] > 0) CAGE_RETURN_IF_ERROR(Ask(set, split, *current, options.shots[s], options, &asked));
     arms[s].taught = asked;
     CAGE_RETURN_IF_ERROR(Teach(set, split, base, options, &arms[s]));
-    current = arms[s].model;
+    current = &arms[s];
   }
   return arms;
 }
@@ -153,24 +189,31 @@ StatusOr<std::vector<Arm>> RunRandom(const ExampleSet& set, const Split& split, 
   return arms;
 }
 
+// Whether `model` scores `cls`'s grasps with its class-agnostic head rather than the network.
+bool ScoredByHead(const embeddings::WideDeepModel& model, const std::string& cls) {
+  const embeddings::ClassAgnosticHead* head = model.class_agnostic_head();
+  return head != nullptr && !head->Fitted(cls);
+}
+
 // Scores both strategies per shots entry into `out`: each on the grasps it did not teach
 // (unpaired) and both on the grasps neither taught (paired, with the per-context APs).
 Status ScoreArms(const ExampleSet& set, const Split& split, const std::vector<Arm>& asked,
                  const std::vector<Arm>& random, FewShotClass* out) {
   for (size_t s = 0; s < asked.size(); ++s) {
-    CAGE_ASSIGN_OR_RETURN(SplitScore a, Score(set, Remaining(split, {&asked[s].taught}), *asked[s].model));
-    CAGE_ASSIGN_OR_RETURN(SplitScore r, Score(set, Remaining(split, {&random[s].taught}), *random[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore a, Score(set, Remaining(split, {&asked[s].taught}), asked[s]));
+    CAGE_ASSIGN_OR_RETURN(SplitScore r, Score(set, Remaining(split, {&random[s].taught}), random[s]));
     out->ask_map.push_back(a.map), out->ask_contexts.push_back(a.contexts);
     out->random_map.push_back(r.map), out->random_contexts.push_back(r.contexts);
     const Split common = Remaining(split, {&asked[s].taught, &random[s].taught});
-    CAGE_ASSIGN_OR_RETURN(SplitScore pa, Score(set, common, *asked[s].model));
-    CAGE_ASSIGN_OR_RETURN(SplitScore pr, Score(set, common, *random[s].model));
+    CAGE_ASSIGN_OR_RETURN(SplitScore pa, Score(set, common, asked[s]));
+    CAGE_ASSIGN_OR_RETURN(SplitScore pr, Score(set, common, random[s]));
     FewShotPaired paired;
     paired.ask_map = pa.map, paired.random_map = pr.map, paired.contexts = pa.contexts;
     for (const auto& [context, ap] : pa.context_ap) paired.ask_ap.push_back(ap);
     for (const auto& [context, ap] : pr.context_ap) paired.random_ap.push_back(ap);
     paired.test = PairedTTest(paired.ask_ap, paired.random_ap);
     out->paired.push_back(std::move(paired));
+    out->scored_by_head.push_back(ScoredByHead(*asked[s].models[0], split.held_out_class));
   }
   return Status::Ok();
 }
@@ -222,6 +265,19 @@ StatusOr<embeddings::LabelCriterion> ChooseCriterion(const ExampleSet& set, cons
   return options.choose_from[best];
 }
 
+// work(i) for i in [0, n), on up to `jobs` threads (this one included), each i once.
+template <typename Work>
+void ForEachSplit(size_t n, int jobs, const Work& work) {
+  std::atomic<size_t> next{0};
+  auto loop = [&] {
+    for (size_t i = next++; i < n; i = next++) work(i);
+  };
+  std::vector<std::thread> threads;
+  for (int j = 1; j < std::max(1, std::min<int>(jobs, static_cast<int>(n))); ++j) threads.emplace_back(loop);
+  loop();
+  for (auto& t : threads) t.join();
+}
+
 StatusOr<FewShotClass> RunClass(const ExampleSet& set, const std::vector<Split>& splits, size_t index,
                                 const FewShotOptions& options) {
   const Split& split = splits[index];
@@ -258,28 +314,20 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   report.options = options;
   report.classes.resize(splits.size());
   std::vector<Status> errors(splits.size());
-  std::atomic<size_t> next{0};
   std::mutex progress_mu;
   size_t done = 0;
-  auto work = [&] {
-    for (size_t i = next++; i < splits.size(); i = next++) {
-      auto result = RunClass(set, splits, i, options);
-      if (!result.ok()) {
-        errors[i] = result.status().WithContext("few-shot, class " + splits[i].held_out_class);
-        continue;
-      }
-      report.classes[i] = std::move(result).value();
-      if (progress) {
-        std::lock_guard<std::mutex> lock(progress_mu);
-        progress(++done, splits.size(), "few-shot " + splits[i].held_out_class);
-      }
+  ForEachSplit(splits.size(), options.jobs, [&](size_t i) {
+    auto result = RunClass(set, splits, i, options);
+    if (!result.ok()) {
+      errors[i] = result.status().WithContext("few-shot, class " + splits[i].held_out_class);
+      return;
     }
-  };
-  const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(splits.size())));
-  std::vector<std::thread> threads;
-  for (int j = 1; j < jobs; ++j) threads.emplace_back(work);
-  work();
-  for (auto& t : threads) t.join();
+    report.classes[i] = std::move(result).value();
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mu);
+      progress(++done, splits.size(), "few-shot " + splits[i].held_out_class);
+    }
+  });
   for (const Status& s : errors) CAGE_RETURN_IF_ERROR(s);
   const double classes = static_cast<double>(report.classes.size());
   for (size_t k = 0; k < options.shots.size(); ++k) {
@@ -302,6 +350,111 @@ StatusOr<FewShotReport> RunFewShot(const ExampleSet& set, const FewShotOptions& 
   return report;
 }
 
+namespace {
+
+// RunLabelValues for one held-out class.
+StatusOr<std::vector<LabelValue>> ClassLabelValues(const ExampleSet& set, const Split& split, const FewShotOptions& options,
+                                                   const std::vector<embeddings::LabelCriterion>& criteria) {
+  embeddings::ModelOptions mo = options.model;
+  mo.seed = split.seed;
+  CAGE_ASSIGN_OR_RETURN(std::unique_ptr<embeddings::WideDeepModel> base,
+                        embeddings::WideDeepModel::Train(set, split.train_rows, mo));
+  const bool head = ScoredByHead(*base, split.held_out_class);
+  // The network's own probabilities where the head scores the class: the same training without
+  // the head (the head is fitted after the network and draws nothing from its seed).
+  std::unique_ptr<embeddings::WideDeepModel> network_only;
+  if (head) {
+    embeddings::ModelOptions without = mo;
+    without.class_agnostic_head = false;
+    CAGE_ASSIGN_OR_RETURN(network_only, embeddings::WideDeepModel::Train(set, split.train_rows, without));
+  }
+  // Each criterion's first pick per context, from the untaught model (as Ask at k = 1: nothing
+  // labelled anywhere yet).
+  std::vector<std::vector<std::vector<int>>> rank(split.test_contexts.size());  // [context][criterion][grasp]
+  std::vector<Eigen::MatrixXd> p(split.test_contexts.size()), p_network(split.test_contexts.size());
+  size_t longest = 0;
+  for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+    const std::vector<size_t>& rows = set.contexts[split.test_contexts[i]].rows;
+    longest = std::max(longest, rows.size());
+    CAGE_ASSIGN_OR_RETURN(p[i], base->Predict(set, rows));
+    CAGE_ASSIGN_OR_RETURN(p_network[i], (network_only ? *network_only : *base).Predict(set, rows));
+    for (embeddings::LabelCriterion c : criteria) {
+      embeddings::LabelQueryOptions ask = options.ask;
+      ask.count = static_cast<int>(rows.size()), ask.criterion = c;
+      std::vector<int>& order = rank[i].emplace_back(rows.size(), static_cast<int>(rows.size()));
+      int place = 0;
+      for (const embeddings::LabelPick& pick : embeddings::PickLabels(set, rows, p[i], {}, {}, ask)) order[pick.candidate] = place++;
+    }
+  }
+  std::vector<LabelValue> out;
+  for (size_t t = 0; t < longest; ++t) {
+    Arm arm;
+    arm.taught.resize(split.test_contexts.size());
+    for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+      const std::vector<size_t>& rows = set.contexts[split.test_contexts[i]].rows;
+      if (t < rows.size()) arm.taught[i] = {rows[t]};
+    }
+    CAGE_RETURN_IF_ERROR(Teach(set, split, *base, options, &arm));
+    const Split scored = Remaining(split, {&arm.taught});
+    CAGE_ASSIGN_OR_RETURN(SplitScore before, Score(set, scored, *base));
+    CAGE_ASSIGN_OR_RETURN(SplitScore after, Score(set, scored, arm));
+    const std::map<size_t, double> ap_before(before.context_ap.begin(), before.context_ap.end());
+    const std::map<size_t, double> ap_after(after.context_ap.begin(), after.context_ap.end());
+    const bool head_after = ScoredByHead(*arm.models[0], split.held_out_class);
+    for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+      if (arm.taught[i].empty()) continue;
+      const size_t c = split.test_contexts[i];
+      LabelValue v;
+      v.held_out_class = split.held_out_class;
+      v.context = c, v.row = arm.taught[i][0], v.label = set.examples[v.row].label;
+      v.p_suitable = p[i](static_cast<Eigen::Index>(t), embeddings::kColSuitable);
+      v.p_network = p_network[i](static_cast<Eigen::Index>(t), embeddings::kColSuitable);
+      v.head = head, v.head_after = head_after;
+      const double nan = std::numeric_limits<double>::quiet_NaN();
+      v.ap_before = ap_before.count(c) ? ap_before.at(c) : nan;
+      v.ap_after = ap_after.count(c) ? ap_after.at(c) : nan;
+      for (size_t k = 0; k < criteria.size(); ++k) v.rank_by.push_back(rank[i][k][t]);
+      out.push_back(std::move(v));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+StatusOr<std::vector<LabelValue>> RunLabelValues(const ExampleSet& set, const FewShotOptions& options,
+                                                 const std::vector<embeddings::LabelCriterion>& criteria) {
+  CAGE_RETURN_IF_ERROR(options.Validate());
+  SplitOptions split_options;
+  split_options.seed = options.seed;
+  CAGE_ASSIGN_OR_RETURN(std::vector<Split> splits, MakeSplits(set, Protocol::kClassAllTasks, split_options));
+  std::vector<StatusOr<std::vector<LabelValue>>> per(splits.size(), std::vector<LabelValue>{});
+  ForEachSplit(splits.size(), options.jobs, [&](size_t i) { per[i] = ClassLabelValues(set, splits[i], options, criteria); });
+  std::vector<LabelValue> out;
+  for (size_t i = 0; i < splits.size(); ++i) {
+    if (!per[i].ok()) return per[i].status().WithContext("label values, class " + splits[i].held_out_class);
+    out.insert(out.end(), per[i]->begin(), per[i]->end());
+  }
+  return out;
+}
+
+std::string LabelValuesToJsonLines(const ExampleSet& set, const std::vector<LabelValue>& values) {
+  std::string out;
+  auto number = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  for (const LabelValue& v : values) {
+    const embeddings::ContextGroup& c = set.contexts[v.context];
+    nlohmann::json j{{"class", v.held_out_class},     {"context", c.context},    {"task", c.task},
+                     {"state", c.state},              {"object", c.object},      {"row", v.row},
+                     {"grasp", set.grasp_of(v.row).grasp}, {"label", v.label}, {"p_suitable", v.p_suitable}, {"p_network", v.p_network},
+                     {"head", v.head},                {"head_after", v.head_after}, {"ap_before", number(v.ap_before)},
+                     {"ap_after", number(v.ap_after)}, {"rank_by", v.rank_by},
+                     {"site", set.grasp_of(v.row).site},  {"kind", set.grasp_of(v.row).kind},
+                     {"region", set.grasp_of(v.row).region}};
+    out += j.dump() + "\n";
+  }
+  return out;
+}
+
 std::string FormatFewShotTable(const FewShotReport& report) {
   const FewShotOptions& o = report.options;
   std::ostringstream s;
@@ -311,8 +464,9 @@ std::string FormatFewShotTable(const FewShotReport& report) {
                 "%.2f) or at random (seeded);\n",
                 o.choose_from.empty() ? embeddings::LabelCriterionName(o.ask.criterion) : "chosen per class", o.ask.radius);
   s << buf;
-  std::snprintf(buf, sizeof buf, "warm retraining %d epochs at lr %g, taught rows x%d; seed %llu\n", o.warm.epochs,
-                o.warm.learning_rate, o.taught_weight, static_cast<unsigned long long>(o.seed));
+  std::snprintf(buf, sizeof buf, "warm retraining %d epochs at lr %g, taught rows x%d, %d repeat(s) per arm; seed %llu\n",
+                o.warm.epochs, o.warm.learning_rate, o.taught_weight, o.warm_repeats,
+                static_cast<unsigned long long>(o.seed));
   s << buf;
   auto table = [&](const char* title, auto ask_of, auto random_of, auto contexts_of) {
     s << "\n" << title << "\nclass       | contexts";
@@ -352,6 +506,15 @@ std::string FormatFewShotTable(const FewShotReport& report) {
         Paired{false}, contexts);
   table("Unpaired: each strategy on the grasps IT did not teach (different grasps per strategy)", Unpaired{true},
         Unpaired{false}, contexts);
+  s << "\nscored by (the asked strategy's model, per k; the random one's switches at the same k):";
+  for (size_t k = 0; k < o.shots.size(); ++k) {
+    int heads = 0;
+    for (const FewShotClass& c : report.classes) heads += k < c.scored_by_head.size() && c.scored_by_head[k];
+    std::snprintf(buf, sizeof buf, " k=%d %s", o.shots[k],
+                  heads == 0 ? "network" : heads == static_cast<int>(report.classes.size()) ? "head" : "mixed");
+    s << buf;
+  }
+  s << " (head: the class-agnostic head, the class unfamiliar)\n";
   s << "\nPaired t-test over contexts (AP asked - AP random on the grasps neither taught), per k:\n";
   auto test_row = [&](const std::string& name, const FewShotPaired& p, int k) {
     std::snprintf(buf, sizeof buf, "  %-8s k=%d: mean difference %+.4f, t %+.2f, n %zu, p %.3g\n", name.c_str(), k,
@@ -408,6 +571,7 @@ std::string FewShotToJson(const FewShotReport& report) {
   j["warm_epochs"] = o.warm.epochs;
   j["warm_learning_rate"] = o.warm.learning_rate;
   j["taught_weight"] = o.taught_weight;
+  j["warm_repeats"] = o.warm_repeats;
   j["seed"] = o.seed;
   j["classes"] = json::array();
   for (const FewShotClass& c : report.classes)
@@ -421,6 +585,7 @@ std::string FewShotToJson(const FewShotReport& report) {
                             {"paired", PairedJson(c.paired)},
                             {"criterion", c.criterion},
                             {"choice_scores", c.choice_scores},
+                            {"scored_by_head", c.scored_by_head},
                             {"seconds", c.seconds}});
   j["ask_mean"] = report.ask_mean;
   j["random_mean"] = report.random_mean;

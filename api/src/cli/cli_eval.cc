@@ -34,9 +34,9 @@ struct EvalArgs {
   bool vf_standardize_one_hot = false;
   uint64_t seed = 2020;
   // --protocol few-shot (datasets/few_shot.h)
-  std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose;
+  std::string shots = "0,1,3,5", ask_criterion = "diverse", ask_choose, ask_values;
   double ask_radius = 1.0, warm_learning_rate = 3e-3;
-  int warm_epochs = 3, taught_weight = 20;
+  int warm_epochs = 3, taught_weight = 20, warm_repeats = 1, head_min_contexts = 0;
 };
 
 std::vector<std::string> SplitList(const std::string& text) {
@@ -73,6 +73,8 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
   options.seed = args.seed;
   options.jobs = args.jobs;
   options.taught_weight = args.taught_weight;
+  options.warm_repeats = args.warm_repeats;
+  if (args.head_min_contexts > 0) options.model.head.min_class_contexts = args.head_min_contexts;
   options.warm.epochs = args.warm_epochs;
   options.warm.learning_rate = args.warm_learning_rate;
   options.ask.radius = args.ask_radius;
@@ -102,6 +104,19 @@ int RunFewShotProtocol(const EvalArgs& args, const embeddings::ModelOptions& mod
   if (Status s = options.Validate(); !s.ok()) {
     std::cerr << "cage eval: few-shot: " << s.message() << "\n";
     return kExitUsage;
+  }
+  if (!args.ask_values.empty()) {  // the diagnostic instead of the protocol
+    auto values = datasets::RunLabelValues(set, options, options.choose_from);
+    if (!values.ok()) {
+      std::cerr << "cage eval: " << values.status().ToString() << "\n";
+      return kExitError;
+    }
+    if (!WriteFile(args.ask_values, datasets::LabelValuesToJsonLines(set, *values))) {
+      std::cerr << "cage eval: cannot write " << args.ask_values << "\n";
+      return kExitError;
+    }
+    std::cout << "wrote " << values->size() << " label values to " << args.ask_values << "\n";
+    return kExitOk;
   }
   std::unique_ptr<ProgressBar> bar;
   auto report = datasets::RunFewShot(set, options, [&](size_t done, size_t total, const std::string& note) {
@@ -326,13 +341,18 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--ask-criterion", args->ask_criterion,
                   "few-shot: how the asked labels are chosen: diverse (uncertainty of p(suitable), spread over the grasp sites),\n"
                   "diverse-task (the same, other contexts counted for the same task only), likely (p(suitable), spread the\n"
-                  "same way), spread (the sites farthest from every label of the task, no model), change (expected model\n"
+                  "same way), spread (the sites farthest from every label of the task, no model), cover (the sites covering\n"
+                  "most of the grasps no label covers yet, no model), change (expected model\n"
                   "change over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "change", "facts", "suitable", "entropy"}));
+      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "cover", "change", "facts", "suitable", "entropy"}));
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"
                   "training classes only (each held out in turn from the others); replaces --ask-criterion");
+  cmd->add_option("--ask-values", args->ask_values,
+                  "few-shot diagnostic, instead of the protocol: what each single label is worth at k = 1 (every grasp\n"
+                  "position taught in every held-out context in turn, AP of the context's other grasps before and after),\n"
+                  "as JSON lines to this file; the --ask-choose criteria's first picks marked (datasets/few_shot.h)");
   cmd->add_option("--ask-radius", args->ask_radius, "few-shot, diverse: site distance (standard deviations) that counts as apart")
       ->capture_default_str()
       ->check(CLI::Range(1e-6, 1e6));
@@ -343,6 +363,14 @@ void RegisterEvalCommands(CommandGroups& groups) {
   cmd->add_option("--taught-weight", args->taught_weight, "few-shot: times a taught label is repeated in the warm retraining")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
+  cmd->add_option("--warm-repeats", args->warm_repeats,
+                  "few-shot: warm retrainings per strategy and k (seeds split seed + r), scores their mean (1 = as cage serve)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
+  cmd->add_option("--head-min-contexts", args->head_min_contexts,
+                  "few-shot: labelled contexts from which a class is scored by the network, not the class-agnostic head\n"
+                  "and its label memory (ClassAgnosticOptions::min_class_contexts; 0 = the model's default, 3)")
+      ->check(CLI::Range(0, 1000000));
   cmd->add_option("--splits", args->splits, "Seeded splits per protocol (the class protocol fixes its own)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--class-train", args->class_training,

@@ -23,7 +23,10 @@
 //  - unpaired (kept for comparison with earlier figures): each strategy on the grasps IT did not
 //    teach. Those sets differ, and which grasps a strategy teaches changes the share of suitable
 //    ones left (teaching a suitable grasp lowers the MAP of the rest, whatever the model learnt).
-// k = 0 is the class-all protocol's number for that class (both ways).
+// k = 0 is the class-all protocol's number for that class (both ways). Each k also records which
+// scores the class, the class-agnostic head or the network (FewShotClass::scored_by_head: on
+// SG14000-R the head at k = 0, the network from k = 1 on). RunLabelValues is the diagnostic of
+// what any criterion could gain: each single label's worth to the warm-retrained model.
 //
 //   FewShotOptions options;  options.model = EvalPresetModelOptions();
 //   auto report = RunFewShot(set, options);
@@ -50,6 +53,13 @@ struct FewShotOptions {
   embeddings::ModelOptions model;         // the model trained without the class (seed = split seed)
   embeddings::WarmStartOptions warm{.epochs = 3, .learning_rate = 3e-3};  // seed = split seed; lr: docs/results.md "Few-shot"
   int taught_weight = 20;                 // times a taught row is repeated (cage serve's default)
+  // Warm retrainings per (strategy, k), seeded split seed + r: scores (MAP, each context's AP)
+  // are their mean, and the next ask reads their mean probabilities. 1 = the single retraining
+  // `cage serve` does. One retraining's seed moves a strategy's MAP by about ±0.01 with the
+  // taught labels fixed (docs/results.md "Few-shot"), as much as the strategies differ, and the
+  // per-context t-test does not see that noise (every context shares the arm's model): more
+  // repeats measure the expected MAP of a retraining, the quantity the comparison is about.
+  int warm_repeats = 1;
   embeddings::LabelQueryOptions ask;      // criterion and radius (count: set per step)
   // Non-empty: the criterion is chosen per held-out class among these, on the training classes
   // alone (nested: each training class held out in turn from the other training classes, the
@@ -85,6 +95,10 @@ struct FewShotClass {
   std::vector<size_t> ask_contexts, random_contexts;  // contexts scored (with a suitable grasp left)
   std::string criterion;             // the asked strategy's (chosen, with choose_from)
   std::vector<double> choice_scores;  // choose_from: each criterion's mean paired gain over random on the training classes
+  // Per shots entry: whether the asked strategy's model scored the class's grasps with its
+  // class-agnostic head (the class "unfamiliar": fewer than min_class_contexts labelled contexts)
+  // rather than with the network; the random strategy's models switch at the same k.
+  std::vector<bool> scored_by_head;
   double seconds = 0;
 };
 
@@ -101,6 +115,32 @@ struct FewShotReport {
 // Errors: invalid options, no class to hold out (evaluation.h's MakeSplits), training's errors.
 StatusOr<FewShotReport> RunFewShot(const embeddings::ExampleSet& set, const FewShotOptions& options,
                                    const EvalProgress& progress = {});
+
+// What one label is worth at k = 1, a diagnostic of what any asking criterion could gain (and
+// why one does or does not): per held-out class, for each grasp position t of the contexts, every
+// held-out context is taught its t-th grasp (one label per context, as k = 1 teaches), the model
+// trained without the class is warm-retrained as RunFewShot does, and each context's AP on its
+// OTHER grasps is compared with the untaught model's AP on those same grasps. The mean over t of a
+// context's gains is what a random label gains in expectation; the best one what an oracle could.
+struct LabelValue {
+  std::string held_out_class;
+  size_t context = 0;        // index into ExampleSet::contexts
+  size_t row = 0;            // the taught row
+  int label = 0;             // its label (kg::vocab: -1, 0, 1)
+  double p_suitable = 0;     // the untaught model's p(suitable): what the criteria read
+  double p_network = 0;      // its network's own p(suitable) (= p_suitable where `head` is false)
+  bool head = false;         // the untaught model scored the row with its class-agnostic head
+  bool head_after = false;   // the retrained model scores the context's other rows with its head
+  double ap_before = 0, ap_after = 0;  // headline AP on the context's other grasps (NaN: no suitable one)
+  // Per criterion of `criteria`: the row's place in its order of the context's grasps, asked with
+  // nothing labelled (0 = its first pick, the one it asks for at k = 1).
+  std::vector<int> rank_by;
+};
+// Errors: as RunFewShot's.
+StatusOr<std::vector<LabelValue>> RunLabelValues(const embeddings::ExampleSet& set, const FewShotOptions& options,
+                                                 const std::vector<embeddings::LabelCriterion>& criteria);
+// One JSON object per line, every field.
+std::string LabelValuesToJsonLines(const embeddings::ExampleSet& set, const std::vector<LabelValue>& values);
 
 // Plain-text table: per class and mean, one column per (k, strategy).
 std::string FormatFewShotTable(const FewShotReport& report);
