@@ -395,7 +395,8 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
     const size_t row = rows[i];
     if (row >= set.size()) return InvalidArgumentError("row " + std::to_string(row) + " out of range");
     Attribution& a = (*out)[i];
-    a.groups.clear();
+    // Its groups are cleared only when it is computed: a copy from an alike row then assigns
+    // over the storage a caller's reused vector keeps (no element constructed afresh).
     a.class_agnostic = false;
     a.source = i;
     if (&set.object_of(row) != last_object) {
@@ -403,6 +404,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
       unfamiliar = m.Unfamiliar(set, row);
     }
     if (unfamiliar) {
+      a.groups.clear();
       HeadAttribution(*m.head, set, row, &w.terms, &a);
       continue;
     }
@@ -423,6 +425,7 @@ Status WideDeepModel::Attribute(const ExampleSet& set, const ScoredBatch& scored
       continue;
     }
     seen.push_back({hash, i});
+    a.groups.clear();
     const RowPath* path = &w.path;
     if (memo->count < kMaxKeptPaths) {
       PathMemo::Built& kept = memo->Add();
@@ -556,11 +559,12 @@ Status WideDeepModel::AttributeVersus(const ExampleSet& set, const ScoredBatch& 
   c.DW.resize(G, 3);
   c.A = pa.A;
   c.w0 = pa.w0;
-  // Element by element (the rows are row-major): the same sums and differences as row operations.
-  auto add_row = [](double* to, const double* x, Eigen::Index n) {
+  // Element by element (the rows are row-major): the same sums and differences as row operations
+  // (each entry one addition or subtraction, so vectorised the same bits).
+  auto add_row = [](double* __restrict to, const double* __restrict x, Eigen::Index n) {
     for (Eigen::Index k = 0; k < n; ++k) to[k] += x[k];
   };
-  auto difference = [](double* to, const double* x, const double* y, Eigen::Index n) {
+  auto difference = [](double* __restrict to, const double* __restrict x, const double* __restrict y, Eigen::Index n) {
     for (Eigen::Index k = 0; k < n; ++k) to[k] = x[k] - y[k];
   };
   for (Eigen::Index j = 0; j < pb.U.rows(); ++j) {

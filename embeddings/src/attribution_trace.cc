@@ -106,8 +106,11 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
   const GraspFeatures& grasp = set.grasp_of(row);
   const ObjectFeatures& object = set.object_of(row);
   const V object_node = object.object == "inline" ? V("<inline>") : w.Name(object.object);
-  const V grasp_node = w.Cat({grasp.grasp.find(':') == std::string::npos ? "<" : "", grasp.grasp,
-                              grasp.grasp.find(':') == std::string::npos ? ">" : ""});
+  // Written when a group names the grasp (most name the context, the object or a part).
+  auto grasp_node = [&] {
+    const bool bare = grasp.grasp.find(':') == std::string::npos;
+    return w.Cat({bare ? "<" : "", grasp.grasp, bare ? ">" : ""});
+  };
   auto cage = [&](V local) { return w.Cat({"cage:", local}); };
   auto part_words = [&](const PartFeature& p) {
     return w.Cat({"the ", p.kind.empty() ? V("part") : V(p.kind), " (", p.affordance.empty() ? V("no affordance") : V(p.affordance),
@@ -125,11 +128,11 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
       if (f == 1) return {"<request>", pred, obj, w.Cat({"the state ", g.value})};
       if (f == 2) return {object_node, pred, obj, w.Cat({"the object is ", Article(g.value), g.value})};
       if (f == 3 || f == 4) {
-        const V part = grasp.part.empty() ? grasp_node : part_node(grasp.part);
+        const V part = grasp.part.empty() ? grasp_node() : part_node(grasp.part);
         return {part, pred, obj,
                 w.Cat({"the grasp's part ", f == 3 ? "affords " : "is ", g.value})};
       }
-      const V subject = f < kFirstObjectSemantic ? grasp_node : object_node;
+      const V subject = f < kFirstObjectSemantic ? grasp_node() : object_node;
       return {subject, pred, obj, w.Cat({f < kFirstObjectSemantic ? V() : V("the object: "), ValueWords(g.value)})};
     }
     case InputGroupKind::kCross: {
@@ -171,11 +174,11 @@ Ranker::Impl::GroupText Ranker::Impl::DescribeGroup(const InputAttribution& g, c
       const std::string site_phrase = StoredSitePhrase(grasp, object);
       const V where = site_phrase.empty() ? V() : w.Add(site_phrase);
       const V named = w.Cat({g.name, number.empty() ? "" : " ", number});
-      return {grasp_node, from_site ? cage(kg::vocab::kSiteGeometryP) : V("cage:descriptor"), named,
+      return {grasp_node(), from_site ? cage(kg::vocab::kSiteGeometryP) : V("cage:descriptor"), named,
               where.empty() ? named : w.Cat({named, " (", where, ")"})};
     }
     case InputGroupKind::kDescriptor:
-      return {g.index == 0 ? grasp_node : object_node, "cage:descriptor", w.Add(g.name),
+      return {g.index == 0 ? grasp_node() : object_node, "cage:descriptor", w.Add(g.name),
               g.index == 0 ? V("the image-patch features around the grasp") : V("the object's shape descriptor")};
     case InputGroupKind::kHeadTerm:
       return {"<head>", "term", w.Add(g.name), w.Cat({"the class-agnostic head's ", g.name})};

@@ -88,6 +88,10 @@ bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::
   return batch.object[a] == batch.object[b] && SameRow(batch.cat, a, b) && SameRow(batch.wide, a, b) &&
          SameRow(batch.grasp_dense, a, b);
 }
+// SameNetworkInputs and the semantic fields' ids: everything Explain reads of the batch row.
+bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::Index b) {
+  return SameNetworkInputs(batch, a, b) && internal::SameRow(batch.sem, a, b);
+}
 uint64_t NetworkInputsHash(const EncodedBatch<float>& batch, Eigen::Index b) {
   uint64_t h = static_cast<uint64_t>(batch.object[b]);
   for (std::string_view bytes : {RowBytes(batch.cat, b), RowBytes(batch.wide, b), RowBytes(batch.grasp_dense, b)})
@@ -120,6 +124,7 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
   if (part_effects) w.slots.assign(table, -1);
   std::vector<TermWeight>& terms = w.terms;
   terms.reserve(groups.size());
+  bool previous_field_oov = false;  // the row before has a field out of the vocabulary
 
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
@@ -138,6 +143,27 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     const Example& e = set.examples[row];
     const ObjectFeatures& object = set.objects[e.object];
     const GraspFeatures& grasp = set.grasps[e.grasp];
+    auto missing = [&](const std::vector<float>& v, const char* what) {
+      const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+      if (v.empty()) o.missing.push_back(std::string(what) + " descriptor");
+      else if (bad) o.missing.push_back(std::string(what) + " descriptor (" + std::to_string(bad) + " non-finite values)");
+    };
+    const int u = batch.object[b];
+    // A row with the previous row's object and inputs (alike grasps rank next to each other)
+    // has its OOV features, wide terms and left-out rows, unless a field of it is out of the
+    // vocabulary (its words are the row's own value): taken, not found again. Its missing
+    // descriptors are its own (read from its raw values).
+    if (i > 0 && !previous_field_oov && e.object == set.examples[rows[i - 1]].object &&
+        SameInputs(batch, positions[i - 1], b)) {
+      ScoreBreakdown& before = out[i - 1];
+      o.oov.assign(before.oov.begin(), before.oov.end());
+      o.wide_terms.assign(before.wide_terms.begin(), before.wide_terms.end());
+      if (grasp_std.dim() > 0) missing(grasp.dense, "grasp");
+      if (object_std.dim() > 0) missing(object.dense, "object");
+      w.first_left[i] = w.first_left[i - 1];  // the same object: its variants are made
+      continue;
+    }
+    previous_field_oov = false;
     int cat[kAllFields];  // the network's fields, then the semantic ones
     for (int f = 0; f < kFieldCount; ++f) cat[f] = batch.cat(b, f);
     for (int f = kFieldCount; f < kAllFields; ++f) cat[f] = batch.sem(b, f - kFieldCount);
@@ -146,8 +172,8 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       const std::string* values[kAllFields] = {&e.task, &e.state, &object.object_class, &grasp.affordance, &grasp.material};
       SemanticValues(object, grasp, values + kFieldCount);
       o.oov.push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+      previous_field_oov = true;
     }
-    const int u = batch.object[b];
     if (!options.wide_only) {
       for (int q = batch.part_offsets[u], j = 0; q < batch.part_offsets[u + 1]; ++q, ++j) {
         if (batch.parts(q, 0) == 0) o.oov.push_back("part affordance=" + object.parts[j].affordance);
@@ -180,11 +206,6 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
         for (const TermWeight& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
       }
     }
-    auto missing = [&](const std::vector<float>& v, const char* what) {
-      const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
-      if (v.empty()) o.missing.push_back(std::string(what) + " descriptor");
-      else if (bad) o.missing.push_back(std::string(what) + " descriptor (" + std::to_string(bad) + " non-finite values)");
-    };
     if (grasp_std.dim() > 0) missing(grasp.dense, "grasp");
     if (object_std.dim() > 0) missing(object.dense, "object");
 

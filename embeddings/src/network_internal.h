@@ -15,6 +15,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <random>
 #include <vector>
 
@@ -275,15 +276,29 @@ struct EncodedBatch {
 };
 
 // Rows `a` and `b` of a row-major matrix of 4-byte scalars byte for byte, as words: a loop the
-// compiler inlines (memcmp of the few dozen bytes of a row cost more than the comparison).
+// compiler inlines (memcmp of the few dozen bytes of a row cost more than the comparison), two
+// scalars at a time (8-byte words), then the odd one.
 template <typename M>
 bool SameRow(const M& m, Eigen::Index a, Eigen::Index b) {
   using Scalar = typename M::Scalar;
   static_assert(sizeof(Scalar) == sizeof(uint32_t));
   const size_t n = static_cast<size_t>(m.cols());
-  const Scalar *x = m.data() + static_cast<size_t>(a) * n, *y = m.data() + static_cast<size_t>(b) * n;
-  for (size_t k = 0; k < n; ++k)
-    if (std::bit_cast<uint32_t>(x[k]) != std::bit_cast<uint32_t>(y[k])) return false;
+  const char* x = reinterpret_cast<const char*>(m.data() + static_cast<size_t>(a) * n);
+  const char* y = reinterpret_cast<const char*>(m.data() + static_cast<size_t>(b) * n);
+  const size_t bytes = n * sizeof(Scalar);
+  size_t k = 0;
+  for (; k + sizeof(uint64_t) <= bytes; k += sizeof(uint64_t)) {
+    uint64_t u, v;
+    std::memcpy(&u, x + k, sizeof u);
+    std::memcpy(&v, y + k, sizeof v);
+    if (u != v) return false;
+  }
+  if (k < bytes) {
+    uint32_t u, v;
+    std::memcpy(&u, x + k, sizeof u);
+    std::memcpy(&v, y + k, sizeof v);
+    if (u != v) return false;
+  }
   return true;
 }
 

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstring>
 #include <span>
 #include <string>
 
@@ -279,8 +280,9 @@ void Ranker::Impl::OwnSteps(const Scored& s, size_t row, const ScoreBreakdown& b
 
 namespace {
 // Equal text, the same storage first (the views of two rows' breakdowns into one set or model).
-bool SameText(std::string_view a, std::string_view b) {
-  return a.size() == b.size() && (a.data() == b.data() || a == b);
+// Inlined: TraceAlike asks ~20 times per grasp, most of them of the same storage or of empty text.
+[[gnu::always_inline]] inline bool SameText(std::string_view a, std::string_view b) {
+  return a.size() == b.size() && (a.data() == b.data() || a.empty() || std::memcmp(a.data(), b.data(), a.size()) == 0);
 }
 }  // namespace
 

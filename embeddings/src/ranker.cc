@@ -238,8 +238,10 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   thread_local std::vector<size_t> distinct;  // the grasps (after the first) with an attribution of their own
   struct Why {
     size_t attribution;             // the first grasp with this attribution (and contrast)
+    size_t source;                  // its Attribution::source (the same for bit-for-bit equal ones)
     std::string_view part, grasp;   // the grasp's part, and its id when the words name it
     std::vector<TraceStep> steps;
+    size_t reasons = 0;             // steps[reasons, end): the reason steps (after the contrast's)
   };
   thread_local std::vector<Why> whys;
   // The traces later grasps may share (SharedTrace): the grasp, its why entry and its trace's shape.
@@ -294,10 +296,23 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
       if (whys.size() <= why_count) whys.emplace_back();
       Why& made = whys[why_count++];
       made.attribution = p;
+      made.source = attributions[i].source;
       made.part = part;
       made.grasp = id;
       made.steps.clear();
-      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &made.steps);
+      // WhySteps (not `full`): the contrast, then the reasons, which are the words of the
+      // attribution and the grasp's part alone: an earlier why's when it has the same (an alike
+      // grasp contrasted with another grasp, or with none).
+      if (versus) ContrastSteps(s.set(), s.order[i], versus->row, *versus->path, kContrastSteps, writer, &made.steps);
+      made.reasons = made.steps.size();
+      const Why* same_reasons = nullptr;
+      for (size_t k = 0; k + 1 < why_count && !named && !same_reasons; ++k)
+        if (whys[k].source == made.source && whys[k].part == part && whys[k].grasp.empty()) same_reasons = &whys[k];
+      if (same_reasons)
+        made.steps.insert(made.steps.end(), same_reasons->steps.begin() + static_cast<std::ptrdiff_t>(same_reasons->reasons),
+                          same_reasons->steps.end());
+      else
+        AttributionSteps(s.set(), s.order[i], attributions[i], kRankReasonSteps, writer, &made.steps);
     }
     // An alike grasp before with the same why (alike grasps on one part): its trace but for this
     // grasp's own steps.
