@@ -10,6 +10,7 @@
 // max pooling, whose arg-max the rescale rule has no exact multiplier for.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "attribution_internal.h"
@@ -237,13 +238,16 @@ void Next(const NetD& net, size_t k, const RowD& z, RowD* out) {
 }  // namespace
 
 namespace {
+// Equal entries: the same bytes first (one memcmp, what a kept start mostly is), else compared
+// as numbers (an entry of the same bytes is the same number to every later operation, NaN too).
+bool SameValues(const double* a, const double* b, Eigen::Index n) {
+  const size_t bytes = static_cast<size_t>(n) * sizeof(double);
+  return bytes == 0 || std::memcmp(a, b, bytes) == 0 || std::equal(a, a + n, b);
+}
 bool SameBits(const MatD& a, const MatD& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         std::equal(a.data(), a.data() + a.size(), b.data());
+  return a.rows() == b.rows() && a.cols() == b.cols() && SameValues(a.data(), b.data(), a.size());
 }
-bool SameBits(const RowD& a, const RowD& b) {
-  return a.size() == b.size() && std::equal(a.data(), a.data() + a.size(), b.data());
-}
+bool SameBits(const RowD& a, const RowD& b) { return a.size() == b.size() && SameValues(a.data(), b.data(), a.size()); }
 }  // namespace
 
 void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double* f_from, double* f_to,
@@ -254,37 +258,35 @@ void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double
   Eigen::RowVector3d l_from = r.w0, l_to = r.w0 + r.DW.colwise().sum();
   thread_local RescaleScratch x;
   const size_t L = net.w.size();
-  // The pass at `from` as an earlier call made it (the same start bit for bit: the same values).
+  // The pass at `from` as an earlier call made it (the same start bit for bit: the same values),
+  // read where it is kept; else made here, into the start when there is one.
   const bool kept = start && start->valid && start->w0 == r.w0 && SameBits(start->A, r.A) && SameBits(start->P0, r.P0);
+  std::vector<RowD>& from = start ? start->from : x.from;
+  MatD& part_from = start ? start->part_from : x.part_from;
   if (net.deep) {
-    x.from.resize(L + 1);
+    from.resize(L + 1);
     x.to.resize(L + 1);
     x.m.resize(L + 1);
-    if (kept) {
-      for (size_t k = 0; k <= L; ++k) x.from[k] = start->from[k];
-      x.part_from = start->part_from;
-    } else {
-      x.from[0] = r.A;
-    }
+    if (!kept) from[0] = r.A;
     x.to[0] = r.A + r.U.colwise().sum();
     if (P > 0) {  // mean pooling (max pooling: Integrate)
-      if (!kept) x.part_from = r.P0;
+      if (!kept) part_from = r.P0;
       x.part_to = r.P0;
       for (int j = 0; j < P; ++j)
         for (int k = 0; k < 2; ++k)
           if (r.part_group[static_cast<size_t>(2 * j + k)] >= 0) x.part_to.row(j) += r.PD.row(2 * j + k);
       if (!kept) {
-        x.pooled_from = x.part_from.cwiseMax(0.0).colwise().sum() / double(P);
-        x.from[0].noalias() += x.pooled_from * net.first_top;
+        x.pooled_from = part_from.cwiseMax(0.0).colwise().sum() / double(P);
+        from[0].noalias() += x.pooled_from * net.first_top;
       }
       x.pooled_to = x.part_to.cwiseMax(0.0).colwise().sum() / double(P);
       x.to[0].noalias() += x.pooled_to * net.first_top;
     }
     for (size_t k = 0; k < L; ++k) {
-      if (!kept) Next(net, k, x.from[k], &x.from[k + 1]);
+      if (!kept) Next(net, k, from[k], &from[k + 1]);
       Next(net, k, x.to[k], &x.to[k + 1]);
     }
-    l_from += x.from[L];
+    l_from += from[L];
     l_to += x.to[L];
   }
   if (start && !kept) {
@@ -292,8 +294,6 @@ void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double
     start->A = r.A;
     start->P0 = r.P0;
     start->w0 = r.w0;
-    start->from.assign(x.from.begin(), x.from.end());
-    start->part_from = x.part_from;
   }
   *f_from = LogOdds(l_from);
   *f_to = LogOdds(l_to);
@@ -304,14 +304,14 @@ void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double
   if (!net.deep) return;
   // Down the layers: a ReLU's multiplier is its output's change over its input's (the rescale
   // rule; 0 where the input does not change, and so neither does the output).
-  auto rescale = [](double from, double to) {
-    const double dz = to - from;
-    return dz != 0.0 ? (std::max(to, 0.0) - std::max(from, 0.0)) / dz : 0.0;
+  auto rescale = [](double before, double after) {
+    const double dz = after - before;
+    return dz != 0.0 ? (std::max(after, 0.0) - std::max(before, 0.0)) / dz : 0.0;
   };
   x.m[L] = g;
   for (size_t k = L; k-- > 0;) {
     x.m[k].noalias() = x.m[k + 1] * net.wt[k];
-    for (Eigen::Index u = 0; u < x.m[k].size(); ++u) x.m[k](u) *= rescale(x.from[k](u), x.to[k](u));
+    for (Eigen::Index u = 0; u < x.m[k].size(); ++u) x.m[k](u) *= rescale(from[k](u), x.to[k](u));
   }
   const RowD& m0 = x.m[0];  // F's multipliers of the first layer's pre-activations (linear in the inputs)
   for (Eigen::Index gi = 0; gi < G; ++gi) (*out)[static_cast<size_t>(gi)] += r.U.row(gi).dot(m0);
@@ -322,7 +322,7 @@ void Rescale(const NetD& net, const RowPath& r, std::vector<double>* out, double
       const int gi = r.part_group[static_cast<size_t>(2 * j + k)];
       if (gi < 0) continue;
       double v = 0.0;
-      for (int c = 0; c < net.pd; ++c) v += r.PD(2 * j + k, c) * x.mp(c) * rescale(x.part_from(j, c), x.part_to(j, c));
+      for (int c = 0; c < net.pd; ++c) v += r.PD(2 * j + k, c) * x.mp(c) * rescale(part_from(j, c), x.part_to(j, c));
       (*out)[static_cast<size_t>(gi)] += v / double(P);
     }
 }

@@ -292,9 +292,9 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       effect.p_suitable_without = double(p_without(w.first_left[i] + static_cast<Eigen::Index>(j), kColSuitable));
       effect.delta = o.network_suitable - effect.p_suitable_without;  // the network's effect
     }
-  }
-  for (ScoreBreakdown& o : out)
+    // Sorted as they are made (a row that takes the previous row's effects takes them sorted).
     StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
+  }
   return Status::Ok();
 }
 

@@ -60,6 +60,16 @@ std::string_view VectorWords(const std::vector<float>& v, TraceWriter& w) {
 }
 }  // namespace
 
+TraceStep Ranker::Impl::DeepStep(const ScoreBreakdown& b, TraceWriter& w) {
+  const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
+  const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
+  const std::string_view text = w.OnceWritten(w.deep_steps, NumbersKey(deep_margin, wide_margin), [&] {
+    return w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
+                  " (logit(suitable) - mean(other logits))"});
+  });
+  return {w.deep, w.deep, w.vs_others, {}, deep_margin, text};
+}
+
 std::string_view Ranker::Impl::TermText(const kg::Term& t, TraceWriter& w, TraceWriter::Last* last) {
   if (t.kind() == kg::TermKind::kFloatVector) return VectorWords(t.vector(), w);
   if (!t.is_iri()) return w.Add(t.ToCompact());
@@ -217,6 +227,7 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
     }
     for (const TraceStep& step : *why) add(step);
   }
+  const size_t why_end = t.steps.size();
   if (b.class_agnostic) {  // the head's exact terms, then what the network alone said
     for (const WideTerm& term : b.wide_terms)
       add({w.wide, name(term.feature), w.head, {}, term.weight,
@@ -231,14 +242,10 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
     });
     add({w.wide, name(term.feature), w.vs_others, {}, term.weight, text});
   }
-  const double deep_margin = b.deep_logits(2) - 0.5 * (b.deep_logits(0) + b.deep_logits(1));
-  const double wide_margin = b.wide_logits(2) - 0.5 * (b.wide_logits(0) + b.wide_logits(1));
+  size_t deep_at = TraceShape::kNone;
   if (!model->options().wide_only && !b.class_agnostic) {
-    const std::string_view text = w.OnceWritten(w.deep_steps, NumbersKey(deep_margin, wide_margin), [&] {
-      return w.Cat({"deep part ", FixedDigits(deep_margin, 2, true), ", wide part ", FixedDigits(wide_margin, 2, true),
-                    " (logit(suitable) - mean(other logits))"});
-    });
-    add({w.deep, w.deep, w.vs_others, {}, deep_margin, text});
+    deep_at = t.steps.size();
+    add(DeepStep(b, w));
   }
   for (const PartEffect& p : b.parts) {
     const std::string_view text = w.OnceWritten(w.part_steps, NumbersKey(p.p_suitable_without, p.delta), [&] {
@@ -253,7 +260,7 @@ ExplanationTrace Ranker::Impl::Trace(const Scored& s, size_t row, const ScoreBre
   if (full && s.rejected) add(RejectStep(request, w));
   t.text = w.shared();
   if (shape)
-    *shape = {own_begin, tail_begin, site,
+    *shape = {own_begin, tail_begin, why_end, deep_at, site,
               !full && found.reusable && !g.affordance.empty() && t.steps.size() < RequestLimits::kMaxTraceSteps};
   return t;
 }
@@ -288,10 +295,10 @@ namespace {
 
 bool Ranker::Impl::TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
                               const ScoreBreakdown& like_b) {
-  // The breakdown as Trace reads it (its missing descriptors are the grasp's own steps), the
-  // numbers first: they tell most rows apart.
-  if (b.probabilities != like_b.probabilities || b.wide_logits != like_b.wide_logits ||
-      b.deep_logits != like_b.deep_logits || b.class_agnostic != like_b.class_agnostic ||
+  // The breakdown as Trace reads it (its missing descriptors are the grasp's own steps, its
+  // logits only its deep step, which SharedTrace writes for it), the numbers first: they tell
+  // most rows apart.
+  if (b.probabilities != like_b.probabilities || b.class_agnostic != like_b.class_agnostic ||
       b.network_suitable != like_b.network_suitable || b.wide_terms.size() != like_b.wide_terms.size() ||
       b.parts.size() != like_b.parts.size() || b.oov != like_b.oov)
     return false;
@@ -316,21 +323,32 @@ bool Ranker::Impl::TraceAlike(const Scored& s, size_t row, const ScoreBreakdown&
 }
 
 ExplanationTrace Ranker::Impl::SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b,
-                                           const ExplanationTrace& like, const TraceShape& shape, TraceWriter& w) const {
+                                           const ScoreBreakdown& like_b, const ExplanationTrace& like,
+                                           const TraceShape& shape, const std::vector<TraceStep>& why,
+                                           TraceWriter& w) const {
+  constexpr size_t kMax = RequestLimits::kMaxTraceSteps;
   ExplanationTrace t;
   t.summary = like.summary;
   const std::vector<TraceStep>& steps = like.steps;
   size_t facts = 0;
   for (uint32_t fi : s.set().examples[row].facts) facts += fi >= s.set().context_facts;
-  t.steps.reserve(std::min(RequestLimits::kMaxTraceSteps, steps.size() - (shape.tail_begin - shape.own_begin) +
-                                                              b.missing.size() + 1 + std::min(facts, kMaxGraspFacts)));
-  // The head fits (it did in `like`); the tail as far as there is room, as AddStep would.
+  const size_t rest = steps.size() - shape.why_end;  // the wide, deep, part and precedent steps
+  t.steps.reserve(std::min(kMax, shape.own_begin + b.missing.size() + 1 + std::min(facts, kMaxGraspFacts) + why.size() + rest));
+  // The head fits (it did in `like`); the why and the rest as far as there is room, as AddStep would.
   t.steps.assign(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(shape.own_begin));
   OwnSteps(s, row, b, shape.site, /*full=*/false, w, &t);
-  const size_t room = RequestLimits::kMaxTraceSteps - std::min(RequestLimits::kMaxTraceSteps, t.steps.size());
-  const size_t tail = std::min(room, steps.size() - shape.tail_begin);
-  t.steps.insert(t.steps.end(), steps.begin() + static_cast<std::ptrdiff_t>(shape.tail_begin),
-                 steps.begin() + static_cast<std::ptrdiff_t>(shape.tail_begin + tail));
+  auto append = [&](std::vector<TraceStep>::const_iterator from, size_t count) {
+    const size_t room = kMax - std::min(kMax, t.steps.size());
+    t.steps.insert(t.steps.end(), from, from + static_cast<std::ptrdiff_t>(std::min(room, count)));
+  };
+  append(why.begin(), why.size());
+  const size_t rest_at = t.steps.size();
+  append(steps.begin() + static_cast<std::ptrdiff_t>(shape.why_end), rest);
+  // The deep step from this row's logits when they are not the like's (alike rows at other
+  // places of a batch may differ in their last bits).
+  if (shape.deep != TraceShape::kNone && rest_at + (shape.deep - shape.why_end) < t.steps.size() &&
+      (b.deep_logits != like_b.deep_logits || b.wide_logits != like_b.wide_logits))
+    t.steps[rest_at + (shape.deep - shape.why_end)] = DeepStep(b, w);
   t.text = w.shared();
   return t;
 }

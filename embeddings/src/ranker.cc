@@ -244,9 +244,9 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     size_t reasons = 0;             // steps[reasons, end): the reason steps (after the contrast's)
   };
   thread_local std::vector<Why> whys;
-  // The traces later grasps may share (SharedTrace): the grasp, its why entry and its trace's shape.
+  // The traces later grasps may share (SharedTrace): the grasp and its trace's shape.
   struct Like {
-    size_t grasp, why;
+    size_t grasp;
     TraceShape shape;
   };
   thread_local std::vector<Like> likes;
@@ -314,21 +314,22 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
       else
         AttributionSteps(s.set(), s.order[i], attributions[i], kRankReasonSteps, writer, &made.steps);
     }
-    // An alike grasp before with the same why (alike grasps on one part): its trace but for this
-    // grasp's own steps.
+    // An alike grasp before (alike grasps on one part): its trace but for this grasp's own and
+    // why steps.
     const Like* like = nullptr;
     for (const Like& l : likes)
-      if (l.why == why && TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
+      if (TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
         like = &l;
         break;
       }
     if (like) {
-      g.trace = SharedTrace(s, s.order[i], breakdowns[i], reply.grasps[like->grasp].trace, like->shape, writer);
+      g.trace = SharedTrace(s, s.order[i], breakdowns[i], breakdowns[like->grasp], reply.grasps[like->grasp].trace,
+                            like->shape, whys[why].steps, writer);
     } else {
       TraceShape shape;
       g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
                       &whys[why].steps, &shape);
-      if (shape.shareable) likes.push_back({i, why, shape});
+      if (shape.shareable) likes.push_back({i, shape});
     }
     reply.grasps.push_back(std::move(g));
   }

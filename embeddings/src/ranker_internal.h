@@ -153,6 +153,9 @@ class Ranker::Impl {
 
   static TraceStep FactStep(const kg::Statement& st, TraceWriter& w);
 
+  // The deep step of a trace: the deep and wide parts' margins of logit(suitable).
+  static TraceStep DeepStep(const ScoreBreakdown& b, TraceWriter& w);
+
   // The steps shared by every grasp of the request: its context facts, then the reject rule.
   std::vector<TraceStep> ContextSteps(const Scored& s, const RankRequest& request, TraceWriter& w) const;
 
@@ -190,12 +193,14 @@ class Ranker::Impl {
 
   // Where the steps of a Rank trace come from (Trace fills it): [0, own_begin) its OOV steps,
   // [own_begin, tail_begin) the grasp's own (missing descriptors, site, its facts: they name the
-  // grasp), [tail_begin, end) the why, wide, deep, part and precedent steps; `site` its site
-  // phrase. `shareable`: nothing was cut at RequestLimits::kMaxTraceSteps, the summary does not
-  // name the grasp and the precedents are its affordance's (no descriptor): a grasp alike to it
-  // (TraceAlike) has the same trace but for its own steps (SharedTrace).
+  // grasp), [tail_begin, why_end) its why steps, [why_end, end) the wide, deep, part and
+  // precedent steps, the deep one at `deep` (kNone: none); `site` its site phrase. `shareable`:
+  // nothing was cut at RequestLimits::kMaxTraceSteps, the summary does not name the grasp and the
+  // precedents are its affordance's (no descriptor): a grasp alike to it (TraceAlike) has the
+  // same trace but for its own steps, its why steps and its deep step (SharedTrace).
   struct TraceShape {
-    size_t own_begin = 0, tail_begin = 0;
+    static constexpr size_t kNone = static_cast<size_t>(-1);
+    size_t own_begin = 0, tail_begin = 0, why_end = 0, deep = kNone;
     std::string_view site;
     bool shareable = false;
   };
@@ -211,15 +216,18 @@ class Ranker::Impl {
                          const Versus* versus = nullptr, const std::vector<TraceStep>* why = nullptr,
                          TraceShape* shape = nullptr) const;
   // Whether row `row` (breakdown `b`) gets the same Rank trace as `like_row` (`like_b`), whose
-  // TraceShape is shareable, but for its own steps, given the same why steps: the same context
-  // and object, grasp affordance, material and site facts, no descriptor (the precedents are
-  // the affordance's), and bit for bit the same breakdown as far as a trace reads it.
+  // TraceShape is shareable, but for its own steps, its why steps and its deep step: the same context and object, grasp affordance, material and site facts, no descriptor (the
+  // precedents are the affordance's), and bit for bit the same breakdown as far as a trace reads
+  // it but for the logits (which only the deep step reads: alike rows at different places of a
+  // batch may differ in their last bits there, and not in their probabilities).
   static bool TraceAlike(const Scored& s, size_t row, const ScoreBreakdown& b, size_t like_row,
                          const ScoreBreakdown& like_b);
-  // The Rank trace of `row` from `like`, the trace of a grasp TraceAlike to it: its steps but
-  // the grasp's own, which are written for `row` (the same as Trace writes them).
-  ExplanationTrace SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b, const ExplanationTrace& like,
-                               const TraceShape& shape, TraceWriter& w) const;
+  // The Rank trace of `row` from `like`, the trace of a grasp TraceAlike to it (`like_b` its
+  // breakdown): its steps but the grasp's own, its why steps (`why`, as Trace's) and the deep
+  // step (when the logits differ), which are this row's (the same as Trace writes them).
+  ExplanationTrace SharedTrace(const Scored& s, size_t row, const ScoreBreakdown& b, const ScoreBreakdown& like_b,
+                               const ExplanationTrace& like, const TraceShape& shape,
+                               const std::vector<TraceStep>& why, TraceWriter& w) const;
   // The grasp's own steps of a trace (they name it): its missing descriptors, (`full`: the
   // context's facts), its site step (when `site` is not empty) and its facts, each appended to `t`
   // while it has room.
