@@ -26,6 +26,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -389,6 +390,50 @@ INSTANTIATE_TEST_SUITE_P(Cases, GoldenCase, ::testing::ValuesIn(DiscoverCases())
 
 // Every expected file belongs to exactly one case (a renamed or deleted input leaves none
 // behind), and there are cases of every kind.
+// A traced rank shares an alike grasp's trace but for its own steps: each grasp's deep step (its
+// logits, which alike rows of a batch may differ in, in their last bits), reasons and summary
+// are what Explain writes for it in the same request (the same scored batch; its part effects
+// are not compared: Explain leaves one part out of one row's inputs, Rank of every distinct
+// row's, in a batch whose other rows change the last bits). With the starter model, the last rows
+// of a 50-grasp batch have the same probabilities as the rows alike to them but logits that
+// differ in their last bits.
+TEST(StarterRanker, SharedTracesCarryEachGraspsOwnNumbers) {
+  const Engine& e = StarterEngine();
+  ASSERT_TRUE(e.ranker);
+  embeddings::RankRequest r;
+  r.task = "pour";
+  r.state = "filled";
+  r.object.object_class = "mug";
+  r.object.material = "ceramic";
+  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
+  const char* parts[] = {"handle", "body", "base"};
+  for (int i = 0; i < 50; ++i) r.grasps.push_back({.id = "g" + std::to_string(i), .part_id = parts[i % 3]});
+  r.explain = true;
+  auto reply = e.ranker->Rank(r);
+  ASSERT_TRUE(reply.ok()) << reply.status().ToString();
+  ASSERT_EQ(reply->grasps.size(), 50u);
+  auto steps_of = [](const embeddings::ExplanationTrace& t, std::string_view kind) {
+    std::vector<std::pair<std::string, double>> out;
+    for (const embeddings::TraceStep& s : t.steps)
+      if (s.kind == kind) out.emplace_back(std::string(s.subject) + " " + std::string(s.text), s.weight);
+    return out;
+  };
+  std::set<double> deep_weights;
+  for (const embeddings::RankedGrasp& g : reply->grasps) {
+    auto one = e.ranker->Explain(r, g.id);
+    ASSERT_TRUE(one.ok()) << one.status().ToString();
+    EXPECT_EQ(g.trace.summary, one->trace.summary) << g.id;
+    const auto deep = steps_of(g.trace, "deep");
+    EXPECT_EQ(deep.size(), 1u) << g.id;
+    EXPECT_EQ(deep, steps_of(one->trace, "deep")) << g.id;  // its weight bit for bit
+    for (const auto& [words, weight] : steps_of(g.trace, "deep")) deep_weights.insert(weight);
+    const auto reasons = steps_of(g.trace, "reason"), all_reasons = steps_of(one->trace, "reason");
+    ASSERT_LE(reasons.size(), all_reasons.size()) << g.id;
+    EXPECT_TRUE(std::equal(reasons.begin(), reasons.end(), all_reasons.begin())) << g.id;
+  }
+  EXPECT_GT(deep_weights.size(), 3u) << "alike grasps on one part whose logits differ: the case under test";
+}
+
 TEST(GoldenCases, EveryExpectedFileHasOneInputAndEveryKindHasCases) {
   const std::vector<Case> cases = DiscoverCases();
   for (size_t i = 0; i < cases.size(); ++i)
