@@ -132,28 +132,31 @@ Ranker::Impl::PrecedentSearch::ByAffordance& Ranker::Impl::ForAffordance(std::st
 
 // A precedent's sentence: "labelled suitable for pour (hot) on a mug, grasp on handle". Written
 // when a trace quotes it (a few rows per search), not for every row of the store at Warm.
-std::string Ranker::Impl::PrecedentSentence(size_t r) const {
+std::shared_ptr<const std::string> Ranker::Impl::PrecedentSentence(size_t r) const {
   std::lock_guard<std::mutex> lock(precedent_cache_mu_);
   if (auto it = sentences_.find(r); it != sentences_.end()) return it->second;
   if (sentences_.size() >= kMaxSentences) sentences_.clear();
   const ExampleSet& ps = *precedents_;
   const Example& pe = ps.examples[r];
-  return sentences_[r] = "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") + " on " +
-         WithArticle(ps.object_of(r).object_class) +
-         (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance);
+  return sentences_[r] = std::make_shared<const std::string>(
+             "labelled " + LabelName(pe.label) + " for " + pe.task + (pe.state.empty() ? "" : " (" + pe.state + ")") +
+             " on " + WithArticle(ps.object_of(r).object_class) +
+             (ps.grasp_of(r).affordance.empty() ? "" : ", grasp on " + ps.grasp_of(r).affordance));
 }
 
 void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, TraceWriter& w) const {
   const ExampleSet& ps = Precedents();
   found->suitable = 0;
   for (size_t r : found->rows) found->suitable += ps.examples[r].label == 1;
-  std::pair<size_t, int> shown[kPrecedentSteps];  // (precedent row, count)
-  std::string sentences[kPrecedentSteps];         // of the shown rows
+  std::pair<size_t, int> shown[kPrecedentSteps];                  // (precedent row, count)
+  std::shared_ptr<const std::string> sentences[kPrecedentSteps];  // of the shown rows
   size_t shown_count = 0;
   for (size_t i = 0; i < found->rows.size() && i < kPrecedentSteps; ++i) {
     const size_t r = found->rows[i];
-    std::string sentence = PrecedentSentence(r);
-    const auto same = std::find(sentences, sentences + shown_count, sentence);
+    std::shared_ptr<const std::string> sentence = PrecedentSentence(r);
+    const auto same = std::find_if(sentences, sentences + shown_count, [&](const std::shared_ptr<const std::string>& s) {
+      return s == sentence || *s == *sentence;
+    });
     if (!full && same != sentences + shown_count) ++shown[same - sentences].second;
     else {
       sentences[shown_count] = std::move(sentence);
@@ -166,7 +169,7 @@ void Ranker::Impl::PrecedentSteps(PrecedentSearch::Result* found, bool full, Tra
     const auto r = shown[i].first;
     const auto count = shown[i].second;
     const Example& pe = ps.examples[r];
-    const std::string& sentence = sentences[i];
+    const std::string& sentence = *sentences[i];
     const std::string_view context = w.Once(w.precedent_context, r, [&] { return std::string_view(pe.context); });
     const std::string_view grasp = w.Once(w.precedent_grasp, r, [&] { return std::string_view(ps.grasp_of(r).grasp); });
     const std::string_view text = w.Once(w.precedent_text, std::pair(r, count), [&] {

@@ -242,6 +242,7 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     std::string_view part, grasp;   // the grasp's part, and its id when the words name it
     std::vector<TraceStep> steps;
     size_t reasons = 0;             // steps[reasons, end): the reason steps (after the contrast's)
+    bool reasons_named = true;      // whether the reason steps may name the grasp
   };
   thread_local std::vector<Why> whys;
   // The traces later grasps may share (SharedTrace): the grasp and its trace's shape.
@@ -305,9 +306,12 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
       // grasp contrasted with another grasp, or with none).
       if (versus) ContrastSteps(s.set(), s.order[i], versus->row, *versus->path, kContrastSteps, writer, &made.steps);
       made.reasons = made.steps.size();
+      // The first grasp's why is its own (it has no contrast), but its reasons name it only when
+      // its attribution's words do.
+      made.reasons_named = i == 0 ? NamesTheGrasp(attributions[0], grasp) : named;
       const Why* same_reasons = nullptr;
-      for (size_t k = 0; k + 1 < why_count && !named && !same_reasons; ++k)
-        if (whys[k].source == made.source && whys[k].part == part && whys[k].grasp.empty()) same_reasons = &whys[k];
+      for (size_t k = 0; k + 1 < why_count && !made.reasons_named && !same_reasons; ++k)
+        if (whys[k].source == made.source && whys[k].part == part && !whys[k].reasons_named) same_reasons = &whys[k];
       if (same_reasons)
         made.steps.insert(made.steps.end(), same_reasons->steps.begin() + static_cast<std::ptrdiff_t>(same_reasons->reasons),
                           same_reasons->steps.end());

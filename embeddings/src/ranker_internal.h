@@ -182,7 +182,7 @@ class Ranker::Impl {
   // A precedent row's sentence ("labelled suitable for pour (hot) on a mug, grasp on handle"),
   // written the first time a trace quotes the row and kept (the precedents do not change; at most
   // kMaxSentences kept).
-  std::string PrecedentSentence(size_t row) const;
+  std::shared_ptr<const std::string> PrecedentSentence(size_t row) const;
 
   // A grasp compared with another of the same request (a contrastive explanation): the other's
   // row and the attribution of the path from its inputs to this grasp's (AttributeVersus).
@@ -270,7 +270,7 @@ class Ranker::Impl {
   // The precedents' sentences quoted so far, and each (task, class, state, grasp affordance) id
   // tuple's best rows (ForAffordance): what every traced request of the same context asks again.
   mutable std::mutex precedent_cache_mu_;
-  mutable std::unordered_map<size_t, std::string> sentences_;
+  mutable std::unordered_map<size_t, std::shared_ptr<const std::string>> sentences_;  // shared: no copy per trace
   mutable std::map<std::array<int, 4>, std::shared_ptr<const std::vector<uint32_t>>> best_precedents_;
   // WalkStored's walks by "object id\0task\0state", all of one commit of the store.
   static constexpr size_t kMaxStoredWalks = 32;
