@@ -130,9 +130,8 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     const size_t row = rows[i];
     const Eigen::Index b = positions[i];
     ScoreBreakdown& o = out[i];
-    o.wide_terms.clear();
-    o.parts.clear();
-    o.oov.clear();
+    // Its vectors are written over, not cleared first where they are assigned whole (a reused
+    // breakdown's elements are then assigned, not made again); its parts below.
     o.missing.clear();
     o.probabilities = scored.probs.row(b).transpose().cast<double>();
     o.class_agnostic = !scored.network_suitable.empty() && !std::isnan(scored.network_suitable[static_cast<size_t>(b)]);
@@ -164,6 +163,8 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       continue;
     }
     previous_field_oov = false;
+    o.wide_terms.clear();
+    o.oov.clear();
     int cat[kAllFields];  // the network's fields, then the semantic ones
     for (int f = 0; f < kFieldCount; ++f) cat[f] = batch.cat(b, f);
     for (int f = kFieldCount; f < kAllFields; ++f) cat[f] = batch.sem(b, f - kFieldCount);
@@ -231,7 +232,10 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     w.first_left[i] = static_cast<int>(w.left_of.size());
     for (int j = 0; j < parts; ++j) w.left_of.emplace_back(i, j);
   }
-  if (w.left_of.empty()) return Status::Ok();
+  if (w.left_of.empty()) {
+    for (ScoreBreakdown& o : out) o.parts.clear();
+    return Status::Ok();
+  }
 
   // Encode the left-out rows from the scored batch.
   EncodedBatch<float>& left = w.left;
@@ -274,8 +278,11 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     return RequireFiniteScores(p_without, left_rows, "probabilities without one part");
   }
   for (size_t i = 0; i < rows.size(); ++i) {
-    if (w.first_left[i] < 0) continue;
     ScoreBreakdown& o = out[i];
+    if (w.first_left[i] < 0) {
+      o.parts.clear();
+      continue;
+    }
     // The previous row's effects when it left out the same rows and scored the same.
     if (i > 0 && w.first_left[i] == w.first_left[i - 1] && o.network_suitable == out[i - 1].network_suitable &&
         &set.object_of(rows[i]) == &set.object_of(rows[i - 1])) {
@@ -283,6 +290,7 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       continue;
     }
     const std::vector<PartFeature>& parts = set.object_of(rows[i]).parts;
+    o.parts.clear();
     for (size_t j = 0; j < parts.size(); ++j) {
       const PartFeature& part = parts[j];
       PartEffect& effect = o.parts.emplace_back();
