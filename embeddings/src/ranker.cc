@@ -245,9 +245,9 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
     bool reasons_named = true;      // whether the reason steps may name the grasp
   };
   thread_local std::vector<Why> whys;
-  // The traces later grasps may share (SharedTrace): the grasp and its trace's shape.
+  // The traces later grasps may share (SharedTrace): the grasp, its why entry and its trace's shape.
   struct Like {
-    size_t grasp;
+    size_t grasp, why;
     TraceShape shape;
   };
   thread_local std::vector<Like> likes;
@@ -319,10 +319,13 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
         AttributionSteps(s.set(), s.order[i], attributions[i], kRankReasonSteps, writer, &made.steps);
     }
     // An alike grasp before (alike grasps on one part): its trace but for this grasp's own and
-    // why steps.
+    // why steps. Only grasps with its why or its inputs (the same attribution source) are asked:
+    // a breakdown the same bit for bit from other inputs would be a coincidence, and asking every
+    // grasp before costs a request of grasps unlike each other.
     const Like* like = nullptr;
     for (const Like& l : likes)
-      if (TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
+      if ((l.why == why || attributions[l.grasp].source == attributions[i].source) &&
+          TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
         like = &l;
         break;
       }
@@ -333,7 +336,7 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
       TraceShape shape;
       g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
                       &whys[why].steps, &shape);
-      if (shape.shareable) likes.push_back({i, shape});
+      if (shape.shareable) likes.push_back({i, why, shape});
     }
     reply.grasps.push_back(std::move(g));
   }
