@@ -88,6 +88,10 @@ bool SameNetworkInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::
   return batch.object[a] == batch.object[b] && SameRow(batch.cat, a, b) && SameRow(batch.wide, a, b) &&
          SameRow(batch.grasp_dense, a, b);
 }
+// SameNetworkInputs and the semantic fields' ids: everything Explain reads of the batch row.
+bool SameInputs(const EncodedBatch<float>& batch, Eigen::Index a, Eigen::Index b) {
+  return SameNetworkInputs(batch, a, b) && internal::SameRow(batch.sem, a, b);
+}
 uint64_t NetworkInputsHash(const EncodedBatch<float>& batch, Eigen::Index b) {
   uint64_t h = static_cast<uint64_t>(batch.object[b]);
   for (std::string_view bytes : {RowBytes(batch.cat, b), RowBytes(batch.wide, b), RowBytes(batch.grasp_dense, b)})
@@ -120,14 +124,14 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
   if (part_effects) w.slots.assign(table, -1);
   std::vector<TermWeight>& terms = w.terms;
   terms.reserve(groups.size());
+  bool previous_field_oov = false;  // the row before has a field out of the vocabulary
 
   for (size_t i = 0; i < rows.size(); ++i) {
     const size_t row = rows[i];
     const Eigen::Index b = positions[i];
     ScoreBreakdown& o = out[i];
-    o.wide_terms.clear();
-    o.parts.clear();
-    o.oov.clear();
+    // Its vectors are written over, not cleared first where they are assigned whole (a reused
+    // breakdown's elements are then assigned, not made again); its parts below.
     o.missing.clear();
     o.probabilities = scored.probs.row(b).transpose().cast<double>();
     o.class_agnostic = !scored.network_suitable.empty() && !std::isnan(scored.network_suitable[static_cast<size_t>(b)]);
@@ -138,6 +142,29 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     const Example& e = set.examples[row];
     const ObjectFeatures& object = set.objects[e.object];
     const GraspFeatures& grasp = set.grasps[e.grasp];
+    auto missing = [&](const std::vector<float>& v, const char* what) {
+      const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+      if (v.empty()) o.missing.push_back(std::string(what) + " descriptor");
+      else if (bad) o.missing.push_back(std::string(what) + " descriptor (" + std::to_string(bad) + " non-finite values)");
+    };
+    const int u = batch.object[b];
+    // A row with the previous row's object and inputs (alike grasps rank next to each other)
+    // has its OOV features, wide terms and left-out rows, unless a field of it is out of the
+    // vocabulary (its words are the row's own value): taken, not found again. Its missing
+    // descriptors are its own (read from its raw values).
+    if (i > 0 && !previous_field_oov && e.object == set.examples[rows[i - 1]].object &&
+        SameInputs(batch, positions[i - 1], b)) {
+      ScoreBreakdown& before = out[i - 1];
+      o.oov.assign(before.oov.begin(), before.oov.end());
+      o.wide_terms.assign(before.wide_terms.begin(), before.wide_terms.end());
+      if (grasp_std.dim() > 0) missing(grasp.dense, "grasp");
+      if (object_std.dim() > 0) missing(object.dense, "object");
+      w.first_left[i] = w.first_left[i - 1];  // the same object: its variants are made
+      continue;
+    }
+    previous_field_oov = false;
+    o.wide_terms.clear();
+    o.oov.clear();
     int cat[kAllFields];  // the network's fields, then the semantic ones
     for (int f = 0; f < kFieldCount; ++f) cat[f] = batch.cat(b, f);
     for (int f = kFieldCount; f < kAllFields; ++f) cat[f] = batch.sem(b, f - kFieldCount);
@@ -146,8 +173,8 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       const std::string* values[kAllFields] = {&e.task, &e.state, &object.object_class, &grasp.affordance, &grasp.material};
       SemanticValues(object, grasp, values + kFieldCount);
       o.oov.push_back(std::string(kFieldNames[f]) + "=" + *values[f]);
+      previous_field_oov = true;
     }
-    const int u = batch.object[b];
     if (!options.wide_only) {
       for (int q = batch.part_offsets[u], j = 0; q < batch.part_offsets[u + 1]; ++q, ++j) {
         if (batch.parts(q, 0) == 0) o.oov.push_back("part affordance=" + object.parts[j].affordance);
@@ -180,11 +207,6 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
         for (const TermWeight& t : terms) o.wide_terms.push_back({WideName(t.slot), t.weight, t.slot == groups[t.group].offset});
       }
     }
-    auto missing = [&](const std::vector<float>& v, const char* what) {
-      const size_t bad = std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
-      if (v.empty()) o.missing.push_back(std::string(what) + " descriptor");
-      else if (bad) o.missing.push_back(std::string(what) + " descriptor (" + std::to_string(bad) + " non-finite values)");
-    };
     if (grasp_std.dim() > 0) missing(grasp.dense, "grasp");
     if (object_std.dim() > 0) missing(object.dense, "object");
 
@@ -210,7 +232,10 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     w.first_left[i] = static_cast<int>(w.left_of.size());
     for (int j = 0; j < parts; ++j) w.left_of.emplace_back(i, j);
   }
-  if (w.left_of.empty()) return Status::Ok();
+  if (w.left_of.empty()) {
+    for (ScoreBreakdown& o : out) o.parts.clear();
+    return Status::Ok();
+  }
 
   // Encode the left-out rows from the scored batch.
   EncodedBatch<float>& left = w.left;
@@ -253,8 +278,11 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
     return RequireFiniteScores(p_without, left_rows, "probabilities without one part");
   }
   for (size_t i = 0; i < rows.size(); ++i) {
-    if (w.first_left[i] < 0) continue;
     ScoreBreakdown& o = out[i];
+    if (w.first_left[i] < 0) {
+      o.parts.clear();
+      continue;
+    }
     // The previous row's effects when it left out the same rows and scored the same.
     if (i > 0 && w.first_left[i] == w.first_left[i - 1] && o.network_suitable == out[i - 1].network_suitable &&
         &set.object_of(rows[i]) == &set.object_of(rows[i - 1])) {
@@ -262,6 +290,7 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       continue;
     }
     const std::vector<PartFeature>& parts = set.object_of(rows[i]).parts;
+    o.parts.clear();
     for (size_t j = 0; j < parts.size(); ++j) {
       const PartFeature& part = parts[j];
       PartEffect& effect = o.parts.emplace_back();
@@ -271,9 +300,9 @@ Status WideDeepModel::Impl::Explain(const ExampleSet& set, const ScoredBatch::Im
       effect.p_suitable_without = double(p_without(w.first_left[i] + static_cast<Eigen::Index>(j), kColSuitable));
       effect.delta = o.network_suitable - effect.p_suitable_without;  // the network's effect
     }
-  }
-  for (ScoreBreakdown& o : out)
+    // Sorted as they are made (a row that takes the previous row's effects takes them sorted).
     StableSortSmall(o.parts, [](const PartEffect& a, const PartEffect& b) { return a.delta > b.delta; });
+  }
   return Status::Ok();
 }
 

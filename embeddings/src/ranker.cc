@@ -238,8 +238,11 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
   thread_local std::vector<size_t> distinct;  // the grasps (after the first) with an attribution of their own
   struct Why {
     size_t attribution;             // the first grasp with this attribution (and contrast)
+    size_t source;                  // its Attribution::source (the same for bit-for-bit equal ones)
     std::string_view part, grasp;   // the grasp's part, and its id when the words name it
     std::vector<TraceStep> steps;
+    size_t reasons = 0;             // steps[reasons, end): the reason steps (after the contrast's)
+    bool reasons_named = true;      // whether the reason steps may name the grasp
   };
   thread_local std::vector<Why> whys;
   // The traces later grasps may share (SharedTrace): the grasp, its why entry and its trace's shape.
@@ -294,21 +297,41 @@ StatusOr<RankReply> Ranker::Impl::Rank(const RankRequest& request) const {
       if (whys.size() <= why_count) whys.emplace_back();
       Why& made = whys[why_count++];
       made.attribution = p;
+      made.source = attributions[i].source;
       made.part = part;
       made.grasp = id;
       made.steps.clear();
-      WhySteps(s.set(), s.order[i], attributions[i], versus, /*full=*/false, writer, &made.steps);
+      // WhySteps (not `full`): the contrast, then the reasons, which are the words of the
+      // attribution and the grasp's part alone: an earlier why's when it has the same (an alike
+      // grasp contrasted with another grasp, or with none).
+      if (versus) ContrastSteps(s.set(), s.order[i], versus->row, *versus->path, kContrastSteps, writer, &made.steps);
+      made.reasons = made.steps.size();
+      // The first grasp's why is its own (it has no contrast), but its reasons name it only when
+      // its attribution's words do.
+      made.reasons_named = i == 0 ? NamesTheGrasp(attributions[0], grasp) : named;
+      const Why* same_reasons = nullptr;
+      for (size_t k = 0; k + 1 < why_count && !made.reasons_named && !same_reasons; ++k)
+        if (whys[k].source == made.source && whys[k].part == part && !whys[k].reasons_named) same_reasons = &whys[k];
+      if (same_reasons)
+        made.steps.insert(made.steps.end(), same_reasons->steps.begin() + static_cast<std::ptrdiff_t>(same_reasons->reasons),
+                          same_reasons->steps.end());
+      else
+        AttributionSteps(s.set(), s.order[i], attributions[i], kRankReasonSteps, writer, &made.steps);
     }
-    // An alike grasp before with the same why (alike grasps on one part): its trace but for this
-    // grasp's own steps.
+    // An alike grasp before (alike grasps on one part): its trace but for this grasp's own and
+    // why steps. Only grasps with its why or its inputs (the same attribution source) are asked:
+    // a breakdown the same bit for bit from other inputs would be a coincidence, and asking every
+    // grasp before costs a request of grasps unlike each other.
     const Like* like = nullptr;
     for (const Like& l : likes)
-      if (l.why == why && TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
+      if ((l.why == why || attributions[l.grasp].source == attributions[i].source) &&
+          TraceAlike(s, s.order[i], breakdowns[i], s.order[l.grasp], breakdowns[l.grasp])) {
         like = &l;
         break;
       }
     if (like) {
-      g.trace = SharedTrace(s, s.order[i], breakdowns[i], reply.grasps[like->grasp].trace, like->shape, writer);
+      g.trace = SharedTrace(s, s.order[i], breakdowns[i], breakdowns[like->grasp], reply.grasps[like->grasp].trace,
+                            like->shape, whys[why].steps, writer);
     } else {
       TraceShape shape;
       g.trace = Trace(s, s.order[i], breakdowns[i], attributions[i], request, /*full=*/false, &search, writer, versus,
