@@ -9,6 +9,7 @@
 #include <numeric>
 #include <set>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "binary_io_internal.h"
 
@@ -37,6 +38,21 @@ struct GroupKeyHash {
       h *= 0xbf58476d1ce4e5b9ULL;
     }
     return static_cast<size_t>(h ^ (h >> 31));
+  }
+};
+
+// One labelled context of a class, as the head counts them: views into an ExampleSet's rows.
+struct ContextKey {
+  std::string_view object_class, context, task, state;
+  int object;
+  bool operator==(const ContextKey&) const = default;
+};
+struct ContextKeyHash {
+  size_t operator()(const ContextKey& k) const {
+    size_t h = std::hash<int>()(k.object);
+    for (std::string_view v : {k.object_class, k.context, k.task, k.state})
+      h ^= std::hash<std::string_view>()(v) + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
+    return h;
   }
 };
 
@@ -157,6 +173,13 @@ void ForEachCategory(const ClassAgnosticOptions& o, const ExampleSet& set, size_
 }
 
 }  // namespace
+
+// A fit's rows grouped by their inputs (Fit): a row of each group, its row count and its count of
+// suitable labels, in the order of the groups' first rows.
+struct ClassAgnosticHead::Grouping {
+  std::vector<size_t> first_row;
+  std::vector<double> count, positive;
+};
 
 Status ClassAgnosticOptions::Validate() const {
   if (!(l2 >= 0) || !std::isfinite(l2)) return InvalidArgumentError("class-agnostic head: l2 must be a finite value >= 0");
@@ -279,67 +302,99 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   for (size_t r : rows)
     if (r >= set.size()) return InvalidArgumentError("class-agnostic head: row " + std::to_string(r) + " out of range");
 
-  ClassAgnosticHead head;
-  head.options_ = options;
-  // Tasks and categorical values of the training rows, sorted: the columns do not depend on the
-  // order of the rows.
-  std::set<std::string> tasks, categories;
-  std::map<std::string, std::set<std::string>> contexts;  // class -> its contexts
-  for (size_t r : rows) {
-    tasks.insert(set.examples[r].task);
-    if (!set.object_of(r).object_class.empty())
-      contexts[set.object_of(r).object_class].insert(set.examples[r].context + "#" + std::to_string(set.examples[r].object) +
-                                                     "/" + set.examples[r].task + "/" + set.examples[r].state);
-    ForEachCategory(options, set, r, [&](const std::string& key) { categories.insert(key); });
-  }
-  for (const auto& [cls, ids] : contexts) head.class_contexts_.emplace(cls, static_cast<int>(ids.size()));
-  for (const std::string& t : tasks) head.task_index_.emplace(t, static_cast<int>(head.tasks_.size())), head.tasks_.push_back(t);
-  for (const std::string& c : categories)
-    head.category_index_.emplace(c, static_cast<int>(head.categories_.size())), head.categories_.push_back(c);
-
   // Rows with the same inputs (the same grasp of the same object under the same task, and the
   // same state when the head reads it) differ only in their labels: each such group enters the
   // loss once, with its row count and its count of suitable labels. The objective is the same;
   // the fit streams one dense row of standardised features per group on every iteration, so
   // what it holds per row is what a large graph pays (docs/model.md, "Memory and linearity").
+  // The rows are grouped once: the calibration's leave-one-class-out fits take the groups of the
+  // other classes (a group is one object's, so one class's), in the same order, with the same
+  // counts, so their sums, and the heads, are the ones fitting their rows afresh would give.
+  Grouping grouping;
   const bool reads_state = options.state || options.state_x_affordance;
-  std::unordered_map<std::string, int> state_ids;
-  std::unordered_map<GroupKey, size_t, GroupKeyHash> group_of;
-  group_of.reserve(rows.size());
-  std::vector<size_t> first_row;    // a row of each group
-  std::vector<int> group_task;      // its task's block
-  std::vector<double> count, positive;
+  {
+    std::unordered_map<std::string, int> state_ids, task_ids;
+    std::unordered_map<GroupKey, size_t, GroupKeyHash> group_of;
+    group_of.reserve(rows.size());
+    for (size_t r : rows) {
+      const Example& e = set.examples[r];
+      int state = -1;
+      if (reads_state) state = state_ids.emplace(e.state, static_cast<int>(state_ids.size())).first->second;
+      const int task = task_ids.emplace(e.task, static_cast<int>(task_ids.size())).first->second;
+      auto [it, added] = group_of.emplace(GroupKey{e.grasp, e.object, task, state}, grouping.first_row.size());
+      if (added) {
+        grouping.first_row.push_back(r);
+        grouping.count.push_back(0.0);
+        grouping.positive.push_back(0.0);
+      }
+      grouping.count[it->second] += 1.0;
+      if (e.label == 1) grouping.positive[it->second] += 1.0;
+    }
+  }
+  std::vector<uint32_t> all(grouping.first_row.size());
+  std::iota(all.begin(), all.end(), 0u);
+  CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, FitGroups(set, grouping, all, options));
+
+  std::unordered_set<ContextKey, ContextKeyHash> contexts;  // a class's labelled contexts
   for (size_t r : rows) {
     const Example& e = set.examples[r];
-    int state = -1;
-    if (reads_state) state = state_ids.emplace(e.state, static_cast<int>(state_ids.size())).first->second;
-    const GroupKey key{e.grasp, e.object, head.task_index_.at(e.task), state};
-    auto [it, added] = group_of.emplace(key, first_row.size());
-    if (added) {
-      first_row.push_back(r);
-      group_task.push_back(key.task);
-      count.push_back(0.0);
-      positive.push_back(0.0);
-    }
-    count[it->second] += 1.0;
-    if (e.label == 1) positive[it->second] += 1.0;
+    const std::string& cls = set.object_of(r).object_class;
+    if (!cls.empty() && contexts.insert(ContextKey{cls, e.context, e.task, e.state, e.object}).second) ++head.class_contexts_[cls];
   }
-  const size_t groups = first_row.size();
+  if (options.calibrate) CAGE_RETURN_IF_ERROR(head.Calibrate(set, rows, grouping));
+  // The memory: the labels of classes too thin for the network, against the calibrated head.
+  for (size_t r : rows) {
+    const std::string& cls = set.object_of(r).object_class;
+    if (cls.empty() || head.Fitted(cls) || head.memory_.size() >= kMaxMemory) continue;
+    Memory m{set.examples[r].task, set.examples[r].state, cls, set.grasp_of(r).affordance, head.SiteKey(set, r), 0.0};
+    m.residual = (set.examples[r].label == 1 ? 1.0 : 0.0) - Sigmoid(head.scale_ * head.RawLogit(set, r) + head.bias_);
+    head.memory_.push_back(std::move(m));
+  }
+  return head;
+}
+
+StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const ExampleSet& set, const Grouping& grouping,
+                                                         std::span<const uint32_t> groups,
+                                                         const ClassAgnosticOptions& options) {
+  ClassAgnosticHead head;
+  head.options_ = options;
+  // Tasks and categorical values of the rows, sorted: the columns do not depend on the order of
+  // the rows. A group's rows share their task and their categorical values.
+  std::set<std::string> tasks, categories;
+  for (uint32_t g : groups) {
+    const size_t r = grouping.first_row[g];
+    tasks.insert(set.examples[r].task);
+    ForEachCategory(options, set, r, [&](const std::string& key) { categories.insert(key); });
+  }
+  for (const std::string& t : tasks) head.task_index_.emplace(t, static_cast<int>(head.tasks_.size())), head.tasks_.push_back(t);
+  for (const std::string& c : categories)
+    head.category_index_.emplace(c, static_cast<int>(head.categories_.size())), head.categories_.push_back(c);
+
+  const size_t n_groups = groups.size();
+  std::vector<int> group_task(n_groups);  // each group's task block
+  std::vector<double> count(n_groups), positive(n_groups);
+  double n = 0.0;
+  for (size_t i = 0; i < n_groups; ++i) {
+    const size_t r = grouping.first_row[groups[i]];
+    group_task[i] = head.task_index_.at(set.examples[r].task);
+    count[i] = grouping.count[groups[i]];
+    positive[i] = grouping.positive[groups[i]];
+    n += count[i];
+  }
   std::vector<double> numeric;
   std::vector<int> onehots;
-  head.Inputs(set, first_row.front(), &numeric, &onehots);
+  head.Inputs(set, grouping.first_row[groups.front()], &numeric, &onehots);
   head.numeric_ = static_cast<int>(numeric.size());
   const size_t base = numeric.size() + head.categories_.size();
 
   // Standardisation over the rows (a group counts as many times as it has rows): numeric entries
   // centred and scaled; one-hots scaled only (the intercept absorbs their mean).
-  const double n = static_cast<double>(rows.size());
   head.mean_.assign(base, 0.0);
   head.inv_std_.assign(base, 0.0);
   std::vector<double> sq(base, 0.0);
-  std::vector<double> raw(groups * base, 0.0);  // the groups' inputs, one-hots as 1
-  for (size_t g = 0; g < groups; ++g) {
-    head.Inputs(set, first_row[g], &numeric, &onehots);
+  std::vector<double> raw(n_groups * base, 0.0);  // the groups' inputs, one-hots as 1
+  for (size_t g = 0; g < n_groups; ++g) {
+    head.Inputs(set, grouping.first_row[groups[g]], &numeric, &onehots);
     double* x = raw.data() + g * base;
     for (size_t k = 0; k < numeric.size(); ++k) {
       x[k] = numeric[k];
@@ -364,7 +419,7 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   // only, and ties every grasp.
   const double suitable = std::accumulate(positive.begin(), positive.end(), 0.0);
   const bool contrast = suitable > 0 && suitable < n;
-  for (size_t g = 0; g < groups; ++g) {
+  for (size_t g = 0; g < n_groups; ++g) {
     double* x = raw.data() + g * base;
     for (size_t k = 0; k < base; ++k) x[k] = contrast ? (x[k] - head.mean_[k]) * head.inv_std_[k] : 0.0;
   }
@@ -375,20 +430,10 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   const GroupedDesign design{&raw, &group_task, &count, &positive, base, n};
   CAGE_RETURN_IF_ERROR(Minimise(new GroupedLogisticLoss(&design, cols, options.l2), options.max_iterations,
                                 head.weights_.data(), "fit"));
-
-  if (options.calibrate) CAGE_RETURN_IF_ERROR(head.Calibrate(set, rows));
-  // The memory: the labels of classes too thin for the network, against the calibrated head.
-  for (size_t r : rows) {
-    const std::string& cls = set.object_of(r).object_class;
-    if (cls.empty() || head.Fitted(cls) || head.memory_.size() >= kMaxMemory) continue;
-    Memory m{set.examples[r].task, set.examples[r].state, cls, set.grasp_of(r).affordance, head.SiteKey(set, r), 0.0};
-    m.residual = (set.examples[r].label == 1 ? 1.0 : 0.0) - Sigmoid(head.scale_ * head.RawLogit(set, r) + head.bias_);
-    head.memory_.push_back(std::move(m));
-  }
   return head;
 }
 
-Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows) {
+Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows, const Grouping& grouping) {
   // Leave-one-class-out: the logits a head fitted without a class gives that class.
   std::map<std::string, std::vector<size_t>> by_class;
   for (size_t r : rows)
@@ -397,12 +442,13 @@ Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_
   ClassAgnosticOptions inner = options_;
   inner.calibrate = false;
   std::vector<double> z, labels;
-  std::vector<size_t> others;
+  std::vector<uint32_t> others;
   for (const auto& [cls, held] : by_class) {
     others.clear();
-    for (size_t r : rows)
-      if (set.object_of(r).object_class != cls) others.push_back(r);
-    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, Fit(set, others, inner));
+    for (uint32_t g = 0; g < grouping.first_row.size(); ++g)
+      if (set.object_of(grouping.first_row[g]).object_class != cls) others.push_back(g);
+    if (others.empty()) return InvalidArgumentError("class-agnostic head: no training rows");
+    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, FitGroups(set, grouping, others, inner));
     for (size_t r : held) {
       z.push_back(without.RawLogit(set, r));
       labels.push_back(set.examples[r].label == 1 ? 1.0 : 0.0);

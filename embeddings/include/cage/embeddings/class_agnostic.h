@@ -140,8 +140,14 @@ class ClassAgnosticHead {
     double residual = 0.0;     // label (1 suitable, else 0) - the head's p
   };
   std::vector<double> SiteKey(const ExampleSet& set, size_t row) const;
-  // The leave-one-class-out scale and bias (Fit with options.calibrate).
-  Status Calibrate(const ExampleSet& set, std::span<const size_t> rows);
+  struct Grouping;  // class_agnostic.cc
+  // The head's weights on the groups `groups` of `grouping` (the rows they stand for), without
+  // class counts, calibration or memory.
+  static StatusOr<ClassAgnosticHead> FitGroups(const ExampleSet& set, const Grouping& grouping,
+                                               std::span<const uint32_t> groups, const ClassAgnosticOptions& options);
+  // The leave-one-class-out scale and bias (Fit with options.calibrate), fitted on the groups of
+  // Fit's rows.
+  Status Calibrate(const ExampleSet& set, std::span<const size_t> rows, const Grouping& grouping);
 
   ClassAgnosticOptions options_;
   std::vector<std::string> tasks_;        // one block per task, in this order
