@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "cage.h"
+#include "cli/starter_request.h"
 #include "dds_util.h"
 #include "shell.h"
 #include "test_util.h"
@@ -65,22 +66,8 @@ int Rounds() {
 
 // 50 grasps on the starter's mug, traced: a rank reply of about 70 KB.
 embeddings::RankRequest TracedRequest() {
-  embeddings::RankRequest r;
-  r.task = "handover";
-  r.state = "hot";
-  r.object.object_class = "mug";
-  r.object.material = "ceramic";
-  r.object.parts = {{"handle", "handle", ""}, {"body", "contain", ""}, {"base", "support", ""}};
-  const char* parts[] = {"handle", "body", "base"};
-  for (int i = 0; i < 50; ++i) {
-    embeddings::GraspCandidate g;
-    g.id = "g" + std::to_string(i);
-    g.part_id = parts[i % 3];
-    g.position = {0.002 * i, 0.0, 0.05};
-    r.grasps.push_back(std::move(g));
-  }
-  r.explain = true;
-  return r;
+  return cli::StarterMugRequest(
+      {.grasps = 50, .task = "handover", .state = "hot", .part_material = "", .x_spacing = 0.002, .explain = true});
 }
 
 // One raw request writer and reply reader of a service, in the default partition.

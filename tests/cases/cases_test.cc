@@ -44,6 +44,7 @@
 #include "cage/kg/query.h"
 #include "cage/kg/rdf_io.h"
 #include "cage/kg/triple_store.h"
+#include "cli/starter_request.h"
 #include "wire.h"
 
 namespace cage {
@@ -400,15 +401,7 @@ INSTANTIATE_TEST_SUITE_P(Cases, GoldenCase, ::testing::ValuesIn(DiscoverCases())
 TEST(StarterRanker, SharedTracesCarryEachGraspsOwnNumbers) {
   const Engine& e = StarterEngine();
   ASSERT_TRUE(e.ranker);
-  embeddings::RankRequest r;
-  r.task = "pour";
-  r.state = "filled";
-  r.object.object_class = "mug";
-  r.object.material = "ceramic";
-  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
-  const char* parts[] = {"handle", "body", "base"};
-  for (int i = 0; i < 50; ++i) r.grasps.push_back({.id = "g" + std::to_string(i), .part_id = parts[i % 3]});
-  r.explain = true;
+  const embeddings::RankRequest r = cli::StarterMugRequest({.grasps = 50, .x_spacing = std::nullopt, .explain = true});
   auto reply = e.ranker->Rank(r);
   ASSERT_TRUE(reply.ok()) << reply.status().ToString();
   ASSERT_EQ(reply->grasps.size(), 50u);

@@ -33,6 +33,7 @@
 #include "cli/commands.h"
 #include "cli/forked_server.h"
 #include "cli/service_common.h"
+#include "cli/starter_request.h"
 #include "wire.h"
 
 namespace cage::cli {
@@ -121,25 +122,6 @@ class ReplayBackend : public api::ServiceBackend {
   mutable std::mutex mu_;
   mutable std::map<std::pair<size_t, bool>, embeddings::RankReply> replies_;
 };
-
-embeddings::RankRequest BenchRequest(size_t n, bool explain) {
-  embeddings::RankRequest r;
-  r.task = "pour";
-  r.state = "filled";
-  r.object.object_class = "mug";
-  r.object.material = "ceramic";
-  r.object.parts = {{"handle", "handle", "ceramic"}, {"body", "contain", "ceramic"}, {"base", "support", "ceramic"}};
-  const char* parts[] = {"handle", "body", "base"};
-  for (size_t i = 0; i < n; ++i) {
-    embeddings::GraspCandidate g;
-    g.id = "g" + std::to_string(i);
-    g.part_id = parts[i % 3];
-    g.position = {0.001 * static_cast<double>(i), 0.0, 0.05};
-    r.grasps.push_back(std::move(g));
-  }
-  r.explain = explain;
-  return r;
-}
 
 // Approximate serialised size of a reply (CDR of api/idl/cage.idl): fixed fields, 48 bytes per
 // trace step (ten offsets and lengths, a weight) and the text pool the steps point into, as
@@ -234,7 +216,7 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
     for (bool explain : {false, true}) {
       // Validated once, as the server does before it calls the backend.
       CAGE_ASSIGN_OR_RETURN(const embeddings::ValidRankRequest valid,
-                            embeddings::ValidRankRequest::Check(BenchRequest(n, explain)));
+                            embeddings::ValidRankRequest::Check(StarterMugRequest({.grasps = n, .explain = explain})));
       const embeddings::RankRequest& request = *valid;
       const int iterations = n >= 200 ? std::max(1, args.iterations / 4) : args.iterations;
       size_t reply_bytes = 0;
@@ -271,7 +253,7 @@ StatusOr<std::vector<Measured>> Measure(const BenchArgs& args, const api::Servic
     for (size_t t = 0; t < targets.size(); ++t) {
       std::atomic<size_t> done{0}, failed{0};
       std::vector<std::unique_ptr<api::Client>> pool;
-      const auto request = BenchRequest(1, false);
+      const auto request = StarterMugRequest({.grasps = 1});
       for (int c = 0; c < count; ++c) {
         CAGE_ASSIGN_OR_RETURN(auto cl, api::Client::Connect({.dds = targets[t].dds}));
         CAGE_RETURN_IF_ERROR(cl->WaitForServer(std::chrono::seconds(10)));
@@ -348,7 +330,7 @@ void PrintStages(const api::ServiceBackend& backend, const BenchArgs& args) {
   for (size_t n : args.grasps) {
     for (bool explain : {false, true}) {
       if (args.traces != "both" && (args.traces == "yes") != explain) continue;
-      const auto valid = embeddings::ValidRankRequest::Check(BenchRequest(n, explain));
+      const auto valid = embeddings::ValidRankRequest::Check(StarterMugRequest({.grasps = n, .explain = explain}));
       auto reply = valid.ok() ? backend.Rank(*valid) : StatusOr<embeddings::RankReply>(valid.status());
       if (!reply.ok()) {
         std::fprintf(stderr, "error: %s\n", reply.status().ToString().c_str());
@@ -460,8 +442,8 @@ int RunBench(const BenchArgs& args) {
     // The two medians above were timed one block after the other, so a neighbour's load that
     // comes and goes between them moves their ratio. The target's ratio is timed interleaved:
     // one request without traces, then the same with, 2,000 times, each kind's median kept.
-    const auto plain = embeddings::ValidRankRequest::Check(BenchRequest(50, false));
-    const auto traced = embeddings::ValidRankRequest::Check(BenchRequest(50, true));
+    const auto plain = embeddings::ValidRankRequest::Check(StarterMugRequest({.grasps = 50}));
+    const auto traced = embeddings::ValidRankRequest::Check(StarterMugRequest({.grasps = 50, .explain = true}));
     if (!plain.ok() || !traced.ok()) return fail(plain.ok() ? traced.status() : plain.status(), kExitError);
     std::vector<double> without, with;
     for (int i = 0; i < 2000; ++i) {
