@@ -356,6 +356,7 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
 StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const ExampleSet& set, const Grouping& grouping,
                                                          std::span<const uint32_t> groups,
                                                          const ClassAgnosticOptions& options) {
+  if (groups.empty()) return InvalidArgumentError("class-agnostic head: no training rows");
   ClassAgnosticHead head;
   head.options_ = options;
   // Tasks and categorical values of the rows, sorted: the columns do not depend on the order of
@@ -442,12 +443,13 @@ Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_
   ClassAgnosticOptions inner = options_;
   inner.calibrate = false;
   std::vector<double> z, labels;
+  // Each class's others are not empty: there are two classes or more, and a group is one
+  // object's, so one class's.
   std::vector<uint32_t> others;
   for (const auto& [cls, held] : by_class) {
     others.clear();
     for (uint32_t g = 0; g < grouping.first_row.size(); ++g)
       if (set.object_of(grouping.first_row[g]).object_class != cls) others.push_back(g);
-    if (others.empty()) return InvalidArgumentError("class-agnostic head: no training rows");
     CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, FitGroups(set, grouping, others, inner));
     for (size_t r : held) {
       z.push_back(without.RawLogit(set, r));

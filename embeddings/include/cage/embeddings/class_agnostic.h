@@ -142,7 +142,7 @@ class ClassAgnosticHead {
   std::vector<double> SiteKey(const ExampleSet& set, size_t row) const;
   struct Grouping;  // class_agnostic.cc
   // The head's weights on the groups `groups` of `grouping` (the rows they stand for), without
-  // class counts, calibration or memory.
+  // class counts, calibration or memory. No groups: kInvalidArgument ("no training rows").
   static StatusOr<ClassAgnosticHead> FitGroups(const ExampleSet& set, const Grouping& grouping,
                                                std::span<const uint32_t> groups, const ClassAgnosticOptions& options);
   // The leave-one-class-out scale and bias (Fit with options.calibrate), fitted on the groups of
