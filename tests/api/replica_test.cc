@@ -122,6 +122,37 @@ std::unique_ptr<Client> Connect(int domain, ClientOptions options = {}) {
   return std::move(*client);
 }
 
+// `cage` commands against the replicas of one domain, as a user runs them: each with its
+// standard error into a file of a temporary folder of its own (removed at the end).
+class CageRuns {
+ public:
+  CageRuns(int domain, const std::string& name)
+      : dir_(::testing::TempDir() + "cage_" + name + "_" + std::to_string(getpid())),
+        err_(dir_ + "/stderr.txt"),
+        domain_(" --domain " + std::to_string(domain)) {
+    std::filesystem::create_directories(dir_);
+  }
+  ~CageRuns() { std::filesystem::remove_all(dir_); }
+  // `text` written into the folder's file `file`; returns its path.
+  std::string Write(const std::string& file, const std::string& text) const {
+    const std::string path = dir_ + "/" + file;
+    std::ofstream(path) << text;
+    return path;
+  }
+  // `cage <args> --domain D`: its exit code and standard output (standard error: Err()).
+  testing::ShellRun Run(const std::string& args) const {
+    return testing::RunShell("(" + kCage + " " + args + domain_ + " 2>" + err_ + ")", false);
+  }
+  // What the last Run wrote on standard error.
+  std::string Err() const {
+    std::ifstream in(err_);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+
+ private:
+  std::string dir_, err_, domain_;
+};
+
 // Waits until `client` sees `n` live replicas (bounded).
 bool SeesReplicas(Client& client, size_t n, std::chrono::milliseconds timeout = 10s) {
   const auto end = Clock::now() + timeout;
@@ -321,35 +352,27 @@ TEST(Replicas, JsonOutputStaysJsonWhenReplicasDisagree) {
   constexpr int kDomain = 215;
   Replica a(kDomain, "ja", "v1"), b(kDomain, "jb", "v2");
   ASSERT_TRUE(a.ready() && b.ready());
-  const std::string dir = ::testing::TempDir() + "cage_json_" + std::to_string(getpid());
-  std::filesystem::create_directories(dir);
-  const std::string request = dir + "/mug.json", err = dir + "/stderr.txt";
-  std::ofstream(request) << embeddings::RankRequestToJson(MugRequest(3));
-  auto read_err = [&] {
-    std::ifstream in(err);
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-  };
-  const std::string domain = " --domain " + std::to_string(kDomain);
+  const CageRuns runs(kDomain, "json");
+  const std::string request = runs.Write("mug.json", embeddings::RankRequestToJson(MugRequest(3)));
   for (int k = 0; k < 3; ++k) {
-    const auto status = testing::RunShell("(" + kCage + " status --json" + domain + " 2>" + err + ")", false);
+    const auto status = runs.Run("status --json");
     EXPECT_EQ(status.code, 1) << status.out;
     EXPECT_TRUE(nlohmann::json::accept(status.out)) << "run " << k << ": not JSON:\n" << status.out;
-    EXPECT_NE(read_err().find("the live replicas disagree on their model version"), std::string::npos)
-        << "the warning is on standard error: " << read_err();
+    EXPECT_NE(runs.Err().find("the live replicas disagree on their model version"), std::string::npos)
+        << "the warning is on standard error: " << runs.Err();
   }
-  const auto human = testing::RunShell("(" + kCage + " status" + domain + " 2>" + err + ")", false);
+  const auto human = runs.Run("status");
   EXPECT_EQ(human.out.find("WARNING"), std::string::npos) << human.out;
-  EXPECT_NE(read_err().find("WARNING: the replicas serve 2 different model versions"), std::string::npos) << read_err();
+  EXPECT_NE(runs.Err().find("WARNING: the replicas serve 2 different model versions"), std::string::npos) << runs.Err();
   int parsed = 0;
   constexpr int kRuns = 10;
   for (int k = 0; k < kRuns; ++k) {
-    const auto rank = testing::RunShell("(" + kCage + " rank --json --request " + request + domain + " 2>" + err + ")", false);
-    EXPECT_EQ(rank.code, 0) << read_err();
+    const auto rank = runs.Run("rank --json --request " + request);
+    EXPECT_EQ(rank.code, 0) << runs.Err();
     parsed += nlohmann::json::accept(rank.out);
     EXPECT_TRUE(nlohmann::json::accept(rank.out)) << "run " << k << ": not JSON:\n" << rank.out;
   }
   EXPECT_EQ(parsed, kRuns);
-  std::filesystem::remove_all(dir);
 }
 
 // `cage status` notices replicas of one store whose graphs differ (a copy of the store, or one
@@ -357,13 +380,10 @@ TEST(Replicas, JsonOutputStaysJsonWhenReplicasDisagree) {
 // standard error (it exited 0).
 TEST(Replicas, StatusNoticesDifferentGraphsAndAStoreThatIsDown) {
   constexpr int kDomain = 216;
-  const std::string dir = ::testing::TempDir() + "cage_graphs_" + std::to_string(getpid());
-  std::filesystem::create_directories(dir);
-  const std::string err = dir + "/stderr.txt";
+  const CageRuns runs(kDomain, "graphs");
   auto status = [&] {
-    auto r = testing::RunShell("(" + kCage + " status --json --domain " + std::to_string(kDomain) + " 2>" + err + ")", false);
-    std::ifstream in(err);
-    return std::make_pair(r, std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()));
+    auto r = runs.Run("status --json");
+    return std::make_pair(r, runs.Err());
   };
   {
     Replica a(kDomain, "ga", "v1", 0, "10 triples, commit 3"), b(kDomain, "gb", "v1", 0, "10 triples, commit 3");
@@ -394,7 +414,6 @@ TEST(Replicas, StatusNoticesDifferentGraphsAndAStoreThatIsDown) {
               std::string::npos)
         << down_err;
   }
-  std::filesystem::remove_all(dir);
 }
 
 // Replicas serving different models: every client that names no model version goes to the one
@@ -408,24 +427,17 @@ TEST(Replicas, OneShotClientsGetTheSameModelWhenReplicasDisagree) {
   std::this_thread::sleep_for(20ms);  // b starts later: its started_unix_ms is greater
   Replica b(kDomain, "mb", "v2");
   ASSERT_TRUE(b.ready());
-  const std::string dir = ::testing::TempDir() + "cage_routed_" + std::to_string(getpid());
-  std::filesystem::create_directories(dir);
-  const std::string request = dir + "/mug.json", err = dir + "/stderr.txt";
-  std::ofstream(request) << embeddings::RankRequestToJson(MugRequest(3));
-  auto read_err = [&] {
-    std::ifstream in(err);
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-  };
-  const std::string domain = " --domain " + std::to_string(kDomain);
+  const CageRuns runs(kDomain, "routed");
+  const std::string request = runs.Write("mug.json", embeddings::RankRequestToJson(MugRequest(3)));
   constexpr int kRuns = 20;
   int v2 = 0, warned = 0;
   for (int k = 0; k < kRuns; ++k) {
-    const auto rank = testing::RunShell("(" + kCage + " rank --json --request " + request + domain + " 2>" + err + ")", false);
-    EXPECT_EQ(rank.code, 0) << read_err();
+    const auto rank = runs.Run("rank --json --request " + request);
+    EXPECT_EQ(rank.code, 0) << runs.Err();
     const auto j = nlohmann::json::parse(rank.out, nullptr, false);
     ASSERT_FALSE(j.is_discarded()) << rank.out;
     v2 += j.value("model_version", "") == "v2";
-    warned += read_err().find("requests that name no model version go to model version v2") != std::string::npos;
+    warned += runs.Err().find("requests that name no model version go to model version v2") != std::string::npos;
   }
   EXPECT_EQ(v2, kRuns) << "every one-shot run is answered by model v2";
   EXPECT_EQ(warned, kRuns) << "every run warns on standard error";
@@ -444,10 +456,9 @@ TEST(Replicas, OneShotClientsGetTheSameModelWhenReplicasDisagree) {
   auto old = v1->Rank(MugRequest(2), 5s);
   ASSERT_TRUE(old.ok()) << old.status().ToString();
   EXPECT_EQ(old->model_version, "v1");
-  const auto status = testing::RunShell("(" + kCage + " status --json" + domain + " 2>" + err + ")", false);
+  const auto status = runs.Run("status --json");
   const auto j = nlohmann::json::parse(status.out, nullptr, false);
   EXPECT_EQ(j["routed_model_version"], "v2") << status.out;
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
