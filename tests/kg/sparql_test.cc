@@ -8,34 +8,12 @@
 #include <atomic>
 #include <chrono>
 
-#include "cage/kg/vocabulary.h"
+#include "kitchen_graph.h"
 
 namespace cage::kg {
 namespace {
 
-using vocab::Node;
-
-std::unique_ptr<TripleStore> Kitchen() {
-  auto store = TripleStore::InMemory();
-  Batch b;
-  for (int i = 0; i < 5; ++i) {
-    std::string obj = "mug_" + std::to_string(i);
-    b.Add(Node(obj), Node("instanceOf"), Node("mug"));
-    b.Add(Node(obj), Node("hasPart"), Node(obj + "_handle"));
-    b.Add(Node(obj + "_handle"), Node("affordance"), Node("handle"));
-    b.Add(Node(obj), Node("hasPart"), Node(obj + "_body"));
-    b.Add(Node(obj + "_body"), Node("affordance"), Node("contain"));
-    b.Add(Node(obj + "_body"), Node("material"), Node(i % 2 ? "ceramic" : "glass"));
-    b.Add(Node(obj), Node("name"), Term::String("Mug number " + std::to_string(i)));
-    b.Add(Node(obj + "_grasp"), Node("graspOf"), Node(obj));
-    b.Add(Node(obj + "_grasp"), Node("graspIndex"), Term::Integer(i));
-  }
-  b.Add(Node("bowl_0"), Node("instanceOf"), Node("bowl"));
-  b.Add(Node("bowl_0"), Node("hasPart"), Node("bowl_0_body"));
-  b.Add(Node("bowl_0_body"), Node("affordance"), Node("contain"));
-  EXPECT_TRUE(store->Apply(b).ok());
-  return store;
-}
+std::unique_ptr<TripleStore> Kitchen() { return testing::KitchenGraph({.name = "Mug number ", .grasps = true}); }
 
 constexpr const char* kPrefix = "PREFIX cage: <https://w3id.org/cage/ns#>\n";
 
