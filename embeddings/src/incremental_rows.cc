@@ -106,6 +106,8 @@ void IncrementalExamples::State::Splice(const kg::TripleStore& store, TermId c,
     row_pair.erase(row_pair.begin() + static_cast<ptrdiff_t>(begin + new_n),
                    row_pair.begin() + static_cast<ptrdiff_t>(begin + old_n));
   }
+  ContextGroup g;
+  if (new_n > 0) g = Group(begin, rows);  // before the rows move into set
   for (size_t i = 0; i < new_n; ++i) {
     set->examples[begin + i] = std::move(rows[i]);
     row_pair[begin + i] = labels_of[i];
@@ -115,13 +117,6 @@ void IncrementalExamples::State::Splice(const kg::TripleStore& store, TermId c,
     set->contexts.erase(set->contexts.begin() + static_cast<ptrdiff_t>(p));
     block_context.erase(block_context.begin() + static_cast<ptrdiff_t>(p));
   } else if (new_n > 0) {
-    ContextGroup g;
-    g.context = set->examples[begin].context;
-    g.task = set->examples[begin].task;
-    g.state = set->examples[begin].state;
-    g.object = set->examples[begin].object;
-    g.rows.resize(new_n);
-    for (size_t i = 0; i < new_n; ++i) g.rows[i] = begin + i;
     if (exists) {
       set->contexts[p] = std::move(g);
     } else {
