@@ -17,6 +17,8 @@
 #include <cstdint>
 #include <cstring>
 #include <random>
+#include <span>
+#include <unordered_map>
 #include <vector>
 
 namespace cage::embeddings::internal {
@@ -274,6 +276,54 @@ struct EncodedBatch {
   Eigen::Index size() const { return cat.rows(); }
   Eigen::Index objects() const { return static_cast<Eigen::Index>(part_offsets.size()) - 1; }
 };
+
+// Per object of `b` (its unique-object arrays), its signature: objects numbered by their first
+// appearance, and an object whose parts ((affordance, material) ids, in order) and dense row
+// equal an earlier object's byte for byte takes that object's number. The object path reads
+// nothing else, so objects of one signature have one object embedding: training encodes each
+// signature once per batch (training.cc).
+template <typename T>
+std::vector<int> ObjectSignatures(const EncodedBatch<T>& all) {
+  const Eigen::Index U = all.objects();
+  const auto parts_of = [&all](Eigen::Index u) {
+    return std::span<const int>(all.parts.data() + 2 * static_cast<size_t>(all.part_offsets[u]),
+                                2 * static_cast<size_t>(all.part_offsets[u + 1] - all.part_offsets[u]));
+  };
+  const auto dense_of = [&all](Eigen::Index u) {
+    const size_t d = static_cast<size_t>(all.object_dense.cols());
+    return std::span<const T>(all.object_dense.data() + static_cast<size_t>(u) * d, d);
+  };
+  const auto same = [&](Eigen::Index a, Eigen::Index b) {
+    const auto pa = parts_of(a), pb = parts_of(b);
+    const auto da = dense_of(a), db = dense_of(b);
+    return pa.size() == pb.size() && std::equal(pa.begin(), pa.end(), pb.begin()) &&
+           std::memcmp(da.data(), db.data(), da.size_bytes()) == 0;
+  };
+  std::unordered_map<uint64_t, std::vector<Eigen::Index>> by_hash;  // hash -> first objects
+  std::vector<int> signature(static_cast<size_t>(U));
+  int next = 0;
+  for (Eigen::Index u = 0; u < U; ++u) {
+    uint64_t h = 1469598103934665603ull;  // FNV-1a over the parts' and the dense row's bytes
+    const auto mix = [&h](const void* data, size_t bytes) {
+      const auto* c = static_cast<const unsigned char*>(data);
+      for (size_t k = 0; k < bytes; ++k) h = (h ^ c[k]) * 1099511628211ull;
+    };
+    const auto parts = parts_of(u);
+    const auto dense = dense_of(u);
+    mix(parts.data(), parts.size_bytes());
+    mix(dense.data(), dense.size_bytes());
+    std::vector<Eigen::Index>& firsts = by_hash[h];
+    int found = -1;
+    for (Eigen::Index f : firsts)
+      if (same(f, u)) found = signature[static_cast<size_t>(f)];
+    if (found < 0) {
+      found = next++;
+      firsts.push_back(u);
+    }
+    signature[static_cast<size_t>(u)] = found;
+  }
+  return signature;
+}
 
 // Rows `a` and `b` of a row-major matrix of 4-byte scalars byte for byte, as words: a loop the
 // compiler inlines (memcmp of the few dozen bytes of a row cost more than the comparison), two

@@ -40,6 +40,14 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
   // Per training row: its object's row in `all`'s unique-object arrays.
   const Eigen::Index U_all = all.objects();
   const int K = static_cast<int>(groups.size());
+  // Objects with the same inputs to the object path (the same (affordance, material) parts in
+  // the same order and the same dense row) get the same object embedding: a batch encodes each
+  // such signature once, so its cost per row does not grow with the number of objects (a batch
+  // of 128 rows held ~106 distinct objects of 320 but ~23 signatures; docs/service.md).
+  const std::vector<int> signature = internal::ObjectSignatures(all);
+  std::vector<int> representative;  // signature -> its first object in `all`
+  for (Eigen::Index u = 0; u < U_all; ++u)
+    if (signature[u] == static_cast<int>(representative.size())) representative.push_back(static_cast<int>(u));
 
   std::vector<Mat<float>> grads(net.params.size()), m(net.params.size()), v(net.params.size());
   for (size_t i = 0; i < net.params.size(); ++i) {
@@ -53,8 +61,8 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
   EncodedBatch<float> batch;
   ForwardCache<float> cache;
   Mat<float> dlogits;
-  std::vector<int> local(static_cast<size_t>(U_all), -1);
-  std::vector<int> used_objects;
+  std::vector<int> local(representative.size(), -1);  // signature -> its row in the batch
+  std::vector<int> used_signatures;
   const uint32_t oov_threshold = static_cast<uint32_t>(options.oov_rate * 65536.0);
   const bool oov = oov_threshold > 0;
   const uint32_t class_oov_threshold =
@@ -102,7 +110,7 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
       batch.object.resize(n);
       batch.labels.resize(n);
       batch.grasp_dense.resize(n, all.grasp_dense.cols());
-      used_objects.clear();
+      used_signatures.clear();
       for (Eigen::Index i = 0; i < n; ++i) {
         const Eigen::Index r = static_cast<Eigen::Index>(order[s + i]);
         batch.cat.row(i) = all.cat.row(r);
@@ -110,12 +118,12 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
         batch.wide.row(i) = all.wide.row(r);
         batch.labels[i] = all.labels[r];
         if (all.grasp_dense.cols() > 0) batch.grasp_dense.row(i) = all.grasp_dense.row(r);
-        const int o = all.object[r];
-        if (local[o] < 0) {
-          local[o] = static_cast<int>(used_objects.size());
-          used_objects.push_back(o);
+        const int sig = signature[all.object[r]];
+        if (local[sig] < 0) {
+          local[sig] = static_cast<int>(used_signatures.size());
+          used_signatures.push_back(sig);
         }
-        batch.object[i] = local[o];
+        batch.object[i] = local[sig];
         if (oov || class_oov) {
           // Feature-level dropout to OOV trains the OOV embeddings and wide weights.
           uint64_t bits = rng();
@@ -137,19 +145,19 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
           }
         }
       }
-      const Eigen::Index U = static_cast<Eigen::Index>(used_objects.size());
+      const Eigen::Index U = static_cast<Eigen::Index>(used_signatures.size());
       batch.part_offsets.assign(1, 0);
       batch.object_dense.resize(U, all.object_dense.cols());
       int P = 0;
-      for (int o : used_objects) P += all.part_offsets[o + 1] - all.part_offsets[o];
+      for (int sig : used_signatures) P += all.part_offsets[representative[sig] + 1] - all.part_offsets[representative[sig]];
       batch.parts.resize(P, 2);
       int p = 0;
       for (Eigen::Index u = 0; u < U; ++u) {
-        const int o = used_objects[u];
+        const int sig = used_signatures[u], o = representative[sig];
         for (int q = all.part_offsets[o]; q < all.part_offsets[o + 1]; ++q, ++p) batch.parts.row(p) = all.parts.row(q);
         batch.part_offsets.push_back(p);
         if (all.object_dense.cols() > 0) batch.object_dense.row(u) = all.object_dense.row(o);
-        local[o] = -1;
+        local[sig] = -1;
       }
 
       net.Forward(batch, &rng, &cache);

@@ -5,6 +5,7 @@
 #include <ceres/dynamic_numeric_diff_cost_function.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <functional>
 #include <random>
 
@@ -323,6 +324,76 @@ TEST(Inference, InferMatchesForwardForEveryShape) {
     net.Forward(batch, nullptr, &cache);
     net.Infer(batch, &probs);
     EXPECT_LT((probs - cache.probs).cwiseAbs().maxCoeff(), 1e-12) << "stale tables, shape " << k;
+  }
+}
+
+
+// Objects with the same parts and dense row share one signature; any difference (a part, the
+// parts' order, one dense value) separates them; numbers follow the first appearance.
+TEST(ObjectSignatures, EqualObjectsShareOneAndAnyDifferenceSeparates) {
+  EncodedBatch<double> b;
+  b.part_offsets = {0, 2, 4, 6, 8, 8, 10};
+  b.parts.resize(10, 2);
+  const int rows[10][2] = {{1, 2}, {3, 0}, {1, 2}, {3, 0}, {1, 2}, {3, 0}, {3, 0}, {1, 2}, {1, 2}, {3, 1}};
+  for (int p = 0; p < 10; ++p) b.parts(p, 0) = rows[p][0], b.parts(p, 1) = rows[p][1];
+  b.object_dense.resize(6, 2);
+  b.object_dense << 0.5, -1.0,   // 0
+      0.5, -1.0,                 // 1: object 0 again
+      0.5, std::nextafter(-1.0, 0.0),  // 2: one dense value one ulp away
+      0.5, -1.0,                 // 3: object 0's parts in the other order
+      0.5, -1.0,                 // 4: no parts
+      0.5, -1.0;                 // 5: another material on the second part
+  EXPECT_EQ(ObjectSignatures(b), (std::vector<int>{0, 0, 1, 2, 3, 4}));
+}
+
+// Two rows on two equal objects, or on one object slot they share: the same loss and the same
+// gradient of every parameter (training encodes each signature once per batch on this).
+TEST(ObjectSignatures, SharingAnObjectSlotGivesTheSameLossAndGradients) {
+  for (const bool max_pool : {false, true}) {
+    NetShape s = ToyShape();
+    s.max_pool = max_pool;
+    std::mt19937_64 rng(11);
+    Network<double> net;
+    net.Init(s, rng);
+    for (Md& p : net.params) p = Random(p.rows(), p.cols(), rng, 0.5);
+    EncodedBatch<double> apart = ToyBatch(s, rng);  // objects 0 (2 parts), 1 (3 parts), 2 (none)
+    // Object 1 made a copy of object 0.
+    apart.part_offsets = {0, 2, 4, 4};
+    Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> parts(4, 2);
+    parts << apart.parts(0, 0), apart.parts(0, 1), apart.parts(1, 0), apart.parts(1, 1), apart.parts(0, 0),
+        apart.parts(0, 1), apart.parts(1, 0), apart.parts(1, 1);
+    apart.parts = parts;
+    apart.object_dense.row(1) = apart.object_dense.row(0);
+    ASSERT_EQ(ObjectSignatures(apart), (std::vector<int>{0, 0, 1}));
+    EncodedBatch<double> shared = apart;  // objects 0 and 1 in one slot
+    shared.part_offsets = {0, 2, 2};
+    shared.parts = apart.parts.topRows(2);
+    Md dense(2, apart.object_dense.cols());
+    dense.row(0) = apart.object_dense.row(0);
+    dense.row(1) = apart.object_dense.row(2);
+    shared.object_dense = dense;
+    for (int& o : shared.object) o = o == 2 ? 1 : 0;
+
+    double loss[2];
+    std::vector<Md> grads[2];
+    for (int k = 0; k < 2; ++k) {
+      const EncodedBatch<double>& batch = k == 0 ? apart : shared;
+      ForwardCache<double> cache;
+      net.Forward(batch, nullptr, &cache);
+      Md dlogits;
+      loss[k] = CrossEntropy(cache.probs, batch.labels, &dlogits);
+      grads[k].resize(net.params.size());
+      for (size_t i = 0; i < net.params.size(); ++i) grads[k][i].setZero(net.params[i].rows(), net.params[i].cols());
+      net.Backward(batch, cache, dlogits, &grads[k]);
+    }
+    EXPECT_NEAR(loss[0], loss[1], 1e-12) << "max pooling " << max_pool;
+    double largest = 0;
+    for (size_t i = 0; i < net.params.size(); ++i) {
+      if (grads[0][i].size() == 0) continue;
+      EXPECT_LT((grads[0][i] - grads[1][i]).cwiseAbs().maxCoeff(), 1e-12) << "parameter block " << i << ", max pooling " << max_pool;
+      largest = std::max(largest, grads[0][i].cwiseAbs().maxCoeff());
+    }
+    EXPECT_GT(largest, 0.0);
   }
 }
 
