@@ -63,6 +63,7 @@ Split Remaining(const Split& split, std::initializer_list<const Taught*> taught)
 // repeat (k = 0: nothing, the model trained without the class alone).
 struct Arm {
   Taught taught;
+  std::map<size_t, double> weight;  // importance-weighted asking: each taught row's weight (none: 1 each)
   std::vector<std::unique_ptr<embeddings::WideDeepModel>> owned;
   std::vector<const embeddings::WideDeepModel*> models;
 };
@@ -106,9 +107,25 @@ Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDe
     return Status::Ok();
   }
   std::vector<size_t> rows = split.train_rows;
+  // Importance weights scale each row's repeats, normalised to mean 1 over the taught rows (the
+  // taught mass stays the random strategy's), at least one repeat each.
+  double mean_weight = 1;
+  if (!arm->weight.empty()) {
+    double sum = 0;
+    size_t n = 0;
+    for (const auto& context : arm->taught)
+      for (size_t r : context) sum += arm->weight.count(r) ? arm->weight.at(r) : 1.0, ++n;
+    mean_weight = n > 0 && sum > 0 ? sum / static_cast<double>(n) : 1.0;
+  }
   for (const auto& context : arm->taught)
-    for (size_t r : context)
-      for (int k = 0; k < options.taught_weight; ++k) rows.push_back(r);
+    for (size_t r : context) {
+      int repeats = options.taught_weight;
+      if (!arm->weight.empty()) {
+        const double w = (arm->weight.count(r) ? arm->weight.at(r) : 1.0) / mean_weight;
+        repeats = std::max(1, static_cast<int>(std::lround(options.taught_weight * w)));
+      }
+      for (int k = 0; k < repeats; ++k) rows.push_back(r);
+    }
   for (int r = 0; r < options.warm_repeats; ++r) {
     embeddings::WarmStartOptions warm = options.warm;
     warm.seed = split.seed + static_cast<uint64_t>(r);
@@ -119,9 +136,40 @@ Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDe
   return Status::Ok();
 }
 
-// Adds asked-for grasps to every context until it has `k` labels, from `model`'s probabilities.
+// A seed for the asked strategy's draws (batch, importance) at one k and context, apart from the
+// random strategy's (splitmix64 of the three).
+uint64_t AskSeed(uint64_t split_seed, int k, size_t context) {
+  uint64_t x = split_seed * 0x9E3779B97F4A7C15ULL + static_cast<uint64_t>(k) * 0xBF58476D1CE4E5B9ULL + context + 1;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+// batch: every context asked at once (PickLabelsJointly), no model read.
+void AskJointly(const ExampleSet& set, const Split& split, int k, const FewShotOptions& options, Taught* taught) {
+  std::vector<embeddings::AskGroup> groups(split.test_contexts.size());
+  for (size_t i = 0; i < split.test_contexts.size(); ++i) {
+    const std::vector<size_t>& labelled = (*taught)[i];
+    groups[i].labelled = labelled;
+    groups[i].count = std::max(0, k - static_cast<int>(labelled.size()));
+    for (size_t r : set.contexts[split.test_contexts[i]].rows)
+      if (std::find(labelled.begin(), labelled.end(), r) == labelled.end()) groups[i].candidates.push_back(r);
+  }
+  embeddings::LabelQueryOptions ask = options.ask;
+  ask.seed = AskSeed(split.seed, k, set.contexts.size());
+  const auto picks = embeddings::PickLabelsJointly(set, groups, {}, ask);
+  for (size_t i = 0; i < groups.size(); ++i)
+    for (const embeddings::LabelPick& pick : picks[i]) (*taught)[i].push_back(groups[i].candidates[pick.candidate]);
+}
+
+// Adds asked-for grasps to every context until it has `k` labels, from `model`'s probabilities
+// (importance: their weights into `weight`).
 Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
-           const FewShotOptions& options, Taught* taught) {
+           const FewShotOptions& options, Taught* taught, std::map<size_t, double>* weight) {
+  if (options.ask.criterion == embeddings::LabelCriterion::kBatch) {
+    AskJointly(set, split, k, options, taught);
+    return Status::Ok();
+  }
   for (size_t i = 0; i < split.test_contexts.size(); ++i) {
     std::vector<size_t>& labelled = (*taught)[i];
     const int more = k - static_cast<int>(labelled.size());
@@ -133,6 +181,7 @@ Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
     CAGE_ASSIGN_OR_RETURN(Eigen::MatrixXd p, Predict(set, candidates, model));
     embeddings::LabelQueryOptions ask = options.ask;
     ask.count = more;
+    ask.seed = AskSeed(split.seed, k, split.test_contexts[i]);
     // The labels of the object's other contexts count for the distances, as `cage ask` counts them.
     std::vector<size_t> elsewhere;
     // diverse-task, likely, spread: those of the same task only, as ContextLabels::same_task.
@@ -142,8 +191,10 @@ Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
       if (j != i && set.contexts[split.test_contexts[j]].object == here.object &&
           (!same_task_only || set.contexts[split.test_contexts[j]].task == here.task))
         elsewhere.insert(elsewhere.end(), (*taught)[j].begin(), (*taught)[j].end());
-    for (const embeddings::LabelPick& pick : embeddings::PickLabels(set, candidates, p, labelled, elsewhere, ask))
+    for (const embeddings::LabelPick& pick : embeddings::PickLabels(set, candidates, p, labelled, elsewhere, ask)) {
       labelled.push_back(candidates[pick.candidate]);
+      if (options.ask.criterion == embeddings::LabelCriterion::kImportance) (*weight)[candidates[pick.candidate]] = pick.weight;
+    }
   }
   return Status::Ok();
 }
@@ -165,12 +216,14 @@ StatusOr<std::vector<Arm>> RunAsked(const ExampleSet& set, const Split& split, c
                                     const FewShotOptions& options) {
   std::vector<Arm> arms(options.shots.size());
   Taught asked(split.test_contexts.size());
+  std::map<size_t, double> weight;  // importance: the asked rows' weights
   Arm untaught;
   untaught.models = {&base};
   const Arm* current = &untaught;  // the models the next ask reads
   for (size_t s = 0; s < options.shots.size(); ++s) {
-    if (options.shots[s] > 0) CAGE_RETURN_IF_ERROR(Ask(set, split, *current, options.shots[s], options, &asked));
+    if (options.shots[s] > 0) CAGE_RETURN_IF_ERROR(Ask(set, split, *current, options.shots[s], options, &asked, &weight));
     arms[s].taught = asked;
+    arms[s].weight = weight;
     CAGE_RETURN_IF_ERROR(Teach(set, split, base, options, &arms[s]));
     current = &arms[s];
   }

@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <utility>
 
 #include "cage/embeddings/model.h"
@@ -31,6 +32,8 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kLikely: return "likely";
     case LabelCriterion::kSpread: return "spread";
     case LabelCriterion::kCover: return "cover";
+    case LabelCriterion::kBatch: return "batch";
+    case LabelCriterion::kImportance: return "importance";
   }
   return "?";
 }
@@ -45,8 +48,11 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "likely") return LabelCriterion::kLikely;
   if (text == "spread") return LabelCriterion::kSpread;
   if (text == "cover") return LabelCriterion::kCover;
+  if (text == "batch") return LabelCriterion::kBatch;
+  if (text == "importance") return LabelCriterion::kImportance;
   return InvalidArgumentError("criterion '" + std::string(text) +
-                              "': diverse, diverse-task, likely, spread, cover, change, facts, suitable or entropy");
+                              "': diverse, diverse-task, likely, spread, cover, batch, importance, change, facts, suitable or "
+                              "entropy");
 }
 
 bool CountsSameTaskOnly(LabelCriterion criterion) {
@@ -113,6 +119,153 @@ std::vector<LabelPick> PickGreedily(size_t n, int count, const Score& score, con
     }
     if (best == n) break;
     picks.push_back(take(best, best_score, taken));
+    taken[best] = true;
+  }
+  return picks;
+}
+
+// Distances between grasp sites (cage:siteGeometry, else the descriptor), standardised per entry
+// over `rows` that have one of the common length; a grasp without one is at no finite distance
+// from anything (infinity).
+class SiteDistance {
+ public:
+  SiteDistance(const ExampleSet& set, std::span<const size_t> rows) : set_(set) {
+    for (size_t r : rows) dims_ = std::max(dims_, SiteOf(set, r).size());
+    mean_.assign(dims_, 0.0), inv_std_.assign(dims_, 0.0);
+    size_t with_site = 0;
+    for (size_t r : rows)
+      if (SiteOf(set, r).size() == dims_) {
+        ++with_site;
+        for (size_t d = 0; d < dims_; ++d) mean_[d] += SiteOf(set, r)[d];
+      }
+    for (size_t d = 0; d < dims_ && with_site > 0; ++d) mean_[d] /= static_cast<double>(with_site);
+    for (size_t d = 0; d < dims_ && with_site > 1; ++d) {
+      double v = 0;
+      for (size_t r : rows)
+        if (SiteOf(set, r).size() == dims_) v += std::pow(SiteOf(set, r)[d] - mean_[d], 2);
+      const double sd = std::sqrt(v / static_cast<double>(with_site));
+      inv_std_[d] = sd > 1e-9 && std::isfinite(sd) ? 1.0 / sd : 0.0;
+    }
+  }
+  double operator()(size_t a, size_t b) const {
+    const auto& x = SiteOf(set_, a);
+    const auto& y = SiteOf(set_, b);
+    if (dims_ == 0 || x.size() != dims_ || y.size() != dims_) return std::numeric_limits<double>::infinity();
+    double s = 0;
+    for (size_t d = 0; d < dims_; ++d) {
+      const double z = (static_cast<double>(x[d]) - y[d]) * inv_std_[d];
+      if (std::isfinite(z)) s += z * z;
+    }
+    return std::sqrt(s);
+  }
+
+ private:
+  const ExampleSet& set_;
+  size_t dims_ = 0;
+  std::vector<double> mean_, inv_std_;
+};
+
+// A seeded draw from weights (all >= 0, some > 0): the index.
+size_t DrawIndex(const std::vector<double>& weights, std::mt19937_64& rng) {
+  double total = 0;
+  for (double w : weights) total += w;
+  double u = std::uniform_real_distribution<double>(0.0, total)(rng);
+  for (size_t i = 0; i < weights.size(); ++i) {
+    if (weights[i] <= 0) continue;
+    if (u < weights[i]) return i;
+    u -= weights[i];
+  }
+  for (size_t i = weights.size(); i-- > 0;)  // rounding: the last with weight
+    if (weights[i] > 0) return i;
+  return 0;
+}
+
+// kBatch (label_query.h): k-means++ seeding over every group's candidates at once. A point known
+// (labelled, picked) in group h is at distance sqrt(d^2 + r^2) from a candidate of another group
+// (d: the site distance, r: `radius`), d within the group; `known` rows belong to no group.
+std::vector<std::vector<LabelPick>> PickBatch(std::span<const AskGroup> groups, std::span<const size_t> known,
+                                              const SiteDistance& site, const LabelQueryOptions& options) {
+  constexpr size_t kNoGroup = std::numeric_limits<size_t>::max();
+  const double inf = std::numeric_limits<double>::infinity();
+  const double r2 = options.radius * options.radius;
+  struct Item {
+    size_t group, candidate, row;
+    double d2;  // squared distance to the nearest known point
+  };
+  std::vector<Item> items;
+  std::vector<size_t> wanted(groups.size());
+  for (size_t g = 0; g < groups.size(); ++g) {
+    wanted[g] = std::min<size_t>(static_cast<size_t>(std::max(0, groups[g].count)), groups[g].candidates.size());
+    for (size_t i = 0; i < groups[g].candidates.size(); ++i) items.push_back({g, i, groups[g].candidates[i], inf});
+  }
+  std::vector<bool> taken(items.size(), false);
+  auto know = [&](size_t row, size_t group) {
+    for (size_t i = 0; i < items.size(); ++i) {
+      if (taken[i] || wanted[items[i].group] == 0) continue;
+      const double d = site(items[i].row, row);
+      if (d < inf) items[i].d2 = std::min(items[i].d2, d * d + (items[i].group == group ? 0.0 : r2));
+    }
+  };
+  for (size_t g = 0; g < groups.size(); ++g)
+    for (size_t r : groups[g].labelled) know(r, g);
+  for (size_t r : known) know(r, kNoGroup);
+  std::mt19937_64 rng(options.seed);
+  std::vector<std::vector<LabelPick>> picks(groups.size());
+  std::vector<double> weight(items.size());
+  while (true) {
+    // Candidates of groups still asking: nothing known near them first (uniformly), else by d^2.
+    bool open = false, unknown = false;
+    for (size_t i = 0; i < items.size(); ++i) {
+      const bool alive = !taken[i] && wanted[items[i].group] > 0;
+      open |= alive;
+      unknown |= alive && items[i].d2 == inf;
+    }
+    if (!open) break;
+    double total = 0;
+    for (size_t i = 0; i < items.size(); ++i) {
+      const bool alive = !taken[i] && wanted[items[i].group] > 0;
+      weight[i] = !alive ? 0.0 : unknown ? (items[i].d2 == inf ? 1.0 : 0.0) : items[i].d2;
+      total += weight[i];
+    }
+    if (!(total > 0))  // every candidate left sits on a known point: uniformly
+      for (size_t i = 0; i < items.size(); ++i) weight[i] = !taken[i] && wanted[items[i].group] > 0 ? 1.0 : 0.0;
+    const size_t best = DrawIndex(weight, rng);
+    const Item& it = items[best];
+    const double d = it.d2 < inf ? std::sqrt(it.d2) : -1.0;
+    picks[it.group].push_back(LabelPick{it.candidate, std::max(d, 0.0), 0.0, d});
+    taken[best] = true;
+    --wanted[it.group];
+    know(it.row, it.group);
+  }
+  return picks;
+}
+
+// kImportance (label_query.h): seeded draws with q = half uniform, half by site density; each
+// pick's weight the uniform draw's probability over q.
+std::vector<LabelPick> PickByImportance(std::span<const size_t> candidates, const SiteDistance& site,
+                                        const std::vector<double>& entropy, const LabelQueryOptions& options) {
+  const size_t n = candidates.size();
+  const double two_r2 = 2.0 * options.radius * options.radius;
+  std::vector<double> density(n, 0.0);
+  for (size_t i = 0; i < n; ++i)
+    for (size_t j = 0; j < n; ++j)
+      if (j != i) {
+        const double d = site(candidates[i], candidates[j]);
+        if (std::isfinite(d)) density[i] += std::exp(-d * d / two_r2);
+      }
+  std::mt19937_64 rng(options.seed);
+  std::vector<bool> taken(n, false);
+  std::vector<LabelPick> picks;
+  std::vector<double> q(n);
+  while (picks.size() < static_cast<size_t>(options.count) && picks.size() < n) {
+    const double m = static_cast<double>(n - picks.size());
+    double dense = 0;
+    for (size_t i = 0; i < n; ++i)
+      if (!taken[i]) dense += density[i];
+    for (size_t i = 0; i < n; ++i)
+      q[i] = taken[i] ? 0.0 : 0.5 / m + (dense > 0 ? 0.5 * density[i] / dense : 0.5 / m);
+    const size_t best = DrawIndex(q, rng);
+    picks.push_back(LabelPick{best, q[best], entropy[best], -1.0, (1.0 / m) / q[best]});
     taken[best] = true;
   }
   return picks;
@@ -211,39 +364,19 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 
   if (options.criterion == LabelCriterion::kFacts) return PickByNewFacts(set, candidates, labelled, uncertainty, entropy, options.count);
 
-  // Sites standardised per entry over the context's grasps (candidates and labelled ones) that
-  // have one of the common length; a grasp without one is at no distance from anything known.
+  // Sites standardised per entry over the context's grasps (candidates and labelled ones) and
+  // those labelled elsewhere.
   std::vector<size_t> all(candidates.begin(), candidates.end());
   all.insert(all.end(), labelled.begin(), labelled.end());
   all.insert(all.end(), elsewhere.begin(), elsewhere.end());
-  size_t dims = 0;
-  for (size_t r : all) dims = std::max(dims, SiteOf(set, r).size());
-  std::vector<double> mean(dims, 0.0), inv_std(dims, 0.0);
-  size_t with_site = 0;
-  for (size_t r : all)
-    if (SiteOf(set, r).size() == dims) {
-      ++with_site;
-      for (size_t d = 0; d < dims; ++d) mean[d] += SiteOf(set, r)[d];
-    }
-  for (size_t d = 0; d < dims && with_site > 0; ++d) mean[d] /= static_cast<double>(with_site);
-  for (size_t d = 0; d < dims && with_site > 1; ++d) {
-    double v = 0;
-    for (size_t r : all)
-      if (SiteOf(set, r).size() == dims) v += std::pow(SiteOf(set, r)[d] - mean[d], 2);
-    const double sd = std::sqrt(v / static_cast<double>(with_site));
-    inv_std[d] = sd > 1e-9 && std::isfinite(sd) ? 1.0 / sd : 0.0;
+  const SiteDistance distance(set, all);
+  if (options.criterion == LabelCriterion::kBatch) {
+    const AskGroup group{{candidates.begin(), candidates.end()}, {labelled.begin(), labelled.end()}, options.count};
+    std::vector<LabelPick> picks = PickBatch(std::span<const AskGroup>(&group, 1), elsewhere, distance, options).front();
+    for (LabelPick& pick : picks) pick.entropy = entropy[pick.candidate];
+    return picks;
   }
-  auto distance = [&](size_t a, size_t b) {
-    const auto& x = SiteOf(set, a);
-    const auto& y = SiteOf(set, b);
-    if (dims == 0 || x.size() != dims || y.size() != dims) return std::numeric_limits<double>::infinity();
-    double s = 0;
-    for (size_t d = 0; d < dims; ++d) {
-      const double z = (static_cast<double>(x[d]) - y[d]) * inv_std[d];
-      if (std::isfinite(z)) s += z * z;
-    }
-    return std::sqrt(s);
-  };
+  if (options.criterion == LabelCriterion::kImportance) return PickByImportance(candidates, distance, entropy, options);
 
   const double inf = std::numeric_limits<double>::infinity();
   if (options.criterion == LabelCriterion::kChange) {
@@ -336,6 +469,16 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
       });
 }
 
+std::vector<std::vector<LabelPick>> PickLabelsJointly(const ExampleSet& set, std::span<const AskGroup> groups,
+                                                      std::span<const size_t> known, const LabelQueryOptions& options) {
+  std::vector<size_t> all(known.begin(), known.end());
+  for (const AskGroup& g : groups) {
+    all.insert(all.end(), g.candidates.begin(), g.candidates.end());
+    all.insert(all.end(), g.labelled.begin(), g.labelled.end());
+  }
+  return PickBatch(groups, known, SiteDistance(set, all), options);
+}
+
 ContextLabels LabelledGraspsOf(const kg::TripleStore& store, const RankRequest& request) {
   ContextLabels out;
   if (request.object.id.empty()) return out;
@@ -417,6 +560,9 @@ StatusOr<RankReply> AskForLabels(const kg::TripleStore& store, const Ranker& ran
     if (pick.nearest >= 0 && used > 0 && static_cast<size_t>(used) < sizeof buf)
       std::snprintf(buf + used, sizeof buf - static_cast<size_t>(used),
                     "; %.2f sd from the nearest grasp labelled (any task of the object) or asked for", pick.nearest);
+    else if (options.criterion == LabelCriterion::kImportance && used > 0 && static_cast<size_t>(used) < sizeof buf)
+      std::snprintf(buf + used, sizeof buf - static_cast<size_t>(used),
+                    "; drawn with probability %.3f, its label's weight %.2f", pick.score, pick.weight);
     const std::string_view line = text->Add(buf);
     g.trace.steps.clear();
     g.trace.steps.push_back(TraceStep{"ask", text->Add(g.id), "criterion", LabelCriterionName(options.criterion),

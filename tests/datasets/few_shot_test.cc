@@ -194,6 +194,30 @@ TEST(FewShot, WarmRepeatsAverageSeveralRetrainingsAndLeaveTheUntaughtModelAlone)
   EXPECT_NE(RunFewShot(set, options).status().message().find("warm repeats"), std::string::npos);
 }
 
+TEST(FewShot, BatchAndImportanceAskSeededDrawsTheSameWayTwice) {
+  const embeddings::ExampleSet set = ToySet();
+  FewShotOptions options = Small();
+  auto diverse = RunFewShot(set, options);
+  ASSERT_TRUE(diverse.ok()) << diverse.status().ToString();
+  for (embeddings::LabelCriterion c : {embeddings::LabelCriterion::kBatch, embeddings::LabelCriterion::kImportance}) {
+    SCOPED_TRACE(embeddings::LabelCriterionName(c));
+    options.ask.criterion = c;
+    auto a = RunFewShot(set, options);
+    options.jobs = 1;
+    auto b = RunFewShot(set, options);
+    options.jobs = 2;
+    ASSERT_TRUE(a.ok() && b.ok()) << a.status().ToString();
+    for (size_t i = 0; i < a->classes.size(); ++i) {
+      EXPECT_EQ(a->classes[i].ask_map, b->classes[i].ask_map) << "seeded draws: the same labels, jobs or not";
+      for (size_t k = 0; k < options.shots.size(); ++k) EXPECT_EQ(a->classes[i].paired[k].ask_ap, b->classes[i].paired[k].ask_ap);
+      // The random strategy is the same whatever the criterion; k = 0 teaches nothing.
+      EXPECT_EQ(a->classes[i].random_map, diverse->classes[i].random_map);
+      EXPECT_EQ(a->classes[i].ask_map[0], diverse->classes[i].ask_map[0]);
+    }
+    EXPECT_EQ(a->classes[0].criterion, embeddings::LabelCriterionName(c));
+  }
+}
+
 TEST(FewShot, BadOptionsAreTypedErrorsNamingTheField) {
   const embeddings::ExampleSet set = ToySet();
   FewShotOptions o = Small();

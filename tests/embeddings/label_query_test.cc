@@ -195,6 +195,101 @@ TEST(LabelQuery, LikelyAsksTheMostLikelySuitableSpreadOverTheSites) {
             (std::vector<size_t>{2})) << "uncertainty asks for p(suitable) 0.3 instead";
 }
 
+TEST(LabelQuery, BatchSpreadsTheClassPicksAcrossContextsAndIsSeeded) {
+  // Two contexts (groups) of the same grasps: rows 0-2 and 3-5 at sites 0, 5, 10. One label each.
+  const ExampleSet set = Sites({0, 5, 10, 0, 5, 10});
+  const std::vector<AskGroup> groups = {{{0, 1, 2}, {}, 1}, {{3, 4, 5}, {}, 1}};
+  int same_site = 0, first_site_zero = 0;
+  std::vector<std::vector<size_t>> seen;
+  const int draws = 400;
+  for (int seed = 0; seed < draws; ++seed) {
+    const auto picks = PickLabelsJointly(set, groups, {}, {.criterion = LabelCriterion::kBatch, .seed = uint64_t(seed)});
+    ASSERT_EQ(picks.size(), 2u);
+    ASSERT_EQ(picks[0].size(), 1u);
+    ASSERT_EQ(picks[1].size(), 1u);
+    same_site += picks[0][0].candidate == picks[1][0].candidate;
+    // The same seed, the same picks.
+    const auto again = PickLabelsJointly(set, groups, {}, {.criterion = LabelCriterion::kBatch, .seed = uint64_t(seed)});
+    EXPECT_EQ(again[0][0].candidate, picks[0][0].candidate);
+    EXPECT_EQ(again[1][0].candidate, picks[1][0].candidate);
+    const std::vector<size_t> pair = {picks[0][0].candidate, picks[1][0].candidate};
+    if (std::find(seen.begin(), seen.end(), pair) == seen.end()) seen.push_back(pair);
+    // The first draw (nothing known) is uniform; the second by D^2 from it.
+    first_site_zero += (picks[0][0].candidate == 0 && picks[0][0].nearest < 0) ||
+                       (picks[1][0].candidate == 0 && picks[1][0].nearest < 0);
+  }
+  // One rule in each context alone (spread, cover) asks both for the same, most typical site; by
+  // D^2 (sites 1.22 sd apart, another context's label at r = 1 more) the second context's label
+  // sits at the first one's site with probability 1 / (1 + 2.5 + 7) or 1 / (1 + 2.5 + 2.5), about
+  // 0.12 on average: well below the 1/3 of independent draws.
+  EXPECT_LT(same_site, draws / 5) << same_site;
+  EXPECT_GT(seen.size(), 3u) << "seeded draws, not one fixed answer";
+  EXPECT_GT(first_site_zero, draws / 6) << "the first pick uniform over the three sites";
+  EXPECT_LT(first_site_zero, draws / 2);
+  // A context asking for none still counts what it has: group 0's label at site 0 keeps group 1
+  // away from it.
+  const std::vector<AskGroup> known = {{{1, 2}, {0}, 0}, {{3, 5}, {}, 1}};
+  int at_zero = 0;
+  for (int seed = 0; seed < 200; ++seed) {
+    const auto picks = PickLabelsJointly(set, known, {}, {.criterion = LabelCriterion::kBatch, .seed = uint64_t(seed)});
+    EXPECT_TRUE(picks[0].empty());
+    ASSERT_EQ(picks[1].size(), 1u);
+    at_zero += picks[1][0].candidate == 0;
+  }
+  EXPECT_LT(at_zero, 50) << "site 0 is known in the other context: D^2 1 against 6, p 1/7 (uniform: 1/2)";
+  // One context (cage ask): PickLabels gives as many distinct picks as asked, none labelled.
+  const std::vector<size_t> rows = {0, 1, 2};
+  const Eigen::MatrixXd p = P({{0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}});
+  const auto one = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kBatch, .seed = 7});
+  EXPECT_EQ(one.size(), 3u);
+  std::vector<size_t> order = Order(one);
+  std::sort(order.begin(), order.end());
+  EXPECT_EQ(order, (std::vector<size_t>{0, 1, 2}));
+}
+
+TEST(LabelQuery, ImportanceDrawsByDensityAndWeightsByTheInverseProbability) {
+  // Twins at 0 and 0.01 (dense), one grasp far away at 10: the far one is drawn less often than
+  // uniformly and weighted more, so that the weighted draw is a uniform one in expectation.
+  const ExampleSet set = Sites({0.0f, 0.01f, 10.0f});
+  const std::vector<size_t> rows = {0, 1, 2};
+  const Eigen::MatrixXd p = P({{0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}});
+  const int draws = 6000;
+  double far = 0, far_weighted = 0, weight_sum = 0, q_far = 0;
+  for (int seed = 0; seed < draws; ++seed) {
+    const auto picks = PickLabels(set, rows, p, {}, {}, {.count = 1, .criterion = LabelCriterion::kImportance, .seed = uint64_t(seed)});
+    ASSERT_EQ(picks.size(), 1u);
+    const LabelPick& pick = picks[0];
+    // weight = (1/m) / q, q the pick's probability (its score).
+    EXPECT_NEAR(pick.weight * pick.score, 1.0 / 3.0, 1e-12);
+    weight_sum += pick.weight;
+    if (pick.candidate == 2) far += 1, far_weighted += pick.weight, q_far = pick.score;
+    else EXPECT_GT(pick.score, 1.0 / 3.0);
+  }
+  // Its probability by hand: sites standardised (sd of 0, 0.01, 10), densities sum of e(d).
+  const double mean = 10.01 / 3, sd = std::sqrt((mean * mean + std::pow(0.01 - mean, 2) + std::pow(10 - mean, 2)) / 3);
+  auto e = [&](double a, double b) { return std::exp(-std::pow((a - b) / sd, 2) / 2); };
+  const double d0 = e(0, 0.01) + e(0, 10), d1 = e(0.01, 0) + e(0.01, 10), d2 = e(10, 0) + e(10, 0.01);
+  EXPECT_NEAR(q_far, 0.5 / 3 + 0.5 * d2 / (d0 + d1 + d2), 1e-6);
+  EXPECT_LT(q_far, 1.0 / 3.0);
+  EXPECT_NEAR(far / draws, q_far, 0.02) << "drawn with its probability";
+  EXPECT_NEAR(far_weighted / draws, 1.0 / 3.0, 0.03) << "weighted, a uniform draw's share";
+  EXPECT_NEAR(weight_sum / draws, 1.0, 0.03) << "the weights' expectation is 1";
+  // Deterministic under its seed; several picks are distinct; without a site (no density) uniform, weight 1.
+  const auto a = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kImportance, .seed = 11});
+  const auto b = PickLabels(set, rows, p, {}, {}, {.count = 3, .criterion = LabelCriterion::kImportance, .seed = 11});
+  ASSERT_EQ(a.size(), 3u);
+  EXPECT_EQ(Order(a), Order(b));
+  std::vector<size_t> order = Order(a);
+  std::sort(order.begin(), order.end());
+  EXPECT_EQ(order, (std::vector<size_t>{0, 1, 2}));
+  EXPECT_DOUBLE_EQ(a[2].weight, 1.0) << "the last of three: its only draw";
+  ExampleSet bare = Sites({0, 0, 0});
+  for (GraspFeatures& g : bare.grasps) g.site.clear();
+  const auto plain = PickLabels(bare, rows, p, {}, {}, {.count = 1, .criterion = LabelCriterion::kImportance, .seed = 3});
+  ASSERT_EQ(plain.size(), 1u);
+  EXPECT_DOUBLE_EQ(plain[0].weight, 1.0);
+}
+
 TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_TRUE(LabelQueryOptions{}.Validate().ok());
   EXPECT_EQ(LabelQueryOptions{.count = 0}.Validate().code(), StatusCode::kInvalidArgument);
@@ -211,6 +306,11 @@ TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_EQ(*ParseLabelCriterion("likely"), LabelCriterion::kLikely);
   EXPECT_EQ(*ParseLabelCriterion("spread"), LabelCriterion::kSpread);
   EXPECT_STREQ(LabelCriterionName(LabelCriterion::kSpread), "spread");
+  EXPECT_EQ(*ParseLabelCriterion("batch"), LabelCriterion::kBatch);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kBatch), "batch");
+  EXPECT_EQ(*ParseLabelCriterion("importance"), LabelCriterion::kImportance);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kImportance), "importance");
+  EXPECT_FALSE(CountsSameTaskOnly(LabelCriterion::kBatch));
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kSpread));
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kLikely));
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kDiverseTask));

@@ -68,6 +68,24 @@
 //    predicted by no model's probabilities on a class it never saw (correlation with the gain
 //    about 0), weakly by how typical its site is (+0.09 in each of the four classes) and against
 //    the farthest picks (extreme heights, -0.11).
+//  - kBatch ("batch"): class-level batch selection (BADGE's k-means++ seeding, Ash et al. 2020,
+//    over the grasp sites instead of gradient embeddings), seeded: the few-shot protocol asks for
+//    every context of a held-out class at once (PickLabelsJointly), since the warm-retrained
+//    network learns the class from all its contexts' labels together and one rule applied in each
+//    context alone gives it a biased sample. Each pick is drawn among the candidates of the
+//    contexts still asking with probability proportional to D^2, D the distance to the nearest
+//    known grasp of the class — labelled or picked, in this context (the site distance d, sd) or
+//    in another one (sqrt(d^2 + r^2), r = `radius`: the same site under another task or state is
+//    a different question but not an unrelated one); candidates nothing is known about (no site,
+//    or nothing known yet) first, uniformly. Value: D (0 with nothing known). In PickLabels (one
+//    context, `cage ask`): `elsewhere` (every other context of the object) is the other contexts.
+//  - kImportance ("importance"): importance-weighted asking (IWAL, Beygelzimer et al. 2009):
+//    each pick drawn (seeded) from the candidates left with q_i = 1/2m + 1/2 s_i / sum s, s_i the
+//    site density kSpread's first pick maximises (sum of e(d) to the context's other candidates),
+//    m the candidates left; the pick's `weight` is (1/m) / q_i, what makes the taught sample a
+//    uniform one in expectation when the learner weights each label by it (the few-shot protocol
+//    scales the taught row's repeats by it, normalised to mean 1 over the taught rows; `cage
+//    serve --retrain` does not weight). Value: q_i.
 // Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
 // "Few-shot", paired protocol: both strategies scored on the grasps neither taught): over seeds
 // 2020-2024 no criterion's asked labels beat random ones at k = 1 or k = 3 (cover, with five warm
@@ -78,10 +96,11 @@
 // that surprise the network (|y - p|), which only the label itself tells. The default stays
 // diverse (the wire's "" means diverse).
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
-// candidates' order. Deterministic.
+// candidates' order. Deterministic (batch and importance: for a given LabelQueryOptions::seed).
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <string_view>
@@ -100,8 +119,11 @@ namespace cage::embeddings {
 
 class Ranker;
 
-enum class LabelCriterion { kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread, kCover };
-// "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread", "cover"
+enum class LabelCriterion {
+  kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread, kCover, kBatch, kImportance
+};
+// "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread", "cover",
+// "batch", "importance"
 const char* LabelCriterionName(LabelCriterion criterion);
 // Whether the criterion's `elsewhere` grasps are those labelled in the object's contexts of the
 // same task only (ContextLabels::same_task) rather than in all its other contexts.
@@ -113,6 +135,7 @@ struct LabelQueryOptions {
   int count = 3;                                  // grasps asked for, 1 to RequestLimits::kMaxGrasps
   LabelCriterion criterion = LabelCriterion::kDiverse;
   double radius = 1.0;                            // kDiverse: standard deviations of the grasp site
+  uint64_t seed = 0;                              // kBatch, kImportance: their draws
   // Ok, or kInvalidArgument (count < 1, radius not > 0) / kOutOfRange (count above the limit).
   Status Validate() const;
 };
@@ -123,6 +146,7 @@ struct LabelPick {
   double score = 0.0;     // the criterion's value when it was picked
   double entropy = 0.0;   // 3-way predictive entropy, nats
   double nearest = -1.0;  // distance to the nearest picked or labelled grasp (sd); -1 = none
+  double weight = 1.0;    // kImportance: the weight its label should carry when taught; 1 otherwise
 };
 
 // Predictive entropy of one row of probabilities (LabelColumn order; nats; 0 * log 0 = 0).
@@ -138,6 +162,19 @@ double SuitableEntropy(double p_suitable);
 std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t> candidates, const Eigen::MatrixXd& p,
                                   std::span<const size_t> labelled, std::span<const size_t> elsewhere,
                                   const LabelQueryOptions& options);
+
+// One context of a joint ask (PickLabelsJointly): the rows that may be asked for, the rows
+// labelled in it, how many to pick (0: none; its labels still count as known).
+struct AskGroup {
+  std::vector<size_t> candidates, labelled;
+  int count = 0;
+};
+// kBatch over several contexts at once (a held-out class's, in the few-shot protocol): per group,
+// its up to `count` picks (`candidate` indexes its candidates), in the order drawn; `known` rows
+// are labelled in contexts not in `groups`. Sites standardised over every row given. The
+// criterion of `options` is not read (always kBatch); radius and seed are.
+std::vector<std::vector<LabelPick>> PickLabelsJointly(const ExampleSet& set, std::span<const AskGroup> groups,
+                                                      std::span<const size_t> known, const LabelQueryOptions& options);
 
 // The grasps (compact node names, sorted) the store holds labels for: in the request's context
 // (its object id, task and state) and in the object's other contexts. Empty without an object id.
