@@ -145,7 +145,7 @@ uint64_t AskSeed(uint64_t split_seed, int k, size_t context) {
   return x ^ (x >> 31);
 }
 
-// batch: every context asked at once (PickLabelsJointly), no model read.
+// batch, distinct: every context asked at once (PickLabelsJointly), no model read.
 void AskJointly(const ExampleSet& set, const Split& split, int k, const FewShotOptions& options, Taught* taught) {
   std::vector<embeddings::AskGroup> groups(split.test_contexts.size());
   for (size_t i = 0; i < split.test_contexts.size(); ++i) {
@@ -166,7 +166,8 @@ void AskJointly(const ExampleSet& set, const Split& split, int k, const FewShotO
 // (importance: their weights into `weight`).
 Status Ask(const ExampleSet& set, const Split& split, const Arm& model, int k,
            const FewShotOptions& options, Taught* taught, std::map<size_t, double>* weight) {
-  if (options.ask.criterion == embeddings::LabelCriterion::kBatch) {
+  if (options.ask.criterion == embeddings::LabelCriterion::kBatch ||
+      options.ask.criterion == embeddings::LabelCriterion::kDistinct) {
     AskJointly(set, split, k, options, taught);
     return Status::Ok();
   }

@@ -10,6 +10,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <tuple>
 #include <utility>
 
 #include "cage/embeddings/model.h"
@@ -34,6 +35,7 @@ const char* LabelCriterionName(LabelCriterion criterion) {
     case LabelCriterion::kCover: return "cover";
     case LabelCriterion::kBatch: return "batch";
     case LabelCriterion::kImportance: return "importance";
+    case LabelCriterion::kDistinct: return "distinct";
   }
   return "?";
 }
@@ -50,8 +52,10 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "cover") return LabelCriterion::kCover;
   if (text == "batch") return LabelCriterion::kBatch;
   if (text == "importance") return LabelCriterion::kImportance;
+  if (text == "distinct") return LabelCriterion::kDistinct;
   return InvalidArgumentError("criterion '" + std::string(text) +
-                              "': diverse, diverse-task, likely, spread, cover, batch, importance, change, facts, suitable or "
+                              "': diverse, diverse-task, likely, spread, cover, batch, importance, distinct, change, facts, suitable "
+                              "or "
                               "entropy");
 }
 
@@ -271,6 +275,67 @@ std::vector<LabelPick> PickByImportance(std::span<const size_t> candidates, cons
   return picks;
 }
 
+// kDistinct (label_query.h): rounds over the groups, one pick per group still asking per round,
+// the candidate whose grasp has the fewest known labels under its context's task in the object's
+// contexts, then the fewest under any task, then the most typical site of its context (kSpread's
+// density), then the earlier. `known` rows count as labels of their own (object, grasp, task).
+std::vector<std::vector<LabelPick>> PickDistinct(const ExampleSet& set, std::span<const AskGroup> groups,
+                                                 std::span<const size_t> known, const LabelQueryOptions& options) {
+  const double two_r2 = 2.0 * options.radius * options.radius;
+  std::map<std::tuple<int, int, std::string_view>, int> per_task;  // (object, grasp, task) -> labels
+  std::map<std::pair<int, int>, int> per_grasp;                   // (object, grasp) -> labels
+  auto count = [&](size_t row) {
+    const Example& e = set.examples[row];
+    ++per_task[{e.object, e.grasp, e.task}];
+    ++per_grasp[{e.object, e.grasp}];
+  };
+  for (const AskGroup& g : groups)
+    for (size_t r : g.labelled) count(r);
+  for (size_t r : known) count(r);
+  // Each group's site density, its sites standardised over its own grasps.
+  std::vector<std::vector<double>> density(groups.size());
+  for (size_t g = 0; g < groups.size(); ++g) {
+    std::vector<size_t> rows(groups[g].candidates);
+    rows.insert(rows.end(), groups[g].labelled.begin(), groups[g].labelled.end());
+    const SiteDistance site(set, rows);
+    const std::vector<size_t>& c = groups[g].candidates;
+    density[g].assign(c.size(), 0.0);
+    for (size_t i = 0; i < c.size(); ++i)
+      for (size_t j = 0; j < c.size(); ++j)
+        if (j != i) {
+          const double d = site(c[i], c[j]);
+          if (std::isfinite(d)) density[g][i] += std::exp(-d * d / two_r2);
+        }
+  }
+  std::vector<std::vector<LabelPick>> picks(groups.size());
+  std::vector<std::vector<bool>> taken(groups.size());
+  for (size_t g = 0; g < groups.size(); ++g) taken[g].assign(groups[g].candidates.size(), false);
+  for (bool more = true; more;) {
+    more = false;
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const std::vector<size_t>& c = groups[g].candidates;
+      if (picks[g].size() >= static_cast<size_t>(std::max(0, groups[g].count)) || picks[g].size() >= c.size()) continue;
+      size_t best = c.size();
+      std::tuple<int, int, double> best_key{0, 0, 0.0};
+      for (size_t i = 0; i < c.size(); ++i) {
+        if (taken[g][i]) continue;
+        const Example& e = set.examples[c[i]];
+        const auto t = per_task.find({e.object, e.grasp, e.task});
+        const auto a = per_grasp.find({e.object, e.grasp});
+        const std::tuple<int, int, double> key{-(t == per_task.end() ? 0 : t->second),
+                                               -(a == per_grasp.end() ? 0 : a->second), density[g][i]};
+        if (best == c.size() || key > best_key) best = i, best_key = key;
+      }
+      taken[g][best] = true;
+      count(c[best]);
+      // Value: the labels its grasp had under any task of the object (0: a grasp nothing taught yet).
+      picks[g].push_back(LabelPick{best, static_cast<double>(-std::get<1>(best_key)), 0.0, -1.0});
+      more = true;
+    }
+  }
+  return picks;
+}
+
 // kFacts (label_query.h).
 std::vector<LabelPick> PickByNewFacts(const ExampleSet& set, std::span<const size_t> candidates,
                                       std::span<const size_t> labelled, const std::vector<double>& uncertainty,
@@ -377,6 +442,12 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
     return picks;
   }
   if (options.criterion == LabelCriterion::kImportance) return PickByImportance(candidates, distance, entropy, options);
+  if (options.criterion == LabelCriterion::kDistinct) {
+    const AskGroup group{{candidates.begin(), candidates.end()}, {labelled.begin(), labelled.end()}, options.count};
+    std::vector<LabelPick> picks = PickDistinct(set, std::span<const AskGroup>(&group, 1), elsewhere, options).front();
+    for (LabelPick& pick : picks) pick.entropy = entropy[pick.candidate];
+    return picks;
+  }
 
   const double inf = std::numeric_limits<double>::infinity();
   if (options.criterion == LabelCriterion::kChange) {
@@ -476,6 +547,7 @@ std::vector<std::vector<LabelPick>> PickLabelsJointly(const ExampleSet& set, std
     all.insert(all.end(), g.candidates.begin(), g.candidates.end());
     all.insert(all.end(), g.labelled.begin(), g.labelled.end());
   }
+  if (options.criterion == LabelCriterion::kDistinct) return PickDistinct(set, groups, known, options);
   return PickBatch(groups, known, SiteDistance(set, all), options);
 }
 

@@ -194,12 +194,13 @@ TEST(FewShot, WarmRepeatsAverageSeveralRetrainingsAndLeaveTheUntaughtModelAlone)
   EXPECT_NE(RunFewShot(set, options).status().message().find("warm repeats"), std::string::npos);
 }
 
-TEST(FewShot, BatchAndImportanceAskSeededDrawsTheSameWayTwice) {
+TEST(FewShot, BatchImportanceAndDistinctAskTheSameWayTwice) {
   const embeddings::ExampleSet set = ToySet();
   FewShotOptions options = Small();
   auto diverse = RunFewShot(set, options);
   ASSERT_TRUE(diverse.ok()) << diverse.status().ToString();
-  for (embeddings::LabelCriterion c : {embeddings::LabelCriterion::kBatch, embeddings::LabelCriterion::kImportance}) {
+  for (embeddings::LabelCriterion c : {embeddings::LabelCriterion::kBatch, embeddings::LabelCriterion::kImportance,
+                                      embeddings::LabelCriterion::kDistinct}) {
     SCOPED_TRACE(embeddings::LabelCriterionName(c));
     options.ask.criterion = c;
     auto a = RunFewShot(set, options);

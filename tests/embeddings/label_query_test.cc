@@ -290,6 +290,57 @@ TEST(LabelQuery, ImportanceDrawsByDensityAndWeightsByTheInverseProbability) {
   EXPECT_DOUBLE_EQ(plain[0].weight, 1.0);
 }
 
+TEST(LabelQuery, DistinctAsksTheGraspsNoLabelOfTheTaskHasThenNoneOfTheObjectAcrossContexts) {
+  // One object, grasps g0, g1 side by side (typical) and g2 apart; four contexts of its three
+  // grasps each: rows 0-2 pour, 3-5 cut, 6-8 pour (another state), 9-11 cut (another state).
+  ExampleSet set;
+  set.objects.push_back({});
+  for (float x : {0.0f, 0.1f, 5.0f}) {
+    GraspFeatures g;
+    g.grasp = "g" + std::to_string(set.grasps.size());
+    g.site = {x, 0.0f};
+    set.grasps.push_back(g);
+  }
+  for (const char* task : {"pour", "cut", "pour", "cut"})
+    for (int g = 0; g < 3; ++g) {
+      Example e;
+      e.object = 0, e.grasp = g, e.task = task;
+      set.examples.push_back(e);
+    }
+  const LabelQueryOptions distinct{.criterion = LabelCriterion::kDistinct};
+  auto rows_of = [](const std::vector<std::vector<LabelPick>>& picks, const std::vector<AskGroup>& groups) {
+    std::vector<std::vector<size_t>> out(picks.size());
+    for (size_t g = 0; g < picks.size(); ++g)
+      for (const LabelPick& p : picks[g]) out[g].push_back(groups[g].candidates[p.candidate]);
+    return out;
+  };
+  // One label each in pour and cut: the most typical g1 (0.1 is nearer 5 than 0 is) for pour, then
+  // cut's label on another grasp, g0 (spread or cover would ask both for g1: on SG14000-R they
+  // teach 10% of an object's grasps at k = 1).
+  const std::vector<AskGroup> two = {{{0, 1, 2}, {}, 1}, {{3, 4, 5}, {}, 1}};
+  EXPECT_EQ(rows_of(PickLabelsJointly(set, two, {}, distinct), two), (std::vector<std::vector<size_t>>{{1}, {3}}));
+  // Two each, in rounds: pour g1, cut g0; then pour g2 (no label anywhere), cut g1 (untaught under
+  // cut, the denser of the two taught once).
+  const std::vector<AskGroup> twice = {{{0, 1, 2}, {}, 2}, {{3, 4, 5}, {}, 2}};
+  EXPECT_EQ(rows_of(PickLabelsJointly(set, twice, {}, distinct), twice),
+            (std::vector<std::vector<size_t>>{{1, 2}, {3, 4}}));
+  // The task first: g0 is labelled under pour (row 0), g1 and g2 under cut twice each (rows 4, 5,
+  // 10, 11); pour's other state asks for g1 (untaught under pour, though taught more often
+  // overall than g0), not g0, which fewest-labels-overall would ask for.
+  const std::vector<AskGroup> task = {{{1, 2}, {0}, 0}, {{3}, {4, 5}, 0}, {{6, 7, 8}, {}, 1}, {{9}, {10, 11}, 0}};
+  const auto picks = PickLabelsJointly(set, task, {}, distinct);
+  EXPECT_TRUE(picks[0].empty() && picks[1].empty() && picks[3].empty());
+  EXPECT_EQ(rows_of(picks, task)[2], (std::vector<size_t>{7}));
+  EXPECT_EQ(picks[2][0].score, 2.0) << "its grasp's labels under any task";
+  // Deterministic; one context (cage ask): `elsewhere` rows count under their own task, g0
+  // labelled under cut leaves pour's untaught g1 and g2 first.
+  EXPECT_EQ(rows_of(PickLabelsJointly(set, task, {}, distinct), task), rows_of(picks, task));
+  const std::vector<size_t> rows = {0, 1, 2}, elsewhere = {3};
+  const Eigen::MatrixXd p = P({{0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}, {0.3, 0.3, 0.4}});
+  EXPECT_EQ(Order(PickLabels(set, rows, p, {}, elsewhere, {.count = 2, .criterion = LabelCriterion::kDistinct})),
+            (std::vector<size_t>{1, 2}));
+}
+
 TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_TRUE(LabelQueryOptions{}.Validate().ok());
   EXPECT_EQ(LabelQueryOptions{.count = 0}.Validate().code(), StatusCode::kInvalidArgument);
@@ -311,6 +362,8 @@ TEST(LabelQuery, OptionsAndCriteriaAreTypedErrors) {
   EXPECT_EQ(*ParseLabelCriterion("importance"), LabelCriterion::kImportance);
   EXPECT_STREQ(LabelCriterionName(LabelCriterion::kImportance), "importance");
   EXPECT_FALSE(CountsSameTaskOnly(LabelCriterion::kBatch));
+  EXPECT_EQ(*ParseLabelCriterion("distinct"), LabelCriterion::kDistinct);
+  EXPECT_STREQ(LabelCriterionName(LabelCriterion::kDistinct), "distinct");
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kSpread));
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kLikely));
   EXPECT_TRUE(CountsSameTaskOnly(LabelCriterion::kDiverseTask));

@@ -94,14 +94,15 @@ void RegisterAskCommand(CommandGroups& groups) {
       "uncertainty alone (suitable: of p(suitable); entropy: of the 3-way softmax), or without the model\n"
       "(spread: the grasp sites farthest from every label of the task; cover: the sites that cover most of the\n"
       "grasps no label covers yet; batch: k-means++ over the sites, away from the object's labels of any context,\n"
-      "seeded at 0; importance: drawn by site density, each with the weight its label should carry). Grasps\n"
+      "seeded at 0; importance: drawn by site density, each with the weight its label should carry; distinct: the\n"
+      "grasps no other context of the object has a label for, the most typical first). Grasps\n"
       "labelled in this context are\n"
       "never asked for. Over DDS from a running `cage serve`, or --store in this process.");
   cmd->add_option("--object", args->object, "A stored object (cage:perceived_mug_1)")->required();
   cmd->add_option("--task", args->task, "The task (pour, handover, ...)")->required();
   cmd->add_option("--state", args->state, "The object's state (hot, filled, ...; default none)");
   cmd->add_option("--count", args->count, "How many grasps to ask for (1-512)")->capture_default_str();
-  cmd->add_option("--criterion", args->criterion, "diverse, diverse-task, likely, spread, cover, batch, importance, change, facts, suitable or entropy (docs/service.md, \"Ask for labels\")")
+  cmd->add_option("--criterion", args->criterion, "diverse, diverse-task, likely, spread, cover, batch, importance, distinct, change, facts, suitable or entropy (docs/service.md, \"Ask for labels\")")
       ->capture_default_str();
   cmd->add_option("--store", args->store, "Ask in this process, over this graph (.ttl, .nt, SQLite, postgresql://)");
   cmd->add_option("--model", args->model, "With --store: the model file (default: the store's active model version)");

@@ -344,10 +344,11 @@ void RegisterEvalCommands(CommandGroups& groups) {
                   "same way), spread (the sites farthest from every label of the task, no model), cover (the sites covering\n"
                   "most of the grasps no label covers yet, no model), batch (k-means++ over the sites of every context of the\n"
                   "class at once, seeded, no model), importance (drawn by site density, each label weighted by the inverse\n"
-                  "probability), change (expected model\n"
+                  "probability), distinct (per context of the class, the grasp with the fewest labels under its task,\n"
+                  "then under any task, then the most typical; no model), change (expected model\n"
                   "change over the grasp sites), facts (uncertainty on site facts not yet taught), suitable or entropy")
       ->capture_default_str()
-      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "cover", "batch", "importance", "change", "facts",
+      ->check(CLI::IsMember({"diverse", "diverse-task", "likely", "spread", "cover", "batch", "importance", "distinct", "change", "facts",
                              "suitable", "entropy"}));
   cmd->add_option("--ask-choose", args->ask_choose,
                   "few-shot: choose the criterion per held-out class among these (comma list, e.g. diverse,change), on the\n"

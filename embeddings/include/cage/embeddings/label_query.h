@@ -86,6 +86,18 @@
 //    uniform one in expectation when the learner weights each label by it (the few-shot protocol
 //    scales the taught row's repeats by it, normalised to mean 1 over the taught rows; `cage
 //    serve --retrain` does not weight). Value: q_i.
+//  - kDistinct ("distinct"): no model, no draw — class-level coverage of (grasp, task) pairs. The
+//    few-shot protocol asks for every context of the held-out class at once (PickLabelsJointly),
+//    in rounds (one pick per context still asking per round, contexts in order); each pick is the
+//    candidate whose grasp has the fewest labels known under its context's task in the object's
+//    contexts (any state), then the fewest under any task, then the most typical site of its
+//    context (kSpread's density), then the earlier. Rationale (docs/results.md "Few-shot", the
+//    taught-sample composition): spread and cover teach every task of an object the same one or
+//    two typical grasps (10% of its grasps at k = 1, random labels 52%); cover counting every
+//    context's labels reaches 70% at k = 1 but at k = 3 re-teaches a grasp under the same task in
+//    another state (24% of its labels, random 8%). In PickLabels (one context, `cage ask`):
+//    `elsewhere` (every other context of the object) counts as labelled under this task, since
+//    AskForLabels' rows carry the request's task. Value: the labels its grasp had under any task.
 // Measured on SG14000-R (`cage eval --protocol few-shot --ask-choose ...`, docs/results.md
 // "Few-shot", paired protocol: both strategies scored on the grasps neither taught): over seeds
 // 2020-2024 no criterion's asked labels beat random ones at k = 1 or k = 3 (cover, with five warm
@@ -120,10 +132,11 @@ namespace cage::embeddings {
 class Ranker;
 
 enum class LabelCriterion {
-  kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread, kCover, kBatch, kImportance
+  kEntropy, kSuitable, kDiverse, kChange, kFacts, kDiverseTask, kLikely, kSpread, kCover, kBatch, kImportance,
+  kDistinct
 };
 // "entropy", "suitable", "diverse", "change", "facts", "diverse-task", "likely", "spread", "cover",
-// "batch", "importance"
+// "batch", "importance", "distinct"
 const char* LabelCriterionName(LabelCriterion criterion);
 // Whether the criterion's `elsewhere` grasps are those labelled in the object's contexts of the
 // same task only (ContextLabels::same_task) rather than in all its other contexts.
@@ -169,10 +182,10 @@ struct AskGroup {
   std::vector<size_t> candidates, labelled;
   int count = 0;
 };
-// kBatch over several contexts at once (a held-out class's, in the few-shot protocol): per group,
-// its up to `count` picks (`candidate` indexes its candidates), in the order drawn; `known` rows
-// are labelled in contexts not in `groups`. Sites standardised over every row given. The
-// criterion of `options` is not read (always kBatch); radius and seed are.
+// kBatch or kDistinct over several contexts at once (a held-out class's, in the few-shot
+// protocol): per group, its up to `count` picks (`candidate` indexes its candidates), in the order
+// picked; `known` rows are labelled in contexts not in `groups`. kBatch's sites standardised over
+// every row given. Any other criterion of `options` is taken as kBatch; radius and seed are read.
 std::vector<std::vector<LabelPick>> PickLabelsJointly(const ExampleSet& set, std::span<const AskGroup> groups,
                                                       std::span<const size_t> known, const LabelQueryOptions& options);
 
