@@ -105,8 +105,11 @@
 // on a class it never saw, neither the class-agnostic head the criteria read at k = 0 nor the
 // network that then learns ranks a context's grasps much better than chance (within-context AUC
 // 0.58 and 0.55), so no uncertainty points at the labels that teach most — those are the ones
-// that surprise the network (|y - p|), which only the label itself tells. The default stays
-// diverse (the wire's "" means diverse).
+// that surprise the network (|y - p|), which only the label itself tells. Class-level asking
+// (batch, distinct) and importance weighting (importance) do not change that when the criterion
+// is chosen on the training classes; distinct alone is ahead at k = 3 at every seed (+0.009 MAP),
+// but it was designed from a diagnostic on the same held-out classes. The default stays diverse
+// (the wire's "" means diverse).
 // Grasps that already carry a label in the context itself are never asked for. Ties keep the
 // candidates' order. Deterministic (batch and importance: for a given LabelQueryOptions::seed).
 #pragma once
