@@ -95,9 +95,8 @@ void RegisterAskCommand(CommandGroups& groups) {
       "(spread: the grasp sites farthest from every label of the task; cover: the sites that cover most of the\n"
       "grasps no label covers yet; batch: k-means++ over the sites, away from the object's labels of any context,\n"
       "seeded at 0; importance: drawn by site density, each with the weight its label should carry; distinct: the\n"
-      "grasps no other context of the object has a label for, the most typical first). Grasps\n"
-      "labelled in this context are\n"
-      "never asked for. Over DDS from a running `cage serve`, or --store in this process.");
+      "grasps no other context of the object has a label for, the most typical first). Grasps labelled in this\n"
+      "context are never asked for. Over DDS from a running `cage serve`, or --store in this process.");
   cmd->add_option("--object", args->object, "A stored object (cage:perceived_mug_1)")->required();
   cmd->add_option("--task", args->task, "The task (pour, handover, ...)")->required();
   cmd->add_option("--state", args->state, "The object's state (hot, filled, ...; default none)");
