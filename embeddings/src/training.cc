@@ -43,7 +43,8 @@ Status WideDeepModel::Impl::Fit(const ExampleSet& set, std::span<const size_t> r
   // Objects with the same inputs to the object path (the same (affordance, material) parts in
   // the same order and the same dense row) get the same object embedding: a batch encodes each
   // such signature once, so its cost per row does not grow with the number of objects (a batch
-  // of 128 rows held ~106 distinct objects of 320 but ~23 signatures; docs/service.md).
+  // of 128 rows held ~106 distinct objects of SG14000-R x10's 320, which are 24 signatures;
+  // docs/service.md).
   const std::vector<int> signature = internal::ObjectSignatures(all);
   std::vector<int> representative;  // signature -> its first object in `all`
   for (Eigen::Index u = 0; u < U_all; ++u)
