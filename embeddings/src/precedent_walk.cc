@@ -7,10 +7,7 @@ StatusOr<std::shared_ptr<const ExampleRows>> PrecedentWalk::Snapshot(const Featu
   std::lock_guard<std::mutex> lock(mu_);
   const bool same = examples_ && features == features_;
   if (same && snapshot_ && snapshot_version_ == store_.graph_version()) {
-    if (update) {
-      *update = ExampleUpdate{};
-      update->reason = "unchanged";
-    }
+    if (update) *update = ExampleUpdate{.reason = "unchanged"};
     return snapshot_;
   }
   ExampleUpdate done;

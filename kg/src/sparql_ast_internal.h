@@ -38,11 +38,11 @@ enum class ExprOp : uint8_t {
 
 struct SparqlExpr {
   ExprOp op = ExprOp::kConstant;
-  SparqlConstant constant;       // kConstant
-  int var = -1;                  // kVariable, kAggregate
-  std::string function;          // kCall
-  std::vector<SparqlExpr> args;  // operands, call arguments, the IN list (args[0] is the value)
-  std::shared_ptr<const std::regex> regex;  // REGEX with a constant pattern and flags, compiled once
+  SparqlConstant constant{};       // kConstant
+  int var = -1;                    // kVariable, kAggregate
+  std::string function{};          // kCall
+  std::vector<SparqlExpr> args{};  // operands, call arguments, the IN list (args[0] is the value)
+  std::shared_ptr<const std::regex> regex{};  // REGEX with a constant pattern and flags, compiled once
 };
 
 struct SparqlPatternTerm {

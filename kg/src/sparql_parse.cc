@@ -502,12 +502,7 @@ class Parser {
     if (Cur().kind == Tok::kWord) return Primary();
     return Expected("'(' or a function call");
   }
-  static SparqlExpr Node(ExprOp op, std::vector<SparqlExpr> args) {
-    SparqlExpr e;
-    e.op = op;
-    e.args = std::move(args);
-    return e;
-  }
+  static SparqlExpr Node(ExprOp op, std::vector<SparqlExpr> args) { return SparqlExpr{.op = op, .args = std::move(args)}; }
   StatusOr<SparqlExpr> Expression() {
     Nest nest(depth_);
     CAGE_RETURN_IF_ERROR(CheckNesting());

@@ -192,11 +192,7 @@ int RunBench(const BenchArgs& a) {
   r.task = ctx->task;
   r.state = ctx->state;
   r.object.id = set->objects[ctx->object].object;
-  for (size_t i = 0; i < ctx->rows.size() && r.grasps.size() < 50; ++i) {
-    embeddings::GraspCandidate g;
-    g.id = set->grasp_of(ctx->rows[i]).grasp;
-    r.grasps.push_back(std::move(g));
-  }
+  for (size_t i = 0; i < ctx->rows.size() && r.grasps.size() < 50; ++i) r.grasps.push_back({.id = set->grasp_of(ctx->rows[i]).grasp});
   (*ranker)->Warm();
   auto first = (*ranker)->Rank(r);
   if (!first.ok()) return Fail("cage bench explain", first.status().ToString(), kExitError);

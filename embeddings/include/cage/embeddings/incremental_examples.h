@@ -60,14 +60,14 @@ namespace cage::embeddings {
 // What one Extract or Update did.
 struct ExampleUpdate {
   bool full = false;          // the whole graph was walked (why: `reason`)
-  std::string reason;         // "first walk", "the store was reloaded", "ontology: cage:subClassOf", ...
+  std::string reason{};       // "first walk", "the store was reloaded", "ontology: cage:subClassOf", ...
   size_t changed_triples = 0; // triples the store reported changed
   size_t labels = 0, contexts = 0, objects = 0, grasps = 0;  // re-read
   size_t rows_before = 0, rows_after = 0;
   // Rows (of set() after the update) that are new, whose features changed or one of whose pair's
   // labels was re-read (its value, or another triple of the label node, changed), sorted.
   // After a full walk: empty (every row may have changed; see `full`).
-  std::vector<size_t> changed_rows;
+  std::vector<size_t> changed_rows{};
   double seconds = 0;
   std::string ToString() const;  // one line for a log
 };

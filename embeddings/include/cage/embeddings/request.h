@@ -45,12 +45,12 @@ struct GraspCandidate {
   std::array<double, 4> orientation{1, 0, 0, 0};  // unit quaternion w, x, y, z
   // The frame position and orientation are in ("world", "object", a robot's frame id); "" =
   // not named (the frame the caller's poses are in). Carried to the ranked grasp unchanged.
-  std::string frame;
+  std::string frame{};
   // False only for a stored grasp without a cage:pose (e.g. SG14000-R's): it has no pose to
   // execute (position and orientation are then the identity, frame "").
   bool has_pose = true;
-  std::string part_id;              // optional: the part the grasp lies on
-  std::vector<float> descriptor;    // optional dense grasp features
+  std::string part_id{};            // optional: the part the grasp lies on
+  std::vector<float> descriptor{};  // optional dense grasp features
 };
 
 struct RankRequest {
