@@ -54,9 +54,8 @@ StatusOr<LabelCriterion> ParseLabelCriterion(std::string_view text) {
   if (text == "importance") return LabelCriterion::kImportance;
   if (text == "distinct") return LabelCriterion::kDistinct;
   return InvalidArgumentError("criterion '" + std::string(text) +
-                              "': diverse, diverse-task, likely, spread, cover, batch, importance, distinct, change, facts, suitable "
-                              "or "
-                              "entropy");
+                              "': diverse, diverse-task, likely, spread, cover, batch, importance, distinct, change, "
+                              "facts, suitable or entropy");
 }
 
 bool CountsSameTaskOnly(LabelCriterion criterion) {
@@ -169,6 +168,20 @@ class SiteDistance {
   std::vector<double> mean_, inv_std_;
 };
 
+// Each of `rows`' site density among them: the sum over the others of exp(-d^2 / 2r^2), a grasp
+// at no finite distance adding nothing (kSpread's "most typical", kImportance, kDistinct).
+std::vector<double> SiteDensity(std::span<const size_t> rows, const SiteDistance& site, double radius) {
+  const double two_r2 = 2.0 * radius * radius;
+  std::vector<double> density(rows.size(), 0.0);
+  for (size_t i = 0; i < rows.size(); ++i)
+    for (size_t j = 0; j < rows.size(); ++j)
+      if (j != i) {
+        const double d = site(rows[i], rows[j]);
+        if (std::isfinite(d)) density[i] += std::exp(-d * d / two_r2);
+      }
+  return density;
+}
+
 // A seeded draw from weights (all >= 0, some > 0): the index.
 size_t DrawIndex(const std::vector<double>& weights, std::mt19937_64& rng) {
   double total = 0;
@@ -249,14 +262,7 @@ std::vector<std::vector<LabelPick>> PickBatch(std::span<const AskGroup> groups, 
 std::vector<LabelPick> PickByImportance(std::span<const size_t> candidates, const SiteDistance& site,
                                         const std::vector<double>& entropy, const LabelQueryOptions& options) {
   const size_t n = candidates.size();
-  const double two_r2 = 2.0 * options.radius * options.radius;
-  std::vector<double> density(n, 0.0);
-  for (size_t i = 0; i < n; ++i)
-    for (size_t j = 0; j < n; ++j)
-      if (j != i) {
-        const double d = site(candidates[i], candidates[j]);
-        if (std::isfinite(d)) density[i] += std::exp(-d * d / two_r2);
-      }
+  const std::vector<double> density = SiteDensity(candidates, site, options.radius);
   std::mt19937_64 rng(options.seed);
   std::vector<bool> taken(n, false);
   std::vector<LabelPick> picks;
@@ -281,7 +287,6 @@ std::vector<LabelPick> PickByImportance(std::span<const size_t> candidates, cons
 // density), then the earlier. `known` rows count as labels of their own (object, grasp, task).
 std::vector<std::vector<LabelPick>> PickDistinct(const ExampleSet& set, std::span<const AskGroup> groups,
                                                  std::span<const size_t> known, const LabelQueryOptions& options) {
-  const double two_r2 = 2.0 * options.radius * options.radius;
   std::map<std::tuple<int, int, std::string_view>, int> per_task;  // (object, grasp, task) -> labels
   std::map<std::pair<int, int>, int> per_grasp;                   // (object, grasp) -> labels
   auto count = [&](size_t row) {
@@ -297,15 +302,7 @@ std::vector<std::vector<LabelPick>> PickDistinct(const ExampleSet& set, std::spa
   for (size_t g = 0; g < groups.size(); ++g) {
     std::vector<size_t> rows(groups[g].candidates);
     rows.insert(rows.end(), groups[g].labelled.begin(), groups[g].labelled.end());
-    const SiteDistance site(set, rows);
-    const std::vector<size_t>& c = groups[g].candidates;
-    density[g].assign(c.size(), 0.0);
-    for (size_t i = 0; i < c.size(); ++i)
-      for (size_t j = 0; j < c.size(); ++j)
-        if (j != i) {
-          const double d = site(c[i], c[j]);
-          if (std::isfinite(d)) density[g][i] += std::exp(-d * d / two_r2);
-        }
+    density[g] = SiteDensity(groups[g].candidates, SiteDistance(set, rows), options.radius);
   }
   std::vector<std::vector<LabelPick>> picks(groups.size());
   std::vector<std::vector<bool>> taken(groups.size());
@@ -472,10 +469,7 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
   if (options.criterion == LabelCriterion::kSpread) {
     // Density: how many of the context's candidates sit within the radius of each (the first
     // pick, with nothing known yet, is the most typical grasp, not the first listed).
-    std::vector<double> density(n, 0.0);
-    for (size_t i = 0; i < n; ++i)
-      for (size_t j = 0; j < n; ++j)
-        if (j != i) density[i] += near(distance(candidates[i], candidates[j]));
+    const std::vector<double> density = SiteDensity(candidates, distance, options.radius);
     return PickGreedily(
         n, options.count,
         [&](size_t i, const std::vector<bool>&) -> PickScore {
@@ -542,12 +536,12 @@ std::vector<LabelPick> PickLabels(const ExampleSet& set, std::span<const size_t>
 
 std::vector<std::vector<LabelPick>> PickLabelsJointly(const ExampleSet& set, std::span<const AskGroup> groups,
                                                       std::span<const size_t> known, const LabelQueryOptions& options) {
-  std::vector<size_t> all(known.begin(), known.end());
+  if (options.criterion == LabelCriterion::kDistinct) return PickDistinct(set, groups, known, options);
+  std::vector<size_t> all(known.begin(), known.end());  // the sites standardised over every group's
   for (const AskGroup& g : groups) {
     all.insert(all.end(), g.candidates.begin(), g.candidates.end());
     all.insert(all.end(), g.labelled.begin(), g.labelled.end());
   }
-  if (options.criterion == LabelCriterion::kDistinct) return PickDistinct(set, groups, known, options);
   return PickBatch(groups, known, SiteDistance(set, all), options);
 }
 
