@@ -17,7 +17,7 @@
 #include <cstdint>
 #include <cstring>
 #include <random>
-#include <span>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -284,43 +284,16 @@ struct EncodedBatch {
 // signature once per batch (training.cc).
 template <typename T>
 std::vector<int> ObjectSignatures(const EncodedBatch<T>& all) {
-  const Eigen::Index U = all.objects();
-  const auto parts_of = [&all](Eigen::Index u) {
-    return std::span<const int>(all.parts.data() + 2 * static_cast<size_t>(all.part_offsets[u]),
-                                2 * static_cast<size_t>(all.part_offsets[u + 1] - all.part_offsets[u]));
-  };
-  const auto dense_of = [&all](Eigen::Index u) {
-    const size_t d = static_cast<size_t>(all.object_dense.cols());
-    return std::span<const T>(all.object_dense.data() + static_cast<size_t>(u) * d, d);
-  };
-  const auto same = [&](Eigen::Index a, Eigen::Index b) {
-    const auto pa = parts_of(a), pb = parts_of(b);
-    const auto da = dense_of(a), db = dense_of(b);
-    return pa.size() == pb.size() && std::equal(pa.begin(), pa.end(), pb.begin()) &&
-           std::memcmp(da.data(), db.data(), da.size_bytes()) == 0;
-  };
-  std::unordered_map<uint64_t, std::vector<Eigen::Index>> by_hash;  // hash -> first objects
-  std::vector<int> signature(static_cast<size_t>(U));
-  int next = 0;
-  for (Eigen::Index u = 0; u < U; ++u) {
-    uint64_t h = 1469598103934665603ull;  // FNV-1a over the parts' and the dense row's bytes
-    const auto mix = [&h](const void* data, size_t bytes) {
-      const auto* c = static_cast<const unsigned char*>(data);
-      for (size_t k = 0; k < bytes; ++k) h = (h ^ c[k]) * 1099511628211ull;
-    };
-    const auto parts = parts_of(u);
-    const auto dense = dense_of(u);
-    mix(parts.data(), parts.size_bytes());
-    mix(dense.data(), dense.size_bytes());
-    std::vector<Eigen::Index>& firsts = by_hash[h];
-    int found = -1;
-    for (Eigen::Index f : firsts)
-      if (same(f, u)) found = signature[static_cast<size_t>(f)];
-    if (found < 0) {
-      found = next++;
-      firsts.push_back(u);
-    }
-    signature[static_cast<size_t>(u)] = found;
+  const size_t d = static_cast<size_t>(all.object_dense.cols());
+  std::unordered_map<std::string, int> numbers;  // the object path's input bytes -> signature
+  std::vector<int> signature(static_cast<size_t>(all.objects()));
+  std::string key;
+  for (size_t u = 0; u < signature.size(); ++u) {
+    // The dense row (a fixed width), then the parts: one key per distinct input.
+    key.assign(reinterpret_cast<const char*>(all.object_dense.data() + u * d), d * sizeof(T));
+    const size_t first = static_cast<size_t>(all.part_offsets[u]), end = static_cast<size_t>(all.part_offsets[u + 1]);
+    key.append(reinterpret_cast<const char*>(all.parts.data() + 2 * first), 2 * (end - first) * sizeof(int));
+    signature[u] = numbers.emplace(key, static_cast<int>(numbers.size())).first->second;
   }
   return signature;
 }
