@@ -20,6 +20,7 @@
 #include <thread>
 
 #include "cage/embeddings/class_agnostic.h"
+#include "cage/kg/hash.h"
 
 namespace cage::datasets {
 
@@ -109,19 +110,23 @@ Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDe
   std::vector<size_t> rows = split.train_rows;
   // Importance weights scale each row's repeats, normalised to mean 1 over the taught rows (the
   // taught mass stays the random strategy's), at least one repeat each.
+  auto weight_of = [&](size_t r) {
+    const auto it = arm->weight.find(r);
+    return it == arm->weight.end() ? 1.0 : it->second;
+  };
   double mean_weight = 1;
   if (!arm->weight.empty()) {
     double sum = 0;
     size_t n = 0;
     for (const auto& context : arm->taught)
-      for (size_t r : context) sum += arm->weight.count(r) ? arm->weight.at(r) : 1.0, ++n;
+      for (size_t r : context) sum += weight_of(r), ++n;
     mean_weight = n > 0 && sum > 0 ? sum / static_cast<double>(n) : 1.0;
   }
   for (const auto& context : arm->taught)
     for (size_t r : context) {
       int repeats = options.taught_weight;
       if (!arm->weight.empty()) {
-        const double w = (arm->weight.count(r) ? arm->weight.at(r) : 1.0) / mean_weight;
+        const double w = weight_of(r) / mean_weight;
         repeats = std::max(1, static_cast<int>(std::lround(options.taught_weight * w)));
       }
       for (int k = 0; k < repeats; ++k) rows.push_back(r);
@@ -139,10 +144,7 @@ Status Teach(const ExampleSet& set, const Split& split, const embeddings::WideDe
 // A seed for the asked strategy's draws (batch, importance) at one k and context, apart from the
 // random strategy's (splitmix64 of the three).
 uint64_t AskSeed(uint64_t split_seed, int k, size_t context) {
-  uint64_t x = split_seed * 0x9E3779B97F4A7C15ULL + static_cast<uint64_t>(k) * 0xBF58476D1CE4E5B9ULL + context + 1;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
+  return Mix64(split_seed * 0x9E3779B97F4A7C15ULL + static_cast<uint64_t>(k) * 0xBF58476D1CE4E5B9ULL + context + 1);
 }
 
 // batch, distinct: every context asked at once (PickLabelsJointly), no model read.

@@ -16,6 +16,7 @@
 #include <utility>
 
 #include "cage/embeddings/model.h"
+#include "cage/kg/hash.h"
 #include "cage/embeddings/rank_request.h"
 
 namespace cage::embeddings::trace_writer {
@@ -53,34 +54,27 @@ struct OnceCache {
   }
 };
 
-inline uint64_t OnceMix(uint64_t x) {  // splitmix64's finaliser
-  x ^= x >> 30;
-  x *= 0xbf58476d1ce4e5b9ull;
-  x ^= x >> 27;
-  x *= 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
 // A string's hash from its length and three 8-byte windows (start, middle, end): the keys are
 // IRIs and names that share long prefixes and differ near their end; a collision costs a
 // comparison, never a wrong answer.
 inline uint64_t OnceHash(std::string_view s) {
   const size_t n = s.size();
-  uint64_t h = OnceMix(n + 0x9e3779b97f4a7c15ull);
+  uint64_t h = SplitMix64(n);
   if (n >= 8) {
     uint64_t a, b, c;
     std::memcpy(&a, s.data(), 8);
     std::memcpy(&b, s.data() + n / 2 - 4, 8);
     std::memcpy(&c, s.data() + n - 8, 8);
-    return OnceMix(h ^ a ^ OnceMix(b ^ OnceMix(c)));
+    return Mix64(h ^ a ^ Mix64(b ^ Mix64(c)));
   }
   uint64_t a = 0;
   std::memcpy(&a, s.data(), n);
-  return OnceMix(h ^ a);
+  return Mix64(h ^ a);
 }
-inline uint64_t OnceHash(size_t v) { return OnceMix(v); }
-inline uint64_t OnceHash(const std::pair<int, std::string_view>& k) { return OnceMix(static_cast<uint64_t>(k.first)) ^ OnceHash(k.second); }
-inline uint64_t OnceHash(const std::pair<size_t, int>& k) { return OnceMix(k.first * 131 + static_cast<uint64_t>(k.second)); }
-inline uint64_t OnceHash(const std::pair<uint64_t, uint64_t>& k) { return OnceMix(k.first ^ OnceMix(k.second)); }
+inline uint64_t OnceHash(size_t v) { return Mix64(v); }
+inline uint64_t OnceHash(const std::pair<int, std::string_view>& k) { return Mix64(static_cast<uint64_t>(k.first)) ^ OnceHash(k.second); }
+inline uint64_t OnceHash(const std::pair<size_t, int>& k) { return Mix64(k.first * 131 + static_cast<uint64_t>(k.second)); }
+inline uint64_t OnceHash(const std::pair<uint64_t, uint64_t>& k) { return Mix64(k.first ^ Mix64(k.second)); }
 
 // Two numbers of a step as the key of its text (their exact bits).
 inline std::pair<uint64_t, uint64_t> NumbersKey(double a, double b) {
@@ -90,7 +84,7 @@ inline std::pair<uint64_t, uint64_t> NumbersKey(double a, double b) {
   return k;
 }
 inline uint64_t OnceHash(const std::pair<const char*, size_t>& k) {
-  return OnceMix(reinterpret_cast<uintptr_t>(k.first) ^ (static_cast<uint64_t>(k.second) << 48));
+  return Mix64(reinterpret_cast<uintptr_t>(k.first) ^ (static_cast<uint64_t>(k.second) << 48));
 }
 
 // A wide term of one grasp's trace: its name (a view into the model's names), its weight's bits
@@ -104,7 +98,7 @@ struct WideKey {
   bool operator==(const WideKey&) const = default;
 };
 inline uint64_t OnceHash(const WideKey& k) {
-  return OnceMix(reinterpret_cast<uintptr_t>(k.feature) ^ (k.weight_bits * 31) ^ (static_cast<uint64_t>(k.size) << 48) ^
+  return Mix64(reinterpret_cast<uintptr_t>(k.feature) ^ (k.weight_bits * 31) ^ (static_cast<uint64_t>(k.size) << 48) ^
                  static_cast<uint64_t>(k.oov));
 }
 inline WideKey KeyOf(const WideTerm& t) {

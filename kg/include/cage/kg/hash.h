@@ -11,8 +11,10 @@
 //                   The FNV prime and the steps are the standard ones.
 //   SplitMix64(x)   the output of SplitMix64 for state x (x + the golden gamma, then its
 //                   finaliser): spreads the bits of a 64-bit value; not a seeded generator.
+//   Mix64(x)        that finaliser alone (SplitMix64(x) = Mix64(x + the golden gamma)), for
+//                   callers that combine values into x themselves.
 //
-// Both are pure functions of their input, the same on every machine and build.
+// All are pure functions of their input, the same on every machine and build.
 #pragma once
 
 #include <cstdint>
@@ -26,11 +28,12 @@ inline uint64_t Fnv1a64(std::string_view bytes) {
   return h;
 }
 
-inline uint64_t SplitMix64(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
+inline uint64_t Mix64(uint64_t x) {
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
   x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
   return x ^ (x >> 31);
 }
+
+inline uint64_t SplitMix64(uint64_t x) { return Mix64(x + 0x9e3779b97f4a7c15ull); }
 
 }  // namespace cage
