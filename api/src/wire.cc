@@ -302,6 +302,7 @@ Status GraspFromWire(const cage_idl_RankedGrasp& g, const TextReader& text, embe
   for (int k = 0; k < 3; ++k) out->position[k] = g.position[k];
   for (int k = 0; k < 4; ++k) out->orientation[k] = g.orientation[k];
   CAGE_RETURN_IF_ERROR(text.Get(g.frame, &out->frame));
+  CAGE_RETURN_IF_ERROR(text.Get(g.part, &out->part));
   CAGE_RETURN_IF_ERROR(text.Steps(g.steps, &out->trace.steps));
   CAGE_RETURN_IF_ERROR(text.View(g.summary, &out->trace.summary));
   if (!out->trace.steps.empty() || !out->trace.summary.empty()) out->trace.text = text.text();
@@ -348,6 +349,7 @@ RankReplyWire::RankReplyWire(uint64_t client, uint64_t request_id, const Status&
       const embeddings::RankedGrasp& g = reply->grasps[i];
       cage_idl_RankedGrasp out = GraspHead(g);
       pool_.Add(g.frame, out.frame);
+      pool_.Add(g.part, out.part);
       const size_t first = steps_.size();
       pool_.AddSteps(g.trace.steps, &steps_);
       out.steps._maximum = out.steps._length = static_cast<uint32_t>(steps_.size() - first);
@@ -387,6 +389,7 @@ ExplainReplyWire::ExplainReplyWire(uint64_t client, uint64_t request_id, const S
     const embeddings::RankedGrasp* grasp = &reply->grasp;
     sample_.grasp = GraspHead(*grasp);
     pool_.Add(grasp->frame, sample_.grasp.frame);
+    pool_.Add(grasp->part, sample_.grasp.part);
     pool_.AddSteps(grasp->trace.steps, &steps_);
     pool_.Add(grasp->trace.summary, sample_.grasp.summary);
   }

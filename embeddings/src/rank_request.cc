@@ -492,6 +492,7 @@ std::string RankReplyToJson(const RankReply& reply) {
               {"p_suitable", g.p_suitable},
               {"p_neutral", g.p_neutral},
               {"p_not_suitable", g.p_not_suitable}};
+    if (!g.part.empty()) item["part"] = g.part;
     if (g.has_pose) item["pose"] = json{{"position", g.position}, {"orientation", g.orientation}, {"frame", g.frame}};
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) {
       item["trace"] = json{{"summary", g.trace.summary}, {"steps", StepsToJson(g.trace.steps)}};
@@ -598,6 +599,7 @@ StatusOr<RankReply> ParseRankReplyJson(std::string_view text) {
     CAGE_RETURN_IF_ERROR(RequireObject(v, path));
     RankedGrasp g;
     CAGE_RETURN_IF_ERROR(ReadString(v, "id", path, true, &g.id));
+    CAGE_RETURN_IF_ERROR(ReadString(v, "part", path, false, &g.part));
     auto rank = v.find("rank");
     if (rank == v.end() || !rank->is_number_integer()) return InvalidArgumentError(path + ".rank: expected an integer");
     g.rank = rank->get<int>();

@@ -140,6 +140,7 @@ RankedGrasp Ranker::Impl::Ranked(const Scored& s, const RankRequest& request, si
   g.position = c.position;
   g.orientation = c.orientation;
   g.frame = c.frame;
+  g.part = s.set().grasp_of(row).part;
   return g;
 }
 

@@ -363,6 +363,7 @@ py::dict RankedGraspToDict(const embeddings::RankedGrasp& g) {
     d["orientation"] = py::none();
   }
   d["frame"] = g.frame;
+  d["part"] = g.part;
   d["summary"] = py::str(g.trace.summary.data(), g.trace.summary.size());
   d["steps"] = StepsToList(g.trace.steps);
   return d;
@@ -420,7 +421,7 @@ first, so `p[order]` is the ranking and `ids[order[0]]` the grasp to execute (un
             for (const auto& g : r.reply().grasps) out.append(RankedGraspToDict(g));
             return out;
           },
-          "The ranked grasps, best first, as dicts (id, rank, probabilities, pose, frame, summary, steps).")
+          "The ranked grasps, best first, as dicts (id, rank, probabilities, pose, frame, part, summary, steps).")
       .def_property_readonly(
           "explanations",
           [](const RankResult& r) {

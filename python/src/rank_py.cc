@@ -300,7 +300,7 @@ The store and the model stay alive as long as the ranker.)")
           },
           py::arg("grasp_id"),
           (std::string("explain(grasp_id, **request) -> dict\n\nThe full trace of one grasp of the request: {id, rank, "
-                       "p_suitable, p_neutral,\np_not_suitable, position, orientation, frame, summary, steps, "
+                       "p_suitable, p_neutral,\np_not_suitable, position, orientation, frame, part, summary, steps, "
                        "model_version}; steps are\ndicts {kind, subject, predicate, object, weight, text}. An id the "
                        "request lacks raises\ncage.NotFoundError.\n\n") +
            RankArgumentsDoc())

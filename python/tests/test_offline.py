@@ -100,6 +100,7 @@ def test_explain_equals_cli(ranker, starter_files):
     assert got["id"] == "handle_side"
     assert got["p_suitable"] == expected["p_suitable"]
     assert got["summary"] == expected["trace"]["summary"]
+    assert got["part"] == expected["part"] == "handle"  # the part the request put the grasp on
     assert [s["kind"] for s in got["steps"]] == [s["kind"] for s in expected["trace"]["steps"]]
     assert got["model_version"] == ranker.version
     with pytest.raises(cage.NotFoundError):

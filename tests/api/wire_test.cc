@@ -28,6 +28,7 @@ embeddings::RankReply TracedReply() {
     g.position = {0.1 * i, -0.2, 0.3};
     g.orientation = {0.5, 0.5, -0.5, 0.5};
     g.frame = i == 0 ? "world" : "";
+    g.part = i == 1 ? "cage:perceived_mug_1_part_handle" : "";  // a grasp's part, or none known
     reply.grasps.push_back(std::move(g));
   }
   reply.model_version = "0123456789abcdef@2026-12-15T19:41:31.123Z";
@@ -43,6 +44,9 @@ TEST(Wire, RankReplyReadsBackAsWritten) {
   auto back = FromWire(wire.sample());
   ASSERT_TRUE(back.ok()) << back.status().ToString();
   EXPECT_EQ(embeddings::RankReplyToJson(*back), embeddings::RankReplyToJson(reply));
+  ASSERT_EQ(back->grasps.size(), 3u);
+  EXPECT_EQ(back->grasps[1].part, "cage:perceived_mug_1_part_handle");
+  EXPECT_EQ(back->grasps[0].part, "");
 }
 
 TEST(Wire, AReplyWhoseTextIsOneBlockIsSentAsItIs) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -287,12 +288,14 @@ TEST(Ranker, StoredGraspsRankAsTheSameGraspsInline) {
   auto candidates = StoredGraspCandidates(*store, "knife_1");
   ASSERT_TRUE(candidates.ok());
   RankRequest inline_request = stored;
+  std::map<std::string, std::string> stored_part;  // grasp node (compact) -> its cage:onPart
   for (size_t i = 0; i < candidates->size(); ++i) {
     GraspCandidate c = (*candidates)[i];
     const kg::Term node = kg::vocab::Node("knife_1_grasp_" + std::to_string(i));
     EXPECT_EQ(c.id, node.ToCompact()) << "graspIndex order";
     c.id = "inline_" + std::to_string(i);
     c.part_id = store->Object(node, kg::vocab::Node("onPart"))->ToCompact();
+    stored_part[c.id] = c.part_id;
     c.descriptor = store->Object(node, kg::vocab::Node("descriptor"))->vector();
     if (!c.has_pose) c.has_pose = true;  // inline candidates always have the pose they give
     inline_request.grasps.push_back(c);
@@ -308,6 +311,8 @@ TEST(Ranker, StoredGraspsRankAsTheSameGraspsInline) {
     EXPECT_EQ(a.p_suitable, b.p_suitable);
     EXPECT_EQ(a.p_neutral, b.p_neutral);
     EXPECT_EQ(a.p_not_suitable, b.p_not_suitable);
+    EXPECT_EQ(a.part, stored_part.at(b.id)) << "a stored grasp's reply names its cage:onPart";
+    EXPECT_EQ(b.part, stored_part.at(b.id)) << "an inline grasp's reply names its part id";
     EXPECT_FALSE(a.trace.steps.empty());
     EXPECT_FALSE(b.trace.steps.empty());
     if (a.id == "cage:knife_1_grasp_1") {

@@ -132,22 +132,11 @@ std::string FormatContextSteps(const std::vector<embeddings::TraceStep>& steps, 
 }
 
 std::string FormatRankReply(const embeddings::RankRequest& request, const embeddings::RankReply& reply) {
-  std::map<std::string, std::string> part_of;
-  size_t id_width = 5;
-  for (const auto& g : request.grasps) {
-    part_of[g.id] = g.part_id;
-    id_width = std::max(id_width, g.id.size());
-  }
-  // A grasp of a stored object names no part in the request: its trace's onPart fact does.
-  std::vector<std::string> parts;
-  size_t part_width = 10;
+  // Each ranked grasp names its part (a stored grasp's cage:onPart, an inline one's part id).
+  size_t id_width = 5, part_width = 10;
   for (const auto& g : reply.grasps) {
-    id_width = std::max(id_width, g.id.size());  // a stored object's grasps are not in the request
-    std::string part = part_of.count(g.id) ? part_of[g.id] : "";
-    for (const embeddings::TraceStep& s : g.trace.steps)
-      if (part.empty() && s.kind == "fact" && Short(s.predicate) == "onPart") part = Short(s.object);
-    parts.push_back(part.empty() ? "-" : part);
-    part_width = std::max(part_width, parts.back().size());
+    id_width = std::max(id_width, g.id.size());
+    part_width = std::max(part_width, std::max<size_t>(g.part.size(), 1));
   }
   std::string out = FormatContextSteps(reply.context_steps, "  ");
   out += "  rank  " + PadRight("grasp", id_width) + "  " + PadRight("part", part_width) +
@@ -156,7 +145,7 @@ std::string FormatRankReply(const embeddings::RankRequest& request, const embedd
     const auto& g = reply.grasps[i];
     char rank[16];
     std::snprintf(rank, sizeof rank, "%6d", g.rank);
-    out += std::string(rank) + "  " + PadRight(g.id, id_width) + "  " + PadRight(parts[i], part_width) + "  " +
+    out += std::string(rank) + "  " + PadRight(g.id, id_width) + "  " + PadRight(g.part.empty() ? "-" : g.part, part_width) + "  " +
            PadRight("   " + Fixed(g.p_suitable, 3), 11) + "  " + PadRight("  " + Fixed(g.p_neutral, 3), 10) + "  " +
            "   " + Fixed(g.p_not_suitable, 3) + "\n";
     if (!g.trace.steps.empty() || !g.trace.summary.empty()) out += FormatTraceBrief(g, "        ");

@@ -102,6 +102,9 @@ struct RankedGrasp {
   std::array<double, 3> position{0, 0, 0};
   std::array<double, 4> orientation{1, 0, 0, 0};  // w, x, y, z
   std::string frame;
+  // The part the grasp lies on, as the model read it: a stored grasp's cage:onPart (compact
+  // node, "cage:perceived_mug_1_part_handle"), an inline candidate's part id; "" = unknown.
+  std::string part;
 };
 
 struct RankReply {
