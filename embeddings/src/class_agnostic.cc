@@ -25,20 +25,28 @@ double Sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
 // -log p(y | z) of a logistic model, log(1 + e^z) - y z, stably; its derivative is sigmoid(z) - y.
 double LogLoss(double z, double y) { return (z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z))) - y * z; }
 
-// Rows with one set of inputs: (grasp, object, task block, state id or -1).
+// The id of a name: its index in order of first appearance.
+int IdOf(std::unordered_map<std::string, int>& ids, const std::string& name) {
+  auto it = ids.find(name);
+  return it != ids.end() ? it->second : ids.emplace(name, static_cast<int>(ids.size())).first->second;
+}
+// The names of `ids` sorted; *rank maps an id to its name's index there.
+std::vector<std::string> SortedNames(const std::unordered_map<std::string, int>& ids, std::vector<int>* rank) {
+  std::vector<std::string> names(ids.size());
+  for (const auto& [name, id] : ids) names[static_cast<size_t>(id)] = name;
+  std::vector<int> order(names.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return names[a] < names[b]; });
+  rank->assign(names.size(), 0);
+  std::vector<std::string> sorted;
+  for (int id : order) (*rank)[id] = static_cast<int>(sorted.size()), sorted.push_back(names[id]);
+  return sorted;
+}
+
+// Rows with one set of inputs: (grasp, object, task id, state id or -1).
 struct GroupKey {
   int grasp, object, task, state;
   bool operator==(const GroupKey&) const = default;
-};
-struct GroupKeyHash {
-  size_t operator()(const GroupKey& k) const {
-    uint64_t h = 0x9e3779b97f4a7c15ULL;
-    for (int v : {k.grasp, k.object, k.task, k.state}) {
-      h ^= static_cast<uint32_t>(v) + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
-      h *= 0xbf58476d1ce4e5b9ULL;
-    }
-    return static_cast<size_t>(h ^ (h >> 31));
-  }
 };
 
 // One labelled context of a class, as the head counts them: views into an ExampleSet's rows.
@@ -175,11 +183,56 @@ void ForEachCategory(const ClassAgnosticOptions& o, const ExampleSet& set, size_
 }  // namespace
 
 // A fit's rows grouped by their inputs (Fit): a row of each group, its row count and its count of
-// suitable labels, in the order of the groups' first rows.
+// suitable labels, in the order of the groups' first rows; and what the fits read of a group,
+// taken from the set once (each of the five fits would otherwise read every group's example,
+// grasp and object again, strings and scattered vectors): its task and object class (indices
+// into the sorted `tasks` and `classes`), its numeric inputs (`numeric` each, Inputs' values)
+// and its one-hot categories (indices into the sorted `categories`, in Inputs' order).
 struct ClassAgnosticHead::Grouping {
   std::vector<size_t> first_row;
   std::vector<double> count, positive;
+  std::vector<std::string> tasks, classes, categories;
+  std::vector<int> task, object_class;
+  size_t numeric = 0;
+  std::vector<double> inputs;            // numeric per group, row-major
+  std::vector<uint32_t> category_begin;  // group g's categories: [begin[g], begin[g + 1])
+  std::vector<int> category;
+  // Fills all but first_row, count and positive from the set.
+  void Read(const ExampleSet& set, const ClassAgnosticOptions& options);
 };
+
+void ClassAgnosticHead::Grouping::Read(const ExampleSet& set, const ClassAgnosticOptions& options) {
+  const size_t groups = first_row.size();
+  ClassAgnosticHead reader;  // knows no categories: its Inputs are the numeric entries
+  reader.options_ = options;
+  std::vector<double> values;
+  std::vector<int> none;
+  std::unordered_map<std::string, int> task_ids, class_ids, category_ids;
+  std::vector<int> class_of_object(set.objects.size(), -1);
+  task.resize(groups);
+  object_class.resize(groups);
+  category_begin.assign(1, 0);
+  for (size_t g = 0; g < groups; ++g) {
+    const size_t r = first_row[g];
+    const Example& e = set.examples[r];
+    task[g] = IdOf(task_ids, e.task);
+    int& cls = class_of_object[static_cast<size_t>(e.object)];
+    if (cls < 0) cls = IdOf(class_ids, set.objects[static_cast<size_t>(e.object)].object_class);
+    object_class[g] = cls;
+    reader.Inputs(set, r, &values, &none);
+    if (g == 0) numeric = values.size(), inputs.reserve(groups * numeric);
+    inputs.insert(inputs.end(), values.begin(), values.end());
+    ForEachCategory(options, set, r, [&](const std::string& key) { category.push_back(IdOf(category_ids, key)); });
+    category_begin.push_back(static_cast<uint32_t>(category.size()));
+  }
+  std::vector<int> rank;
+  tasks = SortedNames(task_ids, &rank);
+  for (int& t : task) t = rank[static_cast<size_t>(t)];
+  classes = SortedNames(class_ids, &rank);
+  for (int& c : object_class) c = rank[static_cast<size_t>(c)];
+  categories = SortedNames(category_ids, &rank);
+  for (int& c : category) c = rank[static_cast<size_t>(c)];
+}
 
 Status ClassAgnosticOptions::Validate() const {
   if (!(l2 >= 0) || !std::isfinite(l2)) return InvalidArgumentError("class-agnostic head: l2 must be a finite value >= 0");
@@ -313,27 +366,34 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   Grouping grouping;
   const bool reads_state = options.state || options.state_x_affordance;
   {
+    // Ids in order of first appearance; a group is found through its grasp (a grasp's groups,
+    // one per object, task and state, are few), not through a hash map over every row.
     std::unordered_map<std::string, int> state_ids, task_ids;
-    std::unordered_map<GroupKey, size_t, GroupKeyHash> group_of;
-    group_of.reserve(rows.size());
+    constexpr uint32_t kNone = UINT32_MAX;
+    std::vector<uint32_t> grasp_first(set.grasps.size(), kNone), next;  // chains of groups per grasp
+    std::vector<GroupKey> keys;
     for (size_t r : rows) {
       const Example& e = set.examples[r];
-      int state = -1;
-      if (reads_state) state = state_ids.emplace(e.state, static_cast<int>(state_ids.size())).first->second;
-      const int task = task_ids.emplace(e.task, static_cast<int>(task_ids.size())).first->second;
-      auto [it, added] = group_of.emplace(GroupKey{e.grasp, e.object, task, state}, grouping.first_row.size());
-      if (added) {
+      const GroupKey key{e.grasp, e.object, IdOf(task_ids, e.task), reads_state ? IdOf(state_ids, e.state) : -1};
+      uint32_t* link = &grasp_first[static_cast<size_t>(e.grasp)];
+      while (*link != kNone && !(keys[*link] == key)) link = &next[*link];
+      const uint32_t g = *link != kNone ? *link : static_cast<uint32_t>(keys.size());
+      if (g == keys.size()) {
+        *link = g;  // before next grows: link may point into it
+        keys.push_back(key);
+        next.push_back(kNone);
         grouping.first_row.push_back(r);
         grouping.count.push_back(0.0);
         grouping.positive.push_back(0.0);
       }
-      grouping.count[it->second] += 1.0;
-      if (e.label == 1) grouping.positive[it->second] += 1.0;
+      grouping.count[g] += 1.0;
+      if (e.label == 1) grouping.positive[g] += 1.0;
     }
   }
+  grouping.Read(set, options);
   std::vector<uint32_t> all(grouping.first_row.size());
   std::iota(all.begin(), all.end(), 0u);
-  CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, FitGroups(set, grouping, all, options));
+  CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead head, FitGroups(grouping, all, options));
 
   std::unordered_set<ContextKey, ContextKeyHash> contexts;  // a class's labelled contexts
   for (size_t r : rows) {
@@ -353,40 +413,45 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::Fit(const ExampleSet& set, std::s
   return head;
 }
 
-StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const ExampleSet& set, const Grouping& grouping,
-                                                         std::span<const uint32_t> groups,
+StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const Grouping& grouping, std::span<const uint32_t> groups,
                                                          const ClassAgnosticOptions& options) {
   if (groups.empty()) return InvalidArgumentError("class-agnostic head: no training rows");
   ClassAgnosticHead head;
   head.options_ = options;
-  // Tasks and categorical values of the rows, sorted: the columns do not depend on the order of
-  // the rows. A group's rows share their task and their categorical values.
-  std::set<std::string> tasks, categories;
+  // Tasks and categorical values of the groups, sorted (the grouping's names are): the columns
+  // do not depend on the order of the rows. A group's rows share their task and their
+  // categorical values.
+  std::vector<int> block(grouping.tasks.size(), -1), column(grouping.categories.size(), -1);
   for (uint32_t g : groups) {
-    const size_t r = grouping.first_row[g];
-    tasks.insert(set.examples[r].task);
-    ForEachCategory(options, set, r, [&](const std::string& key) { categories.insert(key); });
+    block[static_cast<size_t>(grouping.task[g])] = 0;
+    for (uint32_t k = grouping.category_begin[g]; k < grouping.category_begin[g + 1]; ++k)
+      column[static_cast<size_t>(grouping.category[k])] = 0;
   }
-  for (const std::string& t : tasks) head.task_index_.emplace(t, static_cast<int>(head.tasks_.size())), head.tasks_.push_back(t);
-  for (const std::string& c : categories)
-    head.category_index_.emplace(c, static_cast<int>(head.categories_.size())), head.categories_.push_back(c);
+  for (size_t t = 0; t < block.size(); ++t)
+    if (block[t] == 0) {
+      block[t] = static_cast<int>(head.tasks_.size());
+      head.task_index_.emplace(grouping.tasks[t], block[t]);
+      head.tasks_.push_back(grouping.tasks[t]);
+    }
+  for (size_t c = 0; c < column.size(); ++c)
+    if (column[c] == 0) {
+      column[c] = static_cast<int>(head.categories_.size());
+      head.category_index_.emplace(grouping.categories[c], column[c]);
+      head.categories_.push_back(grouping.categories[c]);
+    }
 
   const size_t n_groups = groups.size();
   std::vector<int> group_task(n_groups);  // each group's task block
   std::vector<double> count(n_groups), positive(n_groups);
   double n = 0.0;
   for (size_t i = 0; i < n_groups; ++i) {
-    const size_t r = grouping.first_row[groups[i]];
-    group_task[i] = head.task_index_.at(set.examples[r].task);
+    group_task[i] = block[static_cast<size_t>(grouping.task[groups[i]])];
     count[i] = grouping.count[groups[i]];
     positive[i] = grouping.positive[groups[i]];
     n += count[i];
   }
-  std::vector<double> numeric;
-  std::vector<int> onehots;
-  head.Inputs(set, grouping.first_row[groups.front()], &numeric, &onehots);
-  head.numeric_ = static_cast<int>(numeric.size());
-  const size_t base = numeric.size() + head.categories_.size();
+  head.numeric_ = static_cast<int>(grouping.numeric);
+  const size_t base = grouping.numeric + head.categories_.size();
 
   // Standardisation over the rows (a group counts as many times as it has rows): numeric entries
   // centred and scaled; one-hots scaled only (the intercept absorbs their mean).
@@ -395,14 +460,14 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const ExampleSet& set, 
   std::vector<double> sq(base, 0.0);
   std::vector<double> raw(n_groups * base, 0.0);  // the groups' inputs, one-hots as 1
   for (size_t g = 0; g < n_groups; ++g) {
-    head.Inputs(set, grouping.first_row[groups[g]], &numeric, &onehots);
+    const double* numeric = grouping.inputs.data() + groups[g] * grouping.numeric;
     double* x = raw.data() + g * base;
-    for (size_t k = 0; k < numeric.size(); ++k) {
+    for (size_t k = 0; k < grouping.numeric; ++k) {
       x[k] = numeric[k];
       head.mean_[k] += count[g] * numeric[k], sq[k] += count[g] * numeric[k] * numeric[k];
     }
-    for (int c : onehots) {
-      const size_t col = static_cast<size_t>(head.numeric_ + c);
+    for (uint32_t c = grouping.category_begin[groups[g]]; c < grouping.category_begin[groups[g] + 1]; ++c) {
+      const size_t col = static_cast<size_t>(head.numeric_ + column[static_cast<size_t>(grouping.category[c])]);
       x[col] = 1.0;
       sq[col] += count[g];
     }
@@ -435,23 +500,29 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const ExampleSet& set, 
 }
 
 Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows, const Grouping& grouping) {
-  // Leave-one-class-out: the logits a head fitted without a class gives that class.
-  std::map<std::string, std::vector<size_t>> by_class;
-  for (size_t r : rows)
-    if (!set.object_of(r).object_class.empty()) by_class[set.object_of(r).object_class].push_back(r);
-  if (by_class.size() < 2) return Status::Ok();
+  // Leave-one-class-out: the logits a head fitted without a class gives that class. The
+  // grouping's classes are sorted, and "" (no class) is none to leave out.
+  std::vector<int> class_of_object(set.objects.size(), -1);
+  for (size_t g = 0; g < grouping.first_row.size(); ++g)
+    class_of_object[static_cast<size_t>(set.examples[grouping.first_row[g]].object)] = grouping.object_class[g];
+  std::vector<std::vector<size_t>> by_class(grouping.classes.size());
+  for (size_t r : rows) by_class[static_cast<size_t>(class_of_object[static_cast<size_t>(set.examples[r].object)])].push_back(r);
+  size_t classes = 0;
+  for (size_t c = 0; c < by_class.size(); ++c) classes += !grouping.classes[c].empty() && !by_class[c].empty();
+  if (classes < 2) return Status::Ok();
   ClassAgnosticOptions inner = options_;
   inner.calibrate = false;
   std::vector<double> z, labels;
   // Each class's others are not empty: there are two classes or more, and a group is one
   // object's, so one class's.
   std::vector<uint32_t> others;
-  for (const auto& [cls, held] : by_class) {
+  for (size_t c = 0; c < by_class.size(); ++c) {
+    if (grouping.classes[c].empty() || by_class[c].empty()) continue;
     others.clear();
     for (uint32_t g = 0; g < grouping.first_row.size(); ++g)
-      if (set.object_of(grouping.first_row[g]).object_class != cls) others.push_back(g);
-    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, FitGroups(set, grouping, others, inner));
-    for (size_t r : held) {
+      if (grouping.object_class[g] != static_cast<int>(c)) others.push_back(g);
+    CAGE_ASSIGN_OR_RETURN(ClassAgnosticHead without, FitGroups(grouping, others, inner));
+    for (size_t r : by_class[c]) {
       z.push_back(without.RawLogit(set, r));
       labels.push_back(set.examples[r].label == 1 ? 1.0 : 0.0);
     }
@@ -462,7 +533,7 @@ Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_
     return InternalError("class-agnostic head: the calibration did not converge");
   scale_ = std::exp(ab[0]);
   bias_ = ab[1];
-  calibration_classes_ = static_cast<int>(by_class.size());
+  calibration_classes_ = static_cast<int>(classes);
   return Status::Ok();
 }
 

@@ -143,8 +143,8 @@ class ClassAgnosticHead {
   struct Grouping;  // class_agnostic.cc
   // The head's weights on the groups `groups` of `grouping` (the rows they stand for), without
   // class counts, calibration or memory. No groups: kInvalidArgument ("no training rows").
-  static StatusOr<ClassAgnosticHead> FitGroups(const ExampleSet& set, const Grouping& grouping,
-                                               std::span<const uint32_t> groups, const ClassAgnosticOptions& options);
+  static StatusOr<ClassAgnosticHead> FitGroups(const Grouping& grouping, std::span<const uint32_t> groups,
+                                               const ClassAgnosticOptions& options);
   // The leave-one-class-out scale and bias (Fit with options.calibrate), fitted on the groups of
   // Fit's rows.
   Status Calibrate(const ExampleSet& set, std::span<const size_t> rows, const Grouping& grouping);
