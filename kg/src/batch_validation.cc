@@ -19,11 +19,59 @@ namespace {
 
 std::string Compact(const Term& t) { return t.ToCompact(); }
 
-struct TermPtrHash {
-  size_t operator()(const Term* t) const { return HashTerm(*t); }
-};
-struct TermPtrEq {
-  bool operator()(const Term* a, const Term* b) const { return SameTerm(*a, *b); }
+// The terms a batch adds, in order of first appearance, and their lookup: open addressing over
+// (hash tag, index), so that a probe compares tags and reads a term only when they match. (A
+// node-based map allocated a node per lookup, hashed the term twice and read a term per probe:
+// three scattered reads per op's term once an import's terms outgrow the caches.)
+class FreshTerms {
+ public:
+  const std::vector<const Term*>& order() const { return order_; }
+  // The index of t (hash = HashTerm(t)) in order(), adding it when new (*added = true).
+  uint32_t Intern(const Term& t, uint64_t hash, bool* added) {
+    *added = false;
+    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
+    size_t mask = slots_.size() - 1;
+    for (size_t i = hash & mask;; i = (i + 1) & mask) {
+      Slot& s = slots_[i];
+      if (s.index == kEmpty) break;
+      if (s.tag == tag && SameTerm(*order_[s.index], t)) return s.index;
+    }
+    const uint32_t index = static_cast<uint32_t>(order_.size());
+    order_.push_back(&t);
+    hashes_.push_back(hash);
+    *added = true;
+    if (order_.size() * 2 > slots_.size()) Rehash(slots_.size() * 2);
+    else Place(index);
+    return index;
+  }
+  std::optional<uint32_t> Find(const Term& t) const {
+    const uint64_t hash = HashTerm(t);
+    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
+    size_t mask = slots_.size() - 1;
+    for (size_t i = hash & mask;; i = (i + 1) & mask) {
+      const Slot& s = slots_[i];
+      if (s.index == kEmpty) return std::nullopt;
+      if (s.tag == tag && SameTerm(*order_[s.index], t)) return s.index;
+    }
+  }
+
+ private:
+  static constexpr uint32_t kEmpty = UINT32_MAX;
+  struct Slot {
+    uint32_t tag = 0, index = kEmpty;
+  };
+  void Place(uint32_t index) {
+    size_t mask = slots_.size() - 1, i = hashes_[index] & mask;
+    while (slots_[i].index != kEmpty) i = (i + 1) & mask;
+    slots_[i] = {static_cast<uint32_t>(hashes_[index] >> 32), index};
+  }
+  void Rehash(size_t size) {
+    slots_.assign(size, Slot{});
+    for (uint32_t k = 0; k < order_.size(); ++k) Place(k);
+  }
+  std::vector<Slot> slots_ = std::vector<Slot>(1024);  // a power of two, at most half full
+  std::vector<const Term*> order_;
+  std::vector<uint64_t> hashes_;  // of order_
 };
 
 struct TripleKey {
@@ -43,22 +91,21 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   const Schema& schema = index.schema();
 
   // 1. Resolve terms: existing ids, or provisional ids after the current dictionary.
-  std::unordered_map<const Term*, TermId, TermPtrHash, TermPtrEq> fresh;
-  std::vector<const Term*> fresh_order;
+  FreshTerms fresh;
+  const std::vector<const Term*>& fresh_order = fresh.order();
   const TermId base = static_cast<TermId>(index.terms().size());
   // A new IRI or string must be UTF-8 without NUL, as every other input (kg/input.h): found by
   // fuzz_rdf, a literal holding a NUL was stored, and its export ended at the NUL (two literals
   // alike up to it came back as one). The first such term fails the batch, whatever `validate`.
   Status bad_text;
   auto resolve = [&](const Term& t, size_t op, const char* role) -> TermId {
-    if (auto id = index.Find(t)) return *id;
-    auto [it, inserted] = fresh.emplace(&t, base + static_cast<TermId>(fresh_order.size()));
-    if (inserted) {
-      fresh_order.push_back(&t);
-      if (bad_text.ok() && (t.is_iri() || t.kind() == TermKind::kString) && FindBadText(t.text()))
-        bad_text = CheckText(t.text(), batch.where(ops[op]).ToString() + ": " + role);  // the message, built only here
-    }
-    return it->second;
+    const uint64_t hash = HashTerm(t);
+    if (auto id = index.Find(t, hash)) return *id;
+    bool inserted;
+    const TermId id = base + fresh.Intern(t, hash, &inserted);
+    if (inserted && bad_text.ok() && (t.is_iri() || t.kind() == TermKind::kString) && FindBadText(t.text()))
+      bad_text = CheckText(t.text(), batch.where(ops[op]).ToString() + ": " + role);  // the message, built only here
+    return id;
   };
   auto term_of = [&](TermId id) -> const Term& { return id < base ? index.terms()[id] : *fresh_order[id - base]; };
   std::vector<TripleKey> enc(ops.size());
@@ -285,7 +332,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
       const Term pt = Term::Iri(rule.iri);
       TermId pid = UINT32_MAX;
       if (auto id = index.Find(pt)) pid = *id;
-      else if (auto f = fresh.find(&pt); f != fresh.end()) pid = f->second;
+      else if (auto f = fresh.Find(pt)) pid = base + *f;
       min_rules.push_back({&rule, schema.ClassMask(*rule.domain), pid});
     }
     if (!min_rules.empty()) {

@@ -103,10 +103,10 @@ bool SameTerm(const Term& a, const Term& b) {
 
 // ---- Dictionary -----------------------------------------------------------------------------
 
-std::optional<TermId> StoreIndex::Find(const Term& t) const {
+std::optional<TermId> StoreIndex::Find(const Term& t, uint64_t hash) const {
   if (slots_.empty()) return std::nullopt;
   size_t mask = slots_.size() - 1;
-  for (size_t i = HashTerm(t) & mask;; i = (i + 1) & mask) {
+  for (size_t i = hash & mask;; i = (i + 1) & mask) {
     uint32_t id = slots_[i];
     if (id == kEmptySlot) return std::nullopt;
     if (SameTerm(terms_[id], t)) return id;

@@ -88,7 +88,8 @@ class StoreIndex {
   const Schema& schema() const { return *schema_; }
 
   // ---- Dictionary ---------------------------------------------------------------------------
-  std::optional<TermId> Find(const Term& t) const;
+  std::optional<TermId> Find(const Term& t) const { return Find(t, HashTerm(t)); }
+  std::optional<TermId> Find(const Term& t, uint64_t hash) const;  // hash = HashTerm(t)
   const std::vector<Term>& terms() const { return terms_; }
   uint64_t mask(TermId id) const { return masks_[id]; }
   const std::vector<uint64_t>& masks() const { return masks_; }
