@@ -265,6 +265,10 @@ void StoreIndex::FinishLoad() {
 // ---- Merge ----------------------------------------------------------------------------------
 
 void StoreIndex::Merge(IndexChange change) {
+  // The dictionary's table sized once for the new terms, as AppendTerm would size it for the
+  // last: grown while they were appended, it was rebuilt (every term hashed again, scattered
+  // writes) log2(new / old) times in one import.
+  if (const size_t n = terms_.size() + change.new_terms.size(); slots_.size() < n * 2) Rehash(n * 2);
   for (Term& t : change.new_terms) AppendTerm(std::move(t));
   for (Provenance& p : change.new_provenances) AppendProvenance(std::move(p));
   if (!change.removed.empty()) {
