@@ -184,6 +184,34 @@ TEST(TripleStore, RandomBatchesMatchAReferenceModel) {
   }
 }
 
+TEST(TripleStore, ABatchOfManyNewTermsGivesEachTermOneId) {
+  // More new terms than a batch's term table first holds (it grows while the ops are read), each
+  // used by several ops: one id per term, every triple once, and the same batch again adds nothing.
+  auto store = TripleStore::InMemory(false);
+  auto node = [](int i) { return Node("n" + std::to_string(i)); };
+  Batch b;
+  for (int i = 0; i < 3000; ++i) {
+    b.Add(node(i), Node("p"), Term::Integer(i % 700));
+    b.Add(node(i), Node("q"), node((i * 7) % 3000));
+  }
+  ApplySummary first;
+  ASSERT_TRUE(store->Apply(b, &first).ok());
+  EXPECT_EQ(first.added, 6000u);
+  std::set<TermId> ids;
+  for (int i = 0; i < 3000; ++i) {
+    auto id = store->Lookup(node(i));
+    ASSERT_TRUE(id) << i;
+    ids.insert(*id);
+    EXPECT_EQ(store->Count(*id, std::nullopt, std::nullopt), 2u) << i;
+    EXPECT_TRUE(store->Contains(node(i), Node("p"), Term::Integer(i % 700))) << i;
+  }
+  EXPECT_EQ(ids.size(), 3000u);
+  ApplySummary again;
+  ASSERT_TRUE(store->Apply(b, &again).ok());
+  EXPECT_EQ(again.added, 0u);
+  EXPECT_EQ(again.unchanged, 6000u);
+}
+
 TEST(TripleStore, TermsOfEveryKindAreDistinctAndFound) {
   auto store = TripleStore::InMemory(false);
   Batch b;
