@@ -74,6 +74,44 @@ class FreshTerms {
   std::vector<uint64_t> hashes_;  // of order_
 };
 
+// A value per term id for the nodes a batch touches: an array indexed by id when the batch is
+// large against the dictionary (an import: no hashing, no map node per entry, no scattered
+// nodes), else a hash map (a teach's few ops on a large store).
+template <typename T>
+class NodeTable {
+ public:
+  NodeTable(size_t ids, size_t entries) : dense_(ids <= 4 * entries) {
+    if (dense_) values_.resize(ids), present_.resize(ids, 0);
+    else map_.reserve(entries);
+  }
+  // The value of id; absent, it is added as make().
+  template <typename Make>
+  T& FindOrAdd(TermId id, Make&& make) {
+    if (!dense_) {
+      auto it = map_.find(id);
+      return it != map_.end() ? it->second : map_.emplace(id, make()).first->second;
+    }
+    if (!present_[id]) present_[id] = 1, values_[id] = make();
+    return values_[id];
+  }
+  // Every (id, value), in no particular order.
+  template <typename Fn>
+  void ForEach(Fn&& fn) const {
+    if (!dense_) {
+      for (const auto& [id, v] : map_) fn(id, v);
+      return;
+    }
+    for (size_t id = 0; id < values_.size(); ++id)
+      if (present_[id]) fn(static_cast<TermId>(id), values_[id]);
+  }
+
+ private:
+  bool dense_;
+  std::vector<T> values_;
+  std::vector<uint8_t> present_;
+  std::unordered_map<TermId, T> map_;
+};
+
 struct TripleKey {
   uint32_t s, p, o;
   friend bool operator==(const TripleKey&, const TripleKey&) = default;
@@ -242,12 +280,11 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
 
     // Class membership: exclusive classes, in op order so the message names the culprit.
     const uint64_t exclusive = schema.exclusive_mask();
-    std::unordered_map<TermId, uint64_t> node_mask;
-    std::unordered_map<TermId, size_t> first_op;  // node -> first op touching it
+    const size_t n_ids = base + fresh_order.size();
+    NodeTable<uint64_t> node_mask(n_ids, net.size());
+    NodeTable<size_t> first_op(n_ids, net.size());  // node -> first op touching it
     auto mask_of = [&](TermId id) -> uint64_t& {
-      auto it = node_mask.find(id);
-      if (it != node_mask.end()) return it->second;
-      return node_mask.emplace(id, id < base ? index.mask(id) : 0).first->second;
+      return node_mask.FindOrAdd(id, [&] { return id < base ? index.mask(id) : uint64_t{0}; });
     };
     auto pred_masks = [&](TermId p) -> StoreIndex::PredicateMasks {
       return p < base ? index.MasksOf(p) : index.MasksOfTerm(term_of(p));
@@ -267,15 +304,13 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
       mask = next;
       return Status::Ok();
     };
-    node_mask.reserve(net.size());
-    first_op.reserve(net.size());
     for (uint32_t ni : delta_order) {
       const TripleKey& k = net[ni].first;
       const Delta& d = net[ni].second;
       size_t i = d.op;
-      first_op.emplace(k.s, i);
+      first_op.FindOrAdd(k.s, [&] { return i; });
       if (!d.added) continue;
-      first_op.emplace(k.o, i);
+      first_op.FindOrAdd(k.o, [&] { return i; });
       const auto pm = pred_masks(k.p);
       if (pm.domain) CAGE_RETURN_IF_ERROR(add_class(i, k.s, pm.domain, 0, k.p));
       if (pm.range) CAGE_RETURN_IF_ERROR(add_class(i, k.o, pm.range, 1, k.p));
@@ -337,7 +372,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
     }
     if (!min_rules.empty()) {
       std::vector<std::pair<size_t, TermId>> touched;
-      for (const auto& [node, i] : first_op) touched.push_back({i, node});
+      first_op.ForEach([&](TermId node, size_t i) { touched.push_back({i, node}); });
       std::sort(touched.begin(), touched.end());
       for (const auto& [i, node] : touched) {
         const uint64_t mask = mask_of(node);
