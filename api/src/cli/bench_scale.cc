@@ -452,6 +452,38 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
   }
 }
 
+// Import and training growth of every sweep, their medians and range, and the linearity verdict
+// on the medians: each sweep's ratios are measured minutes apart, the sweeps tens of minutes.
+void PrintGrowthOverSweeps(const ScaleOptions& o, const std::vector<std::vector<FactorResult>>& sweeps) {
+  for (const std::string& store : o.stores)
+    for (size_t f = 1; f < o.factors.size(); ++f) {
+      std::vector<double> import, train;
+      for (const std::vector<FactorResult>& sweep : sweeps) {
+        const FactorResult *base = nullptr, *r = nullptr;
+        for (const FactorResult& x : sweep) {
+          if (!x.ok || store != x.store) continue;
+          if (x.factor == o.factors.front()) base = &x;
+          if (x.factor == o.factors[f]) r = &x;
+        }
+        if (base == nullptr || r == nullptr) continue;
+        const double data = static_cast<double>(r->triples) / static_cast<double>(base->triples);
+        import.push_back(r->import_s / base->import_s / data);
+        train.push_back(r->train_cpu_s / base->train_cpu_s / data);
+      }
+      if (import.empty()) continue;
+      auto range = [](const std::vector<double>& v) {
+        char text[64];
+        std::snprintf(text, sizeof text, "%.2f (%.2f-%.2f)", Median(v), *std::min_element(v.begin(), v.end()),
+                      *std::max_element(v.begin(), v.end()));
+        return std::string(text);
+      };
+      std::printf("%s x%d over %zu sweeps: import growth median %s, training growth (CPU time) median %s of the data "
+                  "ratio (target <= 1.2, on the medians): %s, %s\n",
+                  store.c_str(), o.factors[f], import.size(), range(import).c_str(), range(train).c_str(),
+                  Met(Median(import) <= 1.2), Met(Median(train) <= 1.2));
+    }
+}
+
 int RunBench(ScaleOptions o) {
   const bool temp = o.dir.empty();
   o.keep_files = !temp;
@@ -479,21 +511,30 @@ int RunBench(ScaleOptions o) {
       std::printf("PostgreSQL: a temporary cluster (%s)\n", postgres.c_str());
     }
   }
-  std::vector<FactorResult> results;
+  std::vector<std::vector<FactorResult>> sweeps(static_cast<size_t>(o.repeats));
   int run = 0;
-  for (int factor : o.factors)
-    for (const std::string& store : o.stores) {
-      const std::string location =
-          store == "postgres" ? postgres : (fs::path(o.dir) / (store + "_x" + std::to_string(factor)) / "scale.db").string();
-      FactorResult r = RunChild(o, factor, store, location, o.domain + run++);
-      if (!r.ok) {
-        std::printf("%s x%d: FAILED: %s\n", store.c_str(), factor, r.error);
-        continue;
+  for (int k = 0; k < o.repeats; ++k) {
+    if (o.repeats > 1) std::printf("\nsweep %d of %d\n", k + 1, o.repeats);
+    std::vector<FactorResult>& results = sweeps[static_cast<size_t>(k)];
+    for (int factor : o.factors)
+      for (const std::string& store : o.stores) {
+        const std::string location =
+            store == "postgres" ? postgres : (fs::path(o.dir) / (store + "_x" + std::to_string(factor)) / "scale.db").string();
+        // Serve mode: each run the next DDS domain, cycling through 8 (<= 232: --domain <= 224).
+        FactorResult r = RunChild(o, factor, store, location, o.domain + run++ % 8);
+        if (!r.ok) {
+          std::printf("%s x%d: FAILED: %s\n", store.c_str(), factor, r.error);
+          continue;
+        }
+        PrintFactor(o, r);
+        results.push_back(r);
       }
-      PrintFactor(o, r);
-      results.push_back(r);
-    }
-  PrintTargets(o, results);
+    PrintTargets(o, results);
+  }
+  if (o.repeats > 1) {
+    std::printf("\n");
+    PrintGrowthOverSweeps(o, sweeps);
+  }
   getloadavg(load, 3);
   std::printf("load average %.2f at the end\n", load[0]);
   cluster.Stop();  // its state file is in o.dir
@@ -538,10 +579,14 @@ void RegisterScaleBench(CommandGroups& groups) {
       ->check(CLI::IsMember({"bounded", "full"}));
   b->add_option("--postgres", o->postgres, "A PostgreSQL database (libpq URI) the bench may wipe (kg::DropStore) instead of a "
                                            "temporary cluster");
-  b->add_option("--domain", o->domain, "serve: DDS domain id of the first run (each next run the next id)")
+  b->add_option("--domain", o->domain, "serve: DDS domain id of the first run (each next run the next id, cycling through 8)")
       ->capture_default_str()
       ->check(CLI::Range(0, 224));
   b->add_option("--serve-args", o->serve_args, "serve: more `cage serve` options, e.g. \"--retrain-nice 19\"");
+  b->add_option("--repeats", o->repeats, "Sweeps of every factor and store, one after another; the import and training growth "
+                                         "verdicts are then on the medians over the sweeps")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 20));
   b->add_option("--dir", o->dir, "Folder for the stores and the server logs (default: a temp dir, removed after)");
   b->callback([o] { ExitWith(scale::RunBench(*o)); });
 }

@@ -29,6 +29,9 @@ struct ScaleOptions {
   int domain = 200;        // serve mode: DDS domain of the first run (each run the next one)
   std::string serve_args;  // serve mode: more `cage serve` options
   std::string dir;
+  // Sweeps of every (factor, store), one after another: the growth ratios' medians over them
+  // are the linearity verdict (one sweep's ratio moves with the machine's speed).
+  int repeats = 1;
   bool keep_files = true;  // false: each run's folder removed after it (--dir not given)
 };
 
