@@ -29,13 +29,7 @@ class FreshTerms {
   // The index of t (hash = HashTerm(t)) in order(), adding it when new (*added = true).
   uint32_t Intern(const Term& t, uint64_t hash, bool* added) {
     *added = false;
-    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
-    size_t mask = slots_.size() - 1;
-    for (size_t i = hash & mask;; i = (i + 1) & mask) {
-      Slot& s = slots_[i];
-      if (s.index == kEmpty) break;
-      if (s.tag == tag && SameTerm(*order_[s.index], t)) return s.index;
-    }
+    if (const uint32_t found = Probe(t, hash); found != kEmpty) return found;
     const uint32_t index = static_cast<uint32_t>(order_.size());
     order_.push_back(&t);
     hashes_.push_back(hash);
@@ -45,14 +39,8 @@ class FreshTerms {
     return index;
   }
   std::optional<uint32_t> Find(const Term& t) const {
-    const uint64_t hash = HashTerm(t);
-    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
-    size_t mask = slots_.size() - 1;
-    for (size_t i = hash & mask;; i = (i + 1) & mask) {
-      const Slot& s = slots_[i];
-      if (s.index == kEmpty) return std::nullopt;
-      if (s.tag == tag && SameTerm(*order_[s.index], t)) return s.index;
-    }
+    const uint32_t found = Probe(t, HashTerm(t));
+    return found != kEmpty ? std::optional<uint32_t>(found) : std::nullopt;
   }
 
  private:
@@ -60,6 +48,15 @@ class FreshTerms {
   struct Slot {
     uint32_t tag = 0, index = kEmpty;
   };
+  // t's index in order(), or kEmpty.
+  uint32_t Probe(const Term& t, uint64_t hash) const {
+    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
+    const size_t mask = slots_.size() - 1;
+    for (size_t i = hash & mask;; i = (i + 1) & mask) {
+      const Slot& s = slots_[i];
+      if (s.index == kEmpty || (s.tag == tag && SameTerm(*order_[s.index], t))) return s.index;
+    }
+  }
   void Place(uint32_t index) {
     size_t mask = slots_.size() - 1, i = hashes_[index] & mask;
     while (slots_[i].index != kEmpty) i = (i + 1) & mask;
