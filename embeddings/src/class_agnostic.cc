@@ -193,6 +193,7 @@ struct ClassAgnosticHead::Grouping {
   std::vector<double> count, positive;
   std::vector<std::string> tasks, classes, categories;
   std::vector<int> task, object_class;
+  std::vector<int> class_of_object;      // per object of the set: its class index, -1 in no group
   size_t numeric = 0;
   std::vector<double> inputs;            // numeric per group, row-major
   std::vector<uint32_t> category_begin;  // group g's categories: [begin[g], begin[g + 1])
@@ -208,7 +209,7 @@ void ClassAgnosticHead::Grouping::Read(const ExampleSet& set, const ClassAgnosti
   std::vector<double> values;
   std::vector<int> none;
   std::unordered_map<std::string, int> task_ids, class_ids, category_ids;
-  std::vector<int> class_of_object(set.objects.size(), -1);
+  class_of_object.assign(set.objects.size(), -1);
   task.resize(groups);
   object_class.resize(groups);
   category_begin.assign(1, 0);
@@ -230,6 +231,8 @@ void ClassAgnosticHead::Grouping::Read(const ExampleSet& set, const ClassAgnosti
   for (int& t : task) t = rank[static_cast<size_t>(t)];
   classes = SortedNames(class_ids, &rank);
   for (int& c : object_class) c = rank[static_cast<size_t>(c)];
+  for (int& c : class_of_object)
+    if (c >= 0) c = rank[static_cast<size_t>(c)];
   categories = SortedNames(category_ids, &rank);
   for (int& c : category) c = rank[static_cast<size_t>(c)];
 }
@@ -502,11 +505,9 @@ StatusOr<ClassAgnosticHead> ClassAgnosticHead::FitGroups(const Grouping& groupin
 Status ClassAgnosticHead::Calibrate(const ExampleSet& set, std::span<const size_t> rows, const Grouping& grouping) {
   // Leave-one-class-out: the logits a head fitted without a class gives that class. The
   // grouping's classes are sorted, and "" (no class) is none to leave out.
-  std::vector<int> class_of_object(set.objects.size(), -1);
-  for (size_t g = 0; g < grouping.first_row.size(); ++g)
-    class_of_object[static_cast<size_t>(set.examples[grouping.first_row[g]].object)] = grouping.object_class[g];
   std::vector<std::vector<size_t>> by_class(grouping.classes.size());
-  for (size_t r : rows) by_class[static_cast<size_t>(class_of_object[static_cast<size_t>(set.examples[r].object)])].push_back(r);
+  for (size_t r : rows)
+    by_class[static_cast<size_t>(grouping.class_of_object[static_cast<size_t>(set.examples[r].object)])].push_back(r);
   size_t classes = 0;
   for (size_t c = 0; c < by_class.size(); ++c) classes += !grouping.classes[c].empty() && !by_class[c].empty();
   if (classes < 2) return Status::Ok();
