@@ -16,8 +16,8 @@
 #include <utility>
 
 #include "cage/embeddings/model.h"
-#include "cage/kg/hash.h"
 #include "cage/embeddings/rank_request.h"
+#include "cage/kg/hash.h"
 
 namespace cage::embeddings::trace_writer {
 
@@ -99,7 +99,7 @@ struct WideKey {
 };
 inline uint64_t OnceHash(const WideKey& k) {
   return Mix64(reinterpret_cast<uintptr_t>(k.feature) ^ (k.weight_bits * 31) ^ (static_cast<uint64_t>(k.size) << 48) ^
-                 static_cast<uint64_t>(k.oov));
+               static_cast<uint64_t>(k.oov));
 }
 inline WideKey KeyOf(const WideTerm& t) {
   uint64_t bits;
