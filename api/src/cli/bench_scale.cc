@@ -394,6 +394,18 @@ void PrintFactor(const ScaleOptions& o, const FactorResult& r) {
 
 const char* Met(bool met) { return met ? "met" : "NOT met"; }
 
+// r's growth against base as a share of the data ratio (the triples ratio). The training's is
+// judged on CPU time: it reads no store and waits on nothing, so its CPU time is its work, and
+// another process's load moves it far less than the wall time (printed beside it). The import's
+// is on wall time: on PostgreSQL part of its work is the server's.
+struct Growth {
+  double data = 0, import = 0, train = 0, train_wall = 0;
+};
+Growth GrowthOf(const FactorResult& base, const FactorResult& r) {
+  const double data = static_cast<double>(r.triples) / static_cast<double>(base.triples);
+  return {data, r.import_s / base.import_s / data, r.train_cpu_s / base.train_cpu_s / data, r.train_s / base.train_s / data};
+}
+
 // Growth against the store's first factor, and issue 26's targets.
 void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& results) {
   for (const std::string& store : o.stores) {
@@ -405,11 +417,11 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
     if (of.size() > 1) std::printf("\n%s, growth against x%d (data ratio = triples ratio):\n", store.c_str(), b.factor);
     for (size_t i = 1; i < of.size(); ++i) {
       const FactorResult& r = *of[i];
-      const double data = static_cast<double>(r.triples) / static_cast<double>(b.triples);
+      const Growth g = GrowthOf(b, r);
       std::printf("  x%d: data %.1fx; import %.1fx (%.2f of the data ratio); train %.1fx (%.2f; CPU time %.2f); "
                   "teach -> serving %.1fx; extraction after one label %.1fx; rank p99 %.2fx; RSS %.1fx\n",
-                  r.factor, data, r.import_s / b.import_s, r.import_s / b.import_s / data, r.train_s / b.train_s,
-                  r.train_s / b.train_s / data, r.train_cpu_s / b.train_cpu_s / data, Median(Delays(r)) / Median(Delays(b)),
+                  r.factor, g.data, r.import_s / b.import_s, g.import, r.train_s / b.train_s, g.train_wall, g.train,
+                  Median(Delays(r)) / Median(Delays(b)),
                   b.update_ms > 0 ? r.update_ms / b.update_ms : 0.0, b.rank_p99_us > 0 ? r.rank_p99_us / b.rank_p99_us : 0.0,
                   r.rss_mb / b.rss_mb);
     }
@@ -438,15 +450,10 @@ void PrintTargets(const ScaleOptions& o, const std::vector<FactorResult>& result
                     Met(r->hwm_mb <= 2048));
       }
       if (r != &b) {
-        const double data = static_cast<double>(r->triples) / static_cast<double>(b.triples);
-        // The training reads no store and waits on nothing: its CPU time is its work, and another
-        // process's load moves it far less than the wall time (printed beside it). The import's
-        // wall time is kept: on PostgreSQL part of its work is the server's.
-        const double import_growth = r->import_s / b.import_s / data, train_growth = r->train_cpu_s / b.train_cpu_s / data;
+        const Growth g = GrowthOf(b, *r);
         std::printf("  x%d import growth %.2f (wall) and training growth %.2f (CPU time; wall %.2f) of the data ratio "
                     "(target <= 1.2): %s, %s\n",
-                    r->factor, import_growth, train_growth, r->train_s / b.train_s / data, Met(import_growth <= 1.2),
-                    Met(train_growth <= 1.2));
+                    r->factor, g.import, g.train, g.train_wall, Met(g.import <= 1.2), Met(g.train <= 1.2));
       }
     }
   }
@@ -466,9 +473,9 @@ void PrintGrowthOverSweeps(const ScaleOptions& o, const std::vector<std::vector<
           if (x.factor == o.factors[f]) r = &x;
         }
         if (base == nullptr || r == nullptr) continue;
-        const double data = static_cast<double>(r->triples) / static_cast<double>(base->triples);
-        import.push_back(r->import_s / base->import_s / data);
-        train.push_back(r->train_cpu_s / base->train_cpu_s / data);
+        const Growth g = GrowthOf(*base, *r);
+        import.push_back(g.import);
+        train.push_back(g.train);
       }
       if (import.empty()) continue;
       auto range = [](const std::vector<double>& v) {
