@@ -67,6 +67,29 @@ TEST(Cli, RankOverDdsPrintsExactlyWhatOfflinePrints) {
       EXPECT_FALSE(dds.out.empty());
     }
   }
+  // --top-k: the best N only, the same over DDS as offline, the same N first as the whole ranking;
+  // out of range is a usage error.
+  {
+    const std::string req = " --request " + kStarter + "/requests/hot_mug_handover.json";
+    ShellRun all = Sh(kCage + " rank" + req + offline + " --json");
+    ShellRun two = Sh(kCage + " rank" + req + offline + " --json --top-k 2");
+    ShellRun two_dds = Sh(kCage + " rank" + req + remote + " --json --top-k 2");
+    ASSERT_EQ(two.code, 0) << two.out;
+    EXPECT_EQ(two_dds.out, two.out);
+    auto ids = [](const std::string& json) {
+      std::vector<std::string> out;
+      for (size_t at = json.find("\"id\": \""); at != std::string::npos; at = json.find("\"id\": \"", at + 1))
+        out.push_back(json.substr(at + 7, json.find('"', at + 7) - at - 7));
+      return out;
+    };
+    const std::vector<std::string> every = ids(all.out), best = ids(two.out);
+    ASSERT_GT(every.size(), 2u) << all.out;
+    ASSERT_EQ(best.size(), 2u) << two.out;
+    EXPECT_EQ(best[0], every[0]);
+    EXPECT_EQ(best[1], every[1]);
+    EXPECT_EQ(Sh(kCage + " rank" + req + offline + " --top-k -1").code, 2);
+    EXPECT_EQ(Sh(kCage + " rank" + req + offline + " --top-k 513").code, 2);
+  }
   EXPECT_EQ(Sh(kCage + " rank --request " + kStarter + "/requests/bottle_lid_on_pour.json" + remote).code, 3)
       << "rejected context";
   // An error reply (unknown task) and no server (another domain).

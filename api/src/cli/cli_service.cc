@@ -31,6 +31,7 @@ struct RankArgs {
   std::string request, store, model, grasp, versus;
   std::string object, task, state;  // a request for the stored grasps of an object, without a file
   bool offline = false, explain = false, json = false;
+  int top_k = -1;  // -1: the request's (a --request file's top_k, else all)
   DdsArgs dds;
 };
 
@@ -76,6 +77,7 @@ int RunRank(const RankArgs& args) {
   auto request = RequestOf(args, &code);
   if (!request.ok()) return Fail("error", request.status(), code);
   if (args.explain) request->explain = true;
+  if (args.top_k >= 0) request->top_k = args.top_k;
   StatusOr<embeddings::RankReply> reply = InternalError("unset");
   if (args.offline) {
     if (args.store.empty() || args.model.empty()) {
@@ -165,6 +167,10 @@ void RegisterServiceCommands(CommandGroups& groups) {
         "rank", "Rank the grasp candidates of a request (via the DDS service, or --offline in-process)");
     AddRankOptions(cmd, args.get());
     cmd->add_flag("--explain", args->explain, "Ask for explanation traces (overrides the request's flag)");
+    cmd->add_option("--top-k", args->top_k,
+                    "Reply with the best N grasps only (overrides the request's top_k; 0 = all). Rejection still "
+                    "reads every grasp")
+        ->check(CLI::Range(0, static_cast<int>(embeddings::RequestLimits::kMaxGrasps)));
     cmd->callback([args] { ExitWith(RunRank(*args)); });
   }
   {
