@@ -85,7 +85,7 @@ def main():
         sys.exit(f"few_shot_seeds: {args.cage} is not an executable (build first, or pass --cage)")
 
     per_k = {}  # k -> list of (ask, random) paired means, one per seed
-    lowest = []  # per seed: the lowest class's asked paired MAP at k = 3
+    lowest = []  # per seed: the lowest class's asked MAP at k = 3, ((paired, class), (unpaired, class))
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.first, args.first + args.count):
             out = os.path.join(tmp, f"{seed}.json")
@@ -102,11 +102,13 @@ def main():
                     continue
                 per_k.setdefault(k, []).append((paired["ask_map"], paired["random_map"]))
                 line.append(f"k={k} {paired['ask_map']:.4f}/{paired['random_map']:.4f}")
-            if 3 in shots:
+            if 3 in shots:  # paired, and on the grasps the asked strategy did not teach (the target's)
                 i = shots.index(3)
-                lowest.append(min((c["paired"][i]["ask_map"], c["class"]) for c in report["classes"]))
-            print(f"seed {seed}: " + "  ".join(line) + (f"  lowest k=3 {lowest[-1][1]} {lowest[-1][0]:.4f}" if lowest else ""),
-                  flush=True)
+                lowest.append((min((c["paired"][i]["ask_map"], c["class"]) for c in report["classes"]),
+                               min((c["ask_map"][i], c["class"]) for c in report["classes"])))
+            print(f"seed {seed}: " + "  ".join(line) +
+                  (f"  lowest k=3 {lowest[-1][0][1]} {lowest[-1][0][0]:.4f} / {lowest[-1][1][1]} {lowest[-1][1][0]:.4f}"
+                   if lowest else ""), flush=True)
 
     print(f"\nover {args.count} seeds ({args.first}-{args.first + args.count - 1}), paired asked / random, "
           "difference mean (sd), seeds ahead, t-test over the seeds:")
@@ -117,10 +119,13 @@ def main():
         ahead = sum(a > r for a, r in per_k[k])
         print(f"  k={k}: {statistics.mean(ask):.4f} / {statistics.mean(rnd):.4f}, {mean:+.4f} ({sd:.4f}), "
               f"ahead {ahead}/{len(ask)}, t {t:+.2f}, p {p:.2g}")
-    if lowest:
-        below = sum(v < args.target for v, _ in lowest)
-        worst = min(lowest)
-        print(f"  lowest class at k=3 (asked, paired): {worst[1]} {worst[0]:.4f}; below {args.target} at {below} of {len(lowest)} seeds")
+    for which, name in ((0, "paired"), (1, "on the grasps it did not teach")):
+        if not lowest:
+            break
+        worst = min(seed_lowest[which] for seed_lowest in lowest)
+        below = sum(seed_lowest[which][0] < args.target for seed_lowest in lowest)
+        print(f"  lowest class at k=3, asked, {name}: {worst[1]} {worst[0]:.4f}; below {args.target} at {below} of "
+              f"{len(lowest)} seeds")
 
 
 if __name__ == "__main__":
