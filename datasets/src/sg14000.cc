@@ -452,7 +452,7 @@ StatusOr<Sg14000ImportSummary> ImportSg14000(kg::TripleStore& store, const Sg140
         const size_t before = batch.size();
         kg::AddGraspSemanticsFacts(*semantics, N(Sg14000ObjectNode(id)), grasp_nodes, SourceLocation{of, o.line}, &batch);
         for (size_t i = before; i < batch.size(); ++i)
-          if (batch.ops()[i].p != type) ++summary.grasp_semantics_facts;
+          if (batch.predicate(batch.ops()[i]) != type) ++summary.grasp_semantics_facts;
       }
       if (!options.assign_grasp_parts) continue;
 

@@ -176,7 +176,7 @@ StatusOr<GraphBenchSummary> RunGraphBenchmark(const GraphBenchOptions& options) 
     auto t0 = Clock::now();
     for (const Batch& b : batches) {
       for (const auto& op : b.ops()) {
-        SordNode* n[3] = {ToSord(world, op.s), ToSord(world, op.p), ToSord(world, op.o)};
+        SordNode* n[3] = {ToSord(world, b.subject(op)), ToSord(world, b.predicate(op)), ToSord(world, b.object(op))};
         SordQuad q = {n[0], n[1], n[2], nullptr};
         sord_add(model, q);
         for (SordNode* node : n) sord_node_free(world, node);

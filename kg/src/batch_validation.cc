@@ -19,58 +19,6 @@ namespace {
 
 std::string Compact(const Term& t) { return t.ToCompact(); }
 
-// The terms a batch adds, in order of first appearance, and their lookup: open addressing over
-// (hash tag, index), so that a probe compares tags and reads a term only when they match. (A
-// node-based map allocated a node per lookup, hashed the term twice and read a term per probe:
-// three scattered reads per op's term once an import's terms outgrow the caches.)
-class FreshTerms {
- public:
-  const std::vector<const Term*>& order() const { return order_; }
-  // The index of t (hash = HashTerm(t)) in order(), adding it when new (*added = true).
-  uint32_t Intern(const Term& t, uint64_t hash, bool* added) {
-    *added = false;
-    if (const uint32_t found = Probe(t, hash); found != kEmpty) return found;
-    const uint32_t index = static_cast<uint32_t>(order_.size());
-    order_.push_back(&t);
-    hashes_.push_back(hash);
-    *added = true;
-    if (order_.size() * 2 > slots_.size()) Rehash(slots_.size() * 2);
-    else Place(index);
-    return index;
-  }
-  std::optional<uint32_t> Find(const Term& t) const {
-    const uint32_t found = Probe(t, HashTerm(t));
-    return found != kEmpty ? std::optional<uint32_t>(found) : std::nullopt;
-  }
-
- private:
-  static constexpr uint32_t kEmpty = UINT32_MAX;
-  struct Slot {
-    uint32_t tag = 0, index = kEmpty;
-  };
-  // t's index in order(), or kEmpty.
-  uint32_t Probe(const Term& t, uint64_t hash) const {
-    const uint32_t tag = static_cast<uint32_t>(hash >> 32);
-    const size_t mask = slots_.size() - 1;
-    for (size_t i = hash & mask;; i = (i + 1) & mask) {
-      const Slot& s = slots_[i];
-      if (s.index == kEmpty || (s.tag == tag && SameTerm(*order_[s.index], t))) return s.index;
-    }
-  }
-  void Place(uint32_t index) {
-    size_t mask = slots_.size() - 1, i = hashes_[index] & mask;
-    while (slots_[i].index != kEmpty) i = (i + 1) & mask;
-    slots_[i] = {static_cast<uint32_t>(hashes_[index] >> 32), index};
-  }
-  void Rehash(size_t size) {
-    slots_.assign(size, Slot{});
-    for (uint32_t k = 0; k < order_.size(); ++k) Place(k);
-  }
-  std::vector<Slot> slots_ = std::vector<Slot>(1024);  // a power of two, at most half full
-  std::vector<const Term*> order_;
-  std::vector<uint64_t> hashes_;  // of order_
-};
-
 // A value per term id for the nodes a batch touches: an array indexed by id when the batch is
 // large against the dictionary (an import: no hashing, no map node per entry, no scattered
 // nodes), else a hash map (a teach's few ops on a large store).
@@ -125,30 +73,49 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   const auto& ops = batch.ops();
   const Schema& schema = index.schema();
 
-  // 1. Resolve terms: existing ids, or provisional ids after the current dictionary.
-  FreshTerms fresh;
-  const std::vector<const Term*>& fresh_order = fresh.order();
+  // 1. Resolve terms: existing ids, or provisional ids after the current dictionary. The batch
+  //    keeps each distinct term once (Batch::terms(), with its hash), so each is looked up in the
+  //    dictionary once, however many ops name it, and an op's terms resolve by three array reads.
+  const std::vector<Term>& batch_terms = batch.terms();
   const TermId base = static_cast<TermId>(index.terms().size());
+  // Per batch term: its store id (< base), its provisional id (base + its place in fresh_order),
+  // kAbsent when looked up and not in the store but no addition named it yet, or kUnresolved.
+  constexpr TermId kUnresolved = UINT32_MAX, kAbsent = UINT32_MAX - 1;
+  std::vector<TermId> id_of(batch_terms.size(), kUnresolved);
+  // The batch terms an addition introduces, in the order the additions first name them (the
+  // provisional ids, and through the SPO order of the change the final ids, follow it).
+  std::vector<uint32_t> fresh_order;
+  auto store_id = [&](uint32_t t) -> TermId& {
+    TermId& id = id_of[t];
+    if (id == kUnresolved) {
+      const auto found = index.Find(batch_terms[t], batch.term_hash(t));
+      id = found ? *found : kAbsent;
+    }
+    return id;
+  };
   // A new IRI or string must be UTF-8 without NUL, as every other input (kg/input.h): found by
   // fuzz_rdf, a literal holding a NUL was stored, and its export ended at the NUL (two literals
   // alike up to it came back as one). The first such term fails the batch, whatever `validate`.
   Status bad_text;
-  auto resolve = [&](const Term& t, size_t op, const char* role) -> TermId {
-    const uint64_t hash = HashTerm(t);
-    if (auto id = index.Find(t, hash)) return *id;
-    bool inserted;
-    const TermId id = base + fresh.Intern(t, hash, &inserted);
-    if (inserted && bad_text.ok() && (t.is_iri() || t.kind() == TermKind::kString) && FindBadText(t.text()))
-      bad_text = CheckText(t.text(), batch.where(ops[op]).ToString() + ": " + role);  // the message, built only here
+  auto resolve = [&](uint32_t t, size_t op, const char* role) -> TermId {
+    TermId& id = store_id(t);
+    if (id != kAbsent) return id;
+    id = base + static_cast<TermId>(fresh_order.size());
+    fresh_order.push_back(t);
+    const Term& term = batch_terms[t];
+    if (bad_text.ok() && (term.is_iri() || term.kind() == TermKind::kString) && FindBadText(term.text()))
+      bad_text = CheckText(term.text(), batch.where(ops[op]).ToString() + ": " + role);  // the message, built only here
     return id;
   };
-  auto term_of = [&](TermId id) -> const Term& { return id < base ? index.terms()[id] : *fresh_order[id - base]; };
+  auto term_of = [&](TermId id) -> const Term& {
+    return id < base ? index.terms()[id] : batch_terms[fresh_order[id - base]];
+  };
   std::vector<TripleKey> enc(ops.size());
   for (size_t i = 0; i < ops.size(); ++i) {
     const auto& op = ops[i];
-    if (op.kind == Batch::Op::Kind::kRemove) {  // removals never create terms
-      auto s = index.Find(op.s), p = index.Find(op.p), o = index.Find(op.o);
-      enc[i] = (s && p && o) ? TripleKey{*s, *p, *o} : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
+    if (op.kind == Batch::Op::Kind::kRemove) {  // removals never create terms, nor see the batch's new ones
+      const TermId s = store_id(op.s), p = store_id(op.p), o = store_id(op.o);
+      enc[i] = (s < base && p < base && o < base) ? TripleKey{s, p, o} : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
       continue;
     }
     enc[i] = {resolve(op.s, i, "subject"), resolve(op.p, i, "predicate"), resolve(op.o, i, "object")};
@@ -238,40 +205,41 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
     for (size_t i = 0; i < ops.size(); ++i) {
       const auto& op = ops[i];
       if (op.kind != Batch::Op::Kind::kAdd) continue;
-      if (!op.s.is_iri()) return fail(i, "subject must be an IRI, got the literal " + Compact(op.s));
-      if (op.s.text().empty() || !op.p.is_iri() || op.p.text().empty())
+      const Term &subj = batch.subject(op), &pred = batch.predicate(op), &obj = batch.object(op);
+      if (!subj.is_iri()) return fail(i, "subject must be an IRI, got the literal " + Compact(subj));
+      if (subj.text().empty() || !pred.is_iri() || pred.text().empty())
         return fail(i, "subject and predicate must be non-empty IRIs");
-      const std::string& p = op.p.text();
+      const std::string& p = pred.text();
       if (p == vocab::kRdfType) {
-        if (!op.o.is_iri()) return fail(i, "rdf:type needs a class IRI, got the literal " + Compact(op.o));
-        if (op.o.text().rfind(vocab::kNamespace, 0) == 0 && !schema.class_rule(op.o.text()))
-          return fail(i, "unknown class " + Compact(op.o) + suggestion(op.o.text()));
+        if (!obj.is_iri()) return fail(i, "rdf:type needs a class IRI, got the literal " + Compact(obj));
+        if (obj.text().rfind(vocab::kNamespace, 0) == 0 && !schema.class_rule(obj.text()))
+          return fail(i, "unknown class " + Compact(obj) + suggestion(obj.text()));
         continue;
       }
       if (p.rfind(vocab::kNamespace, 0) != 0) continue;  // other vocabularies: open world
       const auto* rule = rule_of(enc[i].p);
       if (!rule) {
-        if (schema.IsAnnotation(p)) return fail(i, Compact(op.p) + " is a schema annotation, not a data predicate");
-        return fail(i, "unknown predicate " + Compact(op.p) + suggestion(p));
+        if (schema.IsAnnotation(p)) return fail(i, Compact(pred) + " is a schema annotation, not a data predicate");
+        return fail(i, "unknown predicate " + Compact(pred) + suggestion(p));
       }
       using Range = Schema::PredicateRule::Range;
-      if (rule->range_kind == Range::kClass && !op.o.is_iri())
-        return fail(i, Compact(op.p) + " needs an IRI object (a " + Term::Iri(rule->range).ToCompact() +
-                           "), got the literal " + Compact(op.o));
+      if (rule->range_kind == Range::kClass && !obj.is_iri())
+        return fail(i, Compact(pred) + " needs an IRI object (a " + Term::Iri(rule->range).ToCompact() +
+                           "), got the literal " + Compact(obj));
       if (rule->range_kind == Range::kLiteral) {
-        if (op.o.kind() != rule->literal_kind)
-          return fail(i, Compact(op.p) + " needs a " + Term::Iri(rule->range).ToCompact() + " literal, got " +
-                             (op.o.is_iri() ? "the IRI " : std::string("the ") + TermKindName(op.o.kind()) + " ") +
-                             Compact(op.o));
-        if ((op.o.kind() == TermKind::kInteger || op.o.kind() == TermKind::kDouble) &&
-            ((rule->min_value && op.o.real() < *rule->min_value) || (rule->max_value && op.o.real() > *rule->max_value))) {
+        if (obj.kind() != rule->literal_kind)
+          return fail(i, Compact(pred) + " needs a " + Term::Iri(rule->range).ToCompact() + " literal, got " +
+                             (obj.is_iri() ? "the IRI " : std::string("the ") + TermKindName(obj.kind()) + " ") +
+                             Compact(obj));
+        if ((obj.kind() == TermKind::kInteger || obj.kind() == TermKind::kDouble) &&
+            ((rule->min_value && obj.real() < *rule->min_value) || (rule->max_value && obj.real() > *rule->max_value))) {
           std::string range = "[" + (rule->min_value ? Term::Double(*rule->min_value).Lexical() : "-inf") + ", " +
                               (rule->max_value ? Term::Double(*rule->max_value).Lexical() : "inf") + "]";
-          return fail(i, Compact(op.p) + " value " + op.o.Lexical() + " is outside " + range);
+          return fail(i, Compact(pred) + " value " + obj.Lexical() + " is outside " + range);
         }
-        if (op.o.kind() == TermKind::kFloatVector && rule->vector_length && op.o.vector().size() != *rule->vector_length)
-          return fail(i, Compact(op.p) + " needs " + std::to_string(*rule->vector_length) + " elements, got " +
-                             std::to_string(op.o.vector().size()));
+        if (obj.kind() == TermKind::kFloatVector && rule->vector_length && obj.vector().size() != *rule->vector_length)
+          return fail(i, Compact(pred) + " needs " + std::to_string(*rule->vector_length) + " elements, got " +
+                             std::to_string(obj.vector().size()));
       }
     }
 
@@ -364,7 +332,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
       const Term pt = Term::Iri(rule.iri);
       TermId pid = UINT32_MAX;
       if (auto id = index.Find(pt)) pid = *id;
-      else if (auto f = fresh.Find(pt)) pid = base + *f;
+      else if (auto t = batch.Find(pt); t && id_of[*t] >= base && id_of[*t] < kAbsent) pid = id_of[*t];  // a new term
       min_rules.push_back({&rule, schema.ClassMask(*rule.domain), pid});
     }
     if (!min_rules.empty()) {
@@ -425,7 +393,7 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
     uint32_t& r = renumber[id - base];
     if (r == UINT32_MAX) {
       r = base + static_cast<TermId>(new_terms.size());
-      new_terms.push_back(*fresh_order[id - base]);
+      new_terms.push_back(batch_terms[fresh_order[id - base]]);
     }
     id = r;
   };

@@ -393,8 +393,9 @@ kg::Batch ReplacingBatch(const kg::TripleStore& store, const std::string& object
     for (const kg::Statement& st : store.StatementsAbout(s)) out.Remove(st.subject, st.predicate, st.object);
   }
   for (const auto& op : batch.ops()) {
-    if (op.kind == kg::Batch::Op::Kind::kAdd) out.Add(op.s, op.p, op.o, batch.provenance(op), batch.where(op));
-    else out.Remove(op.s, op.p, op.o, batch.where(op));
+    const kg::Term &s = batch.subject(op), &p = batch.predicate(op), &o = batch.object(op);
+    if (op.kind == kg::Batch::Op::Kind::kAdd) out.Add(s, p, o, batch.provenance(op), batch.where(op));
+    else out.Remove(s, p, o, batch.where(op));
   }
   return out;
 }

@@ -51,7 +51,8 @@ void ExpectRejected(const Batch& bad, int line, const std::string& reason) {
   EXPECT_EQ(store->term_count(), terms_before);
   // Nothing of the batch is visible, including its valid triples.
   for (const auto& op : bad.ops()) {
-    if (op.kind == Batch::Op::Kind::kAdd && op.s == Node("fresh_ok")) EXPECT_FALSE(store->Contains(op.s, op.p, op.o));
+    if (op.kind == Batch::Op::Kind::kAdd && bad.subject(op) == Node("fresh_ok"))
+      EXPECT_FALSE(store->Contains(bad.subject(op), bad.predicate(op), bad.object(op)));
   }
 }
 

@@ -93,7 +93,7 @@ TEST_P(StoreOnBackend, EveryTermKindAndProvenanceRoundTrips) {
     EXPECT_EQ(bad.code(), StatusCode::kSchemaViolation);
     Batch good;
     for (const auto& op : b.ops())
-      if (op.p != Node("weight")) good.Add(op.s, op.p, op.o, b.provenance(op));
+      if (b.predicate(op) != Node("weight")) good.Add(b.subject(op), b.predicate(op), b.object(op), b.provenance(op));
     good.Add(Node("mug_1"), Term::Iri("http://example.org/weight"), Term::Double(0.25));
     for (const Term& d : tricky_doubles) good.Add(Node("mug_1"), Term::Iri("http://example.org/d"), d);
     good.Add(Node("mug_1"), Term::Iri("http://example.org/big"), Term::Integer(-(int64_t{1} << 62)));

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
+#include <iterator>
 #include <random>
 #include <set>
 #include <tuple>
@@ -222,6 +225,126 @@ TEST(TripleStore, TermsOfEveryKindAreDistinctAndFound) {
   EXPECT_EQ(store->size(), 8u);
   for (const Term& o : objects) EXPECT_TRUE(store->Contains(Node("s"), Node("p"), o)) << o.ToNTriples();
   EXPECT_FALSE(store->Contains(Node("s"), Node("p"), Term::Integer(2)));
+}
+
+// A batch keeps each distinct term once; every op still reads back exactly the terms it was
+// given. Terms are one when bit-exact the same, as in the store's dictionary: 0.0 and -0.0, an
+// Integer 1 and a Double 1.0, the String "1" and the IRI "1" stay apart.
+TEST(Batch, RepeatedTermsAreKeptOnce) {
+  const Term objects[] = {Term::String("1"), Term::Integer(1), Term::Double(1.0), Node("1"),
+                          Term::Double(0.0), Term::Double(-0.0), Term::FloatVector({0.0f}),
+                          Term::FloatVector({-0.0f}), Term::FloatVector({}), Term::String(""),
+                          Term::Integer(-(int64_t{1} << 62)), Term::String("mug \"one\"\n")};
+  constexpr int kSubjects = 40;  // more distinct terms than the table's first size: it grows
+  auto subject = [](int i) { return Node("s" + std::to_string(i)); };
+  const Term predicates[] = {Node("p"), Node("q")};
+  struct Given { Batch::Op::Kind kind; Term s, p, o; std::string source; int line; };
+  std::vector<Given> given;
+  Batch b;
+  for (int round = 0; round < 3; ++round)  // every op three times: duplicate ops stay ops
+    for (int i = 0; i < kSubjects; ++i)
+      for (const Term& p : predicates)
+        for (const Term& o : objects) {
+          const std::string source = "src:" + std::to_string(i % 3);
+          if (i % 5 == 4) {
+            b.Remove(subject(i), p, o, {"f.csv", i});
+            given.push_back({Batch::Op::Kind::kRemove, subject(i), p, o, "", i});
+          } else {
+            b.Add(subject(i), p, o, {Origin::kAsserted, source}, {"f.csv", i});
+            given.push_back({Batch::Op::Kind::kAdd, subject(i), p, o, source, i});
+          }
+        }
+  ASSERT_EQ(b.size(), given.size());
+  const size_t distinct = kSubjects + std::size(predicates) + std::size(objects);
+  EXPECT_EQ(b.terms().size(), distinct);
+  // Bit-exact equality, field by field (Term's operator== compares lexical forms).
+  auto same = [](const Term& a, const Term& t) {
+    return a.kind() == t.kind() && a.text() == t.text() && a.integer() == t.integer() &&
+           std::bit_cast<uint64_t>(a.real()) == std::bit_cast<uint64_t>(t.real()) &&
+           a.vector().size() == t.vector().size() &&
+           std::equal(a.vector().begin(), a.vector().end(), t.vector().begin(),
+                      [](float x, float y) { return std::bit_cast<uint32_t>(x) == std::bit_cast<uint32_t>(y); });
+  };
+  for (size_t i = 0; i < given.size(); ++i) {
+    const Batch::Op& op = b.ops()[i];
+    EXPECT_EQ(op.kind, given[i].kind) << i;
+    EXPECT_TRUE(same(b.subject(op), given[i].s)) << i;
+    EXPECT_TRUE(same(b.predicate(op), given[i].p)) << i;
+    EXPECT_TRUE(same(b.object(op), given[i].o)) << i << " " << given[i].o.ToNTriples();
+    EXPECT_TRUE(same(b.term(op.o), given[i].o)) << i;
+    EXPECT_EQ(b.provenance(op).source, given[i].source) << i;
+    EXPECT_EQ(b.where(op).file, "f.csv") << i;
+    EXPECT_EQ(b.where(op).line, given[i].line) << i;
+  }
+  // Each distinct term once: every term found at its own index, none twice.
+  for (uint32_t k = 0; k < b.terms().size(); ++k) {
+    auto found = b.Find(b.term(k));
+    ASSERT_TRUE(found) << k;
+    EXPECT_EQ(*found, k) << b.term(k).ToNTriples();
+  }
+  for (const Term& o : objects) EXPECT_TRUE(b.Find(o)) << o.ToNTriples();
+  EXPECT_FALSE(b.Find(Term::Integer(2)));
+  EXPECT_FALSE(b.Find(Term::FloatVector({1.0f})));
+  // Applied, the batch means what its ops say.
+  auto store = TripleStore::InMemory(/*validate=*/false);
+  ApplySummary summary;
+  ASSERT_TRUE(store->Apply(b, &summary).ok());
+  const size_t added_subjects = kSubjects - kSubjects / 5;
+  EXPECT_EQ(summary.added, added_subjects * std::size(predicates) * std::size(objects));
+  EXPECT_EQ(summary.unchanged, 2 * summary.added);
+  for (const Term& o : objects) {
+    EXPECT_TRUE(store->Contains(subject(0), Node("q"), o)) << o.ToNTriples();
+    EXPECT_FALSE(store->Contains(subject(4), Node("q"), o)) << o.ToNTriples();
+  }
+  b.Clear();
+  EXPECT_TRUE(b.terms().empty());
+  EXPECT_FALSE(b.Find(Node("p")));
+}
+
+// What a batch's ops mean does not depend on how the batch keeps their terms: removals see the
+// store's terms (not the batch's new ones, which they cannot remove), ops replay in order,
+// duplicates count as unchanged, provenance and location are each op's own.
+TEST(Batch, OpsMeanTheSameWhateverOpNamedATermFirst) {
+  auto store = TripleStore::InMemory(/*validate=*/false);
+  Batch first;
+  first.Add(Node("a"), Node("p"), Node("x"));
+  ASSERT_TRUE(store->Apply(first).ok());
+  Batch b;
+  b.Remove(Node("a"), Node("p"), Node("x"));  // stored: removed, then added again
+  b.Add(Node("a"), Node("p"), Node("x"));
+  b.Add(Node("a"), Node("p"), Node("y"));      // new: a removal in the same batch cannot see it
+  b.Remove(Node("a"), Node("p"), Node("y"));
+  b.Remove(Node("a"), Node("p"), Node("z"));   // new, removed before it is added: added
+  b.Add(Node("a"), Node("p"), Node("z"));
+  b.Add(Node("b"), Node("p"), Node("x"), {Origin::kAsserted, "src:one"});
+  b.Add(Node("b"), Node("p"), Node("x"), {Origin::kInferred, "src:two"});  // duplicate: the first wins
+  b.Add(Node("b"), Node("q"), Node("x"), {Origin::kInferred, "rule:two"});
+  ApplySummary summary;
+  ASSERT_TRUE(store->Apply(b, &summary).ok());
+  EXPECT_EQ(summary.added, 4u);      // a p y, a p z, b p x, b q x
+  EXPECT_EQ(summary.unchanged, 2u);  // a p x re-added, b p x again
+  EXPECT_EQ(summary.removed, 0u);
+  EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("x")));
+  EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("y")));
+  EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("z")));
+  for (const Statement& st : store->StatementsAbout(Node("b")))
+    EXPECT_EQ(st.provenance.source, st.predicate == Node("p") ? "src:one" : "rule:two");
+  // A stored term removed and then re-added is unchanged; added then removed, it is gone.
+  Batch c;
+  c.Add(Node("c"), Node("p"), Node("x"));
+  c.Remove(Node("a"), Node("p"), Node("x"));
+  c.Remove(Node("c"), Node("p"), Node("x"));  // c is new: not removed
+  ASSERT_TRUE(store->Apply(c, &summary).ok());
+  EXPECT_EQ(summary.added, 1u);
+  EXPECT_EQ(summary.removed, 1u);
+  EXPECT_FALSE(store->Contains(Node("a"), Node("p"), Node("x")));
+  // Bad text named first by a removal and then by an addition: the addition is the culprit.
+  Batch bad;
+  bad.Remove(Node("a"), Node("name"), Term::String(std::string("x\0y", 3)), {"f.csv", 3});
+  bad.Add(Node("a"), Node("name"), Term::String(std::string("x\0y", 3)), {}, {"f.csv", 7});
+  const Status s = store->Apply(bad);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.message().rfind("f.csv:7: object", 0), 0u) << s.message();
 }
 
 TEST(TripleStore, ProvenanceIsKeptPerTripleAndFirstWins) {

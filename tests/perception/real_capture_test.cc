@@ -320,7 +320,7 @@ TEST(GraspPartRule, AgreesWithPerceivedPartsOnTheMugsAndThePan) {
     ASSERT_TRUE(batch.ok());
     size_t regions = 0;
     for (const auto& op : batch->ops())
-      if (op.p == kg::vocab::Node(kg::vocab::kHeightRegionP)) {
+      if (batch->predicate(op) == kg::vocab::Node(kg::vocab::kHeightRegionP)) {
         ++regions;
         EXPECT_EQ(batch->provenance(op).source, "rule:grasp-geometry-v1");
       }

@@ -81,17 +81,32 @@ struct Statement {
 };
 
 // A set of additions and removals applied atomically by TripleStore::Apply.
+//
+// A batch keeps each distinct term once, in its term table (terms(), in order of first
+// appearance), and an op holds three indices into it: the import of SG14000-R x100 is 4.5 M ops
+// naming 1.0 M distinct terms (predicates, subjects and classes repeat in nearly every op), and
+// a Term by value is a heap string, a vector and three scalars. Read an op's terms with
+// subject(op), predicate(op), object(op) or term(op.s):
+//
+//   for (const Batch::Op& op : batch.ops())
+//     if (op.kind == Batch::Op::Kind::kAdd) Use(batch.subject(op), batch.predicate(op), batch.object(op));
+//
+// Terms are the same when they are bit-exact the same (as the store's dictionary compares
+// them): Double 0.0 and -0.0 are two terms, Integer 1 and Double 1.0 are two terms. Each op
+// reads back the terms it was given, whatever other op named them first. Interning changes
+// nothing Apply does: ops are replayed in their order, duplicate ops and a removal of a term
+// the batch also adds behave as if every op held its own copies.
 class Batch {
  public:
-  // One addition or removal. Its provenance and source location are kept once per batch (an
-  // import's millions of ops share a handful): read them with provenance(op) and where(op).
+  // One addition or removal. Its terms, provenance and source location are kept once per
+  // batch: read them with subject(op) / predicate(op) / object(op), provenance(op), where(op).
   struct Op {
     enum class Kind : uint8_t { kAdd, kRemove };
     Kind kind = Kind::kAdd;
     uint32_t provenance = 0;  // index into the batch's provenances
     uint32_t file = 0;        // index into the batch's file names
     int line = 0;
-    Term s, p, o;
+    uint32_t s = 0, p = 0, o = 0;  // indices into terms()
   };
 
   void Add(Term s, Term p, Term o, const Provenance& provenance = {}, const SourceLocation& where = {});
@@ -100,6 +115,21 @@ class Batch {
   const std::vector<Op>& ops() const { return ops_; }
   const Provenance& provenance(const Op& op) const { return provenances_[op.provenance]; }
   SourceLocation where(const Op& op) const { return {files_[op.file], op.line}; }
+
+  // Every distinct term the ops name (additions and removals), once each, in the order the ops
+  // first named them. @pre index < terms().size(); references stay valid until the next Add,
+  // Remove or Clear.
+  const std::vector<Term>& terms() const { return terms_; }
+  const Term& term(uint32_t index) const { return terms_[index]; }
+  const Term& subject(const Op& op) const { return terms_[op.s]; }
+  const Term& predicate(const Op& op) const { return terms_[op.p]; }
+  const Term& object(const Op& op) const { return terms_[op.o]; }
+  // The index of `t` in terms(), nullopt when no op names it.
+  std::optional<uint32_t> Find(const Term& t) const;
+  // The store dictionary's hash of term(index) (kg/src/store_index_internal.h, HashTerm), kept
+  // from when it was interned so that Apply looks each distinct term up without hashing it again.
+  uint64_t term_hash(uint32_t index) const { return term_hashes_[index]; }
+
   // Room for `ops` operations, allocated once: a caller that knows roughly how many it adds
   // (an import) spares the vector's doublings, each a copy of every op so far, and the peak of
   // the old and the new array held at once. Pages of room never used are never touched.
@@ -109,10 +139,24 @@ class Batch {
   void Clear();
 
  private:
+  // A slot of the term table's open addressing: the term's index, and 32 bits of its hash so
+  // that a probe reads a term only when they match.
+  struct TermSlot {
+    uint32_t tag = 0, index = UINT32_MAX;  // UINT32_MAX: free
+  };
   uint32_t ProvenanceId(const Provenance& provenance);
   uint32_t FileId(const std::string& file);
+  // The index of t in terms_, moving it in when new; `last` is the previous op's term in the
+  // same position (nullptr for the first op), compared first: consecutive ops mostly share it.
+  uint32_t TermIndex(Term&& t, const uint32_t* last);
+  uint32_t ProbeTerm(const Term& t, uint64_t hash) const;  // UINT32_MAX: absent
+  void PlaceTerm(uint32_t index);
+  void Push(Op op, Term&& s, Term&& p, Term&& o);  // op's kind, provenance and location set
 
   std::vector<Op> ops_;
+  std::vector<Term> terms_;
+  std::vector<uint64_t> term_hashes_;  // of terms_
+  std::vector<TermSlot> term_slots_;   // a power of two, at most half full (empty before the first term)
   std::vector<Provenance> provenances_{Provenance{}};  // [0]: the default (asserted, no source)
   std::vector<std::string> files_{std::string()};     // [0]: none
   std::unordered_map<std::string, uint32_t> provenance_ids_{{std::string(1, '\0'), 0}};  // origin byte + source
