@@ -113,9 +113,14 @@ StatusOr<PreparedBatch> PrepareBatch(const StoreIndex& index, const Batch& batch
   std::vector<TripleKey> enc(ops.size());
   for (size_t i = 0; i < ops.size(); ++i) {
     const auto& op = ops[i];
-    if (op.kind == Batch::Op::Kind::kRemove) {  // removals never create terms, nor see the batch's new ones
+    if (op.kind == Batch::Op::Kind::kRemove) {
+      // A removal never creates a term. It sees the store's terms and those an earlier addition
+      // of this batch introduced (resolution runs in op order), so an addition of a new triple
+      // and its later removal replay to no change, as for a stored one; a term no earlier op
+      // added names no triple to remove.
       const TermId s = store_id(op.s), p = store_id(op.p), o = store_id(op.o);
-      enc[i] = (s < base && p < base && o < base) ? TripleKey{s, p, o} : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
+      enc[i] = (s != kAbsent && p != kAbsent && o != kAbsent) ? TripleKey{s, p, o}
+                                                               : TripleKey{UINT32_MAX, UINT32_MAX, UINT32_MAX};
       continue;
     }
     enc[i] = {resolve(op.s, i, "subject"), resolve(op.p, i, "predicate"), resolve(op.o, i, "object")};

@@ -301,9 +301,9 @@ TEST(Batch, RepeatedTermsAreKeptOnce) {
   EXPECT_FALSE(b.Find(Node("p")));
 }
 
-// What a batch's ops mean does not depend on how the batch keeps their terms: removals see the
-// store's terms (not the batch's new ones, which they cannot remove), ops replay in order,
-// duplicates count as unchanged, provenance and location are each op's own.
+// What a batch's ops mean does not depend on how the batch keeps their terms: ops replay in
+// order per triple (a removal sees the store's terms and those an earlier addition of the batch
+// introduced), duplicates count as unchanged, provenance and location are each op's own.
 TEST(Batch, OpsMeanTheSameWhateverOpNamedATermFirst) {
   auto store = TripleStore::InMemory(/*validate=*/false);
   Batch first;
@@ -312,7 +312,7 @@ TEST(Batch, OpsMeanTheSameWhateverOpNamedATermFirst) {
   Batch b;
   b.Remove(Node("a"), Node("p"), Node("x"));  // stored: removed, then added again
   b.Add(Node("a"), Node("p"), Node("x"));
-  b.Add(Node("a"), Node("p"), Node("y"));      // new: a removal in the same batch cannot see it
+  b.Add(Node("a"), Node("p"), Node("y"));      // new, added then removed: no change
   b.Remove(Node("a"), Node("p"), Node("y"));
   b.Remove(Node("a"), Node("p"), Node("z"));   // new, removed before it is added: added
   b.Add(Node("a"), Node("p"), Node("z"));
@@ -321,23 +321,26 @@ TEST(Batch, OpsMeanTheSameWhateverOpNamedATermFirst) {
   b.Add(Node("b"), Node("q"), Node("x"), {Origin::kInferred, "rule:two"});
   ApplySummary summary;
   ASSERT_TRUE(store->Apply(b, &summary).ok());
-  EXPECT_EQ(summary.added, 4u);      // a p y, a p z, b p x, b q x
+  EXPECT_EQ(summary.added, 3u);      // a p z, b p x, b q x
   EXPECT_EQ(summary.unchanged, 2u);  // a p x re-added, b p x again
   EXPECT_EQ(summary.removed, 0u);
   EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("x")));
-  EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("y")));
+  EXPECT_FALSE(store->Contains(Node("a"), Node("p"), Node("y")));
+  EXPECT_FALSE(store->Lookup(Node("y"))) << "a term only a cancelled addition used is not stored";
   EXPECT_TRUE(store->Contains(Node("a"), Node("p"), Node("z")));
   for (const Statement& st : store->StatementsAbout(Node("b")))
     EXPECT_EQ(st.provenance.source, st.predicate == Node("p") ? "src:one" : "rule:two");
-  // A stored term removed and then re-added is unchanged; added then removed, it is gone.
+  // A stored triple removed is gone; a new one added, removed and added again is added once.
   Batch c;
   c.Add(Node("c"), Node("p"), Node("x"));
   c.Remove(Node("a"), Node("p"), Node("x"));
-  c.Remove(Node("c"), Node("p"), Node("x"));  // c is new: not removed
+  c.Remove(Node("c"), Node("p"), Node("x"));
+  c.Add(Node("c"), Node("p"), Node("x"));
   ASSERT_TRUE(store->Apply(c, &summary).ok());
   EXPECT_EQ(summary.added, 1u);
   EXPECT_EQ(summary.removed, 1u);
   EXPECT_FALSE(store->Contains(Node("a"), Node("p"), Node("x")));
+  EXPECT_TRUE(store->Contains(Node("c"), Node("p"), Node("x")));
   // Bad text named first by a removal and then by an addition: the addition is the culprit.
   Batch bad;
   bad.Remove(Node("a"), Node("name"), Term::String(std::string("x\0y", 3)), {"f.csv", 3});
