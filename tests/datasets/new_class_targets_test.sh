@@ -9,15 +9,7 @@
 # docs/results.md, with its figure. Usage: new_class_targets_test.sh CAGE_BINARY SHARED_DIR
 set -euo pipefail
 cage=$1 shared=$2
-data="$shared/datasets/sg14000"
-if [ ! -f "$data/labels.csv" ]; then
-  if [ "${CAGE_REQUIRE_DATA:-0}" = 1 ]; then  # CI: the data is there, a skip would hide a break
-    echo "FAIL: SG14000-R not found at $data and CAGE_REQUIRE_DATA=1"
-    exit 1
-  fi
-  echo "SKIP: SG14000-R not found at $data (needs ../shared beside the repository)"
-  exit 77
-fi
+source "$(dirname "$0")/sg14000_data.sh" "$shared"
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 if ! "$cage" eval --data "$data" --protocol class-all --methods wd,lr --jobs 2 --json "$out/report.json" \

@@ -5,15 +5,7 @@
 # Usage: results_doc_test.sh CAGE_BINARY SOURCE_DIR SHARED_DIR
 set -euo pipefail
 cage=$1 src=$2 shared=$3
-data="$shared/datasets/sg14000"
-if [ ! -f "$data/labels.csv" ]; then
-  if [ "${CAGE_REQUIRE_DATA:-0}" = 1 ]; then  # CI: the data is there, a skip would hide a break
-    echo "FAIL: SG14000-R not found at $data and CAGE_REQUIRE_DATA=1"
-    exit 1
-  fi
-  echo "SKIP: SG14000-R not found at $data (needs ../shared beside the repository)"
-  exit 77
-fi
+source "$(dirname "$0")/sg14000_data.sh" "$shared"
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 "$cage" eval --data "$data" --protocol all --splits 10 --jobs 2 >"$out/report.txt" 2>"$out/stderr.txt"
